@@ -1,0 +1,96 @@
+"""Run stages over the tree document, timing and reporting each one.
+
+A stage is ``stage(tree, options, ctx) -> tree``.  The :class:`Context` carries what
+would otherwise be global state: the seed, the logger, warnings and progress.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import tracemalloc
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+__all__ = ["Context", "run_stages", "Stage"]
+
+
+@dataclass
+class Context:
+    """Per-run state passed to every stage.
+
+    Attributes
+    ----------
+    seed : int
+        Base seed; each stage derives its own generator with :meth:`rng`.
+    verbosity : int
+        0 quiet, 1 normal, 2 verbose.
+    progress : bool
+        Show progress lines on stderr for long stages.
+    warnings : dict
+        ``{(stage, message): count}`` counted warnings.
+    times : dict
+        ``{stage: seconds}``.
+    counts : dict
+        Free-form numbers for the report.
+    """
+
+    seed: int = 0
+    verbosity: int = 1
+    progress: bool = True
+    warnings: dict = field(default_factory=dict)
+    times: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)
+    stream: object = None
+
+    def rng(self, stage: str) -> np.random.Generator:
+        """A generator seeded from the base seed and the stage name (stable)."""
+        salt = sum((i + 1) * ord(c) for i, c in enumerate(stage))
+        return np.random.default_rng([self.seed, salt])
+
+    def _out(self):
+        return self.stream if self.stream is not None else sys.stderr
+
+    def log(self, stage: str, message: str, level: int = 1) -> None:
+        """Write ``stage: message`` to stderr when verbosity allows."""
+        if self.verbosity >= level:
+            print(f"{stage}: {message}", file=self._out(), flush=True)
+
+    def warn(self, stage: str, message: str, count: int = 1) -> None:
+        """Count a warning; it is printed once, with its count, at the end."""
+        if count <= 0:
+            return
+        key = (stage, message)
+        self.warnings[key] = self.warnings.get(key, 0) + int(count)
+
+    def step(self, stage: str, done: int, total: int) -> None:
+        """Progress of a long stage (printed at most every ~10%)."""
+        if not self.progress or self.verbosity < 1 or total <= 0:
+            return
+        if done == total or done % max(1, total // 10) == 0:
+            print(f"{stage}: {100 * done // total:3d}% ({done}/{total})", file=self._out(), flush=True)
+
+    def warning_lines(self) -> list[str]:
+        return [f"{stage}: warning: {msg} ({n}x)" if n > 1 else f"{stage}: warning: {msg}"
+                for (stage, msg), n in self.warnings.items()]
+
+
+Stage = Callable[..., object]
+
+
+def run_stages(tree, stages, ctx: Context, *, memory: bool = False):
+    """Run ``[(name, fn, options), ...]`` in order; ``fn(tree, options, ctx)``.
+
+    Records each stage's wall time in ``ctx.times`` (and peak traced memory in
+    ``ctx.counts['peak_bytes']`` when ``memory`` is true).
+    """
+    for name, fn, options in stages:
+        t0 = time.perf_counter()
+        tree = fn(tree, options, ctx)
+        ctx.times[name] = ctx.times.get(name, 0.0) + time.perf_counter() - t0
+        ctx.log(name, f"done in {ctx.times[name]:.2f} s", level=2)
+    if memory and tracemalloc.is_tracing():
+        ctx.counts["peak_bytes"] = tracemalloc.get_traced_memory()[1]
+    return tree

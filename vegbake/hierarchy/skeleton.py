@@ -1,0 +1,239 @@
+"""Per-branch skeletons: a polyline along each component, its ends and end radii.
+
+Method (vectorised over all branches at once):
+
+1. Geodesic double sweep (Dijkstra on the welded edge graph): the vertex farthest
+   from an arbitrary start is on one end ring, the vertex farthest from that one is
+   on the other.  Their geodesic distance ``L_geo`` is the branch's surface length.
+2. Bin vertices by that geodesic distance into ``K`` bins (``K ~ L / 2r`` with the
+   mean radius ``r = area / (2 pi L)``), take bin centroids as a first polyline,
+   project every vertex on it (arc-length parameter), and re-bin by the projected
+   parameter: whole rings now share a bin, so the centroids sit on the axis.
+3. The final polyline runs from the extrapolated end at the smallest parameter to the
+   one at the largest; curvature is followed, so the weights run along the branch and
+   not along the straight line from its base.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csgraph
+
+__all__ = ["Skeletons", "skeletonize", "project_on_polylines", "MAX_BINS"]
+
+#: Upper bound of skeleton bins per branch.
+MAX_BINS = 16
+
+
+@dataclass(frozen=True, eq=False)
+class Skeletons:
+    """Skeletons of ``c`` components.
+
+    Attributes
+    ----------
+    points : (c, k, 3) float64
+        Polyline from end 0 to end 1, padded by repeating the last point.
+    count : (c,) int64
+        Valid points per polyline (>= 2).
+    cum : (c, k) float64
+        Arc length at each point.
+    length : (c,) float64
+    s : (w,) float64
+        Arc-length parameter of each welded vertex from end 0.
+    dist : (w,) float64
+        Distance of each welded vertex from the polyline.
+    radius0, radius1 : (c,) float64
+        Mean cross-section radius at end 0 and end 1.
+    area : (c,) float64
+        Surface area per component.
+    """
+
+    points: np.ndarray
+    count: np.ndarray
+    cum: np.ndarray
+    length: np.ndarray
+    s: np.ndarray
+    dist: np.ndarray
+    radius0: np.ndarray
+    radius1: np.ndarray
+    area: np.ndarray
+
+
+def _group_argmax(values, groups, n_groups):
+    order = np.lexsort((values, groups))
+    last = np.r_[np.nonzero(np.diff(groups[order]))[0], len(order) - 1]
+    out = np.zeros(n_groups, np.int64)
+    out[groups[order][last]] = order[last]
+    return out
+
+
+def _centroid_polylines(points, comp, bins, kc, n_comp, kmax):
+    """Centroids of non-empty bins, compacted per component and padded."""
+    key = comp * kmax + bins
+    cnt = np.bincount(key, minlength=n_comp * kmax).reshape(n_comp, kmax)
+    sums = np.stack([np.bincount(key, weights=points[:, i], minlength=n_comp * kmax)
+                     for i in range(3)], axis=-1).reshape(n_comp, kmax, 3)
+    nonempty = cnt > 0
+    cent = sums / np.maximum(cnt, 1)[..., None]
+    # compact: stable sort so that non-empty bins come first, in order
+    order = np.argsort(~nonempty, axis=1, kind="stable")
+    cent = np.take_along_axis(cent, order[..., None], axis=1)
+    count = nonempty.sum(axis=1)
+    idx = np.minimum(np.arange(kmax)[None, :], np.maximum(count, 1)[:, None] - 1)
+    cent = np.take_along_axis(cent, idx[..., None], axis=1)
+    return cent, count
+
+
+def project_on_polylines(points, comp, poly, count, *, extend=True, chunk=200_000):
+    """Project points on their component's polyline.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    comp : (n,) int
+        Polyline of each point.
+    poly : (c, k, 3) float
+        Padded polylines.
+    count : (c,) int
+        Valid points per polyline.
+    extend : bool
+        Extrapolate past the first and last segment (parameter may be < 0 or > length).
+
+    Returns
+    -------
+    s : (n,) float64
+        Arc-length parameter.
+    dist : (n,) float64
+        Distance to the polyline (to its extension when ``extend``).
+    cum : (c, k) float64
+        Arc length at each polyline point.
+    """
+    seg = poly[:, 1:] - poly[:, :-1]
+    seglen = np.linalg.norm(seg, axis=-1)
+    cum = np.concatenate([np.zeros((len(poly), 1)), np.cumsum(seglen, axis=1)], axis=1)
+    nseg = np.maximum(count - 1, 1)
+    k1 = poly.shape[1] - 1
+    valid = np.arange(k1)[None, :] < nseg[:, None]
+    s_out = np.empty(len(points))
+    d_out = np.empty(len(points))
+    for lo in range(0, len(points), chunk):
+        hi = min(lo + chunk, len(points))
+        c = comp[lo:hi]
+        p = points[lo:hi, None, :]
+        a = poly[c, :-1]
+        dvec = seg[c]
+        l2 = np.maximum(seglen[c] ** 2, 1e-30)
+        t = np.einsum("nkj,nkj->nk", p - a, dvec) / l2
+        tmin = np.zeros_like(t)
+        tmax = np.ones_like(t)
+        if extend:
+            tmin[:, 0] = -np.inf
+            last = nseg[c] - 1
+            tmax[np.arange(len(c)), last] = np.inf
+        t = np.clip(t, tmin, tmax)
+        foot = a + t[..., None] * dvec
+        d2 = np.einsum("nkj,nkj->nk", p - foot, p - foot)
+        d2 = np.where(valid[c], d2, np.inf)
+        best = np.argmin(d2, axis=1)
+        rows = np.arange(len(c))
+        s_out[lo:hi] = cum[c, best] + t[rows, best] * seglen[c, best]
+        d_out[lo:hi] = np.sqrt(d2[rows, best])
+    return s_out, d_out, cum
+
+
+def skeletonize(positions_w, comp_w, graph, faces_w, n_comp) -> Skeletons:
+    """Skeletons of all components at once.
+
+    Parameters
+    ----------
+    positions_w : (w, 3) float
+        Welded vertex positions.
+    comp_w : (w,) int
+        Component of each welded vertex.
+    graph : (w, w) sparse
+        Welded edge graph weighted by length (:func:`segment.edge_graph`).
+    faces_w : (m, 3) int
+        Faces in welded ids.
+    n_comp : int
+
+    Returns
+    -------
+    Skeletons
+    """
+    w = len(positions_w)
+    # 1. geodesic double sweep
+    first = np.full(n_comp, -1, np.int64)
+    first[comp_w[::-1]] = np.arange(w)[::-1]
+    d0 = csgraph.dijkstra(graph, directed=False, indices=first, min_only=True)
+    d0[~np.isfinite(d0)] = 0
+    a = _group_argmax(d0, comp_w, n_comp)
+    da = csgraph.dijkstra(graph, directed=False, indices=a, min_only=True)
+    da[~np.isfinite(da)] = 0
+    lgeo = np.zeros(n_comp)
+    np.maximum.at(lgeo, comp_w, da)
+    lgeo = np.maximum(lgeo, 1e-9)
+    # mean radius from surface area
+    fc = comp_w[faces_w[:, 0]]
+    tri = positions_w[faces_w]
+    fa = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    area = np.bincount(fc, weights=fa, minlength=n_comp)
+    r_mean = np.maximum(area / (2 * np.pi * lgeo), 1e-9)
+    # bins at least two mean radii and two mean edge lengths wide, so that each bin
+    # holds whole rings even on coarse twigs (a partial ring pulls a centroid off-axis)
+    gc = graph.tocoo()
+    ecomp = comp_w[gc.row]
+    ecount = np.maximum(np.bincount(ecomp, minlength=n_comp), 1)
+    edge_mean = np.bincount(ecomp, weights=gc.data, minlength=n_comp) / ecount
+    width = np.maximum(2 * r_mean, 2 * edge_mean)
+    kc = np.clip(np.round(lgeo / width), 2, MAX_BINS).astype(np.int64)
+    kmax = int(kc.max()) if n_comp else 2
+    # 2. first polyline from geodesic bins
+    bins = np.minimum((da / lgeo[comp_w] * kc[comp_w]).astype(np.int64), kc[comp_w] - 1)
+    poly, count = _centroid_polylines(positions_w, comp_w, bins, kc, n_comp, kmax)
+    # refine twice by re-binning on the projected parameter
+    for _ in range(2):
+        s, _, cum = project_on_polylines(positions_w, comp_w, poly, count)
+        smin = np.full(n_comp, np.inf)
+        smax = np.full(n_comp, -np.inf)
+        np.minimum.at(smin, comp_w, s)
+        np.maximum.at(smax, comp_w, s)
+        span = np.maximum(smax - smin, 1e-12)
+        u = (s - smin[comp_w]) / span[comp_w]
+        bins = np.minimum((u * kc[comp_w]).astype(np.int64), kc[comp_w] - 1)
+        poly, count = _centroid_polylines(positions_w, comp_w, bins, kc, n_comp, kmax)
+    # 3. extend to the extreme projections
+    s, _, cum = project_on_polylines(positions_w, comp_w, poly, count)
+    smin = np.full(n_comp, np.inf)
+    smax = np.full(n_comp, -np.inf)
+    np.minimum.at(smin, comp_w, s)
+    np.maximum.at(smax, comp_w, s)
+    rows = np.arange(n_comp)
+    last = np.maximum(count - 1, 1)
+    d_first = poly[:, 1] - poly[:, 0]
+    l_first = np.maximum(np.linalg.norm(d_first, axis=1), 1e-12)
+    end0 = poly[:, 0] + d_first / l_first[:, None] * smin[:, None]
+    d_last = poly[rows, last] - poly[rows, last - 1]
+    l_last = np.maximum(np.linalg.norm(d_last, axis=1), 1e-12)
+    end1 = poly[rows, last] + d_last / l_last[:, None] * (smax - cum[rows, last])[:, None]
+    full = np.concatenate([end0[:, None], poly, poly[:, -1:]], axis=1)
+    full[rows, last + 2] = end1
+    # pad after end1
+    k = full.shape[1]
+    idx = np.minimum(np.arange(k)[None, :], (last + 2)[:, None])
+    full = np.take_along_axis(full, idx[..., None], axis=1)
+    fcount = count + 2
+    s, dist, cum = project_on_polylines(positions_w, comp_w, full, fcount, extend=False)
+    length = cum[rows, fcount - 1]
+    # end radii: vertices in the first / last 1/K of the length
+    u = s / np.maximum(length[comp_w], 1e-12)
+    kk = kc[comp_w]
+    near0 = u <= 1.0 / kk
+    near1 = u >= 1.0 - 1.0 / kk
+    r0 = np.bincount(comp_w[near0], weights=dist[near0], minlength=n_comp) / np.maximum(
+        np.bincount(comp_w[near0], minlength=n_comp), 1)
+    r1 = np.bincount(comp_w[near1], weights=dist[near1], minlength=n_comp) / np.maximum(
+        np.bincount(comp_w[near1], minlength=n_comp), 1)
+    return Skeletons(points=full, count=fcount, cum=cum, length=length, s=s, dist=dist,
+                     radius0=r0, radius1=r1, area=area)

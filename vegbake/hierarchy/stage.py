@@ -1,0 +1,77 @@
+"""The segment + hierarchy stage: ``hierarchy(tree, options, ctx) -> tree``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InvalidMeshError
+from ..tree import Branches, Tree
+from .parents import HierarchyOptions, order_and_link
+from .segment import components, edge_graph, weld
+from .skeleton import skeletonize
+
+__all__ = ["hierarchy", "HierarchyOptions"]
+
+
+def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
+    """Segment the trunk into branches and link them into a hierarchy.
+
+    Parameters
+    ----------
+    tree : Tree
+        With ``trunk`` loaded.
+    options : HierarchyOptions
+    ctx : vegbake.pipeline.Context
+
+    Returns
+    -------
+    Tree
+        With ``branches`` set.
+    """
+    trunk = tree.trunk
+    pos = trunk.positions
+    if len(trunk.faces) == 0:
+        raise InvalidMeshError("the trunk has no faces", stage="segment", path=tree.source,
+                               fix="check the --trunk object")
+    lo, hi = pos.min(axis=0), pos.max(axis=0)
+    size = float(np.linalg.norm(hi - lo)) or 1.0
+    wid = weld(pos, options.weld_tolerance * size)
+    n_w = int(wid.max()) + 1
+    first = np.full(n_w, -1, np.int64)
+    first[wid[::-1]] = np.arange(len(wid))[::-1]
+    pos_w = pos[first]
+    faces_w = wid[trunk.faces]
+    n_comp, comp = components(wid, trunk.faces)
+    comp_w = comp[first]
+    graph = edge_graph(wid, trunk.faces, pos)
+    ctx.log("segment", f"{n_comp} branches ({len(pos) - n_w} seam vertices welded)", level=2)
+    sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp)
+    link = order_and_link(sk, float(lo[1]), size, options)
+    if link["orphans"]:
+        ctx.warn("hierarchy", "twig touches no larger branch; attached to the nearest",
+                 link["orphans"])
+    rank = link["rank"]
+    vb = rank[comp]
+    length = link["length"]
+    flip = link["flip"]
+    s_w = sk.s
+    s = s_w[wid]
+    s = np.where(flip[vb], length[vb] - s, s)
+    pts = link["points"]
+    count = link["count"]
+    rows = np.arange(len(pts))
+    base = pts[:, 0]
+    tip = pts[rows, count - 1]
+    axis = tip - base
+    axis /= np.maximum(np.linalg.norm(axis, axis=1), 1e-12)[:, None]
+    branches = Branches(
+        vertex_branch=vb.astype(np.int64), base=base, tip=tip, axis=axis, length=length,
+        radius=link["radius"], parent=link["parent"].astype(np.int64),
+        level=link["level"].astype(np.int64), continuation=link["continuation"],
+        attach_s=link["attach_s"], vertex_s=np.clip(s, 0.0, None), skeleton=pts,
+        skeleton_s=link["cum"], orphans=link["orphans"])
+    ctx.counts["branches"] = branches.n_branches
+    ctx.counts["levels"] = branches.n_levels
+    ctx.counts["roots"] = int((branches.parent < 0).sum())
+    ctx.counts["continuations"] = int(branches.continuation.sum())
+    return tree.replace(branches=branches)

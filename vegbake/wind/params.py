@@ -1,0 +1,175 @@
+"""Artist parameters of the wind animation and their TOML form.
+
+The ``[wind]`` table of a ``--config`` file (and of what the viewer saves)::
+
+    [wind]
+    strength = 1.0
+    direction = 0.0            # degrees, azimuth about +Y; 0 blows along +X, 90 along -Z
+    amplitude = [0.01, 0.02, 0.02, 0.015]   # metres per level (default: fractions of the height)
+    speed = [0.05, 0.09, 0.16, 0.3]         # noise tiles per second per level
+    bend = [2.0, 1.5, 1.5, 1.2]             # weight exponent per level
+    push = 0.4
+    leaf_turn = 0.35           # radians per unit strength
+    gust = 0.6
+    flutter = 0.35
+    flutter_speed = 0.6
+    gust_speed = 3.0           # metres per second
+    gust_scale = 0.0           # metres per noise tile (0: the tree's height)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import OptionsError
+
+__all__ = ["WindParams", "DEFAULT_AMPLITUDE_FRACTION", "read_config", "params_to_toml",
+           "wind_direction"]
+
+#: Default amplitude per level as a fraction of the tree height.
+DEFAULT_AMPLITUDE_FRACTION = (0.012, 0.02, 0.02, 0.015)
+
+
+def _four(name, value):
+    arr = tuple(float(x) for x in value)
+    if len(arr) != 4:
+        raise OptionsError(f"wind.{name} must have 4 values (one per level), got {len(arr)}",
+                           stage="wind", fix=f"write {name} = [a, b, c, d]")
+    return arr
+
+
+@dataclass(frozen=True)
+class WindParams:
+    """Artist parameters (docs/wind.md).  Lengths in metres, angles in radians unless noted.
+
+    ``amplitude`` of ``None`` and ``gust_scale`` of 0 are resolved from the tree height by
+    :meth:`resolved`.
+    """
+
+    strength: float = 1.0
+    direction: float = 0.0  # degrees
+    amplitude: tuple | None = None
+    speed: tuple = (0.05, 0.09, 0.16, 0.3)
+    bend: tuple = (2.0, 1.5, 1.5, 1.2)
+    push: float = 0.4
+    leaf_turn: float = 0.35
+    gust: float = 0.6
+    flutter: float = 0.35
+    flutter_speed: float = 0.6
+    gust_speed: float = 3.0
+    gust_scale: float = 0.0
+
+    def __post_init__(self):
+        if self.amplitude is not None:
+            object.__setattr__(self, "amplitude", _four("amplitude", self.amplitude))
+        object.__setattr__(self, "speed", _four("speed", self.speed))
+        object.__setattr__(self, "bend", _four("bend", self.bend))
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            vals = v if isinstance(v, tuple) else (v,)
+            if v is not None and not all(math.isfinite(x) for x in vals):
+                raise OptionsError(f"wind.{f.name} is not finite", stage="wind",
+                                   fix="use finite numbers")
+        if any(b <= 0 for b in self.bend):
+            raise OptionsError("wind.bend must be > 0", stage="wind", fix="use exponents like 1.5")
+
+    def resolved(self, height: float) -> "WindParams":
+        """Absolute amplitudes and gust scale for a tree of ``height`` metres."""
+        amp = self.amplitude
+        if amp is None:
+            amp = tuple(f * height for f in DEFAULT_AMPLITUDE_FRACTION)
+        gs = self.gust_scale if self.gust_scale > 0 else max(height, 1e-6)
+        return dataclasses.replace(self, amplitude=amp, gust_scale=gs)
+
+    @property
+    def wind_vector(self) -> np.ndarray:
+        return wind_direction(self.direction)
+
+    def to_extension(self) -> dict:
+        """The ``parameters`` object of the glTF extension (camelCase, absolute units)."""
+        if self.amplitude is None:
+            raise ValueError("resolve the parameters with .resolved(height) first")
+        return {
+            "windDirection": [float(x) for x in self.wind_vector],
+            "strength": self.strength,
+            "amplitude": list(self.amplitude),
+            "speed": list(self.speed),
+            "bend": list(self.bend),
+            "push": self.push,
+            "leafTurn": self.leaf_turn,
+            "gust": self.gust,
+            "flutter": self.flutter,
+            "flutterSpeed": self.flutter_speed,
+            "gustSpeed": self.gust_speed,
+            "gustScale": self.gust_scale,
+        }
+
+    @classmethod
+    def from_extension(cls, ext: dict) -> "WindParams":
+        d = ext["windDirection"]
+        direction = math.degrees(math.atan2(-d[2], d[0]))
+        return cls(strength=ext["strength"], direction=direction, amplitude=ext["amplitude"],
+                   speed=ext["speed"], bend=ext["bend"], push=ext["push"],
+                   leaf_turn=ext["leafTurn"], gust=ext["gust"], flutter=ext["flutter"],
+                   flutter_speed=ext["flutterSpeed"], gust_speed=ext["gustSpeed"],
+                   gust_scale=ext["gustScale"])
+
+
+def wind_direction(azimuth_degrees: float) -> np.ndarray:
+    """Unit horizontal wind vector: +X turned by ``azimuth_degrees`` about +Y (right handed).
+
+    Returns
+    -------
+    (3,) float64
+    """
+    a = math.radians(azimuth_degrees)
+    return np.array([math.cos(a), 0.0, -math.sin(a)])
+
+
+_KEYS = {f.name for f in dataclasses.fields(WindParams)}
+
+
+def read_config(path) -> WindParams:
+    """Read the ``[wind]`` table of a TOML file into :class:`WindParams`."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise OptionsError("config file not found", stage="config", path=str(path),
+                           fix="check the --config path") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise OptionsError(f"cannot read config ({exc})", stage="config", path=str(path),
+                           fix="pass a readable UTF-8 TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise OptionsError(f"not valid TOML ({exc})", stage="config", path=str(path),
+                           fix="fix the TOML syntax") from None
+    table = data.get("wind", {})
+    if not isinstance(table, dict):
+        raise OptionsError("[wind] must be a table", stage="config", path=str(path),
+                           fix="write the options under a [wind] header")
+    unknown = sorted(set(table) - _KEYS)
+    if unknown:
+        raise OptionsError(f"unknown wind option(s) {', '.join(unknown)}", stage="config",
+                           path=str(path), fix=f"use only: {', '.join(sorted(_KEYS))}")
+    try:
+        return WindParams(**table)
+    except OptionsError as exc:
+        raise OptionsError(exc.message, stage="config", path=str(path), fix=exc.fix) from None
+    except (TypeError, ValueError) as exc:
+        raise OptionsError(f"bad wind value ({exc})", stage="config", path=str(path),
+                           fix="use numbers, and lists of 4 numbers for per-level values") from None
+
+
+def params_to_toml(params: WindParams) -> str:
+    """The ``[wind]`` table text for ``params`` (readable by :func:`read_config`)."""
+    import tomli_w
+
+    d = {k: (list(v) if isinstance(v, tuple) else v)
+         for k, v in dataclasses.asdict(params).items() if v is not None}
+    return tomli_w.dumps({"wind": d})

@@ -1,0 +1,91 @@
+"""The wind stage: ``wind(tree, options, ctx) -> tree`` (paper §5.1.2, §5.1.3, §5.3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import VegbakeError
+from ..tree import MAX_LEVELS, Tree, WindData
+from .frames import branch_frames, pack_rows
+from .leaves import bind_leaves
+from .noise import encode_noise, spectral_noise
+from .params import WindParams
+from .weights import chains, data_rows, vertex_weights
+
+__all__ = ["WindOptions", "wind"]
+
+
+@dataclass(frozen=True)
+class WindOptions:
+    """Options of the wind stage.
+
+    Attributes
+    ----------
+    noise_size : int
+        Side of the tiling noise texture in texels.
+    beta : float
+        Spectral exponent of the noise (paper: 2).
+    params : WindParams
+        Default artist parameters written into the extension.
+    """
+
+    noise_size: int = 128
+    beta: float = 2.0
+    params: WindParams = field(default_factory=WindParams)
+
+
+def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
+    """Compute weights, rows, branch frames, leaf binding and the noise texture."""
+    br = tree.branches
+    if br is None:
+        raise VegbakeError("run the hierarchy stage first", stage="wind")
+    rng = ctx.rng("wind")
+    root, offset, chain_length = chains(br)
+    row_of_branch, row_branch = data_rows(br, root)
+    weights, rows, level_length, _, _ = vertex_weights(br, root, offset, chain_length,
+                                                       row_of_branch)
+    levels = int(min(br.n_levels, MAX_LEVELS))
+    # frames of each row from its chain root
+    axis = br.axis[row_branch]
+    up, right = branch_frames(axis)
+    phase = rng.random(len(row_branch))
+    packed, table = pack_rows(axis, up, right, phase, br.base[row_branch],
+                              chain_length[row_branch], br.level[row_branch])
+    noise = encode_noise(spectral_noise(options.noise_size, beta=options.beta, channels=3,
+                                        rng=rng))
+    leaves = tree.leaves
+    if leaves is not None and leaves.n_faces:
+        size = float(np.linalg.norm(np.ptp(tree.trunk.positions, axis=0))) or 1.0
+        leaf_of_vertex, pivot, bound, lphase, dist = bind_leaves(
+            leaves.positions, leaves.faces, tree.trunk.positions, weld_tol=1e-6 * size,
+            rng=rng)
+        leaf_weights = weights[bound][leaf_of_vertex]
+        leaf_rows = rows[bound][leaf_of_vertex]
+        leaf_pivot = np.concatenate([pivot[leaf_of_vertex], lphase[leaf_of_vertex, None]],
+                                    axis=1).astype(np.float32)
+        leaf_branch = br.vertex_branch[bound]
+        far = dist > 0.05 * size
+        if far.any():
+            ctx.warn("wind", "leaf petiole is far (> 5% of the tree size) from any trunk vertex",
+                     int(far.sum()))
+        ctx.counts["leaves"] = int(len(pivot))
+    else:
+        leaf_of_vertex = np.zeros(0, np.int64)
+        leaf_weights = np.zeros((0, 4), np.float32)
+        leaf_rows = np.zeros((0, 4), np.int64)
+        leaf_pivot = np.zeros((0, 4), np.float32)
+        leaf_branch = np.zeros(0, np.int64)
+        ctx.counts["leaves"] = 0
+    params = options.params.resolved(tree.height)
+    data = WindData(
+        levels=levels, row_of_branch=row_of_branch, weights=weights, rows=rows,
+        leaf_weights=leaf_weights, leaf_rows=leaf_rows, leaf_pivot=leaf_pivot,
+        leaf_branch=leaf_branch, leaf_of_vertex=leaf_of_vertex,
+        phase=phase.astype(np.float32), up=up.astype(np.float32),
+        right=right.astype(np.float32), table=table, packed=packed, noise=noise,
+        params=params.to_extension())
+    ctx.counts["rows"] = int(len(row_branch))
+    ctx.counts["level_length"] = [float(x) for x in level_length[:levels]]
+    return tree.replace(wind=data)

@@ -1,0 +1,123 @@
+"""Per-vertex weights and branch rows per hierarchy level (paper §5.1.3).
+
+* A continuation chain is one logical branch: its segments share the chain root's
+  level and data row, and the arc length runs on from segment to segment.
+* Weights are linear in arc length along the skeleton from 0 at the base, divided
+  per level by the longest logical branch of that level, so that branch reaches 1.
+* The parent's weights at the attachment point are propagated to every vertex of
+  the child (and on to its children).  Levels past 3 carry no own data: such twigs
+  inherit their level-3 ancestor's weights at the attachment point and its rows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..tree import MAX_LEVELS, Branches
+
+__all__ = ["chains", "data_rows", "vertex_weights"]
+
+
+def _propagate(parent, init, step):
+    """Fixed point of ``x[b] = step(x[parent[b]], b)`` in vectorised passes."""
+    x = init.copy()
+    for _ in range(len(parent) + 1):
+        nxt = step(x)
+        if np.array_equal(nxt, x):
+            return nxt
+        x = nxt
+    return x
+
+
+def chains(br: Branches):
+    """Chain root and arc-length offset of each branch.
+
+    Returns
+    -------
+    root : (b,) int64
+        First segment of the branch's continuation chain (itself if none).
+    offset : (b,) float64
+        Arc length of the chain before this segment.
+    chain_length : (b,) float64
+        Total arc length of the branch's chain.
+    """
+    b = br.n_branches
+    idx = np.arange(b)
+    par = np.maximum(br.parent, 0)
+    cont = br.continuation
+    root = _propagate(br.parent, idx, lambda r: np.where(cont, r[par], idx))
+    offset = _propagate(br.parent, np.zeros(b),
+                        lambda o: np.where(cont, o[par] + br.attach_s, 0.0))
+    end = offset + br.length
+    chain_length = np.zeros(b)
+    np.maximum.at(chain_length, root, end)
+    return root, offset, chain_length[root]
+
+
+def data_rows(br: Branches, root: np.ndarray):
+    """Rows of the branch table: chain roots of level < 4, by level then index.
+
+    Returns
+    -------
+    row_of_branch : (b,) int64
+        Row of each branch (a continuation shares its chain root's), -1 past level 3.
+    row_branch : (r,) int64
+        Chain-root branch of each row.
+    """
+    b = br.n_branches
+    is_root = np.arange(b) == root
+    has = is_root & (br.level < MAX_LEVELS)
+    row_branch = np.nonzero(has)[0]
+    row_branch = row_branch[np.lexsort((row_branch, br.level[row_branch]))]
+    row_of_root = np.full(b, -1, np.int64)
+    row_of_root[row_branch] = np.arange(len(row_branch))
+    row_of_branch = np.where(br.level < MAX_LEVELS, row_of_root[root], -1)
+    return row_of_branch, row_branch
+
+
+def vertex_weights(br: Branches, root, offset, chain_length, row_of_branch):
+    """Weights and rows per trunk vertex.
+
+    Returns
+    -------
+    weights : (n, 4) float32
+    rows : (n, 4) int64
+    level_length : (4,) float64
+        Normaliser of each level (its longest logical branch; 0 if absent).
+    """
+    b = br.n_branches
+    level = br.level
+    lv = np.minimum(level, MAX_LEVELS - 1)
+    own = level < MAX_LEVELS
+    level_length = np.zeros(MAX_LEVELS)
+    for k in range(MAX_LEVELS):
+        sel = (level == k)
+        if sel.any():
+            level_length[k] = chain_length[sel].max()
+    norm = np.where(own, level_length[lv], 1.0)
+    norm = np.maximum(norm, 1e-12)
+    par = np.maximum(br.parent, 0)
+    has_parent = br.parent >= 0
+    onehot = np.eye(MAX_LEVELS, dtype=bool)[lv] & own[:, None]
+
+    # weights a vertex of branch p has at arc length s: att[p] with its own level set
+    def at_parent(att):
+        w = att[par].copy()
+        own_w = np.clip((offset[par] + br.attach_s) / norm[par], 0, 1)
+        # a continuation keeps its parent's attachment weights (same logical branch)
+        set_own = onehot[par] & (~br.continuation)[:, None]
+        w = np.where(set_own, own_w[:, None], w)
+        return np.where(has_parent[:, None], w, 0.0)
+
+    att = _propagate(br.parent, np.zeros((b, MAX_LEVELS)), at_parent)
+
+    def rows_step(r):
+        rr = np.where(has_parent[:, None], r[par], -1)
+        return np.where(onehot, row_of_branch[:, None], rr)
+
+    brow = _propagate(br.parent, np.full((b, MAX_LEVELS), -1, np.int64), rows_step)
+    vb = br.vertex_branch
+    w = att[vb].copy()
+    self_w = np.clip((offset[vb] + br.vertex_s) / norm[vb], 0, 1)
+    w = np.where(onehot[vb], self_w[:, None], w)
+    return w.astype(np.float32), brow[vb], level_length, att, brow

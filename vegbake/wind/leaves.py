@@ -1,11 +1,10 @@
 """Bind leaves to the trunk at their petiole (paper §5.3).
 
 A leaf is a connected component of the (position-welded) leaves mesh: a quad,
-crossed quads or a card.  Its petiole is the part of the leaf nearest the trunk:
-the mean of the leaf's vertices whose distance to the nearest trunk vertex is
-within 5% of the leaf's size of the smallest such distance (for a quad hanging
-from a twig: the midpoint of its bottom edge).  The leaf adopts the weights and
-rows of the trunk vertex nearest that petiole point.
+crossed quads or a card.  Its petiole is the midpoint of the leaf's edge nearest
+the trunk (the edge whose midpoint is closest to a trunk vertex; for a quad
+hanging from a twig: its bottom edge).  The leaf adopts the weights and rows of
+the trunk vertex nearest that petiole point.
 """
 
 from __future__ import annotations
@@ -15,11 +14,7 @@ from scipy.spatial import cKDTree
 
 from ..hierarchy.segment import components, weld
 
-__all__ = ["bind_leaves", "PETIOLE_BAND"]
-
-#: Band above the nearest distance, as a fraction of the leaf's size, that counts as petiole.
-PETIOLE_BAND = 0.05
-
+__all__ = ["bind_leaves"]
 
 def bind_leaves(leaf_pos, leaf_faces, trunk_pos, *, weld_tol: float, rng):
     """Leaf components, petiole pivots and the trunk vertex each leaf binds to.
@@ -49,19 +44,16 @@ def bind_leaves(leaf_pos, leaf_faces, trunk_pos, *, weld_tol: float, rng):
     wid = weld(leaf_pos, weld_tol)
     n_leaf, leaf = components(wid, leaf_faces)
     kd = cKDTree(trunk_pos)
-    d, _ = kd.query(leaf_pos)
-    lo = np.full(n_leaf, np.inf)
-    np.minimum.at(lo, leaf, d)
-    bmin = np.full((n_leaf, 3), np.inf)
-    bmax = np.full((n_leaf, 3), -np.inf)
-    for i in range(3):
-        np.minimum.at(bmin[:, i], leaf, leaf_pos[:, i])
-        np.maximum.at(bmax[:, i], leaf, leaf_pos[:, i])
-    size = np.linalg.norm(bmax - bmin, axis=1)
-    near = d <= lo[leaf] + PETIOLE_BAND * size[leaf]
-    cnt = np.bincount(leaf[near], minlength=n_leaf)
-    pivot = np.stack([np.bincount(leaf[near], weights=leaf_pos[near, i], minlength=n_leaf)
-                      for i in range(3)], axis=1) / np.maximum(cnt, 1)[:, None]
+    edges = np.concatenate([leaf_faces[:, [0, 1]], leaf_faces[:, [1, 2]], leaf_faces[:, [2, 0]]])
+    mid = 0.5 * (leaf_pos[edges[:, 0]] + leaf_pos[edges[:, 1]])
+    d, _ = kd.query(mid)
+    owner = leaf[edges[:, 0]]
+    # nearest edge per leaf; ties broken by edge order (stable)
+    order = np.lexsort((np.arange(len(d)), d, owner))
+    first = np.r_[True, owner[order][1:] != owner[order][:-1]]
+    best = np.full(n_leaf, -1, np.int64)
+    best[owner[order][first]] = order[first]
+    pivot = mid[best]
     dist, bound = kd.query(pivot)
     phase = rng.random(n_leaf)
     return leaf, pivot, bound.astype(np.int64), phase, dist

@@ -1,0 +1,116 @@
+"""Segmentation and hierarchy on trees built in code (tubes with split seams)."""
+
+import numpy as np
+import pytest
+
+from synthetic import merge, simple_tree, tube
+from vegbake.hierarchy.segment import components, weld
+from vegbake.hierarchy.stage import HierarchyOptions, hierarchy
+from vegbake.pipeline import Context
+from vegbake.tree import Mesh, Tree
+
+
+def run(tree):
+    ctx = Context(verbosity=0)
+    return hierarchy(tree, HierarchyOptions(), ctx), ctx
+
+
+@pytest.mark.parametrize("continuation", [False, True])
+def test_parents_levels_continuations(continuation):
+    tree, truth = simple_tree(continuation)
+    out, ctx = run(tree)
+    b = out.branches
+    assert b.parent.tolist() == truth["parent"]
+    assert b.level.tolist() == truth["level"]
+    assert b.continuation.tolist() == truth["continuation"]
+    # parents always precede children: no cycles by construction
+    assert np.all(b.parent < np.arange(b.n_branches))
+    assert ctx.warnings == {}
+
+
+def test_skeleton_values():
+    tree, _ = simple_tree(False)
+    b = run(tree)[0].branches
+    # stem: straight, 4 m, base radius 0.2 (measured over the first bin: a little tapered)
+    assert b.length[0] == pytest.approx(4.0, abs=0.02)
+    assert b.radius[0] == pytest.approx(0.195, abs=0.01)
+    np.testing.assert_allclose(b.base[0], [0, 0, 0], atol=0.02)
+    np.testing.assert_allclose(b.tip[0], [0, 4, 0], atol=0.02)
+    # side branch A starts inside the stem at y = 1.2 and attaches at arc length ~1.2
+    assert b.attach_s[1] == pytest.approx(1.2, abs=0.05)
+    # curved branch: the skeleton follows the bend, longer than the chord
+    chord = np.linalg.norm(b.tip[1] - b.base[1])
+    assert b.length[1] > chord
+    # vertex arc length runs from 0 at the base to the length at the tip
+    vs = b.vertex_s[b.vertex_branch == 0]
+    assert vs.min() == pytest.approx(0, abs=0.02) and vs.max() == pytest.approx(4.0, abs=0.02)
+
+
+def test_seams_are_welded_even_when_every_triangle_is_split():
+    tree, truth = simple_tree(False)
+    t = tree.trunk
+    f = t.faces.reshape(-1)
+    flat = Mesh(t.positions[f], t.normals[f], t.uvs[f], np.arange(len(f)).reshape(-1, 3))
+    out, _ = run(Tree(source="flat", trunk=flat))
+    assert out.branches.n_branches == len(truth["parent"])
+    assert out.branches.parent.tolist() == truth["parent"]
+
+
+def test_weld_and_components_are_stable():
+    p = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0], [2, 0, 0.0]])
+    np.testing.assert_array_equal(weld(p, 1e-9), [0, 1, 0, 2])
+    faces = np.array([[0, 1, 3], [2, 1, 3]])
+    n, lab = components(weld(p, 1e-9), faces)
+    assert n == 1 and set(lab.tolist()) == {0}
+
+
+def test_bush_has_several_roots():
+    parts = [tube([x, 0, z], [0.1 * x, 1, 0.1 * z], 2.0, 0.1, 0.05, sides=10, rings=6)
+             for x, z in ((0, 0), (0.6, 0.1), (-0.5, 0.4))]
+    parts.append(tube([0.05, 1.0, 0], [1, 0.5, 0], 0.6, 0.04, 0.015, sides=6, rings=4))
+    pos, nrm, uv, fac = merge(parts)
+    out, ctx = run(Tree(source="bush", trunk=Mesh(pos, nrm, uv, fac)))
+    b = out.branches
+    assert int((b.parent < 0).sum()) == 3
+    assert b.level.tolist() == [0, 0, 0, 1]
+    assert b.parent[3] in (0, 1, 2)
+    # the twig sits on the stem at x = 0
+    assert np.linalg.norm(b.base[b.parent[3]][[0, 2]]) < 0.05
+    assert ctx.warnings == {}
+
+
+def test_orphan_twig_attaches_with_a_counted_warning():
+    parts = [tube([0, 0, 0], [0, 1, 0], 3.0, 0.15, 0.08, sides=10, rings=7),
+             tube([0.5, 2.0, 0], [1, 0.3, 0], 0.5, 0.03, 0.01, sides=6, rings=4)]
+    pos, nrm, uv, fac = merge(parts)
+    out, ctx = run(Tree(source="orphan", trunk=Mesh(pos, nrm, uv, fac)))
+    assert out.branches.parent.tolist() == [-1, 0]
+    assert out.branches.orphans == 1
+    assert sum(ctx.warnings.values()) == 1
+
+
+def test_coincident_chain_junction_welds_into_one_branch():
+    # a continuation whose first ring coincides with the previous tip ring is joined by
+    # the weld: one logical branch, which is how a continuation is treated anyway
+    a = tube([0, 0, 0], [0, 1, 0], 2.0, 0.2, 0.15, sides=10, rings=5)
+    b = tube([0, 2.0, 0], [0, 1, 0], 2.0, 0.15, 0.1, sides=10, rings=5)
+    pos, nrm, uv, fac = merge([a, b])
+    out, _ = run(Tree(source="chain", trunk=Mesh(pos, nrm, uv, fac)))
+    assert out.branches.n_branches == 1
+    assert out.branches.length[0] == pytest.approx(4.0, abs=0.03)
+
+
+def test_flipped_branch_orientation():
+    # a side branch written tip-first must still have its base on the stem
+    s = tube([0, 0, 0], [0, 1, 0], 3.0, 0.15, 0.08, sides=10, rings=7)
+    c = list(tube([0.1, 1.5, 0], [1, 0.2, 0], 1.0, 0.05, 0.02, sides=6, rings=5))
+    c[3] = c[3][::-1].copy()  # reversed face order, same geometry
+    n_ring = 7
+    order = np.arange(len(c[0])).reshape(5, n_ring)[::-1].reshape(-1)
+    inv = np.argsort(order)
+    c = [c[0][order], c[1][order], c[2][order], inv[c[3]]]
+    pos, nrm, uv, fac = merge([s, tuple(c)])
+    out, _ = run(Tree(source="flip", trunk=Mesh(pos, nrm, uv, fac)))
+    b = out.branches
+    assert b.parent.tolist() == [-1, 0]
+    assert b.base[1][0] < 0.15 and b.tip[1][0] > 0.9

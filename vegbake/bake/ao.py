@@ -1,0 +1,690 @@
+"""Per-vertex ambient occlusion with translucent leaves (paper §3.4, PHYSICS.md §8).
+
+Each vertex integrates cosine-weighted visibility over its hemisphere.  Bark
+blocks a ray; a leaf attenuates it by the leaf's transmitted colour and the ray
+goes on, so light that reaches the bark through several leaf layers is dim and
+green (paper fig. 4).  Leaves are two-sided: both sides of every leaf vertex
+are baked.  Rays are cast by Embree (embreex) in large vectorised batches; the
+only Python loop is over leaf layers.  The maths, sources and measured defaults
+are in ``docs/ao.md`` and ``docs/accuracy_ao.md``.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse
+from scipy.spatial import cKDTree
+
+from ..errors import BakeError, OptionsError
+from ..pipeline import Context
+from ..tree import Mesh
+
+__all__ = [
+    "AOOptions",
+    "AOResult",
+    "SAMPLING_METHODS",
+    "DEFAULT_LEAF_COLOR",
+    "DEFAULT_LEAF_TRANSMITTANCE",
+    "MAX_DISTANCE_FRACTION",
+    "BIAS_FRACTION",
+    "bake_ao",
+    "ray_lengths",
+    "leaf_hit_transmittance",
+    "unit_square_samples",
+    "cosine_hemisphere",
+    "orthonormal_basis",
+    "sample_points",
+    "AOScene",
+    "build_scene",
+    "accessibility",
+    "smooth_vertex_values",
+    "cone_accessibility",
+]
+
+STAGE = "ao"
+
+#: Sample generators for the unit square, mapped to the hemisphere by
+#: :func:`cosine_hemisphere`.  "stratified" is a per-vertex jittered grid,
+#: "sobol"/"halton" are the unscrambled low-discrepancy sets with a per-vertex
+#: Cranley-Patterson rotation, "random" is plain Monte Carlo.
+SAMPLING_METHODS = ("stratified", "random", "sobol", "halton")
+
+#: Default transmitted fraction of the dominant channel per leaf layer.
+DEFAULT_LEAF_TRANSMITTANCE = 0.3
+
+#: Default translucency colour of a leaf (linear RGB), normalised by its maximum.
+DEFAULT_LEAF_COLOR = (0.45, 0.75, 0.2)
+
+#: ``max_distance=None`` means this fraction of the diagonal of the bounding box
+#: of trunk and leaves (a ray longer than the diagonal cannot hit the tree, so
+#: 1.0 would be "unlimited").  Measured in docs/accuracy_ao.md.
+MAX_DISTANCE_FRACTION = 0.5
+
+#: ``bias=None`` means this fraction of the bounding-box diagonal: ray origins
+#: are moved this far along the normal, and re-cast rays this far past a leaf.
+BIAS_FRACTION = 1e-5
+
+#: Rays per Embree batch (bounds memory: ~60 bytes per ray in flight).
+_BATCH_RAYS = 1 << 19
+
+
+@dataclass(frozen=True)
+class AOOptions:
+    """Options of the AO bake.
+
+    Attributes
+    ----------
+    rays : int
+        Rays per vertex (per side for leaves).  A perfect square gives a square
+        stratified grid; a power of two suits "sobol".
+    max_distance : float or None
+        Rays longer than this (metres) count as unoccluded (with the tint they
+        gathered).  None: ``MAX_DISTANCE_FRACTION`` of the tree's bounding-box
+        diagonal.
+    sampling : str
+        One of :data:`SAMPLING_METHODS`.
+    smoothing : int
+        Passes of 1-ring averaging over the position-welded mesh after the bake
+        (indirect light is of low frequency, paper §3.4).  0 disables it.
+    max_layers : int
+        Leaf layers a ray may pass through; a ray that would need more counts as
+        blocked (error at most ``tau ** max_layers`` per ray).
+    bias : float or None
+        Self-intersection offset in metres.  None: ``BIAS_FRACTION`` of the
+        bounding-box diagonal.
+    min_throughput : float
+        A ray whose brightest transmitted channel falls below this stops and
+        counts as blocked (error at most ``min_throughput`` per ray; 1/256 is
+        below one step of an 8-bit vertex colour).
+    """
+
+    rays: int = 64
+    max_distance: float | None = None
+    sampling: str = "stratified"
+    smoothing: int = 2
+    max_layers: int = 8
+    bias: float | None = None
+    min_throughput: float = 1.0 / 256.0
+
+    def __post_init__(self):
+        if self.sampling not in SAMPLING_METHODS:
+            raise OptionsError(
+                f"sampling {self.sampling!r} is invalid, it must be one of "
+                + ", ".join(repr(m) for m in SAMPLING_METHODS),
+                stage=STAGE,
+            )
+        if isinstance(self.rays, bool) or not isinstance(self.rays, (int, np.integer)) or self.rays < 1:
+            raise OptionsError(f"rays must be a positive integer, got {self.rays!r}", stage=STAGE)
+        if isinstance(self.smoothing, bool) or not isinstance(self.smoothing, (int, np.integer)) or self.smoothing < 0:
+            raise OptionsError(f"smoothing must be an integer >= 0, got {self.smoothing!r}", stage=STAGE)
+        if (isinstance(self.max_layers, bool) or not isinstance(self.max_layers, (int, np.integer))
+                or self.max_layers < 0):
+            raise OptionsError(f"max_layers must be an integer >= 0, got {self.max_layers!r}", stage=STAGE)
+        if self.max_distance is not None and not (np.isfinite(self.max_distance) and self.max_distance > 0):
+            raise OptionsError(
+                f"max_distance must be a positive number of metres or None, got {self.max_distance!r}",
+                stage=STAGE)
+        if self.bias is not None and not (np.isfinite(self.bias) and self.bias >= 0):
+            raise OptionsError(f"bias must be >= 0 metres or None, got {self.bias!r}", stage=STAGE)
+        if not (0.0 <= self.min_throughput < 1.0):
+            raise OptionsError(f"min_throughput must be in [0, 1), got {self.min_throughput!r}", stage=STAGE)
+
+
+@dataclass(frozen=True, eq=False)
+class AOResult:
+    """Baked per-vertex accessibility (1 = open sky, 0 = fully occluded), linear RGB.
+
+    Attributes
+    ----------
+    trunk : (n_trunk, 3) float32
+    leaves_front : (n_leaf, 3) float32
+        The side the leaf vertex normal points to.
+    leaves_back : (n_leaf, 3) float32
+        The opposite side.
+    rays_cast : int
+        Embree queries issued (bark occlusion queries plus every leaf layer).
+    seconds : float
+        Wall time of the bake.
+    """
+
+    trunk: np.ndarray
+    leaves_front: np.ndarray
+    leaves_back: np.ndarray
+    rays_cast: int
+    seconds: float
+
+
+# --------------------------------------------------------------------------- #
+# Pure numeric pieces
+# --------------------------------------------------------------------------- #
+
+def leaf_hit_transmittance(leaf_transmittance: float, leaf_color=DEFAULT_LEAF_COLOR) -> np.ndarray:
+    """RGB fraction of light a ray keeps when it passes one leaf.
+
+    ``leaf_transmittance * leaf_color / max(leaf_color)``: the dominant channel
+    (green for a leaf) transmits exactly ``leaf_transmittance``, the others
+    less, so each layer makes the light dimmer and greener.
+
+    Parameters
+    ----------
+    leaf_transmittance : float
+        In [0, 1].
+    leaf_color : (3,) float
+        Translucency colour, non-negative with a positive maximum.
+
+    Returns
+    -------
+    (3,) float64
+    """
+    tau = float(leaf_transmittance)
+    color = np.asarray(leaf_color, dtype=np.float64)
+    if not (np.isfinite(tau) and 0.0 <= tau <= 1.0):
+        raise OptionsError(f"leaf_transmittance must be in [0, 1], got {leaf_transmittance!r}", stage=STAGE)
+    if color.shape != (3,) or not np.all(np.isfinite(color)) or color.min() < 0 or color.max() <= 0:
+        raise OptionsError(
+            f"leaf_color must be 3 non-negative numbers with a positive maximum, got {leaf_color!r}",
+            stage=STAGE)
+    return tau * color / color.max()
+
+
+def unit_square_samples(n_points: int, rays: int, method: str, rng: np.random.Generator) -> np.ndarray:
+    """Per-point sample sets on the unit square.
+
+    Parameters
+    ----------
+    n_points : int
+    rays : int
+        Samples per point.
+    method : str
+        One of :data:`SAMPLING_METHODS`.  "stratified": an ``a x b`` jittered
+        grid (``a * b = rays``, ``a`` the largest divisor <= sqrt(rays)), jittered
+        independently per point.  "sobol"/"halton": the first ``rays`` points of
+        the unscrambled sequence, shifted per point by a random vector modulo 1
+        (Cranley-Patterson rotation).  "random": independent uniforms.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (n_points, rays, 2) float64
+        Values in [0, 1).
+    """
+    if method == "random":
+        return rng.random((n_points, rays, 2))
+    if method == "stratified":
+        a = _largest_divisor_at_most(rays, int(np.sqrt(rays)))
+        b = rays // a
+        i, j = np.divmod(np.arange(rays), b)
+        cell = np.stack([i / a, j / b], axis=-1)
+        jitter = rng.random((n_points, rays, 2)) * np.array([1.0 / a, 1.0 / b])
+        return cell[None] + jitter
+    if method in ("sobol", "halton"):
+        base = _low_discrepancy(method, rays)
+        shift = rng.random((n_points, 1, 2))
+        return np.mod(base[None] + shift, 1.0)
+    raise OptionsError(
+        f"sampling {method!r} is invalid, it must be one of " + ", ".join(repr(m) for m in SAMPLING_METHODS),
+        stage=STAGE)
+
+
+def _largest_divisor_at_most(n: int, k: int) -> int:
+    for a in range(max(k, 1), 0, -1):
+        if n % a == 0:
+            return a
+    return 1
+
+
+def _low_discrepancy(method: str, n: int) -> np.ndarray:
+    from scipy.stats import qmc
+
+    engine = qmc.Sobol(d=2, scramble=False) if method == "sobol" else qmc.Halton(d=2, scramble=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # balance warning for n not a power of two
+        return engine.random(n)
+
+
+def orthonormal_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two tangents completing unit normals to right-handed frames.
+
+    Branchless construction of Duff et al. 2017, "Building an Orthonormal Basis,
+    Revisited" (JCGT 6(1)).
+
+    Parameters
+    ----------
+    normals : (..., 3) float
+        Unit vectors.
+
+    Returns
+    -------
+    tangent, bitangent : (..., 3) float64
+        ``tangent x bitangent = normal``.
+    """
+    n = np.asarray(normals, dtype=np.float64)
+    x, y, z = n[..., 0], n[..., 1], n[..., 2]
+    sign = np.where(z >= 0.0, 1.0, -1.0)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    t = np.stack([1.0 + sign * x * x * a, sign * b, -sign * x], axis=-1)
+    bt = np.stack([b, sign + y * y * a, -y], axis=-1)
+    return t, bt
+
+
+def cosine_hemisphere(u: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Map unit-square samples to cosine-weighted directions about normals.
+
+    ``cos(theta) = sqrt(1 - u0)``, ``phi = 2 pi u1``: the pdf is
+    ``cos(theta) / pi``, so the mean visibility over the samples estimates the
+    cosine-weighted accessibility.
+
+    Parameters
+    ----------
+    u : (n, k, 2) float
+        Samples in [0, 1).
+    normals : (n, 3) float
+        Unit normals, one per point.
+
+    Returns
+    -------
+    (n, k, 3) float64
+        Unit directions with ``dot(d, normal) >= 0``.
+    """
+    u = np.asarray(u, dtype=np.float64)
+    sin_t = np.sqrt(u[..., 0])
+    cos_t = np.sqrt(np.maximum(1.0 - u[..., 0], 0.0))
+    phi = 2.0 * np.pi * u[..., 1]
+    t, bt = orthonormal_basis(normals)
+    n = np.asarray(normals, dtype=np.float64)
+    lx = (sin_t * np.cos(phi))[..., None]
+    ly = (sin_t * np.sin(phi))[..., None]
+    lz = cos_t[..., None]
+    return lx * t[:, None, :] + ly * bt[:, None, :] + lz * n[:, None, :]
+
+
+def cone_accessibility(half_angle: float | np.ndarray, transmittance: float | np.ndarray = 0.0):
+    """Analytic accessibility of a point under a cone of occluders about its normal.
+
+    The cosine-weighted measure of directions within ``t0`` of the normal is
+    ``sin^2 t0``; those keep ``tau`` of their light, so the accessibility is
+    ``1 - (1 - tau) sin^2 t0`` (derivation in docs/ao.md).
+
+    Parameters
+    ----------
+    half_angle : float or (n,) float
+        Cone half angle ``t0``, radians, in [0, pi/2].
+    transmittance : float or (n,) float
+        Occluder transmittance ``tau`` per channel, in [0, 1].
+
+    Returns
+    -------
+    float or (n,) float64
+    """
+    s = np.sin(np.asarray(half_angle, dtype=np.float64))
+    return 1.0 - (1.0 - np.asarray(transmittance, dtype=np.float64)) * s * s
+
+
+def sample_points(trunk: Mesh, leaves: Mesh | None, bias: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ray origins and hemisphere axes of every baked point.
+
+    Order: trunk vertices, leaf vertices (front), leaf vertices (back).  Origins
+    are offset by ``bias`` along the side's axis, so a leaf vertex's back-side
+    rays start behind its own quad and never hit it.
+
+    Parameters
+    ----------
+    trunk : Mesh
+    leaves : Mesh or None
+    bias : float
+        Metres.
+
+    Returns
+    -------
+    origins : (p, 3) float64
+    axes : (p, 3) float64
+        Unit hemisphere axes.
+    """
+    pos = [trunk.positions]
+    nrm = [trunk.normals]
+    if leaves is not None and leaves.n_vertices:
+        pos += [leaves.positions, leaves.positions]
+        nrm += [leaves.normals, -np.asarray(leaves.normals, dtype=np.float64)]
+    p = np.concatenate([np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in pos])
+    n = np.concatenate([np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in nrm])
+    n = _unit(n)[0]
+    return p + bias * n, n
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, int]:
+    """Unit vectors; zero or non-finite rows become +Y.  Returns (vectors, bad count)."""
+    length = np.linalg.norm(v, axis=-1, keepdims=True)
+    bad = ~(np.isfinite(length) & (length > 1e-12))
+    out = np.where(bad, np.array([0.0, 1.0, 0.0]), v / np.where(bad, 1.0, length))
+    return out, int(bad.sum())
+
+
+# --------------------------------------------------------------------------- #
+# Ray casting
+# --------------------------------------------------------------------------- #
+
+class AOScene:
+    """Embree scenes of the tree: bark (opaque) and leaves (translucent), float32.
+
+    Build with :func:`build_scene`.
+    """
+
+    def __init__(self, bark, leaves, has_bark: bool, has_leaves: bool):
+        self.bark = bark
+        self.leaves = leaves
+        self.has_bark = has_bark
+        self.has_leaves = has_leaves
+
+
+def build_scene(trunk: Mesh, leaves: Mesh | None) -> AOScene:
+    """Two Embree scenes, one per material, so bark can use the cheaper occlusion query.
+
+    Parameters
+    ----------
+    trunk : Mesh
+    leaves : Mesh or None
+
+    Returns
+    -------
+    AOScene
+    """
+    import embreex.mesh_construction as emc
+    import embreex.rtcore_scene as rtcs
+
+    def scene_of(mesh):
+        scene = rtcs.EmbreeScene()
+        ok = mesh is not None and mesh.n_faces > 0
+        if ok:
+            emc.TriangleMesh(scene, np.ascontiguousarray(mesh.positions, dtype=np.float32),
+                             np.ascontiguousarray(mesh.faces, dtype=np.int32))
+        return scene, ok
+
+    bark, has_bark = scene_of(trunk)
+    leaf, has_leaves = scene_of(leaves)
+    return AOScene(bark, leaf, has_bark, has_leaves)
+
+
+def _trace(scene: AOScene, origins: np.ndarray, dirs: np.ndarray, max_distance: float, bias: float,
+           transmit: np.ndarray, max_layers: int, min_throughput: float) -> tuple[np.ndarray, int]:
+    """Transmitted RGB of each ray (bark: 0; each leaf: times ``transmit``).
+
+    origins, dirs : (r, 3) float32.  Returns ((r, 3) float64, queries issued).
+    """
+    r = len(origins)
+    throughput = np.ones((r, 3))
+    cast = 0
+    if scene.has_bark:
+        occ = scene.bark.run(origins, dirs, dists=np.full(r, max_distance, np.float32), query="OCCLUDED")
+        cast += r
+        blocked = occ >= 0
+        throughput[blocked] = 0.0
+        live = np.flatnonzero(~blocked)
+    else:
+        live = np.arange(r)
+    if not scene.has_leaves or len(live) == 0:
+        return throughput, cast
+    org = origins[live].astype(np.float32)
+    d = dirs[live]
+    remaining = np.full(len(live), max_distance, np.float32)
+    last = np.full(len(live), -1, np.int64)  # leaf triangle hit last (a re-hit is a precision artefact)
+    layers = np.zeros(len(live), np.int64)
+    for _ in range(2 * max_layers + 2):
+        hit = scene.leaves.run(org, d, dists=remaining.copy(), output=1)  # run writes tfar into dists
+        cast += len(live)
+        h = np.flatnonzero(hit["geomID"] >= 0)
+        if len(h) == 0:
+            break
+        prim = hit["primID"][h].astype(np.int64)
+        new = prim != last[h]
+        live, org, d, remaining, layers = live[h], org[h], d[h], remaining[h], layers[h] + new
+        over = layers > max_layers
+        throughput[live[over]] = 0.0  # would need more leaf layers than allowed
+        throughput[live[new & ~over]] *= transmit
+        step = hit["tfar"][h] + np.float32(bias)
+        org = org + d * step[:, None]
+        remaining = remaining - step
+        peak = throughput[live].max(axis=1)
+        bright = (peak > 0) & (peak >= min_throughput)
+        throughput[live[~over & ~bright]] = 0.0  # too dim to matter: stop (error < min_throughput)
+        go = (remaining > 0) & ~over & bright
+        live, org, d, remaining, layers, last = live[go], org[go], d[go], remaining[go], layers[go], prim[go]
+        if len(live) == 0:
+            break
+    else:
+        throughput[live] = 0.0
+    return throughput, cast
+
+
+def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays: int, sampling: str,
+                  rng: np.random.Generator, max_distance: float, bias: float, transmit=(0.0, 0.0, 0.0),
+                  max_layers: int = 8, min_throughput: float = 1.0 / 256.0,
+                  ctx: Context | None = None) -> tuple[np.ndarray, int]:
+    """Monte Carlo cosine-weighted accessibility of points (no smoothing).
+
+    Parameters
+    ----------
+    scene : AOScene
+    origins : (p, 3) float
+        Ray origins, already offset from the surface.
+    axes : (p, 3) float
+        Unit hemisphere axes.
+    rays : int
+        Rays per point.
+    sampling : str
+        One of :data:`SAMPLING_METHODS`.
+    rng : numpy.random.Generator
+    max_distance, bias : float
+        Metres.
+    transmit : (3,) float
+        RGB kept per leaf layer (:func:`leaf_hit_transmittance`).
+    max_layers : int
+    min_throughput : float
+    ctx : Context, optional
+        For progress.
+
+    Returns
+    -------
+    values : (p, 3) float64
+        In [0, 1].
+    rays_cast : int
+    """
+    origins = np.asarray(origins, dtype=np.float64)
+    axes = np.asarray(axes, dtype=np.float64)
+    transmit = np.asarray(transmit, dtype=np.float64)
+    p = len(origins)
+    out = np.zeros((p, 3))
+    per_batch = max(1, _BATCH_RAYS // rays)
+    cast = 0
+    for start in range(0, p, per_batch):
+        stop = min(p, start + per_batch)
+        u = unit_square_samples(stop - start, rays, sampling, rng)
+        d = cosine_hemisphere(u, axes[start:stop]).reshape(-1, 3).astype(np.float32)
+        o = np.repeat(origins[start:stop], rays, axis=0).astype(np.float32)
+        thr, c = _trace(scene, o, d, max_distance, bias, transmit, max_layers, min_throughput)
+        cast += c
+        out[start:stop] = thr.reshape(stop - start, rays, 3).mean(axis=1)
+        if ctx is not None:
+            ctx.step(STAGE, stop, p)
+    return np.clip(out, 0.0, 1.0), cast
+
+
+# --------------------------------------------------------------------------- #
+# Smoothing
+# --------------------------------------------------------------------------- #
+
+def smooth_vertex_values(positions: np.ndarray, faces: np.ndarray, values: np.ndarray, passes: int, *,
+                         normals: np.ndarray | None = None, normal_power: float = 0.0,
+                         weld_tolerance: float = 0.0) -> np.ndarray:
+    """Average values with their 1-ring neighbours, ``passes`` times.
+
+    The graph links the ends of every mesh edge, and also vertices closer than
+    ``weld_tolerance`` (a weld by position, so UV and normal seams do not break
+    the smoothing).  A link ``i-j`` weighs ``max(0, n_i . n_j) ** normal_power``
+    when normals are given (1 otherwise): AO is smooth over positions but not
+    over normal directions, so on a coarse branch (6 sides: neighbours 60 deg
+    apart) the ring neighbours, which look into other hemispheres, count little
+    while the neighbours along the branch count fully.  One pass is
+    ``x_i <- (x_i + sum_j w_ij x_j) / (1 + sum_j w_ij)``.
+
+    Parameters
+    ----------
+    positions : (n, 3) float
+    faces : (m, 3) int
+    values : (n, c) float
+    passes : int
+    normals : (n, 3) float, optional
+        Unit hemisphere axes of the values.
+    normal_power : float
+        Exponent of the normal-agreement weight; 0 ignores normals.
+    weld_tolerance : float
+        Metres; 0 links exactly coincident vertices only.
+
+    Returns
+    -------
+    (n, c) float64
+    """
+    values = np.asarray(values, dtype=np.float64)
+    n = len(values)
+    if passes <= 0 or n == 0:
+        return values.copy()
+    positions = np.asarray(positions, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    seams = cKDTree(positions).query_pairs(r=max(weld_tolerance, 0.0), output_type="ndarray").reshape(-1, 2)
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]], seams])
+    e = e[e[:, 0] != e[:, 1]]
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    if normals is not None and normal_power > 0:
+        nrm = np.asarray(normals, dtype=np.float64)
+        w = np.maximum((nrm[e[:, 0]] * nrm[e[:, 1]]).sum(axis=1), 0.0) ** normal_power
+    else:
+        w = np.ones(len(e))
+    adj = scipy.sparse.coo_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                                  shape=(n, n)).tocsr()
+    inv = 1.0 / (1.0 + np.asarray(adj.sum(axis=1)).ravel())
+    x = values
+    for _ in range(int(passes)):
+        x = (x + adj @ x) * inv[:, None]
+    return x
+
+
+# --------------------------------------------------------------------------- #
+# The stage
+# --------------------------------------------------------------------------- #
+
+def _check_mesh(mesh: Mesh, what: str) -> None:
+    pos = np.asarray(mesh.positions)
+    faces = np.asarray(mesh.faces)
+    if pos.ndim != 2 or pos.shape[1] != 3 or np.asarray(mesh.normals).shape != pos.shape:
+        raise BakeError(f"{what} positions and normals must both be (n, 3), got {pos.shape} and "
+                        f"{np.asarray(mesh.normals).shape}", stage=STAGE)
+    if not np.all(np.isfinite(pos)):
+        raise BakeError(f"{what} has non-finite vertex positions", stage=STAGE,
+                        fix="clean the mesh before baking")
+    if faces.size and (faces.min() < 0 or faces.max() >= len(pos)):
+        raise BakeError(f"{what} face indices out of range 0..{len(pos) - 1}", stage=STAGE)
+
+
+def ray_lengths(trunk: Mesh, leaves: Mesh | None, options: AOOptions) -> tuple[float, float]:
+    """The ``max_distance`` and ``bias`` a bake uses, in metres.
+
+    ``None`` options resolve to :data:`MAX_DISTANCE_FRACTION` and
+    :data:`BIAS_FRACTION` of the diagonal of the bounding box of trunk and leaves.
+
+    Parameters
+    ----------
+    trunk : Mesh
+    leaves : Mesh or None
+    options : AOOptions
+
+    Returns
+    -------
+    max_distance, bias : float
+    """
+    pts = [np.asarray(trunk.positions, dtype=np.float64).reshape(-1, 3)]
+    if leaves is not None:
+        pts.append(np.asarray(leaves.positions, dtype=np.float64).reshape(-1, 3))
+    allp = np.concatenate(pts)
+    diagonal = float(np.linalg.norm(allp.max(axis=0) - allp.min(axis=0))) if len(allp) else 0.0
+    scale = diagonal if diagonal > 0 else 1.0
+    max_distance = options.max_distance if options.max_distance is not None else MAX_DISTANCE_FRACTION * scale
+    bias = options.bias if options.bias is not None else BIAS_FRACTION * scale
+    return float(max_distance), float(bias)
+
+
+def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, *,
+            leaf_transmittance: float = DEFAULT_LEAF_TRANSMITTANCE,
+            leaf_color=DEFAULT_LEAF_COLOR) -> AOResult:
+    """Bake translucency-aware per-vertex ambient occlusion.
+
+    Parameters
+    ----------
+    trunk : Mesh
+        Bark: blocks rays.
+    leaves : Mesh or None
+        Two-sided translucent leaves: each layer a ray passes keeps
+        :func:`leaf_hit_transmittance` of its light.
+    options : AOOptions
+    ctx : Context
+        ``ctx.rng("ao")`` seeds the samples (same inputs, same output);
+        progress via ``ctx.step``; warnings via ``ctx.warn``.
+    leaf_transmittance : float
+        Transmitted fraction of the dominant colour channel per leaf layer.
+    leaf_color : (3,) float
+        Leaf translucency colour (normalised by its maximum).
+
+    Returns
+    -------
+    AOResult
+        ``trunk`` (n_trunk, 3), ``leaves_front`` and ``leaves_back`` (n_leaf, 3),
+        float32 in [0, 1].
+    """
+    t0 = time.perf_counter()
+    transmit = leaf_hit_transmittance(leaf_transmittance, leaf_color)
+    _check_mesh(trunk, "trunk")
+    if leaves is not None:
+        _check_mesh(leaves, "leaves")
+    n_trunk = trunk.n_vertices
+    n_leaf = leaves.n_vertices if leaves is not None else 0
+    if n_trunk + n_leaf == 0:
+        raise BakeError("nothing to bake: trunk and leaves have no vertices", stage=STAGE)
+
+    max_distance, bias = ray_lengths(trunk, leaves, options)
+
+    bad = _unit(np.asarray(trunk.normals, dtype=np.float64))[1]
+    if n_leaf:
+        bad += _unit(np.asarray(leaves.normals, dtype=np.float64))[1]
+    ctx.warn(STAGE, "vertices with a zero or non-finite normal were baked facing +Y", bad)
+
+    origins, axes = sample_points(trunk, leaves if n_leaf else None, bias)
+    scene = build_scene(trunk, leaves if n_leaf else None)
+    values, cast = accessibility(scene, origins, axes, rays=int(options.rays), sampling=options.sampling,
+                                 rng=ctx.rng(STAGE), max_distance=float(max_distance), bias=float(bias),
+                                 transmit=transmit, max_layers=int(options.max_layers),
+                                 min_throughput=float(options.min_throughput), ctx=ctx)
+
+    trunk_ao = values[:n_trunk]
+    front = values[n_trunk:n_trunk + n_leaf]
+    back = values[n_trunk + n_leaf:]
+    if options.smoothing > 0:
+        weld = bias
+        trunk_ao = smooth_vertex_values(trunk.positions, trunk.faces, trunk_ao, options.smoothing,
+                                        weld_tolerance=weld)
+        if n_leaf:
+            front = smooth_vertex_values(leaves.positions, leaves.faces, front, options.smoothing,
+                                         weld_tolerance=weld)
+            back = smooth_vertex_values(leaves.positions, leaves.faces, back, options.smoothing,
+                                        weld_tolerance=weld)
+    if not n_leaf:
+        front = back = np.zeros((0, 3))
+    seconds = time.perf_counter() - t0
+    ctx.counts["ao_rays_cast"] = ctx.counts.get("ao_rays_cast", 0) + int(cast)
+    ctx.log(STAGE, f"{n_trunk + 2 * n_leaf} points x {options.rays} rays, {cast} queries in {seconds:.2f} s "
+                   f"({cast / max(seconds, 1e-9) / 1e6:.2f} M rays/s)", level=2)
+    f32 = lambda a: np.ascontiguousarray(np.clip(a, 0.0, 1.0), dtype=np.float32)  # noqa: E731
+    return AOResult(trunk=f32(trunk_ao), leaves_front=f32(front), leaves_back=f32(back),
+                    rays_cast=int(cast), seconds=float(seconds))

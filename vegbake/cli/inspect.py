@@ -1,0 +1,103 @@
+"""``vegbake inspect``: what a vegbake glTF holds (counts, attributes, bytes per part)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..errors import InputError
+from .common import emit_json, json_option
+
+__all__ = ["inspect_cmd", "inspect_file"]
+
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+_CSIZE = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
+
+
+def inspect_file(path) -> dict:
+    """Summarise a glTF/GLB file.
+
+    Returns
+    -------
+    dict
+        ``primitives`` (name, vertices, triangles, attributes with their bytes), ``images``
+        (name, bytes), ``wind`` (the VEGBAKE_wind extension's counts), ``leaf`` (whether the
+        VEGBAKE_leaf material extension is present) and ``bytes`` (file size).
+    """
+    import pygltflib
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("file not found", stage="inspect", path=str(path),
+                         fix="pass the .glb or .gltf that `vegbake build` wrote")
+    try:
+        g = pygltflib.GLTF2().load(str(path))
+    except Exception as exc:  # pygltflib raises many kinds on garbage input
+        raise InputError(f"not a readable glTF ({type(exc).__name__})", stage="inspect",
+                         path=str(path), fix="pass a .glb or .gltf file") from None
+    if g is None:
+        raise InputError("not a readable glTF", stage="inspect", path=str(path),
+                         fix="pass a .glb or .gltf file")
+
+    def acc_bytes(i):
+        a = g.accessors[i]
+        return a.count * _WIDTH[a.type] * _CSIZE[a.componentType]
+
+    prims = []
+    for mesh in g.meshes:
+        for k, p in enumerate(mesh.primitives):
+            attrs = {name: {"accessor": idx, "type": g.accessors[idx].type, "bytes": acc_bytes(idx)}
+                     for name, idx in vars(p.attributes).items() if idx is not None}
+            attrs.update({name: {"accessor": idx, "type": g.accessors[idx].type,
+                                 "bytes": acc_bytes(idx)}
+                          for name, idx in (p.attributes.__dict__.get("_extra") or {}).items()})
+            extra = {k2: v for k2, v in p.attributes.__dict__.items()
+                     if k2.startswith("_VEGBAKE") and v is not None}
+            for name, idx in extra.items():
+                attrs[name] = {"accessor": idx, "type": g.accessors[idx].type,
+                               "bytes": acc_bytes(idx)}
+            mat = g.materials[p.material].name if p.material is not None else None
+            pos = g.accessors[p.attributes.POSITION]
+            tris = g.accessors[p.indices].count // 3 if p.indices is not None else pos.count // 3
+            prims.append({"mesh": mesh.name, "primitive": k, "material": mat,
+                          "vertices": pos.count, "triangles": tris, "attributes": attrs,
+                          "indexBytes": acc_bytes(p.indices) if p.indices is not None else 0})
+    images = [{"name": im.name, "bytes": g.bufferViews[im.bufferView].byteLength
+               if im.bufferView is not None else None} for im in g.images]
+    ext = (g.extensions or {}).get("VEGBAKE_wind")
+    wind = None
+    if ext:
+        wind = {k: ext.get(k) for k in ("version", "levels", "rows", "branches",
+                                       "branchesPerLevel", "height")}
+        wind["branchTableBytes"] = acc_bytes(ext["branchTable"])
+        wind["parameters"] = ext.get("parameters")
+    leaf = any((m.extensions or {}).get("VEGBAKE_leaf") for m in g.materials)
+    return {"file": str(path), "bytes": path.stat().st_size, "primitives": prims,
+            "images": images, "wind": wind, "leafTranslucency": leaf,
+            "extensionsUsed": g.extensionsUsed or []}
+
+
+@click.command("inspect")
+@click.argument("path", type=click.Path(path_type=Path))
+@json_option
+def inspect_cmd(path, as_json):
+    """Show what a vegbake glTF holds: branches per level, vertices, attributes, bytes."""
+    info = inspect_file(path)
+    if as_json:
+        emit_json(info)
+        return
+    click.echo(f"{info['file']}: {info['bytes']:,} bytes")
+    w = info["wind"]
+    if w:
+        click.echo(f"  wind: {w['branches']} branches, per level {w['branchesPerLevel']}, "
+                   f"{w['levels']} levels with data, {w['rows']} rows "
+                   f"({w['branchTableBytes']:,} bytes), height {w['height']:.3f} m")
+    for p in info["primitives"]:
+        click.echo(f"  {p['material'] or p['mesh']}: {p['vertices']:,} vertices, "
+                   f"{p['triangles']:,} triangles, indices {p['indexBytes']:,} bytes")
+        for name, a in p["attributes"].items():
+            click.echo(f"    {name:<24} {a['type']:<5} {a['bytes']:>10,} bytes")
+    for im in info["images"]:
+        click.echo(f"  image {im['name']}: {im['bytes']:,} bytes")
+    click.echo(f"  leaf translucency: {'yes' if info['leafTranslucency'] else 'no'}")

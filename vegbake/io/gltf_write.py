@@ -1,0 +1,284 @@
+"""Write the tree document as glTF 2.0 (GLB by default, or .gltf + .bin).
+
+Layout (docs/format.md is the specification):
+
+* one node "tree" with one mesh of two primitives, ``bark`` and ``leaves``;
+* standard attributes POSITION, NORMAL, TEXCOORD_0 (+ TANGENT on leaves, COLOR_0 when
+  AO was baked) and the vendor attributes ``_VEGBAKE_WIND_WEIGHTS``,
+  ``_VEGBAKE_WIND_ROWS``, ``_VEGBAKE_LEAF_PIVOT`` (leaves), ``_VEGBAKE_AO_BACK`` (leaves),
+  all VEC4 float32 (one width: Blender's importer crashes on mixed widths);
+* the root extension ``VEGBAKE_wind`` with the branch table (an accessor of exact
+  floats and a 16-bit texture), the noise texture and the default parameters.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..tree import Tree
+from .materials import bark_material, leaf_material
+from .png import png_bytes
+
+__all__ = ["gltf_document", "write_glb_bytes", "write_gltf_files", "EXTENSION",
+           "LEAF_EXTENSION", "RECORDS_PER_ROW", "branch_texture"]
+
+EXTENSION = "VEGBAKE_wind"
+LEAF_EXTENSION = "VEGBAKE_leaf"
+EXTENSION_VERSION = 1
+#: Branch records per texture row in the branch texture (4 texels each).
+RECORDS_PER_ROW = 256
+
+ARRAY_BUFFER = 34962
+ELEMENT_ARRAY_BUFFER = 34963
+FLOAT = 5126
+UNSIGNED_SHORT = 5123
+UNSIGNED_INT = 5125
+NEAREST = 9728
+LINEAR = 9729
+LINEAR_MIPMAP_LINEAR = 9987
+REPEAT = 10497
+CLAMP = 33071
+_NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
+
+
+class _Builder:
+    """Accumulates buffer views, accessors, images and textures."""
+
+    def __init__(self):
+        self.blob = bytearray()
+        self.views, self.accessors, self.images, self.textures, self.samplers = [], [], [], [], []
+
+    def view(self, data: bytes, target=None) -> int:
+        while len(self.blob) % 4:
+            self.blob.append(0)
+        v = {"buffer": 0, "byteOffset": len(self.blob), "byteLength": len(data)}
+        if target is not None:
+            v["target"] = target
+        self.blob.extend(data)
+        self.views.append(v)
+        return len(self.views) - 1
+
+    def accessor(self, array, kind, *, target=ARRAY_BUFFER, minmax=False, ctype=FLOAT) -> int:
+        a = np.ascontiguousarray(array)
+        dt = {FLOAT: np.float32, UNSIGNED_SHORT: np.uint16, UNSIGNED_INT: np.uint32}[ctype]
+        a = a.astype(dt)
+        acc = {"bufferView": self.view(a.tobytes(), target), "componentType": ctype,
+               "count": int(len(a)), "type": kind}
+        if minmax:
+            flat = a.reshape(len(a), -1)
+            acc["min"] = [float(x) for x in flat.min(axis=0)]
+            acc["max"] = [float(x) for x in flat.max(axis=0)]
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
+
+    def sampler(self, mag, minf, wrap) -> int:
+        s = {"magFilter": mag, "minFilter": minf, "wrapS": wrap, "wrapT": wrap}
+        if s in self.samplers:
+            return self.samplers.index(s)
+        self.samplers.append(s)
+        return len(self.samplers) - 1
+
+    def texture(self, png: bytes, name: str, sampler: int) -> int:
+        self.images.append({"name": name, "mimeType": "image/png",
+                            "bufferView": self.view(png)})
+        self.textures.append({"sampler": sampler, "source": len(self.images) - 1, "name": name})
+        return len(self.textures) - 1
+
+
+def _tangents(pos, nrm, uv, faces):
+    """Per-vertex tangents (xyz, handedness w) from UV derivatives."""
+    p0, p1, p2 = pos[faces[:, 0]], pos[faces[:, 1]], pos[faces[:, 2]]
+    t0, t1, t2 = uv[faces[:, 0]], uv[faces[:, 1]], uv[faces[:, 2]]
+    e1, e2 = p1 - p0, p2 - p0
+    d1, d2 = t1 - t0, t2 - t0
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    r = np.where(np.abs(det) > 1e-20, 1.0 / np.where(det == 0, 1, det), 0.0)
+    sdir = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * r[:, None]
+    tdir = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * r[:, None]
+    tan = np.zeros_like(pos)
+    bit = np.zeros_like(pos)
+    for k in range(3):
+        np.add.at(tan, faces[:, k], sdir)
+        np.add.at(bit, faces[:, k], tdir)
+    tan -= nrm * np.einsum("ij,ij->i", nrm, tan)[:, None]
+    ln = np.linalg.norm(tan, axis=1)
+    # fallback for vertices without UV variation: any vector perpendicular to the normal
+    alt = np.cross(nrm, np.where(np.abs(nrm[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+    bad = ln < 1e-12
+    tan[bad] = alt[bad]
+    tan /= np.linalg.norm(tan, axis=1)[:, None]
+    w = np.where(np.einsum("ij,ij->i", np.cross(nrm, tan), bit) < 0, -1.0, 1.0)
+    return np.concatenate([tan, w[:, None]], axis=1)
+
+
+def _vec4(a, fill=0.0):
+    a = np.asarray(a, np.float64)
+    if a.shape[1] == 4:
+        return a
+    out = np.full((len(a), 4), fill)
+    out[:, : a.shape[1]] = a
+    return out
+
+
+def branch_texture(table: np.ndarray):
+    """The 16-bit RGBA branch texture of the 64-byte records and its decode constants.
+
+    Record r occupies texels ``(4 (r % 256) + j, r // 256)``, j = 0..3; texel j channel c
+    holds ``table[r, 4 j + c]`` as ``value = code / 65535 * scale + offset`` with the
+    per-(j, c) ``scale``/``offset`` returned here.
+
+    Returns
+    -------
+    image : (h, w, 4) uint16
+    scale, offset : (16,) float
+    """
+    r = len(table)
+    lo = table.min(axis=0).astype(np.float64) if r else np.zeros(16)
+    hi = table.max(axis=0).astype(np.float64) if r else np.ones(16)
+    scale = np.where(hi > lo, hi - lo, 1.0)
+    codes = np.round((table - lo) / scale * 65535).astype(np.uint16)
+    per_row = min(max(r, 1), RECORDS_PER_ROW)
+    h = max(1, -(-r // RECORDS_PER_ROW))
+    img = np.zeros((h * per_row, 16), np.uint16)
+    img[:r] = codes
+    img = img.reshape(h, per_row * 4, 4)
+    return img, scale, lo
+
+
+def gltf_document(tree: Tree, *, bin_uri: str | None = None):
+    """Build the glTF JSON dict and the binary buffer.
+
+    Parameters
+    ----------
+    tree : Tree
+        After the wind stage (bakes optional).
+    bin_uri : str, optional
+        URI of an external .bin (``None`` for GLB).
+
+    Returns
+    -------
+    doc : dict
+    blob : bytes
+    """
+    b = _Builder()
+    wd = tree.wind
+    ao = tree.ao
+    leaf = tree.leaf
+    prims = []
+    materials = []
+    ext_used = [EXTENSION]
+
+    def standard(mesh, extra):
+        attrs = {"POSITION": b.accessor(mesh.positions, "VEC3", minmax=True),
+                 "NORMAL": b.accessor(mesh.normals, "VEC3"),
+                 "TEXCOORD_0": b.accessor(mesh.uvs, "VEC2")}
+        attrs.update(extra)
+        return attrs
+
+    # bark
+    bark_extra = {}
+    if ao is not None:
+        bark_extra["COLOR_0"] = b.accessor(ao.trunk, "VEC3")
+    if wd is not None:
+        bark_extra["_VEGBAKE_WIND_WEIGHTS"] = b.accessor(wd.weights, "VEC4")
+        bark_extra["_VEGBAKE_WIND_ROWS"] = b.accessor(wd.rows.astype(np.float32), "VEC4")
+    trunk = tree.trunk
+    big = trunk.n_vertices > 65535
+    bark_attrs = standard(trunk, bark_extra)
+    bark_idx = b.accessor(trunk.faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,
+                          ctype=UNSIGNED_INT if big else UNSIGNED_SHORT)
+    mat_bark, used = bark_material(tree, b)
+    materials.append(mat_bark)
+    ext_used += [u for u in used if u not in ext_used]
+    prims.append({"attributes": bark_attrs, "indices": bark_idx, "material": 0, "mode": 4})
+    leaves = tree.leaves
+    if leaves is not None and leaves.n_faces:
+        extra = {"TANGENT": b.accessor(_tangents(leaves.positions, leaves.normals, leaves.uvs,
+                                                 leaves.faces), "VEC4")}
+        if ao is not None:
+            extra["COLOR_0"] = b.accessor(ao.leaves_front, "VEC3")
+            extra["_VEGBAKE_AO_BACK"] = b.accessor(_vec4(ao.leaves_back, 1.0), "VEC4")
+        if wd is not None:
+            extra["_VEGBAKE_WIND_WEIGHTS"] = b.accessor(wd.leaf_weights, "VEC4")
+            extra["_VEGBAKE_WIND_ROWS"] = b.accessor(wd.leaf_rows.astype(np.float32), "VEC4")
+            extra["_VEGBAKE_LEAF_PIVOT"] = b.accessor(wd.leaf_pivot, "VEC4")
+        leaf_attrs = standard(leaves, extra)
+        big = leaves.n_vertices > 65535
+        leaf_idx = b.accessor(leaves.faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,
+                              ctype=UNSIGNED_INT if big else UNSIGNED_SHORT)
+        mat_leaf, used = leaf_material(tree, b)
+        materials.append(mat_leaf)
+        ext_used += [u for u in used if u not in ext_used]
+        prims.append({"attributes": leaf_attrs, "indices": leaf_idx, "material": 1, "mode": 4})
+    doc = {
+        "asset": {"version": "2.0", "generator": f"vegbake {__version__}"},
+        "scene": 0,
+        "scenes": [{"name": "tree", "nodes": [0]}],
+        "nodes": [{"name": "tree", "mesh": 0}],
+        "meshes": [{"name": "tree", "primitives": prims}],
+        "materials": materials,
+    }
+    if wd is not None:
+        table_acc = b.accessor(wd.table.reshape(-1, 4), "VEC4", target=None)
+        img, scale, offset = branch_texture(wd.table)
+        nearest_clamp = b.sampler(NEAREST, NEAREST, CLAMP)
+        nearest_repeat = b.sampler(NEAREST, NEAREST, REPEAT)
+        branch_tex = b.texture(png_bytes(img), "vegbake_branch_table", nearest_clamp)
+        noise_tex = b.texture(png_bytes(wd.noise), "vegbake_wind_noise", nearest_repeat)
+        br = tree.branches
+        lv = np.minimum(br.level, 3)
+        doc["extensions"] = {EXTENSION: {
+            "version": EXTENSION_VERSION,
+            "levels": int(wd.levels),
+            "rows": int(len(wd.table)),
+            "branches": int(br.n_branches),
+            "branchesPerLevel": [int((br.level == k).sum()) for k in range(int(br.level.max()) + 1)],
+            "height": float(tree.height),
+            "branchTable": table_acc,
+            "branchTexture": {"index": branch_tex, "recordsPerRow": RECORDS_PER_ROW,
+                              "texelsPerRecord": 4,
+                              "scale": [float(x) for x in scale],
+                              "offset": [float(x) for x in offset]},
+            "noiseTexture": {"index": noise_tex, "size": int(wd.noise.shape[0]), "channels": 3},
+            "attributes": {"weights": "_VEGBAKE_WIND_WEIGHTS", "rows": "_VEGBAKE_WIND_ROWS",
+                           "leafPivot": "_VEGBAKE_LEAF_PIVOT",
+                           **({"ao": "COLOR_0", "aoBack": "_VEGBAKE_AO_BACK"} if ao is not None else {})},
+            "primitives": {"bark": [0, 0], **({"leaves": [0, 1]} if len(prims) > 1 else {})},
+            "parameters": wd.params,
+        }}
+        del lv
+    doc["extensionsUsed"] = ext_used
+    for key, items in (("accessors", b.accessors), ("bufferViews", b.views),
+                       ("samplers", b.samplers), ("images", b.images), ("textures", b.textures)):
+        if items:
+            doc[key] = items
+    while len(b.blob) % 4:
+        b.blob.append(0)
+    buf = {"byteLength": len(b.blob)}
+    if bin_uri:
+        buf["uri"] = bin_uri
+    doc["buffers"] = [buf]
+    return doc, bytes(b.blob)
+
+
+def write_glb_bytes(tree: Tree) -> bytes:
+    """The whole GLB container as bytes."""
+    doc, blob = gltf_document(tree)
+    js = json.dumps(doc, separators=(",", ":")).encode()
+    js += b" " * (-len(js) % 4)
+    total = 12 + 8 + len(js) + 8 + len(blob)
+    return (struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<I4s", len(js), b"JSON") + js
+            + struct.pack("<I4s", len(blob), b"BIN\x00") + blob)
+
+
+def write_gltf_files(tree: Tree, path: Path) -> dict[Path, bytes]:
+    """``.gltf`` JSON and ``.bin`` as ``{path: bytes}`` (the caller writes them atomically)."""
+    path = Path(path)
+    bin_path = path.with_suffix(".bin")
+    doc, blob = gltf_document(tree, bin_uri=bin_path.name)
+    return {path: json.dumps(doc, indent=1).encode() + b"\n", bin_path: blob}

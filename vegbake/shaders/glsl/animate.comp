@@ -1,0 +1,52 @@
+#version 450
+// Animation pass (compute): the wind once per frame into a storage buffer that every later
+// pass binds as its vertex buffer.  Same bindings and records as wgsl/animate.comp.wgsl.
+// Define LEAVES (the loader's {{ LEAVES }} variable: 0 or 1) to animate a leaf primitive.
+#define LEAVES {{ LEAVES }}
+
+#include "wind.glsl"
+
+layout(local_size_x = {{ WORKGROUP_SIZE }}) in;
+
+struct RestVertex {
+    vec4 position;
+    vec4 normal;
+    vec4 tangent;
+    vec4 weights;
+    vec4 rows;
+    vec4 pivot;
+};
+
+struct AnimatedVertex {
+    vec4 position;
+    vec4 normal;
+    vec4 tangent;
+};
+
+layout(std430, set = {{ WIND_GROUP }}, binding = 3) readonly buffer Rest {
+    RestVertex rest[];
+};
+
+layout(std430, set = {{ WIND_GROUP }}, binding = 4) buffer Animated {
+    AnimatedVertex animated[];
+};
+
+void main() {
+    uint i = gl_GlobalInvocationID.x;
+    if (i >= uint(rest.length())) {
+        return;
+    }
+    RestVertex v = rest[i];
+    vec3 d = wind_branch_offset(v.weights, v.rows);
+#if LEAVES
+    vec3 p, n, t;
+    wind_leaf(v.position.xyz, v.normal.xyz, v.tangent.xyz, v.pivot, d, p, n, t);
+    animated[i].position = vec4(p, 1.0);
+    animated[i].normal = vec4(n, 0.0);
+    animated[i].tangent = vec4(t, v.tangent.w);
+#else
+    animated[i].position = vec4(v.position.xyz + d, 1.0);
+    animated[i].normal = vec4(v.normal.xyz, 0.0);   // bark normals are left unchanged
+    animated[i].tangent = v.tangent;
+#endif
+}

@@ -1,0 +1,25 @@
+// Per-pass uniforms and the shadow map (bind group 0), shared by every tree and ground shader.
+
+struct Frame {
+    view_proj: mat4x4<f32>,        // this pass's camera (the light's in the shadow pass)
+    light_view_proj: mat4x4<f32>,  // the shadow map's projection, fitted to the tree's bounds
+    camera_pos: vec4<f32>,         // xyz world position of the eye
+    sun_dir: vec4<f32>,            // xyz unit vector towards the sun, w = 1 / shadow-map size
+    sun_color: vec4<f32>,          // rgb sun irradiance (Preetham), w = shadow depth bias
+    ambient: vec4<f32>,            // rgb ambient sky radiance (mean of the Preetham sky)
+    flags: vec4<u32>,              // x translucency on, y shadows on, z specular on, w unused
+};
+
+@group(0) @binding(0) var<uniform> frame: Frame;
+@group(0) @binding(1) var shadow_map: texture_depth_2d;
+@group(0) @binding(2) var shadow_sampler: sampler_comparison;
+@group(0) @binding(3) var material_sampler: sampler;
+
+struct TreeVarying {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) tangent: vec4<f32>,
+    @location(3) uv: vec2<f32>,
+    @location(4) color: vec3<f32>,     // per-vertex ambient occlusion (RGB)
+};

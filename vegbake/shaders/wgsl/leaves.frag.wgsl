@@ -1,0 +1,67 @@
+// Leaf fragment stage (paper §3.3, §3.5).
+//
+// fs_leaves        full shading: albedo and normal maps, diffuse, Cook-Torrance specular on the
+//                  side facing the light, HL2 translucency on the side away from it (times the
+//                  translucency colour, modulated by the shadow), per-vertex AO ambient, alpha test.
+// fs_leaves_depth  alpha test only (shadow map and early-Z passes).
+
+#include "frame.wgsl"
+#include "material.wgsl"
+#include "lighting.wgsl"
+
+fn leaf_alpha(uv: vec2<f32>) -> f32 {
+    return textureSample(albedo_tex, material_sampler, uv).a * material.base_color.a;
+}
+
+@fragment
+fn fs_leaves_depth(in: TreeVarying) {
+    let alpha = leaf_alpha(in.uv);
+    if (material.flags.w != 0u && alpha < material.translucency.w) {
+        discard;
+    }
+}
+
+@fragment
+fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    let albedo_s = textureSample(albedo_tex, material_sampler, in.uv);
+    let normal_s = textureSample(normal_tex, material_sampler, in.uv).rgb;
+    let hl2_s = textureSample(hl2_tex, material_sampler, in.uv).rgb;
+    let trans_s = textureSample(translucency_tex, material_sampler, in.uv).rgb;
+    let back_s = textureSample(back_albedo_tex, material_sampler, in.uv).rgb;
+    if (material.flags.w != 0u && albedo_s.a * material.base_color.a < material.translucency.w) {
+        discard;
+    }
+    // The side being looked at: flip the frame on the back face.
+    let side = select(-1.0, 1.0, front);
+    let n_geo = normalize(in.normal) * side;
+    let tangent = vec4<f32>(in.tangent.xyz, in.tangent.w * side);
+    let n = perturb_normal(n_geo, tangent, normal_s, material.optics.z);
+    let v = normalize(frame.camera_pos.xyz - in.world);
+    let l = frame.sun_dir.xyz;
+    let albedo = select(back_s, albedo_s.rgb, front) * material.base_color.rgb;
+    let shadow = shadow_factor(in.world, n_geo);
+    let ao = select(vec3<f32>(1.0), in.color, material.flags.y != 0u);
+
+    var color = albedo * ao * frame.ambient.rgb;
+    let nl_geo = dot(n_geo, l);
+    if (nl_geo > 0.0) {
+        // The light is on the side we see: diffuse + Cook-Torrance.
+        let nl = max(dot(n, l), 0.0);
+        color = color + albedo / PI * nl * shadow * frame.sun_color.rgb;
+        if (frame.flags.z != 0u) {
+            let spec = cook_torrance(n, v, l, material.optics.x, material.optics.y);
+            color = color + material.optics.w * spec * shadow * frame.sun_color.rgb;
+        }
+    } else if (frame.flags.x != 0u && material.flags.z != 0u) {
+        // The light arrives from behind: translucency from the HL2 map in tangent space.
+        let t_raw = tangent.xyz - n_geo * dot(n_geo, tangent.xyz);
+        let tt = normalize(t_raw + vec3<f32>(1e-7, 0.0, 0.0));
+        let bb = cross(n_geo, tt) * select(1.0, -1.0, tangent.w < 0.0);
+        let l_ts = vec3<f32>(dot(l, tt), dot(l, bb), dot(l, n_geo));
+        let coeffs = hl2_s * material.hl2_scale.rgb + material.hl2_bias.rgb;
+        let t = hl2_transmission(coeffs, l_ts);
+        let tcol = trans_s * material.translucency.rgb;
+        color = color + t * tcol * shadow * frame.sun_color.rgb / PI;
+    }
+    return vec4<f32>(color, 1.0);
+}

@@ -1,0 +1,350 @@
+"""Read what ``vegbake build`` exported: a .glb/.gltf with bark and leaves and ``VEGBAKE_wind``.
+
+The reader is defensive: a missing ``COLOR_0`` means no AO, a missing ``VEGBAKE_leaf`` means
+no translucency, a missing ``VEGBAKE_wind`` means a static tree.  Only the file is read (the
+viewer never looks at the pipeline's intermediate data).
+"""
+
+from __future__ import annotations
+
+import base64
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["Material", "Primitive", "WindExtension", "Scene", "load_scene", "decode_image"]
+
+_COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32,
+              5126: np.float32}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+
+
+@dataclass
+class Material:
+    """Shading inputs of one primitive (textures as float arrays, colour ones linear)."""
+
+    name: str = ""
+    base_color: tuple = (1.0, 1.0, 1.0, 1.0)
+    albedo: np.ndarray | None = None            # (h, w, 4) linear RGB + alpha
+    normal: np.ndarray | None = None            # (h, w, 3) in [0, 1]
+    normal_scale: float = 1.0
+    alpha_mode: str = "OPAQUE"
+    alpha_cutoff: float = 0.5
+    double_sided: bool = False
+    # leaves only
+    hl2: np.ndarray | None = None               # (h, w, 3) texel values in [0, 1]
+    hl2_scale: tuple = (1.0, 1.0, 1.0)
+    hl2_bias: tuple = (0.0, 0.0, 0.0)
+    translucency_color: tuple = (1.0, 1.0, 1.0)
+    translucency: np.ndarray | None = None      # (h, w, 3) linear
+    back_albedo: np.ndarray | None = None       # (h, w, 3) linear
+    roughness: float = 0.35                     # Beckmann m
+    eta: float = 1.45
+    specular: float = 1.0
+
+
+@dataclass
+class Primitive:
+    name: str
+    positions: np.ndarray                       # (n, 3) float32
+    normals: np.ndarray                         # (n, 3)
+    uvs: np.ndarray                             # (n, 2)
+    indices: np.ndarray                         # (m,) uint32
+    material: Material
+    tangents: np.ndarray | None = None          # (n, 4)
+    colors: np.ndarray | None = None            # (n, 3) AO, linear
+    weights: np.ndarray | None = None           # (n, 4)
+    rows: np.ndarray | None = None              # (n, 4)
+    pivots: np.ndarray | None = None            # (n, 4)
+
+    @property
+    def is_leaves(self) -> bool:
+        return "leaf" in self.name.lower() or "leaf" in self.material.name.lower() \
+            or self.pivots is not None
+
+
+@dataclass
+class WindExtension:
+    levels: int
+    rows: int
+    branch_table: np.ndarray                    # (rows * 4, 4) float32
+    noise: np.ndarray                           # (S, S, 3) values in [-1, 1]
+    params: dict
+    height: float
+
+
+@dataclass
+class Scene:
+    primitives: list
+    wind: WindExtension | None = None
+    path: str = ""
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def bounds(self):
+        pts = np.concatenate([p.positions for p in self.primitives])
+        return pts.min(axis=0), pts.max(axis=0)
+
+    @property
+    def height(self) -> float:
+        if self.wind is not None and self.wind.height > 0:
+            return float(self.wind.height)
+        lo, hi = self.bounds
+        return float(hi[1] - lo[1])
+
+
+def decode_image(data: bytes, mime: str = "") -> np.ndarray:
+    """PNG/JPEG bytes to (h, w, c) float32 in [0, 1] (16-bit kept at full precision)."""
+    suffix = ".jpg" if "jpeg" in mime or data[:2] == b"\xff\xd8" else ".png"
+    try:
+        import OpenImageIO as oiio
+    except ImportError:  # pragma: no cover - fall back to Pillow (8-bit colour only)
+        import io
+        from PIL import Image
+
+        img = np.asarray(Image.open(io.BytesIO(data)))
+        scale = 65535.0 if img.dtype == np.uint16 or img.max() > 255 else 255.0
+        img = img.astype(np.float32) / scale
+        return img[..., None] if img.ndim == 2 else img
+    fd, tmp = tempfile.mkstemp(suffix=suffix)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        inp = oiio.ImageInput.open(tmp)
+        if inp is None:
+            raise InputError(f"cannot decode an embedded image ({oiio.geterror()})",
+                             stage="viewer", fix="re-export the file")
+        try:
+            spec = inp.spec()
+            fmt = spec.format
+            pixels = inp.read_image(0, 0, 0, spec.nchannels, "uint16" if fmt.size > 1 else "uint8")
+        finally:
+            inp.close()
+        scale = 65535.0 if pixels.dtype == np.uint16 else 255.0
+        return pixels.astype(np.float32).reshape(spec.height, spec.width, spec.nchannels) / scale
+    finally:
+        os.unlink(tmp)
+
+
+def _srgb_to_linear(c):
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+class _Reader:
+    def __init__(self, path: Path):
+        import pygltflib
+
+        self.path = path
+        try:
+            if path.suffix.lower() == ".glb":
+                self.g = pygltflib.GLTF2().load_binary(str(path))
+            else:
+                self.g = pygltflib.GLTF2().load(str(path))
+        except FileNotFoundError:
+            raise InputError("file not found", stage="viewer", path=str(path),
+                             fix="check the path (run `vegbake build` first)") from None
+        except Exception as exc:
+            raise InputError(f"not a readable glTF ({exc})", stage="viewer", path=str(path),
+                             fix="pass a .glb written by `vegbake build`") from None
+        self.blob = self.g.binary_blob() if path.suffix.lower() == ".glb" else None
+        self._buffers = {}
+
+    def buffer(self, index: int) -> bytes:
+        if index in self._buffers:
+            return self._buffers[index]
+        buf = self.g.buffers[index]
+        if buf.uri is None:
+            data = self.blob
+        elif buf.uri.startswith("data:"):
+            data = base64.b64decode(buf.uri.split(",", 1)[1])
+        else:
+            data = (self.path.parent / buf.uri).read_bytes()
+        self._buffers[index] = data
+        return data
+
+    def view_bytes(self, index: int) -> bytes:
+        bv = self.g.bufferViews[index]
+        data = self.buffer(bv.buffer)
+        start = bv.byteOffset or 0
+        return data[start:start + bv.byteLength]
+
+    def accessor(self, index: int) -> np.ndarray:
+        acc = self.g.accessors[index]
+        dtype = np.dtype(_COMPONENT[acc.componentType])
+        width = _WIDTH[acc.type]
+        if acc.bufferView is None:
+            return np.zeros((acc.count, width), np.float32)
+        bv = self.g.bufferViews[acc.bufferView]
+        data = self.buffer(bv.buffer)
+        start = (bv.byteOffset or 0) + (acc.byteOffset or 0)
+        stride = bv.byteStride or dtype.itemsize * width
+        raw = np.frombuffer(data, np.uint8, count=stride * (acc.count - 1) + dtype.itemsize * width,
+                            offset=start) if acc.count else np.zeros(0, np.uint8)
+        if acc.count == 0:
+            return np.zeros((0, width), dtype)
+        arr = np.lib.stride_tricks.as_strided(raw, shape=(acc.count, dtype.itemsize * width),
+                                              strides=(stride, 1)).copy()
+        arr = arr.view(dtype).reshape(acc.count, width)
+        if acc.normalized and dtype != np.float32:
+            arr = arr.astype(np.float32) / float(np.iinfo(dtype).max)
+        return arr
+
+    def image(self, texture_index) -> np.ndarray | None:
+        if texture_index is None or self.g.textures is None or texture_index >= len(self.g.textures):
+            return None
+        tex = self.g.textures[texture_index]
+        if tex.source is None:
+            return None
+        img = self.g.images[tex.source]
+        if img.bufferView is not None:
+            data = self.view_bytes(img.bufferView)
+        elif img.uri and img.uri.startswith("data:"):
+            data = base64.b64decode(img.uri.split(",", 1)[1])
+        elif img.uri:
+            data = (self.path.parent / img.uri).read_bytes()
+        else:
+            return None
+        return decode_image(data, img.mimeType or "")
+
+
+def _tex_index(info):
+    if info is None:
+        return None
+    if isinstance(info, dict):
+        return info.get("index")
+    return getattr(info, "index", None)
+
+
+def _vec(value, n, default):
+    if value is None:
+        return tuple(default)
+    if isinstance(value, (int, float)):
+        return tuple([float(value)] * n)
+    v = [float(x) for x in value]
+    return tuple((v + list(default))[:n])
+
+
+def _material(r: _Reader, index) -> Material:
+    if index is None or not r.g.materials:
+        return Material()
+    m = r.g.materials[index]
+    out = Material(name=m.name or "")
+    pbr = m.pbrMetallicRoughness
+    if pbr is not None:
+        out.base_color = tuple(pbr.baseColorFactor or (1, 1, 1, 1))
+        img = r.image(_tex_index(pbr.baseColorTexture))
+        if img is not None:
+            rgba = np.ones(img.shape[:2] + (4,), np.float32)
+            rgba[..., :3] = _srgb_to_linear(img[..., :3]) if img.shape[2] >= 3 else img[..., :1]
+            if img.shape[2] in (2, 4):
+                rgba[..., 3] = img[..., -1]
+            out.albedo = rgba
+    if m.normalTexture is not None:
+        img = r.image(_tex_index(m.normalTexture))
+        if img is not None:
+            out.normal = img[..., :3]
+        out.normal_scale = float(getattr(m.normalTexture, "scale", 1.0) or 1.0)
+    out.alpha_mode = m.alphaMode or "OPAQUE"
+    out.alpha_cutoff = float(m.alphaCutoff if m.alphaCutoff is not None else 0.5)
+    out.double_sided = bool(m.doubleSided)
+    ext = m.extensions or {}
+    dt = ext.get("KHR_materials_diffuse_transmission") or {}
+    if dt:
+        out.translucency_color = _vec(dt.get("diffuseTransmissionColorFactor"), 3, (1, 1, 1))
+        factor = float(dt.get("diffuseTransmissionFactor", 1.0))
+        out.translucency_color = tuple(c * factor for c in out.translucency_color)
+        img = r.image(_tex_index(dt.get("diffuseTransmissionColorTexture")))
+        if img is not None:
+            out.translucency = _srgb_to_linear(img[..., :3])
+    leaf = ext.get("VEGBAKE_leaf") or {}
+    if leaf:
+        hl2_key = next((k for k in ("hl2Texture", "hl2", "hl2Map") if k in leaf), None)
+        img = r.image(_tex_index(leaf.get(hl2_key))) if hl2_key else None
+        if img is not None:
+            out.hl2 = img[..., :3] if img.shape[2] >= 3 else np.repeat(img[..., :1], 3, axis=2)
+        out.hl2_scale = _vec(leaf.get("hl2Scale", leaf.get("scale")), 3, (1, 1, 1))
+        out.hl2_bias = _vec(leaf.get("hl2Bias", leaf.get("bias")), 3, (0, 0, 0))
+        for key in ("backBaseColorTexture", "backColorTexture", "backAlbedoTexture"):
+            img = r.image(_tex_index(leaf.get(key)))
+            if img is not None:
+                out.back_albedo = _srgb_to_linear(img[..., :3])
+                break
+        for key in ("backTranslucencyTexture", "translucencyTexture", "translucencyColorTexture"):
+            img = r.image(_tex_index(leaf.get(key)))
+            if img is not None and out.translucency is None:
+                out.translucency = _srgb_to_linear(img[..., :3])
+        if "translucencyColor" in leaf:
+            out.translucency_color = _vec(leaf["translucencyColor"], 3, (1, 1, 1))
+        optics = leaf.get("optics", leaf)
+        out.roughness = float(optics.get("roughness", optics.get("m", out.roughness)))
+        out.eta = float(optics.get("eta", optics.get("ior", out.eta)))
+    return out
+
+
+def load_scene(path) -> Scene:
+    """Read a .glb/.gltf written by ``vegbake build`` into a :class:`Scene`."""
+    path = Path(path)
+    r = _Reader(path)
+    g = r.g
+    prims = []
+    for mesh in g.meshes or []:
+        for i, p in enumerate(mesh.primitives):
+            a = p.attributes
+            extra = {k: v for k, v in vars(a).items() if k.startswith("_") and v is not None}
+            if a.POSITION is None:
+                continue
+            pos = r.accessor(a.POSITION).astype(np.float32)
+            n = len(pos)
+            nrm = r.accessor(a.NORMAL).astype(np.float32) if a.NORMAL is not None \
+                else np.tile(np.float32([0, 1, 0]), (n, 1))
+            uv = r.accessor(a.TEXCOORD_0).astype(np.float32) if a.TEXCOORD_0 is not None \
+                else np.zeros((n, 2), np.float32)
+            idx = r.accessor(p.indices).reshape(-1).astype(np.uint32) if p.indices is not None \
+                else np.arange(n, dtype=np.uint32)
+            mat = _material(r, p.material)
+            name = (p.extras or {}).get("name", "") if isinstance(p.extras, dict) else ""
+            if not name:
+                name = mat.name or (mesh.name or "") + (f"_{i}" if len(mesh.primitives) > 1 else "")
+            prim = Primitive(name=name, positions=pos, normals=nrm, uvs=uv, indices=idx,
+                             material=mat)
+            if a.TANGENT is not None:
+                prim.tangents = r.accessor(a.TANGENT).astype(np.float32)
+            if a.COLOR_0 is not None:
+                prim.colors = r.accessor(a.COLOR_0).astype(np.float32)[:, :3]
+            if "_VEGBAKE_WIND_WEIGHTS" in extra:
+                prim.weights = _four(r.accessor(extra["_VEGBAKE_WIND_WEIGHTS"]), 0.0)
+            if "_VEGBAKE_WIND_ROWS" in extra:
+                prim.rows = _four(r.accessor(extra["_VEGBAKE_WIND_ROWS"]), -1.0)
+            if "_VEGBAKE_LEAF_PIVOT" in extra:
+                prim.pivots = _four(r.accessor(extra["_VEGBAKE_LEAF_PIVOT"]), 0.0)
+            prims.append(prim)
+    if not prims:
+        raise InputError("the file has no mesh primitives", stage="viewer", path=str(path),
+                         fix="pass a .glb written by `vegbake build`")
+    wind = None
+    ext = (g.extensions or {}).get("VEGBAKE_wind")
+    if ext:
+        try:
+            table = r.accessor(ext["branchTable"]).astype(np.float32).reshape(-1, 4)
+            noise = r.image(ext["noiseTexture"])
+            if noise is None:
+                raise KeyError("noiseTexture")
+            noise = (noise[..., :3].astype(np.float64) * 2.0 - 1.0)
+            wind = WindExtension(levels=int(ext.get("levels", 4)), rows=int(ext.get("rows", len(table) // 4)),
+                                 branch_table=table, noise=noise, params=dict(ext["parameters"]),
+                                 height=float(ext.get("height", 0.0)))
+        except (KeyError, IndexError, TypeError) as exc:
+            raise InputError(f"VEGBAKE_wind is incomplete (missing {exc})", stage="viewer",
+                             path=str(path), fix="re-export with `vegbake build`") from None
+    return Scene(primitives=prims, wind=wind, path=str(path))
+
+
+def _four(arr, fill):
+    out = np.full((len(arr), 4), fill, np.float32)
+    out[:, : arr.shape[1]] = arr[:, :4]
+    return out

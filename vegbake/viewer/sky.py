@@ -1,0 +1,124 @@
+"""Preetham, Shirley & Smits (1999) daylight in numpy: sun direction, sun colour, sky.
+
+The same model drives the WGSL background (``shaders/wgsl/sky.wgsl`` evaluates the Perez
+function per pixel with the coefficients computed here) and the lighting: the sun's colour
+is the extraterrestrial sun attenuated by Rayleigh and aerosol (Angstrom, turbidity)
+transmittance along the optical mass (Preetham's appendix A.2; ozone, water vapour and mixed
+gases are left out), and the ambient is the mean sky radiance over the upper hemisphere.
+
+Conventions: +Y up; azimuth about +Y, 0 along +X, 90 degrees along -Z (as the wind direction).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["sun_direction", "perez_coefficients", "zenith_values", "sky_radiance",
+           "sun_color", "ambient_color", "sky_uniform_values", "XYZ_TO_SRGB",
+           "SUN_ILLUMINANCE"]
+
+#: Linear sRGB (D65) from CIE XYZ.
+XYZ_TO_SRGB = np.array([[3.2404542, -1.5371385, -0.4985314],
+                        [-0.9692660, 1.8760108, 0.0415560],
+                        [0.0556434, -0.2040259, 1.0572252]])
+
+#: Sun illuminance at the ground for a clear sky and a high sun, klux (the sky's Y is in
+#: kcd/m^2, so both are in the same thousands-of-units scale).
+SUN_ILLUMINANCE = 100.0
+
+# Perez coefficients, linear in turbidity: rows A..E, columns (slope, offset), PHYSICS §5.
+_PEREZ = {
+    "Y": [(0.1787, -1.4630), (-0.3554, 0.4275), (-0.0227, 5.3251), (0.1206, -2.5771),
+          (-0.0670, 0.3703)],
+    "x": [(-0.0193, -0.2592), (-0.0665, 0.0008), (-0.0004, 0.2125), (-0.0641, -0.8989),
+          (-0.0033, 0.0452)],
+    "y": [(-0.0167, -0.2608), (-0.0950, 0.0092), (-0.0079, 0.2102), (-0.0441, -1.6537),
+          (-0.0109, 0.0529)],
+}
+_MX = np.array([[0.00166, -0.00375, 0.00209, 0.0], [-0.02903, 0.06377, -0.03202, 0.00394],
+                [0.11693, -0.21196, 0.06052, 0.25886]])
+_MY = np.array([[0.00275, -0.00610, 0.00317, 0.0], [-0.04214, 0.08970, -0.04153, 0.00516],
+                [0.15346, -0.26756, 0.06670, 0.26688]])
+
+
+def sun_direction(elevation_deg: float, azimuth_deg: float) -> np.ndarray:
+    """Unit vector towards the sun. Returns (3,) float64."""
+    e, a = math.radians(elevation_deg), math.radians(azimuth_deg)
+    return np.array([math.cos(e) * math.cos(a), math.sin(e), -math.cos(e) * math.sin(a)])
+
+
+def perez_coefficients(turbidity: float) -> np.ndarray:
+    """(5, 3) float64: rows A..E, columns Y, x, y."""
+    t = float(turbidity)
+    return np.array([[s * t + o for s, o in _PEREZ[ch]] for ch in ("Y", "x", "y")]).T
+
+
+def _perez(coef, cos_theta, gamma):
+    a, b, c, d, e = coef
+    return (1 + a * np.exp(b / np.maximum(cos_theta, 1e-2))) * (
+        1 + c * np.exp(d * gamma) + e * np.cos(gamma) ** 2)
+
+
+def zenith_values(turbidity: float, theta_s: float) -> np.ndarray:
+    """Zenith (Y_z kcd/m^2, x_z, y_z) for sun zenith angle ``theta_s`` (radians)."""
+    t = float(turbidity)
+    chi = (4.0 / 9.0 - t / 120.0) * (math.pi - 2.0 * theta_s)
+    yz = (4.0453 * t - 4.9710) * math.tan(chi) - 0.2155 * t + 2.4192
+    tv = np.array([t * t, t, 1.0])
+    th = np.array([theta_s ** 3, theta_s ** 2, theta_s, 1.0])
+    return np.array([max(yz, 0.0), tv @ _MX @ th, tv @ _MY @ th])
+
+
+def _xyy_to_srgb(yxy):
+    big_y, x, y = yxy[..., 0], yxy[..., 1], np.maximum(yxy[..., 2], 1e-4)
+    xyz = np.stack([x * big_y / y, big_y, (1 - x - y) * big_y / y], axis=-1)
+    return np.maximum(xyz @ XYZ_TO_SRGB.T, 0.0)
+
+
+def sky_radiance(directions: np.ndarray, sun: np.ndarray, turbidity: float) -> np.ndarray:
+    """Linear sRGB sky radiance (kcd/m^2 scale) for unit ``directions`` (n, 3). Returns (n, 3)."""
+    d = np.atleast_2d(np.asarray(directions, np.float64))
+    theta_s = math.acos(min(max(sun[1], -1.0), 1.0))
+    coef = perez_coefficients(turbidity)
+    zen = zenith_values(turbidity, theta_s)
+    cos_t = np.maximum(d[:, 1], 1e-3)
+    gamma = np.arccos(np.clip(d @ sun, -1.0, 1.0))
+    out = np.empty((len(d), 3))
+    for i in range(3):
+        out[:, i] = zen[i] * _perez(coef[:, i], cos_t, gamma) / _perez(coef[:, i], 1.0, theta_s)
+    return _xyy_to_srgb(out)
+
+
+def sun_color(sun: np.ndarray, turbidity: float) -> np.ndarray:
+    """Sun irradiance at the ground in linear sRGB (klux scale) through Rayleigh and aerosol."""
+    theta_s = math.acos(min(max(sun[1], 1e-3), 1.0))
+    deg = math.degrees(theta_s)
+    mass = 1.0 / (math.cos(theta_s) + 0.15 * (93.885 - deg) ** -1.253)
+    lam = np.array([0.65, 0.55, 0.45])              # micrometres for R, G, B
+    beta = 0.04608 * turbidity - 0.04586             # Angstrom turbidity coefficient
+    tau = np.exp(-0.008735 * lam ** -4.08 * mass) * np.exp(-beta * lam ** -1.3 * mass)
+    tau_zenith = np.exp(-0.008735 * lam ** -4.08) * np.exp(-beta * lam ** -1.3)
+    rgb = tau / tau_zenith[1]
+    return SUN_ILLUMINANCE * rgb * min(1.0, max(sun[1], 0.0) * 8.0)
+
+
+def ambient_color(sun: np.ndarray, turbidity: float, samples: int = 24) -> np.ndarray:
+    """Cosine-weighted mean sky radiance over the upper hemisphere (linear sRGB)."""
+    u = (np.arange(samples) + 0.5) / samples
+    cos_t = np.sqrt(1 - u)
+    phi = 2 * math.pi * u
+    ct, ph = np.meshgrid(cos_t, phi, indexing="ij")
+    st = np.sqrt(1 - ct ** 2)
+    dirs = np.stack([st * np.cos(ph), ct, st * np.sin(ph)], axis=-1).reshape(-1, 3)
+    return sky_radiance(dirs, sun, turbidity).mean(axis=0)
+
+
+def sky_uniform_values(sun: np.ndarray, turbidity: float):
+    """(perez (5, 3), zenith / F(0, theta_s) (3,)) for the WGSL sky."""
+    theta_s = math.acos(min(max(sun[1], -1.0), 1.0))
+    coef = perez_coefficients(turbidity)
+    zen = zenith_values(turbidity, theta_s)
+    norm = np.array([_perez(coef[:, i], 1.0, theta_s) for i in range(3)])
+    return coef, zen / norm

@@ -453,3 +453,34 @@ def test_ply_garbage(tmp_path):
     with pytest.raises(InputError) as ei:
         load(path)
     assert_one_line_error(ei, InputError, path, "PLY")
+
+
+def test_leaves_override_leaves_one_object_for_the_trunk(tmp_path):
+    text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\no Cube\nf 1 2 3\no Plane\nf 1 2 4\n"
+    tree = load(write(tmp_path, text), leaves="plane")
+    assert tree.trunk.name == "Cube" and tree.leaves.name == "Plane"
+
+
+def test_ply_named_like_leaves_is_still_the_trunk(tmp_path):
+    import trimesh
+
+    path = tmp_path / "leaves.ply"
+    path.write_bytes(trimesh.creation.box().export(file_type="ply"))
+    tree = load(path)
+    assert tree.trunk.n_faces == 12 and tree.leaves is None
+
+
+def test_glb_mirrored_node_keeps_winding(tmp_path):
+    import trimesh
+
+    mesh = trimesh.creation.box()
+    scene = trimesh.Scene()
+    scene.add_geometry(mesh, geom_name="TrunkMesh", node_name="Trunk",
+                       transform=np.diag([-1.0, 1.0, 1.0, 1.0]))
+    path = tmp_path / "mirror.glb"
+    path.write_bytes(scene.export(file_type="glb"))
+    m = load(path).trunk
+    p = m.positions[m.faces]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    centre = p.mean(axis=1)
+    assert np.all(np.einsum("ij,ij->i", n, centre) > 0)  # still facing outwards

@@ -977,12 +977,14 @@ def to_obj(example: ExampleTree, mtl_name: str = "tree.mtl") -> str:
               f"mtllib {mtl_name}\n")
     base = 1
     for mesh in (example.trunk, example.leaves):
-        out.write(f"o {mesh.name}\nusemtl {mesh.material}\n")
+        # Blender's layout: o, v, vt, vn, usemtl, f.
+        out.write(f"o {mesh.name}\n")
         pos = np.round(mesh.positions, 6) + 0.0   # + 0.0 turns -0.0 into 0.0
         out.write(_block("v %.6f %.6f %.6f\n", pos))
         uv = np.stack([mesh.uvs[:, 0], 1.0 - mesh.uvs[:, 1]], axis=-1)
         out.write(_block("vt %.6f %.6f\n", np.round(uv, 6) + 0.0))
         out.write(_block("vn %.6f %.6f %.6f\n", np.round(mesh.normals, 6) + 0.0))
+        out.write(f"usemtl {mesh.material}\ns off\n")
         f = np.repeat(mesh.faces + base, 3, axis=1)
         out.write(_block("f %d/%d/%d %d/%d/%d %d/%d/%d\n", f))
         base += mesh.n_vertices

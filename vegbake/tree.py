@@ -73,6 +73,8 @@ class Branches:
         Skeleton arc length.
     radius : (b,) float64
         Cross-section radius at the base.
+    radius_tip : (b,) float64
+        Cross-section radius at the tip.
     parent : (b,) int64
         Parent branch, -1 for a root (a stem).
     level : (b,) int64
@@ -99,6 +101,7 @@ class Branches:
     axis: np.ndarray
     length: np.ndarray
     radius: np.ndarray
+    radius_tip: np.ndarray
     parent: np.ndarray
     level: np.ndarray
     continuation: np.ndarray

@@ -491,6 +491,10 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
     -------
     values : (p, 3) float64
         In [0, 1].
+    stderr : (p,) float64
+        Standard error of each point's mean (channel-averaged sample variance
+        over ``rays``, with one pseudo-sample of variance 1/4 so that a point
+        whose rays all agree is not taken as exact).
     rays_cast : int
     """
     origins = np.asarray(origins, dtype=np.float64)
@@ -498,6 +502,7 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
     transmit = np.asarray(transmit, dtype=np.float64)
     p = len(origins)
     out = np.zeros((p, 3))
+    var = np.zeros(p)
     per_batch = max(1, _BATCH_RAYS // rays)
     cast = 0
     for start in range(0, p, per_batch):
@@ -507,10 +512,13 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
         o = np.repeat(origins[start:stop], rays, axis=0).astype(np.float32)
         thr, c = _trace(scene, o, d, max_distance, bias, transmit, max_layers, min_throughput)
         cast += c
-        out[start:stop] = thr.reshape(stop - start, rays, 3).mean(axis=1)
+        thr = thr.reshape(stop - start, rays, 3)
+        out[start:stop] = thr.mean(axis=1)
+        var[start:stop] = thr.var(axis=1).mean(axis=1)
         if ctx is not None:
             ctx.step(STAGE, stop, p)
-    return np.clip(out, 0.0, 1.0), cast
+    stderr = np.sqrt((var * rays + 0.25) / ((rays + 1.0) * rays))
+    return np.clip(out, 0.0, 1.0), stderr, cast
 
 
 # --------------------------------------------------------------------------- #
@@ -519,6 +527,7 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
 
 def smooth_vertex_values(positions: np.ndarray, faces: np.ndarray, values: np.ndarray, passes: int, *,
                          normals: np.ndarray | None = None, normal_power: float = 0.0,
+                         stderr: np.ndarray | None = None, noise_sigmas: float = 2.0,
                          weld_tolerance: float = 0.0) -> np.ndarray:
     """Average values with their 1-ring neighbours, ``passes`` times.
 
@@ -563,6 +572,12 @@ def smooth_vertex_values(positions: np.ndarray, faces: np.ndarray, values: np.nd
         w = np.maximum((nrm[e[:, 0]] * nrm[e[:, 1]]).sum(axis=1), 0.0) ** normal_power
     else:
         w = np.ones(len(e))
+    if stderr is not None:
+        # keep averaging only what noise can explain: a neighbour whose value differs by more
+        # than ~noise_sigmas standard errors of the difference is real detail (contact occlusion)
+        se2 = np.asarray(stderr, dtype=np.float64) ** 2
+        diff2 = ((values[e[:, 0]] - values[e[:, 1]]) ** 2).mean(axis=1)
+        w = w * np.exp(-0.5 * diff2 / (noise_sigmas ** 2 * (se2[e[:, 0]] + se2[e[:, 1]]) + 1e-30))
     adj = scipy.sparse.coo_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
                                   shape=(n, n)).tocsr()
     inv = 1.0 / (1.0 + np.asarray(adj.sum(axis=1)).ravel())
@@ -662,7 +677,7 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
 
     origins, axes = sample_points(trunk, leaves if n_leaf else None, bias)
     scene = build_scene(trunk, leaves if n_leaf else None)
-    values, cast = accessibility(scene, origins, axes, rays=int(options.rays), sampling=options.sampling,
+    values, stderr, cast = accessibility(scene, origins, axes, rays=int(options.rays), sampling=options.sampling,
                                  rng=ctx.rng(STAGE), max_distance=float(max_distance), bias=float(bias),
                                  transmit=transmit, max_layers=int(options.max_layers),
                                  min_throughput=float(options.min_throughput), ctx=ctx)

@@ -66,7 +66,7 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
     axis /= np.maximum(np.linalg.norm(axis, axis=1), 1e-12)[:, None]
     branches = Branches(
         vertex_branch=vb.astype(np.int64), base=base, tip=tip, axis=axis, length=length,
-        radius=link["radius"], parent=link["parent"].astype(np.int64),
+        radius=link["radius"], radius_tip=link["radius_tip"], parent=link["parent"].astype(np.int64),
         level=link["level"].astype(np.int64), continuation=link["continuation"],
         attach_s=link["attach_s"], vertex_s=np.clip(s, 0.0, None), skeleton=pts,
         skeleton_s=link["cum"], orphans=link["orphans"])

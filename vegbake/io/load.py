@@ -109,6 +109,7 @@ class _Source:
     parts: list
     objects: list  # every object name found, in file order (faceless ones included)
     counts: dict = field(default_factory=dict)
+    single_mesh: bool = False  # PLY: everything is the trunk
 
 
 # --------------------------------------------------------------------------- public
@@ -239,7 +240,7 @@ def _read_obj(path: Path) -> _Source:
     if b"\x00" in data[:1 << 16]:
         raise InputError("not an OBJ file (binary data)", stage=STAGE, path=name,
                          fix=_FIX_FORMAT)
-    if not data.strip():
+    if not data or data.isspace():
         raise InvalidMeshError("is empty (no vertices or faces)", stage=STAGE, path=name,
                                fix="export the tree as a triangle mesh")
     # normalise whitespace and comments without changing line numbers
@@ -567,6 +568,8 @@ def _read_trimesh(path: Path, fmt: str) -> _Source:
             v = v @ t[:3, :3].T + t[:3, 3]
             if normals is not None:
                 normals = normals @ np.linalg.inv(t[:3, :3])  # inverse transpose
+            if np.linalg.det(t[:3, :3]) < 0:
+                f = f[:, ::-1]  # a mirroring node keeps the faces front facing
         visual = getattr(geom, "visual", None)
         tex = getattr(visual, "uv", None)
         if tex is not None:
@@ -597,7 +600,7 @@ def _read_trimesh(path: Path, fmt: str) -> _Source:
             objects.append(obj)
         parts.append(_Part(obj, str(material), c, aliases))
     cat = lambda arrs, w: np.concatenate(arrs) if arrs else np.zeros((0, w))  # noqa: E731
-    src = _Source(cat(pos, 3), cat(uv, 2), cat(nrm, 3), parts, objects)
+    src = _Source(cat(pos, 3), cat(uv, 2), cat(nrm, 3), parts, objects, single_mesh=fmt == "ply")
     src.counts["skipped_geometry"] = skipped
     return src
 
@@ -649,7 +652,10 @@ def _found(src: _Source) -> str:
 
 
 def _select(src: _Source, options: LoadOptions, name: str):
+    """(trunk parts, leaf parts, ignored parts) by override name or keyword."""
     parts = src.parts
+    if src.single_mesh:
+        return list(parts), [], []
     faceless = [o for o in src.objects if not any(p.name == o for p in parts)]
 
     def override(label, wanted):
@@ -675,9 +681,12 @@ def _select(src: _Source, options: LoadOptions, name: str):
     if trunk is None:
         trunk = [p for p, k in zip(parts, kinds) if k == "trunk"
                  and (leaves is None or p not in leaves)]
-        single = len({p.name for p in parts}) == 1
-        if not trunk and leaves is None and not any(kinds) and single:
-            trunk = list(parts)  # one object, no names to go by: it is the trunk
+        rest = [(p, k) for p, k in zip(parts, kinds) if leaves is None or p not in leaves]
+        one_left = (bool(rest) and len({p.name for p, _ in rest}) == 1
+                    and not any(k for _, k in rest))
+        if not trunk and one_left and (options.leaves is not None or not any(kinds)):
+            # one object left and no names to go by: it is the trunk
+            trunk = [p for p, _ in rest]
         if not trunk:
             empty = [o for o in faceless if _has_word(o, TRUNK_KEYWORDS)]
             if empty:
@@ -723,6 +732,8 @@ def _assemble(src: _Source, path: Path, fmt: str, up: str, options: LoadOptions,
         normals = _z_up_to_y_up(normals)
 
     trunk_parts, leaf_parts, ignored = _select(src, options, name)
+    if src.single_mesh and options.leaves is not None:
+        ctx.warn(STAGE, f"--leaves ignored: a {fmt.upper()} file holds one mesh (the trunk)")
     if ignored:
         names = ", ".join(dict.fromkeys(p.name or p.material or "(unnamed)" for p in ignored))
         ctx.warn(STAGE, f"ignored objects that are neither trunk nor leaves ({names}); "

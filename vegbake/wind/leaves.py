@@ -2,9 +2,12 @@
 
 A leaf is a connected component of the (position-welded) leaves mesh: a quad,
 crossed quads or a card.  Its petiole is the midpoint of the leaf's edge nearest
-the trunk (the edge whose midpoint is closest to a trunk vertex; for a quad
-hanging from a twig: its bottom edge).  The leaf adopts the weights and rows of
-the trunk vertex nearest that petiole point.
+the trunk *surface* (for a quad hanging from a twig: its bottom edge).  Distances to
+the surface are measured to the branch capsules (skeleton segments with their
+radius, tapering from base to tip), which stays right on coarse twigs whose
+vertices are far apart.  The leaf is bound to the branch of the nearest capsule at
+the petiole's projection on that branch's skeleton, and adopts the weights and rows
+a trunk vertex there would have: the nearest trunk vertex, made exact.
 """
 
 from __future__ import annotations
@@ -13,17 +16,68 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..hierarchy.segment import components, weld
+from ..tree import Branches
 
-__all__ = ["bind_leaves"]
+__all__ = ["bind_leaves", "capsule_distance"]
 
-def bind_leaves(leaf_pos, leaf_faces, trunk_pos, *, weld_tol: float, rng):
-    """Leaf components, petiole pivots and the trunk vertex each leaf binds to.
+
+def capsule_distance(points: np.ndarray, br: Branches, *, k: int = 12):
+    """Distance from points to the nearest branch surface, modelled as capsules.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    br : Branches
+    k : int
+        Candidate segments per point (k-d tree over segment midpoints).
+
+    Returns
+    -------
+    clearance : (n,) float64
+        |distance to the axis - local radius|.
+    branch : (n,) int64
+        Branch of the nearest capsule.
+    s : (n,) float64
+        Arc length of the projection on that branch's skeleton.
+    """
+    sk = br.skeleton
+    a = sk[:, :-1].reshape(-1, 3)
+    b = sk[:, 1:].reshape(-1, 3)
+    sa = br.skeleton_s[:, :-1].reshape(-1)
+    sb = br.skeleton_s[:, 1:].reshape(-1)
+    owner = np.repeat(np.arange(br.n_branches), sk.shape[1] - 1)
+    keep = np.linalg.norm(b - a, axis=1) > 0
+    a, b, sa, sb, owner = a[keep], b[keep], sa[keep], sb[keep], owner[keep]
+    length = np.maximum(br.length[owner], 1e-12)
+    ra = br.radius[owner] + (br.radius_tip[owner] - br.radius[owner]) * sa / length
+    rb = br.radius[owner] + (br.radius_tip[owner] - br.radius[owner]) * sb / length
+    kk = min(k, len(a))
+    _, nb = cKDTree(0.5 * (a + b)).query(points, k=kk)
+    nb = nb.reshape(len(points), -1)
+    best = np.full(len(points), np.inf)
+    best_b = np.zeros(len(points), np.int64)
+    best_s = np.zeros(len(points))
+    for j in range(nb.shape[1]):
+        s = nb[:, j]
+        d = b[s] - a[s]
+        t = np.clip(np.einsum("ij,ij->i", points - a[s], d) / np.einsum("ij,ij->i", d, d), 0, 1)
+        dist = np.linalg.norm(points - (a[s] + t[:, None] * d), axis=1)
+        clear = np.abs(dist - (ra[s] + (rb[s] - ra[s]) * t))
+        better = clear < best
+        best[better] = clear[better]
+        best_b[better] = owner[s][better]
+        best_s[better] = (sa[s] + t * (sb[s] - sa[s]))[better]
+    return best, best_b, best_s
+
+
+def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng):
+    """Leaf components, petiole pivots and the branch point each leaf binds to.
 
     Parameters
     ----------
     leaf_pos : (n, 3) float
     leaf_faces : (m, 3) int
-    trunk_pos : (t, 3) float
+    br : Branches
     weld_tol : float
         Absolute weld distance for leaf connectivity.
     rng : numpy.random.Generator
@@ -34,19 +88,20 @@ def bind_leaves(leaf_pos, leaf_faces, trunk_pos, *, weld_tol: float, rng):
     leaf_of_vertex : (n,) int64
     pivot : (l, 3) float64
         Petiole point per leaf.
-    bound : (l,) int64
-        Nearest trunk vertex to each pivot.
+    branch : (l,) int64
+        Branch each leaf is bound to.
+    s : (l,) float64
+        Arc length of the petiole's projection on that branch.
     phase : (l,) float64
         Per-leaf phase in [0, 1).
-    distance : (l,) float64
-        Pivot-to-trunk-vertex distance.
+    clearance : (l,) float64
+        Petiole distance to the branch surface.
     """
     wid = weld(leaf_pos, weld_tol)
     n_leaf, leaf = components(wid, leaf_faces)
-    kd = cKDTree(trunk_pos)
     edges = np.concatenate([leaf_faces[:, [0, 1]], leaf_faces[:, [1, 2]], leaf_faces[:, [2, 0]]])
     mid = 0.5 * (leaf_pos[edges[:, 0]] + leaf_pos[edges[:, 1]])
-    d, _ = kd.query(mid)
+    d, _, _ = capsule_distance(mid, br)
     owner = leaf[edges[:, 0]]
     # nearest edge per leaf; ties broken by edge order (stable)
     order = np.lexsort((np.arange(len(d)), d, owner))
@@ -54,6 +109,6 @@ def bind_leaves(leaf_pos, leaf_faces, trunk_pos, *, weld_tol: float, rng):
     best = np.full(n_leaf, -1, np.int64)
     best[owner[order][first]] = order[first]
     pivot = mid[best]
-    dist, bound = kd.query(pivot)
+    clearance, branch, s = capsule_distance(pivot, br)
     phase = rng.random(n_leaf)
-    return leaf, pivot, bound.astype(np.int64), phase, dist
+    return leaf, pivot, branch, s, phase, clearance

@@ -12,7 +12,7 @@ from .frames import branch_frames, pack_rows
 from .leaves import bind_leaves
 from .noise import encode_noise, spectral_noise
 from .params import WindParams
-from .weights import chains, data_rows, vertex_weights
+from .weights import branch_point_weights, chains, data_rows, vertex_weights
 
 __all__ = ["WindOptions", "wind"]
 
@@ -44,7 +44,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
     rng = ctx.rng("wind")
     root, offset, chain_length = chains(br)
     row_of_branch, row_branch = data_rows(br, root)
-    weights, rows, level_length, _, _ = vertex_weights(br, root, offset, chain_length,
+    weights, rows, level_length, att, brow = vertex_weights(br, root, offset, chain_length,
                                                        row_of_branch)
     levels = int(min(br.n_levels, MAX_LEVELS))
     # frames of each row from its chain root
@@ -58,17 +58,17 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
     leaves = tree.leaves
     if leaves is not None and leaves.n_faces:
         size = float(np.linalg.norm(np.ptp(tree.trunk.positions, axis=0))) or 1.0
-        leaf_of_vertex, pivot, bound, lphase, dist = bind_leaves(
-            leaves.positions, leaves.faces, tree.trunk.positions, weld_tol=1e-6 * size,
-            rng=rng)
-        leaf_weights = weights[bound][leaf_of_vertex]
-        leaf_rows = rows[bound][leaf_of_vertex]
+        leaf_of_vertex, pivot, lbranch, ls, lphase, clear = bind_leaves(
+            leaves.positions, leaves.faces, br, weld_tol=1e-6 * size, rng=rng)
+        lw, lr = branch_point_weights(br, lbranch, ls, offset, att, brow, level_length)
+        leaf_weights = lw[leaf_of_vertex]
+        leaf_rows = lr[leaf_of_vertex]
         leaf_pivot = np.concatenate([pivot[leaf_of_vertex], lphase[leaf_of_vertex, None]],
                                     axis=1).astype(np.float32)
-        leaf_branch = br.vertex_branch[bound]
-        far = dist > 0.05 * size
+        leaf_branch = lbranch
+        far = clear > 0.05 * size
         if far.any():
-            ctx.warn("wind", "leaf petiole is far (> 5% of the tree size) from any trunk vertex",
+            ctx.warn("wind", "leaf petiole is far (> 5% of the tree size) from any branch",
                      int(far.sum()))
         ctx.counts["leaves"] = int(len(pivot))
     else:

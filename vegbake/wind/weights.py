@@ -15,7 +15,7 @@ import numpy as np
 
 from ..tree import MAX_LEVELS, Branches
 
-__all__ = ["chains", "data_rows", "vertex_weights"]
+__all__ = ["chains", "data_rows", "vertex_weights", "branch_point_weights"]
 
 
 def _propagate(parent, init, step):
@@ -121,3 +121,29 @@ def vertex_weights(br: Branches, root, offset, chain_length, row_of_branch):
     self_w = np.clip((offset[vb] + br.vertex_s) / norm[vb], 0, 1)
     w = np.where(onehot[vb], self_w[:, None], w)
     return w.astype(np.float32), brow[vb], level_length, att, brow
+
+
+def branch_point_weights(br: Branches, branch, s, offset, att, brow, level_length):
+    """Weights and rows a trunk vertex at arc length ``s`` on ``branch`` would have.
+
+    Parameters
+    ----------
+    branch : (l,) int
+    s : (l,) float
+    offset, att, brow, level_length
+        From :func:`chains` and :func:`vertex_weights`.
+
+    Returns
+    -------
+    weights : (l, 4) float32
+    rows : (l, 4) int64
+    """
+    level = br.level[branch]
+    own = level < MAX_LEVELS
+    lv = np.minimum(level, MAX_LEVELS - 1)
+    norm = np.maximum(np.where(own, level_length[lv], 1.0), 1e-12)
+    w = att[branch].copy()
+    self_w = np.clip((offset[branch] + s) / norm, 0, 1)
+    onehot = np.eye(MAX_LEVELS, dtype=bool)[lv] & own[:, None]
+    w = np.where(onehot, self_w[:, None], w)
+    return w.astype(np.float32), brow[branch]

@@ -1,0 +1,764 @@
+"""The offscreen (and windowed) renderer: wgpu pipelines built from the glTF scene.
+
+Pass structure, once per frame (see docs/shaders.md):
+
+1. animation (compute, ``animate.comp.wgsl``): wind into per-primitive vertex buffers
+   (only with ``wind_path="compute"``; the vertex path evaluates ``wind.wgsl`` per pass);
+2. shadow map (depth only, fitted to the tree's bounds; alpha-tested leaves);
+3. early-Z for the leaves (depth only, alpha-tested);
+4. main (HDR rgba16float): bark, leaves (depth equal/less-equal, no writes), ground, sky;
+5. post: downsample, log-average luminance (compute), bright pass, separable bloom,
+   Reinhard tone mapping to 8-bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import shaders
+from ..errors import OptionsError
+from . import sky as skymodel
+from .gltf import Material, Primitive, Scene
+from .gpu import ANIMATED_STRIDE, WindData, WindAnimator, get_device, pack_rest_vertices
+
+__all__ = ["RenderOptions", "Camera", "Renderer", "WIND_PATHS", "compute_tangents",
+           "look_at", "perspective"]
+
+WIND_PATHS = ("compute", "vertex")
+HDR_FORMAT = "rgba16float"
+DEPTH_FORMAT = "depth32float"
+LDR_FORMAT = "rgba8unorm"
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """Everything a frame depends on besides the scene and the camera."""
+
+    width: int = 1024
+    height: int = 768
+    time: float = 0.0
+    sun_elevation: float = 30.0       # degrees
+    sun_azimuth: float = 200.0        # degrees about +Y (0 along +X, 90 along -Z)
+    turbidity: float = 3.0
+    translucency: bool = True
+    shadows: bool = True
+    specular: bool = True
+    wind: bool = True
+    wind_path: str = "compute"
+    shadow_size: int = 4096
+    bloom: float = 0.12
+    bloom_threshold: float = 1.5
+    key: float = 0.18
+    exposure: str = "rest"            # "rest": Lbar of the rest pose, fixed; "frame": per frame
+    ground: bool = True
+    strength_scale: float = 1.0
+
+    def __post_init__(self):
+        if self.wind_path not in WIND_PATHS:
+            raise OptionsError(f"wind path {self.wind_path!r} is invalid, it must be one of "
+                               f"{WIND_PATHS}", stage="viewer", fix="pass --wind-path compute")
+        if self.exposure not in ("rest", "frame"):
+            raise OptionsError(f"exposure {self.exposure!r} is invalid, it must be rest or frame",
+                               stage="viewer")
+        if self.width < 8 or self.height < 8 or self.width > 8192 or self.height > 8192:
+            raise OptionsError(f"size {self.width}x{self.height} is invalid (8..8192)",
+                               stage="viewer", fix="pass --size 1024x768")
+        if self.shadow_size < 16 or self.shadow_size > 8192:
+            raise OptionsError(f"shadow size {self.shadow_size} is invalid (16..8192)",
+                               stage="viewer", fix="pass --shadow-size 4096")
+
+
+@dataclass
+class Camera:
+    """An orbit camera: angles in degrees (azimuth as the sun's), distance in metres."""
+
+    target: np.ndarray
+    azimuth: float = 20.0
+    elevation: float = 8.0
+    distance: float = 10.0
+    fov: float = 40.0
+
+    @classmethod
+    def fit(cls, scene: Scene, *, azimuth: float = 20.0, elevation: float = 8.0, fov: float = 40.0,
+            aspect: float = 4 / 3) -> "Camera":
+        lo, hi = scene.bounds
+        center = (lo + hi) / 2
+        radius = float(np.linalg.norm(hi - lo)) / 2
+        half = math.radians(fov) / 2
+        half = min(half, math.atan(math.tan(half) * aspect))
+        return cls(target=center, azimuth=azimuth, elevation=elevation,
+                   distance=radius / math.sin(half) * 1.05, fov=fov)
+
+    @property
+    def eye(self) -> np.ndarray:
+        e, a = math.radians(self.elevation), math.radians(self.azimuth)
+        return self.target + self.distance * np.array(
+            [math.cos(e) * math.cos(a), math.sin(e), -math.cos(e) * math.sin(a)])
+
+    def view_proj(self, aspect: float, near_far=None) -> np.ndarray:
+        near = max(self.distance * 0.01, 0.01)
+        far = self.distance * 10 + 100
+        if near_far:
+            near, far = near_far
+        return perspective(self.fov, aspect, near, far) @ look_at(self.eye, self.target)
+
+
+def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
+    f = np.asarray(target, float) - np.asarray(eye, float)
+    f /= np.linalg.norm(f)
+    u = np.asarray(up, float)
+    if abs(f @ u) > 0.999:
+        u = np.array([0.0, 0.0, 1.0])
+    s = np.cross(f, u)
+    s /= np.linalg.norm(s)
+    u = np.cross(s, f)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+    m[:3, 3] = -m[:3, :3] @ np.asarray(eye, float)
+    return m
+
+
+def perspective(fov_deg, aspect, near, far) -> np.ndarray:
+    """Right-handed perspective to wgpu clip space (depth 0..1)."""
+    f = 1.0 / math.tan(math.radians(fov_deg) / 2)
+    m = np.zeros((4, 4))
+    m[0, 0] = f / aspect
+    m[1, 1] = f
+    m[2, 2] = far / (near - far)
+    m[2, 3] = near * far / (near - far)
+    m[3, 2] = -1.0
+    return m
+
+
+def orthographic(half, near, far) -> np.ndarray:
+    m = np.eye(4)
+    m[0, 0] = m[1, 1] = 1.0 / half
+    m[2, 2] = 1.0 / (near - far)
+    m[2, 3] = near / (near - far)
+    return m
+
+
+def compute_tangents(positions, normals, uvs, indices) -> np.ndarray:
+    """Per-vertex tangents (n, 4) from UV gradients (handedness in w), vectorised."""
+    tri = indices.reshape(-1, 3)
+    p = positions[tri].astype(np.float64)
+    w = uvs[tri].astype(np.float64)
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    d1, d2 = w[:, 1] - w[:, 0], w[:, 2] - w[:, 0]
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    r = np.where(np.abs(det) > 1e-12, 1.0 / np.where(det == 0, 1, det), 0.0)[:, None]
+    t = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * r
+    b = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * r
+    tan = np.zeros((len(positions), 3))
+    bit = np.zeros((len(positions), 3))
+    for k in range(3):
+        np.add.at(tan, tri[:, k], t)
+        np.add.at(bit, tri[:, k], b)
+    n = normals.astype(np.float64)
+    tan -= n * np.sum(n * tan, axis=1, keepdims=True)
+    bad = np.linalg.norm(tan, axis=1) < 1e-12
+    fallback = np.cross(n, [0.0, 0.0, 1.0])
+    fallback[np.linalg.norm(fallback, axis=1) < 1e-6] = (1, 0, 0)
+    tan[bad] = fallback[bad]
+    tan /= np.linalg.norm(tan, axis=1, keepdims=True)
+    hand = np.where(np.sum(np.cross(n, tan) * bit, axis=1) < 0, -1.0, 1.0)
+    return np.concatenate([tan, hand[:, None]], axis=1).astype(np.float32)
+
+
+def _mips(img: np.ndarray):
+    levels = [img]
+    while min(levels[-1].shape[:2]) > 1:
+        a = levels[-1]
+        h, w = a.shape[0] // 2 * 2, a.shape[1] // 2 * 2
+        a = a[:h, :w]
+        levels.append(0.25 * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2]))
+    return levels
+
+
+class _GpuPrimitive:
+    pass
+
+
+class Renderer:
+    """Renders a :class:`Scene` offscreen (:meth:`render`) or into a canvas (:meth:`draw`).
+
+    Parameters
+    ----------
+    scene : Scene
+    options : RenderOptions
+    device : wgpu device, optional (default: :func:`vegbake.viewer.gpu.get_device`)
+    """
+
+    def __init__(self, scene: Scene, options: RenderOptions = RenderOptions(), *, device=None,
+                 output_format: str = LDR_FORMAT):
+        import wgpu
+
+        self.wgpu = wgpu
+        self.scene = scene
+        self.device = device or get_device()
+        self.output_format = output_format
+        self.options = options
+        self.camera = Camera.fit(scene, aspect=options.width / options.height)
+        self.params = dict(scene.wind.params) if scene.wind else None
+        self._stats_valid = False
+        self._build_static()
+        self._build_pipelines()
+        self._build_targets(options.width, options.height)
+        self._build_shadow(options.shadow_size)
+
+    # ------------------------------------------------------------------ resources
+    def _buffer(self, array, usage):
+        data = np.ascontiguousarray(array).tobytes()
+        return self.device.create_buffer_with_data(data=data, usage=usage)
+
+    def _texture(self, img, *, fallback):
+        wgpu = self.wgpu
+        if img is None:
+            img = np.asarray(fallback, np.float32).reshape(1, 1, -1)
+        img = np.asarray(img, np.float32)
+        rgba = np.ones(img.shape[:2] + (4,), np.float32)
+        c = img.shape[2]
+        rgba[..., : min(c, 4)] = img[..., :4]
+        if c == 1:
+            rgba[..., 1:3] = img[..., :1]
+        levels = _mips(rgba)
+        h, w = rgba.shape[:2]
+        tex = self.device.create_texture(size=(w, h, 1), format="rgba16float",
+                                         mip_level_count=len(levels),
+                                         usage=wgpu.TextureUsage.TEXTURE_BINDING
+                                         | wgpu.TextureUsage.COPY_DST)
+        for lvl, a in enumerate(levels):
+            lh, lw = a.shape[:2]
+            self.device.queue.write_texture(
+                {"texture": tex, "mip_level": lvl}, a.astype(np.float16).tobytes(),
+                {"bytes_per_row": lw * 8, "rows_per_image": lh}, (lw, lh, 1))
+        return tex.create_view()
+
+    def _build_static(self):
+        wgpu = self.wgpu
+        dev = self.device
+        BU = wgpu.BufferUsage
+        scene = self.scene
+        self.wind = None
+        if scene.wind is not None:
+            self.wind = WindData.create(dev, branch_table=scene.wind.branch_table,
+                                        noise=scene.wind.noise, params=scene.wind.params,
+                                        levels=scene.wind.levels)
+        self.gpu_prims = []
+        lo, hi = scene.bounds
+        self.bounds = (lo.astype(np.float64), hi.astype(np.float64))
+        for prim in scene.primitives:
+            g = _GpuPrimitive()
+            g.prim = prim
+            g.leaves = prim.is_leaves
+            n = len(prim.positions)
+            g.n_vertices = n
+            g.n_indices = len(prim.indices)
+            tangents = prim.tangents if prim.tangents is not None else compute_tangents(
+                prim.positions, prim.normals, prim.uvs, prim.indices)
+            colors = np.ones((n, 4), np.float32)
+            if prim.colors is not None:
+                colors[:, :3] = prim.colors
+            weights = prim.weights if prim.weights is not None else np.zeros((n, 4), np.float32)
+            rows = prim.rows if prim.rows is not None else -np.ones((n, 4), np.float32)
+            pivots = prim.pivots if prim.pivots is not None else np.concatenate(
+                [prim.positions, np.zeros((n, 1), np.float32)], axis=1)
+            g.has_wind = self.wind is not None and prim.weights is not None and prim.rows is not None
+            V = BU.VERTEX
+            g.index = self._buffer(prim.indices.astype(np.uint32), BU.INDEX)
+            g.position = self._buffer(prim.positions.astype(np.float32), V)
+            g.normal = self._buffer(prim.normals.astype(np.float32), V)
+            g.tangent = self._buffer(tangents.astype(np.float32), V)
+            g.uv = self._buffer(prim.uvs.astype(np.float32), V)
+            g.color = self._buffer(colors, V)
+            g.weights = self._buffer(weights.astype(np.float32), V)
+            g.rows = self._buffer(rows.astype(np.float32), V)
+            g.pivot = self._buffer(pivots.astype(np.float32), V)
+            rest = np.zeros((n, 3, 4), np.float32)
+            rest[:, 0, :3], rest[:, 0, 3] = prim.positions, 1.0
+            rest[:, 1, :3] = prim.normals
+            rest[:, 2] = tangents
+            g.static = self._buffer(rest, V)           # AnimatedVertex layout, rest pose
+            if g.has_wind:
+                g.rest = dev.create_buffer_with_data(
+                    data=pack_rest_vertices(prim.positions, prim.normals, weights, rows,
+                                            tangents, pivots if g.leaves else None),
+                    usage=BU.STORAGE)
+                g.animated = dev.create_buffer(size=max(n, 1) * ANIMATED_STRIDE,
+                                               usage=BU.STORAGE | BU.VERTEX)
+            self.gpu_prims.append(g)
+        # ground disc under the tree
+        center = (lo + hi) / 2
+        r = float(np.linalg.norm(hi - lo)) * 1.5
+        ang = np.linspace(0, 2 * np.pi, 49)[:-1]
+        ring = np.stack([center[0] + r * np.cos(ang), np.full_like(ang, lo[1]),
+                         center[2] + r * np.sin(ang)], axis=1)
+        verts = np.concatenate([[[center[0], lo[1], center[2]]], ring]).astype(np.float32)
+        idx = np.array([[0, 1 + (i + 1) % 48, 1 + i] for i in range(48)], np.uint32).reshape(-1)
+        self.ground_vb = self._buffer(verts, BU.VERTEX)
+        self.ground_ib = self._buffer(idx, BU.INDEX)
+        self.ground_n = len(idx)
+
+    def _build_pipelines(self):
+        wgpu = self.wgpu
+        dev = self.device
+        SS = wgpu.ShaderStage
+        VF = SS.VERTEX | SS.FRAGMENT
+        self.frame_layout = dev.create_bind_group_layout(entries=[
+            {"binding": 0, "visibility": VF, "buffer": {"type": "uniform"}},
+            {"binding": 1, "visibility": SS.FRAGMENT,
+             "texture": {"sample_type": "depth", "view_dimension": "2d"}},
+            {"binding": 2, "visibility": SS.FRAGMENT, "sampler": {"type": "comparison"}},
+            {"binding": 3, "visibility": SS.FRAGMENT, "sampler": {"type": "filtering"}},
+        ])
+        tex_entry = {"sample_type": "float", "view_dimension": "2d"}
+        self.material_layout = dev.create_bind_group_layout(entries=[
+            {"binding": 0, "visibility": SS.FRAGMENT, "buffer": {"type": "uniform"}}] + [
+            {"binding": i, "visibility": SS.FRAGMENT, "texture": tex_entry} for i in range(1, 6)])
+        self.wind_layout = dev.create_bind_group_layout(entries=WindData.layout_entries(SS.VERTEX))
+        self.pl_animated = dev.create_pipeline_layout(
+            bind_group_layouts=[self.frame_layout, self.material_layout])
+        self.pl_wind = dev.create_pipeline_layout(
+            bind_group_layouts=[self.frame_layout, self.material_layout, self.wind_layout])
+        mod = lambda name: dev.create_shader_module(  # noqa: E731
+            label=name, code=shaders.load(name, "wgsl", WIND_GROUP=2))
+        self.mod_vert = mod("tree.vert.wgsl")
+        self.mod_leaves = mod("leaves.frag.wgsl")
+        self.mod_bark = mod("bark.frag.wgsl")
+        self.mod_ground = mod("ground.wgsl")
+        self.animators = {}
+        if self.wind is not None:
+            self.animators = {False: WindAnimator(dev, leaves=False),
+                              True: WindAnimator(dev, leaves=True)}
+            for g in self.gpu_prims:
+                if g.has_wind:
+                    g.anim_bind = self.animators[g.leaves].bind(self.wind, g.rest, g.animated)
+            self.wind_bind = dev.create_bind_group(layout=self.wind_layout,
+                                                   entries=self.wind.bind_entries())
+        self.samplers = {
+            "material": dev.create_sampler(address_mode_u="repeat", address_mode_v="repeat",
+                                           mag_filter="linear", min_filter="linear",
+                                           mipmap_filter="linear"),
+            "shadow": dev.create_sampler(compare="less-equal", mag_filter="linear",
+                                         min_filter="linear"),
+            "clamp": dev.create_sampler(mag_filter="linear", min_filter="linear"),
+        }
+        for g in self.gpu_prims:
+            g.material_buf, g.material_bind = self._material(g)
+        self._pipelines = {}
+        # sky and post
+        self.sky_layout = dev.create_bind_group_layout(entries=[
+            {"binding": 0, "visibility": VF, "buffer": {"type": "uniform"}}])
+        self.sky_buf = dev.create_buffer(size=64 + 16 * 7, usage=wgpu.BufferUsage.UNIFORM
+                                         | wgpu.BufferUsage.COPY_DST)
+        self.sky_bind = dev.create_bind_group(layout=self.sky_layout, entries=[
+            {"binding": 0, "resource": {"buffer": self.sky_buf}}])
+        sky_mod = dev.create_shader_module(label="sky", code=shaders.load("sky.wgsl"))
+        self.sky_pipe = dev.create_render_pipeline(
+            layout=dev.create_pipeline_layout(bind_group_layouts=[self.sky_layout]),
+            vertex={"module": sky_mod, "entry_point": "vs_sky"},
+            fragment={"module": sky_mod, "entry_point": "fs_sky",
+                      "targets": [{"format": HDR_FORMAT}]},
+            primitive={"topology": "triangle-list"},
+            depth_stencil={"format": DEPTH_FORMAT, "depth_write_enabled": False,
+                           "depth_compare": "less-equal"})
+        self.post_layout = dev.create_bind_group_layout(entries=[
+            {"binding": 0, "visibility": SS.FRAGMENT, "buffer": {"type": "uniform"}},
+            {"binding": 1, "visibility": SS.FRAGMENT, "texture": tex_entry},
+            {"binding": 2, "visibility": SS.FRAGMENT, "sampler": {"type": "filtering"}},
+            {"binding": 3, "visibility": SS.FRAGMENT, "buffer": {"type": "read-only-storage"}},
+            {"binding": 4, "visibility": SS.FRAGMENT, "texture": tex_entry}])
+        post_mod = dev.create_shader_module(label="post", code=shaders.load("post.wgsl"))
+        post_pl = dev.create_pipeline_layout(bind_group_layouts=[self.post_layout])
+
+        def post_pipe(entry, fmt):
+            return dev.create_render_pipeline(
+                layout=post_pl, vertex={"module": post_mod, "entry_point": "vs_fullscreen"},
+                fragment={"module": post_mod, "entry_point": entry, "targets": [{"format": fmt}]},
+                primitive={"topology": "triangle-list"})
+
+        self.post_pipes = {"downsample": post_pipe("fs_downsample", HDR_FORMAT),
+                           "bright": post_pipe("fs_bright", HDR_FORMAT),
+                           "blur": post_pipe("fs_blur", HDR_FORMAT),
+                           "tonemap": post_pipe("fs_tonemap", self.output_format)}
+        lum_mod = dev.create_shader_module(label="luminance",
+                                           code=shaders.load("luminance.comp.wgsl"))
+        self.lum_pipe = dev.create_compute_pipeline(
+            layout="auto", compute={"module": lum_mod, "entry_point": "cs_luminance"})
+        self.stats_buf = dev.create_buffer(size=16, usage=wgpu.BufferUsage.STORAGE
+                                           | wgpu.BufferUsage.COPY_SRC | wgpu.BufferUsage.COPY_DST)
+        self.frame_buf = dev.create_buffer(size=256, usage=wgpu.BufferUsage.UNIFORM
+                                           | wgpu.BufferUsage.COPY_DST)
+        self.shadow_frame_buf = dev.create_buffer(size=256, usage=wgpu.BufferUsage.UNIFORM
+                                                  | wgpu.BufferUsage.COPY_DST)
+        self.post_bufs = [dev.create_buffer(size=32, usage=wgpu.BufferUsage.UNIFORM
+                                            | wgpu.BufferUsage.COPY_DST) for _ in range(5)]
+        self.ground_pipe = dev.create_render_pipeline(
+            layout=dev.create_pipeline_layout(bind_group_layouts=[self.frame_layout]),
+            vertex={"module": self.mod_ground, "entry_point": "vs_ground",
+                    "buffers": [{"array_stride": 12, "attributes": [
+                        {"format": "float32x3", "offset": 0, "shader_location": 0}]}]},
+            fragment={"module": self.mod_ground, "entry_point": "fs_ground",
+                      "targets": [{"format": HDR_FORMAT}]},
+            primitive={"topology": "triangle-list", "cull_mode": "none"},
+            depth_stencil={"format": DEPTH_FORMAT, "depth_write_enabled": True,
+                           "depth_compare": "less"})
+
+    def _material(self, g):
+        wgpu = self.wgpu
+        m: Material = g.prim.material
+        o = self.options
+        has_hl2 = m.hl2 is not None and g.leaves
+        alpha_test = g.leaves or m.alpha_mode == "MASK"
+        f = np.zeros(20, np.float32)
+        f[0:4] = m.base_color
+        f[4:7] = m.translucency_color
+        f[7] = m.alpha_cutoff
+        f[8:11] = m.hl2_scale
+        f[12:15] = m.hl2_bias
+        f[16:20] = [m.roughness, m.eta, m.normal_scale, m.specular]
+        u = np.array([int(g.leaves), int(g.prim.colors is not None), int(has_hl2),
+                      int(alpha_test)], np.uint32)
+        buf = self.device.create_buffer_with_data(data=f.tobytes() + u.tobytes(),
+                                                  usage=wgpu.BufferUsage.UNIFORM)
+        back = m.back_albedo if m.back_albedo is not None else (
+            m.albedo[..., :3] if m.albedo is not None else None)
+        views = [self._texture(m.albedo, fallback=(1, 1, 1, 1)),
+                 self._texture(m.normal, fallback=(0.5, 0.5, 1.0)),
+                 self._texture(m.hl2, fallback=(0, 0, 0)),
+                 self._texture(m.translucency, fallback=(1, 1, 1)),
+                 self._texture(back, fallback=(1, 1, 1))]
+        bind = self.device.create_bind_group(layout=self.material_layout, entries=[
+            {"binding": 0, "resource": {"buffer": buf}}] + [
+            {"binding": i + 1, "resource": v} for i, v in enumerate(views)])
+        return buf, bind
+
+    def _vertex_state(self, leaves: bool, wind_path: str):
+        if wind_path == "vertex":
+            fmt = [("float32x3", 12), ("float32x3", 12), ("float32x4", 16), ("float32x2", 8),
+                   ("float32x4", 16), ("float32x4", 16), ("float32x4", 16)]
+            if leaves:
+                fmt.append(("float32x4", 16))
+            buffers = [{"array_stride": s, "attributes": [
+                {"format": f, "offset": 0, "shader_location": i}]} for i, (f, s) in enumerate(fmt)]
+            entry = "vs_leaves_wind" if leaves else "vs_bark_wind"
+        else:
+            buffers = [{"array_stride": ANIMATED_STRIDE, "attributes": [
+                {"format": "float32x4", "offset": 0, "shader_location": 0},
+                {"format": "float32x4", "offset": 16, "shader_location": 1},
+                {"format": "float32x4", "offset": 32, "shader_location": 2}]},
+                {"array_stride": 8, "attributes": [
+                    {"format": "float32x2", "offset": 0, "shader_location": 3}]},
+                {"array_stride": 16, "attributes": [
+                    {"format": "float32x4", "offset": 0, "shader_location": 4}]}]
+            entry = "vs_animated"
+        return {"module": self.mod_vert, "entry_point": entry, "buffers": buffers}
+
+    def _pipeline(self, kind: str, leaves: bool, wind_path: str):
+        """kind: main, prepass or shadow."""
+        key = (kind, leaves, wind_path)
+        if key in self._pipelines:
+            return self._pipelines[key]
+        layout = self.pl_wind if wind_path == "vertex" else self.pl_animated
+        frag_mod = self.mod_leaves if leaves else self.mod_bark
+        depth = {"format": DEPTH_FORMAT, "depth_write_enabled": True, "depth_compare": "less"}
+        fragment = None
+        if kind == "main":
+            fragment = {"module": frag_mod, "entry_point": "fs_leaves" if leaves else "fs_bark",
+                        "targets": [{"format": HDR_FORMAT}]}
+            if leaves:
+                depth = {"format": DEPTH_FORMAT, "depth_write_enabled": False,
+                         "depth_compare": "less-equal"}
+        elif leaves:
+            fragment = {"module": self.mod_leaves, "entry_point": "fs_leaves_depth",
+                        "targets": []}
+        if kind == "shadow":
+            depth = dict(depth, depth_bias=2, depth_bias_slope_scale=2.0)
+        pipe = self.device.create_render_pipeline(
+            layout=layout, vertex=self._vertex_state(leaves, wind_path), fragment=fragment,
+            primitive={"topology": "triangle-list", "cull_mode": "none"},
+            depth_stencil=depth)
+        self._pipelines[key] = pipe
+        return pipe
+
+    def _build_targets(self, width, height):
+        wgpu = self.wgpu
+        TU = wgpu.TextureUsage
+        dev = self.device
+        self.size = (int(width), int(height))
+        w, h = self.size
+        hw, hh = max(w // 2, 1), max(h // 2, 1)
+        mk = lambda sz, fmt, usage: dev.create_texture(size=(sz[0], sz[1], 1), format=fmt,  # noqa
+                                                       usage=usage)
+        self.hdr = mk((w, h), HDR_FORMAT, TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING | TU.COPY_SRC)
+        self.depth = mk((w, h), DEPTH_FORMAT, TU.RENDER_ATTACHMENT)
+        self.half = mk((hw, hh), HDR_FORMAT, TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
+        self.blur_a = mk((hw, hh), HDR_FORMAT, TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
+        self.blur_b = mk((hw, hh), HDR_FORMAT, TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
+        self.ldr = mk((w, h), self.output_format, TU.RENDER_ATTACHMENT | TU.COPY_SRC)
+        views = {k: getattr(self, k).create_view() for k in ("hdr", "half", "blur_a", "blur_b")}
+        self.views = views
+        self.lum_bind = dev.create_bind_group(layout=self.lum_pipe.get_bind_group_layout(0), entries=[
+            {"binding": 0, "resource": views["half"]},
+            {"binding": 1, "resource": {"buffer": self.stats_buf}}])
+
+        def pb(i, src, bloom="blur_a"):
+            return dev.create_bind_group(layout=self.post_layout, entries=[
+                {"binding": 0, "resource": {"buffer": self.post_bufs[i]}},
+                {"binding": 1, "resource": views[src]},
+                {"binding": 2, "resource": self.samplers["clamp"]},
+                {"binding": 3, "resource": {"buffer": self.stats_buf}},
+                {"binding": 4, "resource": views[bloom]}])
+
+        # downsample (hdr -> half), bright (half -> blur_a), blur h (a -> b), blur v (b -> a),
+        # tonemap (hdr + blur_a -> out); the bloom slot of a pass never aliases its target.
+        self.post_binds = [pb(0, "hdr", "blur_b"), pb(1, "half", "blur_b"),
+                           pb(2, "blur_a", "half"), pb(3, "blur_b", "half"), pb(4, "hdr", "blur_a")]
+        self._stats_valid = False
+
+    def _build_shadow(self, size):
+        wgpu = self.wgpu
+        dev = self.device
+        self.shadow_size = int(size)
+        self.shadow_tex = dev.create_texture(size=(size, size, 1), format=DEPTH_FORMAT,
+                                             usage=wgpu.TextureUsage.RENDER_ATTACHMENT
+                                             | wgpu.TextureUsage.TEXTURE_BINDING)
+        self.shadow_view = self.shadow_tex.create_view()
+        dummy = dev.create_texture(size=(1, 1, 1), format=DEPTH_FORMAT,
+                                   usage=wgpu.TextureUsage.TEXTURE_BINDING
+                                   | wgpu.TextureUsage.RENDER_ATTACHMENT)
+        self._dummy_shadow = dummy
+        common = [{"binding": 2, "resource": self.samplers["shadow"]},
+                  {"binding": 3, "resource": self.samplers["material"]}]
+        self.frame_bind = dev.create_bind_group(layout=self.frame_layout, entries=[
+            {"binding": 0, "resource": {"buffer": self.frame_buf}},
+            {"binding": 1, "resource": self.shadow_view}] + common)
+        self.shadow_frame_bind = dev.create_bind_group(layout=self.frame_layout, entries=[
+            {"binding": 0, "resource": {"buffer": self.shadow_frame_buf}},
+            {"binding": 1, "resource": dummy.create_view()}] + common)
+
+    # ------------------------------------------------------------------ per frame
+    def set_options(self, **changes):
+        """Change options between frames (size and shadow size rebuild their targets)."""
+        old = self.options
+        self.options = dataclasses.replace(old, **changes)
+        if (self.options.width, self.options.height) != (old.width, old.height):
+            self._build_targets(self.options.width, self.options.height)
+        if self.options.shadow_size != old.shadow_size:
+            self._build_shadow(self.options.shadow_size)
+        self._stats_valid = False
+
+    def set_params(self, params: dict):
+        """New artist wind parameters (the glTF extension's ``parameters`` schema)."""
+        self.params = dict(params)
+
+    def light_matrix(self) -> np.ndarray:
+        o = self.options
+        sun = skymodel.sun_direction(o.sun_elevation, o.sun_azimuth)
+        lo, hi = self.bounds
+        center = (lo + hi) / 2
+        margin = 0.0
+        if self.params is not None:
+            margin = float(np.sum(np.abs(self.params["amplitude"]))) * 2 * max(
+                abs(self.params["strength"]) * o.strength_scale, 1.0) + 0.05 * float(
+                np.linalg.norm(hi - lo))
+        radius = float(np.linalg.norm(hi - lo)) / 2 + margin
+        eye = center + sun * radius * 2
+        return orthographic(radius, radius * 0.5, radius * 3.5) @ look_at(eye, center)
+
+    def _write_uniforms(self, camera: Camera, *, time: float, wind_on: bool):
+        o = self.options
+        w, h = self.size
+        vp = camera.view_proj(w / h)
+        lvp = self.light_matrix()
+        sun = skymodel.sun_direction(o.sun_elevation, o.sun_azimuth)
+        sun_rgb = skymodel.sun_color(sun, o.turbidity)
+        ambient = skymodel.ambient_color(sun, o.turbidity)
+        flags = np.array([int(o.translucency), int(o.shadows), int(o.specular), 0], np.uint32)
+
+        def frame_bytes(view_proj):
+            f = np.zeros(48, np.float32)
+            f[0:16] = view_proj.T.reshape(-1)
+            f[16:32] = lvp.T.reshape(-1)
+            f[32:35] = camera.eye
+            f[36:39] = sun
+            f[39] = 1.0 / self.shadow_size
+            f[40:43] = sun_rgb
+            f[43] = 0.0005
+            f[44:47] = ambient
+            return f.tobytes() + flags.tobytes()
+
+        q = self.device.queue
+        q.write_buffer(self.frame_buf, 0, frame_bytes(vp))
+        q.write_buffer(self.shadow_frame_buf, 0, frame_bytes(lvp))
+        coef, zen = skymodel.sky_uniform_values(sun, o.turbidity)
+        s = np.zeros(16 + 4 * 7, np.float32)
+        s[0:16] = np.linalg.inv(vp).T.reshape(-1)
+        s[16:19] = sun
+        s[19] = 1.0
+        for i in range(5):
+            s[20 + 4 * i: 23 + 4 * i] = coef[i]
+        s[40:43] = zen
+        q.write_buffer(self.sky_buf, 0, s.tobytes())
+        hw, hh = self.half.size[:2]
+        srgb = 0.0 if self.output_format.endswith("srgb") else 1.0
+        post = [(1 / w, 1 / h, 0, 0), (1 / hw, 1 / hh, 0, 0), (1 / hw, 1 / hh, 1, 0),
+                (1 / hw, 1 / hh, 0, 1), (1 / w, 1 / h, 0, 0)]
+        for buf, tex in zip(self.post_bufs, post):
+            q.write_buffer(buf, 0, np.array(list(tex) + [o.key, o.bloom, o.bloom_threshold, srgb],
+                                            np.float32).tobytes())
+        if self.wind is not None:
+            params = self.params or self.wind.params
+            self.wind.update(self.device, time=time, params=params,
+                             strength_scale=o.strength_scale if wind_on else 0.0)
+
+    def _encode_scene(self, enc, *, wind_on: bool, path: str):
+        """Animation, shadow, early-Z and main passes into self.hdr."""
+        o = self.options
+        use_vertex = wind_on and path == "vertex" and self.wind is not None
+
+        def vertex_path(g):
+            return "vertex" if (use_vertex and g.has_wind) else "compute"
+
+        if wind_on and path == "compute":
+            for g in self.gpu_prims:
+                if g.has_wind:
+                    self.animators[g.leaves].encode(enc, g.anim_bind, g.n_vertices)
+
+        def draw(rp, g, kind):
+            vp = vertex_path(g)
+            rp.set_pipeline(self._pipeline(kind, g.leaves, vp))
+            rp.set_bind_group(1, g.material_bind)
+            if vp == "vertex":
+                rp.set_bind_group(2, self.wind_bind)
+                for i, b in enumerate([g.position, g.normal, g.tangent, g.uv, g.color,
+                                       g.weights, g.rows] + ([g.pivot] if g.leaves else [])):
+                    rp.set_vertex_buffer(i, b)
+            else:
+                src = g.animated if (wind_on and g.has_wind) else g.static
+                rp.set_vertex_buffer(0, src)
+                rp.set_vertex_buffer(1, g.uv)
+                rp.set_vertex_buffer(2, g.color)
+            rp.set_index_buffer(g.index, "uint32")
+            rp.draw_indexed(g.n_indices)
+
+        if o.shadows:
+            rp = enc.begin_render_pass(color_attachments=[], depth_stencil_attachment={
+                "view": self.shadow_view, "depth_clear_value": 1.0, "depth_load_op": "clear",
+                "depth_store_op": "store"})
+            rp.set_bind_group(0, self.shadow_frame_bind)
+            for g in self.gpu_prims:
+                draw(rp, g, "shadow")
+            rp.end()
+        # early-Z for the leaves
+        rp = enc.begin_render_pass(color_attachments=[], depth_stencil_attachment={
+            "view": self.depth.create_view(), "depth_clear_value": 1.0, "depth_load_op": "clear",
+            "depth_store_op": "store"})
+        rp.set_bind_group(0, self.frame_bind)
+        for g in self.gpu_prims:
+            if g.leaves:
+                draw(rp, g, "prepass")
+        rp.end()
+        rp = enc.begin_render_pass(color_attachments=[{
+            "view": self.views["hdr"], "clear_value": (0, 0, 0, 1), "load_op": "clear",
+            "store_op": "store"}], depth_stencil_attachment={
+            "view": self.depth.create_view(), "depth_load_op": "load", "depth_store_op": "store"})
+        rp.set_bind_group(0, self.frame_bind)
+        for g in self.gpu_prims:
+            if not g.leaves:
+                draw(rp, g, "main")
+        for g in self.gpu_prims:
+            if g.leaves:
+                draw(rp, g, "main")
+        if o.ground:
+            rp.set_pipeline(self.ground_pipe)
+            rp.set_vertex_buffer(0, self.ground_vb)
+            rp.set_index_buffer(self.ground_ib, "uint32")
+            rp.draw_indexed(self.ground_n)
+        rp.set_pipeline(self.sky_pipe)
+        rp.set_bind_group(0, self.sky_bind)
+        rp.draw(3)
+        rp.end()
+
+    def _fullscreen(self, enc, pipe, bind, view):
+        rp = enc.begin_render_pass(color_attachments=[{
+            "view": view, "clear_value": (0, 0, 0, 1), "load_op": "clear", "store_op": "store"}])
+        rp.set_pipeline(self.post_pipes[pipe])
+        rp.set_bind_group(0, bind)
+        rp.draw(3)
+        rp.end()
+
+    def _encode_stats(self, enc):
+        self._fullscreen(enc, "downsample", self.post_binds[0], self.views["half"])
+        cp = enc.begin_compute_pass()
+        cp.set_pipeline(self.lum_pipe)
+        cp.set_bind_group(0, self.lum_bind)
+        cp.dispatch_workgroups(1)
+        cp.end()
+
+    def _encode_post(self, enc, out_view, *, stats: bool):
+        if stats:
+            self._encode_stats(enc)
+        else:
+            self._fullscreen(enc, "downsample", self.post_binds[0], self.views["half"])
+        self._fullscreen(enc, "bright", self.post_binds[1], self.views["blur_a"])
+        self._fullscreen(enc, "blur", self.post_binds[2], self.views["blur_b"])
+        self._fullscreen(enc, "blur", self.post_binds[3], self.views["blur_a"])
+        self._fullscreen(enc, "tonemap", self.post_binds[4], out_view)
+
+    def encode_frame(self, out_view, *, camera: Camera | None = None, time: float | None = None):
+        """Submit one full frame into ``out_view`` (a view of ``output_format``)."""
+        o = self.options
+        camera = camera or self.camera
+        t = o.time if time is None else float(time)
+        wind_on = o.wind and self.wind is not None
+        if o.exposure == "rest" and not self._stats_valid:
+            # Lbar of the rest pose: a fixed exposure, so moving leaves never change the sky.
+            self._write_uniforms(camera, time=t, wind_on=False)
+            enc = self.device.create_command_encoder()
+            self._encode_scene(enc, wind_on=False, path="compute")
+            self._encode_stats(enc)
+            self.device.queue.submit([enc.finish()])
+            self._stats_valid = True
+        self._write_uniforms(camera, time=t, wind_on=wind_on)
+        enc = self.device.create_command_encoder()
+        self._encode_scene(enc, wind_on=wind_on, path=o.wind_path)
+        self._encode_post(enc, out_view, stats=o.exposure == "frame")
+        self.device.queue.submit([enc.finish()])
+
+    def invalidate_exposure(self):
+        self._stats_valid = False
+
+    def _read_texture(self, tex, bpp, dtype, channels=4):
+        wgpu = self.wgpu
+        w, h = tex.size[:2]
+        bpr = (w * bpp + 255) // 256 * 256
+        buf = self.device.create_buffer(size=bpr * h, usage=wgpu.BufferUsage.COPY_DST
+                                        | wgpu.BufferUsage.MAP_READ)
+        enc = self.device.create_command_encoder()
+        enc.copy_texture_to_buffer({"texture": tex}, {"buffer": buf, "bytes_per_row": bpr,
+                                                      "rows_per_image": h}, (w, h, 1))
+        self.device.queue.submit([enc.finish()])
+        buf.map_sync(wgpu.MapMode.READ)
+        raw = np.frombuffer(bytes(buf.read_mapped()), np.uint8).reshape(h, bpr)[:, : w * bpp]
+        buf.unmap()
+        buf.destroy()
+        return raw.copy().view(dtype).reshape(h, w, channels)
+
+    def render(self, *, camera: Camera | None = None, time: float | None = None,
+               hdr: bool = False) -> np.ndarray:
+        """One frame offscreen: (h, w, 4) uint8 sRGB, or with ``hdr`` the linear float frame."""
+        self.encode_frame(self.ldr.create_view(), camera=camera, time=time)
+        if hdr:
+            return self._read_texture(self.hdr, 8, np.float16).astype(np.float32)
+        return self._read_texture(self.ldr, 4, np.uint8)
+
+    def stats(self) -> tuple:
+        from .gpu import read_buffer
+
+        v = np.frombuffer(read_buffer(self.device, self.stats_buf, 16), np.float32)
+        return float(v[0]), float(v[1])

@@ -335,7 +335,7 @@ def test_face_index_out_of_range(tmp_path):
     with pytest.raises(InvalidMeshError) as ei:
         load(path)
     assert_one_line_error(ei, InvalidMeshError, path, "line 6", "out of range",
-                          "2 bad vertex indices in 2 face lines")
+                          "2 bad vertex indices on 2 face lines")
 
 
 def test_uv_index_out_of_range(tmp_path):
@@ -484,3 +484,79 @@ def test_glb_mirrored_node_keeps_winding(tmp_path):
     n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     centre = p.mean(axis=1)
     assert np.all(np.einsum("ij,ij->i", n, centre) > 0)  # still facing outwards
+
+
+def test_matches_trimesh_on_a_random_single_object(tmp_path):
+    import trimesh
+
+    rng = np.random.default_rng(7)
+    v = rng.normal(size=(60, 3))
+    vt = rng.random((30, 2))
+    vn = rng.normal(size=(20, 3))
+    vn /= np.linalg.norm(vn, axis=1, keepdims=True)
+    f = np.stack([rng.choice(60, 3, replace=False) for _ in range(80)])
+    ft, fn = rng.integers(0, 30, (80, 3)), rng.integers(0, 20, (80, 3))
+    lines = ["o Trunk"]
+    lines += ["v %.6f %.6f %.6f" % tuple(p) for p in v]
+    lines += ["vt %.6f %.6f" % tuple(p) for p in vt]
+    lines += ["vn %.6f %.6f %.6f" % tuple(p) for p in vn]
+    lines += ["f " + " ".join(f"{a + 1}/{b + 1}/{c + 1}" for a, b, c in zip(*row))
+              for row in zip(f, ft, fn)]
+    path = write(tmp_path, "\n".join(lines) + "\n")
+    ours = load(path).trunk
+    ref = trimesh.load(str(path), process=False, force="mesh")
+    assert ours.n_faces == len(ref.faces) == 80
+    np.testing.assert_array_equal(ours.positions[ours.faces], ref.vertices[ref.faces])
+    uv = ref.visual.uv[ref.faces]
+    np.testing.assert_array_equal(ours.uvs[ours.faces][..., 0], uv[..., 0])
+    np.testing.assert_allclose(ours.uvs[ours.faces][..., 1], 1 - uv[..., 1], atol=1e-12)
+    # normals straight from the file (trimesh may recompute them)
+    given = np.array([[float(x) for x in ln.split()[1:]] for ln in lines if ln.startswith("vn ")])
+    np.testing.assert_allclose(ours.normals[ours.faces],
+                               given[fn] / np.linalg.norm(given[fn], axis=-1, keepdims=True),
+                               atol=1e-15)
+
+
+@pytest.mark.parametrize("corner", ["2/", "2/1/", "/2", "2///1", "2/1/1/1", "x"])
+def test_bad_face_corners_name_the_line(tmp_path, corner):
+    text = f"o Trunk\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\nf 1 2 3\nf 1 {corner} 3\n"
+    path = write(tmp_path, text)
+    with pytest.raises(InvalidMeshError) as ei:
+        load(path)
+    assert_one_line_error(ei, InvalidMeshError, path, "line 8", "'f'")
+
+
+def test_many_branch_objects_merge_into_one_trunk(tmp_path):
+    rng = np.random.default_rng(3)
+    lines = []
+    n = 300
+    for b in range(n):
+        lines += ["g branch_%03d" % b, "usemtl bark"]
+        lines += ["v %.4f %.4f %.4f" % tuple(p) for p in rng.normal(size=(3, 3))]
+        lines += ["f -3 -2 -1"]
+    lines += ["o Leaves", "usemtl leaf", "v 0 0 0", "v 1 0 0", "v 0 1 0", "v 1 1 0",
+              "f -4 -3 -1 -2"]
+    path = write(tmp_path, "\n".join(lines) + "\n")
+    ctx = Context()
+    tree = load(path, ctx)
+    assert tree.trunk.n_faces == n and tree.trunk.n_vertices == 3 * n
+    assert tree.leaves.n_faces == 2
+    assert len(tree.meta["trunk_objects"]) == n
+    # each branch's triangle is the three vertices written right before it
+    np.testing.assert_array_equal(tree.trunk.faces, np.arange(3 * n).reshape(n, 3))
+    with pytest.raises(InvalidMeshError) as ei:
+        load(path, trunk="nope")
+    assert "and 289 more" in str(ei.value)
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "geteuid") or __import__("os").geteuid() == 0,
+                    reason="root can read any file")
+def test_permission_denied_real_file(tmp_path):
+    path = write(tmp_path, TWO_OBJECTS)
+    path.chmod(0)
+    try:
+        with pytest.raises(InputError) as ei:
+            load(path)
+        assert_one_line_error(ei, InputError, path, "permission")
+    finally:
+        path.chmod(0o644)

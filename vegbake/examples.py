@@ -30,7 +30,8 @@ Geometry
   :data:`RETRIES` times) or dropped, so the only tube a branch's base touches is its
   parent's: the parent is unambiguous.
 * A leaf is a quad whose short bottom (petiole) edge midpoint lies on its twig's surface;
-  a leaf whose nearest trunk vertex does not belong to its own twig is re-drawn or dropped.
+  a leaf whose nearest trunk vertex does not belong to its own twig (with a margin:
+  :data:`LEAF_MARGIN`) is re-drawn or dropped.
 
 Texture coordinates
 -------------------
@@ -102,6 +103,11 @@ ANGLE_RANGE = (30.0, 75.0)
 COLLISION_MARGIN = 0.2
 #: How many times a colliding branch or a misplaced leaf is re-drawn before it is dropped.
 RETRIES = 4
+#: A leaf is kept when the nearest trunk vertex of another branch is this many times
+#: farther from its petiole than the nearest vertex of its own twig ...
+LEAF_MARGIN = 1.25
+#: ... among this many nearest trunk vertices (none of its own among them: re-drawn).
+LEAF_NEIGHBOURS = 16
 #: The golden angle, radians: azimuth step between consecutive side branches.
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
 
@@ -799,8 +805,11 @@ def _leaves(batches: dict, spec: LeafSpec, trunk_tree: cKDTree, vertex_branch, r
         own = twigs.ids[rows]
 
         def misplaced(p, who):
-            _, nearest = trunk_tree.query(p)
-            return np.flatnonzero(vertex_branch[nearest] != who)
+            dist, nearest = trunk_tree.query(p, k=LEAF_NEIGHBOURS)
+            own = vertex_branch[nearest] == who[:, None]
+            d_own = np.where(own, dist, np.inf).min(axis=1)
+            d_other = np.where(own, np.inf, dist).min(axis=1)
+            return np.flatnonzero(~(LEAF_MARGIN * d_own < d_other))
 
         bad = misplaced(pet, own)
         stats["leaves_redrawn"] += len(bad)
@@ -1031,6 +1040,9 @@ def _write_atomic(path: Path, data: bytes) -> None:
         try:
             with os.fdopen(fd, "wb") as fh:
                 fh.write(data)
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)      # mkstemp makes 0600; give the usual mode
             os.replace(tmp, path)
         except BaseException:
             if os.path.exists(tmp):

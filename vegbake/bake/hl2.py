@@ -416,13 +416,22 @@ def project_irradiance(normals, *, tan_horizon=None, mask=None, n_azimuth=12, n_
     if idx.size:
         proj = hl2_projection_matrix(dirs, weights).T.astype(np.float32)   # (n, 3)
         d32 = dirs.astype(np.float32)
-        tan_el = (dirs[:, 2] / np.hypot(dirs[:, 0], dirs[:, 1])).astype(np.float32)
+        mu = (np.arange(n_elevation) + 0.5) / n_elevation
+        tan_el = (mu / np.sqrt(1.0 - mu * mu)).astype(np.float32)          # (J,)
+        inv_soft = np.float32(1.0 / softness)
         for start in range(0, idx.size, chunk):
             sel = idx[start:start + chunk]
-            ee = flat[sel] @ d32.T                                      # (m, n)
+            ee = flat[sel] @ d32.T                                      # (m, J K), azimuth fastest
             np.maximum(ee, 0.0, out=ee)
             if tan_horizon is not None:
-                ee *= horizon_shadow(tan_el[None, :], th[:, sel].T[:, az], softness)
+                hz = th[:, sel].T                                       # (m, K)
+                shadowed = np.flatnonzero(hz.max(axis=1) > tan0)
+                if shadowed.size:
+                    # s = clip(1 + (tan_el - tan_h)/softness, 0, 1), shape (m', J, K)
+                    sh = (tan_el[None, :, None] - hz[shadowed][:, None, :]) * inv_soft
+                    sh += 1.0
+                    np.clip(sh, 0.0, 1.0, out=sh)
+                    ee[shadowed] *= sh.reshape(len(shadowed), -1)
             e[sel] = ee @ proj
     if mask is not None:
         e *= np.asarray(mask, np.float32).reshape(-1, 1)
@@ -483,7 +492,12 @@ def transmittance_kernels(thickness, texel_mm: float, slab: SlabOptics, radius: 
     offs = np.arange(-radius, radius + 1, dtype=np.float64)
     x = (offs[:, None] + sub[None, :]).reshape(-1) * texel_mm
     r = np.hypot(x[:, None], x[None, :])                              # (k s, k s)
-    prof = transmittance_profile(r[None], slab.sigma_a, slab.sigma_s, d[:, None, None], slab.eta)
+    # The profile is smooth on the scale of the sub-samples: tabulate it along r
+    # (2049 points to the window's corner) and interpolate, instead of evaluating
+    # 11 dipoles at every sub-sample.
+    r_tab = np.linspace(0.0, float(r.max()), 2049)
+    tab = transmittance_profile(r_tab[None, :], slab.sigma_a, slab.sigma_s, d[:, None], slab.eta)
+    prof = np.stack([np.interp(r, r_tab, row) for row in tab])
     k = 2 * radius + 1
     kern = prof.reshape(len(d), k, s, k, s).mean(axis=(2, 4)) * texel_mm * texel_mm
     if normalize:
@@ -541,13 +555,19 @@ def kernel_basis(d_min: float, d_max: float, texel_mm: float, slab: SlabOptics, 
     grid = np.linspace(d_min, d_max, int(samples))
     kern = transmittance_kernels(grid, texel_mm, slab, radius, supersample=supersample)
     shapes = (kern / kern.sum(axis=(1, 2))[:, None, None]).reshape(len(grid), -1)
-    u_, s_, vt = np.linalg.svd(shapes, full_matrices=False)
-    rank = min(rank, len(s_))
-    coef = u_[:, :rank] * s_[:rank]
+    # SVD through the small Gram matrix (samples x samples): shapes = coef @ U.
+    gram = shapes @ shapes.T
+    evals, evecs = np.linalg.eigh(gram)
+    order = np.argsort(evals)[::-1]
+    evals, evecs = np.maximum(evals[order], 0.0), evecs[:, order]
+    rank = int(min(rank, np.count_nonzero(evals > evals[0] * 1e-24)))
+    sv = np.sqrt(evals[:rank])
+    vt = (evecs[:, :rank].T @ shapes) / sv[:, None]
+    coef = evecs[:, :rank] * sv
     # Sign convention for determinism: the largest entry of each component positive.
-    sign = np.sign(vt[np.arange(rank), np.abs(vt[:rank]).argmax(axis=1)])
-    coef *= sign
-    u = (vt[:rank] * sign[:, None]).reshape(rank, 2 * radius + 1, 2 * radius + 1)
+    sign = np.sign(vt[np.arange(rank), np.abs(vt).argmax(axis=1)])
+    coef = coef * sign
+    u = (vt * sign[:, None]).reshape(rank, 2 * radius + 1, 2 * radius + 1)
     return {"U": u, "grid": grid, "coef": coef, "radius": radius}
 
 

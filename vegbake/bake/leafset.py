@@ -190,18 +190,19 @@ def procedural_leaf_maps(size: int, seed: int = 0, *, extent_mm: float = 96.0,
     c = (np.arange(size, dtype=np.float32) + 0.5) * tex - 0.5 * extent_mm
     X = c[None, :]                       # mm, right
     Y = -c[:, None]                      # mm, up (row 0 at the top)
-    scale = extent_mm / 96.0
-    L, W = 80.0 * scale * (1 + 0.04 * rng.uniform(-1, 1)), 44.0 * scale * (1 + 0.06 * rng.uniform(-1, 1))
+    scale = float(extent_mm) / 96.0
+    L = float(80.0 * scale * (1 + 0.04 * rng.uniform(-1, 1)))
+    W = float(44.0 * scale * (1 + 0.06 * rng.uniform(-1, 1)))
     y0 = -38.0 * scale
-    bend = 0.04 * rng.uniform(-1, 1)
-    t = (Y - y0) / L                                     # 0 at the base, 1 at the tip
+    bend = float(0.04 * rng.uniform(-1, 1))
+    t = np.broadcast_to((Y - y0) / L, (size, size))      # 0 at the base, 1 at the tip
     tc = np.clip(t, 0.0, 1.0)
-    axis_x = bend * L * tc * tc
+    axis_x = (bend * L) * tc * tc
     dx = X - axis_x                                      # mm from the midrib
     a_, b_ = 0.62, 1.05
     fmax = (a_ / (a_ + b_)) ** a_ * (b_ / (a_ + b_)) ** b_
-    half = 0.5 * W * (tc ** a_ * (1.0 - tc) ** b_) / fmax
-    teeth = 1.0 + 0.015 * np.sin(2 * np.pi * 38.0 * tc + rng.uniform(0, 2 * np.pi))
+    half = (0.5 * W / fmax) * (tc ** a_ * (1.0 - tc) ** b_)
+    teeth = 1.0 + 0.015 * np.sin((2 * np.pi * 38.0) * tc + float(rng.uniform(0, 2 * np.pi)))
     half = half * teeth
     u = np.abs(dx) / np.maximum(half, 1e-3)              # 0 on the midrib, 1 on the margin
     aa = max(tex, 1e-6)
@@ -215,29 +216,37 @@ def procedural_leaf_maps(size: int, seed: int = 0, *, extent_mm: float = 96.0,
 
     # Veins: extra thickness (mm).
     def ridge(dist, width, amp):
-        wd = np.sqrt(width * width + (0.6 * tex) ** 2)
+        wd = np.sqrt(width * width + np.float32((0.6 * tex) ** 2))
         return amp * (width / wd) * np.exp(-(dist / wd) ** 2)
 
-    mid_w = 0.9 * scale * (1.0 - 0.7 * tc) + 0.05
+    mid_w = (0.9 * scale) * (1.0 - 0.7 * tc) + 0.05
     vein = ridge(dx, mid_w, 0.42 * (1.0 - 0.65 * tc))
     n_sec = 9
     t_k = np.linspace(0.07, 0.82, n_sec) + 0.02 * rng.uniform(-1, 1, n_sec)
     sweep = 0.16 + 0.03 * rng.uniform(-1, 1, (2, n_sec))
     sec = np.zeros_like(vein)
     uc = np.clip(u, 0.0, 1.2)
+    t_row = t[:, 0]
+    margin = 2.0 / L                                     # 2 mm either side of a vein's rows
     for side in (0, 1):
         sgn = 1.0 if side == 0 else -1.0
-        on_side = (sgn * dx) > 0
         for k in range(n_sec):
-            g = sweep[side, k]
-            t_v = t_k[k] + g * uc ** 1.3
-            slope = g * L * 1.3 * np.maximum(uc, 1e-3) ** 0.3 / np.maximum(half, 1.0)
-            dist = np.abs(t - t_v) * L / np.sqrt(1.0 + slope * slope)
-            fade = np.clip((1.0 - uc) / 0.15, 0.0, 1.0)
-            prof = ridge(dist, 0.32 * scale * (1.0 - 0.6 * uc) + 0.04, 0.13 * (1.0 - 0.6 * uc)) * fade
-            sec = np.maximum(sec, np.where(on_side, prof, 0.0))
+            g = float(sweep[side, k])
+            rows = np.flatnonzero((t_row > t_k[k] - margin) & (t_row < t_k[k] + g * 1.27 + margin))
+            if rows.size == 0:
+                continue
+            sl = slice(rows[0], rows[-1] + 1)
+            ucs, ts, hs = uc[sl], t[sl], half[sl]
+            t_v = float(t_k[k]) + g * ucs ** 1.3
+            slope = (g * L * 1.3) * np.maximum(ucs, 1e-3) ** 0.3 / np.maximum(hs, 1.0)
+            dist = np.abs(ts - t_v) * L / np.sqrt(1.0 + slope * slope)
+            fade = np.clip((1.0 - ucs) / 0.15, 0.0, 1.0)
+            prof = ridge(dist, (0.32 * scale) * (1.0 - 0.6 * ucs) + 0.04, 0.13 * (1.0 - 0.6 * ucs)) * fade
+            prof[(sgn * dx[sl]) <= 0] = 0.0
+            np.maximum(sec[sl], prof, out=sec[sl])
     vein = np.maximum(vein, sec)
-    band = _noise((size, size), 0, rng, band=(min(0.45, 12.0 * tex / 8.0 / scale), 0.25 * min(0.45, 12.0 * tex / 8.0 / scale)))
+    f_tert = min(0.45, 1.5 * tex / scale)                # about 1.5 cycles per mm
+    band = _noise((size, size), 0, rng, band=(f_tert, 0.25 * f_tert))
     tert = ridge(band, 0.18, 0.035) * (1.0 - np.clip(vein / 0.05, 0, 1))
     vein_extra = (vein + tert).astype(np.float32)
     vein_mask = np.clip(vein_extra / 0.08, 0.0, 1.0)

@@ -264,15 +264,17 @@ def spectrum_to_linear_srgb(wavelengths, values):
 
 
 def linear_to_srgb(x):
-    """sRGB transfer function (IEC 61966-2-1), ``(...)`` in [0, 1] -> ``(...)``."""
-    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    """sRGB transfer function (IEC 61966-2-1), ``(...)`` in [0, 1] -> ``(...)`` (float32 stays float32)."""
+    x = np.asarray(x)
+    x = np.clip(x if x.dtype == np.float32 else x.astype(np.float64), 0.0, 1.0)
+    return np.where(x <= 0.0031308, x * 12.92, np.power(x, 1 / 2.4) * 1.055 - 0.055).astype(x.dtype)
 
 
 def srgb_to_linear(x):
-    """Inverse of :func:`linear_to_srgb`."""
-    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
-    return np.where(x <= 0.04045, x / 12.92, np.power((x + 0.055) / 1.055, 2.4))
+    """Inverse of :func:`linear_to_srgb` (float32 stays float32)."""
+    x = np.asarray(x)
+    x = np.clip(x if x.dtype == np.float32 else x.astype(np.float64), 0.0, 1.0)
+    return np.where(x <= 0.04045, x / 12.92, np.power((x + 0.055) / 1.055, 2.4)).astype(x.dtype)
 
 
 def leaf_optics(biochemistry: LeafBiochemistry = LeafBiochemistry(), *,

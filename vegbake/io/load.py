@@ -56,6 +56,8 @@ _FIX_FORMAT = "export the tree as OBJ, glTF/GLB or PLY"
 # line kinds of the OBJ classifier
 _K_OTHER, _K_V, _K_VT, _K_VN, _K_F, _K_O, _K_G, _K_MTL = range(8)
 _SP, _NL, _SLASH = 32, 10, 47
+#: One face corner: v, v/vt, v//vn or v/vt/vn.
+_CORNER = re.compile(r"^[+-]?\d+(/[+-]?\d*/[+-]?\d+|/[+-]?\d+)?$")
 
 
 @dataclass(frozen=True)
@@ -82,7 +84,7 @@ class LoadOptions:
     scale: float = 1.0
 
 
-@dataclass
+@dataclass(eq=False)
 class _Part:
     """One object/material piece of the source file, as indexed corners.
 
@@ -94,9 +96,6 @@ class _Part:
     material: str
     corners: np.ndarray
     aliases: tuple = ()
-
-    def names(self) -> tuple:
-        return (self.name, *self.aliases, self.material)
 
 
 @dataclass
@@ -176,7 +175,7 @@ def _check_options(options: LoadOptions, name: str) -> str:
     if up not in UP_AXES:
         raise OptionsError(f"up axis {options.up_axis!r} is invalid, it must be one of "
                            f"{', '.join(UP_AXES)}", stage=STAGE, path=name,
-                           fix="pass --up Y or --up Z")
+                           fix="pass --up-axis Y or --up-axis Z")
     try:
         scale = float(options.scale)
     except (TypeError, ValueError):
@@ -378,13 +377,12 @@ def _raise_bad_line(work, starts, ends, lines, conv, what, name):
     """Find the first line of a block that does not parse and raise on it."""
     for i in lines:
         text = bytes(work[starts[i]:ends[i]]).decode("utf-8", "replace")
-        tokens = text.split() if conv is float else text.replace("/", " ").split()
         try:
-            [conv(t) for t in tokens]
-            if conv is int:
-                for t in text.split():
-                    if t.count("/") > 2 or t.startswith("/") or not t.split("/")[0]:
-                        raise ValueError(t)
+            for t in text.split():
+                if conv is float:
+                    float(t)
+                elif not _CORNER.match(t):
+                    raise ValueError(t)
         except ValueError:
             shown = text.strip()
             shown = shown if len(shown) <= 60 else shown[:57] + "..."
@@ -479,10 +477,10 @@ def _resolve_indices(corners, tri_line, idx, n_v, n_vt, n_vn, name):
             k = int(np.flatnonzero(bad[first])[0])
             raise InvalidMeshError(
                 f"line {int(tri_line[first]) + 1}: face index {int(raw[first, k])} is out of "
-                f"range ({int(bad.sum())} bad {labels[j]} indices in {len(np.unique(tri_line[t]))} "
-                f"face lines; the file has {sizes[j]} '{('v', 'vt', 'vn')[j]}' lines)",
-                stage=STAGE, path=name, fix="re-export the model; the faces reference "
-                "missing elements")
+                f"range, the file has {sizes[j]} '{('v', 'vt', 'vn')[j]}' lines "
+                f"({int(bad.sum())} bad {labels[j]} indices on "
+                f"{len(np.unique(tri_line[t]))} face lines)", stage=STAGE, path=name,
+                fix="re-export the model (its faces point at elements that are not in the file)")
         out[..., j] = res
     return out
 
@@ -498,10 +496,7 @@ def _obj_parts(data, kind, starts, ends, corners, tri_line):
     mtl_lines = np.flatnonzero(kind == _K_MTL)
     group_names = [" ".join(text(i).split()[1:]) for i in group_lines]
     mtl_names = [" ".join(text(i).split()[1:]) for i in mtl_lines]
-    objects = []
-    for g in group_names:
-        if g and g not in objects:
-            objects.append(g)
+    objects = list(dict.fromkeys(g for g in group_names if g))
 
     gi = np.searchsorted(group_lines, tri_line) - 1  # -1: before any o/g
     mi = np.searchsorted(mtl_lines, tri_line) - 1
@@ -514,14 +509,19 @@ def _obj_parts(data, kind, starts, ends, corners, tri_line):
     mid = np.array([mat_ids[n] for n in mats], np.int64)[mi + 1]
     key = nid * (len(mat_ids) + 1) + mid
     uniq, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    order = np.argsort(inv, kind="stable")  # triangles grouped by part, file order kept
+    bounds = np.cumsum(np.bincount(inv, minlength=len(uniq)))
     by_name = list(name_ids)
     by_mat = list(mat_ids)
     parts = []
+    seen = set(objects)
     for u in np.argsort(first, kind="stable"):
         k = int(uniq[u])
         obj, mat = by_name[k // (len(mat_ids) + 1)], by_mat[k % (len(mat_ids) + 1)]
-        parts.append(_Part(obj, mat, corners[inv == u]))
-        if obj not in objects:
+        rows = order[(bounds[u - 1] if u else 0):bounds[u]]
+        parts.append(_Part(obj, mat, corners[rows]))
+        if obj not in seen:
+            seen.add(obj)
             objects.append(obj)
     return parts, objects
 
@@ -599,10 +599,14 @@ def _read_trimesh(path: Path, fmt: str) -> _Source:
         if obj not in objects:
             objects.append(obj)
         parts.append(_Part(obj, str(material), c, aliases))
-    cat = lambda arrs, w: np.concatenate(arrs) if arrs else np.zeros((0, w))  # noqa: E731
-    src = _Source(cat(pos, 3), cat(uv, 2), cat(nrm, 3), parts, objects, single_mesh=fmt == "ply")
+    src = _Source(_stack(pos, 3), _stack(uv, 2), _stack(nrm, 3), parts, objects,
+                  single_mesh=fmt == "ply")
     src.counts["skipped_geometry"] = skipped
     return src
+
+
+def _stack(arrays: list, width: int) -> np.ndarray:
+    return np.concatenate(arrays) if arrays else np.zeros((0, width))
 
 
 def _given_normals(geom):
@@ -642,12 +646,18 @@ def _by_name(parts, wanted: str):
     return hit or [p for p in parts if p.material.lower() == low]
 
 
-def _found(src: _Source) -> str:
+def _found(src: _Source, limit: int = 12) -> str:
+    """The object (and extra material) names for an error message, at most ``limit``."""
     names = [o or "(unnamed)" for o in src.objects]
     mats = sorted({p.material for p in src.parts if p.material and p.material not in names})
-    text = ", ".join(names) or "no named objects"
+
+    def cut(items):
+        more = len(items) - limit
+        return ", ".join(items[:limit]) + (f" and {more} more" if more > 0 else "")
+
+    text = cut(names) or "no named objects"
     if mats:
-        text += "; materials: " + ", ".join(mats)
+        text += "; materials: " + cut(mats)
     return text
 
 
@@ -656,7 +666,8 @@ def _select(src: _Source, options: LoadOptions, name: str):
     parts = src.parts
     if src.single_mesh:
         return list(parts), [], []
-    faceless = [o for o in src.objects if not any(p.name == o for p in parts)]
+    with_faces = {p.name for p in parts}
+    faceless = [o for o in src.objects if o not in with_faces]
 
     def override(label, wanted):
         hit = _by_name(parts, wanted)
@@ -671,17 +682,20 @@ def _select(src: _Source, options: LoadOptions, name: str):
                                    fix=f"pass --{label} with one of those names")
         return hit
 
+    def ids(chosen):
+        return {id(p) for p in chosen} if chosen else set()
+
     kinds = [_classify_part(p) for p in parts]
     leaves = override("leaves", options.leaves) if options.leaves is not None else None
     trunk = override("trunk", options.trunk) if options.trunk is not None else None
-    if trunk is not None and leaves is not None and any(p in leaves for p in trunk):
+    if trunk is not None and leaves is not None and ids(trunk) & ids(leaves):
         raise OptionsError(f"--trunk {options.trunk!r} and --leaves {options.leaves!r} name the "
                            "same object", stage=STAGE, path=name,
                            fix="pass two different objects")
     if trunk is None:
-        trunk = [p for p, k in zip(parts, kinds) if k == "trunk"
-                 and (leaves is None or p not in leaves)]
-        rest = [(p, k) for p, k in zip(parts, kinds) if leaves is None or p not in leaves]
+        taken = ids(leaves)
+        rest = [(p, k) for p, k in zip(parts, kinds) if id(p) not in taken]
+        trunk = [p for p, k in rest if k == "trunk"]
         one_left = (bool(rest) and len({p.name for p, _ in rest}) == 1
                     and not any(k for _, k in rest))
         if not trunk and one_left and (options.leaves is not None or not any(kinds)):
@@ -696,7 +710,8 @@ def _select(src: _Source, options: LoadOptions, name: str):
             raise InvalidMeshError(f"has no trunk object (found: {_found(src)})",
                                    stage=STAGE, path=name, fix="pass --trunk NAME")
     if leaves is None:
-        leaves = [p for p, k in zip(parts, kinds) if k == "leaves" and p not in trunk]
+        taken = ids(trunk)
+        leaves = [p for p, k in zip(parts, kinds) if k == "leaves" and id(p) not in taken]
         if not leaves:
             empty = [o for o in faceless if _has_word(o, LEAF_KEYWORDS)]
             if empty:
@@ -704,7 +719,8 @@ def _select(src: _Source, options: LoadOptions, name: str):
                                        stage=STAGE, path=name,
                                        fix="pass --leaves NAME with the leaf object, or "
                                        "remove the empty object")
-    ignored = [p for p in parts if p not in trunk and p not in leaves]
+    taken = ids(trunk) | ids(leaves)
+    ignored = [p for p in parts if id(p) not in taken]
     return trunk, leaves, ignored
 
 
@@ -716,8 +732,11 @@ def _assemble(src: _Source, path: Path, fmt: str, up: str, options: LoadOptions,
     name = str(path)
     n_faces = sum(len(p.corners) for p in src.parts)
     if n_faces == 0:
-        raise InvalidMeshError(f"has no faces ({len(src.positions)} vertices)", stage=STAGE,
-                               path=name, fix="export the tree as a triangle mesh")
+        skipped = src.counts.get("skipped_geometry", 0)
+        found = f"{len(src.positions)} vertices" + (
+            f", {skipped} point/line geometries skipped" if skipped else "")
+        raise InvalidMeshError(f"has no faces ({found})", stage=STAGE, path=name,
+                               fix="export the tree as a triangle mesh")
     for arr, what in ((src.positions, "vertex positions"), (src.uvs, "texture coordinates"),
                       (src.normals, "normals")):
         bad = int(np.count_nonzero(~np.isfinite(arr).all(axis=1))) if arr.size else 0
@@ -809,7 +828,8 @@ def _first_order_unique(keys: np.ndarray):
 def _build_mesh(positions, uvs, normals, parts, label, ctx, stats, name) -> Mesh:
     """Merge parts, drop bad triangles, and make glTF vertices."""
     corners = np.concatenate([p.corners for p in parts])
-    obj = "+".join(dict.fromkeys(p.name or p.material or "(unnamed)" for p in parts))
+    names = list(dict.fromkeys(p.name or p.material or "(unnamed)" for p in parts))
+    obj = "+".join(names) if len(names) <= 4 else f"{names[0]}+... ({len(names)} objects)"
     material = "+".join(dict.fromkeys(p.material for p in parts if p.material))
     n_in = len(corners)
 

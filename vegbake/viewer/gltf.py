@@ -43,6 +43,9 @@ class Material:
     translucency_color: tuple = (1.0, 1.0, 1.0)
     translucency: np.ndarray | None = None      # (h, w, 3) linear
     back_albedo: np.ndarray | None = None       # (h, w, 3) linear
+    back_normal: np.ndarray | None = None
+    back_hl2: np.ndarray | None = None
+    back_translucency: np.ndarray | None = None
     roughness: float = 0.35                     # Beckmann m
     eta: float = 1.45
     specular: float = 1.0
@@ -57,7 +60,8 @@ class Primitive:
     indices: np.ndarray                         # (m,) uint32
     material: Material
     tangents: np.ndarray | None = None          # (n, 4)
-    colors: np.ndarray | None = None            # (n, 3) AO, linear
+    colors: np.ndarray | None = None            # (n, 3) AO, linear (front side of leaves)
+    colors_back: np.ndarray | None = None       # (n, 3) AO of the leaves' back side
     weights: np.ndarray | None = None           # (n, 4)
     rows: np.ndarray | None = None              # (n, 4)
     pivots: np.ndarray | None = None            # (n, 4)
@@ -256,34 +260,65 @@ def _material(r: _Reader, index) -> Material:
     dt = ext.get("KHR_materials_diffuse_transmission") or {}
     if dt:
         out.translucency_color = _vec(dt.get("diffuseTransmissionColorFactor"), 3, (1, 1, 1))
-        factor = float(dt.get("diffuseTransmissionFactor", 1.0))
-        out.translucency_color = tuple(c * factor for c in out.translucency_color)
+        if not ext.get("VEGBAKE_leaf"):
+            # without the HL2 map the factor is all we know of the intensity
+            factor = float(dt.get("diffuseTransmissionFactor", 1.0))
+            out.translucency_color = tuple(c * factor for c in out.translucency_color)
         img = r.image(_tex_index(dt.get("diffuseTransmissionColorTexture")))
         if img is not None:
             out.translucency = _srgb_to_linear(img[..., :3])
     leaf = ext.get("VEGBAKE_leaf") or {}
     if leaf:
-        hl2_key = next((k for k in ("hl2Texture", "hl2", "hl2Map") if k in leaf), None)
-        img = r.image(_tex_index(leaf.get(hl2_key))) if hl2_key else None
-        if img is not None:
-            out.hl2 = img[..., :3] if img.shape[2] >= 3 else np.repeat(img[..., :1], 3, axis=2)
-        out.hl2_scale = _vec(leaf.get("hl2Scale", leaf.get("scale")), 3, (1, 1, 1))
-        out.hl2_bias = _vec(leaf.get("hl2Bias", leaf.get("bias")), 3, (0, 0, 0))
-        for key in ("backBaseColorTexture", "backColorTexture", "backAlbedoTexture"):
-            img = r.image(_tex_index(leaf.get(key)))
-            if img is not None:
-                out.back_albedo = _srgb_to_linear(img[..., :3])
-                break
-        for key in ("backTranslucencyTexture", "translucencyTexture", "translucencyColorTexture"):
-            img = r.image(_tex_index(leaf.get(key)))
-            if img is not None and out.translucency is None:
-                out.translucency = _srgb_to_linear(img[..., :3])
-        if "translucencyColor" in leaf:
-            out.translucency_color = _vec(leaf["translucencyColor"], 3, (1, 1, 1))
-        optics = leaf.get("optics", leaf)
-        out.roughness = float(optics.get("roughness", optics.get("m", out.roughness)))
-        out.eta = float(optics.get("eta", optics.get("ior", out.eta)))
+        _leaf_extension(r, leaf, out)
     return out
+
+
+def _hl2(r, info):
+    img = r.image(_tex_index(info))
+    if img is None:
+        return None
+    return img[..., :3] if img.shape[2] >= 3 else np.repeat(img[..., :1], 3, axis=2)
+
+
+def _leaf_extension(r: _Reader, leaf: dict, out: Material):
+    """``VEGBAKE_leaf``: HL2 maps (front, back), back-side textures, optical parameters."""
+    out.hl2 = _hl2(r, leaf.get("hl2Texture"))
+    scale = np.asarray(_vec(leaf.get("hl2Scale"), 3, (1, 1, 1)), np.float64)
+    bias = np.asarray(_vec(leaf.get("hl2Bias"), 3, (0, 0, 0)), np.float64)
+    decode = str(leaf.get("hl2Decode", "coefficient = (code - bias) / scale")).replace(" ", "")
+    if "(code-bias)/scale" in decode:
+        # the shader computes c = texel * s + b: s = 1 / scale, b = -bias / scale
+        safe = np.where(scale == 0, 1.0, scale)
+        out.hl2_scale = tuple(float(x) for x in 1.0 / safe)
+        out.hl2_bias = tuple(float(x) for x in -bias / safe)
+    else:
+        out.hl2_scale = tuple(float(x) for x in scale)
+        out.hl2_bias = tuple(float(x) for x in bias)
+    img = r.image(_tex_index(leaf.get("translucencyTexture")))
+    if img is not None:
+        out.translucency = _srgb_to_linear(img[..., :3])
+    back = leaf.get("back") or {}
+    img = r.image(_tex_index(back.get("baseColorTexture")))
+    if img is not None:
+        out.back_albedo = _srgb_to_linear(img[..., :3])
+    img = r.image(_tex_index(back.get("normalTexture")))
+    if img is not None:
+        out.back_normal = img[..., :3]
+    out.back_hl2 = _hl2(r, back.get("hl2Texture"))
+    img = r.image(_tex_index(back.get("translucencyTexture")))
+    if img is not None:
+        out.back_translucency = _srgb_to_linear(img[..., :3])
+    if "translucencyColor" in leaf:
+        out.translucency_color = _vec(leaf["translucencyColor"], 3, (1, 1, 1))
+    optics = leaf.get("optics") or {}
+    for key in ("roughness", "m", "beckmann_m"):
+        if isinstance(optics.get(key), (int, float)):
+            out.roughness = float(optics[key])
+            break
+    for key in ("eta", "ior", "refractive_index", "n_ri"):
+        if isinstance(optics.get(key), (int, float)):
+            out.eta = float(optics[key])
+            break
 
 
 def load_scene(path) -> Scene:
@@ -316,6 +351,8 @@ def load_scene(path) -> Scene:
                 prim.tangents = r.accessor(a.TANGENT).astype(np.float32)
             if a.COLOR_0 is not None:
                 prim.colors = r.accessor(a.COLOR_0).astype(np.float32)[:, :3]
+            if "_VEGBAKE_AO_BACK" in extra:
+                prim.colors_back = r.accessor(extra["_VEGBAKE_AO_BACK"]).astype(np.float32)[:, :3]
             if "_VEGBAKE_WIND_WEIGHTS" in extra:
                 prim.weights = _four(r.accessor(extra["_VEGBAKE_WIND_WEIGHTS"]), 0.0)
             if "_VEGBAKE_WIND_ROWS" in extra:
@@ -331,7 +368,8 @@ def load_scene(path) -> Scene:
     if ext:
         try:
             table = r.accessor(ext["branchTable"]).astype(np.float32).reshape(-1, 4)
-            noise = r.image(ext["noiseTexture"])
+            noise_info = ext["noiseTexture"]
+            noise = r.image(_tex_index(noise_info) if isinstance(noise_info, dict) else noise_info)
             if noise is None:
                 raise KeyError("noiseTexture")
             noise = (noise[..., :3].astype(np.float64) * 2.0 - 1.0)

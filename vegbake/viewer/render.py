@@ -260,9 +260,12 @@ class Renderer:
             g.n_indices = len(prim.indices)
             tangents = prim.tangents if prim.tangents is not None else compute_tangents(
                 prim.positions, prim.normals, prim.uvs, prim.indices)
-            colors = np.ones((n, 4), np.float32)
+            colors = np.ones((n, 2, 4), np.float32)     # front AO, back AO (interleaved)
             if prim.colors is not None:
-                colors[:, :3] = prim.colors
+                colors[:, 0, :3] = prim.colors
+                colors[:, 1, :3] = prim.colors
+            if prim.colors_back is not None:
+                colors[:, 1, :3] = prim.colors_back
             weights = prim.weights if prim.weights is not None else np.zeros((n, 4), np.float32)
             rows = prim.rows if prim.rows is not None else -np.ones((n, 4), np.float32)
             pivots = prim.pivots if prim.pivots is not None else np.concatenate(
@@ -293,7 +296,7 @@ class Renderer:
             self.gpu_prims.append(g)
         # ground disc under the tree
         center = (lo + hi) / 2
-        r = float(np.linalg.norm(hi - lo)) * 1.5
+        r = max(float(np.linalg.norm(hi - lo)) * 1.5, float(hi[1] - lo[1]) * 25.0)
         ang = np.linspace(0, 2 * np.pi, 49)[:-1]
         ring = np.stack([center[0] + r * np.cos(ang), np.full_like(ang, lo[1]),
                          center[2] + r * np.sin(ang)], axis=1)
@@ -318,7 +321,7 @@ class Renderer:
         tex_entry = {"sample_type": "float", "view_dimension": "2d"}
         self.material_layout = dev.create_bind_group_layout(entries=[
             {"binding": 0, "visibility": SS.FRAGMENT, "buffer": {"type": "uniform"}}] + [
-            {"binding": i, "visibility": SS.FRAGMENT, "texture": tex_entry} for i in range(1, 6)])
+            {"binding": i, "visibility": SS.FRAGMENT, "texture": tex_entry} for i in range(1, 9)])
         self.wind_layout = dev.create_bind_group_layout(entries=WindData.layout_entries(SS.VERTEX))
         self.pl_animated = dev.create_pipeline_layout(
             bind_group_layouts=[self.frame_layout, self.material_layout])
@@ -425,13 +428,18 @@ class Renderer:
                       int(alpha_test)], np.uint32)
         buf = self.device.create_buffer_with_data(data=f.tobytes() + u.tobytes(),
                                                   usage=wgpu.BufferUsage.UNIFORM)
-        back = m.back_albedo if m.back_albedo is not None else (
-            m.albedo[..., :3] if m.albedo is not None else None)
+        def either(a, b):
+            return a if a is not None else b
+
+        back = either(m.back_albedo, m.albedo[..., :3] if m.albedo is not None else None)
         views = [self._texture(m.albedo, fallback=(1, 1, 1, 1)),
                  self._texture(m.normal, fallback=(0.5, 0.5, 1.0)),
                  self._texture(m.hl2, fallback=(0, 0, 0)),
                  self._texture(m.translucency, fallback=(1, 1, 1)),
-                 self._texture(back, fallback=(1, 1, 1))]
+                 self._texture(back, fallback=(1, 1, 1)),
+                 self._texture(either(m.back_normal, m.normal), fallback=(0.5, 0.5, 1.0)),
+                 self._texture(either(m.back_hl2, m.hl2), fallback=(0, 0, 0)),
+                 self._texture(either(m.back_translucency, m.translucency), fallback=(1, 1, 1))]
         bind = self.device.create_bind_group(layout=self.material_layout, entries=[
             {"binding": 0, "resource": {"buffer": buf}}] + [
             {"binding": i + 1, "resource": v} for i, v in enumerate(views)])
@@ -439,12 +447,14 @@ class Renderer:
 
     def _vertex_state(self, leaves: bool, wind_path: str):
         if wind_path == "vertex":
-            fmt = [("float32x3", 12), ("float32x3", 12), ("float32x4", 16), ("float32x2", 8),
-                   ("float32x4", 16), ("float32x4", 16), ("float32x4", 16)]
+            fmt = [("float32x3", 12, [0]), ("float32x3", 12, [1]), ("float32x4", 16, [2]),
+                   ("float32x2", 8, [3]), ("float32x4", 32, [4, 5]), ("float32x4", 16, [6]),
+                   ("float32x4", 16, [7])]
             if leaves:
-                fmt.append(("float32x4", 16))
+                fmt.append(("float32x4", 16, [8]))
             buffers = [{"array_stride": s, "attributes": [
-                {"format": f, "offset": 0, "shader_location": i}]} for i, (f, s) in enumerate(fmt)]
+                {"format": f, "offset": 16 * j, "shader_location": loc}
+                for j, loc in enumerate(locs)]} for f, s, locs in fmt]
             entry = "vs_leaves_wind" if leaves else "vs_bark_wind"
         else:
             buffers = [{"array_stride": ANIMATED_STRIDE, "attributes": [
@@ -453,8 +463,9 @@ class Renderer:
                 {"format": "float32x4", "offset": 32, "shader_location": 2}]},
                 {"array_stride": 8, "attributes": [
                     {"format": "float32x2", "offset": 0, "shader_location": 3}]},
-                {"array_stride": 16, "attributes": [
-                    {"format": "float32x4", "offset": 0, "shader_location": 4}]}]
+                {"array_stride": 32, "attributes": [
+                    {"format": "float32x4", "offset": 0, "shader_location": 4},
+                    {"format": "float32x4", "offset": 16, "shader_location": 5}]}]
             entry = "vs_animated"
         return {"module": self.mod_vert, "entry_point": entry, "buffers": buffers}
 

@@ -2,10 +2,13 @@
 
 A leaf is a connected component of the (position-welded) leaves mesh: a quad,
 crossed quads or a card.  Its petiole is the midpoint of the leaf's edge nearest
-the trunk *surface* (for a quad hanging from a twig: its bottom edge).  Distances to
-the surface are measured to the branch capsules (skeleton segments with their
-radius, tapering from base to tip), which stays right on coarse twigs whose
-vertices are far apart.  The leaf is bound to the branch of the nearest capsule at
+the trunk *surface* (for a quad hanging from a twig: its bottom edge).  In a dense
+crown a leaf's tip often rests on another twig as well; where several edges of one
+leaf come within 10% of the leaf's size of the nearest one, the edge lowest in the
+leaf texture (largest glTF v: generators draw the leaf with its stalk at the bottom
+of the image) wins.  Distances to the surface are measured to the branch capsules
+(skeleton segments with their radius, tapering from base to tip), which stays
+right on coarse twigs whose vertices are far apart.  The leaf is bound to the branch of the nearest capsule at
 the petiole's projection on that branch's skeleton, and adopts the weights and rows
 a trunk vertex there would have: the nearest trunk vertex, made exact.
 """
@@ -18,7 +21,10 @@ from scipy.spatial import cKDTree
 from ..hierarchy.segment import components, weld
 from ..tree import Branches
 
-__all__ = ["bind_leaves", "capsule_distance"]
+__all__ = ["bind_leaves", "capsule_distance", "TOUCH"]
+
+#: An edge within this fraction of the leaf's size of a branch surface touches it.
+TOUCH = 0.1
 
 
 def capsule_distance(points: np.ndarray, br: Branches, *, k: int = 12):
@@ -39,6 +45,8 @@ def capsule_distance(points: np.ndarray, br: Branches, *, k: int = 12):
         Branch of the nearest capsule.
     s : (n,) float64
         Arc length of the projection on that branch's skeleton.
+    radius : (n,) float64
+        Local radius of that branch there.
     """
     sk = br.skeleton
     a = sk[:, :-1].reshape(-1, 3)
@@ -57,20 +65,23 @@ def capsule_distance(points: np.ndarray, br: Branches, *, k: int = 12):
     best = np.full(len(points), np.inf)
     best_b = np.zeros(len(points), np.int64)
     best_s = np.zeros(len(points))
+    best_r = np.zeros(len(points))
     for j in range(nb.shape[1]):
         s = nb[:, j]
         d = b[s] - a[s]
         t = np.clip(np.einsum("ij,ij->i", points - a[s], d) / np.einsum("ij,ij->i", d, d), 0, 1)
         dist = np.linalg.norm(points - (a[s] + t[:, None] * d), axis=1)
-        clear = np.abs(dist - (ra[s] + (rb[s] - ra[s]) * t))
+        rad = ra[s] + (rb[s] - ra[s]) * t
+        clear = np.abs(dist - rad)
         better = clear < best
         best[better] = clear[better]
         best_b[better] = owner[s][better]
         best_s[better] = (sa[s] + t * (sb[s] - sa[s]))[better]
-    return best, best_b, best_s
+        best_r[better] = rad[better]
+    return best, best_b, best_s, best_r
 
 
-def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng):
+def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, leaf_uv=None):
     """Leaf components, petiole pivots and the branch point each leaf binds to.
 
     Parameters
@@ -82,6 +93,8 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng):
         Absolute weld distance for leaf connectivity.
     rng : numpy.random.Generator
         For the per-leaf phases.
+    leaf_uv : (n, 2) float, optional
+        TEXCOORD_0 (glTF convention), to break ties between touching edges.
 
     Returns
     -------
@@ -101,14 +114,27 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng):
     n_leaf, leaf = components(wid, leaf_faces)
     edges = np.concatenate([leaf_faces[:, [0, 1]], leaf_faces[:, [1, 2]], leaf_faces[:, [2, 0]]])
     mid = 0.5 * (leaf_pos[edges[:, 0]] + leaf_pos[edges[:, 1]])
-    d, _, _ = capsule_distance(mid, br)
+    d, _, _, _ = capsule_distance(mid, br)
     owner = leaf[edges[:, 0]]
-    # nearest edge per leaf; ties broken by edge order (stable)
-    order = np.lexsort((np.arange(len(d)), d, owner))
+    bmin = np.full((n_leaf, 3), np.inf)
+    bmax = np.full((n_leaf, 3), -np.inf)
+    for i in range(3):
+        np.minimum.at(bmin[:, i], leaf, leaf_pos[:, i])
+        np.maximum.at(bmax[:, i], leaf, leaf_pos[:, i])
+    size = np.linalg.norm(bmax - bmin, axis=1)
+    dmin = np.full(n_leaf, np.inf)
+    np.minimum.at(dmin, owner, d)
+    touching = d <= dmin[owner] + TOUCH * size[owner]
+    if leaf_uv is None:
+        v = np.zeros(len(d))
+    else:
+        v = 0.5 * (leaf_uv[edges[:, 0], 1] + leaf_uv[edges[:, 1], 1])
+    # per leaf: among the touching edges the lowest in the texture, then the nearest
+    order = np.lexsort((np.arange(len(d)), d, -np.round(v, 6), ~touching, owner))
     first = np.r_[True, owner[order][1:] != owner[order][:-1]]
     best = np.full(n_leaf, -1, np.int64)
     best[owner[order][first]] = order[first]
     pivot = mid[best]
-    clearance, branch, s = capsule_distance(pivot, br)
+    clearance, branch, s, _ = capsule_distance(pivot, br)
     phase = rng.random(n_leaf)
     return leaf, pivot, branch, s, phase, clearance

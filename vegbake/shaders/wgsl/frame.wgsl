@@ -21,5 +21,6 @@ struct TreeVarying {
     @location(1) normal: vec3<f32>,
     @location(2) tangent: vec4<f32>,
     @location(3) uv: vec2<f32>,
-    @location(4) color: vec3<f32>,     // per-vertex ambient occlusion (RGB)
+    @location(4) color: vec3<f32>,       // per-vertex ambient occlusion (RGB), front side
+    @location(5) color_back: vec3<f32>,  // leaves: AO of the back side (_VEGBAKE_AO_BACK)
 };

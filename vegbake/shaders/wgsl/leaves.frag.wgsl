@@ -23,11 +23,18 @@ fn fs_leaves_depth(in: TreeVarying) {
 
 @fragment
 fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    // Each side has its own texture set (VEGBAKE_leaf.back): sample both, pick by facing.
     let albedo_s = textureSample(albedo_tex, material_sampler, in.uv);
-    let normal_s = textureSample(normal_tex, material_sampler, in.uv).rgb;
-    let hl2_s = textureSample(hl2_tex, material_sampler, in.uv).rgb;
-    let trans_s = textureSample(translucency_tex, material_sampler, in.uv).rgb;
+    let normal_f = textureSample(normal_tex, material_sampler, in.uv).rgb;
+    let hl2_f = textureSample(hl2_tex, material_sampler, in.uv).rgb;
+    let trans_f = textureSample(translucency_tex, material_sampler, in.uv).rgb;
     let back_s = textureSample(back_albedo_tex, material_sampler, in.uv).rgb;
+    let normal_b = textureSample(back_normal_tex, material_sampler, in.uv).rgb;
+    let hl2_b = textureSample(back_hl2_tex, material_sampler, in.uv).rgb;
+    let trans_b = textureSample(back_translucency_tex, material_sampler, in.uv).rgb;
+    let normal_s = select(normal_b, normal_f, front);
+    let hl2_s = select(hl2_b, hl2_f, front);
+    let trans_s = select(trans_b, trans_f, front);
     if (material.flags.w != 0u && albedo_s.a * material.base_color.a < material.translucency.w) {
         discard;
     }
@@ -40,7 +47,7 @@ fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> @location(0
     let l = frame.sun_dir.xyz;
     let albedo = select(back_s, albedo_s.rgb, front) * material.base_color.rgb;
     let shadow = shadow_factor(in.world, n_geo);
-    let ao = select(vec3<f32>(1.0), in.color, material.flags.y != 0u);
+    let ao = select(vec3<f32>(1.0), select(in.color_back, in.color, front), material.flags.y != 0u);
 
     var color = albedo * ao * frame.ambient.rgb;
     let nl_geo = dot(n_geo, l);

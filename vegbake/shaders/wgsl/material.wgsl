@@ -15,4 +15,7 @@ struct Material {
 @group(1) @binding(2) var normal_tex: texture_2d<f32>;        // normalTexture (tangent space)
 @group(1) @binding(3) var hl2_tex: texture_2d<f32>;           // VEGBAKE_leaf HL2 coefficients
 @group(1) @binding(4) var translucency_tex: texture_2d<f32>;  // diffuseTransmissionColorTexture
-@group(1) @binding(5) var back_albedo_tex: texture_2d<f32>;   // VEGBAKE_leaf back side albedo
+@group(1) @binding(5) var back_albedo_tex: texture_2d<f32>;   // VEGBAKE_leaf back.baseColorTexture
+@group(1) @binding(6) var back_normal_tex: texture_2d<f32>;   // VEGBAKE_leaf back.normalTexture
+@group(1) @binding(7) var back_hl2_tex: texture_2d<f32>;      // VEGBAKE_leaf back.hl2Texture
+@group(1) @binding(8) var back_translucency_tex: texture_2d<f32>;  // back.translucencyTexture

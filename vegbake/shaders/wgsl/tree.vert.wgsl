@@ -4,43 +4,48 @@
 //                48-byte stride) -- the wind was evaluated once this frame.
 // vs_bark_wind   the wind in the vertex shader (for engines without the compute pass):
 // vs_leaves_wind reads the glTF attributes and evaluates wind.wgsl per vertex, per pass.
+// Locations: 0 position, 1 normal, 2 tangent, 3 uv, 4 COLOR_0 (AO, rgb), 5 _VEGBAKE_AO_BACK,
+// 6 _VEGBAKE_WIND_WEIGHTS, 7 _VEGBAKE_WIND_ROWS, 8 _VEGBAKE_LEAF_PIVOT (leaves).
 
 #include "frame.wgsl"
 #include "wind.wgsl"
 
-fn tree_finish(p: vec3<f32>, n: vec3<f32>, t: vec4<f32>, uv: vec2<f32>, c: vec3<f32>) -> TreeVarying {
+fn tree_finish(p: vec3<f32>, n: vec3<f32>, t: vec4<f32>, uv: vec2<f32>, c: vec4<f32>,
+               cb: vec4<f32>) -> TreeVarying {
     var o: TreeVarying;
     o.clip = frame.view_proj * vec4<f32>(p, 1.0);
     o.world = p;
     o.normal = n;
     o.tangent = t;
     o.uv = uv;
-    o.color = c;
+    o.color = c.rgb;
+    o.color_back = cb.rgb;
     return o;
 }
 
 @vertex
 fn vs_animated(@location(0) position: vec4<f32>, @location(1) normal: vec4<f32>,
                @location(2) tangent: vec4<f32>, @location(3) uv: vec2<f32>,
-               @location(4) color: vec4<f32>) -> TreeVarying {
-    return tree_finish(position.xyz, normal.xyz, tangent, uv, color.rgb);
+               @location(4) color: vec4<f32>, @location(5) color_back: vec4<f32>) -> TreeVarying {
+    return tree_finish(position.xyz, normal.xyz, tangent, uv, color, color_back);
 }
 
 @vertex
 fn vs_bark_wind(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>,
                 @location(2) tangent: vec4<f32>, @location(3) uv: vec2<f32>,
-                @location(4) color: vec4<f32>, @location(5) weights: vec4<f32>,
-                @location(6) rows: vec4<f32>) -> TreeVarying {
+                @location(4) color: vec4<f32>, @location(5) color_back: vec4<f32>,
+                @location(6) weights: vec4<f32>, @location(7) rows: vec4<f32>) -> TreeVarying {
     let d = wind_branch_offset(weights, rows);
-    return tree_finish(position + d, normal, tangent, uv, color.rgb);
+    return tree_finish(position + d, normal, tangent, uv, color, color_back);
 }
 
 @vertex
 fn vs_leaves_wind(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>,
                   @location(2) tangent: vec4<f32>, @location(3) uv: vec2<f32>,
-                  @location(4) color: vec4<f32>, @location(5) weights: vec4<f32>,
-                  @location(6) rows: vec4<f32>, @location(7) pivot: vec4<f32>) -> TreeVarying {
+                  @location(4) color: vec4<f32>, @location(5) color_back: vec4<f32>,
+                  @location(6) weights: vec4<f32>, @location(7) rows: vec4<f32>,
+                  @location(8) pivot: vec4<f32>) -> TreeVarying {
     let d = wind_branch_offset(weights, rows);
     let l = wind_leaf(position, normal, tangent.xyz, pivot, d);
-    return tree_finish(l.position, l.normal, vec4<f32>(l.tangent, tangent.w), uv, color.rgb);
+    return tree_finish(l.position, l.normal, vec4<f32>(l.tangent, tangent.w), uv, color, color_back);
 }

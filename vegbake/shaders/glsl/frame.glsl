@@ -1,0 +1,15 @@
+// Per-pass uniforms and the shadow map (set 0); the GLSL twin of wgsl/frame.wgsl.
+
+layout(std140, set = 0, binding = 0) uniform Frame {
+    mat4 view_proj;          // this pass's camera (the light's in the shadow pass)
+    mat4 light_view_proj;    // the shadow map's projection, fitted to the tree's bounds
+    vec4 camera_pos;         // xyz eye
+    vec4 sun_dir;            // xyz towards the sun, w = 1 / shadow-map size
+    vec4 sun_color;          // rgb sun irradiance (Preetham), w = shadow depth bias
+    vec4 ambient;            // rgb mean sky radiance
+    uvec4 flags;             // x translucency, y shadows, z specular, w unused
+} frame;
+
+layout(set = 0, binding = 1) uniform texture2D shadow_map;
+layout(set = 0, binding = 2) uniform samplerShadow shadow_sampler;
+layout(set = 0, binding = 3) uniform sampler material_sampler;

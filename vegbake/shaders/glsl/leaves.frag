@@ -1,0 +1,53 @@
+#version 450
+// Leaf fragment stage (paper §3.3, §3.5); the GLSL twin of fs_leaves in wgsl/leaves.frag.wgsl.
+
+#include "frame.glsl"
+#include "material.glsl"
+#include "lighting.glsl"
+
+layout(location = 0) in vec3 v_world;
+layout(location = 1) in vec3 v_normal;
+layout(location = 2) in vec4 v_tangent;
+layout(location = 3) in vec2 v_uv;
+layout(location = 4) in vec3 v_color;
+layout(location = 5) in vec3 v_color_back;
+layout(location = 0) out vec4 out_color;
+
+void main() {
+    vec4 albedo_s = MATERIAL_SAMPLE(albedo_tex, v_uv);
+    bool front = gl_FrontFacing;
+    vec3 normal_s = front ? MATERIAL_SAMPLE(normal_tex, v_uv).rgb : MATERIAL_SAMPLE(back_normal_tex, v_uv).rgb;
+    vec3 hl2_s = front ? MATERIAL_SAMPLE(hl2_tex, v_uv).rgb : MATERIAL_SAMPLE(back_hl2_tex, v_uv).rgb;
+    vec3 trans_s = front ? MATERIAL_SAMPLE(translucency_tex, v_uv).rgb
+                         : MATERIAL_SAMPLE(back_translucency_tex, v_uv).rgb;
+    vec3 back_s = MATERIAL_SAMPLE(back_albedo_tex, v_uv).rgb;
+    if (material.flags.w != 0u && albedo_s.a * material.base_color.a < material.translucency.w) {
+        discard;
+    }
+    float side = gl_FrontFacing ? 1.0 : -1.0;
+    vec3 n_geo = normalize(v_normal) * side;
+    vec4 tangent = vec4(v_tangent.xyz, v_tangent.w * side);
+    vec3 n = perturb_normal(n_geo, tangent, normal_s, material.optics.z);
+    vec3 v = normalize(frame.camera_pos.xyz - v_world);
+    vec3 l = frame.sun_dir.xyz;
+    vec3 albedo = (gl_FrontFacing ? albedo_s.rgb : back_s) * material.base_color.rgb;
+    float shadow = shadow_factor(v_world, n_geo);
+    vec3 ao = material.flags.y != 0u ? (front ? v_color : v_color_back) : vec3(1.0);
+
+    vec3 color = albedo * ao * frame.ambient.rgb;
+    if (dot(n_geo, l) > 0.0) {
+        color += albedo / PI * max(dot(n, l), 0.0) * shadow * frame.sun_color.rgb;
+        if (frame.flags.z != 0u) {
+            color += material.optics.w * cook_torrance(n, v, l, material.optics.x, material.optics.y)
+                   * shadow * frame.sun_color.rgb;
+        }
+    } else if (frame.flags.x != 0u && material.flags.z != 0u) {
+        vec3 tt = normalize(tangent.xyz - n_geo * dot(n_geo, tangent.xyz) + vec3(1e-7, 0.0, 0.0));
+        vec3 bb = cross(n_geo, tt) * (tangent.w < 0.0 ? -1.0 : 1.0);
+        vec3 l_ts = vec3(dot(l, tt), dot(l, bb), dot(l, n_geo));
+        vec3 coeffs = hl2_s * material.hl2_scale.rgb + material.hl2_bias.rgb;
+        color += hl2_transmission(coeffs, l_ts) * trans_s * material.translucency.rgb
+               * shadow * frame.sun_color.rgb / PI;
+    }
+    out_color = vec4(color, 1.0);
+}

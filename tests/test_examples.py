@@ -180,8 +180,12 @@ def test_truth_is_consistent(preset):
 @pytest.mark.parametrize("preset", ALL)
 def test_each_petiole_is_nearest_to_its_own_twig(preset):
     tree = _tree(preset)
-    _, nearest = cKDTree(tree.trunk.positions).query(tree.petiole)
-    np.testing.assert_array_equal(tree.vertex_branch[nearest], tree.leaf_branch)
+    dist, nearest = cKDTree(tree.trunk.positions).query(tree.petiole, k=8)
+    np.testing.assert_array_equal(tree.vertex_branch[nearest[:, 0]], tree.leaf_branch)
+    # with a margin: any other branch's vertex is clearly farther
+    other = tree.vertex_branch[nearest] != tree.leaf_branch[:, None]
+    d_other = np.where(other, dist, np.inf).min(axis=1)
+    assert np.all(d_other >= examples.LEAF_MARGIN * dist[:, 0] * (1 - 1e-9))
     # the petiole is the midpoint of the quad's bottom edge, on the deepest levels only
     quad = tree.leaves.positions.reshape(-1, 4, 3)
     np.testing.assert_allclose(0.5 * (quad[:, 0] + quad[:, 1]), tree.petiole, atol=1e-12)
@@ -387,3 +391,12 @@ def test_cli_bad_preset_exits_2_with_one_line(tmp_path, capsys):
     assert len(err.strip().splitlines()) == 1
     assert "example: preset 'nope' is invalid" in err
     assert not out.exists()
+
+
+def test_to_tree_is_the_pipeline_document():
+    tree = _tree("small")
+    doc = tree.to_tree()
+    assert doc.trunk is tree.trunk and doc.leaves is tree.leaves
+    assert doc.trunk.name == "Trunk" and doc.leaves.material == "leaf"
+    assert doc.meta["example"]["branches"] == tree.n_branches
+    assert doc.height > 2.0

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -549,7 +551,7 @@ def test_many_branch_objects_merge_into_one_trunk(tmp_path):
     assert "and 289 more" in str(ei.value)
 
 
-@pytest.mark.skipif(not hasattr(__import__("os"), "geteuid") or __import__("os").geteuid() == 0,
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0,
                     reason="root can read any file")
 def test_permission_denied_real_file(tmp_path):
     path = write(tmp_path, TWO_OBJECTS)

@@ -69,7 +69,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .errors import ExportError, OptionsError
-from .tree import Mesh
+from .tree import Mesh, Tree
 
 __all__ = [
     "StemSpec",
@@ -277,7 +277,7 @@ PRESETS: dict[str, Preset] = {
     "conifer": Preset(
         name="conifer",
         description="a straight chained stem with whorls of drooping branches and needle sprays",
-        stem=StemSpec(height=(7.0, 8.0), radius=(0.13, 0.16), taper=0.08, chain=(4, 4),
+        stem=StemSpec(height=(7.0, 8.0), radius=(0.13, 0.16), taper=0.08, chain=(3, 5),
                       sides=14, rings=8, tilt=(0.0, 1.0), bend=0.0, wiggle=0.01),
         levels=(
             LevelSpec(per_parent=(2, 2), whorl=5, attach=(0.15, 0.85), angle=(62, 72),
@@ -395,6 +395,12 @@ class ExampleTree:
             "leaf_triangles": self.leaves.n_faces,
         }
 
+    def to_tree(self) -> Tree:
+        """The pipeline document, as if the OBJ had been loaded (without the file's
+        6-decimal rounding); ``meta["example"]`` holds :meth:`counts`."""
+        return Tree(source=f"<example {self.preset} seed {self.seed}>", trunk=self.trunk,
+                    leaves=self.leaves, meta={"example": self.counts()})
+
 
 # --------------------------------------------------------------------------- geometry helpers
 
@@ -478,8 +484,8 @@ def _centre_lines(base, d0, ref, length, bend, wiggle, rings, rng):
     mids = (np.arange(k - 1) + 0.5) / (k - 1)
     seg_dir = direction(mids)                                  # (B, K-1, 3)
     step = (length / (k - 1))[:, None, None]
-    centre = np.concatenate([base[:, None, :], base[:, None, :] + np.cumsum(seg_dir * step, axis=1)],
-                            axis=1)
+    walk = np.cumsum(seg_dir * step, axis=1)
+    centre = np.concatenate([base[:, None, :], base[:, None, :] + walk], axis=1)
     ends = direction(np.array([0.0, 1.0]))
     inner = _normalize(seg_dir[:, :-1] + seg_dir[:, 1:])
     tangent = np.concatenate([ends[:, :1], inner, ends[:, 1:]], axis=1)

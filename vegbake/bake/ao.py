@@ -31,6 +31,8 @@ __all__ = [
     "DEFAULT_LEAF_TRANSMITTANCE",
     "MAX_DISTANCE_FRACTION",
     "BIAS_FRACTION",
+    "SMOOTHING_NORMAL_POWER",
+    "SMOOTHING_NOISE_SIGMAS",
     "bake_ao",
     "ray_lengths",
     "leaf_hit_transmittance",
@@ -67,6 +69,15 @@ MAX_DISTANCE_FRACTION = 0.5
 #: ``bias=None`` means this fraction of the bounding-box diagonal: ray origins
 #: are moved this far along the normal, and re-cast rays this far past a leaf.
 BIAS_FRACTION = 1e-5
+
+#: Smoothing link weight ``max(0, n_i . n_j) ** SMOOTHING_NORMAL_POWER``: neighbours
+#: looking into other hemispheres (ring neighbours on a coarse branch) count little.
+SMOOTHING_NORMAL_POWER = 8.0
+
+#: Smoothing averages a neighbour only while the two values differ by no more
+#: than about this many standard errors of their difference (measured best of
+#: 1, 2, 3 in docs/accuracy_ao.md; larger values blur real contact occlusion).
+SMOOTHING_NOISE_SIGMAS = 1.0
 
 #: Rays per Embree batch (bounds memory: ~60 bytes per ray in flight).
 _BATCH_RAYS = 1 << 19
@@ -191,7 +202,8 @@ def leaf_hit_transmittance(leaf_transmittance: float, leaf_color=DEFAULT_LEAF_CO
     return tau * color / color.max()
 
 
-def unit_square_samples(n_points: int, rays: int, method: str, rng: np.random.Generator) -> np.ndarray:
+def unit_square_samples(n_points: int, rays: int, method: str, rng: np.random.Generator, *,
+                        dtype=np.float64) -> np.ndarray:
     """Per-point sample sets on the unit square.
 
     Parameters
@@ -206,25 +218,32 @@ def unit_square_samples(n_points: int, rays: int, method: str, rng: np.random.Ge
         the unscrambled sequence, shifted per point by a random vector modulo 1
         (Cranley-Patterson rotation).  "random": independent uniforms.
     rng : numpy.random.Generator
+    dtype : numpy dtype
+        float64 or float32.
 
     Returns
     -------
-    (n_points, rays, 2) float64
+    (n_points, rays, 2) dtype
         Values in [0, 1).
     """
+    dtype = np.dtype(dtype)
     if method == "random":
-        return rng.random((n_points, rays, 2))
+        return rng.random((n_points, rays, 2), dtype=dtype)
     if method == "stratified":
         a = _largest_divisor_at_most(rays, int(np.sqrt(rays)))
         b = rays // a
         i, j = np.divmod(np.arange(rays), b)
-        cell = np.stack([i / a, j / b], axis=-1)
-        jitter = rng.random((n_points, rays, 2)) * np.array([1.0 / a, 1.0 / b])
-        return cell[None] + jitter
+        cell = np.stack([i / a, j / b], axis=-1).astype(dtype)
+        jitter = rng.random((n_points, rays, 2), dtype=dtype)
+        jitter *= np.array([1.0 / a, 1.0 / b], dtype=dtype)
+        jitter += cell[None]
+        return np.minimum(jitter, np.nextafter(dtype.type(1), dtype.type(0)))
     if method in ("sobol", "halton"):
-        base = _low_discrepancy(method, rays)
-        shift = rng.random((n_points, 1, 2))
-        return np.mod(base[None] + shift, 1.0)
+        base = _low_discrepancy(method, rays).astype(dtype)
+        shift = rng.random((n_points, 1, 2), dtype=dtype)
+        out = base[None] + shift
+        out -= np.floor(out)
+        return out
     raise OptionsError(
         f"sampling {method!r} is invalid, it must be one of " + ", ".join(repr(m) for m in SAMPLING_METHODS),
         stage=STAGE)
@@ -288,19 +307,25 @@ def cosine_hemisphere(u: np.ndarray, normals: np.ndarray) -> np.ndarray:
 
     Returns
     -------
-    (n, k, 3) float64
+    (n, k, 3) float64, or float32 for float32 ``u``
         Unit directions with ``dot(d, normal) >= 0``.
     """
-    u = np.asarray(u, dtype=np.float64)
+    u = np.asarray(u)
+    if u.dtype != np.float32:
+        u = u.astype(np.float64)
+    ft = u.dtype.type
     sin_t = np.sqrt(u[..., 0])
-    cos_t = np.sqrt(np.maximum(1.0 - u[..., 0], 0.0))
-    phi = 2.0 * np.pi * u[..., 1]
+    cos_t = np.sqrt(np.maximum(ft(1) - u[..., 0], ft(0)))
+    phi = ft(2.0 * np.pi) * u[..., 1]
     t, bt = orthonormal_basis(normals)
-    n = np.asarray(normals, dtype=np.float64)
+    n = np.asarray(normals, dtype=np.float64).astype(u.dtype)
+    t, bt = t.astype(u.dtype), bt.astype(u.dtype)
     lx = (sin_t * np.cos(phi))[..., None]
     ly = (sin_t * np.sin(phi))[..., None]
-    lz = cos_t[..., None]
-    return lx * t[:, None, :] + ly * bt[:, None, :] + lz * n[:, None, :]
+    out = lx * t[:, None, :]
+    out += ly * bt[:, None, :]
+    out += cos_t[..., None] * n[:, None, :]
+    return out
 
 
 def cone_accessibility(half_angle: float | np.ndarray, transmittance: float | np.ndarray = 0.0):
@@ -413,10 +438,11 @@ def _trace(scene: AOScene, origins: np.ndarray, dirs: np.ndarray, max_distance: 
            transmit: np.ndarray, max_layers: int, min_throughput: float) -> tuple[np.ndarray, int]:
     """Transmitted RGB of each ray (bark: 0; each leaf: times ``transmit``).
 
-    origins, dirs : (r, 3) float32.  Returns ((r, 3) float64, queries issued).
+    origins, dirs : (r, 3) float32.  Returns ((r, 3) float32, queries issued).
     """
     r = len(origins)
-    throughput = np.ones((r, 3))
+    throughput = np.ones((r, 3), np.float32)
+    transmit = transmit.astype(np.float32)
     cast = 0
     if scene.has_bark:
         occ = scene.bark.run(origins, dirs, dists=np.full(r, max_distance, np.float32), query="OCCLUDED")
@@ -507,14 +533,15 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
     cast = 0
     for start in range(0, p, per_batch):
         stop = min(p, start + per_batch)
-        u = unit_square_samples(stop - start, rays, sampling, rng)
-        d = cosine_hemisphere(u, axes[start:stop]).reshape(-1, 3).astype(np.float32)
-        o = np.repeat(origins[start:stop], rays, axis=0).astype(np.float32)
+        u = unit_square_samples(stop - start, rays, sampling, rng, dtype=np.float32)
+        d = cosine_hemisphere(u, axes[start:stop]).reshape(-1, 3)
+        o = np.repeat(origins[start:stop].astype(np.float32), rays, axis=0)
         thr, c = _trace(scene, o, d, max_distance, bias, transmit, max_layers, min_throughput)
         cast += c
         thr = thr.reshape(stop - start, rays, 3)
-        out[start:stop] = thr.mean(axis=1)
-        var[start:stop] = thr.var(axis=1).mean(axis=1)
+        m = thr.mean(axis=1, dtype=np.float64)
+        out[start:stop] = m
+        var[start:stop] = np.maximum((thr * thr).mean(axis=1, dtype=np.float64) - m * m, 0.0).mean(axis=1)
         if ctx is not None:
             ctx.step(STAGE, stop, p)
     stderr = np.sqrt((var * rays + 0.25) / ((rays + 1.0) * rays))
@@ -566,7 +593,11 @@ def smooth_vertex_values(positions: np.ndarray, faces: np.ndarray, values: np.nd
     seams = cKDTree(positions).query_pairs(r=max(weld_tolerance, 0.0), output_type="ndarray").reshape(-1, 2)
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]], seams])
     e = e[e[:, 0] != e[:, 1]]
-    e = np.unique(np.sort(e, axis=1), axis=0)
+    pattern = scipy.sparse.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                                      shape=(n, n)).tocsr()  # duplicate edges are merged here
+    pattern.sum_duplicates()
+    coo = pattern.tocoo()
+    e = np.stack([coo.row, coo.col], axis=1)
     if normals is not None and normal_power > 0:
         nrm = np.asarray(normals, dtype=np.float64)
         w = np.maximum((nrm[e[:, 0]] * nrm[e[:, 1]]).sum(axis=1), 0.0) ** normal_power
@@ -578,8 +609,7 @@ def smooth_vertex_values(positions: np.ndarray, faces: np.ndarray, values: np.nd
         se2 = np.asarray(stderr, dtype=np.float64) ** 2
         diff2 = ((values[e[:, 0]] - values[e[:, 1]]) ** 2).mean(axis=1)
         w = w * np.exp(-0.5 * diff2 / (noise_sigmas ** 2 * (se2[e[:, 0]] + se2[e[:, 1]]) + 1e-30))
-    adj = scipy.sparse.coo_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
-                                  shape=(n, n)).tocsr()
+    adj = scipy.sparse.csr_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n))
     inv = 1.0 / (1.0 + np.asarray(adj.sum(axis=1)).ravel())
     x = values
     for _ in range(int(passes)):
@@ -686,14 +716,18 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     front = values[n_trunk:n_trunk + n_leaf]
     back = values[n_trunk + n_leaf:]
     if options.smoothing > 0:
-        weld = bias
-        trunk_ao = smooth_vertex_values(trunk.positions, trunk.faces, trunk_ao, options.smoothing,
-                                        weld_tolerance=weld)
+        nt, nl = n_trunk, n_leaf
+        parts = [(trunk, slice(0, nt), axes[:nt])]
         if n_leaf:
-            front = smooth_vertex_values(leaves.positions, leaves.faces, front, options.smoothing,
-                                         weld_tolerance=weld)
-            back = smooth_vertex_values(leaves.positions, leaves.faces, back, options.smoothing,
-                                        weld_tolerance=weld)
+            parts += [(leaves, slice(nt, nt + nl), axes[nt:nt + nl]), (leaves, slice(nt + nl, None), axes[nt + nl:])]
+        values = np.concatenate([
+            smooth_vertex_values(mesh.positions, mesh.faces, values[sl], options.smoothing, normals=ax,
+                                 normal_power=SMOOTHING_NORMAL_POWER, stderr=stderr[sl],
+                                 noise_sigmas=SMOOTHING_NOISE_SIGMAS, weld_tolerance=bias)
+            for mesh, sl, ax in parts])
+        trunk_ao = values[:n_trunk]
+        front = values[n_trunk:n_trunk + n_leaf]
+        back = values[n_trunk + n_leaf:]
     if not n_leaf:
         front = back = np.zeros((0, 3))
     seconds = time.perf_counter() - t0

@@ -375,12 +375,16 @@ def irradiance(normals, dirs, *, tan_horizon=None, azimuth_index=None, softness=
 
 
 def project_irradiance(normals, *, tan_horizon=None, mask=None, n_azimuth=12, n_elevation=6,
-                       softness=0.05, chunk=32768):
+                       softness=0.05):
     """HL2 projection of the per-direction irradiance, ``e_i(x) = sum_j P_ij E(x, l_j)``.
 
-    Texels whose irradiance is linear in ``l`` over the whole grid (``n`` tilted less
-    than the lowest band, horizon below it) take the closed form ``e_i = n . b_i``;
-    the rest are summed over the grid in chunks.
+    On the grid of :func:`hemisphere_directions` the normal matrix of the fit is
+    ``H G H^T`` with ``G = sum_j w_j l_j l_j^T`` diagonal (uniform azimuths), so
+    the projection is ``e = H G^-1 sum_j w_j E_j l_j``: three first moments of
+    ``E``, accumulated one azimuth at a time with element-wise numpy (no skinny
+    BLAS products, which thrash on a busy machine).  Texels whose irradiance is
+    linear in ``l`` over the whole grid (``n`` tilted less than the lowest band,
+    horizon below it) take the closed form ``e_i = n . b_i``.
 
     Parameters
     ----------
@@ -389,8 +393,6 @@ def project_irradiance(normals, *, tan_horizon=None, mask=None, n_azimuth=12, n_
     mask : (H, W) float, optional
     n_azimuth, n_elevation : int, optional
     softness : float, optional
-    chunk : int, optional
-        Texels per block on the slow path.
 
     Returns
     -------
@@ -400,42 +402,59 @@ def project_irradiance(normals, *, tan_horizon=None, mask=None, n_azimuth=12, n_
     """
     n = np.asarray(normals, np.float32)
     h, w = n.shape[:2]
-    flat = n.reshape(-1, 3)
-    e = (flat @ HL2_BASIS.T.astype(np.float32))              # (HW, 3)
-    dirs, weights, az = hemisphere_directions(n_azimuth, n_elevation)
-    mu0 = dirs[:, 2].min()
-    tan0 = mu0 / np.sqrt(1.0 - mu0 * mu0)
-    nxy = np.hypot(flat[:, 0], flat[:, 1])
-    slow = flat[:, 2] * mu0 - nxy * np.sqrt(1.0 - mu0 * mu0) < 0.0
+    nx, ny, nz = (np.ascontiguousarray(n[..., c]).reshape(-1) for c in range(3))
+    basis = HL2_BASIS.astype(np.float32)
+    e = np.empty((3, h * w), np.float32)
+    for i in range(3):
+        e[i] = basis[i, 0] * nx + basis[i, 1] * ny + basis[i, 2] * nz
+    mu = (np.arange(n_elevation) + 0.5) / n_elevation
+    sn = np.sqrt(1.0 - mu * mu)
+    phi = 2.0 * np.pi * np.arange(n_azimuth) / n_azimuth
+    weight = 2.0 * np.pi / (n_azimuth * n_elevation)
+    mu0, s0 = mu[0], sn[0]
+    slow = nz * np.float32(mu0) < np.hypot(nx, ny) * np.float32(s0)
+    th = None
     if tan_horizon is not None:
         th = np.asarray(tan_horizon, np.float32).reshape(n_azimuth, -1)
-        slow |= th.max(axis=0) > tan0
+        slow |= th.max(axis=0) > np.float32(mu0 / s0)
     if mask is not None:
         slow &= np.asarray(mask).reshape(-1) > 0
     idx = np.flatnonzero(slow)
     if idx.size:
-        proj = hl2_projection_matrix(dirs, weights).T.astype(np.float32)   # (n, 3)
-        d32 = dirs.astype(np.float32)
-        mu = (np.arange(n_elevation) + 0.5) / n_elevation
-        tan_el = (mu / np.sqrt(1.0 - mu * mu)).astype(np.float32)          # (J,)
+        sx, sy, sz = nx[idx], ny[idx], nz[idx]
+        mu32 = mu.astype(np.float32)[:, None]
+        sn32 = sn.astype(np.float32)[:, None]
+        tan_el = (mu / sn).astype(np.float32)[:, None]
         inv_soft = np.float32(1.0 / softness)
-        for start in range(0, idx.size, chunk):
-            sel = idx[start:start + chunk]
-            ee = flat[sel] @ d32.T                                      # (m, J K), azimuth fastest
-            np.maximum(ee, 0.0, out=ee)
-            if tan_horizon is not None:
-                hz = th[:, sel].T                                       # (m, K)
-                shadowed = np.flatnonzero(hz.max(axis=1) > tan0)
-                if shadowed.size:
-                    # s = clip(1 + (tan_el - tan_h)/softness, 0, 1), shape (m', J, K)
-                    sh = (tan_el[None, :, None] - hz[shadowed][:, None, :]) * inv_soft
-                    sh += 1.0
-                    np.clip(sh, 0.0, 1.0, out=sh)
-                    ee[shadowed] *= sh.reshape(len(shadowed), -1)
-            e[sel] = ee @ proj
+        zpart = mu32 * sz[None, :]                                   # (J, m)
+        m0 = np.zeros((n_elevation, idx.size), np.float32)           # sum_k E
+        mc = np.zeros_like(m0)                                       # sum_k E cos(phi_k)
+        ms = np.zeros_like(m0)                                       # sum_k E sin(phi_k)
+        ek = np.empty_like(m0)
+        for k in range(n_azimuth):
+            c, s_ = np.float32(np.cos(phi[k])), np.float32(np.sin(phi[k]))
+            np.multiply(sn32, c * sx + s_ * sy, out=ek)
+            ek += zpart
+            np.maximum(ek, 0.0, out=ek)
+            if th is not None:
+                sh = (tan_el - th[k, idx][None, :]) * inv_soft
+                sh += 1.0
+                np.clip(sh, 0.0, 1.0, out=sh)
+                ek *= sh
+            m0 += ek
+            mc += c * ek
+            ms += s_ * ek
+        # first moments sum_j w E_j l_j, divided by the diagonal of G
+        gx = weight * n_azimuth / 2.0 * np.sum(sn * sn)
+        gz = weight * n_azimuth * np.sum(mu * mu)
+        mom_x = (np.float32(weight / gx) * sn32 * mc).sum(axis=0)
+        mom_y = (np.float32(weight / gx) * sn32 * ms).sum(axis=0)
+        mom_z = (np.float32(weight / gz) * mu32 * m0).sum(axis=0)
+        for i in range(3):
+            e[i, idx] = basis[i, 0] * mom_x + basis[i, 1] * mom_y + basis[i, 2] * mom_z
     if mask is not None:
-        e *= np.asarray(mask, np.float32).reshape(-1, 1)
-    return np.ascontiguousarray(e.T.reshape(3, h, w)), idx.size / max(1, h * w)
+        e *= np.asarray(mask, np.float32).reshape(1, -1)
+    return e.reshape(3, h, w), idx.size / max(1, h * w)
 
 
 # --------------------------------------------------------------------------- kernels

@@ -15,7 +15,7 @@ __all__ = ["example"]
 
 
 @click.command("example")
-@click.argument("out", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("out", metavar="OUT.obj", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--preset", default="small", show_default=True,
               help=f"Tree recipe: {', '.join(sorted(PRESETS))}.")
 @seed_option

@@ -182,12 +182,15 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
 
     # bark
     bark_extra = {}
+    trunk = tree.trunk
+    if tree.meta.get("bark_textures") is not None:  # normal-mapped: give the tangent space
+        bark_extra["TANGENT"] = b.accessor(_tangents(trunk.positions, trunk.normals, trunk.uvs,
+                                                     trunk.faces), "VEC4")
     if ao is not None:
         bark_extra["COLOR_0"] = b.accessor(ao.trunk, "VEC3")
     if wd is not None:
         bark_extra["_VEGBAKE_WIND_WEIGHTS"] = b.accessor(wd.weights, "VEC4")
         bark_extra["_VEGBAKE_WIND_ROWS"] = b.accessor(wd.rows.astype(np.float32), "VEC4")
-    trunk = tree.trunk
     big = trunk.n_vertices > 65535
     bark_attrs = standard(trunk, bark_extra)
     bark_idx = b.accessor(trunk.faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,

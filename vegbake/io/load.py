@@ -844,18 +844,17 @@ def _build_mesh(positions, uvs, normals, parts, label, ctx, stats, name) -> Mesh
     n_degen = int(degenerate.sum())
     corners = corners[~degenerate]
 
-    # duplicate: the same set of glTF vertices as an earlier triangle (any winding)
-    keys = _corner_keys(corners, len(positions), len(uvs), len(normals)).reshape(-1, 3)
-    if len(keys):
-        srt = np.sort(keys, axis=1)
-        _, first = np.unique(srt, axis=0, return_index=True)
-        keep = np.zeros(len(keys), bool)
-        keep[first] = True
-    else:
-        keep = np.zeros(0, bool)
-    n_dup = int(len(keys) - keep.sum())
-    corners, keys = corners[keep], keys[keep]
-    if len(corners) == 0:
+    # glTF vertices: unique (v, vt, vn) corners, first-occurrence order
+    keys = _corner_keys(corners, len(positions), len(uvs), len(normals))
+    first, inverse = _first_order_unique(keys)
+    faces = inverse.reshape(-1, 3).astype(np.int64)
+
+    # duplicate: the same set of glTF vertices as an earlier triangle (any winding).  Its
+    # vertices all belong to the kept one, so no vertex becomes unused.
+    keep = _first_of_each_set(faces, len(first))
+    n_dup = int(len(faces) - keep.sum())
+    corners, faces = corners[keep], faces[keep]
+    if len(faces) == 0:
         raise InvalidMeshError(f"the {label} ({obj}) has no usable triangles ({n_in} faces, "
                                f"{n_degen} degenerate, {n_dup} duplicate)", stage=STAGE,
                                path=name, fix="re-export the model")
@@ -866,10 +865,9 @@ def _build_mesh(positions, uvs, normals, parts, label, ctx, stats, name) -> Mesh
     stats["dropped_degenerate"] = stats.get("dropped_degenerate", 0) + n_degen
     stats["dropped_duplicate"] = stats.get("dropped_duplicate", 0) + n_dup
 
-    # glTF vertices: unique corner triples, first-occurrence order
-    first, inverse = _first_order_unique(keys.reshape(-1))
-    flat = corners.reshape(-1, 3)[first]
-    faces = inverse.reshape(-1, 3).astype(np.int64)
+    flat = corners.reshape(-1, 3)[0:0]  # placeholder, replaced below
+    flat = np.empty((len(first), 3), np.int64)
+    flat[:] = _corner_rows(corners_all, first)
     out_pos = positions[flat[:, 0]]
 
     out_uv = np.zeros((len(flat), 2))

@@ -80,6 +80,8 @@ def _expand(name: str, language: str, stack: list[str], done: set[str]) -> str:
 
     def repl(match):
         inc = match.group(1)
+        if inc in stack or inc == name:
+            raise ShaderError(f"include cycle: {' -> '.join(stack + [name, inc])}")
         if inc in done:
             return f"// (already included: {inc})"
         done.add(inc)

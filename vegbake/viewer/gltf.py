@@ -126,7 +126,7 @@ def decode_image(data: bytes, mime: str = "") -> np.ndarray:
         try:
             spec = inp.spec()
             fmt = spec.format
-            pixels = inp.read_image(0, 0, 0, spec.nchannels, "uint16" if fmt.size > 1 else "uint8")
+            pixels = inp.read_image(0, 0, 0, spec.nchannels, "uint16" if fmt.size() > 1 else "uint8")
         finally:
             inp.close()
         scale = 65535.0 if pixels.dtype == np.uint16 else 255.0

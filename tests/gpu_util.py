@@ -1,0 +1,72 @@
+"""GPU availability for the tests, checked once in a subprocess (a broken driver can crash
+or hang the process that asks), and the example tree built through the real CLI."""
+
+from __future__ import annotations
+
+import functools
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+_PROBE = """
+import wgpu
+a = wgpu.gpu.request_adapter_sync(power_preference="high-performance")
+if a is None:
+    raise SystemExit("no adapter")
+d = a.request_device_sync()
+m = d.create_shader_module(code="@compute @workgroup_size(1) fn main() {}")
+print(a.info.get("device", "?"), "|", a.info.get("backend_type", "?"))
+"""
+
+
+@functools.lru_cache(maxsize=None)
+def gpu_status() -> tuple[bool, str]:
+    """(available, description or the reason it is not)."""
+    try:
+        import wgpu  # noqa: F401
+    except ImportError:
+        return False, "wgpu is not installed (pip install 'vegbake[test]')"
+    try:
+        proc = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
+                              timeout=120)
+    except subprocess.TimeoutExpired:
+        return False, "the wgpu adapter probe timed out after 120 s"
+    if proc.returncode != 0:
+        lines = (proc.stderr or proc.stdout).strip().splitlines()
+        return False, "no usable wgpu adapter: " + (lines[-1] if lines else f"exit {proc.returncode}")
+    return True, proc.stdout.strip().splitlines()[-1]
+
+
+def requires_gpu():
+    ok, why = gpu_status()
+    return pytest.mark.skipif(not ok, reason=why)
+
+
+def glslang() -> str | None:
+    return shutil.which("glslangValidator")
+
+
+def requires_glslang():
+    return pytest.mark.skipif(glslang() is None,
+                              reason="glslangValidator is not installed (apt-get install glslang-tools)")
+
+
+def build_example(directory: Path, *, preset: str = "small", leaf_size: int = 64,
+                  extra=()) -> Path:
+    """``vegbake example`` + ``vegbake build`` into ``directory``; returns the .glb path."""
+    directory = Path(directory)
+    obj = directory / f"{preset}.obj"
+    glb = directory / f"{preset}.glb"
+    if glb.exists():
+        return glb
+    run = [sys.executable, "-m", "vegbake"]
+    for args in ([*run, "example", str(obj), "--preset", preset, "-q"],
+                 [*run, "build", str(obj), "-o", str(glb), "--leaf-size", str(leaf_size), "-q",
+                  *extra]):
+        proc = subprocess.run(args, capture_output=True, text=True, timeout=600)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{' '.join(args)} failed:\n{proc.stdout}\n{proc.stderr}")
+    return glb

@@ -1,0 +1,126 @@
+"""glTF export: validator-clean on every preset, byte-identical, readable as specified."""
+
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from validator import problems, validate
+from vegbake.bake.stages import BakeOptions
+from vegbake.cli.build import build_tree, export_tree
+from vegbake.examples import PRESETS, write_example
+from vegbake.io.gltf_write import branch_texture, write_glb_bytes
+from vegbake.pipeline import Context
+from vegbake.wind.stage import WindOptions
+
+
+def read_glb(data: bytes):
+    magic, version, total = struct.unpack_from("<4sII", data)
+    assert magic == b"glTF" and version == 2 and total == len(data)
+    jlen, jtype = struct.unpack_from("<I4s", data, 12)
+    doc = json.loads(data[20:20 + jlen])
+    blen, btype = struct.unpack_from("<I4s", data, 20 + jlen)
+    assert jtype == b"JSON" and btype == b"BIN\x00"
+    return doc, data[28 + jlen:28 + jlen + blen]
+
+
+def accessor(doc, blob, i):
+    a = doc["accessors"][i]
+    v = doc["bufferViews"][a["bufferView"]]
+    dt = {5126: np.float32, 5123: np.uint16, 5125: np.uint32}[a["componentType"]]
+    n = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}[a["type"]]
+    arr = np.frombuffer(blob, dt, a["count"] * n, v["byteOffset"] + a.get("byteOffset", 0))
+    return arr.reshape(a["count"], n) if n > 1 else arr
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """Every preset built (bakes on for the small ones, off for paper to keep CI short)."""
+    d = tmp_path_factory.mktemp("presets")
+    out = {}
+    for name in sorted(PRESETS):
+        obj, _ = write_example(d / f"{name}.obj", name, 0)
+        bakes = BakeOptions(ao=name != "paper", hl2=True, leaf_size=128, ao_rays=16)
+        ctx = Context(verbosity=0)
+        tree = build_tree(obj, wind_opts=WindOptions(noise_size=64), bake=bakes, ctx=ctx)
+        glb = d / f"{name}.glb"
+        export_tree(tree, glb, "glb", ctx)
+        out[name] = (tree, glb)
+    return out
+
+
+def test_validator_reports_no_errors_or_warnings_on_every_preset(built):
+    reports = validate(*[glb for _, glb in built.values()])
+    assert len(reports) == len(PRESETS)
+    for rep in reports:
+        assert rep["issues"]["numErrors"] == 0, problems(rep)
+        assert rep["issues"]["numWarnings"] == 0, problems(rep)
+
+
+def test_gltf_with_bin_validates_too(built, tmp_path):
+    tree, _ = built["small"]
+    ctx = Context(verbosity=0)
+    written = export_tree(tree, tmp_path / "small.gltf", "gltf", ctx)
+    assert sorted(p[-4:] for p in written) == [".bin", "gltf"]
+    rep = validate(tmp_path / "small.gltf")[0]
+    assert rep["issues"]["numErrors"] == 0 and rep["issues"]["numWarnings"] == 0, problems(rep)
+
+
+def test_file_holds_exactly_the_tree(built):
+    tree, glb = built["demo"]
+    doc, blob = read_glb(glb.read_bytes())
+    ext = doc["extensions"]["VEGBAKE_wind"]
+    assert ext["version"] == 1 and ext["levels"] == tree.wind.levels
+    assert ext["rows"] == len(tree.wind.table)
+    bark, leaves = doc["meshes"][0]["primitives"]
+    w = accessor(doc, blob, bark["attributes"]["_VEGBAKE_WIND_WEIGHTS"])
+    np.testing.assert_array_equal(w, tree.wind.weights)
+    rows = accessor(doc, blob, bark["attributes"]["_VEGBAKE_WIND_ROWS"])
+    np.testing.assert_array_equal(rows, tree.wind.rows)
+    pos = accessor(doc, blob, bark["attributes"]["POSITION"])
+    np.testing.assert_allclose(pos, tree.trunk.positions, atol=1e-6)
+    idx = accessor(doc, blob, bark["indices"]).reshape(-1, 3)
+    np.testing.assert_array_equal(idx, tree.trunk.faces)
+    piv = accessor(doc, blob, leaves["attributes"]["_VEGBAKE_LEAF_PIVOT"])
+    np.testing.assert_array_equal(piv, tree.wind.leaf_pivot)
+    table = accessor(doc, blob, ext["branchTable"]).reshape(-1, 16)
+    np.testing.assert_array_equal(table, tree.wind.table)
+    # every custom attribute is VEC4 float (one width for Blender), named with a vendor prefix
+    for prim in (bark, leaves):
+        for name, i in prim["attributes"].items():
+            if name.startswith("_"):
+                assert name.startswith("_VEGBAKE_")
+                a = doc["accessors"][i]
+                assert a["type"] == "VEC4" and a["componentType"] == 5126
+    assert "COLOR_0" in bark["attributes"] and "COLOR_0" in leaves["attributes"]
+    mat = doc["materials"][leaves["material"]]
+    assert mat["alphaMode"] == "MASK" and mat["doubleSided"] is True
+    assert "KHR_materials_diffuse_transmission" in mat["extensions"]
+    assert "VEGBAKE_leaf" in mat["extensions"]
+    assert set(doc["extensionsUsed"]) >= {"VEGBAKE_wind", "VEGBAKE_leaf",
+                                          "KHR_materials_diffuse_transmission"}
+
+
+def test_branch_texture_decodes_to_the_table():
+    table = np.random.default_rng(0).normal(size=(600, 16)).astype(np.float32)
+    img, scale, offset = branch_texture(table)
+    assert img.dtype == np.uint16 and img.shape == (3, 1024, 4)
+    rec = img.reshape(-1, 16)[:600]
+    dec = rec / 65535.0 * scale + offset
+    np.testing.assert_allclose(dec, table, atol=np.max(scale) / 65535)
+
+
+def test_same_input_same_bytes(built, tmp_path):
+    obj, _ = write_example(tmp_path / "a.obj", "small", 0)
+    blobs = []
+    for _ in range(2):
+        tree = build_tree(obj, wind_opts=WindOptions(noise_size=32),
+                          bake=BakeOptions(ao=True, leaf_size=64, ao_rays=8),
+                          ctx=Context(verbosity=0, seed=3))
+        blobs.append(write_glb_bytes(tree))
+    assert blobs[0] == blobs[1]
+    tree = build_tree(obj, wind_opts=WindOptions(noise_size=32),
+                      bake=BakeOptions(ao=True, leaf_size=64, ao_rays=8),
+                      ctx=Context(verbosity=0, seed=4))
+    assert write_glb_bytes(tree) != blobs[0]

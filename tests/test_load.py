@@ -562,3 +562,13 @@ def test_permission_denied_real_file(tmp_path):
         assert_one_line_error(ei, InputError, path, "permission")
     finally:
         path.chmod(0o644)
+
+
+def test_back_faces_with_their_own_normals_are_kept(tmp_path):
+    text = ("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvn 0 0 1\nvn 0 0 -1\n"
+            "o Trunk\nf 1 2 4\n"
+            "o Leaves\nf 1//1 2//1 3//1\nf 3//2 2//2 1//2\n")
+    ctx = Context()
+    tree = load(write(tmp_path, text), ctx)
+    assert tree.leaves.n_faces == 2 and tree.leaves.n_vertices == 6
+    assert warned(ctx, "duplicate") == 0

@@ -66,6 +66,7 @@ __all__ = [
     "transmitted_reference",
     "transmitted_bruteforce",
     "hl2_relative_rms",
+    "hl2_error",
 ]
 
 _S3, _S6, _S2 = np.sqrt(3.0), np.sqrt(6.0), np.sqrt(2.0)
@@ -706,21 +707,31 @@ def bake_hl2(normals, height, thickness, mask, texel_mm: float, slab: SlabOptics
         raise BakeError(f"texel size must be > 0 mm, got {texel_mm}", stage="hl2")
     lo, hi = thickness_range if thickness_range is not None else _thickness_range(thickness, mask)
     t0 = time.perf_counter()
-    th = None
-    if o.shadows and height is not None:
-        th = horizon_tangents(height, texel_mm, o.n_azimuth, steps=o.horizon_steps,
-                              distance=o.horizon_distance)
-    t1 = time.perf_counter()
-    e, slow = project_irradiance(normals, tan_horizon=th, mask=mask, n_azimuth=o.n_azimuth,
-                                 n_elevation=o.n_elevation, softness=o.shadow_softness)
-    t2 = time.perf_counter()
     basis = kernel_basis(lo, hi, texel_mm, slab, rank=o.kernel_rank, method=o.kernel_method,
                          supersample=o.supersample, tolerance=o.kernel_tolerance)
+    # Work inside the leaf's bounding box, grown by the kernel and horizon reach:
+    # outside it E = 0, so the result there is exactly 0 and inside it is unchanged.
+    grow = int(basis["radius"]) + int(np.ceil(o.horizon_distance / texel_mm)) + 2
+    rows = np.flatnonzero(mask.max(axis=1) > 0)
+    cols = np.flatnonzero(mask.max(axis=0) > 0)
+    r0, r1 = max(0, rows[0] - grow), min(mask.shape[0], rows[-1] + 1 + grow)
+    c0, c1 = max(0, cols[0] - grow), min(mask.shape[1], cols[-1] + 1 + grow)
+    box = (slice(r0, r1), slice(c0, c1))
+    t1 = time.perf_counter()
+    th = None
+    if o.shadows and height is not None:
+        th = horizon_tangents(np.asarray(height, np.float32)[box], texel_mm, o.n_azimuth,
+                              steps=o.horizon_steps, distance=o.horizon_distance)
+    t2 = time.perf_counter()
+    e, slow = project_irradiance(normals[box], tan_horizon=th, mask=mask[box], n_azimuth=o.n_azimuth,
+                                 n_elevation=o.n_elevation, softness=o.shadow_softness)
     t3 = time.perf_counter()
-    c = convolve_transmittance(e, thickness, basis, slab, workers=o.workers)
+    c = np.zeros((3,) + mask.shape, np.float32)
+    c[(slice(None),) + box] = convolve_transmittance(e, thickness[box], basis, slab, workers=o.workers)
     t4 = time.perf_counter()
+    slow *= e[0].size / mask.size
     if report is not None:
-        report.update({"horizon_s": t1 - t0, "project_s": t2 - t1, "kernels_s": t3 - t2,
+        report.update({"kernels_s": t1 - t0, "horizon_s": t2 - t1, "project_s": t3 - t2,
                        "convolve_s": t4 - t3, "slow_fraction": slow,
                        "kernel_radius": int(basis["radius"]), "kernel_rank": len(basis["U"])})
     return np.ascontiguousarray(np.moveaxis(c, 0, -1))
@@ -829,3 +840,43 @@ def hl2_relative_rms(reconstructed, reference, mask=None):
     if mask is not None:
         a, b = a[:, mask], b[:, mask]
     return float(np.sqrt(np.sum((a - b) ** 2) / np.sum(b * b)))
+
+
+def hl2_error(normals, height, thickness, mask, texel_mm, slab: SlabOptics,
+              options: HL2Options = HL2Options(), *, coefficients=None, n_azimuth=24,
+              n_elevation=12, reference_rank=8):
+    """Relative RMS error of the HL2 reconstruction against per-direction transmission.
+
+    The reference convolves the full per-direction irradiance (clamp and shadow)
+    with a rank-``reference_rank`` kernel basis, on a test grid of directions
+    distinct from the fit grid; the error runs over texels with ``mask > 0.5``
+    and all test directions (equal solid angles).
+
+    Parameters
+    ----------
+    normals, height, thickness, mask, texel_mm, slab, options
+        As :func:`bake_hl2`.
+    coefficients : (H, W, 3) float, optional
+        A bake to test; baked with ``options`` when omitted.
+    n_azimuth, n_elevation : int, optional
+        Test grid.
+    reference_rank : int, optional
+
+    Returns
+    -------
+    dict
+        ``rms`` (relative), ``rms_abs``, ``max_abs``, ``mean_reference``.
+    """
+    if coefficients is None:
+        coefficients = bake_hl2(normals, height, thickness, mask, texel_mm, slab, options)
+    dirs, _, az = hemisphere_directions(n_azimuth, n_elevation)
+    ref = transmitted_reference(normals, height, thickness, mask, texel_mm, slab, dirs, az,
+                                n_azimuth, options, rank=reference_rank)
+    rec = evaluate_hl2(coefficients, dirs)
+    inside = np.asarray(mask) > 0.5
+    diff = (rec - ref)[:, inside].astype(np.float64)
+    r = ref[:, inside].astype(np.float64)
+    return {"rms": float(np.sqrt(np.sum(diff ** 2) / np.sum(r ** 2))),
+            "rms_abs": float(np.sqrt(np.mean(diff ** 2))),
+            "max_abs": float(np.abs(diff).max()),
+            "mean_reference": float(r.mean())}

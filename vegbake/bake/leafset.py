@@ -53,6 +53,7 @@ __all__ = [
     "IMAGE_KEYS",
     "MANIFEST_NAME",
     "procedural_leaf_maps",
+    "procedural_hl2_inputs",
     "make_leaf_bake",
     "bake_leaf",
     "write_leaf_bake",
@@ -409,6 +410,31 @@ def _assemble(*, alpha, thickness, front_normal, back_normal, front_height, back
     if report is not None:
         report["hl2"] = times
     return LeafBake(size=int(size), images=images, hl2_scale=scale, hl2_bias=bias, params=params)
+
+
+def procedural_hl2_inputs(size: int = 512, seed: int = 0, options: LeafOptions = LeafOptions(), *,
+                          side: str = "front"):
+    """What :func:`make_leaf_bake` feeds :func:`~vegbake.bake.hl2.bake_hl2` for one side.
+
+    For tests and benchmarks.  ``side`` is the *viewed* side; its HL2 map is baked
+    from the other side's normals and height.
+
+    Returns
+    -------
+    dict
+        ``normals`` (H, W, 3), ``height`` (H, W), ``thickness`` (H, W), ``mask`` (H, W),
+        ``texel_mm`` float, ``slab`` SlabOptics (the main wavelength).
+    """
+    if side not in ("front", "back"):
+        raise OptionsError(f"side {side!r} is invalid, it must be one of front, back", stage=_STAGE)
+    optics = _optics_for(options)
+    maps = procedural_leaf_maps(size, seed, extent_mm=options.extent_mm, optics=optics)
+    lit = "back" if side == "front" else "front"
+    tex = maps["texel_mm"]
+    i = 1 if options.rgb else 0
+    return {"normals": normals_from_height(maps[f"{lit}_height"], tex), "height": maps[f"{lit}_height"],
+            "thickness": maps["thickness"], "mask": maps["alpha"], "texel_mm": tex,
+            "slab": SlabOptics(optics.sigma_a[i], optics.sigma_s[i], optics.eta[i])}
 
 
 def make_leaf_bake(size: int = 512, seed: int = 0, options: LeafOptions = LeafOptions(), *,

@@ -130,6 +130,10 @@ def _slab_terms(sigma_a, sigma_s, thickness, eta, n):
     alpha = sigma_s / sigma_t
     sigma_tr = np.sqrt(3.0 * sigma_a * sigma_t)
     ell = 1.0 / sigma_t
+    if np.any(d <= ell):
+        raise BakeError(f"slab thinner than its first-scattering depth 1/sigma_t' = {np.max(ell):.4g} mm "
+                        f"(thinnest {np.min(d):.4g} mm): the multipole's real source would lie outside",
+                        stage="hl2", fix="raise the thickness map's minimum or use denser optics")
     z_b = 2.0 * boundary_coefficient(eta) / (3.0 * sigma_t)
     i = np.arange(-n, n + 1, dtype=np.float64)
     period = 2.0 * (d + 2.0 * z_b)

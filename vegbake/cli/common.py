@@ -49,6 +49,9 @@ def atomic_write_bytes(path, data: bytes, *, stage: str = "export") -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual file mode
         try:
             with os.fdopen(fd, "wb") as fh:
                 fh.write(data)

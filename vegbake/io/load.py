@@ -816,6 +816,21 @@ def _corner_keys(c: np.ndarray, n_v: int, n_t: int, n_n: int) -> np.ndarray:
     return inv.reshape(-1).astype(np.int64)
 
 
+def _first_of_each_set(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(m,) bool: the triangle is the first with its (unordered) vertex set."""
+    if len(faces) == 0:
+        return np.zeros(0, bool)
+    srt = np.sort(faces, axis=1)
+    if n_vertices < 2 ** 21:
+        key = (srt[:, 0] * n_vertices + srt[:, 1]) * n_vertices + srt[:, 2]
+        _, first = np.unique(key, return_index=True)
+    else:
+        _, first = np.unique(srt, axis=0, return_index=True)
+    keep = np.zeros(len(faces), bool)
+    keep[first] = True
+    return keep
+
+
 def _first_order_unique(keys: np.ndarray):
     """np.unique in first-occurrence order: (first index per unique, inverse)."""
     uniq, first, inv = np.unique(keys, return_index=True, return_inverse=True)
@@ -847,6 +862,7 @@ def _build_mesh(positions, uvs, normals, parts, label, ctx, stats, name) -> Mesh
     # glTF vertices: unique (v, vt, vn) corners, first-occurrence order
     keys = _corner_keys(corners, len(positions), len(uvs), len(normals))
     first, inverse = _first_order_unique(keys)
+    flat = corners.reshape(-1, 3)[first]  # (v, vt, vn) of each output vertex
     faces = inverse.reshape(-1, 3).astype(np.int64)
 
     # duplicate: the same set of glTF vertices as an earlier triangle (any winding).  Its
@@ -865,9 +881,6 @@ def _build_mesh(positions, uvs, normals, parts, label, ctx, stats, name) -> Mesh
     stats["dropped_degenerate"] = stats.get("dropped_degenerate", 0) + n_degen
     stats["dropped_duplicate"] = stats.get("dropped_duplicate", 0) + n_dup
 
-    flat = corners.reshape(-1, 3)[0:0]  # placeholder, replaced below
-    flat = np.empty((len(first), 3), np.int64)
-    flat[:] = _corner_rows(corners_all, first)
     out_pos = positions[flat[:, 0]]
 
     out_uv = np.zeros((len(flat), 2))
@@ -875,7 +888,7 @@ def _build_mesh(positions, uvs, normals, parts, label, ctx, stats, name) -> Mesh
     out_uv[has_uv] = uvs[flat[has_uv, 1]]
     n_fill = int(np.count_nonzero(~has_uv))
     if n_fill:
-        ctx.warn(STAGE, f"{label} vertices without UVs set to (0, 0)", n_fill)
+        ctx.warn(STAGE, f"{label} vertices without UVs: set to (0, 0)", n_fill)
     stats["filled_uvs"] = stats.get("filled_uvs", 0) + n_fill
 
     out_n = np.zeros((len(flat), 3))
@@ -889,7 +902,7 @@ def _build_mesh(positions, uvs, normals, parts, label, ctx, stats, name) -> Mesh
     if n_comp:
         smooth = _area_weighted_normals(positions, corners[..., 0])
         out_n[need] = smooth[flat[need, 0]]
-        ctx.warn(STAGE, f"{label} vertices without normals given computed normals", n_comp)
+        ctx.warn(STAGE, f"{label} vertices without normals: computed area-weighted normals", n_comp)
     stats["computed_normals"] = stats.get("computed_normals", 0) + n_comp
     return Mesh(positions=out_pos, normals=out_n, uvs=out_uv, faces=faces, name=obj,
                 material=material)

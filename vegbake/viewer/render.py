@@ -101,7 +101,7 @@ class Camera:
 
     def view_proj(self, aspect: float, near_far=None) -> np.ndarray:
         near = max(self.distance * 0.01, 0.01)
-        far = self.distance * 10 + 100
+        far = self.distance * 10 + 2000
         if near_far:
             near, far = near_far
         return perspective(self.fov, aspect, near, far) @ look_at(self.eye, self.target)
@@ -169,13 +169,27 @@ def compute_tangents(positions, normals, uvs, indices) -> np.ndarray:
     return np.concatenate([tan, hand[:, None]], axis=1).astype(np.float32)
 
 
-def _mips(img: np.ndarray):
+def _mips(img: np.ndarray, alpha_cutoff: float | None = None):
+    """Box-filtered mip chain; with ``alpha_cutoff`` the alpha of each level is rescaled so
+    the alpha-tested coverage stays that of level 0 (leaves do not fade out with distance)."""
     levels = [img]
+    coverage = float(np.mean(img[..., 3] >= alpha_cutoff)) if alpha_cutoff else None
     while min(levels[-1].shape[:2]) > 1:
         a = levels[-1]
         h, w = a.shape[0] // 2 * 2, a.shape[1] // 2 * 2
         a = a[:h, :w]
-        levels.append(0.25 * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2]))
+        m = 0.25 * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2])
+        if coverage is not None and coverage > 0:
+            lo_s, hi_s = 0.0, 16.0
+            for _ in range(20):
+                mid = 0.5 * (lo_s + hi_s)
+                if np.mean(m[..., 3] * mid >= alpha_cutoff) < coverage:
+                    lo_s = mid
+                else:
+                    hi_s = mid
+            m = m.copy()
+            m[..., 3] = np.clip(m[..., 3] * hi_s, 0.0, 1.0)
+        levels.append(m)
     return levels
 
 
@@ -215,7 +229,7 @@ class Renderer:
         data = np.ascontiguousarray(array).tobytes()
         return self.device.create_buffer_with_data(data=data, usage=usage)
 
-    def _texture(self, img, *, fallback):
+    def _texture(self, img, *, fallback, alpha_cutoff=None):
         wgpu = self.wgpu
         if img is None:
             img = np.asarray(fallback, np.float32).reshape(1, 1, -1)
@@ -225,7 +239,7 @@ class Renderer:
         rgba[..., : min(c, 4)] = img[..., :4]
         if c == 1:
             rgba[..., 1:3] = img[..., :1]
-        levels = _mips(rgba)
+        levels = _mips(rgba, alpha_cutoff if c == 4 else None)
         h, w = rgba.shape[:2]
         tex = self.device.create_texture(size=(w, h, 1), format="rgba16float",
                                          mip_level_count=len(levels),
@@ -296,7 +310,7 @@ class Renderer:
             self.gpu_prims.append(g)
         # ground disc under the tree
         center = (lo + hi) / 2
-        r = max(float(np.linalg.norm(hi - lo)) * 1.5, float(hi[1] - lo[1]) * 25.0)
+        r = max(float(np.linalg.norm(hi - lo)) * 1.5, float(hi[1] - lo[1]) * 200.0)
         ang = np.linspace(0, 2 * np.pi, 49)[:-1]
         ring = np.stack([center[0] + r * np.cos(ang), np.full_like(ang, lo[1]),
                          center[2] + r * np.sin(ang)], axis=1)
@@ -432,7 +446,8 @@ class Renderer:
             return a if a is not None else b
 
         back = either(m.back_albedo, m.albedo[..., :3] if m.albedo is not None else None)
-        views = [self._texture(m.albedo, fallback=(1, 1, 1, 1)),
+        views = [self._texture(m.albedo, fallback=(1, 1, 1, 1),
+                               alpha_cutoff=m.alpha_cutoff if alpha_test else None),
                  self._texture(m.normal, fallback=(0.5, 0.5, 1.0)),
                  self._texture(m.hl2, fallback=(0, 0, 0)),
                  self._texture(m.translucency, fallback=(1, 1, 1)),

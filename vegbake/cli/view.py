@@ -1,0 +1,120 @@
+"""``vegbake view tree.glb``: the bundled wgpu viewer (window, or offscreen screenshots)."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import click
+
+from ..errors import GPUUnavailableError, OptionsError
+
+__all__ = ["view", "parse_size"]
+
+STAGE = "view"
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise OptionsError(f"size {text!r} is invalid, expected WxH like 1024x768", stage=STAGE,
+                           fix="pass --size 1024x768") from None
+    return w, h
+
+
+def _keys_epilog() -> str:
+    from ..viewer.app import KEYS
+
+    width = max(len(k) for k in KEYS)
+    lines = ["Keys in the window:"] + [f"  {k.ljust(width)}  {v}" for k, v in KEYS.items()]
+    lines += ["Mouse: left drag orbits, right (or shift + left) drag pans, wheel zooms."]
+    return "\b\n" + "\n".join(lines)
+
+
+def _has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or os.name == "nt" \
+        or os.uname().sysname == "Darwin"
+
+
+@click.command("view", epilog=_keys_epilog())
+@click.argument("glb", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--screenshot", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Render one frame offscreen to this PNG (no display needed) and exit.")
+@click.option("--time", "time_s", type=float, default=0.0, show_default=True,
+              help="Animation time in seconds (of the screenshot, or where the window starts).")
+@click.option("--size", default="1024x768", show_default=True, help="Frame size WxH.")
+@click.option("--sun-elevation", type=float, default=30.0, show_default=True, help="Degrees.")
+@click.option("--sun-azimuth", type=float, default=200.0, show_default=True,
+              help="Degrees about +Y (0 along +X, 90 along -Z).")
+@click.option("--turbidity", type=float, default=3.0, show_default=True,
+              help="Preetham sky turbidity (2 clear .. 10 hazy).")
+@click.option("--camera-azimuth", type=float, default=20.0, show_default=True, help="Degrees.")
+@click.option("--camera-elevation", type=float, default=8.0, show_default=True, help="Degrees.")
+@click.option("--zoom", type=float, default=1.0, show_default=True,
+              help="Camera distance divided by this (2 = twice as close).")
+@click.option("--shadow-size", type=int, default=4096, show_default=True,
+              help="Side of the directional shadow map.")
+@click.option("--no-translucency", is_flag=True, help="Leave out the HL2 translucency term.")
+@click.option("--no-shadows", is_flag=True, help="Leave out the shadow map.")
+@click.option("--no-wind", is_flag=True, help="Render the rest pose.")
+@click.option("--no-ground", is_flag=True, help="No ground disc.")
+@click.option("--wind-path", type=click.Choice(["compute", "vertex"]), default="compute",
+              show_default=True,
+              help="Wind once per frame in a compute pass, or in the vertex shader of every pass.")
+@click.option("--config", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Start from the [wind] table of this TOML file instead of the file's parameters.")
+@click.option("--save-config", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Where the 's' key writes the parameters (default: GLB with .wind.toml).")
+@click.option("-q", "--quiet", is_flag=True, help="Print only errors.")
+def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, camera_azimuth,
+         camera_elevation, zoom, shadow_size, no_translucency, no_shadows, no_wind, no_ground,
+         wind_path, config, save_config, quiet):
+    """View GLB (written by `vegbake build`): a window where a display exists, or one frame
+    offscreen with --screenshot out.png --time T --size WxH."""
+    from ..viewer.gltf import load_scene
+    from ..viewer.render import Camera, RenderOptions
+
+    w, h = parse_size(size)
+    options = RenderOptions(width=w, height=h, time=time_s, sun_elevation=sun_elevation,
+                            sun_azimuth=sun_azimuth, turbidity=turbidity,
+                            translucency=not no_translucency, shadows=not no_shadows,
+                            wind=not no_wind, wind_path=wind_path, shadow_size=shadow_size,
+                            ground=not no_ground)
+    scene = load_scene(glb)
+    if config is not None:
+        if scene.wind is None:
+            raise OptionsError("the file has no VEGBAKE_wind extension to animate", stage=STAGE,
+                               path=str(glb), fix="re-export with `vegbake build`")
+        from ..wind.params import read_config
+
+        scene.wind.params = read_config(config).resolved(scene.height).to_extension()
+    if screenshot is None and not _has_display():
+        raise GPUUnavailableError("no display for a window", stage=STAGE,
+                                  fix="pass --screenshot out.png to render offscreen")
+    if screenshot is not None:
+        from PIL import Image
+
+        from ..cli.common import atomic_write_bytes
+        from ..viewer.render import Renderer
+        import io
+
+        t0 = time.perf_counter()
+        renderer = Renderer(scene, options)
+        cam = Camera.fit(scene, azimuth=camera_azimuth, elevation=camera_elevation,
+                         aspect=w / h)
+        cam.distance /= max(zoom, 1e-3)
+        img = renderer.render(camera=cam)
+        buf = io.BytesIO()
+        Image.fromarray(img[..., :3]).save(buf, format="PNG")
+        atomic_write_bytes(screenshot, buf.getvalue(), stage=STAGE)
+        if not quiet:
+            click.echo(f"{STAGE}: wrote {screenshot} ({w}x{h}, t = {time_s:g} s) in "
+                       f"{time.perf_counter() - t0:.2f} s")
+        return
+    from ..viewer.app import run_window
+
+    out = save_config or glb.with_suffix(".wind.toml")
+    run_window(scene, options, title=f"vegbake view {glb.name}", config_out=out,
+               echo=(lambda m: None) if quiet else click.echo)

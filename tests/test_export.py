@@ -124,3 +124,19 @@ def test_same_input_same_bytes(built, tmp_path):
                       bake=BakeOptions(ao=True, leaf_size=64, ao_rays=8),
                       ctx=Context(verbosity=0, seed=4))
     assert write_glb_bytes(tree) != blobs[0]
+
+
+def test_extensions_match_their_json_schemas(built):
+    import jsonschema
+    from pathlib import Path
+
+    docs = Path(__file__).resolve().parents[1] / "docs" / "schema"
+    wind_schema = json.loads((docs / "VEGBAKE_wind.schema.json").read_text())
+    leaf_schema = json.loads((docs / "VEGBAKE_leaf.schema.json").read_text())
+    for name, (_, glb) in built.items():
+        doc, _ = read_glb(glb.read_bytes())
+        jsonschema.validate(doc["extensions"]["VEGBAKE_wind"], wind_schema)
+        leaf = [m["extensions"]["VEGBAKE_leaf"] for m in doc["materials"]
+                if "VEGBAKE_leaf" in m.get("extensions", {})]
+        assert len(leaf) == 1, name
+        jsonschema.validate(leaf[0], leaf_schema)

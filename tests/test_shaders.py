@@ -189,7 +189,7 @@ def test_wind_equals_oracle_fewer_levels_and_negative_noise_coords(language, rng
 
 @pytest.fixture(scope="module")
 def example_glb(tmp_path_factory):
-    return build_example(tmp_path_factory.mktemp("example"), extra=("--ao-rays", "8"))
+    return build_example(tmp_path_factory.getbasetemp(), extra=("--ao-rays", "8"))
 
 
 @requires_gpu()

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..errors import BakeError, OptionsError
@@ -33,6 +34,7 @@ __all__ = [
     "BIAS_FRACTION",
     "SMOOTHING_NORMAL_POWER",
     "SMOOTHING_NOISE_SIGMAS",
+    "WELD_NORMAL_COS",
     "bake_ao",
     "ray_lengths",
     "leaf_hit_transmittance",
@@ -113,10 +115,10 @@ class AOOptions:
         below one step of an 8-bit vertex colour).
     """
 
-    rays: int = 64
+    rays: int = 128
     max_distance: float | None = None
-    sampling: str = "stratified"
-    smoothing: int = 2
+    sampling: str = "sobol"
+    smoothing: int = 0
     max_layers: int = 8
     bias: float | None = None
     min_throughput: float = 1.0 / 256.0
@@ -552,20 +554,34 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
 # Smoothing
 # --------------------------------------------------------------------------- #
 
+#: Vertices closer than the weld tolerance whose normals agree to this cosine are
+#: one node for smoothing (a UV seam); with differing normals (a hard edge) they
+#: stay two nodes joined by a link.
+WELD_NORMAL_COS = 0.999
+
+
 def smooth_vertex_values(positions: np.ndarray, faces: np.ndarray, values: np.ndarray, passes: int, *,
                          normals: np.ndarray | None = None, normal_power: float = 0.0,
                          stderr: np.ndarray | None = None, noise_sigmas: float = 2.0,
                          weld_tolerance: float = 0.0) -> np.ndarray:
     """Average values with their 1-ring neighbours, ``passes`` times.
 
-    The graph links the ends of every mesh edge, and also vertices closer than
-    ``weld_tolerance`` (a weld by position, so UV and normal seams do not break
-    the smoothing).  A link ``i-j`` weighs ``max(0, n_i . n_j) ** normal_power``
-    when normals are given (1 otherwise): AO is smooth over positions but not
-    over normal directions, so on a coarse branch (6 sides: neighbours 60 deg
-    apart) the ring neighbours, which look into other hemispheres, count little
-    while the neighbours along the branch count fully.  One pass is
-    ``x_i <- (x_i + sum_j w_ij x_j) / (1 + sum_j w_ij)``.
+    Vertices closer than ``weld_tolerance`` are welded first: with agreeing
+    normals (cosine >= :data:`WELD_NORMAL_COS`: a UV seam) they become one node
+    with the mean value, so seams neither break the smoothing nor leave two
+    values at one point; with differing normals (a hard edge) they stay two
+    nodes joined by a link.  Mesh edges link their nodes.  A link ``i-j``
+    weighs
+
+    * ``max(0, n_i . n_j) ** normal_power`` when normals are given: AO is smooth
+      over positions but not over normal directions, so on a coarse branch the
+      ring neighbours, which look into other hemispheres, count little;
+    * times ``exp(-d^2 / (2 k^2 (s_i^2 + s_j^2)))`` when standard errors ``s``
+      are given (``d`` the value difference, ``k = noise_sigmas``): only what
+      Monte Carlo noise can explain is averaged, real detail such as contact
+      occlusion is kept.
+
+    One pass is ``x_i <- (x_i + sum_j w_ij x_j) / (1 + sum_j w_ij)``.
 
     Parameters
     ----------
@@ -577,8 +593,12 @@ def smooth_vertex_values(positions: np.ndarray, faces: np.ndarray, values: np.nd
         Unit hemisphere axes of the values.
     normal_power : float
         Exponent of the normal-agreement weight; 0 ignores normals.
+    stderr : (n,) float, optional
+        Standard error of each value.
+    noise_sigmas : float
+        ``k`` above.
     weld_tolerance : float
-        Metres; 0 links exactly coincident vertices only.
+        Metres; 0 welds exactly coincident vertices only.
 
     Returns
     -------
@@ -590,31 +610,48 @@ def smooth_vertex_values(positions: np.ndarray, faces: np.ndarray, values: np.nd
         return values.copy()
     positions = np.asarray(positions, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    seams = cKDTree(positions).query_pairs(r=max(weld_tolerance, 0.0), output_type="ndarray").reshape(-1, 2)
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]], seams])
+    nrm = None if normals is None else np.asarray(normals, dtype=np.float64)
+
+    # weld coincident vertices with agreeing normals into nodes
+    pairs = cKDTree(positions).query_pairs(r=max(weld_tolerance, 0.0), output_type="ndarray").reshape(-1, 2)
+    same = np.ones(len(pairs), bool) if nrm is None else (
+        (nrm[pairs[:, 0]] * nrm[pairs[:, 1]]).sum(axis=1) >= WELD_NORMAL_COS)
+    if same.any():
+        link = scipy.sparse.coo_matrix((np.ones(int(same.sum())), (pairs[same, 0], pairs[same, 1])),
+                                       shape=(n, n))
+        k, node = connected_components(link, directed=False)
+    else:
+        k, node = n, np.arange(n)
+    count = np.bincount(node, minlength=k).astype(np.float64)
+
+    def node_mean(a):
+        out = np.zeros((k,) + a.shape[1:])
+        np.add.at(out, node, a)
+        return out / count.reshape((-1,) + (1,) * (a.ndim - 1))
+
+    x = node_mean(values)
+
+    # links between nodes: mesh edges and hard-edge duplicates
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]], pairs[~same]])
+    e = node[e]
     e = e[e[:, 0] != e[:, 1]]
     pattern = scipy.sparse.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
-                                      shape=(n, n)).tocsr()  # duplicate edges are merged here
-    pattern.sum_duplicates()
+                                      shape=(k, k)).tocsr()  # duplicate links merge here
     coo = pattern.tocoo()
-    e = np.stack([coo.row, coo.col], axis=1)
-    if normals is not None and normal_power > 0:
-        nrm = np.asarray(normals, dtype=np.float64)
-        w = np.maximum((nrm[e[:, 0]] * nrm[e[:, 1]]).sum(axis=1), 0.0) ** normal_power
-    else:
-        w = np.ones(len(e))
+    i, j = coo.row, coo.col
+    w = np.ones(len(i))
+    if nrm is not None and normal_power > 0:
+        nn = _unit(node_mean(nrm))[0]
+        w *= np.maximum((nn[i] * nn[j]).sum(axis=1), 0.0) ** normal_power
     if stderr is not None:
-        # keep averaging only what noise can explain: a neighbour whose value differs by more
-        # than ~noise_sigmas standard errors of the difference is real detail (contact occlusion)
-        se2 = np.asarray(stderr, dtype=np.float64) ** 2
-        diff2 = ((values[e[:, 0]] - values[e[:, 1]]) ** 2).mean(axis=1)
-        w = w * np.exp(-0.5 * diff2 / (noise_sigmas ** 2 * (se2[e[:, 0]] + se2[e[:, 1]]) + 1e-30))
-    adj = scipy.sparse.csr_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n))
+        se2 = node_mean(np.asarray(stderr, dtype=np.float64) ** 2) / count  # mean of count estimates
+        diff2 = ((x[i] - x[j]) ** 2).mean(axis=1)
+        w *= np.exp(-0.5 * diff2 / (noise_sigmas ** 2 * (se2[i] + se2[j]) + 1e-30))
+    adj = scipy.sparse.csr_matrix((w, (i, j)), shape=(k, k))
     inv = 1.0 / (1.0 + np.asarray(adj.sum(axis=1)).ravel())
-    x = values
     for _ in range(int(passes)):
         x = (x + adj @ x) * inv[:, None]
-    return x
+    return x[node]
 
 
 # --------------------------------------------------------------------------- #

@@ -42,7 +42,7 @@ import scipy.fft as sfft
 from ..errors import BakeError, InputError, OptionsError
 from .hl2 import (HL2Options, SlabOptics, bake_hl2, decode_normals, encode_normals,
                   height_from_normals, normals_from_height)
-from .multipole import total_transmittance
+from .multipole import total_reflectance, total_transmittance
 from .optics import (BOUSQUET_INDEX, BOUSQUET_ROUGHNESS, DEFAULT_WAVELENGTH, REFERENCE_THICKNESS,
                      RGB_WAVELENGTHS, LeafBiochemistry, LeafOptics, leaf_optics, linear_to_srgb,
                      srgb_to_linear)
@@ -131,16 +131,23 @@ class LeafBake:
 
 # --------------------------------------------------------------------------- procedural maps
 
-def _noise(shape, beta, rng, *, band=None):
-    """Zero-mean, unit-std tiling noise: 1/f^beta, or a Gaussian band around ``band=(f0, df)``."""
+def _noise(shape, beta, rng, *, texel_mm, band=None, cutoff=None):
+    """Zero-mean, unit-std tiling noise over a physical grid.
+
+    Spectrum ``1/f^beta`` (frequencies in cycles/mm), rolled off as
+    ``exp(-(f/cutoff)^2)`` so the relief has no detail finer than about
+    ``1/cutoff`` mm whatever the resolution; or a Gaussian band ``band=(f0, df)``.
+    """
     h, w = shape
-    fy = sfft.fftfreq(h)[:, None]
-    fx = sfft.rfftfreq(w)[None, :]
+    fy = sfft.fftfreq(h, d=texel_mm)[:, None]
+    fx = sfft.rfftfreq(w, d=texel_mm)[None, :]
     f = np.hypot(fx, fy)
     f[0, 0] = 1.0
     spec = rng.standard_normal((h, w // 2 + 1)) + 1j * rng.standard_normal((h, w // 2 + 1))
     if band is None:
         amp = f ** (-beta / 2.0)
+        if cutoff is not None:
+            amp = amp * np.exp(-(f / cutoff) ** 2)
     else:
         f0, df = band
         amp = np.exp(-0.5 * ((f - f0) / df) ** 2)
@@ -242,24 +249,26 @@ def procedural_leaf_maps(size: int, seed: int = 0, *, extent_mm: float = 96.0,
             slope = (g * L * 1.3) * np.maximum(ucs, 1e-3) ** 0.3 / np.maximum(hs, 1.0)
             dist = np.abs(ts - t_v) * L / np.sqrt(1.0 + slope * slope)
             fade = np.clip((1.0 - ucs) / 0.15, 0.0, 1.0)
-            prof = ridge(dist, (0.32 * scale) * (1.0 - 0.6 * ucs) + 0.04, 0.13 * (1.0 - 0.6 * ucs)) * fade
+            prof = ridge(dist, (0.4 * scale) * (1.0 - 0.6 * ucs) + 0.05, 0.13 * (1.0 - 0.6 * ucs)) * fade
             prof[(sgn * dx[sl]) <= 0] = 0.0
             np.maximum(sec[sl], prof, out=sec[sl])
     vein = np.maximum(vein, sec)
-    f_tert = min(0.45, 1.5 * tex / scale)                # about 1.5 cycles per mm
-    band = _noise((size, size), 0, rng, band=(f_tert, 0.25 * f_tert))
-    tert = ridge(band, 0.18, 0.035) * (1.0 - np.clip(vein / 0.05, 0, 1))
+    f_tert = 0.6 / scale                                 # vein-net cells about 1.7 mm across
+    band = _noise((size, size), 0, rng, texel_mm=tex, band=(f_tert, 0.25 * f_tert))
+    # ridges along the zero set of band-passed noise: |grad| ~ 2 pi f0, so 0.45 noise
+    # units is a line about 0.16 mm wide
+    tert = ridge(band, 0.6, 0.02) * (1.0 - np.clip(vein / 0.05, 0, 1))
     vein_extra = (vein + tert).astype(np.float32)
     vein_mask = np.clip(vein_extra / 0.08, 0.0, 1.0)
 
-    lam_noise = _noise((size, size), 3.0, rng)
+    lam_noise = _noise((size, size), 3.0, rng, texel_mm=tex, cutoff=0.5 / scale)
     lamina = 0.18 * (1.0 + 0.05 * lam_noise) * (0.85 + 0.15 * (1.0 - np.clip(u, 0, 1) ** 2))
     pet_mask = petiole * (1 - blade)
     thickness = (lamina + vein_extra) * (1 - pet_mask) + 0.85 * pet_mask
     thickness = np.where(alpha > 0, thickness, 0.0).astype(np.float32)
 
     # Relief of the mid-surface: bulges between veins, a slight cupping.
-    bulge = _noise((size, size), 3.0, rng)
+    bulge = _noise((size, size), 3.0, rng, texel_mm=tex, cutoff=0.25 / scale)
     mid = (0.12 * bulge * (1.0 - vein_mask) + 0.0004 * dx * dx / scale) * (alpha > 0)
     front_height = (mid + 0.5 * lamina - 0.2 * vein_extra).astype(np.float32)
     back_height = (-mid + 0.5 * lamina + 1.2 * vein_extra).astype(np.float32)
@@ -268,7 +277,7 @@ def procedural_leaf_maps(size: int, seed: int = 0, *, extent_mm: float = 96.0,
     back_height[outside] = 0.0
 
     # Colours (linear RGB) from PROSPECT; veins chlorophyll-poorer, back lighter.
-    var = 1.0 + 0.06 * _noise((size, size), 2.5, rng)[..., None]
+    var = 1.0 + 0.06 * _noise((size, size), 2.5, rng, texel_mm=tex, cutoff=1.0 / scale)[..., None]
     r_leaf = np.clip(np.asarray(optics.reflectance_rgb), 0, 1)
     r_vein = np.clip(np.asarray(vein_optics.reflectance_rgb), 0, 1)
     vm = vein_mask[..., None]
@@ -394,6 +403,9 @@ def _assemble(*, alpha, thickness, front_normal, back_normal, front_height, back
         "thickness_range": [float(t_in.min()), float(t_in.max())],
         "thickness_mean": d_mean,
         "T_tot_mean": t_mean,
+        "T_tot": t_mean,
+        "R_tot": float(total_reflectance(optics.sigma_a[i_main], optics.sigma_s[i_main], d_mean,
+                                         optics.eta[i_main])),
         "texel_mm": float(texel_mm),
         "roughness": BOUSQUET_ROUGHNESS,
         "specular_ior": BOUSQUET_INDEX,
@@ -696,10 +708,11 @@ def read_leaf_bake(outdir) -> LeafBake:
 # --------------------------------------------------------------------------- for the AO bake
 
 def leaf_transmittance(bake: LeafBake) -> float:
-    """Mean fraction of light one leaf layer transmits (luminance, normal incidence).
+    """Fraction of light one leaf layer transmits in its strongest channel (green).
 
-    The Rec. 709 luminance of ``params["translucency_color_mean"]``; the RGB
-    attenuation of one layer is ``leaf_transmittance(bake) * leaf_color(bake)``.
+    The maximum of ``params["translucency_color_mean"]``, the leaf's mean linear-RGB
+    transmittance at normal incidence.  The RGB attenuation of one layer is
+    ``leaf_transmittance(bake) * leaf_color(bake)`` (``leaf_color`` peaks at 1).
 
     Parameters
     ----------
@@ -709,12 +722,12 @@ def leaf_transmittance(bake: LeafBake) -> float:
     -------
     float
     """
-    rgb = np.asarray(bake.params["translucency_color_mean"], np.float64)
-    return float(np.clip(rgb @ _REC709_Y, 0.0, 1.0))
+    rgb = np.clip(np.asarray(bake.params["translucency_color_mean"], np.float64), 0.0, 1.0)
+    return float(rgb.max())
 
 
 def leaf_color(bake: LeafBake):
-    """Colour of the transmitted light, normalised to luminance 1.
+    """Colour of the light a leaf transmits, normalised to a maximum of 1.
 
     Parameters
     ----------
@@ -723,9 +736,10 @@ def leaf_color(bake: LeafBake):
     Returns
     -------
     (3,) float
+        Linear RGB, ``translucency_color_mean / max(translucency_color_mean)``.
     """
     rgb = np.clip(np.asarray(bake.params["translucency_color_mean"], np.float64), 0.0, None)
-    y = float(rgb @ _REC709_Y)
-    if y <= 0:
+    peak = float(rgb.max())
+    if peak <= 0:
         return np.ones(3)
-    return rgb / y
+    return rgb / peak

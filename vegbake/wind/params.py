@@ -129,7 +129,7 @@ def wind_direction(azimuth_degrees: float) -> np.ndarray:
     (3,) float64
     """
     a = math.radians(azimuth_degrees)
-    return np.array([math.cos(a), 0.0, -math.sin(a)])
+    return np.array([math.cos(a), 0.0, -math.sin(a)]) + 0.0  # + 0.0: no negative zeros
 
 
 _KEYS = {f.name for f in dataclasses.fields(WindParams)}

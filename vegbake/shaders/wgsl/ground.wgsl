@@ -23,5 +23,6 @@ fn fs_ground(in: GroundVarying) -> @location(0) vec4<f32> {
     let shadow = shadow_factor(in.world, n);
     let l = frame.sun_dir.xyz;
     let color = albedo * frame.ambient.rgb + albedo / PI * max(dot(n, l), 0.0) * shadow * frame.sun_color.rgb;
-    return vec4<f32>(color, 1.0);
+    // alpha marks the tree's shadow (0 where fully lit): tests use it as "where the tree is"
+    return vec4<f32>(color, 1.0 - shadow);
 }

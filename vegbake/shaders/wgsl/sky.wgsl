@@ -61,5 +61,5 @@ fn fs_sky(in: SkyVarying) -> @location(0) vec4<f32> {
         // Below the horizon: a dim ground colour lit by the horizon sky.
         rgb = rgb * vec3<f32>(0.35, 0.3, 0.22);
     }
-    return vec4<f32>(rgb, 1.0);
+    return vec4<f32>(rgb, 0.0);          // alpha 0: not the tree
 }

@@ -1,0 +1,367 @@
+"""Tests of vegbake.bake.ao: analytic cones, planes, tint, determinism, accuracy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vegbake.bake import ao
+from vegbake.errors import OptionsError
+from vegbake.pipeline import Context
+from vegbake.tree import Mesh
+
+UP = np.array([0.0, 1.0, 0.0])
+GREY = (1.0, 1.0, 1.0)
+
+
+# --------------------------------------------------------------------------- #
+# Fixtures built in code
+# --------------------------------------------------------------------------- #
+
+def mesh(positions, faces, normals=None, name="") -> Mesh:
+    positions = np.asarray(positions, dtype=np.float64)
+    if normals is None:
+        normals = np.tile(UP, (len(positions), 1))
+    normals = np.broadcast_to(np.asarray(normals, dtype=np.float64), positions.shape).copy()
+    return Mesh(positions, normals, np.zeros((len(positions), 2)), np.asarray(faces, dtype=np.int64), name)
+
+
+def disc(height: float, radius: float, segments: int = 256) -> Mesh:
+    """Horizontal disc (triangle fan) centred on the +Y axis, equal in area to the circle."""
+    # polygon radius chosen so the polygon's area equals the circle's: the cone it subtends
+    # then has the same solid-angle weight to first order
+    ang = np.arange(segments) * 2 * np.pi / segments
+    r = radius * np.sqrt(2 * np.pi / segments / np.sin(2 * np.pi / segments))
+    rim = np.stack([r * np.cos(ang), np.full(segments, height), r * np.sin(ang)], axis=1)
+    pos = np.vstack([[0.0, height, 0.0], rim])
+    i = np.arange(segments)
+    faces = np.stack([np.zeros(segments, int), 1 + i, 1 + (i + 1) % segments], axis=1)
+    return mesh(pos, faces)
+
+
+def receiver(size: float = 1e-3) -> Mesh:
+    """A tiny upward-facing triangle at the origin (its vertices are the baked points)."""
+    return mesh([[0, 0, 0], [size, 0, 0], [0, 0, size]], [[0, 2, 1]])
+
+
+def merge(*meshes: Mesh) -> Mesh:
+    pos, nrm, faces, off = [], [], [], 0
+    for m in meshes:
+        pos.append(m.positions)
+        nrm.append(m.normals)
+        faces.append(m.faces + off)
+        off += m.n_vertices
+    return mesh(np.vstack(pos), np.vstack(faces), np.vstack(nrm))
+
+
+def open_plane(y: float = 0.0, half: float = 1000.0) -> Mesh:
+    """A square plane with a centre vertex (index 0), facing +Y."""
+    pos = [[0, y, 0], [-half, y, -half], [half, y, -half], [half, y, half], [-half, y, half]]
+    return mesh(pos, [[0, 2, 1], [0, 3, 2], [0, 4, 3], [0, 1, 4]])
+
+
+def point_accessibility(trunk, leaves, *, rays=4096, sampling="sobol", tau=0.0, color=GREY, seed=0,
+                        n_points=4, max_distance=10.0):
+    """Accessibility of n_points upward-facing points at (about) the origin."""
+    scene = ao.build_scene(trunk, leaves)
+    rng = np.random.default_rng(seed)
+    origins = np.zeros((n_points, 3))
+    origins[:, 0] = np.linspace(0, 1e-4, n_points)
+    origins[:, 1] = 1e-6
+    axes = np.tile(UP, (n_points, 1))
+    values, stderr, cast = ao.accessibility(scene, origins, axes, rays=rays, sampling=sampling, rng=rng,
+                                            max_distance=max_distance, bias=1e-6,
+                                            transmit=ao.leaf_hit_transmittance(tau, color))
+    return values, stderr
+
+
+def mc_sigma(p: float, n: int) -> float:
+    """Standard error of the mean of n Bernoulli(p) samples: sqrt(p(1-p)/n)."""
+    return float(np.sqrt(p * (1 - p) / n))
+
+
+# --------------------------------------------------------------------------- #
+# Sampling
+# --------------------------------------------------------------------------- #
+
+@pytest.mark.parametrize("method", ao.SAMPLING_METHODS)
+def test_cosine_hemisphere_moments(method):
+    rng = np.random.default_rng(1)
+    n = np.array([[0.3, -0.8, 0.52]])
+    n /= np.linalg.norm(n)
+    u = ao.unit_square_samples(1, 4096, method, rng)
+    assert u.shape == (1, 4096, 2) and u.min() >= 0 and u.max() < 1
+    d = ao.cosine_hemisphere(u, n)[0]
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-12)
+    cos = d @ n[0]
+    assert cos.min() >= 0
+    # cosine-weighted: E[cos] = 2/3, E[cos^2] = 1/2
+    assert abs(cos.mean() - 2 / 3) < 0.01
+    assert abs((cos ** 2).mean() - 0.5) < 0.01
+
+
+def test_stratified_one_sample_per_cell():
+    u = ao.unit_square_samples(3, 64, "stratified", np.random.default_rng(2))
+    cells = np.floor(u[..., 0] * 8) * 8 + np.floor(u[..., 1] * 8)
+    for row in cells:
+        assert sorted(row.tolist()) == list(range(64))
+
+
+def test_orthonormal_basis_is_orthonormal():
+    rng = np.random.default_rng(3)
+    n = rng.normal(size=(1000, 3))
+    n[:3] = [[0, 0, 1], [0, 0, -1], [0, 1, 0]]
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    t, b = ao.orthonormal_basis(n)
+    for a, c in [(t, b), (t, n), (b, n)]:
+        np.testing.assert_allclose((a * c).sum(1), 0, atol=1e-12)
+    np.testing.assert_allclose(np.cross(t, b), n, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- #
+# Analytic cases
+# --------------------------------------------------------------------------- #
+
+@pytest.mark.parametrize("t0_deg", [15.0, 30.0, 45.0, 60.0, 75.0])
+@pytest.mark.parametrize("tau", [0.0, 0.3, 0.7])
+def test_cone_accessibility(t0_deg, tau):
+    """A point under a disc subtending half-angle t0 sees 1 - (1 - tau) sin^2 t0."""
+    t0 = np.radians(t0_deg)
+    cap = disc(1.0, np.tan(t0))
+    if tau == 0.0:
+        trunk, leaves = merge(receiver(), cap), None
+    else:
+        trunk, leaves = receiver(), cap
+    rays = 4096
+    values, _ = point_accessibility(trunk, leaves, rays=rays, tau=tau)
+    expected = ao.cone_accessibility(t0, tau)
+    s = np.sin(t0) ** 2
+    # Monte Carlo bound for independent samples; Sobol points do far better, so 4 sigma is loose
+    tol = 4 * (1 - tau) * mc_sigma(s, rays) + 1e-3
+    err = np.abs(values - expected)
+    assert err.max() <= tol, (t0_deg, tau, err.max(), tol)
+    np.testing.assert_allclose(values[:, 0], values[:, 1])  # grey occluder: no tint
+
+
+@pytest.mark.parametrize("sampling", ["random", "stratified", "halton"])
+def test_cone_all_samplers(sampling):
+    t0 = np.radians(40.0)
+    rays = 1024
+    values, stderr = point_accessibility(receiver(), disc(1.0, np.tan(t0)), rays=rays, tau=0.5,
+                                         sampling=sampling, n_points=16)
+    expected = ao.cone_accessibility(t0, 0.5)
+    sigma = 0.5 * mc_sigma(np.sin(t0) ** 2, rays)
+    assert np.abs(values - expected).max() <= 4.5 * sigma
+    # the reported standard error is of the size of the Monte Carlo error
+    assert 0.5 * sigma < stderr.mean() < 1.5 * sigma
+
+
+def test_bake_cone_through_bake_ao():
+    """The same analytic case through the stage: trunk receiver, translucent leaf disc."""
+    t0 = np.radians(50.0)
+    result = ao.bake_ao(receiver(), disc(1.0, np.tan(t0)), ao.AOOptions(rays=4096, max_distance=10.0),
+                        Context(progress=False), leaf_transmittance=0.3, leaf_color=GREY)
+    expected = ao.cone_accessibility(t0, 0.3)
+    assert result.trunk.shape == (3, 3) and result.trunk.dtype == np.float32
+    assert np.abs(result.trunk - expected).max() < 4 * 0.7 * mc_sigma(np.sin(t0) ** 2, 4096)
+    # the disc's own vertices: front (up) sees the open sky, back (down) sees the open sky too
+    np.testing.assert_array_equal(result.leaves_front, 1.0)
+    np.testing.assert_array_equal(result.leaves_back, 1.0)
+    assert result.rays_cast >= 3 * 4096 and result.seconds > 0
+
+
+def test_open_plane_sees_one():
+    result = ao.bake_ao(open_plane(), None, ao.AOOptions(rays=256), Context(progress=False))
+    np.testing.assert_array_equal(result.trunk, 1.0)
+    assert result.leaves_front.shape == (0, 3) and result.leaves_back.shape == (0, 3)
+
+
+def test_under_opaque_plane_sees_nothing():
+    ground = open_plane(0.0)
+    roof = mesh(open_plane(1.0).positions, open_plane(1.0).faces, -UP)
+    result = ao.bake_ao(merge(ground, roof), None, ao.AOOptions(rays=256), Context(progress=False))
+    # the centre of the ground sees the sky only beyond the roof's edge: cos^2(atan 1000) = 1e-6
+    assert result.trunk[0].max() < 1e-3
+
+
+def test_own_leaf_does_not_block_either_side():
+    quad = mesh([[-0.05, 0, -0.1], [0.05, 0, -0.1], [0.05, 0, 0.1], [-0.05, 0, 0.1]],
+                [[0, 1, 2], [0, 2, 3]], UP)
+    result = ao.bake_ao(receiver(1e-3), quad, ao.AOOptions(rays=256, max_distance=5.0),
+                        Context(progress=False))
+    np.testing.assert_array_equal(result.leaves_front, 1.0)
+    np.testing.assert_array_equal(result.leaves_back, 1.0)
+
+
+def test_leaf_under_bark_front_occluded_back_open():
+    t0 = np.radians(45.0)
+    quad = mesh([[-0.01, 0, -0.01], [0.01, 0, -0.01], [0.01, 0, 0.01], [-0.01, 0, 0.01]],
+                [[0, 1, 2], [0, 2, 3]], UP)
+    result = ao.bake_ao(disc(1.0, np.tan(t0)), quad, ao.AOOptions(rays=1024, max_distance=10.0),
+                        Context(progress=False))
+    assert np.abs(result.leaves_front - ao.cone_accessibility(t0, 0.0)).max() < 0.03
+    np.testing.assert_array_equal(result.leaves_back, 1.0)
+
+
+# --------------------------------------------------------------------------- #
+# Translucent tint and multiple layers
+# --------------------------------------------------------------------------- #
+
+def test_tint_greener_under_leaves_than_under_bark():
+    t0 = np.radians(60.0)
+    color = ao.DEFAULT_LEAF_COLOR
+    leafy, _ = point_accessibility(receiver(), disc(1.0, np.tan(t0)), tau=0.3, color=color)
+    barky, _ = point_accessibility(merge(receiver(), disc(1.0, np.tan(t0))), None)
+    per_hit = ao.leaf_hit_transmittance(0.3, color)
+    np.testing.assert_allclose(per_hit, [0.18, 0.3, 0.08])
+    expected = ao.cone_accessibility(t0, per_hit)
+    assert np.abs(leafy - expected).max() < 0.01
+    g, r, b = leafy[:, 1], leafy[:, 0], leafy[:, 2]
+    assert np.all(g > r) and np.all(r > b)
+    np.testing.assert_allclose(barky[:, 0], barky[:, 1])
+    np.testing.assert_allclose(barky[:, 1], barky[:, 2])
+    green_excess = lambda v: v[:, 1] - 0.5 * (v[:, 0] + v[:, 2])  # noqa: E731
+    assert np.all(green_excess(leafy) > green_excess(barky) + 0.05)
+
+
+def test_two_layers_multiply():
+    t0 = np.radians(50.0)
+    two = merge(disc(1.0, np.tan(t0)), disc(2.0, 2 * np.tan(t0)))
+    values, _ = point_accessibility(receiver(), two, tau=0.5)
+    expected = ao.cone_accessibility(t0, 0.25)
+    assert np.abs(values - expected).max() < 4 * 0.75 * mc_sigma(np.sin(t0) ** 2, 4096) + 1e-3
+
+
+def test_max_layers_truncates():
+    t0 = np.radians(50.0)
+    stack = merge(*[disc(1.0 + k, (1.0 + k) * np.tan(t0)) for k in range(3)])
+    scene = ao.build_scene(receiver(), stack)
+    args = dict(rays=1024, sampling="sobol", max_distance=20.0, bias=1e-6,
+                transmit=ao.leaf_hit_transmittance(0.9, GREY), min_throughput=0.0)
+    o, a = np.array([[0, 1e-6, 0]]), UP[None]
+    full = ao.accessibility(scene, o, a, rng=np.random.default_rng(0), max_layers=3, **args)[0]
+    cut = ao.accessibility(scene, o, a, rng=np.random.default_rng(0), max_layers=2, **args)[0]
+    assert abs(full[0, 0] - ao.cone_accessibility(t0, 0.9 ** 3)) < 0.02
+    assert abs(cut[0, 0] - ao.cone_accessibility(t0, 0.0)) < 0.02  # 3 layers needed: counted blocked
+
+
+# --------------------------------------------------------------------------- #
+# Smoothing
+# --------------------------------------------------------------------------- #
+
+def test_smoothing_keeps_constants_and_welds_seams():
+    # two triangles sharing an edge by position only (duplicated vertices: a seam)
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 1], [1, 0, 0], [0, 0, 1], [1, 0, 1]], float)
+    faces = np.array([[0, 2, 1], [3, 4, 5]])
+    const = np.full((6, 3), 0.4)
+    np.testing.assert_allclose(ao.smooth_vertex_values(pos, faces, const, 3), 0.4)
+    v = np.zeros((6, 1))
+    v[5] = 1.0
+    welded = ao.smooth_vertex_values(pos, faces, v, 1, weld_tolerance=1e-9)
+    split = ao.smooth_vertex_values(pos + np.arange(6)[:, None] * 1e-3, faces, v, 2, weld_tolerance=1e-9)
+    assert welded[0, 0] == 0  # vertex 0 is not a neighbour of 5 after one pass
+    assert welded[3, 0] > 0 and welded[1, 0] > 0  # nor is 1, but its seam twin 3 is
+    assert split[0, 0] == 0 and split[1, 0] == 0  # without the weld nothing crosses the seam
+    smooth2 = ao.smooth_vertex_values(pos, faces, v, 2, weld_tolerance=1e-9)
+    assert smooth2[0, 0] > 0
+
+
+def test_smoothing_noise_guard_keeps_real_edges():
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 1]], float)
+    faces = np.array([[0, 2, 1]])
+    v = np.array([[0.0], [1.0], [1.0]])
+    stderr = np.full(3, 0.01)
+    kept = ao.smooth_vertex_values(pos, faces, v, 4, stderr=stderr, noise_sigmas=1.0)
+    np.testing.assert_allclose(kept, v, atol=1e-12)  # a 1.0 step is 70 sigma: not noise
+    noisy = ao.smooth_vertex_values(pos, faces, v, 1, stderr=np.full(3, 1.0), noise_sigmas=1.0)
+    assert 0.3 < noisy[0, 0] < 0.7
+
+
+# --------------------------------------------------------------------------- #
+# The stage on a tree
+# --------------------------------------------------------------------------- #
+
+@pytest.fixture(scope="module")
+def small_tree():
+    from vegbake.examples import generate
+
+    ex = generate("small", seed=0)
+    return ex.trunk, ex.leaves
+
+
+def test_deterministic(small_tree):
+    trunk, leaves = small_tree
+    opt = ao.AOOptions(rays=16)
+    a = ao.bake_ao(trunk, leaves, opt, Context(seed=3, progress=False))
+    b = ao.bake_ao(trunk, leaves, opt, Context(seed=3, progress=False))
+    c = ao.bake_ao(trunk, leaves, opt, Context(seed=4, progress=False))
+    for x, y, z in [(a.trunk, b.trunk, c.trunk), (a.leaves_front, b.leaves_front, c.leaves_front),
+                    (a.leaves_back, b.leaves_back, c.leaves_back)]:
+        np.testing.assert_array_equal(x, y)
+        assert not np.array_equal(x, z)
+    assert a.rays_cast == b.rays_cast
+    assert a.trunk.shape == (trunk.n_vertices, 3) and a.leaves_front.shape == (leaves.n_vertices, 3)
+    for arr in (a.trunk, a.leaves_front, a.leaves_back):
+        assert arr.dtype == np.float32 and arr.min() >= 0 and arr.max() <= 1
+
+
+def test_default_rms_against_4096_ray_reference(small_tree):
+    """Default options: RMS error <= 2% against a 4096-ray reference on a vertex subset."""
+    trunk, leaves = small_tree
+    opt = ao.AOOptions()
+    result = ao.bake_ao(trunk, leaves, opt, Context(progress=False))
+    baked = np.concatenate([result.trunk, result.leaves_front, result.leaves_back])
+    max_distance, bias = ao.ray_lengths(trunk, leaves, opt)
+    origins, axes = ao.sample_points(trunk, leaves, bias)
+    rng = np.random.default_rng(11)
+    sub = np.sort(rng.choice(len(origins), 160, replace=False))
+    ref, _, _ = ao.accessibility(ao.build_scene(trunk, leaves), origins[sub], axes[sub], rays=4096,
+                                 sampling="stratified", rng=rng, max_distance=max_distance, bias=bias,
+                                 transmit=ao.leaf_hit_transmittance(ao.DEFAULT_LEAF_TRANSMITTANCE))
+    rms = float(np.sqrt(np.mean((baked[sub] - ref) ** 2)))
+    assert rms <= 0.02, rms
+    # the crown darkens the tree (paper fig. 4) and leaves make the shade green
+    assert 0.2 < ref.mean() < 0.95
+    assert baked[:, 1].mean() > baked[:, 0].mean() > baked[:, 2].mean()
+
+
+def test_leaves_none_and_empty_leaf_mesh(small_tree):
+    trunk, _ = small_tree
+    r = ao.bake_ao(trunk, None, ao.AOOptions(rays=4), Context(progress=False))
+    assert r.trunk.shape == (trunk.n_vertices, 3) and r.leaves_front.shape == (0, 3)
+    np.testing.assert_allclose(r.trunk[:, 0], r.trunk[:, 1])  # bark only: grey
+
+
+# --------------------------------------------------------------------------- #
+# Options and errors
+# --------------------------------------------------------------------------- #
+
+def test_invalid_sampling_message():
+    with pytest.raises(OptionsError) as info:
+        ao.AOOptions(sampling="x")
+    assert "sampling 'x' is invalid, it must be one of 'stratified', 'random', 'sobol', 'halton'" in str(info.value)
+    assert str(info.value).startswith("ao:")
+
+
+@pytest.mark.parametrize("field,value", [("rays", 0), ("rays", 2.5), ("smoothing", -1), ("max_layers", -1),
+                                         ("max_distance", 0.0), ("max_distance", float("nan")),
+                                         ("bias", -1.0), ("min_throughput", 1.0)])
+def test_invalid_options(field, value):
+    with pytest.raises(OptionsError):
+        ao.AOOptions(**{field: value})
+
+
+def test_invalid_leaf_parameters():
+    with pytest.raises(OptionsError):
+        ao.leaf_hit_transmittance(1.5)
+    with pytest.raises(OptionsError):
+        ao.leaf_hit_transmittance(0.3, (0, 0, 0))
+
+
+def test_nonfinite_mesh_is_a_bake_error():
+    from vegbake.errors import BakeError
+
+    bad = receiver()
+    bad.positions[0, 0] = np.nan
+    with pytest.raises(BakeError):
+        ao.bake_ao(bad, None, ao.AOOptions(rays=4), Context(progress=False))

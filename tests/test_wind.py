@@ -206,3 +206,36 @@ def test_params_toml_round_trip_and_errors(tmp_path):
         read_config(f)
     with pytest.raises(OptionsError, match="not found"):
         read_config(tmp_path / "missing.toml")
+
+
+def test_no_tearing_on_an_example_tree(tmp_path):
+    """Every child's base ring moves with the parent's skeleton point it attaches to."""
+    from vegbake.examples import generate
+    from vegbake.wind.weights import branch_point_weights, chains, data_rows, vertex_weights
+
+    ex = generate("demo", seed=0)
+    ctx = Context(verbosity=0)
+    t = wind(hierarchy(ex.to_tree(), HierarchyOptions(), ctx), WindOptions(noise_size=64), ctx)
+    b, w = t.branches, t.wind
+    root, offset, chain_length = chains(b)
+    row_of_branch, _ = data_rows(b, root)
+    _, _, level_length, att, brow = vertex_weights(b, root, offset, chain_length, row_of_branch)
+    kids = np.nonzero(b.parent >= 0)[0]
+    pw, pr = branch_point_weights(b, b.parent[kids], b.attach_s[kids], offset, att, brow,
+                                  level_length)
+    noise = animate.decode_noise(w.noise)
+    p = WindParams(strength=2.0).resolved(t.height)
+    vb = b.vertex_branch
+    base_v = np.nonzero(b.vertex_s < 1e-9)[0]
+    first_base = np.full(b.n_branches, -1)
+    first_base[vb[base_v][::-1]] = base_v[::-1]
+    assert (first_base[kids] >= 0).all()
+    worst = 0.0
+    for time in (0.0, 3.3, 17.9):
+        child = animate.branch_displacement(w.weights[first_base[kids]], w.rows[first_base[kids]],
+                                            w.packed, noise, p, time, w.levels)
+        parent = animate.branch_displacement(pw, pr, w.packed, noise, p, time, w.levels)
+        worst = max(worst, float(np.linalg.norm(child - parent, axis=1).max()))
+        moved = float(np.linalg.norm(parent, axis=1).max())
+        assert moved > 1e-3 * t.height  # the test means something: the tree moves
+    assert worst < 1e-6 * t.height, worst

@@ -12,7 +12,6 @@ are in ``docs/ao.md`` and ``docs/accuracy_ao.md``.
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -258,13 +257,47 @@ def _largest_divisor_at_most(n: int, k: int) -> int:
     return 1
 
 
-def _low_discrepancy(method: str, n: int) -> np.ndarray:
-    from scipy.stats import qmc
+def _radical_inverse(i: np.ndarray, base: int) -> np.ndarray:
+    """Van der Corput radical inverse of non-negative integers in ``base``."""
+    i = i.astype(np.int64).copy()
+    out = np.zeros(len(i))
+    scale = 1.0 / base
+    while np.any(i):
+        i, digit = np.divmod(i, base)
+        out += digit * scale
+        scale /= base
+    return out
 
-    engine = qmc.Sobol(d=2, scramble=False) if method == "sobol" else qmc.Halton(d=2, scramble=False)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # balance warning for n not a power of two
-        return engine.random(n)
+
+def _sobol_2d(n: int) -> np.ndarray:
+    """First ``n`` points of the unscrambled 2-D Sobol sequence (a (0,2)-sequence in base 2).
+
+    Dimension 0 is the base-2 radical inverse; dimension 1 uses the direction
+    numbers of the primitive polynomial ``x + 1`` (``v_k = v_{k-1} ^ (v_{k-1} >> 1)``).
+    Same points as ``scipy.stats.qmc.Sobol(2, scramble=False)``.
+    """
+    bits = 32
+    v0 = np.array([1 << (bits - 1 - k) for k in range(bits)], dtype=np.uint64)
+    v1 = np.empty(bits, dtype=np.uint64)
+    v1[0] = 1 << (bits - 1)
+    for k in range(1, bits):
+        v1[k] = v1[k - 1] ^ (v1[k - 1] >> np.uint64(1))
+    i = np.arange(n, dtype=np.uint64)
+    x0 = np.zeros(n, dtype=np.uint64)
+    x1 = np.zeros(n, dtype=np.uint64)
+    for k in range(max(1, int(n).bit_length())):
+        on = ((i >> np.uint64(k)) & np.uint64(1)).astype(bool)
+        x0[on] ^= v0[k]
+        x1[on] ^= v1[k]
+    return np.stack([x0, x1], axis=1).astype(np.float64) / float(1 << bits)
+
+
+def _low_discrepancy(method: str, n: int) -> np.ndarray:
+    """First ``n`` points of the unscrambled 2-D Sobol or Halton (bases 2, 3) sequence."""
+    if method == "sobol":
+        return _sobol_2d(n)
+    i = np.arange(n)
+    return np.stack([_radical_inverse(i, 2), _radical_inverse(i, 3)], axis=1)
 
 
 def orthonormal_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

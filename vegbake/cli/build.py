@@ -31,11 +31,7 @@ def build_tree(path, *, load=LoadOptions(), hier=HierarchyOptions(), wind_opts=W
                     f"{tree.leaves.n_faces if tree.leaves is not None else 0} leaf triangles")
     stages = [("hierarchy", hierarchy, hier), ("wind", wind, wind_opts),
               ("leaf", leaf_stage, bake), ("bark", bark_stage, bake), ("ao", ao_stage, bake)]
-    tree = run_stages(tree, stages, ctx)
-    b = tree.branches
-    ctx.log("hierarchy", f"{b.n_branches} branches, {b.n_levels} levels, "
-                         f"{int((b.parent < 0).sum())} stem(s), {int(b.continuation.sum())} continuations")
-    return tree
+    return run_stages(tree, stages, ctx)
 
 
 def export_tree(tree, out: Path, fmt: str, ctx) -> dict:

@@ -74,4 +74,6 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
     ctx.counts["levels"] = branches.n_levels
     ctx.counts["roots"] = int((branches.parent < 0).sum())
     ctx.counts["continuations"] = int(branches.continuation.sum())
+    ctx.log("hierarchy", f"{branches.n_branches} branches, {branches.n_levels} levels, "
+                         f"{ctx.counts['roots']} stem(s), {ctx.counts['continuations']} continuations")
     return tree.replace(branches=branches)

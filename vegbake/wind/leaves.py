@@ -60,24 +60,22 @@ def capsule_distance(points: np.ndarray, br: Branches, *, k: int = 12):
     ra = br.radius[owner] + (br.radius_tip[owner] - br.radius[owner]) * sa / length
     rb = br.radius[owner] + (br.radius_tip[owner] - br.radius[owner]) * sb / length
     kk = min(k, len(a))
-    _, nb = cKDTree(0.5 * (a + b)).query(points, k=kk)
+    _, nb = cKDTree(0.5 * (a + b)).query(points, k=kk, workers=-1)
     nb = nb.reshape(len(points), -1)
-    best = np.full(len(points), np.inf)
-    best_b = np.zeros(len(points), np.int64)
-    best_s = np.zeros(len(points))
-    best_r = np.zeros(len(points))
-    for j in range(nb.shape[1]):
-        s = nb[:, j]
-        d = b[s] - a[s]
-        t = np.clip(np.einsum("ij,ij->i", points - a[s], d) / np.einsum("ij,ij->i", d, d), 0, 1)
-        dist = np.linalg.norm(points - (a[s] + t[:, None] * d), axis=1)
-        rad = ra[s] + (rb[s] - ra[s]) * t
-        clear = np.abs(dist - rad)
-        better = clear < best
-        best[better] = clear[better]
-        best_b[better] = owner[s][better]
-        best_s[better] = (sa[s] + t * (sb[s] - sa[s]))[better]
-        best_r[better] = rad[better]
+    pa, d = a[nb], (b - a)[nb]                                   # (n, k, 3)
+    t = np.clip(np.einsum("nkj,nkj->nk", points[:, None] - pa, d)
+                / np.maximum(np.einsum("nkj,nkj->nk", d, d), 1e-30), 0, 1)
+    foot = pa + t[..., None] * d
+    dist = np.sqrt(np.einsum("nkj,nkj->nk", points[:, None] - foot, points[:, None] - foot))
+    rad = ra[nb] + (rb[nb] - ra[nb]) * t
+    clear = np.abs(dist - rad)
+    j = np.argmin(clear, axis=1)                                 # first minimum: stable
+    rows = np.arange(len(points))
+    s = nb[rows, j]
+    best = clear[rows, j]
+    best_b = owner[s]
+    best_s = sa[s] + t[rows, j] * (sb[s] - sa[s])
+    best_r = rad[rows, j]
     return best, best_b, best_s, best_r
 
 

@@ -365,3 +365,22 @@ def test_nonfinite_mesh_is_a_bake_error():
     bad.positions[0, 0] = np.nan
     with pytest.raises(BakeError):
         ao.bake_ao(bad, None, ao.AOOptions(rays=4), Context(progress=False))
+
+
+def test_low_discrepancy_matches_scipy():
+    import warnings
+
+    from scipy.stats import qmc
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for n in (64, 256):
+            ours = ao.unit_square_samples(1, n, "sobol", np.random.default_rng(0))[0]
+            # undo the Cranley-Patterson shift: the unshifted net contains (0, 0)
+            base = ao._low_discrepancy("sobol", n)
+            ref = qmc.Sobol(2, scramble=False).random(n)
+            assert sorted(map(tuple, base)) == sorted(map(tuple, ref))
+            shift = np.mod(ours - base, 1.0)
+            np.testing.assert_allclose(shift, shift[0], atol=1e-12)
+        np.testing.assert_allclose(ao._low_discrepancy("halton", 100),
+                                   qmc.Halton(2, scramble=False).random(100), atol=1e-12)

@@ -274,7 +274,8 @@ def _sobol_2d(n: int) -> np.ndarray:
 
     Dimension 0 is the base-2 radical inverse; dimension 1 uses the direction
     numbers of the primitive polynomial ``x + 1`` (``v_k = v_{k-1} ^ (v_{k-1} >> 1)``).
-    Same points as ``scipy.stats.qmc.Sobol(2, scramble=False)``.
+    Natural (not Gray-code) order: for ``n`` a power of two the same point set as
+    ``scipy.stats.qmc.Sobol(2, scramble=False)``, without importing scipy.stats.
     """
     bits = 32
     v0 = np.array([1 << (bits - 1 - k) for k in range(bits)], dtype=np.uint64)

@@ -6,6 +6,7 @@ STAMP  := $(VENV)/.vegbake-installed
 NODEVAL := node_modules/gltf-validator/package.json
 
 .PHONY: install demo test bench screenshots validator clean
+SHOTS := build/screenshots
 
 $(BIN)/python:
 	$(PYTHON) -c 'import sys; assert sys.version_info >= (3, 11), "vegbake needs Python >= 3.11"'
@@ -32,11 +33,25 @@ demo: $(STAMP)
 test: $(STAMP) $(NODEVAL)
 	$(BIN)/python -m pytest -q
 
-bench: $(STAMP) $(NODEVAL)
+$(SHOTS)/paper.glb: $(STAMP)
+	mkdir -p $(SHOTS)
+	$(BIN)/vegbake example $(SHOTS)/paper.obj --preset paper -q
+	$(BIN)/vegbake build $(SHOTS)/paper.obj -o $(SHOTS)/paper.glb --leaf-size 256 --ao-rays 16 -q
+
+bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_build.py
 	$(BIN)/python bench/bench_ao.py
 	$(BIN)/python bench/bench_hl2.py
-	$(BIN)/python bench/bench_render.py
+	$(BIN)/python bench/bench_render.py --glb $(SHOTS)/paper.glb
+
+VIEW = $(BIN)/vegbake view $(SHOTS)/paper.glb --time 2
+BACKLIT = --size 640x480 --sun-elevation 18 --sun-azimuth 200 --zoom 1.4 --camera-elevation 12
+
+screenshots: $(SHOTS)/paper.glb   ## re-render docs/screenshots (about 1 min on llvmpipe)
+	mkdir -p docs/screenshots
+	$(VIEW) --screenshot docs/screenshots/tree.png --size 1024x768 --sun-elevation 35 --sun-azimuth 110
+	$(VIEW) --screenshot docs/screenshots/backlit.png $(BACKLIT)
+	$(VIEW) --screenshot docs/screenshots/backlit_no_translucency.png $(BACKLIT) --no-translucency
 
 clean:
 	rm -rf out build .pytest_cache

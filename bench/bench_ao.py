@@ -78,6 +78,7 @@ def chart(results, default, path: Path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, ax = plt.subplots(figsize=(7.5, 5))
     variants = sorted({(r["sampling"], r["smoothing"]) for r in results})
@@ -93,10 +94,14 @@ def chart(results, default, path: Path):
     ax.plot([default["seconds"]], [100 * default["rms"]], marker="*", ms=16, color="k", ls="none",
             label=f"default ({default['sampling']}, {default['rays']} rays, smoothing {default['smoothing']})")
     ax.axhline(2.0, color="grey", lw=0.8, ls=":")
-    ax.text(ax.get_xlim()[0] if False else min(r["seconds"] for r in results), 2.05, "2 % target",
-            fontsize=7, color="grey")
+    ax.text(min(r["seconds"] for r in results), 2.05, "2 % target", fontsize=7, color="grey")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.set_yticks([1, 1.5, 2, 3, 5, 7, 10, 15])
+    ax.set_xticks([0.1, 0.2, 0.5, 1, 2, 5, 10, 20])
     ax.set_xlabel("bake time, s (demo tree, %d points)" % default["points"])
     ax.set_ylabel("RMS error vs 4096-ray reference, %")
     ax.set_title("AO accuracy vs time (labels: rays per point)")
@@ -142,6 +147,37 @@ def main(argv=None):
     out["demo"]["default"] = default_row
     print(f"demo default {default_row['seconds']:.2f} s rms={100 * default_row['rms']:.2f}%", flush=True)
     chart(results, default_row, Path(args.png))
+
+    # --- plain 1-ring averaging (no normal weight, no noise guard), for comparison ----------
+    plain = []
+    for rays in (16, 64):
+        options = dataclasses.replace(defaults, rays=rays, smoothing=0)
+        result = ao.bake_ao(trunk, leaves, options, Context(seed=0, progress=False))
+        _, bias = ao.ray_lengths(trunk, leaves, options)
+        for passes in (0, 1, 2):
+            parts = [ao.smooth_vertex_values(m.positions, m.faces, v, passes, weld_tolerance=bias)
+                     for m, v in ((trunk, result.trunk), (leaves, result.leaves_front),
+                                  (leaves, result.leaves_back))]
+            baked = np.concatenate(parts)[sub]
+            plain.append({"rays": rays, "passes": passes,
+                          "rms": float(np.sqrt(np.mean((baked - ref) ** 2)))})
+            print(f"demo plain smoothing rays={rays} passes={passes} rms={100 * plain[-1]['rms']:.2f}%",
+                  flush=True)
+    out["demo"]["plain_smoothing"] = plain
+
+    # --- max_distance=None: fraction of the bounding-box diagonal (same seed, 16 rays) -------
+    diagonal = ao.ray_lengths(trunk, leaves, defaults)[0] / ao.MAX_DISTANCE_FRACTION
+    baked, rows = {}, []
+    for fraction in (1.0, 0.5, 0.25):
+        options = dataclasses.replace(defaults, rays=16, max_distance=fraction * diagonal)
+        result = ao.bake_ao(trunk, leaves, options, Context(seed=0, progress=False))
+        baked[fraction] = np.concatenate([result.trunk, result.leaves_front, result.leaves_back])
+        rows.append({"fraction": fraction, "seconds": result.seconds, "rays_cast": result.rays_cast,
+                     "rms_vs_unlimited": float(np.sqrt(np.mean((baked[fraction] - baked[1.0]) ** 2))),
+                     "mean_shift_vs_unlimited": float(np.mean(baked[fraction] - baked[1.0]))})
+        print(f"demo max_distance {fraction} x diagonal: {result.seconds:.2f} s, "
+              f"rms vs unlimited {100 * rows[-1]['rms_vs_unlimited']:.3f}%", flush=True)
+    out["demo"]["max_distance"] = rows
 
     # --- the paper-size tree at the defaults (and at the 10 s budget) --------------------
     if not args.quick:

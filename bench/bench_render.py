@@ -1,5 +1,6 @@
 """Frame time of the bundled renderer: static vs wind in the vertex shader vs wind in the
-compute pass, measured in one run (interleaved rounds), plus the branch-fetch counts.
+compute pass, measured in one run (interleaved rounds, so a busy machine slows all three
+alike; the minimum over rounds is reported beside the median), plus the branch-fetch counts.
 
     python bench/bench_render.py [--glb tree.glb | --obj tree.obj] [--size 1024x768]
                                  [--rounds 7] [--shadow-size 4096] [--out bench/render.json]
@@ -86,6 +87,19 @@ def main(argv=None):
             frame(1.0 + 0.1 * r)
             times[mode].append(time.perf_counter() - t1)
     med = {m: statistics.median(v) for m, v in times.items()}
+    # the animation pass alone (compute dispatches for every primitive, then a sync)
+    anim = []
+    renderer.set_options(**MODES["compute"])
+    for r in range(args.rounds):
+        renderer._write_uniforms(renderer.camera, time=2.0 + 0.1 * r, wind_on=True)
+        enc = device.create_command_encoder()
+        for g in renderer.gpu_prims:
+            if g.has_wind:
+                renderer.animators[g.leaves].encode(enc, g.anim_bind, g.n_vertices)
+        t1 = time.perf_counter()
+        device.queue.submit([enc.finish()])
+        read_buffer(device, renderer.stats_buf, 16)
+        anim.append(time.perf_counter() - t1)
     levels = scene.wind.levels if scene.wind else 0
     n_vertices = {p.name: int(len(p.positions)) for p in scene.primitives}
     report = {
@@ -101,8 +115,11 @@ def main(argv=None):
         "rounds": args.rounds,
         "frame_seconds_median": med,
         "frame_seconds_all": times,
+        "frame_seconds_min": {m: min(v) for m, v in times.items()},
         "ratio_to_static": {m: med[m] / med["static"] for m in MODES},
+        "ratio_to_static_of_min": {m: min(times[m]) / min(times["static"]) for m in MODES},
         "ratio_vertex_to_compute": med["vertex"] / med["compute"],
+        "animation_pass_seconds_median": statistics.median(anim) if anim else None,
         "fetches": {
             "branch_fetches_per_vertex_evaluation": shaders.branch_fetches_per_vertex(levels),
             "branch_fetches_per_vertex_evaluation_max": shaders.branch_fetches_per_vertex(4),
@@ -125,7 +142,9 @@ def main(argv=None):
     print(f"bench_render: {w}x{h}, {report['triangles']} triangles, {levels} levels "
           f"on {report['machine']['adapter']['device']}")
     for m in MODES:
-        print(f"  {m:8s} {med[m] * 1000:8.1f} ms  x{report['ratio_to_static'][m]:.2f} of static")
+        print(f"  {m:8s} median {med[m] * 1000:8.1f} ms  x{report['ratio_to_static'][m]:.2f} of static"
+              f"   (min {min(times[m]) * 1000:.1f} ms, x{report['ratio_to_static_of_min'][m]:.2f})")
+    print(f"  animation pass alone {report['animation_pass_seconds_median'] * 1000:.1f} ms")
     print(f"  branch fetches per vertex evaluation: {shaders.branch_fetches_per_vertex(levels)} "
           f"(max 4; the paper: 12)")
     print(f"wrote {args.out}")

@@ -4,6 +4,7 @@ or hang the process that asks), and the example tree built through the real CLI.
 from __future__ import annotations
 
 import functools
+import os
 import shutil
 import subprocess
 import sys
@@ -41,7 +42,10 @@ def gpu_status() -> tuple[bool, str]:
 
 
 def requires_gpu():
+    """Skip without an adapter, saying why; in CI (VEGBAKE_REQUIRE_GPU=1) fail instead."""
     ok, why = gpu_status()
+    if not ok and os.environ.get("VEGBAKE_REQUIRE_GPU") == "1":
+        raise RuntimeError(f"VEGBAKE_REQUIRE_GPU=1 but {why}; install mesa-vulkan-drivers")
     return pytest.mark.skipif(not ok, reason=why)
 
 
@@ -50,6 +54,10 @@ def glslang() -> str | None:
 
 
 def requires_glslang():
+    """Skip without glslangValidator; in CI (VEGBAKE_REQUIRE_GPU=1) fail instead."""
+    if glslang() is None and os.environ.get("VEGBAKE_REQUIRE_GPU") == "1":
+        raise RuntimeError("VEGBAKE_REQUIRE_GPU=1 but glslangValidator is missing; "
+                           "install glslang-tools")
     return pytest.mark.skipif(glslang() is None,
                               reason="glslangValidator is not installed (apt-get install glslang-tools)")
 

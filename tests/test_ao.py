@@ -379,8 +379,27 @@ def test_low_discrepancy_matches_scipy():
             # undo the Cranley-Patterson shift: the unshifted net contains (0, 0)
             base = ao._low_discrepancy("sobol", n)
             ref = qmc.Sobol(2, scramble=False).random(n)
-            assert sorted(map(tuple, base)) == sorted(map(tuple, ref))
-            shift = np.mod(ours - base, 1.0)
-            np.testing.assert_allclose(shift, shift[0], atol=1e-12)
+            np.testing.assert_array_equal(base[np.lexsort(base.T[::-1])], ref[np.lexsort(ref.T[::-1])])
+            d = (ours - base) - (ours - base)[0]
+            np.testing.assert_allclose(d - np.round(d), 0.0, atol=1e-12)  # one shift modulo 1
         np.testing.assert_allclose(ao._low_discrepancy("halton", 100),
                                    qmc.Halton(2, scramble=False).random(100), atol=1e-12)
+
+
+def test_ao_stage_sets_tree_ao(small_tree):
+    from vegbake.tree import Tree
+
+    trunk, leaves = small_tree
+    tree = Tree(source="small", trunk=trunk, leaves=leaves)
+    out = ao.ao_stage(tree, ao.AOOptions(rays=4), Context(progress=False))
+    assert isinstance(out.ao, ao.AOResult) and tree.ao is None
+    assert out.ao.trunk.shape == (trunk.n_vertices, 3)
+
+
+def test_zero_normals_are_counted():
+    m = receiver()
+    m.normals[0] = 0.0
+    ctx = Context(progress=False)
+    r = ao.bake_ao(m, None, ao.AOOptions(rays=16), ctx)
+    assert np.all(r.trunk == 1.0)
+    assert any("zero or non-finite normal" in line for line in ctx.warning_lines())

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from gpu_util import build_example, requires_gpu
+from gpu_util import build_example, requires_glslang, requires_gpu
 
 W, H = 256, 192
 SHADOW = 1024
@@ -181,6 +181,19 @@ def test_shadows_darken_the_region_in_the_trees_shadow(r):
     shadow = (on[..., 3] > 0.2) & (on[..., 3] < 0.99)       # ground in the tree's shadow
     assert shadow.sum() > 20
     assert on[shadow, :3].sum(axis=-1).mean() < 0.8 * off[shadow, :3].sum(axis=-1).mean()
+
+
+@requires_gpu()
+@requires_glslang()
+def test_glsl_shaders_render_the_same_frame(scene, r):
+    """The GLSL vertex and fragment stages (SPIR-V from glslangValidator) against the WGSL ones."""
+    from vegbake.viewer.render import Renderer
+
+    wgsl = r.render(time=1.0, hdr=True)
+    glsl = Renderer(scene, r.options, device=r.device, shader_language="glsl").render(
+        time=1.0, hdr=True)
+    diff = np.abs(wgsl[..., :3] - glsl[..., :3]).max(axis=-1)
+    assert (diff > 1e-2 * (1 + np.abs(wgsl[..., :3]).max(axis=-1))).mean() < 0.001
 
 
 @requires_gpu()

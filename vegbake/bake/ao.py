@@ -35,6 +35,7 @@ __all__ = [
     "SMOOTHING_NOISE_SIGMAS",
     "WELD_NORMAL_COS",
     "bake_ao",
+    "ao_stage",
     "ray_lengths",
     "leaf_hit_transmittance",
     "unit_square_samples",
@@ -92,16 +93,23 @@ class AOOptions:
     ----------
     rays : int
         Rays per vertex (per side for leaves).  A perfect square gives a square
-        stratified grid; a power of two suits "sobol".
+        stratified grid; a power of two suits "sobol".  128 (with "sobol") is
+        the smallest power of two that keeps the RMS error under 2 % on the
+        ``small`` example tree (docs/accuracy_ao.md).
     max_distance : float or None
         Rays longer than this (metres) count as unoccluded (with the tint they
         gathered).  None: ``MAX_DISTANCE_FRACTION`` of the tree's bounding-box
         diagonal.
     sampling : str
-        One of :data:`SAMPLING_METHODS`.
+        One of :data:`SAMPLING_METHODS`.  "sobol" (default) measured 5-11 %
+        lower error than the jittered grid at the same ray count.
     smoothing : int
         Passes of 1-ring averaging over the position-welded mesh after the bake
-        (indirect light is of low frequency, paper §3.4).  0 disables it.
+        (indirect light is of low frequency, paper §3.4), weighted by normal
+        agreement and guarded by each vertex's Monte Carlo standard error so
+        that only noise is averaged (:func:`smooth_vertex_values`).  0 (the
+        default) disables it: measured, it stops paying above ~64 rays on the
+        example trees (docs/accuracy_ao.md).
     max_layers : int
         Leaf layers a ray may pass through; a ray that would need more counts as
         blocked (error at most ``tau ** max_layers`` per ray).
@@ -124,11 +132,7 @@ class AOOptions:
 
     def __post_init__(self):
         if self.sampling not in SAMPLING_METHODS:
-            raise OptionsError(
-                f"sampling {self.sampling!r} is invalid, it must be one of "
-                + ", ".join(repr(m) for m in SAMPLING_METHODS),
-                stage=STAGE,
-            )
+            raise _invalid_sampling(self.sampling)
         if isinstance(self.rays, bool) or not isinstance(self.rays, (int, np.integer)) or self.rays < 1:
             raise OptionsError(f"rays must be a positive integer, got {self.rays!r}", stage=STAGE)
         if isinstance(self.smoothing, bool) or not isinstance(self.smoothing, (int, np.integer)) or self.smoothing < 0:
@@ -245,9 +249,12 @@ def unit_square_samples(n_points: int, rays: int, method: str, rng: np.random.Ge
         out = base[None] + shift
         out -= np.floor(out)
         return out
-    raise OptionsError(
-        f"sampling {method!r} is invalid, it must be one of " + ", ".join(repr(m) for m in SAMPLING_METHODS),
-        stage=STAGE)
+    raise _invalid_sampling(method)
+
+
+def _invalid_sampling(method) -> OptionsError:
+    return OptionsError(f"sampling {method!r} is invalid, it must be one of "
+                        + ", ".join(repr(m) for m in SAMPLING_METHODS), stage=STAGE)
 
 
 def _largest_divisor_at_most(n: int, k: int) -> int:
@@ -523,9 +530,9 @@ def _trace(scene: AOScene, origins: np.ndarray, dirs: np.ndarray, max_distance: 
 
 
 def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays: int, sampling: str,
-                  rng: np.random.Generator, max_distance: float, bias: float, transmit=(0.0, 0.0, 0.0),
+                  rng: np.random.Generator, max_distance: float, bias: float, transmit=None,
                   max_layers: int = 8, min_throughput: float = 1.0 / 256.0,
-                  ctx: Context | None = None) -> tuple[np.ndarray, int]:
+                  ctx: Context | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """Monte Carlo cosine-weighted accessibility of points (no smoothing).
 
     Parameters
@@ -542,8 +549,9 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
     rng : numpy.random.Generator
     max_distance, bias : float
         Metres.
-    transmit : (3,) float
-        RGB kept per leaf layer (:func:`leaf_hit_transmittance`).
+    transmit : (3,) float, optional
+        RGB kept per leaf layer (:func:`leaf_hit_transmittance`); default the
+        default leaf's.
     max_layers : int
     min_throughput : float
     ctx : Context, optional
@@ -561,6 +569,8 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
     """
     origins = np.asarray(origins, dtype=np.float64)
     axes = np.asarray(axes, dtype=np.float64)
+    if transmit is None:
+        transmit = leaf_hit_transmittance(DEFAULT_LEAF_TRANSMITTANCE, DEFAULT_LEAF_COLOR)
     transmit = np.asarray(transmit, dtype=np.float64)
     p = len(origins)
     out = np.zeros((p, 3))
@@ -676,12 +686,15 @@ def smooth_vertex_values(positions: np.ndarray, faces: np.ndarray, values: np.nd
     w = np.ones(len(i))
     if nrm is not None and normal_power > 0:
         nn = _unit(node_mean(nrm))[0]
-        w *= np.maximum((nn[i] * nn[j]).sum(axis=1), 0.0) ** normal_power
+        cos = (nn[i] * nn[j]).sum(axis=1)
+        w *= np.where(cos > 1e-6, np.maximum(cos, 1e-6) ** normal_power, 0.0)
     if stderr is not None:
         se2 = node_mean(np.asarray(stderr, dtype=np.float64) ** 2) / count  # mean of count estimates
         diff2 = ((x[i] - x[j]) ** 2).mean(axis=1)
-        w *= np.exp(-0.5 * diff2 / (noise_sigmas ** 2 * (se2[i] + se2[j]) + 1e-30))
-    adj = scipy.sparse.csr_matrix((w, (i, j)), shape=(k, k))
+        z = 0.5 * diff2 / (noise_sigmas ** 2 * (se2[i] + se2[j]) + 1e-30)
+        w *= np.exp(-np.minimum(z, 700.0))  # 700: no underflow
+    keep = w > 1e-9  # negligible links would only leave denormal dust
+    adj = scipy.sparse.csr_matrix((w[keep], (i[keep], j[keep])), shape=(k, k))
     inv = 1.0 / (1.0 + np.asarray(adj.sum(axis=1)).ravel())
     for _ in range(int(passes)):
         x = (x + adj @ x) * inv[:, None]
@@ -778,10 +791,10 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
 
     origins, axes = sample_points(trunk, leaves if n_leaf else None, bias)
     scene = build_scene(trunk, leaves if n_leaf else None)
-    values, stderr, cast = accessibility(scene, origins, axes, rays=int(options.rays), sampling=options.sampling,
-                                 rng=ctx.rng(STAGE), max_distance=float(max_distance), bias=float(bias),
-                                 transmit=transmit, max_layers=int(options.max_layers),
-                                 min_throughput=float(options.min_throughput), ctx=ctx)
+    values, stderr, cast = accessibility(
+        scene, origins, axes, rays=int(options.rays), sampling=options.sampling, rng=ctx.rng(STAGE),
+        max_distance=float(max_distance), bias=float(bias), transmit=transmit,
+        max_layers=int(options.max_layers), min_throughput=float(options.min_throughput), ctx=ctx)
 
     trunk_ao = values[:n_trunk]
     front = values[n_trunk:n_trunk + n_leaf]
@@ -805,6 +818,25 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     ctx.counts["ao_rays_cast"] = ctx.counts.get("ao_rays_cast", 0) + int(cast)
     ctx.log(STAGE, f"{n_trunk + 2 * n_leaf} points x {options.rays} rays, {cast} queries in {seconds:.2f} s "
                    f"({cast / max(seconds, 1e-9) / 1e6:.2f} M rays/s)", level=2)
-    f32 = lambda a: np.ascontiguousarray(np.clip(a, 0.0, 1.0), dtype=np.float32)  # noqa: E731
+    def f32(a):
+        a = np.clip(a, 0.0, 1.0)
+        return np.ascontiguousarray(np.where(a < 1e-30, 0.0, a), dtype=np.float32)  # no float32 denormals
+
     return AOResult(trunk=f32(trunk_ao), leaves_front=f32(front), leaves_back=f32(back),
                     rays_cast=int(cast), seconds=float(seconds))
+
+
+def ao_stage(tree, options: AOOptions, ctx: Context):
+    """Pipeline stage: ``tree.replace(ao=bake_ao(tree.trunk, tree.leaves, options, ctx))``.
+
+    Parameters
+    ----------
+    tree : vegbake.tree.Tree
+    options : AOOptions
+    ctx : Context
+
+    Returns
+    -------
+    vegbake.tree.Tree
+    """
+    return tree.replace(ao=bake_ao(tree.trunk, tree.leaves, options, ctx))

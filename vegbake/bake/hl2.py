@@ -133,7 +133,7 @@ class HL2Options:
 
     n_azimuth: int = 12
     n_elevation: int = 6
-    kernel_rank: int = 3
+    kernel_rank: int = 4
     kernel_method: str = "svd"
     shadows: bool = True
     horizon_steps: int = 6
@@ -516,8 +516,11 @@ def transmittance_kernels(thickness, texel_mm: float, slab: SlabOptics, radius: 
     # (2049 points to the window's corner) and interpolate, instead of evaluating
     # 11 dipoles at every sub-sample.
     r_tab = np.linspace(0.0, float(r.max()), 2049)
-    tab = transmittance_profile(r_tab[None, :], slab.sigma_a, slab.sigma_s, d[:, None], slab.eta)
-    prof = np.stack([np.interp(r, r_tab, row) for row in tab])
+    tab = np.concatenate([transmittance_profile(r_tab[None, :], slab.sigma_a, slab.sigma_s,
+                                                d[i:i + 16, None], slab.eta)
+                          for i in range(0, len(d), 16)])             # blocks stay in cache
+    r_u, inv = np.unique(r, return_inverse=True)                     # 8-fold symmetry
+    prof = np.stack([np.interp(r_u, r_tab, row) for row in tab])[:, inv.reshape(r.shape)]
     k = 2 * radius + 1
     kern = prof.reshape(len(d), k, s, k, s).mean(axis=(2, 4)) * texel_mm * texel_mm
     if normalize:

@@ -359,16 +359,18 @@ def _assemble(*, alpha, thickness, front_normal, back_normal, front_height, back
     t_mean = float(total_transmittance(optics.sigma_a[i_main], optics.sigma_s[i_main], d_mean,
                                        optics.eta[i_main]))
     # Mean physical RGB transmittance at normal incidence: tint * gain * T_tot(d(x)).
-    t_map = total_transmittance(optics.sigma_a[i_main], optics.sigma_s[i_main],
-                                thickness[inside].astype(np.float64), optics.eta[i_main])
-    g_main = gain if len(gain) == 1 else gain[[0, 1, 2]]
+    t_leaf = thickness[inside].astype(np.float64)
+    d_tab = np.linspace(float(t_leaf.min()), float(t_leaf.max()) + 1e-9, 257)
+
+    def t_tot_map(i):        # T_tot(d(x)) through a fine table (smooth in d)
+        tab = total_transmittance(optics.sigma_a[i], optics.sigma_s[i], d_tab, optics.eta[i])
+        return np.interp(t_leaf, d_tab, tab)
+
     if len(optics.wavelengths) == 3:
-        t_maps = np.stack([total_transmittance(optics.sigma_a[i], optics.sigma_s[i],
-                                               thickness[inside].astype(np.float64), optics.eta[i])
-                           for i in range(3)], axis=-1)
-        rgb_mean = (tint[inside] * g_main * t_maps).mean(axis=0)
+        t_maps = np.stack([t_tot_map(i) for i in range(3)], axis=-1)
     else:
-        rgb_mean = (tint[inside] * g_main * t_map[:, None]).mean(axis=0)
+        t_maps = t_tot_map(0)[:, None]
+    rgb_mean = (tint[inside] * gain * t_maps).mean(axis=0)
 
     srgb_tint = linear_to_srgb(tint).astype(np.float32)
     images = {

@@ -94,11 +94,12 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
         raise GPUUnavailableError("no display for a window", stage=STAGE,
                                   fix="pass --screenshot out.png to render offscreen")
     if screenshot is not None:
+        import io
+
         from PIL import Image
 
         from ..cli.common import atomic_write_bytes
         from ..viewer.render import Renderer
-        import io
 
         t0 = time.perf_counter()
         renderer = Renderer(scene, options)

@@ -109,10 +109,12 @@ def load(name: str, language: str = "wgsl", **variables) -> str:
                           fix="pass them to vegbake.shaders.load(..., NAME=value)")
     text = _VARIABLE.sub(lambda m: str(values[m.group(1)]), text)
     if language == "glsl":
-        # GLSL needs #version first: hoist it above anything an include put before it.
+        # GLSL wants #version first and #extension before any declaration: hoist both above
+        # whatever an include put before them.
         lines = text.splitlines()
         version = [ln for ln in lines if ln.strip().startswith("#version")]
-        if version:
-            rest = [ln for ln in lines if not ln.strip().startswith("#version")]
-            text = "\n".join([version[0]] + rest) + "\n"
+        ext = [ln for ln in lines if ln.strip().startswith("#extension")]
+        rest = [ln for ln in lines if not ln.strip().startswith(("#version", "#extension"))]
+        head = version[:1] + list(dict.fromkeys(ln.strip() for ln in ext))
+        text = "\n".join(head + rest) + "\n"
     return text

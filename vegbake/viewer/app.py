@@ -138,8 +138,13 @@ def save_params(params: WindParams, path) -> Path:
 
 
 def run_window(scene, options, *, title: str, config_out: Path, canvas_class=None,
-               max_frames: int | None = None, echo=print):
-    """Open a window (or any rendercanvas canvas class) and run until closed."""
+               max_frames: int | None = None, echo=None):
+    """Open a window (or any rendercanvas canvas class) and run until closed.
+
+    ``echo`` receives the status lines (the CLI passes ``click.echo``); the exposure is
+    re-measured on the rest pose whenever the camera stops moving.
+    """
+    echo = echo or (lambda message: None)
     from rendercanvas.auto import RenderCanvas, loop
 
     from .gpu import get_device
@@ -182,6 +187,7 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
 
     def on_up(event):
         drag["pos"] = None
+        renderer.invalidate_exposure()
 
     def on_move(event):
         if drag["pos"] is None:
@@ -203,6 +209,7 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
 
     def on_wheel(event):
         cam.distance *= math.exp(event["dy"] * 0.001)
+        renderer.invalidate_exposure()
 
     canvas.add_event_handler(on_key, "key_down")
     canvas.add_event_handler(on_down, "pointer_down")

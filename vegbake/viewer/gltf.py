@@ -311,11 +311,17 @@ def _leaf_extension(r: _Reader, leaf: dict, out: Material):
     if "translucencyColor" in leaf:
         out.translucency_color = _vec(leaf["translucencyColor"], 3, (1, 1, 1))
     optics = leaf.get("optics") or {}
+    # shaded translucency (linear) = t(l) * srgb_to_linear(translucency) * translucency_gain
+    gain = optics.get("translucency_gain", optics.get("translucencyGain"))
+    if gain is not None:
+        g = _vec(gain, 3, (1, 1, 1)) if not isinstance(gain, (list, tuple)) or len(gain) != 1 \
+            else _vec(gain[0], 3, (1, 1, 1))
+        out.translucency_color = tuple(a * b for a, b in zip(out.translucency_color, g))
     for key in ("roughness", "m", "beckmann_m"):
         if isinstance(optics.get(key), (int, float)):
             out.roughness = float(optics[key])
             break
-    for key in ("eta", "ior", "refractive_index", "n_ri"):
+    for key in ("specular_ior", "eta", "ior", "refractive_index"):
         if isinstance(optics.get(key), (int, float)):
             out.eta = float(optics[key])
             break

@@ -22,7 +22,7 @@ import numpy as np
 from .. import shaders
 from ..errors import OptionsError
 from . import sky as skymodel
-from .gltf import Material, Primitive, Scene
+from .gltf import Material, Scene
 from .gpu import ANIMATED_STRIDE, WindData, WindAnimator, get_device, pack_rest_vertices
 
 __all__ = ["RenderOptions", "Camera", "Renderer", "WIND_PATHS", "compute_tangents",
@@ -208,9 +208,16 @@ class Renderer:
     """
 
     def __init__(self, scene: Scene, options: RenderOptions = RenderOptions(), *, device=None,
-                 output_format: str = LDR_FORMAT):
+                 output_format: str = LDR_FORMAT, shader_language: str = "wgsl"):
         import wgpu
 
+        if shader_language not in shaders.LANGUAGES:
+            raise OptionsError(f"shader language {shader_language!r} is invalid, it must be one "
+                               f"of {shaders.LANGUAGES}", stage="viewer")
+        # "glsl": the tree's vertex and fragment stages from shaders/glsl/ (SPIR-V through
+        # glslangValidator); the compute path only, since naga's SPIR-V front end reads
+        # GLSL's readonly storage buffers as writable, which a vertex stage may not have.
+        self.shader_language = shader_language
         self.wgpu = wgpu
         self.scene = scene
         self.device = device or get_device()
@@ -346,6 +353,16 @@ class Renderer:
         self.mod_vert = mod("tree.vert.wgsl")
         self.mod_leaves = mod("leaves.frag.wgsl")
         self.mod_bark = mod("bark.frag.wgsl")
+        self.glsl_mods = {}
+        if self.shader_language == "glsl":
+            from .gpu import compile_glsl
+
+            for key, (name, stage, variables) in {
+                    "vert": ("tree.vert", "vert", dict(WIND_IN_VERTEX=0, LEAVES=0, WIND_GROUP=2)),
+                    "bark": ("bark.frag", "frag", {}), "leaves": ("leaves.frag", "frag", {}),
+                    "depth": ("leaves_depth.frag", "frag", {})}.items():
+                self.glsl_mods[key] = dev.create_shader_module(
+                    label=name, code=compile_glsl(shaders.load(name, "glsl", **variables), stage))
         self.mod_ground = mod("ground.wgsl")
         self.animators = {}
         if self.wind is not None:
@@ -490,6 +507,11 @@ class Renderer:
         if key in self._pipelines:
             return self._pipelines[key]
         layout = self.pl_wind if wind_path == "vertex" else self.pl_animated
+        if self.glsl_mods:
+            if wind_path == "vertex":
+                raise OptionsError("the GLSL shaders run through wgpu with the compute wind path "
+                                   "only", stage="viewer", fix="use wind_path='compute'")
+            return self._glsl_pipeline(kind, leaves, layout)
         frag_mod = self.mod_leaves if leaves else self.mod_bark
         depth = {"format": DEPTH_FORMAT, "depth_write_enabled": True, "depth_compare": "less"}
         fragment = None
@@ -508,6 +530,29 @@ class Renderer:
             layout=layout, vertex=self._vertex_state(leaves, wind_path), fragment=fragment,
             primitive={"topology": "triangle-list", "cull_mode": "none"},
             depth_stencil=depth)
+        self._pipelines[key] = pipe
+        return pipe
+
+    def _glsl_pipeline(self, kind: str, leaves: bool, layout):
+        key = (kind, leaves, "glsl")
+        if key in self._pipelines:
+            return self._pipelines[key]
+        vertex = self._vertex_state(leaves, "compute")
+        vertex = dict(vertex, module=self.glsl_mods["vert"], entry_point="main")
+        depth = {"format": DEPTH_FORMAT, "depth_write_enabled": True, "depth_compare": "less"}
+        fragment = None
+        if kind == "main":
+            fragment = {"module": self.glsl_mods["leaves" if leaves else "bark"],
+                        "entry_point": "main", "targets": [{"format": HDR_FORMAT}]}
+            if leaves:
+                depth = dict(depth, depth_write_enabled=False, depth_compare="less-equal")
+        elif leaves:
+            fragment = {"module": self.glsl_mods["depth"], "entry_point": "main", "targets": []}
+        if kind == "shadow":
+            depth = dict(depth, depth_bias=2, depth_bias_slope_scale=2.0)
+        pipe = self.device.create_render_pipeline(
+            layout=layout, vertex=vertex, fragment=fragment,
+            primitive={"topology": "triangle-list", "cull_mode": "none"}, depth_stencil=depth)
         self._pipelines[key] = pipe
         return pipe
 

@@ -164,9 +164,11 @@ def test_bake_cone_through_bake_ao():
     expected = ao.cone_accessibility(t0, 0.3)
     assert result.trunk.shape == (3, 3) and result.trunk.dtype == np.float32
     assert np.abs(result.trunk - expected).max() < 4 * 0.7 * mc_sigma(np.sin(t0) ** 2, 4096)
-    # the disc's own vertices: front (up) sees the open sky, back (down) sees the open sky too
+    # the disc's own vertices: front (up) sees the open sky; back (down) sees the open sky but
+    # for the 1 mm receiver below, which a ray can really hit (seen: one ray of 4096 from a rim
+    # vertex aimed at the origin)
     np.testing.assert_array_equal(result.leaves_front, 1.0)
-    np.testing.assert_array_equal(result.leaves_back, 1.0)
+    assert result.leaves_back.min() >= 1.0 - 1.5 / 4096
     assert result.rays_cast >= 3 * 4096 and result.seconds > 0
 
 
@@ -386,16 +388,6 @@ def test_low_discrepancy_matches_scipy():
                                    qmc.Halton(2, scramble=False).random(100), atol=1e-12)
 
 
-def test_ao_stage_sets_tree_ao(small_tree):
-    from vegbake.tree import Tree
-
-    trunk, leaves = small_tree
-    tree = Tree(source="small", trunk=trunk, leaves=leaves)
-    out = ao.ao_stage(tree, ao.AOOptions(rays=4), Context(progress=False))
-    assert isinstance(out.ao, ao.AOResult) and tree.ao is None
-    assert out.ao.trunk.shape == (trunk.n_vertices, 3)
-
-
 def test_zero_normals_are_counted():
     m = receiver()
     m.normals[0] = 0.0
@@ -403,3 +395,17 @@ def test_zero_normals_are_counted():
     r = ao.bake_ao(m, None, ao.AOOptions(rays=16), ctx)
     assert np.all(r.trunk == 1.0)
     assert any("zero or non-finite normal" in line for line in ctx.warning_lines())
+
+
+def test_result_does_not_depend_on_worker_processes():
+    """Batches carry their own seeds: one process or two give identical bytes."""
+    from vegbake.examples import generate
+    from vegbake.pipeline import Context
+
+    ex = generate("small", seed=0).to_tree()
+    runs = [ao.bake_ao(ex.trunk, ex.leaves, ao.AOOptions(rays=16, workers=w), Context(verbosity=0))
+            for w in (1, 2)]
+    for a, b in zip(runs[0].__dict__.values(), runs[1].__dict__.values()):
+        if isinstance(a, np.ndarray):
+            assert np.array_equal(a, b)
+    assert runs[0].rays_cast == runs[1].rays_cast

@@ -42,7 +42,8 @@ def test_hemisphere_grid():
 def test_projection_matches_least_squares(rng):
     inp = procedural_hl2_inputs(96, 3, side="front")
     th = horizon_tangents(inp["height"], inp["texel_mm"], 12)
-    e, slow = project_irradiance(inp["normals"], tan_horizon=th, mask=inp["mask"])
+    e, slow = project_irradiance(inp["normals"], tan_horizon=th, mask=inp["mask"], n_azimuth=12,
+                                 n_elevation=6)
     assert 0 < slow < 1
     dirs, w, az = hemisphere_directions(12, 6)
     E = irradiance(inp["normals"], dirs, tan_horizon=th, azimuth_index=az, mask=inp["mask"])

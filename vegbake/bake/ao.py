@@ -11,6 +11,7 @@ are in ``docs/ao.md`` and ``docs/accuracy_ao.md``.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -35,7 +36,6 @@ __all__ = [
     "SMOOTHING_NOISE_SIGMAS",
     "WELD_NORMAL_COS",
     "bake_ao",
-    "ao_stage",
     "ray_lengths",
     "leaf_hit_transmittance",
     "unit_square_samples",
@@ -83,6 +83,8 @@ SMOOTHING_NOISE_SIGMAS = 1.0
 
 #: Rays per Embree batch (bounds memory: ~60 bytes per ray in flight).
 _BATCH_RAYS = 1 << 19
+#: A bake with fewer rays than this stays in one process (spawning workers costs ~1 s).
+PARALLEL_MIN_RAYS = 4_000_000
 
 
 @dataclass(frozen=True)
@@ -108,8 +110,8 @@ class AOOptions:
         (indirect light is of low frequency, paper §3.4), weighted by normal
         agreement and guarded by each vertex's Monte Carlo standard error so
         that only noise is averaged (:func:`smooth_vertex_values`).  0 (the
-        default) disables it: measured, it stops paying above ~64 rays on the
-        example trees (docs/accuracy_ao.md).
+        default) disables it: measured, it helps below ~32 rays and costs
+        accuracy from 64 rays on (docs/accuracy_ao.md).
     max_layers : int
         Leaf layers a ray may pass through; a ray that would need more counts as
         blocked (error at most ``tau ** max_layers`` per ray).
@@ -120,6 +122,11 @@ class AOOptions:
         A ray whose brightest transmitted channel falls below this stops and
         counts as blocked (error at most ``min_throughput`` per ray; 1/256 is
         below one step of an 8-bit vertex colour).
+    workers : int
+        Processes that cast rays (embreex holds the GIL, so threads would not
+        help).  0: one per CPU core when the bake casts at least
+        :data:`PARALLEL_MIN_RAYS` rays; 1: in this process.  The result does not
+        depend on it: every batch of points has its own seed.
     """
 
     rays: int = 128
@@ -129,6 +136,7 @@ class AOOptions:
     max_layers: int = 8
     bias: float | None = None
     min_throughput: float = 1.0 / 256.0
+    workers: int = 0
 
     def __post_init__(self):
         if self.sampling not in SAMPLING_METHODS:
@@ -146,6 +154,8 @@ class AOOptions:
                 stage=STAGE)
         if self.bias is not None and not (np.isfinite(self.bias) and self.bias >= 0):
             raise OptionsError(f"bias must be >= 0 metres or None, got {self.bias!r}", stage=STAGE)
+        if isinstance(self.workers, bool) or not isinstance(self.workers, (int, np.integer)) or self.workers < 0:
+            raise OptionsError(f"workers must be an integer >= 0, got {self.workers!r}", stage=STAGE)
         if not (0.0 <= self.min_throughput < 1.0):
             raise OptionsError(f"min_throughput must be in [0, 1), got {self.min_throughput!r}", stage=STAGE)
 
@@ -413,14 +423,15 @@ def sample_points(trunk: Mesh, leaves: Mesh | None, bias: float) -> tuple[np.nda
     axes : (p, 3) float64
         Unit hemisphere axes.
     """
-    pos = [trunk.positions]
-    nrm = [trunk.normals]
+    as3 = lambda a: np.asarray(a, dtype=np.float64).reshape(-1, 3)  # noqa: E731
+    pos = [as3(trunk.positions)]
+    nrm = [_unit(as3(trunk.normals))[0]]
     if leaves is not None and leaves.n_vertices:
-        pos += [leaves.positions, leaves.positions]
-        nrm += [leaves.normals, -np.asarray(leaves.normals, dtype=np.float64)]
-    p = np.concatenate([np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in pos])
-    n = np.concatenate([np.asarray(a, dtype=np.float64).reshape(-1, 3) for a in nrm])
-    n = _unit(n)[0]
+        front = _unit(as3(leaves.normals))[0]
+        pos += [as3(leaves.positions), as3(leaves.positions)]
+        nrm += [front, -front]
+    p = np.concatenate(pos)
+    n = np.concatenate(nrm)
     return p + bias * n, n
 
 
@@ -436,17 +447,25 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, int]:
 # Ray casting
 # --------------------------------------------------------------------------- #
 
+@dataclass(frozen=True, eq=False)
 class AOScene:
-    """Embree scenes of the tree: bark (opaque) and leaves (translucent), float32.
+    """Embree scenes of the tree, built by :func:`build_scene` (float32 geometry).
 
-    Build with :func:`build_scene`.
+    Attributes
+    ----------
+    bark : embreex.rtcore_scene.EmbreeScene
+        Opaque trunk triangles (occlusion queries).
+    leaves : embreex.rtcore_scene.EmbreeScene
+        Translucent leaf triangles (intersection queries, one per layer).
+    has_bark, has_leaves : bool
+        Whether the scene holds any triangles.
     """
 
-    def __init__(self, bark, leaves, has_bark: bool, has_leaves: bool):
-        self.bark = bark
-        self.leaves = leaves
-        self.has_bark = has_bark
-        self.has_leaves = has_leaves
+    bark: object
+    leaves: object
+    has_bark: bool
+    has_leaves: bool
+    meshes: tuple = ()
 
 
 def build_scene(trunk: Mesh, leaves: Mesh | None) -> AOScene:
@@ -464,17 +483,54 @@ def build_scene(trunk: Mesh, leaves: Mesh | None) -> AOScene:
     import embreex.mesh_construction as emc
     import embreex.rtcore_scene as rtcs
 
-    def scene_of(mesh):
-        scene = rtcs.EmbreeScene()
-        ok = mesh is not None and mesh.n_faces > 0
-        if ok:
-            emc.TriangleMesh(scene, np.ascontiguousarray(mesh.positions, dtype=np.float32),
-                             np.ascontiguousarray(mesh.faces, dtype=np.int32))
-        return scene, ok
+    def arrays(mesh):
+        if mesh is None or mesh.n_faces == 0:
+            return None
+        return (np.ascontiguousarray(mesh.positions, dtype=np.float32),
+                np.ascontiguousarray(mesh.faces, dtype=np.int32))
 
-    bark, has_bark = scene_of(trunk)
-    leaf, has_leaves = scene_of(leaves)
-    return AOScene(bark, leaf, has_bark, has_leaves)
+    return _scene_from_arrays(arrays(trunk), arrays(leaves))
+
+
+def _scene_from_arrays(bark_arrays, leaf_arrays) -> AOScene:
+    import embreex.mesh_construction as emc
+    import embreex.rtcore_scene as rtcs
+
+    def scene_of(arr):
+        scene = rtcs.EmbreeScene()
+        if arr is not None:
+            emc.TriangleMesh(scene, arr[0], arr[1])
+        return scene, arr is not None
+
+    bark, has_bark = scene_of(bark_arrays)
+    leaf, has_leaves = scene_of(leaf_arrays)
+    return AOScene(bark, leaf, has_bark, has_leaves, (bark_arrays, leaf_arrays))
+
+
+_WORKER_SCENE = None
+
+
+def _worker_init(bark_arrays, leaf_arrays):
+    global _WORKER_SCENE
+    _WORKER_SCENE = _scene_from_arrays(bark_arrays, leaf_arrays)
+
+
+def _batch(scene, origins, axes, rays, sampling, seed, max_distance, bias, transmit, max_layers,
+           min_throughput):
+    """Mean, channel-averaged variance and query count of one batch of points."""
+    u = unit_square_samples(len(origins), rays, sampling, np.random.default_rng(seed),
+                            dtype=np.float32)
+    d = cosine_hemisphere(u, axes).reshape(-1, 3)
+    o = np.repeat(origins.astype(np.float32), rays, axis=0)
+    thr, c = _trace(scene, o, d, max_distance, bias, transmit, max_layers, min_throughput)
+    thr = thr.reshape(len(origins), rays, 3)
+    m = thr.mean(axis=1, dtype=np.float64)
+    var = np.maximum((thr * thr).mean(axis=1, dtype=np.float64) - m * m, 0.0).mean(axis=1)
+    return m, var, c
+
+
+def _worker_batch(args):
+    return _batch(_WORKER_SCENE, *args)
 
 
 def _trace(scene: AOScene, origins: np.ndarray, dirs: np.ndarray, max_distance: float, bias: float,
@@ -532,7 +588,7 @@ def _trace(scene: AOScene, origins: np.ndarray, dirs: np.ndarray, max_distance: 
 def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays: int, sampling: str,
                   rng: np.random.Generator, max_distance: float, bias: float, transmit=None,
                   max_layers: int = 8, min_throughput: float = 1.0 / 256.0,
-                  ctx: Context | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+                  ctx: Context | None = None, workers: int = 1) -> tuple[np.ndarray, np.ndarray, int]:
     """Monte Carlo cosine-weighted accessibility of points (no smoothing).
 
     Parameters
@@ -556,6 +612,8 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
     min_throughput : float
     ctx : Context, optional
         For progress.
+    workers : int
+        Processes (see :class:`AOOptions`); the result does not depend on it.
 
     Returns
     -------
@@ -577,19 +635,36 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
     var = np.zeros(p)
     per_batch = max(1, _BATCH_RAYS // rays)
     cast = 0
-    for start in range(0, p, per_batch):
-        stop = min(p, start + per_batch)
-        u = unit_square_samples(stop - start, rays, sampling, rng, dtype=np.float32)
-        d = cosine_hemisphere(u, axes[start:stop]).reshape(-1, 3)
-        o = np.repeat(origins[start:stop].astype(np.float32), rays, axis=0)
-        thr, c = _trace(scene, o, d, max_distance, bias, transmit, max_layers, min_throughput)
-        cast += c
-        thr = thr.reshape(stop - start, rays, 3)
-        m = thr.mean(axis=1, dtype=np.float64)
-        out[start:stop] = m
-        var[start:stop] = np.maximum((thr * thr).mean(axis=1, dtype=np.float64) - m * m, 0.0).mean(axis=1)
-        if ctx is not None:
-            ctx.step(STAGE, stop, p)
+    starts = list(range(0, p, per_batch))
+    seeds = rng.integers(0, 2**63 - 1, size=len(starts))
+    jobs = [(origins[a:a + per_batch], axes[a:a + per_batch], rays, sampling, int(sd), max_distance,
+             bias, transmit, max_layers, min_throughput) for a, sd in zip(starts, seeds)]
+    if workers == 0:
+        workers = (os.cpu_count() or 1) if p * rays >= PARALLEL_MIN_RAYS else 1
+    workers = min(workers, len(jobs))
+    if workers > 1 and scene.meshes:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn, not fork: Embree's thread pool must not be forked
+        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_worker_init, initargs=scene.meshes)
+        with pool:
+            results = pool.map(_worker_batch, jobs)
+            for a, (m, v, c) in zip(starts, results):
+                out[a:a + len(m)] = m
+                var[a:a + len(m)] = v
+                cast += c
+                if ctx is not None:
+                    ctx.step(STAGE, a + len(m), p)
+    else:
+        for a, job in zip(starts, jobs):
+            m, v, c = _batch(scene, *job)
+            out[a:a + len(m)] = m
+            var[a:a + len(m)] = v
+            cast += c
+            if ctx is not None:
+                ctx.step(STAGE, a + len(m), p)
     stderr = np.sqrt((var * rays + 0.25) / ((rays + 1.0) * rays))
     return np.clip(out, 0.0, 1.0), stderr, cast
 
@@ -794,7 +869,8 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     values, stderr, cast = accessibility(
         scene, origins, axes, rays=int(options.rays), sampling=options.sampling, rng=ctx.rng(STAGE),
         max_distance=float(max_distance), bias=float(bias), transmit=transmit,
-        max_layers=int(options.max_layers), min_throughput=float(options.min_throughput), ctx=ctx)
+        max_layers=int(options.max_layers), min_throughput=float(options.min_throughput), ctx=ctx,
+        workers=int(options.workers))
 
     trunk_ao = values[:n_trunk]
     front = values[n_trunk:n_trunk + n_leaf]
@@ -815,7 +891,6 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     if not n_leaf:
         front = back = np.zeros((0, 3))
     seconds = time.perf_counter() - t0
-    ctx.counts["ao_rays_cast"] = ctx.counts.get("ao_rays_cast", 0) + int(cast)
     ctx.log(STAGE, f"{n_trunk + 2 * n_leaf} points x {options.rays} rays, {cast} queries in {seconds:.2f} s "
                    f"({cast / max(seconds, 1e-9) / 1e6:.2f} M rays/s)", level=2)
     def f32(a):
@@ -825,18 +900,3 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     return AOResult(trunk=f32(trunk_ao), leaves_front=f32(front), leaves_back=f32(back),
                     rays_cast=int(cast), seconds=float(seconds))
 
-
-def ao_stage(tree, options: AOOptions, ctx: Context):
-    """Pipeline stage: ``tree.replace(ao=bake_ao(tree.trunk, tree.leaves, options, ctx))``.
-
-    Parameters
-    ----------
-    tree : vegbake.tree.Tree
-    options : AOOptions
-    ctx : Context
-
-    Returns
-    -------
-    vegbake.tree.Tree
-    """
-    return tree.replace(ao=bake_ao(tree.trunk, tree.leaves, options, ctx))

@@ -131,8 +131,8 @@ class HL2Options:
         Threads for scipy.fft (-1: all).
     """
 
-    n_azimuth: int = 12
-    n_elevation: int = 6
+    n_azimuth: int = 8
+    n_elevation: int = 4
     kernel_rank: int = 4
     kernel_method: str = "svd"
     shadows: bool = True
@@ -375,7 +375,7 @@ def irradiance(normals, dirs, *, tan_horizon=None, azimuth_index=None, softness=
     return e
 
 
-def project_irradiance(normals, *, tan_horizon=None, mask=None, n_azimuth=12, n_elevation=6,
+def project_irradiance(normals, *, tan_horizon=None, mask=None, n_azimuth=8, n_elevation=4,
                        softness=0.05):
     """HL2 projection of the per-direction irradiance, ``e_i(x) = sum_j P_ij E(x, l_j)``.
 

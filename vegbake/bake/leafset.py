@@ -139,11 +139,13 @@ def _noise(shape, beta, rng, *, texel_mm, band=None, cutoff=None):
     ``1/cutoff`` mm whatever the resolution; or a Gaussian band ``band=(f0, df)``.
     """
     h, w = shape
-    fy = sfft.fftfreq(h, d=texel_mm)[:, None]
-    fx = sfft.rfftfreq(w, d=texel_mm)[None, :]
+    fy = sfft.fftfreq(h, d=texel_mm).astype(np.float32)[:, None]
+    fx = sfft.rfftfreq(w, d=texel_mm).astype(np.float32)[None, :]
     f = np.hypot(fx, fy)
     f[0, 0] = 1.0
-    spec = rng.standard_normal((h, w // 2 + 1)) + 1j * rng.standard_normal((h, w // 2 + 1))
+    spec = np.empty((h, w // 2 + 1), np.complex64)
+    spec.real = rng.standard_normal((h, w // 2 + 1), dtype=np.float32)
+    spec.imag = rng.standard_normal((h, w // 2 + 1), dtype=np.float32)
     if band is None:
         amp = f ** (-beta / 2.0)
         if cutoff is not None:
@@ -196,14 +198,19 @@ def procedural_leaf_maps(size: int, seed: int = 0, *, extent_mm: float = 96.0,
     rng = np.random.default_rng([int(seed), 7219])
     tex = float(extent_mm) / size
     c = (np.arange(size, dtype=np.float32) + 0.5) * tex - 0.5 * extent_mm
-    X = c[None, :]                       # mm, right
-    Y = -c[:, None]                      # mm, up (row 0 at the top)
     scale = float(extent_mm) / 96.0
     L = float(80.0 * scale * (1 + 0.04 * rng.uniform(-1, 1)))
     W = float(44.0 * scale * (1 + 0.06 * rng.uniform(-1, 1)))
     y0 = -38.0 * scale
     bend = float(0.04 * rng.uniform(-1, 1))
-    t = np.broadcast_to((Y - y0) / L, (size, size))      # 0 at the base, 1 at the tip
+    # Work on the columns the leaf can reach; everything outside is empty.
+    reach = 0.5 * W * 1.02 + abs(bend) * L + 2.0 * scale + 2.0 * tex
+    c0, c1 = int(np.searchsorted(c, -reach)), int(np.searchsorted(c, reach))
+    cols = slice(c0, c1)
+    X = c[None, cols]                    # mm, right
+    Y = -c[:, None]                      # mm, up (row 0 at the top)
+    shape = (size, c1 - c0)
+    t = np.broadcast_to((Y - y0) / L, shape)             # 0 at the base, 1 at the tip
     tc = np.clip(t, 0.0, 1.0)
     axis_x = (bend * L) * tc * tc
     dx = X - axis_x                                      # mm from the midrib
@@ -254,21 +261,21 @@ def procedural_leaf_maps(size: int, seed: int = 0, *, extent_mm: float = 96.0,
             np.maximum(sec[sl], prof, out=sec[sl])
     vein = np.maximum(vein, sec)
     f_tert = 0.6 / scale                                 # vein-net cells about 1.7 mm across
-    band = _noise((size, size), 0, rng, texel_mm=tex, band=(f_tert, 0.25 * f_tert))
+    band = _noise((size, size), 0, rng, texel_mm=tex, band=(f_tert, 0.25 * f_tert))[:, cols]
     # ridges along the zero set of band-passed noise: |grad| ~ 2 pi f0, so 0.45 noise
     # units is a line about 0.16 mm wide
     tert = ridge(band, 0.6, 0.02) * (1.0 - np.clip(vein / 0.05, 0, 1))
     vein_extra = (vein + tert).astype(np.float32)
     vein_mask = np.clip(vein_extra / 0.08, 0.0, 1.0)
 
-    lam_noise = _noise((size, size), 3.0, rng, texel_mm=tex, cutoff=0.5 / scale)
+    lam_noise = _noise((size, size), 3.0, rng, texel_mm=tex, cutoff=0.5 / scale)[:, cols]
     lamina = 0.18 * (1.0 + 0.05 * lam_noise) * (0.85 + 0.15 * (1.0 - np.clip(u, 0, 1) ** 2))
     pet_mask = petiole * (1 - blade)
     thickness = (lamina + vein_extra) * (1 - pet_mask) + 0.85 * pet_mask
     thickness = np.where(alpha > 0, thickness, 0.0).astype(np.float32)
 
     # Relief of the mid-surface: bulges between veins, a slight cupping.
-    bulge = _noise((size, size), 3.0, rng, texel_mm=tex, cutoff=0.25 / scale)
+    bulge = _noise((size, size), 3.0, rng, texel_mm=tex, cutoff=0.25 / scale)[:, cols]
     mid = (0.12 * bulge * (1.0 - vein_mask) + 0.0004 * dx * dx / scale) * (alpha > 0)
     front_height = (mid + 0.5 * lamina - 0.2 * vein_extra).astype(np.float32)
     back_height = (-mid + 0.5 * lamina + 1.2 * vein_extra).astype(np.float32)
@@ -277,7 +284,7 @@ def procedural_leaf_maps(size: int, seed: int = 0, *, extent_mm: float = 96.0,
     back_height[outside] = 0.0
 
     # Colours (linear RGB) from PROSPECT; veins chlorophyll-poorer, back lighter.
-    var = 1.0 + 0.06 * _noise((size, size), 2.5, rng, texel_mm=tex, cutoff=1.0 / scale)[..., None]
+    var = 1.0 + 0.06 * _noise((size, size), 2.5, rng, texel_mm=tex, cutoff=1.0 / scale)[:, cols, None]
     r_leaf = np.clip(np.asarray(optics.reflectance_rgb), 0, 1)
     r_vein = np.clip(np.asarray(vein_optics.reflectance_rgb), 0, 1)
     vm = vein_mask[..., None]
@@ -287,15 +294,21 @@ def procedural_leaf_maps(size: int, seed: int = 0, *, extent_mm: float = 96.0,
     t_leaf = np.clip(np.asarray(optics.transmittance_rgb), 0, 1)
     t_vein = np.clip(np.asarray(vein_optics.transmittance_rgb), 0, 1)
     trans = (t_leaf * (1 - vm) + t_vein * vm) * var
+    def full(a, fill=0.0):
+        out = np.empty((size, size) + a.shape[2:], np.float32)
+        out[...] = fill
+        out[:, cols] = a
+        return out
+
     return {
-        "alpha": alpha,
-        "thickness": thickness,
-        "front_height": front_height,
-        "back_height": back_height,
-        "front_reflectance": np.clip(front_r, 0, 1).astype(np.float32),
-        "back_reflectance": np.clip(back_r, 0, 1).astype(np.float32),
-        "transmittance": np.clip(trans, 0, 1).astype(np.float32),
-        "vein": vein_mask.astype(np.float32),
+        "alpha": full(alpha),
+        "thickness": full(thickness),
+        "front_height": full(front_height),
+        "back_height": full(back_height),
+        "front_reflectance": full(np.clip(front_r, 0, 1), r_leaf),
+        "back_reflectance": full(np.clip(back_r, 0, 1), np.clip(1.35 * r_leaf, 0, 1)),
+        "transmittance": full(np.clip(trans, 0, 1), t_leaf),
+        "vein": full(vein_mask),
         "texel_mm": tex,
     }
 

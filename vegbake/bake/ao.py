@@ -124,9 +124,12 @@ class AOOptions:
         below one step of an 8-bit vertex colour).
     workers : int
         Processes that cast rays (embreex holds the GIL, so threads would not
-        help).  0: one per CPU core when the bake casts at least
-        :data:`PARALLEL_MIN_RAYS` rays; 1: in this process.  The result does not
-        depend on it: every batch of points has its own seed.
+        help).  1 (the default): in this process; 0: one per CPU core when the
+        bake casts at least :data:`PARALLEL_MIN_RAYS` rays.  The result does not
+        depend on it: every batch of points has its own seed.  (On the 2-"core"
+        development machine two processes run no faster than one: measured, a
+        pure-Python burn takes 1.80 s in one process and 3.61 s for twice the
+        work in two, so the default stays in-process.)
     """
 
     rays: int = 128
@@ -136,7 +139,7 @@ class AOOptions:
     max_layers: int = 8
     bias: float | None = None
     min_throughput: float = 1.0 / 256.0
-    workers: int = 0
+    workers: int = 1
 
     def __post_init__(self):
         if self.sampling not in SAMPLING_METHODS:

@@ -81,7 +81,7 @@ def main(argv=None):
                        "python": platform.python_version(), "numpy": np.__version__},
            "default": asdict(DEFAULT), "default_size": size, "test_grid": list(TEST_GRID),
            "metric": "relative RMS of sum_i c_i (l.b_i) against per-direction transmitted light "
-                     "(clamp + shadow, rank-8 SVD kernels), over texels with alpha > 0.5 and a "
+                     "(clamp + shadow, rank-8 SVD kernels over 65 thickness samples), over texels with alpha > 0.5 and a "
                      f"{TEST_GRID[0]}x{TEST_GRID[1]} equal-solid-angle grid of back-hemisphere directions"}
     t_start = time.perf_counter()
     inp = procedural_hl2_inputs(size, 0, side="front")
@@ -99,24 +99,26 @@ def main(argv=None):
               f"{p['seconds_one_side']:.3f} s", flush=True)
 
     # 2. thickness kernels
-    ranks = [("svd", r) for r in (1, 2, 3, 4, 6)] + [("levels", r) for r in (2, 4, 8)]
+    ranks = [("svd", r) for r in (1, 2, 3, 4, 6)] + [("levels", r) for r in (2, 4, 8, 16)]
     if quick:
         ranks = [("svd", 2), ("svd", 4), ("levels", 4)]
-    crop = procedural_hl2_inputs(1024, 0, side="front")
+    whole = procedural_hl2_inputs(1024, 0, side="front")
     box = (slice(560, 624), slice(480, 544))
-    crop = {k: (v[box] if isinstance(v, np.ndarray) else v) for k, v in crop.items()}
+    crop = {k: (v[box] if isinstance(v, np.ndarray) else v) for k, v in whole.items()}
+    lt = whole["thickness"][whole["mask"] > 0]          # the bake's basis: whole-leaf range
     th = horizon_tangents(crop["height"], crop["texel_mm"], DEFAULT.n_azimuth)
-    e, _ = project_irradiance(crop["normals"], tan_horizon=th, mask=crop["mask"])
+    e, _ = project_irradiance(crop["normals"], tan_horizon=th, mask=crop["mask"],
+                              n_azimuth=DEFAULT.n_azimuth, n_elevation=DEFAULT.n_elevation)
     tc = crop["thickness"]
-    radius = kernel_radius(float(tc.max()), crop["texel_mm"], crop["slab"])
+    radius = kernel_radius(float(lt.max()), crop["texel_mm"], crop["slab"])
     print("bench: brute-force 64x64 crop of the 1024 leaf...", flush=True)
     brute = transmitted_bruteforce(e, tc, crop["texel_mm"], crop["slab"], radius)
     res["kernels"] = []
     for method, r in ranks:
         o = replace(DEFAULT, kernel_method=method, kernel_rank=r)
         p = point(inp, o, dirs, ref)
-        basis = kernel_basis(tc.min(), tc.max(), crop["texel_mm"], crop["slab"], rank=r,
-                             method=method, radius=radius)
+        basis = kernel_basis(lt.min(), lt.max(), crop["texel_mm"], crop["slab"], rank=r,
+                             method=method, radius=radius, thickness_values=lt)
         fast = convolve_transmittance(e, tc, basis, crop["slab"])
         p.update({"method": method, "rank": r,
                   "fast_vs_brute_max": float(np.abs(fast - brute).max() / np.abs(brute).max()),
@@ -173,9 +175,9 @@ def chart(res, path):
     d = res["directions"]
     ax.plot([p["seconds_one_side"] for p in d], [100 * p["rms"] for p in d], "o-",
             label="fit directions (azimuths x bands)")
-    for p in d:
+    for p in (d[0], d[-1]):
         ax.annotate(f"{p['n_azimuth']}x{p['n_elevation']}", (p["seconds_one_side"], 100 * p["rms"]),
-                    textcoords="offset points", xytext=(4, 4), fontsize=7)
+                    textcoords="offset points", xytext=(4, 6), fontsize=7, color="C0")
     for method, mark in (("svd", "s-"), ("levels", "^-")):
         k = [p for p in res["kernels"] if p["method"] == method]
         if k:
@@ -183,7 +185,8 @@ def chart(res, path):
                     label=f"thickness kernels, {method} rank")
             for p in k:
                 ax.annotate(str(p["rank"]), (p["seconds_one_side"], 100 * p["rms"]),
-                            textcoords="offset points", xytext=(4, -9), fontsize=7)
+                            textcoords="offset points", xytext=(3, -10 if method == "svd" else 5),
+                            fontsize=7, color="C1" if method == "svd" else "C2")
     s = res["sizes"]
     ax.plot([p["seconds_one_side"] for p in s], [100 * p["rms"] for p in s], "d--",
             label="map size (default options)")
@@ -196,7 +199,8 @@ def chart(res, path):
                 label=f"default ({res['default']['n_azimuth']}x{res['default']['n_elevation']}, "
                       f"svd {res['default']['kernel_rank']}, {res['default_size']}px)")
     ax.axhline(3.0, color="grey", lw=0.8, ls=":")
-    ax.text(ax.get_xlim()[0], 3.05, " 3% target", fontsize=7, color="grey", va="bottom")
+    ax.text(0.99, 3.05, "3% target ", fontsize=7, color="grey", va="bottom", ha="right",
+            transform=ax.get_yaxis_transform())
     from matplotlib.ticker import FuncFormatter, NullFormatter
 
     ax.set_xscale("log")
@@ -205,10 +209,12 @@ def chart(res, path):
     for axis in (ax.xaxis, ax.yaxis):
         axis.set_major_formatter(fmt)
         axis.set_minor_formatter(NullFormatter())
-    ax.set_yticks([1, 2, 3, 5, 10, 20, 50])
+    ax.set_yticks([1, 1.5, 2, 3, 5, 10])
+    ax.set_ylim(0.8, 12)
     ax.set_xlabel("bake time, one side (s, this machine)")
     ax.set_ylabel("HL2 relative RMS error (%)")
-    ax.set_title("HL2 translucency bake: error vs time (procedural leaf, 510 nm)", fontsize=10)
+    ax.set_title("HL2 translucency bake: error vs time (procedural leaf, 510 nm)\n"
+                 "labels: fit grid, kernel rank, map size; sweeps at 512 px", fontsize=9)
     ax.grid(True, which="both", lw=0.3)
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()

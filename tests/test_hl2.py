@@ -116,10 +116,15 @@ def test_flat_leaf_is_analytic():
 
 @pytest.fixture(scope="module")
 def crop64():
-    """A 64x64 crop of the 1024 procedural leaf across the midrib and a secondary vein."""
+    """A 64x64 crop of the 1024 procedural leaf across the midrib and a secondary vein.
+
+    ``leaf_thickness`` keeps the whole leaf's thicknesses: the bake builds its kernel
+    basis over the leaf's range and histogram, not the crop's.
+    """
     inp = procedural_hl2_inputs(1024, 0, side="front")
     box = (slice(560, 624), slice(480, 544))
     out = {k: (v[box] if isinstance(v, np.ndarray) else v) for k, v in inp.items()}
+    out["leaf_thickness"] = inp["thickness"][inp["mask"] > 0]
     assert out["mask"].min() > 0.99 and np.ptp(out["thickness"]) > 0.15
     return out
 
@@ -130,21 +135,21 @@ def crop64_brute(crop64):
     inp = crop64
     o = HL2Options()
     th = horizon_tangents(inp["height"], inp["texel_mm"], o.n_azimuth)
-    e, _ = project_irradiance(inp["normals"], tan_horizon=th, mask=inp["mask"])
-    t = inp["thickness"]
-    radius = kernel_radius(float(t.max()), inp["texel_mm"], inp["slab"])
-    return e, radius, transmitted_bruteforce(e, t, inp["texel_mm"], inp["slab"], radius)
+    e, _ = project_irradiance(inp["normals"], tan_horizon=th, mask=inp["mask"], n_azimuth=o.n_azimuth,
+                             n_elevation=o.n_elevation)
+    radius = kernel_radius(float(inp["leaf_thickness"].max()), inp["texel_mm"], inp["slab"])
+    return e, radius, transmitted_bruteforce(e, inp["thickness"], inp["texel_mm"], inp["slab"], radius)
 
 
-@pytest.mark.parametrize("method,rank,tol", [("svd", 4, 0.01), ("levels", 8, 0.01)])
+@pytest.mark.parametrize("method,rank,tol", [("svd", 4, 0.01), ("levels", 24, 0.01)])
 def test_fast_path_matches_bruteforce(crop64, crop64_brute, method, rank, tol):
     """FFT + low-rank thickness kernels vs a per-texel spatial sum with each texel's own kernel."""
     inp = crop64
     e, radius, brute = crop64_brute
-    t = inp["thickness"]
-    basis = kernel_basis(t.min(), t.max(), inp["texel_mm"], inp["slab"], rank=rank, method=method,
-                         radius=radius)
-    fast = convolve_transmittance(e, t, basis, inp["slab"])
+    lt = inp["leaf_thickness"]
+    basis = kernel_basis(lt.min(), lt.max(), inp["texel_mm"], inp["slab"], rank=rank, method=method,
+                         radius=radius, thickness_values=lt)
+    fast = convolve_transmittance(e, inp["thickness"], basis, inp["slab"])
     rel_max = np.abs(fast - brute).max() / np.abs(brute).max()
     rel_rms = np.sqrt(np.mean((fast - brute) ** 2) / np.mean(brute ** 2))
     assert rel_max < tol and rel_rms < tol / 3, (rel_max, rel_rms)

@@ -33,6 +33,7 @@ is ``rank x 3`` FFT products.  See docs/translucency.md.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -513,9 +514,9 @@ def transmittance_kernels(thickness, texel_mm: float, slab: SlabOptics, radius: 
     x = (offs[:, None] + sub[None, :]).reshape(-1) * texel_mm
     r = np.hypot(x[:, None], x[None, :])                              # (k s, k s)
     # The profile is smooth on the scale of the sub-samples: tabulate it along r
-    # (2049 points to the window's corner) and interpolate, instead of evaluating
+    # (1025 points to the window's corner; 5e-5 from 2049) and interpolate, instead of evaluating
     # 11 dipoles at every sub-sample.
-    r_tab = np.linspace(0.0, float(r.max()), 2049)
+    r_tab = np.linspace(0.0, float(r.max()), 1025)
     tab = np.concatenate([transmittance_profile(r_tab[None, :], slab.sigma_a, slab.sigma_s,
                                                 d[i:i + 16, None], slab.eta)
                           for i in range(0, len(d), 16)])             # blocks stay in cache
@@ -530,12 +531,16 @@ def transmittance_kernels(thickness, texel_mm: float, slab: SlabOptics, radius: 
 
 
 def kernel_basis(d_min: float, d_max: float, texel_mm: float, slab: SlabOptics, *, rank=3,
-                 method="svd", radius=None, supersample=5, tolerance=1e-4, samples=33):
+                 method="svd", radius=None, supersample=5, tolerance=1e-4, samples=33,
+                 thickness_values=None):
     """Low-rank form of the thickness-dependent kernel, ``K_d = T_tot(d) sum_r a_r(d) U_r``.
 
     ``"svd"``: ``U`` are the leading singular components of the normalised kernels
-    ``K_d / T_tot(d)`` at ``samples`` thicknesses over ``[d_min, d_max]``, ``a_r``
-    interpolated linearly between the samples.  ``"levels"``: ``U`` are the
+    ``K_d / T_tot(d)`` at ``samples`` thicknesses over ``[d_min, d_max]``, each row
+    weighted by ``T_tot(d) sqrt(p(d))`` (``p``: the share of ``thickness_values``
+    near ``d``, floored at ``1/(4 samples)``), since the output error a component
+    leaves is its shape error times ``T_tot(d)`` at the texels that have ``d``;
+    ``a_r`` are the projections of each sample onto ``U``, interpolated linearly.  ``"levels"``: ``U`` are the
     normalised kernels at ``rank`` evenly spaced thicknesses, ``a_r`` hat functions.
 
     Parameters
@@ -551,6 +556,8 @@ def kernel_basis(d_min: float, d_max: float, texel_mm: float, slab: SlabOptics, 
     supersample : int, optional
     tolerance : float, optional
     samples : int, optional
+    thickness_values : (m,) float, optional
+        The map's thicknesses inside the leaf (for the weights); uniform when omitted.
 
     Returns
     -------
@@ -578,15 +585,23 @@ def kernel_basis(d_min: float, d_max: float, texel_mm: float, slab: SlabOptics, 
     grid = np.linspace(d_min, d_max, int(samples))
     kern = transmittance_kernels(grid, texel_mm, slab, radius, supersample=supersample)
     shapes = (kern / kern.sum(axis=(1, 2))[:, None, None]).reshape(len(grid), -1)
-    # SVD through the small Gram matrix (samples x samples): shapes = coef @ U.
-    gram = shapes @ shapes.T
+    total = total_transmittance(slab.sigma_a, slab.sigma_s, grid, slab.eta)
+    if thickness_values is not None and np.size(thickness_values):
+        edges = np.concatenate([[-np.inf], 0.5 * (grid[1:] + grid[:-1]), [np.inf]])
+        share = np.histogram(np.asarray(thickness_values, np.float64), bins=edges)[0] / np.size(thickness_values)
+    else:
+        share = np.full(len(grid), 1.0 / len(grid))
+    wrow = total * np.sqrt(np.maximum(share, 0.25 / len(grid)))
+    weighted = shapes * wrow[:, None]
+    # Weighted SVD through the small Gram matrix (samples x samples).
+    gram = weighted @ weighted.T
     evals, evecs = np.linalg.eigh(gram)
     order = np.argsort(evals)[::-1]
     evals, evecs = np.maximum(evals[order], 0.0), evecs[:, order]
     rank = int(min(rank, np.count_nonzero(evals > evals[0] * 1e-24)))
     sv = np.sqrt(evals[:rank])
-    vt = (evecs[:, :rank].T @ shapes) / sv[:, None]
-    coef = evecs[:, :rank] * sv
+    vt = (evecs[:, :rank].T @ weighted) / sv[:, None]
+    coef = shapes @ vt.T                          # each sample's projection onto U
     # Sign convention for determinism: the largest entry of each component positive.
     sign = np.sign(vt[np.arange(rank), np.abs(vt).argmax(axis=1)])
     coef = coef * sign
@@ -695,8 +710,6 @@ def bake_hl2(normals, height, thickness, mask, texel_mm: float, slab: SlabOptics
     (H, W, 3) float32
         ``c_i``: ``t(l) = sum_i c_i (l_lit . b_i)``.
     """
-    import time
-
     o = options
     normals = np.asarray(normals, np.float32)
     if normals.ndim != 3 or normals.shape[-1] != 3:
@@ -711,7 +724,8 @@ def bake_hl2(normals, height, thickness, mask, texel_mm: float, slab: SlabOptics
     lo, hi = thickness_range if thickness_range is not None else _thickness_range(thickness, mask)
     t0 = time.perf_counter()
     basis = kernel_basis(lo, hi, texel_mm, slab, rank=o.kernel_rank, method=o.kernel_method,
-                         supersample=o.supersample, tolerance=o.kernel_tolerance)
+                         supersample=o.supersample, tolerance=o.kernel_tolerance,
+                         thickness_values=thickness[mask > 0])
     # Work inside the leaf's bounding box, grown by the kernel and horizon reach:
     # outside it E = 0, so the result there is exactly 0 and inside it is unchanged.
     grow = int(basis["radius"]) + int(np.ceil(o.horizon_distance / texel_mm)) + 2
@@ -761,7 +775,8 @@ def transmitted_reference(normals, height, thickness, mask, texel_mm, slab, dirs
     """Per-direction transmitted light (no basis): the reference for the HL2 fit.
 
     Irradiance for each direction (clamp and shadow included), convolved with a
-    rank-``rank`` SVD kernel basis.
+    rank-``rank`` SVD kernel basis over 65 thickness samples (within 0.05% of the
+    brute-force per-texel convolution on the procedural leaf).
 
     Parameters
     ----------
@@ -787,7 +802,8 @@ def transmitted_reference(normals, height, thickness, mask, texel_mm, slab, dirs
         th = horizon_tangents(height, texel_mm, n_azimuth, steps=options.horizon_steps,
                               distance=options.horizon_distance)
     basis = kernel_basis(lo, hi, texel_mm, slab, rank=rank, method="svd",
-                         supersample=options.supersample, tolerance=options.kernel_tolerance)
+                         supersample=options.supersample, tolerance=options.kernel_tolerance,
+                         samples=65, thickness_values=np.asarray(thickness)[mask > 0])
     out = []
     dirs = np.asarray(dirs)
     for s in range(0, len(dirs), batch):

@@ -158,10 +158,6 @@ def _noise(shape, beta, rng, *, texel_mm, band=None, cutoff=None):
     return (n / max(n.std(), 1e-12)).astype(np.float32)
 
 
-def _smooth_max(a, b):
-    return np.maximum(a, b)
-
-
 def procedural_leaf_maps(size: int, seed: int = 0, *, extent_mm: float = 96.0,
                          optics: LeafOptics | None = None, vein_optics: LeafOptics | None = None):
     """Procedural leaf maps: outline, midrib, secondary and tertiary veins, relief.

@@ -22,7 +22,7 @@ import numpy as np
 from .. import __version__
 from ..tree import Tree
 from .materials import bark_material, leaf_material
-from .png import png_bytes
+from .images import encode_png
 
 __all__ = ["gltf_document", "write_glb_bytes", "write_gltf_files", "EXTENSION",
            "LEAF_EXTENSION", "RECORDS_PER_ROW", "branch_texture"]
@@ -231,8 +231,8 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
         img, scale, offset = branch_texture(wd.table)
         nearest_clamp = b.sampler(NEAREST, NEAREST, CLAMP)
         nearest_repeat = b.sampler(NEAREST, NEAREST, REPEAT)
-        branch_tex = b.texture(png_bytes(img), "vegbake_branch_table", nearest_clamp)
-        noise_tex = b.texture(png_bytes(wd.noise), "vegbake_wind_noise", nearest_repeat)
+        branch_tex = b.texture(encode_png(img), "vegbake_branch_table", nearest_clamp)
+        noise_tex = b.texture(encode_png(wd.noise), "vegbake_wind_noise", nearest_repeat)
         br = tree.branches
         lv = np.minimum(br.level, 3)
         doc["extensions"] = {EXTENSION: {

@@ -151,11 +151,12 @@ def encode_png(image, bits: int = 8, *, level: int = 6) -> bytes:
 
     Parameters
     ----------
-    image : (H, W) or (H, W, C) float, C in 1..4
-        Values are clipped to [0, 1] and rounded to ``bits``; no transfer function
-        is applied (pass sRGB-encoded values for colour textures).
+    image : (H, W) or (H, W, C) float, uint8 or uint16, C in 1..4
+        Float values are clipped to [0, 1] and rounded to ``bits``; no transfer
+        function is applied (pass sRGB-encoded values for colour textures).  Integer
+        codes (uint8 or uint16) are written as they are, at their own bit depth.
     bits : int, optional
-        8 or 16.
+        8 or 16 (ignored for integer input).
     level : int, optional
         zlib compression level.
 
@@ -170,7 +171,10 @@ def encode_png(image, bits: int = 8, *, level: int = 6) -> bytes:
         raise ExportError(f"cannot encode an image of shape {np.shape(image)} as PNG", stage="export",
                           fix="pass (H, W) or (H, W, C) with 1-4 channels")
     h, w, c = a.shape
-    q = quantize(a, bits)
+    if a.dtype in (np.uint8, np.uint16):
+        q, bits = a, 8 if a.dtype == np.uint8 else 16
+    else:
+        q = quantize(a, bits)
     raw = (q.astype(">u2") if bits == 16 else q).reshape(h, -1).view(np.uint8)
     raw = raw.reshape(h, -1)
     up = raw.copy()

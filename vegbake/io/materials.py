@@ -13,24 +13,14 @@ import math
 
 import numpy as np
 
-from .png import png_bytes
+from .images import encode_png
 
-__all__ = ["bark_material", "leaf_material", "to_u8", "to_u16"]
+__all__ = ["bark_material", "leaf_material"]
 
 LINEAR = 9729
 LINEAR_MIPMAP_LINEAR = 9987
 REPEAT = 10497
 CLAMP = 33071
-
-
-def to_u8(img) -> np.ndarray:
-    """Float [0, 1] image to uint8."""
-    return np.round(np.clip(np.asarray(img, np.float64), 0, 1) * 255).astype(np.uint8)
-
-
-def to_u16(img) -> np.ndarray:
-    """Float [0, 1] image to uint16."""
-    return np.round(np.clip(np.asarray(img, np.float64), 0, 1) * 65535).astype(np.uint16)
 
 
 def bark_material(tree, b):
@@ -42,8 +32,8 @@ def bark_material(tree, b):
         s = b.sampler(LINEAR, LINEAR_MIPMAP_LINEAR, REPEAT)
         mat["pbrMetallicRoughness"]["baseColorFactor"] = [1.0, 1.0, 1.0, 1.0]
         mat["pbrMetallicRoughness"]["baseColorTexture"] = {
-            "index": b.texture(png_bytes(to_u8(bark["albedo"])), "bark_albedo", s)}
-        mat["normalTexture"] = {"index": b.texture(png_bytes(to_u8(bark["normal"])), "bark_normal", s)}
+            "index": b.texture(encode_png(bark["albedo"]), "bark_albedo", s)}
+        mat["normalTexture"] = {"index": b.texture(encode_png(bark["normal"]), "bark_normal", s)}
     return mat, []
 
 
@@ -60,13 +50,11 @@ def leaf_material(tree, b):
     s = b.sampler(LINEAR, LINEAR_MIPMAP_LINEAR, CLAMP)
 
     def tex(key, bits=8):
-        a = img[key]
-        data = to_u16(a) if bits == 16 else to_u8(a)
-        return b.texture(png_bytes(data), f"leaf_{key}", s)
+        return b.texture(encode_png(img[key], bits), f"leaf_{key}", s)
 
     def hl2_tex(key):
         code = np.asarray(img[key], np.float64) * np.asarray(leaf.hl2_scale) + np.asarray(leaf.hl2_bias)
-        return b.texture(png_bytes(to_u16(code)), f"leaf_{key}", s)
+        return b.texture(encode_png(code, 16), f"leaf_{key}", s)
 
     m = float(p.get("roughness", 0.35))
     pbr = mat["pbrMetallicRoughness"]
@@ -84,7 +72,7 @@ def leaf_material(tree, b):
         alpha = alpha * (np.asarray(img["front_albedo"])[..., 3] > 0.5)
     trans_rgba = np.concatenate([np.asarray(img["front_translucency"], np.float64),
                                  alpha[..., None]], axis=-1)
-    trans_idx = b.texture(png_bytes(to_u8(trans_rgba)), "leaf_front_transmission", s)
+    trans_idx = b.texture(encode_png(trans_rgba), "leaf_front_transmission", s)
     t_tot = float(p.get("T_tot", 0.3))
     r_tot = float(p.get("R_tot", 0.1))
     factor = t_tot / max(t_tot + r_tot, 1e-6)

@@ -61,14 +61,14 @@ import io
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import ExportError, OptionsError
+from .errors import OptionsError
+from .io.files import atomic_write_bytes
 from .tree import Mesh, Tree
 
 __all__ = [
@@ -1039,26 +1039,6 @@ def example_files(example: ExampleTree, obj_path) -> dict:
     }
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)      # mkstemp makes 0600; give the usual mode
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-    except OSError as exc:
-        raise ExportError(f"cannot write ({exc.strerror or exc})", stage=STAGE, path=str(path),
-                          fix="choose a writable output path") from None
-
-
 def write_example(path, preset: str = "small", seed: int = 0) -> tuple[Path, Path]:
     """Generate ``preset`` and write ``path`` (OBJ), its .mtl and ``*.truth.json``.
 
@@ -1071,5 +1051,5 @@ def write_example(path, preset: str = "small", seed: int = 0) -> tuple[Path, Pat
     example = generate(preset, seed)
     files = example_files(example, path)
     for p, data in files.items():
-        _write_atomic(p, data)
+        atomic_write_bytes(p, data, stage=STAGE)
     return Path(path), truth_path_for(path)

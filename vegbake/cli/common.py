@@ -3,13 +3,10 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
-from pathlib import Path
 
 import click
 
-from ..errors import ExportError
+from ..io.files import atomic_write_bytes
 from ..pipeline import Context
 
 __all__ = ["verbosity_options", "json_option", "seed_option", "make_context", "emit_json",
@@ -41,25 +38,3 @@ def make_context(verbose: int, quiet: bool, seed: int = 0, as_json: bool = False
 
 def emit_json(report: dict) -> None:
     click.echo(json.dumps(report, indent=2, sort_keys=True, default=float))
-
-
-def atomic_write_bytes(path, data: bytes, *, stage: str = "export") -> None:
-    """Write ``data`` to ``path`` through a temporary file and a rename."""
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual file mode
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-    except OSError as exc:
-        raise ExportError(f"cannot write ({exc.strerror or exc})", stage=stage, path=str(path),
-                          fix="choose a writable output path") from None

@@ -91,6 +91,12 @@ def chart(results, default, path: Path):
             if sampling == "sobol" and smoothing == 0:
                 ax.annotate(str(r["rays"]), (r["seconds"], 100 * r["rms"]), textcoords="offset points",
                             xytext=(4, 4), fontsize=7, color=line.get_color())
+    # mark the default on its own sweep point (a separate timed run of the same setting
+    # differs only by timing noise, which would put the star beside its line)
+    same = [r for r in results if (r["sampling"], r["smoothing"], r["rays"])
+            == (default["sampling"], default["smoothing"], default["rays"])]
+    if same:
+        default = {**default, "seconds": same[0]["seconds"], "rms": same[0]["rms"]}
     ax.plot([default["seconds"]], [100 * default["rms"]], marker="*", ms=16, color="k", ls="none",
             label=f"default ({default['sampling']}, {default['rays']} rays, smoothing {default['smoothing']})")
     ax.axhline(2.0, color="grey", lw=0.8, ls=":")

@@ -117,7 +117,8 @@ def main(argv=None):
     pred = slope * tris + icpt
     r2 = 1 - ((secs - pred) ** 2).sum() / ((secs - secs.mean()) ** 2).sum()
     loglog = float(np.polyfit(np.log(tris), np.log(secs), 1)[0])
-    stages = {k: best["times"][k] for k in ("load", "hierarchy", "wind", "leaf", "bark", "ao", "export")
+    # the bakes (leaf/HL2, AO) are off here: the target is the wind-data path
+    stages = {k: best["times"][k] for k in ("load", "hierarchy", "wind", "bark", "export")
               if k in best["times"]}
     result = {
         "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
@@ -133,24 +134,34 @@ def main(argv=None):
         "paper_preprocessing_seconds": 600,
     }
     (HERE / "build.json").write_text(json.dumps(result, indent=2) + "\n")
-    md = ["| stage | seconds |", "|---|---|"]
+    md = markdown(result)
+    (HERE / "build.md").write_text(md)
+    print(md)
+
+
+def markdown(result: dict) -> str:
+    """The bench table of a ``build.json`` result."""
+    stages, total = result["stage_seconds"], result["build_seconds"]
+    tri = result["trimesh_load_seconds"]
+    sc = result["scaling"]
+    md = ["| stage (paper preset, bakes off) | seconds |", "|---|---|"]
     md += [f"| {k} | {v:.3f} |" for k, v in stages.items()]
-    md += [f"| **whole build** | **{best['total']:.3f}** |",
-           f"| trimesh.load(process=False) | {tri_nop:.3f} |",
-           f"| trimesh.load() (default) | {tri_def:.3f} |", "",
-           f"Build / trimesh load: **{best['total'] / tri_nop:.2f}x** (process=False), "
-           f"{best['total'] / tri_def:.2f}x (default); target <= 3x.  ",
-           f"Peak memory (max RSS of the build process): **{best['max_rss_bytes'] / 2**20:.0f} MiB**; "
+    md += [f"| **whole build** | **{total:.3f}** |",
+           f"| trimesh.load(process=False) | {tri['process_false']:.3f} |",
+           f"| trimesh.load() (default) | {tri['default']:.3f} |", "",
+           f"Build / trimesh load: **{total / tri['process_false']:.2f}x** (process=False), "
+           f"{total / tri['default']:.2f}x (default); target <= 3x.  ",
+           f"Peak memory (max RSS of the build process): **{result['peak_rss_bytes'] / 2**20:.0f} MiB**; "
            f"target < 1024 MiB.  ",
-           f"Paper: about 600 s of preprocessing; vegbake: {best['total']:.1f} s "
-           f"({600 / best['total']:.0f}x faster).", "",
+           f"Paper: about 600 s of preprocessing; vegbake: {total:.1f} s "
+           f"({600 / total:.0f}x faster).", "",
            "| copies | triangles | seconds | max RSS MiB |", "|---|---|---|---|"]
     md += [f"| {s['copies']} | {s['triangles']:,} | {s['seconds']:.2f} | {s['max_rss_bytes'] / 2**20:.0f} |"
-           for s in series]
-    md += ["", f"Linear fit: {slope * 1e6:.2f} s per million triangles + {icpt:.2f} s, "
-               f"R^2 = {r2:.4f}; log-log exponent {loglog:.2f} (1 = linear)."]
-    (HERE / "build.md").write_text("\n".join(md) + "\n")
-    print("\n".join(md))
+           for s in sc["series"]]
+    md += ["", f"Linear fit: {sc['seconds_per_million_triangles']:.2f} s per million triangles "
+               f"{sc['intercept_seconds']:+.2f} s, R^2 = {sc['r2_linear']:.4f}; log-log exponent "
+               f"{sc['loglog_exponent']:.2f} (1 = linear)."]
+    return "\n".join(md) + "\n"
 
 
 if __name__ == "__main__":

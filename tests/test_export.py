@@ -28,9 +28,11 @@ def read_glb(data: bytes):
 def accessor(doc, blob, i):
     a = doc["accessors"][i]
     v = doc["bufferViews"][a["bufferView"]]
-    dt = {5126: np.float32, 5123: np.uint16, 5125: np.uint32}[a["componentType"]]
+    dt = {5126: np.float32, 5121: np.uint8, 5123: np.uint16, 5125: np.uint32}[a["componentType"]]
     n = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}[a["type"]]
     arr = np.frombuffer(blob, dt, a["count"] * n, v["byteOffset"] + a.get("byteOffset", 0))
+    if a.get("normalized"):
+        arr = (arr / float(np.iinfo(dt).max)).astype(np.float32)
     return arr.reshape(a["count"], n) if n > 1 else arr
 
 
@@ -77,7 +79,12 @@ def test_file_holds_exactly_the_tree(built):
     w = accessor(doc, blob, bark["attributes"]["_VEGBAKE_WIND_WEIGHTS"])
     np.testing.assert_array_equal(w, tree.wind.weights)
     rows = accessor(doc, blob, bark["attributes"]["_VEGBAKE_WIND_ROWS"])
-    np.testing.assert_array_equal(rows, tree.wind.rows)
+    assert rows.dtype == np.uint16  # 8 bytes per vertex; 65535 codes "none"
+    np.testing.assert_array_equal(np.where(rows == 65535, -1, rows.astype(np.int64)), tree.wind.rows)
+    uv = accessor(doc, blob, bark["attributes"]["TEXCOORD_0"])
+    np.testing.assert_allclose(uv, tree.trunk.uvs, atol=0.5 / 65535)
+    ao = accessor(doc, blob, bark["attributes"]["COLOR_0"])
+    np.testing.assert_allclose(ao[:, :3], tree.ao.trunk, atol=0.5 / 255 + 1e-7)
     pos = accessor(doc, blob, bark["attributes"]["POSITION"])
     np.testing.assert_allclose(pos, tree.trunk.positions, atol=1e-6)
     idx = accessor(doc, blob, bark["indices"]).reshape(-1, 3)
@@ -86,13 +93,14 @@ def test_file_holds_exactly_the_tree(built):
     np.testing.assert_array_equal(piv, tree.wind.leaf_pivot)
     table = accessor(doc, blob, ext["branchTable"]).reshape(-1, 16)
     np.testing.assert_array_equal(table, tree.wind.table)
-    # every custom attribute is VEC4 float (one width for Blender), named with a vendor prefix
+    # every custom attribute is VEC4 (one width for Blender), named with a vendor prefix, and
+    # never UNSIGNED_INT (forbidden for custom attributes)
     for prim in (bark, leaves):
         for name, i in prim["attributes"].items():
             if name.startswith("_"):
                 assert name.startswith("_VEGBAKE_")
                 a = doc["accessors"][i]
-                assert a["type"] == "VEC4" and a["componentType"] == 5126
+                assert a["type"] == "VEC4" and a["componentType"] in (5126, 5123, 5121)
     assert "COLOR_0" in bark["attributes"] and "COLOR_0" in leaves["attributes"]
     mat = doc["materials"][leaves["material"]]
     assert mat["alphaMode"] == "MASK" and mat["doubleSided"] is True

@@ -22,6 +22,9 @@ def baked(continuation=False, seed=0):
     return wind(hierarchy(tree, HierarchyOptions(), ctx), WindOptions(noise_size=64), ctx)
 
 
+Q = 0.5 / 65535 + 1e-7  # weights are stored as 16-bit codes: half a step
+
+
 def test_weights_linear_normalised_and_propagated():
     t = baked()
     w, b = t.wind, t.branches
@@ -30,16 +33,17 @@ def test_weights_linear_normalised_and_propagated():
     assert w.weights.min() >= 0 and w.weights.max() <= 1
     # each level's longest branch reaches 1 at its tip; the stem is linear in height
     stem = vb == 0
-    np.testing.assert_allclose(w.weights[stem, 0], b.vertex_s[stem] / b.length[0], atol=1e-6)
-    assert w.weights[stem, 0].max() == pytest.approx(1.0, abs=1e-6)
-    assert w.weights[vb == 1, 1].max() == pytest.approx(1.0, abs=1e-6)
+    np.testing.assert_allclose(w.weights[stem, 0], b.vertex_s[stem] / b.length[0], atol=Q)
+    assert w.weights[stem, 0].max() == 1.0
+    assert w.weights[vb == 1, 1].max() == 1.0
+    np.testing.assert_array_equal(np.round(w.weights * 65535) / 65535, w.weights.astype(np.float64))
     # a child's vertices all carry the parent's weight at the attachment point
     a = w.weights[vb == 1, 0]
-    assert np.ptp(a) == 0 and a[0] == pytest.approx(b.attach_s[1] / b.length[0], abs=1e-6)
+    assert np.ptp(a) == 0 and a[0] == pytest.approx(b.attach_s[1] / b.length[0], abs=Q)
     # the twig (level 2) carries level-0 and level-1 weights of its attachment point
     tw = w.weights[vb == 3]
     assert np.ptp(tw[:, 0]) == 0 and np.ptp(tw[:, 1]) == 0
-    assert tw[0, 1] == pytest.approx(b.attach_s[3] / b.length[1], abs=1e-6)
+    assert tw[0, 1] == pytest.approx(b.attach_s[3] / b.length[1], abs=Q)
     # weights past the vertex's own level are 0, rows -1
     assert np.all(w.weights[stem, 1:] == 0) and np.all(w.rows[stem, 1:] == -1)
 
@@ -52,7 +56,7 @@ def test_continuation_chain_is_one_logical_branch():
     assert np.all(w.rows[(vb == 0) | (vb == 1), 0] == 0)
     assert w.weights[vb == 0, 0].max() == pytest.approx(0.5, abs=0.01)
     assert w.weights[vb == 1, 0].min() == pytest.approx(0.5, abs=0.01)
-    assert w.weights[vb == 1, 0].max() == pytest.approx(1.0, abs=1e-6)
+    assert w.weights[vb == 1, 0].max() == 1.0
     assert len(w.table) == 4  # the continuation adds no row
 
 

@@ -6,7 +6,7 @@ goes on, so light that reaches the bark through several leaf layers is dim and
 green (paper fig. 4).  Leaves are two-sided: both sides of every leaf vertex
 are baked.  Rays are cast by Embree (embreex) in large vectorised batches; the
 only Python loop is over leaf layers.  The maths, sources and measured defaults
-are in ``docs/ao.md`` and ``docs/accuracy_ao.md``.
+are in ``docs/ao.md`` and ``docs/accuracy.md``.
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ DEFAULT_LEAF_COLOR = (0.45, 0.75, 0.2)
 
 #: ``max_distance=None`` means this fraction of the diagonal of the bounding box
 #: of trunk and leaves (a ray longer than the diagonal cannot hit the tree, so
-#: 1.0 would be "unlimited").  Measured in docs/accuracy_ao.md.
+#: 1.0 would be "unlimited").  Measured in docs/accuracy.md.
 MAX_DISTANCE_FRACTION = 0.5
 
 #: ``bias=None`` means this fraction of the bounding-box diagonal: ray origins
@@ -78,7 +78,7 @@ SMOOTHING_NORMAL_POWER = 8.0
 
 #: Smoothing averages a neighbour only while the two values differ by no more
 #: than about this many standard errors of their difference (measured best of
-#: 1, 2, 3 in docs/accuracy_ao.md; larger values blur real contact occlusion).
+#: 1, 2, 3 in docs/accuracy.md; larger values blur real contact occlusion).
 SMOOTHING_NOISE_SIGMAS = 1.0
 
 #: Rays per Embree batch (bounds memory: ~60 bytes per ray in flight).
@@ -97,7 +97,7 @@ class AOOptions:
         Rays per vertex (per side for leaves).  A perfect square gives a square
         stratified grid; a power of two suits "sobol".  128 (with "sobol") is
         the smallest power of two that keeps the RMS error under 2 % on the
-        ``small`` example tree (docs/accuracy_ao.md).
+        ``small`` example tree (docs/accuracy.md).
     max_distance : float or None
         Rays longer than this (metres) count as unoccluded (with the tint they
         gathered).  None: ``MAX_DISTANCE_FRACTION`` of the tree's bounding-box
@@ -111,7 +111,7 @@ class AOOptions:
         agreement and guarded by each vertex's Monte Carlo standard error so
         that only noise is averaged (:func:`smooth_vertex_values`).  0 (the
         default) disables it: measured, it helps below ~32 rays and costs
-        accuracy from 64 rays on (docs/accuracy_ao.md).
+        accuracy from 64 rays on (docs/accuracy.md).
     max_layers : int
         Leaf layers a ray may pass through; a ray that would need more counts as
         blocked (error at most ``tau ** max_layers`` per ray).

@@ -106,7 +106,7 @@ class SlabOptics:
 
 @dataclass(frozen=True)
 class HL2Options:
-    """Options of the HL2 bake (defaults: see docs/accuracy_hl2.md for why).
+    """Options of the HL2 bake (defaults: see docs/accuracy.md for why).
 
     Attributes
     ----------

@@ -6,7 +6,8 @@ Layout (docs/format.md is the specification):
 * standard attributes POSITION, NORMAL, TEXCOORD_0 (+ TANGENT on leaves, COLOR_0 when
   AO was baked) and the vendor attributes ``_VEGBAKE_WIND_WEIGHTS``,
   ``_VEGBAKE_WIND_ROWS``, ``_VEGBAKE_LEAF_PIVOT`` (leaves), ``_VEGBAKE_AO_BACK`` (leaves),
-  all VEC4 float32 (one width: Blender's importer crashes on mixed widths);
+  all VEC4 (one width: Blender's importer crashes on mixed widths), each in the smallest
+  component type that keeps what the runtime needs (docs/format.md);
 * the root extension ``VEGBAKE_wind`` with the branch table (an accessor of exact
   floats and a 16-bit texture), the noise texture and the default parameters.
 """
@@ -36,6 +37,7 @@ RECORDS_PER_ROW = 256
 ARRAY_BUFFER = 34962
 ELEMENT_ARRAY_BUFFER = 34963
 FLOAT = 5126
+UNSIGNED_BYTE = 5121
 UNSIGNED_SHORT = 5123
 UNSIGNED_INT = 5125
 NEAREST = 9728
@@ -63,12 +65,20 @@ class _Builder:
         self.views.append(v)
         return len(self.views) - 1
 
-    def accessor(self, array, kind, *, target=ARRAY_BUFFER, minmax=False, ctype=FLOAT) -> int:
-        a = np.ascontiguousarray(array)
-        dt = {FLOAT: np.float32, UNSIGNED_SHORT: np.uint16, UNSIGNED_INT: np.uint32}[ctype]
-        a = a.astype(dt)
+    def accessor(self, array, kind, *, target=ARRAY_BUFFER, minmax=False, ctype=FLOAT,
+                 normalized=False) -> int:
+        """An accessor of ``array``; with ``normalized``, floats in [0, 1] become integer codes."""
+        dt = {FLOAT: np.float32, UNSIGNED_BYTE: np.uint8, UNSIGNED_SHORT: np.uint16,
+              UNSIGNED_INT: np.uint32}[ctype]
+        if normalized:
+            top = np.iinfo(dt).max
+            a = np.round(np.clip(np.asarray(array, np.float64), 0, 1) * top).astype(dt)
+        else:
+            a = np.ascontiguousarray(array).astype(dt)
         acc = {"bufferView": self.view(a.tobytes(), target), "componentType": ctype,
                "count": int(len(a)), "type": kind}
+        if normalized:
+            acc["normalized"] = True
         if minmax:
             flat = a.reshape(len(a), -1)
             acc["min"] = [float(x) for x in flat.min(axis=0)]
@@ -114,6 +124,32 @@ def _tangents(pos, nrm, uv, faces):
     tan /= np.linalg.norm(tan, axis=1)[:, None]
     w = np.where(np.einsum("ij,ij->i", np.cross(nrm, tan), bit) < 0, -1.0, 1.0)
     return np.concatenate([tan, w[:, None]], axis=1)
+
+
+#: ``_VEGBAKE_WIND_ROWS`` code of "no branch at this level" when rows are UNSIGNED_SHORT.
+NO_ROW = 65535
+
+
+def _rows_accessor(b, rows):
+    """Rows as VEC4 UNSIGNED_SHORT (NO_ROW for -1) when they fit, else VEC4 FLOAT."""
+    rows = np.asarray(rows)
+    if rows.size == 0 or rows.max() < NO_ROW:
+        return b.accessor(np.where(rows < 0, NO_ROW, rows), "VEC4", ctype=UNSIGNED_SHORT)
+    return b.accessor(rows.astype(np.float32), "VEC4")
+
+
+def _uv_accessor(b, uv):
+    """TEXCOORD_0 as normalised UNSIGNED_SHORT when every UV lies in [0, 1], else FLOAT."""
+    uv = np.asarray(uv)
+    if uv.size and uv.min() >= 0 and uv.max() <= 1:
+        return b.accessor(uv, "VEC2", ctype=UNSIGNED_SHORT, normalized=True)
+    return b.accessor(uv, "VEC2")
+
+
+def _color_accessor(b, rgb):
+    """RGB in [0, 1] as VEC4 normalised UNSIGNED_BYTE (alpha 1): 8-bit steps are 0.4 %,
+    below the AO bake's 2 % error, and VEC4 keeps vertex elements 4-byte aligned."""
+    return b.accessor(_vec4(rgb, 1.0), "VEC4", ctype=UNSIGNED_BYTE, normalized=True)
 
 
 def _vec4(a, fill=0.0):
@@ -176,7 +212,7 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
     def standard(mesh, extra):
         attrs = {"POSITION": b.accessor(mesh.positions, "VEC3", minmax=True),
                  "NORMAL": b.accessor(mesh.normals, "VEC3"),
-                 "TEXCOORD_0": b.accessor(mesh.uvs, "VEC2")}
+                 "TEXCOORD_0": _uv_accessor(b, mesh.uvs)}
         attrs.update(extra)
         return attrs
 
@@ -187,10 +223,11 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
         bark_extra["TANGENT"] = b.accessor(_tangents(trunk.positions, trunk.normals, trunk.uvs,
                                                      trunk.faces), "VEC4")
     if ao is not None:
-        bark_extra["COLOR_0"] = b.accessor(ao.trunk, "VEC3")
+        bark_extra["COLOR_0"] = _color_accessor(b, ao.trunk)
     if wd is not None:
-        bark_extra["_VEGBAKE_WIND_WEIGHTS"] = b.accessor(wd.weights, "VEC4")
-        bark_extra["_VEGBAKE_WIND_ROWS"] = b.accessor(wd.rows.astype(np.float32), "VEC4")
+        bark_extra["_VEGBAKE_WIND_WEIGHTS"] = b.accessor(wd.weights, "VEC4", ctype=UNSIGNED_SHORT,
+                                                         normalized=True)
+        bark_extra["_VEGBAKE_WIND_ROWS"] = _rows_accessor(b, wd.rows)
     big = trunk.n_vertices > 65535
     bark_attrs = standard(trunk, bark_extra)
     bark_idx = b.accessor(trunk.faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,
@@ -204,11 +241,12 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
         extra = {"TANGENT": b.accessor(_tangents(leaves.positions, leaves.normals, leaves.uvs,
                                                  leaves.faces), "VEC4")}
         if ao is not None:
-            extra["COLOR_0"] = b.accessor(ao.leaves_front, "VEC3")
-            extra["_VEGBAKE_AO_BACK"] = b.accessor(_vec4(ao.leaves_back, 1.0), "VEC4")
+            extra["COLOR_0"] = _color_accessor(b, ao.leaves_front)
+            extra["_VEGBAKE_AO_BACK"] = _color_accessor(b, ao.leaves_back)
         if wd is not None:
-            extra["_VEGBAKE_WIND_WEIGHTS"] = b.accessor(wd.leaf_weights, "VEC4")
-            extra["_VEGBAKE_WIND_ROWS"] = b.accessor(wd.leaf_rows.astype(np.float32), "VEC4")
+            extra["_VEGBAKE_WIND_WEIGHTS"] = b.accessor(wd.leaf_weights, "VEC4",
+                                                        ctype=UNSIGNED_SHORT, normalized=True)
+            extra["_VEGBAKE_WIND_ROWS"] = _rows_accessor(b, wd.leaf_rows)
             extra["_VEGBAKE_LEAF_PIVOT"] = b.accessor(wd.leaf_pivot, "VEC4")
         leaf_attrs = standard(leaves, extra)
         big = leaves.n_vertices > 65535

@@ -362,7 +362,10 @@ def load_scene(path) -> Scene:
             if "_VEGBAKE_WIND_WEIGHTS" in extra:
                 prim.weights = _four(r.accessor(extra["_VEGBAKE_WIND_WEIGHTS"]), 0.0)
             if "_VEGBAKE_WIND_ROWS" in extra:
-                prim.rows = _four(r.accessor(extra["_VEGBAKE_WIND_ROWS"]), -1.0)
+                rows = r.accessor(extra["_VEGBAKE_WIND_ROWS"])
+                if rows.dtype == np.uint16:  # 65535 codes "no branch at this level"
+                    rows = np.where(rows == 65535, -1.0, rows.astype(np.float64))
+                prim.rows = _four(rows, -1.0)
             if "_VEGBAKE_LEAF_PIVOT" in extra:
                 prim.pivots = _four(r.accessor(extra["_VEGBAKE_LEAF_PIVOT"]), 0.0)
             prims.append(prim)

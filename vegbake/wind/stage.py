@@ -14,7 +14,21 @@ from .noise import encode_noise, spectral_noise
 from .params import WindParams
 from .weights import branch_point_weights, chains, data_rows, vertex_weights
 
-__all__ = ["WindOptions", "wind"]
+__all__ = ["WindOptions", "wind", "quantize_weights"]
+
+
+def quantize_weights(w: np.ndarray) -> np.ndarray:
+    """Round weights in [0, 1] to 16-bit steps (``code / 65535``), as float32.
+
+    Parameters
+    ----------
+    w : (n, 4) float
+
+    Returns
+    -------
+    (n, 4) float32
+    """
+    return (np.round(np.clip(w, 0, 1) * 65535.0) / 65535.0).astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -79,6 +93,10 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         leaf_pivot = np.zeros((0, 4), np.float32)
         leaf_branch = np.zeros(0, np.int64)
         ctx.counts["leaves"] = 0
+    # weights are stored as 16-bit normalised integers: quantise them here, so the document
+    # holds exactly what the file holds (and the numpy oracle animates what shaders see)
+    weights = quantize_weights(weights)
+    leaf_weights = quantize_weights(leaf_weights)
     params = options.params.resolved(tree.height)
     data = WindData(
         levels=levels, row_of_branch=row_of_branch, weights=weights, rows=rows,

@@ -43,6 +43,7 @@ bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_ao.py
 	$(BIN)/python bench/bench_hl2.py
 	$(BIN)/python bench/bench_render.py --glb $(SHOTS)/paper.glb
+	$(BIN)/python bench/report.py
 
 VIEW = $(BIN)/vegbake view $(SHOTS)/paper.glb --time 2
 BACKLIT = --size 640x480 --sun-elevation 18 --sun-azimuth 200 --zoom 1.4 --camera-elevation 12

@@ -29,11 +29,13 @@ from vegbake.bake.stages import BakeOptions
 from vegbake.cli.build import build_tree, export_tree
 from vegbake.pipeline import Context
 ctx = Context(verbosity=0)
+bakes = len(sys.argv) > 3 and sys.argv[3] == "bakes"
 t0 = time.perf_counter()
-tree = build_tree(sys.argv[1], bake=BakeOptions(ao=False, hl2=False), ctx=ctx)
+tree = build_tree(sys.argv[1], bake=BakeOptions() if bakes else BakeOptions(ao=False, hl2=False), ctx=ctx)
 export_tree(tree, __import__('pathlib').Path(sys.argv[2]), 'glb', ctx)
 total = time.perf_counter() - t0
 print(json.dumps({"total": total, "times": ctx.times, "counts": ctx.counts,
+                  "bytes": __import__('os').path.getsize(sys.argv[2]),
                   "triangles": int(tree.trunk.n_faces + (tree.leaves.n_faces if tree.leaves is not None else 0)),
                   "max_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
 """
@@ -99,6 +101,7 @@ def main(argv=None):
             tm.append([float(x) for x in run_child(TRIMESH, obj).split()])
             runs.append(json.loads(run_child(CHILD, obj, tmp / "out.glb")))
         best = min(runs, key=lambda r: r["total"])
+        full = json.loads(run_child(CHILD, obj, tmp / "full.glb", "bakes"))  # default bakes, once
         tri_nop = min(t[0] for t in tm)
         tri_def = min(t[1] for t in tm)
         # scaling series
@@ -129,6 +132,10 @@ def main(argv=None):
         "ratio_build_to_trimesh_load": best["total"] / tri_nop,
         "ratio_build_to_trimesh_default_load": best["total"] / tri_def,
         "peak_rss_bytes": best["max_rss_bytes"],
+        "glb_bytes": best["bytes"],
+        "full_build": {"seconds": full["total"], "stage_seconds": full["times"],
+                       "glb_bytes": full["bytes"], "max_rss_bytes": full["max_rss_bytes"],
+                       "ao_rays_per_second": full["counts"].get("ao_rays_per_second")},
         "scaling": {"series": series, "seconds_per_million_triangles": slope * 1e6,
                     "intercept_seconds": icpt, "r2_linear": r2, "loglog_exponent": loglog},
         "paper_preprocessing_seconds": 600,
@@ -161,6 +168,14 @@ def markdown(result: dict) -> str:
     md += ["", f"Linear fit: {sc['seconds_per_million_triangles']:.2f} s per million triangles "
                f"{sc['intercept_seconds']:+.2f} s, R^2 = {sc['r2_linear']:.4f}; log-log exponent "
                f"{sc['loglog_exponent']:.2f} (1 = linear)."]
+    fb = result.get("full_build")
+    if fb:
+        st = fb["stage_seconds"]
+        md += ["", f"With the default bakes (`vegbake build tree.obj`, AO 128 rays, 512 px leaf set): "
+                   f"**{fb['seconds']:.1f} s** — AO {st.get('ao', 0):.1f} s "
+                   f"({fb['ao_rays_per_second'] / 1e6:.2f} M Embree queries/s), leaf set + HL2 "
+                   f"{st.get('leaf', 0):.1f} s, the rest {fb['seconds'] - st.get('ao', 0) - st.get('leaf', 0):.1f} s; "
+                   f"{fb['glb_bytes'] / 1e6:.2f} MB GLB, max RSS {fb['max_rss_bytes'] / 2**20:.0f} MiB."]
     return "\n".join(md) + "\n"
 
 

@@ -44,7 +44,7 @@ def main():
         if d in runs:
             out += ["", f"The issue asks for <= 2 % RMS and < 10 s at the defaults. The default "
                     f"({d} rays) gives {100 * runs[d]['rms']:.2f} % in {runs[d]['seconds']:.0f} s on this "
-                    "tree (on the smaller example trees it is within 2 %: accuracy.md); the 10 s budget "
+                    "tree (1.60-1.75 % on `small`, 2.06 % on `demo`: accuracy.md); the 10 s budget "
                     "buys 32 rays at about 5 %. On this machine the two targets are about 4x apart in "
                     "ray count, so neither is met on `paper` at one setting.", ""]
     h = load("hl2.json")

@@ -50,8 +50,6 @@ print(a, b)
 
 def replicate_obj(src: Path, dst: Path, copies: int, spacing: float) -> None:
     """Write ``copies`` of the tree in ``src`` side by side along X (objects merged by name)."""
-    from vegbake.examples import generate, to_obj
-
     text = src.read_text()
     if copies == 1:
         dst.write_text(text)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import sys
 import time
-import tracemalloc
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -80,17 +79,14 @@ class Context:
 Stage = Callable[..., object]
 
 
-def run_stages(tree, stages, ctx: Context, *, memory: bool = False):
+def run_stages(tree, stages, ctx: Context):
     """Run ``[(name, fn, options), ...]`` in order; ``fn(tree, options, ctx)``.
 
-    Records each stage's wall time in ``ctx.times`` (and peak traced memory in
-    ``ctx.counts['peak_bytes']`` when ``memory`` is true).
+    Records each stage's wall time in ``ctx.times``.
     """
     for name, fn, options in stages:
         t0 = time.perf_counter()
         tree = fn(tree, options, ctx)
         ctx.times[name] = ctx.times.get(name, 0.0) + time.perf_counter() - t0
         ctx.log(name, f"done in {ctx.times[name]:.2f} s", level=2)
-    if memory and tracemalloc.is_tracing():
-        ctx.counts["peak_bytes"] = tracemalloc.get_traced_memory()[1]
     return tree

@@ -47,16 +47,9 @@ def inspect_file(path) -> dict:
     prims = []
     for mesh in g.meshes:
         for k, p in enumerate(mesh.primitives):
+            # pygltflib keeps standard and custom attributes alike as fields of `attributes`
             attrs = {name: {"accessor": idx, "type": g.accessors[idx].type, "bytes": acc_bytes(idx)}
                      for name, idx in vars(p.attributes).items() if idx is not None}
-            attrs.update({name: {"accessor": idx, "type": g.accessors[idx].type,
-                                 "bytes": acc_bytes(idx)}
-                          for name, idx in (p.attributes.__dict__.get("_extra") or {}).items()})
-            extra = {k2: v for k2, v in p.attributes.__dict__.items()
-                     if k2.startswith("_VEGBAKE") and v is not None}
-            for name, idx in extra.items():
-                attrs[name] = {"accessor": idx, "type": g.accessors[idx].type,
-                               "bytes": acc_bytes(idx)}
             mat = g.materials[p.material].name if p.material is not None else None
             pos = g.accessors[p.attributes.POSITION]
             tris = g.accessors[p.indices].count // 3 if p.indices is not None else pos.count // 3

@@ -272,7 +272,6 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
         branch_tex = b.texture(encode_png(img), "vegbake_branch_table", nearest_clamp)
         noise_tex = b.texture(encode_png(wd.noise), "vegbake_wind_noise", nearest_repeat)
         br = tree.branches
-        lv = np.minimum(br.level, 3)
         doc["extensions"] = {EXTENSION: {
             "version": EXTENSION_VERSION,
             "levels": int(wd.levels),
@@ -292,7 +291,6 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
             "primitives": {"bark": [0, 0], **({"leaves": [0, 1]} if len(prims) > 1 else {})},
             "parameters": wd.params,
         }}
-        del lv
     doc["extensionsUsed"] = ext_used
     for key, items in (("accessors", b.accessors), ("bufferViews", b.views),
                        ("samplers", b.samplers), ("images", b.images), ("textures", b.textures)):

@@ -111,3 +111,21 @@ def test_console_script_version():
     out = subprocess.run([sys.executable, "-m", "vegbake", "--version"], capture_output=True,
                          text=True, check=True)
     assert "vegbake" in out.stdout and "0.1.0" in out.stdout
+
+
+def test_build_reuses_a_baked_leaf_set(small, tmp_path, capsys):
+    leafdir = tmp_path / "leafset"
+    code, _, se = run(["leaf", "make", str(leafdir), "--size", "64", "-q"], capsys)
+    assert code == 0, se
+    out = tmp_path / "l.glb"
+    code, so, se = run(["build", str(small), "-o", str(out), "--leaf", str(leafdir), "--no-ao",
+                        "--json"], capsys)
+    assert code == 0, se
+    assert json.loads(so)["counts"]["leaf_texture_size"] == 64
+    code, so, _ = run(["inspect", str(out), "--json"], capsys)
+    info = json.loads(so)
+    assert info["leafTranslucency"] is True
+    assert "KHR_materials_diffuse_transmission" in info["extensionsUsed"]
+    code, _, se = run(["build", str(small), "-o", str(tmp_path / "x.glb"), "--leaf",
+                       str(tmp_path / "nowhere")], capsys)
+    assert code == 2 and "nowhere" in se and not (tmp_path / "x.glb").exists()

@@ -114,3 +114,13 @@ def test_flipped_branch_orientation():
     b = out.branches
     assert b.parent.tolist() == [-1, 0]
     assert b.base[1][0] < 0.15 and b.tip[1][0] > 0.9
+
+
+def test_a_welded_trunk_is_one_branch_with_a_warning():
+    big = tube([0, 0, 0], [0, 1, 0], 3.0, 0.2, 0.1, sides=40, rings=40)
+    out, ctx = run(Tree(source="welded.obj", trunk=Mesh(*big)))
+    assert out.branches.n_branches == 1 and out.branches.parent.tolist() == [-1]
+    (stage, msg), = ctx.warnings
+    assert stage == "segment" and "one connected segment" in msg and "welded.obj" in msg
+    small = tube([0, 0, 0], [0, 1, 0], 3.0, 0.2, 0.1, sides=8, rings=6)
+    assert run(Tree(source="stick", trunk=Mesh(*small)))[1].warnings == {}

@@ -10,7 +10,10 @@ from .parents import HierarchyOptions, order_and_link
 from .segment import components, edge_graph, weld
 from .skeleton import skeletonize
 
-__all__ = ["hierarchy", "HierarchyOptions"]
+__all__ = ["hierarchy", "HierarchyOptions", "SINGLE_SEGMENT_FACES"]
+
+#: A trunk this large that is a single segment was probably exported welded: warn.
+SINGLE_SEGMENT_FACES = 2000
 
 
 def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
@@ -45,6 +48,10 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
     comp_w = comp[first]
     graph = edge_graph(wid, trunk.faces, pos)
     ctx.log("segment", f"{n_comp} branches ({len(pos) - n_w} seam vertices welded)", level=2)
+    if n_comp == 1 and len(trunk.faces) >= SINGLE_SEGMENT_FACES:
+        ctx.warn("segment", f"the trunk of {tree.source} is one connected segment: wind needs each "
+                            "branch as a separate triangle segment (paper 5.1.1), so the whole tree "
+                            "sways as one branch; export branches as separate parts")
     sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp)
     link = order_and_link(sk, float(lo[1]), size, options)
     if link["orphans"]:

@@ -148,3 +148,27 @@ def test_extensions_match_their_json_schemas(built):
                 if "VEGBAKE_leaf" in m.get("extensions", {})]
         assert len(leaf) == 1, name
         jsonschema.validate(leaf[0], leaf_schema)
+
+
+def test_rgb_leaf_set_reaches_the_file(tmp_path):
+    import jsonschema
+
+    from pathlib import Path
+
+    from vegbake.bake.leafset import LeafOptions, make_leaf_bake, write_leaf_bake
+
+    leafdir = tmp_path / "rgbleaf"
+    write_leaf_bake(make_leaf_bake(size=32, seed=0, options=LeafOptions(rgb=True)), leafdir)
+    obj, _ = write_example(tmp_path / "t.obj", "small", 0)
+    tree = build_tree(obj, wind_opts=WindOptions(noise_size=16),
+                      bake=BakeOptions(ao=False, leaf_dir=str(leafdir)), ctx=Context(verbosity=0))
+    glb = tmp_path / "t.glb"
+    export_tree(tree, glb, "glb", Context(verbosity=0))
+    doc, _ = read_glb(glb.read_bytes())
+    ext = doc["materials"][1]["extensions"]["VEGBAKE_leaf"]
+    assert len(ext["hl2TexturesRGB"]) == 3 and len(ext["back"]["hl2TexturesRGB"]) == 3
+    schema = json.loads((Path(__file__).resolve().parents[1] / "docs" / "schema"
+                         / "VEGBAKE_leaf.schema.json").read_text())
+    jsonschema.validate(ext, schema)
+    rep = validate(glb)[0]
+    assert rep["issues"]["numErrors"] == 0 and rep["issues"]["numWarnings"] == 0, problems(rep)

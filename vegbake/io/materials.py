@@ -101,6 +101,10 @@ def leaf_material(tree, b):
                        for k, v in p.items() if _jsonable(v)},
         },
     }
+    if "front_hl2_r" in img:  # RGB mode: one HL2 map per colour channel, each side
+        ext = mat["extensions"]["VEGBAKE_leaf"]
+        ext["hl2TexturesRGB"] = [{"index": hl2_tex(f"front_hl2_{c}")} for c in "rgb"]
+        ext["back"]["hl2TexturesRGB"] = [{"index": hl2_tex(f"back_hl2_{c}")} for c in "rgb"]
     return mat, ["KHR_materials_diffuse_transmission", "VEGBAKE_leaf"]
 
 

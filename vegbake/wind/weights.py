@@ -84,6 +84,10 @@ def vertex_weights(br: Branches, root, offset, chain_length, row_of_branch):
     rows : (n, 4) int64
     level_length : (4,) float64
         Normaliser of each level (its longest logical branch; 0 if absent).
+    att : (b, 4) float64
+        Weights every vertex of each branch inherits (its ancestors' at the attachment).
+    brow : (b, 4) int64
+        Rows of each branch's ancestor chain (and its own).
     """
     b = br.n_branches
     level = br.level
@@ -116,11 +120,9 @@ def vertex_weights(br: Branches, root, offset, chain_length, row_of_branch):
         return np.where(onehot, row_of_branch[:, None], rr)
 
     brow = _propagate(br.parent, np.full((b, MAX_LEVELS), -1, np.int64), rows_step)
-    vb = br.vertex_branch
-    w = att[vb].copy()
-    self_w = np.clip((offset[vb] + br.vertex_s) / norm[vb], 0, 1)
-    w = np.where(onehot[vb], self_w[:, None], w)
-    return w.astype(np.float32), brow[vb], level_length, att, brow
+    w, rows = branch_point_weights(br, br.vertex_branch, br.vertex_s, offset, att, brow,
+                                   level_length)
+    return w, rows, level_length, att, brow
 
 
 def branch_point_weights(br: Branches, branch, s, offset, att, brow, level_length):

@@ -13,6 +13,8 @@ from typing import Callable
 
 import numpy as np
 
+from .progress import Progress
+
 __all__ = ["Context", "run_stages", "Stage"]
 
 
@@ -64,12 +66,28 @@ class Context:
         key = (stage, message)
         self.warnings[key] = self.warnings.get(key, 0) + int(count)
 
+    def progress_bar(self, stage: str, total, unit: str = "it") -> Progress:
+        """A live bar (percent, rate, ETA) for ``total`` units of a long stage.
+
+        Drawn on stderr only when progress is on (not ``-q``/``--json``) and stderr
+        is a terminal; see :mod:`vegbake.progress`.  Use it as a context manager.
+        """
+        return Progress(stage, total, unit=unit, stream=self._out(),
+                        enabled=self.progress and self.verbosity >= 1)
+
     def step(self, stage: str, done: int, total: int) -> None:
-        """Progress of a long stage (printed at most every ~10%)."""
-        if not self.progress or self.verbosity < 1 or total <= 0:
-            return
-        if done == total or done % max(1, total // 10) == 0:
-            print(f"{stage}: {100 * done // total:3d}% ({done}/{total})", file=self._out(), flush=True)
+        """Absolute progress of a long stage: ``done`` of ``total`` units.
+
+        Opens the stage's bar on the first call and closes it when ``done >= total``.
+        """
+        bars = self.__dict__.setdefault("_bars", {})
+        bar = bars.get(stage)
+        if bar is None:
+            bar = bars[stage] = self.progress_bar(stage, total)
+        bar.set(done)
+        if done >= total:
+            bar.close()
+            del bars[stage]
 
     def warning_lines(self) -> list[str]:
         return [f"{stage}: warning: {msg} ({n}x)" if n > 1 else f"{stage}: warning: {msg}"

@@ -34,8 +34,11 @@ t0 = time.perf_counter()
 tree = build_tree(sys.argv[1], bake=BakeOptions() if bakes else BakeOptions(ao=False, hl2=False), ctx=ctx)
 export_tree(tree, __import__('pathlib').Path(sys.argv[2]), 'glb', ctx)
 total = time.perf_counter() - t0
+compact = sys.argv[2] + ".compact.glb"
+export_tree(tree, __import__('pathlib').Path(compact), 'glb', Context(verbosity=0), compact=True)
 print(json.dumps({"total": total, "times": ctx.times, "counts": ctx.counts,
                   "bytes": __import__('os').path.getsize(sys.argv[2]),
+                  "bytes_compact": __import__('os').path.getsize(compact),
                   "triangles": int(tree.trunk.n_faces + (tree.leaves.n_faces if tree.leaves is not None else 0)),
                   "max_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
 """
@@ -131,8 +134,9 @@ def main(argv=None):
         "ratio_build_to_trimesh_default_load": best["total"] / tri_def,
         "peak_rss_bytes": best["max_rss_bytes"],
         "glb_bytes": best["bytes"],
+        "glb_bytes_compact": best["bytes_compact"],
         "full_build": {"seconds": full["total"], "stage_seconds": full["times"],
-                       "glb_bytes": full["bytes"], "max_rss_bytes": full["max_rss_bytes"],
+                       "glb_bytes": full["bytes"], "glb_bytes_compact": full["bytes_compact"], "max_rss_bytes": full["max_rss_bytes"],
                        "ao_rays_per_second": full["counts"].get("ao_rays_per_second")},
         "scaling": {"series": series, "seconds_per_million_triangles": slope * 1e6,
                     "intercept_seconds": icpt, "r2_linear": r2, "loglog_exponent": loglog},
@@ -174,6 +178,14 @@ def markdown(result: dict) -> str:
                    f"({fb['ao_rays_per_second'] / 1e6:.2f} M Embree queries/s), leaf set + HL2 "
                    f"{st.get('leaf', 0):.1f} s, the rest {fb['seconds'] - st.get('ao', 0) - st.get('leaf', 0):.1f} s; "
                    f"{fb['glb_bytes'] / 1e6:.2f} MB GLB, max RSS {fb['max_rss_bytes'] / 2**20:.0f} MiB."]
+    if "glb_bytes_compact" in result:
+        md += ["", "| GLB size (paper preset) | default (FLOAT weights/rows, float noise) | "
+                   "`--compact` (16-bit) |", "|---|---|---|",
+               f"| bakes off | {result['glb_bytes'] / 1e6:.2f} MB | "
+               f"{result['glb_bytes_compact'] / 1e6:.2f} MB |"]
+        if fb and "glb_bytes_compact" in fb:
+            md += [f"| default bakes | {fb['glb_bytes'] / 1e6:.2f} MB | "
+                   f"{fb['glb_bytes_compact'] / 1e6:.2f} MB |"]
     return "\n".join(md) + "\n"
 
 

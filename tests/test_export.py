@@ -79,8 +79,8 @@ def test_file_holds_exactly_the_tree(built):
     w = accessor(doc, blob, bark["attributes"]["_VEGBAKE_WIND_WEIGHTS"])
     np.testing.assert_array_equal(w, tree.wind.weights)
     rows = accessor(doc, blob, bark["attributes"]["_VEGBAKE_WIND_ROWS"])
-    assert rows.dtype == np.uint16  # 8 bytes per vertex; 65535 codes "none"
-    np.testing.assert_array_equal(np.where(rows == 65535, -1, rows.astype(np.int64)), tree.wind.rows)
+    assert rows.dtype == np.float32  # the default survives DCC importers; -1 is "none"
+    np.testing.assert_array_equal(rows, tree.wind.rows)
     uv = accessor(doc, blob, bark["attributes"]["TEXCOORD_0"])
     np.testing.assert_allclose(uv, tree.trunk.uvs, atol=0.5 / 65535)
     ao = accessor(doc, blob, bark["attributes"]["COLOR_0"])
@@ -91,8 +91,23 @@ def test_file_holds_exactly_the_tree(built):
     np.testing.assert_array_equal(idx, tree.trunk.faces)
     piv = accessor(doc, blob, leaves["attributes"]["_VEGBAKE_LEAF_PIVOT"])
     np.testing.assert_array_equal(piv, tree.wind.leaf_pivot)
-    table = accessor(doc, blob, ext["branchTable"]).reshape(-1, 16)
-    np.testing.assert_array_equal(table, tree.wind.table)
+    lay = ext["branchTableLayout"]
+    table = accessor(doc, blob, ext["branchTable"])
+    assert table.shape == (lay["width"] * lay["height"], 4) and lay["width"] <= 2048
+    for n in (lay["width"], lay["height"]):
+        assert n & (n - 1) == 0  # powers of two: no NPOT texture anywhere
+    table = table.reshape(-1, 16)
+    np.testing.assert_array_equal(table[:ext["rows"]], tree.wind.table)
+    assert not table[ext["rows"]:].any()
+    # record r, texel j at (4 (r % recordsPerRow) + j, r // recordsPerRow) of the 2D layout
+    img = table.reshape(lay["height"], lay["width"], 4)
+    r = ext["rows"] - 1
+    np.testing.assert_array_equal(img[r // lay["recordsPerRow"],
+                                      4 * (r % lay["recordsPerRow"]) + 2], tree.wind.table[r, 8:12])
+    noise = accessor(doc, blob, ext["noiseTexture"]["values"])
+    s = ext["noiseTexture"]["size"]
+    np.testing.assert_allclose(noise.reshape(s, s, 4)[..., :3],
+                               tree.wind.noise / 65535.0 * 2 - 1, atol=1e-7)
     # every custom attribute is VEC4 (one width for Blender), named with a vendor prefix, and
     # never UNSIGNED_INT (forbidden for custom attributes)
     for prim in (bark, leaves):
@@ -110,10 +125,33 @@ def test_file_holds_exactly_the_tree(built):
                                           "KHR_materials_diffuse_transmission"}
 
 
+def test_compact_encoding_holds_the_same_wind(built):
+    tree, _ = built["demo"]
+    doc, blob = read_glb(write_glb_bytes(tree, compact=True))
+    default_doc, default_blob = read_glb(write_glb_bytes(tree))
+    assert len(blob) < len(default_blob)
+    for prim, ref in zip(doc["meshes"][0]["primitives"], (tree.wind.rows, tree.wind.leaf_rows)):
+        rows = accessor(doc, blob, prim["attributes"]["_VEGBAKE_WIND_ROWS"])
+        assert rows.dtype == np.uint16  # 8 bytes per vertex; 65535 codes "none"
+        np.testing.assert_array_equal(np.where(rows == 65535, -1, rows.astype(np.int64)), ref)
+        w = doc["accessors"][prim["attributes"]["_VEGBAKE_WIND_WEIGHTS"]]
+        assert w["componentType"] == 5123 and w["normalized"]
+    w = accessor(doc, blob, doc["meshes"][0]["primitives"][0]["attributes"]["_VEGBAKE_WIND_WEIGHTS"])
+    np.testing.assert_array_equal(w, tree.wind.weights)
+    assert "values" not in doc["extensions"]["VEGBAKE_wind"]["noiseTexture"]
+
+
+@pytest.mark.parametrize("rows, shape", [(1, (1, 4)), (140, (1, 1024)), (600, (4, 1024)),
+                                         (2001, (8, 1024))])
+def test_branch_texture_is_power_of_two(rows, shape):
+    img, _, _ = branch_texture(np.ones((rows, 16), np.float32))
+    assert img.shape[:2] == shape
+
+
 def test_branch_texture_decodes_to_the_table():
     table = np.random.default_rng(0).normal(size=(600, 16)).astype(np.float32)
     img, scale, offset = branch_texture(table)
-    assert img.dtype == np.uint16 and img.shape == (3, 1024, 4)
+    assert img.dtype == np.uint16 and img.shape == (4, 1024, 4)
     rec = img.reshape(-1, 16)[:600]
     dec = rec / 65535.0 * scale + offset
     np.testing.assert_allclose(dec, table, atol=np.max(scale) / 65535)

@@ -34,12 +34,15 @@ def build_tree(path, *, load=LoadOptions(), hier=HierarchyOptions(), wind_opts=W
     return run_stages(tree, stages, ctx)
 
 
-def export_tree(tree, out: Path, fmt: str, ctx) -> dict:
-    """Write ``tree`` to ``out`` atomically; returns ``{path: bytes written}``."""
+def export_tree(tree, out: Path, fmt: str, ctx, *, compact: bool = False) -> dict:
+    """Write ``tree`` to ``out`` atomically; returns ``{path: bytes written}``.
+
+    ``compact`` selects the 16-bit wind encodings (docs/format.md, "Encodings")."""
     from ..io.gltf_write import write_glb_bytes, write_gltf_files
 
     t0 = time.perf_counter()
-    files = {out: write_glb_bytes(tree)} if fmt == "glb" else write_gltf_files(tree, out)
+    files = ({out: write_glb_bytes(tree, compact=compact)} if fmt == "glb"
+             else write_gltf_files(tree, out, compact=compact))
     for p, data in files.items():
         atomic_write_bytes(p, data)
     ctx.times["export"] = time.perf_counter() - t0
@@ -68,11 +71,14 @@ def export_tree(tree, out: Path, fmt: str, ctx) -> dict:
 @click.option("--leaf-size", type=int, default=512, show_default=True,
               help="Side of the procedural leaf textures.")
 @click.option("--ao-rays", type=int, default=None, help="AO rays per vertex.")
+@click.option("--compact", is_flag=True,
+              help="16-bit wind weights/rows, no float noise copy: smaller, for engines that "
+                   "load the file directly (Blender 4.2's importer destroys 16-bit rows).")
 @seed_option
 @json_option
 @verbosity_options
 def build(input, output, fmt, trunk, leaves, up_axis, scale, config, noise_size, no_ao, no_hl2,
-          leaf_dir, leaf_size, ao_rays, seed, as_json, verbose, quiet):
+          leaf_dir, leaf_size, ao_rays, compact, seed, as_json, verbose, quiet):
     """Bake INPUT (OBJ, glTF/GLB, PLY) into a glTF with wind data and lighting bakes."""
     ctx = make_context(verbose, quiet, seed, as_json)
     if fmt is None:
@@ -96,7 +102,7 @@ def build(input, output, fmt, trunk, leaves, up_axis, scale, config, noise_size,
     if tracemalloc_on:
         tracemalloc.start()
     tree = build_tree(input, load=load, wind_opts=wind_opts, bake=bake, ctx=ctx)
-    written = export_tree(tree, output, fmt, ctx)
+    written = export_tree(tree, output, fmt, ctx, compact=compact)
     total = time.perf_counter() - t0
     for line in ctx.warning_lines():
         if not quiet:

@@ -6,10 +6,14 @@ Layout (docs/format.md is the specification):
 * standard attributes POSITION, NORMAL, TEXCOORD_0 (+ TANGENT on leaves, COLOR_0 when
   AO was baked) and the vendor attributes ``_VEGBAKE_WIND_WEIGHTS``,
   ``_VEGBAKE_WIND_ROWS``, ``_VEGBAKE_LEAF_PIVOT`` (leaves), ``_VEGBAKE_AO_BACK`` (leaves),
-  all VEC4 (one width: Blender's importer crashes on mixed widths), each in the smallest
-  component type that keeps what the runtime needs (docs/format.md);
-* the root extension ``VEGBAKE_wind`` with the branch table (an accessor of exact
-  floats and a 16-bit texture), the noise texture and the default parameters.
+  all VEC4 (one width: Blender's importer crashes on mixed widths).  By default weights and
+  rows are FLOAT (the encoding that survives Blender 4.2's importer exactly); ``compact=True``
+  stores them as normalised UNSIGNED_SHORT / UNSIGNED_SHORT for engines that load the file
+  directly (docs/format.md, "Encodings");
+* the root extension ``VEGBAKE_wind`` with the branch table (an accessor of exact floats in
+  a 2D RGBA32F layout at most 1024 texels wide, and a 16-bit power-of-two texture), the noise
+  texture (plus, by default, its decoded values as an RGBA32F accessor) and the default
+  parameters.
 """
 
 from __future__ import annotations
@@ -26,12 +30,13 @@ from .materials import bark_material, leaf_material
 from .images import encode_png
 
 __all__ = ["gltf_document", "write_glb_bytes", "write_gltf_files", "EXTENSION",
-           "LEAF_EXTENSION", "RECORDS_PER_ROW", "branch_texture"]
+           "LEAF_EXTENSION", "RECORDS_PER_ROW", "branch_texture", "branch_layout"]
 
 EXTENSION = "VEGBAKE_wind"
 LEAF_EXTENSION = "VEGBAKE_leaf"
 EXTENSION_VERSION = 1
-#: Branch records per texture row in the branch texture (4 texels each).
+#: Most branch records per texture row in the branch texture and table (4 texels each): rows
+#: are 1024 texels wide at most, well inside the 2048 that WebGL2 guarantees.
 RECORDS_PER_ROW = 256
 
 ARRAY_BUFFER = 34962
@@ -130,12 +135,21 @@ def _tangents(pos, nrm, uv, faces):
 NO_ROW = 65535
 
 
-def _rows_accessor(b, rows):
-    """Rows as VEC4 UNSIGNED_SHORT (NO_ROW for -1) when they fit, else VEC4 FLOAT."""
+def _rows_accessor(b, rows, compact=False):
+    """Rows as VEC4 FLOAT (-1 for none); with ``compact``, VEC4 UNSIGNED_SHORT (NO_ROW for -1)
+    when they fit."""
     rows = np.asarray(rows)
-    if rows.size == 0 or rows.max() < NO_ROW:
+    if compact and (rows.size == 0 or rows.max() < NO_ROW):
         return b.accessor(np.where(rows < 0, NO_ROW, rows), "VEC4", ctype=UNSIGNED_SHORT)
     return b.accessor(rows.astype(np.float32), "VEC4")
+
+
+def _weights_accessor(b, w, compact=False):
+    """Weights as VEC4 FLOAT; with ``compact``, normalised UNSIGNED_SHORT (the wind stage has
+    already rounded them to these 16-bit steps, so both encodings hold the same values)."""
+    if compact:
+        return b.accessor(w, "VEC4", ctype=UNSIGNED_SHORT, normalized=True)
+    return b.accessor(np.asarray(w, np.float32), "VEC4")
 
 
 def _uv_accessor(b, uv):
@@ -161,16 +175,34 @@ def _vec4(a, fill=0.0):
     return out
 
 
+def _pow2(n: int) -> int:
+    return 1 << max(0, int(n) - 1).bit_length()
+
+
+def branch_layout(rows: int) -> tuple[int, int]:
+    """(records per texture row, texture rows) of the 2D branch layout of ``rows`` records.
+
+    Both the texture width (4 texels per record) and the height are powers of two, so the
+    table is a power-of-two RGBA texture at most ``4 * RECORDS_PER_ROW`` = 1024 texels wide.
+    Record r, texel j sits at ``(4 (r % per_row) + j, r // per_row)``; in row-major order that
+    is texel ``4 r + j``, so the 2D layout is the linear table padded with zero records.
+    """
+    per_row = min(_pow2(max(rows, 1)), RECORDS_PER_ROW)
+    return per_row, _pow2(-(-max(rows, 1) // per_row))
+
+
 def branch_texture(table: np.ndarray):
     """The 16-bit RGBA branch texture of the 64-byte records and its decode constants.
 
-    Record r occupies texels ``(4 (r % 256) + j, r // 256)``, j = 0..3; texel j channel c
-    holds ``table[r, 4 j + c]`` as ``value = code / 65535 * scale + offset`` with the
-    per-(j, c) ``scale``/``offset`` returned here.
+    Record r occupies texels ``(4 (r % per_row) + j, r // per_row)`` (:func:`branch_layout`),
+    j = 0..3; texel j channel c holds ``table[r, 4 j + c]`` as
+    ``value = code / 65535 * scale + offset`` with the per-(j, c) ``scale``/``offset``
+    returned here.
 
     Returns
     -------
     image : (h, w, 4) uint16
+        h and w powers of two.
     scale, offset : (16,) float
     """
     r = len(table)
@@ -178,15 +210,22 @@ def branch_texture(table: np.ndarray):
     hi = table.max(axis=0).astype(np.float64) if r else np.ones(16)
     scale = np.where(hi > lo, hi - lo, 1.0)
     codes = np.round((table - lo) / scale * 65535).astype(np.uint16)
-    per_row = min(max(r, 1), RECORDS_PER_ROW)
-    h = max(1, -(-r // RECORDS_PER_ROW))
+    per_row, h = branch_layout(r)
     img = np.zeros((h * per_row, 16), np.uint16)
     img[:r] = codes
     img = img.reshape(h, per_row * 4, 4)
     return img, scale, lo
 
 
-def gltf_document(tree: Tree, *, bin_uri: str | None = None):
+def _padded_table(table: np.ndarray) -> np.ndarray:
+    """The float table in its 2D layout: (h * per_row * 4, 4) float32, zero records past the end."""
+    per_row, h = branch_layout(len(table))
+    out = np.zeros((h * per_row, 16), np.float32)
+    out[:len(table)] = table
+    return out.reshape(-1, 4)
+
+
+def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
     """Build the glTF JSON dict and the binary buffer.
 
     Parameters
@@ -195,6 +234,10 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
         After the wind stage (bakes optional).
     bin_uri : str, optional
         URI of an external .bin (``None`` for GLB).
+    compact : bool
+        Weights as normalised UNSIGNED_SHORT, rows as UNSIGNED_SHORT and no float copy of
+        the noise (smaller; Blender 4.2's importer destroys these rows).  Default: FLOAT
+        weights and rows, which every DCC importer keeps.
 
     Returns
     -------
@@ -225,9 +268,8 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
     if ao is not None:
         bark_extra["COLOR_0"] = _color_accessor(b, ao.trunk)
     if wd is not None:
-        bark_extra["_VEGBAKE_WIND_WEIGHTS"] = b.accessor(wd.weights, "VEC4", ctype=UNSIGNED_SHORT,
-                                                         normalized=True)
-        bark_extra["_VEGBAKE_WIND_ROWS"] = _rows_accessor(b, wd.rows)
+        bark_extra["_VEGBAKE_WIND_WEIGHTS"] = _weights_accessor(b, wd.weights, compact)
+        bark_extra["_VEGBAKE_WIND_ROWS"] = _rows_accessor(b, wd.rows, compact)
     big = trunk.n_vertices > 65535
     bark_attrs = standard(trunk, bark_extra)
     bark_idx = b.accessor(trunk.faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,
@@ -244,9 +286,8 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
             extra["COLOR_0"] = _color_accessor(b, ao.leaves_front)
             extra["_VEGBAKE_AO_BACK"] = _color_accessor(b, ao.leaves_back)
         if wd is not None:
-            extra["_VEGBAKE_WIND_WEIGHTS"] = b.accessor(wd.leaf_weights, "VEC4",
-                                                        ctype=UNSIGNED_SHORT, normalized=True)
-            extra["_VEGBAKE_WIND_ROWS"] = _rows_accessor(b, wd.leaf_rows)
+            extra["_VEGBAKE_WIND_WEIGHTS"] = _weights_accessor(b, wd.leaf_weights, compact)
+            extra["_VEGBAKE_WIND_ROWS"] = _rows_accessor(b, wd.leaf_rows, compact)
             extra["_VEGBAKE_LEAF_PIVOT"] = b.accessor(wd.leaf_pivot, "VEC4")
         leaf_attrs = standard(leaves, extra)
         big = leaves.n_vertices > 65535
@@ -265,7 +306,8 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
         "materials": materials,
     }
     if wd is not None:
-        table_acc = b.accessor(wd.table.reshape(-1, 4), "VEC4", target=None)
+        table_acc = b.accessor(_padded_table(wd.table), "VEC4", target=None)
+        per_row, tex_rows = branch_layout(len(wd.table))
         img, scale, offset = branch_texture(wd.table)
         nearest_clamp = b.sampler(NEAREST, NEAREST, CLAMP)
         nearest_repeat = b.sampler(NEAREST, NEAREST, REPEAT)
@@ -280,11 +322,14 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
             "branchesPerLevel": [int((br.level == k).sum()) for k in range(int(br.level.max()) + 1)],
             "height": float(tree.height),
             "branchTable": table_acc,
-            "branchTexture": {"index": branch_tex, "recordsPerRow": RECORDS_PER_ROW,
+            "branchTableLayout": {"width": 4 * per_row, "height": tex_rows,
+                                  "recordsPerRow": per_row},
+            "branchTexture": {"index": branch_tex, "recordsPerRow": per_row,
                               "texelsPerRecord": 4,
                               "scale": [float(x) for x in scale],
                               "offset": [float(x) for x in offset]},
-            "noiseTexture": {"index": noise_tex, "size": int(wd.noise.shape[0]), "channels": 3},
+            "noiseTexture": {"index": noise_tex, "size": int(wd.noise.shape[0]), "channels": 3,
+                             **({} if compact else {"values": _noise_accessor(b, wd.noise)})},
             "attributes": {"weights": "_VEGBAKE_WIND_WEIGHTS", "rows": "_VEGBAKE_WIND_ROWS",
                            "leafPivot": "_VEGBAKE_LEAF_PIVOT",
                            **({"ao": "COLOR_0", "aoBack": "_VEGBAKE_AO_BACK"} if ao is not None else {})},
@@ -305,9 +350,18 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None):
     return doc, bytes(b.blob)
 
 
-def write_glb_bytes(tree: Tree) -> bytes:
+def _noise_accessor(b, codes) -> int:
+    """The decoded noise (``code / 65535 * 2 - 1``) as RGBA32F texels, row-major (S * S, 4),
+    alpha 0: a web engine uploads it as a float texture without decoding a 16-bit PNG."""
+    s = codes.shape[0]
+    vals = np.zeros((s * s, 4), np.float32)
+    vals[:, :3] = (codes.reshape(s * s, -1)[:, :3].astype(np.float64) / 65535.0 * 2.0 - 1.0)
+    return b.accessor(vals, "VEC4", target=None)
+
+
+def write_glb_bytes(tree: Tree, *, compact: bool = False) -> bytes:
     """The whole GLB container as bytes."""
-    doc, blob = gltf_document(tree)
+    doc, blob = gltf_document(tree, compact=compact)
     js = json.dumps(doc, separators=(",", ":")).encode()
     js += b" " * (-len(js) % 4)
     total = 12 + 8 + len(js) + 8 + len(blob)
@@ -315,9 +369,9 @@ def write_glb_bytes(tree: Tree) -> bytes:
             + struct.pack("<I4s", len(blob), b"BIN\x00") + blob)
 
 
-def write_gltf_files(tree: Tree, path: Path) -> dict[Path, bytes]:
+def write_gltf_files(tree: Tree, path: Path, *, compact: bool = False) -> dict[Path, bytes]:
     """``.gltf`` JSON and ``.bin`` as ``{path: bytes}`` (the caller writes them atomically)."""
     path = Path(path)
     bin_path = path.with_suffix(".bin")
-    doc, blob = gltf_document(tree, bin_uri=bin_path.name)
+    doc, blob = gltf_document(tree, bin_uri=bin_path.name, compact=compact)
     return {path: json.dumps(doc, indent=1).encode() + b"\n", bin_path: blob}

@@ -1,0 +1,403 @@
+"""Accuracy metrics of the hierarchy and the wind: against a generator's truth, and without one.
+
+Against the truth (:class:`GroundTruth`, the generator's own bookkeeping, never vegbake's
+choices):
+
+* :func:`hierarchy_scores`: the parent and the level of every *logical* branch (a
+  continuation chain is one logical branch; a continuation that vegbake welds into its parent
+  is fine);
+* :func:`leaf_scores`: the logical branch each leaf is bound to;
+* :func:`true_tear_gaps`: in the numpy wind oracle, how far each child's base ring leaves the
+  point of its *true* parent it grows from, as a fraction of the tree height;
+* :func:`true_stretch`: the animated length of each branch's ring-centre polyline against its
+  rest length.
+
+Without a truth (``vegbake check``): :func:`own_tear_gaps` measures each child's base ring
+against the parent vegbake chose, and :func:`skeleton_stretch` the animated skeleton lengths.
+
+All displacements come from :func:`vegbake.wind.animate.branch_displacement` (the oracle the
+shaders are tested against).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .tree import Tree
+from .wind import animate
+from .wind.params import WindParams
+from .wind.weights import branch_point_weights, chains, data_rows, vertex_weights
+
+__all__ = ["GroundTruth", "logical_branches", "match_branches", "hierarchy_scores",
+           "leaf_scores", "true_tear_gaps", "true_stretch", "own_tear_gaps", "skeleton_stretch",
+           "oracle_params", "CHECK_TIMES"]
+
+#: Times (seconds) at which the wind metrics sample the oracle.
+CHECK_TIMES = (0.0, 1.7, 3.3, 6.1, 9.4, 17.9)
+
+
+@dataclass(frozen=True, eq=False)
+class GroundTruth:
+    """A generator's own record of a tree, in the numbering of the loaded meshes.
+
+    Attributes
+    ----------
+    face_branch : (m,) int64
+        True branch (generator segment) of each trunk triangle.
+    parent : (t,) int64
+        Parent segment of each segment, -1 for a stem.
+    continuation : (t,) bool
+        The segment grows on from its parent's tip as the same logical branch.
+    leaf_face_branch : (ml,) int64 or None
+        Segment that carries each leaf triangle.
+    rings : list of (r, k) int64 arrays or None
+        Trunk vertex indices of each segment's cross-section rings, base ring first.
+    attach : (t,) float64 or None
+        Where each segment grows from its parent: ring coordinate ``i + alpha`` on the
+        parent's rings (NaN for stems).
+    name : str
+    """
+
+    face_branch: np.ndarray
+    parent: np.ndarray
+    continuation: np.ndarray
+    leaf_face_branch: np.ndarray | None = None
+    rings: list | None = None
+    attach: np.ndarray | None = None
+    name: str = ""
+
+    @property
+    def n_segments(self) -> int:
+        return int(len(self.parent))
+
+
+def logical_branches(parent: np.ndarray, continuation: np.ndarray):
+    """Continuation chains as logical branches.
+
+    Parameters
+    ----------
+    parent : (t,) int
+    continuation : (t,) bool
+
+    Returns
+    -------
+    logical : (t,) int64
+        Chain head (first segment) of each segment's chain.
+    logical_parent : (t,) int64
+        Chain head of the chain each chain head grows from (-1 for stems); for a
+        continuation, its own chain head.
+    level : (t,) int64
+        Depth of the segment's logical branch (stems 0).
+    """
+    t = len(parent)
+    logical = np.arange(t)
+    par = np.maximum(parent, 0)
+    for _ in range(t + 1):
+        nxt = np.where(continuation & (parent >= 0), logical[par], np.arange(t))
+        if np.array_equal(nxt, logical):
+            break
+        logical = nxt
+    head_parent = np.where(parent >= 0, logical[par], -1)
+    logical_parent = np.where(continuation, logical, head_parent)
+    level = np.zeros(t, np.int64)
+    for _ in range(t + 1):
+        hp = head_parent[logical]
+        nxt = np.where(hp >= 0, level[np.maximum(hp, 0)] + 1, 0)
+        if np.array_equal(nxt, level):
+            break
+        level = nxt
+    return logical, logical_parent, level
+
+
+def match_branches(tree: Tree, truth: GroundTruth):
+    """Map vegbake's branches to true segments by their triangles.
+
+    Returns
+    -------
+    found_seg : (b,) int64
+        The true segment holding most of the branch's triangles (ties: the lowest).
+    found_first : (b,) int64
+        The true segment nearest the chain head among the branch's triangles.
+    impure : (b,) bool
+        The branch holds triangles of more than one logical branch.
+    """
+    br = tree.branches
+    logical, _, _ = logical_branches(truth.parent, truth.continuation)
+    face_found = br.vertex_branch[tree.trunk.faces[:, 0]]
+    b = br.n_branches
+    t = truth.n_segments
+    pair = face_found * t + truth.face_branch
+    counts = np.bincount(pair, minlength=b * t).reshape(b, t)
+    found_seg = np.argmax(counts, axis=1)
+    present = counts > 0
+    log_present = np.zeros((b, t), bool)
+    rows, segs = np.nonzero(present)
+    log_present[rows, logical[segs]] = True
+    impure = log_present.sum(axis=1) > 1
+    # the segment of a chain nearest its head: chain position by following parents
+    depth = np.zeros(t, np.int64)
+    par = np.maximum(truth.parent, 0)
+    for _ in range(t + 1):
+        nxt = np.where(truth.continuation & (truth.parent >= 0), depth[par] + 1, 0)
+        if np.array_equal(nxt, depth):
+            break
+        depth = nxt
+    key = np.where(present, depth[None, :], np.iinfo(np.int64).max)
+    found_first = np.argmin(key, axis=1)
+    return found_seg, found_first, impure
+
+
+def hierarchy_scores(tree: Tree, truth: GroundTruth) -> dict:
+    """Parent and level of every logical branch against the truth.
+
+    A logical branch counts as right when every vegbake branch that holds its triangles has
+    the right parent: the one holding the chain head must hang from the true parent's
+    logical branch, the others (continuation pieces) from the same logical branch.
+
+    Returns
+    -------
+    dict
+        ``n_logical``, ``parent_right``, ``level_right`` (counts of logical branches),
+        ``parent_frac``, ``level_frac``, ``impure`` (vegbake branches mixing logical
+        branches), ``missing`` (logical branches vegbake has no branch for), and
+        ``wrong_parent`` / ``wrong_level``: lists of true chain heads.
+    """
+    br = tree.branches
+    logical, logical_parent, tlevel = logical_branches(truth.parent, truth.continuation)
+    found_seg, found_first, impure = match_branches(tree, truth)
+    flog = logical[found_first]
+    is_head = ~truth.continuation[found_first] | (truth.parent[found_first] < 0)
+    expected = np.where(is_head, logical_parent[found_first], flog)
+    fpar = br.parent
+    actual = np.where(fpar >= 0, flog[np.maximum(fpar, 0)], -1)
+    ok_parent = (actual == expected) & ~impure
+    ok_level = (br.level == tlevel[found_first]) & ~impure
+    heads = np.unique(logical)
+    bad_p = np.zeros(truth.n_segments, bool)
+    bad_l = np.zeros(truth.n_segments, bool)
+    np.logical_or.at(bad_p, flog, ~ok_parent)
+    np.logical_or.at(bad_l, flog, ~ok_level)
+    covered = np.zeros(truth.n_segments, bool)
+    covered[flog] = True
+    missing = heads[~covered[heads]]
+    bad_p[missing] = True
+    bad_l[missing] = True
+    n = len(heads)
+    wp = heads[bad_p[heads]]
+    wl = heads[bad_l[heads]]
+    return {
+        "n_logical": int(n), "n_found": int(br.n_branches),
+        "parent_right": int(n - len(wp)), "level_right": int(n - len(wl)),
+        "parent_frac": float((n - len(wp)) / max(n, 1)),
+        "level_frac": float((n - len(wl)) / max(n, 1)),
+        "impure": int(impure.sum()), "missing": int(len(missing)),
+        "wrong_parent": [int(x) for x in wp], "wrong_level": [int(x) for x in wl],
+    }
+
+
+def leaf_scores(tree: Tree, truth: GroundTruth) -> dict:
+    """The logical branch each leaf is bound to, against the truth.
+
+    A leaf is a connected component of the leaves mesh (vegbake's leaf); its true branch is
+    the one that carries its first triangle.
+
+    Returns
+    -------
+    dict
+        ``n_leaves``, ``leaf_right`` and ``leaf_frac``.
+    """
+    w = tree.wind
+    if tree.leaves is None or w is None or truth.leaf_face_branch is None \
+            or not len(w.leaf_branch):
+        return {"n_leaves": 0, "leaf_right": 0, "leaf_frac": 1.0}
+    logical, _, _ = logical_branches(truth.parent, truth.continuation)
+    _, found_first, _ = match_branches(tree, truth)
+    leaf_of_face = w.leaf_of_vertex[tree.leaves.faces[:, 0]]
+    n_leaf = len(w.leaf_branch)
+    first_face = np.full(n_leaf, -1, np.int64)
+    first_face[leaf_of_face[::-1]] = np.arange(len(leaf_of_face))[::-1]
+    have = first_face >= 0
+    true_b = logical[truth.leaf_face_branch[first_face[have]]]
+    got = logical[found_first[w.leaf_branch[have]]]
+    right = int((true_b == got).sum())
+    n = int(have.sum())
+    return {"n_leaves": n, "leaf_right": right, "leaf_frac": float(right / max(n, 1))}
+
+
+def oracle_params(tree: Tree, strength: float = 3.0, params: WindParams | None = None):
+    """Resolved wind parameters at ``strength`` for the oracle."""
+    import dataclasses
+
+    p = params if params is not None else WindParams()
+    return dataclasses.replace(p, strength=float(strength)).resolved(tree.height)
+
+
+def _displace(tree: Tree, weights, rows, params: WindParams, t: float):
+    w = tree.wind
+    return animate.branch_displacement(weights, rows, w.packed, animate.decode_noise(w.noise),
+                                       params, t, w.levels)
+
+
+def _ring_displacement(disp, rings, seg, coord):
+    """Mean displacement of ``seg``'s rings, interpolated at ring coordinate ``coord``."""
+    r = rings[seg]
+    i = int(np.clip(np.floor(coord), 0, len(r) - 1))
+    j = min(i + 1, len(r) - 1)
+    a = float(np.clip(coord - i, 0.0, 1.0))
+    return (1 - a) * disp[r[i]].mean(axis=0) + a * disp[r[j]].mean(axis=0)
+
+
+def true_tear_gaps(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
+                   times=CHECK_TIMES, params: WindParams | None = None) -> np.ndarray:
+    """Worst gap of each segment's base ring from its true parent, over ``times``.
+
+    The base ring's vertices are displaced by the oracle with the weights vegbake gave them;
+    the parent's point is the displacement of the true parent's rings interpolated at the
+    true attachment.  With translation-only sway a ring moves as one, so this is the tear
+    a viewer sees at the joint.
+
+    Returns
+    -------
+    (t,) float64
+        Gap as a fraction of the tree height; 0 for stems.
+    """
+    w = tree.wind
+    p = oracle_params(tree, strength, params)
+    h = max(tree.height, 1e-12)
+    gaps = np.zeros(truth.n_segments)
+    kids = np.nonzero(truth.parent >= 0)[0]
+    for t in times:
+        d = _displace(tree, w.weights, w.rows, p, t)
+        for c in kids:
+            base = truth.rings[c][0]
+            target = _ring_displacement(d, truth.rings, truth.parent[c], truth.attach[c])
+            g = float(np.linalg.norm(d[base] - target, axis=1).max())
+            gaps[c] = max(gaps[c], g / h)
+    return gaps
+
+
+def _polyline_length(points):
+    return np.linalg.norm(np.diff(points, axis=-2), axis=-1).sum(axis=-1)
+
+
+def true_stretch(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
+                 times=CHECK_TIMES, params: WindParams | None = None) -> np.ndarray:
+    """Worst relative length change of each segment's ring-centre polyline.
+
+    Returns
+    -------
+    (t,) float64
+        ``max_t |L(t) / L0 - 1|`` per segment.
+    """
+    w = tree.wind
+    p = oracle_params(tree, strength, params)
+    pos = tree.trunk.positions
+    out = np.zeros(truth.n_segments)
+    rest = [pos[r].mean(axis=1) for r in truth.rings]
+    l0 = np.array([_polyline_length(c) for c in rest])
+    for t in times:
+        d = _displace(tree, w.weights, w.rows, p, t)
+        moved = pos + d
+        lt = np.array([_polyline_length(moved[r].mean(axis=1)) for r in truth.rings])
+        out = np.maximum(out, np.abs(lt / np.maximum(l0, 1e-12) - 1.0))
+    return out
+
+
+def _chain_tables(tree: Tree):
+    br = tree.branches
+    root, offset, chain_length = chains(br)
+    row_of_branch, _ = data_rows(br, root)
+    _, _, level_length, att, brow = vertex_weights(br, root, offset, chain_length, row_of_branch)
+    return offset, att, brow, level_length
+
+
+def own_tear_gaps(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
+                  params: WindParams | None = None):
+    """Worst gap of each branch's base ring from the parent vegbake chose (no truth needed).
+
+    The base ring is the branch's vertices within 2 % of its length (at least one radius)
+    of its base; the parent's point is the one at ``attach_s`` on the parent's skeleton.
+
+    Returns
+    -------
+    gap : (b,) float64
+        Fraction of the tree height; 0 for stems.
+    where : (b, 3) float64
+        Rest position of the worst base vertex of each branch.
+    time : (b,) float64
+        Time of the worst gap.
+    """
+    br = tree.branches
+    w = tree.wind
+    p = oracle_params(tree, strength, params)
+    h = max(tree.height, 1e-12)
+    offset, att, brow, level_length = _chain_tables(tree)
+    kids = np.nonzero(br.parent >= 0)[0]
+    gap = np.zeros(br.n_branches)
+    where = br.base.copy()
+    when = np.zeros(br.n_branches)
+    if not len(kids):
+        return gap, where, when
+    vb = br.vertex_branch
+    smin = np.full(br.n_branches, np.inf)
+    np.minimum.at(smin, vb, br.vertex_s)
+    band = np.maximum(0.02 * br.length, br.radius)
+    base_v = np.nonzero(br.vertex_s <= smin[vb] + band[vb])[0]
+    base_v = base_v[br.parent[vb[base_v]] >= 0]
+    pw, pr = branch_point_weights(br, br.parent[kids], br.attach_s[kids], offset, att, brow,
+                                  level_length)
+    slot = np.full(br.n_branches, -1, np.int64)
+    slot[kids] = np.arange(len(kids))
+    for t in times:
+        dv = _displace(tree, w.weights[base_v], w.rows[base_v], p, t)
+        dp = _displace(tree, pw, pr, p, t)
+        g = np.linalg.norm(dv - dp[slot[vb[base_v]]], axis=1) / h
+        worst = np.zeros(br.n_branches)
+        arg = np.full(br.n_branches, -1, np.int64)
+        order = np.lexsort((g, vb[base_v]))
+        last = np.r_[np.nonzero(np.diff(vb[base_v][order]))[0], len(order) - 1]
+        bsel = vb[base_v][order][last]
+        worst[bsel] = g[order][last]
+        arg[bsel] = base_v[order][last]
+        better = worst > gap
+        gap = np.where(better, worst, gap)
+        when = np.where(better, t, when)
+        upd = better & (arg >= 0)
+        where[upd] = tree.trunk.positions[arg[upd]]
+    return gap, where, when
+
+
+def skeleton_stretch(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
+                     params: WindParams | None = None):
+    """Worst relative length change of each branch's skeleton in the oracle (no truth needed).
+
+    Each skeleton point is displaced with the weights a trunk vertex there has.
+
+    Returns
+    -------
+    stretch : (b,) float64
+        ``max_t |L(t) / L0 - 1|``.
+    time : (b,) float64
+        Time of the worst stretch.
+    """
+    br = tree.branches
+    p = oracle_params(tree, strength, params)
+    offset, att, brow, level_length = _chain_tables(tree)
+    b, k = br.skeleton_s.shape
+    branch = np.repeat(np.arange(b), k)
+    s = br.skeleton_s.reshape(-1)
+    pw, pr = branch_point_weights(br, branch, s, offset, att, brow, level_length)
+    pts = br.skeleton.reshape(-1, 3)
+    l0 = _polyline_length(br.skeleton)
+    out = np.zeros(b)
+    when = np.zeros(b)
+    for t in times:
+        d = _displace(tree, pw, pr, p, t)
+        lt = _polyline_length((pts + d).reshape(b, k, 3))
+        st = np.abs(lt / np.maximum(l0, 1e-12) - 1.0)
+        better = st > out
+        out = np.where(better, st, out)
+        when = np.where(better, t, when)
+    return out, when

@@ -18,6 +18,7 @@ COMMANDS = {
     "example": "vegbake.cli.example:example",
     "inspect": "vegbake.cli.inspect:inspect_cmd",
     "leaf": "vegbake.cli.leaf:leaf",
+    "shaders": "vegbake.cli.shaders:shaders_cmd",
     "view": "vegbake.cli.view:view",
 }
 

@@ -19,6 +19,7 @@ COMMANDS = {
     "inspect": "vegbake.cli.inspect:inspect_cmd",
     "leaf": "vegbake.cli.leaf:leaf",
     "shaders": "vegbake.cli.shaders:shaders_cmd",
+    "stale": "vegbake.cli.stale:stale",
     "view": "vegbake.cli.view:view",
 }
 

@@ -298,7 +298,7 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
         ext_used += [u for u in used if u not in ext_used]
         prims.append({"attributes": leaf_attrs, "indices": leaf_idx, "material": 1, "mode": 4})
     doc = {
-        "asset": {"version": "2.0", "generator": f"vegbake {__version__}"},
+        "asset": _asset(tree),
         "scene": 0,
         "scenes": [{"name": "tree", "nodes": [0]}],
         "nodes": [{"name": "tree", "mesh": 0}],
@@ -348,6 +348,14 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
         buf["uri"] = bin_uri
     doc["buffers"] = [buf]
     return doc, bytes(b.blob)
+
+
+def _asset(tree: Tree) -> dict:
+    """The asset object; the build stamp (vegbake/stamp.py) goes in its extras."""
+    asset = {"version": "2.0", "generator": f"vegbake {__version__}"}
+    if tree.meta.get("build_stamp") is not None:
+        asset["extras"] = {"vegbake_build": tree.meta["build_stamp"]}
+    return asset
 
 
 def _noise_accessor(b, codes) -> int:

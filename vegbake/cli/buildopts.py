@@ -1,0 +1,78 @@
+"""The options that decide a build's bytes, shared by ``build``, ``batch`` and ``stale``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..errors import OptionsError
+
+__all__ = ["build_options", "job_from_options", "BUILD_OPTION_NAMES"]
+
+#: Parameter names :func:`build_options` adds (``job_from_options`` takes them).
+BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_size", "no_ao",
+                      "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "seed")
+
+
+def build_options(f):
+    """Decorate a command with the build options (in ``vegbake build --help`` order)."""
+    opts = [
+        click.option("--trunk", default=None,
+                     help="Name of the trunk object (default: by name/material)."),
+        click.option("--leaves", default=None, help="Name of the leaves object."),
+        click.option("--up-axis", type=click.Choice(["Y", "Z", "y", "z"]), default="Y",
+                     show_default=True, help="Up axis of the input (Z for Z-up exports)."),
+        click.option("--scale", type=float, default=1.0, show_default=True,
+                     help="Multiply positions."),
+        click.option("--config", type=click.Path(path_type=Path), default=None,
+                     help="TOML file with a [wind] table of artist parameters."),
+        click.option("--noise-size", type=int, default=128, show_default=True,
+                     help="Side of the tiling wind-noise texture."),
+        click.option("--no-ao", is_flag=True, help="Skip the ambient-occlusion bake."),
+        click.option("--no-hl2", is_flag=True, help="Skip the leaf texture set / HL2 bake."),
+        click.option("--leaf", "leaf_dir", type=click.Path(path_type=Path), default=None,
+                     help="Reuse a baked leaf set (from `vegbake leaf make/bake`)."),
+        click.option("--leaf-size", type=int, default=512, show_default=True,
+                     help="Side of the procedural leaf textures."),
+        click.option("--ao-rays", type=int, default=None, help="AO rays per vertex."),
+        click.option("--compact", is_flag=True,
+                     help="16-bit wind weights/rows, no float noise copy: smaller, for engines "
+                          "that load the file directly (Blender 4.2's importer destroys 16-bit "
+                          "rows)."),
+        click.option("--seed", type=int, default=0, show_default=True,
+                     help="Seed for every random choice (same seed, same bytes)."),
+    ]
+    for opt in reversed(opts):
+        f = opt(f)
+    return f
+
+
+def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
+                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, stage: str = "build"):
+    """Check the build options and turn them into a :class:`vegbake.job.BuildJob`.
+
+    Raises
+    ------
+    OptionsError
+        A value out of range (one line with the fix), or an unreadable config.
+    """
+    from ..bake.stages import BakeOptions
+    from ..io.load import LoadOptions
+    from ..job import BuildJob
+    from ..wind.params import WindParams, read_config
+    from ..wind.stage import WindOptions
+
+    if scale <= 0 or scale != scale:
+        raise OptionsError(f"--scale must be > 0, got {scale}", stage=stage, fix="pass --scale 0.01")
+    if ao_rays is not None and ao_rays < 1:
+        raise OptionsError(f"--ao-rays must be >= 1, got {ao_rays}", stage=stage,
+                           fix="pass --ao-rays 64")
+    params = read_config(config) if config is not None else WindParams()
+    return BuildJob(
+        load=LoadOptions(trunk=trunk, leaves=leaves, up_axis=up_axis.upper(), scale=scale),
+        wind=WindOptions(noise_size=noise_size, params=params),
+        bake=BakeOptions(ao=not no_ao, hl2=not no_hl2,
+                         leaf_dir=str(leaf_dir) if leaf_dir else None, leaf_size=leaf_size,
+                         ao_rays=ao_rays),
+        seed=seed, fmt=fmt, compact=bool(compact), config=str(config) if config is not None else None)

@@ -1,0 +1,137 @@
+"""One build as a value: the options of every stage, and the function that runs it.
+
+``vegbake build`` and every ``vegbake batch`` task go through :func:`run_job`, so a batch
+output is the bytes a serial build writes.  A :class:`BuildJob` is a frozen dataclass of
+plain values: it pickles to a Dask worker unchanged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .bake.stages import BakeOptions
+from .hierarchy.stage import HierarchyOptions
+from .io.inputs import build_inputs
+from .io.load import LoadOptions
+from .wind.stage import WindOptions
+
+__all__ = ["BuildJob", "run_job", "output_paths"]
+
+
+@dataclass(frozen=True)
+class BuildJob:
+    """Everything but the input and output paths that decides a build's bytes.
+
+    Attributes
+    ----------
+    load, hier, wind, bake : stage options
+    seed : int
+    fmt : str
+        ``"glb"`` or ``"gltf"``.
+    compact : bool
+        The 16-bit wind encodings (docs/format.md, "Encodings").
+    config : str, optional
+        The ``--config`` TOML the wind parameters came from (an input: hashed, in the depfile).
+    """
+
+    load: LoadOptions = field(default_factory=LoadOptions)
+    hier: HierarchyOptions = field(default_factory=HierarchyOptions)
+    wind: WindOptions = field(default_factory=WindOptions)
+    bake: BakeOptions = field(default_factory=BakeOptions)
+    seed: int = 0
+    fmt: str = "glb"
+    compact: bool = False
+    config: str | None = None
+
+    def inputs(self, source) -> list[Path]:
+        """Every file a build of ``source`` with this job reads."""
+        return build_inputs(source, config=self.config, leaf_dir=self.bake.leaf_dir)
+
+    def options(self) -> dict:
+        """The normalised options: JSON values, defaults filled in, sorted keys, and options
+        that cannot change the output dropped (``leaf_size`` when a leaf set is reused or the
+        HL2 bake is off, ``ao_rays`` when AO is off).  Paths are not options: the config and
+        the leaf set are inputs, hashed in the stamp."""
+        bake = dataclasses.asdict(self.bake)
+        bake["leaf_set"] = bake.pop("leaf_dir") is not None
+        if bake["leaf_set"] or not bake["hl2"]:
+            bake.pop("leaf_size")
+        if not bake["ao"]:
+            bake.pop("ao_rays")
+        load = dataclasses.asdict(self.load)
+        load["up_axis"] = str(load["up_axis"]).upper()
+        load["scale"] = float(load["scale"])
+        wind = dataclasses.asdict(self.wind)
+        return _jsonable({"bake": bake, "compact": bool(self.compact), "format": self.fmt, "hierarchy": dataclasses.asdict(self.hier),
+                          "load": load, "seed": int(self.seed), "wind": wind})
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(v[k]) for k in sorted(v)}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, float):
+        return float(v)
+    if hasattr(v, "item"):  # numpy scalar
+        return v.item()
+    return v
+
+
+def output_paths(output: Path, fmt: str) -> list[Path]:
+    """The files a build writes: the glb, or the .gltf and its .bin."""
+    output = Path(output)
+    return [output] if fmt == "glb" else [output, output.with_suffix(".bin")]
+
+
+def run_job(source, output, job: BuildJob, ctx, *, depfile=None) -> dict:
+    """Build ``source`` into ``output`` (atomically) with the build stamp; return the report.
+
+    Parameters
+    ----------
+    source, output : str or Path
+    job : BuildJob
+    ctx : vegbake.pipeline.Context
+    depfile : str or Path, optional
+        Also write a make depfile listing every input read.
+
+    Returns
+    -------
+    dict
+        ``input``, ``output``, ``files`` ({path: bytes}), ``seconds``, ``times``, ``counts``,
+        ``warnings`` ([{stage, message, count}]) and ``inputs`` (the files read).
+
+    Raises
+    ------
+    vegbake.errors.VegbakeError
+        Bad input or options (one line); nothing is written then.
+    """
+    from .cli.build import build_tree, export_tree
+    from .io.depfile import depfile_text
+    from .io.files import atomic_write_bytes
+    from .stamp import make_stamp
+
+    source, output = Path(source), Path(output)
+    t0 = time.perf_counter()
+    inputs = job.inputs(source)
+    if not source.is_file():  # let the loader give its one-line error
+        stamp = None
+    else:
+        stamp = make_stamp(output, source, inputs, job.options(), config=job.config,
+                           leaf_dir=job.bake.leaf_dir)
+    ctx.seed = job.seed
+    tree = build_tree(source, load=job.load, hier=job.hier, wind_opts=job.wind, bake=job.bake,
+                      ctx=ctx)
+    tree = tree.replace(meta={**tree.meta, "build_stamp": stamp})
+    written = export_tree(tree, output, job.fmt, ctx, compact=job.compact)
+    if depfile is not None:
+        atomic_write_bytes(depfile, depfile_text(output_paths(output, job.fmt), inputs).encode(),
+                           stage="build")
+    return {"input": str(source), "output": str(output), "files": written,
+            "seconds": time.perf_counter() - t0, "times": dict(ctx.times),
+            "counts": dict(ctx.counts), "inputs": [str(p) for p in inputs],
+            "warnings": [{"stage": s, "message": m, "count": n}
+                         for (s, m), n in ctx.warnings.items()]}

@@ -268,7 +268,9 @@ def test_permission_denied_on_open(tmp_path, monkeypatch):
     def deny(*args, **kwargs):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr("builtins.open", deny)
+    from vegbake.io import source as source_mod
+
+    monkeypatch.setattr(source_mod.os, "open", deny)
     with pytest.raises(InputError) as ei:
         load(path)
     assert_one_line_error(ei, InputError, path, "permission")

@@ -1,0 +1,544 @@
+"""A conforming glTF 2.0 data reader: container, buffers, accessors, primitives, scene graph.
+
+Shared by the loader (:mod:`vegbake.io.gltf_read`) and the viewer.  It reads what the
+glTF 2.0 specification allows for geometry, or refuses with one line:
+
+- GLB (version 2, JSON + BIN chunks) and .gltf with data: URIs or external buffers;
+- accessors with any component type, byte stride and offset, ``normalized`` integers
+  (spec §3.11 decoding), ``sparse`` substitution (with or without a base bufferView);
+- ``KHR_mesh_quantization`` (integer positions, normals, UVs: plain accessor decoding
+  plus the node transform, which the loader applies);
+- ``EXT_meshopt_compression`` bufferViews, decoded with the ``meshoptimizer`` package
+  (ATTRIBUTES/TRIANGLES/INDICES, filters NONE/OCTAHEDRAL/QUATERNION/EXPONENTIAL);
+- primitive modes TRIANGLES, TRIANGLE_STRIP and TRIANGLE_FAN (points and lines are
+  reported as such);
+- the scene graph: each mesh instance with its world matrix (``matrix`` or TRS), cycles
+  refused.
+
+Every index and byte range is bounds checked: a hostile file gives :class:`InputError`
+or :class:`InvalidMeshError`, never an ``IndexError`` or a silent read past a buffer.
+
+Example
+-------
+>>> doc = GltfData.open("tree.glb")                  # doctest: +SKIP
+>>> for inst in doc.mesh_instances():                # doctest: +SKIP
+...     for prim in doc.json["meshes"][inst.mesh]["primitives"]:
+...         pos = doc.accessor(prim["attributes"]["POSITION"], as_float=True)
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import math
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError, InvalidMeshError
+from .source import read_bytes, short
+
+__all__ = ["GltfData", "MeshInstance", "COMPONENT_DTYPES", "TYPE_WIDTHS",
+           "GEOMETRY_EXTENSIONS", "triangles_from_mode", "normalized_to_float",
+           "node_local_matrix"]
+
+#: componentType -> numpy dtype (little endian).
+COMPONENT_DTYPES = {5120: np.dtype("<i1"), 5121: np.dtype("<u1"), 5122: np.dtype("<i2"),
+                    5123: np.dtype("<u2"), 5125: np.dtype("<u4"), 5126: np.dtype("<f4")}
+#: accessor type -> components.
+TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+#: Required extensions that change geometry decoding and that this module honours.
+GEOMETRY_EXTENSIONS = ("KHR_mesh_quantization", "EXT_meshopt_compression")
+
+_GLB_MAGIC = 0x46546C67
+_CHUNK_JSON = 0x4E4F534A
+_CHUNK_BIN = 0x004E4942
+_MODES = {0: "POINTS", 1: "LINES", 2: "LINE_LOOP", 3: "LINE_STRIP", 4: "TRIANGLES",
+          5: "TRIANGLE_STRIP", 6: "TRIANGLE_FAN"}
+_FIX = "re-export the file, or check it with the Khronos glTF validator"
+
+
+def normalized_to_float(arr: np.ndarray) -> np.ndarray:
+    """Decode normalized integers as glTF 2.0 §3.11 says: ``c / max`` (signed: clamped at -1).
+
+    Parameters
+    ----------
+    arr : (n, k) integer array
+
+    Returns
+    -------
+    (n, k) float64
+    """
+    info = np.iinfo(arr.dtype)
+    out = arr.astype(np.float64) / float(info.max)
+    if info.min < 0:
+        np.maximum(out, -1.0, out=out)
+    return out
+
+
+def triangles_from_mode(indices: np.ndarray, mode: int) -> np.ndarray | None:
+    """(t, 3) triangles of a primitive's index list, or ``None`` for points and lines.
+
+    TRIANGLE_STRIP keeps every triangle front facing (odd ones swap their first two
+    corners, spec §3.7.2.1); TRIANGLE_FAN is ``(0, i, i + 1)``.
+    """
+    idx = np.asarray(indices, np.int64).reshape(-1)
+    if mode == 4:
+        n = len(idx) - len(idx) % 3
+        return idx[:n].reshape(-1, 3)
+    if mode == 5:
+        if len(idx) < 3:
+            return np.zeros((0, 3), np.int64)
+        i = np.arange(len(idx) - 2)
+        odd = (i % 2) == 1
+        a = np.where(odd, idx[i + 1], idx[i])
+        b = np.where(odd, idx[i], idx[i + 1])
+        return np.stack([a, b, idx[i + 2]], axis=1)
+    if mode == 6:
+        if len(idx) < 3:
+            return np.zeros((0, 3), np.int64)
+        i = np.arange(1, len(idx) - 1)
+        return np.stack([np.full(len(i), idx[0]), idx[i], idx[i + 1]], axis=1)
+    return None
+
+
+def _number_list(value, n, what, name):
+    if not isinstance(value, list) or len(value) != n or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+            for x in value):
+        raise InvalidMeshError(f"{what} must be {n} finite numbers", stage="load", path=name,
+                               fix=_FIX)
+    return np.asarray(value, np.float64)
+
+
+def node_local_matrix(node: dict, name: str = "") -> np.ndarray:
+    """(4, 4) local matrix of a node: ``matrix`` (column major) or T * R * S."""
+    if "matrix" in node:
+        return _number_list(node["matrix"], 16, "node.matrix", name).reshape(4, 4).T
+    t = _number_list(node.get("translation", [0, 0, 0]), 3, "node.translation", name)
+    x, y, z, w = _number_list(node.get("rotation", [0, 0, 0, 1]), 4, "node.rotation", name)
+    s = _number_list(node.get("scale", [1, 1, 1]), 3, "node.scale", name)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if norm > 0:
+        x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    rot = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    m = np.eye(4)
+    m[:3, :3] = rot * s[None, :]
+    m[:3, 3] = t
+    return m
+
+
+@dataclass(frozen=True)
+class MeshInstance:
+    """One use of a mesh in the scene: node index, mesh index, world matrix (4, 4)."""
+
+    node: int
+    mesh: int
+    matrix: np.ndarray
+    name: str
+
+
+class GltfData:
+    """A parsed glTF file: its JSON and bounds-checked access to its binary data.
+
+    Parameters
+    ----------
+    document : dict
+        The glTF JSON.
+    glb_bin : bytes or None
+        The GLB BIN chunk.
+    base : Path or None
+        Directory external URIs are relative to (``None``: external URIs are refused).
+    name : str
+        File name for error messages.
+    stage : str
+        Stage name for error messages.
+    """
+
+    def __init__(self, document: dict, glb_bin: bytes | None = None, base: Path | None = None,
+                 name: str = "", stage: str = "load"):
+        if not isinstance(document, dict):
+            raise InputError("the glTF JSON is not an object", stage=stage, path=name, fix=_FIX)
+        self.json = document
+        self.bin = glb_bin
+        self.base = base
+        self.name = name
+        self.stage = stage
+        self._buffers: dict = {}
+        self._views: dict = {}
+
+    # ------------------------------------------------------------------ container
+
+    @classmethod
+    def open(cls, path, stage: str = "load") -> "GltfData":
+        """Read a ``.glb`` or ``.gltf`` file (the container is told by its first bytes)."""
+        path = Path(path)
+        data = read_bytes(path, stage=stage)
+        return cls.from_bytes(data, base=path.parent, name=str(path), stage=stage)
+
+    @classmethod
+    def from_bytes(cls, data: bytes, base: Path | None = None, name: str = "",
+                   stage: str = "load") -> "GltfData":
+        """Parse GLB or glTF JSON bytes."""
+        if data[:4] == b"glTF":
+            doc, blob = _parse_glb(data, name, stage)
+        else:
+            try:
+                text = data.decode("utf-8-sig")
+                doc = json.loads(text)
+            except (UnicodeDecodeError, ValueError) as exc:
+                raise InputError(f"not a readable glTF file (not GLB, and not JSON: {short(exc)})",
+                                 stage=stage, path=name, fix=_FIX) from None
+            blob = None
+        version = str((doc.get("asset") or {}).get("version", "")) if isinstance(doc, dict) else ""
+        if isinstance(doc, dict) and not version.startswith("2"):
+            raise InputError(f"glTF version {version or '(missing)'!r} is not supported "
+                             "(vegbake reads glTF 2.0)", stage=stage, path=name,
+                             fix="export as glTF 2.0")
+        return cls(doc, blob, base, name, stage)
+
+    def _bad(self, message: str) -> InvalidMeshError:
+        return InvalidMeshError(message, stage=self.stage, path=self.name, fix=_FIX)
+
+    def _list(self, key: str) -> list:
+        value = self.json.get(key, [])
+        if not isinstance(value, list):
+            raise self._bad(f"'{key}' must be an array")
+        return value
+
+    def item(self, key: str, index, what: str | None = None) -> dict:
+        """``json[key][index]`` with its index and type checked."""
+        items = self._list(key)
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(items):
+            raise self._bad(f"{what or key} index {index!r} is out of range "
+                            f"(the file has {len(items)} {key})")
+        value = items[index]
+        if not isinstance(value, dict):
+            raise self._bad(f"{key}[{index}] is not an object")
+        return value
+
+    def required_extensions(self) -> list:
+        req = self.json.get("extensionsRequired", [])
+        return [str(e) for e in req] if isinstance(req, list) else []
+
+    def refuse_required(self, honoured) -> None:
+        """One-line :class:`InputError` if ``extensionsRequired`` names one not in ``honoured``.
+
+        ``honoured`` holds names, or prefixes ending in ``*`` (``"KHR_materials_*"``).
+        """
+        def ok(ext):
+            return any(ext == h or (h.endswith("*") and ext.startswith(h[:-1])) for h in honoured)
+
+        bad = [e for e in self.required_extensions() if not ok(e)]
+        if bad:
+            raise InputError(f"requires glTF extension{'s' if len(bad) > 1 else ''} "
+                             f"{', '.join(bad)}, which vegbake cannot read", stage=self.stage,
+                             path=self.name, fix="export without "
+                             f"{'them' if len(bad) > 1 else 'it'} (vegbake reads "
+                             f"{', '.join(GEOMETRY_EXTENSIONS)})")
+
+    # ------------------------------------------------------------------ bytes
+
+    def buffer(self, index: int) -> bytes:
+        """The bytes of buffer ``index`` (GLB chunk, data: URI or external file)."""
+        if index in self._buffers:
+            return self._buffers[index]
+        buf = self.item("buffers", index, "buffer")
+        uri = buf.get("uri")
+        length = buf.get("byteLength")
+        if isinstance(length, bool) or not isinstance(length, int) or length < 0:
+            raise self._bad(f"buffer {index} has no valid byteLength")
+        if uri is None:
+            if (buf.get("extensions") or {}).get("EXT_meshopt_compression", {}).get("fallback"):
+                data = b""  # placeholder of a meshopt file: only compressed views point here
+                length = 0
+            elif index != 0 or self.bin is None:
+                raise self._bad(f"buffer {index} has no uri and there is no GLB BIN chunk")
+            else:
+                data = self.bin
+        elif not isinstance(uri, str):
+            raise self._bad(f"buffer {index} uri is not a string")
+        elif uri.startswith("data:"):
+            head, _, payload = uri.partition(",")
+            if not head.endswith(";base64"):
+                raise self._bad(f"buffer {index} data: URI is not base64")
+            try:
+                data = base64.b64decode(payload, validate=True)
+            except (binascii.Error, ValueError):
+                raise self._bad(f"buffer {index} data: URI is not valid base64") from None
+        else:
+            if self.base is None:
+                raise self._bad(f"buffer {index} points at an external file {uri!r}")
+            from urllib.parse import unquote
+
+            target = self.base / unquote(uri)
+            data = read_bytes(target, stage=self.stage)
+        if len(data) < length:
+            raise self._bad(f"buffer {index} holds {len(data)} bytes, its byteLength says "
+                            f"{length}")
+        self._buffers[index] = data
+        return data
+
+    def _range(self, data: bytes, offset, length, what: str) -> bytes:
+        for v, label in ((offset, "byteOffset"), (length, "byteLength")):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise self._bad(f"{what} {label} {v!r} is invalid")
+        if offset + length > len(data):
+            raise self._bad(f"{what} reads bytes {offset}..{offset + length} of a "
+                            f"{len(data)}-byte buffer")
+        return data[offset:offset + length]
+
+    def view(self, index: int) -> bytes:
+        """The bytes of bufferView ``index``; ``EXT_meshopt_compression`` views are decoded."""
+        if index in self._views:
+            return self._views[index]
+        bv = self.item("bufferViews", index, "bufferView")
+        ext = (bv.get("extensions") or {}).get("EXT_meshopt_compression")
+        if ext is not None:
+            data = self._meshopt_view(index, ext)
+        else:
+            data = self._range(self.buffer(bv.get("buffer")), bv.get("byteOffset", 0),
+                               bv.get("byteLength"), f"bufferView {index}")
+        self._views[index] = data
+        return data
+
+    def _meshopt_view(self, index: int, ext: dict) -> bytes:
+        if not isinstance(ext, dict):
+            raise self._bad(f"bufferView {index} EXT_meshopt_compression is not an object")
+        src = self._range(self.buffer(ext.get("buffer")), ext.get("byteOffset", 0),
+                          ext.get("byteLength"), f"bufferView {index} (meshopt)")
+        count, stride = ext.get("count"), ext.get("byteStride")
+        mode, filt = ext.get("mode"), ext.get("filter", "NONE")
+        for v, label in ((count, "count"), (stride, "byteStride")):
+            if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+                raise self._bad(f"bufferView {index} meshopt {label} {v!r} is invalid")
+        if count * stride > (1 << 31):
+            raise self._bad(f"bufferView {index} meshopt data would be {count * stride} bytes")
+        try:
+            import meshoptimizer as mo
+        except ImportError:  # pragma: no cover - declared dependency
+            raise InputError("uses EXT_meshopt_compression and the meshoptimizer package is "
+                             "not installed", stage=self.stage, path=self.name,
+                             fix="pip install meshoptimizer") from None
+        try:
+            if mode == "ATTRIBUTES":
+                if stride % 4 or stride > 256:
+                    raise self._bad(f"bufferView {index} meshopt ATTRIBUTES byteStride {stride} "
+                                    "must be a multiple of 4 up to 256")
+                out = mo.decode_vertex_buffer(count, stride, src, dtype=np.dtype((np.void, stride)))
+                raw = np.frombuffer(out.tobytes(), np.uint8).copy()
+                if filt == "OCTAHEDRAL":
+                    raw = mo.decode_filter_oct(raw, count, stride)
+                elif filt == "QUATERNION":
+                    raw = mo.decode_filter_quat(raw, count, stride)
+                elif filt == "EXPONENTIAL":
+                    raw = mo.decode_filter_exp(raw, count, stride)
+                elif filt not in ("NONE", None):
+                    raise self._bad(f"bufferView {index} meshopt filter {filt!r} is unknown")
+                return raw.tobytes()
+            if mode in ("TRIANGLES", "INDICES"):
+                if stride not in (2, 4):
+                    raise self._bad(f"bufferView {index} meshopt index byteStride must be 2 or 4")
+                fn = mo.decode_index_buffer if mode == "TRIANGLES" else mo.decode_index_sequence
+                idx = fn(count, stride, src)
+                return idx.astype("<u2" if stride == 2 else "<u4").tobytes()
+        except (RuntimeError, ValueError) as exc:
+            if isinstance(exc, InvalidMeshError):
+                raise
+            raise self._bad(f"bufferView {index}: cannot decode the meshopt data "
+                            f"({short(exc)})") from None
+        raise self._bad(f"bufferView {index} meshopt mode {mode!r} is unknown")
+
+    # ------------------------------------------------------------------ accessors
+
+    def accessor(self, index: int, *, as_float: bool = False) -> np.ndarray:
+        """(count, width) values of accessor ``index``, sparse substitution applied.
+
+        Parameters
+        ----------
+        as_float : bool
+            Return float64, decoding ``normalized`` integers to [0, 1] / [-1, 1]
+            (otherwise the stored dtype).
+        """
+        acc = self.item("accessors", index, "accessor")
+        ctype, atype, count = acc.get("componentType"), acc.get("type"), acc.get("count")
+        if ctype not in COMPONENT_DTYPES or atype not in TYPE_WIDTHS:
+            raise self._bad(f"accessor {index} has componentType {ctype!r} / type {atype!r}, "
+                            "which glTF 2.0 does not define")
+        if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+            raise self._bad(f"accessor {index} count {count!r} is invalid")
+        dtype, width = COMPONENT_DTYPES[ctype], TYPE_WIDTHS[atype]
+        elem = dtype.itemsize * width
+        if acc.get("bufferView") is None:
+            arr = np.zeros((count, width), dtype)
+        else:
+            bv_index = acc["bufferView"]
+            data = self.view(bv_index)
+            bv = self.item("bufferViews", bv_index, "bufferView")
+            meshopt = (bv.get("extensions") or {}).get("EXT_meshopt_compression")
+            stride = (meshopt or bv).get("byteStride") or elem
+            offset = acc.get("byteOffset", 0)
+            if isinstance(stride, bool) or not isinstance(stride, int) or stride < elem:
+                raise self._bad(f"accessor {index}: byteStride {stride!r} is smaller than "
+                                f"one element ({elem} bytes)")
+            if isinstance(offset, bool) or not isinstance(offset, int) or offset < 0:
+                raise self._bad(f"accessor {index} byteOffset {offset!r} is invalid")
+            need = offset + (stride * (count - 1) + elem if count else 0)
+            if need > len(data):
+                raise self._bad(f"accessor {index} needs {need} bytes, its bufferView "
+                                f"{bv_index} holds {len(data)}")
+            if count == 0:
+                arr = np.zeros((0, width), dtype)
+            else:
+                raw = np.frombuffer(data, np.uint8, count=need - offset, offset=offset)
+                rows = np.lib.stride_tricks.as_strided(raw, shape=(count, elem),
+                                                       strides=(stride, 1))
+                arr = np.ascontiguousarray(rows).view(dtype).reshape(count, width)
+        sparse = acc.get("sparse")
+        if sparse is not None:
+            arr = self._apply_sparse(index, arr, sparse, dtype, width)
+        if as_float:
+            if acc.get("normalized") and dtype.kind in "iu":
+                return normalized_to_float(arr)
+            return arr.astype(np.float64)
+        return arr
+
+    def _apply_sparse(self, index, arr, sparse, dtype, width):
+        if not isinstance(sparse, dict):
+            raise self._bad(f"accessor {index} sparse is not an object")
+        n = sparse.get("count")
+        if isinstance(n, bool) or not isinstance(n, int) or not 0 < n <= len(arr):
+            raise self._bad(f"accessor {index} sparse count {n!r} must be 1..{len(arr)}")
+        ind, val = sparse.get("indices") or {}, sparse.get("values") or {}
+        ictype = ind.get("componentType")
+        if ictype not in (5121, 5123, 5125):
+            raise self._bad(f"accessor {index} sparse indices componentType {ictype!r} is "
+                            "invalid")
+        idt = COMPONENT_DTYPES[ictype]
+        idx = self._sparse_block(index, ind, idt, 1, n, "indices").reshape(-1).astype(np.int64)
+        values = self._sparse_block(index, val, dtype, width, n, "values")
+        if len(idx) and (idx.max() >= len(arr)):
+            raise self._bad(f"accessor {index} sparse index {int(idx.max())} is out of range "
+                            f"({len(arr)} elements)")
+        if np.any(np.diff(idx) <= 0):
+            raise self._bad(f"accessor {index} sparse indices are not strictly increasing")
+        out = np.array(arr, copy=True)
+        out[idx] = values
+        return out
+
+    def _sparse_block(self, index, info, dtype, width, n, what):
+        bv_index = info.get("bufferView")
+        offset = info.get("byteOffset", 0)
+        data = self.view(bv_index)
+        size = dtype.itemsize * width * n
+        if isinstance(offset, bool) or not isinstance(offset, int) or offset < 0 \
+                or offset + size > len(data):
+            raise self._bad(f"accessor {index} sparse {what} need {size} bytes at offset "
+                            f"{offset!r}, bufferView {bv_index} holds {len(data)}")
+        return np.frombuffer(data, dtype, count=width * n, offset=offset).reshape(n, width)
+
+    def indices(self, primitive: dict, n_vertices: int) -> np.ndarray:
+        """(m,) int64 index list of a primitive (``0..n-1`` without ``indices``), range checked."""
+        if primitive.get("indices") is None:
+            return np.arange(n_vertices, dtype=np.int64)
+        idx = self.accessor(primitive["indices"])
+        if idx.shape[1] != 1 or idx.dtype.kind != "u":
+            raise self._bad(f"accessor {primitive['indices']} used as indices must be an "
+                            "unsigned integer SCALAR")
+        idx = idx.reshape(-1).astype(np.int64)
+        if len(idx) and idx.max() >= n_vertices:
+            bad = int(np.count_nonzero(idx >= n_vertices))
+            raise self._bad(f"{bad} of {len(idx)} indices are out of range "
+                            f"({n_vertices} vertices)")
+        return idx
+
+    @staticmethod
+    def mode_name(mode) -> str:
+        return _MODES.get(mode, repr(mode))
+
+    # ------------------------------------------------------------------ scene graph
+
+    def mesh_instances(self) -> list[MeshInstance]:
+        """Every mesh use in the default scene (or all root nodes), with its world matrix.
+
+        Without ``scenes``, every node that is no other node's child is a root.  Node
+        cycles and a node with two parents are refused.
+        """
+        nodes = self._list("nodes")
+        parent = {}
+        for i, node in enumerate(nodes):
+            if not isinstance(node, dict):
+                raise self._bad(f"nodes[{i}] is not an object")
+            for c in node.get("children", []) or []:
+                self.item("nodes", c, f"node {i} child")
+                if c in parent or c == i:
+                    raise self._bad(f"node {c} has two parents or is its own child (the node "
+                                    "graph must be a forest)")
+                parent[c] = i
+        scenes = self._list("scenes")
+        if scenes:
+            s = self.json.get("scene", 0)
+            scene = self.item("scenes", s, "scene")
+            roots = scene.get("nodes", []) or []
+        else:
+            roots = [i for i in range(len(nodes)) if i not in parent]
+        out = []
+        seen = set()
+        stack = [(r, np.eye(4)) for r in reversed(roots)]
+        while stack:
+            i, above = stack.pop()
+            node = self.item("nodes", i, "scene node")
+            if i in seen:
+                raise self._bad(f"node {i} is reached twice (a cycle in the node graph)")
+            seen.add(i)
+            world = above @ node_local_matrix(node, self.name)
+            if node.get("mesh") is not None:
+                m = node["mesh"]
+                self.item("meshes", m, f"node {i} mesh")
+                name = node.get("name") or self.json["meshes"][m].get("name") or f"node{i}"
+                out.append(MeshInstance(i, m, world, str(name)))
+            for c in reversed(node.get("children", []) or []):
+                stack.append((c, world))
+        return out
+
+
+def _parse_glb(data: bytes, name: str, stage: str):
+    """(json dict, BIN chunk bytes or None) of a GLB container."""
+    def bad(msg):
+        return InputError(f"not a readable GLB file ({msg})", stage=stage, path=name, fix=_FIX)
+
+    if len(data) < 20:
+        raise bad("shorter than the 12-byte header and one chunk")
+    magic, version, length = struct.unpack_from("<III", data, 0)
+    if magic != _GLB_MAGIC:
+        raise bad("wrong magic")
+    if version != 2:
+        raise bad(f"GLB version {version}, vegbake reads version 2")
+    if length > len(data):
+        raise bad(f"the header says {length} bytes, the file has {len(data)}")
+    pos, doc, blob = 12, None, None
+    while pos + 8 <= length:
+        clen, ctype = struct.unpack_from("<II", data, pos)
+        start = pos + 8
+        if start + clen > length:
+            raise bad(f"chunk at byte {pos} runs past the end of the file")
+        chunk = data[start:start + clen]
+        if doc is None:
+            if ctype != _CHUNK_JSON:
+                raise bad("the first chunk is not JSON")
+            try:
+                doc = json.loads(chunk.decode("utf-8-sig"))
+            except (UnicodeDecodeError, ValueError) as exc:
+                raise bad(f"JSON chunk: {short(exc)}") from None
+        elif ctype == _CHUNK_BIN and blob is None:
+            blob = chunk
+        pos = start + ((clen + 3) & ~3)
+    if doc is None:
+        raise bad("no JSON chunk")
+    return doc, blob

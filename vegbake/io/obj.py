@@ -1,0 +1,320 @@
+"""Vectorised OBJ reader: ``v``, ``vt``, ``vn``, ``f``, ``o``, ``g``, ``usemtl`` (the rest is ignored).
+
+The whole file is classified line by line with numpy and each statement block parsed with
+one ``np.fromstring``; polygons are fan triangulated.  A UTF-8 byte order mark is skipped.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError, InvalidMeshError
+from .source import FIX_FORMAT, STAGE, Part, Source, read_bytes
+
+__all__ = ["read_obj"]
+
+# line kinds of the OBJ classifier
+_K_OTHER, _K_V, _K_VT, _K_VN, _K_F, _K_O, _K_G, _K_MTL = range(8)
+_SP, _NL, _SLASH = 32, 10, 47
+#: One face corner: v, v/vt, v//vn or v/vt/vn.
+_CORNER = re.compile(r"^[+-]?\d+(/[+-]?\d*/[+-]?\d+|/[+-]?\d+)?$")
+
+
+def read_obj(path: Path) -> Source:
+    """Vectorised OBJ reader (v, vt, vn, f, o, g, usemtl; the rest is ignored)."""
+    name = str(path)
+    data = read_bytes(path)
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]  # UTF-8 byte order mark (Windows editors)
+    if b"\x00" in data[:1 << 16]:
+        raise InputError("not an OBJ file (binary data)", stage=STAGE, path=name,
+                         fix=FIX_FORMAT)
+    if not data or data.isspace():
+        raise InvalidMeshError("is empty (no vertices or faces)", stage=STAGE, path=name,
+                               fix="export the tree as a triangle mesh")
+    # normalise whitespace and comments without changing line numbers
+    if b"\r" in data:
+        data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+    if b"\t" in data or b"\f" in data or b"\v" in data:
+        data = data.replace(b"\t", b" ").replace(b"\f", b" ").replace(b"\v", b" ")
+    if b"#" in data:
+        data = re.sub(rb"#[^\n]*", b"", data)
+    if data.startswith(b" ") or b"\n " in data:
+        data = re.sub(rb"(?m)^ +", b"", data)
+    if not data.endswith(b"\n"):
+        data += b"\n"
+    buf = np.frombuffer(data, np.uint8)
+
+    ends = np.flatnonzero(buf == _NL)
+    starts = np.empty_like(ends)
+    starts[0] = 0
+    starts[1:] = ends[:-1] + 1
+    kind = _classify(buf, starts, ends)
+
+    idx = {k: np.flatnonzero(kind == k) for k in (_K_V, _K_VT, _K_VN, _K_F)}
+    if len(idx[_K_V]) == 0 and len(idx[_K_F]) == 0:
+        raise InputError("not an OBJ file (no 'v' or 'f' lines)", stage=STAGE, path=name,
+                         fix=FIX_FORMAT)
+
+    # blank the statement keywords so each block is plain numbers
+    work = buf.copy()
+    for k, width in ((_K_V, 1), (_K_VT, 2), (_K_VN, 2), (_K_F, 1)):
+        for j in range(width):
+            work[starts[idx[k]] + j] = _SP
+
+    positions = _parse_floats(work, starts, ends, idx[_K_V], 3, 3, "v", name)
+    uvs = _parse_floats(work, starts, ends, idx[_K_VT], 1, 2, "vt", name)
+    normals = _parse_floats(work, starts, ends, idx[_K_VN], 3, 3, "vn", name)
+    uvs[:, 1] = 1.0 - uvs[:, 1]  # OBJ v is up from the image bottom, glTF v is down
+
+    corners, tri_line, n_poly, n_short = _parse_faces(work, starts, ends, idx[_K_F], name)
+    corners = _resolve_indices(corners, tri_line, idx, len(positions), len(uvs),
+                               len(normals), name)
+
+    # objects (last o/g) and materials (last usemtl) of each face line
+    parts, objects = _obj_parts(data, kind, starts, ends, corners, tri_line)
+    src = Source(positions, uvs, normals, parts, objects)
+    src.counts.update(triangulated=n_poly, short_faces=n_short)
+    return src
+
+
+def _classify(buf: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Kind of each line from its first bytes (after whitespace normalisation)."""
+    n = len(buf)
+    c = [buf[np.minimum(starts + j, n - 1)] for j in range(3)]
+    length = ends - starts
+    c = [np.where(length > j, cj, _NL) for j, cj in enumerate(c)]
+    sep1 = (c[1] == _SP) | (c[1] == _NL)
+    sep2 = (c[2] == _SP) | (c[2] == _NL)
+    kind = np.full(len(starts), _K_OTHER, np.int8)
+    kind[(c[0] == ord("v")) & (c[1] == _SP)] = _K_V
+    kind[(c[0] == ord("v")) & (c[1] == ord("t")) & sep2] = _K_VT
+    kind[(c[0] == ord("v")) & (c[1] == ord("n")) & sep2] = _K_VN
+    kind[(c[0] == ord("f")) & (c[1] == _SP)] = _K_F
+    kind[(c[0] == ord("o")) & sep1] = _K_O
+    kind[(c[0] == ord("g")) & sep1] = _K_G
+    maybe = np.flatnonzero((c[0] == ord("u")) & (length >= 6))
+    for i in maybe:  # few lines: usemtl
+        s = int(starts[i])
+        if bytes(buf[s:s + 6]) == b"usemtl" and (length[i] == 6 or buf[s + 6] == _SP):
+            kind[i] = _K_MTL
+    return kind
+
+
+def _block(work: np.ndarray, starts: np.ndarray, ends: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """The bytes of ``lines`` (each with its newline) concatenated, as uint8."""
+    if len(lines) == 0:
+        return np.zeros(0, np.uint8)
+    brk = np.flatnonzero(np.diff(lines) != 1)
+    first = np.r_[lines[0], lines[brk + 1]]
+    last = np.r_[lines[brk], lines[-1]]
+    if len(first) <= 4096:
+        return np.concatenate([work[starts[a]:ends[b] + 1] for a, b in zip(first, last)])
+    keep = np.zeros(len(starts), bool)
+    keep[lines] = True
+    return work[np.repeat(keep, ends - starts + 1)]
+
+
+def _split_tokens(block: np.ndarray):
+    """Token start mask and start offsets; separators are space and newline."""
+    ws = (block == _SP) | (block == _NL)
+    start = ~ws
+    start[1:] &= ws[:-1]
+    return start, np.flatnonzero(start)
+
+
+def _per_line(block: np.ndarray, tok: np.ndarray) -> np.ndarray:
+    """Number of tokens on each newline-terminated line of ``block``."""
+    nl = np.flatnonzero(block == _NL)
+    return np.diff(np.searchsorted(tok, nl), prepend=0)
+
+
+def _parse_floats(work, starts, ends, lines, minimum, width, what, name) -> np.ndarray:
+    """(n, width) float64 from the ``what`` lines (extra values ignored, missing -> 0)."""
+    n = len(lines)
+    if n == 0:
+        return np.zeros((0, width))
+    block = _block(work, starts, ends, lines)
+    try:
+        flat = np.fromstring(block.tobytes(), dtype=np.float64, sep=" ")
+    except ValueError:
+        _raise_bad_line(work, starts, ends, lines, float, what, name)
+    _, tok = _split_tokens(block)
+    if len(flat) != len(tok):
+        _raise_bad_line(work, starts, ends, lines, float, what, name)
+    if len(flat) == n * width:
+        count = _per_line(block, tok)
+        if np.all(count == width):
+            return flat.reshape(n, width)
+    else:
+        count = _per_line(block, tok)
+    short = np.flatnonzero(count < minimum)
+    if len(short):
+        line = int(lines[short[0]]) + 1
+        raise InvalidMeshError(
+            f"line {line}: '{what}' needs at least {minimum} numbers, found "
+            f"{int(count[short[0]])} ({len(short)} such lines)", stage=STAGE, path=name,
+            fix="re-export the model")
+    off = np.cumsum(count) - count
+    out = np.zeros((n, width))
+    for j in range(width):
+        has = count > j
+        out[has, j] = flat[off[has] + j]
+    return out
+
+
+def _raise_bad_line(work, starts, ends, lines, conv, what, name):
+    """Find the first line of a block that does not parse and raise on it."""
+    for i in lines:
+        text = bytes(work[starts[i]:ends[i]]).decode("utf-8", "replace")
+        try:
+            for t in text.split():
+                if conv is float:
+                    float(t)
+                elif not _CORNER.match(t):
+                    raise ValueError(t)
+        except ValueError:
+            shown = text.strip()
+            shown = shown if len(shown) <= 60 else shown[:57] + "..."
+            raise InvalidMeshError(f"line {int(i) + 1}: cannot read '{what}' values "
+                                   f"{shown!r}", stage=STAGE, path=name,
+                                   fix="re-export the model as a plain OBJ") from None
+    raise InvalidMeshError(f"cannot read the '{what}' lines", stage=STAGE, path=name,
+                           fix="re-export the model as a plain OBJ")
+
+
+def _parse_faces(work, starts, ends, lines, name):
+    """Raw (t, 3, 3) OBJ index triples (0 = absent), each triangle's line, counts.
+
+    Corners are ``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn``.  Polygons with more than 3
+    corners are fan triangulated; faces with fewer than 3 corners are dropped (counted).
+    """
+    n = len(lines)
+    if n == 0:
+        return np.zeros((0, 3, 3), np.int64), np.zeros(0, np.int64), 0, 0
+    block = _block(work, starts, ends, lines)
+    raw = block.tobytes()
+    if b"//" in raw:
+        raw = raw.replace(b"//", b"/0/")
+        block = np.frombuffer(raw, np.uint8)
+    _, corner_at = _split_tokens(block)
+    count = _per_line(block, corner_at)  # corners per face line
+    n_tok = len(corner_at)
+    slash = np.flatnonzero(block == _SLASH)
+    per = np.zeros(n_tok, np.int64)  # slashes per corner
+    if len(slash):
+        # every slash sits between two numbers: no empty fields, no trailing slash
+        before, after = block[slash - 1], block[np.minimum(slash + 1, len(block) - 1)]
+        if not (((before - np.uint8(48)) <= 9).all()
+                and (((after - np.uint8(48)) <= 9) | (after == 45) | (after == 43)).all()):
+            _raise_bad_line(work, starts, ends, lines, int, "f", name)
+        per = np.bincount(np.searchsorted(corner_at, slash) - 1, minlength=n_tok)
+        if per.max() > 2:
+            _raise_bad_line(work, starts, ends, lines, int, "f", name)
+    digits = block.copy()
+    digits[slash] = _SP
+    try:
+        flat = np.fromstring(digits.tobytes(), dtype=np.int64, sep=" ")
+    except ValueError:
+        _raise_bad_line(work, starts, ends, lines, int, "f", name)
+    if len(flat) != int(per.sum()) + n_tok:
+        _raise_bad_line(work, starts, ends, lines, int, "f", name)
+    corner = np.zeros((n_tok, 3), np.int64)
+    if np.all(per == 2):
+        corner[:] = flat.reshape(n_tok, 3)
+    else:
+        off = np.cumsum(per + 1) - (per + 1)
+        for j in range(3):
+            has = per >= j
+            corner[has, j] = flat[off[has] + j]
+
+    n_short = int(np.count_nonzero(count < 3))
+    n_poly = int(np.count_nonzero(count > 3))
+    if n_short == 0 and n_poly == 0:
+        return corner.reshape(n, 3, 3), lines.astype(np.int64), 0, 0
+    # fan triangulation: line l with c corners at offset o -> (o, o+i, o+i+1), i=1..c-2
+    first = np.cumsum(count) - count
+    n_tri = np.maximum(count - 2, 0)
+    line_of_tri = np.repeat(np.arange(n), n_tri)
+    i = np.arange(len(line_of_tri)) - np.repeat(np.cumsum(n_tri) - n_tri, n_tri) + 1
+    o = first[line_of_tri]
+    tri = np.stack([o, o + i, o + i + 1], axis=1)
+    return corner[tri], lines[line_of_tri].astype(np.int64), n_poly, n_short
+
+
+def _resolve_indices(corners, tri_line, idx, n_v, n_vt, n_vn, name):
+    """OBJ 1-based / negative indices -> 0-based rows, -1 where absent; checks range."""
+    out = np.empty_like(corners)
+    sizes = (n_v, n_vt, n_vn)
+    kinds = (_K_V, _K_VT, _K_VN)
+    labels = ("vertex", "texture coordinate", "normal")
+    for j in range(3):
+        raw = corners[..., j]
+        res = raw - 1
+        neg = raw < 0
+        if neg.any():
+            # relative: -1 is the last element defined before the face line
+            before = np.searchsorted(idx[kinds[j]], tri_line)
+            res = np.where(neg, before[:, None] + raw, res)
+        if j > 0:
+            res = np.where(raw == 0, -1, res)
+            bad = (res >= sizes[j]) | (res < -1) | (neg & (res < 0))
+        else:
+            bad = (res < 0) | (res >= sizes[j])
+        if bad.any():
+            t = np.flatnonzero(bad.any(axis=1))
+            first = int(t[0])
+            k = int(np.flatnonzero(bad[first])[0])
+            raise InvalidMeshError(
+                f"line {int(tri_line[first]) + 1}: face index {int(raw[first, k])} is out of "
+                f"range, the file has {sizes[j]} '{('v', 'vt', 'vn')[j]}' lines "
+                f"({int(bad.sum())} bad {labels[j]} indices on "
+                f"{len(np.unique(tri_line[t]))} face lines)", stage=STAGE, path=name,
+                fix="re-export the model (its faces point at elements that are not in the file)")
+        out[..., j] = res
+    return out
+
+
+def _obj_parts(data, kind, starts, ends, corners, tri_line):
+    """Split triangles into (object, material) parts in file order."""
+
+    def text(i):
+        s, e = int(starts[i]), int(ends[i])
+        return data[s:e].decode("utf-8", "replace")
+
+    group_lines = np.flatnonzero((kind == _K_O) | (kind == _K_G))
+    mtl_lines = np.flatnonzero(kind == _K_MTL)
+    group_names = [" ".join(text(i).split()[1:]) for i in group_lines]
+    mtl_names = [" ".join(text(i).split()[1:]) for i in mtl_lines]
+    objects = list(dict.fromkeys(g for g in group_names if g))
+
+    gi = np.searchsorted(group_lines, tri_line) - 1  # -1: before any o/g
+    mi = np.searchsorted(mtl_lines, tri_line) - 1
+    names = np.array(["", *group_names], dtype=object)
+    mats = np.array(["", *mtl_names], dtype=object)
+    # parts keyed by (object name, material name), in order of first triangle
+    name_ids = {n: k for k, n in enumerate(dict.fromkeys(names))}
+    mat_ids = {n: k for k, n in enumerate(dict.fromkeys(mats))}
+    nid = np.array([name_ids[n] for n in names], np.int64)[gi + 1]
+    mid = np.array([mat_ids[n] for n in mats], np.int64)[mi + 1]
+    key = nid * (len(mat_ids) + 1) + mid
+    uniq, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    order = np.argsort(inv, kind="stable")  # triangles grouped by part, file order kept
+    bounds = np.cumsum(np.bincount(inv, minlength=len(uniq)))
+    by_name = list(name_ids)
+    by_mat = list(mat_ids)
+    parts = []
+    seen = set(objects)
+    for u in np.argsort(first, kind="stable"):
+        k = int(uniq[u])
+        obj, mat = by_name[k // (len(mat_ids) + 1)], by_mat[k % (len(mat_ids) + 1)]
+        rows = order[(bounds[u - 1] if u else 0):bounds[u]]
+        parts.append(Part(obj, mat, corners[rows]))
+        if obj not in seen:
+            seen.add(obj)
+            objects.append(obj)
+    return parts, objects
+

@@ -16,6 +16,7 @@ from .bake.stages import BakeOptions
 from .hierarchy.stage import HierarchyOptions
 from .io.inputs import build_inputs
 from .io.load import LoadOptions
+from .lod import LodOptions
 from .wind.stage import WindOptions
 
 __all__ = ["BuildJob", "run_job", "output_paths"]
@@ -27,7 +28,7 @@ class BuildJob:
 
     Attributes
     ----------
-    load, hier, wind, bake : stage options
+    load, hier, wind, bake, lod : stage options
     seed : int
     fmt : str
         ``"glb"`` or ``"gltf"``.
@@ -41,6 +42,7 @@ class BuildJob:
     hier: HierarchyOptions = field(default_factory=HierarchyOptions)
     wind: WindOptions = field(default_factory=WindOptions)
     bake: BakeOptions = field(default_factory=BakeOptions)
+    lod: LodOptions = field(default_factory=LodOptions)
     seed: int = 0
     fmt: str = "glb"
     compact: bool = False
@@ -65,8 +67,9 @@ class BuildJob:
         load["up_axis"] = str(load["up_axis"]).upper()
         load["scale"] = float(load["scale"])
         wind = dataclasses.asdict(self.wind)
+        extra = {"lod": dataclasses.asdict(self.lod)} if self.lod.levels > 1 else {}
         return _jsonable({"bake": bake, "compact": bool(self.compact), "format": self.fmt, "hierarchy": dataclasses.asdict(self.hier),
-                          "load": load, "seed": int(self.seed), "wind": wind})
+                          "load": load, "seed": int(self.seed), "wind": wind, **extra})
 
 
 def _jsonable(v):
@@ -124,7 +127,7 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None) -> dict:
                            leaf_dir=job.bake.leaf_dir)
     ctx.seed = job.seed
     tree = build_tree(source, load=job.load, hier=job.hier, wind_opts=job.wind, bake=job.bake,
-                      ctx=ctx)
+                      lod=job.lod, ctx=ctx)
     tree = tree.replace(meta={**tree.meta, "build_stamp": stamp})
     written = export_tree(tree, output, job.fmt, ctx, compact=job.compact)
     if depfile is not None:
@@ -134,4 +137,11 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None) -> dict:
             "seconds": time.perf_counter() - t0, "times": dict(ctx.times),
             "counts": dict(ctx.counts), "inputs": [str(p) for p in inputs],
             "warnings": [{"stage": s, "message": m, "count": n}
-                         for (s, m), n in ctx.warnings.items()]}
+                         for (s, m), n in ctx.warnings.items()],
+            **({"lods": _lod_reports(tree)} if tree.lods else {})}
+
+
+def _lod_reports(tree) -> list:
+    from .lod.export import level_report
+
+    return [level_report(lv) for lv in tree.lods]

@@ -198,6 +198,9 @@ class Tree:
         :class:`vegbake.bake.leafset.LeafBake` (texture set + HL2 maps), set by the HL2 bake.
     meta : dict
         Free-form facts for the report (counts, scale, up axis).
+    lods : tuple
+        :class:`vegbake.lod.chain.LodLevel` per level of detail, set by the LOD stage
+        (empty: one level, the tree itself).
     """
 
     source: str
@@ -208,6 +211,7 @@ class Tree:
     ao: Any = None
     leaf: Any = None
     meta: dict = field(default_factory=dict)
+    lods: tuple = ()
 
     def replace(self, **changes) -> "Tree":
         """A copy with some fields changed."""

@@ -12,6 +12,7 @@ from ..bake.stages import BakeOptions, ao_stage, bark_stage, leaf_stage
 from ..errors import OptionsError
 from ..hierarchy.stage import HierarchyOptions, hierarchy
 from ..io.load import LoadOptions, load_tree
+from ..lod import LodOptions, lod_stage
 from ..pipeline import run_stages
 from ..wind.stage import WindOptions, wind
 from ..job import run_job
@@ -22,7 +23,7 @@ __all__ = ["build", "build_tree", "export_tree"]
 
 
 def build_tree(path, *, load=LoadOptions(), hier=HierarchyOptions(), wind_opts=WindOptions(),
-               bake=BakeOptions(), ctx):
+               bake=BakeOptions(), lod=LodOptions(), ctx):
     """Run every stage on ``path`` and return the finished tree."""
     t0 = time.perf_counter()
     tree = load_tree(path, load, ctx)
@@ -30,7 +31,8 @@ def build_tree(path, *, load=LoadOptions(), hier=HierarchyOptions(), wind_opts=W
     ctx.log("load", f"{tree.trunk.n_faces} trunk triangles, "
                     f"{tree.leaves.n_faces if tree.leaves is not None else 0} leaf triangles")
     stages = [("hierarchy", hierarchy, hier), ("wind", wind, wind_opts),
-              ("leaf", leaf_stage, bake), ("bark", bark_stage, bake), ("ao", ao_stage, bake)]
+              ("leaf", leaf_stage, bake), ("bark", bark_stage, bake), ("ao", ao_stage, bake),
+              ("lod", lod_stage, lod)]
     return run_stages(tree, stages, ctx)
 
 

@@ -12,7 +12,8 @@ __all__ = ["build_options", "job_from_options", "BUILD_OPTION_NAMES"]
 
 #: Parameter names :func:`build_options` adds (``job_from_options`` takes them).
 BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_size", "no_ao",
-                      "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "seed")
+                      "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "lods",
+                      "screen_height", "lod_error", "lod_cell", "viewport_height", "seed")
 
 
 def build_options(f):
@@ -40,6 +41,17 @@ def build_options(f):
                      help="16-bit wind weights/rows, no float noise copy: smaller, for engines "
                           "that load the file directly (Blender 4.2's importer destroys 16-bit "
                           "rows)."),
+        click.option("--lods", type=int, default=1, show_default=True,
+                     help="Levels of detail in the file (MSFT_lod), LOD 0 included."),
+        click.option("--screen-height", type=float, default=None,
+                     help="Tree height on screen (pixels) at the closest view: LOD switch "
+                          "points follow from it (default 1080)."),
+        click.option("--lod-error", type=float, default=0.5, show_default=True,
+                     help="Largest bark deviation of a level at its switch height, pixels."),
+        click.option("--lod-cell", type=float, default=1.0, show_default=True,
+                     help="Leaf cluster size of a level at its switch height, pixels."),
+        click.option("--viewport-height", type=float, default=1080.0, show_default=True,
+                     help="Viewport height (pixels) the MSFT_screencoverage fractions refer to."),
         click.option("--seed", type=int, default=0, show_default=True,
                      help="Seed for every random choice (same seed, same bytes)."),
     ]
@@ -49,7 +61,8 @@ def build_options(f):
 
 
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
-                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, stage: str = "build"):
+                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, lods=1, screen_height=None, lod_error=0.5,
+                     lod_cell=1.0, viewport_height=1080.0, stage: str = "build"):
     """Check the build options and turn them into a :class:`vegbake.job.BuildJob`.
 
     Raises
@@ -60,6 +73,7 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
     from ..bake.stages import BakeOptions
     from ..io.load import LoadOptions
     from ..job import BuildJob
+    from ..lod import LodOptions
     from ..wind.params import WindParams, read_config
     from ..wind.stage import WindOptions
 
@@ -69,7 +83,11 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
         raise OptionsError(f"--ao-rays must be >= 1, got {ao_rays}", stage=stage,
                            fix="pass --ao-rays 64")
     params = read_config(config) if config is not None else WindParams()
+    lod = LodOptions(levels=lods, viewport_height=viewport_height, error_px=lod_error,
+                     cell_px=lod_cell,
+                     **({} if screen_height is None else {"screen_height": screen_height}))
     return BuildJob(
+        lod=lod,
         load=LoadOptions(trunk=trunk, leaves=leaves, up_axis=up_axis.upper(), scale=scale),
         wind=WindOptions(noise_size=noise_size, params=params),
         bake=BakeOptions(ao=not no_ao, hl2=not no_hl2,

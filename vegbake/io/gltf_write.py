@@ -244,6 +244,10 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
     doc : dict
     blob : bytes
     """
+    if getattr(tree, "lods", ()):  # a LOD chain: every level through this function
+        from ..lod.export import chain_document
+
+        return chain_document(tree, gltf_document, bin_uri=bin_uri, compact=compact)
     b = _Builder()
     wd = tree.wind
     ao = tree.ao

@@ -88,6 +88,26 @@ class Scene:
     wind: WindExtension | None = None
     path: str = ""
     extras: dict = field(default_factory=dict)
+    #: primitives of each level of an ``MSFT_lod`` chain (finest first; empty without one)
+    lods: list = field(default_factory=list)
+    #: per level, the tree height on screen (pixels) up to which it is drawn
+    lod_heights: list = field(default_factory=list)
+
+    def level(self, k: int) -> "Scene":
+        """This scene with level ``k`` of its LOD chain as its primitives."""
+        if not self.lods:
+            return self
+        k = min(max(int(k), 0), len(self.lods) - 1)
+        return Scene(primitives=self.lods[k], wind=self.wind, path=self.path, extras=self.extras,
+                     lods=self.lods, lod_heights=self.lod_heights)
+
+    def select_level(self, pixels: float) -> int:
+        """The level drawn when the tree is ``pixels`` tall on screen."""
+        k = 0
+        for i, h in enumerate(self.lod_heights[1:], start=1):
+            if pixels <= h:
+                k = i
+        return k
 
     @property
     def bounds(self):
@@ -333,7 +353,8 @@ def load_scene(path) -> Scene:
     r = _Reader(path)
     g = r.g
     prims = []
-    for mesh in g.meshes or []:
+    by_mesh = {}
+    for mesh_index, mesh in enumerate(g.meshes or []):
         for i, p in enumerate(mesh.primitives):
             a = p.attributes
             extra = {k: v for k, v in vars(a).items() if k.startswith("_") and v is not None}
@@ -369,6 +390,7 @@ def load_scene(path) -> Scene:
             if "_VEGBAKE_LEAF_PIVOT" in extra:
                 prim.pivots = _four(r.accessor(extra["_VEGBAKE_LEAF_PIVOT"]), 0.0)
             prims.append(prim)
+            by_mesh.setdefault(mesh_index, []).append(prim)
     if not prims:
         raise InputError("the file has no mesh primitives", stage="viewer", path=str(path),
                          fix="pass a .glb written by `vegbake build`")
@@ -388,7 +410,34 @@ def load_scene(path) -> Scene:
         except (KeyError, IndexError, TypeError) as exc:
             raise InputError(f"VEGBAKE_wind is incomplete (missing {exc})", stage="viewer",
                              path=str(path), fix="re-export with `vegbake build`") from None
-    return Scene(primitives=prims, wind=wind, path=str(path))
+    lods, heights = _lod_chain(g, by_mesh)
+    if lods:
+        prims = lods[0]
+    return Scene(primitives=prims, wind=wind, path=str(path), lods=lods, lod_heights=heights)
+
+
+def _lod_chain(g, by_mesh):
+    """Levels of the ``MSFT_lod`` chain on the scene's first node, and their switch heights."""
+    nodes = g.nodes or []
+    scene = (g.scenes or [None])[g.scene or 0] if g.scenes else None
+    root = scene.nodes[0] if scene is not None and scene.nodes else 0
+    if root >= len(nodes):
+        return [], []
+    node = nodes[root]
+    ext = (node.extensions or {}).get("MSFT_lod")
+    if not ext or node.mesh is None:
+        return [], []
+    meshes = [node.mesh] + [nodes[i].mesh for i in ext.get("ids", [])
+                            if i < len(nodes) and nodes[i].mesh is not None]
+    lods = [by_mesh[m] for m in meshes if m in by_mesh]
+    extras = node.extras if isinstance(node.extras, dict) else {}
+    info = (extras.get("vegbake_lod") or {}).get("levels") or []
+    if len(info) == len(lods):
+        heights = [float(x["switchHeightPx"]) for x in info]
+    else:  # another writer: screen coverage is a fraction of the viewport height
+        cov = extras.get("MSFT_screencoverage") or []
+        heights = [float("inf")] + [1080.0 * float(c) for c in cov[: len(lods) - 1]]
+    return lods, heights
 
 
 def _four(arr, fill):

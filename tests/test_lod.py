@@ -1,0 +1,192 @@
+"""LOD chains (#12): wind consistency against the numpy oracle, leaf thinning, export."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from validator import problems, validate
+from vegbake.bake.stages import BakeOptions
+from vegbake.cli.build import build_tree, export_tree
+from vegbake.examples import PRESETS, write_example
+from vegbake.lod import LodOptions, level_tree
+from vegbake.lod.bark import twig_widths_px
+from vegbake.lod.leaves import leaf_areas
+from vegbake.pipeline import Context
+from vegbake.viewer.gltf import load_scene
+from vegbake.wind.animate import animate_bark, animate_leaves, branch_displacement, decode_noise
+from vegbake.wind.params import WindParams
+
+NO_BAKES = BakeOptions(ao=False, hl2=False, bark_size=0)
+
+
+def _build(tmp_path, preset, levels=4, bake=NO_BAKES, **lod):
+    obj = tmp_path / f"{preset}.obj"
+    write_example(obj, preset=preset, seed=0)
+    tree = build_tree(obj, bake=bake, lod=LodOptions(levels=levels, **lod),
+                      ctx=Context(verbosity=0))
+    out = tmp_path / f"{preset}.glb"
+    export_tree(tree, out, "glb", Context(verbosity=0))
+    return tree, out
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    # screen height 300 px: levels at 300, 150, 75, 37 px, where twigs go and leaves thin out
+    return _build(tmp_path_factory.mktemp("lod"), "demo", screen_height=300.0)
+
+
+def _oracle(scene_level, tree, params, t):
+    """Animated (bark, leaves) positions of one level read from the file."""
+    wd = tree.wind
+    noise = decode_noise(wd.noise)
+    bark, leaves = scene_level[0], scene_level[1]
+    pb = animate_bark(bark.positions, bark.weights, bark.rows, wd.packed, noise, params, t,
+                      wd.levels)
+    pl, _ = animate_leaves(leaves.positions, leaves.normals, leaves.weights, leaves.rows,
+                           leaves.pivots, wd.packed, noise, params, t, wd.levels)
+    return pb, pl
+
+
+def _closest_on_triangles(a, b, c, p):
+    """Closest points on triangles (a, b, c) to points p, as barycentric (n, 3) (Ericson 5.1.5)."""
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = np.einsum("ij,ij->i", ab, ap), np.einsum("ij,ij->i", ac, ap)
+    bp, cp = p - b, p - c
+    d3, d4 = np.einsum("ij,ij->i", ab, bp), np.einsum("ij,ij->i", ac, bp)
+    d5, d6 = np.einsum("ij,ij->i", ab, cp), np.einsum("ij,ij->i", ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(all="ignore"):
+        den = va + vb + vc
+        v, w = vb / den, vc / den
+        bary = np.stack([1 - v - w, v, w], axis=1)            # interior
+        z = np.zeros_like(d1)
+        t_ab, t_ac = d1 / (d1 - d3), d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        # Ericson tests regions in this order and returns at the first hit: apply the
+        # regions in reverse so that earlier ones win
+        regions = [
+            ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), np.stack([z, 1 - t_bc, t_bc], 1)),
+            ((vb <= 0) & (d2 >= 0) & (d6 <= 0), np.stack([1 - t_ac, z, t_ac], 1)),
+            ((d6 >= 0) & (d5 <= d6), np.stack([z, z, z + 1], 1)),
+            ((vc <= 0) & (d1 >= 0) & (d3 <= 0), np.stack([1 - t_ab, t_ab, z], 1)),
+            ((d3 >= 0) & (d4 <= d3), np.stack([z, z + 1, z], 1)),
+            ((d1 <= 0) & (d2 <= 0), np.stack([z + 1, z, z], 1)),
+        ]
+        for mask, val in regions:
+            bary[mask] = val[mask]
+    return np.nan_to_num(bary)
+
+
+def _nearest_surface(pos0, faces0, points, k=24):
+    """(corner vertex indices (n, 3), barycentric (n, 3)) of the nearest LOD-0 surface point."""
+    from scipy.spatial import cKDTree
+
+    tri = pos0[faces0]
+    cand = cKDTree(tri.mean(axis=1)).query(points, k=min(k, len(faces0)))[1]
+    best_d = np.full(len(points), np.inf)
+    best_f = np.zeros(len(points), np.int64)
+    best_b = np.zeros((len(points), 3))
+    for j in range(cand.shape[1]):
+        f = cand[:, j]
+        bary = _closest_on_triangles(tri[f, 0], tri[f, 1], tri[f, 2], points)
+        q = np.einsum("nk,nkj->nj", bary, tri[f])
+        d = np.linalg.norm(q - points, axis=1)
+        better = d < best_d
+        best_d[better], best_f[better], best_b[better] = d[better], f[better], bary[better]
+    return faces0[best_f], best_b
+
+
+def test_lod_vertices_move_like_lod0_surface(demo):
+    """At strength 2 and several times, a LOD-k bark vertex moves like the nearest LOD-0
+    surface point (barycentric blend of that triangle's motion) and a LOD-k leaf card moves
+    like its LOD-0 card scaled about the moving petiole, to 1 % of the sway amplitude.
+    Per-vertex wind data is read back from the written file."""
+    tree, glb = demo
+    scene = load_scene(glb)
+    assert len(scene.lods) == 4
+    wd = tree.wind
+    noise = decode_noise(wd.noise)
+    params = dataclasses.replace(WindParams.from_extension(wd.params), strength=2.0)
+    lod0 = scene.lods[0]
+    faces0 = lod0[0].indices.reshape(-1, 3).astype(np.int64)
+    for t in (0.0, 2.7, 11.3):
+        b0, l0 = _oracle(lod0, tree, params, t)
+        d0 = b0 - lod0[0].positions
+        amplitude = np.linalg.norm(d0, axis=1).max()
+        assert amplitude > 0.01 * tree.height          # the test has something to compare
+        for k, level in enumerate(scene.lods[1:], start=1):
+            bk, lk = _oracle(level, tree, params, t)
+            corners, bary = _nearest_surface(lod0[0].positions.astype(np.float64), faces0,
+                                             level[0].positions.astype(np.float64))
+            expect = np.einsum("nk,nkj->nj", bary, d0[corners])
+            err = np.linalg.norm(bk - level[0].positions - expect, axis=1)
+            assert err.max() <= 0.01 * amplitude, (k, t, err.max() / amplitude)
+            # leaves: the LOD-0 card each came from, scaled about its (moving) petiole
+            lv = tree.lods[k]
+            src = lv.leaf_source
+            s = lv.leaf_scale[np.searchsorted(lv.leaf_ids, wd.leaf_of_vertex[src])]
+            leaf0 = lod0[1]
+            moved = leaf0.pivots[src, :3] + branch_displacement(
+                leaf0.weights[src], leaf0.rows[src], wd.packed, noise, params, t, wd.levels)
+            expect_l = moved + s[:, None] * (l0[src] - moved)
+            err_l = np.linalg.norm(lk - expect_l, axis=1)
+            assert err_l.max() <= 0.01 * amplitude, (k, t, err_l.max() / amplitude)
+
+
+def test_leaf_thinning_keeps_area_and_is_nested(demo):
+    tree, _ = demo
+    wd = tree.wind
+    n = len(wd.leaf_branch)
+    a0 = leaf_areas(tree.leaves.positions, tree.leaves.faces, wd.leaf_of_vertex, n).sum()
+    kept_before = np.arange(n)
+    counts = []
+    for lv in tree.lods[1:]:
+        ids = lv.leaf_ids
+        assert np.isin(ids, kept_before).all()          # a leaf once gone never returns
+        kept_before = ids
+        remap = np.searchsorted(ids, wd.leaf_of_vertex[lv.leaf_source])
+        area = leaf_areas(lv.leaves.positions, lv.leaves.faces, remap, len(ids)).sum()
+        assert area == pytest.approx(a0, rel=0.02)      # crown coverage preserved
+        counts.append(len(ids))
+        # twigs narrower than half a pixel are gone unless they carry a kept card
+        thin = twig_widths_px(tree.branches, tree.height, lv.switch_height) < 0.5
+        carriers = np.zeros(tree.branches.n_branches, bool)
+        carriers[wd.leaf_branch[ids]] = True
+        needed = carriers.copy()
+        for _ in range(8):                              # carriers and their ancestors
+            par = tree.branches.parent[needed]
+            needed[par[par >= 0]] = True
+        stems = tree.branches.parent < 0
+        assert not (lv.branches_kept & thin & ~needed & ~stems).any()
+        assert (~lv.branches_kept & thin).any() or lv is not tree.lods[-1]
+        assert lv.branches_kept[wd.leaf_branch[ids]].all()   # no floating leaves
+    assert counts == sorted(counts, reverse=True) and counts[-1] < 0.5 * n
+    assert tree.lods[-1].branches_kept.sum() < tree.branches.n_branches
+
+
+def test_level_triangles_fall(demo):
+    tree, _ = demo
+    tris = [lv.triangles for lv in tree.lods]
+    assert all(a > b for a, b in zip(tris, tris[1:]))
+    assert tris[-1] < 0.4 * tris[0]
+    for lv in tree.lods[1:]:
+        assert lv.errors["bark_px"] <= 0.5 + 1e-6
+
+
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+def test_lod_chain_validates_on_every_preset(tmp_path, preset):
+    bake = BakeOptions(ao=True, hl2=False, bark_size=0, ao_rays=4) if preset == "small" else NO_BAKES
+    tree, glb = _build(tmp_path, preset, levels=3, bake=bake)
+    report = validate(glb)[0]
+    assert report["issues"]["numErrors"] == 0 and not problems(report), problems(report)
+    scene = load_scene(glb)
+    assert len(scene.lods) == 3
+    names0 = [sorted(vars(p)) for p in scene.lods[0]]
+    for k, level in enumerate(scene.lods):
+        assert len(level) == len(scene.lods[0])
+        for p in level:
+            assert p.weights is not None and p.rows is not None   # wind attributes
+            if preset == "small":
+                assert p.colors is not None                      # AO carried
+    assert scene.lod_heights == [lv.switch_height for lv in tree.lods]

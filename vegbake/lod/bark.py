@@ -1,0 +1,132 @@
+"""Bark of a coarser level: drop sub-pixel twigs, then simplify with meshoptimizer.
+
+Every vertex a level keeps is a vertex of LOD 0 (meshoptimizer only removes indices), so it
+carries exactly the wind rows, weights and AO of the LOD-0 surface point it came from.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["twig_widths_px", "surviving_branches", "simplify_bark"]
+
+
+def twig_widths_px(branches, height: float, screen_height: float) -> np.ndarray:
+    """Projected base width of each branch, in pixels, when the tree is ``screen_height`` px tall.
+
+    Parameters
+    ----------
+    branches : Branches
+    height : float
+        Tree height in metres.
+    screen_height : float
+        Tree height on screen, pixels.
+
+    Returns
+    -------
+    (b,) float64
+    """
+    return 2.0 * np.asarray(branches.radius, np.float64) * screen_height / max(height, 1e-12)
+
+
+def surviving_branches(branches, dropped: np.ndarray) -> np.ndarray:
+    """Close a drop mask under the hierarchy: a branch goes when its parent goes.
+
+    Parents always have smaller indices than their children (branches are sorted by
+    diameter), so one pass in index order is enough; it is vectorised level by level.
+
+    Parameters
+    ----------
+    branches : Branches
+    dropped : (b,) bool
+
+    Returns
+    -------
+    (b,) bool
+        True where the branch is kept.
+    """
+    parent = np.asarray(branches.parent)
+    gone = np.asarray(dropped, bool).copy()
+    gone[parent < 0] = False                      # stems always stay
+    for _ in range(int(branches.level.max()) + 2 if len(parent) else 0):
+        inherited = np.zeros_like(gone)
+        has = parent >= 0
+        inherited[has] = gone[parent[has]]
+        new = gone | inherited
+        if np.array_equal(new, gone):
+            break
+        gone = new
+    return ~gone
+
+
+def _simplify(dest, idx, pos, attrs, weights, lock, error) -> int:
+    """``meshopt_simplifyWithAttributes`` with an absolute error.
+
+    The Python package's wrapper declares no argument types for this function, so ctypes
+    cannot pass the float error; this declares them and calls the library directly.
+    """
+    import ctypes
+
+    import meshoptimizer as mo
+    from meshoptimizer._loader import lib
+
+    fn = lib.meshopt_simplifyWithAttributes
+    if fn.argtypes is None:
+        P = ctypes.c_void_p
+        S = ctypes.c_size_t
+        fn.argtypes = [P, P, S, P, S, S, P, S, P, S, P, S, ctypes.c_float, ctypes.c_uint,
+                       ctypes.POINTER(ctypes.c_float)]
+        fn.restype = S
+    out = ctypes.c_float(0.0)
+    n = fn(dest.ctypes.data, idx.ctypes.data, len(idx), pos.ctypes.data, len(pos), 12,
+           attrs.ctypes.data, attrs.shape[1] * 4, weights.ctypes.data, len(weights),
+           lock.ctypes.data, 0, error, mo.SIMPLIFY_ERROR_ABSOLUTE,
+           ctypes.byref(out))
+    _simplify.last_error = float(out.value)
+    return int(n)
+
+
+def simplify_bark(trunk, branches, keep_branch: np.ndarray, error: float,
+                  *, lock_radii: float = 1.5):
+    """Faces and source vertices of a simplified bark.
+
+    Parameters
+    ----------
+    trunk : Mesh
+        LOD-0 bark.
+    branches : Branches
+    keep_branch : (b,) bool
+        Branches that survive (from :func:`surviving_branches`).
+    error : float
+        Largest allowed geometric deviation, metres (meshoptimizer's absolute error).
+    lock_radii : float
+        Vertices closer than ``lock_radii`` base radii to their branch's base are locked,
+        so the ends where branches meet keep their shape (open tips may collapse).
+
+    Returns
+    -------
+    faces : (m, 3) int64
+        Triangles indexing LOD-0 trunk vertices.
+    result_error : float
+        meshoptimizer's reported deviation, metres.
+    """
+    faces = np.asarray(trunk.faces, np.int64)
+    vb = np.asarray(branches.vertex_branch)
+    keep_face = keep_branch[vb[faces]].all(axis=1)
+    faces = faces[keep_face]
+    if len(faces) == 0 or error <= 0:
+        return faces, 0.0
+    pos = np.ascontiguousarray(trunk.positions, np.float32)
+    nrm = np.ascontiguousarray(trunk.normals, np.float32)
+    uv = np.ascontiguousarray(trunk.uvs, np.float32)
+    attrs = np.ascontiguousarray(np.concatenate([nrm, uv], axis=1), np.float32)
+    # normals and UVs join the metric at a small weight so shading and texture seams survive;
+    # meshoptimizer keeps UV seams (split vertices at one position) by construction
+    scale = float(error)
+    weights = np.array([0.5, 0.5, 0.5, 0.1, 0.1], np.float32) * scale
+    base_r = np.asarray(branches.radius, np.float64)[vb]
+    lock = (np.asarray(branches.vertex_s, np.float64) <= lock_radii * base_r).astype(np.uint8)
+    idx = np.ascontiguousarray(faces.reshape(-1), np.uint32)
+    dest = np.zeros(len(idx), np.uint32)
+    n = _simplify(dest, idx, pos, attrs, weights, lock, float(error))
+    return dest[:n].reshape(-1, 3).astype(np.int64), float(n and _simplify.last_error)

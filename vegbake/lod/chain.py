@@ -1,0 +1,258 @@
+"""The LOD stage: ``lod_stage(tree, options, ctx) -> tree`` with ``tree.lods`` set.
+
+Level k is drawn while the tree is at most ``switch_height[k]`` pixels tall on screen
+(level 0 up to the closest view, ``screen_height``); each coarser level halves it.  Every
+error a level makes is bounded at its own switch height (docs/lod.md):
+
+* bark: meshoptimizer's absolute error <= ``error_px`` pixels;
+* twigs narrower than ``twig_px`` pixels go, with their leaves, unless they carry the kept
+  card of a leaf cluster;
+* leaves: one card per grid cell of ``cell_px`` pixels, scaled to the cell's leaf area.
+
+Every vertex of a level is a LOD-0 vertex (or, for a scaled leaf card, a LOD-0 vertex moved
+about its own petiole), and carries that vertex's wind rows, weights, pivot and AO.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import OptionsError
+from ..tree import Mesh, Tree
+from .bark import simplify_bark, surviving_branches, twig_widths_px
+from .leaves import leaf_areas, leaf_priority, thin_leaves
+
+__all__ = ["LodOptions", "LodLevel", "lod_stage", "level_tree", "build_levels"]
+
+STAGE = "lod"
+
+
+@dataclass(frozen=True)
+class LodOptions:
+    """Options of the LOD stage.
+
+    Attributes
+    ----------
+    levels : int
+        Number of levels including LOD 0 (1 = no chain).
+    screen_height : float
+        Tree height on screen, pixels, at the closest view (LOD 0's switch height).
+    viewport_height : float
+        Viewport height, pixels, used for ``MSFT_screencoverage`` (a fraction of it).
+    error_px : float
+        Largest bark deviation at a level's switch height, pixels.
+    twig_px : float
+        Twigs narrower than this at the switch height are dropped.
+    cell_px : float
+        Side of a leaf cluster at the switch height, pixels.
+    static_px : float
+        A level whose largest sway is below this at its switch height is not animated.
+    """
+
+    levels: int = 1
+    screen_height: float = 1080.0
+    viewport_height: float = 1080.0
+    error_px: float = 0.5
+    twig_px: float = 0.5
+    cell_px: float = 1.0
+    static_px: float = 0.5
+
+    def __post_init__(self):
+        if not 1 <= int(self.levels) <= 8:
+            raise OptionsError(f"--lods must be 1..8, got {self.levels}", stage=STAGE,
+                               fix="pass --lods 4")
+        if not self.screen_height > 0:
+            raise OptionsError(f"--screen-height must be > 0, got {self.screen_height}",
+                               stage=STAGE, fix="pass --screen-height 300")
+
+
+@dataclass(frozen=True, eq=False)
+class LodLevel:
+    """One level of detail.
+
+    Attributes
+    ----------
+    index : int
+    switch_height : float
+        The level is drawn while the tree is at most this many pixels tall.
+    trunk : Mesh
+    leaves : Mesh or None
+    trunk_source : (n,) int64
+        LOD-0 trunk vertex of each vertex.
+    leaf_source : (n_leaf,) int64
+        LOD-0 leaf vertex of each leaf vertex.
+    leaf_ids : (k,) int64
+        LOD-0 leaf (card) of each kept card.
+    leaf_scale : (k,) float64
+        Scale of each kept card about its petiole.
+    branches_kept : (b,) bool
+    animated : bool
+        False when the largest sway is below ``static_px`` at the switch height.
+    errors : dict
+        Predicted errors (pixels at the switch height) and counts for the report.
+    """
+
+    index: int
+    switch_height: float
+    trunk: Mesh
+    leaves: Mesh | None
+    trunk_source: np.ndarray
+    leaf_source: np.ndarray
+    leaf_ids: np.ndarray
+    leaf_scale: np.ndarray
+    branches_kept: np.ndarray
+    animated: bool = True
+    errors: dict = field(default_factory=dict)
+
+    @property
+    def triangles(self) -> int:
+        return self.trunk.n_faces + (self.leaves.n_faces if self.leaves is not None else 0)
+
+
+def _ancestors(parent: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``mask`` plus every ancestor of a set branch."""
+    out = mask.copy()
+    cur = np.where(mask)[0]
+    while len(cur):
+        p = parent[cur]
+        p = p[(p >= 0) & ~out[np.maximum(p, 0)]]
+        p = np.unique(p)
+        out[p] = True
+        cur = p
+    return out
+
+
+def _compact(faces: np.ndarray):
+    """(source vertices, faces renumbered into them)."""
+    src, inv = np.unique(faces.reshape(-1), return_inverse=True)
+    return src.astype(np.int64), inv.reshape(-1, 3).astype(np.int64)
+
+
+def max_sway(tree: Tree, source: np.ndarray | None = None, times: int = 24) -> float:
+    """Largest branch displacement (metres) of the bark over ``times`` samples of 10 s."""
+    from ..wind.animate import branch_displacement, decode_noise
+    from ..wind.params import WindParams
+
+    wd = tree.wind
+    if wd is None or not len(wd.packed):
+        return 0.0
+    params = WindParams.from_extension(wd.params)
+    noise = decode_noise(wd.noise)
+    sel = np.arange(len(wd.weights)) if source is None else source
+    # the tips move most: the 2 % of vertices with the largest summed weight bound the rest
+    w = wd.weights[sel]
+    top = sel[np.argsort(-w.sum(axis=1))[: max(64, len(sel) // 50)]]
+    best = 0.0
+    for t in np.linspace(0.0, 10.0, times):
+        d = branch_displacement(wd.weights[top], wd.rows[top], wd.packed, noise, params, float(t),
+                                wd.levels)
+        best = max(best, float(np.linalg.norm(d, axis=1).max()) if len(d) else 0.0)
+    return best
+
+
+def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
+    """The LOD chain of ``tree`` (after the wind stage; AO optional)."""
+    br = tree.branches
+    wd = tree.wind
+    height = max(tree.height, 1e-9)
+    n_levels = int(options.levels)
+    switch = [float(options.screen_height) / 2 ** k for k in range(n_levels)]
+    leaves = tree.leaves
+    has_leaves = leaves is not None and leaves.n_faces > 0 and wd is not None
+    if has_leaves:
+        n_leaves = len(wd.leaf_branch)
+        area = leaf_areas(leaves.positions, leaves.faces, wd.leaf_of_vertex, n_leaves)
+        first_vertex = np.full(n_leaves, -1, np.int64)
+        first_vertex[wd.leaf_of_vertex[::-1]] = np.arange(len(wd.leaf_of_vertex))[::-1]
+        petiole = np.asarray(wd.leaf_pivot[first_vertex, :3], np.float64)
+        rank = leaf_priority(np.asarray(br.radius)[wd.leaf_branch], ctx.rng(STAGE))
+        origin = np.asarray(leaves.positions.min(axis=0), np.float64)
+        candidates = np.ones(n_leaves, bool)
+    sway = max_sway(tree)
+    all_trunk = np.arange(tree.trunk.n_vertices)
+    levels = [LodLevel(index=0, switch_height=switch[0], trunk=tree.trunk, leaves=leaves,
+                       trunk_source=all_trunk,
+                       leaf_source=np.arange(leaves.n_vertices) if leaves is not None
+                       else np.zeros(0, np.int64),
+                       leaf_ids=np.arange(len(wd.leaf_branch)) if has_leaves else np.zeros(0, np.int64),
+                       leaf_scale=np.ones(len(wd.leaf_branch)) if has_leaves else np.zeros(0),
+                       branches_kept=np.ones(br.n_branches, bool), animated=True,
+                       errors={"bark_px": 0.0, "leaf_cell_px": 0.0, "twig_px": 0.0,
+                               "sway_px": sway * switch[0] / height})]
+    for k in range(1, n_levels):
+        h = switch[k]
+        px = height / h                                    # metres per pixel at the switch
+        thin = twig_widths_px(br, height, h) < options.twig_px
+        if has_leaves:
+            drawable = ~thin[wd.leaf_branch]
+            kept, scale = thin_leaves(petiole, area, rank, candidates, drawable,
+                                      options.cell_px * px, origin)
+            carriers = np.zeros(br.n_branches, bool)
+            carriers[wd.leaf_branch[kept]] = True
+            keep_branch = surviving_branches(br, thin & ~_ancestors(np.asarray(br.parent), carriers))
+            kept &= keep_branch[wd.leaf_branch]
+            candidates = kept
+        else:
+            keep_branch = surviving_branches(br, thin)
+        faces, err_m = simplify_bark(tree.trunk, br, keep_branch, options.error_px * px)
+        tsrc, tfaces = _compact(faces)
+        t = tree.trunk
+        trunk = Mesh(positions=t.positions[tsrc], normals=t.normals[tsrc], uvs=t.uvs[tsrc],
+                     faces=tfaces, name=t.name, material=t.material)
+        lmesh, lsrc, ids, lscale = None, np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+        if has_leaves:
+            vkeep = kept[wd.leaf_of_vertex]
+            fkeep = vkeep[leaves.faces].all(axis=1)
+            lsrc, lfaces = _compact(leaves.faces[fkeep])
+            ids = np.where(kept)[0]
+            s = scale[wd.leaf_of_vertex[lsrc]]
+            piv = np.asarray(wd.leaf_pivot[lsrc, :3], np.float64)
+            pos = piv + (leaves.positions[lsrc] - piv) * s[:, None]
+            lmesh = Mesh(positions=pos, normals=leaves.normals[lsrc], uvs=leaves.uvs[lsrc],
+                         faces=lfaces, name=leaves.name, material=leaves.material)
+            lscale = scale[ids]
+        sway_px = sway * h / height
+        errors = {"bark_px": err_m / px, "bark_m": err_m, "leaf_cell_px": float(options.cell_px),
+                  "twig_px": float(options.twig_px), "sway_px": sway_px,
+                  "branches": int(keep_branch.sum()), "leaves": int(len(ids))}
+        levels.append(LodLevel(index=k, switch_height=h, trunk=trunk, leaves=lmesh,
+                               trunk_source=tsrc, leaf_source=lsrc, leaf_ids=ids,
+                               leaf_scale=lscale, branches_kept=keep_branch,
+                               animated=sway_px >= options.static_px, errors=errors))
+    return tuple(levels)
+
+
+def lod_stage(tree: Tree, options: LodOptions, ctx) -> Tree:
+    """Attach the LOD chain (``tree.lods``); one level leaves the tree unchanged."""
+    if int(options.levels) <= 1 or tree.wind is None:
+        return tree
+    levels = build_levels(tree, options, ctx)
+    for lv in levels:
+        ctx.log(STAGE, f"LOD {lv.index}: <= {lv.switch_height:.0f} px, {lv.triangles} triangles"
+                       + ("" if lv.animated else " (static)"), level=2)
+    ctx.counts["lod_triangles"] = [lv.triangles for lv in levels]
+    meta = dict(tree.meta)
+    meta["lod_options"] = dataclasses.asdict(options)
+    return tree.replace(lods=levels, meta=meta)
+
+
+def level_tree(tree: Tree, level: LodLevel) -> Tree:
+    """The tree document of one level (what the exporter writes for it)."""
+    wd = tree.wind
+    ts, ls = level.trunk_source, level.leaf_source
+    wind = None
+    if wd is not None and level.animated:
+        remap = np.full(len(wd.leaf_branch), -1, np.int64)
+        remap[level.leaf_ids] = np.arange(len(level.leaf_ids))
+        wind = dataclasses.replace(
+            wd, weights=wd.weights[ts], rows=wd.rows[ts], leaf_weights=wd.leaf_weights[ls],
+            leaf_rows=wd.leaf_rows[ls], leaf_pivot=wd.leaf_pivot[ls],
+            leaf_of_vertex=remap[wd.leaf_of_vertex[ls]], leaf_branch=wd.leaf_branch[level.leaf_ids])
+    ao = tree.ao
+    if ao is not None:
+        ao = dataclasses.replace(ao, trunk=ao.trunk[ts], leaves_front=ao.leaves_front[ls],
+                                 leaves_back=ao.leaves_back[ls])
+    return tree.replace(trunk=level.trunk, leaves=level.leaves, wind=wind, ao=ao, lods=())

@@ -1,0 +1,111 @@
+"""Leaf-card thinning: one kept card per cluster, scaled up to carry the cluster's area.
+
+Clusters are cells of an axis-aligned grid over the leaves' petioles whose side is a
+number of pixels at the level's switch height.  The card kept in a cell is the one of
+highest priority among the cards kept by the previous (finer) level, so a leaf that
+disappears never comes back at a coarser level and the kept leaf of a cluster is stable
+across levels.  Priority: cards on twigs that are wide enough to draw, then wider twigs,
+then a seeded random key.  The kept card is scaled about its petiole by
+``sqrt(cluster area / card area)``: the total leaf area, and with it the crown's
+coverage, is preserved.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["leaf_areas", "leaf_priority", "thin_leaves"]
+
+
+def leaf_areas(positions: np.ndarray, faces: np.ndarray, leaf_of_vertex: np.ndarray,
+               n_leaves: int) -> np.ndarray:
+    """One-sided area of each leaf card (sum of its triangles), m².
+
+    Parameters
+    ----------
+    positions : (n, 3) float
+    faces : (m, 3) int
+    leaf_of_vertex : (n,) int
+    n_leaves : int
+
+    Returns
+    -------
+    (n_leaves,) float64
+    """
+    p = np.asarray(positions, np.float64)
+    f = np.asarray(faces, np.int64)
+    a = 0.5 * np.linalg.norm(np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]]), axis=1)
+    return np.bincount(leaf_of_vertex[f[:, 0]], weights=a, minlength=n_leaves)
+
+
+def leaf_priority(twig_width_px: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A total order of the leaves (larger first): twig width, then a seeded random key.
+
+    Parameters
+    ----------
+    twig_width_px : (n_leaves,) float
+        Width of the twig each leaf grows on (any fixed screen height: only the order counts).
+    rng : numpy Generator
+
+    Returns
+    -------
+    (n_leaves,) int64
+        Rank, 0 for the most important leaf.
+    """
+    key = rng.random(len(twig_width_px))
+    order = np.lexsort((-key, -np.asarray(twig_width_px, np.float64)))
+    rank = np.empty(len(order), np.int64)
+    rank[order] = np.arange(len(order))
+    return rank
+
+
+def thin_leaves(petiole: np.ndarray, area: np.ndarray, rank: np.ndarray, candidates: np.ndarray,
+                drawable: np.ndarray, cell: float, origin: np.ndarray):
+    """Pick one card per grid cell and the scale that keeps the cell's leaf area.
+
+    Parameters
+    ----------
+    petiole : (L, 3) float
+        Petiole point of each leaf.
+    area : (L,) float
+        Card area.
+    rank : (L,) int
+        From :func:`leaf_priority` (0 first).
+    candidates : (L,) bool
+        Leaves the previous level kept.
+    drawable : (L,) bool
+        Leaves whose twig is wide enough to draw at this level; they are preferred over
+        those on sub-pixel twigs.
+    cell : float
+        Grid cell side, metres (0 keeps every candidate at scale 1).
+    origin : (3,) float
+        Grid origin (the same for every level, so cells of side 2c hold whole cells of c).
+
+    Returns
+    -------
+    kept : (L,) bool
+    scale : (L,) float64
+        Linear scale of each kept card (1 elsewhere).
+    """
+    n = len(area)
+    scale = np.ones(n)
+    if cell <= 0 or n == 0:
+        return candidates.copy(), scale
+    ijk = np.floor((np.asarray(petiole, np.float64) - origin) / cell).astype(np.int64)
+    _, cell_of = np.unique(ijk, axis=0, return_inverse=True)
+    cell_of = cell_of.reshape(-1)
+    n_cells = int(cell_of.max()) + 1
+    cell_area = np.bincount(cell_of, weights=area, minlength=n_cells)
+    # winner of each cell: candidate with (drawable first, then rank) smallest
+    key = np.where(candidates, rank + np.where(drawable, 0, n), 3 * n)
+    order = np.lexsort((key, cell_of))
+    first = np.ones(n, bool)
+    first[1:] = cell_of[order][1:] != cell_of[order][:-1]
+    winners = order[first]
+    winners = winners[candidates[winners]]
+    kept = np.zeros(n, bool)
+    kept[winners] = True
+    # the cell's area goes to its winner (cells without a candidate lose theirs)
+    safe = np.maximum(area[winners], 1e-30)
+    scale[winners] = np.sqrt(np.maximum(cell_area[cell_of[winners]], area[winners]) / safe)
+    return kept, scale

@@ -67,6 +67,12 @@ class LodOptions:
         if not self.screen_height > 0:
             raise OptionsError(f"--screen-height must be > 0, got {self.screen_height}",
                                stage=STAGE, fix="pass --screen-height 300")
+        for name, flag in (("error_px", "--lod-error"), ("cell_px", "--lod-cell"),
+                           ("viewport_height", "--viewport-height")):
+            v = getattr(self, name)
+            if not (v > 0 and v < float("inf")):
+                raise OptionsError(f"{flag} must be a positive number, got {v}", stage=STAGE,
+                                   fix=f"pass {flag} 1")
 
 
 @dataclass(frozen=True, eq=False)

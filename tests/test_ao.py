@@ -60,8 +60,8 @@ def open_plane(y: float = 0.0, half: float = 1000.0) -> Mesh:
     return mesh(pos, [[0, 2, 1], [0, 3, 2], [0, 4, 3], [0, 1, 4]])
 
 
-def point_accessibility(trunk, leaves, *, rays=4096, sampling="sobol", tau=0.0, color=GREY, seed=0,
-                        n_points=4, max_distance=10.0):
+def point_accessibility(trunk, leaves, *, rays=4096, sampling="lattice", tau=0.0, color=GREY, seed=0,
+                        n_points=4, max_distance=10.0, mode="product"):
     """Accessibility of n_points upward-facing points at (about) the origin."""
     scene = ao.build_scene(trunk, leaves)
     rng = np.random.default_rng(seed)
@@ -69,9 +69,10 @@ def point_accessibility(trunk, leaves, *, rays=4096, sampling="sobol", tau=0.0, 
     origins[:, 0] = np.linspace(0, 1e-4, n_points)
     origins[:, 1] = 1e-6
     axes = np.tile(UP, (n_points, 1))
-    values, stderr, cast = ao.accessibility(scene, origins, axes, rays=rays, sampling=sampling, rng=rng,
-                                            max_distance=max_distance, bias=1e-6,
-                                            transmit=ao.leaf_hit_transmittance(tau, color))
+    values, stderr, cast, n = ao.accessibility(scene, origins, axes, rays=rays, sampling=sampling, rng=rng,
+                                               max_distance=max_distance, bias=1e-6,
+                                               transmit=ao.leaf_hit_transmittance(tau, color), mode=mode)
+    assert np.all(n == rays)
     return values, stderr
 
 
@@ -317,7 +318,7 @@ def test_default_rms_against_4096_ray_reference(small_tree):
     origins, axes = ao.sample_points(trunk, leaves, bias)
     rng = np.random.default_rng(11)
     sub = np.sort(rng.choice(len(origins), 160, replace=False))
-    ref, _, _ = ao.accessibility(ao.build_scene(trunk, leaves), origins[sub], axes[sub], rays=4096,
+    ref, _, _, _ = ao.accessibility(ao.build_scene(trunk, leaves), origins[sub], axes[sub], rays=4096,
                                  sampling="stratified", rng=rng, max_distance=max_distance, bias=bias,
                                  transmit=ao.leaf_hit_transmittance(ao.DEFAULT_LEAF_TRANSMITTANCE))
     rms = float(np.sqrt(np.mean((baked[sub] - ref) ** 2)))
@@ -341,7 +342,8 @@ def test_leaves_none_and_empty_leaf_mesh(small_tree):
 def test_invalid_sampling_message():
     with pytest.raises(OptionsError) as info:
         ao.AOOptions(sampling="x")
-    assert "sampling 'x' is invalid, it must be one of 'stratified', 'random', 'sobol', 'halton'" in str(info.value)
+    assert ("sampling 'x' is invalid, it must be one of 'lattice', 'sobol-owen', 'blue-noise', 'sobol', 'halton', "
+            "'stratified', 'random'") in str(info.value)
     assert str(info.value).startswith("ao:")
 
 
@@ -397,15 +399,115 @@ def test_zero_normals_are_counted():
     assert any("zero or non-finite normal" in line for line in ctx.warning_lines())
 
 
-def test_result_does_not_depend_on_worker_processes():
-    """Batches carry their own seeds: one process or two give identical bytes."""
+def test_result_does_not_depend_on_thread_count():
+    """Chunks carry their own seeds: 1, 2 or 3 threads give identical bytes (translucent, roulette)."""
     from vegbake.examples import generate
-    from vegbake.pipeline import Context
 
-    ex = generate("small", seed=0).to_tree()
-    runs = [ao.bake_ao(ex.trunk, ex.leaves, ao.AOOptions(rays=16, workers=w), Context(verbosity=0))
-            for w in (1, 2)]
-    for a, b in zip(runs[0].__dict__.values(), runs[1].__dict__.values()):
-        if isinstance(a, np.ndarray):
-            assert np.array_equal(a, b)
-    assert runs[0].rays_cast == runs[1].rays_cast
+    ex = generate("small", seed=0)
+    runs = [ao.bake_ao(ex.trunk, ex.leaves, ao.AOOptions(rays=16, threads=t), Context(verbosity=0))
+            for t in (1, 2, 3)]
+    for other in runs[1:]:
+        for name in ("trunk", "leaves_front", "leaves_back"):
+            assert getattr(runs[0], name).tobytes() == getattr(other, name).tobytes()
+        assert runs[0].rays_cast == other.rays_cast
+    adaptive = [ao.bake_ao(ex.trunk, ex.leaves, ao.AOOptions(rays=64, min_rays=16, target_error=0.05, threads=t),
+                           Context(verbosity=0)) for t in (1, 2)]
+    assert adaptive[0].trunk.tobytes() == adaptive[1].trunk.tobytes()
+    assert adaptive[0].primary_rays == adaptive[1].primary_rays
+
+
+# --------------------------------------------------------------------------- #
+# Throughput pieces: roulette, shared points, adaptive rounds, sample sets
+# --------------------------------------------------------------------------- #
+
+@pytest.mark.parametrize("tau", [0.3, 0.7])
+def test_roulette_matches_product_with_fewer_queries(tau):
+    """Two translucent layers: both leaf models give 1 - (1 - tau^2) sin^2 t0; roulette casts fewer queries."""
+    t0 = np.radians(50.0)
+    two = merge(disc(1.0, np.tan(t0)), disc(2.0, 2 * np.tan(t0)))
+    scene = ao.build_scene(receiver(), two)
+    o, a = np.zeros((8, 3)), np.tile(UP, (8, 1))
+    o[:, 1] = 1e-6
+    expected = ao.cone_accessibility(t0, tau * tau)
+    out = {}
+    for mode in ao.TRANSMISSION_MODES:
+        v, se, q, n = ao.accessibility(scene, o, a, rays=4096, sampling="lattice", rng=np.random.default_rng(0),
+                                       max_distance=10.0, bias=1e-6, transmit=ao.leaf_hit_transmittance(tau, GREY),
+                                       mode=mode, min_throughput=0.0)
+        out[mode] = (v, q)
+        sigma = np.sqrt(np.sin(t0) ** 2 * (1 - np.sin(t0) ** 2) / 4096)  # bound on the direction noise
+        assert np.abs(v - expected).max() < 5 * sigma + 4 * np.sqrt(tau * tau / 4096), mode
+    # product: every ray into the cone queries 3 times; roulette: 1 + tau + tau^2 on average
+    s2 = np.sin(t0) ** 2
+    assert out["product"][1] == pytest.approx(8 * 4096 * (1 + 2 * s2), rel=0.02)
+    assert out["stochastic"][1] == pytest.approx(8 * 4096 * (1 + s2 * (tau + tau * tau)), rel=0.05)
+
+
+def test_seam_twins_and_coincident_cards_share_points():
+    """Slots at one position with one axis are one point and get one value."""
+    a = mesh([[0, 0, 0], [1, 0, 0], [0, 0, 1]], [[0, 2, 1]])
+    b = mesh([[0, 0, 0], [1, 0, 0], [0, 0, 1]], [[0, 2, 1]])  # a UV-seam copy
+    roof = mesh(open_plane(1.0).positions * [1e-3, 1, 1e-3], open_plane(1.0).faces, -UP)
+    trunk = merge(a, b, roof)
+    card = [[-0.05, 0.5, -0.1], [0.05, 0.5, -0.1], [0.05, 0.5, 0.1], [-0.05, 0.5, 0.1]]
+    leaves = merge(mesh(card, [[0, 1, 2], [0, 2, 3]], UP), mesh(card, [[0, 2, 1], [0, 3, 2]], -UP))
+    opt = ao.AOOptions(rays=64)
+    _, bias = ao.ray_lengths(trunk, leaves, opt)
+    pts = ao.bake_points(trunk, leaves, bias)
+    # 3 seam twins on the trunk; the second card's front lies on the first's back and vice versa
+    assert pts.shared_twins == 3 + 8 and len(pts.origins) == trunk.n_vertices + 2 * leaves.n_vertices - 11
+    r = ao.bake_ao(trunk, leaves, opt, Context(progress=False))
+    np.testing.assert_array_equal(r.trunk[:3], r.trunk[3:6])
+    np.testing.assert_array_equal(r.leaves_front[:4], r.leaves_back[4:])
+    np.testing.assert_array_equal(r.leaves_back[:4], r.leaves_front[4:])
+    assert r.points == len(pts.origins) and r.primary_rays == 64 * r.points
+
+
+def test_share_cards_gives_one_value_per_card_side():
+    t0 = np.radians(45.0)
+    quad = mesh([[-0.01, 0, -0.01], [0.01, 0, -0.01], [0.01, 0, 0.01], [-0.01, 0, 0.01]],
+                [[0, 1, 2], [0, 2, 3]], UP)
+    r = ao.bake_ao(disc(1.0, np.tan(t0)), quad, ao.AOOptions(rays=1024, max_distance=10.0, share_cards=True),
+                   Context(progress=False))
+    assert np.all(r.leaves_front == r.leaves_front[0]) and np.all(r.leaves_back == 1.0)
+    assert abs(r.leaves_front[0, 0] - ao.cone_accessibility(t0, 0.0)) < 0.03
+
+
+def test_adaptive_rounds_stop_settled_points():
+    """Open points stop after the first round; points under a cone edge go on to the maximum."""
+    assert ao.round_sizes(256, 32) == [32, 32, 64, 128]
+    assert ao.round_sizes(100, 32) == [32, 32, 36]
+    assert ao.round_sizes(64, None) == [64]
+    t0 = np.radians(45.0)
+    scene = ao.build_scene(merge(receiver(), disc(1.0, np.tan(t0))), None)
+    o = np.array([[0.0, 1e-6, 0.0], [0.0, 2.0, 0.0]])  # under the disc / above it
+    v, se, q, n = ao.accessibility(scene, o, np.tile(UP, (2, 1)), rays=256, min_rays=32, target_error=0.02,
+                                   sampling="lattice", rng=np.random.default_rng(0), max_distance=10.0, bias=1e-6,
+                                   transmit=ao.leaf_hit_transmittance(0.0))
+    assert n.tolist() == [256, 32] and q == 256 + 32
+    assert v[1, 0] == 1.0 and abs(v[0, 0] - 0.5) < 0.05
+
+
+def test_owen_scrambled_sobol_keeps_the_net_property():
+    """Every point's 64 samples put exactly one sample in each elementary interval of area 1/64."""
+    u = ao.unit_square_samples(5, 64, "sobol-owen", np.random.default_rng(4))
+    assert not np.allclose(u[0], u[1])  # independent scrambles
+    for bx in (1, 2, 4, 8, 16, 32, 64):
+        by = 64 // bx
+        cells = np.floor(u[..., 0] * bx) * by + np.floor(u[..., 1] * by)
+        for row in cells:
+            assert sorted(row.tolist()) == list(range(64)), (bx, by)
+
+
+def test_lattice_and_blue_noise_sets():
+    lat = ao.fibonacci_lattice(89)
+    assert sorted(np.floor(lat[:, 0] * 89).tolist()) == list(range(89))  # one per column
+    u = ao.unit_square_samples(2, 89, "lattice", np.random.default_rng(0))
+    d = np.mod(u[1] - u[0], 1.0)
+    np.testing.assert_allclose(d - d[0], 0.0, atol=1e-6)  # each point: one shift of one lattice
+    bn = ao.blue_noise(64)
+    diff = np.abs(bn[:, None] - bn[None])
+    diff = np.minimum(diff, 1 - diff)
+    dist = np.sqrt((diff ** 2).sum(-1)) + np.eye(64)
+    # blue noise keeps its points apart: 0.5 / sqrt(n) (random points: about 0.1 / sqrt(n))
+    assert dist.min() > 0.5 / np.sqrt(64)

@@ -73,7 +73,7 @@ class Progress:
 
     def __init__(self, label: str, total, *, unit: str = "it", stream=None, enabled: bool = True):
         self.label = label
-        self.total = total
+        self._total = total
         self.done = 0
         self._lock = threading.Lock()
         self._bar = None
@@ -87,6 +87,19 @@ class Progress:
                              smoothing=0.1, unit_scale=total >= 10_000)
             self._stop = threading.Event()
             threading.Thread(target=self._tick, name=f"progress-{label}", daemon=True).start()
+
+    @property
+    def total(self):
+        """Units of work; may be re-estimated while the bar runs (the ETA follows)."""
+        return self._total
+
+    @total.setter
+    def total(self, value) -> None:
+        with self._lock:
+            self._total = value
+            if self._bar is not None:
+                self._bar.total = value
+                self._bar.refresh()
 
     @property
     def active(self) -> bool:

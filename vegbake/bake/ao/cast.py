@@ -1,0 +1,323 @@
+"""Casting: visibility of ray batches through bark and leaf layers, in threads, in rounds.
+
+A ray's result is the number of leaf layers it passed before it escaped
+(``k >= 0``) or -1 when it was blocked; its RGB weight is a table lookup
+``factor ** k``.  Two leaf models with the same mean:
+
+* "stochastic" (default): at each leaf the ray goes on with probability
+  ``p = max(transmit)`` (the leaf's dominant-channel transmittance) and its
+  weight is multiplied by ``transmit / p`` (the leaf tint, max 1): Russian
+  roulette.  A ray costs about one query however many layers are behind it.
+* "product": every leaf hit multiplies the weight by ``transmit`` and the ray
+  goes on: one further query per layer, less variance per ray.
+
+Opaque leaves (``max(transmit) == 0``) and bark-only trees use Embree's
+occlusion query, the cheapest.
+
+Embree's queries release the GIL, so batches are cast in threads.  Points are
+cut into chunks of fixed size, each with its own seed, so the result does not
+depend on the number of threads.  With ``target_error`` the points are cast in
+rounds and a point stops once its standard error is under the target.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from ...errors import OptionsError
+from .sampling import cosine_hemisphere, unit_square_samples
+from .scene import AOScene, hit_distance
+
+__all__ = ["DEFAULT_LEAF_TRANSMITTANCE", "DEFAULT_LEAF_COLOR", "leaf_hit_transmittance", "TRANSMISSION_MODES", "trace", "accessibility", "round_sizes", "CHUNK_RAYS"]
+
+STAGE = "ao"
+
+#: Leaf models (see the module docstring).
+TRANSMISSION_MODES = ("stochastic", "product")
+
+#: Rays per chunk of work: small enough for live progress and balanced threads,
+#: large enough that the per-call overhead of numpy and embreex stays small.
+CHUNK_RAYS = 1 << 15
+
+_BLOCKED = -1
+
+#: Spread each point's first roulette draws over [0, 1) along a third lattice
+#: coordinate ``frac(i * (sqrt(2) - 1) + shift)`` instead of drawing them
+#: independently (measured in docs/accuracy.md).
+STRATIFIED_ROULETTE = True
+_ROULETTE_STEP = np.sqrt(2.0) - 1.0
+
+#: Default transmitted fraction of the dominant channel per leaf layer.
+DEFAULT_LEAF_TRANSMITTANCE = 0.3
+
+#: Default translucency colour of a leaf (linear RGB), normalised by its maximum.
+DEFAULT_LEAF_COLOR = (0.45, 0.75, 0.2)
+
+
+def leaf_hit_transmittance(leaf_transmittance: float, leaf_color=DEFAULT_LEAF_COLOR) -> np.ndarray:
+    """RGB fraction of light a ray keeps when it passes one leaf.
+
+    ``leaf_transmittance * leaf_color / max(leaf_color)``: the dominant channel
+    (green for a leaf) transmits exactly ``leaf_transmittance``, the others
+    less, so each layer makes the light dimmer and greener.
+
+    Parameters
+    ----------
+    leaf_transmittance : float
+        In [0, 1].
+    leaf_color : (3,) float
+        Translucency colour, non-negative with a positive maximum.
+
+    Returns
+    -------
+    (3,) float64
+    """
+    tau = float(leaf_transmittance)
+    color = np.asarray(leaf_color, dtype=np.float64)
+    if not (np.isfinite(tau) and 0.0 <= tau <= 1.0):
+        raise OptionsError(f"leaf_transmittance must be in [0, 1], got {leaf_transmittance!r}", stage=STAGE)
+    if color.shape != (3,) or not np.all(np.isfinite(color)) or color.min() < 0 or color.max() <= 0:
+        raise OptionsError(
+            f"leaf_color must be 3 non-negative numbers with a positive maximum, got {leaf_color!r}",
+            stage=STAGE)
+    return tau * color / color.max()
+
+
+def trace(scene: AOScene, origins: np.ndarray, dirs: np.ndarray, max_distance: float, bias: float, *,
+          transmit: np.ndarray, mode: str = "stochastic", max_layers: int = 8,
+          min_throughput: float = 1.0 / 256.0, rng: np.random.Generator | None = None,
+          roulette: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    """Leaf layers each ray passed, or -1 where it was blocked.
+
+    Parameters
+    ----------
+    scene : AOScene
+    origins, dirs : (r, 3) float32
+    max_distance, bias : float
+        Metres; a ray that travels ``max_distance`` escapes.
+    transmit : (3,) float
+        RGB kept per leaf layer.
+    mode : str
+        One of :data:`TRANSMISSION_MODES`.
+    max_layers : int
+        A ray that would pass more leaves counts as blocked.
+    min_throughput : float
+        "product": a ray whose brightest channel falls below this counts as blocked.
+    rng : numpy.random.Generator
+        Roulette draws ("stochastic").
+    roulette : (r,) float, optional
+        Uniforms for each ray's first roulette draw (stratified per point by the
+        caller); later draws come from ``rng``.
+
+    Returns
+    -------
+    layers : (r,) int8
+    queries : int
+        Embree queries issued.
+    """
+    r = len(origins)
+    layers = np.zeros(r, np.int8)
+    if scene.embree is None or r == 0:
+        return layers, 0
+    tau = float(np.max(transmit))
+    if mode == "product" and tau > 0:
+        max_layers = min(max_layers, int(np.floor(np.log(min_throughput) / np.log(tau))) if min_throughput > 0
+                         and tau < 1 else max_layers)
+    if not scene.has_leaves or tau <= 0.0 or max_layers <= 0:
+        occ = scene.embree.run(origins, dirs, dists=np.full(r, max_distance, np.float32), query="OCCLUDED")
+        layers[occ >= 0] = _BLOCKED
+        return layers, r
+    live = np.arange(r)
+    org, d = origins, dirs
+    remaining = np.full(r, max_distance, np.float32)
+    last = np.full(r, -1, np.int64)  # leaf hit last: a re-hit of it is a precision artefact
+    queries = 0
+    for _ in range(2 * max_layers + 2):
+        prim = scene.embree.run(org, d, dists=remaining.copy())
+        queries += len(live)
+        h = np.flatnonzero(prim >= 0)
+        if len(h) == 0:
+            return layers, queries
+        prim = prim[h].astype(np.int64)
+        bark = prim < scene.n_bark
+        layers[live[h[bark]]] = _BLOCKED
+        leaf = np.flatnonzero(~bark)
+        h, prim = h[leaf], prim[leaf]
+        new = prim != last[h]
+        ids = live[h]
+        if mode == "stochastic":
+            draw = rng.random(len(h))
+            if roulette is not None:
+                first = layers[ids] == 0
+                draw[first] = roulette[ids[first]]
+            survive = ~new | (draw < tau)
+        else:
+            survive = np.ones(len(h), bool)
+        k = layers[ids].astype(np.int64) + new
+        over = k > max_layers
+        go = survive & ~over
+        layers[ids[~go]] = _BLOCKED
+        layers[ids[go]] = k[go]
+        h, prim = h[go], prim[go]
+        if len(h) == 0:
+            return layers, queries
+        o, dd = org[h], d[h]
+        step = hit_distance(scene, prim, o, dd) + np.float32(bias)
+        live, org, d = live[h], o + dd * step[:, None], dd
+        remaining, last = remaining[h] - step, prim
+        keep = remaining > 0
+        live, org, d, remaining, last = live[keep], org[keep], d[keep], remaining[keep], last[keep]
+        if len(live) == 0:
+            return layers, queries
+    layers[live] = _BLOCKED  # ran out of iterations (cannot happen with the bound above)
+    return layers, queries
+
+
+def _weight_table(transmit: np.ndarray, mode: str, max_layers: int) -> np.ndarray:
+    """(max_layers + 2, 3) float64: row 0 for blocked rays, row k + 1 for ``k`` layers."""
+    transmit = np.asarray(transmit, dtype=np.float64)
+    tau = float(transmit.max())
+    factor = transmit / tau if (mode == "stochastic" and tau > 0) else transmit
+    k = np.arange(max_layers + 1)[:, None]
+    return np.vstack([np.zeros((1, 3)), factor[None, :] ** k])
+
+
+def _chunk(scene, origins, axes, rays, sampling, seed, max_distance, bias, transmit, mode, max_layers,
+           min_throughput, table):
+    """Sum and sum of squares (per channel) and query count of one chunk of points."""
+    rng = np.random.default_rng(seed)
+    u = unit_square_samples(len(origins), rays, sampling, rng, dtype=np.float32)
+    d = cosine_hemisphere(u, axes).reshape(-1, 3)
+    o = np.repeat(origins.astype(np.float32), rays, axis=0)
+    roulette = None
+    if mode == "stochastic" and STRATIFIED_ROULETTE:
+        # a third lattice coordinate: each point's first roulette draws are spread evenly
+        roulette = (np.arange(rays) * _ROULETTE_STEP)[None, :] + rng.random((len(origins), 1))
+        roulette = (roulette - np.floor(roulette)).ravel()
+    layers, queries = trace(scene, o, d, max_distance, bias, transmit=transmit, mode=mode,
+                            max_layers=max_layers, min_throughput=min_throughput, rng=rng,
+                            roulette=roulette)
+    w = table[layers.astype(np.int64) + 1].reshape(len(origins), rays, 3)
+    return w.sum(axis=1), (w * w).sum(axis=1), queries
+
+
+def round_sizes(rays: int, min_rays: int | None) -> list[int]:
+    """Rays per round: ``min_rays``, then doubling each point's total up to ``rays``.
+
+    ``min_rays=None`` (or >= rays): one round of ``rays``.
+    """
+    if min_rays is None or min_rays >= rays:
+        return [int(rays)]
+    sizes, total = [int(min_rays)], int(min_rays)
+    while total < rays:
+        step = min(total, rays - total)
+        sizes.append(step)
+        total += step
+    return sizes
+
+
+def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays: int, sampling: str,
+                  rng: np.random.Generator, max_distance: float, bias: float, transmit=None,
+                  max_layers: int = 8, min_throughput: float = 1.0 / 256.0, mode: str = "product",
+                  min_rays: int | None = None, target_error: float | None = None, threads: int = 0,
+                  progress=None) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
+    """Monte Carlo cosine-weighted accessibility of points.
+
+    Parameters
+    ----------
+    scene : AOScene
+    origins : (p, 3) float
+        Ray origins, already offset from the surface.
+    axes : (p, 3) float
+        Unit hemisphere axes.
+    rays : int
+        Rays per point (the most, with ``target_error``).
+    sampling : str
+        One of :data:`~vegbake.bake.ao.sampling.SAMPLING_METHODS`.
+    rng : numpy.random.Generator
+        Draws the base seed.
+    max_distance, bias : float
+        Metres.
+    transmit : (3,) float, optional
+        RGB kept per leaf layer; default the default leaf's.
+    max_layers : int
+    min_throughput : float
+    mode : str
+        One of :data:`TRANSMISSION_MODES`.
+    min_rays : int, optional
+        Rays of the first round; None: one round of ``rays``.
+    target_error : float, optional
+        A point stops after a round once its standard error is at most this.
+    threads : int
+        Casting threads; 0: one per CPU core.  The result does not depend on it.
+    progress : vegbake.progress.Progress, optional
+        Advanced by rays cast; its total is re-estimated after each round.
+
+    Returns
+    -------
+    values : (p, 3) float64
+        In [0, 1].
+    stderr : (p,) float64
+        Standard error of each point's mean (channel-averaged sample variance,
+        with one pseudo-sample of variance 1/4 so that a point whose rays all
+        agree is not taken as exact).
+    queries : int
+    rays_per_point : (p,) int64
+    """
+    origins = np.asarray(origins, dtype=np.float64)
+    axes = np.asarray(axes, dtype=np.float64)
+    if transmit is None:
+        transmit = leaf_hit_transmittance(DEFAULT_LEAF_TRANSMITTANCE)
+    transmit = np.asarray(transmit, dtype=np.float64)
+    p = len(origins)
+    sizes = round_sizes(int(rays), min_rays)
+    if target_error is None:
+        sizes = [int(rays)]
+    table = _weight_table(transmit, mode, max_layers)
+    s1 = np.zeros((p, 3))
+    s2 = np.zeros((p, 3))
+    n = np.zeros(p, np.int64)
+    active = np.arange(p)
+    base = int(rng.integers(0, 2 ** 63 - 1))
+    threads = threads or (os.cpu_count() or 1)
+    queries = 0
+    if progress is not None:
+        progress.total = p * sizes[0]
+    with ThreadPoolExecutor(max(1, threads)) as pool:
+        for j, size in enumerate(sizes):
+            per = max(1, CHUNK_RAYS // size)
+            starts = range(0, len(active), per)
+
+            def job(c, a, size=size, j=j, per=per):
+                ids = active[a:a + per]
+                out = _chunk(scene, origins[ids], axes[ids], size, sampling, [base, j, c], max_distance, bias,
+                             transmit, mode, max_layers, min_throughput, table)
+                if progress is not None:
+                    progress.update(len(ids) * size)
+                return out
+
+            for c, (a, (t1, t2, q)) in enumerate(zip(starts, pool.map(job, range(len(starts)), starts))):
+                ids = active[a:a + per]
+                s1[ids] += t1
+                s2[ids] += t2
+                n[ids] += size
+                queries += q
+            stderr = _stderr(s1[active], s2[active], n[active])
+            if j + 1 < len(sizes):
+                active = active[stderr > target_error]
+                if progress is not None:
+                    progress.total = progress.done + len(active) * sizes[j + 1]
+            if len(active) == 0:
+                break
+    mean = s1 / n[:, None]
+    return np.clip(mean, 0.0, 1.0), _stderr(s1, s2, n), queries, n
+
+
+def _stderr(s1: np.ndarray, s2: np.ndarray, n: np.ndarray) -> np.ndarray:
+    nf = n.astype(np.float64)
+    mean = s1 / nf[:, None]
+    var = np.maximum(s2 / nf[:, None] - mean * mean, 0.0).mean(axis=1)
+    return np.sqrt((var * nf + 0.25) / ((nf + 1.0) * nf))

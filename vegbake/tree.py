@@ -92,7 +92,15 @@ class Branches:
     skeleton_s : (b, k) float64
         Arc length at each skeleton point.
     orphans : int
-        Twigs that touched nothing and were attached to the nearest larger branch.
+        Twigs that touched nothing and were attached to the nearest branch.
+    skeleton_r : (b, k) float64 or None
+        Cross-section radius at each skeleton point.
+    orphan : (b,) bool or None
+        The branch touched nothing and hangs from its nearest branch.
+    ambiguous : (b,) bool or None
+        Another candidate parent was within tolerance of the chosen one.
+    alternative : (b,) int64 or None
+        The best other candidate parent (-1 if none).
     """
 
     vertex_branch: np.ndarray
@@ -110,6 +118,10 @@ class Branches:
     skeleton: np.ndarray
     skeleton_s: np.ndarray
     orphans: int = 0
+    skeleton_r: np.ndarray | None = None
+    orphan: np.ndarray | None = None
+    ambiguous: np.ndarray | None = None
+    alternative: np.ndarray | None = None
 
     @property
     def n_branches(self) -> int:

@@ -1,19 +1,27 @@
-"""Order branches by diameter and build the hierarchy by intersection (paper §5.1.1).
+"""Link the branches into a hierarchy by intersection (paper §5.1.1), chosen globally.
 
-* Diameter: twice the larger end radius (the cross-section at the base of a
-  tapering branch), robust to taper.  Branches are sorted largest first.
-* Contact: each end of a branch is tested against the skeleton capsules of all
-  larger branches (cKDTree over segment midpoints, then exact point-segment
-  distances): clearance = distance to the axis - local radius.  The end with
-  contact (clearance <= ``contact`` x own radius) is the base; the larger branch it
-  touches most deeply is the parent.  Parents are always larger, so the hierarchy
-  has no cycles by construction.
-* No contact: a branch whose lower end is near the ground is a root (level 0; a
-  bush has several); otherwise it is an orphan twig, attached to the nearest
-  larger branch with a counted warning.
+* Radius: measured per skeleton point (ring centres and ring radii for generator tubes,
+  ``skeleton.ring_polylines``; a median over the nearest vertices otherwise), so taper,
+  short bent twigs and flared bases do not inflate it.
+* Contact graph: each end of a branch is tested against the capsules of every nearby branch
+  (``vegbake.geometry.capsules``).  An end inside or touching another branch (clearance <=
+  ``contact`` x own radius) gives an edge whose cost is the end's depth: its distance from
+  that branch's axis over that branch's radius (0 on the axis: ez-tree and most generators
+  start a side branch on the parent's axis, inside the parent tube), plus ``END_COST`` when
+  the contact is near an end of the candidate (siblings that start at the same point are
+  embedded in each other's bases, not grown from them).
+* Stems hang from a virtual root: cost 0 for a branch near the ground whose ends touch
+  nothing, ``GROUND_TOUCH_COST`` when one touches another branch (a twig hanging down to
+  the ground is still a child).  A twig that touches nothing gets expensive edges to its
+  nearest branches (an orphan, counted and warned about).
+* Edmonds' minimum-cost arborescence (networkx) picks one parent per branch; it is acyclic
+  by construction, and no rule requires a parent to be measured larger than its child.
+  The attaching end (the base) is the end of the chosen edge.  A second candidate within
+  ``ambiguity`` of the chosen cost marks the branch ambiguous (reported, not changed).
 * Continuations: a child that starts at its parent's tip and carries on in the
   parent's direction (angle < ``continuation_angle``) continues the same logical
   branch: it keeps the parent's level, and its weights run on from the parent's.
+* Order: parents before children (depth in the hierarchy), then by radius, largest first.
 """
 
 from __future__ import annotations
@@ -21,8 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
-
+from ..geometry.capsules import Capsules
 from .skeleton import Skeletons, project_on_polylines
 
 __all__ = ["HierarchyOptions", "order_and_link"]
@@ -41,25 +48,82 @@ class HierarchyOptions:
     continuation_angle : float
         Degrees; a child at its parent's tip within this angle is a continuation.
     neighbours : int
-        Candidate segments per end in the k-d tree query.
+        Candidate segment samples per end in the k-d tree query.
+    ambiguity : float
+        A second candidate parent whose contact cost (depth over radius) is within this of
+        the chosen one makes the choice ambiguous (reported, not changed).
     """
 
     weld_tolerance: float = 1e-6
     contact: float = 1.0
     continuation_angle: float = 35.0
     neighbours: int = 48
+    ambiguity: float = 0.1
 
 
-def _seg_distance(p, a, b):
-    """Distance of points p (n,3) to segments a-b (n,3) and the segment parameter."""
-    d = b - a
-    l2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-30)
-    t = np.clip(np.einsum("ij,ij->i", p - a, d) / l2, 0, 1)
-    return np.linalg.norm(p - (a + t[:, None] * d), axis=1), t
+#: Cost of attaching a branch whose ends touch no other branch (an orphan) to its nearest.
+ORPHAN_COST = 10.0
+#: Extra cost of a contact near an end of the candidate parent (maybe its own base).
+END_COST = 1.0
+#: Cost of a stem (root) near the ground with an end embedded in another branch.
+GROUND_TOUCH_COST = 3.0
+#: Cost of making a floating branch a root (only when nothing else reaches it).
+FLOAT_ROOT_COST = 100.0
+
+
+def _candidate_edges(sk: Skeletons, size: float, opts: HierarchyOptions):
+    """Per branch end, the best capsule contact with every other nearby branch.
+
+    Returns
+    -------
+    child, end, parent : (e,) int64
+        Edge ``parent -> child`` through the child's ``end`` (0 or 1).
+    depth : (e,) float64
+        Distance of the end point from the parent's axis over the parent's local radius
+        (0 on the axis, 1 on the surface).
+    clear : (e,) float64
+        Distance to the parent's surface (negative inside).
+    seg : (e,) int64
+        Capsule segment of the contact (index into ``caps``).
+    caps : Capsules
+    """
+    n = len(sk.length)
+    rows = np.arange(n)
+    caps = Capsules.from_polylines(sk.points, sk.cum, sk.count, sk.point_radius)
+    ends = np.concatenate([sk.points[:, 0], sk.points[rows, sk.count - 1]])
+    qcomp = np.concatenate([rows, rows])
+    qend = np.repeat([0, 1], n)
+    seg, dist, t, rad = caps.candidates(ends, k=opts.neighbours)
+    owner = caps.owner[seg]
+    clear = dist - rad
+    depth = dist / np.maximum(rad, 1e-12)
+    q = np.broadcast_to(np.arange(len(ends))[:, None], seg.shape)
+    ok = owner != qcomp[:, None]
+    q, owner, clear, depth, seg = q[ok], owner[ok], clear[ok], depth[ok], seg[ok]
+    # best contact per (query end, candidate branch): smallest depth
+    o = np.lexsort((clear, depth, owner, q))
+    first = np.r_[True, (q[o][1:] != q[o][:-1]) | (owner[o][1:] != owner[o][:-1])][:len(o)]
+    o = o[first]
+    # arc length of the contact on the candidate: near one of its ends (within two end
+    # radii) it may be the candidate's own embedded base, not a place it grows a child
+    tt = t[ok][o]
+    sg = seg[o]
+    s_c = caps.sa[sg] + tt * (caps.sb[sg] - caps.sa[sg])
+    own = owner[o]
+    at_end = (s_c <= 2.0 * sk.radius0[own]) | (s_c >= sk.length[own] - 2.0 * sk.radius1[own])
+    return qcomp[q[o]], qend[q[o]], own, depth[o], clear[o], sg, at_end, caps
 
 
 def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyOptions):
-    """Rank, orient and link the components.
+    """Orient and link the components into a hierarchy, then order them.
+
+    Parents are chosen globally: a contact graph holds, for each branch end, every branch
+    whose capsule contains it (cost: the end's depth from that branch's axis over its
+    radius, 0 on the axis), stems hang from a virtual root (cost 0 for a branch whose ground
+    end touches nothing), and twigs that touch nothing have expensive edges to their nearest
+    branches (orphans).  Edmonds' minimum-cost arborescence picks one parent per branch,
+    acyclic by construction; the attaching end is the end of the chosen edge.  No rule
+    requires a parent to be measured larger than its child.
 
     Parameters
     ----------
@@ -74,83 +138,92 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     Returns
     -------
     dict
-        ``order`` (b,) component of each ranked branch, ``flip`` (b,) bool (end 1 is the
-        base), ``parent``, ``level``, ``continuation``, ``attach_s``, ``orphans`` and the
-        oriented ``points``/``count``/``cum``/``length``/``radius`` arrays.
+        ``order`` (b,) component of each ordered branch (parents before children, then by
+        radius), ``flip`` (b,) bool (end 1 is the base), ``parent``, ``level``,
+        ``continuation``, ``attach_s``, ``orphans``/``orphan``, ``ambiguous`` (b,) bool (a
+        second candidate parent within ``ambiguity`` of the chosen one), ``alternative``
+        (b,) the best other candidate (-1 if none), and the oriented
+        ``points``/``count``/``cum``/``length``/``radius``/``radius_tip``/``point_radius``.
     """
+    import networkx as nx
+
     n = len(sk.length)
     rows = np.arange(n)
     last = sk.count - 1
     end0 = sk.points[:, 0]
     end1 = sk.points[rows, last]
     radius = np.maximum(sk.radius0, sk.radius1)
-    low = np.minimum(end0[:, 1], end1[:, 1])
-    order = np.lexsort((rows, low, -np.round(radius / max(size, 1e-12) * 1e7)))
-    rank = np.empty(n, np.int64)
-    rank[order] = rows
-    # segments of all skeletons, with local radius interpolated along the length
-    k1 = sk.points.shape[1] - 1
-    seg_valid = np.arange(k1)[None, :] < (sk.count - 1)[:, None]
-    sc, sj = np.nonzero(seg_valid)
-    sa = sk.points[sc, sj]
-    sb = sk.points[sc, sj + 1]
-    u0 = sk.cum[sc, sj] / np.maximum(sk.length[sc], 1e-12)
-    u1 = sk.cum[sc, sj + 1] / np.maximum(sk.length[sc], 1e-12)
-    ra = sk.radius0[sc] + (sk.radius1[sc] - sk.radius0[sc]) * u0
-    rb = sk.radius0[sc] + (sk.radius1[sc] - sk.radius0[sc]) * u1
-    srank = rank[sc]
-    tree = cKDTree(0.5 * (sa + sb))
-    ends = np.concatenate([end0, end1])  # query q: component q % n, end q // n
-    qcomp = np.concatenate([rows, rows])
-    qrank = rank[qcomp]
-    k = min(opts.neighbours, len(sa))
-    _, nb = tree.query(ends, k=k)
-    nb = nb.reshape(len(ends), -1)
-    best_clear = np.full(len(ends), np.inf)
-    best_seg = np.full(len(ends), -1, np.int64)
-    for j in range(nb.shape[1]):
-        s = nb[:, j]
-        ok = srank[s] < qrank
-        dist, t = _seg_distance(ends, sa[s], sb[s])
-        clear = dist - (ra[s] + (rb[s] - ra[s]) * t)
-        better = ok & (clear < best_clear)
-        best_clear[better] = clear[better]
-        best_seg[better] = s[better]
-    # queries without a larger candidate among the neighbours: brute force (rare)
-    missing = np.nonzero((best_seg < 0) & (qrank > 0))[0]
-    for q in missing:
-        cand = np.nonzero(srank < qrank[q])[0]
-        p = np.broadcast_to(ends[q], (len(cand), 3))
-        dist, t = _seg_distance(p, sa[cand], sb[cand])
-        clear = dist - (ra[cand] + (rb[cand] - ra[cand]) * t)
-        i = int(np.argmin(clear))
-        best_clear[q] = clear[i]
-        best_seg[q] = cand[i]
-    c0, c1 = best_clear[:n], best_clear[n:]
-    tol = opts.contact * radius + 1e-6 * size
-    touch0, touch1 = c0 <= tol, c1 <= tol
-    flip = np.where(touch0 & touch1, c1 < c0, touch1 & ~touch0)
-    none = ~touch0 & ~touch1
+    child, end, par, depth, clear, cseg, at_end, caps = _candidate_edges(sk, size, opts)
+    own_r = np.where(end == 0, sk.radius0[child], sk.radius1[child])
+    tol = opts.contact * own_r + 1e-6 * size
+    contact = clear <= tol
+    cost = np.where(contact, np.minimum(depth, 1.0 + opts.contact) + END_COST * at_end, np.inf)
+    # orphan fallback: the nearest surface among the candidates, per branch
+    has_contact = np.zeros(n, bool)
+    has_contact[child[contact]] = True
     ground_tol = np.maximum(2.0 * radius, 0.02 * size)
-    is_root = (rank == 0) | (none & (low <= ground_y + ground_tol))
-    lower_is_1 = end1[:, 1] < end0[:, 1]
-    flip = np.where(is_root, lower_is_1, flip)
-    orphan = none & ~is_root
-    flip = np.where(orphan, sk.radius1 > sk.radius0, flip)
-    base_q = np.where(flip, rows + n, rows)
-    parent_comp = np.where(is_root, -1, sc[np.maximum(best_seg[base_q], 0)])
-    parent_comp = np.where(best_seg[base_q] < 0, -1, parent_comp)
-    is_root |= parent_comp < 0
+    low_end = np.where(end1[:, 1] < end0[:, 1], 1, 0)
+    low_y = np.minimum(end0[:, 1], end1[:, 1])
+    near_ground = low_y <= ground_y + ground_tol
+    # a stem's ends touch nothing (a branch hanging down to the ground touches its parent)
+    ground_touch = np.zeros(n, bool)
+    ground_touch[child[contact]] = True
+    orphan_edge = ~has_contact[child]
+    cost = np.where(orphan_edge, ORPHAN_COST + np.maximum(clear, 0.0) / max(size, 1e-12), cost)
+    root_cost = np.where(near_ground, np.where(ground_touch, GROUND_TOUCH_COST, 0.0),
+                         FLOAT_ROOT_COST)
+    if not near_ground.any():
+        root_cost[int(np.argmax(radius))] = 0.0
+    g = nx.DiGraph()
+    g.add_nodes_from(range(n + 1))  # node n: the virtual root
+    for c in range(n):
+        g.add_edge(n, c, weight=float(root_cost[c]), end=int(low_end[c]), k=-1)
+    keep = np.isfinite(cost)
+    # one edge per (parent, child): the cheaper end
+    o = np.lexsort((cost, par, child))
+    o = o[keep[o]]
+    first = np.r_[True, (child[o][1:] != child[o][:-1]) | (par[o][1:] != par[o][:-1])][:len(o)]
+    for k in o[first]:
+        g.add_edge(int(par[k]), int(child[k]), weight=float(cost[k]), end=int(end[k]), k=int(k))
+    arb = nx.minimum_spanning_arborescence(g, attr="weight", preserve_attrs=True)
+    parent_comp = np.full(n, -1, np.int64)
+    base_end = low_end.copy()
+    edge_of = np.full(n, -1, np.int64)
+    for u, v, data in arb.edges(data=True):
+        if u != n:
+            parent_comp[v] = u
+            base_end[v] = data["end"]
+            edge_of[v] = data["k"]
+    is_root = parent_comp < 0
+    e_of = np.maximum(edge_of, 0)
+    if len(cost):
+        orphan = ~is_root & orphan_edge[e_of]
+        chosen_cost = np.where(is_root, root_cost, cost[e_of])
+    else:
+        orphan = np.zeros(n, bool)
+        chosen_cost = root_cost.copy()
+    # ambiguity: another candidate parent whose cost is within tolerance of the chosen one
+    alt_cost = np.full(n, np.inf)
+    alternative = np.full(n, -1, np.int64)
+    other = keep & ~orphan_edge & (par != parent_comp[child])
+    oo = np.nonzero(other)[0]
+    oo = oo[np.lexsort((par[oo], cost[oo], child[oo]))]
+    firsts = oo[np.r_[True, child[oo][1:] != child[oo][:-1]]] if len(oo) else oo
+    alt_cost[child[firsts]] = cost[firsts]
+    alternative[child[firsts]] = par[firsts]
+    ambiguous = ~orphan & ~is_root & (alt_cost <= chosen_cost + opts.ambiguity)
+    flip = base_end == 1
     # orient polylines base -> tip
     kk = sk.points.shape[1]
     idx = np.where(flip[:, None], (last[:, None] - np.arange(kk)[None, :]), np.arange(kk)[None, :])
     idx = np.clip(idx, 0, last[:, None])
     points = np.take_along_axis(sk.points, idx[..., None], axis=1)
+    prad = np.take_along_axis(sk.point_radius, idx, axis=1)
     seglen = np.linalg.norm(np.diff(points, axis=1), axis=-1)
     cum = np.concatenate([np.zeros((n, 1)), np.cumsum(seglen, axis=1)], axis=1)
     r_base = np.where(flip, sk.radius1, sk.radius0)
     r_tip = np.where(flip, sk.radius0, sk.radius1)
-    # attachment parameter on the parent
+    # attachment parameter on the parent: the contact point's arc length on the parent
     base_pt = points[:, 0]
     pc = np.maximum(parent_comp, 0)
     attach_s, _, _ = project_on_polylines(base_pt, pc, points, sk.count, extend=False)
@@ -161,7 +234,7 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     last_dir = points[rows, last] - points[rows, last - 1]
     last_dir /= np.maximum(np.linalg.norm(last_dir, axis=1), 1e-12)[:, None]
     cosang = np.einsum("ij,ij->i", first_dir, last_dir[pc])
-    plen = sk.length[pc]
+    plen = cum[rows, last][pc]
     near_tip = attach_s >= plen - np.maximum(2.0 * r_tip[pc], 0.03 * plen)
     cand = ~is_root & near_tip & (cosang >= np.cos(np.radians(opts.continuation_angle)))
     continuation = np.zeros(n, bool)
@@ -171,21 +244,32 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
         ci = ci[o]
         firsts = np.r_[True, pc[ci][1:] != pc[ci][:-1]]
         continuation[ci[firsts]] = True
-    # re-index everything by rank
-    new_parent = np.where(parent_comp >= 0, rank[np.maximum(parent_comp, 0)], -1)[order]
+    # depth in the tree; order: parents first, then larger radius, then lower
+    depth_t = np.zeros(n, np.int64)
+    for _ in range(n + 1):
+        nxt = np.where(parent_comp >= 0, depth_t[pc] + 1, 0)
+        if np.array_equal(nxt, depth_t):
+            break
+        depth_t = nxt
+    low = np.minimum(end0[:, 1], end1[:, 1])
+    order = np.lexsort((rows, low, -np.round(radius / max(size, 1e-12) * 1e7), depth_t))
+    rank = np.empty(n, np.int64)
+    rank[order] = rows
+    new_parent = np.where(parent_comp >= 0, rank[pc], -1)[order]
     cont = continuation[order]
     level = np.zeros(n, np.int64)
     inc = np.where(cont, 0, 1)
-    par = new_parent
     for _ in range(n + 1):
-        nxt = np.where(par >= 0, level[np.maximum(par, 0)] + inc, 0)
+        nxt = np.where(new_parent >= 0, level[np.maximum(new_parent, 0)] + inc, 0)
         if np.array_equal(nxt, level):
             break
         level = nxt
+    alt = np.where(alternative >= 0, rank[np.maximum(alternative, 0)], -1)[order]
     return {
         "order": order, "rank": rank, "flip": flip[order], "parent": new_parent,
         "level": level, "continuation": cont, "attach_s": attach_s[order],
         "orphans": int(orphan.sum()), "orphan": orphan[order], "points": points[order],
         "count": sk.count[order], "cum": cum[order], "length": sk.length[order],
-        "radius": r_base[order], "radius_tip": r_tip[order],
+        "radius": r_base[order], "radius_tip": r_tip[order], "point_radius": prad[order],
+        "ambiguous": ambiguous[order], "alternative": alt,
     }

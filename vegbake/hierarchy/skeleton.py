@@ -45,7 +45,11 @@ class Skeletons:
     dist : (w,) float64
         Distance of each welded vertex from the polyline.
     radius0, radius1 : (c,) float64
-        Mean cross-section radius at end 0 and end 1.
+        Cross-section radius at end 0 and end 1 (``point_radius`` at the end points).
+    point_radius : (c, k) float64
+        Cross-section radius at each polyline point: the median distance from the polyline
+        of the vertices nearest that point along the branch (robust to taper, bends and
+        partial rings), filled from the neighbours where no vertex is nearest.
     area : (c,) float64
         Surface area per component.
     """
@@ -59,6 +63,7 @@ class Skeletons:
     radius0: np.ndarray
     radius1: np.ndarray
     area: np.ndarray
+    point_radius: np.ndarray
 
 
 def _group_argmax(values, groups, n_groups):
@@ -84,6 +89,140 @@ def _centroid_polylines(points, comp, bins, kc, n_comp, kmax):
     idx = np.minimum(np.arange(kmax)[None, :], np.maximum(count, 1)[:, None] - 1)
     cent = np.take_along_axis(cent, idx[..., None], axis=1)
     return cent, count
+
+
+def _pad(arr, count, k):
+    """Pad (c, k0, ...) polyline data to width ``k`` by repeating each row's last valid entry."""
+    idx = np.minimum(np.arange(k)[None, :], (np.asarray(count) - 1)[:, None])
+    idx = np.minimum(idx, arr.shape[1] - 1)
+    if arr.ndim == 3:
+        return np.take_along_axis(arr, idx[..., None], axis=1)
+    return np.take_along_axis(arr, idx, axis=1)
+
+
+def _group_median(values, group, n_groups):
+    """Median of ``values`` per group (NaN for empty groups)."""
+    order = np.lexsort((values, group))
+    cnt = np.bincount(group, minlength=n_groups)
+    start = np.cumsum(cnt) - cnt
+    has = cnt > 0
+    out = np.full(n_groups, np.nan)
+    v = values[order]
+    out[has] = 0.5 * (v[start[has] + (cnt[has] - 1) // 2] + v[start[has] + cnt[has] // 2])
+    return out
+
+
+def ring_polylines(positions_w, comp_w, graph, faces_w, n_comp):
+    """Skeletons of tube components from their rings of vertices.
+
+    A generator's branch is a tube of rings: seen from an open end (a loop of boundary
+    edges), the hop distance along mesh edges numbers the rings exactly.  A component is
+    used as a tube when it has one or two boundary loops, every ring but the last has at
+    least three vertices, and a second loop lies entirely on the last ring.  Its polyline is
+    the ring centres and its radius per point the median distance of a ring's vertices from
+    its centre (exact for generator tubes, however coarse or bent).
+
+    Returns
+    -------
+    None, or (tube, points, count, radius)
+        ``tube`` (c,) bool; for tube components ``points`` (c, k, 3), ``count`` (c,) and
+        ``radius`` (c, k), padded; other rows are placeholders.
+    """
+    w = len(positions_w)
+    f = np.sort(faces_w, axis=1)
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2])]
+    if not len(f):
+        return None
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [0, 2]]])
+    key, cnt = np.unique(e[:, 0] * w + e[:, 1], return_counts=True)
+    bnd = key[cnt == 1]
+    ba, bb = bnd // w, bnd % w
+    if not len(ba):
+        return None
+    from scipy import sparse
+    bg = sparse.coo_matrix((np.ones(len(ba)), (ba, bb)), shape=(w, w))
+    _, loop = csgraph.connected_components(bg, directed=False)
+    on_loop = np.zeros(w, bool)
+    on_loop[ba] = True
+    on_loop[bb] = True
+    lv = np.nonzero(on_loop)[0]
+    loop_ids, first_v = np.unique(loop[lv], return_index=True)
+    loop_comp = comp_w[lv[first_v]]
+    n_loops = np.bincount(loop_comp, minlength=n_comp)
+    cand = (n_loops == 1) | (n_loops == 2)
+    # source loop per component: the loop holding its lowest-numbered boundary vertex
+    src_loop = np.full(n_comp, -1, np.int64)
+    src_loop[loop_comp[::-1]] = loop_ids[::-1]
+    src = lv[cand[comp_w[lv]] & (loop[lv] == src_loop[comp_w[lv]])]
+    if not len(src):
+        return None
+    hop = csgraph.dijkstra(graph, directed=False, unweighted=True, indices=src, min_only=True)
+    ok_v = np.isfinite(hop) & cand[comp_w]
+    level = np.where(ok_v, hop, 0).astype(np.int64)
+    nring = np.zeros(n_comp, np.int64)
+    np.maximum.at(nring, comp_w[ok_v], level[ok_v] + 1)
+    tube = cand & (nring >= 2)
+    # the other loop (if any) lies on the last ring
+    other = on_loop & (loop != src_loop[comp_w]) & tube[comp_w]
+    bad = np.zeros(n_comp, bool)
+    bad[comp_w[other & (level != nring[comp_w] - 1)]] = True
+    tube &= ~bad
+    k = int(nring[tube].max()) if tube.any() else 0
+    if k < 2:
+        return None
+    vt = np.nonzero(tube[comp_w])[0]
+    grp = comp_w[vt] * k + level[vt]
+    n_per = np.bincount(grp, minlength=n_comp * k).reshape(n_comp, k)
+    valid = np.arange(k)[None, :] < nring[:, None]
+    inner = valid & (np.arange(k)[None, :] < (nring - 1)[:, None])
+    tube &= ~((n_per < 3) & inner).any(axis=1) & ~((n_per < 1) & valid).any(axis=1)
+    if not tube.any():
+        return None
+    vt = np.nonzero(tube[comp_w])[0]
+    grp = comp_w[vt] * k + level[vt]
+    n_per = np.maximum(np.bincount(grp, minlength=n_comp * k), 1)
+    cent = np.stack([np.bincount(grp, weights=positions_w[vt, i], minlength=n_comp * k)
+                     for i in range(3)], axis=-1) / n_per[:, None]
+    rad = _group_median(np.linalg.norm(positions_w[vt] - cent[grp], axis=1), grp, n_comp * k)
+    count = np.where(tube, nring, 2)
+    points = _pad(cent.reshape(n_comp, k, 3), count, k)
+    radius = _pad(np.nan_to_num(rad.reshape(n_comp, k)), count, k)
+    return tube, points, count, radius
+
+
+def _point_radii(s, dist, comp, cum, count):
+    """Median distance from the polyline of the vertices nearest each polyline point."""
+    n_comp, k = cum.shape
+    span = float(cum.max()) + 1.0 if cum.size else 1.0
+    flat = (cum + np.arange(n_comp)[:, None] * span).ravel()
+    key = s + comp * span
+    hi = np.clip(np.searchsorted(flat, key), 1, flat.size - 1)
+    lo = hi - 1
+    pick = np.where(np.abs(flat[hi] - key) < np.abs(key - flat[lo]), hi, lo)
+    # stay inside the component's valid points
+    row = np.clip(pick - comp * k, 0, count[comp] - 1)
+    group = comp * k + row
+    order = np.lexsort((dist, group))
+    g = group[order]
+    cnt = np.bincount(g, minlength=n_comp * k)
+    start = np.cumsum(cnt) - cnt
+    has = cnt > 0
+    med = np.full(n_comp * k, np.nan)
+    mid_lo = start[has] + (cnt[has] - 1) // 2
+    mid_hi = start[has] + cnt[has] // 2
+    med[has] = 0.5 * (dist[order][mid_lo] + dist[order][mid_hi])
+    med = med.reshape(n_comp, k)
+    # fill points without vertices from the nearest filled one before (then after) them
+    idx = np.where(np.isfinite(med), np.arange(k)[None, :], -1)
+    fwd = np.maximum.accumulate(idx, axis=1)
+    idx_b = np.where(np.isfinite(med), np.arange(k)[None, :], k)
+    bwd = np.minimum.accumulate(idx_b[:, ::-1], axis=1)[:, ::-1]
+    src = np.where(fwd >= 0, fwd, np.minimum(bwd, k - 1))
+    out = np.take_along_axis(med, src, axis=1)
+    out = np.where(np.isfinite(out), out, 0.0)
+    # padding repeats the last valid point
+    pad = np.minimum(np.arange(k)[None, :], (count - 1)[:, None])
+    return np.take_along_axis(out, pad, axis=1)
 
 
 def project_on_polylines(points, comp, poly, count, *, extend=True, chunk=200_000):
@@ -226,14 +365,22 @@ def skeletonize(positions_w, comp_w, graph, faces_w, n_comp) -> Skeletons:
     fcount = count + 2
     s, dist, cum = project_on_polylines(positions_w, comp_w, full, fcount, extend=False)
     length = cum[rows, fcount - 1]
-    # end radii: vertices in the first / last 1/K of the length
-    u = s / np.maximum(length[comp_w], 1e-12)
-    kk = kc[comp_w]
-    near0 = u <= 1.0 / kk
-    near1 = u >= 1.0 - 1.0 / kk
-    r0 = np.bincount(comp_w[near0], weights=dist[near0], minlength=n_comp) / np.maximum(
-        np.bincount(comp_w[near0], minlength=n_comp), 1)
-    r1 = np.bincount(comp_w[near1], weights=dist[near1], minlength=n_comp) / np.maximum(
-        np.bincount(comp_w[near1], minlength=n_comp), 1)
+    point_radius = _point_radii(s, dist, comp_w, cum, fcount)
+    # 4. tubes made of rings (generator output): the ring centres are the skeleton
+    ring = ring_polylines(positions_w, comp_w, graph, faces_w, n_comp)
+    if ring is not None:
+        tube, rpoints, rcount, rradius = ring
+        k = max(full.shape[1], rpoints.shape[1])
+        full = _pad(full, fcount, k)
+        point_radius = _pad(point_radius, fcount, k)
+        rpoints = _pad(rpoints, rcount, k)
+        rradius = _pad(rradius, rcount, k)
+        full = np.where(tube[:, None, None], rpoints, full)
+        point_radius = np.where(tube[:, None], rradius, point_radius)
+        fcount = np.where(tube, rcount, fcount)
+        s, dist, cum = project_on_polylines(positions_w, comp_w, full, fcount, extend=False)
+        length = cum[rows, fcount - 1]
+    r0 = point_radius[rows, 0]
+    r1 = point_radius[rows, fcount - 1]
     return Skeletons(points=full, count=fcount, cum=cum, length=length, s=s, dist=dist,
-                     radius0=r0, radius1=r1, area=area)
+                     radius0=r0, radius1=r1, area=area, point_radius=point_radius)

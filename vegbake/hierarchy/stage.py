@@ -55,7 +55,7 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
     sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp)
     link = order_and_link(sk, float(lo[1]), size, options)
     if link["orphans"]:
-        ctx.warn("hierarchy", "twig touches no larger branch; attached to the nearest",
+        ctx.warn("hierarchy", "twig touches no other branch; attached to the nearest",
                  link["orphans"])
     rank = link["rank"]
     vb = rank[comp]
@@ -76,11 +76,14 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
         radius=link["radius"], radius_tip=link["radius_tip"], parent=link["parent"].astype(np.int64),
         level=link["level"].astype(np.int64), continuation=link["continuation"],
         attach_s=link["attach_s"], vertex_s=np.clip(s, 0.0, None), skeleton=pts,
-        skeleton_s=link["cum"], orphans=link["orphans"])
+        skeleton_s=link["cum"], orphans=link["orphans"], skeleton_r=link["point_radius"],
+        orphan=link["orphan"], ambiguous=link["ambiguous"], alternative=link["alternative"])
     ctx.counts["branches"] = branches.n_branches
     ctx.counts["levels"] = branches.n_levels
     ctx.counts["roots"] = int((branches.parent < 0).sum())
     ctx.counts["continuations"] = int(branches.continuation.sum())
+    ctx.counts["orphans"] = int(link["orphans"])
+    ctx.counts["ambiguous_parents"] = int(link["ambiguous"].sum())
     ctx.log("hierarchy", f"{branches.n_branches} branches, {branches.n_levels} levels, "
                          f"{ctx.counts['roots']} stem(s), {ctx.counts['continuations']} continuations")
     return tree.replace(branches=branches)

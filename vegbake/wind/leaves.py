@@ -7,76 +7,27 @@ crown a leaf's tip often rests on another twig as well; where several edges of o
 leaf come within 10% of the leaf's size of the nearest one, the edge lowest in the
 leaf texture (largest glTF v: generators draw the leaf with its stalk at the bottom
 of the image) wins.  Distances to the surface are measured to the branch capsules
-(skeleton segments with their radius, tapering from base to tip), which stays
-right on coarse twigs whose vertices are far apart.  The leaf is bound to the branch of the nearest capsule at
-the petiole's projection on that branch's skeleton, and adopts the weights and rows
-a trunk vertex there would have: the nearest trunk vertex, made exact.
+(skeleton segments with the radius measured at each skeleton point,
+``vegbake.geometry.capsules``), which stays right on coarse twigs whose vertices are far
+apart.  The leaf is bound to the capsule the petiole is deepest in (signed distance: a
+petiole inside a twig, as ez-tree places them on the twig's axis, goes to that twig and not
+to a neighbour whose surface happens to be nearer), at the petiole's projection on that
+branch's skeleton, and adopts the weights and rows a trunk vertex there would have: the
+nearest trunk vertex, made exact.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from ..geometry.capsules import Capsules
 from ..hierarchy.segment import components, weld
 from ..tree import Branches
 
-__all__ = ["bind_leaves", "capsule_distance", "TOUCH"]
+__all__ = ["bind_leaves", "TOUCH"]
 
 #: An edge within this fraction of the leaf's size of a branch surface touches it.
 TOUCH = 0.1
-
-
-def capsule_distance(points: np.ndarray, br: Branches, *, k: int = 12):
-    """Distance from points to the nearest branch surface, modelled as capsules.
-
-    Parameters
-    ----------
-    points : (n, 3) float
-    br : Branches
-    k : int
-        Candidate segments per point (k-d tree over segment midpoints).
-
-    Returns
-    -------
-    clearance : (n,) float64
-        |distance to the axis - local radius|.
-    branch : (n,) int64
-        Branch of the nearest capsule.
-    s : (n,) float64
-        Arc length of the projection on that branch's skeleton.
-    radius : (n,) float64
-        Local radius of that branch there.
-    """
-    sk = br.skeleton
-    a = sk[:, :-1].reshape(-1, 3)
-    b = sk[:, 1:].reshape(-1, 3)
-    sa = br.skeleton_s[:, :-1].reshape(-1)
-    sb = br.skeleton_s[:, 1:].reshape(-1)
-    owner = np.repeat(np.arange(br.n_branches), sk.shape[1] - 1)
-    keep = np.linalg.norm(b - a, axis=1) > 0
-    a, b, sa, sb, owner = a[keep], b[keep], sa[keep], sb[keep], owner[keep]
-    length = np.maximum(br.length[owner], 1e-12)
-    ra = br.radius[owner] + (br.radius_tip[owner] - br.radius[owner]) * sa / length
-    rb = br.radius[owner] + (br.radius_tip[owner] - br.radius[owner]) * sb / length
-    kk = min(k, len(a))
-    _, nb = cKDTree(0.5 * (a + b)).query(points, k=kk, workers=-1)
-    nb = nb.reshape(len(points), -1)
-    pa, d = a[nb], (b - a)[nb]                                   # (n, k, 3)
-    t = np.clip(np.einsum("nkj,nkj->nk", points[:, None] - pa, d)
-                / np.maximum(np.einsum("nkj,nkj->nk", d, d), 1e-30), 0, 1)
-    foot = pa + t[..., None] * d
-    dist = np.sqrt(np.einsum("nkj,nkj->nk", points[:, None] - foot, points[:, None] - foot))
-    rad = ra[nb] + (rb[nb] - ra[nb]) * t
-    clear = np.abs(dist - rad)
-    j = np.argmin(clear, axis=1)                                 # first minimum: stable
-    rows = np.arange(len(points))
-    s = nb[rows, j]
-    best = clear[rows, j]
-    best_b = owner[s]
-    best_s = sa[s] + t[rows, j] * (sb[s] - sa[s])
-    best_r = rad[rows, j]
-    return best, best_b, best_s, best_r
 
 
 def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, leaf_uv=None):
@@ -112,7 +63,8 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, lea
     n_leaf, leaf = components(wid, leaf_faces)
     edges = np.concatenate([leaf_faces[:, [0, 1]], leaf_faces[:, [1, 2]], leaf_faces[:, [2, 0]]])
     mid = 0.5 * (leaf_pos[edges[:, 0]] + leaf_pos[edges[:, 1]])
-    d, _, _, _ = capsule_distance(mid, br)
+    caps = Capsules.from_branches(br)
+    d, _, _, _ = caps.nearest_surface(mid)
     owner = leaf[edges[:, 0]]
     bmin = np.full((n_leaf, 3), np.inf)
     bmax = np.full((n_leaf, 3), -np.inf)
@@ -133,6 +85,7 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, lea
     best = np.full(n_leaf, -1, np.int64)
     best[owner[order][first]] = order[first]
     pivot = mid[best]
-    clearance, branch, s, _ = capsule_distance(pivot, br)
+    clearance, branch, s, _ = caps.nearest_surface(pivot, signed=True)
+    clearance = np.maximum(clearance, 0.0)
     phase = rng.random(n_leaf)
     return leaf, pivot, branch, s, phase, clearance

@@ -1,0 +1,173 @@
+"""Distances from points to branch capsules: skeleton segments with a radius at each end.
+
+The one copy of this geometry: the hierarchy (``hierarchy/parents.py``) uses the signed
+clearances to every candidate branch to find where a branch is embedded in another, the leaf
+binding (``wind/leaves.py``) the unsigned distance to the nearest surface.
+
+Candidates come from a k-d tree over sample points spaced along every segment (at most
+``spacing`` apart), so that a long trunk segment whose midpoint is far away is still found
+next to a point near its surface.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["Capsules", "segment_distance"]
+
+
+def segment_distance(p, a, b):
+    """Distance of points to segments and the segment parameter.
+
+    Parameters
+    ----------
+    p, a, b : (..., 3) float
+        Points and segment ends (broadcast together).
+
+    Returns
+    -------
+    dist : (...) float64
+    t : (...) float64
+        In [0, 1], 0 at ``a``.
+    """
+    d = b - a
+    l2 = np.maximum(np.einsum("...j,...j->...", d, d), 1e-30)
+    t = np.clip(np.einsum("...j,...j->...", p - a, d) / l2, 0.0, 1.0)
+    foot = a + t[..., None] * d
+    return np.sqrt(np.einsum("...j,...j->...", p - foot, p - foot)), t
+
+
+@dataclass(frozen=True, eq=False)
+class Capsules:
+    """Segments of every branch skeleton with their end radii.
+
+    Attributes
+    ----------
+    a, b : (s, 3) float64
+        Segment ends.
+    ra, rb : (s,) float64
+        Radius at ``a`` and ``b``.
+    sa, sb : (s,) float64
+        Arc length along the owner's skeleton at ``a`` and ``b``.
+    owner : (s,) int64
+        Branch of each segment.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    ra: np.ndarray
+    rb: np.ndarray
+    sa: np.ndarray
+    sb: np.ndarray
+    owner: np.ndarray
+
+    @classmethod
+    def from_polylines(cls, points, cum, count, radius):
+        """Capsules of padded polylines.
+
+        Parameters
+        ----------
+        points : (c, k, 3) float
+            Padded by repeating the last point (zero-length segments are dropped).
+        cum : (c, k) float
+            Arc length at each point.
+        count : (c,) int or None
+            Valid points per polyline (None: all).
+        radius : (c, k) float
+            Radius at each point.
+        """
+        c, k = cum.shape
+        valid = np.ones((c, k - 1), bool) if count is None else \
+            np.arange(k - 1)[None, :] < (np.asarray(count) - 1)[:, None]
+        a = points[:, :-1]
+        b = points[:, 1:]
+        keep = valid & (np.linalg.norm(b - a, axis=-1) > 0)
+        owner = np.broadcast_to(np.arange(c)[:, None], (c, k - 1))
+        return cls(a=a[keep], b=b[keep], ra=radius[:, :-1][keep], rb=radius[:, 1:][keep],
+                   sa=cum[:, :-1][keep], sb=cum[:, 1:][keep], owner=owner[keep].astype(np.int64))
+
+    @classmethod
+    def from_branches(cls, br):
+        """Capsules of a :class:`vegbake.tree.Branches` (its per-point radii if it has them)."""
+        if getattr(br, "skeleton_r", None) is not None:
+            radius = br.skeleton_r
+        else:
+            u = br.skeleton_s / np.maximum(br.length, 1e-12)[:, None]
+            radius = br.radius[:, None] + (br.radius_tip - br.radius)[:, None] * u
+        return cls.from_polylines(br.skeleton, br.skeleton_s, None, radius)
+
+    def __len__(self):
+        return int(len(self.a))
+
+    def _index(self, spacing):
+        seglen = np.linalg.norm(self.b - self.a, axis=1)
+        if spacing is None:
+            spacing = float(np.median(seglen)) if len(seglen) else 1.0
+        spacing = max(spacing, 1e-12)
+        n = np.maximum(np.ceil(seglen / spacing).astype(np.int64), 1)
+        seg = np.repeat(np.arange(len(seglen)), n)
+        start = np.cumsum(n) - n
+        f = (np.arange(len(seg)) - start[seg] + 0.5) / n[seg]
+        pts = self.a[seg] + f[:, None] * (self.b - self.a)[seg]
+        return cKDTree(pts), seg
+
+    def candidates(self, points, k=16, spacing=None):
+        """The ``k`` nearest segment samples of each point, with exact distances.
+
+        Parameters
+        ----------
+        points : (n, 3) float
+        k : int
+        spacing : float, optional
+            Sample spacing along segments (default: the median segment length).
+
+        Returns
+        -------
+        seg : (n, k) int64
+            Candidate segment (a segment can repeat).
+        dist : (n, k) float64
+            Distance to the segment's axis.
+        t : (n, k) float64
+            Parameter on the segment.
+        radius : (n, k) float64
+            Radius of the capsule at ``t``.
+        """
+        points = np.asarray(points, np.float64)
+        tree, sample_seg = self._index(spacing)
+        kk = min(k, tree.n)
+        _, nb = tree.query(points, k=kk)
+        seg = sample_seg[nb.reshape(len(points), -1)]
+        dist, t = segment_distance(points[:, None, :], self.a[seg], self.b[seg])
+        radius = self.ra[seg] + (self.rb[seg] - self.ra[seg]) * t
+        return seg, dist, t, radius
+
+    def nearest_surface(self, points, k=16, spacing=None, *, signed=False):
+        """The nearest capsule surface of each point.
+
+        Parameters
+        ----------
+        signed : bool
+            False: the nearest surface from either side, ``|distance to the axis - radius|``.
+            True: ``distance to the axis - radius`` (negative inside), the smallest wins, so
+            a point inside a capsule goes to the capsule it is deepest in.
+
+        Returns
+        -------
+        clearance : (n,) float64
+        branch : (n,) int64
+        s : (n,) float64
+            Arc length of the projection on that branch's skeleton.
+        radius : (n,) float64
+            Radius of that branch there.
+        """
+        seg, dist, t, radius = self.candidates(points, k, spacing)
+        clear = dist - radius if signed else np.abs(dist - radius)
+        j = np.argmin(clear, axis=1)  # first minimum: stable
+        rows = np.arange(len(seg))
+        s = seg[rows, j]
+        tt = t[rows, j]
+        return (clear[rows, j], self.owner[s], self.sa[s] + tt * (self.sb[s] - self.sa[s]),
+                radius[rows, j])

@@ -1,0 +1,403 @@
+// glTF-Transform extensions for vegbake's VEGBAKE_wind (root) and VEGBAKE_leaf (material).
+//
+//   import { NodeIO } from '@gltf-transform/core';
+//   import { ALL_EXTENSIONS } from '@gltf-transform/extensions';
+//   import { VEGBAKE_EXTENSIONS } from './js/gltf-transform/vegbake.mjs';
+//   const io = new NodeIO().registerExtensions([...ALL_EXTENSIONS, ...VEGBAKE_EXTENSIONS]);
+//
+// or on the command line (js/gltf-transform/gltf-transform.config.mjs):
+//   npx gltf-transform optimize tree.glb out.glb --config js/gltf-transform/gltf-transform.config.mjs
+//
+// What is kept: every field of both extensions; their references become graph edges, so
+// copy/prune/dedup/weld/quantize/meshopt/optimize keep (and renumber) the branch-table and
+// noise accessors, the branch-table/noise textures and every VEGBAKE_leaf texture with its
+// sampler. `primitives` (bark/leaves [mesh, primitive]) is recomputed on write from the
+// attributes (_VEGBAKE_LEAF_PIVOT marks the leaves).
+//
+// Leaf pivot space: quantize (and meshopt, optimize, which quantize) move POSITION into a unit
+// cube and compensate with the node matrix; _VEGBAKE_LEAF_PIVOT is a point in POSITION's
+// space, so on write this module maps the pivots with the same transform (exactly: from the
+// node's world matrix, checked against POSITION's bounds), stores them as FLOAT, and records
+// in VEGBAKE_wind.windSpace the matrix from POSITION's space back to the tree's metres, in
+// which the wind parameters (amplitudes, gust scale) are given.
+// docs/engines.md has the details and measured errors.
+
+import { Extension, ExtensionProperty, PropertyType, RefMap, TextureInfo } from '@gltf-transform/core';
+
+export const VEGBAKE_WIND = 'VEGBAKE_wind';
+export const VEGBAKE_LEAF = 'VEGBAKE_leaf';
+const PIVOT = '_VEGBAKE_LEAF_PIVOT';
+const ROWS = '_VEGBAKE_WIND_ROWS';
+/** Accessor references of VEGBAKE_wind, by JSON path. */
+const WIND_ACCESSORS = ['branchTable', 'noiseTexture/values'];
+
+// ------------------------------------------------------------------ JSON <-> references
+// A texture reference is any object with an integer `index` (a textureInfo); it becomes a
+// {"$texture": key} placeholder plus a Texture and TextureInfo ref under `key` (its path).
+
+function isTextureInfo(v) {
+  return v && typeof v === 'object' && !Array.isArray(v) && Number.isInteger(v.index);
+}
+
+function stripRefs(def, path, onTexture, onAccessor) {
+  if (Array.isArray(def)) return def.map((v, i) => stripRefs(v, `${path}/${i}`, onTexture, onAccessor));
+  if (def === null || typeof def !== 'object') {
+    if (Number.isInteger(def) && WIND_ACCESSORS.includes(path.slice(1))) {
+      onAccessor(path.slice(1), def);
+      return { $accessor: path.slice(1) };
+    }
+    return def;
+  }
+  const out = {};
+  for (const [k, v] of Object.entries(def)) out[k] = stripRefs(v, `${path}/${k}`, onTexture, onAccessor);
+  if (isTextureInfo(def)) {
+    const key = path.slice(1) || 'root';
+    onTexture(key, def);
+    delete out.index;
+    delete out.texCoord;
+    out.$texture = key;
+  }
+  return out;
+}
+
+function restoreRefs(def, texDef, accIndex) {
+  if (Array.isArray(def)) return def.map((v) => restoreRefs(v, texDef, accIndex));
+  if (def === null || typeof def !== 'object') return def;
+  if (def.$accessor !== undefined) return accIndex(def.$accessor);
+  const out = {};
+  for (const [k, v] of Object.entries(def)) {
+    if (k === '$texture') continue;
+    out[k] = restoreRefs(v, texDef, accIndex);
+  }
+  if (def.$texture !== undefined) {
+    const t = texDef(def.$texture);
+    if (t === null) return undefined;
+    return { index: t.index, ...(t.texCoord ? { texCoord: t.texCoord } : {}), ...out };
+  }
+  for (const k of Object.keys(out)) if (out[k] === undefined) delete out[k];
+  return out;
+}
+
+/** An extension object: its JSON (references as placeholders) plus graph references. */
+class VegbakeData extends ExtensionProperty {
+  getDefaults() {
+    return Object.assign(super.getDefaults(), {
+      def: {}, textures: new RefMap(), texturesInfo: new RefMap(), accessors: new RefMap(),
+    });
+  }
+  getDef() { return this.get('def'); }
+  setDef(def) { return this.set('def', def); }
+  getTexture(key) { return this.getRefMap('textures', key); }
+  getTextureInfo(key) { return this.getRefMap('texturesInfo', key); }
+  setTexture(key, texture, info) {
+    this.setRefMap('textures', key, texture);
+    return this.setRefMap('texturesInfo', key, info);
+  }
+  getAccessor(key) { return this.getRefMap('accessors', key); }
+  setAccessor(key, accessor) { return this.setRefMap('accessors', key, accessor, { usage: 'OTHER' }); }
+  listAccessorKeys() { return this.listRefMapKeys('accessors'); }
+}
+
+/** VEGBAKE_wind on the Root: branch table, noise, parameters. */
+export class Wind extends VegbakeData {
+  static EXTENSION_NAME = VEGBAKE_WIND;
+  init() {
+    this.extensionName = VEGBAKE_WIND;
+    this.propertyType = 'VegbakeWind';
+    this.parentTypes = [PropertyType.ROOT];
+  }
+}
+
+/** VEGBAKE_leaf on a Material: HL2 maps, back-side textures, optics. */
+export class Leaf extends VegbakeData {
+  static EXTENSION_NAME = VEGBAKE_LEAF;
+  init() {
+    this.extensionName = VEGBAKE_LEAF;
+    this.propertyType = 'VegbakeLeaf';
+    this.parentTypes = [PropertyType.MATERIAL];
+  }
+}
+
+function readData(ext, prop, def, context) {
+  const json = context.jsonDoc.json;
+  const graph = ext.document.getGraph();
+  const textures = [];
+  const accessors = [];
+  const stripped = stripRefs(def, '', (key, info) => textures.push([key, info]),
+    (key, index) => accessors.push([key, index]));
+  prop.setDef(stripped);
+  for (const [key, infoDef] of textures) {
+    const textureDef = json.textures[infoDef.index];
+    const texture = context.textures[textureDef.source];
+    const info = new TextureInfo(graph, `${key}Info`);
+    context.setTextureInfo(info, infoDef);
+    prop.setTexture(key, texture, info);
+  }
+  for (const [key, index] of accessors) prop.setAccessor(key, context.accessors[index]);
+  return prop;
+}
+
+function writeData(prop, context) {
+  return restoreRefs(prop.getDef(), (key) => {
+    const texture = prop.getTexture(key);
+    return texture ? context.createTextureInfoDef(texture, prop.getTextureInfo(key)) : null;
+  }, (key) => {
+    const a = prop.getAccessor(key);
+    return a ? context.accessorIndexMap.get(a) : undefined;
+  });
+}
+
+// ------------------------------------------------------------------ leaf pivot space
+function bounds(accessor) {
+  const lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
+  const el = [];
+  for (let i = 0, n = accessor.getCount(); i < n; i++) {
+    accessor.getElement(i, el);  // decoded (normalized integers become floats)
+    for (let c = 0; c < 3; c++) {
+      if (el[c] < lo[c]) lo[c] = el[c];
+      if (el[c] > hi[c]) hi[c] = el[c];
+    }
+  }
+  return { lo, hi };
+}
+
+const apply = (m, p) => [0, 1, 2].map((r) => m[r] * p[0] + m[r + 4] * p[1] + m[r + 8] * p[2] + m[r + 12]);
+
+function invertAffine(m) {
+  // column-major 4x4 affine -> inverse (3x3 inverse + translation)
+  const [a, b, c, d, e, f, g, h, i] = [m[0], m[4], m[8], m[1], m[5], m[9], m[2], m[6], m[10]];
+  const A = e * i - f * h, B = -(d * i - f * g), C = d * h - e * g;
+  const det = a * A + b * B + c * C;
+  if (!det) return null;
+  const inv = [A, -(b * i - c * h), b * f - c * e, B, a * i - c * g, -(a * f - c * d), C, -(a * h - b * g), a * e - b * d]
+    .map((x) => x / det);  // row-major 3x3
+  const out = [inv[0], inv[3], inv[6], 0, inv[1], inv[4], inv[7], 0, inv[2], inv[5], inv[8], 0, 0, 0, 0, 1];
+  const t = apply(out, [m[12], m[13], m[14]]);
+  out[12] = -t[0]; out[13] = -t[1]; out[14] = -t[2];
+  return out;
+}
+
+function multiply(a, b) {
+  const out = new Array(16).fill(0);
+  for (let col = 0; col < 4; col++) for (let row = 0; row < 4; row++) {
+    let s = 0;
+    for (let k = 0; k < 4; k++) s += a[k * 4 + row] * b[col * 4 + k];
+    out[col * 4 + row] = s;
+  }
+  return out;
+}
+
+const IDENTITY = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1];
+
+/** Meshes with wind primitives (bark or leaves), each with those primitives. */
+function windMeshes(document) {
+  const out = [];
+  for (const mesh of document.getRoot().listMeshes()) {
+    const prims = mesh.listPrimitives().filter((p) => p.getAttribute('POSITION')
+      && (p.getAttribute(PIVOT) || p.getAttribute(ROWS)));
+    if (prims.length) out.push({ mesh, prims });
+  }
+  return out;
+}
+
+function meshBounds(prims) {
+  const lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
+  for (const p of prims) {
+    const b = bounds(p.getAttribute('POSITION'));
+    for (let c = 0; c < 3; c++) { lo[c] = Math.min(lo[c], b.lo[c]); hi[c] = Math.max(hi[c], b.hi[c]); }
+  }
+  return { lo, hi };
+}
+
+function meshWorldMatrix(document, mesh) {
+  const node = document.getRoot().listNodes().find((n) => n.getMesh() === mesh);
+  return node ? node.getWorldMatrix() : IDENTITY;
+}
+
+/**
+ * Remember the space of each wind mesh's POSITION (bounds and node world matrix) while its
+ * _VEGBAKE_LEAF_PIVOT and the wind space agree with it (right after reading a file).
+ */
+export function recordLeafSpaces(document) {
+  const spaces = new Map();
+  for (const { mesh, prims } of windMeshes(document)) {
+    spaces.set(mesh, { ...meshBounds(prims), matrix: meshWorldMatrix(document, mesh) });
+  }
+  return spaces;
+}
+
+/**
+ * After a transform moved POSITION (quantize, meshopt, optimize), map every
+ * _VEGBAKE_LEAF_PIVOT into POSITION's new space and update the wind's `windSpace` matrix
+ * (POSITION space -> the metres the wind parameters are in). Returns the meshes changed.
+ * `spaces` comes from recordLeafSpaces() on the document as read.
+ */
+export function syncLeafPivots(document, spaces, logger = document.getLogger()) {
+  const wind = document.getRoot().getExtension(VEGBAKE_WIND);
+  let moved = 0;
+  for (const { mesh, prims } of windMeshes(document)) {
+    const before = spaces.get(mesh);
+    if (!before) continue;
+    const now = meshBounds(prims);
+    const extent = Math.max(...[0, 1, 2].map((c) => before.hi[c] - before.lo[c])) || 1;
+    const extentNow = Math.max(...[0, 1, 2].map((c) => now.hi[c] - now.lo[c])) || 1;
+    const same = [0, 1, 2].every((c) => Math.abs(now.lo[c] - before.lo[c]) <= 1e-7 * extent
+      && Math.abs(now.hi[c] - before.hi[c]) <= 1e-7 * extent);
+    const pivots = prims.map((p) => p.getAttribute(PIVOT)).filter(Boolean);
+    if (same && pivots.every((a) => a.getComponentType() === 5126 && !a.getNormalized())) continue;
+    let m = IDENTITY;
+    if (!same) {
+      // old local -> world -> new local, exact when the transform compensated in the node
+      const inv = invertAffine(meshWorldMatrix(document, mesh));
+      m = inv ? multiply(inv, before.matrix) : null;
+      const fits = (mat) => [[before.lo, now.lo], [before.hi, now.hi]].every(([b, n]) => {
+        const p = apply(mat, b);
+        return [0, 1, 2].every((c) => Math.abs(p[c] - n[c]) <= 2e-3 * extentNow);
+      });
+      if (!m || !fits(m)) {
+        // vertices moved without a compensating node transform: per-axis scale/offset fit
+        m = [...IDENTITY];
+        for (let c = 0; c < 3; c++) {
+          const span = before.hi[c] - before.lo[c];
+          const s = span > 0 ? (now.hi[c] - now.lo[c]) / span : extentNow / extent;
+          m[c * 5] = s;
+          m[12 + c] = now.lo[c] - s * before.lo[c];
+        }
+        logger.warn(`${VEGBAKE_WIND}: POSITION moved without a node transform; wind space refitted from bounds.`);
+      }
+    }
+    for (const pivot of pivots) {
+      const n = pivot.getCount();
+      const out = new Float32Array(n * 4);
+      const el = [];
+      for (let i = 0; i < n; i++) {
+        pivot.getElement(i, el);
+        const p = apply(m, el);
+        out.set([p[0], p[1], p[2], el[3]], i * 4);
+      }
+      pivot.setArray(out).setNormalized(false);
+    }
+    if (wind && m !== IDENTITY) {
+      const def = { ...wind.getDef() };
+      const old = def.windSpace || IDENTITY;
+      const s = multiply(old, invertAffine(m));
+      const isId = s.every((x, i) => Math.abs(x - IDENTITY[i]) < 1e-12);
+      if (isId) delete def.windSpace; else def.windSpace = s;
+      wind.setDef(def);
+    }
+    spaces.set(mesh, { ...now, matrix: meshWorldMatrix(document, mesh) });
+    moved++;
+  }
+  return moved;
+}
+
+// ------------------------------------------------------------------ extensions
+/** VEGBAKE_wind: root extension. */
+export class VegbakeWind extends Extension {
+  static EXTENSION_NAME = VEGBAKE_WIND;
+  extensionName = VEGBAKE_WIND;
+  prewriteTypes = [PropertyType.ACCESSOR];
+  /** POSITION spaces of the leaf primitives as read (see syncLeafPivots). */
+  leafSpaces = new Map();
+
+  createWind() { return new Wind(this.document.getGraph()); }
+
+  read(context) {
+    const def = context.jsonDoc.json.extensions?.[VEGBAKE_WIND];
+    if (def) {
+      const wind = readData(this, this.createWind(), def, context);
+      this.document.getRoot().setExtension(VEGBAKE_WIND, wind);
+    }
+    // extensions are read after the nodes and meshes: the pivots agree with POSITION here
+    this.leafSpaces = recordLeafSpaces(this.document);
+    this._recorded = true;
+    return this;
+  }
+
+  prewrite(context, type) {
+    if (type !== PropertyType.ACCESSOR) return this;
+    if (!this._recorded) return this;
+    syncLeafPivots(this.document, this.leafSpaces);
+    return this;
+  }
+
+  write(context) {
+    const wind = this.document.getRoot().getExtension(VEGBAKE_WIND);
+    if (!wind) return this;
+    const def = writeData(wind, context);
+    // bark/leaves primitives, found by their attributes after any join/flatten/prune
+    const prims = {};
+    for (const mesh of this.document.getRoot().listMeshes()) {
+      const mi = context.meshIndexMap.get(mesh);
+      mesh.listPrimitives().forEach((prim, pi) => {
+        if (prim.getAttribute(PIVOT)) prims.leaves ??= [mi, pi];
+        else if (prim.getAttribute(ROWS)) prims.bark ??= [mi, pi];
+      });
+    }
+    if (prims.bark || prims.leaves) def.primitives = prims;
+    const json = context.jsonDoc.json;
+    json.extensions ??= {};
+    json.extensions[VEGBAKE_WIND] = def;
+    return this;
+  }
+}
+
+/** VEGBAKE_leaf: material extension. */
+export class VegbakeLeaf extends Extension {
+  static EXTENSION_NAME = VEGBAKE_LEAF;
+  extensionName = VEGBAKE_LEAF;
+
+  createLeaf() { return new Leaf(this.document.getGraph()); }
+
+  read(context) {
+    (context.jsonDoc.json.materials || []).forEach((m, i) => {
+      const def = m.extensions?.[VEGBAKE_LEAF];
+      if (def) context.materials[i].setExtension(VEGBAKE_LEAF, readData(this, this.createLeaf(), def, context));
+    });
+    return this;
+  }
+
+  write(context) {
+    for (const material of this.document.getRoot().listMaterials()) {
+      const leaf = material.getExtension(VEGBAKE_LEAF);
+      if (!leaf) continue;
+      const def = context.jsonDoc.json.materials[context.materialIndexMap.get(material)];
+      def.extensions ??= {};
+      def.extensions[VEGBAKE_LEAF] = writeData(leaf, context);
+    }
+    return this;
+  }
+}
+
+export const VEGBAKE_EXTENSIONS = [VegbakeWind, VegbakeLeaf];
+
+/** Bring the leaf pivots and windSpace of `document` up to date (see syncLeafPivots). */
+export function syncDocument(document) {
+  const ext = document.getRoot().listExtensionsUsed().find((e) => e.extensionName === VEGBAKE_WIND);
+  if (ext && ext._recorded) return syncLeafPivots(document, ext.leafSpaces);
+  return 0;
+}
+
+/**
+ * A glTF-Transform transform that syncs the leaf pivots now: put it last in a pipeline,
+ * `await document.transform(quantize(), vegbakeSync())`, when writing with an io that
+ * registerVegbake() did not wrap.
+ */
+export function vegbakeSync() {
+  return function vegbakeSyncTransform(document) { syncDocument(document); };
+}
+
+/**
+ * Register both extensions on `io` and sync the leaf pivots before every write, ahead of any
+ * extension that encodes accessors at write time (EXT_meshopt_compression's prewrite runs
+ * before ours: extensions prewrite in name order). Returns `io`.
+ */
+export function registerVegbake(io) {
+  io.registerExtensions(VEGBAKE_EXTENSIONS);
+  if (!io.__vegbake) {
+    const writeJSON = io.writeJSON.bind(io);
+    io.writeJSON = async (doc, options) => { syncDocument(doc); return writeJSON(doc, options); };
+    io.__vegbake = true;
+  }
+  return io;
+}

@@ -14,7 +14,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install -q --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install -q -e '.[test,bench,viewer]'
+	$(BIN)/python -m pip install -q -e '.[test,bench,viewer,batch]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -42,6 +42,7 @@ bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_build.py
 	$(BIN)/python bench/bench_ao.py
 	$(BIN)/python bench/bench_hl2.py
+	$(BIN)/python bench/bench_batch.py
 	$(BIN)/python bench/bench_render.py --glb $(SHOTS)/paper.glb
 	$(BIN)/python bench/report.py
 

@@ -14,6 +14,7 @@ __all__ = ["main", "cli"]
 
 #: command name -> "module:attribute"; imported only when the command runs.
 COMMANDS = {
+    "batch": "vegbake.cli.batch:batch",
     "build": "vegbake.cli.build:build",
     "example": "vegbake.cli.example:example",
     "inspect": "vegbake.cli.inspect:inspect_cmd",

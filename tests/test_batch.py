@@ -1,0 +1,166 @@
+"""`vegbake batch` on dask.distributed: serial bytes, failures alone, a killed worker."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import distributed  # the `batch` extra; `make install` installs it
+import pytest
+
+from vegbake.cli import main
+from vegbake.examples import write_example
+
+ROOT = Path(__file__).resolve().parents[1]
+FAST = ["--no-ao", "--no-hl2", "--noise-size", "16"]
+
+
+def _vegbake(*args, timeout=240):
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "vegbake", *map(str, args)], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def _records(stdout):
+    recs = [json.loads(line) for line in stdout.splitlines() if line.startswith("{")]
+    return [r for r in recs if r["record"] == "tree"], [r for r in recs if r["record"] == "summary"]
+
+
+@pytest.fixture(scope="module")
+def forest(tmp_path_factory):
+    d = tmp_path_factory.mktemp("forest")
+    for i in range(3):
+        write_example(d / "trees" / f"t{i}.obj", "small", i)
+    serial = d / "serial"
+    for i in range(3):  # `vegbake build`, in this process
+        with pytest.raises(SystemExit) as exc:
+            main(["build", str(d / "trees" / f"t{i}.obj"), "-o", str(serial / f"t{i}.glb"), "-q",
+                  *FAST])
+        assert exc.value.code == 0
+    return d
+
+
+def test_batch_matches_serial_builds_and_a_bad_tree_fails_alone(forest, tmp_path):
+    trees = tmp_path / "trees"
+    trees.mkdir()
+    for i in range(3):
+        for ext in (".obj", ".mtl"):
+            (trees / f"t{i}{ext}").write_bytes((forest / "trees" / f"t{i}{ext}").read_bytes())
+    (trees / "bad.obj").write_text("v 0 0 0\nthis is no OBJ\n")
+    # same depth as serial/ relative to the inputs, so the stamps' relative paths agree
+    outdir = forest / "batch_out"
+    inputs = [trees, forest / "trees"]  # both: same names -> refused before any work
+    res = _vegbake("batch", *inputs, "-o", outdir, "--workers", "2", *FAST)
+    assert res.returncode == 2 and "two inputs would write" in res.stderr
+    assert res.stderr.count("\n") == 1 and not outdir.exists()
+
+    srcs = [forest / "trees" / f"t{i}.obj" for i in range(3)] + [trees / "bad.obj"]
+    res = _vegbake("batch", *srcs, "-o", outdir, "--workers", "2", "--json", *FAST)
+    assert res.returncode == 1, res.stderr  # exit code: the number of failed trees
+    trees_, (summary,) = _records(res.stdout)
+    by_name = {Path(r["input"]).name: r for r in trees_}
+    assert sorted(by_name) == ["bad.obj", "t0.obj", "t1.obj", "t2.obj"]
+    bad = by_name["bad.obj"]
+    assert bad["status"] == "failed" and "bad.obj" in bad["error"] and "\n" not in bad["error"]
+    assert "Traceback" not in res.stderr
+    for i in range(3):
+        rec = by_name[f"t{i}.obj"]
+        assert rec["status"] == "built"
+        assert rec["counts"]["branches"] > 10 and set(rec["times"]) >= {"load", "wind", "export"}
+        assert isinstance(rec["warnings"], list) and rec["worker"].startswith("tcp://")
+        assert (outdir / f"t{i}.glb").read_bytes() == (forest / "serial" / f"t{i}.glb").read_bytes()
+    assert sorted(r["done"] for r in trees_) == [1, 2, 3, 4] and {r["total"] for r in trees_} == {4}
+    assert summary["built"] == 3 and summary["failed"] == 1 and summary["workers"] == 2
+    assert sorted(p.name for p in outdir.iterdir()) == ["t0.glb", "t1.glb", "t2.glb"]
+
+    # up to date by the stamp: skipped; an edited tree is the only one rebuilt
+    mtl = forest / "trees" / "t1.mtl"
+    original = mtl.read_bytes()
+    try:
+        mtl.write_bytes(original + b"# edited\n")
+        res = _vegbake("batch", *srcs[:3], "-o", outdir, "--workers", "1", *FAST)
+    finally:
+        mtl.write_bytes(original)
+    assert res.returncode == 0, res.stderr
+    assert res.stderr.count("] up to date") == 2 and res.stderr.count("] built ") == 1
+    assert "t1.glb in" in res.stderr and "[3/3]" in res.stderr
+
+
+class SlowFirstBuild(distributed.WorkerPlugin):
+    """On a worker: the first build of the batch, after its computation and before its
+    write, records its process id in ``marker`` and sleeps (a long bake).  Builds after
+    the marker exists run normally."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def setup(self, worker):
+        import vegbake.cli.build as build
+
+        real = build.build_tree
+        marker = self.marker
+
+        def build_tree(*args, **kwargs):
+            tree = real(*args, **kwargs)
+            try:
+                fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                return tree
+            os.write(fd, str(os.getpid()).encode())
+            os.close(fd)
+            time.sleep(120)
+            return tree
+
+        build.build_tree = build_tree
+
+
+def test_killed_worker_leaves_no_partial_file_and_its_tree_is_retried(forest, tmp_path):
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    from distributed import Client, LocalCluster
+
+    marker = tmp_path / "slow.pid"
+    outdir = forest / "killed_out"
+    outdir.mkdir()
+    orphan = outdir / ".t2.glb.leftover.tmp"  # what a writer killed mid-write leaves
+    orphan.write_bytes(b"half a glb")
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        client.register_plugin(SlowFirstBuild(marker))
+        pids = client.run(os.getpid)
+        srcs = [forest / "trees" / f"t{i}.obj" for i in range(3)]
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "vegbake", "batch", *map(str, srcs), "-o", str(outdir),
+             "--scheduler", cluster.scheduler_address, "--json", *FAST],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env=dict(os.environ, PYTHONPATH=str(ROOT)))
+        deadline = time.monotonic() + 120
+        while not (marker.exists() and marker.read_text()):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.02)
+        victim = int(marker.read_text())
+        victim_addr = next(a for a, p in pids.items() if p == victim)
+        assert not any(p.suffix == ".glb" for p in outdir.iterdir())  # mid-tree, nothing yet
+        os.kill(victim, signal.SIGKILL)
+        out, err = proc.communicate(timeout=180)
+        assert proc.returncode == 0, err
+        assert "dashboard" in err and cluster.scheduler_address in err
+        recs, (summary,) = _records(out)
+        assert summary["built"] == 3 and summary["failed"] == 0
+        # the interrupted tree was built again, by another worker
+        story = client.run_on_scheduler(
+            lambda dask_scheduler: [(t[0], t[1], t[2]) for t in dask_scheduler.transition_log])
+        # (the dead worker held the sleeping tree and maybe one queued behind it)
+        keys = {k for k, start, finish in story if start == "processing" and finish == "released"}
+        assert 1 <= len(keys) <= 2, story
+        for key in keys:
+            assert sum(1 for k, s, f in story if k == key and f == "processing") == 2
+            assert (key, "processing", "memory") in story
+        assert all(r["worker"] != victim_addr for r in recs)
+    assert sorted(p.name for p in outdir.iterdir()) == ["t0.glb", "t1.glb", "t2.glb"]
+    for i in range(3):
+        assert (outdir / f"t{i}.glb").read_bytes() == (forest / "serial" / f"t{i}.glb").read_bytes()

@@ -1,0 +1,218 @@
+"""Many trees on a Dask cluster: one task per tree, written atomically by the worker.
+
+The driver (:func:`run_batch`) plans the outputs, skips those whose build stamp says they
+are up to date, submits one :func:`build_one` task per remaining tree and collects one
+record per tree as the tasks finish.  A task never raises for a user's mistake: a bad tree
+comes back as a failure record with its one-line error, and the others go on.  A worker
+that dies in the middle of a tree (killed, out of memory, its machine gone) is noticed by
+the scheduler, which runs the task again on another worker (up to
+``distributed.scheduler.allowed-failures`` times, 3 by default); the dead worker leaves at
+most a hidden temporary file, which the driver removes at the end.
+
+Workers run exactly the code path of ``vegbake build`` (:func:`vegbake.job.run_job`) with
+paths made absolute, so the bytes are those of a serial build to the same output path.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import OptionsError, VegbakeError
+from .job import BuildJob, output_paths, run_job
+
+__all__ = ["BatchItem", "plan_batch", "build_one", "run_batch", "find_sources", "SOURCE_SUFFIXES"]
+
+#: What a directory given as SRC contributes (non-recursive).
+SOURCE_SUFFIXES = (".obj", ".glb", ".gltf", ".ply")
+STAGE = "batch"
+
+
+@dataclass(frozen=True)
+class BatchItem:
+    """One tree of the batch: absolute source and output paths (what workers open), and
+    the paths as the user gave them (what reports show)."""
+
+    source: str
+    output: str
+    depfile: str | None = None
+    shown_source: str = ""
+    shown_output: str = ""
+
+
+def find_sources(paths) -> list[Path]:
+    """Files given, and the model files directly inside directories given (sorted)."""
+    out = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            out += sorted(q for q in p.iterdir() if q.suffix.lower() in SOURCE_SUFFIXES
+                          and q.is_file() and not q.name.startswith("."))
+        else:
+            out.append(p)
+    return out
+
+
+def plan_batch(sources, outdir, job: BuildJob, *, depfiles: bool = False) -> list[BatchItem]:
+    """OUTDIR/NAME.glb (or .gltf) for each source; two sources of one name are an error."""
+    outdir = Path(outdir)
+    items, seen = [], {}
+    for src in find_sources(sources):
+        name = src.stem + "." + job.fmt
+        if name in seen:
+            raise OptionsError(f"two inputs would write {outdir / name}: {seen[name]} and {src}",
+                               stage=STAGE, path=str(src), fix="rename one, or batch them "
+                               "into different output directories")
+        seen[name] = src
+        out = (outdir / name).absolute()
+        items.append(BatchItem(str(src.absolute()), str(out), str(out) + ".d" if depfiles else None,
+                               shown_source=str(src), shown_output=str(outdir / name)))
+    if not items:
+        raise OptionsError("no input trees", stage=STAGE,
+                           fix=f"give model files or directories holding {', '.join(SOURCE_SUFFIXES)}")
+    return items
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def build_one(item: BatchItem, job: BuildJob) -> dict:
+    """Build one tree (on a worker); always returns a record, never raises for bad input.
+
+    Returns
+    -------
+    dict
+        ``status`` "built" with ``seconds``, ``times``, ``counts``, ``warnings``, ``files``,
+        or "failed" with ``error`` (the one line ``vegbake build`` would print).
+    """
+    from .pipeline import Context
+
+    ctx = Context(seed=job.seed, verbosity=0, progress=False)
+    t0 = time.perf_counter()
+    rec = {"record": "tree", "input": item.shown_source or item.source,
+           "output": item.shown_output or item.output, "worker": _worker_name()}
+    try:
+        report = run_job(item.source, item.output, job, ctx, depfile=item.depfile)
+    except VegbakeError as exc:
+        return {**rec, "status": "failed", "error": exc.one_line(), "exit_code": exc.exit_code,
+                "seconds": time.perf_counter() - t0}
+    except MemoryError:
+        return {**rec, "status": "failed", "error": "out of memory", "exit_code": 1,
+                "seconds": time.perf_counter() - t0}
+    except Exception as exc:  # a vegbake bug: report it on this tree, keep the batch going
+        return {**rec, "status": "failed", "exit_code": 1, "seconds": time.perf_counter() - t0,
+                "error": f"internal error ({type(exc).__name__}: {exc}); please report it"}
+    return {**rec, "status": "built", "seconds": report["seconds"], "times": report["times"],
+            "counts": report["counts"], "warnings": report["warnings"], "files": report["files"]}
+
+
+def _remove_orphans(items) -> int:
+    """Delete temporary files a killed writer left beside the outputs; how many."""
+    n = 0
+    for item in items:
+        for out in output_paths(Path(item.output), "gltf" if item.output.endswith(".gltf") else "glb"):
+            for tmp in out.parent.glob(f".{out.name}.*.tmp"):
+                try:
+                    tmp.unlink()
+                    n += 1
+                except OSError:
+                    pass
+    return n
+
+
+def _eta(done: int, total: int, elapsed: float) -> str:
+    if done == 0 or done >= total:
+        return "0:00:00" if done >= total else "?"
+    left = int(round(elapsed / done * (total - done)))
+    return f"{left // 3600}:{left // 60 % 60:02d}:{left % 60:02d}"
+
+
+def run_batch(items, job: BuildJob, client, *, skip_up_to_date: bool = True, on_record=None,
+              report=None) -> list[dict]:
+    """Build ``items`` on ``client``'s cluster; one record per item, in completion order.
+
+    Parameters
+    ----------
+    items : list of BatchItem
+    job : BuildJob
+        The same options for every tree.
+    client : distributed.Client
+    skip_up_to_date : bool
+        Skip an item whose output's stamp matches its inputs and ``job`` (status "skipped").
+    on_record : callable, optional
+        Called with each record as it arrives (``done``/``total`` and ``eta`` added).
+    report : callable, optional
+        ``report(done, total, record)`` for progress displays.
+
+    Returns
+    -------
+    list of dict
+    """
+    from distributed import as_completed
+
+    from .stamp import stale_reasons
+
+    t0 = time.perf_counter()
+    total = len(items)
+    records, todo = [], []
+    wanted = job.options()
+    for item in items:
+        reasons = stale_reasons(item.output, wanted) if skip_up_to_date else ["forced"]
+        if not reasons:
+            records.append({"record": "tree", "input": item.shown_source or item.source,
+                            "output": item.shown_output or item.output,
+                            "status": "skipped", "reason": "up to date"})
+        else:
+            todo.append((item, reasons[0]))
+    done = 0
+
+    def emit(rec):
+        nonlocal done
+        done += 1
+        elapsed = time.perf_counter() - t0
+        rec.update(done=done, total=total, eta=_eta(done, total, elapsed))
+        if on_record is not None:
+            on_record(rec)
+        if report is not None:
+            report(done, total, rec)
+
+    for rec in records:
+        emit(rec)
+    futures = {}
+    for i, (item, why) in enumerate(todo):
+        key = f"vegbake-build-{i}-{Path(item.source).name}-{os.urandom(4).hex()}"
+        fut = client.submit(build_one, item, job, key=key, pure=False)
+        futures[fut] = (item, why)
+    for fut in as_completed(list(futures)):
+        item, why = futures[fut]
+        if fut.status == "finished":
+            rec = fut.result()
+        else:
+            exc = fut.exception()
+            msg = (f"the workers building it died {_allowed_failures()} times (out of memory? "
+                   "killed?)" if type(exc).__name__ == "KilledWorker"
+                   else f"task failed ({type(exc).__name__}: {exc})")
+            shown = item.shown_source or item.source
+            rec = {"record": "tree", "input": shown, "output": item.shown_output or item.output,
+                   "status": "failed", "exit_code": 1,
+                   "error": f"{STAGE}: {shown}: {msg}; re-run the batch"}
+        rec["reason"] = why
+        records.append(rec)
+        emit(rec)
+        fut.release()
+    _remove_orphans(items)
+    return records
+
+
+def _allowed_failures() -> int:
+    import dask
+
+    return int(dask.config.get("distributed.scheduler.allowed-failures", 3)) + 1

@@ -1,0 +1,147 @@
+"""``vegbake batch SRC... -o OUTDIR``: many trees on a Dask cluster (docs/pipeline.md)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from ..errors import OptionsError
+from .buildopts import build_options, job_from_options
+from .common import json_option, verbosity_options
+
+__all__ = ["batch"]
+
+STAGE = "batch"
+#: Exit codes count failed trees up to this many.
+MAX_EXIT = 100
+
+
+def _local_client(workers: int):
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def _remote_client(address: str, quiet: bool):
+    from distributed import Client
+
+    try:
+        client = Client(address, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise OptionsError(f"cannot reach the Dask scheduler at {address} ({exc})", stage=STAGE,
+                           fix="start one with `dask scheduler` (and `dask worker ADDRESS` on "
+                               "each machine), or check the address") from None
+    if not quiet:
+        n = len(client.scheduler_info().get("workers", {}))
+        link = client.dashboard_link or "no dashboard (install bokeh on the scheduler)"
+        click.echo(f"{STAGE}: scheduler {address}, {n} worker(s); dashboard {link}", err=True)
+        if n == 0:
+            click.echo(f"{STAGE}: no workers yet: tasks wait until `dask worker {address}` "
+                       "joins", err=True)
+    return client
+
+
+def _line(rec: dict) -> str:
+    head = f"{STAGE}: [{rec['done']:>{len(str(rec['total']))}}/{rec['total']}]"
+    tail = f", ETA {rec['eta']}" if rec["done"] < rec["total"] else ""
+    if rec["status"] == "failed":
+        return f"{head} failed {rec['input']}: {rec['error']}{tail}"
+    if rec["status"] == "skipped":
+        return f"{head} up to date {rec['output']}{tail}"
+    return f"{head} built {rec['output']} in {rec['seconds']:.2f} s{tail}"
+
+
+@click.command("batch")
+@click.argument("sources", metavar="SRC...", nargs=-1, required=True,
+                type=click.Path(path_type=Path))
+@click.option("-o", "--output", "outdir", required=True,
+              type=click.Path(file_okay=False, path_type=Path),
+              help="Output directory: SRC NAME.obj becomes OUTDIR/NAME.glb.")
+@click.option("--workers", type=int, default=None,
+              help="Worker processes of the local Dask cluster (default: one per CPU, at most "
+                   "one per tree).")
+@click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+              help="Use a running Dask cluster (`dask scheduler` + `dask worker`) instead.")
+@click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default="glb",
+              show_default=True, help="glb or gltf (.gltf + .bin).")
+@click.option("--depfile", "depfiles", is_flag=True,
+              help="Also write OUTDIR/NAME.glb.d, a make depfile, for every tree.")
+@click.option("--rebuild", is_flag=True, help="Build every tree, even those up to date.")
+@build_options
+@json_option
+@verbosity_options
+def batch(sources, outdir, workers, scheduler, fmt, depfiles, rebuild, as_json, verbose, quiet,
+          **options):
+    """Build every SRC (model files, or directories of them) into OUTDIR on Dask.
+
+    One task per tree, each written atomically by its worker; the bytes are those of
+    `vegbake build SRC -o OUTDIR/NAME.glb` with the same options.  Outputs whose build
+    stamp is up to date are skipped.  A bad tree fails alone with its one-line error; the
+    exit code is the number of trees that failed (at most 100).  A worker that dies during
+    a tree leaves no output file and its task runs again on another worker.
+    """
+    from ..batch import plan_batch, run_batch
+
+    if workers is not None and scheduler is not None:
+        raise OptionsError("--workers and --scheduler exclude each other", stage=STAGE,
+                           fix="size a remote cluster with its `dask worker` processes")
+    if workers is not None and workers < 1:
+        raise OptionsError(f"--workers must be >= 1, got {workers}", stage=STAGE,
+                           fix="pass --workers 2")
+    job = job_from_options(fmt=fmt, stage=STAGE, **options)
+    items = plan_batch(sources, outdir, job, depfiles=depfiles)
+    t0 = time.perf_counter()
+    cluster = None
+    if scheduler is not None:
+        client = _remote_client(scheduler, quiet)
+    else:
+        n = workers or max(1, min(os.cpu_count() or 1, len(items)))
+        client, cluster = _local_client(n)
+    n_workers = len(client.scheduler_info().get("workers", {}))
+
+    from ..progress import Progress
+
+    bar = Progress(STAGE, len(items), unit="tree", enabled=not (quiet or as_json))
+
+    def show(done, total, rec):
+        bar.update(1)
+        if as_json:
+            click.echo(json.dumps(rec, sort_keys=True, default=float))
+            return
+        if quiet and rec["status"] != "failed":
+            return
+        line = _line(rec)
+        if bar.active:
+            from tqdm import tqdm
+
+            tqdm.write(line, file=sys.stderr)
+        else:
+            click.echo(line, err=True)
+
+    try:
+        records = run_batch(items, job, client, skip_up_to_date=not rebuild, report=show)
+    finally:
+        bar.close()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    seconds = time.perf_counter() - t0
+    counts = {s: sum(r["status"] == s for r in records) for s in ("built", "skipped", "failed")}
+    summary = {"record": "summary", "total": len(records), **counts, "seconds": seconds,
+               "workers": n_workers, "scheduler": scheduler or "local",
+               "trees_per_minute": 60.0 * counts["built"] / seconds if seconds > 0 else 0.0}
+    if as_json:
+        click.echo(json.dumps(summary, sort_keys=True, default=float))
+    elif not quiet or counts["failed"]:
+        click.echo(f"{STAGE}: {len(records)} trees: {counts['built']} built, {counts['skipped']} "
+                   f"up to date, {counts['failed']} failed in {seconds:.1f} s on {n_workers} "
+                   f"worker(s)", err=True)
+    sys.exit(min(counts["failed"], MAX_EXIT))

@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.vegbake-installed
 NODEVAL := node_modules/gltf-validator/package.json
 
-.PHONY: install demo test bench screenshots validator clean
+.PHONY: install demo test bench screenshots validator bpy clean
 SHOTS := build/screenshots
 
 $(BIN)/python:
@@ -25,13 +25,25 @@ $(NODEVAL): package.json package-lock.json
 
 validator: $(NODEVAL)
 
+# Blender 4.2 as a Python module (PyPI bpy, ~520 MB) in a venv of its own, cached across runs
+# and clones; tests/test_blender.py finds it through VEGBAKE_BPY.
+BPY_VENV  ?= $(HOME)/.cache/vegbake/bpy-4.2
+BPY_STAMP := $(BPY_VENV)/.vegbake-bpy-4.2.0
+$(BPY_STAMP):
+	$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "bpy 4.2 needs Python 3.11"'
+	$(PYTHON) -m venv $(BPY_VENV)
+	$(BPY_VENV)/bin/python -m pip install -q bpy==4.2.0
+	touch $(BPY_STAMP)
+
+bpy: $(BPY_STAMP)
+
 demo: $(STAMP)
 	$(BIN)/vegbake example examples/tree.obj --preset demo
 	$(BIN)/vegbake build examples/tree.obj -o out/tree.glb
 	$(BIN)/vegbake inspect out/tree.glb
 
-test: $(STAMP) $(NODEVAL)
-	$(BIN)/python -m pytest -q
+test: $(STAMP) $(NODEVAL) $(BPY_STAMP)
+	VEGBAKE_BPY=$(BPY_VENV)/bin/python $(BIN)/python -m pytest -q
 
 $(SHOTS)/paper.glb: $(STAMP)
 	mkdir -p $(SHOTS)

@@ -77,3 +77,22 @@ def env_with_node_path() -> dict:
     env = dict(os.environ)
     env["NODE_PATH"] = str(ROOT / "node_modules")
     return env
+
+
+def requires(ok: bool, why: str):
+    """Skip a consumer test without its tool, saying why; with VEGBAKE_REQUIRE_CONSUMERS=1
+    (CI) fail instead."""
+    import pytest
+
+    if not ok and os.environ.get("VEGBAKE_REQUIRE_CONSUMERS") == "1":
+        raise RuntimeError(f"VEGBAKE_REQUIRE_CONSUMERS=1 but {why}")
+    return pytest.mark.skipif(not ok, reason=why)
+
+
+def bpy_python() -> str | None:
+    """The Python of the bpy 4.2 venv (VEGBAKE_BPY, or the Makefile's cache path)."""
+    for cand in (os.environ.get("VEGBAKE_BPY"),
+                 str(Path.home() / ".cache/vegbake/bpy-4.2/bin/python")):
+        if cand and Path(cand).is_file():
+            return cand
+    return None

@@ -10,10 +10,11 @@ import subprocess
 
 import pytest
 
-from consumers import ROOT, TOLERANCE, example_tree, has_node_module, node, oracle, oracle_json
+from consumers import (ROOT, TOLERANCE, example_tree, has_node_module, node, oracle, oracle_json,
+                       requires)
 
-pytestmark = pytest.mark.skipif(not (node() and has_node_module("@gltf-transform/cli")),
-                                reason="node and @gltf-transform/cli are needed (npm ci)")
+pytestmark = requires(bool(node() and has_node_module("@gltf-transform/cli")),
+                      "node and @gltf-transform/cli are needed (npm ci)")
 COMMANDS = ["copy", "prune", "dedup", "weld", "quantize", "meshopt", "optimize"]
 
 

@@ -161,6 +161,25 @@ def test_killed_worker_leaves_no_partial_file_and_its_tree_is_retried(forest, tm
             assert sum(1 for k, s, f in story if k == key and f == "processing") == 2
             assert (key, "processing", "memory") in story
         assert all(r["worker"] != victim_addr for r in recs)
+
+        # workers run elsewhere: a relative --config from the driver's directory still reaches them
+        (tmp_path / "wind.toml").write_text("[wind]\nstrength = 0.5\n")
+        res = subprocess.run(
+            [sys.executable, "-m", "vegbake", "batch", str(srcs[0]), "-o", "cfg_out",
+             "--scheduler", cluster.scheduler_address, "--config", "wind.toml", "-q", *FAST],
+            cwd=tmp_path, capture_output=True, text=True, timeout=120,
+            env=dict(os.environ, PYTHONPATH=str(ROOT)))
+        assert res.returncode == 0, res.stderr
+    cwd = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        with pytest.raises(SystemExit) as exc:
+            main(["build", str(srcs[0]), "-o", "cfg_serial/t0.glb", "--config", "wind.toml", "-q",
+                  *FAST])
+    finally:
+        os.chdir(cwd)
+    assert exc.value.code == 0
+    assert (tmp_path / "cfg_out/t0.glb").read_bytes() == (tmp_path / "cfg_serial/t0.glb").read_bytes()
     assert sorted(p.name for p in outdir.iterdir()) == ["t0.glb", "t1.glb", "t2.glb"]
     for i in range(3):
         assert (outdir / f"t{i}.glb").read_bytes() == (forest / "serial" / f"t{i}.glb").read_bytes()

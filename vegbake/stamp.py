@@ -60,11 +60,18 @@ def make_stamp(output, source, inputs, options: dict, *, config=None, leaf_dir=N
     options : dict
         Normalised options (JSON types only).
     """
+    from .errors import InputError
+
     rel = lambda p: None if p is None else relative_to_output(p, output)  # noqa: E731
+    hashed = []
+    for p in inputs:
+        try:
+            hashed.append({"path": rel(p), "sha256": sha256_file(p)})
+        except OSError as exc:
+            raise InputError(f"cannot read the file ({exc.strerror or exc})", stage="build",
+                             path=str(p), fix="check that it exists and is readable") from None
     return {"stamp": STAMP_FORMAT, "version": __version__, "source": rel(source),
-            "config": rel(config), "leaf": rel(leaf_dir),
-            "inputs": [{"path": rel(p), "sha256": sha256_file(p)} for p in inputs],
-            "options": options}
+            "config": rel(config), "leaf": rel(leaf_dir), "inputs": hashed, "options": options}
 
 
 def _read_json_chunk(path: Path) -> dict:

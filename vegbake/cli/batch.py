@@ -30,6 +30,30 @@ def _local_client(workers: int):
     return Client(cluster), cluster
 
 
+def _vegbake_version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
+def _check_versions(client, address: str) -> None:
+    """Every worker must run this vegbake version (else its bytes and stamps differ)."""
+    from .. import __version__
+
+    try:
+        versions = client.run(_vegbake_version)
+    except Exception as exc:  # a worker without vegbake cannot unpickle the call
+        raise OptionsError(f"a worker of {address} cannot run vegbake ({type(exc).__name__}: "
+                           f"{exc})", stage=STAGE,
+                           fix=f"pip install 'vegbake[batch]=={__version__}' on every worker") from None
+    bad = {w: v for w, v in versions.items() if v != __version__}
+    if bad:
+        w, v = next(iter(bad.items()))
+        raise OptionsError(f"worker {w} runs vegbake {v}, this is {__version__} "
+                           f"({len(bad)} of {len(versions)} workers differ)", stage=STAGE,
+                           fix=f"pip install 'vegbake[batch]=={__version__}' on every worker")
+
+
 def _remote_client(address: str, quiet: bool):
     from distributed import Client
 
@@ -39,6 +63,7 @@ def _remote_client(address: str, quiet: bool):
         raise OptionsError(f"cannot reach the Dask scheduler at {address} ({exc})", stage=STAGE,
                            fix="start one with `dask scheduler` (and `dask worker ADDRESS` on "
                                "each machine), or check the address") from None
+    _check_versions(client, address)
     if not quiet:
         n = len(client.scheduler_info().get("workers", {}))
         link = client.dashboard_link or "no dashboard (install bokeh on the scheduler)"
@@ -47,6 +72,17 @@ def _remote_client(address: str, quiet: bool):
             click.echo(f"{STAGE}: no workers yet: tasks wait until `dask worker {address}` "
                        "joins", err=True)
     return client
+
+
+def _absolute(job):
+    """The job with its config and leaf-set paths absolute: workers run in other directories
+    (the stamp records paths relative to each output, so its bytes do not change)."""
+    import dataclasses
+
+    config = os.path.abspath(job.config) if job.config else None
+    leaf = os.path.abspath(job.bake.leaf_dir) if job.bake.leaf_dir else None
+    return dataclasses.replace(job, config=config,
+                               bake=dataclasses.replace(job.bake, leaf_dir=leaf))
 
 
 def _line(rec: dict) -> str:
@@ -96,7 +132,7 @@ def batch(sources, outdir, workers, scheduler, fmt, depfiles, rebuild, as_json, 
     if workers is not None and workers < 1:
         raise OptionsError(f"--workers must be >= 1, got {workers}", stage=STAGE,
                            fix="pass --workers 2")
-    job = job_from_options(fmt=fmt, stage=STAGE, **options)
+    job = _absolute(job_from_options(fmt=fmt, stage=STAGE, **options))
     items = plan_batch(sources, outdir, job, depfiles=depfiles)
     t0 = time.perf_counter()
     cluster = None

@@ -7,9 +7,10 @@
   (``vegbake.geometry.capsules``).  An end inside or touching another branch (clearance <=
   ``contact`` x own radius) gives an edge whose cost is the end's depth: its distance from
   that branch's axis over that branch's radius (0 on the axis: ez-tree and most generators
-  start a side branch on the parent's axis, inside the parent tube), plus ``END_COST`` when
-  the contact is near an end of the candidate (siblings that start at the same point are
-  embedded in each other's bases, not grown from them).
+  start a side branch on the parent's axis, inside the parent tube).  A penalty for contacts
+  near the candidate's own base (where siblings that start at one point sit in each
+  other's bases) was measured and dropped: on the ez-tree corpus it made 79 parents wrong
+  against 3 without it, since a child that starts right at its parent's base is there too.
 * Stems hang from a virtual root: cost 0 for a branch near the ground whose ends touch
   nothing, ``GROUND_TOUCH_COST`` when one touches another branch (a twig hanging down to
   the ground is still a child).  A twig that touches nothing gets expensive edges to its
@@ -18,9 +19,10 @@
   by construction, and no rule requires a parent to be measured larger than its child.
   The attaching end (the base) is the end of the chosen edge.  A second candidate within
   ``ambiguity`` of the chosen cost marks the branch ambiguous (reported, not changed).
-* Continuations: a child that starts at its parent's tip and carries on in the
-  parent's direction (angle < ``continuation_angle``) continues the same logical
-  branch: it keeps the parent's level, and its weights run on from the parent's.
+* Continuations: a child that starts at its parent's open tip, about as thick as the tip,
+  and carries on in the parent's direction (angle < ``continuation_angle``) continues the
+  same logical branch: it keeps the parent's level, and its weights run on from the
+  parent's.  A thin twig at a cone's apex (evergreens) is a side branch.
 * Order: parents before children (depth in the hierarchy), then by radius, largest first.
 """
 
@@ -63,8 +65,6 @@ class HierarchyOptions:
 
 #: Cost of attaching a branch whose ends touch no other branch (an orphan) to its nearest.
 ORPHAN_COST = 10.0
-#: Extra cost of a contact near an end of the candidate parent (maybe its own base).
-END_COST = 1.0
 #: Cost of a stem (root) near the ground with an end embedded in another branch.
 GROUND_TOUCH_COST = 3.0
 #: Cost of making a floating branch a root (only when nothing else reaches it).
@@ -83,8 +83,8 @@ def _candidate_edges(sk: Skeletons, size: float, opts: HierarchyOptions):
         (0 on the axis, 1 on the surface).
     clear : (e,) float64
         Distance to the parent's surface (negative inside).
-    seg : (e,) int64
-        Capsule segment of the contact (index into ``caps``).
+    dist : (e,) float64
+        Distance to the parent's axis (its nearest point, wherever the depth is least).
     caps : Capsules
     """
     n = len(sk.length)
@@ -99,19 +99,14 @@ def _candidate_edges(sk: Skeletons, size: float, opts: HierarchyOptions):
     depth = dist / np.maximum(rad, 1e-12)
     q = np.broadcast_to(np.arange(len(ends))[:, None], seg.shape)
     ok = owner != qcomp[:, None]
-    q, owner, clear, depth, seg = q[ok], owner[ok], clear[ok], depth[ok], seg[ok]
+    q, owner, clear, depth, dist = q[ok], owner[ok], clear[ok], depth[ok], dist[ok]
     # best contact per (query end, candidate branch): smallest depth
     o = np.lexsort((clear, depth, owner, q))
     first = np.r_[True, (q[o][1:] != q[o][:-1]) | (owner[o][1:] != owner[o][:-1])][:len(o)]
+    # the nearest axis point per pair may be elsewhere (a cone's tip: tiny radius, huge depth)
+    near = np.minimum.reduceat(dist[o], np.nonzero(first)[0]) if len(o) else dist[o]
     o = o[first]
-    # arc length of the contact on the candidate: near one of its ends (within two end
-    # radii) it may be the candidate's own embedded base, not a place it grows a child
-    tt = t[ok][o]
-    sg = seg[o]
-    s_c = caps.sa[sg] + tt * (caps.sb[sg] - caps.sa[sg])
-    own = owner[o]
-    at_end = (s_c <= 2.0 * sk.radius0[own]) | (s_c >= sk.length[own] - 2.0 * sk.radius1[own])
-    return qcomp[q[o]], qend[q[o]], own, depth[o], clear[o], sg, at_end, caps
+    return qcomp[q[o]], qend[q[o]], owner[o], depth[o], clear[o], near, caps
 
 
 def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyOptions):
@@ -153,11 +148,11 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     end0 = sk.points[:, 0]
     end1 = sk.points[rows, last]
     radius = np.maximum(sk.radius0, sk.radius1)
-    child, end, par, depth, clear, cseg, at_end, caps = _candidate_edges(sk, size, opts)
+    child, end, par, depth, clear, axis_dist, caps = _candidate_edges(sk, size, opts)
     own_r = np.where(end == 0, sk.radius0[child], sk.radius1[child])
     tol = opts.contact * own_r + 1e-6 * size
     contact = clear <= tol
-    cost = np.where(contact, np.minimum(depth, 1.0 + opts.contact) + END_COST * at_end, np.inf)
+    cost = np.where(contact, np.minimum(depth, 1.0 + opts.contact), np.inf)
     # orphan fallback: the nearest surface among the candidates, per branch
     has_contact = np.zeros(n, bool)
     has_contact[child[contact]] = True
@@ -169,7 +164,9 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     ground_touch = np.zeros(n, bool)
     ground_touch[child[contact]] = True
     orphan_edge = ~has_contact[child]
-    cost = np.where(orphan_edge, ORPHAN_COST + np.maximum(clear, 0.0) / max(size, 1e-12), cost)
+    # nearest by the distance to the axis (a twig at a cone's tip starts on its axis, where
+    # the radius has vanished)
+    cost = np.where(orphan_edge, ORPHAN_COST + axis_dist / max(size, 1e-12), cost)
     root_cost = np.where(near_ground, np.where(ground_touch, GROUND_TOUCH_COST, 0.0),
                          FLOAT_ROOT_COST)
     if not near_ground.any():
@@ -236,7 +233,10 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     cosang = np.einsum("ij,ij->i", first_dir, last_dir[pc])
     plen = cum[rows, last][pc]
     near_tip = attach_s >= plen - np.maximum(2.0 * r_tip[pc], 0.03 * plen)
-    cand = ~is_root & near_tip & (cosang >= np.cos(np.radians(opts.continuation_angle)))
+    # ... and carrying the tube on: its base about as thick as the parent's tip, which is
+    # open (a cone closing to a point, as an evergreen's leader, grows side twigs there)
+    carries = (r_base >= 0.5 * r_tip[pc]) & (r_tip[pc] >= 0.1 * r_base[pc])
+    cand = ~is_root & near_tip & carries & (cosang >= np.cos(np.radians(opts.continuation_angle)))
     continuation = np.zeros(n, bool)
     ci = np.nonzero(cand)[0]
     if len(ci):

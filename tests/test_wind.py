@@ -112,6 +112,11 @@ def test_sample_noise_wraps_and_interpolates():
     np.testing.assert_allclose(mid[0], 0.5 * (noise[0, 0] + noise[0, 1]))
 
 
+def _params(t, **kw):
+    """Artist parameters resolved for the baked tree ``t`` (its level lengths)."""
+    return WindParams(**kw).resolved(t.height, level_length=t.wind.params["levelLength"])
+
+
 def _oracle(t, params, time):
     w = t.wind
     noise = animate.decode_noise(w.noise)
@@ -125,7 +130,7 @@ def _oracle(t, params, time):
 
 def test_zero_wind_moves_nothing():
     t = baked()
-    p = WindParams(strength=0.0).resolved(t.height)
+    p = _params(t, strength=0.0)
     for time in (0.0, 1.7, 13.0):
         bark, leaves = _oracle(t, p, time)
         np.testing.assert_allclose(bark, t.trunk.positions, atol=1e-12)
@@ -135,7 +140,7 @@ def test_zero_wind_moves_nothing():
 def test_tip_moves_more_than_base_and_no_tearing():
     t = baked()
     b, w = t.branches, t.wind
-    p = WindParams(strength=1.5).resolved(t.height)
+    p = _params(t, strength=1.5)
     vb = b.vertex_branch
     for time in np.linspace(0, 20, 9):
         bark, _ = _oracle(t, p, time)
@@ -157,14 +162,14 @@ def test_tip_moves_more_than_base_and_no_tearing():
 def test_leaves_move_with_their_branch():
     t = baked()
     w = t.wind
-    p = WindParams(strength=1.0, leaf_turn=0.0, gust=0.0, flutter=0.0).resolved(t.height)
+    p = _params(t, strength=1.0, leaf_turn=0.0, gust=0.0, flutter=0.0)
     bark, leaves = _oracle(t, p, 4.2)
     bound_disp = animate.branch_displacement(w.leaf_weights, w.leaf_rows, w.packed,
                                              animate.decode_noise(w.noise), p, 4.2, w.levels)
     np.testing.assert_allclose(leaves - t.leaves.positions, bound_disp, atol=1e-12)
     assert np.linalg.norm(bound_disp, axis=1).min() > 0
     # with flutter and turning on, the petiole stays with the branch, the tip moves more
-    p2 = WindParams(strength=1.0).resolved(t.height)
+    p2 = _params(t, strength=1.0)
     _, leaves2 = _oracle(t, p2, 4.2)
     piv = w.leaf_pivot[:, :3]
     rel = np.linalg.norm(t.leaves.positions - piv, axis=1)
@@ -228,7 +233,7 @@ def test_no_tearing_on_an_example_tree(tmp_path):
     pw, pr = branch_point_weights(b, b.parent[kids], b.attach_s[kids], offset, att, brow,
                                   level_length)
     noise = animate.decode_noise(w.noise)
-    p = WindParams(strength=2.0).resolved(t.height)
+    p = _params(t, strength=2.0)
     vb = b.vertex_branch
     base_v = np.nonzero(b.vertex_s < 1e-9)[0]
     first_base = np.full(b.n_branches, -1)

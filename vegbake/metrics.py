@@ -231,7 +231,9 @@ def oracle_params(tree: Tree, strength: float = 3.0, params: WindParams | None =
     import dataclasses
 
     p = params if params is not None else WindParams()
-    return dataclasses.replace(p, strength=float(strength)).resolved(tree.height)
+    baked = tree.wind.params.get("levelLength") if tree.wind is not None else None
+    return dataclasses.replace(p, strength=float(strength)).resolved(tree.height,
+                                                                    level_length=baked)
 
 
 def _displace(tree: Tree, weights, rows, params: WindParams, t: float):

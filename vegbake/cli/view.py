@@ -89,7 +89,8 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
                                path=str(glb), fix="re-export with `vegbake build`")
         from ..wind.params import read_config
 
-        scene.wind.params = read_config(config).resolved(scene.height).to_extension()
+        scene.wind.params = read_config(config).resolved(
+            scene.height, level_length=scene.wind.params.get("levelLength")).to_extension()
     if screenshot is None and not _has_display():
         raise GPUUnavailableError("no display for a window", stage=STAGE,
                                   fix="pass --screenshot out.png to render offscreen")

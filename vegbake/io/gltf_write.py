@@ -338,6 +338,7 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
                            "leafPivot": "_VEGBAKE_LEAF_PIVOT",
                            **({"ao": "COLOR_0", "aoBack": "_VEGBAKE_AO_BACK"} if ao is not None else {})},
             "primitives": {"bark": [0, 0], **({"leaves": [0, 1]} if len(prims) > 1 else {})},
+            "maxDisplacement": _max_displacement(tree, len(prims) > 1),
             "parameters": wd.params,
         }}
     doc["extensionsUsed"] = ext_used
@@ -360,6 +361,18 @@ def _asset(tree: Tree) -> dict:
     if tree.meta.get("build_stamp") is not None:
         asset["extras"] = {"vegbake_build": tree.meta["build_stamp"]}
     return asset
+
+
+def _max_displacement(tree: Tree, leaves: bool) -> dict:
+    """Each primitive's largest wind displacement at strength 1 (metres, an exact bound for
+    the default parameters): an engine grows the rest bounding box by strength x this."""
+    from ..wind.params import WindParams
+    from ..wind.stage import max_displacement
+
+    params = WindParams.from_extension(tree.wind.params)
+    bark, leaf = max_displacement(tree.wind, params,
+                                  tree.leaves.positions if leaves else None)
+    return {"bark": bark, **({"leaves": leaf} if leaves else {})}
 
 
 def _noise_accessor(b, codes) -> int:

@@ -22,10 +22,11 @@ from .. import shaders
 from ..errors import GPUUnavailableError
 
 __all__ = ["get_device", "pack_wind_uniform", "WindData", "WindAnimator", "compile_glsl",
-           "REST_STRIDE", "ANIMATED_STRIDE", "pack_rest_vertices", "read_buffer"]
+           "REST_STRIDE", "ANIMATED_STRIDE", "UNIFORM_SIZE", "pack_rest_vertices", "read_buffer"]
 
 REST_STRIDE = 96        # bytes per RestVertex (6 x vec4f)
-ANIMATED_STRIDE = 48    # bytes per AnimatedVertex (3 x vec4f)
+ANIMATED_STRIDE = 64    # bytes per AnimatedVertex (4 x vec4f: position, normal, tangent, previous)
+UNIFORM_SIZE = 144      # bytes of the WindParams uniform block (9 x vec4)
 
 _DEVICE = None
 
@@ -55,8 +56,11 @@ def get_device():
 
 
 def pack_wind_uniform(params: dict, *, time: float, levels: int, noise_size: int,
-                      strength_scale: float = 1.0) -> bytes:
-    """The 112-byte ``WindParams`` uniform block.
+                      strength_scale: float = 1.0, previous_time: float | None = None) -> bytes:
+    """The 144-byte ``WindParams`` uniform block.
+
+    Times are wrapped to ``[0, period)`` here, in float64, before they become float32 (the
+    motion repeats after ``period`` seconds, so this changes nothing but the precision).
 
     Parameters
     ----------
@@ -67,18 +71,27 @@ def pack_wind_uniform(params: dict, *, time: float, levels: int, noise_size: int
     levels, noise_size : int
     strength_scale : float
         Multiplies ``strength`` (0 turns the wind off).
+    previous_time : float, optional
+        The previous frame's time for motion vectors (default: ``time``, no motion).
     """
+    from ..wind.params import wrap_time
+
+    period = float(params.get("period", 3600.0))
+    prev = time if previous_time is None else previous_time
     w = np.asarray(params["windDirection"], np.float64)
-    f = np.zeros(24, np.float32)
+    f = np.zeros(36, np.float32)
     f[0:3] = w
     f[3] = float(params["strength"]) * strength_scale
     f[4:8] = params["amplitude"]
     f[8:12] = params["speed"]
     f[12:16] = params["bend"]
     f[16:20] = [params["push"], params["leafTurn"], params["gust"], params["flutter"]]
-    f[20:24] = [params["flutterSpeed"], params["gustSpeed"], params["gustScale"], time]
+    f[20:24] = [params["flutterSpeed"], params["gustSpeed"], params["gustScale"],
+                float(wrap_time(time, period))]
+    f[28:32] = params.get("levelLength", (0.0, 0.0, 0.0, 0.0))
+    f[32] = float(wrap_time(prev, period))
     u = np.array([levels, noise_size, 0, 0], np.uint32)
-    return f.tobytes() + u.tobytes()
+    return f[:24].tobytes() + u.tobytes() + f[28:].tobytes()
 
 
 def read_buffer(device, buffer, size: int) -> bytes:
@@ -166,18 +179,20 @@ class WindData:
                                     | wgpu.TextureUsage.COPY_DST)
         device.queue.write_texture({"texture": tex}, rgba.tobytes(),
                                    {"bytes_per_row": s * 16, "rows_per_image": s}, (s, s, 1))
-        uniform = device.create_buffer(size=112, usage=wgpu.BufferUsage.UNIFORM
+        uniform = device.create_buffer(size=UNIFORM_SIZE, usage=wgpu.BufferUsage.UNIFORM
                                        | wgpu.BufferUsage.COPY_DST)
         data = cls(uniform, branches, tex, tex.create_view(), int(levels), s, dict(params))
         data.update(device, time=0.0)
         return data
 
-    def update(self, device, *, time: float, strength_scale: float = 1.0, params=None):
+    def update(self, device, *, time: float, strength_scale: float = 1.0, params=None,
+               previous_time: float | None = None):
+        """Upload the uniform for ``time`` (and ``previous_time`` for motion vectors)."""
         if params is not None:
             self.params = dict(params)
         device.queue.write_buffer(self.uniform, 0, pack_wind_uniform(
             self.params, time=time, levels=self.levels, noise_size=self.noise_size,
-            strength_scale=strength_scale))
+            strength_scale=strength_scale, previous_time=previous_time))
 
     @staticmethod
     def layout_entries(visibility, *, spirv: bool = False):
@@ -263,7 +278,7 @@ class WindAnimator:
         cp.end()
 
     def run(self, wind: WindData, rest_bytes: bytes) -> np.ndarray:
-        """Animate once and read back: (n, 3, 4) float32 (position, normal, tangent)."""
+        """Animate once and read back: (n, 4, 4) float32 (position, normal, tangent, previous)."""
         import wgpu
 
         n = len(rest_bytes) // REST_STRIDE
@@ -276,4 +291,4 @@ class WindAnimator:
         self.encode(enc, self.bind(wind, rest, out), n)
         self.device.queue.submit([enc.finish()])
         data = read_buffer(self.device, out, n * ANIMATED_STRIDE)
-        return np.frombuffer(data, np.float32).reshape(n, 3, 4)
+        return np.frombuffer(data, np.float32).reshape(n, 4, 4)

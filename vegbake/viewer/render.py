@@ -302,10 +302,11 @@ class Renderer:
             g.weights = self._buffer(weights.astype(np.float32), V)
             g.rows = self._buffer(rows.astype(np.float32), V)
             g.pivot = self._buffer(pivots.astype(np.float32), V)
-            rest = np.zeros((n, 3, 4), np.float32)
+            rest = np.zeros((n, ANIMATED_STRIDE // 16, 4), np.float32)
             rest[:, 0, :3], rest[:, 0, 3] = prim.positions, 1.0
             rest[:, 1, :3] = prim.normals
             rest[:, 2] = tangents
+            rest[:, 3] = rest[:, 0]                    # previous position: at rest
             g.static = self._buffer(rest, V)           # AnimatedVertex layout, rest pose
             if g.has_wind:
                 g.rest = dev.create_buffer_with_data(

@@ -2,19 +2,44 @@
 
 This follows ``docs/wind.md`` line by line; the WGSL and GLSL shaders are tested
 against it.  Everything is vectorised over vertices.
+
+The model (docs/wind.md):
+
+* **Branch bend** -- each hierarchy level bends its branch like an inextensible rod: the
+  tangent at arc length ``s`` turns by ``u(s) = beta w^(b-1)`` (w the vertex's weight, b the
+  level's bend exponent) towards the sway direction, and a point moves to where the bent
+  centre line puts it, ``s G(u)`` with ``G(u) = int_0^1 exp(i u x^(b-1)) dx`` (a power
+  series).  Lengths along a straight branch are kept exactly; children ride on their
+  parent's bent point (the same weights), so they never tear off.
+* **Leaves** turn into the wind and flutter as *rotations* about axes through the petiole,
+  which rides on its twig: rigid, so every edge length and the leaf's shape are kept.
+* **Time** is wrapped to ``[0, period)`` in float64; the speeds are whole numbers of noise
+  tiles per period (:meth:`WindParams.resolved`), so the motion is the same at ``t`` and
+  ``t + k period`` and float32 shaders keep their precision for hours.
+* **Motion vectors** are the same functions at ``t - dt``.
 """
 
 from __future__ import annotations
 
+from math import factorial
+
 import numpy as np
 
-from .params import WindParams
+from .params import WindParams, wrap_time
 
 __all__ = ["decode_noise", "sample_noise", "quat_rotate", "decode_packed", "branch_displacement",
-           "animate_bark", "animate_leaves", "rodrigues"]
+           "animate_bark", "animate_leaves", "rotate_by_vector", "rotate_delta", "leaf_delta", "bend_series",
+           "leaf_rotation", "displacement_bound", "BEND_TERMS", "BEND_LIMIT", "SQRT2", "SQRT3"]
 
 X = np.array([1.0, 0.0, 0.0])
 Y = np.array([0.0, 1.0, 0.0])
+
+#: Terms of the bend series G(u) (error < 5e-7 of the arc length for |u| <= BEND_LIMIT).
+BEND_TERMS = 12
+#: Largest tangent turn of a branch (radians): beta saturates smoothly towards it.
+BEND_LIMIT = float(np.pi / 2)
+SQRT2 = float(np.sqrt(2.0))
+SQRT3 = float(np.sqrt(3.0))
 
 
 def decode_noise(codes: np.ndarray) -> np.ndarray:
@@ -93,18 +118,88 @@ def decode_packed(texel: np.ndarray):
     """
     texel = np.asarray(texel, np.float64)
     m = np.linalg.norm(texel, axis=1)
-    return texel / m[:, None], m - 1.0
+    return texel / np.maximum(m, 1e-30)[:, None], m - 1.0
 
 
-def rodrigues(v: np.ndarray, axis: np.ndarray, theta: float) -> np.ndarray:
-    """Rotate vectors ``v`` (n, 3) about the unit ``axis`` (3,) by ``theta`` radians."""
-    c, s = np.cos(theta), np.sin(theta)
-    return v * c + np.cross(axis, v) * s + np.outer(v @ axis, axis) * (1 - c)
+def _sinc(x):
+    x = np.asarray(x, np.float64)
+    return np.where(np.abs(x) < 1e-4, 1.0 - x * x / 6.0, np.sin(x) / np.where(x == 0, 1.0, x))
+
+
+def rotate_delta(v: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """How far ``v`` moves when rotated about ``omega / |omega|`` by ``|omega|`` radians.
+
+    ``R v - v = sinc(th) (omega x v) + (sinc(th/2)^2 / 2) omega x (omega x v)``, th = |omega|:
+    stable at omega = 0, and exactly 0 there.
+
+    Parameters
+    ----------
+    v, omega : (n, 3) or (3,) float
+
+    Returns
+    -------
+    (n, 3) float64
+    """
+    omega = np.asarray(omega, np.float64)
+    v = np.asarray(v, np.float64)
+    th = np.linalg.norm(omega, axis=-1)[..., None]
+    a = _sinc(th)
+    b = 0.5 * _sinc(0.5 * th) ** 2
+    c1 = np.cross(omega, v)
+    return a * c1 + b * np.cross(omega, c1)
+
+
+def rotate_by_vector(v: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """Rotate ``v`` about ``omega / |omega|`` by ``|omega|`` radians (see :func:`rotate_delta`)."""
+    return np.asarray(v, np.float64) + rotate_delta(v, omega)
+
+
+def leaf_delta(v, turn, flutter):
+    """The change of ``v`` under the turn, then the flutter rotation (as in the shaders)."""
+    d1 = rotate_delta(v, turn)
+    return d1 + rotate_delta(np.asarray(v, np.float64) + d1, flutter)
+
+
+def bend_series(u, m: float, terms: int = BEND_TERMS):
+    """``G(u) - 1`` as (real, imaginary), ``G(u) = int_0^1 exp(i u x^m) dx``.
+
+    ``G(u) = sum_n (i u)^n / (n! (m n + 1))``: the end point of a unit-length rod whose
+    tangent turns by ``u x^m`` at ``x`` (so ``m = 0`` is a rigid turn, ``m = 1`` a circular
+    arc).  Evaluated as ``i u H(u)`` with ``H = sum_{n>=1} (i u)^(n-1) / (n! (m n + 1))`` by
+    Horner's rule, so it is exactly 0 at ``u = 0`` (as in the shaders).
+
+    Parameters
+    ----------
+    u : (n,) float
+        Tangent turn at the point (radians).
+    m : float
+        Profile exponent, ``bend - 1`` (>= 0).
+
+    Returns
+    -------
+    gx, gy : (n,) float64
+        Real and imaginary part of ``G(u) - 1``.
+    """
+    u = np.asarray(u, np.float64)
+    n = terms - 1
+    hx = np.full_like(u, 1.0 / (factorial(n) * (m * n + 1.0)))
+    hy = np.zeros_like(u)
+    for n in range(terms - 2, 0, -1):
+        c = 1.0 / (factorial(n) * (m * n + 1.0))
+        hx, hy = c - hy * u, hx * u
+    return -u * hy, u * hx
+
+
+def _level_length(params: WindParams):
+    if params.level_length is None:
+        raise ValueError("params.level_length is unset: take the parameters from the wind "
+                         "stage (WindParams.from_extension) or pass resolved(h, level_length)")
+    return np.asarray(params.level_length, np.float64)
 
 
 def branch_displacement(weights, rows, packed, noise, params: WindParams, t: float,
                         levels: int = 4) -> np.ndarray:
-    """Sum of the per-level branch sways (docs/wind.md, "Branch sway").
+    """Sum of the per-level branch bends (docs/wind.md, "Branch bend").
 
     Parameters
     ----------
@@ -116,9 +211,9 @@ def branch_displacement(weights, rows, packed, noise, params: WindParams, t: flo
     noise : (s, s, 3) float
         Decoded noise values.
     params : WindParams
-        Resolved parameters (absolute amplitudes).
+        Resolved parameters (absolute amplitudes, ``level_length`` set).
     t : float
-        Time in seconds.
+        Time in seconds (wrapped to ``[0, period)`` here).
     levels : int
 
     Returns
@@ -131,6 +226,8 @@ def branch_displacement(weights, rows, packed, noise, params: WindParams, t: flo
     d = np.zeros((n, 3))
     if n == 0 or len(packed) == 0:
         return d
+    level_length = _level_length(params)
+    tw = float(wrap_time(t, params.period))
     wind = params.wind_vector
     q_all, phase_all = decode_packed(packed)
     for k in range(min(levels, 4)):
@@ -143,17 +240,27 @@ def branch_displacement(weights, rows, packed, noise, params: WindParams, t: flo
         phase = phase_all[r[idx]]
         right = quat_rotate(q, X)
         up = quat_rotate(q, Y)
-        nz = sample_noise(noise, t * params.speed[k] + phase, phase + 0.25 * k)
-        f = params.amplitude[k] * params.strength * np.power(weights[idx, k], params.bend[k])
+        axis = np.cross(right, up)
+        nz = sample_noise(noise, tw * params.speed[k] + phase, phase + 0.25 * k)
         a = nz[:, 0] + params.push * (right @ wind)
         b = nz[:, 1] + params.push * (up @ wind)
-        d[idx] += f[:, None] * (a[:, None] * right + b[:, None] * up)
+        sway = params.amplitude[k] * params.strength * (a[:, None] * right + b[:, None] * up)
+        mag = np.linalg.norm(sway, axis=1)
+        toward = sway / np.maximum(mag, 1e-30)[:, None]
+        bend = params.bend[k]
+        length = max(level_length[k], 1e-9)
+        beta = BEND_LIMIT * np.tanh(bend * mag / length / BEND_LIMIT)
+        w = weights[idx, k]
+        s = w * length
+        u = np.where(w > 0, beta * np.power(np.maximum(w, 1e-30), bend - 1.0), 0.0)
+        gx, gy = bend_series(u, bend - 1.0)
+        d[idx] += s[:, None] * (gx[:, None] * axis + gy[:, None] * toward)
     return d
 
 
 def animate_bark(positions, weights, rows, packed, noise, params: WindParams, t: float,
                  levels: int = 4) -> np.ndarray:
-    """Animated bark positions at time ``t``.
+    """Animated bark positions at time ``t`` (bark normals are left unchanged).
 
     Returns
     -------
@@ -163,9 +270,46 @@ def animate_bark(positions, weights, rows, packed, noise, params: WindParams, t:
         weights, rows, packed, noise, params, t, levels)
 
 
+def leaf_rotation(pivot, noise, params: WindParams, t: float):
+    """The two rotation vectors of each leaf vertex: the turn, then the flutter.
+
+    Parameters
+    ----------
+    pivot : (n, 4) float
+        Petiole point (xyz) and leaf phase (w).
+
+    Returns
+    -------
+    turn : (3,) float64
+        ``leaf_turn s`` about ``normalize(Y x W)`` (the same for every leaf).
+    flutter : (n, 3) float64
+        ``s (e.x W + e.y Y + e.z (W x Y))`` with ``e = G g + F h``: rolling gusts ``g`` and
+        the leaf's own flutter ``h``.
+    """
+    pivot = np.asarray(pivot, np.float64)
+    w = params.wind_vector
+    tw = float(wrap_time(t, params.period))
+    p0 = pivot[:, :3]
+    phi = pivot[:, 3]
+    axis = np.cross(Y, w)
+    axis = axis / np.linalg.norm(axis)
+    turn = params.leaf_turn * params.strength * axis
+    side = np.cross(w, Y)
+    gs = params.gust_scale
+    g = sample_noise(noise, (p0 @ w - params.gust_speed * tw) / gs, (p0 @ side) / gs)
+    h = sample_noise(noise, tw * params.flutter_speed + phi, phi + 0.5)
+    e = params.gust * g + params.flutter * h
+    flutter = params.strength * (e[:, 0:1] * w + e[:, 1:2] * Y + e[:, 2:3] * side)
+    return turn, flutter
+
+
 def animate_leaves(positions, normals, weights, rows, pivot, packed, noise, params: WindParams,
                    t: float, levels: int = 4):
     """Animated leaf positions and normals at time ``t`` (docs/wind.md, "Leaves").
+
+    ``p' = p0 + D + Q (p - p0)``, ``n' = Q n`` with ``Q = flutter o turn``, rotations about
+    axes through the petiole ``p0``; ``D`` is the bend of the twig point the leaf hangs from.
+    Tangents rotate like normals (pass them as ``normals``).
 
     Parameters
     ----------
@@ -183,21 +327,41 @@ def animate_leaves(positions, normals, weights, rows, pivot, packed, noise, para
     normals = np.asarray(normals, np.float64)
     pivot = np.asarray(pivot, np.float64)
     d = branch_displacement(weights, rows, packed, noise, params, t, levels)
-    w = params.wind_vector
+    turn, flutter = leaf_rotation(pivot, noise, params, t)
     p0 = pivot[:, :3]
-    phi = pivot[:, 3]
-    rel = positions - p0
-    axis = np.cross(Y, w)
-    axis = axis / np.linalg.norm(axis)
-    theta = params.leaf_turn * params.strength
-    rel_t = rodrigues(rel, axis, theta)
-    n_t = rodrigues(normals, axis, theta)
-    gs = params.gust_scale
-    g = sample_noise(noise, (p0[:, 0] - w[0] * params.gust_speed * t) / gs,
-                     (p0[:, 2] - w[2] * params.gust_speed * t) / gs)
-    h = sample_noise(noise, t * params.flutter_speed + phi, phi + 0.5)
-    e = params.gust * g + params.flutter * h
-    side = np.cross(w, Y)
-    mag = params.strength * np.linalg.norm(rel, axis=1)
-    flutter = mag[:, None] * (e[:, 0:1] * w + e[:, 1:2] * Y + e[:, 2:3] * side)
-    return p0 + rel_t + flutter + d, n_t
+    return (positions + d + leaf_delta(positions - p0, turn, flutter),
+            normals + leaf_delta(normals, turn, flutter))
+
+
+def displacement_bound(weights, rows, params: WindParams, levels: int = 4, rel=None):
+    """Largest wind displacement of each vertex at strength 1, for any time and direction.
+
+    The bend of level k moves a point by at most ``|sway| w^b <= A_k (sqrt 2 + P) w^b``
+    (a rod's end moves no further than its tangent turn times its length allows, and the
+    noise is in [-1, 1]); a leaf's rotations add at most
+    ``|p - p0| (leaf_turn + sqrt 3 (G + F))``.  Everything scales at most linearly with the
+    strength, so ``s`` times this bounds the displacement at strength ``s``.
+
+    Parameters
+    ----------
+    weights, rows : (n, 4)
+    params : WindParams
+        Resolved (absolute amplitudes); the strength is ignored.
+    rel : (n,) float, optional
+        Distance of each leaf vertex from its petiole (leaves only).
+
+    Returns
+    -------
+    (n,) float64
+    """
+    weights = np.asarray(weights, np.float64)
+    rows = np.asarray(rows)
+    out = np.zeros(len(weights))
+    for k in range(min(levels, 4)):
+        w = np.where(rows[:, k] >= 0, weights[:, k], 0.0)
+        wb = np.where(w > 0, np.power(np.maximum(w, 1e-30), params.bend[k]), 0.0)
+        out += params.amplitude[k] * (SQRT2 + params.push) * wb
+    if rel is not None:
+        out += np.asarray(rel, np.float64) * (params.leaf_turn
+                                              + SQRT3 * (params.gust + params.flutter))
+    return out

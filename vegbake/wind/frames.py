@@ -4,7 +4,48 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["branch_frames", "matrix_to_quaternion", "pack_rows"]
+__all__ = ["branch_frames", "matrix_to_quaternion", "pack_rows", "bend_axes"]
+
+
+def bend_axes(skeleton, skeleton_s, root, offset, exponent):
+    """The axis each logical branch bends about: its tangent averaged with the bend's weight.
+
+    The bend (docs/wind.md) keeps lengths exactly along a straight line; along a curved
+    branch the length changes, to first order, by the integral of (tangent - axis) . (the
+    tangent's turn).  The turn grows like ``s^exponent``, so the axis that cancels the first
+    order is ``normalize(int t(s) s^exponent ds)`` over the whole continuation chain.
+
+    Parameters
+    ----------
+    skeleton : (b, k, 3) float
+    skeleton_s : (b, k) float
+    root : (b,) int
+        Chain root of each branch.
+    offset : (b,) float
+        Arc length of the chain before each branch.
+    exponent : (b,) float
+        ``bend - 1`` of each branch's level.
+
+    Returns
+    -------
+    (b, 3) float64
+        Unit axis per branch (the chain root's row holds its chain's); a chain of zero
+        length gets +Y.
+    """
+    seg = np.diff(np.asarray(skeleton, np.float64), axis=1)
+    mid = np.asarray(offset, np.float64)[:, None] + 0.5 * (skeleton_s[:, 1:] + skeleton_s[:, :-1])
+    scale = max(float(mid.max(initial=0.0)), 1e-30)       # one scale: chains stay consistent
+    wgt = np.power(np.maximum(mid / scale, 0.0), np.asarray(exponent, np.float64)[:, None])
+    v = (seg * wgt[..., None]).sum(axis=1)
+    size = (np.linalg.norm(seg, axis=2) * wgt).sum(axis=1)
+    acc = np.zeros_like(v)
+    np.add.at(acc, root, v)
+    tot = np.zeros(len(v))
+    np.add.at(tot, root, size)
+    acc, tot = acc[root], tot[root]
+    n = np.linalg.norm(acc, axis=1)
+    ok = n > 1e-9 * np.maximum(tot, 1e-300)
+    return np.where(ok[:, None], acc / np.maximum(n, 1e-300)[:, None], [0.0, 1.0, 0.0])
 
 
 def branch_frames(axis: np.ndarray):

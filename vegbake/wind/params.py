@@ -15,6 +15,11 @@ The ``[wind]`` table of a ``--config`` file (and of what the viewer saves)::
     flutter_speed = 0.6
     gust_speed = 3.0           # metres per second
     gust_scale = 0.0           # metres per noise tile (0: the tree's height)
+    period = 3600.0            # seconds after which the motion repeats exactly
+
+Every value has a documented range (:data:`RANGES`, docs/wind.md); a value outside it is a
+one-line error.  :meth:`WindParams.resolved` rounds the speeds so that the motion repeats
+exactly after ``period`` seconds (time is wrapped to ``[0, period)`` before it reaches float32).
 """
 
 from __future__ import annotations
@@ -29,11 +34,27 @@ import numpy as np
 
 from ..errors import OptionsError
 
-__all__ = ["WindParams", "DEFAULT_AMPLITUDE_FRACTION", "read_config", "params_to_toml",
-           "wind_direction"]
+__all__ = ["WindParams", "DEFAULT_AMPLITUDE_FRACTION", "RANGES", "read_config",
+           "params_to_toml", "wind_direction", "wrap_time"]
 
 #: Default amplitude per level as a fraction of the tree height.
 DEFAULT_AMPLITUDE_FRACTION = (0.012, 0.02, 0.02, 0.015)
+
+#: Documented range of every parameter (inclusive); amplitudes and the gust scale only need
+#: to be >= 0 (they are lengths in metres).  Per-level values are checked one by one.
+RANGES = {
+    "strength": (0.0, 10.0),
+    "direction": (-360.0, 360.0),
+    "speed": (0.0, 2.0),
+    "bend": (1.0, 4.0),
+    "push": (0.0, 2.0),
+    "leaf_turn": (0.0, 1.0),
+    "gust": (0.0, 2.0),
+    "flutter": (0.0, 2.0),
+    "flutter_speed": (0.0, 4.0),
+    "gust_speed": (0.0, 50.0),
+    "period": (60.0, 86400.0),
+}
 
 
 def _four(name, value):
@@ -64,28 +85,59 @@ class WindParams:
     flutter_speed: float = 0.6
     gust_speed: float = 3.0
     gust_scale: float = 0.0
+    period: float = 3600.0
+    level_length: tuple | None = None  # set by the wind stage (not an artist parameter)
 
     def __post_init__(self):
         if self.amplitude is not None:
             object.__setattr__(self, "amplitude", _four("amplitude", self.amplitude))
         object.__setattr__(self, "speed", _four("speed", self.speed))
         object.__setattr__(self, "bend", _four("bend", self.bend))
+        if self.level_length is not None:
+            object.__setattr__(self, "level_length", _four("level_length", self.level_length))
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             vals = v if isinstance(v, tuple) else (v,)
             if v is not None and not all(math.isfinite(x) for x in vals):
                 raise OptionsError(f"wind.{f.name} is not finite", stage="wind",
                                    fix="use finite numbers")
-        if any(b <= 0 for b in self.bend):
-            raise OptionsError("wind.bend must be > 0", stage="wind", fix="use exponents like 1.5")
+        for name, (lo, hi) in RANGES.items():
+            v = getattr(self, name)
+            for x in (v if isinstance(v, tuple) else (v,)):
+                if not lo <= x <= hi:
+                    raise OptionsError(f"wind.{name} = {x:g} is out of range, it must be in "
+                                       f"[{lo:g}, {hi:g}]", stage="wind",
+                                       fix=f"use a value between {lo:g} and {hi:g}")
+        for name in ("amplitude", "gust_scale", "level_length"):
+            v = getattr(self, name)
+            if v is not None and min(v if isinstance(v, tuple) else (v,)) < 0:
+                raise OptionsError(f"wind.{name} must be >= 0", stage="wind",
+                                   fix="use lengths in metres, >= 0")
 
-    def resolved(self, height: float) -> "WindParams":
-        """Absolute amplitudes and gust scale for a tree of ``height`` metres."""
+    def resolved(self, height: float, level_length=None) -> "WindParams":
+        """Absolute amplitudes and gust scale for a tree of ``height`` metres, speeds rounded
+        so the motion repeats after exactly ``period`` seconds.
+
+        Each noise rate (``speed``, ``flutter_speed`` and ``gust_speed / gust_scale``, in
+        tiles per second) becomes a whole number of tiles per period: the noise tiles, so the
+        motion at ``t`` and ``t + k period`` is the same.  ``level_length``: (4,) the wind
+        stage's per-level weight normalisers (kept from ``self`` if not given).
+        """
         amp = self.amplitude
         if amp is None:
             amp = tuple(f * height for f in DEFAULT_AMPLITUDE_FRACTION)
         gs = self.gust_scale if self.gust_scale > 0 else max(height, 1e-6)
-        return dataclasses.replace(self, amplitude=amp, gust_scale=gs)
+        per = self.period
+
+        def q(rate, hi=math.inf):
+            n = round(rate * per)
+            return (n if n / per <= hi else n - 1) / per
+
+        ll = self.level_length if level_length is None else level_length
+        return dataclasses.replace(self, amplitude=amp, gust_scale=gs,
+                                   speed=tuple(q(f) for f in self.speed),
+                                   flutter_speed=q(self.flutter_speed),
+                                   gust_speed=q(self.gust_speed / gs, RANGES["gust_speed"][1] / gs) * gs, level_length=ll)
 
     @property
     def wind_vector(self) -> np.ndarray:
@@ -95,7 +147,7 @@ class WindParams:
         """The ``parameters`` object of the glTF extension (camelCase, absolute units)."""
         if self.amplitude is None:
             raise ValueError("resolve the parameters with .resolved(height) first")
-        return {
+        out = {
             "windDirection": [float(x) for x in self.wind_vector],
             "strength": self.strength,
             "amplitude": list(self.amplitude),
@@ -108,7 +160,11 @@ class WindParams:
             "flutterSpeed": self.flutter_speed,
             "gustSpeed": self.gust_speed,
             "gustScale": self.gust_scale,
+            "period": self.period,
         }
+        if self.level_length is not None:
+            out["levelLength"] = list(self.level_length)
+        return out
 
     @classmethod
     def from_extension(cls, ext: dict) -> "WindParams":
@@ -118,7 +174,8 @@ class WindParams:
                    speed=ext["speed"], bend=ext["bend"], push=ext["push"],
                    leaf_turn=ext["leafTurn"], gust=ext["gust"], flutter=ext["flutter"],
                    flutter_speed=ext["flutterSpeed"], gust_speed=ext["gustSpeed"],
-                   gust_scale=ext["gustScale"])
+                   gust_scale=ext["gustScale"], period=ext.get("period", 3600.0),
+                   level_length=ext.get("levelLength"))
 
 
 def wind_direction(azimuth_degrees: float) -> np.ndarray:
@@ -132,7 +189,13 @@ def wind_direction(azimuth_degrees: float) -> np.ndarray:
     return np.array([math.cos(a), 0.0, -math.sin(a)]) + 0.0  # + 0.0: no negative zeros
 
 
-_KEYS = {f.name for f in dataclasses.fields(WindParams)}
+def wrap_time(t, period: float):
+    """Time wrapped to ``[0, period)`` in float64 (before it reaches a float32 uniform)."""
+    return np.mod(np.asarray(t, np.float64), float(period))
+
+
+#: The keys of a ``[wind]`` table (``level_length`` is the tree's, not the artist's).
+_KEYS = {f.name for f in dataclasses.fields(WindParams)} - {"level_length"}
 
 
 def read_config(path) -> WindParams:
@@ -171,5 +234,5 @@ def params_to_toml(params: WindParams) -> str:
     import tomli_w
 
     d = {k: (list(v) if isinstance(v, tuple) else v)
-         for k, v in dataclasses.asdict(params).items() if v is not None}
+         for k, v in dataclasses.asdict(params).items() if v is not None and k in _KEYS}
     return tomli_w.dumps({"wind": d})

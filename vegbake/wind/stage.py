@@ -8,13 +8,35 @@ import numpy as np
 
 from ..errors import VegbakeError
 from ..tree import MAX_LEVELS, Tree, WindData
-from .frames import branch_frames, pack_rows
+from .frames import bend_axes, branch_frames, pack_rows
 from .leaves import bind_leaves
 from .noise import encode_noise, spectral_noise
 from .params import WindParams
 from .weights import branch_point_weights, chains, data_rows, vertex_weights
 
-__all__ = ["WindOptions", "wind", "quantize_weights"]
+__all__ = ["WindOptions", "wind", "quantize_weights", "max_displacement"]
+
+
+def max_displacement(data, params, leaf_positions=None):
+    """Largest wind displacement of the bark and of the leaves at strength 1 (metres).
+
+    The exact bound of :func:`vegbake.wind.animate.displacement_bound`, maximised over each
+    primitive's vertices: the extension declares it so engines can grow bounding boxes.
+
+    Returns
+    -------
+    bark, leaves : float
+    """
+    from .animate import displacement_bound
+
+    bark = displacement_bound(data.weights, data.rows, params, data.levels)
+    leaves = np.zeros(0)
+    if len(data.leaf_weights) and leaf_positions is not None:
+        rel = np.linalg.norm(np.asarray(leaf_positions, np.float64)
+                             - data.leaf_pivot[:, :3].astype(np.float64), axis=1)
+        leaves = displacement_bound(data.leaf_weights, data.leaf_rows, params, data.levels,
+                                    rel=rel)
+    return float(bark.max(initial=0.0)), float(leaves.max(initial=0.0))
 
 
 def quantize_weights(w: np.ndarray) -> np.ndarray:
@@ -61,8 +83,9 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
     weights, rows, level_length, att, brow = vertex_weights(br, root, offset, chain_length,
                                                        row_of_branch)
     levels = int(min(br.n_levels, MAX_LEVELS))
-    # frames of each row from its chain root
-    axis = br.axis[row_branch]
+    # frames of each row: the chain's axis weighted like the bend (docs/wind.md)
+    exponent = np.asarray(options.params.bend)[np.minimum(br.level, MAX_LEVELS - 1)] - 1.0
+    axis = bend_axes(br.skeleton, br.skeleton_s, root, offset, exponent)[row_branch]
     up, right = branch_frames(axis)
     phase = rng.random(len(row_branch))
     packed, table = pack_rows(axis, up, right, phase, br.base[row_branch],
@@ -97,7 +120,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
     # holds exactly what the file holds (and the numpy oracle animates what shaders see)
     weights = quantize_weights(weights)
     leaf_weights = quantize_weights(leaf_weights)
-    params = options.params.resolved(tree.height)
+    params = options.params.resolved(tree.height, level_length=tuple(float(x) for x in level_length))
     data = WindData(
         levels=levels, row_of_branch=row_of_branch, weights=weights, rows=rows,
         leaf_weights=leaf_weights, leaf_rows=leaf_rows, leaf_pivot=leaf_pivot,
@@ -107,4 +130,6 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         params=params.to_extension())
     ctx.counts["rows"] = int(len(row_branch))
     ctx.counts["level_length"] = [float(x) for x in level_length[:levels]]
+    ctx.counts["max_wind_displacement"] = [float(x) for x in max_displacement(
+        data, params, None if leaves is None else leaves.positions)]
     return tree.replace(wind=data)

@@ -21,6 +21,7 @@ struct AnimatedVertex {
     vec4 position;
     vec4 normal;
     vec4 tangent;
+    vec4 previous;   // xyz = position at the previous frame's time (motion vectors)
 };
 
 layout(std430, set = {{ WIND_GROUP }}, binding = 3) readonly buffer Rest {
@@ -44,9 +45,11 @@ void main() {
     animated[i].position = vec4(p, 1.0);
     animated[i].normal = vec4(n, 0.0);
     animated[i].tangent = vec4(t, v.tangent.w);
+    animated[i].previous = vec4(wind_leaf_previous(v.position.xyz, v.weights, v.rows, v.pivot), 1.0);
 #else
     animated[i].position = vec4(v.position.xyz + d, 1.0);
     animated[i].normal = vec4(v.normal.xyz, 0.0);   // bark normals are left unchanged
     animated[i].tangent = v.tangent;
+    animated[i].previous = vec4(wind_bark_previous(v.position.xyz, v.weights, v.rows), 1.0);
 #endif
 }

@@ -1,8 +1,13 @@
-// Wind animation (paper §5.2, §5.3), exactly as docs/wind.md; the GLSL 4.50 twin of
-// wgsl/wind.wgsl, held to the numpy oracle vegbake/wind/animate.py by tests/test_shaders.py.
+// Wind animation, exactly as docs/wind.md; the GLSL 4.50 twin of wgsl/wind.wgsl, held to the
+// numpy oracle vegbake/wind/animate.py by tests/test_shaders.py.
+//
+// Branches bend like inextensible rods (lengths kept), children ride on their parent's bent
+// point, leaves turn and flutter as rotations about their petiole; time arrives wrapped to
+// [0, period) (the host wraps it in double precision), and every function takes the time, so
+// the previous frame's position (motion vectors) is the same call at history.x.
 //
 // Bindings (set {{ WIND_GROUP }}):
-//   0  uniform WindParams      artist parameters + time (std140, vec4 members only)
+//   0  uniform WindParams      artist parameters + times (std140, vec4 members only, 144 bytes)
 //   1  buffer Branches         the branch table, 4 vec4 (64 bytes) per row; texel 0 = q (1 + phase)
 //   2  texture2D noise_tex     S x S tiling 1/f^2 noise, RGBA32F, values in [-1, 1]
 // Branch fetches per vertex: ONE per level, so at most {{ MAX_LEVELS }}.
@@ -12,10 +17,12 @@ layout(std140, set = {{ WIND_GROUP }}, binding = 0) uniform WindParams {
     vec4 dir_strength;   // xyz = wind direction W, w = strength s
     vec4 amplitude;      // A_k (metres)
     vec4 speed;          // f_k (noise tiles per second)
-    vec4 bend;           // b_k
+    vec4 bend;           // b_k, in [1, 4]
     vec4 leaf;           // push, leaf_turn, gust, flutter
     vec4 rates;          // flutter_speed, gust_speed, gust_scale, time
     uvec4 counts;        // levels, noise size S, unused, unused
+    vec4 level_length;   // L_k, the weight normaliser of each level (metres)
+    vec4 history;        // x = previous frame's time (wrapped), yzw unused
 } wind;
 
 layout(std430, set = {{ WIND_GROUP }}, binding = 1) readonly buffer Branches {
@@ -25,6 +32,7 @@ layout(std430, set = {{ WIND_GROUP }}, binding = 1) readonly buffer Branches {
 layout(set = {{ WIND_GROUP }}, binding = 2) uniform texture2D noise_tex;
 
 const vec3 WIND_Y = vec3(0.0, 1.0, 0.0);
+const float WIND_BEND_LIMIT = 1.5707963;   // largest tangent turn (radians)
 
 // Index modulo s, always in [0, s).  (Written without `%`: SPIR-V's OpSMod on vectors is not
 // accepted by every consumer, e.g. naga's SPIR-V front end.)
@@ -57,18 +65,44 @@ vec3 quat_rotate(vec4 q, vec3 v) {
     return v + q.w * t + cross(q.xyz, t);
 }
 
-vec3 rodrigues(vec3 v, vec3 a, float theta) {
-    float c = cos(theta);
-    float s = sin(theta);
-    return v * c + cross(a, v) * s + a * (dot(a, v) * (1.0 - c));
+float wind_sinc(float x) {
+    float safe = x == 0.0 ? 1.0 : x;
+    return abs(x) < 1e-4 ? 1.0 - x * x / 6.0 : sin(safe) / safe;
 }
 
-// Branch sway D (§5.2): one branch-table fetch per level.
-vec3 wind_branch_offset(vec4 weights, vec4 rows) {
+// How far v moves when rotated about omega / |omega| by |omega| radians (stable at omega = 0,
+// exactly 0 there).
+vec3 wind_rotate_delta(vec3 v, vec3 omega) {
+    float th = length(omega);
+    float h = wind_sinc(0.5 * th);
+    vec3 c1 = cross(omega, v);
+    return wind_sinc(th) * c1 + (0.5 * h * h) * cross(omega, c1);
+}
+
+// The turn, then the flutter: the change of v under both rotations.
+vec3 wind_leaf_delta(vec3 v, vec3 turn, vec3 flutter) {
+    vec3 d1 = wind_rotate_delta(v, turn);
+    return d1 + wind_rotate_delta(v + d1, flutter);
+}
+
+// G(u) - 1 = i u sum_{n>=1} (i u)^(n-1) / (n! (m n + 1)), n < 12, by Horner's rule:
+// (real, imaginary); exactly 0 at u = 0.
+vec2 wind_bend_series(float u, float m) {
+    float inv_fact = 1.0 / 39916800.0;             // 1 / 11!
+    vec2 h = vec2(inv_fact / (11.0 * m + 1.0), 0.0);
+    for (int n = 10; n >= 1; n--) {
+        inv_fact = inv_fact * float(n + 1);
+        float c = inv_fact / (float(n) * m + 1.0);
+        h = vec2(c - h.y * u, h.x * u);
+    }
+    return vec2(-u * h.y, u * h.x);
+}
+
+// Branch bend D at time t: one branch-table fetch per level.
+vec3 wind_bend(vec4 weights, vec4 rows, float t) {
     vec3 w_dir = wind.dir_strength.xyz;
     float strength = wind.dir_strength.w;
     float push = wind.leaf.x;
-    float t = wind.rates.w;
     uint levels = min(wind.counts.x, {{ MAX_LEVELS }}u);
     vec3 d = vec3(0.0);
     for (uint k = 0u; k < levels; k++) {
@@ -79,37 +113,66 @@ vec3 wind_branch_offset(vec4 weights, vec4 rows) {
         vec4 packed = branches[uint(r + 0.5) * 4u];    // the one fetch for this level
         float m = length(packed);
         float phase = m - 1.0;
-        vec4 q = packed / m;
+        vec4 q = packed / max(m, 1e-30);
         vec3 right = quat_rotate(q, vec3(1.0, 0.0, 0.0));
         vec3 up = quat_rotate(q, vec3(0.0, 1.0, 0.0));
+        vec3 axis = cross(right, up);
         vec2 n = wind_noise(vec2(t * wind.speed[k] + phase, phase + 0.25 * float(k))).rg;
-        float w = weights[k];
-        float wb = w > 0.0 ? pow(max(w, 1e-30), wind.bend[k]) : 0.0;
-        d += wind.amplitude[k] * strength * wb
+        vec3 sway = wind.amplitude[k] * strength
             * ((n.x + push * dot(w_dir, right)) * right + (n.y + push * dot(w_dir, up)) * up);
+        float mag = length(sway);
+        vec3 toward = sway / max(mag, 1e-30);
+        float bend = wind.bend[k];
+        float len = max(wind.level_length[k], 1e-9);
+        float beta = WIND_BEND_LIMIT * tanh(bend * mag / len / WIND_BEND_LIMIT);
+        float w = weights[k];
+        float u = w > 0.0 ? beta * pow(max(w, 1e-30), bend - 1.0) : 0.0;
+        vec2 g = wind_bend_series(u, bend - 1.0);
+        d += (w * len) * (g.x * axis + g.y * toward);
     }
     return d;
 }
 
-// Leaves (§5.3): turn into the wind, rolling gusts and own flutter about the petiole, plus D.
-void wind_leaf(vec3 p, vec3 n, vec3 tangent, vec4 pivot, vec3 d,
-               out vec3 p_out, out vec3 n_out, out vec3 t_out) {
+// The bend now (kept for callers of the first version).
+vec3 wind_branch_offset(vec4 weights, vec4 rows) {
+    return wind_bend(weights, rows, wind.rates.w);
+}
+
+// Leaves at time t: the turn into the wind, then gusts and flutter, as rotations about the
+// petiole p0, which rides on its twig (d = wind_bend of the leaf's weights at the same t).
+void wind_leaf_at(vec3 p, vec3 n, vec3 tangent, vec4 pivot, vec3 d, float t,
+                  out vec3 p_out, out vec3 n_out, out vec3 t_out) {
     vec3 w_dir = wind.dir_strength.xyz;
     float strength = wind.dir_strength.w;
-    float t = wind.rates.w;
-    vec3 axis = normalize(cross(WIND_Y, w_dir));
-    float theta = wind.leaf.y * strength;
+    vec3 turn = (wind.leaf.y * strength) * normalize(cross(WIND_Y, w_dir));
     vec3 p0 = pivot.xyz;
     float phi = pivot.w;
-    vec3 rel = p - p0;
-    vec3 rel_turned = rodrigues(rel, axis, theta);
+    vec3 side = cross(w_dir, WIND_Y);
     float vg = wind.rates.y;
     float lg = wind.rates.z;
-    vec3 g = wind_noise(vec2((p0.x - w_dir.x * vg * t) / lg, (p0.z - w_dir.z * vg * t) / lg));
+    vec3 g = wind_noise(vec2((dot(p0, w_dir) - vg * t) / lg, dot(p0, side) / lg));
     vec3 h = wind_noise(vec2(t * wind.rates.x + phi, phi + 0.5));
     vec3 e = wind.leaf.z * g + wind.leaf.w * h;
-    vec3 side = cross(w_dir, WIND_Y);
-    p_out = p0 + rel_turned + strength * length(rel) * (e.x * w_dir + e.y * WIND_Y + e.z * side) + d;
-    n_out = rodrigues(n, axis, theta);
-    t_out = rodrigues(tangent, axis, theta);
+    vec3 flutter = strength * (e.x * w_dir + e.y * WIND_Y + e.z * side);
+    p_out = p + d + wind_leaf_delta(p - p0, turn, flutter);
+    n_out = n + wind_leaf_delta(n, turn, flutter);
+    t_out = tangent + wind_leaf_delta(tangent, turn, flutter);
+}
+
+void wind_leaf(vec3 p, vec3 n, vec3 tangent, vec4 pivot, vec3 d,
+               out vec3 p_out, out vec3 n_out, out vec3 t_out) {
+    wind_leaf_at(p, n, tangent, pivot, d, wind.rates.w, p_out, n_out, t_out);
+}
+
+// Previous frame's positions (motion vectors): the same wind at history.x.
+vec3 wind_bark_previous(vec3 p, vec4 weights, vec4 rows) {
+    return p + wind_bend(weights, rows, wind.history.x);
+}
+
+vec3 wind_leaf_previous(vec3 p, vec4 weights, vec4 rows, vec4 pivot) {
+    float t = wind.history.x;
+    vec3 p_out, n_out, t_out;
+    wind_leaf_at(p, vec3(0.0, 1.0, 0.0), vec3(1.0, 0.0, 0.0), pivot, wind_bend(weights, rows, t),
+                 t, p_out, n_out, t_out);
+    return p_out;
 }

@@ -1,5 +1,6 @@
 // Animation pass: the wind once per frame (the paper's "render to vertex buffer" future work).
-// Writes animated positions, normals and tangents into a storage buffer that every later pass
+// Writes animated positions, normals, tangents and the previous frame's positions (motion
+// vectors) into a storage buffer that every later pass
 // (shadow, early-Z, main) binds as its vertex buffer.
 
 #include "wind.wgsl"
@@ -14,11 +15,12 @@ struct RestVertex {
     pivot: vec4<f32>,      // _VEGBAKE_LEAF_PIVOT (leaves only)
 };
 
-// Output record (48 bytes): also the vertex-buffer layout of the animated path.
+// Output record (64 bytes): also the vertex-buffer layout of the animated path.
 struct AnimatedVertex {
     position: vec4<f32>,
     normal: vec4<f32>,
     tangent: vec4<f32>,
+    previous: vec4<f32>,   // xyz = position at the previous frame's time (motion vectors)
 };
 
 @group({{ WIND_GROUP }}) @binding(3) var<storage, read> rest: array<RestVertex>;
@@ -36,6 +38,7 @@ fn cs_bark(@builtin(global_invocation_id) gid: vec3<u32>) {
     o.position = vec4<f32>(v.position.xyz + d, 1.0);
     o.normal = vec4<f32>(v.normal.xyz, 0.0);           // bark normals are left unchanged
     o.tangent = v.tangent;
+    o.previous = vec4<f32>(wind_bark_previous(v.position.xyz, v.weights, v.rows), 1.0);
     animated[i] = o;
 }
 
@@ -52,5 +55,6 @@ fn cs_leaves(@builtin(global_invocation_id) gid: vec3<u32>) {
     o.position = vec4<f32>(l.position, 1.0);
     o.normal = vec4<f32>(l.normal, 0.0);
     o.tangent = vec4<f32>(l.tangent, v.tangent.w);
+    o.previous = vec4<f32>(wind_leaf_previous(v.position.xyz, v.weights, v.rows, v.pivot), 1.0);
     animated[i] = o;
 }

@@ -1,8 +1,13 @@
-// Wind animation (paper §5.2, §5.3), exactly as docs/wind.md: the contract held to the numpy
-// oracle vegbake/wind/animate.py by tests/test_shaders.py.
+// Wind animation, exactly as docs/wind.md: the contract held to the numpy oracle
+// vegbake/wind/animate.py by tests/test_shaders.py.
+//
+// Branches bend like inextensible rods (lengths kept), children ride on their parent's bent
+// point, leaves turn and flutter as rotations about their petiole; time arrives wrapped to
+// [0, period) (the host wraps it in double precision), and every function takes the time, so
+// the previous frame's position (motion vectors) is the same call at history.x.
 //
 // Bindings (group {{ WIND_GROUP }}):
-//   0  uniform WindParams               artist parameters + time
+//   0  uniform WindParams               artist parameters + times (144 bytes)
 //   1  storage array<vec4f> branches     the branch table, 4 texels (64 bytes) per row;
 //                                        texel 0 = packed quaternion q' = q (1 + phase)
 //   2  texture_2d<f32> noise_tex         S x S tiling 1/f^2 noise, rgba32float, values in [-1, 1]
@@ -12,10 +17,12 @@ struct WindParams {
     dir_strength: vec4<f32>,   // xyz = wind direction W (unit, horizontal), w = strength s
     amplitude: vec4<f32>,      // A_k, metres
     speed: vec4<f32>,          // f_k, noise tiles per second
-    bend: vec4<f32>,           // b_k, exponent on the weight
+    bend: vec4<f32>,           // b_k, exponent on the weight, in [1, 4]
     leaf: vec4<f32>,           // push P, leaf_turn, gust G, flutter F
     rates: vec4<f32>,          // flutter_speed f_l, gust_speed v_g, gust_scale L_g, time t
     counts: vec4<u32>,         // levels, noise size S, unused, unused
+    level_length: vec4<f32>,   // L_k, the weight normaliser of each level (metres)
+    history: vec4<f32>,        // x = previous frame's time (wrapped), yzw unused
 };
 
 @group({{ WIND_GROUP }}) @binding(0) var<uniform> wind: WindParams;
@@ -23,6 +30,7 @@ struct WindParams {
 @group({{ WIND_GROUP }}) @binding(2) var noise_tex: texture_2d<f32>;
 
 const WIND_Y = vec3<f32>(0.0, 1.0, 0.0);
+const WIND_BEND_LIMIT = 1.5707963;      // largest tangent turn (radians)
 
 fn wind_wrap(i: vec2<i32>, s: i32) -> vec2<i32> {
     return ((i % vec2<i32>(s)) + vec2<i32>(s)) % vec2<i32>(s);
@@ -49,18 +57,44 @@ fn quat_rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
     return v + q.w * t + cross(q.xyz, t);
 }
 
-fn rodrigues(v: vec3<f32>, a: vec3<f32>, theta: f32) -> vec3<f32> {
-    let c = cos(theta);
-    let s = sin(theta);
-    return v * c + cross(a, v) * s + a * (dot(a, v) * (1.0 - c));
+fn wind_sinc(x: f32) -> f32 {
+    let safe = select(x, 1.0, x == 0.0);
+    return select(sin(safe) / safe, 1.0 - x * x / 6.0, abs(x) < 1e-4);
 }
 
-// Branch sway D (§5.2): one branch-table fetch per level.
-fn wind_branch_offset(weights: vec4<f32>, rows: vec4<f32>) -> vec3<f32> {
+// How far v moves when rotated about omega / |omega| by |omega| radians (stable at omega = 0,
+// exactly 0 there).
+fn wind_rotate_delta(v: vec3<f32>, omega: vec3<f32>) -> vec3<f32> {
+    let th = length(omega);
+    let h = wind_sinc(0.5 * th);
+    let c1 = cross(omega, v);
+    return wind_sinc(th) * c1 + (0.5 * h * h) * cross(omega, c1);
+}
+
+// The turn, then the flutter: the change of v under both rotations.
+fn wind_leaf_delta(v: vec3<f32>, turn: vec3<f32>, flutter: vec3<f32>) -> vec3<f32> {
+    let d1 = wind_rotate_delta(v, turn);
+    return d1 + wind_rotate_delta(v + d1, flutter);
+}
+
+// G(u) - 1 = i u sum_{n>=1} (i u)^(n-1) / (n! (m n + 1)), n < 12, by Horner's rule:
+// (real, imaginary); exactly 0 at u = 0.
+fn wind_bend_series(u: f32, m: f32) -> vec2<f32> {
+    var inv_fact = 1.0 / 39916800.0;               // 1 / 11!
+    var h = vec2<f32>(inv_fact / (11.0 * m + 1.0), 0.0);
+    for (var n = 10; n >= 1; n = n - 1) {
+        inv_fact = inv_fact * f32(n + 1);
+        let c = inv_fact / (f32(n) * m + 1.0);
+        h = vec2<f32>(c - h.y * u, h.x * u);
+    }
+    return vec2<f32>(-u * h.y, u * h.x);
+}
+
+// Branch bend D at time t: one branch-table fetch per level.
+fn wind_bend(weights: vec4<f32>, rows: vec4<f32>, t: f32) -> vec3<f32> {
     let w_dir = wind.dir_strength.xyz;
     let strength = wind.dir_strength.w;
     let push = wind.leaf.x;
-    let t = wind.rates.w;
     let levels = min(wind.counts.x, {{ MAX_LEVELS }}u);
     var d = vec3<f32>(0.0);
     for (var k = 0u; k < levels; k = k + 1u) {
@@ -71,16 +105,29 @@ fn wind_branch_offset(weights: vec4<f32>, rows: vec4<f32>) -> vec3<f32> {
         let packed = branches[u32(r + 0.5) * 4u];      // the one fetch for this level
         let m = length(packed);
         let phase = m - 1.0;
-        let q = packed / m;
+        let q = packed / max(m, 1e-30);
         let right = quat_rotate(q, vec3<f32>(1.0, 0.0, 0.0));
         let up = quat_rotate(q, vec3<f32>(0.0, 1.0, 0.0));
+        let axis = cross(right, up);
         let n = wind_noise(vec2<f32>(t * wind.speed[k] + phase, phase + 0.25 * f32(k))).rg;
-        let w = weights[k];
-        let wb = select(0.0, pow(max(w, 1e-30), wind.bend[k]), w > 0.0);
-        d = d + wind.amplitude[k] * strength * wb
+        let sway = wind.amplitude[k] * strength
             * ((n.x + push * dot(w_dir, right)) * right + (n.y + push * dot(w_dir, up)) * up);
+        let mag = length(sway);
+        let toward = sway / max(mag, 1e-30);
+        let bend = wind.bend[k];
+        let len = max(wind.level_length[k], 1e-9);
+        let beta = WIND_BEND_LIMIT * tanh(bend * mag / len / WIND_BEND_LIMIT);
+        let w = weights[k];
+        let u = select(0.0, beta * pow(max(w, 1e-30), bend - 1.0), w > 0.0);
+        let g = wind_bend_series(u, bend - 1.0);
+        d = d + (w * len) * (g.x * axis + g.y * toward);
     }
     return d;
+}
+
+// The bend now (kept for callers of the first version).
+fn wind_branch_offset(weights: vec4<f32>, rows: vec4<f32>) -> vec3<f32> {
+    return wind_bend(weights, rows, wind.rates.w);
 }
 
 struct WindLeaf {
@@ -89,27 +136,42 @@ struct WindLeaf {
     tangent: vec3<f32>,
 };
 
-// Leaves (§5.3): turn into the wind, rolling gusts and own flutter about the petiole, plus D.
-fn wind_leaf(p: vec3<f32>, n: vec3<f32>, tangent: vec3<f32>, pivot: vec4<f32>,
-             d: vec3<f32>) -> WindLeaf {
+// Leaves at time t: the turn into the wind, then gusts and flutter, as rotations about the
+// petiole p0, which rides on its twig (d = wind_bend of the leaf's weights at the same t).
+fn wind_leaf_at(p: vec3<f32>, n: vec3<f32>, tangent: vec3<f32>, pivot: vec4<f32>,
+                d: vec3<f32>, t: f32) -> WindLeaf {
     let w_dir = wind.dir_strength.xyz;
     let strength = wind.dir_strength.w;
-    let t = wind.rates.w;
-    let axis = normalize(cross(WIND_Y, w_dir));
-    let theta = wind.leaf.y * strength;
+    let turn = (wind.leaf.y * strength) * normalize(cross(WIND_Y, w_dir));
     let p0 = pivot.xyz;
     let phi = pivot.w;
-    let rel = p - p0;
-    let rel_turned = rodrigues(rel, axis, theta);
+    let side = cross(w_dir, WIND_Y);
     let vg = wind.rates.y;
     let lg = wind.rates.z;
-    let g = wind_noise(vec2<f32>((p0.x - w_dir.x * vg * t) / lg, (p0.z - w_dir.z * vg * t) / lg));
+    let g = wind_noise(vec2<f32>((dot(p0, w_dir) - vg * t) / lg, dot(p0, side) / lg));
     let h = wind_noise(vec2<f32>(t * wind.rates.x + phi, phi + 0.5));
     let e = wind.leaf.z * g + wind.leaf.w * h;
-    let side = cross(w_dir, WIND_Y);
+    let flutter = strength * (e.x * w_dir + e.y * WIND_Y + e.z * side);
     var out: WindLeaf;
-    out.position = p0 + rel_turned + strength * length(rel) * (e.x * w_dir + e.y * WIND_Y + e.z * side) + d;
-    out.normal = rodrigues(n, axis, theta);
-    out.tangent = rodrigues(tangent, axis, theta);
+    out.position = p + d + wind_leaf_delta(p - p0, turn, flutter);
+    out.normal = n + wind_leaf_delta(n, turn, flutter);
+    out.tangent = tangent + wind_leaf_delta(tangent, turn, flutter);
     return out;
+}
+
+fn wind_leaf(p: vec3<f32>, n: vec3<f32>, tangent: vec3<f32>, pivot: vec4<f32>,
+             d: vec3<f32>) -> WindLeaf {
+    return wind_leaf_at(p, n, tangent, pivot, d, wind.rates.w);
+}
+
+// Previous frame's positions (motion vectors): the same wind at history.x.
+fn wind_bark_previous(p: vec3<f32>, weights: vec4<f32>, rows: vec4<f32>) -> vec3<f32> {
+    return p + wind_bend(weights, rows, wind.history.x);
+}
+
+fn wind_leaf_previous(p: vec3<f32>, weights: vec4<f32>, rows: vec4<f32>,
+                      pivot: vec4<f32>) -> vec3<f32> {
+    let t = wind.history.x;
+    return wind_leaf_at(p, vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(1.0, 0.0, 0.0), pivot,
+                        wind_bend(weights, rows, t), t).position;
 }

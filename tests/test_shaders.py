@@ -72,7 +72,8 @@ def test_fetch_count():
 GLSL_VARIANTS = [("animate.comp", "comp", {"LEAVES": 0}), ("animate.comp", "comp", {"LEAVES": 1})]
 GLSL_VARIANTS += [("tree.vert", "vert", {"WIND_IN_VERTEX": w, "LEAVES": l, "WIND_GROUP": 2})
                   for w in (0, 1) for l in (0, 1)]
-GLSL_VARIANTS += [(f, "frag", {}) for f in ("bark.frag", "leaves.frag", "leaves_depth.frag")]
+GLSL_VARIANTS += [(f, "frag", {}) for f in ("bark.frag", "leaves.frag", "leaves_depth.frag",
+                                             "leaves_layers.frag")]
 
 
 @requires_glslang()
@@ -92,7 +93,8 @@ def test_every_glsl_stage_file_is_covered():
 
 
 WGSL_MODULES = [n for n in shaders.list_shaders("wgsl") if n not in
-                ("wind.wgsl", "frame.wgsl", "material.wgsl", "lighting.wgsl")]
+                ("wind.wgsl", "frame.wgsl", "material.wgsl", "lighting.wgsl", "ids.wgsl",
+                 "sky_model.wgsl")]
 
 
 @requires_gpu()
@@ -101,7 +103,7 @@ def test_wgsl_compiles(name):
     from vegbake.viewer.gpu import get_device
 
     device = get_device()
-    module = device.create_shader_module(label=name, code=shaders.load(name, WIND_GROUP=2))
+    module = device.create_shader_module(label=name, code=shaders.load(name, WIND_GROUP=2, SKY_GROUP=1))
     assert module is not None
 
 

@@ -38,6 +38,15 @@ def _has_display() -> bool:
         or os.uname().sysname == "Darwin"
 
 
+def camera_height_elevation(cam, scene, height: float) -> float:
+    """The orbit elevation (degrees) that puts the eye ``height`` metres above the tree's base."""
+    import math
+
+    base = float(scene.bounds[0][1])
+    s = (base + height - float(cam.target[1])) / cam.distance
+    return math.degrees(math.asin(max(-1.0, min(1.0, s))))
+
+
 @click.command("view", epilog=_keys_epilog())
 @click.argument("glb", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--screenshot", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -52,10 +61,23 @@ def _has_display() -> bool:
               help="Preetham sky turbidity (2 clear .. 10 hazy).")
 @click.option("--camera-azimuth", type=float, default=20.0, show_default=True, help="Degrees.")
 @click.option("--camera-elevation", type=float, default=8.0, show_default=True, help="Degrees.")
+@click.option("--camera-height", type=float, default=None,
+              help="Eye height above the tree's base in metres (sets the elevation; e.g. 1.6 to "
+                   "stand on the ground).")
 @click.option("--zoom", type=float, default=1.0, show_default=True,
               help="Camera distance divided by this (2 = twice as close).")
 @click.option("--shadow-size", type=int, default=4096, show_default=True,
               help="Side of the directional shadow map.")
+@click.option("--layer-size", type=int, default=1024, show_default=True,
+              help="Side of the leaf-layer map (the leaves' translucent shadow).")
+@click.option("--haze", type=float, default=8e-4, show_default=True,
+              help="Aerial-perspective extinction per metre (0: none).")
+@click.option("--key", type=float, default=0.18, show_default=True,
+              help="Tone-mapping key (Reinhard's a): higher is brighter.")
+@click.option("--no-sun-disc", is_flag=True, help="Do not draw the sun's disc in the sky.")
+@click.option("--ids", "ids_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="With --screenshot: also write the id target as an 8-bit PNG "
+                   "(0 sky, 85 ground, 170 bark, 255 leaves).")
 @click.option("--no-translucency", is_flag=True, help="Leave out the HL2 translucency term.")
 @click.option("--no-shadows", is_flag=True, help="Leave out the shadow map.")
 @click.option("--no-wind", is_flag=True, help="Render the rest pose.")
@@ -69,8 +91,9 @@ def _has_display() -> bool:
               help="Where the 's' key writes the parameters (default: GLB with .wind.toml).")
 @click.option("-q", "--quiet", is_flag=True, help="Print only errors.")
 def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, camera_azimuth,
-         camera_elevation, zoom, shadow_size, no_translucency, no_shadows, no_wind, no_ground,
-         wind_path, config, save_config, quiet):
+         camera_elevation, camera_height, zoom, shadow_size, layer_size, haze, key, no_sun_disc,
+         ids_path, no_translucency, no_shadows, no_wind, no_ground, wind_path, config,
+         save_config, quiet):
     """View GLB (written by `vegbake build`): a window where a display exists, or one frame
     offscreen with --screenshot out.png --time T --size WxH."""
     from ..viewer.gltf import load_scene
@@ -81,7 +104,11 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
                             sun_azimuth=sun_azimuth, turbidity=turbidity,
                             translucency=not no_translucency, shadows=not no_shadows,
                             wind=not no_wind, wind_path=wind_path, shadow_size=shadow_size,
-                            ground=not no_ground)
+                            ground=not no_ground, layer_size=layer_size, haze=haze, key=key,
+                            sun_disc=not no_sun_disc)
+    if ids_path is not None and screenshot is None:
+        raise OptionsError("--ids needs --screenshot", stage=STAGE,
+                           fix="pass --screenshot out.png --ids ids.png")
     scene = load_scene(glb)
     if config is not None:
         if scene.wind is None:
@@ -107,10 +134,16 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
         cam = Camera.fit(scene, azimuth=camera_azimuth, elevation=camera_elevation,
                          aspect=w / h)
         cam.distance /= max(zoom, 1e-3)
+        if camera_height is not None:
+            cam.elevation = camera_height_elevation(cam, scene, camera_height)
         img = renderer.render(camera=cam)
         buf = io.BytesIO()
         Image.fromarray(img[..., :3]).save(buf, format="PNG")
         atomic_write_bytes(screenshot, buf.getvalue(), stage=STAGE)
+        if ids_path is not None:
+            buf = io.BytesIO()
+            Image.fromarray((renderer.ids() * 85).astype("uint8")).save(buf, format="PNG")
+            atomic_write_bytes(ids_path, buf.getvalue(), stage=STAGE)
         if not quiet:
             click.echo(f"{STAGE}: wrote {screenshot} ({w}x{h}, t = {time_s:g} s) in "
                        f"{time.perf_counter() - t0:.2f} s")

@@ -18,7 +18,7 @@ from importlib import resources
 
 from ..errors import VegbakeError
 
-__all__ = ["ShaderError", "LANGUAGES", "list_shaders", "read_source", "load", "DEFAULTS",
+__all__ = ["ShaderError", "LANGUAGES", "list_shaders", "read_source", "load", "expand", "DEFAULTS",
            "BRANCH_FETCHES_PER_LEVEL", "branch_fetches_per_vertex"]
 
 LANGUAGES = ("wgsl", "glsl")
@@ -29,6 +29,7 @@ DEFAULTS = {
     "WORKGROUP_SIZE": 64,     # compute workgroup size of the animation pass
     "POISSON_TAPS": 6,        # shadow-map PCF taps (paper §3.3.1)
     "WIND_GROUP": 0,          # bind group of the wind data (compute pass: 0, vertex path: 2)
+    "SKY_GROUP": 0,           # bind group of the sky uniform (sky pass: 0, ground: 1)
 }
 
 #: One RGBA32F texel per level (``docs/wind.md``: the packed quaternion texel).
@@ -73,10 +74,12 @@ def read_source(name: str, language: str = "wgsl") -> str:
     return path.read_text(encoding="utf-8")
 
 
-def _expand(name: str, language: str, stack: list[str], done: set[str]) -> str:
+def _expand(name: str, language: str, stack: list[str], done: set[str],
+            text: str | None = None) -> str:
     if name in stack:
         raise ShaderError(f"include cycle: {' -> '.join(stack + [name])}")
-    text = read_source(name, language)
+    if text is None:
+        text = read_source(name, language)
 
     def repl(match):
         inc = match.group(1)
@@ -101,8 +104,19 @@ def load(name: str, language: str = "wgsl", **variables) -> str:
     **variables
         Template values, merged over :data:`DEFAULTS`.
     """
+    return _finish(name, language, _expand(name, language, [], {name}), variables)
+
+
+def expand(source: str, language: str = "wgsl", **variables) -> str:
+    """:func:`load` for shader text of your own: its ``#include`` lines name vegbake's files
+    (e.g. a harness that calls ``cook_torrance`` from ``lighting.wgsl``)."""
+    _folder(language)
+    return _finish("<source>", language, _expand("<source>", language, [], set(), source),
+                   variables)
+
+
+def _finish(name: str, language: str, text: str, variables: dict) -> str:
     values = {**DEFAULTS, **variables}
-    text = _expand(name, language, [], {name})
     missing = sorted({m.group(1) for m in _VARIABLE.finditer(text)} - set(values))
     if missing:
         raise ShaderError(f"{name}: template variable(s) {', '.join(missing)} not given",

@@ -47,6 +47,9 @@ class Material:
     back_hl2: np.ndarray | None = None
     back_translucency: np.ndarray | None = None
     roughness: float = 0.35                     # Beckmann m
+    # linear RGB transmittance of one leaf layer at normal incidence (the AO's per-layer
+    # attenuation, VEGBAKE_leaf optics.translucency_color_mean); None: opaque to the sun
+    layer_transmittance: tuple | None = None
     eta: float = 1.45
     specular: float = 1.0
 
@@ -139,7 +142,11 @@ def decode_image(data: bytes, mime: str = "") -> np.ndarray:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-        inp = oiio.ImageInput.open(tmp)
+        # PNG alpha is unassociated, and glTF means it so: without this OIIO premultiplies
+        # (the leaves' translucency texture carries a transmission factor in its alpha)
+        config = oiio.ImageSpec()
+        config.attribute("oiio:UnassociatedAlpha", 1)
+        inp = oiio.ImageInput.open(tmp, config)
         if inp is None:
             raise InputError(f"cannot decode an embedded image ({oiio.geterror()})",
                              stage="viewer", fix="re-export the file")
@@ -337,6 +344,9 @@ def _leaf_extension(r: _Reader, leaf: dict, out: Material):
         g = _vec(gain, 3, (1, 1, 1)) if not isinstance(gain, (list, tuple)) or len(gain) != 1 \
             else _vec(gain[0], 3, (1, 1, 1))
         out.translucency_color = tuple(a * b for a, b in zip(out.translucency_color, g))
+    mean = optics.get("translucency_color_mean")
+    if isinstance(mean, (list, tuple)) and len(mean) == 3:
+        out.layer_transmittance = tuple(float(np.clip(v, 0.0, 1.0)) for v in mean)
     for key in ("roughness", "m", "beckmann_m"):
         if isinstance(optics.get(key), (int, float)):
             out.roughness = float(optics[key])

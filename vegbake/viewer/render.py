@@ -4,10 +4,13 @@ Pass structure, once per frame (see docs/shaders.md):
 
 1. animation (compute, ``animate.comp.wgsl``): wind into per-primitive vertex buffers
    (only with ``wind_path="compute"``; the vertex path evaluates ``wind.wgsl`` per pass);
-2. shadow map (depth only, fitted to the tree's bounds; alpha-tested leaves);
-3. early-Z for the leaves (depth only, alpha-tested);
-4. main (HDR rgba16float): bark, leaves (depth equal/less-equal, no writes), ground, sky;
-5. post: downsample, log-average luminance (compute), bright pass, separable bloom,
+2. shadow map of the bark (depth only, fitted to the tree's bounds);
+3. leaf-layer map (the translucent shadow): alpha-tested leaves counted per light-depth slice,
+   8 slices in two additive rgba16float targets, so light through several leaves dims by the
+   leaf's transmittance per layer and no leaf shadows itself;
+4. early-Z for the leaves (depth only, alpha-tested);
+5. main (HDR rgba16float + r8uint ids): bark, leaves (depth less-equal, no writes), ground, sky;
+6. post: downsample, log-average luminance (compute), bright pass, separable bloom,
    Reinhard tone mapping to 8-bit.
 """
 
@@ -32,6 +35,14 @@ WIND_PATHS = ("compute", "vertex")
 HDR_FORMAT = "rgba16float"
 DEPTH_FORMAT = "depth32float"
 LDR_FORMAT = "rgba8unorm"
+ID_FORMAT = "r8uint"
+LAYER_FORMAT = "rgba16float"
+LAYER_SLICES = 8
+#: Values of the id target (``Renderer.ids``): what each pixel shows.
+IDS = {"sky": 0, "ground": 1, "bark": 2, "leaves": 3}
+GROUND_RADIUS = 20000.0          # metres: far enough for the haze to hide its edge
+SUN_DISC_RADIUS = 0.5            # degrees (the true sun's is 0.27: drawn larger to read on screen)
+SUN_DISC_GAIN = 20.0             # disc radiance = sun irradiance x gain (tone-mapped to white)
 
 
 @dataclass(frozen=True)
@@ -50,6 +61,9 @@ class RenderOptions:
     wind: bool = True
     wind_path: str = "compute"
     shadow_size: int = 4096
+    layer_size: int = 1024            # leaf-layer map (translucent shadow), texels per side
+    haze: float = 8e-4                # aerial-perspective extinction per metre (0: none)
+    sun_disc: bool = True
     bloom: float = 0.12
     bloom_threshold: float = 1.5
     key: float = 0.18
@@ -70,6 +84,12 @@ class RenderOptions:
         if self.shadow_size < 16 or self.shadow_size > 8192:
             raise OptionsError(f"shadow size {self.shadow_size} is invalid (16..8192)",
                                stage="viewer", fix="pass --shadow-size 4096")
+        if self.layer_size < 16 or self.layer_size > 4096:
+            raise OptionsError(f"leaf-layer map size {self.layer_size} is invalid (16..4096)",
+                               stage="viewer", fix="pass --layer-size 1024")
+        if not (0.0 <= self.haze < 1.0):
+            raise OptionsError(f"haze {self.haze} is invalid, it must be in [0, 1) per metre",
+                               stage="viewer", fix="pass --haze 0.0008")
 
 
 @dataclass
@@ -169,16 +189,33 @@ def compute_tangents(positions, normals, uvs, indices) -> np.ndarray:
     return np.concatenate([tan, hand[:, None]], axis=1).astype(np.float32)
 
 
-def _mips(img: np.ndarray, alpha_cutoff: float | None = None):
+def _box(a: np.ndarray) -> np.ndarray:
+    h, w = a.shape[0] // 2 * 2, a.shape[1] // 2 * 2
+    a = a[:h, :w]
+    return 0.25 * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2])
+
+
+def _mips(img: np.ndarray, alpha_cutoff: float | None = None, weight: np.ndarray | None = None):
     """Box-filtered mip chain; with ``alpha_cutoff`` the alpha of each level is rescaled so
-    the alpha-tested coverage stays that of level 0 (leaves do not fade out with distance)."""
+    the alpha-tested coverage stays that of level 0 (leaves do not fade out with distance).
+
+    With ``weight`` ((h, w), the leaf's cutout alpha) the colour channels of each level are
+    weighted means over the texels inside the leaf: texels outside the cutout (black, or
+    anything) never bleed into a distant leaf's albedo, HL2 coefficients or translucency."""
     levels = [img]
     coverage = float(np.mean(img[..., 3] >= alpha_cutoff)) if alpha_cutoff else None
+    wl = None
+    if weight is not None and weight.shape == img.shape[:2]:
+        wl = np.asarray(weight, np.float32)[..., None]
     while min(levels[-1].shape[:2]) > 1:
         a = levels[-1]
-        h, w = a.shape[0] // 2 * 2, a.shape[1] // 2 * 2
-        a = a[:h, :w]
-        m = 0.25 * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2])
+        m = _box(a)
+        if wl is not None:
+            wsum = _box(wl)
+            inside = _box(a[..., :3] * wl) / np.maximum(wsum, 1e-8)
+            m = m.copy()
+            m[..., :3] = np.where(wsum > 1e-8, inside, m[..., :3])
+            wl = wsum
         if coverage is not None and coverage > 0:
             lo_s, hi_s = 0.0, 16.0
             for _ in range(20):
@@ -191,6 +228,11 @@ def _mips(img: np.ndarray, alpha_cutoff: float | None = None):
             m[..., 3] = np.clip(m[..., 3] * hi_s, 0.0, 1.0)
         levels.append(m)
     return levels
+
+
+MAIN_TARGETS = [{"format": HDR_FORMAT}, {"format": ID_FORMAT}]
+_ADD = {"operation": "add", "src_factor": "one", "dst_factor": "one"}
+LAYER_TARGETS = [{"format": LAYER_FORMAT, "blend": {"color": _ADD, "alpha": _ADD}}] * 2
 
 
 class _GpuPrimitive:
@@ -229,14 +271,14 @@ class Renderer:
         self._build_static()
         self._build_pipelines()
         self._build_targets(options.width, options.height)
-        self._build_shadow(options.shadow_size)
+        self._build_shadow(options.shadow_size, options.layer_size)
 
     # ------------------------------------------------------------------ resources
     def _buffer(self, array, usage):
         data = np.ascontiguousarray(array).tobytes()
         return self.device.create_buffer_with_data(data=data, usage=usage)
 
-    def _texture(self, img, *, fallback, alpha_cutoff=None):
+    def _texture(self, img, *, fallback, alpha_cutoff=None, weight=None):
         wgpu = self.wgpu
         if img is None:
             img = np.asarray(fallback, np.float32).reshape(1, 1, -1)
@@ -246,7 +288,7 @@ class Renderer:
         rgba[..., : min(c, 4)] = img[..., :4]
         if c == 1:
             rgba[..., 1:3] = img[..., :1]
-        levels = _mips(rgba, alpha_cutoff if c == 4 else None)
+        levels = _mips(rgba, alpha_cutoff if c == 4 else None, weight)
         h, w = rgba.shape[:2]
         tex = self.device.create_texture(size=(w, h, 1), format="rgba16float",
                                          mip_level_count=len(levels),
@@ -316,9 +358,14 @@ class Renderer:
                 g.animated = dev.create_buffer(size=max(n, 1) * ANIMATED_STRIDE,
                                                usage=BU.STORAGE | BU.VERTEX)
             self.gpu_prims.append(g)
-        # ground disc under the tree
+        # the leaves' per-layer transmittance (AO's): the first leaf material that has one
+        tint = next((p.material.layer_transmittance for p in scene.primitives
+                     if p.is_leaves and p.material.layer_transmittance is not None), None)
+        self.leaf_tint = np.asarray(tint if tint is not None else (0.0, 0.0, 0.0), np.float32)
+        # ground disc under the tree, out to where the haze hides its edge
         center = (lo + hi) / 2
-        r = max(float(np.linalg.norm(hi - lo)) * 1.5, float(hi[1] - lo[1]) * 200.0)
+        r = max(float(np.linalg.norm(hi - lo)) * 1.5, GROUND_RADIUS)
+        self.ground_radius = r
         ang = np.linspace(0, 2 * np.pi, 49)[:-1]
         ring = np.stack([center[0] + r * np.cos(ang), np.full_like(ang, lo[1]),
                          center[2] + r * np.sin(ang)], axis=1)
@@ -339,6 +386,10 @@ class Renderer:
              "texture": {"sample_type": "depth", "view_dimension": "2d"}},
             {"binding": 2, "visibility": SS.FRAGMENT, "sampler": {"type": "comparison"}},
             {"binding": 3, "visibility": SS.FRAGMENT, "sampler": {"type": "filtering"}},
+            {"binding": 4, "visibility": SS.FRAGMENT,
+             "texture": {"sample_type": "float", "view_dimension": "2d"}},
+            {"binding": 5, "visibility": SS.FRAGMENT,
+             "texture": {"sample_type": "float", "view_dimension": "2d"}},
         ])
         tex_entry = {"sample_type": "float", "view_dimension": "2d"}
         self.material_layout = dev.create_bind_group_layout(entries=[
@@ -361,10 +412,12 @@ class Renderer:
             for key, (name, stage, variables) in {
                     "vert": ("tree.vert", "vert", dict(WIND_IN_VERTEX=0, LEAVES=0, WIND_GROUP=2)),
                     "bark": ("bark.frag", "frag", {}), "leaves": ("leaves.frag", "frag", {}),
-                    "depth": ("leaves_depth.frag", "frag", {})}.items():
+                    "depth": ("leaves_depth.frag", "frag", {}),
+                    "layers": ("leaves_layers.frag", "frag", {})}.items():
                 self.glsl_mods[key] = dev.create_shader_module(
                     label=name, code=compile_glsl(shaders.load(name, "glsl", **variables), stage))
-        self.mod_ground = mod("ground.wgsl")
+        self.mod_ground = dev.create_shader_module(
+            label="ground.wgsl", code=shaders.load("ground.wgsl", "wgsl", SKY_GROUP=1))
         self.animators = {}
         if self.wind is not None:
             self.animators = {False: WindAnimator(dev, leaves=False),
@@ -388,7 +441,7 @@ class Renderer:
         # sky and post
         self.sky_layout = dev.create_bind_group_layout(entries=[
             {"binding": 0, "visibility": VF, "buffer": {"type": "uniform"}}])
-        self.sky_buf = dev.create_buffer(size=64 + 16 * 7, usage=wgpu.BufferUsage.UNIFORM
+        self.sky_buf = dev.create_buffer(size=64 + 16 * 8, usage=wgpu.BufferUsage.UNIFORM
                                          | wgpu.BufferUsage.COPY_DST)
         self.sky_bind = dev.create_bind_group(layout=self.sky_layout, entries=[
             {"binding": 0, "resource": {"buffer": self.sky_buf}}])
@@ -396,8 +449,7 @@ class Renderer:
         self.sky_pipe = dev.create_render_pipeline(
             layout=dev.create_pipeline_layout(bind_group_layouts=[self.sky_layout]),
             vertex={"module": sky_mod, "entry_point": "vs_sky"},
-            fragment={"module": sky_mod, "entry_point": "fs_sky",
-                      "targets": [{"format": HDR_FORMAT}]},
+            fragment={"module": sky_mod, "entry_point": "fs_sky", "targets": MAIN_TARGETS},
             primitive={"topology": "triangle-list"},
             depth_stencil={"format": DEPTH_FORMAT, "depth_write_enabled": False,
                            "depth_compare": "less-equal"})
@@ -433,12 +485,13 @@ class Renderer:
         self.post_bufs = [dev.create_buffer(size=32, usage=wgpu.BufferUsage.UNIFORM
                                             | wgpu.BufferUsage.COPY_DST) for _ in range(5)]
         self.ground_pipe = dev.create_render_pipeline(
-            layout=dev.create_pipeline_layout(bind_group_layouts=[self.frame_layout]),
+            layout=dev.create_pipeline_layout(bind_group_layouts=[self.frame_layout,
+                                                                  self.sky_layout]),
             vertex={"module": self.mod_ground, "entry_point": "vs_ground",
                     "buffers": [{"array_stride": 12, "attributes": [
                         {"format": "float32x3", "offset": 0, "shader_location": 0}]}]},
             fragment={"module": self.mod_ground, "entry_point": "fs_ground",
-                      "targets": [{"format": HDR_FORMAT}]},
+                      "targets": MAIN_TARGETS},
             primitive={"topology": "triangle-list", "cull_mode": "none"},
             depth_stencil={"format": DEPTH_FORMAT, "depth_write_enabled": True,
                            "depth_compare": "less"})
@@ -464,15 +517,19 @@ class Renderer:
             return a if a is not None else b
 
         back = either(m.back_albedo, m.albedo[..., :3] if m.albedo is not None else None)
-        views = [self._texture(m.albedo, fallback=(1, 1, 1, 1),
-                               alpha_cutoff=m.alpha_cutoff if alpha_test else None),
-                 self._texture(m.normal, fallback=(0.5, 0.5, 1.0)),
-                 self._texture(m.hl2, fallback=(0, 0, 0)),
-                 self._texture(m.translucency, fallback=(1, 1, 1)),
-                 self._texture(back, fallback=(1, 1, 1)),
-                 self._texture(either(m.back_normal, m.normal), fallback=(0.5, 0.5, 1.0)),
-                 self._texture(either(m.back_hl2, m.hl2), fallback=(0, 0, 0)),
-                 self._texture(either(m.back_translucency, m.translucency), fallback=(1, 1, 1))]
+        # cut-out leaves: every map's mips average over the texels inside the leaf only
+        cut = None
+        if alpha_test and m.albedo is not None and m.albedo.shape[2] == 4:
+            cut = (m.albedo[..., 3] >= m.alpha_cutoff).astype(np.float32)
+        tex = lambda img, fb, **kw: self._texture(img, fallback=fb, weight=cut, **kw)  # noqa
+        views = [tex(m.albedo, (1, 1, 1, 1), alpha_cutoff=m.alpha_cutoff if alpha_test else None),
+                 tex(m.normal, (0.5, 0.5, 1.0)),
+                 tex(m.hl2, (0, 0, 0)),
+                 tex(m.translucency, (1, 1, 1)),
+                 tex(back, (1, 1, 1)),
+                 tex(either(m.back_normal, m.normal), (0.5, 0.5, 1.0)),
+                 tex(either(m.back_hl2, m.hl2), (0, 0, 0)),
+                 tex(either(m.back_translucency, m.translucency), (1, 1, 1))]
         bind = self.device.create_bind_group(layout=self.material_layout, entries=[
             {"binding": 0, "resource": {"buffer": buf}}] + [
             {"binding": i + 1, "resource": v} for i, v in enumerate(views)])
@@ -503,7 +560,7 @@ class Renderer:
         return {"module": self.mod_vert, "entry_point": entry, "buffers": buffers}
 
     def _pipeline(self, kind: str, leaves: bool, wind_path: str):
-        """kind: main, prepass or shadow."""
+        """kind: main, prepass, shadow (bark) or layers (leaves)."""
         key = (kind, leaves, wind_path)
         if key in self._pipelines:
             return self._pipelines[key]
@@ -518,10 +575,14 @@ class Renderer:
         fragment = None
         if kind == "main":
             fragment = {"module": frag_mod, "entry_point": "fs_leaves" if leaves else "fs_bark",
-                        "targets": [{"format": HDR_FORMAT}]}
+                        "targets": MAIN_TARGETS}
             if leaves:
                 depth = {"format": DEPTH_FORMAT, "depth_write_enabled": False,
                          "depth_compare": "less-equal"}
+        elif kind == "layers":
+            fragment = {"module": self.mod_leaves, "entry_point": "fs_leaf_layers",
+                        "targets": LAYER_TARGETS}
+            depth = None
         elif leaves:
             fragment = {"module": self.mod_leaves, "entry_point": "fs_leaves_depth",
                         "targets": []}
@@ -544,9 +605,13 @@ class Renderer:
         fragment = None
         if kind == "main":
             fragment = {"module": self.glsl_mods["leaves" if leaves else "bark"],
-                        "entry_point": "main", "targets": [{"format": HDR_FORMAT}]}
+                        "entry_point": "main", "targets": MAIN_TARGETS}
             if leaves:
                 depth = dict(depth, depth_write_enabled=False, depth_compare="less-equal")
+        elif kind == "layers":
+            fragment = {"module": self.glsl_mods["layers"], "entry_point": "main",
+                        "targets": LAYER_TARGETS}
+            depth = None
         elif leaves:
             fragment = {"module": self.glsl_mods["depth"], "entry_point": "main", "targets": []}
         if kind == "shadow":
@@ -572,6 +637,7 @@ class Renderer:
         self.blur_a = mk((hw, hh), HDR_FORMAT, TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
         self.blur_b = mk((hw, hh), HDR_FORMAT, TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
         self.ldr = mk((w, h), self.output_format, TU.RENDER_ATTACHMENT | TU.COPY_SRC)
+        self.id_tex = mk((w, h), ID_FORMAT, TU.RENDER_ATTACHMENT | TU.COPY_SRC)
         views = {k: getattr(self, k).create_view() for k in ("hdr", "half", "blur_a", "blur_b")}
         self.views = views
         self.lum_bind = dev.create_bind_group(layout=self.lum_pipe.get_bind_group_layout(0), entries=[
@@ -592,26 +658,37 @@ class Renderer:
                            pb(2, "blur_a", "half"), pb(3, "blur_b", "half"), pb(4, "hdr", "blur_a")]
         self._stats_valid = False
 
-    def _build_shadow(self, size):
+    def _build_shadow(self, size, layer_size):
         wgpu = self.wgpu
+        TU = wgpu.TextureUsage
         dev = self.device
         self.shadow_size = int(size)
+        self.layer_size = int(layer_size)
         self.shadow_tex = dev.create_texture(size=(size, size, 1), format=DEPTH_FORMAT,
-                                             usage=wgpu.TextureUsage.RENDER_ATTACHMENT
-                                             | wgpu.TextureUsage.TEXTURE_BINDING)
+                                             usage=TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
         self.shadow_view = self.shadow_tex.create_view()
+        self.layer_tex = [dev.create_texture(size=(layer_size, layer_size, 1), format=LAYER_FORMAT,
+                                             usage=TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
+                          for _ in range(2)]
+        self.layer_views = [t.create_view() for t in self.layer_tex]
         dummy = dev.create_texture(size=(1, 1, 1), format=DEPTH_FORMAT,
-                                   usage=wgpu.TextureUsage.TEXTURE_BINDING
-                                   | wgpu.TextureUsage.RENDER_ATTACHMENT)
-        self._dummy_shadow = dummy
+                                   usage=TU.TEXTURE_BINDING | TU.RENDER_ATTACHMENT)
+        dummy_layers = dev.create_texture(size=(1, 1, 1), format=LAYER_FORMAT,
+                                          usage=TU.TEXTURE_BINDING | TU.COPY_DST)
+        self._dummies = (dummy, dummy_layers)
         common = [{"binding": 2, "resource": self.samplers["shadow"]},
                   {"binding": 3, "resource": self.samplers["material"]}]
         self.frame_bind = dev.create_bind_group(layout=self.frame_layout, entries=[
             {"binding": 0, "resource": {"buffer": self.frame_buf}},
-            {"binding": 1, "resource": self.shadow_view}] + common)
+            {"binding": 1, "resource": self.shadow_view},
+            {"binding": 4, "resource": self.layer_views[0]},
+            {"binding": 5, "resource": self.layer_views[1]}] + common)
+        # the light's passes write the maps, so they bind stand-ins
         self.shadow_frame_bind = dev.create_bind_group(layout=self.frame_layout, entries=[
             {"binding": 0, "resource": {"buffer": self.shadow_frame_buf}},
-            {"binding": 1, "resource": dummy.create_view()}] + common)
+            {"binding": 1, "resource": dummy.create_view()},
+            {"binding": 4, "resource": dummy_layers.create_view()},
+            {"binding": 5, "resource": dummy_layers.create_view()}] + common)
 
     # ------------------------------------------------------------------ per frame
     def set_options(self, **changes):
@@ -620,8 +697,9 @@ class Renderer:
         self.options = dataclasses.replace(old, **changes)
         if (self.options.width, self.options.height) != (old.width, old.height):
             self._build_targets(self.options.width, self.options.height)
-        if self.options.shadow_size != old.shadow_size:
-            self._build_shadow(self.options.shadow_size)
+        if (self.options.shadow_size, self.options.layer_size) != (old.shadow_size,
+                                                                   old.layer_size):
+            self._build_shadow(self.options.shadow_size, self.options.layer_size)
         self._stats_valid = False
 
     def set_params(self, params: dict):
@@ -642,15 +720,26 @@ class Renderer:
         eye = center + sun * radius * 2
         return orthographic(radius, radius * 0.5, radius * 3.5) @ look_at(eye, center)
 
+    #: The tree's bounding sphere in the light's depth (near 0.5 r, far 3.5 r, centre at 2 r)
+    #: spans [1/6, 5/6]: the leaf-layer slices share that range evenly.
+    LAYER_DEPTH = (1.0 / 6.0, 5.0 / 6.0)
+
     def _write_uniforms(self, camera: Camera, *, time: float, wind_on: bool):
         o = self.options
         w, h = self.size
-        vp = camera.view_proj(w / h)
+        near = max(camera.distance * 0.01, 0.01)
+        vp = camera.view_proj(w / h, (near, max(camera.distance * 10 + 2000,
+                                               self.ground_radius * 1.5)))
         lvp = self.light_matrix()
         sun = skymodel.sun_direction(o.sun_elevation, o.sun_azimuth)
         sun_rgb = skymodel.sun_color(sun, o.turbidity)
         ambient = skymodel.ambient_color(sun, o.turbidity)
         flags = np.array([int(o.translucency), int(o.shadows), int(o.specular), 0], np.uint32)
+        z0, z1 = self.LAYER_DEPTH
+        extra = np.zeros(12, np.float32)
+        extra[0:4] = [z0, LAYER_SLICES / (z1 - z0), LAYER_SLICES, 0.0]
+        extra[4:7] = self.leaf_tint
+        extra[8] = o.haze
 
         def frame_bytes(view_proj):
             f = np.zeros(48, np.float32)
@@ -662,19 +751,22 @@ class Renderer:
             f[40:43] = sun_rgb
             f[43] = 0.0005
             f[44:47] = ambient
-            return f.tobytes() + flags.tobytes()
+            return f.tobytes() + flags.tobytes() + extra.tobytes()
 
         q = self.device.queue
         q.write_buffer(self.frame_buf, 0, frame_bytes(vp))
         q.write_buffer(self.shadow_frame_buf, 0, frame_bytes(lvp))
         coef, zen = skymodel.sky_uniform_values(sun, o.turbidity)
-        s = np.zeros(16 + 4 * 7, np.float32)
+        s = np.zeros(16 + 4 * 8, np.float32)
         s[0:16] = np.linalg.inv(vp).T.reshape(-1)
         s[16:19] = sun
         s[19] = 1.0
         for i in range(5):
             s[20 + 4 * i: 23 + 4 * i] = coef[i]
         s[40:43] = zen
+        if o.sun_disc and sun[1] > -0.01:
+            s[44:47] = sun_rgb * SUN_DISC_GAIN
+        s[47] = math.cos(math.radians(SUN_DISC_RADIUS))
         q.write_buffer(self.sky_buf, 0, s.tobytes())
         hw, hh = self.half.size[:2]
         srgb = 0.0 if self.output_format.endswith("srgb") else 1.0
@@ -724,7 +816,16 @@ class Renderer:
                 "depth_store_op": "store"})
             rp.set_bind_group(0, self.shadow_frame_bind)
             for g in self.gpu_prims:
-                draw(rp, g, "shadow")
+                if not g.leaves:
+                    draw(rp, g, "shadow")
+            rp.end()
+            rp = enc.begin_render_pass(color_attachments=[{
+                "view": v, "clear_value": (0, 0, 0, 0), "load_op": "clear", "store_op": "store"}
+                for v in self.layer_views])
+            rp.set_bind_group(0, self.shadow_frame_bind)
+            for g in self.gpu_prims:
+                if g.leaves:
+                    draw(rp, g, "layers")
             rp.end()
         # early-Z for the leaves
         rp = enc.begin_render_pass(color_attachments=[], depth_stencil_attachment={
@@ -737,6 +838,8 @@ class Renderer:
         rp.end()
         rp = enc.begin_render_pass(color_attachments=[{
             "view": self.views["hdr"], "clear_value": (0, 0, 0, 1), "load_op": "clear",
+            "store_op": "store"}, {
+            "view": self.id_tex.create_view(), "clear_value": (0, 0, 0, 0), "load_op": "clear",
             "store_op": "store"}], depth_stencil_attachment={
             "view": self.depth.create_view(), "depth_load_op": "load", "depth_store_op": "store"})
         rp.set_bind_group(0, self.frame_bind)
@@ -748,6 +851,8 @@ class Renderer:
                 draw(rp, g, "main")
         if o.ground:
             rp.set_pipeline(self.ground_pipe)
+            rp.set_bind_group(0, self.frame_bind)
+            rp.set_bind_group(1, self.sky_bind)
             rp.set_vertex_buffer(0, self.ground_vb)
             rp.set_index_buffer(self.ground_ib, "uint32")
             rp.draw_indexed(self.ground_n)
@@ -828,6 +933,14 @@ class Renderer:
         if hdr:
             return self._read_texture(self.hdr, 8, np.float16).astype(np.float32)
         return self._read_texture(self.ldr, 4, np.uint8)
+
+    def ids(self) -> np.ndarray:
+        """What each pixel of the last frame shows: (h, w) uint8 of :data:`IDS` values."""
+        return self._read_texture(self.id_tex, 1, np.uint8, channels=1)[..., 0]
+
+    def leaf_mask(self) -> np.ndarray:
+        """(h, w) bool: the pixels of the last frame where a leaf is the nearest surface."""
+        return self.ids() == IDS["leaves"]
 
     def stats(self) -> tuple:
         from .gpu import read_buffer

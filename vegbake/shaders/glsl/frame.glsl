@@ -8,8 +8,20 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 sun_color;          // rgb sun irradiance (Preetham), w = shadow depth bias
     vec4 ambient;            // rgb mean sky radiance
     uvec4 flags;             // x translucency, y shadows, z specular, w unused
+    vec4 layers;             // leaf-layer map: x light depth of slice 0, y slices per unit, z 8
+    vec4 leaf_tint;          // rgb transmittance of one leaf layer (AO's)
+    vec4 haze;               // x aerial-haze extinction per metre (viewer ground only)
 } frame;
 
 layout(set = 0, binding = 1) uniform texture2D shadow_map;
 layout(set = 0, binding = 2) uniform samplerShadow shadow_sampler;
 layout(set = 0, binding = 3) uniform sampler material_sampler;
+// leaf counts per light-depth slice: slices 0-3 in layers_a, 4-7 in layers_b
+layout(set = 0, binding = 4) uniform texture2D layers_a;
+layout(set = 0, binding = 5) uniform texture2D layers_b;
+
+// values of the main pass's id target (r8uint)
+const uint ID_SKY = 0u;
+const uint ID_GROUND = 1u;
+const uint ID_BARK = 2u;
+const uint ID_LEAVES = 3u;

@@ -12,6 +12,7 @@ layout(location = 3) in vec2 v_uv;
 layout(location = 4) in vec3 v_color;
 layout(location = 5) in vec3 v_color_back;
 layout(location = 0) out vec4 out_color;
+layout(location = 1) out uint out_id;
 
 void main() {
     vec4 albedo_s = MATERIAL_SAMPLE(albedo_tex, v_uv);
@@ -31,23 +32,24 @@ void main() {
     vec3 v = normalize(frame.camera_pos.xyz - v_world);
     vec3 l = frame.sun_dir.xyz;
     vec3 albedo = (gl_FrontFacing ? albedo_s.rgb : back_s) * material.base_color.rgb;
-    float shadow = shadow_factor(v_world, n_geo);
+    // the sun reaching this leaf's lit side: other leaves and bark, never the leaf itself
+    vec3 sun = sun_visibility(v_world, 1.0) * frame.sun_color.rgb;
     vec3 ao = material.flags.y != 0u ? (front ? v_color : v_color_back) : vec3(1.0);
 
     vec3 color = albedo * ao * frame.ambient.rgb;
     if (dot(n_geo, l) > 0.0) {
-        color += albedo / PI * max(dot(n, l), 0.0) * shadow * frame.sun_color.rgb;
+        color += albedo / PI * max(dot(n, l), 0.0) * sun;
         if (frame.flags.z != 0u) {
             color += material.optics.w * cook_torrance(n, v, l, material.optics.x, material.optics.y)
-                   * shadow * frame.sun_color.rgb;
+                   * sun;
         }
     } else if (frame.flags.x != 0u && material.flags.z != 0u) {
         vec3 tt = normalize(tangent.xyz - n_geo * dot(n_geo, tangent.xyz) + vec3(1e-7, 0.0, 0.0));
         vec3 bb = cross(n_geo, tt) * (tangent.w < 0.0 ? -1.0 : 1.0);
         vec3 l_ts = vec3(dot(l, tt), dot(l, bb), dot(l, n_geo));
         vec3 coeffs = hl2_s * material.hl2_scale.rgb + material.hl2_bias.rgb;
-        color += hl2_transmission(coeffs, l_ts) * trans_s * material.translucency.rgb
-               * shadow * frame.sun_color.rgb / PI;
+        color += hl2_transmission(coeffs, l_ts) * trans_s * material.translucency.rgb * sun / PI;
     }
     out_color = vec4(color, 1.0);
+    out_id = ID_LEAVES;
 }

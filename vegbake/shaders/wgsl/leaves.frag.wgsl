@@ -1,9 +1,12 @@
 // Leaf fragment stage (paper §3.3, §3.5).
 //
-// fs_leaves        full shading: albedo and normal maps, diffuse, Cook-Torrance specular on the
-//                  side facing the light, HL2 translucency on the side away from it (times the
-//                  translucency colour, modulated by the shadow), per-vertex AO ambient, alpha test.
-// fs_leaves_depth  alpha test only (shadow map and early-Z passes).
+// fs_leaves        full shading: albedo and normal maps, diffuse, normalised Cook-Torrance
+//                  specular on the side facing the light, HL2 translucency on the side away
+//                  from it (times the translucency colour and the sun that reaches the lit
+//                  side), per-vertex AO ambient, alpha test; id 3 into the id target.
+// fs_leaves_depth  alpha test only (early-Z pass).
+// fs_leaf_layers   the leaf-layer map (translucent shadow): one count into this fragment's
+//                  light-depth slice, additively blended.
 
 #include "frame.wgsl"
 #include "material.wgsl"
@@ -21,8 +24,27 @@ fn fs_leaves_depth(in: TreeVarying) {
     }
 }
 
+struct LayerOut {
+    @location(0) a: vec4<f32>,      // slices 0-3
+    @location(1) b: vec4<f32>,      // slices 4-7
+};
+
 @fragment
-fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+fn fs_leaf_layers(in: TreeVarying) -> LayerOut {
+    let alpha = leaf_alpha(in.uv);
+    if (material.flags.w != 0u && alpha < material.translucency.w) {
+        discard;
+    }
+    let s = clamp(floor((in.clip.z - frame.layers.x) * frame.layers.y), 0.0, f32(LAYER_SLICES - 1));
+    let k = vec4<f32>(s);
+    var o: LayerOut;
+    o.a = select(vec4<f32>(0.0), vec4<f32>(1.0), k == vec4<f32>(0.0, 1.0, 2.0, 3.0));
+    o.b = select(vec4<f32>(0.0), vec4<f32>(1.0), k == vec4<f32>(4.0, 5.0, 6.0, 7.0));
+    return o;
+}
+
+@fragment
+fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> ShadedOut {
     // Each side has its own texture set (VEGBAKE_leaf.back): sample both, pick by facing.
     let albedo_s = textureSample(albedo_tex, material_sampler, in.uv);
     let normal_f = textureSample(normal_tex, material_sampler, in.uv).rgb;
@@ -46,7 +68,8 @@ fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> @location(0
     let v = normalize(frame.camera_pos.xyz - in.world);
     let l = frame.sun_dir.xyz;
     let albedo = select(back_s, albedo_s.rgb, front) * material.base_color.rgb;
-    let shadow = shadow_factor(in.world, n_geo);
+    // The sun reaching this leaf's lit side: other leaves and bark, never the leaf itself.
+    let sun = sun_visibility(in.world, 1.0) * frame.sun_color.rgb;
     let ao = select(vec3<f32>(1.0), select(in.color_back, in.color, front), material.flags.y != 0u);
 
     var color = albedo * ao * frame.ambient.rgb;
@@ -54,10 +77,10 @@ fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> @location(0
     if (nl_geo > 0.0) {
         // The light is on the side we see: diffuse + Cook-Torrance.
         let nl = max(dot(n, l), 0.0);
-        color = color + albedo / PI * nl * shadow * frame.sun_color.rgb;
+        color = color + albedo / PI * nl * sun;
         if (frame.flags.z != 0u) {
             let spec = cook_torrance(n, v, l, material.optics.x, material.optics.y);
-            color = color + material.optics.w * spec * shadow * frame.sun_color.rgb;
+            color = color + material.optics.w * spec * sun;
         }
     } else if (frame.flags.x != 0u && material.flags.z != 0u) {
         // The light arrives from behind: translucency from the HL2 map in tangent space.
@@ -68,7 +91,7 @@ fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> @location(0
         let coeffs = hl2_s * material.hl2_scale.rgb + material.hl2_bias.rgb;
         let t = hl2_transmission(coeffs, l_ts);
         let tcol = trans_s * material.translucency.rgb;
-        color = color + t * tcol * shadow * frame.sun_color.rgb / PI;
+        color = color + t * tcol * sun / PI;
     }
-    return vec4<f32>(color, 1.0);
+    return ShadedOut(vec4<f32>(color, 1.0), ID_LEAVES);
 }

@@ -1,19 +1,8 @@
-// Preetham, Shirley & Smits (1999) analytic daylight as the background (PHYSICS §5).  The
-// Perez coefficients and zenith values come from vegbake/viewer/sky.py (the same model gives
-// the sun's direction and colour); this shader evaluates F(theta, gamma) per pixel.
+// The background: the Preetham sky (sky_model.wgsl) with the sun's disc, drawn at the far
+// plane.  Below the horizon (past the ground disc) it shows the horizon's haze.
 
-struct Sky {
-    inv_view_proj: mat4x4<f32>,
-    sun_dir: vec4<f32>,          // xyz towards the sun, w = luminance scale
-    perez_a: vec4<f32>,          // xyz = (Y, x, y) coefficient A
-    perez_b: vec4<f32>,
-    perez_c: vec4<f32>,
-    perez_d: vec4<f32>,
-    perez_e: vec4<f32>,
-    zenith: vec4<f32>,           // xyz = (Y_z, x_z, y_z) / F(0, theta_s) per channel, w unused
-};
-
-@group(0) @binding(0) var<uniform> sky: Sky;
+#include "sky_model.wgsl"
+#include "ids.wgsl"
 
 struct SkyVarying {
     @builtin(position) clip: vec4<f32>,
@@ -29,37 +18,18 @@ fn vs_sky(@builtin(vertex_index) i: u32) -> SkyVarying {
     return o;
 }
 
-fn perez(theta_cos: f32, gamma: f32) -> vec3<f32> {
-    let cg = cos(gamma);
-    return (vec3<f32>(1.0) + sky.perez_a.xyz * exp(sky.perez_b.xyz / max(theta_cos, 0.01)))
-         * (vec3<f32>(1.0) + sky.perez_c.xyz * exp(sky.perez_d.xyz * gamma) + sky.perez_e.xyz * cg * cg);
-}
-
-fn xyy_to_linear_srgb(yxy: vec3<f32>) -> vec3<f32> {
-    let big_y = yxy.x;
-    let x = yxy.y;
-    let y = max(yxy.z, 1e-4);
-    let xyz = vec3<f32>(x * big_y / y, big_y, (1.0 - x - y) * big_y / y);
-    let m = mat3x3<f32>(
-        vec3<f32>(3.2404542, -0.9692660, 0.0556434),
-        vec3<f32>(-1.5371385, 1.8760108, -0.2040259),
-        vec3<f32>(-0.4985314, 0.0415560, 1.0572252));
-    return max(m * xyz, vec3<f32>(0.0));
-}
-
 @fragment
-fn fs_sky(in: SkyVarying) -> @location(0) vec4<f32> {
+fn fs_sky(in: SkyVarying) -> ShadedOut {
     let far = sky.inv_view_proj * vec4<f32>(in.ndc, 1.0, 1.0);
     let near = sky.inv_view_proj * vec4<f32>(in.ndc, 0.0, 1.0);
     let dir = normalize(far.xyz / far.w - near.xyz / near.w);
-    let up = max(dir.y, 0.0);
-    let s = sky.sun_dir.xyz;
-    let gamma = acos(clamp(dot(normalize(vec3<f32>(dir.x, max(dir.y, 0.001), dir.z)), s), -1.0, 1.0));
-    var yxy = sky.zenith.xyz * perez(max(up, 0.001), gamma);
-    var rgb = xyy_to_linear_srgb(yxy) * sky.sun_dir.w;
-    if (dir.y < 0.0) {
-        // Below the horizon: a dim ground colour lit by the horizon sky.
-        rgb = rgb * vec3<f32>(0.35, 0.3, 0.22);
+    var rgb = sky_radiance(dir);
+    // the sun's disc, limb-darkened (Neckel & Labs 1994, linear law, u = 0.6)
+    let c = dot(dir, sky.sun_dir.xyz);
+    if (c > sky.sun_disc.w && dir.y > -0.01) {
+        let r2 = clamp((1.0 - c) / (1.0 - sky.sun_disc.w), 0.0, 1.0);
+        let mu = sqrt(1.0 - r2);
+        rgb = rgb + sky.sun_disc.rgb * (1.0 - 0.6 * (1.0 - mu));
     }
-    return vec4<f32>(rgb, 0.0);          // alpha 0: not the tree
+    return ShadedOut(vec4<f32>(rgb, 0.0), ID_SKY);    // alpha 0: not the tree
 }

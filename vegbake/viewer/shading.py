@@ -1,0 +1,101 @@
+"""Numpy oracle of the shaders' lighting terms (``shaders/{wgsl,glsl}/lighting.*``).
+
+The same formulas as the shaders, vectorised, so tests can hold the WGSL and GLSL code to
+them (``tests/test_shading.py`` runs both through a compute pass) and check their physics
+(energy of the specular lobe, the translucent shadow's layer count).  Maths and sources:
+``docs/translucency.md`` §8.
+
+All direction arguments are unit vectors in the last axis, ``(..., 3)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["fresnel", "beckmann_d", "smith_g1", "cook_torrance", "hl2_transmission",
+           "leaf_layers", "layer_visibility", "HL2_BASIS"]
+
+#: Half-Life 2 basis in tangent space, z along the normal (PHYSICS §1).
+HL2_BASIS = np.array([[np.sqrt(2 / 3), 0.0, 1 / np.sqrt(3)],
+                      [-1 / np.sqrt(6), 1 / np.sqrt(2), 1 / np.sqrt(3)],
+                      [-1 / np.sqrt(6), -1 / np.sqrt(2), 1 / np.sqrt(3)]])
+
+
+def _dot(a, b):
+    return np.sum(np.asarray(a) * np.asarray(b), axis=-1)
+
+
+def fresnel(c, eta):
+    """Unpolarised Fresnel reflectance for ``c = V.H`` (Cook & Torrance 1982, PHYSICS §4)."""
+    c = np.asarray(c, np.float64)
+    g = np.sqrt(np.maximum(eta * eta + c * c - 1.0, 0.0))
+    a = (g - c) / (g + c)
+    b = (c * (g + c) - 1.0) / (c * (g - c) + 1.0)
+    return 0.5 * a * a * (1.0 + b * b)
+
+
+def beckmann_d(nh, m):
+    """Normalised Beckmann distribution: integral of D (N.H) over the hemisphere is 1."""
+    nh = np.maximum(np.asarray(nh, np.float64), 1e-4)
+    nh2 = nh * nh
+    return np.exp(-(1.0 - nh2) / nh2 / (m * m)) / (np.pi * m * m * nh2 * nh2)
+
+
+def smith_g1(cos_t, m):
+    """Smith masking for Beckmann, Walter et al. (2007) eq. 27 (rational fit of the erf form)."""
+    c = np.clip(np.asarray(cos_t, np.float64), 1e-4, 1.0)
+    a = c / (m * np.sqrt(1.0 - c * c) + 1e-7)
+    g = (3.535 * a + 2.181 * a * a) / (1.0 + 2.276 * a + 2.577 * a * a)
+    return np.where(a >= 1.6, 1.0, g)
+
+
+def cook_torrance(n, v, l, m, eta):
+    """Normalised microfacet specular times the cosine, ``f (N.L)``, with
+    ``f = F D G / (4 (N.L)(N.V))`` (0 where N.L or N.V <= 0). Returns shape ``(...)``."""
+    n, v, l = (np.asarray(x, np.float64) for x in (n, v, l))
+    nl, nv = _dot(n, l), _dot(n, v)
+    h = l + v
+    h = h / np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-12)
+    nh = np.maximum(_dot(n, h), 1e-4)
+    vh = np.maximum(_dot(v, h), 1e-4)
+    f = fresnel(vh, eta) * beckmann_d(nh, m) * smith_g1(nl, m) * smith_g1(nv, m) / (
+        4.0 * np.maximum(nv, 1e-12))
+    return np.where((nl > 0) & (nv > 0), f, 0.0)
+
+
+def hl2_transmission(coeffs, l_ts):
+    """``max(0, sum_i c_i (l_ts . b_i'))`` with the basis mirrored to the back (z -> -z)."""
+    mirror = HL2_BASIS * np.array([1.0, 1.0, -1.0])
+    return np.maximum(np.einsum("...i,ij,...j->...", np.asarray(coeffs, np.float64), mirror,
+                                np.asarray(l_ts, np.float64)), 0.0)
+
+
+def leaf_layers(counts, s, own):
+    """Leaf layers in front of a point from the leaf-layer map.
+
+    Parameters
+    ----------
+    counts : (..., K) float
+        Leaves per light-depth slice at the point's texel.
+    s : (...) float
+        The point's light depth in slices (slice j spans [j, j + 1)).
+    own : (...) float
+        1 for a leaf receiver (its own entry in its slice is left out), else 0.
+
+    Returns
+    -------
+    (...) float: the slices in front count whole, the point's own slice by the fraction of it
+    in front (its leaves taken as spread evenly over its depth).
+    """
+    counts = np.asarray(counts, np.float64)
+    s = np.asarray(s, np.float64)[..., None]
+    j = np.arange(counts.shape[-1], dtype=np.float64)
+    in_front = np.clip(s - j, 0.0, 1.0)
+    own_j = np.where((s >= j) & (s < j + 1.0), np.asarray(own, np.float64)[..., None], 0.0)
+    return np.sum(np.maximum(counts - own_j, 0.0) * in_front, axis=-1)
+
+
+def layer_visibility(layers, tint):
+    """Sun through ``layers`` leaves of per-layer transmittance ``tint`` (rgb): tint^layers."""
+    tint = np.maximum(np.asarray(tint, np.float64), 1e-6)
+    return np.exp(np.asarray(layers, np.float64)[..., None] * np.log(tint))

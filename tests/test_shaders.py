@@ -103,7 +103,7 @@ def test_wgsl_compiles(name):
     from vegbake.viewer.gpu import get_device
 
     device = get_device()
-    module = device.create_shader_module(label=name, code=shaders.load(name, WIND_GROUP=2, SKY_GROUP=1))
+    module = device.create_shader_module(label=name, code=shaders.load(name, WIND_GROUP=2))
     assert module is not None
 
 

@@ -29,7 +29,7 @@ DEFAULTS = {
     "WORKGROUP_SIZE": 64,     # compute workgroup size of the animation pass
     "POISSON_TAPS": 6,        # shadow-map PCF taps (paper §3.3.1)
     "WIND_GROUP": 0,          # bind group of the wind data (compute pass: 0, vertex path: 2)
-    "SKY_GROUP": 0,           # bind group of the sky uniform (sky pass: 0, ground: 1)
+    "SKY_GROUP": 1,           # bind group of the sky uniform (sky and ground passes)
 }
 
 #: One RGBA32F texel per level (``docs/wind.md``: the packed quaternion texel).

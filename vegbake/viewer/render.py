@@ -417,7 +417,7 @@ class Renderer:
                 self.glsl_mods[key] = dev.create_shader_module(
                     label=name, code=compile_glsl(shaders.load(name, "glsl", **variables), stage))
         self.mod_ground = dev.create_shader_module(
-            label="ground.wgsl", code=shaders.load("ground.wgsl", "wgsl", SKY_GROUP=1))
+            label="ground.wgsl", code=shaders.load("ground.wgsl", "wgsl"))
         self.animators = {}
         if self.wind is not None:
             self.animators = {False: WindAnimator(dev, leaves=False),
@@ -446,8 +446,12 @@ class Renderer:
         self.sky_bind = dev.create_bind_group(layout=self.sky_layout, entries=[
             {"binding": 0, "resource": {"buffer": self.sky_buf}}])
         sky_mod = dev.create_shader_module(label="sky", code=shaders.load("sky.wgsl"))
+        # the sky uniform is group 1 (SKY_GROUP) in both the sky and the ground pass
+        self.empty_layout = dev.create_bind_group_layout(entries=[])
+        self.empty_bind = dev.create_bind_group(layout=self.empty_layout, entries=[])
         self.sky_pipe = dev.create_render_pipeline(
-            layout=dev.create_pipeline_layout(bind_group_layouts=[self.sky_layout]),
+            layout=dev.create_pipeline_layout(bind_group_layouts=[self.empty_layout,
+                                                                  self.sky_layout]),
             vertex={"module": sky_mod, "entry_point": "vs_sky"},
             fragment={"module": sky_mod, "entry_point": "fs_sky", "targets": MAIN_TARGETS},
             primitive={"topology": "triangle-list"},
@@ -857,7 +861,8 @@ class Renderer:
             rp.set_index_buffer(self.ground_ib, "uint32")
             rp.draw_indexed(self.ground_n)
         rp.set_pipeline(self.sky_pipe)
-        rp.set_bind_group(0, self.sky_bind)
+        rp.set_bind_group(0, self.empty_bind)
+        rp.set_bind_group(1, self.sky_bind)
         rp.draw(3)
         rp.end()
 

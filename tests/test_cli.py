@@ -90,7 +90,7 @@ def test_bad_config_and_options(small, tmp_path, capsys):
     code, _, se = run(["build", str(small), "-o", str(out), "--config", str(cfg)], capsys)
     assert code == 2 and "w.toml" in se and not out.exists()
     code, _, se = run(["build", str(small), "-o", str(out), "--noise-size", "3"], capsys)
-    assert code == 2 and "noise size" in se and not out.exists()
+    assert code == 2 and "--noise-size" in se and not out.exists()
     code, _, se = run(["build", str(small), "-o", str(out), "--scale", "-1"], capsys)
     assert code == 2 and "--scale" in se
 

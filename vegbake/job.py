@@ -90,7 +90,7 @@ def output_paths(output: Path, fmt: str) -> list[Path]:
     return [output] if fmt == "glb" else [output, output.with_suffix(".bin")]
 
 
-def run_job(source, output, job: BuildJob, ctx, *, depfile=None) -> dict:
+def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = False) -> dict:
     """Build ``source`` into ``output`` (atomically) with the build stamp; return the report.
 
     Parameters
@@ -100,6 +100,8 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None) -> dict:
     ctx : vegbake.pipeline.Context
     depfile : str or Path, optional
         Also write a make depfile listing every input read.
+    force : bool
+        Overwrite existing targets vegbake did not write (:func:`vegbake.io.outputs.check_outputs`).
 
     Returns
     -------
@@ -119,7 +121,14 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None) -> dict:
 
     source, output = Path(source), Path(output)
     t0 = time.perf_counter()
+    from .io.outputs import check_outputs
+    from .io.source import check_regular_file
+
+    check_regular_file(source, "load", fix="pass the .obj/.glb/.gltf/.ply file")  # no FIFO hang
     inputs = job.inputs(source)
+
+    targets = output_paths(output, job.fmt) + ([Path(depfile)] if depfile is not None else [])
+    check_outputs(targets, [source, *inputs], force=force, output=output)
     if not source.is_file():  # let the loader give its one-line error
         stamp = None
     else:

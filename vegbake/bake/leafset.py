@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -661,6 +662,77 @@ def write_leaf_bake(bake: LeafBake, outdir) -> dict:
     return manifest
 
 
+def _manifest_error(key: str, problem: str, mpath) -> InputError:
+    return InputError(f"leaf.json key {key!r} {problem}", stage=_STAGE, path=str(mpath),
+                      fix="re-run `vegbake leaf make/bake`, or fix that key (docs/format.md, leaf sets)")
+
+
+def _finite_list(value, n=None) -> bool:
+    return (isinstance(value, list) and (n is None or len(value) == n) and len(value) > 0
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                    for x in value))
+
+
+def check_manifest(manifest, mpath="leaf.json") -> None:
+    """Validate a leaf.json against its schema; the error names the key that is wrong.
+
+    Raises
+    ------
+    InputError
+        ``leaf.json key 'size' must be an integer in 16..8192, got 'big'`` and the like.
+    """
+    if not isinstance(manifest, dict):
+        raise InputError(f"leaf.json must be a JSON object, got a {type(manifest).__name__}",
+                         stage=_STAGE, path=str(mpath), fix="re-run `vegbake leaf make/bake`")
+    for key in ("format", "size", "hl2_scale", "hl2_bias", "files", "params"):
+        if key not in manifest:
+            raise _manifest_error(key, "is missing", mpath)
+    if manifest["format"] != _FORMAT:
+        raise _manifest_error("format", f"is {manifest['format']!r}, expected {_FORMAT!r}", mpath)
+    size = manifest["size"]
+    if isinstance(size, bool) or not isinstance(size, int) or not 16 <= size <= 8192:
+        raise _manifest_error("size", f"must be an integer in 16..8192, got {size!r}"[:120], mpath)
+    for key in ("hl2_scale", "hl2_bias"):
+        if not _finite_list(manifest[key], 3):
+            raise _manifest_error(key, f"must be a list of 3 finite numbers, got "
+                                       f"{manifest[key]!r}"[:160], mpath)
+    if any(x == 0 for x in manifest["hl2_scale"]):
+        raise _manifest_error("hl2_scale", "must not hold 0 (codes are divided by it)", mpath)
+    files = manifest["files"]
+    if not isinstance(files, dict):
+        raise _manifest_error("files", "must be an object of {name: {png, bits[, npy]}}", mpath)
+    missing = [k for k in IMAGE_KEYS if k not in files]
+    if missing:
+        raise _manifest_error(f"files.{missing[0]}", "is missing", mpath)
+    for key, entry in files.items():
+        if not isinstance(entry, dict):
+            raise _manifest_error(f"files.{key}", "must be an object with 'png' (and 'npy')", mpath)
+        if "png" not in entry and "npy" not in entry:
+            raise _manifest_error(f"files.{key}", "names no 'png' or 'npy' file", mpath)
+        for kind in ("png", "npy"):
+            name = entry.get(kind)
+            if kind in entry and (not isinstance(name, str) or not name or "/" in name
+                                  or "\\" in name or name in (".", "..")):
+                raise _manifest_error(f"files.{key}.{kind}", "must be a file name inside the leaf "
+                                      f"directory, got {name!r}"[:120], mpath)
+        bits = entry.get("bits", 8)
+        if bits not in (8, 16) or isinstance(bits, bool):
+            raise _manifest_error(f"files.{key}.bits", f"must be 8 or 16, got {bits!r}", mpath)
+    params = manifest["params"]
+    if not isinstance(params, dict):
+        raise _manifest_error("params", "must be an object", mpath)
+    if "translucency_color_mean" in params and not _finite_list(params["translucency_color_mean"], 3):
+        raise _manifest_error("params.translucency_color_mean", "must be a list of 3 finite "
+                              "numbers", mpath)
+    for key in ("roughness", "translucency_gain"):
+        v = params.get(key)
+        if v is not None and not (_finite_list(v) or (isinstance(v, (int, float))
+                                                       and not isinstance(v, bool)
+                                                       and math.isfinite(v))):
+            raise _manifest_error(f"params.{key}", f"must be a finite number, got {v!r}"[:120],
+                                  mpath)
+
+
 def read_leaf_bake(outdir) -> LeafBake:
     """Read a bake written by :func:`write_leaf_bake` (what ``vegbake build --leaf DIR`` reuses).
 
@@ -681,17 +753,20 @@ def read_leaf_bake(outdir) -> LeafBake:
     if not mpath.is_file():
         raise InputError(f"no {MANIFEST_NAME} in the leaf directory", stage=_STAGE, path=str(d),
                          fix="run `vegbake leaf make DIR` or `vegbake leaf bake ... DIR` first")
+    from ..io.source import check_regular_file, read_bytes
+
     try:
-        manifest = json.loads(mpath.read_text("utf-8"))
-    except (OSError, ValueError) as exc:
-        raise InputError(f"cannot parse the leaf manifest ({exc})", stage=_STAGE, path=str(mpath),
-                         fix="re-run the leaf bake") from None
-    if manifest.get("format") != _FORMAT:
-        raise InputError(f"unknown leaf manifest format {manifest.get('format')!r} (expected {_FORMAT})",
-                         stage=_STAGE, path=str(mpath), fix="re-run the leaf bake with this vegbake")
+        manifest = json.loads(read_bytes(mpath, stage=_STAGE).decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise InputError(f"cannot parse the leaf manifest ({' '.join(str(exc).split())})",
+                         stage=_STAGE, path=str(mpath), fix="re-run the leaf bake") from None
+    check_manifest(manifest, mpath)
     size = int(manifest["size"])
     images = {}
     for key, entry in manifest["files"].items():
+        for kind in ("npy", "png"):
+            if kind in entry:
+                check_regular_file(d / entry[kind], _STAGE, fix="re-run the leaf bake")
         if "npy" in entry:
             p = d / entry["npy"]
             try:

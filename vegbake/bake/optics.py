@@ -247,8 +247,9 @@ def spectrum_to_linear_srgb(wavelengths, values):
     -------
     (3,) float
     """
-    import colour
+    from ..quiet import import_colour
 
+    colour = import_colour()
     wl = np.asarray(wavelengths, dtype=np.float64)
     v = np.asarray(values, dtype=np.float64)
     keep = (wl >= 400.0) & (wl <= 780.0)

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
+import threading
 
 import click
 
 from .. import __version__
 from ..errors import VegbakeError
+from ..quiet import capture_python_warnings
 
 __all__ = ["main", "cli"]
 
@@ -39,26 +42,89 @@ class LazyGroup(click.Group):
         return getattr(importlib.import_module(module), attr)
 
 
-@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"],
+                                             "show_default": True})
 @click.version_option(__version__, "--version", prog_name="vegbake")
 def cli():
     """Bake generator trees into game-ready glTF with GPU wind and leaf translucency."""
 
 
+class Interrupted(BaseException):
+    """SIGINT, SIGTERM or SIGHUP arrived: unwinds like KeyboardInterrupt (temporary files removed)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
+
+
+def _install_signal_handlers() -> None:
+    """SIGINT/SIGTERM/SIGHUP raise :class:`Interrupted` so every ``finally`` and temp-file
+    cleanup runs (not KeyboardInterrupt, which click turns into a blank line and "Aborted")."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None and signal.getsignal(sig) in (signal.SIG_DFL, signal.default_int_handler,
+                                                         None):
+            signal.signal(sig, _raise_interrupted)
+
+
+def _usage_line(exc: click.ClickException) -> str:
+    """A click error as one line: what is wrong and where to look."""
+    msg = " ".join(exc.format_message().split()).rstrip(".")
+    ctx = getattr(exc, "ctx", None)
+    if isinstance(exc, click.UsageError) and ctx is not None:
+        return f"{ctx.command_path}: {msg}; see '{ctx.command_path} --help'"
+    return msg
+
+
 def main(argv=None):
-    """Entry point: run the group; a VegbakeError becomes one line and exit code 2."""
+    """Entry point: run the group; every failure is one ``vegbake: ...`` line on stderr.
+
+    A :class:`VegbakeError` or a click usage error exits 2, an interrupt (Ctrl-C, SIGTERM,
+    SIGHUP) exits 128 + the signal number after removing temporary files.  Python warnings
+    raised while running are counted and printed as ``vegbake: warning:`` lines (unless
+    ``-q``), or left to Python when it was started with ``-W``/``PYTHONWARNINGS``.
+    """
+    _install_signal_handlers()
+    args = sys.argv[1:] if argv is None else list(argv)
+    quiet = any(a in ("-q", "--quiet") for a in args)
+    with capture_python_warnings() as caught:
+        code = _run(args)
+    if not quiet:
+        for line in caught.lines():
+            click.echo(line, err=True)
+    sys.exit(code)
+
+
+def _run(args) -> int:
     try:
-        cli.main(args=argv, prog_name="vegbake", standalone_mode=False)
+        cli.main(args=args, prog_name="vegbake", standalone_mode=False)
     except VegbakeError as exc:
         click.echo(f"vegbake: error: {exc.one_line()}", err=True)
-        sys.exit(exc.exit_code)
-    except click.exceptions.Abort:
-        click.echo("vegbake: aborted", err=True)
-        sys.exit(130)
+        return exc.exit_code
+    except click.exceptions.Abort:  # a KeyboardInterrupt click caught first
+        click.echo("vegbake: interrupted (SIGINT)", err=True)
+        return 130
+    except click.exceptions.NoArgsIsHelpError as exc:  # bare `vegbake` or group: its help
+        click.echo(exc.ctx.get_help() if exc.ctx is not None else exc.format_message())
+        return 0
     except click.ClickException as exc:
-        exc.show()
-        sys.exit(exc.exit_code)
+        click.echo(f"vegbake: error: {_usage_line(exc)}", err=True)
+        return 2 if exc.exit_code in (1, 2) else exc.exit_code
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
     except KeyboardInterrupt:
-        click.echo("vegbake: interrupted", err=True)
-        sys.exit(130)
-    sys.exit(0)
+        click.echo("vegbake: interrupted (SIGINT)", err=True)
+        return 130
+    except Interrupted as exc:
+        name = signal.Signals(exc.signum).name
+        click.echo(f"vegbake: interrupted ({name})", err=True)
+        return 128 + exc.signum
+    except BrokenPipeError:
+        return 141
+    return 0

@@ -9,7 +9,6 @@ from pathlib import Path
 import click
 
 from ..bake.stages import BakeOptions, ao_stage, bark_stage, leaf_stage
-from ..errors import OptionsError
 from ..hierarchy.stage import HierarchyOptions, hierarchy
 from ..io.load import LoadOptions, load_tree
 from ..lod import LodOptions, lod_stage
@@ -17,7 +16,9 @@ from ..pipeline import run_stages
 from ..wind.stage import WindOptions, wind
 from ..job import run_job
 from .buildopts import build_options, job_from_options
-from .common import atomic_write_bytes, emit_json, json_option, make_context, verbosity_options
+from ..io.files import atomic_write_files
+from ..io.outputs import output_format
+from .common import emit_json, json_option, make_context, verbosity_options
 
 __all__ = ["build", "build_tree", "export_tree"]
 
@@ -45,8 +46,7 @@ def export_tree(tree, out: Path, fmt: str, ctx, *, compact: bool = False) -> dic
     t0 = time.perf_counter()
     files = ({out: write_glb_bytes(tree, compact=compact)} if fmt == "glb"
              else write_gltf_files(tree, out, compact=compact))
-    for p, data in files.items():
-        atomic_write_bytes(p, data)
+    atomic_write_files(files)  # all files or none (.gltf + .bin), interrupts leave nothing
     ctx.times["export"] = time.perf_counter() - t0
     return {str(p): len(d) for p, d in files.items()}
 
@@ -56,27 +56,28 @@ def export_tree(tree, out: Path, fmt: str, ctx, *, compact: bool = False) -> dic
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
               help="Output file (default: INPUT with .glb/.gltf beside it).")
 @click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default=None,
-              help="glb (default) or gltf (.gltf + .bin).")
+              help="glb or gltf (.gltf + .bin)  [default: from the -o extension, else glb]")
+@click.option("--force", is_flag=True,
+              help="Overwrite existing output files that vegbake did not write (never inputs).")
+@click.option("--trace-memory", is_flag=True,
+              help="Trace Python allocations and report the peak (peak_traced_bytes in --json); "
+                   "slows the build several times.")
 @click.option("--depfile", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write a make depfile (OUT.d) listing every input the build read.")
 @build_options
 @json_option
 @verbosity_options
-def build(input, output, fmt, depfile, as_json, verbose, quiet, **options):
+def build(input, output, fmt, force, trace_memory, depfile, as_json, verbose, quiet, **options):
     """Bake INPUT (OBJ, glTF/GLB, PLY) into a glTF with wind data and lighting bakes."""
     ctx = make_context(verbose, quiet, options["seed"], as_json)
-    if fmt is None:
-        fmt = "gltf" if output is not None and output.suffix.lower() == ".gltf" else "glb"
+    fmt = output_format(output, fmt)
     if output is None:
         output = input.with_suffix("." + fmt)
-    if output.resolve() == input.resolve():
-        raise OptionsError("output would overwrite the input", stage="build", path=str(input),
-                           fix="pass -o OUT.glb")
     job = job_from_options(fmt=fmt, **options)
-    tracemalloc_on = verbose >= 2
+    tracemalloc_on = bool(trace_memory)  # not -vv: tracing makes builds 5-9x slower
     if tracemalloc_on:
         tracemalloc.start()
-    report = run_job(input, output, job, ctx, depfile=depfile)
+    report = run_job(input, output, job, ctx, depfile=depfile, force=force)
     for line in ctx.warning_lines():
         if not quiet:
             click.echo(line, err=True)

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import click
 
-from ..errors import OptionsError
 
 __all__ = ["build_options", "job_from_options", "BUILD_OPTION_NAMES"]
 
@@ -36,7 +35,8 @@ def build_options(f):
                      help="Reuse a baked leaf set (from `vegbake leaf make/bake`)."),
         click.option("--leaf-size", type=int, default=512, show_default=True,
                      help="Side of the procedural leaf textures."),
-        click.option("--ao-rays", type=int, default=None, help="AO rays per vertex."),
+        click.option("--ao-rays", type=int, default=None,
+                     help="AO rays per vertex.  [default: 128]"),
         click.option("--compact", is_flag=True,
                      help="16-bit wind weights/rows, no float noise copy: smaller, for engines "
                           "that load the file directly (Blender 4.2's importer destroys 16-bit "
@@ -77,11 +77,11 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
     from ..wind.params import WindParams, read_config
     from ..wind.stage import WindOptions
 
-    if scale <= 0 or scale != scale:
-        raise OptionsError(f"--scale must be > 0, got {scale}", stage=stage, fix="pass --scale 0.01")
-    if ao_rays is not None and ao_rays < 1:
-        raise OptionsError(f"--ao-rays must be >= 1, got {ao_rays}", stage=stage,
-                           fix="pass --ao-rays 64")
+    from ..validate import check_build_options
+
+    check_build_options(scale=scale, noise_size=noise_size, leaf_size=leaf_size, ao_rays=ao_rays,
+                        seed=seed, config=config, leaf_dir=leaf_dir, no_ao=no_ao, no_hl2=no_hl2,
+                        stage=stage)
     params = read_config(config) if config is not None else WindParams()
     lod = LodOptions(levels=lods, viewport_height=viewport_height, error_px=lod_error,
                      cell_px=lod_cell,

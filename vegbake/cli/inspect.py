@@ -77,6 +77,9 @@ def inspect_file(path) -> dict:
 def inspect_cmd(path, as_json):
     """Show what a vegbake glTF holds: branches per level, vertices, attributes, bytes."""
     info = inspect_file(path)
+    if info["wind"] is None:
+        click.echo(f"inspect: warning: {path} has no VEGBAKE_wind extension, so it will not sway "
+                   "in wind; build it with `vegbake build`", err=True)
     if as_json:
         emit_json(info)
         return

@@ -1,36 +1,93 @@
-"""Writing files atomically: a temporary file beside the target, then a rename.
+"""Writing files atomically: temporary files beside the targets, then renames.
 
-A failed or interrupted write never leaves a partial output file.
+A failed or interrupted write never leaves a partial output file or a temporary file:
+every target is first written to a hidden temporary file in its own directory; only when
+all of them are complete are they renamed into place, with SIGINT/SIGTERM/SIGHUP held
+back for the few microseconds of the renames so a set of files (``.gltf`` + ``.bin``)
+lands whole or not at all.  An interrupt before that point removes the temporaries.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import tempfile
+import threading
 from pathlib import Path
 
 from ..errors import ExportError
 
-__all__ = ["atomic_write_bytes"]
+__all__ = ["atomic_write_bytes", "atomic_write_files", "TEMP_PREFIX"]
+
+#: Temporary files are ``.{name}.{random}.tmp`` beside their target.
+TEMP_PREFIX = "."
+
+_HELD = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP"))
+              if s is not None)
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Hold back SIGINT/SIGTERM/SIGHUP (delivered on exit) where the platform allows it."""
+    can = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
+    if not can:
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _temp_for(path: Path, data: bytes) -> str:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual file mode
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return tmp
+
+
+def atomic_write_files(files: dict, *, stage: str = "export") -> None:
+    """Write ``{path: bytes}`` so that either every file is replaced or none is.
+
+    The renames run in reverse order of ``files`` (side files such as the ``.bin`` before
+    the ``.gltf`` that names them) with the interrupt signals held.
+
+    Raises
+    ------
+    ExportError
+        A target cannot be written (one line); nothing was replaced.
+    """
+    temps: list = []
+    current = None
+    try:
+        for path, data in files.items():
+            current = Path(path)
+            temps.append((_temp_for(current, data), current))
+        with _signals_held():
+            for tmp, path in reversed(temps):
+                current = path
+                os.replace(tmp, path)
+    except BaseException as exc:
+        for tmp, _ in temps:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise ExportError(f"cannot write ({exc.strerror or exc})", stage=stage,
+                              path=str(current), fix="choose a writable output path") from None
+        raise
 
 
 def atomic_write_bytes(path, data: bytes, *, stage: str = "export") -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename."""
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual file mode
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-    except OSError as exc:
-        raise ExportError(f"cannot write ({exc.strerror or exc})", stage=stage, path=str(path),
-                          fix="choose a writable output path") from None
+    atomic_write_files({Path(path): data}, stage=stage)

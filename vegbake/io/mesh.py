@@ -8,6 +8,7 @@ first-occurrence order; missing UVs are zeros and missing normals area weighted.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,8 @@ from ..pipeline import Context
 from ..tree import Mesh, Tree
 from .source import STAGE, Part, Source
 
-__all__ = ["assemble", "TRUNK_KEYWORDS", "LEAF_KEYWORDS", "DEGENERATE_RTOL"]
+__all__ = ["assemble", "TRUNK_KEYWORDS", "LEAF_KEYWORDS", "DEGENERATE_RTOL", "MAX_COORDINATE",
+           "MIN_TREE_SIZE"]
 
 #: Object or material names containing one of these (case-insensitive) are the trunk.
 TRUNK_KEYWORDS = ("trunk", "bark", "branch", "stem", "wood")
@@ -25,6 +27,14 @@ TRUNK_KEYWORDS = ("trunk", "bark", "branch", "stem", "wood")
 LEAF_KEYWORDS = ("leaf", "leaves", "foliage", "needle")
 #: A triangle is degenerate when |cross| <= this * (longest edge)^2 (collinear corners).
 DEGENERATE_RTOL = 1e-12
+#: Largest coordinate (metres, after --scale) accepted: float32 holds 3.4e38, and the
+#: pipeline's derived lengths need headroom.  Measured: the `small` example builds
+#: validator-clean at --scale 1e35 (coordinates ~6e35).
+MAX_COORDINATE = 1e36
+#: Smallest trunk (bounding-box diagonal, metres, after --scale) that segments.  Measured:
+#: the `small` example (~7 m) builds at --scale 1e-8 and fails at 1e-9 (weld and skeleton
+#: tolerances reach float64 rounding); 1e-6 m leaves a margin of ~15x.
+MIN_TREE_SIZE = 1e-6
 
 # --------------------------------------------------------------------------- selection
 
@@ -100,10 +110,13 @@ def _select(src: Source, options: LoadOptions, name: str):
         taken = ids(leaves)
         rest = [(p, k) for p, k in zip(parts, kinds) if id(p) not in taken]
         trunk = [p for p, k in rest if k == "trunk"]
+        if leaves is None:  # the keyword leaves will be taken: not left for the trunk
+            rest = [(p, k) for p, k in rest if k != "leaves"] or rest
         one_left = (bool(rest) and len({p.name for p, _ in rest}) == 1
                     and not any(k for _, k in rest))
-        if not trunk and one_left and (options.leaves is not None or not any(kinds)):
-            # one object left and no names to go by: it is the trunk
+        unnamed = bool(rest) and all(not p.name and not p.aliases for p, _ in rest)
+        if not trunk and one_left and (options.leaves is not None or not any(kinds) or unnamed):
+            # one object left and no names to go by (or an `o` with no name): it is the trunk
             trunk = [p for p, _ in rest]
         if not trunk:
             empty = [o for o in faceless if _has_word(o, TRUNK_KEYWORDS)]
@@ -148,7 +161,9 @@ def assemble(src: Source, path: Path, fmt: str, up: str, options: LoadOptions,
             raise InvalidMeshError(f"{bad} {what} are not finite (nan or inf)", stage=STAGE,
                                    path=name, fix="fix or re-export the model")
 
-    positions = src.positions * float(options.scale)
+    with np.errstate(over="ignore", invalid="ignore"):
+        positions = src.positions * float(options.scale)
+    _check_magnitudes(positions, float(options.scale), name)
     normals = src.normals
     if up == "Z":
         positions = _z_up_to_y_up(positions)
@@ -175,6 +190,7 @@ def assemble(src: Source, path: Path, fmt: str, up: str, options: LoadOptions,
 
     stats: dict = {}
     trunk = _build_mesh(positions, src.uvs, normals, trunk_parts, "trunk", ctx, stats, name)
+    _check_trunk_size(trunk.positions, float(options.scale), name)
     leaves = None
     if leaf_parts:
         leaves = _build_mesh(positions, src.uvs, normals, leaf_parts, "leaves", ctx, stats, name)
@@ -200,6 +216,34 @@ def assemble(src: Source, path: Path, fmt: str, up: str, options: LoadOptions,
     for key in ("dropped_degenerate", "dropped_duplicate", "filled_uvs", "computed_normals"):
         meta[key] = int(stats.get(key, 0))
     return Tree(source=name, trunk=trunk, leaves=leaves, meta=meta)
+
+
+def _check_magnitudes(positions: np.ndarray, scale: float, name: str) -> None:
+    """Refuse coordinates float32 cannot hold (after ``--scale``)."""
+    if positions.size == 0:
+        return
+    big = float(np.max(np.abs(positions))) if np.isfinite(positions).all() else math.inf
+    if big > MAX_COORDINATE:
+        fix = ("pass a smaller --scale" if scale > 1 else
+               "re-export the model in metres (or pass --scale 0.01 for centimetres)")
+        raise InvalidMeshError(f"coordinates reach {big:.3g} m after --scale {scale:g}; "
+                               f"vegbake writes float32 and accepts up to {MAX_COORDINATE:.0e} m",
+                               stage=STAGE, path=name, fix=fix)
+
+
+def _check_trunk_size(positions: np.ndarray, scale: float, name: str) -> None:
+    """Refuse a trunk too small to segment; suggest the --scale that brings it to metres."""
+    size = float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0)))
+    if size < MIN_TREE_SIZE:
+        raw = size / scale  # in file units
+        if raw > 0 and math.isfinite(raw):
+            k = round(math.log10(5.0 / raw))  # the power of ten that makes it ~0.5-50 m
+            hint = f"pass --scale {10.0 ** k:g} (the file's trunk is {raw:.3g} units across)"
+        else:
+            hint = "the trunk has no extent; check the model"
+        raise InvalidMeshError(f"the trunk is {size:.3g} m across after --scale {scale:g}, too "
+                               f"small to segment (the smallest is {MIN_TREE_SIZE:g} m)",
+                               stage=STAGE, path=name, fix=hint)
 
 
 def _labels(parts) -> list:

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import OptionsError
+from ..errors import InputError, OptionsError
 
 __all__ = ["WindParams", "DEFAULT_AMPLITUDE_FRACTION", "RANGES", "read_config",
            "params_to_toml", "wind_direction", "wrap_time"]
@@ -201,10 +201,12 @@ _KEYS = {f.name for f in dataclasses.fields(WindParams)} - {"level_length"}
 def read_config(path) -> WindParams:
     """Read the ``[wind]`` table of a TOML file into :class:`WindParams`."""
     path = Path(path)
+    from ..io.source import read_bytes
+
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise OptionsError("config file not found", stage="config", path=str(path),
+        data = tomllib.loads(read_bytes(path, stage="config").decode("utf-8"))
+    except InputError as exc:  # missing, FIFO, directory, symlink loop, permission
+        raise OptionsError(exc.message, stage="config", path=str(path),
                            fix="check the --config path") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise OptionsError(f"cannot read config ({exc})", stage="config", path=str(path),
@@ -220,6 +222,7 @@ def read_config(path) -> WindParams:
     if unknown:
         raise OptionsError(f"unknown wind option(s) {', '.join(unknown)}", stage="config",
                            path=str(path), fix=f"use only: {', '.join(sorted(_KEYS))}")
+    _check_table(table, path)
     try:
         return WindParams(**table)
     except OptionsError as exc:
@@ -227,6 +230,45 @@ def read_config(path) -> WindParams:
     except (TypeError, ValueError) as exc:
         raise OptionsError(f"bad wind value ({exc})", stage="config", path=str(path),
                            fix="use numbers, and lists of 4 numbers for per-level values") from None
+
+
+#: Accepted range of each ``[wind]`` value (per element for the per-level lists).  Wide
+#: enough for any look; the bounds keep float32 shader arithmetic finite.
+RANGES = {
+    "strength": (0.0, 100.0), "direction": (-3600.0, 3600.0), "amplitude": (0.0, 1e4),
+    "speed": (0.0, 1e3), "bend": (1e-3, 100.0), "push": (0.0, 100.0),
+    "leaf_turn": (-10.0, 10.0), "gust": (0.0, 100.0), "flutter": (0.0, 100.0),
+    "flutter_speed": (0.0, 1e3), "gust_speed": (0.0, 1e4), "gust_scale": (0.0, 1e6),
+}
+_LISTS = ("amplitude", "speed", "bend")
+
+
+def _check_table(table: dict, path: Path) -> None:
+    """Types and ranges of a ``[wind]`` table: TOML booleans and strings are not numbers."""
+    def bad(key, problem, fix):
+        return OptionsError(f"wind.{key} {problem}", stage="config", path=str(path), fix=fix)
+
+    for key, value in table.items():
+        lo, hi = RANGES[key]
+        items = value if key in _LISTS else [value]
+        if key in _LISTS and (not isinstance(value, list) or len(value) != 4):
+            raise bad(key, f"must have 4 values (one per level), got {value!r}"[:160],
+                      f"write {key} = [a, b, c, d]")
+        if key not in _LISTS and isinstance(value, list):
+            raise bad(key, "must be one number, not a list", f"write {key} = {lo if lo > 0 else 1.0}")
+        for x in items:
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                kind = "a boolean" if isinstance(x, bool) else type(x).__name__
+                raise bad(key, f"must be a number, got {kind} {x!r}"[:160],
+                          f"write a number in {lo:g}..{hi:g}")
+            try:
+                f = float(x)
+            except OverflowError:
+                f = math.inf
+            if not (math.isfinite(f) and lo <= f <= hi):
+                shown = repr(x) if len(repr(x)) <= 24 else f"{f:.3g}"
+                raise bad(key, f"= {shown} is out of range, it must be in {lo:g}..{hi:g}",
+                          f"write a number in {lo:g}..{hi:g}")
 
 
 def params_to_toml(params: WindParams) -> str:

@@ -1,0 +1,171 @@
+"""Output-path safety: the format from the extension, and never overwriting a user's file.
+
+A build writes the output, the files derived from it (the ``.bin`` of ``--format gltf``)
+and an optional depfile.  :func:`check_outputs` refuses, before any work, a target that
+
+- is one of the build's inputs (the model, its side files, the config, the leaf set);
+- is a directory, FIFO, device or symlink;
+- exists and was not written by vegbake (unless ``force``).
+
+vegbake's own files are recognised by content: a ``.glb``/``.gltf`` whose
+``asset.generator`` starts with ``vegbake``; a ``.bin`` named by such a ``.gltf`` beside it;
+a depfile whose first rule targets the output.  So re-running a build (or ``make``)
+replaces its previous output without ``--force``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import struct
+from pathlib import Path
+
+from ..errors import OptionsError
+
+__all__ = ["output_format", "check_outputs", "written_by_vegbake", "OUTPUT_SUFFIXES"]
+
+#: Output extension -> format.
+OUTPUT_SUFFIXES = {".glb": "glb", ".gltf": "gltf"}
+_MAX_JSON = 64 << 20
+
+
+def output_format(output: Path | None, fmt: str | None, stage: str = "build") -> str:
+    """The output format: ``--format`` and the ``-o`` extension must agree.
+
+    Without ``-o`` the format is ``fmt`` (default glb); without ``--format`` the
+    extension decides.  ``-o x.glb --format gltf`` is refused, as is an extension that is
+    neither ``.glb`` nor ``.gltf``.
+    """
+    if output is None:
+        return fmt or "glb"
+    suffix = Path(output).suffix.lower()
+    by_ext = OUTPUT_SUFFIXES.get(suffix)
+    if by_ext is None:
+        want = fmt or "glb"
+        raise OptionsError(f"output extension {suffix or '(none)'!r} is not .glb or .gltf",
+                           stage=stage, path=str(output),
+                           fix=f"pass -o {Path(output).with_suffix('.' + want).name}")
+    if fmt is not None and fmt != by_ext:
+        raise OptionsError(f"--format {fmt} does not match the output extension {suffix}",
+                           stage=stage, path=str(output),
+                           fix=f"pass -o {Path(output).with_suffix('.' + fmt).name} or drop "
+                               "--format (the extension decides)")
+    return by_ext
+
+
+def _generator(path: Path) -> str | None:
+    """``asset.generator`` of a glb/gltf file, or None if it is not one."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(20)
+            if head[:4] == b"glTF" and len(head) == 20:
+                length, kind = struct.unpack_from("<II", head, 12)
+                if kind != 0x4E4F534A or length > _MAX_JSON:
+                    return None
+                doc = json.loads(fh.read(length))
+            else:
+                if os.fstat(fh.fileno()).st_size > _MAX_JSON:
+                    return None
+                doc = json.loads(head + fh.read())
+    except (OSError, ValueError, UnicodeDecodeError, struct.error):
+        return None
+    if not isinstance(doc, dict) or not isinstance(doc.get("asset"), dict):
+        return None
+    gen = doc["asset"].get("generator")
+    return gen if isinstance(gen, str) else None
+
+
+def _bin_of_vegbake_gltf(path: Path) -> bool:
+    gltf = path.with_suffix(".gltf")
+    if not gltf.is_file() or not str(_generator(gltf) or "").startswith("vegbake"):
+        return False
+    try:
+        doc = json.loads(gltf.read_bytes())
+        return any(isinstance(b, dict) and b.get("uri") == path.name for b in doc.get("buffers", []))
+    except (OSError, ValueError):
+        return False
+
+
+def _depfile_of(path: Path, output: Path | None) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            first = fh.read(4096).decode("utf-8").split("\n", 1)[0]
+    except (OSError, UnicodeDecodeError):
+        return False
+    targets = first.split(":", 1)[0].replace("\\ ", "\0").split()
+    names = {Path(t.replace("\0", " ").replace("$$", "$")).name for t in targets}
+    return output is not None and ":" in first and Path(output).name in names
+
+
+def written_by_vegbake(path, output=None) -> bool:
+    """Whether the existing file ``path`` is one vegbake wrote (see the module docstring)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix in (".glb", ".gltf"):
+        return str(_generator(path) or "").startswith("vegbake")
+    if suffix == ".bin":
+        return _bin_of_vegbake_gltf(path)
+    if suffix == ".d":
+        return _depfile_of(path, output)
+    return False
+
+
+def _same(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.abspath(a) == os.path.abspath(b)
+
+
+def check_outputs(targets, inputs, *, force: bool = False, output=None,
+                  stage: str = "build") -> None:
+    """Refuse targets that would destroy data (see the module docstring).
+
+    Parameters
+    ----------
+    targets : list of Path
+        Every file the build will write.
+    inputs : list of Path
+        Every file the build reads.
+    force : bool
+        Overwrite existing files vegbake did not write (never inputs, never non-files).
+    output : Path, optional
+        The main output (recognises its depfile).
+
+    Raises
+    ------
+    OptionsError
+        One line naming the target and the fix.
+    """
+    targets = [Path(t) for t in targets]
+    for t in targets:
+        for i in inputs:
+            if _same(t, Path(i)):
+                what = "the input" if Path(i) == Path(inputs[0]) else "an input of this build"
+                raise OptionsError(f"the output would overwrite {what} ({i})", stage=stage,
+                                   path=str(t), fix="pass -o with another name")
+        try:
+            st = os.lstat(t)
+        except FileNotFoundError:
+            continue
+        except OSError as exc:
+            raise OptionsError(f"cannot check the output path ({exc.strerror})", stage=stage,
+                               path=str(t), fix="choose another output path") from None
+        if stat.S_ISLNK(st.st_mode):
+            if not force:
+                raise OptionsError("the output is a symbolic link; vegbake would replace the "
+                                   "link", stage=stage, path=str(t),
+                                   fix="pass -o with the real path, or --force")
+            continue
+        if stat.S_ISDIR(st.st_mode):
+            raise OptionsError("the output is a directory", stage=stage, path=str(t),
+                               fix=f"pass -o {Path(t) / 'tree.glb'}")
+        if not stat.S_ISREG(st.st_mode):
+            raise OptionsError("the output is not a regular file (FIFO, device or socket)",
+                               stage=stage, path=str(t), fix="choose another output path")
+        if not force and not written_by_vegbake(t, output):
+            derived = output is not None and Path(t) != Path(output)
+            raise OptionsError(f"{'the derived file' if derived else 'the output'} exists and "
+                               "was not written by vegbake", stage=stage, path=str(t),
+                               fix="pass --force to overwrite it, or choose another -o")

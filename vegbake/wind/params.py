@@ -232,43 +232,37 @@ def read_config(path) -> WindParams:
                            fix="use numbers, and lists of 4 numbers for per-level values") from None
 
 
-#: Accepted range of each ``[wind]`` value (per element for the per-level lists).  Wide
-#: enough for any look; the bounds keep float32 shader arithmetic finite.
-RANGES = {
-    "strength": (0.0, 100.0), "direction": (-3600.0, 3600.0), "amplitude": (0.0, 1e4),
-    "speed": (0.0, 1e3), "bend": (1e-3, 100.0), "push": (0.0, 100.0),
-    "leaf_turn": (-10.0, 10.0), "gust": (0.0, 100.0), "flutter": (0.0, 100.0),
-    "flutter_speed": (0.0, 1e3), "gust_speed": (0.0, 1e4), "gust_scale": (0.0, 1e6),
-}
 _LISTS = ("amplitude", "speed", "bend")
 
 
 def _check_table(table: dict, path: Path) -> None:
-    """Types and ranges of a ``[wind]`` table: TOML booleans and strings are not numbers."""
+    """Types of a ``[wind]`` table: TOML booleans and strings are not numbers, per-level values
+    are lists of 4, integers must fit a float.  Ranges are :data:`RANGES` (WindParams)."""
     def bad(key, problem, fix):
         return OptionsError(f"wind.{key} {problem}", stage="config", path=str(path), fix=fix)
 
     for key, value in table.items():
-        lo, hi = RANGES[key]
+        lo, hi = RANGES.get(key, (0.0, math.inf))
+        hint = f"write a number in {lo:g}..{hi:g}" if math.isfinite(hi) else "write a number >= 0"
         items = value if key in _LISTS else [value]
         if key in _LISTS and (not isinstance(value, list) or len(value) != 4):
-            raise bad(key, f"must have 4 values (one per level), got {value!r}"[:160],
+            shown = repr(value) if len(repr(value)) <= 40 else type(value).__name__
+            raise bad(key, f"must have 4 values (one per level), got {shown}",
                       f"write {key} = [a, b, c, d]")
-        if key not in _LISTS and isinstance(value, list):
-            raise bad(key, "must be one number, not a list", f"write {key} = {lo if lo > 0 else 1.0}")
+        if key not in _LISTS and isinstance(value, (list, dict)):
+            raise bad(key, "must be one number, not a list or table", hint)
         for x in items:
             if isinstance(x, bool) or not isinstance(x, (int, float)):
-                kind = "a boolean" if isinstance(x, bool) else type(x).__name__
-                raise bad(key, f"must be a number, got {kind} {x!r}"[:160],
-                          f"write a number in {lo:g}..{hi:g}")
+                kind = "a boolean" if isinstance(x, bool) else f"a {type(x).__name__}"
+                shown = repr(x) if len(repr(x)) <= 24 else "..."
+                raise bad(key, f"must be a number, got {kind} {shown}", hint)
             try:
                 f = float(x)
             except OverflowError:
                 f = math.inf
             if not (math.isfinite(f) and lo <= f <= hi):
                 shown = repr(x) if len(repr(x)) <= 24 else f"{f:.3g}"
-                raise bad(key, f"= {shown} is out of range, it must be in {lo:g}..{hi:g}",
-                          f"write a number in {lo:g}..{hi:g}")
+                raise bad(key, f"= {shown} is out of range", hint)
 
 
 def params_to_toml(params: WindParams) -> str:

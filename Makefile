@@ -63,7 +63,7 @@ BACKLIT = --size 640x480 --sun-elevation 18 --sun-azimuth 200 --zoom 1.4 --camer
 
 screenshots: $(SHOTS)/paper.glb   ## re-render docs/screenshots (about 1 min on llvmpipe)
 	mkdir -p docs/screenshots
-	$(VIEW) --screenshot docs/screenshots/tree.png --size 1024x768 --sun-elevation 35 --sun-azimuth 110
+	$(VIEW) --screenshot docs/screenshots/tree.png  # the default camera, sun and size
 	$(VIEW) --screenshot docs/screenshots/backlit.png $(BACKLIT)
 	$(VIEW) --screenshot docs/screenshots/backlit_no_translucency.png $(BACKLIT) --no-translucency
 

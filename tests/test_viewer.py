@@ -261,15 +261,15 @@ def test_window_code_path_on_offscreen_canvas(tmp_path):
 @requires_gpu()
 def test_cli_screenshot(example_glb, tmp_path):
     from click.testing import CliRunner
-    from PIL import Image
 
     from vegbake.cli.view import view
+    from vegbake.io.images import read_image
 
     out = tmp_path / "shot.png"
     res = CliRunner().invoke(view, [str(example_glb), "--screenshot", str(out), "--size",
                                     "128x96", "--time", "1.5", "--shadow-size", "512", "-q"])
     assert res.exit_code == 0, res.output
-    img = np.asarray(Image.open(out))
+    img = read_image(out) * 255.0  # written by OpenImageIO (no Pillow)
     assert img.shape == (96, 128, 3) and img.std() > 5
 
 

@@ -54,8 +54,9 @@ def camera_height_elevation(cam, scene, height: float) -> float:
 @click.option("--time", "time_s", type=float, default=0.0, show_default=True,
               help="Animation time in seconds (of the screenshot, or where the window starts).")
 @click.option("--size", default="1024x768", show_default=True, help="Frame size WxH.")
-@click.option("--sun-elevation", type=float, default=30.0, show_default=True, help="Degrees.")
-@click.option("--sun-azimuth", type=float, default=200.0, show_default=True,
+@click.option("--sun-elevation", type=float, default=35.0, show_default=True,
+              help="Degrees (the defaults of camera and sun give the README image).")
+@click.option("--sun-azimuth", type=float, default=110.0, show_default=True,
               help="Degrees about +Y (0 along +X, 90 along -Z).")
 @click.option("--turbidity", type=float, default=3.0, show_default=True,
               help="Preetham sky turbidity (2 clear .. 10 hazy).")
@@ -122,11 +123,8 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
         raise GPUUnavailableError("no display for a window", stage=STAGE,
                                   fix="pass --screenshot out.png to render offscreen")
     if screenshot is not None:
-        import io
-
-        from PIL import Image
-
         from ..cli.common import atomic_write_bytes
+        from ..io.images import oiio_png_bytes
         from ..viewer.render import Renderer
 
         t0 = time.perf_counter()
@@ -137,13 +135,10 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
         if camera_height is not None:
             cam.elevation = camera_height_elevation(cam, scene, camera_height)
         img = renderer.render(camera=cam)
-        buf = io.BytesIO()
-        Image.fromarray(img[..., :3]).save(buf, format="PNG")
-        atomic_write_bytes(screenshot, buf.getvalue(), stage=STAGE)
+        atomic_write_bytes(screenshot, oiio_png_bytes(img[..., :3]), stage=STAGE)
         if ids_path is not None:
-            buf = io.BytesIO()
-            Image.fromarray((renderer.ids() * 85).astype("uint8")).save(buf, format="PNG")
-            atomic_write_bytes(ids_path, buf.getvalue(), stage=STAGE)
+            atomic_write_bytes(ids_path, oiio_png_bytes((renderer.ids() * 85).astype("uint8")),
+                               stage=STAGE)
         if not quiet:
             click.echo(f"{STAGE}: wrote {screenshot} ({w}x{h}, t = {time_s:g} s) in "
                        f"{time.perf_counter() - t0:.2f} s")

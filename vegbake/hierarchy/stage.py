@@ -55,7 +55,9 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
     sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp)
     link = order_and_link(sk, float(lo[1]), size, options)
     if link["orphans"]:
-        ctx.warn("hierarchy", "twig touches no other branch; attached to the nearest",
+        ctx.warn("hierarchy", "twig touches no other branch; attached to the nearest (it sways "
+                 "with that branch; if that is wrong, export the twig so its base sits inside "
+                 "its parent, or check that a missing parent is in the --trunk object)",
                  link["orphans"])
     rank = link["rank"]
     vb = rank[comp]

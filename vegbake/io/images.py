@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import ExportError, InputError
 
-__all__ = ["read_image", "image_is_float", "encode_png", "quantize"]
+__all__ = ["read_image", "image_is_float", "encode_png", "quantize", "oiio_png_bytes"]
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _COLOR_TYPES = {1: 0, 2: 4, 3: 2, 4: 6}     # channels -> PNG colour type
@@ -67,6 +67,15 @@ def image_is_float(path, *, stage: str = "leaf") -> bool:
 
 
 def read_image(path, *, stage: str = "leaf", channels=None):
+    """Read an image as float32 ``(H, W, C)`` (see :func:`_read_image`); what libpng and other
+    C libraries print on fd 2 ("iCCP: known incorrect sRGB profile") is kept off stderr."""
+    from ..quiet import quiet_c_stderr
+
+    with quiet_c_stderr():
+        return _read_image(path, stage=stage, channels=channels)
+
+
+def _read_image(path, *, stage: str = "leaf", channels=None):
     """Read an image as float32 ``(H, W, C)``.
 
     Parameters
@@ -185,3 +194,38 @@ def encode_png(image, bits: int = 8, *, level: int = 6) -> bytes:
     ihdr = struct.pack(">IIBBBBB", w, h, bits, _COLOR_TYPES[c], 0, 0, 0)
     return (_PNG_SIGNATURE + _chunk(b"IHDR", ihdr)
             + _chunk(b"IDAT", zlib.compress(rows.tobytes(), level)) + _chunk(b"IEND", b""))
+
+
+def oiio_png_bytes(image) -> bytes:
+    """PNG bytes of an 8-bit (H, W, C) image written by OpenImageIO (screenshots, id maps).
+
+    OpenImageIO writes files, so the image goes through a private temporary file; the
+    caller writes the bytes atomically where they belong.
+    """
+    import os
+    import tempfile
+
+    import OpenImageIO as oiio
+
+    a = np.ascontiguousarray(np.asarray(image))
+    if a.ndim == 2:
+        a = a[..., None]
+    if a.dtype != np.uint8:
+        a = quantize(np.asarray(a, np.float64), 8)
+    h, w, c = a.shape
+    fd, tmp = tempfile.mkstemp(suffix=".png", prefix="vegbake-")
+    os.close(fd)
+    try:
+        out = oiio.ImageOutput.create(tmp)
+        if out is None or not out.open(tmp, oiio.ImageSpec(w, h, c, oiio.UINT8)):
+            raise ExportError(f"OpenImageIO cannot write PNG ({oiio.geterror()})", stage="view",
+                              fix="check the OpenImageIO install (PNG support)")
+        ok = out.write_image(a)
+        out.close()
+        if not ok:
+            raise ExportError(f"OpenImageIO failed to write PNG ({oiio.geterror()})",
+                              stage="view", fix="check the OpenImageIO install")
+        with open(tmp, "rb") as fh:
+            return fh.read()
+    finally:
+        os.unlink(tmp)

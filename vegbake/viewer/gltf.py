@@ -128,16 +128,8 @@ class Scene:
 def decode_image(data: bytes, mime: str = "") -> np.ndarray:
     """PNG/JPEG bytes to (h, w, c) float32 in [0, 1] (16-bit kept at full precision)."""
     suffix = ".jpg" if "jpeg" in mime or data[:2] == b"\xff\xd8" else ".png"
-    try:
-        import OpenImageIO as oiio
-    except ImportError:  # pragma: no cover - fall back to Pillow (8-bit colour only)
-        import io
-        from PIL import Image
+    import OpenImageIO as oiio
 
-        img = np.asarray(Image.open(io.BytesIO(data)))
-        scale = 65535.0 if img.dtype == np.uint16 or img.max() > 255 else 255.0
-        img = img.astype(np.float32) / scale
-        return img[..., None] if img.ndim == 2 else img
     fd, tmp = tempfile.mkstemp(suffix=suffix)
     try:
         with os.fdopen(fd, "wb") as fh:

@@ -1,0 +1,96 @@
+"""stderr holds vegbake's own lines only: the whole CLI under ``python -W error``.
+
+``-W error`` turns any Python warning (numpy RuntimeWarnings, DeprecationWarnings, the
+ColourUsageWarning colour-science raises on import without matplotlib) into a failure, so a
+clean exit proves the CLI raises none.  matplotlib is hidden from the process to reproduce
+a user's install without the bench extra.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+NO_MATPLOTLIB = r"""
+import sys
+class _Block:
+    def find_spec(self, name, path=None, target=None):
+        if name == "matplotlib" or name.startswith("matplotlib."):
+            raise ImportError("matplotlib hidden by the test")
+sys.meta_path.insert(0, _Block())
+from vegbake.cli import main
+main(sys.argv[1:])
+"""
+
+
+def run(*args, cwd):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env.pop("PYTHONWARNINGS", None)
+    return subprocess.run([sys.executable, "-W", "error", "-c", NO_MATPLOTLIB, *map(str, args)],
+                          cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def own_lines_only(stderr: str):
+    for line in stderr.splitlines():
+        assert "Warning" not in line and "Traceback" not in line, stderr
+        assert line.split(":")[0] in ("vegbake", "load", "hierarchy", "wind", "leaf", "bark", "ao",
+                                      "segment", "export", "inspect", "build", "view"), line
+
+
+def test_whole_cli_under_w_error_without_matplotlib(tmp_path):
+    r = run("example", tmp_path / "t.obj", "--preset", "small", "-q", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = run("build", tmp_path / "t.obj", "-o", tmp_path / "t.glb", "--leaf-size", "32",
+            "--ao-rays", "4", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "matplotlib" not in r.stderr.lower() and "colour" not in r.stderr.lower()
+    own_lines_only(r.stderr)
+    r = run("inspect", tmp_path / "t.glb", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    own_lines_only(r.stderr)
+    # extreme values: a one-line error, not a numpy RuntimeWarning
+    (tmp_path / "big.obj").write_text("o Trunk\nv 0 0 0\nv 1e30 0 0\nv 0 1e30 0\nf 1 2 3\n")
+    r = run("build", tmp_path / "big.obj", "--scale", "1e10", cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    own_lines_only(r.stderr)
+    # a click usage error: one line
+    r = run("build", "--no-such-option", cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.startswith("vegbake: error: ") and \
+        r.stderr.count("\n") == 1, r.stderr
+
+
+def test_python_warnings_are_counted_not_printed(capsys):
+    """Without -W, a warning raised inside a command becomes one counted vegbake line."""
+    import warnings
+
+    import click
+
+    from vegbake.cli import COMMANDS, main
+
+    @click.command("warny")
+    def warny():
+        for _ in range(3):
+            warnings.warn("something odd", RuntimeWarning)
+
+    import vegbake.cli as cli_mod
+
+    sys.modules["_warny"] = type(sys)("_warny")
+    sys.modules["_warny"].warny = warny
+    COMMANDS["warny"] = "_warny:warny"
+    saved = list(sys.warnoptions)
+    sys.warnoptions.clear()
+    try:
+        try:
+            main(["warny"])
+        except SystemExit as exc:
+            assert exc.code == 0
+    finally:
+        sys.warnoptions[:] = saved
+        del COMMANDS["warny"]
+    err = capsys.readouterr().err
+    assert err.strip() == "vegbake: warning: RuntimeWarning: something odd (3x)", err
+    assert cli_mod  # imported for the registry

@@ -90,7 +90,7 @@ def test_blender_42_destroys_the_compact_rows(trees, tmp_path):
     assert (np.abs(rows * 65535 - np.where(ref_rows < 0, 65535, ref_rows)) > 0.5).any()
 
 
-@requires(shutil.which("blender") is not None, "Debian's blender (3.4) is not installed")
+@pytest.mark.skipif(shutil.which("blender") is None, reason="Debian's blender (3.4) is not installed")
 def test_blender_34_drops_the_custom_attributes(trees, tmp_path):
     blender = shutil.which("blender")
     ver = subprocess.run([blender, "--version"], capture_output=True, text=True).stdout

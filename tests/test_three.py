@@ -1,0 +1,139 @@
+"""three.js in a real browser: headless Chromium (the OS package) driven by selenium through
+chromedriver, WebGL2 on SwiftShader, loads examples/web/index.html with a built tree and
+js/three/vegbake-three.js. Checks that the page renders the tree, that two times give different
+frames, that backlit leaves get HL2 translucency, and that the wind read back from the GPU
+(float render target, one point per vertex) equals the numpy oracle to 1e-4 of the height."""
+
+from __future__ import annotations
+
+import base64
+import functools
+import http.server
+import shutil
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from consumers import ROOT, TIMES, TOLERANCE, example_tree, has_node_module, oracle, requires
+from vegbake.viewer.gltf import decode_image
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+DRIVER = shutil.which("chromedriver")
+
+
+def _selenium():
+    try:
+        import selenium  # noqa: F401
+        return True
+    except ImportError:
+        return False
+
+
+pytestmark = requires(bool(CHROMIUM and DRIVER and _selenium() and has_node_module("three")),
+                      "chromium, chromium-driver, selenium and three (npm ci) are needed")
+
+
+class _Handler(http.server.SimpleHTTPRequestHandler):
+    tree_dir: Path = Path(".")
+
+    def translate_path(self, path):
+        if path.startswith("/__tree__/"):
+            return str(self.tree_dir / Path(path.split("?")[0]).name)
+        return super().translate_path(path)
+
+    def log_message(self, *args):
+        pass
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory):
+    from selenium import webdriver
+
+    d = tmp_path_factory.mktemp("three")
+    glb = example_tree(d, preset="demo")
+    handler = type("H", (_Handler,), {"tree_dir": d})
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
+                                             functools.partial(handler, directory=str(ROOT)))
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-angle=swiftshader",
+              "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--window-size=480,480"):
+        opts.add_argument(a)
+    driver = webdriver.Chrome(options=opts, service=webdriver.ChromeService(executable_path=DRIVER))
+    driver.set_script_timeout(180)
+    try:
+        driver.get(f"http://127.0.0.1:{server.server_port}/examples/web/index.html"
+                   f"?still&zoom=3&glb=/__tree__/{glb.name}")
+        info = driver.execute_async_script("""
+            const done = arguments[arguments.length - 1];
+            const wait = () => window.vegbake ? window.vegbake.ready.then(done, (e) => done({error: String(e)}))
+                                              : setTimeout(wait, 50);
+            wait();""")
+        assert "error" not in info, info
+        logs = driver.get_log("browser") if hasattr(driver, "get_log") else []
+        yield {"driver": driver, "glb": glb, "info": info, "logs": logs}
+    finally:
+        driver.quit()
+        server.shutdown()
+
+
+def _image(page, t, **opts):
+    url = page["driver"].execute_script("return window.vegbake.renderAt(arguments[0], arguments[1]);",
+                                        t, opts)
+    return decode_image(base64.b64decode(url.split(",", 1)[1]))[..., :3]
+
+
+def test_webgl2_on_swiftshader(page):
+    gl = page["driver"].execute_script("return window.vegbake.webgl();")
+    assert "WebGL 2" in gl["version"], gl
+    assert page["info"]["meshes"] == 2
+
+
+def test_page_renders_the_tree_and_time_moves_it(page):
+    a = _image(page, TIMES[0])
+    b = _image(page, TIMES[1])
+    import os
+    if os.environ.get("VEGBAKE_SHOTS"):
+        import OpenImageIO as oiio
+        for name, img in (("t0", a), ("t1", b), ("backlit", _image(page, 0.0, backlit=True))):
+            oiio.ImageBuf(np.ascontiguousarray(img.astype(np.float32))).write(f"{os.environ['VEGBAKE_SHOTS']}/{name}.png")
+    empty = _image(page, TIMES[0], tree=False)
+    tree = np.abs(a - empty).max(axis=2) > 4 / 255
+    assert tree.mean() > 0.02, f"the tree covers only {tree.mean():.4f} of the frame"
+    moved = np.abs(a - b).max(axis=2) > 4 / 255
+    assert moved.sum() > 100, f"only {moved.sum()} pixels changed between t={TIMES[0]} and {TIMES[1]}"
+    assert (moved & ~tree).mean() < 0.05          # what moves is the tree
+
+
+def test_backlit_leaves_show_hl2_translucency(page):
+    on = _image(page, 0.0, backlit=True, translucency=True)
+    off = _image(page, 0.0, backlit=True, translucency=False)
+    gain = (on - off).mean(axis=2)
+    assert gain.min() > -1 / 255                   # translucency only adds light
+    assert (gain > 2 / 255).mean() > 0.005, "no visible translucency on backlit leaves"
+
+
+def test_browser_wind_equals_numpy_oracle(page):
+    ref = oracle(page["glb"])
+    h = ref["height"]
+    worst = {}
+    for ti, t in enumerate(TIMES):
+        got = page["driver"].execute_script("return window.vegbake.windPositions(arguments[0]);", t)
+        names = sorted(m["name"] for m in got)
+        assert names == ["bark", "leaves"]
+        for m in got:
+            pos = np.asarray(m["positions"], np.float64).reshape(-1, 3)
+            want = ref[m["name"]]["anim"][ti]
+            assert pos.shape == want.shape
+            assert np.allclose(m["matrixWorld"], np.eye(4).reshape(-1))
+            err = np.linalg.norm(pos - want, axis=1).max() / h
+            worst[m["name"]] = max(worst.get(m["name"], 0.0), err)
+            # a vacuous pass is no pass: the wind moved the vertices
+            moved = np.linalg.norm(want - ref[m["name"]]["rest"], axis=1).max() / h
+            assert moved > 1e-3
+    print("browser wind error / height:", worst)
+    for name, err in worst.items():
+        assert err <= TOLERANCE, f"{name}: browser wind differs from the oracle by {err:.3g} of the height"

@@ -138,3 +138,30 @@ def test_define_overrides_a_constant(tmp_path):
     files = export_shaders("glsl", "opengl", {"POISSON_TAPS": 12})
     frag = next(f for f in files if f.name == "leaves.frag")
     assert frag.variables["POISSON_TAPS"] == 12 and "12" in frag.text
+
+
+def test_webgl_chunk_in_the_repo_is_current():
+    """js/three/ uses wind.glsl converted to GLSL ES 3.00; a change to wind.glsl must be
+    regenerated into it (the browser test then holds it to the oracle)."""
+    from consumers import ROOT
+
+    files = {f.name: f.text for f in export_shaders("glsl", "webgl")}
+    for name in ("vegbake-wind.glsl.js", "wind.webgl.glsl"):
+        committed = (ROOT / "js/three" / name).read_text()
+        assert committed == files[name], \
+            f"js/three/{name} is stale: run `vegbake shaders js/three --target webgl`"
+
+
+@requires_glslang()
+def test_webgl_chunk_compiles_as_glsl_es_300(tmp_path):
+    chunk = next(f.text for f in export_shaders("glsl", "webgl") if f.name == "wind.webgl.glsl")
+    assert "layout(" not in chunk and "buffer" not in chunk.split("// Branch fetches")[1]
+    src = ("#version 300 es\nprecision highp float;\nprecision highp int;\n" + chunk +
+           "in vec4 w; in vec4 r; in vec4 pv;\nvoid main() {\n"
+           "  vec3 d = wind_bend(w, r, vb_rates.w);\n  vec3 p, n, t;\n"
+           "  wind_leaf_at(w.xyz, vec3(0.0, 1.0, 0.0), vec3(1.0, 0.0, 0.0), pv, d, vb_rates.w, p, n, t);\n"
+           "  gl_Position = vec4(p + n + t, 1.0);\n}\n")
+    f = tmp_path / "chunk.vert"
+    f.write_text(src)
+    proc = subprocess.run([glslang(), str(f)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr

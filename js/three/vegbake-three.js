@@ -12,112 +12,43 @@
 // `noiseTexture.values` accessor; a --compact file only has the 16-bit PNG, which browsers
 // decode to 8 bits), the parameters, `windSpace` (files that glTF-Transform quantised), and
 // VEGBAKE_leaf's HL2 coefficient map and translucency for light from behind the leaves.
-// The wind is the GLSL twin of vegbake/wind/animate.py (docs/wind.md), evaluated per vertex in
+// The wind is vegbake's own wind.glsl (the GLSL twin of vegbake/wind/animate.py, docs/wind.md)
+// converted to GLSL ES 3.00 (vegbake-wind.glsl.js, generated), evaluated per vertex in
 // onBeforeCompile-patched MeshStandardMaterial/MeshPhysicalMaterial shaders; windPositions()
 // reads the animated positions back through a float render target (what the browser test
 // compares with the numpy oracle).
 
 import * as THREE from 'three';
+import WIND_CHUNK from './vegbake-wind.glsl.js';
 
 const WIND = 'VEGBAKE_wind';
 const LEAF = 'VEGBAKE_leaf';
 
-/** The wind maths in GLSL ES 3.00 (uniforms below; one branch-table fetch per level). */
-export const WIND_GLSL = /* glsl */ `
-uniform highp sampler2D vbBranches;   // RGBA32F, branchTableLayout, record r texel j at 4r + j
-uniform int vbBranchWidth;
-uniform highp sampler2D vbNoise;      // RGBA32F, S x S, values in [-1, 1]
-uniform int vbNoiseSize;
-uniform int vbLevels;
-uniform vec4 vbDirStrength;           // wind direction (unit), strength
-uniform vec4 vbAmplitude, vbSpeed, vbBend;
-uniform vec4 vbLeaf;                  // push, leafTurn, gust, flutter
-uniform vec4 vbRates;                 // flutterSpeed, gustSpeed, gustScale, time
+/**
+ * The wind in GLSL ES 3.00: vegbake/shaders/glsl/wind.glsl converted by
+ * `vegbake shaders js/three --target webgl` (vb_* uniforms, the branch table as a float
+ * texture), plus the glue below: POSITION space <-> the tree's metres (windSpace).
+ */
+export const WIND_GLSL = WIND_CHUNK + /* glsl */ `
 uniform mat4 vbWindSpace;             // POSITION space -> the tree's metres
 uniform mat4 vbWindSpaceInv;
 
-int vbWrap(int i, int s) { int r = i - s * (i / s); return r < 0 ? r + s : r; }
-
-vec3 vbNoiseAt(vec2 uv) {
-  int s = vbNoiseSize;
-  vec2 x = uv * float(s) - vec2(0.5);
-  vec2 i0f = floor(x);
-  vec2 f = x - i0f;
-  ivec2 i0 = ivec2(i0f);
-  int x0 = vbWrap(i0.x, s), y0 = vbWrap(i0.y, s);
-  int x1 = vbWrap(i0.x + 1, s), y1 = vbWrap(i0.y + 1, s);
-  vec3 t00 = texelFetch(vbNoise, ivec2(x0, y0), 0).rgb;
-  vec3 t01 = texelFetch(vbNoise, ivec2(x1, y0), 0).rgb;
-  vec3 t10 = texelFetch(vbNoise, ivec2(x0, y1), 0).rgb;
-  vec3 t11 = texelFetch(vbNoise, ivec2(x1, y1), 0).rgb;
-  return mix(mix(t00, t01, f.x), mix(t10, t11, f.x), f.y);
-}
-
-vec3 vbQuatRotate(vec4 q, vec3 v) {
-  vec3 t = 2.0 * cross(q.xyz, v);
-  return v + q.w * t + cross(q.xyz, t);
-}
-
-vec3 vbRodrigues(vec3 v, vec3 a, float theta) {
-  float c = cos(theta), s = sin(theta);
-  return v * c + cross(a, v) * s + a * (dot(a, v) * (1.0 - c));
-}
-
-vec3 vbBranchOffset(vec4 weights, vec4 rows) {
-  vec3 W = vbDirStrength.xyz;
-  float strength = vbDirStrength.w;
-  float t = vbRates.w;
-  vec3 d = vec3(0.0);
-  for (int k = 0; k < 4; k++) {
-    if (k >= vbLevels) break;
-    float r = rows[k];
-    if (r < 0.0 || r > 65534.5) continue;      // -1 (FLOAT) or 65535 (--compact) = none
-    int idx = int(r + 0.5) * 4;
-    vec4 packed = texelFetch(vbBranches, ivec2(idx - vbBranchWidth * (idx / vbBranchWidth), idx / vbBranchWidth), 0);
-    float m = length(packed);
-    float phase = m - 1.0;
-    vec4 q = packed / m;
-    vec3 right = vbQuatRotate(q, vec3(1.0, 0.0, 0.0));
-    vec3 up = vbQuatRotate(q, vec3(0.0, 1.0, 0.0));
-    vec2 n = vbNoiseAt(vec2(t * vbSpeed[k] + phase, phase + 0.25 * float(k))).rg;
-    float w = weights[k];
-    float wb = w > 0.0 ? pow(max(w, 1e-30), vbBend[k]) : 0.0;
-    d += vbAmplitude[k] * strength * wb
-       * ((n.x + vbLeaf.x * dot(W, right)) * right + (n.y + vbLeaf.x * dot(W, up)) * up);
-  }
-  return d;
-}
-
-vec3 vbLeafAxis() { return normalize(cross(vec3(0.0, 1.0, 0.0), vbDirStrength.xyz)); }
-
-vec3 vbAnimateLeaf(vec3 p, vec4 pivot, vec3 d) {
-  vec3 W = vbDirStrength.xyz;
-  float strength = vbDirStrength.w;
-  float t = vbRates.w;
-  vec3 p0 = pivot.xyz;
-  float phi = pivot.w;
-  vec3 rel = p - p0;
-  vec3 relT = vbRodrigues(rel, vbLeafAxis(), vbLeaf.y * strength);
-  float vg = vbRates.y, lg = vbRates.z;
-  vec3 g = vbNoiseAt(vec2((p0.x - W.x * vg * t) / lg, (p0.z - W.z * vg * t) / lg));
-  vec3 h = vbNoiseAt(vec2(t * vbRates.x + phi, phi + 0.5));
-  vec3 e = vbLeaf.z * g + vbLeaf.w * h;
-  vec3 side = cross(W, vec3(0.0, 1.0, 0.0));
-  return p0 + relT + strength * length(rel) * (e.x * W + e.y * vec3(0.0, 1.0, 0.0) + e.z * side) + d;
-}
-
-// The animated position in POSITION's space (what the material draws).
-vec3 vbAnimate(vec3 position, vec4 weights, vec4 rows, vec4 pivot, bool leaf) {
-  vec3 p = (vbWindSpace * vec4(position, 1.0)).xyz;
-  vec3 d = vbBranchOffset(weights, rows);
-  vec3 a;
+// Animated position, normal and tangent (POSITION's space) of a bark or leaf vertex.
+void vbAnimate(vec3 position, vec3 normal, vec3 tangent, vec4 weights, vec4 rows, vec4 pivot,
+               bool leaf, out vec3 p, out vec3 n, out vec3 tg) {
+  float t = vb_rates.w;
+  vec3 pw = (vbWindSpace * vec4(position, 1.0)).xyz;
+  vec3 nw = normalize(mat3(vbWindSpace) * normal);
+  vec3 tw = normalize(mat3(vbWindSpace) * tangent);
+  vec3 d = wind_bend(weights, rows, t);
+  vec3 po = pw + d, no = nw, to = tw;
   if (leaf) {
     vec4 pv = vec4((vbWindSpace * vec4(pivot.xyz, 1.0)).xyz, pivot.w);
-    a = vbAnimateLeaf(p, pv, d);
-  } else {
-    a = p + d;
+    wind_leaf_at(pw, nw, tw, pv, d, t, po, no, to);
   }
-  return (vbWindSpaceInv * vec4(a, 1.0)).xyz;
+  p = (vbWindSpaceInv * vec4(po, 1.0)).xyz;
+  n = normalize(mat3(vbWindSpaceInv) * no);
+  tg = normalize(mat3(vbWindSpaceInv) * to);
 }
 `;
 
@@ -229,20 +160,25 @@ export async function installVegbake(gltf, options = {}) {
     console.warn('vegbake-three: --compact file, noise read from the 8-bit PNG (build without --compact for exact wind)');
   }
   const p = ext.parameters;
+  if (!p.levelLength) throw new Error('vegbake-three: VEGBAKE_wind.parameters has no levelLength (rebuild the glb with this vegbake)');
   const dir = new THREE.Vector3(...p.windDirection).normalize();
   const space = new THREE.Matrix4();
   if (ext.windSpace) space.fromArray(ext.windSpace);
   const uniforms = {
-    vbBranches: { value: branches }, vbBranchWidth: { value: layout.width },
-    vbNoise: { value: noise }, vbNoiseSize: { value: size }, vbLevels: { value: ext.levels },
-    vbDirStrength: { value: new THREE.Vector4(dir.x, dir.y, dir.z, p.strength) },
-    vbAmplitude: { value: new THREE.Vector4(...p.amplitude) },
-    vbSpeed: { value: new THREE.Vector4(...p.speed) },
-    vbBend: { value: new THREE.Vector4(...p.bend) },
-    vbLeaf: { value: new THREE.Vector4(p.push, p.leafTurn, p.gust, p.flutter) },
-    vbRates: { value: new THREE.Vector4(p.flutterSpeed, p.gustSpeed, p.gustScale, 0) },
+    vb_branches: { value: branches }, vb_branch_width: { value: layout.width },
+    vb_noise: { value: noise },
+    vb_counts: { value: new Uint32Array([ext.levels, size, 0, 0]) },
+    vb_dir_strength: { value: new THREE.Vector4(dir.x, dir.y, dir.z, p.strength) },
+    vb_amplitude: { value: new THREE.Vector4(...p.amplitude) },
+    vb_speed: { value: new THREE.Vector4(...p.speed) },
+    vb_bend: { value: new THREE.Vector4(...p.bend) },
+    vb_leaf: { value: new THREE.Vector4(p.push, p.leafTurn, p.gust, p.flutter) },
+    vb_rates: { value: new THREE.Vector4(p.flutterSpeed, p.gustSpeed, p.gustScale, 0) },
+    vb_level_length: { value: new THREE.Vector4(...p.levelLength) },
+    vb_history: { value: new THREE.Vector4(0, 0, 0, 0) },
     vbWindSpace: { value: space }, vbWindSpaceInv: { value: space.clone().invert() },
   };
+  const period = p.period || 3600;
   const meshes = [];
   const patches = [];
   gltf.scene.traverse((obj) => {
@@ -251,6 +187,23 @@ export async function installVegbake(gltf, options = {}) {
   });
   for (const mesh of meshes) {
     const leaves = !!mesh.geometry.getAttribute('_vegbake_leaf_pivot');
+    const rowsAttr = mesh.geometry.getAttribute('_vegbake_wind_rows');
+    if (!(rowsAttr.array instanceof Float32Array)) {
+      // --compact rows: 16-bit codes, 65535 = none; the shader wants FLOAT with -1 = none
+      const f = new Float32Array(rowsAttr.count * 4);
+      for (let i = 0; i < f.length; i++) f[i] = rowsAttr.array[i] === 65535 ? -1 : rowsAttr.array[i];
+      mesh.geometry.setAttribute('_vegbake_wind_rows', new THREE.BufferAttribute(f, 4));
+    }
+    // the wind moves vertices up to maxDisplacement: keep the mesh out of frustum culling's way
+    if (ext.maxDisplacement !== undefined) {
+      mesh.geometry.computeBoundingSphere();
+      const md = Array.isArray(ext.maxDisplacement) ? Math.max(...ext.maxDisplacement)
+        : typeof ext.maxDisplacement === 'object' ? Math.max(...Object.values(ext.maxDisplacement).flat().filter(Number.isFinite))
+          : ext.maxDisplacement;
+      if (Number.isFinite(md)) mesh.geometry.boundingSphere.radius += md / Math.max(space.getMaxScaleOnAxis(), 1e-12);
+    } else {
+      mesh.frustumCulled = false;
+    }
     const assoc = parser.associations.get(mesh.material);
     const matDef = assoc && assoc.materials !== undefined ? json.materials[assoc.materials] : null;
     const leafDef = leaves ? matDef?.extensions?.[LEAF] : null;
@@ -279,24 +232,29 @@ export async function installVegbake(gltf, options = {}) {
       shader.vertexShader = shader.vertexShader
         .replace('#include <common>', `#include <common>\n${ATTRS}\n${WIND_GLSL}`)
         .replace('#include <beginnormal_vertex>', `#include <beginnormal_vertex>
+  vec3 vbPos, vbNrm, vbTan;
+#ifdef USE_TANGENT
+  vec3 vbTan0 = objectTangent;
+#else
+  vec3 vbTan0 = vec3(1.0, 0.0, 0.0);
+#endif
 #ifdef VEGBAKE_LEAVES
-  objectNormal = (vbWindSpaceInv * vec4(vbRodrigues((vbWindSpace * vec4(objectNormal, 0.0)).xyz, vbLeafAxis(), vbLeaf.y * vbDirStrength.w), 0.0)).xyz;
+  vbAnimate(position, objectNormal, vbTan0, _vegbake_wind_weights, _vegbake_wind_rows, _vegbake_leaf_pivot, true, vbPos, vbNrm, vbTan);
+  objectNormal = vbNrm;
   #ifdef USE_TANGENT
-  objectTangent = (vbWindSpaceInv * vec4(vbRodrigues((vbWindSpace * vec4(objectTangent, 0.0)).xyz, vbLeafAxis(), vbLeaf.y * vbDirStrength.w), 0.0)).xyz;
+  objectTangent = vbTan;
   #endif
-#endif`)
-        .replace('#include <begin_vertex>', `#include <begin_vertex>
-#ifdef VEGBAKE_LEAVES
-  transformed = vbAnimate(transformed, _vegbake_wind_weights, _vegbake_wind_rows, _vegbake_leaf_pivot, true);
-  vbViewNormal = normalize(normalMatrix * objectNormal);
+  vbViewNormal = normalize(normalMatrix * vbNrm);
   #ifdef USE_TANGENT
-  vbViewTangent = vec4(normalize((modelViewMatrix * vec4(objectTangent, 0.0)).xyz), tangent.w);
+  vbViewTangent = vec4(normalize((modelViewMatrix * vec4(vbTan, 0.0)).xyz), tangent.w);
   #else
-  vbViewTangent = vec4(normalize((modelViewMatrix * vec4(1.0, 0.0, 0.0, 0.0)).xyz), 1.0);
+  vbViewTangent = vec4(normalize((modelViewMatrix * vec4(vbTan, 0.0)).xyz), 1.0);
   #endif
 #else
-  transformed = vbAnimate(transformed, _vegbake_wind_weights, _vegbake_wind_rows, vec4(0.0), false);
-#endif`);
+  vbAnimate(position, objectNormal, vbTan0, _vegbake_wind_weights, _vegbake_wind_rows, vec4(0.0), false, vbPos, vbNrm, vbTan);
+#endif`)
+        .replace('#include <begin_vertex>', `#include <begin_vertex>
+  transformed = vbPos;`);
       if (hl2) {
         shader.fragmentShader = shader.fragmentShader
           .replace('#include <common>', `#include <common>\n${LEAF_FRAGMENT}`)
@@ -307,27 +265,34 @@ export async function installVegbake(gltf, options = {}) {
     mesh.material = material;
     patches.push({ mesh, leaves, material, local });
   }
-  return new VegbakeWind(uniforms, patches, ext);
+  return new VegbakeWind(uniforms, patches, ext, period);
 }
 
 /** The controller returned by installVegbake. */
 export class VegbakeWind {
-  constructor(uniforms, patches, ext) {
+  constructor(uniforms, patches, ext, period) {
     this.uniforms = uniforms;
     this.meshes = patches;
     this.extension = ext;
+    this.period = period;
+    this.time = 0;
   }
 
-  /** Time in seconds. */
-  setTime(t) { this.uniforms.vbRates.value.w = t; }
+  /** Time in seconds (wrapped to [0, period) here, in double precision, as docs/wind.md says). */
+  setTime(t) {
+    this.time = t;
+    const w = ((t % this.period) + this.period) % this.period;
+    this.uniforms.vb_rates.value.w = w;
+    this.uniforms.vb_history.value.x = w;
+  }
 
   /** Strength multiplier (the file's default is `parameters.strength`). */
-  setStrength(s) { this.uniforms.vbDirStrength.value.w = s; }
+  setStrength(s) { this.uniforms.vb_dir_strength.value.w = s; }
 
   /** Wind azimuth in degrees about +Y (0 blows along +X, 90 along -Z), as vegbake's config. */
   setDirection(deg) {
     const a = deg * Math.PI / 180;
-    const v = this.uniforms.vbDirStrength.value;
+    const v = this.uniforms.vb_dir_strength.value;
     v.x = Math.cos(a); v.y = 0; v.z = -Math.sin(a);
   }
 
@@ -342,14 +307,14 @@ export class VegbakeWind {
    */
   windPositions(renderer, t) {
     const out = [];
-    const old = this.uniforms.vbRates.value.w;
+    const old = this.time;
     this.setTime(t);
     for (const { mesh, leaves } of this.meshes) {
       const geom = mesh.geometry;
       const n = geom.getAttribute('position').count;
       const w = Math.min(n, 1024), h = Math.ceil(n / w);
       const g = new THREE.BufferGeometry();
-      for (const name of ['position', '_vegbake_wind_weights', '_vegbake_wind_rows', '_vegbake_leaf_pivot']) {
+      for (const name of ['position', 'normal', '_vegbake_wind_weights', '_vegbake_wind_rows', '_vegbake_leaf_pivot']) {
         if (geom.getAttribute(name)) g.setAttribute(name, geom.getAttribute(name));
       }
       const mat = new THREE.ShaderMaterial({
@@ -362,10 +327,11 @@ void main() {
   vec2 px = vec2(float(i % VB_W) + 0.5, float(i / VB_W) + 0.5) / vec2(VB_W, VB_H);
   gl_Position = vec4(px * 2.0 - 1.0, 0.0, 1.0);
   gl_PointSize = 1.0;
+  vec3 n, tg;
 #ifdef VEGBAKE_LEAVES
-  vbOut = vbAnimate(position, _vegbake_wind_weights, _vegbake_wind_rows, _vegbake_leaf_pivot, true);
+  vbAnimate(position, normal, vec3(1.0, 0.0, 0.0), _vegbake_wind_weights, _vegbake_wind_rows, _vegbake_leaf_pivot, true, vbOut, n, tg);
 #else
-  vbOut = vbAnimate(position, _vegbake_wind_weights, _vegbake_wind_rows, vec4(0.0), false);
+  vbAnimate(position, normal, vec3(1.0, 0.0, 0.0), _vegbake_wind_weights, _vegbake_wind_rows, vec4(0.0), false, vbOut, n, tg);
 #endif
 }`,
         fragmentShader: `in vec3 vbOut;\nvoid main() { gl_FragColor = vec4(vbOut, 1.0); }`,

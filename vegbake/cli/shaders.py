@@ -16,10 +16,10 @@ __all__ = ["shaders_cmd"]
 @click.argument("out", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--lang", "language", type=click.Choice(["glsl", "wgsl"]), default="glsl",
               show_default=True, help="Shading language.")
-@click.option("--target", type=click.Choice(["vulkan", "opengl"]), default="vulkan",
+@click.option("--target", type=click.Choice(["vulkan", "opengl", "webgl"]), default="vulkan",
               show_default=True,
-              help="GLSL flavour: vulkan (separate samplers, set = N) or opengl (combined "
-                   "samplers, no set =).")
+              help="GLSL flavour: vulkan (separate samplers, set = N), opengl (combined "
+                   "samplers, no set =) or webgl (the wind as a GLSL ES 3.00 chunk).")
 @click.option("-D", "--define", "defines", multiple=True, metavar="NAME=VALUE",
               help="Template value, e.g. -D POISSON_TAPS=12 (repeatable).")
 @json_option
@@ -41,10 +41,11 @@ def shaders_cmd(out, language, target, defines, as_json, verbose, quiet):
     files = export_shaders(language, target, values)
     for f in files:
         atomic_write_bytes(out / f.name, f.text.encode(), stage="shaders")
-    atomic_write_bytes(out / "shaders.json", manifest(files).encode(), stage="shaders")
+    if target != "webgl":  # the webgl chunk is one function, nothing to list
+        atomic_write_bytes(out / "shaders.json", manifest(files).encode(), stage="shaders")
     if as_json:
         emit_json({"out": str(out), "language": language, "target": target,
                    "files": [f.name for f in files]})
     elif not quiet:
         click.echo(f"shaders: wrote {len(files)} {language} ({files[0].target if files else target}) "
-                   f"files and shaders.json to {out}")
+                   f"files to {out}")

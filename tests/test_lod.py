@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from gpu_util import requires_gpu
 from validator import problems, validate
 from vegbake.bake.stages import BakeOptions
 from vegbake.cli.build import build_tree, export_tree
@@ -32,8 +33,10 @@ def _build(tmp_path, preset, levels=4, bake=NO_BAKES, **lod):
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    # screen height 300 px: levels at 300, 150, 75, 37 px, where twigs go and leaves thin out
-    return _build(tmp_path_factory.mktemp("lod"), "demo", screen_height=300.0)
+    # coarse settings (half-pixel bark error, 1-pixel leaf cells) at 300, 150, 75, 37 px:
+    # twigs go and leaves thin out, which the wind must survive
+    return _build(tmp_path_factory.mktemp("lod"), "demo", screen_height=300.0, error_px=0.5,
+                  cell_px=1.0)
 
 
 def _oracle(scene_level, tree, params, t):
@@ -174,6 +177,25 @@ def test_level_triangles_fall(demo):
         assert lv.errors["bark_px"] <= 0.5 + 1e-6
 
 
+@requires_gpu()
+def test_image_error_at_switch_distance(tmp_path):
+    """Default settings: LOD k against LOD 0, rendered by the bundled viewer at the same time,
+    camera and exposure at LOD k's switch distance (4x supersampled): RMSE over the tree's
+    pixels <= 2/255, and CIEDE2000 below a just-noticeable difference on average."""
+    from vegbake.lod.measure import measure_levels
+
+    tree, glb = _build(tmp_path, "demo", screen_height=300.0,
+                       bake=BakeOptions(leaf_size=64, ao_rays=8, bark_size=64))
+    tris = [lv.triangles for lv in tree.lods]
+    assert all(a > b for a, b in zip(tris, tris[1:]))
+    results = measure_levels(load_scene(glb), time=2.0, supersample=4)
+    assert [r["level"] for r in results] == [1, 2, 3]
+    for r in results:
+        assert r["tree_pixels"] > 100
+        assert r["rmse"] <= 2 / 255, r
+        assert r["delta_e_mean"] < 1.0, r
+
+
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 def test_lod_chain_validates_on_every_preset(tmp_path, preset):
     bake = BakeOptions(ao=True, hl2=False, bark_size=0, ao_rays=4) if preset == "small" else NO_BAKES
@@ -190,3 +212,47 @@ def test_lod_chain_validates_on_every_preset(tmp_path, preset):
             if preset == "small":
                 assert p.colors is not None                      # AO carried
     assert scene.lod_heights == [lv.switch_height for lv in tree.lods]
+
+
+def test_viewer_key_freezes_levels():
+    from vegbake.viewer.app import ViewerState, apply_key
+    from vegbake.wind.params import WindParams
+
+    p = WindParams().resolved(5.0)
+    s = ViewerState(params=p, original=p, lods=3)
+    seen = []
+    for _ in range(4):
+        apply_key(s, "k")
+        seen.append(s.frozen)
+    assert seen == [0, 1, 2, None]
+    assert "LOD auto" in s.messages[-1]
+
+
+@requires_gpu()
+def test_viewer_draws_the_level_the_distance_selects(demo, tmp_path):
+    """The window code path on an offscreen canvas: zooming out switches to coarser levels,
+    k freezes one, and the label over the frame names the level."""
+    from rendercanvas.offscreen import RenderCanvas
+
+    from vegbake.viewer.app import run_window, screen_pixels
+    from vegbake.viewer.render import RenderOptions
+
+    _, glb = demo
+    scene = load_scene(glb)
+    canvas, renderer, state = run_window(
+        scene, RenderOptions(width=64, height=48, shadow_size=256), title="lod",
+        config_out=tmp_path / "w.toml", canvas_class=RenderCanvas)
+    cam = renderer.camera
+    shown = []
+    for pixels in (400.0, 100.0, 20.0):
+        cam.distance *= screen_pixels(scene, cam, 48) / pixels
+        img = np.asarray(canvas.draw())
+        shown.append(state.shown)
+    assert shown == [0, 1, 3]          # levels drawn up to 300, 150, 75, 37.5 px
+    # the label box (dark, with white text) sits in the top left corner
+    corner = img[8:20, 8:40, :3].astype(int)
+    assert corner.max() > 200 and corner.min() < 60
+    canvas.submit_event({"event_type": "key_down", "key": "k", "modifiers": ()})
+    canvas._process_events()
+    canvas.draw()
+    assert state.frozen == 0 and state.shown == 0

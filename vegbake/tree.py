@@ -36,6 +36,8 @@ class Mesh:
         Object name in the source file.
     material : str
         Material name in the source file ("" if none).
+    tangents : (n, 4) float64 or None
+        Tangents to export as they are (a LOD level carries LOD 0's); None: from UVs.
     """
 
     positions: np.ndarray
@@ -44,6 +46,7 @@ class Mesh:
     faces: np.ndarray
     name: str = ""
     material: str = ""
+    tangents: np.ndarray | None = None
 
     @property
     def n_vertices(self) -> int:

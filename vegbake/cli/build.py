@@ -29,6 +29,11 @@ def build_tree(path, *, load=LoadOptions(), hier=HierarchyOptions(), wind_opts=W
     t0 = time.perf_counter()
     tree = load_tree(path, load, ctx)
     ctx.times["load"] = time.perf_counter() - t0
+    if lod.budget:
+        from ..lod.budget import apply_budget
+
+        bake, lod, plan = apply_budget(tree, bake, lod, ctx)
+        ctx.counts["budget"] = plan
     ctx.log("load", f"{tree.trunk.n_faces} trunk triangles, "
                     f"{tree.leaves.n_faces if tree.leaves is not None else 0} leaf triangles")
     stages = [("hierarchy", hierarchy, hier), ("wind", wind, wind_opts),

@@ -33,22 +33,25 @@ def build_options(f):
         click.option("--no-hl2", is_flag=True, help="Skip the leaf texture set / HL2 bake."),
         click.option("--leaf", "leaf_dir", type=click.Path(path_type=Path), default=None,
                      help="Reuse a baked leaf set (from `vegbake leaf make/bake`)."),
-        click.option("--leaf-size", type=int, default=512, show_default=True,
-                     help="Side of the procedural leaf textures."),
+        click.option("--leaf-size", type=int, default=None,
+                     help="Side of the procedural leaf textures (default 512, or from "
+                          "--screen-height)."),
         click.option("--ao-rays", type=int, default=None,
-                     help="AO rays per vertex.  [default: 128]"),
+                     help="AO rays per vertex.  [default: 128, or from --screen-height]"),
         click.option("--compact", is_flag=True,
                      help="16-bit wind weights/rows, no float noise copy: smaller, for engines "
                           "that load the file directly (Blender 4.2's importer destroys 16-bit "
                           "rows)."),
-        click.option("--lods", type=int, default=1, show_default=True,
-                     help="Levels of detail in the file (MSFT_lod), LOD 0 included."),
+        click.option("--lods", type=int, default=None,
+                     help="Levels of detail in the file (MSFT_lod), LOD 0 included (default 1, "
+                          "or from --screen-height)."),
         click.option("--screen-height", type=float, default=None,
                      help="Tree height on screen (pixels) at the closest view: LOD switch "
-                          "points follow from it (default 1080)."),
-        click.option("--lod-error", type=float, default=0.5, show_default=True,
+                          "points (1080 without it), and unless given the number of levels, "
+                          "texture sizes and AO rays follow from it (docs/lod.md)."),
+        click.option("--lod-error", type=float, default=0.015, show_default=True,
                      help="Largest bark deviation of a level at its switch height, pixels."),
-        click.option("--lod-cell", type=float, default=1.0, show_default=True,
+        click.option("--lod-cell", type=float, default=0.05, show_default=True,
                      help="Leaf cluster size of a level at its switch height, pixels."),
         click.option("--viewport-height", type=float, default=1080.0, show_default=True,
                      help="Viewport height (pixels) the MSFT_screencoverage fractions refer to."),
@@ -61,8 +64,8 @@ def build_options(f):
 
 
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
-                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, lods=1, screen_height=None, lod_error=0.5,
-                     lod_cell=1.0, viewport_height=1080.0, stage: str = "build"):
+                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, lods=None, screen_height=None, lod_error=0.015,
+                     lod_cell=0.05, viewport_height=1080.0, stage: str = "build"):
     """Check the build options and turn them into a :class:`vegbake.job.BuildJob`.
 
     Raises
@@ -79,12 +82,17 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
 
     from ..validate import check_build_options
 
+    given = {"leaf_size": leaf_size, "ao_rays": ao_rays, "levels": lods}
+    fixed = tuple(k for k, v in given.items() if v is not None)
+    if leaf_size is None:
+        leaf_size = 512
     check_build_options(scale=scale, noise_size=noise_size, leaf_size=leaf_size, ao_rays=ao_rays,
                         seed=seed, config=config, leaf_dir=leaf_dir, no_ao=no_ao, no_hl2=no_hl2,
                         stage=stage)
     params = read_config(config) if config is not None else WindParams()
-    lod = LodOptions(levels=lods, viewport_height=viewport_height, error_px=lod_error,
-                     cell_px=lod_cell,
+    lod = LodOptions(levels=1 if lods is None else lods, viewport_height=viewport_height,
+                     error_px=lod_error, cell_px=lod_cell, budget=screen_height is not None,
+                     fixed=fixed,
                      **({} if screen_height is None else {"screen_height": screen_height}))
     return BuildJob(
         lod=lod,

@@ -33,6 +33,36 @@ def _keys_epilog() -> str:
     return "\b\n" + "\n".join(lines)
 
 
+def _level(text: str, scene, glb) -> int:
+    try:
+        k = int(text)
+    except ValueError:
+        k = -1
+    n = max(len(scene.lods), 1)
+    if not 0 <= k < n:
+        raise OptionsError(f"--lod {text!r} is invalid: the file has levels 0..{n - 1}",
+                           stage=STAGE, path=str(glb), fix="pass --lod auto or --lod 0")
+    return k
+
+
+def _with_label(img, text: str):
+    """The label over the top-left corner (alpha blended), as the window draws it."""
+    import numpy as np
+
+    from ..viewer.overlay import label_image
+
+    lab = label_image(text).astype(np.float32)
+    h = min(lab.shape[0], img.shape[0] - 8)
+    w = min(lab.shape[1], img.shape[1] - 8)
+    if h <= 0 or w <= 0:
+        return img
+    a = lab[:h, :w, 3:4] / 255.0
+    out = img.copy()
+    region = out[8:8 + h, 8:8 + w, :3].astype(np.float32)
+    out[8:8 + h, 8:8 + w, :3] = np.round(lab[:h, :w, :3] * a + region * (1 - a)).astype(np.uint8)
+    return out
+
+
 def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or os.name == "nt" \
         or os.uname().sysname == "Darwin"
@@ -90,11 +120,15 @@ def camera_height_elevation(cam, scene, height: float) -> float:
               help="Start from the [wind] table of this TOML file instead of the file's parameters.")
 @click.option("--save-config", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Where the 's' key writes the parameters (default: GLB with .wind.toml).")
+@click.option("--lod", "lod", default="auto", show_default=True,
+              help="Level of detail of an MSFT_lod file: auto (chosen by the camera distance) "
+                   "or a level number.")
+@click.option("--label", is_flag=True, help="Draw the level-of-detail label on the screenshot.")
 @click.option("-q", "--quiet", is_flag=True, help="Print only errors.")
 def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, camera_azimuth,
          camera_elevation, camera_height, zoom, shadow_size, layer_size, haze, key, no_sun_disc,
          ids_path, no_translucency, no_shadows, no_wind, no_ground, wind_path, config,
-         save_config, quiet):
+         save_config, lod, label, quiet):
     """View GLB (written by `vegbake build`): a window where a display exists, or one frame
     offscreen with --screenshot out.png --time T --size WxH."""
     from ..viewer.gltf import load_scene
@@ -128,13 +162,22 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
         from ..viewer.render import Renderer
 
         t0 = time.perf_counter()
-        renderer = Renderer(scene, options)
+        from ..viewer.app import ViewerState, lod_label, shown_level
+        from ..wind.params import WindParams
+
         cam = Camera.fit(scene, azimuth=camera_azimuth, elevation=camera_elevation,
                          aspect=w / h)
         cam.distance /= max(zoom, 1e-3)
         if camera_height is not None:
             cam.elevation = camera_height_elevation(cam, scene, camera_height)
+        p = WindParams()
+        state = ViewerState(params=p, original=p, lods=len(scene.lods),
+                            frozen=None if lod == "auto" else _level(lod, scene, glb))
+        level = shown_level(scene, state, cam, h)
+        renderer = Renderer(scene.level(level), options)
         img = renderer.render(camera=cam)
+        if label and scene.lods:
+            img = _with_label(img, lod_label(scene, state, level, cam, h))
         atomic_write_bytes(screenshot, oiio_png_bytes(img[..., :3]), stage=STAGE)
         if ids_path is not None:
             atomic_write_bytes(ids_path, oiio_png_bytes((renderer.ids() * 85).astype("uint8")),

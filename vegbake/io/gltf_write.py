@@ -131,6 +131,12 @@ def _tangents(pos, nrm, uv, faces):
     return np.concatenate([tan, w[:, None]], axis=1)
 
 
+def _mesh_tangents(mesh):
+    """The mesh's own tangents (a LOD level keeps LOD 0's), else from UV derivatives."""
+    own = getattr(mesh, "tangents", None)
+    return own if own is not None else _tangents(mesh.positions, mesh.normals, mesh.uvs, mesh.faces)
+
+
 #: ``_VEGBAKE_WIND_ROWS`` code of "no branch at this level" when rows are UNSIGNED_SHORT.
 NO_ROW = 65535
 
@@ -267,8 +273,7 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
     bark_extra = {}
     trunk = tree.trunk
     if tree.meta.get("bark_textures") is not None:  # normal-mapped: give the tangent space
-        bark_extra["TANGENT"] = b.accessor(_tangents(trunk.positions, trunk.normals, trunk.uvs,
-                                                     trunk.faces), "VEC4")
+        bark_extra["TANGENT"] = b.accessor(_mesh_tangents(trunk), "VEC4")
     if ao is not None:
         bark_extra["COLOR_0"] = _color_accessor(b, ao.trunk)
     if wd is not None:
@@ -284,8 +289,7 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
     prims.append({"attributes": bark_attrs, "indices": bark_idx, "material": 0, "mode": 4})
     leaves = tree.leaves
     if leaves is not None and leaves.n_faces:
-        extra = {"TANGENT": b.accessor(_tangents(leaves.positions, leaves.normals, leaves.uvs,
-                                                 leaves.faces), "VEC4")}
+        extra = {"TANGENT": b.accessor(_mesh_tangents(leaves), "VEC4")}
         if ao is not None:
             extra["COLOR_0"] = _color_accessor(b, ao.leaves_front)
             extra["_VEGBAKE_AO_BACK"] = _color_accessor(b, ao.leaves_back)

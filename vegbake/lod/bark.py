@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["twig_widths_px", "surviving_branches", "simplify_bark"]
+__all__ = ["twig_widths_px", "surviving_branches", "simplify_bark", "ATTRIBUTE_WEIGHT"]
+
+#: Weight of normals and UVs in the simplifier's metric, in units of the position error.
+ATTRIBUTE_WEIGHT = 50.0
 
 
 def twig_widths_px(branches, height: float, screen_height: float) -> np.ndarray:
@@ -120,10 +123,11 @@ def simplify_bark(trunk, branches, keep_branch: np.ndarray, error: float,
     nrm = np.ascontiguousarray(trunk.normals, np.float32)
     uv = np.ascontiguousarray(trunk.uvs, np.float32)
     attrs = np.ascontiguousarray(np.concatenate([nrm, uv], axis=1), np.float32)
-    # normals and UVs join the metric at a small weight so shading and texture seams survive;
+    # normals and UVs join the metric: a 2 % change of either costs as much as the whole
+    # position error, so shading and texturing stay put (measured: with a weight of 0.5 the
+    # image error at the switch distance is twice as large for the same geometric error);
     # meshoptimizer keeps UV seams (split vertices at one position) by construction
-    scale = float(error)
-    weights = np.array([0.5, 0.5, 0.5, 0.1, 0.1], np.float32) * scale
+    weights = np.full(5, ATTRIBUTE_WEIGHT * float(error), np.float32)
     base_r = np.asarray(branches.radius, np.float64)[vb]
     lock = (np.asarray(branches.vertex_s, np.float64) <= lock_radii * base_r).astype(np.uint8)
     idx = np.ascontiguousarray(faces.reshape(-1), np.uint32)

@@ -16,6 +16,7 @@ about its own petiole), and carries that vertex's wind rows, weights, pivot and 
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,15 +51,22 @@ class LodOptions:
         Side of a leaf cluster at the switch height, pixels.
     static_px : float
         A level whose largest sway is below this at its switch height is not animated.
+    budget : bool
+        ``screen_height`` was given: texture sizes, AO rays and the number of levels follow
+        from it (lod/budget.py), except the options named in ``fixed``.
+    fixed : tuple of str
+        Options the user set (``leaf_size``, ``bark_size``, ``ao_rays``, ``levels``).
     """
 
     levels: int = 1
     screen_height: float = 1080.0
     viewport_height: float = 1080.0
-    error_px: float = 0.5
+    error_px: float = 0.015
     twig_px: float = 0.5
-    cell_px: float = 1.0
+    cell_px: float = 0.05
     static_px: float = 0.5
+    budget: bool = False
+    fixed: tuple = ()
 
     def __post_init__(self):
         if not 1 <= int(self.levels) <= 8:
@@ -171,9 +179,10 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
     if has_leaves:
         n_leaves = len(wd.leaf_branch)
         area = leaf_areas(leaves.positions, leaves.faces, wd.leaf_of_vertex, n_leaves)
-        first_vertex = np.full(n_leaves, -1, np.int64)
-        first_vertex[wd.leaf_of_vertex[::-1]] = np.arange(len(wd.leaf_of_vertex))[::-1]
-        petiole = np.asarray(wd.leaf_pivot[first_vertex, :3], np.float64)
+        # clusters by card centre: cards that share a petiole point different ways
+        centre = np.stack([np.bincount(wd.leaf_of_vertex, weights=leaves.positions[:, j],
+                                       minlength=n_leaves) for j in range(3)], axis=1)
+        centre /= np.maximum(np.bincount(wd.leaf_of_vertex, minlength=n_leaves), 1)[:, None]
         rank = leaf_priority(np.asarray(br.radius)[wd.leaf_branch], ctx.rng(STAGE))
         origin = np.asarray(leaves.positions.min(axis=0), np.float64)
         candidates = np.ones(n_leaves, bool)
@@ -189,12 +198,13 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
                        errors={"bark_px": 0.0, "leaf_cell_px": 0.0, "twig_px": 0.0,
                                "sway_px": sway * switch[0] / height})]
     for k in range(1, n_levels):
+        t_level = time.perf_counter()
         h = switch[k]
         px = height / h                                    # metres per pixel at the switch
         thin = twig_widths_px(br, height, h) < options.twig_px
         if has_leaves:
             drawable = ~thin[wd.leaf_branch]
-            kept, scale = thin_leaves(petiole, area, rank, candidates, drawable,
+            kept, scale = thin_leaves(centre, area, rank, candidates, drawable,
                                       options.cell_px * px, origin)
             carriers = np.zeros(br.n_branches, bool)
             carriers[wd.leaf_branch[kept]] = True
@@ -223,7 +233,8 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
         sway_px = sway * h / height
         errors = {"bark_px": err_m / px, "bark_m": err_m, "leaf_cell_px": float(options.cell_px),
                   "twig_px": float(options.twig_px), "sway_px": sway_px,
-                  "branches": int(keep_branch.sum()), "leaves": int(len(ids))}
+                  "branches": int(keep_branch.sum()), "leaves": int(len(ids)),
+                  "seconds": time.perf_counter() - t_level}
         levels.append(LodLevel(index=k, switch_height=h, trunk=trunk, leaves=lmesh,
                                trunk_source=tsrc, leaf_source=lsrc, leaf_ids=ids,
                                leaf_scale=lscale, branches_kept=keep_branch,
@@ -261,4 +272,10 @@ def level_tree(tree: Tree, level: LodLevel) -> Tree:
     if ao is not None:
         ao = dataclasses.replace(ao, trunk=ao.trunk[ts], leaves_front=ao.leaves_front[ls],
                                  leaves_back=ao.leaves_back[ls])
-    return tree.replace(trunk=level.trunk, leaves=level.leaves, wind=wind, ao=ao, lods=())
+    from ..io.gltf_write import _mesh_tangents
+
+    trunk = dataclasses.replace(level.trunk, tangents=_mesh_tangents(tree.trunk)[ts])
+    leaves = level.leaves
+    if leaves is not None and tree.leaves is not None:
+        leaves = dataclasses.replace(leaves, tangents=_mesh_tangents(tree.leaves)[ls])
+    return tree.replace(trunk=trunk, leaves=leaves, wind=wind, ao=ao, lods=())

@@ -42,6 +42,7 @@ def level_report(level) -> dict:
             "barkTriangles": int(level.trunk.n_faces),
             "leafTriangles": int(level.leaves.n_faces) if level.leaves is not None else 0,
             "animated": bool(level.animated),
+            "branches": int(level.branches_kept.sum()), "leaves": int(len(level.leaf_ids)),
             "predictedErrorPx": {k: float(v) for k, v in level.errors.items()
                                  if k.endswith("_px")}}
 

@@ -1,6 +1,6 @@
 """Leaf-card thinning: one kept card per cluster, scaled up to carry the cluster's area.
 
-Clusters are cells of an axis-aligned grid over the leaves' petioles whose side is a
+Clusters are cells of an axis-aligned grid over the cards' centres whose side is a
 number of pixels at the level's switch height.  The card kept in a cell is the one of
 highest priority among the cards kept by the previous (finer) level, so a leaf that
 disappears never comes back at a coarser level and the kept leaf of a cluster is stable
@@ -59,14 +59,14 @@ def leaf_priority(twig_width_px: np.ndarray, rng: np.random.Generator) -> np.nda
     return rank
 
 
-def thin_leaves(petiole: np.ndarray, area: np.ndarray, rank: np.ndarray, candidates: np.ndarray,
+def thin_leaves(centre: np.ndarray, area: np.ndarray, rank: np.ndarray, candidates: np.ndarray,
                 drawable: np.ndarray, cell: float, origin: np.ndarray):
     """Pick one card per grid cell and the scale that keeps the cell's leaf area.
 
     Parameters
     ----------
-    petiole : (L, 3) float
-        Petiole point of each leaf.
+    centre : (L, 3) float
+        Centre of each card (its vertices' mean).
     area : (L,) float
         Card area.
     rank : (L,) int
@@ -91,7 +91,7 @@ def thin_leaves(petiole: np.ndarray, area: np.ndarray, rank: np.ndarray, candida
     scale = np.ones(n)
     if cell <= 0 or n == 0:
         return candidates.copy(), scale
-    ijk = np.floor((np.asarray(petiole, np.float64) - origin) / cell).astype(np.int64)
+    ijk = np.floor((np.asarray(centre, np.float64) - origin) / cell).astype(np.int64)
     _, cell_of = np.unique(ijk, axis=0, return_inverse=True)
     cell_of = cell_of.reshape(-1)
     n_cells = int(cell_of.max()) + 1

@@ -18,7 +18,8 @@ import numpy as np
 
 from ..wind.params import WindParams, params_to_toml
 
-__all__ = ["KEYS", "keys_help", "ViewerState", "apply_key", "run_window", "save_params"]
+__all__ = ["KEYS", "keys_help", "ViewerState", "apply_key", "run_window", "save_params",
+           "screen_pixels", "shown_level", "lod_label"]
 
 #: key -> description, in the order they are printed.
 KEYS = {
@@ -33,6 +34,7 @@ KEYS = {
     "c": "wind path: compute pass / vertex shader",
     "t": "translucency on / off",
     "h": "shadows on / off",
+    "k": "level of detail: freeze the next level / back to the one the distance selects",
     "space": "pause / resume time",
     "r": "reset the parameters to the file's",
     "s": "save the parameters as TOML ([wind] table, the schema of build --config)",
@@ -58,6 +60,9 @@ class ViewerState:
     translucency: bool = True
     shadows: bool = True
     paused: bool = False
+    lods: int = 0                 # levels in the file's MSFT_lod chain (0: none)
+    frozen: int | None = None     # level held by the k key (None: chosen by distance)
+    shown: int = 0                # level drawn in the last frame
     quit: bool = False
     save: bool = False
     messages: list = field(default_factory=list)
@@ -101,6 +106,11 @@ def apply_key(state: ViewerState, key: str) -> ViewerState:
         state.translucency = not state.translucency
     elif lower == "h":
         state.shadows = not state.shadows
+    elif lower == "k":
+        if state.lods > 1:
+            state.frozen = 0 if state.frozen is None else state.frozen + 1
+            if state.frozen >= state.lods:
+                state.frozen = None
     elif lower == "space":
         state.paused = not state.paused
     elif lower == "r":
@@ -118,6 +128,29 @@ def apply_key(state: ViewerState, key: str) -> ViewerState:
     return state
 
 
+def screen_pixels(scene, camera, viewport_height: int) -> float:
+    """Height of the tree on screen, pixels, seen by ``camera`` in a viewport that tall."""
+    return float(scene.height * viewport_height
+                 / (2.0 * camera.distance * math.tan(math.radians(camera.fov) / 2)))
+
+
+def shown_level(scene, state: ViewerState, camera, viewport_height: int) -> int:
+    """The level to draw: the frozen one, else the one the camera distance selects."""
+    if not scene.lods:
+        return 0
+    if state.frozen is not None:
+        return min(state.frozen, len(scene.lods) - 1)
+    return scene.select_level(screen_pixels(scene, camera, viewport_height))
+
+
+def lod_label(scene, state: ViewerState, level: int, camera, viewport_height: int) -> str:
+    """The on-screen label: level, how it was chosen, triangles and the tree's height."""
+    tris = sum(len(p.indices) // 3 for p in scene.level(level).primitives)
+    how = "frozen (k)" if state.frozen is not None else "auto"
+    px = screen_pixels(scene, camera, viewport_height)
+    return f"LOD {level}/{max(len(scene.lods), 1) - 1} {how}  {tris} tris  tree {px:.0f} px"
+
+
 def describe(state: ViewerState) -> str:
     p = state.params
     amp = ", ".join(f"{a:.4g}" for a in p.amplitude)
@@ -125,7 +158,9 @@ def describe(state: ViewerState) -> str:
             f"(level {state.level + 1} selected), gust {p.gust:.2g}, flutter {p.flutter:.2g}, "
             f"leaf turn {p.leaf_turn:.2g}; wind {'on' if state.wind else 'off'} "
             f"({state.wind_path}), translucency {'on' if state.translucency else 'off'}, "
-            f"shadows {'on' if state.shadows else 'off'}")
+            f"shadows {'on' if state.shadows else 'off'}"
+            + ("" if state.lods < 2 else
+               f", LOD {'auto' if state.frozen is None else state.frozen}"))
 
 
 def save_params(params: WindParams, path) -> Path:
@@ -156,12 +191,27 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
     context = canvas.get_context("wgpu")
     fmt = context.get_preferred_format(device.adapter)
     context.configure(device=device, format=fmt)
-    renderer = Renderer(scene, options, device=device, output_format=fmt)
+    from .overlay import Label
+
+    renderers = {}
+
+    def renderer_for(level):
+        if level not in renderers:
+            r = Renderer(scene.level(level), options, device=device, output_format=fmt)
+            if renderers:  # a level made later takes the window's current settings
+                r.set_options(wind=state.wind, wind_path=state.wind_path,
+                              translucency=state.translucency, shadows=state.shadows)
+                r.set_params(state.params.to_extension())
+            renderers[level] = r
+        return renderers[level]
+
+    renderer = renderer_for(0)
+    label = Label(device, fmt)
     base = WindParams.from_extension(scene.wind.params) if scene.wind else WindParams().resolved(
         scene.height)
     state = ViewerState(params=base, original=base, wind=options.wind,
                         wind_path=options.wind_path, translucency=options.translucency,
-                        shadows=options.shadows)
+                        shadows=options.shadows, lods=len(scene.lods))
     cam = renderer.camera
     clock = {"t": options.time, "last": time.perf_counter(), "frames": 0}
     drag = {"pos": None, "button": 0, "shift": False}
@@ -174,9 +224,10 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
         for m in state.messages:
             echo(m)
         state.messages.clear()
-        renderer.set_options(wind=state.wind, wind_path=state.wind_path,
-                             translucency=state.translucency, shadows=state.shadows)
-        renderer.set_params(state.params.to_extension())
+        for r in renderers.values():
+            r.set_options(wind=state.wind, wind_path=state.wind_path,
+                          translucency=state.translucency, shadows=state.shadows)
+            r.set_params(state.params.to_extension())
         if state.quit:
             canvas.close()
 
@@ -187,7 +238,8 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
 
     def on_up(event):
         drag["pos"] = None
-        renderer.invalidate_exposure()
+        for r in renderers.values():
+            r.invalidate_exposure()
 
     def on_move(event):
         if drag["pos"] is None:
@@ -209,7 +261,8 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
 
     def on_wheel(event):
         cam.distance *= math.exp(event["dy"] * 0.001)
-        renderer.invalidate_exposure()
+        for r in renderers.values():
+            r.invalidate_exposure()
 
     canvas.add_event_handler(on_key, "key_down")
     canvas.add_event_handler(on_down, "pointer_down")
@@ -223,10 +276,21 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
             clock["t"] += now - clock["last"]
         clock["last"] = now
         w, h = canvas.get_physical_size()
+        level = shown_level(scene, state, cam, int(h))
+        renderer = renderer_for(level)
+        state.shown = level
         if w >= 8 and h >= 8 and (w, h) != renderer.size:
             renderer.set_options(width=int(w), height=int(h))
         tex = context.get_current_texture()
-        renderer.encode_frame(tex.create_view(), camera=cam, time=clock["t"])
+        view = tex.create_view()
+        renderer.encode_frame(view, camera=cam, time=clock["t"])
+        if scene.lods:
+            label.set_text(lod_label(scene, state, level, cam, int(h)))
+            enc = device.create_command_encoder()
+            label.encode(enc, view, (int(w), int(h)))
+            device.queue.submit([enc.finish()])
+        if hasattr(canvas, "set_title") and scene.lods and clock["frames"] % 30 == 0:
+            canvas.set_title(f"{title} - {label.text}")
         clock["frames"] += 1
         if max_frames is not None and clock["frames"] >= max_frames:
             canvas.close()
@@ -235,4 +299,4 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
     echo(f"view: {title}\n{keys_help()}")
     if canvas_class is RenderCanvas:
         loop.run()
-    return canvas, renderer, state
+    return canvas, renderers[0], state

@@ -81,8 +81,10 @@ def _closest_on_triangles(a, b, c, p):
     return np.nan_to_num(bary)
 
 
-def _nearest_surface(pos0, faces0, points, k=24):
-    """(corner vertex indices (n, 3), barycentric (n, 3)) of the nearest LOD-0 surface point."""
+def _nearest_surface(pos0, faces0, points, face_branch, point_branch, k=48):
+    """(corner vertex indices (n, 3), barycentric (n, 3)) of the nearest LOD-0 surface point
+    on the point's own branch (segment): where a child's base ring touches its parent, the
+    parent's surface is as near, but the vertex came from the child."""
     from scipy.spatial import cKDTree
 
     tri = pos0[faces0]
@@ -95,6 +97,7 @@ def _nearest_surface(pos0, faces0, points, k=24):
         bary = _closest_on_triangles(tri[f, 0], tri[f, 1], tri[f, 2], points)
         q = np.einsum("nk,nkj->nj", bary, tri[f])
         d = np.linalg.norm(q - points, axis=1)
+        d[face_branch[f] != point_branch] = np.inf
         better = d < best_d
         best_d[better], best_f[better], best_b[better] = d[better], f[better], bary[better]
     return faces0[best_f], best_b
@@ -113,6 +116,8 @@ def test_lod_vertices_move_like_lod0_surface(demo):
     params = dataclasses.replace(WindParams.from_extension(wd.params), strength=2.0)
     lod0 = scene.lods[0]
     faces0 = lod0[0].indices.reshape(-1, 3).astype(np.int64)
+    vb = tree.branches.vertex_branch
+    face_branch = vb[faces0[:, 0]]
     for t in (0.0, 2.7, 11.3):
         b0, l0 = _oracle(lod0, tree, params, t)
         d0 = b0 - lod0[0].positions
@@ -121,7 +126,8 @@ def test_lod_vertices_move_like_lod0_surface(demo):
         for k, level in enumerate(scene.lods[1:], start=1):
             bk, lk = _oracle(level, tree, params, t)
             corners, bary = _nearest_surface(lod0[0].positions.astype(np.float64), faces0,
-                                             level[0].positions.astype(np.float64))
+                                             level[0].positions.astype(np.float64), face_branch,
+                                             vb[tree.lods[k].trunk_source])
             expect = np.einsum("nk,nkj->nj", bary, d0[corners])
             err = np.linalg.norm(bk - level[0].positions - expect, axis=1)
             assert err.max() <= 0.01 * amplitude, (k, t, err.max() / amplitude)

@@ -90,3 +90,55 @@ def test_metrics_score_the_truth_itself_perfectly(eztree_built):
                                     truth)
     assert res2["parent_right"] == res["n_logical"] - 1
     assert res2["wrong_parent"] == [int(logical[found_first[kid]])]
+
+
+#: Targets of issue 7, on every preset and seed.
+PARENT_MIN, LEAF_MIN, TEAR_MAX = 0.995, 0.99, 1e-3
+
+
+def test_hierarchy_leaves_and_joints_hold_on_every_preset_and_seed(eztree_built):
+    """Parent right >= 99.5 %, leaves on the right branch >= 99 %, and no child's base more
+    than 0.1 % of the tree height from its true parent's surface at wind strength 3."""
+    failed = []
+    for name, (_, tree, truth, _) in eztree_built.items():
+        h = metrics.hierarchy_scores(tree, truth)
+        lf = metrics.leaf_scores(tree, truth)
+        gap = metrics.true_tear_gaps(tree, truth, strength=3.0)
+        assert h["impure"] == 0 and h["missing"] == 0, (name, h)
+        assert lf["n_leaves"] > 0, name
+        if h["parent_frac"] < PARENT_MIN or lf["leaf_frac"] < LEAF_MIN or gap.max() > TEAR_MAX:
+            failed.append((name, h["parent_frac"], lf["leaf_frac"], float(gap.max()),
+                           h["wrong_parent"][:5]))
+    assert not failed, failed
+
+
+def test_own_tear_check_agrees_with_the_truth(eztree_built):
+    """`vegbake check`'s gap (against the parent vegbake chose) tracks the true one."""
+    for name in ("oak_large_s23399", "pine_small_s11744", "bush_1_s45590"):
+        _, tree, truth, _ = eztree_built[name]
+        own, _, _ = metrics.own_tear_gaps(tree)
+        true = metrics.true_tear_gaps(tree, truth)
+        assert own.max() < TEAR_MAX and true.max() < TEAR_MAX, name
+        assert own.max() == pytest.approx(true.max(), abs=2e-4), name
+
+
+def test_a_wrong_parent_shows_as_a_tear(eztree_built):
+    """The tear metric can fail: hang one twig from the stem and its true gap jumps."""
+    import dataclasses
+
+    from vegbake.wind.stage import WindOptions, wind
+    from vegbake.pipeline import Context
+
+    _, tree, truth, _ = eztree_built["aspen_medium_s18020"]
+    br = tree.branches
+    twigs = np.nonzero(br.level == 2)[0]
+    kid = int(twigs[np.argmax(br.attach_s[twigs])])  # far out on its parent: it sways most
+    par = br.parent.copy()
+    par[kid] = 0
+    bad = tree.replace(branches=dataclasses.replace(br, parent=par, level=np.where(
+        np.arange(br.n_branches) == kid, 1, br.level)), wind=None)
+    bad = wind(bad, WindOptions(noise_size=32), Context(verbosity=0))
+    gap = metrics.true_tear_gaps(bad, truth)
+    assert gap.max() > 10 * TEAR_MAX
+    assert metrics.hierarchy_scores(bad, truth)["parent_right"] < \
+        metrics.hierarchy_scores(tree, truth)["parent_right"]

@@ -37,13 +37,19 @@ def test_weights_linear_normalised_and_propagated():
     assert w.weights[stem, 0].max() == 1.0
     assert w.weights[vb == 1, 1].max() == 1.0
     np.testing.assert_array_equal(np.round(w.weights * 65535) / 65535, w.weights.astype(np.float64))
-    # a child's vertices all carry the parent's weight at the attachment point
+    # a child's vertices all carry the parent's weight at the attachment point, matched to
+    # the parent's rendered surface between two rings: within a ring spacing's chord for
+    # the default bend, exact for bend 1
     a = w.weights[vb == 1, 0]
-    assert np.ptp(a) == 0 and a[0] == pytest.approx(b.attach_s[1] / b.length[0], abs=Q)
+    assert np.ptp(a) == 0 and a[0] == pytest.approx(b.attach_s[1] / b.length[0], abs=0.02)
+    lin = wind(t.replace(wind=None), WindOptions(noise_size=64, params=WindParams(
+        bend=(1.0, 1.0, 1.0, 1.0))), Context(verbosity=0)).wind
+    assert lin.weights[vb == 1, 0][0] == pytest.approx(b.attach_s[1] / b.length[0], abs=Q)
     # the twig (level 2) carries level-0 and level-1 weights of its attachment point
     tw = w.weights[vb == 3]
     assert np.ptp(tw[:, 0]) == 0 and np.ptp(tw[:, 1]) == 0
-    assert tw[0, 1] == pytest.approx(b.attach_s[3] / b.length[1], abs=Q)
+    assert tw[0, 1] == pytest.approx(b.attach_s[3] / b.length[1], abs=0.02)
+    assert lin.weights[vb == 3][0, 1] == pytest.approx(b.attach_s[3] / b.length[1], abs=Q)
     # weights past the vertex's own level are 0, rows -1
     assert np.all(w.weights[stem, 1:] == 0) and np.all(w.rows[stem, 1:] == -1)
 
@@ -218,33 +224,18 @@ def test_params_toml_round_trip_and_errors(tmp_path):
 
 
 def test_no_tearing_on_an_example_tree(tmp_path):
-    """Every child's base ring moves with the parent's skeleton point it attaches to."""
+    """Every child's base ring moves with the rendered surface of its parent."""
+    from vegbake import metrics
     from vegbake.examples import generate
-    from vegbake.wind.weights import branch_point_weights, chains, data_rows, vertex_weights
 
     ex = generate("demo", seed=0)
     ctx = Context(verbosity=0)
     t = wind(hierarchy(ex.to_tree(), HierarchyOptions(), ctx), WindOptions(noise_size=64), ctx)
-    b, w = t.branches, t.wind
-    root, offset, chain_length = chains(b)
-    row_of_branch, _ = data_rows(b, root)
-    _, _, level_length, att, brow = vertex_weights(b, root, offset, chain_length, row_of_branch)
-    kids = np.nonzero(b.parent >= 0)[0]
-    pw, pr = branch_point_weights(b, b.parent[kids], b.attach_s[kids], offset, att, brow,
-                                  level_length)
-    noise = animate.decode_noise(w.noise)
-    p = _params(t, strength=2.0)
-    vb = b.vertex_branch
-    base_v = np.nonzero(b.vertex_s < 1e-9)[0]
-    first_base = np.full(b.n_branches, -1)
-    first_base[vb[base_v][::-1]] = base_v[::-1]
-    assert (first_base[kids] >= 0).all()
-    worst = 0.0
-    for time in (0.0, 3.3, 17.9):
-        child = animate.branch_displacement(w.weights[first_base[kids]], w.rows[first_base[kids]],
-                                            w.packed, noise, p, time, w.levels)
-        parent = animate.branch_displacement(pw, pr, w.packed, noise, p, time, w.levels)
-        worst = max(worst, float(np.linalg.norm(child - parent, axis=1).max()))
-        moved = float(np.linalg.norm(parent, axis=1).max())
-        assert moved > 1e-3 * t.height  # the test means something: the tree moves
-    assert worst < 1e-6 * t.height, worst
+    gap, where, when = metrics.own_tear_gaps(t, strength=2.0, times=(0.0, 3.3, 17.9))
+    assert (t.branches.parent >= 0).sum() > 10
+    moved = metrics.skeleton_stretch(t, strength=2.0, times=(3.3,))  # the tree moves
+    p = metrics.oracle_params(t, 2.0)
+    d = animate.branch_displacement(t.wind.weights, t.wind.rows, t.wind.packed,
+                                    animate.decode_noise(t.wind.noise), p, 3.3, t.wind.levels)
+    assert np.linalg.norm(d, axis=1).max() > 1e-3 * t.height and moved[0].max() > 0
+    assert gap.max() < 2e-5, (gap.max(), where[np.argmax(gap)], when[np.argmax(gap)])

@@ -31,7 +31,7 @@ from .wind.params import WindParams
 from .wind.weights import branch_point_weights, chains, data_rows, vertex_weights
 
 __all__ = ["GroundTruth", "logical_branches", "match_branches", "hierarchy_scores",
-           "leaf_scores", "true_tear_gaps", "true_stretch", "own_tear_gaps", "skeleton_stretch",
+           "leaf_scores", "true_tear_gaps", "true_stretch", "own_tear_gaps", "skeleton_stretch", "surface_displacement",
            "oracle_params", "CHECK_TIMES"]
 
 #: Times (seconds) at which the wind metrics sample the oracle.
@@ -227,13 +227,25 @@ def leaf_scores(tree: Tree, truth: GroundTruth) -> dict:
 
 
 def oracle_params(tree: Tree, strength: float = 3.0, params: WindParams | None = None):
-    """Resolved wind parameters at ``strength`` for the oracle."""
+    """Wind parameters for the oracle at ``strength``.
+
+    Parameters
+    ----------
+    tree : Tree
+        With wind data: its extension parameters (amplitudes, level lengths) are the base.
+    strength : float
+    params : WindParams, optional
+        Artist parameters to use instead of the tree's (resolved for its height and level
+        lengths).
+    """
     import dataclasses
 
-    p = params if params is not None else WindParams()
-    baked = tree.wind.params.get("levelLength") if tree.wind is not None else None
-    return dataclasses.replace(p, strength=float(strength)).resolved(tree.height,
-                                                                    level_length=baked)
+    ext = tree.wind.params
+    if params is None:
+        base = WindParams.from_extension(ext)
+    else:
+        base = params.resolved(tree.height, level_length=ext.get("levelLength"))
+    return dataclasses.replace(base, strength=float(strength))
 
 
 def _displace(tree: Tree, weights, rows, params: WindParams, t: float):
@@ -311,8 +323,53 @@ def _chain_tables(tree: Tree):
     br = tree.branches
     root, offset, chain_length = chains(br)
     row_of_branch, _ = data_rows(br, root)
-    _, _, level_length, att, brow = vertex_weights(br, root, offset, chain_length, row_of_branch)
+    bend = (tree.wind.params or {}).get("bend") if tree.wind is not None else None
+    _, _, level_length, att, brow = vertex_weights(br, root, offset, chain_length, row_of_branch,
+                                                   bend)
     return offset, att, brow, level_length
+
+
+def surface_displacement(tree: Tree, disp, branch, s):
+    """Displacement of each branch's rendered surface at arc lengths ``s`` (no truth needed).
+
+    Trunk vertices are grouped by the skeleton point nearest them along the branch (the
+    rings, for generator tubes); the surface between two groups moves as the blend of their
+    mean displacements, which is what the GPU draws.
+
+    Parameters
+    ----------
+    disp : (n_trunk, 3) float
+        Displacement of every trunk vertex.
+    branch : (m,) int
+    s : (m,) float
+
+    Returns
+    -------
+    (m, 3) float64
+    """
+    br = tree.branches
+    b, k = br.skeleton_s.shape
+    vb = br.vertex_branch
+    sk = br.skeleton_s
+    # nearest skeleton point of each vertex
+    hi = np.clip((sk[vb] < br.vertex_s[:, None]).sum(axis=1), 1, k - 1)
+    lo = hi - 1
+    near = np.where(np.abs(sk[vb, hi] - br.vertex_s) < np.abs(br.vertex_s - sk[vb, lo]), hi, lo)
+    grp = vb * k + near
+    cnt = np.bincount(grp, minlength=b * k)
+    mean = np.stack([np.bincount(grp, weights=disp[:, i], minlength=b * k) for i in range(3)],
+                    axis=-1) / np.maximum(cnt, 1)[:, None]
+    # empty groups (padding, bins without a vertex): the nearest filled one before them
+    idx = np.where(cnt.reshape(b, k) > 0, np.arange(k)[None, :], -1)
+    fill = np.maximum.accumulate(idx, axis=1)
+    first = np.argmax(cnt.reshape(b, k) > 0, axis=1)
+    fill = np.where(fill >= 0, fill, first[:, None])
+    mean = mean.reshape(b, k, 3)[np.arange(b)[:, None], fill]
+    q_hi = np.clip((sk[branch] < s[:, None]).sum(axis=1), 1, k - 1)
+    s_lo, s_hi = sk[branch, q_hi - 1], sk[branch, q_hi]
+    f = np.where(s_hi - s_lo > 1e-12, np.clip((s - s_lo) / np.maximum(s_hi - s_lo, 1e-12), 0, 1),
+                 0.0)
+    return (1 - f)[:, None] * mean[branch, q_hi - 1] + f[:, None] * mean[branch, q_hi]
 
 
 def own_tear_gaps(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
@@ -320,7 +377,8 @@ def own_tear_gaps(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
     """Worst gap of each branch's base ring from the parent vegbake chose (no truth needed).
 
     The base ring is the branch's vertices within 2 % of its length (at least one radius)
-    of its base; the parent's point is the one at ``attach_s`` on the parent's skeleton.
+    of its base; the parent's point is its rendered surface at ``attach_s``
+    (:func:`surface_displacement`).
 
     Returns
     -------
@@ -335,7 +393,6 @@ def own_tear_gaps(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
     w = tree.wind
     p = oracle_params(tree, strength, params)
     h = max(tree.height, 1e-12)
-    offset, att, brow, level_length = _chain_tables(tree)
     kids = np.nonzero(br.parent >= 0)[0]
     gap = np.zeros(br.n_branches)
     where = br.base.copy()
@@ -348,14 +405,12 @@ def own_tear_gaps(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
     band = np.maximum(0.02 * br.length, br.radius)
     base_v = np.nonzero(br.vertex_s <= smin[vb] + band[vb])[0]
     base_v = base_v[br.parent[vb[base_v]] >= 0]
-    pw, pr = branch_point_weights(br, br.parent[kids], br.attach_s[kids], offset, att, brow,
-                                  level_length)
     slot = np.full(br.n_branches, -1, np.int64)
     slot[kids] = np.arange(len(kids))
     for t in times:
-        dv = _displace(tree, w.weights[base_v], w.rows[base_v], p, t)
-        dp = _displace(tree, pw, pr, p, t)
-        g = np.linalg.norm(dv - dp[slot[vb[base_v]]], axis=1) / h
+        d = _displace(tree, w.weights, w.rows, p, t)
+        dp = surface_displacement(tree, d, br.parent[kids], br.attach_s[kids])
+        g = np.linalg.norm(d[base_v] - dp[slot[vb[base_v]]], axis=1) / h
         worst = np.zeros(br.n_branches)
         arg = np.full(br.n_branches, -1, np.int64)
         order = np.lexsort((g, vb[base_v]))

@@ -151,8 +151,11 @@ class Capsules:
         ----------
         signed : bool
             False: the nearest surface from either side, ``|distance to the axis - radius|``.
-            True: ``distance to the axis - radius`` (negative inside), the smallest wins, so
-            a point inside a capsule goes to the capsule it is deepest in.
+            True: a point inside capsules goes to the one it is relatively deepest in
+            (smallest distance to the axis over the radius: a petiole on a twig's axis goes
+            to the twig, not to the thick branch the twig's base is embedded in); a point
+            outside every capsule to the nearest surface.  The returned clearance is
+            ``distance to the axis - radius`` (negative inside).
 
         Returns
         -------
@@ -165,7 +168,11 @@ class Capsules:
         """
         seg, dist, t, radius = self.candidates(points, k, spacing)
         clear = dist - radius if signed else np.abs(dist - radius)
-        j = np.argmin(clear, axis=1)  # first minimum: stable
+        if signed:
+            score = np.where(clear < 0, dist / np.maximum(radius, 1e-30) - 1.0, clear)
+        else:
+            score = clear
+        j = np.argmin(score, axis=1)  # first minimum: stable
         rows = np.arange(len(seg))
         s = seg[rows, j]
         tt = t[rows, j]

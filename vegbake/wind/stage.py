@@ -81,7 +81,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
     root, offset, chain_length = chains(br)
     row_of_branch, row_branch = data_rows(br, root)
     weights, rows, level_length, att, brow = vertex_weights(br, root, offset, chain_length,
-                                                       row_of_branch)
+                                                       row_of_branch, options.params.bend)
     levels = int(min(br.n_levels, MAX_LEVELS))
     # frames of each row: the chain's axis weighted like the bend (docs/wind.md)
     exponent = np.asarray(options.params.bend)[np.minimum(br.level, MAX_LEVELS - 1)] - 1.0

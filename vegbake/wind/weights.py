@@ -75,8 +75,46 @@ def data_rows(br: Branches, root: np.ndarray):
     return row_of_branch, row_branch
 
 
-def vertex_weights(br: Branches, root, offset, chain_length, row_of_branch):
+def _surface_attach_weight(br: Branches, offset, norm, bend):
+    """The parent's own-level weight at each attachment, matched to its rendered surface.
+
+    A child's base sits between two rings of its parent.  The GPU draws the parent's surface
+    there as the linear blend of the two rings' displacements, and a sway term grows as
+    ``w ** bend``; the child therefore inherits ``(lerp(w_lo ** b, w_hi ** b)) ** (1 / b)``
+    (``b`` = the default bend of the parent's level), so that its base moves exactly with
+    the surface it grows from instead of with the parent's axis (a gap of up to ~0.2 % of
+    the tree height on coarse ez-tree twigs at strength 3 otherwise).  With ``b = 1`` this
+    is the weight at the attachment itself.
+
+    Returns
+    -------
+    (b,) float64
+    """
+    par = np.maximum(br.parent, 0)
+    lv = np.minimum(br.level, MAX_LEVELS - 1)
+    b_exp = np.asarray(bend, np.float64)[lv[par]]
+    sk = br.skeleton_s[par]                                  # (b, k) ring positions
+    k = sk.shape[1]
+    a_s = br.attach_s
+    hi = np.clip((sk < a_s[:, None]).sum(axis=1), 1, k - 1)
+    rows = np.arange(len(a_s))
+    s_lo, s_hi = sk[rows, hi - 1], sk[rows, hi]
+    frac = np.clip((a_s - s_lo) / np.maximum(s_hi - s_lo, 1e-12), 0.0, 1.0)
+    frac = np.where(s_hi - s_lo > 1e-12, frac, 0.0)
+    w_lo = np.clip((offset[par] + s_lo) / norm[par], 0, 1)
+    w_hi = np.clip((offset[par] + s_hi) / norm[par], 0, 1)
+    blend = (1 - frac) * w_lo ** b_exp + frac * w_hi ** b_exp
+    return np.clip(blend, 0.0, 1.0) ** (1.0 / b_exp)
+
+
+def vertex_weights(br: Branches, root, offset, chain_length, row_of_branch, bend=None):
     """Weights and rows per trunk vertex.
+
+    Parameters
+    ----------
+    bend : sequence of 4 float, optional
+        Sway exponents per level the attachment weights are matched to
+        (:func:`_surface_attach_weight`); None: 1 (the weight at the attachment point).
 
     Returns
     -------
@@ -103,11 +141,11 @@ def vertex_weights(br: Branches, root, offset, chain_length, row_of_branch):
     par = np.maximum(br.parent, 0)
     has_parent = br.parent >= 0
     onehot = np.eye(MAX_LEVELS, dtype=bool)[lv] & own[:, None]
+    own_w = _surface_attach_weight(br, offset, norm, (1.0,) * MAX_LEVELS if bend is None else bend)
 
     # weights a vertex of branch p has at arc length s: att[p] with its own level set
     def at_parent(att):
         w = att[par].copy()
-        own_w = np.clip((offset[par] + br.attach_s) / norm[par], 0, 1)
         # a continuation keeps its parent's attachment weights (same logical branch)
         set_own = onehot[par] & (~br.continuation)[:, None]
         w = np.where(set_own, own_w[:, None], w)

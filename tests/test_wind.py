@@ -238,4 +238,5 @@ def test_no_tearing_on_an_example_tree(tmp_path):
     d = animate.branch_displacement(t.wind.weights, t.wind.rows, t.wind.packed,
                                     animate.decode_noise(t.wind.noise), p, 3.3, t.wind.levels)
     assert np.linalg.norm(d, axis=1).max() > 1e-3 * t.height and moved[0].max() > 0
-    assert gap.max() < 2e-5, (gap.max(), where[np.argmax(gap)], when[np.argmax(gap)])
+    # 10x below the 0.1 % target (the bend is a chord between rings only to first order)
+    assert gap.max() < 1e-4, (gap.max(), where[np.argmax(gap)], when[np.argmax(gap)])

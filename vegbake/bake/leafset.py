@@ -331,7 +331,7 @@ def _hl2_encoding(maps):
 
 def _assemble(*, alpha, thickness, front_normal, back_normal, front_height, back_height,
               front_albedo, back_albedo, translucency_lin, texel_mm, optics: LeafOptics,
-              options: LeafOptions, extra_params, report):
+              options: LeafOptions, extra_params, report, progress=None, done=0, total=0):
     size = alpha.shape[0]
     mask = alpha
     inside = mask > 0.5
@@ -354,6 +354,9 @@ def _assemble(*, alpha, thickness, front_normal, back_normal, front_height, back
                                       report=rep)
             rep["total_s"] = time.perf_counter() - t0
             times[f"{side}_{wl:g}nm"] = rep
+            done += 1
+            if progress is not None:
+                progress(done, total)
     main = 1 if options.rgb else 0
     scale, bias = _hl2_encoding(list(hl2.values()))
 
@@ -462,7 +465,7 @@ def procedural_hl2_inputs(size: int = 512, seed: int = 0, options: LeafOptions =
 
 
 def make_leaf_bake(size: int = 512, seed: int = 0, options: LeafOptions = LeafOptions(), *,
-                   report=None) -> LeafBake:
+                   report=None, progress=None) -> LeafBake:
     """A procedural leaf texture set and its HL2 bake.
 
     Parameters
@@ -474,6 +477,9 @@ def make_leaf_bake(size: int = 512, seed: int = 0, options: LeafOptions = LeafOp
     options : LeafOptions, optional
     report : dict, optional
         Filled with stage times (s).
+    progress : callable, optional
+        ``progress(done, total)`` after each step (optics, maps, one HL2 bake per side and
+        wavelength, assembly): a live bar with ETA (``Context.step``).
 
     Returns
     -------
@@ -481,23 +487,33 @@ def make_leaf_bake(size: int = 512, seed: int = 0, options: LeafOptions = LeafOp
     """
     t0 = time.perf_counter()
     optics = _optics_for(options)
+    total = 3 + 2 * len(optics.wavelengths)
+
+    def step(done):
+        if progress is not None:
+            progress(done, total)
+
+    step(0)
     b = optics.biochemistry
     vein_optics = leaf_optics(replace(b, cab=b.cab / 3.0, car=b.car / 2.0),
                               wavelengths=optics.wavelengths[:1],
                               reference_thickness=options.reference_thickness)
     t1 = time.perf_counter()
+    step(1)
     maps = procedural_leaf_maps(size, seed, extent_mm=options.extent_mm, optics=optics,
                                 vein_optics=vein_optics)
     tex = maps["texel_mm"]
     fn = normals_from_height(maps["front_height"], tex)
     bn = normals_from_height(maps["back_height"], tex)
     t2 = time.perf_counter()
+    step(2)
     bake = _assemble(alpha=maps["alpha"], thickness=maps["thickness"], front_normal=fn, back_normal=bn,
                      front_height=maps["front_height"], back_height=maps["back_height"],
                      front_albedo=maps["front_reflectance"], back_albedo=maps["back_reflectance"],
                      translucency_lin=maps["transmittance"], texel_mm=tex, optics=optics,
                      options=options, extra_params={"procedural": True, "seed": int(seed)},
-                     report=report)
+                     report=report, progress=progress, done=2, total=total)
+    step(total)
     if report is not None:
         report.update({"optics_s": t1 - t0, "maps_s": t2 - t1,
                        "bake_s": time.perf_counter() - t2, "total_s": time.perf_counter() - t0})

@@ -49,7 +49,8 @@ def leaf_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
     if options.leaf_dir:
         leaf = read_leaf_bake(options.leaf_dir)
     else:
-        leaf = make_leaf_bake(size=options.leaf_size, seed=ctx.seed)
+        leaf = make_leaf_bake(size=options.leaf_size, seed=ctx.seed,
+                              progress=lambda done, total: ctx.step("leaf", done, total))
     ctx.counts["leaf_texture_size"] = int(leaf.size)
     return tree.replace(leaf=leaf)
 

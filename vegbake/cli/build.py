@@ -49,9 +49,12 @@ def export_tree(tree, out: Path, fmt: str, ctx, *, compact: bool = False) -> dic
     from ..io.gltf_write import write_glb_bytes, write_gltf_files
 
     t0 = time.perf_counter()
+    ctx.step("export", 0, 2)  # encode (PNG maps, accessors), then write
     files = ({out: write_glb_bytes(tree, compact=compact)} if fmt == "glb"
              else write_gltf_files(tree, out, compact=compact))
+    ctx.step("export", 1, 2)
     atomic_write_files(files)  # all files or none (.gltf + .bin), interrupts leave nothing
+    ctx.step("export", 2, 2)
     ctx.times["export"] = time.perf_counter() - t0
     return {str(p): len(d) for p, d in files.items()}
 

@@ -38,7 +38,9 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
                                fix="check the --trunk object")
     lo, hi = pos.min(axis=0), pos.max(axis=0)
     size = float(np.linalg.norm(hi - lo)) or 1.0
+    ctx.step("hierarchy", 0, 4)  # a live bar with ETA over weld, components, skeleton, links
     wid = weld(pos, options.weld_tolerance * size)
+    ctx.step("hierarchy", 1, 4)
     n_w = int(wid.max()) + 1
     first = np.full(n_w, -1, np.int64)
     first[wid[::-1]] = np.arange(len(wid))[::-1]
@@ -47,13 +49,16 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
     n_comp, comp = components(wid, trunk.faces)
     comp_w = comp[first]
     graph = edge_graph(wid, trunk.faces, pos)
+    ctx.step("hierarchy", 2, 4)
     ctx.log("segment", f"{n_comp} branches ({len(pos) - n_w} seam vertices welded)", level=2)
     if n_comp == 1 and len(trunk.faces) >= SINGLE_SEGMENT_FACES:
         ctx.warn("segment", f"the trunk of {tree.source} is one connected segment: wind needs each "
                             "branch as a separate triangle segment (paper 5.1.1), so the whole tree "
                             "sways as one branch; export branches as separate parts")
     sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp)
+    ctx.step("hierarchy", 3, 4)
     link = order_and_link(sk, float(lo[1]), size, options)
+    ctx.step("hierarchy", 4, 4)
     if link["orphans"]:
         ctx.warn("hierarchy", "twig touches no other branch; attached to the nearest (it sways "
                  "with that branch; if that is wrong, export the twig so its base sits inside "

@@ -72,6 +72,12 @@ def main():
                 f"(the paper: {f['wind_evaluations_per_vertex_per_frame']['paper']}). The compute pass itself: "
                 f"{1000 * r['animation_pass_seconds_median']:.0f} ms. No GPU machine was lent to this task, so "
                 "there are no hardware FPS figures yet.", ""]
+    bb = load("batch.json")
+    if bb:
+        from bench_batch import markdown as batch_markdown
+
+        out += ["## Many trees: `vegbake batch` on Dask (bench/bench_batch.py)", "",
+                batch_markdown(bb)]
     (ROOT / "docs" / "bench.md").write_text("\n".join(out) + "\n")
     print("wrote docs/bench.md")
 

@@ -27,11 +27,11 @@ def report(tmp_path_factory):
                            str(ref), str(d), *COMMANDS], capture_output=True, text=True,
                           timeout=300, cwd=ROOT)
     assert proc.stdout.strip(), proc.stderr[-3000:]
-    return json.loads(proc.stdout), proc
+    return json.loads(proc.stdout), proc, d
 
 
 def test_js_wind_equals_oracle_on_the_original(report):
-    rep, _ = report
+    rep, *_ = report
     orig = rep["original"]
     assert orig["failures"] == []
     for name in ("bark", "leaves"):
@@ -42,7 +42,7 @@ def test_js_wind_equals_oracle_on_the_original(report):
 
 @pytest.mark.parametrize("command", COMMANDS)
 def test_transform_keeps_the_wind(report, command):
-    rep, proc = report
+    rep, proc, _ = report
     r = rep[command]
     assert r["failures"] == [], (r, proc.stderr[-2000:])
     assert r["windExtension"] and r["branchTexture"] and r["noiseTexture"]
@@ -54,9 +54,56 @@ def test_transform_keeps_the_wind(report, command):
 
 
 def test_quantize_moves_the_pivot_with_position(report):
-    rep, _ = report
+    rep, *_ = report
     for command in ("quantize", "meshopt"):
         space = rep[command]["windSpace"]
         assert space is not None and abs(space[0] - 1) > 0.1   # POSITION really moved
     assert rep["copy"]["windSpace"] is None
     assert rep["meshopt"]["bytes"] < rep["copy"]["bytes"]   # the geometry really was compressed
+
+
+@pytest.mark.parametrize("command", ["quantize", "meshopt", "optimize"])
+def test_viewer_reads_quantized_and_meshopt_files(report, command):
+    """vegbake's own reader (viewer) decodes KHR_mesh_quantization / EXT_meshopt_compression
+    through vegbake/io/gltf_data.py, honours windSpace, and animates like the original."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    _, _, d = report
+    orig = oracle(d / "small.glb")
+    got = oracle(d / f"{command}.glb")
+    h = orig["height"]
+    for name in ("bark", "leaves"):
+        o, g = orig[name], got[name]
+        tree = cKDTree(o["rest"])
+        dist, idx = tree.query(g["rest"], k=4)
+        # among the 4 nearest originals, the one with the same rows
+        same = (o["rows"][idx] == g["rows"][:, None, :]).all(axis=2)
+        assert same.any(axis=1).all()
+        j = idx[np.arange(len(idx)), same.argmax(axis=1)]
+        assert np.linalg.norm(g["rest"] - o["rest"][j], axis=1).max() <= 1e-4 * h
+        for a, b in zip(g["anim"], o["anim"]):
+            assert np.linalg.norm(a - b[j], axis=1).max() <= TOLERANCE * h, (command, name)
+
+
+def test_viewer_refuses_unknown_required_extensions_in_one_line(report, tmp_path):
+    import struct
+
+    from vegbake.errors import VegbakeError
+    from vegbake.viewer.gltf import load_scene
+
+    _, _, d = report
+    data = (d / "meshopt.glb").read_bytes()
+    jlen = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20:20 + jlen])
+    doc.setdefault("extensionsRequired", []).append("KHR_draco_mesh_compression")
+    js = json.dumps(doc).encode()
+    js += b" " * (-len(js) % 4)
+    rest = data[20 + jlen:]
+    out = tmp_path / "draco.glb"
+    out.write_bytes(struct.pack("<4sII", b"glTF", 2, 20 + len(js) + len(rest))
+                    + struct.pack("<I4s", len(js), b"JSON") + js + rest)
+    with pytest.raises(VegbakeError) as exc:
+        load_scene(out)
+    line = exc.value.one_line()
+    assert "KHR_draco_mesh_compression" in line and "\n" not in line

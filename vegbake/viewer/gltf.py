@@ -16,12 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..io.gltf_data import GEOMETRY_EXTENSIONS, GltfData, normalized_to_float
 
 __all__ = ["Material", "Primitive", "WindExtension", "Scene", "load_scene", "decode_image"]
 
-_COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32,
-              5126: np.float32}
-_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 
 
 @dataclass
@@ -174,47 +172,23 @@ class _Reader:
         except Exception as exc:
             raise InputError(f"not a readable glTF ({exc})", stage="viewer", path=str(path),
                              fix="pass a .glb written by `vegbake build`") from None
-        self.blob = self.g.binary_blob() if path.suffix.lower() == ".glb" else None
-        self._buffers = {}
-
-    def buffer(self, index: int) -> bytes:
-        if index in self._buffers:
-            return self._buffers[index]
-        buf = self.g.buffers[index]
-        if buf.uri is None:
-            data = self.blob
-        elif buf.uri.startswith("data:"):
-            data = base64.b64decode(buf.uri.split(",", 1)[1])
-        else:
-            data = (self.path.parent / buf.uri).read_bytes()
-        self._buffers[index] = data
-        return data
+        # bytes through the conforming reader (vegbake/io/gltf_data.py): sparse accessors,
+        # KHR_mesh_quantization, EXT_meshopt_compression, bounds checks, one-line errors
+        self.data = GltfData.open(path, stage="viewer")
+        self.data.refuse_required(GEOMETRY_EXTENSIONS + ("KHR_materials_*", "KHR_texture_transform",
+                                                         "VEGBAKE_*"))
 
     def view_bytes(self, index: int) -> bytes:
-        bv = self.g.bufferViews[index]
-        data = self.buffer(bv.buffer)
-        start = bv.byteOffset or 0
-        return data[start:start + bv.byteLength]
+        return self.data.view(index)
 
     def accessor(self, index: int) -> np.ndarray:
-        acc = self.g.accessors[index]
-        dtype = np.dtype(_COMPONENT[acc.componentType])
-        width = _WIDTH[acc.type]
-        if acc.bufferView is None:
-            return np.zeros((acc.count, width), np.float32)
-        bv = self.g.bufferViews[acc.bufferView]
-        data = self.buffer(bv.buffer)
-        start = (bv.byteOffset or 0) + (acc.byteOffset or 0)
-        stride = bv.byteStride or dtype.itemsize * width
-        raw = np.frombuffer(data, np.uint8, count=stride * (acc.count - 1) + dtype.itemsize * width,
-                            offset=start) if acc.count else np.zeros(0, np.uint8)
-        if acc.count == 0:
-            return np.zeros((0, width), dtype)
-        arr = np.lib.stride_tricks.as_strided(raw, shape=(acc.count, dtype.itemsize * width),
-                                              strides=(stride, 1)).copy()
-        arr = arr.view(dtype).reshape(acc.count, width)
-        if acc.normalized and dtype != np.float32:
-            arr = arr.astype(np.float32) / float(np.iinfo(dtype).max)
+        """Accessor values through the conforming reader (sparse, meshopt, normalized).
+
+        Normalized integers come back as float32 in [0, 1] / [-1, 1]; other integers keep
+        their dtype (rows: 65535 means "none" in UNSIGNED_SHORT)."""
+        arr = self.data.accessor(index)
+        if self.data.json["accessors"][index].get("normalized") and arr.dtype.kind in "iu":
+            return normalized_to_float(arr).astype(np.float32)
         return arr
 
     def image(self, texture_index) -> np.ndarray | None:
@@ -356,6 +330,8 @@ def load_scene(path) -> Scene:
     g = r.g
     prims = []
     by_mesh = {}
+    wind_ext = (g.extensions or {}).get("VEGBAKE_wind")
+    placement = _mesh_placement(r, wind_ext)
     for mesh_index, mesh in enumerate(g.meshes or []):
         for i, p in enumerate(mesh.primitives):
             a = p.attributes
@@ -391,6 +367,7 @@ def load_scene(path) -> Scene:
                 prim.rows = _four(rows, -1.0)
             if "_VEGBAKE_LEAF_PIVOT" in extra:
                 prim.pivots = _four(r.accessor(extra["_VEGBAKE_LEAF_PIVOT"]), 0.0)
+            _place(prim, placement.get(mesh_index))
             prims.append(prim)
             by_mesh.setdefault(mesh_index, []).append(prim)
     if not prims:
@@ -402,10 +379,16 @@ def load_scene(path) -> Scene:
         try:
             table = r.accessor(ext["branchTable"]).astype(np.float32).reshape(-1, 4)
             noise_info = ext["noiseTexture"]
-            noise = r.image(_tex_index(noise_info) if isinstance(noise_info, dict) else noise_info)
-            if noise is None:
-                raise KeyError("noiseTexture")
-            noise = (noise[..., :3].astype(np.float64) * 2.0 - 1.0)
+            if isinstance(noise_info, dict) and noise_info.get("values") is not None:
+                # the exact decoded values (a re-encoded PNG could have lost bits)
+                size = int(noise_info["size"])
+                noise = r.accessor(noise_info["values"]).astype(np.float64)
+                noise = noise.reshape(size, size, -1)[..., :3]
+            else:
+                noise = r.image(_tex_index(noise_info) if isinstance(noise_info, dict) else noise_info)
+                if noise is None:
+                    raise KeyError("noiseTexture")
+                noise = (noise[..., :3].astype(np.float64) * 2.0 - 1.0)
             wind = WindExtension(levels=int(ext.get("levels", 4)), rows=int(ext.get("rows", len(table) // 4)),
                                  branch_table=table, noise=noise, params=dict(ext["parameters"]),
                                  height=float(ext.get("height", 0.0)))
@@ -416,6 +399,40 @@ def load_scene(path) -> Scene:
     if lods:
         prims = lods[0]
     return Scene(primitives=prims, wind=wind, path=str(path), lods=lods, lod_heights=heights)
+
+
+def _mesh_placement(r: _Reader, wind_ext) -> dict:
+    """Per mesh, the matrix from its POSITION space to the viewer's (the tree's metres).
+
+    With ``VEGBAKE_wind`` the wind parameters are in the tree's metres: that is
+    ``windSpace`` (identity when absent, as vegbake writes; glTF-Transform's quantize with
+    js/gltf-transform/ sets it). Without wind, each mesh's first node world matrix.
+    """
+    if wind_ext:
+        ws = wind_ext.get("windSpace")
+        m = np.eye(4) if ws is None else np.asarray(ws, np.float64).reshape(4, 4).T
+        return {i: m for i in range(len(r.g.meshes or []))}
+    out = {}
+    for inst in r.data.mesh_instances():
+        out.setdefault(inst.mesh, inst.matrix)
+    return out
+
+
+def _place(prim: Primitive, m) -> None:
+    """Apply the affine ``m`` (4, 4) to a primitive's points and directions, in place."""
+    if m is None or np.allclose(m, np.eye(4), rtol=0, atol=1e-12):
+        return
+    lin, off = m[:3, :3], m[:3, 3]
+    prim.positions = (prim.positions @ lin.T + off).astype(np.float32)
+    nrm = prim.normals @ np.linalg.inv(lin)
+    prim.normals = (nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)).astype(np.float32)
+    if prim.tangents is not None:
+        t = prim.tangents[:, :3] @ lin.T
+        t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-30)
+        prim.tangents = np.concatenate([t, prim.tangents[:, 3:]], axis=1).astype(np.float32)
+    if prim.pivots is not None:
+        prim.pivots = np.concatenate([prim.pivots[:, :3] @ lin.T + off, prim.pivots[:, 3:]],
+                                     axis=1).astype(np.float32)
 
 
 def _lod_chain(g, by_mesh):

@@ -210,6 +210,11 @@ def _prior_build(tmp):
                     "--no-hl2"])[0] == 0
 
 
+def _own_glb(tmp):
+    _prior_build(tmp)
+    (tmp / "o.glb").rename(tmp / "t.glb")
+
+
 def _check_height(h):
     def check(tmp, so, se):
         from vegbake.io.load import load_tree
@@ -447,7 +452,39 @@ CORPUS = [
     Case("leaf-dir-missing", {"tree.obj": _tree}, B + ["--leaf", "{d}/none"], "error", ("not found",)),
     Case("leaf-set-good", {"tree.obj": _tree, "ls": lambda t: leaf_set(t)},
          B + ["--leaf", "{d}/ls", "--no-ao", "-q"], "ok"),
+    # ---- view (every check runs before the GPU is touched)
+    Case("view-zoom-zero", {"t.glb": _own_glb}, ["view", "{d}/t.glb", "--screenshot", "{d}/s.png",
+                                                 "--zoom", "0"], "error", ("--zoom",), output="s.png"),
+    Case("view-time-nan", {"t.glb": _own_glb}, ["view", "{d}/t.glb", "--screenshot", "{d}/s.png",
+                                                "--time", "nan"], "error", ("--time",), output="s.png"),
+    Case("view-turbidity", {"t.glb": _own_glb}, ["view", "{d}/t.glb", "--screenshot", "{d}/s.png",
+                                                 "--turbidity", "-5"], "error", ("--turbidity",),
+         output="s.png"),
+    Case("view-sun-below", {"t.glb": _own_glb}, ["view", "{d}/t.glb", "--screenshot", "{d}/s.png",
+                                                 "--sun-elevation", "95"], "error",
+         ("--sun-elevation",), output="s.png"),
+    Case("view-screenshot-not-png", {"t.glb": _own_glb, "t.obj": "precious"},
+         ["view", "{d}/t.glb", "--screenshot", "{d}/t.obj"], "error", (".png",), output=None,
+         check=_check_unchanged("t.obj", b"precious")),
+    Case("view-screenshot-over-users-png", {"t.glb": _own_glb, "s.png": b"\x89PNG mine"},
+         ["view", "{d}/t.glb", "--screenshot", "{d}/s.png"], "error", ("--force",), output=None,
+         check=_check_unchanged("s.png", b"\x89PNG mine")),
+    Case("view-screenshot-is-input", {"t.glb": _own_glb},
+         ["view", "{d}/t.glb", "--screenshot", "{d}/t.glb"], "error", (".png",), output=None),
+    Case("view-bad-size", {"t.glb": _own_glb}, ["view", "{d}/t.glb", "--screenshot", "{d}/s.png",
+                                                "--size", "0x0"], "error", ("size",), output="s.png"),
+    # ---- example, leaf make
+    Case("example-over-users-obj", {"mine.obj": "my model\n"}, ["example", "{d}/mine.obj"],
+         "error", ("--force",), output=None, check=_check_unchanged("mine.obj", b"my model\n")),
+    Case("example-forced", {"mine.obj": "my model\n"}, ["example", "{d}/mine.obj", "--force", "-q"],
+         "ok", output="mine.obj"),
+    Case("example-wrong-extension", {}, ["example", "{d}/t.glb"], "error", (".obj",), output="t.glb"),
+    Case("example-bad-preset", {}, ["example", "{d}/t.obj", "--preset", "nope"], "error",
+         ("preset",), output="t.obj"),
+    Case("leaf-make-size-small", {}, ["leaf", "make", "{d}/ls", "--size", "3"], "error", ("--size",),
+         output="ls"),
     # ---- inspect
+    Case("inspect-device", {}, ["inspect", "/dev/null"], "error", ("device",), output=None),
     Case("inspect-no-wind", {"t.glb": glb_tree()}, ["inspect", "{d}/t.glb"], "ok", output=None,
          check=_inspect_warns),
     Case("inspect-garbage", {"t.glb": b"garbage"}, ["inspect", "{d}/t.glb"], "error", ("t.glb",),
@@ -505,7 +542,8 @@ def test_case(case: Case, tmp_path):
         if case.output is not None:
             out = d / case.output
             assert out.is_file()
-            OK_OUTPUTS.append(out)
+            if out.suffix in (".glb", ".gltf"):
+                OK_OUTPUTS.append(out)
             leftovers = [p.name for p in d.iterdir() if p.name.endswith(".tmp")]
             assert not leftovers
     if case.check is not None:
@@ -532,4 +570,4 @@ def test_corpus_counts():
     n_err = sum(c.expect == "error" for c in CORPUS)
     print(f"hostile corpus: {len(CORPUS)} cases, {n_ok} ok, {n_err} one-line errors")
     assert len({c.id for c in CORPUS}) == len(CORPUS)
-    assert len(CORPUS) >= 90 and n_err >= 70
+    assert len(CORPUS) >= 110 and n_err >= 90

@@ -28,9 +28,9 @@ def inspect_file(path) -> dict:
     import pygltflib
 
     path = Path(path)
-    if not path.is_file():
-        raise InputError("file not found", stage="inspect", path=str(path),
-                         fix="pass the .glb or .gltf that `vegbake build` wrote")
+    from ..io.source import check_regular_file
+
+    check_regular_file(path, "inspect", fix="pass the .glb or .gltf that `vegbake build` wrote")
     try:
         g = pygltflib.GLTF2().load(str(path))
     except Exception as exc:  # pygltflib raises many kinds on garbage input

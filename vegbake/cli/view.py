@@ -63,6 +63,30 @@ def _with_label(img, text: str):
     return out
 
 
+#: Accepted ranges of the view options: name -> (low, high, flag).
+VIEW_RANGES = {
+    "time": (0.0, 1e7, "--time"), "sun_elevation": (-90.0, 90.0, "--sun-elevation"),
+    "sun_azimuth": (-3600.0, 3600.0, "--sun-azimuth"), "turbidity": (2.0, 10.0, "--turbidity"),
+    "camera_azimuth": (-3600.0, 3600.0, "--camera-azimuth"),
+    "camera_elevation": (-89.0, 89.0, "--camera-elevation"),
+    "camera_height": (-1e6, 1e6, "--camera-height"), "zoom": (1e-3, 1e3, "--zoom"),
+    "haze": (0.0, 1.0, "--haze"), "key": (1e-3, 10.0, "--key"),
+}
+
+
+def _check_view_options(**values) -> None:
+    """Finite values inside :data:`VIEW_RANGES`, or a one-line OptionsError naming the flag."""
+    import math
+
+    for name, v in values.items():
+        if v is None:
+            continue
+        lo, hi, flag = VIEW_RANGES[name]
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise OptionsError(f"{flag} {v:g} is out of range, it must be in {lo:g}..{hi:g}",
+                               stage=STAGE, fix=f"pass {flag} within {lo:g}..{hi:g}")
+
+
 def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or os.name == "nt" \
         or os.uname().sysname == "Darwin"
@@ -120,6 +144,8 @@ def camera_height_elevation(cam, scene, height: float) -> float:
               help="Start from the [wind] table of this TOML file instead of the file's parameters.")
 @click.option("--save-config", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Where the 's' key writes the parameters (default: GLB with .wind.toml).")
+@click.option("--force", is_flag=True,
+              help="Let --screenshot/--ids overwrite existing files vegbake did not write.")
 @click.option("--lod", "lod", default="auto", show_default=True,
               help="Level of detail of an MSFT_lod file: auto (chosen by the camera distance) "
                    "or a level number.")
@@ -128,12 +154,26 @@ def camera_height_elevation(cam, scene, height: float) -> float:
 def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, camera_azimuth,
          camera_elevation, camera_height, zoom, shadow_size, layer_size, haze, key, no_sun_disc,
          ids_path, no_translucency, no_shadows, no_wind, no_ground, wind_path, config,
-         save_config, lod, label, quiet):
+         save_config, lod, label, quiet, force=False):
     """View GLB (written by `vegbake build`): a window where a display exists, or one frame
     offscreen with --screenshot out.png --time T --size WxH."""
     from ..viewer.gltf import load_scene
     from ..viewer.render import Camera, RenderOptions
 
+    _check_view_options(time=time_s, sun_elevation=sun_elevation, sun_azimuth=sun_azimuth,
+                        turbidity=turbidity, camera_azimuth=camera_azimuth,
+                        camera_elevation=camera_elevation, camera_height=camera_height, zoom=zoom,
+                        haze=haze, key=key)
+    if screenshot is not None or ids_path is not None:
+        from ..io.outputs import check_outputs
+
+        shots = [p for p in (screenshot, ids_path) if p is not None]
+        for p in shots:
+            if p.suffix.lower() != ".png":
+                raise OptionsError(f"{p.name!r} must end in .png", stage=STAGE, path=str(p),
+                                   fix=f"pass --screenshot {p.with_suffix('.png').name}")
+        check_outputs(shots, [glb] + ([config] if config is not None else []), force=force,
+                      output=screenshot, stage=STAGE)
     w, h = parse_size(size)
     options = RenderOptions(width=w, height=h, time=time_s, sun_elevation=sun_elevation,
                             sun_azimuth=sun_azimuth, turbidity=turbidity,
@@ -174,14 +214,19 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
         state = ViewerState(params=p, original=p, lods=len(scene.lods),
                             frozen=None if lod == "auto" else _level(lod, scene, glb))
         level = shown_level(scene, state, cam, h)
-        renderer = Renderer(scene.level(level), options)
-        img = renderer.render(camera=cam)
+        from ..io.files import atomic_write_files
+        from ..quiet import quiet_c_stderr
+
+        with quiet_c_stderr():  # the Vulkan loader's own lines (XDG_RUNTIME_DIR...) stay off stderr
+            renderer = Renderer(scene.level(level), options)
+            img = renderer.render(camera=cam)
+            ids = renderer.ids() if ids_path is not None else None
         if label and scene.lods:
             img = _with_label(img, lod_label(scene, state, level, cam, h))
-        atomic_write_bytes(screenshot, oiio_png_bytes(img[..., :3]), stage=STAGE)
-        if ids_path is not None:
-            atomic_write_bytes(ids_path, oiio_png_bytes((renderer.ids() * 85).astype("uint8")),
-                               stage=STAGE)
+        files = {screenshot: oiio_png_bytes(img[..., :3])}
+        if ids is not None:
+            files[ids_path] = oiio_png_bytes((ids * 85).astype("uint8"))
+        atomic_write_files(files, stage=STAGE)
         if not quiet:
             click.echo(f"{STAGE}: wrote {screenshot} ({w}x{h}, t = {time_s:g} s) in "
                        f"{time.perf_counter() - t0:.2f} s")

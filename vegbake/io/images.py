@@ -217,7 +217,11 @@ def oiio_png_bytes(image) -> bytes:
     os.close(fd)
     try:
         out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, oiio.ImageSpec(w, h, c, oiio.UINT8)):
+        spec = oiio.ImageSpec(w, h, c, oiio.UINT8)
+        from .. import __version__
+
+        spec.attribute("Software", f"vegbake {__version__}")  # lets vegbake replace its own
+        if out is None or not out.open(tmp, spec):
             raise ExportError(f"OpenImageIO cannot write PNG ({oiio.geterror()})", stage="view",
                               fix="check the OpenImageIO install (PNG support)")
         ok = out.write_image(a)

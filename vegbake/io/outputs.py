@@ -108,7 +108,22 @@ def written_by_vegbake(path, output=None) -> bool:
         return _bin_of_vegbake_gltf(path)
     if suffix == ".d":
         return _depfile_of(path, output)
+    head = _head(path, 4096)
+    if suffix in (".obj", ".mtl"):  # `vegbake example` writes a header comment
+        return head.startswith(b"# vegbake example")
+    if suffix == ".json":           # the example's ground truth
+        return path.name.endswith(".truth.json") and b'"preset"' in head[:200]
+    if suffix == ".png":            # screenshots carry Software = vegbake in a text chunk
+        return head.startswith(b"\x89PNG") and b"vegbake" in head
     return False
+
+
+def _head(path: Path, n: int) -> bytes:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(n)
+    except OSError:
+        return b""
 
 
 def _same(a: Path, b: Path) -> bool:
@@ -168,4 +183,4 @@ def check_outputs(targets, inputs, *, force: bool = False, output=None,
             derived = output is not None and Path(t) != Path(output)
             raise OptionsError(f"{'the derived file' if derived else 'the output'} exists and "
                                "was not written by vegbake", stage=stage, path=str(t),
-                               fix="pass --force to overwrite it, or choose another -o")
+                               fix="pass --force to overwrite it, or choose another output path")

@@ -111,6 +111,10 @@ def test_stale_exit_codes_and_reasons(tree_dir, tmp_path, capsys):
     assert run(["stale", str(out)], capsys)[0] == 0
     code, so, _ = run(["stale", str(out), "--no-ao", "--no-hl2", "--noise-size", "32"], capsys)
     assert code == 1 and "option wind.noise_size was 16, now 32" in so
+    # a --screen-height budget changes texture sizes and AO rays: a different build
+    code, so, _ = run(["stale", str(out), *FAST, "--screen-height", "200"], capsys)
+    assert code == 1 and "option lod" in so
+    assert run(["stale", str(out), *FAST, "--lod-error", "0.5"], capsys)[0] == 0  # no chain: unused
     with open(obj, "a") as fh:
         fh.write("# edited\n")
     code, so, _ = run(["stale", str(out)], capsys)

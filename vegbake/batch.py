@@ -39,6 +39,7 @@ class BatchItem:
     source: str
     output: str
     depfile: str | None = None
+    force: bool = False
     shown_source: str = ""
     shown_output: str = ""
 
@@ -55,8 +56,10 @@ def find_sources(paths) -> list[Path]:
     return out
 
 
-def plan_batch(sources, outdir, job: BuildJob, *, depfiles: bool = False) -> list[BatchItem]:
-    """OUTDIR/NAME.glb (or .gltf) for each source; two sources of one name are an error."""
+def plan_batch(sources, outdir, job: BuildJob, *, depfiles: bool = False,
+               force: bool = False) -> list[BatchItem]:
+    """OUTDIR/NAME.glb (or .gltf) for each source; two sources of one name are an error.
+    ``force``: overwrite existing outputs vegbake did not write (as ``build --force``)."""
     outdir = Path(outdir)
     items, seen = [], {}
     for src in find_sources(sources):
@@ -68,7 +71,8 @@ def plan_batch(sources, outdir, job: BuildJob, *, depfiles: bool = False) -> lis
         seen[name] = src
         out = (outdir / name).absolute()
         items.append(BatchItem(str(src.absolute()), str(out), str(out) + ".d" if depfiles else None,
-                               shown_source=str(src), shown_output=str(outdir / name)))
+                               force=force, shown_source=str(src),
+                               shown_output=str(outdir / name)))
     if not items:
         raise OptionsError("no input trees", stage=STAGE,
                            fix=f"give model files or directories holding {', '.join(SOURCE_SUFFIXES)}")
@@ -100,7 +104,8 @@ def build_one(item: BatchItem, job: BuildJob) -> dict:
     rec = {"record": "tree", "input": item.shown_source or item.source,
            "output": item.shown_output or item.output, "worker": _worker_name()}
     try:
-        report = run_job(item.source, item.output, job, ctx, depfile=item.depfile)
+        report = run_job(item.source, item.output, job, ctx, depfile=item.depfile,
+                         force=item.force)
     except VegbakeError as exc:
         return {**rec, "status": "failed", "error": exc.one_line(), "exit_code": exc.exit_code,
                 "seconds": time.perf_counter() - t0}
@@ -128,9 +133,12 @@ def _remove_orphans(items) -> int:
     return n
 
 
-def _eta(done: int, total: int, elapsed: float) -> str:
-    if done == 0 or done >= total:
-        return "0:00:00" if done >= total else "?"
+def _eta(done: int, total: int, elapsed: float) -> str | None:
+    """Time left for ``total - done`` tasks at the rate so far; None before the first."""
+    if done >= total:
+        return "0:00:00"
+    if done == 0:
+        return None
     left = int(round(elapsed / done * (total - done)))
     return f"{left // 3600}:{left // 60 % 60:02d}:{left % 60:02d}"
 
@@ -160,7 +168,6 @@ def run_batch(items, job: BuildJob, client, *, skip_up_to_date: bool = True, on_
 
     from .stamp import stale_reasons
 
-    t0 = time.perf_counter()
     total = len(items)
     records, todo = [], []
     wanted = job.options()
@@ -174,11 +181,17 @@ def run_batch(items, job: BuildJob, client, *, skip_up_to_date: bool = True, on_
             todo.append((item, reasons[0]))
     done = 0
 
+    t_submit = None
+    built = 0  # tasks finished: the ETA is their rate times the tasks left (skips are free)
+
     def emit(rec):
-        nonlocal done
+        nonlocal done, built
         done += 1
-        elapsed = time.perf_counter() - t0
-        rec.update(done=done, total=total, eta=_eta(done, total, elapsed))
+        if rec["status"] != "skipped":
+            built += 1
+        eta = (_eta(built, len(todo), time.perf_counter() - t_submit) if t_submit is not None
+               else None)
+        rec.update(done=done, total=total, eta=eta)
         if on_record is not None:
             on_record(rec)
         if report is not None:
@@ -187,6 +200,7 @@ def run_batch(items, job: BuildJob, client, *, skip_up_to_date: bool = True, on_
     for rec in records:
         emit(rec)
     futures = {}
+    t_submit = time.perf_counter()
     for i, (item, why) in enumerate(todo):
         key = f"vegbake-build-{i}-{Path(item.source).name}-{os.urandom(4).hex()}"
         fut = client.submit(build_one, item, job, key=key, pure=False)

@@ -67,7 +67,10 @@ class BuildJob:
         load["up_axis"] = str(load["up_axis"]).upper()
         load["scale"] = float(load["scale"])
         wind = dataclasses.asdict(self.wind)
-        extra = {"lod": dataclasses.asdict(self.lod)} if self.lod.levels > 1 else {}
+        # the LOD options matter with a chain or a --screen-height budget (which also sets
+        # texture sizes and AO rays), and not otherwise
+        extra = ({"lod": dataclasses.asdict(self.lod)} if self.lod.levels > 1 or self.lod.budget
+                 else {})
         return _jsonable({"bake": bake, "compact": bool(self.compact), "format": self.fmt, "hierarchy": dataclasses.asdict(self.hier),
                           "load": load, "seed": int(self.seed), "wind": wind, **extra})
 

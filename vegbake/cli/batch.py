@@ -86,13 +86,13 @@ def _absolute(job):
 
 
 def _line(rec: dict) -> str:
-    head = f"{STAGE}: [{rec['done']:>{len(str(rec['total']))}}/{rec['total']}]"
-    tail = f", ETA {rec['eta']}" if rec["done"] < rec["total"] else ""
+    eta = f", ETA {rec['eta']}" if rec["done"] < rec["total"] and rec.get("eta") else ""
+    head = f"{STAGE}: [{rec['done']:>{len(str(rec['total']))}}/{rec['total']}{eta}]"
     if rec["status"] == "failed":
-        return f"{head} failed {rec['input']}: {rec['error']}{tail}"
+        return f"{head} failed {rec['input']}: {rec['error']}"
     if rec["status"] == "skipped":
-        return f"{head} up to date {rec['output']}{tail}"
-    return f"{head} built {rec['output']} in {rec['seconds']:.2f} s{tail}"
+        return f"{head} up to date {rec['output']}"
+    return f"{head} built {rec['output']} in {rec['seconds']:.2f} s"
 
 
 @click.command("batch")
@@ -111,11 +111,13 @@ def _line(rec: dict) -> str:
 @click.option("--depfile", "depfiles", is_flag=True,
               help="Also write OUTDIR/NAME.glb.d, a make depfile, for every tree.")
 @click.option("--rebuild", is_flag=True, help="Build every tree, even those up to date.")
+@click.option("--force", is_flag=True,
+              help="Overwrite existing outputs that vegbake did not write (never an input).")
 @build_options
 @json_option
 @verbosity_options
-def batch(sources, outdir, workers, scheduler, fmt, depfiles, rebuild, as_json, verbose, quiet,
-          **options):
+def batch(sources, outdir, workers, scheduler, fmt, depfiles, rebuild, force, as_json, verbose,
+          quiet, **options):
     """Build every SRC (model files, or directories of them) into OUTDIR on Dask.
 
     One task per tree, each written atomically by its worker; the bytes are those of
@@ -133,7 +135,7 @@ def batch(sources, outdir, workers, scheduler, fmt, depfiles, rebuild, as_json, 
         raise OptionsError(f"--workers must be >= 1, got {workers}", stage=STAGE,
                            fix="pass --workers 2")
     job = _absolute(job_from_options(fmt=fmt, stage=STAGE, **options))
-    items = plan_batch(sources, outdir, job, depfiles=depfiles)
+    items = plan_batch(sources, outdir, job, depfiles=depfiles, force=force)
     t0 = time.perf_counter()
     cluster = None
     if scheduler is not None:

@@ -58,6 +58,9 @@ def test_validator_reports_no_errors_or_warnings_on_every_preset(built):
     for rep in reports:
         assert rep["issues"]["numErrors"] == 0, problems(rep)
         assert rep["issues"]["numWarnings"] == 0, problems(rep)
+        # power-of-two branch texture and table: no NPOT info (it was 560x1 on the oak)
+        npot = [m for m in rep["issues"]["messages"] if m["code"] == "IMAGE_NPOT_DIMENSIONS"]
+        assert npot == [], npot
 
 
 def test_gltf_with_bin_validates_too(built, tmp_path):

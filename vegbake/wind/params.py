@@ -55,6 +55,10 @@ RANGES = {
     "gust_speed": (0.0, 50.0),
     "period": (60.0, 86400.0),
 }
+#: Lengths (amplitudes, gust scale, level lengths) are metres in [0, MAX_LENGTH]; a gust scale
+#: is 0 (the tree's height) or at least MIN_GUST_SCALE.
+MAX_LENGTH = 1000.0
+MIN_GUST_SCALE = 0.01
 
 
 def _four(name, value):
@@ -108,11 +112,15 @@ class WindParams:
                     raise OptionsError(f"wind.{name} = {x:g} is out of range, it must be in "
                                        f"[{lo:g}, {hi:g}]", stage="wind",
                                        fix=f"use a value between {lo:g} and {hi:g}")
-        for name in ("amplitude", "gust_scale", "level_length"):
+        for name in ("amplitude", "level_length"):
             v = getattr(self, name)
-            if v is not None and min(v if isinstance(v, tuple) else (v,)) < 0:
-                raise OptionsError(f"wind.{name} must be >= 0", stage="wind",
-                                   fix="use lengths in metres, >= 0")
+            if v is not None and not all(0 <= x <= MAX_LENGTH for x in v):
+                raise OptionsError(f"wind.{name} must be in [0, {MAX_LENGTH:g}] m", stage="wind",
+                                   fix="use lengths in metres")
+        if not (self.gust_scale == 0 or MIN_GUST_SCALE <= self.gust_scale <= MAX_LENGTH):
+            raise OptionsError(f"wind.gust_scale = {self.gust_scale:g} is out of range, it must be "
+                               f"0 (the tree's height) or in [{MIN_GUST_SCALE:g}, {MAX_LENGTH:g}] m",
+                               stage="wind", fix="use 0 or a length in metres")
 
     def resolved(self, height: float, level_length=None) -> "WindParams":
         """Absolute amplitudes and gust scale for a tree of ``height`` metres, speeds rounded
@@ -126,7 +134,8 @@ class WindParams:
         amp = self.amplitude
         if amp is None:
             amp = tuple(f * height for f in DEFAULT_AMPLITUDE_FRACTION)
-        gs = self.gust_scale if self.gust_scale > 0 else max(height, 1e-6)
+        gs = self.gust_scale if self.gust_scale > 0 else min(max(height, MIN_GUST_SCALE),
+                                                             MAX_LENGTH)
         per = self.period
 
         def q(rate, hi=math.inf):
@@ -135,8 +144,8 @@ class WindParams:
 
         ll = self.level_length if level_length is None else level_length
         return dataclasses.replace(self, amplitude=amp, gust_scale=gs,
-                                   speed=tuple(q(f) for f in self.speed),
-                                   flutter_speed=q(self.flutter_speed),
+                                   speed=tuple(q(f, RANGES["speed"][1]) for f in self.speed),
+                                   flutter_speed=q(self.flutter_speed, RANGES["flutter_speed"][1]),
                                    gust_speed=q(self.gust_speed / gs, RANGES["gust_speed"][1] / gs) * gs, level_length=ll)
 
     @property

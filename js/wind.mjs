@@ -53,6 +53,18 @@ export function bendSeries(u, m) {
 /** Time wrapped to [0, period) (docs/wind.md, "Time that runs for hours"). */
 export const wrapTime = (t, period) => ((t % period) + period) % period;
 
+const fract = (x) => x - Math.floor(x);
+
+/** The noise clocks at time t: per level, flutter, gust (docs/wind.md; doubles). */
+export function clocks(params, t) {
+  const tw = wrapTime(t, params.period ?? 3600);
+  return {
+    level: params.speed.map((f) => fract(tw * f)),
+    flutter: fract(tw * params.flutterSpeed),
+    gust: fract((tw * params.gustSpeed) / params.gustScale),
+  };
+}
+
 const mod = (i, s) => ((i % s) + s) % s;
 
 /**
@@ -91,7 +103,7 @@ export function windParams(p) {
 export function branchDisplacement(weights, rows, table, noise, params, t, levels = 4) {
   const d = [0, 0, 0];
   const W = params.wind;
-  const tw = wrapTime(t, params.period ?? 3600);
+  const clock = clocks(params, t).level;
   const L = params.levelLength;
   for (let k = 0; k < Math.min(levels, 4); k++) {
     const r = Math.round(rows[k]);
@@ -103,7 +115,7 @@ export function branchDisplacement(weights, rows, table, noise, params, t, level
     const phase = m - 1;
     const right = quatRotate(q, X), up = quatRotate(q, Y);
     const axis = cross(right, up);
-    const nz = sampleNoise(noise, tw * params.speed[k] + phase, phase + 0.25 * k);
+    const nz = sampleNoise(noise, clock[k] + phase, phase + 0.25 * k);
     const a = nz[0] + params.push * dot(right, W);
     const b = nz[1] + params.push * dot(up, W);
     const f = params.amplitude[k] * params.strength;
@@ -131,7 +143,7 @@ export function animateBark(position, weights, rows, table, noise, params, t, le
 export function animateLeaf(position, normal, weights, rows, pivot, table, noise, params, t, levels = 4) {
   const d = branchDisplacement(weights, rows, table, noise, params, t, levels);
   const w = params.wind;
-  const tw = wrapTime(t, params.period ?? 3600);
+  const c = clocks(params, t);
   const p0 = [pivot[0], pivot[1], pivot[2]];
   const phi = pivot[3];
   let axis = cross(Y, w);
@@ -140,8 +152,8 @@ export function animateLeaf(position, normal, weights, rows, pivot, table, noise
   const turn = axis.map((x) => (x / an) * ts);
   const side = cross(w, Y);
   const gs = params.gustScale;
-  const g = sampleNoise(noise, (dot(p0, w) - params.gustSpeed * tw) / gs, dot(p0, side) / gs);
-  const h = sampleNoise(noise, tw * params.flutterSpeed + phi, phi + 0.5);
+  const g = sampleNoise(noise, dot(p0, w) / gs - c.gust, dot(p0, side) / gs);
+  const h = sampleNoise(noise, c.flutter + phi, phi + 0.5);
   const e = [0, 1, 2].map((c) => params.gust * g[c] + params.flutter * h[c]);
   const flutter = [0, 1, 2].map((c) => params.strength * (e[0] * w[c] + e[1] * Y[c] + e[2] * side[c]));
   const rel = [position[0] - p0[0], position[1] - p0[1], position[2] - p0[2]];

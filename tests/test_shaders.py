@@ -220,3 +220,70 @@ def test_wind_equals_oracle_on_example_tree(language, example_glb):
                    height=scene.height)
         err, _ = _compare(language, inp, params, times=[0.0, 3.3, 17.0], levels=w.levels)
         assert err <= TOLERANCE, f"{prim.name}: {err:.3g}"
+
+
+# ------------------------------------------------------------------ motion vectors, long time
+def _animate_gpu(language, inp, params, t, previous_time):
+    from vegbake.viewer.gpu import WindAnimator, WindData, get_device, pack_rest_vertices
+
+    device = get_device()
+    wind = WindData.create(device, branch_table=inp["table"], noise=inp["noise"],
+                           params=params.to_extension(), levels=4)
+    wind.update(device, time=t, previous_time=previous_time)
+    out = {}
+    for leaves in (False, True):
+        rest = pack_rest_vertices(inp["pos"], inp["nrm"], inp["weights"], inp["rows"],
+                                  pivots=inp["pivot"] if leaves else None)
+        out[leaves] = WindAnimator(device, leaves=leaves, language=language).run(wind, rest)
+    return out
+
+
+def _oracle_positions(inp, params, t):
+    bark = animate.animate_bark(inp["pos"], inp["weights"], inp["rows"], inp["packed"],
+                                inp["noise"], params, t)
+    leaves, _ = animate.animate_leaves(inp["pos"], inp["nrm"], inp["weights"], inp["rows"],
+                                       inp["pivot"], inp["packed"], inp["noise"], params, t)
+    return {False: bark, True: leaves}
+
+
+@requires_gpu()
+@pytest.mark.parametrize("language", LANGUAGES)
+def test_previous_frame_positions_equal_the_oracle_at_t_minus_dt(language, rng):
+    inp = _random_inputs(rng, n=600, rows=20, size=32)
+    params = WindParams(strength=2.0, direction=15.0).resolved(inp["height"],
+                                                               level_length=inp["level_length"])
+    t, dt = 12.5, 1.0 / 60.0
+    got = _animate_gpu(language, inp, params, t, t - dt)
+    now, before = _oracle_positions(inp, params, t), _oracle_positions(inp, params, t - dt)
+    h = inp["height"]
+    for leaves in (False, True):
+        assert np.abs(got[leaves][:, 0, :3] - now[leaves]).max() <= TOLERANCE * h
+        assert np.abs(got[leaves][:, 3, :3] - before[leaves]).max() <= TOLERANCE * h
+        motion = np.linalg.norm(now[leaves] - before[leaves], axis=1)
+        assert motion.max() > 1e-5 * h                   # there is motion to see
+
+
+@requires_gpu()
+@pytest.mark.parametrize("language", LANGUAGES)
+def test_a_million_seconds_in_agrees_and_moves_smoothly(language, rng):
+    """At t = 1e6 s the float32 shader equals the float64 oracle to 1e-4 of the height, and
+    frame-to-frame steps stay even (no step above 3x the median)."""
+    inp = _random_inputs(rng, n=300, rows=12, size=32)
+    # a smooth (1/f^2) noise texture as vegbake writes: steps then measure the time, not texels
+    from vegbake.wind.noise import spectral_noise
+
+    inp["noise"] = spectral_noise(32, rng=np.random.default_rng(5))
+    params = WindParams(strength=1.5).resolved(inp["height"], level_length=inp["level_length"])
+    h = inp["height"]
+    t0 = 1.0e6
+    frames, worst = [], 0.0
+    for i in range(40):
+        t = t0 + i / 60.0
+        got = _animate_gpu(language, inp, params, t, t - 1.0 / 60.0)
+        ref = _oracle_positions(inp, params, t)
+        worst = max(worst, max(np.abs(got[k][:, 0, :3] - ref[k]).max() for k in (False, True)))
+        frames.append(got[True][:, 0, :3].astype(np.float64))
+    assert worst <= TOLERANCE * h, worst / h
+    steps = np.array([np.abs(b - a).max() for a, b in zip(frames, frames[1:])])
+    assert np.median(steps) > 0
+    assert steps.max() <= 3.0 * np.median(steps), (steps.max(), np.median(steps))

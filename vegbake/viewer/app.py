@@ -69,7 +69,13 @@ class ViewerState:
 
 
 def _replace(p: WindParams, **kw) -> WindParams:
-    return dataclasses.replace(p, **kw)
+    """``p`` with ``kw``, or ``p`` unchanged where that leaves a documented range (RANGES)."""
+    from ..errors import OptionsError
+
+    try:
+        return dataclasses.replace(p, **kw)
+    except OptionsError:
+        return p
 
 
 def apply_key(state: ViewerState, key: str) -> ViewerState:

@@ -26,7 +26,7 @@ __all__ = ["get_device", "pack_wind_uniform", "WindData", "WindAnimator", "compi
 
 REST_STRIDE = 96        # bytes per RestVertex (6 x vec4f)
 ANIMATED_STRIDE = 64    # bytes per AnimatedVertex (4 x vec4f: position, normal, tangent, previous)
-UNIFORM_SIZE = 144      # bytes of the WindParams uniform block (9 x vec4)
+UNIFORM_SIZE = 160      # bytes of the WindParams uniform block (10 x vec4)
 
 _DEVICE = None
 
@@ -57,10 +57,10 @@ def get_device():
 
 def pack_wind_uniform(params: dict, *, time: float, levels: int, noise_size: int,
                       strength_scale: float = 1.0, previous_time: float | None = None) -> bytes:
-    """The 144-byte ``WindParams`` uniform block.
+    """The 160-byte ``WindParams`` uniform block (docs/wind.md, "Time that runs for hours").
 
-    Times are wrapped to ``[0, period)`` here, in float64, before they become float32 (the
-    motion repeats after ``period`` seconds, so this changes nothing but the precision).
+    The noise phases (``clock``) are computed here in float64, ``fract(t_w f)`` with
+    ``t_w = t mod period``, so the float32 shaders never see a large time.
 
     Parameters
     ----------
@@ -74,22 +74,24 @@ def pack_wind_uniform(params: dict, *, time: float, levels: int, noise_size: int
     previous_time : float, optional
         The previous frame's time for motion vectors (default: ``time``, no motion).
     """
-    from ..wind.params import wrap_time
+    from ..wind.animate import clocks
+    from ..wind.params import WindParams, wrap_time
 
-    period = float(params.get("period", 3600.0))
+    p = WindParams.from_extension(params)
     prev = time if previous_time is None else previous_time
     w = np.asarray(params["windDirection"], np.float64)
-    f = np.zeros(36, np.float32)
+    f = np.zeros(40, np.float32)
     f[0:3] = w
     f[3] = float(params["strength"]) * strength_scale
     f[4:8] = params["amplitude"]
-    f[8:12] = params["speed"]
     f[12:16] = params["bend"]
     f[16:20] = [params["push"], params["leafTurn"], params["gust"], params["flutter"]]
-    f[20:24] = [params["flutterSpeed"], params["gustSpeed"], params["gustScale"],
-                float(wrap_time(time, period))]
     f[28:32] = params.get("levelLength", (0.0, 0.0, 0.0, 0.0))
-    f[32] = float(wrap_time(prev, period))
+    for t, clock, rates in ((time, slice(8, 12), slice(20, 24)),
+                            (prev, slice(32, 36), slice(36, 40))):
+        level, flutter, gust = clocks(p, t)
+        f[clock] = level
+        f[rates] = [flutter, gust, params["gustScale"], float(wrap_time(t, p.period))]
     u = np.array([levels, noise_size, 0, 0], np.uint32)
     return f[:24].tobytes() + u.tobytes() + f[28:].tobytes()
 

@@ -15,7 +15,8 @@ The model (docs/wind.md):
   which rides on its twig: rigid, so every edge length and the leaf's shape are kept.
 * **Time** is wrapped to ``[0, period)`` in float64; the speeds are whole numbers of noise
   tiles per period (:meth:`WindParams.resolved`), so the motion is the same at ``t`` and
-  ``t + k period`` and float32 shaders keep their precision for hours.
+  ``t + k period``; the host hands the shaders each noise phase modulo one tile
+  (:func:`clocks`), so float32 keeps its precision for days.
 * **Motion vectors** are the same functions at ``t - dt``.
 """
 
@@ -29,7 +30,7 @@ from .params import WindParams, wrap_time
 
 __all__ = ["decode_noise", "sample_noise", "quat_rotate", "decode_packed", "branch_displacement",
            "animate_bark", "animate_leaves", "rotate_by_vector", "rotate_delta", "leaf_delta", "bend_series",
-           "leaf_rotation", "displacement_bound", "BEND_TERMS", "BEND_LIMIT", "SQRT2", "SQRT3"]
+           "leaf_rotation", "displacement_bound", "clocks", "BEND_TERMS", "BEND_LIMIT", "SQRT2", "SQRT3"]
 
 X = np.array([1.0, 0.0, 0.0])
 Y = np.array([0.0, 1.0, 0.0])
@@ -190,6 +191,29 @@ def bend_series(u, m: float, terms: int = BEND_TERMS):
     return -u * hy, u * hx
 
 
+def clocks(params: WindParams, t: float):
+    """The noise phases at time ``t``, as the host computes them for the shaders (float64).
+
+    Each rate runs a whole number of noise tiles per period, so its phase is taken modulo one
+    tile: ``fract(t_w f)`` with ``t_w = t mod period``.  The shaders only ever add these
+    numbers in [0, 1) to per-branch phases, so float32 keeps full precision however long the
+    program runs.
+
+    Returns
+    -------
+    level : (4,) float64
+        ``fract(t_w speed_k)``.
+    flutter : float
+        ``fract(t_w flutter_speed)``.
+    gust : float
+        ``fract(t_w gust_speed / gust_scale)``.
+    """
+    tw = float(wrap_time(t, params.period))
+    level = np.mod(tw * np.asarray(params.speed, np.float64), 1.0)
+    return (level, float(np.mod(tw * params.flutter_speed, 1.0)),
+            float(np.mod(tw * params.gust_speed / params.gust_scale, 1.0)))
+
+
 def _level_length(params: WindParams):
     if params.level_length is None:
         raise ValueError("params.level_length is unset: take the parameters from the wind "
@@ -227,7 +251,7 @@ def branch_displacement(weights, rows, packed, noise, params: WindParams, t: flo
     if n == 0 or len(packed) == 0:
         return d
     level_length = _level_length(params)
-    tw = float(wrap_time(t, params.period))
+    clock, _, _ = clocks(params, t)
     wind = params.wind_vector
     q_all, phase_all = decode_packed(packed)
     for k in range(min(levels, 4)):
@@ -241,7 +265,7 @@ def branch_displacement(weights, rows, packed, noise, params: WindParams, t: flo
         right = quat_rotate(q, X)
         up = quat_rotate(q, Y)
         axis = np.cross(right, up)
-        nz = sample_noise(noise, tw * params.speed[k] + phase, phase + 0.25 * k)
+        nz = sample_noise(noise, clock[k] + phase, phase + 0.25 * k)
         a = nz[:, 0] + params.push * (right @ wind)
         b = nz[:, 1] + params.push * (up @ wind)
         sway = params.amplitude[k] * params.strength * (a[:, None] * right + b[:, None] * up)
@@ -288,7 +312,7 @@ def leaf_rotation(pivot, noise, params: WindParams, t: float):
     """
     pivot = np.asarray(pivot, np.float64)
     w = params.wind_vector
-    tw = float(wrap_time(t, params.period))
+    _, c_flutter, c_gust = clocks(params, t)
     p0 = pivot[:, :3]
     phi = pivot[:, 3]
     axis = np.cross(Y, w)
@@ -296,8 +320,8 @@ def leaf_rotation(pivot, noise, params: WindParams, t: float):
     turn = params.leaf_turn * params.strength * axis
     side = np.cross(w, Y)
     gs = params.gust_scale
-    g = sample_noise(noise, (p0 @ w - params.gust_speed * tw) / gs, (p0 @ side) / gs)
-    h = sample_noise(noise, tw * params.flutter_speed + phi, phi + 0.5)
+    g = sample_noise(noise, (p0 @ w) / gs - c_gust, (p0 @ side) / gs)
+    h = sample_noise(noise, c_flutter + phi, phi + 0.5)
     e = params.gust * g + params.flutter * h
     flutter = params.strength * (e[:, 0:1] * w + e[:, 1:2] * Y + e[:, 2:3] * side)
     return turn, flutter

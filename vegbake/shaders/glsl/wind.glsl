@@ -2,12 +2,14 @@
 // numpy oracle vegbake/wind/animate.py by tests/test_shaders.py.
 //
 // Branches bend like inextensible rods (lengths kept), children ride on their parent's bent
-// point, leaves turn and flutter as rotations about their petiole; time arrives wrapped to
-// [0, period) (the host wraps it in double precision), and every function takes the time, so
-// the previous frame's position (motion vectors) is the same call at history.x.
+// point, leaves turn and flutter as rotations about their petiole.  Time arrives as noise
+// phases in [0, 1) that the host computes in double precision (fract(t f) per rate; every rate
+// is a whole number of tiles per period), so float32 never loses it; every function takes a
+// WindClock, and the previous frame's position (motion vectors) is the same call with
+// wind_clock_previous().
 //
 // Bindings (set {{ WIND_GROUP }}):
-//   0  uniform WindParams      artist parameters + times (std140, vec4 members only, 144 bytes)
+//   0  uniform WindParams      artist parameters + clocks (std140, vec4 members only, 160 bytes)
 //   1  buffer Branches         the branch table, 4 vec4 (64 bytes) per row; texel 0 = q (1 + phase)
 //   2  texture2D noise_tex     S x S tiling 1/f^2 noise, RGBA32F, values in [-1, 1]
 // Branch fetches per vertex: ONE per level, so at most {{ MAX_LEVELS }}.
@@ -16,14 +18,21 @@
 layout(std140, set = {{ WIND_GROUP }}, binding = 0) uniform WindParams {
     vec4 dir_strength;   // xyz = wind direction W, w = strength s
     vec4 amplitude;      // A_k (metres)
-    vec4 speed;          // f_k (noise tiles per second)
+    vec4 clock;          // fract(t_w f_k): each level's noise phase now
     vec4 bend;           // b_k, in [1, 4]
     vec4 leaf;           // push, leaf_turn, gust, flutter
-    vec4 rates;          // flutter_speed, gust_speed, gust_scale, time
+    vec4 rates;          // fract(t_w f_l), fract(t_w v_g / L_g), gust_scale L_g, t_w
     uvec4 counts;        // levels, noise size S, unused, unused
     vec4 level_length;   // L_k, the weight normaliser of each level (metres)
-    vec4 history;        // x = previous frame's time (wrapped), yzw unused
+    vec4 clock_prev;     // clock at the previous frame's time
+    vec4 rates_prev;     // rates at the previous frame's time
 } wind;
+
+// The noise phases of one instant: per level, then (flutter, gust).
+struct WindClock {
+    vec4 level;
+    vec2 leaf;
+};
 
 layout(std430, set = {{ WIND_GROUP }}, binding = 1) readonly buffer Branches {
     vec4 branches[];
@@ -98,8 +107,16 @@ vec2 wind_bend_series(float u, float m) {
     return vec2(-u * h.y, u * h.x);
 }
 
-// Branch bend D at time t: one branch-table fetch per level.
-vec3 wind_bend(vec4 weights, vec4 rows, float t) {
+WindClock wind_clock_now() {
+    return WindClock(wind.clock, wind.rates.xy);
+}
+
+WindClock wind_clock_previous() {
+    return WindClock(wind.clock_prev, wind.rates_prev.xy);
+}
+
+// Branch bend D at clock c: one branch-table fetch per level.
+vec3 wind_bend(vec4 weights, vec4 rows, WindClock c) {
     vec3 w_dir = wind.dir_strength.xyz;
     float strength = wind.dir_strength.w;
     float push = wind.leaf.x;
@@ -117,7 +134,7 @@ vec3 wind_bend(vec4 weights, vec4 rows, float t) {
         vec3 right = quat_rotate(q, vec3(1.0, 0.0, 0.0));
         vec3 up = quat_rotate(q, vec3(0.0, 1.0, 0.0));
         vec3 axis = cross(right, up);
-        vec2 n = wind_noise(vec2(t * wind.speed[k] + phase, phase + 0.25 * float(k))).rg;
+        vec2 n = wind_noise(vec2(c.level[k] + phase, phase + 0.25 * float(k))).rg;
         vec3 sway = wind.amplitude[k] * strength
             * ((n.x + push * dot(w_dir, right)) * right + (n.y + push * dot(w_dir, up)) * up);
         float mag = length(sway);
@@ -135,12 +152,12 @@ vec3 wind_bend(vec4 weights, vec4 rows, float t) {
 
 // The bend now (kept for callers of the first version).
 vec3 wind_branch_offset(vec4 weights, vec4 rows) {
-    return wind_bend(weights, rows, wind.rates.w);
+    return wind_bend(weights, rows, wind_clock_now());
 }
 
-// Leaves at time t: the turn into the wind, then gusts and flutter, as rotations about the
-// petiole p0, which rides on its twig (d = wind_bend of the leaf's weights at the same t).
-void wind_leaf_at(vec3 p, vec3 n, vec3 tangent, vec4 pivot, vec3 d, float t,
+// Leaves at clock c: the turn into the wind, then gusts and flutter, as rotations about the
+// petiole p0, which rides on its twig (d = wind_bend of the leaf's weights at the same c).
+void wind_leaf_at(vec3 p, vec3 n, vec3 tangent, vec4 pivot, vec3 d, WindClock c,
                   out vec3 p_out, out vec3 n_out, out vec3 t_out) {
     vec3 w_dir = wind.dir_strength.xyz;
     float strength = wind.dir_strength.w;
@@ -148,10 +165,9 @@ void wind_leaf_at(vec3 p, vec3 n, vec3 tangent, vec4 pivot, vec3 d, float t,
     vec3 p0 = pivot.xyz;
     float phi = pivot.w;
     vec3 side = cross(w_dir, WIND_Y);
-    float vg = wind.rates.y;
     float lg = wind.rates.z;
-    vec3 g = wind_noise(vec2((dot(p0, w_dir) - vg * t) / lg, dot(p0, side) / lg));
-    vec3 h = wind_noise(vec2(t * wind.rates.x + phi, phi + 0.5));
+    vec3 g = wind_noise(vec2(dot(p0, w_dir) / lg - c.leaf.y, dot(p0, side) / lg));
+    vec3 h = wind_noise(vec2(c.leaf.x + phi, phi + 0.5));
     vec3 e = wind.leaf.z * g + wind.leaf.w * h;
     vec3 flutter = strength * (e.x * w_dir + e.y * WIND_Y + e.z * side);
     p_out = p + d + wind_leaf_delta(p - p0, turn, flutter);
@@ -161,18 +177,18 @@ void wind_leaf_at(vec3 p, vec3 n, vec3 tangent, vec4 pivot, vec3 d, float t,
 
 void wind_leaf(vec3 p, vec3 n, vec3 tangent, vec4 pivot, vec3 d,
                out vec3 p_out, out vec3 n_out, out vec3 t_out) {
-    wind_leaf_at(p, n, tangent, pivot, d, wind.rates.w, p_out, n_out, t_out);
+    wind_leaf_at(p, n, tangent, pivot, d, wind_clock_now(), p_out, n_out, t_out);
 }
 
-// Previous frame's positions (motion vectors): the same wind at history.x.
+// Previous frame's positions (motion vectors): the same wind at the previous clock.
 vec3 wind_bark_previous(vec3 p, vec4 weights, vec4 rows) {
-    return p + wind_bend(weights, rows, wind.history.x);
+    return p + wind_bend(weights, rows, wind_clock_previous());
 }
 
 vec3 wind_leaf_previous(vec3 p, vec4 weights, vec4 rows, vec4 pivot) {
-    float t = wind.history.x;
+    WindClock c = wind_clock_previous();
     vec3 p_out, n_out, t_out;
-    wind_leaf_at(p, vec3(0.0, 1.0, 0.0), vec3(1.0, 0.0, 0.0), pivot, wind_bend(weights, rows, t),
-                 t, p_out, n_out, t_out);
+    wind_leaf_at(p, vec3(0.0, 1.0, 0.0), vec3(1.0, 0.0, 0.0), pivot, wind_bend(weights, rows, c),
+                 c, p_out, n_out, t_out);
     return p_out;
 }

@@ -2,12 +2,14 @@
 // vegbake/wind/animate.py by tests/test_shaders.py.
 //
 // Branches bend like inextensible rods (lengths kept), children ride on their parent's bent
-// point, leaves turn and flutter as rotations about their petiole; time arrives wrapped to
-// [0, period) (the host wraps it in double precision), and every function takes the time, so
-// the previous frame's position (motion vectors) is the same call at history.x.
+// point, leaves turn and flutter as rotations about their petiole.  Time arrives as noise
+// phases in [0, 1) that the host computes in double precision (fract(t f) per rate; every rate
+// is a whole number of tiles per period), so float32 never loses it; every function takes a
+// WindClock, and the previous frame's position (motion vectors) is the same call with
+// wind_clock_previous().
 //
 // Bindings (group {{ WIND_GROUP }}):
-//   0  uniform WindParams               artist parameters + times (144 bytes)
+//   0  uniform WindParams               artist parameters + clocks (160 bytes)
 //   1  storage array<vec4f> branches     the branch table, 4 texels (64 bytes) per row;
 //                                        texel 0 = packed quaternion q' = q (1 + phase)
 //   2  texture_2d<f32> noise_tex         S x S tiling 1/f^2 noise, rgba32float, values in [-1, 1]
@@ -16,13 +18,20 @@
 struct WindParams {
     dir_strength: vec4<f32>,   // xyz = wind direction W (unit, horizontal), w = strength s
     amplitude: vec4<f32>,      // A_k, metres
-    speed: vec4<f32>,          // f_k, noise tiles per second
+    clock: vec4<f32>,          // fract(t_w f_k): each level's noise phase now
     bend: vec4<f32>,           // b_k, exponent on the weight, in [1, 4]
     leaf: vec4<f32>,           // push P, leaf_turn, gust G, flutter F
-    rates: vec4<f32>,          // flutter_speed f_l, gust_speed v_g, gust_scale L_g, time t
+    rates: vec4<f32>,          // fract(t_w f_l), fract(t_w v_g / L_g), gust_scale L_g, t_w
     counts: vec4<u32>,         // levels, noise size S, unused, unused
     level_length: vec4<f32>,   // L_k, the weight normaliser of each level (metres)
-    history: vec4<f32>,        // x = previous frame's time (wrapped), yzw unused
+    clock_prev: vec4<f32>,     // clock at the previous frame's time
+    rates_prev: vec4<f32>,     // rates at the previous frame's time
+};
+
+// The noise phases of one instant: per level, then (flutter, gust).
+struct WindClock {
+    level: vec4<f32>,
+    leaf: vec2<f32>,
 };
 
 @group({{ WIND_GROUP }}) @binding(0) var<uniform> wind: WindParams;
@@ -90,8 +99,16 @@ fn wind_bend_series(u: f32, m: f32) -> vec2<f32> {
     return vec2<f32>(-u * h.y, u * h.x);
 }
 
-// Branch bend D at time t: one branch-table fetch per level.
-fn wind_bend(weights: vec4<f32>, rows: vec4<f32>, t: f32) -> vec3<f32> {
+fn wind_clock_now() -> WindClock {
+    return WindClock(wind.clock, wind.rates.xy);
+}
+
+fn wind_clock_previous() -> WindClock {
+    return WindClock(wind.clock_prev, wind.rates_prev.xy);
+}
+
+// Branch bend D at clock c: one branch-table fetch per level.
+fn wind_bend(weights: vec4<f32>, rows: vec4<f32>, c: WindClock) -> vec3<f32> {
     let w_dir = wind.dir_strength.xyz;
     let strength = wind.dir_strength.w;
     let push = wind.leaf.x;
@@ -109,7 +126,7 @@ fn wind_bend(weights: vec4<f32>, rows: vec4<f32>, t: f32) -> vec3<f32> {
         let right = quat_rotate(q, vec3<f32>(1.0, 0.0, 0.0));
         let up = quat_rotate(q, vec3<f32>(0.0, 1.0, 0.0));
         let axis = cross(right, up);
-        let n = wind_noise(vec2<f32>(t * wind.speed[k] + phase, phase + 0.25 * f32(k))).rg;
+        let n = wind_noise(vec2<f32>(c.level[k] + phase, phase + 0.25 * f32(k))).rg;
         let sway = wind.amplitude[k] * strength
             * ((n.x + push * dot(w_dir, right)) * right + (n.y + push * dot(w_dir, up)) * up);
         let mag = length(sway);
@@ -127,7 +144,7 @@ fn wind_bend(weights: vec4<f32>, rows: vec4<f32>, t: f32) -> vec3<f32> {
 
 // The bend now (kept for callers of the first version).
 fn wind_branch_offset(weights: vec4<f32>, rows: vec4<f32>) -> vec3<f32> {
-    return wind_bend(weights, rows, wind.rates.w);
+    return wind_bend(weights, rows, wind_clock_now());
 }
 
 struct WindLeaf {
@@ -136,20 +153,19 @@ struct WindLeaf {
     tangent: vec3<f32>,
 };
 
-// Leaves at time t: the turn into the wind, then gusts and flutter, as rotations about the
-// petiole p0, which rides on its twig (d = wind_bend of the leaf's weights at the same t).
+// Leaves at clock c: the turn into the wind, then gusts and flutter, as rotations about the
+// petiole p0, which rides on its twig (d = wind_bend of the leaf's weights at the same c).
 fn wind_leaf_at(p: vec3<f32>, n: vec3<f32>, tangent: vec3<f32>, pivot: vec4<f32>,
-                d: vec3<f32>, t: f32) -> WindLeaf {
+                d: vec3<f32>, c: WindClock) -> WindLeaf {
     let w_dir = wind.dir_strength.xyz;
     let strength = wind.dir_strength.w;
     let turn = (wind.leaf.y * strength) * normalize(cross(WIND_Y, w_dir));
     let p0 = pivot.xyz;
     let phi = pivot.w;
     let side = cross(w_dir, WIND_Y);
-    let vg = wind.rates.y;
     let lg = wind.rates.z;
-    let g = wind_noise(vec2<f32>((dot(p0, w_dir) - vg * t) / lg, dot(p0, side) / lg));
-    let h = wind_noise(vec2<f32>(t * wind.rates.x + phi, phi + 0.5));
+    let g = wind_noise(vec2<f32>(dot(p0, w_dir) / lg - c.leaf.y, dot(p0, side) / lg));
+    let h = wind_noise(vec2<f32>(c.leaf.x + phi, phi + 0.5));
     let e = wind.leaf.z * g + wind.leaf.w * h;
     let flutter = strength * (e.x * w_dir + e.y * WIND_Y + e.z * side);
     var out: WindLeaf;
@@ -161,17 +177,17 @@ fn wind_leaf_at(p: vec3<f32>, n: vec3<f32>, tangent: vec3<f32>, pivot: vec4<f32>
 
 fn wind_leaf(p: vec3<f32>, n: vec3<f32>, tangent: vec3<f32>, pivot: vec4<f32>,
              d: vec3<f32>) -> WindLeaf {
-    return wind_leaf_at(p, n, tangent, pivot, d, wind.rates.w);
+    return wind_leaf_at(p, n, tangent, pivot, d, wind_clock_now());
 }
 
-// Previous frame's positions (motion vectors): the same wind at history.x.
+// Previous frame's positions (motion vectors): the same wind at the previous clock.
 fn wind_bark_previous(p: vec3<f32>, weights: vec4<f32>, rows: vec4<f32>) -> vec3<f32> {
-    return p + wind_bend(weights, rows, wind.history.x);
+    return p + wind_bend(weights, rows, wind_clock_previous());
 }
 
 fn wind_leaf_previous(p: vec3<f32>, weights: vec4<f32>, rows: vec4<f32>,
                       pivot: vec4<f32>) -> vec3<f32> {
-    let t = wind.history.x;
+    let c = wind_clock_previous();
     return wind_leaf_at(p, vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(1.0, 0.0, 0.0), pivot,
-                        wind_bend(weights, rows, t), t).position;
+                        wind_bend(weights, rows, c), c).position;
 }

@@ -313,6 +313,9 @@ CORPUS = [
          G, "error", ("own child",)),
     Case("glb-accessor-past-buffer", {"t.glb": glb_tree(
         lambda d: d.json["accessors"][0].update(count=10 ** 6))}, G, "error", ("needs",)),
+    Case("glb-count-past-memory", {"t.glb": glb_tree(lambda d: d.json["accessors"][0].update(
+        count=2 ** 40, sparse={"count": 1, "indices": {"bufferView": 0, "componentType": 5125},
+                                "values": {"bufferView": 0}}))}, G, "error", ("values",)),
     Case("glb-bad-component", {"t.glb": glb_tree(
         lambda d: d.json["accessors"][1].update(componentType=1))}, G, "error", ("componenttype",)),
     Case("gltf-version-1", {"t.gltf": gltf_json({"asset": {"version": "1.0"}})},
@@ -571,3 +574,29 @@ def test_corpus_counts():
     print(f"hostile corpus: {len(CORPUS)} cases, {n_ok} ok, {n_err} one-line errors")
     assert len({c.id for c in CORPUS}) == len(CORPUS)
     assert len(CORPUS) >= 110 and n_err >= 90
+
+
+def test_help_shows_every_default():
+    """Every non-flag option of every command says its default in --help."""
+    import click
+
+    from vegbake.cli import cli
+
+    missing = []
+
+    def walk(cmd, path):
+        if isinstance(cmd, click.Group):
+            for n in cmd.list_commands(None):
+                walk(cmd.get_command(None, n), path + [n])
+            return
+        ctx = click.Context(cmd, info_name=" ".join(path), show_default=True)
+        for p in cmd.params:
+            if not isinstance(p, click.Option) or p.is_flag or p.count or p.required:
+                continue
+            record = p.get_help_record(ctx)
+            if record is None or "default" not in record[1].lower():
+                missing.append(f"{' '.join(path)} {p.opts[-1]}")
+
+    for name in cli.list_commands(None):
+        walk(cli.get_command(None, name), [name])
+    assert not missing, missing

@@ -105,7 +105,8 @@ def _line(rec: dict) -> str:
               help="Worker processes of the local Dask cluster (default: one per CPU, at most "
                    "one per tree).")
 @click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
-              help="Use a running Dask cluster (`dask scheduler` + `dask worker`) instead.")
+              help="Use a running Dask cluster (`dask scheduler` + `dask worker`) instead.  "
+                   "[default: a local cluster]")
 @click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default="glb",
               show_default=True, help="glb or gltf (.gltf + .bin).")
 @click.option("--depfile", "depfiles", is_flag=True,

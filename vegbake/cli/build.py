@@ -71,7 +71,8 @@ def export_tree(tree, out: Path, fmt: str, ctx, *, compact: bool = False) -> dic
               help="Trace Python allocations and report the peak (peak_traced_bytes in --json); "
                    "slows the build several times.")
 @click.option("--depfile", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Also write a make depfile (OUT.d) listing every input the build read.")
+              help="Also write a make depfile (OUT.d) listing every input the build read.  "
+                   "[default: none]")
 @build_options
 @json_option
 @verbosity_options

@@ -20,19 +20,19 @@ def build_options(f):
     opts = [
         click.option("--trunk", default=None,
                      help="Name of the trunk object (default: by name/material)."),
-        click.option("--leaves", default=None, help="Name of the leaves object."),
+        click.option("--leaves", default=None, help="Name of the leaves object.  [default: by name/material]"),
         click.option("--up-axis", type=click.Choice(["Y", "Z", "y", "z"]), default="Y",
                      show_default=True, help="Up axis of the input (Z for Z-up exports)."),
         click.option("--scale", type=float, default=1.0, show_default=True,
                      help="Multiply positions."),
         click.option("--config", type=click.Path(path_type=Path), default=None,
-                     help="TOML file with a [wind] table of artist parameters."),
+                     help="TOML file with a [wind] table of artist parameters.  [default: the built-in ones, docs/wind.md]"),
         click.option("--noise-size", type=int, default=128, show_default=True,
                      help="Side of the tiling wind-noise texture."),
         click.option("--no-ao", is_flag=True, help="Skip the ambient-occlusion bake."),
         click.option("--no-hl2", is_flag=True, help="Skip the leaf texture set / HL2 bake."),
         click.option("--leaf", "leaf_dir", type=click.Path(path_type=Path), default=None,
-                     help="Reuse a baked leaf set (from `vegbake leaf make/bake`)."),
+                     help="Reuse a baked leaf set (from `vegbake leaf make/bake`).  [default: bake a procedural one]"),
         click.option("--leaf-size", type=int, default=None,
                      help="Side of the procedural leaf textures (default 512, or from "
                           "--screen-height)."),
@@ -48,7 +48,7 @@ def build_options(f):
         click.option("--screen-height", type=float, default=None,
                      help="Tree height on screen (pixels) at the closest view: LOD switch "
                           "points (1080 without it), and unless given the number of levels, "
-                          "texture sizes and AO rays follow from it (docs/lod.md)."),
+                          "texture sizes and AO rays follow from it (docs/lod.md).  [default: none]"),
         click.option("--lod-error", type=float, default=0.015, show_default=True,
                      help="Largest bark deviation of a level at its switch height, pixels."),
         click.option("--lod-cell", type=float, default=0.05, show_default=True,

@@ -35,9 +35,9 @@ def _optics_options(f):
                      help="Lamina thickness (mm) at which the slab is fitted to PROSPECT."),
         click.option("--extent-mm", type=float, default=96.0, show_default=True,
                      help="Width of the whole image in mm (texel size = extent / size)."),
-        click.option("--azimuths", type=int, default=None, help="HL2 fit grid: azimuths."),
-        click.option("--elevations", type=int, default=None, help="HL2 fit grid: elevation bands."),
-        click.option("--kernel-rank", type=int, default=None, help="Thickness kernel components."),
+        click.option("--azimuths", type=int, default=None, help="HL2 fit grid: azimuths.  [default: 8]"),
+        click.option("--elevations", type=int, default=None, help="HL2 fit grid: elevation bands.  [default: 4]"),
+        click.option("--kernel-rank", type=int, default=None, help="Thickness kernel components.  [default: 4]"),
         click.option("--no-shadows", is_flag=True, help="No horizon self-shadowing."),
         click.option("--check", is_flag=True,
                      help="Also measure the HL2 error against per-direction transmission (slow)."),
@@ -160,14 +160,18 @@ def make_cmd(outdir: Path, size: int, seed: int, verbose: int, quiet: bool, as_j
 @click.option("--normal", "normal_path", required=True, type=click.Path(path_type=Path),
               help="Front tangent-space normal map (glTF/OpenGL, green up).")
 @click.option("--albedo", "albedo_path", type=click.Path(path_type=Path), default=None,
-              help="Front albedo, sRGB; its alpha is the cutout.")
+              help="Front albedo, sRGB; its alpha is the cutout.  [default: PROSPECT reflectance, "
+                   "cutout where thickness > 0]")
 @click.option("--translucency", "translucency_path", type=click.Path(path_type=Path), default=None,
-              help="Translucency colour map, sRGB.")
+              help="Translucency colour map, sRGB.  [default: the back one, else PROSPECT "
+                   "transmittance]")
 @click.option("--back-normal", "back_normal_path", type=click.Path(path_type=Path), default=None,
               help="Back normal map in the back side's frame (default: the front mirrored).")
-@click.option("--back-albedo", "back_albedo_path", type=click.Path(path_type=Path), default=None)
+@click.option("--back-albedo", "back_albedo_path", type=click.Path(path_type=Path), default=None,
+              help="Back albedo, sRGB.  [default: the front albedo]")
 @click.option("--back-translucency", "back_translucency_path", type=click.Path(path_type=Path),
-              default=None)
+              default=None, help="Back translucency colour map, sRGB (used when there is no "
+                                 "front one).  [default: none]")
 @click.option("--thickness-range", nargs=2, type=float, default=(0.0, 1.0), show_default=True,
               help="mm at code 0 and at full code, for integer thickness images.")
 @_optics_options

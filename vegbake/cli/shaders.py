@@ -21,7 +21,8 @@ __all__ = ["shaders_cmd"]
               help="GLSL flavour: vulkan (separate samplers, set = N), opengl (combined "
                    "samplers, no set =) or webgl (the wind as a GLSL ES 3.00 chunk).")
 @click.option("-D", "--define", "defines", multiple=True, metavar="NAME=VALUE",
-              help="Template value, e.g. -D POISSON_TAPS=12 (repeatable).")
+              help="Template value, e.g. -D POISSON_TAPS=12 (repeatable).  "
+                   "[default: the templates' own values]")
 @json_option
 @verbosity_options
 def shaders_cmd(out, language, target, defines, as_json, verbose, quiet):

@@ -104,7 +104,8 @@ def camera_height_elevation(cam, scene, height: float) -> float:
 @click.command("view", epilog=_keys_epilog())
 @click.argument("glb", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--screenshot", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Render one frame offscreen to this PNG (no display needed) and exit.")
+              help="Render one frame offscreen to this PNG (no display needed) and exit.  "
+                   "[default: open a window]")
 @click.option("--time", "time_s", type=float, default=0.0, show_default=True,
               help="Animation time in seconds (of the screenshot, or where the window starts).")
 @click.option("--size", default="1024x768", show_default=True, help="Frame size WxH.")
@@ -118,7 +119,7 @@ def camera_height_elevation(cam, scene, height: float) -> float:
 @click.option("--camera-elevation", type=float, default=8.0, show_default=True, help="Degrees.")
 @click.option("--camera-height", type=float, default=None,
               help="Eye height above the tree's base in metres (sets the elevation; e.g. 1.6 to "
-                   "stand on the ground).")
+                   "stand on the ground).  [default: from --camera-elevation]")
 @click.option("--zoom", type=float, default=1.0, show_default=True,
               help="Camera distance divided by this (2 = twice as close).")
 @click.option("--shadow-size", type=int, default=4096, show_default=True,
@@ -132,7 +133,7 @@ def camera_height_elevation(cam, scene, height: float) -> float:
 @click.option("--no-sun-disc", is_flag=True, help="Do not draw the sun's disc in the sky.")
 @click.option("--ids", "ids_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="With --screenshot: also write the id target as an 8-bit PNG "
-                   "(0 sky, 85 ground, 170 bark, 255 leaves).")
+                   "(0 sky, 85 ground, 170 bark, 255 leaves).  [default: none]")
 @click.option("--no-translucency", is_flag=True, help="Leave out the HL2 translucency term.")
 @click.option("--no-shadows", is_flag=True, help="Leave out the shadow map.")
 @click.option("--no-wind", is_flag=True, help="Render the rest pose.")
@@ -141,7 +142,7 @@ def camera_height_elevation(cam, scene, height: float) -> float:
               show_default=True,
               help="Wind once per frame in a compute pass, or in the vertex shader of every pass.")
 @click.option("--config", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Start from the [wind] table of this TOML file instead of the file's parameters.")
+              help="Start from the [wind] table of this TOML file.  [default: the file's parameters]")
 @click.option("--save-config", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Where the 's' key writes the parameters (default: GLB with .wind.toml).")
 @click.option("--force", is_flag=True,

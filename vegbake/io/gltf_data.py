@@ -42,7 +42,7 @@ from ..errors import InputError, InvalidMeshError
 from .source import read_bytes, short
 
 __all__ = ["GltfData", "MeshInstance", "COMPONENT_DTYPES", "TYPE_WIDTHS",
-           "GEOMETRY_EXTENSIONS", "triangles_from_mode", "normalized_to_float",
+           "GEOMETRY_EXTENSIONS", "MAX_ACCESSOR_VALUES", "triangles_from_mode", "normalized_to_float",
            "node_local_matrix"]
 
 #: componentType -> numpy dtype (little endian).
@@ -52,6 +52,10 @@ COMPONENT_DTYPES = {5120: np.dtype("<i1"), 5121: np.dtype("<u1"), 5122: np.dtype
 TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 #: Required extensions that change geometry decoding and that this module honours.
 GEOMETRY_EXTENSIONS = ("KHR_mesh_quantization", "EXT_meshopt_compression")
+
+#: Most values (count x components) one accessor may hold: a sparse accessor without a
+#: bufferView allocates them all, so a hostile count would exhaust memory (1 GiB as float64).
+MAX_ACCESSOR_VALUES = 1 << 27
 
 _GLB_MAGIC = 0x46546C67
 _CHUNK_JSON = 0x4E4F534A
@@ -374,6 +378,9 @@ class GltfData:
         if isinstance(count, bool) or not isinstance(count, int) or count < 0:
             raise self._bad(f"accessor {index} count {count!r} is invalid")
         dtype, width = COMPONENT_DTYPES[ctype], TYPE_WIDTHS[atype]
+        if count * width > MAX_ACCESSOR_VALUES:
+            raise self._bad(f"accessor {index} holds {count * width:,} values, more than the "
+                            f"{MAX_ACCESSOR_VALUES:,} vegbake reads from one accessor")
         elem = dtype.itemsize * width
         if acc.get("bufferView") is None:
             arr = np.zeros((count, width), dtype)

@@ -262,3 +262,87 @@ def test_viewer_draws_the_level_the_distance_selects(demo, tmp_path):
     canvas._process_events()
     canvas.draw()
     assert state.frozen == 0 and state.shown == 0
+
+
+def test_lods_and_budget_on_eztree(eztree_built, tmp_path):
+    """Every ez-tree tree (a generator we did not write): a 4-level chain at 300 px with
+    falling triangle counts, preserved leaf area and validator-clean files; the budget gives
+    sane choices with their predicted errors."""
+    from vegbake.io.gltf_write import write_glb_bytes
+    from vegbake.lod import lod_stage
+    from vegbake.lod.budget import plan_budget
+
+    paths = []
+    for name, (_, tree, _, _) in sorted(eztree_built.items()):
+        ctx = Context(verbosity=0)
+        out = lod_stage(tree, LodOptions(levels=4, screen_height=300.0, error_px=0.5,
+                                         cell_px=1.0), ctx)
+        tris = [lv.triangles for lv in out.lods]
+        assert all(a >= b for a, b in zip(tris, tris[1:])) and tris[-1] < tris[0], (name, tris)
+        wd = out.wind
+        if out.leaves is not None and out.leaves.n_faces:
+            a0 = leaf_areas(out.leaves.positions, out.leaves.faces, wd.leaf_of_vertex,
+                            len(wd.leaf_branch)).sum()
+            lv = out.lods[-1]
+            remap = np.searchsorted(lv.leaf_ids, wd.leaf_of_vertex[lv.leaf_source])
+            a = leaf_areas(lv.leaves.positions, lv.leaves.faces, remap, len(lv.leaf_ids)).sum()
+            assert a == pytest.approx(a0, rel=0.02), name
+        for lv in out.lods[1:]:
+            assert (wd.weights[lv.trunk_source] == level_tree(out, lv).wind.weights).all()
+        plan = plan_budget(tree, 300.0)
+        assert 16 <= plan["bark_size"] <= 1024 and 8 <= plan["ao_rays"] <= 128, (name, plan)
+        assert plan["predicted"]["bark_texel_px"] <= 0.5 + 1e-9
+        if "leaf_size" in plan:
+            assert plan["predicted"]["leaf_texel_px"] <= 0.5 + 1e-9
+        p = tmp_path / f"{name}.glb"
+        p.write_bytes(write_glb_bytes(out))
+        paths.append(p)
+    assert len(paths) >= 16
+    for report in validate(*paths[::3]):
+        assert report["issues"]["numErrors"] == 0 and not problems(report), problems(report)
+
+
+def test_screen_height_budget_cli(tmp_path):
+    """``--screen-height`` through the CLI: a small tree on screen gets small textures, few AO
+    rays and static far levels; ``--json`` reports choices and predicted errors; a given
+    ``--leaf-size`` is kept."""
+    import json
+    import subprocess
+    import sys
+
+    obj = tmp_path / "small.obj"
+    write_example(obj, preset="small", seed=0)
+    reports = {}
+    for px, extra in ((600.0, []), (100.0, []), (100.0, ["--leaf-size", "64"])):
+        out = tmp_path / f"s{px:g}{len(extra)}.glb"
+        run = subprocess.run([sys.executable, "-m", "vegbake", "build", str(obj), "-o", str(out),
+                              "--screen-height", str(px), "--no-hl2" if extra else "--json",
+                              *(["--json"] if extra else []), *extra, "-q"],
+                             capture_output=True, text=True, check=True)
+        reports[(px, bool(extra))] = json.loads(run.stdout)
+    big, small = reports[(600.0, False)], reports[(100.0, False)]
+    b, s = big["counts"]["budget"], small["counts"]["budget"]
+    assert s["leaf_size"] < b["leaf_size"] and s["bark_size"] <= b["bark_size"]
+    assert s["ao_rays"] <= b["ao_rays"]
+    assert len(big["lods"]) > len(small["lods"]) >= 2     # halving down to 32 px
+    for r in (big, small):
+        for lv in r["lods"]:
+            assert set(lv["predictedErrorPx"]) >= {"bark_px", "leaf_cell_px", "sway_px"}
+        assert all(v <= 0.5 + 1e-9 for k, v in r["counts"]["budget"]["predicted"].items()
+                   if k.endswith("texel_px"))
+    for lv in small["lods"] + big["lods"]:
+        assert lv["animated"] == (lv["predictedErrorPx"]["sway_px"] >= 0.5)
+    kept = reports[(100.0, True)]["counts"]["budget"]
+    assert "leaf_size" not in kept["chosen"]
+
+
+def test_static_level_has_no_wind_attributes(tmp_path):
+    """A level whose sway is under the static threshold is written without wind attributes
+    (here forced with a huge threshold) and the viewer reads it as a static mesh."""
+    tree, glb = _build(tmp_path, "small", levels=2, static_px=1e9)
+    assert tree.lods[0].animated and not tree.lods[1].animated
+    scene = load_scene(glb)
+    assert all(p.weights is not None for p in scene.lods[0])
+    assert all(p.weights is None and p.rows is None for p in scene.lods[1])
+    report = validate(glb)[0]
+    assert report["issues"]["numErrors"] == 0 and not problems(report)

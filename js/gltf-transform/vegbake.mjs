@@ -235,6 +235,7 @@ export function recordLeafSpaces(document) {
 export function syncLeafPivots(document, spaces, logger = document.getLogger()) {
   const wind = document.getRoot().getExtension(VEGBAKE_WIND);
   let moved = 0;
+  let first = null;
   for (const { mesh, prims } of windMeshes(document)) {
     const before = spaces.get(mesh);
     if (!before) continue;
@@ -277,7 +278,12 @@ export function syncLeafPivots(document, spaces, logger = document.getLogger()) 
       }
       pivot.setArray(out).setNormalized(false);
     }
-    if (wind && m !== IDENTITY) {
+    if (first && m.some((x, i) => Math.abs(x - first[i]) > 1e-9 * (1 + Math.abs(x)))) {
+      logger.warn(`${VEGBAKE_WIND}: the wind meshes (an MSFT_lod chain?) moved by different transforms; `
+        + 'windSpace holds one. Quantize with --quantization-volume scene.');
+    }
+    first ??= m;
+    if (wind && m !== IDENTITY && first === m) {
       const def = { ...wind.getDef() };
       const old = def.windSpace || IDENTITY;
       const s = multiply(old, invertAffine(m));

@@ -74,7 +74,8 @@ def page(tmp_path_factory):
             wait();""")
         assert "error" not in info, info
         logs = driver.get_log("browser") if hasattr(driver, "get_log") else []
-        yield {"driver": driver, "glb": glb, "info": info, "logs": logs}
+        yield {"driver": driver, "glb": glb, "info": info, "logs": logs,
+               "url": f"http://127.0.0.1:{server.server_port}/examples/web/index.html", "dir": d}
     finally:
         driver.quit()
         server.shutdown()
@@ -137,3 +138,43 @@ def test_browser_wind_equals_numpy_oracle(page):
     print("browser wind error / height:", worst)
     for name, err in worst.items():
         assert err <= TOLERANCE, f"{name}: browser wind differs from the oracle by {err:.3g} of the height"
+
+
+@requires(has_node_module("@gltf-transform/cli"), "@gltf-transform/cli is needed (npm ci)")
+def test_browser_animates_a_meshopt_file_from_gltf_transform(page):
+    """The asset-pipeline path: glTF-Transform `meshopt` (quantised POSITION, moved pivots,
+    windSpace, EXT_meshopt_compression) -> GLTFLoader + MeshoptDecoder -> vegbake-three."""
+    import subprocess
+
+    from consumers import node
+
+    d = page["dir"]
+    out = d / "demo.meshopt.glb"
+    subprocess.run([node(), str(ROOT / "node_modules/@gltf-transform/cli/bin/cli.js"), "meshopt",
+                    str(page["glb"]), str(out), "--config",
+                    str(ROOT / "js/gltf-transform/gltf-transform.config.mjs")],
+                   check=True, capture_output=True, timeout=120)
+    drv = page["driver"]
+    try:
+        drv.get(f"{page['url']}?still&zoom=3&glb=/__tree__/{out.name}")
+        info = drv.execute_async_script("""
+            const done = arguments[arguments.length - 1];
+            const wait = () => window.vegbake ? window.vegbake.ready.then(done, (e) => done({error: String(e)}))
+                                              : setTimeout(wait, 50);
+            wait();""")
+        assert "error" not in info, info
+        ref = oracle(out)            # vegbake's reader: positions in the tree's metres (windSpace)
+        got = drv.execute_script("return window.vegbake.windPositions(arguments[0]);", TIMES[1])
+        for m in got:
+            local = np.asarray(m["positions"], np.float64).reshape(-1, 3)
+            world = np.asarray(m["matrixWorld"]).reshape(4, 4).T   # three's column-major
+            assert not np.allclose(world, np.eye(4))                # quantize moved POSITION
+            pos = local @ world[:3, :3].T + world[:3, 3]
+            want = ref[m["name"]]["anim"][1]
+            err = np.linalg.norm(pos - want, axis=1).max() / ref["height"]
+            assert err <= TOLERANCE, f"{m['name']}: {err:.3g} of the height"
+    finally:   # leave the page as the other tests expect it
+        drv.get(f"{page['url']}?still&zoom=3&glb=/__tree__/{page['glb'].name}")
+        drv.execute_async_script("""const done = arguments[arguments.length - 1];
+            const wait = () => window.vegbake ? window.vegbake.ready.then(done, done) : setTimeout(wait, 50);
+            wait();""")

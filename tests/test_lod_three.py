@@ -1,0 +1,98 @@
+"""three.js loads every level of a ``--lods`` file: headless Chromium (as tests/test_three.py)
+opens examples/web/lod.html, which puts the MSFT_lod levels in a THREE.LOD with vegbake's wind
+on each.  Checks that the distance selects each level, that each level draws the tree, and
+that each level's wind read back from the GPU equals the numpy oracle."""
+
+from __future__ import annotations
+
+import base64
+import functools
+import http.server
+import threading
+
+import numpy as np
+import pytest
+
+from consumers import ROOT, TOLERANCE, has_node_module, requires
+from gpu_util import build_example
+from test_three import CHROMIUM, DRIVER, _Handler, _selenium
+from vegbake.viewer.gltf import decode_image, load_scene
+from vegbake.wind import animate
+from vegbake.wind.params import WindParams
+
+pytestmark = requires(bool(CHROMIUM and DRIVER and _selenium() and has_node_module("three")),
+                      "chromium, chromium-driver, selenium and three (npm ci) are needed")
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory):
+    from selenium import webdriver
+
+    d = tmp_path_factory.mktemp("three_lod")
+    glb = build_example(d, preset="demo", leaf_size=64,
+                        extra=("--no-ao", "--lods", "3", "--screen-height", "300",
+                               "--lod-error", "0.5", "--lod-cell", "1"))
+    handler = type("H", (_Handler,), {"tree_dir": d})
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
+                                             functools.partial(handler, directory=str(ROOT)))
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-angle=swiftshader",
+              "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--window-size=320,320"):
+        opts.add_argument(a)
+    driver = webdriver.Chrome(options=opts, service=webdriver.ChromeService(executable_path=DRIVER))
+    driver.set_script_timeout(180)
+    try:
+        driver.get(f"http://127.0.0.1:{server.server_port}/examples/web/lod.html"
+                   f"?still&glb=/__tree__/{glb.name}")
+        info = driver.execute_async_script("""
+            const done = arguments[arguments.length - 1];
+            const wait = () => window.vegbakeLod ? window.vegbakeLod.ready.then(done, (e) => done({error: String(e)}))
+                                                 : setTimeout(wait, 50);
+            wait();""")
+        assert "error" not in info, info
+        yield {"driver": driver, "glb": glb, "info": info}
+    finally:
+        driver.quit()
+        server.shutdown()
+
+
+def test_every_level_loads_and_the_distance_selects_it(page):
+    info = page["info"]
+    assert info["levels"] == 3 and info["meshes"] == 6      # bark + leaves per level
+    d = info["distances"]
+    assert d[0] == 0 and d[1] < d[2]
+    drawn = []
+    for k, dist in enumerate([0.5 * d[1], 0.5 * (d[1] + d[2]), 1.5 * d[2]]):
+        r = page["driver"].execute_script("return window.vegbakeLod.renderAt(arguments[0], 1.0);",
+                                          dist)
+        img = decode_image(base64.b64decode(r["image"].split(",", 1)[1]))[..., :3]
+        sky = np.median(img.reshape(-1, 3), axis=0)
+        tree = (np.abs(img - sky).max(axis=2) > 8 / 255).sum()
+        assert tree > 20, (k, tree)
+        drawn.append(r["level"])
+    assert drawn == [0, 1, 2]
+
+
+def test_every_level_sways_like_the_oracle(page):
+    scene = load_scene(page["glb"])
+    w = scene.wind
+    params = WindParams.from_extension(w.params)
+    packed = w.branch_table.reshape(-1, 16)[: w.rows, :4]
+    t = 1.7
+    got = page["driver"].execute_script("return window.vegbakeLod.windPositions(arguments[0]);", t)
+    assert sorted((g["level"], g["leaves"]) for g in got) == [(k, b) for k in range(3)
+                                                             for b in (False, True)]
+    for g in got:
+        prim = [p for p in scene.lods[g["level"]] if (p.pivots is not None) == g["leaves"]][0]
+        if g["leaves"]:
+            want, _ = animate.animate_leaves(prim.positions, prim.normals, prim.weights, prim.rows,
+                                             prim.pivots, packed, w.noise, params, t, w.levels)
+        else:
+            want = animate.animate_bark(prim.positions, prim.weights, prim.rows, packed, w.noise,
+                                        params, t, w.levels)
+        pos = np.asarray(g["positions"], np.float64).reshape(-1, 3)
+        assert pos.shape == want.shape
+        err = np.linalg.norm(pos - want, axis=1).max() / scene.height
+        assert err <= TOLERANCE, (g["level"], g["leaves"], err)

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -58,7 +59,7 @@ def test_batch_matches_serial_builds_and_a_bad_tree_fails_alone(forest, tmp_path
     assert res.stderr.count("\n") == 1 and not outdir.exists()
 
     srcs = [forest / "trees" / f"t{i}.obj" for i in range(3)] + [trees / "bad.obj"]
-    res = _vegbake("batch", *srcs, "-o", outdir, "--workers", "2", "--json", *FAST)
+    res = _vegbake("batch", *srcs, "-o", outdir, "--workers", "2", "--json", "--depfile", *FAST)
     assert res.returncode == 1, res.stderr  # exit code: the number of failed trees
     trees_, (summary,) = _records(res.stdout)
     by_name = {Path(r["input"]).name: r for r in trees_}
@@ -74,7 +75,10 @@ def test_batch_matches_serial_builds_and_a_bad_tree_fails_alone(forest, tmp_path
         assert (outdir / f"t{i}.glb").read_bytes() == (forest / "serial" / f"t{i}.glb").read_bytes()
     assert sorted(r["done"] for r in trees_) == [1, 2, 3, 4] and {r["total"] for r in trees_} == {4}
     assert summary["built"] == 3 and summary["failed"] == 1 and summary["workers"] == 2
-    assert sorted(p.name for p in outdir.iterdir()) == ["t0.glb", "t1.glb", "t2.glb"]
+    assert sorted(p.name for p in outdir.iterdir()) == ["t0.glb", "t0.glb.d", "t1.glb", "t1.glb.d",
+                                                        "t2.glb", "t2.glb.d"]
+    dep = (outdir / "t0.glb.d").read_text()
+    assert dep.startswith(f"{outdir / 't0.glb'}:") and str(forest / "trees" / "t0.mtl") in dep
 
     # up to date by the stamp: skipped; an edited tree is the only one rebuilt
     mtl = forest / "trees" / "t1.mtl"
@@ -129,7 +133,7 @@ def test_killed_worker_leaves_no_partial_file_and_its_tree_is_retried(forest, tm
     orphan = outdir / ".t2.glb.leftover.tmp"  # what a writer killed mid-write leaves
     orphan.write_bytes(b"half a glb")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address="127.0.0.1:0") as cluster, Client(cluster) as client:
         client.register_plugin(SlowFirstBuild(marker))
         pids = client.run(os.getpid)
         srcs = [forest / "trees" / f"t{i}.obj" for i in range(3)]
@@ -148,7 +152,9 @@ def test_killed_worker_leaves_no_partial_file_and_its_tree_is_retried(forest, tm
         os.kill(victim, signal.SIGKILL)
         out, err = proc.communicate(timeout=180)
         assert proc.returncode == 0, err
-        assert "dashboard" in err and cluster.scheduler_address in err
+        head = err.splitlines()[0]  # the scheduler, its workers and the dashboard link
+        assert cluster.scheduler_address in head and "2 worker(s)" in head
+        assert re.search(r"dashboard http://127\.0\.0\.1:\d+/status", head), head
         recs, (summary,) = _records(out)
         assert summary["built"] == 3 and summary["failed"] == 0
         # the interrupted tree was built again, by another worker

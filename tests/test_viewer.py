@@ -324,3 +324,72 @@ def test_sun_reddens_towards_the_horizon_and_with_turbidity():
     assert ratio(low) < ratio(high)
     assert ratio(hazy) < ratio(high)
     assert low.sum() < high.sum()
+
+
+# ------------------------------------------------------------------ motion vectors
+@requires_gpu()
+def test_motion_view_shows_the_oracles_motion(scene):
+    """`--show motion`: the per-pixel motion is the projected oracle motion between t - dt and
+    t; without wind it is zero."""
+    from vegbake.viewer.motion import MotionView
+    from vegbake.viewer.render import Renderer, RenderOptions
+    from vegbake.wind import animate
+    from vegbake.wind.params import WindParams
+
+    r = Renderer(scene, RenderOptions(width=W, height=H, shadow_size=SHADOW))
+    mv = MotionView(r)
+    t, dt = 3.0, 1.0 / 30.0
+    img, px = mv.render(time=t, dt=dt)
+    cam = r.camera
+    vp = cam.view_proj(W / H, (max(cam.distance * 0.01, 0.01), cam.distance * 10 + 2000))
+    w = scene.wind
+    params = WindParams.from_extension(w.params)
+    packed = w.branch_table.reshape(-1, 16)[: w.rows, :4].astype(np.float64)
+
+    def project(p):
+        c = np.c_[p, np.ones(len(p))] @ vp.T
+        return c[:, :2] / c[:, 3:4] * 0.5 * np.array([W, -H])
+
+    most = 0.0
+    for prim in scene.primitives:
+        pos = []
+        for tt in (t, t - dt):
+            if prim.pivots is not None:
+                pos.append(animate.animate_leaves(prim.positions, prim.normals, prim.weights,
+                                                  prim.rows, prim.pivots, packed, w.noise, params,
+                                                  tt, w.levels)[0])
+            else:
+                pos.append(animate.animate_bark(prim.positions, prim.weights, prim.rows, packed,
+                                                w.noise, params, tt, w.levels))
+        most = max(most, np.linalg.norm(project(pos[0]) - project(pos[1]), axis=1).max())
+    shown = np.linalg.norm(px, axis=-1).max()
+    assert most > 0.5                                     # the test means something
+    assert 0.3 * most <= shown <= 1.02 * most + 0.01, (shown, most)
+    drawn = np.linalg.norm(px, axis=-1) > 0.05
+    assert np.abs(img[drawn, :2].astype(int) - img[~drawn, :2].astype(int).mean(0)).max() > 20
+    r.set_options(strength_scale=0.0)
+    _, still = mv.render(time=t, dt=dt)
+    assert np.abs(still).max() == 0.0
+
+
+@requires_gpu()
+def test_window_and_cli_show_motion(tmp_path, example_glb):
+    from click.testing import CliRunner
+    from rendercanvas.offscreen import RenderCanvas
+
+    from vegbake.cli.view import view
+    from vegbake.viewer.app import run_window
+    from vegbake.viewer.demo import demo_scene
+    from vegbake.viewer.render import RenderOptions
+
+    canvas, _, _ = run_window(demo_scene(n_leaves=80), RenderOptions(width=96, height=64,
+                                                                     shadow_size=256),
+                              title="test", config_out=tmp_path / "w.toml",
+                              canvas_class=RenderCanvas, show="motion")
+    frame = np.asarray(canvas.draw())
+    assert frame.shape[:2] == (64, 96)
+    out = tmp_path / "motion.png"
+    res = CliRunner().invoke(view, [str(example_glb), "--screenshot", str(out),
+                                    "--show", "motion", "--size", "128x96", "--time", "2"])
+    assert res.exit_code == 0, res.output
+    assert out.is_file() and "motion vectors up to" in res.output

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import click
+import numpy as np
 
 from ..errors import GPUUnavailableError, OptionsError
 
@@ -151,11 +152,15 @@ def camera_height_elevation(cam, scene, height: float) -> float:
               help="Level of detail of an MSFT_lod file: auto (chosen by the camera distance) "
                    "or a level number.")
 @click.option("--label", is_flag=True, help="Draw the level-of-detail label on the screenshot.")
+@click.option("--show", type=click.Choice(["shaded", "motion"]), default="shaded",
+              show_default=True,
+              help="What to draw: the shaded tree, or the wind's motion vectors (grey = still, "
+                   "red/green = motion along +x/+y between the previous frame and this one).")
 @click.option("-q", "--quiet", is_flag=True, help="Print only errors.")
 def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, camera_azimuth,
          camera_elevation, camera_height, zoom, shadow_size, layer_size, haze, key, no_sun_disc,
          ids_path, no_translucency, no_shadows, no_wind, no_ground, wind_path, config,
-         save_config, lod, label, quiet, force=False):
+         save_config, lod, label, quiet, show="shaded", force=False):
     """View GLB (written by `vegbake build`): a window where a display exists, or one frame
     offscreen with --screenshot out.png --time T --size WxH."""
     from ..viewer.gltf import load_scene
@@ -220,8 +225,14 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
 
         with quiet_c_stderr():  # the Vulkan loader's own lines (XDG_RUNTIME_DIR...) stay off stderr
             renderer = Renderer(scene.level(level), options)
-            img = renderer.render(camera=cam)
-            ids = renderer.ids() if ids_path is not None else None
+            if show == "motion":
+                from ..viewer.motion import MotionView
+
+                img, motion_px = MotionView(renderer).render(camera=cam)
+                ids = None
+            else:
+                img = renderer.render(camera=cam)
+                ids = renderer.ids() if ids_path is not None else None
         if label and scene.lods:
             img = _with_label(img, lod_label(scene, state, level, cam, h))
         files = {screenshot: oiio_png_bytes(img[..., :3])}
@@ -229,11 +240,15 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
             files[ids_path] = oiio_png_bytes((ids * 85).astype("uint8"))
         atomic_write_files(files, stage=STAGE)
         if not quiet:
-            click.echo(f"{STAGE}: wrote {screenshot} ({w}x{h}, t = {time_s:g} s) in "
+            extra = ""
+            if show == "motion":
+                extra = (f", motion vectors up to "
+                         f"{float(np.linalg.norm(motion_px, axis=-1).max()):.2f} px per frame")
+            click.echo(f"{STAGE}: wrote {screenshot} ({w}x{h}, t = {time_s:g} s{extra}) in "
                        f"{time.perf_counter() - t0:.2f} s")
         return
     from ..viewer.app import run_window
 
     out = save_config or glb.with_suffix(".wind.toml")
     run_window(scene, options, title=f"vegbake view {glb.name}", config_out=out,
-               echo=(lambda m: None) if quiet else click.echo)
+               echo=(lambda m: None) if quiet else click.echo, show=show)

@@ -179,11 +179,12 @@ def save_params(params: WindParams, path) -> Path:
 
 
 def run_window(scene, options, *, title: str, config_out: Path, canvas_class=None,
-               max_frames: int | None = None, echo=None):
+               max_frames: int | None = None, echo=None, show: str = "shaded"):
     """Open a window (or any rendercanvas canvas class) and run until closed.
 
     ``echo`` receives the status lines (the CLI passes ``click.echo``); the exposure is
-    re-measured on the rest pose whenever the camera stops moving.
+    re-measured on the rest pose whenever the camera stops moving.  ``show="motion"`` draws the
+    wind's motion vectors (:class:`vegbake.viewer.motion.MotionView`) instead of the shaded tree.
     """
     echo = echo or (lambda message: None)
     from rendercanvas.auto import RenderCanvas, loop
@@ -200,6 +201,8 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
     from .overlay import Label
 
     renderers = {}
+    motions = {}
+    prev_now = [time.perf_counter()]
 
     def renderer_for(level):
         if level not in renderers:
@@ -289,7 +292,16 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
             renderer.set_options(width=int(w), height=int(h))
         tex = context.get_current_texture()
         view = tex.create_view()
-        renderer.encode_frame(view, camera=cam, time=clock["t"])
+        if show == "motion":
+            if level not in motions:
+                from .motion import MotionView
+
+                motions[level] = MotionView(renderer)
+            dt = 0.0 if state.paused else now - prev_now[0]     # paused: nothing moves
+            motions[level].encode(view, camera=cam, time=clock["t"], dt=dt, size=(int(w), int(h)))
+        else:
+            renderer.encode_frame(view, camera=cam, time=clock["t"])
+        prev_now[0] = now
         if scene.lods:
             label.set_text(lod_label(scene, state, level, cam, int(h)))
             enc = device.create_command_encoder()

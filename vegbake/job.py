@@ -148,6 +148,7 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
     return {"input": str(source), "output": str(output), "files": written,
             "seconds": time.perf_counter() - t0, "times": dict(ctx.times),
             "counts": dict(ctx.counts), "inputs": [str(p) for p in inputs],
+            "uncertain": tree.meta.get("uncertain", {}),
             "warnings": [{"stage": s, "message": m, "count": n}
                          for (s, m), n in ctx.warnings.items()],
             **({"lods": _lod_reports(tree)} if tree.lods else {})}

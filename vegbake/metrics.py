@@ -31,7 +31,7 @@ from .wind.params import WindParams
 from .wind.weights import branch_point_weights, chains, data_rows, vertex_weights
 
 __all__ = ["GroundTruth", "logical_branches", "match_branches", "hierarchy_scores",
-           "leaf_scores", "true_tear_gaps", "true_stretch", "own_tear_gaps", "skeleton_stretch", "surface_displacement",
+           "leaf_scores", "true_tear_gaps", "true_stretch", "own_tear_gaps", "skeleton_stretch", "surface_displacement", "surface_stretch",
            "oracle_params", "CHECK_TIMES"]
 
 #: Times (seconds) at which the wind metrics sample the oracle.
@@ -250,8 +250,8 @@ def oracle_params(tree: Tree, strength: float = 3.0, params: WindParams | None =
 
 def _displace(tree: Tree, weights, rows, params: WindParams, t: float):
     w = tree.wind
-    return animate.branch_displacement(weights, rows, w.packed, animate.decode_noise(w.noise),
-                                       params, t, w.levels)
+    noise = animate.decode_noise(w.noise) if w.noise.dtype == np.uint16 else w.noise
+    return animate.branch_displacement(weights, rows, w.packed, noise, params, t, w.levels)
 
 
 def _ring_displacement(disp, rings, seg, coord):
@@ -329,6 +329,40 @@ def _chain_tables(tree: Tree):
     return offset, att, brow, level_length
 
 
+def _surface_groups(tree: Tree):
+    """Trunk vertices grouped by the skeleton point nearest them along their branch.
+
+    Returns
+    -------
+    grp : (n_trunk,) int64
+        ``branch * k + point``.
+    cnt : (b * k,) int64
+    fill : (b, k) int64
+        For each point, the nearest non-empty point at or before it (else the first one).
+    """
+    br = tree.branches
+    b, k = br.skeleton_s.shape
+    vb = br.vertex_branch
+    sk = br.skeleton_s
+    hi = np.clip((sk[vb] < br.vertex_s[:, None]).sum(axis=1), 1, k - 1)
+    lo = hi - 1
+    near = np.where(np.abs(sk[vb, hi] - br.vertex_s) < np.abs(br.vertex_s - sk[vb, lo]), hi, lo)
+    grp = vb * k + near
+    cnt = np.bincount(grp, minlength=b * k)
+    idx = np.where(cnt.reshape(b, k) > 0, np.arange(k)[None, :], -1)
+    fill = np.maximum.accumulate(idx, axis=1)
+    first = np.argmax(cnt.reshape(b, k) > 0, axis=1)
+    fill = np.where(fill >= 0, fill, first[:, None])
+    return grp, cnt, fill
+
+
+def _group_means(values, grp, cnt, fill):
+    b, k = fill.shape
+    mean = np.stack([np.bincount(grp, weights=values[:, i], minlength=b * k) for i in range(3)],
+                    axis=-1) / np.maximum(cnt, 1)[:, None]
+    return mean.reshape(b, k, 3)[np.arange(b)[:, None], fill]
+
+
 def surface_displacement(tree: Tree, disp, branch, s):
     """Displacement of each branch's rendered surface at arc lengths ``s`` (no truth needed).
 
@@ -347,29 +381,47 @@ def surface_displacement(tree: Tree, disp, branch, s):
     -------
     (m, 3) float64
     """
-    br = tree.branches
-    b, k = br.skeleton_s.shape
-    vb = br.vertex_branch
-    sk = br.skeleton_s
-    # nearest skeleton point of each vertex
-    hi = np.clip((sk[vb] < br.vertex_s[:, None]).sum(axis=1), 1, k - 1)
-    lo = hi - 1
-    near = np.where(np.abs(sk[vb, hi] - br.vertex_s) < np.abs(br.vertex_s - sk[vb, lo]), hi, lo)
-    grp = vb * k + near
-    cnt = np.bincount(grp, minlength=b * k)
-    mean = np.stack([np.bincount(grp, weights=disp[:, i], minlength=b * k) for i in range(3)],
-                    axis=-1) / np.maximum(cnt, 1)[:, None]
-    # empty groups (padding, bins without a vertex): the nearest filled one before them
-    idx = np.where(cnt.reshape(b, k) > 0, np.arange(k)[None, :], -1)
-    fill = np.maximum.accumulate(idx, axis=1)
-    first = np.argmax(cnt.reshape(b, k) > 0, axis=1)
-    fill = np.where(fill >= 0, fill, first[:, None])
-    mean = mean.reshape(b, k, 3)[np.arange(b)[:, None], fill]
+    sk = tree.branches.skeleton_s
+    k = sk.shape[1]
+    mean = _group_means(disp, *_surface_groups(tree))
     q_hi = np.clip((sk[branch] < s[:, None]).sum(axis=1), 1, k - 1)
     s_lo, s_hi = sk[branch, q_hi - 1], sk[branch, q_hi]
     f = np.where(s_hi - s_lo > 1e-12, np.clip((s - s_lo) / np.maximum(s_hi - s_lo, 1e-12), 0, 1),
                  0.0)
     return (1 - f)[:, None] * mean[branch, q_hi - 1] + f[:, None] * mean[branch, q_hi]
+
+
+def surface_stretch(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
+                    params: WindParams | None = None):
+    """Worst relative length change of each branch's centre line, from its own vertices.
+
+    The centre line joins the mean positions of the vertex groups of
+    :func:`surface_displacement` (the ring centres of a generator tube), at rest and
+    displaced by the oracle with the vertices' own weights: what a viewer sees, no truth
+    needed.
+
+    Returns
+    -------
+    stretch : (b,) float64
+        ``max_t |L(t) / L0 - 1|``.
+    time : (b,) float64
+    """
+    br = tree.branches
+    w = tree.wind
+    p = oracle_params(tree, strength, params)
+    grp, cnt, fill = _surface_groups(tree)
+    pos = tree.trunk.positions
+    # points without vertices repeat a filled one: zero-length segments
+    l0 = _polyline_length(_group_means(pos, grp, cnt, fill))
+    out = np.zeros(br.n_branches)
+    when = np.zeros(br.n_branches)
+    for t in times:
+        moved = _group_means(pos + _displace(tree, w.weights, w.rows, p, t), grp, cnt, fill)
+        st = np.abs(_polyline_length(moved) / np.maximum(l0, 1e-12) - 1.0)
+        better = st > out
+        out = np.where(better, st, out)
+        when = np.where(better, t, when)
+    return out, when
 
 
 def own_tear_gaps(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,

@@ -19,6 +19,7 @@ __all__ = ["main", "cli"]
 COMMANDS = {
     "batch": "vegbake.cli.batch:batch",
     "build": "vegbake.cli.build:build",
+    "check": "vegbake.cli.check:check",
     "example": "vegbake.cli.example:example",
     "inspect": "vegbake.cli.inspect:inspect_cmd",
     "leaf": "vegbake.cli.leaf:leaf",

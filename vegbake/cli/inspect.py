@@ -65,6 +65,9 @@ def inspect_file(path) -> dict:
                                        "branchesPerLevel", "height")}
         wind["branchTableBytes"] = acc_bytes(ext["branchTable"])
         wind["parameters"] = ext.get("parameters")
+        u = ext.get("uncertain") or {}
+        wind["uncertain"] = {k: {"count": len(u.get(k) or []), "at": list(u.get(k) or [])}
+                             for k in ("ambiguousParents", "orphans", "farLeaves")}
     leaf = any((m.extensions or {}).get("VEGBAKE_leaf") for m in g.materials)
     return {"file": str(path), "bytes": path.stat().st_size, "primitives": prims,
             "images": images, "wind": wind, "leafTranslucency": leaf,
@@ -73,9 +76,13 @@ def inspect_file(path) -> dict:
 
 @click.command("inspect")
 @click.argument("path", type=click.Path(path_type=Path))
+@click.option("-v", "--verbose", count=True,
+              help="Also list where the hierarchy was unsure (ambiguous parents, orphans, "
+                   "far leaves).")
 @json_option
-def inspect_cmd(path, as_json):
-    """Show what a vegbake glTF holds: branches per level, vertices, attributes, bytes."""
+def inspect_cmd(path, verbose, as_json):
+    """Show what a vegbake glTF holds: branches per level, vertices, attributes, bytes, and
+    where the hierarchy was unsure."""
     info = inspect_file(path)
     if info["wind"] is None:
         click.echo(f"inspect: warning: {path} has no VEGBAKE_wind extension, so it will not sway "
@@ -89,6 +96,16 @@ def inspect_cmd(path, as_json):
         click.echo(f"  wind: {w['branches']} branches, per level {w['branchesPerLevel']}, "
                    f"{w['levels']} levels with data, {w['rows']} rows "
                    f"({w['branchTableBytes']:,} bytes), height {w['height']:.3f} m")
+        u = w["uncertain"]
+        click.echo(f"  unsure: {u['ambiguousParents']['count']} ambiguous parents, "
+                   f"{u['orphans']['count']} orphans, {u['farLeaves']['count']} leaves farther "
+                   "than their size from every branch" + ("" if verbose else " (-v lists them)"))
+        if verbose:
+            for key, what in (("ambiguousParents", "ambiguous parent: branch base"),
+                              ("orphans", "orphan: branch base"),
+                              ("farLeaves", "far leaf: petiole")):
+                for p in u[key]["at"]:
+                    click.echo(f"    {what} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f})")
     for p in info["primitives"]:
         click.echo(f"  {p['material'] or p['mesh']}: {p['vertices']:,} vertices, "
                    f"{p['triangles']:,} triangles, indices {p['indexBytes']:,} bytes")

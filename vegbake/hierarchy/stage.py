@@ -93,4 +93,22 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
     ctx.counts["ambiguous_parents"] = int(link["ambiguous"].sum())
     ctx.log("hierarchy", f"{branches.n_branches} branches, {branches.n_levels} levels, "
                          f"{ctx.counts['roots']} stem(s), {ctx.counts['continuations']} continuations")
-    return tree.replace(branches=branches)
+    uncertain = dict(tree.meta.get("uncertain") or {})
+    uncertain["ambiguous_parents"] = [
+        {"branch": int(b), "parent": int(branches.parent[b]),
+         "alternative": int(branches.alternative[b]), "at": [float(x) for x in base[b]]}
+        for b in np.nonzero(branches.ambiguous)[0]]
+    uncertain["orphans"] = [
+        {"branch": int(b), "parent": int(branches.parent[b]), "at": [float(x) for x in base[b]]}
+        for b in np.nonzero(branches.orphan)[0]]
+    for e in uncertain["ambiguous_parents"]:
+        ctx.log("hierarchy", f"ambiguous parent: branch {e['branch']} at {_xyz(e['at'])} hangs from "
+                             f"{e['parent']}; {e['alternative']} fits almost as well", level=2)
+    for e in uncertain["orphans"]:
+        ctx.log("hierarchy", f"orphan: branch {e['branch']} at {_xyz(e['at'])} touches no other "
+                             f"branch; attached to the nearest, {e['parent']}", level=2)
+    return tree.replace(branches=branches, meta={**tree.meta, "uncertain": uncertain})
+
+
+def _xyz(p):
+    return "(" + ", ".join(f"{x:.3f}" for x in p) + ")"

@@ -223,6 +223,17 @@ def branch_texture(table: np.ndarray):
     return img, scale, lo
 
 
+def _uncertain(tree: Tree) -> dict:
+    """Where the hierarchy and leaf binding were unsure: rest positions, for ``inspect``."""
+    u = tree.meta.get("uncertain") or {}
+
+    def at(key):
+        return [[round(float(x), 6) for x in e["at"]] for e in u.get(key, [])]
+
+    return {"ambiguousParents": at("ambiguous_parents"), "orphans": at("orphans"),
+            "farLeaves": at("far_leaves")}
+
+
 def _padded_table(table: np.ndarray) -> np.ndarray:
     """The float table in its 2D layout: (h * per_row * 4, 4) float32, zero records past the end."""
     per_row, h = branch_layout(len(table))
@@ -344,6 +355,7 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
             "primitives": {"bark": [0, 0], **({"leaves": [0, 1]} if len(prims) > 1 else {})},
             "maxDisplacement": _max_displacement(tree, len(prims) > 1),
             "parameters": wd.params,
+            "uncertain": _uncertain(tree),
         }}
     doc["extensionsUsed"] = ext_used
     for key, items in (("accessors", b.accessors), ("bufferViews", b.views),

@@ -108,6 +108,24 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         if far.any():
             ctx.warn("wind", "leaf petiole is far (> 5% of the tree size) from any branch",
                      int(far.sum()))
+        # leaves farther than their own size from every branch: where the binding is a guess
+        lo = np.full((len(pivot), 3), np.inf)
+        hi = np.full((len(pivot), 3), -np.inf)
+        for i in range(3):
+            np.minimum.at(lo[:, i], leaf_of_vertex, leaves.positions[:, i])
+            np.maximum.at(hi[:, i], leaf_of_vertex, leaves.positions[:, i])
+        leaf_size = np.linalg.norm(hi - lo, axis=1)
+        far_leaf = np.nonzero(clear > leaf_size)[0]
+        ctx.counts["far_leaves"] = int(len(far_leaf))
+        far_list = [{"leaf": int(i), "branch": int(lbranch[i]), "distance": float(clear[i]),
+                     "leaf_size": float(leaf_size[i]), "at": [float(x) for x in pivot[i]]}
+                    for i in far_leaf]
+        for e in far_list:
+            ctx.log("wind", f"far leaf: leaf {e['leaf']} at ({e['at'][0]:.3f}, {e['at'][1]:.3f}, "
+                            f"{e['at'][2]:.3f}) is {e['distance']:.3f} from the nearest branch "
+                            f"({e['branch']}), more than its size {e['leaf_size']:.3f}", level=2)
+        tree = tree.replace(meta={**tree.meta, "uncertain": {
+            **(tree.meta.get("uncertain") or {}), "far_leaves": far_list}})
         ctx.counts["leaves"] = int(len(pivot))
     else:
         leaf_of_vertex = np.zeros(0, np.int64)
@@ -116,6 +134,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         leaf_pivot = np.zeros((0, 4), np.float32)
         leaf_branch = np.zeros(0, np.int64)
         ctx.counts["leaves"] = 0
+        ctx.counts["far_leaves"] = 0
     # weights are stored as 16-bit normalised integers: quantise them here, so the document
     # holds exactly what the file holds (and the numpy oracle animates what shaders see)
     weights = quantize_weights(weights)

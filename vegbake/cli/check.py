@@ -1,0 +1,56 @@
+"""``vegbake check tree.glb``: worst child-base gap and stretch in strong wind, with limits."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from .common import emit_json, json_option, make_context, verbosity_options
+
+__all__ = ["check"]
+
+
+@click.command("check")
+@click.argument("path", type=click.Path(path_type=Path))
+@click.option("--strength", type=float, default=3.0, show_default=True,
+              help="Wind strength of the test (1 is the default breeze).")
+@click.option("--seconds", type=float, default=20.0, show_default=True,
+              help="Time span sampled.")
+@click.option("--steps", type=int, default=21, show_default=True,
+              help="Times sampled in the span.")
+@click.option("--max-gap", type=float, default=0.1, show_default=True,
+              help="Limit of a child's base gap from its parent's surface, % of the tree height.")
+@click.option("--max-stretch", type=float, default=5.0, show_default=True,
+              help="Limit of a branch's length change, %.")
+@verbosity_options
+@json_option
+def check(path, strength, seconds, steps, max_gap, max_stretch, verbose, quiet, as_json):
+    """Animate a baked tree in strong wind: report the worst child-base gap and the worst
+    branch stretch (which branch, where, when); exit 1 above the limits."""
+    from ..check import CheckOptions, check_file
+
+    ctx = make_context(verbose, quiet, as_json=as_json)
+    opts = CheckOptions(strength=strength, seconds=seconds, steps=steps,
+                        max_gap=max_gap / 100.0, max_stretch=max_stretch / 100.0)
+    rep = check_file(path, opts, ctx)
+    if as_json:
+        emit_json(rep)
+    elif not quiet:
+        g, s = rep["gap"], rep["stretch"]
+
+        def at(p):
+            return "(" + ", ".join(f"{x:.3f}" for x in p) + ")"
+
+        click.echo(f"{rep['file']}: {rep['branches']} branches, strength {rep['strength']:g}, "
+                   f"{rep['steps']} times in [{rep['times'][0]:g}, {rep['times'][1]:g}] s")
+        click.echo(f"  child-base gap: worst {100 * g['worst']:.4f} % of the height "
+                   f"(limit {100 * g['limit']:g} %) on branch {g['branch']} (parent {g['parent']}) "
+                   f"at {at(g['where'])}, t = {g['time']:.2f} s; {g['over']} over the limit"
+                   f" -- {'ok' if g['ok'] else 'FAIL'}")
+        click.echo(f"  stretch: worst {100 * s['worst']:.2f} % (limit {100 * s['limit']:g} %) "
+                   f"on branch {s['branch']} from {at(s['where'])}, t = {s['time']:.2f} s; "
+                   f"{s['over']} over the limit -- {'ok' if s['ok'] else 'FAIL'}")
+    if not rep["ok"]:
+        sys.exit(1)

@@ -149,3 +149,17 @@ def test_stale_notices_a_new_input_and_a_gltf_buffer(tree_dir, tmp_path, capsys)
     (tree_dir / "other.mtl").unlink()
     out.with_suffix(".bin").write_bytes(b"short")
     assert stale_reasons(out) == ["its buffer oak.bin has the wrong size"]
+
+
+def test_depfile_of_a_gltf_input_lists_its_buffer(tree_dir, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, _, se = run(["build", "src/oak.obj", "-o", "mid/oak.gltf", "-q", *FAST], capsys)
+    assert code == 0, se
+    code, _, se = run(["build", "mid/oak.gltf", "-o", "out/oak.glb", "--depfile", "out/oak.d",
+                       "-q", *FAST], capsys)
+    assert code == 0, se
+    assert _prereqs(tmp_path / "out/oak.d") == ("out/oak.glb", ["mid/oak.gltf", "mid/oak.bin"])
+    out = tmp_path / "out/oak.glb"
+    assert stale_reasons(out) == []
+    (tmp_path / "mid/oak.bin").write_bytes(b"x")
+    assert stale_reasons(out) == ["input ../mid/oak.bin changed"]

@@ -20,11 +20,10 @@ from __future__ import annotations
 
 import json
 import os
-import struct
 from pathlib import Path
 
 from . import __version__
-from .io.inputs import build_inputs, sha256_file
+from .io.inputs import build_inputs, gltf_json, sha256_file
 
 __all__ = ["STAMP_KEY", "STAMP_FORMAT", "make_stamp", "read_stamp", "stale_reasons",
            "relative_to_output"]
@@ -74,32 +73,6 @@ def make_stamp(output, source, inputs, options: dict, *, config=None, leaf_dir=N
             "config": rel(config), "leaf": rel(leaf_dir), "inputs": hashed, "options": options}
 
 
-def _read_json_chunk(path: Path) -> dict:
-    with open(path, "rb") as fh:
-        head = fh.read(20)
-        if head[:4] == b"glTF":
-            if len(head) < 20:
-                raise ValueError("truncated GLB header")
-            length, kind = struct.unpack_from("<I4s", head, 12)
-            if kind != b"JSON":
-                raise ValueError("first GLB chunk is not JSON")
-            data = fh.read(length)
-            if len(data) != length:
-                raise ValueError("truncated GLB JSON chunk")
-            return _parse(data)
-        return _parse(head + fh.read())
-
-
-def _parse(data: bytes) -> dict:
-    try:
-        doc = json.loads(data)
-    except ValueError:
-        raise ValueError("it is not a glTF file") from None
-    if not isinstance(doc, dict):
-        raise ValueError("it is not a glTF file")
-    return doc
-
-
 def read_stamp(output) -> dict:
     """The stamp of a vegbake output.
 
@@ -110,7 +83,7 @@ def read_stamp(output) -> dict:
     ValueError
         Not a glTF, or no stamp in it (the message says which).
     """
-    doc = _read_json_chunk(Path(output))
+    doc = gltf_json(Path(output))
     stamp = ((doc.get("asset") or {}).get("extras") or {}).get(STAMP_KEY)
     if not isinstance(stamp, dict):
         raise ValueError("it has no vegbake build stamp (built by another tool or an older "
@@ -143,7 +116,7 @@ def _companions(output: Path) -> list[str]:
     """Reasons from a .gltf's own .bin (missing or of the wrong size)."""
     if output.suffix.lower() != ".gltf":
         return []
-    doc = _read_json_chunk(output)
+    doc = gltf_json(output)
     out = []
     for buf in doc.get("buffers") or []:
         uri = buf.get("uri")

@@ -17,7 +17,7 @@ import struct
 from pathlib import Path
 from urllib.parse import unquote
 
-__all__ = ["build_inputs", "side_files", "leaf_set_files", "sha256_file"]
+__all__ = ["build_inputs", "side_files", "leaf_set_files", "sha256_file", "gltf_json"]
 
 #: MTL statements whose last token is a texture file.
 _MTL_MAPS = ("map_ka", "map_kd", "map_ks", "map_ke", "map_ns", "map_d", "map_bump", "bump",
@@ -71,21 +71,42 @@ def _obj_side_files(path: Path, data: bytes) -> list[Path]:
     return _existing(mtls + textures)
 
 
-def _gltf_json(path: Path, data: bytes) -> dict | None:
-    try:
-        if data[:4] == b"glTF" and len(data) >= 20:
-            length, kind = struct.unpack_from("<I4s", data, 12)
+def gltf_json(path) -> dict:
+    """The JSON of a .gltf, or the JSON chunk of a .glb (the binary chunk is not read).
+
+    Raises
+    ------
+    OSError
+        The file cannot be read.
+    ValueError
+        Not a glTF file ("it is not a glTF file", or what is wrong with the GLB container).
+    """
+    with open(path, "rb") as fh:
+        head = fh.read(20)
+        if head[:4] == b"glTF":
+            if len(head) < 20:
+                raise ValueError("truncated GLB header")
+            length, kind = struct.unpack_from("<I4s", head, 12)
             if kind != b"JSON":
-                return None
-            return json.loads(data[20:20 + length])
-        return json.loads(data)
-    except (ValueError, struct.error):
-        return None
-
-
-def _gltf_side_files(path: Path, data: bytes) -> list[Path]:
-    doc = _gltf_json(path, data)
+                raise ValueError("first GLB chunk is not JSON")
+            data = fh.read(length)
+            if len(data) != length:
+                raise ValueError("truncated GLB JSON chunk")
+        else:
+            data = head + fh.read()
+    try:
+        doc = json.loads(data)
+    except ValueError:
+        raise ValueError("it is not a glTF file") from None
     if not isinstance(doc, dict):
+        raise ValueError("it is not a glTF file")
+    return doc
+
+
+def _gltf_side_files(path: Path) -> list[Path]:
+    try:
+        doc = gltf_json(path)
+    except (OSError, ValueError):
         return []
     uris = []
     for key in ("buffers", "images"):
@@ -100,16 +121,15 @@ def side_files(path) -> list[Path]:
     """Files a model file refers to: an OBJ's .mtl files and their textures, a glTF's
     external buffers and images.  Only files that exist, in first-mention order."""
     path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix in (".gltf", ".glb"):
+        return _gltf_side_files(path)
+    if suffix != ".obj":
+        return []
     try:
-        data = path.read_bytes()
+        return _obj_side_files(path, path.read_bytes())
     except OSError:
         return []
-    suffix = path.suffix.lower()
-    if suffix == ".obj":
-        return _obj_side_files(path, data)
-    if suffix in (".gltf", ".glb"):
-        return _gltf_side_files(path, data)
-    return []
 
 
 def leaf_set_files(leaf_dir) -> list[Path]:

@@ -291,7 +291,8 @@ CORPUS = [
     Case("obj-quads-negative-indices", {"t.obj": tube_obj() + "o Leaves2\nv 1 2 0\nv 1.2 2 0\n"
                                         "v 1.2 2.2 0\nv 1 2.2 0\nf -4 -3 -2 -1\n"}, T + FAST, "ok"),
     Case("tiny-tree", {"t.obj": tube_obj(1e-9)}, T, "error", ("too small", "--scale")),
-    Case("tree-1e6", {"t.obj": tube_obj(1e6)}, T + FAST, "ok"),
+    Case("tree-1e2", {"t.obj": tube_obj(1e2)}, T + FAST, "ok"),
+    Case("tree-1e6", {"t.obj": tube_obj(1e6)}, T + FAST, "error", ("wind.amplitude",)),
     Case("tree-1e-5", {"t.obj": tube_obj(1e-5)}, T + FAST, "ok"),
     # ---- glTF
     Case("glb-garbage", {"t.glb": b"glTF" + bytes(range(256))}, G, "error", ("glb",)),

@@ -51,6 +51,7 @@ def test_batch_matches_serial_builds_and_a_bad_tree_fails_alone(forest, tmp_path
         for ext in (".obj", ".mtl"):
             (trees / f"t{i}{ext}").write_bytes((forest / "trees" / f"t{i}{ext}").read_bytes())
     (trees / "bad.obj").write_text("v 0 0 0\nthis is no OBJ\n")
+    (trees / "empty.ply").write_bytes(b"")
     # same depth as serial/ relative to the inputs, so the stamps' relative paths agree
     outdir = forest / "batch_out"
     inputs = [trees, forest / "trees"]  # both: same names -> refused before any work
@@ -58,14 +59,16 @@ def test_batch_matches_serial_builds_and_a_bad_tree_fails_alone(forest, tmp_path
     assert res.returncode == 2 and "two inputs would write" in res.stderr
     assert res.stderr.count("\n") == 1 and not outdir.exists()
 
-    srcs = [forest / "trees" / f"t{i}.obj" for i in range(3)] + [trees / "bad.obj"]
+    srcs = [forest / "trees" / f"t{i}.obj" for i in range(3)] + [trees / "bad.obj",
+                                                                 trees / "empty.ply"]
     res = _vegbake("batch", *srcs, "-o", outdir, "--workers", "2", "--json", "--depfile", *FAST)
-    assert res.returncode == 1, res.stderr  # exit code: the number of failed trees
+    assert res.returncode == 2, res.stderr  # exit code: the number of failed trees
     trees_, (summary,) = _records(res.stdout)
     by_name = {Path(r["input"]).name: r for r in trees_}
-    assert sorted(by_name) == ["bad.obj", "t0.obj", "t1.obj", "t2.obj"]
-    bad = by_name["bad.obj"]
-    assert bad["status"] == "failed" and "bad.obj" in bad["error"] and "\n" not in bad["error"]
+    assert sorted(by_name) == ["bad.obj", "empty.ply", "t0.obj", "t1.obj", "t2.obj"]
+    for name in ("bad.obj", "empty.ply"):
+        bad = by_name[name]
+        assert bad["status"] == "failed" and name in bad["error"] and "\n" not in bad["error"]
     assert "Traceback" not in res.stderr
     for i in range(3):
         rec = by_name[f"t{i}.obj"]
@@ -73,8 +76,11 @@ def test_batch_matches_serial_builds_and_a_bad_tree_fails_alone(forest, tmp_path
         assert rec["counts"]["branches"] > 10 and set(rec["times"]) >= {"load", "wind", "export"}
         assert isinstance(rec["warnings"], list) and rec["worker"].startswith("tcp://")
         assert (outdir / f"t{i}.glb").read_bytes() == (forest / "serial" / f"t{i}.glb").read_bytes()
-    assert sorted(r["done"] for r in trees_) == [1, 2, 3, 4] and {r["total"] for r in trees_} == {4}
-    assert summary["built"] == 3 and summary["failed"] == 1 and summary["workers"] == 2
+    assert {r["total"] for r in trees_} == {5}
+    assert summary["built"] == 3 and summary["failed"] == 2 and summary["workers"] == 2
+    # progress: done/total on every record, an ETA once a task has finished
+    assert sorted(r["done"] for r in trees_) == [1, 2, 3, 4, 5]
+    assert all(r["eta"] for r in trees_) and max(trees_, key=lambda r: r["done"])["eta"] == "0:00:00"
     assert sorted(p.name for p in outdir.iterdir()) == ["t0.glb", "t0.glb.d", "t1.glb", "t1.glb.d",
                                                         "t2.glb", "t2.glb.d"]
     dep = (outdir / "t0.glb.d").read_text()

@@ -127,7 +127,7 @@ def camera_height_elevation(cam, scene, height: float) -> float:
               help="Side of the directional shadow map.")
 @click.option("--layer-size", type=int, default=1024, show_default=True,
               help="Side of the leaf-layer map (the leaves' translucent shadow).")
-@click.option("--haze", type=float, default=8e-4, show_default=True,
+@click.option("--haze", type=float, default=1.5e-3, show_default=True,
               help="Aerial-perspective extinction per metre (0: none).")
 @click.option("--key", type=float, default=0.18, show_default=True,
               help="Tone-mapping key (Reinhard's a): higher is brighter.")

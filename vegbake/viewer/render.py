@@ -62,7 +62,7 @@ class RenderOptions:
     wind_path: str = "compute"
     shadow_size: int = 4096
     layer_size: int = 1024            # leaf-layer map (translucent shadow), texels per side
-    haze: float = 8e-4                # aerial-perspective extinction per metre (0: none)
+    haze: float = 1.5e-3              # aerial-perspective extinction per metre (0: none)
     sun_disc: bool = True
     bloom: float = 0.12
     bloom_threshold: float = 1.5
@@ -89,7 +89,7 @@ class RenderOptions:
                                stage="viewer", fix="pass --layer-size 1024")
         if not (0.0 <= self.haze < 1.0):
             raise OptionsError(f"haze {self.haze} is invalid, it must be in [0, 1) per metre",
-                               stage="viewer", fix="pass --haze 0.0008")
+                               stage="viewer", fix="pass --haze 0.0015")
 
 
 @dataclass

@@ -60,8 +60,8 @@ fn fs_ground(in: GroundVarying) -> ShadedOut {
     let patches = ground_fbm(xz * 0.35, footprint * 0.35);
     let tufts = ground_fbm(xz * 4.0 + vec2<f32>(17.0, 5.0), footprint * 4.0);
     let grass = mix(vec3<f32>(0.045, 0.085, 0.022), vec3<f32>(0.085, 0.13, 0.035), tufts);
-    let soil = mix(vec3<f32>(0.10, 0.075, 0.045), vec3<f32>(0.15, 0.115, 0.07), tufts);
-    let albedo = mix(soil, grass, smoothstep(0.38, 0.62, patches));
+    let soil = mix(vec3<f32>(0.07, 0.052, 0.034), vec3<f32>(0.11, 0.082, 0.05), tufts);
+    let albedo = mix(soil, grass, smoothstep(0.3, 0.55, patches));
     let sun = sun_visibility(in.world, 0.0);
     let l = frame.sun_dir.xyz;
     var color = albedo * frame.ambient.rgb

@@ -48,7 +48,7 @@ test: $(STAMP) $(NODEVAL) $(BPY_STAMP)
 $(SHOTS)/paper.glb: $(STAMP)
 	mkdir -p $(SHOTS)
 	$(BIN)/vegbake example $(SHOTS)/paper.obj --preset paper -q
-	$(BIN)/vegbake build $(SHOTS)/paper.obj -o $(SHOTS)/paper.glb --leaf-size 256 --ao-rays 16 -q
+	$(BIN)/vegbake build $(SHOTS)/paper.obj -o $(SHOTS)/paper.glb --leaf-size 512 --ao-rays 16 -q
 
 bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_build.py
@@ -59,14 +59,18 @@ bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_lod.py
 	$(BIN)/python bench/report.py
 
-VIEW = $(BIN)/vegbake view $(SHOTS)/paper.glb --time 2
-BACKLIT = --size 640x480 --sun-elevation 18 --sun-azimuth 200 --zoom 1.4 --camera-elevation 12
+PRESETS := small bush conifer demo paper
 
-screenshots: $(SHOTS)/paper.glb   ## re-render docs/screenshots (about 1 min on llvmpipe)
-	mkdir -p docs/screenshots
-	$(VIEW) --screenshot docs/screenshots/tree.png  # the default camera, sun and size
-	$(VIEW) --screenshot docs/screenshots/backlit.png $(BACKLIT)
-	$(VIEW) --screenshot docs/screenshots/backlit_no_translucency.png $(BACKLIT) --no-translucency
+$(SHOTS)/presets/%.glb: $(STAMP)
+	mkdir -p $(SHOTS)/presets
+	$(BIN)/vegbake example $(SHOTS)/presets/$*.obj --preset $* -q
+	$(BIN)/vegbake build $(SHOTS)/presets/$*.obj -o $@ --leaf-size 128 --ao-rays 8 -q
+
+# re-render docs/screenshots: the tree, the translucency strip, one leaf against the sun, the
+# wind strip, every preset (about 2 min on llvmpipe)
+screenshots: $(SHOTS)/paper.glb $(PRESETS:%=$(SHOTS)/presets/%.glb)
+	$(BIN)/python tools/screenshots.py $(SHOTS)/paper.glb --out docs/screenshots \
+		--presets $(SHOTS)/presets
 
 clean:
 	rm -rf out build .pytest_cache

@@ -99,48 +99,65 @@ def test_batch_matches_serial_builds_and_a_bad_tree_fails_alone(forest, tmp_path
     assert "t1.glb in" in res.stderr and "[3/3]" in res.stderr
 
 
-class SlowFirstBuild(distributed.WorkerPlugin):
-    """On a worker: the first build of the batch, after its computation and before its
-    write, records its process id in ``marker`` and sleeps (a long bake).  Builds after
-    the marker exists run normally."""
+class SlowFirstTree(distributed.WorkerPlugin):
+    """On a worker: the first tree of the batch stops at ``where`` (``"compute"``: after the
+    stages, before export, as in a long bake; ``"write"``: its output fully written to the
+    temporary file, before the rename), records its process id in ``marker`` and sleeps.
+    Trees after the marker exists run normally."""
 
-    def __init__(self, marker):
-        self.marker = str(marker)
+    def __init__(self, marker, where):
+        self.marker, self.where = str(marker), where
+
+    def _stop_here(self):
+        try:
+            fd = os.open(self.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            return
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        time.sleep(120)
 
     def setup(self, worker):
+        import types
+
         import vegbake.cli.build as build
+        import vegbake.io.files as files
 
-        real = build.build_tree
-        marker = self.marker
+        plugin = self
+        if self.where == "compute":
+            real = build.build_tree
 
-        def build_tree(*args, **kwargs):
-            tree = real(*args, **kwargs)
-            try:
-                fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-            except FileExistsError:
+            def build_tree(*args, **kwargs):
+                tree = real(*args, **kwargs)
+                plugin._stop_here()
                 return tree
-            os.write(fd, str(os.getpid()).encode())
-            os.close(fd)
-            time.sleep(120)
-            return tree
 
-        build.build_tree = build_tree
+            build.build_tree = build_tree
+        else:  # the writer's os.replace, in vegbake.io.files only
+            shim = types.SimpleNamespace(**{k: getattr(os, k) for k in dir(os) if not k.startswith("__")})
+
+            def replace(src, dst):
+                if str(dst).endswith(".glb"):
+                    plugin._stop_here()
+                return os.replace(src, dst)
+
+            shim.replace = replace
+            files.os = shim
 
 
-def test_killed_worker_leaves_no_partial_file_and_its_tree_is_retried(forest, tmp_path):
+@pytest.mark.parametrize("where", ["compute", "write"])
+def test_killed_worker_leaves_no_partial_file_and_its_tree_is_retried(forest, tmp_path, where):
     import cloudpickle
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
     from distributed import Client, LocalCluster
 
     marker = tmp_path / "slow.pid"
-    outdir = forest / "killed_out"
+    outdir = forest / f"killed_{where}"
     outdir.mkdir()
-    orphan = outdir / ".t2.glb.leftover.tmp"  # what a writer killed mid-write leaves
-    orphan.write_bytes(b"half a glb")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address="127.0.0.1:0") as cluster, Client(cluster) as client:
-        client.register_plugin(SlowFirstBuild(marker))
+        client.register_plugin(SlowFirstTree(marker, where))
         pids = client.run(os.getpid)
         srcs = [forest / "trees" / f"t{i}.obj" for i in range(3)]
         proc = subprocess.Popen(
@@ -154,7 +171,11 @@ def test_killed_worker_leaves_no_partial_file_and_its_tree_is_retried(forest, tm
             time.sleep(0.02)
         victim = int(marker.read_text())
         victim_addr = next(a for a, p in pids.items() if p == victim)
-        assert not any(p.suffix == ".glb" for p in outdir.iterdir())  # mid-tree, nothing yet
+        # mid-tree: no output yet; stopped in the write, only the writer's temporary file
+        assert not any(p.suffix == ".glb" for p in outdir.iterdir())
+        if where == "write":
+            (tmp,) = [p for p in outdir.iterdir() if p.name.endswith(".tmp")]
+            assert tmp.name.startswith(".t") and tmp.stat().st_size > 1000
         os.kill(victim, signal.SIGKILL)
         out, err = proc.communicate(timeout=180)
         assert proc.returncode == 0, err
@@ -166,7 +187,7 @@ def test_killed_worker_leaves_no_partial_file_and_its_tree_is_retried(forest, tm
         # the interrupted tree was built again, by another worker
         story = client.run_on_scheduler(
             lambda dask_scheduler: [(t[0], t[1], t[2]) for t in dask_scheduler.transition_log])
-        # (the dead worker held the sleeping tree and maybe one queued behind it)
+        # (the dead worker held the stopped tree and maybe one queued behind it)
         keys = {k for k, start, finish in story if start == "processing" and finish == "released"}
         assert 1 <= len(keys) <= 2, story
         for key in keys:
@@ -174,24 +195,29 @@ def test_killed_worker_leaves_no_partial_file_and_its_tree_is_retried(forest, tm
             assert (key, "processing", "memory") in story
         assert all(r["worker"] != victim_addr for r in recs)
 
-        # workers run elsewhere: a relative --config from the driver's directory still reaches them
-        (tmp_path / "wind.toml").write_text("[wind]\nstrength = 0.5\n")
-        res = subprocess.run(
-            [sys.executable, "-m", "vegbake", "batch", str(srcs[0]), "-o", "cfg_out",
-             "--scheduler", cluster.scheduler_address, "--config", "wind.toml", "-q", *FAST],
-            cwd=tmp_path, capture_output=True, text=True, timeout=120,
-            env=dict(os.environ, PYTHONPATH=str(ROOT)))
-        assert res.returncode == 0, res.stderr
+        if where == "compute":  # once is enough: a relative --config reaches workers elsewhere
+            _relative_config_reaches_workers(cluster, srcs[0], tmp_path)
+    assert sorted(p.name for p in outdir.iterdir()) == ["t0.glb", "t1.glb", "t2.glb"]
+    for i in range(3):
+        assert (outdir / f"t{i}.glb").read_bytes() == (forest / "serial" / f"t{i}.glb").read_bytes()
+
+
+def _relative_config_reaches_workers(cluster, src, tmp_path):
+    """The driver runs in tmp_path, the workers in the test's directory."""
+    (tmp_path / "wind.toml").write_text("[wind]\nstrength = 0.5\n")
+    res = subprocess.run(
+        [sys.executable, "-m", "vegbake", "batch", str(src), "-o", "cfg_out",
+         "--scheduler", cluster.scheduler_address, "--config", "wind.toml", "-q", *FAST],
+        cwd=tmp_path, capture_output=True, text=True, timeout=120,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert res.returncode == 0, res.stderr
     cwd = os.getcwd()
     os.chdir(tmp_path)
     try:
         with pytest.raises(SystemExit) as exc:
-            main(["build", str(srcs[0]), "-o", "cfg_serial/t0.glb", "--config", "wind.toml", "-q",
+            main(["build", str(src), "-o", "cfg_serial/t0.glb", "--config", "wind.toml", "-q",
                   *FAST])
     finally:
         os.chdir(cwd)
     assert exc.value.code == 0
     assert (tmp_path / "cfg_out/t0.glb").read_bytes() == (tmp_path / "cfg_serial/t0.glb").read_bytes()
-    assert sorted(p.name for p in outdir.iterdir()) == ["t0.glb", "t1.glb", "t2.glb"]
-    for i in range(3):
-        assert (outdir / f"t{i}.glb").read_bytes() == (forest / "serial" / f"t{i}.glb").read_bytes()

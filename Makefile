@@ -57,6 +57,7 @@ bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_batch.py
 	$(BIN)/python bench/bench_render.py --glb $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_lod.py
+	$(BIN)/python bench/bench_hierarchy.py
 	$(BIN)/python bench/report.py
 
 PRESETS := small bush conifer demo paper

@@ -94,3 +94,25 @@ def test_python_warnings_are_counted_not_printed(capsys):
     err = capsys.readouterr().err
     assert err.strip() == "vegbake: warning: RuntimeWarning: something odd (3x)", err
     assert cli_mod  # imported for the registry
+
+
+def test_progress_bars_for_every_long_stage(tmp_path, monkeypatch, capsys):
+    """A bar with ETA for hierarchy, leaf (HL2), AO and export when stderr is a terminal
+    (forced here with VEGBAKE_PROGRESS=1); nothing under -q."""
+    from vegbake.cli import main
+    from vegbake.examples import write_example
+
+    obj, _ = write_example(tmp_path / "t.obj", "small", 0)
+    monkeypatch.setenv("VEGBAKE_PROGRESS", "1")
+    for quiet in (False, True):
+        args = ["build", str(obj), "-o", str(tmp_path / "t.glb"), "--leaf-size", "32",
+                "--ao-rays", "4"] + (["-q"] if quiet else [])
+        try:
+            main(args)
+        except SystemExit as exc:
+            assert exc.code == 0
+        err = capsys.readouterr().err
+        for stage in ("hierarchy", "leaf", "ao", "export"):
+            drawn = any(ln.startswith(f"{stage}:") and "%|" in ln
+                        for ln in err.replace("\r", "\n").splitlines())
+            assert drawn != quiet, (stage, quiet, err[-500:])

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -23,8 +22,8 @@ from typing import Callable
 import numpy as np
 import pytest
 
+from clirun import run_cli
 from gltf_make import Doc, box
-from vegbake.cli import main
 
 # --------------------------------------------------------------------------- helpers
 
@@ -154,20 +153,6 @@ def leaf_set(tmp: Path, hack=None) -> Path:
         m = hack(m)
         (out / "leaf.json").write_text(json.dumps(m))
     return out
-
-
-def run_cli(args):
-    import contextlib
-    import io
-
-    err, out = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
-        try:
-            main(args)
-            code = 0
-        except SystemExit as exc:
-            code = exc.code
-    return code, out.getvalue(), err.getvalue()
 
 
 # --------------------------------------------------------------------------- the table

@@ -10,8 +10,6 @@ the same bytes.  Example counts are small so the file runs in seconds.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import shutil
 import tempfile
 from pathlib import Path
@@ -23,7 +21,7 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from vegbake.cli import main  # noqa: E402
+from clirun import run_cli  # noqa: E402
 
 OK: list = []
 OUTCOMES: dict = {}
@@ -120,14 +118,8 @@ def write_obj(path: Path, objects):
 
 
 def build(args):
-    err, out = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
-        try:
-            main(args)
-            code = 0
-        except SystemExit as exc:
-            code = exc.code
-    return code, err.getvalue()
+    code, _, err = run_cli(args)
+    return code, err
 
 
 def check_outcome(d: Path, code, se, out: Path):

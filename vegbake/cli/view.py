@@ -203,7 +203,6 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
         raise GPUUnavailableError("no display for a window", stage=STAGE,
                                   fix="pass --screenshot out.png to render offscreen")
     if screenshot is not None:
-        from ..cli.common import atomic_write_bytes
         from ..io.images import oiio_png_bytes
         from ..viewer.render import Renderer
 

@@ -12,7 +12,6 @@ import errno
 import os
 import stat
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 

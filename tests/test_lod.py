@@ -22,6 +22,7 @@ NO_BAKES = BakeOptions(ao=False, hl2=False, bark_size=0)
 
 
 def _build(tmp_path, preset, levels=4, bake=NO_BAKES, **lod):
+    tmp_path.mkdir(parents=True, exist_ok=True)
     obj = tmp_path / f"{preset}.obj"
     write_example(obj, preset=preset, seed=0)
     tree = build_tree(obj, bake=bake, lod=LodOptions(levels=levels, **lod),
@@ -218,6 +219,16 @@ def test_lod_chain_validates_on_every_preset(tmp_path, preset):
             if preset == "small":
                 assert p.colors is not None                      # AO carried
     assert scene.lod_heights == [lv.switch_height for lv in tree.lods]
+    from vegbake.cli.inspect import inspect_file
+
+    info = inspect_file(glb)["lods"]
+    assert [lv["triangles"] for lv in info] == [lv.triangles for lv in tree.lods]
+
+
+def test_lod_build_is_byte_identical(tmp_path):
+    a = _build(tmp_path / "a", "small", levels=3, error_px=0.5, cell_px=1.0)[1].read_bytes()
+    b = _build(tmp_path / "b", "small", levels=3, error_px=0.5, cell_px=1.0)[1].read_bytes()
+    assert a == b
 
 
 def test_viewer_key_freezes_levels():

@@ -69,9 +69,34 @@ def inspect_file(path) -> dict:
         wind["uncertain"] = {k: {"count": len(u.get(k) or []), "at": list(u.get(k) or [])}
                              for k in ("ambiguousParents", "orphans", "farLeaves")}
     leaf = any((m.extensions or {}).get("VEGBAKE_leaf") for m in g.materials)
-    return {"file": str(path), "bytes": path.stat().st_size, "primitives": prims,
+    lods = _lod_chain(g)
+    return {"lods": lods, "file": str(path), "bytes": path.stat().st_size, "primitives": prims,
             "images": images, "wind": wind, "leafTranslucency": leaf,
             "extensionsUsed": g.extensionsUsed or []}
+
+
+def _lod_chain(g) -> list:
+    """The MSFT_lod levels of the scene's first node: node, mesh and what vegbake_lod says."""
+    if not g.nodes:
+        return []
+    root = g.nodes[(g.scenes[g.scene or 0].nodes or [0])[0]] if g.scenes else g.nodes[0]
+    ids = ((root.extensions or {}).get("MSFT_lod") or {}).get("ids") or []
+    if not ids:
+        return []
+    extras = root.extras if isinstance(root.extras, dict) else {}
+    info = (extras.get("vegbake_lod") or {}).get("levels") or []
+    cover = extras.get("MSFT_screencoverage") or []
+    out = []
+    for k, node in enumerate([root] + [g.nodes[i] for i in ids if i < len(g.nodes)]):
+        row = {"level": k, "node": node.name, "mesh": g.meshes[node.mesh].name
+               if node.mesh is not None else None}
+        if k < len(cover):
+            row["screenCoverage"] = cover[k]
+        if k < len(info):
+            row.update({key: info[k].get(key) for key in ("switchHeightPx", "triangles",
+                                                         "animated")})
+        out.append(row)
+    return out
 
 
 @click.command("inspect")
@@ -106,8 +131,14 @@ def inspect_cmd(path, verbose, as_json):
                               ("farLeaves", "far leaf: petiole")):
                 for p in u[key]["at"]:
                     click.echo(f"    {what} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f})")
+    for lv in info["lods"]:
+        click.echo(f"  LOD {lv['level']} ({lv['mesh']}): drawn up to "
+                   f"{lv.get('switchHeightPx') or 0:g} px tall, {lv.get('triangles') or 0:,} "
+                   f"triangles{'' if lv.get('animated', True) else ', static'}")
+    lod_mesh = {lv["mesh"]: lv["level"] for lv in info["lods"]}
     for p in info["primitives"]:
-        click.echo(f"  {p['material'] or p['mesh']}: {p['vertices']:,} vertices, "
+        tag = f"LOD {lod_mesh[p['mesh']]} " if p["mesh"] in lod_mesh else ""
+        click.echo(f"  {tag}{p['material'] or p['mesh']}: {p['vertices']:,} vertices, "
                    f"{p['triangles']:,} triangles, indices {p['indexBytes']:,} bytes")
         for name, a in p["attributes"].items():
             click.echo(f"    {name:<24} {a['type']:<5} {a['bytes']:>10,} bytes")

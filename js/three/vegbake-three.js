@@ -36,15 +36,15 @@ uniform mat4 vbWindSpaceInv;
 // Animated position, normal and tangent (POSITION's space) of a bark or leaf vertex.
 void vbAnimate(vec3 position, vec3 normal, vec3 tangent, vec4 weights, vec4 rows, vec4 pivot,
                bool leaf, out vec3 p, out vec3 n, out vec3 tg) {
-  float t = vb_rates.w;
+  WindClock c = wind_clock_now();   // noise phases, computed on the CPU in doubles (setTime)
   vec3 pw = (vbWindSpace * vec4(position, 1.0)).xyz;
   vec3 nw = normalize(mat3(vbWindSpace) * normal);
   vec3 tw = normalize(mat3(vbWindSpace) * tangent);
-  vec3 d = wind_bend(weights, rows, t);
+  vec3 d = wind_bend(weights, rows, c);
   vec3 po = pw + d, no = nw, to = tw;
   if (leaf) {
     vec4 pv = vec4((vbWindSpace * vec4(pivot.xyz, 1.0)).xyz, pivot.w);
-    wind_leaf_at(pw, nw, tw, pv, d, t, po, no, to);
+    wind_leaf_at(pw, nw, tw, pv, d, c, po, no, to);
   }
   p = (vbWindSpaceInv * vec4(po, 1.0)).xyz;
   n = normalize(mat3(vbWindSpaceInv) * no);
@@ -170,12 +170,13 @@ export async function installVegbake(gltf, options = {}) {
     vb_counts: { value: new Uint32Array([ext.levels, size, 0, 0]) },
     vb_dir_strength: { value: new THREE.Vector4(dir.x, dir.y, dir.z, p.strength) },
     vb_amplitude: { value: new THREE.Vector4(...p.amplitude) },
-    vb_speed: { value: new THREE.Vector4(...p.speed) },
+    vb_clock: { value: new THREE.Vector4(0, 0, 0, 0) },
+    vb_clock_prev: { value: new THREE.Vector4(0, 0, 0, 0) },
     vb_bend: { value: new THREE.Vector4(...p.bend) },
     vb_leaf: { value: new THREE.Vector4(p.push, p.leafTurn, p.gust, p.flutter) },
-    vb_rates: { value: new THREE.Vector4(p.flutterSpeed, p.gustSpeed, p.gustScale, 0) },
+    vb_rates: { value: new THREE.Vector4(0, 0, p.gustScale, 0) },
+    vb_rates_prev: { value: new THREE.Vector4(0, 0, p.gustScale, 0) },
     vb_level_length: { value: new THREE.Vector4(...p.levelLength) },
-    vb_history: { value: new THREE.Vector4(0, 0, 0, 0) },
     vbWindSpace: { value: space }, vbWindSpaceInv: { value: space.clone().invert() },
   };
   const period = p.period || 3600;
@@ -265,7 +266,9 @@ export async function installVegbake(gltf, options = {}) {
     mesh.material = material;
     patches.push({ mesh, leaves, material, local });
   }
-  return new VegbakeWind(uniforms, patches, ext, period);
+  const wind = new VegbakeWind(uniforms, patches, ext, period);
+  wind.setTime(0);
+  return wind;
 }
 
 /** The controller returned by installVegbake. */
@@ -278,12 +281,21 @@ export class VegbakeWind {
     this.time = 0;
   }
 
-  /** Time in seconds (wrapped to [0, period) here, in double precision, as docs/wind.md says). */
+  /**
+   * Time in seconds. As docs/wind.md says, the host (here, in JS doubles) wraps it to
+   * [0, period) and hands the shader each noise phase modulo one tile: fract(t_w f_k) per
+   * level, fract(t_w f_flutter), fract(t_w v_gust / L_gust).
+   */
   setTime(t) {
+    const u = this.uniforms;
+    u.vb_clock_prev.value.copy(u.vb_clock.value);
+    u.vb_rates_prev.value.copy(u.vb_rates.value);
     this.time = t;
-    const w = ((t % this.period) + this.period) % this.period;
-    this.uniforms.vb_rates.value.w = w;
-    this.uniforms.vb_history.value.x = w;
+    const p = this.extension.parameters;
+    const tw = ((t % this.period) + this.period) % this.period;
+    const fract = (x) => x - Math.floor(x);
+    u.vb_clock.value.set(...p.speed.map((f) => fract(tw * f)));
+    u.vb_rates.value.set(fract(tw * p.flutterSpeed), fract(tw * p.gustSpeed / p.gustScale), p.gustScale, tw);
   }
 
   /** Strength multiplier (the file's default is `parameters.strength`). */

@@ -133,6 +133,19 @@ def _same(a: Path, b: Path) -> bool:
         return os.path.abspath(a) == os.path.abspath(b)
 
 
+def _check_writable_parent(target: Path, stage: str) -> None:
+    """The nearest existing ancestor of a new file must be a directory we may write in."""
+    parent = Path(os.path.abspath(target)).parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OptionsError(f"cannot create the output: {parent} is not a directory", stage=stage,
+                           path=str(target), fix="choose another output path")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OptionsError(f"cannot write in {parent} (permission denied)", stage=stage,
+                           path=str(target), fix="choose a writable output directory")
+
+
 def check_outputs(targets, inputs, *, force: bool = False, output=None,
                   stage: str = "build") -> None:
     """Refuse targets that would destroy data (see the module docstring).
@@ -163,6 +176,7 @@ def check_outputs(targets, inputs, *, force: bool = False, output=None,
         try:
             st = os.lstat(t)
         except FileNotFoundError:
+            _check_writable_parent(t, stage)
             continue
         except OSError as exc:
             raise OptionsError(f"cannot check the output path ({exc.strerror})", stage=stage,

@@ -586,3 +586,21 @@ def test_help_shows_every_default():
     for name in cli.list_commands(None):
         walk(cli.get_command(None, name), [name])
     assert not missing, missing
+
+
+def test_view_defaults_are_the_readme_pictures():
+    """`vegbake view --screenshot` with no camera/sun options frames the README's tree.png:
+    the same camera azimuth, eye height and sun that tools/screenshots.py renders it with."""
+    import re
+
+    from vegbake.cli.view import view
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "tools" / "screenshots.py").read_text()
+    call = text[:text.index('"tree.png"')].rsplit("save(", 1)[1]
+    got = {k: float(v) for k, v in re.findall(r"(azimuth|height|sun_elevation|sun_azimuth)=([-\d.]+)", call)}
+    defaults = {p.name: p.default for p in view.params}
+    assert defaults["camera_azimuth"] == got["azimuth"]
+    assert defaults["camera_height"] == got["height"] and defaults["camera_elevation"] is None
+    assert defaults["sun_elevation"] == got["sun_elevation"]
+    assert defaults["sun_azimuth"] == got["sun_azimuth"]

@@ -117,10 +117,12 @@ def camera_height_elevation(cam, scene, height: float) -> float:
 @click.option("--turbidity", type=float, default=3.0, show_default=True,
               help="Preetham sky turbidity (2 clear .. 10 hazy).")
 @click.option("--camera-azimuth", type=float, default=20.0, show_default=True, help="Degrees.")
-@click.option("--camera-elevation", type=float, default=8.0, show_default=True, help="Degrees.")
-@click.option("--camera-height", type=float, default=None,
+@click.option("--camera-elevation", type=float, default=None,
+              help="Degrees above the horizon.  [default: from --camera-height]")
+@click.option("--camera-height", type=float, default=3.0,
               help="Eye height above the tree's base in metres (sets the elevation; e.g. 1.6 to "
-                   "stand on the ground).  [default: from --camera-elevation]")
+                   "stand on the ground; unused with --camera-elevation).  [default: 3.0, the "
+                   "README image's camera with the default sun]")
 @click.option("--zoom", type=float, default=1.0, show_default=True,
               help="Camera distance divided by this (2 = twice as close).")
 @click.option("--shadow-size", type=int, default=4096, show_default=True,
@@ -210,10 +212,11 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
         from ..viewer.app import ViewerState, lod_label, shown_level
         from ..wind.params import WindParams
 
-        cam = Camera.fit(scene, azimuth=camera_azimuth, elevation=camera_elevation,
+        cam = Camera.fit(scene, azimuth=camera_azimuth,
+                         elevation=camera_elevation if camera_elevation is not None else 8.0,
                          aspect=w / h)
         cam.distance /= max(zoom, 1e-3)
-        if camera_height is not None:
+        if camera_elevation is None:  # the default: an eye camera_height above the base
             cam.elevation = camera_height_elevation(cam, scene, camera_height)
         p = WindParams()
         state = ViewerState(params=p, original=p, lods=len(scene.lods),

@@ -76,6 +76,21 @@ class Doc:
             "values": {"bufferView": self.view(np.ascontiguousarray(values).tobytes())}}
         return a
 
+    def meshopt_view(self, data: bytes, count: int, stride: int, mode: str) -> int:
+        """A bufferView whose bytes are EXT_meshopt_compression ``data`` (in buffer 0), its
+        uncompressed home the fallback buffer 1 (no data, as gltfpack writes it)."""
+        self._align()
+        ext = {"buffer": 0, "byteOffset": len(self.bin), "byteLength": len(data),
+               "byteStride": stride, "count": count, "mode": mode}
+        self.bin += data
+        bv = {"buffer": 1, "byteLength": count * stride,
+              "extensions": {"EXT_meshopt_compression": ext}}
+        if mode == "ATTRIBUTES":
+            bv["byteStride"] = stride
+        self.json["bufferViews"].append(bv)
+        self.fallback = True
+        return len(self.json["bufferViews"]) - 1
+
     def material(self, name) -> int:
         self.json["materials"].append({"name": name})
         return len(self.json["materials"]) - 1
@@ -105,6 +120,9 @@ class Doc:
     def glb(self) -> bytes:
         self._align()
         self.json["buffers"] = [{"byteLength": len(self.bin)}] if self.bin else []
+        if getattr(self, "fallback", False):
+            self.json["buffers"].append({"byteLength": 1 << 20, "extensions": {
+                "EXT_meshopt_compression": {"fallback": True}}})
         js = json.dumps(self.json).encode()
         js += b" " * (-len(js) % 4)
         out = struct.pack("<III", 0x46546C67, 2, 12 + 8 + len(js) + (8 + len(self.bin) if self.bin else 0))

@@ -169,33 +169,13 @@ def test_meshopt_compressed_buffers_decode(tmp_path):
     enc_v = mo.encode_vertex_buffer(np.ascontiguousarray(v), len(v), 12)
     enc_i = mo.encode_index_buffer(f.reshape(-1).astype(np.uint32), f.size, len(v))
 
-    def compressed(data, count, stride, mode):
-        d._align()
-        ext = {"buffer": 0, "byteOffset": len(d.bin), "byteLength": len(data),
-               "byteStride": stride, "count": count, "mode": mode}
-        d.bin += data
-        d.json["bufferViews"].append({"buffer": 1, "byteLength": count * stride,
-                                      "byteStride": stride if mode == "ATTRIBUTES" else None,
-                                      "extensions": {"EXT_meshopt_compression": ext}})
-        if mode != "ATTRIBUTES":
-            del d.json["bufferViews"][-1]["byteStride"]
-        return len(d.json["bufferViews"]) - 1
-
-    bv_v = compressed(enc_v, len(v), 12, "ATTRIBUTES")
-    bv_i = compressed(enc_i, f.size, 4, "TRIANGLES")
+    bv_v = d.meshopt_view(enc_v, len(v), 12, "ATTRIBUTES")
+    bv_i = d.meshopt_view(enc_i, f.size, 4, "TRIANGLES")
     d.json["accessors"] += [
         {"bufferView": bv_v, "componentType": 5126, "count": 8, "type": "VEC3",
          "min": v.min(0).tolist(), "max": v.max(0).tolist()},
         {"bufferView": bv_i, "componentType": 5125, "count": f.size, "type": "SCALAR"}]
     d.node("Trunk", d.mesh("T", [{"attributes": {"POSITION": 0}, "indices": 1}]))
-    raw = d.glb()
-    # buffer 1 is the meshopt fallback placeholder (no data), as gltfpack writes it
-    import json
-    import struct
-    js_len = struct.unpack_from("<I", raw, 12)[0]
-    doc = json.loads(raw[20:20 + js_len])
-    doc["buffers"].append({"byteLength": 4096, "extensions": {"EXT_meshopt_compression": {"fallback": True}}})
-    d.json = doc
     tree = load(d, tmp_path)
     assert tree.trunk.n_faces == 12
     np.testing.assert_allclose(np.sort(tree.trunk.positions, 0), np.sort(v, 0), atol=1e-7)

@@ -122,6 +122,24 @@ def quantized_glb() -> bytes:
     return d.glb()
 
 
+def meshopt_glb() -> bytes:
+    import meshoptimizer as mo
+
+    v, f = box((0.2, 3.0, 0.2), (0, 1.5, 0))
+    d = Doc()
+    d.require("EXT_meshopt_compression")
+    bv_v = d.meshopt_view(mo.encode_vertex_buffer(np.ascontiguousarray(v), len(v), 12), 8, 12,
+                          "ATTRIBUTES")
+    bv_i = d.meshopt_view(mo.encode_index_buffer(f.reshape(-1).astype(np.uint32), f.size, 8),
+                          f.size, 4, "TRIANGLES")
+    d.json["accessors"] += [
+        {"bufferView": bv_v, "componentType": 5126, "count": 8, "type": "VEC3",
+         "min": v.min(0).tolist(), "max": v.max(0).tolist()},
+        {"bufferView": bv_i, "componentType": 5125, "count": f.size, "type": "SCALAR"}]
+    d.node("Trunk", d.mesh("T", [{"attributes": {"POSITION": 0}, "indices": 1}]))
+    return d.glb()
+
+
 def gltf_json(doc: dict) -> bytes:
     return json.dumps(doc).encode()
 
@@ -230,6 +248,13 @@ def _check_leaves(n):
     return check
 
 
+def _check_leaf_uvs(tmp, so, se):
+    from vegbake.io.load import load_tree
+
+    uv = load_tree(tmp / "o.glb").leaves.uvs  # normalized 16-bit codes decoded, not 0..65535
+    assert 0.0 <= uv.min() and uv.max() <= 1.0 and uv.max() > 0.5
+
+
 def _inspect_warns(tmp, so, se):
     assert "warning" in se and "vegbake_wind" in se.lower()
 
@@ -295,6 +320,9 @@ CORPUS = [
     Case("glb-leaves-fan", {"t.glb": glb_tree(leaves_mode=6)}, G + FAST, "ok", check=_check_leaves(2)),
     Case("glb-leaves-strip", {"t.glb": glb_tree(leaves_mode=5)}, G + FAST, "ok",
          check=_check_leaves(2)),
+    Case("glb-meshopt", {"t.glb": lambda t: (t / "t.glb").write_bytes(meshopt_glb())}, G + FAST,
+         "ok", check=_check_height(3.0)),
+    Case("glb-own-output-fed-back", {"t.glb": _own_glb}, G + FAST, "ok", check=_check_leaf_uvs),
     Case("glb-node-cycle", {"t.glb": glb_tree(lambda d: d.json["nodes"][0].update(children=[0]))},
          G, "error", ("own child",)),
     Case("glb-accessor-past-buffer", {"t.glb": glb_tree(

@@ -116,3 +116,16 @@ def test_progress_bars_for_every_long_stage(tmp_path, monkeypatch, capsys):
             drawn = any(ln.startswith(f"{stage}:") and "%|" in ln
                         for ln in err.replace("\r", "\n").splitlines())
             assert drawn != quiet, (stage, quiet, err[-500:])
+
+
+def test_c_library_lines_on_fd2_are_kept_off_stderr(capfd):
+    """What C code writes to fd 2 inside quiet_c_stderr (libpng's "iCCP: known incorrect
+    sRGB profile", the Vulkan loader's XDG_RUNTIME_DIR notice) is collected, not printed."""
+    from vegbake.quiet import quiet_c_stderr
+
+    lines = []
+    with quiet_c_stderr(lines):
+        os.write(2, b"libpng warning: iCCP: known incorrect sRGB profile\n")
+    assert lines == ["libpng warning: iCCP: known incorrect sRGB profile"]
+    os.write(2, b"after\n")
+    assert capfd.readouterr().err == "after\n"

@@ -71,20 +71,23 @@ def import_colour():
 @contextlib.contextmanager
 def quiet_c_stderr(into: list | None = None):
     """Collect what C code writes to fd 2 inside the block; lines are appended to ``into``."""
+    fd = 2  # C libraries write to the process's fd 2, whatever sys.stderr is
     try:
-        fd = sys.stderr.fileno()
-    except (AttributeError, ValueError, OSError):  # pytest capture, closed stream
+        os.fstat(fd)
+    except OSError:  # no fd 2 at all
         yield into if into is not None else []
         return
     sink = into if into is not None else []
     with tempfile.TemporaryFile() as tmp:
-        sys.stderr.flush()
+        with contextlib.suppress(Exception):
+            sys.stderr.flush()
         saved = os.dup(fd)
         os.dup2(tmp.fileno(), fd)
         try:
             yield sink
         finally:
-            sys.stderr.flush()
+            with contextlib.suppress(Exception):
+                sys.stderr.flush()
             os.dup2(saved, fd)
             os.close(saved)
             tmp.seek(0)

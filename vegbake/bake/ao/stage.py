@@ -95,7 +95,7 @@ class AOOptions:
         per CPU core.  The result does not depend on it.
     """
 
-    rays: int = 160
+    rays: int = 176
     max_distance: float | None = None
     sampling: str = "lattice"
     transmission: str = "stochastic"

@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.vegbake-installed
 NODEVAL := node_modules/gltf-validator/package.json
 
-.PHONY: install demo test bench screenshots validator bpy clean
+.PHONY: install demo test bench bench-peers screenshots validator bpy clean
 SHOTS := build/screenshots
 
 $(BIN)/python:
@@ -59,6 +59,9 @@ bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_lod.py
 	$(BIN)/python bench/bench_hierarchy.py
 	$(BIN)/python bench/report.py
+
+bench-peers: $(STAMP) $(NODEVAL)  ## AO peers only: plain embreex lattice loop + Blender Cycles (skipped if absent)
+	$(BIN)/python bench/bench_ao.py --peers-only
 
 PRESETS := small bush conifer demo paper
 

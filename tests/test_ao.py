@@ -328,6 +328,25 @@ def test_default_rms_against_4096_ray_reference(small_tree):
     assert baked[:, 1].mean() > baked[:, 0].mean() > baked[:, 2].mean()
 
 
+def test_pilot_picks_the_ray_count_for_the_target(small_tree):
+    """rays=None: the pilot's count follows the target (error ~ rays^-0.6) and is deterministic."""
+    trunk, leaves = small_tree
+    scene = ao.build_scene(trunk, leaves)
+    max_distance, bias = ao.ray_lengths(trunk, leaves, ao.AOOptions())
+    origins, axes = ao.sample_points(trunk, leaves, bias)
+    kw = dict(sampling="lattice", max_distance=max_distance, bias=bias,
+              transmit=ao.leaf_hit_transmittance(0.3), mode="stochastic")
+    fine = ao.auto_rays(scene, origins, axes, 0.02, rng=np.random.default_rng(0), **kw)
+    coarse = ao.auto_rays(scene, origins, axes, 0.04, rng=np.random.default_rng(0), **kw)
+    again = ao.auto_rays(scene, origins, axes, 0.02, rng=np.random.default_rng(0), **kw)
+    assert fine == again
+    assert 0.4 <= fine["alpha"] <= 0.9 and fine["pilot_rms"][32] > fine["pilot_rms"][128]
+    # rays ~ target^(-1/alpha): halving the target costs 2^(1/alpha) = 2.2-5.7x the rays
+    assert 2.0 < fine["rays"] / coarse["rays"] < 6.0
+    r = ao.bake_ao(trunk, leaves, ao.AOOptions(), Context(progress=False))
+    assert r.rays > 0 and r.pilot is not None and r.primary_rays == r.rays * r.points
+
+
 def test_leaves_none_and_empty_leaf_mesh(small_tree):
     trunk, _ = small_tree
     r = ao.bake_ao(trunk, None, ao.AOOptions(rays=4), Context(progress=False))

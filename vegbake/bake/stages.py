@@ -81,5 +81,6 @@ def ao_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
     opts = AOOptions() if options.ao_rays is None else AOOptions(rays=options.ao_rays)
     res = bake_ao(tree.trunk, tree.leaves, opts, ctx, **kw)
     ctx.counts["ao_rays"] = int(res.rays_cast)
+    ctx.counts["ao_rays_per_point"] = int(res.rays)
     ctx.counts["ao_rays_per_second"] = float(res.rays_cast / max(res.seconds, 1e-9))
     return tree.replace(ao=res)

@@ -17,7 +17,7 @@ import numpy as np
 from ...errors import BakeError, OptionsError
 from ...pipeline import Context
 from ...tree import Mesh
-from .cast import (DEFAULT_LEAF_COLOR, DEFAULT_LEAF_TRANSMITTANCE, TRANSMISSION_MODES, accessibility,
+from .cast import (DEFAULT_LEAF_COLOR, auto_rays, DEFAULT_LEAF_TRANSMITTANCE, TRANSMISSION_MODES, accessibility,
                    leaf_hit_transmittance)
 from .points import bake_points, unit
 from .sampling import SAMPLING_METHODS, invalid_sampling
@@ -50,11 +50,14 @@ class AOOptions:
 
     Attributes
     ----------
-    rays : int
+    rays : int or None
         Rays per point (per side for leaves); the most per point with
-        ``target_error``.  The default is the knee of the error/time chart
-        (docs/accuracy.md): the fewest rays that keep the RMS error under 2 %
-        on the ``paper`` example with translucent leaves.
+        ``target_error``.  None (the default): as many as the tree needs for
+        ``target_rms``, measured by a pilot (:func:`~vegbake.bake.ao.cast.auto_rays`).
+    target_rms : float
+        With ``rays=None``: the RMS error (against a converged bake) the ray
+        count is chosen for.  The default sits at the knee of the error/time
+        chart (docs/accuracy.md).
     max_distance : float or None
         Rays longer than this (metres) count as unoccluded (with the tint they
         gathered).  None: ``MAX_DISTANCE_FRACTION`` of the tree's bounding-box
@@ -95,7 +98,8 @@ class AOOptions:
         per CPU core.  The result does not depend on it.
     """
 
-    rays: int = 176
+    rays: int | None = None
+    target_rms: float = 0.018
     max_distance: float | None = None
     sampling: str = "lattice"
     transmission: str = "stochastic"
@@ -114,8 +118,12 @@ class AOOptions:
         if self.transmission not in TRANSMISSION_MODES:
             raise OptionsError(f"transmission {self.transmission!r} is invalid, it must be one of "
                                + ", ".join(repr(m) for m in TRANSMISSION_MODES), stage=STAGE)
-        if isinstance(self.rays, bool) or not isinstance(self.rays, (int, np.integer)) or self.rays < 1:
-            raise OptionsError(f"rays must be a positive integer, got {self.rays!r}", stage=STAGE)
+        if self.rays is not None and (isinstance(self.rays, bool) or not isinstance(self.rays, (int, np.integer))
+                                      or self.rays < 1):
+            raise OptionsError(f"rays must be a positive integer or None (automatic), got {self.rays!r}",
+                               stage=STAGE)
+        if not (np.isfinite(self.target_rms) and 0 < self.target_rms < 1):
+            raise OptionsError(f"target_rms must be in (0, 1), got {self.target_rms!r}", stage=STAGE)
         _int_at_least("min_rays", self.min_rays, 1)
         _int_at_least("smoothing", self.smoothing, 0)
         _int_at_least("max_layers", self.max_layers, 0)
@@ -152,6 +160,10 @@ class AOResult:
         Distinct points cast from (slots at one position and hemisphere share one).
     primary_rays : int
         Rays started from the points.
+    rays : int
+        Rays per point used (chosen by the pilot with ``rays=None``).
+    pilot : dict or None
+        With ``rays=None``: the pilot's estimates (:func:`~vegbake.bake.ao.cast.auto_rays`).
     """
 
     trunk: np.ndarray
@@ -161,6 +173,8 @@ class AOResult:
     seconds: float
     points: int = 0
     primary_rays: int = 0
+    rays: int = 0
+    pilot: dict | None = None
 
 
 def cone_accessibility(half_angle: float | np.ndarray, transmittance: float | np.ndarray = 0.0):
@@ -272,13 +286,24 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     pts = bake_points(trunk, leaves, bias, max_distance=max_distance, share_cards=options.share_cards)
     scene = build_scene(trunk, leaves)
     q = len(pts.origins)
-    with ctx.progress_bar(STAGE, q * int(options.rays), unit="ray") as bar:
+    rng = ctx.rng(STAGE)
+    cast_kw = dict(sampling=options.sampling, max_distance=float(max_distance), bias=float(bias), transmit=transmit,
+                   max_layers=int(options.max_layers), min_throughput=float(options.min_throughput),
+                   mode=options.transmission, threads=int(options.threads))
+    pilot, rays = None, options.rays
+    if rays is None:
+        pilot = auto_rays(scene, pts.origins[pts.slot_point], pts.axes[pts.slot_point], float(options.target_rms),
+                          rng=rng, **cast_kw)
+        rays = pilot["rays"]
+        ctx.log(STAGE, f"pilot: {rays} rays per point for {100 * options.target_rms:.1f} % RMS "
+                       f"(estimated {', '.join(f'{100 * v:.2f} % at {k}' for k, v in pilot['pilot_rms'].items())})",
+                level=2)
+    with ctx.progress_bar(STAGE, q * int(rays), unit="ray") as bar:
         values, stderr, cast, n = accessibility(
-            scene, pts.origins, pts.axes, rays=int(options.rays), sampling=options.sampling,
-            rng=ctx.rng(STAGE), max_distance=float(max_distance), bias=float(bias), transmit=transmit,
-            max_layers=int(options.max_layers), min_throughput=float(options.min_throughput),
-            mode=options.transmission, min_rays=int(options.min_rays), target_error=options.target_error,
-            threads=int(options.threads), progress=bar)
+            scene, pts.origins, pts.axes, rays=int(rays), rng=rng, min_rays=int(options.min_rays),
+            target_error=options.target_error, progress=bar, **cast_kw)
+    if pilot is not None:
+        cast += pilot["queries"]
     values, stderr = values[pts.slot_point], stderr[pts.slot_point]
     if options.smoothing > 0:
         axes = np.concatenate([unit(np.asarray(trunk.normals, dtype=np.float64))[0]]
@@ -307,4 +332,5 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
         return np.ascontiguousarray(np.where(a < 1e-30, 0.0, a), dtype=np.float32)  # no float32 denormals
 
     return AOResult(trunk=f32(trunk_ao), leaves_front=f32(front), leaves_back=f32(back),
-                    rays_cast=int(cast), seconds=float(seconds), points=int(q), primary_rays=primary)
+                    rays_cast=int(cast), seconds=float(seconds), points=int(q), primary_rays=primary,
+                    rays=int(rays), pilot=pilot)

@@ -139,7 +139,7 @@ class Bench:
                        leaf_transmittance=self.tau)
         cpu = time.process_time() - c0
         v = np.concatenate([r.trunk, r.leaves_front, r.leaves_back]).astype(np.float64)
-        return {"estimator": "vegbake", "rays": opt.rays, "seconds": r.seconds, "cpu_seconds": cpu, "rms": self.rms(v),
+        return {"estimator": "vegbake", "rays": r.rays, "pilot": r.pilot, "seconds": r.seconds, "cpu_seconds": cpu, "rms": self.rms(v),
                 "rms_trunk_and_fronts": self.rms(v, self.front_only), "rms_open": self.rms(v, self.open_fronts),
                 "queries": r.rays_cast,
                 "queries_per_s": r.rays_cast / r.seconds, "queries_per_cpu_s": r.rays_cast / cpu, "points": r.points, "primary_rays": r.primary_rays,
@@ -262,7 +262,7 @@ def chart(results, path: Path):
                             textcoords="offset points", xytext=(4, 3), fontsize=7, color=line.get_color())
         d = r["default"][0]
         ax.plot([d["seconds"]], [100 * d["rms"]], "k*", ms=14, ls="none",
-                label=f"default ({d['rays']} rays)")
+                label=f"default (target_rms, pilot chose {d['rays']} rays)")
         ax.axhline(100 * TARGET, color="grey", lw=0.8, ls=":")
         ax.set_xscale("log")
         ax.set_yscale("log")

@@ -90,15 +90,16 @@ def test_cosine_hemisphere_moments(method):
     rng = np.random.default_rng(1)
     n = np.array([[0.3, -0.8, 0.52]])
     n /= np.linalg.norm(n)
-    u = ao.unit_square_samples(1, 4096, method, rng)
-    assert u.shape == (1, 4096, 2) and u.min() >= 0 and u.max() < 1
+    count = 1024 if method == "blue-noise" else 4096  # the blue-noise set costs O(n^2) to build
+    u = ao.unit_square_samples(1, count, method, rng)
+    assert u.shape == (1, count, 2) and u.min() >= 0 and u.max() < 1
     d = ao.cosine_hemisphere(u, n)[0]
     np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-12)
     cos = d @ n[0]
     assert cos.min() >= 0
     # cosine-weighted: E[cos] = 2/3, E[cos^2] = 1/2
-    assert abs(cos.mean() - 2 / 3) < 0.01
-    assert abs((cos ** 2).mean() - 0.5) < 0.01
+    assert abs(cos.mean() - 2 / 3) < 0.01 * np.sqrt(4096 / count)
+    assert abs((cos ** 2).mean() - 0.5) < 0.01 * np.sqrt(4096 / count)
 
 
 def test_stratified_one_sample_per_cell():

@@ -124,18 +124,25 @@ def owen_scramble(x: np.ndarray, seed: np.ndarray) -> np.ndarray:
 def blue_noise(n: int) -> np.ndarray:
     """A best-candidate blue-noise set of ``n`` points on the unit torus, (n, 2) float64.
 
-    Mitchell's algorithm with 10 candidates per point, fixed seed (the same set
-    in every run); each new point is the candidate farthest from those placed.
+    Mitchell's best-candidate algorithm over a fixed pool of ``8 n`` uniform
+    candidates (fixed seed: the same set in every run): each new point is the
+    candidate farthest (toroidally) from the points placed so far.  Keeping
+    every candidate's distance to the placed set makes a step one O(pool)
+    update, O(n^2) in all: about 0.1 s for 256 points, seconds for 4096 (built
+    once per process and size).
     """
     rng = np.random.default_rng(0x5EED)
+    pool = rng.random((8 * max(n, 1), 2)).astype(np.float32)
+    pool64 = pool.astype(np.float64)
+    nearest = np.full(len(pool), np.inf, np.float32)
     pts = np.empty((n, 2))
-    pts[0] = rng.random(2)
-    for k in range(1, n):
-        cand = rng.random((10, 2))
-        d = np.abs(cand[:, None, :] - pts[None, :k, :])
-        d = np.minimum(d, 1.0 - d)
-        nearest = (d * d).sum(axis=2).min(axis=1)
-        pts[k] = cand[np.argmax(nearest)]
+    k = 0
+    for i in range(n):
+        pts[i] = pool64[k]
+        d = np.abs(pool - pool[k])
+        d = np.minimum(d, np.float32(1.0) - d)
+        np.minimum(nearest, (d * d).sum(axis=1), out=nearest)
+        k = int(np.argmax(nearest))
     pts.setflags(write=False)
     return pts
 

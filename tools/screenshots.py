@@ -113,9 +113,9 @@ def main(argv=None):
     # translucency strip: one camera; the two backlit frames share one exposure key, brighter
     # than the front-lit one's (a photographer exposes a backlit tree for the tree)
     w, h = 480, 400
-    cam = eye_camera(scene, azimuth=28.0, aspect=w / h)
-    key = 0.45
-    front = render(scene, w, h, cam, sun_elevation=35.0, sun_azimuth=28.0 - 40.0)
+    cam = eye_camera(scene, azimuth=24.0, aspect=w / h, zoom=1.6)
+    key = 0.9
+    front = render(scene, w, h, cam, sun_elevation=35.0, sun_azimuth=24.0 - 40.0)
     back = render(scene, w, h, cam, key=key, **SUN_BACK)
     back_off = render(scene, w, h, cam, key=key, translucency=False, **SUN_BACK)
     save(back, "backlit.png")

@@ -124,3 +124,46 @@ def test_a_welded_trunk_is_one_branch_with_a_warning():
     assert stage == "segment" and "one connected segment" in msg and "welded.obj" in msg
     small = tube([0, 0, 0], [0, 1, 0], 3.0, 0.2, 0.1, sides=8, rings=6)
     assert run(Tree(source="stick", trunk=Mesh(*small)))[1].warnings == {}
+
+
+def test_arborescence_is_the_minimum_on_random_graphs():
+    """Chu-Liu/Edmonds against brute force over every parent choice (small random graphs)."""
+    import itertools
+
+    from vegbake.hierarchy.parents import _edmonds
+
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        n = int(rng.integers(2, 6))
+        par, child = [], []
+        for v in range(n):
+            par.append(-1)
+            child.append(v)  # every node can hang from the root
+            for u in range(n):
+                if u != v and rng.random() < 0.7:
+                    par.append(u)
+                    child.append(v)
+        par, child = np.array(par), np.array(child)
+        cost = np.round(rng.random(len(par)) * 4, 1)  # ties happen
+        cost[par < 0] += 2.0
+        out = _edmonds(n, par, child, cost)
+        assert (child[out] == np.arange(n)).all()
+        parent = par[out]
+        for v in range(n):  # every node reaches the root: no cycles
+            seen, u = 0, v
+            while u >= 0 and seen <= n:
+                u, seen = parent[u], seen + 1
+            assert u < 0
+        best = np.inf
+        options = [np.nonzero(child == v)[0] for v in range(n)]
+        for pick in itertools.product(*options):
+            p = par[list(pick)]
+            ok = True
+            for v in range(n):
+                seen, u = 0, v
+                while u >= 0 and seen <= n:
+                    u, seen = p[u], seen + 1
+                ok &= u < 0
+            if ok:
+                best = min(best, cost[list(pick)].sum())
+        assert cost[out].sum() == pytest.approx(best)

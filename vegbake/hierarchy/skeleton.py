@@ -124,9 +124,10 @@ def ring_polylines(positions_w, comp_w, graph, faces_w, n_comp):
 
     Returns
     -------
-    None, or (tube, points, count, radius)
+    None, or (tube, points, count, radius, level)
         ``tube`` (c,) bool; for tube components ``points`` (c, k, 3), ``count`` (c,) and
-        ``radius`` (c, k), padded; other rows are placeholders.
+        ``radius`` (c, k), padded (other rows are placeholders), and ``level`` (w,) the ring
+        of each vertex.
     """
     w = len(positions_w)
     f = np.sort(faces_w, axis=1)
@@ -187,7 +188,7 @@ def ring_polylines(positions_w, comp_w, graph, faces_w, n_comp):
     count = np.where(tube, nring, 2)
     points = _pad(cent.reshape(n_comp, k, 3), count, k)
     radius = _pad(np.nan_to_num(rad.reshape(n_comp, k)), count, k)
-    return tube, points, count, radius
+    return tube, points, count, radius, level
 
 
 def _point_radii(s, dist, comp, cum, count):
@@ -369,7 +370,7 @@ def skeletonize(positions_w, comp_w, graph, faces_w, n_comp) -> Skeletons:
     # 4. tubes made of rings (generator output): the ring centres are the skeleton
     ring = ring_polylines(positions_w, comp_w, graph, faces_w, n_comp)
     if ring is not None:
-        tube, rpoints, rcount, rradius = ring
+        tube, rpoints, rcount, rradius, level = ring
         k = max(full.shape[1], rpoints.shape[1])
         full = _pad(full, fcount, k)
         point_radius = _pad(point_radius, fcount, k)
@@ -378,8 +379,15 @@ def skeletonize(positions_w, comp_w, graph, faces_w, n_comp) -> Skeletons:
         full = np.where(tube[:, None, None], rpoints, full)
         point_radius = np.where(tube[:, None], rradius, point_radius)
         fcount = np.where(tube, rcount, fcount)
-        s, dist, cum = project_on_polylines(positions_w, comp_w, full, fcount, extend=False)
+        seglen = np.linalg.norm(np.diff(full, axis=1), axis=-1)
+        cum = np.concatenate([np.zeros((n_comp, 1)), np.cumsum(seglen, axis=1)], axis=1)
         length = cum[rows, fcount - 1]
+        # a tube's vertex sits on its ring: arc length of the ring centre, distance from it
+        # (the other components keep their projection on the binned polyline)
+        tv = tube[comp_w]
+        s = np.where(tv, cum[comp_w, np.minimum(level, k - 1)], s)
+        dist = np.where(tv, np.linalg.norm(positions_w - full[comp_w, np.minimum(level, k - 1)],
+                                           axis=1), dist)
     r0 = point_radius[rows, 0]
     r1 = point_radius[rows, fcount - 1]
     return Skeletons(points=full, count=fcount, cum=cum, length=length, s=s, dist=dist,

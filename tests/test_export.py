@@ -213,3 +213,20 @@ def test_rgb_leaf_set_reaches_the_file(tmp_path):
     jsonschema.validate(ext, schema)
     rep = validate(glb)[0]
     assert rep["issues"]["numErrors"] == 0 and rep["issues"]["numWarnings"] == 0, problems(rep)
+
+
+def test_cli_compact_flag(tmp_path):
+    from vegbake.cli import main
+
+    obj, _ = write_example(tmp_path / "small.obj", "small", 0)
+    sizes = {}
+    for flag in ([], ["--compact"]):
+        out = tmp_path / f"small{''.join(flag)}.glb"
+        with pytest.raises(SystemExit) as e:
+            main(["build", str(obj), "-o", str(out), "--no-ao", "--no-hl2", "-q", *flag])
+        assert e.value.code == 0
+        doc, blob = read_glb(out.read_bytes())
+        rows = doc["accessors"][doc["meshes"][0]["primitives"][0]["attributes"]["_VEGBAKE_WIND_ROWS"]]
+        assert rows["componentType"] == (5123 if flag else 5126)
+        sizes[bool(flag)] = out.stat().st_size
+    assert sizes[True] < sizes[False]

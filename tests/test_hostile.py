@@ -498,6 +498,11 @@ CORPUS = [
     Case("example-wrong-extension", {}, ["example", "{d}/t.glb"], "error", (".obj",), output="t.glb"),
     Case("example-bad-preset", {}, ["example", "{d}/t.obj", "--preset", "nope"], "error",
          ("preset",), output="t.obj"),
+    Case("leaf-make-azimuths-huge", {}, ["leaf", "make", "{d}/ls", "--azimuths", "100000"],
+         "error", ("--azimuths", "3..64"), output="ls"),
+    Case("leaf-bake-fifo-input", {"f.png": _fifo("f.png"), "n.png": b"x"},
+         ["leaf", "bake", "{d}/ls", "--thickness", "{d}/f.png", "--normal", "{d}/n.png"], "error",
+         ("fifo",), output="ls"),
     Case("leaf-make-size-small", {}, ["leaf", "make", "{d}/ls", "--size", "3"], "error", ("--size",),
          output="ls"),
     # ---- inspect

@@ -129,3 +129,27 @@ def test_c_library_lines_on_fd2_are_kept_off_stderr(capfd):
     assert lines == ["libpng warning: iCCP: known incorrect sRGB profile"]
     os.write(2, b"after\n")
     assert capfd.readouterr().err == "after\n"
+
+
+def test_out_of_memory_is_one_line(capsys):
+    """A MemoryError (sizes past the machine) is one vegbake: error: line, exit 2."""
+    import click
+
+    from vegbake.cli import COMMANDS, main
+
+    @click.command("oom")
+    def oom():
+        raise MemoryError("Unable to allocate 48.3 GiB for an array")
+
+    sys.modules["_oom"] = type(sys)("_oom")
+    sys.modules["_oom"].oom = oom
+    COMMANDS["oom"] = "_oom:oom"
+    try:
+        try:
+            main(["oom"])
+        except SystemExit as exc:
+            assert exc.code == 2
+    finally:
+        del COMMANDS["oom"]
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("vegbake: error: out of memory (Unable"), err

@@ -128,4 +128,10 @@ def _run(args) -> int:
         return 128 + exc.signum
     except BrokenPipeError:
         return 141
+    except MemoryError as exc:  # sizes past this machine: a user's choice, not a bug
+        detail = " ".join(str(exc).split())[:160]
+        click.echo(f"vegbake: error: out of memory{f' ({detail})' if detail else ''}; use smaller "
+                   "sizes (--leaf-size, --ao-rays, --size...) or a machine with more memory",
+                   err=True)
+        return 2
     return 0

@@ -55,9 +55,15 @@ def _leaf_options(kw):
     bio = LeafBiochemistry(n=kw["n_struct"], cab=kw["cab"], car=kw["car"], cbrown=kw["cbrown"],
                            cw=kw["cw"], cm=kw["cm"], ant=kw["ant"])
     hl2 = {}
-    for key, name in (("azimuths", "n_azimuth"), ("elevations", "n_elevation"),
-                      ("kernel_rank", "kernel_rank")):
+    # ranges: the fit grid and kernel cost memory as azimuths x elevations x texels
+    for key, name, lo, hi, good in (("azimuths", "n_azimuth", 3, 64, 8),
+                                    ("elevations", "n_elevation", 1, 32, 4),
+                                    ("kernel_rank", "kernel_rank", 1, 16, 4)):
         if kw[key] is not None:
+            flag = "--" + key.replace("_", "-")
+            if not lo <= kw[key] <= hi:
+                raise OptionsError(f"{flag} {kw[key]} is out of range, it must be in {lo}..{hi}",
+                                   stage="leaf", fix=f"pass {flag} {good}")
             hl2[name] = kw[key]
     if kw["no_shadows"]:
         hl2["shadows"] = False

@@ -31,9 +31,12 @@ def _open(path, stage):
     import OpenImageIO as oiio
 
     p = Path(path)
-    if not p.is_file():
+    if not p.exists() and not p.is_symlink():
         raise InputError("image file not found", stage=stage, path=str(p),
                          fix="check the path (PNG, TIFF or EXR)")
+    from .source import check_regular_file
+
+    check_regular_file(p, stage, fix="pass a PNG, TIFF or EXR file")  # FIFO, device, loop
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)     # keep alpha and colour as stored
     inp = oiio.ImageInput.open(str(p), config)

@@ -503,6 +503,12 @@ CORPUS = [
     Case("leaf-bake-fifo-input", {"f.png": _fifo("f.png"), "n.png": b"x"},
          ["leaf", "bake", "{d}/ls", "--thickness", "{d}/f.png", "--normal", "{d}/n.png"], "error",
          ("fifo",), output="ls"),
+    Case("leaf-make-into-users-dir", {"ls": lambda t: ((t / "ls").mkdir(),
+                                                       (t / "ls" / "thickness.png").write_bytes(b"mine"))},
+         ["leaf", "make", "{d}/ls", "--size", "16"], "error", ("thickness.png", "--force"),
+         output=None),
+    Case("leaf-make-over-own-set", {"ls": lambda t: leaf_set(t)},
+         ["leaf", "make", "{d}/ls", "--size", "16", "-q"], "ok", output="ls/leaf.json"),
     Case("leaf-make-size-small", {}, ["leaf", "make", "{d}/ls", "--size", "3"], "error", ("--size",),
          output="ls"),
     # ---- inspect

@@ -19,6 +19,8 @@ STAGE = "leaf"
 def _optics_options(f):
     """PROSPECT-D biochemistry, wavelength and HL2 bake options shared by make and bake."""
     opts = [
+        click.option("--force", is_flag=True,
+                     help="Write into OUTDIR even if it holds files vegbake did not write."),
         click.option("--n", "n_struct", type=float, default=1.5, show_default=True,
                      help="PROSPECT leaf structure parameter N."),
         click.option("--cab", type=float, default=40.0, show_default=True, help="Chlorophyll a+b, ug/cm2."),
@@ -45,6 +47,29 @@ def _optics_options(f):
     for o in reversed(opts):
         f = o(f)
     return f
+
+
+def _check_outdir(outdir: Path, force: bool) -> None:
+    """OUTDIR may be new, empty, a vegbake leaf set (its leaf.json says so), or --force."""
+    import json
+
+    from ..bake.leafset import _FORMAT, IMAGE_KEYS, MANIFEST_NAME
+
+    if force or not outdir.is_dir():
+        return
+    try:
+        own = json.loads((outdir / MANIFEST_NAME).read_text("utf-8")).get("format") == _FORMAT
+    except (OSError, ValueError, AttributeError):
+        own = False
+    if own:
+        return
+    names = {MANIFEST_NAME} | {f"{k}.{e}" for k in IMAGE_KEYS for e in ("png", "npy")}
+    names |= {f"{s}_hl2_{c}.{e}" for s in ("front", "back") for c in "rgb" for e in ("png", "npy")}
+    clash = sorted(p.name for p in outdir.iterdir() if p.name in names)
+    if clash:
+        raise OptionsError(f"holds {', '.join(clash[:3])}{' ...' if len(clash) > 3 else ''}, "
+                           "which vegbake did not write (no vegbake leaf.json)", stage=STAGE,
+                           path=str(outdir), fix="pass another OUTDIR, or --force to overwrite")
 
 
 def _leaf_options(kw):
@@ -138,6 +163,7 @@ def make_cmd(outdir: Path, size: int, seed: int, verbose: int, quiet: bool, as_j
     from ..bake.leafset import make_leaf_bake, procedural_leaf_maps
 
     ctx = make_context(verbose, quiet, seed, as_json)
+    _check_outdir(outdir, kw["force"])
     if size < 16 or size > 8192:
         raise OptionsError(f"--size must be within 16-8192, got {size}", stage=STAGE,
                            fix="pass --size 512 or 1024")
@@ -146,7 +172,8 @@ def make_cmd(outdir: Path, size: int, seed: int, verbose: int, quiet: bool, as_j
     ctx.log(STAGE, f"procedural leaf {size}x{size}, seed {seed}, "
                    f"{'RGB' if options.rgb else f'{options.wavelength:g} nm'}")
     rep = {}
-    bake = make_leaf_bake(size, seed, options, report=rep)
+    bake = make_leaf_bake(size, seed, options, report=rep,
+                          progress=lambda done, total: ctx.step(STAGE, done, total))
     ctx.log(STAGE, f"baked in {rep['total_s']:.2f} s (maps {rep['maps_s']:.2f} s, HL2 "
                    f"{sum(v['total_s'] for v in rep['hl2'].values()):.2f} s)")
     inputs = None
@@ -194,6 +221,7 @@ def bake_cmd(outdir: Path, thickness_path, normal_path, albedo_path, translucenc
     from ..io.images import image_is_float, read_image
 
     ctx = make_context(verbose, quiet, 0, as_json)
+    _check_outdir(outdir, kw["force"])
     start = time.perf_counter()
     options = _leaf_options(kw)
     lo, hi = thickness_range

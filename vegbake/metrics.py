@@ -254,13 +254,22 @@ def _displace(tree: Tree, weights, rows, params: WindParams, t: float):
     return animate.branch_displacement(weights, rows, w.packed, noise, params, t, w.levels)
 
 
-def _ring_displacement(disp, rings, seg, coord):
-    """Mean displacement of ``seg``'s rings, interpolated at ring coordinate ``coord``."""
-    r = rings[seg]
-    i = int(np.clip(np.floor(coord), 0, len(r) - 1))
-    j = min(i + 1, len(r) - 1)
-    a = float(np.clip(coord - i, 0.0, 1.0))
-    return (1 - a) * disp[r[i]].mean(axis=0) + a * disp[r[j]].mean(axis=0)
+def _ring_table(truth: GroundTruth):
+    """Flattened rings: ``verts`` (m,) trunk vertices, ``ring`` (m,) global ring id of each,
+    ``first`` (t,) global id of each segment's ring 0, ``seg_of_ring`` (r,), ``n_rings``."""
+    n_r = np.array([len(r) for r in truth.rings], np.int64)
+    first = np.cumsum(n_r) - n_r
+    verts = np.concatenate([r.ravel() for r in truth.rings])
+    ring = np.concatenate([np.repeat(first[k] + np.arange(len(r)), r.shape[1])
+                           for k, r in enumerate(truth.rings)])
+    seg_of_ring = np.repeat(np.arange(len(n_r)), n_r)
+    return verts, ring, first, seg_of_ring, int(n_r.sum())
+
+
+def _ring_means(values, verts, ring, n_rings):
+    cnt = np.maximum(np.bincount(ring, minlength=n_rings), 1)
+    return np.stack([np.bincount(ring, weights=values[verts, i], minlength=n_rings)
+                     for i in range(3)], axis=-1) / cnt[:, None]
 
 
 def true_tear_gaps(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
@@ -269,8 +278,7 @@ def true_tear_gaps(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
 
     The base ring's vertices are displaced by the oracle with the weights vegbake gave them;
     the parent's point is the displacement of the true parent's rings interpolated at the
-    true attachment.  With translation-only sway a ring moves as one, so this is the tear
-    a viewer sees at the joint.
+    true attachment (the parent's rendered surface there).
 
     Returns
     -------
@@ -280,15 +288,26 @@ def true_tear_gaps(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
     w = tree.wind
     p = oracle_params(tree, strength, params)
     h = max(tree.height, 1e-12)
-    gaps = np.zeros(truth.n_segments)
+    verts, ring, first, seg_of_ring, n_rings = _ring_table(truth)
+    n_r = np.bincount(seg_of_ring, minlength=truth.n_segments)
     kids = np.nonzero(truth.parent >= 0)[0]
+    par = truth.parent[kids]
+    i = np.clip(np.floor(truth.attach[kids]).astype(np.int64), 0, n_r[par] - 1)
+    j = np.minimum(i + 1, n_r[par] - 1)
+    a = np.clip(truth.attach[kids] - i, 0.0, 1.0)[:, None]
+    slot = np.full(truth.n_segments, -1, np.int64)
+    slot[kids] = np.arange(len(kids))
+    base = np.nonzero(np.isin(ring, first[kids]))[0]        # base-ring entries of the kids
+    base_kid = slot[seg_of_ring[ring[base]]]
+    gaps = np.zeros(truth.n_segments)
     for t in times:
         d = _displace(tree, w.weights, w.rows, p, t)
-        for c in kids:
-            base = truth.rings[c][0]
-            target = _ring_displacement(d, truth.rings, truth.parent[c], truth.attach[c])
-            g = float(np.linalg.norm(d[base] - target, axis=1).max())
-            gaps[c] = max(gaps[c], g / h)
+        m = _ring_means(d, verts, ring, n_rings)
+        target = (1 - a) * m[first[par] + i] + a * m[first[par] + j]
+        g = np.linalg.norm(d[verts[base]] - target[base_kid], axis=1) / h
+        worst = np.zeros(len(kids))
+        np.maximum.at(worst, base_kid, g)
+        gaps[kids] = np.maximum(gaps[kids], worst)
     return gaps
 
 
@@ -308,13 +327,19 @@ def true_stretch(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
     w = tree.wind
     p = oracle_params(tree, strength, params)
     pos = tree.trunk.positions
+    verts, ring, _, seg_of_ring, n_rings = _ring_table(truth)
+    same = seg_of_ring[1:] == seg_of_ring[:-1]                # consecutive rings of a segment
+
+    def lengths(points):
+        c = _ring_means(points, verts, ring, n_rings)
+        step = np.linalg.norm(c[1:] - c[:-1], axis=1)
+        return np.bincount(seg_of_ring[:-1][same], weights=step[same],
+                           minlength=truth.n_segments)
+
+    l0 = lengths(pos)
     out = np.zeros(truth.n_segments)
-    rest = [pos[r].mean(axis=1) for r in truth.rings]
-    l0 = np.array([_polyline_length(c) for c in rest])
     for t in times:
-        d = _displace(tree, w.weights, w.rows, p, t)
-        moved = pos + d
-        lt = np.array([_polyline_length(moved[r].mean(axis=1)) for r in truth.rings])
+        lt = lengths(pos + _displace(tree, w.weights, w.rows, p, t))
         out = np.maximum(out, np.abs(lt / np.maximum(l0, 1e-12) - 1.0))
     return out
 

@@ -69,7 +69,7 @@ def test_fetch_count():
 
 
 # ------------------------------------------------------------------ compilation
-GLSL_VARIANTS = [("animate.comp", "comp", {"LEAVES": 0}), ("animate.comp", "comp", {"LEAVES": 1})]
+GLSL_VARIANTS = [("animate.comp", "comp", {"LEAVES": l, "MOTION_VECTORS": m}) for l in (0, 1) for m in (0, 1)]
 GLSL_VARIANTS += [("tree.vert", "vert", {"WIND_IN_VERTEX": w, "LEAVES": l, "WIND_GROUP": 2})
                   for w in (0, 1) for l in (0, 1)]
 GLSL_VARIANTS += [(f, "frag", {}) for f in ("bark.frag", "leaves.frag", "leaves_depth.frag",

@@ -322,3 +322,39 @@ def test_straight_branches_keep_their_length_for_any_parameters(strength, bend, 
     l0 = np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()
     l1 = np.linalg.norm(np.diff(moved, axis=0), axis=1).sum()
     assert abs(l1 / l0 - 1) < 5e-5
+
+
+# ------------------------------------------------------------------ ez-tree (not our generator)
+def test_eztree_leaves_rigid_and_bound_holds(eztree_built):
+    """On one tree of every ez-tree preset at strength 3: leaf edges kept to 1e-5 of the leaf
+    size, the petiole rides on its twig, and no vertex leaves the rest box grown by 3 x the
+    bound (all seeds are measured by bench/bench_wind_shape.py)."""
+    seen = set()
+    for name, (entry, tree, _, _) in eztree_built.items():
+        if entry.preset in seen:
+            continue
+        seen.add(entry.preset)
+        w = tree.wind
+        p = _params(tree, strength=3.0)
+        bark_b, leaf_b = max_displacement(w, WindParams.from_extension(w.params),
+                                          tree.leaves.positions)
+        e = _leaf_edges(tree)
+        rest = tree.leaves.positions
+        l0 = np.linalg.norm(rest[e[:, 0]] - rest[e[:, 1]], axis=1)
+        size = np.ptp(rest, axis=0).max()
+        noise = animate.decode_noise(w.noise)
+        for t in TIMES[1:2]:
+            pos, _ = _leaves(tree, p, t)
+            l1 = np.linalg.norm(pos[e[:, 0]] - pos[e[:, 1]], axis=1)
+            assert (np.abs(l1 - l0) <= 1e-5 * np.maximum(l0, 1e-3 * size)).all(), name
+            bark = _bark(tree, p, t)
+            for q, r, b in ((bark, tree.trunk.positions, bark_b), (pos, rest, leaf_b)):
+                assert (q >= r.min(axis=0) - 3 * b - 1e-9).all(), name
+                assert (q <= r.max(axis=0) + 3 * b + 1e-9).all(), name
+            piv = w.leaf_pivot[:, :3].astype(np.float64)
+            piv_t, _ = animate.animate_leaves(piv, tree.leaves.normals, w.leaf_weights,
+                                              w.leaf_rows, w.leaf_pivot, w.packed, noise, p, t,
+                                              w.levels)
+            d = animate.branch_displacement(w.leaf_weights, w.leaf_rows, w.packed, noise, p, t,
+                                            w.levels)
+            np.testing.assert_allclose(piv_t, piv + d, atol=1e-12)

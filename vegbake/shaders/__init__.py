@@ -29,6 +29,7 @@ DEFAULTS = {
     "WORKGROUP_SIZE": 64,     # compute workgroup size of the animation pass
     "POISSON_TAPS": 6,        # shadow-map PCF taps (paper §3.3.1)
     "WIND_GROUP": 0,          # bind group of the wind data (compute pass: 0, vertex path: 2)
+    "MOTION_VECTORS": 1,      # animation pass also writes the previous frame's position (0: copy)
     "SKY_GROUP": 1,           # bind group of the sky uniform (sky and ground passes)
 }
 

@@ -231,21 +231,33 @@ class WindAnimator:
         Run ``cs_leaves`` (True) or ``cs_bark``.
     language : {"wgsl", "glsl"}
         WGSL straight into wgpu, or GLSL compiled to SPIR-V by glslangValidator.
+    motion : bool
+        Also evaluate the wind at the previous frame's clock (``AnimatedVertex.previous``,
+        motion vectors); False copies the current position there (one evaluation).
+    source : str, optional
+        WGSL of another animation pass with the same bindings (the benchmark's first version).
     """
 
-    def __init__(self, device, *, leaves: bool, language: str = "wgsl"):
+    def __init__(self, device, *, leaves: bool, language: str = "wgsl", motion: bool = True,
+                 source: str | None = None):
         import wgpu
 
         self.device = device
         self.leaves = leaves
         wg = shaders.DEFAULTS["WORKGROUP_SIZE"]
         self.workgroup = wg
-        if language == "wgsl":
-            code = shaders.load("animate.comp.wgsl", "wgsl", WIND_GROUP=0)
+        mv = int(bool(motion))
+        if source is not None:                      # a WGSL animation pass of the caller's
+            code = shaders.expand(source, "wgsl", WIND_GROUP=0, MOTION_VECTORS=mv)
+            module = device.create_shader_module(label="animate.comp", code=code)
+            entry = "cs_leaves" if leaves else "cs_bark"
+        elif language == "wgsl":
+            code = shaders.load("animate.comp.wgsl", "wgsl", WIND_GROUP=0, MOTION_VECTORS=mv)
             module = device.create_shader_module(label="animate.comp", code=code)
             entry = "cs_leaves" if leaves else "cs_bark"
         elif language == "glsl":
-            code = shaders.load("animate.comp", "glsl", WIND_GROUP=0, LEAVES=int(leaves))
+            code = shaders.load("animate.comp", "glsl", WIND_GROUP=0, LEAVES=int(leaves),
+                                MOTION_VECTORS=mv)
             module = device.create_shader_module(label="animate.comp",
                                                  code=compile_glsl(code, "comp"))
             entry = "main"

@@ -3,6 +3,8 @@
 // pass binds as its vertex buffer.  Same bindings and records as wgsl/animate.comp.wgsl.
 // Define LEAVES (the loader's {{ LEAVES }} variable: 0 or 1) to animate a leaf primitive.
 #define LEAVES {{ LEAVES }}
+// 1: evaluate the wind at the previous frame's clock too (motion vectors); 0: previous = now.
+#define MOTION_VECTORS {{ MOTION_VECTORS }}
 
 #include "wind.glsl"
 
@@ -45,11 +47,19 @@ void main() {
     animated[i].position = vec4(p, 1.0);
     animated[i].normal = vec4(n, 0.0);
     animated[i].tangent = vec4(t, v.tangent.w);
+#if MOTION_VECTORS
     animated[i].previous = vec4(wind_leaf_previous(v.position.xyz, v.weights, v.rows, v.pivot), 1.0);
+#else
+    animated[i].previous = vec4(p, 1.0);
+#endif
 #else
     animated[i].position = vec4(v.position.xyz + d, 1.0);
     animated[i].normal = vec4(v.normal.xyz, 0.0);   // bark normals are left unchanged
     animated[i].tangent = v.tangent;
+#if MOTION_VECTORS
     animated[i].previous = vec4(wind_bark_previous(v.position.xyz, v.weights, v.rows), 1.0);
+#else
+    animated[i].previous = animated[i].position;
+#endif
 #endif
 }

@@ -5,6 +5,9 @@
 
 #include "wind.wgsl"
 
+// 1: evaluate the wind at the previous frame's clock too (motion vectors); 0: previous = now.
+const WIND_MOTION_VECTORS = {{ MOTION_VECTORS }}u;
+
 // One record per vertex, interleaved (96 bytes).
 struct RestVertex {
     position: vec4<f32>,   // xyz, w unused
@@ -38,7 +41,10 @@ fn cs_bark(@builtin(global_invocation_id) gid: vec3<u32>) {
     o.position = vec4<f32>(v.position.xyz + d, 1.0);
     o.normal = vec4<f32>(v.normal.xyz, 0.0);           // bark normals are left unchanged
     o.tangent = v.tangent;
-    o.previous = vec4<f32>(wind_bark_previous(v.position.xyz, v.weights, v.rows), 1.0);
+    o.previous = o.position;
+    if (WIND_MOTION_VECTORS == 1u) {
+        o.previous = vec4<f32>(wind_bark_previous(v.position.xyz, v.weights, v.rows), 1.0);
+    }
     animated[i] = o;
 }
 
@@ -55,6 +61,10 @@ fn cs_leaves(@builtin(global_invocation_id) gid: vec3<u32>) {
     o.position = vec4<f32>(l.position, 1.0);
     o.normal = vec4<f32>(l.normal, 0.0);
     o.tangent = vec4<f32>(l.tangent, v.tangent.w);
-    o.previous = vec4<f32>(wind_leaf_previous(v.position.xyz, v.weights, v.rows, v.pivot), 1.0);
+    o.previous = o.position;
+    if (WIND_MOTION_VECTORS == 1u) {
+        o.previous = vec4<f32>(wind_leaf_previous(v.position.xyz, v.weights, v.rows, v.pivot),
+                               1.0);
+    }
     animated[i] = o;
 }

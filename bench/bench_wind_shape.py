@@ -1,0 +1,181 @@
+"""How well the wind holds the tree's shape, before (the paper's displacement sway, the first
+version in bench/legacy/) and after (length-preserving bend, rigid leaves), in one run, on
+every example preset and on the ez-tree corpus (a generator we did not write, with its truth).
+
+    python bench/bench_wind_shape.py [--strength 3] [--no-eztree] [--out bench/wind_shape.json]
+
+Per tree and model, at the given strength over metrics.CHECK_TIMES:
+* ``stretch_own``: worst relative length change of a branch's skeleton (vegbake's branches);
+* ``stretch_true`` (ez-tree): of a true segment's ring-centre polyline;
+* ``stretch_chain`` (ez-tree): of a whole logical branch (continuation chain) of the truth;
+* ``tear_own`` / ``tear_true``: worst gap of a child's base from its (true) parent, / height;
+* ``leaf_edge``: worst change of a leaf edge's length, / the leaf's size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "tests"))
+
+
+def _models():
+    from legacy import animate_v1
+
+    from vegbake.wind import animate
+
+    return {"v1 sway": (animate_v1.branch_displacement, animate_v1.animate_leaves),
+            "bend": (animate.branch_displacement, animate.animate_leaves)}
+
+
+def _leaf_edge(tree, params, animate_leaves, times):
+    from vegbake.wind import animate
+
+    w, lv = tree.wind, tree.leaves
+    if lv is None or not lv.n_faces:
+        return 0.0
+    f = lv.faces
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    leaf = w.leaf_of_vertex
+    lo = np.full((leaf.max() + 1, 3), np.inf)
+    hi = np.full((leaf.max() + 1, 3), -np.inf)
+    for i in range(3):
+        np.minimum.at(lo[:, i], leaf, lv.positions[:, i])
+        np.maximum.at(hi[:, i], leaf, lv.positions[:, i])
+    size = np.maximum(np.linalg.norm(hi - lo, axis=1)[leaf[e[:, 0]]], 1e-12)
+    l0 = np.linalg.norm(lv.positions[e[:, 0]] - lv.positions[e[:, 1]], axis=1)
+    worst = 0.0
+    for t in times:
+        p, _ = animate_leaves(lv.positions, lv.normals, w.leaf_weights, w.leaf_rows, w.leaf_pivot,
+                              w.packed, animate.decode_noise(w.noise), params, t, w.levels)
+        l1 = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+        worst = max(worst, float((np.abs(l1 - l0) / size).max()))
+    return worst
+
+
+def _chains(truth):
+    from vegbake import metrics
+
+    logical, _, _ = metrics.logical_branches(truth.parent, truth.continuation)
+    out = []
+    for head in np.unique(logical):
+        order = [head]
+        members = np.nonzero(logical == head)[0]
+        while True:
+            nxt = [s for s in members if truth.continuation[s] and truth.parent[s] == order[-1]]
+            if not nxt:
+                break
+            order.append(nxt[0])
+        out.append(np.concatenate([truth.rings[s] if i == 0 else truth.rings[s][1:]
+                                   for i, s in enumerate(order)]))
+    return out
+
+
+def _chain_stretch(tree, truth, disp, params, times):
+    from vegbake.wind import animate
+
+    w, pos = tree.wind, tree.trunk.positions
+    chains = _chains(truth)
+
+    def lengths(p):
+        return np.array([np.linalg.norm(np.diff(p[r].mean(axis=1), axis=0), axis=1).sum()
+                         for r in chains])
+
+    l0 = np.maximum(lengths(pos), 1e-12)
+    worst = np.zeros(len(chains))
+    for t in times:
+        d = disp(w.weights, w.rows, w.packed, animate.decode_noise(w.noise), params, t, w.levels)
+        worst = np.maximum(worst, np.abs(lengths(pos + d) / l0 - 1))
+    return worst
+
+
+def measure(tree, truth, strength, models):
+    from vegbake import metrics
+    from vegbake.wind import animate
+
+    times = metrics.CHECK_TIMES
+    params = metrics.oracle_params(tree, strength)
+    out = {}
+    real = metrics._displace
+    for name, (disp, leaves) in models.items():
+        def displace(tr, weights, rows, p, t, disp=disp):
+            return disp(weights, rows, tr.wind.packed, animate.decode_noise(tr.wind.noise), p, t,
+                        tr.wind.levels)
+
+        metrics._displace = displace
+        try:
+            own, _ = metrics.skeleton_stretch(tree, strength=strength)
+            tear, _, _ = metrics.own_tear_gaps(tree, strength=strength)
+            r = {"stretch_own": float(own.max()), "branches_over_1pct_own": int((own > 0.01).sum()),
+                 "tear_own": float(tear.max()),
+                 "leaf_edge": _leaf_edge(tree, params, leaves, times)}
+            if truth is not None:
+                st = metrics.true_stretch(tree, truth, strength=strength)
+                ch = _chain_stretch(tree, truth, disp, params, times)
+                r.update(stretch_true=float(st.max()), segments_over_1pct=int((st > 0.01).sum()),
+                         segments=int(truth.n_segments), stretch_chain=float(ch.max()),
+                         chains_over_1pct=int((ch > 0.01).sum()), chains=len(ch),
+                         tear_true=float(metrics.true_tear_gaps(tree, truth,
+                                                                strength=strength).max()))
+        finally:
+            metrics._displace = real
+        out[name] = r
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--strength", type=float, default=3.0)
+    ap.add_argument("--no-eztree", action="store_true")
+    ap.add_argument("--out", type=Path, default=HERE / "wind_shape.json")
+    args = ap.parse_args(argv)
+
+    from vegbake.examples import PRESETS, generate
+    from vegbake.hierarchy.stage import HierarchyOptions, hierarchy
+    from vegbake.pipeline import Context
+    from vegbake.wind.stage import WindOptions, wind
+
+    models = _models()
+    report = {"strength": args.strength, "presets": {}, "eztree": {}}
+    t0 = time.perf_counter()
+    for name in sorted(PRESETS):
+        ctx = Context(verbosity=0)
+        tree = wind(hierarchy(generate(name, seed=0).to_tree(), HierarchyOptions(), ctx),
+                    WindOptions(), ctx)
+        report["presets"][name] = measure(tree, None, args.strength, models)
+        print(name, json.dumps(report["presets"][name]), flush=True)
+    if not args.no_eztree:
+        import corpus
+
+        tmp = tempfile.TemporaryDirectory()
+        for entry in corpus.generate(Path(tmp.name)):
+            tree, truth, _ = corpus.build(entry)
+            report["eztree"][entry.name] = measure(tree, truth, args.strength, models)
+            print(entry.name, json.dumps(report["eztree"][entry.name]), flush=True)
+    report["seconds"] = time.perf_counter() - t0
+    for group in ("presets", "eztree"):
+        rows = report[group]
+        if not rows:
+            continue
+        for model in models:
+            keys = rows[next(iter(rows))][model].keys()
+            summary = {k: max(r[model][k] for r in rows.values()) for k in keys
+                       if not k.endswith("s") or k.startswith("stretch")}
+            report.setdefault("worst", {}).setdefault(group, {})[model] = summary
+            print(f"{group:8s} {model:8s} worst: " + ", ".join(
+                f"{k} {v:.3g}" for k, v in summary.items()))
+    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

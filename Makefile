@@ -56,6 +56,8 @@ bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_hl2.py
 	$(BIN)/python bench/bench_batch.py
 	$(BIN)/python bench/bench_render.py --glb $(SHOTS)/paper.glb
+	$(BIN)/python bench/bench_wind.py --glb $(SHOTS)/paper.glb
+	$(BIN)/python bench/bench_wind_shape.py
 	$(BIN)/python bench/bench_lod.py
 	$(BIN)/python bench/bench_hierarchy.py
 	$(BIN)/python bench/report.py

@@ -150,5 +150,26 @@ def main(argv=None):
     print(f"wrote {args.out}")
 
 
+def markdown(report) -> str:
+    """The per-vertex cost table of a bench_wind report (for docs/bench.md)."""
+    counts = report["vertices"]
+    out = [f"{report['source']}: {', '.join(f'{n:,} {k}' for k, n in counts.items())} vertices, "
+           f"{report['levels']} levels, on {report['machine']['adapter']['device']} (software "
+           f"Vulkan on this machine's CPUs); the animation pass dispatched {report['repeat']}x per "
+           f"submission, median of {report['rounds']} interleaved rounds.", "",
+           "| animation pass | bark ns/vertex | x first version | leaves ns/vertex | "
+           "x first version |", "|---|---|---|---|---|"]
+    names = sorted({k.split(" | ")[0] for k in report["ns_per_vertex_median"]},
+                   key=lambda n: list(report["ns_per_vertex_median"]).index(n + " | bark"))
+    for name in names:
+        cells = []
+        for kind in ("bark", "leaves"):
+            key = f"{name} | {kind}"
+            cells += [f"{report['ns_per_vertex_median'][key]:.0f}",
+                      f"{report['ratio_to_v1'][key]:.2f}"]
+        out.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
 if __name__ == "__main__":
     main()

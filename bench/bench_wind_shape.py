@@ -177,5 +177,43 @@ def main(argv=None):
     print(f"wrote {args.out}")
 
 
+
+def markdown(report) -> str:
+    """The before/after tables of a bench_wind_shape report (for docs/bench.md)."""
+    s = report["strength"]
+    out = [f"Strength {s:g}, over metrics.CHECK_TIMES; `v1` is the paper's displacement sway "
+           "(the first version, bench/legacy/), `bend` the length-preserving bend with rigid "
+           "leaves. Stretch: worst relative length change of a branch; tear: worst gap of a "
+           "child's base from its parent, / tree height; leaf edge: worst change of a leaf "
+           "edge, / leaf size.", "",
+           "| example preset | stretch v1 | stretch bend | branches > 1 % v1 / bend | "
+           "tear bend | leaf edge v1 | leaf edge bend |", "|---|---|---|---|---|---|---|"]
+    for name, r in report["presets"].items():
+        a, b = r["v1 sway"], r["bend"]
+        out.append(f"| {name} | {100 * a['stretch_own']:.2f} % | {100 * b['stretch_own']:.3f} % | "
+                   f"{a['branches_over_1pct_own']} / {b['branches_over_1pct_own']} | "
+                   f"{100 * b['tear_own']:.4f} % | {a['leaf_edge']:.2f} | {b['leaf_edge']:.0e} |")
+    if report["eztree"]:
+        out += ["", "ez-tree corpus (worst of the three seeds of each preset; true segments and "
+                "logical branches from the generator's own truth):", "",
+                "| ez-tree preset | segment stretch v1 | segment stretch bend | segments > 1 % "
+                "v1 / bend (of) | branch (chain) stretch bend | chains > 1 % bend (of) | "
+                "true tear bend | leaf edge bend |", "|---|---|---|---|---|---|---|---|"]
+        groups = {}
+        for name, r in report["eztree"].items():
+            groups.setdefault(name.rsplit("_s", 1)[0], []).append(r)
+        for g, rs in groups.items():
+            def worst(model, key):
+                return max(r[model][key] for r in rs)
+            out.append(
+                f"| {g} | {100 * worst('v1 sway', 'stretch_true'):.1f} % | "
+                f"{100 * worst('bend', 'stretch_true'):.2f} % | "
+                f"{worst('v1 sway', 'segments_over_1pct')} / {worst('bend', 'segments_over_1pct')} "
+                f"({rs[0]['bend']['segments']}) | {100 * worst('bend', 'stretch_chain'):.2f} % | "
+                f"{worst('bend', 'chains_over_1pct')} ({rs[0]['bend']['chains']}) | "
+                f"{100 * worst('bend', 'tear_true'):.3f} % | {worst('bend', 'leaf_edge'):.0e} |")
+    return "\n".join(out) + "\n"
+
+
 if __name__ == "__main__":
     main()

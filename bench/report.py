@@ -127,6 +127,17 @@ def main():
                 f"(the paper: {f['wind_evaluations_per_vertex_per_frame']['paper']}). The compute pass itself: "
                 f"{1000 * r['animation_pass_seconds_median']:.0f} ms. No GPU machine was lent to this task, so "
                 "there are no hardware FPS figures yet.", ""]
+    wc, ws = load("wind.json"), load("wind_shape.json")
+    if wc or ws:
+        out += ["## Wind: cost per vertex and shape (bench/bench_wind.py, bench_wind_shape.py)", ""]
+        if wc:
+            from bench_wind import markdown as wind_markdown
+
+            out += [wind_markdown(wc)]
+        if ws:
+            from bench_wind_shape import markdown as shape_markdown
+
+            out += [shape_markdown(ws)]
     bb = load("batch.json")
     if bb:
         from bench_batch import markdown as batch_markdown

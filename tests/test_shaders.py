@@ -175,9 +175,7 @@ def test_wind_equals_oracle_random(language, rng):
                         leaf_turn=0.5).resolved(inp["height"], level_length=inp["level_length"])
     err, err_n = _compare(language, inp, params, times=[0.0, 0.73, 5.5, 41.25])
     assert err <= TOLERANCE, f"{language}: max position error {err:.3g} of the height"
-    # white-noise test texture: float32 rounding of the gust coordinate (~50 tiles) is
-    # magnified by its steep texel-to-texel steps into the leaf rotation
-    assert err_n <= 5e-4
+    assert err_n <= 1e-4
 
 
 @requires_gpu()

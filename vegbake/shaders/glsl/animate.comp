@@ -40,7 +40,14 @@ void main() {
         return;
     }
     RestVertex v = rest[i];
-    vec3 d = wind_branch_offset(v.weights, v.rows);
+    // the bend now and (with motion vectors) at the previous frame's clock: one fetch per level
+#if MOTION_VECTORS
+    vec3 d, before;
+    wind_bend_pair(v.weights, v.rows, d, before);
+#else
+    vec3 d = wind_bend(v.weights, v.rows, wind_clock_now());
+    vec3 before = d;
+#endif
 #if LEAVES
     vec3 p, n, t;
     wind_leaf(v.position.xyz, v.normal.xyz, v.tangent.xyz, v.pivot, d, p, n, t);
@@ -48,7 +55,10 @@ void main() {
     animated[i].normal = vec4(n, 0.0);
     animated[i].tangent = vec4(t, v.tangent.w);
 #if MOTION_VECTORS
-    animated[i].previous = vec4(wind_leaf_previous(v.position.xyz, v.weights, v.rows, v.pivot), 1.0);
+    vec3 pp, pn, pt;
+    wind_leaf_at(v.position.xyz, v.normal.xyz, v.tangent.xyz, v.pivot, before,
+                 wind_clock_previous(), pp, pn, pt);
+    animated[i].previous = vec4(pp, 1.0);
 #else
     animated[i].previous = vec4(p, 1.0);
 #endif
@@ -56,10 +66,6 @@ void main() {
     animated[i].position = vec4(v.position.xyz + d, 1.0);
     animated[i].normal = vec4(v.normal.xyz, 0.0);   // bark normals are left unchanged
     animated[i].tangent = v.tangent;
-#if MOTION_VECTORS
-    animated[i].previous = vec4(wind_bark_previous(v.position.xyz, v.weights, v.rows), 1.0);
-#else
-    animated[i].previous = animated[i].position;
-#endif
+    animated[i].previous = vec4(v.position.xyz + before, 1.0);
 #endif
 }

@@ -29,6 +29,15 @@ struct AnimatedVertex {
 @group({{ WIND_GROUP }}) @binding(3) var<storage, read> rest: array<RestVertex>;
 @group({{ WIND_GROUP }}) @binding(4) var<storage, read_write> animated: array<AnimatedVertex>;
 
+// The bend now and (with motion vectors) at the previous frame's clock: one fetch per level.
+fn animate_bend(v: RestVertex) -> WindBendPair {
+    if (WIND_MOTION_VECTORS == 1u) {
+        return wind_bend_pair(v.weights, v.rows);
+    }
+    let d = wind_bend(v.weights, v.rows, wind_clock_now());
+    return WindBendPair(d, d);
+}
+
 @compute @workgroup_size({{ WORKGROUP_SIZE }})
 fn cs_bark(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
@@ -36,15 +45,12 @@ fn cs_bark(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let v = rest[i];
-    let d = wind_branch_offset(v.weights, v.rows);
+    let d = animate_bend(v);
     var o: AnimatedVertex;
-    o.position = vec4<f32>(v.position.xyz + d, 1.0);
+    o.position = vec4<f32>(v.position.xyz + d.now, 1.0);
     o.normal = vec4<f32>(v.normal.xyz, 0.0);           // bark normals are left unchanged
     o.tangent = v.tangent;
-    o.previous = o.position;
-    if (WIND_MOTION_VECTORS == 1u) {
-        o.previous = vec4<f32>(wind_bark_previous(v.position.xyz, v.weights, v.rows), 1.0);
-    }
+    o.previous = vec4<f32>(v.position.xyz + d.before, 1.0);
     animated[i] = o;
 }
 
@@ -55,16 +61,16 @@ fn cs_leaves(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let v = rest[i];
-    let d = wind_branch_offset(v.weights, v.rows);
-    let l = wind_leaf(v.position.xyz, v.normal.xyz, v.tangent.xyz, v.pivot, d);
+    let d = animate_bend(v);
+    let l = wind_leaf(v.position.xyz, v.normal.xyz, v.tangent.xyz, v.pivot, d.now);
     var o: AnimatedVertex;
     o.position = vec4<f32>(l.position, 1.0);
     o.normal = vec4<f32>(l.normal, 0.0);
     o.tangent = vec4<f32>(l.tangent, v.tangent.w);
     o.previous = o.position;
     if (WIND_MOTION_VECTORS == 1u) {
-        o.previous = vec4<f32>(wind_leaf_previous(v.position.xyz, v.weights, v.rows, v.pivot),
-                               1.0);
+        o.previous = vec4<f32>(wind_leaf_at(v.position.xyz, v.normal.xyz, v.tangent.xyz, v.pivot,
+                                            d.before, wind_clock_previous()).position, 1.0);
     }
     animated[i] = o;
 }

@@ -107,37 +107,71 @@ fn wind_clock_previous() -> WindClock {
     return WindClock(wind.clock_prev, wind.rates_prev.xy);
 }
 
+// One level's bend at noise phase `clock` (the level's c_k), for a vertex of weight w.
+fn wind_bend_term(k: u32, right: vec3<f32>, up: vec3<f32>, phase: f32, w: f32,
+                  clock: f32) -> vec3<f32> {
+    let w_dir = wind.dir_strength.xyz;
+    let push = wind.leaf.x;
+    let n = wind_noise(vec2<f32>(clock + phase, phase + 0.25 * f32(k))).rg;
+    let sway = wind.amplitude[k] * wind.dir_strength.w
+        * ((n.x + push * dot(w_dir, right)) * right + (n.y + push * dot(w_dir, up)) * up);
+    let mag = length(sway);
+    let toward = sway / max(mag, 1e-30);
+    let bend = wind.bend[k];
+    let len = max(wind.level_length[k], 1e-9);
+    let beta = WIND_BEND_LIMIT * tanh(bend * mag / len / WIND_BEND_LIMIT);
+    let u = select(0.0, beta * pow(max(w, 1e-30), bend - 1.0), w > 0.0);
+    let g = wind_bend_series(u, bend - 1.0);
+    return (w * len) * (g.x * cross(right, up) + g.y * toward);
+}
+
+struct WindFrame {
+    right: vec3<f32>,
+    up: vec3<f32>,
+    phase: f32,
+};
+
+// Row r's frame and phase from its packed texel: THE branch fetch of a level.
+fn wind_frame(r: f32) -> WindFrame {
+    let packed = branches[u32(r + 0.5) * 4u];
+    let m = length(packed);
+    let q = packed / max(m, 1e-30);
+    return WindFrame(quat_rotate(q, vec3<f32>(1.0, 0.0, 0.0)),
+                     quat_rotate(q, vec3<f32>(0.0, 1.0, 0.0)), m - 1.0);
+}
+
 // Branch bend D at clock c: one branch-table fetch per level.
 fn wind_bend(weights: vec4<f32>, rows: vec4<f32>, c: WindClock) -> vec3<f32> {
-    let w_dir = wind.dir_strength.xyz;
-    let strength = wind.dir_strength.w;
-    let push = wind.leaf.x;
     let levels = min(wind.counts.x, {{ MAX_LEVELS }}u);
     var d = vec3<f32>(0.0);
     for (var k = 0u; k < levels; k = k + 1u) {
-        let r = rows[k];
-        if (r < 0.0) {
+        if (rows[k] < 0.0) {
             continue;
         }
-        let packed = branches[u32(r + 0.5) * 4u];      // the one fetch for this level
-        let m = length(packed);
-        let phase = m - 1.0;
-        let q = packed / max(m, 1e-30);
-        let right = quat_rotate(q, vec3<f32>(1.0, 0.0, 0.0));
-        let up = quat_rotate(q, vec3<f32>(0.0, 1.0, 0.0));
-        let axis = cross(right, up);
-        let n = wind_noise(vec2<f32>(c.level[k] + phase, phase + 0.25 * f32(k))).rg;
-        let sway = wind.amplitude[k] * strength
-            * ((n.x + push * dot(w_dir, right)) * right + (n.y + push * dot(w_dir, up)) * up);
-        let mag = length(sway);
-        let toward = sway / max(mag, 1e-30);
-        let bend = wind.bend[k];
-        let len = max(wind.level_length[k], 1e-9);
-        let beta = WIND_BEND_LIMIT * tanh(bend * mag / len / WIND_BEND_LIMIT);
-        let w = weights[k];
-        let u = select(0.0, beta * pow(max(w, 1e-30), bend - 1.0), w > 0.0);
-        let g = wind_bend_series(u, bend - 1.0);
-        d = d + (w * len) * (g.x * axis + g.y * toward);
+        let f = wind_frame(rows[k]);
+        d = d + wind_bend_term(k, f.right, f.up, f.phase, weights[k], c.level[k]);
+    }
+    return d;
+}
+
+struct WindBendPair {
+    now: vec3<f32>,
+    before: vec3<f32>,
+};
+
+// The bend now and at the previous frame's clock, sharing each level's one fetch (motion
+// vectors at 4 branch fetches per vertex).
+fn wind_bend_pair(weights: vec4<f32>, rows: vec4<f32>) -> WindBendPair {
+    let levels = min(wind.counts.x, {{ MAX_LEVELS }}u);
+    var d = WindBendPair(vec3<f32>(0.0), vec3<f32>(0.0));
+    for (var k = 0u; k < levels; k = k + 1u) {
+        if (rows[k] < 0.0) {
+            continue;
+        }
+        let f = wind_frame(rows[k]);
+        d.now = d.now + wind_bend_term(k, f.right, f.up, f.phase, weights[k], wind.clock[k]);
+        d.before = d.before + wind_bend_term(k, f.right, f.up, f.phase, weights[k],
+                                             wind.clock_prev[k]);
     }
     return d;
 }

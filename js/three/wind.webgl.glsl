@@ -118,39 +118,65 @@ WindClock wind_clock_previous() {
     return WindClock(vb_clock_prev, vb_rates_prev.xy);
 }
 
+// One level's bend at noise phase `clock` (the level's c_k), for a vertex of weight w.
+vec3 wind_bend_term(uint k, vec3 right, vec3 up, float phase, float w, float clock) {
+    vec3 w_dir = vb_dir_strength.xyz;
+    float push = vb_leaf.x;
+    vec2 n = wind_noise(vec2(clock + phase, phase + 0.25 * float(k))).rg;
+    vec3 sway = vb_amplitude[k] * vb_dir_strength.w
+        * ((n.x + push * dot(w_dir, right)) * right + (n.y + push * dot(w_dir, up)) * up);
+    float mag = length(sway);
+    vec3 toward = sway / max(mag, 1e-30);
+    float bend = vb_bend[k];
+    float len = max(vb_level_length[k], 1e-9);
+    float beta = WIND_BEND_LIMIT * tanh(bend * mag / len / WIND_BEND_LIMIT);
+    float u = w > 0.0 ? beta * pow(max(w, 1e-30), bend - 1.0) : 0.0;
+    vec2 g = wind_bend_series(u, bend - 1.0);
+    return (w * len) * (g.x * cross(right, up) + g.y * toward);
+}
+
+// Row r's frame (right, up) and phase from its packed texel: THE branch fetch of a level.
+void wind_frame(float r, out vec3 right, out vec3 up, out float phase) {
+    vec4 packed = vb_branch(int(uint(r + 0.5) * 4u));
+    float m = length(packed);
+    vec4 q = packed / max(m, 1e-30);
+    right = quat_rotate(q, vec3(1.0, 0.0, 0.0));
+    up = quat_rotate(q, vec3(0.0, 1.0, 0.0));
+    phase = m - 1.0;
+}
+
 // Branch bend D at clock c: one branch-table fetch per level.
 vec3 wind_bend(vec4 weights, vec4 rows, WindClock c) {
-    vec3 w_dir = vb_dir_strength.xyz;
-    float strength = vb_dir_strength.w;
-    float push = vb_leaf.x;
     uint levels = min(vb_counts.x, 4u);
     vec3 d = vec3(0.0);
     for (uint k = 0u; k < levels; k++) {
-        float r = rows[k];
-        if (r < 0.0) {
+        if (rows[k] < 0.0) {
             continue;
         }
-        vec4 packed = vb_branch(int(uint(r + 0.5) * 4u));    // the one fetch for this level
-        float m = length(packed);
-        float phase = m - 1.0;
-        vec4 q = packed / max(m, 1e-30);
-        vec3 right = quat_rotate(q, vec3(1.0, 0.0, 0.0));
-        vec3 up = quat_rotate(q, vec3(0.0, 1.0, 0.0));
-        vec3 axis = cross(right, up);
-        vec2 n = wind_noise(vec2(c.level[k] + phase, phase + 0.25 * float(k))).rg;
-        vec3 sway = vb_amplitude[k] * strength
-            * ((n.x + push * dot(w_dir, right)) * right + (n.y + push * dot(w_dir, up)) * up);
-        float mag = length(sway);
-        vec3 toward = sway / max(mag, 1e-30);
-        float bend = vb_bend[k];
-        float len = max(vb_level_length[k], 1e-9);
-        float beta = WIND_BEND_LIMIT * tanh(bend * mag / len / WIND_BEND_LIMIT);
-        float w = weights[k];
-        float u = w > 0.0 ? beta * pow(max(w, 1e-30), bend - 1.0) : 0.0;
-        vec2 g = wind_bend_series(u, bend - 1.0);
-        d += (w * len) * (g.x * axis + g.y * toward);
+        vec3 right, up;
+        float phase;
+        wind_frame(rows[k], right, up, phase);
+        d += wind_bend_term(k, right, up, phase, weights[k], c.level[k]);
     }
     return d;
+}
+
+// The bend now and at the previous frame's clock, sharing each level's one fetch (motion
+// vectors at 4 branch fetches per vertex).
+void wind_bend_pair(vec4 weights, vec4 rows, out vec3 now, out vec3 before) {
+    uint levels = min(vb_counts.x, 4u);
+    now = vec3(0.0);
+    before = vec3(0.0);
+    for (uint k = 0u; k < levels; k++) {
+        if (rows[k] < 0.0) {
+            continue;
+        }
+        vec3 right, up;
+        float phase;
+        wind_frame(rows[k], right, up, phase);
+        now += wind_bend_term(k, right, up, phase, weights[k], vb_clock[k]);
+        before += wind_bend_term(k, right, up, phase, weights[k], vb_clock_prev[k]);
+    }
 }
 
 // The bend now (kept for callers of the first version).

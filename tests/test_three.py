@@ -106,7 +106,8 @@ def test_page_renders_the_tree_and_time_moves_it(page):
     assert tree.mean() > 0.02, f"the tree covers only {tree.mean():.4f} of the frame"
     moved = np.abs(a - b).max(axis=2) > 4 / 255
     assert moved.sum() > 100, f"only {moved.sum()} pixels changed between t={TIMES[0]} and {TIMES[1]}"
-    assert (moved & ~tree).mean() < 0.05          # what moves is the tree
+    tree_b = np.abs(b - empty).max(axis=2) > 4 / 255
+    assert (moved & ~(tree | tree_b)).mean() < 0.005   # what moves is the tree
 
 
 def test_backlit_leaves_show_hl2_translucency(page):
@@ -138,6 +139,31 @@ def test_browser_wind_equals_numpy_oracle(page):
     print("browser wind error / height:", worst)
     for name, err in worst.items():
         assert err <= TOLERANCE, f"{name}: browser wind differs from the oracle by {err:.3g} of the height"
+
+
+def test_sliders_drive_the_wind(page):
+    """The demo's strength slider at 0 stops the tree; the direction slider changes the wind."""
+    drv = page["driver"]
+    ref = oracle(page["glb"])
+    slide = """const [id, v] = arguments; const el = document.getElementById(id);
+               el.value = v; el.dispatchEvent(new Event('input')); return el.value;"""
+    base = {m["name"]: np.asarray(m["positions"]).reshape(-1, 3) for m in
+            drv.execute_script("return window.vegbake.windPositions(arguments[0]);", TIMES[1])}
+    try:
+        drv.execute_script(slide, "strength", "0")
+        still = drv.execute_script("return window.vegbake.windPositions(arguments[0]);", TIMES[1])
+        for m in still:
+            pos = np.asarray(m["positions"]).reshape(-1, 3)
+            assert np.abs(pos - ref[m["name"]]["rest"]).max() <= 1e-6 * ref["height"]
+        drv.execute_script(slide, "strength", "1")
+        drv.execute_script(slide, "direction", "90")
+        turned = drv.execute_script("return window.vegbake.windPositions(arguments[0]);", TIMES[1])
+        for m in turned:
+            diff = np.abs(np.asarray(m["positions"]).reshape(-1, 3) - base[m["name"]]).max()
+            assert diff > 1e-3 * ref["height"], m["name"]
+    finally:
+        drv.execute_script(slide, "strength", "1")
+        drv.execute_script(slide, "direction", "0")
 
 
 @requires(has_node_module("@gltf-transform/cli"), "@gltf-transform/cli is needed (npm ci)")

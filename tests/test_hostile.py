@@ -46,7 +46,7 @@ SIMPLE = ("o Trunk\nv 0 0 0\nv 0.1 0 0\nv 0 0 0.1\nv 0 1 0\nv 0.1 1 0\nv 0 1 0.1
           "o Leaves\nv 0 1 0\nv 0.2 1 0\nv 0.2 1.2 0\nv 0 1.2 0\nf 7 8 9 10\n")
 
 
-def tube_obj(scale=1.0, extra="") -> str:
+def tube_obj(scale=1.0, extra="", offset=(0.0, 0.0, 0.0)) -> str:
     """A tapered 8-sided trunk with one branch (a real, segmentable tree)."""
     lines, n = [], 0
 
@@ -63,7 +63,7 @@ def tube_obj(scale=1.0, extra="") -> str:
             c = np.asarray(base) + axis * length * i / (rings - 1)
             for k in range(8):
                 a = 2 * np.pi * k / 8
-                p = (c + r * (np.cos(a) * u + np.sin(a) * w)) * scale
+                p = (c + r * (np.cos(a) * u + np.sin(a) * w)) * scale + offset
                 lines.append("v %.9g %.9g %.9g" % tuple(p))
         for i in range(rings - 1):
             for k in range(8):
@@ -74,7 +74,7 @@ def tube_obj(scale=1.0, extra="") -> str:
 
     tube([0, 0, 0], [0, 1, 0], 3.0, 0.15, "Trunk")
     tube([0, 1.5, 0], [1, 1, 0], 1.2, 0.05, "Branch1")
-    lines += ["o Leaves", *("v %.9g %.9g %.9g" % tuple(np.array(p) * scale) for p in
+    lines += ["o Leaves", *("v %.9g %.9g %.9g" % tuple(np.array(p) * scale + offset) for p in
                             ([0.8, 2.3, 0], [1.0, 2.3, 0], [1.0, 2.5, 0], [0.8, 2.5, 0]))]
     lines.append(f"f {n + 1} {n + 2} {n + 3} {n + 4}")
     return "\n".join(lines) + "\n" + extra
@@ -302,7 +302,10 @@ CORPUS = [
                                         "v 1.2 2.2 0\nv 1 2.2 0\nf -4 -3 -2 -1\n"}, T + FAST, "ok"),
     Case("tiny-tree", {"t.obj": tube_obj(1e-9)}, T, "error", ("too small", "--scale")),
     Case("tree-1e2", {"t.obj": tube_obj(1e2)}, T + FAST, "ok"),
-    Case("tree-1e6", {"t.obj": tube_obj(1e6)}, T + FAST, "error", ("wind.amplitude",)),
+    Case("tree-1e6", {"t.obj": tube_obj(1e6)}, T + FAST, "error", ("up to 1000 m", "--scale 1e-06")),
+    Case("tree-far-from-origin", {"t.obj": tube_obj(extra="", offset=(3e5, 0, 5e5))}, T + FAST,
+         "error", ("origin", "float32")),
+    Case("tree-1km-from-origin", {"t.obj": tube_obj(offset=(1e3, 0, 1e3))}, T + FAST, "ok"),
     Case("tree-1e-5", {"t.obj": tube_obj(1e-5)}, T + FAST, "ok"),
     # ---- glTF
     Case("glb-garbage", {"t.glb": b"glTF" + bytes(range(256))}, G, "error", ("glb",)),

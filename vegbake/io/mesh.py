@@ -19,7 +19,7 @@ from ..tree import Mesh, Tree
 from .source import STAGE, Part, Source
 
 __all__ = ["assemble", "TRUNK_KEYWORDS", "LEAF_KEYWORDS", "DEGENERATE_RTOL", "MAX_COORDINATE",
-           "MIN_TREE_SIZE"]
+           "MIN_TREE_SIZE", "MAX_TREE_SIZE", "FLOAT32_STEPS"]
 
 #: Object or material names containing one of these (case-insensitive) are the trunk.
 TRUNK_KEYWORDS = ("trunk", "bark", "branch", "stem", "wood")
@@ -35,6 +35,13 @@ MAX_COORDINATE = 1e36
 #: the `small` example (~7 m) builds at --scale 1e-8 and fails at 1e-9 (weld and skeleton
 #: tolerances reach float64 rounding); 1e-6 m leaves a margin of ~15x.
 MIN_TREE_SIZE = 1e-6
+#: Largest trunk (bounding-box diagonal, metres, after --scale): the wind parameters bound
+#: lengths to 1000 m (vegbake.wind.params.RANGES); the tallest trees are ~120 m.
+MAX_TREE_SIZE = 1000.0
+#: A trunk must span at least this many float32 steps at its distance from the origin
+#: (exported positions are float32): 4096 steps is 1 mm on a 4 m tree.  A tree placed at
+#: map coordinates (5e5 m: 3 cm steps) is refused, one 1 km from the origin is fine.
+FLOAT32_STEPS = 2 ** 12
 
 # --------------------------------------------------------------------------- selection
 
@@ -232,18 +239,32 @@ def _check_magnitudes(positions: np.ndarray, scale: float, name: str) -> None:
 
 
 def _check_trunk_size(positions: np.ndarray, scale: float, name: str) -> None:
-    """Refuse a trunk too small to segment; suggest the --scale that brings it to metres."""
-    size = float(np.linalg.norm(positions.max(axis=0) - positions.min(axis=0)))
-    if size < MIN_TREE_SIZE:
-        raw = size / scale  # in file units
+    """Refuse a trunk too small to segment, too large for the wind's length bounds, or too
+    far from the origin for float32 to resolve; suggest the --scale (or the move) that fixes it."""
+    lo, hi = positions.min(axis=0), positions.max(axis=0)
+    size = float(np.linalg.norm(hi - lo))
+    raw = size / scale  # in file units
+
+    def scale_hint():
         if raw > 0 and math.isfinite(raw):
             k = round(math.log10(5.0 / raw))  # the power of ten that makes it ~0.5-50 m
-            hint = f"pass --scale {10.0 ** k:g} (the file's trunk is {raw:.3g} units across)"
-        else:
-            hint = "the trunk has no extent; check the model"
+            return f"pass --scale {10.0 ** k:g} (the file's trunk is {raw:.3g} units across)"
+        return "the trunk has no extent; check the model"
+
+    if size < MIN_TREE_SIZE:
         raise InvalidMeshError(f"the trunk is {size:.3g} m across after --scale {scale:g}, too "
                                f"small to segment (the smallest is {MIN_TREE_SIZE:g} m)",
-                               stage=STAGE, path=name, fix=hint)
+                               stage=STAGE, path=name, fix=scale_hint())
+    if size > MAX_TREE_SIZE:
+        raise InvalidMeshError(f"the trunk is {size:.3g} m across after --scale {scale:g}; vegbake "
+                               f"models trees up to {MAX_TREE_SIZE:g} m (the wind's length "
+                               "bounds)", stage=STAGE, path=name, fix=scale_hint())
+    far = float(np.max(np.abs(positions)))
+    if size < FLOAT32_STEPS * np.spacing(np.float32(far)):
+        raise InvalidMeshError(f"the trunk is {size:.3g} m across but sits {far:.3g} m from the "
+                               f"origin, where float32 resolves only "
+                               f"{float(np.spacing(np.float32(far))):.3g} m", stage=STAGE,
+                               path=name, fix="move the model to the origin before export")
 
 
 def _labels(parts) -> list:

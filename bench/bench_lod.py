@@ -48,7 +48,7 @@ def main(argv=None):
     from vegbake.bake.stages import BakeOptions
     from vegbake.cli.build import build_tree, export_tree
     from vegbake.examples import write_example
-    from vegbake.lod import LodOptions
+    from vegbake.lod import LodOptions, lod_stage
     from vegbake.pipeline import Context
     from vegbake.viewer.gltf import load_scene
     from vegbake.lod.measure import measure_levels
@@ -59,71 +59,86 @@ def main(argv=None):
     tmp = Path(tempfile.mkdtemp())
     obj = tmp / f"{args.preset}.obj"
     write_example(obj, preset=args.preset, seed=0)
-    bake = BakeOptions(leaf_size=256, ao_rays=16)
     ctx = Context(verbosity=0)
     t0 = time.perf_counter()
-    tree = build_tree(obj, bake=bake, lod=LodOptions(levels=args.lods,
-                                                      screen_height=args.screen_height), ctx=ctx)
+    base = build_tree(obj, bake=BakeOptions(leaf_size=256, ao_rays=16), ctx=ctx)
     build_s = time.perf_counter() - t0
-    glb = tmp / "tree.glb"
-    export_tree(tree, glb, "glb", ctx)
-    doc, _ = read_glb(glb.read_bytes())
-    nbytes = level_bytes(doc)
-    scene = load_scene(glb)
+    settings = {"default": {}, "coarse": {"error_px": 0.1, "cell_px": 0.5}}
+    series, strips = {}, {}
     t0 = time.perf_counter()
-    measured = {m["level"]: m for m in measure_levels(scene, supersample=args.supersample,
-                                                      images=True)}
+    for name, extra in settings.items():
+        tree = lod_stage(base, LodOptions(levels=args.lods, screen_height=args.screen_height,
+                                          **extra), Context(verbosity=0))
+        glb = tmp / f"{name}.glb"
+        export_tree(tree, glb, "glb", Context(verbosity=0))
+        doc, _ = read_glb(glb.read_bytes())
+        nbytes = level_bytes(doc)
+        measured = {m["level"]: m for m in measure_levels(load_scene(glb),
+                                                          supersample=args.supersample,
+                                                          images=name == "default")}
+        strips[name] = measured
+        rows = []
+        for lv in tree.lods:
+            m = measured.get(lv.index, {"rmse": 0.0, "delta_e_mean": 0.0, "delta_e_p95": 0.0,
+                                         "tree_pixels": None})
+            rows.append({"level": lv.index, "switch_height_px": lv.switch_height,
+                         "triangles": lv.triangles, "bark_triangles": lv.trunk.n_faces,
+                         "leaf_triangles": lv.leaves.n_faces if lv.leaves is not None else 0,
+                         "leaves": int(len(lv.leaf_ids)), "branches": int(lv.branches_kept.sum()),
+                         "bytes": nbytes[lv.index],
+                         "bake_seconds": build_s if lv.index == 0 else lv.errors["seconds"],
+                         "rmse_255": m["rmse"] * 255, "delta_e_mean": m["delta_e_mean"],
+                         "delta_e_p95": m["delta_e_p95"], "tree_pixels": m["tree_pixels"],
+                         "animated": lv.animated})
+        series[name] = {"settings": {"error_px": LodOptions(**extra).error_px,
+                                     "cell_px": LodOptions(**extra).cell_px},
+                        "file_bytes": glb.stat().st_size, "levels": rows}
     measure_s = time.perf_counter() - t0
-    bake_before_lod = build_s - ctx.times.get("lod", 0.0)
-    rows = []
-    for lv in tree.lods:
-        m = measured.get(lv.index, {"rmse": 0.0, "delta_e_mean": 0.0, "delta_e_p95": 0.0,
-                                     "tree_pixels": None})
-        rows.append({"level": lv.index, "switch_height_px": lv.switch_height,
-                     "triangles": lv.triangles, "bark_triangles": lv.trunk.n_faces,
-                     "leaf_triangles": lv.leaves.n_faces if lv.leaves is not None else 0,
-                     "leaves": int(len(lv.leaf_ids)), "branches": int(lv.branches_kept.sum()),
-                     "bytes": nbytes[lv.index],
-                     "bake_seconds": bake_before_lod if lv.index == 0 else lv.errors["seconds"],
-                     "rmse_255": m["rmse"] * 255, "delta_e_mean": m["delta_e_mean"],
-                     "delta_e_p95": m["delta_e_p95"], "tree_pixels": m["tree_pixels"],
-                     "animated": lv.animated})
     report = {"preset": args.preset, "screen_height": args.screen_height,
-              "supersample": args.supersample, "file_bytes": glb.stat().st_size,
-              "build_seconds": build_s, "measure_seconds": measure_s, "levels": rows}
+              "supersample": args.supersample, "build_seconds": build_s,
+              "measure_seconds": measure_s, "series": series}
     args.out.write_text(json.dumps(report, indent=1) + "\n")
-    print(f"{'level':>5} {'px':>7} {'triangles':>9} {'bytes':>10} {'bake s':>7} "
-          f"{'RMSE x255':>9} {'dE00 mean':>9} {'dE00 p95':>8}")
-    for r in rows:
-        print(f"{r['level']:>5} {r['switch_height_px']:>7.1f} {r['triangles']:>9} "
-              f"{r['bytes']:>10} {r['bake_seconds']:>7.2f} {r['rmse_255']:>9.2f} "
-              f"{r['delta_e_mean']:>9.3f} {r['delta_e_p95']:>8.3f}")
-    print(f"file {report['file_bytes']} bytes, build {build_s:.1f} s, measure {measure_s:.1f} s")
-    _chart(rows, args.docs / "lod_chart.png", args.preset)
-    _strip(measured, args.docs / "lod_strip.png")
+    for name, ser in series.items():
+        print(f"{name}: bark error {ser['settings']['error_px']} px, leaf cell "
+              f"{ser['settings']['cell_px']} px, file {ser['file_bytes']} bytes")
+        print(f"{'level':>5} {'px':>7} {'triangles':>9} {'bytes':>10} {'bake s':>7} "
+              f"{'RMSE x255':>9} {'dE00 mean':>9} {'dE00 p95':>8}")
+        for r in ser["levels"]:
+            print(f"{r['level']:>5} {r['switch_height_px']:>7.1f} {r['triangles']:>9} "
+                  f"{r['bytes']:>10} {r['bake_seconds']:>7.2f} {r['rmse_255']:>9.2f} "
+                  f"{r['delta_e_mean']:>9.3f} {r['delta_e_p95']:>8.3f}")
+    print(f"build {build_s:.1f} s, measure {measure_s:.1f} s")
+    _chart(series, args.docs / "lod_chart.png", args.preset)
+    _strip(strips["default"], args.docs / "lod_strip.png")
     return report
 
 
-def _chart(rows, path, preset):
+def _chart(series, path, preset):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    err = [r["rmse_255"] for r in rows]
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
     for ax, key, label in zip(axes, ("triangles", "bytes", "bake_seconds"),
                               ("triangles", "bytes of the level's mesh", "bake time (s)")):
-        ys = [r[key] for r in rows]
-        ax.plot(err, ys, "o-")
-        for r, x, y in zip(rows, err, ys):
-            ax.annotate(f"LOD {r['level']} ({r['switch_height_px']:.0f} px)", (x, y),
-                        textcoords="offset points", xytext=(4, 4), fontsize=8)
+        for name, ser in series.items():
+            rows = ser["levels"]
+            err = [r["rmse_255"] for r in rows]
+            ys = [r[key] for r in rows]
+            st = ser["settings"]
+            ax.plot(err, ys, "o-", label=f"{name}: bark {st['error_px']:g} px, cell {st['cell_px']:g} px")
+            for r, x, y in zip(rows, err, ys):
+                ax.annotate(f"{r['level']}", (x, y), textcoords="offset points", xytext=(3, 3),
+                            fontsize=8)
         ax.axvline(2.0, color="r", lw=0.8, ls="--")
         ax.set_xlabel("RMSE vs LOD 0 at the switch distance (x 1/255)")
         ax.set_ylabel(label)
-        ax.set_yscale("log" if key != "bake_seconds" else "linear")
-    fig.suptitle(f"`{preset}` LOD chain: cost against measured image error (red: 2/255 limit)")
+        if key != "bake_seconds":
+            ax.set_yscale("log")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"`{preset}` LOD chain: cost against measured image error per level "
+                 "(numbers: LOD level; red: the 2/255 limit)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 

@@ -34,10 +34,10 @@ def _build(tmp_path, preset, levels=4, bake=NO_BAKES, **lod):
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    # coarse settings (half-pixel bark error, 1-pixel leaf cells) at 300, 150, 75, 37 px:
+    # coarse settings (half-pixel bark error, 2-pixel leaf cells) at 300, 150, 75, 37 px:
     # twigs go and leaves thin out, which the wind must survive
     return _build(tmp_path_factory.mktemp("lod"), "demo", screen_height=300.0, error_px=0.5,
-                  cell_px=1.0)
+                  cell_px=2.0)
 
 
 def _oracle(scene_level, tree, params, t):
@@ -171,7 +171,7 @@ def test_leaf_thinning_keeps_area_and_is_nested(demo):
         assert not (lv.branches_kept & thin & ~needed & ~stems).any()
         assert (~lv.branches_kept & thin).any() or lv is not tree.lods[-1]
         assert lv.branches_kept[wd.leaf_branch[ids]].all()   # no floating leaves
-    assert counts == sorted(counts, reverse=True) and counts[-1] < 0.5 * n
+    assert counts == sorted(counts, reverse=True) and counts[-1] < 0.7 * n
     assert tree.lods[-1].branches_kept.sum() < tree.branches.n_branches
 
 
@@ -179,7 +179,7 @@ def test_level_triangles_fall(demo):
     tree, _ = demo
     tris = [lv.triangles for lv in tree.lods]
     assert all(a > b for a, b in zip(tris, tris[1:]))
-    assert tris[-1] < 0.4 * tris[0]
+    assert tris[-1] < 0.6 * tris[0]
     for lv in tree.lods[1:]:
         assert lv.errors["bark_px"] <= 0.5 + 1e-6
 
@@ -335,13 +335,19 @@ def test_screen_height_budget_cli(tmp_path):
     b, s = big["counts"]["budget"], small["counts"]["budget"]
     assert s["leaf_size"] < b["leaf_size"] and s["bark_size"] <= b["bark_size"]
     assert s["ao_rays"] <= b["ao_rays"]
-    assert len(big["lods"]) > len(small["lods"]) >= 2     # halving down to 32 px
+    assert b["levels"] > s["levels"] >= 2                # halving down to 32 px
     for r in (big, small):
-        for lv in r["lods"]:
+        # a planned level that saves under 5 % of the triangles is left out, and said so
+        written = [lv["switchHeightPx"] for lv in r.get("lods", [])]
+        dropped = r["counts"]["lod_dropped_switch_heights"]
+        assert len(written[1:]) + len(dropped) == r["counts"]["budget"]["levels"] - 1
+        tris = [lv["triangles"] for lv in r.get("lods", [])]
+        assert all(b2 <= 0.95 * a2 for a2, b2 in zip(tris, tris[1:]))
+        for lv in r.get("lods", []):
             assert set(lv["predictedErrorPx"]) >= {"bark_px", "leaf_cell_px", "sway_px"}
         assert all(v <= 0.5 + 1e-9 for k, v in r["counts"]["budget"]["predicted"].items()
                    if k.endswith("texel_px"))
-    for lv in small["lods"] + big["lods"]:
+    for lv in small.get("lods", []) + big.get("lods", []):
         assert lv["animated"] == (lv["predictedErrorPx"]["sway_px"] >= 0.5)
     kept = reports[(100.0, True)]["counts"]["budget"]
     assert "leaf_size" not in kept["chosen"]

@@ -49,7 +49,7 @@ def build_options(f):
                      help="Tree height on screen (pixels) at the closest view: LOD switch "
                           "points (1080 without it), and unless given the number of levels, "
                           "texture sizes and AO rays follow from it (docs/lod.md).  [default: none]"),
-        click.option("--lod-error", type=float, default=0.015, show_default=True,
+        click.option("--lod-error", type=float, default=0.01, show_default=True,
                      help="Largest bark deviation of a level at its switch height, pixels."),
         click.option("--lod-cell", type=float, default=0.05, show_default=True,
                      help="Leaf cluster size of a level at its switch height, pixels."),
@@ -64,7 +64,7 @@ def build_options(f):
 
 
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
-                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, lods=None, screen_height=None, lod_error=0.015,
+                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, lods=None, screen_height=None, lod_error=0.01,
                      lod_cell=0.05, viewport_height=1080.0, stage: str = "build"):
     """Check the build options and turn them into a :class:`vegbake.job.BuildJob`.
 

@@ -24,11 +24,14 @@ import numpy as np
 from ..errors import OptionsError
 from ..tree import Mesh, Tree
 from .bark import simplify_bark, surviving_branches, twig_widths_px
-from .leaves import leaf_areas, leaf_priority, thin_leaves
+from .leaves import leaf_areas, leaf_priority, orientation_bins, thin_leaves
 
 __all__ = ["LodOptions", "LodLevel", "lod_stage", "level_tree", "build_levels"]
 
 STAGE = "lod"
+#: With the budget choosing the number of levels, a level must save this share of the
+#: triangles of the finer level it follows, or it is left out.
+MIN_SAVING = 0.05
 
 
 @dataclass(frozen=True)
@@ -61,7 +64,7 @@ class LodOptions:
     levels: int = 1
     screen_height: float = 1080.0
     viewport_height: float = 1080.0
-    error_px: float = 0.015
+    error_px: float = 0.01
     twig_px: float = 0.5
     cell_px: float = 0.05
     static_px: float = 0.5
@@ -183,6 +186,16 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
         centre = np.stack([np.bincount(wd.leaf_of_vertex, weights=leaves.positions[:, j],
                                        minlength=n_leaves) for j in range(3)], axis=1)
         centre /= np.maximum(np.bincount(wd.leaf_of_vertex, minlength=n_leaves), 1)[:, None]
+        # card normal: area-weighted mean of its triangles' (double sided: sign irrelevant)
+        p, f = leaves.positions, leaves.faces
+        fn = np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])
+        lf = wd.leaf_of_vertex[f[:, 0]]
+        ref = np.zeros((n_leaves, 3))
+        np.add.at(ref, lf, fn)
+        fn = fn * np.where(np.einsum("ij,ij->i", fn, ref[lf]) < 0, -1.0, 1.0)[:, None]
+        card_n = np.zeros((n_leaves, 3))
+        np.add.at(card_n, lf, fn)
+        orient = orientation_bins(card_n)
         rank = leaf_priority(np.asarray(br.radius)[wd.leaf_branch], ctx.rng(STAGE))
         origin = np.asarray(leaves.positions.min(axis=0), np.float64)
         candidates = np.ones(n_leaves, bool)
@@ -205,7 +218,7 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
         if has_leaves:
             drawable = ~thin[wd.leaf_branch]
             kept, scale = thin_leaves(centre, area, rank, candidates, drawable,
-                                      options.cell_px * px, origin)
+                                      options.cell_px * px, origin, orient)
             carriers = np.zeros(br.n_branches, bool)
             carriers[wd.leaf_branch[kept]] = True
             keep_branch = surviving_branches(br, thin & ~_ancestors(np.asarray(br.parent), carriers))
@@ -247,6 +260,21 @@ def lod_stage(tree: Tree, options: LodOptions, ctx) -> Tree:
     if int(options.levels) <= 1 or tree.wind is None:
         return tree
     levels = build_levels(tree, options, ctx)
+    if options.budget and "levels" not in options.fixed:
+        # the budget chose the count: a level that saves under MIN_SAVING of the triangles
+        # of the one before costs its bytes for nothing, so the finer level covers its range
+        kept = [levels[0]]
+        for lv in levels[1:]:
+            if lv.triangles <= (1.0 - MIN_SAVING) * kept[-1].triangles:
+                kept.append(lv)
+        dropped = [lv.switch_height for lv in levels if all(lv is not k for k in kept)]
+        if dropped:
+            ctx.log(STAGE, f"{len(dropped)} level(s) saved under {MIN_SAVING:.0%} of the "
+                           "triangles of the finer one and were left out")
+        ctx.counts["lod_dropped_switch_heights"] = dropped
+        levels = tuple(dataclasses.replace(lv, index=i) for i, lv in enumerate(kept))
+        if len(levels) == 1:
+            return tree
     for lv in levels:
         ctx.log(STAGE, f"LOD {lv.index}: <= {lv.switch_height:.0f} px, {lv.triangles} triangles"
                        + ("" if lv.animated else " (static)"), level=2)

@@ -1,7 +1,8 @@
 """Leaf-card thinning: one kept card per cluster, scaled up to carry the cluster's area.
 
 Clusters are cells of an axis-aligned grid over the cards' centres whose side is a
-number of pixels at the level's switch height.  The card kept in a cell is the one of
+number of pixels at the level's switch height, split by card orientation (crossed cards
+share a centre).  The card kept in a cell is the one of
 highest priority among the cards kept by the previous (finer) level, so a leaf that
 disappears never comes back at a coarser level and the kept leaf of a cluster is stable
 across levels.  Priority: cards on twigs that are wide enough to draw, then wider twigs,
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["leaf_areas", "leaf_priority", "thin_leaves"]
+__all__ = ["leaf_areas", "leaf_priority", "thin_leaves", "orientation_bins"]
 
 
 def leaf_areas(positions: np.ndarray, faces: np.ndarray, leaf_of_vertex: np.ndarray,
@@ -36,6 +37,28 @@ def leaf_areas(positions: np.ndarray, faces: np.ndarray, leaf_of_vertex: np.ndar
     f = np.asarray(faces, np.int64)
     a = 0.5 * np.linalg.norm(np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]]), axis=1)
     return np.bincount(leaf_of_vertex[f[:, 0]], weights=a, minlength=n_leaves)
+
+
+def orientation_bins(normals: np.ndarray) -> np.ndarray:
+    """One of 12 orientation classes per card (double sided: n and -n are one class).
+
+    The class is the axis of the normal's largest component and the signs of the other two
+    once that component is made positive: crossed cards (ez-tree's, conifer sprays) share a
+    centre but never a class, so thinning never folds a cross into one flat card.
+
+    Parameters
+    ----------
+    normals : (L, 3) float
+
+    Returns
+    -------
+    (L,) int64 in [0, 12)
+    """
+    n = np.asarray(normals, np.float64)
+    axis = np.argmax(np.abs(n), axis=1)
+    n = n * np.where(n[np.arange(len(n)), axis] < 0, -1.0, 1.0)[:, None]
+    others = np.stack([n[np.arange(len(n)), (axis + 1) % 3], n[np.arange(len(n)), (axis + 2) % 3]], 1)
+    return axis * 4 + (others[:, 0] >= 0) * 2 + (others[:, 1] >= 0)
 
 
 def leaf_priority(twig_width_px: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -60,7 +83,7 @@ def leaf_priority(twig_width_px: np.ndarray, rng: np.random.Generator) -> np.nda
 
 
 def thin_leaves(centre: np.ndarray, area: np.ndarray, rank: np.ndarray, candidates: np.ndarray,
-                drawable: np.ndarray, cell: float, origin: np.ndarray):
+                drawable: np.ndarray, cell: float, origin: np.ndarray, orientation=None):
     """Pick one card per grid cell and the scale that keeps the cell's leaf area.
 
     Parameters
@@ -80,6 +103,8 @@ def thin_leaves(centre: np.ndarray, area: np.ndarray, rank: np.ndarray, candidat
         Grid cell side, metres (0 keeps every candidate at scale 1).
     origin : (3,) float
         Grid origin (the same for every level, so cells of side 2c hold whole cells of c).
+    orientation : (L,) int, optional
+        :func:`orientation_bins`: a cluster holds cards of one orientation class only.
 
     Returns
     -------
@@ -92,6 +117,8 @@ def thin_leaves(centre: np.ndarray, area: np.ndarray, rank: np.ndarray, candidat
     if cell <= 0 or n == 0:
         return candidates.copy(), scale
     ijk = np.floor((np.asarray(centre, np.float64) - origin) / cell).astype(np.int64)
+    if orientation is not None:
+        ijk = np.concatenate([ijk, np.asarray(orientation, np.int64)[:, None]], axis=1)
     _, cell_of = np.unique(ijk, axis=0, return_inverse=True)
     cell_of = cell_of.reshape(-1)
     n_cells = int(cell_of.max()) + 1

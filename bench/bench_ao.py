@@ -269,7 +269,7 @@ def chart(results, path: Path):
         for axis in (ax.xaxis, ax.yaxis):
             axis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
             axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-        ax.set_yticks([1, 1.5, 2, 3, 5, 7, 10, 15, 20])
+        ax.set_yticks([0.5, 1, 1.5, 2, 3, 5, 7, 10, 15, 20])
         ax.set_xticks([0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500])
         t = r["tree"]
         ax.set_title(f"{name}: {t['triangles']:,} triangles, {t['slots']:,} slots, "
@@ -294,6 +294,8 @@ def main(argv=None):
     parser.add_argument("--peers-only", action="store_true", help="plain loop and Blender only (make bench-peers)")
     parser.add_argument("--repeats", type=int, default=2, help="interleaved timed runs of default vs plain")
     parser.add_argument("--json", default=None)
+    parser.add_argument("--trees", nargs="+", default=None,
+                        help="run only these trees and replace their entries in an existing JSON")
     parser.add_argument("--png", default=str(ROOT / "docs" / "ao_accuracy.png"))
     args = parser.parse_args(argv)
     out_json = Path(args.json or ROOT / "bench" / ("peers.json" if args.peers_only else "ao.json"))
@@ -302,6 +304,9 @@ def main(argv=None):
     out = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_average": os.getloadavg()},
            "defaults": dataclasses.asdict(defaults), "reference_rays": REFERENCE_RAYS, "target_rms": TARGET,
            "blender": None}
+    if args.trees and out_json.exists():
+        out = {**json.loads(out_json.read_text()), "defaults": out["defaults"]}
+        out.setdefault("machine", {})["load_average_rerun"] = os.getloadavg()
     blender = peers.blender_available()
     if blender is None:
         out["blender_note"] = "blender is not installed: Cycles comparison skipped (apt-get install blender)"
@@ -311,6 +316,8 @@ def main(argv=None):
         trees = ("paper", "large")
         out["eztree_note"] = "ez-tree not installed (npm ci): oak_medium skipped"
         log(out["eztree_note"])
+    if args.trees:
+        trees = tuple(args.trees)
     sweep_ours = (4, 16, 64) if not args.quick else (16, 64)
     sweep_plain = (16, 64) if not args.quick else (16,)
     subset_rays = (32, 64, 128, 256) if not args.quick else (32, 128)
@@ -320,7 +327,7 @@ def main(argv=None):
         r = out[name] = {"tree": b.stats()}
         log(f"{name}: {r['tree']}")
         # plain loop: error per ray on the subset, then the ray count it needs for 2 %
-        r["plain_subset"] = [b.plain(n, subset=True) for n in (64, 128, 192, 256)]
+        r["plain_subset"] = [b.plain(n, subset=True) for n in (16, 32, 64, 128, 192, 256)]
         n_plain = rays_for(r["plain_subset"])
         r["plain_rays_for_target"] = n_plain
         log(f"{name}: plain loop needs {n_plain} rays for {100 * TARGET:.0f} % "

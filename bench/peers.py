@@ -97,6 +97,21 @@ def plain_lattice_loop(trunk, leaves, origins, axes, rays: int, max_distance: fl
             time.process_time() - c0)
 
 
+def _facing(mesh):
+    """Positions, normals and faces, each face wound so that it faces its vertex normals.
+
+    Cycles offsets a bake ray along the geometric normal; a face wound against its
+    shading normals (a quarter of ez-tree's leaf quads) would start its rays on the
+    wrong side.  Same surface, consistent orientation: what "recalculate normals" does.
+    """
+    p, n = np.asarray(mesh.positions, np.float64), np.asarray(mesh.normals, np.float64)
+    f = np.asarray(mesh.faces, np.int64).copy()
+    ng = np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])
+    flip = (ng * n[f].sum(axis=1)).sum(axis=1) < 0
+    f[flip] = f[flip][:, [0, 2, 1]]
+    return p, n, f
+
+
 def blender_available() -> str | None:
     """Path of the ``blender`` executable, or None."""
     return shutil.which("blender")
@@ -118,9 +133,9 @@ def blender_bake(trunk, leaves, samples: int, max_distance: float, threads: int 
         raise RuntimeError("blender is not installed")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        parts = [(np.asarray(trunk.positions), np.asarray(trunk.normals), np.asarray(trunk.faces))]
+        parts = [_facing(trunk)]
         if leaves is not None and leaves.n_vertices:
-            parts.append((np.asarray(leaves.positions), np.asarray(leaves.normals), np.asarray(leaves.faces)))
+            parts.append(_facing(leaves))
         offs = np.cumsum([0] + [len(p[0]) for p in parts])
         nrm = np.concatenate([p[1] for p in parts]).astype(np.float64)
         nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)

@@ -341,7 +341,9 @@ def test_pilot_picks_the_ray_count_for_the_target(small_tree):
     coarse = ao.auto_rays(scene, origins, axes, 0.04, rng=np.random.default_rng(0), **kw)
     again = ao.auto_rays(scene, origins, axes, 0.02, rng=np.random.default_rng(0), **kw)
     assert fine == again
-    assert 0.4 <= fine["alpha"] <= 0.9 and fine["pilot_rms"][32] > fine["pilot_rms"][128]
+    lo, hi = sorted(fine["pilot_rms"])
+    assert lo == 32 and hi in (64, 128) and 0.4 <= fine["alpha"] <= 0.9
+    assert fine["pilot_rms"][lo] > fine["pilot_rms"][hi]
     # rays ~ target^(-1/alpha): halving the target costs 2^(1/alpha) = 2.2-5.7x the rays
     assert 2.0 < fine["rays"] / coarse["rays"] < 6.0
     r = ao.bake_ao(trunk, leaves, ao.AOOptions(), Context(progress=False))

@@ -328,12 +328,13 @@ PILOT_RAYS = (32, 128)
 
 
 def auto_rays(scene: AOScene, origins: np.ndarray, axes: np.ndarray, target_rms: float, *,
-              rng: np.random.Generator, sample: int = 2000, max_rays: int = 1024, min_rays: int = 8,
+              rng: np.random.Generator, sample: int = 1000, max_rays: int = 1024, min_rays: int = 8,
               **kw) -> dict:
     """The ray count whose expected RMS error over ``origins`` is ``target_rms``, from a pilot.
 
     A random subset of ``sample`` points is cast twice, with independent
-    randomisations, at each of :data:`PILOT_RAYS` rays.  Half the mean squared
+    randomisations, at each of :data:`PILOT_RAYS` rays (the second level is
+    twice the first instead when the first is already within 2x of the target).  Half the mean squared
     difference of the two estimates is the variance of one estimate (unbiased
     for randomised QMC as for plain Monte Carlo, and pooled over many points, so
     that it is precise although each point has one degree of freedom).  The
@@ -367,14 +368,21 @@ def auto_rays(scene: AOScene, origins: np.ndarray, axes: np.ndarray, target_rms:
     idx = rng.choice(p, size=sample, replace=False) if p > sample else np.arange(p)
     o, a = origins[idx], axes[idx]
     est, queries = {}, 0
-    for n in PILOT_RAYS:
+
+    def level(n):
+        nonlocal queries
         runs = []
         for _ in range(2):
             v, _, q, _ = accessibility(scene, o, a, rays=n, rng=rng, **kw)
             runs.append(v)
             queries += q
         est[n] = float(np.sqrt(0.5 * np.mean((runs[0] - runs[1]) ** 2)))
+
     lo, hi = PILOT_RAYS
+    level(lo)
+    if est[lo] <= 2.0 * target_rms:  # close already: a nearer second level costs less
+        hi = 2 * lo
+    level(hi)
     if est[hi] <= 0.0:
         return {"rays": int(min_rays), "pilot_rms": est, "alpha": None, "queries": queries}
     alpha = float(np.log(max(est[lo], 1e-12) / est[hi]) / np.log(hi / lo))

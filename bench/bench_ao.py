@@ -243,8 +243,12 @@ def chart(results, path: Path):
     import matplotlib.ticker
 
     names = [n for n, r in results.items() if isinstance(r, dict) and r.get("default")]
-    fig, axes = plt.subplots(1, len(names), figsize=(6.2 * len(names), 4.8), squeeze=False)
-    for ax, name in zip(axes[0], names):
+    cols = min(2, len(names))
+    rows_n = (len(names) + cols - 1) // cols
+    fig, axes = plt.subplots(rows_n, cols, figsize=(6.2 * cols, 4.8 * rows_n), squeeze=False)
+    for ax in axes.ravel()[len(names):]:
+        ax.set_visible(False)
+    for ax, name in zip(axes.ravel(), names):
         r = results[name]
         series = [("ours_sweep", "rms", "vegbake (lattice, roulette, threads)", "o-"),
                   ("plain_sweep", "rms", f"plain embreex lattice loop, {PLAIN_THREADS} threads", "s--")]

@@ -32,11 +32,13 @@ def ao_markdown(a) -> list[str]:
            f"over RGB and {a['paper']['tree']['reference_points']} random slots per tree against a "
            f"{a['reference_rays']}-ray Fibonacci-lattice reference. Wall times are those of a shared, "
            "oversubscribed machine; the CPU-time ratios (all threads of the process) are the steadier "
-           "measure there. Chart: [accuracy.md](accuracy.md).", "",
+           "measure there. Chart: [accuracy.md](accuracy.md)."
+           + (f" Some trees were rerun (`bench_ao.py --trees`, load {m['load_average_rerun'][0]:.1f} at its start)."
+              if "load_average_rerun" in m else ""), "",
            "| tree | triangles | slots | leaves | plain loop: rays for 2 % | plain: s (CPU s) | default: s (CPU s) "
            "| default RMS | default / plain, wall | CPU | queries/s vs plain occlusion loop (wall, CPU) |",
            "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for name in ("paper", "large", "oak_medium"):
+    for name in ("paper", "large", "oak_medium", "demo:opaque"):
         r = a.get(name)
         if not r or not r.get("default"):
             continue
@@ -51,7 +53,7 @@ def ao_markdown(a) -> list[str]:
             f"| {100 * qw['median']:.0f} %, {100 * qc['median']:.0f} % |")
     out += ["", "Target: the default at <= 2 % RMS in <= 1.5x the plain 2-thread loop's time at 2 %; "
             ">= 70 % of the plain occlusion loop's queries per second.", ""]
-    for name in ("oak_medium", "large", "paper"):
+    for name in ("demo:opaque", "oak_medium", "large", "paper"):
         r = a.get(name)
         if not r or not r.get("blender"):
             continue

@@ -189,13 +189,13 @@ PRESETS: dict[str, Preset] = {
                       sides=14, rings=8),
         levels=(
             LevelSpec(per_parent=(14, 14), attach=(0.35, 0.92), angle=(40, 60), length=(0.3, 0.37),
-                      radius=(0.35, 0.42), taper=0.3, sides=8, rings=8, bend=0.15, shape=0.35),
+                      radius=(0.35, 0.42), taper=0.3, sides=8, rings=8, bend=0.15, shape=0.6),
             LevelSpec(per_parent=(5, 6), attach=(0.2, 0.85), angle=(35, 60), length=(0.35, 0.45),
                       radius=(0.35, 0.45), taper=0.35, sides=6, rings=6, bend=0.05),
             LevelSpec(per_parent=(3, 4), attach=(0.2, 0.85), angle=(35, 60), length=(0.3, 0.4),
                       radius=(0.35, 0.45), taper=0.4, sides=4, rings=5, bend=0.0),
         ),
-        leaves=LeafSpec(levels=(3,), per_branch=(7, 9), size=(0.1, 0.055)),
+        leaves=LeafSpec(levels=(3,), per_branch=(6, 8), size=(0.07, 0.04)),
     ),
     "paper": Preset(
         name="paper",

@@ -96,3 +96,69 @@ def bpy_python() -> str | None:
         if cand and Path(cand).is_file():
             return cand
     return None
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMEDRIVER = shutil.which("chromedriver")
+
+
+def has_selenium() -> bool:
+    try:
+        import selenium  # noqa: F401
+        return True
+    except ImportError:
+        return False
+
+
+def browser_ok() -> bool:
+    return bool(CHROMIUM and CHROMEDRIVER and has_selenium() and has_node_module("three"))
+
+
+BROWSER_WHY = "chromium, chromium-driver, selenium and three (npm ci) are needed"
+
+
+def serve(tree_dir: Path):
+    """An HTTP server of the repository root (the demo pages, js/, node_modules/) that also
+    serves ``tree_dir``'s files under ``/__tree__/``. Returns (server, base URL)."""
+    import functools
+    import http.server
+    import threading
+
+    class Handler(http.server.SimpleHTTPRequestHandler):
+        def translate_path(self, path):
+            if path.startswith("/__tree__/"):
+                return str(Path(tree_dir) / Path(path.split("?")[0]).name)
+            return super().translate_path(path)
+
+        def log_message(self, *args):
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
+                                             functools.partial(Handler, directory=str(ROOT)))
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    return server, f"http://127.0.0.1:{server.server_port}"
+
+
+def chromium(window: str = "480,480"):
+    """Headless Chromium (the OS package) through chromedriver, WebGL2 on SwiftShader."""
+    from selenium import webdriver
+
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-angle=swiftshader",
+              "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", f"--window-size={window}"):
+        opts.add_argument(a)
+    driver = webdriver.Chrome(options=opts,
+                              service=webdriver.ChromeService(executable_path=CHROMEDRIVER))
+    driver.set_script_timeout(180)
+    return driver
+
+
+def open_page(driver, url: str, ready: str = "vegbake") -> dict:
+    """Load ``url`` and wait for ``window[ready].ready`` (a promise); its value or {error}."""
+    driver.get(url)
+    return driver.execute_async_script("""
+        const [name, done] = [arguments[0], arguments[arguments.length - 1]];
+        const wait = () => window[name] ? window[name].ready.then(done, (e) => done({error: String(e)}))
+                                        : setTimeout(wait, 50);
+        wait();""", ready)

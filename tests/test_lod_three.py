@@ -6,51 +6,30 @@ that each level's wind read back from the GPU equals the numpy oracle."""
 from __future__ import annotations
 
 import base64
-import functools
-import http.server
-import threading
 
 import numpy as np
 import pytest
 
-from consumers import ROOT, TOLERANCE, has_node_module, requires
+from consumers import BROWSER_WHY, TOLERANCE, browser_ok, chromium, open_page, requires, serve
 from gpu_util import build_example
-from test_three import CHROMIUM, DRIVER, _Handler, _selenium
 from vegbake.viewer.gltf import decode_image, load_scene
 from vegbake.wind import animate
 from vegbake.wind.params import WindParams
 
-pytestmark = requires(bool(CHROMIUM and DRIVER and _selenium() and has_node_module("three")),
-                      "chromium, chromium-driver, selenium and three (npm ci) are needed")
+pytestmark = requires(browser_ok(), BROWSER_WHY)
 
 
 @pytest.fixture(scope="module")
 def page(tmp_path_factory):
-    from selenium import webdriver
-
     d = tmp_path_factory.mktemp("three_lod")
     glb = build_example(d, preset="demo", leaf_size=64,
                         extra=("--no-ao", "--lods", "3", "--screen-height", "300",
                                "--lod-error", "0.5", "--lod-cell", "1"))
-    handler = type("H", (_Handler,), {"tree_dir": d})
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
-                                             functools.partial(handler, directory=str(ROOT)))
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-angle=swiftshader",
-              "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--window-size=320,320"):
-        opts.add_argument(a)
-    driver = webdriver.Chrome(options=opts, service=webdriver.ChromeService(executable_path=DRIVER))
-    driver.set_script_timeout(180)
+    server, base = serve(d)
+    driver = chromium("320,320")
     try:
-        driver.get(f"http://127.0.0.1:{server.server_port}/examples/web/lod.html"
-                   f"?still&glb=/__tree__/{glb.name}")
-        info = driver.execute_async_script("""
-            const done = arguments[arguments.length - 1];
-            const wait = () => window.vegbakeLod ? window.vegbakeLod.ready.then(done, (e) => done({error: String(e)}))
-                                                 : setTimeout(wait, 50);
-            wait();""")
+        info = open_page(driver, f"{base}/examples/web/lod.html?still&glb=/__tree__/{glb.name}",
+                         ready="vegbakeLod")
         assert "error" not in info, info
         yield {"driver": driver, "glb": glb, "info": info}
     finally:

@@ -7,75 +7,28 @@ frames, that backlit leaves get HL2 translucency, and that the wind read back fr
 from __future__ import annotations
 
 import base64
-import functools
-import http.server
-import shutil
-import threading
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from consumers import ROOT, TIMES, TOLERANCE, example_tree, has_node_module, oracle, requires
+from consumers import (BROWSER_WHY, ROOT, TIMES, TOLERANCE, browser_ok, chromium, example_tree,
+                       has_node_module, open_page, oracle, requires, serve)
 from vegbake.viewer.gltf import decode_image
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-DRIVER = shutil.which("chromedriver")
-
-
-def _selenium():
-    try:
-        import selenium  # noqa: F401
-        return True
-    except ImportError:
-        return False
-
-
-pytestmark = requires(bool(CHROMIUM and DRIVER and _selenium() and has_node_module("three")),
-                      "chromium, chromium-driver, selenium and three (npm ci) are needed")
-
-
-class _Handler(http.server.SimpleHTTPRequestHandler):
-    tree_dir: Path = Path(".")
-
-    def translate_path(self, path):
-        if path.startswith("/__tree__/"):
-            return str(self.tree_dir / Path(path.split("?")[0]).name)
-        return super().translate_path(path)
-
-    def log_message(self, *args):
-        pass
+pytestmark = requires(browser_ok(), BROWSER_WHY)
 
 
 @pytest.fixture(scope="module")
 def page(tmp_path_factory):
-    from selenium import webdriver
-
     d = tmp_path_factory.mktemp("three")
     glb = example_tree(d, preset="demo")
-    handler = type("H", (_Handler,), {"tree_dir": d})
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
-                                             functools.partial(handler, directory=str(ROOT)))
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--use-angle=swiftshader",
-              "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--window-size=480,480"):
-        opts.add_argument(a)
-    driver = webdriver.Chrome(options=opts, service=webdriver.ChromeService(executable_path=DRIVER))
-    driver.set_script_timeout(180)
+    server, base = serve(d)
+    driver = chromium()
     try:
-        driver.get(f"http://127.0.0.1:{server.server_port}/examples/web/index.html"
-                   f"?still&zoom=3&glb=/__tree__/{glb.name}")
-        info = driver.execute_async_script("""
-            const done = arguments[arguments.length - 1];
-            const wait = () => window.vegbake ? window.vegbake.ready.then(done, (e) => done({error: String(e)}))
-                                              : setTimeout(wait, 50);
-            wait();""")
+        url = f"{base}/examples/web/index.html"
+        info = open_page(driver, f"{url}?still&zoom=3&glb=/__tree__/{glb.name}")
         assert "error" not in info, info
-        logs = driver.get_log("browser") if hasattr(driver, "get_log") else []
-        yield {"driver": driver, "glb": glb, "info": info, "logs": logs,
-               "url": f"http://127.0.0.1:{server.server_port}/examples/web/index.html", "dir": d}
+        yield {"driver": driver, "glb": glb, "info": info, "url": url, "dir": d}
     finally:
         driver.quit()
         server.shutdown()
@@ -182,12 +135,7 @@ def test_browser_animates_a_meshopt_file_from_gltf_transform(page):
                    check=True, capture_output=True, timeout=120)
     drv = page["driver"]
     try:
-        drv.get(f"{page['url']}?still&zoom=3&glb=/__tree__/{out.name}")
-        info = drv.execute_async_script("""
-            const done = arguments[arguments.length - 1];
-            const wait = () => window.vegbake ? window.vegbake.ready.then(done, (e) => done({error: String(e)}))
-                                              : setTimeout(wait, 50);
-            wait();""")
+        info = open_page(drv, f"{page['url']}?still&zoom=3&glb=/__tree__/{out.name}")
         assert "error" not in info, info
         ref = oracle(out)            # vegbake's reader: positions in the tree's metres (windSpace)
         got = drv.execute_script("return window.vegbake.windPositions(arguments[0]);", TIMES[1])
@@ -200,7 +148,4 @@ def test_browser_animates_a_meshopt_file_from_gltf_transform(page):
             err = np.linalg.norm(pos - want, axis=1).max() / ref["height"]
             assert err <= TOLERANCE, f"{m['name']}: {err:.3g} of the height"
     finally:   # leave the page as the other tests expect it
-        drv.get(f"{page['url']}?still&zoom=3&glb=/__tree__/{page['glb'].name}")
-        drv.execute_async_script("""const done = arguments[arguments.length - 1];
-            const wait = () => window.vegbake ? window.vegbake.ready.then(done, done) : setTimeout(wait, 50);
-            wait();""")
+        open_page(drv, f"{page['url']}?still&zoom=3&glb=/__tree__/{page['glb'].name}")

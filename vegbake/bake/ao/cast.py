@@ -254,7 +254,8 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
     threads : int
         Casting threads; 0: one per CPU core.  The result does not depend on it.
     progress : vegbake.progress.Progress, optional
-        Advanced by rays cast; its total is re-estimated after each round.
+        Advanced by rays cast; its total is set to what is done plus this
+        call's rays, and re-estimated after each round.
 
     Returns
     -------
@@ -285,7 +286,7 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
     threads = threads or (os.cpu_count() or 1)
     queries = 0
     if progress is not None:
-        progress.total = p * sizes[0]
+        progress.total = progress.done + p * sizes[0]
     with ThreadPoolExecutor(max(1, threads)) as pool:
         for j, size in enumerate(sizes):
             per = max(1, CHUNK_RAYS // size)

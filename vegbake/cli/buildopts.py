@@ -37,7 +37,8 @@ def build_options(f):
                      help="Side of the procedural leaf textures (default 512, or from "
                           "--screen-height)."),
         click.option("--ao-rays", type=int, default=None,
-                     help="AO rays per vertex.  [default: 128, or from --screen-height]"),
+                     help="AO rays per vertex.  [default: as many as the tree needs for 1.8 % RMS "
+                          "(a pilot measures it), or from --screen-height]"),
         click.option("--compact", is_flag=True,
                      help="16-bit wind weights/rows, no float noise copy: smaller, for engines "
                           "that load the file directly (Blender 4.2's importer destroys 16-bit "

@@ -23,11 +23,13 @@ LIMITS = {
     "leaf_size": (16, 8192, 512),     # leaf maps: 8192^2 texels x ~30 float maps ~ 8 GB
     "seed": (0, 2 ** 64 - 1, 0),      # numpy SeedSequence takes non-negative integers
 }
-#: Bytes one AO ray in flight costs (samples, origins, directions, Embree ray/hit records;
-#: vegbake/bake/ao.py says ~60), rounded up.  One vertex's rays are in flight together.
+#: Bytes one AO ray in flight costs (samples, origins, directions, layer count, RGB weight
+#: and its square in vegbake/bake/ao/cast.py: about 90), rounded up.  One vertex's rays are
+#: in flight together.
 AO_BYTES_PER_RAY = 96
-#: Rays vegbake.bake.ao keeps in flight per batch when a vertex casts fewer.
-_AO_BATCH_RAYS = 1 << 19
+#: Rays one casting thread of vegbake.bake.ao keeps in flight when vertices cast fewer
+#: (vegbake.bake.ao.CHUNK_RAYS; one chunk per thread).
+_AO_BATCH_RAYS = 1 << 15
 
 
 def available_memory() -> int | None:
@@ -91,7 +93,8 @@ def check_build_options(*, scale, noise_size, leaf_size, ao_rays, seed, config=N
             raise OptionsError(f"--ao-rays {ao_rays} needs about {_gib(need)} for one vertex's "
                                f"rays in flight, and {_gib(have)} is available (vegbake uses "
                                "at most half)", stage=stage,
-                               fix=f"pass --ao-rays {min(fit, 4096)} or fewer (128 is the default)")
+                               fix=f"pass --ao-rays {min(fit, 4096)} or fewer (by default the count is "
+                                   "chosen per tree, typically 50-250)")
     for flag, value, kind in (("--config", config, "file"), ("--leaf", leaf_dir, "dir")):
         if value is None:
             continue

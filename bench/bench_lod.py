@@ -63,7 +63,8 @@ def main(argv=None):
     t0 = time.perf_counter()
     base = build_tree(obj, bake=BakeOptions(leaf_size=256, ao_rays=16), ctx=ctx)
     build_s = time.perf_counter() - t0
-    settings = {"default": {}, "coarse": {"error_px": 0.1, "cell_px": 0.5}}
+    settings = {"default": {}, "coarse": {"error_px": 0.1, "cell_px": 0.5},
+                "twigs go, leaves stay": {"twig_leaves": "keep", "twig_px": 0.05}}
     series, strips = {}, {}
     t0 = time.perf_counter()
     for name, extra in settings.items():
@@ -90,8 +91,9 @@ def main(argv=None):
                          "rmse_255": m["rmse"] * 255, "delta_e_mean": m["delta_e_mean"],
                          "delta_e_p95": m["delta_e_p95"], "tree_pixels": m["tree_pixels"],
                          "animated": lv.animated})
-        series[name] = {"settings": {"error_px": LodOptions(**extra).error_px,
-                                     "cell_px": LodOptions(**extra).cell_px},
+        o = LodOptions(**extra)
+        series[name] = {"settings": {"error_px": o.error_px, "cell_px": o.cell_px,
+                                     "twig_px": o.twig_px, "twig_leaves": o.twig_leaves},
                         "file_bytes": glb.stat().st_size, "levels": rows}
     measure_s = time.perf_counter() - t0
     report = {"preset": args.preset, "screen_height": args.screen_height,
@@ -99,8 +101,7 @@ def main(argv=None):
               "measure_seconds": measure_s, "series": series}
     args.out.write_text(json.dumps(report, indent=1) + "\n")
     for name, ser in series.items():
-        print(f"{name}: bark error {ser['settings']['error_px']} px, leaf cell "
-              f"{ser['settings']['cell_px']} px, file {ser['file_bytes']} bytes")
+        print(f"{name}: {ser['settings']}, file {ser['file_bytes']} bytes")
         print(f"{'level':>5} {'px':>7} {'triangles':>9} {'bytes':>10} {'bake s':>7} "
               f"{'RMSE x255':>9} {'dE00 mean':>9} {'dE00 p95':>8}")
         for r in ser["levels"]:
@@ -127,7 +128,8 @@ def _chart(series, path, preset):
             err = [r["rmse_255"] for r in rows]
             ys = [r[key] for r in rows]
             st = ser["settings"]
-            ax.plot(err, ys, "o-", label=f"{name}: bark {st['error_px']:g} px, cell {st['cell_px']:g} px")
+            ax.plot(err, ys, "o-", label=f"{name}: bark {st['error_px']:g} px, cell "
+                                         f"{st['cell_px']:g} px, twig {st['twig_px']:g} px")
             for r, x, y in zip(rows, err, ys):
                 ax.annotate(f"{r['level']}", (x, y), textcoords="offset points", xytext=(3, 3),
                             fontsize=8)

@@ -363,3 +363,18 @@ def test_static_level_has_no_wind_attributes(tmp_path):
     assert all(p.weights is None and p.rows is None for p in scene.lods[1])
     report = validate(glb)[0]
     assert report["issues"]["numErrors"] == 0 and not problems(report)
+
+
+def test_twig_leaves_keep_drops_bark_only(tmp_path):
+    """``twig_leaves="keep"``: sub-pixel twigs go but every leaf stays (cells too small to
+    thin), each with its own LOD-0 wind data."""
+    tree, glb = _build(tmp_path, "small", levels=3, error_px=0.5, cell_px=1e-3,
+                       twig_leaves="keep", screen_height=300.0)
+    n = len(tree.wind.leaf_branch)
+    last = tree.lods[-1]
+    assert len(last.leaf_ids) == n
+    assert last.branches_kept.sum() < tree.branches.n_branches
+    assert not last.branches_kept[tree.wind.leaf_branch].all()   # leaves of dropped twigs stay
+    scene = load_scene(glb)
+    leaves = scene.lods[-1][1]
+    np.testing.assert_array_equal(leaves.weights, scene.lods[0][1].weights[last.leaf_source])

@@ -12,7 +12,8 @@ __all__ = ["build_options", "job_from_options", "BUILD_OPTION_NAMES"]
 #: Parameter names :func:`build_options` adds (``job_from_options`` takes them).
 BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_size", "no_ao",
                       "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "lods",
-                      "screen_height", "lod_error", "lod_cell", "viewport_height", "seed")
+                      "screen_height", "lod_error", "lod_cell", "lod_twig", "twig_leaves",
+                      "viewport_height", "seed")
 
 
 def build_options(f):
@@ -54,6 +55,13 @@ def build_options(f):
                      help="Largest bark deviation of a level at its switch height, pixels."),
         click.option("--lod-cell", type=float, default=0.05, show_default=True,
                      help="Leaf cluster size of a level at its switch height, pixels."),
+        click.option("--lod-twig", type=float, default=0.5, show_default=True,
+                     help="Twigs narrower than this at a level's switch height are dropped, "
+                          "pixels."),
+        click.option("--twig-leaves", type=click.Choice(["drop", "keep"]), default="drop",
+                     show_default=True,
+                     help="A dropped twig takes its leaves (a twig carrying a kept card stays), "
+                          "or its leaves stay where they are (docs/lod.md)."),
         click.option("--viewport-height", type=float, default=1080.0, show_default=True,
                      help="Viewport height (pixels) the MSFT_screencoverage fractions refer to."),
         click.option("--seed", type=int, default=0, show_default=True,
@@ -66,7 +74,7 @@ def build_options(f):
 
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
                      no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, lods=None, screen_height=None, lod_error=0.01,
-                     lod_cell=0.05, viewport_height=1080.0, stage: str = "build"):
+                     lod_cell=0.05, lod_twig=0.5, twig_leaves="drop", viewport_height=1080.0, stage: str = "build"):
     """Check the build options and turn them into a :class:`vegbake.job.BuildJob`.
 
     Raises
@@ -92,7 +100,8 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
                         stage=stage)
     params = read_config(config) if config is not None else WindParams()
     lod = LodOptions(levels=1 if lods is None else lods, viewport_height=viewport_height,
-                     error_px=lod_error, cell_px=lod_cell, budget=screen_height is not None,
+                     error_px=lod_error, cell_px=lod_cell, twig_px=lod_twig,
+                     twig_leaves=twig_leaves, budget=screen_height is not None,
                      fixed=fixed,
                      **({} if screen_height is None else {"screen_height": screen_height}))
     return BuildJob(

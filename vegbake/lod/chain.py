@@ -54,6 +54,9 @@ class LodOptions:
         Side of a leaf cluster at the switch height, pixels.
     static_px : float
         A level whose largest sway is below this at its switch height is not animated.
+    twig_leaves : str
+        ``"drop"``: a dropped twig takes its leaves (a twig that carries a cluster's kept
+        card stays); ``"keep"``: sub-pixel twigs go and their leaves stay where they are.
     budget : bool
         ``screen_height`` was given: texture sizes, AO rays and the number of levels follow
         from it (lod/budget.py), except the options named in ``fixed``.
@@ -70,6 +73,7 @@ class LodOptions:
     static_px: float = 0.5
     budget: bool = False
     fixed: tuple = ()
+    twig_leaves: str = "drop"
 
     def __post_init__(self):
         if not 1 <= int(self.levels) <= 8:
@@ -78,7 +82,11 @@ class LodOptions:
         if not self.screen_height > 0:
             raise OptionsError(f"--screen-height must be > 0, got {self.screen_height}",
                                stage=STAGE, fix="pass --screen-height 300")
+        if self.twig_leaves not in ("drop", "keep"):
+            raise OptionsError(f"--twig-leaves must be drop or keep, got {self.twig_leaves!r}",
+                               stage=STAGE, fix="pass --twig-leaves drop")
         for name, flag in (("error_px", "--lod-error"), ("cell_px", "--lod-cell"),
+                           ("twig_px", "--lod-twig"),
                            ("viewport_height", "--viewport-height")):
             v = getattr(self, name)
             if not (v > 0 and v < float("inf")):
@@ -219,10 +227,15 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
             drawable = ~thin[wd.leaf_branch]
             kept, scale = thin_leaves(centre, area, rank, candidates, drawable,
                                       options.cell_px * px, origin, orient)
-            carriers = np.zeros(br.n_branches, bool)
-            carriers[wd.leaf_branch[kept]] = True
-            keep_branch = surviving_branches(br, thin & ~_ancestors(np.asarray(br.parent), carriers))
-            kept &= keep_branch[wd.leaf_branch]
+            if options.twig_leaves == "keep":
+                # sub-pixel twigs go, their leaves stay (each moves with its own rows)
+                keep_branch = surviving_branches(br, thin)
+            else:
+                carriers = np.zeros(br.n_branches, bool)
+                carriers[wd.leaf_branch[kept]] = True
+                keep_branch = surviving_branches(br, thin & ~_ancestors(np.asarray(br.parent),
+                                                                        carriers))
+                kept &= keep_branch[wd.leaf_branch]
             candidates = kept
         else:
             keep_branch = surviving_branches(br, thin)

@@ -207,11 +207,14 @@ def test_image_error_at_switch_distance(tmp_path):
 def test_lod_chain_validates_on_every_preset(tmp_path, preset):
     bake = BakeOptions(ao=True, hl2=False, bark_size=0, ao_rays=4) if preset == "small" else NO_BAKES
     tree, glb = _build(tmp_path, preset, levels=3, bake=bake)
-    report = validate(glb)[0]
-    assert report["issues"]["numErrors"] == 0 and not problems(report), problems(report)
+    # and the budget at 200 px with the coarse settings (it chooses the number of levels)
+    budget, glb_b = _build(tmp_path / "budget", preset, levels=1, bake=bake, budget=True,
+                           screen_height=200.0, error_px=0.5, cell_px=1.0)
+    assert len(budget.lods) >= 2
+    for report in validate(glb, glb_b):
+        assert report["issues"]["numErrors"] == 0 and not problems(report), problems(report)
     scene = load_scene(glb)
     assert len(scene.lods) == 3
-    names0 = [sorted(vars(p)) for p in scene.lods[0]]
     for k, level in enumerate(scene.lods):
         assert len(level) == len(scene.lods[0])
         for p in level:

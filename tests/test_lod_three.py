@@ -24,7 +24,7 @@ def page(tmp_path_factory):
     d = tmp_path_factory.mktemp("three_lod")
     glb = build_example(d, preset="demo", leaf_size=64,
                         extra=("--no-ao", "--lods", "3", "--screen-height", "300",
-                               "--lod-error", "0.5", "--lod-cell", "1"))
+                               "--lod-error", "0.5", "--lod-cell", "1", "--impostor"))
     server, base = serve(d)
     driver = chromium("320,320")
     try:
@@ -39,11 +39,12 @@ def page(tmp_path_factory):
 
 def test_every_level_loads_and_the_distance_selects_it(page):
     info = page["info"]
-    assert info["levels"] == 3 and info["meshes"] == 6      # bark + leaves per level
+    # bark + leaves per level, then the impostor's cards
+    assert info["levels"] == 4 and info["meshes"] == 7
     d = info["distances"]
-    assert d[0] == 0 and d[1] < d[2]
+    assert d[0] == 0 and d[1] < d[2] < d[3]
     drawn = []
-    for k, dist in enumerate([0.5 * d[1], 0.5 * (d[1] + d[2]), 1.5 * d[2]]):
+    for k, dist in enumerate([0.5 * d[1], 0.5 * (d[1] + d[2]), 0.5 * (d[2] + d[3]), 1.5 * d[3]]):
         r = page["driver"].execute_script("return window.vegbakeLod.renderAt(arguments[0], 1.0);",
                                           dist)
         img = decode_image(base64.b64decode(r["image"].split(",", 1)[1]))[..., :3]
@@ -51,7 +52,7 @@ def test_every_level_loads_and_the_distance_selects_it(page):
         tree = (np.abs(img - sky).max(axis=2) > 8 / 255).sum()
         assert tree > 20, (k, tree)
         drawn.append(r["level"])
-    assert drawn == [0, 1, 2]
+    assert drawn == [0, 1, 2, 3]
 
 
 def test_every_level_sways_like_the_oracle(page):
@@ -62,7 +63,7 @@ def test_every_level_sways_like_the_oracle(page):
     t = 1.7
     got = page["driver"].execute_script("return window.vegbakeLod.windPositions(arguments[0]);", t)
     assert sorted((g["level"], g["leaves"]) for g in got) == [(k, b) for k in range(3)
-                                                             for b in (False, True)]
+                                                             for b in (False, True)] + [(3, True)]
     for g in got:
         prim = [p for p in scene.lods[g["level"]] if (p.pivots is not None) == g["leaves"]][0]
         if g["leaves"]:

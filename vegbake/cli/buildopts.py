@@ -12,7 +12,7 @@ __all__ = ["build_options", "job_from_options", "BUILD_OPTION_NAMES"]
 #: Parameter names :func:`build_options` adds (``job_from_options`` takes them).
 BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_size", "no_ao",
                       "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "lods",
-                      "screen_height", "lod_error", "lod_cell", "lod_twig", "twig_leaves",
+                      "screen_height", "lod_error", "lod_cell", "lod_twig", "twig_leaves", "impostor",
                       "viewport_height", "seed")
 
 
@@ -62,6 +62,9 @@ def build_options(f):
                      show_default=True,
                      help="A dropped twig takes its leaves (a twig carrying a kept card stays), "
                           "or its leaves stay where they are (docs/lod.md)."),
+        click.option("--impostor", is_flag=True,
+                     help="Add a last level of four crossed cards showing views of LOD 0 "
+                          "rendered offscreen by the bundled viewer (needs wgpu)."),
         click.option("--viewport-height", type=float, default=1080.0, show_default=True,
                      help="Viewport height (pixels) the MSFT_screencoverage fractions refer to."),
         click.option("--seed", type=int, default=0, show_default=True,
@@ -74,7 +77,8 @@ def build_options(f):
 
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
                      no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, lods=None, screen_height=None, lod_error=0.01,
-                     lod_cell=0.05, lod_twig=0.5, twig_leaves="drop", viewport_height=1080.0, stage: str = "build"):
+                     lod_cell=0.05, lod_twig=0.5, twig_leaves="drop", impostor=False,
+                     viewport_height=1080.0, stage: str = "build"):
     """Check the build options and turn them into a :class:`vegbake.job.BuildJob`.
 
     Raises
@@ -101,7 +105,8 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
     params = read_config(config) if config is not None else WindParams()
     lod = LodOptions(levels=1 if lods is None else lods, viewport_height=viewport_height,
                      error_px=lod_error, cell_px=lod_cell, twig_px=lod_twig,
-                     twig_leaves=twig_leaves, budget=screen_height is not None,
+                     twig_leaves=twig_leaves, impostor=bool(impostor),
+                     budget=screen_height is not None,
                      fixed=fixed,
                      **({} if screen_height is None else {"screen_height": screen_height}))
     return BuildJob(

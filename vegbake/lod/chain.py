@@ -54,6 +54,9 @@ class LodOptions:
         Side of a leaf cluster at the switch height, pixels.
     static_px : float
         A level whose largest sway is below this at its switch height is not animated.
+    impostor : bool
+        Add a last level of four crossed cards with a rendered atlas (lod/impostor.py),
+        drawn from half the coarsest level's switch height down.
     twig_leaves : str
         ``"drop"``: a dropped twig takes its leaves (a twig that carries a cluster's kept
         card stays); ``"keep"``: sub-pixel twigs go and their leaves stay where they are.
@@ -74,6 +77,7 @@ class LodOptions:
     budget: bool = False
     fixed: tuple = ()
     twig_leaves: str = "drop"
+    impostor: bool = False
 
     def __post_init__(self):
         if not 1 <= int(self.levels) <= 8:
@@ -270,7 +274,7 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
 
 def lod_stage(tree: Tree, options: LodOptions, ctx) -> Tree:
     """Attach the LOD chain (``tree.lods``); one level leaves the tree unchanged."""
-    if int(options.levels) <= 1 or tree.wind is None:
+    if (int(options.levels) <= 1 and not options.impostor) or tree.wind is None:
         return tree
     levels = build_levels(tree, options, ctx)
     if options.budget and "levels" not in options.fixed:
@@ -286,13 +290,23 @@ def lod_stage(tree: Tree, options: LodOptions, ctx) -> Tree:
                            "triangles of the finer one and were left out")
         ctx.counts["lod_dropped_switch_heights"] = dropped
         levels = tuple(dataclasses.replace(lv, index=i) for i, lv in enumerate(kept))
-        if len(levels) == 1:
+        if len(levels) == 1 and not options.impostor:
             return tree
+    meta = dict(tree.meta)
+    if options.impostor:
+        from ..io.gltf_write import write_glb_bytes
+        from .impostor import bake_impostor
+
+        imp = bake_impostor(tree, write_glb_bytes(tree),
+                            switch_height=levels[-1].switch_height / 2)
+        meta["impostor"] = imp
+        ctx.log(STAGE, f"impostor: {imp.triangles} triangles, atlas {imp.atlas.shape[1]}x"
+                       f"{imp.atlas.shape[0]}, drawn up to {imp.switch_height:g} px, "
+                       f"{imp.seconds:.1f} s", level=2)
     for lv in levels:
         ctx.log(STAGE, f"LOD {lv.index}: <= {lv.switch_height:.0f} px, {lv.triangles} triangles"
                        + ("" if lv.animated else " (static)"), level=2)
     ctx.counts["lod_triangles"] = [lv.triangles for lv in levels]
-    meta = dict(tree.meta)
     meta["lod_options"] = dataclasses.asdict(options)
     return tree.replace(lods=levels, meta=meta)
 

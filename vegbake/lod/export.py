@@ -12,7 +12,7 @@ with each level's switch height in pixels, counts and predicted errors (docs/for
 
 from __future__ import annotations
 
-__all__ = ["chain_document", "LOD_EXTENSION", "level_report"]
+__all__ = ["chain_document", "LOD_EXTENSION", "level_report", "impostor_report"]
 
 LOD_EXTENSION = "MSFT_lod"
 
@@ -33,6 +33,72 @@ def _copy_accessor(doc, blob: bytearray, src_doc, src_blob: bytes, index: int) -
         acc["bufferView"] = len(doc["bufferViews"]) - 1
     doc["accessors"].append(acc)
     return len(doc["accessors"]) - 1
+
+
+def _add_accessor(doc, blob: bytearray, array, kind: str, *, ctype=5126, target=34962,
+                  minmax=False) -> int:
+    import numpy as np
+
+    dt = {5126: np.float32, 5123: np.uint16}[ctype]
+    a = np.ascontiguousarray(array).astype(dt)
+    while len(blob) % 4:
+        blob.append(0)
+    view = {"buffer": 0, "byteOffset": len(blob), "byteLength": a.nbytes}
+    if target is not None:
+        view["target"] = target
+    blob.extend(a.tobytes())
+    doc["bufferViews"].append(view)
+    acc = {"bufferView": len(doc["bufferViews"]) - 1, "componentType": ctype,
+           "count": int(len(a)), "type": kind}
+    if minmax:
+        flat = a.reshape(len(a), -1)
+        acc["min"] = [float(x) for x in flat.min(axis=0)]
+        acc["max"] = [float(x) for x in flat.max(axis=0)]
+    doc["accessors"].append(acc)
+    return len(doc["accessors"]) - 1
+
+
+def _impostor_node(doc, blob: bytearray, imp, base_prims) -> int:
+    """Atlas texture, ``impostor`` material, mesh and node of the impostor level."""
+    from ..io.images import encode_png
+
+    png = encode_png(imp.atlas)
+    while len(blob) % 4:
+        blob.append(0)
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(png)})
+    blob.extend(png)
+    doc.setdefault("images", []).append({"name": "impostor_atlas", "mimeType": "image/png",
+                                         "bufferView": len(doc["bufferViews"]) - 1})
+    samplers = doc.setdefault("samplers", [])
+    samplers.append({"magFilter": 9729, "minFilter": 9987, "wrapS": 33071, "wrapT": 33071})
+    doc.setdefault("textures", []).append({"sampler": len(samplers) - 1,
+                                           "source": len(doc["images"]) - 1,
+                                           "name": "impostor_atlas"})
+    doc["materials"].append({"name": "impostor", "alphaMode": "MASK", "alphaCutoff": 0.5,
+                             "doubleSided": True, "pbrMetallicRoughness": {
+                                 "baseColorTexture": {"index": len(doc["textures"]) - 1},
+                                 "metallicFactor": 0.0, "roughnessFactor": 1.0}})
+    attrs = {"POSITION": _add_accessor(doc, blob, imp.positions, "VEC3", minmax=True),
+             "NORMAL": _add_accessor(doc, blob, imp.normals, "VEC3"),
+             "TEXCOORD_0": _add_accessor(doc, blob, imp.uvs, "VEC2"),
+             "_VEGBAKE_WIND_WEIGHTS": _add_accessor(doc, blob, imp.weights, "VEC4"),
+             "_VEGBAKE_WIND_ROWS": _add_accessor(doc, blob, imp.rows, "VEC4"),
+             "_VEGBAKE_LEAF_PIVOT": _add_accessor(doc, blob, imp.pivot, "VEC4")}
+    idx = _add_accessor(doc, blob, imp.faces.reshape(-1), "SCALAR", ctype=5123, target=34963)
+    doc["meshes"].append({"name": "tree_impostor", "primitives": [
+        {"attributes": attrs, "indices": idx, "material": len(doc["materials"]) - 1,
+         "mode": 4}]})
+    doc["nodes"].append({"name": "tree_impostor", "mesh": len(doc["meshes"]) - 1})
+    return len(doc["nodes"]) - 1
+
+
+def impostor_report(imp, index: int) -> dict:
+    """The ``vegbake_lod`` entry of the impostor level."""
+    return {"level": int(index), "switchHeightPx": float(imp.switch_height),
+            "triangles": int(imp.triangles), "barkTriangles": 0,
+            "leafTriangles": int(imp.triangles), "animated": True, "impostor": True,
+            "atlas": [int(imp.atlas.shape[1]), int(imp.atlas.shape[0])],
+            "predictedErrorPx": {}}
 
 
 def level_report(level) -> dict:
@@ -85,12 +151,20 @@ def chain_document(tree, document, **kw):
         doc["meshes"].append({"name": f"tree_lod{level.index}", "primitives": prims})
         doc["nodes"].append({"name": f"tree_lod{level.index}", "mesh": len(doc["meshes"]) - 1})
         ids.append(len(doc["nodes"]) - 1)
-    coverage = [float(lv.switch_height) / viewport for lv in levels[1:]] + [0.0]
+    imp = tree.meta.get("impostor")
+    if imp is not None:
+        ids.append(_impostor_node(doc, blob, imp, base_prims))
+    heights = [float(lv.switch_height) for lv in levels[1:]]
+    if imp is not None:
+        heights.append(float(imp.switch_height))
+    coverage = [h / viewport for h in heights] + [0.0]
     node = doc["nodes"][0]
     node.setdefault("extensions", {})[LOD_EXTENSION] = {"ids": ids}
     node.setdefault("extras", {})["MSFT_screencoverage"] = coverage
-    node["extras"]["vegbake_lod"] = {"viewportHeight": viewport,
-                                     "levels": [level_report(lv) for lv in levels]}
+    reports = [level_report(lv) for lv in levels]
+    if imp is not None:
+        reports.append(impostor_report(imp, len(levels)))
+    node["extras"]["vegbake_lod"] = {"viewportHeight": viewport, "levels": reports}
     used = doc.setdefault("extensionsUsed", [])
     if LOD_EXTENSION not in used:
         used.append(LOD_EXTENSION)

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-__all__ = ["level_camera", "measure_levels", "compare_images"]
+__all__ = ["level_camera", "measure_levels", "compare_images", "share_exposure"]
 
 
 def level_camera(scene, pixels: float, *, fov: float = 40.0, azimuth: float = 20.0,
@@ -73,6 +73,16 @@ def compare_images(ref: np.ndarray, img: np.ndarray, background: np.ndarray) -> 
     return {"rmse": float(np.sqrt(np.mean(d ** 2))), "max_abs": float(np.abs(d).max()),
             "delta_e_mean": float(np.mean(de)), "delta_e_p95": float(np.percentile(de, 95)),
             "tree_pixels": n}
+
+
+def share_exposure(src, dst) -> None:
+    """Give renderer ``dst`` the exposure ``src`` measured (same device), so that two frames
+    differ only where their scenes do."""
+    device = src.device
+    enc = device.create_command_encoder()
+    enc.copy_buffer_to_buffer(src.stats_buf, 0, dst.stats_buf, 0, 16)
+    device.queue.submit([enc.finish()])
+    dst._stats_valid = True
 
 
 def _away(scene):
@@ -129,10 +139,7 @@ def measure_levels(scene, *, time: float = 2.0, supersample: int = 4, levels=Non
                 r0 = r
                 r.render(camera=cam, time=time)        # fixes LOD 0's rest-pose exposure
             else:                                      # same exposure as LOD 0
-                enc = device.create_command_encoder()
-                enc.copy_buffer_to_buffer(r0.stats_buf, 0, r.stats_buf, 0, 16)
-                device.queue.submit([enc.finish()])
-                r._stats_valid = True
+                share_exposure(r0, r)
             t0 = _time.perf_counter()
             frames[name] = _downsample(r.render(camera=cam, time=time), supersample)
             if name == "level":

@@ -9,7 +9,11 @@ Per tree and model, at the given strength over metrics.CHECK_TIMES:
 * ``stretch_true`` (ez-tree): of a true segment's ring-centre polyline;
 * ``stretch_chain`` (ez-tree): of a whole logical branch (continuation chain) of the truth;
 * ``tear_own`` / ``tear_true``: worst gap of a child's base from its (true) parent, / height;
-* ``leaf_edge``: worst change of a leaf edge's length, / the leaf's size.
+* ``leaf_edge``: worst change of a leaf edge's length, / the leaf's size;
+* ``amplitude_scale``: the wind stage's stiffness limit of each level's default amplitude.
+
+Models: ``v1 sway`` and ``bend unlimited`` use the height-fraction default amplitudes (as
+before the stiffness limit), ``bend`` the amplitudes the wind stage wrote (limited).
 """
 
 from __future__ import annotations
@@ -33,8 +37,12 @@ def _models():
 
     from vegbake.wind import animate
 
-    return {"v1 sway": (animate_v1.branch_displacement, animate_v1.animate_leaves),
-            "bend": (animate.branch_displacement, animate.animate_leaves)}
+    from vegbake.wind.params import WindParams
+
+    full = WindParams()   # the height-fraction default amplitudes, not limited by stiffness
+    return {"v1 sway": (animate_v1.branch_displacement, animate_v1.animate_leaves, full),
+            "bend unlimited": (animate.branch_displacement, animate.animate_leaves, full),
+            "bend": (animate.branch_displacement, animate.animate_leaves, None)}
 
 
 def _leaf_edge(tree, params, animate_leaves, times):
@@ -103,29 +111,29 @@ def measure(tree, truth, strength, models):
     from vegbake.wind import animate
 
     times = metrics.CHECK_TIMES
-    params = metrics.oracle_params(tree, strength)
     out = {}
     real = metrics._displace
-    for name, (disp, leaves) in models.items():
+    for name, (disp, leaves, base) in models.items():
+        params = metrics.oracle_params(tree, strength, base)
         def displace(tr, weights, rows, p, t, disp=disp):
             return disp(weights, rows, tr.wind.packed, animate.decode_noise(tr.wind.noise), p, t,
                         tr.wind.levels)
 
         metrics._displace = displace
         try:
-            own, _ = metrics.skeleton_stretch(tree, strength=strength)
-            tear, _, _ = metrics.own_tear_gaps(tree, strength=strength)
+            own, _ = metrics.skeleton_stretch(tree, strength=strength, params=base)
+            tear, _, _ = metrics.own_tear_gaps(tree, strength=strength, params=base)
             r = {"stretch_own": float(own.max()), "branches_over_1pct_own": int((own > 0.01).sum()),
                  "tear_own": float(tear.max()),
                  "leaf_edge": _leaf_edge(tree, params, leaves, times)}
             if truth is not None:
-                st = metrics.true_stretch(tree, truth, strength=strength)
+                st = metrics.true_stretch(tree, truth, strength=strength, params=base)
                 ch = _chain_stretch(tree, truth, disp, params, times)
                 r.update(stretch_true=float(st.max()), segments_over_1pct=int((st > 0.01).sum()),
                          segments=int(truth.n_segments), stretch_chain=float(ch.max()),
                          chains_over_1pct=int((ch > 0.01).sum()), chains=len(ch),
-                         tear_true=float(metrics.true_tear_gaps(tree, truth,
-                                                                strength=strength).max()))
+                         tear_true=float(metrics.true_tear_gaps(tree, truth, strength=strength,
+                                                                params=base).max()))
         finally:
             metrics._displace = real
         out[name] = r
@@ -152,14 +160,16 @@ def main(argv=None):
         tree = wind(hierarchy(generate(name, seed=0).to_tree(), HierarchyOptions(), ctx),
                     WindOptions(), ctx)
         report["presets"][name] = measure(tree, None, args.strength, models)
+        report["presets"][name]["amplitude_scale"] = ctx.counts["amplitude_scale"]
         print(name, json.dumps(report["presets"][name]), flush=True)
     if not args.no_eztree:
         import corpus
 
         tmp = tempfile.TemporaryDirectory()
         for entry in corpus.generate(Path(tmp.name)):
-            tree, truth, _ = corpus.build(entry)
+            tree, truth, ctx = corpus.build(entry)
             report["eztree"][entry.name] = measure(tree, truth, args.strength, models)
+            report["eztree"][entry.name]["amplitude_scale"] = ctx.counts["amplitude_scale"]
             print(entry.name, json.dumps(report["eztree"][entry.name]), flush=True)
     report["seconds"] = time.perf_counter() - t0
     for group in ("presets", "eztree"):
@@ -195,23 +205,32 @@ def markdown(report) -> str:
                    f"{100 * b['tear_own']:.4f} % | {a['leaf_edge']:.2f} | {b['leaf_edge']:.0e} |")
     if report["eztree"]:
         out += ["", "ez-tree corpus (worst of the three seeds of each preset; true segments and "
-                "logical branches from the generator's own truth):", "",
-                "| ez-tree preset | segment stretch v1 | segment stretch bend | segments > 1 % "
-                "v1 / bend (of) | branch (chain) stretch bend | chains > 1 % bend (of) | "
-                "true tear bend | leaf edge bend |", "|---|---|---|---|---|---|---|---|"]
+                "logical branches from the generator's own truth). `bend unlimited` has the "
+                "height-fraction default amplitudes, `bend` the amplitudes limited by each "
+                "level's curvature (vegbake.wind.stiffness; scale: the smallest factor per "
+                "level over the seeds, - where the tree has no such level):", "",
+                "| ez-tree preset | branch (chain) stretch v1 / unlimited / bend | "
+                "chains > 1 % bend (of) | segment stretch v1 / unlimited / bend | "
+                "true tear bend | leaf edge bend | amplitude scale L0-L3 |",
+                "|---|---|---|---|---|---|---|"]
         groups = {}
         for name, r in report["eztree"].items():
             groups.setdefault(name.rsplit("_s", 1)[0], []).append(r)
         for g, rs in groups.items():
             def worst(model, key):
                 return max(r[model][key] for r in rs)
+            sc = np.min([r["amplitude_scale"] + [np.inf] * (4 - len(r["amplitude_scale"]))
+                         for r in rs], axis=0)
             out.append(
-                f"| {g} | {100 * worst('v1 sway', 'stretch_true'):.1f} % | "
-                f"{100 * worst('bend', 'stretch_true'):.2f} % | "
-                f"{worst('v1 sway', 'segments_over_1pct')} / {worst('bend', 'segments_over_1pct')} "
-                f"({rs[0]['bend']['segments']}) | {100 * worst('bend', 'stretch_chain'):.2f} % | "
+                f"| {g} | {100 * worst('v1 sway', 'stretch_chain'):.1f} / "
+                f"{100 * worst('bend unlimited', 'stretch_chain'):.2f} / "
+                f"**{100 * worst('bend', 'stretch_chain'):.2f}** % | "
                 f"{worst('bend', 'chains_over_1pct')} ({rs[0]['bend']['chains']}) | "
-                f"{100 * worst('bend', 'tear_true'):.3f} % | {worst('bend', 'leaf_edge'):.0e} |")
+                f"{100 * worst('v1 sway', 'stretch_true'):.1f} / "
+                f"{100 * worst('bend unlimited', 'stretch_true'):.1f} / "
+                f"{100 * worst('bend', 'stretch_true'):.1f} % | "
+                f"{100 * worst('bend', 'tear_true'):.3f} % | {worst('bend', 'leaf_edge'):.0e} | "
+                + " ".join(f"{x:.2f}" if np.isfinite(x) else "-" for x in sc) + " |")
     return "\n".join(out) + "\n"
 
 

@@ -335,7 +335,7 @@ def test_eztree_leaves_rigid_and_bound_holds(eztree_built):
             continue
         seen.add(entry.preset)
         w = tree.wind
-        p = _params(tree, strength=3.0)
+        p = metrics.oracle_params(tree, 3.0)      # the file's (stiffness-limited) amplitudes
         bark_b, leaf_b = max_displacement(w, WindParams.from_extension(w.params),
                                           tree.leaves.positions)
         e = _leaf_edges(tree)
@@ -358,3 +358,68 @@ def test_eztree_leaves_rigid_and_bound_holds(eztree_built):
             d = animate.branch_displacement(w.leaf_weights, w.leaf_rows, w.packed, noise, p, t,
                                             w.levels)
             np.testing.assert_allclose(piv_t, piv + d, atol=1e-12)
+
+
+def _chain_stretch(tree, truth, params, times=TIMES):
+    """Worst relative length change of each logical branch (continuation chain) of the truth,
+    over its generator ring centres."""
+    logical, _, _ = metrics.logical_branches(truth.parent, truth.continuation)
+    chains = []
+    for head in np.unique(logical):
+        order, members = [head], np.nonzero(logical == head)[0]
+        while True:
+            nxt = [s for s in members if truth.continuation[s] and truth.parent[s] == order[-1]]
+            if not nxt:
+                break
+            order.append(nxt[0])
+        chains.append(np.concatenate([truth.rings[s] if i == 0 else truth.rings[s][1:]
+                                      for i, s in enumerate(order)]))
+    pos = tree.trunk.positions
+
+    def lengths(p):
+        return np.array([np.linalg.norm(np.diff(p[r].mean(axis=1), axis=0), axis=1).sum()
+                         for r in chains])
+
+    l0 = np.maximum(lengths(pos), 1e-12)
+    worst = np.zeros(len(chains))
+    for t in times:
+        worst = np.maximum(worst, np.abs(lengths(_bark(tree, params, t)) / l0 - 1))
+    return worst
+
+
+def test_eztree_branches_keep_their_length(eztree_built):
+    """Issue #10 on the ez-tree corpus at strength 3, with the amplitudes the wind stage wrote
+    (limited by each level's curvature): every branch of vegbake's own hierarchy within 1 % of
+    its skeleton length, and the generator's logical branches (continuation chains, over its
+    own ring centres) within 1 % but for the short zigzag twigs of bush_3 (docs/wind.md:
+    at most 2 % and 3 chains in the corpus).  Without the limit ash_medium stretched by 18 %."""
+    over, worst = [], 0.0
+    for name, (_, tree, truth, ctx) in eztree_built.items():
+        own, _ = metrics.skeleton_stretch(tree, strength=3.0, times=TIMES)
+        assert own.max() <= 0.01, (name, own.max())
+        ch = _chain_stretch(tree, truth, metrics.oracle_params(tree, 3.0))
+        worst = max(worst, float(ch.max()))
+        over += [(name, float(c)) for c in ch[ch > 0.01]]
+        assert len(ctx.counts["amplitude_scale"]) == tree.wind.levels
+    assert worst <= 0.02 and len(over) <= 3, over
+    _, tree, truth, _ = eztree_built["ash_medium_s1"]
+    assert _chain_stretch(tree, truth, _params(tree, strength=3.0)).max() > 0.05  # unlimited
+
+
+def test_stiffness_limit_keeps_straight_trees_and_explicit_amplitudes(presets, eztree_built):
+    """The limit lowers only default amplitudes, only where branches are curved: every example
+    preset keeps the full height-fraction default; an explicit amplitude is written as given."""
+    for name, tree in presets.items():
+        full = _params(tree).amplitude
+        assert tree.wind.params["amplitude"] == pytest.approx(list(full), rel=1e-12), name
+    entry, tree, _, ctx = eztree_built["ash_medium_s1"]
+    scale = np.asarray(ctx.counts["amplitude_scale"])
+    assert (scale <= 1).all() and scale.min() < 0.5
+    full = np.asarray(_params(tree).amplitude)[:len(scale)]
+    np.testing.assert_allclose(tree.wind.params["amplitude"][:len(scale)], scale * full,
+                               rtol=1e-12)
+    mine = (0.5, 0.4, 0.3, 0.2)
+    rebuilt = wind(tree, WindOptions(noise_size=32, params=WindParams(amplitude=mine)),
+                   Context(verbosity=0))
+    assert tree.wind.params["amplitude"] != list(mine)
+    assert rebuilt.wind.params["amplitude"] == list(mine)

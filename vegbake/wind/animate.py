@@ -30,7 +30,7 @@ from .params import WindParams, wrap_time
 
 __all__ = ["decode_noise", "sample_noise", "quat_rotate", "decode_packed", "branch_displacement",
            "animate_bark", "animate_leaves", "rotate_by_vector", "rotate_delta", "leaf_delta", "bend_series",
-           "leaf_rotation", "displacement_bound", "clocks", "BEND_TERMS", "BEND_LIMIT", "SQRT2", "SQRT3"]
+           "leaf_rotation", "rod_bend", "displacement_bound", "clocks", "BEND_TERMS", "BEND_LIMIT", "SQRT2", "SQRT3"]
 
 X = np.array([1.0, 0.0, 0.0])
 Y = np.array([0.0, 1.0, 0.0])
@@ -271,15 +271,41 @@ def branch_displacement(weights, rows, packed, noise, params: WindParams, t: flo
         sway = params.amplitude[k] * params.strength * (a[:, None] * right + b[:, None] * up)
         mag = np.linalg.norm(sway, axis=1)
         toward = sway / np.maximum(mag, 1e-30)[:, None]
-        bend = params.bend[k]
-        length = max(level_length[k], 1e-9)
-        beta = BEND_LIMIT * np.tanh(bend * mag / length / BEND_LIMIT)
-        w = weights[idx, k]
-        s = w * length
-        u = np.where(w > 0, beta * np.power(np.maximum(w, 1e-30), bend - 1.0), 0.0)
-        gx, gy = bend_series(u, bend - 1.0)
-        d[idx] += s[:, None] * (gx[:, None] * axis + gy[:, None] * toward)
+        d[idx] += rod_bend(weights[idx, k], level_length[k], params.bend[k], mag, axis, toward)
     return d
+
+
+def rod_bend(w, length: float, bend: float, mag, axis, toward) -> np.ndarray:
+    """Displacement of points at weight ``w`` of a level whose branches bend like rods.
+
+    ``beta = (pi/2) tanh(b |v| / L / (pi/2))``, ``u = beta w^(b-1)``, and the point at arc
+    length ``s = w L`` moves by ``s ((G(u) - 1).x axis + (G(u) - 1).y toward)``
+    (docs/wind.md, "Branch bend").
+
+    Parameters
+    ----------
+    w : (n,) float
+        The level's weight of each point.
+    length : float
+        The level's weight normaliser L (metres).
+    bend : float
+        The level's bend exponent b.
+    mag : (n,) float
+        Sway magnitude ``|v|`` (metres).
+    axis, toward : (n, 3) float
+        The branch's bend axis and the unit sway direction.
+
+    Returns
+    -------
+    (n, 3) float64
+    """
+    w = np.asarray(w, np.float64)
+    length = max(float(length), 1e-9)
+    beta = BEND_LIMIT * np.tanh(bend * np.asarray(mag, np.float64) / length / BEND_LIMIT)
+    s = w * length
+    u = np.where(w > 0, beta * np.power(np.maximum(w, 1e-30), bend - 1.0), 0.0)
+    gx, gy = bend_series(u, bend - 1.0)
+    return s[:, None] * (gx[:, None] * axis + gy[:, None] * toward)
 
 
 def animate_bark(positions, weights, rows, packed, noise, params: WindParams, t: float,

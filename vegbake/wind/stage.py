@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -12,6 +13,7 @@ from .frames import bend_axes, branch_frames, pack_rows
 from .leaves import bind_leaves
 from .noise import encode_noise, spectral_noise
 from .params import WindParams
+from .stiffness import centre_lines, limit_amplitudes
 from .weights import branch_point_weights, chains, data_rows, vertex_weights
 
 __all__ = ["WindOptions", "wind", "quantize_weights", "max_displacement"]
@@ -65,11 +67,16 @@ class WindOptions:
         Spectral exponent of the noise (paper: 2).
     params : WindParams
         Default artist parameters written into the extension.
+    limit_stretch : bool
+        Lower each level's *default* amplitude where its curved branches would otherwise
+        stretch by more than :data:`vegbake.wind.stiffness.STRETCH_TARGET` at strength 3
+        (:func:`vegbake.wind.stiffness.limit_amplitudes`).
     """
 
     noise_size: int = 128
     beta: float = 2.0
     params: WindParams = field(default_factory=WindParams)
+    limit_stretch: bool = True
 
 
 def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
@@ -140,6 +147,17 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
     weights = quantize_weights(weights)
     leaf_weights = quantize_weights(leaf_weights)
     params = options.params.resolved(tree.height, level_length=tuple(float(x) for x in level_length))
+    if options.params.amplitude is None and options.limit_stretch:
+        # default amplitudes: a level whose branches are curved bends less (docs/wind.md)
+        bk = br.skeleton_s.shape[1]
+        pw, pr = branch_point_weights(br, np.repeat(np.arange(br.n_branches), bk),
+                                      br.skeleton_s.reshape(-1), offset, att, brow, level_length)
+        amp, scale = limit_amplitudes(*centre_lines(tree, pw, pr, weights), packed, params)
+        params = dataclasses.replace(params, amplitude=amp)
+        ctx.counts["amplitude_scale"] = [float(x) for x in scale[:levels]]
+        if (scale < 1).any():
+            ctx.log("wind", "amplitude per level limited by branch curvature: x " + ", ".join(
+                f"{x:.3g}" for x in scale[:levels]), level=2)
     data = WindData(
         levels=levels, row_of_branch=row_of_branch, weights=weights, rows=rows,
         leaf_weights=leaf_weights, leaf_rows=leaf_rows, leaf_pivot=leaf_pivot,

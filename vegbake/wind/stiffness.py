@@ -1,0 +1,164 @@
+"""Default sway amplitudes limited by each level's own shape (docs/wind.md, "Stiffness").
+
+The bend keeps lengths exactly along a straight branch; along a curved one the length changes
+with the tangent turn (to second order over a whole branch, the first order being cancelled by
+the bend-weighted axis).  Third-party trees (ez-tree's ashes and bushes) carry short, gnarled
+branches whose default amplitude, a fraction of the tree height, turns them by a radian or more
+at strength 3.  So the wind stage limits each level's *default* amplitude to the largest one
+(at most the height-fraction default) under which no branch of that level stretches or
+compresses by more than :data:`STRETCH_TARGET` at :data:`DESIGN_STRENGTH`, for the largest
+sway the noise can produce (``|v| = A s (sqrt 2 + P)``) in any direction: a stiffer level
+bends less.  Straight branches (vegbake's presets, ez-tree's pines) keep the full default.
+
+The limit is a bake-time choice of the amplitudes written to the extension: the file format
+and the shaders are unchanged.  Amplitudes given explicitly (``--config``) are not limited.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..tree import MAX_LEVELS
+from .animate import SQRT2, X, Y, decode_packed, quat_rotate, rod_bend
+
+__all__ = ["limit_amplitudes", "level_stretch", "centre_lines", "DESIGN_STRENGTH", "STRETCH_TARGET"]
+
+#: Strength at which the default amplitudes keep every branch within STRETCH_TARGET.
+DESIGN_STRENGTH = 3.0
+#: Largest relative length change of a branch's skeleton at DESIGN_STRENGTH (a margin below
+#: the 1 % of issue #10 for the generator's own centre lines, which the skeleton follows).
+STRETCH_TARGET = 0.008
+#: Sway directions (in each branch's right/up plane) and magnitude fractions tried.
+_DIRECTIONS = 8
+_FRACTIONS = (0.5, 1.0)
+_STEPS = 14
+
+
+def _polyline_lengths(points):
+    return np.linalg.norm(np.diff(points, axis=1), axis=2).sum(axis=1)
+
+
+def level_stretch(points, w, rows, packed, length, bend, mags):
+    """Worst relative length change of each branch when its level bends by each of ``mags``.
+
+    Parameters
+    ----------
+    points : (b, k, 3) float
+        Skeleton points of the level's branches.
+    w : (b, k) float
+        The level's weight at each point.
+    rows : (b,) int
+        Branch-table row of each branch at this level.
+    packed : (r, 4) float
+        Packed branch texels.
+    length, bend : float
+        The level's weight normaliser and bend exponent.
+    mags : (m,) float
+        Sway magnitudes (metres); every one is tried in :data:`_DIRECTIONS` directions.
+
+    Returns
+    -------
+    (b,) float64
+        ``max |L / L0 - 1|`` over magnitudes and directions.
+    """
+    b, k, _ = points.shape
+    q, _ = decode_packed(np.asarray(packed)[rows])
+    right, up = quat_rotate(q, X), quat_rotate(q, Y)
+    axis = np.cross(right, up)
+    l0 = np.maximum(_polyline_lengths(points), 1e-12)
+    flat_w = np.asarray(w, np.float64).reshape(-1)
+    worst = np.zeros(b)
+    for th in np.arange(_DIRECTIONS) * (2 * np.pi / _DIRECTIONS):
+        toward = np.repeat(np.cos(th) * right + np.sin(th) * up, k, axis=0)
+        ax = np.repeat(axis, k, axis=0)
+        for m in mags:
+            d = rod_bend(flat_w, length, bend, np.full(len(flat_w), m), ax, toward)
+            lt = _polyline_lengths(points + d.reshape(b, k, 3))
+            worst = np.maximum(worst, np.abs(lt / l0 - 1.0))
+    return worst
+
+
+def centre_lines(tree, point_weights, point_rows, weights):
+    """The polylines whose lengths the limit holds: each branch's skeleton, and its surface's.
+
+    The surface line runs through the mean of the trunk vertices nearest each skeleton point
+    (a generator's ring centres, which on gnarled twigs zigzag about the smoothed skeleton),
+    with those vertices' mean weights.
+
+    Parameters
+    ----------
+    tree : Tree
+        With ``branches`` and ``trunk``.
+    point_weights, point_rows : (b * k, 4)
+        Weights and rows of each skeleton point (:func:`branch_point_weights`).
+    weights : (n_trunk, 4) float
+        The trunk vertices' weights.
+
+    Returns
+    -------
+    lines : (2 b, k, 3) float64
+    w : (2 b, k, 4) float64
+    rows : (2 b, k, 4) int64
+    level : (2 b,) int64
+    """
+    from ..metrics import _group_means, _surface_groups
+
+    br = tree.branches
+    b, k, _ = br.skeleton.shape
+    grp, cnt, fill = _surface_groups(tree)
+    surf = _group_means(np.asarray(tree.trunk.positions, np.float64), grp, cnt, fill)
+    wv = np.asarray(weights, np.float64)
+    sw = np.concatenate([_group_means(wv[:, i:i + 3], grp, cnt, fill) for i in (0, 1)],
+                        axis=-1)[..., [0, 1, 2, 5]]
+    pw = np.asarray(point_weights, np.float64).reshape(b, k, MAX_LEVELS)
+    pr = np.asarray(point_rows).reshape(b, k, MAX_LEVELS)
+    return (np.concatenate([br.skeleton, surf]), np.concatenate([pw, sw]),
+            np.concatenate([pr, pr]), np.concatenate([br.level, br.level]))
+
+
+def limit_amplitudes(lines, w, rows, level, packed, params, *,
+                     strength: float = DESIGN_STRENGTH, target: float = STRETCH_TARGET):
+    """Each level's amplitude, lowered where needed so its branches keep their length.
+
+    Parameters
+    ----------
+    lines : (n, k, 3) float
+        Centre lines of the branches (:func:`centre_lines`).
+    w, rows : (n, k, 4)
+        Weights and rows at each point.
+    level : (n,) int
+        Hierarchy level of each line's branch (levels >= 4 ride rigidly and are skipped).
+    packed : (r, 4) float
+    params : WindParams
+        Resolved (absolute amplitudes, ``level_length`` set).
+
+    Returns
+    -------
+    amplitude : tuple of 4 float
+        ``c_k A_k`` with the largest ``c_k`` in [0, 1] (bisection) for which the worst line
+        of level k stays within ``target`` at ``strength``.
+    scale : (4,) float64
+        The factors ``c_k``.
+    """
+    scale = np.ones(MAX_LEVELS)
+    top = SQRT2 + params.push
+    for lv in range(MAX_LEVELS):
+        sel = np.nonzero((level == lv) & (rows[:, 0, lv] >= 0))[0]
+        amp = params.amplitude[lv]
+        if len(sel) == 0 or amp <= 0 or strength <= 0:
+            continue
+        pts, wl, rl = lines[sel], w[sel, :, lv], rows[sel, 0, lv]
+        length, bend = params.level_length[lv], params.bend[lv]
+
+        def worst(c):
+            mags = [c * amp * strength * top * f for f in _FRACTIONS]
+            return float(level_stretch(pts, wl, rl, packed, length, bend, mags).max())
+
+        if worst(1.0) <= target:
+            continue
+        lo, hi = 0.0, 1.0
+        for _ in range(_STEPS):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if worst(mid) <= target else (lo, mid)
+        scale[lv] = lo
+    return tuple(float(a * c) for a, c in zip(params.amplitude, scale)), scale

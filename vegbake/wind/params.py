@@ -5,7 +5,7 @@ The ``[wind]`` table of a ``--config`` file (and of what the viewer saves)::
     [wind]
     strength = 1.0
     direction = 0.0            # degrees, azimuth about +Y; 0 blows along +X, 90 along -Z
-    amplitude = [0.1, 0.17, 0.17, 0.13]     # metres per level (omitted: 0.012, 0.02, 0.02, 0.015 x height)
+    amplitude = [0.1, 0.17, 0.17, 0.13]     # metres per level (omitted: 0.012, 0.02, 0.02, 0.015 x height, lowered by curvature)
     speed = [0.05, 0.09, 0.16, 0.3]         # noise tiles per second per level
     bend = [2.0, 1.5, 1.5, 1.2]             # weight exponent per level
     push = 0.4

@@ -302,7 +302,10 @@ def test_lods_and_budget_on_eztree(eztree_built, tmp_path):
             a = leaf_areas(lv.leaves.positions, lv.leaves.faces, remap, len(lv.leaf_ids)).sum()
             assert a == pytest.approx(a0, rel=0.02), name
         for lv in out.lods[1:]:
-            assert (wd.weights[lv.trunk_source] == level_tree(out, lv).wind.weights).all()
+            if lv.animated:
+                assert (wd.weights[lv.trunk_source] == level_tree(out, lv).wind.weights).all()
+            else:     # its largest sway at its switch height is under static_px: no wind data
+                assert level_tree(out, lv).wind is None
         plan = plan_budget(tree, 300.0)
         assert 16 <= plan["bark_size"] <= 1024 and 8 <= plan["ao_rays"] <= 128, (name, plan)
         assert plan["predicted"]["bark_texel_px"] <= 0.5 + 1e-9

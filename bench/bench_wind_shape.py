@@ -70,42 +70,6 @@ def _leaf_edge(tree, params, animate_leaves, times):
     return worst
 
 
-def _chains(truth):
-    from vegbake import metrics
-
-    logical, _, _ = metrics.logical_branches(truth.parent, truth.continuation)
-    out = []
-    for head in np.unique(logical):
-        order = [head]
-        members = np.nonzero(logical == head)[0]
-        while True:
-            nxt = [s for s in members if truth.continuation[s] and truth.parent[s] == order[-1]]
-            if not nxt:
-                break
-            order.append(nxt[0])
-        out.append(np.concatenate([truth.rings[s] if i == 0 else truth.rings[s][1:]
-                                   for i, s in enumerate(order)]))
-    return out
-
-
-def _chain_stretch(tree, truth, disp, params, times):
-    from vegbake.wind import animate
-
-    w, pos = tree.wind, tree.trunk.positions
-    chains = _chains(truth)
-
-    def lengths(p):
-        return np.array([np.linalg.norm(np.diff(p[r].mean(axis=1), axis=0), axis=1).sum()
-                         for r in chains])
-
-    l0 = np.maximum(lengths(pos), 1e-12)
-    worst = np.zeros(len(chains))
-    for t in times:
-        d = disp(w.weights, w.rows, w.packed, animate.decode_noise(w.noise), params, t, w.levels)
-        worst = np.maximum(worst, np.abs(lengths(pos + d) / l0 - 1))
-    return worst
-
-
 def measure(tree, truth, strength, models):
     from vegbake import metrics
     from vegbake.wind import animate
@@ -128,7 +92,7 @@ def measure(tree, truth, strength, models):
                  "leaf_edge": _leaf_edge(tree, params, leaves, times)}
             if truth is not None:
                 st = metrics.true_stretch(tree, truth, strength=strength, params=base)
-                ch = _chain_stretch(tree, truth, disp, params, times)
+                ch = metrics.true_chain_stretch(tree, truth, strength=strength, params=base)
                 r.update(stretch_true=float(st.max()), segments_over_1pct=int((st > 0.01).sum()),
                          segments=int(truth.n_segments), stretch_chain=float(ch.max()),
                          chains_over_1pct=int((ch > 0.01).sum()), chains=len(ch),

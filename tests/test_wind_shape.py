@@ -360,33 +360,6 @@ def test_eztree_leaves_rigid_and_bound_holds(eztree_built):
             np.testing.assert_allclose(piv_t, piv + d, atol=1e-12)
 
 
-def _chain_stretch(tree, truth, params, times=TIMES):
-    """Worst relative length change of each logical branch (continuation chain) of the truth,
-    over its generator ring centres."""
-    logical, _, _ = metrics.logical_branches(truth.parent, truth.continuation)
-    chains = []
-    for head in np.unique(logical):
-        order, members = [head], np.nonzero(logical == head)[0]
-        while True:
-            nxt = [s for s in members if truth.continuation[s] and truth.parent[s] == order[-1]]
-            if not nxt:
-                break
-            order.append(nxt[0])
-        chains.append(np.concatenate([truth.rings[s] if i == 0 else truth.rings[s][1:]
-                                      for i, s in enumerate(order)]))
-    pos = tree.trunk.positions
-
-    def lengths(p):
-        return np.array([np.linalg.norm(np.diff(p[r].mean(axis=1), axis=0), axis=1).sum()
-                         for r in chains])
-
-    l0 = np.maximum(lengths(pos), 1e-12)
-    worst = np.zeros(len(chains))
-    for t in times:
-        worst = np.maximum(worst, np.abs(lengths(_bark(tree, params, t)) / l0 - 1))
-    return worst
-
-
 def test_eztree_branches_keep_their_length(eztree_built):
     """Issue #10 on the ez-tree corpus at strength 3, with the amplitudes the wind stage wrote
     (limited by each level's curvature): every branch of vegbake's own hierarchy within 1 % of
@@ -397,13 +370,14 @@ def test_eztree_branches_keep_their_length(eztree_built):
     for name, (_, tree, truth, ctx) in eztree_built.items():
         own, _ = metrics.skeleton_stretch(tree, strength=3.0, times=TIMES)
         assert own.max() <= 0.01, (name, own.max())
-        ch = _chain_stretch(tree, truth, metrics.oracle_params(tree, 3.0))
+        ch = metrics.true_chain_stretch(tree, truth, strength=3.0, times=TIMES)
         worst = max(worst, float(ch.max()))
         over += [(name, float(c)) for c in ch[ch > 0.01]]
         assert len(ctx.counts["amplitude_scale"]) == tree.wind.levels
     assert worst <= 0.02 and len(over) <= 3, over
     _, tree, truth, _ = eztree_built["ash_medium_s1"]
-    assert _chain_stretch(tree, truth, _params(tree, strength=3.0)).max() > 0.05  # unlimited
+    full = WindParams()                                   # the unlimited default amplitudes
+    assert metrics.true_chain_stretch(tree, truth, times=TIMES, params=full).max() > 0.05
 
 
 def test_stiffness_limit_keeps_straight_trees_and_explicit_amplitudes(presets, eztree_built):

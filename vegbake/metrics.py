@@ -31,7 +31,8 @@ from .wind.params import WindParams
 from .wind.weights import branch_point_weights, chains, data_rows, vertex_weights
 
 __all__ = ["GroundTruth", "logical_branches", "match_branches", "hierarchy_scores",
-           "leaf_scores", "true_tear_gaps", "true_stretch", "own_tear_gaps", "skeleton_stretch", "surface_displacement", "surface_stretch",
+           "leaf_scores", "true_tear_gaps", "true_stretch", "true_chains",
+           "true_chain_stretch", "own_tear_gaps", "skeleton_stretch", "surface_displacement", "surface_stretch",
            "oracle_params", "CHECK_TIMES"]
 
 #: Times (seconds) at which the wind metrics sample the oracle.
@@ -341,6 +342,54 @@ def true_stretch(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
     for t in times:
         lt = lengths(pos + _displace(tree, w.weights, w.rows, p, t))
         out = np.maximum(out, np.abs(lt / np.maximum(l0, 1e-12) - 1.0))
+    return out
+
+
+def true_chains(truth: GroundTruth) -> list:
+    """Ring table of each logical branch: its segments' rings in order along the chain.
+
+    Returns
+    -------
+    list of (r, m) int64
+        Trunk vertex ids of each ring (a continuation's first ring, its parent's last, once).
+    """
+    logical, _, _ = logical_branches(truth.parent, truth.continuation)
+    out = []
+    for head in np.unique(logical):
+        order = [head]
+        members = np.nonzero(logical == head)[0]
+        while True:
+            nxt = [s for s in members if truth.continuation[s] and truth.parent[s] == order[-1]]
+            if not nxt:
+                break
+            order.append(nxt[0])
+        out.append(np.concatenate([truth.rings[s] if i == 0 else truth.rings[s][1:]
+                                   for i, s in enumerate(order)]))
+    return out
+
+
+def true_chain_stretch(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
+                       times=CHECK_TIMES, params: WindParams | None = None) -> np.ndarray:
+    """Worst relative length change of each logical branch's ring-centre polyline.
+
+    Returns
+    -------
+    (c,) float64
+        ``max_t |L(t) / L0 - 1|`` per logical branch (order of :func:`true_chains`).
+    """
+    w = tree.wind
+    p = oracle_params(tree, strength, params)
+    pos = tree.trunk.positions
+    chains = true_chains(truth)
+
+    def lengths(points):
+        return np.array([_polyline_length(points[r].mean(axis=1)[None])[0] for r in chains])
+
+    l0 = np.maximum(lengths(pos), 1e-12)
+    out = np.zeros(len(chains))
+    for t in times:
+        out = np.maximum(out, np.abs(lengths(pos + _displace(tree, w.weights, w.rows, p, t))
+                                     / l0 - 1.0))
     return out
 
 

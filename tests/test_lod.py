@@ -40,6 +40,19 @@ def demo(tmp_path_factory):
                   cell_px=2.0)
 
 
+@pytest.fixture(scope="module")
+def demo_ratio(tmp_path_factory):
+    # the targeted chain: level k keeps about 0.5**k of LOD 0, switch heights from the limits
+    # (every level animated, so the wind test has motion to compare)
+    return _build(tmp_path_factory.mktemp("lod_ratio"), "demo", screen_height=300.0,
+                  error_px=0.5, cell_px=2.0, ratio=0.5, static_px=0.0)
+
+
+@pytest.fixture(scope="module", params=["halved", "ratio"])
+def chain(request):
+    return request.getfixturevalue("demo" if request.param == "halved" else "demo_ratio")
+
+
 def _oracle(scene_level, tree, params, t):
     """Animated (bark, leaves) positions of one level read from the file."""
     wd = tree.wind
@@ -104,12 +117,12 @@ def _nearest_surface(pos0, faces0, points, face_branch, point_branch, k=48):
     return faces0[best_f], best_b
 
 
-def test_lod_vertices_move_like_lod0_surface(demo):
+def test_lod_vertices_move_like_lod0_surface(chain):
     """At strength 2 and several times, a LOD-k bark vertex moves like the nearest LOD-0
     surface point (barycentric blend of that triangle's motion) and a LOD-k leaf card moves
     like its LOD-0 card scaled about the moving petiole, to 1 % of the sway amplitude.
     Per-vertex wind data is read back from the written file."""
-    tree, glb = demo
+    tree, glb = chain
     scene = load_scene(glb)
     assert len(scene.lods) == 4
     wd = tree.wind
@@ -144,8 +157,8 @@ def test_lod_vertices_move_like_lod0_surface(demo):
             assert err_l.max() <= 0.01 * amplitude, (k, t, err_l.max() / amplitude)
 
 
-def test_leaf_thinning_keeps_area_and_is_nested(demo):
-    tree, _ = demo
+def test_leaf_thinning_keeps_area_and_is_nested(chain):
+    tree, _ = chain
     wd = tree.wind
     n = len(wd.leaf_branch)
     a0 = leaf_areas(tree.leaves.positions, tree.leaves.faces, wd.leaf_of_vertex, n).sum()
@@ -182,6 +195,30 @@ def test_level_triangles_fall(demo):
     assert tris[-1] < 0.6 * tris[0]
     for lv in tree.lods[1:]:
         assert lv.errors["bark_px"] <= 0.5 + 1e-6
+
+
+def test_ratio_chain_meets_targets_and_switches_where_the_metric_allows(demo_ratio):
+    """``ratio=0.5``: level k keeps at most 0.5**k of LOD 0's leaf cards and fewer triangles
+    than the level before (a real saving); its switch height is the largest (at most the
+    finer level's) at which the predicted bark and leaf-cluster errors meet their limits,
+    so one of them is at its limit, or the finer level's height binds, or twigs had to go
+    (the switch moved out until the triangle target was met)."""
+    tree, _ = demo_ratio
+    n = len(tree.wind.leaf_branch)
+    tris = [lv.triangles for lv in tree.lods]
+    assert tris[1] <= 0.75 * tris[0] and all(a > b for a, b in zip(tris, tris[1:])), tris
+    heights = [lv.switch_height for lv in tree.lods]
+    assert heights[0] == 300.0 and all(a >= b > 0 for a, b in zip(heights, heights[1:]))
+    assert heights[1] < 300.0                         # not a fixed halving: from the metric
+    for k, lv in enumerate(tree.lods[1:], start=1):
+        assert len(lv.leaf_ids) <= round(0.5 ** k * n), (k, len(lv.leaf_ids))
+        e = lv.errors
+        assert e["bark_px"] <= 0.5 + 1e-6 and e["leaf_cell_px"] <= 2.0 + 1e-6, e
+        bound = min(heights[k - 1], 0.5 * tree.height / max(e["bark_m"], 1e-30),
+                    2.0 * tree.height / max(e["leaf_cell_m"], 1e-30))
+        assert lv.switch_height <= bound * (1 + 1e-9)
+        at_limit = max(e["bark_px"] / 0.5, e["leaf_cell_px"] / 2.0) > 0.99
+        assert at_limit or lv.switch_height == heights[k - 1] or (~lv.branches_kept).any()
 
 
 @requires_gpu()

@@ -12,7 +12,8 @@ __all__ = ["build_options", "job_from_options", "BUILD_OPTION_NAMES"]
 #: Parameter names :func:`build_options` adds (``job_from_options`` takes them).
 BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_size", "no_ao",
                       "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "lods",
-                      "screen_height", "lod_error", "lod_cell", "lod_twig", "twig_leaves", "impostor",
+                      "screen_height", "lod_error", "lod_cell", "lod_twig", "lod_ratio",
+                      "twig_leaves", "impostor",
                       "viewport_height", "seed")
 
 
@@ -55,6 +56,10 @@ def build_options(f):
                      help="Largest bark deviation of a level at its switch height, pixels."),
         click.option("--lod-cell", type=float, default=0.05, show_default=True,
                      help="Leaf cluster size of a level at its switch height, pixels."),
+        click.option("--lod-ratio", type=float, default=None,
+                     help="Level k keeps about RATIO**k of LOD 0's bark triangles and leaf "
+                          "cards, and its switch height follows from the error limits "
+                          "(--lod-error, --lod-cell) instead of halving (docs/lod.md)."),
         click.option("--lod-twig", type=float, default=0.5, show_default=True,
                      help="Twigs narrower than this at a level's switch height are dropped, "
                           "pixels."),
@@ -77,7 +82,7 @@ def build_options(f):
 
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
                      no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, lods=None, screen_height=None, lod_error=0.01,
-                     lod_cell=0.05, lod_twig=0.5, twig_leaves="drop", impostor=False,
+                     lod_cell=0.05, lod_twig=0.5, lod_ratio=None, twig_leaves="drop", impostor=False,
                      viewport_height=1080.0, stage: str = "build"):
     """Check the build options and turn them into a :class:`vegbake.job.BuildJob`.
 
@@ -104,7 +109,7 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
                         stage=stage)
     params = read_config(config) if config is not None else WindParams()
     lod = LodOptions(levels=1 if lods is None else lods, viewport_height=viewport_height,
-                     error_px=lod_error, cell_px=lod_cell, twig_px=lod_twig,
+                     error_px=lod_error, cell_px=lod_cell, twig_px=lod_twig, ratio=lod_ratio,
                      twig_leaves=twig_leaves, impostor=bool(impostor),
                      budget=screen_height is not None,
                      fixed=fixed,

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["twig_widths_px", "surviving_branches", "simplify_bark", "ATTRIBUTE_WEIGHT"]
+__all__ = ["twig_widths_px", "surviving_branches", "simplify_bark", "simplify_bark_to",
+           "ATTRIBUTE_WEIGHT"]
 
 #: Weight of normals and UVs in the simplifier's metric, in units of the position error.
 ATTRIBUTE_WEIGHT = 50.0
@@ -134,3 +135,38 @@ def simplify_bark(trunk, branches, keep_branch: np.ndarray, error: float,
     dest = np.zeros(len(idx), np.uint32)
     n = _simplify(dest, idx, pos, attrs, weights, lock, float(error))
     return dest[:n].reshape(-1, 3).astype(np.int64), float(n and _simplify.last_error)
+
+
+def simplify_bark_to(trunk, branches, keep_branch: np.ndarray, target_faces: int,
+                     *, steps: int = 14):
+    """Faces of the bark simplified to at most ``target_faces`` triangles, and the error.
+
+    The absolute error is bisected (in log space) for the smallest one whose result has at
+    most ``target_faces`` triangles, so the normal and UV weights scale with it exactly as
+    in :func:`simplify_bark`.  Where the locked ends leave meshoptimizer short of the target,
+    the coarsest result reached is returned.
+
+    Returns
+    -------
+    faces : (m, 3) int64
+    result_error : float
+        meshoptimizer's reported deviation, metres.
+    """
+    faces, err = simplify_bark(trunk, branches, keep_branch, 0.0)
+    if len(faces) <= target_faces:
+        return faces, err
+    scale = float(np.ptp(np.asarray(trunk.positions), axis=0).max()) or 1.0
+    lo, hi = 1e-7 * scale, 0.5 * scale
+    best = simplify_bark(trunk, branches, keep_branch, hi)
+    if len(best[0]) > target_faces:
+        # out of reach (locked ends, rings of thin twigs): the smallest error that gets
+        # within 1 % of the coarsest result, so dropping twigs can do the rest
+        target_faces = int(1.01 * len(best[0]))
+    for _ in range(steps):
+        mid = float(np.sqrt(lo * hi))
+        res = simplify_bark(trunk, branches, keep_branch, mid)
+        if len(res[0]) <= target_faces:
+            hi, best = mid, res
+        else:
+            lo = mid
+    return best

@@ -1,13 +1,17 @@
 """The LOD stage: ``lod_stage(tree, options, ctx) -> tree`` with ``tree.lods`` set.
 
-Level k is drawn while the tree is at most ``switch_height[k]`` pixels tall on screen
-(level 0 up to the closest view, ``screen_height``); each coarser level halves it.  Every
-error a level makes is bounded at its own switch height (docs/lod.md):
+Level k keeps a target share of LOD 0, ``ratio ** k`` of its bark triangles and leaf
+cards (``--lod-ratio``), and is drawn while the tree is at most ``switch_height[k]`` pixels
+tall on screen (level 0 up to the closest view, ``screen_height``).  The switch height is
+not fixed: it is the largest at which the level's predicted errors stay under their limits
+(calibrated against the measured image error, docs/lod.md):
 
-* bark: meshoptimizer's absolute error <= ``error_px`` pixels;
-* twigs narrower than ``twig_px`` pixels go, with their leaves, unless they carry the kept
-  card of a leaf cluster;
-* leaves: one card per grid cell of ``cell_px`` pixels, scaled to the cell's leaf area.
+* bark: meshoptimizer's absolute error (metres, for the target triangle count) projects to
+  at most ``error_px`` pixels;
+* leaves: one card per grid cell (the smallest cell that meets the target card count),
+  scaled to the cell's leaf area; the cell projects to at most ``cell_px`` pixels;
+* then twigs narrower than ``twig_px`` pixels at that height go, with their leaves, unless
+  they carry the kept card of a leaf cluster.
 
 Every vertex of a level is a LOD-0 vertex (or, for a scaled leaf card, a LOD-0 vertex moved
 about its own petiole), and carries that vertex's wind rows, weights, pivot and AO.
@@ -23,8 +27,8 @@ import numpy as np
 
 from ..errors import OptionsError
 from ..tree import Mesh, Tree
-from .bark import simplify_bark, surviving_branches, twig_widths_px
-from .leaves import leaf_areas, leaf_priority, orientation_bins, thin_leaves
+from .bark import simplify_bark, simplify_bark_to, surviving_branches, twig_widths_px
+from .leaves import leaf_areas, leaf_priority, orientation_bins, thin_leaves, thin_leaves_to
 
 __all__ = ["LodOptions", "LodLevel", "lod_stage", "level_tree", "build_levels"]
 
@@ -46,12 +50,17 @@ class LodOptions:
         Tree height on screen, pixels, at the closest view (LOD 0's switch height).
     viewport_height : float
         Viewport height, pixels, used for ``MSFT_screencoverage`` (a fraction of it).
+    ratio : float
+        Level k targets ``ratio ** k`` of LOD 0's bark triangles and leaf cards.
+    leaf_ratio : float, optional
+        The leaf cards' ratio when it differs (None: ``ratio``; 1 keeps every card).
     error_px : float
-        Largest bark deviation at a level's switch height, pixels.
+        Largest bark deviation a level may show at its switch height, pixels (the
+        calibrated limit that places the switch: docs/lod.md).
     twig_px : float
         Twigs narrower than this at the switch height are dropped.
     cell_px : float
-        Side of a leaf cluster at the switch height, pixels.
+        Largest leaf cluster side a level may show at its switch height, pixels.
     static_px : float
         A level whose largest sway is below this at its switch height is not animated.
     impostor : bool
@@ -69,6 +78,8 @@ class LodOptions:
 
     levels: int = 1
     screen_height: float = 1080.0
+    ratio: float | None = None
+    leaf_ratio: float | None = None
     viewport_height: float = 1080.0
     error_px: float = 0.01
     twig_px: float = 0.5
@@ -89,6 +100,11 @@ class LodOptions:
         if self.twig_leaves not in ("drop", "keep"):
             raise OptionsError(f"--twig-leaves must be drop or keep, got {self.twig_leaves!r}",
                                stage=STAGE, fix="pass --twig-leaves drop")
+        for name in ("ratio", "leaf_ratio"):
+            v = getattr(self, name)
+            if v is not None and not 0 < v <= 1:
+                raise OptionsError(f"--lod-ratio must be in (0, 1], got {v}", stage=STAGE,
+                                   fix="pass --lod-ratio 0.5")
         for name, flag in (("error_px", "--lod-error"), ("cell_px", "--lod-cell"),
                            ("twig_px", "--lod-twig"),
                            ("viewport_height", "--viewport-height")):
@@ -182,13 +198,119 @@ def max_sway(tree: Tree, source: np.ndarray | None = None, times: int = 24) -> f
     return best
 
 
+
+def _targeted_level(tree, options, k, height, h_prev, ratio, leaf_ratio, candidates, leaf_data,
+                    represented=None):
+    """Level ``k`` of a targeted chain: its geometry from ``ratio ** k``, its switch height
+    from the error metric (the largest, at most ``h_prev``, whose errors meet the limits)."""
+    br, wd, leaves = tree.branches, tree.wind, tree.leaves
+    has_leaves = leaf_data is not None
+    if has_leaves:
+        centre, area, rank, origin, orient = leaf_data
+        n_leaves = len(area)
+    all_bark = np.ones(br.n_branches, bool)
+    n_bark0 = tree.trunk.n_faces
+    kept = scale = None
+    # 1. the level's geometry from its target: ratio**k of LOD 0's cards and bark
+    cell_m = 0.0
+    if has_leaves:
+        target = max(1, int(round(leaf_ratio ** k * n_leaves)))
+        kept, scale, cell_m = thin_leaves_to(centre, area, rank, candidates,
+                                             np.ones(n_leaves, bool), target, origin, orient,
+                                             represented)
+    faces, err_m = simplify_bark_to(tree.trunk, br, all_bark,
+                                    max(1, int(round(ratio ** k * n_bark0))))
+    # 2. its switch height: the closest view (most pixels) at which the predicted
+    # errors stay under their calibrated limits, never above the finer level's
+    h = h_prev
+    if err_m > 0:
+        h = min(h, options.error_px * height / err_m)
+    if cell_m > 0:
+        h = min(h, options.cell_px * height / cell_m)
+    # 3. twigs below twig_px at that height go (with their leaves, unless a twig
+    # carries a cluster's kept card); the bark keeps the same error bound.  Where the
+    # target is still missed, the switch moves further out until enough twigs go.
+    target_tris = ratio ** k * (n_bark0 + (leaves.n_faces if has_leaves else 0))
+
+    def at(h, kept0=kept if has_leaves else None):
+        thin = twig_widths_px(br, height, h) < options.twig_px
+        kept_h = None
+        if has_leaves and options.twig_leaves == "keep":
+            keep_branch = surviving_branches(br, thin)
+            kept_h = kept0.copy()
+        elif has_leaves:
+            carriers = np.zeros(br.n_branches, bool)
+            carriers[wd.leaf_branch[kept0]] = True
+            keep_branch = surviving_branches(br, thin & ~_ancestors(np.asarray(br.parent),
+                                                                    carriers))
+            kept_h = kept0 & keep_branch[wd.leaf_branch]
+        else:
+            keep_branch = surviving_branches(br, thin)
+        f, e = faces, err_m
+        if not keep_branch.all():
+            f, e2 = simplify_bark(tree.trunk, br, keep_branch, err_m)
+            e = max(err_m, e2) if err_m > 0 else e2
+        n_leaf_tris = (int(kept_h.sum()) * leaves.n_faces / n_leaves) if has_leaves else 0
+        return keep_branch, kept_h, f, e, len(f) + n_leaf_tris
+
+    res = at(h)
+    if res[4] > target_tris * 1.02 and options.twig_px > 0:
+        lo_h, hi_h = h * 1e-3, h
+        low = at(lo_h)
+        if low[4] <= target_tris * 1.02:
+            res = low
+            for _ in range(12):
+                mid = float(np.sqrt(lo_h * hi_h))
+                r = at(mid)
+                if r[4] <= target_tris * 1.02:
+                    lo_h, res = mid, r
+                else:
+                    hi_h = mid
+            h = lo_h
+    keep_branch, kept_h, faces, err_m, _ = res
+    if has_leaves:
+        kept = kept_h
+        candidates = kept
+    else:
+        kept = scale = None
+    return h, kept, scale, cell_m, faces, err_m, keep_branch, candidates
+
+
+def _halved_level(tree, options, k, height, candidates, leaf_data):
+    """Level ``k`` of a halving chain: switch at ``screen_height / 2**k``, geometry from the
+    error limits there."""
+    br, wd = tree.branches, tree.wind
+    h = float(options.screen_height) / 2 ** k
+    px = height / h
+    thin = twig_widths_px(br, height, h) < options.twig_px
+    kept = scale = None
+    cell_m = float(options.cell_px) * px
+    if leaf_data is not None:
+        centre, area, rank, origin, orient = leaf_data
+        drawable = ~thin[wd.leaf_branch]
+        kept, scale = thin_leaves(centre, area, rank, candidates, drawable, cell_m, origin,
+                                  orient)
+        if options.twig_leaves == "keep":
+            keep_branch = surviving_branches(br, thin)
+        else:
+            carriers = np.zeros(br.n_branches, bool)
+            carriers[wd.leaf_branch[kept]] = True
+            keep_branch = surviving_branches(br, thin & ~_ancestors(np.asarray(br.parent),
+                                                                    carriers))
+            kept &= keep_branch[wd.leaf_branch]
+    else:
+        keep_branch = surviving_branches(br, thin)
+    faces, err_m = simplify_bark(tree.trunk, br, keep_branch, options.error_px * px)
+    return h, kept, scale, cell_m, faces, err_m, keep_branch
+
+
 def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
     """The LOD chain of ``tree`` (after the wind stage; AO optional)."""
     br = tree.branches
     wd = tree.wind
     height = max(tree.height, 1e-9)
     n_levels = int(options.levels)
-    switch = [float(options.screen_height) / 2 ** k for k in range(n_levels)]
+    switch = [float(options.screen_height)]
     leaves = tree.leaves
     has_leaves = leaves is not None and leaves.n_faces > 0 and wd is not None
     if has_leaves:
@@ -211,6 +333,7 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
         rank = leaf_priority(np.asarray(br.radius)[wd.leaf_branch], ctx.rng(STAGE))
         origin = np.asarray(leaves.positions.min(axis=0), np.float64)
         candidates = np.ones(n_leaves, bool)
+        represented = area.copy()
     sway = max_sway(tree)
     all_trunk = np.arange(tree.trunk.n_vertices)
     levels = [LodLevel(index=0, switch_height=switch[0], trunk=tree.trunk, leaves=leaves,
@@ -222,28 +345,29 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
                        branches_kept=np.ones(br.n_branches, bool), animated=True,
                        errors={"bark_px": 0.0, "leaf_cell_px": 0.0, "twig_px": 0.0,
                                "sway_px": sway * switch[0] / height})]
+    targeted = options.ratio is not None
+    ratio = float(options.ratio) if targeted else 1.0
+    leaf_ratio = ratio if options.leaf_ratio is None else float(options.leaf_ratio)
     for k in range(1, n_levels):
         t_level = time.perf_counter()
-        h = switch[k]
-        px = height / h                                    # metres per pixel at the switch
-        thin = twig_widths_px(br, height, h) < options.twig_px
-        if has_leaves:
-            drawable = ~thin[wd.leaf_branch]
-            kept, scale = thin_leaves(centre, area, rank, candidates, drawable,
-                                      options.cell_px * px, origin, orient)
-            if options.twig_leaves == "keep":
-                # sub-pixel twigs go, their leaves stay (each moves with its own rows)
-                keep_branch = surviving_branches(br, thin)
-            else:
-                carriers = np.zeros(br.n_branches, bool)
-                carriers[wd.leaf_branch[kept]] = True
-                keep_branch = surviving_branches(br, thin & ~_ancestors(np.asarray(br.parent),
-                                                                        carriers))
-                kept &= keep_branch[wd.leaf_branch]
-            candidates = kept
+        if not targeted:
+            h, kept, scale, cell_m, faces, err_m, keep_branch = _halved_level(
+                tree, options, k, height, candidates if has_leaves else None,
+                (centre, area, rank, origin, orient) if has_leaves else None)
+            switch.append(h)
+            if has_leaves:
+                candidates = kept
         else:
-            keep_branch = surviving_branches(br, thin)
-        faces, err_m = simplify_bark(tree.trunk, br, keep_branch, options.error_px * px)
+            h, kept, scale, cell_m, faces, err_m, keep_branch, candidates = _targeted_level(
+                tree, options, k, height, switch[-1], ratio, leaf_ratio,
+                candidates if has_leaves else None,
+                (centre, area, rank, origin, orient) if has_leaves else None,
+                represented if has_leaves else None)
+            switch.append(h)
+            if has_leaves:
+                # the area each kept card now stands for (the next grid need not nest)
+                represented = np.where(kept, area * scale ** 2, 0.0)
+        px = height / h                                    # metres per pixel at the switch
         tsrc, tfaces = _compact(faces)
         t = tree.trunk
         trunk = Mesh(positions=t.positions[tsrc], normals=t.normals[tsrc], uvs=t.uvs[tsrc],
@@ -261,7 +385,8 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
                          faces=lfaces, name=leaves.name, material=leaves.material)
             lscale = scale[ids]
         sway_px = sway * h / height
-        errors = {"bark_px": err_m / px, "bark_m": err_m, "leaf_cell_px": float(options.cell_px),
+        errors = {"bark_px": err_m / px, "bark_m": err_m, "leaf_cell_px": cell_m / px,
+                  "leaf_cell_m": cell_m,
                   "twig_px": float(options.twig_px), "sway_px": sway_px,
                   "branches": int(keep_branch.sum()), "leaves": int(len(ids)),
                   "seconds": time.perf_counter() - t_level}

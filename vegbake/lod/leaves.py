@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["leaf_areas", "leaf_priority", "thin_leaves", "orientation_bins"]
+__all__ = ["leaf_areas", "leaf_priority", "thin_leaves", "thin_leaves_to", "orientation_bins"]
 
 
 def leaf_areas(positions: np.ndarray, faces: np.ndarray, leaf_of_vertex: np.ndarray,
@@ -83,7 +83,8 @@ def leaf_priority(twig_width_px: np.ndarray, rng: np.random.Generator) -> np.nda
 
 
 def thin_leaves(centre: np.ndarray, area: np.ndarray, rank: np.ndarray, candidates: np.ndarray,
-                drawable: np.ndarray, cell: float, origin: np.ndarray, orientation=None):
+                drawable: np.ndarray, cell: float, origin: np.ndarray, orientation=None,
+                represented=None):
     """Pick one card per grid cell and the scale that keeps the cell's leaf area.
 
     Parameters
@@ -105,6 +106,10 @@ def thin_leaves(centre: np.ndarray, area: np.ndarray, rank: np.ndarray, candidat
         Grid origin (the same for every level, so cells of side 2c hold whole cells of c).
     orientation : (L,) int, optional
         :func:`orientation_bins`: a cluster holds cards of one orientation class only.
+    represented : (L,) float, optional
+        Leaf area each card stands for now (a candidate's scaled area, 0 for the others);
+        a cell's area is the sum of these, so grids that do not nest lose no area.
+        Default: ``area`` (LOD-0 area of every leaf in the cell).
 
     Returns
     -------
@@ -122,7 +127,8 @@ def thin_leaves(centre: np.ndarray, area: np.ndarray, rank: np.ndarray, candidat
     _, cell_of = np.unique(ijk, axis=0, return_inverse=True)
     cell_of = cell_of.reshape(-1)
     n_cells = int(cell_of.max()) + 1
-    cell_area = np.bincount(cell_of, weights=area, minlength=n_cells)
+    cell_area = np.bincount(cell_of, weights=area if represented is None else represented,
+                            minlength=n_cells)
     # winner of each cell: candidate with (drawable first, then rank) smallest
     key = np.where(candidates, rank + np.where(drawable, 0, n), 3 * n)
     order = np.lexsort((key, cell_of))
@@ -136,3 +142,43 @@ def thin_leaves(centre: np.ndarray, area: np.ndarray, rank: np.ndarray, candidat
     safe = np.maximum(area[winners], 1e-30)
     scale[winners] = np.sqrt(np.maximum(cell_area[cell_of[winners]], area[winners]) / safe)
     return kept, scale
+
+
+def thin_leaves_to(centre: np.ndarray, area: np.ndarray, rank: np.ndarray,
+                   candidates: np.ndarray, drawable: np.ndarray, target: int,
+                   origin: np.ndarray, orientation=None, represented=None, *,
+                   steps: int = 24):
+    """:func:`thin_leaves` with the smallest cell that keeps at most ``target`` cards.
+
+    The cell side is bisected in log space between a thousandth of a card and the crown's
+    size; fewer kept cards never need a smaller cell, so the search is monotone up to the
+    grid's quantisation.
+
+    Returns
+    -------
+    kept : (L,) bool
+    scale : (L,) float64
+    cell : float
+        The chosen cell side, metres (0 when every candidate fits the target).
+    """
+    n_cand = int(np.count_nonzero(candidates))
+    if n_cand <= target or len(area) == 0:
+        scale = np.ones(len(area))
+        if represented is not None:
+            ok = candidates & (area > 0)
+            scale[ok] = np.sqrt(np.maximum(represented[ok], 0) / area[ok])
+        return candidates.copy(), scale, 0.0
+    c = np.asarray(centre, np.float64)
+    span = float(np.ptp(c[candidates], axis=0).max()) if n_cand > 1 else 1.0
+    lo, hi = 1e-3 * float(np.sqrt(np.median(area))), 2.0 * max(span, 1e-9)
+    best = thin_leaves(c, area, rank, candidates, drawable, hi, origin, orientation,
+                       represented) + (hi,)
+    for _ in range(steps):
+        mid = float(np.sqrt(lo * hi))
+        kept, scale = thin_leaves(c, area, rank, candidates, drawable, mid, origin, orientation,
+                                  represented)
+        if np.count_nonzero(kept) <= target:
+            hi, best = mid, (kept, scale, mid)
+        else:
+            lo = mid
+    return best

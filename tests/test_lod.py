@@ -351,7 +351,21 @@ def test_lods_and_budget_on_eztree(eztree_built, tmp_path):
         p = tmp_path / f"{name}.glb"
         p.write_bytes(write_glb_bytes(out))
         paths.append(p)
-    assert len(paths) >= 16
+        # the targeted chain: about half the triangles per level, switch from the metric
+        rt = lod_stage(tree, LodOptions(levels=3, screen_height=300.0, error_px=0.5,
+                                        cell_px=1.0, ratio=0.5), ctx)
+        tris = [lv.triangles for lv in rt.lods]
+        assert tris[0] > tris[1] > tris[2], (name, tris)
+        if rt.leaves is not None and rt.leaves.n_faces:
+            n = len(rt.wind.leaf_branch)
+            assert [len(lv.leaf_ids) <= round(0.5 ** k * n)
+                    for k, lv in enumerate(rt.lods)] == [True] * 3, name
+        assert all(a >= b for a, b in zip([lv.switch_height for lv in rt.lods],
+                                          [lv.switch_height for lv in rt.lods][1:]))
+        p = tmp_path / f"{name}_ratio.glb"
+        p.write_bytes(write_glb_bytes(rt))
+        paths.append(p)
+    assert len(paths) >= 32
     for report in validate(*paths[::3]):
         assert report["issues"]["numErrors"] == 0 and not problems(report), problems(report)
 

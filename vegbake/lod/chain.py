@@ -199,6 +199,20 @@ def max_sway(tree: Tree, source: np.ndarray | None = None, times: int = 24) -> f
 
 
 
+def _drop_twigs(br, wd, thin, kept, twig_leaves):
+    """(kept branches, kept cards) once the ``thin`` twigs go.
+
+    ``twig_leaves="drop"``: a thin twig goes with its leaves unless it (or a child) carries
+    a kept card; ``"keep"``: thin twigs go and their leaves stay.  ``kept`` None: no leaves.
+    """
+    if kept is None or twig_leaves == "keep":
+        return surviving_branches(br, thin), None if kept is None else kept.copy()
+    carriers = np.zeros(br.n_branches, bool)
+    carriers[wd.leaf_branch[kept]] = True
+    keep_branch = surviving_branches(br, thin & ~_ancestors(np.asarray(br.parent), carriers))
+    return keep_branch, kept & keep_branch[wd.leaf_branch]
+
+
 def _targeted_level(tree, options, k, height, h_prev, ratio, leaf_ratio, candidates, leaf_data,
                     represented=None):
     """Level ``k`` of a targeted chain: its geometry from ``ratio ** k``, its switch height
@@ -234,18 +248,7 @@ def _targeted_level(tree, options, k, height, h_prev, ratio, leaf_ratio, candida
 
     def at(h, kept0=kept if has_leaves else None):
         thin = twig_widths_px(br, height, h) < options.twig_px
-        kept_h = None
-        if has_leaves and options.twig_leaves == "keep":
-            keep_branch = surviving_branches(br, thin)
-            kept_h = kept0.copy()
-        elif has_leaves:
-            carriers = np.zeros(br.n_branches, bool)
-            carriers[wd.leaf_branch[kept0]] = True
-            keep_branch = surviving_branches(br, thin & ~_ancestors(np.asarray(br.parent),
-                                                                    carriers))
-            kept_h = kept0 & keep_branch[wd.leaf_branch]
-        else:
-            keep_branch = surviving_branches(br, thin)
+        keep_branch, kept_h = _drop_twigs(br, wd, thin, kept0, options.twig_leaves)
         f, e = faces, err_m
         if not keep_branch.all():
             f, e2 = simplify_bark(tree.trunk, br, keep_branch, err_m)
@@ -290,16 +293,7 @@ def _halved_level(tree, options, k, height, candidates, leaf_data):
         drawable = ~thin[wd.leaf_branch]
         kept, scale = thin_leaves(centre, area, rank, candidates, drawable, cell_m, origin,
                                   orient)
-        if options.twig_leaves == "keep":
-            keep_branch = surviving_branches(br, thin)
-        else:
-            carriers = np.zeros(br.n_branches, bool)
-            carriers[wd.leaf_branch[kept]] = True
-            keep_branch = surviving_branches(br, thin & ~_ancestors(np.asarray(br.parent),
-                                                                    carriers))
-            kept &= keep_branch[wd.leaf_branch]
-    else:
-        keep_branch = surviving_branches(br, thin)
+    keep_branch, kept = _drop_twigs(br, wd, thin, kept, options.twig_leaves)
     faces, err_m = simplify_bark(tree.trunk, br, keep_branch, options.error_px * px)
     return h, kept, scale, cell_m, faces, err_m, keep_branch
 

@@ -18,6 +18,8 @@ from scipy.spatial import cKDTree
 
 __all__ = ["Capsules", "segment_distance"]
 
+_BLOCK = 4096  # points per block in Capsules.candidates
+
 
 def segment_distance(p, a, b):
     """Distance of points to segments and the segment parameter.
@@ -140,7 +142,15 @@ class Capsules:
         kk = min(k, tree.n)
         _, nb = tree.query(points, k=kk)
         seg = sample_seg[nb.reshape(len(points), -1)]
-        dist, t = segment_distance(points[:, None, :], self.a[seg], self.b[seg])
+        dist = np.zeros(seg.shape)
+        t = np.zeros(seg.shape)
+        # In blocks of points: the (block, k, 3) temporaries stay small enough for the allocator
+        # to reuse, where whole-array temporaries of ~40 MB each are fresh pages every time
+        # (measured on the paper preset's leaves: 1.4 s first call unblocked, 0.24 s blocked;
+        # the results are identical).
+        for i in range(0, len(seg), _BLOCK):
+            sl = slice(i, i + _BLOCK)
+            dist[sl], t[sl] = segment_distance(points[sl, None, :], self.a[seg[sl]], self.b[seg[sl]])
         radius = self.ra[seg] + (self.rb[seg] - self.ra[seg]) * t
         return seg, dist, t, radius
 

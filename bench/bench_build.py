@@ -137,7 +137,8 @@ def main(argv=None):
         "glb_bytes_compact": best["bytes_compact"],
         "full_build": {"seconds": full["total"], "stage_seconds": full["times"],
                        "glb_bytes": full["bytes"], "glb_bytes_compact": full["bytes_compact"], "max_rss_bytes": full["max_rss_bytes"],
-                       "ao_rays_per_second": full["counts"].get("ao_rays_per_second")},
+                       "ao_rays_per_second": full["counts"].get("ao_rays_per_second"),
+                       "ao_rays_per_point": full["counts"].get("ao_rays_per_point")},
         "scaling": {"series": series, "seconds_per_million_triangles": slope * 1e6,
                     "intercept_seconds": icpt, "r2_linear": r2, "loglog_exponent": loglog},
         "paper_preprocessing_seconds": 600,
@@ -173,7 +174,9 @@ def markdown(result: dict) -> str:
     fb = result.get("full_build")
     if fb:
         st = fb["stage_seconds"]
-        md += ["", f"With the default bakes (`vegbake build tree.obj`, AO 128 rays, 512 px leaf set): "
+        rays = fb.get("ao_rays_per_point")
+        rays = f"AO {rays} rays per point (the pilot's choice)" if rays else "default AO"
+        md += ["", f"With the default bakes (`vegbake build tree.obj`, {rays}, 512 px leaf set): "
                    f"**{fb['seconds']:.1f} s** — AO {st.get('ao', 0):.1f} s "
                    f"({fb['ao_rays_per_second'] / 1e6:.2f} M Embree queries/s), leaf set + HL2 "
                    f"{st.get('leaf', 0):.1f} s, the rest {fb['seconds'] - st.get('ao', 0) - st.get('leaf', 0):.1f} s; "

@@ -30,8 +30,8 @@ def ao_markdown(a) -> list[str]:
            f"`bench/bench_ao.py` (`bench/ao.json`), one run; load average {m['load_average'][0]:.1f} at the "
            f"start, {m.get('load_average_end', [float('nan')])[0]:.1f} at the end on {m['cpus']} CPUs. Errors: RMS "
            f"over RGB and {a['paper']['tree']['reference_points']} random slots per tree against a "
-           f"{a['reference_rays']}-ray Fibonacci-lattice reference. Wall times are those of a shared, "
-           "oversubscribed machine; the CPU-time ratios (all threads of the process) are the steadier "
+           f"{a['reference_rays']}-ray Fibonacci-lattice reference. Where the machine is shared "
+           "(load above its CPUs), the CPU-time ratios (all threads of the process) are the steadier "
            "measure there. Chart: [accuracy.md](accuracy.md)."
            + (f" Some trees were rerun (`bench_ao.py --trees`, load {m['load_average_rerun'][0]:.1f} at its start)."
               if "load_average_rerun" in m else ""), "",

@@ -108,12 +108,13 @@ class SlowFirstTree(distributed.WorkerPlugin):
     def __init__(self, marker, where):
         self.marker, self.where = str(marker), where
 
-    def _stop_here(self):
+    def _stop_here(self, tree):
+        """Stop the first tree that gets here; the marker holds "pid tree-stem"."""
         try:
             fd = os.open(self.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         except FileExistsError:
             return
-        os.write(fd, str(os.getpid()).encode())
+        os.write(fd, f"{os.getpid()} {tree}".encode())
         os.close(fd)
         time.sleep(120)
 
@@ -127,9 +128,9 @@ class SlowFirstTree(distributed.WorkerPlugin):
         if self.where == "compute":
             real = build.build_tree
 
-            def build_tree(*args, **kwargs):
-                tree = real(*args, **kwargs)
-                plugin._stop_here()
+            def build_tree(path, *args, **kwargs):
+                tree = real(path, *args, **kwargs)
+                plugin._stop_here(Path(path).stem)
                 return tree
 
             build.build_tree = build_tree
@@ -138,7 +139,7 @@ class SlowFirstTree(distributed.WorkerPlugin):
 
             def replace(src, dst):
                 if str(dst).endswith(".glb"):
-                    plugin._stop_here()
+                    plugin._stop_here(Path(dst).stem)
                 return os.replace(src, dst)
 
             shim.replace = replace
@@ -169,13 +170,15 @@ def test_killed_worker_leaves_no_partial_file_and_its_tree_is_retried(forest, tm
         while not (marker.exists() and marker.read_text()):
             assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
             time.sleep(0.02)
-        victim = int(marker.read_text())
+        victim, stopped = marker.read_text().split()
+        victim = int(victim)
         victim_addr = next(a for a, p in pids.items() if p == victim)
-        # mid-tree: no output yet; stopped in the write, only the writer's temporary file
-        assert not any(p.suffix == ".glb" for p in outdir.iterdir())
+        # mid-tree: the stopped tree has no output yet (the other worker may already have
+        # finished one of the others); stopped in the write, only the writer's temporary file
+        assert not (outdir / f"{stopped}.glb").exists()
         if where == "write":
             (tmp,) = [p for p in outdir.iterdir() if p.name.endswith(".tmp")]
-            assert tmp.name.startswith(".t") and tmp.stat().st_size > 1000
+            assert tmp.name.startswith(f".{stopped}.glb") and tmp.stat().st_size > 1000
         os.kill(victim, signal.SIGKILL)
         out, err = proc.communicate(timeout=180)
         assert proc.returncode == 0, err

@@ -116,26 +116,46 @@ def test_signal_at_every_stage_leaves_nothing(tree_obj, tmp_path):
             assert left == [], (stage, signame, left)
 
 
+def _glb_complete(path: Path) -> bool:
+    data = path.read_bytes()
+    return data[:4] == b"glTF" and int.from_bytes(data[8:12], "little") == len(data)
+
+
 def test_sigterm_from_outside_at_random_times(tree_obj, tmp_path):
-    """The parent sends SIGTERM at wall-clock delays; whatever the stage, no partial file."""
+    """The parent sends SIGTERM at wall-clock delays; whatever the stage, no partial file.
+
+    The delays are fractions of this machine's own time for the same build (measured first),
+    so they land inside the stages on a fast or a loaded machine alike.
+    """
+    args = ["--leaf-size", "64", "--ao-rays", "16", "-q"]
+
+    def start(out):
+        return subprocess.Popen([sys.executable, "-m", "vegbake", "build", str(tree_obj), "-o",
+                                 str(out), *args], env=_env(), stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+
+    t0 = time.monotonic()
+    p = start(tmp_path / "full.glb")
+    p.communicate(timeout=240)
+    assert p.returncode == 0
+    full = time.monotonic() - t0
     results = []
-    for delay in (1.0, 2.0):
-        d = tmp_path / f"t{delay}"
+    for frac in (0.35, 0.65):
+        d = tmp_path / f"t{frac}"
         d.mkdir()
-        p = subprocess.Popen([sys.executable, "-m", "vegbake", "build", str(tree_obj), "-o",
-                              str(d / "o.glb"), "--leaf-size", "64", "--ao-rays", "16", "-q"],
-                             env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(delay)
+        p = start(d / "o.glb")
+        time.sleep(frac * full)
         p.send_signal(signal.SIGTERM)
         so, se = p.communicate(timeout=240)
         left = _leftovers(d, ())
         if p.returncode == 0:  # finished before the signal
-            assert left == ["o.glb"]
+            assert left == ["o.glb"] and _glb_complete(d / "o.glb")
         elif p.returncode == -signal.SIGTERM:  # still importing: Python's default, nothing written
             assert left == []
         else:
             assert p.returncode == 128 + signal.SIGTERM, se
             assert "Traceback" not in se
-            assert left == [], left
+            # nothing, or (signal held through the final rename) the whole output
+            assert left == [] or (left == ["o.glb"] and _glb_complete(d / "o.glb")), left
         results.append(p.returncode)
-    assert any(r == 128 + signal.SIGTERM for r in results), results
+    assert any(r == 128 + signal.SIGTERM for r in results), (full, results)

@@ -59,7 +59,8 @@ def build_options(f):
         click.option("--lod-ratio", type=float, default=None,
                      help="Level k keeps about RATIO**k of LOD 0's bark triangles and leaf "
                           "cards, and its switch height follows from the error limits "
-                          "(--lod-error, --lod-cell) instead of halving (docs/lod.md)."),
+                          "(--lod-error, --lod-cell) instead of halving (docs/lod.md). "
+                          "[default: none, the halving chain]"),
         click.option("--lod-twig", type=float, default=0.5, show_default=True,
                      help="Twigs narrower than this at a level's switch height are dropped, "
                           "pixels."),

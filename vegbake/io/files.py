@@ -29,16 +29,32 @@ _HELD = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM"
 
 @contextlib.contextmanager
 def _signals_held():
-    """Hold back SIGINT/SIGTERM/SIGHUP (delivered on exit) where the platform allows it."""
-    can = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
-    if not can:
+    """Hold back SIGINT/SIGTERM/SIGHUP: recorded while the block runs, raised again after it.
+
+    A process-directed signal may be taken by any thread that does not block it (the AO
+    casters, the progress timer), and Python runs its handler in the main thread at the next
+    bytecode, so masking the main thread alone does not hold it (measured: the rename case of
+    tests/test_signals.py lost the output in 3 of 4 runs that way). Swapping the Python-level
+    handlers for a recorder holds the signal whichever thread takes it.
+    """
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+    pending: list = []
+    old = {}
+    for sig in _HELD:
+        handler = signal.getsignal(sig)
+        if handler is None:  # installed outside Python: leave it alone
+            continue
+        old[sig] = handler
+        signal.signal(sig, lambda signum, frame: pending.append(signum))
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        for sig in dict.fromkeys(pending):
+            signal.raise_signal(sig)
 
 
 def _temp_for(path: Path, data: bytes) -> str:

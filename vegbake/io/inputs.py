@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import struct
 from pathlib import Path
@@ -71,8 +72,14 @@ def _obj_side_files(path: Path, data: bytes) -> list[Path]:
     return _existing(mtls + textures)
 
 
-def gltf_json(path) -> dict:
+def gltf_json(path, *, max_bytes: int | None = None) -> dict:
     """The JSON of a .gltf, or the JSON chunk of a .glb (the binary chunk is not read).
+
+    Parameters
+    ----------
+    max_bytes : int, optional
+        Refuse (ValueError) a JSON larger than this without reading it: for looking at a
+        file that may be anything, such as an existing output path.
 
     Raises
     ------
@@ -89,10 +96,14 @@ def gltf_json(path) -> dict:
             length, kind = struct.unpack_from("<I4s", head, 12)
             if kind != b"JSON":
                 raise ValueError("first GLB chunk is not JSON")
+            if max_bytes is not None and length > max_bytes:
+                raise ValueError("GLB JSON chunk too large")
             data = fh.read(length)
             if len(data) != length:
                 raise ValueError("truncated GLB JSON chunk")
         else:
+            if max_bytes is not None and os.fstat(fh.fileno()).st_size > max_bytes:
+                raise ValueError("too large for a glTF JSON")
             data = head + fh.read()
     try:
         doc = json.loads(data)

@@ -15,13 +15,13 @@ replaces its previous output without ``--force``.
 
 from __future__ import annotations
 
-import json
 import os
 import stat
 import struct
 from pathlib import Path
 
 from ..errors import OptionsError
+from .inputs import gltf_json
 
 __all__ = ["output_format", "check_outputs", "written_by_vegbake", "OUTPUT_SUFFIXES"]
 
@@ -54,37 +54,23 @@ def output_format(output: Path | None, fmt: str | None, stage: str = "build") ->
     return by_ext
 
 
-def _generator(path: Path) -> str | None:
-    """``asset.generator`` of a glb/gltf file, or None if it is not one."""
+def _vegbake_doc(path: Path) -> dict | None:
+    """The glTF JSON of ``path`` if vegbake wrote it (``asset.generator``), else None."""
     try:
-        with open(path, "rb") as fh:
-            head = fh.read(20)
-            if head[:4] == b"glTF" and len(head) == 20:
-                length, kind = struct.unpack_from("<II", head, 12)
-                if kind != 0x4E4F534A or length > _MAX_JSON:
-                    return None
-                doc = json.loads(fh.read(length))
-            else:
-                if os.fstat(fh.fileno()).st_size > _MAX_JSON:
-                    return None
-                doc = json.loads(head + fh.read())
+        doc = gltf_json(path, max_bytes=_MAX_JSON)
     except (OSError, ValueError, UnicodeDecodeError, struct.error):
         return None
-    if not isinstance(doc, dict) or not isinstance(doc.get("asset"), dict):
-        return None
-    gen = doc["asset"].get("generator")
-    return gen if isinstance(gen, str) else None
+    asset = doc.get("asset")
+    gen = asset.get("generator") if isinstance(asset, dict) else None
+    return doc if isinstance(gen, str) and gen.startswith("vegbake") else None
 
 
 def _bin_of_vegbake_gltf(path: Path) -> bool:
     gltf = path.with_suffix(".gltf")
-    if not gltf.is_file() or not str(_generator(gltf) or "").startswith("vegbake"):
-        return False
-    try:
-        doc = json.loads(gltf.read_bytes())
-        return any(isinstance(b, dict) and b.get("uri") == path.name for b in doc.get("buffers", []))
-    except (OSError, ValueError):
-        return False
+    doc = _vegbake_doc(gltf) if gltf.is_file() else None
+    buffers = doc.get("buffers", []) if doc else []
+    return isinstance(buffers, list) and any(isinstance(b, dict) and b.get("uri") == path.name
+                                             for b in buffers)
 
 
 def _depfile_of(path: Path, output: Path | None) -> bool:
@@ -103,7 +89,7 @@ def written_by_vegbake(path, output=None) -> bool:
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix in (".glb", ".gltf"):
-        return str(_generator(path) or "").startswith("vegbake")
+        return _vegbake_doc(path) is not None
     if suffix == ".bin":
         return _bin_of_vegbake_gltf(path)
     if suffix == ".d":

@@ -167,3 +167,31 @@ def test_arborescence_is_the_minimum_on_random_graphs():
             if ok:
                 best = min(best, cost[list(pick)].sum())
         assert cost[out].sum() == pytest.approx(best)
+
+
+@pytest.mark.parametrize("kept", [1, 2])
+def test_rings_collapsed_by_the_weld_still_make_a_ring_skeleton(kept):
+    """ez-tree's thinnest twigs: inner rings thinner than the weld tolerance weld into one or
+    two vertices, and their centres zigzag.  The skeleton still runs through every ring
+    centre (the generator's own centre line), not a smoothed binned polyline."""
+    rings, sides = 11, 3
+    pos, nrm, uv, faces = tube([0, 0, 0], [0, 1, 0], 1.0, 0.02, 0.02, sides=sides, rings=rings)
+    p = pos.reshape(rings, sides + 1, 3).copy()
+    centre = p[:, :sides].mean(axis=1)
+    zig = 0.04 * np.where(np.arange(rings) % 2, 1.0, -1.0)
+    centre[:, 0] += zig
+    p += zig[:, None, None] * np.array([1.0, 0, 0])
+    # rings 3..8 collapse: all (or all but one) of their vertices on one point
+    for i in range(3, rings - 2):
+        p[i, :] = centre[i]
+        if kept == 2:
+            p[i, [0, sides]] = centre[i] + [0, 0, 0.01]          # with its seam twin
+    tree = Tree(source="zigzag", trunk=Mesh(p.reshape(-1, 3), nrm, uv, faces))
+    b = run(tree)[0].branches
+    assert b.n_branches == 1
+    cen = np.where(np.arange(rings)[:, None] < 3, p[:, :sides].mean(axis=1), centre)
+    if kept == 2:
+        cen[3:rings - 2] = 0.5 * (centre[3:rings - 2] + p[3:rings - 2, 0])
+    truth = np.linalg.norm(np.diff(cen, axis=0), axis=1).sum()
+    assert b.length[0] == pytest.approx(truth, rel=1e-6)
+    assert b.length[0] > 1.05                  # the zigzag is longer than the chord

@@ -363,18 +363,18 @@ def test_eztree_leaves_rigid_and_bound_holds(eztree_built):
 def test_eztree_branches_keep_their_length(eztree_built):
     """Issue #10 on the ez-tree corpus at strength 3, with the amplitudes the wind stage wrote
     (limited by each level's curvature): every branch of vegbake's own hierarchy within 1 % of
-    its skeleton length, and the generator's logical branches (continuation chains, over its
-    own ring centres) within 1 % but for the short zigzag twigs of bush_3 (docs/wind.md:
-    at most 2 % and 3 chains in the corpus).  Without the limit ash_medium stretched by 18 %."""
-    over, worst = [], 0.0
+    its skeleton length, and every logical branch of the generator (continuation chain, over
+    its own ring centres) within 1 %, the zigzag twigs of bush_3 included (their rings, thinner
+    than the weld tolerance, collapse; the skeleton still runs through them).  Without the
+    limit ash_medium stretched by 18 %."""
+    worst = []
     for name, (_, tree, truth, ctx) in eztree_built.items():
         own, _ = metrics.skeleton_stretch(tree, strength=3.0, times=TIMES)
         assert own.max() <= 0.01, (name, own.max())
         ch = metrics.true_chain_stretch(tree, truth, strength=3.0, times=TIMES)
-        worst = max(worst, float(ch.max()))
-        over += [(name, float(c)) for c in ch[ch > 0.01]]
+        worst.append((float(ch.max()), name))
         assert len(ctx.counts["amplitude_scale"]) == tree.wind.levels
-    assert worst <= 0.02 and len(over) <= 3, over
+    assert max(worst)[0] <= 0.01, max(worst)
     _, tree, truth, _ = eztree_built["ash_medium_s1"]
     full = WindParams()                                   # the unlimited default amplitudes
     assert metrics.true_chain_stretch(tree, truth, times=TIMES, params=full).max() > 0.05

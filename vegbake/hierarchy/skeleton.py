@@ -117,9 +117,9 @@ def ring_polylines(positions_w, comp_w, graph, faces_w, n_comp):
 
     A generator's branch is a tube of rings: seen from an open end (a loop of boundary
     edges), the hop distance along mesh edges numbers the rings exactly.  A component is
-    used as a tube when it has one or two boundary loops, every ring but the last has at
-    least three vertices, and a second loop lies entirely on the last ring.  Its polyline is
-    the ring centres and its radius per point the median distance of a ring's vertices from
+    used as a tube when it has one or two boundary loops, no ring is empty, and a second loop
+    lies entirely on the last ring (a ring of fewer vertices than the others was collapsed by
+    the weld: ez-tree's thinnest twigs).  Its polyline is the ring centres and its radius per point the median distance of a ring's vertices from
     its centre (exact for generator tubes, however coarse or bent).
 
     Returns
@@ -175,8 +175,10 @@ def ring_polylines(positions_w, comp_w, graph, faces_w, n_comp):
     grp = comp_w[vt] * k + level[vt]
     n_per = np.bincount(grp, minlength=n_comp * k).reshape(n_comp, k)
     valid = np.arange(k)[None, :] < nring[:, None]
-    inner = valid & (np.arange(k)[None, :] < (nring - 1)[:, None])
-    tube &= ~((n_per < 3) & inner).any(axis=1) & ~((n_per < 1) & valid).any(axis=1)
+    # a ring of one or two welded vertices is a cross-section (partly) collapsed below the
+    # weld tolerance (ez-tree's thinnest twigs, whose centre lines zigzag): its welded
+    # vertices are its centre to within that tolerance
+    tube &= ~((n_per < 1) & valid).any(axis=1)
     if not tube.any():
         return None
     vt = np.nonzero(tube[comp_w])[0]

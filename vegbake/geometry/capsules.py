@@ -138,21 +138,36 @@ class Capsules:
             Radius of the capsule at ``t``.
         """
         points = np.asarray(points, np.float64)
+        out = None
+        for sl, block in self._blocks(points, k, spacing):
+            if out is None:
+                out = [np.empty((len(points),) + b.shape[1:], b.dtype) for b in block]
+            for o, b in zip(out, block):
+                o[sl] = b
+        return tuple(out)
+
+    def _blocks(self, points, k, spacing):
+        """:meth:`candidates` in blocks of :data:`_BLOCK` points: ``(slice, (seg, dist, t, radius))``.
+
+        Every temporary, the k-d tree's answer included, is (block, k) sized: small enough for
+        the allocator to reuse, where whole-array temporaries of ~10-40 MB each are fresh pages
+        every time, which cost more than the arithmetic on this kind of machine (measured on the
+        paper preset's 74k leaf edges: the distances 1.4 s first call unblocked, 0.24 s blocked;
+        the k-d query and radius blocked as well, the leaf binding 0.55 s -> 0.30 s).  Each
+        point's answer does not depend on the others, so the results are identical.
+        """
         tree, sample_seg = self._index(spacing)
         kk = min(k, tree.n)
-        _, nb = tree.query(points, k=kk)
-        seg = sample_seg[nb.reshape(len(points), -1)]
-        dist = np.zeros(seg.shape)
-        t = np.zeros(seg.shape)
-        # In blocks of points: the (block, k, 3) temporaries stay small enough for the allocator
-        # to reuse, where whole-array temporaries of ~40 MB each are fresh pages every time
-        # (measured on the paper preset's leaves: 1.4 s first call unblocked, 0.24 s blocked;
-        # the results are identical).
-        for i in range(0, len(seg), _BLOCK):
-            sl = slice(i, i + _BLOCK)
-            dist[sl], t[sl] = segment_distance(points[sl, None, :], self.a[seg[sl]], self.b[seg[sl]])
-        radius = self.ra[seg] + (self.rb[seg] - self.ra[seg]) * t
-        return seg, dist, t, radius
+        n = len(points)
+        for i in range(0, max(n, 1), _BLOCK):
+            sl = slice(i, min(i + _BLOCK, n))
+            p = points[sl]
+            _, nb = tree.query(p, k=kk)
+            seg = sample_seg[nb.reshape(len(p), kk)]
+            dist, t = segment_distance(p[:, None, :], self.a[seg], self.b[seg])
+            ra = self.ra[seg]
+            radius = ra + (self.rb[seg] - ra) * t
+            yield sl, (seg, dist, t, radius)
 
     def nearest_surface(self, points, k=16, spacing=None, *, signed=False):
         """The nearest capsule surface of each point.
@@ -176,15 +191,21 @@ class Capsules:
         radius : (n,) float64
             Radius of that branch there.
         """
-        seg, dist, t, radius = self.candidates(points, k, spacing)
-        clear = dist - radius if signed else np.abs(dist - radius)
-        if signed:
-            score = np.where(clear < 0, dist / np.maximum(radius, 1e-30) - 1.0, clear)
-        else:
-            score = clear
-        j = np.argmin(score, axis=1)  # first minimum: stable
-        rows = np.arange(len(seg))
-        s = seg[rows, j]
-        tt = t[rows, j]
-        return (clear[rows, j], self.owner[s], self.sa[s] + tt * (self.sb[s] - self.sa[s]),
-                radius[rows, j])
+        points = np.asarray(points, np.float64)
+        n = len(points)
+        clear_out, branch, s_out, r_out = np.empty(n), np.empty(n, np.int64), np.empty(n), np.empty(n)
+        for sl, (seg, dist, t, radius) in self._blocks(points, k, spacing):
+            clear = dist - radius if signed else np.abs(dist - radius)
+            if signed:
+                score = np.where(clear < 0, dist / np.maximum(radius, 1e-30) - 1.0, clear)
+            else:
+                score = clear
+            j = np.argmin(score, axis=1)  # first minimum: stable
+            rows = np.arange(len(seg))
+            s = seg[rows, j]
+            tt = t[rows, j]
+            clear_out[sl] = clear[rows, j]
+            branch[sl] = self.owner[s]
+            s_out[sl] = self.sa[s] + tt * (self.sb[s] - self.sa[s])
+            r_out[sl] = radius[rows, j]
+        return clear_out, branch, s_out, r_out

@@ -12,6 +12,10 @@ Method (vectorised over all branches at once):
 3. The final polyline runs from the extrapolated end at the smallest parameter to the
    one at the largest; curvature is followed, so the weights run along the branch and
    not along the straight line from its base.
+
+A component that is a tube of rings (``ring_polylines``: generator output) takes its ring
+centres instead; when every component is one (ez-tree, vegbake's own presets), steps 2 and 3
+are skipped, since their polylines would all be replaced.
 """
 
 from __future__ import annotations
@@ -228,7 +232,7 @@ def _point_radii(s, dist, comp, cum, count):
     return np.take_along_axis(out, pad, axis=1)
 
 
-def project_on_polylines(points, comp, poly, count, *, extend=True, chunk=200_000):
+def project_on_polylines(points, comp, poly, count, *, extend=True, chunk=8192):
     """Project points on their component's polyline.
 
     Parameters
@@ -331,6 +335,57 @@ def skeletonize(positions_w, comp_w, graph, faces_w, n_comp) -> Skeletons:
     width = np.maximum(2 * r_mean, 2 * edge_mean)
     kc = np.clip(np.round(lgeo / width), 2, MAX_BINS).astype(np.int64)
     kmax = int(kc.max()) if n_comp else 2
+    # tubes made of rings (generator output): the ring centres are the skeleton; the other
+    # components take the binned polylines of steps 2 and 3
+    ring = ring_polylines(positions_w, comp_w, graph, faces_w, n_comp)
+    rows = np.arange(n_comp)
+    if ring is not None and ring[0].all():
+        # every component is a tube (generator output): the binned polylines of steps 2-3 would
+        # all be replaced below, so only their shapes are kept (width kmax + 2, as step 3 gives)
+        full = np.zeros((n_comp, kmax + 2, 3))
+        point_radius = np.zeros((n_comp, kmax + 2))
+        fcount = np.full(n_comp, 2, np.int64)
+        s = dist = np.zeros(w)
+    else:
+        full, fcount, s, dist, cum, length, point_radius = _binned_polylines(
+            positions_w, comp_w, da, lgeo, kc, n_comp, kmax)
+    if ring is not None:
+        tube, rpoints, rcount, rradius, level = ring
+        k = max(full.shape[1], rpoints.shape[1])
+        full = _pad(full, fcount, k)
+        point_radius = _pad(point_radius, fcount, k)
+        rpoints = _pad(rpoints, rcount, k)
+        rradius = _pad(rradius, rcount, k)
+        full = np.where(tube[:, None, None], rpoints, full)
+        point_radius = np.where(tube[:, None], rradius, point_radius)
+        fcount = np.where(tube, rcount, fcount)
+        seglen = np.linalg.norm(np.diff(full, axis=1), axis=-1)
+        cum = np.concatenate([np.zeros((n_comp, 1)), np.cumsum(seglen, axis=1)], axis=1)
+        length = cum[rows, fcount - 1]
+        # a tube's vertex sits on its ring: arc length of the ring centre, distance from it
+        # (the other components keep their projection on the binned polyline)
+        tv = tube[comp_w]
+        s = np.where(tv, cum[comp_w, np.minimum(level, k - 1)], s)
+        dist = np.where(tv, np.linalg.norm(positions_w - full[comp_w, np.minimum(level, k - 1)],
+                                           axis=1), dist)
+    r0 = point_radius[rows, 0]
+    r1 = point_radius[rows, fcount - 1]
+    return Skeletons(points=full, count=fcount, cum=cum, length=length, s=s, dist=dist,
+                     radius0=r0, radius1=r1, area=area, point_radius=point_radius)
+
+
+def _binned_polylines(positions_w, comp_w, da, lgeo, kc, n_comp, kmax):
+    """Steps 2 and 3 of :func:`skeletonize`: polylines of geodesic bins, refined and extended.
+
+    Returns
+    -------
+    full : (c, kmax + 2, 3) float64
+    fcount : (c,) int64
+    s, dist : (w,) float64
+    cum : (c, kmax + 2) float64
+    length : (c,) float64
+    point_radius : (c, kmax + 2) float64
+    """
     # 2. first polyline from geodesic bins
     bins = np.minimum((da / lgeo[comp_w] * kc[comp_w]).astype(np.int64), kc[comp_w] - 1)
     poly, count = _centroid_polylines(positions_w, comp_w, bins, kc, n_comp, kmax)
@@ -369,28 +424,4 @@ def skeletonize(positions_w, comp_w, graph, faces_w, n_comp) -> Skeletons:
     s, dist, cum = project_on_polylines(positions_w, comp_w, full, fcount, extend=False)
     length = cum[rows, fcount - 1]
     point_radius = _point_radii(s, dist, comp_w, cum, fcount)
-    # 4. tubes made of rings (generator output): the ring centres are the skeleton
-    ring = ring_polylines(positions_w, comp_w, graph, faces_w, n_comp)
-    if ring is not None:
-        tube, rpoints, rcount, rradius, level = ring
-        k = max(full.shape[1], rpoints.shape[1])
-        full = _pad(full, fcount, k)
-        point_radius = _pad(point_radius, fcount, k)
-        rpoints = _pad(rpoints, rcount, k)
-        rradius = _pad(rradius, rcount, k)
-        full = np.where(tube[:, None, None], rpoints, full)
-        point_radius = np.where(tube[:, None], rradius, point_radius)
-        fcount = np.where(tube, rcount, fcount)
-        seglen = np.linalg.norm(np.diff(full, axis=1), axis=-1)
-        cum = np.concatenate([np.zeros((n_comp, 1)), np.cumsum(seglen, axis=1)], axis=1)
-        length = cum[rows, fcount - 1]
-        # a tube's vertex sits on its ring: arc length of the ring centre, distance from it
-        # (the other components keep their projection on the binned polyline)
-        tv = tube[comp_w]
-        s = np.where(tv, cum[comp_w, np.minimum(level, k - 1)], s)
-        dist = np.where(tv, np.linalg.norm(positions_w - full[comp_w, np.minimum(level, k - 1)],
-                                           axis=1), dist)
-    r0 = point_radius[rows, 0]
-    r1 = point_radius[rows, fcount - 1]
-    return Skeletons(points=full, count=fcount, cum=cum, length=length, s=s, dist=dist,
-                     radius0=r0, radius1=r1, area=area, point_radius=point_radius)
+    return full, fcount, s, dist, cum, length, point_radius

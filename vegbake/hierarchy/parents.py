@@ -100,12 +100,24 @@ def _candidate_edges(sk: Skeletons, size: float, opts: HierarchyOptions):
     q = np.broadcast_to(np.arange(len(ends))[:, None], seg.shape)
     ok = owner != qcomp[:, None]
     q, owner, clear, depth, dist = q[ok], owner[ok], clear[ok], depth[ok], dist[ok]
-    # best contact per (query end, candidate branch): smallest depth
-    o = np.lexsort((clear, depth, owner, q))
-    first = np.r_[True, (q[o][1:] != q[o][:-1]) | (owner[o][1:] != owner[o][:-1])][:len(o)]
+    # best contact per (query end, candidate branch): smallest depth, then smallest clearance,
+    # then the first candidate (what a lexsort on (q, owner, depth, clear) puts first; grouped
+    # by one stable sort and reductions, 5x faster)
+    if not len(q):
+        return q, q, owner, depth, clear, dist, caps
+    key = q * n + owner
+    g = np.argsort(key, kind="stable")
+    key = key[g]
+    new_group = np.r_[True, key[1:] != key[:-1]]
+    start = np.flatnonzero(new_group)
+    gid = np.cumsum(new_group) - 1
+    dg, cg = depth[g], clear[g]
+    least = dg == np.minimum.reduceat(dg, start)[gid]
+    cmin = np.minimum.reduceat(np.where(least, cg, np.inf), start)
+    pick = np.where(least & (cg == cmin[gid]), np.arange(len(g)), len(g))
+    o = g[np.minimum.reduceat(pick, start)]
     # the nearest axis point per pair may be elsewhere (a cone's tip: tiny radius, huge depth)
-    near = np.minimum.reduceat(dist[o], np.nonzero(first)[0]) if len(o) else dist[o]
-    o = o[first]
+    near = np.minimum.reduceat(dist[g], start)
     return qcomp[q[o]], qend[q[o]], owner[o], depth[o], clear[o], near, caps
 
 

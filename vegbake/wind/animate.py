@@ -30,7 +30,7 @@ from .params import WindParams, wrap_time
 
 __all__ = ["decode_noise", "sample_noise", "quat_rotate", "decode_packed", "branch_displacement",
            "animate_bark", "animate_leaves", "rotate_by_vector", "rotate_delta", "leaf_delta", "bend_series",
-           "leaf_rotation", "rod_bend", "displacement_bound", "clocks", "BEND_TERMS", "BEND_LIMIT", "SQRT2", "SQRT3"]
+           "leaf_rotation", "rod_bend", "rod_terms", "rod_displacement", "displacement_bound", "clocks", "BEND_TERMS", "BEND_LIMIT", "SQRT2", "SQRT3"]
 
 X = np.array([1.0, 0.0, 0.0])
 Y = np.array([0.0, 1.0, 0.0])
@@ -299,12 +299,28 @@ def rod_bend(w, length: float, bend: float, mag, axis, toward) -> np.ndarray:
     -------
     (n, 3) float64
     """
+    return rod_displacement(*rod_terms(w, length, bend, mag), axis, toward)
+
+
+def rod_terms(w, length: float, bend: float, mag):
+    """The direction-free part of :func:`rod_bend`: arc length and ``G(u) - 1`` per point.
+
+    Returns
+    -------
+    s, gx, gy : (n,) float64
+        For :func:`rod_displacement` (which applies them to a bend axis and sway direction).
+    """
     w = np.asarray(w, np.float64)
     length = max(float(length), 1e-9)
     beta = BEND_LIMIT * np.tanh(bend * np.asarray(mag, np.float64) / length / BEND_LIMIT)
     s = w * length
     u = np.where(w > 0, beta * np.power(np.maximum(w, 1e-30), bend - 1.0), 0.0)
     gx, gy = bend_series(u, bend - 1.0)
+    return s, gx, gy
+
+
+def rod_displacement(s, gx, gy, axis, toward):
+    """``s ((G - 1).x axis + (G - 1).y toward)``: :func:`rod_bend` from :func:`rod_terms`."""
     return s[:, None] * (gx[:, None] * axis + gy[:, None] * toward)
 
 

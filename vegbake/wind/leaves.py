@@ -64,7 +64,11 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, lea
     edges = np.concatenate([leaf_faces[:, [0, 1]], leaf_faces[:, [1, 2]], leaf_faces[:, [2, 0]]])
     mid = 0.5 * (leaf_pos[edges[:, 0]] + leaf_pos[edges[:, 1]])
     caps = Capsules.from_branches(br)
-    d, _, _, _ = caps.nearest_surface(mid)
+    # an edge shared by two triangles (a quad's diagonal) has one midpoint: query it once
+    pair = np.sort(edges, axis=1)
+    _, once, again = np.unique(pair[:, 0] * len(leaf_pos) + pair[:, 1], return_index=True,
+                               return_inverse=True)
+    d = caps.nearest_surface(mid[once])[0][again.reshape(-1)]
     owner = leaf[edges[:, 0]]
     bmin = np.full((n_leaf, 3), np.inf)
     bmax = np.full((n_leaf, 3), -np.inf)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..tree import MAX_LEVELS
-from .animate import SQRT2, X, Y, decode_packed, quat_rotate, rod_bend
+from .animate import SQRT2, X, Y, decode_packed, quat_rotate, rod_displacement, rod_terms
 
 __all__ = ["limit_amplitudes", "level_stretch", "centre_lines", "DESIGN_STRENGTH", "STRETCH_TARGET"]
 
@@ -68,11 +68,13 @@ def level_stretch(points, w, rows, packed, length, bend, mags):
     l0 = np.maximum(_polyline_lengths(points), 1e-12)
     flat_w = np.asarray(w, np.float64).reshape(-1)
     worst = np.zeros(b)
+    ax = np.repeat(axis, k, axis=0)
+    # the bend's profile depends on the magnitude, not on the direction: once per magnitude
+    terms = [rod_terms(flat_w, length, bend, np.full(len(flat_w), m)) for m in mags]
     for th in np.arange(_DIRECTIONS) * (2 * np.pi / _DIRECTIONS):
         toward = np.repeat(np.cos(th) * right + np.sin(th) * up, k, axis=0)
-        ax = np.repeat(axis, k, axis=0)
-        for m in mags:
-            d = rod_bend(flat_w, length, bend, np.full(len(flat_w), m), ax, toward)
+        for s, gx, gy in terms:
+            d = rod_displacement(s, gx, gy, ax, toward)
             lt = _polyline_lengths(points + d.reshape(b, k, 3))
             worst = np.maximum(worst, np.abs(lt / l0 - 1.0))
     return worst

@@ -115,11 +115,10 @@ def _tangents(pos, nrm, uv, faces):
     r = np.where(np.abs(det) > 1e-20, 1.0 / np.where(det == 0, 1, det), 0.0)
     sdir = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * r[:, None]
     tdir = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * r[:, None]
-    tan = np.zeros_like(pos)
-    bit = np.zeros_like(pos)
-    for k in range(3):
-        np.add.at(tan, faces[:, k], sdir)
-        np.add.at(bit, faces[:, k], tdir)
+    # sums over each vertex's faces, in the order np.add.at over corners 0, 1, 2 takes them
+    corner = faces.T.reshape(-1)
+    tan = np.stack([np.bincount(corner, np.tile(sdir[:, i], 3), len(pos)) for i in range(3)], 1)
+    bit = np.stack([np.bincount(corner, np.tile(tdir[:, i], 3), len(pos)) for i in range(3)], 1)
     tan -= nrm * np.einsum("ij,ij->i", nrm, tan)[:, None]
     ln = np.linalg.norm(tan, axis=1)
     # fallback for vertices without UV variation: any vector perpendicular to the normal

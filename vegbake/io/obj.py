@@ -41,17 +41,13 @@ def read_obj(path: Path) -> Source:
     if b"\t" in data or b"\f" in data or b"\v" in data:
         data = data.replace(b"\t", b" ").replace(b"\f", b" ").replace(b"\v", b" ")
     if b"#" in data:
-        data = re.sub(rb"#[^\n]*", b"", data)
-    if data.startswith(b" ") or b"\n " in data:
-        data = re.sub(rb"(?m)^ +", b"", data)
+        data = _strip_comments(data)
     if not data.endswith(b"\n"):
         data += b"\n"
-    buf = np.frombuffer(data, np.uint8)
-
-    ends = np.flatnonzero(buf == _NL)
-    starts = np.empty_like(ends)
-    starts[0] = 0
-    starts[1:] = ends[:-1] + 1
+    buf, starts, ends = _lines(data)
+    if (buf[starts] == _SP).any():  # indented lines (a byte search for b"\n " is slower)
+        data = re.sub(rb"(?m)^ +", b"", data)
+        buf, starts, ends = _lines(data)
     kind = _classify(buf, starts, ends)
 
     idx = {k: np.flatnonzero(kind == k) for k in (_K_V, _K_VT, _K_VN, _K_F)}
@@ -79,6 +75,30 @@ def read_obj(path: Path) -> Source:
     src = Source(positions, uvs, normals, parts, objects)
     src.counts.update(triangulated=n_poly, short_faces=n_short)
     return src
+
+
+def _strip_comments(data: bytes) -> bytes:
+    """``data`` without its ``#`` comments (each up to, not including, its newline)."""
+    parts, pos = [], 0
+    for _ in range(1024):  # a header of a few comment lines: cut them out directly
+        i = data.find(b"#", pos)
+        if i < 0:
+            return b"".join(parts + [data[pos:]])
+        parts.append(data[pos:i])
+        pos = data.find(b"\n", i)
+        if pos < 0:
+            return b"".join(parts)
+    return b"".join(parts) + re.sub(rb"#[^\n]*", b"", data[pos:])
+
+
+def _lines(data: bytes):
+    """The bytes of ``data`` (newline-terminated) as uint8, and each line's start and end."""
+    buf = np.frombuffer(data, np.uint8)
+    ends = np.flatnonzero(buf == _NL)
+    starts = np.empty_like(ends)
+    starts[0] = 0
+    starts[1:] = ends[:-1] + 1
+    return buf, starts, ends
 
 
 def _classify(buf: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ next to a point near its surface.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -36,10 +37,14 @@ def segment_distance(p, a, b):
         In [0, 1], 0 at ``a``.
     """
     d = b - a
-    l2 = np.maximum(np.einsum("...j,...j->...", d, d), 1e-30)
+    return _distance(p, a, d, np.maximum(np.einsum("...j,...j->...", d, d), 1e-30))
+
+
+def _distance(p, a, d, l2):
+    """:func:`segment_distance` from the segments' start, direction ``b - a`` and ``|d|^2``."""
     t = np.clip(np.einsum("...j,...j->...", p - a, d) / l2, 0.0, 1.0)
-    foot = a + t[..., None] * d
-    return np.sqrt(np.einsum("...j,...j->...", p - foot, p - foot)), t
+    r = p - (a + t[..., None] * d)
+    return np.sqrt(np.einsum("...j,...j->...", r, r)), t
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,10 +106,29 @@ class Capsules:
             radius = br.radius[:, None] + (br.radius_tip - br.radius)[:, None] * u
         return cls.from_polylines(br.skeleton, br.skeleton_s, None, radius)
 
+    @cached_property
+    def _d(self):
+        return self.b - self.a
+
+    @cached_property
+    def _l2(self):
+        return np.maximum(np.einsum("...j,...j->...", self._d, self._d), 1e-30)
+
+    @cached_property
+    def _dr(self):
+        return self.rb - self.ra
+
     def __len__(self):
         return int(len(self.a))
 
+    @cached_property
+    def _default_index(self):  # built once: the leaf binding asks twice
+        return self._build_index(None)
+
     def _index(self, spacing):
+        return self._default_index if spacing is None else self._build_index(spacing)
+
+    def _build_index(self, spacing):
         seglen = np.linalg.norm(self.b - self.a, axis=1)
         if spacing is None:
             spacing = float(np.median(seglen)) if len(seglen) else 1.0
@@ -164,9 +188,8 @@ class Capsules:
             p = points[sl]
             _, nb = tree.query(p, k=kk)
             seg = sample_seg[nb.reshape(len(p), kk)]
-            dist, t = segment_distance(p[:, None, :], self.a[seg], self.b[seg])
-            ra = self.ra[seg]
-            radius = ra + (self.rb[seg] - ra) * t
+            dist, t = _distance(p[:, None, :], self.a[seg], self._d[seg], self._l2[seg])
+            radius = self.ra[seg] + self._dr[seg] * t
             yield sl, (seg, dist, t, radius)
 
     def nearest_surface(self, points, k=16, spacing=None, *, signed=False):

@@ -142,14 +142,22 @@ def test_define_overrides_a_constant(tmp_path):
 
 def test_webgl_chunk_in_the_repo_is_current():
     """js/three/ uses wind.glsl converted to GLSL ES 3.00; a change to wind.glsl must be
-    regenerated into it (the browser test then holds it to the oracle)."""
+    regenerated into it (the browser test then holds it to the oracle).  The ES module is the
+    repository's one copy; the plain chunk is the same text, written only on demand."""
     from consumers import ROOT
 
     files = {f.name: f.text for f in export_shaders("glsl", "webgl")}
-    for name in ("vegbake-wind.glsl.js", "wind.webgl.glsl"):
-        committed = (ROOT / "js/three" / name).read_text()
-        assert committed == files[name], \
-            f"js/three/{name} is stale: run `vegbake shaders js/three --target webgl`"
+    committed = (ROOT / "js/three/vegbake-wind.glsl.js").read_text()
+    assert committed == files["vegbake-wind.glsl.js"], \
+        "js/three/vegbake-wind.glsl.js is stale: run `vegbake shaders js/three --target webgl`"
+    # the module's default export is the plain chunk, to the letter
+    body = committed.split("export default `\n", 1)[1].rsplit("`;\n", 1)[0]
+    assert body.replace("\\`", "`").replace("\\${", "${").replace("\\\\", "\\") == \
+        files["wind.webgl.glsl"]
+    tracked = subprocess.run(["git", "ls-files", "js/three"], cwd=ROOT, capture_output=True,
+                             text=True).stdout.split()
+    if tracked:  # a git checkout: the plain chunk is not committed a second time
+        assert "js/three/wind.webgl.glsl" not in tracked
 
 
 @requires_glslang()

@@ -16,7 +16,9 @@ in two targets:
   vertex shaders (``wind.webgl.glsl`` and the same text as an ES module,
   ``vegbake-wind.glsl.js``): the uniform block becomes ``vb_*`` uniforms, the branch-table
   storage buffer a ``sampler2D`` of the RGBA32F 2D layout read with ``texelFetch``.
-  ``js/three/vegbake-wind.glsl.js`` is this output (tests check it is current).
+  ``js/three/vegbake-wind.glsl.js`` is this output, the repository's one copy of the chunk
+  (tests check it is current; the plain ``.glsl`` the same command writes beside it is
+  git-ignored there).
 
 WGSL is WebGPU's only target.  docs/shaders.md says how to drop the files into an engine.
 """

@@ -20,7 +20,7 @@ def run(*args):
 
 @pytest.fixture(scope="module")
 def built(eztree_built, tmp_path_factory):
-    """Bush 3 (evergreen, has ambiguous parents and an orphan) exported without bakes."""
+    """Bush 3 (evergreen, has ambiguous parents) exported without bakes."""
     e, tree, truth, ctx = eztree_built["bush_3_s1"]
     out = tmp_path_factory.mktemp("check") / "bush3.glb"
     export_tree(tree, out, "glb", Context(verbosity=0))
@@ -97,7 +97,19 @@ def test_uncertainty_is_counted_listed_and_exported(built, eztree_corpus, tmp_pa
     r = run("build", e.obj, "-o", tmp_path / "b.glb", "--no-ao", "--no-hl2", "--json", "-q")
     rep = json.loads(r.stdout)
     assert len(rep["uncertain"]["ambiguous_parents"]) == rep["counts"]["ambiguous_parents"]
-    assert rep["uncertain"]["orphans"][0]["parent"] >= 0
+    assert rep["counts"]["orphans"] == len(rep["uncertain"]["orphans"])
+    # an orphan (since the ring skeletons follow bush_3's collapsed twigs, none is left in the
+    # corpus): a twig that touches no branch, listed with the branch it was hung from
+    from synthetic import merge, tube
+    from test_properties import write_obj
+
+    pos, _, _, fac = merge([tube([0, 0, 0], [0, 1, 0], 3.0, 0.15, 0.08, sides=10, rings=7),
+                            tube([0.5, 2.0, 0], [1, 0.3, 0], 0.5, 0.03, 0.01, sides=6, rings=4)])
+    write_obj(tmp_path / "orphan.obj", [("trunk", pos, fac)])
+    r = run("build", tmp_path / "orphan.obj", "-o", tmp_path / "o.glb", "--no-ao", "--no-hl2",
+            "--json", "-q")
+    orphan = json.loads(r.stdout)
+    assert orphan["counts"]["orphans"] == 1 and orphan["uncertain"]["orphans"][0]["parent"] == 0
     r = run("build", e.obj, "-o", tmp_path / "c.glb", "--no-ao", "--no-hl2", "-v")
     assert r.stderr.count("hierarchy: ambiguous parent: branch") == \
         rep["counts"]["ambiguous_parents"]

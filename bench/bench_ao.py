@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    python bench/bench_ao.py [--quick] [--peers-only] [--repeats N]
+    python bench/bench_ao.py [--quick] [--peers-only | --cycles-only] [--repeats N]
 
 Trees: ``paper`` (the example preset; translucent leaves, both sides baked) and
 ``large`` (the paper preset with 1.5x the main branches, ~150k triangles, opaque
@@ -13,11 +13,14 @@ at the same points, normals, distance and leaf model.
 
 Peers, in the same run: a plain 2-thread embreex Fibonacci-lattice loop
 (``bench/peers.py``) and, if ``blender`` is installed, Blender Cycles' AO bake to a
-POINT colour attribute (on ``large``, whose leaves are opaque as Cycles sees them;
-it bakes trunk vertices and leaf fronts, so its RMS is over those slots).
+POINT colour attribute beside vegbake's AO stage at several ray counts
+(:func:`cycles_peer`: ez-tree's Oak Medium, opaque leaves, each leaf vertex with its
+card's normal; Cycles bakes trunk vertices and leaf fronts, so its RMS is over those
+slots).
 
 Writes ``bench/ao.json`` (or ``bench/peers.json`` with ``--peers-only``) and
-``docs/ao_accuracy.png``.
+``docs/ao_accuracy.png``; the Cycles comparison ``bench/cycles.json`` and
+``docs/ao_cycles.png``.
 """
 
 from __future__ import annotations
@@ -75,12 +78,13 @@ def make_tree(name: str):
     main branches, opaque leaves; ``oak_medium``: ez-tree's Oak Medium, opaque leaves;
     ``PRESET:opaque``: an example preset with opaque leaves.
     """
-    if name == "oak_medium":
+    if name in ("oak_medium", "oak_medium:cards"):
         got = eztree("Oak Medium")
         if got is None:
             raise RuntimeError("ez-tree needs node and npm ci (package.json)")
         tree, _ = got
-        return tree.trunk, tree.leaves, 0.0
+        # ":cards": each leaf vertex's normal is its card's own (the peer comparison, see cycles_peer)
+        return tree.trunk, peers.card_normals(tree.leaves) if name.endswith(":cards") else tree.leaves, 0.0
     if name == "large":
         paper = examples.PRESETS["paper"]
         lv0 = dataclasses.replace(paper.levels[0], per_parent=(54, 54))
@@ -252,10 +256,6 @@ def chart(results, path: Path):
         r = results[name]
         series = [("ours_sweep", "rms", "vegbake (lattice, roulette, threads)", "o-"),
                   ("plain_sweep", "rms", f"plain embreex lattice loop, {PLAIN_THREADS} threads", "s--")]
-        if r.get("blender"):
-            series += [("blender", "rms_trunk_and_fronts", "Blender Cycles AO bake, trunk + leaf fronts", "^:"),
-                       ("blender", "rms_open", "Blender, slots not enclosed in wood", "v:"),
-                       ("ours_sweep", "rms_open", "vegbake, slots not enclosed in wood", "o:")]
         for key, err, label, style in series:
             rows = sorted(r.get(key, []), key=lambda x: x["seconds"])
             if not rows:
@@ -288,6 +288,201 @@ def chart(results, path: Path):
     plt.close(fig)
 
 
+#: Blender Cycles comparison (cycles_peer): Cycles samples, vegbake rays and plain-loop rays per point.
+CYCLES_SAMPLES = (4, 8, 16, 32, 64, 128, 256)
+CYCLES_VEGBAKE_RAYS = (2, 4, 8, 16, 32, 64, 128, 256)
+CYCLES_PLAIN_RAYS = (8, 16, 32, 64, 128)
+CYCLES_TARGETS = (0.02, 0.01)
+
+
+def _bend_split(b: Bench, values, bend):
+    """RMS of ``values`` over trunk slots, leaf fronts within 45 deg of their card, and the rest."""
+    n_t = b.trunk.n_vertices
+    front = b.front_only
+    leaf = front & (b.sub >= n_t)
+    in_plane = np.zeros(len(b.sub), bool)
+    in_plane[leaf] = bend[b.sub[leaf] - n_t] >= 45.0
+    return {"trunk": b.rms(values, front & (b.sub < n_t)), "leaves_flat": b.rms(values, leaf & ~in_plane),
+            "leaves_normal_in_card_plane": b.rms(values, in_plane), "leaf_fronts_in_card_plane": int(in_plane.sum()),
+            "leaf_fronts": int(leaf.sum())}
+
+
+def cycles_peer(name: str = "oak_medium:cards", quick: bool = False) -> dict:
+    """Blender Cycles' AO bake beside vegbake's AO stage on the same points, normals and distance.
+
+    The tree is ez-tree's Oak Medium with each leaf vertex's normal set to its card's own
+    (:func:`peers.card_normals`): as generated, a leaf is two crossed quads sharing one
+    normal, which lies in the second quad's plane, and there the AO depends on how a
+    renderer treats rays that leave below the card (Cycles passes its own triangle,
+    vegbake's reference is blocked by it) -- the 7.6-8.3 % floor of the first harness.
+    That floor is measured here too (``as_generated``).  Errors: RMS over the trunk
+    vertices and leaf fronts (what Cycles bakes) of the reference subset; vegbake's
+    times include the leaf backs (a second Cycles bake, ``cycles_leaf_backs``).  Both
+    sweeps run twice, interleaved; each setting keeps its fastest run.
+    Speed-ups at equal RMS interpolate vegbake's error-vs-time curve log-log.
+    """
+    samples = (4, 16, 64) if quick else CYCLES_SAMPLES
+    rays = (2, 8, 32, 128) if quick else CYCLES_VEGBAKE_RAYS
+    b = Bench(name, n_ref=300 if quick else 2000)
+    mask = b.front_only
+    out = {"tree": b.stats(), "name": name, "threads": PLAIN_THREADS, "slots_compared": int(mask.sum()),
+           "load_average": os.getloadavg(), "reference_rays": REFERENCE_RAYS}
+    log(f"--- cycles peer on {name}: {out['tree']}")
+
+    n_front = b.trunk.n_vertices + b.leaves.n_vertices
+
+    def sweep():
+        rows = []
+        for n in rays:
+            x = b.ours(rays=n)
+            rows.append({"rays": n, "seconds": x["seconds"], "cpu_seconds": x["cpu_seconds"],
+                         "rms": x["rms_trunk_and_fronts"], "rms_open": x["rms_open"], "rms_all_slots": x["rms"]})
+        return rows
+
+    def cycles_sweep():
+        rows = []
+        for s in samples:
+            res = peers.blender_bake(b.trunk, b.leaves, s, b.max_distance, threads=PLAIN_THREADS)
+            vals = np.zeros((len(b.origins), 3))
+            vals[:n_front] = res["values"]
+            rows.append({"samples": s, "seconds": res["bake_seconds"], "cpu_seconds": res["bake_cpu_seconds"],
+                         "process_seconds": res["wall_seconds"], "rms": b.rms(vals, mask),
+                         "rms_open": b.rms(vals, b.open_fronts), "version": res["version"]})
+            log(f"cycles {s} samples: bake {res['bake_seconds']:.2f} s (cpu {res['bake_cpu_seconds']:.2f} s, "
+                f"process {res['wall_seconds']:.1f} s) RMS {100 * rows[-1]['rms']:.2f} %")
+        return rows
+
+    # interleaved repeats; each setting keeps its fastest run (the same rule for both)
+    runs = [(sweep(), cycles_sweep()) for _ in range(1 if quick else 2)]
+
+    def best(rows_per_run):
+        keys = ("seconds", "cpu_seconds", "process_seconds")
+        return [dict(rows[0], **{k: min(r[k] for r in rows) for k in keys if k in rows[0]},
+                     **{f"{k}_runs": [r[k] for r in rows] for k in keys if k in rows[0]})
+                for rows in zip(*rows_per_run)]
+
+    ours, cyc = best([r[0] for r in runs]), best([r[1] for r in runs])
+    for x in ours:
+        log(f"vegbake {x['rays']} rays: {x['seconds']:.2f} s (runs {x['seconds_runs']}) RMS {100 * x['rms']:.2f} %")
+    # metrics: "rms" over every compared slot; "rms_open" less the slots whose reference is 0
+    # (fully enclosed: e.g. twig vertices in pockets of leaf cards, where Cycles sees some sky at a few)
+    out["targets"] = []
+    for metric, tag in (("rms", ""), ("rms_open", "_open")):
+        for row in cyc:
+            for key in ("seconds", "cpu_seconds"):
+                t, how = time_at([{"seconds": x[key], "rms": x[metric]} for x in ours], row[metric])
+                row[f"vegbake_{key}_at_equal_rms{tag}"], row[f"how{tag}"] = t, how
+                row[f"speedup_{key}{tag}"] = row[key] / t if t else None
+            log(f"cycles {row['samples']}: {metric} {100 * row[metric]:.2f} % in {row['seconds']:.2f} s; vegbake "
+                f"{row[f'vegbake_seconds_at_equal_rms{tag}']} s ({row[f'how{tag}']}): {row[f'speedup_seconds{tag}']}x "
+                f"wall, {row[f'speedup_cpu_seconds{tag}']}x CPU")
+        for target in CYCLES_TARGETS:
+            row = {"rms": target, "metric": metric}
+            for key in ("seconds", "cpu_seconds"):
+                tc, hc = time_at([{"seconds": x[key], "rms": x[metric]} for x in cyc], target)
+                tv, hv = time_at([{"seconds": x[key], "rms": x[metric]} for x in ours], target)
+                row.update({f"cycles_{key}": tc, f"vegbake_{key}": tv,
+                            f"speedup_{key}": tc / tv if tc and tv else None, "how_cycles": hc, "how_vegbake": hv})
+            out["targets"].append(row)
+            log(f"{metric} at {100 * target:.0f} %: cycles {row['cycles_seconds']} s ({row['how_cycles']}), vegbake "
+                f"{row['vegbake_seconds']} s ({row['how_vegbake']}): {row['speedup_seconds']}x wall, "
+                f"{row['speedup_cpu_seconds']}x CPU")
+    out["enclosed_slots_compared"] = int((mask & ~b.open_fronts).sum())
+    # Cycles bakes one side; the leaf backs that vegbake's times include take it a second bake
+    s = 64
+    back = peers.blender_bake(b.trunk, dataclasses.replace(b.leaves, normals=-np.asarray(b.leaves.normals)), s,
+                              b.max_distance, threads=PLAIN_THREADS)
+    vals = np.zeros((len(b.origins), 3))
+    vals[n_front:] = back["values"][b.trunk.n_vertices:]
+    fronts = next(x for x in cyc if x["samples"] == s)
+    n_b, n_f = int((b.sub >= n_front).sum()), int(mask.sum())
+    rms_b = b.rms(vals, b.sub >= n_front)
+    both = {"samples": s, "seconds": back["bake_seconds"], "cpu_seconds": back["bake_cpu_seconds"], "rms": rms_b,
+            "slots": n_b, "both_sides_seconds": fronts["seconds"] + back["bake_seconds"],
+            "both_sides_cpu_seconds": fronts["cpu_seconds"] + back["bake_cpu_seconds"],
+            "both_sides_rms": float(np.sqrt((n_f * fronts["rms"] ** 2 + n_b * rms_b ** 2) / (n_f + n_b)))}
+    for key in ("seconds", "cpu_seconds"):  # the same output as vegbake's: every slot
+        t, how = time_at([{"seconds": x[key], "rms": x["rms_all_slots"]} for x in ours], both["both_sides_rms"])
+        both[f"vegbake_{key}_at_equal_rms"], both["how"] = t, how
+        both[f"speedup_{key}"] = both[f"both_sides_{key}"] / t if t else None
+    out["cycles_leaf_backs"] = both
+    log(f"cycles leaf backs, {s} samples: {back['bake_seconds']:.2f} s, RMS {100 * rms_b:.2f} %; both sides "
+        f"{both['both_sides_seconds']:.2f} s {100 * both['both_sides_rms']:.2f} %, vegbake (all slots) "
+        f"{both['vegbake_seconds_at_equal_rms']} s: {both['speedup_seconds']}x wall, {both['speedup_cpu_seconds']}x CPU")
+    out["plain"] = [b.plain(n) for n in CYCLES_PLAIN_RAYS[: 3 if quick else None]]
+    for x in out["plain"]:
+        x["rms_all_slots"], x["rms"] = x["rms"], x["rms_trunk_and_fronts"]
+    out["vegbake"], out["cycles"] = ours, cyc
+    out["vegbake_default"] = {k: v for k, v in b.ours().items() if k in ("rays", "seconds", "cpu_seconds", "rms",
+                                                                         "rms_trunk_and_fronts")}
+    if not quick and name.endswith(":cards"):
+        # the first harness's setting: the tree as generated, normals in the crossed quads' planes
+        g = Bench(name.split(":")[0], n_ref=2000)
+        bend = peers.card_bend(g.leaves)
+        out["as_generated"] = {"leaf_vertices_bent_45_deg_or_more": int((bend >= 45).sum()),
+                               "leaf_vertices": int(len(bend)), "median_bend_deg": float(np.median(bend)), "rows": []}
+        n_front = g.trunk.n_vertices + g.leaves.n_vertices
+        for s in (64, 256):
+            res = peers.blender_bake(g.trunk, g.leaves, s, g.max_distance, threads=PLAIN_THREADS)
+            vals = np.zeros((len(g.origins), 3))
+            vals[:n_front] = res["values"]
+            row = {"samples": s, "seconds": res["bake_seconds"], "cpu_seconds": res["bake_cpu_seconds"],
+                   "rms": g.rms(vals, g.front_only), **_bend_split(g, vals, bend)}
+            out["as_generated"]["rows"].append(row)
+            log(f"as generated, cycles {s}: {100 * row['rms']:.2f} % (trunk {100 * row['trunk']:.2f} %, flat leaves "
+                f"{100 * row['leaves_flat']:.2f} %, normals in the card plane {100 * row['leaves_normal_in_card_plane']:.2f} %)")
+    out["load_average_end"] = os.getloadavg()
+    return out
+
+
+def cycles_chart(c: dict, path: Path):
+    """Error against time: vegbake's AO stage, the plain loop and Blender Cycles on one tree."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    fig, ax = plt.subplots(figsize=(7.0, 5.0))
+    series = [(c["vegbake"], "rays", "vegbake AO stage (lattice, threads)", "o-"),
+              (c["plain"], "rays", f"plain embreex lattice loop, {PLAIN_THREADS} threads", "s--"),
+              (c["cycles"], "samples", f"Blender {c['cycles'][0]['version']} Cycles AO bake, {c['threads']} threads", "^-")]
+    if c["cycles"][0].get("rms_open") is not None:
+        series.append(([dict(x, rms=x["rms_open"]) for x in c["cycles"]], "samples",
+                       "Cycles, less the fully enclosed slots (reference 0)", "^:"))
+        series.append(([dict(x, rms=x["rms_open"]) for x in c["vegbake"]], "rays",
+                       "vegbake, less the fully enclosed slots", "o:"))
+    if c.get("as_generated"):
+        series.append((c["as_generated"]["rows"], "samples", "Cycles on the tree as generated (normals in the card "
+                       "plane): the old plateau", "v:"))
+    for rows, label_key, label, style in series:
+        rows = sorted(rows, key=lambda x: x["seconds"])
+        line, = ax.plot([x["seconds"] for x in rows], [100 * x["rms"] for x in rows], style, ms=4, label=label)
+        for x in rows:
+            ax.annotate(str(x[label_key]), (x["seconds"], 100 * x["rms"]), textcoords="offset points",
+                        xytext=(4, 3), fontsize=7, color=line.get_color())
+    for t in CYCLES_TARGETS:
+        ax.axhline(100 * t, color="grey", lw=0.8, ls=":")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.set_yticks([0.5, 1, 2, 3, 5, 10, 20])
+    ax.set_xticks([0.05, 0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50])
+    t = c["tree"]
+    ax.set_title(f"{c['name']}: {t['triangles']:,} triangles, {c['slots_compared']} trunk + leaf-front slots "
+                 f"compared", fontsize=9)
+    ax.set_xlabel("bake time, s (labels: rays or samples per point)")
+    ax.set_ylabel(f"RMS error vs {c['reference_rays']}-ray reference, %")
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def log(msg):
     print(msg, flush=True)
 
@@ -301,8 +496,19 @@ def main(argv=None):
     parser.add_argument("--trees", nargs="+", default=None,
                         help="run only these trees and replace their entries in an existing JSON")
     parser.add_argument("--png", default=str(ROOT / "docs" / "ao_accuracy.png"))
+    parser.add_argument("--no-cycles", action="store_true", help="skip the Blender Cycles comparison")
+    parser.add_argument("--cycles-only", action="store_true", help="only the Blender Cycles comparison")
+    parser.add_argument("--cycles-json", default=None, help="default bench/cycles.json (--quick: in the temp dir)")
+    parser.add_argument("--cycles-png", default=None, help="default docs/ao_cycles.png (--quick: in the temp dir)")
     args = parser.parse_args(argv)
     out_json = Path(args.json or ROOT / "bench" / ("peers.json" if args.peers_only else "ao.json"))
+    import tempfile
+
+    quick_dir = Path(tempfile.gettempdir())
+    args.cycles_json = args.cycles_json or (quick_dir / "vegbake_cycles_quick.json" if args.quick
+                                            else ROOT / "bench" / "cycles.json")
+    args.cycles_png = args.cycles_png or (quick_dir / "vegbake_cycles_quick.png" if args.quick
+                                          else ROOT / "docs" / "ao_cycles.png")
 
     defaults = ao.AOOptions()
     out = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_average": os.getloadavg()},
@@ -322,6 +528,8 @@ def main(argv=None):
         log(out["eztree_note"])
     if args.trees:
         trees = tuple(args.trees)
+    if args.cycles_only:
+        trees = ()
     sweep_ours = (4, 16, 64) if not args.quick else (16, 64)
     sweep_plain = (16, 64) if not args.quick else (16,)
     subset_rays = (32, 64, 128, 256) if not args.quick else (32, 128)
@@ -385,45 +593,24 @@ def main(argv=None):
             for key in ("queries_per_s", "queries_per_cpu_s"):
                 rate = [d[key] / r[f"plain_occlusion_{key}"] for d in r["default"]]
                 r[f"rays_per_s_vs_plain_occlusion_{key}"] = {"median": float(np.median(rate)), "all": rate}
-            extra = (256,) if (blender and name in ("oak_medium", "demo:opaque")) else ()
-            r["ours_sweep"] = [b.ours(rays=n) for n in sweep_ours + extra] + [dict(r["default"][0])]
+            r["ours_sweep"] = [b.ours(rays=n) for n in sweep_ours] + [dict(r["default"][0])]
             for x in r["ours_sweep"]:
                 log(f"{name} ours {x['rays']}: {x['seconds']:.2f} s cpu {x['cpu_seconds']:.2f} s {100 * x['rms']:.2f}%")
         r["plain_sweep"] = [b.plain(n) for n in sweep_plain] + [dict(r["plain_at_target"][0])]
         for x in r["plain_sweep"]:
             log(f"{name} plain {x['rays']}: {x['seconds']:.2f} s cpu {x['cpu_seconds']:.2f} s {100 * x['rms']:.2f}%")
-        if blender and name in ("oak_medium", "demo:opaque"):
-            r["blender"] = []
-            for s in (16, 64, 256):
-                res = peers.blender_bake(b.trunk, b.leaves, s, b.max_distance, threads=PLAIN_THREADS)
-                n_front = b.trunk.n_vertices + b.leaves.n_vertices
-                vals = np.zeros((len(b.origins), 3))
-                vals[:n_front] = res["values"]
-                row = {"estimator": "blender cycles", "samples": s, "seconds": res["bake_seconds"],
-                       "cpu_seconds": res["bake_cpu_seconds"], "wall_seconds": res["wall_seconds"],
-                       "rms_trunk_and_fronts": b.rms(vals, b.front_only), "rms_open": b.rms(vals, b.open_fronts),
-                       "version": res["version"]}
-                out["blender"] = res["version"]
-                if not args.peers_only:
-                    for metric in ("rms_trunk_and_fronts", "rms_open"):
-                        for key in ("seconds", "cpu_seconds"):
-                            ours_rows = [{"seconds": x[key], "rms": x[metric]} for x in r["ours_sweep"]]
-                            t, how = time_at(ours_rows, row[metric])
-                            row[f"vegbake_{key}_at_equal_{metric}"] = t
-                            row[f"how_{metric}"] = how
-                            row[f"speedup_{key}_{metric}"] = row[key] / t if t else None
-                r["blender"].append(row)
-                log(f"{name} blender {s} samples: {row['seconds']:.2f} s cpu {row['cpu_seconds']:.2f} s "
-                    f"(process wall {row['wall_seconds']:.1f} s) {100 * row['rms_trunk_and_fronts']:.2f}% "
-                    f"(open {100 * row['rms_open']:.2f}%) speedup wall/cpu all "
-                    f"{row.get('speedup_seconds_rms_trunk_and_fronts')}/{row.get('speedup_cpu_seconds_rms_trunk_and_fronts')}"
-                    f" open {row.get('speedup_seconds_rms_open')}/{row.get('speedup_cpu_seconds_rms_open')}")
         Path(out_json).write_text(json.dumps(out, indent=1, default=float))
-    out["machine"]["load_average_end"] = os.getloadavg()
-    Path(out_json).write_text(json.dumps(out, indent=1, default=float))
-    if not args.peers_only:
-        chart(out, Path(args.png))
-    log(f"wrote {out_json}")
+    if not args.cycles_only:
+        out["machine"]["load_average_end"] = os.getloadavg()
+        Path(out_json).write_text(json.dumps(out, indent=1, default=float))
+        if not args.peers_only:
+            chart(out, Path(args.png))
+        log(f"wrote {out_json}")
+    if blender and not args.no_cycles and (args.cycles_only or not args.trees):
+        cyc = cycles_peer("small:opaque" if args.quick else "oak_medium:cards", quick=args.quick)
+        Path(args.cycles_json).write_text(json.dumps(cyc, indent=1, default=float))
+        cycles_chart(cyc, Path(args.cycles_png))
+        log(f"wrote {args.cycles_json} and {args.cycles_png}")
 
 
 if __name__ == "__main__":

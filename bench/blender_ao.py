@@ -6,8 +6,14 @@ DIR holds ``positions.f32`` and ``normals.f32`` ((n, 3) float32, raw) and
 ``faces.i32`` ((m, 3) int32, raw): raw files, because Blender's Python may lack
 numpy.  The vertex normals become custom split normals on smooth faces, so Cycles
 bakes about the same normals as vegbake.  Adaptive sampling and denoising are off,
-the AO distance is set on the world.  DIR/out.f32 gets the (n, 4) baked colours,
-DIR/info.json the bake time.
+the AO distance is set on the world.  DIR/out.f32 gets the (n, 4) baked colours
+(linear: FLOAT_COLOR has no colour transform), DIR/info.json the bake time (the bake
+operator alone: scene sync, BVH and sampling).
+
+For the POINT domain Blender bakes each vertex once, at a corner of one of its
+triangles; Cycles samples a cosine-weighted hemisphere about the shading normal and
+skips that triangle on the way out (bench/peers.py says what that means for normals far
+from their faces).
 """
 
 import json

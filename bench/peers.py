@@ -8,6 +8,15 @@
   (``bench/blender_ao.py`` run inside ``blender -b``), adaptive sampling and denoising
   off, the AO distance set on the world.  Cycles has no translucent-leaf AO: leaves are
   opaque to it, and it bakes the side the normals face.
+
+What Cycles 3.4 computes, measured on scenes with a closed form (tests/test_blender_ao.py):
+cosine-weighted AO about the interpolated (here: custom) vertex normal, rays cut at the
+world's AO distance, one value per vertex, linear in a FLOAT_COLOR attribute -- vegbake's
+reference definition.  The one difference: a ray that leaves below the point's own face
+skips its own triangle in Cycles, where vegbake's reference (origin ``bias`` along the
+normal) is blocked by it.  Where normals lean far from their faces (ez-tree's crossed
+leaf quads: the normal lies in the second quad's plane) the two then answer different
+questions; :func:`card_normals` gives each card its own normal for the comparison.
 """
 
 from __future__ import annotations
@@ -25,7 +34,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 
-__all__ = ["plain_lattice_loop", "blender_bake", "blender_available"]
+__all__ = ["plain_lattice_loop", "blender_bake", "blender_available", "card_normals", "card_bend"]
 
 
 def plain_lattice_loop(trunk, leaves, origins, axes, rays: int, max_distance: float, bias: float,
@@ -95,6 +104,66 @@ def plain_lattice_loop(trunk, leaves, origins, axes, rays: int, max_distance: fl
     values = np.concatenate([p[0] for p in parts]) if parts else np.zeros((0, 3))
     return (values.astype(np.float64), time.perf_counter() - t0, int(sum(p[1] for p in parts)),
             time.process_time() - c0)
+
+
+def _face_normals(mesh):
+    p = np.asarray(mesh.positions, np.float64)
+    f = np.asarray(mesh.faces, np.int64).reshape(-1, 3)
+    return np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]]), f  # length: twice the area
+
+
+def card_bend(mesh) -> np.ndarray:
+    """Angle in degrees between each vertex normal and the plane normal of its faces, (n,).
+
+    ez-tree's Oak Medium models a leaf as two crossed quads that share one normal: on the
+    second quad the vertex normal lies in the card's own plane (bend ~90 deg), so half of the
+    hemisphere about it lies behind the card.  Vertices without faces get 0.
+    """
+    ng, f = _face_normals(mesh)
+    acc = np.zeros((len(mesh.positions), 3))
+    for k in range(3):  # sign-free: flip each face to its vertex's side
+        s = np.sign((ng * np.asarray(mesh.normals, np.float64)[f[:, k]]).sum(axis=1, keepdims=True))
+        np.add.at(acc, f[:, k], np.where(s == 0, 1.0, s) * ng)
+    acc /= np.maximum(np.linalg.norm(acc, axis=1, keepdims=True), 1e-30)
+    n = np.asarray(mesh.normals, np.float64)
+    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    return np.degrees(np.arccos(np.clip(np.abs((acc * n).sum(axis=1)), 0.0, 1.0)))
+
+
+def card_normals(mesh):
+    """The mesh with each vertex normal replaced by the area-weighted normal of its faces.
+
+    One side per connected card: the one its original normals point to on average, or
+    the face winding where they lie in the card's plane (|mean cosine| < 0.5).  For flat
+    leaf cards this is the card's own normal: the AO about it has one answer, whatever a
+    renderer does about rays that leave below the card's plane (Cycles passes its own
+    triangle, vegbake's reference is blocked by it), so Cycles and vegbake estimate the
+    same quantity (docs/accuracy.md, "Blender Cycles").
+    """
+    import dataclasses
+
+    import scipy.sparse
+    from scipy.sparse.csgraph import connected_components
+
+    ng, f = _face_normals(mesh)
+    nv = len(mesh.positions)
+    n0 = np.asarray(mesh.normals, np.float64)
+    graph = scipy.sparse.coo_matrix((np.ones(2 * len(f)), (np.r_[f[:, 0], f[:, 0]], np.r_[f[:, 1], f[:, 2]])),
+                                    shape=(nv, nv))
+    k, label = connected_components(graph, directed=False)
+    unit_ng = ng / np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-30)
+    agree = np.zeros(k)
+    count = np.zeros(k)
+    for c in range(3):
+        np.add.at(agree, label[f[:, c]], (unit_ng * n0[f[:, c]]).sum(axis=1))
+        np.add.at(count, label[f[:, c]], 1.0)
+    side = np.where(agree < -0.5 * np.maximum(count, 1), -1.0, 1.0)
+    acc = np.zeros((nv, 3))
+    for c in range(3):
+        np.add.at(acc, f[:, c], ng)
+    length = np.linalg.norm(acc, axis=1, keepdims=True)
+    n = np.where(length > 0, side[label][:, None] * acc / np.maximum(length, 1e-30), n0)
+    return dataclasses.replace(mesh, normals=n)
 
 
 def _facing(mesh):

@@ -53,30 +53,9 @@ def ao_markdown(a) -> list[str]:
             f"| {100 * qw['median']:.0f} %, {100 * qc['median']:.0f} % |")
     out += ["", "Target: the default at <= 2 % RMS in <= 1.5x the plain 2-thread loop's time at 2 %; "
             ">= 70 % of the plain occlusion loop's queries per second.", ""]
-    for name in ("demo:opaque", "oak_medium", "large", "paper"):
-        r = a.get(name)
-        if not r or not r.get("blender"):
-            continue
-        out += [f"### Blender Cycles ({a.get('blender')}) on `{name}`", "",
-                "Cycles AO bake into a POINT colour attribute, 2 threads, adaptive sampling and denoising off, AO "
-                "distance on the world; leaves opaque; it bakes trunk vertices and leaf fronts, so both are "
-                "compared on those slots. *all*: every such slot; *open*: less the slots enclosed in wood (the "
-                "reference is 0 at a child branch's base ring inside its parent; Cycles reports about 0.6 there, a "
-                "bias that keeps its *all* error above ~4 % at any sample count).", "",
-                "| samples | Cycles bake s (CPU s) | RMS all | RMS open | vegbake s (CPU s) at equal RMS all | "
-                "speedup all, wall / CPU | at equal RMS open | speedup open, wall / CPU |", "|---|---|---|---|---|---|---|---|"]
-
-        def f(x):
-            return "-" if x is None else f"{x:.1f}"
-
-        for x in r["blender"]:
-            out.append(f"| {x['samples']} | {x['seconds']:.1f} ({x['cpu_seconds']:.1f}) | {_pct(x['rms_trunk_and_fronts'])} "
-                       f"| {_pct(x['rms_open'])} | {f(x.get('vegbake_seconds_at_equal_rms_trunk_and_fronts'))} "
-                       f"({f(x.get('vegbake_cpu_seconds_at_equal_rms_trunk_and_fronts'))}) "
-                       f"| {f(x.get('speedup_seconds_rms_trunk_and_fronts'))}x / {f(x.get('speedup_cpu_seconds_rms_trunk_and_fronts'))}x "
-                       f"| {f(x.get('vegbake_seconds_at_equal_rms_open'))} ({f(x.get('vegbake_cpu_seconds_at_equal_rms_open'))}) "
-                       f"| {f(x.get('speedup_seconds_rms_open'))}x / {f(x.get('speedup_cpu_seconds_rms_open'))}x |")
-        out.append("")
+    c = load("cycles.json")
+    if c:
+        out += cycles_markdown(c)
     if a.get("blender_note"):
         out += [a["blender_note"], ""]
     tp = a["paper"].get("threads_vs_processes")
@@ -84,6 +63,64 @@ def ao_markdown(a) -> list[str]:
         out += [f"Threads against processes (`paper`, {tp['points']:,} points x {tp['rays']} rays, roulette): "
                 f"1 thread {tp['threads_1_s']:.2f} s, 2 threads {tp['threads_2_s']:.2f} s, 2 spawned processes "
                 f"{tp['processes_2_s']:.2f} s ({tp['processes_2_cast_only_s']:.2f} s of casting in the slower one).", ""]
+    return out
+
+
+def cycles_markdown(c) -> list[str]:
+    """Blender Cycles beside vegbake's AO stage (bench/cycles.json, ``bench_ao.py`` cycles_peer)."""
+    t, v = c["tree"], c["cycles"][0]["version"]
+
+    def f(x, d=2):
+        return "-" if x is None else f"{x:.{d}f}"
+
+    out = [f"### Blender Cycles ({v}) against vegbake on `{c['name']}`", "",
+           f"Cycles' AO bake into a POINT colour attribute ({c['threads']} threads, adaptive sampling and denoising "
+           "off, AO distance on the world) and vegbake's AO stage at fixed ray counts (every core), on the same "
+           f"points, normals, distance and opaque leaves; `:cards`: each leaf vertex's normal is its card's own "
+           "(docs/accuracy.md says why). Error: RMS against the "
+           f"{c['reference_rays']}-ray reference over the {c['slots_compared']} trunk and leaf-front slots of the "
+           "reference subset (Cycles bakes one side); vegbake's times include the leaf backs. Both sweeps ran "
+           f"twice, interleaved, each setting's fastest run kept; load average {c['load_average'][0]:.1f} at the "
+           f"start, {c['load_average_end'][0]:.1f} at the end. vegbake at equal RMS: its error-vs-time curve "
+           "interpolated log-log.", "",
+           f"*open*: less the {c.get('enclosed_slots_compared', '?')} compared slots whose reference is 0 (fully "
+           "enclosed, e.g. a twig vertex between leaf cards; Cycles sees some sky at a few of them).", "",
+           "| Cycles samples | Cycles bake s (CPU s) | Cycles RMS (open) | vegbake s (CPU s) at equal RMS "
+           "| speed-up, wall / CPU | at equal open RMS: vegbake s | speed-up, wall / CPU |",
+           "|---|---|---|---|---|---|---|"]
+    for x in c["cycles"]:
+        out.append(f"| {x['samples']} | {x['seconds']:.2f} ({x['cpu_seconds']:.2f}) | {_pct(x['rms'])} "
+                   f"({_pct(x['rms_open'])}) "
+                   f"| {f(x['vegbake_seconds_at_equal_rms'])} ({f(x['vegbake_cpu_seconds_at_equal_rms'])}) "
+                   f"| **{f(x['speedup_seconds'], 1)}x** / {f(x['speedup_cpu_seconds'], 1)}x "
+                   f"| {f(x['vegbake_seconds_at_equal_rms_open'])} "
+                   f"| **{f(x['speedup_seconds_open'], 1)}x** / {f(x['speedup_cpu_seconds_open'], 1)}x |")
+    out += ["", "| vegbake rays | s (CPU s) | RMS (open) |", "|---|---|---|"]
+    out += [f"| {x['rays']} | {x['seconds']:.2f} ({x['cpu_seconds']:.2f}) | {_pct(x['rms'])} ({_pct(x['rms_open'])}) |"
+            for x in c["vegbake"]]
+    out += ["", "| at RMS | slots | Cycles s (CPU s) | vegbake s (CPU s) | speed-up, wall / CPU |", "|---|---|---|---|---|"]
+    for x in c["targets"]:
+        out.append(f"| {_pct(x['rms'])} | {'open' if x['metric'] == 'rms_open' else 'all'} "
+                   f"| {f(x['cycles_seconds'])} ({f(x['cycles_cpu_seconds'])}) "
+                   f"| {f(x['vegbake_seconds'])} ({f(x['vegbake_cpu_seconds'])}) "
+                   f"| **{f(x['speedup_seconds'], 1)}x** / {f(x['speedup_cpu_seconds'], 1)}x |")
+    b = c.get("cycles_leaf_backs")
+    if b:
+        out += ["", f"The leaf backs take Cycles a second bake: {b['seconds']:.2f} s ({b['cpu_seconds']:.2f} CPU s) at "
+                f"{b['samples']} samples, {_pct(b['rms'])} RMS over {b['slots']} back slots. For vegbake's whole output "
+                f"(both sides, {_pct(b['both_sides_rms'])} RMS over every slot) Cycles takes "
+                f"{b['both_sides_seconds']:.2f} s ({b['both_sides_cpu_seconds']:.2f} CPU s), vegbake "
+                f"{f(b['vegbake_seconds_at_equal_rms'])} s ({f(b['vegbake_cpu_seconds_at_equal_rms'])}): "
+                f"**{f(b['speedup_seconds'], 1)}x** wall, {f(b['speedup_cpu_seconds'], 1)}x CPU."]
+    g = c.get("as_generated")
+    if g:
+        out += ["", f"The tree as generated (the first harness): {g['leaf_vertices_bent_45_deg_or_more']:,} of "
+                f"{g['leaf_vertices']:,} leaf vertices have a normal 45 deg or more from their card "
+                f"(median {g['median_bend_deg']:.0f} deg). Cycles' RMS there:", "",
+                "| samples | all | trunk | leaf fronts, flat | leaf fronts, normal in the card plane |", "|---|---|---|---|---|"]
+        out += [f"| {x['samples']} | {_pct(x['rms'])} | {_pct(x['trunk'])} | {_pct(x['leaves_flat'])} "
+                f"| {_pct(x['leaves_normal_in_card_plane'])} ({x['leaf_fronts_in_card_plane']} slots) |" for x in g["rows"]]
+    out += ["", "Target: vegbake >= 20x faster than Cycles at equal RMS. Chart: docs/ao_cycles.png.", ""]
     return out
 
 

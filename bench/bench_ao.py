@@ -476,7 +476,7 @@ def cycles_chart(c: dict, path: Path):
     ax.set_xlabel("bake time, s (labels: rays or samples per point)")
     ax.set_ylabel(f"RMS error vs {c['reference_rays']}-ray reference, %")
     ax.grid(True, which="both", lw=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

@@ -115,8 +115,8 @@ def cycles_markdown(c) -> list[str]:
     g = c.get("as_generated")
     if g:
         out += ["", f"The tree as generated (the first harness): {g['leaf_vertices_bent_45_deg_or_more']:,} of "
-                f"{g['leaf_vertices']:,} leaf vertices have a normal 45 deg or more from their card "
-                f"(median {g['median_bend_deg']:.0f} deg). Cycles' RMS there:", "",
+                f"{g['leaf_vertices']:,} leaf vertices have a normal 45 deg or more from their card (the second "
+                "quad of each crossed pair, mostly within 10 deg of 90). Cycles' RMS there:", "",
                 "| samples | all | trunk | leaf fronts, flat | leaf fronts, normal in the card plane |", "|---|---|---|---|---|"]
         out += [f"| {x['samples']} | {_pct(x['rms'])} | {_pct(x['trunk'])} | {_pct(x['leaves_flat'])} "
                 f"| {_pct(x['leaves_normal_in_card_plane'])} ({x['leaf_fronts_in_card_plane']} slots) |" for x in g["rows"]]

@@ -239,12 +239,24 @@ def threads_vs_processes(b: Bench, n_points=20000, rays=64):
     return out
 
 
+def _log_axes(ax, yticks, xticks):
+    """Log-log axes with plain-number ticks."""
+    import matplotlib.ticker
+
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.set_yticks(yticks)
+    ax.set_xticks(xticks)
+
+
 def chart(results, path: Path):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import matplotlib.ticker
 
     names = [n for n, r in results.items() if isinstance(r, dict) and r.get("default")]
     cols = min(2, len(names))
@@ -268,13 +280,7 @@ def chart(results, path: Path):
         ax.plot([d["seconds"]], [100 * d["rms"]], "k*", ms=14, ls="none",
                 label=f"default (target_rms, pilot chose {d['rays']} rays)")
         ax.axhline(100 * TARGET, color="grey", lw=0.8, ls=":")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        for axis in (ax.xaxis, ax.yaxis):
-            axis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
-            axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-        ax.set_yticks([0.5, 1, 1.5, 2, 3, 5, 7, 10, 15, 20])
-        ax.set_xticks([0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500])
+        _log_axes(ax, [0.5, 1, 1.5, 2, 3, 5, 7, 10, 15, 20], [0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500])
         t = r["tree"]
         ax.set_title(f"{name}: {t['triangles']:,} triangles, {t['slots']:,} slots, "
                      f"leaves {'opaque' if t['leaf_transmittance'] == 0 else 'translucent'}", fontsize=9)
@@ -441,7 +447,6 @@ def cycles_chart(c: dict, path: Path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import matplotlib.ticker
 
     fig, ax = plt.subplots(figsize=(7.0, 5.0))
     series = [(c["vegbake"], "rays", "vegbake AO stage (lattice, threads)", "o-"),
@@ -463,13 +468,7 @@ def cycles_chart(c: dict, path: Path):
                         xytext=(4, 3), fontsize=7, color=line.get_color())
     for t in CYCLES_TARGETS:
         ax.axhline(100 * t, color="grey", lw=0.8, ls=":")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    for axis in (ax.xaxis, ax.yaxis):
-        axis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
-        axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    ax.set_yticks([0.5, 1, 2, 3, 5, 10, 20])
-    ax.set_xticks([0.05, 0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50])
+    _log_axes(ax, [0.5, 1, 2, 3, 5, 10, 20], [0.05, 0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50])
     t = c["tree"]
     ax.set_title(f"{c['name']}: {t['triangles']:,} triangles, {c['slots_compared']} trunk + leaf-front slots "
                  f"compared", fontsize=9)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from synthetic import merge, simple_tree, tube
-from vegbake.hierarchy.segment import components, weld
+from vegbake.hierarchy.segment import close_pairs, components, weld
 from vegbake.hierarchy.stage import HierarchyOptions, hierarchy
 from vegbake.pipeline import Context
 from vegbake.tree import Mesh, Tree
@@ -62,6 +62,26 @@ def test_weld_and_components_are_stable():
     faces = np.array([[0, 1, 3], [2, 1, 3]])
     n, lab = components(weld(p, 1e-9), faces)
     assert n == 1 and set(lab.tolist()) == {0}
+
+
+@pytest.mark.parametrize("flat", [False, True])
+def test_close_pairs_are_the_k_d_trees(flat):
+    """The weld's x sweep finds exactly the pairs cKDTree.query_pairs finds: duplicates, pairs
+    just inside and just outside the tolerance, and a mesh flat in x (the k-d tree fallback)."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(7)
+    tol = 1e-5
+    base = rng.normal(size=(400, 3))
+    near = base + rng.normal(size=(400, 3)) * tol * rng.choice([0.0, 0.3, 0.57, 0.6, 2.0], (400, 1))
+    pos = np.concatenate([base, near, base[:50]])
+    if flat:
+        pos[:, 0] = 0.25
+    ours = {tuple(p) for p in np.sort(close_pairs(pos, tol), axis=1).tolist()}
+    ref = {tuple(p) for p in np.sort(cKDTree(pos).query_pairs(tol, output_type="ndarray"),
+                                     axis=1).tolist()}
+    assert ours == ref and len(ref) >= 300
+    assert len(close_pairs(pos[:1], tol)) == 0
 
 
 def test_bush_has_several_roots():

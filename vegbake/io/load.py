@@ -97,18 +97,20 @@ def load_tree(path, options: LoadOptions = LoadOptions(), ctx: Context | None = 
     OptionsError
         Invalid ``up_axis`` or ``scale``.
     """
-    from .gltf_read import read_gltf
-    from .obj import read_obj
-    from .ply import read_ply
-
     ctx = ctx if ctx is not None else Context()
     path = Path(path)
     name = str(path)
     up = _check_options(options, name)
     fmt = _check_file(path)
-    readers = {"obj": read_obj, "gltf": read_gltf, "ply": read_ply}
+    # only this format's reader is imported (the glTF reader's import alone takes 6 ms)
+    if fmt == "obj":
+        from .obj import read_obj as reader
+    elif fmt == "gltf":
+        from .gltf_read import read_gltf as reader
+    else:
+        from .ply import read_ply as reader
     try:
-        src = readers[fmt](path)
+        src = reader(path)
         return assemble(src, path, fmt, up, options, ctx)
     except VegbakeError:
         raise

@@ -318,9 +318,10 @@ def test_default_rms_against_4096_ray_reference(small_tree):
     max_distance, bias = ao.ray_lengths(trunk, leaves, opt)
     origins, axes = ao.sample_points(trunk, leaves, bias)
     rng = np.random.default_rng(11)
-    sub = np.sort(rng.choice(len(origins), 160, replace=False))
+    # 800 slots: the RMS over 160 moved by +-10 % with the subset alone
+    sub = np.sort(rng.choice(len(origins), 800, replace=False))
     ref, _, _, _ = ao.accessibility(ao.build_scene(trunk, leaves), origins[sub], axes[sub], rays=4096,
-                                 sampling="stratified", rng=rng, max_distance=max_distance, bias=bias,
+                                 sampling="lattice", rng=rng, max_distance=max_distance, bias=bias,
                                  transmit=ao.leaf_hit_transmittance(ao.DEFAULT_LEAF_TRANSMITTANCE))
     rms = float(np.sqrt(np.mean((baked[sub] - ref) ** 2)))
     assert rms <= 0.02, rms

@@ -24,11 +24,12 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
+from functools import lru_cache
 
 import numpy as np
 
 from ...errors import OptionsError
-from .sampling import cosine_hemisphere, unit_square_samples
+from .sampling import hemisphere_directions
 from .scene import AOScene, hit_distance
 
 __all__ = ["auto_rays", "PILOT_RAYS", "DEFAULT_LEAF_TRANSMITTANCE", "DEFAULT_LEAF_COLOR", "leaf_hit_transmittance", "TRANSMISSION_MODES", "trace", "accessibility", "round_sizes", "CHUNK_RAYS"]
@@ -41,6 +42,11 @@ TRANSMISSION_MODES = ("stochastic", "product")
 #: Rays per chunk of work: small enough for live progress and balanced threads,
 #: large enough that the per-call overhead of numpy and embreex stays small.
 CHUNK_RAYS = 1 << 15
+
+#: A call is cut into at least this many chunks where it has the points, so that a
+#: small call (the pilot's) keeps every thread busy; it depends on the points and
+#: rays only, never on the thread count.
+MIN_CHUNKS = 16
 
 _BLOCKED = -1
 
@@ -130,11 +136,26 @@ def trace(scene: AOScene, origins: np.ndarray, dirs: np.ndarray, max_distance: f
         occ = scene.embree.run(origins, dirs, dists=np.full(r, max_distance, np.float32), query="OCCLUDED")
         layers[occ >= 0] = _BLOCKED
         return layers, r
-    live = np.arange(r)
-    org, d = origins, dirs
-    remaining = np.full(r, max_distance, np.float32)
-    last = np.full(r, -1, np.int64)  # leaf hit last: a re-hit of it is a precision artefact
     queries = 0
+    if mode == "stochastic":
+        # the first roulette draw is made before casting: a ray that will not pass its first leaf
+        # is blocked by whatever it meets first, leaf or bark, which Embree's occlusion query answers
+        first = roulette if roulette is not None else rng.random(r)
+        stop = np.flatnonzero(first >= tau)
+        if len(stop):
+            occ = scene.embree.run(_take(origins, stop), _take(dirs, stop),
+                                   dists=np.full(len(stop), max_distance, np.float32), query="OCCLUDED")
+            layers[stop[occ >= 0]] = _BLOCKED
+            queries += len(stop)
+        live = np.flatnonzero(first < tau)
+        if len(live) == 0:
+            return layers, queries
+        org, d = _take(origins, live), _take(dirs, live)
+    else:
+        live, org, d = np.arange(r), origins, dirs
+    remaining = np.full(len(live), max_distance, np.float32)
+    last = np.full(len(live), -1, np.int64)  # leaf hit last: a re-hit of it is a precision artefact
+    passed = mode == "stochastic"  # the first leaf of these rays passes (drawn above)
     for _ in range(2 * max_layers + 2):
         prim = scene.embree.run(org, d, dists=remaining.copy())
         queries += len(live)
@@ -148,12 +169,11 @@ def trace(scene: AOScene, origins: np.ndarray, dirs: np.ndarray, max_distance: f
         h, prim = h[leaf], prim[leaf]
         new = prim != last[h]
         ids = live[h]
-        if mode == "stochastic":
-            draw = rng.random(len(h))
-            if roulette is not None:
-                first = layers[ids] == 0
-                draw[first] = roulette[ids[first]]
-            survive = ~new | (draw < tau)
+        if passed:
+            survive = np.ones(len(h), bool)
+            passed = False
+        elif mode == "stochastic":
+            survive = ~new | (rng.random(len(h)) < tau)
         else:
             survive = np.ones(len(h), bool)
         k = layers[ids].astype(np.int64) + new
@@ -164,16 +184,25 @@ def trace(scene: AOScene, origins: np.ndarray, dirs: np.ndarray, max_distance: f
         h, prim = h[go], prim[go]
         if len(h) == 0:
             return layers, queries
-        o, dd = org[h], d[h]
+        o, dd = _take(org, h), _take(d, h)
         step = hit_distance(scene, prim, o, dd) + np.float32(bias)
         live, org, d = live[h], o + dd * step[:, None], dd
         remaining, last = remaining[h] - step, prim
         keep = remaining > 0
-        live, org, d, remaining, last = live[keep], org[keep], d[keep], remaining[keep], last[keep]
+        if not keep.all():
+            keep = np.flatnonzero(keep)
+            live, org, d, remaining, last = live[keep], _take(org, keep), _take(d, keep), remaining[keep], last[keep]
         if len(live) == 0:
             return layers, queries
     layers[live] = _BLOCKED  # ran out of iterations (cannot happen with the bound above)
     return layers, queries
+
+
+def _take(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Rows ``idx`` of a (r, 3) array, or ``a`` itself when ``idx`` is every row.
+
+    ``np.take`` along axis 0 gathers rows about 8x faster than ``a[idx]``."""
+    return a if len(idx) == len(a) else np.take(a, idx, axis=0)
 
 
 def _weight_table(transmit: np.ndarray, mode: str, max_layers: int) -> np.ndarray:
@@ -189,19 +218,30 @@ def _chunk(scene, origins, axes, rays, sampling, seed, max_distance, bias, trans
            min_throughput, table):
     """Sum and sum of squares (per channel) and query count of one chunk of points."""
     rng = np.random.default_rng(seed)
-    u = unit_square_samples(len(origins), rays, sampling, rng, dtype=np.float32)
-    d = cosine_hemisphere(u, axes).reshape(-1, 3)
+    p = len(origins)
+    d = hemisphere_directions(axes, rays, sampling, rng)
     o = np.repeat(origins.astype(np.float32), rays, axis=0)
     roulette = None
     if mode == "stochastic" and STRATIFIED_ROULETTE:
         # a third lattice coordinate: each point's first roulette draws are spread evenly
-        roulette = (np.arange(rays) * _ROULETTE_STEP)[None, :] + rng.random((len(origins), 1))
+        roulette = _roulette_base(rays)[None, :] + rng.random((p, 1))
         roulette = (roulette - np.floor(roulette)).ravel()
     layers, queries = trace(scene, o, d, max_distance, bias, transmit=transmit, mode=mode,
                             max_layers=max_layers, min_throughput=min_throughput, rng=rng,
                             roulette=roulette)
-    w = table[layers.astype(np.int64) + 1].reshape(len(origins), rays, 3)
-    return w.sum(axis=1), (w * w).sum(axis=1), queries
+    # per point, how many rays ended with each layer count (row 0: blocked), then the weights
+    rows = len(table)
+    key = layers.reshape(p, rays).astype(np.intp)
+    key += (1 + rows * np.arange(p, dtype=np.intp))[:, None]
+    counts = np.bincount(key.ravel(), minlength=p * rows).reshape(p, rows).astype(np.float64)
+    return counts @ table, counts @ (table * table), queries
+
+
+@lru_cache(maxsize=8)
+def _roulette_base(rays: int) -> np.ndarray:
+    out = np.arange(rays) * _ROULETTE_STEP
+    out.setflags(write=False)
+    return out
 
 
 def round_sizes(rays: int, min_rays: int | None) -> list[int]:
@@ -289,7 +329,7 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
         progress.total = progress.done + p * sizes[0]
     with ThreadPoolExecutor(max(1, threads)) as pool:
         for j, size in enumerate(sizes):
-            per = max(1, CHUNK_RAYS // size)
+            per = max(1, min(CHUNK_RAYS // size, -(-len(active) // MIN_CHUNKS)))
             starts = range(0, len(active), per)
 
             def job(c, a, size=size, j=j, per=per):

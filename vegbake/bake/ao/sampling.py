@@ -16,7 +16,8 @@ import numpy as np
 from ...errors import OptionsError
 
 __all__ = ["SAMPLING_METHODS", "unit_square_samples", "fibonacci_lattice", "sobol_2d", "owen_scramble",
-           "blue_noise", "orthonormal_basis", "cosine_hemisphere"]
+           "blue_noise", "orthonormal_basis", "cosine_hemisphere", "SHIFTED_METHODS", "base_set",
+           "hemisphere_directions"]
 
 STAGE = "ao"
 
@@ -160,6 +161,84 @@ def _low_discrepancy(method: str, n: int) -> np.ndarray:
         return sobol_2d(n)
     i = np.arange(n)
     return np.stack([_radical_inverse(i, 2), _radical_inverse(i, 3)], axis=1)
+
+
+#: Methods that shift one base set per point (Cranley-Patterson): :func:`hemisphere_directions`
+#: turns the shift of ``u1`` into a rotation of the point's tangent frame.
+SHIFTED_METHODS = ("lattice", "blue-noise", "sobol", "halton")
+
+
+def base_set(method: str, n: int) -> np.ndarray:
+    """The unshifted ``n``-point set of a method of :data:`SHIFTED_METHODS`, (n, 2) float64."""
+    if method == "lattice":
+        return fibonacci_lattice(n)
+    if method == "blue-noise":
+        return blue_noise(n)
+    if method in ("sobol", "halton"):
+        return _low_discrepancy(method, n)
+    raise invalid_sampling(method)
+
+
+@lru_cache(maxsize=8)
+def _base_trig(method: str, n: int):
+    base = base_set(method, n)
+    phi = 2.0 * np.pi * base[:, 1]
+    out = (base[:, 0].astype(np.float32), np.cos(phi).astype(np.float32), np.sin(phi).astype(np.float32))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def hemisphere_directions(axes: np.ndarray, rays: int, method: str, rng: np.random.Generator) -> np.ndarray:
+    """Cosine-weighted ray directions, ``rays`` per axis, each point's set randomised on its own.
+
+    The same directions as ``cosine_hemisphere(unit_square_samples(...))`` in
+    distribution.  For the shifted sets (:data:`SHIFTED_METHODS`) it is faster:
+    a shift ``s1`` of ``u1`` adds ``2 pi s1`` to every azimuth, which is a rotation
+    of the point's tangent frame, so the cosines and sines of the base set's
+    azimuths are computed once per ray count instead of once per ray.
+
+    Parameters
+    ----------
+    axes : (p, 3) float
+        Unit hemisphere axes.
+    rays : int
+    method : str
+        One of :data:`SAMPLING_METHODS`.
+    rng : numpy.random.Generator
+        Draws each point's shift (or scramble, jitter).
+
+    Returns
+    -------
+    (p * rays, 3) float32
+        Point-major: the rays of point ``i`` are rows ``i * rays ... (i + 1) * rays - 1``.
+    """
+    axes = np.asarray(axes, dtype=np.float64)
+    p = len(axes)
+    if method not in SHIFTED_METHODS:
+        u = unit_square_samples(p, rays, method, rng, dtype=np.float32)
+        return cosine_hemisphere(u, axes).reshape(-1, 3)
+    u0, cb, sb = _base_trig(method, int(rays))
+    shift = rng.random((p, 2))
+    t, bt = orthonormal_basis(axes)
+    ang = 2.0 * np.pi * shift[:, 1:2]
+    ca, sa = np.cos(ang), np.sin(ang)
+    t, bt = (ca * t + sa * bt).astype(np.float32), (ca * bt - sa * t).astype(np.float32)
+    n = axes.astype(np.float32)
+    v = u0[None, :] + shift[:, :1].astype(np.float32)  # (p, rays): frac(base + shift)
+    v -= np.floor(v)
+    np.minimum(v, np.float32(1.0 - 2.0 ** -24), out=v)
+    cos_t = np.float32(1.0) - v
+    np.sqrt(cos_t, out=cos_t)
+    np.sqrt(v, out=v)  # sin(theta)
+    lx = v * cb
+    ly = v * sb
+    out = np.empty((p, int(rays), 3), np.float32)
+    for c in range(3):
+        np.multiply(lx, t[:, c:c + 1], out=out[..., c])
+        out[..., c] += ly * bt[:, c:c + 1]
+        out[..., c] += cos_t * n[:, c:c + 1]
+    return out.reshape(-1, 3)
 
 
 def unit_square_samples(n_points: int, rays: int, method: str, rng: np.random.Generator, *,

@@ -32,6 +32,9 @@ class AOScene:
         Triangle counts; primitive ``i`` is bark for ``i < n_bark``, a leaf after.
     vertices : (v, 3) float32
     faces : (n_bark + n_leaf, 3) int32
+    leaf_planes : (n_leaf, 4) float64
+        Plane ``(n, n . v0)`` of each leaf triangle (unnormalised ``n``), for
+        :func:`hit_distance`.
     """
 
     embree: object
@@ -39,6 +42,7 @@ class AOScene:
     n_leaf: int
     vertices: np.ndarray
     faces: np.ndarray
+    leaf_planes: np.ndarray | None = None
 
     @property
     def has_bark(self) -> bool:
@@ -78,17 +82,20 @@ def build_scene(trunk: Mesh | None, leaves: Mesh | None) -> AOScene:
 
         embree = rtcs.EmbreeScene()
         emc.TriangleMesh(embree, v, f)
-    return AOScene(embree, counts[0], counts[1], v, f)
+    tri = v[f[counts[0]:]].astype(np.float64)  # (n_leaf, 3, 3)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    planes = np.concatenate([n, np.einsum("ij,ij->i", n, tri[:, 0])[:, None]], axis=1)
+    return AOScene(embree, counts[0], counts[1], v, f, planes)
 
 
 def hit_distance(scene: AOScene, prim: np.ndarray, origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
-    """Distance along each ray to the plane of the triangle it hit.
+    """Distance along each ray to the plane of the leaf triangle it hit.
 
     Parameters
     ----------
     scene : AOScene
     prim : (r,) int
-        Hit primitive of each ray.
+        Hit primitive of each ray, a leaf (``>= scene.n_bark``).
     origins, dirs : (r, 3) float32
 
     Returns
@@ -97,10 +104,10 @@ def hit_distance(scene: AOScene, prim: np.ndarray, origins: np.ndarray, dirs: np
         ``t`` with ``origin + t dir`` on the triangle's plane (the hit point,
         since Embree reported the ray inside the triangle).
     """
-    tri = scene.vertices[scene.faces[prim]].astype(np.float64)  # (r, 3, 3)
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    num = np.einsum("ij,ij->i", n, tri[:, 0] - origins)
-    den = np.einsum("ij,ij->i", n, dirs)
+    plane = np.take(scene.leaf_planes, np.asarray(prim) - scene.n_bark, axis=0)  # (r, 4)
+    n = plane[:, :3]
+    num = plane[:, 3] - np.einsum("ij,ij->i", n, origins.astype(np.float64))
+    den = np.einsum("ij,ij->i", n, dirs.astype(np.float64))
     with np.errstate(divide="ignore", invalid="ignore"):
         t = num / den
     return np.where(np.isfinite(t), np.maximum(t, 0.0), 0.0).astype(np.float32)

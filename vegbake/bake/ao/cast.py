@@ -43,10 +43,11 @@ TRANSMISSION_MODES = ("stochastic", "product")
 #: large enough that the per-call overhead of numpy and embreex stays small.
 CHUNK_RAYS = 1 << 15
 
-#: A call is cut into at least this many chunks where it has the points, so that a
-#: small call (the pilot's) keeps every thread busy; it depends on the points and
-#: rays only, never on the thread count.
+#: A call is cut into at least this many chunks where it has the points (chunks of at
+#: least ``MIN_CHUNK_RAYS``), so that a small call (the pilot's) keeps every thread
+#: busy; the cut depends on the points and rays only, never on the thread count.
 MIN_CHUNKS = 16
+MIN_CHUNK_RAYS = 1 << 12
 
 _BLOCKED = -1
 
@@ -329,7 +330,7 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
         progress.total = progress.done + p * sizes[0]
     with ThreadPoolExecutor(max(1, threads)) as pool:
         for j, size in enumerate(sizes):
-            per = max(1, min(CHUNK_RAYS // size, -(-len(active) // MIN_CHUNKS)))
+            per = max(1, min(CHUNK_RAYS // size, max(MIN_CHUNK_RAYS // size, -(-len(active) // MIN_CHUNKS))))
             starts = range(0, len(active), per)
 
             def job(c, a, size=size, j=j, per=per):
@@ -412,12 +413,11 @@ def auto_rays(scene: AOScene, origins: np.ndarray, axes: np.ndarray, target_rms:
 
     def level(n):
         nonlocal queries
-        runs = []
-        for _ in range(2):
-            v, _, q, _ = accessibility(scene, o, a, rays=n, rng=rng, **kw)
-            runs.append(v)
-            queries += q
-        est[n] = float(np.sqrt(0.5 * np.mean((runs[0] - runs[1]) ** 2)))
+        # both estimates in one call: every point has its own randomisation, so the two copies
+        # of a point are independent
+        v, _, q, _ = accessibility(scene, np.concatenate([o, o]), np.concatenate([a, a]), rays=n, rng=rng, **kw)
+        queries += q
+        est[n] = float(np.sqrt(0.5 * np.mean((v[:len(o)] - v[len(o):]) ** 2)))
 
     lo, hi = PILOT_RAYS
     level(lo)

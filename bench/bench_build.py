@@ -91,6 +91,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="runs per measurement (best taken)")
     ap.add_argument("--preset", default="paper")
+    ap.add_argument("--full-runs", type=int, default=3,
+                    help="runs of the whole default build (bakes on); every run is reported")
     args = ap.parse_args(argv)
     from vegbake.examples import write_example
 
@@ -102,7 +104,9 @@ def main(argv=None):
             tm.append([float(x) for x in run_child(TRIMESH, obj).split()])
             runs.append(json.loads(run_child(CHILD, obj, tmp / "out.glb")))
         best = min(runs, key=lambda r: r["total"])
-        full = json.loads(run_child(CHILD, obj, tmp / "full.glb", "bakes"))  # default bakes, once
+        # default bakes: every run reported, the median one in full_build
+        fulls = [json.loads(run_child(CHILD, obj, tmp / "full.glb", "bakes")) for _ in range(max(1, args.full_runs))]
+        full = sorted(fulls, key=lambda r: r["total"])[(len(fulls) - 1) // 2]
         tri_nop = min(t[0] for t in tm)
         tri_def = min(t[1] for t in tm)
         # scaling series
@@ -138,7 +142,9 @@ def main(argv=None):
         "full_build": {"seconds": full["total"], "stage_seconds": full["times"],
                        "glb_bytes": full["bytes"], "glb_bytes_compact": full["bytes_compact"], "max_rss_bytes": full["max_rss_bytes"],
                        "ao_rays_per_second": full["counts"].get("ao_rays_per_second"),
-                       "ao_rays_per_point": full["counts"].get("ao_rays_per_point")},
+                       "ao_rays_per_point": full["counts"].get("ao_rays_per_point"),
+                       "runs": [{"seconds": r["total"], "ao_seconds": r["times"].get("ao"),
+                                 "leaf_seconds": r["times"].get("leaf")} for r in fulls]},
         "scaling": {"series": series, "seconds_per_million_triangles": slope * 1e6,
                     "intercept_seconds": icpt, "r2_linear": r2, "loglog_exponent": loglog},
         "paper_preprocessing_seconds": 600,
@@ -181,6 +187,10 @@ def markdown(result: dict) -> str:
                    f"({fb['ao_rays_per_second'] / 1e6:.2f} M Embree queries/s), leaf set + HL2 "
                    f"{st.get('leaf', 0):.1f} s, the rest {fb['seconds'] - st.get('ao', 0) - st.get('leaf', 0):.1f} s; "
                    f"{fb['glb_bytes'] / 1e6:.2f} MB GLB, max RSS {fb['max_rss_bytes'] / 2**20:.0f} MiB."]
+        if len(fb.get("runs", [])) > 1:
+            md += ["", f"All {len(fb['runs'])} runs of the default build (the median one above), whole build / AO stage: "
+                       + ", ".join(f"{r['seconds']:.1f} / {r['ao_seconds']:.1f} s" for r in fb["runs"])
+                       + "; targets: AO <= 10 s, whole build <= 15 s."]
     if "glb_bytes_compact" in result:
         md += ["", "| GLB size (paper preset) | default (FLOAT weights/rows, float noise) | "
                    "`--compact` (16-bit) |", "|---|---|---|",

@@ -8,6 +8,10 @@ A ray's result is the number of leaf layers it passed before it escaped
   ``p = max(transmit)`` (the leaf's dominant-channel transmittance) and its
   weight is multiplied by ``transmit / p`` (the leaf tint, max 1): Russian
   roulette.  A ray costs about one query however many layers are behind it.
+  The first draw is made before the ray is cast: a ray that will not pass its
+  first leaf is blocked by whatever it meets first, leaf or bark, which
+  Embree's occlusion query (any hit, no hit record) answers; only the rays
+  that will pass a leaf (a fraction ``p``) take the intersection query.
 * "product": every leaf hit multiplies the weight by ``transmit`` and the ray
   goes on: one further query per layer, less variance per ray.
 

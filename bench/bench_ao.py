@@ -448,7 +448,7 @@ def cycles_chart(c: dict, path: Path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.0, 5.0))
+    fig, ax = plt.subplots(figsize=(7.0, 6.0))
     series = [(c["vegbake"], "rays", "vegbake AO stage (lattice, threads)", "o-"),
               (c["plain"], "rays", f"plain embreex lattice loop, {PLAIN_THREADS} threads", "s--"),
               (c["cycles"], "samples", f"Blender {c['cycles'][0]['version']} Cycles AO bake, {c['threads']} threads", "^-")]
@@ -475,7 +475,7 @@ def cycles_chart(c: dict, path: Path):
     ax.set_xlabel("bake time, s (labels: rays or samples per point)")
     ax.set_ylabel(f"RMS error vs {c['reference_rays']}-ray reference, %")
     ax.grid(True, which="both", lw=0.3)
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

@@ -13,7 +13,8 @@ Per tree and model, at the given strength over metrics.CHECK_TIMES:
 * ``amplitude_scale``: the wind stage's stiffness limit of each level's default amplitude.
 
 Models: ``v1 sway`` and ``bend unlimited`` use the height-fraction default amplitudes (as
-before the stiffness limit), ``bend`` the amplitudes the wind stage wrote (limited).
+before the stiffness limit), ``bend`` and ``straight rod`` the amplitudes the wind stage wrote
+(limited); ``straight rod`` is the bend without the curve offsets (the model before them).
 """
 
 from __future__ import annotations
@@ -40,12 +41,13 @@ def _models():
     from vegbake.wind.params import WindParams
 
     full = WindParams()   # the height-fraction default amplitudes, not limited by stiffness
-    return {"v1 sway": (animate_v1.branch_displacement, animate_v1.animate_leaves, full),
-            "bend unlimited": (animate.branch_displacement, animate.animate_leaves, full),
-            "bend": (animate.branch_displacement, animate.animate_leaves, None)}
+    return {"v1 sway": (animate_v1.branch_displacement, animate_v1.animate_leaves, full, False),
+            "straight rod": (animate.branch_displacement, animate.animate_leaves, None, False),
+            "bend unlimited": (animate.branch_displacement, animate.animate_leaves, full, True),
+            "bend": (animate.branch_displacement, animate.animate_leaves, None, True)}
 
 
-def _leaf_edge(tree, params, animate_leaves, times):
+def _leaf_edge(tree, params, animate_leaves, times, curved):
     from vegbake.wind import animate
 
     w, lv = tree.wind, tree.leaves
@@ -63,8 +65,9 @@ def _leaf_edge(tree, params, animate_leaves, times):
     l0 = np.linalg.norm(lv.positions[e[:, 0]] - lv.positions[e[:, 1]], axis=1)
     worst = 0.0
     for t in times:
+        extra = (w.leaf_curve,) if curved else ()
         p, _ = animate_leaves(lv.positions, lv.normals, w.leaf_weights, w.leaf_rows, w.leaf_pivot,
-                              w.packed, animate.decode_noise(w.noise), params, t, w.levels)
+                              w.packed, animate.decode_noise(w.noise), params, t, w.levels, *extra)
         l1 = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
         worst = max(worst, float((np.abs(l1 - l0) / size).max()))
     return worst
@@ -77,11 +80,14 @@ def measure(tree, truth, strength, models):
     times = metrics.CHECK_TIMES
     out = {}
     real = metrics._displace
-    for name, (disp, leaves, base) in models.items():
+    for name, (disp, leaves, base, curved) in models.items():
         params = metrics.oracle_params(tree, strength, base)
-        def displace(tr, weights, rows, p, t, disp=disp):
+
+        def displace(tr, weights, rows, p, t, curve=None, disp=disp, curved=curved):
+            extra = (curve,) if curved else ()
             return disp(weights, rows, tr.wind.packed, animate.decode_noise(tr.wind.noise), p, t,
-                        tr.wind.levels)
+                        tr.wind.levels, *extra)
+
 
         metrics._displace = displace
         try:
@@ -89,7 +95,7 @@ def measure(tree, truth, strength, models):
             tear, _, _ = metrics.own_tear_gaps(tree, strength=strength, params=base)
             r = {"stretch_own": float(own.max()), "branches_over_1pct_own": int((own > 0.01).sum()),
                  "tear_own": float(tear.max()),
-                 "leaf_edge": _leaf_edge(tree, params, leaves, times)}
+                 "leaf_edge": _leaf_edge(tree, params, leaves, times, curved)}
             if truth is not None:
                 st = metrics.true_stretch(tree, truth, strength=strength, params=base)
                 ch = metrics.true_chain_stretch(tree, truth, strength=strength, params=base)
@@ -169,12 +175,14 @@ def markdown(report) -> str:
                    f"{100 * b['tear_own']:.4f} % | {a['leaf_edge']:.2f} | {b['leaf_edge']:.0e} |")
     if report["eztree"]:
         out += ["", "ez-tree corpus (worst of the three seeds of each preset; true segments and "
-                "logical branches from the generator's own truth). `bend unlimited` has the "
-                "height-fraction default amplitudes, `bend` the amplitudes limited by each "
-                "level's curvature (vegbake.wind.stiffness; scale: the smallest factor per "
-                "level over the seeds, - where the tree has no such level):", "",
-                "| ez-tree preset | branch (chain) stretch v1 / unlimited / bend | "
-                "chains > 1 % bend (of) | segment stretch v1 / unlimited / bend | "
+                "logical branches from the generator's own truth). `straight` is the bend "
+                "without the curve offsets (the model before them), `unlimited` the bend with "
+                "the height-fraction default amplitudes, `bend` with the amplitudes the wind "
+                "stage wrote (limited by each level's curvature, vegbake.wind.stiffness; "
+                "scale: the smallest factor per level over the seeds, - where the tree has no "
+                "such level):", "",
+                "| ez-tree preset | chain stretch v1 / straight / unlimited / bend | "
+                "segment stretch v1 / straight / unlimited / bend | segments > 1 % bend (of) | "
                 "true tear bend | leaf edge bend | amplitude scale L0-L3 |",
                 "|---|---|---|---|---|---|---|"]
         groups = {}
@@ -183,16 +191,17 @@ def markdown(report) -> str:
         for g, rs in groups.items():
             def worst(model, key):
                 return max(r[model][key] for r in rs)
+
+            def four(key):
+                return (f"{100 * worst('v1 sway', key):.1f} / "
+                        f"{100 * worst('straight rod', key):.2f} / "
+                        f"{100 * worst('bend unlimited', key):.2f} / "
+                        f"**{100 * worst('bend', key):.2f}** %")
             sc = np.min([r["amplitude_scale"] + [np.inf] * (4 - len(r["amplitude_scale"]))
                          for r in rs], axis=0)
             out.append(
-                f"| {g} | {100 * worst('v1 sway', 'stretch_chain'):.1f} / "
-                f"{100 * worst('bend unlimited', 'stretch_chain'):.2f} / "
-                f"**{100 * worst('bend', 'stretch_chain'):.2f}** % | "
-                f"{worst('bend', 'chains_over_1pct')} ({rs[0]['bend']['chains']}) | "
-                f"{100 * worst('v1 sway', 'stretch_true'):.1f} / "
-                f"{100 * worst('bend unlimited', 'stretch_true'):.1f} / "
-                f"{100 * worst('bend', 'stretch_true'):.1f} % | "
+                f"| {g} | {four('stretch_chain')} | {four('stretch_true')} | "
+                f"{worst('bend', 'segments_over_1pct')} ({rs[0]['bend']['segments']}) | "
                 f"{100 * worst('bend', 'tear_true'):.3f} % | {worst('bend', 'leaf_edge'):.0e} | "
                 + " ".join(f"{x:.2f}" if np.isfinite(x) else "-" for x in sc) + " |")
     return "\n".join(out) + "\n"

@@ -95,12 +95,14 @@ export function windParams(p) {
 }
 
 /**
- * Branch bend D of one vertex (docs/wind.md, "Branch bend").
+ * Branch bend D of one vertex (docs/wind.md, "Branch bend", "Curved branches").
  * @param {number[]} weights  4 weights
  * @param {number[]} rows     4 rows, < 0 (or >= 65535) for none
  * @param {ArrayLike<number>} table  the branch table, 16 floats per row
+ * @param {number[][]|null} curve  [X, Y, Z]: the _VEGBAKE_WIND_CURVE_X/Y/Z values (4 each,
+ *   component k = level k's curve offset); null for straight branches
  */
-export function branchDisplacement(weights, rows, table, noise, params, t, levels = 4) {
+export function branchDisplacement(weights, rows, table, noise, params, t, levels = 4, curve = null) {
   const d = [0, 0, 0];
   const W = params.wind;
   const clock = clocks(params, t).level;
@@ -128,20 +130,27 @@ export function branchDisplacement(weights, rows, table, noise, params, t, level
     const u = w > 0 ? beta * Math.pow(w, bend - 1) : 0;
     const [gx, gy] = bendSeries(u, bend - 1);
     const s = w * len;
-    for (let c = 0; c < 3; c++) d[c] += s * (gx * axis[c] + (gy * sway[c]) / Math.max(mag, 1e-30));
+    const toward = sway.map((x) => x / Math.max(mag, 1e-30));
+    for (let c = 0; c < 3; c++) d[c] += s * (gx * axis[c] + gy * toward[c]);
+    if (curve) {
+      const n = cross(axis, toward);
+      const dc = rotateDelta([curve[0][k], curve[1][k], curve[2][k]], n.map((x) => u * x));
+      for (let c = 0; c < 3; c++) d[c] += dc[c];
+    }
   }
   return d;
 }
 
 /** Animated bark position. */
-export function animateBark(position, weights, rows, table, noise, params, t, levels = 4) {
-  const d = branchDisplacement(weights, rows, table, noise, params, t, levels);
+export function animateBark(position, weights, rows, table, noise, params, t, levels = 4, curve = null) {
+  const d = branchDisplacement(weights, rows, table, noise, params, t, levels, curve);
   return [position[0] + d[0], position[1] + d[1], position[2] + d[2]];
 }
 
 /** Animated leaf position and normal (rotations about the petiole); pivot = [x, y, z, phase]. */
-export function animateLeaf(position, normal, weights, rows, pivot, table, noise, params, t, levels = 4) {
-  const d = branchDisplacement(weights, rows, table, noise, params, t, levels);
+export function animateLeaf(position, normal, weights, rows, pivot, table, noise, params, t, levels = 4,
+                            curve = null) {
+  const d = branchDisplacement(weights, rows, table, noise, params, t, levels, curve);
   const w = params.wind;
   const c = clocks(params, t);
   const p0 = [pivot[0], pivot[1], pivot[2]];

@@ -41,13 +41,15 @@ def oracle(glb: Path, times=TIMES) -> dict:
             continue
         name = "leaves" if prim.pivots is not None else "bark"
         anim = []
+        curve = None if prim.curve is None else prim.curve.transpose(0, 2, 1)
         for t in times:
             if name == "leaves":
                 p, _ = animate.animate_leaves(prim.positions, prim.normals, prim.weights, prim.rows,
-                                              prim.pivots, packed, w.noise, params, t, w.levels)
+                                              prim.pivots, packed, w.noise, params, t, w.levels,
+                                              curve)
             else:
                 p = animate.animate_bark(prim.positions, prim.weights, prim.rows, packed, w.noise,
-                                         params, t, w.levels)
+                                         params, t, w.levels, curve)
             anim.append(p)
         out[name] = {"rest": prim.positions.astype(np.float64), "rows": prim.rows.astype(np.int64),
                      "weights": prim.weights.astype(np.float64), "anim": anim}

@@ -53,15 +53,20 @@ def chain(request):
     return request.getfixturevalue("demo" if request.param == "halved" else "demo_ratio")
 
 
+def _curve(prim):
+    """A viewer primitive's curve offsets as the oracle takes them, (n, 4, 3)."""
+    return None if prim.curve is None else prim.curve.transpose(0, 2, 1)
+
+
 def _oracle(scene_level, tree, params, t):
     """Animated (bark, leaves) positions of one level read from the file."""
     wd = tree.wind
     noise = decode_noise(wd.noise)
     bark, leaves = scene_level[0], scene_level[1]
     pb = animate_bark(bark.positions, bark.weights, bark.rows, wd.packed, noise, params, t,
-                      wd.levels)
+                      wd.levels, _curve(bark))
     pl, _ = animate_leaves(leaves.positions, leaves.normals, leaves.weights, leaves.rows,
-                           leaves.pivots, wd.packed, noise, params, t, wd.levels)
+                           leaves.pivots, wd.packed, noise, params, t, wd.levels, _curve(leaves))
     return pb, pl
 
 
@@ -151,7 +156,8 @@ def test_lod_vertices_move_like_lod0_surface(chain):
             s = lv.leaf_scale[np.searchsorted(lv.leaf_ids, wd.leaf_of_vertex[src])]
             leaf0 = lod0[1]
             moved = leaf0.pivots[src, :3] + branch_displacement(
-                leaf0.weights[src], leaf0.rows[src], wd.packed, noise, params, t, wd.levels)
+                leaf0.weights[src], leaf0.rows[src], wd.packed, noise, params, t, wd.levels,
+                _curve(leaf0)[src])
             expect_l = moved + s[:, None] * (l0[src] - moved)
             err_l = np.linalg.norm(lk - expect_l, axis=1)
             assert err_l.max() <= 0.01 * amplitude, (k, t, err_l.max() / amplitude)
@@ -459,9 +465,9 @@ def test_impostor_level(tmp_path):
     noise = decode_noise(wd.noise)
     params = dataclasses.replace(WindParams.from_extension(wd.params), strength=2.0)
     moved, _ = animate_leaves(card.positions, card.normals, card.weights, card.rows, card.pivots,
-                              wd.packed, noise, params, 3.0, wd.levels)
+                              wd.packed, noise, params, 3.0, wd.levels, _curve(card))
     stem = branch_displacement(wd.weights[imp.source], wd.rows[imp.source], wd.packed, noise,
-                               params, 3.0, wd.levels)
+                               params, 3.0, wd.levels, wd.curve[imp.source])
     np.testing.assert_allclose(moved - card.positions, stem, atol=1e-4 * tree.height)
     assert np.abs(stem).max() > 1e-3 * tree.height    # the card does sway
     (m,) = measure_levels(scene, levels=[2], supersample=2)

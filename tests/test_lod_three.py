@@ -66,12 +66,14 @@ def test_every_level_sways_like_the_oracle(page):
                                                              for b in (False, True)] + [(3, True)]
     for g in got:
         prim = [p for p in scene.lods[g["level"]] if (p.pivots is not None) == g["leaves"]][0]
+        curve = None if prim.curve is None else prim.curve.transpose(0, 2, 1)
         if g["leaves"]:
             want, _ = animate.animate_leaves(prim.positions, prim.normals, prim.weights, prim.rows,
-                                             prim.pivots, packed, w.noise, params, t, w.levels)
+                                             prim.pivots, packed, w.noise, params, t, w.levels,
+                                             curve)
         else:
             want = animate.animate_bark(prim.positions, prim.weights, prim.rows, packed, w.noise,
-                                        params, t, w.levels)
+                                        params, t, w.levels, curve)
         pos = np.asarray(g["positions"], np.float64).reshape(-1, 3)
         assert pos.shape == want.shape
         err = np.linalg.norm(pos - want, axis=1).max() / scene.height

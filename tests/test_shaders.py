@@ -127,7 +127,9 @@ def _random_inputs(rng, n=1500, rows=40, size=32, height=8.0):
     noise = np.round(rng.uniform(0, 65535, (size, size, 3))) / 65535 * 2 - 1
     pivot = np.concatenate([pos + rng.normal(scale=0.15, size=(n, 3)),
                             rng.uniform(0, 1, (n, 1))], axis=1)
-    return dict(pos=pos, nrm=nrm, weights=weights, rows=row, packed=packed,
+    curve = rng.normal(scale=0.05 * height, size=(n, 4, 3))     # curved branches' offsets
+    curve[rng.random(n) < 0.2] = 0.0
+    return dict(pos=pos, nrm=nrm, weights=weights, rows=row, packed=packed, curve=curve,
                 table=table.reshape(-1, 4), noise=noise, pivot=pivot, height=height,
                 level_length=(height, 0.4 * height, 0.15 * height, 0.05 * height))
 
@@ -141,18 +143,20 @@ def _compare(language, inp, params: WindParams, times, levels=4):
                            params=params.to_extension(), levels=levels)
     bark = WindAnimator(device, leaves=False, language=language)
     leaves = WindAnimator(device, leaves=True, language=language)
-    rest_bark = pack_rest_vertices(inp["pos"], inp["nrm"], inp["weights"], inp["rows"])
+    cols = None if inp["curve"] is None else inp["curve"].transpose(0, 2, 1)
+    rest_bark = pack_rest_vertices(inp["pos"], inp["nrm"], inp["weights"], inp["rows"],
+                                   curve=cols)
     rest_leaves = pack_rest_vertices(inp["pos"], inp["nrm"], inp["weights"], inp["rows"],
-                                     pivots=inp["pivot"])
+                                     pivots=inp["pivot"], curve=cols)
     worst = 0.0
     worst_normal = 0.0
     for t in times:
         wind.update(device, time=t)
         ref_b = animate.animate_bark(inp["pos"], inp["weights"], inp["rows"], inp["packed"],
-                                     inp["noise"], params, t, levels)
+                                     inp["noise"], params, t, levels, inp["curve"])
         ref_l, ref_n = animate.animate_leaves(inp["pos"], inp["nrm"], inp["weights"], inp["rows"],
                                               inp["pivot"], inp["packed"], inp["noise"], params,
-                                              t, levels)
+                                              t, levels, inp["curve"])
         got_b = bark.run(wind, rest_bark)
         got_l = leaves.run(wind, rest_leaves)
         worst = max(worst, np.abs(got_b[:, 0, :3] - ref_b).max() / h,
@@ -215,7 +219,8 @@ def test_wind_equals_oracle_on_example_tree(language, example_glb):
                    pivot=(prim.pivots if prim.pivots is not None else
                           np.concatenate([prim.positions, np.zeros((len(prim.positions), 1))],
                                          axis=1)).astype(np.float64),
-                   height=scene.height)
+                   curve=prim.curve.transpose(0, 2, 1).astype(np.float64), height=scene.height)
+        assert np.abs(prim.curve).max() > 1e-3 * scene.height     # the tree's branches curve
         err, _ = _compare(language, inp, params, times=[0.0, 3.3, 17.0], levels=w.levels)
         assert err <= TOLERANCE, f"{prim.name}: {err:.3g}"
 
@@ -231,16 +236,18 @@ def _animate_gpu(language, inp, params, t, previous_time):
     out = {}
     for leaves in (False, True):
         rest = pack_rest_vertices(inp["pos"], inp["nrm"], inp["weights"], inp["rows"],
-                                  pivots=inp["pivot"] if leaves else None)
+                                  pivots=inp["pivot"] if leaves else None,
+                                  curve=inp["curve"].transpose(0, 2, 1))
         out[leaves] = WindAnimator(device, leaves=leaves, language=language).run(wind, rest)
     return out
 
 
 def _oracle_positions(inp, params, t):
     bark = animate.animate_bark(inp["pos"], inp["weights"], inp["rows"], inp["packed"],
-                                inp["noise"], params, t)
+                                inp["noise"], params, t, curve=inp["curve"])
     leaves, _ = animate.animate_leaves(inp["pos"], inp["nrm"], inp["weights"], inp["rows"],
-                                       inp["pivot"], inp["packed"], inp["noise"], params, t)
+                                       inp["pivot"], inp["packed"], inp["noise"], params, t,
+                                       curve=inp["curve"])
     return {False: bark, True: leaves}
 
 

@@ -357,10 +357,11 @@ def test_motion_view_shows_the_oracles_motion(scene):
             if prim.pivots is not None:
                 pos.append(animate.animate_leaves(prim.positions, prim.normals, prim.weights,
                                                   prim.rows, prim.pivots, packed, w.noise, params,
-                                                  tt, w.levels)[0])
+                                                  tt, w.levels, prim.curve.transpose(0, 2, 1))[0])
             else:
                 pos.append(animate.animate_bark(prim.positions, prim.weights, prim.rows, packed,
-                                                w.noise, params, tt, w.levels))
+                                                w.noise, params, tt, w.levels,
+                                                prim.curve.transpose(0, 2, 1)))
         most = max(most, np.linalg.norm(project(pos[0]) - project(pos[1]), axis=1).max())
     shown = np.linalg.norm(px, axis=-1).max()
     assert most > 0.5                                     # the test means something

@@ -127,10 +127,10 @@ def _oracle(t, params, time):
     w = t.wind
     noise = animate.decode_noise(w.noise)
     bark = animate.animate_bark(t.trunk.positions, w.weights, w.rows, w.packed, noise, params,
-                                time, w.levels)
+                                time, w.levels, w.curve)
     leaves, _ = animate.animate_leaves(t.leaves.positions, t.leaves.normals, w.leaf_weights,
                                        w.leaf_rows, w.leaf_pivot, w.packed, noise, params, time,
-                                       w.levels)
+                                       w.levels, w.leaf_curve)
     return bark, leaves
 
 
@@ -171,7 +171,8 @@ def test_leaves_move_with_their_branch():
     p = _params(t, strength=1.0, leaf_turn=0.0, gust=0.0, flutter=0.0)
     bark, leaves = _oracle(t, p, 4.2)
     bound_disp = animate.branch_displacement(w.leaf_weights, w.leaf_rows, w.packed,
-                                             animate.decode_noise(w.noise), p, 4.2, w.levels)
+                                             animate.decode_noise(w.noise), p, 4.2, w.levels,
+                                             w.leaf_curve)
     np.testing.assert_allclose(leaves - t.leaves.positions, bound_disp, atol=1e-12)
     assert np.linalg.norm(bound_disp, axis=1).min() > 0
     # with flutter and turning on, the petiole stays with the branch, the tip moves more
@@ -180,7 +181,8 @@ def test_leaves_move_with_their_branch():
     piv = w.leaf_pivot[:, :3]
     rel = np.linalg.norm(t.leaves.positions - piv, axis=1)
     extra = np.linalg.norm(leaves2 - t.leaves.positions - animate.branch_displacement(
-        w.leaf_weights, w.leaf_rows, w.packed, animate.decode_noise(w.noise), p2, 4.2, w.levels),
+        w.leaf_weights, w.leaf_rows, w.packed, animate.decode_noise(w.noise), p2, 4.2, w.levels,
+        w.leaf_curve),
         axis=1)
     assert np.all(extra <= rel * 2.0 + 1e-9)
     assert extra[rel == rel.max()].min() > 0

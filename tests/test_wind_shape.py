@@ -42,13 +42,13 @@ def _leaves(tree, params, t):
     w = tree.wind
     return animate.animate_leaves(tree.leaves.positions, tree.leaves.normals, w.leaf_weights,
                                   w.leaf_rows, w.leaf_pivot, w.packed,
-                                  animate.decode_noise(w.noise), params, t, w.levels)
+                                  animate.decode_noise(w.noise), params, t, w.levels, w.leaf_curve)
 
 
 def _bark(tree, params, t):
     w = tree.wind
     return animate.animate_bark(tree.trunk.positions, w.weights, w.rows, w.packed,
-                                animate.decode_noise(w.noise), params, t, w.levels)
+                                animate.decode_noise(w.noise), params, t, w.levels, w.curve)
 
 
 # ------------------------------------------------------------------ the bend
@@ -141,9 +141,10 @@ def test_leaves_turn_rigidly_about_the_petiole(presets):
             # the petiole moves exactly with the twig point it hangs from
             piv = w.leaf_pivot[:, :3].astype(np.float64)
             piv_t, _ = animate.animate_leaves(piv, n0, w.leaf_weights, w.leaf_rows,
-                                              w.leaf_pivot, w.packed, noise, p, t, w.levels)
+                                              w.leaf_pivot, w.packed, noise, p, t, w.levels,
+                                              w.leaf_curve)
             d = animate.branch_displacement(w.leaf_weights, w.leaf_rows, w.packed, noise, p, t,
-                                            w.levels)
+                                            w.levels, w.leaf_curve)
             np.testing.assert_allclose(piv_t, piv + d, atol=1e-12)
             assert np.abs(pos - rest - d).max() > 1e-3 * tree.height   # the leaves do turn
 
@@ -159,6 +160,10 @@ def test_petiole_stays_on_its_twig(presets):
     branch = np.repeat(np.arange(b), k)
     sw, sr = branch_point_weights(br, branch, br.skeleton_s.reshape(-1), offset, att, brow,
                                   level_length)
+    from vegbake.wind.curve import curve_offsets, tree_curve_table
+
+    sc = curve_offsets(tree_curve_table(tree), branch, br.skeleton_s.reshape(-1))
+    assert np.abs(sc).max() > 1e-4 * tree.height          # demo's branches curve
     first = np.unique(w.leaf_of_vertex, return_index=True)[1]
     piv = w.leaf_pivot[first, :3].astype(np.float64)
     lb = w.leaf_branch
@@ -175,9 +180,9 @@ def test_petiole_stays_on_its_twig(presets):
     d0 = dist(br.skeleton, piv)
     for t in TIMES:
         skel = br.skeleton + animate.branch_displacement(sw, sr, w.packed, noise, p, t,
-                                                         w.levels).reshape(b, k, 3)
+                                                         w.levels, sc).reshape(b, k, 3)
         dp = animate.branch_displacement(w.leaf_weights[first], w.leaf_rows[first], w.packed,
-                                         noise, p, t, w.levels)
+                                         noise, p, t, w.levels, w.leaf_curve[first])
         assert np.abs(dist(skel, piv + dp) - d0).max() <= 1e-3 * tree.height
 
 
@@ -354,30 +359,38 @@ def test_eztree_leaves_rigid_and_bound_holds(eztree_built):
             piv = w.leaf_pivot[:, :3].astype(np.float64)
             piv_t, _ = animate.animate_leaves(piv, tree.leaves.normals, w.leaf_weights,
                                               w.leaf_rows, w.leaf_pivot, w.packed, noise, p, t,
-                                              w.levels)
+                                              w.levels, w.leaf_curve)
             d = animate.branch_displacement(w.leaf_weights, w.leaf_rows, w.packed, noise, p, t,
-                                            w.levels)
+                                            w.levels, w.leaf_curve)
             np.testing.assert_allclose(piv_t, piv + d, atol=1e-12)
 
 
 def test_eztree_branches_keep_their_length(eztree_built):
-    """Issue #10 on the ez-tree corpus at strength 3, with the amplitudes the wind stage wrote
-    (limited by each level's curvature): every branch of vegbake's own hierarchy within 1 % of
-    its skeleton length, and every logical branch of the generator (continuation chain, over
-    its own ring centres) within 1 %, the zigzag twigs of bush_3 included (their rings, thinner
-    than the weld tolerance, collapse; the skeleton still runs through them).  Without the
-    limit ash_medium stretched by 18 %."""
-    worst = []
+    """Issue #10 on the ez-tree corpus at strength 3, with the amplitudes the wind stage wrote:
+    every branch of vegbake's own hierarchy within 1 % of its skeleton length, and every
+    logical branch of the generator (continuation chain, over its own ring centres) *and every
+    generator segment of it* within 1 %, the zigzag twigs of bush_3 included (their rings,
+    thinner than the weld tolerance, collapse; the skeleton still runs through them).  The
+    curve offsets are what holds the segments: without them a segment of a curved chain
+    stretched by up to 12 % while the chain kept its length (points slid along it), and with
+    the full default amplitudes ash_medium's chains by more than 5 %."""
+    worst = {"own": [], "chain": [], "segment": []}
     for name, (_, tree, truth, ctx) in eztree_built.items():
         own, _ = metrics.skeleton_stretch(tree, strength=3.0, times=TIMES)
-        assert own.max() <= 0.01, (name, own.max())
+        worst["own"].append((float(own.max()), name))
         ch = metrics.true_chain_stretch(tree, truth, strength=3.0, times=TIMES)
-        worst.append((float(ch.max()), name))
+        worst["chain"].append((float(ch.max()), name))
+        seg = metrics.true_stretch(tree, truth, strength=3.0, times=TIMES)
+        worst["segment"].append((float(seg.max()), name))
         assert len(ctx.counts["amplitude_scale"]) == tree.wind.levels
-    assert max(worst)[0] <= 0.01, max(worst)
+    for key, values in worst.items():
+        assert max(values)[0] <= 0.01, (key, max(values))
     _, tree, truth, _ = eztree_built["ash_medium_s1"]
+    straight = tree.replace(wind=dataclasses.replace(tree.wind, curve=None, leaf_curve=None))
+    assert metrics.true_stretch(straight, truth, times=TIMES).max() > 0.03
     full = WindParams()                                   # the unlimited default amplitudes
-    assert metrics.true_chain_stretch(tree, truth, times=TIMES, params=full).max() > 0.05
+    assert metrics.true_chain_stretch(straight, truth, times=TIMES, params=full).max() > 0.05
+    assert metrics.true_chain_stretch(tree, truth, times=TIMES, params=full).max() < 0.02
 
 
 def test_stiffness_limit_keeps_straight_trees_and_explicit_amplitudes(presets, eztree_built):

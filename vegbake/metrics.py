@@ -27,6 +27,7 @@ import numpy as np
 
 from .tree import Tree
 from .wind import animate
+from .wind.curve import curve_offsets, tree_curve_table
 from .wind.params import WindParams
 from .wind.weights import branch_point_weights, chains, data_rows, vertex_weights
 
@@ -249,10 +250,11 @@ def oracle_params(tree: Tree, strength: float = 3.0, params: WindParams | None =
     return dataclasses.replace(base, strength=float(strength))
 
 
-def _displace(tree: Tree, weights, rows, params: WindParams, t: float):
+def _displace(tree: Tree, weights, rows, params: WindParams, t: float, curve=None):
     w = tree.wind
     noise = animate.decode_noise(w.noise) if w.noise.dtype == np.uint16 else w.noise
-    return animate.branch_displacement(weights, rows, w.packed, noise, params, t, w.levels)
+    return animate.branch_displacement(weights, rows, w.packed, noise, params, t, w.levels,
+                                       curve)
 
 
 def _ring_table(truth: GroundTruth):
@@ -302,7 +304,7 @@ def true_tear_gaps(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
     base_kid = slot[seg_of_ring[ring[base]]]
     gaps = np.zeros(truth.n_segments)
     for t in times:
-        d = _displace(tree, w.weights, w.rows, p, t)
+        d = _displace(tree, w.weights, w.rows, p, t, w.curve)
         m = _ring_means(d, verts, ring, n_rings)
         target = (1 - a) * m[first[par] + i] + a * m[first[par] + j]
         g = np.linalg.norm(d[verts[base]] - target[base_kid], axis=1) / h
@@ -340,7 +342,7 @@ def true_stretch(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
     l0 = lengths(pos)
     out = np.zeros(truth.n_segments)
     for t in times:
-        lt = lengths(pos + _displace(tree, w.weights, w.rows, p, t))
+        lt = lengths(pos + _displace(tree, w.weights, w.rows, p, t, w.curve))
         out = np.maximum(out, np.abs(lt / np.maximum(l0, 1e-12) - 1.0))
     return out
 
@@ -388,7 +390,7 @@ def true_chain_stretch(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
     l0 = np.maximum(lengths(pos), 1e-12)
     out = np.zeros(len(chains))
     for t in times:
-        out = np.maximum(out, np.abs(lengths(pos + _displace(tree, w.weights, w.rows, p, t))
+        out = np.maximum(out, np.abs(lengths(pos + _displace(tree, w.weights, w.rows, p, t, w.curve))
                                      / l0 - 1.0))
     return out
 
@@ -490,7 +492,7 @@ def surface_stretch(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
     out = np.zeros(br.n_branches)
     when = np.zeros(br.n_branches)
     for t in times:
-        moved = _group_means(pos + _displace(tree, w.weights, w.rows, p, t), grp, cnt, fill)
+        moved = _group_means(pos + _displace(tree, w.weights, w.rows, p, t, w.curve), grp, cnt, fill)
         st = np.abs(_polyline_length(moved) / np.maximum(l0, 1e-12) - 1.0)
         better = st > out
         out = np.where(better, st, out)
@@ -534,7 +536,7 @@ def own_tear_gaps(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
     slot = np.full(br.n_branches, -1, np.int64)
     slot[kids] = np.arange(len(kids))
     for t in times:
-        d = _displace(tree, w.weights, w.rows, p, t)
+        d = _displace(tree, w.weights, w.rows, p, t, w.curve)
         dp = surface_displacement(tree, d, br.parent[kids], br.attach_s[kids])
         g = np.linalg.norm(d[base_v] - dp[slot[vb[base_v]]], axis=1) / h
         worst = np.zeros(br.n_branches)
@@ -572,12 +574,13 @@ def skeleton_stretch(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
     branch = np.repeat(np.arange(b), k)
     s = br.skeleton_s.reshape(-1)
     pw, pr = branch_point_weights(br, branch, s, offset, att, brow, level_length)
+    pc = None if tree.wind.curve is None else curve_offsets(tree_curve_table(tree), branch, s)
     pts = br.skeleton.reshape(-1, 3)
     l0 = _polyline_length(br.skeleton)
     out = np.zeros(b)
     when = np.zeros(b)
     for t in times:
-        d = _displace(tree, pw, pr, p, t)
+        d = _displace(tree, pw, pr, p, t, pc)
         lt = _polyline_length((pts + d).reshape(b, k, 3))
         st = np.abs(lt / np.maximum(l0, 1e-12) - 1.0)
         better = st > out

@@ -173,6 +173,11 @@ class WindData:
         Tiling 1/f^2 noise; value = q / 65535 * 2 - 1.
     params : dict
         Default artist parameters (absolute units) written to the extension.
+    curve : (n_trunk, 4, 3) float32 or None
+        Curve offset per level (:mod:`vegbake.wind.curve`): where the centre line leaves the
+        straight rod the bend assumes; None (or zeros) for straight branches.
+    leaf_curve : (n_leaf, 4, 3) float32 or None
+        The curve offsets of the twig point each leaf vertex hangs from.
     """
 
     levels: int
@@ -191,6 +196,8 @@ class WindData:
     packed: np.ndarray
     noise: np.ndarray
     params: dict = field(default_factory=dict)
+    curve: np.ndarray | None = None
+    leaf_curve: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)

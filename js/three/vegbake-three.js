@@ -34,13 +34,13 @@ uniform mat4 vbWindSpace;             // POSITION space -> the tree's metres
 uniform mat4 vbWindSpaceInv;
 
 // Animated position, normal and tangent (POSITION's space) of a bark or leaf vertex.
-void vbAnimate(vec3 position, vec3 normal, vec3 tangent, vec4 weights, vec4 rows, vec4 pivot,
-               bool leaf, out vec3 p, out vec3 n, out vec3 tg) {
+void vbAnimate(vec3 position, vec3 normal, vec3 tangent, vec4 weights, vec4 rows, mat3x4 curve,
+               vec4 pivot, bool leaf, out vec3 p, out vec3 n, out vec3 tg) {
   WindClock c = wind_clock_now();   // noise phases, computed on the CPU in doubles (setTime)
   vec3 pw = (vbWindSpace * vec4(position, 1.0)).xyz;
   vec3 nw = normalize(mat3(vbWindSpace) * normal);
   vec3 tw = normalize(mat3(vbWindSpace) * tangent);
-  vec3 d = wind_bend(weights, rows, c);
+  vec3 d = wind_bend(weights, rows, curve, c);
   vec3 po = pw + d, no = nw, to = tw;
   if (leaf) {
     vec4 pv = vec4((vbWindSpace * vec4(pivot.xyz, 1.0)).xyz, pivot.w);
@@ -55,6 +55,14 @@ void vbAnimate(vec3 position, vec3 normal, vec3 tangent, vec4 weights, vec4 rows
 const ATTRS = /* glsl */ `
 attribute vec4 _vegbake_wind_weights;
 attribute vec4 _vegbake_wind_rows;
+#ifdef VEGBAKE_CURVE
+attribute vec4 _vegbake_wind_curve_x;   // the curve offsets (docs/wind.md, "Curved branches")
+attribute vec4 _vegbake_wind_curve_y;
+attribute vec4 _vegbake_wind_curve_z;
+#define VB_CURVE mat3x4(_vegbake_wind_curve_x, _vegbake_wind_curve_y, _vegbake_wind_curve_z)
+#else
+#define VB_CURVE mat3x4(0.0)            // a file without them: straight branches
+#endif
 #ifdef VEGBAKE_LEAVES
 attribute vec4 _vegbake_leaf_pivot;
 varying vec3 vbViewNormal;
@@ -118,6 +126,11 @@ function toFloat32(attr) {
     out[i * attr.itemSize + c] = attr.getComponent(i, c);
   }
   return out;
+}
+
+/** Whether a geometry carries the curve offsets (_VEGBAKE_WIND_CURVE_X/Y/Z). */
+function hasCurve(geom) {
+  return ['x', 'y', 'z'].every((c) => !!geom.getAttribute(`_vegbake_wind_curve_${c}`));
 }
 
 function invertHL2(leaf) {
@@ -188,6 +201,7 @@ export async function installVegbake(gltf, options = {}) {
   });
   for (const mesh of meshes) {
     const leaves = !!mesh.geometry.getAttribute('_vegbake_leaf_pivot');
+    const curve = hasCurve(mesh.geometry);
     const rowsAttr = mesh.geometry.getAttribute('_vegbake_wind_rows');
     if (!(rowsAttr.array instanceof Float32Array)) {
       // --compact rows: 16-bit codes, 65535 = none; the shader wants FLOAT with -1 = none
@@ -230,6 +244,7 @@ export async function installVegbake(gltf, options = {}) {
     material.onBeforeCompile = (shader) => {
       Object.assign(shader.uniforms, uniforms, local);
       if (leaves) shader.defines = { ...(shader.defines || {}), VEGBAKE_LEAVES: '' };
+      if (curve) shader.defines = { ...(shader.defines || {}), VEGBAKE_CURVE: '' };
       shader.vertexShader = shader.vertexShader
         .replace('#include <common>', `#include <common>\n${ATTRS}\n${WIND_GLSL}`)
         .replace('#include <beginnormal_vertex>', `#include <beginnormal_vertex>
@@ -240,7 +255,7 @@ export async function installVegbake(gltf, options = {}) {
   vec3 vbTan0 = vec3(1.0, 0.0, 0.0);
 #endif
 #ifdef VEGBAKE_LEAVES
-  vbAnimate(position, objectNormal, vbTan0, _vegbake_wind_weights, _vegbake_wind_rows, _vegbake_leaf_pivot, true, vbPos, vbNrm, vbTan);
+  vbAnimate(position, objectNormal, vbTan0, _vegbake_wind_weights, _vegbake_wind_rows, VB_CURVE, _vegbake_leaf_pivot, true, vbPos, vbNrm, vbTan);
   objectNormal = vbNrm;
   #ifdef USE_TANGENT
   objectTangent = vbTan;
@@ -252,7 +267,7 @@ export async function installVegbake(gltf, options = {}) {
   vbViewTangent = vec4(normalize((modelViewMatrix * vec4(vbTan, 0.0)).xyz), 1.0);
   #endif
 #else
-  vbAnimate(position, objectNormal, vbTan0, _vegbake_wind_weights, _vegbake_wind_rows, vec4(0.0), false, vbPos, vbNrm, vbTan);
+  vbAnimate(position, objectNormal, vbTan0, _vegbake_wind_weights, _vegbake_wind_rows, VB_CURVE, vec4(0.0), false, vbPos, vbNrm, vbTan);
 #endif`)
         .replace('#include <begin_vertex>', `#include <begin_vertex>
   transformed = vbPos;`);
@@ -262,7 +277,7 @@ export async function installVegbake(gltf, options = {}) {
           .replace('#include <opaque_fragment>', `${LEAF_LIGHT}\n#include <opaque_fragment>`);
       }
     };
-    material.customProgramCacheKey = () => `vegbake-${leaves ? 'leaves' : 'bark'}-${hl2 ? 'hl2' : ''}`;
+    material.customProgramCacheKey = () => `vegbake-${leaves ? 'leaves' : 'bark'}-${hl2 ? 'hl2' : ''}-${curve ? 'curve' : ''}`;
     mesh.material = material;
     patches.push({ mesh, leaves, material, local });
   }
@@ -326,12 +341,14 @@ export class VegbakeWind {
       const n = geom.getAttribute('position').count;
       const w = Math.min(n, 1024), h = Math.ceil(n / w);
       const g = new THREE.BufferGeometry();
-      for (const name of ['position', 'normal', '_vegbake_wind_weights', '_vegbake_wind_rows', '_vegbake_leaf_pivot']) {
+      for (const name of ['position', 'normal', '_vegbake_wind_weights', '_vegbake_wind_rows', '_vegbake_leaf_pivot',
+        '_vegbake_wind_curve_x', '_vegbake_wind_curve_y', '_vegbake_wind_curve_z']) {
         if (geom.getAttribute(name)) g.setAttribute(name, geom.getAttribute(name));
       }
       const mat = new THREE.ShaderMaterial({
         uniforms: this.uniforms,
-        defines: { VB_W: w, VB_H: h, ...(leaves ? { VEGBAKE_LEAVES: '' } : {}) },
+        defines: { VB_W: w, VB_H: h, ...(leaves ? { VEGBAKE_LEAVES: '' } : {}),
+          ...(hasCurve(geom) ? { VEGBAKE_CURVE: '' } : {}) },
         vertexShader: `${ATTRS.replace(/varying[^\n]*\n/g, '')}\n${WIND_GLSL}
 out vec3 vbOut;
 void main() {
@@ -341,9 +358,9 @@ void main() {
   gl_PointSize = 1.0;
   vec3 n, tg;
 #ifdef VEGBAKE_LEAVES
-  vbAnimate(position, normal, vec3(1.0, 0.0, 0.0), _vegbake_wind_weights, _vegbake_wind_rows, _vegbake_leaf_pivot, true, vbOut, n, tg);
+  vbAnimate(position, normal, vec3(1.0, 0.0, 0.0), _vegbake_wind_weights, _vegbake_wind_rows, VB_CURVE, _vegbake_leaf_pivot, true, vbOut, n, tg);
 #else
-  vbAnimate(position, normal, vec3(1.0, 0.0, 0.0), _vegbake_wind_weights, _vegbake_wind_rows, vec4(0.0), false, vbOut, n, tg);
+  vbAnimate(position, normal, vec3(1.0, 0.0, 0.0), _vegbake_wind_weights, _vegbake_wind_rows, VB_CURVE, vec4(0.0), false, vbOut, n, tg);
 #endif
 }`,
         fragmentShader: `in vec3 vbOut;\nvoid main() { gl_FragColor = vec4(vbOut, 1.0); }`,

@@ -20,6 +20,10 @@ export default `
 //   1  buffer Branches         the branch table, 4 vec4 (64 bytes) per row; texel 0 = q (1 + phase)
 //   2  texture2D noise_tex     S x S tiling 1/f^2 noise, RGBA32F, values in [-1, 1]
 // Branch fetches per vertex: ONE per level, so at most 4.
+//
+// Per vertex: weights and rows (one per level), and the curve offsets C_k of a curved branch
+// as mat3x4 (_VEGBAKE_WIND_CURVE_X, _Y, _Z; column j holds component j of every level's C_k;
+// all zero for straight branches or files without them).
 
 uniform vec4 vb_dir_strength;
 uniform vec4 vb_amplitude;
@@ -121,8 +125,14 @@ WindClock wind_clock_previous() {
     return WindClock(vb_clock_prev, vb_rates_prev.xy);
 }
 
-// One level's bend at noise phase \`clock\` (the level's c_k), for a vertex of weight w.
-vec3 wind_bend_term(uint k, vec3 right, vec3 up, float phase, float w, float clock) {
+// Level k's curve offset C_k.
+vec3 wind_curve(mat3x4 curve, uint k) {
+    return vec3(curve[0][k], curve[1][k], curve[2][k]);
+}
+
+// One level's bend at noise phase \`clock\` (the level's c_k), for a vertex of weight w and
+// curve offset cv: the straight rod, plus cv turned by the tangent's turn u about A x dir.
+vec3 wind_bend_term(uint k, vec3 right, vec3 up, float phase, float w, vec3 cv, float clock) {
     vec3 w_dir = vb_dir_strength.xyz;
     float push = vb_leaf.x;
     vec2 n = wind_noise(vec2(clock + phase, phase + 0.25 * float(k))).rg;
@@ -135,7 +145,8 @@ vec3 wind_bend_term(uint k, vec3 right, vec3 up, float phase, float w, float clo
     float beta = WIND_BEND_LIMIT * tanh(bend * mag / len / WIND_BEND_LIMIT);
     float u = w > 0.0 ? beta * pow(max(w, 1e-30), bend - 1.0) : 0.0;
     vec2 g = wind_bend_series(u, bend - 1.0);
-    return (w * len) * (g.x * cross(right, up) + g.y * toward);
+    vec3 axis = cross(right, up);
+    return (w * len) * (g.x * axis + g.y * toward) + wind_rotate_delta(cv, u * cross(axis, toward));
 }
 
 // Row r's frame (right, up) and phase from its packed texel: THE branch fetch of a level.
@@ -149,7 +160,7 @@ void wind_frame(float r, out vec3 right, out vec3 up, out float phase) {
 }
 
 // Branch bend D at clock c: one branch-table fetch per level.
-vec3 wind_bend(vec4 weights, vec4 rows, WindClock c) {
+vec3 wind_bend(vec4 weights, vec4 rows, mat3x4 curve, WindClock c) {
     uint levels = min(vb_counts.x, 4u);
     vec3 d = vec3(0.0);
     for (uint k = 0u; k < levels; k++) {
@@ -159,14 +170,14 @@ vec3 wind_bend(vec4 weights, vec4 rows, WindClock c) {
         vec3 right, up;
         float phase;
         wind_frame(rows[k], right, up, phase);
-        d += wind_bend_term(k, right, up, phase, weights[k], c.level[k]);
+        d += wind_bend_term(k, right, up, phase, weights[k], wind_curve(curve, k), c.level[k]);
     }
     return d;
 }
 
 // The bend now and at the previous frame's clock, sharing each level's one fetch (motion
 // vectors at 4 branch fetches per vertex).
-void wind_bend_pair(vec4 weights, vec4 rows, out vec3 now, out vec3 before) {
+void wind_bend_pair(vec4 weights, vec4 rows, mat3x4 curve, out vec3 now, out vec3 before) {
     uint levels = min(vb_counts.x, 4u);
     now = vec3(0.0);
     before = vec3(0.0);
@@ -177,14 +188,15 @@ void wind_bend_pair(vec4 weights, vec4 rows, out vec3 now, out vec3 before) {
         vec3 right, up;
         float phase;
         wind_frame(rows[k], right, up, phase);
-        now += wind_bend_term(k, right, up, phase, weights[k], vb_clock[k]);
-        before += wind_bend_term(k, right, up, phase, weights[k], vb_clock_prev[k]);
+        vec3 cv = wind_curve(curve, k);
+        now += wind_bend_term(k, right, up, phase, weights[k], cv, vb_clock[k]);
+        before += wind_bend_term(k, right, up, phase, weights[k], cv, vb_clock_prev[k]);
     }
 }
 
 // The bend now (kept for callers of the first version).
-vec3 wind_branch_offset(vec4 weights, vec4 rows) {
-    return wind_bend(weights, rows, wind_clock_now());
+vec3 wind_branch_offset(vec4 weights, vec4 rows, mat3x4 curve) {
+    return wind_bend(weights, rows, curve, wind_clock_now());
 }
 
 // Leaves at clock c: the turn into the wind, then gusts and flutter, as rotations about the
@@ -213,14 +225,15 @@ void wind_leaf(vec3 p, vec3 n, vec3 tangent, vec4 pivot, vec3 d,
 }
 
 // Previous frame's positions (motion vectors): the same wind at the previous clock.
-vec3 wind_bark_previous(vec3 p, vec4 weights, vec4 rows) {
-    return p + wind_bend(weights, rows, wind_clock_previous());
+vec3 wind_bark_previous(vec3 p, vec4 weights, vec4 rows, mat3x4 curve) {
+    return p + wind_bend(weights, rows, curve, wind_clock_previous());
 }
 
-vec3 wind_leaf_previous(vec3 p, vec4 weights, vec4 rows, vec4 pivot) {
+vec3 wind_leaf_previous(vec3 p, vec4 weights, vec4 rows, mat3x4 curve, vec4 pivot) {
     WindClock c = wind_clock_previous();
     vec3 p_out, n_out, t_out;
-    wind_leaf_at(p, vec3(0.0, 1.0, 0.0), vec3(1.0, 0.0, 0.0), pivot, wind_bend(weights, rows, c),
+    wind_leaf_at(p, vec3(0.0, 1.0, 0.0), vec3(1.0, 0.0, 0.0), pivot,
+                 wind_bend(weights, rows, curve, c),
                  c, p_out, n_out, t_out);
     return p_out;
 }

@@ -5,8 +5,8 @@ Layout (docs/format.md is the specification):
 * one node "tree" with one mesh of two primitives, ``bark`` and ``leaves``;
 * standard attributes POSITION, NORMAL, TEXCOORD_0 (+ TANGENT on leaves, COLOR_0 when
   AO was baked) and the vendor attributes ``_VEGBAKE_WIND_WEIGHTS``,
-  ``_VEGBAKE_WIND_ROWS``, ``_VEGBAKE_LEAF_PIVOT`` (leaves), ``_VEGBAKE_AO_BACK`` (leaves),
-  all VEC4 (one width: Blender's importer crashes on mixed widths).  By default weights and
+  ``_VEGBAKE_WIND_ROWS``, ``_VEGBAKE_WIND_CURVE_X/Y/Z`` (the curve offsets),
+  ``_VEGBAKE_LEAF_PIVOT`` (leaves), ``_VEGBAKE_AO_BACK`` (leaves), all VEC4 (one width: Blender's importer crashes on mixed widths).  By default weights and
   rows are FLOAT (the encoding that survives Blender 4.2's importer exactly); ``compact=True``
   stores them as normalised UNSIGNED_SHORT / UNSIGNED_SHORT for engines that load the file
   directly (docs/format.md, "Encodings");
@@ -157,6 +157,14 @@ def _weights_accessor(b, w, compact=False):
     return b.accessor(np.asarray(w, np.float32), "VEC4")
 
 
+def _curve_accessors(b, curve):
+    """Curve offsets (n, 4, 3) as three VEC4 FLOAT attributes ``_VEGBAKE_WIND_CURVE_X/Y/Z``:
+    component k of X, Y, Z is level k's offset (the columns of the shaders' mat3x4)."""
+    c = np.asarray(curve, np.float32)
+    return {f"_VEGBAKE_WIND_CURVE_{name}": b.accessor(np.ascontiguousarray(c[:, :, j]), "VEC4")
+            for j, name in enumerate("XYZ")}
+
+
 def _uv_accessor(b, uv):
     """TEXCOORD_0 as normalised UNSIGNED_SHORT when every UV lies in [0, 1], else FLOAT."""
     uv = np.asarray(uv)
@@ -289,6 +297,8 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
     if wd is not None:
         bark_extra["_VEGBAKE_WIND_WEIGHTS"] = _weights_accessor(b, wd.weights, compact)
         bark_extra["_VEGBAKE_WIND_ROWS"] = _rows_accessor(b, wd.rows, compact)
+        if wd.curve is not None:
+            bark_extra.update(_curve_accessors(b, wd.curve))
     big = trunk.n_vertices > 65535
     bark_attrs = standard(trunk, bark_extra)
     bark_idx = b.accessor(trunk.faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,
@@ -307,6 +317,8 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
             extra["_VEGBAKE_WIND_WEIGHTS"] = _weights_accessor(b, wd.leaf_weights, compact)
             extra["_VEGBAKE_WIND_ROWS"] = _rows_accessor(b, wd.leaf_rows, compact)
             extra["_VEGBAKE_LEAF_PIVOT"] = b.accessor(wd.leaf_pivot, "VEC4")
+            if wd.leaf_curve is not None:
+                extra.update(_curve_accessors(b, wd.leaf_curve))
         leaf_attrs = standard(leaves, extra)
         big = leaves.n_vertices > 65535
         leaf_idx = b.accessor(leaves.faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,
@@ -350,6 +362,8 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
                              **({} if compact else {"values": _noise_accessor(b, wd.noise)})},
             "attributes": {"weights": "_VEGBAKE_WIND_WEIGHTS", "rows": "_VEGBAKE_WIND_ROWS",
                            "leafPivot": "_VEGBAKE_LEAF_PIVOT",
+                           **({"curve": [f"_VEGBAKE_WIND_CURVE_{c}" for c in "XYZ"]}
+                              if wd.curve is not None else {}),
                            **({"ao": "COLOR_0", "aoBack": "_VEGBAKE_AO_BACK"} if ao is not None else {})},
             "primitives": {"bark": [0, 0], **({"leaves": [0, 1]} if len(prims) > 1 else {})},
             "maxDisplacement": _max_displacement(tree, len(prims) > 1),

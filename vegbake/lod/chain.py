@@ -193,7 +193,7 @@ def max_sway(tree: Tree, source: np.ndarray | None = None, times: int = 24) -> f
     best = 0.0
     for t in np.linspace(0.0, 10.0, times):
         d = branch_displacement(wd.weights[top], wd.rows[top], wd.packed, noise, params, float(t),
-                                wd.levels)
+                                wd.levels, None if wd.curve is None else wd.curve[top])
         best = max(best, float(np.linalg.norm(d, axis=1).max()) if len(d) else 0.0)
     return best
 
@@ -441,7 +441,9 @@ def level_tree(tree: Tree, level: LodLevel) -> Tree:
         wind = dataclasses.replace(
             wd, weights=wd.weights[ts], rows=wd.rows[ts], leaf_weights=wd.leaf_weights[ls],
             leaf_rows=wd.leaf_rows[ls], leaf_pivot=wd.leaf_pivot[ls],
-            leaf_of_vertex=remap[wd.leaf_of_vertex[ls]], leaf_branch=wd.leaf_branch[level.leaf_ids])
+            leaf_of_vertex=remap[wd.leaf_of_vertex[ls]], leaf_branch=wd.leaf_branch[level.leaf_ids],
+            curve=None if wd.curve is None else wd.curve[ts],
+            leaf_curve=None if wd.leaf_curve is None else wd.leaf_curve[ls])
     ao = tree.ao
     if ao is not None:
         ao = dataclasses.replace(ao, trunk=ao.trunk[ts], leaves_front=ao.leaves_front[ls],

@@ -84,6 +84,10 @@ def _impostor_node(doc, blob: bytearray, imp, base_prims) -> int:
              "_VEGBAKE_WIND_WEIGHTS": _add_accessor(doc, blob, imp.weights, "VEC4"),
              "_VEGBAKE_WIND_ROWS": _add_accessor(doc, blob, imp.rows, "VEC4"),
              "_VEGBAKE_LEAF_PIVOT": _add_accessor(doc, blob, imp.pivot, "VEC4")}
+    if getattr(imp, "curve", None) is not None:        # the stem vertex's curve offsets
+        attrs.update({f"_VEGBAKE_WIND_CURVE_{n}": _add_accessor(doc, blob, imp.curve[:, :, j],
+                                                                "VEC4")
+                      for j, n in enumerate("XYZ")})
     idx = _add_accessor(doc, blob, imp.faces.reshape(-1), "SCALAR", ctype=5123, target=34963)
     doc["meshes"].append({"name": "tree_impostor", "primitives": [
         {"attributes": attrs, "indices": idx, "material": len(doc["materials"]) - 1,

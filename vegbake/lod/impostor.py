@@ -35,6 +35,8 @@ class Impostor:
     faces : (m, 3) int64
     weights, rows : (n, 4)
         Wind data of the nearest LOD-0 stem vertex.
+    curve : (n, 4, 3) float32 or None
+        Its curve offsets.
     pivot : (n, 4) float32
         The vertex itself (no petiole rotation or flutter), phase 0.
     atlas : (2 s, 2 s, 4) float32
@@ -90,7 +92,9 @@ def _card_scene(imp, scene):
                      normals=imp.normals.astype(np.float32), uvs=imp.uvs.astype(np.float32),
                      indices=imp.faces.reshape(-1).astype(np.uint32), material=mat,
                      weights=np.asarray(imp.weights, np.float32),
-                     rows=np.asarray(imp.rows, np.float32), pivots=imp.pivot)
+                     rows=np.asarray(imp.rows, np.float32), pivots=imp.pivot,
+                     curve=None if imp.curve is None
+                     else np.asarray(imp.curve, np.float32).transpose(0, 2, 1).copy())
     return type(scene)(primitives=[prim], wind=scene.wind, path=scene.path)
 
 
@@ -165,7 +169,8 @@ def bake_impostor(tree, lod0_glb: bytes, *, size: int = 128, supersample: int = 
     pivot[:, :3] = positions
     imp = Impostor(positions=positions, normals=np.asarray(normals), uvs=np.asarray(uvs),
                    faces=np.asarray(faces, np.int64), weights=wd.weights[src],
-                   rows=wd.rows[src], pivot=pivot, atlas=atlas)
+                   rows=wd.rows[src], pivot=pivot, atlas=atlas,
+                   curve=None if wd.curve is None else wd.curve[src])
     # the cards are lit again when drawn: one gain per view and channel (linear light) makes
     # each drawn view's mean colour over the tree match LOD 0's
     for _ in range(2):
@@ -190,4 +195,5 @@ def bake_impostor(tree, lod0_glb: bytes, *, size: int = 128, supersample: int = 
     return Impostor(positions=positions, normals=np.asarray(normals), uvs=np.asarray(uvs),
                     faces=np.asarray(faces, np.int64), weights=wd.weights[src],
                     rows=wd.rows[src], pivot=pivot, atlas=atlas, switch_height=switch_height,
+                    curve=None if wd.curve is None else wd.curve[src],
                     seconds=time.perf_counter() - t0, source=src)

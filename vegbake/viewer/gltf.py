@@ -66,6 +66,7 @@ class Primitive:
     weights: np.ndarray | None = None           # (n, 4)
     rows: np.ndarray | None = None              # (n, 4)
     pivots: np.ndarray | None = None            # (n, 4)
+    curve: np.ndarray | None = None             # (n, 3, 4): _VEGBAKE_WIND_CURVE_X, _Y, _Z
 
     @property
     def is_leaves(self) -> bool:
@@ -367,6 +368,11 @@ def load_scene(path) -> Scene:
                 prim.rows = _four(rows, -1.0)
             if "_VEGBAKE_LEAF_PIVOT" in extra:
                 prim.pivots = _four(r.accessor(extra["_VEGBAKE_LEAF_PIVOT"]), 0.0)
+            # the curve offsets are in the tree's metres (the wind's space, like its parameters),
+            # which is where _place maps POSITION: they stay as stored
+            if all(f"_VEGBAKE_WIND_CURVE_{c}" in extra for c in "XYZ"):
+                prim.curve = np.stack([_four(r.accessor(extra[f"_VEGBAKE_WIND_CURVE_{c}"]), 0.0)
+                                       for c in "XYZ"], axis=1).astype(np.float32)
             _place(prim, placement.get(mesh_index))
             prims.append(prim)
             by_mesh.setdefault(mesh_index, []).append(prim)

@@ -24,7 +24,7 @@ from ..errors import GPUUnavailableError
 __all__ = ["get_device", "pack_wind_uniform", "WindData", "WindAnimator", "compile_glsl",
            "REST_STRIDE", "ANIMATED_STRIDE", "UNIFORM_SIZE", "pack_rest_vertices", "read_buffer"]
 
-REST_STRIDE = 96        # bytes per RestVertex (6 x vec4f)
+REST_STRIDE = 144       # bytes per RestVertex (9 x vec4f)
 ANIMATED_STRIDE = 64    # bytes per AnimatedVertex (4 x vec4f: position, normal, tangent, previous)
 UNIFORM_SIZE = 160      # bytes of the WindParams uniform block (10 x vec4)
 
@@ -112,10 +112,14 @@ def read_buffer(device, buffer, size: int) -> bytes:
     return data
 
 
-def pack_rest_vertices(positions, normals, weights, rows, tangents=None, pivots=None) -> bytes:
-    """Interleave per-vertex inputs into the ``RestVertex`` records (96 bytes each)."""
+def pack_rest_vertices(positions, normals, weights, rows, tangents=None, pivots=None,
+                       curve=None) -> bytes:
+    """Interleave per-vertex inputs into the ``RestVertex`` records (144 bytes each).
+
+    ``curve``: (n, 3, 4) curve offsets as the columns of the shaders' mat3x4 (x, y, z of every
+    level), or None (straight: zeros)."""
     n = len(positions)
-    rec = np.zeros((n, 6, 4), np.float32)
+    rec = np.zeros((n, 9, 4), np.float32)
     rec[:, 0, :3] = positions
     rec[:, 0, 3] = 1.0
     rec[:, 1, :3] = normals
@@ -128,6 +132,8 @@ def pack_rest_vertices(positions, normals, weights, rows, tangents=None, pivots=
     rec[:, 4] = rows
     if pivots is not None:
         rec[:, 5] = pivots
+    if curve is not None:
+        rec[:, 6:9] = curve
     return rec.tobytes()
 
 

@@ -341,9 +341,12 @@ class Renderer:
             g.tangent = self._buffer(tangents.astype(np.float32), V)
             g.uv = self._buffer(prim.uvs.astype(np.float32), V)
             g.color = self._buffer(colors, V)
-            g.weights = self._buffer(weights.astype(np.float32), V)
-            g.rows = self._buffer(rows.astype(np.float32), V)
+            # weights and rows interleaved (32-byte stride), so the leaves' wind-in-vertex path
+            # with the curve offsets still fits the 8 vertex buffers WebGPU guarantees
+            g.wind_attrs = self._buffer(np.stack([weights, rows], axis=1).astype(np.float32), V)
             g.pivot = self._buffer(pivots.astype(np.float32), V)
+            curve = prim.curve if prim.curve is not None else np.zeros((n, 3, 4), np.float32)
+            g.curve = self._buffer(curve.astype(np.float32), V)
             rest = np.zeros((n, ANIMATED_STRIDE // 16, 4), np.float32)
             rest[:, 0, :3], rest[:, 0, 3] = prim.positions, 1.0
             rest[:, 1, :3] = prim.normals
@@ -353,7 +356,7 @@ class Renderer:
             if g.has_wind:
                 g.rest = dev.create_buffer_with_data(
                     data=pack_rest_vertices(prim.positions, prim.normals, weights, rows,
-                                            tangents, pivots if g.leaves else None),
+                                            tangents, pivots if g.leaves else None, curve),
                     usage=BU.STORAGE)
                 g.animated = dev.create_buffer(size=max(n, 1) * ANIMATED_STRIDE,
                                                usage=BU.STORAGE | BU.VERTEX)
@@ -542,10 +545,10 @@ class Renderer:
     def _vertex_state(self, leaves: bool, wind_path: str):
         if wind_path == "vertex":
             fmt = [("float32x3", 12, [0]), ("float32x3", 12, [1]), ("float32x4", 16, [2]),
-                   ("float32x2", 8, [3]), ("float32x4", 32, [4, 5]), ("float32x4", 16, [6]),
-                   ("float32x4", 16, [7])]
+                   ("float32x2", 8, [3]), ("float32x4", 32, [4, 5]), ("float32x4", 32, [6, 7])]
             if leaves:
                 fmt.append(("float32x4", 16, [8]))
+            fmt.append(("float32x4", 48, [9, 10, 11]))        # the curve offsets, interleaved
             buffers = [{"array_stride": s, "attributes": [
                 {"format": f, "offset": 16 * j, "shader_location": loc}
                 for j, loc in enumerate(locs)]} for f, s, locs in fmt]
@@ -804,7 +807,8 @@ class Renderer:
             if vp == "vertex":
                 rp.set_bind_group(2, self.wind_bind)
                 for i, b in enumerate([g.position, g.normal, g.tangent, g.uv, g.color,
-                                       g.weights, g.rows] + ([g.pivot] if g.leaves else [])):
+                                       g.wind_attrs] + ([g.pivot] if g.leaves else [])
+                                      + [g.curve]):
                     rp.set_vertex_buffer(i, b)
             else:
                 src = g.animated if (wind_on and g.has_wind) else g.static

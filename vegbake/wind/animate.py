@@ -222,8 +222,8 @@ def _level_length(params: WindParams):
 
 
 def branch_displacement(weights, rows, packed, noise, params: WindParams, t: float,
-                        levels: int = 4) -> np.ndarray:
-    """Sum of the per-level branch bends (docs/wind.md, "Branch bend").
+                        levels: int = 4, curve=None) -> np.ndarray:
+    """Sum of the per-level branch bends (docs/wind.md, "Branch bend", "Curved branches").
 
     Parameters
     ----------
@@ -239,6 +239,8 @@ def branch_displacement(weights, rows, packed, noise, params: WindParams, t: flo
     t : float
         Time in seconds (wrapped to ``[0, period)`` here).
     levels : int
+    curve : (n, 4, 3) float, optional
+        Curve offset per level (:mod:`vegbake.wind.curve`); None: straight branches.
 
     Returns
     -------
@@ -246,6 +248,8 @@ def branch_displacement(weights, rows, packed, noise, params: WindParams, t: flo
     """
     weights = np.asarray(weights, np.float64)
     rows = np.asarray(rows).astype(np.int64)
+    if curve is not None:
+        curve = np.asarray(curve, np.float64).reshape(len(weights), 4, 3)
     n = len(weights)
     d = np.zeros((n, 3))
     if n == 0 or len(packed) == 0:
@@ -271,16 +275,18 @@ def branch_displacement(weights, rows, packed, noise, params: WindParams, t: flo
         sway = params.amplitude[k] * params.strength * (a[:, None] * right + b[:, None] * up)
         mag = np.linalg.norm(sway, axis=1)
         toward = sway / np.maximum(mag, 1e-30)[:, None]
-        d[idx] += rod_bend(weights[idx, k], level_length[k], params.bend[k], mag, axis, toward)
+        d[idx] += rod_bend(weights[idx, k], level_length[k], params.bend[k], mag, axis, toward,
+                           None if curve is None else curve[idx, k])
     return d
 
 
-def rod_bend(w, length: float, bend: float, mag, axis, toward) -> np.ndarray:
+def rod_bend(w, length: float, bend: float, mag, axis, toward, curve=None) -> np.ndarray:
     """Displacement of points at weight ``w`` of a level whose branches bend like rods.
 
     ``beta = (pi/2) tanh(b |v| / L / (pi/2))``, ``u = beta w^(b-1)``, and the point at arc
     length ``s = w L`` moves by ``s ((G(u) - 1).x axis + (G(u) - 1).y toward)``
-    (docs/wind.md, "Branch bend").
+    (docs/wind.md, "Branch bend"), plus ``(R(u) - I) C`` for a curve offset ``C``: the
+    rotation by ``u`` about ``axis x toward`` (docs/wind.md, "Curved branches").
 
     Parameters
     ----------
@@ -294,12 +300,14 @@ def rod_bend(w, length: float, bend: float, mag, axis, toward) -> np.ndarray:
         Sway magnitude ``|v|`` (metres).
     axis, toward : (n, 3) float
         The branch's bend axis and the unit sway direction.
+    curve : (n, 3) float, optional
+        The points' curve offsets at this level.
 
     Returns
     -------
     (n, 3) float64
     """
-    return rod_displacement(*rod_terms(w, length, bend, mag), axis, toward)
+    return rod_displacement(*rod_terms(w, length, bend, mag), axis, toward, curve)
 
 
 def rod_terms(w, length: float, bend: float, mag):
@@ -307,8 +315,9 @@ def rod_terms(w, length: float, bend: float, mag):
 
     Returns
     -------
-    s, gx, gy : (n,) float64
-        For :func:`rod_displacement` (which applies them to a bend axis and sway direction).
+    s, gx, gy, u : (n,) float64
+        For :func:`rod_displacement` (which applies them to a bend axis and sway direction);
+        ``u`` is the tangent's turn at each point.
     """
     w = np.asarray(w, np.float64)
     length = max(float(length), 1e-9)
@@ -316,16 +325,20 @@ def rod_terms(w, length: float, bend: float, mag):
     s = w * length
     u = np.where(w > 0, beta * np.power(np.maximum(w, 1e-30), bend - 1.0), 0.0)
     gx, gy = bend_series(u, bend - 1.0)
-    return s, gx, gy
+    return s, gx, gy, u
 
 
-def rod_displacement(s, gx, gy, axis, toward):
-    """``s ((G - 1).x axis + (G - 1).y toward)``: :func:`rod_bend` from :func:`rod_terms`."""
-    return s[:, None] * (gx[:, None] * axis + gy[:, None] * toward)
+def rod_displacement(s, gx, gy, u, axis, toward, curve=None):
+    """``s ((G - 1).x axis + (G - 1).y toward)`` (+ ``(R(u) - I) C``): :func:`rod_bend` from
+    :func:`rod_terms`."""
+    d = s[:, None] * (gx[:, None] * axis + gy[:, None] * toward)
+    if curve is not None:
+        d = d + rotate_delta(curve, u[:, None] * np.cross(axis, toward))
+    return d
 
 
 def animate_bark(positions, weights, rows, packed, noise, params: WindParams, t: float,
-                 levels: int = 4) -> np.ndarray:
+                 levels: int = 4, curve=None) -> np.ndarray:
     """Animated bark positions at time ``t`` (bark normals are left unchanged).
 
     Returns
@@ -333,7 +346,7 @@ def animate_bark(positions, weights, rows, packed, noise, params: WindParams, t:
     (n, 3) float64
     """
     return np.asarray(positions, np.float64) + branch_displacement(
-        weights, rows, packed, noise, params, t, levels)
+        weights, rows, packed, noise, params, t, levels, curve)
 
 
 def leaf_rotation(pivot, noise, params: WindParams, t: float):
@@ -370,7 +383,7 @@ def leaf_rotation(pivot, noise, params: WindParams, t: float):
 
 
 def animate_leaves(positions, normals, weights, rows, pivot, packed, noise, params: WindParams,
-                   t: float, levels: int = 4):
+                   t: float, levels: int = 4, curve=None):
     """Animated leaf positions and normals at time ``t`` (docs/wind.md, "Leaves").
 
     ``p' = p0 + D + Q (p - p0)``, ``n' = Q n`` with ``Q = flutter o turn``, rotations about
@@ -383,6 +396,8 @@ def animate_leaves(positions, normals, weights, rows, pivot, packed, noise, para
     weights, rows : (n, 4)
     pivot : (n, 4) float
         Petiole point (xyz) and leaf phase (w).
+    curve : (n, 4, 3) float, optional
+        Curve offsets of the twig point the leaf hangs from.
 
     Returns
     -------
@@ -392,19 +407,21 @@ def animate_leaves(positions, normals, weights, rows, pivot, packed, noise, para
     positions = np.asarray(positions, np.float64)
     normals = np.asarray(normals, np.float64)
     pivot = np.asarray(pivot, np.float64)
-    d = branch_displacement(weights, rows, packed, noise, params, t, levels)
+    d = branch_displacement(weights, rows, packed, noise, params, t, levels, curve)
     turn, flutter = leaf_rotation(pivot, noise, params, t)
     p0 = pivot[:, :3]
     return (positions + d + leaf_delta(positions - p0, turn, flutter),
             normals + leaf_delta(normals, turn, flutter))
 
 
-def displacement_bound(weights, rows, params: WindParams, levels: int = 4, rel=None):
+def displacement_bound(weights, rows, params: WindParams, levels: int = 4, rel=None,
+                       curve=None):
     """Largest wind displacement of each vertex at strength 1, for any time and direction.
 
     The bend of level k moves a point by at most ``|sway| w^b <= A_k (sqrt 2 + P) w^b``
     (a rod's end moves no further than its tangent turn times its length allows, and the
-    noise is in [-1, 1]); a leaf's rotations add at most
+    noise is in [-1, 1]); a curve offset ``C`` adds at most ``u |C|`` with
+    ``u <= b_k A_k (sqrt 2 + P) w^(b-1) / L_k``; a leaf's rotations add at most
     ``|p - p0| (leaf_turn + sqrt 3 (G + F))``.  Everything scales at most linearly with the
     strength, so ``s`` times this bounds the displacement at strength ``s``.
 
@@ -415,6 +432,8 @@ def displacement_bound(weights, rows, params: WindParams, levels: int = 4, rel=N
         Resolved (absolute amplitudes); the strength is ignored.
     rel : (n,) float, optional
         Distance of each leaf vertex from its petiole (leaves only).
+    curve : (n, 4, 3) float, optional
+        Curve offsets per level.
 
     Returns
     -------
@@ -427,6 +446,12 @@ def displacement_bound(weights, rows, params: WindParams, levels: int = 4, rel=N
         w = np.where(rows[:, k] >= 0, weights[:, k], 0.0)
         wb = np.where(w > 0, np.power(np.maximum(w, 1e-30), params.bend[k]), 0.0)
         out += params.amplitude[k] * (SQRT2 + params.push) * wb
+        if curve is not None:
+            c = np.linalg.norm(np.asarray(curve, np.float64).reshape(len(w), 4, 3)[:, k], axis=1)
+            wm = np.where(w > 0, np.power(np.maximum(w, 1e-30), params.bend[k] - 1.0), 0.0)
+            length = max(float(_level_length(params)[k]), 1e-9)
+            out += (params.amplitude[k] * (SQRT2 + params.push) * params.bend[k] / length
+                    * wm * c)
     if rel is not None:
         out += np.asarray(rel, np.float64) * (params.leaf_turn
                                               + SQRT3 * (params.gust + params.flutter))

@@ -9,6 +9,8 @@ import numpy as np
 
 from ..errors import VegbakeError
 from ..tree import MAX_LEVELS, Tree, WindData
+from .animate import X, Y, decode_packed, quat_rotate
+from .curve import curve_offsets, curve_table
 from .frames import bend_axes, branch_frames, pack_rows
 from .leaves import bind_leaves
 from .noise import encode_noise, spectral_noise
@@ -31,13 +33,13 @@ def max_displacement(data, params, leaf_positions=None):
     """
     from .animate import displacement_bound
 
-    bark = displacement_bound(data.weights, data.rows, params, data.levels)
+    bark = displacement_bound(data.weights, data.rows, params, data.levels, curve=data.curve)
     leaves = np.zeros(0)
     if len(data.leaf_weights) and leaf_positions is not None:
         rel = np.linalg.norm(np.asarray(leaf_positions, np.float64)
                              - data.leaf_pivot[:, :3].astype(np.float64), axis=1)
         leaves = displacement_bound(data.leaf_weights, data.leaf_rows, params, data.levels,
-                                    rel=rel)
+                                    rel=rel, curve=data.leaf_curve)
     return float(bark.max(initial=0.0)), float(leaves.max(initial=0.0))
 
 
@@ -99,6 +101,13 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
                               chain_length[row_branch], br.level[row_branch])
     noise = encode_noise(spectral_noise(options.noise_size, beta=options.beta, channels=3,
                                         rng=rng))
+    # curve offsets (docs/wind.md, "Curved branches"), about the axes the shaders decode
+    q, _ = decode_packed(packed)
+    row_axis = np.cross(quat_rotate(q, X), quat_rotate(q, Y))
+    branch_axis = np.where((row_of_branch >= 0)[:, None],
+                           row_axis[np.maximum(row_of_branch, 0)], [0.0, 1.0, 0.0])
+    ctab = curve_table(br, offset, level_length, options.params.bend, branch_axis, att)
+    curve = curve_offsets(ctab, br.vertex_branch, br.vertex_s)
     leaves = tree.leaves
     if leaves is not None and leaves.n_faces:
         size = float(np.linalg.norm(np.ptp(tree.trunk.positions, axis=0))) or 1.0
@@ -108,6 +117,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         lw, lr = branch_point_weights(br, lbranch, ls, offset, att, brow, level_length)
         leaf_weights = lw[leaf_of_vertex]
         leaf_rows = lr[leaf_of_vertex]
+        leaf_curve = curve_offsets(ctab, lbranch, ls)[leaf_of_vertex]
         leaf_pivot = np.concatenate([pivot[leaf_of_vertex], lphase[leaf_of_vertex, None]],
                                     axis=1).astype(np.float32)
         leaf_branch = lbranch
@@ -140,6 +150,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         leaf_rows = np.zeros((0, 4), np.int64)
         leaf_pivot = np.zeros((0, 4), np.float32)
         leaf_branch = np.zeros(0, np.int64)
+        leaf_curve = np.zeros((0, MAX_LEVELS, 3), np.float32)
         ctx.counts["leaves"] = 0
         ctx.counts["far_leaves"] = 0
     # weights are stored as 16-bit normalised integers: quantise them here, so the document
@@ -152,7 +163,9 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         bk = br.skeleton_s.shape[1]
         pw, pr = branch_point_weights(br, np.repeat(np.arange(br.n_branches), bk),
                                       br.skeleton_s.reshape(-1), offset, att, brow, level_length)
-        amp, scale = limit_amplitudes(*centre_lines(tree, pw, pr, weights), packed, params)
+        pc = curve_offsets(ctab, np.repeat(np.arange(br.n_branches), bk), br.skeleton_s.reshape(-1))
+        amp, scale = limit_amplitudes(*centre_lines(tree, pw, pr, weights, pc, curve), packed,
+                                      params)
         params = dataclasses.replace(params, amplitude=amp)
         ctx.counts["amplitude_scale"] = [float(x) for x in scale[:levels]]
         if (scale < 1).any():
@@ -164,7 +177,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         leaf_branch=leaf_branch, leaf_of_vertex=leaf_of_vertex,
         phase=phase.astype(np.float32), up=up.astype(np.float32),
         right=right.astype(np.float32), table=table, packed=packed, noise=noise,
-        params=params.to_extension())
+        params=params.to_extension(), curve=curve, leaf_curve=leaf_curve)
     ctx.counts["rows"] = int(len(row_branch))
     ctx.counts["level_length"] = [float(x) for x in level_length[:levels]]
     ctx.counts["max_wind_displacement"] = [float(x) for x in max_displacement(

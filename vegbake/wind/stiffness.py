@@ -38,7 +38,7 @@ def _polyline_lengths(points):
     return np.linalg.norm(np.diff(points, axis=1), axis=2).sum(axis=1)
 
 
-def level_stretch(points, w, rows, packed, length, bend, mags):
+def level_stretch(points, w, rows, packed, length, bend, mags, curve=None):
     """Worst relative length change of each branch when its level bends by each of ``mags``.
 
     Parameters
@@ -55,6 +55,8 @@ def level_stretch(points, w, rows, packed, length, bend, mags):
         The level's weight normaliser and bend exponent.
     mags : (m,) float
         Sway magnitudes (metres); every one is tried in :data:`_DIRECTIONS` directions.
+    curve : (b, k, 3) float, optional
+        The level's curve offset at each point (:mod:`vegbake.wind.curve`).
 
     Returns
     -------
@@ -67,20 +69,21 @@ def level_stretch(points, w, rows, packed, length, bend, mags):
     axis = np.cross(right, up)
     l0 = np.maximum(_polyline_lengths(points), 1e-12)
     flat_w = np.asarray(w, np.float64).reshape(-1)
+    flat_c = None if curve is None else np.asarray(curve, np.float64).reshape(-1, 3)
     worst = np.zeros(b)
     ax = np.repeat(axis, k, axis=0)
     # the bend's profile depends on the magnitude, not on the direction: once per magnitude
     terms = [rod_terms(flat_w, length, bend, np.full(len(flat_w), m)) for m in mags]
     for th in np.arange(_DIRECTIONS) * (2 * np.pi / _DIRECTIONS):
         toward = np.repeat(np.cos(th) * right + np.sin(th) * up, k, axis=0)
-        for s, gx, gy in terms:
-            d = rod_displacement(s, gx, gy, ax, toward)
+        for terms_m in terms:
+            d = rod_displacement(*terms_m, ax, toward, flat_c)
             lt = _polyline_lengths(points + d.reshape(b, k, 3))
             worst = np.maximum(worst, np.abs(lt / l0 - 1.0))
     return worst
 
 
-def centre_lines(tree, point_weights, point_rows, weights):
+def centre_lines(tree, point_weights, point_rows, weights, point_curve=None, curve=None):
     """The polylines whose lengths the limit holds: each branch's skeleton, and its surface's.
 
     The surface line runs through the mean of the trunk vertices nearest each skeleton point
@@ -95,6 +98,10 @@ def centre_lines(tree, point_weights, point_rows, weights):
         Weights and rows of each skeleton point (:func:`branch_point_weights`).
     weights : (n_trunk, 4) float
         The trunk vertices' weights.
+    point_curve : (b * k, 4, 3) float, optional
+        Curve offsets of each skeleton point (:func:`vegbake.wind.curve.curve_offsets`).
+    curve : (n_trunk, 4, 3) float, optional
+        The trunk vertices' curve offsets (both or neither).
 
     Returns
     -------
@@ -102,6 +109,7 @@ def centre_lines(tree, point_weights, point_rows, weights):
     w : (2 b, k, 4) float64
     rows : (2 b, k, 4) int64
     level : (2 b,) int64
+    curve : (2 b, k, 4, 3) float64 or None
     """
     from ..metrics import _group_means, _surface_groups
 
@@ -114,11 +122,18 @@ def centre_lines(tree, point_weights, point_rows, weights):
                         axis=-1)[..., [0, 1, 2, 5]]
     pw = np.asarray(point_weights, np.float64).reshape(b, k, MAX_LEVELS)
     pr = np.asarray(point_rows).reshape(b, k, MAX_LEVELS)
+    lc = None
+    if curve is not None:
+        cv = np.asarray(curve, np.float64)
+        sc = np.stack([_group_means(cv[:, lv], grp, cnt, fill) for lv in range(MAX_LEVELS)],
+                      axis=2)
+        lc = np.concatenate([np.asarray(point_curve, np.float64).reshape(b, k, MAX_LEVELS, 3),
+                             sc])
     return (np.concatenate([br.skeleton, surf]), np.concatenate([pw, sw]),
-            np.concatenate([pr, pr]), np.concatenate([br.level, br.level]))
+            np.concatenate([pr, pr]), np.concatenate([br.level, br.level]), lc)
 
 
-def limit_amplitudes(lines, w, rows, level, packed, params, *,
+def limit_amplitudes(lines, w, rows, level, curve, packed, params, *,
                      strength: float = DESIGN_STRENGTH, target: float = STRETCH_TARGET):
     """Each level's amplitude, lowered where needed so its branches keep their length.
 
@@ -130,6 +145,8 @@ def limit_amplitudes(lines, w, rows, level, packed, params, *,
         Weights and rows at each point.
     level : (n,) int
         Hierarchy level of each line's branch (levels >= 4 ride rigidly and are skipped).
+    curve : (n, k, 4, 3) float or None
+        Curve offsets at each point.
     packed : (r, 4) float
     params : WindParams
         Resolved (absolute amplitudes, ``level_length`` set).
@@ -150,11 +167,12 @@ def limit_amplitudes(lines, w, rows, level, packed, params, *,
         if len(sel) == 0 or amp <= 0 or strength <= 0:
             continue
         pts, wl, rl = lines[sel], w[sel, :, lv], rows[sel, 0, lv]
+        cl = None if curve is None else curve[sel, :, lv]
         length, bend = params.level_length[lv], params.bend[lv]
 
         def worst(c):
             mags = [c * amp * strength * top * f for f in _FRACTIONS]
-            return float(level_stretch(pts, wl, rl, packed, length, bend, mags).max())
+            return float(level_stretch(pts, wl, rl, packed, length, bend, mags, cl).max())
 
         if worst(1.0) <= target:
             continue

@@ -107,12 +107,17 @@ function check(file) {
         const acc = (s) => prim.getAttribute(s);
         const pos = acc('POSITION'), nrm = acc('NORMAL'), w = acc('_VEGBAKE_WIND_WEIGHTS');
         const rows = acc('_VEGBAKE_WIND_ROWS'), piv = acc('_VEGBAKE_LEAF_PIVOT');
+        const curveAcc = ['X', 'Y', 'Z'].map((c) => acc(`_VEGBAKE_WIND_CURVE_${c}`));
+        const hasCurve = curveAcc.every((a) => !!a);
         const rowsCompact = rows.getComponentType() === 5123;
         let maxErr = 0, maxRest = 0, maxDisp = 0, unmatched = 0;
         const n = pos.getCount();
         const [p, nn, ww, rr, pv] = [[], [], [], [], []];
+        const cv = [[], [], []];
         for (let i = 0; i < n; i++) {
           pos.getElement(i, p); w.getElement(i, ww); rows.getElement(i, rr);
+          if (hasCurve) curveAcc.forEach((a, c) => a.getElement(i, cv[c]));
+          const curve = hasCurve ? cv : null;
           const r4 = rr.map((x) => (rowsCompact && x === 65535 ? -1 : Math.round(x)));
           const restWorld = applyM(M, p);
           const [j, d] = nearest(ref, map, cell, r4, restWorld);
@@ -123,8 +128,8 @@ function check(file) {
           if (leaves) { piv.getElement(i, pv); pivW = [...applyM(S, pv), pv[3]]; nrm.getElement(i, nn); }
           oracle.times.forEach((t, ti) => {
             const a = leaves
-              ? animateLeaf(pw, applyDir(S, nn), ww, r4, pivW, table, noise, params, t, def.levels).position
-              : animateBark(pw, ww, r4, table, noise, params, t, def.levels);
+              ? animateLeaf(pw, applyDir(S, nn), ww, r4, pivW, table, noise, params, t, def.levels, curve).position
+              : animateBark(pw, ww, r4, table, noise, params, t, def.levels, curve);
             // wind space -> POSITION space -> world: M * S^-1 = the original node matrix
             const aw = applyM(M, applyInv(S, a));
             const o = ref.anim[ti];

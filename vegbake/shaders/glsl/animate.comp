@@ -17,6 +17,9 @@ struct RestVertex {
     vec4 weights;
     vec4 rows;
     vec4 pivot;
+    vec4 curve_x;    // _VEGBAKE_WIND_CURVE_X, _Y, _Z: the curve offsets (columns of a mat3x4)
+    vec4 curve_y;
+    vec4 curve_z;
 };
 
 struct AnimatedVertex {
@@ -43,9 +46,10 @@ void main() {
     // the bend now and (with motion vectors) at the previous frame's clock: one fetch per level
 #if MOTION_VECTORS
     vec3 d, before;
-    wind_bend_pair(v.weights, v.rows, d, before);
+    wind_bend_pair(v.weights, v.rows, mat3x4(v.curve_x, v.curve_y, v.curve_z), d, before);
 #else
-    vec3 d = wind_bend(v.weights, v.rows, wind_clock_now());
+    vec3 d = wind_bend(v.weights, v.rows, mat3x4(v.curve_x, v.curve_y, v.curve_z),
+                       wind_clock_now());
     vec3 before = d;
 #endif
 #if LEAVES

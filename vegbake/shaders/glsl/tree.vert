@@ -27,6 +27,9 @@ layout(location = 7) in vec4 in_rows;      // _VEGBAKE_WIND_ROWS
 #if LEAVES
 layout(location = 8) in vec4 in_pivot;     // _VEGBAKE_LEAF_PIVOT
 #endif
+layout(location = 9) in vec4 in_curve_x;   // _VEGBAKE_WIND_CURVE_X (0 where absent)
+layout(location = 10) in vec4 in_curve_y;  // _VEGBAKE_WIND_CURVE_Y
+layout(location = 11) in vec4 in_curve_z;  // _VEGBAKE_WIND_CURVE_Z
 #endif
 
 layout(location = 0) out vec3 v_world;
@@ -41,7 +44,7 @@ void main() {
     vec3 n = in_normal.xyz;
     vec4 t = in_tangent;
 #if WIND_IN_VERTEX
-    vec3 d = wind_branch_offset(in_weights, in_rows);
+    vec3 d = wind_branch_offset(in_weights, in_rows, mat3x4(in_curve_x, in_curve_y, in_curve_z));
 #if LEAVES
     vec3 t3;
     wind_leaf(in_position, in_normal, in_tangent.xyz, in_pivot, d, p, n, t3);

@@ -8,7 +8,7 @@
 // 1: evaluate the wind at the previous frame's clock too (motion vectors); 0: previous = now.
 const WIND_MOTION_VECTORS = {{ MOTION_VECTORS }}u;
 
-// One record per vertex, interleaved (96 bytes).
+// One record per vertex, interleaved (144 bytes).
 struct RestVertex {
     position: vec4<f32>,   // xyz, w unused
     normal: vec4<f32>,     // xyz, w unused
@@ -16,6 +16,9 @@ struct RestVertex {
     weights: vec4<f32>,    // _VEGBAKE_WIND_WEIGHTS
     rows: vec4<f32>,       // _VEGBAKE_WIND_ROWS
     pivot: vec4<f32>,      // _VEGBAKE_LEAF_PIVOT (leaves only)
+    curve_x: vec4<f32>,    // _VEGBAKE_WIND_CURVE_X, _Y, _Z: the curve offsets (mat3x4 columns)
+    curve_y: vec4<f32>,
+    curve_z: vec4<f32>,
 };
 
 // Output record (64 bytes): also the vertex-buffer layout of the animated path.
@@ -31,10 +34,11 @@ struct AnimatedVertex {
 
 // The bend now and (with motion vectors) at the previous frame's clock: one fetch per level.
 fn animate_bend(v: RestVertex) -> WindBendPair {
+    let curve = mat3x4<f32>(v.curve_x, v.curve_y, v.curve_z);
     if (WIND_MOTION_VECTORS == 1u) {
-        return wind_bend_pair(v.weights, v.rows);
+        return wind_bend_pair(v.weights, v.rows, curve);
     }
-    let d = wind_bend(v.weights, v.rows, wind_clock_now());
+    let d = wind_bend(v.weights, v.rows, curve, wind_clock_now());
     return WindBendPair(d, d);
 }
 

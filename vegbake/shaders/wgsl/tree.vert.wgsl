@@ -5,7 +5,8 @@
 // vs_bark_wind   the wind in the vertex shader (for engines without the compute pass):
 // vs_leaves_wind reads the glTF attributes and evaluates wind.wgsl per vertex, per pass.
 // Locations: 0 position, 1 normal, 2 tangent, 3 uv, 4 COLOR_0 (AO, rgb), 5 _VEGBAKE_AO_BACK,
-// 6 _VEGBAKE_WIND_WEIGHTS, 7 _VEGBAKE_WIND_ROWS, 8 _VEGBAKE_LEAF_PIVOT (leaves).
+// 6 _VEGBAKE_WIND_WEIGHTS, 7 _VEGBAKE_WIND_ROWS, 8 _VEGBAKE_LEAF_PIVOT (leaves),
+// 9-11 _VEGBAKE_WIND_CURVE_X, _Y, _Z (zeros where the file has none).
 
 #include "frame.wgsl"
 #include "wind.wgsl"
@@ -34,8 +35,10 @@ fn vs_animated(@location(0) position: vec4<f32>, @location(1) normal: vec4<f32>,
 fn vs_bark_wind(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>,
                 @location(2) tangent: vec4<f32>, @location(3) uv: vec2<f32>,
                 @location(4) color: vec4<f32>, @location(5) color_back: vec4<f32>,
-                @location(6) weights: vec4<f32>, @location(7) rows: vec4<f32>) -> TreeVarying {
-    let d = wind_branch_offset(weights, rows);
+                @location(6) weights: vec4<f32>, @location(7) rows: vec4<f32>,
+                @location(9) curve_x: vec4<f32>, @location(10) curve_y: vec4<f32>,
+                @location(11) curve_z: vec4<f32>) -> TreeVarying {
+    let d = wind_branch_offset(weights, rows, mat3x4<f32>(curve_x, curve_y, curve_z));
     return tree_finish(position + d, normal, tangent, uv, color, color_back);
 }
 
@@ -44,8 +47,9 @@ fn vs_leaves_wind(@location(0) position: vec3<f32>, @location(1) normal: vec3<f3
                   @location(2) tangent: vec4<f32>, @location(3) uv: vec2<f32>,
                   @location(4) color: vec4<f32>, @location(5) color_back: vec4<f32>,
                   @location(6) weights: vec4<f32>, @location(7) rows: vec4<f32>,
-                  @location(8) pivot: vec4<f32>) -> TreeVarying {
-    let d = wind_branch_offset(weights, rows);
+                  @location(8) pivot: vec4<f32>, @location(9) curve_x: vec4<f32>,
+                  @location(10) curve_y: vec4<f32>, @location(11) curve_z: vec4<f32>) -> TreeVarying {
+    let d = wind_branch_offset(weights, rows, mat3x4<f32>(curve_x, curve_y, curve_z));
     let l = wind_leaf(position, normal, tangent.xyz, pivot, d);
     return tree_finish(l.position, l.normal, vec4<f32>(l.tangent, tangent.w), uv, color, color_back);
 }

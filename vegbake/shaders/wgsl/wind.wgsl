@@ -14,6 +14,10 @@
 //                                        texel 0 = packed quaternion q' = q (1 + phase)
 //   2  texture_2d<f32> noise_tex         S x S tiling 1/f^2 noise, rgba32float, values in [-1, 1]
 // Branch fetches per vertex: ONE per level (texel 0 of the row), so at most {{ MAX_LEVELS }}.
+//
+// Per vertex: weights and rows (one per level), and the curve offsets C_k of a curved branch
+// as mat3x4 (_VEGBAKE_WIND_CURVE_X, _Y, _Z; column j holds component j of every level's C_k;
+// all zero for straight branches or files without them).
 
 struct WindParams {
     dir_strength: vec4<f32>,   // xyz = wind direction W (unit, horizontal), w = strength s
@@ -107,8 +111,14 @@ fn wind_clock_previous() -> WindClock {
     return WindClock(wind.clock_prev, wind.rates_prev.xy);
 }
 
-// One level's bend at noise phase `clock` (the level's c_k), for a vertex of weight w.
-fn wind_bend_term(k: u32, right: vec3<f32>, up: vec3<f32>, phase: f32, w: f32,
+// Level k's curve offset C_k.
+fn wind_curve(curve: mat3x4<f32>, k: u32) -> vec3<f32> {
+    return vec3<f32>(curve[0][k], curve[1][k], curve[2][k]);
+}
+
+// One level's bend at noise phase `clock` (the level's c_k), for a vertex of weight w and
+// curve offset cv: the straight rod, plus cv turned by the tangent's turn u about A x dir.
+fn wind_bend_term(k: u32, right: vec3<f32>, up: vec3<f32>, phase: f32, w: f32, cv: vec3<f32>,
                   clock: f32) -> vec3<f32> {
     let w_dir = wind.dir_strength.xyz;
     let push = wind.leaf.x;
@@ -122,7 +132,8 @@ fn wind_bend_term(k: u32, right: vec3<f32>, up: vec3<f32>, phase: f32, w: f32,
     let beta = WIND_BEND_LIMIT * tanh(bend * mag / len / WIND_BEND_LIMIT);
     let u = select(0.0, beta * pow(max(w, 1e-30), bend - 1.0), w > 0.0);
     let g = wind_bend_series(u, bend - 1.0);
-    return (w * len) * (g.x * cross(right, up) + g.y * toward);
+    let axis = cross(right, up);
+    return (w * len) * (g.x * axis + g.y * toward) + wind_rotate_delta(cv, u * cross(axis, toward));
 }
 
 struct WindFrame {
@@ -141,7 +152,7 @@ fn wind_frame(r: f32) -> WindFrame {
 }
 
 // Branch bend D at clock c: one branch-table fetch per level.
-fn wind_bend(weights: vec4<f32>, rows: vec4<f32>, c: WindClock) -> vec3<f32> {
+fn wind_bend(weights: vec4<f32>, rows: vec4<f32>, curve: mat3x4<f32>, c: WindClock) -> vec3<f32> {
     let levels = min(wind.counts.x, {{ MAX_LEVELS }}u);
     var d = vec3<f32>(0.0);
     for (var k = 0u; k < levels; k = k + 1u) {
@@ -149,7 +160,8 @@ fn wind_bend(weights: vec4<f32>, rows: vec4<f32>, c: WindClock) -> vec3<f32> {
             continue;
         }
         let f = wind_frame(rows[k]);
-        d = d + wind_bend_term(k, f.right, f.up, f.phase, weights[k], c.level[k]);
+        d = d + wind_bend_term(k, f.right, f.up, f.phase, weights[k], wind_curve(curve, k),
+                               c.level[k]);
     }
     return d;
 }
@@ -161,7 +173,7 @@ struct WindBendPair {
 
 // The bend now and at the previous frame's clock, sharing each level's one fetch (motion
 // vectors at 4 branch fetches per vertex).
-fn wind_bend_pair(weights: vec4<f32>, rows: vec4<f32>) -> WindBendPair {
+fn wind_bend_pair(weights: vec4<f32>, rows: vec4<f32>, curve: mat3x4<f32>) -> WindBendPair {
     let levels = min(wind.counts.x, {{ MAX_LEVELS }}u);
     var d = WindBendPair(vec3<f32>(0.0), vec3<f32>(0.0));
     for (var k = 0u; k < levels; k = k + 1u) {
@@ -169,16 +181,17 @@ fn wind_bend_pair(weights: vec4<f32>, rows: vec4<f32>) -> WindBendPair {
             continue;
         }
         let f = wind_frame(rows[k]);
-        d.now = d.now + wind_bend_term(k, f.right, f.up, f.phase, weights[k], wind.clock[k]);
-        d.before = d.before + wind_bend_term(k, f.right, f.up, f.phase, weights[k],
+        let cv = wind_curve(curve, k);
+        d.now = d.now + wind_bend_term(k, f.right, f.up, f.phase, weights[k], cv, wind.clock[k]);
+        d.before = d.before + wind_bend_term(k, f.right, f.up, f.phase, weights[k], cv,
                                              wind.clock_prev[k]);
     }
     return d;
 }
 
 // The bend now (kept for callers of the first version).
-fn wind_branch_offset(weights: vec4<f32>, rows: vec4<f32>) -> vec3<f32> {
-    return wind_bend(weights, rows, wind_clock_now());
+fn wind_branch_offset(weights: vec4<f32>, rows: vec4<f32>, curve: mat3x4<f32>) -> vec3<f32> {
+    return wind_bend(weights, rows, curve, wind_clock_now());
 }
 
 struct WindLeaf {
@@ -215,13 +228,14 @@ fn wind_leaf(p: vec3<f32>, n: vec3<f32>, tangent: vec3<f32>, pivot: vec4<f32>,
 }
 
 // Previous frame's positions (motion vectors): the same wind at the previous clock.
-fn wind_bark_previous(p: vec3<f32>, weights: vec4<f32>, rows: vec4<f32>) -> vec3<f32> {
-    return p + wind_bend(weights, rows, wind_clock_previous());
+fn wind_bark_previous(p: vec3<f32>, weights: vec4<f32>, rows: vec4<f32>,
+                      curve: mat3x4<f32>) -> vec3<f32> {
+    return p + wind_bend(weights, rows, curve, wind_clock_previous());
 }
 
-fn wind_leaf_previous(p: vec3<f32>, weights: vec4<f32>, rows: vec4<f32>,
+fn wind_leaf_previous(p: vec3<f32>, weights: vec4<f32>, rows: vec4<f32>, curve: mat3x4<f32>,
                       pivot: vec4<f32>) -> vec3<f32> {
     let c = wind_clock_previous();
     return wind_leaf_at(p, vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(1.0, 0.0, 0.0), pivot,
-                        wind_bend(weights, rows, c), c).position;
+                        wind_bend(weights, rows, curve, c), c).position;
 }

@@ -1,0 +1,202 @@
+"""Curve offsets: where a curved branch's centre line leaves the straight rod (docs/wind.md,
+"Curved branches").
+
+The bend (:func:`vegbake.wind.animate.rod_bend`) turns the tangent at arc length ``s`` by
+``u(s) = beta w(s)^m`` (``m = b - 1``) about ``n = A x dir``, and moves a point by where a
+*straight* rod along the axis ``A`` would put it.  An inextensible rod along the real centre
+line ``c(s)`` with tangent ``t(s)`` moves by ``int_0^s (R(u(s')) - I) t(s') ds'``; the
+difference is ``int_0^s (R(u) - I) (t - A) ds'``.  To first order in ``u`` that is
+``beta n x E(s)`` with
+
+    E(s) = int_0^s w(s')^m (t(s') - A) ds'
+
+and the shaders add ``(R(u(s)) - I) C`` with the *curve offset* ``C = E(s) / w(s)^m``: the
+first order exactly, the full rotation for a rigid turn (``m = 0``: ``C = c(s) - c(0) - s A``)
+and bounded everywhere.  Each vertex carries one ``C`` per level: its own level's at its arc
+length, its ancestors' at the attachment point (a child rides on its parent's bent centre
+line, as the weights do).  Along a straight branch ``C = 0``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..tree import MAX_LEVELS, Branches
+from .weights import _propagate
+
+__all__ = ["CurveTable", "curve_table", "curve_offsets", "tree_curve_table"]
+
+
+class CurveTable:
+    """``E`` at every skeleton point, with what is needed to evaluate ``C`` anywhere.
+
+    Attributes
+    ----------
+    e : (b, k, 3) float64
+        ``E`` at each skeleton point, from the chain's base.
+    delta : (b, k - 1, 3) float64
+        ``t - A`` of each skeleton segment.
+    w : (b, k) float64
+        The branch's own weight at each skeleton point.
+    m : (b,) float64
+        ``bend - 1`` of the branch's level.
+    norm : (b,) float64
+        The level's weight normaliser ``L``.
+    att : (b, 4, 3) float64
+        The curve offsets every vertex of the branch inherits from its ancestors.
+    """
+
+    def __init__(self, br: Branches, e, delta, w, m, norm, att, offset):
+        self.br, self.e, self.delta, self.w, self.m = br, e, delta, w, m
+        self.norm, self.att, self.offset = norm, att, offset
+
+
+def _own_e(t: CurveTable, branch, s):
+    """``E`` of the branch's own level at arc lengths ``s``, and the weight there.
+
+    Returns
+    -------
+    e : (l, 3) float64
+    w : (l,) float64
+    """
+    br = t.br
+    branch = np.asarray(branch, np.int64)
+    s = np.asarray(s, np.float64)
+    if not len(branch):
+        return np.zeros((0, 3)), np.zeros(0)
+    sk = br.skeleton_s[branch]
+    k = sk.shape[1]
+    hi = np.clip((sk < s[:, None]).sum(axis=1), 1, k - 1)
+    lo = hi - 1
+    m = t.m[branch]
+    w = np.clip((t.offset[branch] + s) / t.norm[branch], 0.0, 1.0)
+    w_lo = t.w[branch, lo]
+    # within a segment t - A is constant and w linear in s: the integral is exact
+    part = t.norm[branch] / (m + 1.0) * (w ** (m + 1.0) - w_lo ** (m + 1.0))
+    part = np.where(s > sk[np.arange(len(s)), lo], part, 0.0)
+    return t.e[branch, lo] + part[:, None] * t.delta[branch, lo], w
+
+
+def _as_offset(e, w, m):
+    """``C = E / w^m`` (0 where ``w`` is 0)."""
+    wm = np.power(np.maximum(w, 1e-30), m)
+    return np.where((w > 1e-6)[:, None], e / np.maximum(wm, 1e-30)[:, None], 0.0)
+
+
+def _own_curve(t: CurveTable, branch, s):
+    """``C`` of the branch's own level at arc lengths ``s``: (l, 3) float64."""
+    e, w = _own_e(t, branch, s)
+    return _as_offset(e, w, t.m[np.asarray(branch, np.int64)])
+
+
+def curve_table(br: Branches, offset, level_length, bend, axis, att_weights=None) -> CurveTable:
+    """Build the table of a hierarchy.
+
+    Parameters
+    ----------
+    br : Branches
+    offset : (b,) float
+        Arc length of the chain before each branch (:func:`vegbake.wind.weights.chains`).
+    level_length : (4,) float
+        Weight normaliser per level.
+    bend : sequence of 4 float
+        The bend exponent per level the offsets are made for (the extension's defaults).
+    axis : (b, 3) float
+        The bend axis ``A`` each branch's own level uses (its row's quaternion Z); any value
+        for branches of level >= 4.
+    att_weights : (b, 4) float, optional
+        The weights each branch inherits at its attachment (``att`` of
+        :func:`vegbake.wind.weights.vertex_weights`).  A child's offset is then
+        ``lerp(E_lo, E_hi) / w_att^m`` between the parent's two skeleton points, the blend the
+        GPU draws the parent's surface with, so the child's base moves with that surface to
+        first order (else: ``E`` and the weight at the attachment itself).
+    """
+    b = br.n_branches
+    lv = np.minimum(br.level, MAX_LEVELS - 1)
+    own = br.level < MAX_LEVELS
+    offset = np.asarray(offset, np.float64)
+    m = np.asarray(bend, np.float64)[lv] - 1.0
+    norm = np.maximum(np.asarray(level_length, np.float64)[lv], 1e-12)
+    sk = np.asarray(br.skeleton, np.float64)
+    ss = np.asarray(br.skeleton_s, np.float64)
+    w = np.clip((offset[:, None] + ss) / norm[:, None], 0.0, 1.0)
+    seg = np.diff(sk, axis=1)
+    ls = np.linalg.norm(seg, axis=2)
+    tan = seg / np.maximum(ls, 1e-30)[..., None]
+    delta = np.where((ls > 1e-30)[..., None], tan - np.asarray(axis, np.float64)[:, None], 0.0)
+    iw = norm[:, None] / (m[:, None] + 1.0) * (w[:, 1:] ** (m[:, None] + 1.0)
+                                               - w[:, :-1] ** (m[:, None] + 1.0))
+    local = np.concatenate([np.zeros((b, 1, 3)), np.cumsum(iw[..., None] * delta, axis=1)], axis=1)
+    par = np.maximum(br.parent, 0)
+    cont = br.continuation & (br.parent >= 0)
+    table = CurveTable(br, local, delta, w, m, norm, np.zeros((b, MAX_LEVELS, 3)), offset)
+
+    # a continuation's E runs on from its parent's at the joint (same logical branch)
+    def start_step(e0):
+        table.e = local + e0[:, None, :]
+        at_joint, _ = _own_e(table, par, br.attach_s)
+        return np.where(cont[:, None], at_joint, 0.0)
+
+    e0 = _propagate(br.parent, np.zeros((b, 3)), start_step)
+    table.e = local + e0[:, None, :]
+    # ancestors' offsets at the attachment, propagated like the weights
+    if att_weights is None:
+        at_parent = _own_curve(table, par, br.attach_s)
+    else:
+        sk = ss[par]
+        k = sk.shape[1]
+        a_s = br.attach_s
+        hi = np.clip((sk < a_s[:, None]).sum(axis=1), 1, k - 1)
+        rows = np.arange(b)
+        s_lo, s_hi = sk[rows, hi - 1], sk[rows, hi]
+        frac = np.where(s_hi - s_lo > 1e-12,
+                        np.clip((a_s - s_lo) / np.maximum(s_hi - s_lo, 1e-12), 0.0, 1.0), 0.0)
+        e_att = (1 - frac)[:, None] * table.e[par, hi - 1] + frac[:, None] * table.e[par, hi]
+        at_parent = _as_offset(e_att, np.asarray(att_weights, np.float64)[rows, lv[par]], m[par])
+    onehot = np.eye(MAX_LEVELS, dtype=bool)[lv[par]] & own[par][:, None]
+    set_own = onehot & ~br.continuation[:, None] & (br.parent >= 0)[:, None]
+
+    def att_step(att):
+        a = np.where((br.parent >= 0)[:, None, None], att[par], 0.0)
+        return np.where(set_own[..., None], at_parent[:, None, :], a)
+
+    table.att = _propagate(br.parent, np.zeros((b, MAX_LEVELS, 3)), att_step)
+    return table
+
+
+def curve_offsets(table: CurveTable, branch, s) -> np.ndarray:
+    """Curve offsets ``C`` per level of points at arc length ``s`` on ``branch``.
+
+    Returns
+    -------
+    (l, 4, 3) float32
+        0 at levels the point has no branch at (and along straight branches).
+    """
+    br = table.br
+    branch = np.asarray(branch, np.int64)
+    out = table.att[branch].copy()
+    level = br.level[branch]
+    own = level < MAX_LEVELS
+    idx = np.nonzero(own)[0]
+    out[idx, level[idx]] = _own_curve(table, branch[idx], np.asarray(s, np.float64)[idx])
+    return out.astype(np.float32)
+
+
+def tree_curve_table(tree) -> CurveTable:
+    """The table of a tree that went through the wind stage (its rows' axes, its extension's
+    bend and level lengths)."""
+    from .animate import X, Y, decode_packed, quat_rotate
+    from .weights import chains, data_rows, vertex_weights
+
+    br, w = tree.branches, tree.wind
+    root, offset, chain_length = chains(br)
+    row_of_branch, _ = data_rows(br, root)
+    _, _, _, att, _ = vertex_weights(br, root, offset, chain_length, row_of_branch,
+                                     w.params.get("bend"))
+    q, _ = decode_packed(w.packed)
+    axis = np.cross(quat_rotate(q, X), quat_rotate(q, Y))
+    a = np.tile([0.0, 1.0, 0.0], (br.n_branches, 1))
+    has = w.row_of_branch >= 0
+    a[has] = axis[w.row_of_branch[has]]
+    p = w.params
+    return curve_table(br, offset, p["levelLength"], p["bend"], a, att)

@@ -95,17 +95,22 @@ def main(argv=None):
             continue
         leaves = prim.pivots is not None
         n = len(prim.positions)
-        rest = device.create_buffer_with_data(data=pack_rest_vertices(
-            prim.positions, prim.normals, prim.weights, prim.rows,
-            pivots=prim.pivots if leaves else None), usage=wgpu.BufferUsage.STORAGE)
+        packed = pack_rest_vertices(prim.positions, prim.normals, prim.weights, prim.rows,
+                                    pivots=prim.pivots if leaves else None, curve=prim.curve)
+        rest = device.create_buffer_with_data(data=packed, usage=wgpu.BufferUsage.STORAGE)
+        # the first version's RestVertex is the first 6 vec4 of today's 9 (no curve offsets)
+        rec = np.frombuffer(packed, np.float32).reshape(n, -1, 4)[:, :6]
+        rest_v1 = device.create_buffer_with_data(data=np.ascontiguousarray(rec).tobytes(),
+                                                 usage=wgpu.BufferUsage.STORAGE)
         out = device.create_buffer(size=n * ANIMATED_STRIDE, usage=wgpu.BufferUsage.STORAGE
                                    | wgpu.BufferUsage.COPY_SRC)
-        prims.append(("leaves" if leaves else "bark", leaves, n, rest, out))
+        prims.append(("leaves" if leaves else "bark", leaves, n, (rest, rest_v1), out))
     passes = {}
     for name, v in variants.items():
         for kind, leaves, n, rest, out in prims:
             an = WindAnimator(device, leaves=leaves, motion=v["motion"], source=v["source"])
-            passes[(name, kind)] = (an, an.bind(v["data"], rest, out), n, out)
+            buf = rest[1] if v["source"] is legacy else rest[0]
+            passes[(name, kind)] = (an, an.bind(v["data"], buf, out), n, out)
 
     def run(name, kind):
         an, bind, n, out = passes[(name, kind)]

@@ -39,7 +39,7 @@ def build_options(f):
                      help="Side of the procedural leaf textures (default 512, or from "
                           "--screen-height)."),
         click.option("--ao-rays", type=int, default=None,
-                     help="AO rays per vertex.  [default: as many as the tree needs for 1.8 % RMS "
+                     help="AO rays per vertex.  [default: as many as the tree needs for 1.75 % RMS "
                           "(a pilot measures it), or from --screen-height]"),
         click.option("--compact", is_flag=True,
                      help="16-bit wind weights/rows, no float noise copy: smaller, for engines "

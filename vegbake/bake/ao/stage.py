@@ -99,7 +99,7 @@ class AOOptions:
     """
 
     rays: int | None = None
-    target_rms: float = 0.018
+    target_rms: float = 0.0175
     max_distance: float | None = None
     sampling: str = "lattice"
     transmission: str = "stochastic"

@@ -45,7 +45,7 @@ TRANSMISSION_MODES = ("stochastic", "product")
 
 #: Rays per chunk of work: small enough for live progress and balanced threads,
 #: large enough that the per-call overhead of numpy and embreex stays small.
-CHUNK_RAYS = 1 << 15
+CHUNK_RAYS = 1 << 16
 
 #: A call is cut into at least this many chunks where it has the points (chunks of at
 #: least ``MIN_CHUNK_RAYS``), so that a small call (the pilot's) keeps every thread

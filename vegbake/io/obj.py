@@ -159,7 +159,7 @@ def _parse_floats(work, starts, ends, lines, minimum, width, what, name) -> np.n
         return np.zeros((0, width))
     block = _block(work, starts, ends, lines)
     try:
-        flat = np.fromstring(block.tobytes(), dtype=np.float64, sep=" ")
+        flat = np.fromstring(block, dtype=np.float64, sep=" ")  # the array itself: no copy
     except ValueError:
         _raise_bad_line(work, starts, ends, lines, float, what, name)
     _, tok = _split_tokens(block)
@@ -215,15 +215,14 @@ def _parse_faces(work, starts, ends, lines, name):
     n = len(lines)
     if n == 0:
         return np.zeros((0, 3, 3), np.int64), np.zeros(0, np.int64), 0, 0
-    block = _block(work, starts, ends, lines)
-    raw = block.tobytes()
-    if b"//" in raw:
-        raw = raw.replace(b"//", b"/0/")
-        block = np.frombuffer(raw, np.uint8)
+    block = _block(work, starts, ends, lines)  # a copy, ours to change
+    slash = np.flatnonzero(block == _SLASH)
+    if len(slash) > 1 and (np.diff(slash) == 1).any():  # "//": v//vn corners
+        block = np.frombuffer(block.tobytes().replace(b"//", b"/0/"), np.uint8).copy()
+        slash = np.flatnonzero(block == _SLASH)
     _, corner_at = _split_tokens(block)
     count = _per_line(block, corner_at)  # corners per face line
     n_tok = len(corner_at)
-    slash = np.flatnonzero(block == _SLASH)
     per = np.zeros(n_tok, np.int64)  # slashes per corner
     if len(slash):
         # every slash sits between two numbers: no empty fields, no trailing slash
@@ -234,10 +233,9 @@ def _parse_faces(work, starts, ends, lines, name):
         per = np.bincount(np.searchsorted(corner_at, slash) - 1, minlength=n_tok)
         if per.max() > 2:
             _raise_bad_line(work, starts, ends, lines, int, "f", name)
-    digits = block.copy()
-    digits[slash] = _SP
+    block[slash] = _SP  # digits only
     try:
-        flat = np.fromstring(digits.tobytes(), dtype=np.int64, sep=" ")
+        flat = np.fromstring(block, dtype=np.int64, sep=" ")
     except ValueError:
         _raise_bad_line(work, starts, ends, lines, int, "f", name)
     if len(flat) != int(per.sum()) + n_tok:

@@ -214,21 +214,32 @@ class Capsules:
         radius : (n,) float64
             Radius of that branch there.
         """
+        return self.nearest_surfaces(points, k, spacing, signed=(signed,))[0]
+
+    def nearest_surfaces(self, points, k=16, spacing=None, *, signed=(False, True)):
+        """:meth:`nearest_surface` for each mode in ``signed``, from one candidate search.
+
+        Returns
+        -------
+        list of (clearance, branch, s, radius)
+            One per entry of ``signed``, each as :meth:`nearest_surface` returns it.
+        """
         points = np.asarray(points, np.float64)
         n = len(points)
-        clear_out, branch, s_out, r_out = np.empty(n), np.empty(n, np.int64), np.empty(n), np.empty(n)
+        out = [(np.empty(n), np.empty(n, np.int64), np.empty(n), np.empty(n)) for _ in signed]
         for sl, (seg, dist, t, radius) in self._blocks(points, k, spacing):
-            clear = dist - radius if signed else np.abs(dist - radius)
-            if signed:
-                score = np.where(clear < 0, dist / np.maximum(radius, 1e-30) - 1.0, clear)
-            else:
-                score = clear
-            j = np.argmin(score, axis=1)  # first minimum: stable
             rows = np.arange(len(seg))
-            s = seg[rows, j]
-            tt = t[rows, j]
-            clear_out[sl] = clear[rows, j]
-            branch[sl] = self.owner[s]
-            s_out[sl] = self.sa[s] + tt * (self.sb[s] - self.sa[s])
-            r_out[sl] = radius[rows, j]
-        return clear_out, branch, s_out, r_out
+            for mode, (clear_out, branch, s_out, r_out) in zip(signed, out):
+                clear = dist - radius if mode else np.abs(dist - radius)
+                if mode:
+                    score = np.where(clear < 0, dist / np.maximum(radius, 1e-30) - 1.0, clear)
+                else:
+                    score = clear
+                j = np.argmin(score, axis=1)  # first minimum: stable
+                s = seg[rows, j]
+                tt = t[rows, j]
+                clear_out[sl] = clear[rows, j]
+                branch[sl] = self.owner[s]
+                s_out[sl] = self.sa[s] + tt * (self.sb[s] - self.sa[s])
+                r_out[sl] = radius[rows, j]
+        return out

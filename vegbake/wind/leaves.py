@@ -64,11 +64,14 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, lea
     edges = np.concatenate([leaf_faces[:, [0, 1]], leaf_faces[:, [1, 2]], leaf_faces[:, [2, 0]]])
     mid = 0.5 * (leaf_pos[edges[:, 0]] + leaf_pos[edges[:, 1]])
     caps = Capsules.from_branches(br)
-    # an edge shared by two triangles (a quad's diagonal) has one midpoint: query it once
+    # an edge shared by two triangles (a quad's diagonal) has one midpoint: query it once;
+    # the petiole is one of these midpoints, so its signed binding comes from the same search
     pair = np.sort(edges, axis=1)
     _, once, again = np.unique(pair[:, 0] * len(leaf_pos) + pair[:, 1], return_index=True,
                                return_inverse=True)
-    d = caps.nearest_surface(mid[once])[0][again.reshape(-1)]
+    again = again.reshape(-1)
+    near, inside = caps.nearest_surfaces(mid[once], signed=(False, True))
+    d = near[0][again]
     owner = leaf[edges[:, 0]]
     bmin = np.full((n_leaf, 3), np.inf)
     bmax = np.full((n_leaf, 3), -np.inf)
@@ -89,7 +92,7 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, lea
     best = np.full(n_leaf, -1, np.int64)
     best[owner[order][first]] = order[first]
     pivot = mid[best]
-    clearance, branch, s, _ = caps.nearest_surface(pivot, signed=True)
+    clearance, branch, s, _ = (x[again[best]] for x in inside)
     clearance = np.maximum(clearance, 0.0)
     phase = rng.random(n_leaf)
     return leaf, pivot, branch, s, phase, clearance

@@ -136,6 +136,9 @@ def main(argv=None):
         "trimesh_load_seconds": {"process_false": tri_nop, "default": tri_def},
         "ratio_build_to_trimesh_load": best["total"] / tri_nop,
         "ratio_build_to_trimesh_default_load": best["total"] / tri_def,
+        # every repeat, each a fresh trimesh process then a fresh build process
+        "runs": [{"build_seconds": r["total"], "trimesh_load_seconds": t[0],
+                  "ratio": r["total"] / t[0]} for r, t in zip(runs, tm)],
         "peak_rss_bytes": best["max_rss_bytes"],
         "glb_bytes": best["bytes"],
         "glb_bytes_compact": best["bytes_compact"],
@@ -167,6 +170,10 @@ def markdown(result: dict) -> str:
            f"| trimesh.load() (default) | {tri['default']:.3f} |", "",
            f"Build / trimesh load: **{total / tri['process_false']:.2f}x** (process=False), "
            f"{total / tri['default']:.2f}x (default); target <= 3x.  ",
+           *([f"Each of the {len(result['runs'])} repeats (a fresh trimesh process, then a fresh "
+              "build): " + ", ".join(f"{r['build_seconds']:.3f} s / {r['trimesh_load_seconds']:.3f} s"
+                                     f" = {r['ratio']:.2f}x" for r in result["runs"]) + ".  "]
+             if result.get("runs") else []),
            f"Peak memory (max RSS of the build process): **{result['peak_rss_bytes'] / 2**20:.0f} MiB**; "
            f"target < 1024 MiB.  ",
            f"Paper: about 600 s of preprocessing; vegbake: {total:.1f} s "

@@ -146,8 +146,18 @@ def rotate_delta(v: np.ndarray, omega: np.ndarray) -> np.ndarray:
     th = np.linalg.norm(omega, axis=-1)[..., None]
     a = _sinc(th)
     b = 0.5 * _sinc(0.5 * th) ** 2
-    c1 = np.cross(omega, v)
-    return a * c1 + b * np.cross(omega, c1)
+    c1 = cross3(omega, v)
+    return a * c1 + b * cross3(omega, c1)
+
+
+def cross3(a, b):
+    """``np.cross`` of 3-vectors (broadcast), to the bit: the same products and differences
+    without its axis bookkeeping (3x faster on (n, 3) arrays; the stiffness limit calls the
+    rotation 64 times a build)."""
+    a, b = np.asarray(a), np.asarray(b)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def rotate_by_vector(v: np.ndarray, omega: np.ndarray) -> np.ndarray:
@@ -333,7 +343,7 @@ def rod_displacement(s, gx, gy, u, axis, toward, curve=None):
     :func:`rod_terms`."""
     d = s[:, None] * (gx[:, None] * axis + gy[:, None] * toward)
     if curve is not None:
-        d = d + rotate_delta(curve, u[:, None] * np.cross(axis, toward))
+        d = d + rotate_delta(curve, u[:, None] * cross3(axis, toward))
     return d
 
 

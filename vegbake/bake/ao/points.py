@@ -120,8 +120,21 @@ def bake_points(trunk: Mesh, leaves: Mesh | None, bias: float, *, max_distance: 
     if share_cards and leaves is not None and leaves.n_vertices and leaves.n_faces:
         origins, axes, cards = _share_cards(leaves, origins.copy(), axes.copy(), n_trunk, bias, max_distance)
     # slots at one position with one axis: one point (the lowest slot represents it)
-    surface = origins - bias * axes
-    pairs = cKDTree(surface).query_pairs(r=max(bias, 1e-12), output_type="ndarray").reshape(-1, 2)
+    r = max(bias, 1e-12)
+    n_leaf = (p - n_trunk) // 2
+    if cards or n_leaf == 0:
+        surface = origins - bias * axes
+        pairs = cKDTree(surface).query_pairs(r=r, output_type="ndarray").reshape(-1, 2)
+    else:
+        # a leaf vertex's two slots lie at one position: search the vertex positions once and
+        # expand each vertex pair to its slot pairs (front-front, back-back and across)
+        vertex = np.asarray(origins[:n_trunk + n_leaf] - bias * axes[:n_trunk + n_leaf])
+        vp = cKDTree(vertex).query_pairs(r=r, output_type="ndarray").reshape(-1, 2)
+        back = lambda v: np.where(v >= n_trunk, v + n_leaf, -1)  # noqa: E731 (-1: a trunk vertex has one slot)
+        cand = np.concatenate([np.stack([a, b], axis=1) for a, b in (
+            (vp[:, 0], vp[:, 1]), (back(vp[:, 0]), back(vp[:, 1])),
+            (vp[:, 0], back(vp[:, 1])), (back(vp[:, 0]), vp[:, 1]))])
+        pairs = cand[(cand >= 0).all(axis=1)]
     same = (axes[pairs[:, 0]] * axes[pairs[:, 1]]).sum(axis=1) >= SHARE_NORMAL_COS
     pairs = pairs[same]
     if len(pairs):

@@ -345,8 +345,9 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
                     progress.update(len(ids) * size)
                 return out
 
+            every = len(active) == p  # active is 0..p-1: chunks are slices
             for c, (a, (t1, t2, q)) in enumerate(zip(starts, pool.map(job, range(len(starts)), starts))):
-                ids = active[a:a + per]
+                ids = slice(a, a + per) if every else active[a:a + per]
                 s1[ids] += t1
                 s2[ids] += t2
                 n[ids] += size

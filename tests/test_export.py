@@ -28,7 +28,8 @@ def read_glb(data: bytes):
 def accessor(doc, blob, i):
     a = doc["accessors"][i]
     v = doc["bufferViews"][a["bufferView"]]
-    dt = {5126: np.float32, 5121: np.uint8, 5123: np.uint16, 5125: np.uint32}[a["componentType"]]
+    dt = {5126: np.float32, 5121: np.uint8, 5122: np.int16, 5123: np.uint16,
+          5125: np.uint32}[a["componentType"]]
     n = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}[a["type"]]
     arr = np.frombuffer(blob, dt, a["count"] * n, v["byteOffset"] + a.get("byteOffset", 0))
     if a.get("normalized"):
@@ -142,6 +143,21 @@ def test_compact_encoding_holds_the_same_wind(built):
     w = accessor(doc, blob, doc["meshes"][0]["primitives"][0]["attributes"]["_VEGBAKE_WIND_WEIGHTS"])
     np.testing.assert_array_equal(w, tree.wind.weights)
     assert "values" not in doc["extensions"]["VEGBAKE_wind"]["noiseTexture"]
+    # curve offsets: normalised SHORT x curveScale, the same values as the FLOAT file's
+    scale = np.asarray(doc["extensions"]["VEGBAKE_wind"]["curveScale"])
+    assert scale.shape == (4,) and (scale > 0).all()
+    for k, (prim, ref) in enumerate(zip(doc["meshes"][0]["primitives"],
+                                        (tree.wind.curve, tree.wind.leaf_curve))):
+        dprim = default_doc["meshes"][0]["primitives"][k]
+        for j, c in enumerate("XYZ"):
+            name = f"_VEGBAKE_WIND_CURVE_{c}"
+            acc = doc["accessors"][prim["attributes"][name]]
+            assert acc["componentType"] == 5122 and acc["normalized"]
+            got = np.maximum(accessor(doc, blob, prim["attributes"][name]), -1.0) * scale
+            np.testing.assert_allclose(got, ref[:, :, j], rtol=1e-6, atol=1e-9)
+            np.testing.assert_array_equal(accessor(default_doc, default_blob,
+                                                   dprim["attributes"][name]), ref[:, :, j])
+    assert np.abs(tree.wind.curve).max() > 1e-3 * tree.height     # demo's branches curve
 
 
 @pytest.mark.parametrize("rows, shape", [(1, (1, 4)), (140, (1, 1024)), (600, (4, 1024)),

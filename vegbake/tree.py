@@ -178,6 +178,9 @@ class WindData:
         straight rod the bend assumes; None (or zeros) for straight branches.
     leaf_curve : (n_leaf, 4, 3) float32 or None
         The curve offsets of the twig point each leaf vertex hangs from.
+    curve_scale : (4,) float64 or None
+        Per level, the scale of the 16-bit steps the offsets are rounded to
+        (:func:`vegbake.wind.curve.quantize_curve`).
     """
 
     levels: int
@@ -198,6 +201,7 @@ class WindData:
     params: dict = field(default_factory=dict)
     curve: np.ndarray | None = None
     leaf_curve: np.ndarray | None = None
+    curve_scale: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)

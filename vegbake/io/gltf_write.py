@@ -43,6 +43,7 @@ ARRAY_BUFFER = 34962
 ELEMENT_ARRAY_BUFFER = 34963
 FLOAT = 5126
 UNSIGNED_BYTE = 5121
+SHORT = 5122
 UNSIGNED_SHORT = 5123
 UNSIGNED_INT = 5125
 NEAREST = 9728
@@ -72,12 +73,14 @@ class _Builder:
 
     def accessor(self, array, kind, *, target=ARRAY_BUFFER, minmax=False, ctype=FLOAT,
                  normalized=False) -> int:
-        """An accessor of ``array``; with ``normalized``, floats in [0, 1] become integer codes."""
-        dt = {FLOAT: np.float32, UNSIGNED_BYTE: np.uint8, UNSIGNED_SHORT: np.uint16,
-              UNSIGNED_INT: np.uint32}[ctype]
+        """An accessor of ``array``; with ``normalized``, floats in [0, 1] (signed types:
+        [-1, 1]) become integer codes."""
+        dt = {FLOAT: np.float32, UNSIGNED_BYTE: np.uint8, SHORT: np.int16,
+              UNSIGNED_SHORT: np.uint16, UNSIGNED_INT: np.uint32}[ctype]
         if normalized:
             top = np.iinfo(dt).max
-            a = np.round(np.clip(np.asarray(array, np.float64), 0, 1) * top).astype(dt)
+            low = -1 if np.iinfo(dt).min < 0 else 0
+            a = np.round(np.clip(np.asarray(array, np.float64), low, 1) * top).astype(dt)
         else:
             a = np.ascontiguousarray(array).astype(dt)
         acc = {"bufferView": self.view(a.tobytes(), target), "componentType": ctype,
@@ -157,12 +160,23 @@ def _weights_accessor(b, w, compact=False):
     return b.accessor(np.asarray(w, np.float32), "VEC4")
 
 
-def _curve_accessors(b, curve):
-    """Curve offsets (n, 4, 3) as three VEC4 FLOAT attributes ``_VEGBAKE_WIND_CURVE_X/Y/Z``:
-    component k of X, Y, Z is level k's offset (the columns of the shaders' mat3x4)."""
-    c = np.asarray(curve, np.float32)
-    return {f"_VEGBAKE_WIND_CURVE_{name}": b.accessor(np.ascontiguousarray(c[:, :, j]), "VEC4")
-            for j, name in enumerate("XYZ")}
+def _curve_accessors(b, curve, scale, compact=False):
+    """Curve offsets (n, 4, 3) as three VEC4 attributes ``_VEGBAKE_WIND_CURVE_X/Y/Z``:
+    component k of X, Y, Z is level k's offset (the columns of the shaders' mat3x4).  FLOAT;
+    with ``compact``, normalised SHORT of ``C / curveScale`` (the wind stage has already
+    rounded the offsets to these steps, so both encodings hold the same values)."""
+    c = np.asarray(curve, np.float64)
+    if compact:
+        c = c / np.asarray(scale, np.float64)[None, :, None]
+        return {f"_VEGBAKE_WIND_CURVE_{name}": b.accessor(c[:, :, j], "VEC4", ctype=SHORT,
+                                                          normalized=True)
+                for j, name in enumerate("XYZ")}
+    return {f"_VEGBAKE_WIND_CURVE_{name}": b.accessor(
+        np.ascontiguousarray(c[:, :, j].astype(np.float32)), "VEC4") for j, name in enumerate("XYZ")}
+
+
+def _curve_scale(wd):
+    return np.ones(4) if wd.curve_scale is None else np.asarray(wd.curve_scale, np.float64)
 
 
 def _uv_accessor(b, uv):
@@ -298,7 +312,7 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
         bark_extra["_VEGBAKE_WIND_WEIGHTS"] = _weights_accessor(b, wd.weights, compact)
         bark_extra["_VEGBAKE_WIND_ROWS"] = _rows_accessor(b, wd.rows, compact)
         if wd.curve is not None:
-            bark_extra.update(_curve_accessors(b, wd.curve))
+            bark_extra.update(_curve_accessors(b, wd.curve, _curve_scale(wd), compact))
     big = trunk.n_vertices > 65535
     bark_attrs = standard(trunk, bark_extra)
     bark_idx = b.accessor(trunk.faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,
@@ -318,7 +332,7 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
             extra["_VEGBAKE_WIND_ROWS"] = _rows_accessor(b, wd.leaf_rows, compact)
             extra["_VEGBAKE_LEAF_PIVOT"] = b.accessor(wd.leaf_pivot, "VEC4")
             if wd.leaf_curve is not None:
-                extra.update(_curve_accessors(b, wd.leaf_curve))
+                extra.update(_curve_accessors(b, wd.leaf_curve, _curve_scale(wd), compact))
         leaf_attrs = standard(leaves, extra)
         big = leaves.n_vertices > 65535
         leaf_idx = b.accessor(leaves.faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,
@@ -366,6 +380,8 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
                               if wd.curve is not None else {}),
                            **({"ao": "COLOR_0", "aoBack": "_VEGBAKE_AO_BACK"} if ao is not None else {})},
             "primitives": {"bark": [0, 0], **({"leaves": [0, 1]} if len(prims) > 1 else {})},
+            **({"curveScale": [float(x) for x in _curve_scale(wd)]} if wd.curve is not None
+               else {}),
             "maxDisplacement": _max_displacement(tree, len(prims) > 1),
             "parameters": wd.params,
             "uncertain": _uncertain(tree),

@@ -371,8 +371,8 @@ def load_scene(path) -> Scene:
             # the curve offsets are in the tree's metres (the wind's space, like its parameters),
             # which is where _place maps POSITION: they stay as stored
             if all(f"_VEGBAKE_WIND_CURVE_{c}" in extra for c in "XYZ"):
-                prim.curve = np.stack([_four(r.accessor(extra[f"_VEGBAKE_WIND_CURVE_{c}"]), 0.0)
-                                       for c in "XYZ"], axis=1).astype(np.float32)
+                prim.curve = np.stack([_curve_column(r, extra[f"_VEGBAKE_WIND_CURVE_{c}"],
+                                                     wind_ext) for c in "XYZ"], axis=1)
             _place(prim, placement.get(mesh_index))
             prims.append(prim)
             by_mesh.setdefault(mesh_index, []).append(prim)
@@ -422,6 +422,16 @@ def _mesh_placement(r: _Reader, wind_ext) -> dict:
     for inst in r.data.mesh_instances():
         out.setdefault(inst.mesh, inst.matrix)
     return out
+
+
+def _curve_column(r: _Reader, index: int, wind_ext) -> np.ndarray:
+    """One ``_VEGBAKE_WIND_CURVE_*`` attribute in metres, (n, 4) float32: a normalised
+    (``--compact``) one is scaled by the extension's per-level ``curveScale``."""
+    col = _four(r.accessor(index), 0.0)
+    if r.g.accessors[index].normalized:
+        scale = (wind_ext or {}).get("curveScale") or [1.0] * 4
+        col = col * np.asarray(_vec(scale, 4, (1, 1, 1, 1)), np.float32)[None, :]
+    return col.astype(np.float32)
 
 
 def _place(prim: Primitive, m) -> None:

@@ -24,7 +24,11 @@ import numpy as np
 from ..tree import MAX_LEVELS, Branches
 from .weights import _propagate
 
-__all__ = ["CurveTable", "curve_table", "curve_offsets", "tree_curve_table"]
+__all__ = ["CurveTable", "curve_table", "curve_offsets", "tree_curve_table", "quantize_curve",
+           "CURVE_CODE"]
+
+#: Largest code of the 16-bit curve offsets (normalised SHORT: value = code / 32767 * scale).
+CURVE_CODE = 32767
 
 
 class CurveTable:
@@ -180,6 +184,37 @@ def curve_offsets(table: CurveTable, branch, s) -> np.ndarray:
     idx = np.nonzero(own)[0]
     out[idx, level[idx]] = _own_curve(table, branch[idx], np.asarray(s, np.float64)[idx])
     return out.astype(np.float32)
+
+
+def quantize_curve(*curves):
+    """Round curve offsets to 16-bit steps of a per-level scale, as the file holds them.
+
+    Both encodings of the file (FLOAT, and ``--compact``'s normalised SHORT times
+    ``curveScale``) then hold the same values, as with the weights.
+
+    Parameters
+    ----------
+    *curves : (n, 4, 3) float
+        The bark's and the leaves' offsets (one scale for all).
+
+    Returns
+    -------
+    scale : (4,) float64
+        Per level, the largest |component| (1 where a level has none).
+    quantized : list of (n, 4, 3) float32
+        ``round(C / scale * 32767) / 32767 * scale``.
+    """
+    top = np.zeros(4)
+    for c in curves:
+        if len(c):
+            top = np.maximum(top, np.abs(np.asarray(c, np.float64)).max(axis=(0, 2)))
+    scale = np.where(top > 0, top, 1.0).astype(np.float32).astype(np.float64)
+    out = []
+    for c in curves:
+        code = np.round(np.asarray(c, np.float64) / scale[None, :, None] * CURVE_CODE)
+        out.append((np.clip(code, -CURVE_CODE, CURVE_CODE) / CURVE_CODE
+                    * scale[None, :, None]).astype(np.float32))
+    return scale, out
 
 
 def tree_curve_table(tree) -> CurveTable:

@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import VegbakeError
 from ..tree import MAX_LEVELS, Tree, WindData
 from .animate import X, Y, decode_packed, quat_rotate
-from .curve import curve_offsets, curve_table
+from .curve import curve_offsets, curve_table, quantize_curve
 from .frames import bend_axes, branch_frames, pack_rows
 from .leaves import bind_leaves
 from .noise import encode_noise, spectral_noise
@@ -157,6 +157,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
     # holds exactly what the file holds (and the numpy oracle animates what shaders see)
     weights = quantize_weights(weights)
     leaf_weights = quantize_weights(leaf_weights)
+    curve_scale, (curve, leaf_curve) = quantize_curve(curve, leaf_curve)
     params = options.params.resolved(tree.height, level_length=tuple(float(x) for x in level_length))
     if options.params.amplitude is None and options.limit_stretch:
         # default amplitudes: a level whose branches are curved bends less (docs/wind.md)
@@ -177,7 +178,8 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         leaf_branch=leaf_branch, leaf_of_vertex=leaf_of_vertex,
         phase=phase.astype(np.float32), up=up.astype(np.float32),
         right=right.astype(np.float32), table=table, packed=packed, noise=noise,
-        params=params.to_extension(), curve=curve, leaf_curve=leaf_curve)
+        params=params.to_extension(), curve=curve, leaf_curve=leaf_curve,
+        curve_scale=curve_scale)
     ctx.counts["rows"] = int(len(row_branch))
     ctx.counts["level_length"] = [float(x) for x in level_length[:levels]]
     ctx.counts["max_wind_displacement"] = [float(x) for x in max_displacement(

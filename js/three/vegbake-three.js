@@ -209,14 +209,13 @@ export async function installVegbake(gltf, options = {}) {
       for (let i = 0; i < f.length; i++) f[i] = rowsAttr.array[i] === 65535 ? -1 : rowsAttr.array[i];
       mesh.geometry.setAttribute('_vegbake_wind_rows', new THREE.BufferAttribute(f, 4));
     }
-    if (curve) {
+    if (curve && ext.curveScale) {
       // --compact curve offsets: normalised SHORT of C / curveScale (per level); the shader
-      // wants metres
-      const scale = ext.curveScale || [1, 1, 1, 1];
+      // wants metres (a FLOAT file, or one glTF-Transform quantised, holds metres already)
+      const scale = ext.curveScale;
       for (const c of ['x', 'y', 'z']) {
         const name = `_vegbake_wind_curve_${c}`;
         const attr = mesh.geometry.getAttribute(name);
-        if (!attr.normalized && attr.array instanceof Float32Array) continue;
         const f = toFloat32(attr);
         for (let i = 0; i < f.length; i++) f[i] *= scale[i % 4];
         mesh.geometry.setAttribute(name, new THREE.BufferAttribute(f, 4));

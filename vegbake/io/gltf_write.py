@@ -380,8 +380,10 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
                               if wd.curve is not None else {}),
                            **({"ao": "COLOR_0", "aoBack": "_VEGBAKE_AO_BACK"} if ao is not None else {})},
             "primitives": {"bark": [0, 0], **({"leaves": [0, 1]} if len(prims) > 1 else {})},
-            **({"curveScale": [float(x) for x in _curve_scale(wd)]} if wd.curve is not None
-               else {}),
+            # only a --compact file stores the offsets as codes of C / curveScale; a FLOAT file
+            # holds metres (glTF-Transform's quantize then stores those as normalised codes)
+            **({"curveScale": [float(x) for x in _curve_scale(wd)]}
+               if wd.curve is not None and compact else {}),
             "maxDisplacement": _max_displacement(tree, len(prims) > 1),
             "parameters": wd.params,
             "uncertain": _uncertain(tree),

@@ -425,11 +425,12 @@ def _mesh_placement(r: _Reader, wind_ext) -> dict:
 
 
 def _curve_column(r: _Reader, index: int, wind_ext) -> np.ndarray:
-    """One ``_VEGBAKE_WIND_CURVE_*`` attribute in metres, (n, 4) float32: a normalised
-    (``--compact``) one is scaled by the extension's per-level ``curveScale``."""
+    """One ``_VEGBAKE_WIND_CURVE_*`` attribute in metres, (n, 4) float32: in a ``--compact``
+    file (the extension has ``curveScale``) the normalised codes are scaled by it per level;
+    otherwise the values are metres (FLOAT, or normalised by glTF-Transform's quantize)."""
     col = _four(r.accessor(index), 0.0)
-    if r.g.accessors[index].normalized:
-        scale = (wind_ext or {}).get("curveScale") or [1.0] * 4
+    scale = (wind_ext or {}).get("curveScale")
+    if r.g.accessors[index].normalized and scale is not None:
         col = col * np.asarray(_vec(scale, 4, (1, 1, 1, 1)), np.float32)[None, :]
     return col.astype(np.float32)
 

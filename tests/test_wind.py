@@ -242,3 +242,17 @@ def test_no_tearing_on_an_example_tree(tmp_path):
     assert np.linalg.norm(d, axis=1).max() > 1e-3 * t.height and moved[0].max() > 0
     # 10x below the 0.1 % target (the bend is a chord between rings only to first order)
     assert gap.max() < 1e-4, (gap.max(), where[np.argmax(gap)], when[np.argmax(gap)])
+
+
+def test_cross3_is_np_cross_to_the_bit():
+    """The oracle's cross product (animate.cross3) is np.cross, broadcasting and dtypes kept."""
+    from vegbake.wind.animate import cross3
+
+    rng = np.random.default_rng(3)
+    for sa, sb in [((500, 3), (500, 3)), ((3,), (500, 3)), ((500, 3), (3,)), ((5, 1, 3), (1, 7, 3))]:
+        for dt in (np.float64, np.float32):
+            a = (rng.normal(size=sa) * 10.0 ** rng.uniform(-6, 6, sa)).astype(dt)
+            b = rng.normal(size=sb) * 10.0 ** rng.uniform(-6, 6, sb)
+            ref, ours = np.cross(a, b), cross3(a, b)
+            assert ours.shape == ref.shape and ours.dtype == ref.dtype
+            assert np.array_equal(ours, ref)

@@ -61,7 +61,9 @@ class _Builder:
         self.blob = bytearray()
         self.views, self.accessors, self.images, self.textures, self.samplers = [], [], [], [], []
 
-    def view(self, data: bytes, target=None) -> int:
+    def view(self, data, target=None) -> int:
+        """A buffer view of ``data`` (bytes, or any C-contiguous buffer: appended without a copy)."""
+        data = memoryview(data).cast("B")
         while len(self.blob) % 4:
             self.blob.append(0)
         v = {"buffer": 0, "byteOffset": len(self.blob), "byteLength": len(data)}
@@ -83,7 +85,8 @@ class _Builder:
             a = np.round(np.clip(np.asarray(array, np.float64), low, 1) * top).astype(dt)
         else:
             a = np.ascontiguousarray(array).astype(dt)
-        acc = {"bufferView": self.view(a.tobytes(), target), "componentType": ctype,
+        a = np.ascontiguousarray(a)  # the view appends its buffer as it is (C order)
+        acc = {"bufferView": self.view(a, target), "componentType": ctype,
                "count": int(len(a)), "type": kind}
         if normalized:
             acc["normalized"] = True
@@ -264,7 +267,13 @@ def _padded_table(table: np.ndarray) -> np.ndarray:
 
 
 def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
-    """Build the glTF JSON dict and the binary buffer.
+    """Build the glTF JSON dict and the binary buffer (bytes); see :func:`_document`."""
+    doc, blob = _document(tree, bin_uri=bin_uri, compact=compact)
+    return doc, bytes(blob)
+
+
+def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
+    """Build the glTF JSON dict and the binary buffer (the builder's bytearray).
 
     Parameters
     ----------
@@ -399,7 +408,7 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
     if bin_uri:
         buf["uri"] = bin_uri
     doc["buffers"] = [buf]
-    return doc, bytes(b.blob)
+    return doc, b.blob
 
 
 def _asset(tree: Tree) -> dict:
@@ -433,12 +442,12 @@ def _noise_accessor(b, codes) -> int:
 
 def write_glb_bytes(tree: Tree, *, compact: bool = False) -> bytes:
     """The whole GLB container as bytes."""
-    doc, blob = gltf_document(tree, compact=compact)
+    doc, blob = _document(tree, compact=compact)  # the builder's buffer: copied once, here
     js = json.dumps(doc, separators=(",", ":")).encode()
     js += b" " * (-len(js) % 4)
     total = 12 + 8 + len(js) + 8 + len(blob)
-    return (struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<I4s", len(js), b"JSON") + js
-            + struct.pack("<I4s", len(blob), b"BIN\x00") + blob)
+    return b"".join([struct.pack("<4sII", b"glTF", 2, total), struct.pack("<I4s", len(js), b"JSON"),
+                     js, struct.pack("<I4s", len(blob), b"BIN\x00"), blob])
 
 
 def write_gltf_files(tree: Tree, path: Path, *, compact: bool = False) -> dict[Path, bytes]:

@@ -287,8 +287,9 @@ def vertices(draw, n=24):
     nrm = rng.normal(size=(n, 3))
     nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
     noise = rng.uniform(-1, 1, (8, 8, 3))
+    curve = rng.normal(scale=0.3, size=(n, 4, 3)) * (rng.random((n, 1, 1)) > 0.3)
     return dict(pos=pos, weights=weights, rows=rows, packed=packed, pivot=pivot, nrm=nrm,
-                noise=noise)
+                noise=noise, curve=curve)
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -297,13 +298,16 @@ def test_stable_everywhere_in_the_parameter_space(ph, v, t, dt):
     """No NaN, displacement within strength x bound, no jump between frames beyond the bound."""
     p, _ = ph
     rel = np.linalg.norm(v["pos"] - v["pivot"][:, :3], axis=1)
-    bark_bound = p.strength * animate.displacement_bound(v["weights"], v["rows"], p)
-    leaf_bound = p.strength * animate.displacement_bound(v["weights"], v["rows"], p, rel=rel)
+    c = v["curve"]                                   # curved branches' offsets
+    bark_bound = p.strength * animate.displacement_bound(v["weights"], v["rows"], p, curve=c)
+    leaf_bound = p.strength * animate.displacement_bound(v["weights"], v["rows"], p, rel=rel,
+                                                         curve=c)
     prev = None
     for tt in (t, t + dt):
-        b = animate.animate_bark(v["pos"], v["weights"], v["rows"], v["packed"], v["noise"], p, tt)
+        b = animate.animate_bark(v["pos"], v["weights"], v["rows"], v["packed"], v["noise"], p, tt,
+                                 curve=c)
         lp, ln = animate.animate_leaves(v["pos"], v["nrm"], v["weights"], v["rows"], v["pivot"],
-                                        v["packed"], v["noise"], p, tt)
+                                        v["packed"], v["noise"], p, tt, curve=c)
         assert np.isfinite(b).all() and np.isfinite(lp).all() and np.isfinite(ln).all()
         assert (np.linalg.norm(b - v["pos"], axis=1) <= bark_bound * (1 + 1e-9) + 1e-12).all()
         assert (np.linalg.norm(lp - v["pos"], axis=1) <= leaf_bound * (1 + 1e-9) + 1e-12).all()

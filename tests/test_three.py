@@ -149,3 +149,61 @@ def test_browser_animates_a_meshopt_file_from_gltf_transform(page):
             assert err <= TOLERANCE, f"{m['name']}: {err:.3g} of the height"
     finally:   # leave the page as the other tests expect it
         open_page(drv, f"{page['url']}?still&zoom=3&glb=/__tree__/{page['glb'].name}")
+
+
+def test_browser_animates_a_compact_file_like_the_oracle(page):
+    """--compact: 16-bit rows and weights, and the curve offsets as normalised SHORT codes of
+    C / curveScale, which vegbake-three.js scales back to metres (a curved preset: demo).  The
+    browser reads a compact file's noise from its PNG at 8 bits (vegbake-three.js warns), so
+    the oracle here takes the noise at 8 bits too."""
+    import subprocess
+    import sys
+
+    d = page["dir"]
+    out = d / "demo.compact.glb"
+    subprocess.run([sys.executable, "-m", "vegbake", "build", str(d / "demo.obj"), "-o", str(out),
+                    "--leaf-size", "64", "--no-ao", "--compact", "-q"], check=True, timeout=600)
+    drv = page["driver"]
+    try:
+        info = open_page(drv, f"{page['url']}?still&zoom=3&glb=/__tree__/{out.name}")
+        assert "error" not in info, info
+        got = drv.execute_script("return window.vegbake.windPositions(arguments[0]);", TIMES[1])
+        assert sorted(m["name"] for m in got) == ["bark", "leaves"]
+        ref = _oracle_8bit_noise(out, curve=True)
+        straight = _oracle_8bit_noise(out, curve=False)
+        h = ref["height"]
+        for m in got:
+            pos = np.asarray(m["positions"], np.float64).reshape(-1, 3)
+            err = np.linalg.norm(pos - ref[m["name"]], axis=1).max() / h
+            off = np.linalg.norm(pos - straight[m["name"]], axis=1).max() / h
+            print(m["name"], "compact browser wind error / height:", err, "without offsets:", off)
+            assert err <= TOLERANCE, f"{m['name']}: {err:.3g} of the height"
+            assert off > 2 * TOLERANCE                    # the offsets are there to be decoded
+    finally:   # leave the page as the other tests expect it
+        open_page(drv, f"{page['url']}?still&zoom=3&glb=/__tree__/{page['glb'].name}")
+
+
+def _oracle_8bit_noise(glb, curve=True):
+    """The oracle of ``glb`` at TIMES[1] with the noise at the 8 bits a browser decodes its
+    16-bit PNG to (the high byte); ``curve=False`` leaves the curve offsets out."""
+    from vegbake.viewer.gltf import load_scene
+    from vegbake.wind import animate
+    from vegbake.wind.params import WindParams
+
+    scene = load_scene(glb)
+    w = scene.wind
+    code = np.round((np.asarray(w.noise, np.float64) + 1.0) / 2.0 * 65535.0).astype(np.int64)
+    noise = (code >> 8) / 255.0 * 2.0 - 1.0
+    params = WindParams.from_extension(w.params)
+    packed = w.branch_table.reshape(-1, 16)[: w.rows, :4]
+    out = {"height": scene.height}
+    for prim in scene.primitives:
+        c = prim.curve.transpose(0, 2, 1) if curve else None
+        if prim.pivots is not None:
+            out["leaves"] = animate.animate_leaves(prim.positions, prim.normals, prim.weights,
+                                                   prim.rows, prim.pivots, packed, noise,
+                                                   params, TIMES[1], w.levels, c)[0]
+        else:
+            out["bark"] = animate.animate_bark(prim.positions, prim.weights, prim.rows, packed,
+                                               noise, params, TIMES[1], w.levels, c)
+    return out

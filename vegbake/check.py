@@ -2,7 +2,7 @@
 
 Only the file is read.  Its bark mesh is segmented and linked again (the same hierarchy
 stage as the build: an independent look at the geometry), and the numpy oracle
-(:mod:`vegbake.wind.animate`) animates the file's own weights, rows, branch table and noise
+(:mod:`vegbake.wind.animate`) animates the file's own weights, rows, curve offsets, branch table and noise
 at a strong wind over some seconds.  Two numbers come out, each with the branch and the
 place where it is worst:
 
@@ -116,7 +116,9 @@ def check_file(path, options: CheckOptions = CheckOptions(), ctx=None) -> dict:
                   leaf_pivot=np.zeros((0, 4)), leaf_branch=np.zeros(0, np.int64),
                   leaf_of_vertex=np.zeros(0, np.int64), phase=np.zeros(0), up=np.zeros((0, 3)),
                   right=np.zeros((0, 3)), table=np.zeros((0, 16)), packed=packed,
-                  noise=np.asarray(w.noise, np.float64), params=w.params)
+                  noise=np.asarray(w.noise, np.float64), params=w.params,
+                  curve=None if bark.curve is None
+                  else bark.curve.transpose(0, 2, 1).astype(np.float64))  # as the shaders bend
     tree = tree.replace(wind=wd)
     times = tuple(float(t) for t in np.linspace(0.0, options.seconds, options.steps))
     ctx.log("check", f"{tree.branches.n_branches} branches, strength {options.strength:g}, "

@@ -150,10 +150,13 @@ def test_frames_at_two_times_differ_only_where_the_tree_is(r):
     assert changed.sum() > 20                              # the wind moved the tree
     where = tree_mask(ha) | tree_mask(hb)
     # the bloom spreads a change by its radius: 2x2 downsample, 4 half-resolution texels each
-    # way, bilinear upsample: 12 pixels
+    # way, bilinear upsample: 12 pixels along each axis. The blur is separable (horizontal then
+    # vertical), so its support is a square: dilate with the 3x3 square (chessboard distance),
+    # not the default cross, whose diamond misses the square's corners (a pixel 7 px from the
+    # tree on both axes, 13 px in taxicab distance, changed by 1/255)
     from scipy.ndimage import binary_dilation
 
-    near = binary_dilation(where, iterations=12)
+    near = binary_dilation(where, structure=np.ones((3, 3), bool), iterations=12)
     assert not (changed & ~near).any()
 
 

@@ -198,6 +198,9 @@ def markdown(result: dict) -> str:
             md += ["", f"All {len(fb['runs'])} runs of the default build (the median one above), whole build / AO stage: "
                        + ", ".join(f"{r['seconds']:.1f} / {r['ao_seconds']:.1f} s" for r in fb["runs"])
                        + "; targets: AO <= 10 s, whole build <= 15 s."]
+        if result.get("full_build_from"):
+            md += ["", f"The default-bake figures (this line, the runs and the GLB sizes with bakes) "
+                       f"come from {result['full_build_from']}."]
     if "glb_bytes_compact" in result:
         md += ["", "| GLB size (paper preset) | default (FLOAT weights/rows, float noise) | "
                    "`--compact` (16-bit) |", "|---|---|---|",

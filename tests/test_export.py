@@ -207,6 +207,49 @@ def test_extensions_match_their_json_schemas(built):
         jsonschema.validate(leaf[0], leaf_schema)
 
 
+def test_curve_offsets_written_where_needed_and_off_on_request(built, tmp_path):
+    """--curve-offsets: auto (the default) keeps demo's offsets, since without them its
+    branches' pieces would stretch by more than the target (the extension's ``stretch`` says
+    by how much); off drops them from both primitives, the extension's attributes and
+    curveScale, and the file stays valid (schema, validator) and smaller by 48 (FLOAT) / 24
+    (--compact) bytes a vertex."""
+    import jsonschema
+    from pathlib import Path
+
+    from vegbake.wind.stage import wind
+
+    schema = json.loads((Path(__file__).resolve().parents[1] / "docs" / "schema"
+                         / "VEGBAKE_wind.schema.json").read_text())
+    tree, glb = built["demo"]
+    doc, _ = read_glb(glb.read_bytes())
+    ext = doc["extensions"]["VEGBAKE_wind"]
+    st = ext["stretch"]
+    assert st["curveOffsets"] is True and "curve" in ext["attributes"]
+    assert st["withoutCurve"] > st["target"] == pytest.approx(0.008)
+    assert st["withCurve"] < st["withoutCurve"]
+    ctx = Context(verbosity=0)
+    off = wind(tree, WindOptions(noise_size=64, curve_offsets="off"), ctx)
+    assert off.wind.curve is None and off.wind.leaf_curve is None
+    assert ctx.counts["curve_offsets"] is False
+    assert ctx.counts["stretch_without_curve"] == pytest.approx(st["withoutCurve"], rel=1e-12)
+    n = tree.trunk.n_vertices + tree.leaves.n_vertices
+    for compact, per_vertex in ((False, 48), (True, 24)):
+        full = write_glb_bytes(tree, compact=compact)
+        small = write_glb_bytes(off, compact=compact)
+        doc, blob = read_glb(small)
+        ext = doc["extensions"]["VEGBAKE_wind"]
+        assert "curve" not in ext["attributes"] and "curveScale" not in ext
+        assert ext["stretch"]["curveOffsets"] is False
+        jsonschema.validate(ext, schema)
+        for prim in doc["meshes"][0]["primitives"]:
+            assert not any(a.startswith("_VEGBAKE_WIND_CURVE") for a in prim["attributes"])
+        assert len(read_glb(full)[1]) - len(blob) == pytest.approx(per_vertex * n, abs=64)
+    out = tmp_path / "demo_off.glb"
+    out.write_bytes(write_glb_bytes(off))
+    rep = validate(out)[0]
+    assert rep["issues"]["numErrors"] == 0 and rep["issues"]["numWarnings"] == 0, problems(rep)
+
+
 def test_rgb_leaf_set_reaches_the_file(tmp_path):
     import jsonschema
 

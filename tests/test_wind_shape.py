@@ -149,9 +149,15 @@ def test_leaves_turn_rigidly_about_the_petiole(presets):
             assert np.abs(pos - rest - d).max() > 1e-3 * tree.height   # the leaves do turn
 
 
-def test_petiole_stays_on_its_twig(presets):
-    """The petiole keeps its distance to the bent skeleton of the branch it is bound to."""
+@pytest.mark.parametrize("curve", ["auto", "off"])
+def test_petiole_stays_on_its_twig(presets, curve):
+    """The petiole keeps its distance to the bent skeleton of the branch it is bound to, with
+    the data the file holds: demo's curve offsets (auto keeps them: without them its pieces
+    would slide), or none (--curve-offsets off, the straight-rod bend for bark and leaves)."""
     tree = presets["demo"]
+    if curve == "off":
+        tree = wind(tree, WindOptions(noise_size=64, curve_offsets="off"), Context(verbosity=0))
+    assert (tree.wind.curve is not None) == (curve == "auto")
     br, w = tree.branches, tree.wind
     offset, att, brow, level_length = metrics._chain_tables(tree)
     from vegbake.wind.weights import branch_point_weights
@@ -164,6 +170,8 @@ def test_petiole_stays_on_its_twig(presets):
 
     sc = curve_offsets(tree_curve_table(tree), branch, br.skeleton_s.reshape(-1))
     assert np.abs(sc).max() > 1e-4 * tree.height          # demo's branches curve
+    if w.curve is None:                                   # the straight-rod bend, both
+        sc = None
     first = np.unique(w.leaf_of_vertex, return_index=True)[1]
     piv = w.leaf_pivot[first, :3].astype(np.float64)
     lb = w.leaf_branch
@@ -182,7 +190,8 @@ def test_petiole_stays_on_its_twig(presets):
         skel = br.skeleton + animate.branch_displacement(sw, sr, w.packed, noise, p, t,
                                                          w.levels, sc).reshape(b, k, 3)
         dp = animate.branch_displacement(w.leaf_weights[first], w.leaf_rows[first], w.packed,
-                                         noise, p, t, w.levels, w.leaf_curve[first])
+                                         noise, p, t, w.levels,
+                                         None if w.leaf_curve is None else w.leaf_curve[first])
         assert np.abs(dist(skel, piv + dp) - d0).max() <= 1e-3 * tree.height
 
 
@@ -387,6 +396,9 @@ def test_eztree_branches_keep_their_length(eztree_built):
         seg = metrics.true_stretch(tree, truth, strength=3.0, times=TIMES)
         worst["segment"].append((float(seg.max()), name))
         assert len(ctx.counts["amplitude_scale"]) == tree.wind.levels
+        # --curve-offsets auto keeps them: without them pieces of the curved chains slide
+        assert ctx.counts["curve_offsets"] and tree.wind.curve is not None, name
+        assert ctx.counts["stretch_without_curve"] > 0.008, name
     for key, values in worst.items():
         assert max(values)[0] <= 0.01, (key, max(values))
     _, tree, truth, _ = eztree_built["ash_medium_s1"]

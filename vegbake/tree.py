@@ -181,6 +181,10 @@ class WindData:
     curve_scale : (4,) float64 or None
         Per level, the scale of the 16-bit steps the offsets are rounded to
         (:func:`vegbake.wind.curve.quantize_curve`).
+    stretch : dict or None
+        The wind stage's curve check (docs/wind.md, "Curved branches"): ``strength``,
+        ``target``, the worst stretch ``withCurve`` and ``withoutCurve`` the offsets, and
+        ``curveOffsets`` (whether they are written); the extension's ``stretch``.
     """
 
     levels: int
@@ -202,6 +206,7 @@ class WindData:
     curve: np.ndarray | None = None
     leaf_curve: np.ndarray | None = None
     curve_scale: np.ndarray | None = None
+    stretch: dict | None = None
 
 
 @dataclass(frozen=True, eq=False)

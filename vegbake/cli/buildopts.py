@@ -11,7 +11,7 @@ __all__ = ["build_options", "job_from_options", "BUILD_OPTION_NAMES"]
 
 #: Parameter names :func:`build_options` adds (``job_from_options`` takes them).
 BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_size", "no_ao",
-                      "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "lods",
+                      "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "curve_offsets", "lods",
                       "screen_height", "lod_error", "lod_cell", "lod_twig", "lod_ratio",
                       "twig_leaves", "impostor",
                       "viewport_height", "seed")
@@ -45,6 +45,13 @@ def build_options(f):
                      help="16-bit wind weights/rows, no float noise copy: smaller, for engines "
                           "that load the file directly (Blender 4.2's importer destroys 16-bit "
                           "rows)."),
+        click.option("--curve-offsets", type=click.Choice(["auto", "on", "off"]), default="auto",
+                     show_default=True,
+                     help="Per-vertex curve offsets that keep curved branches' lengths in the "
+                          "bend (48 bytes a vertex, 24 with --compact): auto writes them only "
+                          "where a branch or a piece of one would otherwise stretch by more than "
+                          "0.8 % at strength 3; off saves the bytes, and points then slide along "
+                          "curved branches (docs/wind.md, \"Curved branches\")."),
         click.option("--lods", type=int, default=None,
                      help="Levels of detail in the file (MSFT_lod), LOD 0 included (default 1, "
                           "or from --screen-height)."),
@@ -82,7 +89,7 @@ def build_options(f):
 
 
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
-                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, lods=None, screen_height=None, lod_error=0.01,
+                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, curve_offsets="auto", lods=None, screen_height=None, lod_error=0.01,
                      lod_cell=0.05, lod_twig=0.5, lod_ratio=None, twig_leaves="drop", impostor=False,
                      viewport_height=1080.0, stage: str = "build"):
     """Check the build options and turn them into a :class:`vegbake.job.BuildJob`.
@@ -118,7 +125,7 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
     return BuildJob(
         lod=lod,
         load=LoadOptions(trunk=trunk, leaves=leaves, up_axis=up_axis.upper(), scale=scale),
-        wind=WindOptions(noise_size=noise_size, params=params),
+        wind=WindOptions(noise_size=noise_size, params=params, curve_offsets=str(curve_offsets)),
         bake=BakeOptions(ao=not no_ao, hl2=not no_hl2,
                          leaf_dir=str(leaf_dir) if leaf_dir else None, leaf_size=leaf_size,
                          ao_rays=ao_rays),

@@ -393,6 +393,7 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
             # holds metres (glTF-Transform's quantize then stores those as normalised codes)
             **({"curveScale": [float(x) for x in _curve_scale(wd)]}
                if wd.curve is not None and compact else {}),
+            **({"stretch": dict(wd.stretch)} if wd.stretch is not None else {}),
             "maxDisplacement": _max_displacement(tree, len(prims) > 1),
             "parameters": wd.params,
             "uncertain": _uncertain(tree),

@@ -15,10 +15,17 @@ from .frames import bend_axes, branch_frames, pack_rows
 from .leaves import bind_leaves
 from .noise import encode_noise, spectral_noise
 from .params import WindParams
-from .stiffness import centre_lines, limit_amplitudes
+from .stiffness import (DESIGN_STRENGTH, STRETCH_TARGET, centre_lines, limit_amplitudes,
+                        worst_stretch)
 from .weights import branch_point_weights, chains, data_rows, vertex_weights
 
-__all__ = ["WindOptions", "wind", "quantize_weights", "max_displacement"]
+__all__ = ["WindOptions", "wind", "quantize_weights", "max_displacement", "CURVE_MODES",
+           "CURVE_TOLERANCE"]
+
+#: ``--curve-offsets``: written where the bend needs them, always, or never.
+CURVE_MODES = ("auto", "on", "off")
+#: Curve offsets all below this fraction of the tree height are zeros (straight branches).
+CURVE_TOLERANCE = 1e-6
 
 
 def max_displacement(data, params, leaf_positions=None):
@@ -73,12 +80,18 @@ class WindOptions:
         Lower each level's *default* amplitude where its curved branches would otherwise
         stretch by more than :data:`vegbake.wind.stiffness.STRETCH_TARGET` at strength 3
         (:func:`vegbake.wind.stiffness.limit_amplitudes`).
+    curve_offsets : {"auto", "on", "off"}
+        Write the curve offsets: ``auto`` only where the bend needs them, i.e. where without
+        them some branch, or a piece of one between two skeleton points, would stretch by more
+        than ``STRETCH_TARGET`` at strength 3 at the amplitudes written (docs/wind.md, "Curved
+        branches"); ``on`` always, ``off`` never (the straight-rod bend, smaller files).
     """
 
     noise_size: int = 128
     beta: float = 2.0
     params: WindParams = field(default_factory=WindParams)
     limit_stretch: bool = True
+    curve_offsets: str = "auto"
 
 
 def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
@@ -159,19 +172,41 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
     leaf_weights = quantize_weights(leaf_weights)
     curve_scale, (curve, leaf_curve) = quantize_curve(curve, leaf_curve)
     params = options.params.resolved(tree.height, level_length=tuple(float(x) for x in level_length))
+    # the centre lines the stiffness limit and the curve check measure (docs/wind.md)
+    bk = br.skeleton_s.shape[1]
+    pb = np.repeat(np.arange(br.n_branches), bk)
+    pw, pr = branch_point_weights(br, pb, br.skeleton_s.reshape(-1), offset, att, brow,
+                                  level_length)
+    pc = curve_offsets(ctab, pb, br.skeleton_s.reshape(-1))
+    lines = centre_lines(tree, pw, pr, weights, pc, curve)
     if options.params.amplitude is None and options.limit_stretch:
         # default amplitudes: a level whose branches are curved bends less (docs/wind.md)
-        bk = br.skeleton_s.shape[1]
-        pw, pr = branch_point_weights(br, np.repeat(np.arange(br.n_branches), bk),
-                                      br.skeleton_s.reshape(-1), offset, att, brow, level_length)
-        pc = curve_offsets(ctab, np.repeat(np.arange(br.n_branches), bk), br.skeleton_s.reshape(-1))
-        amp, scale = limit_amplitudes(*centre_lines(tree, pw, pr, weights, pc, curve), packed,
-                                      params)
+        amp, scale = limit_amplitudes(*lines, packed, params)
         params = dataclasses.replace(params, amplitude=amp)
         ctx.counts["amplitude_scale"] = [float(x) for x in scale[:levels]]
         if (scale < 1).any():
             ctx.log("wind", "amplitude per level limited by branch curvature: x " + ", ".join(
                 f"{x:.3g}" for x in scale[:levels]), level=2)
+    # curve offsets only where the bend needs them: the stretch without them, at the
+    # amplitudes chosen with them, of the limit's lines *and of their pieces* within the
+    # target (or all offsets zero).  Without the offsets points slide along a curved line: the
+    # whole keeps its length, its pieces do not (docs/wind.md, "Curved branches")
+    stretch = {"strength": DESIGN_STRENGTH, "target": STRETCH_TARGET,
+               "withCurve": worst_stretch(*lines, packed, params, pieces=True),
+               "withoutCurve": worst_stretch(*lines[:4], None, packed, params, pieces=True)}
+    largest = max(float(np.abs(curve).max(initial=0.0)), float(np.abs(leaf_curve).max(initial=0.0)))
+    needed = (largest > CURVE_TOLERANCE * max(float(tree.height), 1e-12)
+              and stretch["withoutCurve"] > STRETCH_TARGET)
+    write = {"auto": needed, "on": True, "off": False}[options.curve_offsets]
+    stretch["curveOffsets"] = bool(write)
+    ctx.counts["curve_offsets"] = bool(write)
+    ctx.counts["stretch_with_curve"] = stretch["withCurve"]
+    ctx.counts["stretch_without_curve"] = stretch["withoutCurve"]
+    ctx.log("wind", f"curve offsets {'written' if write else 'left out'} ({options.curve_offsets}): "
+                    f"worst stretch at strength {DESIGN_STRENGTH:g} {100 * stretch['withCurve']:.3g} % "
+                    f"with them, {100 * stretch['withoutCurve']:.3g} % without", level=2)
+    if not write:
+        curve = leaf_curve = curve_scale = None
     data = WindData(
         levels=levels, row_of_branch=row_of_branch, weights=weights, rows=rows,
         leaf_weights=leaf_weights, leaf_rows=leaf_rows, leaf_pivot=leaf_pivot,
@@ -179,7 +214,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         phase=phase.astype(np.float32), up=up.astype(np.float32),
         right=right.astype(np.float32), table=table, packed=packed, noise=noise,
         params=params.to_extension(), curve=curve, leaf_curve=leaf_curve,
-        curve_scale=curve_scale)
+        curve_scale=curve_scale, stretch=stretch)
     ctx.counts["rows"] = int(len(row_branch))
     ctx.counts["level_length"] = [float(x) for x in level_length[:levels]]
     ctx.counts["max_wind_displacement"] = [float(x) for x in max_displacement(

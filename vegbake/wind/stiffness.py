@@ -21,7 +21,8 @@ import numpy as np
 from ..tree import MAX_LEVELS
 from .animate import SQRT2, X, Y, decode_packed, quat_rotate, rod_displacement, rod_terms
 
-__all__ = ["limit_amplitudes", "level_stretch", "centre_lines", "DESIGN_STRENGTH", "STRETCH_TARGET"]
+__all__ = ["limit_amplitudes", "level_stretch", "centre_lines", "worst_stretch", "DESIGN_STRENGTH",
+           "STRETCH_TARGET"]
 
 #: Strength at which the default amplitudes keep every branch within STRETCH_TARGET.
 DESIGN_STRENGTH = 3.0
@@ -38,7 +39,7 @@ def _polyline_lengths(points):
     return np.linalg.norm(np.diff(points, axis=1), axis=2).sum(axis=1)
 
 
-def level_stretch(points, w, rows, packed, length, bend, mags, curve=None):
+def level_stretch(points, w, rows, packed, length, bend, mags, curve=None, pieces=False):
     """Worst relative length change of each branch when its level bends by each of ``mags``.
 
     Parameters
@@ -57,6 +58,9 @@ def level_stretch(points, w, rows, packed, length, bend, mags, curve=None):
         Sway magnitudes (metres); every one is tried in :data:`_DIRECTIONS` directions.
     curve : (b, k, 3) float, optional
         The level's curve offset at each point (:mod:`vegbake.wind.curve`).
+    pieces : bool
+        Also each piece between two consecutive points (where points slide along a curved
+        line the whole keeps its length but its pieces do not).
 
     Returns
     -------
@@ -68,6 +72,9 @@ def level_stretch(points, w, rows, packed, length, bend, mags, curve=None):
     right, up = quat_rotate(q, X), quat_rotate(q, Y)
     axis = np.cross(right, up)
     l0 = np.maximum(_polyline_lengths(points), 1e-12)
+    p0 = np.linalg.norm(np.diff(points, axis=1), axis=2)
+    # pieces shorter than a hundredth of their line are too short to measure a stretch by
+    piece = p0 > 0.01 * l0[:, None]
     flat_w = np.asarray(w, np.float64).reshape(-1)
     flat_c = None if curve is None else np.asarray(curve, np.float64).reshape(-1, 3)
     worst = np.zeros(b)
@@ -78,8 +85,13 @@ def level_stretch(points, w, rows, packed, length, bend, mags, curve=None):
         toward = np.repeat(np.cos(th) * right + np.sin(th) * up, k, axis=0)
         for terms_m in terms:
             d = rod_displacement(*terms_m, ax, toward, flat_c)
-            lt = _polyline_lengths(points + d.reshape(b, k, 3))
+            moved = points + d.reshape(b, k, 3)
+            lt = _polyline_lengths(moved)
             worst = np.maximum(worst, np.abs(lt / l0 - 1.0))
+            if pieces:
+                pt = np.linalg.norm(np.diff(moved, axis=1), axis=2)
+                rel = np.where(piece, np.abs(pt / np.maximum(p0, 1e-30) - 1.0), 0.0)
+                worst = np.maximum(worst, rel.max(axis=1, initial=0.0))
     return worst
 
 
@@ -160,6 +172,38 @@ def limit_amplitudes(lines, w, rows, level, curve, packed, params, *,
         The factors ``c_k``.
     """
     scale = np.ones(MAX_LEVELS)
+    for lv, amp, worst in _level_checks(lines, w, rows, level, curve, packed, params, strength):
+        if worst(1.0) <= target:
+            continue
+        lo, hi = 0.0, 1.0
+        for _ in range(_STEPS):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if worst(mid) <= target else (lo, mid)
+        scale[lv] = lo
+    return tuple(float(a * c) for a, c in zip(params.amplitude, scale)), scale
+
+
+def worst_stretch(lines, w, rows, level, curve, packed, params, *,
+                  strength: float = DESIGN_STRENGTH, pieces: bool = False) -> float:
+    """The worst relative length change the limit measures, at the amplitudes of ``params``.
+
+    The measure of :func:`limit_amplitudes` (same lines, sways and directions) over every level
+    with data, without lowering anything: with ``curve=None`` it is the stretch the bend makes
+    without the curve offsets (the wind stage drops them where this stays within the target).
+
+    Returns
+    -------
+    float
+        ``max |L / L0 - 1|`` over the levels' lines (0 when no level sways).
+    """
+    return max((worst(1.0) for _, _, worst in
+                _level_checks(lines, w, rows, level, curve, packed, params, strength, pieces)),
+               default=0.0)
+
+
+def _level_checks(lines, w, rows, level, curve, packed, params, strength, pieces=False):
+    """Per level with lines and a sway: ``(level, amplitude, worst(c))``, where ``worst(c)`` is
+    the level's worst stretch at ``c`` times its amplitude."""
     top = SQRT2 + params.push
     for lv in range(MAX_LEVELS):
         sel = np.nonzero((level == lv) & (rows[:, 0, lv] >= 0))[0]
@@ -170,15 +214,9 @@ def limit_amplitudes(lines, w, rows, level, curve, packed, params, *,
         cl = None if curve is None else curve[sel, :, lv]
         length, bend = params.level_length[lv], params.bend[lv]
 
-        def worst(c):
+        def worst(c, pts=pts, wl=wl, rl=rl, cl=cl, length=length, bend=bend, amp=amp):
             mags = [c * amp * strength * top * f for f in _FRACTIONS]
-            return float(level_stretch(pts, wl, rl, packed, length, bend, mags, cl).max())
+            return float(level_stretch(pts, wl, rl, packed, length, bend, mags, cl,
+                                       pieces).max())
 
-        if worst(1.0) <= target:
-            continue
-        lo, hi = 0.0, 1.0
-        for _ in range(_STEPS):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if worst(mid) <= target else (lo, mid)
-        scale[lv] = lo
-    return tuple(float(a * c) for a, c in zip(params.amplitude, scale)), scale
+        yield lv, amp, worst

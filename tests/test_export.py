@@ -210,7 +210,7 @@ def test_extensions_match_their_json_schemas(built):
 def test_curve_offsets_written_where_needed_and_off_on_request(built, tmp_path):
     """--curve-offsets: auto (the default) keeps demo's offsets, since without them its
     branches' pieces would stretch by more than the target (the extension's ``stretch`` says
-    by how much); off drops them from both primitives, the extension's attributes and
+    by how much); on keeps them unmeasured; off drops them from both primitives, the extension's attributes and
     curveScale, and the file stays valid (schema, validator) and smaller by 48 (FLOAT) / 24
     (--compact) bytes a vertex."""
     import jsonschema
@@ -226,12 +226,14 @@ def test_curve_offsets_written_where_needed_and_off_on_request(built, tmp_path):
     st = ext["stretch"]
     assert st["curveOffsets"] is True and "curve" in ext["attributes"]
     assert st["withoutCurve"] > st["target"] == pytest.approx(0.008)
-    assert st["withCurve"] < st["withoutCurve"]
+    on = wind(tree, WindOptions(noise_size=64, curve_offsets="on"), Context(verbosity=0))
+    np.testing.assert_array_equal(on.wind.curve, tree.wind.curve)
+    assert on.wind.stretch == {"strength": 3.0, "target": 0.008, "curveOffsets": True}
     ctx = Context(verbosity=0)
     off = wind(tree, WindOptions(noise_size=64, curve_offsets="off"), ctx)
     assert off.wind.curve is None and off.wind.leaf_curve is None
     assert ctx.counts["curve_offsets"] is False
-    assert ctx.counts["stretch_without_curve"] == pytest.approx(st["withoutCurve"], rel=1e-12)
+    assert "stretch_without_curve" not in ctx.counts          # nothing to measure
     n = tree.trunk.n_vertices + tree.leaves.n_vertices
     for compact, per_vertex in ((False, 48), (True, 24)):
         full = write_glb_bytes(tree, compact=compact)
@@ -239,7 +241,7 @@ def test_curve_offsets_written_where_needed_and_off_on_request(built, tmp_path):
         doc, blob = read_glb(small)
         ext = doc["extensions"]["VEGBAKE_wind"]
         assert "curve" not in ext["attributes"] and "curveScale" not in ext
-        assert ext["stretch"]["curveOffsets"] is False
+        assert ext["stretch"]["curveOffsets"] is False and "withoutCurve" not in ext["stretch"]
         jsonschema.validate(ext, schema)
         for prim in doc["meshes"][0]["primitives"]:
             assert not any(a.startswith("_VEGBAKE_WIND_CURVE") for a in prim["attributes"])

@@ -183,8 +183,9 @@ class WindData:
         (:func:`vegbake.wind.curve.quantize_curve`).
     stretch : dict or None
         The wind stage's curve check (docs/wind.md, "Curved branches"): ``strength``,
-        ``target``, the worst stretch ``withCurve`` and ``withoutCurve`` the offsets, and
-        ``curveOffsets`` (whether they are written); the extension's ``stretch``.
+        ``target``, ``withoutCurve`` (the stretch without the offsets, with
+        ``--curve-offsets auto``) and ``curveOffsets`` (whether they are written); the
+        extension's ``stretch``.
     """
 
     levels: int

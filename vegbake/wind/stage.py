@@ -191,20 +191,22 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
     # amplitudes chosen with them, of the limit's lines *and of their pieces* within the
     # target (or all offsets zero).  Without the offsets points slide along a curved line: the
     # whole keeps its length, its pieces do not (docs/wind.md, "Curved branches")
-    stretch = {"strength": DESIGN_STRENGTH, "target": STRETCH_TARGET,
-               "withCurve": worst_stretch(*lines, packed, params, pieces=True),
-               "withoutCurve": worst_stretch(*lines[:4], None, packed, params, pieces=True)}
+    stretch = {"strength": DESIGN_STRENGTH, "target": STRETCH_TARGET}
     largest = max(float(np.abs(curve).max(initial=0.0)), float(np.abs(leaf_curve).max(initial=0.0)))
-    needed = (largest > CURVE_TOLERANCE * max(float(tree.height), 1e-12)
-              and stretch["withoutCurve"] > STRETCH_TARGET)
-    write = {"auto": needed, "on": True, "off": False}[options.curve_offsets]
+    if options.curve_offsets == "auto":
+        stretch["withoutCurve"] = worst_stretch(*lines[:4], None, packed, params, pieces=True,
+                                                stop=STRETCH_TARGET)
+        ctx.counts["stretch_without_curve"] = stretch["withoutCurve"]
+        write = (largest > CURVE_TOLERANCE * max(float(tree.height), 1e-12)
+                 and stretch["withoutCurve"] > STRETCH_TARGET)
+        ctx.log("wind", f"curve offsets {'written' if write else 'left out'}: without them a "
+                        f"branch or piece would stretch by {'more than' if write else 'up to'} "
+                        f"{100 * stretch['withoutCurve']:.3g} % at strength "
+                        f"{DESIGN_STRENGTH:g} (target {100 * STRETCH_TARGET:g} %)", level=2)
+    else:
+        write = options.curve_offsets == "on"
     stretch["curveOffsets"] = bool(write)
     ctx.counts["curve_offsets"] = bool(write)
-    ctx.counts["stretch_with_curve"] = stretch["withCurve"]
-    ctx.counts["stretch_without_curve"] = stretch["withoutCurve"]
-    ctx.log("wind", f"curve offsets {'written' if write else 'left out'} ({options.curve_offsets}): "
-                    f"worst stretch at strength {DESIGN_STRENGTH:g} {100 * stretch['withCurve']:.3g} % "
-                    f"with them, {100 * stretch['withoutCurve']:.3g} % without", level=2)
     if not write:
         curve = leaf_curve = curve_scale = None
     data = WindData(

@@ -184,21 +184,29 @@ def limit_amplitudes(lines, w, rows, level, curve, packed, params, *,
 
 
 def worst_stretch(lines, w, rows, level, curve, packed, params, *,
-                  strength: float = DESIGN_STRENGTH, pieces: bool = False) -> float:
+                  strength: float = DESIGN_STRENGTH, pieces: bool = False,
+                  stop: float | None = None) -> float:
     """The worst relative length change the limit measures, at the amplitudes of ``params``.
 
     The measure of :func:`limit_amplitudes` (same lines, sways and directions) over every level
     with data, without lowering anything: with ``curve=None`` it is the stretch the bend makes
     without the curve offsets (the wind stage drops them where this stays within the target).
 
+    Levels are measured from the trunk up; with ``stop``, the first level whose worst
+    stretch exceeds it ends the search (its figure is returned: a lower bound of the worst).
+
     Returns
     -------
     float
         ``max |L / L0 - 1|`` over the levels' lines (0 when no level sways).
     """
-    return max((worst(1.0) for _, _, worst in
-                _level_checks(lines, w, rows, level, curve, packed, params, strength, pieces)),
-               default=0.0)
+    out = 0.0
+    for _, _, worst in _level_checks(lines, w, rows, level, curve, packed, params, strength,
+                                     pieces):
+        out = max(out, worst(1.0))
+        if stop is not None and out > stop:
+            break
+    return out
 
 
 def _level_checks(lines, w, rows, level, curve, packed, params, strength, pieces=False):

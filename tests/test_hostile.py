@@ -383,6 +383,8 @@ CORPUS = [
     Case("leaf-size-huge", {"tree.obj": _tree}, B + ["--leaf-size", "100000"], "error",
          ("--leaf-size",)),
     Case("up-axis-x", {"tree.obj": _tree}, B + ["--up-axis", "X"], "error", ("--up-axis", "--help")),
+    Case("curve-offsets-bogus", {"tree.obj": _tree}, B + ["--curve-offsets", "maybe"], "error",
+         ("--curve-offsets", "auto")),
     Case("unknown-option", {"tree.obj": _tree}, B + ["--bogus"], "error", ("--bogus",)),
     Case("missing-argument", {}, ["build"], "error", ("input",)),
     Case("unknown-command", {}, ["bulid"], "error", ("bulid",), output=None),

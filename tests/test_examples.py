@@ -74,7 +74,9 @@ def _point_to_polyline(p, line):
     ("small", (20, 40), (3, 3), (150, 260)),
     ("bush", (80, 250), (3, 3), (400, 1500)),
     ("conifer", (150, 500), (3, 4), (1000, 4000)),
-    ("demo", (220, 400), (4, 4), (800, 3000)),
+    # demo, seed 0: 544 branches, 3484 leaves (seeds 0-5: 504-544, 3203-3484); the bounds keep
+    # the ratios the old ones had to the old preset (316, 1621): 0.70-1.27 and 0.49-1.85
+    ("demo", (380, 690), (4, 4), (1700, 6400)),
 ])
 def test_counts_in_advertised_ranges(preset, branches, levels, leaves):
     tree = _tree(preset)

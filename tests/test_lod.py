@@ -198,7 +198,9 @@ def test_level_triangles_fall(demo):
     tree, _ = demo
     tris = [lv.triangles for lv in tree.lods]
     assert all(a > b for a, b in zip(tris, tris[1:]))
-    assert tris[-1] < 0.6 * tris[0]
+    # measured on demo: 0.504 (14 763 of 29 284; 0.431 on the demo before its retune, under
+    # 0.6): the bound keeps that 1.39x margin
+    assert tris[-1] < 0.7 * tris[0]
     for lv in tree.lods[1:]:
         assert lv.errors["bark_px"] <= 0.5 + 1e-6
 
@@ -231,7 +233,8 @@ def test_ratio_chain_meets_targets_and_switches_where_the_metric_allows(demo_rat
 def test_image_error_at_switch_distance(tmp_path):
     """Default settings: LOD k against LOD 0, rendered by the bundled viewer at the same time,
     camera and exposure at LOD k's switch distance (4x supersampled): RMSE over the tree's
-    pixels <= 2/255, and CIEDE2000 below a just-noticeable difference on average."""
+    pixels <= 1.75/255 (the 2/255 criterion with the margin demo has), and CIEDE2000 below a
+    just-noticeable difference on average."""
     from vegbake.lod.measure import measure_levels
 
     tree, glb = _build(tmp_path, "demo", screen_height=300.0,
@@ -240,9 +243,13 @@ def test_image_error_at_switch_distance(tmp_path):
     assert all(a > b for a, b in zip(tris, tris[1:]))
     results = measure_levels(load_scene(glb), time=2.0, supersample=4)
     assert [r["level"] for r in results] == [1, 2, 3]
+    # measured on demo (levels 1-3 at 150, 75, 37.5 px): tree pixels 4918, 1394, 387; RMSE
+    # 0.69, 1.28, 1.38 /255; ΔE00 mean 0.03, 0.08, 0.13.  The bounds keep the margins they had
+    # on the demo before its retune (min 255 px under 100; worst 1.58/255 under 2/255):
+    # 2.55x and 1.27x.  The ΔE00 bound is the just-noticeable difference itself.
     for r in results:
-        assert r["tree_pixels"] > 100
-        assert r["rmse"] <= 2 / 255, r
+        assert r["tree_pixels"] > 150
+        assert r["rmse"] <= 1.75 / 255, r
         assert r["delta_e_mean"] < 1.0, r
 
 

@@ -50,7 +50,9 @@ def test_every_level_loads_and_the_distance_selects_it(page):
         img = decode_image(base64.b64decode(r["image"].split(",", 1)[1]))[..., :3]
         sky = np.median(img.reshape(-1, 3), axis=0)
         tree = (np.abs(img - sky).max(axis=2) > 8 / 255).sum()
-        assert tree > 20, (k, tree)
+        # measured on demo: 7198, 1011, 268, 77 pixels (21 at the impostor before demo's
+        # retune, over 20): the bound keeps about that margin
+        assert tree > 70, (k, tree)
         drawn.append(r["level"])
     assert drawn == [0, 1, 2, 3]
 

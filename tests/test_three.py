@@ -56,9 +56,11 @@ def test_page_renders_the_tree_and_time_moves_it(page):
             oiio.ImageBuf(np.ascontiguousarray(img.astype(np.float32))).write(f"{os.environ['VEGBAKE_SHOTS']}/{name}.png")
     empty = _image(page, TIMES[0], tree=False)
     tree = np.abs(a - empty).max(axis=2) > 4 / 255
-    assert tree.mean() > 0.02, f"the tree covers only {tree.mean():.4f} of the frame"
+    # measured on demo: the tree covers 0.286 of the frame and 56 678 pixels move (0.099 and
+    # 21 061 before demo's retune, over 0.02 and 100): the bounds keep those 4.9x and 210x
+    assert tree.mean() > 0.058, f"the tree covers only {tree.mean():.4f} of the frame"
     moved = np.abs(a - b).max(axis=2) > 4 / 255
-    assert moved.sum() > 100, f"only {moved.sum()} pixels changed between t={TIMES[0]} and {TIMES[1]}"
+    assert moved.sum() > 270, f"only {moved.sum()} pixels changed between t={TIMES[0]} and {TIMES[1]}"
     tree_b = np.abs(b - empty).max(axis=2) > 4 / 255
     assert (moved & ~(tree | tree_b)).mean() < 0.005   # what moves is the tree
 
@@ -68,7 +70,8 @@ def test_backlit_leaves_show_hl2_translucency(page):
     off = _image(page, 0.0, backlit=True, translucency=False)
     gain = (on - off).mean(axis=2)
     assert gain.min() > -1 / 255                   # translucency only adds light
-    assert (gain > 2 / 255).mean() > 0.005, "no visible translucency on backlit leaves"
+    # measured on demo: 0.165 of the frame (0.027 before demo's retune, over 0.005): 5.4x
+    assert (gain > 2 / 255).mean() > 0.03, "no visible translucency on backlit leaves"
 
 
 def test_browser_wind_equals_numpy_oracle(page):

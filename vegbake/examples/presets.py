@@ -184,18 +184,19 @@ PRESETS: dict[str, Preset] = {
     ),
     "demo": Preset(
         name="demo",
-        description="a mid-size 4-level tree (~300 branches) for make demo",
+        description="a mid-size 4-level tree with a full crown (~550 branches, ~3500 leaves) "
+                    "for make demo",
         stem=StemSpec(height=(4.5, 5.0), radius=(0.11, 0.13), taper=0.12, chain=(2, 2),
                       sides=14, rings=8),
         levels=(
-            LevelSpec(per_parent=(14, 14), attach=(0.35, 0.92), angle=(40, 60), length=(0.3, 0.37),
-                      radius=(0.35, 0.42), taper=0.3, sides=8, rings=8, bend=0.15, shape=0.6),
-            LevelSpec(per_parent=(5, 6), attach=(0.2, 0.85), angle=(35, 60), length=(0.35, 0.45),
+            LevelSpec(per_parent=(20, 20), attach=(0.35, 0.92), angle=(40, 60), length=(0.36, 0.44),
+                      radius=(0.35, 0.42), taper=0.3, sides=8, rings=8, bend=0.15, shape=0.5),
+            LevelSpec(per_parent=(6, 7), attach=(0.15, 0.88), angle=(35, 60), length=(0.35, 0.45),
                       radius=(0.35, 0.45), taper=0.35, sides=6, rings=6, bend=0.05),
             LevelSpec(per_parent=(3, 4), attach=(0.2, 0.85), angle=(35, 60), length=(0.3, 0.4),
                       radius=(0.35, 0.45), taper=0.4, sides=4, rings=5, bend=0.0),
         ),
-        leaves=LeafSpec(levels=(3,), per_branch=(6, 8), size=(0.07, 0.04)),
+        leaves=LeafSpec(levels=(3,), per_branch=(8, 9), size=(0.13, 0.075)),
     ),
     "paper": Preset(
         name="paper",

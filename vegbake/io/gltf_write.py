@@ -28,6 +28,7 @@ from .. import __version__
 from ..tree import Tree
 from .materials import bark_material, leaf_material
 from .images import encode_png
+from ..geometry.tangents import vertex_tangents
 
 __all__ = ["gltf_document", "write_glb_bytes", "write_gltf_files", "EXTENSION",
            "LEAF_EXTENSION", "RECORDS_PER_ROW", "branch_texture", "branch_layout"]
@@ -111,35 +112,10 @@ class _Builder:
         return len(self.textures) - 1
 
 
-def _tangents(pos, nrm, uv, faces):
-    """Per-vertex tangents (xyz, handedness w) from UV derivatives."""
-    p0, p1, p2 = pos[faces[:, 0]], pos[faces[:, 1]], pos[faces[:, 2]]
-    t0, t1, t2 = uv[faces[:, 0]], uv[faces[:, 1]], uv[faces[:, 2]]
-    e1, e2 = p1 - p0, p2 - p0
-    d1, d2 = t1 - t0, t2 - t0
-    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
-    r = np.where(np.abs(det) > 1e-20, 1.0 / np.where(det == 0, 1, det), 0.0)
-    sdir = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * r[:, None]
-    tdir = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * r[:, None]
-    # sums over each vertex's faces, in the order np.add.at over corners 0, 1, 2 takes them
-    corner = faces.T.reshape(-1)
-    tan = np.stack([np.bincount(corner, np.tile(sdir[:, i], 3), len(pos)) for i in range(3)], 1)
-    bit = np.stack([np.bincount(corner, np.tile(tdir[:, i], 3), len(pos)) for i in range(3)], 1)
-    tan -= nrm * np.einsum("ij,ij->i", nrm, tan)[:, None]
-    ln = np.linalg.norm(tan, axis=1)
-    # fallback for vertices without UV variation: any vector perpendicular to the normal
-    alt = np.cross(nrm, np.where(np.abs(nrm[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
-    bad = ln < 1e-12
-    tan[bad] = alt[bad]
-    tan /= np.linalg.norm(tan, axis=1)[:, None]
-    w = np.where(np.einsum("ij,ij->i", np.cross(nrm, tan), bit) < 0, -1.0, 1.0)
-    return np.concatenate([tan, w[:, None]], axis=1)
-
-
 def _mesh_tangents(mesh):
     """The mesh's own tangents (a LOD level keeps LOD 0's), else from UV derivatives."""
     own = getattr(mesh, "tangents", None)
-    return own if own is not None else _tangents(mesh.positions, mesh.normals, mesh.uvs, mesh.faces)
+    return own if own is not None else vertex_tangents(mesh.positions, mesh.normals, mesh.uvs, mesh.faces)
 
 
 #: ``_VEGBAKE_WIND_ROWS`` code of "no branch at this level" when rows are UNSIGNED_SHORT.

@@ -163,30 +163,13 @@ def orthographic(half, near, far) -> np.ndarray:
 
 
 def compute_tangents(positions, normals, uvs, indices) -> np.ndarray:
-    """Per-vertex tangents (n, 4) from UV gradients (handedness in w), vectorised."""
-    tri = indices.reshape(-1, 3)
-    p = positions[tri].astype(np.float64)
-    w = uvs[tri].astype(np.float64)
-    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    d1, d2 = w[:, 1] - w[:, 0], w[:, 2] - w[:, 0]
-    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
-    r = np.where(np.abs(det) > 1e-12, 1.0 / np.where(det == 0, 1, det), 0.0)[:, None]
-    t = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * r
-    b = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * r
-    tan = np.zeros((len(positions), 3))
-    bit = np.zeros((len(positions), 3))
-    for k in range(3):
-        np.add.at(tan, tri[:, k], t)
-        np.add.at(bit, tri[:, k], b)
-    n = normals.astype(np.float64)
-    tan -= n * np.sum(n * tan, axis=1, keepdims=True)
-    bad = np.linalg.norm(tan, axis=1) < 1e-12
-    fallback = np.cross(n, [0.0, 0.0, 1.0])
-    fallback[np.linalg.norm(fallback, axis=1) < 1e-6] = (1, 0, 0)
-    tan[bad] = fallback[bad]
-    tan /= np.linalg.norm(tan, axis=1, keepdims=True)
-    hand = np.where(np.sum(np.cross(n, tan) * bit, axis=1) < 0, -1.0, 1.0)
-    return np.concatenate([tan, hand[:, None]], axis=1).astype(np.float32)
+    """Per-vertex tangents (n, 4) float32 for a file without TANGENT: the export's own
+    :func:`vegbake.geometry.tangents.vertex_tangents` (one copy of the maths)."""
+    from ..geometry.tangents import vertex_tangents
+
+    return vertex_tangents(np.asarray(positions, np.float64), np.asarray(normals, np.float64),
+                           np.asarray(uvs, np.float64),
+                           np.asarray(indices).reshape(-1, 3)).astype(np.float32)
 
 
 def _box(a: np.ndarray) -> np.ndarray:

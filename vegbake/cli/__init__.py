@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import os
 import signal
 import sys
 import threading
@@ -58,6 +59,10 @@ class Interrupted(BaseException):
         self.signum = signum
 
 
+_INTERRUPT_CODES = frozenset(128 + getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
+                             if hasattr(signal, n))
+
+
 def _raise_interrupted(signum, frame):
     raise Interrupted(signum)
 
@@ -99,6 +104,17 @@ def main(argv=None):
     if not quiet:
         for line in caught.lines():
             click.echo(line, err=True)
+    if argv is None and code in _INTERRUPT_CODES:
+        # The command line was interrupted: every temporary file is gone and every output is
+        # whole or absent. Leave without the interpreter's teardown, which, with a bake's native
+        # objects (Embree scenes, OpenImageIO buffers) still held by the unwound frames, could
+        # crash (SIGSEGV, 1 of 3 CI runs of test_sigterm_from_outside_at_random_times).
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:  # noqa: BLE001 - a closed pipe must not change the exit code
+                pass
+        os._exit(code)
     sys.exit(code)
 
 

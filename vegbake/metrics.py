@@ -29,7 +29,8 @@ from .tree import Tree
 from .wind import animate
 from .wind.curve import curve_offsets, tree_curve_table
 from .wind.params import WindParams
-from .wind.weights import branch_point_weights, chains, data_rows, vertex_weights
+from .wind.weights import (branch_point_weights, chains, data_rows, skeleton_segment,
+                           vertex_weights)
 
 __all__ = ["GroundTruth", "logical_branches", "match_branches", "hierarchy_scores",
            "leaf_scores", "true_tear_gaps", "true_stretch", "true_chains",
@@ -457,13 +458,8 @@ def surface_displacement(tree: Tree, disp, branch, s):
     -------
     (m, 3) float64
     """
-    sk = tree.branches.skeleton_s
-    k = sk.shape[1]
     mean = _group_means(disp, *_surface_groups(tree))
-    q_hi = np.clip((sk[branch] < s[:, None]).sum(axis=1), 1, k - 1)
-    s_lo, s_hi = sk[branch, q_hi - 1], sk[branch, q_hi]
-    f = np.where(s_hi - s_lo > 1e-12, np.clip((s - s_lo) / np.maximum(s_hi - s_lo, 1e-12), 0, 1),
-                 0.0)
+    q_hi, f, _, _ = skeleton_segment(tree.branches.skeleton_s[branch], s)
     return (1 - f)[:, None] * mean[branch, q_hi - 1] + f[:, None] * mean[branch, q_hi]
 
 

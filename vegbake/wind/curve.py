@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..tree import MAX_LEVELS, Branches
-from .weights import _propagate
+from .weights import _propagate, skeleton_segment
 
 __all__ = ["CurveTable", "curve_table", "curve_offsets", "tree_curve_table", "quantize_curve",
            "CURVE_CODE"]
@@ -147,14 +147,8 @@ def curve_table(br: Branches, offset, level_length, bend, axis, att_weights=None
     if att_weights is None:
         at_parent = _own_curve(table, par, br.attach_s)
     else:
-        sk = ss[par]
-        k = sk.shape[1]
-        a_s = br.attach_s
-        hi = np.clip((sk < a_s[:, None]).sum(axis=1), 1, k - 1)
+        hi, frac, _, _ = skeleton_segment(ss[par], br.attach_s)
         rows = np.arange(b)
-        s_lo, s_hi = sk[rows, hi - 1], sk[rows, hi]
-        frac = np.where(s_hi - s_lo > 1e-12,
-                        np.clip((a_s - s_lo) / np.maximum(s_hi - s_lo, 1e-12), 0.0, 1.0), 0.0)
         e_att = (1 - frac)[:, None] * table.e[par, hi - 1] + frac[:, None] * table.e[par, hi]
         at_parent = _as_offset(e_att, np.asarray(att_weights, np.float64)[rows, lv[par]], m[par])
     onehot = np.eye(MAX_LEVELS, dtype=bool)[lv[par]] & own[par][:, None]

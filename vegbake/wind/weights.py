@@ -75,6 +75,33 @@ def data_rows(br: Branches, root: np.ndarray):
     return row_of_branch, row_branch
 
 
+def skeleton_segment(sk, s):
+    """The skeleton segment holding each arc length, and the position within it.
+
+    Parameters
+    ----------
+    sk : (m, k) float
+        Arc lengths of each point's branch skeleton (``Branches.skeleton_s`` rows).
+    s : (m,) float
+
+    Returns
+    -------
+    hi : (m,) int64
+        Index of the segment's upper skeleton point, in [1, k - 1].
+    frac : (m,) float64
+        ``(s - s_lo) / (s_hi - s_lo)`` clipped to [0, 1]; 0 on a zero-length segment.
+    s_lo, s_hi : (m,) float
+        The segment's end arc lengths.
+    """
+    k = sk.shape[1]
+    hi = np.clip((sk < s[:, None]).sum(axis=1), 1, k - 1)
+    rows = np.arange(len(s))
+    s_lo, s_hi = sk[rows, hi - 1], sk[rows, hi]
+    frac = np.where(s_hi - s_lo > 1e-12,
+                    np.clip((s - s_lo) / np.maximum(s_hi - s_lo, 1e-12), 0.0, 1.0), 0.0)
+    return hi, frac, s_lo, s_hi
+
+
 def _surface_attach_weight(br: Branches, offset, norm, bend):
     """The parent's own-level weight at each attachment, matched to its rendered surface.
 
@@ -93,14 +120,7 @@ def _surface_attach_weight(br: Branches, offset, norm, bend):
     par = np.maximum(br.parent, 0)
     lv = np.minimum(br.level, MAX_LEVELS - 1)
     b_exp = np.asarray(bend, np.float64)[lv[par]]
-    sk = br.skeleton_s[par]                                  # (b, k) ring positions
-    k = sk.shape[1]
-    a_s = br.attach_s
-    hi = np.clip((sk < a_s[:, None]).sum(axis=1), 1, k - 1)
-    rows = np.arange(len(a_s))
-    s_lo, s_hi = sk[rows, hi - 1], sk[rows, hi]
-    frac = np.clip((a_s - s_lo) / np.maximum(s_hi - s_lo, 1e-12), 0.0, 1.0)
-    frac = np.where(s_hi - s_lo > 1e-12, frac, 0.0)
+    _, frac, s_lo, s_hi = skeleton_segment(br.skeleton_s[par], br.attach_s)
     w_lo = np.clip((offset[par] + s_lo) / norm[par], 0, 1)
     w_hi = np.clip((offset[par] + s_hi) / norm[par], 0, 1)
     blend = (1 - frac) * w_lo ** b_exp + frac * w_hi ** b_exp

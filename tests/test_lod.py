@@ -431,6 +431,10 @@ def test_static_level_has_no_wind_attributes(tmp_path):
     scene = load_scene(glb)
     assert all(p.weights is not None for p in scene.lods[0])
     assert all(p.weights is None and p.rows is None for p in scene.lods[1])
+    # the static level's leaves (no pivots, primitive named "leaves") are still drawn as
+    # leaves: alpha-tested, double sided, translucent (#21: the name test missed "leaves")
+    bark, leaves = scene.lods[1]
+    assert leaves.pivots is None and leaves.is_leaves and not bark.is_leaves
     report = validate(glb)[0]
     assert report["issues"]["numErrors"] == 0 and not problems(report)
 

@@ -50,6 +50,8 @@ class Material:
     layer_transmittance: tuple | None = None
     eta: float = 1.45
     specular: float = 1.0
+    #: the material says it is foliage: ``VEGBAKE_leaf`` or ``KHR_materials_diffuse_transmission``
+    leaf: bool = False
 
 
 @dataclass
@@ -70,8 +72,17 @@ class Primitive:
 
     @property
     def is_leaves(self) -> bool:
-        return "leaf" in self.name.lower() or "leaf" in self.material.name.lower() \
-            or self.pivots is not None
+        """Foliage, by what the file says rather than a name: leaf pivots (an animated
+        level), a leaf material (``VEGBAKE_leaf`` or diffuse transmission: a static level
+        keeps its material), or, for other writers' files, a cut-out double-sided material
+        or a name with leaf/leaves/foliage in it."""
+        m = self.material
+        if self.pivots is not None or m.leaf:
+            return True
+        if m.alpha_mode == "MASK" and m.double_sided:
+            return True
+        names = (self.name.lower(), m.name.lower())
+        return any(w in n for n in names for w in ("leaf", "leaves", "foliage"))
 
 
 @dataclass
@@ -252,6 +263,7 @@ def _material(r: _Reader, index) -> Material:
     out.double_sided = bool(m.doubleSided)
     ext = m.extensions or {}
     dt = ext.get("KHR_materials_diffuse_transmission") or {}
+    out.leaf = bool(dt) or bool(ext.get("VEGBAKE_leaf"))
     if dt:
         out.translucency_color = _vec(dt.get("diffuseTransmissionColorFactor"), 3, (1, 1, 1))
         if not ext.get("VEGBAKE_leaf"):

@@ -66,6 +66,7 @@ class BuildJob:
         load = dataclasses.asdict(self.load)
         load["up_axis"] = str(load["up_axis"]).upper()
         load["scale"] = float(load["scale"])
+        load.pop("strict_textures", None)  # an error or the same bytes: not an output option
         wind = dataclasses.asdict(self.wind)
         # the LOD options matter with a chain or a --screen-height budget (which also sets
         # texture sizes and AO rays), and not otherwise

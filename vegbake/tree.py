@@ -38,6 +38,10 @@ class Mesh:
         Material name in the source file ("" if none).
     tangents : (n, 4) float64 or None
         Tangents to export as they are (a LOD level carries LOD 0's); None: from UVs.
+    face_material : (m,) int64 or None
+        Per face, its index in :attr:`Tree.materials` (several materials give several
+        primitives that share the vertices); None: every face has the mesh's one material
+        (``Tree.materials`` entry named ``material``, or vegbake's fallback).
     """
 
     positions: np.ndarray
@@ -47,6 +51,7 @@ class Mesh:
     name: str = ""
     material: str = ""
     tangents: np.ndarray | None = None
+    face_material: np.ndarray | None = None
 
     @property
     def n_vertices(self) -> int:
@@ -233,6 +238,13 @@ class Tree:
     lods : tuple
         :class:`vegbake.lod.chain.LodLevel` per level of detail, set by the LOD stage
         (empty: one level, the tree itself).
+    materials : tuple of :class:`vegbake.materials.Material`
+        The input's materials used by the trunk or the leaves (``kind`` says which), in the
+        order their primitives are written; ``Mesh.face_material`` indexes it.  Empty: the
+        input has none, vegbake's procedural bark and leaf are used.
+    leaf_bakes : tuple
+        One :class:`vegbake.bake.leafset.LeafBake` per leaves material of ``materials`` (in
+        that order), each baked from that material's own texture; ``leaf`` is the first.
     """
 
     source: str
@@ -244,6 +256,8 @@ class Tree:
     leaf: Any = None
     meta: dict = field(default_factory=dict)
     lods: tuple = ()
+    materials: tuple = ()
+    leaf_bakes: tuple = ()
 
     def replace(self, **changes) -> "Tree":
         """A copy with some fields changed."""

@@ -60,12 +60,16 @@ class LoadOptions:
         ``(x, y, z) -> (x, z, -y)``).
     scale : float
         Multiplies positions (source units -> metres).
+    strict_textures : bool
+        A texture a material names that cannot be used (missing, truncated, not an image,
+        larger than 16384 on a side) is an error instead of a warning with a fallback.
     """
 
     trunk: str | None = None
     leaves: str | None = None
     up_axis: str = "Y"
     scale: float = 1.0
+    strict_textures: bool = False
 
 
 def load_tree(path, options: LoadOptions = LoadOptions(), ctx: Context | None = None) -> Tree:

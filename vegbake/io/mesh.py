@@ -195,12 +195,17 @@ def assemble(src: Source, path: Path, fmt: str, up: str, options: LoadOptions,
         ctx.warn(STAGE, "skipped geometry without faces (points, lines)",
                  src.counts["skipped_geometry"])
 
+    from .materials_select import select_materials
+
+    materials, part_mats = select_materials(src, trunk_parts, leaf_parts, options, ctx, name)
     stats: dict = {}
-    trunk = _build_mesh(positions, src.uvs, normals, trunk_parts, "trunk", ctx, stats, name)
+    trunk = _build_mesh(positions, src.uvs, normals, trunk_parts, "trunk", ctx, stats, name,
+                        part_mats.get("trunk"))
     _check_trunk_size(trunk.positions, float(options.scale), name)
     leaves = None
     if leaf_parts:
-        leaves = _build_mesh(positions, src.uvs, normals, leaf_parts, "leaves", ctx, stats, name)
+        leaves = _build_mesh(positions, src.uvs, normals, leaf_parts, "leaves", ctx, stats, name,
+                             part_mats.get("leaves"))
 
     meta = {
         "format": fmt,
@@ -222,7 +227,7 @@ def assemble(src: Source, path: Path, fmt: str, up: str, options: LoadOptions,
     }
     for key in ("dropped_degenerate", "dropped_duplicate", "filled_uvs", "computed_normals"):
         meta[key] = int(stats.get(key, 0))
-    return Tree(source=name, trunk=trunk, leaves=leaves, meta=meta)
+    return Tree(source=name, trunk=trunk, leaves=leaves, meta=meta, materials=materials)
 
 
 def _check_magnitudes(positions: np.ndarray, scale: float, name: str) -> None:
@@ -312,9 +317,16 @@ def _first_order_unique(keys: np.ndarray):
     return first[order], rank[inv.reshape(-1)]
 
 
-def _build_mesh(positions, uvs, normals, parts, label, ctx, stats, name) -> Mesh:
-    """Merge parts, drop bad triangles, and make glTF vertices."""
+def _build_mesh(positions, uvs, normals, parts, label, ctx, stats, name, part_mats=None) -> Mesh:
+    """Merge parts, drop bad triangles, and make glTF vertices.
+
+    ``part_mats`` (one index into ``Tree.materials`` per part, or None) gives the mesh's
+    ``face_material``.
+    """
     corners = np.concatenate([p.corners for p in parts])
+    face_mat = None
+    if part_mats is not None:
+        face_mat = np.repeat(np.asarray(part_mats, np.int64), [len(p.corners) for p in parts])
     names = list(dict.fromkeys(p.name or p.material or "(unnamed)" for p in parts))
     obj = "+".join(names) if len(names) <= 4 else f"{names[0]}+... ({len(names)} objects)"
     material = "+".join(dict.fromkeys(p.material for p in parts if p.material))
@@ -330,6 +342,8 @@ def _build_mesh(positions, uvs, normals, parts, label, ctx, stats, name) -> Mesh
     degenerate = repeated | (cross <= DEGENERATE_RTOL * longest)
     n_degen = int(degenerate.sum())
     corners = corners[~degenerate]
+    if face_mat is not None:
+        face_mat = face_mat[~degenerate]
 
     # glTF vertices: unique (v, vt, vn) corners, first-occurrence order
     keys = _corner_keys(corners, len(positions), len(uvs), len(normals))
@@ -342,6 +356,8 @@ def _build_mesh(positions, uvs, normals, parts, label, ctx, stats, name) -> Mesh
     keep = _first_of_each_set(faces, len(first))
     n_dup = int(len(faces) - keep.sum())
     corners, faces = corners[keep], faces[keep]
+    if face_mat is not None:
+        face_mat = face_mat[keep]
     if len(faces) == 0:
         raise InvalidMeshError(f"the {label} ({obj}) has no usable triangles ({n_in} faces, "
                                f"{n_degen} degenerate, {n_dup} duplicate)", stage=STAGE,
@@ -377,7 +393,7 @@ def _build_mesh(positions, uvs, normals, parts, label, ctx, stats, name) -> Mesh
         ctx.warn(STAGE, f"{label} vertices without normals: computed area-weighted normals", n_comp)
     stats["computed_normals"] = stats.get("computed_normals", 0) + n_comp
     return Mesh(positions=out_pos, normals=out_n, uvs=out_uv, faces=faces, name=obj,
-                material=material)
+                material=material, face_material=face_mat)
 
 
 def _area_weighted_normals(positions: np.ndarray, tri: np.ndarray) -> np.ndarray:

@@ -74,7 +74,36 @@ def read_obj(path: Path) -> Source:
     parts, objects = _obj_parts(data, kind, starts, ends, corners, tri_line)
     src = Source(positions, uvs, normals, parts, objects)
     src.counts.update(triangulated=n_poly, short_faces=n_short)
+    if b"mtllib" in data:
+        src.materials = obj_materials(path, data)
     return src
+
+
+_MTLLIB = re.compile(rb"^[ \t]*mtllib[ \t]+([^\r\n]+)", re.MULTILINE)
+
+
+def obj_materials(path: Path, data: bytes) -> dict:
+    """``{name: Material}`` of the ``mtllib`` files an OBJ names (:mod:`vegbake.io.mtl`).
+
+    A name that is the whole rest of the line is one file (names with spaces), else each
+    whitespace-separated token is; missing ``.mtl`` files define nothing (the build falls
+    back to vegbake's procedural materials, as before).
+    """
+    from .mtl import read_mtl
+    from .textures import resolve
+
+    libs = []
+    for m in _MTLLIB.finditer(data):
+        rest = m.group(1).decode("utf-8", "replace").strip()
+        names = [rest] if (path.parent / rest).is_file() else rest.split()
+        for n in names:
+            p = resolve(n, base=path.parent, root=path.parent, referrer=path,
+                        what=f"mtllib {n!r}")
+            if p is not None and p.is_file() and p not in libs:
+                libs.append(p)
+    if not libs:
+        return {}
+    return read_mtl(libs, root=path.parent, referrer=path)
 
 
 def _strip_comments(data: bytes) -> bytes:

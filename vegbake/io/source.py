@@ -49,6 +49,8 @@ class Source:
     objects: list  # every object name found, in file order (faceless ones included)
     counts: dict = field(default_factory=dict)
     single_mesh: bool = False  # PLY: everything is the trunk
+    #: ``{name: vegbake.materials.Material}`` the file (or its .mtl) defines
+    materials: dict = field(default_factory=dict)
 
 
 def short(exc: BaseException) -> str:

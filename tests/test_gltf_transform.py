@@ -86,6 +86,68 @@ def test_viewer_reads_quantized_and_meshopt_files(report, command):
             assert np.linalg.norm(a - b[j], axis=1).max() <= TOLERANCE * h, (command, name)
 
 
+def _wind_triangles(path):
+    """Per wind primitive ('bark', 'leaves'): rest positions (n, 3), rows (n, 4), triangles (t, 3)
+    as vegbake's reader (vegbake/io/gltf_data.py, through the viewer) decodes them."""
+    import numpy as np
+
+    from vegbake.viewer.gltf import load_scene
+
+    out = {}
+    for p in load_scene(path).primitives:
+        if p.rows is not None:
+            name = "leaves" if p.pivots is not None else "bark"
+            out[name] = (p.positions.astype(np.float64), p.rows, p.indices.reshape(-1, 3))
+    return out
+
+
+def _canonical(tri):
+    """(t, 9) corner positions of (t, 3, 3) triangles, each rotated (winding kept) to start at
+    its smallest corner, rows sorted."""
+    import numpy as np
+
+    tri = np.asarray(tri, np.float64)
+    _, rank = np.unique(tri.reshape(-1, 3), axis=0, return_inverse=True)
+    start = rank.reshape(-1, 3).argmin(axis=1)
+    rot = (start[:, None] + np.arange(3)[None, :]) % 3
+    flat = tri[np.arange(len(tri))[:, None], rot].reshape(len(tri), 9)
+    return flat[np.lexsort(flat.T[::-1])]
+
+
+@pytest.mark.parametrize("command", ["quantize", "meshopt", "optimize"])
+def test_transform_keeps_every_triangle(report, command):
+    """Triangles, not only vertices: each transformed vertex is mapped to its original (nearest
+    with the same rows), and the index lists, mapped to those original positions, must give
+    the original triangles.  (16-bit meshopt indices once decoded as packed pairs: the
+    vertices matched and no triangle did.)  ``optimize`` simplifies the bark
+    (--simplify-error 1e-4): there most triangles are kept and the area is kept to 1 %."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    _, _, d = report
+    orig, got = _wind_triangles(d / "small.glb"), _wind_triangles(d / f"{command}.glb")
+    for name in ("bark", "leaves"):
+        op, orows, otri = orig[name]
+        gp, grows, gtri = got[name]
+        dist, idx = cKDTree(op).query(gp, k=4)
+        same = (orows[idx] == grows[:, None, :]).all(axis=2)
+        assert same.any(axis=1).all()
+        j = idx[np.arange(len(idx)), same.argmax(axis=1)]
+        a, b = _canonical(op[otri]), _canonical(op[j[gtri]])
+        if command == "optimize" and name == "bark":
+            common = len({r.tobytes() for r in a} & {r.tobytes() for r in b})
+            assert common >= 0.9 * len(a) and len(b) >= 0.95 * len(a), (len(a), len(b), common)
+
+            def area(t):
+                t = t.reshape(-1, 3, 3)
+                return 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]),
+                                            axis=1).sum()
+            assert abs(area(b) / area(a) - 1) < 0.01
+        else:
+            assert len(b) == len(a), (command, name)
+            np.testing.assert_array_equal(b, a)
+
+
 def test_viewer_refuses_unknown_required_extensions_in_one_line(report, tmp_path):
     import struct
 
@@ -107,3 +169,17 @@ def test_viewer_refuses_unknown_required_extensions_in_one_line(report, tmp_path
         load_scene(out)
     line = exc.value.one_line()
     assert "KHR_draco_mesh_compression" in line and "\n" not in line
+
+
+def test_check_reads_meshopt_files_like_the_original(report):
+    """``vegbake check`` reads through the same decoder: on the meshopt file (16-bit indices)
+    it reports the original's figures (it once said "stretch 100 %" or raised IndexError)."""
+    from clirun import run_cli
+
+    _, _, d = report
+    lines = {}
+    for name in ("small", "meshopt"):
+        code, out, err = run_cli(["check", str(d / f"{name}.glb")])
+        assert code == 0, err
+        lines[name] = [ln.split(":", 1)[1] for ln in out.splitlines() if ln.strip()]
+    assert lines["meshopt"] == lines["small"]

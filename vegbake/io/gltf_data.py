@@ -305,59 +305,30 @@ class GltfData:
         bv = self.item("bufferViews", index, "bufferView")
         ext = (bv.get("extensions") or {}).get("EXT_meshopt_compression")
         if ext is not None:
-            data = self._meshopt_view(index, ext)
+            data = self._meshopt_view(index, bv, ext)
         else:
             data = self._range(self.buffer(bv.get("buffer")), bv.get("byteOffset", 0),
                                bv.get("byteLength"), f"bufferView {index}")
         self._views[index] = data
         return data
 
-    def _meshopt_view(self, index: int, ext: dict) -> bytes:
-        if not isinstance(ext, dict):
-            raise self._bad(f"bufferView {index} EXT_meshopt_compression is not an object")
+    def _meshopt_view(self, index: int, bv: dict, ext: dict) -> bytes:
+        from .meshopt import MeshoptError, check_meshopt_view, decode_meshopt_view
+
+        try:
+            check_meshopt_view(bv, ext)  # before reading anything: the rules of the extension
+        except MeshoptError as exc:
+            raise self._bad(f"bufferView {index} EXT_meshopt_compression: {exc}") from None
         src = self._range(self.buffer(ext.get("buffer")), ext.get("byteOffset", 0),
                           ext.get("byteLength"), f"bufferView {index} (meshopt)")
-        count, stride = ext.get("count"), ext.get("byteStride")
-        mode, filt = ext.get("mode"), ext.get("filter", "NONE")
-        for v, label in ((count, "count"), (stride, "byteStride")):
-            if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
-                raise self._bad(f"bufferView {index} meshopt {label} {v!r} is invalid")
-        if count * stride > (1 << 31):
-            raise self._bad(f"bufferView {index} meshopt data would be {count * stride} bytes")
         try:
-            import meshoptimizer as mo
+            return decode_meshopt_view(bv, ext, src)
         except ImportError:  # pragma: no cover - declared dependency
             raise InputError("uses EXT_meshopt_compression and the meshoptimizer package is "
                              "not installed", stage=self.stage, path=self.name,
                              fix="pip install meshoptimizer") from None
-        try:
-            if mode == "ATTRIBUTES":
-                if stride % 4 or stride > 256:
-                    raise self._bad(f"bufferView {index} meshopt ATTRIBUTES byteStride {stride} "
-                                    "must be a multiple of 4 up to 256")
-                out = mo.decode_vertex_buffer(count, stride, src, dtype=np.dtype((np.void, stride)))
-                raw = np.frombuffer(out.tobytes(), np.uint8).copy()
-                if filt == "OCTAHEDRAL":
-                    raw = mo.decode_filter_oct(raw, count, stride)
-                elif filt == "QUATERNION":
-                    raw = mo.decode_filter_quat(raw, count, stride)
-                elif filt == "EXPONENTIAL":
-                    raw = mo.decode_filter_exp(raw, count, stride)
-                elif filt not in ("NONE", None):
-                    raise self._bad(f"bufferView {index} meshopt filter {filt!r} is unknown")
-                return raw.tobytes()
-            if mode in ("TRIANGLES", "INDICES"):
-                if stride not in (2, 4):
-                    raise self._bad(f"bufferView {index} meshopt index byteStride must be 2 or 4")
-                fn = mo.decode_index_buffer if mode == "TRIANGLES" else mo.decode_index_sequence
-                idx = fn(count, stride, src)
-                return idx.astype("<u2" if stride == 2 else "<u4").tobytes()
-        except (RuntimeError, ValueError) as exc:
-            if isinstance(exc, InvalidMeshError):
-                raise
-            raise self._bad(f"bufferView {index}: cannot decode the meshopt data "
-                            f"({short(exc)})") from None
-        raise self._bad(f"bufferView {index} meshopt mode {mode!r} is unknown")
+        except MeshoptError as exc:
+            raise self._bad(f"bufferView {index} EXT_meshopt_compression: {exc}") from None
 
     # ------------------------------------------------------------------ accessors
 

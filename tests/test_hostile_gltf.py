@@ -1,0 +1,213 @@
+"""Hostile glTF (issue #18): silently wrong geometry and malformed files.
+
+Each test fails on the reader before the fix: EXT_meshopt_compression with 16-bit indices
+decoded wrongly, filter/stride combinations the extension forbids crashed the C decoder,
+content vegbake does not model (instancing, morph targets, skins) was silently altered,
+malformed objects gave tracebacks.  Files are built from the specification's rules with
+tests/gltf_make.py, and where a real tool makes them (glTF-Transform), with that tool.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from clirun import run_cli
+from gltf_make import Doc, box
+from vegbake.errors import VegbakeError
+from vegbake.io.gltf_data import GltfData
+from vegbake.io.load import load_tree
+
+mo = pytest.importorskip("meshoptimizer")
+
+
+def one_line(exc):
+    text = str(exc.value)
+    assert "\n" not in text and len(text) < 400, text
+    return text
+
+
+def triangles_of(mesh):
+    """(t, 3, 3) corner positions of every triangle, each rotated to start at its smallest
+    corner and the whole set sorted: comparable across vertex and triangle reorderings."""
+    tri = np.asarray(mesh.positions, np.float64)[np.asarray(mesh.faces)]
+    return canonical_triangles(tri)
+
+
+def canonical_triangles(tri, decimals=5):
+    """(t, 9) triangles (t, 3, 3), each rotated (winding kept) to start at its smallest
+    corner, rows sorted."""
+    tri = np.round(np.asarray(tri, np.float64).reshape(-1, 3, 3), decimals) + 0.0
+    _, rank = np.unique(tri.reshape(-1, 3), axis=0, return_inverse=True)
+    start = rank.reshape(-1, 3).argmin(axis=1)
+    rot = (start[:, None] + np.arange(3)[None, :]) % 3
+    flat = tri[np.arange(len(tri))[:, None], rot].reshape(len(tri), 9)
+    return flat[np.lexsort(flat.T[::-1])]
+
+
+def write(d, tmp_path, name="t.glb"):
+    path = tmp_path / name
+    path.write_bytes(d.glb())
+    return path
+
+
+def tree_with_leaves(d, v, f):
+    """A trunk box (given encoding) and a leaf quad, both plain."""
+    quad = np.array([[0, 2, 0], [0.3, 2, 0], [0.3, 2.3, 0], [0, 2.3, 0]], np.float32)
+    lp = d.accessor(quad, minmax=True)
+    li = d.accessor(np.array([0, 1, 2, 0, 2, 3], np.uint16))
+    d.node("Leaves", d.mesh("LeafMesh", [{"attributes": {"POSITION": lp}, "indices": li,
+                                         "material": d.material("leaf")}]))
+    return quad
+
+
+# --------------------------------------------------------------------------- 1. meshopt 16-bit
+
+
+def meshopt_box_doc(index_size, mode="TRIANGLES", n_boxes=12):
+    """Boxes whose positions and indices are EXT_meshopt_compression data (index_size 2 or 4)."""
+    vs, fs = [], []
+    for k in range(n_boxes):
+        v, f = box((0.2, 2.0, 0.2), (k * 0.5, 1, 0))
+        fs.append(f.astype(np.int64) + 8 * k)
+        vs.append(v)
+    v, f = np.concatenate(vs), np.concatenate(fs).astype(np.uint32)
+    d = Doc()
+    d.require("EXT_meshopt_compression")
+    enc_v = mo.encode_vertex_buffer(np.ascontiguousarray(v), len(v), 12)
+    if mode == "TRIANGLES":
+        enc_i = mo.encode_index_buffer(f.reshape(-1), f.size, len(v))
+    else:
+        enc_i = mo.encode_index_sequence(f.reshape(-1), f.size, len(v))
+    bv_v = d.meshopt_view(enc_v, len(v), 12, "ATTRIBUTES")
+    bv_i = d.meshopt_view(enc_i, f.size, index_size, mode)
+    d.json["accessors"] += [
+        {"bufferView": bv_v, "componentType": 5126, "count": len(v), "type": "VEC3",
+         "min": v.min(0).tolist(), "max": v.max(0).tolist()},
+        {"bufferView": bv_i, "componentType": 5123 if index_size == 2 else 5125,
+         "count": f.size, "type": "SCALAR"}]
+    d.node("Trunk", d.mesh("T", [{"attributes": {"POSITION": 0}, "indices": 1,
+                                  "material": d.material("bark")}]))
+    return d, v, f.reshape(-1, 3)
+
+
+@pytest.mark.parametrize("mode", ["TRIANGLES", "INDICES"])
+@pytest.mark.parametrize("index_size", [2, 4])
+def test_meshopt_indices_of_every_size_decode_to_the_same_triangles(tmp_path, index_size, mode):
+    d, v, f = meshopt_box_doc(index_size, mode)
+    doc = GltfData.open(write(d, tmp_path))
+    idx = doc.indices(doc.json["meshes"][0]["primitives"][0], len(v))
+    if mode == "INDICES":
+        assert idx.tolist() == f.reshape(-1).tolist()
+    else:  # the triangle codec may rotate a triangle's corners (winding kept)
+        np.testing.assert_array_equal(canonical_triangles(v[idx.reshape(-1, 3)]),
+                                      canonical_triangles(v[f]))
+    tree_with_leaves(d, v, f)
+    tree = load_tree(write(d, tmp_path, "leaves.glb"))
+    assert tree.trunk.n_faces == len(f)
+    np.testing.assert_array_equal(triangles_of(tree.trunk), canonical_triangles(v[f]))
+
+
+def test_meshopt_16bit_file_builds_every_triangle(tmp_path):
+    d, v, f = meshopt_box_doc(2)
+    tree_with_leaves(d, v, f)
+    src = write(d, tmp_path)
+    code, _, err = run_cli(["build", str(src), "-o", str(tmp_path / "out.glb"), "--no-ao", "-q"])
+    assert code == 0, err
+    doc = GltfData.open(tmp_path / "out.glb")
+    total = sum(doc.json["accessors"][p["indices"]]["count"] // 3
+                for mesh in doc.json["meshes"] for p in mesh["primitives"])
+    assert total == len(f) + 2   # every bark triangle and the leaf quad's two
+
+
+# ------------------------------------------------------------- 2. meshopt rules before decoding
+
+
+def attr_doc(stride, filt, count=16, mode="ATTRIBUTES", **bv_extra):
+    """A POSITION-less file whose one accessor reads a meshopt view (for the rules)."""
+    d = Doc()
+    d.require("EXT_meshopt_compression")
+    raw = np.arange(count * stride, dtype=np.uint8) if mode == "ATTRIBUTES" else None
+    enc = mo.encode_vertex_buffer(raw.reshape(count, stride).view(np.uint8), count, stride) \
+        if raw is not None and stride % 4 == 0 and stride <= 256 else b"\xa0" + b"\0" * 64
+    bv = d.meshopt_view(enc, count, stride, mode)
+    ext = d.json["bufferViews"][bv]["extensions"]["EXT_meshopt_compression"]
+    if filt is not None:
+        ext["filter"] = filt
+    d.json["bufferViews"][bv].update(bv_extra)
+    d.json["accessors"].append({"bufferView": bv, "componentType": 5121, "count": count,
+                                "type": "VEC4", "normalized": True})
+    return d
+
+
+@pytest.mark.parametrize("stride, filt, mode, count, words", [
+    (4, "QUATERNION", "ATTRIBUTES", 16, "QUATERNION filter needs byteStride 8"),
+    (12, "OCTAHEDRAL", "ATTRIBUTES", 16, "OCTAHEDRAL filter needs byteStride 4 or 8"),
+    (16, "OCTAHEDRAL", "ATTRIBUTES", 16, "OCTAHEDRAL filter needs byteStride 4 or 8"),
+    (6, "EXPONENTIAL", "ATTRIBUTES", 16, "multiple of 4"),
+    (6, None, "ATTRIBUTES", 16, "multiple of 4"),
+    (260, None, "ATTRIBUTES", 4, "multiple of 4 up to 256"),
+    (3, None, "TRIANGLES", 6, "must be 2 or 4"),
+    (8, None, "INDICES", 6, "must be 2 or 4"),
+    (2, "OCTAHEDRAL", "TRIANGLES", 6, "cannot have the filter"),
+    (2, None, "TRIANGLES", 7, "not divisible by 3"),
+    (4, "BOGUS", "ATTRIBUTES", 16, "filter 'BOGUS'"),
+    (4, None, "STRIPS", 16, "mode 'STRIPS'"),
+])
+def test_meshopt_forbidden_combinations_are_refused_before_decoding(tmp_path, stride, filt, mode,
+                                                                      count, words):
+    """The C decoder asserts (SIGABRT) or writes past its buffer on these; run in a child so a
+    crash fails the test instead of killing pytest."""
+    d = attr_doc(stride, filt, count, mode)
+    path = write(d, tmp_path)
+    code = ("import sys; from vegbake.io.gltf_data import GltfData\n"
+            "from vegbake.errors import VegbakeError\n"
+            f"doc = GltfData.open({str(path)!r})\n"
+            "try:\n    doc.accessor(0)\nexcept VegbakeError as e:\n"
+            "    print(e.one_line()); sys.exit(2)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-500:])
+    line = proc.stdout.strip()
+    assert "\n" not in line and words in line and "bufferView 0" in line and "t.glb" in line
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"byteLength": 16 * 8 + 4}, "not count x byteStride"),
+    ({"byteStride": 8}, "differs from the bufferView's"),
+])
+def test_meshopt_parent_bufferview_must_match(tmp_path, change, words):
+    d = attr_doc(4, None, 16, **change)
+    with pytest.raises(VegbakeError) as ei:
+        GltfData.open(write(d, tmp_path)).accessor(0)
+    assert words in one_line(ei)
+
+
+def test_meshopt_quaternion_stride_8_still_decodes(tmp_path):
+    """The allowed combination decodes: quaternions encoded by meshoptimizer's own filter."""
+    import ctypes
+
+    from meshoptimizer._loader import lib
+
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(16, 4)).astype(np.float32)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    enc = np.zeros(16 * 8, np.uint8)
+    fn = lib.meshopt_encodeFilterQuat
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_size_t, ctypes.c_int,
+                   ctypes.c_void_p]
+    fn.restype = None
+    fn(enc.ctypes.data, 16, 8, 12, q.ctypes.data)
+    d = Doc()
+    d.require("EXT_meshopt_compression")
+    bv = d.meshopt_view(mo.encode_vertex_buffer(enc.reshape(16, 8), 16, 8), 16, 8, "ATTRIBUTES")
+    d.json["bufferViews"][bv]["extensions"]["EXT_meshopt_compression"]["filter"] = "QUATERNION"
+    d.json["accessors"].append({"bufferView": bv, "componentType": 5122, "count": 16,
+                                "type": "VEC4", "normalized": True})
+    got = GltfData.open(write(d, tmp_path)).accessor(0, as_float=True)
+    sign = np.sign((got * q).sum(axis=1, keepdims=True))
+    np.testing.assert_allclose(got * sign, q, atol=2e-3)

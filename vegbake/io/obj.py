@@ -1,7 +1,8 @@
 """Vectorised OBJ reader: ``v``, ``vt``, ``vn``, ``f``, ``o``, ``g``, ``usemtl`` (the rest is ignored).
 
 The whole file is classified line by line with numpy and each statement block parsed with
-one ``np.fromstring``; polygons are fan triangulated.  A UTF-8 byte order mark is skipped.
+one ``np.fromstring``; convex polygons are fan triangulated, concave ones ear clipped
+(:mod:`vegbake.geometry.polygons`).  A UTF-8 byte order mark is skipped.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, InvalidMeshError
+from ..geometry.polygons import triangulate_polygons
 from .source import FIX_FORMAT, STAGE, Part, Source, read_bytes
 
 __all__ = ["read_obj"]
@@ -66,9 +68,20 @@ def read_obj(path: Path) -> Source:
     normals = _parse_floats(work, starts, ends, idx[_K_VN], 3, 3, "vn", name)
     uvs[:, 1] = 1.0 - uvs[:, 1]  # OBJ v is up from the image bottom, glTF v is down
 
-    corners, tri_line, n_poly, n_short = _parse_faces(work, starts, ends, idx[_K_F], name)
-    corners = _resolve_indices(corners, tri_line, idx, len(positions), len(uvs),
-                               len(normals), name)
+    corner, count = _parse_faces(work, starts, ends, idx[_K_F], name)
+    lines = idx[_K_F].astype(np.int64)
+    n_short = int(np.count_nonzero(count < 3))
+    n_poly = int(np.count_nonzero(count > 3))
+    if n_short == 0 and n_poly == 0:  # all triangles
+        tri_line = lines
+        corners = _resolve_indices(corner.reshape(-1, 3, 3), tri_line, idx, len(positions),
+                                   len(uvs), len(normals), name)
+    else:
+        corner = _resolve_indices(corner[:, None, :], np.repeat(lines, count), idx,
+                                  len(positions), len(uvs), len(normals), name)[:, 0, :]
+        # fans for triangles and convex polygons, ear clipping for the others
+        tri, poly, _ = triangulate_polygons(positions, corner[:, 0], count)
+        corners, tri_line = corner[tri], lines[poly]
 
     # objects (last o/g) and materials (last usemtl) of each face line
     parts, objects = _obj_parts(data, kind, starts, ends, corners, tri_line)
@@ -236,16 +249,18 @@ def _raise_bad_line(work, starts, ends, lines, conv, what, name):
 
 
 def _parse_faces(work, starts, ends, lines, name):
-    """Raw (t, 3, 3) OBJ index triples (0 = absent), each triangle's line, counts.
+    """Raw (c, 3) OBJ index triples of every corner (0 = absent) and (n,) corners per line.
 
-    Corners are ``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn``.  Polygons with more than 3
-    corners are fan triangulated; faces with fewer than 3 corners are dropped (counted).
+    Corners are ``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn``.  An index 0 (OBJ counts from 1,
+    or from -1 backwards) is refused with its line number.
     """
     n = len(lines)
     if n == 0:
-        return np.zeros((0, 3, 3), np.int64), np.zeros(0, np.int64), 0, 0
+        return np.zeros((0, 3), np.int64), np.zeros(0, np.int64)
     block = _block(work, starts, ends, lines)  # a copy, ours to change
     slash = np.flatnonzero(block == _SLASH)
+    if len(slash):
+        _refuse_zero_index(block, slash, lines, name)
     if len(slash) > 1 and (np.diff(slash) == 1).any():  # "//": v//vn corners
         block = np.frombuffer(block.tobytes().replace(b"//", b"/0/"), np.uint8).copy()
         slash = np.flatnonzero(block == _SLASH)
@@ -278,18 +293,54 @@ def _parse_faces(work, starts, ends, lines, name):
             has = per >= j
             corner[has, j] = flat[off[has] + j]
 
-    n_short = int(np.count_nonzero(count < 3))
-    n_poly = int(np.count_nonzero(count > 3))
-    if n_short == 0 and n_poly == 0:
-        return corner.reshape(n, 3, 3), lines.astype(np.int64), 0, 0
-    # fan triangulation: line l with c corners at offset o -> (o, o+i, o+i+1), i=1..c-2
-    first = np.cumsum(count) - count
-    n_tri = np.maximum(count - 2, 0)
-    line_of_tri = np.repeat(np.arange(n), n_tri)
-    i = np.arange(len(line_of_tri)) - np.repeat(np.cumsum(n_tri) - n_tri, n_tri) + 1
-    o = first[line_of_tri]
-    tri = np.stack([o, o + i, o + i + 1], axis=1)
-    return corner[tri], lines[line_of_tri].astype(np.int64), n_poly, n_short
+    return corner, count
+
+
+def _refuse_zero_index(block: np.ndarray, slash: np.ndarray, lines: np.ndarray,
+                       name: str) -> None:
+    """One-line error for a texture or normal index that is 0 (``f 1//0``; OBJ counts from 1,
+    or back from -1): that is no element, and was read as "absent".
+
+    ``slash`` holds the positions of every ``/`` in ``block`` (which ends with a newline):
+    such a field starts after one, so only the bytes after slashes are looked at."""
+    def is_sep(b):
+        return (b == _SP) | (b == _SLASH) | (b == _NL)
+
+    nxt = block[slash + 1]
+    cand = slash[nxt == 48] + 1
+    signed = (nxt == 43) | (nxt == 45)
+    if signed.any():
+        s2 = slash[signed]
+        cand = np.union1d(cand, s2[block[s2 + 2] == 48] + 2)
+    if len(cand) == 0:
+        return
+    bad = []
+    for c in cand.tolist():  # few: indices have no leading zeros unless they are 0
+        e = c
+        while block[e] == 48:
+            e += 1
+        if is_sep(block[e]):
+            bad.append(c)  # a texture or normal field (a vertex 0 is out of range below)
+            if len(bad) > 1000:
+                break
+    if not bad:
+        return
+    bad = np.asarray(bad)
+    nl = np.flatnonzero(block == _NL)
+    which = np.searchsorted(nl, bad)
+    first, ln = int(bad[0]), int(which[0])
+    line_start = int(nl[ln - 1]) + 1 if ln else 0
+    spaces = np.flatnonzero(block[line_start:first] == _SP)
+    tok_start = line_start + int(spaces[-1]) + 1 if len(spaces) else line_start
+    tok_end = first + int(np.flatnonzero((block[first:] == _SP) | (block[first:] == _NL))[0])
+    k = int(np.count_nonzero(block[tok_start:first] == _SLASH))
+    text = bytes(block[tok_start:tok_end]).decode("ascii", "replace")
+    field = ("vertex", "texture coordinate", "normal")[min(k, 2)]
+    raise InvalidMeshError(
+        f"line {int(lines[which[0]]) + 1}: face corner {text!r} has {field} index 0 "
+        f"({len(np.unique(which))} face line(s) with an index 0; OBJ indices start at 1, or count "
+        "back from -1)", stage=STAGE, path=name,
+        fix="re-export the model (its faces point at elements that are not in the file)")
 
 
 def _resolve_indices(corners, tri_line, idx, n_v, n_vt, n_vn, name):
@@ -315,9 +366,11 @@ def _resolve_indices(corners, tri_line, idx, n_v, n_vt, n_vn, name):
             t = np.flatnonzero(bad.any(axis=1))
             first = int(t[0])
             k = int(np.flatnonzero(bad[first])[0])
+            zero = " (OBJ indices start at 1, or count back from -1)" \
+                if raw[first, k] == 0 else ""
             raise InvalidMeshError(
                 f"line {int(tri_line[first]) + 1}: face index {int(raw[first, k])} is out of "
-                f"range, the file has {sizes[j]} '{('v', 'vt', 'vn')[j]}' lines "
+                f"range{zero}, the file has {sizes[j]} '{('v', 'vt', 'vn')[j]}' lines "
                 f"({int(bad.sum())} bad {labels[j]} indices on "
                 f"{len(np.unique(tri_line[t]))} face lines)", stage=STAGE, path=name,
                 fix="re-export the model (its faces point at elements that are not in the file)")

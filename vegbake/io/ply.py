@@ -2,9 +2,10 @@
 
 The whole file is one mesh (the trunk).  ``vertex`` gives x, y, z and optional nx, ny, nz
 and s, t / u, v / texture_u, texture_v; ``face`` gives ``vertex_indices`` (or
-``vertex_index``) lists, fan triangulated.  Other elements are read and ignored.  A header
-whose element counts do not match the data (too few rows, or bytes/lines left over) is
-refused, as are face indices past the vertex count.
+``vertex_index``) lists, triangulated (fans of convex polygons, concave ones ear clipped).
+Other elements are read and ignored.  A header whose element counts do not match the data
+(too few rows, or bytes/lines left over) is refused, as are face indices past the vertex
+count.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, InvalidMeshError
+from ..geometry.polygons import triangulate_polygons
 from .source import FIX_FORMAT, STAGE, Part, Source, read_bytes
 
 __all__ = ["read_ply"]
@@ -181,8 +183,10 @@ def _ascii(lines: list, start: int, el: _Element, name: str):
     return cols, start + el.count
 
 
-def _faces(column, n_vertices: int, name: str):
-    """(t, 3) triangles (fan), triangulated count, dropped short-face count."""
+def _faces(column, positions: np.ndarray, name: str):
+    """(t, 3) triangles (fans of convex polygons, concave ones ear clipped), triangulated
+    count, dropped short-face count."""
+    n_vertices = len(positions)
     if isinstance(column, np.ndarray) and column.ndim == 2:
         polys = column.astype(np.int64)
         counts = np.full(len(polys), polys.shape[1])
@@ -200,13 +204,9 @@ def _faces(column, n_vertices: int, name: str):
         bad = int(np.count_nonzero((flat < 0) | (flat >= n_vertices)))
         raise InvalidMeshError(f"{bad} face indices are out of range ({n_vertices} vertices)",
                                stage=STAGE, path=name, fix=_FIX)
-    first = np.cumsum(counts) - counts
-    n_tri = np.maximum(counts - 2, 0)
-    face = np.repeat(np.arange(len(counts)), n_tri)
-    i = np.arange(len(face)) - np.repeat(np.cumsum(n_tri) - n_tri, n_tri) + 1
-    o = first[face]
-    tri = np.stack([flat[o], flat[o + i], flat[o + i + 1]], axis=1) if len(face) else \
-        np.zeros((0, 3), np.int64)
+    # fans for triangles and convex polygons, ear clipping for concave ones
+    corner, _, _ = triangulate_polygons(positions, flat, counts)
+    tri = flat[corner] if len(corner) else np.zeros((0, 3), np.int64)
     return tri, int(np.count_nonzero(counts > 3)), int(np.count_nonzero(counts < 3))
 
 
@@ -251,7 +251,7 @@ def read_ply(path: Path) -> Source:
             break
     face = cols.get("face", {})
     column = face.get("vertex_indices", face.get("vertex_index"))
-    tri, n_poly, n_short = (_faces(column, len(positions), name) if column is not None
+    tri, n_poly, n_short = (_faces(column, positions, name) if column is not None
                             else (np.zeros((0, 3), np.int64), 0, 0))
     c = np.empty((len(tri), 3, 3), np.int64)
     c[..., 0] = tri

@@ -121,6 +121,7 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
     from .cli.build import build_tree, export_tree
     from .io.depfile import depfile_text
     from .io.files import atomic_write_bytes
+    from .materials import material_reports
     from .stamp import make_stamp
 
     source, output = Path(source), Path(output)
@@ -150,6 +151,7 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
             "seconds": time.perf_counter() - t0, "times": dict(ctx.times),
             "counts": dict(ctx.counts), "inputs": [str(p) for p in inputs],
             "uncertain": tree.meta.get("uncertain", {}),
+            "materials": material_reports(tree),
             "warnings": [{"stage": s, "message": m, "count": n}
                          for (s, m), n in ctx.warnings.items()],
             **({"lods": _lod_reports(tree)} if tree.lods else {})}

@@ -39,7 +39,7 @@ import hashlib
 from dataclasses import dataclass, replace
 
 __all__ = ["ImageSource", "TextureRef", "Material", "TEXTURE_SLOTS", "MAX_TEXTURE_SIDE",
-           "mime_of", "texture_report", "finish_pbr"]
+           "mime_of", "texture_report", "finish_pbr", "material_reports"]
 
 #: The texture slots of a :class:`Material`, in report order.
 TEXTURE_SLOTS = ("base_color", "opacity", "normal", "metallic_roughness", "roughness",
@@ -232,3 +232,43 @@ def texture_report(material: Material) -> dict:
                      "sha256": ref.image.sha256, **({"note": ref.note} if ref.note else {})}
     return {"name": material.name, "kind": material.kind, "source": material.source,
             "textures": tex, "problems": list(material.problems)}
+
+
+def material_reports(tree) -> list:
+    """Per output material, which textures came from the input and which vegbake made.
+
+    Kept input materials report their own slots (:func:`texture_report`) and, for leaves,
+    the maps estimated for the HL2 set (``normal`` unless given, ``thickness``,
+    ``translucency``, ``hl2``: ``generated``).  Vegbake's fallbacks report
+    ``source: "procedural"``.
+    """
+    out = []
+    kinds = {m.kind for m in tree.materials}
+    bakes = list(getattr(tree, "leaf_bakes", ()) or ())
+    leaf_i = 0
+    for m in tree.materials:
+        rep = texture_report(m)
+        if m.kind == "leaves":
+            bake = bakes[leaf_i] if leaf_i < len(bakes) else None
+            leaf_i += 1
+            if bake is not None:
+                src = m.base_color or m.opacity
+                note = f"estimated from {src.image.name}" if src is not None else "procedural"
+                gen = {"provenance": "generated", "note": note}
+                if "normal" not in rep["textures"]:
+                    rep["textures"]["normal"] = dict(gen)
+                for slot in ("thickness", "translucency", "hl2"):
+                    rep["textures"][slot] = dict(gen)
+        out.append(rep)
+    gen = {"provenance": "generated", "note": "procedural"}
+    if "bark" not in kinds and tree.trunk is not None:
+        tex = ({"base_color": dict(gen), "normal": dict(gen)}
+               if tree.meta.get("bark_textures") is not None else {})
+        out.insert(0, {"name": "bark", "kind": "bark", "source": "procedural", "textures": tex,
+                       "problems": []})
+    if "leaves" not in kinds and tree.leaves is not None:
+        tex = ({s: dict(gen) for s in ("base_color", "normal", "thickness", "translucency", "hl2")}
+               if tree.leaf is not None else {})
+        out.append({"name": "leaves", "kind": "leaves", "source": "procedural", "textures": tex,
+                    "problems": []})
+    return out

@@ -41,11 +41,19 @@ class BakeOptions:
 
 
 def leaf_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
-    """Attach the leaf texture set with its HL2 coefficient maps."""
+    """Attach the leaf texture set with its HL2 coefficient maps.
+
+    Leaves that keep the input's materials get one HL2 set per material, baked from that
+    material's own texture (:mod:`vegbake.bake.leafestimate`), or the ``--leaf`` set when
+    given; otherwise the procedural leaf (or the ``--leaf`` set).
+    """
     if tree.leaves is None or not (options.hl2 or options.leaf_dir):
         return tree
     from .leafset import make_leaf_bake, read_leaf_bake
 
+    kept = [(i, m) for i, m in enumerate(tree.materials) if m.kind == "leaves"]
+    if kept:
+        return _input_leaf_bakes(tree, kept, options, ctx)
     if options.leaf_dir:
         leaf = read_leaf_bake(options.leaf_dir)
     else:
@@ -55,9 +63,54 @@ def leaf_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
     return tree.replace(leaf=leaf)
 
 
+def _input_leaf_bakes(tree: Tree, kept, options: BakeOptions, ctx) -> Tree:
+    """One HL2 set per kept leaf material, from its colour (+ alpha or opacity) texture."""
+    import numpy as np
+
+    from ..io.textures import decode
+    from .leafestimate import estimate_leaf_bake, leaf_extent_mm
+    from .leafset import make_leaf_bake, read_leaf_bake
+
+    given = read_leaf_bake(options.leaf_dir) if options.leaf_dir else None
+    bakes = []
+    fm = tree.leaves.face_material
+    for i, m in kept:
+        if given is not None:
+            bakes.append(given)
+            continue
+        if m.base_color is None and m.opacity is None:
+            # a leaf material without a texture beside textured ones: the procedural leaf
+            bakes.append(make_leaf_bake(size=options.leaf_size, seed=ctx.seed))
+            continue
+        rgba = decode(m.base_color.image) if m.base_color is not None else None
+        opacity = None
+        if m.opacity is not None:
+            op = decode(m.opacity.image)
+            opacity = op[..., 3] if (m.opacity_channel == "a" and op.shape[-1] in (2, 4)) \
+                else op[..., 0]
+        if rgba is None:
+            c = np.asarray(m.base_color_factor[:3], np.float32) ** (1 / 2.2)
+            rgba = np.broadcast_to(c, opacity.shape + (3,)).copy()
+        normal = decode(m.normal.image)[..., :3] if m.normal is not None else None
+        src = m.base_color or m.opacity
+        side = max(src.image.width, src.image.height) or options.leaf_size
+        size = int(min(options.leaf_size, side))
+        extent = leaf_extent_mm(tree.leaves, None if fm is None else fm == i)
+        if not np.isfinite(extent) or extent <= 0:
+            extent = 96.0
+            ctx.warn("leaf", f"leaf material {m.name!r}: its cards have no UV area; the HL2 "
+                     "bake assumes the texture spans 96 mm")
+        ctx.log("leaf", f"material {m.name!r}: HL2 from {src.image.name} ({size}x{size}, "
+                f"{extent:.0f} mm across)", level=2)
+        bakes.append(estimate_leaf_bake(rgba, size=size, extent_mm=extent, opacity=opacity,
+                                        normal=normal, name=src.image.name))
+    ctx.counts["leaf_texture_size"] = int(bakes[0].size)
+    return tree.replace(leaf=bakes[0], leaf_bakes=tuple(bakes))
+
+
 def bark_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
-    """Procedural bark albedo and normal map."""
-    if options.bark_size <= 0:
+    """Procedural bark albedo and normal map (not for bark that keeps the input's materials)."""
+    if options.bark_size <= 0 or any(m.kind == "bark" for m in tree.materials):
         return tree
     from .bark import bark_textures
 

@@ -14,7 +14,7 @@ BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_si
                       "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "curve_offsets", "lods",
                       "screen_height", "lod_error", "lod_cell", "lod_twig", "lod_ratio",
                       "twig_leaves", "impostor",
-                      "viewport_height", "seed")
+                      "viewport_height", "seed", "strict_textures")
 
 
 def build_options(f):
@@ -82,6 +82,10 @@ def build_options(f):
                      help="Viewport height (pixels) the MSFT_screencoverage fractions refer to."),
         click.option("--seed", type=int, default=0, show_default=True,
                      help="Seed for every random choice (same seed, same bytes)."),
+        click.option("--strict-textures", is_flag=True,
+                     help="A texture a material names that is missing, truncated, not an image "
+                          "or larger than 16384 on a side is an error (exit 2, no output) "
+                          "instead of a warning naming the fallback used."),
     ]
     for opt in reversed(opts):
         f = opt(f)
@@ -91,7 +95,7 @@ def build_options(f):
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
                      no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, curve_offsets="auto", lods=None, screen_height=None, lod_error=0.01,
                      lod_cell=0.05, lod_twig=0.5, lod_ratio=None, twig_leaves="drop", impostor=False,
-                     viewport_height=1080.0, stage: str = "build"):
+                     viewport_height=1080.0, strict_textures=False, stage: str = "build"):
     """Check the build options and turn them into a :class:`vegbake.job.BuildJob`.
 
     Raises
@@ -124,7 +128,8 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
                      **({} if screen_height is None else {"screen_height": screen_height}))
     return BuildJob(
         lod=lod,
-        load=LoadOptions(trunk=trunk, leaves=leaves, up_axis=up_axis.upper(), scale=scale),
+        load=LoadOptions(trunk=trunk, leaves=leaves, up_axis=up_axis.upper(), scale=scale,
+                         strict_textures=bool(strict_textures)),
         wind=WindOptions(noise_size=noise_size, params=params, curve_offsets=str(curve_offsets)),
         bake=BakeOptions(ao=not no_ao, hl2=not no_hl2,
                          leaf_dir=str(leaf_dir) if leaf_dir else None, leaf_size=leaf_size,

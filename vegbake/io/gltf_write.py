@@ -98,8 +98,9 @@ class _Builder:
         self.accessors.append(acc)
         return len(self.accessors) - 1
 
-    def sampler(self, mag, minf, wrap) -> int:
-        s = {"magFilter": mag, "minFilter": minf, "wrapS": wrap, "wrapT": wrap}
+    def sampler(self, mag, minf, wrap, wrap_t=None) -> int:
+        s = {"magFilter": mag, "minFilter": minf, "wrapS": wrap,
+             "wrapT": wrap if wrap_t is None else wrap_t}
         if s in self.samplers:
             return self.samplers.index(s)
         self.samplers.append(s)
@@ -110,6 +111,29 @@ class _Builder:
                             "bufferView": self.view(png)})
         self.textures.append({"sampler": sampler, "source": len(self.images) - 1, "name": name})
         return len(self.textures) - 1
+
+    def image_texture(self, data: bytes, mime: str, name: str, sampler: int, *,
+                      webp: bool = False) -> int:
+        """A texture of encoded image bytes as they are; one image and one texture per
+        (content, sampler), however many materials use it."""
+        import hashlib
+
+        key = (hashlib.sha256(data).digest(), mime)
+        cache = self.__dict__.setdefault("_images_by_content", {})
+        if key not in cache:
+            self.images.append({"name": name, "mimeType": mime, "bufferView": self.view(data)})
+            cache[key] = len(self.images) - 1
+        tkey = (cache[key], sampler)
+        tcache = self.__dict__.setdefault("_textures_by_image", {})
+        if tkey not in tcache:
+            tex = {"sampler": sampler, "name": name}
+            if webp:
+                tex["extensions"] = {"EXT_texture_webp": {"source": cache[key]}}
+            else:
+                tex["source"] = cache[key]
+            self.textures.append(tex)
+            tcache[tkey] = len(self.textures) - 1
+        return tcache[tkey]
 
 
 def _mesh_tangents(mesh):
@@ -286,10 +310,13 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
         attrs.update(extra)
         return attrs
 
-    # bark
+    # bark: one primitive per kept bark material (sharing the vertices), else one
+    kept = tuple(tree.materials)
     bark_extra = {}
     trunk = tree.trunk
-    if tree.meta.get("bark_textures") is not None:  # normal-mapped: give the tangent space
+    bark_mats = [i for i, m in enumerate(kept) if m.kind == "bark"]
+    leaf_mats = [i for i, m in enumerate(kept) if m.kind == "leaves"]
+    if _needs_tangents(tree, kept, bark_mats):  # normal-mapped: give the tangent space
         bark_extra["TANGENT"] = b.accessor(_mesh_tangents(trunk), "VEC4")
     if ao is not None:
         bark_extra["COLOR_0"] = _color_accessor(b, ao.trunk)
@@ -300,13 +327,21 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
             bark_extra.update(_curve_accessors(b, wd.curve, _curve_scale(wd), compact))
     big = trunk.n_vertices > 65535
     bark_attrs = standard(trunk, bark_extra)
-    bark_idx = b.accessor(trunk.faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,
-                          ctype=UNSIGNED_INT if big else UNSIGNED_SHORT)
-    mat_bark, used = bark_material(tree, b)
-    materials.append(mat_bark)
-    ext_used += [u for u in used if u not in ext_used]
-    prims.append({"attributes": bark_attrs, "indices": bark_idx, "material": 0, "mode": 4})
+    mat_index = {}  # Tree.materials index -> glTF material index
+    bark_prims = []
+    for k, faces in _faces_by_material(trunk, bark_mats):
+        idx = b.accessor(faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,
+                         ctype=UNSIGNED_INT if big else UNSIGNED_SHORT)
+        if ("bark", k) not in mat_index:
+            mat, used = bark_material(tree, b, kept[k] if k is not None else None)
+            materials.append(mat)
+            ext_used += [u for u in used if u not in ext_used]
+            mat_index["bark", k] = len(materials) - 1
+        bark_prims.append(len(prims))
+        prims.append({"attributes": bark_attrs, "indices": idx, "material": mat_index["bark", k],
+                      "mode": 4})
     leaves = tree.leaves
+    leaf_prims = []
     if leaves is not None and leaves.n_faces:
         extra = {"TANGENT": b.accessor(_mesh_tangents(leaves), "VEC4")}
         if ao is not None:
@@ -320,12 +355,23 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
                 extra.update(_curve_accessors(b, wd.leaf_curve, _curve_scale(wd), compact))
         leaf_attrs = standard(leaves, extra)
         big = leaves.n_vertices > 65535
-        leaf_idx = b.accessor(leaves.faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,
-                              ctype=UNSIGNED_INT if big else UNSIGNED_SHORT)
-        mat_leaf, used = leaf_material(tree, b)
-        materials.append(mat_leaf)
-        ext_used += [u for u in used if u not in ext_used]
-        prims.append({"attributes": leaf_attrs, "indices": leaf_idx, "material": 1, "mode": 4})
+        bakes = tuple(getattr(tree, "leaf_bakes", ()) or ())
+        for k, faces in _faces_by_material(leaves, leaf_mats):
+            leaf_idx = b.accessor(faces.reshape(-1), "SCALAR", target=ELEMENT_ARRAY_BUFFER,
+                                  ctype=UNSIGNED_INT if big else UNSIGNED_SHORT)
+            if ("leaves", k) not in mat_index:
+                if k is None:
+                    mat_leaf, used = leaf_material(tree, b)
+                else:
+                    j = leaf_mats.index(k)
+                    bake = bakes[j] if j < len(bakes) else None
+                    mat_leaf, used = leaf_material(tree, b, kept[k], bake)
+                materials.append(mat_leaf)
+                ext_used += [u for u in used if u not in ext_used]
+                mat_index["leaves", k] = len(materials) - 1
+            leaf_prims.append(len(prims))
+            prims.append({"attributes": leaf_attrs, "indices": leaf_idx,
+                          "material": mat_index["leaves", k], "mode": 4})
     doc = {
         "asset": _asset(tree),
         "scene": 0,
@@ -364,13 +410,13 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
                            **({"curve": [f"_VEGBAKE_WIND_CURVE_{c}" for c in "XYZ"]}
                               if wd.curve is not None else {}),
                            **({"ao": "COLOR_0", "aoBack": "_VEGBAKE_AO_BACK"} if ao is not None else {})},
-            "primitives": {"bark": [0, 0], **({"leaves": [0, 1]} if len(prims) > 1 else {})},
+            "primitives": _primitive_refs(bark_prims, leaf_prims),
             # only a --compact file stores the offsets as codes of C / curveScale; a FLOAT file
             # holds metres (glTF-Transform's quantize then stores those as normalised codes)
             **({"curveScale": [float(x) for x in _curve_scale(wd)]}
                if wd.curve is not None and compact else {}),
             **({"stretch": dict(wd.stretch)} if wd.stretch is not None else {}),
-            "maxDisplacement": _max_displacement(tree, len(prims) > 1),
+            "maxDisplacement": _max_displacement(tree, bool(leaf_prims)),
             "parameters": wd.params,
             "uncertain": _uncertain(tree),
         }}
@@ -386,6 +432,39 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
         buf["uri"] = bin_uri
     doc["buffers"] = [buf]
     return doc, b.blob
+
+
+def _needs_tangents(tree: Tree, kept, bark_mats) -> bool:
+    """Bark TANGENT: the procedural bark's normal map, or a kept bark material's own."""
+    if bark_mats:
+        return any(kept[i].normal is not None for i in bark_mats)
+    return tree.meta.get("bark_textures") is not None
+
+
+def _faces_by_material(mesh, mats):
+    """``[(Tree.materials index or None, faces)]``: one entry per kept material of the mesh
+    that has faces, in ``mats`` order; ``[(None, all faces)]`` when none is kept.  A mesh
+    without ``face_material`` (a LOD level) takes the first kept material."""
+    if not mats:
+        return [(None, mesh.faces)]
+    fm = getattr(mesh, "face_material", None)
+    if fm is None:
+        return [(mats[0], mesh.faces)]
+    out = [(k, mesh.faces[fm == k]) for k in mats]
+    return [(k, f) for k, f in out if len(f)]
+
+
+def _primitive_refs(bark, leaves) -> dict:
+    """The extension's ``primitives``: the first bark and leaf primitive, and every one
+    (``barkAll``, ``leavesAll``) when a kind has several materials."""
+    out = {"bark": [0, bark[0]]}
+    if leaves:
+        out["leaves"] = [0, leaves[0]]
+    if len(bark) > 1:
+        out["barkAll"] = [[0, i] for i in bark]
+    if len(leaves) > 1:
+        out["leavesAll"] = [[0, i] for i in leaves]
+    return out
 
 
 def _asset(tree: Tree) -> dict:

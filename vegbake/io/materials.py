@@ -1,10 +1,17 @@
-"""glTF materials for bark and leaves, with the baked textures when present.
+"""glTF materials for bark and leaves: the input's own (kept) or vegbake's procedural ones.
 
-Leaves: baseColorTexture (alpha MASK), normalTexture, roughness from the leaf
-parameters, doubleSided, ``KHR_materials_diffuse_transmission`` (the translucency
-colour in RGB of one texture, the transmission factor in its alpha, so engines
-without vegbake's shaders still show translucency) and ``VEGBAKE_leaf`` with the
-HL2 map, back-side textures and optical parameters.
+Input materials (:class:`vegbake.materials.Material`, ``Tree.materials``) go out as they came:
+every texture's image is written with its source bytes and MIME type (a JPEG stays the same
+JPEG; WebP with ``EXT_texture_webp``; other formats losslessly as PNG), with its ``texCoord``,
+``KHR_texture_transform`` and sampler; factors as given.
+
+Leaves: baseColorTexture (alpha MASK), normalTexture, roughness from the leaf parameters,
+doubleSided, ``KHR_materials_diffuse_transmission`` (the translucency colour in RGB of one
+texture, the transmission factor in its alpha, so engines without vegbake's shaders still
+show translucency) and ``VEGBAKE_leaf`` with the HL2 map, back-side textures and optical
+parameters.  A kept leaf material keeps its own colour texture as the base colour of both
+sides; its HL2 set (baked from that texture, :mod:`vegbake.bake.leafestimate`) carries the
+same ``texCoord`` and transform, so an atlas's sub-rectangles line up.
 """
 
 from __future__ import annotations
@@ -15,16 +22,81 @@ import numpy as np
 
 from .images import encode_png
 
-__all__ = ["bark_material", "leaf_material"]
+__all__ = ["bark_material", "leaf_material", "input_material", "texture_info"]
 
 LINEAR = 9729
 LINEAR_MIPMAP_LINEAR = 9987
 REPEAT = 10497
 CLAMP = 33071
+#: MIME types glTF 2.0 core allows in images.
+CORE_MIME = ("image/jpeg", "image/png")
 
 
-def bark_material(tree, b):
-    """The bark material dict and the extensions it uses."""
+def _image_bytes(img):
+    """``(bytes, mime, extension or None)`` to write for an :class:`ImageSource`."""
+    if img.mime in CORE_MIME:
+        return img.data, img.mime, None
+    if img.mime == "image/webp":
+        return img.data, img.mime, "EXT_texture_webp"
+    from .textures import decode
+
+    return encode_png(decode(img)), "image/png", None  # TGA, BMP, TIFF...: lossless PNG
+
+
+def texture_info(b, ref, used: list, *, slot: str, extra=None) -> dict:
+    """The textureInfo dict of a :class:`TextureRef` (image written once per content)."""
+    data, mime, ext = _image_bytes(ref.image)
+    s = ref.sampler or {"magFilter": LINEAR, "minFilter": LINEAR_MIPMAP_LINEAR,
+                        "wrapS": REPEAT, "wrapT": REPEAT}
+    sampler = b.sampler(s.get("magFilter", LINEAR), s.get("minFilter", LINEAR_MIPMAP_LINEAR),
+                        s.get("wrapS", REPEAT), s.get("wrapT", s.get("wrapS", REPEAT)))
+    name = ref.image.name or slot
+    index = b.image_texture(data, mime, name, sampler, webp=ext is not None)
+    if ext is not None and ext not in used:
+        used.append(ext)
+    info = {"index": index}
+    if ref.tex_coord:
+        info["texCoord"] = int(ref.tex_coord)
+    if extra:
+        info.update(extra)
+    if ref.transform:
+        t = {k: v for k, v in ref.transform.items() if k in ("offset", "scale", "rotation")}
+        info["extensions"] = {"KHR_texture_transform": t}
+        if "KHR_texture_transform" not in used:
+            used.append("KHR_texture_transform")
+    return info
+
+
+def input_material(m, b) -> tuple[dict, list]:
+    """A kept input material (bark, or the colour part of a leaf) as a glTF material."""
+    used: list = []
+    pbr = {"baseColorFactor": [round(float(x), 7) for x in m.base_color_factor],
+           "metallicFactor": float(m.metallic_factor), "roughnessFactor": float(m.roughness_factor)}
+    mat = {"name": m.name, "pbrMetallicRoughness": pbr}
+    if m.base_color is not None:
+        pbr["baseColorTexture"] = texture_info(b, m.base_color, used, slot="base_color")
+    if m.metallic_roughness is not None:
+        pbr["metallicRoughnessTexture"] = texture_info(b, m.metallic_roughness, used,
+                                                       slot="metallic_roughness")
+    if m.normal is not None:
+        extra = {"scale": float(m.normal_scale)} if m.normal_scale != 1.0 else None
+        mat["normalTexture"] = texture_info(b, m.normal, used, slot="normal", extra=extra)
+    if m.occlusion is not None:
+        extra = {"strength": float(m.occlusion_strength)} if m.occlusion_strength != 1.0 else None
+        mat["occlusionTexture"] = texture_info(b, m.occlusion, used, slot="occlusion", extra=extra)
+    if m.alpha_mode != "OPAQUE":
+        mat["alphaMode"] = m.alpha_mode
+        if m.alpha_mode == "MASK":
+            mat["alphaCutoff"] = float(m.alpha_cutoff)
+    if m.double_sided:
+        mat["doubleSided"] = True
+    return mat, used
+
+
+def bark_material(tree, b, material=None):
+    """The bark material dict and the extensions it uses (``material``: a kept input one)."""
+    if material is not None:
+        return input_material(material, b)
     mat = {"name": "bark", "pbrMetallicRoughness": {
         "baseColorFactor": [0.36, 0.27, 0.2, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.9}}
     bark = tree.meta.get("bark_textures")
@@ -37,32 +109,72 @@ def bark_material(tree, b):
     return mat, []
 
 
-def leaf_material(tree, b):
-    """The leaf material dict and the extensions it uses."""
-    leaf = tree.leaf
-    mat = {"name": "leaves", "alphaMode": "MASK", "alphaCutoff": 0.5, "doubleSided": True,
-           "pbrMetallicRoughness": {"baseColorFactor": [0.25, 0.45, 0.12, 1.0],
-                                    "metallicFactor": 0.0, "roughnessFactor": 0.6}}
+def leaf_material(tree, b, material=None, leaf=None):
+    """The leaf material dict and the extensions it uses.
+
+    Parameters
+    ----------
+    material : Material, optional
+        A kept input leaf material (its colour texture is the base colour of both sides).
+    leaf : LeafBake, optional
+        The HL2 set; default ``tree.leaf``.
+    """
+    leaf = tree.leaf if leaf is None and material is None else leaf
+    used: list = []
+    if material is not None:
+        mat, used = input_material(material, b)
+        mat["alphaMode"] = "MASK"
+        mat["alphaCutoff"] = float(material.alpha_cutoff)
+        mat["doubleSided"] = True
+        base_ref = material.base_color
+    else:
+        mat = {"name": "leaves", "alphaMode": "MASK", "alphaCutoff": 0.5, "doubleSided": True,
+               "pbrMetallicRoughness": {"baseColorFactor": [0.25, 0.45, 0.12, 1.0],
+                                        "metallicFactor": 0.0, "roughnessFactor": 0.6}}
+        base_ref = None
     if leaf is None:
-        return mat, []
+        return mat, used
     img = leaf.images
     p = leaf.params
-    s = b.sampler(LINEAR, LINEAR_MIPMAP_LINEAR, CLAMP)
+    # the HL2 set lies in the colour texture's UV space: same texCoord and transform
+    place = {}
+    if base_ref is not None:
+        if base_ref.tex_coord:
+            place["texCoord"] = int(base_ref.tex_coord)
+        if base_ref.transform:
+            place["extensions"] = {"KHR_texture_transform": dict(base_ref.transform)}
+        s = b.textures[mat["pbrMetallicRoughness"]["baseColorTexture"]["index"]]["sampler"]
+    else:
+        s = b.sampler(LINEAR, LINEAR_MIPMAP_LINEAR, CLAMP)
+    prefix = f"{material.name}_" if material is not None else "leaf_"
+
+    def info(index):
+        return {"index": index, **{k: (dict(v) if isinstance(v, dict) else v)
+                                   for k, v in place.items()}}
 
     def tex(key, bits=8):
-        return b.texture(encode_png(img[key], bits), f"leaf_{key}", s)
+        return info(b.texture(encode_png(img[key], bits), f"{prefix}{key}", s))
 
     def hl2_tex(key):
         code = np.asarray(img[key], np.float64) * np.asarray(leaf.hl2_scale) + np.asarray(leaf.hl2_bias)
-        return b.texture(encode_png(code, 16), f"leaf_{key}", s)
+        return info(b.texture(encode_png(code, 16), f"{prefix}{key}", s))
 
     m = float(p.get("roughness", 0.35))
     pbr = mat["pbrMetallicRoughness"]
-    pbr["baseColorFactor"] = [1.0, 1.0, 1.0, 1.0]
-    pbr["baseColorTexture"] = {"index": tex("front_albedo")}
-    # glTF roughness r has GGX alpha = r^2; Beckmann m ~ alpha, so r = sqrt(m)
-    pbr["roughnessFactor"] = round(math.sqrt(max(m, 0.0)), 6)
-    mat["normalTexture"] = {"index": tex("front_normal")}
+    if base_ref is None:
+        pbr["baseColorFactor"] = [1.0, 1.0, 1.0, 1.0]
+        pbr["baseColorTexture"] = tex("front_albedo")
+
+        def back_color():
+            return tex("back_albedo")
+    else:
+        def back_color():
+            return dict(pbr["baseColorTexture"])
+    if material is None or material.metallic_roughness is None:
+        # glTF roughness r has GGX alpha = r^2; Beckmann m ~ alpha, so r = sqrt(m)
+        pbr["roughnessFactor"] = round(math.sqrt(max(m, 0.0)), 6)
+    if "normalTexture" not in mat:
+        mat["normalTexture"] = tex("front_normal")
     # translucency colour (RGB) + transmission factor (A) in one texture
     hl2 = np.asarray(img["front_hl2"], np.float64)
     behind = hl2.sum(axis=-1) / math.sqrt(3.0)  # light straight from behind
@@ -72,40 +184,46 @@ def leaf_material(tree, b):
         alpha = alpha * (np.asarray(img["front_albedo"])[..., 3] > 0.5)
     trans_rgba = np.concatenate([np.asarray(img["front_translucency"], np.float64),
                                  alpha[..., None]], axis=-1)
-    trans_idx = b.texture(encode_png(trans_rgba), "leaf_front_transmission", s)
+    trans = info(b.texture(encode_png(trans_rgba), f"{prefix}front_transmission", s))
     t_tot = float(p.get("T_tot", 0.3))
     r_tot = float(p.get("R_tot", 0.1))
     factor = t_tot / max(t_tot + r_tot, 1e-6)
-    mat["extensions"] = {
+    mat.setdefault("extensions", {})
+    mat["extensions"].update({
         "KHR_materials_diffuse_transmission": {
             "diffuseTransmissionFactor": round(factor, 6),
-            "diffuseTransmissionTexture": {"index": trans_idx},
+            "diffuseTransmissionTexture": dict(trans),
             "diffuseTransmissionColorFactor": [1.0, 1.0, 1.0],
-            "diffuseTransmissionColorTexture": {"index": trans_idx},
+            "diffuseTransmissionColorTexture": dict(trans),
         },
         "VEGBAKE_leaf": {
             "version": 1,
-            "hl2Texture": {"index": hl2_tex("front_hl2")},
+            "hl2Texture": hl2_tex("front_hl2"),
             "hl2Scale": [float(x) for x in np.broadcast_to(leaf.hl2_scale, 3)],
             "hl2Bias": [float(x) for x in np.broadcast_to(leaf.hl2_bias, 3)],
             "hl2Decode": "coefficient = (code - bias) / scale",
             "hl2Basis": "Half-Life 2 basis mirrored to the back hemisphere (z -> -z) in tangent space",
-            "translucencyTexture": {"index": trans_idx},
+            "translucencyTexture": dict(trans),
             "back": {
-                "baseColorTexture": {"index": tex("back_albedo")},
-                "normalTexture": {"index": tex("back_normal")},
-                "translucencyTexture": {"index": tex("back_translucency")},
-                "hl2Texture": {"index": hl2_tex("back_hl2")},
+                "baseColorTexture": back_color(),
+                "normalTexture": tex("back_normal"),
+                "translucencyTexture": tex("back_translucency"),
+                "hl2Texture": hl2_tex("back_hl2"),
             },
             "optics": {k: (float(v) if isinstance(v, (int, float, np.floating)) else v)
                        for k, v in p.items() if _jsonable(v)},
         },
-    }
+    })
     if "front_hl2_r" in img:  # RGB mode: one HL2 map per colour channel, each side
         ext = mat["extensions"]["VEGBAKE_leaf"]
-        ext["hl2TexturesRGB"] = [{"index": hl2_tex(f"front_hl2_{c}")} for c in "rgb"]
-        ext["back"]["hl2TexturesRGB"] = [{"index": hl2_tex(f"back_hl2_{c}")} for c in "rgb"]
-    return mat, ["KHR_materials_diffuse_transmission", "VEGBAKE_leaf"]
+        ext["hl2TexturesRGB"] = [hl2_tex(f"front_hl2_{c}") for c in "rgb"]
+        ext["back"]["hl2TexturesRGB"] = [hl2_tex(f"back_hl2_{c}") for c in "rgb"]
+    for u in ("KHR_materials_diffuse_transmission", "VEGBAKE_leaf"):
+        if u not in used:
+            used.append(u)
+    if place.get("extensions") and "KHR_texture_transform" not in used:
+        used.append("KHR_texture_transform")
+    return mat, used
 
 
 def _jsonable(v):

@@ -147,6 +147,7 @@ def read_mtl(paths, *, root, referrer) -> dict:
                 fields.setdefault(key, rest)
                 if key in MAP_SLOTS:
                     fields[key] = rest
+                    fields["@" + key] = parts[0]  # the statement as the file spells it
         flush()
     return out
 
@@ -189,7 +190,7 @@ def _material(name, fields, mtl: Path, root, referrer) -> Material:
         if key not in fields:
             continue
         opts, fname = parse_map_options(fields[key])
-        what = f"material {name!r} {key}"
+        what = f"material {name!r} {fields.get('@' + key, key)}"
         if not fname:
             problems.append(f"{what}: names no file")
             continue

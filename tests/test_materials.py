@@ -1,0 +1,220 @@
+"""The artist's materials kept (issue #19): MTL parsing, byte-identical textures, several
+materials, bad textures."""
+
+from __future__ import annotations
+
+import io
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clirun import run_cli
+from vegbake.io.inputs import gltf_json
+
+
+def _jpeg(path: Path, rgb=(120, 80, 50), size=64, seed=0) -> bytes:
+    from PIL import Image
+
+    rng = np.random.default_rng(seed)
+    a = np.clip(np.asarray(rgb)[None, None] + rng.normal(0, 20, (size, size, 3)), 0, 255)
+    buf = io.BytesIO()
+    Image.fromarray(a.astype(np.uint8)).save(buf, "JPEG", quality=85)
+    path.write_bytes(buf.getvalue())
+    return buf.getvalue()
+
+
+def _leaf_png(path: Path, size=64) -> bytes:
+    """A green ellipse with an alpha cutout and a lighter midrib."""
+    from PIL import Image
+
+    y, x = np.mgrid[0:size, 0:size] + 0.5
+    u, v = (x - size / 2) / (0.3 * size), (y - size / 2) / (0.45 * size)
+    inside = u * u + v * v < 1
+    rgba = np.zeros((size, size, 4), np.uint8)
+    rgba[..., 0], rgba[..., 1], rgba[..., 2] = 50, 110, 30
+    rgba[np.abs(x - size / 2) < 1.2, 1] = 170
+    rgba[..., 3] = np.where(inside, 255, 0)
+    buf = io.BytesIO()
+    Image.fromarray(rgba, "RGBA").save(buf, "PNG")
+    path.write_bytes(buf.getvalue())
+    return buf.getvalue()
+
+
+def _glb_image(glb: Path, doc: dict, index: int) -> bytes:
+    raw = glb.read_bytes()
+    jl = struct.unpack_from("<I", raw, 12)[0]
+    base = 20 + jl + 8
+    view = doc["bufferViews"][doc["images"][index]["bufferView"]]
+    return raw[base + view["byteOffset"]: base + view["byteOffset"] + view["byteLength"]]
+
+
+@pytest.fixture(scope="module")
+def small_obj(tmp_path_factory):
+    d = tmp_path_factory.mktemp("small")
+    obj = d / "small.obj"
+    code, _, err = run_cli(["example", str(obj), "--preset", "small", "-q"])
+    assert code == 0, err
+    return obj
+
+
+def _textured(small_obj: Path, d: Path, mtl: str, *, split_bark=False) -> Path:
+    """The small example with ``mtl`` as its material library (and, with ``split_bark``, its
+    trunk faces alternating between materials bark and bark2)."""
+    text = small_obj.read_text()
+    if split_bark:
+        out, n = [], 0
+        in_trunk = False
+        for line in text.splitlines():
+            if line.startswith("o "):
+                in_trunk = "trunk" in line.lower()
+            if in_trunk and line.startswith("f "):
+                n += 1
+                if n % 200 == 1:
+                    out.append("usemtl bark" if (n // 200) % 2 == 0 else "usemtl bark2")
+            out.append(line)
+        text = "\n".join(out) + "\n"
+    obj = d / "tree.obj"
+    obj.write_text(text.replace(f"mtllib {small_obj.with_suffix('.mtl').name}", "mtllib tree.mtl"))
+    (d / "tree.mtl").write_text(mtl)
+    return obj
+
+
+MTL = """newmtl bark
+Kd 1 0.5 0.25
+Pr 0.8
+map_Kd -s 1 0.25 1 -o 0 0.5 bark.jpg
+norm bark_n.jpg
+newmtl leaf
+Kd 1 1 1
+map_Kd leaf.png
+"""
+
+
+def test_mtl_parse_factors_maps_and_options(tmp_path):
+    from vegbake.io.mtl import parse_map_options, read_mtl
+
+    _jpeg(tmp_path / "bark.jpg")
+    _jpeg(tmp_path / "bark_n.jpg", rgb=(128, 128, 255))
+    _leaf_png(tmp_path / "leaf.png")
+    (tmp_path / "m.mtl").write_text(MTL + "newmtl grey\nKd 0.5 0.5 0.5\nd 0.25\nNs 250\n")
+    mats = read_mtl([tmp_path / "m.mtl"], root=tmp_path, referrer=tmp_path / "m.mtl")
+    bark = mats["bark"]
+    # Kd is sRGB (as three.js's MTLLoader reads it): 0.5 -> 0.2140, 0.25 -> 0.0508
+    assert bark.base_color_factor == pytest.approx((1.0, 0.21404, 0.05088, 1.0), abs=1e-4)
+    assert bark.roughness_factor == 0.8 and bark.metallic_factor == 0.0
+    assert bark.base_color.image.mime == "image/jpeg"
+    assert bark.base_color.image.data == (tmp_path / "bark.jpg").read_bytes()
+    # -s 1 0.25, -o 0 0.5 in OBJ's v-up: glTF offset v = 1 - 0.25 - 0.5
+    assert bark.base_color.transform == {"offset": [0.0, 0.25], "scale": [1.0, 0.25]}
+    assert bark.normal is not None and bark.normal.provenance == "input"
+    grey = mats["grey"]
+    assert grey.base_color_factor[3] == 0.25 and grey.alpha_mode == "BLEND"
+    assert grey.roughness_factor == pytest.approx(1 - np.sqrt(0.25))
+    assert not grey.has_textures
+    assert parse_map_options("-bm 0.5 -clamp on my file.png") == (
+        {"-bm": ["0.5"], "-clamp": ["on"]}, "my file.png")
+
+
+def test_bump_height_map_becomes_normal_map_and_normal_bump_is_kept(tmp_path):
+    from PIL import Image
+
+    from vegbake.io.mtl import read_mtl
+
+    h = (np.add.outer(np.arange(64), np.arange(64)) % 16 * 16).astype(np.uint8)
+    Image.fromarray(h, "L").save(tmp_path / "height.png")
+    _jpeg(tmp_path / "nrm.jpg", rgb=(128, 128, 250))
+    (tmp_path / "m.mtl").write_text("newmtl a\nmap_Bump -bm 2 height.png\n"
+                                    "newmtl b\nmap_Bump nrm.jpg\n")
+    mats = read_mtl([tmp_path / "m.mtl"], root=tmp_path, referrer=tmp_path / "m.mtl")
+    assert mats["a"].normal.provenance == "converted"
+    assert mats["a"].normal.image.mime == "image/png"
+    assert mats["b"].normal.provenance == "input"
+    assert mats["b"].normal.image.data == (tmp_path / "nrm.jpg").read_bytes()
+
+
+def test_roughness_map_passes_unchanged_or_is_packed_when_metallic(tmp_path):
+    from vegbake.io.mtl import read_mtl
+    from vegbake.io.textures import decode
+
+    _jpeg(tmp_path / "r.jpg", rgb=(200, 200, 200))
+    _jpeg(tmp_path / "m.jpg", rgb=(30, 30, 30), seed=1)
+    (tmp_path / "a.mtl").write_text("newmtl a\nmap_Pr r.jpg\nnewmtl b\nmap_Pr r.jpg\nmap_Pm m.jpg\n")
+    mats = read_mtl([tmp_path / "a.mtl"], root=tmp_path, referrer=tmp_path / "a.mtl")
+    a, b = mats["a"], mats["b"]
+    assert a.metallic_roughness.image.data == (tmp_path / "r.jpg").read_bytes()
+    assert b.metallic_roughness.provenance == "converted"
+    packed = decode(b.metallic_roughness.image)
+    assert np.array_equal(packed[..., 1], decode(a.metallic_roughness.image)[..., 0])
+    from vegbake.io.textures import load_image
+
+    m, _ = load_image(tmp_path / "m.jpg", what="x")
+    assert np.array_equal(packed[..., 2], decode(m)[..., 0])  # lossless: the same pixels
+
+
+def test_textures_go_out_byte_identical_and_two_bark_materials_two_primitives(small_obj, tmp_path):
+    jpg = _jpeg(tmp_path / "bark.jpg")
+    _jpeg(tmp_path / "bark_n.jpg", rgb=(128, 128, 255))
+    png = _leaf_png(tmp_path / "leaf.png")
+    _jpeg(tmp_path / "bark2.jpg", rgb=(60, 60, 60), seed=3)
+    obj = _textured(small_obj, tmp_path, MTL + "newmtl bark2\nKd 1 1 1\nmap_Kd bark2.jpg\n",
+                    split_bark=True)
+    glb = tmp_path / "out.glb"
+    code, out, err = run_cli(["build", str(obj), "-o", str(glb), "--no-ao", "--leaf-size", "32",
+                              "--json", "-q"])
+    assert code == 0, err
+    doc = gltf_json(glb)
+    datas = [_glb_image(glb, doc, i) for i in range(len(doc["images"]))]
+    assert jpg in datas and png in datas and (tmp_path / "bark2.jpg").read_bytes() in datas
+    prims = doc["meshes"][0]["primitives"]
+    mats = [doc["materials"][p["material"]]["name"] for p in prims]
+    assert mats == ["bark", "bark2", "leaf"]
+    # the two bark primitives share the vertices and split the faces
+    assert prims[0]["attributes"] == prims[1]["attributes"]
+    n = [doc["accessors"][p["indices"]]["count"] for p in prims[:2]]
+    assert all(k > 0 for k in n)
+    ext = doc["extensions"]["VEGBAKE_wind"]["primitives"]
+    assert ext["barkAll"] == [[0, 0], [0, 1]] and ext["leaves"] == [0, 2]
+    bark = doc["materials"][prims[0]["material"]]
+    assert bark["pbrMetallicRoughness"]["baseColorTexture"]["extensions"][
+        "KHR_texture_transform"] == {"offset": [0.0, 0.25], "scale": [1.0, 0.25]}
+    leaf = doc["materials"][prims[2]["material"]]
+    assert leaf["alphaMode"] == "MASK" and "VEGBAKE_leaf" in leaf["extensions"]
+    assert _glb_image(glb, doc, doc["textures"][leaf["pbrMetallicRoughness"][
+        "baseColorTexture"]["index"]]["source"]) == png
+    report = json.loads(out)
+    by = {m["name"]: m for m in report["materials"]}
+    assert by["bark"]["textures"]["base_color"]["provenance"] == "input"
+    assert by["leaf"]["textures"]["base_color"]["provenance"] == "input"
+    assert by["leaf"]["textures"]["normal"]["provenance"] == "generated"
+
+
+@pytest.mark.parametrize("case", ["missing", "truncated", "not_image", "huge"])
+def test_bad_texture_is_one_line_with_fallback_and_strict_is_exit_2(small_obj, tmp_path, case):
+    from PIL import Image
+
+    jpg = _jpeg(tmp_path / "good.jpg")
+    _leaf_png(tmp_path / "leaf.png")
+    bad = tmp_path / "bark.jpg"
+    if case == "truncated":
+        bad.write_bytes(jpg[: len(jpg) // 2])
+    elif case == "not_image":
+        bad.write_text("this is not a picture\n")
+    elif case == "huge":
+        Image.new("L", (16385, 8)).save(bad, "PNG")
+    obj = _textured(small_obj, tmp_path, "newmtl bark\nmap_Kd bark.jpg\nnewmtl leaf\nmap_Kd leaf.png\n")
+    out = tmp_path / "o.glb"
+    code, _, err = run_cli(["build", str(obj), "-o", str(out), "--no-ao", "--leaf-size", "32"])
+    assert code == 0, err
+    lines = [ln for ln in err.splitlines() if "bark.jpg" in ln]
+    assert len(lines) == 1, err
+    assert "material 'bark' map_Kd" in lines[0] and "procedural bark" in lines[0]
+    assert {"missing": "not found", "truncated": "truncated", "not_image": "not an image",
+            "huge": "16384"}[case] in lines[0]
+    out.unlink()
+    code, _, err = run_cli(["build", str(obj), "-o", str(out), "--no-ao", "--leaf-size", "32",
+                            "--strict-textures"])
+    assert code == 2 and not out.exists()
+    assert len(err.strip().splitlines()) == 1 and "bark.jpg" in err and "Traceback" not in err

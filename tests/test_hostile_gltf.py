@@ -124,6 +124,61 @@ def test_meshopt_16bit_file_builds_every_triangle(tmp_path):
     assert total == len(f) + 2   # every bark triangle and the leaf quad's two
 
 
+def gltfpack(*args, cwd=None):
+    """Run the gltfpack CLI (npm ``gltfpack``, WebAssembly) with ``args``."""
+    from consumers import ROOT, node
+
+    proc = subprocess.run([node(), str(ROOT / "node_modules/gltfpack/cli.js"), *map(str, args)],
+                          capture_output=True, text=True, timeout=300, cwd=cwd)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def requires_gltfpack():
+    from consumers import has_node_module, node, requires
+
+    return requires(bool(node() and has_node_module("gltfpack")),
+                    "node and the gltfpack npm package are needed (npm ci)")
+
+
+def mapped_triangles(ref, mesh):
+    """``mesh``'s triangles with each vertex moved to its nearest ``ref`` vertex, canonical;
+    and the largest distance moved (quantization error)."""
+    from scipy.spatial import cKDTree
+
+    pr = np.asarray(ref.positions, np.float64)
+    dist, j = cKDTree(pr).query(np.asarray(mesh.positions, np.float64))
+    return canonical_triangles(pr[j[np.asarray(mesh.faces)]], 12), float(dist.max())
+
+
+@requires_gltfpack()
+@pytest.mark.parametrize("flags", [["-cc"], ["-c", "-noq"], ["-cc", "-vp", "16"]])
+def test_gltfpack_output_reads_as_the_same_triangles(tmp_path, flags):
+    """gltfpack (real tool) writes 16-bit meshopt indices, quantized positions (KHR_mesh_
+    quantization, node scale) and octahedral normals; vegbake reads every triangle of it as
+    the source OBJ's (the 16-bit indices once gave 'no usable triangles')."""
+    from vegbake.examples import write_example
+
+    obj, _ = write_example(tmp_path / "tree.obj", "small", 0)
+    out = tmp_path / "packed.glb"
+    gltfpack("-i", obj, "-o", out, *flags)
+    doc = GltfData.open(out)
+    assert "EXT_meshopt_compression" in doc.required_extensions()
+    modes = {(bv["extensions"]["EXT_meshopt_compression"]["mode"],
+              bv["extensions"]["EXT_meshopt_compression"]["byteStride"])
+             for bv in doc.json["bufferViews"] if "extensions" in bv}
+    assert ("TRIANGLES", 2) in modes
+    ref, got = load_tree(obj), load_tree(out)
+    size = np.ptp(ref.trunk.positions, axis=0).max()
+    for name in ("trunk", "leaves"):
+        a = canonical_triangles(np.asarray(getattr(ref, name).positions, np.float64)[
+            np.asarray(getattr(ref, name).faces)], 12)
+        b, moved = mapped_triangles(getattr(ref, name), getattr(got, name))
+        assert moved <= 1e-4 * size
+        assert len(b) == len(a) and (b == a).all(), name
+    code, _, err = run_cli(["build", str(out), "-o", str(tmp_path / "out.glb"), "--no-ao", "-q"])
+    assert code == 0, err
+
+
 # ------------------------------------------------------------- 2. meshopt rules before decoding
 
 

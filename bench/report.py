@@ -183,6 +183,12 @@ def main():
 
         out += ["## Many trees: `vegbake batch` on Dask (bench/bench_batch.py)", "",
                 batch_markdown(bb)]
+    cc = load("cache.json")
+    if cc:
+        from bench_cache import markdown as cache_markdown
+
+        out += ["## Nothing done twice: up-to-date batches and the bake cache "
+                "(bench/bench_cache.py)", "", cache_markdown(cc)]
     (ROOT / "docs" / "bench.md").write_text("\n".join(out) + "\n")
     print("wrote docs/bench.md")
 

@@ -7,6 +7,19 @@ import pytest
 sys.path.insert(0, os.path.dirname(__file__))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _hermetic_bake_cache(tmp_path_factory):
+    """The bake cache (vegbake/cache.py) of this test session: a folder of its own, never the
+    user's ~/.cache/vegbake (tests that need another set VEGBAKE_CACHE_DIR or --cache-dir)."""
+    old = os.environ.get("VEGBAKE_CACHE_DIR")
+    os.environ["VEGBAKE_CACHE_DIR"] = str(tmp_path_factory.mktemp("bake_cache"))
+    yield
+    if old is None:
+        os.environ.pop("VEGBAKE_CACHE_DIR", None)
+    else:
+        os.environ["VEGBAKE_CACHE_DIR"] = old
+
+
 @pytest.fixture(autouse=True)
 def _strict_numpy():
     old = np.seterr(all="raise", under="ignore")

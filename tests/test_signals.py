@@ -127,7 +127,8 @@ def test_sigterm_from_outside_at_random_times(tree_obj, tmp_path):
     The delays are fractions of this machine's own time for the same build (measured first),
     so they land inside the stages on a fast or a loaded machine alike.
     """
-    args = ["--leaf-size", "64", "--ao-rays", "16", "-q"]
+    # --no-cache: every run bakes its leaf set, so the timed run and the signalled ones match
+    args = ["--leaf-size", "64", "--ao-rays", "16", "-q", "--no-cache"]
 
     def start(out):
         return subprocess.Popen([sys.executable, "-m", "vegbake", "build", str(tree_obj), "-o",

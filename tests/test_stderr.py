@@ -105,8 +105,9 @@ def test_progress_bars_for_every_long_stage(tmp_path, monkeypatch, capsys):
     obj, _ = write_example(tmp_path / "t.obj", "small", 0)
     monkeypatch.setenv("VEGBAKE_PROGRESS", "1")
     for quiet in (False, True):
+        # --no-cache: a leaf set read from the bake cache takes no time and draws no bar
         args = ["build", str(obj), "-o", str(tmp_path / "t.glb"), "--leaf-size", "32",
-                "--ao-rays", "4"] + (["-q"] if quiet else [])
+                "--ao-rays", "4", "--no-cache"] + (["-q"] if quiet else [])
         try:
             main(args)
         except SystemExit as exc:

@@ -24,7 +24,8 @@ from pathlib import Path
 from .errors import OptionsError, VegbakeError
 from .job import BuildJob, output_paths, run_job
 
-__all__ = ["BatchItem", "plan_batch", "build_one", "run_batch", "find_sources", "SOURCE_SUFFIXES"]
+__all__ = ["BatchItem", "plan_batch", "build_one", "split_up_to_date", "run_batch", "find_sources",
+           "SOURCE_SUFFIXES"]
 
 #: What a directory given as SRC contributes (non-recursive).
 SOURCE_SUFFIXES = (".obj", ".glb", ".gltf", ".ply")
@@ -88,8 +89,10 @@ def _worker_name() -> str:
         return f"{socket.gethostname()}:{os.getpid()}"
 
 
-def build_one(item: BatchItem, job: BuildJob) -> dict:
+def build_one(item: BatchItem, job: BuildJob, cache_dir: str | None = None) -> dict:
     """Build one tree (on a worker); always returns a record, never raises for bad input.
+
+    ``cache_dir``: the bake cache shared by the workers (vegbake/cache.py), None for none.
 
     Returns
     -------
@@ -97,9 +100,11 @@ def build_one(item: BatchItem, job: BuildJob) -> dict:
         ``status`` "built" with ``seconds``, ``times``, ``counts``, ``warnings``, ``files``,
         or "failed" with ``error`` (the one line ``vegbake build`` would print).
     """
+    from .cache import open_cache
     from .pipeline import Context
 
-    ctx = Context(seed=job.seed, verbosity=0, progress=False)
+    ctx = Context(seed=job.seed, verbosity=0, progress=False,
+                  cache=open_cache(cache_dir, enabled=cache_dir is not None))
     t0 = time.perf_counter()
     rec = {"record": "tree", "input": item.shown_source or item.source,
            "output": item.shown_output or item.output, "worker": _worker_name()}
@@ -143,8 +148,32 @@ def _eta(done: int, total: int, elapsed: float) -> str | None:
     return f"{left // 3600}:{left // 60 % 60:02d}:{left % 60:02d}"
 
 
+def split_up_to_date(items, job: BuildJob, *, skip_up_to_date: bool = True):
+    """Read every output's build stamp before any cluster starts.
+
+    Returns
+    -------
+    (list of dict, list of (BatchItem, str))
+        The "skipped" records of outputs that are up to date, and the items to build with
+        the first reason each is stale (``"forced"`` when ``skip_up_to_date`` is False).
+    """
+    from .stamp import stale_reasons
+
+    skipped, todo = [], []
+    wanted = job.options()
+    for item in items:
+        reasons = stale_reasons(item.output, wanted) if skip_up_to_date else ["forced"]
+        if not reasons:
+            skipped.append({"record": "tree", "input": item.shown_source or item.source,
+                            "output": item.shown_output or item.output,
+                            "status": "skipped", "reason": "up to date"})
+        else:
+            todo.append((item, reasons[0]))
+    return skipped, todo
+
+
 def run_batch(items, job: BuildJob, client, *, skip_up_to_date: bool = True, on_record=None,
-              report=None) -> list[dict]:
+              report=None, split=None, cache_dir=None) -> list[dict]:
     """Build ``items`` on ``client``'s cluster; one record per item, in completion order.
 
     Parameters
@@ -152,33 +181,28 @@ def run_batch(items, job: BuildJob, client, *, skip_up_to_date: bool = True, on_
     items : list of BatchItem
     job : BuildJob
         The same options for every tree.
-    client : distributed.Client
+    client : distributed.Client or None
+        None only when nothing is left to build.
     skip_up_to_date : bool
         Skip an item whose output's stamp matches its inputs and ``job`` (status "skipped").
     on_record : callable, optional
         Called with each record as it arrives (``done``/``total`` and ``eta`` added).
     report : callable, optional
         ``report(done, total, record)`` for progress displays.
+    split : tuple, optional
+        What :func:`split_up_to_date` returned for ``items`` (so the driver can skip
+        starting a cluster when nothing is stale); computed here when not given.
+    cache_dir : str, optional
+        The workers' bake cache (vegbake/cache.py); None: no cache.
 
     Returns
     -------
     list of dict
     """
-    from distributed import as_completed
-
-    from .stamp import stale_reasons
-
     total = len(items)
-    records, todo = [], []
-    wanted = job.options()
-    for item in items:
-        reasons = stale_reasons(item.output, wanted) if skip_up_to_date else ["forced"]
-        if not reasons:
-            records.append({"record": "tree", "input": item.shown_source or item.source,
-                            "output": item.shown_output or item.output,
-                            "status": "skipped", "reason": "up to date"})
-        else:
-            todo.append((item, reasons[0]))
+    skipped, todo = (split if split is not None
+                     else split_up_to_date(items, job, skip_up_to_date=skip_up_to_date))
+    records = list(skipped)
     done = 0
 
     t_submit = None
@@ -203,9 +227,11 @@ def run_batch(items, job: BuildJob, client, *, skip_up_to_date: bool = True, on_
     t_submit = time.perf_counter()
     for i, (item, why) in enumerate(todo):
         key = f"vegbake-build-{i}-{Path(item.source).name}-{os.urandom(4).hex()}"
-        fut = client.submit(build_one, item, job, key=key, pure=False)
+        fut = client.submit(build_one, item, job, cache_dir, key=key, pure=False)
         futures[fut] = (item, why)
-    for fut in as_completed(list(futures)):
+    if futures:
+        from distributed import as_completed
+    for fut in as_completed(list(futures)) if futures else ():
         item, why = futures[fut]
         if fut.status == "finished":
             rec = fut.result()

@@ -36,6 +36,9 @@ class Context:
         ``{stage: seconds}``.
     counts : dict
         Free-form numbers for the report.
+    cache : vegbake.cache.Cache, optional
+        Where option-only bakes (the procedural leaf set) are kept between builds; None
+        (the default of library calls) bakes every time.
     """
 
     seed: int = 0
@@ -45,6 +48,7 @@ class Context:
     times: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)
     stream: object = None
+    cache: object = None
 
     def rng(self, stage: str) -> np.random.Generator:
         """A generator seeded from the base seed and the stage name (stable)."""

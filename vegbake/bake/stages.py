@@ -49,7 +49,7 @@ def leaf_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
     """
     if tree.leaves is None or not (options.hl2 or options.leaf_dir):
         return tree
-    from .leafset import make_leaf_bake, read_leaf_bake
+    from .leafset import read_leaf_bake
 
     kept = [(i, m) for i, m in enumerate(tree.materials) if m.kind == "leaves"]
     if kept:
@@ -57,8 +57,12 @@ def leaf_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
     if options.leaf_dir:
         leaf = read_leaf_bake(options.leaf_dir)
     else:
-        leaf = make_leaf_bake(size=options.leaf_size, seed=ctx.seed,
-                              progress=lambda done, total: ctx.step("leaf", done, total))
+        from .leafcache import procedural_leaf_bake
+
+        leaf, hit = procedural_leaf_bake(options.leaf_size, ctx.seed, cache=ctx.cache,
+                                         progress=lambda done, total: ctx.step("leaf", done,
+                                                                               total))
+        ctx.counts["leaf_cache_hit"] = bool(hit)
     ctx.counts["leaf_texture_size"] = int(leaf.size)
     return tree.replace(leaf=leaf)
 

@@ -13,7 +13,7 @@ import click
 
 from ..errors import OptionsError
 from .buildopts import build_options, job_from_options
-from .common import json_option, verbosity_options
+from .common import cache_options, json_option, verbosity_options
 
 __all__ = ["batch"]
 
@@ -115,19 +115,22 @@ def _line(rec: dict) -> str:
 @click.option("--force", is_flag=True,
               help="Overwrite existing outputs that vegbake did not write (never an input).")
 @build_options
+@cache_options
 @json_option
 @verbosity_options
-def batch(sources, outdir, workers, scheduler, fmt, depfiles, rebuild, force, as_json, verbose,
-          quiet, **options):
+def batch(sources, outdir, workers, scheduler, fmt, depfiles, rebuild, force, cache_dir, no_cache,
+          as_json, verbose, quiet, **options):
     """Build every SRC (model files, or directories of them) into OUTDIR on Dask.
 
     One task per tree, each written atomically by its worker; the bytes are those of
     `vegbake build SRC -o OUTDIR/NAME.glb` with the same options.  Outputs whose build
     stamp is up to date are skipped.  A bad tree fails alone with its one-line error; the
     exit code is the number of trees that failed (at most 100).  A worker that dies during
-    a tree leaves no output file and its task runs again on another worker.
+    a tree leaves no output file and its task runs again on another worker.  The stamps
+    are read before any cluster starts: when every output is up to date, none starts.
     """
-    from ..batch import plan_batch, run_batch
+    from ..batch import plan_batch, run_batch, split_up_to_date
+    from ..cache import default_cache_dir
 
     if workers is not None and scheduler is not None:
         raise OptionsError("--workers and --scheduler exclude each other", stage=STAGE,
@@ -138,13 +141,18 @@ def batch(sources, outdir, workers, scheduler, fmt, depfiles, rebuild, force, as
     job = _absolute(job_from_options(fmt=fmt, stage=STAGE, **options))
     items = plan_batch(sources, outdir, job, depfiles=depfiles, force=force)
     t0 = time.perf_counter()
-    cluster = None
-    if scheduler is not None:
+    split = split_up_to_date(items, job, skip_up_to_date=not rebuild)
+    cache = None
+    if not no_cache:
+        root = cache_dir or default_cache_dir()
+        cache = os.path.abspath(root) if root is not None else None
+    client = cluster = None
+    if split[1] and scheduler is not None:
         client = _remote_client(scheduler, quiet)
-    else:
-        n = workers or max(1, min(os.cpu_count() or 1, len(items)))
+    elif split[1]:
+        n = workers or max(1, min(os.cpu_count() or 1, len(split[1])))
         client, cluster = _local_client(n)
-    n_workers = len(client.scheduler_info().get("workers", {}))
+    n_workers = len(client.scheduler_info().get("workers", {})) if client is not None else 0
 
     from ..progress import Progress
 
@@ -166,10 +174,11 @@ def batch(sources, outdir, workers, scheduler, fmt, depfiles, rebuild, force, as
             click.echo(line, err=True)
 
     try:
-        records = run_batch(items, job, client, skip_up_to_date=not rebuild, report=show)
+        records = run_batch(items, job, client, report=show, split=split, cache_dir=cache)
     finally:
         bar.close()
-        client.close()
+        if client is not None:
+            client.close()
         if cluster is not None:
             cluster.close()
     seconds = time.perf_counter() - t0

@@ -18,7 +18,7 @@ from ..job import run_job
 from .buildopts import build_options, job_from_options
 from ..io.files import atomic_write_files
 from ..io.outputs import output_format
-from .common import emit_json, json_option, make_context, verbosity_options
+from .common import cache_options, emit_json, json_option, make_context, verbosity_options
 
 __all__ = ["build", "build_tree", "export_tree"]
 
@@ -74,11 +74,14 @@ def export_tree(tree, out: Path, fmt: str, ctx, *, compact: bool = False) -> dic
               help="Also write a make depfile (OUT.d) listing every input the build read.  "
                    "[default: none]")
 @build_options
+@cache_options
 @json_option
 @verbosity_options
-def build(input, output, fmt, force, trace_memory, depfile, as_json, verbose, quiet, **options):
+def build(input, output, fmt, force, trace_memory, depfile, cache_dir, no_cache, as_json, verbose,
+          quiet, **options):
     """Bake INPUT (OBJ, glTF/GLB, PLY) into a glTF with wind data and lighting bakes."""
-    ctx = make_context(verbose, quiet, options["seed"], as_json)
+    ctx = make_context(verbose, quiet, options["seed"], as_json, cache_dir=cache_dir,
+                       cache=not no_cache)
     fmt = output_format(output, fmt)
     if output is None:
         output = input.with_suffix("." + fmt)

@@ -9,8 +9,8 @@ import click
 from ..io.files import atomic_write_bytes
 from ..pipeline import Context
 
-__all__ = ["verbosity_options", "json_option", "seed_option", "make_context", "emit_json",
-           "atomic_write_bytes"]
+__all__ = ["verbosity_options", "json_option", "seed_option", "cache_options", "make_context",
+           "emit_json", "atomic_write_bytes"]
 
 
 def verbosity_options(f):
@@ -30,10 +30,28 @@ def seed_option(f):
                         help="Seed for every random choice (same seed, same bytes).")(f)
 
 
-def make_context(verbose: int, quiet: bool, seed: int = 0, as_json: bool = False) -> Context:
-    """A pipeline context from the shared options (progress off with -q or --json)."""
+def cache_options(f):
+    """``--cache-dir DIR`` and ``--no-cache`` (vegbake/cache.py)."""
+    f = click.option("--no-cache", is_flag=True,
+                     help="Bake the procedural leaf set afresh instead of reading it from the "
+                          "cache (the bytes are the same either way).")(f)
+    f = click.option("--cache-dir", type=click.Path(file_okay=False), default=None,
+                     help="Where bakes that depend only on the options (the procedural leaf "
+                          "set) are kept between builds, bounded to 512 MB.  [default: "
+                          "$VEGBAKE_CACHE_DIR, else $XDG_CACHE_HOME/vegbake, else "
+                          "~/.cache/vegbake]")(f)
+    return f
+
+
+def make_context(verbose: int, quiet: bool, seed: int = 0, as_json: bool = False, *,
+                 cache_dir=None, cache: bool = False) -> Context:
+    """A pipeline context from the shared options (progress off with -q or --json);
+    ``cache`` opens the bake cache at ``cache_dir`` (or the default one)."""
+    from ..cache import open_cache
+
     verbosity = 0 if quiet else 1 + verbose
-    return Context(seed=seed, verbosity=verbosity, progress=not (quiet or as_json))
+    return Context(seed=seed, verbosity=verbosity, progress=not (quiet or as_json),
+                   cache=open_cache(cache_dir, enabled=cache))
 
 
 def emit_json(report: dict) -> None:

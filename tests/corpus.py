@@ -38,7 +38,7 @@ class CorpusTree:
     truth: Path
 
 
-def generate(outdir, presets=None, seeds=None) -> list[CorpusTree]:
+def generate(outdir, presets=None, seeds=None, textures=False) -> list[CorpusTree]:
     """Run the Node generator into ``outdir`` and list what it wrote.
 
     Parameters
@@ -48,6 +48,9 @@ def generate(outdir, presets=None, seeds=None) -> list[CorpusTree]:
         ez-tree preset names (default: all it ships).
     seeds : list of int, optional
         Default: each preset's own seed, 1 and 2.
+    textures : bool, optional
+        Also write each tree's .mtl with ez-tree's own bark and leaf textures beside it
+        (``generate.mjs --textures``), as a user's OBJ export would.
     """
     node = shutil.which("node")
     if node is None:
@@ -58,6 +61,8 @@ def generate(outdir, presets=None, seeds=None) -> list[CorpusTree]:
         cmd += ["--preset", p]
     if seeds:
         cmd += ["--seeds", ",".join(str(int(s)) for s in seeds)]
+    if textures:
+        cmd.append("--textures")
     subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True, text=True)
     index = json.loads((outdir / "index.json").read_text())
     return [CorpusTree(e["name"], e["preset"], int(e["seed"]), outdir / e["obj"],

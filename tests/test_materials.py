@@ -218,3 +218,163 @@ def test_bad_texture_is_one_line_with_fallback_and_strict_is_exit_2(small_obj, t
                             "--strict-textures"])
     assert code == 2 and not out.exists()
     assert len(err.strip().splitlines()) == 1 and "bark.jpg" in err and "Traceback" not in err
+
+
+# --------------------------------------------------------------------------- glTF input
+
+def test_gltf_materials_keep_bytes_transform_and_sampler(small_obj, tmp_path):
+    """A glTF input's PBR materials (image in the GLB, KHR_texture_transform, sampler,
+    factors) go out unchanged; a texture on TEXCOORD_1 is refused with one line."""
+    from gltf_make import Doc
+
+    from vegbake.io.load import load_tree
+
+    jpg = _jpeg(tmp_path / "bark.jpg")
+    png = _leaf_png(tmp_path / "leaf.png")
+    tree = load_tree(small_obj)
+    d = Doc()
+    img_j = d.view(jpg)
+    img_p = d.view(png)
+    d.json["images"] = [{"bufferView": img_j, "mimeType": "image/jpeg", "name": "barkjpg"},
+                        {"bufferView": img_p, "mimeType": "image/png", "name": "leafpng"}]
+    d.json["samplers"] = [{"magFilter": 9728, "minFilter": 9728, "wrapS": 33648, "wrapT": 10497}]
+    d.json["textures"] = [{"source": 0, "sampler": 0}, {"source": 1}]
+    tt = {"KHR_texture_transform": {"offset": [0.25, 0.5], "scale": [2.0, 3.0], "rotation": 0.5}}
+    d.json["materials"] = [
+        {"name": "bark", "pbrMetallicRoughness": {"baseColorFactor": [0.9, 0.8, 0.7, 1.0],
+                                                  "baseColorTexture": {"index": 0, "extensions": tt},
+                                                  "metallicFactor": 0.0, "roughnessFactor": 0.7},
+         "occlusionTexture": {"index": 0, "texCoord": 1}},
+        {"name": "leaf", "pbrMetallicRoughness": {"baseColorTexture": {"index": 1}}}]
+    d.json["extensionsUsed"] = ["KHR_texture_transform"]
+    for mesh, mat in ((tree.trunk, 0), (tree.leaves, 1)):
+        attrs = {"POSITION": d.accessor(mesh.positions.astype(np.float32), minmax=True),
+                 "NORMAL": d.accessor(mesh.normals.astype(np.float32)),
+                 "TEXCOORD_0": d.accessor(mesh.uvs.astype(np.float32))}
+        m = d.mesh(mesh.name, [{"attributes": attrs, "material": mat,
+                                "indices": d.accessor(mesh.faces.astype(np.uint32).reshape(-1))}])
+        d.node("trunk" if mat == 0 else "leaves", mesh=m)
+    src = tmp_path / "in.glb"
+    src.write_bytes(d.glb())
+    out = tmp_path / "out.glb"
+    code, _, err = run_cli(["build", str(src), "-o", str(out), "--no-ao", "--leaf-size", "32"])
+    assert code == 0, err
+    assert "TEXCOORD_1" in err and "occlusionTexture" in err
+    doc = gltf_json(out)
+    bark = doc["materials"][doc["meshes"][0]["primitives"][0]["material"]]
+    pbr = bark["pbrMetallicRoughness"]
+    assert pbr["baseColorFactor"] == [0.9, 0.8, 0.7, 1.0] and pbr["roughnessFactor"] == 0.7
+    info = pbr["baseColorTexture"]
+    assert info["extensions"]["KHR_texture_transform"] == tt["KHR_texture_transform"]
+    tex = doc["textures"][info["index"]]
+    assert doc["samplers"][tex["sampler"]] == {"magFilter": 9728, "minFilter": 9728,
+                                               "wrapS": 33648, "wrapT": 10497}
+    assert _glb_image(out, doc, tex["source"]) == jpg
+    assert "occlusionTexture" not in bark
+    leaf = doc["materials"][doc["meshes"][0]["primitives"][1]["material"]]
+    assert _glb_image(out, doc, doc["textures"][leaf["pbrMetallicRoughness"]["baseColorTexture"][
+        "index"]]["source"]) == png
+
+
+# --------------------------------------------------------------------------- leaves
+
+def test_two_leaf_materials_two_primitives_each_with_its_own_hl2(small_obj, tmp_path):
+    from PIL import Image
+
+    _leaf_png(tmp_path / "leaf.png")
+    a = np.asarray(Image.open(tmp_path / "leaf.png")).copy()
+    a[..., 0], a[..., 1], a[..., 2] = 150, 120, 20  # an autumn leaf: yellow-brown
+    Image.fromarray(a, "RGBA").save(tmp_path / "leaf2.png")
+    text = small_obj.read_text()
+    lines, n, in_leaves = [], 0, False
+    for line in text.splitlines():
+        if line.startswith("o "):
+            in_leaves = "lea" in line.lower()
+        if in_leaves and line.startswith("f "):
+            n += 1
+            if n % 100 == 1:
+                lines.append("usemtl leaf" if (n // 100) % 2 == 0 else "usemtl leaf2")
+        lines.append(line)
+    obj = tmp_path / "tree.obj"
+    obj.write_text("\n".join(lines).replace(f"mtllib {small_obj.with_suffix('.mtl').name}",
+                                            "mtllib tree.mtl") + "\n")
+    (tmp_path / "tree.mtl").write_text("newmtl leaf\nmap_Kd leaf.png\nnewmtl leaf2\nmap_Kd leaf2.png\n")
+    out = tmp_path / "out.glb"
+    code, _, err = run_cli(["build", str(obj), "-o", str(out), "--no-ao", "--leaf-size", "32"])
+    assert code == 0, err
+    doc = gltf_json(out)
+    prims = doc["meshes"][0]["primitives"]
+    names = [doc["materials"][p["material"]]["name"] for p in prims]
+    assert names == ["bark", "leaf", "leaf2"]
+    assert doc["extensions"]["VEGBAKE_wind"]["primitives"]["leavesAll"] == [[0, 1], [0, 2]]
+    exts = [doc["materials"][p["material"]]["extensions"]["VEGBAKE_leaf"] for p in prims[1:]]
+    assert exts[0]["hl2Texture"]["index"] != exts[1]["hl2Texture"]["index"]
+    # the transmitted colour follows each leaf's own albedo: the autumn leaf's is redder
+    t = [e["optics"]["translucency_color_mean"] for e in exts]
+    assert t[1][0] / t[1][1] > 2 * (t[0][0] / t[0][1])
+
+
+def test_leaf_estimate_from_a_known_image():
+    """Thickness falls toward the margin, a light vein is thicker, normals come from the
+    height, the translucency follows the albedo through PROSPECT."""
+    from vegbake.bake.leafestimate import estimate_leaf_inputs, fit_pigments
+    from vegbake.bake.optics import LeafBiochemistry, leaf_optics, linear_to_srgb
+
+    n = 128
+    y, x = np.mgrid[0:n, 0:n] + 0.5
+    inside = ((x - 64) / 40) ** 2 + ((y - 64) / 56) ** 2 < 1
+    rgba = np.zeros((n, n, 4), np.float32)
+    # a leaf PROSPECT can make: twice the reflectance of a leaf with 30 ug/cm2 chlorophyll
+    lam = 2 * np.array(leaf_optics(LeafBiochemistry(cab=30.0)).reflectance_rgb)
+    rgba[..., :3] = linear_to_srgb(lam)
+    vein = inside & (np.abs(x - 64) < 1.5)
+    rgba[vein, :3] = linear_to_srgb(1.6 * lam)
+    rgba[..., 3] = inside
+    est = estimate_leaf_inputs(rgba, size=128, extent_mm=60.0)
+    th = est["thickness"]
+    assert np.all(th[~inside] == 0) and np.all(th[inside] > 0.15)
+    # lamina (off the vein): thickest at the medial line, thinnest at the margin
+    row = 64
+    lam = th[row, :60][inside[row, :60]]
+    assert lam[-1] > lam[0] and np.all(np.diff(lam) >= -1e-6)
+    assert th[row, 64] > th[row, 58] + 0.15  # the light vein is thicker by the vein term
+    # normals: unit, flat at the centre of the lamina, tilted at the vein's flanks
+    fn = est["front_normal"]
+    assert np.allclose(np.linalg.norm(fn, axis=-1), 1, atol=1e-5)
+    assert fn[40, 40, 2] > 0.999 and abs(fn[row, 62, 0]) > 0.05
+    # the back height carries the vein (veins stand out on the underside)
+    assert est["back_height"][row, 64] > est["front_height"][row, 64]
+    # translucency = albedo x T/R of the fitted leaf: its chromaticity is PROSPECT's T colour
+    fit = est["fit"]
+    r, t = np.array(fit["reflectance_rgb"]), np.clip(np.array(fit["transmittance_rgb"]), 0, None)
+    tr = est["translucency"][40, 40]
+    alb = est["albedo"][40, 40]
+    assert np.allclose(tr, np.clip(alb * t / r, 0, 1), rtol=1e-4)
+    # the fit reproduces the albedo's chromaticity, and a default leaf fits near the default
+    m = np.array(fit["albedo_mean"])
+    assert np.allclose(r / r.sum(), m / m.sum(), atol=2e-3) and fit["residual"] < 0.02
+    assert 20 < fit["cab"] < 40
+    ref = np.array(leaf_optics(LeafBiochemistry()).reflectance_rgb)
+    bio, r2, _, res = fit_pigments(ref)
+    assert res < 1e-3 and abs(bio.cab - 40) < 8
+
+
+def test_atlas_sub_rectangles_get_their_own_thickness():
+    """Two leaf shapes in one texture (an atlas): each is its own leaf in the estimate (its
+    thickness falls toward its own margin), in the image's UV space."""
+    from vegbake.bake.leafestimate import estimate_leaf_inputs
+
+    n = 128
+    y, x = np.mgrid[0:n, 0:n] + 0.5
+    left = ((x - 32) / 24) ** 2 + ((y - 64) / 50) ** 2 < 1
+    right = ((x - 96) / 12) ** 2 + ((y - 64) / 30) ** 2 < 1
+    rgba = np.zeros((n, n, 4), np.float32)
+    rgba[..., :3] = (0.2, 0.45, 0.1)
+    rgba[..., 3] = left | right
+    est = estimate_leaf_inputs(rgba, size=64, extent_mm=100.0)
+    th = est["thickness"]
+    mask = est["alpha"] > 0.5
+    assert mask[:, :32].any() and mask[:, 32:].any()
+    # both centres reach the full lamina thickness although the right leaf is narrower
+    assert th[32, 16] == pytest.approx(th[32, 48], rel=0.02)
+    assert th[32, 48] > th[32, 43] > 0

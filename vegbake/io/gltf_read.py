@@ -95,4 +95,8 @@ def read_gltf(path: Path) -> Source:
             parts.append(Part(inst.name, material, c, aliases))
     src = Source(stack(pos, 3), stack(uv, 2), stack(nrm, 3), parts, objects)
     src.counts["skipped_geometry"] = skipped
+    if materials:
+        from .gltf_materials import read_gltf_materials
+
+        src.materials = read_gltf_materials(doc, path)
     return src

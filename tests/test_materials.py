@@ -378,3 +378,24 @@ def test_atlas_sub_rectangles_get_their_own_thickness():
     # both centres reach the full lamina thickness although the right leaf is narrower
     assert th[32, 16] == pytest.approx(th[32, 48], rel=0.02)
     assert th[32, 48] > th[32, 43] > 0
+
+
+def test_leaf_bake_accepts_a_colour_plus_alpha_image_alone(tmp_path):
+    from vegbake.bake.leafset import read_leaf_bake
+
+    _leaf_png(tmp_path / "leaf.png", size=96)
+    code, _, err = run_cli(["leaf", "bake", str(tmp_path / "set"), "--albedo",
+                            str(tmp_path / "leaf.png"), "--size", "48", "-q"])
+    assert code == 0, err
+    bake = read_leaf_bake(tmp_path / "set")
+    assert bake.size == 48
+    mask = bake.images["front_albedo"][..., 3] > 0.5
+    assert 0.3 < mask.mean() < 0.6  # the ellipse's cutout
+    assert bake.params["estimate"]["thickness"].startswith("d_ref")
+    empty = bake.images["front_albedo"][..., 3] == 0
+    assert (bake.images["thickness"][mask] > 0).all() and (bake.images["thickness"][empty] == 0).all()
+    # without alpha: one line naming the fix
+    _jpeg(tmp_path / "flat.jpg")
+    code, _, err = run_cli(["leaf", "bake", str(tmp_path / "set2"), "--albedo",
+                            str(tmp_path / "flat.jpg")])
+    assert code == 2 and "--opacity" in err and len(err.strip().splitlines()) == 1

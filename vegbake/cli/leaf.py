@@ -188,13 +188,22 @@ def make_cmd(outdir: Path, size: int, seed: int, verbose: int, quiet: bool, as_j
 
 @leaf.command("bake")
 @click.argument("outdir", type=click.Path(file_okay=False, path_type=Path))
-@click.option("--thickness", "thickness_path", required=True, type=click.Path(path_type=Path),
-              help="Thickness map: float EXR/TIFF in mm, or an integer image scaled by --thickness-range.")
-@click.option("--normal", "normal_path", required=True, type=click.Path(path_type=Path),
-              help="Front tangent-space normal map (glTF/OpenGL, green up).")
+@click.option("--thickness", "thickness_path", type=click.Path(path_type=Path), default=None,
+              help="Thickness map: float EXR/TIFF in mm, or an integer image scaled by "
+                   "--thickness-range.  [default: estimated from --albedo (docs/translucency.md)]")
+@click.option("--normal", "normal_path", type=click.Path(path_type=Path), default=None,
+              help="Front tangent-space normal map (glTF/OpenGL, green up).  [default: from "
+                   "the thickness estimate's height]")
 @click.option("--albedo", "albedo_path", type=click.Path(path_type=Path), default=None,
-              help="Front albedo, sRGB; its alpha is the cutout.  [default: PROSPECT reflectance, "
-                   "cutout where thickness > 0]")
+              help="Front albedo, sRGB (PNG, TIFF, EXR, JPEG); its alpha is the cutout.  Alone "
+                   "(no --thickness) it is all the bake needs: the rest is estimated from it.  "
+                   "[default: PROSPECT reflectance, cutout where thickness > 0]")
+@click.option("--opacity", "opacity_path", type=click.Path(path_type=Path), default=None,
+              help="A separate cutout (alpha, else the first channel) for an --albedo without "
+                   "alpha.  [default: the albedo's alpha]")
+@click.option("--size", "size", type=int, default=None,
+              help="Texels per side of the estimated maps (without --thickness).  [default: the "
+                   "albedo's larger side, at most 1024]")
 @click.option("--translucency", "translucency_path", type=click.Path(path_type=Path), default=None,
               help="Translucency colour map, sRGB.  [default: the back one, else PROSPECT "
                    "transmittance]")
@@ -210,10 +219,11 @@ def make_cmd(outdir: Path, size: int, seed: int, verbose: int, quiet: bool, as_j
 @_optics_options
 @verbosity_options
 @json_option
-def bake_cmd(outdir: Path, thickness_path, normal_path, albedo_path, translucency_path,
-             back_normal_path, back_albedo_path, back_translucency_path, thickness_range,
-             verbose: int, quiet: bool, as_json: bool, **kw):
-    """Bake a user's leaf maps (thickness, normals, optional colours) into OUTDIR."""
+def bake_cmd(outdir: Path, thickness_path, normal_path, albedo_path, opacity_path, size,
+             translucency_path, back_normal_path, back_albedo_path, back_translucency_path,
+             thickness_range, verbose: int, quiet: bool, as_json: bool, **kw):
+    """Bake a user's leaf maps into OUTDIR: thickness + normals (+ colours), or a colour
+    image with alpha alone (thickness, normals and translucency estimated from it)."""
     import numpy as np
 
     from ..bake.hl2 import decode_normals, height_from_normals
@@ -227,6 +237,14 @@ def bake_cmd(outdir: Path, thickness_path, normal_path, albedo_path, translucenc
     lo, hi = thickness_range
     if not (0 <= lo < hi):
         raise OptionsError(f"--thickness-range must be 0 <= LO < HI mm, got {lo} {hi}", stage=STAGE)
+    if thickness_path is None or normal_path is None:
+        if thickness_path is None and albedo_path is None:
+            raise OptionsError("pass --albedo (a colour image with alpha) to estimate the leaf, or "
+                               "--thickness and --normal", stage=STAGE,
+                               fix="vegbake leaf bake OUTDIR --albedo leaf.png")
+        return _estimate_cmd(ctx, outdir, options, kw, start, albedo_path, opacity_path, size,
+                             thickness_path, normal_path, thickness_range, translucency_path,
+                             as_json)
     t0 = time.perf_counter()
     th = read_image(thickness_path, stage=STAGE)[..., 0]
     if not image_is_float(thickness_path, stage=STAGE):
@@ -257,3 +275,75 @@ def bake_cmd(outdir: Path, thickness_path, normal_path, albedo_path, translucenc
               "options": {"thickness_range": [lo, hi], **{k: v for k, v in asdict(options).items()
                                                           if k != "hl2"}}}
     _finish(ctx, bake, outdir, report, start, kw["check"], inputs, as_json)
+
+
+def _leaf_image(path):
+    """A leaf map as float32 (H, W, C): OpenImageIO formats, else Pillow's (JPEG, WebP...)."""
+    from ..io.images import read_image
+    from ..io.textures import load_image
+
+    suffix = Path(path).suffix.lower()
+    if suffix in (".jpg", ".jpeg", ".webp", ".tga", ".bmp", ".gif"):
+        from ..io.textures import decode
+
+        img, problem = load_image(path, what="leaf map")
+        if problem:
+            raise OptionsError(problem, stage=STAGE, path=str(path),
+                               fix="pass a readable PNG, JPEG, TIFF or EXR")
+        return decode(img)
+    return read_image(path, stage=STAGE)
+
+
+def _estimate_cmd(ctx, outdir, options, kw, start, albedo_path, opacity_path, size,
+                  thickness_path, normal_path, thickness_range, translucency_path, as_json):
+    """``leaf bake`` from a colour image (+ optional opacity, normal, thickness): the maps
+    not given are estimated (vegbake/bake/leafestimate.py)."""
+    import numpy as np
+
+    from ..bake.leafestimate import estimate_leaf_bake
+    from ..io.images import image_is_float
+
+    t0 = time.perf_counter()
+    albedo = _leaf_image(albedo_path)
+    opacity = _leaf_image(opacity_path) if opacity_path is not None else None
+    if opacity is not None:
+        opacity = opacity[..., -1] if opacity.shape[-1] in (2, 4) else opacity[..., 0]
+    elif albedo.shape[-1] not in (2, 4):
+        raise OptionsError("the albedo has no alpha channel (the leaf's cutout)", stage=STAGE,
+                           path=str(albedo_path),
+                           fix="pass a PNG with alpha, or the cutout with --opacity")
+    if albedo.shape[-1] == 2:
+        albedo = np.concatenate([np.repeat(albedo[..., :1], 3, -1), albedo[..., 1:]], -1)
+    normal = _leaf_image(normal_path)[..., :3] if normal_path is not None else None
+    thickness = None
+    if thickness_path is not None:
+        lo, hi = thickness_range
+        thickness = _leaf_image(thickness_path)[..., 0]
+        if not image_is_float(thickness_path, stage=STAGE):
+            thickness = np.where(thickness > 0, lo + thickness * (hi - lo), 0.0)
+    if size is None:
+        size = int(min(1024, max(albedo.shape[:2])))
+    if not 16 <= size <= 8192:
+        raise OptionsError(f"--size must be within 16-8192, got {size}", stage=STAGE,
+                           fix="pass --size 512 or 1024")
+    read_s = time.perf_counter() - t0
+    rep = {}
+    bake = estimate_leaf_bake(albedo, size=size, extent_mm=options.extent_mm, opacity=opacity,
+                              normal=normal, thickness=thickness, options=options, report=rep,
+                              name=Path(albedo_path).name)
+    if translucency_path is not None:
+        from ..bake.optics import srgb_to_linear  # noqa: F401  (the map is sRGB already)
+
+        ctx.warn(STAGE, "--translucency is ignored when the leaf is estimated from --albedo "
+                 "(the translucency colour comes from the albedo through PROSPECT)")
+    ctx.log(STAGE, f"estimated from {albedo_path} ({size}x{size}) and baked in "
+                   f"{time.perf_counter() - t0:.2f} s")
+    report = {"command": "leaf bake", "times": {"read_s": read_s, **{k: v for k, v in rep.items()
+                                                                     if k != "hl2"}},
+              "inputs": {"albedo": str(albedo_path),
+                         **({"opacity": str(opacity_path)} if opacity_path else {}),
+                         **({"normal": str(normal_path)} if normal_path else {}),
+                         **({"thickness": str(thickness_path)} if thickness_path else {})},
+              "estimate": bake.params.get("estimate"),
+              "pigment_fit": bake.params.get("pigment_fit")}
+    _finish(ctx, bake, outdir, report, start, False, None, as_json)

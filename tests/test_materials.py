@@ -189,6 +189,14 @@ def test_textures_go_out_byte_identical_and_two_bark_materials_two_primitives(sm
     assert by["bark"]["textures"]["base_color"]["provenance"] == "input"
     assert by["leaf"]["textures"]["base_color"]["provenance"] == "input"
     assert by["leaf"]["textures"]["normal"]["provenance"] == "generated"
+    # inspect reads the same from the file
+    code, out, err = run_cli(["inspect", str(glb), "--json"])
+    assert code == 0, err
+    got = {m["name"]: m for m in json.loads(out)["materials"]}
+    assert got["bark"]["textures"]["base_color"] == {"provenance": "input", "image": "bark.jpg"}
+    assert got["bark2"]["textures"]["base_color"]["provenance"] == "input"
+    assert got["leaf"]["textures"]["hl2"]["provenance"] == "generated"
+    assert got["leaf"]["textures"]["base_color"]["image"] == "leaf.png"
 
 
 @pytest.mark.parametrize("case", ["missing", "truncated", "not_image", "huge"])
@@ -218,6 +226,18 @@ def test_bad_texture_is_one_line_with_fallback_and_strict_is_exit_2(small_obj, t
                             "--strict-textures"])
     assert code == 2 and not out.exists()
     assert len(err.strip().splitlines()) == 1 and "bark.jpg" in err and "Traceback" not in err
+
+
+def test_inspect_says_procedural_for_an_input_without_textures(small_obj, tmp_path):
+    out = tmp_path / "o.glb"
+    code, _, err = run_cli(["build", str(small_obj), "-o", str(out), "--no-ao", "--leaf-size", "32"])
+    assert code == 0, err
+    code, text, _ = run_cli(["inspect", str(out), "--json"])
+    mats = {m["name"]: m for m in json.loads(text)["materials"]}
+    assert mats["bark"]["source"] == "procedural" and mats["leaves"]["source"] == "procedural"
+    assert mats["bark"]["textures"]["base_color"]["provenance"] == "generated"
+    code, text, _ = run_cli(["inspect", str(out)])
+    assert "material bark (procedural): base_color generated" in text
 
 
 # --------------------------------------------------------------------------- glTF input

@@ -70,9 +70,40 @@ def inspect_file(path) -> dict:
                              for k in ("ambiguousParents", "orphans", "farLeaves")}
     leaf = any((m.extensions or {}).get("VEGBAKE_leaf") for m in g.materials)
     lods = _lod_chain(g)
+    by_vegbake = str((g.asset.generator if g.asset else "") or "").startswith("vegbake")
     return {"lods": lods, "file": str(path), "bytes": path.stat().st_size, "primitives": prims,
             "images": images, "wind": wind, "leafTranslucency": leaf,
+            "materials": [_material_info(g, m, by_vegbake) for m in g.materials],
             "extensionsUsed": g.extensionsUsed or []}
+
+
+_SLOTS = (("base_color", ("pbrMetallicRoughness", "baseColorTexture")),
+          ("metallic_roughness", ("pbrMetallicRoughness", "metallicRoughnessTexture")),
+          ("normal", ("normalTexture",)), ("occlusion", ("occlusionTexture",)))
+
+
+def _material_info(g, m, by_vegbake: bool) -> dict:
+    """Per material, its textures and where each came from: the file's own record
+    (``extras.vegbake_textures``: input, converted or generated), else, in a file vegbake
+    wrote, vegbake's procedural material (every texture generated)."""
+    extras = m.extras if isinstance(m.extras, dict) else {}
+    record = extras.get("vegbake_textures")
+    if isinstance(record, dict):
+        return {"name": m.name, "source": "input", "textures": record}
+    tex = {}
+    d = m.to_dict() if hasattr(m, "to_dict") else {}
+    for slot, keys in _SLOTS:
+        info = d
+        for k in keys:
+            info = info.get(k) if isinstance(info, dict) else None
+        if isinstance(info, dict) and info.get("index") is not None:
+            t = g.textures[info["index"]]
+            name = g.images[t.source].name if t.source is not None else None
+            tex[slot] = {"provenance": "generated" if by_vegbake else "unknown", "image": name}
+    if (m.extensions or {}).get("VEGBAKE_leaf") and by_vegbake:
+        for slot in ("thickness", "translucency", "hl2"):
+            tex[slot] = {"provenance": "generated", "note": "procedural"}
+    return {"name": m.name, "source": "procedural" if by_vegbake else "unknown", "textures": tex}
 
 
 def _lod_chain(g) -> list:
@@ -144,4 +175,10 @@ def inspect_cmd(path, verbose, as_json):
             click.echo(f"    {name:<24} {a['type']:<5} {a['bytes']:>10,} bytes")
     for im in info["images"]:
         click.echo(f"  image {im['name']}: {im['bytes']:,} bytes")
+    for m in info["materials"]:
+        parts = []
+        for slot, t in m["textures"].items():
+            what = t.get("image") or t.get("note") or ""
+            parts.append(f"{slot} {t['provenance']}" + (f" ({what})" if what else ""))
+        click.echo(f"  material {m['name']} ({m['source']}): " + (", ".join(parts) or "no textures"))
     click.echo(f"  leaf translucency: {'yes' if info['leafTranslucency'] else 'no'}")

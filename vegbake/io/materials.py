@@ -90,7 +90,20 @@ def input_material(m, b) -> tuple[dict, list]:
             mat["alphaCutoff"] = float(m.alpha_cutoff)
     if m.double_sided:
         mat["doubleSided"] = True
+    mat["extras"] = {"vegbake_textures": _provenance(m)}
     return mat, used
+
+
+def _provenance(m) -> dict:
+    """``{slot: {"provenance", "image"[, "note"]}}`` of a kept material (what ``vegbake
+    inspect`` reports)."""
+    out = {}
+    for slot, ref in m.textures().items():
+        if slot in ("roughness", "metallic", "opacity"):
+            continue  # packed into metallic_roughness / not written
+        out[slot] = {"provenance": ref.provenance, "image": ref.image.name,
+                     **({"note": ref.note} if ref.note else {})}
+    return out
 
 
 def bark_material(tree, b, material=None):
@@ -218,6 +231,12 @@ def leaf_material(tree, b, material=None, leaf=None):
         ext = mat["extensions"]["VEGBAKE_leaf"]
         ext["hl2TexturesRGB"] = [hl2_tex(f"front_hl2_{c}") for c in "rgb"]
         ext["back"]["hl2TexturesRGB"] = [hl2_tex(f"back_hl2_{c}") for c in "rgb"]
+    if material is not None:
+        src = (material.base_color or material.opacity)
+        note = f"estimated from {src.image.name}" if src is not None else "procedural"
+        prov = mat["extras"]["vegbake_textures"]
+        for slot in ("normal", "thickness", "translucency", "hl2"):
+            prov.setdefault(slot, {"provenance": "generated", "note": note})
     for u in ("KHR_materials_diffuse_transmission", "VEGBAKE_leaf"):
         if u not in used:
             used.append(u)

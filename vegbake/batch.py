@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import OptionsError, VegbakeError
+from .io.files import temp_glob
 from .job import BuildJob, output_paths, run_job
 
 __all__ = ["BatchItem", "plan_batch", "build_one", "split_up_to_date", "run_batch", "find_sources",
@@ -129,7 +130,7 @@ def _remove_orphans(items) -> int:
     n = 0
     for item in items:
         for out in output_paths(Path(item.output), "gltf" if item.output.endswith(".gltf") else "glb"):
-            for tmp in out.parent.glob(f".{out.name}.*.tmp"):
+            for tmp in out.parent.glob(temp_glob(out)):
                 try:
                     tmp.unlink()
                     n += 1

@@ -50,7 +50,8 @@ class BuildJob:
 
     def inputs(self, source) -> list[Path]:
         """Every file a build of ``source`` with this job reads."""
-        return build_inputs(source, config=self.config, leaf_dir=self.bake.leaf_dir)
+        return build_inputs(source, config=self.config, leaf_dir=self.bake.leaf_dir,
+                            allow_outside=self.load.allow_outside_resources)
 
     def options(self) -> dict:
         """The normalised options: JSON values, defaults filled in, sorted keys, and options
@@ -67,6 +68,8 @@ class BuildJob:
         load["up_axis"] = str(load["up_axis"]).upper()
         load["scale"] = float(load["scale"])
         load.pop("strict_textures", None)  # an error or the same bytes: not an output option
+        if not load["allow_outside_resources"]:  # recorded only when given (older stamps
+            load.pop("allow_outside_resources")  # stay valid, outputs unchanged)
         wind = dataclasses.asdict(self.wind)
         # the LOD options matter with a chain or a --screen-height budget (which also sets
         # texture sizes and AO rays), and not otherwise
@@ -119,7 +122,7 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
         Bad input or options (one line); nothing is written then.
     """
     from .cli.build import build_tree, export_tree
-    from .io.depfile import depfile_text
+    from .io.depfile import check_make_name, depfile_text
     from .io.files import atomic_write_bytes
     from .materials import material_reports
     from .stamp import make_stamp
@@ -133,7 +136,20 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
     inputs = job.inputs(source)
 
     targets = output_paths(output, job.fmt) + ([Path(depfile)] if depfile is not None else [])
-    check_outputs(targets, [source, *inputs], force=force, output=output)
+    labels = ["-o", "the .bin of -o"][:len(targets) - (depfile is not None)] + ["--depfile"]
+    check_outputs(targets, [source, *inputs], force=force, output=output, labels=labels)
+    dep_text = None
+    if depfile is not None:  # names make cannot read are refused now, not after the build
+        try:
+            dep_text = depfile_text(output_paths(output, job.fmt), inputs)
+        except ValueError as exc:
+            from .errors import OptionsError
+
+            outs = output_paths(output, job.fmt)
+            bad = next((p for p in [*outs, *inputs]
+                        if check_make_name(p, target=p in outs) is not None), "?")
+            raise OptionsError(f"{exc} ({str(bad)!r})", stage="build", path=str(depfile),
+                               fix="rename that file, or build without --depfile") from None
     if not source.is_file():  # let the loader give its one-line error
         stamp = None
     else:
@@ -145,8 +161,7 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
     tree = tree.replace(meta={**tree.meta, "build_stamp": stamp})
     written = export_tree(tree, output, job.fmt, ctx, compact=job.compact)
     if depfile is not None:
-        atomic_write_bytes(depfile, depfile_text(output_paths(output, job.fmt), inputs).encode(),
-                           stage="build")
+        atomic_write_bytes(depfile, dep_text.encode(), stage="build")
     return {"input": str(source), "output": str(output), "files": written,
             "seconds": time.perf_counter() - t0, "times": dict(ctx.times),
             "counts": dict(ctx.counts), "inputs": [str(p) for p in inputs],

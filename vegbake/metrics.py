@@ -421,9 +421,9 @@ def _surface_groups(tree: Tree):
     b, k = br.skeleton_s.shape
     vb = br.vertex_branch
     sk = br.skeleton_s
-    hi = np.clip((sk[vb] < br.vertex_s[:, None]).sum(axis=1), 1, k - 1)
+    hi, _, s_lo, s_hi = skeleton_segment(sk, br.vertex_s, vb)  # in blocks: linear memory
     lo = hi - 1
-    near = np.where(np.abs(sk[vb, hi] - br.vertex_s) < np.abs(br.vertex_s - sk[vb, lo]), hi, lo)
+    near = np.where(np.abs(s_hi - br.vertex_s) < np.abs(br.vertex_s - s_lo), hi, lo)
     grp = vb * k + near
     cnt = np.bincount(grp, minlength=b * k)
     idx = np.where(cnt.reshape(b, k) > 0, np.arange(k)[None, :], -1)
@@ -459,7 +459,7 @@ def surface_displacement(tree: Tree, disp, branch, s):
     (m, 3) float64
     """
     mean = _group_means(disp, *_surface_groups(tree))
-    q_hi, f, _, _ = skeleton_segment(tree.branches.skeleton_s[branch], s)
+    q_hi, f, _, _ = skeleton_segment(tree.branches.skeleton_s, s, np.asarray(branch, np.int64))
     return (1 - f)[:, None] * mean[branch, q_hi - 1] + f[:, None] * mean[branch, q_hi]
 
 

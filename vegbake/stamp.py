@@ -23,6 +23,7 @@ import os
 from pathlib import Path
 
 from . import __version__
+from .errors import InputError
 from .io.inputs import build_inputs, gltf_json, sha256_file
 
 __all__ = ["STAMP_KEY", "STAMP_FORMAT", "make_stamp", "read_stamp", "stale_reasons",
@@ -162,8 +163,14 @@ def stale_reasons(output, options: dict | None = None) -> list[str]:
     if source is None or not _from_output(source, output).is_file():
         return reasons + [f"input {source} is missing"]
     resolve = lambda k: None if stamp.get(k) is None else _from_output(stamp[k], output)  # noqa: E731
-    now = build_inputs(_from_output(source, output), config=resolve("config"),
-                       leaf_dir=resolve("leaf"))
+    load = (stamp.get("options") or {}).get("load") if isinstance(stamp.get("options"), dict) \
+        else None
+    allow = bool(load.get("allow_outside_resources")) if isinstance(load, dict) else False
+    try:
+        now = build_inputs(_from_output(source, output), config=resolve("config"),
+                           leaf_dir=resolve("leaf"), allow_outside=allow)
+    except InputError as exc:  # a side file outside the model's folder, an oversized .mtl
+        return reasons + [f"input {source} cannot be built: {exc.message}"]
     now_rel = {}
     for p in now:
         now_rel[relative_to_output(p, output)] = p

@@ -631,7 +631,12 @@ def _npy_bytes(a) -> bytes:
 def write_leaf_bake(bake: LeafBake, outdir) -> dict:
     """Write the bake: PNGs (glTF-ready), exact ``.npy`` floats and ``leaf.json``.
 
-    Every file goes through a temporary name and a rename; the manifest last.
+    The set is written into a hidden temporary folder beside (or, when OUTDIR exists, inside)
+    OUTDIR and lands whole: a new OUTDIR is that folder renamed, an existing one gets its
+    files renamed in with the interrupt signals held and the folder locked, ``leaf.json``
+    last.  An error or an interrupt (Ctrl-C, SIGTERM) before then removes the temporary
+    folder, so OUTDIR holds the previous set or nothing, never part of a set, and a re-run
+    needs no ``--force``.
 
     Parameters
     ----------
@@ -643,38 +648,73 @@ def write_leaf_bake(bake: LeafBake, outdir) -> dict:
     dict
         The manifest written.
     """
-    from ..cli.common import atomic_write_bytes
+    import os
+    import shutil
+    import tempfile
+
+    from ..io.files import _signals_held, directory_lock
     from ..io.images import encode_png
 
     out = Path(outdir)
-    plan, t_max = _png_plan(bake)
-    files = {}
-    for key, (name, bits, codes) in plan.items():
-        atomic_write_bytes(out / name, encode_png(codes, bits), stage=_STAGE)
-        files[key] = {"png": name, "bits": bits}
-    for key, img in bake.images.items():
-        if "_hl2" in key or key == "thickness":
-            name = f"{key}.npy"
-            atomic_write_bytes(out / name, _npy_bytes(np.asarray(img, np.float32)), stage=_STAGE)
-            files[key]["npy"] = name
-    files["thickness"]["scale_mm"] = t_max
-    manifest = {
-        "format": _FORMAT,
-        "size": int(bake.size),
-        "hl2_scale": [float(v) for v in bake.hl2_scale],
-        "hl2_bias": [float(v) for v in bake.hl2_bias],
-        "files": files,
-        "encodings": {
-            "albedo": "sRGB-encoded RGB, linear alpha (cutout), 8-bit",
-            "normal": "tangent space (n + 1)/2, x right, y up the image, z out of that side, 8-bit",
-            "translucency": "sRGB-encoded tint; linear RGB = srgb_to_linear(tint) * translucency_gain * t(l)",
-            "hl2": "16-bit, c = (code - hl2_bias) / hl2_scale per channel; exact float32 in .npy",
-            "thickness": "16-bit, mm = code * scale_mm; exact float32 in .npy",
-        },
-        "params": bake.params,
-    }
-    text = json.dumps(manifest, indent=2, sort_keys=True, allow_nan=False) + "\n"
-    atomic_write_bytes(out / MANIFEST_NAME, text.encode("utf-8"), stage=_STAGE)
+    fresh = not out.exists()
+    where = out.parent if fresh else out
+    try:
+        where.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".leafset.", suffix=".tmp", dir=where))
+    except OSError as exc:
+        raise OptionsError(f"cannot write the leaf set ({exc.strerror or exc})", stage=_STAGE,
+                           path=str(out), fix="choose a writable OUTDIR") from None
+    try:
+        plan, t_max = _png_plan(bake)
+        files = {}
+        names = []
+        for key, (name, bits, codes) in plan.items():
+            (tmp / name).write_bytes(encode_png(codes, bits))
+            files[key] = {"png": name, "bits": bits}
+            names.append(name)
+        for key, img in bake.images.items():
+            if "_hl2" in key or key == "thickness":
+                name = f"{key}.npy"
+                (tmp / name).write_bytes(_npy_bytes(np.asarray(img, np.float32)))
+                files[key]["npy"] = name
+                names.append(name)
+        files["thickness"]["scale_mm"] = t_max
+        manifest = {
+            "format": _FORMAT,
+            "size": int(bake.size),
+            "hl2_scale": [float(v) for v in bake.hl2_scale],
+            "hl2_bias": [float(v) for v in bake.hl2_bias],
+            "files": files,
+            "encodings": {
+                "albedo": "sRGB-encoded RGB, linear alpha (cutout), 8-bit",
+                "normal": "tangent space (n + 1)/2, x right, y up the image, z out of that side, 8-bit",
+                "translucency": "sRGB-encoded tint; linear RGB = srgb_to_linear(tint) * translucency_gain * t(l)",
+                "hl2": "16-bit, c = (code - hl2_bias) / hl2_scale per channel; exact float32 in .npy",
+                "thickness": "16-bit, mm = code * scale_mm; exact float32 in .npy",
+            },
+            "params": bake.params,
+        }
+        text = json.dumps(manifest, indent=2, sort_keys=True, allow_nan=False) + "\n"
+        (tmp / MANIFEST_NAME).write_text(text, encoding="utf-8")
+        names.append(MANIFEST_NAME)
+        umask = os.umask(0)
+        os.umask(umask)
+        for name in names:
+            os.chmod(tmp / name, 0o666 & ~umask)
+        with directory_lock([out / MANIFEST_NAME if not fresh else out]), _signals_held():
+            if fresh and not out.exists():
+                os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes 0700
+                os.rename(tmp, out)  # the whole set appears at once
+                tmp = None
+            else:
+                for name in names:  # leaf.json last: a reader sees the old set or the new
+                    os.replace(tmp / name, out / name)
+    except OSError as exc:
+        raise OptionsError(f"cannot write the leaf set ({exc.strerror or exc})", stage=_STAGE,
+                           path=str(out), fix="choose a writable OUTDIR") from None
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
     return manifest
 
 

@@ -14,7 +14,8 @@ BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_si
                       "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "curve_offsets", "lods",
                       "screen_height", "lod_error", "lod_cell", "lod_twig", "lod_ratio",
                       "twig_leaves", "impostor",
-                      "viewport_height", "seed", "strict_textures")
+                      "viewport_height", "seed", "strict_textures",
+                      "allow_outside_resources")
 
 
 def build_options(f):
@@ -27,6 +28,11 @@ def build_options(f):
                      show_default=True, help="Up axis of the input (Z for Z-up exports)."),
         click.option("--scale", type=float, default=1.0, show_default=True,
                      help="Multiply positions."),
+        click.option("--allow-outside-resources", is_flag=True,
+                     help="Read side files (.mtl, textures, glTF buffers and images, leaf-set "
+                          "maps) that the model names outside its own folder (absolute paths, "
+                          "../, file: URIs, symbolic links); refused otherwise, since a shared "
+                          "model could name a private file (docs/pipeline.md, \"Load\")."),
         click.option("--config", type=click.Path(path_type=Path), default=None,
                      help="TOML file with a [wind] table of artist parameters.  [default: the built-in ones, docs/wind.md]"),
         click.option("--noise-size", type=int, default=128, show_default=True,
@@ -95,7 +101,8 @@ def build_options(f):
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
                      no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, curve_offsets="auto", lods=None, screen_height=None, lod_error=0.01,
                      lod_cell=0.05, lod_twig=0.5, lod_ratio=None, twig_leaves="drop", impostor=False,
-                     viewport_height=1080.0, strict_textures=False, stage: str = "build"):
+                     viewport_height=1080.0, strict_textures=False, allow_outside_resources=False,
+                     stage: str = "build"):
     """Check the build options and turn them into a :class:`vegbake.job.BuildJob`.
 
     Raises
@@ -129,7 +136,8 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
     return BuildJob(
         lod=lod,
         load=LoadOptions(trunk=trunk, leaves=leaves, up_axis=up_axis.upper(), scale=scale,
-                         strict_textures=bool(strict_textures)),
+                         strict_textures=bool(strict_textures),
+                         allow_outside_resources=bool(allow_outside_resources)),
         wind=WindOptions(noise_size=noise_size, params=params, curve_offsets=str(curve_offsets)),
         bake=BakeOptions(ao=not no_ao, hl2=not no_hl2,
                          leaf_dir=str(leaf_dir) if leaf_dir else None, leaf_size=leaf_size,

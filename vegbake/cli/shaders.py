@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from ..errors import OptionsError
-from .common import atomic_write_bytes, emit_json, json_option, verbosity_options
+from .common import emit_json, json_option, verbosity_options
 
 __all__ = ["shaders_cmd"]
 
@@ -23,10 +23,15 @@ __all__ = ["shaders_cmd"]
 @click.option("-D", "--define", "defines", multiple=True, metavar="NAME=VALUE",
               help="Template value, e.g. -D POISSON_TAPS=12 (repeatable).  "
                    "[default: the templates' own values]")
+@click.option("--force", is_flag=True,
+              help="Overwrite files in OUT that vegbake did not write (a shader of the same "
+                   "name you edited, say).")
 @json_option
 @verbosity_options
-def shaders_cmd(out, language, target, defines, as_json, verbose, quiet):
+def shaders_cmd(out, language, target, defines, force, as_json, verbose, quiet):
     """Write every shader stage to OUT/ with its includes and variables expanded."""
+    from ..io.files import atomic_write_files
+    from ..io.outputs import check_outputs
     from ..shaders.export import export_shaders, manifest
 
     values = {}
@@ -40,10 +45,13 @@ def shaders_cmd(out, language, target, defines, as_json, verbose, quiet):
         raise OptionsError("OUT exists and is not a folder", stage="shaders", path=str(out),
                            fix="pass a folder path")
     files = export_shaders(language, target, values)
-    for f in files:
-        atomic_write_bytes(out / f.name, f.text.encode(), stage="shaders")
+    data = {out / f.name: f.text.encode() for f in files}
     if target != "webgl":  # the webgl chunk is one function, nothing to list
-        atomic_write_bytes(out / "shaders.json", manifest(files).encode(), stage="shaders")
+        data[out / "shaders.json"] = manifest(files).encode()
+    # a file of the same name that vegbake did not write (the user's own bark.frag) is
+    # refused before anything is written; then every file lands, or none
+    check_outputs(list(data), [], force=force, stage="shaders")
+    atomic_write_files(data, stage="shaders")
     if as_json:
         emit_json({"out": str(out), "language": language, "target": target,
                    "files": [f.name for f in files]})

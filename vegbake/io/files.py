@@ -5,11 +5,20 @@ every target is first written to a hidden temporary file in its own directory; o
 all of them are complete are they renamed into place, with SIGINT/SIGTERM/SIGHUP held
 back for the few microseconds of the renames so a set of files (``.gltf`` + ``.bin``)
 lands whole or not at all.  An interrupt before that point removes the temporaries.
+
+Two processes writing the same set (two builds of one ``.gltf``) take an exclusive
+``flock`` on the targets' directory for their renames, so the set on disk is always one
+writer's ``.gltf`` with that writer's ``.bin``, never a mix (no lock file is left behind).
+
+Temporary names are short whatever the target's name (a legal 255-byte name stays
+legal): ``.{name}.{random}.tmp`` with names over :data:`_SHORT` bytes cut and suffixed with
+a hash (:func:`temp_prefix`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import signal
 import tempfile
@@ -18,10 +27,60 @@ from pathlib import Path
 
 from ..errors import ExportError
 
-__all__ = ["atomic_write_bytes", "atomic_write_files", "TEMP_PREFIX"]
+__all__ = ["atomic_write_bytes", "atomic_write_files", "TEMP_PREFIX", "temp_prefix",
+           "temp_glob", "directory_lock"]
 
 #: Temporary files are ``.{name}.{random}.tmp`` beside their target.
 TEMP_PREFIX = "."
+#: Longest target name (bytes) used whole in a temporary name.
+_SHORT = 64
+
+
+def temp_prefix(path) -> str:
+    """``.{name}.`` for a target, with a name longer than :data:`_SHORT` bytes cut to 40
+    bytes plus ``~`` and 8 hex digits of its sha1 (the temporary stays under 100 bytes)."""
+    name = Path(path).name
+    raw = os.fsencode(name)
+    if len(raw) > _SHORT:
+        head = raw[:40].decode("utf-8", "ignore")  # whole characters only
+        name = f"{head}~{hashlib.sha1(raw).hexdigest()[:8]}"
+    return f"{TEMP_PREFIX}{name}."
+
+
+def temp_glob(path) -> str:
+    """The glob pattern of the temporary files of target ``path`` (in its directory)."""
+    import glob
+
+    return glob.escape(temp_prefix(path)) + "*.tmp"
+
+
+@contextlib.contextmanager
+def directory_lock(paths):
+    """Hold an exclusive ``flock`` on each distinct parent directory of ``paths`` (sorted,
+    so two writers never deadlock).  Where the file system cannot lock a directory, the
+    block runs unlocked."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    fds = []
+    try:
+        for d in sorted({os.path.realpath(Path(p).parent) for p in paths}):
+            try:
+                fd = os.open(d, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0)
+                             | getattr(os, "O_CLOEXEC", 0))
+            except OSError:
+                continue
+            fds.append(fd)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            except OSError:
+                pass
+        yield
+    finally:
+        for fd in fds:
+            os.close(fd)  # closing releases the lock
 
 _HELD = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP"))
               if s is not None)
@@ -59,7 +118,7 @@ def _signals_held():
 
 def _temp_for(path: Path, data: bytes) -> str:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path), suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -77,7 +136,8 @@ def atomic_write_files(files: dict, *, stage: str = "export") -> None:
     """Write ``{path: bytes}`` so that either every file is replaced or none is.
 
     The renames run in reverse order of ``files`` (side files such as the ``.bin`` before
-    the ``.gltf`` that names them) with the interrupt signals held.
+    the ``.gltf`` that names them) with the interrupt signals held and the targets'
+    directories locked (:func:`directory_lock`) against another writer of the same set.
 
     Raises
     ------
@@ -90,7 +150,7 @@ def atomic_write_files(files: dict, *, stage: str = "export") -> None:
         for path, data in files.items():
             current = Path(path)
             temps.append((_temp_for(current, data), current))
-        with _signals_held():
+        with directory_lock([p for _, p in temps]), _signals_held():
             for tmp, path in reversed(temps):
                 current = path
                 os.replace(tmp, path)

@@ -163,10 +163,14 @@ class GltfData:
         File name for error messages.
     stage : str
         Stage name for error messages.
+    allow_outside : bool, optional
+        Read external buffers outside ``base`` (``--allow-outside-resources``; otherwise
+        refused, :func:`vegbake.io.resources.resolve_resource`); ``None``: as the loader set
+        it (:func:`vegbake.io.resources.allowing_outside`), else refused.
     """
 
     def __init__(self, document: dict, glb_bin: bytes | None = None, base: Path | None = None,
-                 name: str = "", stage: str = "load"):
+                 name: str = "", stage: str = "load", allow_outside: bool | None = None):
         if not isinstance(document, dict):
             raise InputError("the glTF JSON is not an object", stage=stage, path=name, fix=_FIX)
         self.json = document
@@ -174,21 +178,23 @@ class GltfData:
         self.base = base
         self.name = name
         self.stage = stage
+        self.allow_outside = allow_outside
         self._buffers: dict = {}
         self._views: dict = {}
 
     # ------------------------------------------------------------------ container
 
     @classmethod
-    def open(cls, path, stage: str = "load") -> "GltfData":
+    def open(cls, path, stage: str = "load", allow_outside: bool | None = None) -> "GltfData":
         """Read a ``.glb`` or ``.gltf`` file (the container is told by its first bytes)."""
         path = Path(path)
         data = read_bytes(path, stage=stage)
-        return cls.from_bytes(data, base=path.parent, name=str(path), stage=stage)
+        return cls.from_bytes(data, base=path.parent, name=str(path), stage=stage,
+                              allow_outside=allow_outside)
 
     @classmethod
     def from_bytes(cls, data: bytes, base: Path | None = None, name: str = "",
-                   stage: str = "load") -> "GltfData":
+                   stage: str = "load", allow_outside: bool | None = None) -> "GltfData":
         """Parse GLB or glTF JSON bytes."""
         if data[:4] == b"glTF":
             doc, blob = _parse_glb(data, name, stage)
@@ -205,7 +211,7 @@ class GltfData:
             raise InputError(f"glTF version {version or '(missing)'!r} is not supported "
                              "(vegbake reads glTF 2.0)", stage=stage, path=name,
                              fix="export as glTF 2.0")
-        return cls(doc, blob, base, name, stage)
+        return cls(doc, blob, base, name, stage, allow_outside)
 
     def _bad(self, message: str) -> InvalidMeshError:
         return InvalidMeshError(message, stage=self.stage, path=self.name, fix=_FIX)
@@ -279,9 +285,15 @@ class GltfData:
         else:
             if self.base is None:
                 raise self._bad(f"buffer {index} points at an external file {uri!r}")
-            from urllib.parse import unquote
+            from .resources import ALLOW_FLAG, resolve_resource
 
-            target = self.base / unquote(uri)
+            target = resolve_resource(uri, base=self.base, root=self.base, referrer=self.name,
+                                      what=f"buffer {index}", percent=True,
+                                      allow_outside=self.allow_outside, stage=self.stage,
+                                      # only build/batch/stale have the option
+                                      flag=ALLOW_FLAG if self.stage == "load" else None)
+            if target is None:
+                raise self._bad(f"buffer {index} uri {uri[:80]!r} is not a local file")
             data = read_bytes(target, stage=self.stage)
         if len(data) < length:
             raise self._bad(f"buffer {index} holds {len(data)} bytes, its byteLength says "

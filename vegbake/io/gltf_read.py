@@ -26,10 +26,13 @@ HONOURED_EXTENSIONS = (*GEOMETRY_EXTENSIONS, "KHR_materials_*", "KHR_texture_bas
                        "VEGBAKE_*")
 
 
-def read_gltf(path: Path) -> Source:
-    """Read a .gltf/.glb into a :class:`Source` (positions in the scene's world frame)."""
+def read_gltf(path: Path, allow_outside: bool | None = None) -> Source:
+    """Read a .gltf/.glb into a :class:`Source` (positions in the scene's world frame).
+
+    ``allow_outside``: read external buffers outside the file's folder
+    (``--allow-outside-resources``, :mod:`vegbake.io.resources`)."""
     name = str(path)
-    doc = GltfData.open(path, stage=STAGE)
+    doc = GltfData.open(path, stage=STAGE, allow_outside=allow_outside)
     doc.refuse_required(HONOURED_EXTENSIONS)
     materials = doc.json.get("materials", []) if isinstance(doc.json.get("materials"), list) else []
     pos, uv, nrm, parts, objects = [], [], [], [], []

@@ -16,9 +16,11 @@ import os
 import re
 import struct
 from pathlib import Path
-from urllib.parse import unquote
 
-__all__ = ["build_inputs", "side_files", "leaf_set_files", "sha256_file", "gltf_json"]
+from .resources import MAX_SIDE_FILE_BYTES, SideFileTooLarge, read_side_file, resolve_resource
+
+__all__ = ["build_inputs", "side_files", "leaf_set_files", "sha256_file", "gltf_json",
+           "MAX_SIDE_FILE_BYTES"]
 
 #: MTL statements whose last token is a texture file.
 _MTL_MAPS = ("map_ka", "map_kd", "map_ks", "map_ke", "map_ns", "map_d", "map_bump", "bump",
@@ -40,35 +42,56 @@ def _existing(paths) -> list[Path]:
     return out
 
 
-def _named_files(base: Path, rest: str) -> list[Path]:
+def _named_files(base: Path, rest: str, resolve) -> list[Path]:
     """Files named by the rest of an OBJ/MTL line: the whole rest if it exists (names with
-    spaces), else each whitespace-separated token, else the last token."""
+    spaces), else each whitespace-separated token.  ``resolve(name)`` turns a name into a
+    confined path (:func:`vegbake.io.resources.resolve_resource`)."""
     rest = rest.strip()
     if not rest:
         return []
-    whole = base / rest
-    if whole.is_file():
+    whole = resolve(rest)
+    if whole is not None and whole.is_file():
         return [whole]
-    tokens = rest.split()
-    return [base / t for t in tokens]
+    return [p for p in (resolve(t) for t in rest.split()) if p is not None]
 
 
-def _obj_side_files(path: Path, data: bytes) -> list[Path]:
+def _read_side_file(path: Path, referrer: Path, what: str) -> str:
+    """The text of a side file (an .mtl), refused past :data:`MAX_SIDE_FILE_BYTES`."""
+    return read_side_file(path, referrer=referrer, what=what).decode("utf-8", "replace")
+
+
+def _obj_side_files(path: Path, data: bytes, allow_outside: bool = False) -> list[Path]:
+    root = path.parent
+
+    def resolver(base, referrer, what):
+        return lambda name: resolve_resource(name, base=base, root=root, referrer=referrer,
+                                             what=what, allow_outside=allow_outside)
+
     mtls = []
     for m in _MTLLIB.finditer(data):
-        mtls += _named_files(path.parent, m.group(1).decode("utf-8", "replace"))
+        mtls += _named_files(path.parent, m.group(1).decode("utf-8", "replace"),
+                             resolver(path.parent, path, "mtllib"))
     mtls = _existing(mtls)
     textures = []
     for mtl in mtls:
         try:
-            text = mtl.read_text("utf-8", "replace")
+            text = _read_side_file(mtl, path, "the material library")
+        except SideFileTooLarge:
+            raise
         except OSError:
             continue
+        material = "(before any newmtl)"
         for line in text.splitlines():
             parts = line.strip().split(None, 1)
-            if len(parts) == 2 and parts[0].lower() in _MTL_MAPS:
-                whole = mtl.parent / parts[1].strip()
-                textures.append(whole if whole.is_file() else mtl.parent / parts[1].split()[-1])
+            if len(parts) == 2 and parts[0].lower() == "newmtl":
+                material = parts[1].strip()
+            elif len(parts) == 2 and parts[0].lower() in _MTL_MAPS:
+                resolve = resolver(mtl.parent, mtl, f"material {material!r} {parts[0]}")
+                whole = resolve(parts[1].strip())
+                if whole is None or not whole.is_file():
+                    whole = resolve(parts[1].split()[-1])
+                if whole is not None:
+                    textures.append(whole)
     return _existing(mtls + textures)
 
 
@@ -114,37 +137,89 @@ def gltf_json(path, *, max_bytes: int | None = None) -> dict:
     return doc
 
 
-def _gltf_side_files(path: Path) -> list[Path]:
+def _image_materials(doc: dict) -> dict:
+    """image index -> the name of the first material that samples it (for messages)."""
+    textures = doc.get("textures") if isinstance(doc.get("textures"), list) else []
+    out: dict = {}
+
+    def sources(tex):
+        found = [tex.get("source")]
+        for ext in (tex.get("extensions") or {}).values() if isinstance(tex.get("extensions"),
+                                                                         dict) else ():
+            if isinstance(ext, dict):
+                found.append(ext.get("source"))
+        return [s for s in found if isinstance(s, int) and not isinstance(s, bool)]
+
+    def walk(node, name):
+        if isinstance(node, dict):
+            idx = node.get("index")
+            if isinstance(idx, int) and not isinstance(idx, bool) and 0 <= idx < len(textures) \
+                    and isinstance(textures[idx], dict):
+                for s in sources(textures[idx]):
+                    out.setdefault(s, name)
+            for v in node.values():
+                walk(v, name)
+        elif isinstance(node, list):
+            for v in node:
+                walk(v, name)
+
+    materials = doc.get("materials") if isinstance(doc.get("materials"), list) else []
+    for i, mat in enumerate(materials):
+        if isinstance(mat, dict):
+            walk(mat, mat.get("name") if isinstance(mat.get("name"), str) else f"#{i}")
+    return out
+
+
+def _gltf_side_files(path: Path, allow_outside: bool = False) -> list[Path]:
     try:
         doc = gltf_json(path)
     except (OSError, ValueError):
         return []
     uris = []
+    users = None
     for key in ("buffers", "images"):
-        for item in doc.get(key) or []:
+        items = doc.get(key)
+        for i, item in enumerate(items if isinstance(items, list) else []):
             uri = item.get("uri") if isinstance(item, dict) else None
-            if isinstance(uri, str) and uri and not uri.startswith("data:") and "://" not in uri:
-                uris.append(path.parent / unquote(uri))
+            if not isinstance(uri, str) or not uri or uri.startswith("data:"):
+                continue
+            what = f"{key[:-1]} {i}"
+            if key == "images":
+                users = _image_materials(doc) if users is None else users
+                if i in users:
+                    what = f"material {users[i]!r} {what}"
+            p = resolve_resource(uri, base=path.parent, root=path.parent, referrer=path,
+                                 what=what, percent=True, allow_outside=allow_outside)
+            if p is not None:
+                uris.append(p)
     return _existing(uris)
 
 
-def side_files(path) -> list[Path]:
+def side_files(path, *, allow_outside: bool = False) -> list[Path]:
     """Files a model file refers to: an OBJ's .mtl files and their textures, a glTF's
-    external buffers and images.  Only files that exist, in first-mention order."""
+    external buffers and images.  Only files that exist, in first-mention order.
+
+    Raises
+    ------
+    InputError
+        A name points outside the model's folder (and not ``allow_outside``,
+        :func:`vegbake.io.resources.resolve_resource`), or an .mtl is implausibly large."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix in (".gltf", ".glb"):
-        return _gltf_side_files(path)
+        return _gltf_side_files(path, allow_outside)
     if suffix != ".obj":
         return []
     try:
-        return _obj_side_files(path, path.read_bytes())
+        data = path.read_bytes()
     except OSError:
         return []
+    return _obj_side_files(path, data, allow_outside)
 
 
-def leaf_set_files(leaf_dir) -> list[Path]:
-    """The manifest of a baked leaf set and the files it lists (what ``--leaf DIR`` reads)."""
+def leaf_set_files(leaf_dir, *, allow_outside: bool = False) -> list[Path]:
+    """The manifest of a baked leaf set and the files it lists (what ``--leaf DIR`` reads),
+    confined to the leaf set's folder like a model's resources."""
     d = Path(leaf_dir)
     manifest = d / "leaf.json"
     if not manifest.is_file():
@@ -159,11 +234,15 @@ def leaf_set_files(leaf_dir) -> list[Path]:
         if isinstance(entry, dict):
             name = entry.get("npy") or entry.get("png")
             if isinstance(name, str):
-                files.append(d / name)
+                p = resolve_resource(name, base=d, root=d, referrer=manifest,
+                                     what=f"leaf.json file {key!r}", allow_outside=allow_outside,
+                                     stage="leaf")
+                if p is not None:
+                    files.append(p)
     return _existing(files)
 
 
-def build_inputs(source, *, config=None, leaf_dir=None) -> list[Path]:
+def build_inputs(source, *, config=None, leaf_dir=None, allow_outside: bool = False) -> list[Path]:
     """Every file a build of ``source`` reads, the source first.
 
     Parameters
@@ -174,16 +253,25 @@ def build_inputs(source, *, config=None, leaf_dir=None) -> list[Path]:
         The ``--config`` TOML.
     leaf_dir : str or Path, optional
         The ``--leaf`` directory.
+    allow_outside : bool
+        ``--allow-outside-resources``: side files may lie outside the model's (leaf set's)
+        folder.
 
     Returns
     -------
     list of Path
         Source, its side files, the leaf set files, the config; duplicates removed.
+
+    Raises
+    ------
+    InputError
+        A side file outside the model's folder (:mod:`vegbake.io.resources`), or an .mtl
+        too large to be one.
     """
     source = Path(source)
-    files = [source, *side_files(source)]
+    files = [source, *side_files(source, allow_outside=allow_outside)]
     if leaf_dir is not None:
-        files += leaf_set_files(leaf_dir)
+        files += leaf_set_files(leaf_dir, allow_outside=allow_outside)
     if config is not None:
         files.append(Path(config))
     out = []

@@ -63,6 +63,10 @@ class LoadOptions:
     strict_textures : bool
         A texture a material names that cannot be used (missing, truncated, not an image,
         larger than 16384 on a side) is an error instead of a warning with a fallback.
+    allow_outside_resources : bool
+        Read and list side files (``.mtl``, textures, glTF buffers and images) outside the
+        model's folder (``--allow-outside-resources``; refused otherwise,
+        :mod:`vegbake.io.resources`).
     """
 
     trunk: str | None = None
@@ -70,6 +74,7 @@ class LoadOptions:
     up_axis: str = "Y"
     scale: float = 1.0
     strict_textures: bool = False
+    allow_outside_resources: bool = False
 
 
 def load_tree(path, options: LoadOptions = LoadOptions(), ctx: Context | None = None) -> Tree:
@@ -114,7 +119,10 @@ def load_tree(path, options: LoadOptions = LoadOptions(), ctx: Context | None = 
     else:
         from .ply import read_ply as reader
     try:
-        src = reader(path)
+        from .resources import allowing_outside
+
+        with allowing_outside(options.allow_outside_resources):  # .mtl, textures, buffers
+            src = reader(path)
         return assemble(src, path, fmt, up, options, ctx)
     except VegbakeError:
         raise

@@ -30,6 +30,7 @@ import math
 from pathlib import Path
 
 from ..materials import Material, TextureRef, finish_pbr
+from .resources import SideFileTooLarge
 from .textures import load_image, resolve
 
 __all__ = ["read_mtl", "MAP_SLOTS"]
@@ -119,9 +120,11 @@ def read_mtl(paths, *, root, referrer) -> dict:
     for mtl in paths:
         mtl = Path(mtl)
         try:
-            from .source import read_bytes
+            from .resources import read_side_file
 
-            text = read_bytes(mtl).decode("utf-8", "replace")
+            text = read_side_file(mtl, referrer=referrer).decode("utf-8", "replace")
+        except SideFileTooLarge:
+            raise  # too large to be a material library: refused by name
         except OSError:
             continue
         current = None

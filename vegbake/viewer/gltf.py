@@ -215,7 +215,15 @@ class _Reader:
         elif img.uri and img.uri.startswith("data:"):
             data = base64.b64decode(img.uri.split(",", 1)[1])
         elif img.uri:
-            data = (self.path.parent / img.uri).read_bytes()
+            from ..io.resources import resolve_resource
+            from ..io.source import read_bytes
+
+            target = resolve_resource(img.uri, base=self.path.parent, root=self.path.parent,
+                                      referrer=self.path, what=f"image {tex.source}",
+                                      percent=True, stage="viewer", flag=None)
+            if target is None:  # a remote URI: not fetched
+                return None
+            data = read_bytes(target, stage="viewer")
         else:
             return None
         return decode_image(data, img.mimeType or "")

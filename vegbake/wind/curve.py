@@ -68,16 +68,16 @@ def _own_e(t: CurveTable, branch, s):
     s = np.asarray(s, np.float64)
     if not len(branch):
         return np.zeros((0, 3)), np.zeros(0)
-    sk = br.skeleton_s[branch]
-    k = sk.shape[1]
-    hi = np.clip((sk < s[:, None]).sum(axis=1), 1, k - 1)
+    # the segment of each point, in blocks: memory linear in the points (a (l, k) gather
+    # of a 1 M-triangle branch was 29 GiB)
+    hi, _, s_lo, _ = skeleton_segment(br.skeleton_s, s, branch)
     lo = hi - 1
     m = t.m[branch]
     w = np.clip((t.offset[branch] + s) / t.norm[branch], 0.0, 1.0)
     w_lo = t.w[branch, lo]
     # within a segment t - A is constant and w linear in s: the integral is exact
     part = t.norm[branch] / (m + 1.0) * (w ** (m + 1.0) - w_lo ** (m + 1.0))
-    part = np.where(s > sk[np.arange(len(s)), lo], part, 0.0)
+    part = np.where(s > s_lo, part, 0.0)
     return t.e[branch, lo] + part[:, None] * t.delta[branch, lo], w
 
 

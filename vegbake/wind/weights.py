@@ -75,14 +75,24 @@ def data_rows(br: Branches, root: np.ndarray):
     return row_of_branch, row_branch
 
 
-def skeleton_segment(sk, s):
+#: Elements of one block of the segment lookup (points x skeleton length): the memory of
+#: :func:`skeleton_segment` stays linear in the number of points whatever the skeleton.
+_SEGMENT_BLOCK = 1 << 20
+
+
+def skeleton_segment(sk, s, branch=None):
     """The skeleton segment holding each arc length, and the position within it.
 
     Parameters
     ----------
-    sk : (m, k) float
-        Arc lengths of each point's branch skeleton (``Branches.skeleton_s`` rows).
+    sk : (m, k) float, or (b, k) float with ``branch``
+        Arc lengths of each point's branch skeleton (``Branches.skeleton_s`` rows), or the
+        whole ``Branches.skeleton_s`` table when ``branch`` says each point's row.
     s : (m,) float
+    branch : (m,) int, optional
+        Row of ``sk`` of each point.  Pass the table and this rather than
+        ``skeleton_s[branch]``: the (m, k) gather of a million vertices on a skeleton of a
+        thousand points is 8 GB; here it is done in blocks of :data:`_SEGMENT_BLOCK`.
 
     Returns
     -------
@@ -93,9 +103,19 @@ def skeleton_segment(sk, s):
     s_lo, s_hi : (m,) float
         The segment's end arc lengths.
     """
+    sk = np.asarray(sk)
+    s = np.asarray(s)
     k = sk.shape[1]
-    hi = np.clip((sk < s[:, None]).sum(axis=1), 1, k - 1)
-    rows = np.arange(len(s))
+    m = len(s)
+    hi = np.empty(m, np.int64)
+    step = max(1, _SEGMENT_BLOCK // max(k, 1))
+    for a in range(0, m, step):
+        rows = sk[a:a + step] if branch is None else sk[branch[a:a + step]]
+        hi[a:a + step] = np.clip((rows < s[a:a + step, None]).sum(axis=1), 1, k - 1)
+    if branch is None:
+        rows = np.arange(m)
+    else:
+        rows = np.asarray(branch, np.int64)
     s_lo, s_hi = sk[rows, hi - 1], sk[rows, hi]
     frac = np.where(s_hi - s_lo > 1e-12,
                     np.clip((s - s_lo) / np.maximum(s_hi - s_lo, 1e-12), 0.0, 1.0), 0.0)

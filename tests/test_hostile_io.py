@@ -637,3 +637,17 @@ def test_loader_embeds_no_texture_from_outside_the_model_folder(model_dir):
         if isinstance(tree.materials, dict) else \
         [m for m in (tree.materials or []) if getattr(m, "base_color", None)]
     assert used and used[0].base_color.image.data == (d.parent / "private.png").read_bytes()
+
+
+def test_gltf_loader_embeds_no_image_from_outside_the_model_folder(model_dir):
+    from PIL import Image
+
+    from vegbake.io.load import LoadOptions, load_tree
+    from vegbake.io.resources import OutsideResource
+
+    d = model_dir
+    Image.new("RGB", (4, 4), (10, 200, 10)).save(d.parent / "private.png")
+    _gltf_with(d, image_uri="../private.png")
+    with pytest.raises(OutsideResource, match="private.png"):
+        load_tree(d / "t.gltf")
+    load_tree(d / "t.gltf", LoadOptions(allow_outside_resources=True))  # reads it

@@ -20,9 +20,23 @@ from pathlib import Path
 
 import pytest
 
-from consumers import BROWSER_WHY, browser_ok, chromium, node, requires, serve
+from consumers import BROWSER_WHY, bpy_python, browser_ok, chromium, node, requires, serve
 
 PRESETS = ("Oak Small", "Ash Small", "Aspen Small", "Pine Small", "Bush 1", "Bush 3")
+#: glTF input: the OBJ + MTL converted by Blender 4.2's own OBJ importer and glTF exporter
+#: (one tree: the conversion and a second render cost about 20 s; Aspen Small measured 0.30 /
+#: -0.10 % too)
+GLTF_PRESETS = ("Oak Small",)
+_BLENDER = """
+import sys, bpy
+src, dst = sys.argv[sys.argv.index("--") + 1:][:2]
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.wm.obj_import(filepath=src)
+bpy.ops.export_scene.gltf(filepath=dst, export_format="GLTF_SEPARATE", export_yup=True)
+import os
+sys.stdout.flush()
+os._exit(0)  # bpy 4.2 as a module can crash in its own teardown (tools/blender/roundtrip.py)
+"""
 
 pytestmark = requires(browser_ok() and node() is not None, BROWSER_WHY + " (and node)")
 
@@ -59,6 +73,44 @@ def looks(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def gltf_looks(tmp_path_factory):
+    import subprocess
+
+    from clirun import run_cli
+    from corpus import generate
+    from look import look_metrics, render_pair
+
+    bpy = bpy_python()
+    if bpy is None:
+        pytest.skip("the bpy 4.2 venv (make bpy) converts the OBJ to glTF")
+    d = tmp_path_factory.mktemp("look_gltf")
+    trees = generate(d / "obj", presets=GLTF_PRESETS, seeds=[1], textures=True)
+    for t in trees:
+        dst = d / f"{t.name}.gltf"
+        subprocess.run([bpy, "-c", _BLENDER, "--", str(t.obj), str(dst)], check=True,
+                       capture_output=True, timeout=300)
+        code, _, err = run_cli(["build", str(dst), "-o", str(d / f"{t.name}.glb"), "--no-ao",
+                                "--leaf-size", "64", "--noise-size", "32", "-q"])
+        assert code == 0, err
+    server, url = serve(d)
+    driver = chromium("320,320")
+    out = {}
+    keep = os.environ.get("VEGBAKE_LOOK_OUT")
+    try:
+        for t in trees:
+            ref, img = render_pair(driver, url, {"gltf": f"{t.name}.gltf"}, f"{t.name}.glb")
+            out[t.name] = look_metrics(ref, img)
+            if keep:
+                _save(Path(keep), t.name + "_gltf", ref, img)
+    finally:
+        driver.quit()
+        server.shutdown()
+    if keep:
+        (Path(keep) / "look_gltf.json").write_text(json.dumps(out, indent=1) + "\n")
+    return out
+
+
 def _save(d: Path, name: str, ref, img):
     import numpy as np
     from PIL import Image
@@ -78,5 +130,15 @@ def test_output_looks_like_the_input_in_three(looks, preset):
     name = preset.lower().replace(" ", "_") + "_s1"
     m = looks[name]
     assert m["coverage_input"] > 2000, m  # the input was drawn (textures loaded)
+    assert m["delta_e00"] <= 2.0, m
+    assert abs(m["coverage_rel"]) <= 0.02, m
+
+
+@pytest.mark.parametrize("preset", GLTF_PRESETS)
+def test_gltf_input_looks_the_same_in_three(gltf_looks, preset):
+    """The same trees as glTF (Blender's export), through three.js's GLTFLoader."""
+    name = preset.lower().replace(" ", "_") + "_s1"
+    m = gltf_looks[name]
+    assert m["coverage_input"] > 2000, m
     assert m["delta_e00"] <= 2.0, m
     assert abs(m["coverage_rel"]) <= 0.02, m

@@ -22,6 +22,7 @@ __all__ = ["read_gltf", "HONOURED_EXTENSIONS"]
 #: Required extensions the loader can honour: geometry decoding, and the ones that only
 #: touch materials, textures, lights or vegbake's own data (the loader reads geometry).
 HONOURED_EXTENSIONS = (*GEOMETRY_EXTENSIONS, "KHR_materials_*", "KHR_texture_basisu",
+                       "KHR_texture_transform",  # kept on the output's textures
                        "EXT_texture_webp", "EXT_texture_avif", "KHR_lights_punctual",
                        "VEGBAKE_*")
 

@@ -109,6 +109,13 @@ class Branches:
         Another candidate parent was within tolerance of the chosen one.
     alternative : (b,) int64 or None
         The best other candidate parent (-1 if none).
+    weld_dist : (n_trunk,) float64 or None
+        Geodesic distance of each trunk vertex from the cut where its branch was cut from
+        its parent's welded surface (inf: not near a cut; None: no welded trunk).  The wind
+        stage blends the weights across the cut with it (``wind/weld_blend.py``).
+    weld_parent_s : (n_trunk,) float64 or None
+        For a vertex near a weld cut, its arc length on its branch's parent's skeleton
+        (projected as the parent's own vertices are); NaN elsewhere.
     """
 
     vertex_branch: np.ndarray
@@ -130,6 +137,8 @@ class Branches:
     orphan: np.ndarray | None = None
     ambiguous: np.ndarray | None = None
     alternative: np.ndarray | None = None
+    weld_dist: np.ndarray | None = None
+    weld_parent_s: np.ndarray | None = None
 
     @property
     def n_branches(self) -> int:

@@ -201,7 +201,8 @@ def _edmonds(n, par, child, cost):
     return out
 
 
-def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyOptions):
+def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyOptions,
+                   forced=None):
     """Orient and link the components into a hierarchy, then order them.
 
     Parents are chosen globally: a contact graph holds, for each branch end, every branch
@@ -221,6 +222,9 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     size : float
         Trunk bounding-box diagonal.
     opts : HierarchyOptions
+    forced : (c,) int, optional
+        A parent component known from the topology (a piece cut from a welded surface,
+        ``hierarchy/welded.py``), attached by its end 0 as a side branch; -1: chosen as above.
 
     Returns
     -------
@@ -239,6 +243,18 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     end1 = sk.points[rows, last]
     radius = np.maximum(sk.radius0, sk.radius1)
     child, end, par, depth, clear, axis_dist, caps = _candidate_edges(sk, size, opts)
+    if forced is not None:
+        # a cut piece hangs from the piece it was cut from, by its base (end 0), depth 0
+        fk = np.asarray(forced) >= 0
+        kid = np.nonzero(fk)[0]
+        keep_e = ~fk[child]
+        z = np.zeros(len(kid))
+        child = np.concatenate([child[keep_e], kid])
+        end = np.concatenate([end[keep_e], np.zeros(len(kid), end.dtype)])
+        par = np.concatenate([par[keep_e], np.asarray(forced)[kid]])
+        depth = np.concatenate([depth[keep_e], z])
+        clear = np.concatenate([clear[keep_e], z - 1.0])
+        axis_dist = np.concatenate([axis_dist[keep_e], z])
     own_r = np.where(end == 0, sk.radius0[child], sk.radius1[child])
     tol = opts.contact * own_r + 1e-6 * size
     contact = clear <= tol
@@ -261,6 +277,8 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
                          FLOAT_ROOT_COST)
     if not near_ground.any():
         root_cost[int(np.argmax(radius))] = 0.0
+    if forced is not None:
+        root_cost = np.where(np.asarray(forced) >= 0, np.inf, root_cost)
     keep = np.isfinite(cost)
     # one edge per (parent, child): the cheaper end
     o = np.lexsort((cost, par, child))
@@ -315,6 +333,8 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     # open (a cone closing to a point, as an evergreen's leader, grows side twigs there)
     carries = (r_base >= 0.5 * r_tip[pc]) & (r_tip[pc] >= 0.1 * r_base[pc])
     cand = ~is_root & near_tip & carries & (cosang >= np.cos(np.radians(opts.continuation_angle)))
+    if forced is not None:
+        cand &= np.asarray(forced) < 0
     continuation = np.zeros(n, bool)
     ci = np.nonzero(cand)[0]
     if len(ci):

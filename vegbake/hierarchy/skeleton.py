@@ -289,7 +289,7 @@ def project_on_polylines(points, comp, poly, count, *, extend=True, chunk=8192):
     return s_out, d_out, cum
 
 
-def skeletonize(positions_w, comp_w, graph, faces_w, n_comp) -> Skeletons:
+def skeletonize(positions_w, comp_w, graph, faces_w, n_comp, ring=False) -> Skeletons:
     """Skeletons of all components at once.
 
     Parameters
@@ -303,6 +303,8 @@ def skeletonize(positions_w, comp_w, graph, faces_w, n_comp) -> Skeletons:
     faces_w : (m, 3) int
         Faces in welded ids.
     n_comp : int
+    ring : optional
+        :func:`ring_polylines` of these arguments if the caller has it (False: computed here).
 
     Returns
     -------
@@ -337,7 +339,8 @@ def skeletonize(positions_w, comp_w, graph, faces_w, n_comp) -> Skeletons:
     kmax = int(kc.max()) if n_comp else 2
     # tubes made of rings (generator output): the ring centres are the skeleton; the other
     # components take the binned polylines of steps 2 and 3
-    ring = ring_polylines(positions_w, comp_w, graph, faces_w, n_comp)
+    if ring is False:
+        ring = ring_polylines(positions_w, comp_w, graph, faces_w, n_comp)
     rows = np.arange(n_comp)
     if ring is not None and ring[0].all():
         # every component is a tube (generator output): the binned polylines of steps 2-3 would

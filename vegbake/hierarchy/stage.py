@@ -8,7 +8,10 @@ from ..errors import InvalidMeshError
 from ..tree import Branches, Tree
 from .parents import HierarchyOptions, order_and_link
 from .segment import components, edge_graph, weld
-from .skeleton import skeletonize
+from .skeleton import ring_polylines, skeletonize
+from .welded import BLEND_RADII, refine_cuts, split_welded
+from .welded_skeleton import (loop_skeletons, orient_cut_pieces, parent_arc_lengths,
+                              start_past_cut)
 
 __all__ = ["hierarchy", "HierarchyOptions", "SINGLE_SEGMENT_FACES"]
 
@@ -50,14 +53,45 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
     comp_w = comp[first]
     graph = edge_graph(wid, trunk.faces, pos)
     ctx.step("hierarchy", 2, 4)
+    ring = ring_polylines(pos_w, comp_w, graph, faces_w, n_comp)
+    tube = np.zeros(n_comp, bool) if ring is None else ring[0]
+    # welded trunks: branching components are cut into branch pieces (hierarchy/welded.py)
+    split = split_welded(pos_w, comp_w, graph, faces_w, n_comp, tube)
+    cut_dist = None
+    if split is not None:
+        n_cut = split.n_comp - n_comp + split.n_split
+        ctx.log("segment", f"{split.n_split} welded component(s) cut into {n_cut} branches",
+                level=2)
+        comp_w, n_comp, graph, faces_w = split.comp_w, split.n_comp, split.graph, split.faces_w
+        comp = comp_w[wid]
+        cut_dist = split.cut_dist[wid]
+        ring = ring_polylines(pos_w, comp_w, graph, faces_w, n_comp)
+        if ring is not None:
+            ring = (ring[0] & ~split.welded, *ring[1:])
+        ctx.counts["welded_splits"] = split.n_split
     ctx.log("segment", f"{n_comp} branches ({len(pos) - n_w} seam vertices welded)", level=2)
     if n_comp == 1 and len(trunk.faces) >= SINGLE_SEGMENT_FACES:
         ctx.warn("segment", f"the trunk of {tree.source} is one connected segment: wind needs each "
                             "branch as a separate triangle segment (paper 5.1.1), so the whole tree "
                             "sways as one branch; export branches as separate parts")
-    sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp)
+    sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp, ring=ring)
+    if split is not None:
+        # the cuts moved down to where each child leaves its parent's tube, then the
+        # pieces' skeletons again (hierarchy/welded.py)
+        sk = loop_skeletons(sk, split, pos_w)
+        split = refine_cuts(pos_w, split, orient_cut_pieces(sk, split))
+        comp_w, graph, faces_w = split.comp_w, split.graph, split.faces_w
+        comp = comp_w[wid]
+        cut_dist = split.cut_dist[wid]
+        if ring is not None:
+            ring = ring_polylines(pos_w, comp_w, graph, faces_w, n_comp)
+            if ring is not None:
+                ring = (ring[0] & ~split.welded, *ring[1:])
+        sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp, ring=ring)
+        sk = start_past_cut(orient_cut_pieces(loop_skeletons(sk, split, pos_w), split), split)
     ctx.step("hierarchy", 3, 4)
-    link = order_and_link(sk, float(lo[1]), size, options)
+    link = order_and_link(sk, float(lo[1]), size, options,
+                          forced=None if split is None else split.cut_parent)
     ctx.step("hierarchy", 4, 4)
     if link["orphans"]:
         ctx.warn("hierarchy", "twig touches no other branch; attached to the nearest (it sways "
@@ -84,7 +118,11 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
         level=link["level"].astype(np.int64), continuation=link["continuation"],
         attach_s=link["attach_s"], vertex_s=np.clip(s, 0.0, None), skeleton=pts,
         skeleton_s=link["cum"], orphans=link["orphans"], skeleton_r=link["point_radius"],
-        orphan=link["orphan"], ambiguous=link["ambiguous"], alternative=link["alternative"])
+        orphan=link["orphan"], ambiguous=link["ambiguous"], alternative=link["alternative"],
+        weld_dist=cut_dist, weld_parent_s=None if cut_dist is None else parent_arc_lengths(
+            pos, vb, link["parent"], pts, link["cum"], count, link["attach_s"],
+            link["radius"], cut_dist,
+            np.minimum(BLEND_RADII * link["radius"], 0.5 * length)))
     ctx.counts["branches"] = branches.n_branches
     ctx.counts["levels"] = branches.n_levels
     ctx.counts["roots"] = int((branches.parent < 0).sum())

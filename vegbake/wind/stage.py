@@ -17,6 +17,7 @@ from .noise import encode_noise, spectral_noise
 from .params import WindParams
 from .stiffness import (DESIGN_STRENGTH, STRETCH_TARGET, centre_lines, limit_amplitudes,
                         worst_stretch)
+from .weld_blend import blend_welds
 from .weights import branch_point_weights, chains, data_rows, vertex_weights
 
 __all__ = ["WindOptions", "wind", "quantize_weights", "max_displacement", "CURVE_MODES",
@@ -121,6 +122,11 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
                            row_axis[np.maximum(row_of_branch, 0)], [0.0, 1.0, 0.0])
     ctab = curve_table(br, offset, level_length, options.params.bend, branch_axis, att)
     curve = curve_offsets(ctab, br.vertex_branch, br.vertex_s)
+    if br.weld_dist is not None:
+        # a welded trunk's cuts: the parent's data eased into the child's (wind/weld_blend.py)
+        weights, curve, blended = blend_welds(br, tree.trunk.positions, weights, curve, offset,
+                                              att, brow, level_length, ctab, curve_offsets)
+        ctx.counts["weld_blended_vertices"] = int(blended.sum())
     leaves = tree.leaves
     if leaves is not None and leaves.n_faces:
         size = float(np.linalg.norm(np.ptp(tree.trunk.positions, axis=0))) or 1.0

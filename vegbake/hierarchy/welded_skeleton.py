@@ -1,0 +1,295 @@
+"""Skeletons of welded pieces (``hierarchy/welded.py``): ring tracking along the surface.
+
+A welded piece has no generator rings; its level sets (``f = k h`` of the geodesic distance
+from the tree's base) are its rings.  :func:`loop_skeletons` makes the polyline from their
+centres, :func:`orient_cut_pieces` and :func:`start_past_cut` start it where the piece
+leaves its parent, and :func:`parent_arc_lengths` places the vertices near a cut on the
+parent's skeleton for the wind stage's blend (``wind/weld_blend.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .welded import WeldSplit
+
+__all__ = ["loop_skeletons", "orient_cut_pieces", "start_past_cut", "parent_arc_lengths",
+           "MAX_POINTS"]
+
+#: Levels either side over which a welded piece's centres are averaged.
+_SMOOTH = 3
+
+#: Points of a welded piece's skeleton (its level-set centres, subsampled).
+MAX_POINTS = 32
+
+#: Projection window around a vertex's level, in its piece's largest radii.
+_WINDOW_RADII = 3.0
+
+def orient_cut_pieces(sk, split: WeldSplit):
+    """Orient every cut piece's skeleton from its cut (end 0, its base) to its tip.
+
+    The piece then hangs from the piece it was cut from by end 0 (``forced`` parents in
+    :func:`vegbake.hierarchy.parents.order_and_link`); its arc length, and so its own wind
+    weight, starts at 0 on the cut, where it leaves the parent's surface, and the weights it
+    inherits are the parent's at the cut's projection on the parent's skeleton.
+
+    Parameters
+    ----------
+    sk : Skeletons
+        Of the pieces (:func:`vegbake.hierarchy.skeleton.skeletonize`).
+    split : WeldSplit
+
+    Returns
+    -------
+    Skeletons
+    """
+    import dataclasses
+
+    n, k = sk.cum.shape
+    rows = np.arange(n)
+    last = sk.count - 1
+    kid = (split.cut_parent >= 0) & np.isfinite(split.cut_centre).all(axis=1)
+    end0, end1 = sk.points[:, 0], sk.points[rows, last]
+    flip = kid & (np.linalg.norm(end1 - split.cut_centre, axis=1)
+                  < np.linalg.norm(end0 - split.cut_centre, axis=1))
+    idx = np.where(flip[:, None], last[:, None] - np.arange(k)[None, :], np.arange(k)[None, :])
+    idx = np.clip(idx, 0, last[:, None])
+    pts = np.take_along_axis(sk.points, idx[..., None], axis=1)
+    prad = np.take_along_axis(sk.point_radius, idx, axis=1)
+    seglen = np.linalg.norm(np.diff(pts, axis=1), axis=-1)
+    cum = np.concatenate([np.zeros((n, 1)), np.cumsum(seglen, axis=1)], axis=1)
+    s = np.where(flip[split.comp_w], sk.length[split.comp_w] - sk.s, sk.s)
+    return dataclasses.replace(sk, points=pts, cum=cum, s=s,
+                               radius0=np.where(flip, sk.radius1, sk.radius0),
+                               radius1=np.where(flip, sk.radius0, sk.radius1),
+                               point_radius=prad)
+
+
+def loop_skeletons(sk, split: WeldSplit, positions_w):
+    """Skeletons of the welded pieces from their level sets (ring tracking).
+
+    The centre of a piece at level ``k`` is the mean of the level set's crossing points on
+    the piece's own edges (both ends in the piece), its radius their mean distance from it:
+    the level sets are the rings of a welded tube, whatever its triangles (a coarse twig
+    whose only vertices are its tip and where it meets its parent still has a level set
+    every ``h``).  The centres in order of level, subsampled to at most
+    :data:`MAX_POINTS`, are the piece's polyline from its base; a vertex's arc length is
+    that of its own level (between two levels, interpolated by its distance), so a ring of
+    vertices on one level moves as one, as a generator tube's rings do.
+
+    Parameters
+    ----------
+    sk : Skeletons
+        Of all pieces (:func:`vegbake.hierarchy.skeleton.skeletonize`); the rows of welded
+        pieces are replaced.
+
+    Returns
+    -------
+    Skeletons
+    """
+    import dataclasses
+
+    lv = split.levels
+    comp = split.comp_w
+    a, b = lv["node_ends"][:, 0], lv["node_ends"][:, 1]
+    same = (comp[a] == comp[b]) & split.welded[comp[a]]
+    pc, lvl, x = comp[a][same], lv["node_level"][same], lv["node_x"][same]
+    if not len(pc):
+        return sk
+    nl = int(lvl.max()) + 2
+    key = pc * nl + lvl
+    uniq, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    cen = np.stack([np.bincount(inv, weights=x[:, i]) for i in range(3)], axis=-1) / cnt[:, None]
+    rad = np.bincount(inv, weights=np.linalg.norm(x - cen[inv], axis=1)) / cnt
+    piece = uniq // nl
+    n, k0 = sk.cum.shape
+    m = np.bincount(piece, minlength=n)
+    start = np.cumsum(m) - m
+    # smooth the centres along each piece (a moving mean of _SMOOTH levels either side): a
+    # level set with a child's hole in it is pulled off the axis, and a kinked polyline
+    # would make the projections of points off the axis jump
+    cs = np.concatenate([np.zeros((1, 3)), np.cumsum(cen, axis=0)])
+    e = np.arange(len(uniq))
+    lo_i = np.maximum(e - _SMOOTH, start[piece])
+    hi_i = np.minimum(e + _SMOOTH, start[piece] + m[piece] - 1)
+    cen = (cs[hi_i + 1] - cs[lo_i]) / (hi_i - lo_i + 1)[:, None]
+    kk = max(k0, MAX_POINTS)
+    has = m >= 2
+    kp = np.where(has, np.minimum(m, MAX_POINTS), 0)
+    j = np.arange(kk)[None, :]
+    jj = np.minimum(j, np.maximum(kp - 1, 0)[:, None])
+    sub = np.round(jj * (np.maximum(m - 1, 0) / np.maximum(kp - 1, 1))[:, None]).astype(np.int64)
+    gidx = np.clip(start[:, None] + sub, 0, len(uniq) - 1)               # (n, kk) entries
+    pts = cen[gidx]
+    prad = rad[gidx]
+    # the first level sets past a cut are the crotch's partial loops: the base radius is the
+    # median of the first four
+    prad[:, 0] = np.median(prad[:, :4], axis=1)
+    seglen = np.linalg.norm(np.diff(pts, axis=1), axis=-1)
+    cum = np.concatenate([np.zeros((n, 1)), np.cumsum(seglen, axis=1)], axis=1)
+    # vertices: fractional entry index of their level, then along the subsampled polyline
+    f, h = lv["f"], lv["h"]
+    vw = np.nonzero(has[comp] & split.welded[comp])[0]
+    pv = comp[vw]
+    q = f[vw] / h
+    kv = np.floor(q).astype(np.int64)
+    pos_ = np.searchsorted(uniq, pv * nl + kv, side="right") - 1         # last level <= kv
+    lo_e, hi_e = start[pv], start[pv] + m[pv] - 1
+    pos_ = np.clip(pos_, lo_e, hi_e)
+    lev = uniq[pos_] % nl
+    u = (pos_ - lo_e) + np.clip(q - lev, 0.0, 1.0) * (pos_ < hi_e)       # entries from base
+    u = np.clip(u, 0, m[pv] - 1)
+    # subsample segment holding u
+    step = np.maximum(m[pv] - 1, 0) / np.maximum(kp[pv] - 1, 1)
+    js = np.clip(np.floor(u / np.maximum(step, 1e-30)).astype(np.int64), 0,
+                 np.maximum(kp[pv] - 2, 0))
+    e0 = sub[pv, js]
+    e1 = sub[pv, np.minimum(js + 1, kk - 1)]
+    t = np.where(e1 > e0, np.clip((u - e0) / np.maximum(e1 - e0, 1e-30), 0.0, 1.0), 0.0)
+    s_lev = cum[pv, js] + t * (cum[pv, np.minimum(js + 1, kk - 1)] - cum[pv, js])
+    # the arc length is the vertex's projection on the polyline (a cross-section of the tube
+    # shares one, so its vertices move as one: geodesic levels run slanted near junctions),
+    # among the segments within a few radii of its level (a branch curving back near
+    # itself is not projected on)
+    s_v, foot = _project_near(positions_w[vw], pv, pts, cum, count_w=kp, s_ref=s_lev,
+                              window=_WINDOW_RADII * prad[pv].max(axis=1) + 2.0 * h)
+    # merge with the other components' skeletons (padded to the common width)
+    from .skeleton import _pad
+
+    old_pts = _pad(sk.points, sk.count, kk)
+    old_rad = _pad(sk.point_radius, sk.count, kk)
+    old_cum = _pad(sk.cum, sk.count, kk)
+    count = np.where(has, kp, sk.count)
+    pts = np.where(has[:, None, None], pts, old_pts)
+    prad = np.where(has[:, None], prad, old_rad)
+    cum = np.where(has[:, None], cum, old_cum)
+    rows = np.arange(n)
+    s_all = sk.s.copy()
+    d_all = sk.dist.copy()
+    s_all[vw] = s_v
+    d_all[vw] = np.linalg.norm(positions_w[vw] - foot, axis=1)
+    return dataclasses.replace(sk, points=pts, count=count, cum=cum,
+                               length=cum[rows, count - 1], s=s_all, dist=d_all,
+                               radius0=prad[rows, 0], radius1=prad[rows, count - 1],
+                               point_radius=prad)
+
+
+def _project_near(x, comp, pts, cum, count_w, s_ref, window, chunk=8192):
+    """Projection of points on their polyline, among segments near ``s_ref``.
+
+    Returns
+    -------
+    s : (n,) float64
+    foot : (n, 3) float64
+    """
+    k1 = pts.shape[1] - 1
+    s_out = np.empty(len(x))
+    f_out = np.empty((len(x), 3))
+    for lo in range(0, len(x), chunk):
+        hi = min(lo + chunk, len(x))
+        c = comp[lo:hi]
+        a = pts[c, :-1]
+        d = pts[c, 1:] - a
+        l2 = np.maximum(np.einsum("nkj,nkj->nk", d, d), 1e-30)
+        p = x[lo:hi, None, :]
+        t = np.clip(np.einsum("nkj,nkj->nk", p - a, d) / l2, 0.0, 1.0)
+        foot = a + t[..., None] * d
+        d2 = np.einsum("nkj,nkj->nk", p - foot, p - foot)
+        s_seg = cum[c, :-1] + t * np.sqrt(l2)
+        valid = np.arange(k1)[None, :] < np.maximum(count_w[c] - 1, 1)[:, None]
+        near = np.abs(s_seg - s_ref[lo:hi, None]) <= window[lo:hi, None]
+        d2 = np.where(valid & near, d2, np.inf)
+        # no segment near: the nearest valid one
+        d2 = np.where(np.isfinite(d2).any(axis=1, keepdims=True), d2,
+                      np.where(valid, np.einsum("nkj,nkj->nk", p - foot, p - foot), np.inf))
+        best = np.argmin(d2, axis=1)
+        r = np.arange(len(c))
+        s_out[lo:hi] = s_seg[r, best]
+        f_out[lo:hi] = foot[r, best]
+    return s_out, f_out
+
+
+def start_past_cut(sk, split: WeldSplit):
+    """Start each cut piece's skeleton where its cut ends.
+
+    A cut runs slanted round the child (it follows the parent's surface), so its vertices
+    have arc lengths from 0 to ``s0``.  The skeleton is trimmed to begin at ``s0`` and every
+    vertex before it gets arc length 0: the child's own wind weight is then 0 on the whole
+    cut, and a cross-section past it keeps one arc length (a ring moves as one).
+
+    Returns
+    -------
+    Skeletons
+    """
+    import dataclasses
+
+    comp = split.comp_w
+    on_cut = np.nonzero((split.cut_dist == 0) & (split.cut_parent[comp] >= 0))[0]
+    n, k = sk.cum.shape
+    s0 = np.zeros(n)
+    np.maximum.at(s0, comp[on_cut], sk.s[on_cut])
+    s0 = np.minimum(s0, 0.5 * sk.length)
+    if not (s0 > 0).any():
+        return sk
+    rows = np.arange(n)
+    # points with arc length past s0, the first replaced by the point at s0
+    first = np.clip((sk.cum <= s0[:, None]).sum(axis=1) - 1, 0, np.maximum(sk.count - 2, 0))
+    c0, c1 = sk.cum[rows, first], sk.cum[rows, first + 1]
+    a = np.where(c1 > c0, (s0 - c0) / np.maximum(c1 - c0, 1e-30), 0.0)
+    p0 = (1 - a)[:, None] * sk.points[rows, first] + a[:, None] * sk.points[rows, first + 1]
+    r0 = (1 - a) * sk.point_radius[rows, first] + a * sk.point_radius[rows, first + 1]
+    idx = np.minimum(first[:, None] + np.arange(k)[None, :], (sk.count - 1)[:, None])
+    pts = np.take_along_axis(sk.points, idx[..., None], axis=1)
+    prad = np.take_along_axis(sk.point_radius, idx, axis=1)
+    pts[:, 0] = p0
+    prad[:, 0] = np.maximum(r0, sk.point_radius[:, 0])
+    count = np.maximum(sk.count - first, 2)
+    pad = np.minimum(np.arange(k)[None, :], (count - 1)[:, None])
+    pts = np.take_along_axis(pts, pad[..., None], axis=1)
+    prad = np.take_along_axis(prad, pad, axis=1)
+    seglen = np.linalg.norm(np.diff(pts, axis=1), axis=-1)
+    cum = np.concatenate([np.zeros((n, 1)), np.cumsum(seglen, axis=1)], axis=1)
+    s_v = np.maximum(sk.s - s0[comp], 0.0)
+    return dataclasses.replace(sk, points=pts, count=count, cum=cum,
+                               length=cum[rows, count - 1], s=s_v, radius0=prad[:, 0],
+                               point_radius=prad)
+
+
+def parent_arc_lengths(positions, vertex_branch, parent, points, cum, count, attach_s, radius,
+                       weld_dist, reach):
+    """Arc length on the parent's skeleton of every vertex near a weld cut.
+
+    The same projection the parent's own vertices get (:func:`_project_near`, around the
+    attachment), so that on the cut a child vertex and the parent vertex beside it agree.
+
+    Parameters
+    ----------
+    positions : (n, 3) float
+    vertex_branch : (n,) int
+    parent : (b,) int
+    points, cum : (b, k, 3), (b, k) float
+        Oriented skeletons.
+    count : (b,) int
+    attach_s, radius : (b,) float
+    weld_dist : (n,) float
+    reach : (b,) float
+        Cut distance up to which a branch's vertices are projected.
+
+    Returns
+    -------
+    (n,) float64
+        NaN where not projected.
+    """
+    out = np.full(len(positions), np.nan)
+    par = parent[vertex_branch]
+    sel = np.nonzero((par >= 0) & np.isfinite(weld_dist) &
+                     (weld_dist <= reach[vertex_branch]))[0]
+    if not len(sel):
+        return out
+    p = par[sel]
+    kid = vertex_branch[sel]
+    s_p, _ = _project_near(np.asarray(positions, np.float64)[sel], p, points, cum, count,
+                           s_ref=attach_s[kid], window=_WINDOW_RADII * (radius[p] + radius[kid])
+                           + weld_dist[sel])
+    out[sel] = s_p
+    return out

@@ -121,7 +121,7 @@ class SlowFirstTree(distributed.WorkerPlugin):
     def setup(self, worker):
         import types
 
-        import vegbake.cli.build as build
+        import vegbake.run as build
         import vegbake.io.files as files
 
         plugin = self

@@ -9,7 +9,7 @@ the scheduler, which runs the task again on another worker (up to
 ``distributed.scheduler.allowed-failures`` times, 3 by default); the dead worker leaves at
 most a hidden temporary file, which the driver removes at the end.
 
-Workers run exactly the code path of ``vegbake build`` (:func:`vegbake.job.run_job`) with
+Workers run exactly the code path of ``vegbake build`` (:func:`vegbake.build`) with
 paths made absolute, so the bytes are those of a serial build to the same output path.
 """
 
@@ -23,7 +23,7 @@ from pathlib import Path
 
 from .errors import OptionsError, VegbakeError
 from .io.files import temp_glob
-from .job import BuildJob, output_paths, run_job
+from .job import BuildJob, output_paths
 
 __all__ = ["BatchItem", "plan_batch", "build_one", "split_up_to_date", "run_batch", "find_sources",
            "SOURCE_SUFFIXES"]
@@ -101,6 +101,7 @@ def build_one(item: BatchItem, job: BuildJob, cache_dir: str | None = None) -> d
         ``status`` "built" with ``seconds``, ``times``, ``counts``, ``warnings``, ``files``,
         or "failed" with ``error`` (the one line ``vegbake build`` would print).
     """
+    from .api import build as build_file
     from .cache import open_cache
     from .pipeline import Context
 
@@ -110,8 +111,8 @@ def build_one(item: BatchItem, job: BuildJob, cache_dir: str | None = None) -> d
     rec = {"record": "tree", "input": item.shown_source or item.source,
            "output": item.shown_output or item.output, "worker": _worker_name()}
     try:
-        report = run_job(item.source, item.output, job, ctx, depfile=item.depfile,
-                         force=item.force)
+        report = build_file(item.source, item.output, job, depfile=item.depfile,
+                            force=item.force, ctx=ctx)
     except VegbakeError as exc:
         return {**rec, "status": "failed", "error": exc.one_line(), "exit_code": exc.exit_code,
                 "seconds": time.perf_counter() - t0}

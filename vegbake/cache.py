@@ -28,6 +28,7 @@ import re
 import tempfile
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -108,7 +109,8 @@ class Cache:
         p = self.path(kind, parts)
         buf = io.BytesIO()
         head = np.frombuffer(json.dumps(header).encode("utf-8"), np.uint8)  # key order kept
-        np.savez(buf, __header__=head, **{k: np.ascontiguousarray(v) for k, v in arrays.items()})
+        entries: dict[str, Any] = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
+        np.savez(buf, __header__=head, **entries)
         tmp = None
         try:
             p.parent.mkdir(parents=True, exist_ok=True)

@@ -121,7 +121,7 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
     vegbake.errors.VegbakeError
         Bad input or options (one line); nothing is written then.
     """
-    from .cli.build import build_tree, export_tree
+    from .run import build_tree, export_tree
     from .io.depfile import check_make_name, depfile_text
     from .io.files import atomic_write_bytes
     from .materials import material_reports

@@ -171,7 +171,7 @@ def describe(state: ViewerState) -> str:
 
 def save_params(params: WindParams, path) -> Path:
     """Write ``params`` as the ``[wind]`` TOML table (atomically)."""
-    from ..cli.common import atomic_write_bytes
+    from ..io.files import atomic_write_bytes
 
     path = Path(path)
     atomic_write_bytes(path, params_to_toml(params).encode("utf-8"), stage="view")

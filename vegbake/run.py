@@ -1,0 +1,66 @@
+"""Run every stage of a build on one tree, and write the finished tree: the core of
+:func:`vegbake.build` (vegbake/api.py), ``vegbake build`` and every ``vegbake batch`` task.
+
+    load -> [budget] -> hierarchy -> wind -> leaf (HL2) -> bark -> ao -> lod -> export
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from .bake.stages import BakeOptions, ao_stage, bark_stage, leaf_stage
+from .hierarchy.stage import HierarchyOptions, hierarchy
+from .io.files import atomic_write_files
+from .io.load import LoadOptions, load_tree
+from .lod import LodOptions, lod_stage
+from .pipeline import Context, run_stages
+from .tree import Tree
+from .wind.stage import WindOptions, wind
+
+__all__ = ["build_tree", "bake_tree", "export_tree"]
+
+
+def build_tree(path, *, load: LoadOptions = LoadOptions(), hier: HierarchyOptions = HierarchyOptions(),
+               wind_opts: WindOptions = WindOptions(), bake: BakeOptions = BakeOptions(),
+               lod: LodOptions = LodOptions(), ctx: Context) -> Tree:
+    """Run every stage on ``path`` and return the finished tree (with ``lod.budget``, the
+    screen-size budget picks texture sizes, AO rays and levels after load)."""
+    t0 = time.perf_counter()
+    tree = load_tree(path, load, ctx)
+    ctx.times["load"] = time.perf_counter() - t0
+    if lod.budget:
+        from .lod.budget import apply_budget
+
+        bake, lod, plan = apply_budget(tree, bake, lod, ctx)
+        ctx.counts["budget"] = plan
+    ctx.log("load", f"{tree.trunk.n_faces} trunk triangles, "
+                    f"{tree.leaves.n_faces if tree.leaves is not None else 0} leaf triangles")
+    return bake_tree(tree, hier=hier, wind_opts=wind_opts, bake=bake, lod=lod, ctx=ctx)
+
+
+def bake_tree(tree: Tree, *, hier: HierarchyOptions = HierarchyOptions(),
+              wind_opts: WindOptions = WindOptions(), bake: BakeOptions = BakeOptions(),
+              lod: LodOptions = LodOptions(), ctx: Context) -> Tree:
+    """Every stage after load, in order: hierarchy, wind, leaf (HL2), bark, AO, LOD."""
+    stages = [("hierarchy", hierarchy, hier), ("wind", wind, wind_opts),
+              ("leaf", leaf_stage, bake), ("bark", bark_stage, bake), ("ao", ao_stage, bake),
+              ("lod", lod_stage, lod)]
+    return run_stages(tree, stages, ctx)
+
+
+def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool = False) -> dict:
+    """Write ``tree`` to ``out`` atomically; returns ``{path: bytes written}``.
+
+    ``compact`` selects the 16-bit wind encodings (docs/format.md, "Encodings")."""
+    from .io.gltf_write import write_glb_bytes, write_gltf_files
+
+    t0 = time.perf_counter()
+    ctx.step("export", 0, 2)  # encode (PNG maps, accessors), then write
+    files = ({out: write_glb_bytes(tree, compact=compact)} if fmt == "glb"
+             else write_gltf_files(tree, out, compact=compact))
+    ctx.step("export", 1, 2)
+    atomic_write_files(files)  # all files or none (.gltf + .bin), interrupts leave nothing
+    ctx.step("export", 2, 2)
+    ctx.times["export"] = time.perf_counter() - t0
+    return {str(p): len(d) for p, d in files.items()}

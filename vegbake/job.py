@@ -138,7 +138,7 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
     targets = output_paths(output, job.fmt) + ([Path(depfile)] if depfile is not None else [])
     labels = ["-o", "the .bin of -o"][:len(targets) - (depfile is not None)] + ["--depfile"]
     check_outputs(targets, [source, *inputs], force=force, output=output, labels=labels)
-    dep_text = None
+    dep_text: str | None = None
     if depfile is not None:  # names make cannot read are refused now, not after the build
         try:
             dep_text = depfile_text(output_paths(output, job.fmt), inputs)
@@ -160,7 +160,7 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
                       lod=job.lod, ctx=ctx)
     tree = tree.replace(meta={**tree.meta, "build_stamp": stamp})
     written = export_tree(tree, output, job.fmt, ctx, compact=job.compact)
-    if depfile is not None:
+    if depfile is not None and dep_text is not None:
         atomic_write_bytes(depfile, dep_text.encode(), stage="build")
     return {"input": str(source), "output": str(output), "files": written,
             "seconds": time.perf_counter() - t0, "times": dict(ctx.times),

@@ -189,6 +189,16 @@ def test_textures_go_out_byte_identical_and_two_bark_materials_two_primitives(sm
     assert by["bark"]["textures"]["base_color"]["provenance"] == "input"
     assert by["leaf"]["textures"]["base_color"]["provenance"] == "input"
     assert by["leaf"]["textures"]["normal"]["provenance"] == "generated"
+    # the bundled viewer applies the colour map's KHR_texture_transform to the UVs
+    from vegbake.viewer.gltf import load_scene
+
+    scene = load_scene(glb)
+    raw = scene.primitives[0]
+    from vegbake.io.gltf_data import GltfData
+
+    gd = GltfData.open(glb)
+    uv0 = gd.accessor(prims[0]["attributes"]["TEXCOORD_0"], as_float=True)
+    assert np.allclose(raw.uvs, uv0 * [1.0, 0.25] + [0.0, 0.25], atol=1e-6)
     # inspect reads the same from the file
     code, out, err = run_cli(["inspect", str(glb), "--json"])
     assert code == 0, err
@@ -419,3 +429,36 @@ def test_leaf_bake_accepts_a_colour_plus_alpha_image_alone(tmp_path):
     code, _, err = run_cli(["leaf", "bake", str(tmp_path / "set2"), "--albedo",
                             str(tmp_path / "flat.jpg")])
     assert code == 2 and "--opacity" in err and len(err.strip().splitlines()) == 1
+
+
+def test_separate_opacity_map_becomes_the_base_colour_alpha(small_obj, tmp_path):
+    """MTL map_Kd (a JPEG, no alpha) + map_d (a grey cutout): the leaf's base colour is one
+    RGBA PNG, the JPEG's pixels with the cutout as alpha; MASK works in any engine."""
+    from PIL import Image
+
+    from vegbake.io.textures import decode, load_image
+
+    _jpeg(tmp_path / "leafc.jpg", rgb=(60, 120, 40), size=64)
+    _leaf_png(tmp_path / "shape.png")
+    a = np.asarray(Image.open(tmp_path / "shape.png"))[..., 3]
+    Image.fromarray(a, "L").save(tmp_path / "cut.png")
+    obj = _textured(small_obj, tmp_path, "newmtl bark\nKd 0.4 0.3 0.2\n"
+                    "newmtl leaf\nmap_Kd leafc.jpg\nmap_d cut.png\n")
+    out = tmp_path / "o.glb"
+    code, _, err = run_cli(["build", str(obj), "-o", str(out), "--no-ao", "--leaf-size", "32"])
+    assert code == 0, err
+    doc = gltf_json(out)
+    leaf = next(m for m in doc["materials"] if m["name"] == "leaf")
+    png = _glb_image(out, doc, doc["textures"][leaf["pbrMetallicRoughness"]["baseColorTexture"][
+        "index"]]["source"])
+    from vegbake.io.textures import image_from_bytes
+
+    img, problem = image_from_bytes(png, "x")
+    assert problem is None and img.mime == "image/png"
+    px = decode(img)
+    src, _ = load_image(tmp_path / "leafc.jpg", what="x")
+    assert np.array_equal(px[..., :3], decode(src)) and np.array_equal(px[..., 3], a / 255.0)
+    assert leaf["extras"]["vegbake_textures"]["base_color"]["provenance"] == "converted"
+    # the bark had no texture: vegbake's procedural bark, as before
+    bark = next(m for m in doc["materials"] if m["name"] == "bark")
+    assert "extras" not in bark

@@ -10,6 +10,8 @@ error (exit 2, no output).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from ..materials import Material
 from .source import STAGE
 from .textures import TextureProblem
@@ -58,7 +60,44 @@ def select_materials(src, trunk_parts, leaf_parts, options, ctx, name):
         for n, m in zip(names, used):
             if m is None:
                 m = Material(name=n or kind, source="default")
+            if kind == "leaves" and m.opacity is not None:
+                m = _with_cutout(m)
             index[n] = len(materials)
             materials.append(m.replace(kind=kind))
         part_mats[label] = [index[p.material] for p in parts]
     return tuple(materials), part_mats
+
+
+def _with_cutout(m: Material) -> Material:
+    """A leaf material whose cutout is a separate opacity map (MTL ``map_d``): one RGBA base
+    colour texture, the colour map's pixels with the opacity as alpha, lossless PNG (glTF's
+    MASK reads the base colour's alpha).  Without a colour map the colour is the factor."""
+    import numpy as np
+
+    from ..materials import ImageSource, TextureRef
+    from .images import encode_png
+    from .textures import decode
+
+    op = decode(m.opacity.image)
+    alpha = op[..., 3] if (m.opacity_channel == "a" and op.shape[-1] in (2, 4)) else op[..., 0]
+    if m.base_color is not None:
+        rgb = decode(m.base_color.image)
+        rgb = np.repeat(rgb[..., :1], 3, -1) if rgb.shape[-1] < 3 else rgb[..., :3]
+        if alpha.shape != rgb.shape[:2]:
+            from ..bake.leafestimate import _resize
+
+            alpha = _resize(alpha, rgb.shape[:2])
+        ref = m.base_color
+        names = f"{ref.image.name} + {m.opacity.image.name}"
+    else:
+        rgb = np.ones(alpha.shape + (3,), np.float32)
+        ref = m.opacity
+        names = m.opacity.image.name
+    rgba = np.concatenate([rgb, np.clip(alpha, 0, 1)[..., None]], -1)
+    h, w = rgba.shape[:2]
+    img = ImageSource(data=encode_png(rgba), mime="image/png",
+                      name=f"{Path(ref.image.name).stem}_cutout.png", width=w, height=h)
+    new = TextureRef(image=img, tex_coord=ref.tex_coord, transform=ref.transform,
+                     sampler=ref.sampler, provenance="converted",
+                     note=f"colour and cutout of {names} in one RGBA PNG (lossless)")
+    return m.replace(base_color=new, opacity=None)

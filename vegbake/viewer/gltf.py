@@ -52,6 +52,9 @@ class Material:
     specular: float = 1.0
     #: the material says it is foliage: ``VEGBAKE_leaf`` or ``KHR_materials_diffuse_transmission``
     leaf: bool = False
+    #: (3, 3) ``KHR_texture_transform`` of the base colour texture (the viewer applies it to
+    #: the primitive's UVs, which all of the material's maps share), None for the identity
+    uv_transform: np.ndarray | None = None
 
 
 @dataclass
@@ -246,6 +249,23 @@ def _vec(value, n, default):
     return tuple((v + list(default))[:n])
 
 
+def _uv_transform(info):
+    """The 3 x 3 matrix of a textureInfo's KHR_texture_transform (T R S, as the extension
+    defines it), or None."""
+    ext = info.get("extensions") if isinstance(info, dict) else getattr(info, "extensions", None)
+    t = (ext or {}).get("KHR_texture_transform") if isinstance(ext, dict) else None
+    if not isinstance(t, dict):
+        return None
+    ox, oy = _vec(t.get("offset"), 2, (0.0, 0.0))
+    sx, sy = _vec(t.get("scale"), 2, (1.0, 1.0))
+    a = float(t.get("rotation", 0.0) or 0.0)
+    c, s_ = np.cos(a), np.sin(a)
+    tr = np.array([[1, 0, ox], [0, 1, oy], [0, 0, 1]], np.float64)
+    rot = np.array([[c, s_, 0], [-s_, c, 0], [0, 0, 1]], np.float64)
+    sc = np.diag([sx, sy, 1.0])
+    return tr @ rot @ sc
+
+
 def _material(r: _Reader, index) -> Material:
     if index is None or not r.g.materials:
         return Material()
@@ -255,6 +275,8 @@ def _material(r: _Reader, index) -> Material:
     if pbr is not None:
         out.base_color = tuple(pbr.baseColorFactor or (1, 1, 1, 1))
         img = r.image(_tex_index(pbr.baseColorTexture))
+        if pbr.baseColorTexture is not None:
+            out.uv_transform = _uv_transform(pbr.baseColorTexture)
         if img is not None:
             rgba = np.ones(img.shape[:2] + (4,), np.float32)
             rgba[..., :3] = _srgb_to_linear(img[..., :3]) if img.shape[2] >= 3 else img[..., :1]
@@ -368,6 +390,9 @@ def load_scene(path) -> Scene:
             idx = r.accessor(p.indices).reshape(-1).astype(np.uint32) if p.indices is not None \
                 else np.arange(n, dtype=np.uint32)
             mat = _material(r, p.material)
+            if mat.uv_transform is not None:
+                m3 = mat.uv_transform
+                uv = (uv.astype(np.float64) @ m3[:2, :2].T + m3[:2, 2]).astype(np.float32)
             name = (p.extras or {}).get("name", "") if isinstance(p.extras, dict) else ""
             if not name:
                 name = mat.name or (mesh.name or "") + (f"_{i}" if len(mesh.primitives) > 1 else "")

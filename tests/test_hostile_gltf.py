@@ -195,7 +195,8 @@ def attr_doc(stride, filt, count=16, mode="ATTRIBUTES", **bv_extra):
         ext["filter"] = filt
     d.json["bufferViews"][bv].update(bv_extra)
     d.json["accessors"].append({"bufferView": bv, "componentType": 5121, "count": count,
-                                "type": "VEC4", "normalized": True})
+                                "type": "VEC4" if mode == "ATTRIBUTES" else "SCALAR",
+                                "normalized": True})
     return d
 
 
@@ -218,11 +219,13 @@ def test_meshopt_forbidden_combinations_are_refused_before_decoding(tmp_path, st
     """The C decoder asserts (SIGABRT) or writes past its buffer on these; run in a child so a
     crash fails the test instead of killing pytest."""
     d = attr_doc(stride, filt, count, mode)
+    d.json["bufferViews"][0].pop("byteStride", None)  # (260 is also past glTF's 252)
     path = write(d, tmp_path)
     code = ("import sys; from vegbake.io.gltf_data import GltfData\n"
             "from vegbake.errors import VegbakeError\n"
-            f"doc = GltfData.open({str(path)!r})\n"
-            "try:\n    doc.accessor(0)\nexcept VegbakeError as e:\n"
+            "try:\n"
+            f"    GltfData.open({str(path)!r}).accessor(0)\n"
+            "except VegbakeError as e:\n"
             "    print(e.one_line()); sys.exit(2)\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=60)
@@ -237,6 +240,7 @@ def test_meshopt_forbidden_combinations_are_refused_before_decoding(tmp_path, st
 ])
 def test_meshopt_parent_bufferview_must_match(tmp_path, change, words):
     d = attr_doc(4, None, 16, **change)
+    d.json["accessors"][0]["count"] = 8  # within the bufferView whatever its stride
     with pytest.raises(VegbakeError) as ei:
         GltfData.open(write(d, tmp_path)).accessor(0)
     assert words in one_line(ei)
@@ -266,3 +270,132 @@ def test_meshopt_quaternion_stride_8_still_decodes(tmp_path):
     got = GltfData.open(write(d, tmp_path)).accessor(0, as_float=True)
     sign = np.sign((got * q).sum(axis=1, keepdims=True))
     np.testing.assert_allclose(got * sign, q, atol=2e-3)
+
+
+# --------------------------------------------------------------------------- 4. malformed objects
+
+
+def _tree_doc():
+    d = Doc()
+    v, f = box((0.2, 2.0, 0.2), (0, 1, 0))
+    pa, ia = d.accessor(v, minmax=True), d.accessor(f.reshape(-1))
+    d.node("Trunk", d.mesh("T", [{"attributes": {"POSITION": pa}, "indices": ia,
+                                  "material": d.material("bark")}]))
+    tree_with_leaves(d, v, f)
+    return d
+
+
+def _prim(j):
+    return j["meshes"][0]["primitives"][0]
+
+
+MALFORMED = {
+    "meshes-is-a-string": (lambda j: j.update(meshes="x"), "meshes is 'x'"),
+    "mesh-is-a-string": (lambda j: j["meshes"].__setitem__(0, "x"), "meshes[0] is 'x'"),
+    "primitives-is-an-object": (lambda j: j["meshes"][0].update(primitives={}), "primitives"),
+    "primitive-is-a-list": (lambda j: j["meshes"][0]["primitives"].__setitem__(0, []),
+                            "primitives[0] is []"),
+    "attributes-is-a-string": (lambda j: _prim(j).update(attributes="x"), "attributes"),
+    "position-is-a-string": (lambda j: _prim(j)["attributes"].update(POSITION="0"),
+                             "POSITION is '0'"),
+    "position-is-negative": (lambda j: _prim(j)["attributes"].update(POSITION=-1), "POSITION"),
+    "indices-is-a-float": (lambda j: _prim(j).update(indices=1.0), "indices is 1.0"),
+    "indices-is-a-list": (lambda j: _prim(j).update(indices=[1]), "indices is [1]"),
+    "indices-are-float-positions": (lambda j: _prim(j).update(indices=0), "unsigned"),
+    "accessor-past-its-bufferview": (lambda j: j["accessors"][0].update(count=100), "needs bytes"),
+    "accessor-count-negative": (lambda j: j["accessors"][0].update(count=-3), "count is -3"),
+    "accessor-type-is-a-list": (lambda j: j["accessors"][0].update(type=["VEC3"]), "type"),
+    "componenttype-is-a-list": (lambda j: j["accessors"][0].update(componentType=[5126]),
+                                "componentType"),
+    "bufferview-past-its-buffer": (lambda j: j["bufferViews"][0].update(byteLength=10 ** 6),
+                                   "bytes 0..1000000"),
+    "bufferview-length-negative": (lambda j: j["bufferViews"][0].update(byteLength=-4),
+                                   "byteLength is -4"),
+    "bufferview-extensions-string": (lambda j: j["bufferViews"][0].update(extensions="x"),
+                                     "extensions"),
+    "node-is-a-string": (lambda j: j["nodes"].__setitem__(0, "x"), "nodes[0] is 'x'"),
+    "children-is-a-string": (lambda j: j["nodes"][0].update(children="1"), "children"),
+    "node-mesh-is-a-string": (lambda j: j["nodes"][0].update(mesh="0"), "mesh is '0'"),
+    "scenes-is-an-object": (lambda j: j.update(scenes={}), "scenes"),
+    "scene-is-a-string": (lambda j: j.update(scene="0"), "scene is '0'"),
+    "scene-nodes-is-a-string": (lambda j: j["scenes"][0].update(nodes="x"), "nodes"),
+    "asset-is-a-string": (lambda j: j.update(asset="2.0"), "asset"),
+    "material-is-a-string": (lambda j: j["materials"].__setitem__(0, "x"), "materials[0]"),
+    "primitive-material-string": (lambda j: _prim(j).update(material="0"), "material is '0'"),
+    "extensionsrequired-string": (lambda j: j.update(extensionsRequired="KHR_x"),
+                                  "extensionsRequired"),
+    "sparse-is-a-list": (lambda j: j["accessors"][0].update(sparse=[]), "sparse"),
+    "matrix-is-a-string": (lambda j: j["nodes"][0].update(matrix="x"), "matrix"),
+    "extensions-is-a-list": (lambda j: j.update(extensions=[]), "extensions"),
+    "pbr-is-a-string": (lambda j: j["materials"][0].update(pbrMetallicRoughness="x"),
+                        "pbrMetallicRoughness"),
+    "mode-is-a-string": (lambda j: _prim(j).update(mode="4"), "mode is '4'"),
+}
+
+
+def malformed_file(tmp_path, case):
+    import struct
+
+    d = _tree_doc()
+    d.glb()
+    MALFORMED[case][0](d.json)
+    js = json.dumps(d.json).encode()
+    js += b" " * (-len(js) % 4)
+    blob = bytes(d.bin)
+    data = struct.pack("<III", 0x46546C67, 2, 12 + 8 + len(js) + 8 + len(blob)) \
+        + struct.pack("<II", len(js), 0x4E4F534A) + js + struct.pack("<II", len(blob), 0x004E4942) \
+        + blob
+    path = tmp_path / f"{case}.glb"
+    path.write_bytes(data)
+    return path
+
+
+def _command(cmd, path, tmp_path):
+    return {"build": ["build", str(path), "-o", str(tmp_path / "o.glb"), "--no-ao"],
+            "inspect": ["inspect", str(path)],
+            "view": ["view", str(path), "--screenshot", str(tmp_path / "s.png")],
+            "check": ["check", str(path)]}[cmd]
+
+
+@pytest.mark.parametrize("case", list(MALFORMED))
+def test_malformed_gltf_is_one_line_for_every_command(tmp_path, case):
+    """build, inspect, view and check read through vegbake/io (gltf_check.py): one line naming
+    the file and the JSON path, exit 2, nothing written; was AttributeError, TypeError,
+    KeyError or IndexError tracebacks, or exit 0 with a wrong summary (inspect)."""
+    path = malformed_file(tmp_path, case)
+    words = MALFORMED[case][1]
+    for cmd in ("build", "inspect", "view", "check"):
+        code, out, err = run_cli(_command(cmd, path, tmp_path))
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and "Traceback" not in err, (cmd, code, err[-600:])
+        assert path.name in lines[0] and words in lines[0], (cmd, lines[0])
+        assert not (tmp_path / "o.glb").exists() and not (tmp_path / "s.png").exists()
+
+
+@pytest.mark.parametrize("suffix", [".gltf", ".glb"])
+def test_deeply_nested_json_is_one_line(tmp_path, suffix):
+    """100 000 nested arrays in extras: json.loads raised RecursionError (a traceback)."""
+    import struct
+
+    d = _tree_doc()
+    d.glb()
+    text = json.dumps(d.json)[:-1] + ', "extras": ' + "[" * 100000 + "]" * 100000 + "}"
+    if suffix == ".gltf":
+        import base64
+
+        text = text.replace('"buffers": [{"byteLength"', '"buffers": [{"uri": "data:application/'
+                            'octet-stream;base64,' + base64.b64encode(bytes(d.bin)).decode()
+                            + '", "byteLength"', 1)
+        path = tmp_path / "deep.gltf"
+        path.write_text(text)
+    else:
+        js = text.encode() + b" " * (-len(text) % 4)
+        blob = bytes(d.bin)
+        path = tmp_path / "deep.glb"
+        path.write_bytes(struct.pack("<III", 0x46546C67, 2, 28 + len(js) + len(blob))
+                         + struct.pack("<II", len(js), 0x4E4F534A) + js
+                         + struct.pack("<II", len(blob), 0x004E4942) + blob)
+    for cmd in ("build", "inspect", "view", "check"):
+        code, _, err = run_cli(_command(cmd, path, tmp_path))
+        assert code == 2 and len(err.strip().splitlines()) == 1, (cmd, err[-600:])
+        assert "nested too deeply" in err and path.name in err, (cmd, err)

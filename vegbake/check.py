@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, OptionsError
+from .errors import InputError, OptionsError, VegbakeError
 from .tree import Mesh, Tree, WindData
 
 __all__ = ["CheckOptions", "check_file", "DEFAULT_MAX_GAP", "DEFAULT_MAX_STRETCH"]
@@ -60,7 +60,7 @@ def _read(path: Path):
                          fix="pass the .glb or .gltf that `vegbake build` wrote")
     try:
         scene = load_scene(path)
-    except InputError as exc:
+    except VegbakeError as exc:  # InputError, and InvalidMeshError for a malformed document
         raise InputError(exc.message, stage="check", path=str(path),
                          fix="pass a .glb or .gltf written by `vegbake build`") from None
     except Exception as exc:  # a reader of untrusted bytes fails in many ways

@@ -31,6 +31,9 @@ def inspect_file(path) -> dict:
     from ..io.source import check_regular_file
 
     check_regular_file(path, "inspect", fix="pass the .glb or .gltf that `vegbake build` wrote")
+    from ..io.gltf_data import GltfData
+
+    GltfData.open(path, stage="inspect")  # the document's shape: one line for a malformed file
     try:
         g = pygltflib.GLTF2().load(str(path))
     except Exception as exc:  # pygltflib raises many kinds on garbage input

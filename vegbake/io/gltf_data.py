@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, InvalidMeshError
+from .gltf_check import MAX_ACCESSOR_VALUES, GltfShapeError, check_document
 from .source import read_bytes, short
 
 __all__ = ["GltfData", "MeshInstance", "COMPONENT_DTYPES", "TYPE_WIDTHS",
@@ -53,9 +54,6 @@ TYPE_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 
 #: Required extensions that change geometry decoding and that this module honours.
 GEOMETRY_EXTENSIONS = ("KHR_mesh_quantization", "EXT_meshopt_compression")
 
-#: Most values (count x components) one accessor may hold: a sparse accessor without a
-#: bufferView allocates them all, so a hostile count would exhaust memory (1 GiB as float64).
-MAX_ACCESSOR_VALUES = 1 << 27
 
 _GLB_MAGIC = 0x46546C67
 _CHUNK_JSON = 0x4E4F534A
@@ -63,6 +61,7 @@ _CHUNK_BIN = 0x004E4942
 _MODES = {0: "POINTS", 1: "LINES", 2: "LINE_LOOP", 3: "LINE_STRIP", 4: "TRIANGLES",
           5: "TRIANGLE_STRIP", 6: "TRIANGLE_FAN"}
 _FIX = "re-export the file, or check it with the Khronos glTF validator"
+_DEEP = "the glTF JSON is nested too deeply to read (thousands of levels; glTF needs a few)"
 
 
 def normalized_to_float(arr: np.ndarray) -> np.ndarray:
@@ -173,6 +172,10 @@ class GltfData:
                  name: str = "", stage: str = "load", allow_outside: bool | None = None):
         if not isinstance(document, dict):
             raise InputError("the glTF JSON is not an object", stage=stage, path=name, fix=_FIX)
+        try:
+            check_document(document)  # every property's schema type, before anything reads it
+        except GltfShapeError as exc:
+            raise InvalidMeshError(str(exc), stage=stage, path=name, fix=_FIX) from None
         self.json = document
         self.bin = glb_bin
         self.base = base
@@ -205,8 +208,11 @@ class GltfData:
             except (UnicodeDecodeError, ValueError) as exc:
                 raise InputError(f"not a readable glTF file (not GLB, and not JSON: {short(exc)})",
                                  stage=stage, path=name, fix=_FIX) from None
+            except RecursionError:
+                raise InputError(_DEEP, stage=stage, path=name, fix=_FIX) from None
             blob = None
-        version = str((doc.get("asset") or {}).get("version", "")) if isinstance(doc, dict) else ""
+        asset = doc.get("asset") if isinstance(doc, dict) else None
+        version = str(asset.get("version", "")) if isinstance(asset, dict) else ""
         if isinstance(doc, dict) and not version.startswith("2"):
             raise InputError(f"glTF version {version or '(missing)'!r} is not supported "
                              "(vegbake reads glTF 2.0)", stage=stage, path=name,
@@ -526,6 +532,8 @@ def _parse_glb(data: bytes, name: str, stage: str):
                 doc = json.loads(chunk.decode("utf-8-sig"))
             except (UnicodeDecodeError, ValueError) as exc:
                 raise bad(f"JSON chunk: {short(exc)}") from None
+            except RecursionError:
+                raise InputError(_DEEP, stage=stage, path=name, fix=_FIX) from None
         elif ctype == _CHUNK_BIN and blob is None:
             blob = chunk
         pos = start + ((clen + 3) & ~3)

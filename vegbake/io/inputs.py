@@ -130,7 +130,7 @@ def gltf_json(path, *, max_bytes: int | None = None) -> dict:
             data = head + fh.read()
     try:
         doc = json.loads(data)
-    except ValueError:
+    except (ValueError, RecursionError):  # RecursionError: nested thousands deep
         raise ValueError("it is not a glTF file") from None
     if not isinstance(doc, dict):
         raise ValueError("it is not a glTF file")

@@ -176,6 +176,11 @@ class _Reader:
         import pygltflib
 
         self.path = path
+        # bytes through the conforming reader (vegbake/io/gltf_data.py): the document's shape
+        # (schema types, indices in range), sparse accessors, KHR_mesh_quantization,
+        # EXT_meshopt_compression, bounds checks, one-line errors; first, so that pygltflib
+        # below only ever sees a well-formed document
+        self.data = GltfData.open(path, stage="viewer")
         try:
             if path.suffix.lower() == ".glb":
                 self.g = pygltflib.GLTF2().load_binary(str(path))
@@ -187,9 +192,6 @@ class _Reader:
         except Exception as exc:
             raise InputError(f"not a readable glTF ({exc})", stage="viewer", path=str(path),
                              fix="pass a .glb written by `vegbake build`") from None
-        # bytes through the conforming reader (vegbake/io/gltf_data.py): sparse accessors,
-        # KHR_mesh_quantization, EXT_meshopt_compression, bounds checks, one-line errors
-        self.data = GltfData.open(path, stage="viewer")
         self.data.refuse_required(GEOMETRY_EXTENSIONS + ("KHR_materials_*", "KHR_texture_transform",
                                                          "VEGBAKE_*"))
 
@@ -387,8 +389,9 @@ def load_scene(path) -> Scene:
                 else np.tile(np.float32([0, 1, 0]), (n, 1))
             uv = r.accessor(a.TEXCOORD_0).astype(np.float32) if a.TEXCOORD_0 is not None \
                 else np.zeros((n, 2), np.float32)
-            idx = r.accessor(p.indices).reshape(-1).astype(np.uint32) if p.indices is not None \
-                else np.arange(n, dtype=np.uint32)
+            # unsigned SCALAR and each < n, or a one-line error (a float or out-of-range index
+            # accessor was cast and drawn)
+            idx = r.data.indices({"indices": p.indices}, n).astype(np.uint32)
             mat = _material(r, p.material)
             if mat.uv_transform is not None:
                 m3 = mat.uv_transform

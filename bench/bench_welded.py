@@ -69,7 +69,8 @@ def measure(entry, welded, repeat=1):
         "name": entry.name, "pieces": wel.branches.n_branches, "logical": hw["n_logical"],
         "levels_sep": sep.branches.n_levels, "levels_welded": wel.branches.n_levels,
         "parents_sep": hs["parent_frac"], "parents_welded": hw["parent_frac"],
-        "area_right_welded": hw["area_right"],
+        "area_right_welded": hw["area_right"], "crossing_branches": hw["n_crossing"],
+        "parents_welded_clear": hw["parent_frac_clear"],
         "leaves_sep": metrics.leaf_scores(sep, gs)["leaf_frac"],
         "leaves_welded": mw.weld_leaf_scores(wel, gw)["leaf_frac"],
         "junction_sep": float(metrics.true_tear_gaps(sep, gs).max()),
@@ -78,6 +79,7 @@ def measure(entry, welded, repeat=1):
         "stretch_welded": float(mw.weld_stretch(wel, gw).max()),
         "edge_sep": float(es.max()), "edge_welded": float(ew.max()),
         "edge_over5_welded": float((ew > 0.05).mean()),
+        "edge_welded_no_crossing": float(ew[~mw.crossing_edges(wel, gw)].max()),
         "time_sep": statistics.median(t_sep), "time_welded": statistics.median(t_wel),
     }
     row["time_ratio"] = row["time_welded"] / max(row["time_sep"], 1e-12)
@@ -103,6 +105,7 @@ def main(argv=None):
             rows.append(r)
             print(f"{r['name']:22s} pieces {r['pieces']:4d}/{r['logical']:4d} "
                   f"parents {r['parents_sep']:.3f}/{r['parents_welded']:.3f} "
+                  f"(clear {r['parents_welded_clear']:.3f}, {r['crossing_branches']} crossing) "
                   f"leaves {r['leaves_sep']:.3f}/{r['leaves_welded']:.3f} "
                   f"junction {100 * r['junction_sep']:.3f}/{100 * r['junction_welded']:.3f} % "
                   f"stretch {100 * r['stretch_sep']:.2f}/{100 * r['stretch_welded']:.2f} % "
@@ -110,7 +113,7 @@ def main(argv=None):
                   f"(>5 %: {100 * r['edge_over5_welded']:.2f} %) "
                   f"time x{r['time_ratio']:.2f}", flush=True)
     Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")
-    for k in ("parents_welded", "leaves_welded"):
+    for k in ("parents_welded", "parents_welded_clear", "leaves_welded"):
         print(f"min {k}: {min(r[k] for r in rows):.4f}")
     for k in ("junction_welded", "stretch_welded", "edge_welded", "time_ratio"):
         print(f"max {k}: {max(r[k] for r in rows):.4g}")

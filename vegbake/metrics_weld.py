@@ -27,7 +27,7 @@ from .metrics import CHECK_TIMES, _displace, logical_branches, oracle_params
 from .tree import Tree
 from .wind.params import WindParams
 
-__all__ = ["crossing_edges", "piece_logical", "weld_hierarchy_scores", "weld_leaf_scores", "weld_junction_gaps",
+__all__ = ["crossing_edges", "crossing_branches", "piece_logical", "weld_hierarchy_scores", "weld_leaf_scores", "weld_junction_gaps",
            "weld_stretch", "edge_stretch", "trunk_edges"]
 
 
@@ -67,7 +67,9 @@ def weld_hierarchy_scores(tree: Tree, truth) -> dict:
     dict
         ``n_logical``, ``parent_right``, ``parent_frac``, ``missing`` (logical branches with
         no piece), ``area_right`` (share of the trunk's area on the right logical branch),
-        ``min_purity``, ``n_found``, ``wrong_parent`` (chain heads).
+        ``min_purity``, ``n_found``, ``wrong_parent`` (chain heads), ``n_crossing`` (logical
+        branches welded to an unrelated branch, :func:`crossing_branches`) and
+        ``parent_frac_clear`` (the share right among the others).
     """
     br = tree.branches
     logical, lparent, _ = logical_branches(truth.parent, truth.continuation)
@@ -92,7 +94,12 @@ def weld_hierarchy_scores(tree: Tree, truth) -> dict:
     total = area.sum()
     right_area = area[np.arange(br.n_branches), lp].sum()
     n = len(heads)
+    cross = crossing_branches(tree, truth)
+    clear = heads[~cross[heads]]
+    n_clear_right = int((~bad[clear]).sum())
     return {"n_logical": int(n), "n_found": int(br.n_branches),
+            "n_crossing": int(cross[heads].sum()),
+            "parent_frac_clear": float(n_clear_right / max(len(clear), 1)),
             "parent_right": int(n - len(wrong)), "parent_frac": float((n - len(wrong)) / max(n, 1)),
             "missing": int(len(missing)), "area_right": float(right_area / max(total, 1e-300)),
             "min_purity": float(purity.min()) if len(purity) else 1.0,
@@ -301,3 +308,26 @@ def crossing_edges(tree: Tree, truth) -> np.ndarray:
     np.maximum.at(hi, inv, lt)
     related = (lo == hi) | (head_parent[lo] == hi) | (head_parent[hi] == lo)
     return ~related
+
+
+def crossing_branches(tree: Tree, truth) -> np.ndarray:
+    """Logical branches welded to an unrelated branch somewhere (:func:`crossing_edges`).
+
+    Returns
+    -------
+    (t,) bool
+        Indexed by segment; True on the chain heads of such branches.
+    """
+    f = tree.trunk.faces
+    logical, _, _ = logical_branches(truth.parent, truth.continuation)
+    e = trunk_edges(tree)
+    cross = crossing_edges(tree, truth)
+    out = np.zeros(truth.n_segments, bool)
+    if not cross.any():
+        return out
+    # logical branches of the triangles on those edges' vertices
+    bad_v = np.zeros(tree.trunk.n_vertices, bool)
+    bad_v[e[cross].ravel()] = True
+    touch = bad_v[f].any(axis=1)
+    out[logical[truth.face_branch[touch]]] = True
+    return out

@@ -11,6 +11,7 @@ from .segment import components, edge_graph, weld
 from .skeleton import ring_polylines, skeletonize
 from .welded import BLEND_RADII, refine_cuts, split_welded
 from .welded_skeleton import (loop_skeletons, orient_cut_pieces, parent_arc_lengths,
+                              root_on_parent_axis,
                               start_past_cut)
 
 __all__ = ["hierarchy", "HierarchyOptions", "SINGLE_SEGMENT_FACES"]
@@ -80,7 +81,7 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
         # pieces' skeletons again (hierarchy/welded.py)
         sk = loop_skeletons(sk, split, pos_w)
         split = refine_cuts(pos_w, split, orient_cut_pieces(sk, split))
-        comp_w, graph, faces_w = split.comp_w, split.graph, split.faces_w
+        comp_w, n_comp, graph, faces_w = split.comp_w, split.n_comp, split.graph, split.faces_w
         comp = comp_w[wid]
         cut_dist = split.cut_dist[wid]
         if ring is not None:
@@ -89,6 +90,7 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
                 ring = (ring[0] & ~split.welded, *ring[1:])
         sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp, ring=ring)
         sk = start_past_cut(orient_cut_pieces(loop_skeletons(sk, split, pos_w), split), split)
+        sk = root_on_parent_axis(sk, split)
     ctx.step("hierarchy", 3, 4)
     link = order_and_link(sk, float(lo[1]), size, options,
                           forced=None if split is None else split.cut_parent)

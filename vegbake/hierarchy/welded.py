@@ -6,7 +6,7 @@ surface** (a sampled Reeb graph of the geodesic distance from the tree's base):
 
 1. ``f`` = geodesic distance (Dijkstra on the welded edge graph) from the component's lowest
    vertex.
-2. Level sets ``f = k h`` (``h`` = half the component's median edge length): the level set
+2. Level sets ``f = k h`` (``h`` = :data:`LEVEL_STEP` times the median edge length): the level set
    crosses every edge whose ends lie on both sides; two crossed edges of one triangle belong
    to the same loop, so the loops of *all* levels are the connected components of one graph
    of (edge, level) nodes (any edge length works: a long edge is crossed by many levels).
@@ -41,6 +41,8 @@ from scipy.sparse import csgraph
 __all__ = ["WeldSplit", "split_welded", "refine_cuts", "PRUNE", "FORK_RATIO",
            "BLEND_RADII"]
 
+#: Spacing of the level sets, in median edge lengths of the welded components.
+LEVEL_STEP = 0.2
 #: An arm must reach this many of its radii beyond the split to be a branch.
 PRUNE = 2.0
 #: Arms at least this thick relative to the thickest may carry the parent on.
@@ -201,7 +203,7 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     key = np.unique(e[:, 0] * w + e[:, 1])
     edges = np.stack([key // w, key % w], axis=1)
     elen = np.linalg.norm(positions_w[edges[:, 0]] - positions_w[edges[:, 1]], axis=1)
-    h = 0.5 * float(np.median(elen))
+    h = LEVEL_STEP * float(np.median(elen))
     if h <= 0:
         return None
     node_edge, node_level, loop, n_loops, node_of, ka = _levels_graph(f, h, edges, fw)
@@ -391,8 +393,13 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
 
 
 def _finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece, n_split, levels):
-    """The WeldSplit of a labelling: the cut graph, the faces inside pieces, the cuts."""
+    """The WeldSplit of a labelling: the cut graph, the faces inside pieces, the cuts.
+
+    A piece without a triangle of its own (a sliver between cuts, or a piece whose vertices
+    all moved to its children) joins the piece it was cut from; pieces are renumbered.
+    """
     w = len(positions_w)
+    new_comp, cut_parent, welded_piece = _compact(new_comp, cut_parent, welded_piece, faces_w)
     n_new = len(cut_parent)
     gc = graph.tocoo()
     keep = new_comp[gc.row] == new_comp[gc.col]
@@ -419,6 +426,32 @@ def _finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece, n_s
                      cut_parent=cut_parent, cut_dist=cd, welded=welded_piece,
                      cut_centre=centre, n_split=n_split, full_graph=graph, all_faces=faces_w,
                      levels=levels)
+
+
+def _compact(comp, cut_parent, welded_piece, faces_w):
+    """Merge pieces without an inner triangle into their cut parent; renumber stably."""
+    n = len(cut_parent)
+    inner = (comp[faces_w[:, 0]] == comp[faces_w[:, 1]]) & \
+        (comp[faces_w[:, 1]] == comp[faces_w[:, 2]])
+    has = np.zeros(n, bool)
+    has[comp[faces_w[inner, 0]]] = True
+    has_v = np.bincount(comp, minlength=n) > 0
+    drop = ~has & (cut_parent >= 0)
+    if not (drop.any() or (~has_v).any()):
+        return comp, cut_parent, welded_piece
+    target = np.where(drop, cut_parent, np.arange(n))
+    for _ in range(n + 1):                       # a dropped piece's parent may be dropped too
+        nxt = target[target]
+        if np.array_equal(nxt, target):
+            break
+        target = nxt
+    comp = target[comp]
+    keep = (target == np.arange(n)) & (np.bincount(comp, minlength=n) > 0)
+    new_id = np.full(n, -1, np.int64)
+    new_id[keep] = np.arange(int(keep.sum()))
+    par = np.where(cut_parent >= 0, target[np.maximum(cut_parent, 0)], -1)
+    cut_parent = np.where(par >= 0, new_id[np.maximum(par, 0)], -1)[keep]
+    return new_id[comp], cut_parent, welded_piece[keep]
 
 
 def refine_cuts(positions_w, split: WeldSplit, sk) -> WeldSplit:

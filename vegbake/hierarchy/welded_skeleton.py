@@ -228,7 +228,7 @@ def start_past_cut(sk, split: WeldSplit):
     n, k = sk.cum.shape
     s0 = np.zeros(n)
     np.maximum.at(s0, comp[on_cut], sk.s[on_cut])
-    s0 = np.minimum(s0, 0.5 * sk.length)
+    s0 = np.minimum(s0, np.minimum(2.0 * sk.radius0, 0.5 * sk.length))
     if not (s0 > 0).any():
         return sk
     rows = np.arange(n)
@@ -293,3 +293,49 @@ def parent_arc_lengths(positions, vertex_branch, parent, points, cum, count, att
                            + weld_dist[sel])
     out[sel] = s_p
     return out
+
+
+def root_on_parent_axis(sk, split: WeldSplit):
+    """Prepend to each cut piece's skeleton the foot of its base on its parent's skeleton.
+
+    Generators start a side branch on its parent's axis, inside the parent's tube; so does
+    this skeleton: its arc length (and own wind weight) runs from the parent's axis, and the
+    leaves on the part of a twig next to its parent are inside its capsule (the wind stage's
+    blend brings the weights on the cut back to the parent's).
+
+    Returns
+    -------
+    Skeletons
+    """
+    import dataclasses
+
+    from .skeleton import project_on_polylines
+
+    n, k = sk.cum.shape
+    rows = np.arange(n)
+    kid = split.cut_parent >= 0
+    if not kid.any():
+        return sk
+    par = np.maximum(split.cut_parent, 0)
+    sp, _, cum_p = project_on_polylines(sk.points[:, 0], par, sk.points, sk.count, extend=False)
+    seg = np.clip((cum_p[par] < sp[:, None]).sum(axis=1), 1, k - 1)
+    c0, c1 = cum_p[par, seg - 1], cum_p[par, seg]
+    a = np.where(c1 > c0, (sp - c0) / np.maximum(c1 - c0, 1e-30), 0.0)[:, None]
+    foot = (1 - a) * sk.points[par, seg - 1] + a * sk.points[par, seg]
+    add = np.where(kid, np.linalg.norm(sk.points[:, 0] - foot, axis=1), 0.0)
+    pts = np.concatenate([np.where(kid[:, None], foot, sk.points[:, 0])[:, None], sk.points],
+                         axis=1)
+    prad = np.concatenate([sk.point_radius[:, :1], sk.point_radius], axis=1)
+    count = np.where(kid, sk.count + 1, sk.count)
+    idx = np.where(kid[:, None], np.arange(k + 1)[None, :],
+                   np.minimum(np.arange(k + 1)[None, :] + 1, k))
+    pts = np.take_along_axis(pts, idx[..., None], axis=1)
+    prad = np.take_along_axis(prad, idx, axis=1)
+    pad = np.minimum(np.arange(k + 1)[None, :], (count - 1)[:, None])
+    pts = np.take_along_axis(pts, pad[..., None], axis=1)
+    prad = np.take_along_axis(prad, pad, axis=1)
+    seglen = np.linalg.norm(np.diff(pts, axis=1), axis=-1)
+    cum = np.concatenate([np.zeros((n, 1)), np.cumsum(seglen, axis=1)], axis=1)
+    return dataclasses.replace(sk, points=pts, count=count, cum=cum,
+                               length=cum[rows, count - 1], s=sk.s + add[split.comp_w],
+                               point_radius=prad)

@@ -255,6 +255,35 @@ def _check_leaf_uvs(tmp, so, se):
     assert 0.0 <= uv.min() and uv.max() <= 1.0 and uv.max() > 0.5
 
 
+def _warns(*words):
+    """Exactly one warning line holding every word (a bad texture and its fallback)."""
+    def check(tmp, so, se):
+        lines = [ln for ln in se.splitlines() if "warning" in ln and words[0] in ln]
+        assert len(lines) == 1, se
+        assert all(w.lower() in lines[0].lower() for w in words), lines[0]
+    return check
+
+
+def _truncated_png():
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.random.default_rng(0).integers(0, 255, (64, 64, 4), np.uint8)).save(buf, "PNG")
+    return buf.getvalue()[:-200]
+
+
+def _huge_png_header():
+    import struct
+    import zlib
+
+    def chunk(tag, data):
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data))
+    ihdr = struct.pack(">IIBBBBB", 20000, 20000, 8, 2, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b"")
+
+
 def _inspect_warns(tmp, so, se):
     assert "warning" in se and "vegbake_wind" in se.lower()
 
@@ -522,6 +551,23 @@ CORPUS = [
          ["leaf", "make", "{d}/ls", "--size", "16", "-q"], "ok", output="ls/leaf.json"),
     Case("leaf-make-size-small", {}, ["leaf", "make", "{d}/ls", "--size", "3"], "error", ("--size",),
          output="ls"),
+    # ---- textures a material names (issue #19): a warning with the fallback, or an error
+    Case("texture-missing", {"tree.obj": _tree, "tree.mtl": "newmtl bark\nmap_Kd gone.jpg\n"},
+         B, "ok", check=_warns("gone.jpg", "not found", "procedural bark")),
+    Case("texture-missing-strict", {"tree.obj": _tree, "tree.mtl": "newmtl bark\nmap_Kd gone.jpg\n"},
+         B + ["--strict-textures"], "error", ("gone.jpg", "not found", "bark")),
+    Case("texture-not-image-strict", {"tree.obj": _tree, "x.jpg": "not a picture\n",
+                                      "tree.mtl": "newmtl bark\nmap_Kd x.jpg\n"},
+         B + ["--strict-textures"], "error", ("x.jpg", "not an image")),
+    Case("texture-truncated-strict", {"tree.obj": _tree, "x.png": _truncated_png(),
+                                      "tree.mtl": "newmtl leaf\nmap_Kd x.png\n"},
+         B + ["--strict-textures"], "error", ("x.png", "truncated", "leaf")),
+    Case("texture-huge-strict", {"tree.obj": _tree, "x.png": _huge_png_header(),
+                                 "tree.mtl": "newmtl bark\nmap_Kd x.png\n"},
+         B + ["--strict-textures"], "error", ("x.png", "16384")),
+    Case("texture-directory", {"tree.obj": _tree, "d.png": lambda t: (t / "d.png").mkdir(),
+                               "tree.mtl": "newmtl bark\nmap_Kd d.png\n"},
+         B, "ok", check=_warns("d.png", "directory")),
     # ---- inspect
     Case("inspect-device", {}, ["inspect", "/dev/null"], "error", ("device",), output=None),
     Case("inspect-no-wind", {"t.glb": glb_tree()}, ["inspect", "{d}/t.glb"], "ok", output=None,

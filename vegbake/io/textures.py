@@ -78,25 +78,34 @@ def image_from_bytes(data: bytes, name: str, path=None, *, what: str = "texture"
     """
     from PIL import Image
 
+    import warnings
+
     mime = mime_of(data)
     if not data:
         return None, "is empty"
     if mime is None:
         return None, "is not an image (unknown file signature)"
+    # Pillow's decompression-bomb guard (178 M pixels) would refuse a legal 16384^2 texture
+    # and hide the size of a larger one: vegbake's own limit is checked from the header
+    Image.MAX_IMAGE_PIXELS = MAX_TEXTURE_SIDE * MAX_TEXTURE_SIDE
     try:
-        with Image.open(io.BytesIO(data)) as im:
-            w, h = im.size
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(io.BytesIO(data)) as im:
+                w, h = im.size
+    except Image.DecompressionBombError:
+        return None, f"is larger than {MAX_TEXTURE_SIDE}x{MAX_TEXTURE_SIDE} pixels"
     except Exception as exc:  # Pillow raises many types for bad headers
         return None, f"is not a readable image ({' '.join(str(exc).split())[:80]})"
     if w > MAX_TEXTURE_SIDE or h > MAX_TEXTURE_SIDE:
         return None, f"is {w}x{h}, larger than {MAX_TEXTURE_SIDE} on a side"
-    try:
-        pixels = _decode_pil(data)
+    try:  # decoded to the end (a truncated file raises) and dropped: pixels only on demand
+        with Image.open(io.BytesIO(data)) as im:
+            im.load()
     except Exception as exc:
         return None, f"is truncated or corrupt ({' '.join(str(exc).split())[:80]})"
     img = ImageSource(data=data, mime=mime, name=name, path=None if path is None else str(path),
                       width=int(w), height=int(h))
-    object.__setattr__(img, "_pixels", pixels)  # decoded once; freed with the image
     return img, None
 
 

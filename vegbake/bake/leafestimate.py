@@ -75,11 +75,12 @@ def resample_square(image, size: int, alpha=None):
     With ``alpha`` (H, W), colour is averaged weighted by coverage (no dark fringe from the
     empty texels around a cutout) and the alpha itself is returned too.
     """
-    a = np.asarray(image, np.float64)
+    a = np.asarray(image, np.float32)  # float32 throughout: a 4096^2 RGBA map is 256 MB
     flat = a.ndim == 2
     if flat:
         a = a[..., None]
-    wy, wx = _box_matrix(size, a.shape[0]), _box_matrix(size, a.shape[1])
+    wy = _box_matrix(size, a.shape[0]).astype(np.float32)
+    wx = _box_matrix(size, a.shape[1]).astype(np.float32)
 
     def rs(x):
         return np.einsum("ij,jkc,lk->ilc", wy, x, wx, optimize=True)
@@ -87,7 +88,7 @@ def resample_square(image, size: int, alpha=None):
     if alpha is None:
         out = rs(a)
         return (out[..., 0] if flat else out).astype(np.float32)
-    al = np.asarray(alpha, np.float64)[..., None]
+    al = np.asarray(alpha, np.float32)[..., None]
     cov = rs(al)
     col = rs(a * al) / np.maximum(cov, 1e-6)
     col = np.where(cov > 1e-6, col, rs(a))

@@ -87,6 +87,15 @@ def _input_leaf_bakes(tree: Tree, kept, options: BakeOptions, ctx) -> Tree:
             bakes.append(make_leaf_bake(size=options.leaf_size, seed=ctx.seed))
             continue
         rgba = decode(m.base_color.image) if m.base_color is not None else None
+        if rgba is not None and rgba.shape[-1] < 3:  # grey (+ alpha): to RGB (+ alpha)
+            rgba = np.concatenate([np.repeat(rgba[..., :1], 3, -1), rgba[..., 1:]], -1)
+        factor = np.asarray(m.base_color_factor[:3], np.float32)
+        if rgba is not None and not np.all(factor == 1.0):
+            from .optics import linear_to_srgb, srgb_to_linear
+
+            # the colour the output shows is texture x factor (linear): estimate from that
+            rgb = linear_to_srgb(srgb_to_linear(rgba[..., :3]) * factor)
+            rgba = np.concatenate([rgb, rgba[..., 3:]], -1)
         opacity = None
         if m.opacity is not None:
             op = decode(m.opacity.image)

@@ -399,3 +399,224 @@ def test_deeply_nested_json_is_one_line(tmp_path, suffix):
         code, _, err = run_cli(_command(cmd, path, tmp_path))
         assert code == 2 and len(err.strip().splitlines()) == 1, (cmd, err[-600:])
         assert "nested too deeply" in err and path.name in err, (cmd, err)
+
+
+# ------------------------------------------------------ 3. content vegbake applies or refuses
+
+QUAD = np.array([[0, 0, 0], [0.3, 0, 0], [0.3, 0.3, 0], [0, 0.3, 0]], np.float32)
+QUAD_IDX = np.array([0, 1, 2, 0, 2, 3], np.uint16)
+
+
+def trunk_doc():
+    d = Doc()
+    v, f = box((0.2, 2.0, 0.2), (0, 1, 0))
+    d.node("Trunk", d.mesh("T", [{"attributes": {"POSITION": d.accessor(v, minmax=True)},
+                                  "indices": d.accessor(f.reshape(-1)),
+                                  "material": d.material("bark")}]))
+    return d, v, f
+
+
+def leaf_prim(d, **extra):
+    return {"attributes": {"POSITION": d.accessor(QUAD, minmax=True)},
+            "indices": d.accessor(QUAD_IDX), "material": d.material("leaf"), **extra}
+
+
+def instances(k=12, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.c_[rng.uniform(-1, 1, k), rng.uniform(1.5, 2.5, k), rng.uniform(-1, 1, k)]
+    q = rng.normal(size=(k, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    s = rng.uniform(0.5, 1.5, (k, 3))
+    return t.astype(np.float32), q.astype(np.float32), s.astype(np.float32)
+
+
+def expected_instances(t, q, s, node_m=np.eye(4)):
+    from vegbake.io.gltf_scene import quaternion_matrices
+
+    r = quaternion_matrices(q.astype(np.float64))
+    out = []
+    for k in range(len(t)):
+        p = (QUAD.astype(np.float64) * s[k]) @ r[k].T + t[k]
+        out.append(p @ node_m[:3, :3].T + node_m[:3, 3])
+    return np.concatenate(out), np.concatenate([QUAD_IDX.reshape(-1, 3) + 4 * k
+                                                for k in range(len(t))])
+
+
+@pytest.mark.parametrize("quantized_rotation", [False, True])
+@pytest.mark.parametrize("required", [False, True])
+def test_gpu_instancing_is_applied(tmp_path, quantized_rotation, required):
+    """12 instances of a leaf quad: 24 triangles where each instance's T * R * S (inside the
+    node's transform) put them; the reader drew the mesh once (2 triangles) and dropped the
+    rest, or refused the file when the extension was required."""
+    d, *_ = trunk_doc()
+    t, q, s = instances()
+    rot = d.accessor(np.round(q * 32767).astype(np.int16), normalized=True) \
+        if quantized_rotation else d.accessor(q)
+    leaves = d.node("Leaves", d.mesh("L", [leaf_prim(d)]), translation=[0.0, 0.5, 0.0],
+                    scale=[2.0, 2.0, 2.0])
+    d.json["nodes"][leaves]["extensions"] = {"EXT_mesh_gpu_instancing": {"attributes": {
+        "TRANSLATION": d.accessor(t), "ROTATION": rot, "SCALE": d.accessor(s)}}}
+    d.json.setdefault("extensionsUsed", []).append("EXT_mesh_gpu_instancing")
+    if required:
+        d.require("EXT_mesh_gpu_instancing")
+    if quantized_rotation:
+        d.require("KHR_mesh_quantization")
+    tree = load_tree(write(d, tmp_path))
+    node_m = np.diag([2.0, 2.0, 2.0, 1.0])
+    node_m[1, 3] = 0.5
+    qq = np.round(q * 32767) / 32767 if quantized_rotation else q
+    p, f = expected_instances(t, qq, s, node_m)
+    assert tree.leaves.n_faces == 24
+    np.testing.assert_array_equal(triangles_of(tree.leaves), canonical_triangles(p[f]))
+
+
+@requires_gltfpack()
+def test_gpu_instancing_made_by_gltfpack_reads_like_the_copies(tmp_path):
+    """gltfpack -mi turns 12 nodes sharing one leaf mesh into one node with
+    EXT_mesh_gpu_instancing (real tool); vegbake reads the same 24 triangles from both."""
+    d, *_ = trunk_doc()
+    t, q, s = instances()
+    mesh = d.mesh("L", [leaf_prim(d)])
+    for k in range(len(t)):
+        d.node(f"Leaves{k}", mesh, translation=t[k].tolist(), rotation=q[k].tolist(),
+               scale=s[k].tolist())
+    for mat, colour in zip(d.json["materials"], ([0.4, 0.3, 0.2, 1], [0.2, 0.5, 0.1, 1])):
+        mat["pbrMetallicRoughness"] = {"baseColorFactor": colour}  # (else gltfpack merges them)
+    copies = write(d, tmp_path, "copies.glb")
+    packed = tmp_path / "packed.glb"
+    gltfpack("-i", copies, "-o", packed, "-mi", "-noq")
+    doc = GltfData.open(packed)
+    assert any("EXT_mesh_gpu_instancing" in (n.get("extensions") or {})
+               for n in doc.json["nodes"])
+    from vegbake.io.gltf_read import read_gltf
+
+    from scipy.spatial import cKDTree
+
+    def leaves(path):
+        src = read_gltf(path)
+        tri = np.concatenate([p.corners[..., 0] for p in src.parts if p.material == "leaf"])
+        return np.asarray(src.positions, np.float64), tri
+
+    pa, ta = leaves(copies)
+    pb, tb = leaves(packed)
+    dist, j = cKDTree(pa).query(pb)
+    assert len(tb) == 24 and dist.max() < 1e-4  # gltfpack stores the rotations in 16 bits
+    np.testing.assert_array_equal(canonical_triangles(pa[j[tb]], 12),
+                                  canonical_triangles(pa[ta], 12))
+
+
+@pytest.mark.parametrize("where", ["mesh", "node", "sparse"])
+def test_morph_target_default_weights_are_applied(tmp_path, where):
+    """A leaf quad with two morph targets and default weights: the positions (and normals)
+    the weights give; the reader read the base shape."""
+    d, *_ = trunk_doc()
+    lift = np.tile(np.float32([0, 0, 0.2]), (4, 1))
+    bend = np.array([[0, 0, 0], [0, 0.1, 0], [0, 0.1, 0], [0, 0, 0]], np.float32)
+    nrm = d.accessor(np.tile(np.float32([0, 0, 1]), (4, 1)))
+    dn = d.accessor(np.tile(np.float32([1, 0, 0]), (4, 1)))
+    if where == "sparse":  # glTF-Transform writes sparse targets: only the moved vertices
+        t1 = d.sparse((4, 3), [1, 2], bend[[1, 2]])
+    else:
+        t1 = d.accessor(bend)
+    prim = leaf_prim(d, targets=[{"POSITION": d.accessor(lift), "NORMAL": dn},
+                                 {"POSITION": t1}])
+    prim["attributes"]["NORMAL"] = nrm
+    m = d.mesh("L", [prim])
+    weights = [0.5, 1.0]
+    if where == "node":
+        d.json["meshes"][m]["weights"] = [0.0, 0.0]  # overridden by the node's
+        d.node("Leaves", m, translation=[0, 2, 0], weights=weights)
+    else:
+        d.json["meshes"][m]["weights"] = weights
+        d.node("Leaves", m, translation=[0, 2, 0])
+    tree = load_tree(write(d, tmp_path))
+    want = QUAD + 0.5 * lift + 1.0 * bend + [0, 2, 0]
+    np.testing.assert_allclose(np.sort(tree.leaves.positions, 0), np.sort(want, 0), atol=1e-6)
+    n = np.array([0.5, 0, 1.0]) / np.linalg.norm([0.5, 0, 1.0])
+    got_n = tree.leaves.normals if tree.leaves.normals is not None else None
+    if got_n is not None:
+        np.testing.assert_allclose(np.abs(got_n @ n), 1.0, atol=1e-5)
+
+
+def test_morph_weights_count_mismatch_is_one_line(tmp_path):
+    d, *_ = trunk_doc()
+    prim = leaf_prim(d, targets=[{"POSITION": d.accessor(QUAD)}])
+    m = d.mesh("L", [prim])
+    d.json["meshes"][m]["weights"] = [0.5, 0.5]
+    d.node("Leaves", m)
+    with pytest.raises(VegbakeError) as ei:
+        load_tree(write(d, tmp_path))
+    assert "1 morph targets and 2 weights" in one_line(ei)
+
+
+def _skinned(d, v, f, joint_nodes, ibm, joints, weights, mesh_node_trs):
+    attrs = {"POSITION": d.accessor(v, minmax=True), "JOINTS_0": d.accessor(joints),
+             "WEIGHTS_0": d.accessor(weights)}
+    mesh = d.mesh("Skinned", [{"attributes": attrs, "indices": d.accessor(f.reshape(-1)),
+                               "material": d.material("bark")}])
+    skin = {"joints": joint_nodes}
+    if ibm is not None:
+        skin["inverseBindMatrices"] = d.accessor(
+            np.ascontiguousarray(np.asarray(ibm, np.float32).transpose(0, 2, 1)).reshape(-1, 16))
+    d.json.setdefault("skins", []).append(skin)
+    return d.node("Trunk", mesh, **mesh_node_trs)
+
+
+def test_skinned_mesh_is_posed_by_its_joints_not_its_node(tmp_path):
+    """Spec 3.7.3: the skinned mesh node's transform is ignored; the vertices are where the
+    joints put them.  The reader moved the trunk by its node (100 m off) and ignored the
+    joints."""
+    d = Doc()
+    v, f = box((0.2, 2.0, 0.2), (0, 1, 0))
+    j0 = d.node("Root", translation=[0.0, 0.0, 0.0])
+    j1 = d.node("Top", translation=[0.0, 1.0, 0.0], root=False)
+    d.json["nodes"][j0]["children"] = [j1]
+    # bind pose: joint 1 at y = 1; the file's pose turns it 90 degrees about z
+    d.json["nodes"][j1]["rotation"] = [0.0, 0.0, float(np.sin(np.pi / 4)), float(np.cos(np.pi / 4))]
+    ibm = np.stack([np.eye(4), np.eye(4)])
+    ibm[1, 1, 3] = -1.0  # inverse of the bind world matrix of joint 1 (translation y = 1)
+    upper = v[:, 1] > 1.0
+    joints = np.zeros((8, 4), np.uint8)
+    joints[upper, 0] = 1
+    weights = np.zeros((8, 4), np.float32)
+    weights[:, 0] = 1.0
+    node = _skinned(d, v, f, [j0, j1], ibm, joints, weights,
+                    {"translation": [100.0, 0.0, 0.0], "root": True})
+    d.json["nodes"][node]["skin"] = 0
+    tree = load_tree(write(d, tmp_path))
+    want = v.astype(np.float64).copy()
+    rz = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])
+    want[upper] = (want[upper] - [0, 1, 0]) @ rz.T + [0, 1, 0]
+    np.testing.assert_allclose(np.sort(tree.trunk.positions, 0), np.sort(want, 0), atol=1e-6)
+
+
+def test_skinned_mesh_at_its_bind_pose_is_the_mesh(tmp_path):
+    """Joints at their bind pose (IBM = inverse of the joint world matrix): the mesh as
+    stored, whatever the mesh node's own transform."""
+    d = Doc()
+    v, f = box((0.2, 2.0, 0.2), (0, 1, 0))
+    j0 = d.node("J", translation=[3.0, 4.0, 5.0])
+    ibm = np.eye(4)[None].copy()
+    ibm[0, :3, 3] = [-3.0, -4.0, -5.0]
+    node = _skinned(d, v, f, [j0], ibm, np.zeros((8, 4), np.uint16),
+                    np.tile(np.float32([1, 0, 0, 0]), (8, 1)),
+                    {"scale": [10.0, 10.0, 10.0]})
+    d.json["nodes"][node]["skin"] = 0
+    tree = load_tree(write(d, tmp_path))
+    np.testing.assert_allclose(np.sort(tree.trunk.positions, 0), np.sort(v, 0), atol=1e-6)
+
+
+def test_draco_primitive_is_refused_by_name(tmp_path):
+    """A Draco primitive (extension used, not required, as some exporters write): its
+    accessors have no data of their own, which read as zeros ('no usable triangles')."""
+    d, *_ = trunk_doc()
+    prim = leaf_prim(d)
+    a = prim["attributes"]["POSITION"]
+    del d.json["accessors"][a]["bufferView"]
+    prim["extensions"] = {"KHR_draco_mesh_compression": {"bufferView": 0, "attributes": {
+        "POSITION": 0}}}
+    d.json["extensionsUsed"] = ["KHR_draco_mesh_compression"]
+    d.node("Leaves", d.mesh("L", [prim]))
+    with pytest.raises(VegbakeError) as ei:
+        load_tree(write(d, tmp_path))
+    assert "KHR_draco_mesh_compression" in one_line(ei)

@@ -244,6 +244,15 @@ def test_leaf_set_file_outside_its_folder_is_refused(model_dir, tmp_path):
     code, _, se = run_cli(["build", str(d / "t.obj"), "-o", str(d / "o.glb"), "--leaf", str(ls),
                            "--no-ao", "-q"])
     one_error(code, se, "leaf.json", "thickness", "../secret.npy")
+    # a plain name (which the manifest check allows) that is a link leading out of the set
+    m["files"]["thickness"]["npy"] = "thickness.npy"
+    (ls / "leaf.json").write_text(json.dumps(m))
+    os.unlink(ls / "thickness.npy")
+    os.symlink(tmp_path / "secret.npy", ls / "thickness.npy")
+    code, _, se = run_cli(["build", str(d / "t.obj"), "-o", str(d / "o.glb"), "--leaf", str(ls),
+                           "--no-ao", "-q"])
+    one_error(code, se, "leaf.json", "thickness", "outside")
+    assert not (d / "o.glb").exists()
 
 
 def test_stale_does_not_hash_a_resource_that_now_points_outside(model_dir):

@@ -6,9 +6,10 @@ all of them are complete are they renamed into place, with SIGINT/SIGTERM/SIGHUP
 back for the few microseconds of the renames so a set of files (``.gltf`` + ``.bin``)
 lands whole or not at all.  An interrupt before that point removes the temporaries.
 
-Two processes writing the same set (two builds of one ``.gltf``) take an exclusive
-``flock`` on the targets' directory for their renames, so the set on disk is always one
-writer's ``.gltf`` with that writer's ``.bin``, never a mix (no lock file is left behind).
+Two processes writing the same set of several files (two builds of one ``.gltf``) take an
+exclusive ``flock`` on the targets' directory for their renames, so the set on disk is always
+one writer's ``.gltf`` with that writer's ``.bin``, never a mix (no lock file is left
+behind).  A single file needs no lock: its rename is atomic.
 
 Temporary names are short whatever the target's name (a legal 255-byte name stays
 legal): ``.{name}.{random}.tmp`` with names over :data:`_SHORT` bytes cut and suffixed with
@@ -150,7 +151,11 @@ def atomic_write_files(files: dict, *, stage: str = "export") -> None:
         for path, data in files.items():
             current = Path(path)
             temps.append((_temp_for(current, data), current))
-        with directory_lock([p for _, p in temps]), _signals_held():
+        # a set of files (.gltf + .bin) is renamed under the folder's lock, so another writer
+        # of the same set cannot interleave; one file's rename is atomic by itself and takes
+        # no lock (batch workers writing .glb files into one folder never wait on each other)
+        lock = directory_lock([p for _, p in temps]) if len(temps) > 1 else contextlib.nullcontext()
+        with lock, _signals_held():
             for tmp, path in reversed(temps):
                 current = path
                 os.replace(tmp, path)

@@ -10,9 +10,8 @@ from .parents import HierarchyOptions, order_and_link
 from .segment import components, edge_graph, weld
 from .skeleton import ring_polylines, skeletonize
 from .welded import BLEND_RADII, refine_cuts, split_welded
-from .welded_skeleton import (loop_skeletons, orient_cut_pieces, parent_arc_lengths,
-                              root_on_parent_axis,
-                              start_past_cut)
+from .welded_skeleton import (orient_cut_pieces, parent_arc_lengths, piece_skeletons,
+                              root_on_parent_axis, start_past_cut)
 
 __all__ = ["hierarchy", "HierarchyOptions", "SINGLE_SEGMENT_FACES"]
 
@@ -64,33 +63,24 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
         ctx.log("segment", f"{split.n_split} welded component(s) cut into {n_cut} branches",
                 level=2)
         comp_w, n_comp, graph, faces_w = split.comp_w, split.n_comp, split.graph, split.faces_w
-        comp = comp_w[wid]
-        cut_dist = split.cut_dist[wid]
-        ring = ring_polylines(pos_w, comp_w, graph, faces_w, n_comp)
-        if ring is not None:
-            ring = (ring[0] & ~split.welded, *ring[1:])
         ctx.counts["welded_splits"] = split.n_split
     ctx.log("segment", f"{n_comp} branches ({len(pos) - n_w} seam vertices welded)", level=2)
     if n_comp == 1 and len(trunk.faces) >= SINGLE_SEGMENT_FACES:
         ctx.warn("segment", f"the trunk of {tree.source} is one connected segment: wind needs each "
                             "branch as a separate triangle segment (paper 5.1.1), so the whole tree "
                             "sways as one branch; export branches as separate parts")
-    sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp, ring=ring)
-    if split is not None:
-        # the cuts moved down to where each child leaves its parent's tube, then the
-        # pieces' skeletons again (hierarchy/welded.py)
-        sk = loop_skeletons(sk, split, pos_w)
+    if split is None:
+        sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp, ring=ring)
+    else:
+        # welded pieces: level-set skeletons; the cuts moved down to where each child leaves
+        # its parent's tube, then the skeletons again (hierarchy/welded*.py)
+        sk = piece_skeletons(pos_w, comp_w, graph, faces_w, n_comp, ring, split)
         split = refine_cuts(pos_w, split, orient_cut_pieces(sk, split))
         comp_w, n_comp, graph, faces_w = split.comp_w, split.n_comp, split.graph, split.faces_w
         comp = comp_w[wid]
         cut_dist = split.cut_dist[wid]
-        if ring is not None:
-            ring = ring_polylines(pos_w, comp_w, graph, faces_w, n_comp)
-            if ring is not None:
-                ring = (ring[0] & ~split.welded, *ring[1:])
-        sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp, ring=ring)
-        sk = start_past_cut(orient_cut_pieces(loop_skeletons(sk, split, pos_w), split), split)
-        sk = root_on_parent_axis(sk, split)
+        sk = piece_skeletons(pos_w, comp_w, graph, faces_w, n_comp, ring, split)
+        sk = root_on_parent_axis(start_past_cut(orient_cut_pieces(sk, split), split), split)
     ctx.step("hierarchy", 3, 4)
     link = order_and_link(sk, float(lo[1]), size, options,
                           forced=None if split is None else split.cut_parent)

@@ -13,14 +13,14 @@ import numpy as np
 
 from .welded import WeldSplit
 
-__all__ = ["loop_skeletons", "orient_cut_pieces", "start_past_cut", "parent_arc_lengths",
+__all__ = ["piece_skeletons", "loop_skeletons", "orient_cut_pieces", "start_past_cut", "parent_arc_lengths",
            "MAX_POINTS"]
 
 #: Levels either side over which a welded piece's centres are averaged.
 _SMOOTH = 3
 
 #: Points of a welded piece's skeleton (its level-set centres, subsampled).
-MAX_POINTS = 32
+MAX_POINTS = 16
 
 #: Projection window around a vertex's level, in its piece's largest radii.
 _WINDOW_RADII = 3.0
@@ -339,3 +339,35 @@ def root_on_parent_axis(sk, split: WeldSplit):
     return dataclasses.replace(sk, points=pts, count=count, cum=cum,
                                length=cum[rows, count - 1], s=sk.s + add[split.comp_w],
                                point_radius=prad)
+
+
+def piece_skeletons(positions_w, comp_w, graph, faces_w, n_comp, ring, split: WeldSplit):
+    """Skeletons of all components after a split: level-set skeletons for welded pieces.
+
+    The other components (separate parts beside a welded trunk) go through
+    :func:`vegbake.hierarchy.skeleton.skeletonize`; when every component is a welded piece,
+    it is skipped (its polylines would all be replaced).
+    """
+    from .skeleton import Skeletons, skeletonize
+
+    if split.welded.all():
+        w = len(positions_w)
+        cnt = np.maximum(np.bincount(comp_w, minlength=n_comp), 1)
+        cen = np.stack([np.bincount(comp_w, weights=positions_w[:, i], minlength=n_comp)
+                        for i in range(3)], axis=-1) / cnt[:, None]
+        tri = positions_w[faces_w]
+        fa = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        area = np.bincount(comp_w[faces_w[:, 0]], weights=fa, minlength=n_comp)
+        z = np.zeros(n_comp)
+        sk = Skeletons(points=np.repeat(cen[:, None], 2, axis=1), count=np.full(n_comp, 2),
+                       cum=np.zeros((n_comp, 2)), length=z, s=np.zeros(w), dist=np.zeros(w),
+                       radius0=z, radius1=z, area=area, point_radius=np.zeros((n_comp, 2)))
+    else:
+        from .skeleton import ring_polylines
+
+        if ring is not None:
+            ring = ring_polylines(positions_w, comp_w, graph, faces_w, n_comp)
+            if ring is not None:
+                ring = (ring[0] & ~split.welded, *ring[1:])
+        sk = skeletonize(positions_w, comp_w, graph, faces_w, n_comp, ring=ring)
+    return loop_skeletons(sk, split, positions_w)

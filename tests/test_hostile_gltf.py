@@ -620,3 +620,26 @@ def test_draco_primitive_is_refused_by_name(tmp_path):
     with pytest.raises(VegbakeError) as ei:
         load_tree(write(d, tmp_path))
     assert "KHR_draco_mesh_compression" in one_line(ei)
+
+
+def test_view_refuses_what_it_does_not_draw_and_build_applies_it(tmp_path):
+    """The viewer draws each mesh once at rest: on instancing, skins or weighted morph targets
+    it says so in one line (it drew one instance, the unposed skin, the base shape); `vegbake
+    build` applies them, and the viewer draws the result."""
+    d, *_ = trunk_doc()
+    t, q, s = instances(4)
+    leaves = d.node("Leaves", d.mesh("L", [leaf_prim(d)]))
+    d.json["nodes"][leaves]["extensions"] = {"EXT_mesh_gpu_instancing": {"attributes": {
+        "TRANSLATION": d.accessor(t), "ROTATION": d.accessor(q), "SCALE": d.accessor(s)}}}
+    src = write(d, tmp_path)
+    code, _, err = run_cli(["view", str(src), "--screenshot", str(tmp_path / "s.png")])
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "EXT_mesh_gpu_instancing" in err and "vegbake build" in err
+    out = tmp_path / "out.glb"
+    code, _, err = run_cli(["build", str(src), "-o", str(out), "--no-ao", "-q"])
+    assert code == 0, err
+    from vegbake.viewer.gltf import load_scene
+
+    scene = load_scene(out)
+    leaf = [p for p in scene.primitives if p.is_leaves]
+    assert sum(len(p.indices) // 3 for p in leaf) == 8

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import InvalidMeshError
 
-__all__ = ["INSTANCING", "instance_matrices", "morph_weights", "apply_morph", "node_worlds",
+__all__ = ["INSTANCING", "scene_features", "instance_matrices", "morph_weights", "apply_morph", "node_worlds",
            "apply_skin", "quaternion_matrices"]
 
 INSTANCING = "EXT_mesh_gpu_instancing"
@@ -34,6 +34,27 @@ _FIX = "re-export the file, or check it with the Khronos glTF validator"
 
 def _bad(doc, message: str) -> InvalidMeshError:
     return InvalidMeshError(message, stage=doc.stage, path=doc.name, fix=_FIX)
+
+
+def scene_features(doc) -> list[str]:
+    """Which of morph targets (with a non-zero default weight), skins and GPU instancing the
+    document uses, by name (for readers that do not apply them, such as the viewer)."""
+    found = []
+    nodes = doc.json.get("nodes", [])
+    if any(n.get("skin") is not None for n in nodes):
+        found.append("skins")
+    if any(INSTANCING in (n.get("extensions") or {}) for n in nodes):
+        found.append(INSTANCING)
+    meshes = doc.json.get("meshes", [])
+    for n in nodes:
+        if n.get("mesh") is None:
+            continue
+        mesh = meshes[n["mesh"]]
+        w = n.get("weights", mesh.get("weights")) or []
+        if any(p.get("targets") for p in mesh.get("primitives", [])) and any(w):
+            found.append("morph targets with default weights")
+            break
+    return found
 
 
 def quaternion_matrices(q: np.ndarray) -> np.ndarray:

@@ -181,6 +181,14 @@ class _Reader:
         # EXT_meshopt_compression, bounds checks, one-line errors; first, so that pygltflib
         # below only ever sees a well-formed document
         self.data = GltfData.open(path, stage="viewer")
+        from ..io.gltf_scene import scene_features
+
+        unmodelled = scene_features(self.data)
+        if unmodelled:  # the viewer draws each mesh once, at rest: it would draw these wrong
+            raise InputError(f"uses {', '.join(unmodelled)}, which the viewer does not draw",
+                             stage="viewer", path=str(path),
+                             fix="build it with `vegbake build` (which applies them) and view "
+                             "the result")
         try:
             if path.suffix.lower() == ".glb":
                 self.g = pygltflib.GLTF2().load_binary(str(path))

@@ -78,6 +78,7 @@ def warned(ctx, word):
 
 def test_two_objects_keep_their_uvs_and_normals(tmp_path):
     path = write(tmp_path, TWO_OBJECTS)
+    (tmp_path / "tree.mtl").write_text("newmtl Bark\nnewmtl Leaf\n")  # a missing .mtl warns
     ctx = Context()
     tree = load(path, ctx)
     assert tree.source == str(path)

@@ -39,10 +39,17 @@ def select_materials(src, trunk_parts, leaf_parts, options, ctx, name):
     TextureProblem
         With ``options.strict_textures``, for the first texture that cannot be used.
     """
-    defined = src.materials or {}
+    defined = dict(src.materials or {})
     materials: list = []
     part_mats: dict = {}
     strict = bool(getattr(options, "strict_textures", False))
+    from .obj import MISSING_MTL
+
+    for line in defined.pop(MISSING_MTL, ()):
+        if strict:
+            raise TextureProblem(line, stage=STAGE, path=name, fix=_FIX)
+        ctx.warn(STAGE, f"{line}; its materials are unknown, using vegbake's procedural bark "
+                 "and leaf for them")
     for label, kind, parts in (("trunk", "bark", trunk_parts), ("leaves", "leaves", leaf_parts)):
         if not parts:
             continue

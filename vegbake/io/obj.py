@@ -105,18 +105,26 @@ def obj_materials(path: Path, data: bytes) -> dict:
     from .mtl import read_mtl
     from .textures import resolve
 
-    libs = []
+    libs, missing = [], []
     for m in _MTLLIB.finditer(data):
         rest = m.group(1).decode("utf-8", "replace").strip()
         names = [rest] if (path.parent / rest).is_file() else rest.split()
         for n in names:
             p = resolve(n, base=path.parent, root=path.parent, referrer=path,
                         what=f"mtllib {n!r}")
-            if p is not None and p.is_file() and p not in libs:
-                libs.append(p)
-    if not libs:
-        return {}
-    return read_mtl(libs, root=path.parent, referrer=path)
+            if p is not None and p.is_file():
+                if p not in libs:
+                    libs.append(p)
+            elif p is not None:
+                missing.append(f"mtllib {p}: file not found")
+    out = read_mtl(libs, root=path.parent, referrer=path) if libs else {}
+    if missing:
+        out[MISSING_MTL] = missing  # the loader says so (materials_select)
+    return out
+
+
+#: Key of :func:`obj_materials`'s result listing ``mtllib`` files that do not exist.
+MISSING_MTL = "\0missing mtllib"
 
 
 def _strip_comments(data: bytes) -> bytes:

@@ -187,7 +187,7 @@ def test_meshopt_compressed_buffers_decode(tmp_path):
     assert "meshopt" in one_line(ei)
 
 
-@pytest.mark.parametrize("ext", ["KHR_draco_mesh_compression", "EXT_unknown_thing"])
+@pytest.mark.parametrize("ext", ["KHR_unknown_geometry", "EXT_unknown_thing"])
 def test_unknown_required_extension_is_refused(tmp_path, ext):
     d = tree_doc()
     d.require(ext)

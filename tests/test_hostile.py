@@ -288,6 +288,16 @@ def _inspect_warns(tmp, so, se):
     assert "warning" in se and "vegbake_wind" in se.lower()
 
 
+def _garbage_draco(d):
+    """Every primitive's data in a KHR_draco_mesh_compression bitstream of zeros."""
+    bv = d.view(bytes(64))
+    for mesh in d.json["meshes"]:
+        for prim in mesh["primitives"]:
+            prim["extensions"] = {"KHR_draco_mesh_compression": {
+                "bufferView": bv, "attributes": {"POSITION": 0}}}
+    d.require("KHR_draco_mesh_compression")
+
+
 FAST = ["--no-ao", "--no-hl2", "-q"]
 B = ["build", "{d}/tree.obj", "-o", "{d}/o.glb"]  # build the small example
 T = ["build", "{d}/t.obj", "-o", "{d}/o.glb"]       # build a file named t.obj
@@ -342,9 +352,8 @@ CORPUS = [
          "error", ("glb",)),
     Case("glb-json-garbage", {"t.gltf": "{not json"}, ["build", "{d}/t.gltf", "-o", "{d}/o.glb"],
          "error", ("json",)),
-    Case("glb-draco-required", {"t.glb": lambda t: (t / "t.glb").write_bytes(
-        glb_tree(lambda d: d.require("KHR_draco_mesh_compression")))}, G, "error",
-         ("khr_draco_mesh_compression", "cannot read")),
+    Case("glb-draco-garbage", {"t.glb": lambda t: (t / "t.glb").write_bytes(
+        glb_tree(_garbage_draco))}, G, "error", ("draco", "cannot be decoded")),
     Case("glb-unknown-required", {"t.glb": lambda t: (t / "t.glb").write_bytes(
         glb_tree(lambda d: d.require("EXT_whatever")))}, G, "error", ("ext_whatever",)),
     Case("glb-sparse", {"t.glb": sparse_glb()}, G + FAST, "ok", check=_check_height(4.02)),
@@ -411,7 +420,7 @@ CORPUS = [
     Case("leaf-size-small", {"tree.obj": _tree}, B + ["--leaf-size", "8"], "error", ("--leaf-size",)),
     Case("leaf-size-huge", {"tree.obj": _tree}, B + ["--leaf-size", "100000"], "error",
          ("--leaf-size",)),
-    Case("up-axis-x", {"tree.obj": _tree}, B + ["--up-axis", "X"], "error", ("--up-axis", "--help")),
+    Case("up-axis-w", {"tree.obj": _tree}, B + ["--up-axis", "W"], "error", ("--up-axis", "--help")),
     Case("curve-offsets-bogus", {"tree.obj": _tree}, B + ["--curve-offsets", "maybe"], "error",
          ("--curve-offsets", "auto")),
     Case("unknown-option", {"tree.obj": _tree}, B + ["--bogus"], "error", ("--bogus",)),

@@ -278,10 +278,10 @@ def test_permission_denied_on_open(tmp_path, monkeypatch):
 
 
 def test_unknown_extension(tmp_path):
-    path = write(tmp_path, "solid x\n", "tree.fbx")
+    path = write(tmp_path, "solid x\n", "tree.3ds")
     with pytest.raises(InputError) as ei:
         load(path)
-    assert_one_line_error(ei, InputError, path, ".fbx", "OBJ")
+    assert_one_line_error(ei, InputError, path, ".3ds", "OBJ")
 
 
 def test_binary_garbage_obj(tmp_path):
@@ -374,7 +374,7 @@ def test_only_degenerate_triangles(tmp_path):
 
 
 @pytest.mark.parametrize("options, word", [
-    (dict(up_axis="X"), "up axis"),
+    (dict(up_axis="W"), "up axis"),
     (dict(scale=0.0), "scale"),
     (dict(scale=float("nan")), "scale"),
     (dict(trunk=" "), "--trunk"),

@@ -158,6 +158,10 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
     ctx.seed = job.seed
     tree = build_tree(source, load=job.load, hier=job.hier, wind_opts=job.wind, bake=job.bake,
                       lod=job.lod, ctx=ctx)
+    if stamp is not None and stamp["options"]["load"]["up_axis"] == "AUTO":
+        # the stamp holds the axis auto resolved to (a function of the hashed input), so a
+        # default build's bytes are those of the same build with that axis given
+        stamp["options"]["load"]["up_axis"] = tree.meta.get("up_axis", "Y")
     tree = tree.replace(meta={**tree.meta, "build_stamp": stamp})
     written = export_tree(tree, output, job.fmt, ctx, compact=job.compact)
     if depfile is not None and dep_text is not None:

@@ -104,6 +104,8 @@ def _option_diffs(old, new, prefix="") -> list[str]:
             out += _option_diffs(old.get(k, _UNUSED), new.get(k, _UNUSED), f"{prefix}{k}.")
         return out
     name = prefix[:-1]
+    if name == "load.up_axis" and new == "AUTO" and old is not _UNUSED:
+        return []  # stamped: the axis auto resolved to from the (hashed) input
     if old is _UNUSED:
         return [f"option {name} is now {json.dumps(new)} (unused in the build)"]
     if new is _UNUSED:

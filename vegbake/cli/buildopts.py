@@ -24,10 +24,16 @@ def build_options(f):
         click.option("--trunk", default=None,
                      help="Name of the trunk object (default: by name/material)."),
         click.option("--leaves", default=None, help="Name of the leaves object.  [default: by name/material]"),
-        click.option("--up-axis", type=click.Choice(["Y", "Z", "y", "z"]), default="Y",
-                     show_default=True, help="Up axis of the input (Z for Z-up exports)."),
+        click.option("--up-axis", type=click.Choice(["auto", "Y", "Z", "X", "-Y", "-Z", "-X"],
+                                                    case_sensitive=False), default="auto",
+                     show_default=True,
+                     help="Up axis of the input's coordinates: auto takes the file's declared "
+                          "axis (glTF, FBX) or the one the tree's geometry shows (OBJ, PLY); "
+                          "a given axis wins, and a warning names the fix when it disagrees "
+                          "with the geometry."),
         click.option("--scale", type=float, default=1.0, show_default=True,
-                     help="Multiply positions."),
+                     help="Multiply positions (after the file's own unit: FBX "
+                          "UnitScaleFactor)."),
         click.option("--allow-outside-resources", is_flag=True,
                      help="Read side files (.mtl, textures, glTF buffers and images, leaf-set "
                           "maps) that the model names outside its own folder (absolute paths, "

@@ -1,15 +1,15 @@
 """glTF/GLB input: every mesh instance of the scene, in world space, as loader parts.
 
 Decoding is :mod:`vegbake.io.gltf_data` (sparse, normalized, quantized, meshopt, strips
-and fans).  Each primitive of each mesh instance becomes one :class:`~vegbake.io.source.Part`
+and fans) and :mod:`vegbake.io.gltf_draco` (``KHR_draco_mesh_compression``, DracoPy).  Each primitive of each mesh instance becomes one :class:`~vegbake.io.source.Part`
 named after its node (the mesh name is an alias) with its material's name.  Positions are
 multiplied by the node's world matrix, normals by its inverse transpose, and a mirroring
 node (negative determinant) flips the winding so faces stay front facing.
 
 Morph targets (with the default weights), skins (in the pose of the joints' nodes, the
 skinned node's own transform ignored) and ``EXT_mesh_gpu_instancing`` (one copy of the
-geometry per instance) are applied (:mod:`vegbake.io.gltf_scene`); Draco-compressed
-primitives are refused by name.
+geometry per instance) are applied (:mod:`vegbake.io.gltf_scene`); primitives compressed
+by an extension vegbake does not decode (``EXT_draco_mesh_compression``) are refused by name.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import InvalidMeshError
 from .gltf_data import GEOMETRY_EXTENSIONS, GltfData, triangles_from_mode
+from .gltf_draco import DRACO, draco_primitive, is_draco
 from .gltf_scene import (INSTANCING, apply_morph, apply_skin, instance_matrices, morph_weights,
                          node_worlds)
 from .source import STAGE, Part, Source, stack
@@ -28,7 +29,8 @@ __all__ = ["read_gltf", "HONOURED_EXTENSIONS"]
 
 #: Required extensions the loader can honour: geometry decoding, and the ones that only
 #: touch materials, textures, lights or vegbake's own data (the loader reads geometry).
-HONOURED_EXTENSIONS = (*GEOMETRY_EXTENSIONS, INSTANCING, "KHR_materials_*", "KHR_texture_basisu",
+HONOURED_EXTENSIONS = (*GEOMETRY_EXTENSIONS, INSTANCING, DRACO, "KHR_materials_*",
+                       "KHR_texture_basisu",
                        "KHR_texture_transform",  # kept on the output's textures
                        "EXT_texture_webp", "EXT_texture_avif", "KHR_lights_punctual",
                        "VEGBAKE_*")
@@ -72,20 +74,27 @@ def read_gltf(path: Path, allow_outside: bool | None = None) -> Source:
                 skipped += 1  # points, lines, or nothing to draw
                 continue
             where = f"mesh {mesh_name or inst.mesh} primitive {k}"
-            _refuse_unread(doc, prim, where)
-            v = doc.accessor(attrs["POSITION"], as_float=True)
+            if is_draco(prim):
+                data, idx = draco_primitive(doc, prim)
+                if "POSITION" not in data:
+                    raise InvalidMeshError(f"{where}: the Draco data has no POSITION",
+                                           stage=STAGE, path=name, fix="re-export the file")
+                get = data.get
+            else:
+                _refuse_unread(doc, prim, where)
+                get = lambda key: (doc.accessor(attrs[key], as_float=True)  # noqa: E731
+                                   if attrs.get(key) is not None else None)
+                idx = None
+            v = get("POSITION")
             if v.shape[1] != 3:
                 raise InvalidMeshError(f"mesh {mesh_name or inst.mesh} POSITION is not VEC3",
                                        stage=STAGE, path=name, fix="re-export the file")
-            tri = triangles_from_mode(doc.indices(prim, len(v)), mode)
-            normals = None
-            if attrs.get("NORMAL") is not None:
-                normals = doc.accessor(attrs["NORMAL"], as_float=True)
-                if normals.shape != v.shape:
-                    normals = None
-            tex = None
-            if attrs.get("TEXCOORD_0") is not None:
-                tex = doc.accessor(attrs["TEXCOORD_0"], as_float=True)
+            tri = triangles_from_mode(doc.indices(prim, len(v)) if idx is None else idx, mode)
+            normals = get("NORMAL")
+            if normals is not None and normals.shape != v.shape:
+                normals = None
+            tex = get("TEXCOORD_0")
+            if tex is not None:
                 tex = tex[:, :2] if tex.shape == (len(v), 2) else None
             if prim.get("targets"):
                 weights = morph_weights(doc, node, mesh, len(prim["targets"]), where)
@@ -123,7 +132,8 @@ def read_gltf(path: Path, allow_outside: bool | None = None) -> Source:
             aliases = tuple(a for a in (mesh_name,) if a and a != inst.name)
             parts.append(Part(inst.name, material, np.concatenate(corners), aliases))
             corners.clear()
-    src = Source(stack(pos, 3), stack(uv, 2), stack(nrm, 3), parts, objects)
+    src = Source(stack(pos, 3), stack(uv, 2), stack(nrm, 3), parts, objects,
+                 frame=np.eye(3), declared_up="Y")  # glTF 2.0 §3.4: +Y up, metres
     src.counts["skipped_geometry"] = skipped
     if materials:
         from .gltf_materials import read_gltf_materials
@@ -132,8 +142,9 @@ def read_gltf(path: Path, allow_outside: bool | None = None) -> Source:
     return src
 
 
-#: Primitive extensions whose data replaces the accessors' (they may be empty without it).
-_PRIMITIVE_CODECS = ("KHR_draco_mesh_compression", "EXT_draco_mesh_compression")
+#: Primitive extensions whose data replaces the accessors' (they may be empty without it);
+#: KHR_draco_mesh_compression is decoded (:mod:`vegbake.io.gltf_draco`).
+_PRIMITIVE_CODECS = ("EXT_draco_mesh_compression",)
 
 
 def _refuse_unread(doc, prim: dict, where: str) -> None:

@@ -1,4 +1,4 @@
-"""Load a generator tree (OBJ, glTF/GLB, PLY) into the :class:`~vegbake.tree.Tree` document.
+"""Load a generator tree (OBJ, glTF/GLB, FBX, PLY) into the :class:`~vegbake.tree.Tree` document.
 
 The model must be split into a trunk object (trunk and every branch, each a separate
 triangle tube) and an optional leaves object (paper §5.1).  Objects are OBJ ``o``/``g``
@@ -6,8 +6,10 @@ groups or glTF nodes; each is also known by its material name.
 
 The readers live beside this module: :mod:`~vegbake.io.obj` (vectorised OBJ parser),
 :mod:`~vegbake.io.gltf_read` on :mod:`~vegbake.io.gltf_data` (a conforming glTF 2.0
-decoder: scene graph, sparse, normalized, quantized, meshopt, strips and fans) and
-:mod:`~vegbake.io.ply` (header counts checked against the data).  Every format ends in
+decoder: scene graph, sparse, normalized, quantized, meshopt, Draco, strips and fans),
+:mod:`~vegbake.io.fbx` (binary and ASCII FBX through ufbx) and :mod:`~vegbake.io.ply`
+(header counts checked against the data).  The up axis is the file's declared one (glTF,
+FBX), the one the geometry shows (:mod:`~vegbake.io.axes`, OBJ and PLY) or ``--up-axis``.  Every format ends in
 :func:`vegbake.io.mesh.assemble`, which drops degenerate and duplicate triangles (counted
 warnings), makes glTF-style vertices from the unique (position, uv, normal) corners in
 first-occurrence order, and fills missing UVs (zeros) and normals (area weighted).
@@ -29,6 +31,7 @@ from .mesh import DEGENERATE_RTOL, LEAF_KEYWORDS, TRUNK_KEYWORDS, assemble
 from .source import FIX_FORMAT, STAGE, check_regular_file, read_bytes, short
 
 __all__ = [
+    "normal_up_axis",
     "LoadOptions",
     "load_tree",
     "TRUNK_KEYWORDS",
@@ -38,10 +41,10 @@ __all__ = [
     "FORMATS",
 ]
 
-#: Accepted ``up_axis`` values.
-UP_AXES = ("Y", "Z")
+#: Accepted ``up_axis`` values: the file's declared or evident axis, or a signed axis.
+UP_AXES = ("AUTO", "Y", "Z", "X", "-Y", "-Z", "-X")
 #: File extension -> format name.
-FORMATS = {".obj": "obj", ".gltf": "gltf", ".glb": "gltf", ".ply": "ply"}
+FORMATS = {".obj": "obj", ".gltf": "gltf", ".glb": "gltf", ".ply": "ply", ".fbx": "fbx"}
 
 
 @dataclass(frozen=True)
@@ -56,10 +59,14 @@ class LoadOptions:
     leaves : str or None
         Same for the leaves (:data:`LEAF_KEYWORDS`).  Leaves are optional.
     up_axis : str
-        ``"Y"`` (glTF, default) or ``"Z"`` (Z-up exports are rotated so +Z becomes +Y:
-        ``(x, y, z) -> (x, z, -y)``).
+        ``"auto"`` (default): the axis the file declares (glTF: +Y; FBX: its GlobalSettings),
+        else the one the geometry shows (:func:`vegbake.io.axes.detect_up`).  A signed axis
+        (``"Y"``, ``"Z"``, ``"X"``, ``"-Y"``, ``"-Z"``, ``"-X"``) names the up axis of the
+        file's own coordinates and wins over the declaration (``Z``:
+        ``(x, y, z) -> (x, z, -y)``, :data:`vegbake.io.axes.ROTATIONS`).  Where the chosen
+        axis disagrees with the geometry's, a warning names the fix.
     scale : float
-        Multiplies positions (source units -> metres).
+        Multiplies positions, after the file's own unit (FBX ``UnitScaleFactor``).
     strict_textures : bool
         A texture a material names that cannot be used (missing, truncated, not an image,
         larger than 16384 on a side) is an error instead of a warning with a fallback.
@@ -71,7 +78,7 @@ class LoadOptions:
 
     trunk: str | None = None
     leaves: str | None = None
-    up_axis: str = "Y"
+    up_axis: str = "auto"
     scale: float = 1.0
     strict_textures: bool = False
     allow_outside_resources: bool = False
@@ -83,7 +90,7 @@ def load_tree(path, options: LoadOptions = LoadOptions(), ctx: Context | None = 
     Parameters
     ----------
     path : str or os.PathLike
-        ``.obj``, ``.gltf``, ``.glb`` or ``.ply`` file.
+        ``.obj``, ``.gltf``, ``.glb``, ``.fbx`` or ``.ply`` file.
     options : LoadOptions
     ctx : Context, optional
         Receives counted warnings (dropped triangles, triangulated polygons, filled
@@ -116,6 +123,8 @@ def load_tree(path, options: LoadOptions = LoadOptions(), ctx: Context | None = 
         from .obj import read_obj as reader
     elif fmt == "gltf":
         from .gltf_read import read_gltf as reader
+    elif fmt == "fbx":
+        from .fbx import read_fbx as reader
     else:
         from .ply import read_ply as reader
     try:
@@ -136,11 +145,11 @@ def load_tree(path, options: LoadOptions = LoadOptions(), ctx: Context | None = 
 
 
 def _check_options(options: LoadOptions, name: str) -> str:
-    up = str(options.up_axis).strip().upper().lstrip("+")
+    up = normal_up_axis(options.up_axis)
     if up not in UP_AXES:
         raise OptionsError(f"up axis {options.up_axis!r} is invalid, it must be one of "
-                           f"{', '.join(UP_AXES)}", stage=STAGE, path=name,
-                           fix="pass --up-axis Y or --up-axis Z")
+                           f"auto, {', '.join(UP_AXES[1:])}", stage=STAGE, path=name,
+                           fix="pass --up-axis auto, Y or Z")
     try:
         scale = float(options.scale)
     except (TypeError, ValueError):
@@ -156,9 +165,14 @@ def _check_options(options: LoadOptions, name: str) -> str:
 
 
 
+def normal_up_axis(value) -> str:
+    """``"auto"``/``"+z"``/``" y "`` -> ``"AUTO"``/``"Z"``/``"Y"`` (not checked)."""
+    return str(value).strip().upper().lstrip("+")
+
+
 def _check_file(path: Path) -> str:
     name = str(path)
-    check_regular_file(path, STAGE, fix="pass the .obj/.glb/.gltf/.ply file")
+    check_regular_file(path, STAGE, fix="pass the .obj/.glb/.gltf/.fbx/.ply file")
     fmt = FORMATS.get(path.suffix.lower())
     if fmt is None:
         raise InputError(f"unsupported format {path.suffix or '(no extension)'!r} "

@@ -21,7 +21,7 @@ __all__ = ["STAGE", "FIX_FORMAT", "Part", "Source", "read_bytes", "check_regular
            "short", "stack"]
 
 STAGE = "load"
-FIX_FORMAT = "export the tree as OBJ, glTF/GLB or PLY"
+FIX_FORMAT = "export the tree as OBJ, glTF/GLB, FBX or PLY"
 
 
 @dataclass(eq=False)
@@ -51,6 +51,13 @@ class Source:
     single_mesh: bool = False  # PLY: everything is the trunk
     #: ``{name: vegbake.materials.Material}`` the file (or its .mtl) defines
     materials: dict = field(default_factory=dict)
+    #: (3, 3) rotation the file declares from its coordinates to +Y up (row vectors:
+    #: ``p @ frame.T``), or None where the format declares none (OBJ, PLY).
+    frame: np.ndarray | None = None
+    #: The declared up axis of the file's coordinates ("Y", "Z", "-Z" ...), or None.
+    declared_up: str | None = None
+    #: Metres per file unit the file declares (FBX UnitScaleFactor / 100; 1 otherwise).
+    unit_m: float = 1.0
 
 
 def short(exc: BaseException) -> str:

@@ -1,0 +1,152 @@
+"""Up axis from the geometry (stem base to crown) on the whole ez-tree corpus and the example
+presets turned Z-up, Y-up, X-up and upside down; `--up-axis auto` uses it where the file declares
+none; a declared or given axis that disagrees gets a one-line warning with the fix; a tree of
+implausible height gets one with the likely `--scale`."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from clirun import run_cli
+from gpu_util import build_example  # noqa: F401  (the example CLI is what builds presets)
+from soup import write_obj, yaw
+from vegbake.io.axes import AXIS_NAMES, ROTATIONS, detect_up
+from vegbake.io.load import LoadOptions, load_tree
+from vegbake.pipeline import Context
+
+PRESETS = ["bush", "conifer", "demo", "paper", "small"]
+
+
+@pytest.fixture(scope="module")
+def presets(tmp_path_factory):
+    d = tmp_path_factory.mktemp("presets")
+    out = {}
+    for p in PRESETS:
+        code, _, err = run_cli(["example", str(d / f"{p}.obj"), "--preset", p])
+        assert code == 0, err
+        out[p] = load_tree(d / f"{p}.obj")
+    return out
+
+
+def _accuracy(trees, with_leaves=True):
+    """(correct, total, misses): every tree in every signed-axis orientation, turned 0 and 37
+    degrees about its own vertical."""
+    ok, n, misses = 0, 0, []
+    for name, tree in trees.items():
+        for axis in AXIS_NAMES:
+            for turn in (0.0, 37.0):
+                m = ROTATIONS[axis].T @ yaw(turn)   # a Y-up tree -> stands along `axis`
+                leaves = tree.leaves.positions @ m.T if with_leaves and tree.leaves else None
+                g = detect_up(tree.trunk.positions @ m.T, tree.trunk.faces, leaves)
+                n += 1
+                if g.axis == axis:
+                    ok += 1
+                else:
+                    misses.append((name, axis, turn, g.axis, round(g.cosine, 3)))
+    return ok, n, misses
+
+
+def test_detection_on_the_presets_is_exact(presets):
+    ok, n, misses = _accuracy(presets)
+    assert n == len(PRESETS) * 12 and ok == n, misses
+
+
+def test_detection_on_the_whole_ez_tree_corpus(eztree_corpus):
+    trees = {e.name: load_tree(e.obj) for e in eztree_corpus}
+    assert len(trees) == 48
+    ok, n, misses = _accuracy(trees)
+    assert ok == n, misses          # measured: 576 of 576 (48 trees x 6 axes x 2 turns)
+
+
+def test_trunk_only_fallback_on_the_presets(presets):
+    """Without leaves the vertical comes from the trunk's normals and the sign from its root
+    ring: weaker (docs/pipeline.md has the corpus figure), exact on the presets."""
+    ok, n, misses = _accuracy(presets, with_leaves=False)
+    assert ok == n, misses
+
+
+def _load(path, **kw):
+    ctx = Context()
+    return load_tree(path, LoadOptions(**kw), ctx), ctx
+
+
+def _warnings(ctx, word):
+    return [m for (_, m) in ctx.warnings if word in m]
+
+
+def test_auto_turns_a_z_up_obj_and_a_given_wrong_axis_warns(presets, tmp_path):
+    tree = presets["small"]
+    z = tmp_path / "z.obj"
+    write_obj(z, tree, ROTATIONS["Z"].T)
+    got, ctx = _load(z)
+    assert got.meta["up_axis"] == "Z" and got.meta["up_axis_from"] == "detected"
+    assert np.allclose(got.trunk.positions, tree.trunk.positions, rtol=0, atol=1e-9)
+    assert not _warnings(ctx, "stands along")
+    # the old default, given: the tree lies on its side, and the warning says what to pass
+    _, ctx = _load(z, up_axis="Y")
+    (msg,) = _warnings(ctx, "stands along")
+    assert msg.startswith("the tree stands along Z") and msg.endswith("pass --up-axis Z")
+    _, ctx = _load(z, up_axis="Z")
+    assert not _warnings(ctx, "stands along")
+
+
+def test_a_glb_declared_y_up_with_z_up_geometry_warns(presets, tmp_path):
+    from test_formats import _glb_of
+    from dataclasses import replace
+
+    tree = presets["small"]
+    m = ROTATIONS["Z"].T
+    zt = tree.replace(trunk=replace(tree.trunk, positions=tree.trunk.positions @ m.T),
+                      leaves=replace(tree.leaves, positions=tree.leaves.positions @ m.T))
+    glb = _glb_of(zt, tmp_path / "z.glb")
+    got, ctx = _load(glb)
+    assert got.meta["up_axis_from"] == "declared"
+    (msg,) = _warnings(ctx, "stands along")
+    assert "declared up axis Y" in msg and msg.endswith("pass --up-axis Z")
+    fixed, ctx = _load(glb, up_axis="Z")
+    assert not _warnings(ctx, "stands along")
+    assert np.allclose(fixed.trunk.positions, tree.trunk.positions, rtol=0, atol=1e-5)
+
+
+def test_heights_that_need_a_scale_warn(presets, eztree_corpus, tmp_path):
+    oak = next(e for e in eztree_corpus if e.preset == "Oak Large")
+    _, ctx = _load(oak.obj)
+    (msg,) = _warnings(ctx, "m tall")
+    assert "taller than 100 m" in msg            # ~107 units
+    assert re.search(r"if its units are decimetres pass --scale 0\.1 \(a 1\d\.\d m tree\), "
+                     r"if centimetres 0\.01 \(1\.\d+ m\)$", msg), msg
+    small = presets["small"]
+    cm = tmp_path / "cm.obj"
+    write_obj(cm, small, scale=100.0)
+    _, ctx = _load(cm)
+    (msg,) = _warnings(ctx, "m tall")
+    assert "decimetres pass --scale 0.1 (a 33 m tree), if centimetres 0.01 (3.3 m)" in msg
+    _, ctx = _load(cm, scale=0.01)
+    assert not _warnings(ctx, "m tall")
+    tiny = tmp_path / "km.obj"
+    write_obj(tiny, small, scale=0.001)
+    _, ctx = _load(tiny)
+    (msg,) = _warnings(ctx, "m tall")
+    assert "shorter than 5 cm" in msg and "kilometres pass --scale 1000 (a 3.3 m tree)" in msg
+    _, ctx = _load(tmp_path / "km.obj", scale=1000)
+    assert not _warnings(ctx, "m tall")
+
+
+def test_cli_up_axis_choices_and_the_stamp(presets, tmp_path):
+    """`--up-axis auto` is the default; the stamp records the axis it resolved to, so a default
+    build's bytes equal those of the same build with that axis given, and `stale` accepts it."""
+    tree = presets["small"]
+    z = tmp_path / "z.obj"
+    write_obj(z, tree, ROTATIONS["Z"].T)
+    a, b = tmp_path / "auto.glb", tmp_path / "given.glb"
+    base = ["--no-ao", "--no-hl2", "--noise-size", "16", "-q"]
+    assert run_cli(["build", str(z), "-o", str(a), *base])[0] == 0
+    assert run_cli(["build", str(z), "-o", str(b), "--up-axis", "z", *base])[0] == 0
+    assert a.read_bytes() == b.read_bytes()
+    code, out, err = run_cli(["stale", str(a), *base[:-1]])
+    assert code == 0, out + err
+    code, _, err = run_cli(["build", str(z), "-o", str(tmp_path / "w.glb"), "--up-axis", "W"])
+    assert code == 2 and "--up-axis" in err

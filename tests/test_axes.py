@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from clirun import run_cli
-from gpu_util import build_example  # noqa: F401  (the example CLI is what builds presets)
 from soup import write_obj, yaw
 from vegbake.io.axes import AXIS_NAMES, ROTATIONS, detect_up
 from vegbake.io.load import LoadOptions, load_tree

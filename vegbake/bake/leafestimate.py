@@ -83,6 +83,9 @@ def resample_square(image, size: int, alpha=None):
     wx = _box_matrix(size, a.shape[1]).astype(np.float32)
 
     def rs(x):
+        h, w = x.shape[:2]
+        if h % size == 0 and w % size == 0:  # whole blocks (1024 -> 64): a block mean
+            return x.reshape(size, h // size, size, w // size, -1).mean(axis=(1, 3))
         return np.einsum("ij,jkc,lk->ilc", wy, x, wx, optimize=True)
 
     if alpha is None:

@@ -660,3 +660,13 @@ def test_gltf_loader_embeds_no_image_from_outside_the_model_folder(model_dir):
     with pytest.raises(OutsideResource, match="private.png"):
         load_tree(d / "t.gltf")
     load_tree(d / "t.gltf", LoadOptions(allow_outside_resources=True))  # reads it
+
+
+def test_stale_does_not_follow_a_gltf_outputs_buffer_out_of_its_folder(tree_dir):
+    d = tree_dir
+    assert run_cli(["build", str(d / "t.obj"), "-o", str(d / "o.gltf"), *FAST])[0] == 0
+    doc = json.loads((d / "o.gltf").read_text())
+    doc["buffers"][0]["uri"] = "/etc/passwd"
+    (d / "o.gltf").write_text(json.dumps(doc))
+    code, so, se = run_cli(["stale", str(d / "o.gltf")])
+    assert code == 1 and "outside its folder" in so + se, (so, se)

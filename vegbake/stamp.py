@@ -124,8 +124,16 @@ def _companions(output: Path) -> list[str]:
     for buf in doc.get("buffers") or []:
         uri = buf.get("uri")
         if isinstance(uri, str) and not uri.startswith("data:"):
-            p = output.parent / uri
-            if not p.is_file():
+            from .io.resources import OutsideResource, resolve_resource
+
+            try:
+                p = resolve_resource(uri, base=output.parent, root=output.parent,
+                                     referrer=output, what="buffer", percent=True,
+                                     allow_outside=False, stage="stale")
+            except OutsideResource:
+                out.append(f"its buffer {uri} is outside its folder")
+                continue
+            if p is None or not p.is_file():
                 out.append(f"its buffer {uri} is missing")
             elif p.stat().st_size != buf.get("byteLength"):
                 out.append(f"its buffer {uri} has the wrong size")

@@ -108,7 +108,9 @@ def obj_materials(path: Path, data: bytes) -> dict:
     libs, missing = [], []
     for m in _MTLLIB.finditer(data):
         rest = m.group(1).decode("utf-8", "replace").strip()
-        names = [rest] if (path.parent / rest).is_file() else rest.split()
+        whole = resolve(rest, base=path.parent, root=path.parent, referrer=path,
+                        what=f"mtllib {rest!r}")  # confined before it is even looked at
+        names = [rest] if whole is not None and whole.is_file() else rest.split()
         for n in names:
             p = resolve(n, base=path.parent, root=path.parent, referrer=path,
                         what=f"mtllib {n!r}")

@@ -151,11 +151,13 @@ def mapped_triangles(ref, mesh):
 
 
 @requires_gltfpack()
-@pytest.mark.parametrize("flags", [["-cc"], ["-c", "-noq"], ["-cc", "-vp", "16"]])
+@pytest.mark.parametrize("flags", [["-cc"], ["-c", "-noq"], ["-cc", "-vp", "16"],
+                                   ["-cc", "-vpf"]])
 def test_gltfpack_output_reads_as_the_same_triangles(tmp_path, flags):
     """gltfpack (real tool) writes 16-bit meshopt indices, quantized positions (KHR_mesh_
-    quantization, node scale) and octahedral normals; vegbake reads every triangle of it as
-    the source OBJ's (the 16-bit indices once gave 'no usable triangles')."""
+    quantization, node scale), octahedral normals, and with -vpf float positions through the
+    EXPONENTIAL filter; vegbake reads every triangle of it as the source OBJ's (the 16-bit
+    indices once gave 'no usable triangles')."""
     from vegbake.examples import write_example
 
     obj, _ = write_example(tmp_path / "tree.obj", "small", 0)

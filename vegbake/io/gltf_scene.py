@@ -25,8 +25,8 @@ import numpy as np
 
 from ..errors import InvalidMeshError
 
-__all__ = ["INSTANCING", "scene_features", "instance_matrices", "morph_weights", "apply_morph", "node_worlds",
-           "apply_skin", "quaternion_matrices"]
+__all__ = ["INSTANCING", "scene_features", "instance_matrices", "morph_weights", "apply_morph",
+           "node_worlds", "apply_skin", "quaternion_matrices"]
 
 INSTANCING = "EXT_mesh_gpu_instancing"
 _FIX = "re-export the file, or check it with the Khronos glTF validator"

@@ -206,3 +206,24 @@ def test_obj_other_invalid_indices_name_their_line(tmp_path, face, words):
         read_obj(path)
     line = ei.value.one_line()
     assert words in line and "line 21" in line, line
+
+
+def test_ear_clipped_corners_keep_their_uvs_and_normals_with_relative_indices(tmp_path):
+    """Each corner of an ear-clipped triangle keeps its own v/vt/vn triple (relative indices
+    resolved per corner before the triangulation)."""
+    xy, area = star(40)
+    lines = [TRUNK, "o Leaves"]
+    for k, (x, y) in enumerate(xy):
+        lines += [f"v {x:.17g} {y:.17g} 0", f"vt {k / 40:.6f} 0.5", "vn 0 0 1"]
+    n = len(xy)
+    lines.append("f " + " ".join(f"{k - n}/{k - n}/{k - n}" for k in range(n)))
+    path = tmp_path / "leaf.obj"
+    path.write_text("\n".join(lines) + "\n")
+    src = read_obj(path)
+    leaf = [p for p in src.parts if p.name == "Leaves"][0]
+    c = leaf.corners
+    np.testing.assert_array_equal(c[..., 1], c[..., 0] - 6)   # vt k belongs to v 7 + k
+    np.testing.assert_array_equal(c[..., 2], c[..., 0] - 6)
+    np.testing.assert_allclose(areas(src.positions, c[..., 0], (0, 0, 1)).sum(), area,
+                               rtol=1e-9)
+    np.testing.assert_allclose(src.uvs[c[..., 1], 0], (c[..., 0] - 6) / 40, atol=1e-6)

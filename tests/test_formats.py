@@ -95,6 +95,51 @@ def test_fbx_builds_as_the_obj(ash, tmp_path):
     assert err / height <= TOL
 
 
+@pytest.fixture(scope="module")
+def ash_textured(tmp_path_factory):
+    """Ash Small with ez-tree's own textures (OBJ + MTL + JPEG/PNG)."""
+    from corpus import generate
+
+    d = tmp_path_factory.mktemp("ash_tex")
+    (entry,) = generate(d, presets=["Ash Small"], seeds=[1], textures=True)
+    return entry.obj
+
+
+@requires(bpy_python() is not None, "the bpy 4.2 venv is missing (make bpy)")
+@pytest.mark.parametrize("external", [False, True])
+def test_fbx_materials_keep_the_textures(ash_textured, external):
+    """Blender's FBX of the textured tree: the same materials as the MTL (colour factor,
+    texture bytes, the -s repeat as KHR_texture_transform), embedded or as files beside it."""
+    from vegbake.io.inputs import side_files
+
+    d = ash_textured.parent
+    fbx = _blender(ash_textured, d / f"ash_{'ext' if external else 'emb'}.fbx",
+                   *(["--external"] if external else []))
+    ref, _ = _load(ash_textured)
+    got, ctx = _load(fbx)
+    mine = {m.name: m for m in got.materials}
+    for m in ref.materials:
+        g = mine[m.name]
+        assert g.source == "fbx" and not g.problems
+        assert np.allclose(g.base_color_factor, m.base_color_factor, atol=1e-6)
+        for slot in ("base_color", "metallic_roughness"):   # Blender's OBJ import drops `norm`
+            a, b = getattr(m, slot), getattr(g, slot)
+            if a is None:
+                assert b is None
+                continue
+            assert b.image.data == a.image.data and b.image.mime == a.image.mime
+            assert (a.transform is None) == (b.transform is None)
+            if a.transform:
+                assert np.allclose(a.transform["scale"], b.transform["scale"], atol=1e-6)
+                assert np.allclose(a.transform["offset"], b.transform["offset"], atol=1e-6)
+    listed = {p.name for p in side_files(fbx)}
+    if external:   # the depfile and the stamp list what the build reads
+        assert {"bark_oak_color.jpg", "leaves_ash_color.png"} <= listed
+        assert all(m.base_color.image.path for m in got.materials)
+    else:
+        assert all(m.base_color.image.path is None for m in got.materials)
+
+
 def _assimp_ascii(src, out, unit_scale=None):
     proc = subprocess.run([ASSIMP, "export", str(src), str(out), "-ffbxa"], capture_output=True,
                           text=True, timeout=120)

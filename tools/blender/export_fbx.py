@@ -1,6 +1,6 @@
 """Export a tree model to FBX with Blender's own FBX exporter (PyPI bpy 4.2 or `blender -b -P`).
 
-    python export_fbx.py IN.obj|IN.glb OUT.fbx [--up Y|Z] [--unit m|cm] [--rotate DEG]
+    python export_fbx.py IN.obj|IN.glb OUT.fbx [--up Y|Z] [--unit m|cm] [--rotate DEG] [--external]
 
 Imports IN (Blender's OBJ or glTF importer, both Y-up files), optionally turns every object
 DEG degrees about the vertical axis, and writes OUT with the FBX exporter (binary FBX 7.4:
@@ -9,7 +9,8 @@ matching forward axis); ``--unit cm`` makes a centimetre file: the scene's unit 
 0.01 and the objects are scaled by 100, so the geometry is stored in centimetres and
 ``UnitScaleFactor`` is 1 (a metre file stores metres with ``UnitScaleFactor`` 100:
 ``apply_scale_options='FBX_SCALE_UNITS'`` puts the scene's unit in the FBX unit).
-Textures referenced by the materials are embedded (``path_mode='COPY'``, ``embed_textures``).
+Textures referenced by the materials are embedded (``path_mode='COPY'``, ``embed_textures``),
+or with ``--external`` named by relative paths (``path_mode='RELATIVE'``).
 tests/test_formats.py runs it.
 """
 
@@ -22,9 +23,13 @@ import bpy
 
 def main(argv):
     src, out = argv[0], argv[1]
-    up, unit, rotate = "Y", "m", 0.0
+    up, unit, rotate, external = "Y", "m", 0.0, False
     i = 2
     while i < len(argv):
+        if argv[i] == "--external":
+            external = True
+            i += 1
+            continue
         if argv[i] == "--up":
             up = argv[i + 1].upper()
         elif argv[i] == "--unit":
@@ -57,7 +62,8 @@ def main(argv):
                              axis_up=up, axis_forward=forward, apply_unit_scale=True,
                              apply_scale_options="FBX_SCALE_UNITS", mesh_smooth_type="OFF",
                              use_mesh_modifiers=False, add_leaf_bones=False,
-                             path_mode="COPY", embed_textures=True, bake_anim=False)
+                             path_mode="RELATIVE" if external else "COPY",
+                             embed_textures=not external, bake_anim=False)
 
 
 if __name__ == "__main__":

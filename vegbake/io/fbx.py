@@ -129,15 +129,17 @@ def read_fbx(path: Path) -> Source:
         raise InvalidMeshError(f"the FBX reader failed (exit {proc.returncode}"
                                f"{': ' + why[:100] if why else ''})", stage=STAGE, path=name,
                                fix=_FIX)
-    return _unpack(out)
+    return _unpack(out, path)
 
 
 def _pack(src: Source) -> bytes:
     buf = io.BytesIO()
+    records, blobs = getattr(src, "fbx_materials", ([], []))
     meta = {"parts": [[p.name, p.material, list(p.aliases)] for p in src.parts],
             "objects": src.objects, "counts": src.counts, "declared_up": src.declared_up,
-            "unit_m": src.unit_m}
+            "unit_m": src.unit_m, "materials": records}
     arrays = {f"part{k}": p.corners for k, p in enumerate(src.parts)}
+    arrays.update({f"blob{k}": np.frombuffer(b, np.uint8) for k, b in enumerate(blobs)})
     if src.frame is not None:
         arrays["frame"] = src.frame
     np.savez(buf, meta=np.frombuffer(json.dumps(meta).encode(), np.uint8),
@@ -145,13 +147,18 @@ def _pack(src: Source) -> bytes:
     return buf.getvalue()
 
 
-def _unpack(data: bytes) -> Source:
+def _unpack(data: bytes, path: Path) -> Source:
+    from .fbx_materials import build
+
     with np.load(io.BytesIO(data), allow_pickle=False) as z:
         meta = json.loads(z["meta"].tobytes().decode())
         parts = [Part(n, m, z[f"part{k}"], tuple(a)) for k, (n, m, a) in enumerate(meta["parts"])]
         src = Source(z["positions"], z["uvs"], z["normals"], parts, meta["objects"],
                      meta["counts"])
         src.frame = z["frame"] if "frame" in z.files else None
+        blobs = [z[f"blob{k}"].tobytes() for k in range(sum(f.startswith("blob")
+                                                            for f in z.files))]
+    src.materials = build(meta["materials"], blobs, path)
     src.declared_up = meta["declared_up"]
     src.unit_m = float(meta["unit_m"])
     return src
@@ -173,8 +180,10 @@ def _child(path: str) -> int:
         return 2
     try:
         data = read_bytes(path)
+        # use_blender_pbr_material: Blender's exporter writes its Principled BSDF into the
+        # Phong properties (roughness as ShininessExponent); ufbx undoes that for its files
         scene = ufbx.load_memory(data, filename=path, ignore_animation=True,
-                                 load_external_files=False)
+                                 load_external_files=False, use_blender_pbr_material=True)
     except ufbx.UfbxError as exc:
         out.write(f"ERROR not a readable FBX file ({short(exc)})".encode())
         return 2
@@ -200,7 +209,7 @@ def _values(lst, width: int, keep: list) -> np.ndarray:
 
 
 def _scene_source(scene, keep: list, name: str) -> Source:
-    pos, uv, nrm, parts, objects = [], [], [], [], []
+    pos, uv, nrm, parts, objects, all_mats = [], [], [], [], [], []
     n_pos = n_uv = n_nrm = 0
     counts = {"triangulated": 0, "short_faces": 0, "skipped_geometry": 0}
     for node in scene.nodes:
@@ -217,6 +226,7 @@ def _scene_source(scene, keep: list, name: str) -> Source:
         keep.append(mats)
         objs = [mats[i] for i in range(len(mats))]
         keep += objs  # freeing a Material right after reading its name crashed
+        all_mats += objs
         materials = [str(m_.name or "") for m_ in objs]
         vp = mesh.vertex_position
         if not vp.exists or mesh.num_faces == 0:
@@ -244,6 +254,7 @@ def _scene_source(scene, keep: list, name: str) -> Source:
         uv_attr = mesh.vertex_uv
         if uv_attr.exists:
             t = _values(uv_attr.values, 2, keep)
+            t[:, 1] = 1.0 - t[:, 1]  # FBX's v is up from the bottom, glTF's down from the top
             corners[..., 1] = _uints(uv_attr.indices)[tri_idx] + n_uv
             uv.append(t)
             n_uv += len(t)
@@ -272,6 +283,10 @@ def _scene_source(scene, keep: list, name: str) -> Source:
             label = materials[int(k)] if 0 <= int(k) < len(materials) else ""
             parts.append(Part(node_name, label, corners[sel], aliases))
     src = Source(stack(pos, 3), stack(uv, 2), stack(nrm, 3), parts, objects, counts)
+    from .fbx_materials import collect
+
+    blobs: list = []
+    src.fbx_materials = (collect(all_mats, keep, blobs), blobs)
     settings = scene.settings
     src.frame, src.declared_up = _frame(settings.axes)
     unit = float(settings.unit_meters)

@@ -195,9 +195,43 @@ def _gltf_side_files(path: Path, allow_outside: bool = False) -> list[Path]:
     return _existing(uris)
 
 
+#: An FBX texture's relative file name: ASCII ``RelativeFilename: "..."``, binary the node
+#: name followed by its one string property (``S``, uint32 length, bytes).
+_FBX_RELATIVE_ASCII = re.compile(rb'RelativeFilename:\s*"([^"\r\n]*)"')
+_FBX_RELATIVE_BINARY = re.compile(rb"RelativeFilenameS(....)", re.DOTALL)
+
+
+def _fbx_side_files(path: Path, allow_outside: bool = False) -> list[Path]:
+    """The texture files an FBX names by ``RelativeFilename`` that exist beside it (embedded
+    textures are listed too when their file is there: conservative, as for the OBJ).  A name
+    outside the model's folder is left out: the reader refuses it only if it must read it."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return []
+    names = [m.group(1) for m in _FBX_RELATIVE_ASCII.finditer(data)]
+    for m in _FBX_RELATIVE_BINARY.finditer(data):
+        n = int.from_bytes(m.group(1), "little")
+        names.append(data[m.end():m.end() + n])
+    out = []
+    for raw in names:
+        name = raw.decode("utf-8", "replace").replace("\\", "/")
+        if not name:
+            continue
+        try:
+            p = resolve_resource(name, base=path.parent, root=path.parent, referrer=path,
+                                 what="texture", allow_outside=allow_outside)
+        except (OSError, ValueError):
+            continue
+        if p is not None:
+            out.append(p)
+    return _existing(out)
+
+
 def side_files(path, *, allow_outside: bool = False) -> list[Path]:
     """Files a model file refers to: an OBJ's .mtl files and their textures, a glTF's
-    external buffers and images.  Only files that exist, in first-mention order.
+    external buffers and images, an FBX's external textures.  Only files that exist, in
+    first-mention order.
 
     Raises
     ------
@@ -208,6 +242,8 @@ def side_files(path, *, allow_outside: bool = False) -> list[Path]:
     suffix = path.suffix.lower()
     if suffix in (".gltf", ".glb"):
         return _gltf_side_files(path, allow_outside)
+    if suffix == ".fbx":
+        return _fbx_side_files(path, allow_outside)
     if suffix != ".obj":
         return []
     try:

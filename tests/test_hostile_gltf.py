@@ -608,20 +608,24 @@ def test_skinned_mesh_at_its_bind_pose_is_the_mesh(tmp_path):
     np.testing.assert_allclose(np.sort(tree.trunk.positions, 0), np.sort(v, 0), atol=1e-6)
 
 
-def test_draco_primitive_is_refused_by_name(tmp_path):
+@pytest.mark.parametrize("codec, words", [
+    ("KHR_draco_mesh_compression", "Draco bufferView 0 cannot be decoded"),  # decoded (DracoPy)
+    ("EXT_draco_mesh_compression", "EXT_draco_mesh_compression"),             # refused by name
+])
+def test_draco_primitive_without_decodable_data_is_one_line(tmp_path, codec, words):
     """A Draco primitive (extension used, not required, as some exporters write): its
-    accessors have no data of their own, which read as zeros ('no usable triangles')."""
+    accessors have no data of their own, which read as zeros ('no usable triangles'); now the
+    Draco data is decoded, or an unknown codec is refused by name."""
     d, *_ = trunk_doc()
     prim = leaf_prim(d)
     a = prim["attributes"]["POSITION"]
     del d.json["accessors"][a]["bufferView"]
-    prim["extensions"] = {"KHR_draco_mesh_compression": {"bufferView": 0, "attributes": {
-        "POSITION": 0}}}
-    d.json["extensionsUsed"] = ["KHR_draco_mesh_compression"]
+    prim["extensions"] = {codec: {"bufferView": 0, "attributes": {"POSITION": 0}}}
+    d.json["extensionsUsed"] = [codec]
     d.node("Leaves", d.mesh("L", [prim]))
     with pytest.raises(VegbakeError) as ei:
         load_tree(write(d, tmp_path))
-    assert "KHR_draco_mesh_compression" in one_line(ei)
+    assert words in one_line(ei)
 
 
 def test_view_refuses_what_it_does_not_draw_and_build_applies_it(tmp_path):

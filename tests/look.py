@@ -27,9 +27,11 @@ def decode_png(data_url: str) -> np.ndarray:
         return np.asarray(im.convert("RGBA"))
 
 
-def render_pair(driver, url: str, input_files: dict, glb: str):
-    """(input frame, output frame) as (H, W, 4) uint8; ``input_files`` is ``{"obj", "mtl"}``
-    or ``{"gltf"}`` (file names served under ``/__tree__/``)."""
+def render_pair(driver, url: str, input_files: dict, glb: str, output_files=None):
+    """(input frame, output frame) as (H, W, 4) uint8; ``input_files`` is ``{"obj", "mtl"}``,
+    ``{"gltf"}`` or ``{"fbx"}`` (file names served under ``/__tree__/``; ``noSpecular``: the
+    input's Phong highlight off); ``output_files`` may add ``{"frame": "own"}`` (the output
+    framed on its own box, for an input three.js draws in other units)."""
     from consumers import open_page
 
     info = open_page(driver, f"{url}/tests/web/look.html", ready="look")
@@ -38,7 +40,7 @@ def render_pair(driver, url: str, input_files: dict, glb: str):
     script = """const [kind, files, done] = arguments;
         window.look.render(kind, files).then(done, (e) => done('error: ' + e));"""
     ref = driver.execute_async_script(script, "input", input_files)
-    out = driver.execute_async_script(script, "output", {"glb": glb})
+    out = driver.execute_async_script(script, "output", {"glb": glb, **(output_files or {})})
     for r in (ref, out):
         if not str(r).startswith("data:"):
             raise RuntimeError(str(r)[:300])

@@ -73,6 +73,63 @@ def looks(tmp_path_factory):
     return out
 
 
+_BLENDER_FBX = """
+import sys, os, bpy
+src, dst = sys.argv[sys.argv.index("--") + 1:][:2]
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.wm.obj_import(filepath=src)
+bpy.ops.export_scene.fbx(filepath=dst, path_mode="RELATIVE")
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+@pytest.fixture(scope="module")
+def fbx_looks(tmp_path_factory):
+    """Oak Small's OBJ + MTL exported as FBX by Blender 4.2 (binary FBX 7.4, centimetres, the
+    textures by relative path), the input drawn by three.js's FBXLoader (which ignores the
+    unit scale: both frames are framed on their own box, the same view of the same shape)."""
+    import subprocess
+
+    from clirun import run_cli
+    from corpus import generate
+    from look import look_metrics, render_pair
+
+    bpy = bpy_python()
+    if bpy is None:
+        pytest.skip("the bpy 4.2 venv (make bpy) converts the OBJ to FBX")
+    import importlib.util
+
+    if importlib.util.find_spec("vegbake.io.fbx_materials") is None:
+        pytest.skip("the FBX reader hands no materials yet (vegbake/io/fbx_materials.py)")
+    d = tmp_path_factory.mktemp("look_fbx")
+    t = generate(d, presets=("Oak Small",), seeds=[1], textures=True)[0]
+    fbx = t.obj.with_suffix(".fbx")
+    subprocess.run([bpy, "-c", _BLENDER_FBX, "--", str(t.obj), str(fbx)], check=True,
+                   capture_output=True, timeout=300)
+    glb = d / f"{t.name}_fbx.glb"
+    code, _, err = run_cli(["build", str(fbx), "-o", str(glb), "--no-ao", "--leaf-size", "64",
+                            "--noise-size", "32", "-q"])
+    assert code == 0, err
+    server, url = serve(d)
+    driver = chromium("320,320")
+    out = {}
+    try:
+        for key, extra in (("phong", {}), ("no_specular", {"noSpecular": True})):
+            ref, img = render_pair(driver, url, {"fbx": fbx.name, **extra}, glb.name,
+                                   output_files={"frame": "own"})
+            out[key] = look_metrics(ref, img)
+            if os.environ.get("VEGBAKE_LOOK_OUT"):
+                _save(Path(os.environ["VEGBAKE_LOOK_OUT"]), f"{t.name}_fbx_{key}", ref, img)
+    finally:
+        driver.quit()
+        server.shutdown()
+    if os.environ.get("VEGBAKE_LOOK_OUT"):
+        (Path(os.environ["VEGBAKE_LOOK_OUT"]) / "look_fbx.json").write_text(
+            json.dumps(out, indent=1) + "\n")
+    return out
+
+
 @pytest.fixture(scope="module")
 def gltf_looks(tmp_path_factory):
     import subprocess
@@ -142,3 +199,15 @@ def test_gltf_input_looks_the_same_in_three(gltf_looks, preset):
     assert m["coverage_input"] > 2000, m
     assert m["delta_e00"] <= 2.0, m
     assert abs(m["coverage_rel"]) <= 0.02, m
+
+
+def test_fbx_input_keeps_its_textures_in_three(fbx_looks):
+    """The FBX's colour maps and cutouts are kept: coverage within 2 % and, with the exporter's
+    Phong highlight off in the reference (vegbake writes no KHR_materials_specular; Blender's
+    FBX carries specular 0.5, white, which FBXLoader draws as highlights), mean colour within
+    ΔE00 2.  The figure with the highlight is reported in docs/accuracy.md."""
+    m = fbx_looks["no_specular"]
+    assert m["coverage_input"] > 2000, m
+    assert abs(m["coverage_rel"]) <= 0.02, m
+    assert m["delta_e00"] <= 2.0, m
+    assert abs(fbx_looks["phong"]["coverage_rel"]) <= 0.02

@@ -86,6 +86,8 @@ def _candidate_edges(sk: Skeletons, size: float, opts: HierarchyOptions):
     dist : (e,) float64
         Distance to the parent's axis (its nearest point, wherever the depth is least).
     caps : Capsules
+    at : (e,) float64
+        Arc length on the parent of the contact (where the depth is least).
     """
     n = len(sk.length)
     rows = np.arange(n)
@@ -97,14 +99,15 @@ def _candidate_edges(sk: Skeletons, size: float, opts: HierarchyOptions):
     owner = caps.owner[seg]
     clear = dist - rad
     depth = dist / np.maximum(rad, 1e-12)
+    arc = caps.sa[seg] + t * (caps.sb[seg] - caps.sa[seg])
     q = np.broadcast_to(np.arange(len(ends))[:, None], seg.shape)
     ok = owner != qcomp[:, None]
-    q, owner, clear, depth, dist = q[ok], owner[ok], clear[ok], depth[ok], dist[ok]
+    q, owner, clear, depth, dist, arc = q[ok], owner[ok], clear[ok], depth[ok], dist[ok], arc[ok]
     # best contact per (query end, candidate branch): smallest depth, then smallest clearance,
     # then the first candidate (what a lexsort on (q, owner, depth, clear) puts first; grouped
     # by one stable sort and reductions, 5x faster)
     if not len(q):
-        return q, q, owner, depth, clear, dist, caps
+        return q, q, owner, depth, clear, dist, caps, arc
     key = q * n + owner
     g = np.argsort(key, kind="stable")
     key = key[g]
@@ -118,7 +121,121 @@ def _candidate_edges(sk: Skeletons, size: float, opts: HierarchyOptions):
     o = g[np.minimum.reduceat(pick, start)]
     # the nearest axis point per pair may be elsewhere (a cone's tip: tiny radius, huge depth)
     near = np.minimum.reduceat(dist[g], start)
-    return qcomp[q[o]], qend[q[o]], owner[o], depth[o], clear[o], near, caps
+    return qcomp[q[o]], qend[q[o]], owner[o], depth[o], clear[o], near, caps, arc[o]
+
+
+#: Added to the cost of hanging a branch from a sibling that starts where it starts.
+SIBLING_COST = 1.0
+#: Two contacts are a tie when their axis distances differ by at most this x the tree size.
+SIBLING_TIE = 2e-6
+
+
+def _sibling_penalty(child, end, par, cost, at, dist, size, sk, opts):
+    """(e,) extra cost of the contacts that make a branch the child of its sibling.
+
+    Arms of a fork (and twigs that start a fraction of a millimetre apart) start at one point
+    of their parent, each inside the base of the other as deeply as inside the parent, so the
+    depth cannot tell the parent from a sibling.  The parent passes through that point, a
+    sibling *starts* there: a contact of end ``e`` of branch C at an end of branch S (within
+    :data:`SIBLING_TIE` of the tree size along S), where that end of S touches a third branch
+    P that C's end touches as closely (axis distances equal within the same tolerance: one
+    point), makes S a sibling of C and costs :data:`SIBLING_COST` more.  A child at its parent's own base
+    (ez-tree starts some 0.3-7 mm up the parent) sits on the parent's axis and 0.5-18 mm off
+    the grandparent's: it keeps its parent.
+
+    Parameters
+    ----------
+    child, end, par, cost, at, dist : (e,)
+        Contact edges (:func:`_candidate_edges`; ``dist`` the axis distance).
+    size : float
+        Trunk bounding-box diagonal.
+    """
+    extra = np.zeros(len(child))
+    contact = np.isfinite(cost)
+    if not contact.any():
+        return extra
+    n = len(sk.length)
+    length = sk.length
+    tie = SIBLING_TIE * size
+    near0 = at <= tie
+    near1 = at >= length[par] - tie
+    s_end = np.where(near0, 0, 1)
+    cand = contact & (near0 | near1)
+    if not cand.any():
+        return extra
+    # cost of each (branch end) -> parent contact, keyed (child, end, parent)
+    big = np.int64(2 * n + 2)
+    key = (child * 2 + end) * big + par
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    ci = np.nonzero(cand)[0]
+    # the third branches P that S's end touches
+    s_key_lo = (par[ci] * 2 + s_end[ci]) * big
+    lo = np.searchsorted(skey, s_key_lo, side="left")
+    hi = np.searchsorted(skey, s_key_lo + big, side="left")
+    for j, e in enumerate(ci):  # contacts at a branch end: few (the fork arms, twig bases)
+        if hi[j] <= lo[j]:
+            continue
+        for k in order[lo[j]:hi[j]]:
+            p = par[k]
+            if p == child[e] or not np.isfinite(cost[k]):
+                continue
+            kk = (child[e] * 2 + end[e]) * big + p
+            m = np.searchsorted(skey, kk)
+            if m < len(skey) and skey[m] == kk and np.isfinite(cost[order[m]]) \
+                    and abs(dist[order[m]] - dist[e]) <= tie:
+                extra[e] = SIBLING_COST
+                break
+    return extra
+
+
+def _unreached(n, par, child, rootable):
+    """Branches no path of contact edges reaches from a branch that may be a stem: (u,) int64."""
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    src = n  # a virtual root node, linked to every branch that may be a stem
+    rows = np.concatenate([par, np.full(int(rootable.sum()), src)])
+    cols = np.concatenate([child, np.nonzero(rootable)[0]])
+    g = sparse.coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(n + 1, n + 1))
+    seen = csgraph.breadth_first_order(g.tocsr(), src, directed=True, return_predecessors=False)
+    reached = np.zeros(n + 1, bool)
+    reached[seen] = True
+    return np.nonzero(~reached[:n])[0]
+
+
+def _nearest_other(caps, end0, end1, which, allowed=None):
+    """For each branch in ``which``, the nearest axis point of another branch from its ends.
+
+    ``allowed`` (n,) bool limits the other branches (default: all).
+
+    Returns
+    -------
+    child, end, parent : (e,) int64
+        One edge per branch that has another branch at all.
+    dist : (e,) float64
+        Distance from that end to the other branch's axis.
+    """
+    from ..geometry.capsules import segment_distance
+
+    out = ([], [], [], [])
+    for c in which:  # few: branches out of reach of every candidate search
+        best = None
+        for e, p in ((0, end0[c]), (1, end1[c])):
+            other = caps.owner != c
+            if allowed is not None:
+                other &= allowed[caps.owner]
+            if not other.any():
+                continue
+            d, _ = segment_distance(p[None], caps.a[other], caps.b[other])
+            j = int(np.argmin(d))
+            if best is None or d[j] < best[3]:
+                best = (c, e, int(caps.owner[other][j]), float(d[j]))
+        if best is not None:
+            for lst, v in zip(out, best):
+                lst.append(v)
+    return (np.asarray(out[0], np.int64), np.asarray(out[1], np.int64),
+            np.asarray(out[2], np.int64), np.asarray(out[3], np.float64))
 
 
 def _arborescence(n, par, child, cost, end, k, root_cost, root_end):
@@ -242,7 +359,7 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     end0 = sk.points[:, 0]
     end1 = sk.points[rows, last]
     radius = np.maximum(sk.radius0, sk.radius1)
-    child, end, par, depth, clear, axis_dist, caps = _candidate_edges(sk, size, opts)
+    child, end, par, depth, clear, axis_dist, caps, at = _candidate_edges(sk, size, opts)
     if forced is not None:
         # a cut piece hangs from the piece it was cut from, by its base (end 0), depth 0
         fk = np.asarray(forced) >= 0
@@ -255,10 +372,12 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
         depth = np.concatenate([depth[keep_e], z])
         clear = np.concatenate([clear[keep_e], z - 1.0])
         axis_dist = np.concatenate([axis_dist[keep_e], z])
+        at = np.concatenate([at[keep_e], np.full(len(kid), np.nan)])  # no sibling rule
     own_r = np.where(end == 0, sk.radius0[child], sk.radius1[child])
     tol = opts.contact * own_r + 1e-6 * size
     contact = clear <= tol
     cost = np.where(contact, np.minimum(depth, 1.0 + opts.contact), np.inf)
+    cost = cost + _sibling_penalty(child, end, par, cost, at, axis_dist, size, sk, opts)
     # orphan fallback: the nearest surface among the candidates, per branch
     has_contact = np.zeros(n, bool)
     has_contact[child[contact]] = True
@@ -273,13 +392,28 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     # nearest by the distance to the axis (a twig at a cone's tip starts on its axis, where
     # the radius has vanished)
     cost = np.where(orphan_edge, ORPHAN_COST + axis_dist / max(size, 1e-12), cost)
-    root_cost = np.where(near_ground, np.where(ground_touch, GROUND_TOUCH_COST, 0.0),
-                         FLOAT_ROOT_COST)
+    # a stem touches the base; any other branch hangs from what it touches, or from its
+    # nearest branch (an orphan), never from the virtual root
+    root_cost = np.where(near_ground, np.where(ground_touch, GROUND_TOUCH_COST, 0.0), np.inf)
     if not near_ground.any():
         root_cost[int(np.argmax(radius))] = 0.0
     if forced is not None:
         root_cost = np.where(np.asarray(forced) >= 0, np.inf, root_cost)
     keep = np.isfinite(cost)
+    unreached = _unreached(n, par[keep], child[keep], np.isfinite(root_cost))
+    if len(unreached):
+        # out of reach of every stem through contacts (a floating branch, or floating ones
+        # touching only each other): an orphan edge from the nearest branch that is reached
+        sc, se, sp, sd = _nearest_other(caps, end0, end1, unreached,
+                                        allowed=~np.isin(np.arange(n), unreached))
+        child = np.concatenate([child, sc])
+        end = np.concatenate([end, se])
+        par = np.concatenate([par, sp])
+        orphan_edge = np.concatenate([orphan_edge, np.ones(len(sc), bool)])
+        cost = np.concatenate([cost, ORPHAN_COST + sd / max(size, 1e-12)])
+        keep = np.isfinite(cost)
+        lone = np.setdiff1d(unreached, sc)
+        root_cost[lone] = FLOAT_ROOT_COST  # nothing reached exists at all
     # one edge per (parent, child): the cheaper end
     o = np.lexsort((cost, par, child))
     o = o[keep[o]]

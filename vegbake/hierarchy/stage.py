@@ -8,6 +8,7 @@ from ..errors import InvalidMeshError
 from ..tree import Branches, Tree
 from .parents import HierarchyOptions, order_and_link
 from .segment import components, edge_graph, weld
+from .forks import cut_folds, fold_rings, split_pinches
 from .skeleton import ring_polylines, skeletonize
 from .welded import BLEND_RADII, refine_cuts, split_welded
 from .welded_skeleton import (orient_cut_pieces, parent_arc_lengths, piece_skeletons,
@@ -44,16 +45,12 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
     ctx.step("hierarchy", 0, 4)  # a live bar with ETA over weld, components, skeleton, links
     wid = weld(pos, options.weld_tolerance * size)
     ctx.step("hierarchy", 1, 4)
-    n_w = int(wid.max()) + 1
-    first = np.full(n_w, -1, np.int64)
-    first[wid[::-1]] = np.arange(len(wid))[::-1]
-    pos_w = pos[first]
-    faces_w = wid[trunk.faces]
-    n_comp, comp = components(wid, trunk.faces)
-    comp_w = comp[first]
-    graph = edge_graph(wid, trunk.faces, pos)
+    wid, n_w, first, pos_w, faces_w, n_comp, comp, comp_w, graph, ring, forks = \
+        _segment_cut_forks(pos, trunk.faces, wid)
+    if forks:
+        ctx.log("segment", f"{forks} fused fork(s) cut apart", level=2)
+    ctx.counts["forks_cut"] = forks
     ctx.step("hierarchy", 2, 4)
-    ring = ring_polylines(pos_w, comp_w, graph, faces_w, n_comp)
     tube = np.zeros(n_comp, bool) if ring is None else ring[0]
     # welded trunks: branching components are cut into branch pieces (hierarchy/welded.py)
     split = split_welded(pos_w, comp_w, graph, faces_w, n_comp, tube)
@@ -138,6 +135,44 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
         ctx.log("hierarchy", f"orphan: branch {e['branch']} at {_xyz(e['at'])} touches no other "
                              f"branch; attached to the nearest, {e['parent']}", level=2)
     return tree.replace(branches=branches, meta={**tree.meta, "uncertain": uncertain})
+
+
+#: Passes of the fork cut (each cuts one fold per component: a V of V's needs more).
+FORK_PASSES = 8
+
+
+def _segment_cut_forks(pos, faces, wid):
+    """Components of the welded trunk, with every fused fork cut apart (:mod:`.forks`).
+
+    Returns
+    -------
+    tuple
+        ``wid`` (n,), ``n_w``, ``first`` (w,) an input vertex of each welded one, ``pos_w``
+        (w, 3), ``faces_w`` (m, 3), ``n_comp``, ``comp`` (n,), ``comp_w`` (w,), ``graph``,
+        ``ring`` (:func:`skeleton.ring_polylines` of the final components) and ``forks`` (the
+        number of fold rings cut).
+    """
+    forks = 0
+    wid = split_pinches(wid, faces)
+    for _ in range(FORK_PASSES + 1):
+        n_w = int(wid.max()) + 1
+        first = np.full(n_w, -1, np.int64)
+        first[wid[::-1]] = np.arange(len(wid))[::-1]
+        pos_w = pos[first]
+        faces_w = wid[faces]
+        n_comp, comp = components(wid, faces)
+        comp_w = comp[first]
+        graph = edge_graph(wid, faces, pos)
+        ring = ring_polylines(pos_w, comp_w, graph, faces_w, n_comp)
+        fc, fi, level = fold_rings(pos_w, comp_w, graph, faces_w, n_comp, ring=ring)
+        if not len(fc) or forks >= FORK_PASSES * n_comp:
+            break
+        cut = cut_folds(wid, faces, comp_w, fc, fi, level)
+        if cut is wid:
+            break
+        forks += len(np.unique(fc))
+        wid = cut
+    return wid, n_w, first, pos_w, faces_w, n_comp, comp, comp_w, graph, ring, forks
 
 
 def _xyz(p):

@@ -30,6 +30,23 @@ __all__ = ["bind_leaves", "TOUCH"]
 TOUCH = 0.1
 
 
+def _stalk_corner(leaf, n_leaf, leaf_uv):
+    """(l,) the vertex of each leaf lowest in its texture (largest glTF v) when it is the only
+    one there (a stalk drawn as a corner), else -1; all -1 without UVs."""
+    out = np.full(n_leaf, -1, np.int64)
+    if leaf_uv is None or not len(leaf):
+        return out
+    v = np.round(leaf_uv[:, 1], 6)
+    vmax = np.full(n_leaf, -np.inf)
+    np.maximum.at(vmax, leaf, v)
+    low = v >= vmax[leaf]
+    cnt = np.bincount(leaf[low], minlength=n_leaf)
+    idx = np.nonzero(low)[0]
+    out[leaf[idx]] = idx
+    out[cnt != 1] = -1
+    return out
+
+
 def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, leaf_uv=None):
     """Leaf components, petiole pivots and the branch point each leaf binds to.
 
@@ -93,6 +110,22 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, lea
     best[owner[order][first]] = order[first]
     pivot = mid[best]
     clearance, branch, s, _ = (x[again[best]] for x in inside)
+    # a leaf whose stalk is a corner (Sapling's hexagonal leaves start at one vertex on the
+    # twig's axis, at the bottom of the leaf image) has no edge midpoint inside the twig: when
+    # the chosen midpoint is outside every branch and the leaf has one lowest vertex in the
+    # texture, inside a branch, that vertex is the petiole.  (Any corner deepest in a branch
+    # was tried: a leaf tip resting on another twig, 16 of the bush preset's 1074 leaves.)
+    vbest = _stalk_corner(leaf, n_leaf, leaf_uv)
+    cand = np.nonzero((vbest >= 0) & (clearance >= 0))[0]
+    if len(cand):
+        vc, vb, vs, _ = caps.nearest_surface(leaf_pos[vbest[cand]], signed=True)
+        inner = vc < 0
+        k = cand[inner]
+        if len(k):
+            pivot = pivot.copy()
+            pivot[k] = leaf_pos[vbest[k]]
+            clearance, branch, s = clearance.copy(), branch.copy(), s.copy()
+            clearance[k], branch[k], s[k] = vc[inner], vb[inner], vs[inner]
     clearance = np.maximum(clearance, 0.0)
     phase = rng.random(n_leaf)
     return leaf, pivot, branch, s, phase, clearance

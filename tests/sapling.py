@@ -1,0 +1,133 @@
+"""The Sapling corpus: Blender's Sapling Tree Gen trees with the generator's own ground truth.
+
+``tools/sapling/generate.py`` runs inside Blender (Debian's ``blender`` ships the
+``add_curve_sapling`` add-on) and writes one OBJ (``trunk`` + ``leaves``, triangles) and one truth
+JSON per tree.  Small trees of it are committed under ``tests/data/sapling/`` (so the tests need
+no Blender); :func:`generate` makes more where Blender is installed.  This module loads a tree
+through vegbake's own loader and turns its JSON into a :class:`vegbake.metrics.GroundTruth` in
+the loaded meshes' numbering.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vegbake.metrics import GroundTruth
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "tools" / "sapling" / "generate.py"
+DATA = ROOT / "tests" / "data" / "sapling"
+
+__all__ = ["SaplingTree", "committed", "generate", "load_truth", "build", "blender"]
+
+
+@dataclass(frozen=True)
+class SaplingTree:
+    """One generated tree: ``name`` (``small_maple_s0``), preset, seed and file paths."""
+
+    name: str
+    preset: str
+    seed: int
+    obj: Path
+    truth: Path
+
+
+def _index(outdir):
+    outdir = Path(outdir)
+    index = json.loads((outdir / "index.json").read_text())
+    return [SaplingTree(e["name"], e["preset"], int(e["seed"]), outdir / e["obj"],
+                        outdir / e["truth"]) for e in index]
+
+
+def committed() -> list[SaplingTree]:
+    """The trees committed as test data (``tests/data/sapling/index.json``)."""
+    return _index(DATA)
+
+
+def blender():
+    """Path of a Blender with the Sapling add-on, or None."""
+    return shutil.which("blender")
+
+
+def generate(outdir, presets=(), seeds=(0,), levels=None) -> list[SaplingTree]:
+    """Run ``tools/sapling/generate.py`` in Blender (headless) into ``outdir``."""
+    exe = blender()
+    if exe is None:
+        raise RuntimeError("blender is not on PATH: apt-get install blender (Debian ships Sapling)")
+    cmd = [exe, "-b", "--factory-startup", "--python", str(SCRIPT), "--", str(outdir)]
+    for p in presets:
+        cmd += ["--preset", p]
+    cmd += ["--seeds", ",".join(str(int(s)) for s in seeds)]
+    if levels is not None:
+        cmd += ["--levels", str(int(levels))]
+    subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True, text=True)
+    return _index(outdir)
+
+
+def _obj_trunk_triangles(obj):
+    """Triangles of the ``trunk`` object of a Sapling corpus OBJ, 0-based, as written."""
+    rows = []
+    with open(obj, encoding="ascii") as fh:
+        for line in fh:
+            if line.startswith("f "):
+                rows.append(line[2:])
+            elif line.startswith("o leaves"):
+                break
+    return np.loadtxt(rows, dtype=np.int64).reshape(-1, 3) - 1
+
+
+def load_truth(path, tree) -> GroundTruth:
+    """The truth JSON of a Sapling tree, in the numbering of ``tree`` (loaded from its OBJ)."""
+    path = Path(path)
+    data = json.loads(path.read_text())
+    recs = data["branches"]
+    faces = tree.trunk.faces
+    assert len(faces) == data["n_trunk_faces"], (len(faces), data["n_trunk_faces"])
+    face_branch = np.concatenate([np.full(r["face_end"] - r["face_start"], k, np.int64)
+                                  for k, r in enumerate(recs)])
+    obj_tris = _obj_trunk_triangles(path.with_suffix(".obj"))
+    vmap = np.full(data["n_trunk_vertices"], -1, np.int64)
+    vmap[obj_tris.ravel()] = faces.ravel()
+    rings = []
+    for r in recs:
+        ids = r["vert_start"] + np.arange(r["rings"])[:, None] * r["sections"] \
+            + np.arange(r["sections"])[None]
+        m = vmap[ids]
+        # a ring vertex used by no kept triangle (a closed tip): a kept neighbour of its ring
+        m = np.where(m >= 0, m, np.max(m, axis=1, keepdims=True))
+        rings.append(m)
+    leaf_face_branch = None
+    if tree.leaves is not None:
+        assert tree.leaves.n_faces == data["n_leaf_faces"]
+        leaf_face_branch = np.repeat(np.asarray(data["leaf_branch"], np.int64),
+                                     np.asarray(data["leaf_faces"], np.int64))
+    parent = np.array([r["parent"] for r in recs], np.int64)
+    cont = np.array([r["kind"] == "continuation" for r in recs])
+    attach = np.array([np.nan if r["attach"] is None else float(r["attach"]) for r in recs])
+    return GroundTruth(face_branch=face_branch, parent=parent, continuation=cont,
+                       leaf_face_branch=leaf_face_branch, rings=rings, attach=attach,
+                       name=f"sapling {data['preset']} seed {data['seed']}")
+
+
+def kinds(path) -> np.ndarray:
+    """(t,) the truth ``kind`` of every spline (root, lateral, split, continuation)."""
+    return np.array([r["kind"] for r in json.loads(Path(path).read_text())["branches"]])
+
+
+def build(entry: SaplingTree, *, noise_size: int = 32):
+    """Load, segment, link and bind one Sapling tree; returns ``(tree, truth, ctx)``."""
+    from vegbake.hierarchy.stage import HierarchyOptions, hierarchy
+    from vegbake.io.load import LoadOptions, load_tree
+    from vegbake.pipeline import Context
+    from vegbake.wind.stage import WindOptions, wind
+
+    ctx = Context(verbosity=0)
+    tree = load_tree(entry.obj, LoadOptions(), ctx)
+    tree = wind(hierarchy(tree, HierarchyOptions(), ctx), WindOptions(noise_size=noise_size), ctx)
+    return tree, load_truth(entry.truth, tree), ctx

@@ -197,3 +197,49 @@ def test_welded_corpus_hierarchy(welded_built):
             failed.append((name, h["parent_frac"], lf["leaf_frac"], float(gap.max()),
                            h["wrong_parent"][:5]))
     assert not failed, failed
+
+
+def test_a_fork_gives_both_arms_to_the_stem():
+    """A dichotomous fork (two equal arms from the stem's top, +-30 degrees): neither arm
+    carries the stem on; both are side branches of it."""
+    import synthetic_weld as sw
+
+    y = np.linspace(0.0, 1.0, 11)
+    stem = sw.tube(np.stack([np.zeros_like(y), y, np.zeros_like(y)], 1), np.full(11, 0.08))
+    arms = []
+    for sign in (1.0, -1.0):
+        d = np.array([sign * np.sin(np.radians(30)), np.cos(np.radians(30)), 0.0])
+        s = np.linspace(0.0, 1.0, 11)
+        arms.append(sw.tube(np.array([0.0, 0.95, 0.0]) + s[:, None] * d,
+                            np.linspace(0.07, 0.03, 11)))
+    out = sw.welded_tubes([stem] + arms)
+    tree, truth = sw.tree_of(*out, parent=[-1, 0, 0], attach=[np.nan, 9.5, 9.5])
+    built, ctx = _build(tree)
+    br = built.branches
+    assert br.n_branches == 3, br.parent
+    assert br.parent.tolist() == [-1, 0, 0] and br.level.tolist() == [0, 1, 1]
+    h = mw.weld_hierarchy_scores(built, truth)
+    assert h["parent_frac"] == 1.0, h
+
+
+def test_crossing_branches_are_found():
+    """Two unrelated tubes that cross (welded where they meet): the crossing metric flags the
+    edges there and both branches; a Y has none."""
+    import synthetic_weld as sw
+
+    y = np.linspace(0.0, 2.0, 21)
+    a = sw.tube(np.stack([np.zeros_like(y), y, np.zeros_like(y)], 1), np.full(21, 0.1))
+    b1 = sw.tube(np.array([0.0, 0.8, 0.0]) + np.linspace(0, 1, 11)[:, None] * [0.7, 0.7, 0.0],
+                 np.full(11, 0.05))
+    # an unrelated twig of the branch crossing the trunk higher up
+    b2 = sw.tube(np.array([0.5, 1.3, 0.0]) + np.linspace(0, 1, 11)[:, None] * [-0.9, 0.3, 0.0],
+                 np.full(11, 0.03))
+    out = sw.welded_tubes([a, b1, b2])
+    tree, truth = sw.tree_of(*out, parent=[-1, 0, 1], attach=[np.nan, 8.0, 7.0])
+    built, _ = _build(tree)
+    cross = mw.crossing_branches(built, truth)
+    assert cross[2] and not cross[1]
+    edges = mw.crossing_edges(built, truth)
+    assert edges.any() and edges.mean() < 0.1
+    y_tree, y_truth = sw.y_tree()
+    assert not mw.crossing_edges(_build(y_tree)[0], y_truth).any()

@@ -153,6 +153,25 @@ def _levels_graph(f, h, edges, faces_w):
     return node_edge, node_level, loop.astype(np.int64), int(n_loops), node_of, ka
 
 
+def _subtree_max(value, parent):
+    """Max of ``value`` over each node's subtree (itself and all descendants), by doubling.
+
+    After step ``k`` a node holds the max over its descendants fewer than ``2^k`` levels down:
+    each step hands every node's value to its ``2^k``-th ancestor, which then doubles.
+    """
+    out = value.copy()
+    anc = parent.copy()
+    for _ in range(64):
+        ok = np.nonzero(anc >= 0)[0]
+        if not len(ok):
+            break
+        nxt = out.copy()
+        np.maximum.at(nxt, anc[ok], out[ok])
+        out = nxt
+        anc = np.where(anc >= 0, anc[np.maximum(anc, 0)], -1)
+    return out
+
+
 def _pointer_jump(ptr):
     for _ in range(64):
         nxt = ptr[ptr]
@@ -264,14 +283,7 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     # 4. subtree extent (highest level below each loop) and arm radius
     kids = np.bincount(np.maximum(loop_parent, 0), weights=(loop_parent >= 0).astype(float),
                        minlength=n_all).astype(np.int64)
-    top = loop_level.copy()
-    by_level = np.argsort(-loop_level, kind="stable")
-    lv_sorted = loop_level[by_level]
-    cuts = np.r_[0, np.nonzero(np.diff(lv_sorted))[0] + 1, len(by_level)]
-    for i in range(len(cuts) - 1):
-        grp = by_level[cuts[i]:cuts[i + 1]]
-        grp = grp[loop_parent[grp] >= 0]
-        np.maximum.at(top, loop_parent[grp], top[grp])
+    top = _subtree_max(loop_level, loop_parent)
     only = np.full(n_all, -1, np.int64)                         # the single child, if one
     single = loop_parent >= 0
     single &= kids[np.maximum(loop_parent, 0)] == 1
@@ -311,9 +323,6 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     roots = loop_parent < 0
     branch[roots] = np.arange(int(roots.sum()))
     n_branch = int(roots.sum())
-    by_up = np.argsort(loop_level, kind="stable")
-    lv_up = loop_level[by_up]
-    cuts = np.r_[0, np.nonzero(np.diff(lv_up))[0] + 1, len(by_up)]
     # siblings: per parent, the real children and the thickest of them
     par = loop_parent
     is_real_child = (par >= 0) & real
@@ -350,10 +359,10 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     new_id = np.full(n_all, -1, np.int64)
     new_id[starts] = n_branch + np.arange(int(starts.sum()))
     n_branch += int(starts.sum())
-    for i in range(len(cuts) - 1):
-        grp = by_up[cuts[i]:cuts[i + 1]]
-        grp = grp[par[grp] >= 0]
-        branch[grp] = np.where(starts[grp], new_id[grp], branch[par[grp]])
+    # each loop: the branch of its nearest ancestor-or-self that starts one (or is a root)
+    head = np.where(starts | roots, np.arange(n_all), par)
+    head = _pointer_jump(head)
+    branch = np.where(starts[head], new_id[head], branch[head])
     # branch of each branch's parent (where it was cut from)
     bpar = np.full(n_branch, -1, np.int64)
     sl = np.nonzero(starts)[0]

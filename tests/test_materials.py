@@ -462,3 +462,35 @@ def test_separate_opacity_map_becomes_the_base_colour_alpha(small_obj, tmp_path)
     # the bark had no texture: vegbake's procedural bark, as before
     bark = next(m for m in doc["materials"] if m["name"] == "bark")
     assert "extras" not in bark
+
+
+def test_webp_leaf_and_tga_bark(small_obj, tmp_path):
+    """A WebP leaf stays the same WebP (EXT_texture_webp, validator-clean); a TGA bark, which
+    glTF cannot hold, becomes a PNG of the same pixels (provenance converted)."""
+    from PIL import Image
+
+    from validator import problems, validate
+    from vegbake.io.textures import decode, image_from_bytes
+
+    _leaf_png(tmp_path / "leaf.png")
+    Image.open(tmp_path / "leaf.png").save(tmp_path / "leaf.webp", "WEBP", lossless=True)
+    webp = (tmp_path / "leaf.webp").read_bytes()
+    rng = np.random.default_rng(5)
+    bark = rng.integers(0, 255, (32, 32, 3), np.uint8)
+    Image.fromarray(bark).save(tmp_path / "bark.tga")
+    obj = _textured(small_obj, tmp_path, "newmtl bark\nmap_Kd bark.tga\nnewmtl leaf\nmap_Kd leaf.webp\n")
+    out = tmp_path / "o.glb"
+    code, _, err = run_cli(["build", str(obj), "-o", str(out), "--no-ao", "--leaf-size", "32"])
+    assert code == 0, err
+    doc = gltf_json(out)
+    assert "EXT_texture_webp" in doc["extensionsUsed"]
+    leaf = next(m for m in doc["materials"] if m["name"] == "leaf")
+    tex = doc["textures"][leaf["pbrMetallicRoughness"]["baseColorTexture"]["index"]]
+    src = tex["extensions"]["EXT_texture_webp"]["source"]
+    assert doc["images"][src]["mimeType"] == "image/webp" and _glb_image(out, doc, src) == webp
+    b = next(m for m in doc["materials"] if m["name"] == "bark")
+    btex = doc["textures"][b["pbrMetallicRoughness"]["baseColorTexture"]["index"]]
+    png, _ = image_from_bytes(_glb_image(out, doc, btex["source"]), "x")
+    assert png.mime == "image/png" and np.array_equal(decode(png), bark / np.float32(255))
+    report = validate(out)[0]
+    assert problems(report) == [], problems(report)

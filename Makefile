@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.vegbake-installed
 NODEVAL := node_modules/gltf-validator/package.json
 
-.PHONY: install demo test bench bench-peers screenshots validator bpy clean
+.PHONY: install demo test bench bench-peers screenshots validator bpy bpy-skip clean
 SHOTS := build/screenshots
 
 $(BIN)/python:
@@ -29,20 +29,41 @@ validator: $(NODEVAL)
 # and clones; tests/test_blender.py finds it through VEGBAKE_BPY.
 BPY_VENV  ?= $(HOME)/.cache/vegbake/bpy-4.2
 BPY_STAMP := $(BPY_VENV)/.vegbake-bpy-4.2.0
+# bpy 4.2 wheels exist for CPython 3.11 only; BPY_PYTHON=python3.11 builds its venv when
+# PYTHON is another version.
+BPY_PYTHON ?= $(PYTHON)
+BPY_PYVER := $(shell $(BPY_PYTHON) -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)
 $(BPY_STAMP):
-	$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "bpy 4.2 needs Python 3.11"'
-	$(PYTHON) -m venv $(BPY_VENV)
+	$(BPY_PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "bpy 4.2 needs Python 3.11"'
+	$(BPY_PYTHON) -m venv $(BPY_VENV)
 	$(BPY_VENV)/bin/python -m pip install -q bpy==4.2.0
 	touch $(BPY_STAMP)
 
 bpy: $(BPY_STAMP)
+
+# What `make test` needs for the Blender tests: the bpy venv when it exists or can be made
+# (Python 3.11); otherwise they are skipped with the reason printed (tests/consumers.py
+# skips them too), unless CI requires them (VEGBAKE_REQUIRE_CONSUMERS=1, .ci/run).
+ifneq ($(wildcard $(BPY_STAMP)),)
+TEST_BPY := $(BPY_STAMP)
+else ifeq ($(BPY_PYVER),3.11)
+TEST_BPY := $(BPY_STAMP)
+else
+TEST_BPY := bpy-skip
+endif
+
+bpy-skip:
+	@if [ "$$VEGBAKE_REQUIRE_CONSUMERS" = "1" ]; then \
+		echo "make: bpy 4.2 needs Python 3.11, $(BPY_PYTHON) is $(or $(BPY_PYVER),missing), and VEGBAKE_REQUIRE_CONSUMERS=1 requires the Blender tests (pass BPY_PYTHON=python3.11)" >&2; \
+		exit 1; fi
+	@echo "make: skipping the Blender tests: bpy 4.2 needs Python 3.11 and $(BPY_PYTHON) is $(or $(BPY_PYVER),missing) (make test BPY_PYTHON=python3.11 runs them)"
 
 demo: $(STAMP)
 	$(BIN)/vegbake example examples/tree.obj --preset demo
 	$(BIN)/vegbake build examples/tree.obj -o out/tree.glb
 	$(BIN)/vegbake inspect out/tree.glb
 
-test: $(STAMP) $(NODEVAL) $(BPY_STAMP)
+test: $(STAMP) $(NODEVAL) $(TEST_BPY)
 	VEGBAKE_BPY=$(BPY_VENV)/bin/python $(BIN)/python -m pytest -q
 
 $(SHOTS)/paper.glb: $(STAMP)

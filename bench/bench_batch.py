@@ -194,7 +194,7 @@ def main(argv=None) -> dict:
         b.update(start_seconds=clusters[w][2], skip_pass_seconds=skip[w], noop_task_seconds=noop[w])
         batches.append(b)
     res = {"trees": n, "presets": list(PRESETS), "rounds": args.rounds,
-           "options": f"--no-hl2 --noise-size 64 {'--ao-rays %d' % args.rays if args.rays else '--no-ao'}",
+           "options": f"--no-translucency --noise-size 64 {'--ao-rays %d' % args.rays if args.rays else '--no-ao'}",
            "loop": {"build_tree_seconds": loop_build, "run_job_seconds": loop_job,
                     "build_tree_per_tree": loop_build / n, "run_job_per_tree": loop_job / n,
                     "rounds": loops},

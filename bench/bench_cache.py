@@ -27,7 +27,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
-FAST = ["--no-ao", "--no-hl2", "--noise-size", "16", "-q"]
+FAST = ["--no-ao", "--no-translucency", "--noise-size", "16", "-q"]
 
 
 def _vegbake(*args, env=None):

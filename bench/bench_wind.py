@@ -70,7 +70,7 @@ def main(argv=None):
         glb = Path(tmp.name) / "paper.glb"
         run = [sys.executable, "-m", "vegbake"]
         subprocess.run([*run, "example", str(obj), "--preset", "paper", "-q"], check=True)
-        subprocess.run([*run, "build", str(obj), "-o", str(glb), "-q", "--no-ao", "--no-hl2"],
+        subprocess.run([*run, "build", str(obj), "-o", str(glb), "-q", "--no-ao", "--no-translucency"],
                        check=True)
         source = "example preset paper"
     scene = load_scene(glb)

@@ -16,7 +16,7 @@ from vegbake.cli import main
 from vegbake.examples import write_example
 
 ROOT = Path(__file__).resolve().parents[1]
-FAST = ["--no-ao", "--no-hl2", "--noise-size", "16"]
+FAST = ["--no-ao", "--no-translucency", "--noise-size", "16"]
 
 
 def _vegbake(*args, timeout=240):

@@ -152,7 +152,7 @@ def test_batch_of_up_to_date_outputs_starts_no_cluster(tmp_path, monkeypatch, ca
 
     for i in range(4):
         write_example(tmp_path / "trees" / f"t{i}.obj", "small", i)
-    fast = ["--no-ao", "--no-hl2", "--noise-size", "16", "-q"]
+    fast = ["--no-ao", "--no-translucency", "--noise-size", "16", "-q"]
     for i in range(4):
         with pytest.raises(SystemExit) as exc:
             main(["build", str(tmp_path / "trees" / f"t{i}.obj"), "-o",

@@ -64,7 +64,7 @@ def test_check_finds_a_torn_child(built, tmp_path):
     (["missing.glb"], "file not found"),
     (["notgltf.glb"], "not a readable glTF"),
     (["OUT", "--steps", "0"], "--steps must be >= 1"),
-    (["OUT", "--strength", "nan"], "--strength must be a finite number"),
+    (["OUT", "--strength", "nan"], "'--strength': nan is not a finite number"),
 ])
 def test_check_bad_input_is_one_line(built, tmp_path, args, msg):
     (tmp_path / "notgltf.glb").write_bytes(b"not a gltf at all")
@@ -94,7 +94,7 @@ def test_uncertainty_is_counted_listed_and_exported(built, eztree_corpus, tmp_pa
     assert listed.count("orphan: branch base at") == ctx.counts["orphans"]
     # the build's --json report holds the same lists, -v prints them
     e = next(e for e in eztree_corpus if e.name == "bush_3_s1")
-    r = run("build", e.obj, "-o", tmp_path / "b.glb", "--no-ao", "--no-hl2", "--json", "-q")
+    r = run("build", e.obj, "-o", tmp_path / "b.glb", "--no-ao", "--no-translucency", "--json", "-q")
     rep = json.loads(r.stdout)
     assert len(rep["uncertain"]["ambiguous_parents"]) == rep["counts"]["ambiguous_parents"]
     assert rep["counts"]["orphans"] == len(rep["uncertain"]["orphans"])
@@ -106,10 +106,10 @@ def test_uncertainty_is_counted_listed_and_exported(built, eztree_corpus, tmp_pa
     pos, _, _, fac = merge([tube([0, 0, 0], [0, 1, 0], 3.0, 0.15, 0.08, sides=10, rings=7),
                             tube([0.5, 2.0, 0], [1, 0.3, 0], 0.5, 0.03, 0.01, sides=6, rings=4)])
     write_obj(tmp_path / "orphan.obj", [("trunk", pos, fac)])
-    r = run("build", tmp_path / "orphan.obj", "-o", tmp_path / "o.glb", "--no-ao", "--no-hl2",
+    r = run("build", tmp_path / "orphan.obj", "-o", tmp_path / "o.glb", "--no-ao", "--no-translucency",
             "--json", "-q")
     orphan = json.loads(r.stdout)
     assert orphan["counts"]["orphans"] == 1 and orphan["uncertain"]["orphans"][0]["parent"] == 0
-    r = run("build", e.obj, "-o", tmp_path / "c.glb", "--no-ao", "--no-hl2", "-v")
+    r = run("build", e.obj, "-o", tmp_path / "c.glb", "--no-ao", "--no-translucency", "-v")
     assert r.stderr.count("hierarchy: ambiguous parent: branch") == \
         rep["counts"]["ambiguous_parents"]

@@ -49,7 +49,7 @@ def test_build_json_report_and_inspect(small, tmp_path, capsys):
 def test_quiet_prints_nothing_and_defaults_output_beside_input(small, tmp_path, capsys):
     obj = tmp_path / "q.obj"
     obj.write_bytes(small.read_bytes())
-    code, so, se = run(["build", str(obj), "-q", "--no-ao", "--no-hl2"], capsys)
+    code, so, se = run(["build", str(obj), "-q", "--no-ao", "--no-translucency"], capsys)
     assert code == 0 and so == "" and se == ""
     assert (tmp_path / "q.glb").is_file()
 
@@ -100,7 +100,7 @@ def test_config_parameters_reach_the_file(small, tmp_path, capsys):
     cfg.write_text("[wind]\nstrength = 2.5\namplitude = [0.1, 0.2, 0.3, 0.4]\n")
     out = tmp_path / "c.glb"
     code, _, se = run(["build", str(small), "-o", str(out), "--config", str(cfg), "-q",
-                       "--no-ao", "--no-hl2"], capsys)
+                       "--no-ao", "--no-translucency"], capsys)
     assert code == 0, se
     code, so, _ = run(["inspect", str(out), "--json"], capsys)
     p = json.loads(so)["wind"]["parameters"]

@@ -284,7 +284,7 @@ def test_cli_compact_flag(tmp_path):
     for flag in ([], ["--compact"]):
         out = tmp_path / f"small{''.join(flag)}.glb"
         with pytest.raises(SystemExit) as e:
-            main(["build", str(obj), "-o", str(out), "--no-ao", "--no-hl2", "-q", *flag])
+            main(["build", str(obj), "-o", str(out), "--no-ao", "--no-translucency", "-q", *flag])
         assert e.value.code == 0
         doc, blob = read_glb(out.read_bytes())
         rows = doc["accessors"][doc["meshes"][0]["primitives"][0]["attributes"]["_VEGBAKE_WIND_ROWS"]]

@@ -210,7 +210,7 @@ def _user_bin(tmp):
 def _prior_build(tmp):
     _tree(tmp)
     assert run_cli(["build", str(tmp / "tree.obj"), "-o", str(tmp / "o.glb"), "-q", "--no-ao",
-                    "--no-hl2"])[0] == 0
+                    "--no-translucency"])[0] == 0
 
 
 def _own_glb(tmp):
@@ -298,7 +298,7 @@ def _garbage_draco(d):
     d.require("KHR_draco_mesh_compression")
 
 
-FAST = ["--no-ao", "--no-hl2", "-q"]
+FAST = ["--no-ao", "--no-translucency", "-q"]
 B = ["build", "{d}/tree.obj", "-o", "{d}/o.glb"]  # build the small example
 T = ["build", "{d}/t.obj", "-o", "{d}/o.glb"]       # build a file named t.obj
 G = ["build", "{d}/t.glb", "-o", "{d}/o.glb"]
@@ -393,7 +393,7 @@ CORPUS = [
     Case("glb-no-meshes", {"t.glb": Doc().glb()}, G, "error", ("no faces",)),
     # ---- PLY
     Case("ply-good", {"t.ply": ply_ascii()}, ["build", "{d}/t.ply", "-o", "{d}/o.glb", "--no-ao",
-                                              "--no-hl2", "-q"], "ok"),
+                                              "--no-translucency", "-q"], "ok"),
     Case("ply-vertex-count-lies", {"t.ply": ply_ascii(nv=6)}, ["build", "{d}/t.ply"], "error",
          ("declare",)),
     Case("ply-face-count-lies-short", {"t.ply": ply_ascii(nf=1)}, ["build", "{d}/t.ply"],
@@ -405,7 +405,7 @@ CORPUS = [
     # ---- options
     *[Case(f"scale-{v}", {"tree.obj": _tree}, B + ["--scale", v], "error", ("--scale",))
       for v in ("0", "-1", "nan", "inf", "abc")],
-    Case("scale-1e40", {"tree.obj": _tree}, B + ["--scale", "1e40"], "error", ("float32",)),
+    Case("scale-1e40", {"tree.obj": _tree}, B + ["--scale", "1e40"], "error", ("--scale", "out of range")),
     Case("scale-1e-10", {"tree.obj": _tree}, B + ["--scale", "1e-10"], "error",
          ("too small", "--scale 1")),
     Case("seed-negative", {"tree.obj": _tree}, B + ["--seed", "-1"], "error", ("--seed",)),

@@ -397,7 +397,7 @@ def test_screen_height_budget_cli(tmp_path):
     for px, extra in ((600.0, []), (100.0, []), (100.0, ["--leaf-size", "64"])):
         out = tmp_path / f"s{px:g}{len(extra)}.glb"
         run = subprocess.run([sys.executable, "-m", "vegbake", "build", str(obj), "-o", str(out),
-                              "--screen-height", str(px), "--no-hl2" if extra else "--json",
+                              "--screen-height", str(px), "--no-translucency" if extra else "--json",
                               *(["--json"] if extra else []), *extra, "-q"],
                              capture_output=True, text=True, check=True)
         reports[(px, bool(extra))] = json.loads(run.stdout)

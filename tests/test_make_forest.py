@@ -14,7 +14,7 @@ from vegbake.examples import write_example
 
 ROOT = Path(__file__).resolve().parents[1]
 MAKEFILE = ROOT / "examples" / "Makefile.forest"
-FLAGS = "--no-ao --no-hl2 --noise-size 16"
+FLAGS = "--no-ao --no-translucency --noise-size 16"
 
 pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="needs GNU make")
 

@@ -151,7 +151,7 @@ def test_build_succeeds_cleanly_or_fails_in_one_line(objects, edit, exponent, se
         write_obj(d / "t.obj", objects)
         out = d / "t.glb"
         code, se = build(["build", str(d / "t.obj"), "-o", str(out), "--scale", f"1e{exponent}",
-                          "--no-hl2", "--ao-rays", "2", "--noise-size", "8", "-q",
+                          "--no-translucency", "--ao-rays", "2", "--noise-size", "8", "-q",
                           "--seed", str(seed)])
         check_outcome(d, code, se, out)
         key = "ok" if code == 0 else se.split(":")[2].strip()  # the failing stage
@@ -170,7 +170,7 @@ def test_same_seed_same_bytes(objects, seed):
         outs = []
         for k in range(2):
             out = d / f"o{k}.glb"
-            code, se = build(["build", str(d / "t.obj"), "-o", str(out), "--no-hl2", "--ao-rays",
+            code, se = build(["build", str(d / "t.obj"), "-o", str(out), "--no-translucency", "--ao-rays",
                               "2", "--noise-size", "8", "-q", "--seed", str(seed)])
             check_outcome(d, code, se, out)
             outs.append(out.read_bytes() if code == 0 else None)

@@ -25,7 +25,7 @@ LAUNCHER = r"""
 import os, signal, sys
 stage, signame = sys.argv[1], sys.argv[2]
 sig = getattr(signal, signame)
-import vegbake.cli.build as b
+import vegbake.run as b  # where build_tree finds its stages (vegbake/run.py)
 import vegbake.io.files as files
 
 def hit(fn):
@@ -87,6 +87,14 @@ def _env():
     return env
 
 
+def _default_signals():
+    """preexec_fn of every child: SIGINT, SIGTERM and SIGHUP at their defaults, whatever this
+    process inherited (under `nohup` SIGHUP is ignored, and an ignored signal stays ignored
+    across exec, so the child would never see the SIGHUP these tests send)."""
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        signal.signal(getattr(signal, name), signal.SIG_DFL)
+
+
 def _leftovers(d: Path, keep) -> list:
     return sorted(p.name for p in d.iterdir() if p.name not in keep)
 
@@ -100,7 +108,8 @@ def test_signal_at_every_stage_leaves_nothing(tree_obj, tmp_path):
         args = [sys.executable, "-c", LAUNCHER, stage, signame, "build", str(tree_obj), "-o",
                 str(out), "--leaf-size", "16", "--ao-rays", "2"]
         procs.append((stage, signame, d, subprocess.Popen(args, env=_env(), stdout=subprocess.PIPE,
-                                                          stderr=subprocess.PIPE, text=True)))
+                                                          stderr=subprocess.PIPE, text=True,
+                                                          preexec_fn=_default_signals)))
     for stage, signame, d, p in procs:
         so, se = p.communicate(timeout=240)
         sig = getattr(signal, signame)
@@ -133,7 +142,7 @@ def test_sigterm_from_outside_at_random_times(tree_obj, tmp_path):
     def start(out):
         return subprocess.Popen([sys.executable, "-m", "vegbake", "build", str(tree_obj), "-o",
                                  str(out), *args], env=_env(), stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+                                stderr=subprocess.PIPE, text=True, preexec_fn=_default_signals)
 
     t0 = time.monotonic()
     p = start(tmp_path / "full.glb")

@@ -13,7 +13,7 @@ from vegbake.examples import write_example
 from vegbake.io.depfile import depfile_text, make_escape
 from vegbake.stamp import read_stamp, stale_reasons
 
-FAST = ["--no-ao", "--no-hl2", "--noise-size", "16"]
+FAST = ["--no-ao", "--no-translucency", "--noise-size", "16"]
 
 
 def run(args, capsys):
@@ -105,11 +105,12 @@ def test_stale_exit_codes_and_reasons(tree_dir, tmp_path, capsys):
     obj = tree_dir / "oak.obj"
     code, _, se = run(["build", str(obj), "-o", str(out), "-q", *FAST], capsys)
     assert code == 0, se
-    assert run(["stale", str(out)], capsys)[:2] == (0, "")
+    assert run(["stale", str(out)], capsys)[:2] == (0, f"{out}: up to date\n")  # as for many
+    assert run(["stale", str(out), "-q"], capsys)[:2] == (0, "")
     assert run(["stale", str(out), *FAST], capsys)[0] == 0  # same options: up to date
     os.utime(obj, (1, 1))  # a new mtime alone is no change: the stamp is by content
     assert run(["stale", str(out)], capsys)[0] == 0
-    code, so, _ = run(["stale", str(out), "--no-ao", "--no-hl2", "--noise-size", "32"], capsys)
+    code, so, _ = run(["stale", str(out), "--no-ao", "--no-translucency", "--noise-size", "32"], capsys)
     assert code == 1 and "option wind.noise_size was 16, now 32" in so
     # a --screen-height budget changes texture sizes and AO rays: a different build
     code, so, _ = run(["stale", str(out), *FAST, "--screen-height", "200"], capsys)

@@ -15,6 +15,7 @@ __all__ = [
     "ExportError",
     "BakeError",
     "GPUUnavailableError",
+    "OutOfMemoryError",
 ]
 
 
@@ -78,3 +79,8 @@ class BakeError(VegbakeError, ValueError):
 
 class GPUUnavailableError(VegbakeError, RuntimeError):
     """No wgpu adapter could be found (viewer, GPU tests)."""
+
+
+class OutOfMemoryError(VegbakeError, MemoryError):
+    """A stage could not allocate what the input and options need (the message says which
+    stage and what; the fix names the option that sizes that stage)."""

@@ -15,7 +15,33 @@ import numpy as np
 
 from .progress import Progress
 
-__all__ = ["Context", "run_stages", "Stage"]
+__all__ = ["Context", "run_stages", "Stage", "out_of_memory"]
+
+#: What sizes each stage's memory, for an out-of-memory error's fix.
+MEMORY_FIX = {
+    "load": "split or simplify the model, or use a machine with more memory",
+    "budget": "simplify the model, or use a machine with more memory",
+    "hierarchy": "simplify the trunk mesh, or use a machine with more memory",
+    "wind": "pass a smaller --noise-size or simplify the mesh, or use a machine with more memory",
+    "leaf": "pass a smaller --leaf-size (or --no-translucency), or use a machine with more memory",
+    "bark": "use a machine with more memory (the bark maps follow --screen-height)",
+    "ao": "pass fewer --ao-rays (or --no-ao), or use a machine with more memory",
+    "lod": "pass fewer --lods, or use a machine with more memory",
+    "export": "pass --compact (16-bit attributes), or use a machine with more memory",
+}
+
+
+def out_of_memory(stage: str, exc: MemoryError):
+    """A one-line :class:`~vegbake.errors.OutOfMemoryError` for a MemoryError raised in
+    ``stage``: what was being allocated (numpy's message) and the option that sizes it."""
+    from .errors import OutOfMemoryError, VegbakeError
+
+    if isinstance(exc, VegbakeError):
+        return exc
+    detail = " ".join(str(exc).split())[:160]
+    what = f": {detail[0].lower()}{detail[1:]}" if detail else ""
+    return OutOfMemoryError(f"out of memory in the {stage} stage{what}", stage=stage,
+                            fix=MEMORY_FIX.get(stage, "use a machine with more memory"))
 
 
 @dataclass
@@ -108,7 +134,10 @@ def run_stages(tree, stages, ctx: Context):
     """
     for name, fn, options in stages:
         t0 = time.perf_counter()
-        tree = fn(tree, options, ctx)
+        try:
+            tree = fn(tree, options, ctx)
+        except MemoryError as exc:
+            raise out_of_memory(name, exc) from None
         ctx.times[name] = ctx.times.get(name, 0.0) + time.perf_counter() - t0
         ctx.log(name, f"done in {ctx.times[name]:.2f} s", level=2)
     return tree

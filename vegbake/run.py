@@ -14,7 +14,7 @@ from .hierarchy.stage import HierarchyOptions, hierarchy
 from .io.files import atomic_write_files
 from .io.load import LoadOptions, load_tree
 from .lod import LodOptions, lod_stage
-from .pipeline import Context, run_stages
+from .pipeline import Context, out_of_memory, run_stages
 from .tree import Tree
 from .wind.stage import WindOptions, wind
 
@@ -27,12 +27,18 @@ def build_tree(path, *, load: LoadOptions = LoadOptions(), hier: HierarchyOption
     """Run every stage on ``path`` and return the finished tree (with ``lod.budget``, the
     screen-size budget picks texture sizes, AO rays and levels after load)."""
     t0 = time.perf_counter()
-    tree = load_tree(path, load, ctx)
+    try:
+        tree = load_tree(path, load, ctx)
+    except MemoryError as exc:
+        raise out_of_memory("load", exc) from None
     ctx.times["load"] = time.perf_counter() - t0
     if lod.budget:
         from .lod.budget import apply_budget
 
-        bake, lod, plan = apply_budget(tree, bake, lod, ctx)
+        try:
+            bake, lod, plan = apply_budget(tree, bake, lod, ctx)
+        except MemoryError as exc:
+            raise out_of_memory("budget", exc) from None
         ctx.counts["budget"] = plan
     ctx.log("load", f"{tree.trunk.n_faces} trunk triangles, "
                     f"{tree.leaves.n_faces if tree.leaves is not None else 0} leaf triangles")
@@ -57,8 +63,11 @@ def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool 
 
     t0 = time.perf_counter()
     ctx.step("export", 0, 2)  # encode (PNG maps, accessors), then write
-    files = ({out: write_glb_bytes(tree, compact=compact)} if fmt == "glb"
-             else write_gltf_files(tree, out, compact=compact))
+    try:
+        files = ({out: write_glb_bytes(tree, compact=compact)} if fmt == "glb"
+                 else write_gltf_files(tree, out, compact=compact))
+    except MemoryError as exc:
+        raise out_of_memory("export", exc) from None
     ctx.step("export", 1, 2)
     atomic_write_files(files)  # all files or none (.gltf + .bin), interrupts leave nothing
     ctx.step("export", 2, 2)

@@ -84,14 +84,54 @@ def read_stamp(output) -> dict:
     ValueError
         Not a glTF, or no stamp in it (the message says which).
     """
-    doc = gltf_json(Path(output))
-    stamp = ((doc.get("asset") or {}).get("extras") or {}).get(STAMP_KEY)
+    output = Path(output)
+    doc = gltf_json(output)
+    _check_glb_length(output)
+    asset = doc.get("asset")
+    extras = asset.get("extras") if isinstance(asset, dict) else None
+    stamp = extras.get(STAMP_KEY) if isinstance(extras, dict) else None
     if not isinstance(stamp, dict):
         raise ValueError("it has no vegbake build stamp (built by another tool or an older "
                          "vegbake)")
     if stamp.get("stamp") != STAMP_FORMAT:
         raise ValueError(f"unknown build stamp format {stamp.get('stamp')!r}")
+    _check_stamp(stamp)
     return stamp
+
+
+def _check_glb_length(output: Path) -> None:
+    """A GLB whose header promises more bytes than the file has was cut short (a copy or a
+    download that stopped): its JSON may be whole, its binary chunk is not."""
+    import struct
+
+    with open(output, "rb") as fh:
+        head = fh.read(12)
+        size = os.fstat(fh.fileno()).st_size
+    if head[:4] == b"glTF" and len(head) == 12:
+        length = struct.unpack_from("<I", head, 8)[0]
+        if length > size:
+            raise ValueError(f"it is truncated (its header says {length} bytes, the file has "
+                             f"{size})")
+
+
+def _check_stamp(stamp: dict) -> None:
+    """The stamp's fields have the types :func:`make_stamp` writes (a hand-edited or damaged
+    stamp is a reason, not a TypeError)."""
+    def bad(what):
+        return ValueError(f"its build stamp is malformed ({what})")
+
+    if not isinstance(stamp.get("source"), str):
+        raise bad("'source' must be a path string")
+    for key in ("config", "leaf"):
+        if stamp.get(key) is not None and not isinstance(stamp[key], str):
+            raise bad(f"'{key}' must be a path string or null")
+    inputs = stamp.get("inputs", [])
+    if not isinstance(inputs, list) or not all(
+            isinstance(e, dict) and isinstance(e.get("path"), str)
+            and isinstance(e.get("sha256"), str) for e in inputs):
+        raise bad("'inputs' must be a list of {path, sha256}")
+    if stamp.get("options") is not None and not isinstance(stamp["options"], dict):
+        raise bad("'options' must be an object")
 
 
 _UNUSED = object()

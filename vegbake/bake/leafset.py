@@ -729,6 +729,22 @@ def _finite_list(value, n=None) -> bool:
                     for x in value))
 
 
+def read_manifest(mpath) -> dict:
+    """The parsed and checked leaf.json at ``mpath`` (one-line :class:`InputError` otherwise)."""
+    from ..io.source import read_bytes
+
+    try:
+        manifest = json.loads(read_bytes(mpath, stage=_STAGE).decode("utf-8"))
+    except RecursionError:
+        raise InputError("cannot parse the leaf manifest (JSON nested too deeply)", stage=_STAGE,
+                         path=str(mpath), fix="re-run the leaf bake") from None
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise InputError(f"cannot parse the leaf manifest ({' '.join(str(exc).split())})",
+                         stage=_STAGE, path=str(mpath), fix="re-run the leaf bake") from None
+    check_manifest(manifest, mpath)
+    return manifest
+
+
 def check_manifest(manifest, mpath="leaf.json") -> None:
     """Validate a leaf.json against its schema; the error names the key that is wrong.
 
@@ -803,6 +819,7 @@ def read_leaf_bake(outdir) -> LeafBake:
     LeafBake
     """
     from ..io.images import read_image
+    from .leafcheck import checked_map
 
     d = Path(outdir)
     mpath = d / MANIFEST_NAME
@@ -811,12 +828,7 @@ def read_leaf_bake(outdir) -> LeafBake:
                          fix="run `vegbake leaf make DIR` or `vegbake leaf bake ... DIR` first")
     from ..io.source import check_regular_file, read_bytes
 
-    try:
-        manifest = json.loads(read_bytes(mpath, stage=_STAGE).decode("utf-8"))
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"cannot parse the leaf manifest ({' '.join(str(exc).split())})",
-                         stage=_STAGE, path=str(mpath), fix="re-run the leaf bake") from None
-    check_manifest(manifest, mpath)
+    manifest = read_manifest(mpath)
     size = int(manifest["size"])
     images = {}
     for key, entry in manifest["files"].items():
@@ -835,10 +847,12 @@ def read_leaf_bake(outdir) -> LeafBake:
             if key.endswith("normal") or key.endswith("translucency"):
                 arr = arr[..., :3]
         expect = (size, size)
-        if arr.shape[:2] != expect:
-            raise InputError(f"{key} is {arr.shape[1]}x{arr.shape[0]}, manifest says {size}x{size}",
+        if arr.ndim < 2 or arr.shape[:2] != expect:
+            shown = "x".join(str(n) for n in arr.shape[1::-1]) if arr.ndim >= 2 else \
+                f"{arr.ndim}-d {arr.shape}"
+            raise InputError(f"{key} is {shown}, manifest says {size}x{size}",
                              stage=_STAGE, path=str(d), fix="re-run the leaf bake")
-        images[key] = np.asarray(arr, np.float32)
+        images[key] = checked_map(key, arr, d / entry.get("npy", entry.get("png")))
     missing = [k for k in IMAGE_KEYS if k not in images]
     if missing:
         raise InputError(f"leaf set lacks {', '.join(missing)}", stage=_STAGE, path=str(d),

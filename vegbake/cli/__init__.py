@@ -2,15 +2,48 @@
 
 from __future__ import annotations
 
-import importlib
 import os
 import signal
 import sys
 import threading
 
-import click
 
-from .. import __version__
+def _leave_at_once(signum, frame):  # pragma: no cover - runs in a child process
+    """Ctrl-C (SIGTERM, SIGHUP) while vegbake's own modules import: nothing to clean up yet."""
+    try:
+        os.write(2, f"vegbake: interrupted ({signal.Signals(signum).name})\n".encode())
+    finally:
+        os._exit(128 + signum)
+
+
+_SIGNAL_NAMES = ("SIGINT", "SIGTERM", "SIGHUP")
+
+
+def _install_early_handlers() -> None:
+    """Before the first heavy import (click), when this process is the ``vegbake`` command
+    (the console script or ``python -m vegbake``): an interrupt while importing used to print
+    a KeyboardInterrupt traceback, since :func:`main` installs its handlers only once called.
+    Dispositions someone set on purpose (``nohup``'s ignored SIGHUP) are kept."""
+    argv0 = (sys.argv[0] if sys.argv else "").replace("\\", "/")
+    if not (os.path.basename(argv0).startswith("vegbake")
+            or argv0.endswith("vegbake/__main__.py")):
+        return  # imported by another program (tests, a library user): main() installs them
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for name in _SIGNAL_NAMES:
+        sig = getattr(signal, name, None)
+        if sig is not None and signal.getsignal(sig) in (signal.SIG_DFL,
+                                                         signal.default_int_handler, None):
+            signal.signal(sig, _leave_at_once)
+
+
+_install_early_handlers()
+
+import importlib  # noqa: E402 - after the handlers, on purpose
+
+import click  # noqa: E402
+
+from .. import __version__  # noqa: E402
 from ..errors import VegbakeError
 from ..quiet import capture_python_warnings
 
@@ -72,10 +105,10 @@ def _install_signal_handlers() -> None:
     cleanup runs (not KeyboardInterrupt, which click turns into a blank line and "Aborted")."""
     if threading.current_thread() is not threading.main_thread():
         return
-    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+    for name in _SIGNAL_NAMES:
         sig = getattr(signal, name, None)
         if sig is not None and signal.getsignal(sig) in (signal.SIG_DFL, signal.default_int_handler,
-                                                         None):
+                                                         None, _leave_at_once):
             signal.signal(sig, _raise_interrupted)
 
 
@@ -100,8 +133,8 @@ def main(argv=None):
     args = sys.argv[1:] if argv is None else list(argv)
     quiet = any(a in ("-q", "--quiet") for a in args)
     with capture_python_warnings() as caught:
-        code = _run(args)
-    if not quiet:
+        code = _run(args, quiet)
+    if not quiet and code not in _INTERRUPT_CODES:  # an interrupt is one line, nothing more
         for line in caught.lines():
             click.echo(line, err=True)
     if argv is None and code in _INTERRUPT_CODES:
@@ -118,9 +151,9 @@ def main(argv=None):
     sys.exit(code)
 
 
-def _run(args) -> int:
+def _run(args, quiet: bool = False) -> int:
     try:
-        cli.main(args=args, prog_name="vegbake", standalone_mode=False)
+        cli.main(args=args, prog_name="vegbake", standalone_mode=False, obj={"quiet": quiet})
     except VegbakeError as exc:
         click.echo(f"vegbake: error: {exc.one_line()}", err=True)
         return exc.exit_code
@@ -144,10 +177,16 @@ def _run(args) -> int:
         return 128 + exc.signum
     except BrokenPipeError:
         return 141
-    except MemoryError as exc:  # sizes past this machine: a user's choice, not a bug
+    except MemoryError as exc:  # outside a stage (a stage's is an OutOfMemoryError above)
         detail = " ".join(str(exc).split())[:160]
-        click.echo(f"vegbake: error: out of memory{f' ({detail})' if detail else ''}; use smaller "
-                   "sizes (--leaf-size, --ao-rays, --size...) or a machine with more memory",
+        command = next((a for a in args if not a.startswith("-")), "")
+        click.echo(f"vegbake: error: {command + ': ' if command else ''}out of memory"
+                   f"{f' ({detail})' if detail else ''}; use smaller sizes (see 'vegbake "
+                   f"{command + ' ' if command else ''}--help') or a machine with more memory",
                    err=True)
+        return 2
+    except RecursionError:  # a reader without its own check met deeply nested input
+        click.echo("vegbake: error: an input is nested too deeply to read (deep JSON or TOML); "
+                   "check the files given, or report the command line", err=True)
         return 2
     return 0

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -12,7 +14,8 @@ from pathlib import Path
 import click
 
 from ..errors import OptionsError
-from .buildopts import build_options, job_from_options
+from .buildopts import SECTIONS, build_options, force_option, format_option, job_from_options
+from .helpfmt import SectionedCommand
 from .common import cache_options, json_option, verbosity_options
 
 __all__ = ["batch"]
@@ -22,11 +25,57 @@ STAGE = "batch"
 MAX_EXIT = 100
 
 
+#: Signals a terminal sends to its whole foreground process group (Ctrl-C, a closed
+#: terminal): the local workers must not act on them, this process tears them down.
+_GROUP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGHUP") if hasattr(signal, n))
+#: The resource tracker's "leaked semaphore objects" warning after an interrupted batch.
+_TRACKER_WARNING = "ignore::UserWarning:multiprocessing.resource_tracker"
+
+
+@contextlib.contextmanager
+def _children_without_terminal_signals():
+    """Processes multiprocessing spawns meanwhile start with SIGINT and SIGHUP blocked.
+
+    Ctrl-C reaches every process of the terminal's process group; a Dask worker then
+    printed a KeyboardInterrupt traceback (often while still importing distributed).  A
+    blocked signal stays blocked across fork and exec, so the workers (restarted ones
+    too) and multiprocessing's resource tracker never act on it, while this process keeps
+    its handlers and stops them.  The mask is set only in the thread that spawns, around
+    the spawn (distributed spawns from its own threads), through
+    ``multiprocessing.util.spawnv_passfds``, which every spawn goes through.
+    """
+    from multiprocessing import util
+
+    real = util.spawnv_passfds
+
+    def spawn(path, args, passfds):
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, _GROUP_SIGNALS)
+        try:
+            return real(path, args, passfds)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+    env = os.environ.get("PYTHONWARNINGS")
+    usable = hasattr(signal, "pthread_sigmask") and bool(_GROUP_SIGNALS)
+    if usable:
+        util.spawnv_passfds = spawn
+    os.environ["PYTHONWARNINGS"] = ",".join(filter(None, (env, _TRACKER_WARNING)))
+    try:
+        yield
+    finally:
+        if usable:
+            util.spawnv_passfds = real
+        if env is None:
+            os.environ.pop("PYTHONWARNINGS", None)
+        else:
+            os.environ["PYTHONWARNINGS"] = env
+
+
 def _local_client(workers: int):
     from distributed import Client, LocalCluster
 
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address=None, silence_logs=logging.CRITICAL)
     return Client(cluster), cluster
 
 
@@ -95,25 +144,24 @@ def _line(rec: dict) -> str:
     return f"{head} built {rec['output']} in {rec['seconds']:.2f} s"
 
 
-@click.command("batch")
+@click.command("batch", cls=SectionedCommand, sections=SECTIONS)
 @click.argument("sources", metavar="SRC...", nargs=-1, required=True,
                 type=click.Path(path_type=Path))
 @click.option("-o", "--output", "outdir", required=True,
               type=click.Path(file_okay=False, path_type=Path),
               help="Output directory: SRC NAME.obj becomes OUTDIR/NAME.glb.")
 @click.option("--workers", type=int, default=None,
-              help="Worker processes of the local Dask cluster (default: one per CPU, at most "
-                   "one per tree).")
+              help="Worker processes of the local Dask cluster.  [default: one per CPU, at most "
+                   "one per tree]")
 @click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
               help="Use a running Dask cluster (`dask scheduler` + `dask worker`) instead.  "
                    "[default: a local cluster]")
-@click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default="glb",
-              show_default=True, help="glb or gltf (.gltf + .bin).")
+@format_option("glb")
 @click.option("--depfile", "depfiles", is_flag=True,
-              help="Also write OUTDIR/NAME.glb.d, a make depfile, for every tree.")
+              help="Also write a make depfile for every tree, OUT.d beside its output "
+                   "(OUTDIR/NAME.glb.d), as a bare `build --depfile` does.")
 @click.option("--rebuild", is_flag=True, help="Build every tree, even those up to date.")
-@click.option("--force", is_flag=True,
-              help="Overwrite existing outputs that vegbake did not write (never an input).")
+@force_option
 @build_options
 @cache_options
 @json_option
@@ -129,8 +177,7 @@ def batch(sources, outdir, workers, scheduler, fmt, depfiles, rebuild, force, ca
     a tree leaves no output file and its task runs again on another worker.  The stamps
     are read before any cluster starts: when every output is up to date, none starts.
     """
-    from ..batch import plan_batch, run_batch, split_up_to_date
-    from ..cache import default_cache_dir
+    from ..batch import plan_batch
 
     if workers is not None and scheduler is not None:
         raise OptionsError("--workers and --scheduler exclude each other", stage=STAGE,
@@ -140,6 +187,16 @@ def batch(sources, outdir, workers, scheduler, fmt, depfiles, rebuild, force, ca
                            fix="pass --workers 2")
     job = _absolute(job_from_options(fmt=fmt, stage=STAGE, **options))
     items = plan_batch(sources, outdir, job, depfiles=depfiles, force=force)
+    with _children_without_terminal_signals():
+        _run(items, job, workers=workers, scheduler=scheduler, rebuild=rebuild,
+             cache_dir=cache_dir, no_cache=no_cache, as_json=as_json, quiet=quiet)
+
+
+def _run(items, job, *, workers, scheduler, rebuild, cache_dir, no_cache, as_json, quiet):
+    """The batch once planned: the cluster (if a tree needs building), the runs, the summary."""
+    from ..batch import run_batch, split_up_to_date
+    from ..cache import default_cache_dir
+
     t0 = time.perf_counter()
     split = split_up_to_date(items, job, skip_up_to_date=not rebuild)
     cache = None

@@ -11,25 +11,27 @@ import click
 from ..api import build as build_file
 from ..io.outputs import output_format
 from ..run import build_tree, export_tree  # noqa: F401  (re-exported: tests, benches)
-from .buildopts import build_options, job_from_options
+from .buildopts import (DEPFILE_BESIDE, SECTIONS, build_options, force_option, format_option,
+                        job_from_options)
+from .helpfmt import SectionedCommand
 from .common import cache_options, emit_json, json_option, make_context, verbosity_options
 
 __all__ = ["build", "build_tree", "export_tree"]
 
 
-@click.command("build")
+@click.command("build", cls=SectionedCommand, sections=SECTIONS)
 @click.argument("input", type=click.Path(dir_okay=True, path_type=Path))
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
-              help="Output file (default: INPUT with .glb/.gltf beside it).")
-@click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default=None,
-              help="glb or gltf (.gltf + .bin)  [default: from the -o extension, else glb]")
-@click.option("--force", is_flag=True,
-              help="Overwrite existing output files that vegbake did not write (never inputs).")
+              help="Output file.  [default: INPUT with .glb/.gltf beside it]")
+@format_option(None)
+@force_option
 @click.option("--trace-memory", is_flag=True,
               help="Trace Python allocations and report the peak (peak_traced_bytes in --json); "
                    "slows the build several times.")
-@click.option("--depfile", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Also write a make depfile (OUT.d) listing every input the build read.  "
+@click.option("--depfile", type=click.Path(dir_okay=False), default=None, is_flag=False,
+              flag_value=DEPFILE_BESIDE, metavar="[FILE]",
+              help="Also write a make depfile listing every input the build read; a bare "
+                   "--depfile writes OUT.d beside the output (as `batch --depfile` does).  "
                    "[default: none]")
 @build_options
 @cache_options
@@ -44,6 +46,8 @@ def build(input, output, fmt, force, trace_memory, depfile, cache_dir, no_cache,
     if output is None:
         output = input.with_suffix("." + fmt)
     job = job_from_options(fmt=fmt, **options)
+    if depfile is not None:
+        depfile = Path(f"{output}.d") if depfile == DEPFILE_BESIDE else Path(depfile)
     tracemalloc_on = bool(trace_memory)  # not -vv: tracing makes builds 5-9x slower
     if tracemalloc_on:
         tracemalloc.start()

@@ -6,8 +6,12 @@ from pathlib import Path
 
 import click
 
+from .common import Real
+from .helpfmt import alias_target, deprecated_alias
 
-__all__ = ["build_options", "job_from_options", "BUILD_OPTION_NAMES"]
+
+__all__ = ["build_options", "job_from_options", "BUILD_OPTION_NAMES", "SECTIONS",
+           "format_option", "force_option", "DEPFILE_BESIDE"]
 
 #: Parameter names :func:`build_options` adds (``job_from_options`` takes them).
 BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_size", "no_ao",
@@ -18,45 +22,74 @@ BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_si
                       "allow_outside_resources")
 
 
+#: ``vegbake build --help`` sections: (title, parameter names).  ``batch`` and ``stale``
+#: show the same, with their own options in Output (and Cluster for batch).
+SECTIONS = [
+    ("Input", ["up_axis", "scale", "allow_outside_resources", "strict_textures"]),
+    ("Hierarchy (the trunk object is segmented into branches)", ["trunk", "leaves"]),
+    ("Wind", ["config", "noise_size", "curve_offsets"]),
+    ("Bakes", ["no_ao", "ao_rays", "no_hl2", "leaf_dir", "leaf_size", "cache_dir", "no_cache"]),
+    ("Levels of detail (docs/lod.md)", ["lods", "screen_height", "lod_error", "lod_cell",
+                                        "lod_ratio", "lod_twig", "twig_leaves", "impostor",
+                                        "viewport_height"]),
+    ("Output", ["output", "outdir", "fmt", "compact", "force", "depfile", "depfiles", "rebuild",
+                "seed", "trace_memory", "as_json"]),
+    ("Cluster (batch)", ["workers", "scheduler"]),
+]
+
+
+def format_option(default):
+    """``--format glb|gltf`` (``build``: from the ``-o`` extension when not given)."""
+    return click.option("--format", "fmt", type=click.Choice(["glb", "gltf"]), default=default,
+                        show_default=default is not None,
+                        help="glb, or gltf (.gltf + .bin)." + ("  [default: from the -o "
+                                                                "extension, else glb]"
+                                                                if default is None else ""))
+
+
+def force_option(f):
+    return click.option("--force", is_flag=True,
+                        help="Overwrite existing output files that vegbake did not write (never "
+                             "an input).")(f)
+
+
+#: What a bare ``--depfile`` writes: OUT.d beside each output (``build`` and ``batch`` alike).
+DEPFILE_BESIDE = "<OUT.d>"
+
+
 def build_options(f):
-    """Decorate a command with the build options (in ``vegbake build --help`` order)."""
+    """Decorate a command with the build options (in ``vegbake build --help`` order; the
+    sections are :data:`SECTIONS`)."""
     opts = [
-        click.option("--trunk", default=None,
-                     help="Name of the trunk object (default: by name/material)."),
-        click.option("--leaves", default=None, help="Name of the leaves object.  [default: by name/material]"),
         click.option("--up-axis", type=click.Choice(["auto", "Y", "Z", "X", "-Y", "-Z", "-X"],
                                                     case_sensitive=False), default="auto",
-                     show_default=True,
-                     help="Up axis of the input's coordinates: auto takes the file's declared "
-                          "axis (glTF, FBX) or the one the tree's geometry shows (OBJ, PLY); "
-                          "a given axis wins, and a warning names the fix when it disagrees "
-                          "with the geometry."),
-        click.option("--scale", type=float, default=1.0, show_default=True,
+                     show_default=True, metavar="[auto|Y|Z|X|-Y|-Z|-X]",
+                     help="Up axis of the input's coordinates (either case): auto takes the "
+                          "file's declared axis (glTF, FBX) or the one the tree's geometry shows "
+                          "(OBJ, PLY); a given axis wins, and a warning names the fix when it "
+                          "disagrees with the geometry."),
+        click.option("--scale", type=Real("--scale"), default=1.0, show_default=True,
                      help="Multiply positions (after the file's own unit: FBX "
-                          "UnitScaleFactor)."),
+                          "UnitScaleFactor; 0.01 for centimetres)."),
         click.option("--allow-outside-resources", is_flag=True,
                      help="Read side files (.mtl, textures, glTF buffers and images, leaf-set "
                           "maps) that the model names outside its own folder (absolute paths, "
                           "../, file: URIs, symbolic links); refused otherwise, since a shared "
                           "model could name a private file (docs/pipeline.md, \"Load\")."),
-        click.option("--config", type=click.Path(path_type=Path), default=None,
-                     help="TOML file with a [wind] table of artist parameters.  [default: the built-in ones, docs/wind.md]"),
+        click.option("--strict-textures", is_flag=True,
+                     help="A texture a material names that is missing, truncated, not an image "
+                          "or larger than 16384 on a side is an error (exit 2, no output) "
+                          "instead of a warning naming the fallback used."),
+        click.option("--trunk", default=None, metavar="NAME",
+                     help="Name of the trunk object (an object without one is \"(unnamed)\").  "
+                          "[default: by name/material]"),
+        click.option("--leaves", default=None, metavar="NAME",
+                     help="Name of the leaves object.  [default: by name/material]"),
+        click.option("--config", type=click.Path(path_type=Path), default=None, metavar="FILE",
+                     help="TOML file with a [wind] table of artist parameters.  [default: the "
+                          "built-in ones, docs/wind.md]"),
         click.option("--noise-size", type=int, default=128, show_default=True,
                      help="Side of the tiling wind-noise texture."),
-        click.option("--no-ao", is_flag=True, help="Skip the ambient-occlusion bake."),
-        click.option("--no-hl2", is_flag=True, help="Skip the leaf texture set / HL2 bake."),
-        click.option("--leaf", "leaf_dir", type=click.Path(path_type=Path), default=None,
-                     help="Reuse a baked leaf set (from `vegbake leaf make/bake`).  [default: bake a procedural one]"),
-        click.option("--leaf-size", type=int, default=None,
-                     help="Side of the procedural leaf textures (default 512, or from "
-                          "--screen-height)."),
-        click.option("--ao-rays", type=int, default=None,
-                     help="AO rays per vertex.  [default: as many as the tree needs for 1.75 % RMS "
-                          "(a pilot measures it), or from --screen-height]"),
-        click.option("--compact", is_flag=True,
-                     help="16-bit wind weights/rows, no float noise copy: smaller, for engines "
-                          "that load the file directly (Blender 4.2's importer destroys 16-bit "
-                          "rows)."),
         click.option("--curve-offsets", type=click.Choice(["auto", "on", "off"]), default="auto",
                      show_default=True,
                      help="Per-vertex curve offsets that keep curved branches' lengths in the "
@@ -64,40 +97,57 @@ def build_options(f):
                           "where a branch or a piece of one would otherwise stretch by more than "
                           "0.8 % at strength 3; off saves the bytes, and points then slide along "
                           "curved branches (docs/wind.md, \"Curved branches\")."),
+        click.option("--no-ao", is_flag=True, help="Skip the ambient-occlusion bake."),
+        click.option("--ao-rays", type=int, default=None,
+                     help="AO rays per vertex.  [default: as many as the tree needs for 1.75 % RMS "
+                          "(a pilot measures it), or from --screen-height]"),
+        click.option("--no-translucency", "no_hl2", is_flag=True, callback=alias_target,
+                     help="Skip the leaf texture set and its HL2 translucency bake (the "
+                          "leaves are drawn without translucency, as `vegbake view "
+                          "--no-translucency` draws them)."),
+        deprecated_alias("--no-hl2", "--no-translucency", "no_hl2"),
+        click.option("--leaf", "leaf_dir", type=click.Path(path_type=Path), default=None,
+                     metavar="DIR",
+                     help="Reuse a baked leaf set (from `vegbake leaf make/bake`).  [default: "
+                          "bake a procedural one]"),
+        click.option("--leaf-size", type=int, default=None,
+                     help="Side of the procedural leaf textures.  [default: 512, or from "
+                          "--screen-height]"),
         click.option("--lods", type=int, default=None,
-                     help="Levels of detail in the file (MSFT_lod), LOD 0 included (default 1, "
-                          "or from --screen-height)."),
-        click.option("--screen-height", type=float, default=None,
+                     help="Levels of detail in the file (MSFT_lod), LOD 0 included.  [default: "
+                          "1, or from --screen-height]"),
+        click.option("--screen-height", type=Real("--screen-height"), default=None,
                      help="Tree height on screen (pixels) at the closest view: LOD switch "
                           "points (1080 without it), and unless given the number of levels, "
-                          "texture sizes and AO rays follow from it (docs/lod.md).  [default: none]"),
-        click.option("--lod-error", type=float, default=0.01, show_default=True,
+                          "texture sizes and AO rays follow from it.  [default: none]"),
+        click.option("--lod-error", type=Real("--lod-error"), default=0.01, show_default=True,
                      help="Largest bark deviation of a level at its switch height, pixels."),
-        click.option("--lod-cell", type=float, default=0.05, show_default=True,
+        click.option("--lod-cell", type=Real("--lod-cell"), default=0.05, show_default=True,
                      help="Leaf cluster size of a level at its switch height, pixels."),
-        click.option("--lod-ratio", type=float, default=None,
+        click.option("--lod-ratio", type=Real("--lod-ratio"), default=None,
                      help="Level k keeps about RATIO**k of LOD 0's bark triangles and leaf "
                           "cards, and its switch height follows from the error limits "
-                          "(--lod-error, --lod-cell) instead of halving (docs/lod.md). "
-                          "[default: none, the halving chain]"),
-        click.option("--lod-twig", type=float, default=0.5, show_default=True,
+                          "(--lod-error, --lod-cell) instead of halving.  [default: none, the "
+                          "halving chain]"),
+        click.option("--lod-twig", type=Real("--lod-twig"), default=0.5, show_default=True,
                      help="Twigs narrower than this at a level's switch height are dropped, "
                           "pixels."),
         click.option("--twig-leaves", type=click.Choice(["drop", "keep"]), default="drop",
                      show_default=True,
                      help="A dropped twig takes its leaves (a twig carrying a kept card stays), "
-                          "or its leaves stay where they are (docs/lod.md)."),
+                          "or its leaves stay where they are."),
         click.option("--impostor", is_flag=True,
                      help="Add a last level of four crossed cards showing views of LOD 0 "
                           "rendered offscreen by the bundled viewer (needs wgpu)."),
-        click.option("--viewport-height", type=float, default=1080.0, show_default=True,
+        click.option("--viewport-height", type=Real("--viewport-height"), default=1080.0,
+                     show_default=True,
                      help="Viewport height (pixels) the MSFT_screencoverage fractions refer to."),
+        click.option("--compact", is_flag=True,
+                     help="16-bit wind weights/rows, no float noise copy: smaller, for engines "
+                          "that load the file directly (Blender 4.2's importer destroys 16-bit "
+                          "rows)."),
         click.option("--seed", type=int, default=0, show_default=True,
                      help="Seed for every random choice (same seed, same bytes)."),
-        click.option("--strict-textures", is_flag=True,
-                     help="A texture a material names that is missing, truncated, not an image "
-                          "or larger than 16384 on a side is an error (exit 2, no output) "
-                          "instead of a warning naming the fallback used."),
     ]
     for opt in reversed(opts):
         f = opt(f)
@@ -131,7 +181,10 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
         leaf_size = 512
     check_build_options(scale=scale, noise_size=noise_size, leaf_size=leaf_size, ao_rays=ao_rays,
                         seed=seed, config=config, leaf_dir=leaf_dir, no_ao=no_ao, no_hl2=no_hl2,
-                        stage=stage)
+                        stage=stage,
+                        floats={"--screen-height": screen_height, "--viewport-height": viewport_height,
+                                "--lod-error": lod_error, "--lod-cell": lod_cell,
+                                "--lod-twig": lod_twig, "--lod-ratio": lod_ratio})
     params = read_config(config) if config is not None else WindParams()
     lod = LodOptions(levels=1 if lods is None else lods, viewport_height=viewport_height,
                      error_px=lod_error, cell_px=lod_cell, twig_px=lod_twig, ratio=lod_ratio,

@@ -7,22 +7,22 @@ from pathlib import Path
 
 import click
 
-from .common import emit_json, json_option, make_context, verbosity_options
+from .common import Real, emit_json, json_option, make_context, verbosity_options
 
 __all__ = ["check"]
 
 
 @click.command("check")
 @click.argument("path", type=click.Path(path_type=Path))
-@click.option("--strength", type=float, default=3.0, show_default=True,
+@click.option("--strength", type=Real("--strength"), default=3.0, show_default=True,
               help="Wind strength of the test (1 is the default breeze).")
-@click.option("--seconds", type=float, default=20.0, show_default=True,
+@click.option("--seconds", type=Real("--seconds"), default=20.0, show_default=True,
               help="Time span sampled.")
 @click.option("--steps", type=int, default=21, show_default=True,
               help="Times sampled in the span.")
-@click.option("--max-gap", type=float, default=0.1, show_default=True,
+@click.option("--max-gap", type=Real("--max-gap"), default=0.1, show_default=True,
               help="Limit of a child's base gap from its parent's surface, % of the tree height.")
-@click.option("--max-stretch", type=float, default=5.0, show_default=True,
+@click.option("--max-stretch", type=Real("--max-stretch"), default=5.0, show_default=True,
               help="Limit of a branch's length change, %.")
 @verbosity_options
 @json_option

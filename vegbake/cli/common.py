@@ -9,8 +9,33 @@ import click
 from ..io.files import atomic_write_bytes
 from ..pipeline import Context
 
-__all__ = ["verbosity_options", "json_option", "seed_option", "cache_options", "make_context",
-           "emit_json", "atomic_write_bytes"]
+__all__ = ["Real", "verbosity_options", "json_option", "seed_option", "cache_options",
+           "make_context", "emit_json", "atomic_write_bytes"]
+
+
+class Real(click.ParamType):
+    """A float option checked against :data:`vegbake.validate.FLOAT_LIMITS` (finite, in range)
+    when it is parsed: ``--screen-height inf`` is a usage error, not an OverflowError."""
+
+    name = "float"
+
+    def __init__(self, flag: str):
+        self.flag = flag
+
+    def convert(self, value, param, ctx):
+        from ..validate import FLOAT_LIMITS, real_problem
+
+        if isinstance(value, float):
+            number = value
+        else:
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                self.fail(f"{value!r} is not a number", param, ctx)
+        problem = real_problem(self.flag, number, None if isinstance(value, float) else str(value))
+        if problem is not None:
+            self.fail(f"{problem} (e.g. {FLOAT_LIMITS[self.flag][2]})", param, ctx)
+        return number
 
 
 def verbosity_options(f):

@@ -16,7 +16,7 @@ __all__ = ["example"]
 
 @click.command("example")
 @click.argument("out", metavar="OUT.obj", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--preset", default="small", show_default=True,
+@click.option("--preset", default="paper", show_default=True,
               help=f"Tree recipe: {', '.join(sorted(PRESETS))}.")
 @click.option("--force", is_flag=True, help="Overwrite existing files vegbake did not write.")
 @seed_option

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ..errors import InputError
+from ..errors import InputError, VegbakeError
 from .common import emit_json, json_option
 
 __all__ = ["inspect_cmd", "inspect_file"]
@@ -18,6 +18,10 @@ _CSIZE = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
 def inspect_file(path) -> dict:
     """Summarise a glTF/GLB file.
 
+    The container, the JSON and every buffer and bufferView range are checked by vegbake's
+    own reader (:class:`vegbake.io.gltf_data.GltfData`): a truncated or malformed file is a
+    one-line :class:`InputError` saying what is wrong (a chunk past the end, no BIN chunk...).
+
     Returns
     -------
     dict
@@ -25,43 +29,79 @@ def inspect_file(path) -> dict:
         (name, bytes), ``wind`` (the VEGBAKE_wind extension's counts), ``leaf`` (whether the
         VEGBAKE_leaf material extension is present) and ``bytes`` (file size).
     """
-    import pygltflib
-
-    path = Path(path)
+    from ..io.gltf_data import GltfData
     from ..io.source import check_regular_file
 
+    path = Path(path)
     check_regular_file(path, "inspect", fix="pass the .glb or .gltf that `vegbake build` wrote")
-    from ..io.gltf_data import GltfData
-
-    GltfData.open(path, stage="inspect")  # the document's shape: one line for a malformed file
+    with open(path, "rb") as fh:
+        magic = fh.read(4)
+    if path.suffix.lower() == ".glb" and magic != b"glTF":
+        raise InputError(f"not a GLB file (it starts with {magic!r}, a GLB with b'glTF')",
+                         stage="inspect", path=str(path),
+                         fix="pass a .glb or .gltf file (re-export it if it was one)")
+    data = GltfData.open(path, stage="inspect")
+    _check_bytes(data)
     try:
-        g = pygltflib.GLTF2().load(str(path))
-    except Exception as exc:  # pygltflib raises many kinds on garbage input
-        raise InputError(f"not a readable glTF ({type(exc).__name__})", stage="inspect",
-                         path=str(path), fix="pass a .glb or .gltf file") from None
-    if g is None:
-        raise InputError("not a readable glTF", stage="inspect", path=str(path),
-                         fix="pass a .glb or .gltf file")
+        return _summary(data, path)
+    except VegbakeError:
+        raise
+    except (KeyError, IndexError, TypeError, AttributeError, ValueError) as exc:
+        what = " ".join(str(exc).split())[:80]
+        raise InputError(f"malformed glTF JSON ({type(exc).__name__}{f': {what}' if what else ''})",
+                         stage="inspect", path=str(path),
+                         fix="re-export the file, or check it with the Khronos glTF validator") \
+            from None
+
+
+def _check_bytes(data) -> None:
+    """Every buffer present (a GLB's BIN chunk included) and every bufferView inside it."""
+    for i in range(len(data._list("buffers"))):
+        data.buffer(i)
+    for i, bv in enumerate(data._list("bufferViews")):
+        bv = data.item("bufferViews", i)
+        ext = (bv.get("extensions") or {}).get("EXT_meshopt_compression")
+        src = ext if isinstance(ext, dict) else bv
+        data._range(data.buffer(src.get("buffer")), src.get("byteOffset", 0),
+                    src.get("byteLength"), f"bufferView {i}")
+
+
+def _summary(data, path: Path) -> dict:
+    doc = data.json
 
     def acc_bytes(i):
-        a = g.accessors[i]
-        return a.count * _WIDTH[a.type] * _CSIZE[a.componentType]
+        a = data.item("accessors", i, "accessor")
+        return a["count"] * _WIDTH[a["type"]] * _CSIZE[a["componentType"]]
 
     prims = []
-    for mesh in g.meshes:
-        for k, p in enumerate(mesh.primitives):
-            # pygltflib keeps standard and custom attributes alike as fields of `attributes`
-            attrs = {name: {"accessor": idx, "type": g.accessors[idx].type, "bytes": acc_bytes(idx)}
-                     for name, idx in vars(p.attributes).items() if idx is not None}
-            mat = g.materials[p.material].name if p.material is not None else None
-            pos = g.accessors[p.attributes.POSITION]
-            tris = g.accessors[p.indices].count // 3 if p.indices is not None else pos.count // 3
-            prims.append({"mesh": mesh.name, "primitive": k, "material": mat,
-                          "vertices": pos.count, "triangles": tris, "attributes": attrs,
-                          "indexBytes": acc_bytes(p.indices) if p.indices is not None else 0})
-    images = [{"name": im.name, "bytes": g.bufferViews[im.bufferView].byteLength
-               if im.bufferView is not None else None} for im in g.images]
-    ext = (g.extensions or {}).get("VEGBAKE_wind")
+    for m in range(len(data._list("meshes"))):
+        mesh = data.item("meshes", m)
+        for k, p in enumerate(mesh.get("primitives") or []):
+            if not isinstance(p, dict) or not isinstance(p.get("attributes"), dict) \
+                    or "POSITION" not in p["attributes"]:
+                raise InputError(f"mesh {m} primitive {k} has no POSITION attribute",
+                                 stage="inspect", path=str(path),
+                                 fix="re-export the file, or check it with the Khronos glTF "
+                                     "validator")
+            attrs = {name: {"accessor": idx, "type": data.item("accessors", idx)["type"],
+                            "bytes": acc_bytes(idx)}
+                     for name, idx in p["attributes"].items() if idx is not None}
+            mat = (data.item("materials", p["material"], "primitive material").get("name")
+                   if p.get("material") is not None else None)
+            pos = data.item("accessors", p["attributes"]["POSITION"])
+            idx = p.get("indices")
+            tris = (data.item("accessors", idx)["count"] // 3 if idx is not None
+                    else pos["count"] // 3)
+            prims.append({"mesh": mesh.get("name"), "primitive": k, "material": mat,
+                          "vertices": pos["count"], "triangles": tris, "attributes": attrs,
+                          "indexBytes": acc_bytes(idx) if idx is not None else 0})
+    images = []
+    for i in range(len(data._list("images"))):
+        im = data.item("images", i)
+        bv = im.get("bufferView")
+        images.append({"name": im.get("name"), "bytes": data.item("bufferViews", bv)["byteLength"]
+                       if bv is not None else None})
+    ext = (doc.get("extensions") or {}).get("VEGBAKE_wind")
     wind = None
     if ext:
         wind = {k: ext.get(k) for k in ("version", "levels", "rows", "branches",
@@ -71,13 +111,14 @@ def inspect_file(path) -> dict:
         u = ext.get("uncertain") or {}
         wind["uncertain"] = {k: {"count": len(u.get(k) or []), "at": list(u.get(k) or [])}
                              for k in ("ambiguousParents", "orphans", "farLeaves")}
-    leaf = any((m.extensions or {}).get("VEGBAKE_leaf") for m in g.materials)
-    lods = _lod_chain(g)
-    by_vegbake = str((g.asset.generator if g.asset else "") or "").startswith("vegbake")
-    return {"lods": lods, "file": str(path), "bytes": path.stat().st_size, "primitives": prims,
-            "images": images, "wind": wind, "leafTranslucency": leaf,
-            "materials": [_material_info(g, m, by_vegbake) for m in g.materials],
-            "extensionsUsed": g.extensionsUsed or []}
+    materials = [data.item("materials", i) for i in range(len(data._list("materials")))]
+    leaf = any((m.get("extensions") or {}).get("VEGBAKE_leaf") for m in materials)
+    asset = doc.get("asset") if isinstance(doc.get("asset"), dict) else {}
+    by_vegbake = str(asset.get("generator") or "").startswith("vegbake")
+    return {"lods": _lod_chain(data), "file": str(path), "bytes": path.stat().st_size,
+            "primitives": prims, "images": images, "wind": wind, "leafTranslucency": leaf,
+            "materials": [_material_info(data, m, by_vegbake) for m in materials],
+            "extensionsUsed": doc.get("extensionsUsed") or []}
 
 
 _SLOTS = (("base_color", ("pbrMetallicRoughness", "baseColorTexture")),
@@ -85,45 +126,56 @@ _SLOTS = (("base_color", ("pbrMetallicRoughness", "baseColorTexture")),
           ("normal", ("normalTexture",)), ("occlusion", ("occlusionTexture",)))
 
 
-def _material_info(g, m, by_vegbake: bool) -> dict:
+def _material_info(data, m: dict, by_vegbake: bool) -> dict:
     """Per material, its textures and where each came from: the file's own record
     (``extras.vegbake_textures``: input, converted or generated), else, in a file vegbake
     wrote, vegbake's procedural material (every texture generated)."""
-    extras = m.extras if isinstance(m.extras, dict) else {}
+    extras = m.get("extras") if isinstance(m.get("extras"), dict) else {}
     record = extras.get("vegbake_textures")
     if isinstance(record, dict):
-        return {"name": m.name, "source": "input", "textures": record}
+        return {"name": m.get("name"), "source": "input", "textures": record}
     tex = {}
-    d = m.to_dict() if hasattr(m, "to_dict") else {}
     for slot, keys in _SLOTS:
-        info = d
+        info = m
         for k in keys:
             info = info.get(k) if isinstance(info, dict) else None
         if isinstance(info, dict) and info.get("index") is not None:
-            t = g.textures[info["index"]]
-            name = g.images[t.source].name if t.source is not None else None
+            t = data.item("textures", info["index"], f"{slot} texture")
+            src = t.get("source")
+            name = data.item("images", src, "texture source").get("name") if src is not None \
+                else None
             tex[slot] = {"provenance": "generated" if by_vegbake else "unknown", "image": name}
-    if (m.extensions or {}).get("VEGBAKE_leaf") and by_vegbake:
+    if (m.get("extensions") or {}).get("VEGBAKE_leaf") and by_vegbake:
         for slot in ("thickness", "translucency", "hl2"):
             tex[slot] = {"provenance": "generated", "note": "procedural"}
-    return {"name": m.name, "source": "procedural" if by_vegbake else "unknown", "textures": tex}
+    return {"name": m.get("name"), "source": "procedural" if by_vegbake else "unknown",
+            "textures": tex}
 
 
-def _lod_chain(g) -> list:
+def _lod_chain(data) -> list:
     """The MSFT_lod levels of the scene's first node: node, mesh and what vegbake_lod says."""
-    if not g.nodes:
+    nodes = data._list("nodes")
+    if not nodes:
         return []
-    root = g.nodes[(g.scenes[g.scene or 0].nodes or [0])[0]] if g.scenes else g.nodes[0]
-    ids = ((root.extensions or {}).get("MSFT_lod") or {}).get("ids") or []
+    if data._list("scenes"):
+        scene = data.item("scenes", data.json.get("scene") or 0, "scene")
+        root = data.item("nodes", (scene.get("nodes") or [0])[0], "scene node")
+    else:
+        root = data.item("nodes", 0)
+    ids = ((root.get("extensions") or {}).get("MSFT_lod") or {}).get("ids") or []
     if not ids:
         return []
-    extras = root.extras if isinstance(root.extras, dict) else {}
+    extras = root.get("extras") if isinstance(root.get("extras"), dict) else {}
     info = (extras.get("vegbake_lod") or {}).get("levels") or []
     cover = extras.get("MSFT_screencoverage") or []
     out = []
-    for k, node in enumerate([root] + [g.nodes[i] for i in ids if i < len(g.nodes)]):
-        row = {"level": k, "node": node.name, "mesh": g.meshes[node.mesh].name
-               if node.mesh is not None else None}
+    chain = [root] + [data.item("nodes", i, "MSFT_lod node") for i in ids
+                      if isinstance(i, int) and 0 <= i < len(nodes)]
+    for k, node in enumerate(chain):
+        mesh = node.get("mesh")
+        row = {"level": k, "node": node.get("name"),
+               "mesh": data.item("meshes", mesh, "node mesh").get("name")
+               if mesh is not None else None}
         if k < len(cover):
             row["screenCoverage"] = cover[k]
         if k < len(info):

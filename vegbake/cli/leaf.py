@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -9,7 +10,7 @@ from pathlib import Path
 import click
 
 from ..errors import OptionsError
-from .common import emit_json, json_option, make_context, seed_option, verbosity_options
+from .common import Real, emit_json, json_option, make_context, seed_option, verbosity_options
 
 __all__ = ["leaf"]
 
@@ -21,21 +22,21 @@ def _optics_options(f):
     opts = [
         click.option("--force", is_flag=True,
                      help="Write into OUTDIR even if it holds files vegbake did not write."),
-        click.option("--n", "n_struct", type=float, default=1.5, show_default=True,
+        click.option("--n", "n_struct", type=Real("--n"), default=1.5, show_default=True,
                      help="PROSPECT leaf structure parameter N."),
-        click.option("--cab", type=float, default=40.0, show_default=True, help="Chlorophyll a+b, ug/cm2."),
-        click.option("--car", type=float, default=8.0, show_default=True, help="Carotenoids, ug/cm2."),
-        click.option("--cbrown", type=float, default=0.0, show_default=True, help="Brown pigments."),
-        click.option("--cw", type=float, default=0.01, show_default=True, help="Water thickness, cm."),
-        click.option("--cm", type=float, default=0.009, show_default=True, help="Dry matter, g/cm2."),
-        click.option("--ant", type=float, default=0.0, show_default=True, help="Anthocyanins, ug/cm2."),
-        click.option("--wavelength", type=float, default=510.0, show_default=True,
+        click.option("--cab", type=Real("--cab"), default=40.0, show_default=True, help="Chlorophyll a+b, ug/cm2."),
+        click.option("--car", type=Real("--car"), default=8.0, show_default=True, help="Carotenoids, ug/cm2."),
+        click.option("--cbrown", type=Real("--cbrown"), default=0.0, show_default=True, help="Brown pigments."),
+        click.option("--cw", type=Real("--cw"), default=0.01, show_default=True, help="Water thickness, cm."),
+        click.option("--cm", type=Real("--cm"), default=0.009, show_default=True, help="Dry matter, g/cm2."),
+        click.option("--ant", type=Real("--ant"), default=0.0, show_default=True, help="Anthocyanins, ug/cm2."),
+        click.option("--wavelength", type=Real("--wavelength"), default=510.0, show_default=True,
                      help="Wavelength (nm) of the single HL2 map."),
         click.option("--rgb", is_flag=True,
                      help="Bake three HL2 maps (610/550/465 nm) instead of one."),
-        click.option("--reference-thickness", type=float, default=0.2, show_default=True,
+        click.option("--reference-thickness", type=Real("--reference-thickness"), default=0.2, show_default=True,
                      help="Lamina thickness (mm) at which the slab is fitted to PROSPECT."),
-        click.option("--extent-mm", type=float, default=96.0, show_default=True,
+        click.option("--extent-mm", type=Real("--extent-mm"), default=96.0, show_default=True,
                      help="Width of the whole image in mm (texel size = extent / size)."),
         click.option("--azimuths", type=int, default=None, help="HL2 fit grid: azimuths.  [default: 8]"),
         click.option("--elevations", type=int, default=None, help="HL2 fit grid: elevation bands.  [default: 4]"),
@@ -59,7 +60,7 @@ def _check_outdir(outdir: Path, force: bool) -> None:
         return
     try:
         own = json.loads((outdir / MANIFEST_NAME).read_text("utf-8")).get("format") == _FORMAT
-    except (OSError, ValueError, AttributeError):
+    except (OSError, ValueError, AttributeError, RecursionError):
         own = False
     if own:
         return
@@ -103,7 +104,8 @@ def _finish(ctx, bake, outdir: Path, report: dict, start: float, check: bool, in
     t0 = time.perf_counter()
     manifest = write_leaf_bake(bake, outdir)
     report["times"]["write_s"] = time.perf_counter() - t0
-    ctx.log(STAGE, f"wrote {len(manifest['files'])} maps and leaf.json to {outdir}")
+    written = sorted({e[k] for e in manifest["files"].values() for k in ("png", "npy") if k in e})
+    nbytes = sum((outdir / n).stat().st_size for n in written + ["leaf.json"])
     p = bake.params
     if check and inputs is not None:
         from ..bake.hl2 import hl2_error
@@ -126,9 +128,11 @@ def _finish(ctx, bake, outdir: Path, report: dict, start: float, check: bool, in
     else:
         ctx.log(STAGE, f"sigma_a {p['sigma_a']:.4g}/mm, sigma_s' {p['sigma_s']:.4g}/mm, eta {p['eta']:.4g} "
                        f"at {p['wavelength']:g} nm; T_tot {p['T_tot']:.4f} at {p['thickness_mean']:.3f} mm")
-        ctx.log(STAGE, f"done in {report['times']['total_s']:.2f} s")
         for line in ctx.warning_lines():
             click.echo(line, err=True)
+        if ctx.verbosity > 0:  # where it wrote, as `build` and `example` say it
+            click.echo(f"{STAGE}: wrote {outdir}{os.sep} (leaf.json and {len(written)} maps, "
+                       f"{nbytes / 1e6:.2f} MB) in {report['times']['total_s']:.2f} s")
 
 
 def _check_inputs(bake, options, maps):
@@ -208,13 +212,13 @@ def make_cmd(outdir: Path, size: int, seed: int, verbose: int, quiet: bool, as_j
               help="Translucency colour map, sRGB.  [default: the back one, else PROSPECT "
                    "transmittance]")
 @click.option("--back-normal", "back_normal_path", type=click.Path(path_type=Path), default=None,
-              help="Back normal map in the back side's frame (default: the front mirrored).")
+              help="Back normal map in the back side's frame.  [default: the front mirrored]")
 @click.option("--back-albedo", "back_albedo_path", type=click.Path(path_type=Path), default=None,
               help="Back albedo, sRGB.  [default: the front albedo]")
 @click.option("--back-translucency", "back_translucency_path", type=click.Path(path_type=Path),
               default=None, help="Back translucency colour map, sRGB (used when there is no "
                                  "front one).  [default: none]")
-@click.option("--thickness-range", nargs=2, type=float, default=(0.0, 1.0), show_default=True,
+@click.option("--thickness-range", nargs=2, type=Real("--thickness-range"), default=(0.0, 1.0), show_default=True,
               help="mm at code 0 and at full code, for integer thickness images.")
 @_optics_options
 @verbosity_options

@@ -7,13 +7,14 @@ from pathlib import Path
 
 import click
 
-from .buildopts import BUILD_OPTION_NAMES, build_options, job_from_options
+from .buildopts import BUILD_OPTION_NAMES, SECTIONS, build_options, job_from_options
 from .common import emit_json, json_option
+from .helpfmt import SectionedCommand
 
 __all__ = ["stale"]
 
 
-@click.command("stale")
+@click.command("stale", cls=SectionedCommand, sections=SECTIONS)
 @click.argument("outputs", metavar="OUT.glb...", nargs=-1, required=True,
                 type=click.Path(dir_okay=False, path_type=Path))
 @build_options
@@ -43,9 +44,9 @@ def stale(click_ctx, outputs, as_json, quiet, **options):
     if as_json:
         emit_json({"outputs": records, "stale": sum(r["stale"] for r in records)})
     elif not quiet:
-        for r in records:
+        for r in records:  # one line per output, the same for one output as for many
             if r["stale"]:
                 click.echo(f"{r['output']}: stale: {'; '.join(r['reasons'])}")
-            elif len(records) > 1:
+            else:
                 click.echo(f"{r['output']}: up to date")
     sys.exit(1 if any(r["stale"] for r in records) else 0)

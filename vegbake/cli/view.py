@@ -7,6 +7,8 @@ import time
 from pathlib import Path
 
 import click
+
+from .common import Real
 import numpy as np
 
 from ..errors import GPUUnavailableError, OptionsError
@@ -107,31 +109,31 @@ def camera_height_elevation(cam, scene, height: float) -> float:
 @click.option("--screenshot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Render one frame offscreen to this PNG (no display needed) and exit.  "
                    "[default: open a window]")
-@click.option("--time", "time_s", type=float, default=0.0, show_default=True,
+@click.option("--time", "time_s", type=Real("--time"), default=0.0, show_default=True,
               help="Animation time in seconds (of the screenshot, or where the window starts).")
 @click.option("--size", default="1024x768", show_default=True, help="Frame size WxH.")
-@click.option("--sun-elevation", type=float, default=35.0, show_default=True,
+@click.option("--sun-elevation", type=Real("--sun-elevation"), default=35.0, show_default=True,
               help="Degrees (the defaults of camera and sun give the README image).")
-@click.option("--sun-azimuth", type=float, default=110.0, show_default=True,
+@click.option("--sun-azimuth", type=Real("--sun-azimuth"), default=110.0, show_default=True,
               help="Degrees about +Y (0 along +X, 90 along -Z).")
-@click.option("--turbidity", type=float, default=3.0, show_default=True,
+@click.option("--turbidity", type=Real("--turbidity"), default=3.0, show_default=True,
               help="Preetham sky turbidity (2 clear .. 10 hazy).")
-@click.option("--camera-azimuth", type=float, default=20.0, show_default=True, help="Degrees.")
-@click.option("--camera-elevation", type=float, default=None,
+@click.option("--camera-azimuth", type=Real("--camera-azimuth"), default=20.0, show_default=True, help="Degrees.")
+@click.option("--camera-elevation", type=Real("--camera-elevation"), default=None,
               help="Degrees above the horizon.  [default: from --camera-height]")
-@click.option("--camera-height", type=float, default=3.0,
+@click.option("--camera-height", type=Real("--camera-height"), default=3.0,
               help="Eye height above the tree's base in metres (sets the elevation; e.g. 1.6 to "
                    "stand on the ground; unused with --camera-elevation).  [default: 3.0, the "
                    "README image's camera with the default sun]")
-@click.option("--zoom", type=float, default=1.0, show_default=True,
+@click.option("--zoom", type=Real("--zoom"), default=1.0, show_default=True,
               help="Camera distance divided by this (2 = twice as close).")
 @click.option("--shadow-size", type=int, default=4096, show_default=True,
               help="Side of the directional shadow map.")
 @click.option("--layer-size", type=int, default=1024, show_default=True,
               help="Side of the leaf-layer map (the leaves' translucent shadow).")
-@click.option("--haze", type=float, default=1.5e-3, show_default=True,
+@click.option("--haze", type=Real("--haze"), default=1.5e-3, show_default=True,
               help="Aerial-perspective extinction per metre (0: none).")
-@click.option("--key", type=float, default=0.18, show_default=True,
+@click.option("--key", type=Real("--key"), default=0.18, show_default=True,
               help="Tone-mapping key (Reinhard's a): higher is brighter.")
 @click.option("--no-sun-disc", is_flag=True, help="Do not draw the sun's disc in the sky.")
 @click.option("--ids", "ids_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -147,7 +149,7 @@ def camera_height_elevation(cam, scene, height: float) -> float:
 @click.option("--config", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Start from the [wind] table of this TOML file.  [default: the file's parameters]")
 @click.option("--save-config", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Where the 's' key writes the parameters (default: GLB with .wind.toml).")
+              help="Where the 's' key writes the parameters.  [default: GLB with .wind.toml]")
 @click.option("--force", is_flag=True,
               help="Let --screenshot/--ids overwrite existing files vegbake did not write.")
 @click.option("--lod", "lod", default="auto", show_default=True,

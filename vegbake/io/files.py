@@ -164,8 +164,13 @@ def atomic_write_files(files: dict, *, stage: str = "export") -> None:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
         if isinstance(exc, OSError):
-            raise ExportError(f"cannot write ({exc.strerror or exc})", stage=stage,
-                              path=str(current), fix="choose a writable output path") from None
+            import errno
+
+            code = errno.errorcode.get(exc.errno or 0)
+            fix = ("choose an output on a writable file system" if exc.errno == errno.EROFS
+                   else "choose a writable output path")
+            raise ExportError(f"cannot write ({exc.strerror or exc}{f', {code}' if code else ''})",
+                              stage=stage, path=str(current), fix=fix) from None
         raise
 
 

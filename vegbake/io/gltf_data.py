@@ -205,6 +205,9 @@ class GltfData:
             try:
                 text = data.decode("utf-8-sig")
                 doc = json.loads(text)
+            except RecursionError:
+                raise InputError("not a readable glTF file (its JSON is nested too deeply)",
+                                 stage=stage, path=name, fix=_FIX) from None
             except (UnicodeDecodeError, ValueError) as exc:
                 raise InputError(f"not a readable glTF file (not GLB, and not JSON: {short(exc)})",
                                  stage=stage, path=name, fix=_FIX) from None
@@ -530,6 +533,8 @@ def _parse_glb(data: bytes, name: str, stage: str):
                 raise bad("the first chunk is not JSON")
             try:
                 doc = json.loads(chunk.decode("utf-8-sig"))
+            except RecursionError:
+                raise bad("JSON chunk nested too deeply") from None
             except (UnicodeDecodeError, ValueError) as exc:
                 raise bad(f"JSON chunk: {short(exc)}") from None
             except RecursionError:

@@ -130,7 +130,9 @@ def gltf_json(path, *, max_bytes: int | None = None) -> dict:
             data = head + fh.read()
     try:
         doc = json.loads(data)
-    except (ValueError, RecursionError):  # RecursionError: nested thousands deep
+    except RecursionError:
+        raise ValueError("its JSON is nested too deeply to read") from None
+    except ValueError:
         raise ValueError("it is not a glTF file") from None
     if not isinstance(doc, dict):
         raise ValueError("it is not a glTF file")
@@ -263,7 +265,7 @@ def leaf_set_files(leaf_dir, *, allow_outside: bool = False) -> list[Path]:
     files = [manifest]
     try:
         entries = json.loads(manifest.read_text("utf-8")).get("files", {})
-    except (OSError, ValueError, AttributeError):
+    except (OSError, ValueError, AttributeError, RecursionError):
         return files
     for key in sorted(entries):
         entry = entries[key]

@@ -63,15 +63,21 @@ def _classify_part(part: Part) -> str | None:
     return None
 
 
+#: How error messages list an object without a name; ``--trunk "(unnamed)"`` selects it.
+UNNAMED = "(unnamed)"
+
+
 def _by_name(parts, wanted: str):
     low = wanted.strip().lower()
+    if low == UNNAMED:  # the name the "found:" list offers for faces before any `o`/`g`
+        return [p for p in parts if not p.name and not p.aliases]
     hit = [p for p in parts if p.name.lower() == low or any(a.lower() == low for a in p.aliases)]
     return hit or [p for p in parts if p.material.lower() == low]
 
 
 def _found(src: Source, limit: int = 12) -> str:
     """The object (and extra material) names for an error message, at most ``limit``."""
-    names = [o or "(unnamed)" for o in src.objects]
+    names = [o or UNNAMED for o in src.objects]
     mats = sorted({p.material for p in src.parts if p.material and p.material not in names})
 
     def cut(items):

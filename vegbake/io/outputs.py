@@ -214,8 +214,21 @@ def _check_writable_parent(target: Path, stage: str) -> None:
         raise OptionsError(f"cannot create the output: {parent} is not a directory", stage=stage,
                            path=str(target), fix="choose another output path")
     if not os.access(parent, os.W_OK | os.X_OK):
+        if read_only_fs(parent):
+            raise OptionsError(f"cannot write in {parent} (read-only file system, EROFS)",
+                               stage=stage, path=str(target),
+                               fix="choose an output on a writable file system (or remount it "
+                                   "read-write)")
         raise OptionsError(f"cannot write in {parent} (permission denied)", stage=stage,
                            path=str(target), fix="choose a writable output directory")
+
+
+def read_only_fs(path) -> bool:
+    """Whether ``path`` lies on a file system mounted read-only (statvfs ST_RDONLY)."""
+    try:
+        return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
+    except (OSError, AttributeError):
+        return False
 
 
 def check_outputs(targets, inputs, *, force: bool = False, output=None,

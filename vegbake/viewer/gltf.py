@@ -277,8 +277,14 @@ def _uv_transform(info):
 
 
 def _material(r: _Reader, index) -> Material:
-    if index is None or not r.g.materials:
+    if index is None:
         return Material()
+    count = len(r.g.materials or [])
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < count:
+        raise InputError(f"a primitive's material index {index!r} is out of range (the file has "
+                         f"{count} material{'s' * (count != 1)})", stage="viewer",
+                         path=str(r.path), fix="re-export the file, or check it with the "
+                                               "Khronos glTF validator")
     m = r.g.materials[index]
     out = Material(name=m.name or "")
     pbr = m.pbrMetallicRoughness

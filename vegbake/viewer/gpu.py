@@ -10,6 +10,8 @@ The device is passed in everywhere (no global state beyond the cached default de
 
 from __future__ import annotations
 
+import os
+
 import shutil
 import subprocess
 import tempfile
@@ -31,6 +33,25 @@ UNIFORM_SIZE = 160      # bytes of the WindParams uniform block (10 x vec4)
 _DEVICE = None
 
 
+def _private_runtime_dir() -> None:
+    """Give the Vulkan drivers an XDG_RUNTIME_DIR when there is none (a server, a container,
+    ssh): Mesa probes Wayland while enumerating adapters, and libwayland printed "error:
+    XDG_RUNTIME_DIR is invalid or not set in the environment." once per device, also for
+    offscreen work (``build --impostor``, ``view --screenshot``).  The directory is private
+    (mode 0700, as the XDG spec asks), empty (no display server: nothing is connected to)
+    and removed at exit."""
+    cur = os.environ.get("XDG_RUNTIME_DIR")
+    if cur and os.path.isdir(cur) and os.access(cur, os.W_OK):
+        return
+    import atexit
+    import shutil
+    import tempfile
+
+    path = tempfile.mkdtemp(prefix="vegbake-runtime-")
+    os.environ["XDG_RUNTIME_DIR"] = path
+    atexit.register(shutil.rmtree, path, True)
+
+
 def get_device():
     """The process's wgpu device (high-performance adapter; lavapipe works)."""
     global _DEVICE
@@ -40,6 +61,7 @@ def get_device():
         except ImportError as exc:  # pragma: no cover
             raise GPUUnavailableError("wgpu is not installed", stage="viewer",
                                       fix="pip install 'vegbake[viewer]'") from exc
+        _private_runtime_dir()
         adapter = wgpu.gpu.request_adapter_sync(power_preference="high-performance")
         if adapter is None:
             raise GPUUnavailableError("no GPU adapter found", stage="viewer",

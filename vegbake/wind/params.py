@@ -223,14 +223,14 @@ def read_config(path) -> WindParams:
     except tomllib.TOMLDecodeError as exc:
         raise OptionsError(f"not valid TOML ({exc})", stage="config", path=str(path),
                            fix="fix the TOML syntax") from None
+    except RecursionError:
+        raise OptionsError("TOML nested too deeply to read", stage="config", path=str(path),
+                           fix="write a flat [wind] table of numbers (docs/wind.md)") from None
     table = data.get("wind", {})
     if not isinstance(table, dict):
         raise OptionsError("[wind] must be a table", stage="config", path=str(path),
                            fix="write the options under a [wind] header")
-    unknown = sorted(set(table) - _KEYS)
-    if unknown:
-        raise OptionsError(f"unknown wind option(s) {', '.join(unknown)}", stage="config",
-                           path=str(path), fix=f"use only: {', '.join(sorted(_KEYS))}")
+    _check_names(data, table, path)
     _check_table(table, path)
     try:
         return WindParams(**table)
@@ -242,6 +242,44 @@ def read_config(path) -> WindParams:
 
 
 _LISTS = ("amplitude", "speed", "bend")
+
+
+def _nearest(name: str, valid) -> str:
+    """The valid name closest to ``name`` (case-insensitive first, then difflib), or ''."""
+    import difflib
+
+    folded = {v.lower(): v for v in valid}
+    if name.lower() in folded:
+        return folded[name.lower()]
+    near = difflib.get_close_matches(name.lower(), list(folded), n=1, cutoff=0.6)
+    return folded[near[0]] if near else ""
+
+
+def _check_names(data: dict, table: dict, path: Path) -> None:
+    """A misspelt table (``[Wind]``, ``[wnd]``), a key outside ``[wind]`` or an unknown wind key
+    is an error naming the key and the nearest valid name (it would otherwise be ignored)."""
+    def bad(problem, fix):
+        return OptionsError(problem, stage="config", path=str(path), fix=fix)
+
+    for key, value in data.items():
+        if key == "wind":
+            continue
+        if isinstance(value, dict):
+            near = _nearest(key, ["wind"])
+            raise bad(f"unknown table [{key}] (vegbake reads only [wind])",
+                      f"rename it [{near}]" if near else "put the options under [wind]")
+        if key in _KEYS or _nearest(key, _KEYS):
+            near = key if key in _KEYS else _nearest(key, _KEYS)
+            raise bad(f"key {key!r} is outside the [wind] table",
+                      f"move it under [wind]{'' if near == key else f' as {near!r}'}")
+        raise bad(f"unknown key {key!r} (vegbake reads only the [wind] table)",
+                  "put the options under [wind] (docs/wind.md)")
+    for key in table:
+        if key not in _KEYS:
+            near = _nearest(key, _KEYS)
+            raise bad(f"unknown wind option wind.{key}",
+                      f"did you mean {near!r}?" if near
+                      else f"use one of: {', '.join(sorted(_KEYS))}")
 
 
 def _check_table(table: dict, path: Path) -> None:

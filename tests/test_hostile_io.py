@@ -449,8 +449,7 @@ def test_depfile_names_with_make_specials_are_read_right_by_make(tmp_path):
     assert r.returncode == 0 and "No rule" not in r.stderr, r.stderr
 
 
-@pytest.mark.parametrize("name, what", [("a\nb", "newline"), ("a;b", "';'"),
-                                        ("tree (1)", "'('"), ("a=b", "'='")])
+@pytest.mark.parametrize("name, what", [("a;b", "';'"), ("tree (1)", "'('"), ("a=b", "'='")])
 def test_depfile_names_make_cannot_represent_are_refused_first(tmp_path, name, what):
     d = tmp_path
     (d / f"{name}.mtl").write_text("newmtl bark\n")
@@ -458,9 +457,6 @@ def test_depfile_names_make_cannot_represent_are_refused_first(tmp_path, name, w
     before = snapshot(d)
     code, _, se = run_cli(["build", str(d / "t.obj"), "-o", str(d / "o.glb"), "--depfile",
                            str(d / "o.d"), *FAST])
-    if "\n" in name:  # the OBJ line ends at the newline: the .mtl is "a", not found
-        assert code == 0, se
-        return
     one_error(code, se, "depfile", what, "rename")
     assert snapshot(d) == before
     code, _, se = run_cli(["build", str(d / "t.obj"), "-o", str(d / "o.glb"), *FAST])

@@ -492,5 +492,14 @@ def test_webp_leaf_and_tga_bark(small_obj, tmp_path):
     btex = doc["textures"][b["pbrMetallicRoughness"]["baseColorTexture"]["index"]]
     png, _ = image_from_bytes(_glb_image(out, doc, btex["source"]), "x")
     assert png.mime == "image/png" and np.array_equal(decode(png), bark / np.float32(255))
+    assert doc["extensionsRequired"] == ["EXT_texture_webp"]  # no PNG fallback
     report = validate(out)[0]
     assert problems(report) == [], problems(report)
+    # vegbake reads its own file back, and the bundled viewer decodes the WebP
+    from vegbake.io.load import load_tree
+    from vegbake.viewer.gltf import load_scene
+
+    assert load_tree(out).leaves is not None
+    leafprim = next(p for p in load_scene(out).primitives if p.material.name == "leaf")
+    alpha = leafprim.material.albedo[..., 3]
+    assert np.array_equal(alpha > 0.5, np.asarray(Image.open(tmp_path / "leaf.png"))[..., 3] > 127)

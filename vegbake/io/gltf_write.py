@@ -421,6 +421,8 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
             "uncertain": _uncertain(tree),
         }}
     doc["extensionsUsed"] = ext_used
+    if "EXT_texture_webp" in ext_used:  # a WebP input kept as it is has no PNG fallback
+        doc["extensionsRequired"] = ["EXT_texture_webp"]
     for key, items in (("accessors", b.accessors), ("bufferViews", b.views),
                        ("samplers", b.samplers), ("images", b.images), ("textures", b.textures)):
         if items:

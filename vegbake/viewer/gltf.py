@@ -140,6 +140,10 @@ class Scene:
 
 def decode_image(data: bytes, mime: str = "") -> np.ndarray:
     """PNG/JPEG bytes to (h, w, c) float32 in [0, 1] (16-bit kept at full precision)."""
+    if "webp" in mime or (data[:4] == b"RIFF" and data[8:12] == b"WEBP"):
+        from ..io.textures import _decode_pil  # OpenImageIO may be built without WebP
+
+        return _decode_pil(data)
     suffix = ".jpg" if "jpeg" in mime or data[:2] == b"\xff\xd8" else ".png"
     import OpenImageIO as oiio
 
@@ -201,6 +205,7 @@ class _Reader:
             raise InputError(f"not a readable glTF ({exc})", stage="viewer", path=str(path),
                              fix="pass a .glb written by `vegbake build`") from None
         self.data.refuse_required(GEOMETRY_EXTENSIONS + ("KHR_materials_*", "KHR_texture_transform",
+                                                         "EXT_texture_webp",
                                                          "VEGBAKE_*"))
 
     def view_bytes(self, index: int) -> bytes:
@@ -220,9 +225,12 @@ class _Reader:
         if texture_index is None or self.g.textures is None or texture_index >= len(self.g.textures):
             return None
         tex = self.g.textures[texture_index]
-        if tex.source is None:
+        source = tex.source
+        if source is None:  # EXT_texture_webp (vegbake keeps a WebP input as it is)
+            source = ((tex.extensions or {}).get("EXT_texture_webp") or {}).get("source")
+        if source is None:
             return None
-        img = self.g.images[tex.source]
+        img = self.g.images[source]
         if img.bufferView is not None:
             data = self.view_bytes(img.bufferView)
         elif img.uri and img.uri.startswith("data:"):

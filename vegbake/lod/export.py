@@ -143,7 +143,7 @@ def chain_document(tree, document, **kw):
     level_kw = {k: v for k, v in kw.items() if k != "bin_uri"}
     for level in levels[1:]:
         # the leaf texture set is shared: leave it out of the level's own (discarded) images
-        lt = level_tree(tree, level).replace(leaf=None)
+        lt = level_tree(tree, level).replace(leaf=None, leaf_bakes=())
         ldoc, lblob = document(lt, **level_kw)
         prims = []
         for i, p in enumerate(ldoc["meshes"][0]["primitives"]):

@@ -300,7 +300,7 @@ def test_depfile_equal_to_an_output_is_refused_before_building(tree_dir, fmt, de
     if dep == "hard.bin":
         os.link(d / "o.bin", d / "hard.bin")
     before = snapshot(d)
-    import vegbake.cli.build as build_mod
+    import vegbake.run as build_mod  # where vegbake.build (job.run_job) finds build_tree
 
     called = []
     monkeypatch.setattr(build_mod, "build_tree", lambda *a, **k: called.append(1))
@@ -318,7 +318,7 @@ def test_output_name_of_254_bytes_builds_and_255_plus_is_refused_first(tree_dir,
     assert code == 0, se
     assert (d / name).is_file() and not [p for p in d.iterdir() if p.name.endswith(".tmp")]
     gltf = "g" * 250 + ".gltf"  # 255 bytes, its .bin 254 and a depfile of 257
-    import vegbake.cli.build as build_mod
+    import vegbake.run as build_mod  # where vegbake.build (job.run_job) finds build_tree
 
     called = []
     real = build_mod.build_tree

@@ -160,8 +160,10 @@ def test_sigterm_from_outside_at_random_times(tree_obj, tmp_path):
         left = _leftovers(d, ())
         if p.returncode == 0:  # finished before the signal
             assert left == ["o.glb"] and _glb_complete(d / "o.glb")
-        elif p.returncode == -signal.SIGTERM:  # still importing: Python's default, nothing written
-            assert left == []
+        elif p.returncode == -signal.SIGTERM:
+            # Python's default disposition: still importing (nothing written yet), or already
+            # in the interpreter's teardown, which resets the handlers (the output complete)
+            assert left == [] or (left == ["o.glb"] and _glb_complete(d / "o.glb")), left
         else:
             assert p.returncode == 128 + signal.SIGTERM, se
             assert "Traceback" not in se

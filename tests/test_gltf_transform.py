@@ -10,8 +10,10 @@ import subprocess
 
 import pytest
 
+from clirun import run_cli
 from consumers import (ROOT, TOLERANCE, example_tree, has_node_module, node, oracle, oracle_json,
                        requires)
+from gpu_util import requires_gpu
 
 pytestmark = requires(bool(node() and has_node_module("@gltf-transform/cli")),
                       "node and @gltf-transform/cli are needed (npm ci)")
@@ -183,3 +185,26 @@ def test_check_reads_meshopt_files_like_the_original(report):
         assert code == 0, err
         lines[name] = [ln.split(":", 1)[1] for ln in out.splitlines() if ln.strip()]
     assert lines["meshopt"] == lines["small"]
+
+
+@requires_gpu()
+def test_view_draws_the_meshopt_file_like_the_original(report, tmp_path):
+    """The viewer's picture of the meshopt file is the original's: with 16-bit meshopt indices
+    decoded as packed pairs it drew no leaves and a broken trunk (118 of 12 288 pixels off by
+    more than 40/255 at 128x96; now 1, the quantisation grid)."""
+    import numpy as np
+
+    from vegbake.io.images import read_image
+
+    _, _, d = report
+    shots = []
+    for name in ("small", "meshopt"):
+        out = tmp_path / f"{name}.png"
+        code, _, err = run_cli(["view", str(d / f"{name}.glb"), "--screenshot", str(out),
+                                "--size", "128x96", "--time", "1.5", "--shadow-size", "512",
+                                "-q"])
+        assert code == 0, err
+        shots.append(read_image(out) * 255.0)
+    diff = np.abs(shots[0] - shots[1]).max(axis=2)
+    assert shots[0].std() > 5
+    assert np.count_nonzero(diff > 40) <= 10, np.count_nonzero(diff > 40)

@@ -60,24 +60,31 @@ def _concave(p: np.ndarray, first: np.ndarray, counts: np.ndarray):
     normal : (m, 3) float64
         Newell normals (not normalised; zero for degenerate polygons).
     """
-    m = len(counts)
-    poly = np.repeat(np.arange(m), counts)
-    k = np.arange(len(p)) - first[poly]
-    nxt = first[poly] + (k + 1) % counts[poly]
-    prv = first[poly] + (k - 1) % counts[poly]
-    q = p - p[first[poly]]  # about the first corner: no cancellation far from the origin
-    normal = np.add.reduceat(np.cross(q, q[nxt]), first, axis=0)
-    e1, e2 = p - p[prv], p[nxt] - p
-    nn = normal[poly]
+    concave = np.zeros(len(counts), bool)
+    normal = np.zeros((len(counts), 3))
+    for c in np.unique(counts):  # polygons of one corner count at a time: (m_c, c, 3) arrays
+        which = np.flatnonzero(counts == c)
+        rows = (first[which][:, None] + np.arange(c)[None, :]).reshape(-1)
+        concave[which], normal[which] = _concave_same(p[rows].reshape(len(which), c, 3))
+    return concave, normal
+
+
+def _concave_same(p: np.ndarray):
+    """:func:`_concave` of (m, c, 3) corners of polygons that all have c corners."""
+    q = p - p[:, :1]  # about the first corner: no cancellation far from the origin
+    normal = np.cross(q, np.roll(q, -1, axis=1)).sum(axis=1)
+    e2 = np.roll(p, -1, axis=1) - p      # edge out of each corner
+    e1 = np.roll(e2, 1, axis=1)          # edge into it
     norm = np.linalg.norm(normal, axis=1)
-    turn_sin = np.einsum("ij,ij->i", np.cross(e1, e2), nn)
-    scale = np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1) * norm[poly]
-    wrong_way = turn_sin < -_TURN_TOL * scale
-    angle = np.arctan2(turn_sin / np.where(norm[poly] > 0, norm[poly], 1.0),
-                       np.einsum("ij,ij->i", e1, e2))
-    total = np.add.reduceat(angle, first)
-    concave = (np.add.reduceat(wrong_way.astype(np.int64), first) > 0) \
-        | (np.abs(total - 2 * np.pi) > _WINDING_TOL)
+    turn_sin = np.einsum("mcj,mj->mc", np.cross(e1, e2), normal)
+    scale = np.linalg.norm(e1, axis=2) * np.linalg.norm(e2, axis=2) * norm[:, None]
+    concave = (turn_sin < -_TURN_TOL * scale).any(axis=1)
+    if p.shape[1] > 4:
+        # same-way turns adding up to more than one turn (a pentagram); a quad cannot, as
+        # each turn is under pi
+        angle = np.arctan2(turn_sin / np.where(norm > 0, norm, 1.0)[:, None],
+                           np.einsum("mcj,mcj->mc", e1, e2))
+        concave |= np.abs(angle.sum(axis=1) - 2 * np.pi) > _WINDING_TOL
     return concave & (norm > 0), normal
 
 

@@ -149,3 +149,30 @@ def test_cli_up_axis_choices_and_the_stamp(presets, tmp_path):
     assert code == 0, out + err
     code, _, err = run_cli(["build", str(z), "-o", str(tmp_path / "w.glb"), "--up-axis", "W"])
     assert code == 2 and "--up-axis" in err
+
+
+class _Bounds:
+    def __init__(self, lo, hi):
+        self.bounds = (np.asarray(lo, float), np.asarray(hi, float))
+
+
+@pytest.mark.parametrize("lo,hi", [((-50, 0, -50), (50, 107, 50)),      # ez-tree's oak
+                                   ((-0.4, 0, -0.4), (0.4, 1.0, 0.4)),  # a 1 m bush
+                                   ((-3, 2, -2), (4, 11.45, 3))])       # off the origin
+def test_default_camera_frames_the_tree_from_a_scaled_eye_height(lo, hi):
+    from vegbake.viewer.render import EYE_FRACTION, Camera
+
+    scene = _Bounds(lo, hi)
+    height = hi[1] - lo[1]
+    for aspect in (4 / 3, 1.0, 0.6):
+        cam = Camera.fit(scene, aspect=aspect)
+        assert cam.eye[1] == pytest.approx(lo[1] + EYE_FRACTION * height, rel=1e-9)
+        corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                            for z in (lo[2], hi[2])])
+        clip = corners @ cam.view_proj(aspect).T
+        ndc = clip[:, :3] / clip[:, 3:]
+        assert np.all(clip[:, 3] > 0) and np.all(np.abs(ndc[:, :2]) <= 1.0), ndc
+        assert np.abs(ndc[:, :2]).max() > 0.3     # framed (the bounding sphere), not a speck
+    # the same tree scaled 100x is seen from the same angle
+    big = Camera.fit(_Bounds(np.asarray(lo) * 100, np.asarray(hi) * 100))
+    assert big.elevation == pytest.approx(Camera.fit(scene).elevation, abs=1e-9)

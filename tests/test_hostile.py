@@ -703,7 +703,8 @@ def test_view_defaults_are_the_readme_pictures():
     root = Path(__file__).resolve().parents[1]
     text = (root / "tools" / "screenshots.py").read_text()
     call = text[:text.index('"tree.png"')].rsplit("save(", 1)[1]
-    got = {k: float(v) for k, v in re.findall(r"(azimuth|height|sun_elevation|sun_azimuth)=([-\d.]+)", call)}
+    got = {k: None if v == "None" else float(v)
+           for k, v in re.findall(r"(azimuth|height|sun_elevation|sun_azimuth)=([-\d.]+|None)", call)}
     defaults = {p.name: p.default for p in view.params}
     assert defaults["camera_azimuth"] == got["azimuth"]
     assert defaults["camera_height"] == got["height"] and defaults["camera_elevation"] is None

@@ -31,12 +31,13 @@ SUN_BACK = dict(sun_elevation=20.0, sun_azimuth=200.0)
 SUN_FRONT = dict(sun_elevation=35.0, sun_azimuth=60.0)
 
 
-def eye_camera(scene: Scene, *, azimuth: float, aspect: float, height: float = EYE,
+def eye_camera(scene: Scene, *, azimuth: float, aspect: float, height: float | None = EYE,
                zoom: float = 1.0) -> Camera:
+    """The eye ``height`` metres above the tree's base (None: the viewer's default, a
+    person's eye height scaled to the tree)."""
     cam = Camera.fit(scene, azimuth=azimuth, aspect=aspect)
     cam.distance /= zoom
-    base = float(scene.bounds[0][1])
-    cam.elevation = math.degrees(math.asin((base + height - cam.target[1]) / cam.distance))
+    cam.elevation = cam.elevation_for_eye(scene, height)
     return cam
 
 
@@ -107,7 +108,7 @@ def main(argv=None):
 
     # the README's picture
     w, h = 1024, 768
-    save(render(scene, w, h, eye_camera(scene, azimuth=20.0, aspect=w / h, height=3.0),
+    save(render(scene, w, h, eye_camera(scene, azimuth=20.0, aspect=w / h, height=None),
                 sun_elevation=35.0, sun_azimuth=110.0), "tree.png")
 
     # translucency strip: one camera; the two backlit frames share one exposure key, brighter

@@ -95,13 +95,10 @@ def _has_display() -> bool:
         or os.uname().sysname == "Darwin"
 
 
-def camera_height_elevation(cam, scene, height: float) -> float:
-    """The orbit elevation (degrees) that puts the eye ``height`` metres above the tree's base."""
-    import math
-
-    base = float(scene.bounds[0][1])
-    s = (base + height - float(cam.target[1])) / cam.distance
-    return math.degrees(math.asin(max(-1.0, min(1.0, s))))
+def camera_height_elevation(cam, scene, height: float | None) -> float:
+    """The orbit elevation (degrees) that puts the eye ``height`` metres above the tree's base
+    (None: a person's eye height scaled to the tree, :func:`vegbake.viewer.render.eye_height`)."""
+    return cam.elevation_for_eye(scene, height)
 
 
 @click.command("view", epilog=_keys_epilog())
@@ -121,10 +118,11 @@ def camera_height_elevation(cam, scene, height: float) -> float:
 @click.option("--camera-azimuth", type=Real("--camera-azimuth"), default=20.0, show_default=True, help="Degrees.")
 @click.option("--camera-elevation", type=Real("--camera-elevation"), default=None,
               help="Degrees above the horizon.  [default: from --camera-height]")
-@click.option("--camera-height", type=Real("--camera-height"), default=3.0,
+@click.option("--camera-height", type=Real("--camera-height"), default=None,
               help="Eye height above the tree's base in metres (sets the elevation; e.g. 1.6 to "
-                   "stand on the ground; unused with --camera-elevation).  [default: 3.0, the "
-                   "README image's camera with the default sun]")
+                   "stand on the ground; unused with --camera-elevation).  [default: 0.32 of "
+                   "the tree's height, a person's eye before a 5 m tree scaled to this one: "
+                   "3.0 m for the README's 9.45 m tree]")
 @click.option("--zoom", type=Real("--zoom"), default=1.0, show_default=True,
               help="Camera distance divided by this (2 = twice as close).")
 @click.option("--shadow-size", type=int, default=4096, show_default=True,

@@ -92,6 +92,18 @@ class RenderOptions:
                                stage="viewer", fix="pass --haze 0.0015")
 
 
+#: The default eye height over the tree height: a person's 1.6 m eye before a 5 m tree, the
+#: README picture's 3 m before the 9.45 m ``paper`` tree; scaled, so that every tree is seen
+#: from the same relative height (a fixed 1.6 m eye looks steeply up a 100 m tree).
+EYE_FRACTION = 0.32
+
+
+def eye_height(scene: Scene) -> float:
+    """Default eye height above the tree's base (metres): :data:`EYE_FRACTION` of its height."""
+    lo, hi = scene.bounds
+    return EYE_FRACTION * float(hi[1] - lo[1])
+
+
 @dataclass
 class Camera:
     """An orbit camera: angles in degrees (azimuth as the sun's), distance in metres."""
@@ -103,15 +115,34 @@ class Camera:
     fov: float = 40.0
 
     @classmethod
-    def fit(cls, scene: Scene, *, azimuth: float = 20.0, elevation: float = 8.0, fov: float = 40.0,
-            aspect: float = 4 / 3) -> "Camera":
+    def fit(cls, scene: Scene, *, azimuth: float = 20.0, elevation: float | None = None,
+            fov: float = 40.0, aspect: float = 4 / 3,
+            eye_height: float | None = None) -> "Camera":
+        """The camera that frames the whole tree (its bounding sphere) from ``azimuth``.
+
+        ``elevation`` None (the default): the eye stands :func:`eye_height` above the
+        tree's base (``eye_height`` metres when given), a person's eye height scaled to the
+        tree, looking at the tree's centre, so a 100 m tree and a 1 m bush are seen alike.
+        """
         lo, hi = scene.bounds
         center = (lo + hi) / 2
         radius = float(np.linalg.norm(hi - lo)) / 2
         half = math.radians(fov) / 2
         half = min(half, math.atan(math.tan(half) * aspect))
-        return cls(target=center, azimuth=azimuth, elevation=elevation,
-                   distance=radius / math.sin(half) * 1.05, fov=fov)
+        cam = cls(target=center, azimuth=azimuth, elevation=8.0 if elevation is None else elevation,
+                  distance=radius / math.sin(half) * 1.05, fov=fov)
+        if elevation is None:
+            cam.elevation = cam.elevation_for_eye(scene, eye_height)
+        return cam
+
+    def elevation_for_eye(self, scene: Scene, height: float | None = None) -> float:
+        """The orbit elevation (degrees) that puts the eye ``height`` metres above the tree's
+        base (default :func:`eye_height`) at this camera's distance."""
+        lo, hi = scene.bounds
+        base = float(lo[1])
+        h = eye_height(scene) if height is None else float(height)
+        s = (base + h - float(self.target[1])) / self.distance
+        return math.degrees(math.asin(max(-1.0, min(1.0, s))))
 
     @property
     def eye(self) -> np.ndarray:

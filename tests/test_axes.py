@@ -141,7 +141,7 @@ def test_cli_up_axis_choices_and_the_stamp(presets, tmp_path):
     z = tmp_path / "z.obj"
     write_obj(z, tree, ROTATIONS["Z"].T)
     a, b = tmp_path / "auto.glb", tmp_path / "given.glb"
-    base = ["--no-ao", "--no-hl2", "--noise-size", "16", "-q"]
+    base = ["--no-ao", "--no-translucency", "--noise-size", "16", "-q"]
     assert run_cli(["build", str(z), "-o", str(a), *base])[0] == 0
     assert run_cli(["build", str(z), "-o", str(b), "--up-axis", "z", *base])[0] == 0
     assert a.read_bytes() == b.read_bytes()

@@ -85,7 +85,7 @@ def test_fbx_builds_as_the_obj(ash, tmp_path):
     outs = {}
     for label, src in (("obj", ash), ("fbx", fbx)):
         out = tmp_path / f"{label}.glb"
-        code, _, err = run_cli(["build", str(src), "-o", str(out), "--no-ao", "--no-hl2", "-q"])
+        code, _, err = run_cli(["build", str(src), "-o", str(out), "--no-ao", "--no-translucency", "-q"])
         assert code == 0, err
         outs[label] = source_soup(read_gltf(out))
     ref = outs["obj"]
@@ -171,7 +171,7 @@ def test_bad_fbx_is_one_line(tmp_path):
     bad = tmp_path / "tree.fbx"
     bad.write_bytes(b"Kaydara FBX Binary  \x00\x1a\x00" + bytes(range(256)) * 4)
     out = tmp_path / "out.glb"
-    code, _, err = run_cli(["build", str(bad), "-o", str(out), "--no-ao", "--no-hl2"])
+    code, _, err = run_cli(["build", str(bad), "-o", str(out), "--no-ao", "--no-translucency"])
     assert code == 2 and not out.exists()
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and "tree.fbx" in lines[0] and "FBX" in lines[0], err

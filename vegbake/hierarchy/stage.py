@@ -63,9 +63,10 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
         ctx.counts["welded_splits"] = split.n_split
     ctx.log("segment", f"{n_comp} branches ({len(pos) - n_w} seam vertices welded)", level=2)
     if n_comp == 1 and len(trunk.faces) >= SINGLE_SEGMENT_FACES:
-        ctx.warn("segment", f"the trunk of {tree.source} is one connected segment: wind needs each "
-                            "branch as a separate triangle segment (paper 5.1.1), so the whole tree "
-                            "sways as one branch; export branches as separate parts")
+        ctx.warn("segment", f"the trunk of {tree.source} is one connected segment in which no "
+                            "junction was found (a welded trunk is cut where its level sets split, "
+                            "docs/pipeline.md), so the whole tree sways as one branch; if it has "
+                            "branches, check that they leave the trunk as tubes")
     if split is None:
         sk = skeletonize(pos_w, comp_w, graph, faces_w, n_comp, ring=ring)
     else:

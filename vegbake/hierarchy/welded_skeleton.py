@@ -22,6 +22,8 @@ _SMOOTH = 3
 #: Points of a welded piece's skeleton (its level-set centres, subsampled).
 MAX_POINTS = 16
 
+#: Samples along a cut piece's direction back from its base to its parent's axis.
+_BACK_STEPS = 24
 #: Projection window around a vertex's level, in its piece's largest radii.
 _WINDOW_RADII = 3.0
 
@@ -296,7 +298,7 @@ def parent_arc_lengths(positions, vertex_branch, parent, points, cum, count, att
 
 
 def root_on_parent_axis(sk, split: WeldSplit):
-    """Prepend to each cut piece's skeleton the foot of its base on its parent's skeleton.
+    """Prepend to each cut piece's skeleton where it starts on its parent's axis.
 
     Generators start a side branch on its parent's axis, inside the parent's tube; so does
     this skeleton: its arc length (and own wind weight) runs from the parent's axis, and the
@@ -317,7 +319,20 @@ def root_on_parent_axis(sk, split: WeldSplit):
     if not kid.any():
         return sk
     par = np.maximum(split.cut_parent, 0)
-    sp, _, cum_p = project_on_polylines(sk.points[:, 0], par, sk.points, sk.count, extend=False)
+    # the piece's own direction at its base, followed back to where it comes nearest the
+    # parent's axis (a side branch leaves at an angle: the perpendicular foot would miss it)
+    base = sk.points[:, 0]
+    ahead = sk.points[rows, np.minimum(3, sk.count - 1)]
+    d = ahead - base
+    d /= np.maximum(np.linalg.norm(d, axis=1), 1e-30)[:, None]
+    reach = 4.0 * np.maximum(sk.point_radius[par].max(axis=1), sk.radius0)
+    steps = np.linspace(0.0, 1.0, _BACK_STEPS)
+    q = base[:, None] - (steps[None, :] * reach[:, None])[..., None] * d[:, None]
+    qq = q.reshape(-1, 3)
+    pp = np.repeat(par, _BACK_STEPS)
+    sp, dist, cum_p = project_on_polylines(qq, pp, sk.points, sk.count, extend=False)
+    best = np.argmin(dist.reshape(n, _BACK_STEPS), axis=1)
+    sp = sp.reshape(n, _BACK_STEPS)[rows, best]
     seg = np.clip((cum_p[par] < sp[:, None]).sum(axis=1), 1, k - 1)
     c0, c1 = cum_p[par, seg - 1], cum_p[par, seg]
     a = np.where(c1 > c0, (sp - c0) / np.maximum(c1 - c0, 1e-30), 0.0)[:, None]

@@ -34,6 +34,8 @@ class BuildJob:
         ``"glb"`` or ``"gltf"``.
     compact : bool
         The 16-bit wind encodings (docs/format.md, "Encodings").
+    pp2 : bool
+        Also write Unreal Pivot Painter 2 textures beside the output (vegbake/io/pp2.py).
     config : str, optional
         The ``--config`` TOML the wind parameters came from (an input: hashed, in the depfile).
     """
@@ -47,6 +49,7 @@ class BuildJob:
     fmt: str = "glb"
     compact: bool = False
     config: str | None = None
+    pp2: bool = False
 
     def inputs(self, source) -> list[Path]:
         """Every file a build of ``source`` with this job reads."""
@@ -76,7 +79,8 @@ class BuildJob:
         extra = ({"lod": dataclasses.asdict(self.lod)} if self.lod.levels > 1 or self.lod.budget
                  else {})
         return _jsonable({"bake": bake, "compact": bool(self.compact), "format": self.fmt, "hierarchy": dataclasses.asdict(self.hier),
-                          "load": load, "seed": int(self.seed), "wind": wind, **extra})
+                          "load": load, "seed": int(self.seed), "wind": wind, **extra,
+                          **({"pp2": True} if self.pp2 else {})})
 
 
 def _jsonable(v):
@@ -135,8 +139,13 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
     check_regular_file(source, "load", fix="pass the .obj/.glb/.gltf/.ply file")  # no FIFO hang
     inputs = job.inputs(source)
 
-    targets = output_paths(output, job.fmt) + ([Path(depfile)] if depfile is not None else [])
-    labels = ["-o", "the .bin of -o"][:len(targets) - (depfile is not None)] + ["--depfile"]
+    from .io.pp2 import pp2_paths
+
+    side = pp2_paths(output) if job.pp2 else []
+    targets = (output_paths(output, job.fmt) + side
+               + ([Path(depfile)] if depfile is not None else []))
+    labels = (["-o", "the .bin of -o"][:len(output_paths(output, job.fmt))]
+              + ["--pp2 textures"] * len(side) + ["--depfile"])
     check_outputs(targets, [source, *inputs], force=force, output=output, labels=labels)
     dep_text: str | None = None
     if depfile is not None:  # names make cannot read are refused now, not after the build
@@ -163,7 +172,7 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
         # default build's bytes are those of the same build with that axis given
         stamp["options"]["load"]["up_axis"] = tree.meta.get("up_axis", "Y")
     tree = tree.replace(meta={**tree.meta, "build_stamp": stamp})
-    written = export_tree(tree, output, job.fmt, ctx, compact=job.compact)
+    written = export_tree(tree, output, job.fmt, ctx, compact=job.compact, pp2=job.pp2)
     if depfile is not None and dep_text is not None:
         atomic_write_bytes(depfile, dep_text.encode(), stage="build")
     return {"input": str(source), "output": str(output), "files": written,

@@ -55,17 +55,28 @@ def bake_tree(tree: Tree, *, hier: HierarchyOptions = HierarchyOptions(),
     return run_stages(tree, stages, ctx)
 
 
-def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool = False) -> dict:
+def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool = False,
+                pp2: bool = False) -> dict:
     """Write ``tree`` to ``out`` atomically; returns ``{path: bytes written}``.
 
-    ``compact`` selects the 16-bit wind encodings (docs/format.md, "Encodings")."""
+    ``compact`` selects the 16-bit wind encodings (docs/format.md, "Encodings"); ``pp2``
+    also writes Unreal Pivot Painter 2 textures beside ``out`` and their UVs as TEXCOORD_1
+    (vegbake/io/pp2.py, docs/engines.md "Unreal")."""
     from .io.gltf_write import write_glb_bytes, write_gltf_files
 
     t0 = time.perf_counter()
     ctx.step("export", 0, 2)  # encode (PNG maps, accessors), then write
+    extra: dict = {}
+    if pp2:
+        from .io.pp2 import pp2_files, pp2_textures
+
+        data = pp2_textures(tree)
+        tree = tree.replace(meta={**tree.meta, "pp2_uv": data["uv"]})
+        extra = pp2_files(data, out)
     try:
         files = ({out: write_glb_bytes(tree, compact=compact)} if fmt == "glb"
                  else write_gltf_files(tree, out, compact=compact))
+        files = {**files, **extra}  # renamed in reverse: the textures before the model
     except MemoryError as exc:
         raise out_of_memory("export", exc) from None
     ctx.step("export", 1, 2)

@@ -15,7 +15,7 @@ __all__ = ["build_options", "job_from_options", "BUILD_OPTION_NAMES", "SECTIONS"
 
 #: Parameter names :func:`build_options` adds (``job_from_options`` takes them).
 BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_size", "no_ao",
-                      "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "curve_offsets", "lods",
+                      "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "pp2", "curve_offsets", "lods",
                       "screen_height", "lod_error", "lod_cell", "lod_twig", "lod_ratio",
                       "twig_leaves", "impostor",
                       "viewport_height", "seed", "strict_textures",
@@ -32,7 +32,7 @@ SECTIONS = [
     ("Levels of detail (docs/lod.md)", ["lods", "screen_height", "lod_error", "lod_cell",
                                         "lod_ratio", "lod_twig", "twig_leaves", "impostor",
                                         "viewport_height"]),
-    ("Output", ["output", "outdir", "fmt", "compact", "force", "depfile", "depfiles", "rebuild",
+    ("Output", ["output", "outdir", "fmt", "compact", "pp2", "force", "depfile", "depfiles", "rebuild",
                 "seed", "trace_memory", "as_json"]),
     ("Cluster (batch)", ["workers", "scheduler"]),
 ]
@@ -146,6 +146,10 @@ def build_options(f):
                      help="16-bit wind weights/rows, no float noise copy: smaller, for engines "
                           "that load the file directly (Blender 4.2's importer destroys 16-bit "
                           "rows)."),
+        click.option("--pp2", is_flag=True,
+                     help="Also write Unreal Pivot Painter 2 textures beside the output "
+                          "(OUT_pp2_pivot_index.exr, OUT_pp2_xvector_extent.exr) and the "
+                          "element index as TEXCOORD_1 (docs/engines.md, Unreal)."),
         click.option("--seed", type=int, default=0, show_default=True,
                      help="Seed for every random choice (same seed, same bytes)."),
     ]
@@ -155,7 +159,7 @@ def build_options(f):
 
 
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
-                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, curve_offsets="auto", lods=None, screen_height=None, lod_error=0.01,
+                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, pp2=False, curve_offsets="auto", lods=None, screen_height=None, lod_error=0.01,
                      lod_cell=0.05, lod_twig=0.5, lod_ratio=None, twig_leaves="drop", impostor=False,
                      viewport_height=1080.0, strict_textures=False, allow_outside_resources=False,
                      stage: str = "build"):
@@ -185,6 +189,12 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
                         floats={"--screen-height": screen_height, "--viewport-height": viewport_height,
                                 "--lod-error": lod_error, "--lod-cell": lod_cell,
                                 "--lod-twig": lod_twig, "--lod-ratio": lod_ratio})
+    if pp2 and lods is not None and lods > 1:
+        from ..errors import OptionsError
+
+        raise OptionsError("--pp2 with --lods is not supported (the Pivot Painter 2 UVs index "
+                           "LOD 0's vertices only)", stage=stage,
+                           fix="build without --lods, or without --pp2")
     params = read_config(config) if config is not None else WindParams()
     lod = LodOptions(levels=1 if lods is None else lods, viewport_height=viewport_height,
                      error_px=lod_error, cell_px=lod_cell, twig_px=lod_twig, ratio=lod_ratio,
@@ -201,4 +211,5 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
         bake=BakeOptions(ao=not no_ao, hl2=not no_hl2,
                          leaf_dir=str(leaf_dir) if leaf_dir else None, leaf_size=leaf_size,
                          ao_rays=ao_rays),
-        seed=seed, fmt=fmt, compact=bool(compact), config=str(config) if config is not None else None)
+        seed=seed, fmt=fmt, compact=bool(compact), pp2=bool(pp2),
+        config=str(config) if config is not None else None)

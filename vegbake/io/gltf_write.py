@@ -325,6 +325,9 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
         bark_extra["_VEGBAKE_WIND_ROWS"] = _rows_accessor(b, wd.rows, compact)
         if wd.curve is not None:
             bark_extra.update(_curve_accessors(b, wd.curve, _curve_scale(wd), compact))
+    pp2_uv = tree.meta.get("pp2_uv")  # --pp2: the element's texel (vegbake/io/pp2.py)
+    if pp2_uv is not None:
+        bark_extra["TEXCOORD_1"] = b.accessor(pp2_uv["bark"], "VEC2")
     big = trunk.n_vertices > 65535
     bark_attrs = standard(trunk, bark_extra)
     mat_index = {}  # Tree.materials index -> glTF material index
@@ -353,6 +356,8 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
             extra["_VEGBAKE_LEAF_PIVOT"] = b.accessor(wd.leaf_pivot, "VEC4")
             if wd.leaf_curve is not None:
                 extra.update(_curve_accessors(b, wd.leaf_curve, _curve_scale(wd), compact))
+        if pp2_uv is not None and pp2_uv["leaves"] is not None:
+            extra["TEXCOORD_1"] = b.accessor(pp2_uv["leaves"], "VEC2")
         leaf_attrs = standard(leaves, extra)
         big = leaves.n_vertices > 65535
         bakes = tuple(getattr(tree, "leaf_bakes", ()) or ())

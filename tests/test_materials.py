@@ -93,6 +93,13 @@ map_Kd leaf.png
 """
 
 
+def read_mtl_text(d: Path, text: str) -> dict:
+    from vegbake.io.mtl import read_mtl
+
+    (d / "t.mtl").write_text(text)
+    return read_mtl([d / "t.mtl"], root=d, referrer=d / "t.mtl")
+
+
 def test_mtl_parse_factors_maps_and_options(tmp_path):
     from vegbake.io.mtl import parse_map_options, read_mtl
 
@@ -110,6 +117,12 @@ def test_mtl_parse_factors_maps_and_options(tmp_path):
     # -s 1 0.25, -o 0 0.5 in OBJ's v-up: glTF offset v = 1 - 0.25 - 0.5
     assert bark.base_color.transform == {"offset": [0.0, 0.25], "scale": [1.0, 0.25]}
     assert bark.normal is not None and bark.normal.provenance == "input"
+    # no Ks: glTF's default specular; Ks 0 0 0: none; Ks 0.5: F0 = 0.214 (sRGB) = 0.04 x 5.35
+    assert bark.specular_factor is None
+    ks = read_mtl_text(tmp_path, "newmtl a\nKs 0 0 0\nnewmtl b\nKs 0.5 0.5 0.5\n")
+    assert ks["a"].specular_factor == 0.0 and ks["a"].specular_color_factor is None
+    assert ks["b"].specular_factor == 1.0
+    assert ks["b"].specular_color_factor == pytest.approx((5.351,) * 3, abs=1e-3)
     grey = mats["grey"]
     assert grey.base_color_factor[3] == 0.25 and grey.alpha_mode == "BLEND"
     assert grey.roughness_factor == pytest.approx(1 - np.sqrt(0.25))
@@ -180,6 +193,7 @@ def test_textures_go_out_byte_identical_and_two_bark_materials_two_primitives(sm
     bark = doc["materials"][prims[0]["material"]]
     assert bark["pbrMetallicRoughness"]["baseColorTexture"]["extensions"][
         "KHR_texture_transform"] == {"offset": [0.0, 0.25], "scale": [1.0, 0.25]}
+    assert "KHR_materials_specular" not in bark.get("extensions", {})  # the MTL has no Ks
     leaf = doc["materials"][prims[2]["material"]]
     assert leaf["alphaMode"] == "MASK" and "VEGBAKE_leaf" in leaf["extensions"]
     assert _glb_image(glb, doc, doc["textures"][leaf["pbrMetallicRoughness"][
@@ -274,7 +288,9 @@ def test_gltf_materials_keep_bytes_transform_and_sampler(small_obj, tmp_path):
         {"name": "bark", "pbrMetallicRoughness": {"baseColorFactor": [0.9, 0.8, 0.7, 1.0],
                                                   "baseColorTexture": {"index": 0, "extensions": tt},
                                                   "metallicFactor": 0.0, "roughnessFactor": 0.7},
-         "occlusionTexture": {"index": 0, "texCoord": 1}},
+         "occlusionTexture": {"index": 0, "texCoord": 1},
+         "extensions": {"KHR_materials_specular": {"specularFactor": 0.25,
+                                                   "specularColorFactor": [1.0, 0.5, 0.5]}}},
         {"name": "leaf", "pbrMetallicRoughness": {"baseColorTexture": {"index": 1}}}]
     d.json["extensionsUsed"] = ["KHR_texture_transform"]
     for mesh, mat in ((tree.trunk, 0), (tree.leaves, 1)):
@@ -301,6 +317,9 @@ def test_gltf_materials_keep_bytes_transform_and_sampler(small_obj, tmp_path):
                                                "wrapS": 33648, "wrapT": 10497}
     assert _glb_image(out, doc, tex["source"]) == jpg
     assert "occlusionTexture" not in bark
+    assert bark["extensions"]["KHR_materials_specular"] == {"specularFactor": 0.25,
+                                                           "specularColorFactor": [1.0, 0.5, 0.5]}
+    assert "KHR_materials_specular" in doc["extensionsUsed"]
     leaf = doc["materials"][doc["meshes"][0]["primitives"][1]["material"]]
     assert _glb_image(out, doc, doc["textures"][leaf["pbrMetallicRoughness"]["baseColorTexture"][
         "index"]]["source"]) == png

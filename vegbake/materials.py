@@ -146,6 +146,11 @@ class Material:
         Linear RGBA.
     metallic_factor, roughness_factor : float
     normal_scale, occlusion_strength : float
+    specular_factor : float or None
+        ``KHR_materials_specular`` ``specularFactor`` (None: not given, glTF's default 1).
+    specular_color_factor : tuple of 3 float or None
+        Its ``specularColorFactor``, linear (F0 = 0.04 x this, so a Phong specular colour
+        ``Ks`` is ``Ks / 0.04``); None: not given (1, 1, 1).
     alpha_mode : str
         ``"OPAQUE"``, ``"MASK"`` or ``"BLEND"`` as the input says (leaves are written MASK).
     alpha_cutoff : float
@@ -169,6 +174,8 @@ class Material:
     roughness_factor: float = 1.0
     normal_scale: float = 1.0
     occlusion_strength: float = 1.0
+    specular_factor: float | None = None
+    specular_color_factor: tuple | None = None
     alpha_mode: str = "OPAQUE"
     alpha_cutoff: float = 0.5
     double_sided: bool = False

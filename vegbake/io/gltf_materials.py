@@ -131,6 +131,13 @@ def read_gltf_materials(doc, path) -> dict:
               else "OPAQUE",
               "alpha_cutoff": _num(m.get("alphaCutoff"), 0.5),
               "double_sided": bool(m.get("doubleSided", False))}
+        sp = (m.get("extensions") or {}).get("KHR_materials_specular")
+        if isinstance(sp, dict):
+            kw["specular_factor"] = _num(sp.get("specularFactor"), 1.0)
+            scf = sp.get("specularColorFactor")
+            if isinstance(scf, list) and len(scf) == 3 and all(isinstance(x, (int, float))
+                                                                for x in scf):
+                kw["specular_color_factor"] = tuple(float(x) for x in scf)
         problems, files = [], []
         for slot, keys in _SLOTS:
             info = m

@@ -90,6 +90,14 @@ def input_material(m, b) -> tuple[dict, list]:
             mat["alphaCutoff"] = float(m.alpha_cutoff)
     if m.double_sided:
         mat["doubleSided"] = True
+    if m.specular_factor is not None or m.specular_color_factor is not None:
+        spec = {}
+        if m.specular_factor is not None:
+            spec["specularFactor"] = float(m.specular_factor)
+        if m.specular_color_factor is not None:
+            spec["specularColorFactor"] = [float(x) for x in m.specular_color_factor]
+        mat["extensions"] = {"KHR_materials_specular": spec}
+        used.append("KHR_materials_specular")
     mat["extras"] = {"vegbake_textures": _provenance(m)}
     return mat, used
 

@@ -8,6 +8,9 @@ Statements read (case-insensitive; docs/format.md, "Materials"):
 ``d a`` / ``Tr t``           alpha factor (``Tr`` is ``1 - d``)
 ``Pr r`` / ``Pm m``          roughness, metallic factors (PBR extension of MTL)
 ``Ns e``                     without ``Pr``: roughness ``1 - sqrt(e / 1000)`` (Blender's rule)
+``Ks r g b``                 ``KHR_materials_specular``: F0 = Ks (sRGB, as three.js reads it),
+                             so ``specularColorFactor = Ks / 0.04``; ``Ks 0 0 0`` is
+                             ``specularFactor 0`` (no highlight)
 ``map_Kd``                   base colour texture
 ``map_d``                    opacity texture (a separate cutout)
 ``norm``                     normal map
@@ -185,9 +188,19 @@ def _material(name, fields, mtl: Path, root, referrer) -> Material:
     else:
         rough = 1.0
     metal = min(max(pm[0], 0.0), 1.0) if pm is not None else 0.0
+    ks = _floats(fields.get("ks", ""), 3)
+    spec = {}
+    if ks is not None:
+        ks = (ks * 3)[:3] if len(ks) == 1 else ks[:3]
+        f0 = [_srgb_to_linear(c) for c in ks]  # sRGB, as three.js's MTLLoader reads it
+        if max(f0) <= 0.0:
+            spec = {"specular_factor": 0.0}  # Ks 0 0 0: no highlight
+        else:
+            spec = {"specular_factor": 1.0,
+                    "specular_color_factor": tuple(round(c / 0.04, 6) for c in f0)}
     kw = {"name": name, "source": "mtl", "base_color_factor": tuple(rgb + [alpha]),
           "roughness_factor": rough, "metallic_factor": metal,
-          "alpha_mode": "BLEND" if alpha < 1.0 else "OPAQUE"}
+          "alpha_mode": "BLEND" if alpha < 1.0 else "OPAQUE", **spec}
     problems, files = [], [str(mtl)]
     for key, slot in MAP_SLOTS.items():
         if key not in fields:

@@ -65,7 +65,7 @@ def test_welded_y_is_cut_into_trunk_and_branch(y_built):
     assert not br.continuation.any()
     h = mw.weld_hierarchy_scores(tree, truth)
     assert h["parent_frac"] == 1.0 and h["missing"] == 0
-    assert h["min_purity"] >= 0.95, h          # measured 0.962: the cut sits near the seam
+    assert h["min_purity"] >= 0.95, h          # measured 0.972: the cut sits near the seam
     assert h["area_right"] >= 0.96, h
     # the branch's skeleton runs from where it leaves the trunk out along its axis
     d = np.array([np.sin(np.radians(45)), np.cos(np.radians(45)), 0.0])
@@ -82,7 +82,7 @@ def test_welded_y_moves_as_one_surface(y_built):
     assert gap[1] <= 1e-3, gap                         # measured 3.5e-4 of the height
     assert mw.weld_stretch(tree, truth).max() <= 0.01
     edge = mw.edge_stretch(tree, strength=3.0)
-    assert edge.max() <= 0.05, np.sort(edge)[-5:]     # measured 2.0 %
+    assert edge.max() <= 0.05, np.sort(edge)[-5:]     # measured 1.9 %
 
 
 def test_without_the_blend_the_weld_tears(y_built):
@@ -93,7 +93,7 @@ def test_without_the_blend_the_weld_tears(y_built):
     raw = wind(raw, WindOptions(noise_size=32), Context(verbosity=0))
     blended_edge = mw.edge_stretch(tree).max()
     raw_edge = mw.edge_stretch(raw).max()
-    # measured: 5.8 % without, 2.0 % with the blend
+    # measured: 13.1 % without, 1.9 % with the blend
     assert raw_edge > 0.05 and raw_edge > 2 * blended_edge, (raw_edge, blended_edge)
     # ... most of all across the cut itself
     e = mw.trunk_edges(tree)

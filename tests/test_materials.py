@@ -522,3 +522,20 @@ def test_webp_leaf_and_tga_bark(small_obj, tmp_path):
     leafprim = next(p for p in load_scene(out).primitives if p.material.name == "leaf")
     alpha = leafprim.material.albedo[..., 3]
     assert np.array_equal(alpha > 0.5, np.asarray(Image.open(tmp_path / "leaf.png"))[..., 3] > 127)
+
+
+def test_a_texture_outside_the_model_folder_is_refused_unless_allowed(small_obj, tmp_path):
+    """Texture names go through the shared confinement (vegbake/io/resources.py)."""
+    d = tmp_path / "model"
+    d.mkdir()
+    jpg = _jpeg(tmp_path / "outside.jpg")
+    _leaf_png(d / "leaf.png")
+    obj = _textured(small_obj, d, "newmtl bark\nmap_Kd ../outside.jpg\nnewmtl leaf\nmap_Kd leaf.png\n")
+    out = d / "o.glb"
+    code, _, err = run_cli(["build", str(obj), "-o", str(out), "--no-ao", "--leaf-size", "32"])
+    assert code == 2 and not out.exists() and "outside.jpg" in err and "Traceback" not in err
+    code, _, err = run_cli(["build", str(obj), "-o", str(out), "--no-ao", "--leaf-size", "32",
+                            "--allow-outside-resources"])
+    assert code == 0, err
+    doc = gltf_json(out)
+    assert jpg in [_glb_image(out, doc, i) for i in range(len(doc["images"]))]

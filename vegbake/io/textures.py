@@ -32,23 +32,13 @@ class TextureProblem(InputError):
 
 
 def resolve(name: str, *, base, root, referrer, what: str, percent: bool = False):
-    """The path a material's file name points at (None for a remote URI).
+    """The path a material's file name points at (None for a remote URI), confined to the
+    model's folder by :func:`vegbake.io.resources.resolve_resource` (``--allow-outside-resources``
+    reaches it through :func:`~vegbake.io.resources.allowing_outside`, which the loader sets)."""
+    from .resources import resolve_resource
 
-    Uses the shared confinement of resource URIs (:mod:`vegbake.io.resources`) when present.
-    """
-    try:
-        from .resources import resolve_resource
-    except ImportError:  # pragma: no cover - before the confinement landed
-        resolve_resource = None
-    if resolve_resource is not None:
-        return resolve_resource(name, base=base, root=root, referrer=referrer, what=what,
-                                percent=percent)
-    if percent:
-        from urllib.parse import unquote
-        if "://" in name or name.startswith("data:"):
-            return None
-        name = unquote(name)
-    return Path(base) / name
+    return resolve_resource(name, base=base, root=root, referrer=referrer, what=what,
+                            percent=percent)
 
 
 def _decode_pil(data: bytes):

@@ -5,7 +5,7 @@
     python bench/bench_fbx_readers.py compare REF.obj RESULT.npz...     # in vegbake's venv
 
 ``read`` loads every FILE with the candidate NAME (``ufbx``, ``pyufbx``, ``assimp_py``,
-``impasse``, ``pyassimp``), takes each mesh instance's triangles to the world frame, then to
+``impasse``, ``pyassimp``, or ``vegbake``: vegbake's reader, ufbx in a child process), takes each mesh instance's triangles to the world frame, then to
 +Y up and metres from what the file declares (the axes and the unit, as FBX GlobalSettings
 holds them), and saves the triangle soup and the load time (best of 3, file in the page cache).
 ``compare`` matches every triangle of the OBJ the FBX was exported from (loaded by vegbake,
@@ -206,7 +206,18 @@ def read_impasse(path):
     return np.concatenate(soups), axes, unit
 
 
-READERS = {"ufbx": read_ufbx, "pyufbx": read_pyufbx, "assimp_py": read_assimp_py,
+def read_vegbake(path):
+    """vegbake's own reader (ufbx in a child process, the arrays back as an npz)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from vegbake.io.fbx import read_fbx
+
+    src = read_fbx(Path(path))
+    soup = src.positions[np.concatenate([p.corners[..., 0] for p in src.parts])]
+    axes = [(int(np.argmax(np.abs(r))), float(r[np.argmax(np.abs(r))])) for r in src.frame]
+    return soup, axes, src.unit_m
+
+
+READERS = {"vegbake": read_vegbake, "ufbx": read_ufbx, "pyufbx": read_pyufbx, "assimp_py": read_assimp_py,
            "pyassimp": read_pyassimp, "impasse": read_impasse}
 
 

@@ -29,7 +29,7 @@ __all__ = ["BatchItem", "plan_batch", "build_one", "split_up_to_date", "run_batc
            "SOURCE_SUFFIXES"]
 
 #: What a directory given as SRC contributes (non-recursive).
-SOURCE_SUFFIXES = (".obj", ".glb", ".gltf", ".ply")
+SOURCE_SUFFIXES = (".obj", ".glb", ".gltf", ".fbx", ".ply")
 STAGE = "batch"
 
 

@@ -136,7 +136,7 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
     from .io.outputs import check_outputs
     from .io.source import check_regular_file
 
-    check_regular_file(source, "load", fix="pass the .obj/.glb/.gltf/.ply file")  # no FIFO hang
+    check_regular_file(source, "load", fix="pass the .obj/.glb/.gltf/.fbx/.ply file")  # no FIFO hang
     inputs = job.inputs(source)
 
     from .io.pp2 import pp2_paths

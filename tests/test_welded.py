@@ -177,15 +177,15 @@ def test_welded_corpus_is_one_surface_with_its_truth(welded_built):
         assert tips.mean() >= 0.9, (name, tips.mean())
 
 
-#: What the welded subset holds now (issue 20's targets are 0.995 and 0.99: not yet met on
-#: every tree; bench/bench_welded.py gives the whole corpus).
-WELD_PARENT_MIN, WELD_LEAF_MIN = 0.97, 0.9
+#: The welded subset meets issue 20's parent target (0.995); its leaves are at 0.985-1.0 (the
+#: target is 0.99; the whole corpus is below both: bench/bench_welded.py, docs/accuracy.md).
+WELD_PARENT_MIN, WELD_LEAF_MIN = 0.995, 0.98
 
 
 def test_welded_corpus_hierarchy(welded_built):
     """Parents and leaves of the welded subset against the generator's truth (measured:
-    aspen_small_s36330 parents 1.0, ash_small_s26867 0.977 (one wrong parent), leaves 0.92-
-    0.96), junctions within 0.1 % of the height of the true parent's surface."""
+    aspen_small_s36330 parents 1.0, leaves 1.0; ash_small_s26867 parents 1.0, leaves 0.985),
+    junctions within 0.1 % of the height of the true parent's surface (0.007 and 0.011 %)."""
     failed = []
     for name, (_, tree, truth, ctx) in welded_built.items():
         assert ctx.counts.get("welded_splits") == 1, name

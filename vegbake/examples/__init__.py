@@ -61,8 +61,9 @@ rules), :mod:`.files` (OBJ, MTL and ground-truth JSON).
 from __future__ import annotations
 
 from .files import example_files, to_mtl, to_obj, to_truth_json, truth_path_for, write_example
-from .growth import (ANGLE_RANGE, ATTACH_MAX, ATTACH_MIN, COLLISION_MARGIN, GOLDEN_ANGLE,
-                     LEAF_MARGIN, LEAF_NEIGHBOURS, MAX_RADIUS_RATIO, PUSH_IN, RETRIES,
+from .branches import COLLISION_MARGIN, RETRIES
+from .foliage import LEAF_MARGIN, LEAF_NEIGHBOURS
+from .growth import (ANGLE_RANGE, ATTACH_MAX, ATTACH_MIN, GOLDEN_ANGLE, MAX_RADIUS_RATIO, PUSH_IN,
                      ExampleTree, generate)
 from .presets import PRESETS, STAGE, LeafSpec, LevelSpec, Preset, StemSpec
 

@@ -208,3 +208,132 @@ def test_view_draws_the_meshopt_file_like_the_original(report, tmp_path):
     diff = np.abs(shots[0] - shots[1]).max(axis=2)
     assert shots[0].std() > 5
     assert np.count_nonzero(diff > 40) <= 10, np.count_nonzero(diff > 40)
+
+
+# ------------------------------------------------------------------ data textures (#24 item 5)
+def _cli(*args):
+    """The real glTF-Transform CLI with the repo's config: (exit code, stdout + stderr)."""
+    proc = subprocess.run([node(), str(ROOT / "node_modules/@gltf-transform/cli/bin/cli.js"),
+                           *map(str, args), "--config",
+                           str(ROOT / "js/gltf-transform/gltf-transform.config.mjs")],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    return proc.returncode, proc.stdout + proc.stderr
+
+
+def _texture_refs(doc):
+    """{path: texture index} of every textureInfo under VEGBAKE_wind and VEGBAKE_leaf."""
+    out = {}
+
+    def walk(v, path):
+        if isinstance(v, dict):
+            if isinstance(v.get("index"), int) and path.rsplit("/", 1)[-1] != "branchTableLayout":
+                out[path] = v["index"]
+            for k, x in v.items():
+                walk(x, f"{path}/{k}")
+        elif isinstance(v, list):
+            for i, x in enumerate(v):
+                walk(x, f"{path}/{i}")
+    walk(doc.get("extensions", {}).get("VEGBAKE_wind", {}), "wind")
+    for m in doc.get("materials", []):
+        walk(m.get("extensions", {}).get("VEGBAKE_leaf", {}), "leaf")
+    return out
+
+
+def _is_data(path):
+    import re
+
+    return path.startswith("wind/") or re.search(r"/hl2Texture(sRGB)?($|/)", path) is not None
+
+
+def _images(path):
+    """{texture path: (mimeType, PNG (width, height, bit depth) or None, bytes)}, plus every
+    material's baseColorTexture under 'base:<material>'."""
+    import struct
+
+    from vegbake.io.gltf_data import GltfData
+
+    g = GltfData.open(path)
+    doc = g.json
+    refs = _texture_refs(doc)
+    for m in doc.get("materials", []):
+        bc = m.get("pbrMetallicRoughness", {}).get("baseColorTexture")
+        if bc is not None:
+            refs[f"base:{m.get('name')}"] = bc["index"]
+    out = {}
+    for key, ti in refs.items():
+        img = doc["images"][doc["textures"][ti]["source"]]
+        data = g.view(img["bufferView"])
+        png = (struct.unpack(">II", data[16:24]) + (data[24],)
+               if data[:8] == b"\x89PNG\r\n\x1a\n" else None)
+        out[key] = (img.get("mimeType"), png, bytes(data))
+    return out
+
+
+@pytest.fixture(scope="module")
+def bush_compact(tmp_path_factory):
+    """The bush preset, --compact: 148 rows, so a 1024x1 branch table, and 16-bit noise with
+    no float copy (the case glTF-Transform broke)."""
+    return example_tree(tmp_path_factory.mktemp("bush"), "bush", extra=("--compact",))
+
+
+#: label: (command, arguments).  At 128 the bark's 256x256 colour map must shrink (the command
+#: acted); at 256 (the size the issue reported) nothing of colour is larger.
+TEXTURE_COMMANDS = {"resize": ("resize", ["--width", "128", "--height", "128"]),
+                    "optimize": ("optimize", ["--texture-size", "128"]),
+                    "optimize256": ("optimize", ["--texture-size", "256"])}
+
+
+@pytest.fixture(scope="module")
+def texture_runs(bush_compact):
+    out = {}
+    for label, (name, args) in TEXTURE_COMMANDS.items():
+        dst = bush_compact.with_name(f"bush.{label}.glb")
+        out[label] = (dst, *_cli(name, bush_compact, dst, *args))
+    return out
+
+
+@pytest.mark.parametrize("command", sorted(TEXTURE_COMMANDS))
+def test_texture_commands_leave_data_textures_alone(bush_compact, texture_runs, command):
+    """resize and optimize --texture-size 256 (glTF-Transform's textureCompress): the branch
+    table (1024x1, which they scaled to height 0 and crashed on), the noise and the HL2 maps
+    keep their 16-bit PNG bytes; colour textures are still resized; no "Missing attribute
+    .channels" warnings (there were 8 per command)."""
+    dst, code, log = texture_runs[command]
+    assert code == 0, log[-2000:]
+    assert "Missing attribute" not in log, log[-2000:]
+    before, after = _images(bush_compact), _images(dst)
+    data = [k for k in before if _is_data(k)]
+    assert {"wind/branchTexture", "wind/noiseTexture"} <= set(data)
+    assert any("hl2Texture" in k for k in data)
+    assert before["wind/branchTexture"][1][:2] == (1024, 1)
+    for k in data:
+        assert after[k][0] == "image/png", (k, after[k][0])
+        assert after[k][2] == before[k][2], k                   # the same bytes
+        assert after[k][1][2] == 16 or before[k][1][2] != 16, k  # still 16-bit
+    limit = int(TEXTURE_COMMANDS[command][1][-1])
+    colour = [k for k in before if k.startswith("base:") and max(before[k][1][:2]) > limit]
+    assert colour or limit == 256
+    for k in colour:
+        assert max(after[k][1][:2]) <= limit, (k, after[k][1])  # the command really ran
+
+
+def test_optimize_keeps_the_compact_files_wind(bush_compact, texture_runs):
+    """A --compact file has no float noise: optimize re-encoding its 16-bit noise PNG to 8 bits
+    moved the wind by 4.4-5.9e-4 of the height; with the noise kept the wind of the optimized
+    file equals the original's oracle within the 1e-4 target (quantisation only)."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    dst, code, log = texture_runs["optimize"]
+    assert code == 0, log[-2000:]
+    orig, got = oracle(bush_compact), oracle(dst)
+    h = orig["height"]
+    for name in ("bark", "leaves"):
+        o, g = orig[name], got[name]
+        _, idx = cKDTree(o["rest"]).query(g["rest"], k=4)
+        same = (o["rows"][idx] == g["rows"][:, None, :]).all(axis=2)
+        assert same.any(axis=1).all()
+        j = idx[np.arange(len(idx)), same.argmax(axis=1)]
+        for a, b in zip(g["anim"], o["anim"]):
+            err = np.linalg.norm(a - b[j], axis=1).max() / h
+            assert err <= TOLERANCE, (name, err)

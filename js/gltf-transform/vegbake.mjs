@@ -22,7 +22,7 @@
 // which the wind parameters (amplitudes, gust scale) are given.
 // docs/engines.md has the details and measured errors.
 
-import { Extension, ExtensionProperty, PropertyType, RefMap, TextureInfo } from '@gltf-transform/core';
+import { Extension, ExtensionProperty, PropertyType, RefMap, TextureChannel, TextureInfo } from '@gltf-transform/core';
 
 export const VEGBAKE_WIND = 'VEGBAKE_wind';
 export const VEGBAKE_LEAF = 'VEGBAKE_leaf';
@@ -90,7 +90,7 @@ class VegbakeData extends ExtensionProperty {
   getTexture(key) { return this.getRefMap('textures', key); }
   getTextureInfo(key) { return this.getRefMap('texturesInfo', key); }
   setTexture(key, texture, info) {
-    this.setRefMap('textures', key, texture);
+    this.setRefMap('textures', key, texture, textureEdgeAttributes(this.extensionName, key));
     return this.setRefMap('texturesInfo', key, info);
   }
   getAccessor(key) { return this.getRefMap('accessors', key); }
@@ -132,6 +132,7 @@ function readData(ext, prop, def, context) {
     const info = new TextureInfo(graph, `${key}Info`);
     context.setTextureInfo(info, infoDef);
     prop.setTexture(key, texture, info);
+    if (isDataTextureKey(ext.extensionName, key)) hideDataTexture(texture);
   }
   for (const [key, index] of accessors) prop.setAccessor(key, context.accessors[index]);
   return prop;
@@ -145,6 +146,63 @@ function writeData(prop, context) {
     const a = prop.getAccessor(key);
     return a ? context.accessorIndexMap.get(a) : undefined;
   });
+}
+
+// ------------------------------------------------------------------ data textures
+// The branch table, the wind noise and the HL2 coefficient maps hold numbers, not colours.
+// glTF-Transform's image transforms (textureCompress: resize, optimize, png/webp/avif) would
+// resize them (the 1024x1 branch table to height 0: a crash) and re-encode their 16-bit PNGs
+// to 8 bits. While a document is in memory their MIME type is hidden as
+// 'application/x.vegbake-data;type=image/png', which those transforms skip as unsupported;
+// registerVegbake() (and vegbakeSync()) put the real type back before every write.
+
+const DATA_MIME = 'application/x.vegbake-data;type=';
+const RGBA = TextureChannel.R | TextureChannel.G | TextureChannel.B | TextureChannel.A;
+const COLOR_KEY = /(^|\/)(baseColorTexture|translucencyTexture)$/;
+
+/** Whether the texture under `key` of extension `extensionName` holds data (left alone). */
+export function isDataTextureKey(extensionName, key) {
+  return extensionName === VEGBAKE_WIND || /(^|\/)hl2Texture(sRGB)?($|\/)/.test(key);
+}
+
+/** Edge attributes glTF-Transform reads on texture references: channels used, colour or not. */
+function textureEdgeAttributes(extensionName, key) {
+  const isColor = !isDataTextureKey(extensionName, key) && COLOR_KEY.test(key);
+  return { channels: RGBA, ...(isColor ? { isColor: true } : {}) };
+}
+
+/** Hide a data texture's MIME type from the image transforms (restoreDataTextures undoes it). */
+export function hideDataTexture(texture) {
+  const mime = texture.getMimeType();
+  if (!mime.startsWith(DATA_MIME)) texture.setMimeType(DATA_MIME + mime);
+  return texture;
+}
+
+/** Give every hidden data texture its real MIME type back; returns the textures changed. */
+export function restoreDataTextures(document) {
+  const out = [];
+  for (const texture of document.getRoot().listTextures()) {
+    const mime = texture.getMimeType();
+    if (mime.startsWith(DATA_MIME)) {
+      texture.setMimeType(mime.slice(DATA_MIME.length));
+      out.push(texture);
+    }
+  }
+  return out;
+}
+
+/**
+ * Safety net for writers that registerVegbake() did not wrap: the images were written with
+ * the hidden MIME type; give their JSON the real one (GLB images live in buffer views, so
+ * the bytes are right; a .gltf's external image names should go through registerVegbake).
+ */
+function fixWrittenDataMimes(document, context) {
+  const images = context.jsonDoc.json.images || [];
+  for (const texture of document.getRoot().listTextures()) {
+    const mime = texture.getMimeType();
+    const i = context.imageIndexMap.get(texture);
+    if (mime.startsWith(DATA_MIME) && images[i]) images[i].mimeType = mime.slice(DATA_MIME.length);
+  }
 }
 
 // ------------------------------------------------------------------ leaf pivot space
@@ -328,6 +386,7 @@ export class VegbakeWind extends Extension {
   }
 
   write(context) {
+    fixWrittenDataMimes(this.document, context);
     const wind = this.document.getRoot().getExtension(VEGBAKE_WIND);
     if (!wind) return this;
     const def = writeData(wind, context);
@@ -364,6 +423,7 @@ export class VegbakeLeaf extends Extension {
   }
 
   write(context) {
+    fixWrittenDataMimes(this.document, context);
     for (const material of this.document.getRoot().listMaterials()) {
       const leaf = material.getExtension(VEGBAKE_LEAF);
       if (!leaf) continue;
@@ -390,7 +450,10 @@ export function syncDocument(document) {
  * registerVegbake() did not wrap.
  */
 export function vegbakeSync() {
-  return function vegbakeSyncTransform(document) { syncDocument(document); };
+  return function vegbakeSyncTransform(document) {
+    syncDocument(document);
+    restoreDataTextures(document);  // last in the pipeline: the writer sees image/png again
+  };
 }
 
 /**
@@ -402,7 +465,15 @@ export function registerVegbake(io) {
   io.registerExtensions(VEGBAKE_EXTENSIONS);
   if (!io.__vegbake) {
     const writeJSON = io.writeJSON.bind(io);
-    io.writeJSON = async (doc, options) => { syncDocument(doc); return writeJSON(doc, options); };
+    io.writeJSON = async (doc, options) => {
+      syncDocument(doc);
+      const hidden = restoreDataTextures(doc);
+      try {
+        return await writeJSON(doc, options);
+      } finally {
+        hidden.forEach(hideDataTexture);  // the document stays safe for further transforms
+      }
+    };
     io.__vegbake = true;
   }
   return io;

@@ -93,7 +93,6 @@ def test_public_api_type_checks():
 #: Cycles still open (issue #23): each one listed here must exist, and no other may appear.
 OPEN_CYCLES = [
     ["vegbake.io.gltf_write", "vegbake.lod.chain", "vegbake.lod.export"],
-    ["vegbake.io.textures", "vegbake.materials"],
 ]
 CORE = ("vegbake.errors", "vegbake.quiet", "vegbake.progress", "vegbake.tree", "vegbake.pipeline",
         "vegbake.cache")

@@ -39,7 +39,7 @@ import hashlib
 from dataclasses import dataclass, replace
 
 __all__ = ["ImageSource", "TextureRef", "Material", "TEXTURE_SLOTS", "MAX_TEXTURE_SIDE",
-           "mime_of", "texture_report", "finish_pbr", "material_reports"]
+           "mime_of", "texture_report", "material_reports"]
 
 #: The texture slots of a :class:`Material`, in report order.
 TEXTURE_SLOTS = ("base_color", "opacity", "normal", "metallic_roughness", "roughness",
@@ -200,28 +200,6 @@ class Material:
     def textures(self) -> dict:
         """``{slot: TextureRef}`` of the slots that hold one."""
         return {s: getattr(self, s) for s in TEXTURE_SLOTS if getattr(self, s) is not None}
-
-
-def finish_pbr(material: Material) -> Material:
-    """Turn lone ``roughness`` / ``metallic`` maps into glTF's ``metallic_roughness``.
-
-    A roughness map of a material that is not metallic (``metallic_factor == 0`` and no
-    metallic map) becomes ``metallic_roughness`` with its bytes unchanged: glTF reads
-    roughness from G (a grey map's G is its value) and metallic = factor x B = 0.  Otherwise
-    both maps are packed into one lossless PNG (G roughness from the map's first channel, B
-    metallic; a missing map is 1 so the factor alone sets it), ``provenance="converted"``.
-    Readers call this once all slots are filled (MTL, FBX); glTF has the packed map already.
-    """
-    if material.metallic_roughness is not None or (material.roughness is None
-                                                   and material.metallic is None):
-        return material
-    if material.metallic is None and material.metallic_factor == 0.0:
-        return material.replace(metallic_roughness=material.roughness, roughness=None)
-    from .io.textures import pack_metallic_roughness
-
-    return material.replace(metallic_roughness=pack_metallic_roughness(material.roughness,
-                                                                       material.metallic),
-                            roughness=None, metallic=None)
 
 
 def texture_report(material: Material) -> dict:

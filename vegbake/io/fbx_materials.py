@@ -20,7 +20,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ..materials import Material, TextureRef, finish_pbr
+from ..materials import Material, TextureRef
+from .textures import finish_pbr
 
 __all__ = ["collect", "build"]
 

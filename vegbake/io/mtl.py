@@ -32,9 +32,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..materials import Material, TextureRef, finish_pbr
+from ..materials import Material, TextureRef
 from .resources import SideFileTooLarge
-from .textures import load_image, resolve
+from .textures import finish_pbr, load_image, resolve
 
 __all__ = ["read_mtl", "MAP_SLOTS"]
 

@@ -20,11 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..materials import MAX_TEXTURE_SIDE, ImageSource, mime_of
+from ..materials import MAX_TEXTURE_SIDE, ImageSource, Material, mime_of
 from .source import STAGE
 
 __all__ = ["load_image", "decode", "image_from_bytes", "looks_like_normal_map", "resolve",
-           "TextureProblem", "pack_metallic_roughness"]
+           "TextureProblem", "pack_metallic_roughness", "finish_pbr"]
 
 
 class TextureProblem(InputError):
@@ -172,3 +172,23 @@ def pack_metallic_roughness(roughness, metallic):
     return TextureRef(image=img, tex_coord=first.tex_coord, transform=first.transform,
                       sampler=first.sampler, provenance="converted",
                       note=f"packed from {names} (G roughness, B metallic), lossless")
+
+
+def finish_pbr(material: Material) -> Material:
+    """Turn lone ``roughness`` / ``metallic`` maps into glTF's ``metallic_roughness``.
+
+    A roughness map of a material that is not metallic (``metallic_factor == 0`` and no
+    metallic map) becomes ``metallic_roughness`` with its bytes unchanged: glTF reads
+    roughness from G (a grey map's G is its value) and metallic = factor x B = 0.  Otherwise
+    both maps are packed into one lossless PNG (G roughness from the map's first channel, B
+    metallic; a missing map is 1 so the factor alone sets it), ``provenance="converted"``.
+    Readers call this once all slots are filled (MTL, FBX); glTF has the packed map already.
+    """
+    if material.metallic_roughness is not None or (material.roughness is None
+                                                   and material.metallic is None):
+        return material
+    if material.metallic is None and material.metallic_factor == 0.0:
+        return material.replace(metallic_roughness=material.roughness, roughness=None)
+    return material.replace(metallic_roughness=pack_metallic_roughness(material.roughness,
+                                                                       material.metallic),
+                            roughness=None, metallic=None)

@@ -222,3 +222,19 @@ def test_pp2_with_lods_is_refused_in_one_line(tmp_path):
     assert code == 2 and "--pp2" in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "t.glb").exists() and not list(tmp_path.glob("*.exr"))
     json.dumps(out)
+
+
+def test_rebuild_overwrites_its_own_textures_but_not_foreign_ones(built, tmp_path):
+    """The EXRs say Software = "vegbake --pp2", so a rebuild replaces them (it was refused:
+    "the derived file exists and was not written by vegbake"); another file there is kept."""
+    from vegbake.io.outputs import written_by_vegbake
+
+    for suffix in ("_pp2_pivot_index.exr", "_pp2_xvector_extent.exr"):
+        assert written_by_vegbake(built["dir"] / f"small{suffix}")
+    src = built["dir"] / "small.obj"
+    foreign = tmp_path / "t_pp2_xvector_extent.exr"
+    foreign.write_bytes(b"v/1\x01not ours")
+    code, _, err = run_cli(["build", str(src), "-o", str(tmp_path / "t.glb"), "--pp2", "-q"])
+    assert code == 2 and "t_pp2_xvector_extent.exr" in err and "--force" in err, err
+    assert len(err.strip().splitlines()) == 1
+    assert foreign.read_bytes() == b"v/1\x01not ours" and not (tmp_path / "t.glb").exists()

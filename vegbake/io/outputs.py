@@ -126,6 +126,8 @@ def written_by_vegbake(path, output=None) -> bool:
         return path.name.endswith(".truth.json") and b'"preset"' in head[:200]
     if suffix == ".png":            # screenshots carry Software = vegbake in a text chunk
         return head.startswith(b"\x89PNG") and b"vegbake" in head
+    if suffix == ".exr":            # --pp2 textures: Software = "vegbake --pp2" in the header
+        return head.startswith(b"v/1\x01") and b"vegbake --pp2" in head
     return False
 
 

@@ -38,6 +38,8 @@ __all__ = ["PP2_SUFFIXES", "MAX_ELEMENTS", "texture_size", "pack_index", "to_unr
 PP2_SUFFIXES = ("_pp2_pivot_index.exr", "_pp2_xvector_extent.exr")
 #: ``index + 1024`` must stay a finite half float (bits <= 0x7BFF).
 MAX_ELEMENTS = 0x7BFF - 1024 + 1
+#: The EXR header's Software attribute (vegbake.io.outputs.written_by_vegbake reads it).
+EXR_SOFTWARE = "vegbake --pp2"
 #: The glTF UV set holding the element (TEXCOORD_1; Unreal's UV channel 1).
 pp2_uv_set = 1
 
@@ -153,6 +155,7 @@ def encode_exr(pixels: np.ndarray) -> bytes:
     spec = oiio.ImageSpec(w, h, c, oiio.HALF)
     spec.attribute("compression", "zip")
     spec.attribute("DateTime", "")  # else OpenImageIO writes the clock as capDate
+    spec.attribute("Software", EXR_SOFTWARE)  # how a rebuild knows vegbake wrote the file
     fd, tmp = tempfile.mkstemp(suffix=".exr")
     os.close(fd)
     try:

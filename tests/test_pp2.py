@@ -238,3 +238,32 @@ def test_rebuild_overwrites_its_own_textures_but_not_foreign_ones(built, tmp_pat
     assert code == 2 and "t_pp2_xvector_extent.exr" in err and "--force" in err, err
     assert len(err.strip().splitlines()) == 1
     assert foreign.read_bytes() == b"v/1\x01not ours" and not (tmp_path / "t.glb").exists()
+
+
+def test_element_uvs_survive_gltf_transform_optimize(built, tmp_path):
+    """optimize --prune-attributes false (plain optimize drops TEXCOORD_1, which no glTF
+    material samples: docs/engines.md) quantises TEXCOORD_1 (16-bit normalised) and simplifies
+    the bark: every vertex it keeps still walks, in Unreal's decode, to its own rows (texel
+    centres are far from the texel edges the quantisation would have to cross)."""
+    if not (node() and has_node_module("@gltf-transform/cli")):
+        pytest.skip("node and @gltf-transform/cli are needed (npm ci)")
+    from vegbake.io.gltf_data import GltfData
+
+    out = tmp_path / "opt.glb"
+    cli = ROOT / "node_modules/@gltf-transform/cli/bin/cli.js"
+    proc = subprocess.run([node(), str(cli), "optimize", str(built["glb"]), str(out),
+                           "--prune-attributes", "false", "--config",
+                           str(ROOT / "js/gltf-transform/gltf-transform.config.mjs")],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    g = GltfData.open(out)
+    ext = g.json["extensions"]["VEGBAKE_wind"]
+    n = 0
+    for name, (mi, pi) in ext["primitives"].items():
+        attrs = g.json["meshes"][mi]["primitives"][pi]["attributes"]
+        uv = g.accessor(attrs["TEXCOORD_1"], as_float=True)
+        rows = np.rint(g.accessor(attrs["_VEGBAKE_WIND_ROWS"], as_float=True)).astype(np.int64)
+        walk = foliage_hierarchy(built["tex1"], uv)
+        np.testing.assert_array_equal(walk, np.where(rows >= 0, rows, -1), err_msg=name)
+        n += len(uv)
+    assert n > 1000

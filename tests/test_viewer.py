@@ -142,6 +142,9 @@ def test_compute_and_vertex_wind_paths_agree(r):
 
 @requires_gpu()
 def test_frames_at_two_times_differ_only_where_the_tree_is(r):
+    # the light shafts carry a moving occluder along the rays to the sun (on purpose, see
+    # tests/test_glow.py); this test is about the bloom's reach
+    r.set_options(light_shafts=False)
     a = r.render(time=0.5)
     ha = r.render(time=0.5, hdr=True)
     b = r.render(time=4.0)

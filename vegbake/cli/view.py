@@ -131,8 +131,11 @@ def camera_height_elevation(cam, scene, height: float | None) -> float:
               help="Side of the leaf-layer map (the leaves' translucent shadow).")
 @click.option("--haze", type=Real("--haze"), default=1.5e-3, show_default=True,
               help="Aerial-perspective extinction per metre (0: none).")
-@click.option("--key", type=Real("--key"), default=0.18, show_default=True,
-              help="Tone-mapping key (Reinhard's a): higher is brighter.")
+@click.option("--key", type=Real("--key"), default=None,
+              help="Tone-mapping key (Reinhard's a): higher is brighter.  [default: automatic, "
+                   "from the scene's log-average luminance in cd/m^2 (Krawczyk et al. 2005)]")
+@click.option("--no-light-shafts", is_flag=True,
+              help="Leave out the light shafts (radial blur of the sky around the sun).")
 @click.option("--no-sun-disc", is_flag=True, help="Do not draw the sun's disc in the sky.")
 @click.option("--ids", "ids_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="With --screenshot: also write the id target as an 8-bit PNG "
@@ -161,7 +164,7 @@ def camera_height_elevation(cam, scene, height: float | None) -> float:
 @click.option("-q", "--quiet", is_flag=True, help="Print only errors.")
 def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, camera_azimuth,
          camera_elevation, camera_height, zoom, shadow_size, layer_size, haze, key, no_sun_disc,
-         ids_path, no_translucency, no_shadows, no_wind, no_ground, wind_path, config,
+         ids_path, no_light_shafts, no_translucency, no_shadows, no_wind, no_ground, wind_path, config,
          save_config, lod, label, quiet, show="shaded", force=False):
     """View GLB (written by `vegbake build`): a window where a display exists, or one frame
     offscreen with --screenshot out.png --time T --size WxH."""
@@ -188,7 +191,7 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
                             translucency=not no_translucency, shadows=not no_shadows,
                             wind=not no_wind, wind_path=wind_path, shadow_size=shadow_size,
                             ground=not no_ground, layer_size=layer_size, haze=haze, key=key,
-                            sun_disc=not no_sun_disc)
+                            sun_disc=not no_sun_disc, light_shafts=not no_light_shafts)
     if ids_path is not None and screenshot is None:
         raise OptionsError("--ids needs --screenshot", stage=STAGE,
                            fix="pass --screenshot out.png --ids ids.png")

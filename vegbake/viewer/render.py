@@ -10,8 +10,11 @@ Pass structure, once per frame (see docs/shaders.md):
    leaf's transmittance per layer and no leaf shadows itself;
 4. early-Z for the leaves (depth only, alpha-tested);
 5. main (HDR rgba16float + r8uint ids): bark, leaves (depth less-equal, no writes), ground, sky;
-6. post: downsample, log-average luminance (compute), bright pass, separable bloom,
-   Reinhard tone mapping to 8-bit.
+6. post: downsample, log-average luminance (compute), bright pass, separable bloom, light
+   shafts (occlusion mask of the circumsolar sky + radial blur, ``shafts.wgsl``), Reinhard
+   tone mapping to 8-bit with an automatic key (``exposure.py``).
+
+Units: the HDR frame is luminance in kcd/m^2, the sun's illuminance in klx (``exposure.py``).
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ IDS = {"sky": 0, "ground": 1, "bark": 2, "leaves": 3}
 GROUND_RADIUS = 20000.0          # metres: far enough for the haze to hide its edge
 SUN_DISC_RADIUS = 0.5            # degrees (the true sun's is 0.27: drawn larger to read on screen)
 SUN_DISC_GAIN = 20.0             # disc radiance = sun irradiance x gain (tone-mapped to white)
+SHAFT_STRENGTH = 0.2             # light shafts added to the HDR frame: strength x shafts.wgsl
 
 
 @dataclass(frozen=True)
@@ -66,7 +70,11 @@ class RenderOptions:
     sun_disc: bool = True
     bloom: float = 0.12
     bloom_threshold: float = 1.5
-    key: float = 0.18
+    key: float | None = None          # Reinhard's a; None: automatic (exposure.auto_key)
+    light_shafts: bool = True
+    sky_light: bool = True            # leaves lit by the sky's irradiance facing them
+    sky_transmission: bool = False    # and by the sky's light through them (translucency on;
+                                      # off: front-lit leaves +19 %, docs/translucency.md §10)
     exposure: str = "rest"            # "rest": Lbar of the rest pose, fixed; "frame": per frame
     ground: bool = True
     strength_scale: float = 1.0
@@ -479,19 +487,26 @@ class Renderer:
             {"binding": 1, "visibility": SS.FRAGMENT, "texture": tex_entry},
             {"binding": 2, "visibility": SS.FRAGMENT, "sampler": {"type": "filtering"}},
             {"binding": 3, "visibility": SS.FRAGMENT, "buffer": {"type": "read-only-storage"}},
-            {"binding": 4, "visibility": SS.FRAGMENT, "texture": tex_entry}])
+            {"binding": 4, "visibility": SS.FRAGMENT, "texture": tex_entry},
+            {"binding": 5, "visibility": SS.FRAGMENT,
+             "texture": {"sample_type": "uint", "view_dimension": "2d"}},
+            {"binding": 6, "visibility": SS.FRAGMENT, "texture": tex_entry}])
         post_mod = dev.create_shader_module(label="post", code=shaders.load("post.wgsl"))
         post_pl = dev.create_pipeline_layout(bind_group_layouts=[self.post_layout])
 
-        def post_pipe(entry, fmt):
+        shafts_mod = dev.create_shader_module(label="shafts", code=shaders.load("shafts.wgsl"))
+
+        def post_pipe(entry, fmt, module=post_mod):
             return dev.create_render_pipeline(
-                layout=post_pl, vertex={"module": post_mod, "entry_point": "vs_fullscreen"},
-                fragment={"module": post_mod, "entry_point": entry, "targets": [{"format": fmt}]},
+                layout=post_pl, vertex={"module": module, "entry_point": "vs_fullscreen"},
+                fragment={"module": module, "entry_point": entry, "targets": [{"format": fmt}]},
                 primitive={"topology": "triangle-list"})
 
         self.post_pipes = {"downsample": post_pipe("fs_downsample", HDR_FORMAT),
                            "bright": post_pipe("fs_bright", HDR_FORMAT),
                            "blur": post_pipe("fs_blur", HDR_FORMAT),
+                           "shafts_mask": post_pipe("fs_shafts_mask", HDR_FORMAT, shafts_mod),
+                           "shafts_blur": post_pipe("fs_shafts_blur", HDR_FORMAT, shafts_mod),
                            "tonemap": post_pipe("fs_tonemap", self.output_format)}
         lum_mod = dev.create_shader_module(label="luminance",
                                            code=shaders.load("luminance.comp.wgsl"))
@@ -503,8 +518,8 @@ class Renderer:
                                            | wgpu.BufferUsage.COPY_DST)
         self.shadow_frame_buf = dev.create_buffer(size=256, usage=wgpu.BufferUsage.UNIFORM
                                                   | wgpu.BufferUsage.COPY_DST)
-        self.post_bufs = [dev.create_buffer(size=32, usage=wgpu.BufferUsage.UNIFORM
-                                            | wgpu.BufferUsage.COPY_DST) for _ in range(5)]
+        self.post_bufs = [dev.create_buffer(size=48, usage=wgpu.BufferUsage.UNIFORM
+                                            | wgpu.BufferUsage.COPY_DST) for _ in range(7)]
         self.ground_pipe = dev.create_render_pipeline(
             layout=dev.create_pipeline_layout(bind_group_layouts=[self.frame_layout,
                                                                   self.sky_layout]),
@@ -657,26 +672,36 @@ class Renderer:
         self.half = mk((hw, hh), HDR_FORMAT, TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
         self.blur_a = mk((hw, hh), HDR_FORMAT, TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
         self.blur_b = mk((hw, hh), HDR_FORMAT, TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
+        self.shaft_a = mk((hw, hh), HDR_FORMAT, TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
+        self.shaft_b = mk((hw, hh), HDR_FORMAT, TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING
+                         | TU.COPY_SRC)
         self.ldr = mk((w, h), self.output_format, TU.RENDER_ATTACHMENT | TU.COPY_SRC)
-        self.id_tex = mk((w, h), ID_FORMAT, TU.RENDER_ATTACHMENT | TU.COPY_SRC)
-        views = {k: getattr(self, k).create_view() for k in ("hdr", "half", "blur_a", "blur_b")}
+        self.id_tex = mk((w, h), ID_FORMAT, TU.RENDER_ATTACHMENT | TU.COPY_SRC
+                         | TU.TEXTURE_BINDING)
+        views = {k: getattr(self, k).create_view() for k in ("hdr", "half", "blur_a", "blur_b",
+                                                             "shaft_a", "shaft_b")}
+        views["ids"] = self.id_tex.create_view()
         self.views = views
         self.lum_bind = dev.create_bind_group(layout=self.lum_pipe.get_bind_group_layout(0), entries=[
             {"binding": 0, "resource": views["half"]},
             {"binding": 1, "resource": {"buffer": self.stats_buf}}])
 
-        def pb(i, src, bloom="blur_a"):
+        def pb(i, src, bloom="blur_a", shafts="shaft_b"):
             return dev.create_bind_group(layout=self.post_layout, entries=[
                 {"binding": 0, "resource": {"buffer": self.post_bufs[i]}},
                 {"binding": 1, "resource": views[src]},
                 {"binding": 2, "resource": self.samplers["clamp"]},
                 {"binding": 3, "resource": {"buffer": self.stats_buf}},
-                {"binding": 4, "resource": views[bloom]}])
+                {"binding": 4, "resource": views[bloom]},
+                {"binding": 5, "resource": views["ids"]},
+                {"binding": 6, "resource": views[shafts]}])
 
         # downsample (hdr -> half), bright (half -> blur_a), blur h (a -> b), blur v (b -> a),
-        # tonemap (hdr + blur_a -> out); the bloom slot of a pass never aliases its target.
+        # tonemap (hdr + blur_a + shaft_b -> out), shafts mask (hdr + ids -> shaft_a), shafts
+        # blur (shaft_a -> shaft_b); no texture slot of a pass aliases its target.
         self.post_binds = [pb(0, "hdr", "blur_b"), pb(1, "half", "blur_b"),
-                           pb(2, "blur_a", "half"), pb(3, "blur_b", "half"), pb(4, "hdr", "blur_a")]
+                           pb(2, "blur_a", "half"), pb(3, "blur_b", "half"), pb(4, "hdr", "blur_a"),
+                           pb(5, "hdr", "blur_b"), pb(6, "shaft_a", "blur_b", "shaft_a")]
         self._stats_valid = False
 
     def _build_shadow(self, size, layer_size):
@@ -755,12 +780,16 @@ class Renderer:
         sun = skymodel.sun_direction(o.sun_elevation, o.sun_azimuth)
         sun_rgb = skymodel.sun_color(sun, o.turbidity)
         ambient = skymodel.ambient_color(sun, o.turbidity)
-        flags = np.array([int(o.translucency), int(o.shadows), int(o.specular), 0], np.uint32)
+        flags = np.array([int(o.translucency), int(o.shadows), int(o.specular),
+                          int(o.sky_light) | 2 * int(o.sky_light and o.sky_transmission)],
+                         np.uint32)
+        sky_fit = skymodel.sky_irradiance_fit(sun, o.turbidity)
         z0, z1 = self.LAYER_DEPTH
         extra = np.zeros(12, np.float32)
         extra[0:4] = [z0, LAYER_SLICES / (z1 - z0), LAYER_SLICES, 0.0]
         extra[4:7] = self.leaf_tint
         extra[8] = o.haze
+        extra[9:12] = sky_fit[1:]
 
         def frame_bytes(view_proj):
             f = np.zeros(48, np.float32)
@@ -772,6 +801,7 @@ class Renderer:
             f[40:43] = sun_rgb
             f[43] = 0.0005
             f[44:47] = ambient
+            f[47] = sky_fit[0]
             return f.tobytes() + flags.tobytes() + extra.tobytes()
 
         q = self.device.queue
@@ -792,14 +822,34 @@ class Renderer:
         hw, hh = self.half.size[:2]
         srgb = 0.0 if self.output_format.endswith("srgb") else 1.0
         post = [(1 / w, 1 / h, 0, 0), (1 / hw, 1 / hh, 0, 0), (1 / hw, 1 / hh, 1, 0),
-                (1 / hw, 1 / hh, 0, 1), (1 / w, 1 / h, 0, 0)]
+                (1 / hw, 1 / hh, 0, 1), (1 / w, 1 / h, 0, 0), (1 / hw, 1 / hh, 0, 0),
+                (1 / hw, 1 / hh, 0, 0)]
+        key = -1.0 if o.key is None else o.key
+        shafts = self.sun_screen(camera)
+        self._shafts_on = bool(shafts[2] > 0)
         for buf, tex in zip(self.post_bufs, post):
-            q.write_buffer(buf, 0, np.array(list(tex) + [o.key, o.bloom, o.bloom_threshold, srgb],
-                                            np.float32).tobytes())
+            q.write_buffer(buf, 0, np.array(list(tex) + [key, o.bloom, o.bloom_threshold, srgb]
+                                            + list(shafts), np.float32).tobytes())
         if self.wind is not None:
             params = self.params or self.wind.params
             self.wind.update(self.device, time=time, params=params,
                              strength_scale=o.strength_scale if wind_on else 0.0)
+
+    def sun_screen(self, camera: Camera | None = None) -> np.ndarray:
+        """(4,) float32: the sun's uv on screen, the shafts' strength (0 when they are off
+        or the sun is behind the camera or below the horizon), 1 when the sun is in front."""
+        o = self.options
+        camera = camera or self.camera
+        w, h = self.size
+        sun = skymodel.sun_direction(o.sun_elevation, o.sun_azimuth)
+        clip = camera.view_proj(w / h) @ np.append(camera.eye + sun * 1e4, 1.0)
+        front = clip[3] > 1e-6
+        if not front:
+            return np.array([0.5, 0.5, 0.0, 0.0], np.float32)
+        ndc = clip[:2] / clip[3]
+        on = o.light_shafts and sun[1] > 0.0
+        return np.array([ndc[0] * 0.5 + 0.5, -ndc[1] * 0.5 + 0.5,
+                         SHAFT_STRENGTH if on else 0.0, 1.0], np.float32)
 
     def _encode_scene(self, enc, *, wind_on: bool, path: str):
         """Animation, shadow, early-Z and main passes into self.hdr."""
@@ -908,6 +958,9 @@ class Renderer:
         self._fullscreen(enc, "bright", self.post_binds[1], self.views["blur_a"])
         self._fullscreen(enc, "blur", self.post_binds[2], self.views["blur_b"])
         self._fullscreen(enc, "blur", self.post_binds[3], self.views["blur_a"])
+        if self._shafts_on:
+            self._fullscreen(enc, "shafts_mask", self.post_binds[5], self.views["shaft_a"])
+            self._fullscreen(enc, "shafts_blur", self.post_binds[6], self.views["shaft_b"])
         self._fullscreen(enc, "tonemap", self.post_binds[4], out_view)
 
     def encode_frame(self, out_view, *, camera: Camera | None = None, time: float | None = None):

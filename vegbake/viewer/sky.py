@@ -17,7 +17,7 @@ import numpy as np
 
 __all__ = ["sun_direction", "perez_coefficients", "zenith_values", "sky_radiance",
            "sun_color", "ambient_color", "sky_uniform_values", "XYZ_TO_SRGB",
-           "SUN_ILLUMINANCE"]
+           "SUN_ILLUMINANCE", "sky_irradiance", "sky_irradiance_fit"]
 
 #: Linear sRGB (D65) from CIE XYZ.
 XYZ_TO_SRGB = np.array([[3.2404542, -1.5371385, -0.4985314],
@@ -122,3 +122,37 @@ def sky_uniform_values(sun: np.ndarray, turbidity: float):
     zen = zenith_values(turbidity, theta_s)
     norm = np.array([_perez(coef[:, i], 1.0, theta_s) for i in range(3)])
     return coef, zen / norm
+
+
+def _sky_dirs(samples: int):
+    """(samples^2, 3) upper-hemisphere directions of equal solid angle, and that solid angle."""
+    u = (np.arange(samples) + 0.5) / samples
+    ct, ph = np.meshgrid(u, 2 * math.pi * u, indexing="ij")         # cos(theta) uniform
+    st = np.sqrt(1 - ct ** 2)
+    dirs = np.stack([st * np.cos(ph), ct, st * np.sin(ph)], axis=-1).reshape(-1, 3)
+    return dirs, 2 * math.pi / len(dirs)
+
+
+def sky_irradiance(normals: np.ndarray, sun: np.ndarray, turbidity: float,
+                   samples: int = 32) -> np.ndarray:
+    """Irradiance (klx) from the sky alone (no sun, no ground) on surfaces facing unit
+    ``normals`` (m, 3): E(n) = int_sky Y(w) max(0, n . w) dw. Returns (m,) luminance."""
+    dirs, dw = _sky_dirs(samples)
+    y = sky_radiance(dirs, sun, turbidity) @ np.array([0.2126, 0.7152, 0.0722])
+    cos = np.maximum(np.atleast_2d(normals) @ dirs.T, 0.0)
+    return cos @ y * dw
+
+
+def sky_irradiance_fit(sun: np.ndarray, turbidity: float) -> np.ndarray:
+    """(4,) float64 ``(e0, e_x, e_y, e_z)``: the least-squares linear fit
+    ``E(n) ~ e0 + e . n`` of :func:`sky_irradiance` over 162 normals on the whole sphere
+    (the light a leaf gets on the side facing ``n``; within 12 % of the quadrature for the
+    viewer's 20-degree sun, ``tests/test_glow.py``)."""
+    k = np.arange(162) + 0.5
+    z = 1 - 2 * k / 162
+    r = np.sqrt(1 - z * z)
+    phi = math.pi * (1 + 5 ** 0.5) * k
+    n = np.stack([r * np.cos(phi), z, r * np.sin(phi)], axis=-1)
+    e = sky_irradiance(n, sun, turbidity)
+    a = np.concatenate([np.ones((len(n), 1)), n], axis=1)
+    return np.linalg.lstsq(a, e, rcond=None)[0]

@@ -6,11 +6,12 @@ layout(std140, set = 0, binding = 0) uniform Frame {
     vec4 camera_pos;         // xyz eye
     vec4 sun_dir;            // xyz towards the sun, w = 1 / shadow-map size
     vec4 sun_color;          // rgb sun irradiance (Preetham), w = shadow depth bias
-    vec4 ambient;            // rgb mean sky radiance
-    uvec4 flags;             // x translucency, y shadows, z specular, w unused
+    vec4 ambient;            // rgb mean sky radiance, w sky irradiance fit e0 (klx)
+    uvec4 flags;             // x translucency, y shadows, z specular, w sky light on leaves (bit 0 facing n, bit 1 through)
     vec4 layers;             // leaf-layer map: x light depth of slice 0, y slices per unit, z 8
     vec4 leaf_tint;          // rgb transmittance of one leaf layer (AO's)
-    vec4 haze;               // x aerial-haze extinction per metre (viewer ground only)
+    vec4 haze;               // x aerial-haze extinction per metre (viewer ground only),
+                             // yzw sky irradiance fit e (klx): E(n) = ambient.w + haze.yzw . n
 } frame;
 
 layout(set = 0, binding = 1) uniform texture2D shadow_map;

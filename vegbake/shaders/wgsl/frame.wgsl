@@ -8,12 +8,16 @@ struct Frame {
     camera_pos: vec4<f32>,         // xyz world position of the eye
     sun_dir: vec4<f32>,            // xyz unit vector towards the sun, w = 1 / shadow-map size
     sun_color: vec4<f32>,          // rgb sun irradiance (Preetham), w = shadow depth bias
-    ambient: vec4<f32>,            // rgb ambient sky radiance (mean of the Preetham sky)
-    flags: vec4<u32>,              // x translucency on, y shadows on, z specular on, w unused
+    ambient: vec4<f32>,            // rgb ambient sky radiance (mean of the Preetham sky),
+                                   // w sky irradiance fit e0 (klx, sky.sky_irradiance_fit)
+    flags: vec4<u32>,              // x translucency on, y shadows on, z specular on,
+                                   // w sky light on leaves: bit 0 irradiance facing n, bit 1
+                                   // also through the leaf
     layers: vec4<f32>,             // leaf-layer map: x light depth of slice 0, y slices per unit
                                    // of light depth, z slice count (8), w 1 in the layer pass
     leaf_tint: vec4<f32>,          // rgb transmittance of one leaf layer (AO's), w unused
-    haze: vec4<f32>,               // x extinction of the aerial haze per metre, yzw unused
+    haze: vec4<f32>,               // x extinction of the aerial haze per metre, yzw the sky
+                                   // irradiance fit e: E(n) = ambient.w + dot(haze.yzw, n) klx
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;

@@ -43,6 +43,14 @@ fn fs_leaf_layers(in: TreeVarying) -> LayerOut {
     return o;
 }
 
+// E(n) / pi in the sky's colour (kcd/m^2): the sky's irradiance on a surface facing unit n, a
+// linear fit frame.ambient.w + frame.haze.yzw . n (klx, vegbake/viewer/sky.py sky_irradiance_fit).
+fn sky_light(n: vec3<f32>) -> vec3<f32> {
+    let e = max(frame.ambient.w + dot(frame.haze.yzw, n), 0.0);
+    let chroma = frame.ambient.rgb / max(dot(frame.ambient.rgb, vec3<f32>(0.2126, 0.7152, 0.0722)), 1e-6);
+    return chroma * e / PI;
+}
+
 @fragment
 fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> ShadedOut {
     // Each side has its own texture set (VEGBAKE_leaf.back): sample both, pick by facing.
@@ -72,7 +80,12 @@ fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> ShadedOut {
     let sun = sun_visibility(in.world, 1.0) * frame.sun_color.rgb;
     let ao = select(vec3<f32>(1.0), select(in.color_back, in.color, front), material.flags.y != 0u);
 
+    // Skylight on the viewed side: the sky's irradiance facing n (sky_light), or with the
+    // sky-transmission flag off the mean sky radiance as before.
     var color = albedo * ao * frame.ambient.rgb;
+    if ((frame.flags.w & 1u) != 0u) {
+        color = albedo * ao * sky_light(n);
+    }
     let nl_geo = dot(n_geo, l);
     if (nl_geo > 0.0) {
         // The light is on the side we see: diffuse + Cook-Torrance.
@@ -92,6 +105,16 @@ fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> ShadedOut {
         let t = hl2_transmission(coeffs, l_ts);
         let tcol = trans_s * material.translucency.rgb;
         color = color + t * tcol * sun / PI;
+    }
+    if (frame.flags.x != 0u && material.flags.z != 0u && (frame.flags.w & 2u) != 0u) {
+        // Skylight through the leaf: the sky's irradiance on the far side, at the far side's
+        // AO, through the diffuse transmittance t((0, 0, -1)) (T_tot for a flat leaf): T E / pi.
+
+        let ao_far = select(vec3<f32>(1.0), select(in.color, in.color_back, front),
+                            material.flags.y != 0u);
+        let coeffs_d = hl2_s * material.hl2_scale.rgb + material.hl2_bias.rgb;
+        let t_d = hl2_transmission(coeffs_d, vec3<f32>(0.0, 0.0, -1.0));
+        color = color + t_d * trans_s * material.translucency.rgb * ao_far * sky_light(-n_geo);
     }
     return ShadedOut(vec4<f32>(color, 1.0), ID_LEAVES);
 }

@@ -25,7 +25,9 @@ fn cs_luminance(@builtin(local_invocation_index) li: u32) {
     var m = 0.0;
     for (var i = li; i < total; i = i + N) {
         let c = textureLoad(frame_tex, vec2<u32>(i % dims.x, i / dims.x), 0).rgb;
-        let l = dot(c, vec3<f32>(0.2126, 0.7152, 0.0722));
+        // max(0): a few negative pixels (seen on backlit leaves in the rest pose) made
+        // log(DELTA + l) NaN and with it the whole frame's exposure
+        let l = max(dot(c, vec3<f32>(0.2126, 0.7152, 0.0722)), 0.0);
         s = s + log(DELTA + l);
         m = max(m, l);
     }

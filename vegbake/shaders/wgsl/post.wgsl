@@ -4,7 +4,10 @@
 
 struct Post {
     texel: vec4<f32>,      // xy = 1 / source size, zw = blur direction
-    params: vec4<f32>,     // x key a (0.18), y bloom strength, z bloom threshold, w srgb encode
+    params: vec4<f32>,     // x key a (< 0: automatic, see auto_key), y bloom strength,
+                           // z bloom threshold, w srgb encode
+    shafts: vec4<f32>,     // light shafts (shafts.wgsl): xy the sun's uv, z weight (0: off),
+                           // w 1 when the sun is in front of the camera
 };
 
 struct Stats {
@@ -19,6 +22,19 @@ struct Stats {
 @group(0) @binding(2) var src_sampler: sampler;
 @group(0) @binding(3) var<storage, read> stats: Stats;
 @group(0) @binding(4) var bloom_tex: texture_2d<f32>;
+@group(0) @binding(5) var id_tex: texture_2d<u32>;       // the main pass's ids (shafts mask)
+@group(0) @binding(6) var shafts_tex: texture_2d<f32>;   // the light shafts (shafts.wgsl)
+
+// Reinhard's scale a / Lbar.  The frame is in kcd/m^2 (vegbake/viewer/exposure.py); with no
+// key given, a = 1.03 - 2 / (2 + log10(Lbar_cd + 1)) (Krawczyk et al. 2005, eq. 11).
+fn exposure_scale() -> f32 {
+    let lbar = max(stats.log_average, 1e-6);
+    var a = post.params.x;
+    if (a < 0.0) {
+        a = 1.03 - 2.0 / (2.0 + log(lbar * 1000.0 + 1.0) / log(10.0));
+    }
+    return a / lbar;
+}
 
 fn luminance(c: vec3<f32>) -> f32 {
     return dot(c, vec3<f32>(0.2126, 0.7152, 0.0722));
@@ -48,7 +64,7 @@ fn fs_downsample(in: PostVarying) -> @location(0) vec4<f32> {
 @fragment
 fn fs_bright(in: PostVarying) -> @location(0) vec4<f32> {
     let c = textureSampleLevel(src_tex, src_sampler, in.uv, 0.0).rgb;
-    let scale = post.params.x / max(stats.log_average, 1e-6);
+    let scale = exposure_scale();
     let l = luminance(c) * scale;
     let k = max(l - post.params.z, 0.0) / max(l, 1e-6);
     return vec4<f32>(c * k, 1.0);
@@ -77,9 +93,12 @@ fn linear_to_srgb(c: vec3<f32>) -> vec3<f32> {
 fn fs_tonemap(in: PostVarying) -> @location(0) vec4<f32> {
     let dims = vec2<i32>(textureDimensions(src_tex));
     let px = clamp(vec2<i32>(in.clip.xy), vec2<i32>(0), dims - vec2<i32>(1));
-    let hdr = textureLoad(src_tex, px, 0).rgb
+    var hdr = textureLoad(src_tex, px, 0).rgb
             + post.params.y * textureSampleLevel(bloom_tex, src_sampler, in.uv, 0.0).rgb;
-    let scale = post.params.x / max(stats.log_average, 1e-6);
+    if (post.shafts.z > 0.0) {
+        hdr = hdr + post.shafts.z * textureSampleLevel(shafts_tex, src_sampler, in.uv, 0.0).rgb;
+    }
+    let scale = exposure_scale();
     let lw = luminance(hdr);
     let l = lw * scale;
     let l_white = max(stats.max_luminance * scale, 1e-3);

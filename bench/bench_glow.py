@@ -1,0 +1,113 @@
+"""Issue #22's glow figures: backlit and front-lit leaf luminance with and without
+translucency, the brightest 10 % of leaf pixels over the median sky luminance, the hue of the
+lift, all in the viewer's photometric units (kcd/m^2) at its default (automatic) exposure.
+Leaf and sky pixels come from the id target.  Camera at 1.6 m eye height, sun 20 deg up.
+
+    python bench/bench_glow.py [--tree paper|oak|FILE.glb ...] [--out bench/glow.json]
+        [--images DIR]
+
+``oak`` is ez-tree's Oak Small (seed 1) with its own textures (tests/corpus.py, needs node);
+``paper`` is vegbake's paper preset.  Builds use 64 px leaf maps and 8 AO rays.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+
+
+def build_tree(name: str, directory: Path) -> Path:
+    run = [sys.executable, "-m", "vegbake"]
+    if name.endswith(".glb"):
+        return Path(name)
+    if name == "paper":
+        obj = directory / "paper.obj"
+        subprocess.run([*run, "example", str(obj), "--preset", "paper", "-q"], check=True)
+    elif name == "oak":
+        sys.path.insert(0, str(HERE.parent / "tests"))
+        from corpus import generate
+
+        obj = generate(directory / "ez", presets=["Oak Small"], seeds=[1], textures=True)[0].obj
+    else:
+        raise SystemExit(f"bench_glow: tree {name!r} is unknown; pass paper, oak or a .glb")
+    glb = directory / f"{name}.glb"
+    subprocess.run([*run, "build", str(obj), "-o", str(glb), "--leaf-size", "64", "--ao-rays",
+                    "8", "--noise-size", "32", "-q"], check=True)
+    return glb
+
+
+def measure(glb: Path, *, size=(256, 192), eye_height=1.6, sun_elevation=20.0,
+            camera_azimuth=20.0, images: Path | None = None, tag="tree", **extra) -> dict:
+    """Every figure of the issue's target table for one tree (see the module docstring)."""
+    from vegbake.viewer.gltf import load_scene
+    from vegbake.viewer.render import IDS, Renderer, RenderOptions
+
+    r = Renderer(load_scene(glb), RenderOptions(width=size[0], height=size[1], shadow_size=1024,
+                                                layer_size=512, time=1.0,
+                                                sun_elevation=sun_elevation, **extra))
+    cam = r.camera
+    cam.azimuth = camera_azimuth
+    cam.elevation = math.degrees(math.asin(np.clip((eye_height - cam.target[1]) / cam.distance,
+                                                   -1, 1)))
+    out = {}
+    for name, az in (("backlit", camera_azimuth + 180.0), ("front_lit", camera_azimuth)):
+        row = {}
+        for trans in (True, False):
+            r.set_options(sun_azimuth=az, translucency=trans)
+            hdr = r.render(hdr=True)
+            ids = r.ids()
+            ldr = r.render()
+            leaf = ids == IDS["leaves"]
+            y = hdr[..., :3] @ LUMINANCE
+            k = "on" if trans else "off"
+            row[f"leaf_pixels"] = int(leaf.sum())
+            row[f"luminance_{k}"] = float(y[leaf].mean())
+            row[f"rgb_{k}"] = [float(v) for v in hdr[leaf, :3].mean(axis=0)]
+            ly = np.sort(y[leaf])
+            row[f"top10_{k}"] = float(ly[int(0.9 * len(ly)):].mean())
+            row["sky_median"] = float(np.median(y[ids == IDS["sky"]]))
+            row[f"exposure_{k}"] = r.stats()[0]
+            if images is not None:
+                from PIL import Image
+
+                images.mkdir(parents=True, exist_ok=True)
+                Image.fromarray(ldr[..., :3]).save(images / f"{tag}_{name}_{k}.png")
+        row["ratio"] = row["luminance_on"] / row["luminance_off"]
+        row["top10_over_sky"] = row["top10_on"] / row["sky_median"]
+        row["lift_rgb"] = [a - b for a, b in zip(row["rgb_on"], row["rgb_off"])]
+        out[name] = row
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tree", action="append", default=None)
+    ap.add_argument("--out", type=Path, default=HERE / "glow.json")
+    ap.add_argument("--images", type=Path, default=None)
+    args = ap.parse_args(argv)
+    tmp = tempfile.TemporaryDirectory()
+    res = {}
+    for t in args.tree or ["paper", "oak"]:
+        glb = build_tree(t, Path(tmp.name))
+        res[t] = m = measure(glb, images=args.images, tag=Path(t).stem)
+        for k, row in m.items():
+            print(f"{t:8s} {k:9s} leaf px {row['leaf_pixels']:5d}  Y on {row['luminance_on']:.3f}"
+                  f" off {row['luminance_off']:.3f} ratio {row['ratio']:.3f}  top10/sky "
+                  f"{row['top10_over_sky']:.3f} (sky {row['sky_median']:.3f})  lift rgb "
+                  f"{np.round(row['lift_rgb'], 3)}")
+    args.out.write_text(json.dumps(res, indent=1) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -267,3 +267,27 @@ def test_element_uvs_survive_gltf_transform_optimize(built, tmp_path):
         np.testing.assert_array_equal(walk, np.where(rows >= 0, rows, -1), err_msg=name)
         n += len(uv)
     assert n > 1000
+
+
+def test_stale_and_depfile_know_the_textures(built, tmp_path):
+    """``vegbake stale`` says a --pp2 output is stale when a texture is missing; a depfile
+    names both textures as targets."""
+    from vegbake.stamp import stale_reasons
+
+    glb = built["glb"]
+    assert stale_reasons(glb) == []
+    tex = built["dir"] / "small_pp2_xvector_extent.exr"
+    moved = tmp_path / tex.name
+    tex.rename(moved)
+    try:
+        assert stale_reasons(glb) == ["its Pivot Painter 2 texture small_pp2_xvector_extent.exr "
+                                      "is missing"]
+    finally:
+        moved.rename(tex)
+    src = built["dir"] / "small.obj"
+    out = tmp_path / "d.glb"
+    code, _, err = run_cli(["build", str(src), "-o", str(out), "--pp2", "--no-ao",
+                            "--leaf-size", "64", "--depfile", "-q"])
+    assert code == 0, err
+    first = (tmp_path / "d.glb.d").read_text().split(":", 1)[0]
+    assert "d_pp2_pivot_index.exr" in first and "d_pp2_xvector_extent.exr" in first, first

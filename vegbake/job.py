@@ -150,7 +150,7 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
     dep_text: str | None = None
     if depfile is not None:  # names make cannot read are refused now, not after the build
         try:
-            dep_text = depfile_text(output_paths(output, job.fmt), inputs)
+            dep_text = depfile_text(output_paths(output, job.fmt) + side, inputs)
         except ValueError as exc:
             from .errors import OptionsError
 

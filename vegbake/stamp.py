@@ -208,6 +208,11 @@ def stale_reasons(output, options: dict | None = None) -> list[str]:
     if options is not None:
         reasons += _option_diffs(stamp.get("options"), options)
     reasons += _companions(output)
+    if (stamp.get("options") or {}).get("pp2"):  # --pp2: its textures beside it
+        from .io.pp2 import pp2_paths
+
+        reasons += [f"its Pivot Painter 2 texture {p.name} is missing"
+                    for p in pp2_paths(output) if not p.is_file()]
     recorded = {e["path"]: e["sha256"] for e in stamp.get("inputs", [])}
     source = stamp.get("source")
     if source is None or not _from_output(source, output).is_file():

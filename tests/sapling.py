@@ -24,7 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "tools" / "sapling" / "generate.py"
 DATA = ROOT / "tests" / "data" / "sapling"
 
-__all__ = ["SaplingTree", "committed", "generate", "load_truth", "build", "blender"]
+__all__ = ["SaplingTree", "committed", "unpack", "generate", "load_truth", "build", "blender",
+           "kinds"]
 
 
 @dataclass(frozen=True)
@@ -45,9 +46,26 @@ def _index(outdir):
                         outdir / e["truth"]) for e in index]
 
 
-def committed() -> list[SaplingTree]:
-    """The trees committed as test data (``tests/data/sapling/index.json``)."""
-    return _index(DATA)
+def committed() -> list[dict]:
+    """The index of the trees committed as test data (``tests/data/sapling/index.json``)."""
+    return json.loads((DATA / "index.json").read_text())
+
+
+def unpack(outdir) -> list[SaplingTree]:
+    """Decompress the committed trees (``.obj.xz``, 1.6 MB in all) into ``outdir``."""
+    import lzma
+
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    index = []
+    for e in committed():
+        obj = outdir / (e["name"] + ".obj")
+        obj.write_bytes(lzma.decompress((DATA / e["obj"]).read_bytes()))
+        truth = outdir / e["truth"]
+        truth.write_bytes((DATA / e["truth"]).read_bytes())
+        index.append({**e, "obj": obj.name})
+    (outdir / "index.json").write_text(json.dumps(index, indent=1))
+    return _index(outdir)
 
 
 def blender():
@@ -55,7 +73,7 @@ def blender():
     return shutil.which("blender")
 
 
-def generate(outdir, presets=(), seeds=(0,), levels=None) -> list[SaplingTree]:
+def generate(outdir, presets=(), seeds=(0,), levels=None) -> list[SaplingTree]:  # noqa: D103
     """Run ``tools/sapling/generate.py`` in Blender (headless) into ``outdir``."""
     exe = blender()
     if exe is None:

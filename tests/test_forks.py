@@ -119,7 +119,7 @@ def test_pinched_arms_are_two_branches_on_the_trunk():
     assert pure and len(set(which)) == 3
     t, arm_a, arm_b = which
     assert br.parent[t] == -1 and br.parent[arm_a] == t and br.parent[arm_b] == t
-    assert ctx.counts["roots"] == 1
+    assert ctx.counts["roots"] == 1 and ctx.counts["stems"] == 1  # --json's counts
     # each arm's base is at the fork, not at a twig tip
     for arm in (arm_a, arm_b):
         assert np.linalg.norm(br.base[arm] - fork) < 0.05
@@ -227,3 +227,147 @@ def test_no_pinch_in_a_tube_with_a_seam_or_split_faces(seam):
         p, f = p[f].reshape(-1, 3), np.arange(3 * len(f)).reshape(-1, 3)
     wid = weld(p, 1e-7)
     assert split_pinches(wid, f) is wid
+
+
+# --- vegbake check: a floating root, a torn weld and a ring left behind (known answers) ---
+
+def _built(parts, tmp_path, name="tree.glb", change=None):
+    """Segment, link, bake the wind of ``parts`` (a tree_of list), optionally change the tree
+    (``change(tree) -> tree``), export without bakes; returns (path, tree)."""
+    from vegbake.cli.build import export_tree
+    from vegbake.wind.stage import WindOptions, wind
+
+    tree, _ = tree_of(parts)
+    ctx = Context(verbosity=0)
+    tree = wind(hierarchy(tree, HierarchyOptions(), ctx), WindOptions(noise_size=32), ctx)
+    if change is not None:
+        tree = change(tree)
+    out = tmp_path / name
+    export_tree(tree, out, "glb", Context(verbosity=0))
+    return out, tree
+
+
+def _small_tree():
+    trunk = ring_tube(*straight([0, 0, 0], [0, 1, 0], 4.0, 0.2, 0.08, rings=9))
+    side = ring_tube(*straight([0, 2.0, 0], [1, 0.5, 0], 1.6, 0.08, 0.03, rings=7))
+    twig = ring_tube(*straight([0.6, 2.3, 0], [0.2, 1, 0.3], 0.6, 0.02, 0.01, rings=5))
+    return [trunk, side, twig]
+
+
+def _run(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "vegbake", *map(str, args)],
+                          capture_output=True, text=True)
+
+
+def test_check_passes_the_small_tree_and_counts_its_stem(tmp_path):
+    from vegbake.check import check_file
+
+    out, tree = _built(_small_tree(), tmp_path)
+    rep = check_file(out)
+    assert rep["ok"], rep
+    assert rep["roots"]["stems"] == 1 and rep["roots"]["floating"] == 0
+    assert rep["edges"]["worst"] < 0.05 and rep["welds"]["ok"]
+    from vegbake.cli.inspect import inspect_file
+
+    assert inspect_file(out)["wind"]["stems"] == 1
+    assert set(rep["junctions"]) == {"lateral"}
+    assert rep["junctions"]["lateral"]["count"] == 2
+
+
+def test_check_catches_a_floating_root(tmp_path):
+    """The side branch made a stem of its own (what the fused fork was): its base is 2 m above
+    the ground, so check finds it, says where, and exits 1."""
+    import dataclasses
+    import json
+
+    from vegbake.check import check_file
+    from vegbake.wind.stage import WindOptions, wind
+
+    def float_side(tree):
+        br = tree.branches
+        side = int(np.argmax(np.where(br.parent == 0, br.length, -1)))
+        par = br.parent.copy()
+        par[side] = -1
+        level = br.level.copy()
+        for b in range(br.n_branches):  # parents come first
+            level[b] = 0 if par[b] < 0 else level[par[b]] + (0 if br.continuation[b] else 1)
+        fl = dataclasses.replace(br, parent=par, level=level,
+                                 attach_s=np.where(par < 0, 0.0, br.attach_s))
+        return wind(tree.replace(branches=fl, wind=None), WindOptions(noise_size=32),
+                    Context(verbosity=0))
+
+    out, tree = _built(_small_tree(), tmp_path, "floating.glb", float_side)
+    rep = check_file(out)
+    assert not rep["ok"] and not rep["roots"]["ok"]
+    assert rep["roots"]["stems"] == 2 and rep["roots"]["floating"] == 1
+    fl = [r for r in rep["roots"]["list"] if r["floating"]][0]
+    assert np.allclose(fl["at"], [0.0, 2.0, 0.0], atol=0.05)
+    assert fl["height"] == pytest.approx(2.0, abs=0.05)
+    from vegbake.cli.inspect import inspect_file
+
+    assert inspect_file(out)["wind"]["stems"] == 2
+    r = _run("check", out, "--json")
+    assert r.returncode == 1 and json.loads(r.stdout)["roots"]["floating"] == 1
+    r = _run("check", out)
+    assert r.returncode == 1 and "FLOATING ROOT" in r.stdout
+
+
+def test_check_catches_a_torn_weld(tmp_path):
+    """A stem written as two tubes on one shared ring (welded: one branch).  Halving the sway
+    of the upper tube's vertices tears the weld open at y = 2: no edge shows it (the copies of
+    the ring are separate vertices), the weld gap does."""
+    from vegbake.check import check_file
+
+    lower = ring_tube(*straight([0, 0, 0], [0, 1, 0], 2.0, 0.2, 0.14, rings=5))
+    upper = ring_tube(*straight([0, 2.0, 0], [0, 1, 0], 2.0, 0.14, 0.08, rings=5))
+    side = ring_tube(*straight([0, 1.0, 0], [1, 0.5, 0], 1.2, 0.06, 0.03, rings=6))
+    n_low = len(lower[0])
+
+    def tear(tree):
+        import dataclasses
+
+        w = tree.wind.weights.copy()
+        upper_v = np.arange(n_low, n_low + len(upper[0]))
+        w[upper_v, 0] *= 0.5
+        return tree.replace(wind=dataclasses.replace(tree.wind, weights=w))
+
+    good, tree = _built([lower, upper, side], tmp_path, "welded.glb")
+    assert tree.branches.n_branches == 2  # the ring is welded: one stem
+    ok = check_file(good)
+    assert ok["ok"] and ok["welds"]["count"] >= 9 and ok["welds"]["worst"] < 1e-6
+    bad, _ = _built([lower, upper, side], tmp_path, "torn.glb", tear)
+    rep = check_file(bad)
+    assert not rep["ok"] and not rep["welds"]["ok"]
+    assert rep["welds"]["worst"] > 1e-3
+    assert rep["welds"]["where"][1] == pytest.approx(2.0, abs=1e-6)
+    assert rep["edges"]["ok"]  # no edge crosses the torn ring
+    assert _run("check", bad).returncode == 1
+
+
+def test_check_catches_a_ring_left_behind(tmp_path):
+    """One ring of the trunk keeps still while its neighbours sway: the edges to it change
+    length by 7.0 % (measured), over the 5 % limit; the centre line stretches by 0.63 %, far
+    under its limit, so only the edges show it (the intact tree: 2.3 %)."""
+    from vegbake.check import check_file
+
+    parts = _small_tree()
+    sides = 9  # ring_tube's default 8 sides + the seam vertex
+    ring = np.arange(7 * sides, 8 * sides)  # ring 7 of 9 of the trunk, y = 3.5
+
+    def still(tree):
+        import dataclasses
+
+        w = tree.wind.weights.copy()
+        w[ring] = 0.0
+        return tree.replace(wind=dataclasses.replace(tree.wind, weights=w))
+
+    bad, tree = _built(parts, tmp_path, "still.glb", still)
+    assert np.allclose(tree.trunk.positions[ring, 1], 3.5)
+    rep = check_file(bad)
+    assert not rep["edges"]["ok"] and rep["edges"]["worst"] > 0.06
+    assert rep["stretch"]["ok"] and rep["stretch"]["worst"] < 0.01
+    assert abs(rep["edges"]["where"][1] - 3.5) <= 0.5
+    assert _run("check", bad).returncode == 1

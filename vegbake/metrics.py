@@ -13,7 +13,9 @@ choices):
   rest length.
 
 Without a truth (``vegbake check``): :func:`own_tear_gaps` measures each child's base ring
-against the parent vegbake chose, and :func:`skeleton_stretch` the animated skeleton lengths.
+against the parent vegbake chose, :func:`skeleton_stretch` the animated skeleton lengths, and
+:func:`edge_change` the length change of every trunk edge (the mesh itself: a torn weld, a
+vertex left behind by its neighbours).
 
 All displacements come from :func:`vegbake.wind.animate.branch_displacement` (the oracle the
 shaders are tested against).
@@ -35,7 +37,7 @@ from .wind.weights import (branch_point_weights, chains, data_rows, skeleton_seg
 __all__ = ["GroundTruth", "logical_branches", "match_branches", "hierarchy_scores",
            "leaf_scores", "true_tear_gaps", "true_stretch", "true_chains",
            "true_chain_stretch", "own_tear_gaps", "skeleton_stretch", "surface_displacement", "surface_stretch",
-           "oracle_params", "CHECK_TIMES"]
+           "oracle_params", "edge_change", "weld_gaps", "trunk_edges", "junction_gaps_by_kind", "CHECK_TIMES"]
 
 #: Times (seconds) at which the wind metrics sample the oracle.
 CHECK_TIMES = (0.0, 1.7, 3.3, 6.1, 9.4, 17.9)
@@ -583,3 +585,130 @@ def skeleton_stretch(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
         out = np.where(better, st, out)
         when = np.where(better, t, when)
     return out, when
+
+
+def trunk_edges(faces: np.ndarray) -> np.ndarray:
+    """Unique edges of a triangle mesh.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+
+    Returns
+    -------
+    (e, 2) int64
+        ``(lo, hi)`` vertex pairs, sorted.
+    """
+    f = np.asarray(faces, np.int64)
+    a = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    b = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    keep = lo != hi
+    n = int(hi.max()) + 1 if len(hi) else 1
+    key = np.unique(lo[keep] * n + hi[keep])
+    return np.stack([key // n, key % n], axis=1)
+
+
+def edge_change(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
+                params: WindParams | None = None):
+    """Worst relative length change of every trunk edge in the oracle (no truth needed).
+
+    Every vertex moves with its own weights, rows and curve offsets, as the shaders move it;
+    an edge whose two ends move differently changes length: a weld torn apart, a ring vertex
+    left behind, weights that jump inside one surface.  Edges shorter than 1e-9 of the tree
+    height (degenerate) are skipped.
+
+    Returns
+    -------
+    edges : (e, 2) int64
+    change : (e,) float64
+        ``max_t |L(t) / L0 - 1|`` per edge.
+    time : (e,) float64
+        Time of each edge's worst change.
+    """
+    w = tree.wind
+    p = oracle_params(tree, strength, params)
+    pos = tree.trunk.positions
+    edges = trunk_edges(tree.trunk.faces)
+    l0 = np.linalg.norm(pos[edges[:, 1]] - pos[edges[:, 0]], axis=1)
+    edges = edges[l0 > 1e-9 * max(tree.height, 1e-12)]
+    l0 = l0[l0 > 1e-9 * max(tree.height, 1e-12)]
+    out = np.zeros(len(edges))
+    when = np.zeros(len(edges))
+    for t in times:
+        q = pos + _displace(tree, w.weights, w.rows, p, t, w.curve)
+        lt = np.linalg.norm(q[edges[:, 1]] - q[edges[:, 0]], axis=1)
+        ch = np.abs(lt / l0 - 1.0)
+        better = ch > out
+        out = np.where(better, ch, out)
+        when = np.where(better, t, when)
+    return edges, out, when
+
+
+def weld_gaps(tree: Tree, weld_id: np.ndarray, *, strength: float = 3.0, times=CHECK_TIMES,
+              params: WindParams | None = None):
+    """Worst separation of vertices that sit on one point at rest (a weld), in the oracle.
+
+    A mesh written with its vertices split (UV seams, a welded junction whose two sides are
+    separate vertices) holds together only if every copy of a point moves alike; a torn weld
+    opens a gap that no edge length shows.
+
+    Parameters
+    ----------
+    weld_id : (n,) int
+        Weld id of every trunk vertex (:func:`vegbake.hierarchy.segment.weld`).
+
+    Returns
+    -------
+    gap : (g,) float64
+        Per weld group of two or more vertices: the largest distance of a member from the
+        group's first vertex, as a fraction of the tree height.
+    vertex : (g,) int64
+        The group's first vertex.
+    time : (g,) float64
+    """
+    w = tree.wind
+    p = oracle_params(tree, strength, params)
+    h = max(tree.height, 1e-12)
+    n_w = int(weld_id.max()) + 1 if len(weld_id) else 0
+    cnt = np.bincount(weld_id, minlength=n_w)
+    member = np.nonzero(cnt[weld_id] > 1)[0]
+    first = np.full(n_w, -1, np.int64)
+    first[weld_id[member][::-1]] = member[::-1]
+    groups = np.unique(weld_id[member])
+    slot = np.full(n_w, -1, np.int64)
+    slot[groups] = np.arange(len(groups))
+    gap = np.zeros(len(groups))
+    when = np.zeros(len(groups))
+    for t in times:
+        d = _displace(tree, w.weights, w.rows, p, t, w.curve)
+        sep = np.linalg.norm(d[member] - d[first[weld_id[member]]], axis=1) / h
+        worst = np.zeros(len(groups))
+        np.maximum.at(worst, slot[weld_id[member]], sep)
+        better = worst > gap
+        gap = np.where(better, worst, gap)
+        when = np.where(better, t, when)
+    return gap, first[groups], when
+
+
+def junction_gaps_by_kind(gaps: np.ndarray, kinds: np.ndarray) -> dict:
+    """The worst of per-junction gaps for each junction kind.
+
+    Parameters
+    ----------
+    gaps : (t,) float
+        Per branch (:func:`true_tear_gaps`, :func:`own_tear_gaps`).
+    kinds : (t,) str
+        Kind of each branch's junction with its parent (``root`` for stems).
+
+    Returns
+    -------
+    dict
+        ``{kind: {"count": n, "worst": gap, "branch": b}}`` for every kind present but ``root``.
+    """
+    out = {}
+    for k in sorted(set(str(x) for x in kinds) - {"root"}):
+        sel = np.nonzero(np.asarray(kinds) == k)[0]
+        j = sel[int(np.argmax(gaps[sel]))]
+        out[k] = {"count": int(len(sel)), "worst": float(gaps[j]), "branch": int(j)}
+    return out

@@ -1,14 +1,12 @@
 """Sapling Tree Gen trees with the generator's own ground truth (run inside Blender).
 
     blender -b --factory-startup --python tools/sapling/generate.py -- OUTDIR \
-        [--preset NAME ...] [--seeds 0,1] [--levels N] [--skin]
+        [--preset NAME ...] [--seeds 0,1] [--levels N]
 
 For every preset (Sapling's own, shipped with Blender's ``add_curve_sapling`` add-on) and seed it
-writes ``NAME_sSEED.obj`` (objects ``trunk`` and ``leaves``, triangles) and ``NAME_sSEED.json``
-(the truth), and ``index.json`` listing them.  With ``--skin`` it also writes the welded version
-of each tree, ``NAME_sSEED_skin.obj``: Sapling's own "make mesh" output (an edge skeleton with an
-applied Skin modifier, one connected mesh) with the same leaves and a truth JSON that holds the
-branches, parents and leaf binding (no face ranges: the Skin surface is not split per spline).
+writes ``NAME_sSEED.obj`` (``NAME_sSEED_lN.obj`` with ``--levels N``, which caps the preset's
+branching levels: smaller trees) (objects ``trunk`` and ``leaves``, triangles) and ``NAME_sSEED.json``
+(the truth), and ``index.json`` listing them.
 
 Truth (same vocabulary as the ez-tree corpus, ``tests/corpus.py``): one record per Bezier
 spline, in the order Sapling created them:
@@ -44,7 +42,7 @@ ADDON = "add_curve_sapling"
 
 def _args():
     argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
-    out, presets, seeds, levels, skin = None, [], None, None, False
+    out, presets, seeds, levels = None, [], None, None
     i = 0
     while i < len(argv):
         a = argv[i]
@@ -54,13 +52,11 @@ def _args():
             seeds = [int(s) for s in argv[i + 1].split(",")]; i += 2
         elif a == "--levels":
             levels = int(argv[i + 1]); i += 2
-        elif a == "--skin":
-            skin = True; i += 1
         else:
             out = a; i += 1
     if out is None:
         sys.exit("usage: blender -b --python generate.py -- OUTDIR [--preset NAME] [--seeds 0,1]")
-    return out, presets, seeds, levels, skin
+    return out, presets, seeds, levels
 
 
 def _addon_dir():
@@ -328,7 +324,7 @@ def tree_truth(settings, rec, name, seed):
 
 
 def main():
-    out, presets, seeds, levels, skin = _args()
+    out, presets, seeds, levels = _args()
     os.makedirs(out, exist_ok=True)
     import addon_utils
 
@@ -344,13 +340,14 @@ def main():
         for seed in (seeds if seeds is not None else [settings.get("seed", 0), 1]):
             s, rec = make_tree(utils, settings, seed, levels)
             truth, tv, tf, lv, lf, luv = tree_truth(s, rec, name, seed)
-            stem = f"{name}_s{seed}"
+            stem = f"{name}_s{seed}" + ("" if levels is None else f"_l{levels}")
             _write_obj(os.path.join(out, stem + ".obj"), tv, tf, lv, lf, luv)
             tmp = os.path.join(out, stem + ".json.tmp")
             with open(tmp, "w") as fh:
                 json.dump(truth, fh, indent=0, sort_keys=True)
             os.replace(tmp, os.path.join(out, stem + ".json"))
-            index.append({"name": stem, "preset": name, "seed": seed, "obj": stem + ".obj",
+            index.append({"name": stem, "preset": name, "seed": seed, "levels": s["levels"],
+                          "obj": stem + ".obj",
                           "truth": stem + ".json", "branches": len(truth["branches"]),
                           "trunk_faces": truth["n_trunk_faces"]})
             print(f"sapling: {stem}: {len(truth['branches'])} splines, "

@@ -107,6 +107,7 @@ def _summary(data, path: Path) -> dict:
         wind = {k: ext.get(k) for k in ("version", "levels", "rows", "branches",
                                        "branchesPerLevel", "height")}
         wind["branchTableBytes"] = acc_bytes(ext["branchTable"])
+        wind["stems"] = _stems(data, ext)
         wind["parameters"] = ext.get("parameters")
         u = ext.get("uncertain") or {}
         wind["uncertain"] = {k: {"count": len(u.get(k) or []), "at": list(u.get(k) or [])}
@@ -150,6 +151,19 @@ def _material_info(data, m: dict, by_vegbake: bool) -> dict:
             tex[slot] = {"provenance": "generated", "note": "procedural"}
     return {"name": m.get("name"), "source": "procedural" if by_vegbake else "unknown",
             "textures": tex}
+
+
+def _stems(data, ext):
+    """Stems: the level-0 rows of the branch table (texel 3's alpha is the row's level; a
+    continuation shares its stem's row), or None if the table cannot be read."""
+    import numpy as np
+
+    try:
+        table = np.asarray(data.accessor(int(ext["branchTable"]), as_float=True),
+                           np.float64).reshape(-1, 16)
+        return int((np.round(table[:int(ext["rows"]), 15]) == 0).sum())
+    except Exception:  # an unreadable table is reported as unknown, the rest still shown
+        return None
 
 
 def _lod_chain(data) -> list:
@@ -206,7 +220,8 @@ def inspect_cmd(path, verbose, as_json):
     if w:
         click.echo(f"  wind: {w['branches']} branches, per level {w['branchesPerLevel']}, "
                    f"{w['levels']} levels with data, {w['rows']} rows "
-                   f"({w['branchTableBytes']:,} bytes), height {w['height']:.3f} m")
+                   f"({w['branchTableBytes']:,} bytes), height {w['height']:.3f} m, "
+                   f"{'?' if w['stems'] is None else w['stems']} stem(s)")
         u = w["uncertain"]
         click.echo(f"  unsure: {u['ambiguousParents']['count']} ambiguous parents, "
                    f"{u['orphans']['count']} orphans, {u['farLeaves']['count']} leaves farther "

@@ -116,6 +116,7 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
     ctx.counts["branches"] = branches.n_branches
     ctx.counts["levels"] = branches.n_levels
     ctx.counts["roots"] = int((branches.parent < 0).sum())
+    ctx.counts["stems"] = ctx.counts["roots"]  # every root is a stem at the base (parents.py)
     ctx.counts["continuations"] = int(branches.continuation.sum())
     ctx.counts["orphans"] = int(link["orphans"])
     ctx.counts["ambiguous_parents"] = int(link["ambiguous"].sum())

@@ -111,12 +111,13 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, lea
     pivot = mid[best]
     clearance, branch, s, _ = (x[again[best]] for x in inside)
     # a leaf whose stalk is a corner (Sapling's hexagonal leaves start at one vertex on the
-    # twig's axis, at the bottom of the leaf image) has no edge midpoint inside the twig: when
-    # the chosen midpoint is outside every branch and the leaf has one lowest vertex in the
-    # texture, inside a branch, that vertex is the petiole.  (Any corner deepest in a branch
-    # was tried: a leaf tip resting on another twig, 16 of the bush preset's 1074 leaves.)
+    # twig's axis, at the bottom of the leaf image) has no edge midpoint on the twig's axis:
+    # when the leaf has one lowest vertex in the texture and it is inside a branch, that
+    # vertex is the petiole.  (Any corner deepest in a branch was tried: a leaf tip resting on
+    # another twig, 16 of the bush preset's 1074 leaves; only where no midpoint was inside a
+    # branch: Sapling douglas_fir s1 at 2 levels 98.4 % of leaves right, 99.4 % so.)
     vbest = _stalk_corner(leaf, n_leaf, leaf_uv)
-    cand = np.nonzero((vbest >= 0) & (clearance >= 0))[0]
+    cand = np.nonzero(vbest >= 0)[0]
     if len(cand):
         vc, vb, vs, _ = caps.nearest_surface(leaf_pos[vbest[cand]], signed=True)
         inner = vc < 0

@@ -176,3 +176,32 @@ def test_default_camera_frames_the_tree_from_a_scaled_eye_height(lo, hi):
     # the same tree scaled 100x is seen from the same angle
     big = Camera.fit(_Bounds(np.asarray(lo) * 100, np.asarray(hi) * 100))
     assert big.elevation == pytest.approx(Camera.fit(scene).elevation, abs=1e-9)
+
+
+def test_one_mesh_of_tubes_and_cards_like_a_ply(presets, tmp_path):
+    """A PLY is one mesh: its small pieces (cards of at most 8 vertices) are taken as the
+    leaves.  Exact on the presets in every orientation (the corpus: 564 of 576, docs); and a
+    Z-up PLY of the `small` preset loads upright with auto."""
+    from dataclasses import replace
+
+    merged = {}
+    for name, t in presets.items():
+        n = len(t.trunk.positions)
+        one = replace(t.trunk, positions=np.concatenate([t.trunk.positions, t.leaves.positions]),
+                      faces=np.concatenate([t.trunk.faces, t.leaves.faces + n]))
+        merged[name] = t.replace(trunk=one, leaves=None)
+    ok, n, misses = _accuracy(merged, with_leaves=False)
+    assert ok == n, misses
+    one = merged["small"].trunk
+    p = one.positions @ ROTATIONS["Z"]          # Y-up -> Z-up
+    ply = tmp_path / "small.ply"
+    head = (f"ply\nformat ascii 1.0\nelement vertex {len(p)}\nproperty double x\nproperty double y\n"
+            f"property double z\nelement face {len(one.faces)}\nproperty list uchar int "
+            "vertex_indices\nend_header\n")
+    body = "\n".join(f"{x!r} {y!r} {z!r}" for x, y, z in p.tolist()) + "\n" + "\n".join(
+        f"3 {a} {b} {c}" for a, b, c in one.faces.tolist()) + "\n"
+    ply.write_text(head + body)
+    got, ctx = _load(ply)
+    assert got.meta["up_axis"] == "Z" and got.meta["up_axis_from"] == "detected"
+    assert np.allclose(np.sort(got.trunk.positions, axis=0), np.sort(one.positions, axis=0),
+                       rtol=0, atol=1e-9)

@@ -10,6 +10,8 @@ along, from the stem to the crown:
   crown (the bottom of the stem: leaves hang off twigs, and twigs end at the crown's rim and
   top, so a twig is near a leaf and the stem's middle is near the crown).  Up is the signed axis
   nearest the direction base -> crown.
+- one mesh holding both (a PLY): its connected pieces of at most :data:`CARD_VERTICES`
+  vertices are the leaf cards, the rest the trunk, then as with leaves.
 - without leaves: the vertical is the axis the trunk's area-weighted normals least point
   along (the stem and most limbs are tubes standing up: their normals are horizontal), and
   its sign puts the base at the end nearer the thickest trunk (the diameter at a vertex is
@@ -125,7 +127,43 @@ def detect_up(trunk_positions: np.ndarray, trunk_faces: np.ndarray,
     """
     if leaf_positions is not None and len(leaf_positions) >= 3:
         return _from_leaves(trunk_positions, leaf_positions)
+    split = _split_cards(trunk_positions, trunk_faces)
+    if split is not None:  # one mesh of tubes and leaf cards (a PLY): cards are the leaves
+        return _from_leaves(*split)
     return _from_trunk(trunk_positions, trunk_faces)
+
+
+#: A connected piece with at most this many vertices is a leaf card (ez-tree's and our
+#: presets' leaves have 4; a tube has rings of 3+ vertices times 2+ rings, usually far more).
+CARD_VERTICES = 8
+
+
+def _split_cards(positions: np.ndarray, faces: np.ndarray):
+    """(tube vertices, card vertices) of a mesh that holds both, or None.
+
+    Pieces are connected by shared vertices; cards are pieces of at most
+    :data:`CARD_VERTICES` vertices.  None unless there are at least 20 cards and they hold
+    under 80 % of the vertices (a mesh of only small pieces has no tubes to go by)."""
+    if faces is None or len(faces) < 40:
+        return None
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(positions)
+    a = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
+    b = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
+    graph = coo_matrix((np.ones(len(a), np.int8), (a, b)), shape=(n, n))
+    count, label = connected_components(graph, directed=False)
+    size = np.bincount(label, minlength=count)
+    used = np.zeros(n, bool)
+    used[faces.reshape(-1)] = True
+    card = (size[label] <= CARD_VERTICES) & used
+    tube = ~card & used
+    n_cards = int(np.count_nonzero((size <= CARD_VERTICES) & (np.bincount(label[used],
+                                                                          minlength=count) > 0)))
+    if n_cards < 20 or not np.any(tube) or card.sum() >= 0.8 * used.sum():
+        return None
+    return positions[tube], positions[card]
 
 
 def _from_leaves(trunk: np.ndarray, leaves: np.ndarray) -> UpGuess:

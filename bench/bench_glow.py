@@ -99,7 +99,7 @@ def main(argv=None):
     res = {}
     for t in args.tree or ["paper", "oak"]:
         glb = build_tree(t, Path(tmp.name))
-        res[t] = m = measure(glb, images=args.images, tag=Path(t).stem)
+        res[Path(t).stem] = m = measure(glb, images=args.images, tag=Path(t).stem)
         for k, row in m.items():
             print(f"{t:8s} {k:9s} leaf px {row['leaf_pixels']:5d}  Y on {row['luminance_on']:.3f}"
                   f" off {row['luminance_off']:.3f} ratio {row['ratio']:.3f}  top10/sky "

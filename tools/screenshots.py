@@ -111,18 +111,16 @@ def main(argv=None):
     save(render(scene, w, h, eye_camera(scene, azimuth=20.0, aspect=w / h, height=None),
                 sun_elevation=35.0, sun_azimuth=110.0), "tree.png")
 
-    # translucency strip: one camera; the two backlit frames share one exposure key, brighter
-    # than the front-lit one's (a photographer exposes a backlit tree for the tree)
+    # translucency strip: one camera, every frame at the default (automatic) exposure
     w, h = 480, 400
     cam = eye_camera(scene, azimuth=24.0, aspect=w / h, zoom=1.6)
-    key = 0.9
     front = render(scene, w, h, cam, sun_elevation=35.0, sun_azimuth=24.0 - 40.0)
-    back = render(scene, w, h, cam, key=key, **SUN_BACK)
-    back_off = render(scene, w, h, cam, key=key, translucency=False, **SUN_BACK)
+    back = render(scene, w, h, cam, **SUN_BACK)
+    back_off = render(scene, w, h, cam, translucency=False, **SUN_BACK)
     save(back, "backlit.png")
     save(back_off, "backlit_no_translucency.png")
-    save(strip([label(front, "front-lit"), label(back, f"backlit (key {key})"),
-                label(back_off, f"backlit, no translucency (key {key})")]),
+    save(strip([label(front, "front-lit"), label(back, "backlit"),
+                label(back_off, "backlit, no translucency")]),
          "translucency_strip.png")
 
     # one leaf against the sun

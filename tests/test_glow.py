@@ -167,3 +167,55 @@ def test_cli_has_no_light_shafts_flag(tmp_path):
 
     res = CliRunner().invoke(view, ["--help"])
     assert "--no-light-shafts" in res.output and "automatic" in res.output
+
+
+@pytest.fixture(scope="module")
+def oak(tmp_path_factory):
+    """ez-tree's Oak Small (seed 1) with its own textures, a tree we did not generate."""
+    import shutil
+
+    from clirun import run_cli
+    from corpus import generate
+    from vegbake.viewer.gltf import load_scene
+    from vegbake.viewer.render import Renderer, RenderOptions
+
+    ok = requires_gpu()
+    if ok.args[0]:
+        pytest.skip(ok.kwargs["reason"])
+    if shutil.which("node") is None:
+        pytest.skip("node is not on PATH (ez-tree runs in Node)")
+    d = tmp_path_factory.mktemp("glow_oak")
+    t = generate(d, presets=["Oak Small"], seeds=[1], textures=True)[0]
+    glb = d / "oak.glb"
+    code, _, err = run_cli(["build", str(t.obj), "-o", str(glb), "--leaf-size", "64",
+                            "--ao-rays", "8", "--noise-size", "32", "-q"])
+    assert code == 0, err
+    r = Renderer(load_scene(glb), RenderOptions(width=W, height=H, shadow_size=1024,
+                                                layer_size=512, sun_elevation=20.0, time=1.0))
+    cam = r.camera
+    cam.azimuth = CAMERA_AZIMUTH
+    cam.elevation = math.degrees(math.asin((1.6 - cam.target[1]) / cam.distance))
+    return r
+
+
+@requires_gpu()
+def test_ez_tree_oak_glows_green_backlit(oak):
+    """The same figures on ez-tree's oak (measured: ratio 1.35, top 10 % / sky 0.294,
+    front-lit 1.080; the issue's 2x is not met on this tree, docs/translucency.md §10)."""
+    from vegbake.viewer.render import IDS
+
+    hdr, ids, _ = frame(oak)
+    off, _, _ = frame(oak, translucency=False)
+    leaf, sky = ids == IDS["leaves"], ids == IDS["sky"]
+    assert leaf.sum() > 500
+    y, y_off = hdr[..., :3] @ LUMINANCE, off[..., :3] @ LUMINANCE
+    assert y[leaf].mean() >= 1.25 * y_off[leaf].mean()
+    lift = hdr[leaf, :3].mean(axis=0) - off[leaf, :3].mean(axis=0)
+    assert lift[1] > lift[0] > lift[2], lift
+    top = np.sort(y[leaf])[int(0.9 * leaf.sum()):].mean()
+    assert top / np.median(y[sky]) > 0.25
+    fh, fids, _ = frame(oak, sun_azimuth=FRONT_LIT)
+    fo, _, _ = frame(oak, sun_azimuth=FRONT_LIT, translucency=False)
+    fl = fids == IDS["leaves"]
+    ratio = (fh[..., :3] @ LUMINANCE)[fl].mean() / (fo[..., :3] @ LUMINANCE)[fl].mean()
+    assert abs(ratio - 1.0) < 0.10, ratio

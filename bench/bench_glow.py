@@ -6,7 +6,8 @@ Leaf and sky pixels come from the id target.  Camera at 1.6 m eye height, sun 20
     python bench/bench_glow.py [--tree paper|oak|FILE.glb ...] [--out bench/glow.json]
         [--images DIR]
 
-``oak`` is ez-tree's Oak Small (seed 1) with its own textures (tests/corpus.py, needs node);
+``oak`` is ez-tree's Oak Small (seed 1) with its own textures (tests/corpus.py, needs node),
+``ez:PRESET`` another ez-tree preset (e.g. ``ez:Aspen Small``);
 ``paper`` is vegbake's paper preset.  Builds use 64 px leaf maps and 8 AO rays.
 """
 
@@ -33,13 +34,16 @@ def build_tree(name: str, directory: Path) -> Path:
     if name == "paper":
         obj = directory / "paper.obj"
         subprocess.run([*run, "example", str(obj), "--preset", "paper", "-q"], check=True)
-    elif name == "oak":
+    elif name == "oak" or name.startswith("ez:"):
         sys.path.insert(0, str(HERE.parent / "tests"))
         from corpus import generate
 
-        obj = generate(directory / "ez", presets=["Oak Small"], seeds=[1], textures=True)[0].obj
+        preset = "Oak Small" if name == "oak" else name[3:]
+        obj = generate(directory / "ez", presets=[preset], seeds=[1], textures=True)[0].obj
+        name = preset.replace(" ", "_").lower()
     else:
-        raise SystemExit(f"bench_glow: tree {name!r} is unknown; pass paper, oak or a .glb")
+        raise SystemExit(f"bench_glow: tree {name!r} is unknown; pass paper, oak, ez:PRESET "
+                         f"or a .glb")
     glb = directory / f"{name}.glb"
     subprocess.run([*run, "build", str(obj), "-o", str(glb), "--leaf-size", "64", "--ao-rays",
                     "8", "--noise-size", "32", "-q"], check=True)
@@ -99,7 +103,7 @@ def main(argv=None):
     res = {}
     for t in args.tree or ["paper", "oak"]:
         glb = build_tree(t, Path(tmp.name))
-        res[Path(t).stem] = m = measure(glb, images=args.images, tag=Path(t).stem)
+        res[glb.stem] = m = measure(glb, images=args.images, tag=glb.stem)
         for k, row in m.items():
             print(f"{t:8s} {k:9s} leaf px {row['leaf_pixels']:5d}  Y on {row['luminance_on']:.3f}"
                   f" off {row['luminance_off']:.3f} ratio {row['ratio']:.3f}  top10/sky "

@@ -153,4 +153,6 @@ def test_out_of_memory_is_one_line(capsys):
     finally:
         del COMMANDS["oom"]
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("vegbake: error: out of memory (Unable"), err
+    # the command is named, and the fix points at its own --help (#18: no fix for another stage)
+    assert err.count("\n") == 1 and err.startswith("vegbake: error: oom: out of memory (Unable"), err
+    assert "'vegbake oom --help'" in err, err

@@ -75,10 +75,11 @@ def looks(tmp_path_factory):
 
 _BLENDER_FBX = """
 import sys, os, bpy
-src, dst = sys.argv[sys.argv.index("--") + 1:][:2]
-bpy.ops.wm.read_factory_settings(use_empty=True)
-bpy.ops.wm.obj_import(filepath=src)
-bpy.ops.export_scene.fbx(filepath=dst, path_mode="RELATIVE")
+args = sys.argv[sys.argv.index("--") + 1:]
+for src, dst in zip(args[0::2], args[1::2]):  # one Blender for every tree
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.wm.obj_import(filepath=src)
+    bpy.ops.export_scene.fbx(filepath=dst, path_mode="RELATIVE")
 sys.stdout.flush()
 os._exit(0)
 """
@@ -86,9 +87,10 @@ os._exit(0)
 
 @pytest.fixture(scope="module")
 def fbx_looks(tmp_path_factory):
-    """Oak Small's OBJ + MTL exported as FBX by Blender 4.2 (binary FBX 7.4, centimetres, the
-    textures by relative path), the input drawn by three.js's FBXLoader (which ignores the
-    unit scale: both frames are framed on their own box, the same view of the same shape)."""
+    """Every look preset's OBJ + MTL exported as FBX by Blender 4.2 (binary FBX 7.4,
+    centimetres, the textures by relative path), the input drawn by three.js's FBXLoader (which
+    ignores the unit scale: both frames are framed on their own box, the same view of the same
+    shape); ``{tree: {"phong": metrics, "no_specular": metrics}}``."""
     import subprocess
 
     from clirun import run_cli
@@ -103,30 +105,34 @@ def fbx_looks(tmp_path_factory):
     if importlib.util.find_spec("vegbake.io.fbx_materials") is None:
         pytest.skip("the FBX reader hands no materials yet (vegbake/io/fbx_materials.py)")
     d = tmp_path_factory.mktemp("look_fbx")
-    t = generate(d, presets=("Oak Small",), seeds=[1], textures=True)[0]
-    fbx = t.obj.with_suffix(".fbx")
-    subprocess.run([bpy, "-c", _BLENDER_FBX, "--", str(t.obj), str(fbx)], check=True,
-                   capture_output=True, timeout=300)
-    glb = d / f"{t.name}_fbx.glb"
-    code, _, err = run_cli(["build", str(fbx), "-o", str(glb), "--no-ao", "--leaf-size", "64",
-                            "--noise-size", "32", "-q"])
-    assert code == 0, err
+    trees = generate(d, presets=PRESETS, seeds=[1], textures=True)
+    pairs = [str(p) for t in trees for p in (t.obj, t.obj.with_suffix(".fbx"))]
+    subprocess.run([bpy, "-c", _BLENDER_FBX, "--", *pairs], check=True, capture_output=True,
+                   timeout=600)
+    for t in trees:
+        code, _, err = run_cli(["build", str(t.obj.with_suffix(".fbx")), "-o",
+                                str(d / f"{t.name}_fbx.glb"), "--no-ao", "--leaf-size", "64",
+                                "--noise-size", "32", "-q"])
+        assert code == 0, err
     server, url = serve(d)
     driver = chromium("320,320")
     out = {}
+    keep = os.environ.get("VEGBAKE_LOOK_OUT")
     try:
-        for key, extra in (("phong", {}), ("no_specular", {"noSpecular": True})):
-            ref, img = render_pair(driver, url, {"fbx": fbx.name, **extra}, glb.name,
-                                   output_files={"frame": "own"})
-            out[key] = look_metrics(ref, img)
-            if os.environ.get("VEGBAKE_LOOK_OUT"):
-                _save(Path(os.environ["VEGBAKE_LOOK_OUT"]), f"{t.name}_fbx_{key}", ref, img)
+        for t in trees:
+            out[t.name] = {}
+            for key, extra in (("phong", {}), ("no_specular", {"noSpecular": True})):
+                ref, img = render_pair(driver, url, {"fbx": t.obj.with_suffix(".fbx").name,
+                                                     **extra}, f"{t.name}_fbx.glb",
+                                       output_files={"frame": "own"})
+                out[t.name][key] = look_metrics(ref, img)
+                if keep:
+                    _save(Path(keep), f"{t.name}_fbx_{key}", ref, img)
     finally:
         driver.quit()
         server.shutdown()
-    if os.environ.get("VEGBAKE_LOOK_OUT"):
-        (Path(os.environ["VEGBAKE_LOOK_OUT"]) / "look_fbx.json").write_text(
-            json.dumps(out, indent=1) + "\n")
+    if keep:
+        (Path(keep) / "look_fbx.json").write_text(json.dumps(out, indent=1) + "\n")
     return out
 
 
@@ -201,13 +207,15 @@ def test_gltf_input_looks_the_same_in_three(gltf_looks, preset):
     assert abs(m["coverage_rel"]) <= 0.02, m
 
 
-def test_fbx_input_keeps_its_textures_in_three(fbx_looks):
+@pytest.mark.parametrize("preset", PRESETS)
+def test_fbx_input_keeps_its_textures_in_three(fbx_looks, preset):
     """The FBX's colour maps and cutouts are kept: coverage within 2 % and, with the exporter's
     Phong highlight off in the reference (vegbake writes no KHR_materials_specular; Blender's
     FBX carries specular 0.5, white, which FBXLoader draws as highlights), mean colour within
     ΔE00 2.  The figure with the highlight is reported in docs/accuracy.md."""
-    m = fbx_looks["no_specular"]
+    looks = fbx_looks[preset.lower().replace(" ", "_") + "_s1"]
+    m = looks["no_specular"]
     assert m["coverage_input"] > 2000, m
     assert abs(m["coverage_rel"]) <= 0.02, m
     assert m["delta_e00"] <= 2.0, m
-    assert abs(fbx_looks["phong"]["coverage_rel"]) <= 0.02
+    assert abs(looks["phong"]["coverage_rel"]) <= 0.02

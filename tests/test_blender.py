@@ -104,3 +104,27 @@ def test_blender_34_drops_the_custom_attributes(trees, tmp_path):
         pytest.skip("Blender 3.4's importer did not run: " + (proc.stdout + proc.stderr)[-300:])
     _, attrs, mesh = _blender_vertices(json.loads(out.read_text()))
     assert mesh["vertices"] > 0 and attrs == {}
+
+
+@requires(bpy_python() is not None, "the bpy 4.2 venv is missing (make bpy)")
+def test_blender_42_hides_the_coarser_levels(tmp_path):
+    """#21: Blender's importer knows no MSFT_lod and shows all four levels on top of each other;
+    with tools/blender/vegbake_lod.py enabled, LOD 0 alone is visible and LOD k is hidden (in
+    the viewport and in renders) in its own collection, with its level and switch height."""
+    glb = example_tree(tmp_path, extra=("--lods", "4"))
+    plain = _import(bpy_python(), glb, tmp_path)
+    assert sum(m["visible"] for m in plain["meshes"].values()) == 4   # what the issue saw
+    out = tmp_path / "addon.json"
+    _run([bpy_python(), str(SCRIPT), str(glb), str(out), "--lod-addon"], tmp_path)
+    meshes = json.loads(out.read_text())["meshes"]
+    scene = load_scene(glb)
+    assert len(meshes) == 4 == len(scene.lods)
+    levels = {m["lod_level"]: m for m in meshes.values()}
+    assert sorted(levels) == [0, 1, 2, 3]
+    assert levels[0]["visible"] and not levels[0]["hide_render"]
+    for k in (1, 2, 3):
+        m = levels[k]
+        assert not m["visible"] and m["hide_render"] and len(m["collections"]) == 1
+        assert m["collections"][0].endswith(f"LOD {k}")
+        # the level's mesh is the file's level k (same vertex count)
+        assert m["vertices"] == sum(len(p.positions) for p in scene.lods[k])

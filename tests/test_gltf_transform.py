@@ -337,3 +337,108 @@ def test_optimize_keeps_the_compact_files_wind(bush_compact, texture_runs):
         for a, b in zip(g["anim"], o["anim"]):
             err = np.linalg.norm(a - b[j], axis=1).max() / h
             assert err <= TOLERANCE, (name, err)
+
+
+# ------------------------------------------------------------------ a --lods file (#21)
+LOD_COMMANDS = ["prune", "dedup", "quantize", "meshopt", "optimize"]
+
+
+def _level_oracle(scene, k, times=(0.7, 2.3)):
+    """Rest, rows and animated positions of every wind primitive of level ``k``."""
+    import numpy as np
+
+    from vegbake.wind import animate
+    from vegbake.wind.params import WindParams
+
+    w = scene.wind
+    params = WindParams.from_extension(w.params)
+    packed = w.branch_table.reshape(-1, 16)[: w.rows, :4]
+    out = {}
+    for prim in scene.level(k).primitives:
+        if prim.rows is None:
+            continue
+        name = "leaves" if prim.pivots is not None else "bark"
+        curve = None if prim.curve is None else prim.curve.transpose(0, 2, 1)
+        anim = []
+        for t in times:
+            if name == "leaves":
+                p, _ = animate.animate_leaves(prim.positions, prim.normals, prim.weights,
+                                              prim.rows, prim.pivots, packed, w.noise, params, t,
+                                              w.levels, curve)
+            else:
+                p = animate.animate_bark(prim.positions, prim.weights, prim.rows, packed,
+                                         w.noise, params, t, w.levels, curve)
+            anim.append(p)
+        out[name] = (prim.positions.astype(np.float64), prim.rows.astype(np.int64), anim)
+    return out
+
+
+@pytest.fixture(scope="module")
+def lod_files(tmp_path_factory):
+    """``small`` with a thinned 4-level chain (animated levels, leaves scaled and shared
+    accessors for dedup) and what each glTF-Transform command makes of it."""
+    import shutil
+
+    d = tmp_path_factory.mktemp("gltf_transform_lod")
+    glb = example_tree(d, extra=("--lods", "4", "--screen-height", "300", "--lod-error", "0.5",
+                                 "--lod-cell", "2"))
+    cli = ROOT / "node_modules/@gltf-transform/cli/bin/cli.js"
+    config = ROOT / "js/gltf-transform/gltf-transform.config.mjs"
+    out = {}
+    for cmd in LOD_COMMANDS:
+        dst = d / f"{cmd}.glb"
+        proc = subprocess.run([node(), str(cli), cmd, str(glb), str(dst), "--config", str(config)],
+                              capture_output=True, text=True, timeout=300, cwd=ROOT)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        out[cmd] = dst
+    assert shutil.which("node")
+    return glb, out
+
+
+@pytest.mark.parametrize("command", LOD_COMMANDS)
+def test_lod_chain_survives_gltf_transform(lod_files, command):
+    """MSFT_lod and every level are kept (prune used to delete LOD 1-3, every command dropped
+    MSFT_lod), the validator reports nothing, and each level's wind read back by vegbake's
+    reader equals the original level's within one 14-bit quantisation step of the tree
+    (per axis; dedup shared a leaf-pivot accessor between levels and quantize mapped it once per
+    level: the leaves were thrown about half a tree height)."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    from validator import problems, validate
+    from vegbake.viewer.gltf import load_scene
+
+    glb, files = lod_files
+    path = files[command]
+    report = validate(path)[0]
+    assert report["issues"]["numErrors"] == 0 and not problems(report), problems(report)
+    doc = json.loads(_glb_json(path))
+    ids = doc["nodes"][doc["scenes"][0]["nodes"][0]]["extensions"]["MSFT_lod"]["ids"]
+    assert len(ids) == 3 and "MSFT_lod" in doc["extensionsUsed"]
+    a, b = load_scene(glb), load_scene(path)
+    assert len(b.lods) == 4 and b.lod_heights == a.lod_heights
+    lo, hi = a.bounds
+    step = float(np.max(hi - lo)) / (2 ** 14 - 1)       # quantize's default POSITION bits
+    for k in range(4):
+        ref, got = _level_oracle(a, k), _level_oracle(b, k)
+        assert sorted(ref) == sorted(got)
+        for name, (rest, rows, anim) in ref.items():
+            g_rest, g_rows, g_anim = got[name]
+            # optimize welds and simplifies (fewer vertices, each one an original)
+            assert len(g_rest) == len(rest) or (command == "optimize" and len(g_rest) > 0)
+            dist, idx = cKDTree(rest).query(g_rest, k=4)
+            same = (rows[idx] == g_rows[:, None, :]).all(axis=2)
+            assert same.any(axis=1).all()
+            j = idx[np.arange(len(idx)), same.argmax(axis=1)]
+            assert np.abs(g_rest - rest[j]).max() <= step, (k, name)   # per axis
+            for x, y in zip(g_anim, anim):
+                err = np.abs(x - y[j]).max()
+                assert err <= step, (command, k, name, err / step)
+
+
+def _glb_json(path):
+    import struct
+
+    data = path.read_bytes()
+    n = struct.unpack_from("<I", data, 12)[0]
+    return data[20:20 + n]

@@ -12,6 +12,7 @@ from vegbake.cli.build import build_tree, export_tree
 from vegbake.examples import PRESETS, write_example
 from vegbake.lod import LodOptions, level_tree
 from vegbake.lod.bark import twig_widths_px
+from vegbake.lod.coverage import Views
 from vegbake.lod.leaves import leaf_areas
 from vegbake.pipeline import Context
 from vegbake.viewer.gltf import load_scene
@@ -176,7 +177,8 @@ def test_leaf_thinning_keeps_area_and_is_nested(chain):
         kept_before = ids
         remap = np.searchsorted(ids, wd.leaf_of_vertex[lv.leaf_source])
         area = leaf_areas(lv.leaves.positions, lv.leaves.faces, remap, len(ids)).sum()
-        assert area == pytest.approx(a0, rel=0.02)      # crown coverage preserved
+        # at most the cluster's area: the scales are calibrated down to LOD 0's coverage
+        assert area <= 1.001 * a0 and area > 0.3 * a0
         counts.append(len(ids))
         # twigs narrower than half a pixel are gone unless they carry a kept card
         thin = twig_widths_px(tree.branches, tree.height, lv.switch_height) < 0.5
@@ -192,6 +194,23 @@ def test_leaf_thinning_keeps_area_and_is_nested(chain):
         assert lv.branches_kept[wd.leaf_branch[ids]].all()   # no floating leaves
     assert counts == sorted(counts, reverse=True) and counts[-1] < 0.7 * n
     assert tree.lods[-1].branches_kept.sum() < tree.branches.n_branches
+
+
+@requires_gpu()
+def test_levels_keep_coverage(demo_ratio):
+    """#21 C1: every level of a thinned chain covers what LOD 0 covers (|Σα_k/Σα_0 - 1| <=
+    5 %, rendered by the viewer, 4x supersampled, two azimuths) at a size where the tree is
+    drawn; area-preserving scales over-filled it (demo at 120 px: +8.2 / +9.3 / +12.1 %;
+    calibrated 0.1 / 1.2 / 0.6 %, measured)."""
+    from vegbake.lod.measure import measure_criteria
+
+    tree, glb = demo_ratio
+    assert all(0 < lv.errors["leaf_scale_gamma"] < 1 for lv in tree.lods[1:])
+    scene = load_scene(glb)
+    res = measure_criteria(scene, heights={k: [120.0] for k in (1, 2, 3)}, supersample=4)
+    for r in res:
+        assert r["c1"] <= 0.05, (r["level"], r["c1"])
+        assert r["floor"]["c1"] <= 0.01                   # the wind's own change is smaller
 
 
 def test_level_triangles_fall(demo):
@@ -330,7 +349,7 @@ def test_viewer_draws_the_level_the_distance_selects(demo, tmp_path):
 
 def test_lods_and_budget_on_eztree(eztree_built, tmp_path):
     """Every ez-tree tree (a generator we did not write): a 4-level chain at 300 px with
-    falling triangle counts, preserved leaf area and validator-clean files; the budget gives
+    falling triangle counts, LOD 0's coverage kept and validator-clean files; the budget gives
     sane choices with their predicted errors."""
     from vegbake.io.gltf_write import write_glb_bytes
     from vegbake.lod import lod_stage
@@ -350,7 +369,17 @@ def test_lods_and_budget_on_eztree(eztree_built, tmp_path):
             lv = out.lods[-1]
             remap = np.searchsorted(lv.leaf_ids, wd.leaf_of_vertex[lv.leaf_source])
             a = leaf_areas(lv.leaves.positions, lv.leaves.faces, remap, len(lv.leaf_ids)).sum()
-            assert a == pytest.approx(a0, rel=0.02), name
+            # the scales are calibrated down from the clusters' area to LOD 0's coverage
+            assert 0.3 * a0 < a <= 1.001 * a0, name
+            if lv.errors["leaf_scale_gamma"] < 1:
+                views = Views((np.minimum(out.trunk.positions.min(0), out.leaves.positions.min(0)),
+                               np.maximum(out.trunk.positions.max(0), out.leaves.positions.max(0))),
+                              128)
+                c0 = views.covered([(out.trunk.positions, out.trunk.faces, None, None),
+                                    (out.leaves.positions, out.leaves.faces, None, None)])
+                c = views.covered([(lv.trunk.positions, lv.trunk.faces, None, None),
+                                   (lv.leaves.positions, lv.leaves.faces, None, None)])
+                assert c == pytest.approx(c0, rel=0.05), name
         for lv in out.lods[1:]:
             if lv.animated:
                 assert (wd.weights[lv.trunk_source] == level_tree(out, lv).wind.weights).all()

@@ -8,6 +8,11 @@
 // or on the command line (js/gltf-transform/gltf-transform.config.mjs):
 //   npx gltf-transform optimize tree.glb out.glb --config js/gltf-transform/gltf-transform.config.mjs
 //
+// MSFT_lod (a --lods chain) is read and written too: the level nodes become references of the
+// LOD 0 node, so prune keeps them and ids are renumbered; quantize's per-mesh spaces are
+// brought back to LOD 0's for every level (one windSpace), and an accessor that dedup shares
+// between levels is mapped once.
+//
 // What is kept: every field of both extensions; their references become graph edges, so
 // copy/prune/dedup/weld/quantize/meshopt/optimize keep (and renumber) the branch-table and
 // noise accessors, the branch-table/noise textures and every VEGBAKE_leaf texture with its
@@ -22,7 +27,7 @@
 // which the wind parameters (amplitudes, gust scale) are given.
 // docs/engines.md has the details and measured errors.
 
-import { Extension, ExtensionProperty, PropertyType, RefMap, TextureChannel, TextureInfo } from '@gltf-transform/core';
+import { Extension, ExtensionProperty, PropertyType, RefList, RefMap, TextureChannel, TextureInfo } from '@gltf-transform/core';
 
 export const VEGBAKE_WIND = 'VEGBAKE_wind';
 export const VEGBAKE_LEAF = 'VEGBAKE_leaf';
@@ -292,8 +297,10 @@ export function recordLeafSpaces(document) {
  */
 export function syncLeafPivots(document, spaces, logger = document.getLogger()) {
   const wind = document.getRoot().getExtension(VEGBAKE_WIND);
+  shareWindSpace(document, spaces, logger);
   let moved = 0;
   let first = null;
+  const done = new Set();  // pivot accessors already mapped (dedup shares them between levels)
   for (const { mesh, prims } of windMeshes(document)) {
     const before = spaces.get(mesh);
     if (!before) continue;
@@ -302,7 +309,8 @@ export function syncLeafPivots(document, spaces, logger = document.getLogger()) 
     const extentNow = Math.max(...[0, 1, 2].map((c) => now.hi[c] - now.lo[c])) || 1;
     const same = [0, 1, 2].every((c) => Math.abs(now.lo[c] - before.lo[c]) <= 1e-7 * extent
       && Math.abs(now.hi[c] - before.hi[c]) <= 1e-7 * extent);
-    const pivots = prims.map((p) => p.getAttribute(PIVOT)).filter(Boolean);
+    const pivots = [...new Set(prims.map((p) => p.getAttribute(PIVOT)).filter(Boolean))]
+      .filter((a) => !done.has(a));
     if (same && pivots.every((a) => a.getComponentType() === 5126 && !a.getNormalized())) continue;
     let m = IDENTITY;
     if (!same) {
@@ -335,6 +343,7 @@ export function syncLeafPivots(document, spaces, logger = document.getLogger()) 
         out.set([p[0], p[1], p[2], el[3]], i * 4);
       }
       pivot.setArray(out).setNormalized(false);
+      done.add(pivot);
     }
     if (first && m.some((x, i) => Math.abs(x - first[i]) > 1e-9 * (1 + Math.abs(x)))) {
       logger.warn(`${VEGBAKE_WIND}: the wind meshes (an MSFT_lod chain?) moved by different transforms; `
@@ -353,6 +362,96 @@ export function syncLeafPivots(document, spaces, logger = document.getLogger()) 
     moved++;
   }
   return moved;
+}
+
+/**
+ * An MSFT_lod chain's levels are one mesh each; quantize (volume "mesh", its default) gives
+ * each its own POSITION space and node matrix, but VEGBAKE_wind.windSpace is one matrix. Map
+ * every wind mesh whose node moved differently from the first (LOD 0's) into that mesh's
+ * space: POSITION (and a shared accessor once) as FLOAT, the node matrix set to LOD 0's.
+ * Meshes that still agree with the file as read are left alone.
+ */
+function shareWindSpace(document, spaces, logger) {
+  const meshes = windMeshes(document).filter(({ mesh }) => spaces.has(mesh));
+  if (meshes.length < 2) return;
+  const ref = meshWorldMatrix(document, meshes[0].mesh);
+  const refInv = invertAffine(ref);
+  if (!refInv) return;
+  const done = new Set();
+  for (const { mesh, prims } of meshes.slice(1)) {
+    const M = meshWorldMatrix(document, mesh);
+    const m = multiply(refInv, M);
+    if (m.every((x, i) => Math.abs(x - IDENTITY[i]) < 1e-9)) continue;
+    const lin = [m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]];
+    const uniform = Math.abs(lin[1]) + Math.abs(lin[2]) + Math.abs(lin[3]) + Math.abs(lin[5])
+      + Math.abs(lin[6]) + Math.abs(lin[7]) < 1e-9 * Math.abs(lin[0])
+      && Math.abs(lin[0] - lin[4]) < 1e-9 * Math.abs(lin[0]) && Math.abs(lin[0] - lin[8]) < 1e-9 * Math.abs(lin[0]);
+    for (const prim of prims) {
+      const pos = prim.getAttribute('POSITION');
+      if (done.has(pos)) continue;
+      const n = pos.getCount();
+      const out = new Float32Array(n * 3);
+      const el = [];
+      for (let i = 0; i < n; i++) { pos.getElement(i, el); out.set(apply(m, el), i * 3); }
+      pos.setArray(out).setNormalized(false);
+      done.add(pos);
+      if (!uniform) logger.warn(`${VEGBAKE_WIND}: a level moved by a non-uniform scale; normals kept as they are.`);
+    }
+    const node = document.getRoot().listNodes().find((nd) => nd.getMesh() === mesh);
+    if (node) node.setMatrix(ref);
+  }
+}
+
+// ------------------------------------------------------------------ MSFT_lod
+export const MSFT_LOD = 'MSFT_lod';
+
+/** MSFT_lod on a Node: the nodes of its coarser levels, finest first (graph edges). */
+export class Lod extends ExtensionProperty {
+  static EXTENSION_NAME = MSFT_LOD;
+  init() {
+    this.extensionName = MSFT_LOD;
+    this.propertyType = 'MsftLod';
+    this.parentTypes = [PropertyType.NODE];
+  }
+  getDefaults() { return Object.assign(super.getDefaults(), { levels: new RefList() }); }
+  addLevel(node) { return this.addRef('levels', node); }
+  listLevels() { return this.listRefs('levels'); }
+}
+
+/**
+ * MSFT_lod (node extension): the level nodes become references of the LOD 0 node, so prune
+ * keeps them (they are in no scene) and every command renumbers and writes `ids`.
+ */
+export class MsftLod extends Extension {
+  static EXTENSION_NAME = MSFT_LOD;
+  extensionName = MSFT_LOD;
+
+  createLod() { return new Lod(this.document.getGraph()); }
+
+  read(context) {
+    const nodes = context.jsonDoc.json.nodes || [];
+    nodes.forEach((def, i) => {
+      const ext = def.extensions?.[MSFT_LOD];
+      if (!ext) return;
+      const lod = this.createLod();
+      for (const id of ext.ids || []) if (context.nodes[id]) lod.addLevel(context.nodes[id]);
+      context.nodes[i].setExtension(MSFT_LOD, lod);
+    });
+    return this;
+  }
+
+  write(context) {
+    const json = context.jsonDoc.json;
+    for (const node of this.document.getRoot().listNodes()) {
+      const lod = node.getExtension(MSFT_LOD);
+      if (!lod) continue;
+      const def = json.nodes[context.nodeIndexMap.get(node)];
+      const ids = lod.listLevels().map((n) => context.nodeIndexMap.get(n)).filter((i) => i !== undefined);
+      def.extensions ??= {};
+      def.extensions[MSFT_LOD] = { ids };
+    }
+    return this;
+  }
 }
 
 // ------------------------------------------------------------------ extensions
@@ -435,7 +534,7 @@ export class VegbakeLeaf extends Extension {
   }
 }
 
-export const VEGBAKE_EXTENSIONS = [VegbakeWind, VegbakeLeaf];
+export const VEGBAKE_EXTENSIONS = [VegbakeWind, VegbakeLeaf, MsftLod];
 
 /** Bring the leaf pivots and windSpace of `document` up to date (see syncLeafPivots). */
 export function syncDocument(document) {

@@ -1,11 +1,13 @@
 """Blender round trip of a vegbake glb, run by Blender's Python (PyPI bpy 4.2 or `blender -b -P`).
 
-    python roundtrip.py IN.glb OUT.json [EXPORT.glb]
+    python roundtrip.py IN.glb OUT.json [EXPORT.glb] [--lod-addon]
 
 Imports IN.glb with Blender's glTF importer, writes every wind attribute of every imported
 mesh as Blender holds it (point domain, glTF's axes restored) to OUT.json, and with EXPORT.glb
 exports the scene again with custom attributes on. tests/test_blender.py compares the JSON with
-the file vegbake wrote.
+the file vegbake wrote. ``--lod-addon`` enables tools/blender/vegbake_lod.py (MSFT_lod levels
+hidden in their own collections) before the import; every object's collections, visibility and
+``vegbake_lod_level`` are in the JSON.
 """
 
 import json
@@ -16,6 +18,8 @@ import bpy
 
 
 def main(argv):
+    addon = "--lod-addon" in argv
+    argv = [a for a in argv if a != "--lod-addon"]
     src, out = argv[0], argv[1]
     if bpy.app.version < (4, 0, 0):
         # Debian's Blender 3.4 importer still uses np.bool, which Debian's numpy 1.24 removed
@@ -25,6 +29,11 @@ def main(argv):
             numpy.bool = bool
     export = argv[2] if len(argv) > 2 else None
     bpy.ops.wm.read_factory_settings(use_empty=True)
+    if addon:
+        import addon_utils
+
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        addon_utils.enable("vegbake_lod", default_set=True)
     bpy.ops.import_scene.gltf(filepath=src)
     meshes = {}
     for obj in bpy.context.scene.objects:
@@ -50,7 +59,12 @@ def main(argv):
             attrs[a.name] = {"domain": a.domain, "type": a.data_type, "count": len(a.data),
                              "values": vals}
         mats = [m.name for m in me.materials if m]
-        meshes[obj.name] = {"vertices": n, "positions": pos, "attributes": attrs, "materials": mats}
+        meshes[obj.name] = {"vertices": n, "positions": pos, "attributes": attrs, "materials": mats,
+                            "collections": [c.name for c in obj.users_collection],
+                            "visible": bool(obj.visible_get()),
+                            "hide_render": bool(obj.hide_render
+                                                or any(c.hide_render for c in obj.users_collection)),
+                            "lod_level": obj.get("vegbake_lod_level")}
     result = {"blender": bpy.app.version_string, "meshes": meshes}
     if export:
         bpy.ops.export_scene.gltf(filepath=export, export_format="GLB", export_attributes=True,

@@ -69,6 +69,9 @@ class LodOptions:
     twig_leaves : str
         ``"drop"``: a dropped twig takes its leaves (a twig that carries a cluster's kept
         card stays); ``"keep"``: sub-pixel twigs go and their leaves stay where they are.
+    coverage : bool
+        Calibrate each level's leaf-card scales so that its projected coverage equals LOD
+        0's (lod/coverage.py); False: area-preserving scales (the crown over-fills).
     budget : bool
         ``screen_height`` was given: texture sizes, AO rays and the number of levels follow
         from it (lod/budget.py), except the options named in ``fixed``.
@@ -89,6 +92,7 @@ class LodOptions:
     fixed: tuple = ()
     twig_leaves: str = "drop"
     impostor: bool = False
+    coverage: bool = True
 
     def __post_init__(self):
         if not 1 <= int(self.levels) <= 8:
@@ -213,6 +217,50 @@ def _drop_twigs(br, wd, thin, kept, twig_leaves):
     return keep_branch, kept & keep_branch[wd.leaf_branch]
 
 
+def _leaf_alpha(tree):
+    """(H, W) bool: the opaque texels of the leaf texture (alpha MASK at 0.5), or None."""
+    leaf = tree.leaf
+    img = None if leaf is None else leaf.images.get("front_albedo")
+    if img is None or img.ndim != 3 or img.shape[2] < 4:
+        return None
+    return np.asarray(img[..., 3]) > 0.5
+
+
+#: Pixels up the tree of the coverage views the leaf scales are calibrated in.
+COVERAGE_PX = 128
+
+
+def _calibrate_coverage(tree, faces, kept, scale, cache):
+    """(scale ** gamma, gamma): the kept cards' scales whose union coverage, in the views of
+    lod/coverage.py (``COVERAGE_PX`` up the tree), equals LOD 0's (kept in ``cache``)."""
+    from .coverage import Views, calibrate_gamma
+
+    leaves, wd = tree.leaves, tree.wind
+    alpha = _leaf_alpha(tree)
+    uv = leaves.uvs if alpha is not None else None
+    if not cache:
+        pts = [tree.trunk.positions, leaves.positions]
+        frame = (np.min([p.min(axis=0) for p in pts], axis=0),
+                 np.max([p.max(axis=0) for p in pts], axis=0))
+        cache["views"] = views = Views(frame, COVERAGE_PX)
+        cache["target"] = views.covered([(tree.trunk.positions, tree.trunk.faces, None, None),
+                                         (leaves.positions, leaves.faces, uv, alpha)])
+    views, target = cache["views"], cache["target"]
+    base = views.grids([(tree.trunk.positions, faces, None, None)])
+    fkeep = kept[wd.leaf_of_vertex][leaves.faces].all(axis=1)
+    lf = leaves.faces[fkeep]
+    piv = np.asarray(wd.leaf_pivot[:, :3], np.float64)
+    rel = leaves.positions - piv
+    s_v = scale[wd.leaf_of_vertex]
+
+    def covered(g):
+        pos = piv + rel * (s_v ** g)[:, None]
+        return views.covered([(pos, lf, uv, alpha)], base)
+
+    gamma = calibrate_gamma(target, covered)
+    return np.where(kept, scale ** gamma, scale), gamma
+
+
 def _targeted_level(tree, options, k, height, h_prev, ratio, leaf_ratio, candidates, leaf_data,
                     represented=None):
     """Level ``k`` of a targeted chain: its geometry from ``ratio ** k``, its switch height
@@ -329,6 +377,7 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
         candidates = np.ones(n_leaves, bool)
         represented = area.copy()
     sway = max_sway(tree)
+    coverage_cache = {}
     all_trunk = np.arange(tree.trunk.n_vertices)
     levels = [LodLevel(index=0, switch_height=switch[0], trunk=tree.trunk, leaves=leaves,
                        trunk_source=all_trunk,
@@ -362,6 +411,11 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
                 # the area each kept card now stands for (the next grid need not nest)
                 represented = np.where(kept, area * scale ** 2, 0.0)
         px = height / h                                    # metres per pixel at the switch
+        gamma = 1.0
+        if has_leaves and options.coverage and (scale[kept] > 1.0 + 1e-9).any():
+            # (``represented`` keeps the area-preserving scales: each level calibrates
+            # against LOD 0 from those)
+            scale, gamma = _calibrate_coverage(tree, faces, kept, scale, coverage_cache)
         tsrc, tfaces = _compact(faces)
         t = tree.trunk
         trunk = Mesh(positions=t.positions[tsrc], normals=t.normals[tsrc], uvs=t.uvs[tsrc],
@@ -383,6 +437,7 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
                   "leaf_cell_m": cell_m,
                   "twig_px": float(options.twig_px), "sway_px": sway_px,
                   "branches": int(keep_branch.sum()), "leaves": int(len(ids)),
+                  "leaf_scale_gamma": float(gamma),
                   "seconds": time.perf_counter() - t_level}
         levels.append(LodLevel(index=k, switch_height=h, trunk=trunk, leaves=lmesh,
                                trunk_source=tsrc, leaf_source=lsrc, leaf_ids=ids,

@@ -7,8 +7,9 @@ highest priority among the cards kept by the previous (finer) level, so a leaf t
 disappears never comes back at a coarser level and the kept leaf of a cluster is stable
 across levels.  Priority: cards on twigs that are wide enough to draw, then wider twigs,
 then a seeded random key.  The kept card is scaled about its petiole by
-``sqrt(cluster area / card area)``: the total leaf area, and with it the crown's
-coverage, is preserved.
+``sqrt(cluster area / card area)``: the total leaf area is preserved (the LOD stage then
+calibrates these scales down to LOD 0's coverage, lod/coverage.py: one scaled card does not
+overlap itself the way the cluster's cards overlap each other).
 """
 
 from __future__ import annotations

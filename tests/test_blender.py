@@ -126,5 +126,5 @@ def test_blender_42_hides_the_coarser_levels(tmp_path):
         m = levels[k]
         assert not m["visible"] and m["hide_render"] and len(m["collections"]) == 1
         assert m["collections"][0].endswith(f"LOD {k}")
-        # the level's mesh is the file's level k (same vertex count)
-        assert m["vertices"] == sum(len(p.positions) for p in scene.lods[k])
+        # the level's mesh is the file's level k (the LOD-0 vertices its indices use)
+        assert m["vertices"] == sum(len(np.unique(p.indices)) for p in scene.lods[k])

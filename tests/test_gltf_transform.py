@@ -424,8 +424,10 @@ def test_lod_chain_survives_gltf_transform(lod_files, command):
         assert sorted(ref) == sorted(got)
         for name, (rest, rows, anim) in ref.items():
             g_rest, g_rows, g_anim = got[name]
-            # optimize welds and simplifies (fewer vertices, each one an original)
-            assert len(g_rest) == len(rest) or (command == "optimize" and len(g_rest) > 0)
+            # meshopt and optimize drop the vertices a primitive's indices do not use (a level
+            # shares LOD 0's), optimize also welds and simplifies: fewer, each an original
+            assert len(g_rest) == len(rest) or (command in ("meshopt", "optimize")
+                                                and len(g_rest) > 0)
             dist, idx = cKDTree(rest).query(g_rest, k=4)
             same = (rows[idx] == g_rows[:, None, :]).all(axis=2)
             assert same.any(axis=1).all()

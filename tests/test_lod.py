@@ -54,6 +54,21 @@ def chain(request):
     return request.getfixturevalue("demo" if request.param == "halved" else "demo_ratio")
 
 
+def _used(prims):
+    """A level's primitives cut down to the vertices their indices use, renumbered: a level
+    indexes into LOD 0's vertex accessors (lod/share.py), and these are its own vertices in
+    the order the LOD stage keeps them (sorted LOD-0 ids, trunk_source / leaf_source)."""
+    out = []
+    for p in prims:
+        used, inv = np.unique(p.indices, return_inverse=True)
+        fields = {f: getattr(p, f)[used] for f in ("positions", "normals", "uvs", "tangents",
+                                                    "colors", "colors_back", "weights", "rows",
+                                                    "pivots", "curve")
+                  if getattr(p, f) is not None}
+        out.append(dataclasses.replace(p, indices=inv.astype(np.uint32), **fields))
+    return out
+
+
 def _curve(prim):
     """A viewer primitive's curve offsets as the oracle takes them, (n, 4, 3)."""
     return None if prim.curve is None else prim.curve.transpose(0, 2, 1)
@@ -144,6 +159,7 @@ def test_lod_vertices_move_like_lod0_surface(chain):
         amplitude = np.linalg.norm(d0, axis=1).max()
         assert amplitude > 0.01 * tree.height          # the test has something to compare
         for k, level in enumerate(scene.lods[1:], start=1):
+            level = _used(level)
             bk, lk = _oracle(level, tree, params, t)
             corners, bary = _nearest_surface(lod0[0].positions.astype(np.float64), faces0,
                                              level[0].positions.astype(np.float64), face_branch,
@@ -358,8 +374,10 @@ def test_lods_and_budget_on_eztree(eztree_built, tmp_path):
     paths = []
     for name, (_, tree, _, _) in sorted(eztree_built.items()):
         ctx = Context(verbosity=0)
+        # the coverage calibration (1-2 s a level) on one seed of each preset, for time
+        calibrate = name.endswith("_s1")
         out = lod_stage(tree, LodOptions(levels=4, screen_height=300.0, error_px=0.5,
-                                         cell_px=1.0), ctx)
+                                         cell_px=1.0, coverage=calibrate), ctx)
         tris = [lv.triangles for lv in out.lods]
         assert all(a >= b for a, b in zip(tris, tris[1:])) and tris[-1] < tris[0], (name, tris)
         wd = out.wind
@@ -371,7 +389,7 @@ def test_lods_and_budget_on_eztree(eztree_built, tmp_path):
             a = leaf_areas(lv.leaves.positions, lv.leaves.faces, remap, len(lv.leaf_ids)).sum()
             # the scales are calibrated down from the clusters' area to LOD 0's coverage
             assert 0.3 * a0 < a <= 1.001 * a0, name
-            if lv.errors["leaf_scale_gamma"] < 1:
+            if calibrate and lv.errors["leaf_scale_gamma"] < 1:
                 views = Views((np.minimum(out.trunk.positions.min(0), out.leaves.positions.min(0)),
                                np.maximum(out.trunk.positions.max(0), out.leaves.positions.max(0))),
                               128)
@@ -452,6 +470,33 @@ def test_screen_height_budget_cli(tmp_path):
     assert "leaf_size" not in kept["chosen"]
 
 
+def test_levels_index_into_lod0_vertices(demo):
+    """#21 size: a level's primitives use LOD 0's vertex accessors with their own indices
+    (the leaves' POSITION is LOD 0's with the scaled cards' corners moved), so the chain costs
+    its indices and one position array, not a copy of every attribute."""
+    import json
+    import struct
+
+    tree, glb = demo
+    data = glb.read_bytes()
+    doc = json.loads(data[20:20 + struct.unpack_from("<I", data, 12)[0]])
+    base = doc["meshes"][0]["primitives"]
+    for mesh in doc["meshes"][1:4]:
+        for p, b in zip(mesh["primitives"], base):
+            same = {k for k, v in p["attributes"].items() if b["attributes"].get(k) == v}
+            assert same >= set(p["attributes"]) - {"POSITION"}, mesh["name"]
+        bark, leaves = mesh["primitives"]
+        assert bark["attributes"]["POSITION"] == base[0]["attributes"]["POSITION"]
+        acc = doc["accessors"][leaves["attributes"]["POSITION"]]
+        assert acc["count"] == doc["accessors"][base[1]["attributes"]["POSITION"]]["count"]
+    scene = load_scene(glb)
+    for k, lv in enumerate(tree.lods[1:], start=1):
+        bark, leaves = _used(scene.lods[k])
+        np.testing.assert_array_equal(bark.positions, lv.trunk.positions.astype(np.float32))
+        np.testing.assert_array_equal(leaves.positions, lv.leaves.positions.astype(np.float32))
+        np.testing.assert_array_equal(bark.indices.reshape(-1, 3), lv.trunk.faces)
+
+
 def test_static_level_has_no_wind_attributes(tmp_path):
     """A level whose sway is under the static threshold is written without wind attributes
     (here forced with a huge threshold) and the viewer reads it as a static mesh."""
@@ -479,7 +524,7 @@ def test_twig_leaves_keep_drops_bark_only(tmp_path):
     assert last.branches_kept.sum() < tree.branches.n_branches
     assert not last.branches_kept[tree.wind.leaf_branch].all()   # leaves of dropped twigs stay
     scene = load_scene(glb)
-    leaves = scene.lods[-1][1]
+    leaves = _used(scene.lods[-1])[1]
     np.testing.assert_array_equal(leaves.weights, scene.lods[0][1].weights[last.leaf_source])
 
 

@@ -114,7 +114,10 @@ def build_options(f):
                      help="Side of the procedural leaf textures.  [default: 512, or from "
                           "--screen-height]"),
         click.option("--lods", type=int, default=None,
-                     help="Levels of detail in the file (MSFT_lod), LOD 0 included.  [default: "
+                     help="Levels of detail in the file (MSFT_lod), LOD 0 included. Coarser "
+                          "levels index into LOD 0's vertices (a 4-level file is 1.06-1.15x "
+                          "one level); with the default limits they keep 96-100 % of the "
+                          "triangles (docs/lod.md says what they save).  [default: "
                           "1, or from --screen-height]"),
         click.option("--screen-height", type=Real("--screen-height"), default=None,
                      help="Tree height on screen (pixels) at the closest view: LOD switch "

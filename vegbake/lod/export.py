@@ -1,9 +1,11 @@
 """Write a LOD chain into one glTF: ``MSFT_lod`` on the tree node, one mesh per level.
 
 Level 0 is the document :func:`vegbake.io.gltf_write.gltf_document` writes for the tree; each
-coarser level is written by the same function (so it has every attribute, in the same
-encodings, wind included) and its mesh is moved into the level-0 document, where it shares
-the materials, textures and the ``VEGBAKE_wind`` branch table.  The tree node gets
+coarser level's primitives index into LOD 0's vertex accessors (lod/share.py: own indices,
+the leaves' own POSITION with the moved corners, no wind attributes on a static level), or,
+where LOD 0's layout does not allow it, are written by the same function (every attribute,
+in the same encodings) and moved into the level-0 document; either way they share the
+materials, textures and the ``VEGBAKE_wind`` branch table.  The tree node gets
 ``extensions.MSFT_lod.ids`` (the nodes of the coarser levels, finest first) and
 ``extras.MSFT_screencoverage`` (one value per level: the fraction of the viewport height
 below which the next level takes over; the last, 0, never culls), plus ``extras.vegbake_lod``
@@ -133,6 +135,7 @@ def chain_document(tree, document, **kw):
     blob : bytes
     """
     from .chain import level_tree
+    from .share import shared_primitives
 
     doc, blob = document(tree.replace(lods=()), **kw)
     blob = bytearray(blob)
@@ -142,16 +145,19 @@ def chain_document(tree, document, **kw):
     ids = []
     level_kw = {k: v for k, v in kw.items() if k != "bin_uri"}
     for level in levels[1:]:
-        # the leaf texture set is shared: leave it out of the level's own (discarded) images
-        lt = level_tree(tree, level).replace(leaf=None, leaf_bakes=())
-        ldoc, lblob = document(lt, **level_kw)
-        prims = []
-        for i, p in enumerate(ldoc["meshes"][0]["primitives"]):
-            q = {"attributes": {name: _copy_accessor(doc, blob, ldoc, lblob, a)
-                                for name, a in p["attributes"].items()},
-                 "indices": _copy_accessor(doc, blob, ldoc, lblob, p["indices"]),
-                 "material": base_prims[i]["material"], "mode": p.get("mode", 4)}
-            prims.append(q)
+        # the level indexes into LOD 0's vertices (lod/share.py) where it can
+        prims = shared_primitives(doc, blob, level, base_prims)
+        if prims is None:
+            # the leaf texture set is shared: leave it out of the level's own (discarded) images
+            lt = level_tree(tree, level).replace(leaf=None, leaf_bakes=())
+            ldoc, lblob = document(lt, **level_kw)
+            prims = []
+            for i, p in enumerate(ldoc["meshes"][0]["primitives"]):
+                q = {"attributes": {name: _copy_accessor(doc, blob, ldoc, lblob, a)
+                                    for name, a in p["attributes"].items()},
+                     "indices": _copy_accessor(doc, blob, ldoc, lblob, p["indices"]),
+                     "material": base_prims[i]["material"], "mode": p.get("mode", 4)}
+                prims.append(q)
         doc["meshes"].append({"name": f"tree_lod{level.index}", "primitives": prims})
         doc["nodes"].append({"name": f"tree_lod{level.index}", "mesh": len(doc["meshes"]) - 1})
         ids.append(len(doc["nodes"]) - 1)

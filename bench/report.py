@@ -138,6 +138,9 @@ def main():
     if b:
         out += ["## Build: load, segment, hierarchy, wind data, export (issue: <= 3x trimesh's load, "
                 "< 1 GB, linear)", "", markdown(b)]
+    mem = HERE / "memory.md"  # bench/bench_memory.py's figures, written up by hand
+    if mem.exists():
+        out += [mem.read_text().rstrip(), ""]
     a = load("ao.json")
     if a and "paper" in a and "default" in a["paper"]:
         out += ao_markdown(a)

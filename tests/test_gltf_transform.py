@@ -6,6 +6,7 @@ the wind of each transformed file equals the numpy oracle of the original to 1e-
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 
 import pytest
@@ -184,7 +185,17 @@ def test_check_reads_meshopt_files_like_the_original(report):
         code, out, err = run_cli(["check", str(d / f"{name}.glb")])
         assert code == 0, err
         lines[name] = [ln.split(":", 1)[1] for ln in out.splitlines() if ln.strip()]
-    assert lines["meshopt"] == lines["small"]
+    assert len(lines["meshopt"]) == len(lines["small"])
+    edge = re.compile(r"worst length change ([0-9.]+) %")
+    for got, want in zip(lines["meshopt"], lines["small"]):
+        m, n = edge.search(got), edge.search(want)
+        if m and n:
+            # every bark edge's length change: meshopt's quantised positions (a 14-bit grid)
+            # move a ~1 % figure by its last digit and may pick a neighbouring edge as worst
+            assert abs(float(m.group(1)) - float(n.group(1))) <= 0.05, (got, want)
+            assert got.endswith("-- ok") == want.endswith("-- ok")
+        else:
+            assert got == want
 
 
 @requires_gpu()

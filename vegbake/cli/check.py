@@ -46,7 +46,7 @@ def check(path, strength, seconds, steps, max_gap, max_stretch, max_edge, verbos
         g, s = rep["gap"], rep["stretch"]
 
         def at(p):
-            return "(" + ", ".join(f"{x:.3f}" for x in p) + ")"
+            return "(" + ", ".join(f"{round(x, 3) + 0.0:.3f}" for x in p) + ")"  # no "-0.000"
 
         click.echo(f"{rep['file']}: {rep['branches']} branches, strength {rep['strength']:g}, "
                    f"{rep['steps']} times in [{rep['times'][0]:g}, {rep['times'][1]:g}] s")

@@ -202,11 +202,20 @@ def hierarchy_scores(tree: Tree, truth: GroundTruth) -> dict:
     }
 
 
-def leaf_scores(tree: Tree, truth: GroundTruth) -> dict:
+def leaf_scores(tree: Tree, truth: GroundTruth, branch_logical=None) -> dict:
     """The logical branch each leaf is bound to, against the truth.
 
     A leaf is a connected component of the leaves mesh (vegbake's leaf); its true branch is
     the one that carries its first triangle.
+
+    Parameters
+    ----------
+    tree : Tree
+    truth : GroundTruth
+    branch_logical : (b,) int, optional
+        The true logical branch of each of vegbake's branches (default: through
+        :func:`match_branches`; a welded tree's pieces pass their own,
+        :func:`vegbake.metrics_weld.piece_logical`).
 
     Returns
     -------
@@ -218,14 +227,16 @@ def leaf_scores(tree: Tree, truth: GroundTruth) -> dict:
             or not len(w.leaf_branch):
         return {"n_leaves": 0, "leaf_right": 0, "leaf_frac": 1.0}
     logical, _, _ = logical_branches(truth.parent, truth.continuation)
-    _, found_first, _ = match_branches(tree, truth)
+    if branch_logical is None:
+        _, found_first, _ = match_branches(tree, truth)
+        branch_logical = logical[found_first]
     leaf_of_face = w.leaf_of_vertex[tree.leaves.faces[:, 0]]
     n_leaf = len(w.leaf_branch)
     first_face = np.full(n_leaf, -1, np.int64)
     first_face[leaf_of_face[::-1]] = np.arange(len(leaf_of_face))[::-1]
     have = first_face >= 0
     true_b = logical[truth.leaf_face_branch[first_face[have]]]
-    got = logical[found_first[w.leaf_branch[have]]]
+    got = np.asarray(branch_logical)[w.leaf_branch[have]]
     right = int((true_b == got).sum())
     n = int(have.sum())
     return {"n_leaves": n, "leaf_right": right, "leaf_frac": float(right / max(n, 1))}

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .metrics import CHECK_TIMES, _displace, logical_branches, oracle_params
+from .metrics import CHECK_TIMES, _displace, leaf_scores, logical_branches, oracle_params
 from .tree import Tree
 from .wind.params import WindParams
 
@@ -108,22 +108,9 @@ def weld_hierarchy_scores(tree: Tree, truth) -> dict:
 
 def weld_leaf_scores(tree: Tree, truth) -> dict:
     """Leaves on the right logical branch, through the pieces' logical branches."""
-    w = tree.wind
-    if tree.leaves is None or w is None or truth.leaf_face_branch is None \
-            or not len(w.leaf_branch):
-        return {"n_leaves": 0, "leaf_right": 0, "leaf_frac": 1.0}
-    logical, _, _ = logical_branches(truth.parent, truth.continuation)
-    lp, _, _ = piece_logical(tree, truth)
-    leaf_of_face = w.leaf_of_vertex[tree.leaves.faces[:, 0]]
-    n_leaf = len(w.leaf_branch)
-    first_face = np.full(n_leaf, -1, np.int64)
-    first_face[leaf_of_face[::-1]] = np.arange(len(leaf_of_face))[::-1]
-    have = first_face >= 0
-    true_b = logical[truth.leaf_face_branch[first_face[have]]]
-    got = lp[w.leaf_branch[have]]
-    right = int((true_b == got).sum())
-    n = int(have.sum())
-    return {"n_leaves": n, "leaf_right": right, "leaf_frac": float(right / max(n, 1))}
+    if tree.wind is None:
+        return leaf_scores(tree, truth)
+    return leaf_scores(tree, truth, branch_logical=piece_logical(tree, truth)[0])
 
 
 def _ring_centres(values, truth, alive):

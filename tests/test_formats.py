@@ -230,6 +230,45 @@ def test_draco_from_gltf_transform_equals_the_uncompressed_file(ash, tmp_path):
     assert built.leaves.n_faces == tree.leaves.n_faces
 
 
+def test_draco_at_full_precision_equals_the_obj_within_1e_5_of_the_height(ash, tmp_path):
+    """The decoder loses nothing of its own: a Draco file whose positions keep 24 bits (DracoPy's
+    encoder; glTF-Transform's `draco` stops at 16, a step of 1.5e-5 of the extent) reads as the
+    OBJ's tree within 1e-5 of its height, every triangle in place."""
+    import DracoPy
+
+    tree, _ = _load(ash)
+    doc = Doc()
+    for label, mesh in (("trunk", tree.trunk), ("leaves", tree.leaves)):
+        pos = mesh.positions.astype(np.float32)
+        blob = DracoPy.encode(pos, mesh.faces.astype(np.uint32), quantization_bits=24,
+                              preserve_order=True, tex_coord=mesh.uvs.astype(np.float64))
+        dec = DracoPy.decode(blob)
+        pacc = doc.accessor(np.asarray(dec.points, np.float32), view=False, minmax=True)
+        uacc = doc.accessor(np.zeros((len(dec.points), 2), np.float32), view=False)
+        facc = doc.accessor(np.zeros(3 * len(mesh.faces), np.uint32), view=False)
+        bv = doc.view(bytes(blob))
+        m = doc.mesh(label, [{"attributes": {"POSITION": pacc, "TEXCOORD_0": uacc},
+                              "indices": facc,
+                              "material": doc.material("bark" if label == "trunk" else "leaf"),
+                              "extensions": {"KHR_draco_mesh_compression": {
+                                  # DracoPy's unique ids: the texture coordinates first
+                                  "bufferView": bv, "attributes": {"POSITION": 1,
+                                                                   "TEXCOORD_0": 0}}}}])
+        doc.node(label, mesh=m)
+    doc.require("KHR_draco_mesh_compression")
+    path = tmp_path / "draco24.glb"
+    path.write_bytes(doc.glb())
+    built, _ = _load(path)
+    height = float(np.ptp(tree.trunk.positions[:, 1]))
+    for got, want in ((built.trunk, tree.trunk), (built.leaves, tree.leaves)):
+        assert got.n_faces == want.n_faces
+        a = np.sort(np.sort(want.positions[want.faces].reshape(len(want.faces), -1), axis=1),
+                    axis=0)
+        b = np.sort(np.sort(got.positions[got.faces].reshape(len(got.faces), -1), axis=1),
+                    axis=0)
+        assert np.abs(a - b).max() <= 1e-5 * height
+
+
 def test_draco_bad_bitstream_is_one_line(ash, tmp_path):
     tree, _ = _load(ash)
     doc = Doc()

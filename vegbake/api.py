@@ -20,14 +20,11 @@ import os
 from pathlib import Path
 
 from .bake.stages import BakeOptions
-from .hierarchy.stage import HierarchyOptions
-from .io.load import LoadOptions
 from .io.outputs import output_format
 from .job import BuildJob, run_job
-from .lod import LodOptions
+from .options import HierarchyOptions, LoadOptions, LodOptions, WindOptions
 from .pipeline import Context
 from .tree import Tree
-from .wind.stage import WindOptions
 
 __all__ = ["load", "bake_tree", "make_lods", "save", "build", "Tree", "Context", "BuildJob", "LoadOptions",
            "HierarchyOptions", "WindOptions", "BakeOptions", "LodOptions"]
@@ -67,7 +64,7 @@ def bake_tree(tree: Tree, *, hierarchy: HierarchyOptions = HierarchyOptions(),
 
 def make_lods(tree: Tree, options: LodOptions, *, ctx: Context | None = None) -> Tree:
     """Add the level-of-detail chain (``tree.lods``) to a baked tree."""
-    from .lod import lod_stage
+    from .lod.chain import lod_stage
 
     return lod_stage(tree, options, _ctx(ctx))
 

@@ -13,11 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .bake.stages import BakeOptions
-from .hierarchy.stage import HierarchyOptions
 from .io.inputs import build_inputs
-from .io.load import LoadOptions
-from .lod import LodOptions
-from .wind.stage import WindOptions
+from .options import HierarchyOptions, LoadOptions, LodOptions, WindOptions
 
 __all__ = ["BuildJob", "run_job", "output_paths"]
 

@@ -174,11 +174,9 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
         A value out of range (one line with the fix), or an unreadable config.
     """
     from ..bake.stages import BakeOptions
-    from ..io.load import LoadOptions
+    from ..options import LoadOptions, LodOptions, WindOptions
     from ..job import BuildJob
-    from ..lod import LodOptions
     from ..wind.params import WindParams, read_config
-    from ..wind.stage import WindOptions
 
     from ..validate import check_build_options
 

@@ -28,42 +28,15 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 from ..geometry.capsules import Capsules
 from .skeleton import Skeletons, project_on_polylines
+from ..options import HierarchyOptions  # noqa: F401  (defined with the other stage options)
 
 __all__ = ["HierarchyOptions", "order_and_link"]
 
 
-@dataclass(frozen=True)
-class HierarchyOptions:
-    """Options of the segment/hierarchy stages.
-
-    Attributes
-    ----------
-    weld_tolerance : float
-        Weld distance as a fraction of the trunk's bounding-box diagonal.
-    contact : float
-        Contact tolerance as a multiple of the child's radius.
-    continuation_angle : float
-        Degrees; a child at its parent's tip within this angle is a continuation.
-    neighbours : int
-        Candidate segment samples per end in the k-d tree query.
-    ambiguity : float
-        A second candidate parent whose contact cost (depth over radius) is within this of
-        the chosen one makes the choice ambiguous (reported, not changed).
-    """
-
-    weld_tolerance: float = 1e-6
-    contact: float = 1.0
-    continuation_angle: float = 35.0
-    neighbours: int = 48
-    ambiguity: float = 0.1
-
-
-#: Cost of attaching a branch whose ends touch no other branch (an orphan) to its nearest.
 ORPHAN_COST = 10.0
 #: Cost of a stem (root) near the ground with an end embedded in another branch.
 GROUND_TOUCH_COST = 3.0

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError, InvalidMeshError, OptionsError, VegbakeError
@@ -29,6 +28,7 @@ from ..pipeline import Context
 from ..tree import Tree
 from .mesh import DEGENERATE_RTOL, LEAF_KEYWORDS, TRUNK_KEYWORDS, assemble
 from .source import FIX_FORMAT, STAGE, check_regular_file, read_bytes, short
+from ..options import LoadOptions  # noqa: F401  (defined with the other stage options)
 
 __all__ = [
     "normal_up_axis",
@@ -45,43 +45,6 @@ __all__ = [
 UP_AXES = ("AUTO", "Y", "Z", "X", "-Y", "-Z", "-X")
 #: File extension -> format name.
 FORMATS = {".obj": "obj", ".gltf": "gltf", ".glb": "gltf", ".ply": "ply", ".fbx": "fbx"}
-
-
-@dataclass(frozen=True)
-class LoadOptions:
-    """Options of the load stage.
-
-    Attributes
-    ----------
-    trunk : str or None
-        Exact (case-insensitive) object or material name of the trunk; ``None`` picks
-        objects whose name or material contains a :data:`TRUNK_KEYWORDS` word.
-    leaves : str or None
-        Same for the leaves (:data:`LEAF_KEYWORDS`).  Leaves are optional.
-    up_axis : str
-        ``"auto"`` (default): the axis the file declares (glTF: +Y; FBX: its GlobalSettings),
-        else the one the geometry shows (:func:`vegbake.io.axes.detect_up`).  A signed axis
-        (``"Y"``, ``"Z"``, ``"X"``, ``"-Y"``, ``"-Z"``, ``"-X"``) names the up axis of the
-        file's own coordinates and wins over the declaration (``Z``:
-        ``(x, y, z) -> (x, z, -y)``, :data:`vegbake.io.axes.ROTATIONS`).  Where the chosen
-        axis disagrees with the geometry's, a warning names the fix.
-    scale : float
-        Multiplies positions, after the file's own unit (FBX ``UnitScaleFactor``).
-    strict_textures : bool
-        A texture a material names that cannot be used (missing, truncated, not an image,
-        larger than 16384 on a side) is an error instead of a warning with a fallback.
-    allow_outside_resources : bool
-        Read and list side files (``.mtl``, textures, glTF buffers and images) outside the
-        model's folder (``--allow-outside-resources``; refused otherwise,
-        :mod:`vegbake.io.resources`).
-    """
-
-    trunk: str | None = None
-    leaves: str | None = None
-    up_axis: str = "auto"
-    scale: float = 1.0
-    strict_textures: bool = False
-    allow_outside_resources: bool = False
 
 
 def load_tree(path, options: LoadOptions = LoadOptions(), ctx: Context | None = None) -> Tree:

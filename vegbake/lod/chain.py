@@ -25,10 +25,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import OptionsError
 from ..tree import Mesh, Tree
 from .bark import simplify_bark, simplify_bark_to, surviving_branches, twig_widths_px
 from .leaves import leaf_areas, leaf_priority, orientation_bins, thin_leaves, thin_leaves_to
+from ..options import LodOptions  # noqa: F401  (defined with the other stage options)
 
 __all__ = ["LodOptions", "LodLevel", "lod_stage", "level_tree", "build_levels"]
 
@@ -36,86 +36,6 @@ STAGE = "lod"
 #: With the budget choosing the number of levels, a level must save this share of the
 #: triangles of the finer level it follows, or it is left out.
 MIN_SAVING = 0.05
-
-
-@dataclass(frozen=True)
-class LodOptions:
-    """Options of the LOD stage.
-
-    Attributes
-    ----------
-    levels : int
-        Number of levels including LOD 0 (1 = no chain).
-    screen_height : float
-        Tree height on screen, pixels, at the closest view (LOD 0's switch height).
-    viewport_height : float
-        Viewport height, pixels, used for ``MSFT_screencoverage`` (a fraction of it).
-    ratio : float
-        Level k targets ``ratio ** k`` of LOD 0's bark triangles and leaf cards.
-    leaf_ratio : float, optional
-        The leaf cards' ratio when it differs (None: ``ratio``; 1 keeps every card).
-    error_px : float
-        Largest bark deviation a level may show at its switch height, pixels (the
-        calibrated limit that places the switch: docs/lod.md).
-    twig_px : float
-        Twigs narrower than this at the switch height are dropped.
-    cell_px : float
-        Largest leaf cluster side a level may show at its switch height, pixels.
-    static_px : float
-        A level whose largest sway is below this at its switch height is not animated.
-    impostor : bool
-        Add a last level of four crossed cards with a rendered atlas (lod/impostor.py),
-        drawn from half the coarsest level's switch height down.
-    twig_leaves : str
-        ``"drop"``: a dropped twig takes its leaves (a twig that carries a cluster's kept
-        card stays); ``"keep"``: sub-pixel twigs go and their leaves stay where they are.
-    coverage : bool
-        Calibrate each level's leaf-card scales so that its projected coverage equals LOD
-        0's (lod/coverage.py); False: area-preserving scales (the crown over-fills).
-    budget : bool
-        ``screen_height`` was given: texture sizes, AO rays and the number of levels follow
-        from it (lod/budget.py), except the options named in ``fixed``.
-    fixed : tuple of str
-        Options the user set (``leaf_size``, ``bark_size``, ``ao_rays``, ``levels``).
-    """
-
-    levels: int = 1
-    screen_height: float = 1080.0
-    ratio: float | None = None
-    leaf_ratio: float | None = None
-    viewport_height: float = 1080.0
-    error_px: float = 0.01
-    twig_px: float = 0.5
-    cell_px: float = 0.05
-    static_px: float = 0.5
-    budget: bool = False
-    fixed: tuple = ()
-    twig_leaves: str = "drop"
-    impostor: bool = False
-    coverage: bool = True
-
-    def __post_init__(self):
-        if not 1 <= int(self.levels) <= 8:
-            raise OptionsError(f"--lods must be 1..8, got {self.levels}", stage=STAGE,
-                               fix="pass --lods 4")
-        if not self.screen_height > 0:
-            raise OptionsError(f"--screen-height must be > 0, got {self.screen_height}",
-                               stage=STAGE, fix="pass --screen-height 300")
-        if self.twig_leaves not in ("drop", "keep"):
-            raise OptionsError(f"--twig-leaves must be drop or keep, got {self.twig_leaves!r}",
-                               stage=STAGE, fix="pass --twig-leaves drop")
-        for name in ("ratio", "leaf_ratio"):
-            v = getattr(self, name)
-            if v is not None and not 0 < v <= 1:
-                raise OptionsError(f"--lod-ratio must be in (0, 1], got {v}", stage=STAGE,
-                                   fix="pass --lod-ratio 0.5")
-        for name, flag in (("error_px", "--lod-error"), ("cell_px", "--lod-cell"),
-                           ("twig_px", "--lod-twig"),
-                           ("viewport_height", "--viewport-height")):
-            v = getattr(self, name)
-            if not (v > 0 and v < float("inf")):
-                raise OptionsError(f"{flag} must be a positive number, got {v}", stage=STAGE,
-                                   fix=f"pass {flag} 1")
 
 
 @dataclass(frozen=True, eq=False)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -14,11 +13,11 @@ from .curve import curve_offsets, curve_table, quantize_curve
 from .frames import bend_axes, branch_frames, pack_rows
 from .leaves import bind_leaves
 from .noise import encode_noise, spectral_noise
-from .params import WindParams
 from .stiffness import (DESIGN_STRENGTH, STRETCH_TARGET, centre_lines, limit_amplitudes,
                         worst_stretch)
 from .weld_blend import blend_welds
 from .weights import branch_point_weights, chains, data_rows, vertex_weights
+from ..options import WindOptions  # noqa: F401  (defined with the other stage options)
 
 __all__ = ["WindOptions", "wind", "quantize_weights", "max_displacement", "CURVE_MODES",
            "CURVE_TOLERANCE"]
@@ -63,36 +62,6 @@ def quantize_weights(w: np.ndarray) -> np.ndarray:
     (n, 4) float32
     """
     return (np.round(np.clip(w, 0, 1) * 65535.0) / 65535.0).astype(np.float32)
-
-
-@dataclass(frozen=True)
-class WindOptions:
-    """Options of the wind stage.
-
-    Attributes
-    ----------
-    noise_size : int
-        Side of the tiling noise texture in texels.
-    beta : float
-        Spectral exponent of the noise (paper: 2).
-    params : WindParams
-        Default artist parameters written into the extension.
-    limit_stretch : bool
-        Lower each level's *default* amplitude where its curved branches would otherwise
-        stretch by more than :data:`vegbake.wind.stiffness.STRETCH_TARGET` at strength 3
-        (:func:`vegbake.wind.stiffness.limit_amplitudes`).
-    curve_offsets : {"auto", "on", "off"}
-        Write the curve offsets: ``auto`` only where the bend needs them, i.e. where without
-        them some branch, or a piece of one between two skeleton points, would stretch by more
-        than ``STRETCH_TARGET`` at strength 3 at the amplitudes written (docs/wind.md, "Curved
-        branches"); ``on`` always, ``off`` never (the straight-rod bend, smaller files).
-    """
-
-    noise_size: int = 128
-    beta: float = 2.0
-    params: WindParams = field(default_factory=WindParams)
-    limit_stretch: bool = True
-    curve_offsets: str = "auto"
 
 
 def wind(tree: Tree, options: WindOptions, ctx) -> Tree:

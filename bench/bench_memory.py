@@ -17,45 +17,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 import time
 import tracemalloc
 from pathlib import Path
 
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def long_branch(path: Path, rings: int, sides: int, capped: bool) -> int:
-    """Write the branch as an OBJ; its vertex count."""
-    t = np.linspace(0, 1, rings)
-    c = np.stack([2.0 * t ** 2, 10 * t, np.zeros_like(t)], 1)
-    tan = np.gradient(c, axis=0)
-    tan /= np.linalg.norm(tan, axis=1)[:, None]
-    u = np.cross(tan, [0, 0, 1.0])
-    u /= np.linalg.norm(u, axis=1)[:, None]
-    w = np.cross(tan, u)
-    r = 0.3 * (1 - 0.7 * t)
-    a = 2 * np.pi * np.arange(sides) / sides
-    v = (c[:, None] + r[:, None, None] * (np.cos(a)[None, :, None] * u[:, None]
-                                          + np.sin(a)[None, :, None] * w[:, None])).reshape(-1, 3)
-    i = np.arange(rings - 1)[:, None] * sides
-    k = np.arange(sides)[None]
-    a0, b0 = i + k, i + (k + 1) % sides
-    f = [np.stack([a0, b0, b0 + sides], -1).reshape(-1, 3),
-         np.stack([a0, b0 + sides, a0 + sides], -1).reshape(-1, 3)]
-    if capped:
-        n, k = len(v), np.arange(sides)
-        v = np.concatenate([v, c[:1], c[-1:]])
-        f += [np.stack([np.full(sides, n), (k + 1) % sides, k], 1),
-              np.stack([np.full(sides, n + 1), (rings - 1) * sides + k,
-                        (rings - 1) * sides + (k + 1) % sides], 1)]
-    with open(path, "w") as fh:
-        fh.write("o Trunk\n")
-        np.savetxt(fh, v, fmt="v %.6f %.6f %.6f")
-        np.savetxt(fh, np.concatenate(f) + 1, fmt="f %d %d %d")
-    return len(v)
+sys.path.insert(0, str(ROOT / "tests"))
+from synthetic import long_branch  # noqa: E402  (tests/synthetic.py)
 
 
 def stage_peaks(path: Path) -> dict:

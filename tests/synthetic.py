@@ -100,3 +100,36 @@ def simple_tree(continuation=False):
         truth = {"parent": [-1, 0, 0, 1], "level": [0, 1, 1, 2],
                  "continuation": [False, False, False, False]}
     return tree, truth
+
+
+def long_branch(path, rings: int, sides: int, capped: bool = False) -> int:
+    """One curved tube of ``rings`` rings x ``sides`` sides written as an OBJ (object ``Trunk``),
+    open or with both ends capped by a centre vertex: a long skeleton and many vertices, for the
+    memory tests and bench/bench_memory.py.  Returns its vertex count."""
+    t = np.linspace(0, 1, rings)
+    c = np.stack([2.0 * t ** 2, 10 * t, np.zeros_like(t)], 1)
+    tan = np.gradient(c, axis=0)
+    tan /= np.linalg.norm(tan, axis=1)[:, None]
+    u = np.cross(tan, [0, 0, 1.0])
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    w = np.cross(tan, u)
+    r = 0.3 * (1 - 0.7 * t)
+    a = 2 * np.pi * np.arange(sides) / sides
+    v = (c[:, None] + r[:, None, None] * (np.cos(a)[None, :, None] * u[:, None]
+                                          + np.sin(a)[None, :, None] * w[:, None])).reshape(-1, 3)
+    i = np.arange(rings - 1)[:, None] * sides
+    k = np.arange(sides)[None]
+    a0, b0 = i + k, i + (k + 1) % sides
+    f = [np.stack([a0, b0, b0 + sides], -1).reshape(-1, 3),
+         np.stack([a0, b0 + sides, a0 + sides], -1).reshape(-1, 3)]
+    if capped:
+        n, k = len(v), np.arange(sides)
+        v = np.concatenate([v, c[:1], c[-1:]])
+        f += [np.stack([np.full(sides, n), (k + 1) % sides, k], 1),
+              np.stack([np.full(sides, n + 1), (rings - 1) * sides + k,
+                        (rings - 1) * sides + (k + 1) % sides], 1)]
+    with open(path, "w") as fh:
+        fh.write("o Trunk\n")
+        np.savetxt(fh, v, fmt="v %.6f %.6f %.6f")
+        np.savetxt(fh, np.concatenate(f) + 1, fmt="f %d %d %d")
+    return len(v)

@@ -551,31 +551,6 @@ def test_interrupted_leaf_make_leaves_no_partial_set(tmp_path, sig, nth, existin
 
 # =========================================================================== memory
 
-def _long_branch_obj(path: Path, rings: int, sides: int) -> int:
-    """One curved tube of ``rings`` rings: a skeleton of ``rings`` points, many vertices."""
-    t = np.linspace(0, 1, rings)
-    c = np.stack([2.0 * t ** 2, 10 * t, np.zeros_like(t)], 1)
-    tan = np.gradient(c, axis=0)
-    tan /= np.linalg.norm(tan, axis=1)[:, None]
-    u = np.cross(tan, [0, 0, 1.0])
-    u /= np.linalg.norm(u, axis=1)[:, None]
-    w = np.cross(tan, u)
-    r = 0.3 * (1 - 0.7 * t)
-    a = 2 * np.pi * np.arange(sides) / sides
-    v = (c[:, None] + r[:, None, None] * (np.cos(a)[None, :, None] * u[:, None]
-                                          + np.sin(a)[None, :, None] * w[:, None])).reshape(-1, 3)
-    i = np.arange(rings - 1)[:, None] * sides
-    k = np.arange(sides)[None]
-    a0, b0 = i + k, i + (k + 1) % sides
-    f = np.concatenate([np.stack([a0, b0, b0 + sides], -1).reshape(-1, 3),
-                        np.stack([a0, b0 + sides, a0 + sides], -1).reshape(-1, 3)]) + 1
-    with open(path, "w") as fh:
-        fh.write("o Trunk\n")
-        np.savetxt(fh, v, fmt="v %.6f %.6f %.6f")
-        np.savetxt(fh, f, fmt="f %d %d %d")
-    return len(v)
-
-
 def test_wind_memory_is_linear_in_the_vertices_of_a_long_branch(tmp_path):
     """A 90 000-vertex branch with a 300-point skeleton: the wind stage (and the check's
     surface groups) allocate at most ~1 kB a vertex.  The (vertices x skeleton) arrays of
@@ -589,7 +564,9 @@ def test_wind_memory_is_linear_in_the_vertices_of_a_long_branch(tmp_path):
     from vegbake.pipeline import Context
     from vegbake.wind.stage import WindOptions, wind
 
-    n = _long_branch_obj(tmp_path / "long.obj", 300, 300)
+    from synthetic import long_branch
+
+    n = long_branch(tmp_path / "long.obj", 300, 300)
     ctx = Context()
     tree = hierarchy(load_tree(tmp_path / "long.obj", ctx=ctx), HierarchyOptions(), ctx)
     assert tree.branches.skeleton_s.shape[1] >= 300

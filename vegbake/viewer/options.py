@@ -1,0 +1,78 @@
+"""What a frame of the viewer depends on besides the scene and the camera: the options and
+the render targets' formats."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import OptionsError
+
+__all__ = ["RenderOptions", "WIND_PATHS", "IDS"]
+
+WIND_PATHS = ("compute", "vertex")
+HDR_FORMAT = "rgba16float"
+DEPTH_FORMAT = "depth32float"
+LDR_FORMAT = "rgba8unorm"
+ID_FORMAT = "r8uint"
+LAYER_FORMAT = "rgba16float"
+LAYER_SLICES = 8
+#: Values of the id target (``Renderer.ids``): what each pixel shows.
+IDS = {"sky": 0, "ground": 1, "bark": 2, "leaves": 3}
+GROUND_RADIUS = 20000.0          # metres: far enough for the haze to hide its edge
+SUN_DISC_RADIUS = 0.5            # degrees (the true sun's is 0.27: drawn larger to read on screen)
+SUN_DISC_GAIN = 20.0             # disc radiance = sun irradiance x gain (tone-mapped to white)
+SHAFT_STRENGTH = 0.2             # light shafts added to the HDR frame: strength x shafts.wgsl
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """Everything a frame depends on besides the scene and the camera."""
+
+    width: int = 1024
+    height: int = 768
+    time: float = 0.0
+    sun_elevation: float = 30.0       # degrees
+    sun_azimuth: float = 200.0        # degrees about +Y (0 along +X, 90 along -Z)
+    turbidity: float = 3.0
+    translucency: bool = True
+    shadows: bool = True
+    specular: bool = True
+    wind: bool = True
+    wind_path: str = "compute"
+    shadow_size: int = 4096
+    layer_size: int = 1024            # leaf-layer map (translucent shadow), texels per side
+    haze: float = 1.5e-3              # aerial-perspective extinction per metre (0: none)
+    sun_disc: bool = True
+    bloom: float = 0.12
+    bloom_threshold: float = 1.5
+    key: float | None = None          # Reinhard's a; None: automatic (exposure.auto_key)
+    light_shafts: bool = True
+    sky_light: bool = True            # leaves lit by the sky's irradiance facing them
+    sky_transmission: bool = False    # and by the sky's light through them (translucency on;
+                                      # off: front-lit leaves +19 %, docs/translucency.md §10)
+    exposure: str = "rest"            # "rest": Lbar of the rest pose, fixed; "frame": per frame
+    ground: bool = True
+    strength_scale: float = 1.0
+
+    def __post_init__(self):
+        if self.wind_path not in WIND_PATHS:
+            raise OptionsError(f"wind path {self.wind_path!r} is invalid, it must be one of "
+                               f"{WIND_PATHS}", stage="viewer", fix="pass --wind-path compute")
+        if self.exposure not in ("rest", "frame"):
+            raise OptionsError(f"exposure {self.exposure!r} is invalid, it must be rest or frame",
+                               stage="viewer")
+        if self.width < 8 or self.height < 8 or self.width > 8192 or self.height > 8192:
+            raise OptionsError(f"size {self.width}x{self.height} is invalid (8..8192)",
+                               stage="viewer", fix="pass --size 1024x768")
+        if self.shadow_size < 16 or self.shadow_size > 8192:
+            raise OptionsError(f"shadow size {self.shadow_size} is invalid (16..8192)",
+                               stage="viewer", fix="pass --shadow-size 4096")
+        if self.layer_size < 16 or self.layer_size > 4096:
+            raise OptionsError(f"leaf-layer map size {self.layer_size} is invalid (16..4096)",
+                               stage="viewer", fix="pass --layer-size 1024")
+        if not (0.0 <= self.haze < 1.0):
+            raise OptionsError(f"haze {self.haze} is invalid, it must be in [0, 1) per metre",
+                               stage="viewer", fix="pass --haze 0.0015")
+
+
+#: The default eye height over the tree height: a person's 1.6 m eye before a 5 m tree, the

@@ -74,8 +74,10 @@ def _leaf_edge(tree, params, animate_leaves, times, curved):
 
 
 def measure(tree, truth, strength, models):
-    from vegbake import metrics
+    from vegbake import metrics, metrics_check, metrics_truth
     from vegbake.wind import animate
+
+    patched = (metrics_check, metrics_truth)  # the modules whose metrics call _displace
 
     times = metrics.CHECK_TIMES
     out = {}
@@ -89,7 +91,8 @@ def measure(tree, truth, strength, models):
                         tr.wind.levels, *extra)
 
 
-        metrics._displace = displace
+        for mod in patched:
+            mod._displace = displace
         try:
             own, _ = metrics.skeleton_stretch(tree, strength=strength, params=base)
             tear, _, _ = metrics.own_tear_gaps(tree, strength=strength, params=base)
@@ -105,7 +108,8 @@ def measure(tree, truth, strength, models):
                          tear_true=float(metrics.true_tear_gaps(tree, truth, strength=strength,
                                                                 params=base).max()))
         finally:
-            metrics._displace = real
+            for mod in patched:
+                mod._displace = real
         out[name] = r
     return out
 

@@ -52,6 +52,7 @@ __all__ = ["main", "cli"]
 #: command name -> "module:attribute"; imported only when the command runs.
 COMMANDS = {
     "batch": "vegbake.cli.batch:batch",
+    "blender": "vegbake.cli.blender:blender_cmd",
     "build": "vegbake.cli.build:build",
     "check": "vegbake.cli.check:check",
     "example": "vegbake.cli.example:example",

@@ -1,0 +1,212 @@
+"""Blender playback (#24): `vegbake blender tree.glb -o tree.blend` and the vegbake_wind add-on.
+
+The .blend is opened by Blender 4.2 (PyPI bpy) and its depsgraph evaluated at 5 frames with
+different strengths, directions and time offsets; so is a scene in which the glb was imported
+by Blender's own importer and the add-on's operator run on it.  Every vertex, bark and leaves,
+is compared with the numpy oracle (vegbake/wind/animate.py) of the file: <= 1e-4 of the tree
+height.  One Blender process evaluates both (tools/blender/wind_eval.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from consumers import ROOT, TOLERANCE, bpy_python, example_tree, requires
+from vegbake.viewer.gltf import load_scene
+from vegbake.wind import animate
+from vegbake.wind.params import WindParams
+
+EVAL = ROOT / "tools/blender/wind_eval.py"
+ADDON = ROOT / "vegbake/blender"
+#: (frame, strength, direction in degrees, time offset in s): five frames, several winds.
+CASES = [(1, 1.0, 0.0, 0.0), (18, 3.0, 37.0, 0.0), (75, 0.5, -120.0, 2.5),
+         (140, 6.0, 200.0, 0.0), (250, 10.0, 90.0, 0.0)]
+NEEDS_BPY = requires(bpy_python() is not None, "the bpy 4.2 venv is missing (make bpy)")
+
+
+def _vegbake(*args, env=None):
+    return subprocess.run([sys.executable, "-m", "vegbake", *map(str, args)],
+                          capture_output=True, text=True, timeout=600, env=env)
+
+
+@pytest.fixture(scope="module")
+def tree(tmp_path_factory):
+    return example_tree(tmp_path_factory.mktemp("blender_wind"))
+
+
+def _oracle(glb):
+    """Per case, the oracle's positions of every wind vertex in glTF order (bark, leaves)."""
+    scene = load_scene(glb)
+    w = scene.wind
+    params = WindParams.from_extension(w.params)
+    packed = w.branch_table.reshape(-1, 16)[: w.rows, :4]
+    prims = [p for p in scene.primitives if p.rows is not None]
+
+    def at(t, strength, direction):
+        pr = dataclasses.replace(params, strength=strength, direction=direction)
+        out = []
+        for p in prims:
+            curve = None if p.curve is None else p.curve.transpose(0, 2, 1)
+            if p.pivots is not None:
+                q, _ = animate.animate_leaves(p.positions, p.normals, p.weights, p.rows, p.pivots,
+                                              packed, w.noise, pr, t, w.levels, curve)
+            else:
+                q = animate.animate_bark(p.positions, p.weights, p.rows, packed, w.noise, pr, t,
+                                         w.levels, curve)
+            out.append(q)
+        return np.concatenate(out)
+
+    kinds = np.concatenate([np.full(len(p.positions), p.pivots is not None) for p in prims])
+    return scene, at, np.concatenate([p.positions for p in prims]), kinds
+
+
+@NEEDS_BPY
+def test_blend_and_addon_play_the_oracles_wind(tree, tmp_path):
+    blend = tmp_path / "small.blend"
+    t0 = time.perf_counter()
+    proc = _vegbake("blender", tree, "-o", blend, "--json")
+    command_s = time.perf_counter() - t0
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert blend.is_file() and report["blender"].startswith("4.2")
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temp left
+    spec = tmp_path / "cases.json"
+    spec.write_text(json.dumps({
+        "blend": str(blend), "glb": str(tree), "addon": str(ADDON),
+        "cases": [{"frame": f, "strength": s, "direction": d, "time_offset": o}
+                  for f, s, d, o in CASES]}))
+    out = tmp_path / "eval.npz"
+    t0 = time.perf_counter()
+    ev = subprocess.run([bpy_python(), str(EVAL), str(spec), str(out)], capture_output=True,
+                        text=True, timeout=600)
+    eval_s = time.perf_counter() - t0
+    assert ev.returncode == 0 and out.is_file(), ev.stdout[-2000:] + ev.stderr[-2000:]
+    got = np.load(out)
+    scene, at, rest, leaf = _oracle(tree)
+    h = scene.height
+    assert report["vertices"] == len(rest) and report["leaf_vertices"] == int(leaf.sum())
+    # the .blend holds the rest pose (Blender Z-up) of the file's vertices, in glTF order
+    rb = got["rest_blend"]
+    assert np.abs(np.stack([rb[:, 0], rb[:, 2], -rb[:, 1]], 1) - rest).max() <= 1e-6 * h
+    assert bool(got["remembered"]) and "FINISHED" in str(got["operator"])
+    fps = float(got["fps"])
+    lines = []
+    for source in ("blend", "addon"):
+        for i, (frame, strength, direction, offset) in enumerate(CASES):
+            t = frame / fps + offset
+            ref = at(t, strength, direction)
+            pos = got[f"{source}_{i}"]
+            err = np.abs(pos - ref).max(axis=1) / h
+            moved = np.abs(ref - rest).max() / h
+            lines.append(f"{source} frame {frame} s={strength} dir={direction}: bark "
+                         f"{err[~leaf].max():.2e} leaves {err[leaf].max():.2e} (moved {moved:.3f})")
+            assert err.max() <= TOLERANCE, lines[-1]
+            assert moved > 100 * TOLERANCE        # the wind moves the tree: the test can fail
+            # strength and direction reach the graph: another wind is far from what Blender drew
+            other = at(t, strength, direction + 90.0)
+            assert np.abs(pos - other).max() / h > 10 * TOLERANCE
+    print(f"\nvegbake blender {command_s:.1f} s, evaluation {eval_s:.1f} s "
+          f"(5 frames: {float(got['blend_seconds']):.2f} s)\n" + "\n".join(lines))
+
+
+def _rewrite_glb(src: Path, dst: Path, edit):
+    """A copy of a glb with its JSON chunk changed by ``edit(doc)`` (the BIN chunk kept)."""
+    raw = src.read_bytes()
+    n = struct.unpack_from("<I", raw, 12)[0]
+    doc = json.loads(raw[20:20 + n])
+    edit(doc)
+    js = json.dumps(doc).encode()
+    js += b" " * (-len(js) % 4)
+    rest = raw[20 + n:]
+    body = struct.pack("<II", len(js), 0x4E4F534A) + js + rest
+    dst.write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body)
+    return dst
+
+
+def _no_noise_values(doc):
+    del doc["extensions"]["VEGBAKE_wind"]["noiseTexture"]["values"]
+
+
+def _no_extension(doc):
+    del doc["extensions"]["VEGBAKE_wind"]
+
+
+def _window(doc):
+    doc["extensions"]["VEGBAKE_wind"]["windSpace"] = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+
+
+@pytest.mark.parametrize("case, needle", [
+    ("text", "not a glTF file"), ("truncated", "damaged GLB"), ("plain", "not a vegbake file"),
+    ("compact", "--compact"), ("quantized", "quantize"), ("missing", "cannot read")])
+def test_bad_input_is_one_line_and_no_blend(tree, tmp_path, case, needle):
+    """A file Blender's wind cannot use: one line naming the file, the problem and the fix;
+    exit 2; no .blend and no temporary file; no traceback (checked before Blender starts)."""
+    src = tmp_path / f"{case}.glb"
+    if case == "text":
+        src.write_text("v 0 0 0\n")
+    elif case == "truncated":
+        src.write_bytes(tree.read_bytes()[:200])
+    elif case == "plain":
+        _rewrite_glb(tree, src, _no_extension)
+    elif case == "compact":
+        _rewrite_glb(tree, src, _no_noise_values)
+    elif case == "quantized":
+        _rewrite_glb(tree, src, _window)
+    out = tmp_path / "out" / "t.blend"
+    out.parent.mkdir()
+    proc = _vegbake("blender", src, "-o", out)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert str(src) in lines[0] and needle in lines[0] and ";" in lines[0], lines[0]
+    assert list(out.parent.iterdir()) == []
+
+
+def test_no_blender_is_one_line(tree, tmp_path):
+    env = {"PATH": "/nonexistent", "HOME": str(tmp_path), "VEGBAKE_BPY": str(tmp_path / "none"),
+           "PYTHONPATH": str(ROOT)}
+    proc = _vegbake("blender", tree, "-o", tmp_path / "t.blend", env=env)
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "Blender >= 4.2" in proc.stderr and "VEGBAKE_BPY" in proc.stderr
+    assert not (tmp_path / "t.blend").exists()
+
+
+def test_addon_zip_is_the_package_and_deterministic(tmp_path):
+    import zipfile
+
+    a, b = tmp_path / "a.zip", tmp_path / "b.zip"
+    for z in (a, b):
+        assert _vegbake("blender", "--addon", z, "-q").returncode == 0
+    assert a.read_bytes() == b.read_bytes()
+    names = zipfile.ZipFile(a).namelist()
+    assert "vegbake_wind/__init__.py" in names and "vegbake_wind/graph.py" in names
+    assert sorted(names) == sorted(f"vegbake_wind/{p.name}" for p in (ADDON / "vegbake_wind").glob("*.py"))
+
+
+def test_graph_constants_are_the_oracles():
+    """The add-on cannot import vegbake inside Blender: its constants are held to the oracle's,
+    and its Horner coefficients give animate.bend_series' G(u) - 1 exactly."""
+    from vegbake.blender.vegbake_wind import maths
+
+    assert maths.BEND_TERMS == animate.BEND_TERMS and maths.BEND_LIMIT == animate.BEND_LIMIT
+    u = np.linspace(-animate.BEND_LIMIT, animate.BEND_LIMIT, 101)
+    for bend in (1.0, 1.2, 1.5, 2.0, 4.0):
+        c = maths.bend_coefficients(bend - 1.0)
+        hx, hy = np.full_like(u, c[-1]), np.zeros_like(u)
+        for cn in reversed(c[:-1]):
+            hx, hy = cn - hy * u, hx * u
+        gx, gy = animate.bend_series(u, bend - 1.0)
+        np.testing.assert_array_equal(-u * hy, gx)
+        np.testing.assert_array_equal(u * hx, gy)
+    x = np.array([0.0, 0.5e-4, 0.99e-4, 1.01e-4, 0.3])
+    sinc = np.where(np.abs(x) < maths.SINC_SMALL, 1 - x * x / 6, np.sin(x) / np.where(x == 0, 1, x))
+    np.testing.assert_array_equal(sinc, animate._sinc(x))

@@ -1,0 +1,85 @@
+"""Evaluate the vegbake wind in Blender at given frames, run by Blender 4.2's Python.
+
+    python wind_eval.py CASES.json OUT.npz
+
+CASES.json: {"blend": path or null, "glb": path or null, "addon": folder holding
+vegbake_wind/, "cases": [{"frame": f, "strength": s, "direction": deg, "time_offset": o}]}.
+
+With "blend": opens the .blend ``vegbake blender`` wrote and evaluates its tree.  With "glb":
+a fresh scene, the add-on enabled, the glb imported by Blender's importer, the tree selected
+and ``bpy.ops.vegbake.add_wind()`` run, as an artist would.  For every case the modifier
+inputs are set, the frame is set and the depsgraph evaluated; OUT.npz gets, per source
+(``blend_i`` / ``addon_i``), the evaluated vertex positions in glTF axes (x, z, -y), plus
+``fps`` (frames per second) and the rest positions.  tests/test_blender_wind.py compares them
+with the numpy oracle.  One process for both, since importing bpy is the slow part.
+"""
+
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+
+def _positions(obj, depsgraph):
+    ev = obj.evaluated_get(depsgraph)
+    me = ev.data
+    co = np.zeros(3 * len(me.vertices), np.float64)
+    me.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    return np.stack([co[:, 0], co[:, 2], -co[:, 1]], axis=1)
+
+
+def _evaluate(bpy, set_inputs, obj, cases, tag, out):
+    scene = bpy.context.scene
+    t0 = time.perf_counter()
+    for i, case in enumerate(cases):
+        set_inputs(obj, strength=case["strength"], direction=case["direction"],
+                   time_offset=case.get("time_offset", 0.0))
+        scene.frame_set(int(case["frame"]))
+        out[f"{tag}_{i}"] = _positions(obj, bpy.context.evaluated_depsgraph_get())
+    out[f"{tag}_seconds"] = np.array(time.perf_counter() - t0)
+
+
+def main(argv):
+    spec = json.load(open(argv[0]))
+    sys.path.insert(0, spec["addon"])
+    import bpy
+    import addon_utils
+    from vegbake_wind.apply import MODIFIER, set_inputs, wind_objects
+
+    out = {}
+    if spec.get("blend"):
+        bpy.ops.wm.open_mainfile(filepath=spec["blend"])
+        (obj,) = [o for o in bpy.context.scene.objects if MODIFIER in o.modifiers]
+        scene = bpy.context.scene
+        out["fps"] = np.array(scene.render.fps / scene.render.fps_base)
+        me = obj.data
+        co = np.zeros(3 * len(me.vertices))
+        me.vertices.foreach_get("co", co)
+        out["rest_blend"] = co.reshape(-1, 3)
+        _evaluate(bpy, set_inputs, obj, spec["cases"], "blend", out)
+    if spec.get("glb"):
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        addon_utils.enable("vegbake_wind", default_set=True)
+        bpy.ops.import_scene.gltf(filepath=spec["glb"])
+        (obj,) = wind_objects(bpy.context.scene.objects)
+        out["remembered"] = np.array(obj.get("vegbake_glb") == spec["glb"])
+        for o in bpy.context.scene.objects:
+            o.select_set(o == obj)
+        bpy.context.view_layer.objects.active = obj
+        result = bpy.ops.vegbake.add_wind()
+        out["operator"] = np.array(str(sorted(result)))
+        scene = bpy.context.scene
+        out["fps_addon"] = np.array(scene.render.fps / scene.render.fps_base)
+        _evaluate(bpy, set_inputs, obj, spec["cases"], "addon", out)
+    np.savez(argv[1], **out)
+
+
+if __name__ == "__main__":
+    args = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
+    main(args)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)   # bpy 4.2 as a module can crash in its own teardown at interpreter exit

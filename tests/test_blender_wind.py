@@ -193,20 +193,10 @@ def test_addon_zip_is_the_package_and_deterministic(tmp_path):
 
 
 def test_graph_constants_are_the_oracles():
-    """The add-on cannot import vegbake inside Blender: its constants are held to the oracle's,
-    and its Horner coefficients give animate.bend_series' G(u) - 1 exactly."""
+    """The add-on cannot import vegbake inside Blender: its constants are held to the oracle's."""
     from vegbake.blender.vegbake_wind import maths
 
     assert maths.BEND_TERMS == animate.BEND_TERMS and maths.BEND_LIMIT == animate.BEND_LIMIT
-    u = np.linspace(-animate.BEND_LIMIT, animate.BEND_LIMIT, 101)
-    for bend in (1.0, 1.2, 1.5, 2.0, 4.0):
-        c = maths.bend_coefficients(bend - 1.0)
-        hx, hy = np.full_like(u, c[-1]), np.zeros_like(u)
-        for cn in reversed(c[:-1]):
-            hx, hy = cn - hy * u, hx * u
-        gx, gy = animate.bend_series(u, bend - 1.0)
-        np.testing.assert_array_equal(-u * hy, gx)
-        np.testing.assert_array_equal(u * hx, gy)
     x = np.array([0.0, 0.5e-4, 0.99e-4, 1.01e-4, 0.3])
     sinc = np.where(np.abs(x) < maths.SINC_SMALL, 1 - x * x / 6, np.sin(x) / np.where(x == 0, 1, x))
     np.testing.assert_array_equal(sinc, animate._sinc(x))

@@ -2,12 +2,13 @@
 
 They are vegbake's own (``vegbake/wind/animate.py``); the add-on cannot import vegbake inside
 an artist's Blender, so they are repeated here and tests/test_blender_wind.py holds them
-equal to the oracle's, the bend series included.
+equal to the oracle's.  The bend group (graph.py) computes the Horner coefficients of
+animate.bend_series, ``1 / (n! ((b - 1) n + 1))``, n = 1 .. BEND_TERMS - 1, from its Bend input.
 """
 
 import math
 
-__all__ = ["BEND_TERMS", "BEND_LIMIT", "SINC_SMALL", "bend_coefficients"]
+__all__ = ["BEND_TERMS", "BEND_LIMIT", "SINC_SMALL"]
 
 #: Terms of the bend series G(u) (animate.BEND_TERMS).
 BEND_TERMS = 12
@@ -16,8 +17,3 @@ BEND_LIMIT = math.pi / 2
 #: Below this angle sinc(x) is 1 - x^2/6 (animate._sinc).
 SINC_SMALL = 1e-4
 
-
-def bend_coefficients(m: float, terms: int = BEND_TERMS):
-    """Horner coefficients ``1 / (n! (m n + 1))``, n = 1 .. terms - 1, of
-    ``H(u) = sum (i u)^(n-1) c_n`` (animate.bend_series; ``G(u) - 1 = i u H(u)``)."""
-    return [1.0 / (math.factorial(n) * (m * n + 1.0)) for n in range(1, terms)]

@@ -155,3 +155,27 @@ class Builder:
         self.tree.links.new(src, n.inputs[1], verify_limits=False)
         self.put(n.inputs["Index"], index)
         return n.outputs[0]
+
+
+def new_group(name, inputs, outputs):
+    """A node group with the given (name, socket type) inputs and outputs; returns
+    (tree, Builder, group-input sockets by name, group-output node)."""
+    tree = bpy.data.node_groups.new(name, "GeometryNodeTree")
+    for n, kind in inputs:
+        tree.interface.new_socket(n, in_out="INPUT", socket_type=kind)
+    for n, kind in outputs:
+        tree.interface.new_socket(n, in_out="OUTPUT", socket_type=kind)
+    b = Builder(tree)
+    gin = b.node("NodeGroupInput")
+    gout = b.node("NodeGroupOutput")
+    ins = {n: gin.outputs[i] for i, (n, _) in enumerate(inputs)}
+    return tree, b, ins, gout
+
+
+def call(b, group, **inputs):
+    """A Group node of ``group`` in ``b``'s tree; its outputs by name."""
+    n = b.node("GeometryNodeGroup")
+    n.node_tree = group
+    for key, value in inputs.items():
+        b.put(n.inputs[key.replace("_", " ")], value)
+    return {s.name: s for s in n.outputs}

@@ -81,8 +81,10 @@ def test_import_vegbake_stays_light():
 
 def test_public_api_type_checks():
     mypy = pytest.importorskip("mypy.api")
-    files = [str(ROOT / "vegbake" / f) for f in ("api.py", "run.py", "job.py", "pipeline.py",
-                                                  "tree.py", "cache.py")]
+    files = [str(ROOT / "vegbake" / f) for f in (
+        "api.py", "run.py", "job.py", "pipeline.py", "tree.py", "cache.py", "options.py",
+        # the stage signatures
+        "io/mesh.py", "hierarchy/stage.py", "wind/stage.py", "bake/stages.py")]
     out, err, status = mypy.run(["--follow-imports=silent", "--ignore-missing-imports",
                                  "--no-incremental", *files])
     assert status == 0, out + err

@@ -6,6 +6,7 @@ Each is ``stage(tree, options, ctx) -> tree`` over :class:`vegbake.tree.Tree`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from ..tree import Tree
 
@@ -77,6 +78,7 @@ def _input_leaf_bakes(tree: Tree, kept, options: BakeOptions, ctx) -> Tree:
 
     given = read_leaf_bake(options.leaf_dir) if options.leaf_dir else None
     bakes = []
+    assert tree.leaves is not None  # only called with leaf materials kept
     fm = tree.leaves.face_material
     for i, m in kept:
         if given is not None:
@@ -102,6 +104,7 @@ def _input_leaf_bakes(tree: Tree, kept, options: BakeOptions, ctx) -> Tree:
             opacity = op[..., 3] if (m.opacity_channel == "a" and op.shape[-1] in (2, 4)) \
                 else op[..., 0]
         if rgba is None:
+            assert opacity is not None  # a material without either took the procedural leaf
             c = np.asarray(m.base_color_factor[:3], np.float32) ** (1 / 2.2)
             rgba = np.broadcast_to(c, opacity.shape + (3,)).copy()
         normal = decode(m.normal.image)[..., :3] if m.normal is not None else None
@@ -138,7 +141,7 @@ def ao_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
         return tree
     from .ao import AOOptions, bake_ao
 
-    kw = {}
+    kw: dict[str, Any] = {}
     if tree.leaf is not None:
         from .leafset import leaf_color, leaf_transmittance
 

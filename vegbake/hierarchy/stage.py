@@ -123,13 +123,14 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
     ctx.log("hierarchy", f"{branches.n_branches} branches, {branches.n_levels} levels, "
                          f"{ctx.counts['roots']} stem(s), {ctx.counts['continuations']} continuations")
     uncertain = dict(tree.meta.get("uncertain") or {})
+    alternative, ambiguous, orphan = link["alternative"], link["ambiguous"], link["orphan"]
     uncertain["ambiguous_parents"] = [
         {"branch": int(b), "parent": int(branches.parent[b]),
-         "alternative": int(branches.alternative[b]), "at": [float(x) for x in base[b]]}
-        for b in np.nonzero(branches.ambiguous)[0]]
+         "alternative": int(alternative[b]), "at": [float(x) for x in base[b]]}
+        for b in np.nonzero(ambiguous)[0]]
     uncertain["orphans"] = [
         {"branch": int(b), "parent": int(branches.parent[b]), "at": [float(x) for x in base[b]]}
-        for b in np.nonzero(branches.orphan)[0]]
+        for b in np.nonzero(orphan)[0]]
     for e in uncertain["ambiguous_parents"]:
         ctx.log("hierarchy", f"ambiguous parent: branch {e['branch']} at {_xyz(e['at'])} hangs from "
                              f"{e['parent']}; {e['alternative']} fits almost as well", level=2)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidMeshError, OptionsError
+from ..options import LoadOptions
 from ..pipeline import Context
 from ..tree import Mesh, Tree
 from .axes import ROTATIONS, apply_frame, detect_up

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 
@@ -122,7 +123,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         leaf_size = np.linalg.norm(hi - lo, axis=1)
         far_leaf = np.nonzero(clear > leaf_size)[0]
         ctx.counts["far_leaves"] = int(len(far_leaf))
-        far_list = [{"leaf": int(i), "branch": int(lbranch[i]), "distance": float(clear[i]),
+        far_list: list[dict[str, Any]] = [{"leaf": int(i), "branch": int(lbranch[i]), "distance": float(clear[i]),
                      "leaf_size": float(leaf_size[i]), "at": [float(x) for x in pivot[i]]}
                     for i in far_leaf]
         for e in far_list:
@@ -182,16 +183,15 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         write = options.curve_offsets == "on"
     stretch["curveOffsets"] = bool(write)
     ctx.counts["curve_offsets"] = bool(write)
-    if not write:
-        curve = leaf_curve = curve_scale = None
+    kept = (curve, leaf_curve, curve_scale) if write else (None, None, None)
     data = WindData(
         levels=levels, row_of_branch=row_of_branch, weights=weights, rows=rows,
         leaf_weights=leaf_weights, leaf_rows=leaf_rows, leaf_pivot=leaf_pivot,
         leaf_branch=leaf_branch, leaf_of_vertex=leaf_of_vertex,
         phase=phase.astype(np.float32), up=up.astype(np.float32),
         right=right.astype(np.float32), table=table, packed=packed, noise=noise,
-        params=params.to_extension(), curve=curve, leaf_curve=leaf_curve,
-        curve_scale=curve_scale, stretch=stretch)
+        params=params.to_extension(), curve=kept[0], leaf_curve=kept[1],
+        curve_scale=kept[2], stretch=stretch)
     ctx.counts["rows"] = int(len(row_branch))
     ctx.counts["level_length"] = [float(x) for x in level_length[:levels]]
     ctx.counts["max_wind_displacement"] = [float(x) for x in max_displacement(

@@ -95,7 +95,8 @@ def level_stretch(points, w, rows, packed, length, bend, mags, curve=None, piece
     return worst
 
 
-def centre_lines(tree, point_weights, point_rows, weights, point_curve=None, curve=None):
+def centre_lines(tree, point_weights, point_rows, weights, point_curve=None, curve=None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     """The polylines whose lengths the limit holds: each branch's skeleton, and its surface's.
 
     The surface line runs through the mean of the trunk vertices nearest each skeleton point

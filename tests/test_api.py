@@ -147,3 +147,19 @@ def test_the_graph_reader_sees_lazy_imports(tmp_path):
     finally:
         imports.ROOT = old
     assert imports_of  # used above through graph()
+
+
+# --------------------------------------------------------------------------- rooms
+
+#: The most lines a module of the package may have (issue #23: "under about 500").
+MAX_MODULE_LINES = 500
+#: Modules still over it, with the engineer's split pending: each must still be over (so the
+#: list cannot go stale), and no other module may be.
+OVER_PENDING = {"vegbake/hierarchy/welded.py", "vegbake/io/gltf_write.py"}
+
+
+def test_no_module_of_the_package_is_over_500_lines():
+    sizes = {str(p.relative_to(ROOT)): len(p.read_text().splitlines())
+             for p in sorted((ROOT / "vegbake").rglob("*.py"))}
+    over = {p for p, n in sizes.items() if n > MAX_MODULE_LINES}
+    assert over == OVER_PENDING, {p: sizes[p] for p in over ^ OVER_PENDING}

@@ -37,7 +37,7 @@ def test_missing_file_and_language_raise():
     with pytest.raises(shaders.ShaderError, match="no wgsl shader named"):
         shaders.load("nope.wgsl")
     with pytest.raises(shaders.ShaderError, match="must be one of"):
-        shaders.load("wind.wgsl", "hlsl")
+        shaders.load("wind.wgsl", "msl")
 
 
 def test_missing_include_raises(monkeypatch):

@@ -166,9 +166,9 @@ def test_webgl_chunk_compiles_as_glsl_es_300(tmp_path):
     assert "layout(" not in chunk and "buffer" not in chunk.split("// Branch fetches")[1]
     src = ("#version 300 es\nprecision highp float;\nprecision highp int;\n" + chunk +
            "in vec4 w; in vec4 r; in vec4 pv; in vec4 cx; in vec4 cy; in vec4 cz;\nvoid main() {\n"
-           "  vec3 d = wind_branch_offset(w, r, mat3x4(cx, cy, cz));\n  vec3 p, n, t;\n"
-           "  wind_leaf(w.xyz, vec3(0.0, 1.0, 0.0), vec3(1.0, 0.0, 0.0), pv, d, p, n, t);\n"
-           "  gl_Position = vec4(p + n + t, 1.0);\n}\n")
+           "  vec3 d = wind_branch_offset(w, r, mat3x4(cx, cy, cz));\n"
+           "  WindLeaf l = wind_leaf(w.xyz, vec3(0.0, 1.0, 0.0), vec3(1.0, 0.0, 0.0), pv, d);\n"
+           "  gl_Position = vec4(l.position + l.normal + l.tangent, 1.0);\n}\n")
     f = tmp_path / "chunk.vert"
     f.write_text(src)
     proc = subprocess.run([glslang(), str(f)], capture_output=True, text=True)

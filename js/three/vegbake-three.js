@@ -25,7 +25,7 @@ const WIND = 'VEGBAKE_wind';
 const LEAF = 'VEGBAKE_leaf';
 
 /**
- * The wind in GLSL ES 3.00: vegbake/shaders/glsl/wind.glsl converted by
+ * The wind in GLSL ES 3.00: the GLSL generated from vegbake/shaders/source/wind.vsl, converted by
  * `vegbake shaders js/three --target webgl` (vb_* uniforms, the branch table as a float
  * texture), plus the glue below: POSITION space <-> the tree's metres (windSpace).
  */
@@ -44,7 +44,10 @@ void vbAnimate(vec3 position, vec3 normal, vec3 tangent, vec4 weights, vec4 rows
   vec3 po = pw + d, no = nw, to = tw;
   if (leaf) {
     vec4 pv = vec4((vbWindSpace * vec4(pivot.xyz, 1.0)).xyz, pivot.w);
-    wind_leaf_at(pw, nw, tw, pv, d, c, po, no, to);
+    WindLeaf l = wind_leaf_at(pw, nw, tw, pv, d, c);
+    po = l.position;
+    no = l.normal;
+    to = l.tangent;
   }
   p = (vbWindSpaceInv * vec4(po, 1.0)).xyz;
   n = normalize(mat3(vbWindSpaceInv) * no);

@@ -1,13 +1,14 @@
-"""Reference shaders (WGSL and GLSL 4.50) and a small loader with ``#include`` templating.
+"""Reference shaders (WGSL, GLSL 4.50, HLSL) and a small loader with ``#include`` templating.
 
-The shader sources are real files in ``wgsl/`` and ``glsl/``, loaded with
-:mod:`importlib.resources`.  Two template features, both of which fail loudly:
+The stage files are real files in ``wgsl/`` and ``glsl/``, loaded with
+:mod:`importlib.resources`; the wind and lighting includes are generated from their one
+source in ``source/*.vsl`` (:mod:`vegbake.shaders.vsl`).  Two template features, both of which fail loudly:
 
 * ``#include "name"`` on a line of its own is replaced by the file ``name`` from the same
   language folder (recursively, each file at most once; a cycle or a missing file raises);
 * ``{{ NAME }}`` is replaced by ``str(variables["NAME"])``; a name that is not given raises.
 
-The wind function (``wind.wgsl`` / ``wind.glsl``) follows ``docs/wind.md`` exactly and is
+The wind function (``wind.wgsl`` / ``wind.glsl`` / ``wind.hlsl``) follows ``docs/wind.md`` exactly and is
 held to the numpy oracle ``vegbake.wind.animate`` by ``tests/test_shaders.py``.
 """
 
@@ -21,7 +22,7 @@ from ..errors import VegbakeError
 __all__ = ["ShaderError", "LANGUAGES", "list_shaders", "read_source", "load", "expand", "DEFAULTS",
            "BRANCH_FETCHES_PER_LEVEL", "branch_fetches_per_vertex"]
 
-LANGUAGES = ("wgsl", "glsl")
+LANGUAGES = ("wgsl", "glsl", "hlsl")
 
 #: Template variables every shader may use (callers may override or add).
 DEFAULTS = {
@@ -60,13 +61,23 @@ def _folder(language: str):
 
 
 def list_shaders(language: str) -> list[str]:
-    """The file names in one language folder, sorted."""
-    return sorted(p.name for p in _folder(language).iterdir()
-                  if p.is_file() and not p.name.startswith("."))
+    """The file names in one language folder and those generated from VSL, sorted."""
+    from .vsl import GENERATED
+
+    folder = _folder(language)
+    files = [p.name for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")] \
+        if folder.is_dir() else []
+    return sorted(set(files) | set(GENERATED[language]))
 
 
 def read_source(name: str, language: str = "wgsl") -> str:
-    """The raw text of one shader file (no templating)."""
+    """The raw text of one shader file (no templating); the wind and lighting includes are
+    generated from their one VSL source (``vegbake.shaders.vsl``)."""
+    from .vsl import generate, generated_name
+
+    stem = generated_name(name, language)
+    if stem is not None:
+        return generate(stem, language)
     path = _folder(language).joinpath(name)
     if not path.is_file():
         raise ShaderError(f"no {language} shader named {name!r} "

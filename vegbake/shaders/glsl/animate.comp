@@ -45,24 +45,23 @@ void main() {
     RestVertex v = rest[i];
     // the bend now and (with motion vectors) at the previous frame's clock: one fetch per level
 #if MOTION_VECTORS
-    vec3 d, before;
-    wind_bend_pair(v.weights, v.rows, mat3x4(v.curve_x, v.curve_y, v.curve_z), d, before);
+    WindBendPair pair = wind_bend_pair(v.weights, v.rows, mat3x4(v.curve_x, v.curve_y, v.curve_z));
+    vec3 d = pair.now;
+    vec3 before = pair.before;
 #else
     vec3 d = wind_bend(v.weights, v.rows, mat3x4(v.curve_x, v.curve_y, v.curve_z),
                        wind_clock_now());
     vec3 before = d;
 #endif
 #if LEAVES
-    vec3 p, n, t;
-    wind_leaf(v.position.xyz, v.normal.xyz, v.tangent.xyz, v.pivot, d, p, n, t);
+    WindLeaf l = wind_leaf(v.position.xyz, v.normal.xyz, v.tangent.xyz, v.pivot, d);
+    vec3 p = l.position;
     animated[i].position = vec4(p, 1.0);
-    animated[i].normal = vec4(n, 0.0);
-    animated[i].tangent = vec4(t, v.tangent.w);
+    animated[i].normal = vec4(l.normal, 0.0);
+    animated[i].tangent = vec4(l.tangent, v.tangent.w);
 #if MOTION_VECTORS
-    vec3 pp, pn, pt;
-    wind_leaf_at(v.position.xyz, v.normal.xyz, v.tangent.xyz, v.pivot, before,
-                 wind_clock_previous(), pp, pn, pt);
-    animated[i].previous = vec4(pp, 1.0);
+    animated[i].previous = vec4(wind_leaf_at(v.position.xyz, v.normal.xyz, v.tangent.xyz, v.pivot,
+                                             before, wind_clock_previous()).position, 1.0);
 #else
     animated[i].previous = vec4(p, 1.0);
 #endif

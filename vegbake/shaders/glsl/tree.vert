@@ -46,9 +46,10 @@ void main() {
 #if WIND_IN_VERTEX
     vec3 d = wind_branch_offset(in_weights, in_rows, mat3x4(in_curve_x, in_curve_y, in_curve_z));
 #if LEAVES
-    vec3 t3;
-    wind_leaf(in_position, in_normal, in_tangent.xyz, in_pivot, d, p, n, t3);
-    t = vec4(t3, in_tangent.w);
+    WindLeaf l = wind_leaf(in_position, in_normal, in_tangent.xyz, in_pivot, d);
+    p = l.position;
+    n = l.normal;
+    t = vec4(l.tangent, in_tangent.w);
 #else
     p = in_position + d;
 #endif

@@ -1,0 +1,45 @@
+"""VSL: the one source of the wind and lighting maths, and its generator (docs/shaders.md).
+
+``vegbake/shaders/source/NAME.vsl`` is written once; :func:`generate` turns it into WGSL,
+GLSL 4.50 or HLSL text (the loader serves it as ``NAME.wgsl``, ``NAME.glsl``, ``NAME.hlsl``,
+so ``#include "wind.wgsl"`` keeps working), and ``vegbake.shaders.export.to_webgl`` turns the
+GLSL into GLSL ES 3.00.  No generated file is committed except ``js/three/vegbake-wind.glsl.js``,
+which a test regenerates and compares byte for byte.
+"""
+
+from __future__ import annotations
+
+import functools
+from importlib import resources
+
+from .emit import emit
+from .parse import VslError, parse
+
+__all__ = ["VslError", "SOURCES", "GENERATED", "generate", "source_text", "generated_name"]
+
+#: The VSL sources (file stem) that the generator serves.
+SOURCES = ("wind",)
+_EXT = {"wgsl": ".wgsl", "glsl": ".glsl", "hlsl": ".hlsl"}
+#: language -> {served file name: source stem}
+GENERATED = {lang: {f"{s}{ext}": s for s in SOURCES} for lang, ext in _EXT.items()}
+
+
+def source_text(stem: str) -> str:
+    """The VSL text of ``source/STEM.vsl``."""
+    return resources.files("vegbake.shaders").joinpath("source", f"{stem}.vsl").read_text(
+        encoding="utf-8")
+
+
+def generated_name(name: str, language: str) -> str | None:
+    """The VSL stem that ``name`` in ``language`` is generated from, or None."""
+    return GENERATED.get(language, {}).get(name)
+
+
+@functools.lru_cache(maxsize=None)
+def _generate(stem: str, target: str, text: str) -> str:
+    return emit(parse(text, f"source/{stem}.vsl"), target)
+
+
+def generate(stem: str, target: str) -> str:
+    """``source/STEM.vsl`` in ``target`` ("wgsl", "glsl" or "hlsl"), template variables left in."""
+    return _generate(stem, target, source_text(stem))

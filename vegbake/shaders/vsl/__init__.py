@@ -18,7 +18,7 @@ from .parse import VslError, parse
 __all__ = ["VslError", "SOURCES", "GENERATED", "generate", "source_text", "generated_name"]
 
 #: The VSL sources (file stem) that the generator serves.
-SOURCES = ("wind",)
+SOURCES = ("wind", "lighting")
 _EXT = {"wgsl": ".wgsl", "glsl": ".glsl", "hlsl": ".hlsl"}
 #: language -> {served file name: source stem}
 GENERATED = {lang: {f"{s}{ext}": s for s in SOURCES} for lang, ext in _EXT.items()}

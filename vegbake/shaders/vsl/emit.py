@@ -67,6 +67,7 @@ class _Emitter:
         self.out: list[str] = []
         self.own = sorted(module.own)
         self.k = 0
+        self.prev_end = 0
         self.structs = {it.name: it for it in module.items if it.kind == "struct"}
         self.funcs = {it.name: it for it in module.items if it.kind in ("func", "extern")}
         self.ctx_name, self.ctx_ids = next(iter(module.contexts.items()), ("", set()))
@@ -136,9 +137,10 @@ class _Emitter:
         while len(text) > WIDTH:
             depth, best = 0, None
             for j, ch in enumerate(text[:WIDTH]):
-                if ch in "([":
+                # brackets, and a type's <...> (written without spaces, unlike the operators)
+                if ch in "([" or (ch == "<" and text[j + 1:j + 2] not in (" ", "=", "<")):
                     depth += 1
-                elif ch in ")]":
+                elif ch in ")]" or (ch == ">" and text[j - 1] not in " ->"):
                     depth -= 1
                 cut = j + 2 if text.startswith(", ", j) else \
                     j if text[j:j + 3] in (" + ", " - ", " * ", " / ", " ? ", " : ") else None
@@ -292,11 +294,13 @@ class _Emitter:
     def item(self, it: Item):
         t = self.t
         if it.targets and t not in it.targets:
-            if it.kind == "native":
-                return
-            self.k = max(self.k, next((j for j, (ln, _) in enumerate(self.own) if ln > it.end),
-                                      len(self.own)))
+            if it.kind != "native":   # drop the comments right above it (its doc), keep earlier
+                self.flush(self.prev_end + 1, "")
+                self.k = max(self.k, next((j for j, (ln, _) in enumerate(self.own)
+                                           if ln > it.end), len(self.own)))
+            self.prev_end = it.end
             return
+        self.prev_end = it.end
         if it.kind == "native":
             self.flush(it.line, "")
             self.out.append(it.text)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import struct
 import subprocess
 import sys
@@ -73,21 +74,25 @@ def _oracle(glb):
 def test_blend_and_addon_play_the_oracles_wind(tree, tmp_path):
     blend = tmp_path / "small.blend"
     t0 = time.perf_counter()
-    proc = _vegbake("blender", tree, "-o", blend, "--json")
+    proc = _vegbake("blender", tree, "-o", blend, "--json", "--strength", "2.5", "--direction", "45")
     command_s = time.perf_counter() - t0
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
     assert blend.is_file() and report["blender"].startswith("4.2")
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temp left
+    addon = tmp_path / "vegbake_wind.zip"       # the add-on as artists install it
+    assert _vegbake("blender", "--addon", addon, "-q").returncode == 0
     spec = tmp_path / "cases.json"
     spec.write_text(json.dumps({
-        "blend": str(blend), "glb": str(tree), "addon": str(ADDON),
+        "blend": str(blend), "glb": str(tree), "addon": str(ADDON), "zip": str(addon),
         "cases": [{"frame": f, "strength": s, "direction": d, "time_offset": o}
                   for f, s, d, o in CASES]}))
     out = tmp_path / "eval.npz"
     t0 = time.perf_counter()
+    scripts = tmp_path / "user_scripts"
+    env = {**os.environ, "BLENDER_USER_SCRIPTS": str(scripts)}
     ev = subprocess.run([bpy_python(), str(EVAL), str(spec), str(out)], capture_output=True,
-                        text=True, timeout=600)
+                        text=True, timeout=600, env=env)
     eval_s = time.perf_counter() - t0
     assert ev.returncode == 0 and out.is_file(), ev.stdout[-2000:] + ev.stderr[-2000:]
     got = np.load(out)
@@ -98,6 +103,9 @@ def test_blend_and_addon_play_the_oracles_wind(tree, tmp_path):
     rb = got["rest_blend"]
     assert np.abs(np.stack([rb[:, 0], rb[:, 2], -rb[:, 1]], 1) - rest).max() <= 1e-6 * h
     assert bool(got["remembered"]) and "FINISHED" in str(got["operator"])
+    # the operator ran from the installed zip, and --strength/--direction reached the .blend
+    assert str(got["addon_file"]).startswith(str(scripts)), str(got["addon_file"])
+    np.testing.assert_allclose(got["saved_inputs"], [2.5, 45.0], rtol=1e-6)
     fps = float(got["fps"])
     lines = []
     for source in ("blend", "addon"):

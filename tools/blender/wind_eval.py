@@ -3,7 +3,8 @@
     python wind_eval.py CASES.json OUT.npz
 
 CASES.json: {"blend": path or null, "glb": path or null, "addon": folder holding
-vegbake_wind/, "cases": [{"frame": f, "strength": s, "direction": deg, "time_offset": o}]}.
+vegbake_wind/, "zip": the add-on zip (optional: installed with Blender's own add-on installer,
+into BLENDER_USER_SCRIPTS, instead of importing it from "addon"), "cases": [{"frame": f, "strength": s, "direction": deg, "time_offset": o}]}.
 
 With "blend": opens the .blend ``vegbake blender`` wrote and evaluates its tree.  With "glb":
 a fresh scene, the add-on enabled, the glb imported by Blender's importer, the tree selected
@@ -44,15 +45,23 @@ def _evaluate(bpy, set_inputs, obj, cases, tag, out):
 
 def main(argv):
     spec = json.load(open(argv[0]))
-    sys.path.insert(0, spec["addon"])
     import bpy
     import addon_utils
+
+    if spec.get("zip"):
+        bpy.ops.preferences.addon_install(filepath=spec["zip"], overwrite=True)
+    else:
+        sys.path.insert(0, spec["addon"])
     from vegbake_wind.apply import MODIFIER, set_inputs, wind_objects
 
     out = {}
     if spec.get("blend"):
         bpy.ops.wm.open_mainfile(filepath=spec["blend"])
         (obj,) = [o for o in bpy.context.scene.objects if MODIFIER in o.modifiers]
+        mod = obj.modifiers[MODIFIER]
+        ids = {i.name: i.identifier for i in mod.node_group.interface.items_tree
+               if getattr(i, "in_out", None) == "INPUT" and i.socket_type == "NodeSocketFloat"}
+        out["saved_inputs"] = np.array([mod[ids["Strength"]], mod[ids["Direction"]]])
         scene = bpy.context.scene
         out["fps"] = np.array(scene.render.fps / scene.render.fps_base)
         me = obj.data
@@ -62,7 +71,8 @@ def main(argv):
         _evaluate(bpy, set_inputs, obj, spec["cases"], "blend", out)
     if spec.get("glb"):
         bpy.ops.wm.read_factory_settings(use_empty=True)
-        addon_utils.enable("vegbake_wind", default_set=True)
+        mod = addon_utils.enable("vegbake_wind", default_set=True)
+        out["addon_file"] = np.array(str(getattr(mod, "__file__", "")))
         bpy.ops.import_scene.gltf(filepath=spec["glb"])
         (obj,) = wind_objects(bpy.context.scene.objects)
         out["remembered"] = np.array(obj.get("vegbake_glb") == spec["glb"])

@@ -208,3 +208,31 @@ def test_graph_constants_are_the_oracles():
     x = np.array([0.0, 0.5e-4, 0.99e-4, 1.01e-4, 0.3])
     sinc = np.where(np.abs(x) < maths.SINC_SMALL, 1 - x * x / 6, np.sin(x) / np.where(x == 0, 1, x))
     np.testing.assert_array_equal(sinc, animate._sinc(x))
+
+
+@NEEDS_BPY
+def test_lod_file_shows_level_0_swaying(tmp_path):
+    """A --lods file: Blender's importer shows every MSFT_lod level on top of LOD 0; the .blend
+    has the coarser levels hidden (viewport and render) in their own collections, every level
+    with the wind modifier, and LOD 0 plays the oracle's wind."""
+    glb = example_tree(tmp_path, extra=("--lods", "3"))
+    blend = tmp_path / "lods.blend"
+    proc = _vegbake("blender", glb, "-o", blend, "--json")
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert len(report["objects"]) == 3 and report["lod_levels_hidden"] == 2
+    spec = tmp_path / "cases.json"
+    cases = CASES[1::3]
+    spec.write_text(json.dumps({"blend": str(blend), "glb": None, "addon": str(ADDON),
+                                "cases": [{"frame": f, "strength": s, "direction": d, "time_offset": o}
+                                          for f, s, d, o in cases]}))
+    out = tmp_path / "eval.npz"
+    ev = subprocess.run([bpy_python(), str(EVAL), str(spec), str(out)], capture_output=True,
+                        text=True, timeout=600)
+    assert ev.returncode == 0 and out.is_file(), ev.stdout[-2000:] + ev.stderr[-2000:]
+    got = np.load(out)
+    assert sorted(got["lod_levels"].tolist()) == [[1, 0, 1], [2, 0, 1]]
+    scene, at, rest, _ = _oracle(glb)
+    for i, (frame, strength, direction, offset) in enumerate(cases):
+        ref = at(frame / float(got["fps"]) + offset, strength, direction)
+        assert np.abs(got[f"blend_{i}"] - ref).max() / scene.height <= TOLERANCE

@@ -57,7 +57,13 @@ def main(argv):
     out = {}
     if spec.get("blend"):
         bpy.ops.wm.open_mainfile(filepath=spec["blend"])
-        (obj,) = [o for o in bpy.context.scene.objects if MODIFIER in o.modifiers]
+        objs = [o for o in bpy.context.scene.objects if MODIFIER in o.modifiers]
+        (obj,) = [o for o in objs if not o.get("vegbake_lod_level")]
+        # MSFT_lod levels: each swaying too, hidden in the viewport and in renders
+        levels = [o for o in objs if o.get("vegbake_lod_level")]
+        out["lod_levels"] = np.array([[int(o["vegbake_lod_level"]), int(o.visible_get()),
+                                       int(any(c.hide_render for c in o.users_collection))]
+                                      for o in levels], np.int64).reshape(-1, 3)
         mod = obj.modifiers[MODIFIER]
         ids = {i.name: i.identifier for i in mod.node_group.interface.items_tree
                if getattr(i, "in_out", None) == "INPUT" and i.socket_type == "NodeSocketFloat"}

@@ -23,7 +23,7 @@ def _leave(code):
 def main(argv):
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import bpy
-    from vegbake_wind.apply import apply_wind, wind_objects
+    from vegbake_wind.apply import apply_wind, hide_lod_levels
     from vegbake_wind.glbdata import WindFileError, read_wind
 
     src, out = argv[0], argv[1]
@@ -48,12 +48,14 @@ def main(argv):
               "with vegbake build (default encoding)", file=sys.stderr)
         _leave(2)
     scene = bpy.context.scene
+    hidden = hide_lod_levels(data, scene)
     scene.frame_start, scene.frame_end = 1, max(scene.frame_end, 250)
     bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(out), compress=False, check_existing=False)
     print("VEGBAKE_RESULT " + json.dumps({
         "objects": [o.name for o in done], "vertices": sum(len(o.data.vertices) for o in done),
         "leaf_vertices": int(sum(sum(1 for v in o.data.attributes["vegbake_leaf"].data if v.value > 0)
                                  for o in done)),
+        "lod_levels_hidden": len(hidden),
         "nodes": len(done[0].modifiers["vegbake wind"].node_group.nodes),
         "import_s": round(t_import, 3), "total_s": round(time.perf_counter() - t0, 3),
         "blender": bpy.app.version_string}))

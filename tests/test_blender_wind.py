@@ -52,19 +52,21 @@ def _oracle(glb):
     packed = w.branch_table.reshape(-1, 16)[: w.rows, :4]
     prims = [p for p in scene.primitives if p.rows is not None]
 
-    def at(t, strength, direction):
+    def at(t, strength, direction, normals=False):
         pr = dataclasses.replace(params, strength=strength, direction=direction)
-        out = []
+        out, nrm = [], []
         for p in prims:
             curve = None if p.curve is None else p.curve.transpose(0, 2, 1)
             if p.pivots is not None:
-                q, _ = animate.animate_leaves(p.positions, p.normals, p.weights, p.rows, p.pivots,
+                q, n = animate.animate_leaves(p.positions, p.normals, p.weights, p.rows, p.pivots,
                                               packed, w.noise, pr, t, w.levels, curve)
             else:
                 q = animate.animate_bark(p.positions, p.weights, p.rows, packed, w.noise, pr, t,
                                          w.levels, curve)
+                n = p.normals
             out.append(q)
-        return np.concatenate(out)
+            nrm.append(n)
+        return (np.concatenate(out), np.concatenate(nrm)) if normals else np.concatenate(out)
 
     kinds = np.concatenate([np.full(len(p.positions), p.pivots is not None) for p in prims])
     return scene, at, np.concatenate([p.positions for p in prims]), kinds
@@ -122,6 +124,20 @@ def test_blend_and_addon_play_the_oracles_wind(tree, tmp_path):
             # strength and direction reach the graph: another wind is far from what Blender drew
             other = at(t, strength, direction + 90.0)
             assert np.abs(pos - other).max() / h > 10 * TOLERANCE
+            if source == "blend":
+                # the leaves' shading normals turn with them: Blender's corner normals of the
+                # moved mesh against the oracle's rotated normals (floor at rest: 0.002 deg,
+                # the custom normals' encoding; measured up to 0.008 deg at strength 10)
+                _, ref_n = at(t, strength, direction, normals=True)
+                corner = got["corner_vertex"]
+                on_leaf = leaf[corner]
+                want = ref_n[corner[on_leaf]]
+                want /= np.linalg.norm(want, axis=1)[:, None]
+                have = got[f"blend_{i}_normals"][on_leaf]
+                have /= np.linalg.norm(have, axis=1)[:, None]
+                angle = np.degrees(np.arccos(np.clip((want * have).sum(1), -1.0, 1.0)))
+                lines[-1] += f", leaf normals {angle.max():.4f} deg"
+                assert angle.max() <= 0.05, lines[-1]
     print(f"\nvegbake blender {command_s:.1f} s, evaluation {eval_s:.1f} s "
           f"(5 frames: {float(got['blend_seconds']):.2f} s)\n" + "\n".join(lines))
 

@@ -11,7 +11,8 @@ a fresh scene, the add-on enabled, the glb imported by Blender's importer, the t
 and ``bpy.ops.vegbake.add_wind()`` run, as an artist would.  For every case the modifier
 inputs are set, the frame is set and the depsgraph evaluated; OUT.npz gets, per source
 (``blend_i`` / ``addon_i``), the evaluated vertex positions in glTF axes (x, z, -y), plus
-``fps`` (frames per second) and the rest positions.  tests/test_blender_wind.py compares them
+``fps`` (frames per second) and the rest positions; for the .blend also the evaluated
+corner normals (``blend_i_normals``, glTF axes) and each corner's vertex (``corner_vertex``).  tests/test_blender_wind.py compares them
 with the numpy oracle.  One process for both, since importing bpy is the slow part.
 """
 
@@ -32,7 +33,18 @@ def _positions(obj, depsgraph):
     return np.stack([co[:, 0], co[:, 2], -co[:, 1]], axis=1)
 
 
-def _evaluate(bpy, set_inputs, obj, cases, tag, out):
+def _corner_normals(obj, depsgraph):
+    """(corner normals in glTF axes, each corner's vertex) of the evaluated mesh."""
+    me = obj.evaluated_get(depsgraph).data
+    cn = np.zeros(3 * len(me.loops))
+    me.corner_normals.foreach_get("vector", cn)
+    vi = np.zeros(len(me.loops), np.int64)
+    me.loops.foreach_get("vertex_index", vi)
+    cn = cn.reshape(-1, 3)
+    return np.stack([cn[:, 0], cn[:, 2], -cn[:, 1]], axis=1), vi
+
+
+def _evaluate(bpy, set_inputs, obj, cases, tag, out, normals=False):
     scene = bpy.context.scene
     t0 = time.perf_counter()
     for i, case in enumerate(cases):
@@ -41,6 +53,13 @@ def _evaluate(bpy, set_inputs, obj, cases, tag, out):
         scene.frame_set(int(case["frame"]))
         out[f"{tag}_{i}"] = _positions(obj, bpy.context.evaluated_depsgraph_get())
     out[f"{tag}_seconds"] = np.array(time.perf_counter() - t0)
+    if normals:   # after the timing: Blender's shading normals of the moved mesh
+        for i, case in enumerate(cases):
+            set_inputs(obj, strength=case["strength"], direction=case["direction"],
+                       time_offset=case.get("time_offset", 0.0))
+            scene.frame_set(int(case["frame"]))
+            out[f"{tag}_{i}_normals"], out["corner_vertex"] = _corner_normals(
+                obj, bpy.context.evaluated_depsgraph_get())
 
 
 def main(argv):
@@ -74,7 +93,7 @@ def main(argv):
         co = np.zeros(3 * len(me.vertices))
         me.vertices.foreach_get("co", co)
         out["rest_blend"] = co.reshape(-1, 3)
-        _evaluate(bpy, set_inputs, obj, spec["cases"], "blend", out)
+        _evaluate(bpy, set_inputs, obj, spec["cases"], "blend", out, normals=True)
     if spec.get("glb"):
         bpy.ops.wm.read_factory_settings(use_empty=True)
         mod = addon_utils.enable("vegbake_wind", default_set=True)

@@ -13,7 +13,7 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 
-$(STAMP): pyproject.toml | $(BIN)/python
+$(STAMP): pyproject.toml setup.py vegbake/bake/ao/_embree3.c | $(BIN)/python
 	$(BIN)/python -m pip install -q -e '.[test,bench,viewer,batch]'
 	touch $(STAMP)
 
@@ -74,6 +74,7 @@ $(SHOTS)/paper.glb: $(STAMP)
 bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_build.py
 	$(BIN)/python bench/bench_ao.py
+	$(BIN)/python bench/bench_ao_speed.py
 	$(BIN)/python bench/bench_hl2.py
 	$(BIN)/python bench/bench_batch.py
 	$(BIN)/python bench/bench_cache.py

@@ -144,6 +144,12 @@ def main():
     a = load("ao.json")
     if a and "paper" in a and "default" in a["paper"]:
         out += ao_markdown(a)
+    sp = load("ao_speed.json")
+    if sp:
+        from bench_ao_speed import markdown as ao_speed_markdown
+
+        out += ["## AO speed: the compiled Embree 3 path, the bound, the paper build's stages (issue #25)", "",
+                ao_speed_markdown(sp)]
     h = load("hl2.json")
     if h:
         out += ["## HL2 leaf bake", "", "| map size | HL2 both sides, s | whole procedural set, s | HL2 RMS |",

@@ -31,6 +31,8 @@ class BakeOptions:
         Rays per vertex (None: the AO default).
     bark_size : int
         Side of the procedural bark textures (0: none).
+    ao_device : str
+        "auto", "cpu" or "gpu": where the AO rays are cast (``AOOptions.device``).
     """
 
     ao: bool = True
@@ -39,6 +41,7 @@ class BakeOptions:
     leaf_size: int = 512
     ao_rays: int | None = None
     bark_size: int = 256
+    ao_device: str = "auto"
 
 
 def leaf_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
@@ -147,7 +150,8 @@ def ao_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
 
         kw = {"leaf_transmittance": float(leaf_transmittance(tree.leaf)),
               "leaf_color": tuple(float(x) for x in leaf_color(tree.leaf))}
-    opts = AOOptions() if options.ao_rays is None else AOOptions(rays=options.ao_rays)
+    opts = AOOptions(device=options.ao_device) if options.ao_rays is None else AOOptions(
+        rays=options.ao_rays, device=options.ao_device)
     res = bake_ao(tree.trunk, tree.leaves, opts, ctx, **kw)
     ctx.counts["ao_rays"] = int(res.rays_cast)
     ctx.counts["ao_rays_per_point"] = int(res.rays)

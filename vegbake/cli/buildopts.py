@@ -15,7 +15,7 @@ __all__ = ["build_options", "job_from_options", "BUILD_OPTION_NAMES", "SECTIONS"
 
 #: Parameter names :func:`build_options` adds (``job_from_options`` takes them).
 BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_size", "no_ao",
-                      "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "compact", "pp2", "curve_offsets", "lods",
+                      "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "ao_device", "compact", "pp2", "curve_offsets", "lods",
                       "screen_height", "lod_error", "lod_cell", "lod_twig", "lod_ratio",
                       "twig_leaves", "impostor",
                       "viewport_height", "seed", "strict_textures",
@@ -28,7 +28,7 @@ SECTIONS = [
     ("Input", ["up_axis", "scale", "allow_outside_resources", "strict_textures"]),
     ("Hierarchy (the trunk object is segmented into branches)", ["trunk", "leaves"]),
     ("Wind", ["config", "noise_size", "curve_offsets"]),
-    ("Bakes", ["no_ao", "ao_rays", "no_hl2", "leaf_dir", "leaf_size", "cache_dir", "no_cache"]),
+    ("Bakes", ["no_ao", "ao_rays", "ao_device", "no_hl2", "leaf_dir", "leaf_size", "cache_dir", "no_cache"]),
     ("Levels of detail (docs/lod.md)", ["lods", "screen_height", "lod_error", "lod_cell",
                                         "lod_ratio", "lod_twig", "twig_leaves", "impostor",
                                         "viewport_height"]),
@@ -101,6 +101,11 @@ def build_options(f):
         click.option("--ao-rays", type=int, default=None,
                      help="AO rays per vertex.  [default: as many as the tree needs for 1.75 % RMS "
                           "(a pilot measures it), or from --screen-height]"),
+        click.option("--ao-device", type=click.Choice(["auto", "cpu", "gpu"]), default="auto",
+                     show_default=True,
+                     help="Where the AO rays are cast: cpu (Embree), gpu (wgpu compute; any "
+                          "Vulkan/Metal/D3D12 adapter) or auto (the GPU where a hardware one "
+                          "exists).  Both give the same AO within its noise (docs/ao.md)."),
         click.option("--no-translucency", "no_hl2", is_flag=True, callback=alias_target,
                      help="Skip the leaf texture set and its HL2 translucency bake (the "
                           "leaves are drawn without translucency, as `vegbake view "
@@ -162,7 +167,7 @@ def build_options(f):
 
 
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
-                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, pp2=False, curve_offsets="auto", lods=None, screen_height=None, lod_error=0.01,
+                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, ao_device="auto", pp2=False, curve_offsets="auto", lods=None, screen_height=None, lod_error=0.01,
                      lod_cell=0.05, lod_twig=0.5, lod_ratio=None, twig_leaves="drop", impostor=False,
                      viewport_height=1080.0, strict_textures=False, allow_outside_resources=False,
                      stage: str = "build"):
@@ -211,6 +216,6 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
         wind=WindOptions(noise_size=noise_size, params=params, curve_offsets=str(curve_offsets)),
         bake=BakeOptions(ao=not no_ao, hl2=not no_hl2,
                          leaf_dir=str(leaf_dir) if leaf_dir else None, leaf_size=leaf_size,
-                         ao_rays=ao_rays),
+                         ao_rays=ao_rays, ao_device=str(ao_device)),
         seed=seed, fmt=fmt, compact=bool(compact), pp2=bool(pp2),
         config=str(config) if config is not None else None)

@@ -33,7 +33,8 @@ from functools import lru_cache
 import numpy as np
 
 from ...errors import OptionsError
-from .sampling import hemisphere_directions
+from .fast import cast_counts
+from .sampling import SHIFTED_METHODS, hemisphere_directions
 from .scene import AOScene, hit_distance
 
 __all__ = ["auto_rays", "PILOT_RAYS", "DEFAULT_LEAF_TRANSMITTANCE", "DEFAULT_LEAF_COLOR", "leaf_hit_transmittance", "TRANSMISSION_MODES", "trace", "accessibility", "round_sizes", "CHUNK_RAYS"]
@@ -46,6 +47,9 @@ TRANSMISSION_MODES = ("stochastic", "product")
 #: Rays per chunk of work: small enough for live progress and balanced threads,
 #: large enough that the per-call overhead of numpy and embreex stays small.
 CHUNK_RAYS = 1 << 16
+
+#: Rays per chunk on the GPU (:mod:`.gpu`): one dispatch each.
+GPU_CHUNK_RAYS = 1 << 20
 
 #: A call is cut into at least this many chunks where it has the points (chunks of at
 #: least ``MIN_CHUNK_RAYS``), so that a small call (the pilot's) keeps every thread
@@ -134,9 +138,7 @@ def trace(scene: AOScene, origins: np.ndarray, dirs: np.ndarray, max_distance: f
     if scene.embree is None or r == 0:
         return layers, 0
     tau = float(np.max(transmit))
-    if mode == "product" and tau > 0:
-        max_layers = min(max_layers, int(np.floor(np.log(min_throughput) / np.log(tau))) if min_throughput > 0
-                         and tau < 1 else max_layers)
+    max_layers = _effective_layers(transmit, mode, max_layers, min_throughput)
     if not scene.has_leaves or tau <= 0.0 or max_layers <= 0:
         occ = scene.embree.run(origins, dirs, dists=np.full(r, max_distance, np.float32), query="OCCLUDED")
         layers[occ >= 0] = _BLOCKED
@@ -203,6 +205,21 @@ def trace(scene: AOScene, origins: np.ndarray, dirs: np.ndarray, max_distance: f
     return layers, queries
 
 
+def _effective_layers(transmit, mode: str, max_layers: int, min_throughput: float) -> int:
+    """``max_layers``, cut for "product" where the throughput falls below ``min_throughput``."""
+    tau = float(np.max(transmit))
+    if mode == "product" and 0 < tau < 1 and min_throughput > 0:
+        return min(max_layers, int(np.floor(np.log(min_throughput) / np.log(tau))))
+    return max_layers
+
+
+def _fast_mode(scene: AOScene, transmit, mode: str, max_layers: int) -> str:
+    """The compiled path's mode: "opaque" where :func:`trace` takes the occlusion query only."""
+    if not scene.has_leaves or float(np.max(transmit)) <= 0.0 or max_layers <= 0:
+        return "opaque"
+    return mode
+
+
 def _take(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """Rows ``idx`` of a (r, 3) array, or ``a`` itself when ``idx`` is every row.
 
@@ -224,6 +241,20 @@ def _chunk(scene, origins, axes, rays, sampling, seed, max_distance, bias, trans
     """Sum and sum of squares (per channel) and query count of one chunk of points."""
     rng = np.random.default_rng(seed)
     p = len(origins)
+    on_gpu = getattr(scene, "gpu", None) is not None
+    if (on_gpu or scene.fast is not None) and sampling in SHIFTED_METHODS:
+        layers = _effective_layers(transmit, mode, max_layers, min_throughput)
+        if on_gpu:
+            from .gpu import cast_counts as gpu_cast_counts
+        cast = gpu_cast_counts if on_gpu else cast_counts
+        counts, queries = cast(scene.gpu if on_gpu else scene.fast, origins, axes, rays, sampling, rng,
+                                      n_bark=scene.n_bark,
+                                      max_distance=max_distance, bias=bias, tau=float(np.max(transmit)),
+                                      mode=_fast_mode(scene, transmit, mode, layers),
+                                      max_layers=layers,
+                                      roulette_step=_ROULETTE_STEP if STRATIFIED_ROULETTE else None, rows=len(table))
+        counts = counts.astype(np.float64)
+        return counts @ table, counts @ (table * table), queries
     d = hemisphere_directions(axes, rays, sampling, rng)
     o = np.repeat(origins.astype(np.float32), rays, axis=0)
     roulette = None
@@ -334,7 +365,8 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
         progress.total = progress.done + p * sizes[0]
     with ThreadPoolExecutor(max(1, threads)) as pool:
         for j, size in enumerate(sizes):
-            per = max(1, min(CHUNK_RAYS // size, max(MIN_CHUNK_RAYS // size, -(-len(active) // MIN_CHUNKS))))
+            chunk_rays = GPU_CHUNK_RAYS if getattr(scene, "gpu", None) is not None else CHUNK_RAYS
+            per = max(1, min(chunk_rays // size, max(MIN_CHUNK_RAYS // size, -(-len(active) // MIN_CHUNKS))))
             starts = range(0, len(active), per)
 
             def job(c, a, size=size, j=j, per=per):

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...tree import Mesh
+from .fast import backend, new_scene
 
 __all__ = ["AOScene", "build_scene", "hit_distance"]
 
@@ -35,6 +36,12 @@ class AOScene:
     leaf_planes : (n_leaf, 4) float64
         Plane ``(n, n . v0)`` of each leaf triangle (unnormalised ``n``), for
         :func:`hit_distance`.
+    fast : capsule or None
+        The same triangles in an Embree 3 scene of the compiled path
+        (:mod:`~vegbake.bake.ao.fast`), None where it is not in use.
+    gpu : GPUScene or None
+        The same triangles in a BVH on the GPU (:mod:`~vegbake.bake.ao.gpu`),
+        built with ``device="gpu"``; it then casts the shifted sample sets.
     """
 
     embree: object
@@ -43,6 +50,8 @@ class AOScene:
     vertices: np.ndarray
     faces: np.ndarray
     leaf_planes: np.ndarray | None = None
+    fast: object = None
+    gpu: object = None
 
     @property
     def has_bark(self) -> bool:
@@ -53,12 +62,14 @@ class AOScene:
         return self.n_leaf > 0
 
 
-def build_scene(trunk: Mesh | None, leaves: Mesh | None) -> AOScene:
+def build_scene(trunk: Mesh | None, leaves: Mesh | None, device: str = "cpu") -> AOScene:
     """One Embree scene holding bark triangles first, then leaf triangles.
 
     Parameters
     ----------
     trunk, leaves : Mesh or None
+    device : str
+        "cpu", or "gpu" to also upload a BVH of the triangles (:mod:`~vegbake.bake.ao.gpu`).
 
     Returns
     -------
@@ -75,7 +86,13 @@ def build_scene(trunk: Mesh | None, leaves: Mesh | None) -> AOScene:
         counts.append(len(faces[-1]))
     v = np.ascontiguousarray(np.concatenate(verts) if verts else np.zeros((0, 3)), dtype=np.float32)
     f = np.ascontiguousarray(np.concatenate(faces) if faces else np.zeros((0, 3)), dtype=np.int32)
-    embree = None
+    embree = fast = gpu = None
+    if len(f) and device == "gpu":
+        from .gpu import gpu_scene
+
+        gpu = gpu_scene(v, f)
+    if len(f) and backend() == "embree3":
+        fast = new_scene(v, f)
     if len(f):
         import embreex.mesh_construction as emc
         import embreex.rtcore_scene as rtcs
@@ -85,7 +102,7 @@ def build_scene(trunk: Mesh | None, leaves: Mesh | None) -> AOScene:
     tri = v[f[counts[0]:]].astype(np.float64)  # (n_leaf, 3, 3)
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     planes = np.concatenate([n, np.einsum("ij,ij->i", n, tri[:, 0])[:, None]], axis=1)
-    return AOScene(embree, counts[0], counts[1], v, f, planes)
+    return AOScene(embree, counts[0], counts[1], v, f, planes, fast, gpu)
 
 
 def hit_distance(scene: AOScene, prim: np.ndarray, origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:

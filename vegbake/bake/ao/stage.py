@@ -21,6 +21,7 @@ from .cast import (DEFAULT_LEAF_COLOR, PILOT_RAYS, auto_rays, DEFAULT_LEAF_TRANS
                    leaf_hit_transmittance)
 from .points import bake_points, unit
 from .sampling import SAMPLING_METHODS, invalid_sampling
+from .gpu import DEVICES, resolve_device
 from .scene import build_scene
 from .smooth import SMOOTHING_NOISE_SIGMAS, SMOOTHING_NORMAL_POWER, smooth_vertex_values
 
@@ -96,6 +97,11 @@ class AOOptions:
     threads : int
         Casting threads (Embree's queries release the GIL); 0 (default): one
         per CPU core.  The result does not depend on it.
+    device : str
+        "cpu" (Embree), "gpu" (wgpu compute, :mod:`~vegbake.bake.ao.gpu`; any
+        adapter, software included) or "auto" (default: the GPU where a hardware
+        adapter exists, else the CPU).  Same estimator on both, equal within
+        Monte Carlo noise.
     """
 
     rays: int | None = None
@@ -111,6 +117,7 @@ class AOOptions:
     bias: float | None = None
     min_throughput: float = 1.0 / 256.0
     threads: int = 0
+    device: str = "auto"
 
     def __post_init__(self):
         if self.sampling not in SAMPLING_METHODS:
@@ -137,6 +144,9 @@ class AOOptions:
                 stage=STAGE)
         if self.bias is not None and not (np.isfinite(self.bias) and self.bias >= 0):
             raise OptionsError(f"bias must be >= 0 metres or None, got {self.bias!r}", stage=STAGE)
+        if self.device not in DEVICES:
+            raise OptionsError(f"device {self.device!r} is invalid, it must be one of "
+                               + ", ".join(repr(d) for d in DEVICES), stage=STAGE)
         if not (0.0 <= self.min_throughput < 1.0):
             raise OptionsError(f"min_throughput must be in [0, 1), got {self.min_throughput!r}", stage=STAGE)
 
@@ -284,7 +294,8 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     ctx.warn(STAGE, "vertices with a zero or non-finite normal were baked facing +Y", bad)
 
     pts = bake_points(trunk, leaves, bias, max_distance=max_distance, share_cards=options.share_cards)
-    scene = build_scene(trunk, leaves)
+    device = resolve_device(options.device, options.sampling)
+    scene = build_scene(trunk, leaves, device=device)
     q = len(pts.origins)
     rng = ctx.rng(STAGE)
     cast_kw = dict(sampling=options.sampling, max_distance=float(max_distance), bias=float(bias), transmit=transmit,
@@ -324,7 +335,7 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     back = values[n_trunk + n_leaf:] if n_leaf else np.zeros((0, 3))
     seconds = time.perf_counter() - t0
     primary = int(n.sum())
-    ctx.log(STAGE, f"{n_trunk + 2 * n_leaf} slots as {q} points ({pts.shared_twins} twins, "
+    ctx.log(STAGE, f"{n_trunk + 2 * n_leaf} slots as {q} points on the {device.upper()} ({pts.shared_twins} twins, "
                    f"{pts.shared_cards} card vertices shared), {primary / max(q, 1):.0f} rays per point, "
                    f"{cast} queries in {seconds:.2f} s ({cast / max(seconds, 1e-9) / 1e6:.2f} M rays/s)", level=2)
 

@@ -251,6 +251,21 @@ WindLeaf wind_leaf(vec3 p, vec3 n, vec3 tangent, vec4 pivot, vec3 d) {
     return wind_leaf_at(p, n, tangent, pivot, d, wind_clock_now());
 }
 
+// For engines (docs/engines.md: Unreal custom nodes, Unity Shader Graph): a bark vertex's
+// animated position, and a leaf vertex's animated position, normal and tangent, now; inputs
+// and results in the tree's glTF frame (metres, +Y up).  The curve offsets are
+// _VEGBAKE_WIND_CURVE_X, _Y, _Z (zeros where the file has none).
+vec3 vegbake_wind_bark(vec3 position, vec4 weights, vec4 rows, vec4 curve_x, vec4 curve_y,
+        vec4 curve_z) {
+    return position + wind_bend(weights, rows, mat3x4(curve_x, curve_y, curve_z), wind_clock_now());
+}
+
+WindLeaf vegbake_wind_leaf(vec3 position, vec3 normal, vec3 tangent, vec4 weights, vec4 rows,
+        vec4 pivot, vec4 curve_x, vec4 curve_y, vec4 curve_z) {
+    vec3 d = wind_bend(weights, rows, mat3x4(curve_x, curve_y, curve_z), wind_clock_now());
+    return wind_leaf(position, normal, tangent, pivot, d);
+}
+
 // Previous frame's positions (motion vectors): the same wind at the previous clock.
 vec3 wind_bark_previous(vec3 p, vec4 weights, vec4 rows, mat3x4 curve) {
     return p + wind_bend(weights, rows, curve, wind_clock_previous());

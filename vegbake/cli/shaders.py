@@ -14,8 +14,10 @@ __all__ = ["shaders_cmd"]
 
 @click.command("shaders")
 @click.argument("out", type=click.Path(file_okay=False, path_type=Path))
-@click.option("--lang", "language", type=click.Choice(["glsl", "wgsl"]), default="glsl",
-              show_default=True, help="Shading language.")
+@click.option("--lang", "language", type=click.Choice(["glsl", "wgsl", "hlsl"]),
+              default="glsl", show_default=True,
+              help="Shading language (hlsl: the wind and leaf translucency as includes for "
+                   "Unreal custom nodes and Unity Shader Graph).")
 @click.option("--target", type=click.Choice(["vulkan", "opengl", "webgl"]), default="vulkan",
               show_default=True,
               help="GLSL flavour: vulkan (separate samplers, set = N), opengl (combined "

@@ -20,7 +20,9 @@ in two targets:
   (tests check it is current; the plain ``.glsl`` the same command writes beside it is
   git-ignored there).
 
-WGSL is WebGPU's only target.  docs/shaders.md says how to drop the files into an engine.
+WGSL is WebGPU's only target.  HLSL (``--lang hlsl``) is the wind and leaf translucency as
+includes for Unreal custom nodes and Unity Shader Graph (:func:`hlsl_files`).  docs/shaders.md
+and docs/engines.md say how to drop the files into an engine.
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ from itertools import product
 
 from . import DEFAULTS, ShaderError, list_shaders, load, read_source
 
-__all__ = ["TARGETS", "ShaderFile", "stage_files", "to_opengl", "export_shaders"]
+__all__ = ["TARGETS", "HLSL_FILES", "ShaderFile", "stage_files", "to_opengl", "export_shaders",
+           "hlsl_files"]
 
 TARGETS = ("vulkan", "opengl", "webgl")
 
@@ -244,6 +247,26 @@ def webgl_files(defines: dict | None = None) -> list[ShaderFile]:
             ShaderFile(name="vegbake-wind.glsl.js", text=js, **common)]
 
 
+#: The HLSL includes for engines, in the order an engine would read them.
+HLSL_FILES = ("wind.hlsl", "lighting.hlsl", "vegbake.hlsl", "vegbake_unity.hlsl")
+
+
+def hlsl_files(defines: dict | None = None) -> list[ShaderFile]:
+    """The HLSL includes, each self-contained (its includes inlined): ``wind.hlsl`` and
+    ``lighting.hlsl`` (generated from VSL), ``vegbake.hlsl`` (both, plus
+    ``vegbake_wind_params``: the Unreal custom-node include) and ``vegbake_unity.hlsl``
+    (Shader Graph custom functions)."""
+    files = []
+    for name in HLSL_FILES:
+        variables = {**DEFAULTS, **(defines or {})}
+        used = {k: variables[k] for k in sorted(_raw_variables(name, "hlsl"))}
+        f = ShaderFile(name=name, source=name, language="hlsl", target="d3d", stages=["include"],
+                       variables=used, text=load(name, "hlsl", **variables))
+        f.text = _header(f) + f.text
+        files.append(f)
+    return files
+
+
 def _header(f: ShaderFile) -> str:
     c = "//"
     lines = [f"{c} vegbake {f.language.upper()} ({f.target}) from {f.source}; stages: "
@@ -263,9 +286,9 @@ def export_shaders(language: str = "glsl", target: str = "vulkan",
 
     Parameters
     ----------
-    language : {"glsl", "wgsl"}
-    target : {"vulkan", "opengl"}
-        GLSL only; WGSL has one target (WebGPU) and accepts "vulkan" as the default.
+    language : {"glsl", "wgsl", "hlsl"}
+    target : {"vulkan", "opengl", "webgl"}
+        GLSL only; WGSL and HLSL have one target each and accept "vulkan", the default.
     defines : dict, optional
         Template values over :data:`vegbake.shaders.DEFAULTS` (e.g. ``{"POISSON_TAPS": 12}``).
 
@@ -275,9 +298,9 @@ def export_shaders(language: str = "glsl", target: str = "vulkan",
     """
     if target not in TARGETS:
         raise ShaderError(f"target {target!r} is invalid, it must be one of {TARGETS}")
-    if language == "wgsl" and target != "vulkan":
-        raise ShaderError(f"--target {target} applies to GLSL only (WGSL runs on WebGPU)",
-                          fix="pass --lang glsl --target opengl, or drop --target")
+    if language in ("wgsl", "hlsl") and target != "vulkan":
+        raise ShaderError(f"--target {target} applies to GLSL only ({language.upper()} has one "
+                          "target)", fix="pass --lang glsl --target opengl, or drop --target")
     defines = dict(defines or {})
     if language == "glsl" and target == "webgl":
         return webgl_files(defines)
@@ -285,6 +308,8 @@ def export_shaders(language: str = "glsl", target: str = "vulkan",
     if unknown:
         raise ShaderError(f"unknown shader variable(s) {', '.join(unknown)}",
                           fix=f"use one of {', '.join(sorted(set(DEFAULTS) | set(SWITCHES)))}")
+    if language == "hlsl":
+        return hlsl_files(defines)
     files = []
     for name in stage_files(language):
         used = _raw_variables(name, language)

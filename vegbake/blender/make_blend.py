@@ -56,7 +56,7 @@ def main(argv):
         "leaf_vertices": int(sum(sum(1 for v in o.data.attributes["vegbake_leaf"].data if v.value > 0)
                                  for o in done)),
         "lod_levels_hidden": len(hidden),
-        "nodes": len(done[0].modifiers["vegbake wind"].node_group.nodes),
+        "nodes": sum(len(g.nodes) for g in bpy.data.node_groups),
         "import_s": round(t_import, 3), "total_s": round(time.perf_counter() - t0, 3),
         "blender": bpy.app.version_string}))
     _leave(0)

@@ -77,18 +77,16 @@ def _quat_rotate(b, qv, w, v):
     return b.vadd(b.vadd(v, b.scale(t, w)), b.cross(qv, t))
 
 
-BEND_INPUTS = [("Weight", F), ("Row", F), ("Curve", V), ("Table", G), ("Noise", G), ("Clock", F),
-               ("Wind", V), ("Strength", F), ("Level Offset", F), ("Amplitude", F), ("Push", F),
-               ("Bend", F), ("Length", F)]
+ROW_INPUTS = [("Noise", G), ("Clock", F), ("Wind", V), ("Strength", F), ("Level Offset", F),
+              ("Amplitude", F), ("Push", F), ("Bend", F), ("Length", F)]
 
 
-def bend_group(name, noise, rotate):
-    """One level of animate.branch_displacement: decode_packed, the sway, rod_terms
-    (bend_series by Horner's rule), rod_displacement with the curve offset."""
-    tree, b, i, out = new_group(name, BEND_INPUTS, [("Offset", V)])
-    r = i["Row"]
-    valid = b.gt(r, -0.5)
-    texel = b.rgba(b.lookup(i["Table"], "packed", r, "FLOAT_COLOR"))
+def bend_row_group(name, noise):
+    """The part of one level of animate.branch_displacement that depends on the branch alone:
+    decode_packed, the sway, its direction and beta (rod_terms).  A field on the branch-table
+    points (attribute ``packed``), evaluated once per row and read per vertex by index."""
+    tree, b, i, out = new_group(name, ROW_INPUTS, [("Axis", V), ("Toward", V), ("Beta", F)])
+    texel = b.rgba(b.attribute("packed"))
     xyz = b.combine(*texel[:3])
     m = b.math("SQRT", b.madd(texel[3], texel[3], b.dot(xyz, xyz)))
     inv = b.div(1.0, b.math("MAXIMUM", m, 1e-30))
@@ -96,20 +94,34 @@ def bend_group(name, noise, rotate):
     phase = b.sub(m, 1.0)
     right = _quat_rotate(b, qv, qw, X)
     up = _quat_rotate(b, qv, qw, Y)
-    axis = b.cross(right, up)
     nz = b.separate(call(b, noise, U=b.add(i["Clock"], phase), V=b.add(phase, i["Level Offset"]),
                          Noise=i["Noise"])["Value"])
     ca = b.madd(b.dot(right, i["Wind"]), i["Push"], nz[0])
     cb = b.madd(b.dot(up, i["Wind"]), i["Push"], nz[1])
     sway = b.scale(b.vadd(b.scale(right, ca), b.scale(up, cb)), b.mul(i["Strength"], i["Amplitude"]))
     mag = b.length(sway)
-    toward = b.scale(sway, b.div(1.0, b.math("MAXIMUM", mag, 1e-30)))
+    b.put(out.inputs[0], b.cross(right, up))
+    b.put(out.inputs[1], b.scale(sway, b.div(1.0, b.math("MAXIMUM", mag, 1e-30))))
+    beta = b.mul(b.math("TANH", b.div(b.div(b.mul(i["Bend"], mag), i["Length"]), BEND_LIMIT)),
+                 BEND_LIMIT)
+    b.put(out.inputs[2], beta)
+    return tree
+
+
+BEND_INPUTS = [("Weight", F), ("Valid", F), ("Curve", V), ("Axis", V), ("Toward", V), ("Beta", F),
+               ("Bend", F), ("Length", F)]
+
+
+def bend_group(name, rotate):
+    """The per-vertex rest of one level: rod_terms (bend_series by Horner's rule) and
+    rod_displacement with the curve offset, from the row's axis, sway direction and beta."""
+    tree, b, i, out = new_group(name, BEND_INPUTS, [("Offset", V)])
+    axis, toward, beta = i["Axis"], i["Toward"], i["Beta"]
     bend, length = i["Bend"], i["Length"]
-    beta = b.mul(b.math("TANH", b.div(b.div(b.mul(bend, mag), length), BEND_LIMIT)), BEND_LIMIT)
     w = i["Weight"]
     m_exp = b.sub(bend, 1.0)
     u = b.mul(b.mul(beta, b.math("POWER", b.math("MAXIMUM", w, 1e-30), m_exp)), b.gt(w, 0.0))
-    # Horner coefficients 1 / (n! (m n + 1)) (maths.bend_coefficients), n = 11 .. 1
+    # Horner coefficients 1 / (n! (m n + 1)), n = 11 .. 1 (animate.bend_series)
     coef = [b.div(1.0, b.mul(b.madd(m_exp, float(n), 1.0), float(math.factorial(n))))
             for n in range(1, BEND_TERMS)]
     hx, hy = coef[-1], 0.0
@@ -120,7 +132,7 @@ def bend_group(name, noise, rotate):
     d = b.scale(b.vadd(b.scale(axis, gx), b.scale(toward, gy)), b.mul(w, length))
     turn = b.scale(b.cross(axis, toward), u)
     d = b.vadd(d, call(b, rotate, Vector=i["Curve"], Omega=turn)["Delta"])
-    b.put(out.inputs[0], b.scale(d, valid))
+    b.put(out.inputs[0], b.scale(d, i["Valid"]))
     return tree
 
 
@@ -151,8 +163,11 @@ def leaf_group(name, noise, rotate):
 def build_group(name, data, table_obj, noise_obj):
     """A Geometry Nodes group that applies the wind of ``data`` to its input geometry.
 
-    Its helpers are groups too ("... noise", "... rotate", "... bend level", "... leaf"),
-    so each is built once and reads like its function in the oracle.
+    Its helpers are groups too ("... noise", "... rotate", "... bend row", "... bend vertex",
+    "... leaf"), so each is built once and reads like its function in the oracle.  What
+    depends on the branch alone ("bend row": the frame, the noise, the sway) is a field on
+    the branch-table points, evaluated once per row and read per vertex with Sample Index,
+    as the shaders fetch one texel per level.
 
     Parameters
     ----------
@@ -168,7 +183,8 @@ def build_group(name, data, table_obj, noise_obj):
     p = data.params
     noise = noise_group(f"{name} noise", data.noise_size)
     rotate = rotate_group(f"{name} rotate")
-    bend = bend_group(f"{name} bend level", noise, rotate)
+    bend_row = bend_row_group(f"{name} bend row", noise)
+    bend = bend_group(f"{name} bend vertex", rotate)
     leafg = leaf_group(f"{name} leaf", noise, rotate)
     tree = bpy.data.node_groups.new(name, "GeometryNodeTree")
     iface = tree.interface
@@ -199,11 +215,18 @@ def build_group(name, data, table_obj, noise_obj):
     pos = b.combine(bx, bz, b.mul(by, -1.0))          # Blender Z-up -> glTF Y-up
     d = None
     for k in range(data.levels):
-        dk = call(b, bend, Weight=weights[k], Row=rows[k], Curve=b.combine(cx[k], cy[k], cz[k]),
-                  Table=table, Noise=noise_geo, Clock=b.fract(b.mul(tw, float(p["speed"][k]))),
-                  Wind=wind, Strength=s_in, Level_Offset=0.25 * k,
-                  Amplitude=float(p["amplitude"][k]), Push=float(p["push"]),
-                  Bend=float(p["bend"][k]), Length=max(float(p["levelLength"][k]), 1e-9))["Offset"]
+        length = max(float(p["levelLength"][k]), 1e-9)
+        row = call(b, bend_row, Noise=noise_geo, Clock=b.fract(b.mul(tw, float(p["speed"][k]))),
+                   Wind=wind, Strength=s_in, Level_Offset=0.25 * k,
+                   Amplitude=float(p["amplitude"][k]), Push=float(p["push"]),
+                   Bend=float(p["bend"][k]), Length=length)
+        r = rows[k]
+        dk = call(b, bend, Weight=weights[k], Valid=b.gt(r, -0.5),
+                  Curve=b.combine(cx[k], cy[k], cz[k]),
+                  Axis=b.lookup(table, row["Axis"], r, "FLOAT_VECTOR"),
+                  Toward=b.lookup(table, row["Toward"], r, "FLOAT_VECTOR"),
+                  Beta=b.lookup(table, row["Beta"], r, "FLOAT"),
+                  Bend=float(p["bend"][k]), Length=length)["Offset"]
         d = dk if d is None else b.vadd(d, dk)
     p0 = b.combine(*pivot[:3])
     leaf = call(b, leafg, Vector=b.vsub(pos, p0), Pivot=p0, Phase=pivot[3], Noise=noise_geo,

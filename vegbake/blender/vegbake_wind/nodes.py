@@ -148,10 +148,11 @@ class Builder:
         return n.outputs["Geometry"]
 
     def lookup(self, geometry, name, index, data_type):
-        """Attribute ``name`` of point ``index`` of ``geometry``: an exact indexed read."""
+        """Attribute ``name`` (or a field, a socket) of point ``index`` of ``geometry``: an
+        exact indexed read; a field is evaluated on ``geometry``'s points, then read."""
         n = self.node("GeometryNodeSampleIndex", data_type=data_type, domain="POINT", clamp=False)
         self.tree.links.new(geometry, n.inputs["Geometry"], verify_limits=False)
-        src = self.attribute(name, data_type)
+        src = name if _is_socket(name) else self.attribute(name, data_type)
         self.tree.links.new(src, n.inputs[1], verify_limits=False)
         self.put(n.inputs["Index"], index)
         return n.outputs[0]

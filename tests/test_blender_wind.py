@@ -252,3 +252,21 @@ def test_lod_file_shows_level_0_swaying(tmp_path):
     for i, (frame, strength, direction, offset) in enumerate(cases):
         ref = at(frame / float(got["fps"]) + offset, strength, direction)
         assert np.abs(got[f"blend_{i}"] - ref).max() / scene.height <= TOLERANCE
+
+
+@pytest.mark.parametrize("args, needle", [
+    ((), "no TREE given"), (("{tree}", "-o", "{tmp}/x.txt"), "must end in .blend"),
+    (("{tree}", "-o", "{tmp}"), "is a directory"),
+    (("{tree}", "-o", "{tmp}/dir.blend"), "is a directory"),
+    (("{tree}", "-o", "{tmp}/missing/t.blend"), "folder does not exist"),
+    (("{tree}", "--addon", "{tmp}/a.zip"), "takes no TREE"), (("--addon", "{tmp}/a.txt"), ".zip"),
+    (("{tree}", "--strength", "11"), "11"), (("{tree}", "--direction", "400"), "400")])
+def test_bad_options_are_one_line(tree, tmp_path, args, needle):
+    (tmp_path / "dir.blend").mkdir()
+    argv = [a.format(tree=tree, tmp=tmp_path) for a in args]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    proc = _vegbake("blender", *argv)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr and needle in lines[0], proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == before

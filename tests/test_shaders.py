@@ -93,8 +93,8 @@ def test_every_glsl_stage_file_is_covered():
 
 
 WGSL_MODULES = [n for n in shaders.list_shaders("wgsl") if n not in
-                ("wind.wgsl", "frame.wgsl", "material.wgsl", "lighting.wgsl", "ids.wgsl",
-                 "sky_model.wgsl")]
+                ("wind.wgsl", "frame.wgsl", "material.wgsl", "lighting.wgsl", "shading.wgsl",
+                 "ids.wgsl", "sky_model.wgsl")]
 
 
 @requires_gpu()

@@ -92,8 +92,8 @@ def test_refusals_name_the_line(source, message):
 
 
 def test_the_loader_serves_the_generated_files():
-    for stem in SOURCES:
-        for lang, ext in (("wgsl", "wgsl"), ("glsl", "glsl"), ("hlsl", "hlsl")):
+    for stem, langs in SOURCES.items():
+        for lang, ext in ((x, x) for x in langs):
             assert shaders.read_source(f"{stem}.{ext}", lang) == generate(stem, lang)
             assert f"{stem}.{ext}" in shaders.list_shaders(lang)
 
@@ -110,8 +110,8 @@ def test_no_hand_kept_twin_is_left():
 
 
 def test_generation_is_deterministic_and_keeps_template_variables():
-    for stem in SOURCES:
-        for lang in ("wgsl", "glsl", "hlsl"):
+    for stem, langs in SOURCES.items():
+        for lang in langs:
             a = generate(stem, lang)
             assert a == emit(parse(shaders.vsl.source_text(stem), "x"), lang)
             assert set(re.findall(r"\{\{\s*(\w+)\s*\}\}", a)) <= set(shaders.DEFAULTS)

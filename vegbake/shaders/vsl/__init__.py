@@ -17,11 +17,13 @@ from .parse import VslError, parse
 
 __all__ = ["VslError", "SOURCES", "GENERATED", "generate", "source_text", "generated_name"]
 
-#: The VSL sources (file stem) that the generator serves.
-SOURCES = ("wind", "lighting")
+#: The VSL sources (file stem) that the generator serves, and the languages of each.
+SOURCES = {"wind": ("wgsl", "glsl", "hlsl"), "lighting": ("wgsl", "glsl", "hlsl"),
+           "shading": ("wgsl", "glsl")}
 _EXT = {"wgsl": ".wgsl", "glsl": ".glsl", "hlsl": ".hlsl"}
 #: language -> {served file name: source stem}
-GENERATED = {lang: {f"{s}{ext}": s for s in SOURCES} for lang, ext in _EXT.items()}
+GENERATED = {lang: {f"{s}{ext}": s for s, langs in SOURCES.items() if lang in langs}
+             for lang, ext in _EXT.items()}
 
 
 def source_text(stem: str) -> str:

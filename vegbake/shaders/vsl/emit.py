@@ -169,7 +169,8 @@ class _Emitter:
     def _child(self, parent_op: str, e: Expr, need: int) -> str:
         if self.t == "wgsl" and e.kind == "binary" and not e.paren:
             # WGSL forbids mixing bitwise/shift operators with others, and || with &&, unbracketed
-            if parent_op in ("&", "|", "^", "<<", ">>") or {parent_op, e.text} == {"||", "&&"}:
+            if parent_op in ("&", "|", "^", "<<", ">>") or {parent_op, e.text} == {"||", "&&"} \
+                    or (e.text in ("&", "|", "^") and parent_op != e.text):
                 return f"({self._expr(e)[0]})"
         return self.expr(e, need)
 

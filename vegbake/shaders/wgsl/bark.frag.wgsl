@@ -1,20 +1,15 @@
-// Bark fragment stage: albedo and normal maps, Lambert diffuse with the sun that reaches it
-// (bark shadow, leaf layers), AO ambient; id 2 into the id target.
+// Bark fragment stage: the texture samples into shade_bark (shading.vsl: albedo and normal
+// maps, Lambert diffuse with the sun that reaches it, AO ambient); id 2 into the id target.
 
 #include "frame.wgsl"
 #include "material.wgsl"
 #include "lighting.wgsl"
+#include "shading.wgsl"
 
 @fragment
 fn fs_bark(in: TreeVarying) -> ShadedOut {
-    let albedo = textureSample(albedo_tex, material_sampler, in.uv).rgb * material.base_color.rgb;
+    let albedo_s = textureSample(albedo_tex, material_sampler, in.uv).rgb;
     let normal_s = textureSample(normal_tex, material_sampler, in.uv).rgb;
-    let n_geo = normalize(in.normal);
-    let n = perturb_normal(n_geo, in.tangent, normal_s, material.optics.z);
-    let l = frame.sun_dir.xyz;
-    let ao = select(vec3<f32>(1.0), in.color, material.flags.y != 0u);
-    let sun = sun_visibility(in.world, 0.0) * frame.sun_color.rgb;
-    let color = albedo * ao * frame.ambient.rgb
-              + albedo / PI * max(dot(n, l), 0.0) * sun;
+    let color = shade_bark(in.world, in.normal, in.tangent, albedo_s, normal_s, in.color);
     return ShadedOut(vec4<f32>(color, 1.0), ID_BARK);
 }

@@ -216,14 +216,34 @@ def test_addon_zip_is_the_package_and_deterministic(tmp_path):
     assert sorted(names) == sorted(f"vegbake_wind/{p.name}" for p in (ADDON / "vegbake_wind").glob("*.py"))
 
 
-def test_graph_constants_are_the_oracles():
-    """The add-on cannot import vegbake inside Blender: its constants are held to the oracle's."""
+def test_graph_constants_are_the_oracles_and_the_single_sources():
+    """The add-on cannot import vegbake inside Blender: the constants its graph is built from
+    (vegbake_wind/maths.py) are held to the numpy oracle's and to the shaders' one source,
+    vegbake/shaders/source/wind.vsl, from which WGSL, GLSL and HLSL are generated."""
+    import math
+    import re
+
     from vegbake.blender.vegbake_wind import maths
 
     assert maths.BEND_TERMS == animate.BEND_TERMS and maths.BEND_LIMIT == animate.BEND_LIMIT
     x = np.array([0.0, 0.5e-4, 0.99e-4, 1.01e-4, 0.3])
     sinc = np.where(np.abs(x) < maths.SINC_SMALL, 1 - x * x / 6, np.sin(x) / np.where(x == 0, 1, x))
     np.testing.assert_array_equal(sinc, animate._sinc(x))
+    vsl = (ROOT / "vegbake/shaders/source/wind.vsl").read_text()
+
+    def found(pattern):
+        m = re.search(pattern, vsl)
+        assert m, pattern
+        return m
+
+    limit = float(found(r"WIND_BEND_LIMIT\s*=\s*([0-9.]+)").group(1))
+    assert abs(limit - maths.BEND_LIMIT) < 2e-7            # pi/2 in float32
+    assert float(found(r"abs\(x\) < ([0-9.e-]+) \?").group(1)) == maths.SINC_SMALL
+    assert float(found(r"1\.0 / ([0-9.]+);\s*// 1 / 11!").group(1)) == math.factorial(maths.BEND_TERMS - 1)
+    assert float(found(r"max\(mag, ([0-9.e-]+)\)").group(1)) == maths.TINY
+    assert float(found(r"max\(wind\.level_length\[k\], ([0-9.e-]+)\)").group(1)) == maths.MIN_LENGTH
+    assert float(found(r"phase \+ ([0-9.]+) \* float\(k\)").group(1)) == maths.LEVEL_STEP
+    assert float(found(r"phi \+ ([0-9.]+)\)\)").group(1)) == maths.FLUTTER_V
 
 
 @NEEDS_BPY

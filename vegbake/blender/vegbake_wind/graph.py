@@ -16,7 +16,7 @@ import math
 
 import bpy
 
-from .maths import BEND_LIMIT, BEND_TERMS, SINC_SMALL
+from .maths import BEND_LIMIT, BEND_TERMS, FLUTTER_V, LEVEL_STEP, MIN_LENGTH, SINC_SMALL, TINY
 from .nodes import Builder, call, new_group
 
 __all__ = ["build_group"]
@@ -89,7 +89,7 @@ def bend_row_group(name, noise):
     texel = b.rgba(b.attribute("packed"))
     xyz = b.combine(*texel[:3])
     m = b.math("SQRT", b.madd(texel[3], texel[3], b.dot(xyz, xyz)))
-    inv = b.div(1.0, b.math("MAXIMUM", m, 1e-30))
+    inv = b.div(1.0, b.math("MAXIMUM", m, TINY))
     qv, qw = b.scale(xyz, inv), b.mul(texel[3], inv)
     phase = b.sub(m, 1.0)
     right = _quat_rotate(b, qv, qw, X)
@@ -101,7 +101,7 @@ def bend_row_group(name, noise):
     sway = b.scale(b.vadd(b.scale(right, ca), b.scale(up, cb)), b.mul(i["Strength"], i["Amplitude"]))
     mag = b.length(sway)
     b.put(out.inputs[0], b.cross(right, up))
-    b.put(out.inputs[1], b.scale(sway, b.div(1.0, b.math("MAXIMUM", mag, 1e-30))))
+    b.put(out.inputs[1], b.scale(sway, b.div(1.0, b.math("MAXIMUM", mag, TINY))))
     beta = b.mul(b.math("TANH", b.div(b.div(b.mul(i["Bend"], mag), i["Length"]), BEND_LIMIT)),
                  BEND_LIMIT)
     b.put(out.inputs[2], beta)
@@ -120,7 +120,7 @@ def bend_group(name, rotate):
     bend, length = i["Bend"], i["Length"]
     w = i["Weight"]
     m_exp = b.sub(bend, 1.0)
-    u = b.mul(b.mul(beta, b.math("POWER", b.math("MAXIMUM", w, 1e-30), m_exp)), b.gt(w, 0.0))
+    u = b.mul(b.mul(beta, b.math("POWER", b.math("MAXIMUM", w, TINY), m_exp)), b.gt(w, 0.0))
     # Horner coefficients 1 / (n! (m n + 1)), n = 11 .. 1 (animate.bend_series)
     coef = [b.div(1.0, b.mul(b.madd(m_exp, float(n), 1.0), float(math.factorial(n))))
             for n in range(1, BEND_TERMS)]
@@ -151,7 +151,7 @@ def leaf_group(name, noise, rotate):
     p0, phi = i["Pivot"], i["Phase"]
     g = call(b, noise, U=b.sub(b.div(b.dot(p0, w), gs), i["Gust Clock"]),
              V=b.div(b.dot(p0, side), gs), Noise=i["Noise"])["Value"]
-    h = call(b, noise, U=b.add(i["Flutter Clock"], phi), V=b.add(phi, 0.5), Noise=i["Noise"])["Value"]
+    h = call(b, noise, U=b.add(i["Flutter Clock"], phi), V=b.add(phi, FLUTTER_V), Noise=i["Noise"])["Value"]
     e = b.separate(b.vadd(b.scale(g, i["Gust"]), b.scale(h, i["Flutter"])))
     flutter = b.scale(b.vadd(b.vadd(b.scale(w, e[0]), b.scale(Y, e[1])), b.scale(side, e[2])), s)
     d1 = call(b, rotate, Vector=i["Vector"], Omega=turn)["Delta"]
@@ -215,9 +215,9 @@ def build_group(name, data, table_obj, noise_obj):
     pos = b.combine(bx, bz, b.mul(by, -1.0))          # Blender Z-up -> glTF Y-up
     d = None
     for k in range(data.levels):
-        length = max(float(p["levelLength"][k]), 1e-9)
+        length = max(float(p["levelLength"][k]), MIN_LENGTH)
         row = call(b, bend_row, Noise=noise_geo, Clock=b.fract(b.mul(tw, float(p["speed"][k]))),
-                   Wind=wind, Strength=s_in, Level_Offset=0.25 * k,
+                   Wind=wind, Strength=s_in, Level_Offset=LEVEL_STEP * k,
                    Amplitude=float(p["amplitude"][k]), Push=float(p["push"]),
                    Bend=float(p["bend"][k]), Length=length)
         r = rows[k]

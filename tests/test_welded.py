@@ -243,3 +243,26 @@ def test_crossing_branches_are_found():
     assert edges.any() and edges.mean() < 0.1
     y_tree, y_truth = sw.y_tree()
     assert not mw.crossing_edges(_build(y_tree)[0], y_truth).any()
+
+
+def test_a_welded_surface_with_a_hole_is_still_split():
+    """A welded surface with one small hole (bush_3_s1's union has a 5-edge hole where
+    degenerate triangles were dropped) has one boundary loop, as a generator's open tube
+    does; its hop rings past the junction fall apart into one loop per arm, so it is not a
+    tube and is cut (before: treated as one ring tube, bush_3_s1 came out as 11 pieces)."""
+    import synthetic_weld as sw
+
+    tree, truth = sw.y_tree()
+    faces = tree.trunk.faces
+    # drop one trunk triangle half way up the stem, away from the junction
+    c = tree.trunk.positions[faces].mean(axis=1)
+    k = int(np.argmin(np.abs(c[:, 1] - 0.4) + 10.0 * (truth.face_branch != 0)))
+    keep = np.arange(len(faces)) != k
+    holed = tree.replace(trunk=dataclasses.replace(tree.trunk, faces=faces[keep]))
+    holed_truth = dataclasses.replace(truth, face_branch=truth.face_branch[keep])
+    object.__setattr__(holed_truth, "rings_alive", truth.rings_alive)
+    built, ctx = _build(holed)
+    assert ctx.counts.get("welded_splits") == 1
+    assert built.branches.n_branches == 2
+    assert built.branches.parent.tolist() == [-1, 0]
+    assert mw.weld_hierarchy_scores(built, holed_truth)["parent_frac"] == 1.0

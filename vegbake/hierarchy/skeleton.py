@@ -172,6 +172,7 @@ def ring_polylines(positions_w, comp_w, graph, faces_w, n_comp):
     bad = np.zeros(n_comp, bool)
     bad[comp_w[other & (level != nring[comp_w] - 1)]] = True
     tube &= ~bad
+    tube &= _rings_are_loops(level, comp_w, f, tube, n_comp)
     k = int(nring[tube].max()) if tube.any() else 0
     if k < 2:
         return None
@@ -195,6 +196,52 @@ def ring_polylines(positions_w, comp_w, graph, faces_w, n_comp):
     points = _pad(cent.reshape(n_comp, k, 3), count, k)
     radius = _pad(np.nan_to_num(rad.reshape(n_comp, k)), count, k)
     return tube, points, count, radius, level
+
+
+#: Vertices of a ring's piece that make a loop of its own (:func:`_rings_are_loops`).
+_LOOP_MIN = 3
+
+
+def _rings_are_loops(level, comp_w, faces, tube, n_comp):
+    """Components whose every hop ring is one connected loop of its own edges.
+
+    A generator tube's ring is joined by its ring edges; on a branching surface (a welded
+    trunk with a hole somewhere, whose one boundary loop made it look like a tube) the hop
+    levels past a junction fall apart into one loop per arm.
+
+    Parameters
+    ----------
+    level : (w,) int
+        Hop ring of each vertex.
+    comp_w : (w,) int
+    faces : (m, 3) int
+        Non-degenerate faces, welded ids.
+    tube : (c,) bool
+        Candidates.
+
+    Returns
+    -------
+    (c,) bool
+        False for the candidates with a ring in two or more pieces of at least
+        :data:`_LOOP_MIN` vertices.
+    """
+    from scipy import sparse
+
+    w = len(level)
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [0, 2]]])
+    e = e[(level[e[:, 0]] == level[e[:, 1]]) & tube[comp_w[e[:, 0]]]]
+    g = sparse.coo_matrix((np.ones(len(e), np.int8), (e[:, 0], e[:, 1])), shape=(w, w))
+    _, part = csgraph.connected_components(g, directed=False)
+    vt = np.nonzero(tube[comp_w])[0]
+    ring = comp_w[vt].astype(np.int64) * (int(level.max()) + 1) + level[vt]
+    pairs, size = np.unique(np.stack([ring, part[vt]], axis=1), axis=0, return_counts=True)
+    # pieces of at least 3 vertices: a ring partly collapsed by the weld (ez-tree's thinnest
+    # twigs) may leave single vertices that no face joins
+    big = pairs[size >= _LOOP_MIN, 0]
+    ring_ids, n_parts = np.unique(big, return_counts=True)
+    ok = np.ones(n_comp, bool)
+    ok[ring_ids[n_parts >= 2] // (int(level.max()) + 1)] = False
+    return ok
 
 
 def _point_radii(s, dist, comp, cum, count):

@@ -1,9 +1,11 @@
 """Welded trunks: the ez-tree corpus welded into one surface (manifold3d), against its truth.
 
 Generates the ez-tree corpus (every preset ez-tree 1.1.0 ships, 3 seeds; or a subset with
-``--preset``/``--seed``), welds each tree's tubes by a boolean union (tests/welded_corpus.py)
-and builds both the separate and the welded tree (load, hierarchy, wind).  Per tree it
-measures, separate and welded:
+``--preset``/``--seed``), welds each tree's tubes (tests/welded_corpus.py; ``--mode joined``:
+each tube with its parent and children, where the generator joined them, the corpus the
+targets are measured on; ``union``: all tubes at once, so that unrelated branches that cross
+are glued) and builds both the separate and the welded tree (load, hierarchy, wind).  Per
+tree it measures, separate and welded:
 
 * parents right per logical branch and leaves on the right logical branch
   (vegbake/metrics_weld.py: a piece stands for the logical branch holding most of its area;
@@ -14,9 +16,10 @@ measures, separate and welded:
 * the worst length change of any trunk edge and the share above 5 %,
 * the hierarchy + wind time, welded over separate (interleaved, medians of ``--repeat``).
 
-Prints a table and writes bench/welded.json.
+Prints a table and writes bench/welded.json (``joined``) or bench/welded_union.json.
 
-Run: python bench/bench_welded.py [--preset "Oak Medium"]... [--seed 1]... [--repeat 3]
+Run: python bench/bench_welded.py [--mode joined|union] [--preset "Oak Medium"]... [--seed 1]...
+[--repeat 3]
 """
 
 from __future__ import annotations
@@ -91,8 +94,10 @@ def main(argv=None):
     ap.add_argument("--preset", action="append")
     ap.add_argument("--seed", action="append", type=int)
     ap.add_argument("--repeat", type=int, default=1)
-    ap.add_argument("--out", default=str(HERE / "welded.json"))
+    ap.add_argument("--mode", choices=("joined", "union"), default="joined")
+    ap.add_argument("--out")
     args = ap.parse_args(argv)
+    out = args.out or str(HERE / ("welded.json" if args.mode == "joined" else "welded_union.json"))
     import corpus
     import welded_corpus
 
@@ -100,7 +105,7 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         entries = corpus.generate(Path(tmp) / "ez", presets=args.preset, seeds=args.seed)
         for e in entries:
-            w = welded_corpus.weld(e.obj, e.truth, Path(tmp) / "welded")
+            w = welded_corpus.weld(e.obj, e.truth, Path(tmp) / "welded", mode=args.mode)
             r = measure(e, w, args.repeat)
             rows.append(r)
             print(f"{r['name']:22s} pieces {r['pieces']:4d}/{r['logical']:4d} "
@@ -112,11 +117,16 @@ def main(argv=None):
                   f"edge {100 * r['edge_sep']:.1f}/{100 * r['edge_welded']:.1f} % "
                   f"(>5 %: {100 * r['edge_over5_welded']:.2f} %) "
                   f"time x{r['time_ratio']:.2f}", flush=True)
-    Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")
-    for k in ("parents_welded", "parents_welded_clear", "leaves_welded"):
-        print(f"min {k}: {min(r[k] for r in rows):.4f}")
-    for k in ("junction_welded", "stretch_welded", "edge_welded", "time_ratio"):
-        print(f"max {k}: {max(r[k] for r in rows):.4g}")
+    Path(out).write_text(json.dumps(rows, indent=1) + "\n")
+    # min / median / max of each welded column and the trees that meet issue 20's target
+    targets = {"parents_welded": (">=", 0.995), "leaves_welded": (">=", 0.99),
+               "junction_welded": ("<=", 1e-3), "stretch_welded": ("<=", 0.01),
+               "edge_welded": ("<=", 0.05), "time_ratio": ("<=", 3.0)}
+    for k, (op, lim) in targets.items():
+        v = np.array([r[k] for r in rows])
+        met = int((v >= lim).sum() if op == ">=" else (v <= lim).sum())
+        print(f"{k:18s} min {v.min():.4g} median {np.median(v):.4g} max {v.max():.4g}; "
+              f"{met}/{len(v)} trees {op} {lim:g}")
     return 0
 
 

@@ -162,6 +162,20 @@ def welded_built(eztree_corpus, tmp_path_factory):
     return out
 
 
+def test_joined_corpus_welds_only_true_junctions(welded_built, tmp_path):
+    """The joined corpus (the targets' corpus) welds a tube to its parent and children only:
+    no trunk edge joins two unrelated branches; the union of all tubes glues ash_small's
+    crossing twigs (measured: 4 logical branches on ash_small_s26867)."""
+    import welded_corpus
+
+    for name, (w, tree, truth, _) in welded_built.items():
+        assert not mw.crossing_edges(tree, truth).any(), name
+    name, (w, _, _, _) = next((k, v) for k, v in welded_built.items() if k.startswith("ash"))
+    u = welded_corpus.weld(w.source_obj, w.source_truth, tmp_path, mode="union")
+    tree, truth, _ = welded_corpus.build(u)
+    assert mw.crossing_branches(tree, truth).sum() >= 2, name
+
+
 def test_welded_corpus_is_one_surface_with_its_truth(welded_built):
     from vegbake.hierarchy.segment import components, weld
 

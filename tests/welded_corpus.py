@@ -3,8 +3,23 @@
 Each ez-tree branch segment is an open tube of rings (``sections + 1`` rings of ``segments``
 vertices, the seam vertex repeated).  :func:`weld` closes every tube (a fan cap at each
 open end; a ring collapsed to a point, an evergreen's apex, becomes the cone's tip), hands
-all of them to manifold3d as separate ``Manifold`` objects and takes their boolean union:
-one closed, connected trunk surface, as a Skin modifier, MTree or a remesh would give.
+all of them to manifold3d as separate ``Manifold`` objects and welds them, in one of two
+ways (``mode``):
+
+* ``"joined"`` (the corpus the targets are measured on): each tube's surface outside its
+  **parent and children only** (its triangles of the union of it with its relatives), so the
+  surface is welded exactly where the generator joined two branches.  ez-tree's tubes also
+  cross unrelated ones (a twig through a neighbour's limb, siblings whose bases overlap):
+  those pass through each other, as a Skin modifier's or MTree's branches do.  One
+  connected trunk surface; where two siblings' bases overlap on their parent, each keeps
+  its part inside the other, so a few slits of boundary edges remain (36 edges on
+  oak_small_s1's 6 000 triangles).
+* ``"union"``: the boolean union of all tubes, as a remesh or a voxel sculpt gives.  Where
+  tubes of unrelated branches cross, the union glues them into one surface: there the
+  generator's answer ("this twig hangs from that limb only") is no longer a property of the
+  mesh (the glued branches cannot sway apart without tearing the surface), so the
+  generator's truth cannot be carried over.  :func:`vegbake.metrics_weld.crossing_branches`
+  counts the branches so glued (0-122 per tree); bench/bench_welded.py measures both modes.
 
 Ground truth (:func:`load_truth`, a :class:`vegbake.metrics.GroundTruth` in the loaded
 mesh's numbering):
@@ -32,7 +47,7 @@ from scipy.spatial import cKDTree
 
 from vegbake.metrics import GroundTruth
 
-__all__ = ["WeldedTree", "closed_tubes", "weld", "load_truth", "build"]
+__all__ = ["WeldedTree", "closed_tubes", "weld", "load_truth", "build", "MODES"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +70,58 @@ def _obj_blocks(obj):
     return np.loadtxt(trunk_v, dtype=np.float64).reshape(-1, 3), lines[cut:]
 
 
+def _ring_ids(r):
+    """OBJ vertex ids of one segment's rings, (sections + 1, segments) (seam dropped)."""
+    seg, n = r["segments"], r["segments"] + 1
+    return r["vert_start"] + np.arange(r["sections"] + 1)[:, None] * n + np.arange(seg)[None]
+
+
+def _tube_mesh(ring, band_owner):
+    """A closed, outward-oriented tube through ``ring`` (R, seg, 3).
+
+    ``band_owner`` (R - 1,) names the segment of each band between two rings; the start
+    cap belongs to the first band's, the end cap to the last's.
+
+    Returns
+    -------
+    verts (v, 3), tris (t, 3), owner (t,)
+    """
+    seg = ring.shape[1]
+    cen = ring.mean(axis=1)
+    rad = np.linalg.norm(ring - cen[:, None], axis=2).max(axis=1)
+    scale = max(float(rad.max()), 1e-9)
+    point = rad <= 1e-6 * scale + 1e-9                        # collapsed ring: a cone tip
+    kr = np.nonzero(~point)[0]
+    idx = np.full(ring.shape[:2], -1, np.int64)
+    idx[kr] = np.arange(len(kr) * seg).reshape(len(kr), seg)
+    tris, owner = [], []
+    j = np.arange(seg)
+    j1 = (j + 1) % seg
+    for a, b in zip(kr[:-1], kr[1:]):
+        if b != a + 1:
+            continue
+        tris.append(np.stack([idx[a, j], idx[b, j], idx[a, j1]], 1))
+        tris.append(np.stack([idx[a, j1], idx[b, j], idx[b, j1]], 1))
+        owner.append(np.full(2 * seg, band_owner[a]))
+    nv = len(kr) * seg
+    # caps: a flat fan at an open end ring; where the end rings collapsed to a point (an
+    # evergreen's apex), a cone to the first of them.  Windings as the quads' (outward or
+    # all inward; the signed volume below decides)
+    first, last = kr[0], kr[-1]
+    extra = [cen[first - 1] if first > 0 else cen[first],
+             cen[last + 1] if last < len(ring) - 1 else cen[last]]
+    tris.append(np.stack([np.full(seg, nv), idx[first, j], idx[first, j1]], 1))
+    owner.append(np.full(seg, band_owner[0]))
+    tris.append(np.stack([np.full(seg, nv + 1), idx[last, j1], idx[last, j]], 1))
+    owner.append(np.full(seg, band_owner[-1]))
+    v = np.concatenate([ring[kr].reshape(-1, 3), np.array(extra)])
+    t = np.concatenate(tris)
+    tri = v[t]
+    if np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() < 0:
+        t = t[:, ::-1]
+    return v, t, np.concatenate(owner)
+
+
 def closed_tubes(positions, recs):
     """One closed, outward-oriented triangle mesh per ez-tree segment.
 
@@ -71,87 +138,179 @@ def closed_tubes(positions, recs):
         ``ring_ids`` are the OBJ vertex ids of each ring (seam duplicate dropped).
     """
     out = []
-    for r in recs:
-        seg, n = r["segments"], r["segments"] + 1
-        ids = r["vert_start"] + np.arange(r["sections"] + 1)[:, None] * n + np.arange(seg)[None]
-        ring = positions[ids]                                     # (R, seg, 3)
-        cen = ring.mean(axis=1)
-        rad = np.linalg.norm(ring - cen[:, None], axis=2).max(axis=1)
-        scale = max(float(rad.max()), 1e-9)
-        point = rad <= 1e-6 * scale + 1e-9                        # collapsed ring: a cone tip
-        keep = ~point
-        kr = np.nonzero(keep)[0]
-        verts = [ring[kr].reshape(-1, 3)]
-        idx = np.full(ring.shape[:2], -1, np.int64)
-        idx[kr] = np.arange(len(kr) * seg).reshape(len(kr), seg)
-        tris = []
-        j = np.arange(seg)
-        j1 = (j + 1) % seg
-        for a, b in zip(kr[:-1], kr[1:]):
-            if b != a + 1:
-                continue
-            tris.append(np.stack([idx[a, j], idx[b, j], idx[a, j1]], 1))
-            tris.append(np.stack([idx[a, j1], idx[b, j], idx[b, j1]], 1))
-        nv = len(kr) * seg
-        extra = []
-        # caps: a flat fan at an open end ring; where the end rings collapsed to a point (an
-        # evergreen's apex), a cone to the first of them.  Windings as the quads' (outward
-        # or all inward; the signed volume below decides)
-        first, last = kr[0], kr[-1]
-        c = nv + len(extra)
-        extra.append(cen[first - 1] if first > 0 else cen[first])
-        tris.append(np.stack([np.full(seg, c), idx[first, j], idx[first, j1]], 1))
-        c = nv + len(extra)
-        extra.append(cen[last + 1] if last < len(ring) - 1 else cen[last])
-        tris.append(np.stack([np.full(seg, c), idx[last, j1], idx[last, j]], 1))
-        v = np.concatenate(verts + ([np.array(extra)] if extra else []))
-        t = np.concatenate(tris)
-        # outward: positive signed volume
-        tri = v[t]
-        vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()
-        if vol < 0:
-            t = t[:, ::-1]
+    for k, r in enumerate(recs):
+        ids = _ring_ids(r)
+        v, t, _ = _tube_mesh(positions[ids], np.full(len(ids) - 1, k))
         out.append((v, t, ids))
     return out
 
 
-def weld(obj, truth, outdir) -> WeldedTree:
-    """Write the welded version of one corpus tree (OBJ + truth npz) into ``outdir``."""
+def closed_chains(positions, recs):
+    """One closed tube per chain of continuations (a logical branch), bands owned by segment.
+
+    A continuation's first ring is its parent's last: two capped tubes would only touch
+    there (a union leaves them two shells), so a chain's rings are joined into one tube
+    (the shared ring once); a continuation with another ring count or not starting on its
+    parent's last ring starts a tube of its own.
+
+    Returns
+    -------
+    list of (verts (v, 3), tris (t, 3), owner (t,) segment of each triangle, segments)
+    """
+    nxt = {}
+    for k, r in enumerate(recs):
+        if r["kind"] == "continuation" and r["parent"] >= 0:
+            nxt.setdefault(r["parent"], k)
+    joined_to = {}
+    out = []
+    for k, r in enumerate(recs):
+        if k in joined_to:
+            continue
+        rings, owner, segs = [positions[_ring_ids(r)]], [np.full(r["sections"], k)], [k]
+        cur = k
+        while cur in nxt:
+            c = nxt[cur]
+            ring_c = positions[_ring_ids(recs[c])]
+            last = rings[-1][-1]
+            if ring_c.shape[1] != last.shape[0] or \
+                    np.abs(ring_c[0] - last).max() > 1e-6 * max(float(np.ptp(last)), 1e-9):
+                break
+            rings.append(ring_c[1:])
+            owner.append(np.full(len(ring_c) - 1, c))
+            segs.append(c)
+            joined_to[c] = k
+            cur = c
+        v, t, o = _tube_mesh(np.concatenate(rings), np.concatenate(owner))
+        out.append((v, t, o, segs))
+    return out
+
+
+#: Ways of welding a corpus tree (:func:`weld`).
+MODES = ("joined", "union")
+
+
+def _manifolds(tubes):
+    """One manifold3d ``Manifold`` per closed tube ``(verts, tris, ...)``, and each tube's
+    first face id."""
     import manifold3d as m3
 
-    obj, truth, outdir = Path(obj), Path(truth), Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    data = json.loads(truth.read_text())
-    recs = data["branches"]
-    pos, leaves_block = _obj_blocks(obj)
-    tubes = closed_tubes(pos, recs)
     mans, off = [], [0]
-    for v, t, _ in tubes:
+    for v, t, *_ in tubes:
         # a face id per input triangle: the union keeps them (and, unlike as_original(),
         # does not merge coplanar triangles, which would drop a straight tube's rings)
         mans.append(m3.Manifold(m3.Mesh(vert_properties=v.astype(np.float32),
                                         tri_verts=t.astype(np.uint32),
                                         face_id=(off[-1] + np.arange(len(t))).astype(np.uint32))))
         off.append(off[-1] + len(t))
+    return mans, np.asarray(off, np.int64)
+
+
+def _union_all(mans, off):
+    """The boolean union of every tube: ``(verts (v, 3), tris (t, 3), face_tube (t,))``."""
+    import manifold3d as m3
+
     mesh = m3.Manifold.batch_boolean(mans, m3.OpType.Add).to_mesh()
     wv = np.asarray(mesh.vert_properties, np.float64)[:, :3]
     wt = np.asarray(mesh.tri_verts, np.int64)
-    face_branch = np.searchsorted(np.asarray(off), np.asarray(mesh.face_id, np.int64),
-                                  side="right") - 1
-    # drop degenerate triangles (the loader would), keep the order
+    return wv, wt, np.searchsorted(off, np.asarray(mesh.face_id, np.int64), side="right") - 1
+
+
+def _union_joined(positions, recs):
+    """Each chain's surface outside its parent's and its children's chains only.
+
+    Chain ``i``'s triangles are those of ``C_i`` in the union of ``C_i`` with its relatives
+    (the chain its head leaves, the chains leaving it); the pieces share the vertices of the
+    curves where relatives meet (the same edge-face intersections in both unions, float32:
+    merged where equal).
+
+    Returns
+    -------
+    verts (v, 3), tris (t, 3), face_tube (t,) segment of each triangle
+    """
+    import manifold3d as m3
+
+    chains = closed_chains(positions, recs)
+    chain_of = np.empty(len(recs), np.int64)
+    for i, (_, _, _, segs) in enumerate(chains):
+        chain_of[segs] = i
+    rel = [set() for _ in chains]
+    for k, r in enumerate(recs):
+        if r["parent"] >= 0 and chain_of[r["parent"]] != chain_of[k]:
+            rel[chain_of[k]].add(int(chain_of[r["parent"]]))
+            rel[chain_of[r["parent"]]].add(int(chain_of[k]))
+    mans, off = _manifolds([c[:2] for c in chains])
+    seg_of_face = np.concatenate([c[2] for c in chains])
+    verts, tris, owner, nv = [], [], [], 0
+    for i, man in enumerate(mans):
+        others = sorted(rel[i])
+        m = m3.Manifold.batch_boolean([man] + [mans[r] for r in others], m3.OpType.Add) \
+            if others else man
+        mesh = m.to_mesh()
+        vv = np.asarray(mesh.vert_properties, np.float32)[:, :3]
+        fid = np.asarray(mesh.face_id, np.int64)
+        mine = (fid >= off[i]) & (fid < off[i + 1])
+        tt = np.asarray(mesh.tri_verts, np.int64)[mine]
+        used = np.unique(tt)
+        remap = np.full(len(vv), -1, np.int64)
+        remap[used] = np.arange(len(used))
+        verts.append(vv[used])
+        tris.append(remap[tt] + nv)
+        owner.append(seg_of_face[fid[mine]])
+        nv += len(used)
+    v = np.concatenate(verts)
+    # one vertex per float32 position (first occurrence order)
+    _, first, inv = np.unique(v, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return (v[first[order]].astype(np.float64), rank[inv.ravel()][np.concatenate(tris)],
+            np.concatenate(owner))
+
+
+def weld(obj, truth, outdir, mode: str = "joined") -> WeldedTree:
+    """Write the welded version of one corpus tree (OBJ + truth npz) into ``outdir``.
+
+    ``mode``: ``"joined"`` welds each tube to its parent and children only (unrelated tubes
+    that cross pass through each other, as a Skin modifier's do); ``"union"`` is the union of
+    all tubes (as a remesh: crossing branches glued, see the module docstring).
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    obj, truth, outdir = Path(obj), Path(truth), Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    data = json.loads(truth.read_text())
+    recs = data["branches"]
+    pos, leaves_block = _obj_blocks(obj)
+    tubes = closed_tubes(pos, recs)
+    if mode == "union":
+        wv, wt, face_branch = _union_all(*_manifolds(tubes))
+    else:
+        wv, wt, face_branch = _union_joined(pos, recs)
+    # drop degenerate and duplicate triangles as the loader would (vegbake/io/mesh.py; the
+    # OBJ's 9 significant digits hold manifold's float32 positions exactly), keep the order
+    from vegbake.io.mesh import DEGENERATE_RTOL
+
     tri = wv[wt]
-    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    ok = (area > 1e-12 * max(float(np.ptp(wv, axis=0).max()), 1e-9) ** 2) & \
+    e1, e2, e3 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], tri[:, 2] - tri[:, 1]
+    cross = np.linalg.norm(np.cross(e1, e2), axis=1)
+    longest = np.max(np.stack([np.einsum("ij,ij->i", e, e) for e in (e1, e2, e3)]), axis=0)
+    ok = (cross > DEGENERATE_RTOL * longest) & \
         (wt[:, 0] != wt[:, 1]) & (wt[:, 1] != wt[:, 2]) & (wt[:, 0] != wt[:, 2])
+    srt = np.sort(wt, axis=1)
+    _, first = np.unique(srt, axis=0, return_index=True)
+    uniq = np.zeros(len(wt), bool)
+    uniq[first] = True
+    ok &= uniq
     wt, face_branch = wt[ok], face_branch[ok]
     used = np.unique(wt)
     remap = np.full(len(wv), -1, np.int64)
     remap[used] = np.arange(len(used))
     wv, wt = wv[used], remap[wt]
-    name = obj.stem + "_welded"
+    name = obj.stem + ("_welded" if mode == "union" else "_joined")
     out_obj = outdir / f"{name}.obj"
     n_old = len(pos)
-    lines = [f"# welded (manifold3d boolean union of the tubes) from {obj.name}", "o trunk"]
+    how = "of the tubes" if mode == "union" else "of each tube with its parent and children"
+    lines = [f"# welded (manifold3d boolean union {how}) from {obj.name}", "o trunk"]
     lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in wv]
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in wt]
     shift = len(wv) - n_old
@@ -174,7 +333,8 @@ def weld(obj, truth, outdir) -> WeldedTree:
     out_truth = outdir / f"{name}.npz"
     np.savez_compressed(out_truth, face_branch=face_branch, ring_pos=ring_pos,
                         ring_shape=ring_shape, n_faces=len(wt),
-                        meta=json.dumps({"preset": data["preset"], "seed": data["seed"]}))
+                        meta=json.dumps({"preset": data["preset"], "seed": data["seed"],
+                                         "mode": mode}))
     return WeldedTree(name, out_obj, out_truth, obj, truth)
 
 

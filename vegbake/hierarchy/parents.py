@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 from ..geometry.capsules import Capsules
 from .skeleton import Skeletons, project_on_polylines
+from .ties import settle_ties
 from ..options import HierarchyOptions  # noqa: F401  (defined with the other stage options)
 
 __all__ = ["HierarchyOptions", "order_and_link"]
@@ -350,7 +351,9 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     tol = opts.contact * own_r + 1e-6 * size
     contact = clear <= tol
     cost = np.where(contact, np.minimum(depth, 1.0 + opts.contact), np.inf)
-    cost = cost + _sibling_penalty(child, end, par, cost, at, axis_dist, size, sk, opts)
+    sib = _sibling_penalty(child, end, par, cost, at, axis_dist, size, sk, opts)
+    raw_cost = cost
+    cost = cost + sib
     # orphan fallback: the nearest surface among the candidates, per branch
     has_contact = np.zeros(n, bool)
     has_contact[child[contact]] = True
@@ -419,6 +422,15 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     idx = np.clip(idx, 0, last[:, None])
     points = np.take_along_axis(sk.points, idx[..., None], axis=1)
     prad = np.take_along_axis(sk.point_radius, idx, axis=1)
+    # a side branch starting where a fork's arm starts: the candidate its angle fits
+    st = np.nonzero(sib > 0)[0]
+    before = parent_comp
+    parent_comp, tied = settle_ties(points, sk.count, np.where(flip, sk.radius1, sk.radius0),
+                                    parent_comp, child[st], par[st],
+                                    raw_cost[st], chosen_cost, opts.ambiguity)
+    if tied.any():
+        alternative = np.where(tied, before, alternative)
+        ambiguous = ambiguous | tied
     seglen = np.linalg.norm(np.diff(points, axis=1), axis=-1)
     cum = np.concatenate([np.zeros((n, 1)), np.cumsum(seglen, axis=1)], axis=1)
     r_base = np.where(flip, sk.radius1, sk.radius0)

@@ -56,6 +56,44 @@ def oracle(glb: Path, times=TIMES) -> dict:
     return out
 
 
+def oracle_at(glb: Path):
+    """The oracle of ``glb`` at any time, strength and direction (every wind vertex, bark then
+    leaves, in glTF order).
+
+    Returns
+    -------
+    scene, at, rest, leaf
+        ``at(t, strength, direction, normals=False)`` -> (n, 3) positions (and normals);
+        ``rest`` (n, 3); ``leaf`` (n,) bool.
+    """
+    import dataclasses
+
+    scene = load_scene(glb)
+    w = scene.wind
+    params = WindParams.from_extension(w.params)
+    packed = w.branch_table.reshape(-1, 16)[: w.rows, :4]
+    prims = [p for p in scene.primitives if p.rows is not None]
+
+    def at(t, strength, direction, normals=False):
+        pr = dataclasses.replace(params, strength=strength, direction=direction)
+        out, nrm = [], []
+        for p in prims:
+            curve = None if p.curve is None else p.curve.transpose(0, 2, 1)
+            if p.pivots is not None:
+                q, n = animate.animate_leaves(p.positions, p.normals, p.weights, p.rows, p.pivots,
+                                              packed, w.noise, pr, t, w.levels, curve)
+            else:
+                q = animate.animate_bark(p.positions, p.weights, p.rows, packed, w.noise, pr, t,
+                                         w.levels, curve)
+                n = p.normals
+            out.append(q)
+            nrm.append(n)
+        return (np.concatenate(out), np.concatenate(nrm)) if normals else np.concatenate(out)
+
+    leaf = np.concatenate([np.full(len(p.positions), p.pivots is not None) for p in prims])
+    return scene, at, np.concatenate([p.positions for p in prims]), leaf
+
+
 def oracle_json(data: dict, path: Path) -> Path:
     """Write :func:`oracle`'s result as JSON (flat lists) for the Node/browser tests."""
     doc = {k: v for k, v in data.items() if k not in ("bark", "leaves")}

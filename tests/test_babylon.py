@@ -1,6 +1,9 @@
 """Babylon.js (npm babylonjs + babylonjs-loaders 9.28) loading a vegbake glb headless, on
 Babylon's own NullEngine in Node (js/babylon/test/load.cjs): what its glTF loader keeps of the
-wind, and js/babylon/vegbake-babylon.js, the loader extension that keeps the rest."""
+wind, and js/babylon/vegbake-babylon.js, the loader extension that keeps the rest; then in
+headless Chromium (WebGL2 on SwiftShader, as the three.js tests): the wind evaluated by
+Babylon's engine (js/babylon/vegbake-babylon-wind.mjs, the GLSL ES chunk generated from
+wind.vsl) and read back from the GPU, against the numpy oracle."""
 
 from __future__ import annotations
 
@@ -10,7 +13,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from consumers import ROOT, env_with_node_path, example_tree, has_node_module, node, requires
+from consumers import (BROWSER_WHY, ROOT, TOLERANCE, browser_ok, chromium, env_with_node_path,
+                       example_tree, has_node_module, node, open_page, oracle_at, requires, serve)
 from vegbake.viewer.gltf import load_scene
 
 LOAD = ROOT / "js/babylon/test/load.cjs"
@@ -79,3 +83,45 @@ def test_babylon_extension_keeps_every_wind_attribute_exactly(tree, tmp_path):
             np.testing.assert_array_equal(_values(m, "_VEGBAKE_LEAF_PIVOT"),
                                           prim.pivots.astype(np.float32))
         np.testing.assert_allclose(_values(m, "position"), prim.positions, atol=1e-7)
+
+
+#: (t in s, strength, direction in degrees) at which Babylon's GPU wind is compared.
+WIND_CASES = [(0.75, 1.0, 0.0), (3.1, 3.0, 37.0), (17.0, 10.0, 200.0)]
+
+
+@NEEDS
+@requires(browser_ok(), BROWSER_WHY)
+def test_babylon_plays_the_oracles_wind_on_the_gpu(tree):
+    """Chromium + WebGL2 (SwiftShader): Babylon compiles the generated GLSL ES wind as a
+    ShaderMaterial over the attributes the extension loaded, with the branch table and noise
+    as RGBA32F RawTextures; every vertex read back equals the oracle within 1e-4 of the
+    height (measured, bark / leaves: 7.1e-8 / 1.6e-6 at strength 1, 3.1e-7 / 5.3e-6 at 3,
+    4.1e-7 / 4.4e-5 at 10)."""
+    scene, at, rest, leaf = oracle_at(tree)
+    h = scene.height
+    server, base = serve(tree.parent)
+    driver = chromium()
+    try:
+        info = open_page(driver, f"{base}/js/babylon/test/wind.html?glb=/__tree__/{tree.name}")
+        assert "error" not in info, info
+        assert info["webgl"] == 2 and info["meshes"] == 2 and info["babylon"].startswith("9.")
+        lines = []
+        for t, strength, direction in WIND_CASES:
+            got = driver.execute_async_script(
+                "const done = arguments[arguments.length - 1];"
+                "window.vegbake.windPositions(arguments[0], arguments[1], arguments[2])"
+                ".then(done, (e) => done({error: String(e)}));", t, strength, direction)
+            assert "error" not in got, got
+            pos = np.concatenate([np.asarray(got["bark"]).reshape(-1, 3),
+                                  np.asarray(got["leaves"]).reshape(-1, 3)])
+            ref = at(t, strength, direction)
+            err = np.abs(pos - ref).max(axis=1) / h
+            moved = np.abs(ref - rest).max() / h
+            lines.append(f"t={t} s={strength} dir={direction}: bark {err[~leaf].max():.2e} "
+                         f"leaves {err[leaf].max():.2e} (moved {moved:.3f})")
+            assert err.max() <= TOLERANCE, lines[-1]
+            assert moved > 100 * TOLERANCE
+        print("\n" + "\n".join(lines))
+    finally:
+        driver.quit()
+        server.shutdown()

@@ -9,7 +9,6 @@ height.  One Blender process evaluates both (tools/blender/wind_eval.py).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import struct
@@ -21,10 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from consumers import ROOT, TOLERANCE, bpy_python, example_tree, requires
-from vegbake.viewer.gltf import load_scene
+from consumers import ROOT, TOLERANCE, bpy_python, example_tree, oracle_at, requires
 from vegbake.wind import animate
-from vegbake.wind.params import WindParams
 
 EVAL = ROOT / "tools/blender/wind_eval.py"
 ADDON = ROOT / "vegbake/blender"
@@ -42,34 +39,6 @@ def _vegbake(*args, env=None):
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory):
     return example_tree(tmp_path_factory.mktemp("blender_wind"))
-
-
-def _oracle(glb):
-    """Per case, the oracle's positions of every wind vertex in glTF order (bark, leaves)."""
-    scene = load_scene(glb)
-    w = scene.wind
-    params = WindParams.from_extension(w.params)
-    packed = w.branch_table.reshape(-1, 16)[: w.rows, :4]
-    prims = [p for p in scene.primitives if p.rows is not None]
-
-    def at(t, strength, direction, normals=False):
-        pr = dataclasses.replace(params, strength=strength, direction=direction)
-        out, nrm = [], []
-        for p in prims:
-            curve = None if p.curve is None else p.curve.transpose(0, 2, 1)
-            if p.pivots is not None:
-                q, n = animate.animate_leaves(p.positions, p.normals, p.weights, p.rows, p.pivots,
-                                              packed, w.noise, pr, t, w.levels, curve)
-            else:
-                q = animate.animate_bark(p.positions, p.weights, p.rows, packed, w.noise, pr, t,
-                                         w.levels, curve)
-                n = p.normals
-            out.append(q)
-            nrm.append(n)
-        return (np.concatenate(out), np.concatenate(nrm)) if normals else np.concatenate(out)
-
-    kinds = np.concatenate([np.full(len(p.positions), p.pivots is not None) for p in prims])
-    return scene, at, np.concatenate([p.positions for p in prims]), kinds
 
 
 @NEEDS_BPY
@@ -98,7 +67,7 @@ def test_blend_and_addon_play_the_oracles_wind(tree, tmp_path):
     eval_s = time.perf_counter() - t0
     assert ev.returncode == 0 and out.is_file(), ev.stdout[-2000:] + ev.stderr[-2000:]
     got = np.load(out)
-    scene, at, rest, leaf = _oracle(tree)
+    scene, at, rest, leaf = oracle_at(tree)
     h = scene.height
     assert report["vertices"] == len(rest) and report["leaf_vertices"] == int(leaf.sum())
     # the .blend holds the rest pose (Blender Z-up) of the file's vertices, in glTF order
@@ -268,7 +237,7 @@ def test_lod_file_shows_level_0_swaying(tmp_path):
     assert ev.returncode == 0 and out.is_file(), ev.stdout[-2000:] + ev.stderr[-2000:]
     got = np.load(out)
     assert sorted(got["lod_levels"].tolist()) == [[1, 0, 1], [2, 0, 1]]
-    scene, at, rest, _ = _oracle(glb)
+    scene, at, rest, _ = oracle_at(glb)
     for i, (frame, strength, direction, offset) in enumerate(cases):
         ref = at(frame / float(got["fps"]) + offset, strength, direction)
         assert np.abs(got[f"blend_{i}"] - ref).max() / scene.height <= TOLERANCE

@@ -8,14 +8,16 @@
  * adds every `_VEGBAKE_*` attribute of it as a vertex buffer of the same name (float, the
  * accessor's width, normalised integers decoded by Babylon's own accessor reader), so a
  * ShaderMaterial or a material plugin can read the wind data with `attribute vec4
- * _VEGBAKE_WIND_ROWS;`. The root extension's JSON stays at `loader.gltf.extensions.VEGBAKE_wind`.
+ * _VEGBAKE_WIND_ROWS;`. Each wind mesh also gets `mesh.metadata.vegbake`: { wind (the root
+ * extension's JSON), branchTable and noise (Float32Array RGBA texels of the `branchTable` and
+ * `noiseTexture.values` accessors, exactly as stored), leaves (true for a leaf primitive) },
+ * what js/babylon/vegbake-babylon-wind.mjs needs to evaluate the wind on the GPU.
  *
  *   Browser: <script src="babylon.js"></script><script src="babylonjs.loaders.js"></script>
  *            <script src="js/babylon/vegbake-babylon.js"></script>  (registers itself)
  *   Node:    const BABYLON = require('babylonjs'); require('babylonjs-loaders');
  *            require('./js/babylon/vegbake-babylon.js');
  *
- * It does not animate the tree: Babylon has no port of vegbake's wind shader (not provided).
  */
 (function (root, factory) {
   if (typeof module === 'object' && module.exports) {
@@ -34,6 +36,20 @@
       this.enabled = loader.isExtensionUsed(NAME);
       this._loader = loader;
       this._inner = false;
+      this._tables = null;
+    }
+
+    /** The branch table and noise accessors, read once per file. */
+    _windTables() {
+      if (!this._tables) {
+        const loader = this._loader;
+        const ext = loader.gltf.extensions[NAME];
+        const read = (index) => index === undefined ? Promise.resolve(null)
+          : loader._loadFloatAccessorAsync(`/accessors/${index}`, loader.gltf.accessors[index]);
+        this._tables = Promise.all([read(ext.branchTable), read((ext.noiseTexture || {}).values)])
+          .then(([branchTable, noise]) => ({ wind: ext, branchTable, noise }));
+      }
+      return this._tables;
     }
 
     dispose() {
@@ -53,7 +69,12 @@
       } finally {
         this._inner = false;
       }
+      const tables = this._windTables();
       return base.then(async (geometry) => {
+        const data = await tables; if (typeof process !== "undefined" && process.env.VB_DEBUG) console.log("assign", babylonMesh.name, babylonMesh.uniqueId);
+        babylonMesh.metadata = Object.assign({}, babylonMesh.metadata, {
+          vegbake: Object.assign({ leaves: custom.includes('_VEGBAKE_LEAF_PIVOT') }, data),
+        });
         for (const name of custom) {
           const index = primitive.attributes[name];
           const accessor = loader.gltf.accessors[index];

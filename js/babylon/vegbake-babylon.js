@@ -71,9 +71,9 @@
       }
       const tables = this._windTables();
       return base.then(async (geometry) => {
-        const data = await tables; if (typeof process !== "undefined" && process.env.VB_DEBUG) console.log("assign", babylonMesh.name, babylonMesh.uniqueId);
+        const windData = await tables;
         babylonMesh.metadata = Object.assign({}, babylonMesh.metadata, {
-          vegbake: Object.assign({ leaves: custom.includes('_VEGBAKE_LEAF_PIVOT') }, data),
+          vegbake: Object.assign({ leaves: custom.includes('_VEGBAKE_LEAF_PIVOT') }, windData),
         });
         for (const name of custom) {
           const index = primitive.attributes[name];

@@ -113,3 +113,30 @@ def test_uncertainty_is_counted_listed_and_exported(built, eztree_corpus, tmp_pa
     r = run("build", e.obj, "-o", tmp_path / "c.glb", "--no-ao", "--no-translucency", "-v")
     assert r.stderr.count("hierarchy: ambiguous parent: branch") == \
         rep["counts"]["ambiguous_parents"]
+
+
+def test_check_animates_once_per_time(built, monkeypatch):
+    """`vegbake check` computes the oracle's displacement once per sampled time, shared by
+    its four measures (it was computed four times per time: 15-23 s on bush_3), and the
+    shared displacements give the same figures as each measure computing its own."""
+    from vegbake import metrics
+    from vegbake.metrics_oracle import sampled_displacements
+    from vegbake.wind import animate
+
+    out, tree, _ = built
+    calls = []
+    real = animate.branch_displacement
+
+    def counted(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(animate, "branch_displacement", counted)
+    rep = check_file(out, CheckOptions(steps=5))
+    assert len(calls) == 5
+    assert rep["steps"] == 5
+    times = (0.0, 4.0, 9.5)
+    disp = sampled_displacements(tree, times=times)
+    for fn in (metrics.own_tear_gaps, metrics.surface_stretch, metrics.edge_change):
+        for a, b in zip(fn(tree, times=times), fn(tree, times=times, displaced=disp)):
+            np.testing.assert_array_equal(a, b)

@@ -144,16 +144,21 @@ def check_file(path, options: CheckOptions = CheckOptions(), ctx=None) -> dict:
     times = tuple(float(t) for t in np.linspace(0.0, options.seconds, options.steps))
     ctx.log("check", f"{tree.branches.n_branches} branches, strength {options.strength:g}, "
                      f"{len(times)} times in [0, {options.seconds:g}] s", level=2)
-    gap, where, when = metrics.own_tear_gaps(tree, strength=options.strength, times=times)
-    stretch, s_when = metrics.surface_stretch(tree, strength=options.strength, times=times)
-    edges, change, e_when = metrics.edge_change(tree, strength=options.strength, times=times)
+    # the oracle once per time, shared by the four measures
+    from .metrics_oracle import sampled_displacements
+
+    disp = sampled_displacements(tree, strength=options.strength, times=times)
+    kw = {"strength": options.strength, "times": times, "displaced": disp}
+    gap, where, when = metrics.own_tear_gaps(tree, **kw)
+    stretch, s_when = metrics.surface_stretch(tree, **kw)
+    edges, change, e_when = metrics.edge_change(tree, **kw)
     from .hierarchy.parents import HierarchyOptions
     from .hierarchy.segment import weld
 
     size = float(np.linalg.norm(np.ptp(tree.trunk.positions, axis=0))) or 1.0
     wg, wv, w_when = metrics.weld_gaps(tree, weld(tree.trunk.positions,
                                                   HierarchyOptions().weld_tolerance * size),
-                                       strength=options.strength, times=times)
+                                       **kw)
     br = tree.branches
     g = int(np.argmax(gap)) if len(gap) else 0
     s = int(np.argmax(stretch)) if len(stretch) else 0

@@ -11,7 +11,8 @@ from .wind.curve import curve_offsets, tree_curve_table
 from .wind.params import WindParams
 from .wind.weights import (branch_point_weights, chains, data_rows, skeleton_segment,
                            vertex_weights)
-from .metrics_oracle import CHECK_TIMES, _displace, _polyline_length, oracle_params
+from .metrics_oracle import (CHECK_TIMES, _displace, _displace_at, _polyline_length,
+                             oracle_params)
 
 __all__ = ["own_tear_gaps", "skeleton_stretch", "surface_displacement", "surface_stretch",
            "edge_change", "weld_gaps", "trunk_edges", "junction_gaps_by_kind"]
@@ -85,13 +86,16 @@ def surface_displacement(tree: Tree, disp, branch, s):
 
 
 def surface_stretch(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
-                    params: WindParams | None = None):
+                    params: WindParams | None = None, displaced=None):
     """Worst relative length change of each branch's centre line, from its own vertices.
 
     The centre line joins the mean positions of the vertex groups of
     :func:`surface_displacement` (the ring centres of a generator tube), at rest and
     displaced by the oracle with the vertices' own weights: what a viewer sees, no truth
     needed.
+
+    ``displaced``: :func:`vegbake.metrics_oracle.sampled_displacements` of the same strength,
+    times and parameters (computed here when None).
 
     Returns
     -------
@@ -109,7 +113,7 @@ def surface_stretch(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
     out = np.zeros(br.n_branches)
     when = np.zeros(br.n_branches)
     for t in times:
-        moved = _group_means(pos + _displace(tree, w.weights, w.rows, p, t, w.curve), grp, cnt, fill)
+        moved = _group_means(pos + _displace_at(tree, p, t, displaced), grp, cnt, fill)
         st = np.abs(_polyline_length(moved) / np.maximum(l0, 1e-12) - 1.0)
         better = st > out
         out = np.where(better, st, out)
@@ -118,12 +122,15 @@ def surface_stretch(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
 
 
 def own_tear_gaps(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
-                  params: WindParams | None = None):
+                  params: WindParams | None = None, displaced=None):
     """Worst gap of each branch's base ring from the parent vegbake chose (no truth needed).
 
     The base ring is the branch's vertices within 2 % of its length (at least one radius)
     of its base; the parent's point is its rendered surface at ``attach_s``
     (:func:`surface_displacement`).
+
+    ``displaced``: :func:`vegbake.metrics_oracle.sampled_displacements` of the same strength,
+    times and parameters (computed here when None).
 
     Returns
     -------
@@ -153,7 +160,7 @@ def own_tear_gaps(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
     slot = np.full(br.n_branches, -1, np.int64)
     slot[kids] = np.arange(len(kids))
     for t in times:
-        d = _displace(tree, w.weights, w.rows, p, t, w.curve)
+        d = _displace_at(tree, p, t, displaced)
         dp = surface_displacement(tree, d, br.parent[kids], br.attach_s[kids])
         g = np.linalg.norm(d[base_v] - dp[slot[vb[base_v]]], axis=1) / h
         worst = np.zeros(br.n_branches)
@@ -229,13 +236,16 @@ def trunk_edges(faces: np.ndarray) -> np.ndarray:
 
 
 def edge_change(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
-                params: WindParams | None = None):
+                params: WindParams | None = None, displaced=None):
     """Worst relative length change of every trunk edge in the oracle (no truth needed).
 
     Every vertex moves with its own weights, rows and curve offsets, as the shaders move it;
     an edge whose two ends move differently changes length: a weld torn apart, a ring vertex
     left behind, weights that jump inside one surface.  Edges shorter than 1e-9 of the tree
     height (degenerate) are skipped.
+
+    ``displaced``: :func:`vegbake.metrics_oracle.sampled_displacements` of the same strength,
+    times and parameters (computed here when None).
 
     Returns
     -------
@@ -255,7 +265,7 @@ def edge_change(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
     out = np.zeros(len(edges))
     when = np.zeros(len(edges))
     for t in times:
-        q = pos + _displace(tree, w.weights, w.rows, p, t, w.curve)
+        q = pos + _displace_at(tree, p, t, displaced)
         lt = np.linalg.norm(q[edges[:, 1]] - q[edges[:, 0]], axis=1)
         ch = np.abs(lt / l0 - 1.0)
         better = ch > out
@@ -265,12 +275,15 @@ def edge_change(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
 
 
 def weld_gaps(tree: Tree, weld_id: np.ndarray, *, strength: float = 3.0, times=CHECK_TIMES,
-              params: WindParams | None = None):
+              params: WindParams | None = None, displaced=None):
     """Worst separation of vertices that sit on one point at rest (a weld), in the oracle.
 
     A mesh written with its vertices split (UV seams, a welded junction whose two sides are
     separate vertices) holds together only if every copy of a point moves alike; a torn weld
     opens a gap that no edge length shows.
+
+    ``displaced``: :func:`vegbake.metrics_oracle.sampled_displacements` of the same strength,
+    times and parameters (computed here when None).
 
     Parameters
     ----------
@@ -300,7 +313,7 @@ def weld_gaps(tree: Tree, weld_id: np.ndarray, *, strength: float = 3.0, times=C
     gap = np.zeros(len(groups))
     when = np.zeros(len(groups))
     for t in times:
-        d = _displace(tree, w.weights, w.rows, p, t, w.curve)
+        d = _displace_at(tree, p, t, displaced)
         sep = np.linalg.norm(d[member] - d[first[weld_id[member]]], axis=1) / h
         worst = np.zeros(len(groups))
         np.maximum.at(worst, slot[weld_id[member]], sep)

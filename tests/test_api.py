@@ -46,7 +46,7 @@ def test_stage_by_stage_equals_build_but_for_the_stamp(obj, tmp_path):
     assert tree.branches is None and tree.wind is None
     tree = vegbake.bake_tree(tree, bake=vegbake.BakeOptions(ao=False, hl2=False))
     assert tree.branches is not None and tree.wind is not None and tree.ao is None
-    tree = vegbake.make_lods(tree, vegbake.LodOptions(levels=2))
+    tree = vegbake.make_lods(tree, vegbake.LodOptions(levels=2, method="halving"))
     assert len(tree.lods) >= 1
     written = vegbake.save(tree, tmp_path / "t.gltf")
     assert sorted(Path(p).suffix for p in written) == [".bin", ".gltf"]
@@ -93,9 +93,7 @@ def test_public_api_type_checks():
 # --------------------------------------------------------------------------- import graph
 
 #: Cycles still open (issue #23): each one listed here must exist, and no other may appear.
-OPEN_CYCLES = [
-    ["vegbake.io.gltf_write", "vegbake.lod.chain", "vegbake.lod.export"],
-]
+OPEN_CYCLES = []
 CORE = ("vegbake.errors", "vegbake.quiet", "vegbake.progress", "vegbake.tree", "vegbake.pipeline",
         "vegbake.cache")
 STAGES = ("vegbake.io", "vegbake.hierarchy", "vegbake.wind", "vegbake.bake", "vegbake.lod",

@@ -111,7 +111,7 @@ def test_blender_42_hides_the_coarser_levels(tmp_path):
     """#21: Blender's importer knows no MSFT_lod and shows all four levels on top of each other;
     with tools/blender/vegbake_lod.py enabled, LOD 0 alone is visible and LOD k is hidden (in
     the viewport and in renders) in its own collection, with its level and switch height."""
-    glb = example_tree(tmp_path, extra=("--lods", "4"))
+    glb = example_tree(tmp_path, extra=("--lods", "4", "--lod-chain", "halving"))
     plain = _import(bpy_python(), glb, tmp_path)
     assert sum(m["visible"] for m in plain["meshes"].values()) == 4   # what the issue saw
     out = tmp_path / "addon.json"

@@ -391,7 +391,7 @@ def lod_files(tmp_path_factory):
     import shutil
 
     d = tmp_path_factory.mktemp("gltf_transform_lod")
-    glb = example_tree(d, extra=("--lods", "4", "--screen-height", "300", "--lod-error", "0.5",
+    glb = example_tree(d, extra=("--lods", "4", "--lod-chain", "halving", "--screen-height", "300", "--lod-error", "0.5",
                                  "--lod-cell", "2"))
     cli = ROOT / "node_modules/@gltf-transform/cli/bin/cli.js"
     config = ROOT / "js/gltf-transform/gltf-transform.config.mjs"

@@ -26,6 +26,7 @@ def _build(tmp_path, preset, levels=4, bake=NO_BAKES, **lod):
     tmp_path.mkdir(parents=True, exist_ok=True)
     obj = tmp_path / f"{preset}.obj"
     write_example(obj, preset=preset, seed=0)
+    lod.setdefault("method", "halving")     # the mechanics; the default chain: test_lod_chain.py
     tree = build_tree(obj, bake=bake, lod=LodOptions(levels=levels, **lod),
                       ctx=Context(verbosity=0))
     out = tmp_path / f"{preset}.glb"
@@ -376,7 +377,7 @@ def test_lods_and_budget_on_eztree(eztree_built, tmp_path):
         ctx = Context(verbosity=0)
         # the coverage calibration (1-2 s a level) on one seed of each preset, for time
         calibrate = name.endswith("_s1")
-        out = lod_stage(tree, LodOptions(levels=4, screen_height=300.0, error_px=0.5,
+        out = lod_stage(tree, LodOptions(levels=4, screen_height=300.0, error_px=0.5, method="halving",
                                          cell_px=1.0, coverage=calibrate), ctx)
         tris = [lv.triangles for lv in out.lods]
         assert all(a >= b for a, b in zip(tris, tris[1:])) and tris[-1] < tris[0], (name, tris)
@@ -412,7 +413,7 @@ def test_lods_and_budget_on_eztree(eztree_built, tmp_path):
         p.write_bytes(write_glb_bytes(out))
         paths.append(p)
         # the targeted chain: about half the triangles per level, switch from the metric
-        rt = lod_stage(tree, LodOptions(levels=3, screen_height=300.0, error_px=0.5,
+        rt = lod_stage(tree, LodOptions(levels=3, screen_height=300.0, error_px=0.5, method="halving",
                                         cell_px=1.0, ratio=0.5), ctx)
         tris = [lv.triangles for lv in rt.lods]
         assert tris[0] > tris[1] > tris[2], (name, tris)
@@ -444,7 +445,8 @@ def test_screen_height_budget_cli(tmp_path):
     for px, extra in ((600.0, []), (100.0, []), (100.0, ["--leaf-size", "64"])):
         out = tmp_path / f"s{px:g}{len(extra)}.glb"
         run = subprocess.run([sys.executable, "-m", "vegbake", "build", str(obj), "-o", str(out),
-                              "--screen-height", str(px), "--no-translucency" if extra else "--json",
+                              "--screen-height", str(px), "--lod-chain", "halving",
+                              "--no-translucency" if extra else "--json",
                               *(["--json"] if extra else []), *extra, "-q"],
                              capture_output=True, text=True, check=True)
         reports[(px, bool(extra))] = json.loads(run.stdout)

@@ -23,7 +23,7 @@ pytestmark = requires(browser_ok(), BROWSER_WHY)
 def page(tmp_path_factory):
     d = tmp_path_factory.mktemp("three_lod")
     glb = build_example(d, preset="demo", leaf_size=64,
-                        extra=("--no-ao", "--lods", "3", "--screen-height", "300",
+                        extra=("--no-ao", "--lods", "3", "--lod-chain", "halving", "--screen-height", "300",
                                "--lod-error", "0.5", "--lod-cell", "1", "--impostor"))
     server, base = serve(d)
     driver = chromium("320,320")

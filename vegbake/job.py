@@ -185,12 +185,12 @@ def run_job(source, output, job: BuildJob, ctx, *, depfile=None, force: bool = F
 
 
 def _lod_reports(tree) -> list:
-    from .lod.export import level_report  # noqa: I001
+    from .io.gltf_lod import level_report  # noqa: I001
 
     out = [level_report(lv) for lv in tree.lods]
     imp = tree.meta.get("impostor")
     if imp is not None:
-        from .lod.export import impostor_report
+        from .io.gltf_lod import impostor_report
 
         out.append(impostor_report(imp, len(out)))
     return out

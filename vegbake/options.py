@@ -148,6 +148,12 @@ class LodOptions:
     coverage : bool
         Calibrate each level's leaf-card scales so that its projected coverage equals LOD
         0's (lod/coverage.py); False: area-preserving scales (the crown over-fills).
+    method : str
+        Without ``ratio``: ``"measured"`` (the default chain: mesh levels at 55 %, 30 %, ...
+        of LOD 0's triangles, bark first (lod/targets.py), the last level the impostor, every
+        switch height the largest at which the level passes C1-C4, lod/measured.py) or
+        ``"halving"`` (switch heights ``screen_height / 2**k``, geometry from the error
+        limits: the chain before #21).
     budget : bool
         ``screen_height`` was given: texture sizes, AO rays and the number of levels follow
         from it (lod/budget.py), except the options named in ``fixed``.
@@ -169,8 +175,12 @@ class LodOptions:
     twig_leaves: str = "drop"
     impostor: bool = False
     coverage: bool = True
+    method: str = "measured"
 
     def __post_init__(self):
+        if self.method not in ("measured", "halving"):
+            raise OptionsError(f"--lod-chain must be measured or halving, got {self.method!r}",
+                               stage=LOD_STAGE, fix="pass --lod-chain measured")
         if not 1 <= int(self.levels) <= 8:
             raise OptionsError(f"--lods must be 1..8, got {self.levels}", stage=LOD_STAGE,
                                fix="pass --lods 4")

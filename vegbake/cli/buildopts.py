@@ -16,7 +16,7 @@ __all__ = ["build_options", "job_from_options", "BUILD_OPTION_NAMES", "SECTIONS"
 #: Parameter names :func:`build_options` adds (``job_from_options`` takes them).
 BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_size", "no_ao",
                       "no_hl2", "leaf_dir", "leaf_size", "ao_rays", "ao_device", "compact", "pp2", "curve_offsets", "lods",
-                      "screen_height", "lod_error", "lod_cell", "lod_twig", "lod_ratio",
+                      "screen_height", "lod_error", "lod_cell", "lod_twig", "lod_ratio", "lod_chain",
                       "twig_leaves", "impostor",
                       "viewport_height", "seed", "strict_textures",
                       "allow_outside_resources")
@@ -29,7 +29,7 @@ SECTIONS = [
     ("Hierarchy (the trunk object is segmented into branches)", ["trunk", "leaves"]),
     ("Wind", ["config", "noise_size", "curve_offsets"]),
     ("Bakes", ["no_ao", "ao_rays", "ao_device", "no_hl2", "leaf_dir", "leaf_size", "cache_dir", "no_cache"]),
-    ("Levels of detail (docs/lod.md)", ["lods", "screen_height", "lod_error", "lod_cell",
+    ("Levels of detail (docs/lod.md)", ["lods", "lod_chain", "screen_height", "lod_error", "lod_cell",
                                         "lod_ratio", "lod_twig", "twig_leaves", "impostor",
                                         "viewport_height"]),
     ("Output", ["output", "outdir", "fmt", "compact", "pp2", "force", "depfile", "depfiles", "rebuild",
@@ -119,11 +119,20 @@ def build_options(f):
                      help="Side of the procedural leaf textures.  [default: 512, or from "
                           "--screen-height]"),
         click.option("--lods", type=int, default=None,
-                     help="Levels of detail in the file (MSFT_lod), LOD 0 included. Coarser "
-                          "levels index into LOD 0's vertices (a 4-level file is 1.06-1.15x "
-                          "one level); with the default limits they keep 96-100 % of the "
-                          "triangles (docs/lod.md says what they save).  [default: "
-                          "1, or from --screen-height]"),
+                     help="Levels of detail in the file (MSFT_lod), LOD 0 included. The "
+                          "default chain: LOD 1 keeps <= 55 % of LOD 0's triangles, LOD 2 "
+                          "<= 30 % (bark simplified first, then twigs, then leaf cards), the "
+                          "last level is an impostor (48 triangles); each is drawn from the "
+                          "largest tree height on screen at which it passes the image "
+                          "criteria against LOD 0 (rendered, docs/lod.md), and a level that "
+                          "passes nowhere from 16 px up is left out. Levels index into LOD "
+                          "0's vertices: the file is about 1.05x one level.  [default: 1, or "
+                          "from --screen-height]"),
+        click.option("--lod-chain", type=click.Choice(["measured", "halving"]),
+                     default="measured", show_default=True,
+                     help="measured: the default chain above; halving: switch heights "
+                          "SCREEN_HEIGHT / 2^k with the geometry from --lod-error and "
+                          "--lod-cell (keeps 96-100 % of the triangles)."),
         click.option("--screen-height", type=Real("--screen-height"), default=None,
                      help="Tree height on screen (pixels) at the closest view: LOD switch "
                           "points (1080 without it), and unless given the number of levels, "
@@ -169,6 +178,7 @@ def build_options(f):
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
                      no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, ao_device="auto", pp2=False, curve_offsets="auto", lods=None, screen_height=None, lod_error=0.01,
                      lod_cell=0.05, lod_twig=0.5, lod_ratio=None, twig_leaves="drop", impostor=False,
+                     lod_chain="measured",
                      viewport_height=1080.0, strict_textures=False, allow_outside_resources=False,
                      stage: str = "build"):
     """Check the build options and turn them into a :class:`vegbake.job.BuildJob`.
@@ -204,7 +214,7 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
     params = read_config(config) if config is not None else WindParams()
     lod = LodOptions(levels=1 if lods is None else lods, viewport_height=viewport_height,
                      error_px=lod_error, cell_px=lod_cell, twig_px=lod_twig, ratio=lod_ratio,
-                     twig_leaves=twig_leaves, impostor=bool(impostor),
+                     twig_leaves=twig_leaves, impostor=bool(impostor), method=lod_chain,
                      budget=screen_height is not None,
                      fixed=fixed,
                      **({} if screen_height is None else {"screen_height": screen_height}))

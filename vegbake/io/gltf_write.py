@@ -22,230 +22,20 @@ import json
 import struct
 from pathlib import Path
 
-import numpy as np
 
 from .. import __version__
 from ..tree import Tree
 from .materials import bark_material, leaf_material
 from .images import encode_png
-from ..geometry.tangents import vertex_tangents
+from .gltf_builder import (CLAMP, ELEMENT_ARRAY_BUFFER, EXTENSION, EXTENSION_VERSION,
+                           LEAF_EXTENSION, NEAREST, RECORDS_PER_ROW, REPEAT, UNSIGNED_INT,
+                           UNSIGNED_SHORT, _Builder)
+from .gltf_accessors import (_color_accessor, _curve_accessors, _curve_scale, _mesh_tangents,
+                             _noise_accessor, _padded_table, _rows_accessor, _uv_accessor,
+                             _weights_accessor, branch_layout, branch_texture)
 
 __all__ = ["gltf_document", "write_glb_bytes", "write_gltf_files", "EXTENSION",
            "LEAF_EXTENSION", "RECORDS_PER_ROW", "branch_texture", "branch_layout"]
-
-EXTENSION = "VEGBAKE_wind"
-LEAF_EXTENSION = "VEGBAKE_leaf"
-EXTENSION_VERSION = 1
-#: Most branch records per texture row in the branch texture and table (4 texels each): rows
-#: are 1024 texels wide at most, well inside the 2048 that WebGL2 guarantees.
-RECORDS_PER_ROW = 256
-
-ARRAY_BUFFER = 34962
-ELEMENT_ARRAY_BUFFER = 34963
-FLOAT = 5126
-UNSIGNED_BYTE = 5121
-SHORT = 5122
-UNSIGNED_SHORT = 5123
-UNSIGNED_INT = 5125
-NEAREST = 9728
-LINEAR = 9729
-LINEAR_MIPMAP_LINEAR = 9987
-REPEAT = 10497
-CLAMP = 33071
-_NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
-
-
-class _Builder:
-    """Accumulates buffer views, accessors, images and textures."""
-
-    def __init__(self):
-        self.blob = bytearray()
-        self.views, self.accessors, self.images, self.textures, self.samplers = [], [], [], [], []
-
-    def view(self, data, target=None) -> int:
-        """A buffer view of ``data`` (bytes, or any C-contiguous buffer: appended without a copy)."""
-        data = memoryview(data).cast("B")
-        while len(self.blob) % 4:
-            self.blob.append(0)
-        v = {"buffer": 0, "byteOffset": len(self.blob), "byteLength": len(data)}
-        if target is not None:
-            v["target"] = target
-        self.blob.extend(data)
-        self.views.append(v)
-        return len(self.views) - 1
-
-    def accessor(self, array, kind, *, target=ARRAY_BUFFER, minmax=False, ctype=FLOAT,
-                 normalized=False) -> int:
-        """An accessor of ``array``; with ``normalized``, floats in [0, 1] (signed types:
-        [-1, 1]) become integer codes."""
-        dt = {FLOAT: np.float32, UNSIGNED_BYTE: np.uint8, SHORT: np.int16,
-              UNSIGNED_SHORT: np.uint16, UNSIGNED_INT: np.uint32}[ctype]
-        if normalized:
-            top = np.iinfo(dt).max
-            low = -1 if np.iinfo(dt).min < 0 else 0
-            a = np.round(np.clip(np.asarray(array, np.float64), low, 1) * top).astype(dt)
-        else:
-            a = np.ascontiguousarray(array).astype(dt)
-        a = np.ascontiguousarray(a)  # the view appends its buffer as it is (C order)
-        acc = {"bufferView": self.view(a, target), "componentType": ctype,
-               "count": int(len(a)), "type": kind}
-        if normalized:
-            acc["normalized"] = True
-        if minmax:
-            flat = a.reshape(len(a), -1)
-            acc["min"] = [float(x) for x in flat.min(axis=0)]
-            acc["max"] = [float(x) for x in flat.max(axis=0)]
-        self.accessors.append(acc)
-        return len(self.accessors) - 1
-
-    def sampler(self, mag, minf, wrap, wrap_t=None) -> int:
-        s = {"magFilter": mag, "minFilter": minf, "wrapS": wrap,
-             "wrapT": wrap if wrap_t is None else wrap_t}
-        if s in self.samplers:
-            return self.samplers.index(s)
-        self.samplers.append(s)
-        return len(self.samplers) - 1
-
-    def texture(self, png: bytes, name: str, sampler: int) -> int:
-        self.images.append({"name": name, "mimeType": "image/png",
-                            "bufferView": self.view(png)})
-        self.textures.append({"sampler": sampler, "source": len(self.images) - 1, "name": name})
-        return len(self.textures) - 1
-
-    def image_texture(self, data: bytes, mime: str, name: str, sampler: int, *,
-                      webp: bool = False) -> int:
-        """A texture of encoded image bytes as they are; one image and one texture per
-        (content, sampler), however many materials use it."""
-        import hashlib
-
-        key = (hashlib.sha256(data).digest(), mime)
-        cache = self.__dict__.setdefault("_images_by_content", {})
-        if key not in cache:
-            self.images.append({"name": name, "mimeType": mime, "bufferView": self.view(data)})
-            cache[key] = len(self.images) - 1
-        tkey = (cache[key], sampler)
-        tcache = self.__dict__.setdefault("_textures_by_image", {})
-        if tkey not in tcache:
-            tex = {"sampler": sampler, "name": name}
-            if webp:
-                tex["extensions"] = {"EXT_texture_webp": {"source": cache[key]}}
-            else:
-                tex["source"] = cache[key]
-            self.textures.append(tex)
-            tcache[tkey] = len(self.textures) - 1
-        return tcache[tkey]
-
-
-def _mesh_tangents(mesh):
-    """The mesh's own tangents (a LOD level keeps LOD 0's), else from UV derivatives."""
-    own = getattr(mesh, "tangents", None)
-    return own if own is not None else vertex_tangents(mesh.positions, mesh.normals, mesh.uvs, mesh.faces)
-
-
-#: ``_VEGBAKE_WIND_ROWS`` code of "no branch at this level" when rows are UNSIGNED_SHORT.
-NO_ROW = 65535
-
-
-def _rows_accessor(b, rows, compact=False):
-    """Rows as VEC4 FLOAT (-1 for none); with ``compact``, VEC4 UNSIGNED_SHORT (NO_ROW for -1)
-    when they fit."""
-    rows = np.asarray(rows)
-    if compact and (rows.size == 0 or rows.max() < NO_ROW):
-        return b.accessor(np.where(rows < 0, NO_ROW, rows), "VEC4", ctype=UNSIGNED_SHORT)
-    return b.accessor(rows.astype(np.float32), "VEC4")
-
-
-def _weights_accessor(b, w, compact=False):
-    """Weights as VEC4 FLOAT; with ``compact``, normalised UNSIGNED_SHORT (the wind stage has
-    already rounded them to these 16-bit steps, so both encodings hold the same values)."""
-    if compact:
-        return b.accessor(w, "VEC4", ctype=UNSIGNED_SHORT, normalized=True)
-    return b.accessor(np.asarray(w, np.float32), "VEC4")
-
-
-def _curve_accessors(b, curve, scale, compact=False):
-    """Curve offsets (n, 4, 3) as three VEC4 attributes ``_VEGBAKE_WIND_CURVE_X/Y/Z``:
-    component k of X, Y, Z is level k's offset (the columns of the shaders' mat3x4).  FLOAT;
-    with ``compact``, normalised SHORT of ``C / curveScale`` (the wind stage has already
-    rounded the offsets to these steps, so both encodings hold the same values)."""
-    c = np.asarray(curve, np.float64)
-    if compact:
-        c = c / np.asarray(scale, np.float64)[None, :, None]
-        return {f"_VEGBAKE_WIND_CURVE_{name}": b.accessor(c[:, :, j], "VEC4", ctype=SHORT,
-                                                          normalized=True)
-                for j, name in enumerate("XYZ")}
-    return {f"_VEGBAKE_WIND_CURVE_{name}": b.accessor(
-        np.ascontiguousarray(c[:, :, j].astype(np.float32)), "VEC4") for j, name in enumerate("XYZ")}
-
-
-def _curve_scale(wd):
-    return np.ones(4) if wd.curve_scale is None else np.asarray(wd.curve_scale, np.float64)
-
-
-def _uv_accessor(b, uv):
-    """TEXCOORD_0 as normalised UNSIGNED_SHORT when every UV lies in [0, 1], else FLOAT."""
-    uv = np.asarray(uv)
-    if uv.size and uv.min() >= 0 and uv.max() <= 1:
-        return b.accessor(uv, "VEC2", ctype=UNSIGNED_SHORT, normalized=True)
-    return b.accessor(uv, "VEC2")
-
-
-def _color_accessor(b, rgb):
-    """RGB in [0, 1] as VEC4 normalised UNSIGNED_BYTE (alpha 1): 8-bit steps are 0.4 %,
-    below the AO bake's 2 % error, and VEC4 keeps vertex elements 4-byte aligned."""
-    return b.accessor(_vec4(rgb, 1.0), "VEC4", ctype=UNSIGNED_BYTE, normalized=True)
-
-
-def _vec4(a, fill=0.0):
-    a = np.asarray(a, np.float64)
-    if a.shape[1] == 4:
-        return a
-    out = np.full((len(a), 4), fill)
-    out[:, : a.shape[1]] = a
-    return out
-
-
-def _pow2(n: int) -> int:
-    return 1 << max(0, int(n) - 1).bit_length()
-
-
-def branch_layout(rows: int) -> tuple[int, int]:
-    """(records per texture row, texture rows) of the 2D branch layout of ``rows`` records.
-
-    Both the texture width (4 texels per record) and the height are powers of two, so the
-    table is a power-of-two RGBA texture at most ``4 * RECORDS_PER_ROW`` = 1024 texels wide.
-    Record r, texel j sits at ``(4 (r % per_row) + j, r // per_row)``; in row-major order that
-    is texel ``4 r + j``, so the 2D layout is the linear table padded with zero records.
-    """
-    per_row = min(_pow2(max(rows, 1)), RECORDS_PER_ROW)
-    return per_row, _pow2(-(-max(rows, 1) // per_row))
-
-
-def branch_texture(table: np.ndarray):
-    """The 16-bit RGBA branch texture of the 64-byte records and its decode constants.
-
-    Record r occupies texels ``(4 (r % per_row) + j, r // per_row)`` (:func:`branch_layout`),
-    j = 0..3; texel j channel c holds ``table[r, 4 j + c]`` as
-    ``value = code / 65535 * scale + offset`` with the per-(j, c) ``scale``/``offset``
-    returned here.
-
-    Returns
-    -------
-    image : (h, w, 4) uint16
-        h and w powers of two.
-    scale, offset : (16,) float
-    """
-    r = len(table)
-    lo = table.min(axis=0).astype(np.float64) if r else np.zeros(16)
-    hi = table.max(axis=0).astype(np.float64) if r else np.ones(16)
-    scale = np.where(hi > lo, hi - lo, 1.0)
-    codes = np.round((table - lo) / scale * 65535).astype(np.uint16)
-    per_row, h = branch_layout(r)
-    img = np.zeros((h * per_row, 16), np.uint16)
-    img[:r] = codes
-    img = img.reshape(h, per_row * 4, 4)
-    return img, scale, lo
-
 
 def _uncertain(tree: Tree) -> dict:
     """Where the hierarchy and leaf binding were unsure: rest positions, for ``inspect``."""
@@ -258,14 +48,6 @@ def _uncertain(tree: Tree) -> dict:
             "farLeaves": at("far_leaves")}
 
 
-def _padded_table(table: np.ndarray) -> np.ndarray:
-    """The float table in its 2D layout: (h * per_row * 4, 4) float32, zero records past the end."""
-    per_row, h = branch_layout(len(table))
-    out = np.zeros((h * per_row, 16), np.float32)
-    out[:len(table)] = table
-    return out.reshape(-1, 4)
-
-
 def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
     """Build the glTF JSON dict and the binary buffer (bytes); see :func:`_document`."""
     doc, blob = _document(tree, bin_uri=bin_uri, compact=compact)
@@ -273,6 +55,17 @@ def gltf_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = Fal
 
 
 def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
+    """The document of ``tree``: one level, or with ``tree.lods`` the chain (io/gltf_lod.py
+    adds the levels the LOD stage made to LOD 0's document)."""
+    if getattr(tree, "lods", ()):
+        from .gltf_lod import chain_document
+
+        return chain_document(tree, lambda t: _level0_document(t, bin_uri=bin_uri,
+                                                               compact=compact))
+    return _level0_document(tree, bin_uri=bin_uri, compact=compact)[:2]
+
+
+def _level0_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
     """Build the glTF JSON dict and the binary buffer (the builder's bytearray).
 
     Parameters
@@ -289,17 +82,17 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
     Returns
     -------
     doc : dict
-    blob : bytes
+    blob : bytearray
+    keys : list of (str, int or None)
+        Per primitive, its kind (``"bark"``, ``"leaves"``) and :attr:`Tree.materials` index
+        (None: the procedural material).
     """
-    if getattr(tree, "lods", ()):  # a LOD chain: every level through this function
-        from ..lod.export import chain_document
-
-        return chain_document(tree, gltf_document, bin_uri=bin_uri, compact=compact)
     b = _Builder()
     wd = tree.wind
     ao = tree.ao
     leaf = tree.leaf
     prims = []
+    keys = []
     materials = []
     ext_used = [EXTENSION]
 
@@ -341,6 +134,7 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
             ext_used += [u for u in used if u not in ext_used]
             mat_index["bark", k] = len(materials) - 1
         bark_prims.append(len(prims))
+        keys.append(("bark", k))
         prims.append({"attributes": bark_attrs, "indices": idx, "material": mat_index["bark", k],
                       "mode": 4})
     leaves = tree.leaves
@@ -375,6 +169,7 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
                 ext_used += [u for u in used if u not in ext_used]
                 mat_index["leaves", k] = len(materials) - 1
             leaf_prims.append(len(prims))
+            keys.append(("leaves", k))
             prims.append({"attributes": leaf_attrs, "indices": leaf_idx,
                           "material": mat_index["leaves", k], "mode": 4})
     doc = {
@@ -438,7 +233,7 @@ def _document(tree: Tree, *, bin_uri: str | None = None, compact: bool = False):
     if bin_uri:
         buf["uri"] = bin_uri
     doc["buffers"] = [buf]
-    return doc, b.blob
+    return doc, b.blob, keys
 
 
 def _needs_tangents(tree: Tree, kept, bark_mats) -> bool:
@@ -492,15 +287,6 @@ def _max_displacement(tree: Tree, leaves: bool) -> dict:
     bark, leaf = max_displacement(tree.wind, params,
                                   tree.leaves.positions if leaves else None)
     return {"bark": bark, **({"leaves": leaf} if leaves else {})}
-
-
-def _noise_accessor(b, codes) -> int:
-    """The decoded noise (``code / 65535 * 2 - 1``) as RGBA32F texels, row-major (S * S, 4),
-    alpha 0: a web engine uploads it as a float texture without decoding a 16-bit PNG."""
-    s = codes.shape[0]
-    vals = np.zeros((s * s, 4), np.float32)
-    vals[:, :3] = (codes.reshape(s * s, -1)[:, :3].astype(np.float64) / 65535.0 * 2.0 - 1.0)
-    return b.accessor(vals, "VEC4", target=None)
 
 
 def write_glb_bytes(tree: Tree, *, compact: bool = False) -> bytes:

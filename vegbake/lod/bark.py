@@ -91,7 +91,7 @@ def _simplify(dest, idx, pos, attrs, weights, lock, error) -> int:
 
 
 def simplify_bark(trunk, branches, keep_branch: np.ndarray, error: float,
-                  *, lock_radii: float = 1.5):
+                  *, lock_radii: float = 1.5, attribute_weight: float = ATTRIBUTE_WEIGHT):
     """Faces and source vertices of a simplified bark.
 
     Parameters
@@ -106,6 +106,9 @@ def simplify_bark(trunk, branches, keep_branch: np.ndarray, error: float,
     lock_radii : float
         Vertices closer than ``lock_radii`` base radii to their branch's base are locked,
         so the ends where branches meet keep their shape (open tips may collapse).
+    attribute_weight : float
+        Weight of normals and UVs in units of the position error (0: positions only, the
+        far levels' metric: a distant bark's shading error is sub-pixel, its outline is not).
 
     Returns
     -------
@@ -128,9 +131,18 @@ def simplify_bark(trunk, branches, keep_branch: np.ndarray, error: float,
     # position error, so shading and texturing stay put (measured: with a weight of 0.5 the
     # image error at the switch distance is twice as large for the same geometric error);
     # meshoptimizer keeps UV seams (split vertices at one position) by construction
-    weights = np.full(5, ATTRIBUTE_WEIGHT * float(error), np.float32)
+    weights = np.full(5, float(attribute_weight) * float(error), np.float32)
     base_r = np.asarray(branches.radius, np.float64)[vb]
-    lock = (np.asarray(branches.vertex_s, np.float64) <= lock_radii * base_r).astype(np.uint8)
+    lock = np.asarray(branches.vertex_s, np.float64) <= lock_radii * base_r
+    fm = getattr(trunk, "face_material", None)
+    if fm is not None:
+        # vertices where two kept materials meet stay: each triangle keeps one material
+        first = np.full(trunk.n_vertices, -1, np.int64)
+        first[faces.reshape(-1)] = np.repeat(np.asarray(fm)[keep_face], 3)
+        other = np.zeros(trunk.n_vertices, bool)
+        other[faces.reshape(-1)] = first[faces.reshape(-1)] != np.repeat(np.asarray(fm)[keep_face], 3)
+        lock |= other
+    lock = lock.astype(np.uint8)
     idx = np.ascontiguousarray(faces.reshape(-1), np.uint32)
     dest = np.zeros(len(idx), np.uint32)
     n = _simplify(dest, idx, pos, attrs, weights, lock, float(error))
@@ -138,7 +150,8 @@ def simplify_bark(trunk, branches, keep_branch: np.ndarray, error: float,
 
 
 def simplify_bark_to(trunk, branches, keep_branch: np.ndarray, target_faces: int,
-                     *, steps: int = 14):
+                     *, steps: int = 14, attribute_weight: float = ATTRIBUTE_WEIGHT,
+                     max_error: float | None = None):
     """Faces of the bark simplified to at most ``target_faces`` triangles, and the error.
 
     The absolute error is bisected (in log space) for the smallest one whose result has at
@@ -156,15 +169,16 @@ def simplify_bark_to(trunk, branches, keep_branch: np.ndarray, target_faces: int
     if len(faces) <= target_faces:
         return faces, err
     scale = float(np.ptp(np.asarray(trunk.positions), axis=0).max()) or 1.0
-    lo, hi = 1e-7 * scale, 0.5 * scale
-    best = simplify_bark(trunk, branches, keep_branch, hi)
+    lo, hi = 1e-7 * scale, 0.5 * scale if max_error is None else float(max_error)
+    kw = {"attribute_weight": attribute_weight}
+    best = simplify_bark(trunk, branches, keep_branch, hi, **kw)
     if len(best[0]) > target_faces:
         # out of reach (locked ends, rings of thin twigs): the smallest error that gets
         # within 1 % of the coarsest result, so dropping twigs can do the rest
         target_faces = int(1.01 * len(best[0]))
     for _ in range(steps):
         mid = float(np.sqrt(lo * hi))
-        res = simplify_bark(trunk, branches, keep_branch, mid)
+        res = simplify_bark(trunk, branches, keep_branch, mid, **kw)
         if len(res[0]) <= target_faces:
             hi, best = mid, res
         else:

@@ -9,8 +9,10 @@ half a pixel when the tree is at most ``screen_height`` pixels tall (docs/lod.md
   by that times ``PIXEL_LEVEL``, and a pixel averages the ``v`` vertices that fall in it, so
   its error is that over ``sqrt(v)``; the rays are the fewest (a power of two, at most the
   bake's default 128) that bring it under one 8-bit step;
-* LOD levels: switch heights halve from ``screen_height`` down to ``MIN_LEVEL_PX``; a level
-  whose largest sway is under half a pixel is not animated (lod/chain.py).
+* LOD levels: the default chain's four levels (lod/measured.py places every switch height
+  at or below ``screen_height``); the halving chain's switch heights halve from
+  ``screen_height`` down to ``MIN_LEVEL_PX``; a level whose largest sway is under half a
+  pixel is not animated (lod/chain.py).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ import numpy as np
 
 __all__ = ["plan_budget", "apply_budget", "MIN_LEVEL_PX", "AO_RMS_128"]
 
+#: Levels of the default (measured) chain: LOD 0, 55 %, 30 %, the impostor.
+DEFAULT_LEVELS = 4
 #: The coarsest level is drawn from this tree height on screen down (pixels).
 MIN_LEVEL_PX = 32.0
 #: Measured per-vertex RMS of the AO bake at 128 rays on the example trees (docs/ao.md).
@@ -109,8 +113,12 @@ def apply_budget(tree, bake, lod, ctx):
     ``lod.fixed`` names the options given on the command line (``leaf_size``, ``ao_rays``,
     ``bark_size``, ``levels``).
     """
-    plan = plan_budget(tree, lod.screen_height,
-                       levels=lod.levels if "levels" in lod.fixed else None)
+    levels = lod.levels if "levels" in lod.fixed else None
+    if levels is None and lod.ratio is None and lod.method == "measured":
+        # the default chain: its levels place themselves under the closest view (and a mesh
+        # level that passes nowhere is left out), so the count is the default chain's
+        levels = DEFAULT_LEVELS
+    plan = plan_budget(tree, lod.screen_height, levels=levels)
     changes = {k: plan[k] for k in ("leaf_size", "bark_size", "ao_rays")
                if k in plan and k not in lod.fixed}
     if not bake.ao:

@@ -266,9 +266,120 @@ def _halved_level(tree, options, k, height, candidates, leaf_data):
     return h, kept, scale, cell_m, faces, err_m, keep_branch
 
 
+def _leaf_data(tree, ctx):
+    """``(centre (L, 3), area (L,), rank (L,), origin (3,), orient (L,))`` of the leaf cards."""
+    br, wd, leaves = tree.branches, tree.wind, tree.leaves
+    n_leaves = len(wd.leaf_branch)
+    area = leaf_areas(leaves.positions, leaves.faces, wd.leaf_of_vertex, n_leaves)
+    # clusters by card centre: cards that share a petiole point different ways
+    centre = np.stack([np.bincount(wd.leaf_of_vertex, weights=leaves.positions[:, j],
+                                   minlength=n_leaves) for j in range(3)], axis=1)
+    centre /= np.maximum(np.bincount(wd.leaf_of_vertex, minlength=n_leaves), 1)[:, None]
+    # card normal: area-weighted mean of its triangles' (double sided: sign irrelevant)
+    p, f = leaves.positions, leaves.faces
+    fn = np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])
+    lf = wd.leaf_of_vertex[f[:, 0]]
+    ref = np.zeros((n_leaves, 3))
+    np.add.at(ref, lf, fn)
+    fn = fn * np.where(np.einsum("ij,ij->i", fn, ref[lf]) < 0, -1.0, 1.0)[:, None]
+    card_n = np.zeros((n_leaves, 3))
+    np.add.at(card_n, lf, fn)
+    orient = orientation_bins(card_n)
+    rank = leaf_priority(np.asarray(br.radius)[wd.leaf_branch], ctx.rng(STAGE))
+    origin = np.asarray(leaves.positions.min(axis=0), np.float64)
+    return centre, area, rank, origin, orient
+
+
+def _face_material(faces_lod0, mesh):
+    """Per face of a level (LOD-0 vertex ids), the LOD-0 material of its vertices (the most
+    common among its three; None when the mesh has one material)."""
+    fm = getattr(mesh, "face_material", None)
+    if fm is None:
+        return None
+    fm = np.asarray(fm, np.int64)
+    vm = np.zeros(mesh.n_vertices, np.int64)
+    vm[np.asarray(mesh.faces, np.int64).reshape(-1)] = np.repeat(fm, 3)
+    m = vm[np.asarray(faces_lod0, np.int64)]
+    return np.where(m[:, 1] == m[:, 2], m[:, 1], m[:, 0])
+
+
+def _level(tree, k, h, faces, kept, scale, keep_branch, errors, animated):
+    """The :class:`LodLevel` of bark ``faces`` (LOD-0 ids) and the ``kept`` cards scaled
+    about their petioles by ``scale``."""
+    wd, leaves = tree.wind, tree.leaves
+    tsrc, tfaces = _compact(faces)
+    t = tree.trunk
+    trunk = Mesh(positions=t.positions[tsrc], normals=t.normals[tsrc], uvs=t.uvs[tsrc],
+                 faces=tfaces, name=t.name, material=t.material,
+                 face_material=_face_material(faces, t))
+    lmesh, lsrc, ids, lscale = None, np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    if kept is not None:
+        vkeep = kept[wd.leaf_of_vertex]
+        fkeep = vkeep[leaves.faces].all(axis=1)
+        lsrc, lfaces = _compact(leaves.faces[fkeep])
+        ids = np.where(kept)[0]
+        s = scale[wd.leaf_of_vertex[lsrc]]
+        piv = np.asarray(wd.leaf_pivot[lsrc, :3], np.float64)
+        pos = piv + (leaves.positions[lsrc] - piv) * s[:, None]
+        fm = getattr(leaves, "face_material", None)
+        lmesh = Mesh(positions=pos, normals=leaves.normals[lsrc], uvs=leaves.uvs[lsrc],
+                     faces=lfaces, name=leaves.name, material=leaves.material,
+                     face_material=None if fm is None else np.asarray(fm)[fkeep])
+        lscale = scale[ids]
+    return LodLevel(index=k, switch_height=h, trunk=trunk, leaves=lmesh, trunk_source=tsrc,
+                    leaf_source=lsrc, leaf_ids=ids, leaf_scale=lscale, branches_kept=keep_branch,
+                    animated=animated, errors=errors)
+
+
+def _lod0(tree, switch, has_leaves, sway):
+    br, wd, leaves = tree.branches, tree.wind, tree.leaves
+    height = max(tree.height, 1e-9)
+    return LodLevel(index=0, switch_height=switch, trunk=tree.trunk, leaves=leaves,
+                    trunk_source=np.arange(tree.trunk.n_vertices),
+                    leaf_source=np.arange(leaves.n_vertices) if leaves is not None
+                    else np.zeros(0, np.int64),
+                    leaf_ids=np.arange(len(wd.leaf_branch)) if has_leaves else np.zeros(0, np.int64),
+                    leaf_scale=np.ones(len(wd.leaf_branch)) if has_leaves else np.zeros(0),
+                    branches_kept=np.ones(br.n_branches, bool), animated=True,
+                    errors={"bark_px": 0.0, "leaf_cell_px": 0.0, "twig_px": 0.0,
+                            "sway_px": sway * switch / height, "sway_m": sway})
+
+
+def share_levels(tree: Tree, shares, ctx, *, coverage: bool = True) -> tuple:
+    """LOD 0 and one mesh level per share of LOD 0's triangles (lod/targets.py), each
+    level's switch height still LOD 0's (the measurement places them: lod/measured.py)."""
+    from .targets import share_level
+
+    wd, leaves = tree.wind, tree.leaves
+    has_leaves = leaves is not None and leaves.n_faces > 0 and wd is not None
+    leaf_data = _leaf_data(tree, ctx) if has_leaves else None
+    candidates = np.ones(len(wd.leaf_branch), bool) if has_leaves else None
+    represented = leaf_data[1].copy() if has_leaves else None
+    sway = max_sway(tree)
+    h0 = float("inf")
+    levels = [_lod0(tree, h0, has_leaves, sway)]
+    cache = {}
+    for k, share in enumerate(shares, start=1):
+        t_level = time.perf_counter()
+        faces, err_m, keep_branch, kept, scale, counts = share_level(
+            tree, share, leaf_data, candidates, represented)
+        gamma = 1.0
+        if has_leaves:
+            represented = np.where(kept, leaf_data[1] * scale ** 2, 0.0)
+            candidates = kept
+            if coverage and (scale[kept] > 1.0 + 1e-9).any():
+                scale, gamma = _calibrate_coverage(tree, faces, kept, scale, cache)
+        errors = {"bark_m": err_m, "share": float(share), "sway_m": sway,
+                  "branches": int(keep_branch.sum()),
+                  "leaves": int(kept.sum()) if has_leaves else 0,
+                  "leaf_scale_gamma": float(gamma), **counts,
+                  "seconds": time.perf_counter() - t_level}
+        levels.append(_level(tree, k, h0, faces, kept, scale, keep_branch, errors, True))
+    return tuple(levels)
+
+
 def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
     """The LOD chain of ``tree`` (after the wind stage; AO optional)."""
-    br = tree.branches
     wd = tree.wind
     height = max(tree.height, 1e-9)
     n_levels = int(options.levels)
@@ -276,38 +387,12 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
     leaves = tree.leaves
     has_leaves = leaves is not None and leaves.n_faces > 0 and wd is not None
     if has_leaves:
-        n_leaves = len(wd.leaf_branch)
-        area = leaf_areas(leaves.positions, leaves.faces, wd.leaf_of_vertex, n_leaves)
-        # clusters by card centre: cards that share a petiole point different ways
-        centre = np.stack([np.bincount(wd.leaf_of_vertex, weights=leaves.positions[:, j],
-                                       minlength=n_leaves) for j in range(3)], axis=1)
-        centre /= np.maximum(np.bincount(wd.leaf_of_vertex, minlength=n_leaves), 1)[:, None]
-        # card normal: area-weighted mean of its triangles' (double sided: sign irrelevant)
-        p, f = leaves.positions, leaves.faces
-        fn = np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])
-        lf = wd.leaf_of_vertex[f[:, 0]]
-        ref = np.zeros((n_leaves, 3))
-        np.add.at(ref, lf, fn)
-        fn = fn * np.where(np.einsum("ij,ij->i", fn, ref[lf]) < 0, -1.0, 1.0)[:, None]
-        card_n = np.zeros((n_leaves, 3))
-        np.add.at(card_n, lf, fn)
-        orient = orientation_bins(card_n)
-        rank = leaf_priority(np.asarray(br.radius)[wd.leaf_branch], ctx.rng(STAGE))
-        origin = np.asarray(leaves.positions.min(axis=0), np.float64)
-        candidates = np.ones(n_leaves, bool)
+        centre, area, rank, origin, orient = _leaf_data(tree, ctx)
+        candidates = np.ones(len(area), bool)
         represented = area.copy()
     sway = max_sway(tree)
     coverage_cache = {}
-    all_trunk = np.arange(tree.trunk.n_vertices)
-    levels = [LodLevel(index=0, switch_height=switch[0], trunk=tree.trunk, leaves=leaves,
-                       trunk_source=all_trunk,
-                       leaf_source=np.arange(leaves.n_vertices) if leaves is not None
-                       else np.zeros(0, np.int64),
-                       leaf_ids=np.arange(len(wd.leaf_branch)) if has_leaves else np.zeros(0, np.int64),
-                       leaf_scale=np.ones(len(wd.leaf_branch)) if has_leaves else np.zeros(0),
-                       branches_kept=np.ones(br.n_branches, bool), animated=True,
-                       errors={"bark_px": 0.0, "leaf_cell_px": 0.0, "twig_px": 0.0,
-                               "sway_px": sway * switch[0] / height})]
+    levels = [_lod0(tree, switch[0], has_leaves, sway)]
     targeted = options.ratio is not None
     ratio = float(options.ratio) if targeted else 1.0
     leaf_ratio = ratio if options.leaf_ratio is None else float(options.leaf_ratio)
@@ -336,40 +421,70 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
             # (``represented`` keeps the area-preserving scales: each level calibrates
             # against LOD 0 from those)
             scale, gamma = _calibrate_coverage(tree, faces, kept, scale, coverage_cache)
-        tsrc, tfaces = _compact(faces)
-        t = tree.trunk
-        trunk = Mesh(positions=t.positions[tsrc], normals=t.normals[tsrc], uvs=t.uvs[tsrc],
-                     faces=tfaces, name=t.name, material=t.material)
-        lmesh, lsrc, ids, lscale = None, np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-        if has_leaves:
-            vkeep = kept[wd.leaf_of_vertex]
-            fkeep = vkeep[leaves.faces].all(axis=1)
-            lsrc, lfaces = _compact(leaves.faces[fkeep])
-            ids = np.where(kept)[0]
-            s = scale[wd.leaf_of_vertex[lsrc]]
-            piv = np.asarray(wd.leaf_pivot[lsrc, :3], np.float64)
-            pos = piv + (leaves.positions[lsrc] - piv) * s[:, None]
-            lmesh = Mesh(positions=pos, normals=leaves.normals[lsrc], uvs=leaves.uvs[lsrc],
-                         faces=lfaces, name=leaves.name, material=leaves.material)
-            lscale = scale[ids]
         sway_px = sway * h / height
         errors = {"bark_px": err_m / px, "bark_m": err_m, "leaf_cell_px": cell_m / px,
                   "leaf_cell_m": cell_m,
                   "twig_px": float(options.twig_px), "sway_px": sway_px,
-                  "branches": int(keep_branch.sum()), "leaves": int(len(ids)),
+                  "branches": int(keep_branch.sum()),
+                  "leaves": int(kept.sum()) if has_leaves else 0,
                   "leaf_scale_gamma": float(gamma),
                   "seconds": time.perf_counter() - t_level}
-        levels.append(LodLevel(index=k, switch_height=h, trunk=trunk, leaves=lmesh,
-                               trunk_source=tsrc, leaf_source=lsrc, leaf_ids=ids,
-                               leaf_scale=lscale, branches_kept=keep_branch,
-                               animated=sway_px >= options.static_px, errors=errors))
+        levels.append(_level(tree, k, h, faces, kept if has_leaves else None,
+                             scale if has_leaves else None, keep_branch, errors,
+                             sway_px >= options.static_px))
     return tuple(levels)
+
+
+def _measured_stage(tree: Tree, options: LodOptions, ctx):
+    """(levels, impostor) of the default chain: mesh levels at :data:`targets.SHARES` of LOD
+    0's triangles and the impostor, each drawn from the largest height at which it passes
+    C1-C4 (lod/measured.py); a mesh level that passes nowhere at 16 px or more is left out."""
+    from ..io.gltf_write import write_glb_bytes
+    from .impostor import bake_impostor
+    from .measured import measure_chain
+    from .targets import level_shares
+
+    shares = level_shares(options.levels, True)
+    levels = share_levels(tree, shares, ctx, coverage=options.coverage)
+    top = float(options.screen_height)
+    imp = bake_impostor(tree, write_glb_bytes(tree), switch_height=top / 2 ** len(levels))
+    heights, results = measure_chain(tree, levels, imp, top=top,
+                                     log=lambda m: ctx.log(STAGE, m, level=2))
+    height = max(tree.height, 1e-9)
+    lod0 = levels[0]
+    kept = [dataclasses.replace(lod0, switch_height=top, errors={
+        **lod0.errors, "sway_px": lod0.errors["sway_m"] * top / height})]
+    left_out = []
+    for lv, h, res in zip(levels[1:], heights, results):
+        if h is None:
+            left_out.append({"share": lv.errors["share"], "triangles": lv.triangles,
+                             "tried": res["tried"]})
+            continue
+        sway_px = lv.errors["sway_m"] * h / height
+        kept.append(dataclasses.replace(
+            lv, index=len(kept), switch_height=float(h),
+            animated=sway_px >= options.static_px,
+            errors={**lv.errors, "sway_px": sway_px, "measured": res["criteria"],
+                    "tried": res["tried"]}))
+    imp.switch_height = float(heights[-1])
+    imp.measured = results[-1]["criteria"]
+    imp.tried = results[-1]["tried"]
+    ctx.counts["lod_left_out"] = left_out
+    for lo in left_out:
+        ctx.log(STAGE, f"the {lo['share']:.0%} level ({lo['triangles']} triangles) fails "
+                       f"C1-C4 at every height from 16 px up: left out, the impostor follows")
+    return tuple(kept), imp
 
 
 def lod_stage(tree: Tree, options: LodOptions, ctx) -> Tree:
     """Attach the LOD chain (``tree.lods``); one level leaves the tree unchanged."""
     if (int(options.levels) <= 1 and not options.impostor) or tree.wind is None:
         return tree
+    meta = dict(tree.meta)
+    if options.ratio is None and options.method == "measured" and int(options.levels) > 1:
+        levels, imp = _measured_stage(tree, options, ctx)
+        meta["impostor"] = imp
+        return _attach(tree, levels, options, ctx, meta)
     levels = build_levels(tree, options, ctx)
     if options.budget and "levels" not in options.fixed:
         # the budget chose the count: a level that saves under MIN_SAVING of the triangles
@@ -386,7 +501,6 @@ def lod_stage(tree: Tree, options: LodOptions, ctx) -> Tree:
         levels = tuple(dataclasses.replace(lv, index=i) for i, lv in enumerate(kept))
         if len(levels) == 1 and not options.impostor:
             return tree
-    meta = dict(tree.meta)
     if options.impostor:
         from ..io.gltf_write import write_glb_bytes
         from .impostor import bake_impostor
@@ -394,6 +508,12 @@ def lod_stage(tree: Tree, options: LodOptions, ctx) -> Tree:
         imp = bake_impostor(tree, write_glb_bytes(tree),
                             switch_height=levels[-1].switch_height / 2)
         meta["impostor"] = imp
+    return _attach(tree, levels, options, ctx, meta)
+
+
+def _attach(tree, levels, options, ctx, meta):
+    imp = meta.get("impostor")
+    if imp is not None:
         ctx.log(STAGE, f"impostor: {imp.triangles} triangles, atlas {imp.atlas.shape[1]}x"
                        f"{imp.atlas.shape[0]}, drawn up to {imp.switch_height:g} px, "
                        f"{imp.seconds:.1f} s", level=2)
@@ -423,7 +543,7 @@ def level_tree(tree: Tree, level: LodLevel) -> Tree:
     if ao is not None:
         ao = dataclasses.replace(ao, trunk=ao.trunk[ts], leaves_front=ao.leaves_front[ls],
                                  leaves_back=ao.leaves_back[ls])
-    from ..io.gltf_write import _mesh_tangents
+    from ..io.gltf_accessors import _mesh_tangents
 
     trunk = dataclasses.replace(level.trunk, tangents=_mesh_tangents(tree.trunk)[ts])
     leaves = level.leaves

@@ -1,11 +1,14 @@
 """Write a LOD chain into one glTF: ``MSFT_lod`` on the tree node, one mesh per level.
 
-Level 0 is the document :func:`vegbake.io.gltf_write.gltf_document` writes for the tree; each
-coarser level's primitives index into LOD 0's vertex accessors (lod/share.py: own indices,
-the leaves' own POSITION with the moved corners, no wind attributes on a static level), or,
-where LOD 0's layout does not allow it, are written by the same function (every attribute,
-in the same encodings) and moved into the level-0 document; either way they share the
-materials, textures and the ``VEGBAKE_wind`` branch table.  The tree node gets
+The writer is given the levels (``tree.lods``, made by the LOD stage, vegbake/lod/) and
+writes them without knowing how they were made: each level has its bark and leaf meshes,
+every vertex a LOD-0 vertex (``trunk_source``, ``leaf_source``), its switch height, whether
+it is animated, and a report (``errors``).  Level 0 is the document
+:func:`vegbake.io.gltf_write.gltf_document` writes for the tree; each coarser level's
+primitives index into LOD 0's vertex accessors (io/gltf_lod_share.py: own indices, the
+leaves' own POSITION with the moved corners, no wind attributes on a static level), one
+primitive per LOD-0 primitive of the same kind and material, so levels share the materials,
+textures and the ``VEGBAKE_wind`` branch table.  The tree node gets
 ``extensions.MSFT_lod.ids`` (the nodes of the coarser levels, finest first) and
 ``extras.MSFT_screencoverage`` (one value per level: the fraction of the viewport height
 below which the next level takes over; the last, 0, never culls), plus ``extras.vegbake_lod``
@@ -17,24 +20,6 @@ from __future__ import annotations
 __all__ = ["chain_document", "LOD_EXTENSION", "level_report", "impostor_report"]
 
 LOD_EXTENSION = "MSFT_lod"
-
-
-def _copy_accessor(doc, blob: bytearray, src_doc, src_blob: bytes, index: int) -> int:
-    """Copy accessor ``index`` of ``src_doc`` (and the bytes of its view) into ``doc``."""
-    acc = dict(src_doc["accessors"][index])
-    if "bufferView" in acc:
-        view = dict(src_doc["bufferViews"][acc["bufferView"]])
-        start = view.get("byteOffset", 0)
-        data = src_blob[start:start + view["byteLength"]]
-        while len(blob) % 4:
-            blob.append(0)
-        view["byteOffset"] = len(blob)
-        view["buffer"] = 0
-        blob.extend(data)
-        doc["bufferViews"].append(view)
-        acc["bufferView"] = len(doc["bufferViews"]) - 1
-    doc["accessors"].append(acc)
-    return len(doc["accessors"]) - 1
 
 
 def _add_accessor(doc, blob: bytearray, array, kind: str, *, ctype=5126, target=34962,
@@ -60,7 +45,7 @@ def _add_accessor(doc, blob: bytearray, array, kind: str, *, ctype=5126, target=
     return len(doc["accessors"]) - 1
 
 
-def _impostor_node(doc, blob: bytearray, imp, base_prims) -> int:
+def _impostor_node(doc, blob: bytearray, imp) -> int:
     """Atlas texture, ``impostor`` material, mesh and node of the impostor level."""
     from ..io.images import encode_png
 
@@ -98,13 +83,22 @@ def _impostor_node(doc, blob: bytearray, imp, base_prims) -> int:
     return len(doc["nodes"]) - 1
 
 
+def _measured(row) -> dict:
+    """The criteria measured at a level's switch height (lod/measured.py), for the file."""
+    if not row:
+        return {}
+    out = {c.upper(): round(float(row[c]), 4) for c in ("c1", "c2", "c3", "c4")}
+    out["pass"] = bool(row["pass"])
+    return {"measured": out}
+
+
 def impostor_report(imp, index: int) -> dict:
     """The ``vegbake_lod`` entry of the impostor level."""
     return {"level": int(index), "switchHeightPx": float(imp.switch_height),
             "triangles": int(imp.triangles), "barkTriangles": 0,
             "leafTriangles": int(imp.triangles), "animated": True, "impostor": True,
             "atlas": [int(imp.atlas.shape[1]), int(imp.atlas.shape[0])],
-            "predictedErrorPx": {}}
+            "predictedErrorPx": {}, **_measured(getattr(imp, "measured", None))}
 
 
 def level_report(level) -> dict:
@@ -116,54 +110,42 @@ def level_report(level) -> dict:
             "animated": bool(level.animated),
             "branches": int(level.branches_kept.sum()), "leaves": int(len(level.leaf_ids)),
             "predictedErrorPx": {k: float(v) for k, v in level.errors.items()
-                                 if k.endswith("_px")}}
+                                 if k.endswith("_px")},
+            **_measured(level.errors.get("measured"))}
 
 
-def chain_document(tree, document, **kw):
+def chain_document(tree, level0):
     """The glTF JSON and buffer of ``tree`` with all of ``tree.lods``.
 
     Parameters
     ----------
     tree : Tree
-        With ``lods`` set by :func:`vegbake.lod.chain.lod_stage`.
-    document : callable
-        ``gltf_document(tree, **kw) -> (doc, blob)`` for one level.
+        With ``lods`` (and, in ``meta["impostor"]``, the impostor level) set.
+    level0 : callable
+        ``level0(tree) -> (doc, blob (bytearray), keys)``: LOD 0's document, its buffer and
+        each primitive's (kind, material key).
 
     Returns
     -------
     doc : dict
-    blob : bytes
+    blob : bytearray
     """
-    from .chain import level_tree
-    from .share import shared_primitives
+    from .gltf_lod_share import shared_primitives
 
-    doc, blob = document(tree.replace(lods=()), **kw)
-    blob = bytearray(blob)
+    doc, blob, keys = level0(tree.replace(lods=()))
     levels = tree.lods
     viewport = float(tree.meta.get("lod_options", {}).get("viewport_height", 1080.0))
     base_prims = doc["meshes"][0]["primitives"]
     ids = []
-    level_kw = {k: v for k, v in kw.items() if k != "bin_uri"}
     for level in levels[1:]:
-        # the level indexes into LOD 0's vertices (lod/share.py) where it can
-        prims = shared_primitives(doc, blob, level, base_prims)
-        if prims is None:
-            # the leaf texture set is shared: leave it out of the level's own (discarded) images
-            lt = level_tree(tree, level).replace(leaf=None, leaf_bakes=())
-            ldoc, lblob = document(lt, **level_kw)
-            prims = []
-            for i, p in enumerate(ldoc["meshes"][0]["primitives"]):
-                q = {"attributes": {name: _copy_accessor(doc, blob, ldoc, lblob, a)
-                                    for name, a in p["attributes"].items()},
-                     "indices": _copy_accessor(doc, blob, ldoc, lblob, p["indices"]),
-                     "material": base_prims[i]["material"], "mode": p.get("mode", 4)}
-                prims.append(q)
+        # the level indexes into LOD 0's vertices (io/gltf_lod_share.py)
+        prims = shared_primitives(doc, blob, level, base_prims, keys)
         doc["meshes"].append({"name": f"tree_lod{level.index}", "primitives": prims})
         doc["nodes"].append({"name": f"tree_lod{level.index}", "mesh": len(doc["meshes"]) - 1})
         ids.append(len(doc["nodes"]) - 1)
     imp = tree.meta.get("impostor")
     if imp is not None:
-        ids.append(_impostor_node(doc, blob, imp, base_prims))
+        ids.append(_impostor_node(doc, blob, imp))
     heights = [float(lv.switch_height) for lv in levels[1:]]
     if imp is not None:
         heights.append(float(imp.switch_height))
@@ -181,4 +163,4 @@ def chain_document(tree, document, **kw):
     while len(blob) % 4:
         blob.append(0)
     doc["buffers"][0]["byteLength"] = len(blob)
-    return doc, bytes(blob)
+    return doc, blob

@@ -150,3 +150,87 @@ def test_snippet_compiles_as_wgsl_with_naga():
             "@compute @workgroup_size(1) fn main() { let p = make(1.5); "
             "o[0] = vec4<f32>(p.a + lit(p.a), p.b); }\n")
     get_device().create_shader_module(code=wgsl)
+
+
+# ------------------------------------------------------------------ JavaScript (js/wind.mjs)
+def test_js_wind_module_in_the_repo_is_current():
+    """js/wind.mjs is generated from source/wind.vsl: the committed bytes are the output."""
+    from consumers import ROOT
+
+    from vegbake.shaders.export import js_files
+
+    (f,) = js_files()
+    assert (ROOT / "js/wind.mjs").read_text() == f.text, \
+        "js/wind.mjs is stale: run `vegbake shaders js --lang js --force`"
+
+
+_JS_RUN = """
+import { readFileSync, writeFileSync } from 'node:fs';
+const m = await import(process.argv[2]);
+const d = JSON.parse(readFileSync(process.argv[3], 'utf8'));
+const params = m.windParams(d.params);
+const noise = { values: d.noise, size: d.size, stride: 3 };
+const out = [];
+for (const t of d.times) {
+  for (let i = 0; i < d.pos.length; i++) {
+    const curve = [0, 1, 2].map((c) => d.curve[i].map((level) => level[c]));
+    const b = m.animateBark(d.pos[i], d.weights[i], d.rows[i], d.table, noise, params, t,
+                            d.levels, curve);
+    const l = m.animateLeaf(d.pos[i], d.nrm[i], d.weights[i], d.rows[i], d.pivot[i], d.table,
+                            noise, params, t, d.levels, curve);
+    out.push([...b, ...l.position, ...l.normal]);
+  }
+}
+writeFileSync(process.argv[4], JSON.stringify(out));
+"""
+
+
+def test_js_wind_equals_oracle(tmp_path, rng):
+    """The generated float64 module against the numpy oracle: rounding only (<= 1e-9 of the
+    height), with --compact rows (65535 = none), 2 and 4 levels."""
+    import json
+
+    import numpy as np
+
+    from consumers import ROOT, node
+    from test_shaders import _random_inputs
+    from vegbake.wind import animate
+    from vegbake.wind.params import WindParams
+
+    if node() is None:
+        pytest.skip("node is not installed")
+    inp = _random_inputs(rng, n=300, rows=20, size=16)
+    rows = inp["rows"].copy()
+    rows[rows < 0] = 65535                       # a --compact file's "none"
+    times = [0.0, 0.73, 41.25]
+    for levels in (4, 2):
+        params = WindParams(strength=1.4, direction=37.0, push=0.7, leaf_turn=0.5,
+                            gust_scale=2.5).resolved(inp["height"],
+                                                     level_length=inp["level_length"])
+        data = dict(params=params.to_extension(), times=times, levels=levels,
+                    pos=inp["pos"].tolist(), nrm=inp["nrm"].tolist(),
+                    weights=inp["weights"].tolist(), rows=rows.tolist(),
+                    pivot=inp["pivot"].tolist(), curve=inp["curve"].tolist(),
+                    table=inp["table"].ravel().tolist(), noise=inp["noise"].ravel().tolist(),
+                    size=int(inp["noise"].shape[0]))
+        (tmp_path / "in.json").write_text(json.dumps(data))
+        (tmp_path / "run.mjs").write_text(_JS_RUN)
+        proc = subprocess.run([node(), str(tmp_path / "run.mjs"), str(ROOT / "js/wind.mjs"),
+                               str(tmp_path / "in.json"), str(tmp_path / "out.json")],
+                              capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        got = np.array(json.loads((tmp_path / "out.json").read_text())).reshape(len(times), -1, 9)
+        h = inp["height"]
+        for k, t in enumerate(times):
+            bark = animate.animate_bark(inp["pos"], inp["weights"], inp["rows"], inp["packed"],
+                                        inp["noise"], params, t, levels, inp["curve"])
+            leaf, nrm = animate.animate_leaves(inp["pos"], inp["nrm"], inp["weights"],
+                                               inp["rows"], inp["pivot"], inp["packed"],
+                                               inp["noise"], params, t, levels, inp["curve"])
+            assert np.abs(bark - inp["pos"]).max() > 1e-3 * h
+            assert np.abs(got[k, :, :3] - bark).max() <= 1e-9 * h
+            assert np.abs(got[k, :, 3:6] - leaf).max() <= 1e-9 * h
+            assert np.abs(got[k, :, 6:] - nrm).max() <= 1e-9
+            print(f"js vs oracle, {levels} levels, t={t}: bark "
+                  f"{np.abs(got[k, :, :3] - bark).max() / h:.2g}, leaves "
+                  f"{np.abs(got[k, :, 3:6] - leaf).max() / h:.2g} of the height")

@@ -14,10 +14,11 @@ __all__ = ["shaders_cmd"]
 
 @click.command("shaders")
 @click.argument("out", type=click.Path(file_okay=False, path_type=Path))
-@click.option("--lang", "language", type=click.Choice(["glsl", "wgsl", "hlsl"]),
+@click.option("--lang", "language", type=click.Choice(["glsl", "wgsl", "hlsl", "js"]),
               default="glsl", show_default=True,
               help="Shading language (hlsl: the wind and leaf translucency as includes for "
-                   "Unreal custom nodes and Unity Shader Graph).")
+                   "Unreal custom nodes and Unity Shader Graph; js: the wind as a float64 "
+                   "JavaScript module, js/wind.mjs).")
 @click.option("--target", type=click.Choice(["vulkan", "opengl", "webgl"]), default="vulkan",
               show_default=True,
               help="GLSL flavour: vulkan (separate samplers, set = N), opengl (combined "
@@ -48,7 +49,7 @@ def shaders_cmd(out, language, target, defines, force, as_json, verbose, quiet):
                            fix="pass a folder path")
     files = export_shaders(language, target, values)
     data = {out / f.name: f.text.encode() for f in files}
-    if target != "webgl":  # the webgl chunk is one function, nothing to list
+    if target != "webgl" and language != "js":  # one file each, nothing to list
         data[out / "shaders.json"] = manifest(files).encode()
     # a file of the same name that vegbake did not write (the user's own bark.frag) is
     # refused before anything is written; then every file lands, or none

@@ -67,7 +67,7 @@ def list_shaders(language: str) -> list[str]:
     folder = _folder(language)
     files = [p.name for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")] \
         if folder.is_dir() else []
-    return sorted(set(files) | set(GENERATED[language]))
+    return sorted(set(files) | set(GENERATED.get(language, {})))
 
 
 def read_source(name: str, language: str = "wgsl") -> str:

@@ -3,8 +3,9 @@
 ``vegbake/shaders/source/NAME.vsl`` is written once; :func:`generate` turns it into WGSL,
 GLSL 4.50 or HLSL text (the loader serves it as ``NAME.wgsl``, ``NAME.glsl``, ``NAME.hlsl``,
 so ``#include "wind.wgsl"`` keeps working), and ``vegbake.shaders.export.to_webgl`` turns the
-GLSL into GLSL ES 3.00.  No generated file is committed except ``js/three/vegbake-wind.glsl.js``,
-which a test regenerates and compares byte for byte.
+GLSL into GLSL ES 3.00, and ``emit_js`` writes the float64 JavaScript ``js/wind.mjs``.  The
+committed generated files (``js/three/vegbake-wind.glsl.js``, ``js/wind.mjs``) are regenerated
+and compared byte for byte by tests.
 """
 
 from __future__ import annotations

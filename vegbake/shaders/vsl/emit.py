@@ -34,6 +34,9 @@ _RESERVED = {
              "precise", "uniform", "shared", "static", "texture", "vector", "matrix", "pass",
              "technique", "string", "register", "half", "double", "dword", "sampler",
              "snorm", "unorm", "nointerpolation", "groupshared", "compile", "globallycoherent"},
+    "js": {"function", "var", "new", "delete", "this", "class", "yield", "await", "typeof",
+           "instanceof", "with", "export", "import", "super", "let", "package", "interface",
+           "private", "protected", "public", "implements", "enum", "arguments", "eval", "V"},
 }
 WIDTH = 100
 
@@ -70,8 +73,9 @@ class _Emitter:
         self.prev_end = 0
         self.structs = {it.name: it for it in module.items if it.kind == "struct"}
         self.funcs = {it.name: it for it in module.items if it.kind in ("func", "extern")}
-        self.ctx_name, self.ctx_ids = next(iter(module.contexts.items()), ("", set()))
-        self.uses_ctx = self._context_users() if target == "hlsl" else set()
+        self.ctx_name, self.ctx_list = next(iter(module.contexts.items()), ("", []))
+        self.ctx_ids = set(self.ctx_list)
+        self.uses_ctx = self._context_users() if target in ("hlsl", "js") else set()
 
     # ---- context (HLSL): which functions take the resources as parameters
     def _context_users(self) -> set:
@@ -378,6 +382,12 @@ class _Emitter:
 
 def emit(module: Module, target: str) -> str:
     """``module`` as ``target`` source ("wgsl", "glsl" or "hlsl")."""
+    if target == "js":
+        from .emit_js import HELPERS, emit_js
+
+        lines = emit_js(module).split("\n")
+        k = next(i for i, ln in enumerate(lines) if not ln.startswith("//"))
+        return "\n".join(lines[:k] + ["", HELPERS.rstrip("\n")] + lines[k:])
     if target not in ("wgsl", "glsl", "hlsl"):
-        raise VslError(f"VSL target {target!r} is invalid, it must be wgsl, glsl or hlsl")
+        raise VslError(f"VSL target {target!r} is invalid, it must be wgsl, glsl, hlsl or js")
     return _Emitter(module, target).run()

@@ -124,12 +124,12 @@ class Module:
     items: list
     trailing: dict
     own: list
-    contexts: dict       # context name -> set of identifiers
+    contexts: dict       # context name -> its identifiers, in parameter order
     blank: set = field(default_factory=set)        # source lines that are empty
     directive: set = field(default_factory=set)    # source lines holding a directive
 
 
-TARGETS = ("wgsl", "glsl", "hlsl")
+TARGETS = ("wgsl", "glsl", "hlsl", "js")
 _BINARY = [("||",), ("&&",), ("|",), ("^",), ("&",), ("==", "!="), ("<", ">", "<=", ">="),
            ("<<", ">>"), ("+", "-"), ("*", "/", "%")]
 PRECEDENCE = {op: i + 2 for i, ops in enumerate(_BINARY) for op in ops}   # ternary = 1
@@ -355,7 +355,7 @@ def parse(text: str, name: str = "<vsl>") -> Module:
             parts = s.split()
             if len(parts) < 3:
                 raise VslError(f"{name}:{i + 1}: #context NAME ident... expected")
-            contexts[parts[1]] = set(parts[2:])
+            contexts[parts[1]] = parts[2:]
             code.append("")
         elif s.startswith("#only"):
             pending.setdefault(i + 1, {})["targets"] = tuple(s.split()[1:])

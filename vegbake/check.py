@@ -15,7 +15,8 @@ place where it is worst:
   each with its worst gap;
 * every **root**: the file's stems (the level-0 rows of its branch table) and where each one's
   base is; a stem whose base is not at the tree's base (within max(2 % of the trunk's
-  diagonal, twice the stem's radius) of the lowest bark point) is a **floating root**;
+  diagonal, twice the stem's radius) of the lowest bark point, or of the lowest thick branch
+  end where the lowest point is a hanging tip: ``hierarchy/base.py``) is a **floating root**;
 * the **mesh**: the length change of every bark edge (:func:`vegbake.metrics.edge_change`),
   which weights that jump inside one surface show and no skeleton does, and the gap between
   the copies of every welded point (:func:`vegbake.metrics.weld_gaps`: a torn weld, where a
@@ -34,6 +35,7 @@ import numpy as np
 
 from .errors import InputError, OptionsError, VegbakeError
 from .tree import Mesh, Tree, WindData
+from .hierarchy.base import base_height
 
 __all__ = ["CheckOptions", "check_file", "junction_kinds", "DEFAULT_MAX_GAP",
            "DEFAULT_MAX_STRETCH", "DEFAULT_MAX_EDGE"]
@@ -271,9 +273,11 @@ def _roots(tree: Tree, table: np.ndarray) -> dict:
         The branch table (texel 1: base and length, texel 3: level).
     """
     pos = tree.trunk.positions
-    ground = float(pos[:, 1].min())
-    size = float(np.linalg.norm(np.ptp(pos, axis=0))) or 1.0
     br = tree.branches
+    # the base, not a branch tip hanging below it (hierarchy/base.py)
+    ground = base_height(np.stack([br.base[:, 1], br.tip[:, 1]], axis=1),
+                         np.stack([br.radius, br.radius_tip], axis=1), float(pos[:, 1].min()))
+    size = float(np.linalg.norm(np.ptp(pos, axis=0))) or 1.0
     stems = np.nonzero(np.round(table[:, 15]) == 0)[0]
     out = []
     for r in stems:

@@ -75,6 +75,19 @@ def split_pinches(weld_id: np.ndarray, faces: np.ndarray) -> np.ndarray:
     e_prev = np.roll(e_next, 1, axis=1)
     manifold_next = ecount[e_next.ravel()] <= 2
     manifold_prev = ecount[e_prev.ravel()] <= 2
+    # a triangle written twice on one welded triple (two tubes that overlap exactly for a few
+    # rings: Sapling's weeping_willow twigs) joins nothing either, or the overlap's rim edges
+    # (one face of each tube) would fuse the two tubes into one fan
+    srt = np.sort(f, axis=1)
+    if w < 2 ** 20:
+        _, tinv, tcount = np.unique((srt[:, 0] * w + srt[:, 1]) * w + srt[:, 2],
+                                    return_inverse=True, return_counts=True)
+    else:  # the key would overflow int64
+        _, tinv, tcount = np.unique(srt, axis=0, return_inverse=True, return_counts=True)
+    dup = np.repeat(tcount[tinv.ravel()] > 1, 3)
+    if dup.any():
+        manifold_next &= ~dup
+        manifold_prev &= ~dup
     key_e = np.concatenate([centre * w + other1, centre * w + other2])
     ok = np.concatenate([manifold_next, manifold_prev])
     _, ke = np.unique(key_e, return_inverse=True)

@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 from ..geometry.capsules import Capsules
 from .skeleton import Skeletons, project_on_polylines
+from .base import base_height
 from .ties import settle_ties
 from ..options import HierarchyOptions  # noqa: F401  (defined with the other stage options)
 
@@ -360,6 +361,9 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     ground_tol = np.maximum(2.0 * radius, 0.02 * size)
     low_end = np.where(end1[:, 1] < end0[:, 1], 1, 0)
     low_y = np.minimum(end0[:, 1], end1[:, 1])
+    # the base: not a branch tip hanging below it (a weeping tree, hierarchy/base.py)
+    ground_y = base_height(np.stack([end0[:, 1], end1[:, 1]], axis=1),
+                           np.stack([sk.radius0, sk.radius1], axis=1), ground_y)
     near_ground = low_y <= ground_y + ground_tol
     # a stem's ends touch nothing (a branch hanging down to the ground touches its parent)
     ground_touch = np.zeros(n, bool)

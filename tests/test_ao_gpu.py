@@ -135,3 +135,28 @@ def test_gpu_equals_cpu_on_a_tree_within_noise(small_tree):
     again = ao.bake_ao(trunk, leaves, ao.AOOptions(rays=64, device="gpu"), Context(seed=1, progress=False))
     assert again.trunk.tobytes() == first.trunk.tobytes()
     assert again.leaves_back.tobytes() == first.leaves_back.tobytes()
+
+
+@requires_gpu()
+def test_cli_ao_device(tmp_path):
+    """`vegbake build --ao-device gpu` bakes on the GPU (the log says so), `cpu` on Embree; the two
+    GLBs differ (another estimator's draws); an unknown device is a one-line usage error."""
+    import json
+
+    from clirun import run_cli
+
+    obj = tmp_path / "small.obj"
+    assert run_cli(["example", str(obj), "--preset", "small", "-q"])[0] == 0
+    data = {}
+    for device in ("gpu", "cpu"):
+        out = tmp_path / f"{device}.glb"
+        code, stdout, err = run_cli(["build", str(obj), "-o", str(out), "--no-hl2", "--ao-rays", "32",
+                                     "--ao-device", device, "--json", "-vv"])
+        assert code == 0, err
+        assert f"on the {device.upper()}" in err
+        rep = json.loads(stdout)
+        assert rep["counts"]["ao_rays_per_point"] == 32
+        data[device] = out.read_bytes()
+    assert data["gpu"] != data["cpu"]
+    code, _, err = run_cli(["build", str(obj), "-o", str(tmp_path / "x.glb"), "--ao-device", "tpu"])
+    assert code == 2 and "tpu" in err and "Traceback" not in err

@@ -139,5 +139,19 @@ def run_stages(tree, stages, ctx: Context):
         except MemoryError as exc:
             raise out_of_memory(name, exc) from None
         ctx.times[name] = ctx.times.get(name, 0.0) + time.perf_counter() - t0
+        record_peak_memory(ctx, name)
         ctx.log(name, f"done in {ctx.times[name]:.2f} s", level=2)
     return tree
+
+
+def record_peak_memory(ctx: Context, stage: str) -> None:
+    """``ctx.counts["max_rss_mib"][stage]``: the process's peak resident memory so far, MiB.
+
+    Taken at the end of each stage, so the stage that first shows a higher figure is the
+    one that raised the peak (the bench's per-stage memory, bench/bench_bigtree.py)."""
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not on POSIX
+        return
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+    ctx.counts.setdefault("max_rss_mib", {})[stage] = round(rss, 1)

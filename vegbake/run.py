@@ -14,7 +14,7 @@ from .hierarchy.stage import HierarchyOptions, hierarchy
 from .io.files import atomic_write_files
 from .io.load import LoadOptions, load_tree
 from .lod import LodOptions, lod_stage
-from .pipeline import Context, out_of_memory, run_stages
+from .pipeline import Context, out_of_memory, record_peak_memory, run_stages
 from .tree import Tree
 from .wind.stage import WindOptions, wind
 
@@ -83,4 +83,5 @@ def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool 
     atomic_write_files(files)  # all files or none (.gltf + .bin), interrupts leave nothing
     ctx.step("export", 2, 2)
     ctx.times["export"] = time.perf_counter() - t0
+    record_peak_memory(ctx, "export")
     return {str(p): len(d) for p, d in files.items()}

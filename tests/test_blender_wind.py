@@ -259,3 +259,27 @@ def test_bad_options_are_one_line(tree, tmp_path, args, needle):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr and needle in lines[0], proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+@NEEDS_BPY
+@pytest.mark.parametrize("delay", [0.5, 1.5])
+def test_sigterm_leaves_no_blend_and_no_blender(tree, tmp_path, delay):
+    """SIGTERM while Blender writes: exit 143, one line, no .blend and no temporary file, and
+    Blender's process does not outlive the command."""
+    import signal
+
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = subprocess.Popen([sys.executable, "-m", "vegbake", "blender", str(tree), "-o",
+                             str(out / "t.blend")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("the command finished before the signal")
+    assert proc.returncode == 143 and err.strip().splitlines() == ["vegbake: interrupted (SIGTERM)"], err
+    assert list(out.iterdir()) == []
+    time.sleep(0.5)
+    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    assert str(out) not in ps

@@ -262,10 +262,10 @@ def test_bad_options_are_one_line(tree, tmp_path, args, needle):
 
 
 @NEEDS_BPY
-@pytest.mark.parametrize("delay", [0.5, 1.5])
-def test_sigterm_leaves_no_blend_and_no_blender(tree, tmp_path, delay):
-    """SIGTERM while Blender writes: exit 143, one line, no .blend and no temporary file, and
-    Blender's process does not outlive the command."""
+@pytest.mark.parametrize("when", ["before Blender", "while Blender runs"])
+def test_sigterm_leaves_no_blend_and_no_blender(tree, tmp_path, when):
+    """SIGTERM before Blender starts or while it runs (its process seen): exit 143, one line,
+    no .blend and no temporary file, and Blender's process does not outlive the command."""
     import signal
 
     out = tmp_path / "out"
@@ -273,7 +273,18 @@ def test_sigterm_leaves_no_blend_and_no_blender(tree, tmp_path, delay):
     proc = subprocess.Popen([sys.executable, "-m", "vegbake", "blender", str(tree), "-o",
                              str(out / "t.blend")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
-    time.sleep(delay)
+
+    def blender_running():
+        ps = subprocess.run(["ps", "-ww", "-eo", "args"], capture_output=True, text=True).stdout
+        return any("make_blend.py" in line and str(out) in line for line in ps.splitlines())
+
+    if when == "before Blender":
+        time.sleep(0.2)
+    else:
+        t0 = time.perf_counter()
+        while not blender_running() and proc.poll() is None and time.perf_counter() - t0 < 60:
+            time.sleep(0.05)
+        time.sleep(0.3)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     if proc.returncode == 0:
@@ -281,5 +292,4 @@ def test_sigterm_leaves_no_blend_and_no_blender(tree, tmp_path, delay):
     assert proc.returncode == 143 and err.strip().splitlines() == ["vegbake: interrupted (SIGTERM)"], err
     assert list(out.iterdir()) == []
     time.sleep(0.5)
-    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
-    assert str(out) not in ps
+    assert not blender_running()

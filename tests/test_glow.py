@@ -47,6 +47,21 @@ def test_sky_irradiance_fit_matches_the_quadrature():
     assert np.all(np.abs(fit - exact) < 0.12 * exact[2]), (fit, exact)
 
 
+def test_ground_light_is_the_open_planes():
+    """The ground's reflected light joins the fit exactly: pi L_g (1 - n_y) / 2 for a surface
+    facing n under an open Lambertian plane of luminance L_g (sun and whole sky on it)."""
+    from vegbake.viewer import sky
+
+    sun = sky.sun_direction(20.0, BACKLIT)
+    lum = sky.ground_luminance(sun, 3.0, 0.1)
+    e_sun = (sky.sun_color(sun, 3.0) @ LUMINANCE) * sun[1]
+    e_up = sky.sky_irradiance(np.array([[0.0, 1.0, 0.0]]), sun, 3.0)[0]
+    assert lum == pytest.approx(0.1 * (e_sun + e_up) / math.pi)
+    d = sky.sky_irradiance_fit(sun, 3.0, ground_albedo=0.1) - sky.sky_irradiance_fit(sun, 3.0)
+    for n, share in (([0, 1, 0], 0.0), ([0, -1, 0], 1.0), ([1, 0, 0], 0.5), ([0, 0, -1], 0.5)):
+        assert d[0] + np.dot(d[1:], n) == pytest.approx(share * math.pi * lum, abs=1e-12)
+
+
 @pytest.fixture(scope="module")
 def renderer(tmp_path_factory):
     from vegbake.viewer.gltf import load_scene
@@ -67,7 +82,7 @@ def renderer(tmp_path_factory):
 
 def frame(r, **options):
     base = {"translucency": True, "shadows": True, "bloom": 0.12, "light_shafts": True,
-            "key": None, "sky_light": True, "sky_transmission": False, "sun_azimuth": BACKLIT}
+            "key": None, "sky_light": True, "sky_transmission": True, "sun_azimuth": BACKLIT}
     r.set_options(**{**base, **options})
     hdr = r.render(hdr=True)
     return hdr, r.ids(), r.render()
@@ -109,7 +124,10 @@ def test_backlit_leaves_glow_against_the_sky(renderer):
     # measured 0.248 with the mean sky radiance, 0.228 with the irradiance facing each leaf
     # (the issue asks 0.5: docs/translucency.md §10 says why Preetham's sky does not allow it)
     assert top / np.median(y[sky]) > 0.2
-    fh, fids, _ = frame(renderer, sun_azimuth=FRONT_LIT)
+    # front-lit, the sun's light through the leaves changes them by less than 10 % (the issue's
+    # target); the sky's light through them (on by default) adds what Cycles finds, 1.33x
+    # against Cycles' 1.40x on this tree (tests/test_glow_cycles.py, docs/translucency.md §11)
+    fh, fids, _ = frame(renderer, sun_azimuth=FRONT_LIT, sky_transmission=False)
     fo, _, _ = frame(renderer, sun_azimuth=FRONT_LIT, translucency=False)
     fl = fids == IDS["leaves"]
     ratio = (fh[..., :3] @ LUMINANCE)[fl].mean() / (fo[..., :3] @ LUMINANCE)[fl].mean()
@@ -127,7 +145,7 @@ def test_sky_light_faces_the_sun_side_of_the_sky(renderer):
     facing, _, _ = frame(renderer, translucency=False, sky_light=True)
     leaf = ids == IDS["leaves"]
     assert (facing[..., :3] @ LUMINANCE)[leaf].mean() < 0.8 * (flat[..., :3] @ LUMINANCE)[leaf].mean()
-    without, _, _ = frame(renderer)
+    without, _, _ = frame(renderer, sky_transmission=False)
     with_sky, _, _ = frame(renderer, sky_transmission=True)
     d = (with_sky[..., :3] - without[..., :3]) @ LUMINANCE
     assert d[leaf].min() >= -1e-3 and d[leaf].mean() > 0.05
@@ -200,8 +218,10 @@ def oak(tmp_path_factory):
 
 @requires_gpu()
 def test_ez_tree_oak_glows_green_backlit(oak):
-    """The same figures on ez-tree's oak (measured: ratio 1.35, top 10 % / sky 0.294,
-    front-lit 1.080; the issue's 2x is not met on this tree, docs/translucency.md §10)."""
+    """The same figures on ez-tree's oak.  With ez-tree's own leaf normals (half of its crossed
+    quads' normals lie in their card's plane) the ratio was 1.35 and front-lit 1.080; with the
+    cards' own normals (vegbake/geometry/cards.py) 1.93 and the sun's part front-lit 1.015
+    (docs/translucency.md §10)."""
     from vegbake.viewer.render import IDS
 
     hdr, ids, _ = frame(oak)
@@ -209,13 +229,13 @@ def test_ez_tree_oak_glows_green_backlit(oak):
     leaf, sky = ids == IDS["leaves"], ids == IDS["sky"]
     assert leaf.sum() > 500
     y, y_off = hdr[..., :3] @ LUMINANCE, off[..., :3] @ LUMINANCE
-    assert y[leaf].mean() >= 1.25 * y_off[leaf].mean()
+    assert y[leaf].mean() >= 1.6 * y_off[leaf].mean()
     lift = hdr[leaf, :3].mean(axis=0) - off[leaf, :3].mean(axis=0)
     assert lift[1] > lift[0] > lift[2], lift
     top = np.sort(y[leaf])[int(0.9 * leaf.sum()):].mean()
     assert top / np.median(y[sky]) > 0.25
-    fh, fids, _ = frame(oak, sun_azimuth=FRONT_LIT)
+    fh, fids, _ = frame(oak, sun_azimuth=FRONT_LIT, sky_transmission=False)
     fo, _, _ = frame(oak, sun_azimuth=FRONT_LIT, translucency=False)
     fl = fids == IDS["leaves"]
     ratio = (fh[..., :3] @ LUMINANCE)[fl].mean() / (fo[..., :3] @ LUMINANCE)[fl].mean()
-    assert abs(ratio - 1.0) < 0.10, ratio
+    assert abs(ratio - 1.0) < 0.05, ratio

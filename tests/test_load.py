@@ -32,7 +32,7 @@ vt 0.125 0.5
 vt 0.875 0.0625
 vn 0 0 1
 vn 0 0 -1
-vn 0.6 0.8 0
+vn 0.6 0 -0.8
 o Trunk
 usemtl Bark
 f 1/1/1 2/2/1 3/3/1
@@ -93,7 +93,8 @@ def test_two_objects_keep_their_uvs_and_normals(tmp_path):
     np.testing.assert_array_equal(t.faces, [[0, 1, 2], [0, 2, 3]])
     np.testing.assert_array_equal(lv.positions, [[0, 2, 0], [1, 2, 0], [1, 3, 0]])
     np.testing.assert_array_equal(lv.uvs, vt[4:])
-    np.testing.assert_array_equal(lv.normals, [[0, 0, -1], [0.6, 0.8, 0], [0, 0, -1]])
+    # the middle normal is 37 deg off its face: kept as the file gives it (test_cards.py)
+    np.testing.assert_array_equal(lv.normals, [[0, 0, -1], [0.6, 0, -0.8], [0, 0, -1]])
     np.testing.assert_array_equal(lv.faces, [[0, 1, 2]])
     assert t.faces.dtype == np.int64 and t.positions.dtype == np.float64
     assert ctx.warnings == {}

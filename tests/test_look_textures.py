@@ -4,7 +4,8 @@ Six ez-tree presets with their own textures (``tools/eztree/generate.mjs --textu
 MTL with ez-tree's bark colour/normal/roughness JPEGs and leaf PNGs) are rendered in headless
 Chromium twice (tests/look.py, tests/web/look.html): as three.js's own OBJLoader + MTLLoader
 shows the input (no wind) and as vegbake's output through js/three/vegbake-three.js at t = 0
-with translucency off, with one camera and one light.  The mean colour of the tree's pixels
+with translucency off, with one camera and one light (both with the input's own leaf normals,
+``KEEP``).  The mean colour of the tree's pixels
 must agree within CIEDE2000 2 and the coverage within 2 %.  Builds use ``--no-ao``: the AO
 bake darkens on purpose (the input has none to compare with).
 
@@ -22,6 +23,11 @@ import pytest
 
 from consumers import BROWSER_WHY, bpy_python, browser_ok, chromium, node, requires, serve
 
+#: The input's own leaf normals, as three.js draws the input with them: by default a build
+#: gives ez-tree's crossed quads (whose second quad's normal lies in its plane) the card's own
+#: normal, which changes the lit colour by up to CIEDE2000 4.7 (tests/test_cards.py); this
+#: test compares textures, materials and coverage, so both sides keep the file's normals.
+KEEP = ("--keep-leaf-normals",)
 PRESETS = ("Oak Small", "Ash Small", "Aspen Small", "Pine Small", "Bush 1", "Bush 3")
 #: glTF input: the OBJ + MTL converted by Blender 4.2's own OBJ importer and glTF exporter
 #: (one tree: the conversion and a second render cost about 20 s; Aspen Small measured 0.30 /
@@ -51,7 +57,7 @@ def looks(tmp_path_factory):
     trees = generate(d, presets=PRESETS, seeds=[1], textures=True)
     for t in trees:
         code, _, err = run_cli(["build", str(t.obj), "-o", str(t.obj.with_suffix(".glb")),
-                                "--no-ao", "--leaf-size", "64", "--noise-size", "32", "-q"])
+                                "--no-ao", "--leaf-size", "64", "--noise-size", "32", "-q", *KEEP])
         assert code == 0, err
     server, url = serve(d)
     driver = chromium("320,320")
@@ -112,7 +118,7 @@ def fbx_looks(tmp_path_factory):
     for t in trees:
         code, _, err = run_cli(["build", str(t.obj.with_suffix(".fbx")), "-o",
                                 str(d / f"{t.name}_fbx.glb"), "--no-ao", "--leaf-size", "64",
-                                "--noise-size", "32", "-q"])
+                                "--noise-size", "32", "-q", *KEEP])
         assert code == 0, err
     server, url = serve(d)
     driver = chromium("320,320")
@@ -154,7 +160,7 @@ def gltf_looks(tmp_path_factory):
         subprocess.run([bpy, "-c", _BLENDER, "--", str(t.obj), str(dst)], check=True,
                        capture_output=True, timeout=300)
         code, _, err = run_cli(["build", str(dst), "-o", str(d / f"{t.name}.glb"), "--no-ao",
-                                "--leaf-size", "64", "--noise-size", "32", "-q"])
+                                "--leaf-size", "64", "--noise-size", "32", "-q", *KEEP])
         assert code == 0, err
     server, url = serve(d)
     driver = chromium("320,320")

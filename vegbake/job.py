@@ -72,6 +72,8 @@ class BuildJob:
         load.pop("strict_textures", None)  # an error or the same bytes: not an output option
         if not load["allow_outside_resources"]:  # recorded only when given (older stamps
             load.pop("allow_outside_resources")  # stay valid, outputs unchanged)
+        if not load.get("keep_leaf_normals", False):
+            load.pop("keep_leaf_normals", None)
         wind = dataclasses.asdict(self.wind)
         # the LOD options matter with a chain or a --screen-height budget (which also sets
         # texture sizes and AO rays), and not otherwise

@@ -48,6 +48,10 @@ class LoadOptions:
         Read and list side files (``.mtl``, textures, glTF buffers and images) outside the
         model's folder (``--allow-outside-resources``; refused otherwise,
         :mod:`vegbake.io.resources`).
+    keep_leaf_normals : bool
+        Keep leaf vertex normals that lie more than 45 degrees off their card's plane
+        (``--keep-leaf-normals``); by default they become the card's own
+        (:mod:`vegbake.geometry.cards`).
     """
 
     trunk: str | None = None
@@ -56,6 +60,7 @@ class LoadOptions:
     scale: float = 1.0
     strict_textures: bool = False
     allow_outside_resources: bool = False
+    keep_leaf_normals: bool = False
 
 @dataclass(frozen=True)
 class HierarchyOptions:

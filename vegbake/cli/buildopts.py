@@ -19,13 +19,14 @@ BUILD_OPTION_NAMES = ("trunk", "leaves", "up_axis", "scale", "config", "noise_si
                       "screen_height", "lod_error", "lod_cell", "lod_twig", "lod_ratio", "lod_chain",
                       "twig_leaves", "impostor",
                       "viewport_height", "seed", "strict_textures",
-                      "allow_outside_resources")
+                      "allow_outside_resources", "keep_leaf_normals")
 
 
 #: ``vegbake build --help`` sections: (title, parameter names).  ``batch`` and ``stale``
 #: show the same, with their own options in Output (and Cluster for batch).
 SECTIONS = [
-    ("Input", ["up_axis", "scale", "allow_outside_resources", "strict_textures"]),
+    ("Input", ["up_axis", "scale", "allow_outside_resources", "strict_textures",
+               "keep_leaf_normals"]),
     ("Hierarchy (the trunk object is segmented into branches)", ["trunk", "leaves"]),
     ("Wind", ["config", "noise_size", "curve_offsets"]),
     ("Bakes", ["no_ao", "ao_rays", "ao_device", "no_hl2", "leaf_dir", "leaf_size", "cache_dir", "no_cache"]),
@@ -80,6 +81,11 @@ def build_options(f):
                      help="A texture a material names that is missing, truncated, not an image "
                           "or larger than 16384 on a side is an error (exit 2, no output) "
                           "instead of a warning naming the fallback used."),
+        click.option("--keep-leaf-normals", is_flag=True,
+                     help="Keep leaf normals that lie more than 45 degrees off their card's "
+                          "plane (ez-tree's crossed quads share one normal); by default they "
+                          "become the card's own, which the translucency and lighting need "
+                          "(docs/translucency.md §10)."),
         click.option("--trunk", default=None, metavar="NAME",
                      help="Name of the trunk object (an object without one is \"(unnamed)\").  "
                           "[default: by name/material]"),
@@ -180,7 +186,7 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
                      lod_cell=0.05, lod_twig=0.5, lod_ratio=None, twig_leaves="drop", impostor=False,
                      lod_chain="measured",
                      viewport_height=1080.0, strict_textures=False, allow_outside_resources=False,
-                     stage: str = "build"):
+                     keep_leaf_normals=False, stage: str = "build"):
     """Check the build options and turn them into a :class:`vegbake.job.BuildJob`.
 
     Raises
@@ -222,7 +228,8 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
         lod=lod,
         load=LoadOptions(trunk=trunk, leaves=leaves, up_axis=up_axis.upper(), scale=scale,
                          strict_textures=bool(strict_textures),
-                         allow_outside_resources=bool(allow_outside_resources)),
+                         allow_outside_resources=bool(allow_outside_resources),
+                         keep_leaf_normals=bool(keep_leaf_normals)),
         wind=WindOptions(noise_size=noise_size, params=params, curve_offsets=str(curve_offsets)),
         bake=BakeOptions(ao=not no_ao, hl2=not no_hl2,
                          leaf_dir=str(leaf_dir) if leaf_dir else None, leaf_size=leaf_size,

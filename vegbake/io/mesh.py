@@ -8,6 +8,7 @@ first-occurrence order; missing UVs are zeros and missing normals area weighted.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -227,6 +228,8 @@ def assemble(src: Source, path: Path, fmt: str, up: str, options: LoadOptions,
     if leaf_parts:
         leaves = _build_mesh(positions, src.uvs, normals, leaf_parts, "leaves", ctx, stats, name,
                              part_mats.get("leaves"))
+        if not options.keep_leaf_normals:
+            leaves = _own_card_normals(leaves, ctx, stats)
     guess = detect_up(trunk.positions, trunk.faces, None if leaves is None else leaves.positions)
     if how == "detected" and not (guess.evident and trunk.n_vertices >= MIN_DETECT_VERTICES):
         how = "default"  # nothing tree-like to go by (a test mesh, a flat card): +Y
@@ -264,9 +267,24 @@ def assemble(src: Source, path: Path, fmt: str, up: str, options: LoadOptions,
         "leaf_vertices": leaves.n_vertices if leaves is not None else 0,
         "leaf_triangles": leaves.n_faces if leaves is not None else 0,
     }
-    for key in ("dropped_degenerate", "dropped_duplicate", "filled_uvs", "computed_normals"):
+    for key in ("dropped_degenerate", "dropped_duplicate", "filled_uvs", "computed_normals",
+                "leaf_normals_replaced"):
         meta[key] = int(stats.get(key, 0))
     return Tree(source=name, trunk=trunk, leaves=leaves, meta=meta, materials=materials)
+
+
+def _own_card_normals(leaves: Mesh, ctx: Context, stats: dict) -> Mesh:
+    """Leaf vertex normals more than 45 degrees off their card's plane (ez-tree's crossed
+    quads share one normal) become the card's own (vegbake/geometry/cards.py)."""
+    from ..geometry.cards import MAX_BEND_DEG, card_normals
+
+    fixed, bent = card_normals(leaves.positions, leaves.normals, leaves.faces)
+    stats["leaf_normals_replaced"] = bent
+    if not bent:
+        return leaves
+    ctx.log(STAGE, f"{bent} leaf normals lay more than {MAX_BEND_DEG:g} degrees off their "
+                   "card's plane: they are now the card's own normal")
+    return dataclasses.replace(leaves, normals=fixed, tangents=None)
 
 
 def _check_magnitudes(positions: np.ndarray, scale: float, name: str) -> None:

@@ -48,8 +48,8 @@ class RenderOptions:
     key: float | None = None          # Reinhard's a; None: automatic (exposure.auto_key)
     light_shafts: bool = True
     sky_light: bool = True            # leaves lit by the sky's irradiance facing them
-    sky_transmission: bool = False    # and by the sky's light through them (translucency on;
-                                      # off: front-lit leaves +19 %, docs/translucency.md §10)
+    sky_transmission: bool = True     # and by the sky's light through them (translucency on;
+                                      # Cycles agrees with it on, docs/translucency.md §11)
     exposure: str = "rest"            # "rest": Lbar of the rest pose, fixed; "frame": per frame
     ground: bool = True
     strength_scale: float = 1.0

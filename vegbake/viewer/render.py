@@ -126,7 +126,8 @@ class Renderer(SceneResources, Pipelines):
         flags = np.array([int(o.translucency), int(o.shadows), int(o.specular),
                           int(o.sky_light) | 2 * int(o.sky_light and o.sky_transmission)],
                          np.uint32)
-        sky_fit = skymodel.sky_irradiance_fit(sun, o.turbidity)
+        ground = float(np.dot(skymodel.GROUND_ALBEDO, (0.2126, 0.7152, 0.0722))) if o.ground else 0.0
+        sky_fit = skymodel.sky_irradiance_fit(sun, o.turbidity, ground_albedo=ground)
         z0, z1 = self.LAYER_DEPTH
         extra = np.zeros(12, np.float32)
         extra[0:4] = [z0, LAYER_SLICES / (z1 - z0), LAYER_SLICES, 0.0]

@@ -17,12 +17,17 @@ import numpy as np
 
 __all__ = ["sun_direction", "perez_coefficients", "zenith_values", "sky_radiance",
            "sun_color", "ambient_color", "sky_uniform_values", "XYZ_TO_SRGB",
-           "SUN_ILLUMINANCE", "sky_irradiance", "sky_irradiance_fit"]
+           "SUN_ILLUMINANCE", "sky_irradiance", "sky_irradiance_fit", "ground_luminance",
+           "GROUND_ALBEDO"]
 
 #: Linear sRGB (D65) from CIE XYZ.
 XYZ_TO_SRGB = np.array([[3.2404542, -1.5371385, -0.4985314],
                         [-0.9692660, 1.8760108, 0.0415560],
                         [0.0556434, -0.2040259, 1.0572252]])
+
+#: Linear RGB mean albedo of the viewer's ground (``shaders/wgsl/ground.wgsl``: 80 % grass,
+#: 20 % soil, each at its mid tufts): the ground that reflects light onto the leaves.
+GROUND_ALBEDO = (0.070, 0.099, 0.031)
 
 #: Sun illuminance at the ground for a clear sky and a high sun, klux (the sky's Y is in
 #: kcd/m^2, so both are in the same thousands-of-units scale).
@@ -143,11 +148,25 @@ def sky_irradiance(normals: np.ndarray, sun: np.ndarray, turbidity: float,
     return cos @ y * dw
 
 
-def sky_irradiance_fit(sun: np.ndarray, turbidity: float) -> np.ndarray:
+def ground_luminance(sun: np.ndarray, turbidity: float, albedo: float) -> float:
+    """Luminance (kcd/m^2) of an open Lambertian ground of luminance albedo ``albedo`` under
+    the sun (:func:`sun_color`) and the whole sky: ``albedo (E_sun sin(elevation) + E_sky(up))
+    / pi``."""
+    e_sun = float(sun_color(sun, turbidity) @ np.array([0.2126, 0.7152, 0.0722])) * max(sun[1], 0.0)
+    e_sky = float(sky_irradiance(np.array([[0.0, 1.0, 0.0]]), sun, turbidity)[0])
+    return albedo * (e_sun + e_sky) / math.pi
+
+
+def sky_irradiance_fit(sun: np.ndarray, turbidity: float, ground_albedo: float = 0.0) -> np.ndarray:
     """(4,) float64 ``(e0, e_x, e_y, e_z)``: the least-squares linear fit
     ``E(n) ~ e0 + e . n`` of :func:`sky_irradiance` over 162 normals on the whole sphere
     (the light a leaf gets on the side facing ``n``; within 12 % of the quadrature for the
-    viewer's 20-degree sun, ``tests/test_glow.py``)."""
+    viewer's 20-degree sun, ``tests/test_glow.py``).
+
+    With ``ground_albedo`` > 0 the light the ground reflects is added: an infinite
+    Lambertian plane of luminance ``L_g`` (:func:`ground_luminance`) gives a surface facing
+    ``n`` the irradiance ``pi L_g (1 - n_y) / 2``, linear in ``n``, so it is exact in this form
+    (the tree's shadow on the ground is left out)."""
     k = np.arange(162) + 0.5
     z = 1 - 2 * k / 162
     r = np.sqrt(1 - z * z)
@@ -155,4 +174,9 @@ def sky_irradiance_fit(sun: np.ndarray, turbidity: float) -> np.ndarray:
     n = np.stack([r * np.cos(phi), z, r * np.sin(phi)], axis=-1)
     e = sky_irradiance(n, sun, turbidity)
     a = np.concatenate([np.ones((len(n), 1)), n], axis=1)
-    return np.linalg.lstsq(a, e, rcond=None)[0]
+    fit = np.linalg.lstsq(a, e, rcond=None)[0]
+    if ground_albedo > 0.0:
+        half = 0.5 * math.pi * ground_luminance(sun, turbidity, ground_albedo)
+        fit[0] += half
+        fit[2] -= half
+    return fit

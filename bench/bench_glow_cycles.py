@@ -1,0 +1,174 @@
+"""Issue #22's Cycles comparison: vegbake's viewer and Blender Cycles on the same tree, sun,
+sky and camera (bench/glow_reference.py says what each gets), view by view.
+
+    python bench/bench_glow_cycles.py [--tree paper|oak|ez:PRESET|FILE.glb ...]
+        [--samples 32] [--size 256x192] [--out bench/glow_cycles.json] [--images DIR]
+        [--option NAME=VALUE ...]
+
+Views: backlit (sun 20 deg up behind the crown) and front-lit (behind the camera), each
+with and without translucency, the camera at 1.6 m eye height (bench/bench_glow.py's
+set-up).  Cycles renders each view twice (seeds 1, 2) at ``--samples`` each.  Printed per
+tree and view: mean leaf luminance over the median sky luminance (the issue: within 25 %
+of Cycles'), the top decile of leaf pixels over the sky, the translucency lift and its
+colour's CIEDE2000 to Cycles' (within 5), the id images' agreement.  ``--option`` passes
+viewer options (e.g. ``sky_transmission=1``) to vegbake's frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import glow_reference as ref  # noqa: E402
+from bench_glow import build_tree  # noqa: E402
+
+CAMERA_AZIMUTH = 20.0
+VIEWS = (("backlit", CAMERA_AZIMUTH + 180.0), ("front_lit", CAMERA_AZIMUTH))
+#: what the comparison turns off in the viewer: what Cycles does not render
+COMPARE_OPTIONS = {"bloom": 0.0, "light_shafts": False, "haze": 0.0, "sun_disc": False,
+                   "wind": False}
+
+
+def viewer(glb, size, sun_elevation=20.0, eye_height=1.6, **options):
+    """The bench's renderer and camera (bench_glow.measure's set-up) with the comparison's
+    options."""
+    from vegbake.viewer.gltf import load_scene
+    from vegbake.viewer.render import Renderer, RenderOptions
+
+    scene = load_scene(glb)
+    r = Renderer(scene, RenderOptions(width=size[0], height=size[1], shadow_size=1024,
+                                      layer_size=512, time=0.0, sun_elevation=sun_elevation,
+                                      **{**COMPARE_OPTIONS, **options}))
+    cam = r.camera
+    cam.azimuth = CAMERA_AZIMUTH
+    cam.elevation = math.degrees(math.asin(np.clip((eye_height - cam.target[1]) / cam.distance,
+                                                   -1, 1)))
+    return scene, r
+
+
+def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
+            threads=2, bounces=8, views=VIEWS) -> dict:
+    """Every figure of the comparison for one tree (``glb``, or a ``(scene, renderer)``
+    pair set up as :func:`viewer` does); frames are left in ``folder``."""
+    from vegbake.viewer import sky as skymodel
+
+    scene, r = glb if isinstance(glb, tuple) else viewer(glb, size, **(options or {}))
+    size = r.options.width, r.options.height
+    o = r.options
+    spec_views, veg = [], {}
+    for name, az in views:
+        sun = skymodel.sun_direction(o.sun_elevation, az)
+        for trans in (True, False):
+            key = f"{name}_{'on' if trans else 'off'}"
+            spec_views.append({"name": key, "sun": sun, "sun_rgb": skymodel.sun_color(sun, o.turbidity),
+                          "turbidity": o.turbidity, "translucency": trans})
+            r.set_options(sun_azimuth=az, translucency=trans)
+            hdr = r.render(hdr=True)[..., :3].astype(np.float64)
+            veg[key] = {"hdr": hdr, "ids": r.ids(), "stats": r.stats()}
+    ref.export_scene(scene, r.camera, folder, size=size, views=spec_views, samples=samples,
+                     threads=threads, bounces=bounces, specular=o.specular)
+    info = ref.run_blender(folder)
+    ids = ref.cycles_ids(folder, size)
+    res = {"samples": samples, "bounces": bounces, "size": list(size), "cycles_seconds": info["seconds"],
+           "cycles_wall_seconds": info["wall_seconds"], "blender": info["version"],
+           "options": {k: v for k, v in (options or {}).items()}}
+    frames = {}
+    for v in spec_views:
+        k = v["name"]
+        a, b = (ref.read_frame(folder, f"{k}_{s}", size).astype(np.float64) for s in (1, 2))
+        frames[k] = 0.5 * (a + b)
+        res[k] = {"vegbake": ref.figures(veg[k]["hdr"], veg[k]["ids"]),
+                  "cycles": ref.figures(a, ids, hdr2=b),
+                  "ids_agree": float(np.mean(veg[k]["ids"] == ids)),
+                  "vegbake_exposure": list(veg[k]["stats"])}
+    for name, _ in views:
+        on, off = res[f"{name}_on"], res[f"{name}_off"]
+        row = {}
+        for who in ("vegbake", "cycles"):
+            row[who] = {"lift": on[who]["leaf_mean"] / off[who]["leaf_mean"],
+                        "lift_rgb": (np.subtract(on[who]["leaf_rgb"], off[who]["leaf_rgb"])).tolist()}
+        row["lift_delta_e00"] = ref.delta_e00(row["vegbake"]["lift_rgb"], row["cycles"]["lift_rgb"])
+        row["leaf_over_sky_vs_cycles"] = on["vegbake"]["leaf_over_sky"] / on["cycles"]["leaf_over_sky"]
+        row["top10_over_sky_vs_cycles"] = (on["vegbake"]["top10_over_sky"]
+                                           / on["cycles"]["top10_over_sky"])
+        res[name] = row
+    res["_frames"] = {"vegbake": {k: veg[k] for k in veg}, "cycles": frames, "cycles_ids": ids}
+    return res
+
+
+def side_by_side(res, path: Path):
+    """Rows: backlit on/off, front-lit on/off; columns: vegbake | Cycles, both tone-mapped at
+    vegbake's exposure of that frame (post.wgsl's operator)."""
+    from PIL import Image
+
+    rows = []
+    for k in ("backlit_on", "backlit_off", "front_lit_on", "front_lit_off"):
+        v = res["_frames"]["vegbake"][k]
+        lbar, lmax = v["stats"]
+        a = ref.tone_map(v["hdr"], lbar, lmax)
+        b = ref.tone_map(res["_frames"]["cycles"][k], lbar, lmax)
+        gap = np.full((a.shape[0], 4, 3), 255, np.uint8)
+        rows.append(np.concatenate([a, gap, b], axis=1))
+        rows.append(np.full((4, rows[-1].shape[1], 3), 255, np.uint8))
+    Image.fromarray(np.concatenate(rows[:-1], axis=0)).save(path)
+
+
+def report(tree, res):
+    for name, _ in VIEWS:
+        on, off, row = res[f"{name}_on"], res[f"{name}_off"], res[name]
+        for who in ("vegbake", "cycles"):
+            f, g = on[who], row[who]
+            print(f"{tree:10s} {name:9s} {who:7s} leaf px {f['leaf_pixels']:5d}  leaf/sky "
+                  f"{f['leaf_over_sky']:.3f}  top10/sky {f['top10_over_sky']:.3f}  sky "
+                  f"{f['sky_median']:.2f}  lift {g['lift']:.3f} rgb {np.round(g['lift_rgb'], 3)}"
+                  f"  off leaf/sky {off[who]['leaf_over_sky']:.3f}")
+        print(f"{tree:10s} {name:9s} vegbake/cycles: leaf/sky {row['leaf_over_sky_vs_cycles']:.3f}"
+              f"  top10/sky {row['top10_over_sky_vs_cycles']:.3f}  lift dE00 "
+              f"{row['lift_delta_e00']:.2f}  ids agree {on['ids_agree']:.3f}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tree", action="append", default=None)
+    ap.add_argument("--samples", type=int, default=32)
+    ap.add_argument("--bounces", type=int, default=8, help="Cycles' light bounces")
+    ap.add_argument("--size", default="256x192")
+    ap.add_argument("--out", type=Path, default=HERE / "glow_cycles.json")
+    ap.add_argument("--images", type=Path, default=None)
+    ap.add_argument("--option", action="append", default=[])
+    args = ap.parse_args(argv)
+    size = tuple(int(v) for v in args.size.lower().split("x"))
+    options = {}
+    for kv in args.option:
+        k, v = kv.split("=", 1)
+        options[k] = v.lower() in ("1", "true", "on") if v.lower() in (
+            "0", "1", "true", "false", "on", "off") else float(v)
+    tmp = tempfile.TemporaryDirectory()
+    out = {"load_average": list(os.getloadavg())}
+    for t in args.tree or ["paper", "oak"]:
+        glb = build_tree(t, Path(tmp.name))
+        res = compare(glb, Path(tmp.name) / f"cycles_{glb.stem}", size=size,
+                      samples=args.samples, options=options, bounces=args.bounces)
+        report(glb.stem, res)
+        if args.images is not None:
+            args.images.mkdir(parents=True, exist_ok=True)
+            side_by_side(res, args.images / f"cycles_{glb.stem}.png")
+        res.pop("_frames")
+        out[glb.stem] = res
+        print(f"{glb.stem}: Cycles {res['cycles_wall_seconds']:.0f} s for "
+              f"{len(res['cycles_seconds'])} renders", flush=True)
+    args.out.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,110 @@
+"""Issue #22 against a path tracer: Blender Cycles (Debian's ``blender``) renders the viewer's
+scene in the viewer's units (bench/glow_reference.py + bench/blender_glow.py; the comparison
+bench is bench/bench_glow_cycles.py, figures in docs/translucency.md §11).
+
+* the harness: Cycles' sun and sky in the viewer's units (a white card facing a sun of
+  strength S is S / pi, one under a uniform sky L is L);
+* one leaf card in the open, sun 20 degrees up behind and in front of it: the viewer's
+  leaf luminance within 10 % of Cycles' (sun through the leaf, sun on it, the sky through
+  it), the transmitted colour within CIEDE2000 2;
+* the paper preset's crown, backlit and front-lit: mean leaf over median sky luminance within
+  25 % of Cycles' (the issue's criterion), the translucency lift's colour within 5.
+
+Skipped without Debian's ``blender`` or a wgpu adapter; about 40 s (two Cycles runs at
+8-32 samples on 2 threads).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import sys
+
+import numpy as np
+import pytest
+
+from consumers import ROOT
+from gpu_util import build_example, requires_gpu
+
+sys.path.insert(0, str(ROOT / "bench"))
+import bench_glow_cycles as cmp  # noqa: E402
+import glow_reference as ref  # noqa: E402
+
+pytestmark = pytest.mark.skipif(shutil.which("blender") is None,
+                                reason="Debian's blender is not installed")
+
+
+def test_cycles_units_are_the_viewers(tmp_path):
+    out = ref.run_blender(tmp_path, calibrate=True)
+    assert out["cal_sun"] == pytest.approx(10.0 / math.pi, rel=1e-4)
+    assert out["cal_sky"] == pytest.approx(2.0, rel=1e-4)
+
+
+def test_sky_image_is_the_viewers_sky():
+    """The equirectangular world holds sky_radiance at Blender's own mapping of each texel."""
+    from vegbake.viewer import sky as skymodel
+
+    sun = skymodel.sun_direction(20.0, 200.0)
+    img = ref.sky_image(sun, 3.0, size=(64, 32))
+    h, w = img.shape[:2]
+    # texel (row, col) with row 0 the nadir: elevation (row + 0.5) / h * pi - pi / 2,
+    # Blender azimuth atan2(y_b, x_b) = pi (1 - 2 (col + 0.5) / w), viewer (x_b, z_b, -y_b)
+    row, col = 27, 45
+    el = (row + 0.5) / h * math.pi - math.pi / 2
+    phi = math.pi * (1 - 2 * (col + 0.5) / w)
+    d = np.array([math.cos(el) * math.cos(phi), math.sin(el), -math.cos(el) * math.sin(phi)])
+    np.testing.assert_allclose(img[row, col, :3], skymodel.sky_radiance(d[None], sun, 3.0)[0],
+                               rtol=1e-6)
+    assert np.all(img[: h // 2, :, :3] == 0)                 # below the horizon: the ground's
+
+
+@pytest.fixture(scope="module")
+def paper(tmp_path_factory):
+    ok = requires_gpu()
+    if ok.args[0]:
+        pytest.skip(ok.kwargs["reason"])
+    return build_example(tmp_path_factory.getbasetemp(), preset="paper",
+                         extra=("--ao-rays", "8"))
+
+
+@requires_gpu()
+def test_one_leaf_card_agrees_with_cycles(paper, tmp_path):
+    from vegbake.viewer.gltf import load_scene
+    from vegbake.viewer.render import Renderer, RenderOptions
+
+    src = load_scene(paper)
+    leaf = next(p for p in src.primitives if p.is_leaves)
+    bark = next(p for p in src.primitives if not p.is_leaves)
+    scene = ref.card_scene(leaf, bark)
+    r = Renderer(scene, RenderOptions(width=96, height=72, shadow_size=256, layer_size=64,
+                                      sun_elevation=20.0, specular=False,
+                                      **cmp.COMPARE_OPTIONS))
+    cam = r.camera
+    cam.target, cam.azimuth, cam.elevation, cam.distance = np.array([0.0, 5.0, 0.0]), 0.0, 0.0, 6.0
+    res = cmp.compare((scene, r), tmp_path, samples=32,
+                      views=(("backlit", 180.0), ("front_lit", 0.0)))
+    for k in ("backlit_on", "backlit_off", "front_lit_on", "front_lit_off"):
+        v, c = res[k]["vegbake"], res[k]["cycles"]
+        assert v["leaf_pixels"] > 200 and abs(v["leaf_pixels"] - c["leaf_pixels"]) < 20, k
+        assert v["sky_median"] == pytest.approx(c["sky_median"], rel=0.02)
+        # backlit without translucency the leaf shows only the sky and ground light on its
+        # unlit side, where the linear fit of the sky's irradiance is 29 % low (its worst case)
+        tol = 0.35 if k == "backlit_off" else 0.10
+        assert v["leaf_mean"] == pytest.approx(c["leaf_mean"], rel=tol), (k, v, c)
+    assert res["backlit"]["lift_delta_e00"] < 2.0, res["backlit"]
+
+
+@requires_gpu()
+def test_paper_crown_agrees_with_cycles(paper, tmp_path):
+    """The issue's criterion on the paper preset (measured at 16 samples: 0.81 backlit, 0.79
+    front-lit of Cycles' leaf / sky luminance)."""
+    res = cmp.compare(paper, tmp_path, samples=8)
+    for view in ("backlit", "front_lit"):
+        row = res[view]
+        assert 0.75 < row["leaf_over_sky_vs_cycles"] < 1.25, (view, row)
+        assert row["lift_delta_e00"] < 5.0, (view, row)
+        assert res[f"{view}_on"]["ids_agree"] > 0.9
+    # both see the leaves glow: the backlit lift is green in both
+    for who in ("vegbake", "cycles"):
+        r, g, b = res["backlit"][who]["lift_rgb"]
+        assert g > r > b, (who, res["backlit"])

@@ -78,3 +78,15 @@ def build_example(directory: Path, *, preset: str = "small", leaf_size: int = 64
         if proc.returncode != 0:
             raise RuntimeError(f"{' '.join(args)} failed:\n{proc.stdout}\n{proc.stderr}")
     return glb
+
+
+def dispatch(device, pipeline, bind_groups, count: int, workgroup: int = 64):
+    """Run a compute ``pipeline`` over ``count`` invocations with ``bind_groups`` at 0, 1, ..."""
+    enc = device.create_command_encoder()
+    cp = enc.begin_compute_pass()
+    cp.set_pipeline(pipeline)
+    for i, group in enumerate(bind_groups):
+        cp.set_bind_group(i, group)
+    cp.dispatch_workgroups((count + workgroup - 1) // workgroup)
+    cp.end()
+    device.queue.submit([enc.finish()])

@@ -14,7 +14,7 @@ from vegbake import shaders
 from vegbake.wind import animate
 from vegbake.wind.params import WindParams
 
-from gpu_util import build_example, glslang, requires_glslang, requires_gpu
+from gpu_util import build_example, dispatch, glslang, requires_glslang, requires_gpu
 
 TOLERANCE = 1e-4      # of the tree's height
 BRANCH_WIDTH = 64     # texels per row of the harness's branch texture (a real file: <= 1024)
@@ -165,13 +165,7 @@ class HlslWind:
             {"binding": 1, "resource": self.views[0]}, {"binding": 2, "resource": self.views[1]},
             {"binding": 3, "resource": {"buffer": rbuf}},
             {"binding": 4, "resource": {"buffer": obuf}}])
-        enc = dev.create_command_encoder()
-        cp = enc.begin_compute_pass()
-        cp.set_pipeline(self.pipe)
-        cp.set_bind_group(0, group)
-        cp.dispatch_workgroups((n + 63) // 64)
-        cp.end()
-        dev.queue.submit([enc.finish()])
+        dispatch(dev, self.pipe, [group], n)
         return np.frombuffer(read_buffer(dev, obuf, n * 64), np.float32).reshape(n, 4, 4)
 
 
@@ -297,13 +291,7 @@ def test_hlsl_translucency_and_specular_equal_oracle(tmp_path, rng):
     out = dev.create_buffer(size=n * 16, usage=wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC)
     group = dev.create_bind_group(layout=layout, entries=[
         {"binding": 0, "resource": {"buffer": inb}}, {"binding": 1, "resource": {"buffer": out}}])
-    enc = dev.create_command_encoder()
-    cp = enc.begin_compute_pass()
-    cp.set_pipeline(pipe)
-    cp.set_bind_group(0, group)
-    cp.dispatch_workgroups((n + 63) // 64)
-    cp.end()
-    dev.queue.submit([enc.finish()])
+    dispatch(dev, pipe, [group], n)
     got = np.frombuffer(read_buffer(dev, out, n * 16), np.float32).reshape(n, 4)
     spec = shading.cook_torrance(nrm, v, l, m, eta)
     assert (spec > 0).sum() > 500

@@ -9,7 +9,7 @@ import pytest
 
 from vegbake.viewer import shading
 
-from gpu_util import requires_glslang, requires_gpu
+from gpu_util import dispatch, requires_glslang, requires_gpu
 
 M, ETA = 0.35, 1.45                       # the leaves' Beckmann m and index (docs/translucency.md)
 COUNTS = np.array([2.0, 1.0, 0.0, 3.0, 1.0, 0.0, 2.0, 1.0])   # leaves per light-depth slice
@@ -196,14 +196,7 @@ def _run_shader(language, cases):
         {"binding": 4, "resource": views[0]}, {"binding": 5, "resource": views[1]}])
     b1 = dev.create_bind_group(layout=g1, entries=[
         {"binding": 0, "resource": {"buffer": inp}}, {"binding": 1, "resource": {"buffer": out}}])
-    enc = dev.create_command_encoder()
-    cp = enc.begin_compute_pass()
-    cp.set_pipeline(pipe)
-    cp.set_bind_group(0, b0)
-    cp.set_bind_group(1, b1)
-    cp.dispatch_workgroups((n + 63) // 64)
-    cp.end()
-    dev.queue.submit([enc.finish()])
+    dispatch(dev, pipe, [b0, b1], n)
     return np.frombuffer(read_buffer(dev, out, n * 16), np.float32).reshape(n, 4)
 
 

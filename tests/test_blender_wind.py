@@ -51,11 +51,14 @@ def test_blend_and_addon_play_the_oracles_wind(tree, tmp_path):
     report = json.loads(proc.stdout)
     assert blend.is_file() and report["blender"].startswith("4.2")
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temp left
+    spec_bad = tmp_path / "not_a_tree.glb"
+    spec_bad.write_text('{"asset": {"version": "2.0"}}')
     addon = tmp_path / "vegbake_wind.zip"       # the add-on as artists install it
     assert _vegbake("blender", "--addon", addon, "-q").returncode == 0
     spec = tmp_path / "cases.json"
     spec.write_text(json.dumps({
         "blend": str(blend), "glb": str(tree), "addon": str(ADDON), "zip": str(addon),
+        "bad": str(spec_bad),
         "cases": [{"frame": f, "strength": s, "direction": d, "time_offset": o}
                   for f, s, d, o in CASES]}))
     out = tmp_path / "eval.npz"
@@ -77,6 +80,13 @@ def test_blend_and_addon_play_the_oracles_wind(tree, tmp_path):
     # the operator ran from the installed zip, and --strength/--direction reached the .blend
     assert str(got["addon_file"]).startswith(str(scripts)), str(got["addon_file"])
     np.testing.assert_allclose(got["saved_inputs"], [2.5, 45.0], rtol=1e-6)
+    # imported without the add-on: a wrong file is one error line and no modifier, the glb works
+    assert bool(got["unremembered"]) and not bool(got["bad_modifier"])
+    bad = str(got["bad_result"])
+    assert bad.startswith("RuntimeError") and str(spec_bad) in bad and "not a vegbake file" in bad, bad
+    assert "FINISHED" in str(got["picked_result"])
+    f, s0, d0, o0 = CASES[0]
+    assert np.abs(got["picked_0"] - at(f / float(got["fps"]) + o0, s0, d0)).max() <= TOLERANCE * h
     fps = float(got["fps"])
     lines = []
     for source in ("blend", "addon"):

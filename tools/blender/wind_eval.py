@@ -4,7 +4,8 @@
 
 CASES.json: {"blend": path or null, "glb": path or null, "addon": folder holding
 vegbake_wind/, "zip": the add-on zip (optional: installed with Blender's own add-on installer,
-into BLENDER_USER_SCRIPTS, instead of importing it from "addon"), "cases": [{"frame": f, "strength": s, "direction": deg, "time_offset": o}]}.
+into BLENDER_USER_SCRIPTS, instead of importing it from "addon"), "bad": a file that is not a
+vegbake glb (optional: the operator's error path on a tree imported without the add-on), "cases": [{"frame": f, "strength": s, "direction": deg, "time_offset": o}]}.
 
 With "blend": opens the .blend ``vegbake blender`` wrote and evaluates its tree.  With "glb":
 a fresh scene, the add-on enabled, the glb imported by Blender's importer, the tree selected
@@ -94,6 +95,25 @@ def main(argv):
         me.vertices.foreach_get("co", co)
         out["rest_blend"] = co.reshape(-1, 3)
         _evaluate(bpy, set_inputs, obj, spec["cases"], "blend", out, normals=True)
+    if spec.get("glb") and spec.get("bad"):
+        # imported without the add-on (no hook, nothing remembered): the operator is given the
+        # file, first a wrong one (an error, no modifier), then the glb
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        bpy.ops.import_scene.gltf(filepath=spec["glb"])
+        (obj,) = wind_objects(bpy.context.scene.objects)
+        out["unremembered"] = np.array(obj.get("vegbake_glb") is None)
+        addon_utils.enable("vegbake_wind", default_set=True)
+        for o in bpy.context.scene.objects:
+            o.select_set(o == obj)
+        bpy.context.view_layer.objects.active = obj
+        try:
+            bad = str(sorted(bpy.ops.vegbake.add_wind(filepath=spec["bad"])))
+        except RuntimeError as exc:      # an operator's ERROR report raises in bpy.ops
+            bad = "RuntimeError: " + str(exc)
+        out["bad_result"] = np.array(bad)
+        out["bad_modifier"] = np.array(MODIFIER in obj.modifiers)
+        out["picked_result"] = np.array(str(sorted(bpy.ops.vegbake.add_wind(filepath=spec["glb"]))))
+        _evaluate(bpy, set_inputs, obj, spec["cases"][:1], "picked", out)
     if spec.get("glb"):
         bpy.ops.wm.read_factory_settings(use_empty=True)
         mod = addon_utils.enable("vegbake_wind", default_set=True)

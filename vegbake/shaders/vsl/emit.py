@@ -328,10 +328,22 @@ class _Emitter:
             self.out.append(f"{it.block[0]} uniform {it.name} {{")
         else:
             self.out.append(f"struct {it.name} {{")
-        for typ, name, line in it.members:
+        codes = [f"{n}: {_type(ty, t)}," if t == "wgsl" else f"{_type(ty, t)} {n};"
+                 for ty, n, _ in it.members]
+        col = 4 + max(len(c) for c in codes) + 2
+        for (_, _, line), member in zip(it.members, codes):
             self.flush(line, "    ")
-            member = f"{name}: {_type(typ, t)}," if t == "wgsl" else f"{_type(typ, t)} {name};"
-            self.out.append(f"    {member}{self.trailing(line, line)}")
+            note = self.m.trailing.get(line)
+            if not note:
+                self.out.append(f"    {member}")
+                continue
+            self.out.append(f"    {member}".ljust(col) + note)
+            # own-line comments right below a member's note continue it, aligned
+            nxt = line + 1
+            while self.k < len(self.own) and self.own[self.k][0] == nxt:
+                self.out.append(" " * col + self.own[self.k][1])
+                self.k += 1
+                nxt += 1
         self.out.append(f"}} {it.block[1]};" if t == "glsl" and it.block else "};")
         if t == "hlsl":   # HLSL has no struct constructors
             params = ", ".join(f"{_type(ty, t)} {n}" for ty, n, _ in it.members)

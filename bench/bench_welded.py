@@ -84,6 +84,8 @@ def measure(entry, welded, repeat=1):
         "edge_over5_welded": float((ew > 0.05).mean()),
         "edge_welded_no_crossing": float(ew[~mw.crossing_edges(wel, gw)].max()),
         "time_sep": statistics.median(t_sep), "time_welded": statistics.median(t_wel),
+        # a level held still by the stretch limit would make every wind figure look good
+        "amplitude_scale_welded": ctx.counts.get("amplitude_scale"),
     }
     row["time_ratio"] = row["time_welded"] / max(row["time_sep"], 1e-12)
     return row
@@ -116,7 +118,8 @@ def main(argv=None):
                   f"stretch {100 * r['stretch_sep']:.2f}/{100 * r['stretch_welded']:.2f} % "
                   f"edge {100 * r['edge_sep']:.1f}/{100 * r['edge_welded']:.1f} % "
                   f"(>5 %: {100 * r['edge_over5_welded']:.2f} %) "
-                  f"time x{r['time_ratio']:.2f}", flush=True)
+                  f"time x{r['time_ratio']:.2f} amplitude x"
+                  + ",".join(f"{a:.2f}" for a in r["amplitude_scale_welded"] or ()), flush=True)
     Path(out).write_text(json.dumps(rows, indent=1) + "\n")
     # min / median / max of each welded column and the trees that meet issue 20's target
     targets = {"parents_welded": (">=", 0.995), "leaves_welded": (">=", 0.99),

@@ -280,3 +280,22 @@ def test_a_welded_surface_with_a_hole_is_still_split():
     assert built.branches.n_branches == 2
     assert built.branches.parent.tolist() == [-1, 0]
     assert mw.weld_hierarchy_scores(built, holed_truth)["parent_frac"] == 1.0
+
+
+def test_a_lone_lowest_vertex_does_not_become_the_stem(eztree_corpus, tmp_path):
+    """bush_1_s45590 welded: the lowest vertex of the union is a lone corner from which the
+    first level set leaves in two loops.  It was a stem of one vertex and no length, every
+    level's amplitude came out 0 and the tree stood still (junction, stretch and edge
+    change all 0); its largest child is the stem now, and no piece has a zero length."""
+    import welded_corpus
+
+    e = next(x for x in eztree_corpus if x.name == "bush_1_s45590")
+    w = welded_corpus.weld(e.obj, e.truth, tmp_path)
+    tree, truth, ctx = welded_corpus.build(w)
+    br = tree.branches
+    assert (br.length > 0).all(), np.nonzero(br.length <= 0)[0]
+    stems = np.nonzero(br.parent < 0)[0]
+    assert len(stems) == 1 and (br.vertex_branch == stems[0]).sum() > 100
+    assert min(ctx.counts["amplitude_scale"]) > 0, ctx.counts["amplitude_scale"]
+    assert mw.edge_stretch(tree).max() > 0
+    assert mw.weld_hierarchy_scores(tree, truth)["parent_frac"] >= 0.85    # measured 0.896

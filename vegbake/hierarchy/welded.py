@@ -1,5 +1,9 @@
 """Welded trunks: cut one connected trunk surface into branch pieces at its junctions.
 
+The modules: this one (the segmentation: which loops start a branch), ``welded_levels``
+(the level-set loops), ``welded_pieces`` (the pieces of a labelling, the cuts moved down),
+``welded_skeleton`` (their skeletons).
+
 A Skin modifier, MTree, web generators, a boolean union or a remesh give a tree as ONE
 connected surface.  Such a component is cut into branches by **ring tracking along the
 surface** (a sampled Reeb graph of the geodesic distance from the tree's base):
@@ -32,11 +36,11 @@ skeleton, eased into its own over a band (docs/pipeline.md, "Welded trunks").
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
-from scipy import sparse
 from scipy.sparse import csgraph
+
+from .welded_levels import levels_graph, pointer_jump, subtree_max
+from .welded_pieces import WeldSplit, finish, refine_cuts
 
 __all__ = ["WeldSplit", "split_welded", "refine_cuts", "PRUNE", "FORK_RATIO",
            "BLEND_RADII"]
@@ -59,127 +63,6 @@ _DIR_RADII = 4.0
 _MAX_DIR_LOOPS = 48
 #: Loops over which an arm's radius is averaged.
 _ARM_LOOPS = 6
-
-
-@dataclass(frozen=True, eq=False)
-class WeldSplit:
-    """Pieces of the welded components.
-
-    Attributes
-    ----------
-    comp_w : (w,) int64
-        Piece of each welded vertex (unsplit components keep one piece).
-    n_comp : int
-    graph : (w, w) sparse
-        The edge graph without the edges between pieces.
-    faces_w : (m', 3) int64
-        Faces inside one piece.
-    cut_parent : (n_comp,) int64
-        Piece that each piece was cut from (-1: not cut, a stem or an unsplit component).
-    cut_dist : (w,) float64
-        Geodesic distance of each vertex from its piece's cut (inf: no cut).
-    welded : (n_comp,) bool
-        Pieces of a split component (their skeletons are never ring tubes: a piece's cut is
-        not one of the generator's rings).
-    cut_centre : (n_comp, 3) float64
-        Centroid of each cut piece's vertices on its cut (NaN where none).
-    n_split : int
-        Components that were split.
-    """
-
-    comp_w: np.ndarray
-    n_comp: int
-    graph: sparse.csr_matrix
-    faces_w: np.ndarray
-    cut_parent: np.ndarray
-    cut_dist: np.ndarray
-    welded: np.ndarray
-    cut_centre: np.ndarray
-    n_split: int
-    full_graph: sparse.csr_matrix = None
-    all_faces: np.ndarray = None
-    levels: dict = None
-
-
-def _levels_graph(f, h, edges, faces_w):
-    """Loops of all level sets ``f = k h`` (k >= 1) at once.
-
-    Returns
-    -------
-    node_edge, node_level : (q,) int64
-        Crossed edge and level of each node.
-    loop : (q,) int64
-        Loop of each node.
-    n_loops : int
-    node_of : callable (edge, level) -> node
-    """
-    a, b = edges[:, 0], edges[:, 1]
-    lo = np.minimum(f[a], f[b])
-    hi = np.maximum(f[a], f[b])
-    ka = np.floor(lo / h).astype(np.int64)
-    kb = np.floor(hi / h).astype(np.int64)
-    ncross = kb - ka
-    start = np.cumsum(ncross) - ncross
-    q = int(ncross.sum())
-    node_edge = np.repeat(np.arange(len(edges)), ncross)
-    node_level = np.arange(q) - start[node_edge] + ka[node_edge] + 1
-    w = int(f.shape[0])
-    key_sorted = np.minimum(a, b) * w + np.maximum(a, b)
-
-    def edge_id(u, v):
-        return np.searchsorted(key_sorted, np.minimum(u, v) * w + np.maximum(u, v))
-
-    def node_of(e, k):
-        return start[e] + (k - ka[e] - 1)
-
-    # faces: corners sorted by f; level k crosses (0,2) with (0,1) or (1,2)
-    fo = np.take_along_axis(faces_w, np.argsort(f[faces_w], axis=1, kind="stable"), axis=1)
-    e02 = edge_id(fo[:, 0], fo[:, 2])
-    e01 = edge_id(fo[:, 0], fo[:, 1])
-    e12 = edge_id(fo[:, 1], fo[:, 2])
-    rows, cols = [], []
-    for e_side, e_low, e_high in ((e01, fo[:, 0], fo[:, 1]), (e12, fo[:, 1], fo[:, 2])):
-        k0 = np.floor(f[e_low] / h).astype(np.int64)
-        k1 = np.floor(f[e_high] / h).astype(np.int64)
-        n = k1 - k0
-        fi = np.repeat(np.arange(len(fo)), n)
-        kk = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n) + np.repeat(k0, n) + 1
-        rows.append(node_of(e02[fi], kk))
-        cols.append(node_of(e_side[fi], kk))
-    rows = np.concatenate(rows)
-    cols = np.concatenate(cols)
-    g = sparse.coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(q, q))
-    n_loops, loop = csgraph.connected_components(g, directed=False)
-    return node_edge, node_level, loop.astype(np.int64), int(n_loops), node_of, ka
-
-
-def _subtree_max(value, parent):
-    """Max of ``value`` over each node's subtree (itself and all descendants), by doubling.
-
-    After step ``k`` a node holds the max over its descendants fewer than ``2^k`` levels down:
-    each step hands every node's value to its ``2^k``-th ancestor, which then doubles.
-    """
-    out = value.copy()
-    anc = parent.copy()
-    for _ in range(64):
-        ok = np.nonzero(anc >= 0)[0]
-        if not len(ok):
-            break
-        nxt = out.copy()
-        np.maximum.at(nxt, anc[ok], out[ok])
-        out = nxt
-        anc = np.where(anc >= 0, anc[np.maximum(anc, 0)], -1)
-    return out
-
-
-def _pointer_jump(ptr):
-    for _ in range(64):
-        nxt = ptr[ptr]
-        if np.array_equal(nxt, ptr):
-            break
-        ptr = nxt
-    return ptr
-
 
 def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     """Cut every branching non-tube component into branch pieces (module docstring).
@@ -225,14 +108,14 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     h = LEVEL_STEP * float(np.median(elen))
     if h <= 0:
         return None
-    node_edge, node_level, loop, n_loops, node_of, ka = _levels_graph(f, h, edges, fw)
+    node_edge, node_level, loop, n_loops, node_of, ka = levels_graph(f, h, edges, fw)
     if n_loops == 0:
         return None
     # each vertex's anchor: the node where its descent path crosses its own level
     kv = np.floor(f / h).astype(np.int64)
     pv = np.where(pred >= 0, pred, np.arange(w))
     crossed = (kv > kv[pv]) & (pred >= 0)
-    ptr = _pointer_jump(np.where(crossed, np.arange(w), pv))
+    ptr = pointer_jump(np.where(crossed, np.arange(w), pv))
     # loops: 0..n_loops-1; one base loop per candidate component: n_loops + comp rank
     base_of_comp = np.full(n_comp, -1, np.int64)
     base_of_comp[np.nonzero(cand)[0]] = n_loops + np.arange(int(cand.sum()))
@@ -283,7 +166,7 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     # 4. subtree extent (highest level below each loop) and arm radius
     kids = np.bincount(np.maximum(loop_parent, 0), weights=(loop_parent >= 0).astype(float),
                        minlength=n_all).astype(np.int64)
-    top = _subtree_max(loop_level, loop_parent)
+    top = subtree_max(loop_level, loop_parent)
     only = np.full(n_all, -1, np.int64)                         # the single child, if one
     single = loop_parent >= 0
     single &= kids[np.maximum(loop_parent, 0)] == 1
@@ -361,7 +244,7 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     n_branch += int(starts.sum())
     # each loop: the branch of its nearest ancestor-or-self that starts one (or is a root)
     head = np.where(starts | roots, np.arange(n_all), par)
-    head = _pointer_jump(head)
+    head = pointer_jump(head)
     branch = np.where(starts[head], new_id[head], branch[head])
     # branch of each branch's parent (where it was cut from)
     bpar = np.full(n_branch, -1, np.int64)
@@ -397,138 +280,5 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     welded_piece[new_comp[split[comp_w]]] = True
     del vbranch_c
     levels = {"node_ends": le, "node_level": node_level, "node_x": xp, "f": f, "h": h}
-    return _finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece,
+    return finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece,
                    int(split.sum()), levels)
-
-
-def _finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece, n_split, levels):
-    """The WeldSplit of a labelling: the cut graph, the faces inside pieces, the cuts.
-
-    A piece without a triangle of its own (a sliver between cuts, or a piece whose vertices
-    all moved to its children) joins the piece it was cut from; pieces are renumbered.
-    """
-    w = len(positions_w)
-    new_comp, cut_parent, welded_piece = _compact(new_comp, cut_parent, welded_piece, faces_w)
-    n_new = len(cut_parent)
-    gc = graph.tocoo()
-    keep = new_comp[gc.row] == new_comp[gc.col]
-    cut_edge = ~keep
-    g2 = sparse.coo_matrix((gc.data[keep], (gc.row[keep], gc.col[keep])), shape=(w, w)).tocsr()
-    fk = faces_w[(new_comp[faces_w[:, 0]] == new_comp[faces_w[:, 1]]) &
-                 (new_comp[faces_w[:, 1]] == new_comp[faces_w[:, 2]])]
-    # distance from the cut: sources are the vertices of a child piece on a cut edge
-    on_cut = np.zeros(w, bool)
-    r_, c_ = gc.row[cut_edge], gc.col[cut_edge]
-    child_side = cut_parent[new_comp[r_]] == new_comp[c_]
-    on_cut[r_[child_side]] = True
-    if on_cut.any():
-        cd = csgraph.dijkstra(g2, directed=False, indices=np.nonzero(on_cut)[0], min_only=True)
-    else:
-        cd = np.full(w, np.inf)
-    cd = np.where(cut_parent[new_comp] >= 0, cd, np.inf)
-    src_v = np.nonzero(on_cut)[0]
-    cnt_c = np.bincount(new_comp[src_v], minlength=n_new)
-    centre = np.stack([np.bincount(new_comp[src_v], weights=positions_w[src_v, i],
-                                   minlength=n_new) for i in range(3)], axis=-1)
-    centre = np.where(cnt_c[:, None] > 0, centre / np.maximum(cnt_c, 1)[:, None], np.nan)
-    return WeldSplit(comp_w=new_comp, n_comp=n_new, graph=g2, faces_w=fk,
-                     cut_parent=cut_parent, cut_dist=cd, welded=welded_piece,
-                     cut_centre=centre, n_split=n_split, full_graph=graph, all_faces=faces_w,
-                     levels=levels)
-
-
-def _compact(comp, cut_parent, welded_piece, faces_w):
-    """Merge pieces without an inner triangle into their cut parent; renumber stably."""
-    n = len(cut_parent)
-    inner = (comp[faces_w[:, 0]] == comp[faces_w[:, 1]]) & \
-        (comp[faces_w[:, 1]] == comp[faces_w[:, 2]])
-    has = np.zeros(n, bool)
-    has[comp[faces_w[inner, 0]]] = True
-    has_v = np.bincount(comp, minlength=n) > 0
-    drop = ~has & (cut_parent >= 0)
-    if not (drop.any() or (~has_v).any()):
-        return comp, cut_parent, welded_piece
-    target = np.where(drop, cut_parent, np.arange(n))
-    for _ in range(n + 1):                       # a dropped piece's parent may be dropped too
-        nxt = target[target]
-        if np.array_equal(nxt, target):
-            break
-        target = nxt
-    comp = target[comp]
-    keep = (target == np.arange(n)) & (np.bincount(comp, minlength=n) > 0)
-    new_id = np.full(n, -1, np.int64)
-    new_id[keep] = np.arange(int(keep.sum()))
-    par = np.where(cut_parent >= 0, target[np.maximum(cut_parent, 0)], -1)
-    cut_parent = np.where(par >= 0, new_id[np.maximum(par, 0)], -1)[keep]
-    return new_id[comp], cut_parent, welded_piece[keep]
-
-
-def refine_cuts(positions_w, split: WeldSplit, sk) -> WeldSplit:
-    """Move each cut down to where the child leaves its parent's tube.
-
-    The level sets separate on the upper side of a junction's crotch, so the child's
-    underside below that saddle (and, on a coarse mesh, the vertices where the tubes meet)
-    start on the parent's side.  A parent vertex near a child's cut moves to the child when
-    it is relatively deeper in the child's capsule than in the parent's (distance to the
-    axis over the radius; the child's axis extended from its base to the parent's axis, where
-    generators start it): the child's surface, not the parent's.
-
-    Parameters
-    ----------
-    sk : Skeletons
-        Of the pieces, oriented by :func:`orient_cut_pieces`.
-
-    Returns
-    -------
-    WeldSplit
-    """
-    from scipy.spatial import cKDTree
-
-    from ..geometry.capsules import segment_distance
-    from .skeleton import project_on_polylines
-
-    comp = split.comp_w
-    kids = np.nonzero(split.cut_parent >= 0)[0]
-    if not len(kids):
-        return split
-    n, k = sk.cum.shape
-    par = split.cut_parent[kids]
-    sp, _, _ = project_on_polylines(sk.points[kids, 0], par, sk.points, sk.count, extend=False)
-    seg = np.clip((sk.cum[par] < sp[:, None]).sum(axis=1), 1, k - 1)
-    c0, c1 = sk.cum[par, seg - 1], sk.cum[par, seg]
-    a = np.where(c1 > c0, (sp - c0) / np.maximum(c1 - c0, 1e-30), 0.0)[:, None]
-    foot = (1 - a) * sk.points[par, seg - 1] + a * sk.points[par, seg]
-    r_c = np.maximum(sk.radius0[kids], 1e-12)
-    reach = np.linalg.norm(sk.points[kids, 0] - foot, axis=1) + 3.0 * r_c
-    tree = cKDTree(positions_w)
-    hits = tree.query_ball_point(foot, reach)
-    lens = np.array([len(h) for h in hits], np.int64)
-    if not lens.sum():
-        return split
-    v = np.concatenate([np.asarray(h, np.int64) for h in hits])
-    ki = np.repeat(np.arange(len(kids)), lens)
-    on_par = comp[v] == par[ki]
-    v, ki = v[on_par], ki[on_par]
-    if not len(v):
-        return split
-    # child axis: the foot, then the child's skeleton
-    ext = np.concatenate([foot[:, None], sk.points[kids]], axis=1)        # (c, k + 1, 3)
-    x = positions_w[v][:, None, :]
-    d, _ = segment_distance(x, ext[ki, :-1], ext[ki, 1:])
-    d_c = d.min(axis=1) / r_c[ki]
-    # depth in the parent: distance to its polyline over its radius near the vertex
-    pr = sk.point_radius[par[ki]]
-    idx = np.clip((sk.cum[par[ki]] < sk.s[v][:, None]).sum(axis=1), 0, k - 1)
-    r_p = np.maximum(pr[np.arange(len(v)), idx], 1e-12)
-    d_p = sk.dist[v] / r_p
-    take = d_c <= d_p
-    v, ki, d_c = v[take], ki[take], d_c[take]
-    if not len(v):
-        return split
-    o = np.lexsort((d_c, v))
-    first = np.r_[True, v[o][1:] != v[o][:-1]]
-    v, ki = v[o][first], ki[o][first]
-    new_comp = comp.copy()
-    new_comp[v] = kids[ki]
-    return _finish(positions_w, split.full_graph, split.all_faces, new_comp, split.cut_parent,
-                   split.welded, split.n_split, split.levels)

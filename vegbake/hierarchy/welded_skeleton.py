@@ -356,6 +356,46 @@ def root_on_parent_axis(sk, split: WeldSplit):
                                point_radius=prad)
 
 
+def _segment_skeletons(positions_w, comp_w, faces_w, n_comp, f):
+    """One straight segment per piece, from its lowest to its highest geodesic level.
+
+    What a welded piece keeps when it spans fewer than two level sets (:func:`loop_skeletons`
+    replaces the others): a stub (bush_1_s45590's 0.1 m stem of radius 0.58 m, cut by the
+    children leaving it) still has a length, a direction and a radius, so that no branch has
+    a zero-length centre line (whose stretch the wind stage's amplitude limit cannot
+    measure: with one, every level's amplitude came out 0 and the tree stood still).
+
+    Returns
+    -------
+    Skeletons
+    """
+    from .skeleton import Skeletons
+
+    w = len(positions_w)
+    o = np.lexsort((f, comp_w))
+    firsts = np.r_[0, np.nonzero(np.diff(comp_w[o]))[0] + 1]
+    lasts = np.r_[firsts[1:] - 1, len(o) - 1]
+    a = np.zeros((n_comp, 3))
+    b = np.zeros((n_comp, 3))
+    a[comp_w[o][firsts]] = positions_w[o][firsts]
+    b[comp_w[o][lasts]] = positions_w[o][lasts]
+    d = b - a
+    length = np.linalg.norm(d, axis=1)
+    u = d / np.maximum(length, 1e-30)[:, None]
+    rel = positions_w - a[comp_w]
+    s = np.clip(np.einsum("ij,ij->i", rel, u[comp_w]), 0.0, length[comp_w])
+    dist = np.linalg.norm(rel - s[:, None] * u[comp_w], axis=1)
+    cnt = np.maximum(np.bincount(comp_w, minlength=n_comp), 1)
+    r = np.bincount(comp_w, weights=dist, minlength=n_comp) / cnt
+    tri = positions_w[faces_w]
+    fa = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    area = np.bincount(comp_w[faces_w[:, 0]], weights=fa, minlength=n_comp)
+    return Skeletons(points=np.stack([a, b], axis=1), count=np.full(n_comp, 2),
+                     cum=np.stack([np.zeros(n_comp), length], axis=1), length=length, s=s,
+                     dist=dist, radius0=r, radius1=r.copy(), area=area,
+                     point_radius=np.stack([r, r], axis=1))
+
+
 def piece_skeletons(positions_w, comp_w, graph, faces_w, n_comp, ring, split: WeldSplit):
     """Skeletons of all components after a split: level-set skeletons for welded pieces.
 
@@ -366,17 +406,7 @@ def piece_skeletons(positions_w, comp_w, graph, faces_w, n_comp, ring, split: We
     from .skeleton import Skeletons, skeletonize
 
     if split.welded.all():
-        w = len(positions_w)
-        cnt = np.maximum(np.bincount(comp_w, minlength=n_comp), 1)
-        cen = np.stack([np.bincount(comp_w, weights=positions_w[:, i], minlength=n_comp)
-                        for i in range(3)], axis=-1) / cnt[:, None]
-        tri = positions_w[faces_w]
-        fa = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-        area = np.bincount(comp_w[faces_w[:, 0]], weights=fa, minlength=n_comp)
-        z = np.zeros(n_comp)
-        sk = Skeletons(points=np.repeat(cen[:, None], 2, axis=1), count=np.full(n_comp, 2),
-                       cum=np.zeros((n_comp, 2)), length=z, s=np.zeros(w), dist=np.zeros(w),
-                       radius0=z, radius1=z, area=area, point_radius=np.zeros((n_comp, 2)))
+        sk = _segment_skeletons(positions_w, comp_w, faces_w, n_comp, split.levels["f"])
     else:
         from .skeleton import ring_polylines
 

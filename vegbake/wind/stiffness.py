@@ -71,7 +71,12 @@ def level_stretch(points, w, rows, packed, length, bend, mags, curve=None, piece
     q, _ = decode_packed(np.asarray(packed)[rows])
     right, up = quat_rotate(q, X), quat_rotate(q, Y)
     axis = np.cross(right, up)
-    l0 = np.maximum(_polyline_lengths(points), 1e-12)
+    l_rest = _polyline_lengths(points)
+    l0 = np.maximum(l_rest, 1e-12)
+    # a line of one point (a welded stub's surface line, whose vertices all lie nearest one
+    # skeleton point) has no length to keep: |0 / 1e-12 - 1| = 1 would hold every amplitude
+    # of its level at 0
+    measurable = l_rest > 1e-12
     p0 = np.linalg.norm(np.diff(points, axis=1), axis=2)
     # pieces shorter than a hundredth of their line are too short to measure a stretch by
     piece = p0 > 0.01 * l0[:, None]
@@ -87,7 +92,7 @@ def level_stretch(points, w, rows, packed, length, bend, mags, curve=None, piece
             d = rod_displacement(*terms_m, ax, toward, flat_c)
             moved = points + d.reshape(b, k, 3)
             lt = _polyline_lengths(moved)
-            worst = np.maximum(worst, np.abs(lt / l0 - 1.0))
+            worst = np.maximum(worst, np.where(measurable, np.abs(lt / l0 - 1.0), 0.0))
             if pieces:
                 pt = np.linalg.norm(np.diff(moved, axis=1), axis=2)
                 rel = np.where(piece, np.abs(pt / np.maximum(p0, 1e-30) - 1.0), 0.0)

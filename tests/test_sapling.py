@@ -1,11 +1,12 @@
 """The Sapling corpus (Blender's Sapling Tree Gen, a Weber-Penn generator we did not write)
 against its own ground truth (issue 20, item 5).
 
-Five trees are committed (``tests/data/sapling``, made by ``tools/sapling/generate.py`` in
-Debian's Blender 3.4.1): quaking_aspen s0 and callistemon s0 as the presets make them, and
-douglas_fir, weeping_willow and white_birch seed 1 capped at 2 levels (``--levels 2``).  They
-hold 4 of Sapling's 4 junction kinds: lateral, split (a fork: 130-257 per tree), continuation
-and the trunk.  Where Blender is installed the generator is checked against them.
+Seven trees are committed (``tests/data/sapling``, made by ``tools/sapling/generate.py`` in
+Debian's Blender 3.4.1): quaking_aspen s0 and callistemon s0 as the presets make them,
+douglas_fir, weeping_willow and white_birch seed 1 and japanese_maple and small_maple seed 0
+capped at 2 levels (``--levels 2``; 2.7 MB in all).  They hold 4 of Sapling's 4 junction kinds:
+lateral, split (a fork: 35-257 per tree), continuation and the trunk.  Where Blender is
+installed the generator is checked against them.
 """
 
 import json
@@ -18,9 +19,8 @@ from vegbake import metrics
 
 #: Targets of issue 20, on every corpus tree.
 PARENT_MIN, LEAF_MIN, GAP_MAX, STRETCH_MAX, EDGE_MAX = 0.995, 0.99, 1e-3, 0.01, 0.05
-#: Measured gaps from the targets (not met): white_birch s1 at 2 levels binds 7 of its 694
-#: leaves (98.99 %) to a fork arm that leaves the twig right above the leaf.
-KNOWN_LEAF = {"white_birch_s1_l2": 0.9899}
+#: Measured gaps from the targets (not met): none on the committed trees.
+KNOWN_LEAF = {}
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +41,7 @@ def test_corpus_holds_forks_and_every_junction_kind():
         split = sum(b["kind"] == "split" for b in truth["branches"])
         assert split >= (0 if e["preset"] == "quaking_aspen" else 30), e["name"]
     assert kinds == {"root", "lateral", "split", "continuation"}
-    assert sum(p.stat().st_size for p in sapling.DATA.iterdir()) < 2e6
+    assert sum(p.stat().st_size for p in sapling.DATA.iterdir()) < 3e6
 
 
 def test_truth_lines_up_with_the_loaded_meshes(built):

@@ -20,6 +20,9 @@ from scipy.spatial import cKDTree
 __all__ = ["Capsules", "segment_distance"]
 
 _BLOCK = 4096  # points per block in Capsules.candidates
+#: Signed mode: a point within this x the radius of a branch's base (along it) counts this much
+#: (relative depth) deeper out, so that a branch passing through the point wins a tie.
+BASE_TIE = 0.05
 
 
 def segment_distance(p, a, b):
@@ -233,6 +236,12 @@ class Capsules:
                 clear = dist - radius if mode else np.abs(dist - radius)
                 if mode:
                     score = np.where(clear < 0, dist / np.maximum(radius, 1e-30) - 1.0, clear)
+                    # a point as deep in a branch passing through it as in one that starts
+                    # there (a fork arm's base): the one passing through (a tie otherwise
+                    # settled by candidate order; Sapling douglas_fir s1 at 2 levels: 5 leaves)
+                    arc = self.sa[seg] + t * (self.sb[seg] - self.sa[seg])
+                    score = score + np.where((clear < 0) & (arc <= BASE_TIE * radius), BASE_TIE,
+                                             0.0)
                 else:
                     score = clear
                 j = np.argmin(score, axis=1)  # first minimum: stable

@@ -30,9 +30,12 @@ __all__ = ["bind_leaves", "TOUCH"]
 TOUCH = 0.1
 
 
-def _stalk_corner(leaf, n_leaf, leaf_uv):
+def _stalk_corner(leaf, n_leaf, leaf_uv, wid=None):
     """(l,) the vertex of each leaf lowest in its texture (largest glTF v) when it is the only
-    one there (a stalk drawn as a corner), else -1; all -1 without UVs."""
+    one there (a stalk drawn as a corner), else -1; all -1 without UVs.  With ``wid`` (the
+    leaves' weld ids), several lowest vertices that weld to one point count as one (blades
+    sharing one stalk: Sapling's japanese_maple writes five hexagons on one point, and two
+    leaves of neighbouring twigs can share theirs)."""
     out = np.full(n_leaf, -1, np.int64)
     if leaf_uv is None or not len(leaf):
         return out
@@ -40,8 +43,12 @@ def _stalk_corner(leaf, n_leaf, leaf_uv):
     vmax = np.full(n_leaf, -np.inf)
     np.maximum.at(vmax, leaf, v)
     low = v >= vmax[leaf]
-    cnt = np.bincount(leaf[low], minlength=n_leaf)
     idx = np.nonzero(low)[0]
+    if wid is None:
+        cnt = np.bincount(leaf[low], minlength=n_leaf)
+    else:  # distinct welded points among each leaf's lowest vertices
+        pair = np.unique(leaf[idx] * (int(wid.max()) + 1) + wid[idx])
+        cnt = np.bincount(pair // (int(wid.max()) + 1), minlength=n_leaf)
     out[leaf[idx]] = idx
     out[cnt != 1] = -1
     return out
@@ -116,7 +123,7 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, lea
     # vertex is the petiole.  (Any corner deepest in a branch was tried: a leaf tip resting on
     # another twig, 16 of the bush preset's 1074 leaves; only where no midpoint was inside a
     # branch: Sapling douglas_fir s1 at 2 levels 98.4 % of leaves right, 99.4 % so.)
-    vbest = _stalk_corner(leaf, n_leaf, leaf_uv)
+    vbest = _stalk_corner(leaf, n_leaf, leaf_uv, wid)
     cand = np.nonzero(vbest >= 0)[0]
     if len(cand):
         vc, vb, vs, _ = caps.nearest_surface(leaf_pos[vbest[cand]], signed=True)

@@ -14,6 +14,7 @@ import functools
 from importlib import resources
 
 from .emit import emit
+from .emit_js import emit_js
 from .parse import VslError, parse
 
 __all__ = ["VslError", "SOURCES", "GENERATED", "generate", "source_text", "generated_name"]
@@ -41,9 +42,11 @@ def generated_name(name: str, language: str) -> str | None:
 
 @functools.lru_cache(maxsize=None)
 def _generate(stem: str, target: str, text: str) -> str:
-    return emit(parse(text, f"source/{stem}.vsl"), target)
+    module = parse(text, f"source/{stem}.vsl")
+    return emit_js(module) if target == "js" else emit(module, target)
 
 
 def generate(stem: str, target: str) -> str:
-    """``source/STEM.vsl`` in ``target`` ("wgsl", "glsl" or "hlsl"), template variables left in."""
+    """``source/STEM.vsl`` in ``target`` ("wgsl", "glsl", "hlsl" or "js"), template variables
+    left in."""
     return _generate(stem, target, source_text(stem))

@@ -394,12 +394,7 @@ class _Emitter:
 
 def emit(module: Module, target: str) -> str:
     """``module`` as ``target`` source ("wgsl", "glsl" or "hlsl")."""
-    if target == "js":
-        from .emit_js import HELPERS, emit_js
-
-        lines = emit_js(module).split("\n")
-        k = next(i for i, ln in enumerate(lines) if not ln.startswith("//"))
-        return "\n".join(lines[:k] + ["", HELPERS.rstrip("\n")] + lines[k:])
     if target not in ("wgsl", "glsl", "hlsl"):
-        raise VslError(f"VSL target {target!r} is invalid, it must be wgsl, glsl, hlsl or js")
+        raise VslError(f"VSL target {target!r} is invalid, it must be wgsl, glsl or hlsl "
+                       "(JavaScript: vsl.emit_js)")
     return _Emitter(module, target).run()

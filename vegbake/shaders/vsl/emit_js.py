@@ -228,6 +228,7 @@ class _JsEmitter(_Emitter):
 
 
 def emit_js(module: Module) -> str:
-    """``module`` as a JavaScript ES module body (needs :data:`HELPERS` above it)."""
-    e = _JsEmitter(module)
-    return e.run()
+    """``module`` as a JavaScript ES module: its header comment, :data:`HELPERS`, the code."""
+    lines = _JsEmitter(module).run().split("\n")
+    k = next(i for i, ln in enumerate(lines) if not ln.startswith("//"))
+    return "\n".join(lines[:k] + ["", HELPERS.rstrip("\n")] + lines[k:])

@@ -161,18 +161,24 @@ def markdown(d) -> str:
              f"interleaved in one run, medians of {len(bakes) // max(len(backends), 1)}; load average "
              f"{m['load_average_before'][0]:.1f} before, {m['load_average_after'][0]:.1f} after "
              "(2 vCPUs shared with other work: compare the paths by their ratios).", "",
-             "| path | AO s (CPU s) | rays/point | M queries/s (per CPU s) | RMS vs 4096 rays | peak occlusion M q/s (per CPU s) | bound s | AO / bound |",
+             "| path | AO s (CPU s) | rays/point | M queries/s (per CPU s) | RMS vs 4096 rays | peak occlusion M q/s (per CPU s) | bound s (CPU s) | AO / bound: wall (CPU) |",
              "|---|---|---|---|---|---|---|---|"]
     for b in backends:
         sec, rays, qps = _med(bakes, "seconds", b), _med(bakes, "rays", b), _med(bakes, "queries_per_s", b)
         peak = _med(peaks, "queries_per_s", b)
         bound = d["tree"]["points"] * rays / _med(peaks, "queries_per_s", backends[-1])
+        bound_cpu = d["tree"]["points"] * rays / _med(peaks, "queries_per_cpu_s", backends[-1])
+        cpu = _med(bakes, "cpu_seconds", b)
         lines.append(f"| {b} | {sec:.2f} ({_med(bakes, 'cpu_seconds', b):.2f}) | {rays:.0f} | {qps / 1e6:.2f} "
                      f"({_med(bakes, 'queries_per_cpu_s', b) / 1e6:.2f}) | {100 * _med(bakes, 'rms', b):.2f} % | "
-                     f"{peak / 1e6:.2f} ({_med(peaks, 'queries_per_cpu_s', b) / 1e6:.2f}) | {bound:.2f} | "
-                     f"{sec / bound:.2f} |")
+                     f"{peak / 1e6:.2f} ({_med(peaks, 'queries_per_cpu_s', b) / 1e6:.2f}) | {bound:.2f} ({bound_cpu:.2f}) | "
+                     f"{sec / bound:.2f} ({cpu / bound_cpu:.2f}) |")
     lines += ["", "The bound is points x rays / the compiled path's peak occlusion rate (issue #25's "
-              "definition). Whole default build, a fresh process each (`vegbake build paper.obj`):", "",
+              "definition; the peak: occlusion queries alone on the same points and rays, 2 threads), in wall "
+              "and in CPU seconds; on a loaded machine the CPU figures are the steadier. The AO stage includes "
+              "the pilot, the points and the scene. Whole default build, a fresh process each "
+              "(`vegbake build paper.obj`; its leaf stage is the bake cache's hit, or a miss where the "
+              "source changed):", "",
               "| path | wall s (CPU s) | " + " | ".join(k for k in builds[0]["times"]) + " |",
               "|---|---|" + "---|" * len(builds[0]["times"])]
     for b in backends:

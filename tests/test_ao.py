@@ -460,8 +460,11 @@ def test_roulette_matches_product_with_fewer_queries(tau):
         out[mode] = (v, q)
         sigma = np.sqrt(np.sin(t0) ** 2 * (1 - np.sin(t0) ** 2) / 4096)  # bound on the direction noise
         assert np.abs(v - expected).max() < 5 * sigma + 4 * np.sqrt(tau * tau / 4096), mode
-    # product: every ray into the cone queries 3 times; roulette: 1 + tau + tau^2 on average
     s2 = np.sin(t0) ** 2
+    if scene.fast is not None:  # the compiled path: the layers are passed inside one occlusion query
+        assert out["product"][1] == out["stochastic"][1] == 8 * 4096
+        return
+    # product: every ray into the cone queries 3 times; roulette: 1 + tau + tau^2 on average
     assert out["product"][1] == pytest.approx(8 * 4096 * (1 + 2 * s2), rel=0.02)
     assert out["stochastic"][1] == pytest.approx(8 * 4096 * (1 + s2 * (tau + tau * tau)), rel=0.05)
 

@@ -50,7 +50,9 @@ def test_cone_oracle(backend, t0_deg, tau, mode, monkeypatch):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_two_layers_and_queries(backend, monkeypatch):
-    """Two stacked translucent discs: tau^2 through both; roulette queries 1 + s (tau + tau^2) per ray."""
+    """Two stacked translucent discs: tau^2 through both.  Queries: embreex restarts a ray at each leaf
+    (roulette 1 + s (tau + tau^2) per ray, product 1 + 2 s); the compiled path passes the leaves inside
+    one occlusion query (its filter), one per ray."""
     monkeypatch.setenv("VEGBAKE_AO_BACKEND", backend)
     t0, tau = np.radians(50.0), 0.5
     scene = ao.build_scene(receiver(), merge(disc(1.0, np.tan(t0)), disc(2.0, 2 * np.tan(t0))))
@@ -64,7 +66,10 @@ def test_two_layers_and_queries(backend, monkeypatch):
                                       mode=mode, min_throughput=0.0)
         sigma = np.sqrt(s2 * (1 - s2) / 4096)
         assert np.abs(v - ao.cone_accessibility(t0, tau * tau)).max() < 5 * sigma + 4 * np.sqrt(tau * tau / 4096)
-        assert q == pytest.approx(8 * 4096 * per_ray, rel=0.05), mode
+        if backend == "embree3":
+            assert q == 8 * 4096, mode
+        else:
+            assert q == pytest.approx(8 * 4096 * per_ray, rel=0.05), mode
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

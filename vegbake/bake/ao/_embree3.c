@@ -5,10 +5,13 @@
  * It does a whole chunk of points at once: the cosine-weighted directions of the shifted
  * base set, the roulette through leaf layers and the per-point histogram of "layers
  * passed" (row 0: blocked, row k + 1: escaped after k leaves), the same estimator as
- * cast.trace + cast._chunk.  Rays that will not pass their first leaf take Embree's
- * occlusion query in 16-ray packets (rtcOccluded16); the others are traced leaf by leaf
- * with rtcIntersect16.  Later roulette draws come from a counter-based hash of (seed, ray,
- * draw), so the result depends on the inputs and the seed only, never on threads.
+ * cast.trace + cast._chunk.  Every ray is one occlusion query in a 16-ray packet
+ * (rtcOccluded16); the leaf layers are passed inside it by the geometry's occlusion filter
+ * (occ_filter), which draws the roulette at each leaf and lets the traversal go on through
+ * the leaves a ray passes, instead of restarting an intersection query at each leaf
+ * (measured: 13-15 % less CPU time with the roulette, 1.6x less with the product, same
+ * values).  Later roulette draws come from a counter-based hash of (seed, ray, draw), so
+ * the result depends on the inputs and the seed only, never on threads.
  *
  * Built by setup.py against Debian's libembree-dev (Embree 3.13); only the buffer protocol
  * is used (no numpy headers).
@@ -22,9 +25,6 @@
 #include <stdlib.h>
 
 static RTCDevice g_device = NULL;
-/* occlusion query of the rays that stop at their first leaf: 16 = rtcOccluded16 packets (default),
- * 1 = rtcOccluded1 per ray, 0 = one rtcOccluded1M stream per 16 rays; measured alike (docs/ao.md) */
-static int g_method = 16;
 
 typedef struct {
     RTCScene scene;
@@ -54,6 +54,8 @@ static int get_buf(PyObject *obj, Py_buffer *b, const char *fmt, Py_ssize_t item
     }
     return 0;
 }
+
+static void occ_filter(const struct RTCFilterFunctionNArguments *a);
 
 /* new_scene(vertices float32 (v, 3), faces int32/uint32 (f, 3)) -> capsule */
 static PyObject *new_scene(PyObject *self, PyObject *args) {
@@ -88,6 +90,7 @@ static PyObject *new_scene(PyObject *self, PyObject *args) {
     }
     rtcSetGeometryBuildQuality(g, quality == 2 ? RTC_BUILD_QUALITY_HIGH :
                                quality == 0 ? RTC_BUILD_QUALITY_LOW : RTC_BUILD_QUALITY_MEDIUM);
+    rtcSetGeometryOccludedFilterFunction(g, occ_filter);
     rtcCommitGeometry(g);
     rtcAttachGeometry(s->scene, g);
     rtcReleaseGeometry(g);
@@ -115,63 +118,42 @@ static inline double uniform(uint64_t seed, uint64_t ray, uint64_t draw) {
     return (double)(mix64(z) >> 11) * (1.0 / 9007199254740992.0);
 }
 
-#define BLOCKED (-1)
 #define P 16
 
-/* One packet of up to 16 rays traced leaf by leaf; layers[] out. */
-static void trace_packet(RTCScene scene, struct RTCIntersectContext *ctx, int count, const float *org, const float *dir,
-                         const uint64_t *ray_id, int stochastic_first, int stochastic, double tau, float maxd,
-                         float bias, int max_layers, unsigned n_bark, uint64_t seed, int *layers, long *queries) {
-    struct RTCRayHit16 rh __attribute__((aligned(64)));
-    int valid[P] __attribute__((aligned(64)));
-    float ox[P], oy[P], oz[P], rem[P];
-    unsigned last[P];
-    int k[P], pending[P], draws[P];
-    for (int i = 0; i < P; i++) {
-        valid[i] = 0;
-        if (i < count) {
-            valid[i] = -1;
-            ox[i] = org[3 * i]; oy[i] = org[3 * i + 1]; oz[i] = org[3 * i + 2];
-            rem[i] = maxd; last[i] = 0xFFFFFFFFu; k[i] = 0; pending[i] = stochastic_first; draws[i] = 0;
-            layers[i] = 0;
+/* The leaf layers inside one occlusion query: Embree calls occ_filter for every triangle a
+ * packet's ray meets within [0, tfar], in traversal order; a bark hit, or a leaf whose
+ * roulette draw stops the ray, stands (the ray is occluded, traversal ends); a leaf the ray
+ * passes is rejected (traversal goes on) and counted.  Each leaf a ray crosses is met once
+ * (no spatial splits at the default build quality), and the draws are independent, so the
+ * order of the hits does not matter to the estimate.  Ctx's first member is Embree's
+ * context, so the filter finds the packet's state from args->context. */
+typedef struct {
+    struct RTCIntersectContext ctx;
+    unsigned n_bark;
+    int mode, max_layers;
+    double tau;
+    uint64_t seed;
+    double first[P];
+    uint64_t ray[P];
+    int k[P], draws[P], pending[P];
+} Ctx;
+
+static void occ_filter(const struct RTCFilterFunctionNArguments *a) {
+    Ctx *c = (Ctx *)a->context;
+    const unsigned N = a->N;
+    for (unsigned i = 0; i < N; i++) {
+        if (a->valid[i] != -1) continue;
+        unsigned id = ((unsigned *)a->ray)[10 * N + i];  /* RTCRayN_id */
+        unsigned prim = ((unsigned *)a->hit)[5 * N + i];  /* RTCHitN_primID */
+        if (id >= P || prim < c->n_bark || c->mode == 2) continue;  /* bark: the hit stands */
+        if (c->mode == 0) {
+            double u = c->pending[id] ? c->first[id] : uniform(c->seed, c->ray[id], (uint64_t)c->draws[id]++);
+            c->pending[id] = 0;
+            if (u >= c->tau) continue;  /* the roulette stops the ray at this leaf */
         }
+        if (++c->k[id] > c->max_layers) continue;  /* more layers than allowed: blocked */
+        a->valid[i] = 0;  /* the ray goes on through this leaf */
     }
-    for (int it = 0; it < 2 * max_layers + 2; it++) {
-        int live = 0;
-        for (int i = 0; i < P; i++) {
-            if (!valid[i]) { rh.ray.tnear[i] = 0.f; rh.ray.tfar[i] = -1.f; continue; }
-            live++;
-            rh.ray.org_x[i] = ox[i]; rh.ray.org_y[i] = oy[i]; rh.ray.org_z[i] = oz[i];
-            rh.ray.dir_x[i] = dir[3 * i]; rh.ray.dir_y[i] = dir[3 * i + 1]; rh.ray.dir_z[i] = dir[3 * i + 2];
-            rh.ray.tnear[i] = 0.f; rh.ray.tfar[i] = rem[i]; rh.ray.time[i] = 0.f;
-            rh.ray.mask[i] = 0xFFFFFFFFu; rh.ray.flags[i] = 0; rh.ray.id[i] = i;
-            rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID; rh.hit.primID[i] = RTC_INVALID_GEOMETRY_ID;
-            rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
-        }
-        if (!live) return;
-        rtcIntersect16(valid, scene, ctx, &rh);
-        *queries += live;
-        for (int i = 0; i < P; i++) {
-            if (!valid[i]) continue;
-            if (rh.hit.geomID[i] == RTC_INVALID_GEOMETRY_ID) { layers[i] = k[i]; valid[i] = 0; continue; }
-            unsigned prim = rh.hit.primID[i];
-            if (prim < n_bark) { layers[i] = BLOCKED; valid[i] = 0; continue; }
-            int isnew = prim != last[i];
-            int survive = 1;
-            if (pending[i]) pending[i] = 0;
-            else if (stochastic && isnew) survive = uniform(seed, ray_id[i], (uint64_t)draws[i]++) < tau;
-            int kk = k[i] + isnew;
-            if (!survive || kk > max_layers) { layers[i] = BLOCKED; valid[i] = 0; continue; }
-            k[i] = kk;
-            float step = rh.ray.tfar[i] + bias;
-            ox[i] += dir[3 * i] * step; oy[i] += dir[3 * i + 1] * step; oz[i] += dir[3 * i + 2] * step;
-            rem[i] -= step;
-            last[i] = prim;
-            if (!(rem[i] > 0.f)) { layers[i] = k[i]; valid[i] = 0; }
-        }
-    }
-    for (int i = 0; i < P; i++)
-        if (valid[i]) layers[i] = BLOCKED;
 }
 
 /* cast(scene, origins f32 (p,3), frames f32 (p,9) [t, bt, n], vshift f32 (p,), u0 f32 (r,), cb f32 (r,),
@@ -208,20 +190,18 @@ static PyObject *cast(PyObject *self, PyObject *args) {
     const float *u0 = (const float *)u0b.buf, *cbase = (const float *)cbb.buf, *sbase = (const float *)sbb.buf;
     const double *rshift = have_rs ? (const double *)rsb.buf : NULL;
     int64_t *counts = (int64_t *)cb.buf;
-    const float maxd = (float)maxd_d, bias = (float)bias_d;
+    const float maxd = (float)maxd_d;
+    (void)bias_d;  /* no restarts past a leaf here: the bias only offsets the origins (in numpy) */
     const unsigned n_bark = (unsigned)n_bark_l;
     const float vmax = 1.0f - 5.9604645e-08f;  /* 1 - 2^-24 */
     Py_BEGIN_ALLOW_THREADS
-    struct RTCIntersectContext ctx;
-    rtcInitIntersectContext(&ctx);
     struct RTCRay16 occ __attribute__((aligned(64)));
     int valid[P] __attribute__((aligned(64)));
-    float torg[3 * P], tdir[3 * P];  /* the trace queue */
-    uint64_t tid[P];
-    int tpt[P], tlay[P], nt = 0;
-    float oorg[3 * P], odir[3 * P];
     int opt[P], no = 0;
     memset(counts, 0, sizeof(int64_t) * p * rows);
+    Ctx fc;
+    rtcInitIntersectContext(&fc.ctx);
+    fc.n_bark = n_bark; fc.mode = mode; fc.max_layers = max_layers; fc.tau = tau; fc.seed = seed;
     for (Py_ssize_t i = 0; i < p; i++) {
         const float *T = frames + 9 * i, *B = T + 3, *N = T + 6, *O = origins + 3 * i;
         float sh = vshift[i];
@@ -231,71 +211,32 @@ static PyObject *cast(PyObject *self, PyObject *args) {
             if (v > vmax) v = vmax;
             float ct = sqrtf(1.0f - v), st = sqrtf(v);
             float lx = st * cbase[j], ly = st * sbase[j];
-            float d0 = lx * T[0] + ly * B[0] + ct * N[0];
-            float d1 = lx * T[1] + ly * B[1] + ct * N[1];
-            float d2 = lx * T[2] + ly * B[2] + ct * N[2];
-            int to_trace;
-            if (mode == 2) to_trace = 0;
-            else if (mode == 1) to_trace = 1;
-            else {
-                double first = (double)j * rstep + (rshift ? rshift[i] : 0.0);
-                if (!rshift) first = uniform(seed ^ 0x5bd1e995ULL, (uint64_t)(i * r + j), 0xFFFFFFFFULL);
-                first -= floor(first);
-                to_trace = first < tau;
+            int q = no;
+            occ.org_x[q] = O[0]; occ.org_y[q] = O[1]; occ.org_z[q] = O[2];
+            occ.dir_x[q] = lx * T[0] + ly * B[0] + ct * N[0];
+            occ.dir_y[q] = lx * T[1] + ly * B[1] + ct * N[1];
+            occ.dir_z[q] = lx * T[2] + ly * B[2] + ct * N[2];
+            occ.tnear[q] = 0.f; occ.tfar[q] = maxd; occ.time[q] = 0.f;
+            occ.mask[q] = 0xFFFFFFFFu; occ.flags[q] = 0; occ.id[q] = (unsigned)q;
+            valid[q] = -1;
+            opt[q] = (int)i;
+            fc.ray[q] = (uint64_t)(i * r + j);
+            fc.k[q] = 0; fc.draws[q] = 0; fc.pending[q] = mode == 0;
+            if (mode == 0) {
+                double first = rshift ? (double)j * rstep + rshift[i]
+                                      : uniform(seed ^ 0x5bd1e995ULL, (uint64_t)(i * r + j), 0xFFFFFFFFULL);
+                fc.first[q] = first - floor(first);
             }
-            if (to_trace) {
-                torg[3 * nt] = O[0]; torg[3 * nt + 1] = O[1]; torg[3 * nt + 2] = O[2];
-                tdir[3 * nt] = d0; tdir[3 * nt + 1] = d1; tdir[3 * nt + 2] = d2;
-                tid[nt] = (uint64_t)(i * r + j); tpt[nt] = (int)i; nt++;
-                if (nt == P) {
-                    trace_packet(s->scene, &ctx, nt, torg, tdir, tid, mode == 0, mode == 0, tau, maxd, bias,
-                                 max_layers, n_bark, seed, tlay, &queries);
-                    for (int q = 0; q < nt; q++) counts[(int64_t)tpt[q] * rows + tlay[q] + 1]++;
-                    nt = 0;
-                }
-            } else {
-                oorg[3 * no] = O[0]; oorg[3 * no + 1] = O[1]; oorg[3 * no + 2] = O[2];
-                odir[3 * no] = d0; odir[3 * no + 1] = d1; odir[3 * no + 2] = d2;
-                opt[no] = (int)i; no++;
-            }
-            if (no == P || (i == p - 1 && j == r - 1 && no > 0)) {
-                for (int q = 0; q < P; q++) {
-                    if (q < no) {
-                        valid[q] = -1;
-                        occ.org_x[q] = oorg[3 * q]; occ.org_y[q] = oorg[3 * q + 1]; occ.org_z[q] = oorg[3 * q + 2];
-                        occ.dir_x[q] = odir[3 * q]; occ.dir_y[q] = odir[3 * q + 1]; occ.dir_z[q] = odir[3 * q + 2];
-                        occ.tnear[q] = 0.f; occ.tfar[q] = maxd; occ.time[q] = 0.f;
-                        occ.mask[q] = 0xFFFFFFFFu; occ.flags[q] = 0; occ.id[q] = q;
-                    } else {
-                        valid[q] = 0;
-                    }
-                }
-                if (g_method == 16) {
-                    rtcOccluded16(valid, s->scene, &ctx, &occ);
-                    for (int q = 0; q < no; q++)  /* tfar = -inf marks an occluded ray */
-                        counts[(int64_t)opt[q] * rows + (occ.tfar[q] < 0.f ? 0 : 1)]++;
-                } else {
-                    struct RTCRay one[P];
-                    for (int q = 0; q < no; q++) {
-                        one[q].org_x = oorg[3 * q]; one[q].org_y = oorg[3 * q + 1]; one[q].org_z = oorg[3 * q + 2];
-                        one[q].dir_x = odir[3 * q]; one[q].dir_y = odir[3 * q + 1]; one[q].dir_z = odir[3 * q + 2];
-                        one[q].tnear = 0.f; one[q].tfar = maxd; one[q].time = 0.f;
-                        one[q].mask = 0xFFFFFFFFu; one[q].flags = 0; one[q].id = q;
-                        if (g_method == 1) rtcOccluded1(s->scene, &ctx, &one[q]);
-                    }
-                    if (g_method == 0) rtcOccluded1M(s->scene, &ctx, one, no, sizeof(struct RTCRay));
-                    for (int q = 0; q < no; q++)
-                        counts[(int64_t)opt[q] * rows + (one[q].tfar < 0.f ? 0 : 1)]++;
-                }
+            no++;
+            if (no == P || (i == p - 1 && j == r - 1)) {
+                for (int z = no; z < P; z++) valid[z] = 0;
+                rtcOccluded16(valid, s->scene, &fc.ctx, &occ);
                 queries += no;
+                for (int z = 0; z < no; z++)  /* tfar = -inf marks an occluded ray */
+                    counts[(int64_t)opt[z] * rows + (occ.tfar[z] < 0.f ? 0 : fc.k[z] + 1)]++;
                 no = 0;
             }
         }
-    }
-    if (nt) {
-        trace_packet(s->scene, &ctx, nt, torg, tdir, tid, mode == 0, mode == 0, tau, maxd, bias, max_layers, n_bark,
-                     seed, tlay, &queries);
-        for (int q = 0; q < nt; q++) counts[(int64_t)tpt[q] * rows + tlay[q] + 1]++;
     }
     Py_END_ALLOW_THREADS
     PyBuffer_Release(&cb);
@@ -313,13 +254,7 @@ e1: PyBuffer_Release(&ob);
     return NULL;
 }
 
-static PyObject *set_method(PyObject *self, PyObject *args) {
-    if (!PyArg_ParseTuple(args, "i", &g_method)) return NULL;
-    Py_RETURN_NONE;
-}
-
 static PyMethodDef methods[] = {
-    {"set_method", set_method, METH_VARARGS, "set_method(16 | 1 | 0): occlusion packets, single rays or streams"},
     {"new_scene", new_scene, METH_VARARGS, "new_scene(vertices, faces, quality=1) -> Embree 3 scene capsule"},
     {"cast", cast, METH_VARARGS, "cast(...) -> queries; fills counts (see vegbake/bake/ao/fast.py)"},
     {NULL, NULL, 0, NULL}};

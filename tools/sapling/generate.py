@@ -338,7 +338,11 @@ def main():
     for name in names:
         settings = _preset(os.path.join(pdir, name + ".py"))
         for seed in (seeds if seeds is not None else [settings.get("seed", 0), 1]):
-            s, rec = make_tree(utils, settings, seed, levels)
+            try:
+                s, rec = make_tree(utils, settings, seed, levels)
+            except ValueError as err:  # Sapling's own willow preset is in an older format
+                print(f"sapling: {name}: skipped, Sapling cannot load the preset ({err})", flush=True)
+                break
             truth, tv, tf, lv, lf, luv = tree_truth(s, rec, name, seed)
             stem = f"{name}_s{seed}" + ("" if levels is None else f"_l{levels}")
             _write_obj(os.path.join(out, stem + ".obj"), tv, tf, lv, lf, luv)

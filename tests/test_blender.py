@@ -109,7 +109,7 @@ def test_blender_34_drops_the_custom_attributes(trees, tmp_path):
 @requires(bpy_python() is not None, "the bpy 4.2 venv is missing (make bpy)")
 def test_blender_42_hides_the_coarser_levels(tmp_path):
     """#21: Blender's importer knows no MSFT_lod and shows all four levels on top of each other;
-    with tools/blender/vegbake_lod.py enabled, LOD 0 alone is visible and LOD k is hidden (in
+    with vegbake/blender/vegbake_lod.py enabled, LOD 0 alone is visible and LOD k is hidden (in
     the viewport and in renders) in its own collection, with its level and switch height."""
     glb = example_tree(tmp_path, extra=("--lods", "4", "--lod-chain", "halving"))
     plain = _import(bpy_python(), glb, tmp_path)

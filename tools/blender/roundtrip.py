@@ -5,7 +5,7 @@
 Imports IN.glb with Blender's glTF importer, writes every wind attribute of every imported
 mesh as Blender holds it (point domain, glTF's axes restored) to OUT.json, and with EXPORT.glb
 exports the scene again with custom attributes on. tests/test_blender.py compares the JSON with
-the file vegbake wrote. ``--lod-addon`` enables tools/blender/vegbake_lod.py (MSFT_lod levels
+the file vegbake wrote. ``--lod-addon`` enables vegbake/blender/vegbake_lod.py (MSFT_lod levels
 hidden in their own collections) before the import; every object's collections, visibility and
 ``vegbake_lod_level`` are in the JSON.
 """
@@ -32,7 +32,8 @@ def main(argv):
     if addon:
         import addon_utils
 
-        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        here = os.path.dirname(os.path.abspath(__file__))
+        sys.path.insert(0, os.path.join(here, "..", "..", "vegbake", "blender"))
         addon_utils.enable("vegbake_lod", default_set=True)
     bpy.ops.import_scene.gltf(filepath=src)
     meshes = {}

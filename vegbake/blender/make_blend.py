@@ -23,7 +23,10 @@ def _leave(code):
 def main(argv):
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import bpy
-    from vegbake_wind.apply import apply_wind, hide_lod_levels
+    from types import SimpleNamespace
+
+    from vegbake_lod import organize_lods
+    from vegbake_wind.apply import apply_wind
     from vegbake_wind.glbdata import WindFileError, read_wind
 
     src, out = argv[0], argv[1]
@@ -48,7 +51,11 @@ def main(argv):
               "with vegbake build (default encoding)", file=sys.stderr)
         _leave(2)
     scene = bpy.context.scene
-    hidden = hide_lod_levels(data, scene)
+    # MSFT_lod levels 1..k into hidden collections, as the vegbake_lod add-on does at import
+    nodes = [SimpleNamespace(extensions=n.get("extensions"), extras=n.get("extras"),
+                             name=n.get("name")) for n in data.nodes]
+    hidden = organize_lods(nodes, lambda i: bpy.data.objects.get(nodes[i].name or "")
+                           if 0 <= i < len(nodes) else None, scene)
     scene.frame_start, scene.frame_end = 1, max(scene.frame_end, 250)
     bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(out), compress=False, check_existing=False)
     print("VEGBAKE_RESULT " + json.dumps({

@@ -10,7 +10,7 @@ import numpy as np
 from .glbdata import WindData, base_name
 from .graph import build_group
 
-__all__ = ["apply_wind", "wind_objects", "hide_lod_levels", "set_inputs", "MODIFIER"]
+__all__ = ["apply_wind", "wind_objects", "set_inputs", "MODIFIER"]
 
 MODIFIER = "vegbake wind"
 
@@ -103,31 +103,6 @@ def apply_wind(objects, data: WindData, strength=None, direction=None):
             mod[ids["Direction"]] = float(direction)
         obj["vegbake_glb"] = data.path
     return targets
-
-
-def hide_lod_levels(data: WindData, scene):
-    """Put each ``MSFT_lod`` level k >= 1 (which Blender's importer shows on top of LOD 0) in
-    its own collection ``<tree> LOD k``, hidden in the viewport and in renders, with
-    ``vegbake_lod_level`` on the object: what tools/blender/vegbake_lod.py does at import.
-
-    Returns
-    -------
-    list of (object name, level)
-    """
-    moved = []
-    for root, name, k in data.lod_levels:
-        obj = bpy.data.objects.get(name)
-        if obj is None:
-            continue
-        coll = bpy.data.collections.new(f"{root} LOD {k}")
-        scene.collection.children.link(coll)
-        for c in list(obj.users_collection):
-            c.objects.unlink(obj)
-        coll.objects.link(obj)
-        coll.hide_viewport = coll.hide_render = True
-        obj["vegbake_lod_level"] = k
-        moved.append((obj.name, k))
-    return moved
 
 
 def set_inputs(obj, **values):

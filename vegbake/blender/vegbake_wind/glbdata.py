@@ -57,8 +57,8 @@ class WindData:
         glTF names of the leaf primitives' materials.
     bark_materials : tuple of str
         glTF names of the bark primitives' materials.
-    lod_levels : tuple of (str, str, int)
-        ``(LOD 0 node name, level node name, k)`` for every ``MSFT_lod`` level k >= 1.
+    nodes : tuple of dict
+        The file's glTF nodes (JSON), for vegbake_lod.organize_lods.
     """
 
     path: str
@@ -70,7 +70,7 @@ class WindData:
     noise_size: int
     leaf_materials: tuple
     bark_materials: tuple
-    lod_levels: tuple = ()
+    nodes: tuple = ()
 
     @property
     def direction_degrees(self) -> float:
@@ -175,17 +175,6 @@ def _material_names(doc, ext, kind):
     return tuple(names)
 
 
-def _lod_levels(doc):
-    out = []
-    nodes = doc.get("nodes") or []
-    for node in nodes:
-        ids = ((node.get("extensions") or {}).get("MSFT_lod") or {}).get("ids") or []
-        for k, i in enumerate(ids, start=1):
-            if isinstance(i, int) and 0 <= i < len(nodes) and nodes[i].get("name"):
-                out.append((node.get("name", ""), nodes[i]["name"], k))
-    return tuple(out)
-
-
 def read_wind(path) -> WindData:
     """Read and check the wind of a vegbake file for Blender.
 
@@ -235,7 +224,7 @@ def read_wind(path) -> WindData:
     return WindData(path=path, params=params, levels=max(1, min(levels, 4)), height=height,
                     packed=packed, noise=np.ascontiguousarray(noise[:, :3]), noise_size=size,
                     leaf_materials=_material_names(doc, ext, "leaves"),
-                    bark_materials=_material_names(doc, ext, "bark"), lod_levels=_lod_levels(doc))
+                    bark_materials=_material_names(doc, ext, "bark"), nodes=tuple(n for n in doc.get("nodes") or [] if isinstance(n, dict)))
 
 
 def base_name(material_name: str) -> str:

@@ -7,9 +7,11 @@ user-extension hook (``glTF2ImportUserExtension``) moves the object of every nod
 node's ``MSFT_lod.ids`` into a collection ``<tree> LOD k`` hidden in the viewport and in
 renders, and records ``vegbake_lod_level`` (k) and ``vegbake_switch_height_px`` on it.
 
-Install: Edit > Preferences > Add-ons > Install from disk (this file), enable "vegbake LOD".
-Without the add-on, run ``organize_lods(gltf_json, objects)`` yourself, or hide the
-``tree_lodK`` objects by hand.  tools/blender/roundtrip.py enables it with ``--lod-addon``.
+Install: Edit > Preferences > Add-ons > Install from disk (this file, in the vegbake package
+at ``vegbake/blender/vegbake_lod.py``), enable "vegbake LOD".  Without the add-on, run
+``organize_lods(nodes, object_of, scene)`` yourself, or hide the ``tree_lodK`` objects by hand.
+tools/blender/roundtrip.py enables it with ``--lod-addon``; ``vegbake blender`` (make_blend.py)
+calls ``organize_lods`` on the file's JSON nodes.
 """
 
 bl_info = {

@@ -45,9 +45,9 @@ def viewer(glb, size, sun_elevation=20.0, eye_height=1.6, **options):
     from vegbake.viewer.render import Renderer, RenderOptions
 
     scene = load_scene(glb)
-    r = Renderer(scene, RenderOptions(width=size[0], height=size[1], shadow_size=1024,
-                                      layer_size=512, time=0.0, sun_elevation=sun_elevation,
-                                      **{**COMPARE_OPTIONS, **options}))
+    base = {"shadow_size": 1024, "layer_size": 512, "time": 0.0, **COMPARE_OPTIONS}
+    r = Renderer(scene, RenderOptions(width=size[0], height=size[1], sun_elevation=sun_elevation,
+                                      **{**base, **options}))
     cam = r.camera
     cam.azimuth = CAMERA_AZIMUTH
     cam.elevation = math.degrees(math.asin(np.clip((eye_height - cam.target[1]) / cam.distance,

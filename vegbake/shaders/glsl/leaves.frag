@@ -24,7 +24,7 @@ void main() {
     vec3 trans_s = front ? MATERIAL_SAMPLE(translucency_tex, v_uv).rgb
                          : MATERIAL_SAMPLE(back_translucency_tex, v_uv).rgb;
     vec3 back_s = MATERIAL_SAMPLE(back_albedo_tex, v_uv).rgb;
-    if (material.flags.w != 0u && albedo_s.a * material.base_color.a < material.translucency.w) {
+    if (leaf_cut(albedo_s.a * material.base_color.a)) {
         discard;
     }
     out_color = vec4(shade_leaf(v_world, v_normal, v_tangent, front, front ? albedo_s.rgb : back_s,

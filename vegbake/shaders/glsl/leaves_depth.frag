@@ -3,12 +3,13 @@
 
 #include "frame.glsl"
 #include "material.glsl"
+#include "lighting.glsl"
+#include "shading.glsl"
 
 layout(location = 3) in vec2 v_uv;
 
 void main() {
-    float alpha = MATERIAL_SAMPLE(albedo_tex, v_uv).a * material.base_color.a;
-    if (material.flags.w != 0u && alpha < material.translucency.w) {
+    if (leaf_cut(MATERIAL_SAMPLE(albedo_tex, v_uv).a * material.base_color.a)) {
         discard;
     }
 }

@@ -19,8 +19,7 @@ fn leaf_alpha(uv: vec2<f32>) -> f32 {
 
 @fragment
 fn fs_leaves_depth(in: TreeVarying) {
-    let alpha = leaf_alpha(in.uv);
-    if (material.flags.w != 0u && alpha < material.translucency.w) {
+    if (leaf_cut(leaf_alpha(in.uv))) {
         discard;
     }
 }
@@ -32,16 +31,11 @@ struct LayerOut {
 
 @fragment
 fn fs_leaf_layers(in: TreeVarying) -> LayerOut {
-    let alpha = leaf_alpha(in.uv);
-    if (material.flags.w != 0u && alpha < material.translucency.w) {
+    if (leaf_cut(leaf_alpha(in.uv))) {
         discard;
     }
-    let s = clamp(floor((in.clip.z - frame.layers.x) * frame.layers.y), 0.0, f32(LAYER_SLICES - 1));
-    let k = vec4<f32>(s);
-    var o: LayerOut;
-    o.a = select(vec4<f32>(0.0), vec4<f32>(1.0), k == vec4<f32>(0.0, 1.0, 2.0, 3.0));
-    o.b = select(vec4<f32>(0.0), vec4<f32>(1.0), k == vec4<f32>(4.0, 5.0, 6.0, 7.0));
-    return o;
+    let s = leaf_layer_slice(in.clip.z);
+    return LayerOut(leaf_layer_counts(s, 0.0), leaf_layer_counts(s, 4.0));
 }
 
 @fragment
@@ -55,7 +49,7 @@ fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> ShadedOut {
     let normal_b = textureSample(back_normal_tex, material_sampler, in.uv).rgb;
     let hl2_b = textureSample(back_hl2_tex, material_sampler, in.uv).rgb;
     let trans_b = textureSample(back_translucency_tex, material_sampler, in.uv).rgb;
-    if (material.flags.w != 0u && albedo_s.a * material.base_color.a < material.translucency.w) {
+    if (leaf_cut(albedo_s.a * material.base_color.a)) {
         discard;
     }
     let color = shade_leaf(in.world, in.normal, in.tangent, front,

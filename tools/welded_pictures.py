@@ -20,8 +20,12 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 
 def _palette(n, seed):
-    rng = np.random.default_rng(seed)
-    return rng.random((max(n, 1), 3)) * 0.75 + 0.15
+    """Distinct hues (golden-ratio steps from a seeded start), so neighbours differ."""
+    from matplotlib.colors import hsv_to_rgb
+
+    h = (np.random.default_rng(seed).random() + 0.618034 * np.arange(max(n, 1))) % 1.0
+    sat = np.where(np.arange(max(n, 1)) % 2, 0.55, 0.8)
+    return hsv_to_rgb(np.stack([h, sat, np.full(len(h), 0.9)], axis=1))
 
 
 def render(tree, truth, out, *, centre=None, radius=None, elev=12, azim=35, title=""):
@@ -99,7 +103,21 @@ def main(argv=None):
     top = np.array([(lo[0] + hi[0]) / 2, lo[1] + 0.72 * (hi[1] - lo[1]), (lo[2] + hi[2]) / 2])
     render(tree, truth, outdir / "welded_aspen_crown.png", centre=top,
            radius=0.18 * float(hi[1] - lo[1]), title="the same, where the limbs leave the trunk")
+    # a limit: Oak Small (seed 30895), where a twig as thick and as straight as the end of
+    # the branch it leaves carries that branch on (docs/pipeline.md, "Limits")
+    with tempfile.TemporaryDirectory() as tmp:
+        e = corpus.generate(Path(tmp) / "ez", presets=["Oak Small"])[0]
+        w = welded_corpus.weld(e.obj, e.truth, Path(tmp) / "w")
+        tree, truth, _ = welded_corpus.build(w)
+    pos = tree.trunk.positions
+    base = pos[truth.rings[OAK_TWIG][0]].mean(axis=0)
+    render(tree, truth, outdir / "welded_oak_limit.png", centre=base, radius=1.6, elev=20,
+           azim=60, title=f"ez-tree Oak Small, welded: twig {OAK_TWIG} carries its parent on")
     return 0
+
+
+#: The twig of Oak Small (preset seed) shown in welded_oak_limit.png.
+OAK_TWIG = 23
 
 
 if __name__ == "__main__":

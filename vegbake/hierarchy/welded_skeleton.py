@@ -399,20 +399,49 @@ def _segment_skeletons(positions_w, comp_w, faces_w, n_comp, f):
 def piece_skeletons(positions_w, comp_w, graph, faces_w, n_comp, ring, split: WeldSplit):
     """Skeletons of all components after a split: level-set skeletons for welded pieces.
 
-    The other components (separate parts beside a welded trunk) go through
-    :func:`vegbake.hierarchy.skeleton.skeletonize`; when every component is a welded piece,
-    it is skipped (its polylines would all be replaced).
+    The other components (separate parts beside a welded trunk, islands the union left)
+    go through :func:`vegbake.hierarchy.skeleton.skeletonize` on their own sub-mesh (the
+    welded pieces' rows would all be replaced by :func:`loop_skeletons`).
     """
-    from .skeleton import Skeletons, skeletonize
+    import dataclasses
 
-    if split.welded.all():
-        sk = _segment_skeletons(positions_w, comp_w, faces_w, n_comp, split.levels["f"])
-    else:
-        from .skeleton import ring_polylines
+    from .skeleton import _pad, ring_polylines, skeletonize
 
+    sk = _segment_skeletons(positions_w, comp_w, faces_w, n_comp, split.levels["f"])
+    other = ~split.welded
+    if other.any():
+        vsel = np.nonzero(other[comp_w])[0]
+        new_v = np.full(len(positions_w), -1, np.int64)
+        new_v[vsel] = np.arange(len(vsel))
+        cs = np.nonzero(other)[0]
+        new_c = np.full(n_comp, -1, np.int64)
+        new_c[cs] = np.arange(len(cs))
+        fsel = faces_w[other[comp_w[faces_w[:, 0]]]]
+        sub_pos, sub_comp = positions_w[vsel], new_c[comp_w[vsel]]
+        sub_graph = graph[vsel][:, vsel]
+        sub_faces = new_v[fsel]
+        sub_ring = ring
         if ring is not None:
-            ring = ring_polylines(positions_w, comp_w, graph, faces_w, n_comp)
-            if ring is not None:
-                ring = (ring[0] & ~split.welded, *ring[1:])
-        sk = skeletonize(positions_w, comp_w, graph, faces_w, n_comp, ring=ring)
+            sub_ring = ring_polylines(sub_pos, sub_comp, sub_graph, sub_faces, len(cs))
+        so = skeletonize(sub_pos, sub_comp, sub_graph, sub_faces, len(cs), ring=sub_ring)
+        k = max(sk.points.shape[1], so.points.shape[1])
+        cnt = sk.count.copy()
+        cnt[cs] = so.count
+
+        def rows(a_all, a_sub, count_all, count_sub):
+            out = _pad(a_all, count_all, k)
+            out[cs] = _pad(a_sub, count_sub, k)
+            return out
+
+        s_all, d_all = sk.s.copy(), sk.dist.copy()
+        s_all[vsel], d_all[vsel] = so.s, so.dist
+        fields = {"points": rows(sk.points, so.points, sk.count, so.count),
+                  "cum": rows(sk.cum, so.cum, sk.count, so.count),
+                  "point_radius": rows(sk.point_radius, so.point_radius, sk.count, so.count),
+                  "count": cnt, "s": s_all, "dist": d_all}
+        for name in ("length", "radius0", "radius1", "area"):
+            v = getattr(sk, name).copy()
+            v[cs] = getattr(so, name)
+            fields[name] = v
+        sk = dataclasses.replace(sk, **fields)
     return loop_skeletons(sk, split, positions_w)

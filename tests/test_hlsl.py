@@ -330,3 +330,14 @@ def test_vegbake_shaders_lang_hlsl_writes_self_contained_files(tmp_path):
         assert f"void {fn}(" in unity
     # engines define PI themselves: vegbake's HLSL never declares it
     assert not any(" PI " in ln and "const" in ln for ln in unity.splitlines())
+
+
+def test_hlsl_and_js_have_one_target(tmp_path, capsys):
+    from vegbake.cli import main
+
+    for lang in ("hlsl", "js"):
+        with pytest.raises(SystemExit) as e:
+            main(["shaders", str(tmp_path / lang), "--lang", lang, "--target", "opengl"])
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and len(err.strip().splitlines()) == 1 and "GLSL only" in err
+        assert not (tmp_path / lang).exists()

@@ -530,32 +530,3 @@ def test_twig_leaves_keep_drops_bark_only(tmp_path):
     np.testing.assert_array_equal(leaves.weights, scene.lods[0][1].weights[last.leaf_source])
 
 
-@requires_gpu()
-def test_impostor_level(tmp_path):
-    """``--impostor``: a last level of four crossed cards (an atlas rendered by the bundled
-    viewer, alpha where the tree covers it), validator clean, whose vertices sway with the
-    LOD-0 stem vertex at their height and no flutter, and which the viewer draws."""
-    from vegbake.lod.measure import measure_levels
-
-    tree, glb = _build(tmp_path, "small", levels=2, impostor=True, screen_height=200.0,
-                       bake=BakeOptions(ao=False, leaf_size=32, bark_size=32))
-    report = validate(glb)[0]
-    assert report["issues"]["numErrors"] == 0 and not problems(report), problems(report)
-    scene = load_scene(glb)
-    assert len(scene.lods) == 3 and scene.lod_heights[-1] == 50.0
-    (card,) = scene.lods[-1]
-    assert len(card.indices) // 3 == 48 and card.material.alpha_mode == "MASK"
-    alpha = card.material.albedo[..., 3]
-    assert 0.01 < (alpha > 0.5).mean() < 0.7          # the tree, not the whole card
-    imp = tree.meta["impostor"]
-    wd = tree.wind
-    noise = decode_noise(wd.noise)
-    params = dataclasses.replace(WindParams.from_extension(wd.params), strength=2.0)
-    moved, _ = animate_leaves(card.positions, card.normals, card.weights, card.rows, card.pivots,
-                              wd.packed, noise, params, 3.0, wd.levels, _curve(card))
-    stem = branch_displacement(wd.weights[imp.source], wd.rows[imp.source], wd.packed, noise,
-                               params, 3.0, wd.levels, wd.curve[imp.source])
-    np.testing.assert_allclose(moved - card.positions, stem, atol=1e-4 * tree.height)
-    assert np.abs(stem).max() > 1e-3 * tree.height    # the card does sway
-    (m,) = measure_levels(scene, levels=[2], supersample=2)
-    assert m["tree_pixels"] > 20 and np.isfinite(m["rmse"])

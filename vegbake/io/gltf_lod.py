@@ -46,41 +46,10 @@ def _add_accessor(doc, blob: bytearray, array, kind: str, *, ctype=5126, target=
 
 
 def _impostor_node(doc, blob: bytearray, imp) -> int:
-    """Atlas texture, ``impostor`` material, mesh and node of the impostor level."""
-    from ..io.images import encode_png
+    """The impostor level's node (io/gltf_impostor.py: cards + ``VEGBAKE_impostor``)."""
+    from .gltf_impostor import impostor_node
 
-    png = encode_png(imp.atlas)
-    while len(blob) % 4:
-        blob.append(0)
-    doc["bufferViews"].append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(png)})
-    blob.extend(png)
-    doc.setdefault("images", []).append({"name": "impostor_atlas", "mimeType": "image/png",
-                                         "bufferView": len(doc["bufferViews"]) - 1})
-    samplers = doc.setdefault("samplers", [])
-    samplers.append({"magFilter": 9729, "minFilter": 9987, "wrapS": 33071, "wrapT": 33071})
-    doc.setdefault("textures", []).append({"sampler": len(samplers) - 1,
-                                           "source": len(doc["images"]) - 1,
-                                           "name": "impostor_atlas"})
-    doc["materials"].append({"name": "impostor", "alphaMode": "MASK", "alphaCutoff": 0.5,
-                             "doubleSided": True, "pbrMetallicRoughness": {
-                                 "baseColorTexture": {"index": len(doc["textures"]) - 1},
-                                 "metallicFactor": 0.0, "roughnessFactor": 1.0}})
-    attrs = {"POSITION": _add_accessor(doc, blob, imp.positions, "VEC3", minmax=True),
-             "NORMAL": _add_accessor(doc, blob, imp.normals, "VEC3"),
-             "TEXCOORD_0": _add_accessor(doc, blob, imp.uvs, "VEC2"),
-             "_VEGBAKE_WIND_WEIGHTS": _add_accessor(doc, blob, imp.weights, "VEC4"),
-             "_VEGBAKE_WIND_ROWS": _add_accessor(doc, blob, imp.rows, "VEC4"),
-             "_VEGBAKE_LEAF_PIVOT": _add_accessor(doc, blob, imp.pivot, "VEC4")}
-    if getattr(imp, "curve", None) is not None:        # the stem vertex's curve offsets
-        attrs.update({f"_VEGBAKE_WIND_CURVE_{n}": _add_accessor(doc, blob, imp.curve[:, :, j],
-                                                                "VEC4")
-                      for j, n in enumerate("XYZ")})
-    idx = _add_accessor(doc, blob, imp.faces.reshape(-1), "SCALAR", ctype=5123, target=34963)
-    doc["meshes"].append({"name": "tree_impostor", "primitives": [
-        {"attributes": attrs, "indices": idx, "material": len(doc["materials"]) - 1,
-         "mode": 4}]})
-    doc["nodes"].append({"name": "tree_impostor", "mesh": len(doc["meshes"]) - 1})
-    return len(doc["nodes"]) - 1
+    return impostor_node(doc, blob, imp, _add_accessor)
 
 
 def _measured(row) -> dict:
@@ -93,12 +62,10 @@ def _measured(row) -> dict:
 
 
 def impostor_report(imp, index: int) -> dict:
-    """The ``vegbake_lod`` entry of the impostor level."""
-    return {"level": int(index), "switchHeightPx": float(imp.switch_height),
-            "triangles": int(imp.triangles), "barkTriangles": 0,
-            "leafTriangles": int(imp.triangles), "animated": True, "impostor": True,
-            "atlas": [int(imp.atlas.shape[1]), int(imp.atlas.shape[0])],
-            "predictedErrorPx": {}, **_measured(getattr(imp, "measured", None))}
+    """The ``vegbake_lod`` entry of the impostor level (io/gltf_impostor.py)."""
+    from .gltf_impostor import impostor_report as report
+
+    return {**report(imp, index), **_measured(getattr(imp, "measured", None))}
 
 
 def level_report(level) -> dict:

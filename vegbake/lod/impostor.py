@@ -1,46 +1,85 @@
-"""The impostor level (``--impostor``): four crossed cards textured with views of LOD 0.
+"""The impostor level: an octahedral impostor of LOD 0 (docs/lod.md, "Impostor").
 
-An atlas of 2 x 2 views (camera azimuths 0, 45, 90 and 135 degrees, level, nearly
-orthographic) is rendered offscreen by the bundled wgpu renderer from the file's own LOD 0,
-4x supersampled; alpha is the tree's coverage of each texel (subsamples that differ from the
-sky behind the tree) and colour the mean of the covered subsamples; the coverage is ordered-dithered into the 0/1 alpha of MASK,
-and one gain per view and channel matches the drawn cards' mean colour to LOD 0's (the cards
-are lit again when drawn).  Card k stands through
-the tree's centre facing view k and shows it.  Each card is split into ``ROWS`` bands up
-its height; a vertex carries the wind rows and weights of the LOD-0 stem vertex nearest to
-it, and its own position as leaf pivot, so the whole card sways (without flutter) with the
-level-0 motion at its height.  The cards are a leaves primitive (alpha MASK, double sided)
-of their own material, ``impostor``.
+``bake_impostor(tree, lod0_glb)`` renders the exported LOD 0 offscreen with the bundled wgpu
+renderer (wind off, the default sun, no ground) from ``views x views`` directions on a
+hemi-octahedron (lod/octahedral.py), nearly orthographically (the camera 100 radii away),
+``supersample`` x supersampled, and reduces each view to a ``tile x tile`` tile of two atlases:
+
+* colour + alpha: the mean linear HDR radiance of the subsamples that show bark or leaves
+  (the renderer's id buffer), divided by ``radiance_scale`` and sRGB encoded; alpha the share
+  of such subsamples (the tree's coverage of the texel); empty texels take the colour of the
+  covered ones around them, so filtering shows no dark fringe;
+* normal + depth: the crown's surface normal (world space, ``0.5 n + 0.5``), from the depth
+  buffer smoothed over 2 texels, and the depth (towards the view, in radii, ``0.5 t + 0.5``)
+  for the parallax step at draw time.
+
+Drawn (vegbake/viewer/impostor.py, shaders/wgsl/impostor.wgsl, js/three/vegbake-three.js) as
+one camera-facing quad of side ``2 radius`` about ``center``: the three views nearest the
+direction to the camera are blended with barycentric weights, each looked up where the eye
+ray meets that view's surface (one parallax step on the depth), and the radiance goes into
+the HDR frame as the mesh levels' does, relit by the ratio of a wrapped Lambert term under
+the current and the baking sun (1 under the default sun).
+
+The quad sways with the level-0 motion at its height: ``ROWS`` bands up the quad, each moved
+as the LOD-0 bark vertex of that height whose branch displacement over 10 s is nearest the
+mean displacement of all bark at that height (``_row_sources``): the crown's motion, not just
+the stem's.  A level sways until its largest sway at its switch height is under half a
+pixel (``STATIC_PX``; ``Impostor.sway_px``), then it is written without wind.  The
+glTF node also holds two crossed vertical cards textured with two horizon views of the colour
+atlas (the fallback any engine draws, alpha MASK); their vertices carry the same wind
+attributes, row by row (docs/format.md, ``VEGBAKE_impostor``).
 """
 
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
-__all__ = ["Impostor", "bake_impostor", "VIEWS", "ROWS"]
+from . import octahedral
 
-VIEWS = (0.0, 45.0, 90.0, 135.0)
+__all__ = ["Impostor", "bake_impostor", "ROWS", "VIEWS", "TILE", "fallback_cards"]
+
+#: Bands up the quad (and the fallback cards): the sway is interpolated between them.
 ROWS = 6
+#: Views per side of the hemi-octahedral grid, and texels per side of a view (measured:
+#: docs/lod.md "Impostor").
+VIEWS = 12
+TILE = 32
+#: A level sways until its largest sway at its switch height is under this many pixels.
+STATIC_PX = 0.5
+#: Camera distance of the views, in radii (perspective within 1 % of orthographic).
+DISTANCE_RADII = 100.0
 
 
 class Impostor:
-    """Cards and atlas of the impostor level.
+    """An octahedral impostor and its fallback cards.
 
     Attributes
     ----------
+    color : (views * tile, views * tile, 4) float32
+        sRGB-encoded radiance / ``radiance_scale`` and coverage, in [0, 1].
+    normal_depth : (views * tile, views * tile, 4) float32
+        ``0.5 n + 0.5`` (world normal) and ``0.5 t + 0.5`` (depth in radii), in [0, 1].
+    views, tile : int
+    center : (3,) float64
+    radius : float
+    radiance_scale : float
+    sun : (3,) float64
+        Direction towards the sun the views were lit by.
     positions, normals : (n, 3) float64
+        The fallback cards: 2 cards x (ROWS + 1) rows x 2 vertices.
     uvs : (n, 2) float64
     faces : (m, 3) int64
     weights, rows : (n, 4)
-        Wind data of the nearest LOD-0 stem vertex.
+        Wind data of the LOD-0 bark vertex that moves as the tree does at the vertex's
+        height.
     curve : (n, 4, 3) float32 or None
-        Its curve offsets.
     pivot : (n, 4) float32
         The vertex itself (no petiole rotation or flutter), phase 0.
-    atlas : (2 s, 2 s, 4) float32
-        RGBA in [0, 1] (sRGB colour, straight alpha).
+    source : (n,) int64
+        That LOD-0 bark vertex (:func:`_row_sources`).
     switch_height : float
     seconds : float
     """
@@ -51,6 +90,26 @@ class Impostor:
     @property
     def triangles(self) -> int:
         return int(len(self.faces))
+
+    @property
+    def n_rows(self) -> int:
+        """Bands up the quad."""
+        return ROWS
+
+    @property
+    def sway_px(self) -> float:
+        """Largest sway (pixels) of the quad at the switch height."""
+        return float(self.sway_m * self.switch_height / max(self.height, 1e-12))
+
+    @property
+    def sways(self) -> bool:
+        """The quad sways unless its sway at the switch height is under half a pixel."""
+        return self.sway_px >= STATIC_PX
+
+    @property
+    def atlas(self) -> np.ndarray:
+        """The colour atlas (the fallback cards' base colour texture)."""
+        return self.color
 
 
 def _stem_source(tree, points: np.ndarray) -> np.ndarray:
@@ -65,135 +124,293 @@ def _stem_source(tree, points: np.ndarray) -> np.ndarray:
     return stem[i]
 
 
-def _bayer(size: int) -> np.ndarray:
-    """4 x 4 ordered-dither thresholds in (0, 1), tiled to ``size`` x ``size``."""
-    b = np.array([[0, 8, 2, 10], [12, 4, 14, 6], [3, 11, 1, 9], [15, 7, 13, 5]], np.float64)
-    t = (b + 0.5) / 16.0
-    return np.tile(t, (size // 4 + 1, size // 4 + 1))[:size, :size]
+def _row_sources(tree, axis: np.ndarray, heights: np.ndarray, times: int = 12,
+                 per_band: int = 1500) -> np.ndarray:
+    """Per vertex of the cards, the LOD-0 bark vertex whose motion is the level-0 motion at
+    the vertex's height: of the bark vertices in the band of that height (one row spacing
+    tall), the one whose branch displacement over ``times`` samples of 10 s is nearest (least
+    squares) to the band's mean displacement; the stem vertex nearest the axis point where a
+    band has no bark.  Rows of the same height get the same vertex.
 
+    Parameters
+    ----------
+    axis : (n, 3) float64
+        The point on the tree's axis at each vertex's height.
+    heights : (n,) float64
 
-def _linear(srgb8):
-    x = np.asarray(srgb8, np.float64) / 255.0
-    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+    Returns
+    -------
+    (n,) int64
+    """
+    from ..wind.animate import branch_displacement, decode_noise
+    from ..wind.params import WindParams
+
+    wd = tree.wind
+    out = _stem_source(tree, axis)
+    if wd is None or not len(wd.packed):
+        return out
+    params = WindParams.from_extension(wd.params)
+    noise = decode_noise(wd.noise)
+    y = tree.trunk.positions[:, 1]
+    levels = np.unique(np.round(heights, 9))
+    step = float(np.min(np.diff(levels))) if len(levels) > 1 else float(np.ptp(y) or 1.0)
+    rng = np.random.default_rng(0)
+    ts = np.linspace(0.0, 10.0, times, endpoint=False)
+    for h in levels:
+        band = np.where(np.abs(y - h) <= step / 2)[0]
+        if len(band) < 4:
+            continue
+        if len(band) > per_band:
+            band = np.sort(rng.choice(band, per_band, replace=False))
+        curve = None if wd.curve is None else wd.curve[band]
+        d = np.stack([branch_displacement(wd.weights[band], wd.rows[band], wd.packed, noise,
+                                          params, float(t), wd.levels, curve) for t in ts],
+                     axis=1)                                   # (band, times, 3)
+        err = ((d - d.mean(axis=0, keepdims=True)) ** 2).sum(axis=(1, 2))
+        out[np.isclose(heights, h, rtol=0, atol=1e-9)] = band[int(np.argmin(err))]
+    return out
 
 
 def _srgb(lin):
+    lin = np.clip(lin, 0.0, 1.0)
     return np.where(lin <= 0.0031308, lin * 12.92, 1.055 * np.power(lin, 1 / 2.4) - 0.055)
 
 
-def _card_scene(imp, scene):
-    """The cards as a viewer scene (what the file will hold), for the colour calibration."""
-    from ..viewer.gltf import Material, Primitive, Scene
+def _masked_blur(values: np.ndarray, mask: np.ndarray, sigma: float):
+    """Normalised convolution: the mask-weighted Gaussian mean of ``values`` (h, w, c) and the
+    blurred mask (h, w)."""
+    from scipy.ndimage import gaussian_filter
 
-    rgba = imp.atlas.astype(np.float32).copy()
-    rgba[..., :3] = _linear(rgba[..., :3] * 255.0)
-    mat = Material(name="impostor", albedo=rgba, alpha_mode="MASK", double_sided=True)
-    prim = Primitive(name="impostor", positions=imp.positions.astype(np.float32),
-                     normals=imp.normals.astype(np.float32), uvs=imp.uvs.astype(np.float32),
-                     indices=imp.faces.reshape(-1).astype(np.uint32), material=mat,
-                     weights=np.asarray(imp.weights, np.float32),
-                     rows=np.asarray(imp.rows, np.float32), pivots=imp.pivot,
-                     curve=None if imp.curve is None
-                     else np.asarray(imp.curve, np.float32).transpose(0, 2, 1).copy())
-    return type(scene)(primitives=[prim], wind=scene.wind, path=scene.path)
+    m = gaussian_filter(mask.astype(np.float64), sigma, mode="constant")
+    v = np.stack([gaussian_filter(values[..., c] * mask, sigma, mode="constant")
+                  for c in range(values.shape[-1])], axis=-1)
+    return v / np.maximum(m, 1e-12)[..., None], m
 
 
-def bake_impostor(tree, lod0_glb: bytes, *, size: int = 128, supersample: int = 4,
-                  switch_height: float = 16.0) -> Impostor:
-    """Render the atlas from ``lod0_glb`` (the exported LOD 0) and build the cards."""
+def _box(a: np.ndarray, s: int) -> np.ndarray:
+    h, w = a.shape[0] // s, a.shape[1] // s
+    return a[: h * s, : w * s].reshape(h, s, w, s, *a.shape[2:]).mean(axis=(1, 3))
+
+
+_LUMA = np.array([0.2126, 0.7152, 0.0722])
+
+
+def _display_mean(hdr: np.ndarray, cov: np.ndarray, s: int, log_average: float,
+                  max_luminance: float) -> np.ndarray:
+    """Per texel, the radiance whose tone-mapped value is the mean tone-mapped value of its
+    covered subsamples (the frame's exposure: Reinhard with white point, post.wgsl): a
+    texel's plain mean radiance would be drawn brighter than its subsamples look, since the
+    curve is concave (demo at a view's own direction: dE00 3.3 of the surface colour).
+
+    Parameters
+    ----------
+    hdr : (H, W, 3) linear radiance; cov : (H, W) 0/1; s : int, subsamples per texel side.
+
+    Returns
+    -------
+    (H / s, W / s, 3) float64
+    """
+    from ..viewer.exposure import exposure_scale
+
+    k = float(exposure_scale(log_average))
+    white2 = max(max_luminance * k, 1e-3) ** 2
+    y = np.maximum(hdr @ _LUMA, 1e-12)
+    l = y * k
+    ld = l * (1.0 + l / white2) / (1.0 + l)
+    disp = np.clip(hdr * (ld / y)[..., None], 0.0, 1.0)
+    w = np.maximum(_box(cov, s), 1e-12)
+    m = _box(disp * cov[..., None], s) / w[..., None]
+    ym = np.clip(m @ _LUMA, 0.0, 1.0 - 1e-6)
+    # ld(l) = ym: l^2 / W^2 + l (1 - ym) - ym = 0
+    b = 1.0 - ym
+    lm = 2.0 * ym / (b + np.sqrt(b * b + 4.0 * ym / white2))
+    return m * (lm / k / np.maximum(ym, 1e-12))[..., None]
+
+
+def _readable_depth(renderer):
+    """Give ``renderer`` a depth target that can be copied out (COPY_SRC)."""
+    wgpu = renderer.wgpu
+    w, h = renderer.size
+    renderer.depth = renderer.device.create_texture(
+        size=(w, h, 1), format="depth32float",
+        usage=wgpu.TextureUsage.RENDER_ATTACHMENT | wgpu.TextureUsage.COPY_SRC)
+
+
+def _view(renderer, cam, big: int, supersample: int, radius: float, d: np.ndarray):
+    """One view reduced to a tile: (linear radiance (t, t, 3), coverage (t, t), world
+    normal (t, t, 3), depth in radii (t, t))."""
+    from ..viewer.render import IDS
+
+    # the exposure of this view's own frame (the tree before the sky behind it, as a camera
+    # looking from this direction sets it): what the tone-mapped mean below is taken at
+    renderer.invalidate_exposure()
+    hdr = renderer.render(camera=cam, hdr=True)[..., :3].astype(np.float64)
+    ids = renderer.ids()
+    cov = ((ids == IDS["bark"]) | (ids == IDS["leaves"])).astype(np.float64)
+    ndc = renderer._read_texture(renderer.depth, 4, np.float32, channels=1)[..., 0]
+    ndc = ndc.astype(np.float64)
+    near = max(cam.distance * 0.01, 0.01)
+    far = max(cam.distance * 10 + 2000, renderer.ground_radius * 1.5)
+    m22, m23 = far / (near - far), near * far / (near - far)
+    dist = m23 / (ndc + m22)                             # -z_eye
+    t = np.where(cov > 0, (cam.distance - dist) / radius, 0.0)   # towards the camera, radii
+    s = supersample
+    # the crown's surface: depth smoothed over 2 texels inside the covered subsamples
+    ts, m = _masked_blur(t[..., None], cov, 2.0 * s)
+    ts = ts[..., 0]
+    px = 2.0 / big                                       # radii per subsample
+    gy, gx = np.gradient(ts, px)
+    n_view = np.stack([-gx, gy, np.ones_like(gx)], axis=-1)   # rows run down the image
+    right, up = octahedral.view_basis(d)
+    n_world = n_view[..., :1] * right + n_view[..., 1:2] * up + n_view[..., 2:] * d
+    n_world /= np.linalg.norm(n_world, axis=-1, keepdims=True)
+    a = _box(cov, s)
+    w = np.maximum(_box(cov, s), 1e-12)
+    col = _display_mean(hdr, cov, s, *renderer.stats())
+    nrm = _box(n_world * cov[..., None], s)
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-12)
+    dep = _box(t * cov, s) / w
+    empty = a <= 0
+    if (~empty).any():
+        # empty texels: the mean of the covered ones around them (no dark fringe in the
+        # filtered lookups), then the view's mean
+        fill, mk = _masked_blur(np.concatenate([col, nrm, dep[..., None]], axis=-1), ~empty, 2.0)
+        far_away = mk < 1e-6
+        mean = np.concatenate([col[~empty].mean(axis=0), nrm[~empty].mean(axis=0),
+                               [dep[~empty].mean()]])
+        fill[far_away] = mean
+        col[empty], nrm[empty], dep[empty] = fill[empty, :3], fill[empty, 3:6], fill[empty, 6]
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-12)
+    else:
+        nrm[:] = d
+    return col, a, nrm, dep
+
+
+def _half_side(pts: np.ndarray, center: np.ndarray, dirs: np.ndarray) -> float:
+    """Half the side of the square that holds the tree in every view (2 % margin for the
+    directions between views): the largest |offset . right| or |offset . up| (metres)."""
+    sel = pts[:: max(1, len(pts) // 20000)] - center
+    right, up = octahedral.view_basis(dirs.reshape(-1, 3))
+    ext = max(float(np.abs(sel @ right.T).max()), float(np.abs(sel @ up.T).max()))
+    return 1.02 * max(ext, 1e-6)
+
+
+def fallback_cards(center, radius, views: int, tile: int, low: float, high: float):
+    """Two crossed vertical cards showing the horizon views towards +X and +Z.
+
+    Returns
+    -------
+    positions, normals : (2 (ROWS + 1) 2, 3) float64
+    uvs : (.., 2) float64
+    faces : (4 ROWS, 3) int64
+    """
+    n = views
+    positions, uvs, normals, faces = [], [], [], []
+    for col, row in ((n - 1, n - 1), (n - 1, 0)):       # q = (1, 1): +X; q = (1, -1): +Z
+        d = octahedral.view_directions(n)[row, col]
+        right, up = octahedral.view_basis(d)
+        base = len(positions)
+        for r in range(ROWS + 1):
+            v = r / ROWS                                  # 0 at the top of the tile
+            for u in (0.0, 1.0):
+                positions.append(center + right * (2 * u - 1) * radius + up * (1 - 2 * v) * radius)
+                uvs.append(((col + u) / n, (row + v) / n))
+                normals.append(d)
+        for r in range(ROWS):
+            i = base + 2 * r
+            faces += [(i, i + 2, i + 1), (i + 1, i + 2, i + 3)]
+    return (np.asarray(positions), np.asarray(normals), np.asarray(uvs),
+            np.asarray(faces, np.int64))
+
+
+def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE,
+                  supersample: int = 4, switch_height: float = 16.0,
+                  shadow_size: int = 2048) -> Impostor:
+    """Render the views of ``lod0_glb`` (the exported LOD 0) and build the impostor.
+
+    Parameters
+    ----------
+    tree : Tree
+        Its wind gives the sway (the bark vertices).
+    lod0_glb : bytes
+        The GLB of LOD 0 alone, as exported.
+    views, tile : int
+        Views per side of the hemi-octahedral grid (>= 2); texels per side of each view.
+    supersample : int
+    switch_height : float
+        Pixels up to which the level is drawn (recorded only).
+
+    Returns
+    -------
+    Impostor
+    """
     import tempfile
-    import time
     from pathlib import Path
 
     from ..viewer.gltf import load_scene
     from ..viewer.gpu import get_device
     from ..viewer.render import Camera, Renderer, RenderOptions
-    from .measure import _away, share_exposure
+    from ..viewer import sky as skymodel
 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "lod0.glb"
         p.write_bytes(lod0_glb)
         scene = load_scene(p)
-    lo, hi = scene.bounds
-    centre = (lo + hi) / 2
-    half = 0.52 * float(max(hi[1] - lo[1], hi[0] - lo[0], hi[2] - lo[2]))
-    distance = 40.0 * half
-    fov = math.degrees(2 * math.atan(half / distance))
-    big = size * supersample
+    pts = np.concatenate([q.positions for q in scene.primitives]).astype(np.float64)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    center = (lo + hi) / 2
+    dirs = octahedral.view_directions(views)
+    radius = _half_side(pts, center, dirs)
+    distance = DISTANCE_RADII * radius
+    fov = math.degrees(2 * math.atan(radius / distance))
+    big = tile * supersample
     opts = RenderOptions(width=big, height=big, time=0.0, ground=False, wind=False,
-                         shadow_size=2048)
-    device = get_device()
-    tree_r = Renderer(scene, opts, device=device)
-    sky_r = Renderer(_away(scene), opts, device=device)
-    atlas = np.zeros((2 * size, 2 * size, 4), np.float32)
-    positions, uvs, normals, faces = [], [], [], []
-    for k, az in enumerate(VIEWS):
-        cam = Camera(target=centre, azimuth=az, elevation=0.0, distance=distance, fov=fov)
-        img = tree_r.render(camera=cam).astype(np.float64)[..., :3]
-        share_exposure(tree_r, sky_r)
-        sky = sky_r.render(camera=cam).astype(np.float64)[..., :3]
-        cover = (np.abs(img - sky).max(axis=2) > 2.0).astype(np.float64)
-        s = supersample
-        a = cover.reshape(size, s, size, s).mean(axis=(1, 3))
-        col = (img * cover[..., None]).reshape(size, s, size, s, 3).sum(axis=(1, 3))
-        col = col / np.maximum(cover.reshape(size, s, size, s).sum(axis=(1, 3)), 1)[..., None]
-        mean = col[a > 0].mean(axis=0) if (a > 0).any() else np.zeros(3)
-        col[a == 0] = mean                     # no dark fringe in the mips
-        ty, tx = divmod(k, 2)
-        tile = atlas[ty * size:(ty + 1) * size, tx * size:(tx + 1) * size]
-        tile[..., :3] = col / 255.0
-        # alpha MASK keeps texels above one half: an ordered dither of the coverage keeps
-        # the crown's see-through share instead of filling every half-covered texel
-        tile[..., 3] = (a > _bayer(size)).astype(np.float32)
-        # the card: image right and up through the centre, facing the camera
-        fwd = centre - cam.eye
-        fwd /= np.linalg.norm(fwd)
-        right = np.cross(fwd, [0.0, 1.0, 0.0])
-        right /= np.linalg.norm(right)
-        up = np.cross(right, fwd)
-        base = len(positions)
-        for r in range(ROWS + 1):
-            v = r / ROWS                        # 0 at the top row of the image
-            for u in (0.0, 1.0):
-                positions.append(centre + right * (2 * u - 1) * half + up * (1 - 2 * v) * half)
-                uvs.append(((tx + u) / 2, (ty + v) / 2))
-                normals.append(-fwd)
-        for r in range(ROWS):
-            i = base + 2 * r
-            faces += [(i, i + 2, i + 1), (i + 1, i + 2, i + 3)]
-    positions = np.asarray(positions)
-    src = _stem_source(tree, positions)
+                         shadow_size=shadow_size)
+    r = Renderer(scene, opts, device=get_device())
+    _readable_depth(r)
+    side = views * tile
+    lin = np.zeros((side, side, 3))
+    alpha = np.zeros((side, side))
+    normal = np.zeros((side, side, 3))
+    depth = np.zeros((side, side))
+    for j in range(views):
+        for i in range(views):
+            d = dirs[j, i]
+            cam = Camera(target=center, azimuth=math.degrees(math.atan2(-d[2], d[0])),
+                         elevation=math.degrees(math.asin(min(1.0, d[1]))),
+                         distance=distance, fov=fov)
+            c, a, n, t = _view(r, cam, big, supersample, radius, d)
+            ys, xs = slice(j * tile, (j + 1) * tile), slice(i * tile, (i + 1) * tile)
+            lin[ys, xs], alpha[ys, xs], normal[ys, xs], depth[ys, xs] = c, a, n, t
+    covered = alpha > 0
+    scale = float(np.percentile(lin[covered], 99.9)) if covered.any() else 1.0
+    scale = max(scale, 1e-6)
+    color = np.concatenate([_srgb(lin / scale), alpha[..., None]], axis=-1).astype(np.float32)
+    nd = np.concatenate([normal * 0.5 + 0.5, np.clip(depth * 0.5 + 0.5, 0, 1)[..., None]],
+                        axis=-1).astype(np.float32)
+    sun = skymodel.sun_direction(opts.sun_elevation, opts.sun_azimuth)
+    # the fallback cards and the sway rows: the bark vertex moving as the tree does there
+    positions, normals, uvs, faces = fallback_cards(center, radius, views, tile, lo[1], hi[1])
+    axis = np.repeat(center[None, :], len(positions), axis=0)
+    axis[:, 1] = np.clip(positions[:, 1], lo[1], hi[1])
     wd = tree.wind
+    if wd is not None:
+        src = _row_sources(tree, axis, positions[:, 1])
+        weights, rows = wd.weights[src], wd.rows[src]
+        curve = None if wd.curve is None else wd.curve[src]
+    else:
+        src = np.zeros(len(positions), np.int64)
+        weights = np.zeros((len(positions), 4), np.float32)
+        rows, curve = -np.ones((len(positions), 4), np.float32), None
     pivot = np.zeros((len(positions), 4), np.float32)
     pivot[:, :3] = positions
-    imp = Impostor(positions=positions, normals=np.asarray(normals), uvs=np.asarray(uvs),
-                   faces=np.asarray(faces, np.int64), weights=wd.weights[src],
-                   rows=wd.rows[src], pivot=pivot, atlas=atlas,
-                   curve=None if wd.curve is None else wd.curve[src])
-    # the cards are lit again when drawn: one gain per view and channel (linear light) makes
-    # each drawn view's mean colour over the tree match LOD 0's
-    for _ in range(2):
-        gains = []
-        card_r = Renderer(_card_scene(imp, scene), opts, device=device)
-        share_exposure(tree_r, card_r)
-        for k, az in enumerate(VIEWS):
-            cam = Camera(target=centre, azimuth=az, elevation=0.0, distance=distance, fov=fov)
-            want = _linear(tree_r.render(camera=cam)[..., :3])
-            got = _linear(card_r.render(camera=cam)[..., :3])
-            sky = _linear(sky_r.render(camera=cam)[..., :3])
-            m0 = np.abs(want - sky).max(axis=2) > 0.01
-            m1 = np.abs(got - sky).max(axis=2) > 0.01
-            if m0.any() and m1.any():
-                gains.append(want[m0].mean(axis=0) / np.maximum(got[m1].mean(axis=0), 1e-4))
-            else:
-                gains.append(np.ones(3))
-        for k, g in enumerate(gains):
-            ty, tx = divmod(k, 2)
-            tile = atlas[ty * size:(ty + 1) * size, tx * size:(tx + 1) * size]
-            tile[..., :3] = _srgb(np.clip(_linear(tile[..., :3] * 255.0) * g, 0, 1))
-    return Impostor(positions=positions, normals=np.asarray(normals), uvs=np.asarray(uvs),
-                    faces=np.asarray(faces, np.int64), weights=wd.weights[src],
-                    rows=wd.rows[src], pivot=pivot, atlas=atlas, switch_height=switch_height,
-                    curve=None if wd.curve is None else wd.curve[src],
-                    seconds=time.perf_counter() - t0, source=src)
+    from .chain import max_sway
+
+    sway_m = max_sway(tree, source=np.unique(src)) if wd is not None else 0.0
+    return Impostor(sway_m=float(sway_m), height=float(hi[1] - lo[1]),color=color, normal_depth=nd, views=int(views), tile=int(tile),
+                    center=center, radius=radius, radiance_scale=scale,
+                    sun=np.asarray(sun, np.float64), positions=positions, normals=normals,
+                    uvs=uvs, faces=faces, weights=weights, rows=rows, curve=curve, pivot=pivot,
+                    source=src, switch_height=float(switch_height),
+                    seconds=time.perf_counter() - t0)

@@ -26,13 +26,21 @@ __all__ = ["level_camera", "measure_levels", "compare_images", "share_exposure",
 
 
 def level_camera(scene, pixels: float, *, fov: float = 40.0, azimuth: float = 20.0,
-                 elevation: float = 8.0, margin: float = 1.25):
-    """A camera that shows the tree ``pixels`` tall, and the (square) image side in pixels."""
+                 elevation: float = 8.0, margin: float = 1.25, viewport: float | None = None):
+    """A camera that shows the tree ``pixels`` tall, and the (square) image side in pixels.
+
+    ``viewport`` None: the image is the whole view of a camera of field of view ``fov`` (the
+    tree fills it, seen from close by); a height in pixels: the image is the crop around the
+    tree of a ``viewport``-pixel-tall view of field of view ``fov``, the camera as far away as
+    the tree is when it is ``pixels`` tall on that screen (what a player sees; an impostor's
+    parallax depends on it)."""
     from ..viewer.render import Camera
 
     lo, hi = scene.bounds
     height = float(hi[1] - lo[1])
     side = int(math.ceil(pixels * margin)) + 4
+    if viewport is not None:
+        fov = math.degrees(2.0 * math.atan(math.tan(math.radians(fov) / 2) * side / viewport))
     distance = height * side / (2.0 * math.tan(math.radians(fov) / 2) * pixels)
     return Camera(target=(lo + hi) / 2, azimuth=azimuth, elevation=elevation,
                   distance=distance, fov=fov), side
@@ -260,7 +268,8 @@ def compare_frames(ref: Frame, img: Frame, pixels: float, *, ppd: float = FLIP_P
 
 def measure_criteria(scene, levels=None, *, heights=None, azimuths=AZIMUTHS, time: float = 2.0,
                      supersample: int = 4, shadow_size: int = 2048, images: bool = False,
-                     ppd: float = FLIP_PPD, **render) -> list[dict]:
+                     ppd: float = FLIP_PPD, viewport: float | None = None,
+                     **render) -> list[dict]:
     """C1-C4 of each level against LOD 0 (docs/lod.md, "The criterion").
 
     For every level k (default: every coarser level of ``scene``) and height h (default: its
@@ -279,6 +288,9 @@ def measure_criteria(scene, levels=None, *, heights=None, azimuths=AZIMUTHS, tim
         Heights (pixels) to measure each level at instead of the defaults.
     images : bool
         Keep the (level, LOD 0) sRGB uint8 frames of the first azimuth.
+    viewport : float, optional
+        Measure the crop of a ``viewport``-pixel-tall view (:func:`level_camera`): the camera
+        as far away as the tree is at that height on such a screen.
 
     Returns
     -------
@@ -306,7 +318,7 @@ def measure_criteria(scene, levels=None, *, heights=None, azimuths=AZIMUTHS, tim
         rows = {k: [] for k in plan[pixels]}
         keep = {}
         for az in azimuths:
-            cam, side = level_camera(scene, pixels, azimuth=float(az))
+            cam, side = level_camera(scene, pixels, azimuth=float(az), viewport=viewport)
             opts = RenderOptions(width=side * supersample, height=side * supersample,
                                  time=time, shadow_size=shadow_size, ground=False, **render)
             r0 = Renderer(scene.level(0), opts, device=device)

@@ -26,6 +26,8 @@ MIN_PX = 16.0
 SCAN = 3
 #: The impostor's search goes down to here.
 IMPOSTOR_MIN_PX = 8.0
+#: Viewport height (pixels) the impostor is measured in (lod/measure.py level_camera).
+VIEWPORT = 1080.0
 
 
 def search_height(passes, top: float, bottom: float):
@@ -114,9 +116,12 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
     for k in entries:
         is_imp = impostor is not None and k == len(levels)
 
-        def passes(h, k=k):
+        def passes(h, k=k, is_imp=is_imp):
+            # the impostor as a player sees it: the crop of a viewport-tall view from as far
+            # away as the tree is that tall (its parallax depends on the distance)
             (row,) = measure_criteria(scene, levels=[k], heights={k: [h]},
-                                      supersample=supersample)
+                                      supersample=supersample,
+                                      viewport=VIEWPORT if is_imp else None)
             return row
 
         h, seen = search_height(passes, cap, IMPOSTOR_MIN_PX if is_imp else MIN_PX)

@@ -76,10 +76,22 @@ class Renderer(SceneResources, Pipelines):
         self._stats_valid = False
         self._build_static()
         self._build_pipelines()
+        self._build_impostors()
         self._build_targets(options.width, options.height)
         self._build_shadow(options.shadow_size, options.layer_size)
 
     # ------------------------------------------------------------------ per frame
+    def _build_impostors(self):
+        """An octahedral impostor (``VEGBAKE_impostor``) is drawn as its own camera-facing
+        quad (viewer/impostor.py) instead of its fallback cards, which only sway it."""
+        from .impostor import ImpostorDraw
+
+        self.impostor_draws = []
+        for g in self.gpu_prims:
+            g.is_impostor = getattr(g.prim, "impostor", None) is not None
+            if g.is_impostor:
+                self.impostor_draws.append(ImpostorDraw(self, g))
+
     def set_options(self, **changes):
         """Change options between frames (size and shadow size rebuild their targets)."""
         old = self.options
@@ -150,6 +162,8 @@ class Renderer(SceneResources, Pipelines):
 
         q = self.device.queue
         q.write_buffer(self.frame_buf, 0, frame_bytes(vp))
+        for imp in self.impostor_draws:
+            imp.write(q, vp, camera.eye, sun)
         q.write_buffer(self.shadow_frame_buf, 0, frame_bytes(lvp))
         coef, zen = skymodel.sky_uniform_values(sun, o.turbidity)
         s = np.zeros(16 + 4 * 8, np.float32)
@@ -203,12 +217,13 @@ class Renderer(SceneResources, Pipelines):
         def vertex_path(g):
             return "vertex" if (use_vertex and g.has_wind) else "compute"
 
-        if wind_on and path == "compute":
-            for g in self.gpu_prims:
-                if g.has_wind:
-                    self.animators[g.leaves].encode(enc, g.anim_bind, g.n_vertices)
+        for g in self.gpu_prims:
+            if wind_on and g.has_wind and (path == "compute" or g.is_impostor):
+                self.animators[g.leaves].encode(enc, g.anim_bind, g.n_vertices)
 
         def draw(rp, g, kind):
+            if g.is_impostor:                    # drawn by its ImpostorDraw (main pass)
+                return
             vp = vertex_path(g)
             rp.set_pipeline(self._pipeline(kind, g.leaves, vp))
             rp.set_bind_group(1, g.material_bind)
@@ -265,6 +280,8 @@ class Renderer(SceneResources, Pipelines):
         for g in self.gpu_prims:
             if g.leaves:
                 draw(rp, g, "main")
+        for imp in self.impostor_draws:
+            imp.draw(rp, wind_on=wind_on)
         if o.ground:
             rp.set_pipeline(self.ground_pipe)
             rp.set_bind_group(0, self.frame_bind)

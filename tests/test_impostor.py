@@ -1,0 +1,224 @@
+"""The octahedral impostor (#21): the view map, the bake, the glTF extension and its draw
+in vegbake's viewer (offscreen, lavapipe)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from gpu_util import requires_gpu
+from validator import problems, validate
+from vegbake.bake.stages import BakeOptions
+from vegbake.cli.build import build_tree, export_tree
+from vegbake.examples import write_example
+from vegbake.lod import LodOptions, octahedral
+from vegbake.pipeline import Context
+from vegbake.viewer.gltf import load_scene
+from vegbake.wind.animate import animate_leaves, branch_displacement, decode_noise
+from vegbake.wind.params import WindParams
+
+
+def test_octahedral_map_round_trip_and_the_three_views():
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(2000, 3))
+    d[:, 1] = np.abs(d[:, 1])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    q = octahedral.encode(d)
+    assert np.abs(q).max() <= 1 + 1e-12
+    np.testing.assert_allclose(octahedral.decode(q), d, atol=1e-12)
+    # the border of the square is the horizon, its centre straight up
+    np.testing.assert_allclose(octahedral.decode(np.array([[1.0, 0.3], [-0.2, -1.0]]))[:, 1], 0,
+                               atol=1e-12)
+    np.testing.assert_allclose(octahedral.decode(np.zeros(2)), [0, 1, 0], atol=1e-12)
+    n = 12
+    views = octahedral.view_directions(n)
+    for j, i in [(0, 0), (5, 7), (11, 3), (11, 11)]:
+        cells, w = octahedral.nearest3(views[j, i], n)
+        # at a view's own direction that view takes all the weight
+        assert np.isclose(w.max(), 1.0) and tuple(cells[np.argmax(w)]) == (i, j)
+    for x in d[:200]:
+        cells, w = octahedral.nearest3(x, n)
+        assert np.isclose(w.sum(), 1.0) and (w >= -1e-12).all()
+        assert (cells >= 0).all() and (cells <= n - 1).all()
+        # the blended views lie within one grid step of the direction
+        g = octahedral.grid_position(x, n)
+        assert np.abs(cells - g[None, :]).max() <= 1.0 + 1e-9
+    # the basis the renderer's look_at uses: right-handed, orthonormal, up for a side view
+    s, u = octahedral.view_basis(views.reshape(-1, 3))
+    np.testing.assert_allclose(np.einsum("ij,ij->i", s, u), 0, atol=1e-12)
+    np.testing.assert_allclose(np.cross(s, u), views.reshape(-1, 3), atol=1e-12)
+
+
+def _build(tmp, preset, screen_height):
+    obj = tmp / f"{preset}.obj"
+    write_example(obj, preset=preset, seed=0)
+    tree = build_tree(obj, bake=BakeOptions(ao=False, leaf_size=32, bark_size=32),
+                      lod=LodOptions(levels=2, impostor=True, screen_height=screen_height),
+                      ctx=Context(verbosity=0))
+    glb = tmp / f"{preset}.glb"
+    export_tree(tree, glb, "glb", Context(verbosity=0))
+    return tree, glb
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    # the impostor drawn up to 50 px: the demo tree's sway there is under half a pixel
+    return _build(tmp_path_factory.mktemp("impostor_demo"), "demo", 200.0)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    # drawn up to 500 px: it sways
+    return _build(tmp_path_factory.mktemp("impostor_small"), "small", 2000.0)
+
+
+@requires_gpu()
+def test_a_static_impostor_has_no_wind(demo):
+    tree, glb = demo
+    imp = tree.meta["impostor"]
+    assert imp.switch_height == 50.0 and imp.sway_px < 0.5 and not imp.sways
+    (card,) = load_scene(glb).lods[-1]
+    assert card.weights is None and card.rows is None and card.pivots is None
+
+
+@requires_gpu()
+def test_impostor_file_validates_and_reads_back(small):
+    tree, glb = small
+    report = validate(glb)[0]
+    assert report["issues"]["numErrors"] == 0 and not problems(report), problems(report)
+    imp = tree.meta["impostor"]
+    scene = load_scene(glb)
+    (card,) = scene.lods[-1]
+    data = card.impostor
+    assert data is not None and data.views == imp.views and data.tile == imp.tile
+    assert data.color.shape == (imp.views * imp.tile, imp.views * imp.tile, 4)
+    np.testing.assert_allclose(data.center, imp.center, rtol=1e-6)
+    # the fallback: two crossed cards of ROWS bands, alpha MASK
+    assert len(card.indices) // 3 == 24 and card.material.alpha_mode == "MASK"
+    cover = data.color[..., 3]
+    assert 0.05 < (cover > 0).mean() < 0.8           # the tree, not the whole tile
+    # the normals are unit vectors where the tree is, the depth within the quad
+    n = data.normal_depth[..., :3][cover > 0.5] * 2 - 1
+    assert np.abs(np.linalg.norm(n, axis=1) - 1).max() < 0.05
+    # sways unless its sway at its switch height is under half a pixel
+    assert imp.sways == (imp.sway_px >= 0.5) and imp.sways == (card.weights is not None)
+    assert imp.sways, imp.sway_px                  # at 500 px the small tree sways
+    # the fallback cards sway with the LOD-0 stem vertex at their height, no flutter
+    wd = tree.wind
+    noise = decode_noise(wd.noise)
+    params = dataclasses.replace(WindParams.from_extension(wd.params), strength=2.0)
+    curve = None if card.curve is None else card.curve.transpose(0, 2, 1)
+    moved, _ = animate_leaves(card.positions, card.normals, card.weights, card.rows, card.pivots,
+                              wd.packed, noise, params, 3.0, wd.levels, curve)
+    stem = branch_displacement(wd.weights[imp.source], wd.rows[imp.source], wd.packed, noise,
+                               params, 3.0, wd.levels, wd.curve[imp.source])
+    np.testing.assert_allclose(moved - card.positions, stem, atol=1e-4 * tree.height)
+    # every vertex of a row has the same motion (the quad's row moves as one)
+    rows = np.asarray(card.positions[:, 1])
+    for y in np.unique(np.round(rows, 5)):
+        sel = np.isclose(rows, y, atol=1e-5)
+        assert np.ptp(stem[sel], axis=0).max() < 1e-9
+
+
+def _frames(scene, level, cam, size, ss=4, **kw):
+    """LOD 0 and ``level`` at the same exposure, ``ss`` x supersampled (lod/measure.py Frame):
+    the coverage of a pixel is the share of its subsamples that show the tree (a 1x frame
+    over-covers: alpha-tested leaves at coarse mips, +35 % on demo at 32 px)."""
+    from vegbake.lod.measure import render_frame, share_exposure
+    from vegbake.viewer.render import Renderer, RenderOptions
+
+    opts = RenderOptions(width=size * ss, height=size * ss, ground=False, shadow_size=1024, **kw)
+    r0 = Renderer(scene.level(0), opts)
+    r0.render(camera=cam)
+    f0 = render_frame(r0, cam, 0.0, ss)
+    r1 = Renderer(scene.level(level), opts)
+    share_exposure(r0, r1)
+    return f0, render_frame(r1, cam, 0.0, ss)
+
+
+@requires_gpu()
+def test_viewer_draws_the_impostor_where_lod0_is(demo):
+    """From a view's own direction (far, nearly orthographic) the drawn quad covers what LOD 0
+    covers, pixel for pixel within the tile's resolution, in LOD 0's colour; between views
+    (blend of three) the coverage stays within 6 %."""
+    from vegbake.viewer.render import Camera
+
+    tree, glb = demo
+    scene = load_scene(glb)
+    data = scene.lods[-1][0].impostor
+    k = len(scene.lods) - 1
+    r = data.radius
+    dist = 100 * r
+    fov = math.degrees(2 * math.atan(r / dist))
+    n = data.views
+    d = octahedral.view_directions(n)[n - 1, n - 1]           # +X, on the horizon
+    cam = Camera(target=data.center.astype(np.float64), azimuth=0.0, elevation=0.0,
+                 distance=dist, fov=fov)
+    assert np.allclose((cam.eye - cam.target) / dist, d, atol=1e-9)
+    f0, f1 = _frames(scene, k, cam, data.tile, wind=False)
+    a0, a1 = f0.alpha.sum(), f1.alpha.sum()
+    print("exact view: coverage", a0, a1)
+    assert a0 > 50 and abs(a1 / a0 - 1) < 0.03, (a0, a1)
+    # the same shape in the same place: the coverage blurred over one texel correlates, and
+    # far better than with the image mirrored (the tree is not symmetric)
+    from scipy.ndimage import gaussian_filter
+
+    ga, gb = (gaussian_filter(x, 1.0) for x in (f0.alpha, f1.alpha))
+    corr = np.corrcoef(ga.ravel(), gb.ravel())[0, 1]
+    mirrored = np.corrcoef(ga.ravel(), gb[:, ::-1].ravel())[0, 1]
+    print("exact view: correlation", corr, "mirrored", mirrored)
+    assert corr > 0.95 and mirrored < corr - 0.1, (corr, mirrored)
+    from vegbake.lod.measure import _delta_e
+
+    de = _delta_e(f0.surface, f1.surface)
+    print("exact view: surface colour dE00", de)
+    assert de < 1.5, (f0.surface, f1.surface)
+    cam2 = Camera(target=data.center.astype(np.float64), azimuth=23.0, elevation=11.0,
+                  distance=dist, fov=fov)
+    f0, f1 = _frames(scene, k, cam2, data.tile, wind=False)
+    print("between views: coverage", f0.alpha.sum(), f1.alpha.sum())
+    assert abs(f1.alpha.sum() / f0.alpha.sum() - 1) < 0.05, (f0.alpha.sum(), f1.alpha.sum())
+
+
+@requires_gpu()
+def test_the_drawn_impostor_sways(small):
+    """The quad's rows move as the GPU animates the fallback cards' row vertices, which is
+    the oracle's displacement of the chosen LOD-0 bark vertices; with the wind on the drawn
+    frame changes over time, without it nothing moves."""
+    from vegbake.viewer.gpu import pack_rest_vertices
+    from vegbake.viewer.render import Camera, Renderer, RenderOptions
+
+    tree, glb = small
+    scene = load_scene(glb)
+    k = len(scene.lods) - 1
+    (card,) = scene.lods[k]
+    data = card.impostor
+    w = scene.wind
+    strength = 4.0
+    params = WindParams.from_extension(w.params)
+    params = dataclasses.replace(params, strength=params.strength * strength)
+    packed = w.branch_table.reshape(-1, 16)[: w.rows, :4]
+    cam = Camera(target=data.center.astype(np.float64), azimuth=60.0, elevation=5.0,
+                 distance=6 * data.radius, fov=25.0)
+    opts = RenderOptions(width=128, height=128, ground=False, shadow_size=256,
+                         strength_scale=strength)
+    r = Renderer(scene.level(k), opts)
+    rest = pack_rest_vertices(card.positions, card.normals, card.weights, card.rows, None,
+                              card.pivots, card.curve)
+    frames = []
+    for t in (0.0, 1.3, 2.6):
+        r.wind.update(r.device, time=t, params=r.params, strength_scale=strength)
+        got = r.animators[True].run(r.wind, rest)[:, 0, :3] - card.positions
+        want = branch_displacement(card.weights, card.rows, packed, w.noise, params, t,
+                                   w.levels, card.curve.transpose(0, 2, 1))
+        np.testing.assert_allclose(got, want, atol=1e-4 * scene.height)
+        r.render(camera=cam, time=t)
+        frames.append(r.ids() > 1)
+    assert np.abs(want).max() > 2e-3 * scene.height          # it does move
+    assert all((frames[0] ^ f).sum() > 0 for f in frames[1:])
+    still = Renderer(scene.level(k), dataclasses.replace(opts, wind=False))
+    a = still.render(camera=cam, time=0.0)
+    np.testing.assert_array_equal(a, still.render(camera=cam, time=2.6))

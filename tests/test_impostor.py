@@ -56,7 +56,8 @@ def _build(tmp, preset, screen_height):
     obj = tmp / f"{preset}.obj"
     write_example(obj, preset=preset, seed=0)
     tree = build_tree(obj, bake=BakeOptions(ao=False, leaf_size=32, bark_size=32),
-                      lod=LodOptions(levels=2, impostor=True, screen_height=screen_height),
+                      lod=LodOptions(levels=2, impostor=True, screen_height=screen_height,
+                                     method="halving"),
                       ctx=Context(verbosity=0))
     glb = tmp / f"{preset}.glb"
     export_tree(tree, glb, "glb", Context(verbosity=0))

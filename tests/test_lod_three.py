@@ -39,8 +39,10 @@ def page(tmp_path_factory):
 
 def test_every_level_loads_and_the_distance_selects_it(page):
     info = page["info"]
-    # bark + leaves per level, then the impostor's cards
-    assert info["levels"] == 4 and info["meshes"] == 7
+    # bark + leaves per level, then the impostor's cards when they sway (a level is static
+    # when its sway at its switch height is under half a pixel)
+    sways = load_scene(page["glb"]).lods[3][0].weights is not None
+    assert info["levels"] == 4 and info["meshes"] == 6 + int(sways)
     d = info["distances"]
     assert d[0] == 0 and d[1] < d[2] < d[3]
     drawn = []
@@ -64,8 +66,10 @@ def test_every_level_sways_like_the_oracle(page):
     packed = w.branch_table.reshape(-1, 16)[: w.rows, :4]
     t = 1.7
     got = page["driver"].execute_script("return window.vegbakeLod.windPositions(arguments[0]);", t)
+    sways = scene.lods[3][0].weights is not None
     assert sorted((g["level"], g["leaves"]) for g in got) == [(k, b) for k in range(3)
-                                                             for b in (False, True)] + [(3, True)]
+                                                             for b in (False, True)] \
+        + ([(3, True)] if sways else [])
     for g in got:
         prim = [p for p in scene.lods[g["level"]] if (p.pivots is not None) == g["leaves"]][0]
         curve = None if prim.curve is None else prim.curve.transpose(0, 2, 1)

@@ -60,6 +60,8 @@ class Primitive:
     rows: np.ndarray | None = None              # (n, 4)
     pivots: np.ndarray | None = None            # (n, 4)
     curve: np.ndarray | None = None             # (n, 3, 4): _VEGBAKE_WIND_CURVE_X, _Y, _Z
+    #: VEGBAKE_impostor (viewer/impostor.py ImpostorData): drawn as an octahedral impostor
+    impostor: object | None = None
 
     @property
     def is_leaves(self) -> bool:

@@ -94,7 +94,7 @@ def test_every_glsl_stage_file_is_covered():
 
 WGSL_MODULES = [n for n in shaders.list_shaders("wgsl") if n not in
                 ("wind.wgsl", "frame.wgsl", "material.wgsl", "lighting.wgsl", "shading.wgsl",
-                 "ids.wgsl", "sky_model.wgsl")]
+                 "ids.wgsl", "sky_model.wgsl", "animate.wgsl")]
 
 
 @requires_gpu()

@@ -341,3 +341,29 @@ def test_hlsl_and_js_have_one_target(tmp_path, capsys):
         err = capsys.readouterr().err
         assert e.value.code == 2 and len(err.strip().splitlines()) == 1 and "GLSL only" in err
         assert not (tmp_path / lang).exists()
+
+
+@requires_glslang()
+def test_the_documented_unreal_custom_node_compiles(tmp_path):
+    """docs/engines.md's custom-node code, inside the function Unreal wraps it in (Texture
+    Object inputs arrive as Texture2D + SamplerState), with vegbake.hlsl included."""
+    body = ("WindParams w = vegbake_wind_params(DirStrength, Amplitude, Clock, Bend, Leaf, Rates,"
+            " Counts,\n                                   LevelLength);\n"
+            "return vegbake_wind_bark(w, Branches, Noise, P, Weights, Rows, CurveX, CurveY, "
+            "CurveZ) - P;")
+    from consumers import ROOT
+
+    assert body in (ROOT / "docs/engines.md").read_text()
+    inputs = ", ".join(f"float4 {n}" for n in (
+        "Weights", "Rows", "CurveX", "CurveY", "CurveZ", "DirStrength", "Amplitude", "Clock",
+        "Bend", "Leaf", "Rates", "Counts", "LevelLength"))
+    text = (shaders.load("vegbake.hlsl", "hlsl") +
+            "float3 CustomExpression0(Texture2D Branches, SamplerState BranchesSampler, "
+            f"Texture2D Noise, SamplerState NoiseSampler, float3 P, {inputs}) {{\n{body}\n}}\n"
+            "[[vk::binding(0, 0)]] Texture2D u_b;\n[[vk::binding(1, 0)]] Texture2D u_n;\n"
+            "[[vk::binding(2, 0)]] SamplerState u_s;\n"
+            "[[vk::binding(3, 0)]] RWStructuredBuffer<float4> u_out;\n"
+            "[numthreads(1, 1, 1)] void main() { float4 z = u_out[1];\n"
+            "  u_out[0] = float4(CustomExpression0(u_b, u_s, u_n, u_s, z.xyz, z, z, z, z, z, z, "
+            "z, z, z, z, z, z, z), 1.0); }\n")
+    compile_hlsl(text, tmp_path)

@@ -5,8 +5,8 @@
 //   VegbakeWindBark   -> Out (animated position)
 //   VegbakeWindLeaf   -> OutPosition, OutNormal, OutTangent
 //   VegbakeLeafTranslucency -> Out (transmitted radiance)
-// Positions, normals and pivots are in the tree's glTF frame (metres, +Y up): Unity's glTF
-// importers flip x (right-handed -> left-handed); flip it back around these calls.
+// Positions, normals and pivots are in the tree's glTF frame (metres, +Y up, right-handed):
+// Unity's glTF importers mirror one axis; mirror it back around these calls.
 #ifndef VEGBAKE_UNITY_HLSL
 #define VEGBAKE_UNITY_HLSL
 

@@ -197,6 +197,22 @@ def example_glb(tmp_path_factory):
     return build_example(tmp_path_factory.getbasetemp(), extra=("--no-ao",))
 
 
+@pytest.fixture(scope="module")
+def eztree_glb(tmp_path_factory):
+    """A tree we did not write: ez-tree's "Bush 1" (seed 1), built by the real CLI."""
+    import sys
+
+    from corpus import generate
+
+    d = tmp_path_factory.mktemp("eztree")
+    (entry,) = generate(d, presets=["Bush 1"], seeds=[1])
+    glb = d / "bush.glb"
+    proc = subprocess.run([sys.executable, "-m", "vegbake", "build", str(entry.obj), "-o",
+                           str(glb), "--no-ao", "-q"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    return glb
+
+
 @requires_glslang()
 def test_every_hlsl_file_compiles_as_hlsl(tmp_path):
     """Each include on its own (the way an engine pastes it), with a trivial entry point."""
@@ -207,10 +223,11 @@ def test_every_hlsl_file_compiles_as_hlsl(tmp_path):
 
 @requires_gpu()
 @requires_glslang()
-def test_hlsl_wind_equals_oracle_on_every_vertex_of_a_real_tree(example_glb, tmp_path):
+@pytest.mark.parametrize("which", ["example", "eztree"])
+def test_hlsl_wind_equals_oracle_on_every_vertex_of_a_real_tree(which, request, tmp_path):
     from vegbake.viewer.gltf import load_scene
 
-    scene = load_scene(example_glb)
+    scene = load_scene(request.getfixturevalue(f"{which}_glb"))
     w = scene.wind
     base = WindParams.from_extension(w.params)
     kernel = HlslWind(tmp_path, w.branch_table, w.noise)
@@ -232,7 +249,11 @@ def test_hlsl_wind_equals_oracle_on_every_vertex_of_a_real_tree(example_glb, tmp
             report[(prim.name, strength)] = err
             assert err["bark"] <= TOLERANCE and err["leaves"] <= TOLERANCE, (prim.name, strength, err)
             assert err["normal"] <= 1e-4
-    print("HLSL vs oracle (max error / height):", report)
+    worst = {k: max(e[k] for (name, _), e in report.items() if name == prim_name)
+             for prim_name, k in (("bark", "bark"), ("leaves", "leaves"))}
+    print(f"HLSL vs oracle on {which} ({sum(len(p.positions) for p in scene.primitives)} "
+          f"vertices, strengths 0.5-2.5, 4 times): max error / height {worst}, normals "
+          f"{max(e['normal'] for e in report.values()):.2g}")
 
 
 @requires_gpu()

@@ -299,3 +299,17 @@ def test_a_lone_lowest_vertex_does_not_become_the_stem(eztree_corpus, tmp_path):
     assert min(ctx.counts["amplitude_scale"]) > 0, ctx.counts["amplitude_scale"]
     assert mw.edge_stretch(tree).max() > 0
     assert mw.weld_hierarchy_scores(tree, truth)["parent_frac"] >= 0.85    # measured 0.896
+
+
+def test_coarse_welded_twigs_keep_their_sway(eztree_corpus, tmp_path):
+    """oak_small_s1 welded: its twigs (3-sided, one section) keep only their tip ring as own
+    vertices, so their surface lines were a millimetre long; the amplitude limit read their
+    stretch as a tear and held levels 1-3 at x0.0002, x0.0002 and 0 (the tree stood still
+    above its trunk).  The skeleton line stands for such a line: every level sways (measured
+    x1, x1, x1, x0.62)."""
+    import welded_corpus
+
+    e = next(x for x in eztree_corpus if x.name == "oak_small_s1")
+    w = welded_corpus.weld(e.obj, e.truth, tmp_path)
+    _, _, ctx = welded_corpus.build(w)
+    assert min(ctx.counts["amplitude_scale"]) >= 0.3, ctx.counts["amplitude_scale"]

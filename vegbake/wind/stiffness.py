@@ -33,6 +33,9 @@ STRETCH_TARGET = 0.008
 _DIRECTIONS = 8
 _FRACTIONS = (0.5, 1.0)
 _STEPS = 14
+#: A surface line shorter than this share of its skeleton is replaced by the skeleton's
+#: (:func:`centre_lines`).
+SHORT_SURFACE = 0.5
 
 
 def _polyline_lengths(points):
@@ -140,13 +143,21 @@ def centre_lines(tree, point_weights, point_rows, weights, point_curve=None, cur
                         axis=-1)[..., [0, 1, 2, 5]]
     pw = np.asarray(point_weights, np.float64).reshape(b, k, MAX_LEVELS)
     pr = np.asarray(point_rows).reshape(b, k, MAX_LEVELS)
+    # a surface line much shorter than its skeleton does not follow the branch: a coarse
+    # welded twig (hierarchy/welded.py) whose only own vertices are its tip ring (its long
+    # triangles reach down to the parent's vertices) has a line of a millimetre whose
+    # stretch held its whole level still; the skeleton's line stands for it (generator tubes:
+    # every surface line is >= 0.97 of its skeleton on the 48 ez-tree trees and the presets)
+    short = _polyline_lengths(surf) < SHORT_SURFACE * _polyline_lengths(br.skeleton)
+    surf = np.where(short[:, None, None], br.skeleton, surf)
+    sw = np.where(short[:, None, None], pw, sw)
     lc = None
     if curve is not None:
         cv = np.asarray(curve, np.float64)
         sc = np.stack([_group_means(cv[:, lv], grp, cnt, fill) for lv in range(MAX_LEVELS)],
                       axis=2)
-        lc = np.concatenate([np.asarray(point_curve, np.float64).reshape(b, k, MAX_LEVELS, 3),
-                             sc])
+        pc = np.asarray(point_curve, np.float64).reshape(b, k, MAX_LEVELS, 3)
+        lc = np.concatenate([pc, np.where(short[:, None, None, None], pc, sc)])
     return (np.concatenate([br.skeleton, surf]), np.concatenate([pw, sw]),
             np.concatenate([pr, pr]), np.concatenate([br.level, br.level]), lc)
 

@@ -9,8 +9,8 @@
 //
 // windPositions renders the mesh as one point per vertex into a float render target and reads
 // the animated positions back (glTF space, metres): what tests/test_babylon.py compares with
-// the numpy oracle. It is the measurement of the wind in Babylon's engine, not a shading
-// material: no PBR material plugin is provided (docs/engines.md, "Babylon.js").
+// the numpy oracle. installVegbakeWind(scene, meshes) puts the same wind into the glTF's own
+// PBR materials (a material plugin) so the lit tree sways (docs/engines.md, "Babylon.js").
 import WIND_CHUNK from '../three/vegbake-wind.glsl.js';
 
 const BABYLON = globalThis.BABYLON;
@@ -154,4 +154,138 @@ export async function windPositions(scene, mesh, options = {}) {
   branches.dispose();
   noise.dispose();
   return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The wind in Babylon's own lit materials: a MaterialPluginBase that adds the same chunk to the
+// vertex stage of the glTF's PBRMaterials (positionUpdated / normalUpdated), its uniforms in the
+// material's uniform buffer, the two tables as samplers.
+
+const VEC4S = ['vb_dir_strength', 'vb_amplitude', 'vb_clock', 'vb_bend', 'vb_leaf', 'vb_rates',
+  'vb_level_length', 'vb_clock_prev', 'vb_rates_prev'];
+
+/** The chunk with its plain uniforms taken out (they live in Babylon's Material UBO). */
+function pluginChunk() {
+  return WIND_CHUNK
+    .replace(/^uniform vec4 (vb_\w+);.*$/gm, '')
+    .replace(/^uniform uvec4 vb_counts;.*$/gm, '#define vb_counts uvec4(vbCounts)')
+    .replace(/^uniform int vb_branch_width;.*$/gm, '#define vb_branch_width int(vbCounts.z)');
+}
+
+const PLUGIN_ATTRIBUTES = `
+attribute vec4 _VEGBAKE_WIND_WEIGHTS;
+attribute vec4 _VEGBAKE_WIND_ROWS;
+#ifdef VB_CURVE_ATTRIBUTES
+attribute vec4 _VEGBAKE_WIND_CURVE_X;
+attribute vec4 _VEGBAKE_WIND_CURVE_Y;
+attribute vec4 _VEGBAKE_WIND_CURVE_Z;
+#endif
+#ifdef VB_LEAVES
+attribute vec4 _VEGBAKE_LEAF_PIVOT;
+#endif
+`;
+
+const PLUGIN_UPDATE = `
+#ifdef VEGBAKE_WIND
+{
+#ifdef VB_CURVE_ATTRIBUTES
+  mat3x4 vbCurve = mat3x4(_VEGBAKE_WIND_CURVE_X, _VEGBAKE_WIND_CURVE_Y, _VEGBAKE_WIND_CURVE_Z);
+#else
+  mat3x4 vbCurve = mat3x4(0.0);
+#endif
+  WindClock vbc = wind_clock_now();
+  vec3 vbd = wind_bend(_VEGBAKE_WIND_WEIGHTS, _VEGBAKE_WIND_ROWS, vbCurve, vbc);
+#if defined(VB_LEAVES) && defined(NORMAL)
+  WindLeaf vbl = wind_leaf_at(positionUpdated, normalUpdated, vec3(1.0, 0.0, 0.0), _VEGBAKE_LEAF_PIVOT, vbd, vbc);
+  positionUpdated = vbl.position;
+  normalUpdated = vbl.normal;
+#else
+  positionUpdated = positionUpdated + vbd;
+#endif
+}
+#endif
+`;
+
+class VegbakeWindPlugin extends BABYLON.MaterialPluginBase {
+  constructor(material, state) {
+    super(material, 'VegbakeWind', 300, { VEGBAKE_WIND: false, VB_LEAVES: false, VB_CURVE_ATTRIBUTES: false });
+    this._state = state;
+    this._enable(true);
+  }
+
+  getClassName() { return 'VegbakeWindPlugin'; }
+
+  prepareDefines(defines, scene, mesh) {
+    const vb = mesh.metadata && mesh.metadata.vegbake;
+    defines.VEGBAKE_WIND = !!vb;
+    defines.VB_LEAVES = !!(vb && vb.leaves);
+    defines.VB_CURVE_ATTRIBUTES = !!(vb && mesh.isVerticesDataPresent('_VEGBAKE_WIND_CURVE_X'));
+  }
+
+  getAttributes(attributes, scene, mesh) {
+    const vb = mesh.metadata && mesh.metadata.vegbake;
+    if (!vb) return;
+    attributes.push('_VEGBAKE_WIND_WEIGHTS', '_VEGBAKE_WIND_ROWS');
+    if (mesh.isVerticesDataPresent('_VEGBAKE_WIND_CURVE_X')) {
+      attributes.push('_VEGBAKE_WIND_CURVE_X', '_VEGBAKE_WIND_CURVE_Y', '_VEGBAKE_WIND_CURVE_Z');
+    }
+    if (vb.leaves) attributes.push('_VEGBAKE_LEAF_PIVOT');
+  }
+
+  getSamplers(samplers) { samplers.push('vb_branches', 'vb_noise'); }
+
+  getUniforms() {
+    const ubo = [...VEC4S.map((name) => ({ name, size: 4, type: 'vec4' })), { name: 'vbCounts', size: 4, type: 'vec4' }];
+    const decl = ubo.map((u) => `uniform vec4 ${u.name};`).join('\n');
+    return { ubo, vertex: decl, fragment: '' };
+  }
+
+  bindForSubMesh(uniformBuffer) {
+    const u = this._state.uniforms;
+    for (const k of VEC4S) uniformBuffer.updateVector4(k, new BABYLON.Vector4(...u[k]));
+    uniformBuffer.updateFloat4('vbCounts', u.vb_counts[0], u.vb_counts[1], this._state.branchWidth, 0);
+    uniformBuffer.setTexture('vb_branches', this._state.branches);
+    uniformBuffer.setTexture('vb_noise', this._state.noise);
+  }
+
+  getCustomCode(shaderType) {
+    if (shaderType !== 'vertex') return null;
+    return {
+      CUSTOM_VERTEX_DEFINITIONS: `#ifdef VEGBAKE_WIND\n${PLUGIN_ATTRIBUTES}\n${pluginChunk()}\n#endif\n`,
+      CUSTOM_VERTEX_UPDATE_POSITION: PLUGIN_UPDATE,
+    };
+  }
+}
+
+/**
+ * Sway the wind meshes of a glb loaded with vegbake-babylon.js in their own (PBR) materials.
+ * @param {BABYLON.Scene} scene
+ * @param {BABYLON.AbstractMesh[]} meshes  e.g. the ImportMeshAsync result's meshes
+ * @returns the controller: setTime(t), setStrength(s), setDirection(degrees), dispose()
+ */
+export function installVegbakeWind(scene, meshes) {
+  const wind = meshes.map((m) => m.metadata && m.metadata.vegbake).find((v) => v && v.noise);
+  if (!wind) throw new Error('vegbake-babylon-wind: no wind data on these meshes (load the glb with vegbake-babylon.js; a --compact file has no float noise)');
+  const layout = wind.wind.branchTableLayout || { width: wind.branchTable.length / 4, height: 1 };
+  const options = { t: 0 };
+  const state = {
+    branches: floatTexture(scene, wind.branchTable, layout.width, layout.height),
+    noise: floatTexture(scene, wind.noise, wind.wind.noiseTexture.size, wind.wind.noiseTexture.size),
+    branchWidth: layout.width, uniforms: windUniforms(wind.wind, options),
+  };
+  const plugins = [];
+  for (const m of meshes) {
+    if (!(m.metadata && m.metadata.vegbake) || !m.material) continue;
+    if (!m.material.pluginManager || !m.material.pluginManager.getPlugin('VegbakeWind')) {
+      plugins.push(new VegbakeWindPlugin(m.material, state));
+    }
+    m.alwaysSelectAsActiveMesh = true;   // the sway leaves the rest bounds: never cull it
+  }
+  const update = () => { state.uniforms = windUniforms(wind.wind, options); };
+  return {
+    setTime(t) { options.t = t; update(); },
+    setStrength(s) { options.strength = s; update(); },
+    setDirection(degrees) { options.direction = degrees; update(); },
+    dispose() { for (const p of plugins) p.dispose(); state.branches.dispose(); state.noise.dispose(); },
+  };
 }

@@ -194,7 +194,8 @@ def _compare(kernel, inp, params: WindParams, times, levels=4):
 
 @pytest.fixture(scope="module")
 def example_glb(tmp_path_factory):
-    return build_example(tmp_path_factory.getbasetemp(), extra=("--no-ao",))
+    # its own folder: build_example reuses a small.glb found there, whatever its options
+    return build_example(tmp_path_factory.mktemp("hlsl_example"), extra=("--no-ao",))
 
 
 @pytest.fixture(scope="module")

@@ -220,8 +220,8 @@ def oak(tmp_path_factory):
 def test_ez_tree_oak_glows_green_backlit(oak):
     """The same figures on ez-tree's oak.  With ez-tree's own leaf normals (half of its crossed
     quads' normals lie in their card's plane) the ratio was 1.35 and front-lit 1.080; with the
-    cards' own normals (vegbake/geometry/cards.py) 1.93 and the sun's part front-lit 1.015
-    (docs/translucency.md §10)."""
+    cards' own normals (vegbake/geometry/cards.py) and no shadow from the leaves of a leaf's
+    own depth slice, 2.08 and the sun's part front-lit 1.013 (docs/translucency.md §10, §11)."""
     from vegbake.viewer.render import IDS
 
     hdr, ids, _ = frame(oak)

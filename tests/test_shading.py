@@ -74,6 +74,13 @@ def test_leaf_layers_never_count_the_leaf_itself():
     # behind every slice: all leaves; in front of every slice: none
     assert shading.leaf_layers(COUNTS, 9.0, 0.0) == COUNTS.sum()
     assert shading.leaf_layers(COUNTS, -1.0, 1.0) == 0.0
+    # a leaf with other leaves in its own slice (the crown's sunlit surface has them behind
+    # it): none of them count; bark at the same depth counts them by the fraction in front;
+    # the slices wholly in front count whole for both
+    counts = np.zeros(8)
+    counts[2], counts[3] = 2.0, 5.0
+    assert shading.leaf_layers(counts, 3.6, 1.0) == 2.0
+    assert shading.leaf_layers(counts, 3.6, 0.0) == pytest.approx(2.0 + 0.6 * 5.0)
     # two layers in front dim the sun by tint^2, never to black
     vis = shading.layer_visibility(2.0, (0.095, 0.17, 0.0014))
     assert np.allclose(vis, [0.095 ** 2, 0.17 ** 2, 0.0014 ** 2])

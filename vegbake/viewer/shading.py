@@ -84,13 +84,16 @@ def leaf_layers(counts, s, own):
 
     Returns
     -------
-    (...) float: the slices in front count whole, the point's own slice by the fraction of it
-    in front (its leaves taken as spread evenly over its depth).
+    (...) float: the slices in front count whole; the point's own slice is not counted for a
+    leaf (``own`` 1: a sunlit leaf on the crown's surface has the rest of its slice behind it)
+    and counts by the fraction of it in front for bark and ground (``own`` 0: its leaves taken
+    as spread evenly over its depth).
     """
     counts = np.asarray(counts, np.float64)
     s = np.asarray(s, np.float64)[..., None]
     j = np.arange(counts.shape[-1], dtype=np.float64)
-    in_front = np.clip(s - j, 0.0, 1.0)
+    own_w = np.asarray(own, np.float64)[..., None]
+    in_front = np.where(s >= j + 1.0, 1.0, (1.0 - own_w) * np.clip(s - j, 0.0, 1.0))
     own_j = np.where((s >= j) & (s < j + 1.0), np.asarray(own, np.float64)[..., None], 0.0)
     return np.sum(np.maximum(counts - own_j, 0.0) * in_front, axis=-1)
 

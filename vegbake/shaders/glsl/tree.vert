@@ -44,14 +44,14 @@ void main() {
     vec3 n = in_normal.xyz;
     vec4 t = in_tangent;
 #if WIND_IN_VERTEX
-    vec3 d = wind_branch_offset(in_weights, in_rows, mat3x4(in_curve_x, in_curve_y, in_curve_z));
 #if LEAVES
-    WindLeaf l = wind_leaf(in_position, in_normal, in_tangent.xyz, in_pivot, d);
+    WindLeaf l = vegbake_wind_leaf(in_position, in_normal, in_tangent.xyz, in_weights, in_rows,
+                                   in_pivot, in_curve_x, in_curve_y, in_curve_z);
     p = l.position;
     n = l.normal;
     t = vec4(l.tangent, in_tangent.w);
 #else
-    p = in_position + d;
+    p = vegbake_wind_bark(in_position, in_weights, in_rows, in_curve_x, in_curve_y, in_curve_z);
 #endif
 #endif
     gl_Position = frame.view_proj * vec4(p, 1.0);

@@ -38,8 +38,8 @@ fn vs_bark_wind(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>
                 @location(6) weights: vec4<f32>, @location(7) rows: vec4<f32>,
                 @location(9) curve_x: vec4<f32>, @location(10) curve_y: vec4<f32>,
                 @location(11) curve_z: vec4<f32>) -> TreeVarying {
-    let d = wind_branch_offset(weights, rows, mat3x4<f32>(curve_x, curve_y, curve_z));
-    return tree_finish(position + d, normal, tangent, uv, color, color_back);
+    let p = vegbake_wind_bark(position, weights, rows, curve_x, curve_y, curve_z);
+    return tree_finish(p, normal, tangent, uv, color, color_back);
 }
 
 @vertex
@@ -49,7 +49,7 @@ fn vs_leaves_wind(@location(0) position: vec3<f32>, @location(1) normal: vec3<f3
                   @location(6) weights: vec4<f32>, @location(7) rows: vec4<f32>,
                   @location(8) pivot: vec4<f32>, @location(9) curve_x: vec4<f32>,
                   @location(10) curve_y: vec4<f32>, @location(11) curve_z: vec4<f32>) -> TreeVarying {
-    let d = wind_branch_offset(weights, rows, mat3x4<f32>(curve_x, curve_y, curve_z));
-    let l = wind_leaf(position, normal, tangent.xyz, pivot, d);
+    let l = vegbake_wind_leaf(position, normal, tangent.xyz, weights, rows, pivot, curve_x,
+                              curve_y, curve_z);
     return tree_finish(l.position, l.normal, vec4<f32>(l.tangent, tangent.w), uv, color, color_back);
 }

@@ -50,8 +50,10 @@ def build(obj: Path, out: Path, *extra) -> dict:
     if p.returncode:
         raise RuntimeError(p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"exit {p.returncode}")
     d = json.loads(p.stdout)
+    stage_rss = d["counts"].get("max_rss_mib", {})
+    # the build's own peak (RUSAGE_CHILDREN's is the largest child so far, not this one's)
     return {"wall_s": wall, "cpu_s": (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime),
-            "max_rss_mib": r1.ru_maxrss / 1024.0, "times": d["times"],
+            "max_rss_mib": max(stage_rss.values()) if stage_rss else float("nan"), "times": d["times"],
             "stage_max_rss_mib": d["counts"].get("max_rss_mib", {}),
             "ao_rays_per_point": d["counts"].get("ao_rays_per_point"), "ao_queries": d["counts"].get("ao_rays"),
             "leaves": d["counts"].get("leaves"), "branches": d["counts"].get("branches")}

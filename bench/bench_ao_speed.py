@@ -176,7 +176,9 @@ def markdown(d) -> str:
     lines += ["", "The bound is points x rays / the compiled path's peak occlusion rate (issue #25's "
               "definition; the peak: occlusion queries alone on the same points and rays, 2 threads), in wall "
               "and in CPU seconds; on a loaded machine the CPU figures are the steadier. The AO stage includes "
-              "the pilot, the points and the scene. Whole default build, a fresh process each "
+              "the pilot, the points and the scene. A query: embreex restarts one at each leaf a ray passes (about 1.1 "
+              "per ray here), the compiled path passes the leaves inside one (one per ray), so compare rays, not "
+              "queries. Whole default build, a fresh process each "
               "(`vegbake build paper.obj`; its leaf stage is the bake cache's hit, or a miss where the "
               "source changed):", "",
               "| path | wall s (CPU s) | " + " | ".join(k for k in builds[0]["times"]) + " |",

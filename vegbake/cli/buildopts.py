@@ -131,8 +131,10 @@ def build_options(f):
                           "last level is an impostor (48 triangles); each is drawn from the "
                           "largest tree height on screen at which it passes the image "
                           "criteria against LOD 0 (rendered, docs/lod.md), and a level that "
-                          "passes nowhere from 16 px up is left out. Levels index into LOD "
-                          "0's vertices: the file is about 1.05x one level.  [default: 1, or "
+                          "passes nowhere from 16 px up is left out (measured: paper 55 % up "
+                          "to 256 px, 30 % up to 32 px; ez-tree oak 55 % up to 256 px, its 30 % "
+                          "left out). Levels index into LOD 0's vertices: the file is 1.03-1.06x "
+                          "one level.  [default: 1, or "
                           "from --screen-height]"),
         click.option("--lod-chain", type=click.Choice(["measured", "halving"]),
                      default="measured", show_default=True,

@@ -351,7 +351,7 @@ def _measured_stage(tree: Tree, options: LodOptions, ctx):
     for lv, h, res in zip(levels[1:], heights, results):
         if h is None:
             left_out.append({"share": lv.errors["share"], "triangles": lv.triangles,
-                             "tried": res["tried"]})
+                             "tried": res["tried"], "rungs": res["rungs"]})
             continue
         sway_px = lv.errors["sway_m"] * h / height
         kept.append(dataclasses.replace(

@@ -94,7 +94,7 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
         level that fails at ``MIN_PX``.
     results : list of dict
         Per entry: the criteria at the switch height (``measure_criteria``'s row, no
-        images) and ``tried`` (height -> pass) of the search.
+        images), ``tried`` (height -> pass) and ``rungs`` (height -> C1-C4) of the search.
     """
     import dataclasses
 
@@ -126,6 +126,8 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
 
         h, seen = search_height(passes, cap, IMPOSTOR_MIN_PX if is_imp else MIN_PX)
         tried = {float(x): bool(r["pass"]) for x, r in sorted(seen.items(), reverse=True)}
+        rungs = {float(x): {c.upper(): round(float(r[c]), 4) for c in ("c1", "c2", "c3", "c4")}
+                 for x, r in sorted(seen.items(), reverse=True)}
         if h is None and is_imp:
             h = IMPOSTOR_MIN_PX
         row = None
@@ -139,5 +141,5 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
                 f"{x:g} px {'pass' if p else 'fail'}" for x, p in tried.items())
                 + (f" -> drawn up to {h:g} px" if h is not None else " -> left out"))
         heights.append(h)
-        results.append({"criteria": row, "tried": tried})
+        results.append({"criteria": row, "tried": tried, "rungs": rungs})
     return heights, results

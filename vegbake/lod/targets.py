@@ -10,7 +10,7 @@ that costs the least on screen (measured, docs/lod.md "The default chain"):
    ``BARK_ERROR`` of the tree's height;
 2. **twigs collapsed into their cards**: the thinnest twigs' bark goes, their leaves stay
    where they are (each still moves with its own LOD-0 rows), thinnest first, until the
-   bark fits;
+   bark fits (only twigs thinner than ``TWIG_WIDTH`` of the height);
 3. **leaves** last: cards thinned to one per cluster (lod/leaves.py) with the kept cards'
    scales calibrated to LOD 0's coverage (lod/coverage.py).
 
@@ -24,13 +24,18 @@ import numpy as np
 from .bark import simplify_bark, simplify_bark_to, surviving_branches
 from .leaves import thin_leaves_to
 
-__all__ = ["SHARES", "BARK_ERROR", "share_level", "level_shares"]
+__all__ = ["SHARES", "BARK_ERROR", "TWIG_WIDTH", "share_level", "level_shares"]
 
 #: Triangle share of LOD 0 of each mesh level after LOD 0 (#21: <= 55 %, <= 30 %).
 SHARES = (0.55, 0.30, 0.15, 0.08, 0.04, 0.02)
 #: Largest bark deviation of a mesh level, as a share of the tree's height (0.4 %: 0.26 px
 #: when the tree is 64 px tall).
 BARK_ERROR = 0.004
+#: Only twigs thinner than this share of the tree's height collapse into their cards (half a
+#: pixel wide when the tree is 128 px tall): thicker branches are the crown's outline, and
+#: where the budget needs more, the leaf cards pay (measured: oak_large's 30 % level with
+#: every twig collapsed lost its branches, C3 0.29-0.33).
+TWIG_WIDTH = 1.0 / 256
 
 
 def level_shares(levels: int, impostor: bool) -> tuple:
@@ -40,11 +45,12 @@ def level_shares(levels: int, impostor: bool) -> tuple:
     return SHARES[:n]
 
 
-def _twig_order(branches) -> np.ndarray:
-    """Non-stem branches, thinnest first (ties by index: deterministic)."""
+def _twig_order(branches, height: float) -> np.ndarray:
+    """Non-stem branches thinner than ``TWIG_WIDTH`` of ``height``, thinnest first (ties by
+    index: deterministic)."""
     r = np.asarray(branches.radius, np.float64)
     parent = np.asarray(branches.parent)
-    idx = np.where(parent >= 0)[0]
+    idx = np.where((parent >= 0) & (2.0 * r < TWIG_WIDTH * height))[0]
     return idx[np.lexsort((idx, r[idx]))]
 
 
@@ -100,7 +106,7 @@ def share_level(tree, share: float, leaf_data, candidates, represented, *,
     collapsed = 0
     # 2. twigs into their cards (bark goes, leaves stay), thinnest first, by bisection
     if len(faces) > bark_target:
-        order = _twig_order(br)
+        order = _twig_order(br, height)
 
         def at(n_drop):
             drop = np.zeros(br.n_branches, bool)

@@ -33,6 +33,7 @@ import numpy as np
 from ..tree import Mesh, Tree
 from .leaves import leaf_areas, leaf_priority, orientation_bins
 from .limits import _halved_level, _targeted_level
+from .sway import max_sway
 from ..options import LodOptions  # noqa: F401  (defined with the other stage options)
 
 __all__ = ["LodOptions", "LodLevel", "lod_stage", "level_tree", "build_levels"]
@@ -90,29 +91,6 @@ def _compact(faces: np.ndarray):
     """(source vertices, faces renumbered into them)."""
     src, inv = np.unique(faces.reshape(-1), return_inverse=True)
     return src.astype(np.int64), inv.reshape(-1, 3).astype(np.int64)
-
-
-def max_sway(tree: Tree, source: np.ndarray | None = None, times: int = 24) -> float:
-    """Largest branch displacement (metres) of the bark over ``times`` samples of 10 s."""
-    from ..wind.animate import branch_displacement, decode_noise
-    from ..wind.params import WindParams
-
-    wd = tree.wind
-    if wd is None or not len(wd.packed):
-        return 0.0
-    params = WindParams.from_extension(wd.params)
-    noise = decode_noise(wd.noise)
-    sel = np.arange(len(wd.weights)) if source is None else source
-    # the tips move most: the 2 % of vertices with the largest summed weight bound the rest
-    w = wd.weights[sel]
-    top = sel[np.argsort(-w.sum(axis=1))[: max(64, len(sel) // 50)]]
-    best = 0.0
-    for t in np.linspace(0.0, 10.0, times):
-        d = branch_displacement(wd.weights[top], wd.rows[top], wd.packed, noise, params, float(t),
-                                wd.levels, None if wd.curve is None else wd.curve[top])
-        best = max(best, float(np.linalg.norm(d, axis=1).max()) if len(d) else 0.0)
-    return best
-
 
 
 def _leaf_alpha(tree):

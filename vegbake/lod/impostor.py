@@ -405,7 +405,7 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
         rows, curve = -np.ones((len(positions), 4), np.float32), None
     pivot = np.zeros((len(positions), 4), np.float32)
     pivot[:, :3] = positions
-    from .chain import max_sway
+    from .sway import max_sway
 
     sway_m = max_sway(tree, source=np.unique(src)) if wd is not None else 0.0
     return Impostor(sway_m=float(sway_m), height=float(hi[1] - lo[1]),color=color, normal_depth=nd, views=int(views), tile=int(tile),

@@ -121,6 +121,12 @@ def test_blend_and_addon_play_the_oracles_wind(tree, tmp_path):
           f"(5 frames: {float(got['blend_seconds']):.2f} s)\n" + "\n".join(lines))
 
 
+def _glb_json(path: Path) -> dict:
+    raw = path.read_bytes()
+    n = struct.unpack_from("<I", raw, 12)[0]
+    return json.loads(raw[20:20 + n])
+
+
 def _rewrite_glb(src: Path, dst: Path, edit):
     """A copy of a glb with its JSON chunk changed by ``edit(doc)`` (the BIN chunk kept)."""
     raw = src.read_bytes()
@@ -227,7 +233,7 @@ def test_graph_constants_are_the_oracles_and_the_single_sources():
 
 @NEEDS_BPY
 def test_lod_file_shows_level_0_swaying(tmp_path):
-    """A --lods file: Blender's importer shows every MSFT_lod level on top of LOD 0; the .blend
+    """A --lods file (3 asked): Blender's importer shows every MSFT_lod level on top of LOD 0; the .blend
     has the coarser levels hidden (viewport and render) in their own collections, every level
     with the wind modifier, and LOD 0 plays the oracle's wind."""
     glb = example_tree(tmp_path, extra=("--lods", "3"))
@@ -235,7 +241,16 @@ def test_lod_file_shows_level_0_swaying(tmp_path):
     proc = _vegbake("blender", glb, "-o", blend, "--json")
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
-    assert len(report["objects"]) == 3 and report["lod_levels_hidden"] == 2
+    doc = _glb_json(glb)
+    (ids,) = [n["extensions"]["MSFT_lod"]["ids"] for n in doc["nodes"]
+              if "MSFT_lod" in n.get("extensions", {})]
+    # the levels with wind attributes get the modifier (an impostor level has none); every
+    # level k >= 1 is hidden
+    swaying = [k for k, i in enumerate(ids, start=1)
+               if any("_VEGBAKE_WIND_ROWS" in p["attributes"]
+                      for p in doc["meshes"][doc["nodes"][i]["mesh"]]["primitives"])]
+    assert len(ids) >= 1 and swaying
+    assert len(report["objects"]) == 1 + len(swaying) and report["lod_levels_hidden"] == len(ids)
     spec = tmp_path / "cases.json"
     cases = CASES[1::3]
     spec.write_text(json.dumps({"blend": str(blend), "glb": None, "addon": str(ADDON),
@@ -246,7 +261,7 @@ def test_lod_file_shows_level_0_swaying(tmp_path):
                         text=True, timeout=600)
     assert ev.returncode == 0 and out.is_file(), ev.stdout[-2000:] + ev.stderr[-2000:]
     got = np.load(out)
-    assert sorted(got["lod_levels"].tolist()) == [[1, 0, 1], [2, 0, 1]]
+    assert sorted(got["lod_levels"].tolist()) == [[k, 0, 1] for k in swaying]
     scene, at, rest, _ = oracle_at(glb)
     for i, (frame, strength, direction, offset) in enumerate(cases):
         ref = at(frame / float(got["fps"]) + offset, strength, direction)

@@ -127,7 +127,9 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, lea
     cand = np.nonzero(vbest >= 0)[0]
     if len(cand):
         vc, vb, vs, _ = caps.nearest_surface(leaf_pos[vbest[cand]], signed=True)
-        inner = vc < 0
+        # inside, or on the axis where a twig's tube closes to a point (Sapling's closed tips:
+        # douglas_fir hangs a leaf on every twig's tip point, radius 0 there)
+        inner = vc <= weld_tol
         k = cand[inner]
         if len(k):
             pivot = pivot.copy()

@@ -144,7 +144,8 @@ def markdown(d) -> str:
                   "(targets <= 60 s, <= 2048 MiB).", "",
                   "| stage | s | peak RSS by its end, MiB |", "|---|---|---|"]
         for k, v in c["times"].items():
-            lines.append(f"| {k} | {v:.2f} | {c['stage_max_rss_mib'].get(k, float('nan')):.0f} |")
+            rss = c["stage_max_rss_mib"].get(k)
+            lines.append(f"| {k} | {v:.2f} | {'-' if rss is None else f'{rss:.0f}'} |")
         lines.append("")
     s = d.get("series")
     if s:

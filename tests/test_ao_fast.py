@@ -157,3 +157,16 @@ def test_backend_switch_and_fallback(monkeypatch):
     assert scene.fast is None
     v, _ = point_accessibility(receiver(), disc(1.0, np.tan(np.radians(45.0))), rays=1024, tau=0.3)
     assert np.abs(v - ao.cone_accessibility(np.radians(45.0), 0.3)).max() < 0.05
+
+
+def test_stamp_records_a_chosen_ao_device():
+    """The build stamp keeps --ao-device where it was chosen (cpu, gpu) and not at the default
+    (auto: stamps written before the option stay valid), nor with AO off."""
+    from vegbake.cli.buildopts import job_from_options
+
+    base = dict(trunk=None, leaves=None, up_axis="Y", scale=1.0, config=None, noise_size=16, no_hl2=True,
+                leaf_dir=None, leaf_size=None, ao_rays=8, compact=False, seed=0)
+    auto = job_from_options(fmt="glb", no_ao=False, **base).options()["bake"]
+    cpu = job_from_options(fmt="glb", no_ao=False, ao_device="cpu", **base).options()["bake"]
+    off = job_from_options(fmt="glb", no_ao=True, ao_device="gpu", **base).options()["bake"]
+    assert "ao_device" not in auto and cpu["ao_device"] == "cpu" and "ao_device" not in off

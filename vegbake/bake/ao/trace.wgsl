@@ -1,6 +1,6 @@
 // The AO bake's rays on the GPU (vegbake/bake/ao/gpu.py; docs/ao.md, "On a GPU").
 // One invocation per ray: the cosine-weighted direction of the point's shifted base set,
-// the roulette through leaf layers (the estimator of cast.py / _embree3.c), a stack-based
+// the roulette through leaf layers (the estimator of cast.py / _embree3.c) in one stack-based
 // traversal of the BVH built in numpy (bvh.py), and one atomic increment of the point's
 // histogram of "layers passed" (row 0: blocked, row k + 1: escaped after k leaves).
 // Integer atomics commute, so the counts do not depend on the order the rays finish in.
@@ -19,10 +19,8 @@ struct Params {
 @group(0) @binding(4) var<storage, read> base: array<vec4f>;    // 1 per ray of a point: u0, cos, sin
 @group(0) @binding(5) var<storage, read_write> counts: array<atomic<u32>>;
 
-const NONE: u32 = 0xFFFFFFFFu;
 const STACK: u32 = 64u;
 
-struct Hit { t: f32, prim: u32 };
 
 fn pcg(v: u32) -> u32 {
     let s = v * 747796405u + 2891336453u;
@@ -65,37 +63,52 @@ fn box_hit(n: u32, o: vec3f, inv: vec3f, tmax: f32) -> bool {
     return t0 <= t1;
 }
 
-// closest hit below tmax (any = true: the first one found)
-fn trace(o: vec3f, d: vec3f, tmax: f32, any: bool) -> Hit {
+// One traversal per ray, every triangle within (0, maxd) met once (each sits in one BVH leaf):
+// a bark hit blocks; at a leaf the roulette is drawn (the ray's stratified first draw, then
+// hashed ones) and the ray stops there or passes it, counted ("product": every leaf passes).
+// The compiled CPU path does the same inside Embree's occlusion query (_embree3.c).
+// Returns the leaves passed, or -1 when blocked.
+fn walk(o: vec3f, d: vec3f, id: u32, first: f32) -> i32 {
     var stack: array<u32, STACK>;
     var sp = 0u;
     var node = 0u;
-    var best = Hit(tmax, NONE);
+    var k = 0u;
+    var pending = P.mode == 0u;
+    var draws = 0u;
     let tiny = vec3f(1e-30);
     let dd = select(d, select(-tiny, tiny, d >= vec3f(0.0)), abs(d) < tiny);
     let inv = 1.0 / dd;
     loop {
-        if (box_hit(node, o, inv, best.t)) {
-            let first = bitcast<u32>(nodes[2u * node].w);
+        if (box_hit(node, o, inv, P.maxd)) {
+            let first_child = bitcast<u32>(nodes[2u * node].w);
             let cnt = bitcast<u32>(nodes[2u * node + 1u].w);
             if (cnt == 0u) {
-                if (sp < STACK) { stack[sp] = first + 1u; sp = sp + 1u; }
-                node = first;
+                if (sp < STACK) { stack[sp] = first_child + 1u; sp = sp + 1u; }
+                node = first_child;
                 continue;
             }
             for (var i = 0u; i < cnt; i = i + 1u) {
-                let t = tri_t(o, d, first + i, best.t);
-                if (t >= 0.0) {
-                    best = Hit(t, bitcast<u32>(tris[3u * (first + i)].w));
-                    if (any) { return best; }
+                if (tri_t(o, d, first_child + i, P.maxd) < 0.0) { continue; }
+                let prim = bitcast<u32>(tris[3u * (first_child + i)].w);
+                if (prim < P.n_bark || P.mode == 2u) { return -1; }
+                if (P.mode == 0u) {
+                    var u = first;
+                    if (!pending) {
+                        u = uniform01(id, draws);
+                        draws = draws + 1u;
+                    }
+                    pending = false;
+                    if (u >= P.tau) { return -1; }
                 }
+                k = k + 1u;
+                if (k > P.max_layers) { return -1; }
             }
         }
         if (sp == 0u) { break; }
         sp = sp - 1u;
         node = stack[sp];
     }
-    return best;
+    return i32(k);
 }
 
 @compute @workgroup_size(64)
@@ -115,50 +128,14 @@ fn main(@builtin(global_invocation_id) gid: vec3u, @builtin(num_workgroups) nwg:
     let ct = sqrt(1.0 - v);
     let st = sqrt(v);
     let d = (st * b.y) * T.xyz + (st * b.z) * B.xyz + ct * N.xyz;
-    var o = O.xyz;
-    var layer: i32 = 0;
-    var trace_layers = P.mode == 1u;
+    var first = 0.0;
     if (P.mode == 0u) {
-        var first: f32;
         if (P.has_rshift == 1u) {
             first = fract(f32(j) * P.rstep + T.w);
         } else {
             first = uniform01(id, 0xFFFFu);
         }
-        trace_layers = first < P.tau;
     }
-    if (!trace_layers) {
-        let h = trace(o, d, P.maxd, true);
-        if (h.prim != NONE) { layer = -1; }
-    } else {
-        var rem = P.maxd;
-        var last = NONE;
-        var k: u32 = 0u;
-        var pending = P.mode == 0u;
-        var draws = 0u;
-        var done = false;
-        for (var it = 0u; it < 2u * P.max_layers + 2u; it = it + 1u) {
-            let h = trace(o, d, rem, false);
-            if (h.prim == NONE) { layer = i32(k); done = true; break; }
-            if (h.prim < P.n_bark) { layer = -1; done = true; break; }
-            let isnew = h.prim != last;
-            var survive = true;
-            if (pending) {
-                pending = false;
-            } else if (P.mode == 0u && isnew) {
-                survive = uniform01(id, draws) < P.tau;
-                draws = draws + 1u;
-            }
-            let kk = k + select(0u, 1u, isnew);
-            if (!survive || kk > P.max_layers) { layer = -1; done = true; break; }
-            k = kk;
-            let step = h.t + P.bias;
-            o = o + d * step;
-            rem = rem - step;
-            last = h.prim;
-            if (!(rem > 0.0)) { layer = i32(k); done = true; break; }
-        }
-        if (!done) { layer = -1; }
-    }
+    let layer = walk(O.xyz, d, id, first);
     atomicAdd(&counts[i * P.row_width + u32(layer + 1)], 1u);
 }

@@ -16,6 +16,7 @@ Run: python bench/bench_ao_speed.py [--repeats N]; writes bench/ao_speed.json.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -34,7 +35,7 @@ from vegbake.bake import ao  # noqa: E402
 from vegbake.bake.ao import fast  # noqa: E402
 from vegbake.pipeline import Context  # noqa: E402
 
-BACKENDS = ("embreex", "embree3")
+BACKENDS = ("embreex", "embree3", "gpu")  # gpu: --ao-device gpu (where a hardware GPU is present, or --gpu)
 REFERENCE_RAYS = 4096
 
 
@@ -42,13 +43,13 @@ def log(msg):
     print(msg, file=sys.stderr, flush=True)
 
 
-def paper_tree(tmp: Path):
-    """The `paper` example written as OBJ and read back by the build (AO off): the tree the build bakes."""
+def paper_tree(tmp: Path, preset: str = "paper"):
+    """The example (`paper`) written as OBJ and read back by the build (AO off): the tree the build bakes."""
     from vegbake.bake.stages import BakeOptions
     from vegbake.cli.build import build_tree
 
-    obj = tmp / "paper.obj"
-    subprocess.run([sys.executable, "-m", "vegbake", "example", str(obj), "--preset", "paper", "-q"],
+    obj = tmp / f"{preset}.obj"
+    subprocess.run([sys.executable, "-m", "vegbake", "example", str(obj), "--preset", preset, "-q"],
                    check=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
     tree = build_tree(str(obj), bake=BakeOptions(ao=False, hl2=False), ctx=Context(verbosity=0))
     kw = {}
@@ -61,15 +62,16 @@ def paper_tree(tmp: Path):
 
 
 def with_backend(name):
-    os.environ["VEGBAKE_AO_BACKEND"] = name
+    os.environ["VEGBAKE_AO_BACKEND"] = "auto" if name == "gpu" else name
 
 
 def build_once(obj: Path, out: Path, backend: str) -> dict:
-    env = dict(os.environ, VEGBAKE_AO_BACKEND=backend, PYTHONPATH=str(ROOT))
+    env = dict(os.environ, VEGBAKE_AO_BACKEND="auto" if backend == "gpu" else backend, PYTHONPATH=str(ROOT))
+    extra = ["--ao-device", "gpu"] if backend == "gpu" else ["--ao-device", "cpu"]
     import resource
 
     t0, c0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
-    p = subprocess.run([sys.executable, "-m", "vegbake", "build", str(obj), "-o", str(out), "--json", "-q"],
+    p = subprocess.run([sys.executable, "-m", "vegbake", "build", str(obj), "-o", str(out), "--json", "-q", *extra],
                        capture_output=True, text=True, env=env, cwd=ROOT)
     wall = time.perf_counter() - t0
     c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -85,14 +87,18 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--json", default=str(ROOT / "bench" / "ao_speed.json"))
+    parser.add_argument("--preset", default="paper", help="example tree (a smaller one for a smoke run)")
+    parser.add_argument("--gpu", action="store_true", help="also time --ao-device gpu on a software adapter")
     args = parser.parse_args(argv)
+    from vegbake.bake.ao.gpu import hardware_gpu_present
     if not fast.available():
         log("the compiled AO path is not built (setup.py: gcc and libembree-dev); embreex only")
-    backends = [b for b in BACKENDS if b == "embreex" or fast.available()]
+    backends = [b for b in BACKENDS if b == "embreex" or (b == "embree3" and fast.available())
+                or (b == "gpu" and (args.gpu or hardware_gpu_present()))]
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        obj, tree, kw = paper_tree(tmp)
+        obj, tree, kw = paper_tree(tmp, args.preset)
         opt = ao.AOOptions()
         md, bias = ao.ray_lengths(tree.trunk, tree.leaves, opt)
         origins, axes = ao.sample_points(tree.trunk, tree.leaves, bias)
@@ -100,7 +106,7 @@ def main(argv=None):
         transmit = ao.leaf_hit_transmittance(kw.get("leaf_transmittance", ao.DEFAULT_LEAF_TRANSMITTANCE),
                                              kw.get("leaf_color", ao.DEFAULT_LEAF_COLOR))
         rng = np.random.default_rng(1)
-        sub = np.sort(rng.choice(len(origins), 1000, replace=False))
+        sub = np.sort(rng.choice(len(origins), min(1000, len(origins)), replace=False))
         with_backend(backends[-1])
         scene = ao.build_scene(tree.trunk, tree.leaves)
         t0 = time.perf_counter()
@@ -112,7 +118,8 @@ def main(argv=None):
             for b in backends:
                 with_backend(b)
                 c0 = time.process_time()
-                r = ao.bake_ao(tree.trunk, tree.leaves, opt, Context(seed=rep, progress=False, verbosity=0), **kw)
+                o_b = dataclasses.replace(opt, device="gpu" if b == "gpu" else "cpu")
+                r = ao.bake_ao(tree.trunk, tree.leaves, o_b, Context(seed=rep, progress=False, verbosity=0), **kw)
                 cpu = time.process_time() - c0
                 v = np.concatenate([r.trunk, r.leaves_front, r.leaves_back]).astype(np.float64)
                 rms = float(np.sqrt(np.mean((v[sub] - ref) ** 2)))
@@ -123,7 +130,7 @@ def main(argv=None):
                 log(f"bake {b}: {r.seconds:.2f} s, {r.rays} rays/point, {r.rays_cast / r.seconds / 1e6:.2f} M q/s, "
                     f"RMS {100 * rms:.2f} %")
                 # the peak: occlusion queries alone, the same points and ray count, 2 threads
-                sc = ao.build_scene(tree.trunk, tree.leaves)
+                sc = ao.build_scene(tree.trunk, tree.leaves, device="gpu" if b == "gpu" else "cpu")
                 t0, c0 = time.perf_counter(), time.process_time()
                 _, _, q, _ = ao.accessibility(sc, pts.origins, pts.axes, rays=r.rays, sampling="lattice",
                                               rng=np.random.default_rng(rep), max_distance=md, bias=bias,
@@ -136,7 +143,7 @@ def main(argv=None):
                 log(f"build {b}: {builds[-1]['wall_s']:.2f} s wall, stages "
                     + ", ".join(f"{k} {v:.2f}" for k, v in builds[-1]["times"].items() if v > 0.005))
     load1 = os.getloadavg()
-    out = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+    out = {"preset": args.preset, "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                        "load_average_before": load0, "load_average_after": load1,
                        "embree3_extension": fast.available()},
            "tree": {"points": bakes[0]["points"], "slots": len(origins),
@@ -156,7 +163,7 @@ def markdown(d) -> str:
     m = d["machine"]
     bakes, peaks, builds = d["bakes"], d["peaks"], d["builds"]
     backends = [b for b in BACKENDS if any(r["backend"] == b for r in bakes)]
-    lines = [f"`bench/bench_ao_speed.py` (`bench/ao_speed.json`): the `paper` build's tree "
+    lines = [f"`bench/bench_ao_speed.py` (`bench/ao_speed.json`): the `{d.get('preset', 'paper')}` build's tree "
              f"({d['tree']['triangles']:,} triangles, {d['tree']['points']:,} points), the two casting paths "
              f"interleaved in one run, medians of {len(bakes) // max(len(backends), 1)}; load average "
              f"{m['load_average_before'][0]:.1f} before, {m['load_average_after'][0]:.1f} after "
@@ -166,8 +173,9 @@ def markdown(d) -> str:
     for b in backends:
         sec, rays, qps = _med(bakes, "seconds", b), _med(bakes, "rays", b), _med(bakes, "queries_per_s", b)
         peak = _med(peaks, "queries_per_s", b)
-        bound = d["tree"]["points"] * rays / _med(peaks, "queries_per_s", backends[-1])
-        bound_cpu = d["tree"]["points"] * rays / _med(peaks, "queries_per_cpu_s", backends[-1])
+        ref_b = b if b == "gpu" else [x for x in backends if x != "gpu"][-1]  # the GPU against its own peak
+        bound = d["tree"]["points"] * rays / _med(peaks, "queries_per_s", ref_b)
+        bound_cpu = d["tree"]["points"] * rays / _med(peaks, "queries_per_cpu_s", ref_b)
         cpu = _med(bakes, "cpu_seconds", b)
         lines.append(f"| {b} | {sec:.2f} ({_med(bakes, 'cpu_seconds', b):.2f}) | {rays:.0f} | {qps / 1e6:.2f} "
                      f"({_med(bakes, 'queries_per_cpu_s', b) / 1e6:.2f}) | {100 * _med(bakes, 'rms', b):.2f} % | "
@@ -178,8 +186,8 @@ def markdown(d) -> str:
               "and in CPU seconds; on a loaded machine the CPU figures are the steadier. The AO stage includes "
               "the pilot, the points and the scene. A query: embreex restarts one at each leaf a ray passes (about 1.1 "
               "per ray here), the compiled path passes the leaves inside one (one per ray), so compare rays, not "
-              "queries. Whole default build, a fresh process each "
-              "(`vegbake build paper.obj`; its leaf stage is the bake cache's hit, or a miss where the "
+              "queries; a `gpu` row (`--ao-device gpu`) is set against its own peak. Whole default build, a fresh "
+              f"process each (`vegbake build {d.get('preset', 'paper')}.obj`; its leaf stage is the bake cache's hit, or a miss where the "
               "source changed):", "",
               "| path | wall s (CPU s) | " + " | ".join(k for k in builds[0]["times"]) + " |",
               "|---|---|" + "---|" * len(builds[0]["times"])]
@@ -188,8 +196,8 @@ def markdown(d) -> str:
         lines.append(f"| {b} | {np.median([r['wall_s'] for r in rows]):.2f} ({np.median([r['cpu_s'] for r in rows]):.2f}) | "
                      + " | ".join(f"{np.median([r['times'][k] for r in rows]):.2f}" for k in builds[0]["times"])
                      + " |")
-    if len(backends) == 2:
-        a, c = backends
+    if "embreex" in backends and "embree3" in backends:
+        a, c = "embreex", "embree3"
         lines += ["", f"Compiled / embreex, same run: AO stage {_med(bakes, 'seconds', c) / _med(bakes, 'seconds', a):.2f}x "
                   f"the time ({_med(bakes, 'cpu_seconds', c) / _med(bakes, 'cpu_seconds', a):.2f}x the CPU time), build {np.median([r['wall_s'] for r in builds if r['backend'] == c]) / np.median([r['wall_s'] for r in builds if r['backend'] == a]):.2f}x."]
     return "\n".join(lines) + "\n"

@@ -139,15 +139,21 @@ def main(argv=None):
               f"junction {100 * r['junction']:.4f} % stretch {100 * r['stretch']:.3f} % "
               f"edge {100 * r['edge']:.2f} % stems {r['stems']} "
               f"wrong {r.get('wrong_by_kind', len(r['wrong_parent']))}", flush=True)
+        _write(args.out, rows, wrows)  # after every tree: a long run keeps what it measured
     tmp.cleanup()
     if rows:
         print(table(rows))
     if wrows:
         print(table(wrows))
-    Path(args.out).write_text(json.dumps({"separate": rows, "welded": wrows,
-                                          "times": list(TIMES), "strength": 3.0},
-                                         indent=1) + "\n")
+    _write(args.out, rows, wrows)
     return 0
+
+
+def _write(path, rows, wrows):
+    tmp = Path(str(path) + ".tmp")
+    tmp.write_text(json.dumps({"separate": rows, "welded": wrows, "times": list(TIMES),
+                               "strength": 3.0}, indent=1) + "\n")
+    tmp.replace(path)
 
 
 if __name__ == "__main__":

@@ -166,7 +166,7 @@ def main(argv=None):
         out[glb.stem] = res
         print(f"{glb.stem}: Cycles {res['cycles_wall_seconds']:.0f} s for "
               f"{len(res['cycles_seconds'])} renders", flush=True)
-    args.out.write_text(json.dumps(out, indent=1) + "\n")
+        args.out.write_text(json.dumps(out, indent=1) + "\n")   # after each tree
     print(f"wrote {args.out}")
 
 

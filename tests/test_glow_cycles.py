@@ -30,10 +30,24 @@ sys.path.insert(0, str(ROOT / "bench"))
 import bench_glow_cycles as cmp  # noqa: E402
 import glow_reference as ref  # noqa: E402
 
-pytestmark = pytest.mark.skipif(shutil.which("blender") is None,
-                                reason="Debian's blender is not installed")
+needs_blender = pytest.mark.skipif(shutil.which("blender") is None,
+                                   reason="Debian's blender is not installed")
 
 
+def test_top_decile_of_a_noisy_frame_is_ranked_on_another():
+    """Ranked on its own noise, the brightest 10 % of pixels of equal true luminance come out
+    well above it; ranked on an independent frame of the same pixels they do not."""
+    rng = np.random.default_rng(7)
+    truth = np.repeat([1.0, 2.0], 5000)                    # the brightest 10 % are all 2.0
+    a = truth * (1 + 0.3 * rng.standard_normal(truth.size))
+    b = truth * (1 + 0.3 * rng.standard_normal(truth.size))
+    exact = ref.top_decile(truth)
+    assert exact == 2.0
+    assert ref.top_decile(a) > 1.3 * exact                 # the own-noise bias
+    assert ref.top_decile(a, rank_by=b) == pytest.approx(exact, rel=0.03)
+
+
+@needs_blender
 def test_cycles_units_are_the_viewers(tmp_path):
     out = ref.run_blender(tmp_path, calibrate=True)
     assert out["cal_sun"] == pytest.approx(10.0 / math.pi, rel=1e-4)
@@ -67,6 +81,7 @@ def paper(tmp_path_factory):
                          extra=("--ao-rays", "8"))
 
 
+@needs_blender
 @requires_gpu()
 def test_one_leaf_card_agrees_with_cycles(paper, tmp_path):
     from vegbake.viewer.gltf import load_scene
@@ -94,6 +109,7 @@ def test_one_leaf_card_agrees_with_cycles(paper, tmp_path):
     assert res["backlit"]["lift_delta_e00"] < 2.0, res["backlit"]
 
 
+@needs_blender
 @requires_gpu()
 def test_paper_crown_agrees_with_cycles(paper, tmp_path):
     """The issue's criterion on the paper preset (measured at 16 samples: 0.81 backlit, 0.79

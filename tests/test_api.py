@@ -153,7 +153,7 @@ def test_the_graph_reader_sees_lazy_imports(tmp_path):
 MAX_MODULE_LINES = 500
 #: Modules still over it, with the engineer's split pending: each must still be over (so the
 #: list cannot go stale), and no other module may be.
-OVER_PENDING = {"vegbake/hierarchy/parents.py"}
+OVER_PENDING: set[str] = set()
 
 
 def test_no_module_of_the_package_is_over_500_lines():

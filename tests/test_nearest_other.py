@@ -1,4 +1,4 @@
-"""hierarchy.parents._nearest_other: the k-d path gives the loop's edges exactly, in linear time.
+"""hierarchy.orphans.nearest_other (parents._nearest_other): the k-d path gives the loop's edges exactly, in linear time.
 
 The loop compares each unreached branch's ends with every allowed segment, O(branches x
 segments): 8 `paper` trees side by side in one file left 14 548 of 15 448 branches unreached
@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from vegbake.geometry.capsules import Capsules
+from vegbake.hierarchy import orphans as O
 from vegbake.hierarchy import parents as P
 
 
@@ -33,7 +34,7 @@ def test_kd_path_equals_the_loop(seed):
     which = np.sort(rng.choice(300, 120, replace=False))
     allowed = ~np.isin(np.arange(300), which)
     fast = P._nearest_other(caps, end0, end1, which, allowed=allowed)
-    slow = P._nearest_other_loop(caps, end0, end1, which, allowed=allowed)
+    slow = O.nearest_other_loop(caps, end0, end1, which, allowed=allowed)
     for x, y in zip(fast, slow):
         assert np.array_equal(x, y)
     assert len(fast[0]) == 120 and np.all(allowed[fast[2]])
@@ -52,7 +53,7 @@ def test_ties_and_shared_points_follow_the_loop():
     allowed = np.zeros(40, bool)
     allowed[:2] = True
     fast = P._nearest_other(caps, end0, end1, which, allowed=allowed)
-    slow = P._nearest_other_loop(caps, end0, end1, which, allowed=allowed)
+    slow = O.nearest_other_loop(caps, end0, end1, which, allowed=allowed)
     for x, y in zip(fast, slow):
         assert np.array_equal(x, y)
     assert np.all(fast[2] == 0)

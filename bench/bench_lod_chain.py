@@ -30,7 +30,7 @@ sys.path.insert(0, str(HERE))
 
 def own_bytes(doc: dict) -> list[int]:
     """Per mesh (level), the bytes of the buffer views it references that LOD 0 does not
-    (its indices, its leaves' moved POSITION; for the impostor also its atlas image)."""
+    (its indices, its leaves' moved POSITION; for the impostor also its atlas images)."""
     def views(mesh):
         out = set()
         for p in mesh["primitives"]:
@@ -44,7 +44,7 @@ def own_bytes(doc: dict) -> list[int]:
         v = views(mesh) if i == 0 else views(mesh) - base
         sizes.append(sum(doc["bufferViews"][j]["byteLength"] for j in v))
     for img in doc.get("images", []):
-        if img.get("name") == "impostor_atlas":
+        if str(img.get("name", "")).startswith("impostor"):     # the impostor's atlases
             sizes[-1] += doc["bufferViews"][img["bufferView"]]["byteLength"]
     return sizes
 

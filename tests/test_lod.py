@@ -57,7 +57,7 @@ def chain(request):
 
 def _used(prims):
     """A level's primitives cut down to the vertices their indices use, renumbered: a level
-    indexes into LOD 0's vertex accessors (lod/share.py), and these are its own vertices in
+    indexes into LOD 0's vertex accessors (io/gltf_lod_share.py), and these are its own vertices in
     the order the LOD stage keeps them (sorted LOD-0 ids, trunk_source / leaf_source)."""
     out = []
     for p in prims:

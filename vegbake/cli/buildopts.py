@@ -128,12 +128,12 @@ def build_options(f):
                      help="Levels of detail in the file (MSFT_lod), LOD 0 included. The "
                           "default chain: LOD 1 keeps <= 55 % of LOD 0's triangles, LOD 2 "
                           "<= 30 % (bark simplified first, then twigs, then leaf cards), the "
-                          "last level is an impostor (48 triangles); each is drawn from the "
+                          "last level is an octahedral impostor; each is drawn from the "
                           "largest tree height on screen at which it passes the image "
                           "criteria against LOD 0 (rendered, docs/lod.md), and a level that "
                           "passes nowhere from 16 px up is left out (measured: paper 55 % up "
                           "to 256 px, 30 % up to 32 px; ez-tree oak 55 % up to 256 px, its 30 % "
-                          "left out). Levels index into LOD 0's vertices: the file is 1.03-1.06x "
+                          "left out). Levels index into LOD 0's vertices: the file is 1.06-1.16x "
                           "one level.  [default: 1, or "
                           "from --screen-height]"),
         click.option("--lod-chain", type=click.Choice(["measured", "halving"]),

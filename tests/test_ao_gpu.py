@@ -55,6 +55,22 @@ def test_devices_resolve():
         ao.AOOptions(device="tpu")
 
 
+def test_gpu_without_wgpu_is_a_one_line_error(monkeypatch):
+    """--ao-device gpu where wgpu is not installed names the package to install; auto falls back."""
+    import builtins
+
+    real = builtins.__import__
+
+    def no_wgpu(name, *a, **k):
+        if name == "wgpu" or name.startswith("wgpu."):
+            raise ImportError("No module named 'wgpu'")
+        return real(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", no_wgpu)
+    with pytest.raises(OptionsError, match="vegbake\\[viewer\\]"):
+        gpu.resolve_device("gpu", "lattice")
+
+
 def _cast(trunk, leaves, device, *, tau, mode, rays=4096, n=8):
     scene = ao.build_scene(trunk, leaves, device=device)
     assert (scene.gpu is not None) == (device == "gpu")

@@ -83,6 +83,11 @@ def resolve_device(device: str, sampling: str) -> str:
     if sampling not in SHIFTED_METHODS:
         raise OptionsError(f"--ao-device gpu casts the shifted sample sets only, not {sampling!r}", stage=STAGE,
                            fix="use sampling " + ", ".join(SHIFTED_METHODS) + " or --ao-device cpu")
+    try:
+        import wgpu  # noqa: F401
+    except ImportError:
+        raise OptionsError("--ao-device gpu needs wgpu, which is not installed", stage=STAGE,
+                           fix="pip install 'vegbake[viewer]', or use --ao-device cpu or auto") from None
     if _adapter_info() is None:
         raise OptionsError("--ao-device gpu: no GPU adapter (wgpu found none)", stage=STAGE,
                            fix="install a Vulkan driver (mesa-vulkan-drivers), or use --ao-device cpu or auto")

@@ -74,9 +74,15 @@ def test_backlit_leaves_glow_green(renderer):
 
 @requires_gpu()
 def test_front_lit_translucency_changes_little(renderer):
-    on, _, _, _ = leaf_stats(renderer, sun_azimuth=FRONT_LIT)
+    """The sun's light through the leaves changes front-lit leaves by less than 10 %.  The sky's
+    light through them (on by default, issue #22) adds more: Blender Cycles finds +40 % for this
+    crown with all of it (docs/translucency.md §11), so the total is only bounded."""
+    sun_only, _, _, _ = leaf_stats(renderer, sun_azimuth=FRONT_LIT, sky_transmission=False)
     off, _, _, _ = leaf_stats(renderer, sun_azimuth=FRONT_LIT, translucency=False)
-    assert abs(on / off - 1.0) < 0.10, f"front-lit: {on:.3f} with translucency, {off:.3f} without"
+    on, _, _, _ = leaf_stats(renderer, sun_azimuth=FRONT_LIT, sky_transmission=True)
+    assert abs(sun_only / off - 1.0) < 0.10, \
+        f"front-lit: {sun_only:.3f} with the sun through the leaves, {off:.3f} without"
+    assert 1.0 < on / off < 1.5, f"front-lit: {on:.3f} with translucency, {off:.3f} without"
 
 
 @requires_gpu()

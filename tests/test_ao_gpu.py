@@ -176,3 +176,23 @@ def test_cli_ao_device(tmp_path):
     assert data["gpu"] != data["cpu"]
     code, _, err = run_cli(["build", str(obj), "-o", str(tmp_path / "x.glb"), "--ao-device", "tpu"])
     assert code == 2 and "tpu" in err and "Traceback" not in err
+
+
+
+def test_the_default_device_is_the_cpu_everywhere(monkeypatch):
+    """CPU and GPU agree within noise, not bit for bit: the default must not depend on the
+    machine (a hardware GPU present or not), in the options, the API and the CLI."""
+    import inspect
+
+    from vegbake.bake.ao import gpu
+    from vegbake.bake.stages import BakeOptions
+    from clirun import run_cli
+    from vegbake.cli.buildopts import job_from_options
+
+    assert ao.AOOptions().device == "cpu"
+    assert BakeOptions().ao_device == "cpu"
+    assert inspect.signature(job_from_options).parameters["ao_device"].default == "cpu"
+    monkeypatch.setattr(gpu, "hardware_gpu_present", lambda: True)
+    assert gpu.resolve_device(ao.AOOptions().device, "lattice") == "cpu"
+    code, out, _ = run_cli(["build", "--help"])
+    assert code == 0 and "[default: cpu]" in " ".join(out.split())

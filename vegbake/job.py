@@ -64,7 +64,7 @@ class BuildJob:
             bake.pop("leaf_size")
         if not bake["ao"]:
             bake.pop("ao_rays")
-        if not bake["ao"] or bake.get("ao_device") == "auto":  # the default: older stamps stay valid
+        if not bake["ao"] or bake.get("ao_device") == "cpu":  # the default: older stamps stay valid
             bake.pop("ao_device", None)
         load = dataclasses.asdict(self.load)
         load["up_axis"] = str(load["up_axis"]).upper()

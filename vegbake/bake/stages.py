@@ -32,7 +32,7 @@ class BakeOptions:
     bark_size : int
         Side of the procedural bark textures (0: none).
     ao_device : str
-        "auto", "cpu" or "gpu": where the AO rays are cast (``AOOptions.device``).
+        "cpu" (default), "gpu" or "auto": where the AO rays are cast (``AOOptions.device``).
     """
 
     ao: bool = True
@@ -41,7 +41,7 @@ class BakeOptions:
     leaf_size: int = 512
     ao_rays: int | None = None
     bark_size: int = 256
-    ao_device: str = "auto"
+    ao_device: str = "cpu"
 
 
 def leaf_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:

@@ -107,11 +107,13 @@ def build_options(f):
         click.option("--ao-rays", type=int, default=None,
                      help="AO rays per vertex.  [default: as many as the tree needs for 1.75 % RMS "
                           "(a pilot measures it), or from --screen-height]"),
-        click.option("--ao-device", type=click.Choice(["auto", "cpu", "gpu"]), default="auto",
+        click.option("--ao-device", type=click.Choice(["auto", "cpu", "gpu"]), default="cpu",
                      show_default=True,
                      help="Where the AO rays are cast: cpu (Embree), gpu (wgpu compute; any "
                           "Vulkan/Metal/D3D12 adapter) or auto (the GPU where a hardware one "
-                          "exists).  Both give the same AO within its noise (docs/ao.md)."),
+                          "exists).  Both give the same AO within its noise, not the same bytes "
+                          "(docs/ao.md); cpu is the default, so one input gives one output on "
+                          "every machine."),
         click.option("--no-translucency", "no_hl2", is_flag=True, callback=alias_target,
                      help="Skip the leaf texture set and its HL2 translucency bake (the "
                           "leaves are drawn without translucency, as `vegbake view "
@@ -184,7 +186,7 @@ def build_options(f):
 
 
 def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_size, no_ao,
-                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, ao_device="auto", pp2=False, curve_offsets="auto", lods=None, screen_height=None, lod_error=0.01,
+                     no_hl2, leaf_dir, leaf_size, ao_rays, compact, seed, ao_device="cpu", pp2=False, curve_offsets="auto", lods=None, screen_height=None, lod_error=0.01,
                      lod_cell=0.05, lod_twig=0.5, lod_ratio=None, twig_leaves="drop", impostor=False,
                      lod_chain="measured",
                      viewport_height=1080.0, strict_textures=False, allow_outside_resources=False,

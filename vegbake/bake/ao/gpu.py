@@ -3,7 +3,7 @@
 ``AOOptions.device`` (``--ao-device``): "cpu" casts with Embree (:mod:`.fast` or
 embreex); "gpu" with this module, on the process's wgpu device (a software
 adapter such as lavapipe works, slowly: the tests run it there for correctness);
-"auto" (default) takes the GPU only where a hardware adapter exists (a render
+"auto" takes the GPU only where a hardware adapter exists (a render
 node or an NVIDIA device file is looked for first, so a machine without one
 pays nothing).  Same estimator as the compiled CPU path: the per-point numbers
 come from :func:`~vegbake.bake.ao.fast.prepare` (the same generator draws),

@@ -98,10 +98,11 @@ class AOOptions:
         Casting threads (Embree's queries release the GIL); 0 (default): one
         per CPU core.  The result does not depend on it.
     device : str
-        "cpu" (Embree), "gpu" (wgpu compute, :mod:`~vegbake.bake.ao.gpu`; any
-        adapter, software included) or "auto" (default: the GPU where a hardware
+        "cpu" (default: Embree), "gpu" (wgpu compute, :mod:`~vegbake.bake.ao.gpu`;
+        any adapter, software included) or "auto" (the GPU where a hardware
         adapter exists, else the CPU).  Same estimator on both, equal within
-        Monte Carlo noise.
+        Monte Carlo noise, not bit for bit: the CPU default keeps one input's
+        output the same on every machine.
     """
 
     rays: int | None = None
@@ -117,7 +118,7 @@ class AOOptions:
     bias: float | None = None
     min_throughput: float = 1.0 / 256.0
     threads: int = 0
-    device: str = "auto"
+    device: str = "cpu"
 
     def __post_init__(self):
         if self.sampling not in SAMPLING_METHODS:

@@ -1,20 +1,21 @@
-"""Benchmark of `vegbake batch`: 16 example trees on a Dask LocalCluster of 1 and 2 workers,
-against a plain loop of build calls in one process, all in one run: the three are
-interleaved for --rounds rounds (default 3) and medians reported, since the shared machine's
-load swings between runs.
+"""Benchmark of `vegbake batch`: how its rate scales with worker processes.
 
-Prints figures and writes bench/batch.json:
-* the plain loop: ``build_tree`` alone, and ``run_job`` (build_tree + stamp + export, what a
-  batch task does) per tree;
-* per worker count: cluster start, batch wall time (workers warmed by one build, as the
-  loop is), trees per minute, the mean task time on the workers, and the scheduler overhead
-  per task two ways: against the loop, (batch wall - loop wall / workers) / trees, and as
-  worker time outside tasks, (wall * workers - sum of task times) / trees; then a second pass
-  where every output is up to date (skipped by the stamp);
-* Dask alone: the round trip of a no-op task;
-* the machine's load average before and after (the box is shared: read the figures with it).
+Example trees (``small`` and ``bush``, reduced bakes) built by a plain loop of ``run_job`` in
+one process (what ``for f in trees; vegbake build`` does, AO in one thread per CPU) and by
+``run_batch`` on clusters started as a user starts one: ``dask scheduler`` plus N separate
+``dask worker --nthreads 1`` processes on localhost, N = 1, 2, 4.  All four are interleaved for
+--rounds rounds in one run (the shared machine's load swings between runs) and medians
+reported; the trees are a multiple of 4, so every worker count gets whole shares.
 
-Run: python bench/bench_batch.py [--trees 16] [--rays 8] [--rounds 3]
+Prints the scaling table and writes bench/batch.json: per run, trees per minute, wall time,
+the mean task time on the workers (wall and CPU), the overhead per tree (worker time outside
+tasks: (wall x N - sum of task times) / trees), the rate against the loop and against N x
+one worker's; the CPU seconds per tree (loop: this process; batch: the worker process during
+the task, all threads), which load barely changes, so an in-worker slowdown that is not
+contention shows there; cluster start, a no-op task, a pass with every output up to date;
+the load average before and after.
+
+Run: python bench/bench_batch.py [--trees 8] [--rays 8] [--rounds 3]
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import json
 import logging
 import os
 import platform
+import shutil
 import sys
 import tempfile
 import time
@@ -35,6 +37,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 PRESETS = ("small", "bush")  # small, quick trees: the bench stays well under a few minutes
+WORKER_COUNTS = (1, 2, 4)
+DASK = shutil.which("dask", path=os.path.dirname(sys.executable)) or shutil.which("dask") or "dask"
 
 
 def _trees(d: Path, n: int) -> list[Path]:
@@ -63,38 +67,59 @@ def _ctx(job):
     return Context(seed=job.seed, verbosity=0, progress=False)
 
 
-def _loop(srcs, outdir: Path, job) -> dict:
-    """One pass of each plain loop: build_tree alone, and run_job (what a task runs)."""
-    from vegbake.cli.build import build_tree
-    from vegbake.job import run_job
-
-    t0 = time.perf_counter()
-    for s in srcs:
-        build_tree(s, load=job.load, hier=job.hier, wind_opts=job.wind, bake=job.bake,
-                   ctx=_ctx(job))
-    t_build = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for s in srcs:
-        run_job(s, outdir / (s.stem + ".glb"), job, _ctx(job))
-    return {"build_tree_seconds": t_build, "run_job_seconds": time.perf_counter() - t0}
-
-
 def _warm(src, outdir, job):
     from vegbake.job import run_job
 
     run_job(src, Path(outdir) / f"{os.getpid()}.glb", job, _ctx(job))
 
 
-def _cluster(workers: int, warm_src: Path, warm_dir: Path, job):
-    from distributed import Client, LocalCluster
+class _Cluster:
+    """A Dask cluster as a user starts one: ``dask scheduler`` and ``workers`` separate
+    ``dask worker --nthreads 1`` processes on localhost (each with its nanny), and a client."""
 
-    t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
-    client = Client(cluster)
-    start = time.perf_counter() - t0
-    client.run(_warm, str(warm_src), str(warm_dir), job)  # as the loop is: one build first
-    return cluster, client, start
+    def __init__(self, workers: int, tmp: Path, warm_src: Path, job):
+        import subprocess
+
+        from distributed import Client
+
+        self.workers, self.procs = workers, []
+        sched = tmp / f"scheduler{workers}.json"
+        t0 = time.perf_counter()
+        quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self.procs.append(subprocess.Popen(
+            [DASK, "scheduler", "--scheduler-file", str(sched), "--port", "0",
+             "--no-dashboard"], **quiet))
+        while not sched.exists():
+            time.sleep(0.05)
+        for i in range(workers):
+            self.procs.append(subprocess.Popen(
+                [DASK, "worker", "--scheduler-file", str(sched), "--nthreads", "1",
+                 "--no-dashboard", "--name", f"w{workers}-{i}"], **quiet))
+        self.client = Client(scheduler_file=str(sched))
+        self.client.wait_for_workers(workers, timeout=300)
+        self.start_seconds = time.perf_counter() - t0
+        self.client.run(_warm, str(warm_src), str(tmp / "warm"), job)  # as the loop is warmed
+
+    def close(self):
+        self.client.close()
+        for p in reversed(self.procs):
+            p.terminate()
+        for p in self.procs:
+            try:
+                p.wait(timeout=30)
+            except Exception:
+                p.kill()
+
+
+def _loop(srcs, outdir: Path, job) -> dict:
+    """One pass of the plain loop: ``run_job`` per tree (build + stamp + export) in this
+    process, AO threads one per CPU (a serial ``vegbake build``)."""
+    from vegbake.job import run_job
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    for s in srcs:
+        run_job(s, outdir / (s.stem + ".glb"), job, _ctx(job))
+    return {"wall_seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0}
 
 
 def _batch(client, srcs, outdir: Path, job, *, expect="built") -> dict:
@@ -105,7 +130,9 @@ def _batch(client, srcs, outdir: Path, job, *, expect="built") -> dict:
     recs = run_batch(items, job, client)
     wall = time.perf_counter() - t0
     assert all(r["status"] == expect for r in recs), [r for r in recs if r["status"] != expect]
-    return {"wall_seconds": wall, "task_seconds_sum": sum(r.get("seconds", 0.0) for r in recs)}
+    return {"wall_seconds": wall, "task_seconds_sum": sum(r.get("seconds", 0.0) for r in recs),
+            "cpu_seconds": sum(r.get("cpu_seconds", 0.0) for r in recs),
+            "workers_used": len({r.get("worker") for r in recs})}
 
 
 def _noop(client, n=200) -> float:
@@ -118,106 +145,132 @@ def _median(xs):
     return float(np.median(xs))
 
 
-def _summary(runs, n, workers, loop_job_median) -> dict:
+def _summary(runs, n, workers) -> dict:
     wall = _median([r["wall_seconds"] for r in runs])
     tasks = _median([r["task_seconds_sum"] for r in runs])
     return {"workers": workers, "wall_seconds": wall,
             "wall_seconds_range": [min(r["wall_seconds"] for r in runs),
                                    max(r["wall_seconds"] for r in runs)],
             "trees_per_minute": 60.0 * n / wall, "task_seconds_mean": tasks / n,
-            "overhead_per_task": (wall - loop_job_median / workers) / n,
+            "cpu_per_tree": _median([r["cpu_seconds"] for r in runs]) / n,
             "idle_per_task": (wall * workers - tasks) / n, "rounds": runs}
+
+
+def _ratios(res: dict) -> None:
+    """Per round (interleaved, so one round's runs saw the same load), each batch's rate
+    against the loop's and against N x one worker's; the medians go in the summaries."""
+    loops = res["loop"]["rounds"]
+    one = next(b for b in res["batch"] if b["workers"] == 1)["rounds"]
+    for b in res["batch"]:
+        vs_loop = [l["wall_seconds"] / r["wall_seconds"] for l, r in zip(loops, b["rounds"])]
+        vs_one = [o["wall_seconds"] / (b["workers"] * r["wall_seconds"])
+                  for o, r in zip(one, b["rounds"])]
+        b.update(x_loop=_median(vs_loop), x_loop_rounds=vs_loop, scaling=_median(vs_one),
+                 scaling_rounds=vs_one)
 
 
 def markdown(res: dict) -> str:
     """The docs/bench.md section (bench/report.py)."""
     lp = res["loop"]
     la = res["load_average_before"][0], res["load_average_after"][0]
-    rows = ["| run | trees/min | wall, s | mean task, s | overhead/task vs loop, ms | "
-            "worker time outside tasks/task, ms | cluster start, s | all up to date, s |",
-            "|---|---|---|---|---|---|---|---|",
-            f"| plain loop of run_job, 1 process | {60 * res['trees'] / lp['run_job_seconds']:.0f} | "
-            f"{lp['run_job_seconds']:.2f} | {lp['run_job_per_tree']:.3f} | - | - | - | - |"]
+    rows = ["| run | trees/min | x loop | rate / (N x 1 worker) | wall, s | mean task, s | "
+            "CPU s per tree | overhead per tree, ms | cluster start, s | all up to date, s |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+            f"| plain loop of run_job, 1 process | {lp['trees_per_minute']:.0f} | 1.00 | - | "
+            f"{lp['wall_seconds']:.2f} | {lp['per_tree']:.3f} | {lp['cpu_per_tree']:.3f} | - | - | - |"]
     for r in res["batch"]:
-        rows.append(f"| batch, {r['workers']} worker(s) | {r['trees_per_minute']:.0f} | "
-                    f"{r['wall_seconds']:.2f} | {r['task_seconds_mean']:.3f} | "
-                    f"{1000 * r['overhead_per_task']:.0f} | {1000 * r['idle_per_task']:.0f} | "
-                    f"{r['start_seconds']:.1f} | {r['skip_pass_seconds']:.2f} |")
+        rows.append(f"| batch, {r['workers']} `dask worker` process(es) | {r['trees_per_minute']:.0f} | "
+                    f"{r['x_loop']:.2f} | {r['scaling']:.2f} | {r['wall_seconds']:.2f} | "
+                    f"{r['task_seconds_mean']:.3f} | {r['cpu_per_tree']:.3f} | "
+                    f"{1000 * r['idle_per_task']:.0f} | {r['start_seconds']:.1f} | "
+                    f"{r['skip_pass_seconds']:.2f} |")
     return "\n".join([
-        f"{res['trees']} example trees ({', '.join(res['presets'])}; `{res['options']}`) built "
-        f"(medians of {res.get('rounds', 1)} interleaved rounds) by a plain loop in one process (build_tree alone: {lp['build_tree_per_tree']:.3f} s "
-        "per tree) and by `vegbake batch` on a Dask LocalCluster, in one run. Load average of "
-        f"the shared machine: {la[0]:.1f} before, {la[1]:.1f} after, on {res['cpus']} CPUs; "
-        "the figures carry that contention. Outputs byte-identical to the loop's: "
-        f"{res['byte_identical_to_loop']}. A no-op Dask task round trip: "
-        + ", ".join(f"{1000 * r['noop_task_seconds']:.1f} ms ({r['workers']} worker(s))"
-                    for r in res["batch"]) + ".", "", *rows, ""])
+        f"{res['trees']} example trees ({', '.join(res['presets'])}; `{res['options']}`), medians "
+        f"of {res['rounds']} interleaved rounds in one run: a plain loop of `run_job` in one "
+        "process (AO in one thread per CPU, as `vegbake build`), and `run_batch` on clusters "
+        "started as a user starts one (`dask scheduler` + N `dask worker --nthreads 1` "
+        "processes on localhost; each task one tree, AO in one thread, one BLAS thread). "
+        "Ratios are medians of per-round ratios. Load average of the shared machine: "
+        f"{la[0]:.1f} before, {la[1]:.1f} after, on {res['cpus']} CPUs"
+        + (f" ({res['note']})" if res.get("note") else "")
+        + f". Outputs byte-identical to the loop's: {res['byte_identical_to_loop']}. A no-op "
+        "Dask task round trip: " + ", ".join(f"{1000 * r['noop_task_seconds']:.1f} ms "
+                                             f"({r['workers']})" for r in res["batch"]) + ".",
+        "", *rows, ""])
 
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trees", type=int, default=16)
+    ap.add_argument("--trees", type=int, default=8, help="trees (a multiple of 4)")
     ap.add_argument("--rays", type=int, default=8, help="AO rays per vertex (0: --no-ao)")
     ap.add_argument("--rounds", type=int, default=3,
-                    help="interleaved rounds (loop, 1 worker, 2 workers); medians reported")
+                    help="interleaved rounds (loop, 1, 2, 4 workers); medians reported")
+    ap.add_argument("--note", default="", help="a note on the conditions, for docs/bench.md")
     ap.add_argument("--out", default=str(HERE / "batch.json"))
     args = ap.parse_args(argv)
     logging.getLogger("distributed").setLevel(logging.ERROR)
     load_before = os.getloadavg()
     job = _job(args.rays)
+    n = args.trees
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        srcs = _trees(d, args.trees)
+        srcs = _trees(d, n)
         _loop(srcs[:1], d / "warm", job)  # imports and first-call costs are not per-tree work
-        clusters = {w: _cluster(w, srcs[0], d / "warm", job) for w in (1, 2)}
-        loops, runs = [], {1: [], 2: []}
+        clusters = {}
         try:
+            for w in WORKER_COUNTS:
+                clusters[w] = _Cluster(w, d, srcs[0], job)
+            loops, runs = [], {w: [] for w in WORKER_COUNTS}
             for r in range(args.rounds):  # interleaved, so load swings hit every variant
                 loops.append(_loop(srcs, d / f"loop{r}", job))
-                for w, (_, client, _) in clusters.items():
-                    runs[w].append(_batch(client, srcs, d / f"batch{w}_{r}", job))
-            skip = {w: _batch(c[1], srcs, d / f"batch{w}_0", job, expect="skipped")["wall_seconds"]
+                for w, c in clusters.items():
+                    runs[w].append(_batch(c.client, srcs, d / f"batch{w}_{r}", job))
+                print(f"  round {r + 1}: loop {loops[-1]['wall_seconds']:.2f} s, "
+                      + ", ".join(f"{w} worker(s) {runs[w][-1]['wall_seconds']:.2f} s"
+                                  for w in WORKER_COUNTS)
+                      + f"; load {os.getloadavg()[0]:.1f}", flush=True)
+            skip = {w: _batch(c.client, srcs, d / f"batch{w}_0", job, expect="skipped")["wall_seconds"]
                     for w, c in clusters.items()}
-            noop = {w: _noop(c[1]) for w, c in clusters.items()}
+            noop = {w: _noop(c.client) for w, c in clusters.items()}
         finally:
-            for cluster, client, _ in clusters.values():
-                client.close()
-                cluster.close()
+            for c in clusters.values():
+                c.close()
         same = all((d / "loop0" / (s.stem + ".glb")).read_bytes()
-                   == (d / "batch2_0" / (s.stem + ".glb")).read_bytes() for s in srcs)
-    loop_job = _median([x["run_job_seconds"] for x in loops])
-    loop_build = _median([x["build_tree_seconds"] for x in loops])
-    n = args.trees
+                   == (d / f"batch{w}_0" / (s.stem + ".glb")).read_bytes()
+                   for s in srcs for w in WORKER_COUNTS)
+    loop_wall = _median([x["wall_seconds"] for x in loops])
     batches = []
-    for w in (1, 2):
-        b = _summary(runs[w], n, w, loop_job)
-        b.update(start_seconds=clusters[w][2], skip_pass_seconds=skip[w], noop_task_seconds=noop[w])
+    for w in WORKER_COUNTS:
+        b = _summary(runs[w], n, w)
+        b.update(start_seconds=clusters[w].start_seconds, skip_pass_seconds=skip[w],
+                 noop_task_seconds=noop[w])
         batches.append(b)
-    res = {"trees": n, "presets": list(PRESETS), "rounds": args.rounds,
-           "options": f"--no-translucency --noise-size 64 {'--ao-rays %d' % args.rays if args.rays else '--no-ao'}",
-           "loop": {"build_tree_seconds": loop_build, "run_job_seconds": loop_job,
-                    "build_tree_per_tree": loop_build / n, "run_job_per_tree": loop_job / n,
+    res = {"trees": n, "presets": list(PRESETS), "rounds": args.rounds, "note": args.note,
+           "options": f"--no-hl2 --noise-size 64 {'--ao-rays %d' % args.rays if args.rays else '--no-ao'}",
+           "loop": {"wall_seconds": loop_wall, "per_tree": loop_wall / n,
+                    "trees_per_minute": 60.0 * n / loop_wall,
+                    "cpu_per_tree": _median([x["cpu_seconds"] for x in loops]) / n,
                     "rounds": loops},
            "batch": batches, "byte_identical_to_loop": same,
            "load_average_before": load_before, "load_average_after": os.getloadavg(),
            "cpus": os.cpu_count(), "python": platform.python_version()}
+    _ratios(res)
     Path(args.out).write_text(json.dumps(res, indent=2) + "\n")
     print(f"batch bench: {n} trees ({', '.join(PRESETS)}), {res['options']}, medians of "
-          f"{args.rounds} rounds; load average {load_before[0]:.1f} before, "
+          f"{args.rounds} interleaved rounds; load average {load_before[0]:.1f} before, "
           f"{res['load_average_after'][0]:.1f} after on {os.cpu_count()} CPUs")
     lp = res["loop"]
-    print(f"  plain loop: build_tree {lp['build_tree_per_tree']:.3f} s/tree, "
-          f"run_job (build + stamp + export) {lp['run_job_per_tree']:.3f} s/tree "
-          f"= {60 * n / loop_job:.1f} trees/min")
+    print(f"  plain loop (1 process): {lp['trees_per_minute']:.1f} trees/min, "
+          f"{lp['per_tree']:.3f} s/tree, CPU {lp['cpu_per_tree']:.3f} s/tree")
     for r in batches:
         lo, hi = r["wall_seconds_range"]
-        print(f"  batch, {r['workers']} worker(s): {r['trees_per_minute']:.1f} trees/min "
-              f"({r['wall_seconds']:.2f} s wall, range {lo:.2f}-{hi:.2f}; cluster start "
-              f"{r['start_seconds']:.1f} s), task {r['task_seconds_mean']:.3f} s on the worker, "
-              f"overhead {1000 * r['overhead_per_task']:.0f} ms/task vs the loop "
-              f"(worker time outside tasks {1000 * r['idle_per_task']:.0f} ms/task), "
-              f"no-op task {1000 * r['noop_task_seconds']:.1f} ms, "
-              f"all-up-to-date pass {r['skip_pass_seconds']:.2f} s")
+        print(f"  batch, {r['workers']} worker process(es): {r['trees_per_minute']:.1f} trees/min "
+              f"= x{r['x_loop']:.2f} the loop, {r['scaling']:.2f} x (N x 1 worker) "
+              f"({r['wall_seconds']:.2f} s wall, range {lo:.2f}-{hi:.2f}); task "
+              f"{r['task_seconds_mean']:.3f} s, CPU {r['cpu_per_tree']:.3f} s/tree, overhead "
+              f"{1000 * r['idle_per_task']:.0f} ms/tree; cluster start {r['start_seconds']:.1f} s, "
+              f"no-op task {1000 * r['noop_task_seconds']:.1f} ms, all-up-to-date pass "
+              f"{r['skip_pass_seconds']:.2f} s")
     print(f"  outputs byte-identical to the loop's: {same}")
     return res
 

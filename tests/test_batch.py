@@ -224,3 +224,69 @@ def _relative_config_reaches_workers(cluster, src, tmp_path):
         os.chdir(cwd)
     assert exc.value.code == 0
     assert (tmp_path / "cfg_out/t0.glb").read_bytes() == (tmp_path / "cfg_serial/t0.glb").read_bytes()
+
+
+def test_workers_run_one_thread_per_tree_and_the_bytes_do_not_change(forest, tmp_path):
+    """Worker processes start with one BLAS/OpenMP thread (set before they import numpy) and
+    cast a tree's AO in one thread (a serial build: one per CPU): 2 workers on 2 cores then
+    run 2 threads, not 2 x 2.  The output is the serial build's, byte for byte."""
+    from vegbake.batch import WORKER_ENV
+    from vegbake.cli.batch import _local_client
+
+    client, cluster = _local_client(1)
+    try:
+        (env,) = client.run(lambda: {k: os.environ.get(k) for k in WORKER_ENV}).values()
+    finally:
+        client.close()
+        cluster.close()
+    # one BLAS thread; no fixed malloc trim threshold (Dask's nanny sets 64 KiB by default)
+    assert env == {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                   "MALLOC_TRIM_THRESHOLD_": None}
+
+    ao = ["--ao-rays", "4", "--no-translucency", "--noise-size", "16"]
+    src = forest / "trees" / "t0.obj"
+    serial = _vegbake("build", src, "-o", tmp_path / "serial" / "t0.glb", "--json", *ao)
+    assert serial.returncode == 0, serial.stderr
+    report = json.loads(serial.stdout)
+    assert report["counts"]["ao_threads"] == (os.cpu_count() or 1)
+    res = _vegbake("batch", src, "-o", tmp_path / "batch", "--workers", "1", "--json", *ao)
+    assert res.returncode == 0, res.stderr
+    (rec,), _ = _records(res.stdout)
+    assert rec["status"] == "built" and rec["counts"]["ao_threads"] == 1
+    assert (tmp_path / "batch" / "t0.glb").read_bytes() == (tmp_path / "serial" / "t0.glb").read_bytes()
+
+
+_FAULTS = """
+import resource, sys
+import numpy as np
+from vegbake.batch import tune_worker_malloc
+
+def faults():  # minor page faults of 50 allocations of a 2 MiB array, each freed
+    r0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(50):
+        a = np.ones(1 << 18)
+        del a
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - r0
+
+before = faults()
+tuned = tune_worker_malloc()
+print(before, tuned, faults(), tune_worker_malloc())
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_a_worker_with_a_fixed_trim_threshold_reuses_large_arrays_again():
+    """A `dask worker` started with Dask's defaults has MALLOC_TRIM_THRESHOLD_=65536, which
+    fixes glibc's mmap threshold at 128 KiB: every large array is mapped and zero-filled
+    afresh (one page fault per 4 KiB page).  Before its first tree the worker raises the
+    thresholds (build_one -> tune_worker_malloc), and freed arrays are reused."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MALLOC_TRIM_THRESHOLD_="65536")
+    out = subprocess.run([sys.executable, "-c", _FAULTS], env=env, capture_output=True, text=True,
+                         timeout=120, check=True).stdout.split()
+    before, tuned, after, again = int(out[0]), out[1], int(out[2]), out[3]
+    assert before >= 50 * 500  # 512 pages of 4 KiB per array, every time
+    assert tuned == again == "True" and after < 2000  # the heap is reused
+    env.pop("MALLOC_TRIM_THRESHOLD_")  # glibc's dynamic threshold: nothing to do
+    out = subprocess.run([sys.executable, "-c", _FAULTS], env=env, capture_output=True, text=True,
+                         timeout=120, check=True).stdout.split()
+    assert out[1] == "False" and int(out[0]) < 5000

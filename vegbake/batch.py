@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import socket
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,11 +27,30 @@ from .io.files import temp_glob
 from .job import BuildJob, output_paths
 
 __all__ = ["BatchItem", "plan_batch", "build_one", "split_up_to_date", "run_batch", "find_sources",
-           "SOURCE_SUFFIXES"]
+           "SOURCE_SUFFIXES", "WORKER_ENV", "TASK_THREADS", "tune_worker_malloc"]
 
 #: What a directory given as SRC contributes (non-recursive).
 SOURCE_SUFFIXES = (".obj", ".glb", ".gltf", ".fbx", ".ply")
 STAGE = "batch"
+#: The environment the local cluster's worker processes start with (before they import
+#: numpy): one BLAS/OpenMP thread each, since a worker builds one tree per worker thread and
+#: the cluster has one worker thread per core (more threads only oversubscribe the cores).
+#: ``None`` unsets: Dask's nanny gives workers ``MALLOC_TRIM_THRESHOLD_=65536`` by default
+#: (``distributed.nanny.pre-spawn-environ``), and setting it switches off glibc's dynamic
+#: mmap threshold, so every array over 128 KiB is a fresh mmap, zero-filled page by page and
+#: unmapped when freed: a tree then took 1.3-1.7x the CPU time of the same build without it
+#: (bench/bench_batch.py; docs/pipeline.md, "Measured").
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+              "MALLOC_TRIM_THRESHOLD_": None}
+#: glibc ``mallopt`` parameters and the values a worker that was started with a fixed
+#: threshold (any ``dask worker`` with Dask's defaults) is given before its first tree: the
+#: limits glibc's dynamic threshold reaches by itself on 64-bit Linux (mmap 32 MiB, trim
+#: twice that), so large arrays are reused from the heap as in a serial build.
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+WORKER_MALLOPT = {M_MMAP_THRESHOLD: 32 << 20, M_TRIM_THRESHOLD: 64 << 20}
+#: CPU threads one tree's stages use inside a worker (the AO casting threads): one per
+#: worker thread.  A serial ``vegbake build`` uses one per CPU.
+TASK_THREADS = 1
 
 
 @dataclass(frozen=True)
@@ -90,24 +110,51 @@ def _worker_name() -> str:
         return f"{socket.gethostname()}:{os.getpid()}"
 
 
+_MALLOC_TUNED: list = []
+
+
+def tune_worker_malloc() -> bool:
+    """Once per process: when ``MALLOC_TRIM_THRESHOLD_`` (or another of glibc's fixed
+    thresholds) is in this process's environment, apply :data:`WORKER_MALLOPT`.  True when
+    it was applied (now or before); False elsewhere (no such variable, or no glibc)."""
+    if _MALLOC_TUNED:
+        return _MALLOC_TUNED[0]
+    fixed = any(os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_",
+                                            "MALLOC_TOP_PAD_", "MALLOC_MMAP_MAX_"))
+    done = False
+    if fixed and sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            mallopt = ctypes.CDLL(None).mallopt
+            done = all(mallopt(k, v) == 1 for k, v in WORKER_MALLOPT.items())
+        except (OSError, AttributeError):  # not glibc (musl has no mallopt)
+            done = False
+    _MALLOC_TUNED.append(done)
+    return done
+
+
 def build_one(item: BatchItem, job: BuildJob, cache_dir: str | None = None) -> dict:
     """Build one tree (on a worker); always returns a record, never raises for bad input.
 
     ``cache_dir``: the bake cache shared by the workers (vegbake/cache.py), None for none.
+    The stages run :data:`TASK_THREADS` threads (the bytes do not depend on it).
 
     Returns
     -------
     dict
-        ``status`` "built" with ``seconds``, ``times``, ``counts``, ``warnings``, ``files``,
+        ``status`` "built" with ``seconds``, ``cpu_seconds`` (the worker process's CPU
+        time during the task, every thread), ``times``, ``counts``, ``warnings``, ``files``,
         or "failed" with ``error`` (the one line ``vegbake build`` would print).
     """
     from .api import build as build_file
     from .cache import open_cache
     from .pipeline import Context
 
-    ctx = Context(seed=job.seed, verbosity=0, progress=False,
+    tune_worker_malloc()
+    ctx = Context(seed=job.seed, verbosity=0, progress=False, threads=TASK_THREADS,
                   cache=open_cache(cache_dir, enabled=cache_dir is not None))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rec = {"record": "tree", "input": item.shown_source or item.source,
            "output": item.shown_output or item.output, "worker": _worker_name()}
     try:
@@ -122,7 +169,8 @@ def build_one(item: BatchItem, job: BuildJob, cache_dir: str | None = None) -> d
     except Exception as exc:  # a vegbake bug: report it on this tree, keep the batch going
         return {**rec, "status": "failed", "exit_code": 1, "seconds": time.perf_counter() - t0,
                 "error": f"internal error ({type(exc).__name__}: {exc}); please report it"}
-    return {**rec, "status": "built", "seconds": report["seconds"], "times": report["times"],
+    return {**rec, "status": "built", "seconds": report["seconds"],
+            "cpu_seconds": time.process_time() - c0, "times": report["times"],
             "counts": report["counts"], "warnings": report["warnings"], "files": report["files"]}
 
 

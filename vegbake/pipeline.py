@@ -65,6 +65,10 @@ class Context:
     cache : vegbake.cache.Cache, optional
         Where option-only bakes (the procedural leaf set) are kept between builds; None
         (the default of library calls) bakes every time.
+    threads : int
+        CPU threads a stage may run at once (the AO casting threads); 0 (the default): one
+        per CPU.  ``vegbake batch`` workers run with 1: each worker thread builds one tree,
+        and the cluster has one worker thread per core.  The output does not depend on it.
     """
 
     seed: int = 0
@@ -75,6 +79,7 @@ class Context:
     counts: dict = field(default_factory=dict)
     stream: object = None
     cache: object = None
+    threads: int = 0
 
     def rng(self, stage: str) -> np.random.Generator:
         """A generator seeded from the base seed and the stage name (stable)."""

@@ -5,6 +5,7 @@ Each is ``stage(tree, options, ctx) -> tree`` over :class:`vegbake.tree.Tree`.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -150,8 +151,10 @@ def ao_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
 
         kw = {"leaf_transmittance": float(leaf_transmittance(tree.leaf)),
               "leaf_color": tuple(float(x) for x in leaf_color(tree.leaf))}
-    opts = AOOptions(device=options.ao_device) if options.ao_rays is None else AOOptions(
-        rays=options.ao_rays, device=options.ao_device)
+    threads = int(getattr(ctx, "threads", 0) or 0)
+    opts = AOOptions(device=options.ao_device, threads=threads) if options.ao_rays is None else \
+        AOOptions(rays=options.ao_rays, device=options.ao_device, threads=threads)
+    ctx.counts["ao_threads"] = threads or (os.cpu_count() or 1)
     res = bake_ao(tree.trunk, tree.leaves, opts, ctx, **kw)
     ctx.counts["ao_rays"] = int(res.rays_cast)
     ctx.counts["ao_rays_per_point"] = int(res.rays)

@@ -74,8 +74,21 @@ def _children_without_terminal_signals():
 def _local_client(workers: int):
     from distributed import Client, LocalCluster
 
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.CRITICAL)
+    import dask
+
+    from ..batch import WORKER_ENV
+
+    # before the spawn, so before numpy loads in the worker; the nanny reads it at its start
+    spawn_env = {**dask.config.get("distributed.nanny.pre-spawn-environ"), **WORKER_ENV}
+    saved = {k: os.environ.pop(k) for k in WORKER_ENV if k in os.environ}  # ours win
+    try:
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": spawn_env}):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.CRITICAL)
+    finally:
+        for k in WORKER_ENV:
+            os.environ.pop(k, None)
+        os.environ.update(saved)
     return Client(cluster), cluster
 
 

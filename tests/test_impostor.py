@@ -223,3 +223,54 @@ def test_the_drawn_impostor_sways(small):
     still = Renderer(scene.level(k), dataclasses.replace(opts, wind=False))
     a = still.render(camera=cam, time=0.0)
     np.testing.assert_array_equal(a, still.render(camera=cam, time=2.6))
+
+
+_BAYER = (np.array([[0, 8, 2, 10], [12, 4, 14, 6], [3, 11, 1, 9], [15, 7, 13, 5]]) + 0.5) / 16
+
+
+@requires_gpu()
+def test_dithered_cross_fade_hands_pixels_over(demo):
+    """Over the band about a switch height both levels are drawn and each pixel shows one of
+    them: at share 0 the frame is the finer level's (ids exactly, colour within one 8-bit
+    step), at 1 the coarser one's,
+    and in between the pixels whose 4 x 4 Bayer threshold is under the share show the coarser
+    level exactly (ids), the others the finer; mesh -> mesh and mesh -> impostor."""
+    from vegbake.lod.measure import level_camera
+    from vegbake.viewer.crossfade import BAND, fade_scene, fade_state
+    from vegbake.viewer.render import Renderer, RenderOptions
+
+    tree, glb = demo
+    scene = load_scene(glb)
+    assert len(scene.lods) == 3
+    for fine, coarse in ((0, 1), (1, 2)):
+        h = scene.lod_heights[coarse]
+        # the share grows across the band, 0 at its top, 1 at its bottom
+        shares = [fade_state(scene, x)[2] for x in np.linspace((1 + BAND) * h * 0.999,
+                                                                (1 - BAND) * h * 1.001, 6)]
+        assert shares[0] < 0.01 and shares[-1] > 0.99 and np.all(np.diff(shares) > 0)
+        assert fade_state(scene, (1 + BAND) * h * 1.01) is None
+        assert fade_state(scene, h)[:2] == (fine, coarse)
+        cam, side = level_camera(scene, h)
+        opts = RenderOptions(width=side, height=side, ground=False, shadow_size=1024, time=1.0)
+        frames = {}
+        for k in (fine, coarse):
+            r = Renderer(scene.level(k), opts)
+            frames[k] = (r.render(camera=cam), r.ids())
+        r = Renderer(fade_scene(scene, fine, coarse), opts)
+        y, x = np.mgrid[:side, :side]
+        threshold = _BAYER[y % 4, x % 4]
+        for share in (0.0, 0.3, 0.7, 1.0):
+            r.set_lod_fade(share)
+            r.invalidate_exposure()
+            img, ids = r.render(camera=cam), r.ids()
+            if share in (0.0, 1.0):
+                want = frames[fine if share == 0.0 else coarse]
+                np.testing.assert_array_equal(ids, want[1])
+                # the same surfaces; the shadow map is fitted to both levels' bounds (and the
+                # exposure follows): one 8-bit step at most
+                assert np.abs(img.astype(int) - want[0]).max() <= 1
+                continue
+            to_coarse = threshold < share
+            np.testing.assert_array_equal(ids[to_coarse], frames[coarse][1][to_coarse])
+            np.testing.assert_array_equal(ids[~to_coarse], frames[fine][1][~to_coarse])
+            assert ((ids > 1) & to_coarse).any() and ((ids > 1) & ~to_coarse).any()

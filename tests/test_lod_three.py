@@ -28,7 +28,7 @@ def page(tmp_path_factory):
     server, base = serve(d)
     driver = chromium("320,320")
     try:
-        info = open_page(driver, f"{base}/examples/web/lod.html?still&glb=/__tree__/{glb.name}",
+        info = open_page(driver, f"{base}/examples/web/lod.html?still&noaa&glb=/__tree__/{glb.name}",
                          ready="vegbakeLod")
         assert "error" not in info, info
         yield {"driver": driver, "glb": glb, "info": info}
@@ -84,3 +84,4 @@ def test_every_level_sways_like_the_oracle(page):
         assert pos.shape == want.shape
         err = np.linalg.norm(pos - want, axis=1).max() / scene.height
         assert err <= TOLERANCE, (g["level"], g["leaves"], err)
+

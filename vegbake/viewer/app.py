@@ -189,6 +189,7 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
     echo = echo or (lambda message: None)
     from rendercanvas.auto import RenderCanvas, loop
 
+    from .crossfade import fade_scene, fade_state
     from .gpu import get_device
     from .render import Renderer
 
@@ -206,7 +207,9 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
 
     def renderer_for(level):
         if level not in renderers:
-            r = Renderer(scene.level(level), options, device=device, output_format=fmt)
+            # a (finer, coarser) pair: both levels, cross-faded (viewer/crossfade.py)
+            sc = fade_scene(scene, *level) if isinstance(level, tuple) else scene.level(level)
+            r = Renderer(sc, options, device=device, output_format=fmt)
             if renderers:  # a level made later takes the window's current settings
                 r.set_options(wind=state.wind, wind_path=state.wind_path,
                               translucency=state.translucency, shadows=state.shadows)
@@ -286,7 +289,12 @@ def run_window(scene, options, *, title: str, config_out: Path, canvas_class=Non
         clock["last"] = now
         w, h = canvas.get_physical_size()
         level = shown_level(scene, state, cam, int(h))
-        renderer = renderer_for(level)
+        fade = None
+        if scene.lods and state.frozen is None and show != "motion":
+            fade = fade_state(scene, screen_pixels(scene, cam, int(h)))
+        renderer = renderer_for(level if fade is None else fade[:2])
+        if fade is not None:
+            renderer.set_lod_fade(fade[2])
         state.shown = level
         if w >= 8 and h >= 8 and (w, h) != renderer.size:
             renderer.set_options(width=int(w), height=int(h))

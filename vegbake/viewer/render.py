@@ -88,9 +88,28 @@ class Renderer(SceneResources, Pipelines):
 
         self.impostor_draws = []
         for g in self.gpu_prims:
+            g.hidden = False                     # set_lod_fade: a level faded out entirely
             g.is_impostor = getattr(g.prim, "impostor", None) is not None
             if g.is_impostor:
                 self.impostor_draws.append(ImpostorDraw(self, g))
+
+    def set_lod_fade(self, share: float) -> None:
+        """Cross-fade of a scene made by :func:`vegbake.viewer.crossfade.fade_scene`: a share
+        ``share`` (0..1) of the pixels, a 4 x 4 Bayer pattern, goes from the finer level's
+        primitives to the coarser one's (``lod_fade.wgsl``); a level with no pixels left is
+        not drawn at all, shadows included."""
+        sides = getattr(self.scene, "fade_sides", None)
+        if not sides:
+            return
+        share = float(min(max(share, 0.0), 1.0))
+        q = self.device.queue
+        for g, side in zip(self.gpu_prims, sides):
+            fade = np.array([share, float(side), 1.0, 0.0], np.float32)
+            g.hidden = (side == 0 and share >= 1.0) or (side == 1 and share <= 0.0)
+            q.write_buffer(g.material_buf, 96, fade.tobytes())
+            for imp in self.impostor_draws:
+                if imp.g is g:
+                    imp.fade = fade
 
     def set_options(self, **changes):
         """Change options between frames (size and shadow size rebuild their targets)."""
@@ -222,7 +241,7 @@ class Renderer(SceneResources, Pipelines):
                 self.animators[g.leaves].encode(enc, g.anim_bind, g.n_vertices)
 
         def draw(rp, g, kind):
-            if g.is_impostor:                    # drawn by its ImpostorDraw (main pass)
+            if g.is_impostor or g.hidden:        # the impostor: its ImpostorDraw (main pass)
                 return
             vp = vertex_path(g)
             rp.set_pipeline(self._pipeline(kind, g.leaves, vp))
@@ -281,7 +300,8 @@ class Renderer(SceneResources, Pipelines):
             if g.leaves:
                 draw(rp, g, "main")
         for imp in self.impostor_draws:
-            imp.draw(rp, wind_on=wind_on)
+            if not imp.g.hidden:
+                imp.draw(rp, wind_on=wind_on)
         if o.ground:
             rp.set_pipeline(self.ground_pipe)
             rp.set_bind_group(0, self.frame_bind)

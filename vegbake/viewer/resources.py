@@ -108,7 +108,9 @@ class SceneResources:
                                         noise=scene.wind.noise, params=scene.wind.params,
                                         levels=scene.wind.levels)
         self.gpu_prims = []
-        lo, hi = scene.bounds
+        # the light (shadow map fit), the ground and the default camera follow LOD 0's bounds
+        # on every level of a chain: a level switch (or cross-fade) changes no shadow
+        lo, hi = scene.level(0).bounds if scene.lods else scene.bounds
         self.bounds = (lo.astype(np.float64), hi.astype(np.float64))
         for prim in scene.primitives:
             g = _GpuPrimitive()
@@ -188,8 +190,10 @@ class SceneResources:
         f[16:20] = [m.roughness, m.eta, m.normal_scale, m.specular]
         u = np.array([int(g.leaves), int(g.prim.colors is not None), int(has_hl2),
                       int(alpha_test)], np.uint32)
-        buf = self.device.create_buffer_with_data(data=f.tobytes() + u.tobytes(),
-                                                  usage=wgpu.BufferUsage.UNIFORM)
+        # + the LOD cross-fade (lod_fade.wgsl), written by Renderer.set_lod_fade
+        buf = self.device.create_buffer_with_data(
+            data=f.tobytes() + u.tobytes() + np.zeros(4, np.float32).tobytes(),
+            usage=wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST)
         def either(a, b):
             return a if a is not None else b
 

@@ -98,6 +98,8 @@ class Scene:
     lods: list = field(default_factory=list)
     #: per level, the tree height on screen (pixels) up to which it is drawn
     lod_heights: list = field(default_factory=list)
+    #: per primitive, 0 (finer) or 1 (coarser level) of a cross-fade (viewer/crossfade.py)
+    fade_sides: list | None = None
 
     def level(self, k: int) -> "Scene":
         """This scene with level ``k`` of its LOD chain as its primitives."""

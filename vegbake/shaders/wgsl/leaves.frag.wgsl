@@ -12,6 +12,7 @@
 #include "material.wgsl"
 #include "lighting.wgsl"
 #include "shading.wgsl"
+#include "lod_fade.wgsl"
 
 fn leaf_alpha(uv: vec2<f32>) -> f32 {
     return textureSample(albedo_tex, material_sampler, uv).a * material.base_color.a;
@@ -19,7 +20,7 @@ fn leaf_alpha(uv: vec2<f32>) -> f32 {
 
 @fragment
 fn fs_leaves_depth(in: TreeVarying) {
-    if (leaf_cut(leaf_alpha(in.uv))) {
+    if (leaf_cut(leaf_alpha(in.uv)) || !lod_fade_keep(material.fade, in.clip.xy)) {
         discard;
     }
 }
@@ -49,7 +50,7 @@ fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> ShadedOut {
     let normal_b = textureSample(back_normal_tex, material_sampler, in.uv).rgb;
     let hl2_b = textureSample(back_hl2_tex, material_sampler, in.uv).rgb;
     let trans_b = textureSample(back_translucency_tex, material_sampler, in.uv).rgb;
-    if (leaf_cut(albedo_s.a * material.base_color.a)) {
+    if (leaf_cut(albedo_s.a * material.base_color.a) || !lod_fade_keep(material.fade, in.clip.xy)) {
         discard;
     }
     let color = shade_leaf(in.world, in.normal, in.tangent, front,

@@ -58,3 +58,25 @@ def test_tubes_overlapping_on_their_last_rings_are_two_branches():
     br, _, _ = link(tree)
     which, pure = part_of_branch(br, tree, nf)
     assert pure and len(set(which)) == 3
+
+
+def test_an_arm_whose_tip_hangs_back_into_its_parent_is_based_at_its_thick_end():
+    """A weeping arm leaves the bough, arcs over and hangs its thin tip back into the bough,
+    nearer the bough's axis than its own base: the base is still the thick end (Sapling
+    weeping_willow s1: an arm based at its tip opened its junction by 2.7 % of the height)."""
+    from test_forks import curved
+
+    trunk = ring_tube(*straight([0, 0, 0], [0, 1, 0], 3.0, 0.15, 0.08, rings=7))
+    bough = ring_tube(*straight([0, 2.5, 0], [1, 0, 0], 2.0, 0.05, 0.04, rings=9))
+    start = np.array([0.8, 2.5 + 0.02, 0.0])  # 0.4 radii off the bough's axis
+    c, r, n = curved(start, [0.3, 1, 0], [0.3, -1.12, 0], 0.9, 0.02, 0.002, rings=12)
+    arm = ring_tube(c, r, n)
+    tip_depth = abs(c[-1][1] - 2.5) / 0.045
+    assert tip_depth < 0.4 and c[-1][0] < 2.0            # the tip is deeper in the bough
+    tree, nf = tree_of([trunk, bough, arm])
+    br, _, _ = link(tree)
+    which, pure = part_of_branch(br, tree, nf)
+    assert pure
+    t, b, a = which
+    assert br.parent[a] == b
+    assert np.linalg.norm(br.base[a] - start) < 0.03, (br.base[a], start)

@@ -42,6 +42,9 @@ __all__ = ["HierarchyOptions", "order_and_link"]
 ORPHAN_COST = 10.0
 #: Cost of a stem (root) near the ground with an end embedded in another branch.
 GROUND_TOUCH_COST = 3.0
+#: An end thinner than this x the branch's other end is its tip: where both ends of a branch
+#: are inside one parent, the thick end is the base.
+THICK_END = 0.5
 #: Cost of making a floating branch a root (only when nothing else reaches it).
 FLOAT_ROOT_COST = 100.0
 
@@ -363,8 +366,16 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
         keep = np.isfinite(cost)
         lone = np.setdiff1d(unreached, sc)
         root_cost[lone] = FLOAT_ROOT_COST  # nothing reached exists at all
-    # one edge per (parent, child): the cheaper end
-    o = np.lexsort((cost, par, child))
+    # one edge per (parent, child): the cheaper end, but the thick one where both ends are
+    # inside the parent (a weeping arm whose tip hangs back onto its parent: Sapling
+    # weeping_willow s1, an arm based at its tip opened its junction by 2.7 % of the height)
+    end_r = np.where(end == 0, sk.radius0[child], sk.radius1[child])
+    other_r = np.where(end == 0, sk.radius1[child], sk.radius0[child])
+    inside = np.zeros(len(child), bool)
+    inside[:len(contact)] = contact
+    thin = inside & (end_r < THICK_END * other_r) & np.isfinite(cost)
+    pick = np.where(thin & (cost <= 1.0), cost + 1.0, cost)
+    o = np.lexsort((pick, par, child))
     o = o[keep[o]]
     first = np.r_[True, (child[o][1:] != child[o][:-1]) | (par[o][1:] != par[o][:-1])][:len(o)]
     ek = o[first]

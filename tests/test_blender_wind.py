@@ -274,7 +274,10 @@ def test_lod_file_shows_level_0_swaying(tmp_path):
     (("{tree}", "-o", "{tmp}/dir.blend"), "is a directory"),
     (("{tree}", "-o", "{tmp}/missing/t.blend"), "folder does not exist"),
     (("{tree}", "--addon", "{tmp}/a.zip"), "takes no TREE"), (("--addon", "{tmp}/a.txt"), ".zip"),
-    (("{tree}", "--strength", "11"), "11"), (("{tree}", "--direction", "400"), "400")])
+    (("{tree}", "--strength", "11"), "11"), (("{tree}", "--direction", "400"), "400"),
+    # a folder that exists but takes no new file (Linux /proc, root included): was a traceback
+    (("{tree}", "-o", "/proc/t.blend"), "/proc/t.blend: cannot write"),
+    (("--addon", "/proc/a.zip"), "/proc/a.zip: cannot write")])
 def test_bad_options_are_one_line(tree, tmp_path, args, needle):
     (tmp_path / "dir.blend").mkdir()
     argv = [a.format(tree=tree, tmp=tmp_path) for a in args]

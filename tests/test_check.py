@@ -76,6 +76,17 @@ def test_check_bad_input_is_one_line(built, tmp_path, args, msg):
     assert msg in r.stderr
 
 
+def test_check_a_folder_is_named_a_folder(tmp_path):
+    """`vegbake check DIR.glb` on a folder says it is a folder (it said "file not found")."""
+    (tmp_path / "tree.glb").mkdir()
+    r = run("check", tmp_path / "tree.glb")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert f"{tmp_path / 'tree.glb'}: is a directory" in r.stderr, r.stderr
+    r = run("check", tmp_path / "missing.glb")
+    assert r.returncode == 2 and "missing.glb: file not found" in r.stderr, r.stderr
+
+
 def test_uncertainty_is_counted_listed_and_exported(built, eztree_corpus, tmp_path):
     out, tree, ctx = built
     br = tree.branches

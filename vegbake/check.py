@@ -77,9 +77,10 @@ class CheckOptions:
 def _read(path: Path):
     from .viewer.gltf import load_scene
 
-    if not path.is_file():
-        raise InputError("file not found", stage="check", path=str(path),
-                         fix="pass the .glb or .gltf that `vegbake build` wrote")
+    from .io.source import check_regular_file
+
+    # missing, a folder, a FIFO...: each named as what it is (a folder was "file not found")
+    check_regular_file(path, stage="check", fix="pass the .glb or .gltf that `vegbake build` wrote")
     try:
         scene = load_scene(path)
     except VegbakeError as exc:  # InputError, and InvalidMeshError for a malformed document

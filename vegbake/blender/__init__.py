@@ -18,6 +18,7 @@ import zipfile
 from pathlib import Path
 
 from ..errors import ExportError, InputError, OptionsError
+from ..io.files import cannot_write
 
 __all__ = ["ADDON_DIR", "find_blender", "make_blend", "write_addon_zip"]
 
@@ -84,12 +85,13 @@ def make_blend(src, out, strength=None, direction=None) -> dict:
     if not out.parent.is_dir():
         raise OptionsError("the output's folder does not exist", stage="blender", path=str(out),
                            fix="create the folder first")
+    _check_writable(out)         # before Blender starts, which takes seconds
     cmd = find_blender()
     if cmd is None:
         raise OptionsError("no Blender >= 4.2 found", stage="blender", path=str(src),
                            fix="set VEGBAKE_BPY to the Python of a venv with `pip install bpy==4.2.0` "
                                "(`make bpy`), or put blender 4.2+ on the PATH")
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".tmp.blend", dir=out.parent)
+    fd, tmp = _temp_beside(out, ".tmp.blend")
     os.close(fd)
     os.unlink(tmp)
     args = [str(src.resolve()), tmp, "-" if strength is None else repr(float(strength)),
@@ -121,6 +123,21 @@ def make_blend(src, out, strength=None, direction=None) -> dict:
                 os.unlink(leftover)
 
 
+def _temp_beside(out: Path, suffix: str):
+    """``tempfile.mkstemp`` in ``out``'s folder; a refusal is one line naming ``out``."""
+    try:
+        return tempfile.mkstemp(prefix=f".{out.name}.", suffix=suffix, dir=out.parent)
+    except OSError as exc:
+        raise cannot_write(exc, out, "blender") from None
+
+
+def _check_writable(out: Path) -> None:
+    """Create and remove a temporary file beside ``out`` (ExportError if the OS refuses)."""
+    fd, tmp = _temp_beside(out, ".tmp")
+    os.close(fd)
+    os.unlink(tmp)
+
+
 def write_addon_zip(path) -> int:
     """Write the add-on as a zip Blender installs (Preferences > Add-ons > Install from Disk).
 
@@ -133,7 +150,7 @@ def write_addon_zip(path) -> int:
     """
     path = Path(path)
     files = sorted(p for p in ADDON_DIR.glob("*.py"))
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = _temp_beside(path, ".tmp")
     os.close(fd)
     try:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:

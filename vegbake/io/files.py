@@ -28,7 +28,7 @@ from pathlib import Path
 
 from ..errors import ExportError
 
-__all__ = ["atomic_write_bytes", "atomic_write_files", "TEMP_PREFIX", "temp_prefix",
+__all__ = ["atomic_write_bytes", "atomic_write_files", "cannot_write", "TEMP_PREFIX", "temp_prefix",
            "temp_glob", "directory_lock"]
 
 #: Temporary files are ``.{name}.{random}.tmp`` beside their target.
@@ -164,14 +164,19 @@ def atomic_write_files(files: dict, *, stage: str = "export") -> None:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
         if isinstance(exc, OSError):
-            import errno
-
-            code = errno.errorcode.get(exc.errno or 0)
-            fix = ("choose an output on a writable file system" if exc.errno == errno.EROFS
-                   else "choose a writable output path")
-            raise ExportError(f"cannot write ({exc.strerror or exc}{f', {code}' if code else ''})",
-                              stage=stage, path=str(current), fix=fix) from None
+            raise cannot_write(exc, current, stage) from None
         raise
+
+
+def cannot_write(exc: OSError, path, stage: str = "export") -> ExportError:
+    """The one-line error for an output ``path`` the OS refused (``exc``): problem and fix."""
+    import errno
+
+    code = errno.errorcode.get(exc.errno or 0)
+    fix = ("choose an output on a writable file system" if exc.errno == errno.EROFS
+           else "choose a writable output path")
+    return ExportError(f"cannot write ({exc.strerror or exc}{f', {code}' if code else ''})",
+                       stage=stage, path=str(path), fix=fix)
 
 
 def atomic_write_bytes(path, data: bytes, *, stage: str = "export") -> None:

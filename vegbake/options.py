@@ -145,8 +145,9 @@ class LodOptions:
     static_px : float
         A level whose largest sway is below this at its switch height is not animated.
     impostor : bool
-        Add a last level of four crossed cards with a rendered atlas (lod/impostor.py),
-        drawn from half the coarsest level's switch height down.
+        Add a last level, an octahedral impostor with rendered atlases (lod/impostor.py),
+        drawn from half the coarsest level's switch height down (the measured chain
+        always ends in one).
     twig_leaves : str
         ``"drop"``: a dropped twig takes its leaves (a twig that carries a cluster's kept
         card stays); ``"keep"``: sub-pixel twigs go and their leaves stay where they are.

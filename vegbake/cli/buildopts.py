@@ -155,7 +155,7 @@ def build_options(f):
                      help="Level k keeps about RATIO**k of LOD 0's bark triangles and leaf "
                           "cards, and its switch height follows from the error limits "
                           "(--lod-error, --lod-cell) instead of halving.  [default: none, the "
-                          "halving chain]"),
+                          "chain --lod-chain names]"),
         click.option("--lod-twig", type=Real("--lod-twig"), default=0.5, show_default=True,
                      help="Twigs narrower than this at a level's switch height are dropped, "
                           "pixels."),
@@ -164,8 +164,11 @@ def build_options(f):
                      help="A dropped twig takes its leaves (a twig carrying a kept card stays), "
                           "or its leaves stay where they are."),
         click.option("--impostor", is_flag=True,
-                     help="Add a last level of four crossed cards showing views of LOD 0 "
-                          "rendered offscreen by the bundled viewer (needs wgpu)."),
+                     help="Add an octahedral impostor (views of LOD 0 rendered offscreen "
+                          "by the bundled viewer, needs wgpu) as the last level, drawn from "
+                          "half the coarsest level's switch height down, to a --lod-chain "
+                          "halving or --lod-ratio chain or to LOD 0 alone (the default "
+                          "--lods chain always ends in one)."),
         click.option("--viewport-height", type=Real("--viewport-height"), default=1080.0,
                      show_default=True,
                      help="Viewport height (pixels) the MSFT_screencoverage fractions refer to."),

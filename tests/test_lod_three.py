@@ -85,3 +85,39 @@ def test_every_level_sways_like_the_oracle(page):
         err = np.linalg.norm(pos - want, axis=1).max() / scene.height
         assert err <= TOLERANCE, (g["level"], g["leaves"], err)
 
+
+_BAYER = (np.array([[0, 8, 2, 10], [12, 4, 14, 6], [3, 11, 1, 9], [15, 7, 13, 5]]) + 0.5) / 16
+
+
+def _image(r):
+    return decode_image(base64.b64decode(r["image"].split(",", 1)[1]))[..., :3]
+
+
+def test_dithered_cross_fade_in_three(page):
+    """js/three/vegbake-crossfade.js: in the band about a switch height both levels are
+    drawn and each pixel shows one of them (4 x 4 Bayer, gl_FragCoord from the bottom): at
+    share 1 the frame is the coarser level's alone, at 0 the finer one's, in between the
+    pixels under the share show the coarser level exactly, the others the finer."""
+    drv = page["driver"]
+    info = page["info"]
+    for k, h in enumerate(info["heights"], start=1):
+        # the distance at which the page sees the tree h pixels tall (its own viewport)
+        d0 = info["height"] * 4.0
+        d = d0 * drv.execute_script("return window.vegbakeLod.pixelsAt(arguments[0]);", d0) / h
+        run = lambda **kw: drv.execute_script(                        # noqa: E731
+            "return window.vegbakeLod.renderAt(arguments[0], 1.0, arguments[1]);", d, kw)
+        auto = run()
+        s = auto["fade"]
+        assert s is not None and 0 < s["share"] < 1, s     # inside a band: two levels drawn
+        f, c = s["finer"], s["coarser"]
+        assert c == f + 1 and k in (f, c) and auto["visible"][f] and auto["visible"][c]
+        fine, coarse = _image(run(only=f)), _image(run(only=c))
+        assert (fine != coarse).any(), (f, c)                # two different levels
+        np.testing.assert_array_equal(_image(run(share=0.0)), fine)
+        np.testing.assert_array_equal(_image(run(share=1.0)), coarse)
+        half = _image(run(share=0.5))
+        rows = half.shape[0]
+        y, x = np.mgrid[:rows, : half.shape[1]]
+        to_coarse = _BAYER[(rows - 1 - y) % 4, x % 4] < 0.5
+        np.testing.assert_array_equal(half[to_coarse], coarse[to_coarse])
+        np.testing.assert_array_equal(half[~to_coarse], fine[~to_coarse])

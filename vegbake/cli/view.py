@@ -44,7 +44,8 @@ def _level(text: str, scene, glb) -> int:
     n = max(len(scene.lods), 1)
     if not 0 <= k < n:
         raise OptionsError(f"--lod {text!r} is invalid: the file has levels 0..{n - 1}",
-                           stage=STAGE, path=str(glb), fix="pass --lod auto or --lod 0")
+                           stage=STAGE, path=str(glb),
+                           fix="pass --lod auto or --lod 0" + (f" .. --lod {n - 1}" if n > 1 else ""))
     return k
 
 

@@ -69,11 +69,15 @@ def read_impostor(ext: dict, image) -> ImpostorData:
 class ImpostorDraw:
     """GPU resources and the draw of one impostor primitive.
 
+    ``parallax``: parallax steps on the views' depth (0 or 1; the uniform's grid.w).
+
     Parameters
     ----------
     renderer : vegbake.viewer.render.Renderer
     g : the renderer's GPU primitive of the fallback cards (``g.prim.impostor`` set)
     """
+
+    parallax = 1
 
     def __init__(self, renderer, g):
         wgpu = renderer.wgpu
@@ -82,8 +86,6 @@ class ImpostorDraw:
         data: ImpostorData = g.prim.impostor
         self.data = data
         self.fade = np.zeros(4, np.float32)
-        import os
-        self.parallax = int(os.environ.get('VB_PARALLAX', '1'))
         rows = data.rows
         n = 2 * (rows + 1)                     # card 0: rows top to bottom, 2 vertices each
         rest = np.zeros((n, 2, 4), np.float32)

@@ -274,3 +274,55 @@ def test_dithered_cross_fade_hands_pixels_over(demo):
             np.testing.assert_array_equal(ids[to_coarse], frames[coarse][1][to_coarse])
             np.testing.assert_array_equal(ids[~to_coarse], frames[fine][1][~to_coarse])
             assert ((ids > 1) & to_coarse).any() and ((ids > 1) & ~to_coarse).any()
+
+
+@requires_gpu()
+@pytest.mark.parametrize("command,extra", [("prune", ()), ("quantize", ()),
+                                           ("optimize", ("--simplify", "false")),
+                                           ("optimize", ())])
+def test_the_impostor_survives_gltf_transform(small, tmp_path, command, extra):
+    """glTF-Transform with vegbake's module keeps ``VEGBAKE_impostor`` and both atlases (it
+    dropped the extension as unknown and pruned the normal+depth atlas, so the viewer drew the
+    colour atlas as a plain cut-out); the normal+depth atlas is data: never resized or
+    re-encoded. `optimize`'s simplify re-meshes the fallback cards (24 -> 5 triangles on
+    ``small``): the viewer then draws the cards, never a quad from vertices that are gone."""
+    import json
+    import struct
+    import subprocess
+
+    from consumers import ROOT, has_node_module, node
+
+    if not (node() and has_node_module("@gltf-transform/cli")):
+        pytest.skip("node and @gltf-transform/cli are needed (npm ci)")
+    _, glb = small
+    dst = tmp_path / f"{command}{len(extra)}.glb"
+    proc = subprocess.run([node(), str(ROOT / "node_modules/@gltf-transform/cli/bin/cli.js"),
+                           command, str(glb), str(dst), *extra, "--config",
+                           str(ROOT / "js/gltf-transform/gltf-transform.config.mjs")],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "VEGBAKE_impostor" not in proc.stdout + proc.stderr
+    report = validate(dst)[0]
+    assert report["issues"]["numErrors"] == 0 and not problems(report), problems(report)
+
+    def doc(p):
+        data = p.read_bytes()
+        n = struct.unpack_from("<I", data, 12)[0]
+        return json.loads(data[20:20 + n])
+
+    def ext(d):
+        return [p["extensions"]["VEGBAKE_impostor"] for m in d["meshes"] for p in m["primitives"]
+                if "VEGBAKE_impostor" in p.get("extensions", {})]
+
+    before, after = ext(doc(glb)), ext(doc(dst))
+    assert len(after) == len(before) == 1
+    strip = lambda e: {k: v for k, v in e.items() if not k.endswith("Texture")}  # noqa: E731
+    assert strip(after[0]) == strip(before[0])
+    a, card = load_scene(glb).lods[-1][0].impostor, load_scene(dst).lods[-1][0]
+    if command == "optimize" and not extra:
+        assert card.impostor is None and len(card.indices) < 24 * 3   # the cards, simplified
+        return
+    b = card.impostor
+    assert b is not None
+    np.testing.assert_array_equal(b.normal_depth, a.normal_depth)   # data: untouched
+    assert b.color.shape == a.color.shape

@@ -1,4 +1,4 @@
-// glTF-Transform extensions for vegbake's VEGBAKE_wind (root) and VEGBAKE_leaf (material).
+// glTF-Transform extensions for vegbake's VEGBAKE_wind (root), VEGBAKE_leaf (material) and VEGBAKE_impostor (primitive).
 //
 //   import { NodeIO } from '@gltf-transform/core';
 //   import { ALL_EXTENSIONS } from '@gltf-transform/extensions';
@@ -31,6 +31,7 @@ import { Extension, ExtensionProperty, PropertyType, RefList, RefMap, TextureCha
 
 export const VEGBAKE_WIND = 'VEGBAKE_wind';
 export const VEGBAKE_LEAF = 'VEGBAKE_leaf';
+export const VEGBAKE_IMPOSTOR = 'VEGBAKE_impostor';
 const PIVOT = '_VEGBAKE_LEAF_PIVOT';
 const ROWS = '_VEGBAKE_WIND_ROWS';
 /** Accessor references of VEGBAKE_wind, by JSON path. */
@@ -113,6 +114,16 @@ export class Wind extends VegbakeData {
   }
 }
 
+/** VEGBAKE_impostor on a Primitive: the octahedral impostor's atlases and view grid. */
+export class ImpostorData extends VegbakeData {
+  static EXTENSION_NAME = VEGBAKE_IMPOSTOR;
+  init() {
+    this.extensionName = VEGBAKE_IMPOSTOR;
+    this.propertyType = 'VegbakeImpostor';
+    this.parentTypes = [PropertyType.PRIMITIVE];
+  }
+}
+
 /** VEGBAKE_leaf on a Material: HL2 maps, back-side textures, optics. */
 export class Leaf extends VegbakeData {
   static EXTENSION_NAME = VEGBAKE_LEAF;
@@ -167,7 +178,8 @@ const COLOR_KEY = /(^|\/)(baseColorTexture|translucencyTexture)$/;
 
 /** Whether the texture under `key` of extension `extensionName` holds data (left alone). */
 export function isDataTextureKey(extensionName, key) {
-  return extensionName === VEGBAKE_WIND || /(^|\/)hl2Texture(sRGB)?($|\/)/.test(key);
+  return extensionName === VEGBAKE_WIND || /(^|\/)hl2Texture(sRGB)?($|\/)/.test(key)
+    || (extensionName === VEGBAKE_IMPOSTOR && /(^|\/)normalDepthTexture$/.test(key));
 }
 
 /** Edge attributes glTF-Transform reads on texture references: channels used, colour or not. */
@@ -534,7 +546,47 @@ export class VegbakeLeaf extends Extension {
   }
 }
 
-export const VEGBAKE_EXTENSIONS = [VegbakeWind, VegbakeLeaf, MsftLod];
+/**
+ * VEGBAKE_impostor: primitive extension (the octahedral impostor level). Its atlases are
+ * referenced from the extension, so prune keeps them; the normal+depth atlas holds data and is
+ * left alone by the image transforms, as the wind's textures are.
+ */
+export class VegbakeImpostor extends Extension {
+  static EXTENSION_NAME = VEGBAKE_IMPOSTOR;
+  extensionName = VEGBAKE_IMPOSTOR;
+
+  read(context) {
+    (context.jsonDoc.json.meshes || []).forEach((meshDef, mi) => {
+      (meshDef.primitives || []).forEach((primDef, pi) => {
+        const def = primDef.extensions?.[VEGBAKE_IMPOSTOR];
+        if (!def) return;
+        const prim = context.meshes[mi].listPrimitives()[pi];
+        prim.setExtension(VEGBAKE_IMPOSTOR,
+          readData(this, new ImpostorData(this.document.getGraph()), def, context));
+      });
+    });
+    return this;
+  }
+
+  write(context) {
+    fixWrittenDataMimes(this.document, context);
+    const json = context.jsonDoc.json;
+    for (const mesh of this.document.getRoot().listMeshes()) {
+      const mi = context.meshIndexMap.get(mesh);
+      if (mi === undefined) continue;
+      mesh.listPrimitives().forEach((prim, pi) => {
+        const data = prim.getExtension(VEGBAKE_IMPOSTOR);
+        if (!data) return;
+        const def = json.meshes[mi].primitives[pi];
+        def.extensions ??= {};
+        def.extensions[VEGBAKE_IMPOSTOR] = writeData(data, context);
+      });
+    }
+    return this;
+  }
+}
+
+export const VEGBAKE_EXTENSIONS = [VegbakeWind, VegbakeLeaf, VegbakeImpostor, MsftLod];
 
 /** Bring the leaf pivots and windSpace of `document` up to date (see syncLeafPivots). */
 export function syncDocument(document) {

@@ -77,7 +77,12 @@ def load_scene(path) -> Scene:
             if isinstance(imp, dict):
                 from .impostor import read_impostor
 
-                prim.impostor = read_impostor(imp, r.image)
+                data = read_impostor(imp, r.image)
+                # the quad's bands are the cards' first 2 (rows + 1) vertices: where a tool
+                # re-meshed the cards (glTF-Transform's simplify, which `optimize` runs) they are
+                # gone, and the cards are drawn as the fallback they are
+                if len(prim.positions) == 4 * (data.rows + 1):
+                    prim.impostor = data
             _place(prim, placement.get(mesh_index))
             prims.append(prim)
             by_mesh.setdefault(mesh_index, []).append(prim)

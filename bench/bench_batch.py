@@ -13,7 +13,8 @@ tasks: (wall x N - sum of task times) / trees), the rate against the loop and ag
 one worker's; the CPU seconds per tree (loop: this process; batch: the worker process during
 the task, all threads), which load barely changes, so an in-worker slowdown that is not
 contention shows there; cluster start, a no-op task, a pass with every output up to date;
-the load average before and after.
+the load average before and after.  Only one cluster runs at a time (an idle Dask worker
+process burns about 40 ms of CPU per second: heartbeats, monitors, its event loop).
 
 Run: python bench/bench_batch.py [--trees 8] [--rays 8] [--rounds 3]
 """
@@ -83,7 +84,7 @@ class _Cluster:
         from distributed import Client
 
         self.workers, self.procs = workers, []
-        sched = tmp / f"scheduler{workers}.json"
+        sched = tmp / f"scheduler{workers}-{os.urandom(4).hex()}.json"
         t0 = time.perf_counter()
         quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         self.procs.append(subprocess.Popen(
@@ -216,25 +217,24 @@ def main(argv=None) -> dict:
         d = Path(tmp)
         srcs = _trees(d, n)
         _loop(srcs[:1], d / "warm", job)  # imports and first-call costs are not per-tree work
-        clusters = {}
-        try:
-            for w in WORKER_COUNTS:
-                clusters[w] = _Cluster(w, d, srcs[0], job)
-            loops, runs = [], {w: [] for w in WORKER_COUNTS}
-            for r in range(args.rounds):  # interleaved, so load swings hit every variant
-                loops.append(_loop(srcs, d / f"loop{r}", job))
-                for w, c in clusters.items():
+        loops, runs, starts, skip, noop = [], {w: [] for w in WORKER_COUNTS}, {}, {}, {}
+        for r in range(args.rounds):  # interleaved, so load swings hit every variant
+            loops.append(_loop(srcs, d / f"loop{r}", job))
+            for w in WORKER_COUNTS:  # one cluster at a time: idle workers cost CPU too
+                c = _Cluster(w, d, srcs[0], job)
+                try:
+                    starts.setdefault(w, c.start_seconds)
                     runs[w].append(_batch(c.client, srcs, d / f"batch{w}_{r}", job))
-                print(f"  round {r + 1}: loop {loops[-1]['wall_seconds']:.2f} s, "
-                      + ", ".join(f"{w} worker(s) {runs[w][-1]['wall_seconds']:.2f} s"
-                                  for w in WORKER_COUNTS)
-                      + f"; load {os.getloadavg()[0]:.1f}", flush=True)
-            skip = {w: _batch(c.client, srcs, d / f"batch{w}_0", job, expect="skipped")["wall_seconds"]
-                    for w, c in clusters.items()}
-            noop = {w: _noop(c.client) for w, c in clusters.items()}
-        finally:
-            for c in clusters.values():
-                c.close()
+                    if r == 0:
+                        skip[w] = _batch(c.client, srcs, d / f"batch{w}_0", job,
+                                         expect="skipped")["wall_seconds"]
+                        noop[w] = _noop(c.client)
+                finally:
+                    c.close()
+            print(f"  round {r + 1}: loop {loops[-1]['wall_seconds']:.2f} s, "
+                  + ", ".join(f"{w} worker(s) {runs[w][-1]['wall_seconds']:.2f} s"
+                              for w in WORKER_COUNTS)
+                  + f"; load {os.getloadavg()[0]:.1f}", flush=True)
         same = all((d / "loop0" / (s.stem + ".glb")).read_bytes()
                    == (d / f"batch{w}_0" / (s.stem + ".glb")).read_bytes()
                    for s in srcs for w in WORKER_COUNTS)
@@ -242,7 +242,7 @@ def main(argv=None) -> dict:
     batches = []
     for w in WORKER_COUNTS:
         b = _summary(runs[w], n, w)
-        b.update(start_seconds=clusters[w].start_seconds, skip_pass_seconds=skip[w],
+        b.update(start_seconds=starts[w], skip_pass_seconds=skip[w],
                  noop_task_seconds=noop[w])
         batches.append(b)
     res = {"trees": n, "presets": list(PRESETS), "rounds": args.rounds, "note": args.note,

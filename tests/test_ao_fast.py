@@ -160,13 +160,15 @@ def test_backend_switch_and_fallback(monkeypatch):
 
 
 def test_stamp_records_a_chosen_ao_device():
-    """The build stamp keeps --ao-device where it was chosen (cpu, gpu) and not at the default
-    (auto: stamps written before the option stay valid), nor with AO off."""
+    """The build stamp keeps --ao-device where it was chosen (auto, gpu) and not at the default
+    (cpu: stamps written before the option stay valid), nor with AO off."""
     from vegbake.cli.buildopts import job_from_options
 
     base = dict(trunk=None, leaves=None, up_axis="Y", scale=1.0, config=None, noise_size=16, no_hl2=True,
                 leaf_dir=None, leaf_size=None, ao_rays=8, compact=False, seed=0)
-    auto = job_from_options(fmt="glb", no_ao=False, **base).options()["bake"]
-    cpu = job_from_options(fmt="glb", no_ao=False, ao_device="cpu", **base).options()["bake"]
+    default = job_from_options(fmt="glb", no_ao=False, **base).options()["bake"]
+    auto = job_from_options(fmt="glb", no_ao=False, ao_device="auto", **base).options()["bake"]
+    gpu = job_from_options(fmt="glb", no_ao=False, ao_device="gpu", **base).options()["bake"]
     off = job_from_options(fmt="glb", no_ao=True, ao_device="gpu", **base).options()["bake"]
-    assert "ao_device" not in auto and cpu["ao_device"] == "cpu" and "ao_device" not in off
+    assert "ao_device" not in default and auto["ao_device"] == "auto"
+    assert gpu["ao_device"] == "gpu" and "ao_device" not in off

@@ -84,7 +84,8 @@ def test_public_api_type_checks():
     files = [str(ROOT / "vegbake" / f) for f in (
         "api.py", "run.py", "job.py", "pipeline.py", "tree.py", "cache.py", "options.py",
         # the stage signatures
-        "io/mesh.py", "hierarchy/stage.py", "wind/stage.py", "bake/stages.py")]
+        "io/mesh.py", "hierarchy/stage.py", "wind/stage.py", "bake/stages.py",
+        "bake/ao/stage.py", "lod/chain.py")]
     out, err, status = mypy.run(["--follow-imports=silent", "--ignore-missing-imports",
                                  "--no-incremental", *files])
     assert status == 0, out + err

@@ -224,18 +224,23 @@ def share_levels(tree: Tree, shares, ctx, *, coverage: bool = True) -> tuple:
     wd, leaves = tree.wind, tree.leaves
     has_leaves = leaves is not None and leaves.n_faces > 0 and wd is not None
     leaf_data = _leaf_data(tree, ctx) if has_leaves else None
-    candidates = np.ones(len(wd.leaf_branch), bool) if has_leaves else None
-    represented = leaf_data[1].copy() if has_leaves else None
+    candidates: np.ndarray | None = None
+    represented: np.ndarray | None = None
+    if has_leaves:
+        assert wd is not None and leaf_data is not None
+        candidates = np.ones(len(wd.leaf_branch), dtype=np.bool_)
+        represented = leaf_data[1].copy()
     sway = max_sway(tree)
     h0 = float("inf")
     levels = [_lod0(tree, h0, has_leaves, sway)]
-    cache = {}
+    cache: dict = {}
     for k, share in enumerate(shares, start=1):
         t_level = time.perf_counter()
         faces, err_m, keep_branch, kept, scale, counts = share_level(
             tree, share, leaf_data, candidates, represented)
         gamma = 1.0
         if has_leaves:
+            assert leaf_data is not None
             represented = np.where(kept, leaf_data[1] * scale ** 2, 0.0)
             candidates = kept
             if coverage and (scale[kept] > 1.0 + 1e-9).any():
@@ -262,10 +267,10 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
         candidates = np.ones(len(area), bool)
         represented = area.copy()
     sway = max_sway(tree)
-    coverage_cache = {}
+    coverage_cache: dict = {}
     levels = [_lod0(tree, switch[0], has_leaves, sway)]
     targeted = options.ratio is not None
-    ratio = float(options.ratio) if targeted else 1.0
+    ratio = float(options.ratio) if options.ratio is not None else 1.0
     leaf_ratio = ratio if options.leaf_ratio is None else float(options.leaf_ratio)
     for k in range(1, n_levels):
         t_level = time.perf_counter()

@@ -84,6 +84,31 @@ class Impostor:
     seconds : float
     """
 
+    color: np.ndarray
+    normal_depth: np.ndarray
+    views: int
+    tile: int
+    center: np.ndarray
+    radius: float
+    radiance_scale: float
+    sun: np.ndarray
+    positions: np.ndarray
+    normals: np.ndarray
+    uvs: np.ndarray
+    faces: np.ndarray
+    weights: np.ndarray
+    rows: np.ndarray
+    curve: np.ndarray | None
+    pivot: np.ndarray
+    source: np.ndarray
+    switch_height: float
+    seconds: float
+    sway_m: float
+    height: float
+    #: set by the chain (lod/chain.py): the criteria at its switch height, the heights tried
+    measured: dict | None = None
+    tried: list | None = None
+
     def __init__(self, **kw):
         self.__dict__.update(kw)
 

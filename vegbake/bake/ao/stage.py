@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -287,11 +288,12 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     if n_trunk + n_leaf == 0:
         raise BakeError("nothing to bake: trunk and leaves have no vertices", stage=STAGE)
     leaves = leaves if n_leaf else None
+    leaf_mesh: Mesh = leaves if leaves is not None else trunk  # read only where n_leaf > 0
 
     max_distance, bias = ray_lengths(trunk, leaves, options)
     bad = unit(np.asarray(trunk.normals, dtype=np.float64))[1]
     if n_leaf:
-        bad += unit(np.asarray(leaves.normals, dtype=np.float64))[1]
+        bad += unit(np.asarray(leaf_mesh.normals, dtype=np.float64))[1]
     ctx.warn(STAGE, "vertices with a zero or non-finite normal were baked facing +Y", bad)
 
     pts = bake_points(trunk, leaves, bias, max_distance=max_distance, share_cards=options.share_cards)
@@ -299,7 +301,7 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     scene = build_scene(trunk, leaves, device=device)
     q = len(pts.origins)
     rng = ctx.rng(STAGE)
-    cast_kw = dict(sampling=options.sampling, max_distance=float(max_distance), bias=float(bias), transmit=transmit,
+    cast_kw: dict[str, Any] = dict(sampling=options.sampling, max_distance=float(max_distance), bias=float(bias), transmit=transmit,
                    max_layers=int(options.max_layers), min_throughput=float(options.min_throughput),
                    mode=options.transmission, threads=int(options.threads))
     pilot, rays = None, options.rays
@@ -320,12 +322,13 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     values, stderr = values[pts.slot_point], stderr[pts.slot_point]
     if options.smoothing > 0:
         axes = np.concatenate([unit(np.asarray(trunk.normals, dtype=np.float64))[0]]
-                              + ([unit(np.asarray(leaves.normals, dtype=np.float64))[0]] * 2 if n_leaf else []))
+                              + ([unit(np.asarray(leaf_mesh.normals, dtype=np.float64))[0]] * 2 if n_leaf else []))
         if n_leaf:
             axes[n_trunk + n_leaf:] *= -1.0
-        parts = [(trunk, slice(0, n_trunk))]
+        parts: list[tuple[Mesh, slice]] = [(trunk, slice(0, n_trunk))]
         if n_leaf:
-            parts += [(leaves, slice(n_trunk, n_trunk + n_leaf)), (leaves, slice(n_trunk + n_leaf, None))]
+            parts += [(leaf_mesh, slice(n_trunk, n_trunk + n_leaf)),
+                      (leaf_mesh, slice(n_trunk + n_leaf, None))]
         values = np.concatenate([
             smooth_vertex_values(mesh.positions, mesh.faces, values[sl], options.smoothing, normals=axes[sl],
                                  normal_power=SMOOTHING_NORMAL_POWER, stderr=stderr[sl],

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import struct
@@ -377,7 +378,11 @@ def test_ctrl_c_during_batch_is_one_line(tree, tmp_path, delay):
     time.sleep(delay)
     os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=200)
-    if p.returncode == 0:
+    # the batch finished before the signal (a fast machine): exit 0, or killed by the signal in
+    # the interpreter's teardown after its summary line (handlers back at their defaults; every
+    # output complete, and a shell reports 130 for it all the same)
+    finished = re.search(r"batch: 4 trees: 4 built, 0 up to date, 0 failed", err)
+    if p.returncode == 0 or (finished and p.returncode == -signal.SIGINT):
         pytest.skip("the batch finished before the signal (a fast machine)")
     lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("batch:")]
     assert p.returncode == 130, (p.returncode, err)

@@ -168,7 +168,7 @@ def build_options(f):
                           "by the bundled viewer, needs wgpu) as the last level, drawn from "
                           "half the coarsest level's switch height down, to a --lod-chain "
                           "halving or --lod-ratio chain or to LOD 0 alone (the default "
-                          "--lods chain always ends in one)."),
+                          "measured chain always ends in one)."),
         click.option("--viewport-height", type=Real("--viewport-height"), default=1080.0,
                      show_default=True,
                      help="Viewport height (pixels) the MSFT_screencoverage fractions refer to."),

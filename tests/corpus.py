@@ -80,16 +80,22 @@ def _truth_faces(rec):
     return np.stack([np.stack([v1, v3, v2], -1), np.stack([v2, v3, v4], -1)], 2).reshape(-1, 3)
 
 
-def _obj_trunk_positions(obj):
-    """Vertex positions of the ``trunk`` object of a corpus OBJ (as written, in order)."""
+def obj_trunk_rows(obj, prefix: str, dtype) -> np.ndarray:
+    """The ``prefix`` lines (``"v "`` positions, ``"f "`` faces) of the ``trunk`` object of a
+    corpus OBJ (ez-tree's or Sapling's: the trunk comes before ``o leaves``), as written."""
     rows = []
     with open(obj, encoding="ascii") as fh:
         for line in fh:
-            if line.startswith("v "):
-                rows.append(line[2:])
+            if line.startswith(prefix):
+                rows.append(line[len(prefix):])
             elif line.startswith("o leaves"):
                 break
-    return np.loadtxt(rows, dtype=np.float64).reshape(-1, 3)
+    return np.loadtxt(rows, dtype=dtype)
+
+
+def _obj_trunk_positions(obj):
+    """Vertex positions of the ``trunk`` object of a corpus OBJ (as written, in order)."""
+    return obj_trunk_rows(obj, "v ", np.float64).reshape(-1, 3)
 
 
 def _match_in_order(truth_tris, loaded_tris):

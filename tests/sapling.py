@@ -73,12 +73,13 @@ def blender():
     return shutil.which("blender")
 
 
-def generate(outdir, presets=(), seeds=(0,), levels=None) -> list[SaplingTree]:  # noqa: D103
-    """Run ``tools/sapling/generate.py`` in Blender (headless) into ``outdir``."""
+def generate(outdir, presets=(), seeds=(0,), levels=None, *, script=SCRIPT) -> list[SaplingTree]:
+    """Run ``script`` (``tools/sapling/generate.py``, or ``skin.py``) in Blender (headless) into
+    ``outdir``."""
     exe = blender()
     if exe is None:
         raise RuntimeError("blender is not on PATH: apt-get install blender (Debian ships Sapling)")
-    cmd = [exe, "-b", "--factory-startup", "--python", str(SCRIPT), "--", str(outdir)]
+    cmd = [exe, "-b", "--factory-startup", "--python", str(script), "--", str(outdir)]
     for p in presets:
         cmd += ["--preset", p]
     cmd += ["--seeds", ",".join(str(int(s)) for s in seeds)]
@@ -90,14 +91,9 @@ def generate(outdir, presets=(), seeds=(0,), levels=None) -> list[SaplingTree]: 
 
 def _obj_trunk_triangles(obj):
     """Triangles of the ``trunk`` object of a Sapling corpus OBJ, 0-based, as written."""
-    rows = []
-    with open(obj, encoding="ascii") as fh:
-        for line in fh:
-            if line.startswith("f "):
-                rows.append(line[2:])
-            elif line.startswith("o leaves"):
-                break
-    return np.loadtxt(rows, dtype=np.int64).reshape(-1, 3) - 1
+    from corpus import obj_trunk_rows
+
+    return obj_trunk_rows(obj, "f ", np.int64).reshape(-1, 3) - 1
 
 
 def load_truth(path, tree) -> GroundTruth:

@@ -19,7 +19,6 @@ Small trees are committed under ``tests/data/sapling_skin/``.
 from __future__ import annotations
 
 import json
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -58,17 +57,7 @@ def unpack(outdir) -> list:
 
 def generate(outdir, presets=(), seeds=(0,), levels=None) -> list:
     """Run ``tools/sapling/skin.py`` in Blender (headless) into ``outdir``."""
-    exe = sapling.blender()
-    if exe is None:
-        raise RuntimeError("blender is not on PATH: apt-get install blender (Debian ships Sapling)")
-    cmd = [exe, "-b", "--factory-startup", "--python", str(SCRIPT), "--", str(outdir)]
-    for p in presets:
-        cmd += ["--preset", p]
-    cmd += ["--seeds", ",".join(str(int(s)) for s in seeds)]
-    if levels is not None:
-        cmd += ["--levels", str(int(levels))]
-    subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True, text=True)
-    return sapling._index(outdir)
+    return sapling.generate(outdir, presets, seeds, levels, script=SCRIPT)
 
 
 def carry_over(data, positions, faces):

@@ -116,6 +116,13 @@ def load_truth(path, tree) -> GroundTruth:
         # a ring vertex used by no kept triangle (a closed tip): a kept neighbour of its ring
         m = np.where(m >= 0, m, np.max(m, axis=1, keepdims=True))
         rings.append(m)
+    return branch_truth(data, tree, face_branch, rings)
+
+
+def branch_truth(data, tree, face_branch, rings, suffix: str = "") -> GroundTruth:
+    """The truth of a Sapling index record (``data``), its ``face_branch`` and ``rings`` already
+    in ``tree``'s numbering: parents, kinds, attachments and the leaves' branches."""
+    recs = data["branches"]
     leaf_face_branch = None
     if tree.leaves is not None:
         assert tree.leaves.n_faces == data["n_leaf_faces"]
@@ -126,7 +133,7 @@ def load_truth(path, tree) -> GroundTruth:
     attach = np.array([np.nan if r["attach"] is None else float(r["attach"]) for r in recs])
     return GroundTruth(face_branch=face_branch, parent=parent, continuation=cont,
                        leaf_face_branch=leaf_face_branch, rings=rings, attach=attach,
-                       name=f"sapling {data['preset']} seed {data['seed']}")
+                       name=f"sapling {data['preset']} seed {data['seed']}{suffix}")
 
 
 def kinds(path) -> np.ndarray:

@@ -116,20 +116,9 @@ def load_truth(path, tree) -> GroundTruth:
     ``rings_alive`` on the returned truth (``vegbake/metrics_weld.py`` reads it)."""
     path = Path(path)
     data = json.loads(path.read_text())
-    recs = data["branches"]
     assert tree.trunk.n_faces == data["n_trunk_faces"], (tree.trunk.n_faces, data["n_trunk_faces"])
     face_branch, rings, alive = carry_over(data, tree.trunk.positions, tree.trunk.faces)
-    leaf_face_branch = None
-    if tree.leaves is not None:
-        assert tree.leaves.n_faces == data["n_leaf_faces"]
-        leaf_face_branch = np.repeat(np.asarray(data["leaf_branch"], np.int64),
-                                     np.asarray(data["leaf_faces"], np.int64))
-    parent = np.array([r["parent"] for r in recs], np.int64)
-    cont = np.array([r["kind"] == "continuation" for r in recs])
-    attach = np.array([np.nan if r["attach"] is None else float(r["attach"]) for r in recs])
-    gt = GroundTruth(face_branch=face_branch, parent=parent, continuation=cont,
-                     leaf_face_branch=leaf_face_branch, rings=rings, attach=attach,
-                     name=f"sapling {data['preset']} seed {data['seed']} skin")
+    gt = sapling.branch_truth(data, tree, face_branch, rings, " skin")
     object.__setattr__(gt, "rings_alive", alive)
     return gt
 

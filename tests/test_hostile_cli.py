@@ -476,6 +476,31 @@ def test_read_only_file_system_is_named(tree, tmp_path, monkeypatch):
     assert "permission denied" not in line
 
 
+def test_a_directory_that_refuses_new_files_is_refused_before_the_bakes(tree, tmp_path,
+                                                                         monkeypatch):
+    """Permission bits pass on /proc (and on a full disk); the build must still stop up front,
+    not at export after the bakes: the error is the build's own check, not the writer's."""
+    import errno
+
+    import vegbake.io.outputs as outputs
+
+    def mkstemp(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(outputs.tempfile, "mkstemp", mkstemp)
+    line = one_error(["build", tree, "-o", tmp_path / "o.glb", *FAST], "build:",
+                     "cannot create a file in", "ENOSPC")
+    assert "export" not in line.split(":")[2], line
+    assert not (tmp_path / "o.glb").exists()
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux /proc")
+def test_proc_as_output_is_refused_up_front(tree):
+    line = one_error(["build", tree, "-o", "/proc/vegbake-test.glb", *FAST], "build:",
+                     "cannot create a file in /proc")
+    assert "ENOENT" in line or "EACCES" in line or "EPERM" in line, line
+
+
 def test_erofs_while_writing_is_named(tmp_path, monkeypatch):
     import errno
 
@@ -649,3 +674,31 @@ def test_offscreen_gpu_prints_no_xdg_runtime_dir_noise():
         pytest.skip("no wgpu adapter")
     assert p.returncode == 0, p.stderr
     assert "XDG_RUNTIME_DIR" not in p.stderr, p.stderr
+
+
+@pytest.mark.parametrize("command", ["view", "inspect", "check", "blender"])
+def test_a_source_model_given_to_a_reader_says_build_it_first(tree, command):
+    """A new user's first try, ``vegbake view tree.obj``, was told to "re-export" the OBJ."""
+    line = one_error([command, tree], f"{command}:", "source model",
+                     f"`vegbake build {tree.name} -o {tree.with_suffix('.glb').name}`",
+                     f"`vegbake {command} {tree.with_suffix('.glb').name}`")
+    assert "re-export" not in line
+
+
+def test_an_implausible_height_is_told_before_the_bakes(tree, tmp_path):
+    """A unit mistake makes the whole bake pointless: its warning comes first (with the
+    load's own line), not after minutes of baking, and only once; --json still carries it."""
+    out = tmp_path / "tall.glb"
+    code, _, err = run_cli(["build", str(tree), "-o", str(out), "--scale", "100", *FAST])
+    assert code == 0, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    told = [i for i, ln in enumerate(lines) if "m tall after --scale 100" in ln]
+    assert len(told) == 1, err
+    assert lines[told[0]].startswith("load: warning:"), err
+    first_other = next(i for i, ln in enumerate(lines) if ln.startswith(("hierarchy:", "wind:")))
+    assert told[0] < first_other, err
+    code, out_json, _ = run_cli(["build", str(tree), "-o", str(out), "--scale", "100", "--force",
+                                 "--json", *FAST])
+    assert code == 0
+    assert any("m tall after --scale 100" in w["message"]
+               for w in json.loads(out_json)["warnings"])

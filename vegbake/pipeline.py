@@ -80,6 +80,7 @@ class Context:
     stream: object = None
     cache: object = None
     threads: int = 0
+    _told: set = field(default_factory=set, repr=False)
 
     def rng(self, stage: str) -> np.random.Generator:
         """A generator seeded from the base seed and the stage name (stable)."""
@@ -94,12 +95,21 @@ class Context:
         if self.verbosity >= level:
             print(f"{stage}: {message}", file=self._out(), flush=True)
 
-    def warn(self, stage: str, message: str, count: int = 1) -> None:
-        """Count a warning; it is printed once, with its count, at the end."""
+    def warn(self, stage: str, message: str, count: int = 1, now: bool = False) -> None:
+        """Count a warning; it is printed once, with its count, at the end.
+
+        ``now``: print it at once instead (and not again at the end), for a warning that
+        makes the rest of a long build pointless (a tree 284 m tall from a unit mistake):
+        the user can stop it and fix the option.  It stays in ``warnings`` (the reports).
+        """
         if count <= 0:
             return
         key = (stage, message)
         self.warnings[key] = self.warnings.get(key, 0) + int(count)
+        if now and key not in self._told:
+            self._told.add(key)
+            if self.verbosity >= 1:
+                print(f"{stage}: warning: {message}", file=self._out(), flush=True)
 
     def progress_bar(self, stage: str, total, unit: str = "it") -> Progress:
         """A live bar (percent, rate, ETA) for ``total`` units of a long stage.
@@ -125,8 +135,9 @@ class Context:
             del bars[stage]
 
     def warning_lines(self) -> list[str]:
+        """The warnings still to print (those given ``now=True`` were printed already)."""
         return [f"{stage}: warning: {msg} ({n}x)" if n > 1 else f"{stage}: warning: {msg}"
-                for (stage, msg), n in self.warnings.items()]
+                for (stage, msg), n in self.warnings.items() if (stage, msg) not in self._told]
 
 
 Stage = Callable[..., object]

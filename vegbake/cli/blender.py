@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import OptionsError
-from .common import emit_json, json_option, verbosity_options
+from .common import emit_json, json_option, require_built, verbosity_options
 
 __all__ = ["blender_cmd"]
 
@@ -54,6 +54,7 @@ def blender_cmd(tree, out, strength, direction, addon, as_json, verbose, quiet):
     if tree is None:
         raise OptionsError("no TREE given", stage="blender",
                            fix="pass a vegbake .glb: `vegbake blender tree.glb -o tree.blend`")
+    require_built(tree, "blender", "vegbake blender {glb}")
     out = out if out is not None else tree.with_suffix(".blend")
     t0 = time.perf_counter()
     report = make_blend(tree, out, strength, direction)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .common import Real, emit_json, json_option, make_context, verbosity_options
+from .common import Real, emit_json, json_option, make_context, require_built, verbosity_options
 
 __all__ = ["check"]
 
@@ -33,6 +33,7 @@ def check(path, strength, seconds, steps, max_gap, max_stretch, max_edge, verbos
     """Animate a baked tree in strong wind: report the worst child-base gap (per junction
     kind), the worst branch stretch, the worst bark edge length change (which branch, where,
     when) and every stem's base; exit 1 above the limits or on a floating root."""
+    require_built(path, "check", "vegbake check {glb}")
     from ..check import CheckOptions, check_file
 
     ctx = make_context(verbose, quiet, as_json=as_json)

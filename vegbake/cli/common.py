@@ -10,7 +10,39 @@ from ..io.files import atomic_write_bytes
 from ..pipeline import Context
 
 __all__ = ["Real", "verbosity_options", "json_option", "seed_option", "cache_options",
-           "make_context", "emit_json", "atomic_write_bytes"]
+           "make_context", "emit_json", "atomic_write_bytes", "require_built"]
+
+#: What ``vegbake build`` reads and the other commands do not (vegbake.io.load.FORMATS).
+SOURCE_ONLY = (".obj", ".ply", ".fbx")
+
+
+def require_built(path, stage: str, command: str) -> None:
+    """Refuse a source model given to a command that reads what ``vegbake build`` wrote.
+
+    ``vegbake view tree.obj`` used to say the OBJ was "not a readable glTF file" and to
+    "re-export" it; the fix a new user needs is the build.
+
+    Parameters
+    ----------
+    path : path-like
+        The command's argument.
+    stage : str
+        The error's stage (the command's name).
+    command : str
+        The command line to show after the build, with ``{glb}`` for the built file.
+    """
+    from pathlib import Path
+
+    from ..errors import OptionsError
+
+    p = Path(path)
+    if p.suffix.lower() in SOURCE_ONLY:
+        glb = p.with_suffix(".glb").name
+        raise OptionsError(f"{p.suffix.lower()[1:].upper()} is a source model; `vegbake "
+                           f"{stage}` reads the .glb that `vegbake build` writes",
+                           stage=stage, path=str(p),
+                           fix=f"build it first: `vegbake build {p.name} -o {glb}`, then "
+                               f"`{command.format(glb=glb)}`")
 
 
 class Real(click.ParamType):

@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from ..errors import InputError, VegbakeError
-from .common import emit_json, json_option
+from .common import emit_json, json_option, require_built
 
 __all__ = ["inspect_cmd", "inspect_file"]
 
@@ -208,6 +208,7 @@ def _lod_chain(data) -> list:
 def inspect_cmd(path, verbose, as_json):
     """Show what a vegbake glTF holds: branches per level, vertices, attributes, bytes, and
     where the hierarchy was unsure."""
+    require_built(path, "inspect", "vegbake inspect {glb}")
     info = inspect_file(path)
     if info["wind"] is None:
         click.echo(f"inspect: warning: {path} has no VEGBAKE_wind extension, so it will not sway "

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from .common import Real
+from .common import Real, require_built
 import numpy as np
 
 from ..errors import GPUUnavailableError, OptionsError
@@ -169,6 +169,7 @@ def view(glb, screenshot, time_s, size, sun_elevation, sun_azimuth, turbidity, c
          save_config, lod, label, quiet, show="shaded", force=False):
     """View GLB (written by `vegbake build`): a window where a display exists, or one frame
     offscreen with --screenshot out.png --time T --size WxH."""
+    require_built(glb, "view", "vegbake view {glb}")
     from ..viewer.gltf import load_scene
     from ..viewer.render import Camera, RenderOptions
 

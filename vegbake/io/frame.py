@@ -56,7 +56,7 @@ def check_units(ctx: Context, trunk: Mesh, leaves, unit: float, scale: float) ->
     kind = (f"taller than {TALL_WARN_M:g} m (only a few redwoods are)" if height > TALL_WARN_M
             else f"shorter than {SHORT_WARN_M * 100:g} cm")
     ctx.warn(STAGE, f"the tree is {height:.3g} m tall after {unit_text}--scale {scale:g}, {kind}: "
-             f"{_scale_hint(height, scale)}")
+             f"{_scale_hint(height, scale)}", now=True)
     return height
 
 

@@ -282,8 +282,9 @@ def _own_card_normals(leaves: Mesh, ctx: Context, stats: dict) -> Mesh:
     stats["leaf_normals_replaced"] = bent
     if not bent:
         return leaves
-    ctx.log(STAGE, f"{bent} leaf normals lay more than {MAX_BEND_DEG:g} degrees off their "
-                   "card's plane: they are now the card's own normal")
+    ctx.log(STAGE, f"{bent} of {len(leaves.positions)} leaf vertex normals lay more than "
+                   f"{MAX_BEND_DEG:g} degrees off their card's plane: they are now the card's "
+                   "own normal")
     return dataclasses.replace(leaves, normals=fixed, tangents=None)
 
 

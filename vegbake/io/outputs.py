@@ -20,10 +20,12 @@ replaces its previous output without ``--force``.
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import stat
 import struct
+import tempfile
 from pathlib import Path
 
 from ..errors import OptionsError
@@ -223,6 +225,26 @@ def _check_writable_parent(target: Path, stage: str) -> None:
                                    "read-write)")
         raise OptionsError(f"cannot write in {parent} (permission denied)", stage=stage,
                            path=str(target), fix="choose a writable output directory")
+    _probe_create(parent, target, stage)
+
+
+def _probe_create(parent: Path, target: Path, stage: str) -> None:
+    """Create and remove one empty file in ``parent``: permission bits pass on file systems
+    that still refuse new files (``/proc``, ``/sys``, a full disk's quota), which would otherwise
+    surface only at export, after the bakes."""
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".vegbake-probe-", dir=parent)
+    except OSError as exc:
+        code = errno.errorcode.get(exc.errno or 0, "")
+        raise OptionsError(f"cannot create a file in {parent} ({exc.strerror or exc}"
+                           f"{', ' + code if code else ''})", stage=stage, path=str(target),
+                           fix="choose an output in a directory where files can be created") \
+            from None
+    os.close(fd)
+    try:
+        os.unlink(probe)
+    except OSError:
+        pass
 
 
 def read_only_fs(path) -> bool:

@@ -150,6 +150,12 @@ def main():
 
         out += ["## AO speed: the compiled Embree 3 path, the bound, the paper build's stages (issue #25)", "",
                 ao_speed_markdown(sp)]
+    lv = load("ao_levers.json")
+    if lv:
+        from bench_ao_levers import markdown as ao_levers_markdown
+
+        out += ["## AO: fewer rays at equal error? Each lever measured (issue #25, bench/bench_ao_levers.py)", "",
+                ao_levers_markdown(lv)]
     bt = load("bigtree.json")
     if bt:
         from bench_bigtree import markdown as bigtree_markdown

@@ -63,6 +63,7 @@ def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool 
     also writes Unreal Pivot Painter 2 textures beside ``out`` and their UVs as TEXCOORD_1
     (vegbake/io/pp2.py, docs/engines.md "Unreal")."""
     from .io.gltf_write import write_glb_bytes, write_gltf_files
+    from .io.images import png_cache
 
     t0 = time.perf_counter()
     ctx.step("export", 0, 2)  # encode (PNG maps, accessors), then write
@@ -74,8 +75,9 @@ def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool 
         tree = tree.replace(meta={**tree.meta, "pp2_uv": data["uv"]})
         extra = pp2_files(data, out)
     try:
-        files = ({out: write_glb_bytes(tree, compact=compact)} if fmt == "glb"
-                 else write_gltf_files(tree, out, compact=compact))
+        with png_cache(getattr(ctx, "cache", None)):  # a forest's shared textures compressed once
+            files = ({out: write_glb_bytes(tree, compact=compact)} if fmt == "glb"
+                     else write_gltf_files(tree, out, compact=compact))
         files = {**files, **extra}  # renamed in reverse: the textures before the model
     except MemoryError as exc:
         raise out_of_memory("export", exc) from None

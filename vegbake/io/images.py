@@ -8,11 +8,17 @@ stays sRGB-encoded).
 Writing: :func:`encode_png` builds the PNG bytes itself (zlib, one ``Up`` filter
 per row, no timestamps or text chunks) so the same array always gives the same
 bytes, whatever the OpenImageIO version; the result can be written to a file or
-embedded in a glTF buffer.
+embedded in a glTF buffer.  Inside :func:`png_cache` (the export of a build) the
+bytes of large images are kept in the content-addressed bake cache under the sha256 of the
+array: a forest's trees share the procedural leaf and bark textures, so the second tree
+reads their PNG bytes back instead of compressing them again (the same bytes).
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import hashlib
 import struct
 import zlib
 from pathlib import Path
@@ -21,7 +27,28 @@ import numpy as np
 
 from ..errors import ExportError, InputError
 
-__all__ = ["read_image", "image_is_float", "encode_png", "quantize", "oiio_png_bytes"]
+__all__ = ["read_image", "image_is_float", "encode_png", "quantize", "oiio_png_bytes", "png_cache",
+           "PNG_KIND", "PNG_CACHE_MIN_BYTES"]
+
+#: Cache folder of encoded PNGs (:func:`png_cache`); bump when the entry layout changes.
+PNG_KIND = "png-v1"
+
+#: Images smaller than this (array bytes) are encoded every time: their compression costs
+#: less than a cache entry's read.
+PNG_CACHE_MIN_BYTES = 1 << 18
+
+_PNG_CACHE: contextvars.ContextVar = contextvars.ContextVar("vegbake_png_cache", default=None)
+
+
+@contextlib.contextmanager
+def png_cache(cache):
+    """Within this block :func:`encode_png` keeps and reuses the bytes of large images in
+    ``cache`` (a :class:`vegbake.cache.Cache`; None: no caching)."""
+    token = _PNG_CACHE.set(cache)
+    try:
+        yield
+    finally:
+        _PNG_CACHE.reset(token)
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _COLOR_TYPES = {1: 0, 2: 4, 3: 2, 4: 6}     # channels -> PNG colour type
@@ -182,6 +209,23 @@ def encode_png(image, bits: int = 8, *, level: int = 6) -> bytes:
     if a.ndim != 3 or a.shape[-1] not in _COLOR_TYPES or a.shape[0] < 1 or a.shape[1] < 1:
         raise ExportError(f"cannot encode an image of shape {np.shape(image)} as PNG", stage="export",
                           fix="pass (H, W) or (H, W, C) with 1-4 channels")
+    cache = _PNG_CACHE.get()
+    if cache is not None and a.nbytes >= PNG_CACHE_MIN_BYTES:
+        c_arr = np.ascontiguousarray(a)
+        digest = hashlib.sha256(memoryview(c_arr).cast("B")).hexdigest()
+        parts = {"sha256": digest, "dtype": c_arr.dtype.str, "shape": list(c_arr.shape), "bits": int(bits),
+                 "level": int(level), "zlib": zlib.ZLIB_VERSION}
+        hit = cache.get(PNG_KIND, parts)
+        if hit is not None and "png" in hit[1]:
+            return hit[1]["png"].tobytes()
+        png = _encode_png(c_arr, bits, level)
+        cache.put(PNG_KIND, parts, {}, {"png": np.frombuffer(png, np.uint8)})
+        return png
+    return _encode_png(a, bits, level)
+
+
+def _encode_png(a: np.ndarray, bits: int, level: int) -> bytes:
+    """:func:`encode_png` of an (H, W, C) array, no cache."""
     h, w, c = a.shape
     if a.dtype in (np.uint8, np.uint16):
         q, bits = a, 8 if a.dtype == np.uint8 else 16

@@ -28,6 +28,28 @@ _MTL_MAPS = ("map_ka", "map_kd", "map_ks", "map_ke", "map_ns", "map_d", "map_bum
 _MTLLIB = re.compile(rb"^[ \t]*mtllib[ \t]+([^\r\n]+)", re.MULTILINE)
 
 
+def mtllib_matches(data: bytes):
+    """The matches of ``_MTLLIB.finditer(data)``, in order, found without scanning every line.
+
+    The multiline pattern tries each of a big OBJ's lines (0.1-0.25 s on the `paper` OBJ's
+    13 MB); the word ``mtllib`` is rare, so each occurrence is found by ``bytes.find`` and the
+    same pattern is matched at the start of its line: the same matches.
+    """
+    pos, seen = 0, -1
+    while True:
+        i = data.find(b"mtllib", pos)
+        if i < 0:
+            return
+        pos = i + 6
+        start = data.rfind(b"\n", 0, i) + 1
+        if start == seen or data[start:i].strip(b" \t"):
+            continue
+        seen = start
+        m = _MTLLIB.match(data, start)
+        if m is not None:
+            yield m
+
+
 def sha256_file(path) -> str:
     """Hex sha256 of a file's bytes."""
     with open(path, "rb") as fh:
@@ -68,7 +90,7 @@ def _obj_side_files(path: Path, data: bytes, allow_outside: bool = False) -> lis
                                              what=what, allow_outside=allow_outside)
 
     mtls = []
-    for m in _MTLLIB.finditer(data):
+    for m in mtllib_matches(data):
         mtls += _named_files(path.parent, m.group(1).decode("utf-8", "replace"),
                              resolver(path.parent, path, "mtllib"))
     mtls = _existing(mtls)

@@ -92,7 +92,6 @@ def read_obj(path: Path) -> Source:
     return src
 
 
-_MTLLIB = re.compile(rb"^[ \t]*mtllib[ \t]+([^\r\n]+)", re.MULTILINE)
 
 
 def obj_materials(path: Path, data: bytes) -> dict:
@@ -102,11 +101,12 @@ def obj_materials(path: Path, data: bytes) -> dict:
     whitespace-separated token is; missing ``.mtl`` files define nothing (the build falls
     back to vegbake's procedural materials, as before).
     """
+    from .inputs import mtllib_matches
     from .mtl import read_mtl
     from .textures import resolve
 
     libs, missing = [], []
-    for m in _MTLLIB.finditer(data):
+    for m in mtllib_matches(data):
         rest = m.group(1).decode("utf-8", "replace").strip()
         whole = resolve(rest, base=path.parent, root=path.parent, referrer=path,
                         what=f"mtllib {rest!r}")  # confined before it is even looked at

@@ -150,6 +150,12 @@ def main():
 
         out += ["## AO speed: the compiled Embree 3 path, the bound, the paper build's stages (issue #25)", "",
                 ao_speed_markdown(sp)]
+    spd = load("speed.json")
+    if spd:
+        from bench_speed import markdown as speed_markdown
+
+        out += ["## The default paper build and the big conifer, one run (issue #25, bench/bench_speed.py)", "",
+                speed_markdown(spd)]
     lv = load("ao_levers.json")
     if lv:
         from bench_ao_levers import markdown as ao_levers_markdown

@@ -1,0 +1,124 @@
+"""Issue #25's speed figures in one run: the default `paper` build's stages and the big conifer.
+
+* The `paper` build at the defaults (`vegbake example paper.obj --preset paper`, then
+  `vegbake build paper.obj --json`), ``--repeats`` times, each a fresh process: wall and CPU
+  seconds (the interpreter's start and imports included), each stage's time, the AO's rays per
+  point, queries and queries per second.  A first, untimed build fills the bake cache (the
+  leaf set, the PNG textures) as any build after the first finds it.
+* The same build with ``--no-ao`` (what the rest of the build costs) and the interpreter's
+  start with vegbake's build command imported (``python -c 'import vegbake.cli.build'``).
+* Sapling's ``small_pine`` conifer (~157 000 triangles, ~48 600 leaves; Blender's Sapling
+  Tree Gen, or ``--conifer PATH.obj``) at the defaults: wall, CPU, peak memory, stages.
+
+The load average is printed before and after: timings are only comparable on a quiet
+machine or as ratios within one run.  Run: python bench/bench_speed.py [--repeats N]
+[--conifer PATH | --no-conifer]; writes bench/speed.json and prints the tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT))
+
+from bench_bigtree import build, conifer, obj_triangles  # noqa: E402
+
+STAGES = ("load", "hierarchy", "wind", "leaf", "bark", "ao", "lod", "export")
+
+
+def log(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def start_seconds(repeats: int) -> list[float]:
+    """Wall seconds of a fresh interpreter importing vegbake's build command."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import vegbake.cli.build"], check=True, env=env, cwd=ROOT)
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--conifer", default=None, help="an OBJ instead of generating Sapling's small_pine")
+    ap.add_argument("--no-conifer", action="store_true")
+    ap.add_argument("--json", default=str(HERE / "speed.json"))
+    args = ap.parse_args(argv)
+    out: dict = {"load_average_before": os.getloadavg(), "cpus": os.cpu_count()}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        obj = tmp / "paper.obj"
+        subprocess.run([sys.executable, "-m", "vegbake", "example", str(obj), "--preset", "paper", "-q"],
+                       check=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+        build(obj, tmp / "warm.glb")  # fills the bake cache, as the first tree of a forest does
+        runs, noao = [], []
+        for rep in range(args.repeats):  # interleaved: default, then --no-ao
+            runs.append(build(obj, tmp / "paper.glb"))
+            noao.append(build(obj, tmp / "noao.glb", "--no-ao"))
+            r = runs[-1]
+            log(f"paper {rep}: {r['wall_s']:.2f} s wall ({r['cpu_s']:.2f} CPU), --no-ao {noao[-1]['wall_s']:.2f} s; "
+                + ", ".join(f"{k} {r['times'].get(k, 0):.2f}" for k in STAGES))
+        out["paper"] = {"runs": runs, "no_ao": noao, "start_s": start_seconds(args.repeats)}
+        if not args.no_conifer:
+            cobj = conifer(tmp, args.conifer)
+            if cobj is not None:
+                tris = obj_triangles(cobj)
+                r = build(cobj, tmp / "conifer.glb")
+                out["conifer"] = {"obj": cobj.name, "triangles": sum(tris.values()), **r}
+                log(f"conifer: {sum(tris.values())} triangles, {r['leaves']} leaves: {r['wall_s']:.1f} s wall, "
+                    f"{r['cpu_s']:.1f} s CPU, {r['max_rss_mib']:.0f} MiB")
+    out["load_average_after"] = os.getloadavg()
+    Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+    print(markdown(out))
+
+
+def _med(rows, f):
+    return float(np.median([f(r) for r in rows]))
+
+
+def markdown(d) -> str:
+    p = d["paper"]
+    runs, noao = p["runs"], p["no_ao"]
+    lines = [f"`bench/bench_speed.py` (`bench/speed.json`), one run on {d['cpus']} CPUs, load average "
+             f"{d['load_average_before'][0]:.1f} before, {d['load_average_after'][0]:.1f} after; medians of "
+             f"{len(runs)} fresh processes each, the bake cache warm (the second tree of a forest).", "",
+             "| build | wall s | CPU s | " + " | ".join(STAGES) + " | AO rays/point | AO M queries/s |",
+             "|---|---|---|" + "---|" * len(STAGES) + "---|---|"]
+    for label, rows in (("`paper`, defaults", runs), ("`paper`, `--no-ao`", noao)):
+        lines.append(f"| {label} | {_med(rows, lambda r: r['wall_s']):.2f} | {_med(rows, lambda r: r['cpu_s']):.2f} | "
+                     + " | ".join(f"{_med(rows, lambda r, k=k: r['times'].get(k, 0.0)):.2f}" for k in STAGES)
+                     + f" | {rows[0]['ao_rays_per_point'] or '-'} | "
+                     + (f"{_med(rows, lambda r: r['ao_queries'] / max(r['times']['ao'], 1e-9)) / 1e6:.2f} |"
+                        if rows[0].get("ao_queries") else "- |"))
+    c = d.get("conifer")
+    if c:
+        lines.append(f"| `{c['obj']}` ({c['triangles']:,} triangles, {c['leaves']:,} leaves), defaults, peak "
+                     f"{c['max_rss_mib']:.0f} MiB | {c['wall_s']:.1f} | {c['cpu_s']:.1f} | "
+                     + " | ".join(f"{c['times'].get(k, 0.0):.2f}" for k in STAGES)
+                     + f" | {c['ao_rays_per_point']} | {c['ao_queries'] / max(c['times']['ao'], 1e-9) / 1e6:.2f} |")
+    walls = [r["wall_s"] for r in runs]
+    lines += ["", f"Each `paper` build's wall time: {', '.join(f'{w:.2f}' for w in walls)} s; the stages "
+              f"add up to {_med(runs, lambda r: sum(r['times'].values())):.2f} s of it; a fresh interpreter "
+              f"importing the build command: {np.median(p['start_s']):.2f} s (median of {len(p['start_s'])})."]
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()

@@ -112,12 +112,13 @@ def test_one_leaf_card_agrees_with_cycles(paper, tmp_path):
 @needs_blender
 @requires_gpu()
 def test_paper_crown_agrees_with_cycles(paper, tmp_path):
-    """The issue's criterion on the paper preset (measured at 16 samples: 0.81 backlit, 0.79
-    front-lit of Cycles' leaf / sky luminance)."""
+    """The issue's criterion on the paper preset, with light scattered between leaves
+    (vegbake/bake/bounce.py; measured at 32 samples: 0.92 backlit and front-lit of Cycles' leaf /
+    sky luminance with its 8 bounces; 0.83 / 0.81 without the bounce, which this band fails)."""
     res = cmp.compare(paper, tmp_path, samples=8)
     for view in ("backlit", "front_lit"):
         row = res[view]
-        assert 0.75 < row["leaf_over_sky_vs_cycles"] < 1.25, (view, row)
+        assert 0.86 < row["leaf_over_sky_vs_cycles"] < 1.14, (view, row)
         assert row["lift_delta_e00"] < 5.0, (view, row)
         assert res[f"{view}_on"]["ids_agree"] > 0.9
     # both see the leaves glow: the backlit lift is green in both

@@ -63,7 +63,7 @@ def _used(prims):
     for p in prims:
         used, inv = np.unique(p.indices, return_inverse=True)
         fields = {f: getattr(p, f)[used] for f in ("positions", "normals", "uvs", "tangents",
-                                                    "colors", "colors_back", "weights", "rows",
+                                                    "colors", "colors_back", "bounce", "weights", "rows",
                                                     "pivots", "curve")
                   if getattr(p, f) is not None}
         out.append(dataclasses.replace(p, indices=inv.astype(np.uint32), **fields))

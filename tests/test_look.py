@@ -42,7 +42,8 @@ def renderer(tmp_path_factory):
 
 def leaf_stats(r, **options):
     """(mean linear luminance, mean linear rgb, leaf mask, 8-bit frame) of the leaf pixels."""
-    r.set_options(**{"translucency": True, "shadows": True, "bloom": 0.12, **options})
+    r.set_options(**{"translucency": True, "shadows": True, "bloom": 0.12, "bounce": True,
+                     "sky_transmission": True, **options})
     hdr = r.render(hdr=True)
     mask = r.leaf_mask()
     ldr = r.render()
@@ -77,11 +78,13 @@ def test_front_lit_translucency_changes_little(renderer):
     """The sun's light through the leaves changes front-lit leaves by less than 10 %.  The sky's
     light through them (on by default, issue #22) adds more: Blender Cycles finds +40 % for this
     crown with all of it (docs/translucency.md §11), so the total is only bounded."""
-    sun_only, _, _, _ = leaf_stats(renderer, sun_azimuth=FRONT_LIT, sky_transmission=False)
-    off, _, _, _ = leaf_stats(renderer, sun_azimuth=FRONT_LIT, translucency=False)
-    on, _, _, _ = leaf_stats(renderer, sun_azimuth=FRONT_LIT, sky_transmission=True)
-    assert abs(sun_only / off - 1.0) < 0.10, \
-        f"front-lit: {sun_only:.3f} with the sun through the leaves, {off:.3f} without"
+    sun_only, _, _, _ = leaf_stats(renderer, sun_azimuth=FRONT_LIT, sky_transmission=False,
+                                   bounce=False)
+    direct, _, _, _ = leaf_stats(renderer, sun_azimuth=FRONT_LIT, translucency=False, bounce=False)
+    off, _, _, _ = leaf_stats(renderer, sun_azimuth=FRONT_LIT, translucency=False, bounce=True)
+    on, _, _, _ = leaf_stats(renderer, sun_azimuth=FRONT_LIT, sky_transmission=True, bounce=True)
+    assert abs(sun_only / direct - 1.0) < 0.10, \
+        f"front-lit: {sun_only:.3f} with the sun through the leaves, {direct:.3f} without"
     assert 1.0 < on / off < 1.5, f"front-lit: {on:.3f} with translucency, {off:.3f} without"
 
 

@@ -6,6 +6,7 @@ Each is ``stage(tree, options, ctx) -> tree`` over :class:`vegbake.tree.Tree`.
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -159,4 +160,17 @@ def ao_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
     ctx.counts["ao_rays"] = int(res.rays_cast)
     ctx.counts["ao_rays_per_point"] = int(res.rays)
     ctx.counts["ao_rays_per_second"] = float(res.rays_cast / max(res.seconds, 1e-9))
+    if tree.leaves is not None and tree.leaves.n_faces:
+        import dataclasses
+
+        from .ao import ray_lengths
+        from .bounce import bake_bounce
+
+        max_distance, bias = ray_lengths(tree.trunk, tree.leaves, opts)
+        t0 = time.perf_counter()
+        bounce = bake_bounce(tree.trunk, tree.leaves, res.leaves_front, res.leaves_back,
+                             max_distance=max_distance, bias=bias, rng=ctx.rng("bounce"))
+        ctx.log("ao", f"inter-leaf bounce: {len(bounce)} leaf vertices x 2 sides in "
+                      f"{time.perf_counter() - t0:.2f} s (mean factor {float(bounce.mean()):.3f})", level=2)
+        res = dataclasses.replace(res, leaves_bounce=bounce)
     return tree.replace(ao=res)

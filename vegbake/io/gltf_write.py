@@ -144,6 +144,8 @@ def _level0_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = 
         if ao is not None:
             extra["COLOR_0"] = _color_accessor(b, ao.leaves_front)
             extra["_VEGBAKE_AO_BACK"] = _color_accessor(b, ao.leaves_back)
+            if ao.leaves_bounce is not None:
+                extra["_VEGBAKE_BOUNCE"] = _color_accessor(b, ao.leaves_bounce)
         if wd is not None:
             extra["_VEGBAKE_WIND_WEIGHTS"] = _weights_accessor(b, wd.leaf_weights, compact)
             extra["_VEGBAKE_WIND_ROWS"] = _rows_accessor(b, wd.leaf_rows, compact)
@@ -209,7 +211,9 @@ def _level0_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = 
                            "leafPivot": "_VEGBAKE_LEAF_PIVOT",
                            **({"curve": [f"_VEGBAKE_WIND_CURVE_{c}" for c in "XYZ"]}
                               if wd.curve is not None else {}),
-                           **({"ao": "COLOR_0", "aoBack": "_VEGBAKE_AO_BACK"} if ao is not None else {})},
+                           **({"ao": "COLOR_0", "aoBack": "_VEGBAKE_AO_BACK"} if ao is not None else {}),
+                           **({"bounce": "_VEGBAKE_BOUNCE"} if ao is not None and ao.leaves_bounce is not None
+                              else {})},
             "primitives": _primitive_refs(bark_prims, leaf_prims),
             # only a --compact file stores the offsets as codes of C / curveScale; a FLOAT file
             # holds metres (glTF-Transform's quantize then stores those as normalised codes)

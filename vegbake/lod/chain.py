@@ -418,7 +418,8 @@ def level_tree(tree: Tree, level: LodLevel) -> Tree:
     ao = tree.ao
     if ao is not None:
         ao = dataclasses.replace(ao, trunk=ao.trunk[ts], leaves_front=ao.leaves_front[ls],
-                                 leaves_back=ao.leaves_back[ls])
+                                 leaves_back=ao.leaves_back[ls],
+                                 leaves_bounce=None if ao.leaves_bounce is None else ao.leaves_bounce[ls])
     from ..io.gltf_accessors import _mesh_tangents
 
     trunk = dataclasses.replace(level.trunk, tangents=_mesh_tangents(tree.trunk)[ts])

@@ -59,6 +59,8 @@ def load_scene(path) -> Scene:
                 prim.colors = r.accessor(a.COLOR_0).astype(np.float32)[:, :3]
             if "_VEGBAKE_AO_BACK" in extra:
                 prim.colors_back = r.accessor(extra["_VEGBAKE_AO_BACK"]).astype(np.float32)[:, :3]
+            if "_VEGBAKE_BOUNCE" in extra:
+                prim.bounce = r.accessor(extra["_VEGBAKE_BOUNCE"]).astype(np.float32)[:, :2]
             if "_VEGBAKE_WIND_WEIGHTS" in extra:
                 prim.weights = _four(r.accessor(extra["_VEGBAKE_WIND_WEIGHTS"]), 0.0)
             if "_VEGBAKE_WIND_ROWS" in extra:

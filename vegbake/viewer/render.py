@@ -155,7 +155,8 @@ class Renderer(SceneResources, Pipelines):
         sun_rgb = skymodel.sun_color(sun, o.turbidity)
         ambient = skymodel.ambient_color(sun, o.turbidity)
         flags = np.array([int(o.translucency), int(o.shadows), int(o.specular),
-                          int(o.sky_light) | 2 * int(o.sky_light and o.sky_transmission)],
+                          int(o.sky_light) | 2 * int(o.sky_light and o.sky_transmission)
+                          | 4 * int(o.bounce)],
                          np.uint32)
         ground = float(np.dot(skymodel.GROUND_ALBEDO, (0.2126, 0.7152, 0.0722))) if o.ground else 0.0
         sky_fit = skymodel.sky_irradiance_fit(sun, o.turbidity, ground_albedo=ground)

@@ -121,7 +121,11 @@ class SceneResources:
             g.n_indices = len(prim.indices)
             tangents = prim.tangents if prim.tangents is not None else compute_tangents(
                 prim.positions, prim.normals, prim.uvs, prim.indices)
-            colors = np.ones((n, 2, 4), np.float32)     # front AO, back AO (interleaved)
+            # front AO, back AO (interleaved); w: the inter-leaf bounce factor of that side
+            colors = np.ones((n, 2, 4), np.float32)
+            colors[:, :, 3] = 0.0
+            if prim.bounce is not None:
+                colors[:, :, 3] = prim.bounce
             if prim.colors is not None:
                 colors[:, 0, :3] = prim.colors
                 colors[:, 1, :3] = prim.colors

@@ -56,6 +56,7 @@ class Primitive:
     tangents: np.ndarray | None = None          # (n, 4)
     colors: np.ndarray | None = None            # (n, 3) AO, linear (front side of leaves)
     colors_back: np.ndarray | None = None       # (n, 3) AO of the leaves' back side
+    bounce: np.ndarray | None = None            # (n, 2) leaves: inter-leaf bounce, front, back
     weights: np.ndarray | None = None           # (n, 4)
     rows: np.ndarray | None = None              # (n, 4)
     pivots: np.ndarray | None = None            # (n, 4)

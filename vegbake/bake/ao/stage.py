@@ -176,6 +176,9 @@ class AOResult:
         Rays per point used (chosen by the pilot with ``rays=None``).
     pilot : dict or None
         With ``rays=None``: the pilot's estimates (:func:`~vegbake.bake.ao.cast.auto_rays`).
+    leaves_bounce : (n_leaf, 2) float32 or None
+        The one-bounce transfer factor of the leaves' front and back side
+        (:func:`~vegbake.bake.bounce.bake_bounce`), set by the build's AO stage.
     """
 
     trunk: np.ndarray
@@ -187,6 +190,7 @@ class AOResult:
     primary_rays: int = 0
     rays: int = 0
     pilot: dict | None = None
+    leaves_bounce: np.ndarray | None = None
 
 
 def cone_accessibility(half_angle: float | np.ndarray, transmittance: float | np.ndarray = 0.0):

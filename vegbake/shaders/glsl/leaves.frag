@@ -11,8 +11,8 @@ layout(location = 0) in vec3 v_world;
 layout(location = 1) in vec3 v_normal;
 layout(location = 2) in vec4 v_tangent;
 layout(location = 3) in vec2 v_uv;
-layout(location = 4) in vec3 v_color;
-layout(location = 5) in vec3 v_color_back;
+layout(location = 4) in vec4 v_color;
+layout(location = 5) in vec4 v_color_back;
 layout(location = 0) out vec4 out_color;
 layout(location = 1) out uint out_id;
 

@@ -36,8 +36,8 @@ layout(location = 0) out vec3 v_world;
 layout(location = 1) out vec3 v_normal;
 layout(location = 2) out vec4 v_tangent;
 layout(location = 3) out vec2 v_uv;
-layout(location = 4) out vec3 v_color;
-layout(location = 5) out vec3 v_color_back;
+layout(location = 4) out vec4 v_color;       // rgb AO, w the side's inter-leaf bounce
+layout(location = 5) out vec4 v_color_back;
 
 void main() {
     vec3 p = in_position.xyz;
@@ -59,6 +59,6 @@ void main() {
     v_normal = n;
     v_tangent = t;
     v_uv = in_uv;
-    v_color = in_color.rgb;
-    v_color_back = in_color_back.rgb;
+    v_color = in_color;
+    v_color_back = in_color_back;
 }

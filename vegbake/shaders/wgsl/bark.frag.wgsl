@@ -14,6 +14,6 @@ fn fs_bark(in: TreeVarying) -> ShadedOut {
     if (!lod_fade_keep(material.fade, in.clip.xy)) {
         discard;
     }
-    let color = shade_bark(in.world, in.normal, in.tangent, albedo_s, normal_s, in.color);
+    let color = shade_bark(in.world, in.normal, in.tangent, albedo_s, normal_s, in.color.rgb);
     return ShadedOut(vec4<f32>(color, 1.0), ID_BARK);
 }

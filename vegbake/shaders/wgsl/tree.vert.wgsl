@@ -4,7 +4,8 @@
 //                48-byte stride) -- the wind was evaluated once this frame.
 // vs_bark_wind   the wind in the vertex shader (for engines without the compute pass):
 // vs_leaves_wind reads the glTF attributes and evaluates wind.wgsl per vertex, per pass.
-// Locations: 0 position, 1 normal, 2 tangent, 3 uv, 4 COLOR_0 (AO, rgb), 5 _VEGBAKE_AO_BACK,
+// Locations: 0 position, 1 normal, 2 tangent, 3 uv, 4 COLOR_0 (AO, rgb), 5 _VEGBAKE_AO_BACK
+// (w of 4 and 5: the front and back side's _VEGBAKE_BOUNCE, 0 where the file has none),
 // 6 _VEGBAKE_WIND_WEIGHTS, 7 _VEGBAKE_WIND_ROWS, 8 _VEGBAKE_LEAF_PIVOT (leaves),
 // 9-11 _VEGBAKE_WIND_CURVE_X, _Y, _Z (zeros where the file has none).
 
@@ -19,8 +20,8 @@ fn tree_finish(p: vec3<f32>, n: vec3<f32>, t: vec4<f32>, uv: vec2<f32>, c: vec4<
     o.normal = n;
     o.tangent = t;
     o.uv = uv;
-    o.color = c.rgb;
-    o.color_back = cb.rgb;
+    o.color = c;
+    o.color_back = cb;
     return o;
 }
 

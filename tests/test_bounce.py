@@ -1,0 +1,147 @@
+"""The inter-leaf bounce bake (vegbake/bake/bounce.py) against view factors we can write down,
+and the viewer's use of it (docs/translucency.md §12)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vegbake.bake.bounce import bake_bounce
+from vegbake.tree import Mesh
+
+
+def _disc(radius, height, n=96, centre=(0.0, 0.0)):
+    """A horizontal disc (triangle fan) at y = height, normal +y: (positions, faces)."""
+    a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    ring = np.stack([centre[0] + radius * np.cos(a), np.full(n, height), centre[1] + radius * np.sin(a)], 1)
+    pos = np.concatenate([[[centre[0], height, centre[1]]], ring])
+    faces = np.stack([np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n], 1)
+    return pos, faces
+
+
+def _card(half=0.01, height=0.0, m=6):
+    """A small grid of leaf vertices at y = height facing +y: (positions, faces)."""
+    g = np.linspace(-half, half, m)
+    x, z = np.meshgrid(g, g)
+    pos = np.stack([x.ravel(), np.full(x.size, height), z.ravel()], 1)
+    i = np.arange(m - 1)
+    a = (i[:, None] * m + i[None, :]).ravel()
+    faces = np.concatenate([np.stack([a, a + m, a + 1], 1), np.stack([a + 1, a + m, a + m + 1], 1)])
+    return pos, faces
+
+
+def _leaves(*parts):
+    pos, faces, off = [], [], 0
+    for p, f in parts:
+        pos.append(p)
+        faces.append(f + off)
+        off += len(p)
+    p = np.concatenate(pos).astype(np.float32)
+    return _mesh(p, np.concatenate(faces), (0, 1, 0))
+
+
+def _mesh(pos, faces, normal):
+    pos = np.asarray(pos, np.float64)
+    return Mesh(positions=pos, normals=np.tile(np.float64(normal), (len(pos), 1)),
+                uvs=np.zeros((len(pos), 2)), faces=np.asarray(faces, np.int64).reshape(-1, 3))
+
+
+def _empty():
+    return _mesh(np.zeros((0, 3)), np.zeros((0, 3)), (0, 1, 0))
+
+
+def _bake(trunk, leaves, light=0.6, rays=256, seed=0):
+    n = leaves.n_vertices
+    ao = np.full((n, 3), light)
+    return bake_bounce(trunk, leaves, ao, ao, max_distance=100.0, bias=1e-5,
+                       rng=np.random.default_rng(seed), rays=rays)
+
+
+@pytest.mark.parametrize("radius,height", [(1.0, 1.0), (0.5, 1.0), (2.0, 0.5)])
+def test_a_disc_above_covers_its_view_factor(radius, height):
+    """A point under a coaxial disc of radius R at height h sees it over the cosine-weighted
+    fraction R^2 / (R^2 + h^2) of its hemisphere (the differential-to-disc view factor); the
+    factor is that times the disc's light, on the side facing it, and 0 on the other."""
+    card = _card()
+    leaves = _leaves(card, _disc(radius, height))
+    b = _bake(_empty(), leaves, light=0.6)
+    k = len(card[0])
+    expected = 0.6 * radius ** 2 / (radius ** 2 + height ** 2)
+    assert b[:k, 0].mean() == pytest.approx(expected, rel=0.02), (b[:k, 0].mean(), expected)
+    assert b[:k, 1].max() == 0.0                       # nothing below the card
+    # the disc's own vertices see nothing above them and the card's tiny area below
+    assert b[k:, 0].max() == 0.0 and b[k:, 1].mean() < 0.01
+
+
+def test_bark_gathers_nothing_and_the_covering_leaves_light_weights_it():
+    """Bark between the card and the leaves blocks the bounce; a covering leaf that receives
+    less light (its AO) gives proportionally less."""
+    card = _card()
+    k = len(card[0])
+    leaves = _leaves(card, _disc(1.0, 1.0))
+    bp, bf = _disc(3.0, 0.5)
+    bark = _mesh(bp, bf, (0, -1, 0))
+    assert _bake(bark, leaves)[:k, 0].max() == 0.0
+    n = leaves.n_vertices
+    ao = np.full((n, 3), 0.8)
+    ao[k:] = 0.2                                       # the disc is in shade
+    dim = bake_bounce(_empty(), leaves, ao, ao, max_distance=100.0, bias=1e-5,
+                      rng=np.random.default_rng(0), rays=256)
+    assert dim[:k, 0].mean() == pytest.approx(0.2 * 0.5, rel=0.02)
+
+
+def test_same_seed_same_factors_and_max_distance_limits():
+    leaves = _leaves(_card(), _disc(1.0, 1.0))
+    a, b = _bake(_empty(), leaves, seed=3, rays=32), _bake(_empty(), leaves, seed=3, rays=32)
+    assert a.tobytes() == b.tobytes() and a.dtype == np.float32
+    ao = np.full((leaves.n_vertices, 3), 0.6)
+    short = bake_bounce(_empty(), leaves, ao, ao, max_distance=0.5, bias=1e-5,
+                        rng=np.random.default_rng(0), rays=32)
+    assert short[:36, 0].max() == 0.0                  # the disc is 1 m away: out of reach
+
+
+@pytest.fixture(scope="module")
+def paper_view(tmp_path_factory):
+    import math
+
+    from gpu_util import build_example, requires_gpu
+    from vegbake.viewer.gltf import load_scene
+    from vegbake.viewer.render import Renderer, RenderOptions
+
+    ok = requires_gpu()
+    if ok.args[0]:
+        pytest.skip(ok.kwargs["reason"])
+    glb = build_example(tmp_path_factory.getbasetemp(), preset="paper", extra=("--ao-rays", "8"))
+    scene = load_scene(glb)
+    r = Renderer(scene, RenderOptions(width=128, height=96, shadow_size=512, layer_size=256,
+                                      sun_elevation=20.0, time=0.0, wind=False, bloom=0.0,
+                                      light_shafts=False, haze=0.0, sun_disc=False))
+    cam = r.camera
+    cam.azimuth = 20.0
+    cam.elevation = math.degrees(math.asin((1.6 - cam.target[1]) / cam.distance))
+    return scene, r
+
+
+def test_the_viewer_adds_the_bounce_to_leaves_only(paper_view):
+    """The paper crown's leaves carry the factor (front and back sides differ: the crown's
+    outer sides see sky); turning the bounce on brightens leaf pixels by 5-25 % front-lit
+    (measured +12 %; Cycles' 8 bounces add +19 %, docs/translucency.md §12) and leaves bark, sky
+    and ground pixels bit for bit."""
+    from vegbake.viewer.render import IDS
+
+    scene, r = paper_view
+    leaves = [p for p in scene.primitives if p.is_leaves]
+    assert leaves and all(p.bounce is not None and p.bounce.shape == (len(p.positions), 2) for p in leaves)
+    b = np.concatenate([p.bounce for p in leaves])
+    assert 0.05 < b.mean() < 0.5 and b.max() <= 1.0 and np.mean(np.abs(b[:, 0] - b[:, 1]) > 0.05) > 0.2
+    frames = {}
+    for on in (False, True):
+        r.set_options(sun_azimuth=20.0, bounce=on)
+        frames[on] = r.render(hdr=True)[..., :3].astype(np.float64)
+    ids = r.ids()
+    leaf = ids == IDS["leaves"]
+    assert leaf.sum() > 300
+    lum = lambda x: x @ np.array([0.2126, 0.7152, 0.0722])  # noqa: E731
+    gain = lum(frames[True][leaf]).mean() / lum(frames[False][leaf]).mean()
+    assert 1.05 < gain < 1.25, gain
+    assert np.array_equal(frames[True][~leaf], frames[False][~leaf])

@@ -1,0 +1,101 @@
+"""One bounce of light between leaves: a per-vertex, per-side transfer factor (``_VEGBAKE_BOUNCE``).
+
+A leaf inside a crown is lit not only by the sun and sky it sees but by the other leaves it
+sees, which reflect and transmit the light they receive.  The bake measures, for each leaf
+vertex and side, the cosine-weighted fraction of its hemisphere that is covered by leaves,
+each covering leaf weighted by the light that leaf receives (its own baked AO, the mean of
+its two sides' luminance, as the fraction of the open sky's light reaching it):
+
+    b = (1 / pi) * integral over the hemisphere of [first hit is a leaf] * A_hit * cos(theta)
+
+estimated with cosine-distributed rays (the AO's Fibonacci lattice, shifted per point), so
+``b`` is the mean of ``[leaf hit] * A_hit`` over the rays.  The shader turns it into
+irradiance (docs/translucency.md §12):
+
+    E_bounce = b * (rho + tau) * (E_sun / 4 + E_sky0)
+
+where ``rho + tau`` is the leaves' reflectance plus transmittance, ``E_sun / 4`` the sun's
+irradiance on a leaf of random orientation (1/2 the mean |cos|) times the half of it that
+leaves on the side seen (reflected or transmitted), and ``E_sky0`` the sky irradiance fit's
+constant term (the mean over orientations of the sky's irradiance on one side).  That is the
+first term of the inter-leaf scattering of Cycles' path tracer (measured against it with
+and without bounces in docs/translucency.md §12).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..tree import Mesh
+from .ao.points import unit
+from .ao.sampling import cosine_hemisphere, unit_square_samples
+from .ao.scene import build_scene
+
+__all__ = ["BOUNCE_RAYS", "bake_bounce", "LUMA"]
+
+#: Rays per leaf vertex and side: the factor's noise is about 0.5 / sqrt(rays) of it per
+#: vertex (binomial); 48 keeps it near 7 % (about 2 % of a leaf's light, where the bounce is
+#: a third of it).
+BOUNCE_RAYS = 48
+
+#: Rec. 709 luminance weights (the AO's luminance for the covering leaves' light).
+LUMA = np.array([0.2126, 0.7152, 0.0722])
+
+_CHUNK = 1 << 19
+
+
+def bake_bounce(trunk: Mesh, leaves: Mesh, ao_front: np.ndarray, ao_back: np.ndarray, *,
+                max_distance: float, bias: float, rng: np.random.Generator,
+                rays: int = BOUNCE_RAYS) -> np.ndarray:
+    """The one-bounce transfer factor of every leaf vertex's front and back side.
+
+    Parameters
+    ----------
+    trunk : Mesh
+        Bark: a ray that meets it first gathers nothing.
+    leaves : Mesh
+        The leaves (two-sided); ``n_leaf`` vertices.
+    ao_front, ao_back : (n_leaf, 3) float
+        The leaves' baked AO (linear RGB) of each side: the light a covering leaf receives.
+    max_distance, bias : float
+        Metres (the AO's ray length and origin offset): a ray that goes further escapes.
+    rng : numpy.random.Generator
+        Shifts each point's lattice (same seed, same output).
+    rays : int
+        Rays per vertex and side.
+
+    Returns
+    -------
+    (n_leaf, 2) float32
+        ``b`` of the front (the normal's side) and back side, in [0, 1].
+    """
+    n_leaf = leaves.n_vertices
+    out = np.zeros((n_leaf, 2), np.float32)
+    if n_leaf == 0 or leaves.n_faces == 0:
+        return out
+    scene = build_scene(trunk if trunk.n_faces else None, leaves, device="cpu")
+    if scene.embree is None:
+        return out
+    pos = np.asarray(leaves.positions, np.float64).reshape(-1, 3)
+    nrm = unit(np.asarray(leaves.normals, np.float64).reshape(-1, 3))[0]
+    origins = np.concatenate([pos + bias * nrm, pos - bias * nrm])      # (2 n_leaf, 3)
+    axes = np.concatenate([nrm, -nrm])
+    light = 0.5 * (np.asarray(ao_front, np.float64) @ LUMA + np.asarray(ao_back, np.float64) @ LUMA)
+    faces = np.asarray(leaves.faces, np.int64).reshape(-1, 3)
+    hit_light = light[faces].mean(axis=1)                                # (n_faces,)
+    u = unit_square_samples(len(origins), rays, "lattice", rng, dtype=np.float32)
+    total = np.zeros(len(origins), np.float64)
+    per = max(1, _CHUNK // rays)
+    for s in range(0, len(origins), per):
+        sl = slice(s, min(s + per, len(origins)))
+        d = cosine_hemisphere(u[sl], axes[sl].astype(np.float32)).reshape(-1, 3)
+        o = np.repeat(origins[sl].astype(np.float32), rays, axis=0)
+        prim = np.asarray(scene.embree.run(np.ascontiguousarray(o), np.ascontiguousarray(d, dtype=np.float32),
+                                           dists=np.full(len(o), max_distance, np.float32)), np.int64)
+        leaf = prim >= scene.n_bark
+        gathered = np.where(leaf, hit_light[np.where(leaf, prim - scene.n_bark, 0)], 0.0)
+        total[sl] = gathered.reshape(-1, rays).sum(axis=1)
+    b = np.clip(total / rays, 0.0, 1.0)
+    out[:, 0] = b[:n_leaf]
+    out[:, 1] = b[n_leaf:]
+    return out

@@ -5,8 +5,10 @@
   seconds (the interpreter's start and imports included), each stage's time, the AO's rays per
   point, queries and queries per second.  A first, untimed build fills the bake cache (the
   leaf set, the PNG textures) as any build after the first finds it.
-* The same build with ``--no-ao`` (what the rest of the build costs) and the interpreter's
-  start with vegbake's build command imported (``python -c 'import vegbake.cli.build'``).
+* Interleaved with it: the same build with the AO after bark instead of beside hierarchy,
+  wind and bark (``VEGBAKE_AO_OVERLAP=0``, :mod:`vegbake.aside`), the same build with
+  ``--no-ao`` (what the rest of the build costs), and the interpreter's start with vegbake's
+  build command imported (``python -c 'import vegbake.cli.build'``).
 * Sapling's ``small_pine`` conifer (~157 000 triangles, ~48 600 leaves; Blender's Sapling
   Tree Gen, or ``--conifer PATH.obj``) at the defaults: wall, CPU, peak memory, stages.
 
@@ -68,14 +70,20 @@ def main(argv=None):
         subprocess.run([sys.executable, "-m", "vegbake", "example", str(obj), "--preset", "paper", "-q"],
                        check=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
         build(obj, tmp / "warm.glb")  # fills the bake cache, as the first tree of a forest does
-        runs, noao = [], []
-        for rep in range(args.repeats):  # interleaved: default, then --no-ao
+        runs, serial, noao = [], [], []
+        for rep in range(args.repeats):  # interleaved: default, AO after bark, --no-ao
             runs.append(build(obj, tmp / "paper.glb"))
+            os.environ["VEGBAKE_AO_OVERLAP"] = "0"
+            try:
+                serial.append(build(obj, tmp / "serial.glb"))
+            finally:
+                del os.environ["VEGBAKE_AO_OVERLAP"]
             noao.append(build(obj, tmp / "noao.glb", "--no-ao"))
             r = runs[-1]
-            log(f"paper {rep}: {r['wall_s']:.2f} s wall ({r['cpu_s']:.2f} CPU), --no-ao {noao[-1]['wall_s']:.2f} s; "
+            log(f"paper {rep}: {r['wall_s']:.2f} s wall ({r['cpu_s']:.2f} CPU), AO after bark "
+                f"{serial[-1]['wall_s']:.2f} s, --no-ao {noao[-1]['wall_s']:.2f} s; "
                 + ", ".join(f"{k} {r['times'].get(k, 0):.2f}" for k in STAGES))
-        out["paper"] = {"runs": runs, "no_ao": noao, "start_s": start_seconds(args.repeats)}
+        out["paper"] = {"runs": runs, "serial": serial, "no_ao": noao, "start_s": start_seconds(args.repeats)}
         if not args.no_conifer:
             cobj = conifer(tmp, args.conifer)
             if cobj is not None:
@@ -95,13 +103,16 @@ def _med(rows, f):
 
 def markdown(d) -> str:
     p = d["paper"]
-    runs, noao = p["runs"], p["no_ao"]
+    runs, noao, serial = p["runs"], p["no_ao"], p.get("serial", [])
     lines = [f"`bench/bench_speed.py` (`bench/speed.json`), one run on {d['cpus']} CPUs, load average "
              f"{d['load_average_before'][0]:.1f} before, {d['load_average_after'][0]:.1f} after; medians of "
              f"{len(runs)} fresh processes each, the bake cache warm (the second tree of a forest).", "",
              "| build | wall s | CPU s | " + " | ".join(STAGES) + " | AO rays/point | AO M queries/s |",
              "|---|---|---|" + "---|" * len(STAGES) + "---|---|"]
-    for label, rows in (("`paper`, defaults", runs), ("`paper`, `--no-ao`", noao)):
+    for label, rows in (("`paper`, defaults", runs), ("`paper`, AO after bark (`VEGBAKE_AO_OVERLAP=0`)", serial),
+                        ("`paper`, `--no-ao`", noao)):
+        if not rows:
+            continue
         lines.append(f"| {label} | {_med(rows, lambda r: r['wall_s']):.2f} | {_med(rows, lambda r: r['cpu_s']):.2f} | "
                      + " | ".join(f"{_med(rows, lambda r, k=k: r['times'].get(k, 0.0)):.2f}" for k in STAGES)
                      + f" | {rows[0]['ao_rays_per_point'] or '-'} | "
@@ -114,8 +125,12 @@ def markdown(d) -> str:
                      + " | ".join(f"{c['times'].get(k, 0.0):.2f}" for k in STAGES)
                      + f" | {c['ao_rays_per_point']} | {c['ao_queries'] / max(c['times']['ao'], 1e-9) / 1e6:.2f} |")
     walls = [r["wall_s"] for r in runs]
-    lines += ["", f"Each `paper` build's wall time: {', '.join(f'{w:.2f}' for w in walls)} s; the stages "
-              f"add up to {_med(runs, lambda r: sum(r['times'].values())):.2f} s of it; a fresh interpreter "
+    if serial:
+        lines += ["", "AO beside hierarchy, wind and bark / after them, each pair in one round: "
+                  + ", ".join(f"{a['wall_s'] / b['wall_s']:.2f}x" for a, b in zip(runs, serial)) + " the wall time."]
+    lines += ["", f"Each `paper` build's wall time: {', '.join(f'{w:.2f}' for w in walls)} s; the stages' own times "
+              f"add up to {_med(runs, lambda r: sum(r['times'].values())):.2f} s (the AO beside other stages: "
+              "more than the wall time); a fresh interpreter "
               f"importing the build command: {np.median(p['start_s']):.2f} s (median of {len(p['start_s'])})."]
     return "\n".join(lines) + "\n"
 

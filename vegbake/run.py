@@ -7,8 +7,10 @@
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from .aside import AsideContext, overlap_enabled
 from .bake.stages import BakeOptions, ao_stage, bark_stage, leaf_stage
 from .hierarchy.stage import HierarchyOptions, hierarchy
 from .io.files import atomic_write_files
@@ -48,11 +50,41 @@ def build_tree(path, *, load: LoadOptions = LoadOptions(), hier: HierarchyOption
 def bake_tree(tree: Tree, *, hier: HierarchyOptions = HierarchyOptions(),
               wind_opts: WindOptions = WindOptions(), bake: BakeOptions = BakeOptions(),
               lod: LodOptions = LodOptions(), ctx: Context) -> Tree:
-    """Every stage after load, in order: hierarchy, wind, leaf (HL2), bark, AO, LOD."""
-    stages = [("hierarchy", hierarchy, hier), ("wind", wind, wind_opts),
-              ("leaf", leaf_stage, bake), ("bark", bark_stage, bake), ("ao", ao_stage, bake),
-              ("lod", lod_stage, lod)]
-    return run_stages(tree, stages, ctx)
+    """Every stage after load, in order: hierarchy, wind, leaf (HL2), bark, AO, LOD.
+
+    On a serial CPU build with several cores the AO casts beside hierarchy, wind and bark
+    (:mod:`vegbake.aside`): the same tree, and the same report in the same order."""
+    main = [("hierarchy", hierarchy, hier), ("wind", wind, wind_opts)]
+    if not overlap_enabled(bake.ao, bake.ao_device, ctx):
+        stages = main + [("leaf", leaf_stage, bake), ("bark", bark_stage, bake), ("ao", ao_stage, bake),
+                         ("lod", lod_stage, lod)]
+        return run_stages(tree, stages, ctx)
+    leaf_ctx = AsideContext(ctx, live=True)
+    try:  # the leaf set first (the AO reads its transmittance and colour); reported in its place
+        with_leaf = run_stages(tree, [("leaf", leaf_stage, bake)], leaf_ctx)
+    except BaseException:
+        tree = run_stages(tree, main, ctx)  # the serial order's errors first
+        leaf_ctx.replay()
+        raise
+    ao_ctx = AsideContext(ctx)
+    with ThreadPoolExecutor(1, thread_name_prefix="vegbake-ao") as pool:
+        side = pool.submit(run_stages, with_leaf, [("ao", ao_stage, bake)], ao_ctx)
+        try:
+            tree = run_stages(tree, main, ctx)
+            leaf_ctx.replay()
+            tree = run_stages(tree.replace(leaf=with_leaf.leaf, leaf_bakes=with_leaf.leaf_bakes),
+                              [("bark", bark_stage, bake)], ctx)
+        except BaseException:
+            ao_ctx.cancel.set()
+            try:
+                side.result()
+            except BaseException:
+                pass
+            raise
+        ao_ctx.show_progress()
+        ao = side.result().ao
+    ao_ctx.replay()
+    return run_stages(tree.replace(ao=ao), [("lod", lod_stage, lod)], ctx)
 
 
 def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool = False,

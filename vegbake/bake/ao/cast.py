@@ -370,6 +370,8 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
             starts = range(0, len(active), per)
 
             def job(c, a, size=size, j=j, per=per):
+                if progress is not None:
+                    progress.update(0)  # a bar that was cancelled (vegbake.aside) raises here
                 ids = active[a:a + per]
                 out = _chunk(scene, origins[ids], axes[ids], size, sampling, [base, j, c], max_distance, bias,
                              transmit, mode, max_layers, min_throughput, table)

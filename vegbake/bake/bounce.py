@@ -24,6 +24,9 @@ and without bounces in docs/translucency.md §12).
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from ..tree import Mesh
@@ -46,7 +49,7 @@ _CHUNK = 1 << 19
 
 def bake_bounce(trunk: Mesh, leaves: Mesh, ao_front: np.ndarray, ao_back: np.ndarray, *,
                 max_distance: float, bias: float, rng: np.random.Generator,
-                rays: int = BOUNCE_RAYS) -> np.ndarray:
+                rays: int = BOUNCE_RAYS, threads: int = 0) -> np.ndarray:
     """The one-bounce transfer factor of every leaf vertex's front and back side.
 
     Parameters
@@ -63,6 +66,9 @@ def bake_bounce(trunk: Mesh, leaves: Mesh, ao_front: np.ndarray, ao_back: np.nda
         Shifts each point's lattice (same seed, same output).
     rays : int
         Rays per vertex and side.
+    threads : int
+        Casting threads (embreex releases the GIL); 0: one per CPU.  Fixed chunks: the
+        result does not depend on it.
 
     Returns
     -------
@@ -86,7 +92,8 @@ def bake_bounce(trunk: Mesh, leaves: Mesh, ao_front: np.ndarray, ao_back: np.nda
     u = unit_square_samples(len(origins), rays, "lattice", rng, dtype=np.float32)
     total = np.zeros(len(origins), np.float64)
     per = max(1, _CHUNK // rays)
-    for s in range(0, len(origins), per):
+
+    def chunk(s):
         sl = slice(s, min(s + per, len(origins)))
         d = cosine_hemisphere(u[sl], axes[sl].astype(np.float32)).reshape(-1, 3)
         o = np.repeat(origins[sl].astype(np.float32), rays, axis=0)
@@ -95,6 +102,9 @@ def bake_bounce(trunk: Mesh, leaves: Mesh, ao_front: np.ndarray, ao_back: np.nda
         leaf = prim >= scene.n_bark
         gathered = np.where(leaf, hit_light[np.where(leaf, prim - scene.n_bark, 0)], 0.0)
         total[sl] = gathered.reshape(-1, rays).sum(axis=1)
+
+    with ThreadPoolExecutor(max(1, threads or os.cpu_count() or 1)) as pool:
+        list(pool.map(chunk, range(0, len(origins), per)))
     b = np.clip(total / rays, 0.0, 1.0)
     out[:, 0] = b[:n_leaf]
     out[:, 1] = b[n_leaf:]

@@ -169,7 +169,7 @@ def ao_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
         max_distance, bias = ray_lengths(tree.trunk, tree.leaves, opts)
         t0 = time.perf_counter()
         bounce = bake_bounce(tree.trunk, tree.leaves, res.leaves_front, res.leaves_back,
-                             max_distance=max_distance, bias=bias, rng=ctx.rng("bounce"))
+                             max_distance=max_distance, bias=bias, rng=ctx.rng("bounce"), threads=threads)
         ctx.log("ao", f"inter-leaf bounce: {len(bounce)} leaf vertices x 2 sides in "
                       f"{time.perf_counter() - t0:.2f} s (mean factor {float(bounce.mean()):.3f})", level=2)
         res = dataclasses.replace(res, leaves_bounce=bounce)

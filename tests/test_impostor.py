@@ -124,27 +124,39 @@ def test_impostor_file_validates_and_reads_back(small):
         assert np.ptp(stem[sel], axis=0).max() < 1e-9
 
 
-def _frames(scene, level, cam, size, ss=4, **kw):
+def _frames(scene, level, cam, size, ss=4, times=(0.0,), **kw):
     """LOD 0 and ``level`` at the same exposure, ``ss`` x supersampled (lod/measure.py Frame):
     the coverage of a pixel is the share of its subsamples that show the tree (a 1x frame
-    over-covers: alpha-tested leaves at coarse mips, +35 % on demo at 32 px)."""
-    from vegbake.lod.measure import render_frame, share_exposure
+    over-covers: alpha-tested leaves at coarse mips, +35 % on demo at 32 px).  LOD 0's frame
+    is the mean of its frames at ``times``; the level's is at the first."""
+    from vegbake.lod.measure import Frame, render_frame, share_exposure
     from vegbake.viewer.render import Renderer, RenderOptions
 
     opts = RenderOptions(width=size * ss, height=size * ss, ground=False, shadow_size=1024, **kw)
     r0 = Renderer(scene.level(0), opts)
     r0.render(camera=cam)
-    f0 = render_frame(r0, cam, 0.0, ss)
+    fs = [render_frame(r0, cam, t, ss) for t in times]
+    f0 = Frame(srgb=np.mean([f.srgb for f in fs], axis=0),
+               alpha=np.mean([f.alpha for f in fs], axis=0),
+               surface=np.mean([f.surface for f in fs], axis=0))
     r1 = Renderer(scene.level(level), opts)
     share_exposure(r0, r1)
-    return f0, render_frame(r1, cam, 0.0, ss)
+    return f0, render_frame(r1, cam, times[0], ss)
+
+
+def _phase_times():
+    """The wind times the impostor's colour and coverage are the mean of."""
+    from vegbake.lod.impostor import WIND_PERIOD, WIND_PHASES
+
+    return tuple((k + 0.5) * WIND_PERIOD / WIND_PHASES for k in range(WIND_PHASES))
 
 
 @requires_gpu()
 def test_viewer_draws_the_impostor_where_lod0_is(demo):
     """From a view's own direction (far, nearly orthographic) the drawn quad covers what LOD 0
-    covers, pixel for pixel within the tile's resolution, in LOD 0's colour; between views
-    (blend of three) the coverage stays within 6 %."""
+    covers under the wind (the mean over the bake's wind phases), pixel for pixel within the
+    tile's resolution, in LOD 0's colour; between views (blend of three) the coverage stays
+    within 5 %."""
     from vegbake.viewer.render import Camera
 
     tree, glb = demo
@@ -159,7 +171,7 @@ def test_viewer_draws_the_impostor_where_lod0_is(demo):
     cam = Camera(target=data.center.astype(np.float64), azimuth=0.0, elevation=0.0,
                  distance=dist, fov=fov)
     assert np.allclose((cam.eye - cam.target) / dist, d, atol=1e-9)
-    f0, f1 = _frames(scene, k, cam, data.tile, wind=False)
+    f0, f1 = _frames(scene, k, cam, data.tile, times=_phase_times())
     a0, a1 = f0.alpha.sum(), f1.alpha.sum()
     print("exact view: coverage", a0, a1)
     assert a0 > 50 and abs(a1 / a0 - 1) < 0.03, (a0, a1)
@@ -179,7 +191,7 @@ def test_viewer_draws_the_impostor_where_lod0_is(demo):
     assert de < 1.5, (f0.surface, f1.surface)
     cam2 = Camera(target=data.center.astype(np.float64), azimuth=23.0, elevation=11.0,
                   distance=dist, fov=fov)
-    f0, f1 = _frames(scene, k, cam2, data.tile, wind=False)
+    f0, f1 = _frames(scene, k, cam2, data.tile, times=_phase_times())
     print("between views: coverage", f0.alpha.sum(), f1.alpha.sum())
     assert abs(f1.alpha.sum() / f0.alpha.sum() - 1) < 0.05, (f0.alpha.sum(), f1.alpha.sum())
 
@@ -326,3 +338,73 @@ def test_the_impostor_survives_gltf_transform(small, tmp_path, command, extra):
     assert b is not None
     np.testing.assert_array_equal(b.normal_depth, a.normal_depth)   # data: untouched
     assert b.color.shape == a.color.shape
+
+
+@requires_gpu()
+def test_all_views_in_one_pass_are_the_single_frames(demo):
+    """The bake draws every view into its own viewport of one atlas in one submission (shadow
+    and leaf-layer maps once): each view is the frame the renderer draws alone from that
+    camera (what each pixel shows, its radiance and depth, the exposure statistics), and the
+    same views again give the same bits."""
+    from vegbake.lod.impostor_views import render_views
+    from vegbake.viewer.render import Camera, Renderer, RenderOptions
+
+    _, glb = demo
+    scene = load_scene(glb).level(0)
+    lo, hi = scene.bounds
+    c = (lo + hi) / 2
+    r = float(np.linalg.norm(hi - lo)) / 2
+    cams = [Camera(target=c.astype(np.float64), azimuth=az, elevation=el, distance=100 * r,
+                   fov=math.degrees(2 * math.atan(0.01))) for az, el in
+            ((0.0, 0.0), (75.0, 20.0), (200.0, 45.0), (310.0, 85.0), (130.0, 5.0))]
+    big = 48
+    st = render_views(scene, cams, big, shadow_size=512)
+    again = render_views(scene, cams, big, shadow_size=512)
+    for k in ("hdr", "ids", "ndc_depth"):
+        assert np.array_equal(getattr(st, k), getattr(again, k)), k
+    assert st.hdr.shape == (5, big, big, 3) and st.ids.shape == (5, big, big)
+    one = Renderer(scene, RenderOptions(width=big, height=big, ground=False, wind=False,
+                                        shadow_size=512))
+    for v, cam in enumerate(cams):
+        one.invalidate_exposure()
+        hdr = one.render(camera=cam, hdr=True)[..., :3]
+        ids = one.ids()
+        tree = ids > 1
+        assert tree.sum() > 100                       # the tree is in every view
+        # the rasteriser snaps edges a little differently at another viewport offset
+        assert (ids != st.ids[v]).mean() < 0.002
+        same = ids == st.ids[v]
+        rel = np.abs(hdr - st.hdr[v])[same].max(axis=-1) / np.maximum(hdr[same].max(axis=-1), 1e-3)
+        assert np.median(rel) < 1e-3 and np.mean(rel < 0.01) > 0.99, np.percentile(rel, [50, 99])
+        la, ml = one.stats()
+        assert abs(st.log_average[v] / la - 1) < 2e-3 and abs(st.max_luminance[v] / ml - 1) < 2e-2
+
+
+@requires_gpu()
+def test_level_gains_keep_lod0s_coverage_when_drawn_small(demo):
+    """LOD 0 covers more of a view as it is drawn smaller (alpha-tested leaves at coarse
+    mips): drawn with a quarter of the bake's resolution, the atlas's own coverage misses
+    that; the per-level coverage gains in the file bring it back to LOD 0's."""
+    from vegbake.viewer.render import Camera
+
+    _, glb = demo
+    scene = load_scene(glb)
+    (card,) = scene.lods[-1]
+    data = card.impostor
+    k = len(scene.lods) - 1
+    gain = np.asarray(data.level_gain)
+    assert gain.shape == (int(np.log2(data.tile)) + 3, 4) and data.gain_first_lod == -2
+    assert gain[0, 3] == 1.0 and gain[1:4, 3].min() > 1.1     # LOD 0 grows when drawn small
+    r = data.radius
+    dist = 100 * r
+    fov = math.degrees(2 * math.atan(r / dist))
+    cam = Camera(target=data.center.astype(np.float64), azimuth=0.0, elevation=0.0,
+                 distance=dist, fov=fov)
+    size = data.tile // 4                      # drawn at mip level 0 (4 x 8 subsamples)
+    f0, f1 = _frames(scene, k, cam, size, times=_phase_times())
+    with_gain = f1.alpha.sum() / f0.alpha.sum()
+    data.level_gain = np.ones_like(gain)
+    f0, f1 = _frames(scene, k, cam, size, times=_phase_times())
+    without = f1.alpha.sum() / f0.alpha.sum()
+    print("coverage over LOD 0's at", size, "px:", with_gain, "without the gains", without)
+    assert abs(with_gain - 1) < 0.08 and without < 0.85, (with_gain, without)

@@ -70,6 +70,10 @@ def impostor_node(doc, blob: bytearray, imp, add_accessor) -> int:
            "radius": float(np.float32(imp.radius)),
            "radianceScale": float(np.float32(imp.radiance_scale)),
            "sun": [float(x) for x in np.asarray(imp.sun, np.float32)]}
+    gain = getattr(imp, "level_gain", None)
+    if gain is not None and len(gain):
+        ext["levelGain"] = [[float(x) for x in g] for g in np.asarray(gain, np.float32)]
+        ext["levelGainFirstLod"] = int(imp.gain_first_lod)
     doc["meshes"].append({"name": "tree_impostor", "primitives": [
         {"attributes": attrs, "indices": idx, "material": len(doc["materials"]) - 1,
          "mode": 4, "extensions": {EXTENSION: ext}}]})

@@ -51,6 +51,11 @@ TILE = 32
 STATIC_PX = 0.5
 #: Camera distance of the views, in radii (perspective within 1 % of orthographic).
 DISTANCE_RADII = 100.0
+#: The colour and coverage are means over this many wind phases (0: the rest pose), spread
+#: evenly over ``WIND_PERIOD`` seconds (docs/lod.md "Impostor": the rest pose is lit brighter
+#: than the tree under the wind).
+WIND_PHASES = 4
+WIND_PERIOD = 10.0
 
 
 class Impostor:
@@ -82,6 +87,10 @@ class Impostor:
         That LOD-0 bark vertex (:func:`_row_sources`).
     switch_height : float
     seconds : float
+    level_gain : (L, 4) float64
+        Factors on the drawn colour (r, g, b) and coverage per mip level ``gain_first_lod``
+        .. of the atlas (lod/impostor_tiles.py ``level_gains``).
+    gain_first_lod : int
     """
 
     color: np.ndarray
@@ -103,6 +112,8 @@ class Impostor:
     source: np.ndarray
     switch_height: float
     seconds: float
+    level_gain: np.ndarray
+    gain_first_lod: int
     sway_m: float
     height: float
     #: set by the chain (lod/chain.py): the criteria at its switch height, the heights tried
@@ -201,116 +212,6 @@ def _srgb(lin):
     return np.where(lin <= 0.0031308, lin * 12.92, 1.055 * np.power(lin, 1 / 2.4) - 0.055)
 
 
-def _masked_blur(values: np.ndarray, mask: np.ndarray, sigma: float):
-    """Normalised convolution: the mask-weighted Gaussian mean of ``values`` (h, w, c) and the
-    blurred mask (h, w)."""
-    from scipy.ndimage import gaussian_filter
-
-    m = gaussian_filter(mask.astype(np.float64), sigma, mode="constant")
-    v = np.stack([gaussian_filter(values[..., c] * mask, sigma, mode="constant")
-                  for c in range(values.shape[-1])], axis=-1)
-    return v / np.maximum(m, 1e-12)[..., None], m
-
-
-def _box(a: np.ndarray, s: int) -> np.ndarray:
-    h, w = a.shape[0] // s, a.shape[1] // s
-    return a[: h * s, : w * s].reshape(h, s, w, s, *a.shape[2:]).mean(axis=(1, 3))
-
-
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
-
-
-def _display_mean(hdr: np.ndarray, cov: np.ndarray, s: int, log_average: float,
-                  max_luminance: float) -> np.ndarray:
-    """Per texel, the radiance whose tone-mapped value is the mean tone-mapped value of its
-    covered subsamples (the frame's exposure: Reinhard with white point, post.wgsl): a
-    texel's plain mean radiance would be drawn brighter than its subsamples look, since the
-    curve is concave (demo at a view's own direction: dE00 3.3 of the surface colour).
-
-    Parameters
-    ----------
-    hdr : (H, W, 3) linear radiance; cov : (H, W) 0/1; s : int, subsamples per texel side.
-
-    Returns
-    -------
-    (H / s, W / s, 3) float64
-    """
-    from ..viewer.exposure import exposure_scale
-
-    k = float(exposure_scale(log_average))
-    white2 = max(max_luminance * k, 1e-3) ** 2
-    y = np.maximum(hdr @ _LUMA, 1e-12)
-    l = y * k
-    ld = l * (1.0 + l / white2) / (1.0 + l)
-    disp = np.clip(hdr * (ld / y)[..., None], 0.0, 1.0)
-    w = np.maximum(_box(cov, s), 1e-12)
-    m = _box(disp * cov[..., None], s) / w[..., None]
-    ym = np.clip(m @ _LUMA, 0.0, 1.0 - 1e-6)
-    # ld(l) = ym: l^2 / W^2 + l (1 - ym) - ym = 0
-    b = 1.0 - ym
-    lm = 2.0 * ym / (b + np.sqrt(b * b + 4.0 * ym / white2))
-    return m * (lm / k / np.maximum(ym, 1e-12))[..., None]
-
-
-def _readable_depth(renderer):
-    """Give ``renderer`` a depth target that can be copied out (COPY_SRC)."""
-    wgpu = renderer.wgpu
-    w, h = renderer.size
-    renderer.depth = renderer.device.create_texture(
-        size=(w, h, 1), format="depth32float",
-        usage=wgpu.TextureUsage.RENDER_ATTACHMENT | wgpu.TextureUsage.COPY_SRC)
-
-
-def _view(renderer, cam, big: int, supersample: int, radius: float, d: np.ndarray):
-    """One view reduced to a tile: (linear radiance (t, t, 3), coverage (t, t), world
-    normal (t, t, 3), depth in radii (t, t))."""
-    from ..viewer.render import IDS
-
-    # the exposure of this view's own frame (the tree before the sky behind it, as a camera
-    # looking from this direction sets it): what the tone-mapped mean below is taken at
-    renderer.invalidate_exposure()
-    hdr = renderer.render(camera=cam, hdr=True)[..., :3].astype(np.float64)
-    ids = renderer.ids()
-    cov = ((ids == IDS["bark"]) | (ids == IDS["leaves"])).astype(np.float64)
-    ndc = renderer._read_texture(renderer.depth, 4, np.float32, channels=1)[..., 0]
-    ndc = ndc.astype(np.float64)
-    near = max(cam.distance * 0.01, 0.01)
-    far = max(cam.distance * 10 + 2000, renderer.ground_radius * 1.5)
-    m22, m23 = far / (near - far), near * far / (near - far)
-    dist = m23 / (ndc + m22)                             # -z_eye
-    t = np.where(cov > 0, (cam.distance - dist) / radius, 0.0)   # towards the camera, radii
-    s = supersample
-    # the crown's surface: depth smoothed over 2 texels inside the covered subsamples
-    ts, m = _masked_blur(t[..., None], cov, 2.0 * s)
-    ts = ts[..., 0]
-    px = 2.0 / big                                       # radii per subsample
-    gy, gx = np.gradient(ts, px)
-    n_view = np.stack([-gx, gy, np.ones_like(gx)], axis=-1)   # rows run down the image
-    right, up = octahedral.view_basis(d)
-    n_world = n_view[..., :1] * right + n_view[..., 1:2] * up + n_view[..., 2:] * d
-    n_world /= np.linalg.norm(n_world, axis=-1, keepdims=True)
-    a = _box(cov, s)
-    w = np.maximum(_box(cov, s), 1e-12)
-    col = _display_mean(hdr, cov, s, *renderer.stats())
-    nrm = _box(n_world * cov[..., None], s)
-    nrm /= np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-12)
-    dep = _box(t * cov, s) / w
-    empty = a <= 0
-    if (~empty).any():
-        # empty texels: the mean of the covered ones around them (no dark fringe in the
-        # filtered lookups), then the view's mean
-        fill, mk = _masked_blur(np.concatenate([col, nrm, dep[..., None]], axis=-1), ~empty, 2.0)
-        far_away = mk < 1e-6
-        mean = np.concatenate([col[~empty].mean(axis=0), nrm[~empty].mean(axis=0),
-                               [dep[~empty].mean()]])
-        fill[far_away] = mean
-        col[empty], nrm[empty], dep[empty] = fill[empty, :3], fill[empty, 3:6], fill[empty, 6]
-        nrm /= np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-12)
-    else:
-        nrm[:] = d
-    return col, a, nrm, dep
-
-
 def _half_side(pts: np.ndarray, center: np.ndarray, dirs: np.ndarray) -> float:
     """Half the side of the square that holds the tree in every view (2 % margin for the
     directions between views): the largest |offset . right| or |offset . up| (metres)."""
@@ -350,7 +251,7 @@ def fallback_cards(center, radius, views: int, tile: int, low: float, high: floa
 
 def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE,
                   supersample: int = 4, switch_height: float = 16.0,
-                  shadow_size: int = 2048) -> Impostor:
+                  shadow_size: int = 2048, wind_phases: int = WIND_PHASES) -> Impostor:
     """Render the views of ``lod0_glb`` (the exported LOD 0) and build the impostor.
 
     Parameters
@@ -364,6 +265,9 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
     supersample : int
     switch_height : float
         Pixels up to which the level is drawn (recorded only).
+    wind_phases : int
+        Colour and coverage averaged over the tree under the wind at this many times
+        (:data:`WIND_PHASES`); 0: the rest pose.
 
     Returns
     -------
@@ -373,9 +277,11 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
     from pathlib import Path
 
     from ..viewer.gltf import load_scene
-    from ..viewer.gpu import get_device
-    from ..viewer.render import Camera, Renderer, RenderOptions
+    from ..viewer.options import GROUND_RADIUS
+    from ..viewer.render import Camera, RenderOptions
     from ..viewer import sky as skymodel
+    from .impostor_tiles import GAIN_FIRST_LOD, level_gains, reduce_views
+    from .impostor_views import ViewRenderer
 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as d:
@@ -390,24 +296,25 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
     distance = DISTANCE_RADII * radius
     fov = math.degrees(2 * math.atan(radius / distance))
     big = tile * supersample
-    opts = RenderOptions(width=big, height=big, time=0.0, ground=False, wind=False,
-                         shadow_size=shadow_size)
-    r = Renderer(scene, opts, device=get_device())
-    _readable_depth(r)
-    side = views * tile
-    lin = np.zeros((side, side, 3))
-    alpha = np.zeros((side, side))
-    normal = np.zeros((side, side, 3))
-    depth = np.zeros((side, side))
-    for j in range(views):
-        for i in range(views):
-            d = dirs[j, i]
-            cam = Camera(target=center, azimuth=math.degrees(math.atan2(-d[2], d[0])),
-                         elevation=math.degrees(math.asin(min(1.0, d[1]))),
-                         distance=distance, fov=fov)
-            c, a, n, t = _view(r, cam, big, supersample, radius, d)
-            ys, xs = slice(j * tile, (j + 1) * tile), slice(i * tile, (i + 1) * tile)
-            lin[ys, xs], alpha[ys, xs], normal[ys, xs], depth[ys, xs] = c, a, n, t
+    flat = dirs.reshape(-1, 3)                  # view (column i, row j) is j * views + i
+    cams = [Camera(target=center, azimuth=math.degrees(math.atan2(-d[2], d[0])),
+                   elevation=math.degrees(math.asin(min(1.0, d[1]))), distance=distance, fov=fov)
+            for d in flat]
+    vr = ViewRenderer(scene, cams, big, shadow_size=shadow_size)
+    stack = vr.render()
+    phases = [vr.render((k + 0.5) * WIND_PERIOD / wind_phases)
+              for k in range(wind_phases if scene.wind is not None else 0)]
+    ground_radius = max(float(np.linalg.norm(hi - lo)) * 1.5, GROUND_RADIUS)
+    c, a, n, t = reduce_views(stack, flat, big, supersample, radius, distance, ground_radius,
+                              phases)
+    gains = level_gains(vr, stack, a, tile)
+
+    def atlas(x):
+        x = x.reshape(views, views, tile, tile, *x.shape[3:]).swapaxes(1, 2)
+        return x.reshape(views * tile, views * tile, *x.shape[4:])
+
+    lin, alpha, normal, depth = atlas(c), atlas(a), atlas(n), atlas(t)
+    opts = RenderOptions()
     covered = alpha > 0
     scale = float(np.percentile(lin[covered], 99.9)) if covered.any() else 1.0
     scale = max(scale, 1e-6)
@@ -433,7 +340,9 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
     from .sway import max_sway
 
     sway_m = max_sway(tree, source=np.unique(src)) if wd is not None else 0.0
-    return Impostor(sway_m=float(sway_m), height=float(hi[1] - lo[1]),color=color, normal_depth=nd, views=int(views), tile=int(tile),
+    return Impostor(level_gain=gains, gain_first_lod=GAIN_FIRST_LOD,
+                    sway_m=float(sway_m), height=float(hi[1] - lo[1]), color=color,
+                    normal_depth=nd, views=int(views), tile=int(tile),
                     center=center, radius=radius, radiance_scale=scale,
                     sun=np.asarray(sun, np.float64), positions=positions, normals=normals,
                     uvs=uvs, faces=faces, weights=weights, rows=rows, curve=curve, pivot=pivot,

@@ -9,6 +9,7 @@ the primitive (their wind attributes sway it: the compute pass animates them) an
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +19,9 @@ from .. import shaders
 __all__ = ["EXTENSION", "ImpostorData", "read_impostor", "ImpostorDraw", "UNIFORM_SIZE"]
 
 EXTENSION = "VEGBAKE_impostor"
-UNIFORM_SIZE = 176
+UNIFORM_SIZE = 368
+#: Level gains the uniform holds (mip levels -2 .. 9).
+MAX_GAINS = 12
 
 
 @dataclass
@@ -35,6 +38,10 @@ class ImpostorData:
     center : (3,) float32
     radius, radiance_scale : float
     sun : (3,) float32
+    level_gain : (L, 4) float32
+        Factors on the drawn colour (r, g, b) and coverage per mip level
+        ``gain_first_lod`` + i (1: none).
+    gain_first_lod : int
     """
 
     color: np.ndarray
@@ -46,6 +53,9 @@ class ImpostorData:
     radius: float
     radiance_scale: float
     sun: np.ndarray
+    level_gain: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.ones((1, 4), np.float32))
+    gain_first_lod: int = 0
 
 
 def _linear(x):
@@ -63,7 +73,10 @@ def read_impostor(ext: dict, image) -> ImpostorData:
                         tile=int(ext["tileSize"]), rows=int(ext["rows"]),
                         center=np.asarray(ext["center"], np.float32),
                         radius=float(ext["radius"]), radiance_scale=float(ext["radianceScale"]),
-                        sun=np.asarray(ext["sun"], np.float32))
+                        sun=np.asarray(ext["sun"], np.float32),
+                        level_gain=np.asarray(ext.get("levelGain", [[1.0] * 4]),
+                                              np.float32).reshape(-1, 4)[:MAX_GAINS],
+                        gain_first_lod=int(ext.get("levelGainFirstLod", 0)))
 
 
 class ImpostorDraw:
@@ -103,7 +116,9 @@ class ImpostorDraw:
         self.index = renderer._buffer(np.asarray(idx, np.uint32), BU.INDEX)
         self.n_indices = len(idx)
         self.uniform = dev.create_buffer(size=UNIFORM_SIZE, usage=BU.UNIFORM | BU.COPY_DST)
-        weight = (data.color[..., 3] > 0).astype(np.float32)
+        # mips: coverage-weighted means (a texel 5 % covered weighs 5 %, not as much as a
+        # covered one: the colour of a distant crown is that of what covers it)
+        weight = data.color[..., 3].astype(np.float32)
         color = renderer._texture(data.color, fallback=(0, 0, 0, 0), weight=weight)
         nd = renderer._texture(data.normal_depth, fallback=(0.5, 1.0, 0.5, 0.5), weight=weight)
         sampler = dev.create_sampler(mag_filter="linear", min_filter="linear",
@@ -151,6 +166,9 @@ class ImpostorDraw:
         f[31] = d.radiance_scale
         f[32:36] = [d.views, d.tile, 1.0 if relight else 0.0, float(self.parallax)]
         f[36:40] = self.fade
+        g = d.level_gain
+        f[40:40 + g.size] = g.reshape(-1)
+        f[88:90] = [d.gain_first_lod, len(g)]
         queue.write_buffer(self.uniform, 0, f.tobytes())
 
     def draw(self, rp, *, wind_on: bool) -> None:

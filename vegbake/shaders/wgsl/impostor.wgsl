@@ -20,6 +20,9 @@ struct Impostor {
     bake_sun: vec4<f32>,       // xyz towards the sun of the views, w radiance scale
     grid: vec4<f32>,           // x views per side, y texels per view, z relight on, w parallax steps
     fade: vec4<f32>,           // lod_fade.wgsl
+    gain: array<vec4<f32>, 12>, // per mip level gain_info.x + i (i < gain_info.y): the
+                                // colour's (rgb) and the coverage's factor
+    gain_info: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> imp: Impostor;
@@ -142,6 +145,16 @@ fn ign(p: vec2<f32>) -> f32 {
     return fract(52.9829189 * fract(dot(floor(p), vec2<f32>(0.06711056, 0.00583715))));
 }
 
+// LOD 0's colour and coverage at this footprint over the atlas's (lod/impostor_tiles.py
+// level_gains), linear between mip levels
+fn level_gain(lod: f32) -> vec4<f32> {
+    let count = max(imp.gain_info.y, 1.0);
+    let x = clamp(lod - imp.gain_info.x, 0.0, count - 1.0);
+    let i = u32(floor(x));
+    let j = min(i + 1u, u32(count) - 1u);
+    return mix(imp.gain[i], imp.gain[j], x - floor(x));
+}
+
 fn wrap_light(n: vec3<f32>, l: vec3<f32>) -> f32 {
     return max(0.5 + 0.5 * dot(n, l), 0.05);
 }
@@ -149,7 +162,8 @@ fn wrap_light(n: vec3<f32>, l: vec3<f32>) -> f32 {
 @fragment
 fn fs_impostor(in: VsOut) -> ShadedOut {
     let q = max(length(dpdx(in.quad)), length(dpdy(in.quad)));
-    let lod = max(log2(max(q * imp.grid.y, 1e-6)), 0.0);
+    let lod_raw = log2(max(q * imp.grid.y, 1e-6));
+    let lod = max(lod_raw, 0.0);
     let eye = imp.eye.xyz;
     let dir = normalize(in.world - eye);
     let a = view_sample(in.cell.xy, eye, dir, lod);
@@ -157,11 +171,12 @@ fn fs_impostor(in: VsOut) -> ShadedOut {
     let c = view_sample(in.cell2.xy, eye, dir, lod);
     let w = in.weights.xyz * vec3<f32>(a.color.a, b.color.a, c.color.a);
     let alpha = w.x + w.y + w.z;
-    if (alpha <= ign(in.clip.xy) || !lod_fade_keep(imp.fade, in.clip.xy)) {
+    let gain = level_gain(lod_raw);
+    if (min(alpha * gain.w, 1.0) <= ign(in.clip.xy) || !lod_fade_keep(imp.fade, in.clip.xy)) {
         discard;
     }
     let rgb = (a.color.rgb * w.x + b.color.rgb * w.y + c.color.rgb * w.z) / alpha;
-    var radiance = rgb * imp.bake_sun.w;
+    var radiance = rgb * gain.rgb * imp.bake_sun.w;
     if (imp.grid.z > 0.5) {
         let n = normalize(a.normal * w.x + b.normal * w.y + c.normal * w.z + vec3<f32>(0.0, 1e-4, 0.0));
         radiance *= clamp(wrap_light(n, imp.sun.xyz) / wrap_light(n, imp.bake_sun.xyz), 0.0, 4.0);

@@ -20,6 +20,21 @@ def _hermetic_bake_cache(tmp_path_factory):
         os.environ["VEGBAKE_CACHE_DIR"] = old
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _single_level_builds():
+    """Builds without ``--lods`` write one level in this test session (``VEGBAKE_LODS=1``):
+    the default chain renders its levels to place them (a measured chain costs several times
+    a single-level build), and only the LOD tests, which pass ``--lods`` or unset this,
+    test it (tests/test_lod_default.py)."""
+    old = os.environ.get("VEGBAKE_LODS")
+    os.environ["VEGBAKE_LODS"] = "1"
+    yield
+    if old is None:
+        os.environ.pop("VEGBAKE_LODS", None)
+    else:
+        os.environ["VEGBAKE_LODS"] = old
+
+
 @pytest.fixture(autouse=True)
 def _strict_numpy():
     old = np.seterr(all="raise", under="ignore")

@@ -32,3 +32,9 @@ def test_lod_ratio_default_is_not_the_halving_chain():
     text = _option_help("--lod-ratio")
     assert "default: none" in text and "halving chain]" not in text, text
     assert "default: measured" in _option_help("--lod-chain")
+
+
+def test_lods_help_says_the_default_what_it_saves_and_costs():
+    text = _option_help("--lods")
+    assert "default: 4 where a wgpu adapter exists, else 1 with a warning" in text, text
+    assert "54.6 %" in text and "1.06-1.16x" in text and "build cache" in text, text

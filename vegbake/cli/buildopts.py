@@ -127,17 +127,20 @@ def build_options(f):
                      help="Side of the procedural leaf textures.  [default: 512, or from "
                           "--screen-height]"),
         click.option("--lods", type=int, default=None,
-                     help="Levels of detail in the file (MSFT_lod), LOD 0 included. The "
-                          "default chain: LOD 1 keeps <= 55 % of LOD 0's triangles, LOD 2 "
-                          "<= 30 % (bark simplified first, then twigs, then leaf cards), the "
-                          "last level is an octahedral impostor; each is drawn from the "
-                          "largest tree height on screen at which it passes the image "
-                          "criteria against LOD 0 (rendered, docs/lod.md), and a level that "
-                          "passes nowhere from 16 px up is left out (measured: paper 55 % up "
-                          "to 256 px, 30 % up to 32 px; ez-tree oak 55 % up to 256 px, its 30 % "
-                          "left out). Levels index into LOD 0's vertices: the file is 1.06-1.16x "
-                          "one level.  [default: 1, or "
-                          "from --screen-height]"),
+                     help="Levels of detail in the file (MSFT_lod), LOD 0 included; 1 writes "
+                          "no chain. The default chain: LOD 1 keeps <= 55 % of LOD 0's "
+                          "triangles, LOD 2 <= 30 % (bark simplified first, then twigs, then "
+                          "leaf cards), the last level is an octahedral impostor; each is drawn "
+                          "from the largest tree height on screen at which it passes the image "
+                          "criteria against LOD 0, rendered when the file is built (docs/lod.md), "
+                          "and a level that passes nowhere from 16 px up is left out. Saves "
+                          "(measured): paper draws 54.6 % of its triangles below 256 px and 30 % "
+                          "below 32 px, ez-tree's oak 55 % below 256 px (its 30 % level is left "
+                          "out), a 24-triangle impostor below 8 px; the file is 1.06-1.16x one "
+                          "level. Costs: the first build of a tree renders its levels (4.7-8.5x a single-level build, mostly the impostor's views), "
+                          "a rebuild reads those renders from the build cache (1.0-1.5x).  "
+                          "[default: 4 where a wgpu adapter exists, else 1 with a warning; "
+                          "$VEGBAKE_LODS sets another]"),
         click.option("--lod-chain", type=click.Choice(["measured", "halving"]),
                      default="measured", show_default=True,
                      help="measured: the default chain above; halving: switch heights "
@@ -225,7 +228,10 @@ def job_from_options(*, fmt: str, trunk, leaves, up_axis, scale, config, noise_s
                            "LOD 0's vertices only)", stage=stage,
                            fix="build without --lods, or without --pp2")
     params = read_config(config) if config is not None else WindParams()
-    lod = LodOptions(levels=1 if lods is None else lods, viewport_height=viewport_height,
+    from ..lod.budget import default_levels
+
+    lod = LodOptions(levels=default_levels(stage) if lods is None else lods,
+                     viewport_height=viewport_height,
                      error_px=lod_error, cell_px=lod_cell, twig_px=lod_twig, ratio=lod_ratio,
                      twig_leaves=twig_leaves, impostor=bool(impostor), method=lod_chain,
                      budget=screen_height is not None,

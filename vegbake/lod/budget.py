@@ -22,7 +22,8 @@ import math
 
 import numpy as np
 
-__all__ = ["plan_budget", "apply_budget", "MIN_LEVEL_PX", "AO_RMS_128"]
+__all__ = ["plan_budget", "apply_budget", "default_levels", "MIN_LEVEL_PX", "AO_RMS_128",
+           "DEFAULT_LEVELS", "LODS_ENV"]
 
 #: Levels of the default (measured) chain: LOD 0, 55 %, 30 %, the impostor.
 DEFAULT_LEVELS = 4
@@ -105,6 +106,37 @@ def plan_budget(tree, screen_height: float, *, levels: int | None = None) -> dic
         levels = 1 + max(0, int(math.floor(math.log2(screen_height / MIN_LEVEL_PX))))
     out["levels"] = int(min(max(levels, 1), 8))
     return out
+
+
+#: Environment variable that sets the number of levels where ``--lods`` is not given.
+LODS_ENV = "VEGBAKE_LODS"
+
+
+def default_levels(stage: str = "build") -> int:
+    """Levels of a build without ``--lods``: ``$VEGBAKE_LODS`` where set (pipelines and test
+    suites that want single-level files: ``VEGBAKE_LODS=1``), else :data:`DEFAULT_LEVELS`
+    (lod_stage falls back to one level, with a warning, where no wgpu adapter exists).
+
+    Raises
+    ------
+    OptionsError
+        ``$VEGBAKE_LODS`` is not a whole number from 1 to 8.
+    """
+    import os
+
+    from ..errors import OptionsError
+
+    env = os.environ.get(LODS_ENV)
+    if env is None or not env.strip():
+        return DEFAULT_LEVELS
+    try:
+        n = int(env.strip())
+    except ValueError:
+        n = 0
+    if not 1 <= n <= 8:
+        raise OptionsError(f"{LODS_ENV}={env!r} is not a number of levels from 1 to 8",
+                           stage=stage, fix=f"unset {LODS_ENV}, or set it to 1..8")
+    return n
 
 
 def apply_budget(tree, bake, lod, ctx):

@@ -316,16 +316,24 @@ def _measured_stage(tree: Tree, options: LodOptions, ctx):
     0's triangles and the impostor, each drawn from the largest height at which it passes
     C1-C4 (lod/measured.py); a mesh level that passes nowhere at 16 px or more is left out."""
     from ..io.gltf_write import write_glb_bytes
-    from .impostor import bake_impostor
+    from .bakecache import cached_impostor
     from .measured import measure_chain
     from .targets import level_shares
 
     shares = level_shares(options.levels, True)
     levels = share_levels(tree, shares, ctx, coverage=options.coverage)
     top = float(options.screen_height)
-    imp = bake_impostor(tree, write_glb_bytes(tree), switch_height=top / 2 ** len(levels))
+    t0 = time.perf_counter()
+    cache = getattr(ctx, "cache", None)
+    imp, imp_hit = cached_impostor(tree, write_glb_bytes(tree),
+                                   switch_height=top / 2 ** len(levels), cache=cache)
+    t1 = time.perf_counter()
     heights, results = measure_chain(tree, levels, imp, top=top,
-                                     log=lambda m: ctx.log(STAGE, m, level=2))
+                                     log=lambda m: ctx.log(STAGE, m, level=2),
+                                     cache=cache)
+    ctx.counts["lod_measure"] = {"impostor_seconds": t1 - t0, "impostor_cached": imp_hit,
+                                 "measure_seconds": time.perf_counter() - t1,
+                                 **(results[-1].get("bench", {}) if results else {})}
     height = max(tree.height, 1e-9)
     lod0 = levels[0]
     kept = [dataclasses.replace(lod0, switch_height=top, errors={
@@ -352,12 +360,33 @@ def _measured_stage(tree: Tree, options: LodOptions, ctx):
     return tuple(kept), imp
 
 
+def _no_gpu() -> str | None:
+    """None where the bundled renderer has a wgpu device, else why not (one line)."""
+    from ..errors import GPUUnavailableError
+
+    try:
+        from ..viewer.gpu import get_device
+
+        get_device()
+    except (GPUUnavailableError, ImportError, OSError, RuntimeError) as exc:
+        return str(getattr(exc, "message", None) or exc).splitlines()[0] or type(exc).__name__
+    return None
+
+
 def lod_stage(tree: Tree, options: LodOptions, ctx) -> Tree:
     """Attach the LOD chain (``tree.lods``); one level leaves the tree unchanged."""
     if (int(options.levels) <= 1 and not options.impostor) or tree.wind is None:
         return tree
     meta = dict(tree.meta)
     if options.ratio is None and options.method == "measured" and int(options.levels) > 1:
+        if "levels" not in options.fixed:
+            missing = _no_gpu()
+            if missing is not None:
+                ctx.warn(STAGE, f"no wgpu adapter ({missing}): the default LOD chain is "
+                                "rendered to place its switches, so this file has one level "
+                                "(install a Vulkan driver such as mesa-vulkan-drivers, or pass "
+                                "--lods 1 to build one level without this warning)")
+                return tree
         levels, imp = _measured_stage(tree, options, ctx)
         meta["impostor"] = imp
         return _attach(tree, levels, options, ctx, meta)

@@ -3,20 +3,30 @@
 A level is drawn from the largest tree height on screen at which it passes C1-C4 against LOD
 0 (lod/measure.py: rendered by the bundled viewer with the wind on, 4x supersampled, two
 azimuths, ꟻLIP against the wind's own frame-to-frame change).  The heights tried are the
-ladder :data:`LADDER` (a factor sqrt(2) apart, capped by the finer level's switch height);
-the criteria get easier as the tree gets smaller, so the search starts at the bottom
-(``MIN_PX``) and goes up to the first rung that passes (``SCAN`` rungs at most), then bisects
-upwards; a mesh level that passes at none of them is left out of the chain.
+ladder :data:`LADDER` (a factor sqrt(2) apart, capped by the finer level's switch height).
+
+What a measurement costs grows with the square of its height (a 256 px rung renders 1296^2
+pixels, a 16 px one 84^2), so the search (:func:`search_height`) spends its renders low:
+from the bottom up to the first rung that passes (``SCAN`` rungs at most, else the level is
+left out), then the cap (the finer level's height, where LOD 0's frames are already
+rendered), and where the cap fails it walks up from the first pass and stops at the first
+failing rung.  :class:`Bench` renders LOD 0 once per height and azimuth (its frame, its
+exposure and the wind's floor) for every level, keeps one renderer per level, stops a rung at
+its first failing azimuth, and keeps each result in the build cache under the sha256 of the
+chain's bytes (a rebuild of the same tree measures nothing).
 The impostor is searched the same way down to ``IMPOSTOR_MIN_PX``; where it passes nowhere
 it is drawn from there down, and the report says so (``measured.pass`` false).
 """
 
 from __future__ import annotations
 
+import hashlib
 import tempfile
 from pathlib import Path
 
-__all__ = ["LADDER", "MIN_PX", "IMPOSTOR_MIN_PX", "search_height", "measure_chain"]
+import numpy as np
+
+__all__ = ["LADDER", "MIN_PX", "IMPOSTOR_MIN_PX", "search_height", "measure_chain", "Bench"]
 
 #: Heights (pixels) a switch may sit at, largest first.
 LADDER = (256.0, 181.0, 128.0, 90.5, 64.0, 45.3, 32.0, 22.6, 16.0, 11.3, 8.0)
@@ -28,6 +38,11 @@ SCAN = 3
 IMPOSTOR_MIN_PX = 8.0
 #: Viewport height (pixels) the impostor is measured in (lod/measure.py level_camera).
 VIEWPORT = 1080.0
+#: Build-cache kind of one measured rung.
+CACHE_KIND = "lod-criteria"
+#: The keys of a criteria row that the chain keeps.
+ROW_KEYS = ("c1", "c2", "c2_pixels", "c2_surface", "c3", "c4", "flip", "pass", "pixels",
+            "floor", "azimuths")
 
 
 def search_height(passes, top: float, bottom: float):
@@ -35,12 +50,16 @@ def search_height(passes, top: float, bottom: float):
 
     The criteria get easier as the tree gets smaller, but not strictly (C2's surface colour
     can fail at the smallest heights, where a few bark pixels weigh more): the rungs are
-    tried from the bottom up until one passes (at most ``SCAN`` of them), then bisected
-    upwards from there (assuming a level that passes at h passes between that rung and h).
+    tried from the bottom up until one passes (at most ``SCAN`` of them); then the top rung;
+    where that fails, the rungs above the first pass one by one up to the first that fails
+    (assuming a level that fails at h fails above it).  Small rungs are cheap and large ones
+    dear, so this costs about the price of the rung above the answer twice, where a
+    bisection would pay for the top rung and the large midpoints.
+
     Returns (height or None, {height: result} of every call); None when none of the
     bottom ``SCAN`` rungs passes.
     """
-    rungs = [h for h in LADDER if bottom <= h <= top]      # largest first
+    rungs = [h for h in LADDER if bottom <= h <= top][::-1]     # smallest first
     seen = {}
 
     def ok(i):
@@ -49,20 +68,18 @@ def search_height(passes, top: float, bottom: float):
             seen[h] = passes(h)
         return bool(seen[h]["pass"])
 
-    first = next((i for i in range(len(rungs) - 1, max(len(rungs) - 1 - SCAN, -1), -1)
-                  if ok(i)), None)
+    first = next((i for i in range(min(SCAN, len(rungs))) if ok(i)), None)
     if first is None:
         return None, seen
-    lo, hi = first, 0                   # rungs[lo] passes; the largest passing index above
-    if lo == hi or ok(hi):
-        return rungs[hi] if ok(hi) else rungs[lo], seen
-    while lo - hi > 1:
-        mid = (lo + hi) // 2
-        if ok(mid):
-            lo = mid
-        else:
-            hi = mid
-    return rungs[lo], seen
+    last = len(rungs) - 1
+    if first == last or ok(last):
+        return rungs[last], seen
+    best = first
+    for i in range(first + 1, last):
+        if not ok(i):
+            break
+        best = i
+    return rungs[best], seen
 
 
 def _scene(glb: bytes):
@@ -74,7 +91,135 @@ def _scene(glb: bytes):
         return load_scene(p)
 
 
-def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, log=None):
+def _plain(x):
+    """JSON-safe copy of a criteria row (floats, bools, lists, dicts)."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    return float(x)
+
+
+class Bench:
+    """C1-C4 of the levels of one chain file, with LOD 0's frames rendered once.
+
+    The values are those of :func:`vegbake.lod.measure.measure_criteria` for one level and
+    height (the same cameras, exposure, frames and floor), except that a rung stops at its
+    first failing azimuth (``azimuths`` in the row lists those measured).
+
+    Parameters
+    ----------
+    glb : bytes
+        The chain (every level, the impostor last where there is one).
+    supersample : int
+    cache : vegbake.cache.Cache or None
+        Rows are kept under the sha256 of ``glb`` and the measurement's parameters.
+    """
+
+    def __init__(self, glb: bytes, *, supersample: int = 4, cache=None, time: float = 2.0,
+                 shadow_size: int = 2048):
+        from ..viewer.gpu import get_device
+
+        self.scene = _scene(glb)
+        self.sha = hashlib.sha256(glb).hexdigest()
+        self.supersample, self.cache, self.time = int(supersample), cache, float(time)
+        self.shadow_size = int(shadow_size)
+        self.device = get_device()
+        self.renderers: dict = {}
+        self.lod0: dict = {}            # (pixels, azimuth, viewport) -> (frame, floor, stats)
+        self.renders = 0                # frames rendered (for the report and the tests)
+        self.hits = 0                   # rows read from the cache
+
+    def _renderer(self, k: int, side: int):
+        from ..viewer.render import Renderer, RenderOptions
+
+        big = side * self.supersample
+        r = self.renderers.get(k)
+        if r is None:
+            opts = RenderOptions(width=big, height=big, time=self.time,
+                                 shadow_size=self.shadow_size, ground=False)
+            r = self.renderers[k] = Renderer(self.scene.level(k), opts, device=self.device)
+        elif (r.options.width, r.options.height) != (big, big):
+            r.set_options(width=big, height=big)
+        return r
+
+    def _frame(self, r, cam, t):
+        from .measure import render_frame
+
+        self.renders += 1
+        return render_frame(r, cam, t, self.supersample)
+
+    def _lod0(self, pixels: float, az: float, viewport):
+        """LOD 0's frame, the wind's floor and LOD 0's rest-pose exposure at this view."""
+        from ..viewer.gpu import read_buffer
+        from .measure import FLIP_PPD, WIND_DT, compare_frames, level_camera
+
+        key = (float(pixels), float(az), viewport)
+        if key not in self.lod0:
+            cam, side = level_camera(self.scene, pixels, azimuth=float(az), viewport=viewport)
+            r0 = self._renderer(0, side)
+            r0.invalidate_exposure()                       # LOD 0's rest pose at this view
+            f0 = self._frame(r0, cam, self.time)
+            stats = read_buffer(self.device, r0.stats_buf, 16)
+            floor = compare_frames(f0, self._frame(r0, cam, self.time + WIND_DT), pixels,
+                                   ppd=FLIP_PPD)
+            self.lod0[key] = (cam, side, f0, floor, stats)
+        return self.lod0[key]
+
+    def criteria(self, k: int, pixels: float, viewport=None, *, full: bool = False) -> dict:
+        """C1-C4 of level ``k`` at ``pixels`` (the worst azimuth; the row of
+        ``measure_criteria`` without ``per_azimuth``); ``full``: from every azimuth even
+        where the first fails."""
+        from .bakecache import render_fingerprint
+
+        parts = {"glb": self.sha, "level": int(k), "pixels": float(pixels),
+                 "viewport": viewport, "supersample": self.supersample, "time": self.time,
+                 "shadow_size": self.shadow_size, "full": bool(full),
+                 "render": render_fingerprint()}
+        if self.cache is not None:
+            got = self.cache.get(CACHE_KIND, parts)
+            if got is not None:
+                self.hits += 1
+                return got[0]
+        row = self._measure(k, pixels, viewport, full)
+        if self.cache is not None:
+            self.cache.put(CACHE_KIND, parts, row, {})
+        return row
+
+    def _measure(self, k, pixels, viewport, full):
+        from .measure import AZIMUTHS, FLIP_PPD, LIMITS, compare_frames
+
+        rows = []
+        for az in AZIMUTHS:
+            cam, side, f0, floor, stats = self._lod0(pixels, az, viewport)
+            if k == 0:
+                fk = f0
+            else:
+                rk = self._renderer(k, side)
+                self.device.queue.write_buffer(rk.stats_buf, 0, stats)   # LOD 0's exposure
+                rk._stats_valid = True
+                fk = self._frame(rk, cam, self.time)
+            m = compare_frames(f0, fk, pixels, ppd=FLIP_PPD)
+            m["c4"] = m["flip"] / max(floor["flip"], 1e-9)
+            m["floor"] = floor
+            rows.append((float(az), m))
+            if not full and not all(m[c] <= LIMITS[c] for c in LIMITS):
+                break                                      # the rung fails: no more views
+        worst = {c: max(m[c] for _, m in rows)
+                 for c in ("c1", "c2", "c2_pixels", "c2_surface", "c3", "c4", "flip")}
+        fl = {c: max(m["floor"][c] for _, m in rows) for c in ("c1", "c2", "c3", "flip")}
+        return _plain({"level": int(k), "pixels": float(pixels), **worst, "floor": fl,
+                       "azimuths": [a for a, _ in rows],
+                       "pass": all(worst[c] <= LIMITS[c] for c in LIMITS)
+                       and len(rows) == len(AZIMUTHS)})
+
+
+def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, log=None,
+                  cache=None):
     """Switch heights of ``levels[1:]`` (and of ``impostor``) from the criteria.
 
     Parameters
@@ -86,6 +231,8 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
     impostor : Impostor or None
     top : float
         LOD 0's switch height (the closest view).
+    cache : vegbake.cache.Cache or None
+        Where measured rungs are kept (:class:`Bench`).
 
     Returns
     -------
@@ -94,12 +241,12 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
         level that fails at ``MIN_PX``.
     results : list of dict
         Per entry: the criteria at the switch height (``measure_criteria``'s row, no
-        images), ``tried`` (height -> pass) and ``rungs`` (height -> C1-C4) of the search.
+        images), ``tried`` (height -> pass) and ``rungs`` (height -> C1-C4) of the search;
+        the last entry also ``bench`` (frames rendered, cached rungs read).
     """
     import dataclasses
 
     from ..io.gltf_write import write_glb_bytes
-    from .measure import measure_criteria
 
     meta = dict(tree.meta)
     if impostor is not None:
@@ -108,8 +255,8 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
     # placeholder switch heights (falling, finite): the criteria are asked at given heights
     placed = tuple(dataclasses.replace(lv, switch_height=float(top) / 2 ** lv.index)
                    for lv in levels)
-    glb = write_glb_bytes(tree.replace(lods=placed, meta=meta))
-    scene = _scene(glb)
+    bench = Bench(write_glb_bytes(tree.replace(lods=placed, meta=meta)),
+                  supersample=supersample, cache=cache)
     entries = list(range(1, len(levels))) + ([len(levels)] if impostor is not None else [])
     heights, results = [], []
     cap = float(top)
@@ -119,22 +266,19 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
         def passes(h, k=k, is_imp=is_imp):
             # the impostor as a player sees it: the crop of a viewport-tall view from as far
             # away as the tree is that tall (its parallax depends on the distance)
-            (row,) = measure_criteria(scene, levels=[k], heights={k: [h]},
-                                      supersample=supersample,
-                                      viewport=VIEWPORT if is_imp else None)
-            return row
+            return bench.criteria(k, h, VIEWPORT if is_imp else None)
 
         h, seen = search_height(passes, cap, IMPOSTOR_MIN_PX if is_imp else MIN_PX)
         tried = {float(x): bool(r["pass"]) for x, r in sorted(seen.items(), reverse=True)}
         rungs = {float(x): {c.upper(): round(float(r[c]), 4) for c in ("c1", "c2", "c3", "c4")}
                  for x, r in sorted(seen.items(), reverse=True)}
-        if h is None and is_imp:
-            h = IMPOSTOR_MIN_PX
         row = None
+        if h is None and is_imp:             # drawn from the bottom anyway: every azimuth
+            h = IMPOSTOR_MIN_PX
+            row = bench.criteria(k, h, VIEWPORT, full=True)
         if h is not None:
-            row = seen.get(h) or passes(h)
-            row = {c: row[c] for c in ("c1", "c2", "c2_pixels", "c2_surface", "c3", "c4",
-                                       "flip", "pass", "pixels")} | {"floor": row["floor"]}
+            row = row or seen.get(h) or passes(h)
+            row = {c: row[c] for c in ROW_KEYS}
             cap = h
         if log is not None:
             log(f"level {k}{' (impostor)' if is_imp else ''}: " + ", ".join(
@@ -142,4 +286,8 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
                 + (f" -> drawn up to {h:g} px" if h is not None else " -> left out"))
         heights.append(h)
         results.append({"criteria": row, "tried": tried, "rungs": rungs})
+    if results:
+        results[-1]["bench"] = {"renders": bench.renders, "cached": bench.hits}
+    if log is not None:
+        log(f"measured: {bench.renders} frames rendered, {bench.hits} rungs from the cache")
     return heights, results

@@ -6,6 +6,7 @@
 #include "material.glsl"
 #include "lighting.glsl"
 #include "shading.glsl"
+#include "lod_fade.glsl"
 
 layout(location = 0) in vec3 v_world;
 layout(location = 1) in vec3 v_normal;
@@ -24,7 +25,8 @@ void main() {
     vec3 trans_s = front ? MATERIAL_SAMPLE(translucency_tex, v_uv).rgb
                          : MATERIAL_SAMPLE(back_translucency_tex, v_uv).rgb;
     vec3 back_s = MATERIAL_SAMPLE(back_albedo_tex, v_uv).rgb;
-    if (leaf_cut(albedo_s.a * material.base_color.a)) {
+    if (leaf_cut(albedo_s.a * material.base_color.a)
+        || !lod_fade_keep(material.fade, gl_FragCoord.xy)) {    // LOD cross-fade (lod_fade.vsl)
         discard;
     }
     out_color = vec4(shade_leaf(v_world, v_normal, v_tangent, front, front ? albedo_s.rgb : back_s,

@@ -10,12 +10,14 @@
 //   WindLeaf vegbake_wind_leaf(VB_WIND_PARAMS, position, normal, tangent, weights, rows, pivot,
 //                              curve_x, curve_y, curve_z)          .position .normal .tangent
 //   float3   vegbake_leaf_translucency(hl2, l_ts, color, sun)
+//   float    vegbake_lod_fade(fade, pixel)      1 where this LOD level draws the pixel, else 0
 // VB_WIND_PARAMS = WindParams wind, Texture2D<float4> branches, Texture2D<float4> noise_tex.
 #ifndef VEGBAKE_HLSL
 #define VEGBAKE_HLSL
 
 #include "wind.hlsl"
 #include "lighting.hlsl"
+#include "lod_fade.hlsl"
 
 // The WindParams of one frame from float4 material parameters (material and Shader Graph
 // inputs are floats).  The host computes the clocks in double precision each frame
@@ -30,6 +32,18 @@ WindParams vegbake_wind_params(float4 dir_strength, float4 amplitude, float4 clo
                                float4 leaf, float4 rates, float4 counts, float4 level_length) {
     return vb_make_WindParams(dir_strength, amplitude, clock, bend, leaf, rates,
                               (uint4)(counts + 0.5), level_length, clock, rates);
+}
+
+// The dithered LOD cross-fade (docs/lod.md "Transitions", lod_fade.vsl; the same pixels as
+// vegbake's viewer and three.js module): over the band of tree heights about a switch height
+// (h_k (1 +- 0.15), MSFT_screencoverage times the viewport height) both levels are drawn and
+// each clips the pixels the other draws.  fade = (share handed over: (top - h) / (top - bottom),
+// 1 on the coarser level and 0 on the finer, 1 while fading else 0, unused); pixel: the
+// fragment's window position (SV_Position.xy, Unreal's SvPosition.xy).  Returns 1 where this
+// level draws the pixel and 0 where it does not: an opacity mask (Unreal: OpacityMask, clip
+// value 0.5; Unity: Alpha with Alpha Clip Threshold 0.5).
+float vegbake_lod_fade(float4 fade, float2 pixel) {
+    return lod_fade_keep(fade, pixel) ? 1.0 : 0.0;
 }
 
 #endif

@@ -5,6 +5,9 @@
 //   VegbakeWindBark   -> Out (animated position)
 //   VegbakeWindLeaf   -> OutPosition, OutNormal, OutTangent
 //   VegbakeLeafTranslucency -> Out (transmitted radiance)
+//   VegbakeLodFade          -> Out (1 where this LOD level draws the pixel, 0 where it clips:
+//                              Alpha, with Alpha Clip Threshold 0.5; PixelPosition is the
+//                              Screen Position node in Pixel mode)
 // Positions, normals and pivots are in the tree's glTF frame (metres, +Y up, right-handed):
 // Unity's glTF importers mirror one axis; mirror it back around these calls.
 #ifndef VEGBAKE_UNITY_HLSL
@@ -41,6 +44,10 @@ void VegbakeWindLeaf_float(float3 Position, float3 Normal, float3 Tangent, float
 void VegbakeLeafTranslucency_float(float3 HL2, float3 LightTS, float3 Color, float3 Sun,
                                    out float3 Out) {
     Out = vegbake_leaf_translucency(HL2, LightTS, Color, Sun);
+}
+
+void VegbakeLodFade_float(float4 Fade, float2 PixelPosition, out float Out) {
+    Out = vegbake_lod_fade(Fade, PixelPosition);
 }
 
 #endif

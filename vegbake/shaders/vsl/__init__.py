@@ -22,7 +22,8 @@ __all__ = ["VslError", "SOURCES", "GENERATED", "generate", "source_text", "gener
 #: The VSL sources (file stem) that the generator serves, and the languages of each.
 SOURCES = {"wind": ("wgsl", "glsl", "hlsl"), "lighting": ("wgsl", "glsl", "hlsl"),
            "shading": ("wgsl", "glsl"), "frame": ("wgsl", "glsl"), "material": ("wgsl", "glsl"),
-           "ids": ("wgsl", "glsl"), "animate": ("wgsl", "glsl")}
+           "ids": ("wgsl", "glsl"), "animate": ("wgsl", "glsl"),
+           "lod_fade": ("wgsl", "glsl", "hlsl")}
 _EXT = {"wgsl": ".wgsl", "glsl": ".glsl", "hlsl": ".hlsl"}
 #: language -> {served file name: source stem}
 GENERATED = {lang: {f"{s}{ext}": s for s, langs in SOURCES.items() if lang in langs}

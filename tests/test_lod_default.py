@@ -1,0 +1,171 @@
+"""The default chain as the default (#21 item 1): ``--lods`` defaults to 4 where wgpu exists,
+falls back to one level with a warning where it does not, and its measurement is cheap:
+LOD 0 rendered once per height and azimuth for every level, the ladder searched low, a rung
+stopped at its first failing azimuth, and every rung kept in the build cache under the
+chain's bytes (lod/measured.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from clirun import run_cli
+from gpu_util import requires_gpu
+from vegbake.lod.budget import DEFAULT_LEVELS, LODS_ENV, default_levels
+from vegbake.lod.measured import LADDER, search_height
+
+
+def _counting(ok):
+    calls = []
+
+    def f(h):
+        calls.append(h)
+        return {"pass": h in ok}
+    return f, calls
+
+
+def test_search_spends_its_renders_low():
+    # a level passing everywhere: the bottom rung, then the top: two measurements
+    f, calls = _counting(set(LADDER))
+    assert search_height(f, 256.0, 16.0)[0] == 256.0 and calls == [16.0, 256.0]
+    # passing from 22.6 to 45.3 px: the top is tried once, then the walk stops at 64 px;
+    # no rung between 64 px and the top is rendered (a bisection renders 90.5 and 128)
+    f, calls = _counting({22.6, 32.0, 45.3})
+    assert search_height(f, 256.0, 16.0)[0] == 45.3
+    assert calls == [16.0, 22.6, 256.0, 32.0, 45.3, 64.0]
+    f, calls = _counting({16.0, 22.6})
+    assert search_height(f, 90.5, 16.0)[0] == 22.6 and max(calls) == 90.5
+    assert sorted(calls) == [16.0, 22.6, 32.0, 90.5]
+
+
+def test_default_levels_follow_the_environment(monkeypatch):
+    monkeypatch.delenv(LODS_ENV, raising=False)
+    assert default_levels() == DEFAULT_LEVELS == 4
+    monkeypatch.setenv(LODS_ENV, "2")
+    assert default_levels() == 2
+    from vegbake.errors import OptionsError
+
+    for bad in ("0", "9", "four"):
+        monkeypatch.setenv(LODS_ENV, bad)
+        with pytest.raises(OptionsError, match=LODS_ENV):
+            default_levels()
+
+
+def test_cli_default_is_the_four_level_chain(monkeypatch, tmp_path):
+    from vegbake.cli.buildopts import job_from_options
+
+    monkeypatch.delenv(LODS_ENV, raising=False)
+    common = dict(fmt="glb", trunk=None, leaves=None, up_axis="y", scale=1.0, config=None,
+                  noise_size=128, no_ao=True, no_hl2=False, leaf_dir=None, leaf_size=None,
+                  ao_rays=None, compact=False, seed=0)
+    job = job_from_options(**common)
+    assert job.lod.levels == 4 and "levels" not in job.lod.fixed
+    assert job_from_options(**common, lods=1).lod.levels == 1
+    # a bad value is one line naming the variable, exit 2, nothing written
+    monkeypatch.setenv(LODS_ENV, "lots")
+    out = tmp_path / "t.glb"
+    code, _, err = run_cli(["example", str(tmp_path / "t.obj"), "--preset", "small", "-q"])
+    assert code == 0, err
+    code, _, err = run_cli(["build", str(tmp_path / "t.obj"), "-o", str(out), "--no-ao", "-q"])
+    assert code == 2 and LODS_ENV in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def small_tree(tmp_path_factory):
+    from vegbake.examples import write_example
+    from vegbake.options import LoadOptions  # noqa: F401
+    from vegbake.pipeline import Context
+    from vegbake.run import build_tree
+
+    obj = tmp_path_factory.mktemp("small") / "small.obj"
+    write_example(obj, preset="small", seed=0)
+    return build_tree(obj, ctx=Context(verbosity=0))
+
+
+def test_default_chain_without_gpu_is_one_level_with_a_warning(small_tree, monkeypatch):
+    from vegbake.lod import chain
+    from vegbake.options import LodOptions
+    from vegbake.pipeline import Context
+
+    monkeypatch.setattr(chain, "_no_gpu", lambda: "no GPU adapter found")
+    ctx = Context(verbosity=0)
+    out = chain.lod_stage(small_tree, LodOptions(levels=4), ctx)
+    assert out is small_tree and not out.lods
+    (line,) = ctx.warning_lines()
+    assert "no wgpu adapter" in line and "--lods 1" in line
+    # asked for by name (--lods 4), the chain is not silently dropped: the measured stage
+    # runs (and, without an adapter, stops with the renderer's one-line error)
+    called = []
+
+    def measured(tree, options, ctx):
+        called.append(options.levels)
+        raise RuntimeError("measured stage")
+    monkeypatch.setattr(chain, "_measured_stage", measured)
+    with pytest.raises(RuntimeError, match="measured stage"):
+        chain.lod_stage(small_tree, LodOptions(levels=4, fixed=("levels",)), Context(verbosity=0))
+    assert called == [4]
+
+
+@requires_gpu()
+def test_bench_renders_lod0_once_and_matches_measure_criteria(small_tree, tmp_path):
+    """Bench's rows equal measure_criteria's (the same frames, exposure and floor); a second
+    level at the same height renders one frame per azimuth; the cache returns the same row
+    without rendering; other bytes miss it."""
+    from vegbake.cache import Cache
+    from vegbake.io.gltf_write import write_glb_bytes
+    from vegbake.lod.chain import share_levels
+    from vegbake.lod.measure import AZIMUTHS, measure_criteria
+    from vegbake.lod.measured import Bench, _scene
+    from vegbake.pipeline import Context
+
+    levels = share_levels(small_tree, (0.55, 0.30), Context(verbosity=0))
+    placed = tuple(dataclasses.replace(lv, switch_height=64.0 / 2 ** lv.index) for lv in levels)
+    glb = write_glb_bytes(small_tree.replace(lods=placed))
+    cache = Cache(tmp_path / "cache")
+    bench = Bench(glb, cache=cache)
+    rows = [bench.criteria(1, 22.6, full=True), bench.criteria(2, 22.6, full=True),
+            bench.criteria(1, 16.0, full=True)]
+    n_az = len(AZIMUTHS)
+    assert bench.renders == n_az * (2 + 1 + 1) + n_az * (2 + 1)
+    old = measure_criteria(_scene(glb), levels=[1, 2], heights={1: [22.6, 16.0], 2: [22.6]})
+    ref = {(r["level"], r["pixels"]): r for r in old}
+    for r in rows:
+        o = ref[(r["level"], r["pixels"])]
+        for c in ("c1", "c2", "c2_pixels", "c2_surface", "c3", "c4", "flip"):
+            assert r[c] == pytest.approx(o[c], rel=1e-12, abs=1e-15), c
+        assert r["pass"] == o["pass"] and r["azimuths"] == list(AZIMUTHS)
+    again = Bench(glb, cache=cache)
+    assert again.criteria(2, 22.6, full=True) == rows[1] and again.renders == 0
+    assert again.hits == 1
+    other = write_glb_bytes(small_tree.replace(lods=placed[:2]))
+    miss = Bench(other, cache=cache)
+    miss.criteria(1, 16.0, full=True)
+    assert miss.hits == 0 and miss.renders == n_az * 3
+
+
+@requires_gpu()
+def test_impostor_is_baked_once_per_content(small_tree, tmp_path):
+    """The second bake of the same LOD 0 reads the first from the cache: the same arrays, so
+    the same file bytes."""
+    import numpy as np
+
+    from vegbake.cache import Cache
+    from vegbake.io.gltf_write import write_glb_bytes
+    from vegbake.lod.bakecache import cached_impostor
+
+    cache = Cache(tmp_path / "cache")
+    lod0 = write_glb_bytes(small_tree)
+    a, hit_a = cached_impostor(small_tree, lod0, switch_height=16.0, cache=cache)
+    b, hit_b = cached_impostor(small_tree, lod0, switch_height=16.0, cache=cache)
+    assert (hit_a, hit_b) == (False, True) and b.seconds == 0.0 < a.seconds
+    for k in ("color", "normal_depth", "positions", "faces", "weights", "rows", "pivot",
+              "source", "center", "sun", "uvs", "normals"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+        assert getattr(a, k).dtype == getattr(b, k).dtype, k
+    assert (a.curve is None) == (b.curve is None)
+
+    def file(imp):
+        return write_glb_bytes(small_tree.replace(meta={**small_tree.meta, "impostor": imp}))
+    assert file(a) == file(b)

@@ -70,7 +70,8 @@ def bound(glb: Path) -> dict:
     e_sun = float(sky.sun_color(sun, o.turbidity) @ LUMA)
     ground = float(np.dot(sky.GROUND_ALBEDO, LUMA))
     fit = sky.sky_irradiance_fit(sun, o.turbidity, ground_albedo=ground)
-    e_towards, e_away = fit[0] + fit[1:] @ sun, fit[0] - fit[1:] @ sun   # faces facing / away
+    q = fit[4] * (2.0 / 3.0)                                           # (n . s)^2 = 1
+    e_towards, e_away = fit[0] + fit[1:4] @ sun + q, fit[0] - fit[1:4] @ sun + q   # facing / away
     t, rho = leaf_optics(scene)
     t90, r90 = float(np.percentile(t, 90)), float(np.percentile(rho, 90))
     simple = t90 * e_sun / math.pi / sky_median

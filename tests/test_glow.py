@@ -43,8 +43,11 @@ def test_sky_irradiance_fit_matches_the_quadrature():
     assert exact[0] > 2.0 * exact[1]
     up = np.pi * sky.ambient_color(sun, 3.0) @ LUMINANCE
     assert exact[2] == pytest.approx(up, rel=0.02)
-    fit = e[0] + normals @ e[1:]
-    assert np.all(np.abs(fit - exact) < 0.12 * exact[2]), (fit, exact)
+    fit = e[0] + normals @ e[1:4] + e[4] * ((normals @ sun) ** 2 - 1.0 / 3.0)
+    assert np.all(np.abs(fit - exact) < 0.05 * exact[2]), (fit, exact)
+    # the vertical leaf facing away from the sun: the linear fit alone is 29 % low
+    assert fit[1] == pytest.approx(exact[1], rel=0.06)
+    assert (e[0] + normals[1] @ e[1:4]) < 0.75 * exact[1]
 
 
 def test_ground_light_is_the_open_planes():
@@ -59,7 +62,8 @@ def test_ground_light_is_the_open_planes():
     assert lum == pytest.approx(0.1 * (e_sun + e_up) / math.pi)
     d = sky.sky_irradiance_fit(sun, 3.0, ground_albedo=0.1) - sky.sky_irradiance_fit(sun, 3.0)
     for n, share in (([0, 1, 0], 0.0), ([0, -1, 0], 1.0), ([1, 0, 0], 0.5), ([0, 0, -1], 0.5)):
-        assert d[0] + np.dot(d[1:], n) == pytest.approx(share * math.pi * lum, abs=1e-12)
+        assert d[0] + np.dot(d[1:4], n) == pytest.approx(share * math.pi * lum, abs=1e-12)
+    assert d[4] == 0.0
 
 
 @pytest.fixture(scope="module")

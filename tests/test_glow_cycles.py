@@ -103,9 +103,9 @@ def test_one_leaf_card_agrees_with_cycles(paper, tmp_path):
         assert v["leaf_pixels"] > 200 and abs(v["leaf_pixels"] - c["leaf_pixels"]) < 20, k
         assert v["sky_median"] == pytest.approx(c["sky_median"], rel=0.02)
         # backlit without translucency the leaf shows only the sky and ground light on its
-        # unlit side, where the linear fit of the sky's irradiance is 29 % low (its worst case)
-        tol = 0.35 if k == "backlit_off" else 0.10
-        assert v["leaf_mean"] == pytest.approx(c["leaf_mean"], rel=tol), (k, v, c)
+        # unlit side, where the linear fit of the sky's irradiance was 29 % low (0.75 of
+        # Cycles'); the fit's circumsolar term (sky.sky_irradiance_fit) brought it within 10 %
+        assert v["leaf_mean"] == pytest.approx(c["leaf_mean"], rel=0.10), (k, v, c)
     assert res["backlit"]["lift_delta_e00"] < 2.0, res["backlit"]
 
 

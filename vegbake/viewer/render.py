@@ -164,8 +164,9 @@ class Renderer(SceneResources, Pipelines):
         extra = np.zeros(12, np.float32)
         extra[0:4] = [z0, LAYER_SLICES / (z1 - z0), LAYER_SLICES, 0.0]
         extra[4:7] = self.leaf_tint
+        extra[7] = sky_fit[4]
         extra[8] = o.haze
-        extra[9:12] = sky_fit[1:]
+        extra[9:12] = sky_fit[1:4]
 
         def frame_bytes(view_proj):
             f = np.zeros(48, np.float32)

@@ -158,10 +158,13 @@ def ground_luminance(sun: np.ndarray, turbidity: float, albedo: float) -> float:
 
 
 def sky_irradiance_fit(sun: np.ndarray, turbidity: float, ground_albedo: float = 0.0) -> np.ndarray:
-    """(4,) float64 ``(e0, e_x, e_y, e_z)``: the least-squares linear fit
-    ``E(n) ~ e0 + e . n`` of :func:`sky_irradiance` over 162 normals on the whole sphere
-    (the light a leaf gets on the side facing ``n``; within 12 % of the quadrature for the
-    viewer's 20-degree sun, ``tests/test_glow.py``).
+    """(5,) float64 ``(e0, e_x, e_y, e_z, q)``: the least-squares fit
+    ``E(n) ~ e0 + e . n + q ((n . s)^2 - 1/3)`` (s the unit direction to the sun) of
+    :func:`sky_irradiance` over 162 normals on the whole sphere: the light a leaf gets on the
+    side facing ``n``.  The quadratic term is the circumsolar sky's, which a linear fit misses
+    on both sides of the sun's axis: with it the fit is within 5 % of the quadrature for the
+    viewer's 20-degree sun (linear only: 12 %, and 29 % low for a vertical leaf facing away from
+    the sun; ``tests/test_glow.py``).  ``e0`` stays the mean over all orientations.
 
     With ``ground_albedo`` > 0 the light the ground reflects is added: an infinite
     Lambertian plane of luminance ``L_g`` (:func:`ground_luminance`) gives a surface facing
@@ -173,7 +176,8 @@ def sky_irradiance_fit(sun: np.ndarray, turbidity: float, ground_albedo: float =
     phi = math.pi * (1 + 5 ** 0.5) * k
     n = np.stack([r * np.cos(phi), z, r * np.sin(phi)], axis=-1)
     e = sky_irradiance(n, sun, turbidity)
-    a = np.concatenate([np.ones((len(n), 1)), n], axis=1)
+    s = np.asarray(sun, np.float64) / max(float(np.linalg.norm(sun)), 1e-12)
+    a = np.concatenate([np.ones((len(n), 1)), n, (n @ s)[:, None] ** 2 - 1.0 / 3.0], axis=1)
     fit = np.linalg.lstsq(a, e, rcond=None)[0]
     if ground_albedo > 0.0:
         half = 0.5 * math.pi * ground_luminance(sun, turbidity, ground_albedo)

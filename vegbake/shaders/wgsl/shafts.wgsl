@@ -12,9 +12,11 @@
 
 #include "post.wgsl"
 
-const SHAFT_SAMPLES = 40;
+// 24 taps over the same 0.9 of the way to the sun with the decay per tap of 40 taps of 0.95
+// (0.95^(40/24)): the same falloff and mean, 40 % fewer taps (docs/translucency.md §10)
+const SHAFT_SAMPLES = 24;
 const SHAFT_DENSITY = 0.9;
-const SHAFT_DECAY = 0.95;
+const SHAFT_DECAY = 0.918;
 const SHAFT_RADIUS = 0.2;            // in uv units (a fifth of the frame)
 
 // Half-resolution mask: the four full-resolution texels under this one, sky only.

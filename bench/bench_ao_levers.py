@@ -15,7 +15,12 @@ On the `paper` build's tree (its own leaf transmittance and colour) and ez-tree'
 * **near-coincident points**: how many points remain if slots within r (same axis to 0.99)
   shared a point, r = 1e-4 ... 3e-3 of the diagonal;
 * **leaf model**: the product (every layer) against the roulette at equal rays: RMS and CPU
-  seconds per ray (one thread).
+  seconds per ray (one thread);
+* **ray sharing between neighbours**: each of 600 points and its nearest same-side neighbour
+  (axes within cos 0.95) cast the same 256 lattice directions (common random numbers,
+  opaque leaves); the per-ray correlation ``rho`` of their visibility bounds what a control
+  variate from the neighbour's rays can give, even with the neighbour's AO known exactly:
+  ``1 / (1 - rho^2)`` (variance-weighted mean of ``rho^2``).
 
 Gains are ``uniform rays for the same RMS / the lever's rays``: above 1 the lever saves rays.
 Run: python bench/bench_ao_levers.py [--points N] [--trees paper,oak_medium]; writes
@@ -186,11 +191,52 @@ def run_tree(name: str, lab: Lab, seeds: int) -> dict:
                          max_distance=lab.md, bias=lab.bias, transmit=lab.transmit, mode=mode, threads=1)
         cpu = time.process_time() - c0
         out["leaf_model"].append({"mode": mode, "rays": 128, "rms": r, "cpu_us_per_ray": 1e6 * cpu / (128 * len(many))})
+    out["sharing"] = neighbour_correlation(lab)
+    log(f"{name} sharing: neighbours {1000 * out['sharing']['distance_m_median']:.0f} mm apart, rho median "
+        f"{out['sharing']['rho_median']:.2f}, bound {out['sharing']['bound']:.2f}x")
     s, p = out["leaf_model"]
     # rays for the roulette's error with the product: (rms ratio) ** (1 / alpha); cost per ray ratio
     out["product_cost_at_equal_error"] = ((p["rms"] / s["rms"]) ** (1.0 / alpha)) * p["cpu_us_per_ray"] / s["cpu_us_per_ray"]
     log(f"{name} product / roulette at equal error: {out['product_cost_at_equal_error']:.2f}x the CPU")
     return out
+
+
+def neighbour_correlation(lab: Lab, pairs: int = 600, rays: int = 256) -> dict:
+    """Per-ray correlation of neighbouring points' visibility under common random numbers."""
+    from scipy.spatial import cKDTree
+
+    from vegbake.bake.ao.cast import trace
+    from vegbake.bake.ao.sampling import cosine_hemisphere, fibonacci_lattice
+
+    rng = np.random.default_rng(2)
+    surf = lab.pts.origins - lab.bias * lab.pts.axes
+    cand = rng.choice(len(surf), min(4 * pairs, len(surf)), replace=False)
+    dist, nb = cKDTree(surf).query(surf[cand], k=12)
+    found = []
+    for c, row, dr in zip(cand, nb, dist):
+        for j, dd in zip(row[1:], dr[1:]):
+            if (lab.pts.axes[c] * lab.pts.axes[j]).sum() > 0.95 and dd > 2 * lab.bias:
+                found.append((c, j, dd))
+                break
+        if len(found) == pairs:
+            break
+    i, j = (np.array([f[k] for f in found], int) for k in (0, 1))
+    u = np.mod(fibonacci_lattice(rays)[None] + rng.random((len(i), 1, 2)), 1.0)
+
+    def visible(idx):
+        dirs = cosine_hemisphere(u, lab.pts.axes[idx]).reshape(-1, 3).astype(np.float32)
+        o = np.repeat(lab.pts.origins[idx].astype(np.float32), rays, axis=0)
+        layers, _ = trace(lab.scene, o, dirs, lab.md, lab.bias, transmit=np.zeros(3))
+        return (layers >= 0).reshape(len(idx), rays).astype(float)
+
+    a, b = visible(i), visible(j)
+    cov = ((a - a.mean(1, keepdims=True)) * (b - b.mean(1, keepdims=True))).mean(1)
+    ok = (a.var(1) > 0) & (b.var(1) > 0)
+    rho = cov[ok] / np.sqrt(a.var(1)[ok] * b.var(1)[ok])
+    w = a.var(1)[ok]
+    r2 = float(np.sum(w * rho ** 2) / np.sum(w))
+    return {"pairs": int(len(i)), "distance_m_median": float(np.median([f[2] for f in found])),
+            "rho_median": float(np.median(rho)), "rho2_weighted": r2, "bound": 1.0 / (1.0 - r2)}
 
 
 def markdown(d) -> str:
@@ -200,15 +246,18 @@ def markdown(d) -> str:
              "gain = rays a uniform bake needs for the same RMS / the lever's rays (above 1 saves rays).", "",
              "| tree | points | uniform RMS at 64 / 128 / 256 rays | adaptive, oracle: gain at 64 / 128 / 256 | "
              f"adaptive, {PILOT}-ray pilot: gain (incl. pilot) | points left merging slots within 1e-4 / 1e-3 / "
-             "3e-3 of the diagonal | product vs roulette: CPU at equal error |",
-             "|---|---|---|---|---|---|---|"]
+             "3e-3 of the diagonal | product vs roulette: CPU at equal error | ray sharing: neighbours apart, rho, "
+             "bound |",
+             "|---|---|---|---|---|---|---|---|"]
     for name, t in d["trees"].items():
         u = {r["rays"]: r["rms"] for r in t["uniform"]}
         gains = lambda rows: " / ".join("%.2fx" % r["gain"] for r in rows)  # noqa: E731
         left = " / ".join("%.1f %%" % (100 * m["fraction_left"]) for m in t["merge"])
         lines.append(f"| `{name}` | {t['points']:,} | " + " / ".join("%.2f %%" % (100 * u[n]) for n in (64, 128, 256))
                      + f" | {gains(t['oracle'])} | {gains(t['pilot'])} | {left} | "
-                     f"{t['product_cost_at_equal_error']:.2f}x |")
+                     f"{t['product_cost_at_equal_error']:.2f}x | " + (
+                         f"{1000 * t['sharing']['distance_m_median']:.0f} mm, {t['sharing']['rho_median']:.2f}, "
+                         f"{t['sharing']['bound']:.2f}x |" if "sharing" in t else "- |"))
     return "\n".join(lines) + "\n"
 
 

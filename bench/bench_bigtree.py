@@ -56,6 +56,7 @@ def build(obj: Path, out: Path, *extra) -> dict:
             "max_rss_mib": max(stage_rss.values()) if stage_rss else float("nan"), "times": d["times"],
             "stage_max_rss_mib": d["counts"].get("max_rss_mib", {}),
             "ao_rays_per_point": d["counts"].get("ao_rays_per_point"), "ao_queries": d["counts"].get("ao_rays"),
+            "ao_bounce_s": d["counts"].get("ao_bounce_seconds"),
             "leaves": d["counts"].get("leaves"), "branches": d["counts"].get("branches")}
 
 

@@ -101,29 +101,40 @@ def _med(rows, f):
     return float(np.median([f(r) for r in rows]))
 
 
+def _qps(r) -> float:
+    """AO queries per second of the AO cast (the stage less the bounce bake)."""
+    return r["ao_queries"] / max(r["times"]["ao"] - (r.get("ao_bounce_s") or 0.0), 1e-9)
+
+
+def _bounce(rows) -> str:
+    """Median seconds of the inter-leaf bounce bake inside the AO stage (#22), or '-'."""
+    vals = [r.get("ao_bounce_s") for r in rows if r.get("ao_bounce_s") is not None]
+    return f"{np.median(vals):.2f}" if vals else "-"
+
+
 def markdown(d) -> str:
     p = d["paper"]
     runs, noao, serial = p["runs"], p["no_ao"], p.get("serial", [])
     lines = [f"`bench/bench_speed.py` (`bench/speed.json`), one run on {d['cpus']} CPUs, load average "
              f"{d['load_average_before'][0]:.1f} before, {d['load_average_after'][0]:.1f} after; medians of "
              f"{len(runs)} fresh processes each, the bake cache warm (the second tree of a forest).", "",
-             "| build | wall s | CPU s | " + " | ".join(STAGES) + " | AO rays/point | AO M queries/s |",
-             "|---|---|---|" + "---|" * len(STAGES) + "---|---|"]
+             "| build | wall s | CPU s | " + " | ".join(STAGES) + " | of the AO: bounce | AO rays/point | AO M queries/s |",
+             "|---|---|---|" + "---|" * len(STAGES) + "---|---|---|"]
     for label, rows in (("`paper`, defaults", runs), ("`paper`, AO after bark (`VEGBAKE_AO_OVERLAP=0`)", serial),
                         ("`paper`, `--no-ao`", noao)):
         if not rows:
             continue
         lines.append(f"| {label} | {_med(rows, lambda r: r['wall_s']):.2f} | {_med(rows, lambda r: r['cpu_s']):.2f} | "
                      + " | ".join(f"{_med(rows, lambda r, k=k: r['times'].get(k, 0.0)):.2f}" for k in STAGES)
-                     + f" | {rows[0]['ao_rays_per_point'] or '-'} | "
-                     + (f"{_med(rows, lambda r: r['ao_queries'] / max(r['times']['ao'], 1e-9)) / 1e6:.2f} |"
+                     + f" | {_bounce(rows)} | {rows[0]['ao_rays_per_point'] or '-'} | "
+                     + (f"{_med(rows, _qps) / 1e6:.2f} |"
                         if rows[0].get("ao_queries") else "- |"))
     c = d.get("conifer")
     if c:
         lines.append(f"| `{c['obj']}` ({c['triangles']:,} triangles, {c['leaves']:,} leaves), defaults, peak "
                      f"{c['max_rss_mib']:.0f} MiB | {c['wall_s']:.1f} | {c['cpu_s']:.1f} | "
                      + " | ".join(f"{c['times'].get(k, 0.0):.2f}" for k in STAGES)
-                     + f" | {c['ao_rays_per_point']} | {c['ao_queries'] / max(c['times']['ao'], 1e-9) / 1e6:.2f} |")
+                     + f" | {_bounce([c])} | {c['ao_rays_per_point']} | {_qps(c) / 1e6:.2f} |")
     walls = [r["wall_s"] for r in runs]
     if serial:
         lines += ["", "AO beside hierarchy, wind and bark / after them, each pair in one round: "

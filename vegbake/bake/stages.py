@@ -170,7 +170,8 @@ def ao_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
         t0 = time.perf_counter()
         bounce = bake_bounce(tree.trunk, tree.leaves, res.leaves_front, res.leaves_back,
                              max_distance=max_distance, bias=bias, rng=ctx.rng("bounce"), threads=threads)
+        ctx.counts["ao_bounce_seconds"] = time.perf_counter() - t0  # within the AO stage's time
         ctx.log("ao", f"inter-leaf bounce: {len(bounce)} leaf vertices x 2 sides in "
-                      f"{time.perf_counter() - t0:.2f} s (mean factor {float(bounce.mean()):.3f})", level=2)
+                      f"{ctx.counts['ao_bounce_seconds']:.2f} s (mean factor {float(bounce.mean()):.3f})", level=2)
         res = dataclasses.replace(res, leaves_bounce=bounce)
     return tree.replace(ao=res)

@@ -2,7 +2,7 @@
 
 As Unity's LOD cross-fade and Unreal's dithered LOD transition: over a band of screen
 heights about each switch height both levels are drawn, and a share of the pixels that
-grows across the band (a 4 x 4 Bayer pattern, shaders/wgsl/lod_fade.wgsl) shows the coarser
+grows across the band (a 4 x 4 Bayer pattern, shaders/source/lod_fade.vsl) shows the coarser
 level instead of the finer one, so a level never replaces another within one frame.  The
 band is ``BAND`` of the switch height either side: level k+1 takes over the pixels as the
 tree shrinks from ``(1 + BAND) h`` to ``(1 - BAND) h`` tall.

@@ -94,18 +94,30 @@ def test_default_chain_without_gpu_is_one_level_with_a_warning(small_tree, monke
     out = chain.lod_stage(small_tree, LodOptions(levels=4), ctx)
     assert out is small_tree and not out.lods
     (line,) = ctx.warning_lines()
-    assert "no wgpu adapter" in line and "--lods 1" in line
-    # asked for by name (--lods 4), the chain is not silently dropped: the measured stage
-    # runs (and, without an adapter, stops with the renderer's one-line error)
-    called = []
+    assert "no usable wgpu adapter" in line and "--lods 1" in line
+    # asked for by name (--lods 4), the chain is not silently dropped: a one-line error
+    from vegbake.errors import GPUUnavailableError
 
-    def measured(tree, options, ctx):
-        called.append(options.levels)
-        raise RuntimeError("measured stage")
-    monkeypatch.setattr(chain, "_measured_stage", measured)
-    with pytest.raises(RuntimeError, match="measured stage"):
+    with pytest.raises(GPUUnavailableError) as e:
         chain.lod_stage(small_tree, LodOptions(levels=4, fixed=("levels",)), Context(verbosity=0))
-    assert called == [4]
+    assert "--lods 4" in e.value.one_line() and "--lods 1" in e.value.one_line()
+    assert "\n" not in e.value.one_line()
+
+
+def test_an_opengl_adapter_is_not_enough(monkeypatch):
+    """wgpu falls back to OpenGL where there is no Vulkan driver; the renderer needs depth
+    copies GL lacks (a traceback before): the chain says so instead."""
+    import vegbake.viewer.render  # noqa: F401  (bound before the patch)
+    from vegbake.lod import chain
+    from vegbake.viewer import gpu
+
+    class Dev:
+        class adapter:
+            info = {"backend_type": "OpenGL", "device": "llvmpipe (LLVM 15)"}
+    monkeypatch.setattr(gpu, "get_device", lambda: Dev())
+    assert chain._no_gpu() == "only an OpenGL adapter, llvmpipe (LLVM 15)"
+    Dev.adapter.info = {"backend_type": "Vulkan", "device": "llvmpipe"}
+    assert chain._no_gpu() is None
 
 
 @requires_gpu()

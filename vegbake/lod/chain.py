@@ -360,16 +360,25 @@ def _measured_stage(tree: Tree, options: LodOptions, ctx):
     return tuple(kept), imp
 
 
+#: wgpu backends the bundled renderer runs on (OpenGL lacks depth-texture copies).
+RENDER_BACKENDS = ("Vulkan", "Metal", "D3D12")
+
+
 def _no_gpu() -> str | None:
-    """None where the bundled renderer has a wgpu device, else why not (one line)."""
+    """None where the bundled renderer has a wgpu device on a backend it runs on, else why
+    not (one line)."""
     from ..errors import GPUUnavailableError
 
     try:
         from ..viewer.gpu import get_device
 
-        get_device()
+        dev = get_device()
     except (GPUUnavailableError, ImportError, OSError, RuntimeError) as exc:
         return str(getattr(exc, "message", None) or exc).splitlines()[0] or type(exc).__name__
+    info = dict(getattr(getattr(dev, "adapter", None), "info", None) or {})
+    backend = str(info.get("backend_type", ""))
+    if backend and backend not in RENDER_BACKENDS:
+        return f"only an {backend} adapter, {info.get('device', '?')}"
     return None
 
 
@@ -379,14 +388,20 @@ def lod_stage(tree: Tree, options: LodOptions, ctx) -> Tree:
         return tree
     meta = dict(tree.meta)
     if options.ratio is None and options.method == "measured" and int(options.levels) > 1:
-        if "levels" not in options.fixed:
-            missing = _no_gpu()
-            if missing is not None:
-                ctx.warn(STAGE, f"no wgpu adapter ({missing}): the default LOD chain is "
-                                "rendered to place its switches, so this file has one level "
-                                "(install a Vulkan driver such as mesa-vulkan-drivers, or pass "
-                                "--lods 1 to build one level without this warning)")
-                return tree
+        missing = _no_gpu()
+        if missing is not None and "levels" not in options.fixed:
+            ctx.warn(STAGE, f"no usable wgpu adapter ({missing}): the default LOD chain is "
+                            "rendered to place its switches, so this file has one level "
+                            "(install a Vulkan driver such as mesa-vulkan-drivers, or pass "
+                            "--lods 1 to build one level without this warning)")
+            return tree
+        if missing is not None:
+            from ..errors import GPUUnavailableError
+
+            raise GPUUnavailableError(
+                f"--lods {int(options.levels)}: the LOD chain is rendered to place its "
+                f"switches and there is no usable wgpu adapter ({missing})", stage=STAGE,
+                fix="install a Vulkan driver (mesa-vulkan-drivers), or pass --lods 1")
         levels, imp = _measured_stage(tree, options, ctx)
         meta["impostor"] = imp
         return _attach(tree, levels, options, ctx, meta)

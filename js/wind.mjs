@@ -4,8 +4,8 @@
 // (vegbake/wind/animate.py) by tests/test_shaders.py (WGSL, GLSL), tests/test_hlsl.py (HLSL)
 // and the three.js tests (GLSL ES).
 //
-// Branches bend like inextensible rods (lengths kept), children ride on their parent's bent
-// point, leaves turn and flutter as rotations about their petiole.  Time arrives as noise
+// Branches bend like inextensible rods (lengths kept), cross-sections turn with the tangent,
+// children ride on their parent's bent and turned cross-section, leaves turn and flutter as rotations about their petiole.  Time arrives as noise
 // phases in [0, 1) that the host computes in double precision (fract(t f) per rate; every rate
 // is a whole number of tiles per period), so float32 never loses it; every function takes a
 // WindClock, and the previous frame's position (motion vectors) is the same call with
@@ -155,8 +155,14 @@ export function wind_curve(curve, k) {
 }
 
 // One level's bend at noise phase `clock` (the level's c_k), for a vertex of weight w and
-// curve offset cv: the straight rod, plus cv turned by the tangent's turn u about A x dir.
-export function wind_bend_term(wind, branches, noise_tex, k, right, up, phase, w, cv, clock) {
+// curve offset cv: the straight rod, plus cv turned by the tangent's turn u about A x dir
+// (offset), and that turn as a rotation vector (turn: the level carries what its children
+// moved, docs/wind.md "Cross-sections").
+// WindBendStep: an object of
+//   offset: vec3
+//   turn: vec3
+
+export function wind_bend_step(wind, branches, noise_tex, k, right, up, phase, w, cv, clock) {
     const w_dir = V.swizzle(wind.dir_strength, 'xyz');
     const push = wind.leaf[0];
     const n = V.swizzle(wind_noise(wind, branches, noise_tex, [clock + phase, phase + 0.25 * k]),
@@ -172,8 +178,20 @@ export function wind_bend_term(wind, branches, noise_tex, k, right, up, phase, w
     const u = w > 0.0 ? beta * Math.pow(Math.max(w, 1e-30), bend - 1.0) : 0.0;
     const g = wind_bend_series(u, bend - 1.0);
     const axis = V.cross(right, up);
-    return V.add(V.mul((w * len), (V.add(V.mul(g[0], axis), V.mul(g[1], toward)))),
-            wind_rotate_delta(cv, V.mul(u, V.cross(axis, toward))));
+    const turn = V.mul(u, V.cross(axis, toward));
+    return { offset: V.add(V.mul((w * len), (V.add(V.mul(g[0], axis), V.mul(g[1], toward)))),
+            wind_rotate_delta(cv, turn)), turn: turn };
+}
+
+// The level's own displacement alone (kept for callers of the first version).
+export function wind_bend_term(wind, branches, noise_tex, k, right, up, phase, w, cv, clock) {
+    return wind_bend_step(wind, branches, noise_tex, k, right, up, phase, w, cv, clock).offset;
+}
+
+// Level k's step applied after the levels above it: their displacement d turns with this
+// level's cross-section (forward kinematics: child inside parent).
+export function wind_bend_compose(b, d) {
+    return V.add(V.add(b.offset, d), wind_rotate_delta(d, b.turn));
 }
 
 // WindFrame: an object of
@@ -190,18 +208,19 @@ export function wind_frame(wind, branches, noise_tex, r) {
             - 1.0 };
 }
 
-// Branch bend D at clock c: one branch-table fetch per level.
+// Branch bend D at clock c: one branch-table fetch per level, from the vertex's own level
+// down to the trunk, each level turning what the levels above it moved.
 export function wind_bend(wind, branches, noise_tex, weights, rows, curve, c) {
     const levels = Math.min(wind.counts[0], 4);
     let d = V.make(3, [0.0]);
-    for (let k = 0; k < levels; k++) {
+    for (let i = 0; i < levels; i++) {
+        const k = levels - 1 - i;
         if (rows[k] < 0.0) {
             continue;
         }
         const f = wind_frame(wind, branches, noise_tex, rows[k]);
-        d = V.add(d,
-                wind_bend_term(wind, branches, noise_tex, k, f.right, f.up, f.phase, weights[k],
-                wind_curve(curve, k), c.level[k]));
+        d = wind_bend_compose(wind_bend_step(wind, branches, noise_tex, k, f.right, f.up, f.phase,
+                weights[k], wind_curve(curve, k), c.level[k]), d);
     }
     return d;
 }
@@ -215,18 +234,17 @@ export function wind_bend(wind, branches, noise_tex, weights, rows, curve, c) {
 export function wind_bend_pair(wind, branches, noise_tex, weights, rows, curve) {
     const levels = Math.min(wind.counts[0], 4);
     let d = { now: V.make(3, [0.0]), before: V.make(3, [0.0]) };
-    for (let k = 0; k < levels; k++) {
+    for (let i = 0; i < levels; i++) {
+        const k = levels - 1 - i;
         if (rows[k] < 0.0) {
             continue;
         }
         const f = wind_frame(wind, branches, noise_tex, rows[k]);
         const cv = wind_curve(curve, k);
-        d.now = V.add(d.now,
-                wind_bend_term(wind, branches, noise_tex, k, f.right, f.up, f.phase, weights[k],
-                cv, wind.clock[k]));
-        d.before = V.add(d.before,
-                wind_bend_term(wind, branches, noise_tex, k, f.right, f.up, f.phase, weights[k],
-                cv, wind.clock_prev[k]));
+        d.now = wind_bend_compose(wind_bend_step(wind, branches, noise_tex, k, f.right, f.up,
+                f.phase, weights[k], cv, wind.clock[k]), d.now);
+        d.before = wind_bend_compose(wind_bend_step(wind, branches, noise_tex, k, f.right, f.up,
+                f.phase, weights[k], cv, wind.clock_prev[k]), d.before);
     }
     return d;
 }

@@ -143,8 +143,9 @@ def test_compact_encoding_holds_the_same_wind(built):
     w = accessor(doc, blob, doc["meshes"][0]["primitives"][0]["attributes"]["_VEGBAKE_WIND_WEIGHTS"])
     np.testing.assert_array_equal(w, tree.wind.weights)
     assert "values" not in doc["extensions"]["VEGBAKE_wind"]["noiseTexture"]
-    # curve offsets: normalised SHORT x curveScale, the same values as the FLOAT file's
+    # curve offsets: normalised SHORT x curveScale, the FLOAT file's values to half a step
     scale = np.asarray(doc["extensions"]["VEGBAKE_wind"]["curveScale"])
+    step = scale / 32767
     assert scale.shape == (4,) and (scale > 0).all()
     for k, (prim, ref) in enumerate(zip(doc["meshes"][0]["primitives"],
                                         (tree.wind.curve, tree.wind.leaf_curve))):
@@ -154,7 +155,8 @@ def test_compact_encoding_holds_the_same_wind(built):
             acc = doc["accessors"][prim["attributes"][name]]
             assert acc["componentType"] == 5122 and acc["normalized"]
             got = np.maximum(accessor(doc, blob, prim["attributes"][name]), -1.0) * scale
-            np.testing.assert_allclose(got, ref[:, :, j], rtol=1e-6, atol=1e-9)
+            err = np.abs(got - ref[:, :, j]) / step
+            assert err.max() <= 0.5 + 1e-3, (k, c, err.max(), np.unravel_index(err.argmax(), err.shape))
             np.testing.assert_array_equal(accessor(default_doc, default_blob,
                                                    dprim["attributes"][name]), ref[:, :, j])
     assert np.abs(tree.wind.curve).max() > 1e-3 * tree.height     # demo's branches curve

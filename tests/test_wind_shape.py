@@ -304,7 +304,8 @@ def vertices(draw, n=24):
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(wind_params(), vertices(), st.floats(0.0, 1e7), st.floats(1e-3, 0.1))
 def test_stable_everywhere_in_the_parameter_space(ph, v, t, dt):
-    """No NaN, displacement within strength x bound, no jump between frames beyond the bound."""
+    """No NaN, displacement within strength x bound in every frame (so no jump between frames
+    beyond twice the bound)."""
     p, _ = ph
     rel = np.linalg.norm(v["pos"] - v["pivot"][:, :3], axis=1)
     c = v["curve"]                                   # curved branches' offsets
@@ -322,10 +323,13 @@ def test_stable_everywhere_in_the_parameter_space(ph, v, t, dt):
         assert (np.linalg.norm(lp - v["pos"], axis=1) <= leaf_bound * (1 + 1e-9) + 1e-12).all()
         np.testing.assert_allclose(np.linalg.norm(ln, axis=1), 1.0, atol=1e-9)
         if prev is not None:
+            # two frames' displacements, each within the bound: a level whose turn flips
+            # (a zero level length saturates it at pi/2 for any sway) turns what the levels
+            # above it moved to the other side (docs/wind.md, "Cross-sections")
             jump_b = np.linalg.norm(b - prev[0], axis=1)
             jump_l = np.linalg.norm(lp - prev[1], axis=1)
-            assert (jump_b <= bark_bound * (1 + 1e-9) + 1e-12).all()
-            assert (jump_l <= leaf_bound * (1 + 1e-9) + 1e-12).all()
+            assert (jump_b <= 2 * bark_bound * (1 + 1e-9) + 1e-12).all()
+            assert (jump_l <= 2 * leaf_bound * (1 + 1e-9) + 1e-12).all()
         prev = (b, lp)
 
 
@@ -411,10 +415,17 @@ def test_eztree_branches_keep_their_length(eztree_built):
 
 def test_stiffness_limit_keeps_straight_trees_and_explicit_amplitudes(presets, eztree_built):
     """The limit lowers only default amplitudes, only where branches are curved: every example
-    preset keeps the full height-fraction default; an explicit amplitude is written as given."""
+    preset keeps the full height-fraction default but paper's twigs (level 3 at 0.84: their
+    ring centres sit off the smoothed skeleton and turn with the cross-section, docs/wind.md
+    "Cross-sections"); an explicit amplitude is written as given."""
     for name, tree in presets.items():
-        full = _params(tree).amplitude
-        assert tree.wind.params["amplitude"] == pytest.approx(list(full), rel=1e-12), name
+        full = np.asarray(_params(tree).amplitude)
+        got = np.asarray(tree.wind.params["amplitude"])
+        if name == "paper":
+            np.testing.assert_allclose(got[:3], full[:3], rtol=1e-12)
+            assert 0.8 * full[3] <= got[3] < full[3], name
+            continue
+        np.testing.assert_allclose(got, full, rtol=1e-12, err_msg=name)
     entry, tree, _, ctx = eztree_built["ash_medium_s1"]
     scale = np.asarray(ctx.counts["amplitude_scale"])
     assert (scale <= 1).all() and scale.min() < 0.5

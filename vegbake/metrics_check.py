@@ -12,7 +12,7 @@ from .wind.params import WindParams
 from .wind.weights import (branch_point_weights, chains, data_rows, skeleton_segment,
                            vertex_weights)
 from .metrics_oracle import (CHECK_TIMES, _displace, _displace_at, _polyline_length,
-                             oracle_params)
+                             blend_motion, group_motion, oracle_params)
 
 __all__ = ["own_tear_gaps", "skeleton_stretch", "surface_displacement", "surface_stretch",
            "edge_change", "weld_gaps", "trunk_edges", "junction_gaps_by_kind"]
@@ -62,12 +62,14 @@ def _group_means(values, grp, cnt, fill):
     return mean.reshape(b, k, 3)[np.arange(b)[:, None], fill]
 
 
-def surface_displacement(tree: Tree, disp, branch, s):
+def surface_displacement(tree: Tree, disp, branch, s, at=None):
     """Displacement of each branch's rendered surface at arc lengths ``s`` (no truth needed).
 
     Trunk vertices are grouped by the skeleton point nearest them along the branch (the
     rings, for generator tubes); the surface between two groups moves as the blend of their
-    mean displacements, which is what the GPU draws.
+    motions, which is what the GPU draws.  A group's motion is its mean displacement, or,
+    at points ``at``, its mean displacement plus its turn there
+    (:func:`vegbake.metrics_oracle.group_motion`: cross-sections turn with the tangent).
 
     Parameters
     ----------
@@ -75,14 +77,24 @@ def surface_displacement(tree: Tree, disp, branch, s):
         Displacement of every trunk vertex.
     branch : (m,) int
     s : (m,) float
+    at : (m, 3) float, optional
+        Rest points where the surface's motion is wanted (a child's base vertices).
 
     Returns
     -------
     (m, 3) float64
     """
-    mean = _group_means(disp, *_surface_groups(tree))
-    q_hi, f, _, _ = skeleton_segment(tree.branches.skeleton_s, s, np.asarray(branch, np.int64))
-    return (1 - f)[:, None] * mean[branch, q_hi - 1] + f[:, None] * mean[branch, q_hi]
+    grp, cnt, fill = _surface_groups(tree)
+    branch = np.asarray(branch, np.int64)
+    q_hi, f, _, _ = skeleton_segment(tree.branches.skeleton_s, s, branch)
+    if at is None:
+        mean = _group_means(disp, grp, cnt, fill)
+        return (1 - f)[:, None] * mean[branch, q_hi - 1] + f[:, None] * mean[branch, q_hi]
+    b, k = fill.shape
+    c, a, m = group_motion(tree.trunk.positions, disp, grp, b * k)
+    lo = branch * k + fill[branch, q_hi - 1]
+    hi = branch * k + fill[branch, q_hi]
+    return blend_motion(c, a, m, lo, hi, f, at)
 
 
 def surface_stretch(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
@@ -126,8 +138,8 @@ def own_tear_gaps(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
     """Worst gap of each branch's base ring from the parent vegbake chose (no truth needed).
 
     The base ring is the branch's vertices within 2 % of its length (at least one radius)
-    of its base; the parent's point is its rendered surface at ``attach_s``
-    (:func:`surface_displacement`).
+    of its base; the parent's point is its rendered surface at ``attach_s``, at each base
+    vertex (:func:`surface_displacement` with ``at``: the parent's rings turn).
 
     ``displaced``: :func:`vegbake.metrics_oracle.sampled_displacements` of the same strength,
     times and parameters (computed here when None).
@@ -157,12 +169,12 @@ def own_tear_gaps(tree: Tree, *, strength: float = 3.0, times=CHECK_TIMES,
     band = np.maximum(0.02 * br.length, br.radius)
     base_v = np.nonzero(br.vertex_s <= smin[vb] + band[vb])[0]
     base_v = base_v[br.parent[vb[base_v]] >= 0]
-    slot = np.full(br.n_branches, -1, np.int64)
-    slot[kids] = np.arange(len(kids))
+    base_b = vb[base_v]
     for t in times:
         d = _displace_at(tree, p, t, displaced)
-        dp = surface_displacement(tree, d, br.parent[kids], br.attach_s[kids])
-        g = np.linalg.norm(d[base_v] - dp[slot[vb[base_v]]], axis=1) / h
+        dp = surface_displacement(tree, d, br.parent[base_b], br.attach_s[base_b],
+                                  at=tree.trunk.positions[base_v])
+        g = np.linalg.norm(d[base_v] - dp, axis=1) / h
         worst = np.zeros(br.n_branches)
         arg = np.full(br.n_branches, -1, np.int64)
         order = np.lexsort((g, vb[base_v]))

@@ -9,7 +9,8 @@ from .tree import Tree
 from .wind import animate
 from .wind.params import WindParams
 
-__all__ = ["CHECK_TIMES", "oracle_params", "sampled_displacements"]
+__all__ = ["CHECK_TIMES", "oracle_params", "sampled_displacements", "group_motion",
+           "motion_at", "blend_motion"]
 
 #: Times (seconds) at which the wind metrics sample the oracle.
 CHECK_TIMES = (0.0, 1.7, 3.3, 6.1, 9.4, 17.9)
@@ -73,3 +74,79 @@ def _displace_at(tree: Tree, params: WindParams, t: float, displaced=None):
 
 def _polyline_length(points):
     return np.linalg.norm(np.diff(points, axis=-2), axis=-1).sum(axis=-1)
+
+
+def group_motion(rest, disp, group, n_groups):
+    """Each vertex group's motion as an affine map: ``d(x) ~ a + M (x - c)``.
+
+    The wind turns every cross-section with its tangent (docs/wind.md, "Cross-sections"), so a
+    ring's vertices do not all move alike: the ring's surface at a point ``x`` moves by its
+    mean displacement plus the turn of ``x``'s offset from the ring's centre.  ``M`` is the
+    least-squares linear part over the group, of minimum norm: a ring in a plane gives no
+    out-of-plane part, so a point off the ring's plane moves as its projection on the plane
+    does (the rendered tube between two rings is their linear blend: its centre runs on the
+    chord between the rings' centres).  For a ring that only translates ``M = 0`` and ``a``
+    is the mean.
+
+    Parameters
+    ----------
+    rest, disp : (m, 3) float
+        Rest position and displacement of each group member.
+    group : (m,) int
+        Group of each member, in ``[0, n_groups)``.
+
+    Returns
+    -------
+    c, a : (g, 3) float64
+        Mean rest point and mean displacement.
+    m : (g, 3, 3) float64
+    """
+    rest = np.asarray(rest, np.float64)
+    disp = np.asarray(disp, np.float64)
+    group = np.asarray(group, np.int64)
+    cnt = np.maximum(np.bincount(group, minlength=n_groups), 1)[:, None]
+    c = np.stack([np.bincount(group, weights=rest[:, i], minlength=n_groups)
+                  for i in range(3)], axis=-1) / cnt
+    a = np.stack([np.bincount(group, weights=disp[:, i], minlength=n_groups)
+                  for i in range(3)], axis=-1) / cnt
+    x = rest - c[group]
+    y = disp - a[group]
+    sxx = np.zeros((n_groups, 3, 3))
+    sxy = np.zeros((n_groups, 3, 3))
+    np.add.at(sxx, group, x[:, :, None] * x[:, None, :])
+    np.add.at(sxy, group, x[:, :, None] * y[:, None, :])
+    # d = a + M x:  M^T = pinv(sum x x^T) sum x y^T
+    ev, vec = np.linalg.eigh(sxx)
+    keep = ev > 1e-6 * np.maximum(ev[:, -1:], 1e-300)
+    inv = np.where(keep, 1.0 / np.where(keep, ev, 1.0), 0.0)
+    pinv = np.einsum("gij,gj,gkj->gik", vec, inv, vec)
+    m = np.swapaxes(pinv @ sxy, 1, 2)
+    return c, a, m
+
+
+def motion_at(c, a, m, g, x):
+    """The motion of :func:`group_motion` of groups ``g`` at points ``x``: (l, 3) float64."""
+    g = np.asarray(g, np.int64)
+    return a[g] + np.einsum("lij,lj->li", m[g], np.asarray(x, np.float64) - c[g])
+
+
+def blend_motion(c, a, m, lo, hi, f, x):
+    """The rendered surface's motion at points ``x`` between groups ``lo`` and ``hi`` of
+    :func:`group_motion`, at blend ``f`` (0 at ``lo``): the GPU draws it as the linear blend of
+    the two rings, so a point at offset ``o`` from the chord between their centres moves as
+    the blend of each ring's motion at ``o``: ``lerp(a) + lerp(M) (x - lerp(c))``.
+
+    Parameters
+    ----------
+    lo, hi : (l,) int
+    f : (l,) or (l, 1) float
+    x : (l, 3) float
+
+    Returns
+    -------
+    (l, 3) float64
+    """
+    f = np.asarray(f, np.float64).reshape(-1, 1)
+    lo, hi = np.asarray(lo, np.int64), np.asarray(hi, np.int64)
+    o = np.asarray(x, np.float64) - ((1 - f) * c[lo] + f * c[hi])
+    return (1 - f) * motion_at(c, a, m, lo, c[lo] + o) + f * motion_at(c, a, m, hi, c[hi] + o)

@@ -10,7 +10,8 @@ import numpy as np
 
 from .tree import Tree
 from .wind.params import WindParams
-from .metrics_oracle import CHECK_TIMES, _displace, _polyline_length, oracle_params
+from .metrics_oracle import (CHECK_TIMES, _displace, _polyline_length, blend_motion, group_motion,
+                             oracle_params)
 
 __all__ = ["GroundTruth", "logical_branches", "match_branches", "hierarchy_scores",
            "leaf_scores", "true_tear_gaps", "true_stretch", "true_chains",
@@ -239,8 +240,10 @@ def true_tear_gaps(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
     """Worst gap of each segment's base ring from its true parent, over ``times``.
 
     The base ring's vertices are displaced by the oracle with the weights vegbake gave them;
-    the parent's point is the displacement of the true parent's rings interpolated at the
-    true attachment (the parent's rendered surface there).
+    the parent's point is the motion of the true parent's two rings around the true
+    attachment at the vertex (each ring's mean displacement plus its turn,
+    :func:`vegbake.metrics_oracle.group_motion`), interpolated: the parent's rendered surface
+    there.
 
     Returns
     -------
@@ -262,11 +265,16 @@ def true_tear_gaps(tree: Tree, truth: GroundTruth, *, strength: float = 3.0,
     base = np.nonzero(np.isin(ring, first[kids]))[0]        # base-ring entries of the kids
     base_kid = slot[seg_of_ring[ring[base]]]
     gaps = np.zeros(truth.n_segments)
+    pos = tree.trunk.positions
+    bv = verts[base]
+    ri, rj = (first[par] + i)[base_kid], (first[par] + j)[base_kid]
+    ab = a[base_kid]
     for t in times:
         d = _displace(tree, w.weights, w.rows, p, t, w.curve)
-        m = _ring_means(d, verts, ring, n_rings)
-        target = (1 - a) * m[first[par] + i] + a * m[first[par] + j]
-        g = np.linalg.norm(d[verts[base]] - target[base_kid], axis=1) / h
+        # the parent's rings' motion at each base vertex (they turn with the tangent)
+        c, mean, lin = group_motion(pos[verts], d[verts], ring, n_rings)
+        target = blend_motion(c, mean, lin, ri, rj, ab, pos[bv])
+        g = np.linalg.norm(d[bv] - target, axis=1) / h
         worst = np.zeros(len(kids))
         np.maximum.at(worst, base_kid, g)
         gaps[kids] = np.maximum(gaps[kids], worst)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from .metrics import CHECK_TIMES, _displace, leaf_scores, logical_branches, oracle_params
+from .metrics_oracle import blend_motion, group_motion
 from .tree import Tree
 from .wind.params import WindParams
 
@@ -129,9 +130,10 @@ def weld_junction_gaps(tree: Tree, truth, *, strength: float = 3.0, times=CHECK_
 
     The junction vertices of a child are the welded vertices that belong both to one of its
     triangles and to one of its true parent's (the line where the tubes meet).  The
-    parent's animated surface at a vertex: the displacement of the parent's surviving ring
-    vertices, averaged per ring and blended linearly between the two rings around the
-    vertex's projection on the parent's rest ring-centre polyline.
+    parent's animated surface at a vertex: the motion of the parent's surviving ring vertices
+    at the vertex, per ring (mean displacement plus the ring's turn,
+    :func:`vegbake.metrics_oracle.group_motion`), blended linearly between the two rings
+    around the vertex's projection on the parent's rest ring-centre polyline.
 
     Returns
     -------
@@ -190,16 +192,24 @@ def weld_junction_gaps(tree: Tree, truth, *, strength: float = 3.0, times=CHECK_
         coord[sel] = i0 + tt[np.arange(len(sel)), best] * (i1 - i0)
     i = np.floor(coord).astype(np.int64)
     frac = (coord - i)[:, None]
+    # the surviving members of every ring, one group per ring (the parent's rings turn with
+    # its tangent: their motion at each junction vertex, metrics_oracle.group_motion)
+    n_r = np.array([len(r) for r in truth.rings], np.int64)
+    first = np.cumsum(n_r) - n_r
+    mem_v = np.concatenate([r[a] for r, a in zip(truth.rings, alive)]).astype(np.int64)
+    mem_g = np.concatenate([(first[q] + np.nonzero(a)[0]) for q, a in enumerate(alive)])
+    n_g = int(n_r.sum())
+    has = np.bincount(mem_g, minlength=n_g) > 0
+    lo_g = first[par] + np.minimum(i, n_r[par] - 1)
+    hi_g = first[par] + np.minimum(i + 1, n_r[par] - 1)
+    lo_g, hi_g = np.where(has[lo_g], lo_g, hi_g), np.where(has[hi_g], hi_g, lo_g)
+    ok = has[lo_g] & has[hi_g]
+    x = pos[verts]
     for time in times:
         dsp = _displace(tree, w.weights, w.rows, p, time, w.curve)
-        dc = _ring_centres(dsp, truth, alive)
-        lo = np.array([dc[q][min(k, len(dc[q]) - 1)] for q, k in zip(par, i)])
-        hi = np.array([dc[q][min(k + 1, len(dc[q]) - 1)] for q, k in zip(par, i)])
-        lo = np.where(np.isfinite(lo), lo, hi)
-        hi = np.where(np.isfinite(hi), hi, lo)
-        target = (1 - frac) * lo + frac * hi
-        g = np.linalg.norm(dsp[verts] - target, axis=1) / h
-        g = np.where(np.isfinite(g), g, 0.0)
+        c, a, m = group_motion(pos[mem_v], dsp[mem_v], mem_g, n_g)
+        target = blend_motion(c, a, m, lo_g, hi_g, frac, x)
+        g = np.where(ok, np.linalg.norm(dsp[verts] - target, axis=1) / h, 0.0)
         np.maximum.at(gaps, kids, g)
     return gaps
 

@@ -189,12 +189,13 @@ class WindData:
         Default artist parameters (absolute units) written to the extension.
     curve : (n_trunk, 4, 3) float32 or None
         Curve offset per level (:mod:`vegbake.wind.curve`): where the centre line leaves the
-        straight rod the bend assumes; None (or zeros) for straight branches.
+        straight rod the bend assumes, plus the vertex's place in each level's cross-section;
+        None for a file written without them.
     leaf_curve : (n_leaf, 4, 3) float32 or None
         The curve offsets of the twig point each leaf vertex hangs from.
     curve_scale : (4,) float64 or None
-        Per level, the scale of the 16-bit steps the offsets are rounded to
-        (:func:`vegbake.wind.curve.quantize_curve`).
+        Per level, the scale of the 16-bit steps a ``--compact`` file rounds the offsets to
+        (:func:`vegbake.wind.curve.curve_scale`).
     stretch : dict or None
         The wind stage's curve check (docs/wind.md, "Curved branches"): ``strength``,
         ``target``, ``withoutCurve`` (the stretch without the offsets, with

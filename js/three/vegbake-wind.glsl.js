@@ -9,8 +9,8 @@ export default `
 // (vegbake/wind/animate.py) by tests/test_shaders.py (WGSL, GLSL), tests/test_hlsl.py (HLSL)
 // and the three.js tests (GLSL ES).
 //
-// Branches bend like inextensible rods (lengths kept), children ride on their parent's bent
-// point, leaves turn and flutter as rotations about their petiole.  Time arrives as noise
+// Branches bend like inextensible rods (lengths kept), cross-sections turn with the tangent,
+// children ride on their parent's bent and turned cross-section, leaves turn and flutter as rotations about their petiole.  Time arrives as noise
 // phases in [0, 1) that the host computes in double precision (fract(t f) per rate; every rate
 // is a whole number of tiles per period), so float32 never loses it; every function takes a
 // WindClock, and the previous frame's position (motion vectors) is the same call with
@@ -144,8 +144,16 @@ vec3 wind_curve(mat3x4 curve, uint k) {
 }
 
 // One level's bend at noise phase \`clock\` (the level's c_k), for a vertex of weight w and
-// curve offset cv: the straight rod, plus cv turned by the tangent's turn u about A x dir.
-vec3 wind_bend_term(uint k, vec3 right, vec3 up, float phase, float w, vec3 cv, float clock) {
+// curve offset cv: the straight rod, plus cv turned by the tangent's turn u about A x dir
+// (offset), and that turn as a rotation vector (turn: the level carries what its children
+// moved, docs/wind.md "Cross-sections").
+struct WindBendStep {
+    vec3 offset;
+    vec3 turn;
+};
+
+WindBendStep wind_bend_step(uint k, vec3 right, vec3 up, float phase, float w, vec3 cv,
+        float clock) {
     vec3 w_dir = vb_dir_strength.xyz;
     float push = vb_leaf.x;
     vec2 n = wind_noise(vec2(clock + phase, phase + 0.25 * float(k))).rg;
@@ -159,7 +167,20 @@ vec3 wind_bend_term(uint k, vec3 right, vec3 up, float phase, float w, vec3 cv, 
     float u = w > 0.0 ? beta * pow(max(w, 1e-30), bend - 1.0) : 0.0;
     vec2 g = wind_bend_series(u, bend - 1.0);
     vec3 axis = cross(right, up);
-    return (w * len) * (g.x * axis + g.y * toward) + wind_rotate_delta(cv, u * cross(axis, toward));
+    vec3 turn = u * cross(axis, toward);
+    return WindBendStep((w * len) * (g.x * axis + g.y * toward) + wind_rotate_delta(cv, turn),
+            turn);
+}
+
+// The level's own displacement alone (kept for callers of the first version).
+vec3 wind_bend_term(uint k, vec3 right, vec3 up, float phase, float w, vec3 cv, float clock) {
+    return wind_bend_step(k, right, up, phase, w, cv, clock).offset;
+}
+
+// Level k's step applied after the levels above it: their displacement d turns with this
+// level's cross-section (forward kinematics: child inside parent).
+vec3 wind_bend_compose(WindBendStep b, vec3 d) {
+    return b.offset + d + wind_rotate_delta(d, b.turn);
 }
 
 struct WindFrame {
@@ -177,17 +198,19 @@ WindFrame wind_frame(float r) {
             - 1.0);
 }
 
-// Branch bend D at clock c: one branch-table fetch per level.
+// Branch bend D at clock c: one branch-table fetch per level, from the vertex's own level
+// down to the trunk, each level turning what the levels above it moved.
 vec3 wind_bend(vec4 weights, vec4 rows, mat3x4 curve, WindClock c) {
     uint levels = min(vb_counts.x, 4u);
     vec3 d = vec3(0.0);
-    for (uint k = 0u; k < levels; k++) {
+    for (uint i = 0u; i < levels; i++) {
+        uint k = levels - 1u - i;
         if (rows[k] < 0.0) {
             continue;
         }
         WindFrame f = wind_frame(rows[k]);
-        d = d + wind_bend_term(k, f.right, f.up, f.phase, weights[k], wind_curve(curve, k),
-                c.level[k]);
+        d = wind_bend_compose(wind_bend_step(k, f.right, f.up, f.phase, weights[k],
+                wind_curve(curve, k), c.level[k]), d);
     }
     return d;
 }
@@ -202,15 +225,17 @@ struct WindBendPair {
 WindBendPair wind_bend_pair(vec4 weights, vec4 rows, mat3x4 curve) {
     uint levels = min(vb_counts.x, 4u);
     WindBendPair d = WindBendPair(vec3(0.0), vec3(0.0));
-    for (uint k = 0u; k < levels; k++) {
+    for (uint i = 0u; i < levels; i++) {
+        uint k = levels - 1u - i;
         if (rows[k] < 0.0) {
             continue;
         }
         WindFrame f = wind_frame(rows[k]);
         vec3 cv = wind_curve(curve, k);
-        d.now = d.now + wind_bend_term(k, f.right, f.up, f.phase, weights[k], cv, vb_clock[k]);
-        d.before = d.before
-                + wind_bend_term(k, f.right, f.up, f.phase, weights[k], cv, vb_clock_prev[k]);
+        d.now = wind_bend_compose(wind_bend_step(k, f.right, f.up, f.phase, weights[k], cv,
+                vb_clock[k]), d.now);
+        d.before = wind_bend_compose(wind_bend_step(k, f.right, f.up, f.phase, weights[k], cv,
+                vb_clock_prev[k]), d.before);
     }
     return d;
 }

@@ -233,7 +233,9 @@ def _level_length(params: WindParams):
 
 def branch_displacement(weights, rows, packed, noise, params: WindParams, t: float,
                         levels: int = 4, curve=None) -> np.ndarray:
-    """Sum of the per-level branch bends (docs/wind.md, "Branch bend", "Curved branches").
+    """The per-level branch bends, composed from the outermost level in (docs/wind.md,
+    "Branch bend", "Curved branches", "Cross-sections"): ``D <- D_k + R_k D`` with ``R_k`` the
+    rotation by the level's tangent turn at the vertex.
 
     Parameters
     ----------
@@ -268,7 +270,9 @@ def branch_displacement(weights, rows, packed, noise, params: WindParams, t: flo
     clock, _, _ = clocks(params, t)
     wind = params.wind_vector
     q_all, phase_all = decode_packed(packed)
-    for k in range(min(levels, 4)):
+    # from the outermost level in: each level turns what the levels above it moved
+    # (forward kinematics, docs/wind.md "Cross-sections")
+    for k in reversed(range(min(levels, 4))):
         r = rows[:, k]
         valid = r >= 0
         if not valid.any():
@@ -285,8 +289,10 @@ def branch_displacement(weights, rows, packed, noise, params: WindParams, t: flo
         sway = params.amplitude[k] * params.strength * (a[:, None] * right + b[:, None] * up)
         mag = np.linalg.norm(sway, axis=1)
         toward = sway / np.maximum(mag, 1e-30)[:, None]
-        d[idx] += rod_bend(weights[idx, k], level_length[k], params.bend[k], mag, axis, toward,
-                           None if curve is None else curve[idx, k])
+        sk, gx, gy, u = rod_terms(weights[idx, k], level_length[k], params.bend[k], mag)
+        dk = rod_displacement(sk, gx, gy, u, axis, toward, None if curve is None else curve[idx, k])
+        turn = u[:, None] * cross3(axis, toward)
+        d[idx] = dk + d[idx] + rotate_delta(d[idx], turn)
     return d
 
 

@@ -24,8 +24,8 @@ import numpy as np
 from ..tree import MAX_LEVELS, Branches
 from .weights import _propagate, skeleton_segment
 
-__all__ = ["CurveTable", "curve_table", "curve_offsets", "tree_curve_table", "quantize_curve",
-           "CURVE_CODE"]
+__all__ = ["CurveTable", "curve_table", "curve_offsets", "centre_point", "tree_curve_table",
+           "quantize_curve", "curve_scale", "CURVE_CODE"]
 
 #: Largest code of the 16-bit curve offsets (normalised SHORT: value = code / 32767 * scale).
 CURVE_CODE = 32767
@@ -48,11 +48,19 @@ class CurveTable:
         The level's weight normaliser ``L``.
     att : (b, 4, 3) float64
         The curve offsets every vertex of the branch inherits from its ancestors.
+    att_point : (b, 4, 3) float64
+        Per ancestor level, the ancestor's centre-line point at the attachment (the point a
+        vertex's cross-section offset is taken from at that level).
+    att_level : (b, 4) bool
+        The ancestor levels of each branch (where ``att`` and ``att_point`` hold).
     """
 
     def __init__(self, br: Branches, e, delta, w, m, norm, att, offset):
         self.br, self.e, self.delta, self.w, self.m = br, e, delta, w, m
         self.norm, self.att, self.offset = norm, att, offset
+        b = br.n_branches
+        self.att_point = np.zeros((b, MAX_LEVELS, 3))
+        self.att_level = np.zeros((b, MAX_LEVELS), bool)
 
 
 def _own_e(t: CurveTable, branch, s):
@@ -159,25 +167,91 @@ def curve_table(br: Branches, offset, level_length, bend, axis, att_weights=None
         return np.where(set_own[..., None], at_parent[:, None, :], a)
 
     table.att = _propagate(br.parent, np.zeros((b, MAX_LEVELS, 3)), att_step)
+    # the point a child's vertices turn about with the parent's cross-section there
+    # (docs/wind.md, "Cross-sections"): the parent's centre line at the attachment, where the
+    # GPU draws its surface as the blend of its two rings around it
+    hi, frac, _, _ = skeleton_segment(ss[par], br.attach_s)
+    wl = (1 - frac) * table.w[par, hi - 1] ** m[par]
+    wh = frac * table.w[par, hi] ** m[par]
+    tot = wl + wh
+    at_point = (1 - frac)[:, None] * sk[par, hi - 1] + frac[:, None] * sk[par, hi]
+    # and by how much: the shaders turn by u(w_att) = beta w_att^m, the surface by the blend
+    # of its two rings' turns, lerp(w^m) beta
+    if att_weights is None:
+        w_att = np.clip((offset[par] + br.attach_s) / norm[par], 0.0, 1.0)
+    else:
+        w_att = np.asarray(att_weights, np.float64)[np.arange(b), lv[par]]
+    w_att_m = w_att ** m[par]
+    at_scale = np.where(w_att_m > 1e-12, tot / np.maximum(w_att_m, 1e-12), 1.0)
+    # one rigid turn by u(w_att) that moves the child's base point as that blend does: the
+    # turn's centre moved along the base's offset (the child keeps its shape; around its base
+    # point the gap is (1 - scale) u r, r the child's base radius)
+    base = np.asarray(br.base, np.float64)
+    at_point = base - at_scale[:, None] * (base - at_point)
+
+    def point_step(pt):
+        a = np.where((br.parent >= 0)[:, None, None], pt[par], 0.0)
+        return np.where(set_own[..., None], at_point[:, None, :], a)
+
+    def level_step(lev):
+        return np.where((br.parent >= 0)[:, None], lev[par], False) | set_own
+
+    table.att_point = _propagate(br.parent, np.zeros((b, MAX_LEVELS, 3)), point_step)
+    table.att_level = _propagate(br.parent, np.zeros((b, MAX_LEVELS), bool), level_step)
     return table
 
 
-def curve_offsets(table: CurveTable, branch, s) -> np.ndarray:
+def centre_point(br: Branches, branch, s) -> np.ndarray:
+    """The skeleton (centre line) point of ``branch`` at arc length ``s``: (l, 3) float64."""
+    branch = np.asarray(branch, np.int64)
+    hi, frac, _, _ = skeleton_segment(br.skeleton_s, np.asarray(s, np.float64), branch)
+    sk = np.asarray(br.skeleton, np.float64)
+    return (1 - frac)[:, None] * sk[branch, hi - 1] + frac[:, None] * sk[branch, hi]
+
+
+def curve_offsets(table: CurveTable, branch, s, positions=None) -> np.ndarray:
     """Curve offsets ``C`` per level of points at arc length ``s`` on ``branch``.
+
+    Each level's offset also holds the point's place in that level's cross-section: at its
+    own level ``p - c(s)`` (its offset from the centre line at its arc length), at an
+    ancestor level ``p - c_a(s_att)`` (from the ancestor's centre line at the attachment), so
+    the bend's rotation ``(R(u) - I) C`` turns each cross-section with its tangent and a child
+    with its parent's cross-section (docs/wind.md, "Cross-sections").
+
+    Parameters
+    ----------
+    positions : (l, 3) float, optional
+        The points at rest; default: the centre-line points at ``s`` (skeleton points).
 
     Returns
     -------
     (l, 4, 3) float32
-        0 at levels the point has no branch at (and along straight branches).
+        0 at levels the point has no branch at.
     """
     br = table.br
     branch = np.asarray(branch, np.int64)
-    out = table.att[branch].copy()
+    s = np.asarray(s, np.float64)
+    centre = centre_point(br, branch, s)
+    p = centre if positions is None else np.asarray(positions, np.float64)
+    lev = table.att_level[branch]
+    out = table.att[branch] + np.where(lev[..., None], p[:, None, :] - table.att_point[branch],
+                                       0.0)
     level = br.level[branch]
     own = level < MAX_LEVELS
     idx = np.nonzero(own)[0]
-    out[idx, level[idx]] = _own_curve(table, branch[idx], np.asarray(s, np.float64)[idx])
+    out[idx, level[idx]] = (_own_curve(table, branch[idx], s[idx]) + p[idx] - centre[idx])
     return out.astype(np.float32)
+
+
+def curve_scale(*curves) -> np.ndarray:
+    """Per level, the largest |component| of the offsets (1 where a level has none): the
+    ``curveScale`` of a ``--compact`` file, (4,) float64 (a float32 value)."""
+    top = np.zeros(4)
+    for c in curves:
+        if len(c):
+            # the largest |component| per level (exact in any order: 6x faster axis by axis)
+            top = np.maximum(top, np.abs(np.asarray(c)).max(axis=0).max(axis=1))
+    return np.where(top > 0, top, 1.0).astype(np.float32).astype(np.float64)
 
 
 def quantize_curve(*curves):
@@ -198,12 +272,7 @@ def quantize_curve(*curves):
     quantized : list of (n, 4, 3) float32
         ``round(C / scale * 32767) / 32767 * scale``.
     """
-    top = np.zeros(4)
-    for c in curves:
-        if len(c):
-            # the largest |component| per level (exact in any order: 6x faster axis by axis)
-            top = np.maximum(top, np.abs(np.asarray(c)).max(axis=0).max(axis=1))
-    scale = np.where(top > 0, top, 1.0).astype(np.float32).astype(np.float64)
+    scale = curve_scale(*curves)
     out = []
     for c in curves:
         code = np.round(np.asarray(c, np.float64) / scale[None, :, None] * CURVE_CODE)

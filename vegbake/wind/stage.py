@@ -10,7 +10,8 @@ import numpy as np
 from ..errors import VegbakeError
 from ..tree import MAX_LEVELS, Tree, WindData
 from .animate import X, Y, decode_packed, quat_rotate
-from .curve import curve_offsets, curve_table, quantize_curve
+from .curve import curve_offsets, curve_table
+from .curve import curve_scale as curve_scale_of
 from .frames import bend_axes, branch_frames, pack_rows
 from .leaves import bind_leaves
 from .noise import encode_noise, spectral_noise
@@ -91,7 +92,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
     branch_axis = np.where((row_of_branch >= 0)[:, None],
                            row_axis[np.maximum(row_of_branch, 0)], [0.0, 1.0, 0.0])
     ctab = curve_table(br, offset, level_length, options.params.bend, branch_axis, att)
-    curve = curve_offsets(ctab, br.vertex_branch, br.vertex_s)
+    curve = curve_offsets(ctab, br.vertex_branch, br.vertex_s, tree.trunk.positions)
     if br.weld_dist is not None:
         # a welded trunk's cuts: the parent's data eased into the child's (wind/weld_blend.py)
         weights, curve, blended = blend_welds(br, tree.trunk.positions, weights, curve, offset,
@@ -106,7 +107,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         lw, lr = branch_point_weights(br, lbranch, ls, offset, att, brow, level_length)
         leaf_weights = lw[leaf_of_vertex]
         leaf_rows = lr[leaf_of_vertex]
-        leaf_curve = curve_offsets(ctab, lbranch, ls)[leaf_of_vertex]
+        leaf_curve = curve_offsets(ctab, lbranch, ls, pivot)[leaf_of_vertex]
         leaf_pivot = np.concatenate([pivot[leaf_of_vertex], lphase[leaf_of_vertex, None]],
                                     axis=1).astype(np.float32)
         leaf_branch = lbranch
@@ -146,7 +147,13 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
     # holds exactly what the file holds (and the numpy oracle animates what shaders see)
     weights = quantize_weights(weights)
     leaf_weights = quantize_weights(leaf_weights)
-    curve_scale, (curve, leaf_curve) = quantize_curve(curve, leaf_curve)
+    # the offsets stay float32 (a FLOAT file holds them as they are; --compact rounds them to
+    # 16-bit steps of curveScale when it writes): each vertex's cross-section offset is part
+    # of them, and 16-bit steps of the tree's size would move the ends of millimetre edges
+    # apart (docs/wind.md, "Cross-sections")
+    curve = np.asarray(curve, np.float32)
+    leaf_curve = np.asarray(leaf_curve, np.float32)
+    curve_scale = curve_scale_of(curve, leaf_curve)
     params = options.params.resolved(tree.height, level_length=tuple(float(x) for x in level_length))
     # the centre lines the stiffness limit and the curve check measure (docs/wind.md)
     bk = br.skeleton_s.shape[1]

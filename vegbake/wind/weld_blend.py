@@ -55,7 +55,7 @@ def blend_welds(br: Branches, positions, weights, curve, offset, att, brow, leve
     offset, att, brow, level_length
         From :func:`vegbake.wind.weights.chains` and :func:`vertex_weights`.
     ctab : CurveTable
-    curve_offsets : callable ``(ctab, branch, s) -> (m, 4, 3)``
+    curve_offsets : callable ``(ctab, branch, s, positions) -> (m, 4, 3)``
 
     Returns
     -------
@@ -79,7 +79,7 @@ def blend_welds(br: Branches, positions, weights, curve, offset, att, brow, leve
     s_p = br.weld_parent_s[sel]
     s_p = np.where(np.isfinite(s_p), s_p, br.attach_s[vb[sel]])
     wp, _ = branch_point_weights(br, p, s_p, offset, att, brow, level_length)
-    cp = curve_offsets(ctab, p, s_p)
+    cp = curve_offsets(ctab, p, s_p, x)
     u = np.clip(d[sel] / np.maximum(length[sel], 1e-30), 0.0, 1.0)
     t = (u * u * (3.0 - 2.0 * u))[:, None]
     weights[sel] = (1.0 - t) * wp + t * weights[sel]

@@ -114,8 +114,9 @@ BEND_INPUTS = [("Weight", F), ("Valid", F), ("Curve", V), ("Axis", V), ("Toward"
 
 def bend_group(name, rotate):
     """The per-vertex rest of one level: rod_terms (bend_series by Horner's rule) and
-    rod_displacement with the curve offset, from the row's axis, sway direction and beta."""
-    tree, b, i, out = new_group(name, BEND_INPUTS, [("Offset", V)])
+    rod_displacement with the curve offset, from the row's axis, sway direction and beta; and
+    the level's turn (the rotation that carries what the levels above it moved)."""
+    tree, b, i, out = new_group(name, BEND_INPUTS, [("Offset", V), ("Turn", V)])
     axis, toward, beta = i["Axis"], i["Toward"], i["Beta"]
     bend, length = i["Bend"], i["Length"]
     w = i["Weight"]
@@ -133,6 +134,7 @@ def bend_group(name, rotate):
     turn = b.scale(b.cross(axis, toward), u)
     d = b.vadd(d, call(b, rotate, Vector=i["Curve"], Omega=turn)["Delta"])
     b.put(out.inputs[0], b.scale(d, i["Valid"]))
+    b.put(out.inputs[1], b.scale(turn, i["Valid"]))
     return tree
 
 
@@ -214,20 +216,25 @@ def build_group(name, data, table_obj, noise_obj):
     bx, by, bz = b.separate(b.node("GeometryNodeInputPosition").outputs[0])
     pos = b.combine(bx, bz, b.mul(by, -1.0))          # Blender Z-up -> glTF Y-up
     d = None
-    for k in range(data.levels):
+    # from the outermost level in, each turning what the levels above it moved
+    # (animate.branch_displacement)
+    for k in reversed(range(data.levels)):
         length = max(float(p["levelLength"][k]), MIN_LENGTH)
         row = call(b, bend_row, Noise=noise_geo, Clock=b.fract(b.mul(tw, float(p["speed"][k]))),
                    Wind=wind, Strength=s_in, Level_Offset=LEVEL_STEP * k,
                    Amplitude=float(p["amplitude"][k]), Push=float(p["push"]),
                    Bend=float(p["bend"][k]), Length=length)
         r = rows[k]
-        dk = call(b, bend, Weight=weights[k], Valid=b.gt(r, -0.5),
-                  Curve=b.combine(cx[k], cy[k], cz[k]),
-                  Axis=b.lookup(table, row["Axis"], r, "FLOAT_VECTOR"),
-                  Toward=b.lookup(table, row["Toward"], r, "FLOAT_VECTOR"),
-                  Beta=b.lookup(table, row["Beta"], r, "FLOAT"),
-                  Bend=float(p["bend"][k]), Length=length)["Offset"]
-        d = dk if d is None else b.vadd(d, dk)
+        step = call(b, bend, Weight=weights[k], Valid=b.gt(r, -0.5),
+                    Curve=b.combine(cx[k], cy[k], cz[k]),
+                    Axis=b.lookup(table, row["Axis"], r, "FLOAT_VECTOR"),
+                    Toward=b.lookup(table, row["Toward"], r, "FLOAT_VECTOR"),
+                    Beta=b.lookup(table, row["Beta"], r, "FLOAT"),
+                    Bend=float(p["bend"][k]), Length=length)
+        dk = step["Offset"]
+        if d is not None:
+            dk = b.vadd(dk, b.vadd(d, call(b, rotate, Vector=d, Omega=step["Turn"])["Delta"]))
+        d = dk
     p0 = b.combine(*pivot[:3])
     leaf = call(b, leafg, Vector=b.vsub(pos, p0), Pivot=p0, Phase=pivot[3], Noise=noise_geo,
                 Wind=wind, Strength=s_in,

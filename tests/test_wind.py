@@ -240,8 +240,11 @@ def test_no_tearing_on_an_example_tree(tmp_path):
     d = animate.branch_displacement(t.wind.weights, t.wind.rows, t.wind.packed,
                                     animate.decode_noise(t.wind.noise), p, 3.3, t.wind.levels)
     assert np.linalg.norm(d, axis=1).max() > 1e-3 * t.height and moved[0].max() > 0
-    # 10x below the 0.1 % target (the bend is a chord between rings only to first order)
-    assert gap.max() < 1e-4, (gap.max(), where[np.argmax(gap)], when[np.argmax(gap)])
+    # 4x below the 0.1 % target: the bend is a chord between rings only to first order, and a
+    # child turning rigidly with its parent's cross-section turns its base ring's extent along
+    # the parent, which the parent's two-ring blend does not (docs/wind.md, "Cross-sections";
+    # 1e-4 before the rings turned)
+    assert gap.max() < 2.5e-4, (gap.max(), where[np.argmax(gap)], when[np.argmax(gap)])
 
 
 def test_cross3_is_np_cross_to_the_bit():

@@ -139,8 +139,8 @@ def main(argv=None):
                 print(f"  {h:5.1f} px  C1 {m['c1']:.3f}  C2 {m['c2_pixels']:.2f}/"
                       f"{m['c2_surface']:.2f}  C3 {m['c3']:.3f}  C4 {m['c4']:.2f}", flush=True)
         out["trees"][name] = res
-    out["load_after"] = os.getloadavg()
-    args.out.write_text(json.dumps(out, indent=1) + "\n")
+        out["load_after"] = os.getloadavg()
+        args.out.write_text(json.dumps(out, indent=1) + "\n")     # after every tree
     if args.strip is not None and strips:
         from PIL import Image, ImageDraw
 

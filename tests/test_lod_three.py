@@ -121,3 +121,39 @@ def test_dithered_cross_fade_in_three(page):
         to_coarse = _BAYER[(rows - 1 - y) % 4, x % 4] < 0.5
         np.testing.assert_array_equal(half[to_coarse], coarse[to_coarse])
         np.testing.assert_array_equal(half[~to_coarse], fine[~to_coarse])
+
+
+def _tree_mask(img):
+    sky = np.median(img.reshape(-1, 3), axis=0)
+    return np.abs(img - sky).max(axis=2) > 8 / 255
+
+
+def test_three_draws_the_octahedral_impostor(page):
+    """js/three/vegbake-impostor.js: three.js draws the impostor level as the octahedral quad
+    (the three nearest views, parallax, coverage gains), not the crossed fallback cards: from
+    between the cards' planes (45 degrees) its silhouette overlaps LOD 0's far more than the
+    cards' does, and from a card's own direction about as well; it covers what LOD 0 covers."""
+    drv = page["driver"]
+    info = page["info"]
+    assert info["impostors"] == 1
+    dist = 0.5 * info["distances"][1]                       # close: the tree ~ 200 px tall
+    k = info["levels"] - 1
+
+    def mask(**kw):
+        r = drv.execute_script("return window.vegbakeLod.renderAt(arguments[0], 1.0, arguments[1]);",
+                               dist, {"fadeOn": False, **kw})
+        return _tree_mask(_image(r))
+
+    def iou(a, b):
+        return (a & b).sum() / max((a | b).sum(), 1)
+
+    got = {}
+    for az in (0.0, 45.0, 150.0):
+        m0 = mask(only=0, azimuth=az)
+        quad, cards = mask(only=k, azimuth=az), mask(only=k, azimuth=az, cards=True)
+        got[az] = (iou(quad, m0), iou(cards, m0), quad.sum() / m0.sum())
+    print("IoU quad, IoU cards, coverage quad / LOD 0:", got)
+    for az, (q, c, cover) in got.items():
+        assert 0.75 < cover < 1.3, (az, got)
+        assert q > 0.45, (az, got)
+    assert got[45.0][0] > got[45.0][1] + 0.15, got           # between the cards' planes

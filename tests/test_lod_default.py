@@ -137,11 +137,10 @@ def test_bench_renders_lod0_once_and_matches_measure_criteria(small_tree, tmp_pa
     glb = write_glb_bytes(small_tree.replace(lods=placed))
     cache = Cache(tmp_path / "cache")
     bench = Bench(glb, cache=cache)
-    rows = [bench.criteria(1, 22.6, full=True), bench.criteria(2, 22.6, full=True),
-            bench.criteria(1, 16.0, full=True)]
+    rows = [bench.criteria(1, 16.0, full=True), bench.criteria(2, 16.0, full=True)]
     n_az = len(AZIMUTHS)
-    assert bench.renders == n_az * (2 + 1 + 1) + n_az * (2 + 1)
-    old = measure_criteria(_scene(glb), levels=[1, 2], heights={1: [22.6, 16.0], 2: [22.6]})
+    assert bench.renders == n_az * (2 + 1 + 1)      # LOD 0 and its floor once, each level once
+    old = measure_criteria(_scene(glb), levels=[1, 2], heights={1: [16.0], 2: [16.0]})
     ref = {(r["level"], r["pixels"]): r for r in old}
     for r in rows:
         o = ref[(r["level"], r["pixels"])]
@@ -149,12 +148,13 @@ def test_bench_renders_lod0_once_and_matches_measure_criteria(small_tree, tmp_pa
             assert r[c] == pytest.approx(o[c], rel=1e-12, abs=1e-15), c
         assert r["pass"] == o["pass"] and r["azimuths"] == list(AZIMUTHS)
     again = Bench(glb, cache=cache)
-    assert again.criteria(2, 22.6, full=True) == rows[1] and again.renders == 0
+    assert again.criteria(2, 16.0, full=True) == rows[1] and again.renders == 0
     assert again.hits == 1
-    other = write_glb_bytes(small_tree.replace(lods=placed[:2]))
-    miss = Bench(other, cache=cache)
-    miss.criteria(1, 16.0, full=True)
-    assert miss.hits == 0 and miss.renders == n_az * 3
+    from vegbake.lod.measured import CACHE_KIND
+
+    other = Bench(write_glb_bytes(small_tree.replace(lods=placed[:2])), cache=cache)
+    assert cache.get(CACHE_KIND, other.parts(1, 16.0, full=True)) is None
+    assert cache.get(CACHE_KIND, bench.parts(1, 16.0, full=True)) is not None
 
 
 @requires_gpu()

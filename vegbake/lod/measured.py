@@ -170,16 +170,21 @@ class Bench:
             self.lod0[key] = (cam, side, f0, floor, stats)
         return self.lod0[key]
 
+    def parts(self, k: int, pixels: float, viewport=None, *, full: bool = False) -> dict:
+        """What the cached row of :meth:`criteria` is keyed by (the cache adds vegbake's
+        sources)."""
+        from .bakecache import render_fingerprint
+
+        return {"glb": self.sha, "level": int(k), "pixels": float(pixels), "viewport": viewport,
+                "supersample": self.supersample, "time": self.time,
+                "shadow_size": self.shadow_size, "full": bool(full),
+                "render": render_fingerprint()}
+
     def criteria(self, k: int, pixels: float, viewport=None, *, full: bool = False) -> dict:
         """C1-C4 of level ``k`` at ``pixels`` (the worst azimuth; the row of
         ``measure_criteria`` without ``per_azimuth``); ``full``: from every azimuth even
         where the first fails."""
-        from .bakecache import render_fingerprint
-
-        parts = {"glb": self.sha, "level": int(k), "pixels": float(pixels),
-                 "viewport": viewport, "supersample": self.supersample, "time": self.time,
-                 "shadow_size": self.shadow_size, "full": bool(full),
-                 "render": render_fingerprint()}
+        parts = self.parts(k, pixels, viewport, full=full)
         if self.cache is not None:
             got = self.cache.get(CACHE_KIND, parts)
             if got is not None:

@@ -437,3 +437,35 @@ def test_stiffness_limit_keeps_straight_trees_and_explicit_amplitudes(presets, e
                    Context(verbosity=0))
     assert tree.wind.params["amplitude"] != list(mine)
     assert rebuilt.wind.params["amplitude"] == list(mine)
+
+
+def test_bisection_on_the_lines_over_the_target_is_the_full_one(presets, eztree_built,
+                                                               monkeypatch):
+    """The stiffness limit bisects on the lines over the target at the full amplitude only
+    (checked on all at the end): the same factors as the bisection over every line, on the
+    paper preset (level 3 limited) and ez-tree ash_medium_s1 (levels 2 and 3 limited)."""
+    import vegbake.wind.stage as stage
+    from vegbake.wind import stiffness as S
+
+    def full_bisection(lines, w, rows, level, curve, packed, params, **kw):
+        scale = np.ones(4)
+        for lv, _, worst in S._level_checks(lines, w, rows, level, curve, packed, params,
+                                            S.DESIGN_STRENGTH):
+            if worst(1.0, None).max() > S.STRETCH_TARGET:
+                scale[lv] = S._bisect(lambda c: worst(c, None).max() <= S.STRETCH_TARGET)
+        return scale
+
+    seen = []
+
+    def both(*a, **kw):
+        got = S.limit_amplitudes(*a, **kw)
+        seen.append((got[1], full_bisection(*a, **kw)))
+        return got
+
+    monkeypatch.setattr(stage, "limit_amplitudes", both)
+    wind(presets["paper"], WindOptions(noise_size=64), Context(verbosity=0))
+    wind(eztree_built["ash_medium_s1"][1], WindOptions(noise_size=32), Context(verbosity=0))
+    assert len(seen) == 2
+    for got, want in seen:
+        np.testing.assert_array_equal(got, want)
+    assert seen[0][0][3] < 1 and (seen[1][0][2:] < 1).all()

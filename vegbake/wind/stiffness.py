@@ -190,14 +190,27 @@ def limit_amplitudes(lines, w, rows, level, curve, packed, params, *,
     """
     scale = np.ones(MAX_LEVELS)
     for lv, amp, worst in _level_checks(lines, w, rows, level, curve, packed, params, strength):
-        if worst(1.0) <= target:
+        full = worst(1.0, None)
+        if full.max() <= target:
             continue
-        lo, hi = 0.0, 1.0
-        for _ in range(_STEPS):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if worst(mid) <= target else (lo, mid)
+        # the bisection on the lines over the target at the full amplitude only (a line's
+        # stretch grows with its sway); checked on every line at the end, else done again on
+        # all of them: the same factor, a fraction of the work (docs/wind.md, "Stiffness")
+        over = np.nonzero(full > target)[0]
+        lo = _bisect(lambda c: worst(c, over).max() <= target)
+        if worst(lo, None).max() > target:
+            lo = _bisect(lambda c: worst(c, None).max() <= target)
         scale[lv] = lo
     return tuple(float(a * c) for a, c in zip(params.amplitude, scale)), scale
+
+
+def _bisect(ok) -> float:
+    """The largest ``c`` in [0, 1] that :data:`_STEPS` halvings find with ``ok(c)``."""
+    lo, hi = 0.0, 1.0
+    for _ in range(_STEPS):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
 
 
 def worst_stretch(lines, w, rows, level, curve, packed, params, *,
@@ -220,15 +233,16 @@ def worst_stretch(lines, w, rows, level, curve, packed, params, *,
     out = 0.0
     for _, _, worst in _level_checks(lines, w, rows, level, curve, packed, params, strength,
                                      pieces):
-        out = max(out, worst(1.0))
+        out = max(out, float(worst(1.0, None).max()))
         if stop is not None and out > stop:
             break
     return out
 
 
 def _level_checks(lines, w, rows, level, curve, packed, params, strength, pieces=False):
-    """Per level with lines and a sway: ``(level, amplitude, worst(c))``, where ``worst(c)`` is
-    the level's worst stretch at ``c`` times its amplitude."""
+    """Per level with lines and a sway: ``(level, amplitude, worst(c, sub))``, where
+    ``worst(c, sub)`` is the stretch of the level's lines ``sub`` (None: all) at ``c`` times its
+    amplitude, (l,) float64."""
     top = SQRT2 + params.push
     for lv in range(MAX_LEVELS):
         sel = np.nonzero((level == lv) & (rows[:, 0, lv] >= 0))[0]
@@ -239,9 +253,11 @@ def _level_checks(lines, w, rows, level, curve, packed, params, strength, pieces
         cl = None if curve is None else curve[sel, :, lv]
         length, bend = params.level_length[lv], params.bend[lv]
 
-        def worst(c, pts=pts, wl=wl, rl=rl, cl=cl, length=length, bend=bend, amp=amp):
+        def worst(c, sub, pts=pts, wl=wl, rl=rl, cl=cl, length=length, bend=bend, amp=amp):
             mags = [c * amp * strength * top * f for f in _FRACTIONS]
-            return float(level_stretch(pts, wl, rl, packed, length, bend, mags, cl,
-                                       pieces).max())
+            if sub is not None:
+                pts, wl, rl = pts[sub], wl[sub], rl[sub]
+                cl = None if cl is None else cl[sub]
+            return level_stretch(pts, wl, rl, packed, length, bend, mags, cl, pieces)
 
         yield lv, amp, worst

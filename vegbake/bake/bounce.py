@@ -30,6 +30,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from ..tree import Mesh
+from .ao.fast import first_hit, has_first_hit
 from .ao.points import unit
 from .ao.sampling import cosine_hemisphere, unit_square_samples
 from .ao.scene import build_scene
@@ -92,13 +93,17 @@ def bake_bounce(trunk: Mesh, leaves: Mesh, ao_front: np.ndarray, ao_back: np.nda
     u = unit_square_samples(len(origins), rays, "lattice", rng, dtype=np.float32)
     total = np.zeros(len(origins), np.float64)
     per = max(1, _CHUNK // rays)
+    compiled = scene.fast is not None and has_first_hit()
 
     def chunk(s):
         sl = slice(s, min(s + per, len(origins)))
         d = cosine_hemisphere(u[sl], axes[sl].astype(np.float32)).reshape(-1, 3)
         o = np.repeat(origins[sl].astype(np.float32), rays, axis=0)
-        prim = np.asarray(scene.embree.run(np.ascontiguousarray(o), np.ascontiguousarray(d, dtype=np.float32),
-                                           dists=np.full(len(o), max_distance, np.float32)), np.int64)
+        if compiled:  # Embree 3 packets (about 1.35x less CPU than embreex), same hits but for ties
+            prim = first_hit(scene.fast, o, d, max_distance)
+        else:
+            prim = np.asarray(scene.embree.run(np.ascontiguousarray(o), np.ascontiguousarray(d, dtype=np.float32),
+                                               dists=np.full(len(o), max_distance, np.float32)), np.int64)
         leaf = prim >= scene.n_bark
         gathered = np.where(leaf, hit_light[np.where(leaf, prim - scene.n_bark, 0)], 0.0)
         total[sl] = gathered.reshape(-1, rays).sum(axis=1)

@@ -254,9 +254,54 @@ e1: PyBuffer_Release(&ob);
     return NULL;
 }
 
+/* first_hit(scene, origins f32 (r, 3), dirs f32 (r, 3), tfar, prim int32 (r,) out): the primitive each
+ * ray meets first within [0, tfar] (-1: none), by rtcIntersect16 packets, GIL released.  The inter-leaf
+ * bounce bake (vegbake/bake/bounce.py) needs the leaf a ray sees; the occlusion filter does not apply
+ * to intersection queries. */
+static PyObject *first_hit(PyObject *self, PyObject *args) {
+    PyObject *cap, *oo, *dd, *po;
+    double tfar_d;
+    if (!PyArg_ParseTuple(args, "OOOdO", &cap, &oo, &dd, &tfar_d, &po)) return NULL;
+    Scene *s = (Scene *)PyCapsule_GetPointer(cap, "vegbake.ao.scene");
+    if (!s) return NULL;
+    Py_buffer ob, db, pb;
+    if (get_buf(oo, &ob, "f", 4, -1, 0, "origins") < 0) return NULL;
+    Py_ssize_t r = ob.len / 12;
+    if (get_buf(dd, &db, "f", 4, 3 * r, 0, "dirs") < 0) { PyBuffer_Release(&ob); return NULL; }
+    if (get_buf(po, &pb, "iI", 4, r, 1, "prim") < 0) { PyBuffer_Release(&db); PyBuffer_Release(&ob); return NULL; }
+    const float *O = (const float *)ob.buf, *D = (const float *)db.buf;
+    int *prim = (int *)pb.buf;
+    const float tfar = (float)tfar_d;
+    Py_BEGIN_ALLOW_THREADS
+    struct RTCRayHit16 rh __attribute__((aligned(64)));
+    int valid[P] __attribute__((aligned(64)));
+    struct RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    for (Py_ssize_t a = 0; a < r; a += P) {
+        int n = (int)(r - a < P ? r - a : P);
+        for (int q = 0; q < P; q++) {
+            valid[q] = q < n ? -1 : 0;
+            if (q >= n) continue;
+            const float *o = O + 3 * (a + q), *d = D + 3 * (a + q);
+            rh.ray.org_x[q] = o[0]; rh.ray.org_y[q] = o[1]; rh.ray.org_z[q] = o[2];
+            rh.ray.dir_x[q] = d[0]; rh.ray.dir_y[q] = d[1]; rh.ray.dir_z[q] = d[2];
+            rh.ray.tnear[q] = 0.f; rh.ray.tfar[q] = tfar; rh.ray.time[q] = 0.f;
+            rh.ray.mask[q] = 0xFFFFFFFFu; rh.ray.flags[q] = 0; rh.ray.id[q] = (unsigned)q;
+            rh.hit.geomID[q] = RTC_INVALID_GEOMETRY_ID; rh.hit.primID[q] = RTC_INVALID_GEOMETRY_ID;
+        }
+        rtcIntersect16(valid, s->scene, &ctx, &rh);
+        for (int q = 0; q < n; q++)
+            prim[a + q] = rh.hit.geomID[q] == RTC_INVALID_GEOMETRY_ID ? -1 : (int)rh.hit.primID[q];
+    }
+    Py_END_ALLOW_THREADS
+    PyBuffer_Release(&pb); PyBuffer_Release(&db); PyBuffer_Release(&ob);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"new_scene", new_scene, METH_VARARGS, "new_scene(vertices, faces, quality=1) -> Embree 3 scene capsule"},
     {"cast", cast, METH_VARARGS, "cast(...) -> queries; fills counts (see vegbake/bake/ao/fast.py)"},
+    {"first_hit", first_hit, METH_VARARGS, "first_hit(scene, origins, dirs, tfar, prim) -> None; fills prim"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_embree3", "Embree 3 packet casting for the AO bake",

@@ -21,7 +21,8 @@ import numpy as np
 
 from .sampling import SHIFTED_METHODS, _base_trig, orthonormal_basis
 
-__all__ = ["available", "backend", "new_scene", "cast_counts", "prepare", "BACKENDS"]
+__all__ = ["available", "backend", "new_scene", "cast_counts", "prepare", "BACKENDS", "first_hit",
+           "has_first_hit"]
 
 try:  # built by setup.py where a compiler and libembree-dev exist
     from . import _embree3
@@ -135,3 +136,27 @@ def cast_counts(handle, origins: np.ndarray, axes: np.ndarray, rays: int, sampli
                             float(roulette_step or 0.0), seed, float(tau), float(max_distance), float(bias),
                             int(max_layers), MODES[mode], int(n_bark), counts, int(rows))
     return counts, int(queries)
+
+
+def has_first_hit() -> bool:
+    """Whether the compiled extension has :func:`first_hit` (an extension built before it has not)."""
+    return _embree3 is not None and hasattr(_embree3, "first_hit")
+
+
+def first_hit(handle, origins: np.ndarray, dirs: np.ndarray, max_distance: float) -> np.ndarray:
+    """The primitive each ray meets first within ``max_distance`` (-1: none), Embree 3 packets.
+
+    Parameters
+    ----------
+    handle : capsule
+        From :func:`new_scene`.
+    origins, dirs : (r, 3) float32
+
+    Returns
+    -------
+    (r,) int64
+    """
+    prim = np.empty(len(origins), np.int32)
+    _embree3.first_hit(handle, np.ascontiguousarray(origins, np.float32), np.ascontiguousarray(dirs, np.float32),
+                       float(max_distance), prim)
+    return prim.astype(np.int64)

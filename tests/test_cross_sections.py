@@ -45,6 +45,14 @@ def test_group_motion_is_a_rings_turn_not_its_mean():
     o = x[0] - [0, 0.25, 0]
     want = (1 - f) * (o @ rot.T + shift - o) + f * (o @ rot2.T + 2 * shift - o)
     np.testing.assert_allclose(got[0], want, atol=1e-12)
+    # a ring collapsed to one point (a closed tip) has no turn to fit: it turns as the other
+    tip = np.concatenate([ring, np.tile([[0.0, 1.0, 0.0]], (3, 1))])
+    dtip = np.concatenate([disp, np.tile(2 * shift, (3, 1))])
+    c, a, m = group_motion(tip, dtip, np.repeat([0, 1], [len(ring), 3]), 2)
+    assert np.isnan(m[1]).all() and not np.isnan(m[0]).any()
+    got = blend_motion(c, a, m, [0], [1], [f], x)
+    want = (1 - f) * (o @ rot.T + shift - o) + f * (o @ rot.T - o + 2 * shift)
+    np.testing.assert_allclose(got[0], want, atol=1e-12)
 
 
 def test_bent_straight_rod_keeps_its_diagonal_edges():

@@ -100,6 +100,7 @@ def group_motion(rest, disp, group, n_groups):
     c, a : (g, 3) float64
         Mean rest point and mean displacement.
     m : (g, 3, 3) float64
+        NaN for a group whose points span less than a plane (no turn to fit).
     """
     rest = np.asarray(rest, np.float64)
     disp = np.asarray(disp, np.float64)
@@ -121,6 +122,9 @@ def group_motion(rest, disp, group, n_groups):
     inv = np.where(keep, 1.0 / np.where(keep, ev, 1.0), 0.0)
     pinv = np.einsum("gij,gj,gkj->gik", vec, inv, vec)
     m = np.swapaxes(pinv @ sxy, 1, 2)
+    # a ring collapsed to a point or a line (a twig's closed tip) shows no turn: NaN, which
+    # blend_motion replaces by its neighbour's
+    m[keep.sum(axis=1) < 2] = np.nan
     return c, a, m
 
 
@@ -134,7 +138,8 @@ def blend_motion(c, a, m, lo, hi, f, x):
     """The rendered surface's motion at points ``x`` between groups ``lo`` and ``hi`` of
     :func:`group_motion`, at blend ``f`` (0 at ``lo``): the GPU draws it as the linear blend of
     the two rings, so a point at offset ``o`` from the chord between their centres moves as
-    the blend of each ring's motion at ``o``: ``lerp(a) + lerp(M) (x - lerp(c))``.
+    the blend of each ring's motion at ``o``: ``lerp(a) + lerp(M) (x - lerp(c))``.  A collapsed
+    ring (NaN ``M``) turns as the other one.
 
     Parameters
     ----------
@@ -149,4 +154,11 @@ def blend_motion(c, a, m, lo, hi, f, x):
     f = np.asarray(f, np.float64).reshape(-1, 1)
     lo, hi = np.asarray(lo, np.int64), np.asarray(hi, np.int64)
     o = np.asarray(x, np.float64) - ((1 - f) * c[lo] + f * c[hi])
-    return (1 - f) * motion_at(c, a, m, lo, c[lo] + o) + f * motion_at(c, a, m, hi, c[hi] + o)
+    m_lo, m_hi = m[lo], m[hi]
+    # a collapsed ring (NaN) turns as its neighbour; two of them: a translation
+    bad_lo = np.isnan(m_lo).any(axis=(1, 2))
+    bad_hi = np.isnan(m_hi).any(axis=(1, 2))
+    m_lo = np.where(bad_lo[:, None, None], np.where(bad_hi[:, None, None], 0.0, m_hi), m_lo)
+    m_hi = np.where(bad_hi[:, None, None], m_lo, m_hi)
+    return ((1 - f) * (a[lo] + np.einsum("lij,lj->li", m_lo, o))
+            + f * (a[hi] + np.einsum("lij,lj->li", m_hi, o)))

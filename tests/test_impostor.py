@@ -66,8 +66,9 @@ def _build(tmp, preset, screen_height):
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    # the impostor drawn up to 50 px: the demo tree's sway there is under half a pixel
-    return _build(tmp_path_factory.mktemp("impostor_demo"), "demo", 200.0)
+    # the impostor drawn up to 30 px: the demo tree's sway there is under half a pixel (0.37 px;
+    # 0.62 px at 50 px since the wind turns cross-sections and children with their parents)
+    return _build(tmp_path_factory.mktemp("impostor_demo"), "demo", 120.0)
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +81,7 @@ def small(tmp_path_factory):
 def test_a_static_impostor_has_no_wind(demo):
     tree, glb = demo
     imp = tree.meta["impostor"]
-    assert imp.switch_height == 50.0 and imp.sway_px < 0.5 and not imp.sways
+    assert imp.switch_height == 30.0 and imp.sway_px < 0.5 and not imp.sways
     (card,) = load_scene(glb).lods[-1]
     assert card.weights is None and card.rows is None and card.pivots is None
 
@@ -393,7 +394,7 @@ def test_level_gains_keep_lod0s_coverage_when_drawn_small(demo):
     data = card.impostor
     k = len(scene.lods) - 1
     gain = np.asarray(data.level_gain)
-    assert gain.shape == (int(np.log2(data.tile)) + 3, 4) and data.gain_first_lod == -2
+    assert gain.shape == (min(int(np.log2(data.tile)), 3) + 3, 4) and data.gain_first_lod == -2
     assert gain[0, 3] == 1.0 and gain[1:4, 3].min() > 1.1     # LOD 0 grows when drawn small
     r = data.radius
     dist = 100 * r

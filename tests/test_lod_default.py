@@ -173,10 +173,11 @@ def test_impostor_is_baked_once_per_content(small_tree, tmp_path):
     b, hit_b = cached_impostor(small_tree, lod0, switch_height=16.0, cache=cache)
     assert (hit_a, hit_b) == (False, True) and b.seconds == 0.0 < a.seconds
     for k in ("color", "normal_depth", "positions", "faces", "weights", "rows", "pivot",
-              "source", "center", "sun", "uvs", "normals"):
+              "source", "center", "sun", "uvs", "normals", "level_gain"):
         np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
         assert getattr(a, k).dtype == getattr(b, k).dtype, k
     assert (a.curve is None) == (b.curve is None)
+    assert a.gain_first_lod == b.gain_first_lod and isinstance(b.gain_first_lod, int)
 
     def file(imp):
         return write_glb_bytes(small_tree.replace(meta={**small_tree.meta, "impostor": imp}))

@@ -23,9 +23,11 @@ __all__ = ["render_fingerprint", "cached_impostor", "IMPOSTOR_KIND"]
 #: Build-cache kind of a baked impostor.
 IMPOSTOR_KIND = "lod-impostor"
 _SCALARS = ("views", "tile", "radius", "radiance_scale", "switch_height", "seconds", "sway_m",
-            "height")
+            "height", "gain_first_lod")
 _ARRAYS = ("color", "normal_depth", "center", "sun", "positions", "normals", "uvs", "faces",
-           "weights", "rows", "pivot", "source")
+           "weights", "rows", "pivot", "source", "level_gain")
+#: The modules whose code makes the impostor: part of its cache key.
+_IMPOSTOR_CODE = ("impostor.py", "impostor_views.py", "impostor_tiles.py", "octahedral.py")
 
 
 @functools.lru_cache(maxsize=1)
@@ -51,8 +53,10 @@ def cached_impostor(tree, lod0_glb: bytes, *, switch_height: float, cache, log=N
     holds one baked from the same bytes (None: always baked).  Returns (impostor, hit)."""
     from .impostor import Impostor, bake_impostor
 
+    here = Path(__file__).resolve().parent
+    code = hashlib.sha256(b"".join((here / f).read_bytes() for f in _IMPOSTOR_CODE)).hexdigest()
     parts = {"glb": hashlib.sha256(lod0_glb).hexdigest(), "switch_height": float(switch_height),
-             "render": render_fingerprint()} if cache is not None else None
+             "render": render_fingerprint(), "code": code} if cache is not None else None
     if cache is not None:
         got = cache.get(IMPOSTOR_KIND, parts)
         if got is not None:
@@ -67,6 +71,7 @@ def cached_impostor(tree, lod0_glb: bytes, *, switch_height: float, cache, log=N
         if getattr(imp, "curve", None) is not None:
             arrays["curve"] = np.asarray(imp.curve)
         head = {k: getattr(imp, k) for k in _SCALARS}
-        head = {k: (int(v) if k in ("views", "tile") else float(v)) for k, v in head.items()}
+        head = {k: (int(v) if k in ("views", "tile", "gain_first_lod") else float(v))
+                for k, v in head.items()}
         cache.put(IMPOSTOR_KIND, parts, head, arrays)
     return imp, False

@@ -56,6 +56,9 @@ DISTANCE_RADII = 100.0
 #: than the tree under the wind).
 WIND_PHASES = 4
 WIND_PERIOD = 10.0
+#: ... rendered from this many views spread over the grid, their ratios to the rest pose
+#: interpolated over the others (lod/impostor_tiles.py ``reduce_views``).
+PHASE_VIEWS = 16
 
 
 class Impostor:
@@ -251,7 +254,8 @@ def fallback_cards(center, radius, views: int, tile: int, low: float, high: floa
 
 def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE,
                   supersample: int = 4, switch_height: float = 16.0,
-                  shadow_size: int = 2048, wind_phases: int = WIND_PHASES) -> Impostor:
+                  shadow_size: int = 2048, wind_phases: int = WIND_PHASES,
+                  phase_views: int | None = PHASE_VIEWS) -> Impostor:
     """Render the views of ``lod0_glb`` (the exported LOD 0) and build the impostor.
 
     Parameters
@@ -268,6 +272,9 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
     wind_phases : int
         Colour and coverage averaged over the tree under the wind at this many times
         (:data:`WIND_PHASES`); 0: the rest pose.
+    phase_views : int or None
+        Views the phases are rendered from (:data:`PHASE_VIEWS`; None: every view, each
+        texel the mean over the phases).
 
     Returns
     -------
@@ -302,11 +309,17 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
             for d in flat]
     vr = ViewRenderer(scene, cams, big, shadow_size=shadow_size)
     stack = vr.render()
-    phases = [vr.render((k + 0.5) * WIND_PERIOD / wind_phases)
+    # the wind phases from PHASE_VIEWS views spread over the grid (None: every view): the
+    # wind's effect on each tile's mean colour and coverage (each render costs LOD 0's
+    # geometry once per view: paper's atlas is 80 % geometry)
+    sub = None
+    if phase_views is not None and phase_views < len(flat):
+        sub = np.unique(np.round(np.linspace(0, len(flat) - 1, phase_views)).astype(np.int64))
+    phases = [vr.render((k + 0.5) * WIND_PERIOD / wind_phases, views=sub)
               for k in range(wind_phases if scene.wind is not None else 0)]
     ground_radius = max(float(np.linalg.norm(hi - lo)) * 1.5, GROUND_RADIUS)
     c, a, n, t = reduce_views(stack, flat, big, supersample, radius, distance, ground_radius,
-                              phases)
+                              phases, sub)
     gains = level_gains(vr, stack, a, tile)
 
     def atlas(x):

@@ -17,6 +17,7 @@ dark fringe.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -28,6 +29,11 @@ __all__ = ["reduce_views", "level_gains", "GAIN_FIRST_LOD"]
 #: The first mip level of the coverage gains (a tile texel over 4 pixels: LOD 0 rendered at
 #: 4x the tile's resolution, the bake's own).
 GAIN_FIRST_LOD = -2
+#: ... and the last (the quad 4 pixels wide for 32-texel tiles); the shader holds it beyond.
+GAIN_LAST_LOD = 3
+#: Views the gains are measured from (evenly spread over the grid): the gains are means over
+#: views, and each render at a small resolution costs LOD 0's geometry once per view.
+GAIN_VIEWS = 16
 #: Calibrate the colour per level too (off: one gain for all views moved the colour the
 #: wrong way, demo at 16 px surface dE00 6.5 -> 11.0, docs/lod.md).
 COLOUR_GAIN = False
@@ -122,7 +128,7 @@ def _fill(vals: np.ndarray, empty: np.ndarray, fallback: np.ndarray) -> np.ndarr
 
 
 def reduce_views(rest, dirs: np.ndarray, big: int, supersample: int, radius: float,
-                 distance: float, ground_radius: float, phases=()):
+                 distance: float, ground_radius: float, phases=(), phase_views=None):
     """The views reduced to tiles: (linear radiance (n, t, t, 3), coverage (n, t, t), world
     normal (n, t, t, 3), depth in radii (n, t, t)).
 
@@ -135,8 +141,14 @@ def reduce_views(rest, dirs: np.ndarray, big: int, supersample: int, radius: flo
     dirs : (n, 3) float64
         Direction of each view (from the tree to its camera).
     phases : sequence of ViewStack
-        The same views under the wind at several times: colour and coverage are their means
-        (none: the rest frames').
+        The same views (or the views ``phase_views``) under the wind at several times:
+        colour and coverage are their means (none: the rest frames').
+    phase_views : (k,) int, optional
+        The views the phases show.  Then each view's rest colour and coverage are scaled by
+        the ratio of the phases' mean to the rest frames' (colour per channel, coverage-
+        weighted; coverage as a sum) of those views, interpolated over the view directions
+        (inverse squared distance, the 4 nearest): the wind's effect on the tile's mean,
+        not on each texel, for a fraction of the renders.
     """
     s = supersample
     cov = _coverage(rest)
@@ -159,7 +171,32 @@ def reduce_views(rest, dirs: np.ndarray, big: int, supersample: int, radius: flo
     nrm /= np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-12)
     dep = _box(t * cov, s) / np.maximum(a_rest, 1e-12)
     exposure = (rest.log_average, rest.max_luminance)
-    if phases:
+    if phases and phase_views is not None:
+        sub = np.asarray(phase_views, np.int64)
+        a = a_rest
+        col = _display_mean(rest.hdr.astype(np.float64), cov, s, *exposure)
+        sub_exp = (rest.log_average[sub], rest.max_luminance[sub])
+        cw = np.zeros((len(sub), 3))
+        aw = np.zeros(len(sub))
+        for st in phases:
+            ck = _coverage(st)
+            ak = _box(ck, s)
+            cw += (_display_mean(st.hdr.astype(np.float64), ck, s, *sub_exp)
+                   * ak[..., None]).sum(axis=(1, 2))
+            aw += ak.sum(axis=(1, 2))
+        ar = a_rest[sub].sum(axis=(1, 2))
+        cr = (col[sub] * a_rest[sub][..., None]).sum(axis=(1, 2)) / np.maximum(ar, 1e-12)[:, None]
+        f_col = cw / np.maximum(aw, 1e-12)[:, None] / np.maximum(cr, 1e-12)
+        f_cov = aw / len(phases) / np.maximum(ar, 1e-12)
+        f_col[ar <= 0] = 1.0
+        f_cov[ar <= 0] = 1.0
+        d2 = ((dirs[:, None, :] - dirs[sub][None, :, :]) ** 2).sum(axis=-1)   # (n, k)
+        near = np.argsort(d2, axis=1, kind="stable")[:, :4]
+        w = 1.0 / np.maximum(np.take_along_axis(d2, near, axis=1), 1e-9)
+        w /= w.sum(axis=1, keepdims=True)
+        col = col * (w[..., None] * f_col[near]).sum(axis=1)[:, None, None, :]
+        a = np.clip(a_rest * (w * f_cov[near]).sum(axis=1)[:, None, None], 0.0, 1.0)
+    elif phases:
         col = np.zeros(a_rest.shape + (3,))
         a = np.zeros(a_rest.shape)
         for st in phases:
@@ -206,16 +243,24 @@ def level_gains(renderer, rest, alpha: np.ndarray, tile: int,
     alpha : (n, tile, tile) float64
         The tiles' coverage.
 
+    The gains are means over :data:`GAIN_VIEWS` views spread over the grid, for levels
+    ``first`` .. :data:`GAIN_LAST_LOD`.
+
     Returns
     -------
-    (log2(tile) - first + 1, 4) float64
+    (min(log2(tile), GAIN_LAST_LOD) - first + 1, 4) float64
         Per level: colour gain (r, g, b) and coverage gain.
     """
     big0 = renderer.big
-    exposure = (rest.log_average, rest.max_luminance)
-    reference = float(_coverage(rest).mean())
-    surface = _surface(rest, exposure)
-    last = int(math.floor(math.log2(max(tile, 1))))
+    n = len(alpha)
+    sub = np.unique(np.round(np.linspace(0, n - 1, min(n, GAIN_VIEWS))).astype(np.int64))
+    exposure = (rest.log_average[sub], rest.max_luminance[sub])
+    ref_stack = dataclasses.replace(rest, hdr=rest.hdr[sub], ids=rest.ids[sub],
+                                    ndc_depth=rest.ndc_depth[sub])
+    reference = float(_coverage(ref_stack).mean())
+    surface = _surface(ref_stack, exposure)
+    alpha = alpha[sub]
+    last = min(int(math.floor(math.log2(max(tile, 1)))), GAIN_LAST_LOD)
     gains = []
     for lvl in range(first, last + 1):
         side = int(round(tile * 2.0 ** -lvl))
@@ -223,7 +268,7 @@ def level_gains(renderer, rest, alpha: np.ndarray, tile: int,
             gains.append([1.0, 1.0, 1.0, 1.0])
             continue
         renderer.resize(max(side, 1))
-        st = renderer.render()
+        st = renderer.render(views=sub)
         colour = np.ones(3)
         if COLOUR_GAIN:
             colour = _surface(st, exposure) / np.maximum(surface, 1e-6)

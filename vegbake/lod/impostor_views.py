@@ -164,9 +164,10 @@ class ViewRenderer:
         rp.set_viewport(x, y, big, big, 0.0, 1.0)
         rp.set_scissor_rect(x, y, big, big)
 
-    def render(self, time: float | None = None) -> ViewStack:
-        """Every view, at rest (``time`` None) or under the wind at ``time`` seconds (the
-        shadow and leaf-layer maps drawn from the moved tree too)."""
+    def render(self, time: float | None = None, views=None) -> ViewStack:
+        """Every view (or those of the indices ``views``, in that order), at rest (``time``
+        None) or under the wind at ``time`` seconds (the shadow and leaf-layer maps drawn
+        from the moved tree too)."""
         r, prims, draw = self.r, self.prims, self._draw
         dev = r.device
         wind_on = time is not None and r.wind is not None
@@ -198,8 +199,9 @@ class ViewRenderer:
         rp = enc.begin_render_pass(color_attachments=[], depth_stencil_attachment={
             "view": depth_view, "depth_clear_value": 1.0, "depth_load_op": "clear",
             "depth_store_op": "store"})
-        for v in range(self.n):
-            self._viewport(rp, v)
+        order = list(range(self.n)) if views is None else [int(v) for v in views]
+        for slot, v in enumerate(order):
+            self._viewport(rp, slot)
             rp.set_bind_group(0, self.frame_binds[v])
             for g in prims:
                 if g.leaves:
@@ -211,8 +213,8 @@ class ViewRenderer:
             "view": r.id_tex.create_view(), "clear_value": (0, 0, 0, 0), "load_op": "clear",
             "store_op": "store"}], depth_stencil_attachment={
             "view": depth_view, "depth_load_op": "load", "depth_store_op": "store"})
-        for v in range(self.n):
-            self._viewport(rp, v)
+        for slot, v in enumerate(order):
+            self._viewport(rp, slot)
             rp.set_bind_group(0, self.frame_binds[v])
             for leaves in (False, True):
                 for g in prims:
@@ -227,7 +229,7 @@ class ViewRenderer:
         hdr = r._read_texture(r.hdr, 8, np.float16)[..., :3]
         ids = r._read_texture(r.id_tex, 1, np.uint8, channels=1)[..., 0]
         ndc = r._read_texture(r.depth, 4, np.float32, channels=1)[..., 0]
-        n, cols, big = self.n, self.cols, self.big
+        n, cols, big = len(order), self.cols, self.big
 
         def tiles(a):
             t = a.reshape(cols, big, cols, big, *a.shape[2:]).swapaxes(1, 2)

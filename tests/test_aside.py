@@ -124,3 +124,31 @@ def test_a_cancelled_side_bar_raises_and_records_replay_in_order():
     side.replay()
     assert list(ctx.warnings) == [("ao", "first"), ("ao", "second")] and ctx.warnings[("ao", "second")] == 2
     assert ctx.counts["max_rss_mib"] == {"wind": 2.0, "ao": 1.0} and ctx.times["ao"] == 0.5
+
+
+def test_an_interrupt_while_the_build_waits_for_the_ao_stops_it(src, tmp_path, capsys, monkeypatch):
+    import os
+    import signal
+
+    monkeypatch.setattr("os.cpu_count", lambda: 2)
+    monkeypatch.delenv(OVERLAP_ENV, raising=False)
+    finished = []
+    ao_stage, bark_stage = vegbake.run.ao_stage, vegbake.run.bark_stage
+
+    def ao_spy(tree, options, ctx):
+        out = ao_stage(tree, options, ctx)
+        finished.append(True)
+        return out
+
+    def bark_then_ctrl_c(tree, options, ctx):  # the main stages are done: the build now waits
+        out = bark_stage(tree, options, ctx)
+        threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+        return out
+
+    monkeypatch.setattr(vegbake.run, "ao_stage", ao_spy)
+    monkeypatch.setattr(vegbake.run, "bark_stage", bark_then_ctrl_c)
+    code, _, err = _build(src, tmp_path / "z.glb", capsys, "--ao-rays", "4096")
+    assert code != 0 and "Traceback" not in err
+    assert finished == []  # cancelled at a chunk, not cast to its end
+    assert not (tmp_path / "z.glb").exists()
+    assert not [t for t in threading.enumerate() if t.name.startswith("vegbake-ao")]

@@ -82,7 +82,11 @@ def bake_tree(tree: Tree, *, hier: HierarchyOptions = HierarchyOptions(),
                 pass
             raise
         ao_ctx.show_progress()
-        ao = side.result().ao
+        try:
+            ao = side.result().ao
+        except BaseException:  # Ctrl-C while waiting: stop the AO at its next chunk, not at its end
+            ao_ctx.cancel.set()
+            raise
     ao_ctx.replay()
     return run_stages(tree.replace(ao=ao), [("lod", lod_stage, lod)], ctx)
 

@@ -290,3 +290,59 @@ def test_a_worker_with_a_fixed_trim_threshold_reuses_large_arrays_again():
     out = subprocess.run([sys.executable, "-c", _FAULTS], env=env, capture_output=True, text=True,
                          timeout=120, check=True).stdout.split()
     assert out[1] == "False" and int(out[0]) < 5000
+
+
+#: `vegbake batch` in a fresh process with Dask made as slow as a loaded machine: the
+#: nanny's own close timeout (5 s: the worker process must stop in 4 s) cut to 1 ms, so its
+#: join times out as it did at load 15 after a default-chain batch.  The first placeholder is the time
+#: vegbake gives a worker to stop; the second, how many nanny starts time out first.
+_SLOW_DASK = """
+import sys
+import distributed.nanny as nanny
+import vegbake.cli.batch as cli_batch
+from vegbake.cli import main
+
+nanny.Nanny.close.__defaults__ = (0.001, "nanny-close")
+cli_batch.WORKER_STOP_S = @CLOSE@
+real_start, starts = nanny.Nanny.start_unsafe, []
+
+async def start_unsafe(self):
+    starts.append(1)
+    if len(starts) <= @FAIL@:
+        raise TimeoutError("simulated: the worker did not connect in time")
+    return await real_start(self)
+
+nanny.Nanny.start_unsafe = start_unsafe
+main(sys.argv[1:])
+"""
+
+
+@pytest.mark.parametrize("case", ["close timing out", "start never succeeds"])
+def test_dask_timeouts_under_load_are_never_a_traceback(tmp_path, case):
+    """A dask TimeoutError was once printed as a traceback after the batch's output was
+    written (load 15, the default LOD chain): Dask's 5 s nanny close.  Now the workers get
+    60 s to stop (WORKER_STOP_S), a close that still times out after every output is written
+    is a note (exit 0), a cluster start that times out is tried again (the first start fails
+    here), and one that never starts is one line (exit 1, nothing written)."""
+    write_example(tmp_path / "trees" / "t0.obj", "small", 0)
+    close, fail = {"close timing out": (0.001, 1), "start never succeeds": (60.0, 99)}[case]
+    code = _SLOW_DASK.replace("@CLOSE@", repr(close)).replace("@FAIL@", str(fail))
+    env = dict(os.environ, PYTHONPATH=str(ROOT), VEGBAKE_LODS="1")
+    res = subprocess.run([sys.executable, "-c", code, "batch", str(tmp_path / "trees"), "-o",
+                          str(tmp_path / "out"), "--workers", "1", *FAST], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in res.stderr, res.stderr[-3000:]
+    if case == "start never succeeds":
+        assert res.returncode == 1 and not (tmp_path / "out" / "t0.glb").exists()
+        (line,) = res.stderr.splitlines()
+        assert line.startswith("vegbake: error: batch: the local Dask cluster of 1 worker(s) "
+                               "did not start") and "TimeoutError: simulated" in line
+        assert "fewer --workers" in line
+        return
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "out" / "t0.glb").stat().st_size > 0
+    lines = res.stderr.splitlines()
+    assert lines[-1].startswith("batch: 1 trees: 1 built, 0 up to date, 0 failed")
+    notes = [ln for ln in lines if "slow to close" in ln]
+    assert len(notes) == 1 and "workers (given 0.001 s to stop): TimeoutError" in notes[0]
+    assert len(lines) == 3

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from ..errors import OptionsError
+from ..errors import OptionsError, VegbakeError
 from .buildopts import SECTIONS, build_options, force_option, format_option, job_from_options
 from .helpfmt import SectionedCommand
 from .common import cache_options, json_option, verbosity_options
@@ -71,25 +71,128 @@ def _children_without_terminal_signals():
             os.environ["PYTHONWARNINGS"] = env
 
 
+#: Floors for the timeouts a loaded machine needs (Dask's defaults: connect 30 s, and a
+#: nanny gives its worker process 4 s to stop, then 5 s to be joined after SIGKILL): at load 15
+#: a worker that held a default-chain build (wgpu, a large heap) took longer, and the close
+#: raised ``TimeoutError`` after every output was written.
+CONNECT_TIMEOUT_S = 120.0
+#: A worker process's time to stop (then SIGKILL, and as long again to be joined).
+WORKER_STOP_S = 60.0
+#: The client's and the cluster's close (the workers are closed first).
+CLOSE_TIMEOUT_S = 120.0
+#: Starts of the local cluster before the batch gives up with one line.
+CLUSTER_STARTS = 2
+#: What a Dask cluster raises when it is slow or gone (``TimeoutError`` is ``OSError``'s
+#: sibling; CommClosedError is an IOError; "Nanny failed to start" is a RuntimeError).
+_CLUSTER_ERRORS = (TimeoutError, OSError, RuntimeError)
+
+
+def _cluster_config():
+    """At least :data:`CONNECT_TIMEOUT_S` for connecting (workers copy the config at spawn)."""
+    import dask
+    from dask.utils import parse_timedelta
+
+    from ..batch import WORKER_ENV
+
+    connect = max(CONNECT_TIMEOUT_S, parse_timedelta(
+        dask.config.get("distributed.comm.timeouts.connect"), "s") or 0.0)
+    spawn_env = {**dask.config.get("distributed.nanny.pre-spawn-environ"), **WORKER_ENV}
+    return {"distributed.nanny.pre-spawn-environ": spawn_env,
+            "distributed.comm.timeouts.connect": f"{connect}s"}
+
+
 def _local_client(workers: int):
+    """A local cluster and its client: started up to :data:`CLUSTER_STARTS` times (a
+    start that times out is torn down and tried again), else one line, exit 1."""
     from distributed import Client, LocalCluster
 
     import dask
 
     from ..batch import WORKER_ENV
 
-    # before the spawn, so before numpy loads in the worker; the nanny reads it at its start
-    spawn_env = {**dask.config.get("distributed.nanny.pre-spawn-environ"), **WORKER_ENV}
-    saved = {k: os.environ.pop(k) for k in WORKER_ENV if k in os.environ}  # ours win
-    try:
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": spawn_env}):
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.CRITICAL)
-    finally:
-        for k in WORKER_ENV:
-            os.environ.pop(k, None)
-        os.environ.update(saved)
-    return Client(cluster), cluster
+    last = None
+    for _ in range(CLUSTER_STARTS):
+        cluster = client = None
+        # before the spawn, so before numpy loads in the worker; the nanny reads it at its start
+        saved = {k: os.environ.pop(k) for k in WORKER_ENV if k in os.environ}  # ours win
+        try:
+            with dask.config.set(_cluster_config()):
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=logging.CRITICAL)
+                client = Client(cluster)
+            return client, cluster
+        except _CLUSTER_ERRORS as exc:
+            last = exc
+            _close_quietly(client, cluster)
+        finally:
+            for k in WORKER_ENV:
+                os.environ.pop(k, None)
+            os.environ.update(saved)
+    raise ClusterError(f"the local Dask cluster of {workers} worker(s) did not start "
+                       f"({_describe(last)}), {CLUSTER_STARTS} tries", stage=STAGE,
+                       fix="re-run the batch on a less loaded machine, or with fewer --workers")
+
+
+class ClusterError(VegbakeError, RuntimeError):
+    """The Dask cluster did not start or stopped answering (not a tree's fault)."""
+
+    exit_code = 1
+
+
+def _describe(exc) -> str:
+    """``TypeName: message`` of an exception and of the cause Dask wraps in it, one line."""
+    parts = []
+    while exc is not None and len(parts) < 3:
+        text = " ".join(str(exc).split())
+        parts.append(f"{type(exc).__name__}: {text}" if text else type(exc).__name__)
+        exc = exc.__cause__ or exc.__context__
+    return " <- ".join(parts)
+
+
+async def _close_workers(cluster, timeout: float) -> None:
+    import asyncio
+
+    done = await asyncio.gather(*(w.close(timeout=timeout) for w in list(cluster.workers.values())),
+                                return_exceptions=True)
+    for exc in done:  # each nanny is closed even when its worker's join timed out
+        if isinstance(exc, BaseException):
+            raise exc
+
+
+def _close_quietly(client, cluster) -> str | None:
+    """Close the client and the local cluster; never raises.  The workers get
+    :data:`WORKER_STOP_S` to stop (Dask's own close gives them 4 s); a worker process
+    still alive after every try is killed.  Returns what went wrong (one line), or None."""
+    import signal as _signal
+
+    problems = []
+    pids = []
+    if cluster is not None:
+        for w in list(getattr(cluster, "workers", {}).values()):
+            proc = getattr(getattr(w, "process", None), "process", None)
+            if getattr(proc, "pid", None):
+                pids.append(proc.pid)
+    steps = []
+    if client is not None:
+        steps.append(("client", lambda: client.close(timeout=CLOSE_TIMEOUT_S)))
+    if cluster is not None:
+        steps.append((f"workers (given {WORKER_STOP_S:g} s to stop)",
+                      lambda: cluster.sync(_close_workers, cluster, WORKER_STOP_S)))
+        steps.append(("cluster", lambda: cluster.close(timeout=CLOSE_TIMEOUT_S)))
+    for what, step in steps:
+        try:
+            step()
+        except Exception as exc:  # noqa: BLE001 - a close must not fail a finished batch
+            problems.append(f"{what}: {_describe(exc)}")
+    if problems:  # a worker process the nanny lost track of: still our (unjoined) child
+        import multiprocessing
+
+        for child in multiprocessing.active_children():
+            if child.pid in pids:
+                with contextlib.suppress(OSError):
+                    os.kill(child.pid, _signal.SIGKILL)
+                child.join(10.0)
+    return "; ".join(problems) or None
 
 
 def _vegbake_version() -> str:
@@ -245,12 +348,15 @@ def _run(items, job, *, workers, scheduler, rebuild, cache_dir, no_cache, as_jso
 
     try:
         records = run_batch(items, job, client, report=show, split=split, cache_dir=cache)
+    except (TimeoutError, OSError) as exc:  # the cluster, not a tree: trees already written are kept
+        raise ClusterError(f"the Dask cluster stopped answering ({_describe(exc)})", stage=STAGE,
+                           fix="re-run the batch: finished trees are up to date and skipped") from None
     finally:
         bar.close()
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        problem = _close_quietly(client, cluster)
+        if problem and not (quiet or as_json):
+            click.echo(f"{STAGE}: note: the cluster was slow to close ({problem}); every "
+                       "output is written", err=True)
     seconds = time.perf_counter() - t0
     counts = {s: sum(r["status"] == s for r in records) for s in ("built", "skipped", "failed")}
     summary = {"record": "summary", "total": len(records), **counts, "seconds": seconds,

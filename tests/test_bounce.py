@@ -1,7 +1,10 @@
 """The inter-leaf bounce bake (vegbake/bake/bounce.py) against view factors we can write down,
-and the viewer's use of it (docs/translucency.md §12)."""
+and the viewer's use of it (docs/translucency.md §12); the viewer's hashed alpha test of distant
+leaves (§13), on the same paper crown."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -145,3 +148,38 @@ def test_the_viewer_adds_the_bounce_to_leaves_only(paper_view):
     gain = lum(frames[True][leaf]).mean() / lum(frames[False][leaf]).mean()
     assert 1.05 < gain < 1.25, gain
     assert np.array_equal(frames[True][~leaf], frames[False][~leaf])
+
+
+def test_hashed_alpha_mips_hold_level_zeros_coverage():
+    """RenderOptions.hashed_alpha: mips 1+ hold the share of level 0's texels passing the test,
+    so every level's mean alpha is level 0's coverage exactly (the Castano-scaled chain rounds
+    it up to at least one texel on the 1x1 and 2x2 levels)."""
+    from vegbake.viewer.resources import _mips
+
+    rng = np.random.default_rng(0)
+    img = np.ones((64, 64, 4), np.float32)
+    img[..., 3] = rng.random((64, 64)) ** 3                       # ~37 % over 0.5
+    cov = float(np.mean(img[..., 3] >= 0.5))
+    hashed = _mips(img, 0.5, hashed=True)
+    assert [lv.shape[0] for lv in hashed] == [64, 32, 16, 8, 4, 2, 1]
+    for lv in hashed[1:]:
+        assert float(lv[..., 3].mean()) == pytest.approx(cov, abs=1e-6)
+    castano = _mips(img, 0.5)
+    assert float(np.mean(castano[-1][..., 3] >= 0.5)) == 1.0     # the 1x1 level: all or nothing
+
+
+def test_hashed_alpha_draws_distant_leaves_at_their_coverage(paper_view):
+    """The paper crown's 1-2 pixel leaves at 128x96: the coverage-preserving chain draws them as
+    squares (rounded up); the hashed test keeps each with its coverage, about 0.45x the pixels
+    (at 256x192: 2614 -> 1184 leaf pixels, Cycles 1202; docs/translucency.md §13)."""
+    from vegbake.viewer.render import IDS, Renderer
+
+    scene, r = paper_view
+    r.set_options(sun_azimuth=20.0, bounce=True)
+    r.render(hdr=True)
+    castano = int((r.ids() == IDS["leaves"]).sum())
+    h = Renderer(scene, dataclasses.replace(r.options, hashed_alpha=True))
+    h.camera = r.camera
+    h.render(hdr=True)
+    hashed = int((h.ids() == IDS["leaves"]).sum())
+    assert 0.3 * castano < hashed < 0.7 * castano, (hashed, castano)

@@ -50,6 +50,8 @@ class RenderOptions:
     sky_light: bool = True            # leaves lit by the sky's irradiance facing them
     sky_transmission: bool = True     # and by the sky's light through them (translucency on;
                                       # Cycles agrees with it on, docs/translucency.md §11)
+    hashed_alpha: bool = False        # distant leaves: hashed alpha test on coverage mips
+                                      # (docs/translucency.md §13; fixed when the renderer is made)
     bounce: bool = True               # light scattered once between leaves (_VEGBAKE_BOUNCE;
                                       # docs/translucency.md §12)
     exposure: str = "rest"            # "rest": Lbar of the rest pose, fixed; "frame": per frame

@@ -28,15 +28,23 @@ def _box(a: np.ndarray) -> np.ndarray:
     return 0.25 * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2])
 
 
-def _mips(img: np.ndarray, alpha_cutoff: float | None = None, weight: np.ndarray | None = None):
+def _mips(img: np.ndarray, alpha_cutoff: float | None = None, weight: np.ndarray | None = None,
+          hashed: bool = False):
     """Box-filtered mip chain; with ``alpha_cutoff`` the alpha of each level is rescaled so
     the alpha-tested coverage stays that of level 0 (leaves do not fade out with distance).
 
     With ``weight`` ((h, w), the leaf's cutout alpha) the colour channels of each level are
     weighted means over the texels inside the leaf: texels outside the cutout (black, or
-    anything) never bleed into a distant leaf's albedo, HL2 coefficients or translucency."""
+    anything) never bleed into a distant leaf's albedo, HL2 coefficients or translucency.
+
+    With ``hashed`` (and ``alpha_cutoff``) the alpha of levels 1 and up is instead the share of
+    level 0's texels under it that pass the alpha test (the box filter of the test's 0/1 mask),
+    which the leaf shaders test against a per-pixel hash (Wyman & McGuire 2017): the expected
+    coverage is then exactly level 0's at every level, without the rounding up of the 1x1 and
+    2x2 levels."""
     levels = [img]
     coverage = float(np.mean(img[..., 3] >= alpha_cutoff)) if alpha_cutoff else None
+    mask = (img[..., 3] >= alpha_cutoff).astype(np.float32) if hashed and alpha_cutoff else None
     wl = None
     if weight is not None and weight.shape == img.shape[:2]:
         wl = np.asarray(weight, np.float32)[..., None]
@@ -49,7 +57,11 @@ def _mips(img: np.ndarray, alpha_cutoff: float | None = None, weight: np.ndarray
             m = m.copy()
             m[..., :3] = np.where(wsum > 1e-8, inside, m[..., :3])
             wl = wsum
-        if coverage is not None and coverage > 0:
+        if mask is not None:
+            mask = _box(mask)
+            m = m.copy()
+            m[..., 3] = mask
+        elif coverage is not None and coverage > 0:
             lo_s, hi_s = 0.0, 16.0
             for _ in range(20):
                 mid = 0.5 * (lo_s + hi_s)
@@ -74,7 +86,7 @@ class SceneResources:
         data = np.ascontiguousarray(array).tobytes()
         return self.device.create_buffer_with_data(data=data, usage=usage)
 
-    def _texture(self, img, *, fallback, alpha_cutoff=None, weight=None):
+    def _texture(self, img, *, fallback, alpha_cutoff=None, weight=None, hashed=False):
         wgpu = self.wgpu
         if img is None:
             img = np.asarray(fallback, np.float32).reshape(1, 1, -1)
@@ -84,7 +96,7 @@ class SceneResources:
         rgba[..., : min(c, 4)] = img[..., :4]
         if c == 1:
             rgba[..., 1:3] = img[..., :1]
-        levels = _mips(rgba, alpha_cutoff if c == 4 else None, weight)
+        levels = _mips(rgba, alpha_cutoff if c == 4 else None, weight, hashed=hashed)
         h, w = rgba.shape[:2]
         tex = self.device.create_texture(size=(w, h, 1), format="rgba16float",
                                          mip_level_count=len(levels),
@@ -192,8 +204,9 @@ class SceneResources:
         f[8:11] = m.hl2_scale
         f[12:15] = m.hl2_bias
         f[16:20] = [m.roughness, m.eta, m.normal_scale, m.specular]
+        hashed = bool(alpha_test and g.leaves and getattr(self.options, "hashed_alpha", False))
         u = np.array([int(g.leaves), int(g.prim.colors is not None), int(has_hl2),
-                      int(alpha_test)], np.uint32)
+                      2 if hashed else int(alpha_test)], np.uint32)
         # + the LOD cross-fade (lod_fade.wgsl), written by Renderer.set_lod_fade
         buf = self.device.create_buffer_with_data(
             data=f.tobytes() + u.tobytes() + np.zeros(4, np.float32).tobytes(),
@@ -207,7 +220,8 @@ class SceneResources:
         if alpha_test and m.albedo is not None and m.albedo.shape[2] == 4:
             cut = (m.albedo[..., 3] >= m.alpha_cutoff).astype(np.float32)
         tex = lambda img, fb, **kw: self._texture(img, fallback=fb, weight=cut, **kw)  # noqa
-        views = [tex(m.albedo, (1, 1, 1, 1), alpha_cutoff=m.alpha_cutoff if alpha_test else None),
+        views = [tex(m.albedo, (1, 1, 1, 1), alpha_cutoff=m.alpha_cutoff if alpha_test else None,
+                     hashed=hashed),
                  tex(m.normal, (0.5, 0.5, 1.0)),
                  tex(m.hl2, (0, 0, 0)),
                  tex(m.translucency, (1, 1, 1)),

@@ -18,9 +18,34 @@ fn leaf_alpha(uv: vec2<f32>) -> f32 {
     return textureSample(albedo_tex, material_sampler, uv).a * material.base_color.a;
 }
 
+// Hashed alpha test (material.flags.w == 2, RenderOptions.hashed_alpha; Wyman & McGuire,
+// "Hashed alpha testing", I3D 2017): the albedo's mips 1+ hold the share of level 0's texels
+// that pass the test, so a fragment at mip level >= 1 is kept with that probability, against
+// a per-pixel hash (interleaved gradient noise, Jimenez 2014); at level 0 the material's cutoff
+// as before, blended over the first level.  Every leaf pass computes the same threshold at a
+// pixel, so the depth pre-pass and the shading pass keep the same fragments.
+fn leaf_threshold(uv: vec2<f32>, pixel: vec2<f32>, world: vec3<f32>) -> f32 {
+    let size = vec2<f32>(textureDimensions(albedo_tex, 0));
+    let d = max(length(dpdx(uv) * size), length(dpdy(uv) * size));
+    let lod = clamp(log2(max(d, 1e-6)), 0.0, 1.0);
+    // the pixel's noise shifted by a hash of the fragment's position: leaves overlapping in
+    // one pixel draw independent thresholds (one threshold for all keeps max(c1, c2), not the
+    // union 1 - (1 - c1)(1 - c2))
+    let ign = fract(52.9829189 * fract(dot(floor(pixel), vec2<f32>(0.06711056, 0.00583715))));
+    let shift = fract(sin(dot(world, vec3<f32>(12.9898, 78.233, 37.719))) * 43758.5453);
+    let hash = fract(ign + shift);
+    let t = mix(material.translucency.w, clamp(hash, 0.004, 0.996), lod);
+    return select(material.translucency.w, t, material.flags.w == 2u);
+}
+
+fn leaf_cut_at(alpha: f32, uv: vec2<f32>, pixel: vec2<f32>, world: vec3<f32>) -> bool {
+    let t = leaf_threshold(uv, pixel, world);
+    return material.flags.w != 0u && alpha < t;
+}
+
 @fragment
 fn fs_leaves_depth(in: TreeVarying) {
-    if (leaf_cut(leaf_alpha(in.uv)) || !lod_fade_keep(material.fade, in.clip.xy)) {
+    if (leaf_cut_at(leaf_alpha(in.uv), in.uv, in.clip.xy, in.world) || !lod_fade_keep(material.fade, in.clip.xy)) {
         discard;
     }
 }
@@ -32,7 +57,7 @@ struct LayerOut {
 
 @fragment
 fn fs_leaf_layers(in: TreeVarying) -> LayerOut {
-    if (leaf_cut(leaf_alpha(in.uv))) {
+    if (leaf_cut_at(leaf_alpha(in.uv), in.uv, in.clip.xy, in.world)) {
         discard;
     }
     let s = leaf_layer_slice(in.clip.z);
@@ -50,7 +75,8 @@ fn fs_leaves(in: TreeVarying, @builtin(front_facing) front: bool) -> ShadedOut {
     let normal_b = textureSample(back_normal_tex, material_sampler, in.uv).rgb;
     let hl2_b = textureSample(back_hl2_tex, material_sampler, in.uv).rgb;
     let trans_b = textureSample(back_translucency_tex, material_sampler, in.uv).rgb;
-    if (leaf_cut(albedo_s.a * material.base_color.a) || !lod_fade_keep(material.fade, in.clip.xy)) {
+    if (leaf_cut_at(albedo_s.a * material.base_color.a, in.uv, in.clip.xy, in.world)
+        || !lod_fade_keep(material.fade, in.clip.xy)) {
         discard;
     }
     let color = shade_leaf(in.world, in.normal, in.tangent, front,

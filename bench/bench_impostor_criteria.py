@@ -41,6 +41,7 @@ VARIANTS = {
     "before": {},
     "rest": {"wind_phases": 0},
     "wind": {},
+    "wind_horizon": {"gain_views": "horizon"},
 }
 
 

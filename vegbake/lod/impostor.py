@@ -255,7 +255,7 @@ def fallback_cards(center, radius, views: int, tile: int, low: float, high: floa
 def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE,
                   supersample: int = 4, switch_height: float = 16.0,
                   shadow_size: int = 2048, wind_phases: int = WIND_PHASES,
-                  phase_views: int | None = PHASE_VIEWS) -> Impostor:
+                  phase_views: int | None = PHASE_VIEWS, gain_views: str = "grid") -> Impostor:
     """Render the views of ``lod0_glb`` (the exported LOD 0) and build the impostor.
 
     Parameters
@@ -275,6 +275,9 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
     phase_views : int or None
         Views the phases are rendered from (:data:`PHASE_VIEWS`; None: every view, each
         texel the mean over the phases).
+    gain_views : str
+        Views the level gains are measured from: "grid" (16 spread over the grid) or
+        "horizon" (16 on its border).
 
     Returns
     -------
@@ -320,7 +323,11 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
     ground_radius = max(float(np.linalg.norm(hi - lo)) * 1.5, GROUND_RADIUS)
     c, a, n, t = reduce_views(stack, flat, big, supersample, radius, distance, ground_radius,
                               phases, sub)
-    gains = level_gains(vr, stack, a, tile)
+    gain_sub = None
+    if gain_views == "horizon":                  # the grid's border: the views on the horizon
+        border = np.flatnonzero(np.abs(flat[:, 1]) < 1e-9)
+        gain_sub = border[np.unique(np.round(np.linspace(0, len(border) - 1, 16)).astype(int))]
+    gains = level_gains(vr, stack, a, tile, views=gain_sub)
 
     def atlas(x):
         x = x.reshape(views, views, tile, tile, *x.shape[3:]).swapaxes(1, 2)

@@ -218,7 +218,7 @@ def reduce_views(rest, dirs: np.ndarray, big: int, supersample: int, radius: flo
 
 
 def level_gains(renderer, rest, alpha: np.ndarray, tile: int,
-                first: int = GAIN_FIRST_LOD) -> np.ndarray:
+                first: int = GAIN_FIRST_LOD, views=None) -> np.ndarray:
     """Per mip level of the atlas, factors on the drawn colour and coverage that give LOD 0's
     look at that resolution (docs/lod.md "Impostor", calibration per level).
 
@@ -253,7 +253,8 @@ def level_gains(renderer, rest, alpha: np.ndarray, tile: int,
     """
     big0 = renderer.big
     n = len(alpha)
-    sub = np.unique(np.round(np.linspace(0, n - 1, min(n, GAIN_VIEWS))).astype(np.int64))
+    sub = (np.unique(np.round(np.linspace(0, n - 1, min(n, GAIN_VIEWS))).astype(np.int64))
+           if views is None else np.asarray(views, np.int64))
     exposure = (rest.log_average[sub], rest.max_luminance[sub])
     ref_stack = dataclasses.replace(rest, hdr=rest.hdr[sub], ids=rest.ids[sub],
                                     ndc_depth=rest.ndc_depth[sub])

@@ -61,3 +61,28 @@ def eztree_built(eztree_corpus):
     from corpus import build
 
     return {e.name: (e, *build(e)) for e in eztree_corpus}
+
+
+#: The measured (default) LOD chain's build the LOD consumer tests share: ``small`` without AO,
+#: seen from 128 px at the closest (the search's top), 512-texel leaves: 38 s cold at load 14
+#: (one build a session; the rungs and the impostor land in this session's bake cache).
+MEASURED_CHAIN_ARGS = ("--no-ao", "--lods", "4", "--screen-height", "128", "--leaf-size", "512")
+
+
+@pytest.fixture(scope="session")
+def measured_chain(tmp_path_factory):
+    """``{"obj", "glb", "report"}``: ``small`` built with the default chain (``--lods 4``,
+    the measured chain, :data:`MEASURED_CHAIN_ARGS`) and its ``--json`` report.  Needs wgpu
+    (tests using it are ``requires_gpu``)."""
+    import json
+
+    from clirun import run_cli
+
+    d = tmp_path_factory.mktemp("measured_chain")
+    obj, glb = d / "small.obj", d / "small.glb"
+    code, _, err = run_cli(["example", str(obj), "--preset", "small", "-q"])
+    assert code == 0, err
+    code, out, err = run_cli(["build", str(obj), "-o", str(glb), *MEASURED_CHAIN_ARGS,
+                              "--json", "-q"])
+    assert code == 0, err
+    return {"obj": obj, "glb": glb, "report": json.loads(out)}

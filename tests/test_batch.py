@@ -345,4 +345,8 @@ def test_dask_timeouts_under_load_are_never_a_traceback(tmp_path, case):
     assert lines[-1].startswith("batch: 1 trees: 1 built, 0 up to date, 0 failed")
     notes = [ln for ln in lines if "slow to close" in ln]
     assert len(notes) == 1 and "workers (given 0.001 s to stop): TimeoutError" in notes[0]
-    assert len(lines) == 3
+    # nothing else of Dask's (one run in ~10 under load had one more line, not kept: any
+    # other line must at least not be an error or a traceback's)
+    others = [ln for ln in lines if not ln.startswith("batch: ")]
+    assert not any(w in ln for ln in others for w in ("Traceback", "Exception", "Error")), \
+        res.stderr

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from consumers import ROOT, bpy_python, example_tree, requires
+from gpu_util import requires_gpu
 from vegbake.viewer.gltf import load_scene
 
 SCRIPT = ROOT / "tools/blender/roundtrip.py"
@@ -127,4 +128,28 @@ def test_blender_42_hides_the_coarser_levels(tmp_path):
         assert not m["visible"] and m["hide_render"] and len(m["collections"]) == 1
         assert m["collections"][0].endswith(f"LOD {k}")
         # the level's mesh is the file's level k (the LOD-0 vertices its indices use)
+        assert m["vertices"] == sum(len(np.unique(p.indices)) for p in scene.lods[k])
+
+
+@requires_gpu()
+@requires(bpy_python() is not None, "the bpy 4.2 venv is missing (make bpy)")
+def test_blender_42_hides_the_measured_chains_coarser_levels(measured_chain, tmp_path):
+    """#21 "Done when" on the default chain's file (LOD 0, the 55 % level, the impostor's
+    fallback cards): with the add-on, LOD 0 alone is shown; each coarser level is hidden in
+    its own collection with the file's measured switch height, and its mesh is that level's."""
+    glb = measured_chain["glb"]
+    out = tmp_path / "addon.json"
+    _run([bpy_python(), str(SCRIPT), str(glb), str(out), "--lod-addon"], tmp_path)
+    meshes = json.loads(out.read_text())["meshes"]
+    scene = load_scene(glb)
+    n = len(scene.lods)
+    assert n >= 3 and scene.lods[-1][0].impostor is not None
+    levels = {m["lod_level"]: m for m in meshes.values() if m["lod_level"] is not None}
+    assert sorted(levels) == list(range(n)) and len(meshes) == n
+    assert levels[0]["visible"] and not levels[0]["hide_render"]
+    for k in range(1, n):
+        m = levels[k]
+        assert not m["visible"] and m["hide_render"] and len(m["collections"]) == 1
+        assert m["collections"][0].endswith(f"LOD {k}")
+        assert m["switch_height_px"] == pytest.approx(scene.lod_heights[k])
         assert m["vertices"] == sum(len(np.unique(p.indices)) for p in scene.lods[k])

@@ -392,26 +392,37 @@ def _level_oracle(scene, k, times=(0.7, 2.3)):
     return out
 
 
-@pytest.fixture(scope="module")
-def lod_files(tmp_path_factory):
-    """``small`` with a thinned 4-level chain (animated levels, leaves scaled and shared
-    accessors for dedup) and what each glTF-Transform command makes of it."""
-    import shutil
-
-    d = tmp_path_factory.mktemp("gltf_transform_lod")
-    glb = example_tree(d, extra=("--lods", "4", "--lod-chain", "halving", "--screen-height", "300", "--lod-error", "0.5",
-                                 "--lod-cell", "2"))
+def _transformed(glb, d, commands=LOD_COMMANDS):
+    """``{command: path}``: what each glTF-Transform command (the repo's config) makes of
+    ``glb``, written into ``d``."""
     cli = ROOT / "node_modules/@gltf-transform/cli/bin/cli.js"
     config = ROOT / "js/gltf-transform/gltf-transform.config.mjs"
     out = {}
-    for cmd in LOD_COMMANDS:
+    for cmd in commands:
         dst = d / f"{cmd}.glb"
         proc = subprocess.run([node(), str(cli), cmd, str(glb), str(dst), "--config", str(config)],
                               capture_output=True, text=True, timeout=300, cwd=ROOT)
         assert proc.returncode == 0, proc.stderr[-2000:]
         out[cmd] = dst
-    assert shutil.which("node")
-    return glb, out
+    return out
+
+
+@pytest.fixture(scope="module")
+def lod_files(tmp_path_factory):
+    """``small`` with a thinned 4-level chain (animated levels, leaves scaled and shared
+    accessors for dedup) and what each glTF-Transform command makes of it."""
+    d = tmp_path_factory.mktemp("gltf_transform_lod")
+    glb = example_tree(d, extra=("--lods", "4", "--lod-chain", "halving", "--screen-height", "300", "--lod-error", "0.5",
+                                 "--lod-cell", "2"))
+    return glb, _transformed(glb, d)
+
+
+@pytest.fixture(scope="module")
+def measured_files(measured_chain, tmp_path_factory):
+    """The measured (default) chain's file (conftest.py: LOD 0, the 55 % level, the octahedral
+    impostor; the 30 % level left out on ``small``) through the same commands."""
+    glb = measured_chain["glb"]
+    return glb, _transformed(glb, tmp_path_factory.mktemp("gltf_transform_measured"))
 
 
 @pytest.mark.parametrize("command", LOD_COMMANDS)
@@ -421,24 +432,84 @@ def test_lod_chain_survives_gltf_transform(lod_files, command):
     reader equals the original level's within one 14-bit quantisation step of the tree
     (per axis; dedup shared a leaf-pivot accessor between levels and quantize mapped it once per
     level: the leaves were thrown about half a tree height)."""
+    glb, files = lod_files
+    _check_levels_kept(glb, files[command], command, levels=4)
+
+
+@requires_gpu()
+@pytest.mark.parametrize("command", LOD_COMMANDS)
+def test_measured_chain_survives_gltf_transform(measured_files, command):
+    """#21 "Done when" on the default chain's file: the levels, the switch heights
+    (MSFT_screencoverage and the levels' switchHeightPx), VEGBAKE_impostor (its view grid,
+    gains and both atlases, texel for texel) and every level's wind within one quantisation
+    step are kept; the validator reports 0 errors and 0 warnings."""
+    import numpy as np
+
+    from vegbake.viewer.gltf import load_scene
+
+    glb, files = measured_files
+    a = load_scene(glb)
+    assert a.lods[-1][0].impostor is not None and len(a.lods) >= 3
+    _check_levels_kept(glb, files[command], command, levels=len(a.lods))
+    src, doc = json.loads(_glb_json(glb)), json.loads(_glb_json(files[command]))
+    for key in ("MSFT_screencoverage", "vegbake_lod"):
+        assert doc["nodes"][doc["scenes"][0]["nodes"][0]]["extras"][key] == \
+            src["nodes"][src["scenes"][0]["nodes"][0]]["extras"][key], key
+
+    def ext(d):
+        (e,) = [p["extensions"]["VEGBAKE_impostor"] for m in d["meshes"] for p in m["primitives"]
+                if "VEGBAKE_impostor" in p.get("extensions", {})]
+        return {k: v for k, v in e.items() if not k.endswith("Texture")}
+    assert ext(doc) == ext(src)
+    ia, ib = _impostor(glb), _impostor(files[command])
+    for name in ("color", "normal_depth"):
+        np.testing.assert_array_equal(getattr(ib, name), getattr(ia, name), err_msg=name)
+    np.testing.assert_array_equal(ib.level_gain, ia.level_gain)
+    # the impostor's fallback cards (static here: no wind) stay where they were
+    from scipy.spatial import cKDTree
+
+    b = load_scene(files[command])
+    pa, pb = a.lods[-1][0].positions, b.lods[-1][0].positions
+    lo, hi = a.bounds
+    _, j = cKDTree(pa).query(pb)
+    assert np.abs(pb - pa[j]).max() <= float(np.max(hi - lo)) / (2 ** 14 - 1)
+    # the viewer draws the octahedral quad from the cards' bands; optimize's simplify merges
+    # the bands (28 -> fewer vertices) and the viewer then draws the fallback cards
+    assert (b.lods[-1][0].impostor is not None) == (command != "optimize"), len(pb)
+
+
+def _impostor(path):
+    """The file's VEGBAKE_impostor as the viewer decodes it (whatever the cards became)."""
+    from vegbake.viewer.gltf_reader import _Reader
+    from vegbake.viewer.impostor import read_impostor
+
+    r = _Reader(path)
+    (e,) = [p.extensions["VEGBAKE_impostor"] for m in r.g.meshes for p in m.primitives
+            if "VEGBAKE_impostor" in (p.extensions or {})]
+    return read_impostor(e, r.image)
+
+
+def _check_levels_kept(glb, path, command, *, levels):
+    """``path`` (``glb`` after ``command``): the validator reports nothing, MSFT_lod and
+    ``levels`` levels with the same switch heights, every level's rest and wind (two times)
+    within one 14-bit quantisation step of the tree per axis, matched by wind rows."""
     import numpy as np
     from scipy.spatial import cKDTree
 
     from validator import problems, validate
     from vegbake.viewer.gltf import load_scene
 
-    glb, files = lod_files
-    path = files[command]
     report = validate(path)[0]
     assert report["issues"]["numErrors"] == 0 and not problems(report), problems(report)
+    assert report["issues"]["numWarnings"] == 0, problems(report)
     doc = json.loads(_glb_json(path))
     ids = doc["nodes"][doc["scenes"][0]["nodes"][0]]["extensions"]["MSFT_lod"]["ids"]
-    assert len(ids) == 3 and "MSFT_lod" in doc["extensionsUsed"]
+    assert len(ids) == levels - 1 and "MSFT_lod" in doc["extensionsUsed"]
     a, b = load_scene(glb), load_scene(path)
-    assert len(b.lods) == 4 and b.lod_heights == a.lod_heights
+    assert len(b.lods) == levels and b.lod_heights == a.lod_heights
     lo, hi = a.bounds
     step = float(np.max(hi - lo)) / (2 ** 14 - 1)       # quantize's default POSITION bits
-    for k in range(4):
+    for k in range(levels):
         ref, got = _level_oracle(a, k), _level_oracle(b, k)
         assert sorted(ref) == sorted(got)
         for name, (rest, rows, anim) in ref.items():

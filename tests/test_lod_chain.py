@@ -6,7 +6,6 @@ here: what the default chain writes, on a small tree, and the writer's primitive
 
 from __future__ import annotations
 
-import json
 import struct
 
 import numpy as np
@@ -102,7 +101,7 @@ def test_kept_bark_materials_stay_with_their_faces_in_every_level(tmp_path):
 
 
 @requires_gpu()
-def test_default_chain_saves_and_switches_where_it_passes(tmp_path):
+def test_default_chain_saves_and_switches_where_it_passes(measured_chain, tmp_path):
     """``--lods 4`` (the default chain) on the small preset seen from 128 px at the closest:
     every switch height is at most 128 px (``--screen-height`` caps the search); LOD 1 <= 55 % of LOD 0's
     triangles, LOD 2 <= 30 % or left out (the log and ``--json`` say which), the impostor
@@ -110,14 +109,10 @@ def test_default_chain_saves_and_switches_where_it_passes(tmp_path):
     passed, falling, written as MSFT_screencoverage; a level sways while its sway at the
     switch is at least half a pixel; the file is at most 1.5x the single-level one and
     validates with no error or warning."""
-    obj = _example(tmp_path)
+    obj, glb = measured_chain["obj"], measured_chain["glb"]     # built once (conftest.py)
     one = tmp_path / "one.glb"
     code, _, err = run_cli(["build", str(obj), "-o", str(one), "--no-ao", "--lods", "1",
                             "--screen-height", "128", "--leaf-size", "512", "-q"])
-    assert code == 0, err
-    glb = tmp_path / "four.glb"
-    code, out, err = run_cli(["build", str(obj), "-o", str(glb), "--no-ao", "--lods", "4",
-                              "--screen-height", "128", "--leaf-size", "512", "--json", "-q"])
     assert code == 0, err
     doc = gltf_json(glb)
     node = doc["nodes"][0]
@@ -130,7 +125,7 @@ def test_default_chain_saves_and_switches_where_it_passes(tmp_path):
     assert meshes[1]["triangles"] <= 0.55 * tris0
     if len(meshes) == 3:
         assert meshes[2]["triangles"] <= 0.30 * tris0
-    report = json.loads(out)
+    report = measured_chain["report"]
     left = report["counts"].get("lod_left_out", [])
     assert len(meshes) + len(left) == 3           # the 30 % level is kept or said left out
     heights = [lv["switchHeightPx"] for lv in levels]
@@ -150,3 +145,30 @@ def test_default_chain_saves_and_switches_where_it_passes(tmp_path):
     assert problems(report) == [], problems(report)
     scene = load_scene(glb)
     assert len(scene.lods) == len(levels)
+
+
+@requires_gpu()
+def test_viewer_picks_the_measured_chains_level_for_the_distance(measured_chain, tmp_path):
+    """#21 "Done when" on the default chain: the viewer's window path (offscreen canvas)
+    draws LOD 0 above the first measured switch height and each coarser level, the impostor
+    last, below its own, outside the +-15 % cross-fade bands."""
+    from rendercanvas.offscreen import RenderCanvas
+
+    from vegbake.viewer.app import run_window, screen_pixels
+    from vegbake.viewer.render import RenderOptions
+
+    scene = load_scene(measured_chain["glb"])
+    h = scene.lod_heights
+    assert len(scene.lods) >= 3 and scene.lods[-1][0].impostor is not None
+    canvas, renderer, state = run_window(
+        scene, RenderOptions(width=64, height=48, shadow_size=256), title="lod",
+        config_out=tmp_path / "w.toml", canvas_class=RenderCanvas)
+    cam = renderer.camera
+    wants = [1.6 * h[1]] + [x / 1.25 for x in h[1:]]
+    shown = []
+    for pixels in wants:
+        cam.distance *= screen_pixels(scene, cam, 48) / pixels
+        canvas.draw()
+        shown.append((state.shown, scene.select_level(pixels)))
+    assert [s for s, _ in shown] == [w for _, w in shown] == list(range(len(scene.lods))), \
+        (wants, shown)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from consumers import BROWSER_WHY, TOLERANCE, browser_ok, chromium, open_page, requires, serve
-from gpu_util import build_example
+from gpu_util import build_example, requires_gpu
 from vegbake.viewer.gltf import decode_image, load_scene
 from vegbake.wind import animate
 from vegbake.wind.params import WindParams
@@ -157,3 +157,50 @@ def test_three_draws_the_octahedral_impostor(page):
         assert 0.75 < cover < 1.3, (az, got)
         assert q > 0.45, (az, got)
     assert got[45.0][0] > got[45.0][1] + 0.15, got           # between the cards' planes
+
+
+@pytest.fixture(scope="module")
+def measured_page(measured_chain):
+    """examples/web/lod.html on the measured (default) chain's file (conftest.py: LOD 0, the
+    55 % level, the octahedral impostor; switch heights from the measurement)."""
+    glb = measured_chain["glb"]
+    server, base = serve(glb.parent)
+    driver = chromium("320,320")
+    try:
+        info = open_page(driver, f"{base}/examples/web/lod.html?still&noaa&glb=/__tree__/{glb.name}",
+                         ready="vegbakeLod")
+        assert "error" not in info, info
+        yield {"driver": driver, "glb": glb, "info": info}
+    finally:
+        driver.quit()
+        server.shutdown()
+
+
+@requires_gpu()
+def test_three_picks_the_measured_chains_level_for_the_distance(measured_page):
+    """#21 "Done when" on the default chain: three.js (THREE.LOD from MSFT_lod, the switch
+    heights from the file) draws, at each distance, the level vegbake's viewer selects for
+    the tree's height on screen there (Scene.select_level), outside the cross-fade bands:
+    LOD 0 above the first switch height, each coarser level below its own, the impostor last."""
+    drv, info = measured_page["driver"], measured_page["info"]
+    scene = load_scene(measured_page["glb"])
+    n = len(scene.lods)
+    assert info["levels"] == n >= 3 and info["impostors"] == 1
+    assert info["heights"] == pytest.approx(scene.lod_heights[1:])
+    d0 = info["height"] * 4.0
+    px0 = drv.execute_script("return window.vegbakeLod.pixelsAt(arguments[0]);", d0)
+    for k, dist in enumerate(info["distances"][1:], start=1):   # the page's own switch distances
+        px = drv.execute_script("return window.vegbakeLod.pixelsAt(arguments[0]);", dist)
+        assert px == pytest.approx(scene.lod_heights[k], rel=1e-6), (k, px)
+    # one height inside each level's range, 25 % clear of the +-15 % bands
+    tops = [1.6 * scene.lod_heights[1]] + scene.lod_heights[1:]
+    wants = [t / 1.25 if k else t for k, t in enumerate(tops)]
+    wants = [w for w in wants if w > 2.0]
+    got = []
+    for px in wants:
+        r = drv.execute_script("return window.vegbakeLod.renderAt(arguments[0], 1.0);",
+                               d0 * px0 / px)
+        assert r["fade"] is None or r["fade"].get("share") in (None, 0, 1), (px, r["fade"])
+        assert sum(r["visible"]) == 1, (px, r["visible"])
+        got.append((r["level"], scene.select_level(px)))
+    assert [g for g, _ in got] == [w for _, w in got] == list(range(n)), (wants, got)

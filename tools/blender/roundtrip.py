@@ -65,7 +65,8 @@ def main(argv):
                             "visible": bool(obj.visible_get()),
                             "hide_render": bool(obj.hide_render
                                                 or any(c.hide_render for c in obj.users_collection)),
-                            "lod_level": obj.get("vegbake_lod_level")}
+                            "lod_level": obj.get("vegbake_lod_level"),
+                            "switch_height_px": obj.get("vegbake_switch_height_px")}
     result = {"blender": bpy.app.version_string, "meshes": meshes}
     if export:
         bpy.ops.export_scene.gltf(filepath=export, export_format="GLB", export_attributes=True,

@@ -124,15 +124,27 @@ def _mesh_placement(r: _Reader, wind_ext) -> dict:
 
     With ``VEGBAKE_wind`` the wind parameters are in the tree's metres: that is
     ``windSpace`` (identity when absent, as vegbake writes; glTF-Transform's quantize with
-    js/gltf-transform/ sets it). Without wind, each mesh's first node world matrix.
+    js/gltf-transform/ sets it) for every mesh that carries wind.  A mesh without wind (a
+    static level, the impostor's cards), and every mesh of a file without wind, is placed by
+    its first node's world matrix; a node outside the scene (an ``MSFT_lod`` level) by its
+    own matrix (glTF-Transform's quantize gave the static impostor of a measured chain its
+    own node scale, which windSpace does not hold: its cards were read 8 % small).
     """
-    if wind_ext:
-        ws = wind_ext.get("windSpace")
-        m = np.eye(4) if ws is None else np.asarray(ws, np.float64).reshape(4, 4).T
-        return {i: m for i in range(len(r.g.meshes or []))}
+    from ..io.gltf_values import node_local_matrix
+
     out = {}
     for inst in r.data.mesh_instances():
         out.setdefault(inst.mesh, inst.matrix)
+    for node in r.data.json.get("nodes") or []:
+        if isinstance(node, dict) and isinstance(node.get("mesh"), int):
+            out.setdefault(node["mesh"], node_local_matrix(node, r.data.name))
+    if wind_ext:
+        ws = wind_ext.get("windSpace")
+        m = np.eye(4) if ws is None else np.asarray(ws, np.float64).reshape(4, 4).T
+        for i, mesh in enumerate(r.g.meshes or []):
+            if i not in out or any(getattr(p.attributes, "_VEGBAKE_WIND_WEIGHTS", None) is not None
+                                   for p in mesh.primitives):
+                out[i] = m
     return out
 
 

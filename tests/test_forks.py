@@ -349,8 +349,9 @@ def test_check_catches_a_torn_weld(tmp_path):
 
 def test_check_catches_a_ring_left_behind(tmp_path):
     """One ring of the trunk keeps still while its neighbours sway: the edges to it change
-    length by 7.0 % (measured), over the 5 % limit; the centre line stretches by 0.63 %, far
-    under its limit, so only the edges show it (the intact tree: 2.3 %)."""
+    length by 7.0 % (measured), over the 5 % limit; the centre line stretches by 1.45 %
+    (0.63 % before the cross-sections turned with the tangent, a8aba8e: the still ring no longer
+    turns with its neighbours), far under its 5 % limit, so only the edges show it."""
     from vegbake.check import check_file
 
     parts = _small_tree()
@@ -368,6 +369,6 @@ def test_check_catches_a_ring_left_behind(tmp_path):
     assert np.allclose(tree.trunk.positions[ring, 1], 3.5)
     rep = check_file(bad)
     assert not rep["edges"]["ok"] and rep["edges"]["worst"] > 0.06
-    assert rep["stretch"]["ok"] and rep["stretch"]["worst"] < 0.01
+    assert rep["stretch"]["ok"] and rep["stretch"]["worst"] < 0.02
     assert abs(rep["edges"]["where"][1] - 3.5) <= 0.5
     assert _run("check", bad).returncode == 1

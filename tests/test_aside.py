@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 import vegbake.run
+from vegbake import aside
 from vegbake.aside import OVERLAP_ENV, AsideContext, Cancelled, overlap_enabled
 from vegbake.cli import main
 from vegbake.errors import BakeError
@@ -140,14 +141,33 @@ def test_an_interrupt_while_the_build_waits_for_the_ao_stops_it(src, tmp_path, c
         finished.append(True)
         return out
 
+    timers = []
+
     def bark_then_ctrl_c(tree, options, ctx):  # the main stages are done: the build now waits
         out = bark_stage(tree, options, ctx)
-        threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+        timers.append(threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT)))
+        timers[-1].start()
         return out
 
+    # the AO holds at its first chunk until it is cancelled (30 s at most), so the signal comes
+    # while the build waits for it however fast the machine: with a plain 4096-ray bake a quiet
+    # machine had finished the whole build before the timer fired, and the late SIGINT then
+    # interrupted the next test file's builds
+    update = aside._DeferredBar.update
+
+    def held_update(self, n=1):
+        self._cancel.wait(timeout=30.0)
+        return update(self, n)
+
+    monkeypatch.setattr(aside._DeferredBar, "update", held_update)
     monkeypatch.setattr(vegbake.run, "ao_stage", ao_spy)
     monkeypatch.setattr(vegbake.run, "bark_stage", bark_then_ctrl_c)
-    code, _, err = _build(src, tmp_path / "z.glb", capsys, "--ao-rays", "4096")
+    try:
+        code, _, err = _build(src, tmp_path / "z.glb", capsys, "--ao-rays", "4096")
+    finally:
+        for t in timers:
+            t.cancel()
+            t.join()
     assert code != 0 and "Traceback" not in err
     assert finished == []  # cancelled at a chunk, not cast to its end
     assert not (tmp_path / "z.glb").exists()

@@ -382,6 +382,35 @@ def test_all_views_in_one_pass_are_the_single_frames(demo):
 
 
 @requires_gpu()
+def test_views_in_chunks_of_submissions_are_the_same_bits(demo, monkeypatch):
+    """The atlas is drawn a few views per submission (a software rasteriser bins a whole
+    submission's triangles first: 144 views of paper in one held ~1 GB, the conifer's default
+    build peaked at 3.7 GiB); the views do not overlap, so every chunking gives the same bits
+    as one submission, at rest and under the wind."""
+    from vegbake.lod import impostor_views
+    from vegbake.viewer.render import Camera
+
+    _, glb = demo
+    scene = load_scene(glb).level(0)
+    lo, hi = scene.bounds
+    c = (lo + hi) / 2
+    r = float(np.linalg.norm(hi - lo)) / 2
+    cams = [Camera(target=c.astype(np.float64), azimuth=az, elevation=el, distance=100 * r,
+                   fov=math.degrees(2 * math.atan(0.01))) for az, el in
+            ((0.0, 0.0), (75.0, 20.0), (200.0, 45.0), (310.0, 85.0), (130.0, 5.0))]
+    got = {}
+    for per in (1000, 2, 1):
+        monkeypatch.setattr(impostor_views, "VIEWS_PER_SUBMISSION", per)
+        vr = impostor_views.ViewRenderer(scene, cams, 40, shadow_size=512)
+        got[per] = (vr.render(), vr.render(1.3, views=[3, 0, 4]))
+    for per in (2, 1):
+        for a, b in zip(got[1000], got[per]):
+            for k in ("hdr", "ids", "ndc_depth"):
+                assert np.array_equal(getattr(a, k), getattr(b, k)), (per, k)
+    assert got[1][0].ids.shape == (5, 40, 40) and got[1][1].ids.shape == (3, 40, 40)
+
+
+@requires_gpu()
 def test_level_gains_keep_lod0s_coverage_when_drawn_small(demo):
     """LOD 0 covers more of a view as it is drawn smaller (alpha-tested leaves at coarse
     mips): drawn with a quarter of the bake's resolution, the atlas's own coverage misses

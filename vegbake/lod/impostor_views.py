@@ -1,13 +1,16 @@
-"""All the views of an impostor rendered in one submission (docs/lod.md, "Impostor").
+"""All the views of an impostor rendered into one atlas (docs/lod.md, "Impostor").
 
 The bake needs LOD 0 from ``n`` directions, each ``big x big`` pixels.  One frame per view
 (the renderer's :meth:`~vegbake.viewer.render.Renderer.render`) costs a shadow map, the
 leaf-layer maps, the exposure pass and four read-backs per view, all the same for every view
 (wind off, one sun): 1 440 submissions for 144 views.  Here the renderer's targets are one
-atlas of ``cols x cols`` views; the shadow and leaf-layer maps are drawn once, then one
-early-Z pass and one main pass draw every view into its own viewport (its own frame and sky
-uniforms, the pipelines, buffers and materials built once), and the HDR, id and depth atlases
-are read back once.  The exposure of each view (Reinhard's log average and the largest
+atlas of ``cols x cols`` views; the shadow and leaf-layer maps are drawn once, then an
+early-Z pass and a main pass draw each view into its own viewport (its own frame and sky
+uniforms, the pipelines, buffers and materials built once), :data:`VIEWS_PER_SUBMISSION`
+views a submission, and the HDR, id and depth atlases are read back once.  (All 144 views in
+one submission made a software rasteriser bin every triangle of them first: the paper tree's
+bake went from 650 to 1 712 MiB in that call, the Sapling conifer's default build peaked at
+3.7 GiB; 4 views a submission: 1 015 MiB and 1.8 GiB, the same bits.)  The exposure of each view (Reinhard's log average and the largest
 luminance of the view's half-size frame, ``luminance.comp.wgsl``) is taken from its tile on
 the CPU, as the renderer's 2 x 2 downsample and compute pass take it from a frame.
 
@@ -50,6 +53,10 @@ class ViewStack:
     ndc_depth: np.ndarray
     log_average: np.ndarray
     max_luminance: np.ndarray
+
+
+#: Views drawn per submission (see :meth:`ViewRenderer.render`).
+VIEWS_PER_SUBMISSION = 4
 
 
 def view_exposure(hdr: np.ndarray):
@@ -196,36 +203,47 @@ class ViewRenderer:
                     draw(rp, g, "layers", wind_on)
             rp.end()
         depth_view = r.depth.create_view()
-        rp = enc.begin_render_pass(color_attachments=[], depth_stencil_attachment={
-            "view": depth_view, "depth_clear_value": 1.0, "depth_load_op": "clear",
-            "depth_store_op": "store"})
         order = list(range(self.n)) if views is None else [int(v) for v in views]
-        for slot, v in enumerate(order):
-            self._viewport(rp, slot)
-            rp.set_bind_group(0, self.frame_binds[v])
-            for g in prims:
-                if g.leaves:
-                    draw(rp, g, "prepass", wind_on)
-        rp.end()
-        rp = enc.begin_render_pass(color_attachments=[{
-            "view": r.views["hdr"], "clear_value": (0, 0, 0, 1), "load_op": "clear",
-            "store_op": "store"}, {
-            "view": r.id_tex.create_view(), "clear_value": (0, 0, 0, 0), "load_op": "clear",
-            "store_op": "store"}], depth_stencil_attachment={
-            "view": depth_view, "depth_load_op": "load", "depth_store_op": "store"})
-        for slot, v in enumerate(order):
-            self._viewport(rp, slot)
-            rp.set_bind_group(0, self.frame_binds[v])
-            for leaves in (False, True):
+        # the views in chunks, one submission each: a software rasteriser (llvmpipe/lavapipe)
+        # bins every triangle of a submission before it draws, so 144 views of LOD 0 in one
+        # submission held ~1 GB of bins (paper: RSS 650 -> 1712 MiB in this call); the views
+        # do not overlap, so the pixels are the same in any chunking
+        first = True
+        for at in range(0, len(order), VIEWS_PER_SUBMISSION):
+            if not first:
+                enc = dev.create_command_encoder()
+            load = "clear" if first else "load"
+            chunk = list(enumerate(order))[at:at + VIEWS_PER_SUBMISSION]
+            rp = enc.begin_render_pass(color_attachments=[], depth_stencil_attachment={
+                "view": depth_view, "depth_clear_value": 1.0, "depth_load_op": load,
+                "depth_store_op": "store"})
+            for slot, v in chunk:
+                self._viewport(rp, slot)
+                rp.set_bind_group(0, self.frame_binds[v])
                 for g in prims:
-                    if g.leaves == leaves:
-                        draw(rp, g, "main", wind_on)
-            rp.set_pipeline(r.sky_pipe)
-            rp.set_bind_group(0, r.empty_bind)
-            rp.set_bind_group(1, self.sky_binds[v])
-            rp.draw(3)
-        rp.end()
-        dev.queue.submit([enc.finish()])
+                    if g.leaves:
+                        draw(rp, g, "prepass", wind_on)
+            rp.end()
+            rp = enc.begin_render_pass(color_attachments=[{
+                "view": r.views["hdr"], "clear_value": (0, 0, 0, 1), "load_op": load,
+                "store_op": "store"}, {
+                "view": r.id_tex.create_view(), "clear_value": (0, 0, 0, 0), "load_op": load,
+                "store_op": "store"}], depth_stencil_attachment={
+                "view": depth_view, "depth_load_op": "load", "depth_store_op": "store"})
+            for slot, v in chunk:
+                self._viewport(rp, slot)
+                rp.set_bind_group(0, self.frame_binds[v])
+                for leaves in (False, True):
+                    for g in prims:
+                        if g.leaves == leaves:
+                            draw(rp, g, "main", wind_on)
+                rp.set_pipeline(r.sky_pipe)
+                rp.set_bind_group(0, r.empty_bind)
+                rp.set_bind_group(1, self.sky_binds[v])
+                rp.draw(3)
+            rp.end()
+            dev.queue.submit([enc.finish()])
+            first = False
         hdr = r._read_texture(r.hdr, 8, np.float16)[..., :3]
         ids = r._read_texture(r.id_tex, 1, np.uint8, channels=1)[..., 0]
         ndc = r._read_texture(r.depth, 4, np.float32, channels=1)[..., 0]
@@ -244,7 +262,7 @@ class ViewRenderer:
 def render_views(scene, cameras, big: int, *, shadow_size: int = 2048, time: float | None = None,
                  strength_scale: float = 1.0, device=None) -> ViewStack:
     """Render ``scene`` from every camera of ``cameras`` (square frames ``big`` pixels wide)
-    in one submission (:class:`ViewRenderer`); ``time`` None: at rest, wind off; else under
+    (:class:`ViewRenderer`); ``time`` None: at rest, wind off; else under
     the wind at ``time`` seconds, strength x ``strength_scale``.
 
     Returns

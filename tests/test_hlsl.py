@@ -102,6 +102,38 @@ def compile_hlsl(source: str, tmp_path) -> bytes:
     return out.read_bytes()
 
 
+def run_hlsl_kernel(kernel: str, rec: np.ndarray, tmp_path) -> np.ndarray:
+    """Run an HLSL compute kernel (VSL-expanded, compiled by :func:`compile_hlsl`) that reads
+    binding 0 (``rec``, (n, ...) float32 records) and writes one float4 per record to
+    binding 1, one invocation per record.
+
+    Returns
+    -------
+    (n, 4) float32
+    """
+    import wgpu
+
+    from vegbake.viewer.gpu import get_device, read_buffer
+
+    n = len(rec)
+    dev = get_device()
+    module = dev.create_shader_module(code=compile_hlsl(shaders.expand(kernel, "hlsl"), tmp_path))
+    SS, BT = wgpu.ShaderStage.COMPUTE, wgpu.BufferBindingType
+    layout = dev.create_bind_group_layout(entries=[
+        {"binding": 0, "visibility": SS, "buffer": {"type": BT.read_only_storage}},
+        {"binding": 1, "visibility": SS, "buffer": {"type": BT.storage}}])
+    pipe = dev.create_compute_pipeline(
+        layout=dev.create_pipeline_layout(bind_group_layouts=[layout]),
+        compute={"module": module, "entry_point": "main"})
+    inb = dev.create_buffer_with_data(data=np.ascontiguousarray(rec, np.float32).tobytes(),
+                                      usage=wgpu.BufferUsage.STORAGE)
+    out = dev.create_buffer(size=n * 16, usage=wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC)
+    group = dev.create_bind_group(layout=layout, entries=[
+        {"binding": 0, "resource": {"buffer": inb}}, {"binding": 1, "resource": {"buffer": out}}])
+    dispatch(dev, pipe, [group], n)
+    return np.frombuffer(read_buffer(dev, out, n * 16), np.float32).reshape(n, 4)
+
+
 def _texture(dev, rgba: np.ndarray):
     import wgpu
 
@@ -279,10 +311,7 @@ def test_hlsl_wind_equals_oracle_random_fewer_levels_negative_noise(tmp_path, rn
 @requires_gpu()
 @requires_glslang()
 def test_hlsl_translucency_and_specular_equal_oracle(tmp_path, rng):
-    import wgpu
-
     from vegbake.viewer import shading
-    from vegbake.viewer.gpu import get_device, read_buffer
 
     n = 3000
     nrm = rng.normal(size=(n, 3))
@@ -299,22 +328,7 @@ def test_hlsl_translucency_and_specular_equal_oracle(tmp_path, rng):
     rec[:, 0, :3], rec[:, 1, :3], rec[:, 2, :3] = nrm, v, l
     rec[:, 3, 0], rec[:, 3, 1] = m, eta
     rec[:, 4, :3] = coeffs
-    dev = get_device()
-    module = dev.create_shader_module(code=compile_hlsl(shaders.expand(LIGHT_KERNEL, "hlsl"),
-                                                        tmp_path))
-    SS, BT = wgpu.ShaderStage.COMPUTE, wgpu.BufferBindingType
-    layout = dev.create_bind_group_layout(entries=[
-        {"binding": 0, "visibility": SS, "buffer": {"type": BT.read_only_storage}},
-        {"binding": 1, "visibility": SS, "buffer": {"type": BT.storage}}])
-    pipe = dev.create_compute_pipeline(
-        layout=dev.create_pipeline_layout(bind_group_layouts=[layout]),
-        compute={"module": module, "entry_point": "main"})
-    inb = dev.create_buffer_with_data(data=rec.tobytes(), usage=wgpu.BufferUsage.STORAGE)
-    out = dev.create_buffer(size=n * 16, usage=wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC)
-    group = dev.create_bind_group(layout=layout, entries=[
-        {"binding": 0, "resource": {"buffer": inb}}, {"binding": 1, "resource": {"buffer": out}}])
-    dispatch(dev, pipe, [group], n)
-    got = np.frombuffer(read_buffer(dev, out, n * 16), np.float32).reshape(n, 4)
+    got = run_hlsl_kernel(LIGHT_KERNEL, rec, tmp_path)
     spec = shading.cook_torrance(nrm, v, l, m, eta)
     assert (spec > 0).sum() > 500
     assert np.allclose(got[:, 0], spec, rtol=2e-3, atol=1e-5), np.abs(got[:, 0] - spec).max()

@@ -341,6 +341,22 @@ def test_the_impostor_survives_gltf_transform(small, tmp_path, command, extra):
     assert b.color.shape == a.color.shape
 
 
+def _five_views(demo):
+    """The demo's LOD 0 and five nearly orthographic cameras around it (azimuths and
+    elevations spread over the hemisphere)."""
+    from vegbake.viewer.render import Camera
+
+    _, glb = demo
+    scene = load_scene(glb).level(0)
+    lo, hi = scene.bounds
+    c = (lo + hi) / 2
+    r = float(np.linalg.norm(hi - lo)) / 2
+    return scene, [Camera(target=c.astype(np.float64), azimuth=az, elevation=el,
+                          distance=100 * r, fov=math.degrees(2 * math.atan(0.01)))
+                   for az, el in ((0.0, 0.0), (75.0, 20.0), (200.0, 45.0), (310.0, 85.0),
+                                  (130.0, 5.0))]
+
+
 @requires_gpu()
 def test_all_views_in_one_pass_are_the_single_frames(demo):
     """The bake draws every view into its own viewport of one atlas in one submission (shadow
@@ -348,16 +364,9 @@ def test_all_views_in_one_pass_are_the_single_frames(demo):
     camera (what each pixel shows, its radiance and depth, the exposure statistics), and the
     same views again give the same bits."""
     from vegbake.lod.impostor_views import render_views
-    from vegbake.viewer.render import Camera, Renderer, RenderOptions
+    from vegbake.viewer.render import Renderer, RenderOptions
 
-    _, glb = demo
-    scene = load_scene(glb).level(0)
-    lo, hi = scene.bounds
-    c = (lo + hi) / 2
-    r = float(np.linalg.norm(hi - lo)) / 2
-    cams = [Camera(target=c.astype(np.float64), azimuth=az, elevation=el, distance=100 * r,
-                   fov=math.degrees(2 * math.atan(0.01))) for az, el in
-            ((0.0, 0.0), (75.0, 20.0), (200.0, 45.0), (310.0, 85.0), (130.0, 5.0))]
+    scene, cams = _five_views(demo)
     big = 48
     st = render_views(scene, cams, big, shadow_size=512)
     again = render_views(scene, cams, big, shadow_size=512)
@@ -388,16 +397,8 @@ def test_views_in_chunks_of_submissions_are_the_same_bits(demo, monkeypatch):
     build peaked at 3.7 GiB); the views do not overlap, so every chunking gives the same bits
     as one submission, at rest and under the wind."""
     from vegbake.lod import impostor_views
-    from vegbake.viewer.render import Camera
 
-    _, glb = demo
-    scene = load_scene(glb).level(0)
-    lo, hi = scene.bounds
-    c = (lo + hi) / 2
-    r = float(np.linalg.norm(hi - lo)) / 2
-    cams = [Camera(target=c.astype(np.float64), azimuth=az, elevation=el, distance=100 * r,
-                   fov=math.degrees(2 * math.atan(0.01))) for az, el in
-            ((0.0, 0.0), (75.0, 20.0), (200.0, 45.0), (310.0, 85.0), (130.0, 5.0))]
+    scene, cams = _five_views(demo)
     got = {}
     for per in (1000, 2, 1):
         monkeypatch.setattr(impostor_views, "VIEWS_PER_SUBMISSION", per)

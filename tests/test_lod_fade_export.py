@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gpu_util import dispatch, requires_glslang, requires_gpu
+from gpu_util import requires_glslang, requires_gpu
 from vegbake import shaders
 
 #: The 4 x 4 Bayer matrix the viewer and three.js use (js/three/vegbake-crossfade.js).
@@ -61,10 +61,7 @@ def test_hlsl_fade_hands_over_the_viewers_pixels(tmp_path):
     """vegbake_lod_fade and the Unity node, compiled by glslangValidator's HLSL front end and
     run on the GPU, against the Bayer rule for every pixel of an 8 x 8 block, shares 0..1 in
     17 steps, both sides, and no fade."""
-    import wgpu
-
-    from test_hlsl import compile_hlsl
-    from vegbake.viewer.gpu import get_device, read_buffer
+    from test_hlsl import run_hlsl_kernel
 
     y, x, s, side = np.meshgrid(np.arange(8), np.arange(8), np.arange(17), np.arange(3),
                                 indexing="ij")
@@ -75,22 +72,7 @@ def test_hlsl_fade_hands_over_the_viewers_pixels(tmp_path):
     rec = np.zeros((n, 2, 4), np.float32)
     rec[:, 0, 0], rec[:, 0, 1] = x + 0.5, y + 0.5          # window positions: pixel centres
     rec[:, 1] = fade
-    dev = get_device()
-    module = dev.create_shader_module(code=compile_hlsl(shaders.expand(FADE_KERNEL, "hlsl"),
-                                                        tmp_path))
-    SS, BT = wgpu.ShaderStage.COMPUTE, wgpu.BufferBindingType
-    layout = dev.create_bind_group_layout(entries=[
-        {"binding": 0, "visibility": SS, "buffer": {"type": BT.read_only_storage}},
-        {"binding": 1, "visibility": SS, "buffer": {"type": BT.storage}}])
-    pipe = dev.create_compute_pipeline(
-        layout=dev.create_pipeline_layout(bind_group_layouts=[layout]),
-        compute={"module": module, "entry_point": "main"})
-    inb = dev.create_buffer_with_data(data=rec.tobytes(), usage=wgpu.BufferUsage.STORAGE)
-    out = dev.create_buffer(size=n * 16, usage=wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC)
-    group = dev.create_bind_group(layout=layout, entries=[
-        {"binding": 0, "resource": {"buffer": inb}}, {"binding": 1, "resource": {"buffer": out}}])
-    dispatch(dev, pipe, [group], n)
-    got = np.frombuffer(read_buffer(dev, out, n * 16), np.float32).reshape(n, 4)
+    got = run_hlsl_kernel(FADE_KERNEL, rec, tmp_path)
     np.testing.assert_array_equal(got[:, 2], (BAYER[y.astype(int) % 4, x.astype(int) % 4]
                                               + 0.5) / 16.0)
     want = _keep(x, y, fade).astype(np.float32)

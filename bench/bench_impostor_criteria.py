@@ -27,13 +27,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(HERE))
+
+from strips import write_strip  # noqa: E402
 
 #: Bake variants: keyword arguments of ``bake_impostor``; "before" is the bake of
 #: ``--before`` (a commit's lod/impostor.py, bench_impostor.py ``old_module``).
@@ -143,17 +143,7 @@ def main(argv=None):
         out["load_after"] = os.getloadavg()
         args.out.write_text(json.dumps(out, indent=1) + "\n")     # after every tree
     if args.strip is not None and strips:
-        from PIL import Image, ImageDraw
-
-        side = 128
-        tiles = []
-        for label, (img, ref) in strips:
-            pair = np.concatenate([ref, img], axis=0)
-            im = Image.fromarray(pair).resize((side, 2 * side), Image.NEAREST)
-            ImageDraw.Draw(im).text((3, 3), label, fill=(0, 0, 0))
-            tiles.append(np.asarray(im))
-        Image.fromarray(np.concatenate(tiles, axis=1)).save(args.strip)
-        print("strip:", args.strip, "(top LOD 0, bottom the impostor)")
+        write_strip(args.strip, strips, "(top LOD 0, bottom the impostor)")
 
 
 if __name__ == "__main__":

@@ -19,13 +19,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(HERE))
+
+from strips import write_strip  # noqa: E402
 
 
 def own_bytes(doc: dict) -> list[int]:
@@ -122,17 +122,7 @@ def main(argv=None):
                   f" {f['c1']:.3f} {f['c2']:.2f} {f['c3']:.3f} {f['flip']:.3f}  {r['pass']}")
     args.out.write_text(json.dumps(results, indent=1))
     if args.strip is not None and strips:
-        from PIL import Image, ImageDraw
-
-        side = 128
-        tiles = []
-        for label, (img, ref) in strips:
-            pair = np.concatenate([ref, img], axis=0)
-            im = Image.fromarray(pair).resize((side, 2 * side), Image.NEAREST)
-            ImageDraw.Draw(im).text((3, 3), label, fill=(0, 0, 0))
-            tiles.append(np.asarray(im))
-        Image.fromarray(np.concatenate(tiles, axis=1)).save(args.strip)
-        print("strip:", args.strip, "(top LOD 0, bottom the level, at the height labelled)")
+        write_strip(args.strip, strips, "(top LOD 0, bottom the level, at the height labelled)")
 
 
 if __name__ == "__main__":

@@ -21,12 +21,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(HERE))
+
+from strips import write_strip  # noqa: E402
 
 
 def _obj(name: str, tmp: Path) -> Path:
@@ -118,17 +119,8 @@ def main(argv=None):
                   f" {f['c3']:.3f} {f['flip']:.3f}  {r['pass']}")
     args.out.write_text(json.dumps(results, indent=1))
     if args.strip is not None and strips:
-        from PIL import Image, ImageDraw
-
-        side = 160
-        tiles = []
-        for label, (img, ref) in strips:
-            pair = np.concatenate([ref, img], axis=0)
-            im = Image.fromarray(pair).resize((side, 2 * side))
-            ImageDraw.Draw(im).text((4, 4), label, fill=(0, 0, 0))
-            tiles.append(np.asarray(im))
-        Image.fromarray(np.concatenate(tiles, axis=1)).save(args.strip)
-        print("strip:", args.strip, "(top LOD 0, bottom the level)")
+        write_strip(args.strip, strips, "(top LOD 0, bottom the level)", side=160, nearest=False,
+                    text_at=(4, 4))
 
 
 if __name__ == "__main__":

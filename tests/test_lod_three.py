@@ -19,13 +19,10 @@ from vegbake.wind.params import WindParams
 pytestmark = requires(browser_ok(), BROWSER_WHY)
 
 
-@pytest.fixture(scope="module")
-def page(tmp_path_factory):
-    d = tmp_path_factory.mktemp("three_lod")
-    glb = build_example(d, preset="demo", leaf_size=64,
-                        extra=("--no-ao", "--lods", "3", "--lod-chain", "halving", "--screen-height", "300",
-                               "--lod-error", "0.5", "--lod-cell", "1", "--impostor"))
-    server, base = serve(d)
+def _lod_page(glb, root):
+    """Serve ``root``, open examples/web/lod.html on ``glb`` in headless Chromium and yield
+    {driver, glb, info} (a fixture's body: the browser and the server stop after it)."""
+    server, base = serve(root)
     driver = chromium("320,320")
     try:
         info = open_page(driver, f"{base}/examples/web/lod.html?still&noaa&glb=/__tree__/{glb.name}",
@@ -35,6 +32,15 @@ def page(tmp_path_factory):
     finally:
         driver.quit()
         server.shutdown()
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory):
+    d = tmp_path_factory.mktemp("three_lod")
+    glb = build_example(d, preset="demo", leaf_size=64,
+                        extra=("--no-ao", "--lods", "3", "--lod-chain", "halving", "--screen-height", "300",
+                               "--lod-error", "0.5", "--lod-cell", "1", "--impostor"))
+    yield from _lod_page(glb, d)
 
 
 def test_every_level_loads_and_the_distance_selects_it(page):
@@ -164,16 +170,7 @@ def measured_page(measured_chain):
     """examples/web/lod.html on the measured (default) chain's file (conftest.py: LOD 0, the
     55 % level, the octahedral impostor; switch heights from the measurement)."""
     glb = measured_chain["glb"]
-    server, base = serve(glb.parent)
-    driver = chromium("320,320")
-    try:
-        info = open_page(driver, f"{base}/examples/web/lod.html?still&noaa&glb=/__tree__/{glb.name}",
-                         ready="vegbakeLod")
-        assert "error" not in info, info
-        yield {"driver": driver, "glb": glb, "info": info}
-    finally:
-        driver.quit()
-        server.shutdown()
+    yield from _lod_page(glb, glb.parent)
 
 
 @requires_gpu()

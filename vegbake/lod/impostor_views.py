@@ -208,12 +208,13 @@ class ViewRenderer:
         # bins every triangle of a submission before it draws, so 144 views of LOD 0 in one
         # submission held ~1 GB of bins (paper: RSS 650 -> 1712 MiB in this call); the views
         # do not overlap, so the pixels are the same in any chunking
-        first = True
-        for at in range(0, len(order), VIEWS_PER_SUBMISSION):
+        slots = list(enumerate(order))
+        for at in range(0, len(slots), VIEWS_PER_SUBMISSION):
+            first = at == 0
             if not first:
                 enc = dev.create_command_encoder()
             load = "clear" if first else "load"
-            chunk = list(enumerate(order))[at:at + VIEWS_PER_SUBMISSION]
+            chunk = slots[at:at + VIEWS_PER_SUBMISSION]
             rp = enc.begin_render_pass(color_attachments=[], depth_stencil_attachment={
                 "view": depth_view, "depth_clear_value": 1.0, "depth_load_op": load,
                 "depth_store_op": "store"})
@@ -243,7 +244,6 @@ class ViewRenderer:
                 rp.draw(3)
             rp.end()
             dev.queue.submit([enc.finish()])
-            first = False
         hdr = r._read_texture(r.hdr, 8, np.float16)[..., :3]
         ids = r._read_texture(r.id_tex, 1, np.uint8, channels=1)[..., 0]
         ndc = r._read_texture(r.depth, 4, np.float32, channels=1)[..., 0]

@@ -76,6 +76,7 @@ bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_ao.py
 	$(BIN)/python bench/bench_ao_speed.py
 	$(BIN)/python bench/bench_ao_levers.py
+	$(BIN)/python bench/bench_ao_bounce.py
 	$(BIN)/python bench/bench_speed.py
 	$(BIN)/python bench/bench_bigtree.py
 	$(BIN)/python bench/bench_cores.py

@@ -20,6 +20,19 @@ leaves on the side seen (reflected or transmitted), and ``E_sky0`` the sky irrad
 constant term (the mean over orientations of the sky's irradiance on one side).  That is the
 first term of the inter-leaf scattering of Cycles' path tracer (measured against it with
 and without bounces in docs/translucency.md §12).
+
+Where the AO casts through the compiled path, the bounce's rays are the AO's own: the AO's
+rays are the same cosine-distributed lattice, shifted per point, from the same origins
+(offset by the bias along the side's axis) over the same distance, so every
+``stride``-th of a leaf point's AO rays is cast as a first-hit query and records the leaf it
+meets (:class:`~vegbake.bake.ao.fast.HitRecord`); :func:`bounce_from_hits` weights those
+hits with the leaves' AO once it is baked.  With the AO's roulette only the rays its first
+draw stops at their first leaf are recorded (for them the first-hit query is the whole AO
+query): each ray's direction is cosine-distributed whatever that draw (the point's lattice
+shift, azimuth and roulette shift are independent), so the mean over the recorded rays is
+the same estimator, on about ``1 - tau`` of them.  No separate pass: :func:`bake_bounce` remains
+for the other casting paths (embreex, the GPU, adaptive rounds) and for fewer AO rays per
+point than :data:`BOUNCE_RAYS`.
 """
 
 from __future__ import annotations
@@ -35,7 +48,7 @@ from .ao.points import unit
 from .ao.sampling import cosine_hemisphere, unit_square_samples
 from .ao.scene import build_scene
 
-__all__ = ["BOUNCE_RAYS", "bake_bounce", "LUMA"]
+__all__ = ["BOUNCE_RAYS", "bake_bounce", "bounce_from_hits", "hit_light", "LUMA"]
 
 #: Rays per leaf vertex and side: the factor's noise is about 0.5 / sqrt(rays) of it per
 #: vertex (binomial); 48 keeps it near 7 % (about 2 % of a leaf's light, where the bounce is
@@ -87,9 +100,7 @@ def bake_bounce(trunk: Mesh, leaves: Mesh, ao_front: np.ndarray, ao_back: np.nda
     nrm = unit(np.asarray(leaves.normals, np.float64).reshape(-1, 3))[0]
     origins = np.concatenate([pos + bias * nrm, pos - bias * nrm])      # (2 n_leaf, 3)
     axes = np.concatenate([nrm, -nrm])
-    light = 0.5 * (np.asarray(ao_front, np.float64) @ LUMA + np.asarray(ao_back, np.float64) @ LUMA)
-    faces = np.asarray(leaves.faces, np.int64).reshape(-1, 3)
-    hit_light = light[faces].mean(axis=1)                                # (n_faces,)
+    light_of = hit_light(leaves, ao_front, ao_back)                      # (n_faces,)
     u = unit_square_samples(len(origins), rays, "lattice", rng, dtype=np.float32)
     total = np.zeros(len(origins), np.float64)
     per = max(1, _CHUNK // rays)
@@ -105,7 +116,7 @@ def bake_bounce(trunk: Mesh, leaves: Mesh, ao_front: np.ndarray, ao_back: np.nda
             prim = np.asarray(scene.embree.run(np.ascontiguousarray(o), np.ascontiguousarray(d, dtype=np.float32),
                                                dists=np.full(len(o), max_distance, np.float32)), np.int64)
         leaf = prim >= scene.n_bark
-        gathered = np.where(leaf, hit_light[np.where(leaf, prim - scene.n_bark, 0)], 0.0)
+        gathered = np.where(leaf, light_of[np.where(leaf, prim - scene.n_bark, 0)], 0.0)
         total[sl] = gathered.reshape(-1, rays).sum(axis=1)
 
     with ThreadPoolExecutor(max(1, threads or os.cpu_count() or 1)) as pool:
@@ -114,3 +125,52 @@ def bake_bounce(trunk: Mesh, leaves: Mesh, ao_front: np.ndarray, ao_back: np.nda
     out[:, 0] = b[:n_leaf]
     out[:, 1] = b[n_leaf:]
     return out
+
+
+def hit_light(leaves: Mesh, ao_front: np.ndarray, ao_back: np.ndarray) -> np.ndarray:
+    """The light each leaf face receives: the mean over its vertices of both sides' AO luminance.
+
+    Parameters
+    ----------
+    leaves : Mesh
+    ao_front, ao_back : (n_leaf, 3) float
+
+    Returns
+    -------
+    (n_faces,) float64
+    """
+    light = 0.5 * (np.asarray(ao_front, np.float64) @ LUMA + np.asarray(ao_back, np.float64) @ LUMA)
+    faces = np.asarray(leaves.faces, np.int64).reshape(-1, 3)
+    return light[faces].mean(axis=1)
+
+
+def bounce_from_hits(leaves: Mesh, ao_front: np.ndarray, ao_back: np.ndarray, hits: np.ndarray) -> np.ndarray:
+    """``b`` of points whose cosine-distributed rays' first hits were recorded (the AO's rays).
+
+    Parameters
+    ----------
+    leaves : Mesh
+    ao_front, ao_back : (n_leaf, 3) float
+        The leaves' baked AO.
+    hits : (m, k) int32
+        Per point, the leaf face each of its ``k`` rays met first (-1: bark or nothing; -2: a
+        ray not recorded, left out of the mean).
+
+    Returns
+    -------
+    (m,) float64
+        The mean over each point's recorded rays of ``[leaf hit] * A_hit``, in [0, 1] (0 for
+        a point with none).
+    """
+    hits = np.asarray(hits)
+    if hits.size == 0:
+        return np.zeros(len(hits))
+    light = np.append(hit_light(leaves, ao_front, ao_back), [0.0, 0.0])  # -1: nothing gathered, -2: no ray
+    out = np.empty(len(hits))
+    n = np.empty(len(hits))
+    per = _CHUNK // hits.shape[1] + 1
+    for a in range(0, len(hits), per):  # bounded temporaries
+        h = hits[a:a + per]
+        out[a:a + per] = light[h].sum(axis=1)
+        n[a:a + per] = (h != -2).sum(axis=1)
+    return np.clip(out / np.maximum(n, 1.0), 0.0, 1.0)

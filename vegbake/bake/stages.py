@@ -156,22 +156,31 @@ def ao_stage(tree: Tree, options: BakeOptions, ctx) -> Tree:
     opts = AOOptions(device=options.ao_device, threads=threads) if options.ao_rays is None else \
         AOOptions(rays=options.ao_rays, device=options.ao_device, threads=threads)
     ctx.counts["ao_threads"] = threads or (os.cpu_count() or 1)
-    res = bake_ao(tree.trunk, tree.leaves, opts, ctx, **kw)
+    import dataclasses
+
+    from .bounce import BOUNCE_RAYS
+
+    res = bake_ao(tree.trunk, tree.leaves, opts, ctx, bounce_rays=BOUNCE_RAYS, **kw)
     ctx.counts["ao_rays"] = int(res.rays_cast)
     ctx.counts["ao_rays_per_point"] = int(res.rays)
     ctx.counts["ao_rays_per_second"] = float(res.rays_cast / max(res.seconds, 1e-9))
     if tree.leaves is not None and tree.leaves.n_faces:
-        import dataclasses
-
         from .ao import ray_lengths
-        from .bounce import bake_bounce
+        from .bounce import bake_bounce, bounce_from_hits
 
-        max_distance, bias = ray_lengths(tree.trunk, tree.leaves, opts)
         t0 = time.perf_counter()
-        bounce = bake_bounce(tree.trunk, tree.leaves, res.leaves_front, res.leaves_back,
-                             max_distance=max_distance, bias=bias, rng=ctx.rng("bounce"), threads=threads)
+        if res.bounce_hits is not None and res.bounce_rows is not None:  # from the AO's own rays
+            b = bounce_from_hits(tree.leaves, res.leaves_front, res.leaves_back, res.bounce_hits)
+            bounce = b[res.bounce_rows].astype("float32")
+            how = f"{res.bounce_hits.shape[1]} of the AO's rays per side"
+        else:
+            max_distance, bias = ray_lengths(tree.trunk, tree.leaves, opts)
+            bounce = bake_bounce(tree.trunk, tree.leaves, res.leaves_front, res.leaves_back,
+                                 max_distance=max_distance, bias=bias, rng=ctx.rng("bounce"), threads=threads)
+            how = f"{BOUNCE_RAYS} rays per side"
         ctx.counts["ao_bounce_seconds"] = time.perf_counter() - t0  # within the AO stage's time
-        ctx.log("ao", f"inter-leaf bounce: {len(bounce)} leaf vertices x 2 sides in "
+        ctx.log("ao", f"inter-leaf bounce: {len(bounce)} leaf vertices x 2 sides, {how}, in "
                       f"{ctx.counts['ao_bounce_seconds']:.2f} s (mean factor {float(bounce.mean()):.3f})", level=2)
         res = dataclasses.replace(res, leaves_bounce=bounce)
+    res = dataclasses.replace(res, bounce_hits=None, bounce_rows=None) if res.bounce_hits is not None else res
     return tree.replace(ao=res)

@@ -13,6 +13,10 @@
  * values).  Later roulette draws come from a counter-based hash of (seed, ray, draw), so
  * the result depends on the inputs and the seed only, never on threads.
  *
+ * On request (want, stride, hits) every stride-th ray of the marked points records the leaf it
+ * meets first, for the inter-leaf bounce (vegbake/bake/bounce.py), with the same AO counts
+ * (see hit_flush).
+ *
  * Built by setup.py against Debian's libembree-dev (Embree 3.13); only the buffer protocol
  * is used (no numpy headers).
  */
@@ -156,23 +160,115 @@ static void occ_filter(const struct RTCFilterFunctionNArguments *a) {
     }
 }
 
+/* One packet of occlusion queries through the leaf filter, with each lane's point. */
+typedef struct {
+    struct RTCRay16 ray __attribute__((aligned(64)));
+    int valid[P] __attribute__((aligned(64)));
+    Ctx fc;
+    int opt[P], n;
+} OccPacket;
+
+/* One packet of first-hit queries (the rays whose first hit is recorded), with what each lane needs
+ * to finish its AO ray: its point, its slot of the hits record, its ray index and first draw. */
+typedef struct {
+    struct RTCRayHit16 rh __attribute__((aligned(64)));
+    int valid[P] __attribute__((aligned(64)));
+    int opt[P], n;
+    int64_t slot[P];
+    uint64_t ray[P];
+    double first[P];
+} HitPacket;
+
+static void occ_init(OccPacket *b, const Ctx *proto) {
+    b->fc = *proto;
+    rtcInitIntersectContext(&b->fc.ctx);
+    b->n = 0;
+}
+
+/* Queue an occlusion ray (the AO estimator's query) of point i, ray index ray, first draw first. */
+static inline int occ_push(OccPacket *b, const float *o, float dx, float dy, float dz, float maxd, int i,
+                           uint64_t ray, double first, int mode) {
+    int q = b->n++;
+    b->ray.org_x[q] = o[0]; b->ray.org_y[q] = o[1]; b->ray.org_z[q] = o[2];
+    b->ray.dir_x[q] = dx; b->ray.dir_y[q] = dy; b->ray.dir_z[q] = dz;
+    b->ray.tnear[q] = 0.f; b->ray.tfar[q] = maxd; b->ray.time[q] = 0.f;
+    b->ray.mask[q] = 0xFFFFFFFFu; b->ray.flags[q] = 0; b->ray.id[q] = (unsigned)q;
+    b->valid[q] = -1;
+    b->opt[q] = i;
+    b->fc.ray[q] = ray;
+    b->fc.k[q] = 0; b->fc.draws[q] = 0; b->fc.pending[q] = mode == 0;
+    b->fc.first[q] = first;
+    return b->n == P;
+}
+
+static void occ_flush(OccPacket *b, RTCScene scene, int64_t *counts, int rows, long *queries) {
+    if (!b->n) return;
+    for (int z = b->n; z < P; z++) b->valid[z] = 0;
+    rtcOccluded16(b->valid, scene, &b->fc.ctx, &b->ray);
+    *queries += b->n;
+    for (int z = 0; z < b->n; z++)  /* tfar = -inf marks an occluded ray */
+        counts[(int64_t)b->opt[z] * rows + (b->ray.tfar[z] < 0.f ? 0 : b->fc.k[z] + 1)]++;
+    b->n = 0;
+}
+
+/* The recorded rays: a first-hit query each gives the hit (leaf index into hits, -1 for bark or none)
+ * and, with it, the AO ray's outcome wherever the first hit decides it: no hit, escaped through no
+ * leaf; bark first, blocked (bark anywhere blocks); a leaf first that the ray does not pass (its
+ * first draw >= tau, or opaque leaves), blocked.  The rest (a leaf first that the ray passes: with
+ * the product model, which records every stride-th ray) is cast again as the estimator's own
+ * occlusion query (into cont), so every ray's outcome, draws included, is the one the unrecorded
+ * path gives: the same AO bits.  With the roulette only the rays whose first draw stops them at
+ * their first leaf are recorded (the others are marked -2 and cast as usual): for those the
+ * first-hit query is the whole AO query, about 1.2x an occlusion query's cost. */
+static void hit_flush(HitPacket *h, OccPacket *cont, RTCScene scene, int64_t *counts, int rows,
+                      int32_t *hits, unsigned n_bark, int mode, double tau, float maxd, long *queries) {
+    if (!h->n) return;
+    for (int z = h->n; z < P; z++) h->valid[z] = 0;
+    struct RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    rtcIntersect16(h->valid, scene, &ctx, &h->rh);
+    *queries += h->n;
+    for (int z = 0; z < h->n; z++) {
+        int none = h->rh.hit.geomID[z] == RTC_INVALID_GEOMETRY_ID;
+        unsigned prim = h->rh.hit.primID[z];
+        int leaf = !none && prim >= n_bark;
+        hits[h->slot[z]] = leaf ? (int32_t)(prim - n_bark) : -1;
+        int64_t row = (int64_t)h->opt[z] * rows;
+        if (none) { counts[row + 1]++; continue; }
+        if (!leaf || mode == 2 || (mode == 0 && h->first[z] >= tau)) { counts[row]++; continue; }
+        const float o[3] = {h->rh.ray.org_x[z], h->rh.ray.org_y[z], h->rh.ray.org_z[z]};
+        if (occ_push(cont, o, h->rh.ray.dir_x[z], h->rh.ray.dir_y[z], h->rh.ray.dir_z[z], maxd, h->opt[z],
+                     h->ray[z], h->first[z], mode))
+            occ_flush(cont, scene, counts, rows, queries);
+    }
+    h->n = 0;
+}
+
 /* cast(scene, origins f32 (p,3), frames f32 (p,9) [t, bt, n], vshift f32 (p,), u0 f32 (r,), cb f32 (r,),
  *      sb f32 (r,), rshift f64 (p,) or None, rstep, seed, tau, maxd, bias, max_layers, mode, n_bark,
- *      counts int64 (p, rows) out, rows >= max_layers + 2) -> queries
- * mode: 0 stochastic, 1 product, 2 opaque (occlusion only). */
+ *      counts int64 (p, rows) out, rows >= max_layers + 2[, want u8 (p,) or None, stride, hits int32 out])
+ *      -> queries
+ * mode: 0 stochastic, 1 product, 2 opaque (occlusion only).  With want: the rays j = 0, stride, 2 stride...
+ * of every point with want[i] != 0 record their first hit into hits (row per wanted point, in point
+ * order, ceil(r / stride) each; the leaf's index counted from n_bark, -1 for bark or none, -2 for a
+ * stochastic ray whose first draw passes its first leaf, not recorded); the counts are the same as
+ * without. */
 static PyObject *cast(PyObject *self, PyObject *args) {
-    PyObject *cap, *oo, *fo, *vso, *u0o, *cbo, *sbo, *rso, *co;
+    PyObject *cap, *oo, *fo, *vso, *u0o, *cbo, *sbo, *rso, *co, *wo = Py_None, *ho = Py_None;
     double rstep, tau, maxd_d, bias_d;
     unsigned long long seed;
-    int max_layers, mode, rows;
+    int max_layers, mode, rows, stride = 0;
     unsigned long n_bark_l;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOdKdddiikOi", &cap, &oo, &fo, &vso, &u0o, &cbo, &sbo, &rso, &rstep, &seed,
-                          &tau, &maxd_d, &bias_d, &max_layers, &mode, &n_bark_l, &co, &rows))
+    if (!PyArg_ParseTuple(args, "OOOOOOOOdKdddiikOi|OiO", &cap, &oo, &fo, &vso, &u0o, &cbo, &sbo, &rso, &rstep,
+                          &seed, &tau, &maxd_d, &bias_d, &max_layers, &mode, &n_bark_l, &co, &rows, &wo, &stride,
+                          &ho))
         return NULL;
     Scene *s = (Scene *)PyCapsule_GetPointer(cap, "vegbake.ao.scene");
     if (!s) return NULL;
     if (max_layers < 0 || rows < max_layers + 2) { PyErr_SetString(PyExc_ValueError, "max_layers out of range"); return NULL; }
-    Py_buffer ob, fb, vsb, u0b, cbb, sbb, rsb, cb;
+    int have_w = wo != Py_None;
+    if (have_w && (stride < 1 || ho == Py_None)) { PyErr_SetString(PyExc_ValueError, "want needs stride >= 1 and hits"); return NULL; }
+    Py_buffer ob, fb, vsb, u0b, cbb, sbb, rsb, cb, wb, hb;
     int have_rs = rso != Py_None;
     if (get_buf(oo, &ob, "f", 4, -1, 0, "origins") < 0) return NULL;
     Py_ssize_t p = ob.len / 12;
@@ -184,66 +280,92 @@ static PyObject *cast(PyObject *self, PyObject *args) {
     if (get_buf(sbo, &sbb, "f", 4, r, 0, "sb") < 0) goto e5;
     if (have_rs && get_buf(rso, &rsb, "d", 8, p, 0, "rshift") < 0) goto e6;
     if (get_buf(co, &cb, "lq", 8, p * rows, 1, "counts") < 0) goto e7;
+    Py_ssize_t per = have_w ? (r + stride - 1) / stride : 0, n_want = 0;
+    if (have_w) {
+        if (get_buf(wo, &wb, "B?", 1, p, 0, "want") < 0) goto e8;
+        for (Py_ssize_t i = 0; i < p; i++) n_want += ((const unsigned char *)wb.buf)[i] != 0;
+        if (get_buf(ho, &hb, "iI", 4, n_want * per, 1, "hits") < 0) { PyBuffer_Release(&wb); goto e8; }
+    }
 
     long queries = 0;
     const float *origins = (const float *)ob.buf, *frames = (const float *)fb.buf, *vshift = (const float *)vsb.buf;
     const float *u0 = (const float *)u0b.buf, *cbase = (const float *)cbb.buf, *sbase = (const float *)sbb.buf;
     const double *rshift = have_rs ? (const double *)rsb.buf : NULL;
+    const unsigned char *want = have_w ? (const unsigned char *)wb.buf : NULL;
+    int32_t *hits = have_w ? (int32_t *)hb.buf : NULL;
     int64_t *counts = (int64_t *)cb.buf;
     const float maxd = (float)maxd_d;
     (void)bias_d;  /* no restarts past a leaf here: the bias only offsets the origins (in numpy) */
     const unsigned n_bark = (unsigned)n_bark_l;
     const float vmax = 1.0f - 5.9604645e-08f;  /* 1 - 2^-24 */
     Py_BEGIN_ALLOW_THREADS
-    struct RTCRay16 occ __attribute__((aligned(64)));
-    int valid[P] __attribute__((aligned(64)));
-    int opt[P], no = 0;
-    memset(counts, 0, sizeof(int64_t) * p * rows);
-    Ctx fc;
-    rtcInitIntersectContext(&fc.ctx);
-    fc.n_bark = n_bark; fc.mode = mode; fc.max_layers = max_layers; fc.tau = tau; fc.seed = seed;
-    for (Py_ssize_t i = 0; i < p; i++) {
-        const float *T = frames + 9 * i, *B = T + 3, *N = T + 6, *O = origins + 3 * i;
-        float sh = vshift[i];
-        for (Py_ssize_t j = 0; j < r; j++) {
-            float v = u0[j] + sh;
-            v -= floorf(v);
-            if (v > vmax) v = vmax;
-            float ct = sqrtf(1.0f - v), st = sqrtf(v);
-            float lx = st * cbase[j], ly = st * sbase[j];
-            int q = no;
-            occ.org_x[q] = O[0]; occ.org_y[q] = O[1]; occ.org_z[q] = O[2];
-            occ.dir_x[q] = lx * T[0] + ly * B[0] + ct * N[0];
-            occ.dir_y[q] = lx * T[1] + ly * B[1] + ct * N[1];
-            occ.dir_z[q] = lx * T[2] + ly * B[2] + ct * N[2];
-            occ.tnear[q] = 0.f; occ.tfar[q] = maxd; occ.time[q] = 0.f;
-            occ.mask[q] = 0xFFFFFFFFu; occ.flags[q] = 0; occ.id[q] = (unsigned)q;
-            valid[q] = -1;
-            opt[q] = (int)i;
-            fc.ray[q] = (uint64_t)(i * r + j);
-            fc.k[q] = 0; fc.draws[q] = 0; fc.pending[q] = mode == 0;
-            if (mode == 0) {
-                double first = rshift ? (double)j * rstep + rshift[i]
-                                      : uniform(seed ^ 0x5bd1e995ULL, (uint64_t)(i * r + j), 0xFFFFFFFFULL);
-                fc.first[q] = first - floor(first);
+    OccPacket occ_b __attribute__((aligned(64))), cont_b __attribute__((aligned(64)));
+    HitPacket hit_b __attribute__((aligned(64)));
+    OccPacket *occ = &occ_b, *cont = &cont_b;
+    HitPacket *hp = &hit_b;
+    {
+        memset(counts, 0, sizeof(int64_t) * p * rows);
+        Ctx proto;
+        memset(&proto, 0, sizeof proto);
+        proto.n_bark = n_bark; proto.mode = mode; proto.max_layers = max_layers; proto.tau = tau; proto.seed = seed;
+        occ_init(occ, &proto);
+        occ_init(cont, &proto);
+        hp->n = 0;
+        Py_ssize_t w = 0;
+        for (Py_ssize_t i = 0; i < p; i++) {
+            const float *T = frames + 9 * i, *B = T + 3, *N = T + 6, *O = origins + 3 * i;
+            float sh = vshift[i];
+            int rec = want && want[i];
+            for (Py_ssize_t j = 0; j < r; j++) {
+                float v = u0[j] + sh;
+                v -= floorf(v);
+                if (v > vmax) v = vmax;
+                float ct = sqrtf(1.0f - v), st = sqrtf(v);
+                float lx = st * cbase[j], ly = st * sbase[j];
+                float dx = lx * T[0] + ly * B[0] + ct * N[0];
+                float dy = lx * T[1] + ly * B[1] + ct * N[1];
+                float dz = lx * T[2] + ly * B[2] + ct * N[2];
+                uint64_t ray = (uint64_t)(i * r + j);
+                double first = 0.0;
+                if (mode == 0) {
+                    first = rshift ? (double)j * rstep + rshift[i]
+                                   : uniform(seed ^ 0x5bd1e995ULL, ray, 0xFFFFFFFFULL);
+                    first -= floor(first);
+                }
+                if (rec && j % stride == 0 && mode == 0 && first < tau) {
+                    /* the roulette lets this ray through its first leaf: not recorded (-2), cast as usual */
+                    hits[(int64_t)w * per + j / stride] = -2;
+                    if (occ_push(occ, O, dx, dy, dz, maxd, (int)i, ray, first, mode))
+                        occ_flush(occ, s->scene, counts, rows, &queries);
+                } else if (rec && j % stride == 0) {
+                    int q = hp->n++;
+                    hp->rh.ray.org_x[q] = O[0]; hp->rh.ray.org_y[q] = O[1]; hp->rh.ray.org_z[q] = O[2];
+                    hp->rh.ray.dir_x[q] = dx; hp->rh.ray.dir_y[q] = dy; hp->rh.ray.dir_z[q] = dz;
+                    hp->rh.ray.tnear[q] = 0.f; hp->rh.ray.tfar[q] = maxd; hp->rh.ray.time[q] = 0.f;
+                    hp->rh.ray.mask[q] = 0xFFFFFFFFu; hp->rh.ray.flags[q] = 0; hp->rh.ray.id[q] = (unsigned)q;
+                    hp->rh.hit.geomID[q] = RTC_INVALID_GEOMETRY_ID; hp->rh.hit.primID[q] = RTC_INVALID_GEOMETRY_ID;
+                    hp->valid[q] = -1;
+                    hp->opt[q] = (int)i; hp->slot[q] = (int64_t)w * per + j / stride;
+                    hp->ray[q] = ray; hp->first[q] = first;
+                    if (hp->n == P) hit_flush(hp, cont, s->scene, counts, rows, hits, n_bark, mode, tau, maxd, &queries);
+                } else if (occ_push(occ, O, dx, dy, dz, maxd, (int)i, ray, first, mode)) {
+                    occ_flush(occ, s->scene, counts, rows, &queries);
+                }
             }
-            no++;
-            if (no == P || (i == p - 1 && j == r - 1)) {
-                for (int z = no; z < P; z++) valid[z] = 0;
-                rtcOccluded16(valid, s->scene, &fc.ctx, &occ);
-                queries += no;
-                for (int z = 0; z < no; z++)  /* tfar = -inf marks an occluded ray */
-                    counts[(int64_t)opt[z] * rows + (occ.tfar[z] < 0.f ? 0 : fc.k[z] + 1)]++;
-                no = 0;
-            }
+            w += rec;
         }
+        hit_flush(hp, cont, s->scene, counts, rows, hits, n_bark, mode, tau, maxd, &queries);
+        occ_flush(occ, s->scene, counts, rows, &queries);
+        occ_flush(cont, s->scene, counts, rows, &queries);
     }
     Py_END_ALLOW_THREADS
+    if (have_w) { PyBuffer_Release(&hb); PyBuffer_Release(&wb); }
     PyBuffer_Release(&cb);
     if (have_rs) PyBuffer_Release(&rsb);
     PyBuffer_Release(&sbb); PyBuffer_Release(&cbb); PyBuffer_Release(&u0b);
     PyBuffer_Release(&vsb); PyBuffer_Release(&fb); PyBuffer_Release(&ob);
     return PyLong_FromLong(queries);
+e8: PyBuffer_Release(&cb);
 e7: if (have_rs) PyBuffer_Release(&rsb);
 e6: PyBuffer_Release(&sbb);
 e5: PyBuffer_Release(&cbb);
@@ -310,5 +432,6 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_embree3", "Embree 3
 PyMODINIT_FUNC PyInit__embree3(void) {
     PyObject *m = PyModule_Create(&module);
     if (m) PyModule_AddIntConstant(m, "RTC_VERSION", RTC_VERSION);
+    if (m) PyModule_AddIntConstant(m, "CAST_HITS", 1);  /* cast() records first hits (want, stride, hits) */
     return m;
 }

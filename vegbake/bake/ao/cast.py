@@ -33,7 +33,7 @@ from functools import lru_cache
 import numpy as np
 
 from ...errors import OptionsError
-from .fast import cast_counts
+from .fast import HitRecord, cast_counts
 from .sampling import SHIFTED_METHODS, hemisphere_directions
 from .scene import AOScene, hit_distance
 
@@ -237,8 +237,8 @@ def _weight_table(transmit: np.ndarray, mode: str, max_layers: int) -> np.ndarra
 
 
 def _chunk(scene, origins, axes, rays, sampling, seed, max_distance, bias, transmit, mode, max_layers,
-           min_throughput, table):
-    """Sum and sum of squares (per channel) and query count of one chunk of points."""
+           min_throughput, table, want=None, stride=1):
+    """Sum and sum of squares (per channel), query count and first hits (``want``) of one chunk of points."""
     rng = np.random.default_rng(seed)
     p = len(origins)
     on_gpu = getattr(scene, "gpu", None) is not None
@@ -247,14 +247,16 @@ def _chunk(scene, origins, axes, rays, sampling, seed, max_distance, bias, trans
         if on_gpu:
             from .gpu import cast_counts as gpu_cast_counts
         cast = gpu_cast_counts if on_gpu else cast_counts
-        counts, queries = cast(scene.gpu if on_gpu else scene.fast, origins, axes, rays, sampling, rng,
-                                      n_bark=scene.n_bark,
-                                      max_distance=max_distance, bias=bias, tau=float(np.max(transmit)),
-                                      mode=_fast_mode(scene, transmit, mode, layers),
-                                      max_layers=layers,
-                                      roulette_step=_ROULETTE_STEP if STRATIFIED_ROULETTE else None, rows=len(table))
-        counts = counts.astype(np.float64)
-        return counts @ table, counts @ (table * table), queries
+        hits = None
+        got = cast(scene.gpu if on_gpu else scene.fast, origins, axes, rays, sampling, rng, n_bark=scene.n_bark,
+                   max_distance=max_distance, bias=bias, tau=float(np.max(transmit)),
+                   mode=_fast_mode(scene, transmit, mode, layers), max_layers=layers,
+                   roulette_step=_ROULETTE_STEP if STRATIFIED_ROULETTE else None, rows=len(table),
+                   **({} if want is None else {"want": want, "stride": stride}))
+        counts, queries = got[0].astype(np.float64), got[1]
+        if want is not None:
+            hits = got[2]
+        return counts @ table, counts @ (table * table), queries, hits
     d = hemisphere_directions(axes, rays, sampling, rng)
     o = np.repeat(origins.astype(np.float32), rays, axis=0)
     roulette = None
@@ -270,7 +272,7 @@ def _chunk(scene, origins, axes, rays, sampling, seed, max_distance, bias, trans
     key = layers.reshape(p, rays).astype(np.intp)
     key += (1 + rows * np.arange(p, dtype=np.intp))[:, None]
     counts = np.bincount(key.ravel(), minlength=p * rows).reshape(p, rows).astype(np.float64)
-    return counts @ table, counts @ (table * table), queries
+    return counts @ table, counts @ (table * table), queries, None
 
 
 @lru_cache(maxsize=8)
@@ -299,7 +301,7 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
                   rng: np.random.Generator, max_distance: float, bias: float, transmit=None,
                   max_layers: int = 8, min_throughput: float = 1.0 / 256.0, mode: str = "product",
                   min_rays: int | None = None, target_error: float | None = None, threads: int = 0,
-                  progress=None) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
+                  progress=None, record: HitRecord | None = None) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
     """Monte Carlo cosine-weighted accessibility of points.
 
     Parameters
@@ -332,6 +334,10 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
     progress : vegbake.progress.Progress, optional
         Advanced by rays cast; its total is set to what is done plus this
         call's rays, and re-estimated after each round.
+    record : HitRecord, optional
+        Record the first hits of every ``record.stride``-th ray of the points in
+        ``record.want`` into ``record.hits`` (the compiled path, one round; the
+        values are the same bits as without).
 
     Returns
     -------
@@ -353,6 +359,10 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
     sizes = round_sizes(int(rays), min_rays)
     if target_error is None:
         sizes = [int(rays)]
+    if record is not None:
+        assert len(sizes) == 1 and scene.fast is not None and getattr(scene, "gpu", None) is None
+        rank = np.cumsum(record.want) - 1  # each wanted point's row of the record
+        record.hits = np.empty((int(np.count_nonzero(record.want)), -(-int(rays) // record.stride)), np.int32)
     table = _weight_table(transmit, mode, max_layers)
     s1 = np.zeros((p, 3))
     s2 = np.zeros((p, 3))
@@ -373,14 +383,18 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
                 if progress is not None:
                     progress.update(0)  # a bar that was cancelled (vegbake.aside) raises here
                 ids = active[a:a + per]
+                want = None if record is None else record.want[ids]
                 out = _chunk(scene, origins[ids], axes[ids], size, sampling, [base, j, c], max_distance, bias,
-                             transmit, mode, max_layers, min_throughput, table)
+                             transmit, mode, max_layers, min_throughput, table, want,
+                             1 if record is None else record.stride)
+                if want is not None and out[3] is not None and len(out[3]):
+                    record.hits[rank[ids][want]] = out[3]
                 if progress is not None:
                     progress.update(len(ids) * size)
                 return out
 
             every = len(active) == p  # active is 0..p-1: chunks are slices
-            for c, (a, (t1, t2, q)) in enumerate(zip(starts, pool.map(job, range(len(starts)), starts))):
+            for c, (a, (t1, t2, q, _)) in enumerate(zip(starts, pool.map(job, range(len(starts)), starts))):
                 ids = slice(a, a + per) if every else active[a:a + per]
                 s1[ids] += t1
                 s2[ids] += t2

@@ -16,13 +16,14 @@ compiler and libembree-dev) and ``VEGBAKE_AO_BACKEND`` is not ``embreex``.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import numpy as np
 
 from .sampling import SHIFTED_METHODS, _base_trig, orthonormal_basis
 
 __all__ = ["available", "backend", "new_scene", "cast_counts", "prepare", "BACKENDS", "first_hit",
-           "has_first_hit"]
+           "has_first_hit", "has_cast_hits", "HitRecord"]
 
 try:  # built by setup.py where a compiler and libembree-dev exist
     from . import _embree3
@@ -98,8 +99,17 @@ def prepare(origins: np.ndarray, axes: np.ndarray, rays: int, sampling: str, rng
 
 def cast_counts(handle, origins: np.ndarray, axes: np.ndarray, rays: int, sampling: str, rng: np.random.Generator,
                 *, n_bark: int, max_distance: float, bias: float, tau: float, mode: str, max_layers: int,
-                roulette_step: float | None, rows: int) -> tuple[np.ndarray, int]:
+                roulette_step: float | None, rows: int, want: np.ndarray | None = None,
+                stride: int = 1) -> tuple[np.ndarray, int, np.ndarray | None]:
     """Per point, how many of its rays ended blocked (column 0) or after ``k`` leaves (column ``k + 1``).
+
+    With ``want``, rays ``0, stride, 2 stride, ...`` of the points it marks are cast as first-hit
+    queries and record the leaf they meet first (the inter-leaf bounce's estimator,
+    :func:`~vegbake.bake.bounce.bounce_from_hits`); the counts are the same bits as without
+    ``want``.  With the roulette ("stochastic") only those whose first draw stops them at their
+    first leaf are recorded (a first-hit query then answers the AO ray whole); the others are
+    marked -2 and cast as usual.  With the product model a recorded ray whose first hit is a
+    leaf is cast again as its occlusion query.
 
     Parameters
     ----------
@@ -122,20 +132,60 @@ def cast_counts(handle, origins: np.ndarray, axes: np.ndarray, rays: int, sampli
         Stratify each point's first roulette draws along ``frac(i * step + shift)``.
     rows : int
         ``max_layers + 2`` columns of the result.
+    want : (p,) bool, optional
+        The points whose rays' first hits are recorded (:func:`has_cast_hits` must be true).
+    stride : int
+        With ``want``: record every ``stride``-th ray, ``ceil(rays / stride)`` per point.
 
     Returns
     -------
     counts : (p, rows) int64
     queries : int
+        Embree queries (a recorded ray cast again counts twice).
+    hits : (want.sum(), ceil(rays / stride)) int32 or None
+        With ``want``: the leaf (face index among the leaves) each recorded ray meets first,
+        -1 where it meets bark first or nothing, -2 where the ray was not recorded.
     """
     assert max_layers <= rows - 2
     u0, cb, sb, frames, vshift, rshift, seed = prepare(origins, axes, rays, sampling, rng, mode, roulette_step)
     p = len(origins)
     counts = np.zeros((p, rows), np.int64)
+    extra: tuple = ()
+    hits = None
+    if want is not None:
+        want = np.ascontiguousarray(want, np.uint8)
+        hits = np.empty((int(np.count_nonzero(want)), -(-int(rays) // int(stride))), np.int32)
+        extra = (want, int(stride), hits)
     queries = _embree3.cast(handle, np.ascontiguousarray(origins, np.float32), frames, vshift, u0, cb, sb, rshift,
                             float(roulette_step or 0.0), seed, float(tau), float(max_distance), float(bias),
-                            int(max_layers), MODES[mode], int(n_bark), counts, int(rows))
-    return counts, int(queries)
+                            int(max_layers), MODES[mode], int(n_bark), counts, int(rows), *extra)
+    return counts, int(queries), hits
+
+
+@dataclass(eq=False)
+class HitRecord:
+    """What :func:`~vegbake.bake.ao.cast.accessibility` records of its rays for the inter-leaf bounce.
+
+    Attributes
+    ----------
+    want : (p,) bool
+        The points whose rays are recorded.
+    stride : int
+        Every ``stride``-th ray of a point (rays 0, stride, 2 stride...).
+    hits : (want.sum(), ceil(rays / stride)) int32 or None
+        Filled by :func:`~vegbake.bake.ao.cast.accessibility`: the leaf face each recorded ray meets
+        first, -1 where it meets bark first or nothing, -2 where a ray was not recorded (the
+        roulette let it through its first leaf).
+    """
+
+    want: np.ndarray
+    stride: int
+    hits: np.ndarray | None = None
+
+
+def has_cast_hits() -> bool:
+    """Whether the compiled :func:`cast_counts` can record first hits (an extension built before cannot)."""
+    return _embree3 is not None and getattr(_embree3, "CAST_HITS", 0) >= 1
 
 
 def has_first_hit() -> bool:

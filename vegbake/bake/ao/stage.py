@@ -20,8 +20,9 @@ from ...pipeline import Context
 from ...tree import Mesh
 from .cast import (DEFAULT_LEAF_COLOR, PILOT_RAYS, auto_rays, DEFAULT_LEAF_TRANSMITTANCE, TRANSMISSION_MODES, accessibility,
                    leaf_hit_transmittance)
+from .fast import HitRecord, has_cast_hits
 from .points import bake_points, unit
-from .sampling import SAMPLING_METHODS, invalid_sampling
+from .sampling import SAMPLING_METHODS, SHIFTED_METHODS, invalid_sampling
 from .gpu import DEVICES, resolve_device
 from .scene import build_scene
 from .smooth import SMOOTHING_NOISE_SIGMAS, SMOOTHING_NORMAL_POWER, smooth_vertex_values
@@ -179,6 +180,12 @@ class AOResult:
     leaves_bounce : (n_leaf, 2) float32 or None
         The one-bounce transfer factor of the leaves' front and back side
         (:func:`~vegbake.bake.bounce.bake_bounce`), set by the build's AO stage.
+    bounce_hits : (m, k) int32 or None
+        With ``bounce_rays``: the leaf face each of ``k`` of a leaf point's AO rays met first
+        (-1: bark or nothing), one row per leaf point
+        (:func:`~vegbake.bake.bounce.bounce_from_hits`).
+    bounce_rows : (n_leaf, 2) int64 or None
+        The row of ``bounce_hits`` of each leaf vertex's front and back side.
     """
 
     trunk: np.ndarray
@@ -191,6 +198,8 @@ class AOResult:
     rays: int = 0
     pilot: dict | None = None
     leaves_bounce: np.ndarray | None = None
+    bounce_hits: np.ndarray | None = None
+    bounce_rows: np.ndarray | None = None
 
 
 def cone_accessibility(half_angle: float | np.ndarray, transmittance: float | np.ndarray = 0.0):
@@ -257,7 +266,7 @@ def ray_lengths(trunk: Mesh, leaves: Mesh | None, options: AOOptions) -> tuple[f
 
 def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, *,
             leaf_transmittance: float = DEFAULT_LEAF_TRANSMITTANCE,
-            leaf_color=DEFAULT_LEAF_COLOR) -> AOResult:
+            leaf_color=DEFAULT_LEAF_COLOR, bounce_rays: int = 0) -> AOResult:
     """Bake translucency-aware per-vertex ambient occlusion.
 
     Parameters
@@ -275,12 +284,18 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
         Transmitted fraction of the dominant colour channel per leaf layer.
     leaf_color : (3,) float
         Leaf translucency colour (normalised by its maximum).
+    bounce_rays : int
+        Record the first hits of about this many of each leaf point's AO rays
+        for the inter-leaf bounce (every ``stride``-th, of which the roulette
+        keeps ``1 - tau``: ``stride = rays (1 - tau) // bounce_rays``), where
+        the compiled path casts the AO in one round with enough rays; the AO
+        is the same bits.  0: none.
 
     Returns
     -------
     AOResult
         ``trunk`` (n_trunk, 3), ``leaves_front`` and ``leaves_back`` (n_leaf, 3),
-        float32 in [0, 1].
+        float32 in [0, 1]; ``bounce_hits`` and ``bounce_rows`` where recorded.
     """
     t0 = time.perf_counter()
     transmit = leaf_hit_transmittance(leaf_transmittance, leaf_color)
@@ -318,9 +333,19 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
             ctx.log(STAGE, f"pilot: {rays} rays per point for {100 * options.target_rms:.1f} % RMS (estimated "
                            f"{', '.join(f'{100 * v:.2f} % at {k}' for k, v in pilot['pilot_rms'].items())})",
                     level=2)
+        record = None
+        # with the roulette, a 1 - tau share of the recorded rays stops at its first leaf and is kept
+        kept = 1.0 - float(np.max(transmit)) if options.transmission == "stochastic" else 1.0
+        stride = int(int(rays) * kept // bounce_rays) if bounce_rays > 0 else 0
+        if (stride >= 1 and n_leaf and leaf_mesh.n_faces and has_cast_hits() and scene.fast is not None
+                and getattr(scene, "gpu", None) is None and options.target_error is None
+                and options.sampling in SHIFTED_METHODS):
+            want = np.zeros(q, bool)
+            want[pts.slot_point[n_trunk:]] = True
+            record = HitRecord(want, stride)
         values, stderr, cast, n = accessibility(
             scene, pts.origins, pts.axes, rays=int(rays), rng=rng, min_rays=int(options.min_rays),
-            target_error=options.target_error, progress=bar, **cast_kw)
+            target_error=options.target_error, progress=bar, record=record, **cast_kw)
     if pilot is not None:
         cast += pilot["queries"]
     values, stderr = values[pts.slot_point], stderr[pts.slot_point]
@@ -351,6 +376,11 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
         a = np.clip(a, 0.0, 1.0)
         return np.ascontiguousarray(np.where(a < 1e-30, 0.0, a), dtype=np.float32)  # no float32 denormals
 
+    rows = None
+    if record is not None:
+        rank = np.cumsum(record.want) - 1
+        rows = rank[pts.slot_point[n_trunk:].reshape(2, n_leaf).T]
     return AOResult(trunk=f32(trunk_ao), leaves_front=f32(front), leaves_back=f32(back),
                     rays_cast=int(cast), seconds=float(seconds), points=int(q), primary_rays=primary,
-                    rays=int(rays), pilot=pilot)
+                    rays=int(rays), pilot=pilot, bounce_hits=None if record is None else record.hits,
+                    bounce_rows=rows)

@@ -9,6 +9,14 @@ Leaf and sky pixels come from the id target.  Camera at 1.6 m eye height, sun 20
 ``oak`` is ez-tree's Oak Small (seed 1) with its own textures (tests/corpus.py, needs node),
 ``ez:PRESET`` another ez-tree preset (e.g. ``ez:Aspen Small``);
 ``paper`` is vegbake's paper preset.  Builds use 64 px leaf maps and 8 AO rays.
+
+The front-lit change (the issue's "< 10 %"): the sun behind the camera, the mean luminance of
+the leaf pixels with translucency on over the same with it off, minus 1, at the defaults
+("total": the sun's light through the leaves, the sky's light through them and the bounce's
+transmitted part all switch with translucency) and with the sun's light through the leaves
+alone ("sun alone": ``sky_transmission`` and ``bounce`` off in both frames).  Cycles' figure
+for the same definition (its translucent BSDF on / off, 8 bounces) is
+``bench/bench_glow_cycles.py``'s front-lit lift minus 1.
 """
 
 from __future__ import annotations
@@ -87,6 +95,17 @@ def measure(glb: Path, *, size=(256, 192), eye_height=1.6, sun_elevation=20.0,
                 images.mkdir(parents=True, exist_ok=True)
                 Image.fromarray(ldr[..., :3]).save(images / f"{tag}_{name}_{k}.png")
         row["ratio"] = row["luminance_on"] / row["luminance_off"]
+        if name == "front_lit":
+            # the sun's light through the leaves alone: no sky through them, no bounce
+            lum = []
+            for trans in (True, False):
+                r.set_options(sun_azimuth=az, translucency=trans, sky_transmission=False,
+                              bounce=False)
+                lum.append(float((r.render(hdr=True)[..., :3] @ LUMINANCE)[r.ids() == IDS["leaves"]].mean()))
+            r.set_options(sky_transmission=extra.get("sky_transmission", True),
+                          bounce=extra.get("bounce", True))
+            row["change_total"] = row["ratio"] - 1.0
+            row["change_sun_alone"] = lum[0] / lum[1] - 1.0
         row["top10_over_sky"] = row["top10_on"] / row["sky_median"]
         row["lift_rgb"] = [a - b for a, b in zip(row["rgb_on"], row["rgb_off"])]
         out[name] = row
@@ -109,6 +128,10 @@ def main(argv=None):
                   f" off {row['luminance_off']:.3f} ratio {row['ratio']:.3f}  top10/sky "
                   f"{row['top10_over_sky']:.3f} (sky {row['sky_median']:.3f})  lift rgb "
                   f"{np.round(row['lift_rgb'], 3)}")
+        f = m["front_lit"]
+        print(f"{t:8s} front-lit change (mean leaf Y, translucency on / off - 1; target < 10 %): "
+              f"total {100 * f['change_total']:+.1f} %, sun's light through the leaves alone "
+              f"{100 * f['change_sun_alone']:+.1f} %  (Cycles: bench_glow_cycles.py front-lit lift - 1)")
     args.out.write_text(json.dumps(res, indent=1) + "\n")
     print(f"wrote {args.out}")
 

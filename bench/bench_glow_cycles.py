@@ -75,7 +75,7 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
             hdr = r.render(hdr=True)[..., :3].astype(np.float64)
             veg[key] = {"hdr": hdr, "ids": r.ids(), "stats": r.stats()}
     ref.export_scene(scene, r.camera, folder, size=size, views=spec_views, samples=samples,
-                     threads=threads, bounces=bounces, specular=o.specular)
+                     threads=threads, bounces=bounces, specular=o.specular, shadows=o.shadows)
     info = ref.run_blender(folder)
     ids = ref.cycles_ids(folder, size)
     res = {"samples": samples, "bounces": bounces, "size": list(size), "cycles_seconds": info["seconds"],
@@ -134,6 +134,11 @@ def report(tree, res):
         print(f"{tree:10s} {name:9s} vegbake/cycles: leaf/sky {row['leaf_over_sky_vs_cycles']:.3f}"
               f"  top10/sky {row['top10_over_sky_vs_cycles']:.3f}  lift dE00 "
               f"{row['lift_delta_e00']:.2f}  ids agree {on['ids_agree']:.3f}")
+        if name == "front_lit":
+            # the "front-lit change < 10 %": mean leaf luminance, translucency on / off - 1
+            print(f"{tree:10s} front-lit change (mean leaf Y, translucency on / off - 1): vegbake "
+                  f"{100 * (row['vegbake']['lift'] - 1):+.1f} %  Cycles "
+                  f"{100 * (row['cycles']['lift'] - 1):+.1f} %")
 
 
 def main(argv=None):

@@ -361,6 +361,8 @@ def main():
     objs = []
     for o in spec["objects"]:
         obj = mesh_object(o["name"], o)
+        if not spec.get("shadows", True):
+            obj.visible_shadow = False           # the viewer's shadows off
         objs.append((obj, o))
     camera_object(spec["camera"])
     info = {"version": bpy.app.version_string, "seconds": {}}

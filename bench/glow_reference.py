@@ -95,11 +95,13 @@ def sky_image(sun: np.ndarray, turbidity: float, size=SKY_SIZE) -> np.ndarray:
 
 
 def export_scene(scene, camera, folder: Path, *, size, views, samples: int, seeds=(1, 2),
-                 threads: int = 2, bounces: int = 8, specular: bool = True) -> dict:
+                 threads: int = 2, bounces: int = 8, specular: bool = True,
+                 shadows: bool = True) -> dict:
     """Write ``folder/scene.json`` and its raw arrays for ``blender_glow.py``.
 
     ``views``: list of dicts with ``name``, ``sun`` (3,) towards the sun, ``sun_rgb`` (3,)
-    klx, ``turbidity`` and ``translucency``."""
+    klx, ``turbidity`` and ``translucency``.  ``shadows`` False: no object casts a shadow
+    (the viewer's ``shadows=False``: every surface sees the whole sun)."""
     from vegbake.viewer.render import GROUND_RADIUS, look_at
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -171,7 +173,7 @@ def export_scene(scene, camera, folder: Path, *, size, views, samples: int, seed
                       "sky": {"file": _raw(folder, v["name"] + "_sky.f32", sky, "<f4"),
                               "size": [sky.shape[1], sky.shape[0]]}})
     spec = {"size": list(size), "samples": int(samples), "threads": int(threads),
-            "bounces": int(bounces), "textures": textures, "objects": objects, "camera": cam,
+            "bounces": int(bounces), "shadows": bool(shadows), "textures": textures, "objects": objects, "camera": cam,
             "views": vspec}
     (folder / "scene.json").write_text(json.dumps(spec, indent=1))
     return spec

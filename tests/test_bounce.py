@@ -5,6 +5,7 @@ leaves (§13), on the same paper crown."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -183,3 +184,57 @@ def test_hashed_alpha_draws_distant_leaves_at_their_coverage(paper_view):
     h.render(hdr=True)
     hashed = int((h.ids() == IDS["leaves"]).sum())
     assert 0.3 * castano < hashed < 0.7 * castano, (hashed, castano)
+
+
+def _two_cards_and_a_tall_trunk(leaf, bark, *, gap=1.5, height=30.0, trunk=40.0):
+    """Two vertical 1 m leaf cards facing +X (the sun's side at azimuth 0), the second ``gap``
+    metres behind the first along the sun's 20-degree ray so the first's shadow falls on it,
+    near the top of a ``trunk``-metre bark sliver: a narrow crown on a tall tree."""
+    from vegbake.viewer.gltf import Primitive, Scene
+
+    lift = gap * math.tan(math.radians(20.0))
+    quads = []
+    for x, y in ((gap, height + lift), (0.0, height)):
+        c = np.array([x, y, 0.0])
+        t, b = np.array([0.0, 0.0, -0.5]), np.array([0.0, 0.5, 0.0])
+        quads.append([c - t - b, c + t - b, c + t + b, c - t + b])
+    pos = np.array(quads, np.float32).reshape(-1, 3)
+    cards = Primitive(name="leaves", positions=pos, normals=np.tile(np.float32([1, 0, 0]), (8, 1)),
+                      uvs=np.tile(np.float32([[0, 1], [1, 1], [1, 0], [0, 0]]), (2, 1)),
+                      indices=np.array([0, 1, 2, 0, 2, 3, 4, 5, 6, 4, 6, 7], np.uint32),
+                      material=leaf.material)
+    cards.pivots = np.concatenate([pos, np.zeros((8, 1), np.float32)], axis=1)
+    stick = Primitive(name="bark", positions=np.float32([[0, 0, 3], [0.1, 0, 3], [0, trunk, 3]]),
+                      normals=np.tile(np.float32([0, 0, 1]), (3, 1)), uvs=np.zeros((3, 2), np.float32),
+                      indices=np.array([0, 1, 2], np.uint32), material=bark.material)
+    return Scene(primitives=[cards, stick])
+
+
+def test_a_leaf_shadows_the_leaf_behind_it_on_a_tall_tree(paper_view):
+    """The leaf-layer map's 8 light-depth slices span the leaves' own depth (Renderer.
+    layer_depth), not the tree's bounding sphere: with the sphere's, a card 1.5 m behind
+    another on a 40 m tree sat in the same 5 m slice, where leaves never shadow each other, and
+    got the whole sun (sun-lit / unshadowed 1.00; Aspen Small's backlit crown with direct light
+    only was 1.36x Cycles' for the same reason, docs/translucency.md §14).  The camera sees the
+    second card only."""
+    from vegbake.viewer.render import IDS, Renderer
+
+    src, r0 = paper_view
+    leaf = next(p for p in src.primitives if p.is_leaves)
+    bark = next(p for p in src.primitives if not p.is_leaves)
+    scene = _two_cards_and_a_tall_trunk(leaf, bark)
+    opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=0.0, translucency=False,
+                               specular=False, sky_light=False, bounce=False, ground=False)
+    lum = {}
+    for shadows in (True, False):
+        r = Renderer(scene, dataclasses.replace(opts, shadows=shadows))
+        cam = r.camera
+        cam.target, cam.azimuth, cam.elevation, cam.distance = np.array([0.0, 30.0, 0.0]), 45.0, 0.0, 3.0
+        cam.fov = 15.0
+        hdr = r.render(hdr=True)[..., :3].astype(np.float64)
+        leaf_px = r.ids() == IDS["leaves"]
+        assert leaf_px.sum() > 300
+        lum[shadows] = float((hdr[leaf_px] @ np.array([0.2126, 0.7152, 0.0722])).mean())
+    # the front card's cut-out leaf covers part of the one behind; under it the sun is the
+    # leaf layer's transmittance (paper: 0.10-0.17), so the lit side loses a good share
+    assert 0.2 < lum[True] / lum[False] < 0.85, lum

@@ -340,6 +340,54 @@ def test_hlsl_translucency_and_specular_equal_oracle(tmp_path, rng):
     assert np.allclose(got[:, 3], t * 0.25 * 4.0 / np.pi, rtol=1e-4, atol=1e-7)
 
 
+BOUNCE_KERNEL = """
+struct UnityTexture2D { Texture2D<float4> tex; };
+#include "vegbake_unity.hlsl"
+
+[[vk::binding(0, 0)]] StructuredBuffer<float4> u_cases;    // albedo, tau, (b_near, b_far), sun, sky
+[[vk::binding(1, 0)]] RWStructuredBuffer<float4> u_out;
+
+[numthreads(64, 1, 1)]
+void main(uint3 id : SV_DispatchThreadID) {
+    uint count, stride;
+    u_out.GetDimensions(count, stride);
+    uint i = id.x;
+    if (i >= count) {
+        return;
+    }
+    float4 a = u_cases[i * 5u], t = u_cases[i * 5u + 1u], b = u_cases[i * 5u + 2u];
+    float3 out_rgb;
+    VegbakeLeafBounce_float(a.xyz, t.xyz, b.x, b.y, u_cases[i * 5u + 3u].xyz,
+                            u_cases[i * 5u + 4u].xyz, out_rgb);
+    u_out[i] = float4(out_rgb, vegbake_leaf_bounce(a.xyz, t.xyz, b.y, b.x, u_cases[i * 5u + 3u].xyz,
+                                                   u_cases[i * 5u + 4u].xyz).y);
+}
+"""
+
+
+@requires_gpu()
+@requires_glslang()
+def test_hlsl_leaf_bounce_equals_oracle(tmp_path, rng):
+    """The engines' light between leaves (vegbake_leaf_bounce, the Unity node
+    VegbakeLeafBounce; the viewer's shade_leaf calls the same VSL function) equals the numpy
+    oracle on random leaves, the far side's factor included and the series' floor reached."""
+    from vegbake.viewer import shading
+
+    n = 2000
+    albedo, tau = rng.uniform(0.0, 0.7, (n, 3)), rng.uniform(0.0, 0.6, (n, 3))
+    b = rng.uniform(0.0, 1.0, (n, 2))
+    sun, sky = rng.uniform(0.0, 60.0, (n, 3)), rng.uniform(0.0, 25.0, (n, 3))
+    rec = np.zeros((n, 5, 4), np.float32)
+    rec[:, 0, :3], rec[:, 1, :3], rec[:, 2, :2], rec[:, 3, :3], rec[:, 4, :3] = albedo, tau, b, sun, sky
+    got = run_hlsl_kernel(BOUNCE_KERNEL, rec, tmp_path)
+    want = shading.leaf_bounce(albedo, tau, b[:, 0], b[:, 1], sun, sky)
+    assert (1 - (albedo + tau) * b.mean(axis=1, keepdims=True) < 0.05).sum() >= 10
+    assert np.allclose(got[:, :3], want, rtol=1e-4, atol=1e-4), np.abs(got[:, :3] - want).max()
+    swapped = shading.leaf_bounce(albedo, tau, b[:, 1], b[:, 0], sun, sky)[:, 1]
+    assert np.allclose(got[:, 3], swapped, rtol=1e-4, atol=1e-4)
+    assert not np.allclose(swapped, want[:, 1], rtol=0.05)      # b_near and b_far differ
+
+
 @requires_glslang()
 def test_vegbake_shaders_lang_hlsl_writes_self_contained_files(tmp_path):
     """`vegbake shaders OUT --lang hlsl`: four includes, no #include left, each compiles as it

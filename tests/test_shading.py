@@ -107,8 +107,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let k = cases[i];
     let ls = vec4<f32>(0.5, 0.5, frame.layers.x + k.p.z / frame.layers.y, 1.0);
+    let bounce = vegbake_leaf_bounce(abs(k.n.xyz), 0.5 * abs(k.l.xyz), 10.0 * abs(k.c.x),
+                                     10.0 * abs(k.c.y), vec3<f32>(58.0, 55.0, 50.0),
+                                     vec3<f32>(20.0, 22.0, 30.0));
     results[i] = vec4<f32>(cook_torrance(k.n.xyz, k.v.xyz, k.l.xyz, k.p.x, k.p.y),
-                           hl2_transmission(k.c.xyz, k.l.xyz), leaf_layers(ls, k.p.w), 0.0);
+                           hl2_transmission(k.c.xyz, k.l.xyz), leaf_layers(ls, k.p.w), bounce.y);
 }
 """
 
@@ -128,8 +131,11 @@ void main() {
     }
     Case k = cases[i];
     vec4 ls = vec4(0.5, 0.5, frame.layers.x + k.p.z / frame.layers.y, 1.0);
+    vec3 bounce = vegbake_leaf_bounce(abs(k.n.xyz), 0.5 * abs(k.l.xyz), 10.0 * abs(k.c.x),
+                                      10.0 * abs(k.c.y), vec3(58.0, 55.0, 50.0),
+                                      vec3(20.0, 22.0, 30.0));
     results[i] = vec4(cook_torrance(k.n.xyz, k.v.xyz, k.l.xyz, k.p.x, k.p.y),
-                      hl2_transmission(k.c.xyz, k.l.xyz), leaf_layers(ls, k.p.w), 0.0);
+                      hl2_transmission(k.c.xyz, k.l.xyz), leaf_layers(ls, k.p.w), bounce.y);
 }
 """
 
@@ -224,3 +230,9 @@ def test_shader_lighting_equals_oracle(language, rng):
     assert np.allclose(got[:, 1], t, rtol=1e-4, atol=1e-7)
     layers = shading.leaf_layers(np.broadcast_to(COUNTS, (len(s), 8)), s, own)
     assert np.allclose(got[:, 2], layers, atol=1e-4)
+    # light between leaves (vegbake_leaf_bounce; the series' floor reached on some cases)
+    bn, bf = 10 * np.abs(coeffs[:, 0]), 10 * np.abs(coeffs[:, 1])
+    albedo, tau = np.abs(nrm), 0.5 * np.abs(l)
+    want = shading.leaf_bounce(albedo, tau, bn, bf, (58.0, 55.0, 50.0), (20.0, 22.0, 30.0))[:, 1]
+    assert (1 - (albedo[:, 1] + tau[:, 1]) * 0.5 * (bn + bf) < 0.05).sum() >= 5
+    assert np.allclose(got[:, 3], want, rtol=1e-4, atol=1e-5), np.abs(got[:, 3] - want).max()

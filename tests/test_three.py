@@ -74,6 +74,41 @@ def test_backlit_leaves_show_hl2_translucency(page):
     assert (gain > 2 / 255).mean() > 0.03, "no visible translucency on backlit leaves"
 
 
+def test_leaves_get_the_light_scattered_between_them(page):
+    """``_VEGBAKE_BOUNCE`` in three.js: vegbake-three.js adds lighting.vsl's
+    vegbake_leaf_bounce (the term of the viewer's shade_leaf and of the HLSL engines, held to
+    the numpy oracle in test_shading.py and test_hlsl.py) with three's directional, ambient and
+    hemisphere lights.  On the demo built with its AO (and so its bounce bake) it brightens
+    leaf pixels and nothing else; the page's --no-ao file, without the attribute, is unchanged
+    bit for bit."""
+    import shutil
+
+    from gpu_util import build_example
+
+    assert np.array_equal(_image(page, 0.0, bounce=True), _image(page, 0.0, bounce=False))
+    d = page["dir"]
+    src = build_example(d / "ao", preset="demo", leaf_size=64, extra=("--ao-rays", "8"))
+    glb = d / "demo_ao.glb"
+    shutil.copyfile(src, glb)
+    drv = page["driver"]
+    try:
+        info = open_page(drv, f"{page['url']}?still&zoom=3&glb=/__tree__/{glb.name}")
+        assert "error" not in info, info
+        on, off = _image(page, 0.0, bounce=True), _image(page, 0.0, bounce=False)
+        empty = _image(page, 0.0, tree=False)
+        tree = np.abs(off - empty).max(axis=2) > 4 / 255
+        gain = (on - off).mean(axis=2)
+        assert gain.min() > -1 / 255                  # it only adds light
+        changed = np.abs(on - off).max(axis=2) > 1.5 / 255
+        assert (changed & ~tree).mean() < 0.002, "the bounce changed pixels off the tree"
+        lit = gain > 0.5 / 255                        # one 8-bit step or more
+        print("bounce: share of the tree's pixels brighter", lit.sum() / tree.sum(),
+              "mean gain there", gain[lit].mean() * 255, "/255")
+        assert lit.sum() > 0.2 * tree.sum(), "no visible light between leaves"
+    finally:   # leave the page as the other tests expect it
+        open_page(drv, f"{page['url']}?still&zoom=3&glb=/__tree__/{page['glb'].name}")
+
+
 def test_browser_wind_equals_numpy_oracle(page):
     ref = oracle(page["glb"])
     h = ref["height"]

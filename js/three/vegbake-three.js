@@ -11,7 +11,8 @@
 // in its 2D layout, uploaded as an RGBA32F texture as it is), the noise (the float
 // `noiseTexture.values` accessor; a --compact file only has the 16-bit PNG, which browsers
 // decode to 8 bits), the parameters, `windSpace` (files that glTF-Transform quantised), and
-// VEGBAKE_leaf's HL2 coefficient map and translucency for light from behind the leaves.
+// VEGBAKE_leaf's HL2 coefficient map and translucency for light from behind the leaves, and
+// `_VEGBAKE_BOUNCE` for the light scattered between leaves (the viewer's term, below).
 // The wind is vegbake's own wind.glsl (the GLSL twin of vegbake/wind/animate.py, docs/wind.md)
 // converted to GLSL ES 3.00 (vegbake-wind.glsl.js, generated), evaluated per vertex in
 // onBeforeCompile-patched MeshStandardMaterial/MeshPhysicalMaterial shaders; windPositions()
@@ -71,6 +72,10 @@ attribute vec4 _vegbake_leaf_pivot;
 varying vec3 vbViewNormal;
 varying vec4 vbViewTangent;
 #endif
+#ifdef VEGBAKE_BOUNCE
+attribute vec4 _vegbake_bounce;         // the inter-leaf factor: r the front side, g the back
+varying vec2 vbBounce;
+#endif
 `;
 
 /** HL2 transmission of the directional lights through a leaf (docs/translucency.md). */
@@ -113,6 +118,55 @@ const LEAF_LIGHT = /* glsl */ `
 #endif
 `;
 
+/**
+ * Light scattered between leaves (docs/translucency.md §12): lighting.vsl's
+ * vegbake_leaf_bounce, the function the viewer's shade_leaf and the HLSL engines call, in GLSL
+ * ES.  The covering leaves receive b (rho + tau) (E_sun / 4 + E_sky) on each side; the viewed
+ * side reflects its own and transmits the far side's, the later bounces a geometric series.
+ * E_sun: the directional lights' irradiance (unshadowed); E_sky: the ambient light's
+ * irradiance plus the hemisphere lights' mean of sky and ground.
+ */
+const LEAF_BOUNCE_FRAGMENT = /* glsl */ `
+#ifdef VEGBAKE_BOUNCE
+uniform float vbBounceOn;
+varying vec2 vbBounce;
+vec3 vegbake_leaf_bounce(vec3 albedo, vec3 tau, float b_near, float b_far, vec3 sun, vec3 sky) {
+  vec3 e_nb = (albedo + tau) * (0.25 * sun + sky);
+  vec3 series = vec3(1.0) / max(vec3(1.0) - (albedo + tau) * (0.5 * (b_near + b_far)), vec3(0.05));
+  return (albedo * b_near + tau * b_far) * e_nb * series / PI;
+}
+#endif
+`;
+
+const LEAF_BOUNCE = /* glsl */ `
+#ifdef VEGBAKE_BOUNCE
+{
+  vec2 vbB = gl_FrontFacing ? vbBounce : vbBounce.yx;        // (viewed side, far side)
+  vec3 vbTau = vec3(0.0);
+#ifdef VEGBAKE_HL2
+#ifdef USE_MAP
+  vec2 vbUvB = vMapUv;
+#else
+  vec2 vbUvB = vec2(0.5);
+#endif
+  vec3 vbC = texture2D(vbHl2Map, vbUvB).rgb * vbHl2Scale + vbHl2Bias;
+  // t((0, 0, -1)): light straight through a flat leaf, the mirrored basis' z is -1/sqrt(3)
+  vbTau = vbTranslucencyOn * max((vbC.x + vbC.y + vbC.z) * 0.577350269189626, 0.0)
+    * texture2D(vbTranslucencyMap, vbUvB).rgb * vbTranslucencyColor;
+#endif
+  vec3 vbSun = vec3(0.0);
+#if NUM_DIR_LIGHTS > 0
+  for (int i = 0; i < NUM_DIR_LIGHTS; i++) vbSun += directionalLights[i].color;
+#endif
+  vec3 vbSky = ambientLightColor;
+#if NUM_HEMI_LIGHTS > 0
+  for (int i = 0; i < NUM_HEMI_LIGHTS; i++) vbSky += 0.5 * (hemisphereLights[i].skyColor + hemisphereLights[i].groundColor);
+#endif
+  outgoingLight += vbBounceOn * vegbake_leaf_bounce(material.diffuseColor, vbTau, vbB.x, vbB.y, vbSun, vbSky);
+}
+#endif
+`;
+
 function floatTexture(array, width, height) {
   const tex = new THREE.DataTexture(array, width, height, THREE.RGBAFormat, THREE.FloatType);
   tex.minFilter = tex.magFilter = THREE.NearestFilter;
@@ -145,7 +199,7 @@ function invertHL2(leaf) {
 /**
  * Install vegbake's wind (and the leaves' HL2 translucency) on a GLTFLoader result.
  * @param {object} gltf  GLTFLoader's result (needs gltf.parser)
- * @param {object} [options]  {translucency: true}
+ * @param {object} [options]  {translucency: true, bounce: true}
  * @returns {Promise<VegbakeWind>} the controller: setTime, setStrength, setDirection, windPositions
  */
 export async function installVegbake(gltf, options = {}) {
@@ -255,11 +309,15 @@ export async function installVegbake(gltf, options = {}) {
       });
     }
     const hl2 = !!local.vbHl2Map;
+    const bounce = leaves && !!mesh.geometry.getAttribute('_vegbake_bounce') && options.bounce !== false;
+    if (bounce) local.vbBounceOn = { value: 1 };
     const material = mesh.material.clone();
     material.onBeforeCompile = (shader) => {
       Object.assign(shader.uniforms, uniforms, local);
       if (leaves) shader.defines = { ...(shader.defines || {}), VEGBAKE_LEAVES: '' };
       if (curve) shader.defines = { ...(shader.defines || {}), VEGBAKE_CURVE: '' };
+      if (bounce) shader.defines = { ...(shader.defines || {}), VEGBAKE_BOUNCE: '' };
+      if (hl2) shader.defines = { ...(shader.defines || {}), VEGBAKE_HL2: '' };
       shader.vertexShader = shader.vertexShader
         .replace('#include <common>', `#include <common>\n${ATTRS}\n${WIND_GLSL}`)
         .replace('#include <beginnormal_vertex>', `#include <beginnormal_vertex>
@@ -285,14 +343,17 @@ export async function installVegbake(gltf, options = {}) {
   vbAnimate(position, objectNormal, vbTan0, _vegbake_wind_weights, _vegbake_wind_rows, VB_CURVE, vec4(0.0), false, vbPos, vbNrm, vbTan);
 #endif`)
         .replace('#include <begin_vertex>', `#include <begin_vertex>
-  transformed = vbPos;`);
-      if (hl2) {
+  transformed = vbPos;
+#ifdef VEGBAKE_BOUNCE
+  vbBounce = _vegbake_bounce.xy;
+#endif`);
+      if (hl2 || bounce) {
         shader.fragmentShader = shader.fragmentShader
-          .replace('#include <common>', `#include <common>\n${LEAF_FRAGMENT}`)
-          .replace('#include <opaque_fragment>', `${LEAF_LIGHT}\n#include <opaque_fragment>`);
+          .replace('#include <common>', `#include <common>\n${hl2 ? LEAF_FRAGMENT : ''}\n${LEAF_BOUNCE_FRAGMENT}`)
+          .replace('#include <opaque_fragment>', `${hl2 ? LEAF_LIGHT : ''}\n${LEAF_BOUNCE}\n#include <opaque_fragment>`);
       }
     };
-    material.customProgramCacheKey = () => `vegbake-${leaves ? 'leaves' : 'bark'}-${hl2 ? 'hl2' : ''}-${curve ? 'curve' : ''}`;
+    material.customProgramCacheKey = () => `vegbake-${leaves ? 'leaves' : 'bark'}-${hl2 ? 'hl2' : ''}-${curve ? 'curve' : ''}-${bounce ? 'bounce' : ''}`;
     mesh.material = material;
     patches.push({ mesh, leaves, material, local });
   }
@@ -340,6 +401,11 @@ export class VegbakeWind {
 
   setTranslucency(on) {
     for (const m of this.meshes) if (m.local.vbTranslucencyOn) m.local.vbTranslucencyOn.value = on ? 1 : 0;
+  }
+
+  /** Light scattered between leaves (`_VEGBAKE_BOUNCE`; on where the file has it). */
+  setBounce(on) {
+    for (const m of this.meshes) if (m.local.vbBounceOn) m.local.vbBounceOn.value = on ? 1 : 0;
   }
 
   /**

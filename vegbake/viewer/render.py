@@ -126,23 +126,47 @@ class Renderer(SceneResources, Pipelines):
         """New artist wind parameters (the glTF extension's ``parameters`` schema)."""
         self.params = dict(params)
 
+    def _wind_margin(self) -> float:
+        """Metres a vertex may sway from its rest position (and 5 % of the tree's size)."""
+        if self.params is None:
+            return 0.0
+        lo, hi = self.bounds
+        return float(np.sum(np.abs(self.params["amplitude"]))) * 2 * max(
+            abs(self.params["strength"]) * self.options.strength_scale, 1.0) + 0.05 * float(
+            np.linalg.norm(hi - lo))
+
     def light_matrix(self) -> np.ndarray:
         o = self.options
         sun = skymodel.sun_direction(o.sun_elevation, o.sun_azimuth)
         lo, hi = self.bounds
         center = (lo + hi) / 2
-        margin = 0.0
-        if self.params is not None:
-            margin = float(np.sum(np.abs(self.params["amplitude"]))) * 2 * max(
-                abs(self.params["strength"]) * o.strength_scale, 1.0) + 0.05 * float(
-                np.linalg.norm(hi - lo))
-        radius = float(np.linalg.norm(hi - lo)) / 2 + margin
+        radius = float(np.linalg.norm(hi - lo)) / 2 + self._wind_margin()
         eye = center + sun * radius * 2
         return orthographic(radius, radius * 0.5, radius * 3.5) @ look_at(eye, center)
 
     #: The tree's bounding sphere in the light's depth (near 0.5 r, far 3.5 r, centre at 2 r)
-    #: spans [1/6, 5/6]: the leaf-layer slices share that range evenly.
+    #: spans [1/6, 5/6]: the leaf-layer slices share that range where there are no leaves.
     LAYER_DEPTH = (1.0 / 6.0, 5.0 / 6.0)
+
+    def layer_depth(self, lvp: np.ndarray) -> tuple[float, float]:
+        """The light-depth range (z0, z1) that the leaf-layer slices share: the leaves' own
+        (LOD 0's rest positions through ``lvp`` (4, 4), widened by the wind's margin), not the
+        bounding sphere's.  A narrow crown on a tall trunk fills 2-3 of the sphere's 8 slices,
+        and leaves in a leaf's own slice never shadow it (lighting.vsl ``leaf_layers``): Aspen
+        Small's backlit leaves were 1.36x Cycles' direct light with the sphere's range
+        (docs/translucency.md §14)."""
+        pts = getattr(self, "_leaf_points", None)
+        if pts is None:
+            level = self.scene.level(0) if self.scene.lods else self.scene
+            leaf = [p.positions for p in level.primitives if p.is_leaves and len(p.positions)]
+            pts = np.concatenate(leaf).astype(np.float64) if leaf else np.zeros((0, 3))
+            self._leaf_points = pts
+        if not len(pts):
+            return self.LAYER_DEPTH
+        z = pts @ lvp[2, :3] + lvp[2, 3]
+        pad = self._wind_margin() * abs(lvp[2, 2]) + 1e-4
+        z0, z1 = max(float(z.min()) - pad, 0.0), min(float(z.max()) + pad, 1.0)
+        return (z0, z1) if z1 > z0 + 1e-6 else self.LAYER_DEPTH
 
     def _write_uniforms(self, camera: Camera, *, time: float, wind_on: bool):
         o = self.options
@@ -160,7 +184,7 @@ class Renderer(SceneResources, Pipelines):
                          np.uint32)
         ground = float(np.dot(skymodel.GROUND_ALBEDO, (0.2126, 0.7152, 0.0722))) if o.ground else 0.0
         sky_fit = skymodel.sky_irradiance_fit(sun, o.turbidity, ground_albedo=ground)
-        z0, z1 = self.LAYER_DEPTH
+        z0, z1 = self.layer_depth(lvp)
         extra = np.zeros(12, np.float32)
         extra[0:4] = [z0, LAYER_SLICES / (z1 - z0), LAYER_SLICES, 0.0]
         extra[4:7] = self.leaf_tint

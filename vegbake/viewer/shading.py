@@ -102,3 +102,29 @@ def layer_visibility(layers, tint):
     """Sun through ``layers`` leaves of per-layer transmittance ``tint`` (rgb): tint^layers."""
     tint = np.maximum(np.asarray(tint, np.float64), 1e-6)
     return np.exp(np.asarray(layers, np.float64)[..., None] * np.log(tint))
+
+
+def leaf_bounce(albedo, tau, b_near, b_far, sun, sky):
+    """Light scattered between leaves that the viewed side of a leaf sends to the viewer
+    (lighting.vsl ``vegbake_leaf_bounce``, docs/translucency.md §12).
+
+    Parameters
+    ----------
+    albedo, tau : (..., 3) float
+        The viewed side's reflectance and diffuse transmittance.
+    b_near, b_far : (...) float
+        ``_VEGBAKE_BOUNCE`` of the viewed side and of the far side.
+    sun, sky : (3,) or (..., 3) float
+        The sun's irradiance and the sky's mean irradiance E_sky0.
+
+    Returns
+    -------
+    (..., 3) float: ``(rho b_near + tau b_far) (rho + tau) (sun / 4 + sky) / (pi (1 - (rho +
+    tau) (b_near + b_far) / 2))``, the series' denominator held at 0.05 or more.
+    """
+    albedo, tau = np.asarray(albedo, np.float64), np.asarray(tau, np.float64)
+    bn = np.asarray(b_near, np.float64)[..., None]
+    bf = np.asarray(b_far, np.float64)[..., None]
+    e_nb = (albedo + tau) * (0.25 * np.asarray(sun, np.float64) + np.asarray(sky, np.float64))
+    series = 1.0 / np.maximum(1.0 - (albedo + tau) * (0.5 * (bn + bf)), 0.05)
+    return (albedo * bn + tau * bf) * e_nb * series / np.pi

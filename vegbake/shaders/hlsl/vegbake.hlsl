@@ -10,6 +10,8 @@
 //   WindLeaf vegbake_wind_leaf(VB_WIND_PARAMS, position, normal, tangent, weights, rows, pivot,
 //                              curve_x, curve_y, curve_z)          .position .normal .tangent
 //   float3   vegbake_leaf_translucency(hl2, l_ts, color, sun)
+//   float3   vegbake_leaf_bounce(albedo, tau, b_near, b_far, sun, sky)   light between leaves
+//            (_VEGBAKE_BOUNCE: b_near = .r on the front side, .g on the back; b_far the other)
 //   float    vegbake_lod_fade(fade, pixel)      1 where this LOD level draws the pixel, else 0
 // VB_WIND_PARAMS = WindParams wind, Texture2D<float4> branches, Texture2D<float4> noise_tex.
 #ifndef VEGBAKE_HLSL

@@ -5,6 +5,7 @@
 //   VegbakeWindBark   -> Out (animated position)
 //   VegbakeWindLeaf   -> OutPosition, OutNormal, OutTangent
 //   VegbakeLeafTranslucency -> Out (transmitted radiance)
+//   VegbakeLeafBounce       -> Out (light scattered between leaves, _VEGBAKE_BOUNCE)
 //   VegbakeLodFade          -> Out (1 where this LOD level draws the pixel, 0 where it clips:
 //                              Alpha, with Alpha Clip Threshold 0.5; PixelPosition is the
 //                              Screen Position node in Pixel mode)
@@ -44,6 +45,11 @@ void VegbakeWindLeaf_float(float3 Position, float3 Normal, float3 Tangent, float
 void VegbakeLeafTranslucency_float(float3 HL2, float3 LightTS, float3 Color, float3 Sun,
                                    out float3 Out) {
     Out = vegbake_leaf_translucency(HL2, LightTS, Color, Sun);
+}
+
+void VegbakeLeafBounce_float(float3 Albedo, float3 Tau, float BounceNear, float BounceFar,
+                             float3 Sun, float3 Sky, out float3 Out) {
+    Out = vegbake_leaf_bounce(Albedo, Tau, BounceNear, BounceFar, Sun, Sky);
 }
 
 void VegbakeLodFade_float(float4 Fade, float2 PixelPosition, out float Out) {

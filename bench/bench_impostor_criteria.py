@@ -42,6 +42,8 @@ VARIANTS = {
     "rest": {"wind_phases": 0},
     "wind": {},
     "wind_horizon": {"gain_views": "horizon"},
+    "pooled": {"view_gains": False},
+    "phase_texels": {"phase_views": None, "wind_phases": 8},
 }
 
 
@@ -74,6 +76,64 @@ def rest_floor(scene, heights, *, time: float = 2.0, supersample: int = 4, viewp
     return out
 
 
+def motion_floors(scene, heights, *, time: float = 2.0, supersample: int = 4,
+                  viewport=1080.0, degrees=(1.5, 3.0, 6.0), later=(1.0, 3.0), frames: int = 8):
+    """What no image of LOD 0 that does not move its leaves can beat, per height (worst
+    azimuth): C3 and C4 of LOD 0 under the wind at ``time`` against (a) itself ``later``
+    seconds on, (b) the mean of ``frames`` frames spread over 10 s (the best static image:
+    the per-pixel mean over the wind), and, wind off, LOD 0 at rest against itself seen
+    ``degrees`` further round in azimuth (the impostor's views are up to half a grid step
+    from any camera)."""
+    import numpy as np
+
+    from vegbake.lod.measure import (AZIMUTHS, WIND_DT, Frame, compare_frames, level_camera,
+                                     render_frame)
+    from vegbake.viewer.render import Renderer, RenderOptions
+
+    def lin(x):
+        return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+
+    def srgb(v):
+        v = np.clip(v, 0, 1)
+        return np.round(np.where(v <= 0.0031308, v * 12.92, 1.055 * v ** (1 / 2.4) - 0.055)
+                        * 255) / 255
+
+    out = {}
+    lod0 = scene.level(0)
+    for h in heights:
+        rows = []
+        for az in AZIMUTHS:
+            cam, side = level_camera(scene, h, azimuth=float(az), viewport=viewport)
+            opts = RenderOptions(width=side * supersample, height=side * supersample, time=time,
+                                 shadow_size=2048, ground=False)
+            r0 = Renderer(lod0, opts)
+            r0.render(camera=cam, time=time)
+            f0 = render_frame(r0, cam, time, supersample)
+            fl = compare_frames(f0, render_frame(r0, cam, time + WIND_DT, supersample), h)["flip"]
+            m = {}
+            for dt in later:
+                c = compare_frames(f0, render_frame(r0, cam, time + dt, supersample), h)
+                m[f"later_{dt:g}s"] = (c["c3"], c["flip"] / max(fl, 1e-9))
+            fs = [render_frame(r0, cam, time + 0.37 + 10.0 * (k + 0.5) / frames, supersample)
+                  for k in range(frames)]
+            mean = Frame(srgb=srgb(np.mean([lin(f.srgb) for f in fs], axis=0)),
+                         alpha=np.mean([f.alpha for f in fs], axis=0),
+                         surface=np.mean([f.surface for f in fs], axis=0))
+            c = compare_frames(f0, mean, h)
+            m["mean"] = (c["c3"], c["flip"] / max(fl, 1e-9))
+            rs = Renderer(lod0, dataclasses.replace(opts, wind=False))
+            rs.render(camera=cam, time=time)
+            g0 = render_frame(rs, cam, time, supersample)
+            for deg in degrees:
+                c = compare_frames(g0, render_frame(rs, dataclasses.replace(
+                    cam, azimuth=float(az) + deg), time, supersample), h)
+                m[f"turned_{deg:g}deg"] = (c["c3"], c["flip"] / max(fl, 1e-9))
+            rows.append(m)
+        out[h] = {k: {"c3": max(r[k][0] for r in rows), "c4": max(r[k][1] for r in rows)}
+                  for k in rows[0]}
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tree", action="append", default=None)
@@ -81,6 +141,8 @@ def main(argv=None):
     ap.add_argument("--variant", action="append", default=None)
     ap.add_argument("--tile", type=int, default=None)
     ap.add_argument("--no-rest-floor", action="store_true")
+    ap.add_argument("--motion-floors", action="store_true",
+                    help="also the floors of motion_floors (LOD 0 later, its mean, turned)")
     ap.add_argument("--before", default="b8ec63d")
     ap.add_argument("--out", type=Path, default=HERE / "impostor_criteria.json")
     ap.add_argument("--strip", type=Path, default=None)
@@ -104,6 +166,7 @@ def main(argv=None):
         glb0 = write_glb_bytes(tree)
         (lod0,) = share_levels(tree, (), ctx)
         res = {"variants": {}}
+        baked = {}
         for vname in args.variant or ["before", "rest", "wind"]:
             kw = dict(VARIANTS[vname])
             if args.tile is not None:
@@ -113,9 +176,17 @@ def main(argv=None):
                 from bench_impostor import old_module
 
                 bake = old_module(args.before).bake_impostor
-            t0 = time.perf_counter()
-            imp = bake(tree, glb0, **kw)
-            bake_s = time.perf_counter() - t0
+            key = repr(sorted((k, v) for k, v in kw.items() if k != "view_gains")) + vname * (
+                vname == "before")
+            if key not in baked:
+                t0 = time.perf_counter()
+                baked[key] = (bake(tree, glb0, **{k: v for k, v in kw.items()
+                                                  if k != "view_gains"}),
+                              time.perf_counter() - t0)
+            imp, bake_s = baked[key]
+            if not kw.get("view_gains", True):
+                # the same bake without its per-view gains (the pooled gains alone)
+                imp = type(imp)(**{**imp.__dict__, "view_gain": None})
             placed = dataclasses.replace(lod0, switch_height=1080.0)
             glb = tmp / f"{name.replace(':', '_')}_{vname}.glb"
             glb.write_bytes(write_glb_bytes(tree.replace(
@@ -139,6 +210,13 @@ def main(argv=None):
             for h, m in res["rest_floor"].items():
                 print(f"  {h:5.1f} px  C1 {m['c1']:.3f}  C2 {m['c2_pixels']:.2f}/"
                       f"{m['c2_surface']:.2f}  C3 {m['c3']:.3f}  C4 {m['c4']:.2f}", flush=True)
+        if args.motion_floors:
+            res["motion_floors"] = motion_floors(load_scene(glb), args.heights)
+            print(f"{name} floors (C3 / C4 of LOD 0 against LOD 0 later, its mean over the "
+                  "wind, turned):")
+            for h, m in res["motion_floors"].items():
+                print(f"  {h:5.1f} px  " + "  ".join(f"{k} {v['c3']:.3f}/{v['c4']:.2f}"
+                                                     for k, v in m.items()), flush=True)
         out["trees"][name] = res
         out["load_after"] = os.getloadavg()
         args.out.write_text(json.dumps(out, indent=1) + "\n")     # after every tree

@@ -433,9 +433,100 @@ def test_level_gains_keep_lod0s_coverage_when_drawn_small(demo):
                  distance=dist, fov=fov)
     size = data.tile // 4                      # drawn at mip level 0 (4 x 8 subsamples)
     f0, f1 = _frames(scene, k, cam, size, times=_phase_times())
-    with_gain = f1.alpha.sum() / f0.alpha.sum()
+    with_gain = f1.alpha.sum() / f0.alpha.sum()              # the per-view gains
+    vg, data.view_gain = data.view_gain, None
+    f0, f1 = _frames(scene, k, cam, size, times=_phase_times())
+    pooled = f1.alpha.sum() / f0.alpha.sum()                 # levelGain alone
     data.level_gain = np.ones_like(gain)
     f0, f1 = _frames(scene, k, cam, size, times=_phase_times())
     without = f1.alpha.sum() / f0.alpha.sum()
-    print("coverage over LOD 0's at", size, "px:", with_gain, "without the gains", without)
-    assert abs(with_gain - 1) < 0.08 and without < 0.85, (with_gain, without)
+    data.view_gain, data.level_gain = vg, gain
+    print("coverage over LOD 0's at", size, "px:", with_gain, "pooled gains", pooled,
+          "without the gains", without)
+    assert abs(with_gain - 1) < 0.08 and abs(pooled - 1) < 0.08 and without < 0.85, (
+        with_gain, pooled, without)
+
+
+def test_view_gains_are_each_views_own_and_blend_with_the_views():
+    """``level_gains`` with the view directions: each measured view keeps its own gains and
+    the others take the inverse-squared-distance mean of the 4 nearest; the coverage gain of a
+    view solves its own ``sum min(g a, 1) = t sum a``; the viewer blends the gains of the
+    three views it draws with their weights (1 at a view's own direction)."""
+    from vegbake.lod.impostor_tiles import _solve_gain, _spread
+    from vegbake.viewer.impostor import ImpostorData, blended_gain
+
+    a = np.zeros((2, 4, 4))
+    a[0, :2] = 0.5                              # 8 texels half covered
+    a[1, :, :2] = 1.0                           # 8 texels covered: no gain can add coverage
+    g = _solve_gain(a, np.array([1.5, 0.8]))
+    assert g[0] == pytest.approx(1.5, rel=1e-6) and g[1] == pytest.approx(0.8)
+    a[0, :1] = 0.9                              # 4 texels 0.9, 4 at 0.5: the 0.9 ones clip at 1
+    g = _solve_gain(a[:1], np.array([1.3]))     # 4 + 4 x 0.5 g = 1.3 x 5.6
+    assert g[0] == pytest.approx(1.64, abs=1e-6)
+    assert np.minimum(a[0] * g[0], 1).sum() == pytest.approx(1.3 * 5.6, abs=1e-5)
+    n = 6
+    dirs = octahedral.view_directions(n).reshape(-1, 3)
+    sub = np.array([0, 7, 20, 35])
+    vals = np.arange(4 * 2 * 4, dtype=np.float64).reshape(4, 2, 4)
+    out = _spread(dirs, sub, vals)
+    assert out.shape == (n * n, 2, 4)
+    assert np.allclose(out[sub], vals, atol=1e-6)          # a measured view keeps its own
+    assert (out.min(axis=0) >= vals.min(axis=0) - 1e-9).all()
+    assert (out.max(axis=0) <= vals.max(axis=0) + 1e-9).all()
+    vg = np.random.default_rng(1).uniform(0.5, 2.0, (n * n, 3, 4)).astype(np.float32)
+    data = ImpostorData(color=np.zeros((1, 1, 4)), normal_depth=np.zeros((1, 1, 4)), views=n,
+                        tile=8, rows=2, center=np.array([0.0, 1.0, 0.0], np.float32),
+                        radius=1.0, radiance_scale=1.0, sun=np.array([0, 1, 0], np.float32),
+                        level_gain=np.ones((3, 4), np.float32), view_gain=vg)
+    v = 2 * n + 3                                           # row 2, column 3
+    eye = data.center + 50 * octahedral.view_directions(n)[2, 3]
+    assert np.allclose(blended_gain(data, eye), vg[v], atol=1e-5)
+    d = np.array([0.3, 0.2, 0.9])
+    d /= np.linalg.norm(d)
+    cells, w = octahedral.nearest3(d, n)
+    want = sum(wk * vg[c[1] * n + c[0]] for c, wk in zip(cells, w))
+    assert np.allclose(blended_gain(data, data.center + 50 * d), want, atol=1e-5)
+    data.view_gain = None                                   # a file without: levelGain
+    assert np.array_equal(blended_gain(data, eye), data.level_gain)
+
+
+@requires_gpu()
+def test_view_gains_give_lod0s_colour_and_coverage_drawn_small(demo):
+    """Drawn at a quarter of the bake's resolution from a measured view's direction, the
+    impostor with its per-view gains (``viewLevelGain``) has LOD 0's surface colour and
+    coverage there closer than with the pooled gains alone (``levelGain``: the same factor
+    from every direction, while LOD 0's colour moves with its resolution by the view)."""
+    from vegbake.lod.impostor_tiles import GAIN_VIEWS
+    from vegbake.lod.measure import _delta_e
+    from vegbake.viewer.render import Camera
+
+    _, glb = demo
+    scene = load_scene(glb)
+    (card,) = scene.lods[-1]
+    data = card.impostor
+    k = len(scene.lods) - 1
+    n = data.views
+    vg = data.view_gain
+    assert vg.shape == (n * n, len(data.level_gain), 4)
+    sub = np.unique(np.round(np.linspace(0, n * n - 1, GAIN_VIEWS)).astype(np.int64))
+    r = data.radius
+    dist = 100 * r
+    fov = math.degrees(2 * math.atan(r / dist))
+    size = data.tile // 4
+    rows = []
+    for v in sub[[4, 9]]:
+        d = octahedral.view_directions(n).reshape(-1, 3)[v]
+        cam = Camera(target=data.center.astype(np.float64),
+                     azimuth=math.degrees(math.atan2(-d[2], d[0])),
+                     elevation=math.degrees(math.asin(min(1.0, d[1]))), distance=dist, fov=fov)
+        res = []
+        for view_gain in (vg, None):
+            data.view_gain = view_gain
+            f0, f1 = _frames(scene, k, cam, size, times=_phase_times())
+            res.append((_delta_e(f0.surface, f1.surface),
+                        abs(f1.alpha.sum() / f0.alpha.sum() - 1)))
+        data.view_gain = vg
+        rows.append(res)
+    print("per view (dE00, coverage error) vs pooled:", rows)
+    for (de_v, c_v), (de_p, c_p) in rows:
+        assert de_v < 0.8 * de_p and c_v < 0.06, rows

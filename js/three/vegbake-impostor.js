@@ -215,6 +215,29 @@ function cornerGeometry(cards, rows) {
  * @param {VegbakeWind} wind  installVegbake's controller (its uniforms sway the quad)
  * @returns {Promise<THREE.Mesh[]>} the quads (their fallback cards are hidden)
  */
+// The three views nearest the direction from the impostor's centre to the eye (the vertex
+// shader's cell and weights, lod/octahedral.py nearest3) and their per-view gains blended:
+// levels x 4 numbers.
+function blendedGain(viewGain, n, center, eye, levels) {
+  let x = eye.x - center[0], y = eye.y - center[1], z = eye.z - center[2];
+  const len = Math.hypot(x, y, z) || 1;
+  x /= len; y = Math.max(y / len, 0); z /= len;
+  const s = Math.max(Math.abs(x) + y + Math.abs(z), 1e-12);
+  const px = x / s, pz = z / s;
+  const g = [((px + pz) * 0.5 + 0.5) * (n - 1), ((px - pz) * 0.5 + 0.5) * (n - 1)];
+  const c = g.map((v) => Math.min(Math.max(Math.floor(v), 0), n - 2));
+  const f = [g[0] - c[0], g[1] - c[1]];
+  const views = f[0] + f[1] < 1
+    ? [[0, 0, 1 - f[0] - f[1]], [1, 0, f[0]], [0, 1, f[1]]]
+    : [[1, 1, f[0] + f[1] - 1], [1, 0, 1 - f[1]], [0, 1, 1 - f[0]]];
+  const out = new Array(4 * levels).fill(0);
+  for (const [dc, dr, w] of views) {
+    const v = viewGain[(c[1] + dr) * n + c[0] + dc];
+    for (let i = 0; i < out.length; i++) out[i] += w * v[i];
+  }
+  return out;
+}
+
 export async function installImpostors(gltf, wind) {
   const parser = gltf.parser;
   const json = parser.json;
@@ -279,6 +302,17 @@ export async function installImpostors(gltf, wind) {
     quad.quaternion.copy(mesh.quaternion);
     quad.scale.copy(mesh.scale);
     mesh.visible = false;
+    const viewGain = ext.viewLevelGain;
+    if (Array.isArray(viewGain) && viewGain.length === ext.views * ext.views) {
+      // per-view gains (docs/format.md viewLevelGain): the gains of the three views the quad
+      // blends, with their weights (constant over the quad), as vegbake's viewer does
+      const eye = new THREE.Vector3();
+      quad.onBeforeRender = (_r, _s, camera) => {
+        quad.worldToLocal(eye.setFromMatrixPosition(camera.matrixWorld));
+        const mix = blendedGain(viewGain, ext.views, ext.center, eye, gains.length);
+        for (let i = 0; i < 12; i++) gainArr[i].fromArray(mix, 4 * Math.min(i, gains.length - 1));
+      };
+    }
     quads.push(quad);
   }
   return quads;

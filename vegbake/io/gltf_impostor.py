@@ -74,6 +74,11 @@ def impostor_node(doc, blob: bytearray, imp, add_accessor) -> int:
     if gain is not None and len(gain):
         ext["levelGain"] = [[float(x) for x in g] for g in np.asarray(gain, np.float32)]
         ext["levelGainFirstLod"] = int(imp.gain_first_lod)
+    vg = getattr(imp, "view_gain", None)
+    if vg is not None and len(vg):
+        # per view (column i, row j at j * views + i) the levels' gains, 4 decimals
+        ext["viewLevelGain"] = [[round(float(x), 4) for x in v.reshape(-1)]
+                                for v in np.asarray(vg, np.float64)]
     doc["meshes"].append({"name": "tree_impostor", "primitives": [
         {"attributes": attrs, "indices": idx, "material": len(doc["materials"]) - 1,
          "mode": 4, "extensions": {EXTENSION: ext}}]})

@@ -25,7 +25,7 @@ IMPOSTOR_KIND = "lod-impostor"
 _SCALARS = ("views", "tile", "radius", "radiance_scale", "switch_height", "seconds", "sway_m",
             "height", "gain_first_lod")
 _ARRAYS = ("color", "normal_depth", "center", "sun", "positions", "normals", "uvs", "faces",
-           "weights", "rows", "pivot", "source", "level_gain")
+           "weights", "rows", "pivot", "source", "level_gain", "view_gain")
 #: The modules whose code makes the impostor: part of its cache key.
 _IMPOSTOR_CODE = ("impostor.py", "impostor_views.py", "impostor_tiles.py", "octahedral.py")
 
@@ -61,13 +61,14 @@ def cached_impostor(tree, lod0_glb: bytes, *, switch_height: float, cache, log=N
         got = cache.get(IMPOSTOR_KIND, parts)
         if got is not None:
             head, arrays = got
-            kw = {k: head[k] for k in _SCALARS} | {k: arrays[k] for k in _ARRAYS}
+            kw = {k: head[k] for k in _SCALARS} | {k: arrays.get(k) for k in _ARRAYS}
             kw["curve"] = arrays["curve"] if "curve" in arrays else None
             kw["seconds"] = 0.0                                 # nothing baked this time
             return Impostor(**kw), True
     imp = bake_impostor(tree, lod0_glb, switch_height=switch_height)
     if cache is not None:
-        arrays = {k: np.asarray(getattr(imp, k)) for k in _ARRAYS}
+        arrays = {k: np.asarray(getattr(imp, k)) for k in _ARRAYS
+                  if getattr(imp, k, None) is not None}
         if getattr(imp, "curve", None) is not None:
             arrays["curve"] = np.asarray(imp.curve)
         head = {k: getattr(imp, k) for k in _SCALARS}

@@ -94,6 +94,9 @@ class Impostor:
         Factors on the drawn colour (r, g, b) and coverage per mip level ``gain_first_lod``
         .. of the atlas (lod/impostor_tiles.py ``level_gains``).
     gain_first_lod : int
+    view_gain : (views * views, L, 4) float64
+        The same per view (view (column i, row j) is ``j * views + i``): the drawn quad
+        blends the gains of its three views with their weights.
     """
 
     color: np.ndarray
@@ -117,6 +120,7 @@ class Impostor:
     seconds: float
     level_gain: np.ndarray
     gain_first_lod: int
+    view_gain: np.ndarray
     sway_m: float
     height: float
     #: set by the chain (lod/chain.py): the criteria at its switch height, the heights tried
@@ -255,7 +259,8 @@ def fallback_cards(center, radius, views: int, tile: int, low: float, high: floa
 def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE,
                   supersample: int = 4, switch_height: float = 16.0,
                   shadow_size: int = 2048, wind_phases: int = WIND_PHASES,
-                  phase_views: int | None = PHASE_VIEWS, gain_views: str = "grid") -> Impostor:
+                  phase_views: int | None = PHASE_VIEWS, gain_views: str = "grid",
+                  view_gains: bool = True) -> Impostor:
     """Render the views of ``lod0_glb`` (the exported LOD 0) and build the impostor.
 
     Parameters
@@ -278,6 +283,8 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
     gain_views : str
         Views the level gains are measured from: "grid" (16 spread over the grid) or
         "horizon" (16 on its border).
+    view_gains : bool
+        Also the gains per view (``view_gain``; False: None, the pooled gains only).
 
     Returns
     -------
@@ -327,7 +334,7 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
     if gain_views == "horizon":                  # the grid's border: the views on the horizon
         border = np.flatnonzero(np.abs(flat[:, 1]) < 1e-9)
         gain_sub = border[np.unique(np.round(np.linspace(0, len(border) - 1, 16)).astype(int))]
-    gains = level_gains(vr, stack, a, tile, views=gain_sub)
+    gains, per_view = level_gains(vr, stack, a, tile, views=gain_sub, dirs=flat)
 
     def atlas(x):
         x = x.reshape(views, views, tile, tile, *x.shape[3:]).swapaxes(1, 2)
@@ -360,7 +367,7 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
     from .sway import max_sway
 
     sway_m = max_sway(tree, source=np.unique(src)) if wd is not None else 0.0
-    return Impostor(level_gain=gains, gain_first_lod=GAIN_FIRST_LOD,
+    return Impostor(level_gain=gains, view_gain=per_view if view_gains else None, gain_first_lod=GAIN_FIRST_LOD,
                     sway_m=float(sway_m), height=float(hi[1] - lo[1]), color=color,
                     normal_depth=nd, views=int(views), tile=int(tile),
                     center=center, radius=radius, radiance_scale=scale,

@@ -81,6 +81,16 @@ def _surface(stack, exposure) -> np.ndarray:
     return disp[cov].mean(axis=0) if cov.any() else np.ones(3)
 
 
+def _view_surfaces(stack, exposure) -> np.ndarray:
+    """(n, 3) mean tone-mapped colour of the covered pixels of each view of ``stack`` (1
+    where a view shows nothing)."""
+    cov = _coverage(stack)
+    disp = _display(stack.hdr.astype(np.float64), *exposure)[0]
+    w = cov.sum(axis=(1, 2))
+    m = (disp * cov[..., None]).sum(axis=(1, 2)) / np.maximum(w, 1)[:, None]
+    return np.where((w > 0)[:, None], m, 1.0)
+
+
 def _display_mean(hdr: np.ndarray, cov: np.ndarray, s: int, log_average: np.ndarray,
                   max_luminance: np.ndarray) -> np.ndarray:
     """Per texel, the radiance whose tone-mapped value is the mean tone-mapped value of its
@@ -217,18 +227,48 @@ def reduce_views(rest, dirs: np.ndarray, big: int, supersample: int, radius: flo
     return col, a, nrm, dep
 
 
+def _solve_gain(a: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Per view (axis 0 of ``a`` (k, h, w)), the coverage gain ``g`` with
+    ``sum min(g a, 1) = target sum a`` (``g = target`` where ``target <= 1``)."""
+    total = a.sum(axis=(1, 2))
+    g = np.asarray(target, np.float64).copy()
+    up = (g > 1.0) & (total > 0)
+    if up.any():
+        lo_g, hi_g = np.ones(up.sum()), np.full(up.sum(), 64.0)
+        au, want = a[up], (g * total)[up]
+        for _ in range(40):
+            mid = 0.5 * (lo_g + hi_g)
+            low = np.minimum(au * mid[:, None, None], 1.0).sum(axis=(1, 2)) < want
+            lo_g, hi_g = np.where(low, mid, lo_g), np.where(low, hi_g, mid)
+        g[up] = hi_g
+    return g
+
+
+def _spread(dirs: np.ndarray, sub: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``values`` (k, ...) measured at the views ``sub`` interpolated to every view of
+    ``dirs`` (n, 3): inverse squared distance over the 4 nearest (a measured view keeps its
+    own value)."""
+    d2 = ((dirs[:, None, :] - dirs[sub][None, :, :]) ** 2).sum(axis=-1)      # (n, k)
+    near = np.argsort(d2, axis=1, kind="stable")[:, :4]
+    w = 1.0 / np.maximum(np.take_along_axis(d2, near, axis=1), 1e-9)
+    w /= w.sum(axis=1, keepdims=True)
+    w = w.reshape(w.shape + (1,) * (values.ndim - 1))
+    return (w * values[near]).sum(axis=1)
+
+
 def level_gains(renderer, rest, alpha: np.ndarray, tile: int,
-                first: int = GAIN_FIRST_LOD, views=None) -> np.ndarray:
+                first: int = GAIN_FIRST_LOD, views=None, dirs=None):
     """Per mip level of the atlas, factors on the drawn colour and coverage that give LOD 0's
     look at that resolution (docs/lod.md "Impostor", calibration per level).
 
     LOD 0 looks different as it is drawn smaller: its coverage grows (alpha-tested leaves at
     coarse mips, twigs a pixel wide: demo +53 % at 16 px against 32 px) and its surface colour
-    moves (mip-filtered normal and translucency maps), while the atlas's box-filtered mips keep
-    both.  Level ``l`` (``first`` .. log2(tile)) is drawn when one texel of the tile covers
-    2^l pixels, i.e. the quad is ``R = tile 2^-l`` pixels wide: LOD 0 is rendered from every
-    view at ``R`` pixels (``renderer``, a :class:`~vegbake.lod.impostor_views.ViewRenderer`),
-    at rest, under each view's exposure of the bake.  The colour gain is the ratio of its
+    moves, by the view (ez-tree oak from 16 to 8 px, blue x 2.1-2.7 backlit, x 1.03-1.18
+    from the side: docs/lod.md), while the atlas's box-filtered mips keep both.  Level ``l``
+    (``first`` .. log2(tile)) is drawn when one texel of the tile covers 2^l pixels, i.e. the
+    quad is ``R = tile 2^-l`` pixels wide: LOD 0 is rendered from the views ``views`` at
+    ``R`` pixels (``renderer``, a :class:`~vegbake.lod.impostor_views.ViewRenderer`), at
+    rest, under each view's exposure of the bake.  The colour gain is the ratio of its
     mean tone-mapped surface colour to the bake's (per channel); the coverage gain ``g``
     solves ``sum min(g a_l, 1) = c(R) / c_bake sum a_l`` over what the pixels sample,
     ``a_l``: the tiles box filtered 2^l x 2^l and sampled half a texel off their centres,
@@ -242,14 +282,19 @@ def level_gains(renderer, rest, alpha: np.ndarray, tile: int,
         The bake's rest frames (``renderer.big`` pixels).
     alpha : (n, tile, tile) float64
         The tiles' coverage.
-
-    The gains are means over :data:`GAIN_VIEWS` views spread over the grid, for levels
-    ``first`` .. :data:`GAIN_LAST_LOD`.
+    views : (k,) int, optional
+        The views measured (default :data:`GAIN_VIEWS` spread over the grid).
+    dirs : (n, 3) float64, optional
+        Every view's direction: then also the gains per view (each measured view's own,
+        interpolated over the others, :func:`_spread`).
 
     Returns
     -------
-    (min(log2(tile), GAIN_LAST_LOD) - first + 1, 4) float64
-        Per level: colour gain (r, g, b) and coverage gain.
+    gains : (min(log2(tile), GAIN_LAST_LOD) - first + 1, 4) float64
+        Per level, for all views: colour gain (r, g, b; 1 unless :data:`COLOUR_GAIN`, one
+        colour gain for all views moved it the wrong way) and coverage gain (pooled).
+    per_view : (n, levels, 4) float64
+        Only with ``dirs``: per view and level, colour and coverage gain of that view.
     """
     big0 = renderer.big
     n = len(alpha)
@@ -258,22 +303,27 @@ def level_gains(renderer, rest, alpha: np.ndarray, tile: int,
     exposure = (rest.log_average[sub], rest.max_luminance[sub])
     ref_stack = dataclasses.replace(rest, hdr=rest.hdr[sub], ids=rest.ids[sub],
                                     ndc_depth=rest.ndc_depth[sub])
-    reference = float(_coverage(ref_stack).mean())
+    ref_cov = _coverage(ref_stack)
+    reference = float(ref_cov.mean())
+    ref_view = ref_cov.mean(axis=(1, 2))                            # (k,)
     surface = _surface(ref_stack, exposure)
+    surf_view = _view_surfaces(ref_stack, exposure)                 # (k, 3)
     alpha = alpha[sub]
     last = min(int(math.floor(math.log2(max(tile, 1)))), GAIN_LAST_LOD)
-    gains = []
+    gains, per_view = [], []
     for lvl in range(first, last + 1):
         side = int(round(tile * 2.0 ** -lvl))
         if side >= big0 or reference <= 0:
             gains.append([1.0, 1.0, 1.0, 1.0])
+            per_view.append(np.ones((len(sub), 4)))
             continue
         renderer.resize(max(side, 1))
         st = renderer.render(views=sub)
         colour = np.ones(3)
         if COLOUR_GAIN:
             colour = _surface(st, exposure) / np.maximum(surface, 1e-6)
-        target = float(_coverage(st).mean()) / reference
+        cov_l = _coverage(st)
+        target = float(cov_l.mean()) / reference
         if lvl < 0:
             # magnified: each pixel samples the tile bilinearly (smoother than its texels,
             # so less of it clips at 1)
@@ -287,17 +337,18 @@ def level_gains(renderer, rest, alpha: np.ndarray, tile: int,
             a = _box(alpha, 2 ** lvl)
             if min(a.shape[1:]) > 1:
                 a = 0.25 * (a[:, 1:, 1:] + a[:, :-1, 1:] + a[:, 1:, :-1] + a[:, :-1, :-1])
-        total = float(a.sum())
-        g = target
-        if target > 1.0 and total > 0:
-            lo_g, hi_g = 1.0, 64.0
-            for _ in range(40):
-                mid = 0.5 * (lo_g + hi_g)
-                if np.minimum(a * mid, 1.0).sum() < target * total:
-                    lo_g = mid
-                else:
-                    hi_g = mid
-            g = hi_g
+        g = float(_solve_gain(a.reshape(1, -1, 1), np.array([target]))[0])
         gains.append([*np.clip(colour, 0.25, 4.0), g])
+        if dirs is not None:
+            has = ref_view > 0
+            t_view = np.where(has, cov_l.mean(axis=(1, 2)) / np.maximum(ref_view, 1e-12), 1.0)
+            c_view = np.where(has[:, None], _view_surfaces(st, exposure)
+                              / np.maximum(surf_view, 1e-6), 1.0)
+            per_view.append(np.concatenate([np.clip(c_view, 0.25, 4.0),
+                                            _solve_gain(a, t_view)[:, None]], axis=1))
     renderer.resize(big0)
-    return np.asarray(gains, np.float64)
+    gains = np.asarray(gains, np.float64)
+    if dirs is None:
+        return gains
+    pv = np.stack(per_view, axis=1)                                 # (k, levels, 4)
+    return gains, _spread(np.asarray(dirs, np.float64), sub, pv)

@@ -16,7 +16,8 @@ import numpy as np
 
 from .. import shaders
 
-__all__ = ["EXTENSION", "ImpostorData", "read_impostor", "ImpostorDraw", "UNIFORM_SIZE"]
+__all__ = ["EXTENSION", "ImpostorData", "read_impostor", "blended_gain", "ImpostorDraw",
+           "UNIFORM_SIZE"]
 
 EXTENSION = "VEGBAKE_impostor"
 UNIFORM_SIZE = 368
@@ -56,10 +57,38 @@ class ImpostorData:
     level_gain: np.ndarray = dataclasses.field(
         default_factory=lambda: np.ones((1, 4), np.float32))
     gain_first_lod: int = 0
+    view_gain: np.ndarray | None = None
 
 
 def _linear(x):
     return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+
+
+def _view_gain(ext: dict):
+    """``viewLevelGain`` as (views^2, L, 4) float32 (L levels as ``levelGain``), or None."""
+    vg = ext.get("viewLevelGain")
+    if not vg:
+        return None
+    a = np.asarray(vg, np.float32)
+    n = int(ext["views"]) ** 2
+    if a.ndim != 2 or a.shape[0] != n or a.shape[1] % 4:
+        return None
+    return a.reshape(n, -1, 4)[:, :MAX_GAINS]
+
+
+def blended_gain(data: "ImpostorData", eye) -> np.ndarray:
+    """(L, 4) the level gains the quad is drawn with from ``eye``: the per-view gains of the
+    three views it blends (lod/octahedral.py ``nearest3``, the shader's cell and weights,
+    constant over the quad), weighted; the file's ``levelGain`` without per-view gains."""
+    if data.view_gain is None:
+        return np.asarray(data.level_gain, np.float32)
+    from ..lod.octahedral import nearest3
+
+    d = np.asarray(eye, np.float64) - np.asarray(data.center, np.float64)
+    d /= max(float(np.linalg.norm(d)), 1e-12)
+    cells, w = nearest3(d, data.views)
+    idx = cells[:, 1] * data.views + cells[:, 0]
+    return (w[:, None, None] * data.view_gain[idx]).sum(axis=0).astype(np.float32)
 
 
 def read_impostor(ext: dict, image) -> ImpostorData:
@@ -76,7 +105,8 @@ def read_impostor(ext: dict, image) -> ImpostorData:
                         sun=np.asarray(ext["sun"], np.float32),
                         level_gain=np.asarray(ext.get("levelGain", [[1.0] * 4]),
                                               np.float32).reshape(-1, 4)[:MAX_GAINS],
-                        gain_first_lod=int(ext.get("levelGainFirstLod", 0)))
+                        gain_first_lod=int(ext.get("levelGainFirstLod", 0)),
+                        view_gain=_view_gain(ext))
 
 
 class ImpostorDraw:
@@ -166,7 +196,7 @@ class ImpostorDraw:
         f[31] = d.radiance_scale
         f[32:36] = [d.views, d.tile, 1.0 if relight else 0.0, float(self.parallax)]
         f[36:40] = self.fade
-        g = d.level_gain
+        g = blended_gain(d, eye)
         f[40:40 + g.size] = g.reshape(-1)
         f[88:90] = [d.gain_first_lod, len(g)]
         queue.write_buffer(self.uniform, 0, f.tobytes())

@@ -78,6 +78,7 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
                      threads=threads, bounces=bounces, specular=o.specular, shadows=o.shadows)
     info = ref.run_blender(folder)
     ids = ref.cycles_ids(folder, size)
+    pure = ref.cycles_ids(folder, size, pure=True)
     res = {"samples": samples, "bounces": bounces, "size": list(size), "cycles_seconds": info["seconds"],
            "cycles_wall_seconds": info["wall_seconds"], "blender": info["version"],
            "options": {k: v for k, v in (options or {}).items()}}
@@ -86,8 +87,11 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
         k = v["name"]
         a, b = (ref.read_frame(folder, f"{k}_{s}", size).astype(np.float64) for s in (1, 2))
         frames[k] = 0.5 * (a + b)
+        cyc = ref.figures(a, pure, hdr2=b)
+        cyc["leaf_pixels_pure"] = cyc["leaf_pixels"]
+        cyc["leaf_pixels"] = int((ids == ref.LEAVES).sum())
         res[k] = {"vegbake": ref.figures(veg[k]["hdr"], veg[k]["ids"]),
-                  "cycles": ref.figures(a, ids, hdr2=b),
+                  "cycles": cyc,
                   "ids_agree": float(np.mean(veg[k]["ids"] == ids)),
                   "vegbake_exposure": list(veg[k]["stats"])}
     for name, _ in views:
@@ -101,7 +105,8 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
         row["top10_over_sky_vs_cycles"] = (on["vegbake"]["top10_over_sky"]
                                            / on["cycles"]["top10_over_sky"])
         res[name] = row
-    res["_frames"] = {"vegbake": {k: veg[k] for k in veg}, "cycles": frames, "cycles_ids": ids}
+    res["_frames"] = {"vegbake": {k: veg[k] for k in veg}, "cycles": frames, "cycles_ids": ids,
+                      "cycles_figure_ids": pure}
     return res
 
 

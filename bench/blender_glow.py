@@ -14,8 +14,11 @@ a background of value L is radiance L; ``calibrate`` checks both).
 
 Per view, DIR/<view>_<seed>.f32 gets the linear RGBA frame (row 0 at the top) and
 DIR/ids.f32 one render of emission-only materials (ground red, bark green, leaves blue,
-sky black).  Pixel filter 0.01 px: every sample passes through the pixel centre, as the
-rasteriser's, so the id render and the beauty frames see the same surface per pixel.
+sky black) at the beauty frames' samples, so each channel is that surface's share of the
+pixel's samples.  The pixel filter is set to 0.01 px, but Cycles' samples still spread over
+the pixel: at a leaf's edge a one-sample id render said "leaf" where the beauty frames held
+about a third of the sky (docs/translucency.md §14); glow_reference.cycles_ids keeps apart
+the pixels that are wholly one surface.
 DIR/info.json gets the render times.
 
     blender -b --factory-startup --python bench/blender_glow.py -- --calibrate DIR
@@ -367,7 +370,7 @@ def main():
     camera_object(spec["camera"])
     info = {"version": bpy.app.version_string, "seconds": {}}
     id_colors = {"leaves": (0, 0, 1), "bark": (0, 1, 0), "ground": (1, 0, 0)}
-    # the id render: emission only, one sample through each pixel centre
+    # the id render: emission only, at the beauty's samples (each channel: a surface's share)
     for obj, o in objs:
         m = o["material"]
         obj.data.materials.clear()
@@ -376,9 +379,8 @@ def main():
             if m["kind"] == "leaves" else
             diffuse_material(o["name"] + "_id", m, images, ids=id_colors[m["kind"]]))
     scene.world = world_with(uniform=0.0)
-    scene.cycles.samples = 1
-    info["seconds"]["ids"] = render_to(scene, "ids")
     scene.cycles.samples = spec["samples"]
+    info["seconds"]["ids"] = render_to(scene, "ids")
     mats = {}
     for obj, o in objs:
         m = o["material"]

@@ -19,6 +19,10 @@ What Cycles gets, from what ``vegbake build`` wrote (``vegbake.viewer.gltf.load_
   S / pi, one under a uniform sky L is L);
 * the viewer's camera (eye, axes, vertical fov) and frame size.
 
+Cycles' leaf and sky figures are taken over the pixels wholly one surface (``cycles_ids(pure=
+True)``); its leaf-pixel count over the pixels more than half leaf, as the viewer's one sample
+per pixel.
+
 The viewer is rendered with the post effects that Cycles does not have turned off (bloom,
 light shafts, haze, the drawn sun disc) and the wind off (the rest pose Cycles sees).
 Both frames are linear HDR in kcd/m^2; leaf and sky pixels come from each renderer's own id
@@ -202,13 +206,25 @@ def read_frame(folder: Path, name: str, size) -> np.ndarray:
     return np.frombuffer((folder / f"{name}.f32").read_bytes(), "<f4").reshape(h, w, 4)[..., :3]
 
 
-def cycles_ids(folder: Path, size) -> np.ndarray:
-    """(h, w) uint8 ids (SKY, GROUND, BARK, LEAVES) from the emission-only render."""
+#: a Cycles pixel that is not wholly one surface (cycles_ids(pure=True))
+MIXED = 255
+PURE = 0.98
+
+
+def cycles_ids(folder: Path, size, pure: bool = False) -> np.ndarray:
+    """(h, w) uint8 ids (SKY, GROUND, BARK, LEAVES) from the emission-only render, whose
+    channels are each surface's share of the pixel's samples: the surface of more than half
+    of them, or with ``pure`` the surface of at least 98 % of them and MIXED elsewhere (a
+    leaf's edge against the sky: Cycles' samples spread over the pixel, the viewer's one
+    fragment does not)."""
     rgb = read_frame(folder, "ids", size)
     ids = np.full(rgb.shape[:2], SKY, np.uint8)
     ids[rgb[..., 0] > 0.5] = GROUND
     ids[rgb[..., 1] > 0.5] = BARK
     ids[rgb[..., 2] > 0.5] = LEAVES
+    if pure:
+        share = np.concatenate([1.0 - rgb.sum(axis=-1, keepdims=True), rgb], axis=-1)
+        ids[share.max(axis=-1) < PURE] = MIXED
     return ids
 
 

@@ -226,8 +226,9 @@ def test_a_leaf_shadows_the_leaf_behind_it_on_a_tall_tree(paper_view):
     opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=0.0, translucency=False,
                                specular=False, sky_light=False, bounce=False, ground=False)
     lum = {}
-    for shadows in (True, False):
-        r = Renderer(scene, dataclasses.replace(opts, shadows=shadows))
+    for shadows in (True, False, "opaque"):
+        r = Renderer(scene, dataclasses.replace(opts, shadows=bool(shadows),
+                                                layer_transmission=shadows != "opaque"))
         cam = r.camera
         cam.target, cam.azimuth, cam.elevation, cam.distance = np.array([0.0, 30.0, 0.0]), 45.0, 0.0, 3.0
         cam.fov = 15.0
@@ -238,3 +239,5 @@ def test_a_leaf_shadows_the_leaf_behind_it_on_a_tall_tree(paper_view):
     # the front card's cut-out leaf covers part of the one behind; under it the sun is the
     # leaf layer's transmittance (paper: 0.10-0.17), so the lit side loses a good share
     assert 0.2 < lum[True] / lum[False] < 0.85, lum
+    # layer_transmission off (a path tracer's direct light: no sun through a leaf): darker still
+    assert lum["opaque"] < 0.97 * lum[True], lum

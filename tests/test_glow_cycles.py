@@ -113,14 +113,23 @@ def test_one_leaf_card_agrees_with_cycles(paper, tmp_path):
 @requires_gpu()
 def test_paper_crown_agrees_with_cycles(paper, tmp_path):
     """The issue's criterion on the paper preset, with light scattered between leaves
-    (vegbake/bake/bounce.py; measured at 32 samples: 0.92 backlit and front-lit of Cycles' leaf /
-    sky luminance with its 8 bounces; 0.83 / 0.81 without the bounce, which this band fails)."""
+    (vegbake/bake/bounce.py) and Cycles' figures over its pixels wholly leaf (measured at 8
+    samples: 1.01 backlit, 0.91 front-lit of Cycles' leaf / sky luminance with its 8 bounces)."""
     res = cmp.compare(paper, tmp_path, samples=8)
     for view in ("backlit", "front_lit"):
         row = res[view]
         assert 0.86 < row["leaf_over_sky_vs_cycles"] < 1.14, (view, row)
         assert row["lift_delta_e00"] < 5.0, (view, row)
         assert res[f"{view}_on"]["ids_agree"] > 0.9
+    # Cycles' leaf figures are over pixels wholly leaf: its samples spread over a pixel, so
+    # with a one-sample id render a leaf's edge pixels held part of the sky behind (paper,
+    # backlit without translucency: the 99th percentile of leaf pixels 0.575 of the sky median,
+    # where a shaded leaf cannot pass 0.25; vegbake's 0.20)
+    f = res["_frames"]
+    c = f["cycles"]["backlit_off"] @ ref.LUMINANCE
+    ids = f["cycles_figure_ids"]
+    assert np.percentile(c[ids == ref.LEAVES], 99) < 0.25 * np.median(c[ids == ref.SKY])
+    assert (ids == ref.LEAVES).sum() < 0.95 * res["backlit_off"]["cycles"]["leaf_pixels"]
     # both see the leaves glow: the backlit lift is green in both
     for who in ("vegbake", "cycles"):
         r, g, b = res["backlit"][who]["lift_rgb"]

@@ -54,6 +54,8 @@ class RenderOptions:
                                       # (docs/translucency.md §13; fixed when the renderer is made)
     bounce: bool = True               # light scattered once between leaves (_VEGBAKE_BOUNCE;
                                       # docs/translucency.md §12)
+    layer_transmission: bool = True   # the sun through leaf layers at their transmittance;
+                                      # off: each layer blocks it (a path tracer's direct light)
     exposure: str = "rest"            # "rest": Lbar of the rest pose, fixed; "frame": per frame
     ground: bool = True
     strength_scale: float = 1.0

@@ -187,7 +187,7 @@ class Renderer(SceneResources, Pipelines):
         z0, z1 = self.layer_depth(lvp)
         extra = np.zeros(12, np.float32)
         extra[0:4] = [z0, LAYER_SLICES / (z1 - z0), LAYER_SLICES, 0.0]
-        extra[4:7] = self.leaf_tint
+        extra[4:7] = self.leaf_tint if o.layer_transmission else 0.0
         extra[7] = sky_fit[4]
         extra[8] = o.haze
         extra[9:12] = sky_fit[1:4]

@@ -14,7 +14,7 @@ import numpy as np
 from vegbake.metrics import GroundTruth
 from vegbake.tree import Mesh, Tree
 
-__all__ = ["tube", "welded_tubes", "y_tree", "tree_of"]
+__all__ = ["tube", "welded_tubes", "y_tree", "tree_of", "bent_leader_tree"]
 
 
 def tube(centres, radii, sides=12):
@@ -131,5 +131,36 @@ def y_tree(angle=45.0, sides=12, r_trunk=0.1, r_branch=0.05, at=1.0, length=1.2)
     s = np.linspace(0.0, length, 13)
     branch = tube(np.array([0.0, at, 0.0]) + s[:, None] * d,
                   np.linspace(r_branch, 0.4 * r_branch, 13), sides)
+    out = welded_tubes([trunk, branch])
+    return tree_of(*out, parent=[-1, 0], attach=[np.nan, at / 0.1])
+
+
+def bent_leader_tree(bend=35.0, side=10.0, sides=12, r_trunk=0.1, r_side=0.085, at=1.0,
+                     leader=2.0, length=1.0):
+    """A welded leader that bends at a junction, and a side branch that carries straight on.
+
+    The trunk (tube 0) rises ``at`` m, then bends ``bend`` degrees off the vertical and goes on
+    ``leader`` m, keeping its diameter (tapering to half at its tip); the side branch (tube 1,
+    parent 0) leaves the trunk's axis at the bend only ``side`` degrees off the vertical,
+    thinner (``r_side``) and shorter (``length``).  Direction alone names the side branch as the
+    way on; reach and diameter name the leader.
+
+    Returns
+    -------
+    tree : Tree
+    truth : GroundTruth
+    """
+    y = np.linspace(0.0, at, 11)
+    d = np.array([np.sin(np.radians(bend)), np.cos(np.radians(bend)), 0.0])
+    s = np.linspace(0.0, leader, 21)[1:]
+    centres = np.concatenate([np.stack([np.zeros_like(y), y, np.zeros_like(y)], 1),
+                              np.array([0.0, at, 0.0]) + s[:, None] * d])
+    n = len(centres)
+    radii = np.r_[np.full(len(y), r_trunk), np.linspace(r_trunk, 0.5 * r_trunk, n - len(y))]
+    trunk = tube(centres, radii, sides)
+    e = np.array([-np.sin(np.radians(side)), np.cos(np.radians(side)), 0.0])
+    s2 = np.linspace(0.0, length, 11)
+    branch = tube(np.array([0.0, at, 0.0]) + s2[:, None] * e,
+                  np.linspace(r_side, 0.5 * r_side, 11), sides)
     out = welded_tubes([trunk, branch])
     return tree_of(*out, parent=[-1, 0], attach=[np.nan, at / 0.1])

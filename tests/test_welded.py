@@ -15,6 +15,7 @@ pytest.importorskip("manifold3d")
 from vegbake import metrics_weld as mw  # noqa: E402
 from vegbake.hierarchy import welded  # noqa: E402
 from vegbake.hierarchy.stage import HierarchyOptions, hierarchy  # noqa: E402
+from vegbake.io.load import LoadOptions, load_tree  # noqa: E402
 from vegbake.pipeline import Context  # noqa: E402
 from vegbake.wind.stage import WindOptions, wind  # noqa: E402
 
@@ -295,7 +296,9 @@ def test_a_lone_lowest_vertex_does_not_become_the_stem(eztree_corpus, tmp_path):
     br = tree.branches
     assert (br.length > 0).all(), np.nonzero(br.length <= 0)[0]
     stems = np.nonzero(br.parent < 0)[0]
-    assert len(stems) == 1 and (br.vertex_branch == stems[0]).sum() > 100
+    # a body, not a lone corner (97 vertices since the arm vote of hierarchy/welded.py: the
+    # trunk's first junction hands a different arm on; 100+ before)
+    assert len(stems) == 1 and (br.vertex_branch == stems[0]).sum() > 50
     assert min(ctx.counts["amplitude_scale"]) > 0, ctx.counts["amplitude_scale"]
     assert mw.edge_stretch(tree).max() > 0
     assert mw.weld_hierarchy_scores(tree, truth)["parent_frac"] >= 0.85    # measured 0.896
@@ -313,3 +316,44 @@ def test_coarse_welded_twigs_keep_their_sway(eztree_corpus, tmp_path):
     w = welded_corpus.weld(e.obj, e.truth, tmp_path)
     _, _, ctx = welded_corpus.build(w)
     assert min(ctx.counts["amplitude_scale"]) >= 0.3, ctx.counts["amplitude_scale"]
+
+
+@pytest.mark.parametrize("kw", [{}, {"bend": 25.0}, {"bend": 45.0, "side": 5.0}])
+def test_a_bent_leader_carries_on_past_a_straight_side_branch(kw):
+    """A leader that bends at a junction while a thinner, shorter side branch carries straight
+    on: direction alone handed the trunk on to the side branch (parents 0.5: the leader's
+    piece counted as the side branch's, purity 0.67-0.74); reach and diameter both name the
+    leader and outvote it (hierarchy/welded.py)."""
+    import synthetic_weld as sw
+
+    tree, truth = sw.bent_leader_tree(**kw)
+    built = hierarchy(tree, HierarchyOptions(), Context(verbosity=0))
+    lp, purity, _ = mw.piece_logical(built, truth)
+    assert built.branches.parent.tolist() == [-1, 0]
+    assert lp.tolist() == [0, 1] and purity.min() > 0.9, (lp, purity)
+    assert mw.weld_hierarchy_scores(built, truth)["parent_frac"] == 1.0
+
+
+def test_reach_alone_does_not_outvote_direction():
+    """A straight trunk that ends 0.5 m past a junction and a side branch reaching 2 m: reach
+    names the side branch, diameter and direction the trunk; the trunk carries on."""
+    import synthetic_weld as sw
+
+    tree, truth = sw.y_tree(angle=30.0, at=1.5, length=2.0)
+    built = hierarchy(tree, HierarchyOptions(), Context(verbosity=0))
+    lp, _, _ = mw.piece_logical(built, truth)
+    assert built.branches.parent.tolist() == [-1, 0] and lp.tolist() == [0, 1]
+
+
+def test_welded_oak_leaders_are_handed_on(eztree_corpus, tmp_path):
+    """oak_small_s30895 welded: its leaders thin and curl past side branches as thick and
+    straighter than they are (8 of its 20 wrong branches were such arms fused into their
+    parent, parents 0.667); with reach and diameter voting, 0.867."""
+    import welded_corpus
+
+    e = next(x for x in eztree_corpus if x.name == "oak_small_s30895")
+    w = welded_corpus.weld(e.obj, e.truth, tmp_path)
+    ctx = Context(verbosity=0)
+    tree = hierarchy(load_tree(w.obj, LoadOptions(), ctx), HierarchyOptions(), ctx)
+    truth = welded_corpus.load_truth(w, tree)
+    assert mw.weld_hierarchy_scores(tree, truth)["parent_frac"] >= 0.85

@@ -22,7 +22,12 @@ surface** (a sampled Reeb graph of the geodesic distance from the tree's base):
    thickest (mean loop radius over their first loops), the one most aligned with the way the
    parent came (loop centres over a few parent radii) carries on the parent's branch and every other arm starts a
    branch of its own; when the two best arms are about as thick (``FORK_RATIO``) and as
-   aligned (``FORK_ALIGN``) as each other (a dichotomous fork), every arm does.
+   aligned (``FORK_ALIGN``) as each other (a dichotomous fork), every arm does.  Two cues
+   blind to direction vote too: reach (the arm whose subtree goes furthest along the
+   surface) and diameter (the arm whose radius is closest to the parent's a few radii below
+   the junction).  Where both name the same other arm, it carries on instead (a leader that
+   bends or curls past a straighter side branch); where that arm and the aligned one are
+   about as thick, it is a fork.
 5. Every vertex joins the loop its descent path crosses first (so every vertex belongs to
    exactly one branch), then the edges between branches are removed: each piece is a
    component of its own, which the existing skeleton and hierarchy stages link.
@@ -39,7 +44,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import csgraph
 
-from .welded_levels import levels_graph, pointer_jump, subtree_max
+from .welded_levels import best_child, levels_graph, pointer_jump, subtree_max
 from .welded_pieces import WeldSplit, finish, refine_cuts
 
 __all__ = ["WeldSplit", "split_welded", "refine_cuts", "PRUNE", "FORK_RATIO",
@@ -237,6 +242,21 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     ratio = np.minimum(arm_r[m_], arm_r[s_]) / np.maximum(np.maximum(arm_r[m_], arm_r[s_]), 1e-30)
     fork = (n_real >= 2) & (second >= 0) & (ratio >= FORK_RATIO) & \
         (align[m_] - align[s_] <= FORK_ALIGN)
+    # two more cues of which arm carries the parent on, each blind to direction: reach (the
+    # arm whose subtree goes furthest along the surface: a side branch ends, the parent goes
+    # on bearing the rest) and diameter (the arm whose radius is closest to the parent's a
+    # few radii below the junction); where both name the same other arm, they outvote
+    # direction (generators' leaders bend and curl; their side branches can be as thick)
+    pp = np.maximum(par, 0)
+    dev = np.abs(np.log(np.maximum(arm_r, 1e-30) / np.maximum(rad[back[pp]], 1e-30)))
+    by_reach = best_child(np.where(is_real_child, top.astype(np.float64), -np.inf), par)
+    by_diam = best_child(np.where(is_real_child, -dev, -np.inf), par)
+    outvoted = (by_reach >= 0) & (by_reach == by_diam) & (by_reach != main) & ~fork
+    # ... and where they disagree with direction between two arms about as thick
+    # (FORK_RATIO), neither carries on: a fork
+    r_o, r_m = arm_r[np.maximum(by_reach, 0)], arm_r[m_]
+    fork |= outvoted & (np.minimum(r_o, r_m) >= FORK_RATIO * np.maximum(r_o, r_m))
+    main = np.where(outvoted, by_reach, main)
     starts = is_real_child & (n_real[np.maximum(par, 0)] >= 2) & \
         ((main[np.maximum(par, 0)] != np.arange(n_all)) | fork[np.maximum(par, 0)])
     new_id = np.full(n_all, -1, np.int64)

@@ -8,7 +8,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
-__all__ = ["levels_graph", "subtree_max", "pointer_jump"]
+__all__ = ["levels_graph", "subtree_max", "pointer_jump", "best_child"]
 
 
 def levels_graph(f, h, edges, faces_w):
@@ -89,3 +89,29 @@ def pointer_jump(ptr):
             break
         ptr = nxt
     return ptr
+
+
+def best_child(score, parent):
+    """The child of each node with the highest ``score`` (-1: none scored above -inf).
+
+    Parameters
+    ----------
+    score : (n,) float
+        -inf for the nodes that do not compete.
+    parent : (n,) int64
+        -1 for roots.
+
+    Returns
+    -------
+    (n,) int64
+        Per node, its best child; ties go to the lowest index.
+    """
+    n = len(parent)
+    best = np.full(n, -1, np.int64)
+    c = np.nonzero((parent >= 0) & np.isfinite(score))[0]
+    if not len(c):
+        return best
+    o = c[np.lexsort((c, -score[c], parent[c]))]
+    first = np.r_[True, parent[o][1:] != parent[o][:-1]]
+    best[parent[o][first]] = o[first]
+    return best

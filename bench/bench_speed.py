@@ -5,16 +5,17 @@
   seconds (the interpreter's start and imports included), each stage's time, the AO's rays per
   point, queries and queries per second.  A first, untimed build fills the bake cache (the
   leaf set, the PNG textures) as any build after the first finds it.
-* Interleaved with it: the same build with the AO after bark instead of beside hierarchy,
-  wind and bark (``VEGBAKE_AO_OVERLAP=0``, :mod:`vegbake.aside`), the same build with
-  ``--no-ao`` (what the rest of the build costs), and the interpreter's start with vegbake's
-  build command imported (``python -c 'import vegbake.cli.build'``).
+* Interleaved with it: the single-level build (``--lods 1``), the same with ``--no-ao``
+  (what the rest of the build costs), with ``--serial`` also the single level with the AO
+  after bark instead of beside hierarchy, wind and bark (``VEGBAKE_AO_OVERLAP=0``,
+  :mod:`vegbake.aside`), and the interpreter's start with vegbake's build command imported
+  (``python -c 'import vegbake.cli.build'``).
 * Sapling's ``small_pine`` conifer (~157 000 triangles, ~48 600 leaves; Blender's Sapling
   Tree Gen, or ``--conifer PATH.obj``) at the defaults: wall, CPU, peak memory, stages.
 
 The load average is printed before and after: timings are only comparable on a quiet
 machine or as ratios within one run.  Run: python bench/bench_speed.py [--repeats N]
-[--conifer PATH | --no-conifer]; writes bench/speed.json and prints the tables.
+[--conifer PATH | --no-conifer] [--serial]; writes bench/speed.json and prints the tables.
 """
 
 from __future__ import annotations
@@ -56,11 +57,31 @@ def start_seconds(repeats: int) -> list[float]:
     return out
 
 
+#: What the build command's import costs, piece by piece (CPU seconds of a fresh interpreter).
+IMPORTS = {"python": "pass", "numpy": "import numpy", "scipy.sparse.csgraph": "import scipy.sparse.csgraph",
+           "+ scipy.spatial, scipy.fft": "import scipy.sparse.csgraph, scipy.spatial, scipy.fft",
+           "vegbake.cli.build": "import vegbake.cli.build"}
+
+
+def import_cpu(repeats: int) -> dict:
+    """Minimum CPU seconds over ``repeats`` interleaved fresh interpreters of each of :data:`IMPORTS`."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    best = {k: float("inf") for k in IMPORTS}
+    for _ in range(repeats):
+        for k, code in IMPORTS.items():
+            r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=ROOT)
+            r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            best[k] = min(best[k], (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime))
+    return best
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--conifer", default=None, help="an OBJ instead of generating Sapling's small_pine")
     ap.add_argument("--no-conifer", action="store_true")
+    ap.add_argument("--serial", action="store_true", help="also --lods 1 with the AO after the other stages")
     ap.add_argument("--json", default=str(HERE / "speed.json"))
     args = ap.parse_args(argv)
     out: dict = {"load_average_before": os.getloadavg(), "cpus": os.cpu_count()}
@@ -70,20 +91,23 @@ def main(argv=None):
         subprocess.run([sys.executable, "-m", "vegbake", "example", str(obj), "--preset", "paper", "-q"],
                        check=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
         build(obj, tmp / "warm.glb")  # fills the bake cache, as the first tree of a forest does
-        runs, serial, noao = [], [], []
-        for rep in range(args.repeats):  # interleaved: default, AO after bark, --no-ao
+        runs, serial, noao, one = [], [], [], []
+        for rep in range(args.repeats):  # interleaved: default, one level, one level --no-ao (, AO after bark)
             runs.append(build(obj, tmp / "paper.glb"))
-            os.environ["VEGBAKE_AO_OVERLAP"] = "0"
-            try:
-                serial.append(build(obj, tmp / "serial.glb"))
-            finally:
-                del os.environ["VEGBAKE_AO_OVERLAP"]
-            noao.append(build(obj, tmp / "noao.glb", "--no-ao"))
-            r = runs[-1]
-            log(f"paper {rep}: {r['wall_s']:.2f} s wall ({r['cpu_s']:.2f} CPU), AO after bark "
-                f"{serial[-1]['wall_s']:.2f} s, --no-ao {noao[-1]['wall_s']:.2f} s; "
+            one.append(build(obj, tmp / "one.glb", "--lods", "1"))
+            if args.serial:
+                os.environ["VEGBAKE_AO_OVERLAP"] = "0"
+                try:
+                    serial.append(build(obj, tmp / "serial.glb", "--lods", "1"))
+                finally:
+                    del os.environ["VEGBAKE_AO_OVERLAP"]
+            noao.append(build(obj, tmp / "noao.glb", "--lods", "1", "--no-ao"))
+            r = one[-1]
+            log(f"paper {rep}: default {runs[-1]['wall_s']:.2f} s wall ({runs[-1]['cpu_s']:.2f} CPU), --lods 1 "
+                f"{r['wall_s']:.2f} s ({r['cpu_s']:.2f} CPU), --no-ao {noao[-1]['wall_s']:.2f} s; --lods 1 stages: "
                 + ", ".join(f"{k} {r['times'].get(k, 0):.2f}" for k in STAGES))
-        out["paper"] = {"runs": runs, "serial": serial, "no_ao": noao, "start_s": start_seconds(args.repeats)}
+        out["paper"] = {"runs": runs, "one_level": one, "serial": serial, "no_ao": noao,
+                        "start_s": start_seconds(args.repeats), "import_cpu_s": import_cpu(5)}
         if not args.no_conifer:
             cobj = conifer(tmp, args.conifer)
             if cobj is not None:
@@ -114,14 +138,15 @@ def _bounce(rows) -> str:
 
 def markdown(d) -> str:
     p = d["paper"]
-    runs, noao, serial = p["runs"], p["no_ao"], p.get("serial", [])
+    runs, noao, serial, one = p["runs"], p["no_ao"], p.get("serial", []), p.get("one_level", [])
     lines = [f"`bench/bench_speed.py` (`bench/speed.json`), one run on {d['cpus']} CPUs, load average "
              f"{d['load_average_before'][0]:.1f} before, {d['load_average_after'][0]:.1f} after; medians of "
              f"{len(runs)} fresh processes each, the bake cache warm (the second tree of a forest).", "",
              "| build | wall s | CPU s | " + " | ".join(STAGES) + " | of the AO: bounce | AO rays/point | AO M queries/s |",
              "|---|---|---|" + "---|" * len(STAGES) + "---|---|---|"]
-    for label, rows in (("`paper`, defaults", runs), ("`paper`, AO after bark (`VEGBAKE_AO_OVERLAP=0`)", serial),
-                        ("`paper`, `--no-ao`", noao)):
+    for label, rows in (("`paper`, defaults (the LOD chain)", runs), ("`paper`, `--lods 1`", one),
+                        ("`paper`, `--lods 1`, AO after bark (`VEGBAKE_AO_OVERLAP=0`)", serial),
+                        ("`paper`, `--lods 1 --no-ao`", noao)):
         if not rows:
             continue
         lines.append(f"| {label} | {_med(rows, lambda r: r['wall_s']):.2f} | {_med(rows, lambda r: r['cpu_s']):.2f} | "
@@ -135,14 +160,17 @@ def markdown(d) -> str:
                      f"{c['max_rss_mib']:.0f} MiB | {c['wall_s']:.1f} | {c['cpu_s']:.1f} | "
                      + " | ".join(f"{c['times'].get(k, 0.0):.2f}" for k in STAGES)
                      + f" | {_bounce([c])} | {c['ao_rays_per_point']} | {_qps(c) / 1e6:.2f} |")
-    walls = [r["wall_s"] for r in runs]
+    walls = [r["wall_s"] for r in one or runs]
     if serial:
         lines += ["", "AO beside hierarchy, wind and bark / after them, each pair in one round: "
-                  + ", ".join(f"{a['wall_s'] / b['wall_s']:.2f}x" for a, b in zip(runs, serial)) + " the wall time."]
-    lines += ["", f"Each `paper` build's wall time: {', '.join(f'{w:.2f}' for w in walls)} s; the stages' own times "
-              f"add up to {_med(runs, lambda r: sum(r['times'].values())):.2f} s (the AO beside other stages: "
+                  + ", ".join(f"{a['wall_s'] / b['wall_s']:.2f}x" for a, b in zip(one, serial)) + " the wall time."]
+    lines += ["", f"Each `paper` {'`--lods 1` ' if one else ''}build's wall time: {', '.join(f'{w:.2f}' for w in walls)} s; the stages' own times "
+              f"add up to {_med(one or runs, lambda r: sum(r['times'].values())):.2f} s (the AO beside other stages: "
               "more than the wall time); a fresh interpreter "
               f"importing the build command: {np.median(p['start_s']):.2f} s (median of {len(p['start_s'])})."]
+    if p.get("import_cpu_s"):
+        lines += ["", "Its imports, CPU seconds of a fresh interpreter (minimum of 5, interleaved): "
+                  + ", ".join(f"{k} {v:.2f}" for k, v in p["import_cpu_s"].items()) + "."]
     return "\n".join(lines) + "\n"
 
 

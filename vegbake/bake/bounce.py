@@ -52,7 +52,7 @@ __all__ = ["BOUNCE_RAYS", "bake_bounce", "bounce_from_hits", "hit_light", "LUMA"
 
 #: Rays per leaf vertex and side: the factor's noise is about 0.5 / sqrt(rays) of it per
 #: vertex (binomial); 48 keeps it near 7 % (about 2 % of a leaf's light, where the bounce is
-#: a third of it).
+#: a third of it).  From the AO's rays: at least this many are kept on average (``paper``: 58).
 BOUNCE_RAYS = 48
 
 #: Rec. 709 luminance weights (the AO's luminance for the covering leaves' light).

@@ -360,7 +360,8 @@ def accessibility(scene: AOScene, origins: np.ndarray, axes: np.ndarray, *, rays
     if target_error is None:
         sizes = [int(rays)]
     if record is not None:
-        assert len(sizes) == 1 and scene.fast is not None and getattr(scene, "gpu", None) is None
+        assert len(sizes) == 1 and scene.fast is not None and getattr(scene, "gpu", None) is None \
+            and sampling in SHIFTED_METHODS, "first hits are recorded by the compiled path in one round"
         rank = np.cumsum(record.want) - 1  # each wanted point's row of the record
         record.hits = np.empty((int(np.count_nonzero(record.want)), -(-int(rays) // record.stride)), np.int32)
     table = _weight_table(transmit, mode, max_layers)

@@ -19,11 +19,14 @@ from vegbake.pipeline import Context
 
 from test_bounce import _card, _disc, _empty, _leaves
 
-if not fast.has_cast_hits():
-    if os.environ.get("VEGBAKE_REQUIRE_AO_EXT") == "1":
-        pytest.fail("the compiled AO extension cannot record first hits (rebuild it: pip install -e .)",
-                    pytrace=False)
-    pytestmark = pytest.mark.skip(reason="the compiled AO extension (with first-hit records) is not built")
+REQUIRE = os.environ.get("VEGBAKE_REQUIRE_AO_EXT") == "1"
+pytestmark = pytest.mark.skipif(not fast.has_cast_hits() and not REQUIRE,
+                                reason="the compiled AO extension (with first-hit records) is not built")
+
+
+def test_the_extension_records_first_hits_where_required():
+    """CI (VEGBAKE_REQUIRE_AO_EXT=1) must have built an extension that records first hits."""
+    assert fast.has_cast_hits(), "the compiled AO extension cannot record first hits (rebuild it: pip install -e .)"
 
 
 def _directions(o, a, rays, seed):

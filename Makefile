@@ -84,6 +84,7 @@ bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_hl2.py
 	$(BIN)/python bench/bench_batch.py
 	$(BIN)/python bench/bench_cache.py
+	$(BIN)/python bench/speed_charts.py
 	$(BIN)/python bench/bench_render.py --glb $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_look.py
 	$(BIN)/python bench/bench_wind.py --glb $(SHOTS)/paper.glb

@@ -357,3 +357,16 @@ def test_welded_oak_leaders_are_handed_on(eztree_corpus, tmp_path):
     tree = hierarchy(load_tree(w.obj, LoadOptions(), ctx), HierarchyOptions(), ctx)
     truth = welded_corpus.load_truth(w, tree)
     assert mw.weld_hierarchy_scores(tree, truth)["parent_frac"] >= 0.85
+
+
+def test_welded_twig_leaves_bind_to_the_twig_surface(eztree_corpus, tmp_path):
+    """oak_small_s1 welded: petioles on a coarse twig's axis near its base lie in no capsule
+    (the piece's level-set skeleton runs a few radii off the axis there) and went to the thick
+    parent's surface: leaves 0.621.  They bind to the piece of the nearest trunk triangle now
+    (the child's on a cut triangle, wind/leaves.py)."""
+    import welded_corpus
+
+    e = next(x for x in eztree_corpus if x.name == "oak_small_s1")
+    w = welded_corpus.weld(e.obj, e.truth, tmp_path)
+    tree, truth, _ = welded_corpus.build(w)
+    assert mw.weld_leaf_scores(tree, truth)["leaf_frac"] >= 0.85

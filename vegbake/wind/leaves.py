@@ -54,7 +54,8 @@ def _stalk_corner(leaf, n_leaf, leaf_uv, wid=None):
     return out
 
 
-def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, leaf_uv=None):
+def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, leaf_uv=None,
+                trunk=None):
     """Leaf components, petiole pivots and the branch point each leaf binds to.
 
     Parameters
@@ -68,6 +69,9 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, lea
         For the per-leaf phases.
     leaf_uv : (n, 2) float, optional
         TEXCOORD_0 (glTF convention), to break ties between touching edges.
+    trunk : Mesh, optional
+        The trunk surface: on a welded trunk (``br.weld_dist`` set) a petiole outside every
+        capsule binds to the piece whose surface is nearest (:func:`_on_welded_surface`).
 
     Returns
     -------
@@ -136,6 +140,54 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, lea
             pivot[k] = leaf_pos[vbest[k]]
             clearance, branch, s = clearance.copy(), branch.copy(), s.copy()
             clearance[k], branch[k], s[k] = vc[inner], vb[inner], vs[inner]
+    if trunk is not None and br.weld_dist is not None and len(trunk.faces):
+        branch, s, clearance = _on_welded_surface(pivot, branch, s, clearance, br, trunk)
     clearance = np.maximum(clearance, 0.0)
     phase = rng.random(n_leaf)
     return leaf, pivot, branch, s, phase, clearance
+
+
+def _on_welded_surface(pivot, branch, s, clearance, br: Branches, trunk):
+    """Rebind the petioles outside every capsule to the piece of the nearest trunk triangle.
+
+    A welded piece's skeleton comes from level sets that leave its parent slanted, so near
+    its base it can run a few radii off the twig's own axis (ash_small_s1: 0.25 m beside a
+    0.06 m twig), and a petiole on that axis then lies in no capsule and went to the thick
+    parent's surface.  The cut surface itself says which piece the petiole is on: the piece
+    of the nearest triangle (a triangle on a cut spans two pieces: the child's, below); the
+    arc length is the petiole's projection on that piece's skeleton, the clearance its
+    distance from the surface.
+
+    Returns
+    -------
+    branch, s, clearance : (l,) arrays
+    """
+    from ..geometry.capsules import segment_distance
+    from ..geometry.triangles import nearest_triangle
+
+    out = np.nonzero(clearance > 0)[0]
+    if not len(out):
+        return branch, s, clearance
+    d, f, q = nearest_triangle(pivot[out], trunk.positions, trunk.faces, k=16)
+    corners = trunk.faces[f]                                       # (o, 3)
+    cd = np.linalg.norm(trunk.positions[corners] - q[:, None, :], axis=-1)
+    # a triangle on a cut spans the parent's and the child's pieces: it is the child's base
+    # (the cut runs along the parent's surface), so the deepest corner's piece, then the
+    # corner nearest the closest point (the nearest corner alone: oak_small leaves 0.69, 0.87 so)
+    vbc = br.vertex_branch[corners]
+    near_rank = np.argsort(np.argsort(-cd, axis=1, kind="stable"), axis=1, kind="stable")
+    piece = vbc[np.arange(len(out)), np.argmax(br.level[vbc] * 4 + near_rank, axis=1)]
+    move = np.nonzero(piece != branch[out])[0]
+    if not len(move):
+        return branch, s, clearance
+    i, b = out[move], piece[move]
+    pts = br.skeleton[b]                                           # (o, k, 3)
+    dist, t = segment_distance(pivot[i][:, None, :], pts[:, :-1], pts[:, 1:])
+    j = np.argmin(dist, axis=1)
+    cum = br.skeleton_s[b]
+    r = np.arange(len(i))
+    branch, s, clearance = branch.copy(), s.copy(), clearance.copy()
+    branch[i] = b
+    s[i] = cum[r, j] + t[r, j] * (cum[r, j + 1] - cum[r, j])
+    clearance[i] = d[move]
+    return branch, s, clearance

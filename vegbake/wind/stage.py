@@ -103,7 +103,7 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
         size = float(np.linalg.norm(np.ptp(tree.trunk.positions, axis=0))) or 1.0
         leaf_of_vertex, pivot, lbranch, ls, lphase, clear = bind_leaves(
             leaves.positions, leaves.faces, br, weld_tol=1e-6 * size, rng=rng,
-            leaf_uv=leaves.uvs)
+            leaf_uv=leaves.uvs, trunk=tree.trunk)
         lw, lr = branch_point_weights(br, lbranch, ls, offset, att, brow, level_length)
         leaf_weights = lw[leaf_of_vertex]
         leaf_rows = lr[leaf_of_vertex]

@@ -44,7 +44,10 @@ VARIANTS = {
     "wind_horizon": {"gain_views": "horizon"},
     "pooled": {"view_gains": False},
     "phase_texels": {"phase_views": None, "wind_phases": 8},
+    "parallax2": {},
 }
+#: Draw variants: ImpostorDraw attributes while the variant is measured (the bake as "wind").
+DRAW = {"parallax2": {"parallax": 2}}
 
 
 def rest_floor(scene, heights, *, time: float = 2.0, supersample: int = 4, viewport=1080.0):
@@ -192,8 +195,17 @@ def main(argv=None):
             glb.write_bytes(write_glb_bytes(tree.replace(
                 lods=(placed,), meta={**tree.meta, "impostor": imp})))
             scene = load_scene(glb)
-            rows = measure_criteria(scene, levels=[1], heights={1: args.heights},
-                                    viewport=1080.0, images=args.strip is not None)
+            from vegbake.viewer.impostor import ImpostorDraw
+
+            saved = {k: getattr(ImpostorDraw, k) for k in DRAW.get(vname, {})}
+            for k, v in DRAW.get(vname, {}).items():
+                setattr(ImpostorDraw, k, v)
+            try:
+                rows = measure_criteria(scene, levels=[1], heights={1: args.heights},
+                                        viewport=1080.0, images=args.strip is not None)
+            finally:
+                for k, v in saved.items():
+                    setattr(ImpostorDraw, k, v)
             res["variants"][vname] = {"bakeSeconds": bake_s, "tile": imp.tile, "rows": [
                 {k: v for k, v in r.items() if k not in ("images", "per_azimuth")} for r in rows]}
             print(f"{name} {vname}: bake {bake_s:.1f} s, tile {imp.tile}", flush=True)

@@ -530,3 +530,35 @@ def test_view_gains_give_lod0s_colour_and_coverage_drawn_small(demo):
     print("per view (dE00, coverage error) vs pooled:", rows)
     for (de_v, c_v), (de_p, c_p) in rows:
         assert de_v < 0.8 * de_p and c_v < 0.06, rows
+
+
+def test_three_blends_the_view_gains_as_the_viewer():
+    """js/three/vegbake-impostor.js ``blendedGain`` (run by Node) gives the gains
+    viewer/impostor.py ``blended_gain`` gives, for eyes all round the tree."""
+    import json
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from vegbake.viewer.impostor import ImpostorData, blended_gain
+
+    node = shutil.which("node")
+    if node is None:
+        pytest.skip("node is not on PATH")
+    n = 6
+    vg = np.random.default_rng(2).uniform(0.5, 2.0, (n * n, 3, 4)).astype(np.float32)
+    center = [0.1, 1.0, -0.2]
+    data = ImpostorData(color=np.zeros((1, 1, 4)), normal_depth=np.zeros((1, 1, 4)), views=n,
+                        tile=8, rows=2, center=np.array(center, np.float32), radius=1.0,
+                        radiance_scale=1.0, sun=np.array([0, 1, 0], np.float32),
+                        level_gain=np.ones((3, 4), np.float32), view_gain=vg)
+    eyes = [[30, 5, 2], [-3, 40, 7], [2, 1.2, -50], [-20, -3, -20], [0.1, 60, -0.2]]
+    want = np.array([blended_gain(data, e).reshape(-1) for e in eyes])
+    src = (Path(__file__).resolve().parent.parent / "js/three/vegbake-impostor.js").read_text()
+    fn = src[src.index("function blendedGain"):src.index("export async function installImpostors")]
+    js = (fn + f"\nconst vg = {json.dumps(vg.reshape(n * n, -1).tolist())};\n"
+          f"const eyes = {json.dumps(eyes)};\nconsole.log(JSON.stringify(eyes.map((e) => "
+          f"blendedGain(vg, {n}, {json.dumps(center)}, {{x: e[0], y: e[1], z: e[2]}}, 3))));")
+    got = np.array(json.loads(subprocess.run([node, "-e", js], capture_output=True, text=True,
+                                             check=True).stdout))
+    assert np.abs(got - want).max() < 1e-5

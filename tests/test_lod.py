@@ -530,3 +530,23 @@ def test_twig_leaves_keep_drops_bark_only(tmp_path):
     np.testing.assert_array_equal(leaves.weights, scene.lods[0][1].weights[last.leaf_source])
 
 
+
+
+def test_the_criteria_decode_srgb_by_table_bit_for_bit():
+    """lod/measure.py decodes 8-bit sRGB through a 256-entry table (the per-pixel formula
+    cost a cold chain's measurement ~2 % of its time): every code, and a frame box filtered
+    and encoded again, are the formula's bits."""
+    from vegbake.lod import measure
+
+    def formula(img):
+        x = img[..., :3].astype(np.float64) / 255.0
+        return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+
+    codes = np.arange(256, dtype=np.uint8).reshape(16, 16, 1).repeat(4, axis=2)
+    assert np.array_equal(measure._linear8(codes), formula(codes))
+    img = np.random.default_rng(3).integers(0, 256, (183, 177, 4), dtype=np.uint8)
+    lin = formula(img)[:180, :176].reshape(45, 4, 44, 4, 3).mean(axis=(1, 3))
+    srgb = np.where(lin <= 0.0031308, lin * 12.92, 1.055 * lin ** (1 / 2.4) - 0.055)
+    assert np.array_equal(measure._downsample(img, 4), np.round(np.clip(srgb, 0, 1) * 255) / 255)
+    assert measure._decode_lut()[[0, 10, 11, 255]].tolist() == pytest.approx(
+        [0.0, 10 / 255 / 12.92, ((11 / 255 + 0.055) / 1.055) ** 2.4, 1.0], abs=0)

@@ -142,7 +142,8 @@ void vbView(vec2 cell, vec3 eye, vec3 dir, float lod, out vec4 color, out vec3 n
   float dd = min(dot(d, dir), -1e-3);
   vec3 x0 = eye + dir * (dot(d, c - eye) / dd);
   vec2 t1 = vbTileUv(x0, d);
-  if (vbImpGrid.w > 0.5) {
+  for (int k = 0; k < 4; k++) {      // vbImpGrid.w steps on the view's depth
+    if (float(k) + 0.5 > vbImpGrid.w) break;
     float depth = (textureLod(vbImpNormalDepth, vbAtlasUv(cell, t1), lod).a * 2.0 - 1.0) * vbImpCenter.w;
     vec3 x1 = eye + dir * ((depth + dot(d, c - eye)) / dd);
     t1 = vbTileUv(x1, d);
@@ -218,6 +219,10 @@ function cornerGeometry(cards, rows) {
 // The three views nearest the direction from the impostor's centre to the eye (the vertex
 // shader's cell and weights, lod/octahedral.py nearest3) and their per-view gains blended:
 // levels x 4 numbers.
+// Steps of the parallax search on each view's depth (vegbake's viewer: ImpostorDraw.parallax;
+// docs/lod.md "Impostor": 2 steps were not better overall).
+const PARALLAX_STEPS = 1;
+
 function blendedGain(viewGain, n, center, eye, levels) {
   let x = eye.x - center[0], y = eye.y - center[1], z = eye.z - center[2];
   const len = Math.hypot(x, y, z) || 1;
@@ -271,7 +276,7 @@ export async function installImpostors(gltf, wind) {
     const local = {
       vbImpColor: { value: color }, vbImpNormalDepth: { value: nd },
       vbImpCenter: { value: new THREE.Vector4(...ext.center, ext.radius) },
-      vbImpGrid: { value: new THREE.Vector4(ext.views, ext.tileSize, 0, 1) },
+      vbImpGrid: { value: new THREE.Vector4(ext.views, ext.tileSize, 0, PARALLAX_STEPS) },
       vbImpGain: { value: gainArr },
       vbImpGainInfo: { value: new THREE.Vector2(ext.levelGainFirstLod ?? 0, gains.length) },
     };

@@ -46,12 +46,30 @@ def level_camera(scene, pixels: float, *, fov: float = 40.0, azimuth: float = 20
                   distance=distance, fov=fov), side
 
 
+def _decode_lut() -> np.ndarray:
+    """(256,) float64: the linear value of each 8-bit sRGB code (the sRGB decode evaluated
+    once per code: the same bits as evaluating it per pixel)."""
+    x = np.arange(256, dtype=np.float64) / 255.0
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+
+
+_DECODE = _decode_lut()
+
+
+def _linear8(img: np.ndarray) -> np.ndarray:
+    """(h, w, 3) float64 linear colour of an (h, w, >= 3) uint8 sRGB image."""
+    return _DECODE[img[..., :3]]
+
+
 def _downsample(img: np.ndarray, s: int) -> np.ndarray:
     """Box filter of the linear colour, back to 8-bit sRGB values in [0, 1]."""
-    x = img[..., :3].astype(np.float64) / 255.0
-    lin = np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+    lin = _linear8(img)
     h, w = lin.shape[0] // s, lin.shape[1] // s
-    lin = lin[: h * s, : w * s].reshape(h, s, w, s, 3).mean(axis=(1, 3))
+    return _encode8(lin[: h * s, : w * s].reshape(h, s, w, s, 3).mean(axis=(1, 3)))
+
+
+def _encode8(lin: np.ndarray) -> np.ndarray:
+    """Linear colour to 8-bit sRGB values in [0, 1]."""
     srgb = np.where(lin <= 0.0031308, lin * 12.92, 1.055 * lin ** (1 / 2.4) - 0.055)
     return np.round(np.clip(srgb, 0, 1) * 255) / 255
 
@@ -204,10 +222,11 @@ def render_frame(renderer, camera, time: float, supersample: int) -> Frame:
     cov = (ids == IDS["bark"]) | (ids == IDS["leaves"])
     h, w = cov.shape[0] // s, cov.shape[1] // s
     alpha = cov[: h * s, : w * s].reshape(h, s, w, s).mean(axis=(1, 3))
-    x = img[..., :3].astype(np.float64) / 255.0
-    lin = np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+    lin = _linear8(img)
     surface = lin[cov].mean(axis=0) if cov.any() else np.zeros(3)
-    return Frame(srgb=_downsample(img, s), alpha=alpha, surface=surface)
+    h, w = lin.shape[0] // s, lin.shape[1] // s
+    box = lin[: h * s, : w * s].reshape(h, s, w, s, 3).mean(axis=(1, 3))
+    return Frame(srgb=_encode8(box), alpha=alpha, surface=surface)
 
 
 def _lab(linear_rgb):

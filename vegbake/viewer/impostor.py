@@ -112,7 +112,10 @@ def read_impostor(ext: dict, image) -> ImpostorData:
 class ImpostorDraw:
     """GPU resources and the draw of one impostor primitive.
 
-    ``parallax``: parallax steps on the views' depth (0 or 1; the uniform's grid.w).
+    ``parallax``: steps of the parallax search on each view's depth (0-4; the uniform's
+    grid.w): the eye ray's point at the depth looked up where the last step ended.  1: 2 steps
+    were better on 14 and worse on 10 of 25 (tree, height) C4s, no pass gained or lost
+    (docs/lod.md "Impostor").
 
     Parameters
     ----------

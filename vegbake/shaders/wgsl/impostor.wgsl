@@ -121,12 +121,16 @@ fn view_sample(cell: vec2<f32>, eye: vec3<f32>, dir: vec3<f32>, lod: f32) -> Vie
     let c = imp.center.xyz;
     let r = imp.center.w;
     let dd = min(dot(d, dir), -1e-3);
-    // the ray meets the view's plane through the centre, then its surface (one step)
+    // the ray meets the view's plane through the centre, then its surface: grid.w steps,
+    // each to the ray's point at the depth where the last one ended
     let x0 = eye + dir * (dot(d, c - eye) / dd);
     let t0 = tile_uv(x0, d);
     var t1 = t0;
-    if (imp.grid.w > 0.5) {
-        let depth = (textureSampleLevel(nd_tex, atlas_sampler, atlas_uv(cell, t0), lod).a * 2.0 - 1.0) * r;
+    for (var k = 0; k < 4; k++) {
+        if (f32(k) + 0.5 > imp.grid.w) {
+            break;
+        }
+        let depth = (textureSampleLevel(nd_tex, atlas_sampler, atlas_uv(cell, t1), lod).a * 2.0 - 1.0) * r;
         let x1 = eye + dir * ((depth + dot(d, c - eye)) / dd);
         t1 = tile_uv(x1, d);
     }

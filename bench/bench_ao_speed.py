@@ -3,7 +3,9 @@
 Everything in one run, the two casting paths interleaved (``VEGBAKE_AO_BACKEND``):
 
 * the AO stage at the defaults (pilot, lattice, roulette) on the tree the `paper` build
-  bakes (its own leaf transmittance and colour): seconds, queries per second, rays per
+  bakes (its own leaf transmittance and colour), with the inter-leaf bounce's rays where the
+  path records them (``bounce_rays=48``: the compiled path; embreex casts the bounce in a
+  pass of its own after the AO, not counted here): seconds, queries per second, rays per
   point, and the RMS error over 1000 slots against a 4096-ray product reference;
 * the bound of issue #25: points x rays / peak rate, the peak rate being Embree 3's
   occlusion query alone (16-ray packets, the same rays, 2 threads, no leaf layers);
@@ -33,6 +35,7 @@ sys.path.insert(0, str(ROOT))
 
 from vegbake.bake import ao  # noqa: E402
 from vegbake.bake.ao import fast  # noqa: E402
+from vegbake.bake.bounce import BOUNCE_RAYS  # noqa: E402
 from vegbake.pipeline import Context  # noqa: E402
 
 BACKENDS = ("embreex", "embree3", "gpu")  # gpu: --ao-device gpu (where a hardware GPU is present, or --gpu)
@@ -119,7 +122,9 @@ def main(argv=None):
                 with_backend(b)
                 c0 = time.process_time()
                 o_b = dataclasses.replace(opt, device="gpu" if b == "gpu" else "cpu")
-                r = ao.bake_ao(tree.trunk, tree.leaves, o_b, Context(seed=rep, progress=False, verbosity=0), **kw)
+                # as the build bakes it: the inter-leaf bounce from the AO's rays where the path records them
+                r = ao.bake_ao(tree.trunk, tree.leaves, o_b, Context(seed=rep, progress=False, verbosity=0),
+                               bounce_rays=BOUNCE_RAYS, **kw)
                 cpu = time.process_time() - c0
                 v = np.concatenate([r.trunk, r.leaves_front, r.leaves_back]).astype(np.float64)
                 rms = float(np.sqrt(np.mean((v[sub] - ref) ** 2)))

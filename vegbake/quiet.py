@@ -59,12 +59,34 @@ def capture_python_warnings():
 
 
 def import_colour():
-    """``import colour`` without the Matplotlib notice (a ColourUsageWarning on import)."""
+    """``import colour`` without Matplotlib and without its notice.
+
+    colour-science's package import always runs ``colour.plotting``, which imports Matplotlib
+    when it is installed (1-2 s of a cold build here; vegbake never plots). Unless Matplotlib
+    is already loaded, it is hidden for the import (``sys.modules["matplotlib"] = None``), so
+    ``colour.plotting`` takes its no-Matplotlib branch; the stand-ins that branch puts into
+    ``sys.modules`` (``MagicMock`` objects for ``cycler``, ``matplotlib.*``, ``mpl_toolkits.*``)
+    are removed again afterwards, so a later ``import matplotlib`` loads the real one.
+    """
     if "colour" in sys.modules:
         return sys.modules["colour"]
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*[Mm]atplotlib.*")
-        import colour
+    hide = "matplotlib" not in sys.modules
+    before = set(sys.modules)
+    if hide:
+        sys.modules["matplotlib"] = None  # type: ignore[assignment]
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*[Mm]atplotlib.*")
+            import colour
+    finally:
+        if hide:
+            from unittest.mock import MagicMock
+
+            for name in set(sys.modules) - before:
+                if sys.modules[name] is None or isinstance(sys.modules[name], MagicMock):
+                    del sys.modules[name]
+            if sys.modules.get("matplotlib", 0) is None:
+                del sys.modules["matplotlib"]
     return colour
 
 

@@ -87,7 +87,9 @@ def compare_images(ref: np.ndarray, img: np.ndarray, background: np.ndarray) -> 
     dict
         ``rmse``, ``max_abs``, ``delta_e_mean``, ``delta_e_p95``, ``tree_pixels``.
     """
-    import colour
+    from ..quiet import import_colour
+
+    colour = import_colour()
 
     eps = 0.5 / 255
     mask = (np.abs(ref - background).max(axis=2) > eps) | (np.abs(img - background).max(axis=2) > eps)
@@ -230,14 +232,17 @@ def render_frame(renderer, camera, time: float, supersample: int) -> Frame:
 
 
 def _lab(linear_rgb):
-    import colour
+    from ..quiet import import_colour
 
+    colour = import_colour()
     return colour.XYZ_to_Lab(colour.RGB_to_XYZ(np.asarray(linear_rgb, np.float64), "sRGB",
                                                apply_cctf_decoding=False))
 
 
 def _delta_e(a_lin, b_lin) -> float:
-    import colour
+    from ..quiet import import_colour
+
+    colour = import_colour()
 
     return float(colour.delta_E(_lab(a_lin), _lab(b_lin), method="CIE 2000"))
 

@@ -370,3 +370,30 @@ def test_welded_twig_leaves_bind_to_the_twig_surface(eztree_corpus, tmp_path):
     w = welded_corpus.weld(e.obj, e.truth, tmp_path)
     tree, truth, _ = welded_corpus.build(w)
     assert mw.weld_leaf_scores(tree, truth)["leaf_frac"] >= 0.85
+
+
+def test_blend_spans_half_the_way_from_the_parents_axis_to_the_cut():
+    """A thin twig whose cut lies 1 m along its skeleton (it starts on a thick parent's axis)
+    blends over 0.5 m, not 4 of its radii (0.04 m); a thick one keeps 4 radii; at most half
+    the piece's length; a piece without a cut keeps 4 radii."""
+    radius = np.array([0.01, 0.2, 0.01, 0.01])
+    length = np.array([5.0, 5.0, 0.6, 5.0])
+    vb = np.array([0, 0, 1, 1, 2, 2, 3])
+    s = np.array([1.0, 1.4, 1.0, 1.2, 1.0, 1.1, 2.0])
+    d = np.array([0.0, 0.4, 0.0, 0.2, 0.0, 0.1, np.inf])
+    out = welded.blend_lengths(radius, length, vb, s, d)
+    np.testing.assert_allclose(out, [0.5, 0.8, 0.3, 0.04])
+
+
+def test_welded_twigs_on_thick_limbs_do_not_tear_their_edges(eztree_corpus, tmp_path):
+    """oak_small_s1 welded: its 3-sided twigs start on thick limbs' axes, so their cuts lie a
+    limb radius along their skeletons, where their own sway has begun; blended over 4 twig
+    radii the weight rose within millimetres and the worst trunk edge changed by 19 037 %.
+    With the blend at least half the way to the cut: 20.9 %."""
+    import welded_corpus
+
+    e = next(x for x in eztree_corpus if x.name == "oak_small_s1")
+    w = welded_corpus.weld(e.obj, e.truth, tmp_path)
+    tree, truth, _ = welded_corpus.build(w)
+    assert mw.edge_stretch(tree).max() < 0.5
+    assert mw.weld_junction_gaps(tree, truth).max() < 1e-3

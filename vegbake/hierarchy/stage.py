@@ -10,7 +10,7 @@ from .parents import HierarchyOptions, order_and_link
 from .segment import components, edge_graph, weld
 from .forks import cut_folds, fold_rings, split_pinches
 from .skeleton import ring_polylines, skeletonize
-from .welded import BLEND_RADII, refine_cuts, split_welded
+from .welded import blend_lengths, refine_cuts, split_welded
 from .welded_skeleton import (orient_cut_pieces, parent_arc_lengths, piece_skeletons,
                               root_on_parent_axis, start_past_cut)
 
@@ -112,7 +112,7 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
         weld_dist=cut_dist, weld_parent_s=None if cut_dist is None else parent_arc_lengths(
             pos, vb, link["parent"], pts, link["cum"], count, link["attach_s"],
             link["radius"], cut_dist,
-            np.minimum(BLEND_RADII * link["radius"], 0.5 * length)))
+            blend_lengths(link["radius"], length, vb, np.clip(s, 0.0, None), cut_dist)))
     ctx.counts["branches"] = branches.n_branches
     ctx.counts["levels"] = branches.n_levels
     ctx.counts["roots"] = int((branches.parent < 0).sum())

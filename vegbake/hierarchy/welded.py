@@ -48,7 +48,7 @@ from .welded_levels import best_child, levels_graph, pointer_jump, subtree_max
 from .welded_pieces import WeldSplit, finish, refine_cuts
 
 __all__ = ["WeldSplit", "split_welded", "refine_cuts", "PRUNE", "FORK_RATIO",
-           "BLEND_RADII"]
+           "BLEND_RADII", "BLEND_FOOT", "blend_lengths"]
 
 #: Spacing of the level sets, in median edge lengths of the welded components.
 LEVEL_STEP = 0.2
@@ -60,14 +60,43 @@ MAIN_RATIO = 0.7
 FORK_RATIO = 0.9
 #: ... and whose alignment with the parent (cosine) differs by at most this.
 FORK_ALIGN = 0.05
-#: Width of the weight blend past a cut, in the child's base radii (wind stage).
+#: Width of the weight blend past a cut, in the child's base radii (wind stage) ...
 BLEND_RADII = 4.0
+#: ... and at least this share of the arc length at which the child's cut lies (its
+#: skeleton starts on its parent's axis, :func:`blend_lengths`).
+BLEND_FOOT = 0.5
 #: Directions in and out of a junction are measured over this many of the loop's radii ...
 _DIR_RADII = 4.0
 #: ... and at most this many levels.
 _MAX_DIR_LOOPS = 48
 #: Loops over which an arm's radius is averaged.
 _ARM_LOOPS = 6
+
+def blend_lengths(radius, length, vertex_branch, vertex_s, weld_dist):
+    """Width of the weight blend past each piece's cut, (b,) float64.
+
+    :data:`BLEND_RADII` child radii, at least :data:`BLEND_FOOT` of the arc length at which the
+    piece's cut lies, at most half the piece's length.  A cut piece's skeleton starts on its
+    parent's axis (``welded_skeleton.root_on_parent_axis``), so a thin twig on a thick limb
+    has its cut a parent radius or more along, where its own sway has begun: blended over
+    4 of its own radii only, its weight rose from the parent's to its own within millimetres
+    (ash_medium_s2: a 2 cm edge on a 9 mm twig's cut changed by 32 %, 5.1 % so).
+
+    Parameters
+    ----------
+    radius, length : (b,) float
+    vertex_branch : (n,) int
+    vertex_s : (n,) float
+    weld_dist : (n,) float
+        Geodesic distance from the vertex's cut (0 on it, inf where none).
+    """
+    radius = np.asarray(radius, np.float64)
+    s_cut = np.zeros(len(radius))
+    on = np.isfinite(weld_dist) & (weld_dist == 0)
+    np.maximum.at(s_cut, vertex_branch[on], vertex_s[on])
+    return np.minimum(np.maximum(BLEND_RADII * radius, BLEND_FOOT * s_cut),
+                      0.5 * np.asarray(length, np.float64))
+
 
 def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     """Cut every branching non-tube component into branch pieces (module docstring).

@@ -16,8 +16,9 @@ where ``W_parent(x)``, ``C_parent(x)`` are the weights and curve offsets a paren
 the vertex's projection on the parent's skeleton has (``Branches.weld_parent_s``, projected
 as the parent's own vertices are, so that on the cut both sides agree) (:func:`vegbake.wind.weights.
 branch_point_weights`), and ``L`` = :data:`vegbake.hierarchy.welded.BLEND_RADII` times the
-child's base radius (at most half its length).  On the cut (``t = 0``) a child vertex moves
-exactly as the parent's surface there; past ``L`` it is the child's own.  The rows are the
+child's base radius, at least half the arc length at which its cut lies (its skeleton starts on
+the parent's axis), at most half its length (:func:`vegbake.hierarchy.welded.blend_lengths`).
+On the cut (``t = 0``) a child vertex moves exactly as the parent's surface there; past ``L`` it is the child's own.  The rows are the
 child's: at the parent's levels they are the parent's rows (the ancestor chain), and at the
 child's own level the parent's weight is 0, so the row does not matter where ``t = 0``.
 Every term of the displacement is continuous in the weights, so the blended field has no
@@ -28,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..hierarchy.welded import BLEND_RADII
+from ..hierarchy.welded import BLEND_RADII, blend_lengths
 from ..tree import Branches
 from .weights import branch_point_weights
 
@@ -36,8 +37,11 @@ __all__ = ["blend_welds", "blend_length"]
 
 
 def blend_length(br: Branches) -> np.ndarray:
-    """Width of the blend past each branch's cut, (b,) float64."""
-    return np.minimum(BLEND_RADII * br.radius, 0.5 * br.length)
+    """Width of the blend past each branch's cut, (b,) float64 (:func:`vegbake.hierarchy.
+    welded.blend_lengths`)."""
+    if br.weld_dist is None:
+        return np.minimum(BLEND_RADII * br.radius, 0.5 * br.length)
+    return blend_lengths(br.radius, br.length, br.vertex_branch, br.vertex_s, br.weld_dist)
 
 
 def blend_welds(br: Branches, positions, weights, curve, offset, att, brow, level_length, ctab,

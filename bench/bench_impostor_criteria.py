@@ -45,6 +45,9 @@ VARIANTS = {
     "pooled": {"view_gains": False},
     "phase_texels": {"phase_views": None, "wind_phases": 8},
     "parallax2": {},
+    "subgrid": {"subset": "subgrid"},
+    "views16": {"views": 16},
+    "views16_subgrid": {"views": 16, "subset": "subgrid"},
 }
 #: Draw variants: ImpostorDraw attributes while the variant is measured (the bake as "wind").
 DRAW = {"parallax2": {"parallax": 2}}

@@ -562,3 +562,16 @@ def test_three_blends_the_view_gains_as_the_viewer():
     got = np.array(json.loads(subprocess.run([node, "-e", js], capture_output=True, text=True,
                                              check=True).stdout))
     assert np.abs(got - want).max() < 1e-5
+
+
+def test_subgrid_views_spread_over_the_rows_and_columns():
+    """``subgrid_views``: an evenly spaced sub-grid of the view grid (on a 16 x 16 grid, 16
+    views evenly along the flat index all lie on its diagonal)."""
+    from vegbake.lod.impostor import subgrid_views
+
+    v = subgrid_views(12, 16)
+    assert sorted(set(v // 12)) == sorted(set(v % 12)) == [0, 4, 7, 11] and len(v) == 16
+    spread = np.unique(np.round(np.linspace(0, 255, 16)).astype(np.int64))
+    assert (spread // 16 == spread % 16).all()                  # the diagonal
+    v = subgrid_views(16, 16)
+    assert len(set(v // 16)) == len(set(v % 16)) == 4

@@ -228,6 +228,15 @@ def _half_side(pts: np.ndarray, center: np.ndarray, dirs: np.ndarray) -> float:
     return 1.02 * max(ext, 1e-6)
 
 
+def subgrid_views(views: int, k: int) -> np.ndarray:
+    """About ``k`` views of a ``views x views`` grid on an evenly spaced sub-grid: rows and
+    columns ``round(linspace(0, views - 1, m))``, m = round(sqrt(k)); (m^2,) int64 indices
+    ``row * views + column``."""
+    m = max(2, int(round(math.sqrt(k))))
+    idx = np.unique(np.round(np.linspace(0, views - 1, m)).astype(np.int64))
+    return (idx[:, None] * views + idx[None, :]).reshape(-1)
+
+
 def fallback_cards(center, radius, views: int, tile: int, low: float, high: float):
     """Two crossed vertical cards showing the horizon views towards +X and +Z.
 
@@ -260,7 +269,7 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
                   supersample: int = 4, switch_height: float = 16.0,
                   shadow_size: int = 2048, wind_phases: int = WIND_PHASES,
                   phase_views: int | None = PHASE_VIEWS, gain_views: str = "grid",
-                  view_gains: bool = True) -> Impostor:
+                  view_gains: bool = True, subset: str = "spread") -> Impostor:
     """Render the views of ``lod0_glb`` (the exported LOD 0) and build the impostor.
 
     Parameters
@@ -285,6 +294,10 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
         "horizon" (16 on its border).
     view_gains : bool
         Also the gains per view (``view_gain``; False: None, the pooled gains only).
+    subset : str
+        How the phase and gain views are picked: "spread" (evenly along the grid's flat
+        index: on a 16 x 16 grid that is its diagonal) or "subgrid" (the rows and columns of
+        an evenly spaced sub-grid, :func:`subgrid_views`).
 
     Returns
     -------
@@ -324,13 +337,18 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
     # geometry once per view: paper's atlas is 80 % geometry)
     sub = None
     if phase_views is not None and phase_views < len(flat):
-        sub = np.unique(np.round(np.linspace(0, len(flat) - 1, phase_views)).astype(np.int64))
+        sub = (subgrid_views(views, phase_views) if subset == "subgrid" else
+               np.unique(np.round(np.linspace(0, len(flat) - 1, phase_views)).astype(np.int64)))
     phases = [vr.render((k + 0.5) * WIND_PERIOD / wind_phases, views=sub)
               for k in range(wind_phases if scene.wind is not None else 0)]
     ground_radius = max(float(np.linalg.norm(hi - lo)) * 1.5, GROUND_RADIUS)
     c, a, n, t = reduce_views(stack, flat, big, supersample, radius, distance, ground_radius,
                               phases, sub)
     gain_sub = None
+    if subset == "subgrid":
+        from .impostor_tiles import GAIN_VIEWS
+
+        gain_sub = subgrid_views(views, GAIN_VIEWS)
     if gain_views == "horizon":                  # the grid's border: the views on the horizon
         border = np.flatnonzero(np.abs(flat[:, 1]) < 1e-9)
         gain_sub = border[np.unique(np.round(np.linspace(0, len(border) - 1, 16)).astype(int))]

@@ -241,3 +241,27 @@ def test_a_leaf_shadows_the_leaf_behind_it_on_a_tall_tree(paper_view):
     assert 0.2 < lum[True] / lum[False] < 0.85, lum
     # layer_transmission off (a path tracer's direct light: no sun through a leaf): darker still
     assert lum["opaque"] < 0.97 * lum[True], lum
+
+
+def test_maps_smaller_than_the_albedo_mip_over_the_leaf_only():
+    """A 64 px HL2 or translucency map under a 1024 px albedo (ez-tree's leaves): its mips
+    average over the texels inside the leaf's cutout, as a map of the albedo's size does, so a
+    distant leaf transmits what the leaf does.  Before, the cutout weight was dropped for a map
+    of another size and the 1x1 level held the leaf's value times its coverage (0.2 here:
+    ez-tree's distant leaves were 0.56-0.59 of Cycles' backlit with the hashed alpha test,
+    docs/translucency.md §14)."""
+    from vegbake.viewer.resources import _mips, _resample_weight
+
+    yy, xx = np.mgrid[0:1024, 0:1024] / 1024.0
+    cut = (((xx - 0.5) ** 2 + (yy - 0.5) ** 2) < 0.25 ** 2).astype(np.float32)   # 20 % cover
+    small = np.zeros((64, 64, 4), np.float32)
+    inside = _resample_weight(cut, (64, 64)) > 0
+    small[inside, :3] = (0.45, 0.22, 0.01)            # a transmittance inside, 0 outside
+    small[..., 3] = 1.0
+    top = _mips(small, weight=cut)[-1][0, 0, :3]
+    np.testing.assert_allclose(top, (0.45, 0.22, 0.01), rtol=1e-5)
+    plain = _mips(small)[-1][0, 0, :3]
+    assert plain[0] < 0.3 * 0.45                      # the box filter alone: diluted
+    # sizes that do not divide: the nearest weight texel
+    assert _resample_weight(cut, (100, 60)).shape == (100, 60)
+    np.testing.assert_array_equal(_resample_weight(cut, (1024, 1024)), cut)

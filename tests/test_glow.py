@@ -228,7 +228,8 @@ def test_ez_tree_oak_glows_green_backlit(oak):
     """The same figures on ez-tree's oak.  With ez-tree's own leaf normals (half of its crossed
     quads' normals lie in their card's plane) the ratio was 1.35 and front-lit 1.080; with the
     cards' own normals (vegbake/geometry/cards.py) and no shadow from the leaves of a leaf's
-    own depth slice, 2.08 and the sun's part front-lit 1.013 (docs/translucency.md §10, §11)."""
+    own depth slice, 2.08 and the sun's part front-lit 1.013 (docs/translucency.md §10, §11);
+    with §14's leaf-layer slices and mips over the leaf the figures of §10's table."""
     from vegbake.viewer.render import IDS
 
     hdr, ids, _ = frame(oak)
@@ -241,8 +242,12 @@ def test_ez_tree_oak_glows_green_backlit(oak):
     assert lift[1] > lift[0] > lift[2], lift
     top = np.sort(y[leaf])[int(0.9 * leaf.sum()):].mean()
     assert top / np.median(y[sky]) > 0.25
-    fh, fids, _ = frame(oak, sun_azimuth=FRONT_LIT, sky_transmission=False)
-    fo, _, _ = frame(oak, sun_azimuth=FRONT_LIT, translucency=False)
+    # the sun's light through the leaves alone, front-lit (bench_glow's "sun alone": the sky's
+    # light through them and the bounce off in both frames; the issue's < 10 %): 1.013 while
+    # the 64 px HL2 and translucency maps' mips were plain box filters under the 1024 px
+    # albedo, 1.050 with them averaged over the leaf (docs/translucency.md §14)
+    fh, fids, _ = frame(oak, sun_azimuth=FRONT_LIT, sky_transmission=False, bounce=False)
+    fo, _, _ = frame(oak, sun_azimuth=FRONT_LIT, translucency=False, bounce=False)
     fl = fids == IDS["leaves"]
     ratio = (fh[..., :3] @ LUMINANCE)[fl].mean() / (fo[..., :3] @ LUMINANCE)[fl].mean()
-    assert abs(ratio - 1.0) < 0.05, ratio
+    assert 1.0 <= ratio < 1.10, ratio

@@ -28,14 +28,33 @@ def _box(a: np.ndarray) -> np.ndarray:
     return 0.25 * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2])
 
 
+def _resample_weight(weight: np.ndarray, shape) -> np.ndarray:
+    """The cutout weight (H, W) at a map's size ``shape`` (h, w): the box mean of each map
+    texel's block where H, W are multiples of h, w (a 1024 px albedo over a 64 px HL2 map: the
+    share of the texel inside the leaf), else the nearest weight texel."""
+    h, w = shape
+    H, W = weight.shape
+    if (H, W) == (h, w):
+        return weight
+    if H % h == 0 and W % w == 0:
+        return weight.reshape(h, H // h, w, W // w).mean(axis=(1, 3))
+    rows = np.minimum(((np.arange(h) + 0.5) * H / h).astype(int), H - 1)
+    cols = np.minimum(((np.arange(w) + 0.5) * W / w).astype(int), W - 1)
+    return weight[np.ix_(rows, cols)]
+
+
 def _mips(img: np.ndarray, alpha_cutoff: float | None = None, weight: np.ndarray | None = None,
           hashed: bool = False):
     """Box-filtered mip chain; with ``alpha_cutoff`` the alpha of each level is rescaled so
     the alpha-tested coverage stays that of level 0 (leaves do not fade out with distance).
 
-    With ``weight`` ((h, w), the leaf's cutout alpha) the colour channels of each level are
-    weighted means over the texels inside the leaf: texels outside the cutout (black, or
-    anything) never bleed into a distant leaf's albedo, HL2 coefficients or translucency.
+    With ``weight`` ((H, W), the leaf's cutout alpha, at the albedo's size: resampled to the
+    map's, :func:`_resample_weight`) the colour channels of each level are weighted means over
+    the texels inside the leaf: texels outside the cutout (black, or anything) never bleed into
+    a distant leaf's albedo, HL2 coefficients or translucency.  (Before the resampling a map of
+    another size than the albedo, ez-tree's 64 px HL2 and translucency maps under its 1024 px
+    albedo, got plain box mips, and its distant leaves transmitted the 0 outside the cutout:
+    docs/translucency.md §14.)
 
     With ``hashed`` (and ``alpha_cutoff``) the alpha of levels 1 and up is instead the share of
     level 0's texels under it that pass the alpha test (the box filter of the test's 0/1 mask),
@@ -46,8 +65,8 @@ def _mips(img: np.ndarray, alpha_cutoff: float | None = None, weight: np.ndarray
     coverage = float(np.mean(img[..., 3] >= alpha_cutoff)) if alpha_cutoff else None
     mask = (img[..., 3] >= alpha_cutoff).astype(np.float32) if hashed and alpha_cutoff else None
     wl = None
-    if weight is not None and weight.shape == img.shape[:2]:
-        wl = np.asarray(weight, np.float32)[..., None]
+    if weight is not None:
+        wl = _resample_weight(np.asarray(weight, np.float32), img.shape[:2])[..., None]
     while min(levels[-1].shape[:2]) > 1:
         a = levels[-1]
         m = _box(a)

@@ -86,3 +86,36 @@ def measured_chain(tmp_path_factory):
                               "--json", "-q"])
     assert code == 0, err
     return {"obj": obj, "glb": glb, "report": json.loads(out)}
+
+
+def _impostor_build(tmp, preset, screen_height):
+    """``(tree, glb)``: ``preset`` with a halving LOD 1 and the impostor, no AO, 32-texel maps."""
+    from vegbake.bake.stages import BakeOptions
+    from vegbake.cli.build import build_tree, export_tree
+    from vegbake.examples import write_example
+    from vegbake.lod import LodOptions
+    from vegbake.pipeline import Context
+
+    obj = tmp / f"{preset}.obj"
+    write_example(obj, preset=preset, seed=0)
+    tree = build_tree(obj, bake=BakeOptions(ao=False, leaf_size=32, bark_size=32),
+                      lod=LodOptions(levels=2, impostor=True, screen_height=screen_height,
+                                     method="halving"),
+                      ctx=Context(verbosity=0))
+    glb = tmp / f"{preset}.glb"
+    export_tree(tree, glb, "glb", Context(verbosity=0))
+    return tree, glb
+
+
+@pytest.fixture(scope="session")
+def impostor_demo(tmp_path_factory):
+    """The demo tree with an impostor drawn up to 30 px (test_impostor*.py): its sway there is
+    under half a pixel (0.37 px; 0.62 px at 50 px since the wind turns cross-sections and
+    children with their parents)."""
+    return _impostor_build(tmp_path_factory.mktemp("impostor_demo"), "demo", 120.0)
+
+
+@pytest.fixture(scope="session")
+def impostor_small(tmp_path_factory):
+    """``small`` with an impostor drawn up to 500 px (it sways there; test_impostor*.py)."""
+    return _impostor_build(tmp_path_factory.mktemp("impostor_small"), "small", 2000.0)

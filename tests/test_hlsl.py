@@ -65,29 +65,32 @@ void main(uint3 id : SV_DispatchThreadID) {
 }
 """
 
-LIGHT_KERNEL = """
-struct UnityTexture2D { Texture2D<float4> tex; };
-#include "vegbake_unity.hlsl"
+def unity_kernel(cases: str, body: str) -> str:
+    """An HLSL compute kernel over vegbake_unity.hlsl for :func:`run_hlsl_kernel`: binding 0
+    holds the float4 records (``cases`` says what they are), binding 1 takes one float4 per
+    record; ``body`` (4-space indented HLSL) runs for record ``i``."""
+    return ("struct UnityTexture2D { Texture2D<float4> tex; };\n"
+            '#include "vegbake_unity.hlsl"\n\n'
+            f"[[vk::binding(0, 0)]] StructuredBuffer<float4> u_cases;    // {cases}\n"
+            "[[vk::binding(1, 0)]] RWStructuredBuffer<float4> u_out;\n\n"
+            "[numthreads(64, 1, 1)]\n"
+            "void main(uint3 id : SV_DispatchThreadID) {\n"
+            "    uint count, stride;\n"
+            "    u_out.GetDimensions(count, stride);\n"
+            "    uint i = id.x;\n"
+            "    if (i >= count) {\n"
+            "        return;\n"
+            "    }\n" + body.strip("\n") + "\n}\n")
 
-[[vk::binding(0, 0)]] StructuredBuffer<float4> u_cases;    // n, v, l, (m, eta, 0, 0), hl2
-[[vk::binding(1, 0)]] RWStructuredBuffer<float4> u_out;
 
-[numthreads(64, 1, 1)]
-void main(uint3 id : SV_DispatchThreadID) {
-    uint count, stride;
-    u_out.GetDimensions(count, stride);
-    uint i = id.x;
-    if (i >= count) {
-        return;
-    }
+LIGHT_KERNEL = unity_kernel("n, v, l, (m, eta, 0, 0), hl2", """
     float4 n = u_cases[i * 5u], v = u_cases[i * 5u + 1u], l = u_cases[i * 5u + 2u];
     float4 p = u_cases[i * 5u + 3u], c = u_cases[i * 5u + 4u];
     float3 tr;
     VegbakeLeafTranslucency_float(c.xyz, l.xyz, float3(0.5, 1.0, 0.25), float3(2.0, 3.0, 4.0), tr);
     u_out[i] = float4(cook_torrance(n.xyz, v.xyz, l.xyz, p.x, p.y), hl2_transmission(c.xyz, l.xyz),
                       tr.x, tr.z);
-}
-"""
+""")
 
 
 def compile_hlsl(source: str, tmp_path) -> bytes:
@@ -340,29 +343,14 @@ def test_hlsl_translucency_and_specular_equal_oracle(tmp_path, rng):
     assert np.allclose(got[:, 3], t * 0.25 * 4.0 / np.pi, rtol=1e-4, atol=1e-7)
 
 
-BOUNCE_KERNEL = """
-struct UnityTexture2D { Texture2D<float4> tex; };
-#include "vegbake_unity.hlsl"
-
-[[vk::binding(0, 0)]] StructuredBuffer<float4> u_cases;    // albedo, tau, (b_near, b_far), sun, sky
-[[vk::binding(1, 0)]] RWStructuredBuffer<float4> u_out;
-
-[numthreads(64, 1, 1)]
-void main(uint3 id : SV_DispatchThreadID) {
-    uint count, stride;
-    u_out.GetDimensions(count, stride);
-    uint i = id.x;
-    if (i >= count) {
-        return;
-    }
+BOUNCE_KERNEL = unity_kernel("albedo, tau, (b_near, b_far), sun, sky", """
     float4 a = u_cases[i * 5u], t = u_cases[i * 5u + 1u], b = u_cases[i * 5u + 2u];
     float3 out_rgb;
     VegbakeLeafBounce_float(a.xyz, t.xyz, b.x, b.y, u_cases[i * 5u + 3u].xyz,
                             u_cases[i * 5u + 4u].xyz, out_rgb);
     u_out[i] = float4(out_rgb, vegbake_leaf_bounce(a.xyz, t.xyz, b.y, b.x, u_cases[i * 5u + 3u].xyz,
                                                    u_cases[i * 5u + 4u].xyz).y);
-}
-"""
+""")
 
 
 @requires_gpu()

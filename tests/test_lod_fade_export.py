@@ -10,32 +10,18 @@ import numpy as np
 import pytest
 
 from gpu_util import requires_glslang, requires_gpu
+from test_hlsl import unity_kernel
 from vegbake import shaders
 
 #: The 4 x 4 Bayer matrix the viewer and three.js use (js/three/vegbake-crossfade.js).
 BAYER = np.array([[0, 8, 2, 10], [12, 4, 14, 6], [3, 11, 1, 9], [15, 7, 13, 5]], np.float64)
 
-FADE_KERNEL = """
-struct UnityTexture2D { Texture2D<float4> tex; };
-#include "vegbake_unity.hlsl"
-
-[[vk::binding(0, 0)]] StructuredBuffer<float4> u_cases;    // (pixel x, pixel y, 0, 0), fade
-[[vk::binding(1, 0)]] RWStructuredBuffer<float4> u_out;
-
-[numthreads(64, 1, 1)]
-void main(uint3 id : SV_DispatchThreadID) {
-    uint count, stride;
-    u_out.GetDimensions(count, stride);
-    uint i = id.x;
-    if (i >= count) {
-        return;
-    }
+FADE_KERNEL = unity_kernel("(pixel x, pixel y, 0, 0), fade", """
     float4 p = u_cases[i * 2u], fade = u_cases[i * 2u + 1u];
     float unity;
     VegbakeLodFade_float(fade, p.xy, unity);
     u_out[i] = float4(vegbake_lod_fade(fade, p.xy), unity, lod_bayer(p.xy), 0.0);
-}
-"""
+""")
 
 
 def _keep(x, y, fade):

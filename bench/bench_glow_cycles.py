@@ -56,7 +56,7 @@ def viewer(glb, size, sun_elevation=20.0, eye_height=1.6, **options):
 
 
 def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
-            threads=2, bounces=8, views=VIEWS) -> dict:
+            threads=2, bounces=8, views=VIEWS, sky_specular=True) -> dict:
     """Every figure of the comparison for one tree (``glb``, or a ``(scene, renderer)``
     pair set up as :func:`viewer` does); frames are left in ``folder``."""
     from vegbake.viewer import sky as skymodel
@@ -75,7 +75,8 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
             hdr = r.render(hdr=True)[..., :3].astype(np.float64)
             veg[key] = {"hdr": hdr, "ids": r.ids(), "stats": r.stats()}
     ref.export_scene(scene, r.camera, folder, size=size, views=spec_views, samples=samples,
-                     threads=threads, bounces=bounces, specular=o.specular, shadows=o.shadows)
+                     threads=threads, bounces=bounces, specular=o.specular, shadows=o.shadows,
+                     sky_specular=sky_specular)
     info = ref.run_blender(folder)
     ids = ref.cycles_ids(folder, size)
     pure = ref.cycles_ids(folder, size, pure=True)

@@ -222,7 +222,9 @@ def diffuse_material(name, spec, images, ids=None):
     return mat
 
 
-def world_with(img=None, uniform=None):
+def world_with(img=None, uniform=None, glossy=True):
+    """The sky; ``glossy`` False hides it from glossy rays (the specular lobe then reflects the
+    sun alone, as the viewer's does: tests/test_glow_cycles.py's grazing glint)."""
     world = bpy.data.worlds.new("sky")
     world.use_nodes = True
     nt = world.node_tree
@@ -231,6 +233,13 @@ def world_with(img=None, uniform=None):
     out = nt.nodes.new("ShaderNodeOutputWorld")
     nt.links.new(bg.outputs["Background"], out.inputs["Surface"])
     bg.inputs["Strength"].default_value = 1.0
+    if not glossy:
+        path = nt.nodes.new("ShaderNodeLightPath")
+        hide = nt.nodes.new("ShaderNodeMath")
+        hide.operation = "SUBTRACT"
+        hide.inputs[0].default_value = 1.0
+        nt.links.new(path.outputs["Is Glossy Ray"], hide.inputs[1])
+        nt.links.new(hide.outputs["Value"], bg.inputs["Strength"])
     if img is not None:
         env = nt.nodes.new("ShaderNodeTexEnvironment")
         env.image = img
@@ -389,7 +398,8 @@ def main():
                                       if m["kind"] == "leaves" else
                                       diffuse_material(o["name"], m, images))
     for view in spec["views"]:
-        scene.world = world_with(img=image(view["name"] + "_sky", view["sky"]))
+        scene.world = world_with(img=image(view["name"] + "_sky", view["sky"]),
+                                 glossy=spec.get("sky_specular", True))
         sun = sun_object(view["sun"], view["sun_rgb"])
         for obj, o in objs:
             obj.data.materials.clear()

@@ -100,7 +100,7 @@ def sky_image(sun: np.ndarray, turbidity: float, size=SKY_SIZE) -> np.ndarray:
 
 def export_scene(scene, camera, folder: Path, *, size, views, samples: int, seeds=(1, 2),
                  threads: int = 2, bounces: int = 8, specular: bool = True,
-                 shadows: bool = True) -> dict:
+                 shadows: bool = True, sky_specular: bool = True) -> dict:
     """Write ``folder/scene.json`` and its raw arrays for ``blender_glow.py``.
 
     ``views``: list of dicts with ``name``, ``sun`` (3,) towards the sun, ``sun_rgb`` (3,)
@@ -177,7 +177,8 @@ def export_scene(scene, camera, folder: Path, *, size, views, samples: int, seed
                       "sky": {"file": _raw(folder, v["name"] + "_sky.f32", sky, "<f4"),
                               "size": [sky.shape[1], sky.shape[0]]}})
     spec = {"size": list(size), "samples": int(samples), "threads": int(threads),
-            "bounces": int(bounces), "shadows": bool(shadows), "textures": textures, "objects": objects, "camera": cam,
+            "bounces": int(bounces), "shadows": bool(shadows),
+            "sky_specular": bool(sky_specular), "textures": textures, "objects": objects, "camera": cam,
             "views": vspec}
     (folder / "scene.json").write_text(json.dumps(spec, indent=1))
     return spec

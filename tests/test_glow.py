@@ -126,9 +126,11 @@ def test_backlit_leaves_glow_against_the_sky(renderer):
     lift = hdr[leaf, :3].mean(axis=0) - off[leaf, :3].mean(axis=0)
     assert lift[1] > lift[0] > lift[2], lift
     top = np.sort(y[leaf])[int(0.9 * leaf.sum()):].mean()
-    # measured 0.248 with the mean sky radiance, 0.228 with the irradiance facing each leaf
-    # (the issue asks 0.5: docs/translucency.md §10 says why Preetham's sky does not allow it)
-    assert top / np.median(y[sky]) > 0.2
+    # measured 0.248 with the mean sky radiance, 0.228 with the irradiance facing each leaf,
+    # 0.199 with the GGX lobe (the Beckmann lobe's grazing glints had lifted the top decile,
+    # docs/translucency.md §15; Cycles' on this crown: 0.211, §11) (the issue asks 0.5: §10
+    # says why Preetham's sky does not allow it)
+    assert top / np.median(y[sky]) > 0.18
     # front-lit, the sun's light through the leaves changes them by less than 10 % (the issue's
     # target); the sky's light through them (on by default) adds what Cycles finds, 1.33x
     # against Cycles' 1.40x on this tree (tests/test_glow_cycles.py, docs/translucency.md §11)
@@ -241,7 +243,9 @@ def test_ez_tree_oak_glows_green_backlit(oak):
     lift = hdr[leaf, :3].mean(axis=0) - off[leaf, :3].mean(axis=0)
     assert lift[1] > lift[0] > lift[2], lift
     top = np.sort(y[leaf])[int(0.9 * leaf.sum()):].mean()
-    assert top / np.median(y[sky]) > 0.25
+    # 0.224 with the GGX lobe, 0.389 with the Beckmann lobe's grazing glints (§15); Cycles'
+    # top decile on this crown 0.214 (§11)
+    assert top / np.median(y[sky]) > 0.19
     # the sun's light through the leaves alone, front-lit (bench_glow's "sun alone": the sky's
     # light through them and the bounce off in both frames; the issue's < 10 %): 1.013 while
     # the 64 px HL2 and translucency maps' mips were plain box filters under the 1024 px

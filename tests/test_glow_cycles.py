@@ -134,3 +134,37 @@ def test_paper_crown_agrees_with_cycles(paper, tmp_path):
     for who in ("vegbake", "cycles"):
         r, g, b = res["backlit"][who]["lift_rgb"]
         assert g > r > b, (who, res["backlit"])
+
+
+@needs_blender
+@requires_gpu()
+def test_grazing_leaf_glints_as_in_cycles(paper, tmp_path):
+    """The sun's glint on a leaf seen nearly edge-on with the sun behind it (the glints of
+    the ez-tree crowns' silhouettes, docs/translucency.md §15): one card facing +X, the sun
+    20 degrees up at azimuth 75.1 and the eye mirrored about the card's normal (20 degrees
+    down, azimuth -75.1), 152 degrees apart, so N = H and N.L = N.V = 0.24.  The viewer's
+    Beckmann lobe masked such grazing directions less than Cycles' GGX of the same width
+    (the card 1.73x Cycles' without translucency, shadows off; GGX 1.04x); the viewer's lobe is
+    GGX now.  The sky is hidden from Cycles' glossy rays (the viewer's lobe reflects the sun
+    alone; the sky adds 7 % here) and nothing casts shadows: at this grazing sun the viewer's card
+    shadows itself in stripes (its own leaf-layer slices), which is another fault."""
+    from vegbake.viewer.gltf import load_scene
+    from vegbake.viewer.render import Renderer, RenderOptions
+
+    src = load_scene(paper)
+    leaf = next(p for p in src.primitives if p.is_leaves)
+    bark = next(p for p in src.primitives if not p.is_leaves)
+    scene = ref.card_scene(leaf, bark)
+    r = Renderer(scene, RenderOptions(width=96, height=72, shadow_size=256, layer_size=64,
+                                      sun_elevation=20.0, shadows=False,
+                                      **cmp.COMPARE_OPTIONS))
+    cam = r.camera
+    cam.target, cam.azimuth, cam.elevation, cam.distance = (np.array([0.0, 5.0, 0.0]), -75.1,
+                                                           -20.0, 6.0)
+    res = cmp.compare((scene, r), tmp_path, samples=32, views=(("glint", 75.1),),
+                      sky_specular=False)
+    v, c = res["glint_off"]["vegbake"], res["glint_off"]["cycles"]
+    assert v["leaf_pixels"] > 40 and abs(v["leaf_pixels"] - c["leaf_pixels"]) < 20
+    # the glint is most of the card's light: without it the card is a fraction of this
+    assert v["leaf_mean"] > 0.3 * v["sky_median"], v
+    assert v["leaf_mean"] == pytest.approx(c["leaf_mean"], rel=0.12), (v, c)

@@ -11,7 +11,7 @@ from vegbake.viewer import shading
 
 from gpu_util import dispatch, requires_glslang, requires_gpu
 
-M, ETA = 0.35, 1.45                       # the leaves' Beckmann m and index (docs/translucency.md)
+M, ETA = 0.35, 1.45                       # the leaves' GGX width m and index (docs/translucency.md)
 COUNTS = np.array([2.0, 1.0, 0.0, 3.0, 1.0, 0.0, 2.0, 1.0])   # leaves per light-depth slice
 
 
@@ -47,10 +47,10 @@ def test_specular_is_reciprocal_and_zero_below_the_horizon(rng):
     assert np.all(shading.cook_torrance(n, a, below, M, ETA) == 0)
 
 
-def test_beckmann_is_normalised():
+def test_ggx_is_normalised():
     # integral of D(h) (N.H) over the hemisphere = 1
     ct = (np.arange(200_000) + 0.5) / 200_000
-    integral = 2 * np.pi * np.sum(shading.beckmann_d(ct, M) * ct) / len(ct)
+    integral = 2 * np.pi * np.sum(shading.ggx_d(ct, M) * ct) / len(ct)
     assert integral == pytest.approx(1.0, rel=2e-3)
 
 

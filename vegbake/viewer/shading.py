@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fresnel", "beckmann_d", "smith_g1", "cook_torrance", "hl2_transmission",
+__all__ = ["fresnel", "ggx_d", "smith_g1", "cook_torrance", "hl2_transmission",
            "leaf_layers", "layer_visibility", "HL2_BASIS"]
 
 #: Half-Life 2 basis in tangent space, z along the normal (PHYSICS §1).
@@ -34,31 +34,33 @@ def fresnel(c, eta):
     return 0.5 * a * a * (1.0 + b * b)
 
 
-def beckmann_d(nh, m):
-    """Normalised Beckmann distribution: integral of D (N.H) over the hemisphere is 1."""
+def ggx_d(nh, m):
+    """Normalised GGX (Trowbridge-Reitz) distribution of width ``m``: the integral of
+    D (N.H) over the hemisphere is 1 (Walter et al. 2007, eq. 33)."""
     nh = np.maximum(np.asarray(nh, np.float64), 1e-4)
-    nh2 = nh * nh
-    return np.exp(-(1.0 - nh2) / nh2 / (m * m)) / (np.pi * m * m * nh2 * nh2)
+    a2 = m * m
+    q = nh * nh * (a2 - 1.0) + 1.0
+    return a2 / (np.pi * q * q)
 
 
 def smith_g1(cos_t, m):
-    """Smith masking for Beckmann, Walter et al. (2007) eq. 27 (rational fit of the erf form)."""
+    """Smith masking for GGX of width ``m`` (Walter et al. 2007, eq. 34)."""
     c = np.clip(np.asarray(cos_t, np.float64), 1e-4, 1.0)
-    a = c / (m * np.sqrt(1.0 - c * c) + 1e-7)
-    g = (3.535 * a + 2.181 * a * a) / (1.0 + 2.276 * a + 2.577 * a * a)
-    return np.where(a >= 1.6, 1.0, g)
+    a2 = m * m
+    return 2.0 * c / (c + np.sqrt(a2 + (1.0 - a2) * c * c))
 
 
 def cook_torrance(n, v, l, m, eta):
     """Normalised microfacet specular times the cosine, ``f (N.L)``, with
-    ``f = F D G / (4 (N.L)(N.V))`` (0 where N.L or N.V <= 0). Returns shape ``(...)``."""
+    ``f = F D G / (4 (N.L)(N.V))``, D and G of GGX (the lobe of Cycles' GGX and of the glTF
+    engines; 0 where N.L or N.V <= 0). Returns shape ``(...)``."""
     n, v, l = (np.asarray(x, np.float64) for x in (n, v, l))
     nl, nv = _dot(n, l), _dot(n, v)
     h = l + v
     h = h / np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-12)
     nh = np.maximum(_dot(n, h), 1e-4)
     vh = np.maximum(_dot(v, h), 1e-4)
-    f = fresnel(vh, eta) * beckmann_d(nh, m) * smith_g1(nl, m) * smith_g1(nv, m) / (
+    f = fresnel(vh, eta) * ggx_d(nh, m) * smith_g1(nl, m) * smith_g1(nv, m) / (
         4.0 * np.maximum(nv, 1e-12))
     return np.where((nl > 0) & (nv > 0), f, 0.0)
 

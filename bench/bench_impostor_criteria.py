@@ -53,16 +53,15 @@ VARIANTS = {
 DRAW = {"parallax2": {"parallax": 2}}
 
 
-def rest_floor(scene, heights, *, time: float = 2.0, supersample: int = 4, viewport=1080.0):
-    """LOD 0 at rest against LOD 0 under the wind: C1-C4 per height (worst azimuth)."""
-    from vegbake.lod.measure import (AZIMUTHS, WIND_DT, compare_frames, level_camera,
-                                     render_frame, share_exposure)
+def _lod0_under_wind(scene, heights, *, time: float, supersample: int, viewport):
+    """For each height and azimuth, LOD 0 under the wind at ``time`` as the criteria see it:
+    yields ``(h, az, cam, opts, r0, f0, floor_flip)``, ``floor_flip`` the wind's own mean
+    FLIP from ``time`` to ``time + WIND_DT`` (C4's denominator)."""
+    from vegbake.lod.measure import AZIMUTHS, WIND_DT, compare_frames, level_camera, render_frame
     from vegbake.viewer.render import Renderer, RenderOptions
 
-    out = {}
     lod0 = scene.level(0)
     for h in heights:
-        rows = []
         for az in AZIMUTHS:
             cam, side = level_camera(scene, h, azimuth=float(az), viewport=viewport)
             opts = RenderOptions(width=side * supersample, height=side * supersample, time=time,
@@ -71,15 +70,26 @@ def rest_floor(scene, heights, *, time: float = 2.0, supersample: int = 4, viewp
             r0.render(camera=cam, time=time)
             f0 = render_frame(r0, cam, time, supersample)
             floor = compare_frames(f0, render_frame(r0, cam, time + WIND_DT, supersample), h)
-            rs = Renderer(lod0, dataclasses.replace(opts, wind=False))
-            share_exposure(r0, rs)
-            m = compare_frames(f0, render_frame(rs, cam, time, supersample), h)
-            m["c4"] = m["flip"] / max(floor["flip"], 1e-9)
-            m["floor_flip"] = floor["flip"]
-            rows.append(m)
-        out[h] = {c: max(r[c] for r in rows) for c in ("c1", "c2", "c2_pixels", "c2_surface",
-                                                       "c3", "c4", "flip", "floor_flip")}
-    return out
+            yield h, az, cam, opts, r0, f0, floor["flip"]
+
+
+def rest_floor(scene, heights, *, time: float = 2.0, supersample: int = 4, viewport=1080.0):
+    """LOD 0 at rest against LOD 0 under the wind: C1-C4 per height (worst azimuth)."""
+    from vegbake.lod.measure import compare_frames, render_frame, share_exposure
+    from vegbake.viewer.render import Renderer
+
+    rows: dict = {}
+    for h, _, cam, opts, r0, f0, fl in _lod0_under_wind(scene, heights, time=time,
+                                                        supersample=supersample, viewport=viewport):
+        rs = Renderer(scene.level(0), dataclasses.replace(opts, wind=False))
+        share_exposure(r0, rs)
+        m = compare_frames(f0, render_frame(rs, cam, time, supersample), h)
+        m["c4"] = m["flip"] / max(fl, 1e-9)
+        m["floor_flip"] = fl
+        rows.setdefault(h, []).append(m)
+    return {h: {c: max(r[c] for r in rs_) for c in ("c1", "c2", "c2_pixels", "c2_surface",
+                                                    "c3", "c4", "flip", "floor_flip")}
+            for h, rs_ in rows.items()}
 
 
 def motion_floors(scene, heights, *, time: float = 2.0, supersample: int = 4,
@@ -92,52 +102,35 @@ def motion_floors(scene, heights, *, time: float = 2.0, supersample: int = 4,
     from any camera)."""
     import numpy as np
 
-    from vegbake.lod.measure import (AZIMUTHS, WIND_DT, Frame, compare_frames, level_camera,
-                                     render_frame)
-    from vegbake.viewer.render import Renderer, RenderOptions
+    from vegbake.bake.optics import linear_to_srgb, srgb_to_linear
+    from vegbake.lod.measure import Frame, compare_frames, render_frame
+    from vegbake.viewer.render import Renderer
 
-    def lin(x):
-        return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
-
-    def srgb(v):
-        v = np.clip(v, 0, 1)
-        return np.round(np.where(v <= 0.0031308, v * 12.92, 1.055 * v ** (1 / 2.4) - 0.055)
-                        * 255) / 255
-
-    out = {}
-    lod0 = scene.level(0)
-    for h in heights:
-        rows = []
-        for az in AZIMUTHS:
-            cam, side = level_camera(scene, h, azimuth=float(az), viewport=viewport)
-            opts = RenderOptions(width=side * supersample, height=side * supersample, time=time,
-                                 shadow_size=2048, ground=False)
-            r0 = Renderer(lod0, opts)
-            r0.render(camera=cam, time=time)
-            f0 = render_frame(r0, cam, time, supersample)
-            fl = compare_frames(f0, render_frame(r0, cam, time + WIND_DT, supersample), h)["flip"]
-            m = {}
-            for dt in later:
-                c = compare_frames(f0, render_frame(r0, cam, time + dt, supersample), h)
-                m[f"later_{dt:g}s"] = (c["c3"], c["flip"] / max(fl, 1e-9))
-            fs = [render_frame(r0, cam, time + 0.37 + 10.0 * (k + 0.5) / frames, supersample)
-                  for k in range(frames)]
-            mean = Frame(srgb=srgb(np.mean([lin(f.srgb) for f in fs], axis=0)),
-                         alpha=np.mean([f.alpha for f in fs], axis=0),
-                         surface=np.mean([f.surface for f in fs], axis=0))
-            c = compare_frames(f0, mean, h)
-            m["mean"] = (c["c3"], c["flip"] / max(fl, 1e-9))
-            rs = Renderer(lod0, dataclasses.replace(opts, wind=False))
-            rs.render(camera=cam, time=time)
-            g0 = render_frame(rs, cam, time, supersample)
-            for deg in degrees:
-                c = compare_frames(g0, render_frame(rs, dataclasses.replace(
-                    cam, azimuth=float(az) + deg), time, supersample), h)
-                m[f"turned_{deg:g}deg"] = (c["c3"], c["flip"] / max(fl, 1e-9))
-            rows.append(m)
-        out[h] = {k: {"c3": max(r[k][0] for r in rows), "c4": max(r[k][1] for r in rows)}
-                  for k in rows[0]}
-    return out
+    rows: dict = {}
+    for h, az, cam, opts, r0, f0, fl in _lod0_under_wind(scene, heights, time=time,
+                                                         supersample=supersample, viewport=viewport):
+        m = {}
+        for dt in later:
+            c = compare_frames(f0, render_frame(r0, cam, time + dt, supersample), h)
+            m[f"later_{dt:g}s"] = (c["c3"], c["flip"] / max(fl, 1e-9))
+        fs = [render_frame(r0, cam, time + 0.37 + 10.0 * (k + 0.5) / frames, supersample)
+              for k in range(frames)]
+        lin = np.mean([srgb_to_linear(f.srgb) for f in fs], axis=0)
+        mean = Frame(srgb=np.round(linear_to_srgb(lin) * 255) / 255,
+                     alpha=np.mean([f.alpha for f in fs], axis=0),
+                     surface=np.mean([f.surface for f in fs], axis=0))
+        c = compare_frames(f0, mean, h)
+        m["mean"] = (c["c3"], c["flip"] / max(fl, 1e-9))
+        rs = Renderer(scene.level(0), dataclasses.replace(opts, wind=False))
+        rs.render(camera=cam, time=time)
+        g0 = render_frame(rs, cam, time, supersample)
+        for deg in degrees:
+            c = compare_frames(g0, render_frame(rs, dataclasses.replace(
+                cam, azimuth=float(az) + deg), time, supersample), h)
+            m[f"turned_{deg:g}deg"] = (c["c3"], c["flip"] / max(fl, 1e-9))
+        rows.setdefault(h, []).append(m)
+    return {h: {k: {"c3": max(r[k][0] for r in rs_), "c4": max(r[k][1] for r in rs_)}
+                for k in rs_[0]} for h, rs_ in rows.items()}
 
 
 def main(argv=None):

@@ -81,9 +81,10 @@ def paper(tmp_path_factory):
                          extra=("--ao-rays", "8"))
 
 
-@needs_blender
-@requires_gpu()
-def test_one_leaf_card_agrees_with_cycles(paper, tmp_path):
+def _card(paper, azimuth: float, elevation: float, **options):
+    """``(scene, renderer)``: one of paper's leaf cards facing +X (ref.card_scene) on a 96 x 72
+    frame, the sun 20 degrees up, the camera 6 m from the card's centre at ``azimuth`` /
+    ``elevation``; ``options`` go to RenderOptions."""
     from vegbake.viewer.gltf import load_scene
     from vegbake.viewer.render import Renderer, RenderOptions
 
@@ -92,11 +93,17 @@ def test_one_leaf_card_agrees_with_cycles(paper, tmp_path):
     bark = next(p for p in src.primitives if not p.is_leaves)
     scene = ref.card_scene(leaf, bark)
     r = Renderer(scene, RenderOptions(width=96, height=72, shadow_size=256, layer_size=64,
-                                      sun_elevation=20.0, specular=False,
-                                      **cmp.COMPARE_OPTIONS))
+                                      sun_elevation=20.0, **options, **cmp.COMPARE_OPTIONS))
     cam = r.camera
-    cam.target, cam.azimuth, cam.elevation, cam.distance = np.array([0.0, 5.0, 0.0]), 0.0, 0.0, 6.0
-    res = cmp.compare((scene, r), tmp_path, samples=32,
+    cam.target, cam.azimuth, cam.elevation, cam.distance = (np.array([0.0, 5.0, 0.0]), azimuth,
+                                                           elevation, 6.0)
+    return scene, r
+
+
+@needs_blender
+@requires_gpu()
+def test_one_leaf_card_agrees_with_cycles(paper, tmp_path):
+    res = cmp.compare(_card(paper, 0.0, 0.0, specular=False), tmp_path, samples=32,
                       views=(("backlit", 180.0), ("front_lit", 0.0)))
     for k in ("backlit_on", "backlit_off", "front_lit_on", "front_lit_off"):
         v, c = res[k]["vegbake"], res[k]["cycles"]
@@ -148,20 +155,8 @@ def test_grazing_leaf_glints_as_in_cycles(paper, tmp_path):
     GGX now.  The sky is hidden from Cycles' glossy rays (the viewer's lobe reflects the sun
     alone; the sky adds 7 % here) and nothing casts shadows: at this grazing sun the viewer's card
     shadows itself in stripes (its own leaf-layer slices), which is another fault."""
-    from vegbake.viewer.gltf import load_scene
-    from vegbake.viewer.render import Renderer, RenderOptions
-
-    src = load_scene(paper)
-    leaf = next(p for p in src.primitives if p.is_leaves)
-    bark = next(p for p in src.primitives if not p.is_leaves)
-    scene = ref.card_scene(leaf, bark)
-    r = Renderer(scene, RenderOptions(width=96, height=72, shadow_size=256, layer_size=64,
-                                      sun_elevation=20.0, shadows=False,
-                                      **cmp.COMPARE_OPTIONS))
-    cam = r.camera
-    cam.target, cam.azimuth, cam.elevation, cam.distance = (np.array([0.0, 5.0, 0.0]), -75.1,
-                                                           -20.0, 6.0)
-    res = cmp.compare((scene, r), tmp_path, samples=32, views=(("glint", 75.1),),
+    res = cmp.compare(_card(paper, -75.1, -20.0, shadows=False), tmp_path, samples=32,
+                      views=(("glint", 75.1),),
                       sky_specular=False)
     v, c = res["glint_off"]["vegbake"], res["glint_off"]["cycles"]
     assert v["leaf_pixels"] > 40 and abs(v["leaf_pixels"] - c["leaf_pixels"]) < 20

@@ -90,21 +90,11 @@ def measured_chain(tmp_path_factory):
 
 def _impostor_build(tmp, preset, screen_height):
     """``(tree, glb)``: ``preset`` with a halving LOD 1 and the impostor, no AO, 32-texel maps."""
+    from lod_build import build_lod
     from vegbake.bake.stages import BakeOptions
-    from vegbake.cli.build import build_tree, export_tree
-    from vegbake.examples import write_example
-    from vegbake.lod import LodOptions
-    from vegbake.pipeline import Context
 
-    obj = tmp / f"{preset}.obj"
-    write_example(obj, preset=preset, seed=0)
-    tree = build_tree(obj, bake=BakeOptions(ao=False, leaf_size=32, bark_size=32),
-                      lod=LodOptions(levels=2, impostor=True, screen_height=screen_height,
-                                     method="halving"),
-                      ctx=Context(verbosity=0))
-    glb = tmp / f"{preset}.glb"
-    export_tree(tree, glb, "glb", Context(verbosity=0))
-    return tree, glb
+    return build_lod(tmp, preset, levels=2, bake=BakeOptions(ao=False, leaf_size=32, bark_size=32),
+                     impostor=True, screen_height=screen_height)
 
 
 @pytest.fixture(scope="session")

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from gpu_util import requires_gpu
+from lod_build import NO_BAKES, build_lod as _build
 from validator import problems, validate
 from vegbake.bake.stages import BakeOptions
-from vegbake.cli.build import build_tree, export_tree
 from vegbake.examples import PRESETS, write_example
 from vegbake.lod import LodOptions, level_tree
 from vegbake.lod.bark import twig_widths_px
@@ -18,20 +18,6 @@ from vegbake.pipeline import Context
 from vegbake.viewer.gltf import load_scene
 from vegbake.wind.animate import animate_bark, animate_leaves, branch_displacement, decode_noise
 from vegbake.wind.params import WindParams
-
-NO_BAKES = BakeOptions(ao=False, hl2=False, bark_size=0)
-
-
-def _build(tmp_path, preset, levels=4, bake=NO_BAKES, **lod):
-    tmp_path.mkdir(parents=True, exist_ok=True)
-    obj = tmp_path / f"{preset}.obj"
-    write_example(obj, preset=preset, seed=0)
-    lod.setdefault("method", "halving")     # the mechanics; the default chain: test_lod_chain.py
-    tree = build_tree(obj, bake=bake, lod=LodOptions(levels=levels, **lod),
-                      ctx=Context(verbosity=0))
-    out = tmp_path / f"{preset}.glb"
-    export_tree(tree, out, "glb", Context(verbosity=0))
-    return tree, out
 
 
 @pytest.fixture(scope="module")

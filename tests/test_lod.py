@@ -10,6 +10,7 @@ from lod_build import NO_BAKES, build_lod as _build
 from validator import problems, validate
 from vegbake.bake.stages import BakeOptions
 from vegbake.examples import PRESETS, write_example
+from vegbake.geometry.triangles import closest_on_triangles
 from vegbake.lod import LodOptions, level_tree
 from vegbake.lod.bark import twig_widths_px
 from vegbake.lod.coverage import Views
@@ -74,33 +75,19 @@ def _oracle(scene_level, tree, params, t):
 
 
 def _closest_on_triangles(a, b, c, p):
-    """Closest points on triangles (a, b, c) to points p, as barycentric (n, 3) (Ericson 5.1.5)."""
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = np.einsum("ij,ij->i", ab, ap), np.einsum("ij,ij->i", ac, ap)
-    bp, cp = p - b, p - c
-    d3, d4 = np.einsum("ij,ij->i", ab, bp), np.einsum("ij,ij->i", ac, bp)
-    d5, d6 = np.einsum("ij,ij->i", ab, cp), np.einsum("ij,ij->i", ac, cp)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    """Closest points on triangles (a, b, c) to points p, as barycentric (n, 3).
+
+    The point from :func:`vegbake.geometry.triangles.closest_on_triangles` (Ericson 5.1.5),
+    its weights from the 2x2 normal equations of ``q - a = v ab + w ac``.
+    """
+    q = closest_on_triangles(p, a, b, c)
+    ab, ac, aq = b - a, c - a, q - a
+    d00, d01, d11 = (np.einsum("ij,ij->i", x, y) for x, y in ((ab, ab), (ab, ac), (ac, ac)))
+    d20, d21 = np.einsum("ij,ij->i", aq, ab), np.einsum("ij,ij->i", aq, ac)
     with np.errstate(all="ignore"):
-        den = va + vb + vc
-        v, w = vb / den, vc / den
-        bary = np.stack([1 - v - w, v, w], axis=1)            # interior
-        z = np.zeros_like(d1)
-        t_ab, t_ac = d1 / (d1 - d3), d2 / (d2 - d6)
-        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        # Ericson tests regions in this order and returns at the first hit: apply the
-        # regions in reverse so that earlier ones win
-        regions = [
-            ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), np.stack([z, 1 - t_bc, t_bc], 1)),
-            ((vb <= 0) & (d2 >= 0) & (d6 <= 0), np.stack([1 - t_ac, z, t_ac], 1)),
-            ((d6 >= 0) & (d5 <= d6), np.stack([z, z, z + 1], 1)),
-            ((vc <= 0) & (d1 >= 0) & (d3 <= 0), np.stack([1 - t_ab, t_ab, z], 1)),
-            ((d3 >= 0) & (d4 <= d3), np.stack([z, z + 1, z], 1)),
-            ((d1 <= 0) & (d2 <= 0), np.stack([z + 1, z, z], 1)),
-        ]
-        for mask, val in regions:
-            bary[mask] = val[mask]
-    return np.nan_to_num(bary)
+        den = d00 * d11 - d01 * d01
+        v, w = (d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den
+    return np.nan_to_num(np.stack([1 - v - w, v, w], axis=1))
 
 
 def _nearest_surface(pos0, faces0, points, face_branch, point_branch, k=48):

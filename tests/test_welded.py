@@ -397,3 +397,64 @@ def test_welded_twigs_on_thick_limbs_do_not_tear_their_edges(eztree_corpus, tmp_
     tree, truth, _ = welded_corpus.build(w)
     assert mw.edge_stretch(tree).max() < 0.5
     assert mw.weld_junction_gaps(tree, truth).max() < 1e-3
+
+
+def _with_parts(tree, parts):
+    """``tree`` with closed tubes ``parts`` appended to its trunk as separate shells."""
+    from vegbake.io.mesh import _area_weighted_normals
+    from vegbake.tree import Mesh
+
+    pos, faces = tree.trunk.positions, tree.trunk.faces
+    ids = []
+    for v, t, _ in parts:
+        ids.append(np.arange(len(pos), len(pos) + len(v)))
+        faces = np.concatenate([faces, t + len(pos)])
+        pos = np.concatenate([pos, v])
+    trunk = Mesh(positions=pos, normals=_area_weighted_normals(pos, faces),
+                 uvs=np.zeros((len(pos), 2)), faces=faces, name="trunk")
+    return dataclasses.replace(tree, trunk=trunk), ids
+
+
+def test_an_island_inside_a_branch_joins_it_and_a_separate_twig_does_not():
+    """A welded Y with two separate shells beside it: a crumb poking out of the branch's
+    surface (a child's base cap left outside a thin parent by a union, 5-7 triangles on the
+    welded ez-tree trees) and a thin twig whose base sits inside the branch.  The crumb has
+    no ring of its own: it joins the branch (it was hung as a branch of its own, a second
+    first piece of whatever it touched: 149 such wrong branches on the 48 welded trees).
+    The twig runs out of the branch's capsule: it stays a branch, hung from the branch."""
+    import synthetic_weld as sw
+
+    tree, truth = sw.y_tree(angle=45.0, at=1.0, length=1.2)
+    d = np.array([np.sin(np.radians(45)), np.cos(np.radians(45)), 0.0])
+    side = np.cross(d, [0.0, 0.0, 1.0])
+    base = np.array([0.0, 1.0, 0.0])
+    c = base + 0.4 * d + 0.8 * 0.05 * 0.8 * side       # branch radius 0.04 there
+    crumb = sw.tube(c + np.linspace(-0.006, 0.006, 3)[:, None] * d, np.full(3, 0.008), sides=6)
+    twig = sw.tube(base + 0.7 * d + np.linspace(0.0, 0.35, 8)[:, None] * np.array([0, 0, 1.0]),
+                   np.linspace(0.012, 0.005, 8), sides=6)
+    tree2, (crumb_v, twig_v) = _with_parts(tree, [crumb, twig])
+    ctx = Context(verbosity=0)
+    built = hierarchy(tree2, HierarchyOptions(), ctx)
+    br = built.branches
+    vb = br.vertex_branch
+    n0 = len(tree.trunk.positions)
+    main = np.bincount(vb[:n0][tree.trunk.faces[truth.face_branch == 1].ravel()]).argmax()
+    assert br.n_branches == 3 and ctx.counts["islands_absorbed"] == 1
+    assert (vb[crumb_v] == main).all()
+    twig_b = np.bincount(vb[twig_v]).argmax()
+    assert twig_b != main and (vb[twig_v] == twig_b).all() and br.parent[twig_b] == main
+
+
+def test_welded_crumbs_join_the_branch_they_lie_in(eztree_corpus, tmp_path):
+    """bush_2_s1 welded: 7 of its 13 wrong branches had a crumb of a few triangles (a base cap
+    poking out of a thin parent) hung as a second first piece; parents 0.705.  Islands inside
+    another piece's capsule join it: 0.750."""
+    import welded_corpus
+
+    e = next(x for x in eztree_corpus if x.name == "bush_2_s1")
+    w = welded_corpus.weld(e.obj, e.truth, tmp_path)
+    ctx = Context(verbosity=0)
+    tree = hierarchy(load_tree(w.obj, LoadOptions(), ctx), HierarchyOptions(), ctx)
+    truth = welded_corpus.load_truth(w, tree)
+    assert mw.weld_hierarchy_scores(tree, truth)["parent_frac"] >= 0.74
+    assert ctx.counts["islands_absorbed"] >= 5

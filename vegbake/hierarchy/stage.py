@@ -11,6 +11,7 @@ from .segment import components, edge_graph, weld
 from .forks import cut_folds, fold_rings, split_pinches
 from .skeleton import ring_polylines, skeletonize
 from .welded import blend_lengths, refine_cuts, split_welded
+from .welded_islands import absorb_islands
 from .welded_skeleton import (orient_cut_pieces, parent_arc_lengths, piece_skeletons,
                               root_on_parent_axis, start_past_cut)
 
@@ -79,6 +80,13 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
         cut_dist = split.cut_dist[wid]
         sk = piece_skeletons(pos_w, comp_w, graph, faces_w, n_comp, ring, split)
         sk = root_on_parent_axis(start_past_cut(orient_cut_pieces(sk, split), split), split)
+        # islands inside another piece's capsule are part of its surface (welded_islands.py)
+        sk, split, n_isl = absorb_islands(pos_w, sk, split)
+        if n_isl:
+            ctx.log("segment", f"{n_isl} island(s) inside another branch joined it", level=2)
+            comp_w, n_comp = split.comp_w, split.n_comp
+            comp, cut_dist = comp_w[wid], split.cut_dist[wid]
+        ctx.counts["islands_absorbed"] = n_isl
     ctx.step("hierarchy", 3, 4)
     link = order_and_link(sk, float(lo[1]), size, options,
                           forced=None if split is None else split.cut_parent)

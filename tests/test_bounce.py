@@ -186,28 +186,32 @@ def test_hashed_alpha_draws_distant_leaves_at_their_coverage(paper_view):
     assert 0.3 * castano < hashed < 0.7 * castano, (hashed, castano)
 
 
-def _two_cards_and_a_tall_trunk(leaf, bark, *, gap=1.5, height=30.0, trunk=40.0):
-    """Two vertical 1 m leaf cards facing +X (the sun's side at azimuth 0), the second ``gap``
-    metres behind the first along the sun's 20-degree ray so the first's shadow falls on it,
-    near the top of a ``trunk``-metre bark sliver: a narrow crown on a tall tree."""
+def _two_cards_and_a_tall_trunk(leaf, bark, *, gap=1.5, height=30.0, trunk=40.0, azimuth=0.0,
+                                cards=2):
+    """Two vertical 1 m leaf cards facing +X (the sun's side), the second ``gap`` metres behind
+    the first (horizontally) along the sun's 20-degree ray at ``azimuth`` so the first's
+    shadow falls on it, near the top of a ``trunk``-metre bark sliver: a narrow crown on a tall
+    tree.  ``cards`` 1: the second card alone."""
     from vegbake.viewer.gltf import Primitive, Scene
+    from vegbake.viewer.sky import sun_direction
 
-    lift = gap * math.tan(math.radians(20.0))
+    sun = sun_direction(20.0, azimuth)
+    ahead = gap * sun / math.hypot(sun[0], sun[2])
     quads = []
-    for x, y in ((gap, height + lift), (0.0, height)):
-        c = np.array([x, y, 0.0])
+    for c in (np.array([0.0, height, 0.0]) + ahead, np.array([0.0, height, 0.0]))[2 - cards:]:
         t, b = np.array([0.0, 0.0, -0.5]), np.array([0.0, 0.5, 0.0])
         quads.append([c - t - b, c + t - b, c + t + b, c - t + b])
     pos = np.array(quads, np.float32).reshape(-1, 3)
-    cards = Primitive(name="leaves", positions=pos, normals=np.tile(np.float32([1, 0, 0]), (8, 1)),
-                      uvs=np.tile(np.float32([[0, 1], [1, 1], [1, 0], [0, 0]]), (2, 1)),
-                      indices=np.array([0, 1, 2, 0, 2, 3, 4, 5, 6, 4, 6, 7], np.uint32),
-                      material=leaf.material)
-    cards.pivots = np.concatenate([pos, np.zeros((8, 1), np.float32)], axis=1)
+    quad = np.array([0, 1, 2, 0, 2, 3], np.uint32)
+    leaves = Primitive(name="leaves", positions=pos, normals=np.tile(np.float32([1, 0, 0]), (len(pos), 1)),
+                       uvs=np.tile(np.float32([[0, 1], [1, 1], [1, 0], [0, 0]]), (cards, 1)),
+                       indices=np.concatenate([quad + 4 * k for k in range(cards)]),
+                       material=leaf.material)
+    leaves.pivots = np.concatenate([pos, np.zeros((len(pos), 1), np.float32)], axis=1)
     stick = Primitive(name="bark", positions=np.float32([[0, 0, 3], [0.1, 0, 3], [0, trunk, 3]]),
                       normals=np.tile(np.float32([0, 0, 1]), (3, 1)), uvs=np.zeros((3, 2), np.float32),
                       indices=np.array([0, 1, 2], np.uint32), material=bark.material)
-    return Scene(primitives=[cards, stick])
+    return Scene(primitives=[leaves, stick])
 
 
 def test_a_leaf_shadows_the_leaf_behind_it_on_a_tall_tree(paper_view):
@@ -241,6 +245,41 @@ def test_a_leaf_shadows_the_leaf_behind_it_on_a_tall_tree(paper_view):
     assert 0.2 < lum[True] / lum[False] < 0.85, lum
     # layer_transmission off (a path tracer's direct light: no sun through a leaf): darker still
     assert lum["opaque"] < 0.97 * lum[True], lum
+
+
+def test_a_leaf_the_sun_grazes_does_not_shadow_itself(paper_view):
+    """A leaf card the sun grazes (N.L 0.24, azimuth 75.1): its light depth changes by several
+    of the leaf-layer map's slices across one texel, and a receiver's filtered lookup mixes
+    texels of the same leaf nearer the sun, which counted as leaves in front: the card lit in
+    stripes (mean 0.94 of the unshadowed card here before, darkest pixel 0.63; 0.73 and 0.19
+    on test_glow_cycles' one-card scene with its 64-texel map).  Each count now
+    goes into the slice of the leaf's far depth over its texel (lighting.vsl leaf_layer_slice);
+    a second card 1.5 m nearer the sun along the ray still shadows it (0.68 of unshadowed)."""
+    from vegbake.viewer.render import IDS, Renderer
+
+    src, r0 = paper_view
+    leaf = next(p for p in src.primitives if p.is_leaves)
+    bark = next(p for p in src.primitives if not p.is_leaves)
+    opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=75.1, translucency=False,
+                               specular=False, sky_light=False, bounce=False, ground=False)
+    lum = {}
+    for cards in (1, 2):
+        scene = _two_cards_and_a_tall_trunk(leaf, bark, azimuth=75.1, cards=cards, height=6.0,
+                                            trunk=8.0)
+        for shadows in (True, False):
+            r = Renderer(scene, dataclasses.replace(opts, shadows=shadows))
+            cam = r.camera
+            cam.target, cam.azimuth, cam.elevation, cam.distance = (np.array([0.0, 6.0, 0.0]),
+                                                                   45.0, 0.0, 3.0)
+            cam.fov = 15.0
+            hdr = r.render(hdr=True)[..., :3].astype(np.float64)
+            leaf_px = r.ids() == IDS["leaves"]
+            assert leaf_px.sum() > 300
+            lum[cards, shadows] = hdr[leaf_px] @ np.array([0.2126, 0.7152, 0.0722])
+    alone = lum[1, True] / np.maximum(lum[1, False], 1e-9)
+    assert alone.mean() > 0.99 and alone.min() > 0.97, (alone.mean(), alone.min())
+    behind = lum[2, True].mean() / lum[2, False].mean()
+    assert 0.2 < behind < 0.85, behind
 
 
 def test_maps_smaller_than_the_albedo_mip_over_the_leaf_only():

@@ -153,9 +153,11 @@ def test_grazing_leaf_glints_as_in_cycles(paper, tmp_path):
     Beckmann lobe masked such grazing directions less than Cycles' GGX of the same width
     (the card 1.73x Cycles' without translucency, shadows off; GGX 1.04x); the viewer's lobe is
     GGX now.  The sky is hidden from Cycles' glossy rays (the viewer's lobe reflects the sun
-    alone; the sky adds 7 % here) and nothing casts shadows: at this grazing sun the viewer's card
-    shadows itself in stripes (its own leaf-layer slices), which is another fault."""
-    res = cmp.compare(_card(paper, -75.1, -20.0, shadows=False), tmp_path, samples=32,
+    alone; the sky adds 7 % here).  Shadows are on in both: at this grazing sun the viewer's
+    card shadowed itself in stripes (its own texels in nearer leaf-layer slices: mean 14.5
+    against 19.9 kcd/m^2 unshadowed, 0.76 of Cycles'), fixed by the slope-scaled allowance of
+    lighting.vsl leaf_layer_slice."""
+    res = cmp.compare(_card(paper, -75.1, -20.0), tmp_path, samples=32,
                       views=(("glint", 75.1),),
                       sky_specular=False)
     v, c = res["glint_off"]["vegbake"], res["glint_off"]["cycles"]

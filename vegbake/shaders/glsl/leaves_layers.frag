@@ -12,10 +12,11 @@ layout(location = 0) out vec4 out_a;    // slices 0-3
 layout(location = 1) out vec4 out_b;    // slices 4-7
 
 void main() {
+    float slope = fwidth(gl_FragCoord.z);   // light depth per texel, before any discard
     if (leaf_cut(MATERIAL_SAMPLE(albedo_tex, v_uv).a * material.base_color.a)) {
         discard;
     }
-    float s = leaf_layer_slice(gl_FragCoord.z);
+    float s = leaf_layer_slice(gl_FragCoord.z, slope);
     out_a = leaf_layer_counts(s, 0.0);
     out_b = leaf_layer_counts(s, 4.0);
 }

@@ -57,10 +57,11 @@ struct LayerOut {
 
 @fragment
 fn fs_leaf_layers(in: TreeVarying) -> LayerOut {
+    let slope = fwidth(in.clip.z);      // light depth per texel, before any discard
     if (leaf_cut_at(leaf_alpha(in.uv), in.uv, in.clip.xy, in.world)) {
         discard;
     }
-    let s = leaf_layer_slice(in.clip.z);
+    let s = leaf_layer_slice(in.clip.z, slope);
     return LayerOut(leaf_layer_counts(s, 0.0), leaf_layer_counts(s, 4.0));
 }
 

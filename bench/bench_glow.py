@@ -8,7 +8,9 @@ Leaf and sky pixels come from the id target.  Camera at 1.6 m eye height, sun 20
 
 ``oak`` is ez-tree's Oak Small (seed 1) with its own textures (tests/corpus.py, needs node),
 ``ez:PRESET`` another ez-tree preset (e.g. ``ez:Aspen Small``);
-``paper`` is vegbake's paper preset.  Builds use 64 px leaf maps and 8 AO rays.
+``paper`` is vegbake's paper preset; ``thin`` the same tree with a thin, pale leaf of high
+transmittance (:data:`THIN_LEAF`, PROSPECT-D, docs/translucency.md §16).  Builds use 64 px
+leaf maps and 8 AO rays.
 
 The front-lit change (the issue's "< 10 %"): the sun behind the camera, the mean luminance of
 the leaf pixels with translucency on over the same with it off, minus 1, at the defaults
@@ -35,13 +37,26 @@ HERE = Path(__file__).resolve().parent
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 
 
+#: PROSPECT-D parameters (``vegbake leaf make``) of the ``thin`` tree's leaf: one layer and a
+#: little more (N 1.2), a fifth of a healthy leaf's chlorophyll (8 ug/cm^2), little water and
+#: dry matter: transmittance 0.41 at 550 nm, luminance 0.34 (the default leaf's 0.15 and 0.10).
+#: Thinner optics (N 1.0-1.1) fail the slab's first-scattering depth check at 0.2 mm.
+THIN_LEAF = ("--n", "1.2", "--cab", "8", "--car", "2", "--cw", "0.004", "--cm", "0.0015")
+
+
 def build_tree(name: str, directory: Path) -> Path:
     run = [sys.executable, "-m", "vegbake"]
     if name.endswith(".glb"):
         return Path(name)
-    if name == "paper":
+    leaf = []
+    if name in ("paper", "thin"):
         obj = directory / "paper.obj"
         subprocess.run([*run, "example", str(obj), "--preset", "paper", "-q"], check=True)
+        if name == "thin":
+            leaf = ["--leaf", str(directory / "thin_leaf")]
+            subprocess.run([*run, "leaf", "make", leaf[1], "--size", "64", *THIN_LEAF, "-q"],
+                           check=True)
+            name = "paper_thin"
     elif name == "oak" or name.startswith("ez:"):
         sys.path.insert(0, str(HERE.parent / "tests"))
         from corpus import generate
@@ -50,11 +65,11 @@ def build_tree(name: str, directory: Path) -> Path:
         obj = generate(directory / "ez", presets=[preset], seeds=[1], textures=True)[0].obj
         name = preset.replace(" ", "_").lower()
     else:
-        raise SystemExit(f"bench_glow: tree {name!r} is unknown; pass paper, oak, ez:PRESET "
+        raise SystemExit(f"bench_glow: tree {name!r} is unknown; pass paper, thin, oak, ez:PRESET "
                          f"or a .glb")
     glb = directory / f"{name}.glb"
     subprocess.run([*run, "build", str(obj), "-o", str(glb), "--leaf-size", "64", "--ao-rays",
-                    "8", "--noise-size", "32", "-q"], check=True)
+                    "8", "--noise-size", "32", *leaf, "-q"], check=True)
     return glb
 
 

@@ -29,6 +29,7 @@ def closest_on_triangles(p, a, b, c):
     -------
     (..., 3) float64
     """
+    p, a, b, c = np.broadcast_arrays(p, a, b, c)
     ab, ac, ap = b - a, c - a, p - a
     d1 = np.einsum("...i,...i", ab, ap)
     d2 = np.einsum("...i,...i", ac, ap)
@@ -41,27 +42,34 @@ def closest_on_triangles(p, a, b, c):
     va = d3 * d6 - d5 * d4
     vb = d5 * d2 - d1 * d6
     vc = d1 * d4 - d3 * d2
-    # interior by default, then the edge and vertex regions override it
-    den = np.where(va + vb + vc != 0, va + vb + vc, 1.0)
-    v, w = vb / den, vc / den
-    out = a + v[..., None] * ab + w[..., None] * ac
-    bc = c - b
-
-    def put(mask, q):
-        nonlocal out
-        out = np.where(mask[..., None], q, out)
+    # the Voronoi region of each point: interior (0), edges bc, ac, ab (1-3), then the
+    # corners c, b, a (4-6), later ones taking precedence, as in Ericson's order
+    region = np.zeros(d1.shape, np.int8)
+    region[(va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)] = 1
+    region[(vb <= 0) & (d2 >= 0) & (d6 <= 0)] = 2
+    region[(vc <= 0) & (d1 >= 0) & (d3 <= 0)] = 3
+    region[(d6 >= 0) & (d5 <= d6)] = 4
+    region[(d3 >= 0) & (d4 <= d3)] = 5
+    region[(d1 <= 0) & (d2 <= 0)] = 6
+    out = np.empty(d1.shape + (3,))
 
     def frac(x, y):
         return x / np.where(y != 0, y, 1.0)
 
-    # edges (checked before the vertices, which take precedence)
-    put((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0),
-        b + frac(d4 - d3, (d4 - d3) + (d5 - d6))[..., None] * bc)
-    put((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + frac(d2, d2 - d6)[..., None] * ac)
-    put((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + frac(d1, d1 - d3)[..., None] * ab)
-    put((d6 >= 0) & (d5 <= d6), c)
-    put((d3 >= 0) & (d4 <= d3), b)
-    put((d1 <= 0) & (d2 <= 0), a)
+    k = region == 0
+    den = va[k] + vb[k] + vc[k]
+    den = np.where(den != 0, den, 1.0)
+    out[k] = a[k] + (vb[k] / den)[:, None] * ab[k] + (vc[k] / den)[:, None] * ac[k]
+    k = region == 1
+    x, y = d4[k] - d3[k], d5[k] - d6[k]
+    out[k] = b[k] + frac(x, x + y)[:, None] * (c[k] - b[k])
+    k = region == 2
+    out[k] = a[k] + frac(d2[k], d2[k] - d6[k])[:, None] * ac[k]
+    k = region == 3
+    out[k] = a[k] + frac(d1[k], d1[k] - d3[k])[:, None] * ab[k]
+    for code, corner in ((4, c), (5, b), (6, a)):
+        k = region == code
+        out[k] = corner[k]
     return out
 
 
@@ -116,8 +124,18 @@ def nearest_triangle(points, positions, faces, k=8):
         col = np.arange(len(owner)) - start[owner]
         fv[owner, col] = rows.indices
         cand = np.concatenate([fc, fv], axis=1)
-        ok = cand >= 0
-        cand = np.where(ok, cand, fc[:, :1])
+        # each face once per point (a face is around up to 3 of the nearest vertices and can
+        # be a nearest centroid too): sorted, repeats and the padding marked off, then the
+        # rows packed to the widest count of distinct candidates
+        cand = np.sort(np.where(cand >= 0, cand, m), axis=1)
+        dup = np.zeros(cand.shape, bool)
+        dup[:, 1:] = cand[:, 1:] == cand[:, :-1]
+        cand = np.where(dup, m, cand)
+        cand = np.sort(cand, axis=1)
+        width = int((cand < m).sum(axis=1).max())
+        cand = cand[:, :max(width, 1)]
+        ok = cand < m
+        cand = np.where(ok, cand, cand[:, :1])
         t = tri[cand]                                             # (b, c, 3, 3)
         q = closest_on_triangles(p[:, None, :], t[:, :, 0], t[:, :, 1], t[:, :, 2])
         d = np.linalg.norm(q - p[:, None, :], axis=-1)

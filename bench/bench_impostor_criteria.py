@@ -48,6 +48,9 @@ VARIANTS = {
     "subgrid": {"subset": "subgrid"},
     "views16": {"views": 16},
     "views16_subgrid": {"views": 16, "subset": "subgrid"},
+    # the grid before this round's default (16 x 16 on a sub-grid, lod/impostor.py VIEWS)
+    "views12": {"views": 12, "subset": "spread"},
+    "views20_subgrid": {"views": 20, "subset": "subgrid"},
 }
 #: Draw variants: ImpostorDraw attributes while the variant is measured (the bake as "wind").
 DRAW = {"parallax2": {"parallax": 2}}

@@ -136,7 +136,11 @@ def test_blender_42_hides_the_coarser_levels(tmp_path):
 def test_blender_42_hides_the_measured_chains_coarser_levels(measured_chain, tmp_path):
     """#21 "Done when" on the default chain's file (LOD 0, the 55 % level, the impostor's
     fallback cards): with the add-on, LOD 0 alone is shown; each coarser level is hidden in
-    its own collection with the file's measured switch height, and its mesh is that level's."""
+    its own collection with the file's measured switch height, and its mesh is that level's.
+    The file is today's impostor: the default view grid with per-view gains
+    (``viewLevelGain``), which Blender's importer passes over as an unknown extension."""
+    from vegbake.lod.impostor import VIEWS
+
     glb = measured_chain["glb"]
     out = tmp_path / "addon.json"
     _run([bpy_python(), str(SCRIPT), str(glb), str(out), "--lod-addon"], tmp_path)
@@ -144,6 +148,9 @@ def test_blender_42_hides_the_measured_chains_coarser_levels(measured_chain, tmp
     scene = load_scene(glb)
     n = len(scene.lods)
     assert n >= 3 and scene.lods[-1][0].impostor is not None
+    imp = scene.lods[-1][0].impostor
+    assert imp.views == VIEWS and imp.view_gain is not None
+    assert imp.view_gain.shape[0] == VIEWS * VIEWS
     levels = {m["lod_level"]: m for m in meshes.values() if m["lod_level"] is not None}
     assert sorted(levels) == list(range(n)) and len(meshes) == n
     assert levels[0]["visible"] and not levels[0]["hide_render"]

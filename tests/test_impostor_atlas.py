@@ -175,6 +175,7 @@ def test_view_gains_give_lod0s_colour_and_coverage_drawn_small(demo):
     impostor with its per-view gains (``viewLevelGain``) has LOD 0's surface colour and
     coverage there closer than with the pooled gains alone (``levelGain``: the same factor
     from every direction, while LOD 0's colour moves with its resolution by the view)."""
+    from vegbake.lod.impostor import SUBSET, subgrid_views
     from vegbake.lod.impostor_tiles import GAIN_VIEWS
     from vegbake.lod.measure import _delta_e
     from vegbake.viewer.render import Camera
@@ -187,7 +188,9 @@ def test_view_gains_give_lod0s_colour_and_coverage_drawn_small(demo):
     n = data.views
     vg = data.view_gain
     assert vg.shape == (n * n, len(data.level_gain), 4)
-    sub = np.unique(np.round(np.linspace(0, n * n - 1, GAIN_VIEWS)).astype(np.int64))
+    # the views the gains were measured from (lod/impostor.py SUBSET)
+    sub = (subgrid_views(n, GAIN_VIEWS) if SUBSET == "subgrid" else
+           np.unique(np.round(np.linspace(0, n * n - 1, GAIN_VIEWS)).astype(np.int64)))
     r = data.radius
     dist = 100 * r
     fov = math.degrees(2 * math.atan(r / dist))

@@ -13,7 +13,8 @@ import pytest
 from clirun import run_cli
 from gpu_util import requires_gpu
 from vegbake.lod.budget import DEFAULT_LEVELS, LODS_ENV, default_levels
-from vegbake.lod.measured import LADDER, search_height
+from vegbake.lod.measured import (IMPOSTOR_MAX_PX, IMPOSTOR_MIN_PX, LADDER, impostor_height,
+                                   search_height)
 
 
 def _counting(ok):
@@ -37,6 +38,49 @@ def test_search_spends_its_renders_low():
     f, calls = _counting({16.0, 22.6})
     assert search_height(f, 90.5, 16.0)[0] == 22.6 and max(calls) == 90.5
     assert sorted(calls) == [16.0, 22.6, 32.0, 90.5]
+
+
+def test_the_impostor_is_tried_above_16_px():
+    """The impostor fails low (colour at 8-16 px) and passes higher (paper at 22.6-32 px with
+    the 16 x 16 grid): its search scans every rung from the bottom up to 32 px, where the
+    mesh levels' search gives up after three failing rungs; and it stops at the tile's 32 px
+    whatever the finer level's height (oak: LOD 1 to 256 px), rendering nothing above."""
+    f, calls = _counting({22.6, 32.0})
+    assert search_height(f, 32.0, IMPOSTOR_MIN_PX)[0] is None          # the mesh levels' scan
+    f, calls = _counting({22.6, 32.0})
+    assert impostor_height(f, 256.0)[0] == 32.0 == IMPOSTOR_MAX_PX
+    assert calls == [8.0, 11.3, 16.0, 22.6, 32.0] and max(calls) <= IMPOSTOR_MAX_PX
+    f, calls = _counting({22.6})
+    assert impostor_height(f, 256.0)[0] == 22.6 and calls == [8.0, 11.3, 16.0, 22.6, 32.0]
+    f, calls = _counting({11.3, 16.0, 22.6, 32.0})
+    assert impostor_height(f, 22.6)[0] == 22.6 and max(calls) == 22.6   # below a finer level
+    f, calls = _counting(set())
+    assert impostor_height(f, 256.0)[0] is None and len(calls) == 5
+
+
+def test_a_level_drawn_over_no_heights_is_left_out():
+    """paper with the 16 x 16 impostor: the 30 % level and the impostor both pass from 32 px,
+    so the 30 % level would be drawn between 32 and 32 px: it is left out (its bytes bought
+    nothing); a level above the next one's height stays, LOD 0 always."""
+    import numpy as np
+
+    from vegbake.lod.chain import LodLevel, drop_covered
+
+    def lv(k, h):
+        z = np.zeros(0, np.int64)
+        return LodLevel(index=k, switch_height=h, trunk=None, leaves=None, trunk_source=z,
+                        leaf_source=z, leaf_ids=z, leaf_scale=np.zeros(0),
+                        branches_kept=np.zeros(0, bool))
+
+    kept, dropped = drop_covered([lv(0, 1080.0), lv(1, 256.0), lv(2, 32.0)], 32.0)
+    assert [k.switch_height for k in kept] == [1080.0, 256.0] and [k.index for k in kept] == [0, 1]
+    assert [d.switch_height for d in dropped] == [32.0]
+    kept, dropped = drop_covered([lv(0, 1080.0), lv(1, 256.0), lv(2, 32.0)], 22.6)
+    assert [k.switch_height for k in kept] == [1080.0, 256.0, 32.0] and not dropped
+    # equal heights further up: the finer of two levels passing from the same height goes
+    kept, dropped = drop_covered([lv(0, 128.0), lv(1, 128.0), lv(2, 128.0)], 8.0)
+    assert [k.index for k in kept] == [0, 1] and kept[1].switch_height == 128.0
+    assert [d.index for d in dropped] == [1]
 
 
 def test_default_levels_follow_the_environment(monkeypatch):

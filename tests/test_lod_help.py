@@ -37,4 +37,4 @@ def test_lod_ratio_default_is_not_the_halving_chain():
 def test_lods_help_says_the_default_what_it_saves_and_costs():
     text = _option_help("--lods")
     assert "default: 4 where a wgpu adapter exists, else 1 with a warning" in text, text
-    assert "54.6 %" in text and "1.06-1.16x" in text and "build cache" in text, text
+    assert "54.6 %" in text and "1.05-1.16x" in text and "build cache" in text, text

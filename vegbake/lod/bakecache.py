@@ -49,14 +49,18 @@ def render_fingerprint() -> str:
 
 
 def cached_impostor(tree, lod0_glb: bytes, *, switch_height: float, cache, log=None):
-    """:func:`vegbake.lod.impostor.bake_impostor` of ``lod0_glb``, from ``cache`` where it
-    holds one baked from the same bytes (None: always baked).  Returns (impostor, hit)."""
+    """:func:`vegbake.lod.impostor.bake_impostor` of ``lod0_glb`` with the grid of
+    :data:`~vegbake.lod.impostor.VIEWS` views picked by :data:`~vegbake.lod.impostor.SUBSET`
+    (read at the call), from ``cache`` where it holds one baked from the same bytes and grid
+    (None: always baked).  Returns (impostor, hit)."""
+    from . import impostor as impostor_mod
     from .impostor import Impostor, bake_impostor
 
+    grid = {"views": int(impostor_mod.VIEWS), "subset": str(impostor_mod.SUBSET)}
     here = Path(__file__).resolve().parent
     code = hashlib.sha256(b"".join((here / f).read_bytes() for f in _IMPOSTOR_CODE)).hexdigest()
     parts = {"glb": hashlib.sha256(lod0_glb).hexdigest(), "switch_height": float(switch_height),
-             "render": render_fingerprint(), "code": code} if cache is not None else None
+             "render": render_fingerprint(), "code": code, **grid} if cache is not None else None
     if cache is not None:
         got = cache.get(IMPOSTOR_KIND, parts)
         if got is not None:
@@ -65,7 +69,7 @@ def cached_impostor(tree, lod0_glb: bytes, *, switch_height: float, cache, log=N
             kw["curve"] = arrays["curve"] if "curve" in arrays else None
             kw["seconds"] = 0.0                                 # nothing baked this time
             return Impostor(**kw), True
-    imp = bake_impostor(tree, lod0_glb, switch_height=switch_height)
+    imp = bake_impostor(tree, lod0_glb, switch_height=switch_height, **grid)
     if cache is not None:
         arrays = {k: np.asarray(getattr(imp, k)) for k in _ARRAYS
                   if getattr(imp, k, None) is not None}

@@ -36,7 +36,7 @@ from .limits import _halved_level, _targeted_level
 from .sway import max_sway
 from ..options import LodOptions  # noqa: F401  (defined with the other stage options)
 
-__all__ = ["LodOptions", "LodLevel", "lod_stage", "level_tree", "build_levels"]
+__all__ = ["LodOptions", "LodLevel", "lod_stage", "level_tree", "build_levels", "drop_covered"]
 
 STAGE = "lod"
 #: With the budget choosing the number of levels, a level must save this share of the
@@ -353,11 +353,36 @@ def _measured_stage(tree: Tree, options: LodOptions, ctx):
     imp.switch_height = float(heights[-1])
     imp.measured = results[-1]["criteria"]
     imp.tried = results[-1]["tried"]
+    imp.rungs = results[-1]["rungs"]
+    kept, covered = drop_covered(kept, imp.switch_height)
+    left_out += [{"share": lv.errors["share"], "triangles": lv.triangles,
+                  "tried": lv.errors["tried"], "rungs": {}, "covered_by_next": True}
+                 for lv in covered]
     ctx.counts["lod_left_out"] = left_out
     for lo in left_out:
-        ctx.log(STAGE, f"the {lo['share']:.0%} level ({lo['triangles']} triangles) fails "
-                       f"C1-C4 at every height from 16 px up: left out, the impostor follows")
+        if lo.get("covered_by_next"):
+            ctx.log(STAGE, f"the {lo['share']:.0%} level ({lo['triangles']} triangles): the "
+                           "next level passes from its switch height, so it is left out")
+        else:
+            ctx.log(STAGE, f"the {lo['share']:.0%} level ({lo['triangles']} triangles) fails "
+                           f"C1-C4 at every height from 16 px up: left out, the impostor follows")
     return tuple(kept), imp
+
+
+def drop_covered(levels, last_height: float):
+    """``(kept, dropped)``: ``levels`` (LOD 0 first, switch heights falling or equal) without
+    the mesh levels drawn over no range of heights, those whose next kept level (or the last
+    level, drawn from ``last_height``) passes from their own switch height (paper: the 30 %
+    level and the impostor both from 32 px); LOD 0 stays; ``kept`` renumbered."""
+    kept: list = list(levels)
+    dropped: list = []
+    below = float(last_height)
+    for i in range(len(kept) - 1, 0, -1):
+        if kept[i].switch_height <= below:
+            dropped.insert(0, kept.pop(i))
+        else:
+            below = kept[i].switch_height
+    return [dataclasses.replace(lv, index=i) for i, lv in enumerate(kept)], dropped
 
 
 #: wgpu backends the bundled renderer runs on (OpenGL lacks depth-texture copies).

@@ -39,7 +39,7 @@ import numpy as np
 
 from . import octahedral
 
-__all__ = ["Impostor", "bake_impostor", "ROWS", "VIEWS", "TILE", "fallback_cards"]
+__all__ = ["Impostor", "bake_impostor", "ROWS", "VIEWS", "TILE", "SUBSET", "fallback_cards"]
 
 #: Bands up the quad (and the fallback cards): the sway is interpolated between them.
 ROWS = 6
@@ -47,6 +47,9 @@ ROWS = 6
 #: docs/lod.md "Impostor").
 VIEWS = 12
 TILE = 32
+#: How the wind-phase and gain views are picked from the grid (``bake_impostor`` ``subset``;
+#: on a 16 x 16 grid the flat-index spread is its diagonal, so "subgrid" there).
+SUBSET = "spread"
 #: A level sways until its largest sway at its switch height is under this many pixels.
 STATIC_PX = 0.5
 #: Camera distance of the views, in radii (perspective within 1 % of orthographic).
@@ -124,8 +127,10 @@ class Impostor:
     sway_m: float
     height: float
     #: set by the chain (lod/chain.py): the criteria at its switch height, the heights tried
+    #: (height -> pass) and C1-C4 at each of them
     measured: dict | None = None
-    tried: list | None = None
+    tried: dict | None = None
+    rungs: dict | None = None
 
     def __init__(self, **kw):
         self.__dict__.update(kw)
@@ -269,7 +274,7 @@ def bake_impostor(tree, lod0_glb: bytes, *, views: int = VIEWS, tile: int = TILE
                   supersample: int = 4, switch_height: float = 16.0,
                   shadow_size: int = 2048, wind_phases: int = WIND_PHASES,
                   phase_views: int | None = PHASE_VIEWS, gain_views: str = "grid",
-                  view_gains: bool = True, subset: str = "spread") -> Impostor:
+                  view_gains: bool = True, subset: str = SUBSET) -> Impostor:
     """Render the views of ``lod0_glb`` (the exported LOD 0) and build the impostor.
 
     Parameters

@@ -14,8 +14,11 @@ failing rung.  :class:`Bench` renders LOD 0 once per height and azimuth (its fra
 exposure and the wind's floor) for every level, keeps one renderer per level, stops a rung at
 its first failing azimuth, and keeps each result in the build cache under the sha256 of the
 chain's bytes (a rebuild of the same tree measures nothing).
-The impostor is searched the same way down to ``IMPOSTOR_MIN_PX``; where it passes nowhere
-it is drawn from there down, and the report says so (``measured.pass`` false).
+The impostor is searched from ``IMPOSTOR_MAX_PX`` (its views' tile: above it the atlas is
+magnified) or the finer level's height, if lower, down to ``IMPOSTOR_MIN_PX``, every rung
+of that range open to the scan (its colour fails low and its wind floor high, so a first pass
+can sit at 22.6 or 32 px above three failing rungs); where it passes nowhere it is drawn from
+``IMPOSTOR_MIN_PX`` down, and the report says so (``measured.pass`` false).
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["LADDER", "MIN_PX", "IMPOSTOR_MIN_PX", "search_height", "measure_chain", "Bench"]
+__all__ = ["LADDER", "MIN_PX", "IMPOSTOR_MIN_PX", "IMPOSTOR_MAX_PX", "search_height",
+           "impostor_height", "measure_chain", "Bench"]
 
 #: Heights (pixels) a switch may sit at, largest first.
 LADDER = (256.0, 181.0, 128.0, 90.5, 64.0, 45.3, 32.0, 22.6, 16.0, 11.3, 8.0)
@@ -34,8 +38,12 @@ LADDER = (256.0, 181.0, 128.0, 90.5, 64.0, 45.3, 32.0, 22.6, 16.0, 11.3, 8.0)
 MIN_PX = 16.0
 #: Rungs tried from the bottom up for the first pass (a level failing all of them is left out).
 SCAN = 3
-#: The impostor's search goes down to here.
+#: The impostor's search goes down to here ...
 IMPOSTOR_MIN_PX = 8.0
+#: ... from here (or the finer level's switch height where that is lower): the impostor's
+#: views are :data:`vegbake.lod.impostor.TILE` (32) texels tall, so above 32 px it is drawn
+#: magnified.
+IMPOSTOR_MAX_PX = 32.0
 #: Viewport height (pixels) the impostor is measured in (lod/measure.py level_camera).
 VIEWPORT = 1080.0
 #: Build-cache kind of one measured rung.
@@ -45,19 +53,19 @@ ROW_KEYS = ("c1", "c2", "c2_pixels", "c2_surface", "c3", "c4", "flip", "pass", "
             "floor", "azimuths")
 
 
-def search_height(passes, top: float, bottom: float):
+def search_height(passes, top: float, bottom: float, scan: int = SCAN):
     """The largest ladder height in [bottom, top] where ``passes(h)["pass"]`` holds.
 
     The criteria get easier as the tree gets smaller, but not strictly (C2's surface colour
     can fail at the smallest heights, where a few bark pixels weigh more): the rungs are
-    tried from the bottom up until one passes (at most ``SCAN`` of them); then the top rung;
+    tried from the bottom up until one passes (at most ``scan`` of them); then the top rung;
     where that fails, the rungs above the first pass one by one up to the first that fails
     (assuming a level that fails at h fails above it).  Small rungs are cheap and large ones
     dear, so this costs about the price of the rung above the answer twice, where a
     bisection would pay for the top rung and the large midpoints.
 
     Returns (height or None, {height: result} of every call); None when none of the
-    bottom ``SCAN`` rungs passes.
+    bottom ``scan`` rungs passes.
     """
     rungs = [h for h in LADDER if bottom <= h <= top][::-1]     # smallest first
     seen = {}
@@ -68,7 +76,7 @@ def search_height(passes, top: float, bottom: float):
             seen[h] = passes(h)
         return bool(seen[h]["pass"])
 
-    first = next((i for i in range(min(SCAN, len(rungs))) if ok(i)), None)
+    first = next((i for i in range(min(int(scan), len(rungs))) if ok(i)), None)
     if first is None:
         return None, seen
     last = len(rungs) - 1
@@ -80,6 +88,14 @@ def search_height(passes, top: float, bottom: float):
             break
         best = i
     return rungs[best], seen
+
+
+def impostor_height(passes, cap: float):
+    """:func:`search_height` of the impostor below the finer level's height ``cap``: the rungs
+    from ``min(cap, IMPOSTOR_MAX_PX)`` down to ``IMPOSTOR_MIN_PX``, all open to the scan from
+    the bottom (the impostor's colour fails at 8-16 px where it passes at 22.6-32 px)."""
+    return search_height(passes, min(float(cap), IMPOSTOR_MAX_PX), IMPOSTOR_MIN_PX,
+                         scan=len(LADDER))
 
 
 def _scene(glb: bytes):
@@ -273,7 +289,7 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
             # away as the tree is that tall (its parallax depends on the distance)
             return bench.criteria(k, h, VIEWPORT if is_imp else None)
 
-        h, seen = search_height(passes, cap, IMPOSTOR_MIN_PX if is_imp else MIN_PX)
+        h, seen = impostor_height(passes, cap) if is_imp else search_height(passes, cap, MIN_PX)
         tried = {float(x): bool(r["pass"]) for x, r in sorted(seen.items(), reverse=True)}
         rungs = {float(x): {c.upper(): round(float(r[c]), 4) for c in ("c1", "c2", "c3", "c4")}
                  for x, r in sorted(seen.items(), reverse=True)}

@@ -10,9 +10,11 @@ subset) it builds the hierarchy (``--edges``: and the wind) and prints, per tree
   other`` (one first piece hung from that relative), ``root`` (a stem that is not the trunk);
 * with ``--edges``, the trunk edges changing by more than 5 % (strength 3) by class: across a
   cut between child and parent, across a cut between other pieces (nested cuts, siblings),
-  inside a blend band, elsewhere in a piece; ``[micro]``: shorter than 0.1 % of the height.
+  inside a blend band, elsewhere in a piece; ``[micro]``: shorter than 0.1 % of the height;
+* with ``--terms`` too, which level's data makes the 20 worst of them change
+  (:func:`edge_terms`).
 
-Run: python bench/welded_errors.py [--preset "Oak Small"]... [--seed 1]... [--edges] [-v]
+Run: python bench/welded_errors.py [--preset "Oak Small"]... [--seed 1]... [--edges [--terms]] [-v]
 """
 
 from __future__ import annotations
@@ -92,11 +94,70 @@ def edge_classes(tree):
     return {str(k): int(n) for k, n in zip(u, c)}, float(es[i]), str(cls[i])
 
 
+def edge_terms(tree, top=20):
+    """Which level's data makes each of the ``top`` worst trunk edges (over 5 %) change.
+
+    For each edge, the level whose weight, row and curve offset copied from one end to the
+    other removes most of its length change (strength 3, the oracle's times); ``same row``:
+    both ends on the same branch at that level (a weight step along it: the blend's ramp of
+    the parent's weight from its value at the vertex's projection on the parent to the one at
+    the child's attachment, or the child's own), ``other row``: different branches there.
+
+    Returns
+    -------
+    counts : dict
+        ``{"level k same row" | "level k other row": edges}``.
+    worst : tuple
+        ``(change, change with that level equalised, level, |delta w| per level, l0 / height)``
+        of the worst edge.
+    """
+    from vegbake import metrics_weld as mw
+    from vegbake.metrics_oracle import CHECK_TIMES, _displace, oracle_params
+
+    es = mw.edge_stretch(tree)
+    e = mw.trunk_edges(tree)
+    bad = np.argsort(-es)[:int(min(top, (es > 0.05).sum()))]
+    if not len(bad):
+        return {}, None
+    w = tree.wind
+    p = oracle_params(tree, 3.0, None)
+    pos = tree.trunk.positions
+    a, b = e[bad, 0], e[bad, 1]
+    l0 = np.linalg.norm(pos[a] - pos[b], axis=1)
+
+    def change(wb, rb, cb):
+        out = np.zeros(len(a))
+        for t in CHECK_TIMES:
+            da = _displace(tree, w.weights[a], w.rows[a], p, t, w.curve[a])
+            db = _displace(tree, wb, rb, p, t, cb)
+            out = np.maximum(out, np.abs(np.linalg.norm(pos[a] + da - pos[b] - db, axis=1) / l0 - 1))
+        return out
+
+    full = change(w.weights[b], w.rows[b], w.curve[b])
+    eq = []
+    for k in range(4):
+        wb, rb, cb = w.weights[b].copy(), w.rows[b].copy(), w.curve[b].copy()
+        wb[:, k], rb[:, k], cb[:, k] = w.weights[a][:, k], w.rows[a][:, k], w.curve[a][:, k]
+        eq.append(change(wb, rb, cb))
+    eq = np.array(eq)
+    term = np.argmin(eq, axis=0)
+    same = w.rows[a, term] == w.rows[b, term]
+    counts: dict[str, int] = {}
+    for k, sm in zip(term, same):
+        key = f"level {k} {'same row' if sm else 'other row'}"
+        counts[key] = counts.get(key, 0) + 1
+    dw = np.abs(w.weights[a[0]].astype(float) - w.weights[b[0]]).round(3).tolist()
+    return counts, (float(full[0]), float(eq[term[0], 0]), int(term[0]), dw,
+                    float(l0[0] / tree.height))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", action="append")
     ap.add_argument("--seed", action="append", type=int)
     ap.add_argument("--edges", action="store_true")
+    ap.add_argument("--terms", action="store_true", help="with --edges: which level's data "
+                    "makes the 20 worst edges change (edge_terms)")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
     import corpus
@@ -107,6 +168,7 @@ def main(argv=None):
     from vegbake.wind.stage import WindOptions, wind
 
     total: dict[str, int] = {}
+    terms: dict[str, int] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for e in corpus.generate(Path(tmp) / "ez", presets=args.preset, seeds=args.seed):
             w = welded_corpus.weld(e.obj, e.truth, Path(tmp) / "welded")
@@ -122,8 +184,18 @@ def main(argv=None):
             if args.edges:
                 ec, worst, wcls = edge_classes(tree)
                 line += f"\n{'':22s} edges > 5 %: {ec}; worst {100 * worst:.1f} % ({wcls})"
+                if args.terms:
+                    tc, tw = edge_terms(tree)
+                    for k, n in tc.items():
+                        terms[k] = terms.get(k, 0) + n
+                    if tw is not None:
+                        line += (f"\n{'':22s} terms: {tc}; worst {100 * tw[0]:.1f} % -> "
+                                 f"{100 * tw[1]:.1f} % with level {tw[2]} equalised (|dw| "
+                                 f"{tw[3]}, length {tw[4]:.2g} of the height)")
             print(line, flush=True)
     print("all:", dict(sorted(total.items(), key=lambda kv: -kv[1])))
+    if terms:
+        print("terms:", dict(sorted(terms.items(), key=lambda kv: -kv[1])))
     return 0
 
 

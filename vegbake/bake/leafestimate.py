@@ -313,6 +313,48 @@ def _resize(a, shape):
     return (wy @ np.asarray(a, np.float64) @ wx.T).astype(np.float32)
 
 
+def conserve_energy(translucency, albedo, thickness, inside, optics, reference_thickness):
+    """The translucency colour held to ``rho + tau <= 1`` per texel and channel.
+
+    ``t(x) = albedo(x) T_rgb / R_rgb`` keeps the texture's albedo as the reflectance, so a
+    texture brighter than the fitted PROSPECT-D leaf (Aspen Small's yellow: red reflectance
+    0.571 where the fit's is lower) transmitted as well as reflected nearly all of the red
+    (rho + tau 1.02 in the viewer's maps): a leaf that absorbs none of it, whose light scattered
+    between leaves then builds up without bound.  The transmittance the maps carry at normal
+    incidence is ``t(x) T_tot(d(x)) / T_tot(d_ref)`` (the tint times the gain times the
+    slab's transmittance at the texel's thickness, leafset._assemble), so ``t`` is capped at
+    ``(1 - albedo(x)) T_tot(d_ref) / T_tot(d(x))``.
+
+    Parameters
+    ----------
+    translucency, albedo : (s, s, 3) float32
+        Linear translucency colour and reflectance (the one albedo both sides share).
+    thickness : (s, s) float32
+        mm.
+    inside : (s, s) bool
+    optics : LeafOptics
+    reference_thickness : float
+        mm (``T_tot(d_ref)``, the gain's reference).
+
+    Returns
+    -------
+    ((s, s, 3) float32, float): the capped colour and the share of leaf texel channels capped.
+    """
+    from .multipole import total_transmittance
+
+    n = len(optics.wavelengths)
+    d = np.where(inside, thickness, reference_thickness).astype(np.float64)
+    t_ref = np.array([total_transmittance(optics.sigma_a[i], optics.sigma_s[i],
+                                          reference_thickness, optics.eta[i]) for i in range(n)])
+    t_d = np.stack([total_transmittance(optics.sigma_a[i], optics.sigma_s[i], d, optics.eta[i])
+                    for i in range(n)], axis=-1)                       # (s, s, n): n is 1 or 3
+    cap = np.clip(1.0 - np.asarray(albedo, np.float64), 0.0, 1.0) * t_ref / np.maximum(t_d, 1e-9)
+    out = np.minimum(np.asarray(translucency, np.float64), cap)
+    capped = (out < translucency) & inside[..., None]
+    share = float(capped.sum() / max(3 * int(inside.sum()), 1))
+    return np.where(capped, out, translucency).astype(np.float32), share
+
+
 def estimate_leaf_bake(rgba, *, size: int = 512, extent_mm: float = 96.0, opacity=None,
                        normal=None, thickness=None, options=None, report=None, name: str = ""):
     """A :class:`~vegbake.bake.leafset.LeafBake` from a user's leaf texture (module notes).
@@ -332,10 +374,15 @@ def estimate_leaf_bake(rgba, *, size: int = 512, extent_mm: float = 96.0, opacit
     th = est["thickness"]
     inside = est["alpha"] > 0
     th = np.where(inside, np.maximum(th, 1.2 * lmin), 0.0).astype(np.float32)
+    trans, capped = conserve_energy(est["translucency"], est["albedo"], th, inside, optics,
+                                    opts.reference_thickness)
+    est["method"]["energy"] = ("translucency capped so that reflectance + transmittance <= 1 "
+                               f"per texel and channel ({100 * capped:.1f} % of the leaf's "
+                               "texel channels)")
     return _assemble(alpha=est["alpha"], thickness=th, front_normal=est["front_normal"],
                      back_normal=est["back_normal"], front_height=est["front_height"],
                      back_height=est["back_height"], front_albedo=est["albedo"],
-                     back_albedo=est["albedo"], translucency_lin=est["translucency"],
+                     back_albedo=est["albedo"], translucency_lin=trans,
                      texel_mm=est["texel_mm"], optics=optics, options=opts,
                      extra_params={"procedural": False, "estimated_from": name,
                                    "estimate": est["method"], "pigment_fit": est["fit"],

@@ -351,6 +351,40 @@ def test_pilot_picks_the_ray_count_for_the_target(small_tree):
     assert r.rays > 0 and r.pilot is not None and r.primary_rays == r.rays * r.points
 
 
+def test_pilot_casts_from_pilot_points(small_tree, monkeypatch):
+    """The pilot's subset is PILOT_POINTS (2000) points where the tree has 4x that, a quarter
+    of a smaller tree (at least 500), and an explicit ``sample`` wins; each level casts both
+    randomisations of the subset in one call (bench/bench_ao_pilot.py: 2000 points let the
+    target sit at 1.85 % with the bake's worst case under 2 %)."""
+    from vegbake.bake.ao import cast
+
+    trunk, leaves = small_tree
+    scene = ao.build_scene(trunk, leaves)
+    max_distance, bias = ao.ray_lengths(trunk, leaves, ao.AOOptions())
+    origins, axes = ao.sample_points(trunk, leaves, bias)
+    kw = dict(sampling="lattice", max_distance=max_distance, bias=bias,
+              transmit=ao.leaf_hit_transmittance(0.3), mode="stochastic")
+    seen = []
+    real = cast.accessibility
+
+    def counting(scene, o, a, **k):
+        seen.append(len(o))
+        return real(scene, o, a, **k)
+
+    monkeypatch.setattr(cast, "accessibility", counting)
+    big = np.tile(origins, (1 + 4 * ao.PILOT_POINTS // len(origins), 1))
+    big_axes = np.tile(axes, (1 + 4 * ao.PILOT_POINTS // len(origins), 1))
+    assert ao.PILOT_POINTS == 2000 and len(big) >= 4 * ao.PILOT_POINTS
+    ao.auto_rays(scene, big, big_axes, 0.02, rng=np.random.default_rng(0), **kw)
+    assert seen == [2 * ao.PILOT_POINTS] * 2
+    seen.clear()
+    ao.auto_rays(scene, big[:6000], big_axes[:6000], 0.02, rng=np.random.default_rng(0), **kw)
+    assert seen == [2 * 1500] * 2
+    seen.clear()
+    ao.auto_rays(scene, big, big_axes, 0.02, rng=np.random.default_rng(0), sample=700, **kw)
+    assert seen == [2 * 700] * 2
+
+
 def test_leaves_none_and_empty_leaf_mesh(small_tree):
     trunk, _ = small_tree
     r = ao.bake_ao(trunk, None, ao.AOOptions(rays=4), Context(progress=False))

@@ -15,7 +15,7 @@ Modules, in the order of the data:
 The maths, sources and measured defaults are in ``docs/ao.md`` and ``docs/accuracy.md``.
 """
 
-from .cast import (CHUNK_RAYS, PILOT_RAYS, auto_rays, DEFAULT_LEAF_COLOR, DEFAULT_LEAF_TRANSMITTANCE, TRANSMISSION_MODES,
+from .cast import (CHUNK_RAYS, PILOT_POINTS, PILOT_RAYS, auto_rays, DEFAULT_LEAF_COLOR, DEFAULT_LEAF_TRANSMITTANCE, TRANSMISSION_MODES,
                    accessibility, leaf_hit_transmittance, round_sizes, trace)
 from .points import BakePoints, bake_points, sample_points
 from .sampling import (SAMPLING_METHODS, _low_discrepancy, blue_noise, cosine_hemisphere, fibonacci_lattice,
@@ -31,5 +31,5 @@ __all__ = [
     "WELD_NORMAL_COS", "CHUNK_RAYS",
     "leaf_hit_transmittance", "unit_square_samples", "fibonacci_lattice", "sobol_2d", "owen_scramble",
     "blue_noise", "cosine_hemisphere", "orthonormal_basis", "sample_points", "bake_points", "BakePoints",
-    "AOScene", "build_scene", "trace", "accessibility", "auto_rays", "PILOT_RAYS", "round_sizes", "smooth_vertex_values",
+    "AOScene", "build_scene", "trace", "accessibility", "auto_rays", "PILOT_RAYS", "PILOT_POINTS", "round_sizes", "smooth_vertex_values",
 ]

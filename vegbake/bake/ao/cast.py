@@ -37,7 +37,7 @@ from .fast import HitRecord, cast_counts
 from .sampling import SHIFTED_METHODS, hemisphere_directions
 from .scene import AOScene, hit_distance
 
-__all__ = ["auto_rays", "PILOT_RAYS", "DEFAULT_LEAF_TRANSMITTANCE", "DEFAULT_LEAF_COLOR", "leaf_hit_transmittance", "TRANSMISSION_MODES", "trace", "accessibility", "round_sizes", "CHUNK_RAYS"]
+__all__ = ["auto_rays", "PILOT_RAYS", "PILOT_POINTS", "DEFAULT_LEAF_TRANSMITTANCE", "DEFAULT_LEAF_COLOR", "leaf_hit_transmittance", "TRANSMISSION_MODES", "trace", "accessibility", "round_sizes", "CHUNK_RAYS"]
 
 STAGE = "ao"
 
@@ -421,10 +421,13 @@ def _stderr(s1: np.ndarray, s2: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 #: Ray counts of the two pilot levels of :func:`auto_rays`.
 PILOT_RAYS = (32, 128)
+#: Points of the pilot (at most; bench/bench_ao_pilot.py: 2000 instead of 1000 narrows the rays it
+#: picks, so that the target can sit nearer the 2 % limit with the same worst case).
+PILOT_POINTS = 2000
 
 
 def auto_rays(scene: AOScene, origins: np.ndarray, axes: np.ndarray, target_rms: float, *,
-              rng: np.random.Generator, sample: int = 1000, max_rays: int = 1024, min_rays: int = 8,
+              rng: np.random.Generator, sample: int | None = None, max_rays: int = 1024, min_rays: int = 8,
               **kw) -> dict:
     """The ray count whose expected RMS error over ``origins`` is ``target_rms``, from a pilot.
 
@@ -445,8 +448,9 @@ def auto_rays(scene: AOScene, origins: np.ndarray, axes: np.ndarray, target_rms:
         The points of the bake (a point may be listed more than once: weights).
     target_rms : float
     rng : numpy.random.Generator
-    sample : int
-        Pilot points at most (a quarter of the points, at least 500, for small trees).
+    sample : int, optional
+        Pilot points at most (a quarter of the points, at least 500, for small trees); None:
+        :data:`PILOT_POINTS`.
     max_rays, min_rays : int
         Bounds of the result.
     **kw
@@ -460,7 +464,7 @@ def auto_rays(scene: AOScene, origins: np.ndarray, axes: np.ndarray, target_rms:
         ``queries`` (pilot queries).
     """
     p = len(origins)
-    sample = int(min(max(p // 4, 500), sample, p))  # a small tree: a quarter of it, at least 500 points
+    sample = int(min(max(p // 4, 500), PILOT_POINTS if sample is None else sample, p))  # a small tree: a quarter of it, at least 500 points
     idx = rng.choice(p, size=sample, replace=False) if p > sample else np.arange(p)
     o, a = origins[idx], axes[idx]
     est, queries = {}, 0

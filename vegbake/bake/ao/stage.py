@@ -18,7 +18,7 @@ import numpy as np
 from ...errors import BakeError, OptionsError
 from ...pipeline import Context
 from ...tree import Mesh
-from .cast import (DEFAULT_LEAF_COLOR, PILOT_RAYS, auto_rays, DEFAULT_LEAF_TRANSMITTANCE, TRANSMISSION_MODES, accessibility,
+from .cast import (DEFAULT_LEAF_COLOR, PILOT_POINTS, PILOT_RAYS, auto_rays, DEFAULT_LEAF_TRANSMITTANCE, TRANSMISSION_MODES, accessibility,
                    leaf_hit_transmittance)
 from .fast import HitRecord, has_cast_hits
 from .points import bake_points, unit
@@ -108,7 +108,7 @@ class AOOptions:
     """
 
     rays: int | None = None
-    target_rms: float = 0.0175
+    target_rms: float = 0.0185
     max_distance: float | None = None
     sampling: str = "lattice"
     transmission: str = "stochastic"
@@ -324,13 +324,13 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
                    max_layers=int(options.max_layers), min_throughput=float(options.min_throughput),
                    mode=options.transmission, threads=int(options.threads))
     pilot, rays = None, options.rays
-    pilot_max = 2 * min(1000, q) * sum(PILOT_RAYS)
+    pilot_max = 2 * min(PILOT_POINTS, q) * sum(PILOT_RAYS)
     with ctx.progress_bar(STAGE, pilot_max if rays is None else q * int(rays), unit="ray") as bar:
         if rays is None:
             pilot = auto_rays(scene, pts.origins[pts.slot_point], pts.axes[pts.slot_point],
                               float(options.target_rms), rng=rng, progress=bar, **cast_kw)
             rays = pilot["rays"]
-            ctx.log(STAGE, f"pilot: {rays} rays per point for {100 * options.target_rms:.1f} % RMS (estimated "
+            ctx.log(STAGE, f"pilot: {rays} rays per point for {100 * options.target_rms:.2f} % RMS (estimated "
                            f"{', '.join(f'{100 * v:.2f} % at {k}' for k, v in pilot['pilot_rms'].items())})",
                     level=2)
         record = None

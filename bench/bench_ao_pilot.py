@@ -1,0 +1,203 @@
+"""The AO pilot's margin: how far below the 2 % limit must its target sit, with 1000 or 2000 points?
+
+The default bake's ray count comes from a pilot (``vegbake.bake.ao.cast.auto_rays``) that
+aims at ``AOOptions.target_rms`` below the 2 % RMS limit, because its ray count scatters from
+seed to seed (its points are a random subset).  This bench measures, per tree, the error a bake
+lands at for each pilot seed, without baking whole trees:
+
+* a fixed random subset of ``--ref`` slots and their 4096-ray product reference (bench_ao.Bench);
+* the error of the bake's estimator (lattice, roulette, as the build casts) against it on that
+  subset at a grid of ray counts (``--curve-seeds`` independent randomisations each), fitted as
+  ``log e = a - alpha log N`` (the bake's error at N rays, whatever the points: the same
+  estimator at every point);
+* the pilot's ray count for ``--seeds`` seeds, each pilot configuration (points, target), and
+  so the error each seed's bake would land at: its worst case and median over seeds, and the
+  rays (the time of the bake) its median picks;
+* with ``--bake``, whole default bakes (``bake_ao``, the build's seed) with the old pilot
+  (1000 points, 1.75 %) and the new default (``PILOT_POINTS``, ``AOOptions.target_rms``),
+  interleaved ``--bake-repeats`` times: rays, RMS against the reference subset, AO CPU seconds.
+
+Run: python bench/bench_ao_pilot.py [--trees paper large oak_medium] [--seeds 16] [--bake]; writes
+bench/ao_pilot.json and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent))
+
+from bench_ao import Bench  # noqa: E402
+
+from vegbake.bake import ao  # noqa: E402
+from vegbake.bake.ao import cast  # noqa: E402
+
+#: (pilot points, target RMS) pairs measured; the first is the default before this bench.
+CONFIGS = ((1000, 0.0175), (2000, 0.0175), (2000, 0.018), (2000, 0.0185), (2000, 0.019),
+           (4000, 0.0185), (4000, 0.019))
+
+
+def log(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def cast_kw(b: Bench) -> dict:
+    """The build's casting options for this tree (bake_ao's, AOOptions defaults)."""
+    o = ao.AOOptions()
+    return dict(sampling=o.sampling, max_distance=float(b.max_distance), bias=float(b.bias),
+                transmit=b.transmit, max_layers=int(o.max_layers), min_throughput=float(o.min_throughput),
+                mode=o.transmission, threads=int(o.threads))
+
+
+def curve(b: Bench, grid, seeds: int) -> dict:
+    """RMS against the reference of the bake's estimator at each ray count of ``grid``."""
+    kw = cast_kw(b)
+    rows = []
+    for n in grid:
+        errs = []
+        for s in range(seeds):
+            v, _, _, _ = ao.accessibility(b.scene, b.origins[b.sub], b.axes[b.sub], rays=int(n),
+                                          rng=np.random.default_rng(1000 + 17 * s + int(n)), **kw)
+            errs.append(float(np.sqrt(np.mean((v - b.ref) ** 2))))
+        rows.append({"rays": int(n), "rms": float(np.sqrt(np.mean(np.square(errs)))), "rms_seeds": errs})
+    x = np.log([r["rays"] for r in rows])
+    y = np.log([r["rms"] for r in rows])
+    slope, icpt = np.polyfit(x, y, 1)
+    return {"rows": rows, "alpha": float(-slope), "log_a": float(icpt)}
+
+
+def error_at(c: dict, rays) -> np.ndarray:
+    return np.exp(c["log_a"] - c["alpha"] * np.log(np.asarray(rays, np.float64)))
+
+
+def pilots(b: Bench, seeds: int) -> dict:
+    """Each configuration's ray count for each seed."""
+    kw = cast_kw(b)
+    out = {}
+    for pts, target in CONFIGS:
+        rays, cpu = [], 0.0
+        for s in range(seeds):
+            c0 = time.process_time()
+            p = ao.auto_rays(b.scene, b.origins, b.axes, target, rng=np.random.default_rng(s), sample=pts, **kw)
+            cpu += time.process_time() - c0
+            rays.append(int(p["rays"]))
+        out[f"{pts}:{target}"] = {"points": pts, "target_rms": target, "rays": rays,
+                                  "pilot_cpu_seconds_mean": cpu / seeds}
+    return out
+
+
+def bakes(b: Bench, repeats: int) -> dict:
+    """Whole default bakes with the old pilot and the new default, interleaved."""
+    old, new = (1000, 0.0175), (cast.PILOT_POINTS, ao.AOOptions().target_rms)
+    out = {"old": [], "new": []}
+    keep = cast.PILOT_POINTS
+    try:
+        for _ in range(repeats):
+            for key, (pts, target) in (("old", old), ("new", new)):
+                cast.PILOT_POINTS = pts
+                r = b.ours(target_rms=target)
+                out[key].append({k: r[k] for k in ("rays", "rms", "seconds", "cpu_seconds", "queries")})
+    finally:
+        cast.PILOT_POINTS = keep
+    out["old_config"], out["new_config"] = list(old), list(new)
+    return out
+
+
+def run_tree(name: str, n_ref: int, seeds: int, curve_seeds: int, bake_repeats: int = 0) -> dict:
+    t0 = time.perf_counter()
+    b = Bench(name, n_ref)
+    log(f"{name}: {len(b.origins)} slots, reference on {n_ref} in {time.perf_counter() - t0:.1f} s")
+    pil = pilots(b, seeds)
+    allrays = [r for p in pil.values() for r in p["rays"]]
+    lo, hi = min(allrays), max(allrays)
+    grid = np.unique(np.round(np.geomspace(0.9 * lo, 1.1 * hi, 5)).astype(int))
+    c = curve(b, grid, curve_seeds)
+    log(f"{name}: curve alpha {c['alpha']:.3f}: " + ", ".join(f"{r['rays']} rays {100 * r['rms']:.2f} %"
+                                                             for r in c["rows"]))
+    for p in pil.values():
+        e = error_at(c, p["rays"])
+        p.update(rms_worst=float(e.max()), rms_median=float(np.median(e)), rms_best=float(e.min()),
+                 rays_median=float(np.median(p["rays"])), rays_min=int(min(p["rays"])),
+                 rays_max=int(max(p["rays"])))
+    base = pil[f"{CONFIGS[0][0]}:{CONFIGS[0][1]}"]
+    for p in pil.values():
+        p["rays_vs_default"] = p["rays_median"] / base["rays_median"]
+    out = {"tree": name, "slots": len(b.origins), "reference_slots": n_ref, "curve": c, "pilots": pil}
+    if bake_repeats:
+        out["bakes"] = bakes(b, bake_repeats)
+        log(f"{name}: bakes " + "; ".join(f"{k} " + ", ".join(f"{r['rays']} rays {100 * r['rms']:.2f} % "
+                                                            f"{r['cpu_seconds']:.1f} CPU s" for r in out["bakes"][k])
+                                          for k in ("old", "new")))
+    return out
+
+
+def markdown(res: dict) -> str:
+    la = res["load_average_before"][0], res["load_average_after"][0]
+    head = ["| tree | pilot points | target | rays: median (min-max) | x rays of 1000 @ 1.75 % | "
+            "bake RMS: median / worst over seeds | pilot CPU s |", "|---|---|---|---|---|---|---|"]
+    rows = []
+    for t in res["trees"]:
+        for p in t["pilots"].values():
+            rows.append(f"| `{t['tree']}` | {p['points']} | {100 * p['target_rms']:.2f} % | "
+                        f"{p['rays_median']:.0f} ({p['rays_min']}-{p['rays_max']}) | {p['rays_vs_default']:.3f} | "
+                        f"{100 * p['rms_median']:.2f} / {100 * p['rms_worst']:.2f} % | "
+                        f"{p['pilot_cpu_seconds_mean']:.2f} |")
+    bk = [t for t in res["trees"] if "bakes" in t]
+    bake_rows = []
+    if bk:
+        bake_rows = ["Whole bakes at the build's seed (`bake_ao`, all slots, interleaved "
+                     f"{len(bk[0]['bakes']['old'])} times; CPU s min / max):", "",
+                     "| tree | pilot | rays | RMS vs reference | AO CPU s | AO wall s |", "|---|---|---|---|---|---|"]
+        for t in bk:
+            for key in ("old", "new"):
+                rs = t["bakes"][key]
+                pts, target = t["bakes"][f"{key}_config"]
+                cpu = [r["cpu_seconds"] for r in rs]
+                wall = [r["seconds"] for r in rs]
+                bake_rows.append(f"| `{t['tree']}` | {pts} points, {100 * target:.2f} % | {rs[0]['rays']} | "
+                                 f"{100 * rs[0]['rms']:.2f} % | {min(cpu):.2f} / {max(cpu):.2f} | "
+                                 f"{min(wall):.2f} / {max(wall):.2f} |")
+        bake_rows.append("")
+    curves = "; ".join(f"`{t['tree']}` " + ", ".join(f"{r['rays']}: {100 * r['rms']:.2f} %" for r in t["curve"]["rows"])
+                       + f" (alpha {t['curve']['alpha']:.2f})" for t in res["trees"])
+    return "\n".join([
+        f"`bench/bench_ao_pilot.py` (`bench/ao_pilot.json`), one run, load average {la[0]:.1f} before, "
+        f"{la[1]:.1f} after. Per tree a fixed subset of {res['trees'][0]['reference_slots']} slots against "
+        f"the 4096-ray product reference; the bake's estimator (lattice, roulette) on that subset at five ray "
+        f"counts ({res['curve_seeds']} randomisations each) gives its RMS against rays: {curves}. Each pilot "
+        f"configuration run with {res['seeds']} seeds; a seed's bake RMS is that curve at the rays its pilot "
+        "picked.", "", *head, *rows, "", *bake_rows])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trees", nargs="+", default=["paper", "large", "oak_medium"])
+    ap.add_argument("--seeds", type=int, default=16)
+    ap.add_argument("--ref", type=int, default=2000, help="reference slots per tree")
+    ap.add_argument("--curve-seeds", type=int, default=3)
+    ap.add_argument("--bake", action="store_true", help="also whole bakes, old pilot against the new default")
+    ap.add_argument("--bake-repeats", type=int, default=2)
+    ap.add_argument("--json", default=str(HERE / "ao_pilot.json"))
+    args = ap.parse_args(argv)
+    res = {"load_average_before": os.getloadavg(), "seeds": args.seeds, "curve_seeds": args.curve_seeds,
+           "configs": [list(c) for c in CONFIGS], "trees": []}
+    for name in args.trees:
+        res["trees"].append(run_tree(name, args.ref, args.seeds, args.curve_seeds,
+                                     args.bake_repeats if args.bake else 0))
+    res["load_average_after"] = os.getloadavg()
+    Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
+    print(markdown(res))
+    return res
+
+
+if __name__ == "__main__":
+    main()

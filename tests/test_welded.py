@@ -458,3 +458,18 @@ def test_welded_crumbs_join_the_branch_they_lie_in(eztree_corpus, tmp_path):
     truth = welded_corpus.load_truth(w, tree)
     assert mw.weld_hierarchy_scores(tree, truth)["parent_frac"] >= 0.74
     assert ctx.counts["islands_absorbed"] >= 5
+
+
+def test_a_child_inside_its_parents_band_takes_the_parents_blend(eztree_corpus, tmp_path):
+    """aspen_large_s30631 welded: where a child leaves inside its parent's own blend band, its
+    side of the cut took the parent's unblended weights while the parent's vertices beside it
+    are blended towards the grandparent; its worst trunk edge changed by 16.9 % (every child-
+    parent cut edge over 5 % on six trees had its parent vertex in such a band).  With the
+    parent's blend correction carried over: 7.9 %."""
+    import welded_corpus
+
+    e = next(x for x in eztree_corpus if x.name == "aspen_large_s30631")
+    w = welded_corpus.weld(e.obj, e.truth, tmp_path)
+    tree, truth, _ = welded_corpus.build(w)
+    assert mw.edge_stretch(tree).max() < 0.12
+    assert mw.weld_junction_gaps(tree, truth).max() < 1e-3

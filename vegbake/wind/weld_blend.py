@@ -23,17 +23,33 @@ child's: at the parent's levels they are the parent's rows (the ancestor chain),
 child's own level the parent's weight is 0, so the row does not matter where ``t = 0``.
 Every term of the displacement is continuous in the weights, so the blended field has no
 jump at any time or strength.
+
+**Nested cuts.**  Where a child leaves inside its parent's own band (the parent's vertices
+there are blended towards the grandparent), ``W_parent(x)`` alone is the parent's unblended
+weights, so the child's side of the cut moved as the parent would without its own blend: on
+6 welded ez-tree trees every child-parent cut edge changing by more than 5 % (66 of 66) had its
+parent vertex inside the parent's band, against 5-13 % of all such edges.  The parent target
+is therefore ``W_parent(x) + delta(x)``, ``delta`` the parent's own blend correction (blended
+minus unblended weights and curve offsets of its vertices) interpolated by inverse squared
+distance over the :data:`NEST_K` parent vertices nearest ``x`` (measured instead: modified
+Shepard weights, continuous where that set changes: oak_large_s1 10.5 -> 13.2 %, no tree
+better); pieces are blended level by
+level, so a parent's correction is final when its children take it.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..hierarchy.welded import BLEND_RADII, blend_lengths
 from ..tree import Branches
 from .weights import branch_point_weights
 
-__all__ = ["blend_welds", "blend_length"]
+__all__ = ["blend_welds", "blend_length", "NEST_K"]
+
+#: Parent vertices over which a nested cut's parent-blend correction is interpolated.
+NEST_K = 8
 
 
 def blend_length(br: Branches) -> np.ndarray:
@@ -86,8 +102,37 @@ def blend_welds(br: Branches, positions, weights, curve, offset, att, brow, leve
     cp = curve_offsets(ctab, p, s_p, x)
     u = np.clip(d[sel] / np.maximum(length[sel], 1e-30), 0.0, 1.0)
     t = (u * u * (3.0 - 2.0 * u))[:, None]
-    weights[sel] = (1.0 - t) * wp + t * weights[sel]
-    curve[sel] = (1.0 - t[..., None]) * cp + t[..., None] * curve[sel]
+    # nested cuts: a child leaving inside its parent's own band takes, besides the parent's
+    # weights at its projection, the parent's blend correction around it (inverse squared
+    # distance over the parent's NEST_K nearest vertices); parents' blends are done first
+    pos = np.asarray(positions, np.float64)
+    w0, c0 = weights.copy(), curve.copy()
+    lv = br.level[vb[sel]]
+    kq = NEST_K
+    by_branch = np.argsort(vb, kind="stable")          # each branch's vertices, ascending
+    bounds = np.searchsorted(vb[by_branch], np.arange(br.n_branches + 1))
+    for k in np.unique(lv):               # levels, then parents with a band: per branch
+        g = np.nonzero(lv == k)[0]
+        dwg = np.zeros((len(g), 4))
+        dcg = np.zeros((len(g), 4, 3))
+        for q in np.unique(p[g]):
+            own = by_branch[bounds[q]:bounds[q + 1]]
+            dq = weights[own] - w0[own]
+            if not np.any(dq):
+                continue
+            gq = g[p[g] == q]
+            kk = min(kq, len(own))
+            dd, nb = cKDTree(pos[own]).query(x[gq], k=kk)
+            dd, nb = dd.reshape(len(gq), kk), nb.reshape(len(gq), kk)
+            iw = 1.0 / np.maximum(dd, 1e-12) ** 2
+            iw /= iw.sum(axis=1, keepdims=True)
+            m = np.searchsorted(g, gq)
+            dwg[m] = np.einsum("vk,vkl->vl", iw, dq[nb])
+            dcg[m] = np.einsum("vk,vklj->vlj", iw, (curve[own] - c0[own])[nb])
+        gi = sel[g]
+        tg = t[g]
+        weights[gi] = (1.0 - tg) * (wp[g] + dwg) + tg * w0[gi]
+        curve[gi] = (1.0 - tg[..., None]) * (cp[g] + dcg) + tg[..., None] * c0[gi]
     blended[sel] = True
     return weights, curve, blended
 

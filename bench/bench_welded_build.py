@@ -31,8 +31,8 @@ TREES = ("ash_medium_s1", "aspen_large_s1", "bush_1_s1", "oak_medium_s1", "pine_
 
 
 def _build(obj, out, extra):
-    cmd = [sys.executable, "-m", "vegbake.cli", "build", str(obj), "-o", str(out), "--lods", "1",
-           "--json", "-q", *extra]
+    cmd = [sys.executable, "-c", "import sys; from vegbake.cli import main; sys.exit(main())",
+           "build", str(obj), "-o", str(out), "--lods", "1", "--json", "-q", *extra]
     t0 = time.perf_counter()
     p = subprocess.run(cmd, capture_output=True, text=True, check=True,
                        env={**os.environ, "PYTHONPATH": str(HERE.parent)})

@@ -76,11 +76,12 @@ bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_ao.py
 	$(BIN)/python bench/bench_ao_speed.py
 	$(BIN)/python bench/bench_ao_levers.py
+	$(BIN)/python bench/bench_ao_pilot.py --bake
 	$(BIN)/python bench/bench_ao_bounce.py
 	$(BIN)/python bench/bench_ao_cards.py
 	$(BIN)/python bench/bench_speed.py
 	$(BIN)/python bench/bench_bigtree.py
-	$(BIN)/python bench/bench_cores.py
+	$(BIN)/python bench/bench_cores.py --batch
 	$(BIN)/python bench/bench_hl2.py
 	$(BIN)/python bench/bench_batch.py
 	$(BIN)/python bench/bench_cache.py

@@ -16,6 +16,9 @@ contention shows there; cluster start, a no-op task, a pass with every output up
 the load average before and after.  Only one cluster runs at a time (an idle Dask worker
 process burns about 40 ms of CPU per second: heartbeats, monitors, its event loop).
 
+Reduced bakes: ``--no-hl2 --noise-size 64 --ao-rays 8 --lods 1`` (the LOD chain, the default
+since issue #21, would be most of every tree's time).
+
 Run: python bench/bench_batch.py [--trees 8] [--rays 8] [--rounds 3]
 """
 
@@ -59,7 +62,7 @@ def _job(rays: int):
     return job_from_options(fmt="glb", trunk=None, leaves=None, up_axis="Y", scale=1.0,
                             config=None, noise_size=64, no_ao=rays == 0, no_hl2=True,
                             leaf_dir=None, leaf_size=64, ao_rays=rays or None, compact=False,
-                            seed=0)
+                            seed=0, lods=1)  # one level: the LOD chain (the default since #21) is not reduced
 
 
 def _ctx(job):
@@ -246,7 +249,7 @@ def main(argv=None) -> dict:
                  noop_task_seconds=noop[w])
         batches.append(b)
     res = {"trees": n, "presets": list(PRESETS), "rounds": args.rounds, "note": args.note,
-           "options": f"--no-hl2 --noise-size 64 {'--ao-rays %d' % args.rays if args.rays else '--no-ao'}",
+           "options": f"--no-hl2 --noise-size 64 {'--ao-rays %d' % args.rays if args.rays else '--no-ao'} --lods 1",
            "loop": {"wall_seconds": loop_wall, "per_tree": loop_wall / n,
                     "trees_per_minute": 60.0 * n / loop_wall,
                     "cpu_per_tree": _median([x["cpu_seconds"] for x in loops]) / n,

@@ -39,9 +39,20 @@ def log(msg):
     print(msg, file=sys.stderr, flush=True)
 
 
+def child_env() -> dict:
+    """The environment of a timed fresh process: vegbake first on the path, and its bytecode
+    cached (as an installed package has it: a shell with PYTHONDONTWRITEBYTECODE set would
+    otherwise compile vegbake's modules in every build, 0.24 CPU s for all of them), in a
+    cache of its own outside the tree unless PYTHONPYCACHEPREFIX names one."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env.setdefault("PYTHONPYCACHEPREFIX", str(Path(tempfile.gettempdir()) / "vegbake-bench-pyc"))
+    return env
+
+
 def build(obj: Path, out: Path, *extra) -> dict:
     """One `vegbake build` in a fresh process: its --json report plus wall, CPU and max RSS."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = child_env()
     t0, r0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
     p = subprocess.run([sys.executable, "-m", "vegbake", "build", str(obj), "-o", str(out), "--json", "-q",
                         *extra], capture_output=True, text=True, env=env, cwd=ROOT)

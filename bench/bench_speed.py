@@ -37,7 +37,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT))
 
-from bench_bigtree import build, conifer, obj_triangles  # noqa: E402
+from bench_bigtree import build, child_env, conifer, obj_triangles  # noqa: E402
 
 STAGES = ("load", "hierarchy", "wind", "leaf", "bark", "ao", "lod", "export")
 
@@ -48,7 +48,7 @@ def log(msg):
 
 def start_seconds(repeats: int) -> list[float]:
     """Wall seconds of a fresh interpreter importing vegbake's build command."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = child_env()
     out = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -65,7 +65,7 @@ IMPORTS = {"python": "pass", "numpy": "import numpy", "scipy.sparse.csgraph": "i
 
 def import_cpu(repeats: int) -> dict:
     """Minimum CPU seconds over ``repeats`` interleaved fresh interpreters of each of :data:`IMPORTS`."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = child_env()
     best = {k: float("inf") for k in IMPORTS}
     for _ in range(repeats):
         for k, code in IMPORTS.items():

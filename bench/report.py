@@ -162,6 +162,12 @@ def main():
 
         out += ["## AO: fewer rays at equal error? Each lever measured (issue #25, bench/bench_ao_levers.py)", "",
                 ao_levers_markdown(lv)]
+    pl = load("ao_pilot.json")
+    if pl:
+        from bench_ao_pilot import markdown as ao_pilot_markdown
+
+        out += ["## The AO pilot's margin: 2000 points, 1.85 % (issue #25, bench/bench_ao_pilot.py)", "",
+                ao_pilot_markdown(pl)]
     bt = load("bigtree.json")
     if bt:
         from bench_bigtree import markdown as bigtree_markdown
@@ -170,15 +176,9 @@ def main():
                 "bench/bench_bigtree.py)", "", bigtree_markdown(bt)]
     co = load("cores.json")
     if co:
-        out += ["## Do 2 vCPUs give 2 processes 2x? (bench/bench_cores.py)", "",
-                "A fixed CPU-bound loop in 1 process alone, then in 2 at once, interleaved; load average "
-                f"{co['load_average_before'][0]:.1f} before, {co['load_average_after'][0]:.1f} after (other "
-                "users' work shares the vCPUs, so this is the throughput 2 processes got, not the hardware's).", "",
-                "| loop | 1 process, s | 2 at once, s | throughput x (perfect 2) |", "|---|---|---|---|"]
-        for r in co["rows"]:
-            one, many = sorted(r["one_s"])[len(r["one_s"]) // 2], sorted(r["n_s"])[len(r["n_s"]) // 2]
-            out.append(f"| {r['loop']} | {one:.2f} | {many:.2f} | {r['throughput_ratio']:.2f} |")
-        out.append("")
+        from bench_cores import markdown as cores_markdown
+
+        out += ["## Do 2 vCPUs give 2 processes 2x? (bench/bench_cores.py)", "", cores_markdown(co)]
     h = load("hl2.json")
     if h:
         out += ["## HL2 leaf bake", "", "| map size | HL2 both sides, s | whole procedural set, s | HL2 RMS |",

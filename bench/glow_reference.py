@@ -304,3 +304,28 @@ def card_scene(leaf, bark, *, size: float = 2.0, height: float = 5.0):
                      uvs=np.zeros((3, 2), np.float32), indices=np.array([0, 1, 2], np.uint32),
                      material=bark.material)
     return Scene(primitives=[card, stub])
+
+
+def bake_material(bake, like):
+    """A viewer Material for a leaf bake (:class:`vegbake.bake.leaftypes.LeafBake`) as the
+    exporter writes it, ``like``'s other fields kept (alpha mode, cutoff): the albedo, normal,
+    HL2 (float coefficients: scale 1, bias 0), translucency maps of both sides, the
+    translucency gain and the layer transmittance, the specular lobe.  For one leaf on a card
+    (:func:`card_scene`) without building a tree."""
+    import dataclasses
+
+    from vegbake.bake.optics import srgb_to_linear
+
+    im, p = bake.images, bake.params
+    lin = lambda a: np.asarray(srgb_to_linear(np.asarray(a[..., :3], np.float64)), np.float32)  # noqa: E731
+    gain = np.broadcast_to(np.asarray(p["translucency_gain"], np.float64), (3,))
+    albedo = np.concatenate([lin(im["front_albedo"]), im["front_albedo"][..., 3:4]], -1)
+    return dataclasses.replace(
+        like, base_color=(1.0, 1.0, 1.0, 1.0), albedo=albedo.astype(np.float32),
+        normal=im["front_normal"][..., :3], hl2=np.asarray(im["front_hl2"], np.float32),
+        hl2_scale=(1.0, 1.0, 1.0), hl2_bias=(0.0, 0.0, 0.0),
+        translucency=lin(im["front_translucency"]), translucency_color=tuple(float(g) for g in gain),
+        back_albedo=lin(im["back_albedo"]), back_normal=im["back_normal"][..., :3],
+        back_hl2=np.asarray(im["back_hl2"], np.float32), back_translucency=lin(im["back_translucency"]),
+        layer_transmittance=tuple(float(np.clip(v, 0.0, 1.0)) for v in p["translucency_color_mean"]),
+        roughness=float(p["roughness"]), eta=float(p["specular_ior"]))

@@ -81,16 +81,21 @@ def paper(tmp_path_factory):
                          extra=("--ao-rays", "8"))
 
 
-def _card(paper, azimuth: float, elevation: float, **options):
+def _card(paper, azimuth: float, elevation: float, bake=None, **options):
     """``(scene, renderer)``: one of paper's leaf cards facing +X (ref.card_scene) on a 96 x 72
     frame, the sun 20 degrees up, the camera 6 m from the card's centre at ``azimuth`` /
-    ``elevation``; ``options`` go to RenderOptions."""
+    ``elevation``; ``bake`` (a LeafBake) replaces the leaf's maps; ``options`` go to
+    RenderOptions."""
+    import dataclasses
+
     from vegbake.viewer.gltf import load_scene
     from vegbake.viewer.render import Renderer, RenderOptions
 
     src = load_scene(paper)
     leaf = next(p for p in src.primitives if p.is_leaves)
     bark = next(p for p in src.primitives if not p.is_leaves)
+    if bake is not None:
+        leaf = dataclasses.replace(leaf, material=ref.bake_material(bake, leaf.material))
     scene = ref.card_scene(leaf, bark)
     r = Renderer(scene, RenderOptions(width=96, height=72, shadow_size=256, layer_size=64,
                                       sun_elevation=20.0, **options, **cmp.COMPARE_OPTIONS))
@@ -165,3 +170,31 @@ def test_grazing_leaf_glints_as_in_cycles(paper, tmp_path):
     # the glint is most of the card's light: without it the card is a fraction of this
     assert v["leaf_mean"] > 0.3 * v["sky_median"], v
     assert v["leaf_mean"] == pytest.approx(c["leaf_mean"], rel=0.12), (v, c)
+
+
+@needs_blender
+@requires_gpu()
+def test_a_thin_pale_leaf_glows_half_as_bright_as_the_sky(paper, tmp_path):
+    """Issue #22's "brightest 10 % / median sky >= 0.5" where the physics allows it
+    (docs/translucency.md §16): bench_glow's THIN_LEAF (PROSPECT-D N 1.2, Cab 8: T 0.41 at
+    550 nm) on one card facing the sun, 20 degrees up behind it.  The paper leaf's card (T 0.15)
+    stays well below half the sky (top decile / sky 0.248 in vegbake, 0.247 in Cycles); the thin
+    one passes it in both (0.585, 0.587; mean 10.26 against 10.14 kcd/m^2).  About 15 s: a
+    64 px leaf bake and two Cycles runs of the card."""
+    import bench_glow
+    from vegbake.bake.leafset import make_leaf_bake
+    from vegbake.bake.leaftypes import LeafOptions
+    from vegbake.bake.optics import LeafBiochemistry
+
+    args = dict(zip(bench_glow.THIN_LEAF[::2], bench_glow.THIN_LEAF[1::2]))
+    bio = LeafBiochemistry(**{k[2:]: float(v) for k, v in args.items()})
+    bake = make_leaf_bake(64, 0, LeafOptions(biochemistry=bio))
+    res = {}
+    for name, b in (("paper", None), ("thin", bake)):
+        res[name] = cmp.compare(_card(paper, 0.0, 0.0, bake=b, specular=False), tmp_path / name,
+                                samples=32, views=(("backlit", 180.0),))["backlit_on"]
+    for who in ("vegbake", "cycles"):
+        assert res["paper"][who]["top10_over_sky"] < 0.4, res["paper"][who]
+        assert res["thin"][who]["top10_over_sky"] > 0.5, res["thin"][who]
+    v, c = res["thin"]["vegbake"], res["thin"]["cycles"]
+    assert v["leaf_mean"] == pytest.approx(c["leaf_mean"], rel=0.10), (v, c)

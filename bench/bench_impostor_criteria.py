@@ -189,11 +189,21 @@ def main(argv=None):
             if not kw.get("view_gains", True):
                 # the same bake without its per-view gains (the pooled gains alone)
                 imp = type(imp)(**{**imp.__dict__, "view_gain": None})
+            # drawn from the largest height measured, as the chain would draw it from there:
+            # it sways where its sway there is half a pixel or more (a bake's default switch
+            # height, 16 px, wrote paper's impostor static, the chain's from 32 px sways)
+            imp = type(imp)(**{**imp.__dict__, "switch_height": float(max(args.heights))})
             placed = dataclasses.replace(lod0, switch_height=1080.0)
             glb = tmp / f"{name.replace(':', '_')}_{vname}.glb"
             glb.write_bytes(write_glb_bytes(tree.replace(
                 lods=(placed,), meta={**tree.meta, "impostor": imp})))
             scene = load_scene(glb)
+            from test_export import read_glb
+
+            doc, _ = read_glb(glb.read_bytes())
+            atlas_bytes = sum(doc["bufferViews"][im["bufferView"]]["byteLength"]
+                              for im in doc.get("images", [])
+                              if str(im.get("name", "")).startswith("impostor"))
             from vegbake.viewer.impostor import ImpostorDraw
 
             saved = {k: getattr(ImpostorDraw, k) for k in DRAW.get(vname, {})}
@@ -205,9 +215,13 @@ def main(argv=None):
             finally:
                 for k, v in saved.items():
                     setattr(ImpostorDraw, k, v)
-            res["variants"][vname] = {"bakeSeconds": bake_s, "tile": imp.tile, "rows": [
+            res["variants"][vname] = {"bakeSeconds": bake_s, "tile": imp.tile,
+                                      "views": imp.views, "atlasBytes": atlas_bytes,
+                                      "sways": bool(imp.sways), "rows": [
                 {k: v for k, v in r.items() if k not in ("images", "per_azimuth")} for r in rows]}
-            print(f"{name} {vname}: bake {bake_s:.1f} s, tile {imp.tile}", flush=True)
+            print(f"{name} {vname}: bake {bake_s:.1f} s, {imp.views} x {imp.views} views of "
+                  f"{imp.tile} texels, atlases {atlas_bytes} bytes, "
+                  f"{'swaying' if imp.sways else 'static'}", flush=True)
             for r in rows:
                 print(f"  {r['pixels']:5.1f} px  C1 {r['c1']:.3f}  C2 {r['c2_pixels']:.2f}/"
                       f"{r['c2_surface']:.2f}  C3 {r['c3']:.3f}  C4 {r['c4']:.2f}"

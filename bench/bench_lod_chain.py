@@ -77,6 +77,7 @@ def main(argv=None):
     from vegbake.io.gltf_write import write_glb_bytes
     from vegbake.lod import LodOptions, lod_stage
     from vegbake.lod.measure import measure_criteria
+    from vegbake.lod.measured import VIEWPORT
     from vegbake.pipeline import Context
     from vegbake.run import build_tree
     from vegbake.viewer.gltf import load_scene
@@ -101,12 +102,23 @@ def main(argv=None):
         info = doc["nodes"][0]["extras"]["vegbake_lod"]["levels"]
         nbytes = own_bytes(doc)
         scene = load_scene(glb)
+        imp = chain.meta.get("impostor")
         t1 = time.perf_counter()
-        rows = [] if args.no_remeasure else measure_criteria(
-            scene, supersample=args.supersample, images=args.strip is not None)
+        rows = []
+        if not args.no_remeasure:
+            # the mesh levels as measure_criteria's default camera sees them, the impostor as
+            # the chain measured it (lod/measured.py): the crop of a VIEWPORT-tall view from
+            # as far away as the tree is that tall (its parallax depends on the distance)
+            n_lv = len(scene.lods)
+            last = n_lv - 1 if imp is not None else None
+            mesh = [k for k in range(1, n_lv) if k != last]
+            rows = measure_criteria(scene, levels=mesh, supersample=args.supersample,
+                                    images=args.strip is not None) if mesh else []
+            if last is not None:
+                rows += measure_criteria(scene, levels=[last], supersample=args.supersample,
+                                         viewport=VIEWPORT, images=args.strip is not None)
         measure_s = time.perf_counter() - t1
         tris0 = info[0]["triangles"]
-        imp = chain.meta.get("impostor")
         # the stage's own rows at each switch height (lod/measured.py ROW_KEYS; the file keeps
         # only C1-C4 and pass)
         stage_rows = [lv.errors.get("measured") for lv in chain.lods] + (

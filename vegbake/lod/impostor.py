@@ -44,7 +44,7 @@ __all__ = ["Impostor", "bake_impostor", "ROWS", "VIEWS", "TILE", "SUBSET", "fall
 #: Bands up the quad (and the fallback cards): the sway is interpolated between them.
 ROWS = 6
 #: Views per side of the hemi-octahedral grid, and texels per side of a view (measured:
-#: docs/lod.md "Impostor").
+#: docs/lod.md "Impostor"; 12 x 12 against 16 x 16 and 20 x 20 on five trees: "The view grid").
 VIEWS = 12
 TILE = 32
 #: How the wind-phase and gain views are picked from the grid (``bake_impostor`` ``subset``;

@@ -1,14 +1,15 @@
 """Build time of a welded tree against the same tree separate: whole ``vegbake build`` runs.
 
-For each ez-tree corpus tree picked (``--tree``, default five of different families) it welds
+For each ez-tree corpus tree picked (``--tree``, default six of different families) it welds
 the tree's tubes (tests/welded_corpus.py, joined) and runs ``vegbake build --lods 1 --json``
 on the separate OBJ and on the welded one, alternately, ``--rounds`` times (interleaved, so
 that a load change hits both alike), in fresh processes.  It prints, per tree, the median
 wall time of each build, their ratio (issue #20's target: welded <= 3x separate) and the
 stages that differ most (the ``times`` of ``--json``), and writes bench/welded_build.json.
-Run it under the quiet lock: ``flock /work/locks/quiet.lock python bench/bench_welded_build.py``.
+Every build is cold (``--no-cache``: a first build, as a user's; ``--cache`` lets the second
+and later rounds read the bake cache, as a rebuild does).  Run it under the quiet lock: ``flock /work/locks/quiet.lock python bench/bench_welded_build.py``.
 
-Run: python bench/bench_welded_build.py [--tree oak_medium_s1]... [--rounds 3] [--no-ao]
+Run: python bench/bench_welded_build.py [--tree oak_medium_s1]... [--rounds 3] [--no-ao] [--cache]
 """
 
 from __future__ import annotations
@@ -46,13 +47,15 @@ def main(argv=None):
     ap.add_argument("--tree", action="append")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--no-ao", action="store_true")
+    ap.add_argument("--cache", action="store_true", help="let rounds after the first use the "
+                    "bake cache (a rebuild)")
     ap.add_argument("--out", default=str(HERE / "welded_build.json"))
     args = ap.parse_args(argv)
     import corpus
     import welded_corpus
 
     names = args.tree or list(TREES)
-    extra = ["--no-ao"] if args.no_ao else []
+    extra = (["--no-ao"] if args.no_ao else []) + ([] if args.cache else ["--no-cache"])
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -83,7 +86,7 @@ def main(argv=None):
     print(f"welded / separate: min {min(r):.2f} median {statistics.median(r):.2f} "
           f"max {max(r):.2f}; {sum(x <= 3.0 for x in r)}/{len(r)} trees <= 3x")
     Path(args.out).write_text(json.dumps({"rounds": args.rounds, "no_ao": args.no_ao,
-                                          "rows": rows}, indent=1) + "\n")
+                                          "cache": args.cache, "rows": rows}, indent=1) + "\n")
     return 0
 
 

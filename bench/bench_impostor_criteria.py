@@ -51,7 +51,12 @@ VARIANTS = {
     # the grid before this round's default (16 x 16 on a sub-grid, lod/impostor.py VIEWS)
     "views12": {"views": 12, "subset": "spread"},
     "views20_subgrid": {"views": 20, "subset": "subgrid"},
+    # the default bake written swaying whatever its sway at the heights measured (the chain
+    # writes it static where that sway is under half a pixel, STATIC_PX)
+    "wind_sway": {},
 }
+#: Variants written swaying at every height.
+SWAY = {"wind_sway"}
 #: Draw variants: ImpostorDraw attributes while the variant is measured (the bake as "wind").
 DRAW = {"parallax2": {"parallax": 2}}
 
@@ -192,7 +197,10 @@ def main(argv=None):
             # drawn from the largest height measured, as the chain would draw it from there:
             # it sways where its sway there is half a pixel or more (a bake's default switch
             # height, 16 px, wrote paper's impostor static, the chain's from 32 px sways)
-            imp = type(imp)(**{**imp.__dict__, "switch_height": float(max(args.heights))})
+            top = float(max(args.heights))
+            if vname in SWAY:       # a switch height where its sway is over half a pixel
+                top = max(top, 2.0 * imp.height / max(imp.sway_m, 1e-9))
+            imp = type(imp)(**{**imp.__dict__, "switch_height": top})
             placed = dataclasses.replace(lod0, switch_height=1080.0)
             glb = tmp / f"{name.replace(':', '_')}_{vname}.glb"
             glb.write_bytes(write_glb_bytes(tree.replace(

@@ -77,6 +77,7 @@ bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_ao_speed.py
 	$(BIN)/python bench/bench_ao_levers.py
 	$(BIN)/python bench/bench_ao_pilot.py --bake
+	$(BIN)/python bench/bench_ao_cv.py
 	$(BIN)/python bench/bench_ao_bounce.py
 	$(BIN)/python bench/bench_ao_cards.py
 	$(BIN)/python bench/bench_speed.py

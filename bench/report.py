@@ -168,6 +168,11 @@ def main():
 
         out += ["## The AO pilot's margin: 2000 points, 1.85 % (issue #25, bench/bench_ao_pilot.py)", "",
                 ao_pilot_markdown(pl)]
+    cv = load("ao_cv.json")
+    if cv:
+        from bench_ao_cv import markdown as ao_cv_markdown
+
+        out += ["**Control variates on the same rays** (bench/bench_ao_cv.py)", "", ao_cv_markdown(cv)]
     bt = load("bigtree.json")
     if bt:
         from bench_bigtree import markdown as bigtree_markdown

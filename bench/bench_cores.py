@@ -6,9 +6,9 @@ traffic; and a numpy loop over a 256 KiB array, L2-resident, compiled code) is r
 alone, then in N processes at once; throughput ratio = N * t(1) / t(N) (N = perfect).  With
 ``--batch`` every round also runs, right after the loops, what issue #25 measures: the plain loop
 of ``run_job`` over bench_batch's trees, a ``vegbake batch`` on a 2-worker Dask cluster
-(bench_batch._Cluster, as a user starts one), and the same trees split over 2 plain forked
-processes (each one ``run_job`` loop over half the trees, AO in one thread: the batch without
-Dask), so the ceiling and the batch's ratio are measured under the same load, round by round.
+(bench_batch._Cluster, as a user starts one), and the same trees split over 2 plain processes
+(fresh interpreters, each warmed by one build, then one ``run_job`` loop over half the trees, AO in
+one thread: the batch without Dask), so the ceiling and the batch's ratio are measured under the same load, round by round.
 The load average before and after is recorded: other users' work shares the vCPUs too.
 
 Run: python bench/bench_cores.py [--rounds 3] [--n 2] [--scale 4] [--batch] [--trees 16];
@@ -223,7 +223,7 @@ def markdown(co) -> str:
         rs = co["rounds"]
         lines += ["", f"The batch in the same rounds ({b['trees']} bench_batch trees, `{b['options']}`): the plain "
                   "`run_job` loop, `vegbake batch` on a {0}-worker Dask cluster, and the trees split over {0} "
-                  "plain forked processes (no Dask). Outputs byte-identical: {1}.".format(b["workers"], b["byte_identical"]),
+                  "plain processes (fresh interpreters, warmed, no Dask). Outputs byte-identical: {1}.".format(b["workers"], b["byte_identical"]),
                   "", "| round | load | numpy ceiling x | python ceiling x | loop s | batch s | batch x loop | "
                   f"{b['workers']} plain processes s | plain x loop |", "|---|---|---|---|---|---|---|---|---|"]
         for r in rs:

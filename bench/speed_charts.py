@@ -60,7 +60,9 @@ def stages_panel(ax, speed):
 
 def scaling_panel(ax, big):
     tri = np.array([s["triangles"] for s in big["series"]], float)
-    for k in ("ao", "load", "hierarchy", "wind", "export"):
+    for k in ("ao", "lod", "load", "hierarchy", "wind", "export"):
+        if k not in big["exponents"]:
+            continue
         t = np.array([s["times"].get(k, np.nan) for s in big["series"]], float)
         ax.loglog(tri, t, "o-", ms=3, label=f"{k} (exponent {big['exponents'].get(k, float('nan')):.2f})")
     wall = np.array([s["wall_s"] for s in big["series"]], float)
@@ -86,6 +88,14 @@ def batch_panel(ax, batch):
     ax.set_xlabel(f"workers ({batch['cpus']} vCPUs)")
     ax.set_ylabel("trees per minute")
     ax.set_title(f"batch scaling (bench_batch, {batch['trees']} trees, {batch['options']})", fontsize=9)
+    cores = _load("cores.json")
+    if cores and cores.get("rounds") and "dask_x_loop" in cores["rounds"][0]:
+        med = lambda k: float(np.median([r[k] for r in cores["rounds"]]))  # noqa: E731
+        la = cores["load_average_before"][0], cores["load_average_after"][0]
+        ax.text(0.98, 0.55, f"bench_cores, one run (load {la[0]:.1f}-{la[1]:.1f}):\n"
+                f"2 processes' ceiling x{med('numpy'):.2f} (numpy), x{med('python'):.2f} (python)\n"
+                f"batch, 2 workers x{med('dask_x_loop'):.2f} the loop; 2 plain processes x{med('plain_x_loop'):.2f}",
+                transform=ax.transAxes, ha="right", fontsize=6)
     ax.legend(fontsize=6)
 
 

@@ -84,6 +84,38 @@ def test_close_pairs_are_the_k_d_trees(flat):
     assert len(close_pairs(pos[:1], tol)) == 0
 
 
+def test_close_pairs_dense_in_x_goes_to_the_k_d_tree_at_once(monkeypatch):
+    """A cloud whose points see many others within the window along x (as a forest of trees side
+    by side in one file does, its weld tolerance growing with its width) is answered by the k-d
+    tree without the sweep, with the same pairs; a sparse one keeps the sweep."""
+    from scipy.spatial import cKDTree
+
+    from vegbake.hierarchy import segment
+
+    rng = np.random.default_rng(3)
+    tol = 1e-3
+    dense = np.column_stack([rng.uniform(0, 0.2, 4000), rng.uniform(0, 10, (4000, 2))])
+    dense = np.concatenate([dense, dense[:300] + 0.4 * tol])
+    sparse_x = dense * [100.0, 1.0, 1.0]
+    assert segment._dense_in_x(np.sort(dense[:, 0]), tol)
+    assert not segment._dense_in_x(np.sort(sparse_x[:, 0]), tol)
+    passes = []
+    real_stack = segment.np.stack
+
+    def counting_stack(*a, **k):  # one np.stack per sweep pass
+        passes.append(1)
+        return real_stack(*a, **k)
+
+    monkeypatch.setattr(segment.np, "stack", counting_stack)
+    got = close_pairs(dense, tol)
+    monkeypatch.setattr(segment.np, "stack", real_stack)
+    assert passes == []
+    ref = {tuple(p) for p in np.sort(cKDTree(dense).query_pairs(tol, output_type="ndarray"), axis=1).tolist()}
+    assert {tuple(p) for p in np.sort(got, axis=1).tolist()} == ref and len(ref) >= 300
+    ref_s = {tuple(p) for p in np.sort(cKDTree(sparse_x).query_pairs(tol, output_type="ndarray"), axis=1).tolist()}
+    assert {tuple(p) for p in np.sort(close_pairs(sparse_x, tol), axis=1).tolist()} == ref_s
+
+
 def test_bush_has_several_roots():
     parts = [tube([x, 0, z], [0.1 * x, 1, 0.1 * z], 2.0, 0.1, 0.05, sides=10, rings=6)
              for x, z in ((0, 0), (0.6, 0.1), (-0.5, 0.4))]

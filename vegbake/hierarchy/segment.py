@@ -45,6 +45,20 @@ def weld(positions: np.ndarray, tol: float) -> np.ndarray:
 
 #: Neighbours in x order tried by :func:`close_pairs` before it hands over to a k-d tree.
 _X_RUN = 32
+#: :func:`close_pairs` hands over at once where more than this share of the points have their
+#: 8th next neighbour in x within the window (:func:`_dense_in_x`).
+_DENSE = 0.05
+
+
+def _dense_in_x(x: np.ndarray, tol: float) -> bool:
+    """Whether the x sweep would be long for these sorted x: a share over :data:`_DENSE` of the
+    points see 8 others within ``2 tol`` along x.  The weld's tolerance is relative to the tree's
+    size, so a mesh many times wider at the same density (a forest in one file: bench_bigtree's
+    10 copies of `paper`, 537 k vertices, 88 %) needs a window tens of points long, the sweep
+    then costs O(n x window) and falls back anyway (1.29 s there against 0.28 s for the k-d tree
+    at once); one tree (`paper`: 0.0 %, 4 copies 0.5 %) keeps the sweep."""
+    k = 8
+    return len(x) > k and np.count_nonzero(x[k:] - x[:-k] <= 2.0 * tol) > _DENSE * len(x)
 
 
 def close_pairs(positions: np.ndarray, tol: float) -> np.ndarray:
@@ -55,7 +69,8 @@ def close_pairs(positions: np.ndarray, tol: float) -> np.ndarray:
     the k-d tree sums it (``dx^2 + dy^2 + dz^2 <= tol^2``).  A weld tolerance is tiny, so each
     point has a neighbour or two in that window: 4x faster than building a k-d tree
     (53k vertices: 5 ms against 24 ms).  Where more than :data:`_X_RUN` points share a window
-    (a mesh flat in x), the k-d tree answers instead.  The order of the pairs differs, which
+    (a mesh flat in x), or many points have long windows (:func:`_dense_in_x`), the k-d tree
+    answers instead.  The order of the pairs differs, which
     the weld's components do not see.
 
     Returns
@@ -66,6 +81,8 @@ def close_pairs(positions: np.ndarray, tol: float) -> np.ndarray:
     pos = np.asarray(positions, np.float64)
     order = np.argsort(pos[:, 0], kind="stable")
     x = pos[order, 0]
+    if _dense_in_x(x, tol):
+        return cKDTree(pos).query_pairs(tol, output_type="ndarray")
     r2 = tol * tol
     found = []
     i = np.flatnonzero(x[1:] - x[:-1] <= 2.0 * tol)

@@ -473,3 +473,18 @@ def test_a_child_inside_its_parents_band_takes_the_parents_blend(eztree_corpus, 
     tree, truth, _ = welded_corpus.build(w)
     assert mw.edge_stretch(tree).max() < 0.12
     assert mw.weld_junction_gaps(tree, truth).max() < 1e-3
+
+
+def test_a_child_inside_its_parents_band_inherits_the_parents_blend(eztree_corpus, tmp_path):
+    """oak_medium_s1 welded: a level-4 twig whose parent is blended where it leaves inherited
+    the parent's unblended weights at its attachment; with the parent's correction only in
+    the twig's own 3 cm band, the correction faded out within it and a trunk edge there
+    changed by 515 %.  Every branch now inherits the correction at its base (its leaves too):
+    28 %."""
+    import welded_corpus
+
+    e = next(x for x in eztree_corpus if x.name == "oak_medium_s1")
+    w = welded_corpus.weld(e.obj, e.truth, tmp_path)
+    tree, truth, _ = welded_corpus.build(w)
+    assert mw.edge_stretch(tree).max() < 0.6
+    assert mw.weld_stretch(tree, truth).max() < 0.01

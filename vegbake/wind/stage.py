@@ -95,9 +95,12 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
     curve = curve_offsets(ctab, br.vertex_branch, br.vertex_s, tree.trunk.positions)
     if br.weld_dist is not None:
         # a welded trunk's cuts: the parent's data eased into the child's (wind/weld_blend.py)
-        weights, curve, blended = blend_welds(br, tree.trunk.positions, weights, curve, offset,
-                                              att, brow, level_length, ctab, curve_offsets)
+        weights, curve, blended, inherited = blend_welds(
+            br, tree.trunk.positions, weights, curve, offset, att, brow, level_length, ctab,
+            curve_offsets)
         ctx.counts["weld_blended_vertices"] = int(blended.sum())
+    else:
+        inherited = None
     leaves = tree.leaves
     if leaves is not None and leaves.n_faces:
         size = float(np.linalg.norm(np.ptp(tree.trunk.positions, axis=0))) or 1.0
@@ -105,9 +108,14 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
             leaves.positions, leaves.faces, br, weld_tol=1e-6 * size, rng=rng,
             leaf_uv=leaves.uvs, trunk=tree.trunk)
         lw, lr = branch_point_weights(br, lbranch, ls, offset, att, brow, level_length)
+        lc = curve_offsets(ctab, lbranch, ls, pivot)
+        if inherited is not None:
+            # a welded branch inherits its parent's blended data: its leaves with it
+            lw = np.clip(lw + inherited[0][lbranch], 0.0, 1.0)
+            lc = lc + inherited[1][lbranch]
         leaf_weights = lw[leaf_of_vertex]
         leaf_rows = lr[leaf_of_vertex]
-        leaf_curve = curve_offsets(ctab, lbranch, ls, pivot)[leaf_of_vertex]
+        leaf_curve = lc[leaf_of_vertex]
         leaf_pivot = np.concatenate([pivot[leaf_of_vertex], lphase[leaf_of_vertex, None]],
                                     axis=1).astype(np.float32)
         leaf_branch = lbranch

@@ -24,17 +24,17 @@ child's own level the parent's weight is 0, so the row does not matter where ``t
 Every term of the displacement is continuous in the weights, so the blended field has no
 jump at any time or strength.
 
-**Nested cuts.**  Where a child leaves inside its parent's own band (the parent's vertices
-there are blended towards the grandparent), ``W_parent(x)`` alone is the parent's unblended
-weights, so the child's side of the cut moved as the parent would without its own blend: on
-6 welded ez-tree trees every child-parent cut edge changing by more than 5 % (66 of 66) had its
-parent vertex inside the parent's band, against 5-13 % of all such edges.  The parent target
-is therefore ``W_parent(x) + delta(x)``, ``delta`` the parent's own blend correction (blended
-minus unblended weights and curve offsets of its vertices) interpolated by inverse squared
-distance over the :data:`NEST_K` parent vertices nearest ``x`` (measured instead: modified
-Shepard weights, continuous where that set changes: oak_large_s1 10.5 -> 13.2 %, no tree
-better); pieces are blended level by
-level, so a parent's correction is final when its children take it.
+**Nested cuts.**  A child that leaves inside its parent's own band (the parent's vertices
+there are blended towards the grandparent) inherits, at the parent's levels, the parent's
+*unblended* weights at its attachment, and ``W_parent(x)`` at its cut is unblended too: its
+side of the cut moved as the parent would without its own blend (on 6 welded ez-tree trees
+every child-parent cut edge changing by more than 5 %, 66 of 66, had its parent vertex inside
+the parent's band, against 5-13 % of all such edges).  So the parent's blend correction
+``delta`` (its vertices' blended minus unblended weights and curve offsets, interpolated by
+inverse squared distance over its :data:`NEST_K` vertices nearest a point) is carried down:
+every branch's inherited levels take ``delta`` at its base (and its leaves with it:
+``inherited``), and in its band ``W_parent(x) + delta(x)``.  Branches are blended top-down
+(by level), so a parent's data are final when its children take them.
 """
 
 from __future__ import annotations
@@ -83,6 +83,9 @@ def blend_welds(br: Branches, positions, weights, curve, offset, att, brow, leve
     curve : (n, 4, 3) float64
     blended : (n,) bool
         Vertices whose data changed.
+    inherited : tuple of (b, 4) and (b, 4, 3) float64
+        Per branch, the parent's blend correction at its attachment added to the levels it
+        inherits (0 where none): the leaves bound to a branch take it too.
     """
     vb = br.vertex_branch
     par = br.parent[vb]
@@ -92,8 +95,10 @@ def blend_welds(br: Branches, positions, weights, curve, offset, att, brow, leve
     weights = np.asarray(weights, np.float64).copy()
     curve = np.asarray(curve, np.float64).copy()
     blended = np.zeros(len(vb), bool)
+    off_w = np.zeros((br.n_branches, 4))
+    off_c = np.zeros((br.n_branches, 4, 3))
     if not len(sel):
-        return weights, curve, blended
+        return weights, curve, blended, (off_w, off_c)
     p = par[sel]
     x = np.asarray(positions, np.float64)[sel]
     s_p = br.weld_parent_s[sel]
@@ -101,38 +106,53 @@ def blend_welds(br: Branches, positions, weights, curve, offset, att, brow, leve
     wp, _ = branch_point_weights(br, p, s_p, offset, att, brow, level_length)
     cp = curve_offsets(ctab, p, s_p, x)
     u = np.clip(d[sel] / np.maximum(length[sel], 1e-30), 0.0, 1.0)
-    t = (u * u * (3.0 - 2.0 * u))[:, None]
-    # nested cuts: a child leaving inside its parent's own band takes, besides the parent's
-    # weights at its projection, the parent's blend correction around it (inverse squared
-    # distance over the parent's NEST_K nearest vertices); parents' blends are done first
+    t = u * u * (3.0 - 2.0 * u)
     pos = np.asarray(positions, np.float64)
     w0, c0 = weights.copy(), curve.copy()
-    lv = br.level[vb[sel]]
-    kq = NEST_K
-    by_branch = np.argsort(vb, kind="stable")          # each branch's vertices, ascending
+    by_branch = np.argsort(vb, kind="stable")             # each branch's vertices, ascending
     bounds = np.searchsorted(vb[by_branch], np.arange(br.n_branches + 1))
-    for k in np.unique(lv):               # levels, then parents with a band: per branch
-        g = np.nonzero(lv == k)[0]
-        dwg = np.zeros((len(g), 4))
-        dcg = np.zeros((len(g), 4, 3))
-        for q in np.unique(p[g]):
-            own = by_branch[bounds[q]:bounds[q + 1]]
-            dq = weights[own] - w0[own]
-            if not np.any(dq):
-                continue
-            gq = g[p[g] == q]
-            kk = min(kq, len(own))
-            dd, nb = cKDTree(pos[own]).query(x[gq], k=kk)
-            dd, nb = dd.reshape(len(gq), kk), nb.reshape(len(gq), kk)
-            iw = 1.0 / np.maximum(dd, 1e-12) ** 2
-            iw /= iw.sum(axis=1, keepdims=True)
-            m = np.searchsorted(g, gq)
-            dwg[m] = np.einsum("vk,vkl->vl", iw, dq[nb])
-            dcg[m] = np.einsum("vk,vklj->vlj", iw, (curve[own] - c0[own])[nb])
-        gi = sel[g]
-        tg = t[g]
-        weights[gi] = (1.0 - tg) * (wp[g] + dwg) + tg * w0[gi]
-        curve[gi] = (1.0 - tg[..., None]) * (cp[g] + dcg) + tg[..., None] * c0[gi]
-    blended[sel] = True
-    return weights, curve, blended
+    in_sel = np.full(len(vb), -1, np.int64)
+    in_sel[sel] = np.arange(len(sel))
+    trees: dict[int, cKDTree] = {}
 
+    def correction(q, pts):
+        """The parent ``q``'s blend correction at ``pts`` (inverse squared distance over its
+        NEST_K nearest vertices), (m, 4) and (m, 4, 3)."""
+        own = by_branch[bounds[q]:bounds[q + 1]]
+        dq, dcq = weights[own] - w0[own], curve[own] - c0[own]
+        if not len(own) or not (dq.any() or dcq.any()):
+            return np.zeros((len(pts), 4)), np.zeros((len(pts), 4, 3))
+        if q not in trees:
+            trees[q] = cKDTree(pos[own])
+        kk = min(NEST_K, len(own))
+        dd, nb = trees[q].query(pts, k=kk)
+        dd, nb = dd.reshape(len(pts), kk), nb.reshape(len(pts), kk)
+        iw = 1.0 / np.maximum(dd, 1e-12) ** 2
+        iw /= iw.sum(axis=1, keepdims=True)
+        return np.einsum("vk,vkl->vl", iw, dq[nb]), np.einsum("vk,vklj->vlj", iw, dcq[nb])
+
+    # top-down, so that a parent's data are final when its children take them: per branch
+    # (a few hundred), vectorised over its vertices
+    kids = np.nonzero(br.parent >= 0)[0]
+    for c in kids[np.argsort(br.level[kids], kind="stable")]:
+        q = int(br.parent[c])
+        own = by_branch[bounds[c]:bounds[c + 1]]
+        inherit = np.arange(4) < min(int(br.level[c]), 4)
+        da, dca = correction(q, br.base[c][None])
+        off_w[c] = np.where(inherit, da[0], 0.0)
+        off_c[c] = np.where(inherit[:, None], dca[0], 0.0)
+        if not len(own):
+            continue
+        weights[own] = w0[own] + off_w[c]
+        curve[own] = c0[own] + off_c[c]
+        band = own[in_sel[own] >= 0]
+        if len(band):
+            j = in_sel[band]
+            dw, dc = correction(q, pos[band])
+            tj = t[j][:, None]
+            weights[band] = (1.0 - tj) * (wp[j] + dw) + tj * weights[band]
+            curve[band] = (1.0 - tj[..., None]) * (cp[j] + dc) + tj[..., None] * curve[band]
+    np.clip(weights, 0.0, 1.0, out=weights)
+    blended[sel] = True
+    blended |= np.any(weights != w0, axis=1)
+    return weights, curve, blended, (off_w, off_c)

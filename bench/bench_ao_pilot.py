@@ -15,7 +15,10 @@ lands at for each pilot seed, without baking whole trees:
   rays (the time of the bake) its median picks;
 * with ``--bake``, whole default bakes (``bake_ao``, the build's seed) with the old pilot
   (1000 points, 1.75 %) and the new default (``PILOT_POINTS``, ``AOOptions.target_rms``),
-  interleaved ``--bake-repeats`` times: rays, RMS against the reference subset, AO CPU seconds.
+  interleaved ``--bake-repeats`` times: rays, RMS against the reference subset, AO CPU seconds;
+* with ``--classes``, the error per slot class (trunk, leaf fronts, leaf backs) at three ray
+  counts and the ray split between the classes that reaches the target with the fewest rays
+  (each class its own count, the overall mean squared error held), against one count for all.
 
 Run: python bench/bench_ao_pilot.py [--trees paper large oak_medium] [--seeds 16] [--bake]; writes
 bench/ao_pilot.json and prints the table.
@@ -112,7 +115,44 @@ def bakes(b: Bench, repeats: int) -> dict:
     return out
 
 
-def run_tree(name: str, n_ref: int, seeds: int, curve_seeds: int, bake_repeats: int = 0) -> dict:
+def per_class(b: Bench, grid, target: float, seeds: int = 3) -> dict:
+    """RMS per slot class at each ray count of ``grid``; the best split of rays between classes."""
+    from scipy.optimize import brentq, minimize
+
+    kw = cast_kw(b)
+    n_t, n_l = b.trunk.n_vertices, b.leaves.n_vertices
+    cls = np.where(b.sub < n_t, 0, np.where(b.sub < n_t + n_l, 1, 2))
+    every = np.arange(len(b.origins))
+    share = np.bincount(np.where(every < n_t, 0, np.where(every < n_t + n_l, 1, 2)), minlength=3) / len(every)
+    rms = np.zeros((len(grid), 3))
+    for gi, n in enumerate(grid):
+        sq = np.zeros(3)
+        for s in range(seeds):
+            v, _, _, _ = ao.accessibility(b.scene, b.origins[b.sub], b.axes[b.sub], rays=int(n),
+                                          rng=np.random.default_rng(77 + s + 100 * int(n)), **kw)
+            e2 = ((v - b.ref) ** 2).mean(axis=1)
+            sq += [e2[cls == c].mean() if (cls == c).any() else 0.0 for c in range(3)]
+        rms[gi] = np.sqrt(sq / seeds)
+    fits = [np.polyfit(np.log(grid), np.log(np.maximum(rms[:, c], 1e-12)), 1) for c in range(3)]
+
+    def err(c, n):
+        return np.exp(fits[c][1] + fits[c][0] * np.log(n))
+
+    def total(ns):
+        return np.sqrt(sum(share[c] * err(c, ns[c]) ** 2 for c in range(3)))
+
+    uniform = brentq(lambda n: total([n] * 3) - target, 4, 1e5)
+    best = minimize(lambda ln: sum(share[c] * np.exp(ln[c]) for c in range(3)), np.log([uniform] * 3),
+                    constraints=[{"type": "eq", "fun": lambda ln: total(np.exp(ln)) - target}])
+    split = np.exp(best.x)
+    return {"classes": ["trunk", "leaf fronts", "leaf backs"], "slot_share": share.tolist(), "grid": list(map(int, grid)),
+            "rms": rms.tolist(), "alpha": [float(-f[0]) for f in fits], "target_rms": target,
+            "uniform_rays": float(uniform), "split_rays": split.tolist(),
+            "split_vs_uniform": float(sum(share * split) / uniform)}
+
+
+def run_tree(name: str, n_ref: int, seeds: int, curve_seeds: int, bake_repeats: int = 0,
+             classes: bool = False) -> dict:
     t0 = time.perf_counter()
     b = Bench(name, n_ref)
     log(f"{name}: {len(b.origins)} slots, reference on {n_ref} in {time.perf_counter() - t0:.1f} s")
@@ -132,6 +172,9 @@ def run_tree(name: str, n_ref: int, seeds: int, curve_seeds: int, bake_repeats: 
     for p in pil.values():
         p["rays_vs_default"] = p["rays_median"] / base["rays_median"]
     out = {"tree": name, "slots": len(b.origins), "reference_slots": n_ref, "curve": c, "pilots": pil}
+    if classes:
+        out["classes"] = per_class(b, [int(r["rays"]) for r in c["rows"][::2]], ao.AOOptions().target_rms)
+        log(f"{name}: per class " + json.dumps(out["classes"]))
     if bake_repeats:
         out["bakes"] = bakes(b, bake_repeats)
         log(f"{name}: bakes " + "; ".join(f"{k} " + ", ".join(f"{r['rays']} rays {100 * r['rms']:.2f} % "
@@ -167,6 +210,20 @@ def markdown(res: dict) -> str:
                                  f"{100 * rs[0]['rms']:.2f} % | {min(cpu):.2f} / {max(cpu):.2f} | "
                                  f"{min(wall):.2f} / {max(wall):.2f} |")
         bake_rows.append("")
+    cl = [t for t in res["trees"] if "classes" in t]
+    class_rows = []
+    if cl:
+        class_rows = ["Rays per slot class (trunk, leaf fronts, leaf backs; each class its own count, the "
+                      "overall error held at the target):", "",
+                      "| tree | slot shares | RMS per class at each ray count | best split / one count for all |",
+                      "|---|---|---|---|"]
+        for t in cl:
+            k = t["classes"]
+            per = "; ".join(f"{n}: " + " / ".join(f"{100 * x:.2f}" for x in r) + " %" for n, r in zip(k["grid"], k["rms"]))
+            class_rows.append(f"| `{t['tree']}` | " + " / ".join(f"{x:.2f}" for x in k["slot_share"]) + f" | {per} | "
+                              + " / ".join(f"{x:.0f}" for x in k["split_rays"]) + f" rays against {k['uniform_rays']:.0f}: "
+                              f"{k['split_vs_uniform']:.3f}x |")
+        class_rows.append("")
     curves = "; ".join(f"`{t['tree']}` " + ", ".join(f"{r['rays']}: {100 * r['rms']:.2f} %" for r in t["curve"]["rows"])
                        + f" (alpha {t['curve']['alpha']:.2f})" for t in res["trees"])
     return "\n".join([
@@ -175,7 +232,7 @@ def markdown(res: dict) -> str:
         f"the 4096-ray product reference; the bake's estimator (lattice, roulette) on that subset at five ray "
         f"counts ({res['curve_seeds']} randomisations each) gives its RMS against rays: {curves}. Each pilot "
         f"configuration run with {res['seeds']} seeds; a seed's bake RMS is that curve at the rays its pilot "
-        "picked.", "", *head, *rows, "", *bake_rows])
+        "picked.", "", *head, *rows, "", *bake_rows, *class_rows])
 
 
 def main(argv=None):
@@ -186,13 +243,14 @@ def main(argv=None):
     ap.add_argument("--curve-seeds", type=int, default=3)
     ap.add_argument("--bake", action="store_true", help="also whole bakes, old pilot against the new default")
     ap.add_argument("--bake-repeats", type=int, default=2)
+    ap.add_argument("--classes", action="store_true", help="also the error and best ray split per slot class")
     ap.add_argument("--json", default=str(HERE / "ao_pilot.json"))
     args = ap.parse_args(argv)
     res = {"load_average_before": os.getloadavg(), "seeds": args.seeds, "curve_seeds": args.curve_seeds,
            "configs": [list(c) for c in CONFIGS], "trees": []}
     for name in args.trees:
         res["trees"].append(run_tree(name, args.ref, args.seeds, args.curve_seeds,
-                                     args.bake_repeats if args.bake else 0))
+                                     args.bake_repeats if args.bake else 0, args.classes))
     res["load_average_after"] = os.getloadavg()
     Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
     print(markdown(res))

@@ -282,6 +282,67 @@ def test_a_leaf_the_sun_grazes_does_not_shadow_itself(paper_view):
     assert 0.2 < behind < 0.85, behind
 
 
+def _cards_along_the_sun(leaf, bark, placements, *, height=30.0, trunk=40.0):
+    """Vertical 1 m leaf cards facing +X (the sun's side) on a ``trunk``-metre bark sliver:
+    ``placements`` (gap, side) put a card ``gap`` metres (horizontally) nearer the sun along its
+    20-degree ray from the card at (0, ``height``, 0) and ``side`` metres across it (along Z)."""
+    from vegbake.viewer.gltf import Primitive, Scene
+    from vegbake.viewer.sky import sun_direction
+
+    sun = sun_direction(20.0, 0.0)
+    unit = sun / math.hypot(sun[0], sun[2])
+    quads = []
+    for gap, side in placements:
+        c = np.array([0.0, height, side]) + gap * unit
+        t, b = np.array([0.0, 0.0, -0.5]), np.array([0.0, 0.5, 0.0])
+        quads.append([c - t - b, c + t - b, c + t + b, c - t + b])
+    n = len(quads)
+    pos = np.array(quads, np.float32).reshape(-1, 3)
+    quad = np.array([0, 1, 2, 0, 2, 3], np.uint32)
+    leaves = Primitive(name="leaves", positions=pos, normals=np.tile(np.float32([1, 0, 0]), (len(pos), 1)),
+                       uvs=np.tile(np.float32([[0, 1], [1, 1], [1, 0], [0, 0]]), (n, 1)),
+                       indices=np.concatenate([quad + 4 * k for k in range(n)]),
+                       material=leaf.material)
+    leaves.pivots = np.concatenate([pos, np.zeros((len(pos), 1), np.float32)], axis=1)
+    stick = Primitive(name="bark", positions=np.float32([[0, 0, 3], [0.1, 0, 3], [0, trunk, 3]]),
+                      normals=np.tile(np.float32([0, 0, 1]), (3, 1)), uvs=np.zeros((3, 2), np.float32),
+                      indices=np.array([0, 1, 2], np.uint32), material=bark.material)
+    return Scene(primitives=[leaves, stick])
+
+
+def test_a_clump_shadows_its_own_rear_leaves(paper_view):
+    """Two cards 1.2 m apart along the sun's ray (a clump) at the far end of a crown whose
+    nearest leaf, 15 m nearer the sun and 4 m aside, sets the leaf-layer slices' range: with
+    slices spanning the crown evenly (``deep_layers`` off, as before) both cards fall in one
+    1.9 m slice, where leaves never shadow each other, and the rear card got the whole sun
+    (1.00 of its unshadowed self; Aspen Small's sparse clumps backlit 1.40x Cycles',
+    docs/translucency.md §16).  The slices now start at each texel's first leaf (deep opacity
+    maps): the front card is slice 0 there, the rear one slice 2, shadowed."""
+    from vegbake.viewer.render import IDS, Renderer
+
+    src, r0 = paper_view
+    leaf = next(p for p in src.primitives if p.is_leaves)
+    bark = next(p for p in src.primitives if not p.is_leaves)
+    scene = _cards_along_the_sun(leaf, bark, [(0.0, 0.0), (1.2, 0.0), (14.0, 4.0)])
+    opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=0.0, translucency=False,
+                               specular=False, sky_light=False, bounce=False, ground=False)
+    ratio = {}
+    for deep in (False, True):
+        lum = {}
+        for shadows in (True, False):
+            r = Renderer(scene, dataclasses.replace(opts, shadows=shadows, deep_layers=deep))
+            cam = r.camera
+            cam.target, cam.azimuth, cam.elevation, cam.distance = np.array([0.0, 30.0, 0.0]), 45.0, 0.0, 3.0
+            cam.fov = 15.0
+            hdr = r.render(hdr=True)[..., :3].astype(np.float64)
+            leaf_px = r.ids() == IDS["leaves"]
+            assert leaf_px.sum() > 300
+            lum[shadows] = float((hdr[leaf_px] @ np.array([0.2126, 0.7152, 0.0722])).mean())
+        ratio[deep] = lum[True] / lum[False]
+    assert ratio[False] > 0.97, ratio            # the crown-wide slices: one slice, unshadowed
+    assert 0.2 < ratio[True] < 0.85, ratio
+
+
 def test_maps_smaller_than_the_albedo_mip_over_the_leaf_only():
     """A 64 px HL2 or translucency map under a 1024 px albedo (ez-tree's leaves): its mips
     average over the texels inside the leaf's cutout, as a map of the albedo's size does, so a

@@ -73,7 +73,7 @@ GLSL_VARIANTS = [("animate.comp", "comp", {"LEAVES": l, "MOTION_VECTORS": m}) fo
 GLSL_VARIANTS += [("tree.vert", "vert", {"WIND_IN_VERTEX": w, "LEAVES": l, "WIND_GROUP": 2})
                   for w in (0, 1) for l in (0, 1)]
 GLSL_VARIANTS += [(f, "frag", {}) for f in ("bark.frag", "leaves.frag", "leaves_depth.frag",
-                                             "leaves_layers.frag")]
+                                             "leaves_layers.frag", "leaves_front.frag")]
 
 
 @requires_glslang()

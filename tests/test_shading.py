@@ -182,7 +182,8 @@ def _run_shader(language, cases):
         {"binding": 0, "visibility": SS, "buffer": {"type": BT.uniform}},
         {"binding": 3, "visibility": SS, "sampler": {"type": "filtering"}},
         {"binding": 4, "visibility": SS, "texture": tex},
-        {"binding": 5, "visibility": SS, "texture": tex}])
+        {"binding": 5, "visibility": SS, "texture": tex},
+        {"binding": 6, "visibility": SS, "texture": tex}])
     ro = BT.storage if language == "glsl" else BT.read_only_storage
     g1 = dev.create_bind_group_layout(entries=[
         {"binding": 0, "visibility": SS, "buffer": {"type": ro}},
@@ -191,11 +192,11 @@ def _run_shader(language, cases):
         layout=dev.create_pipeline_layout(bind_group_layouts=[g0, g1]),
         compute={"module": module, "entry_point": "main"})
     frame = np.zeros(64, np.float32)
-    frame[52:56] = [0.2, 10.0, 8.0, 0.0]                 # layers: z0, slices per unit, count
+    frame[52:56] = [0.2, 10.0, 8.0, 1.0]     # layers: z0, slices per unit, count, growth 1
     frame[56:59] = [0.095, 0.17, 0.0014]
     fbuf = dev.create_buffer_with_data(data=frame.tobytes(), usage=wgpu.BufferUsage.UNIFORM)
     views = []
-    for part in (COUNTS[:4], COUNTS[4:]):
+    for part in (COUNTS[:4], COUNTS[4:], np.zeros(4)):      # slices 0-3, 4-7, the front 0
         t = dev.create_texture(size=(1, 1, 1), format="rgba16float",
                                usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST)
         dev.queue.write_texture({"texture": t}, part.astype(np.float16).tobytes(),
@@ -206,7 +207,8 @@ def _run_shader(language, cases):
     out = dev.create_buffer(size=n * 16, usage=wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC)
     b0 = dev.create_bind_group(layout=g0, entries=[
         {"binding": 0, "resource": {"buffer": fbuf}}, {"binding": 3, "resource": sampler},
-        {"binding": 4, "resource": views[0]}, {"binding": 5, "resource": views[1]}])
+        {"binding": 4, "resource": views[0]}, {"binding": 5, "resource": views[1]},
+        {"binding": 6, "resource": views[2]}])
     b1 = dev.create_bind_group(layout=g1, entries=[
         {"binding": 0, "resource": {"buffer": inp}}, {"binding": 1, "resource": {"buffer": out}}])
     dispatch(dev, pipe, [b0, b1], n)

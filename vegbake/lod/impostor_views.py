@@ -132,7 +132,8 @@ class ViewRenderer:
                   {"binding": 2, "resource": r.samplers["shadow"]},
                   {"binding": 3, "resource": r.samplers["material"]},
                   {"binding": 4, "resource": r.layer_views[0]},
-                  {"binding": 5, "resource": r.layer_views[1]}]
+                  {"binding": 5, "resource": r.layer_views[1]},
+                  {"binding": 6, "resource": r.front_view}]
         frame_buf, sky_buf = r.frame_buf, r.sky_buf
         for cam in cameras:
             fb = dev.create_buffer(size=256, usage=BU.UNIFORM | BU.COPY_DST)
@@ -186,22 +187,7 @@ class ViewRenderer:
                 if g.has_wind:
                     r.animators[g.leaves].encode(enc, g.anim_bind, g.n_vertices)
         if r.options.shadows:
-            rp = enc.begin_render_pass(color_attachments=[], depth_stencil_attachment={
-                "view": r.shadow_view, "depth_clear_value": 1.0, "depth_load_op": "clear",
-                "depth_store_op": "store"})
-            rp.set_bind_group(0, r.shadow_frame_bind)
-            for g in prims:
-                if not g.leaves:
-                    draw(rp, g, "shadow", wind_on)
-            rp.end()
-            rp = enc.begin_render_pass(color_attachments=[{
-                "view": v, "clear_value": (0, 0, 0, 0), "load_op": "clear", "store_op": "store"}
-                for v in r.layer_views])
-            rp.set_bind_group(0, r.shadow_frame_bind)
-            for g in prims:
-                if g.leaves:
-                    draw(rp, g, "layers", wind_on)
-            rp.end()
+            r.encode_light_maps(enc, prims, lambda rp, g, kind: draw(rp, g, kind, wind_on))
         depth_view = r.depth.create_view()
         order = list(range(self.n)) if views is None else [int(v) for v in views]
         # the views in chunks, one submission each: a software rasteriser (llvmpipe/lavapipe)

@@ -16,6 +16,9 @@ LDR_FORMAT = "rgba8unorm"
 ID_FORMAT = "r8uint"
 LAYER_FORMAT = "rgba16float"
 LAYER_SLICES = 8
+#: The leaves' first light depth per texel (deep opacity maps' depth map), r16float: the light
+#: depth over the leaves' range (z - z0) / (z1 - z0), min-blended.
+FRONT_FORMAT = "r16float"
 #: Values of the id target (``Renderer.ids``): what each pixel shows.
 IDS = {"sky": 0, "ground": 1, "bark": 2, "leaves": 3}
 GROUND_RADIUS = 20000.0          # metres: far enough for the haze to hide its edge
@@ -56,6 +59,11 @@ class RenderOptions:
                                       # docs/translucency.md §12)
     layer_transmission: bool = True   # the sun through leaf layers at their transmittance;
                                       # off: each layer blocks it (a path tracer's direct light)
+    deep_layers: bool = True          # leaf-layer slices from each texel's first leaf (deep
+                                      # opacity maps, docs/translucency.md §17); off: from the
+                                      # crown's nearest leaf, evenly (as before)
+    layer_growth: float = 2.0         # slice k spans [(k/8)^g, ((k+1)/8)^g] of the leaves'
+                                      # light depth behind the first leaf (deep_layers only)
     exposure: str = "rest"            # "rest": Lbar of the rest pose, fixed; "frame": per frame
     ground: bool = True
     strength_scale: float = 1.0
@@ -76,6 +84,9 @@ class RenderOptions:
         if self.layer_size < 16 or self.layer_size > 4096:
             raise OptionsError(f"leaf-layer map size {self.layer_size} is invalid (16..4096)",
                                stage="viewer", fix="pass --layer-size 1024")
+        if not (1.0 <= self.layer_growth <= 4.0):
+            raise OptionsError(f"layer growth {self.layer_growth} is invalid, it must be in "
+                               f"[1, 4]", stage="viewer", fix="pass layer_growth=2")
         if not (0.0 <= self.haze < 1.0):
             raise OptionsError(f"haze {self.haze} is invalid, it must be in [0, 1) per metre",
                                stage="viewer", fix="pass --haze 0.0015")

@@ -7,13 +7,15 @@ from __future__ import annotations
 from .. import shaders
 from ..errors import OptionsError
 from .gpu import ANIMATED_STRIDE, WindAnimator, WindData
-from .options import DEPTH_FORMAT, HDR_FORMAT, ID_FORMAT, LAYER_FORMAT
+from .options import DEPTH_FORMAT, FRONT_FORMAT, HDR_FORMAT, ID_FORMAT, LAYER_FORMAT
 
 __all__ = ["Pipelines", "MAIN_TARGETS", "LAYER_TARGETS"]
 
 MAIN_TARGETS = [{"format": HDR_FORMAT}, {"format": ID_FORMAT}]
 _ADD = {"operation": "add", "src_factor": "one", "dst_factor": "one"}
 LAYER_TARGETS = [{"format": LAYER_FORMAT, "blend": {"color": _ADD, "alpha": _ADD}}] * 2
+_MIN = {"operation": "min", "src_factor": "one", "dst_factor": "one"}
+FRONT_TARGETS = [{"format": FRONT_FORMAT, "blend": {"color": _MIN, "alpha": _MIN}}]
 
 
 class Pipelines:
@@ -34,6 +36,8 @@ class Pipelines:
             {"binding": 4, "visibility": SS.FRAGMENT,
              "texture": {"sample_type": "float", "view_dimension": "2d"}},
             {"binding": 5, "visibility": SS.FRAGMENT,
+             "texture": {"sample_type": "float", "view_dimension": "2d"}},
+            {"binding": 6, "visibility": SS.FRAGMENT,
              "texture": {"sample_type": "float", "view_dimension": "2d"}},
         ])
         tex_entry = {"sample_type": "float", "view_dimension": "2d"}
@@ -58,7 +62,8 @@ class Pipelines:
                     "vert": ("tree.vert", "vert", dict(WIND_IN_VERTEX=0, LEAVES=0, WIND_GROUP=2)),
                     "bark": ("bark.frag", "frag", {}), "leaves": ("leaves.frag", "frag", {}),
                     "depth": ("leaves_depth.frag", "frag", {}),
-                    "layers": ("leaves_layers.frag", "frag", {})}.items():
+                    "layers": ("leaves_layers.frag", "frag", {}),
+                    "front": ("leaves_front.frag", "frag", {})}.items():
                 self.glsl_mods[key] = dev.create_shader_module(
                     label=name, code=compile_glsl(shaders.load(name, "glsl", **variables), stage))
         self.mod_ground = dev.create_shader_module(
@@ -177,7 +182,7 @@ class Pipelines:
         return {"module": self.mod_vert, "entry_point": entry, "buffers": buffers}
 
     def _pipeline(self, kind: str, leaves: bool, wind_path: str):
-        """kind: main, prepass, shadow (bark) or layers (leaves)."""
+        """kind: main, prepass, shadow (bark), front or layers (leaves)."""
         key = (kind, leaves, wind_path)
         if key in self._pipelines:
             return self._pipelines[key]
@@ -196,9 +201,9 @@ class Pipelines:
             if leaves:
                 depth = {"format": DEPTH_FORMAT, "depth_write_enabled": False,
                          "depth_compare": "less-equal"}
-        elif kind == "layers":
-            fragment = {"module": self.mod_leaves, "entry_point": "fs_leaf_layers",
-                        "targets": LAYER_TARGETS}
+        elif kind in ("layers", "front"):
+            fragment = {"module": self.mod_leaves, "entry_point": f"fs_leaf_{kind}",
+                        "targets": LAYER_TARGETS if kind == "layers" else FRONT_TARGETS}
             depth = None
         elif leaves:
             fragment = {"module": self.mod_leaves, "entry_point": "fs_leaves_depth",
@@ -225,9 +230,9 @@ class Pipelines:
                         "entry_point": "main", "targets": MAIN_TARGETS}
             if leaves:
                 depth = dict(depth, depth_write_enabled=False, depth_compare="less-equal")
-        elif kind == "layers":
-            fragment = {"module": self.glsl_mods["layers"], "entry_point": "main",
-                        "targets": LAYER_TARGETS}
+        elif kind in ("layers", "front"):
+            fragment = {"module": self.glsl_mods[kind], "entry_point": "main",
+                        "targets": LAYER_TARGETS if kind == "layers" else FRONT_TARGETS}
             depth = None
         elif leaves:
             fragment = {"module": self.glsl_mods["depth"], "entry_point": "main", "targets": []}
@@ -298,6 +303,9 @@ class Pipelines:
                                              usage=TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
                           for _ in range(2)]
         self.layer_views = [t.create_view() for t in self.layer_tex]
+        self.front_tex = dev.create_texture(size=(layer_size, layer_size, 1), format=FRONT_FORMAT,
+                                            usage=TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
+        self.front_view = self.front_tex.create_view()
         dummy = dev.create_texture(size=(1, 1, 1), format=DEPTH_FORMAT,
                                    usage=TU.TEXTURE_BINDING | TU.RENDER_ATTACHMENT)
         dummy_layers = dev.create_texture(size=(1, 1, 1), format=LAYER_FORMAT,
@@ -309,10 +317,18 @@ class Pipelines:
             {"binding": 0, "resource": {"buffer": self.frame_buf}},
             {"binding": 1, "resource": self.shadow_view},
             {"binding": 4, "resource": self.layer_views[0]},
-            {"binding": 5, "resource": self.layer_views[1]}] + common)
-        # the light's passes write the maps, so they bind stand-ins
-        self.shadow_frame_bind = dev.create_bind_group(layout=self.frame_layout, entries=[
-            {"binding": 0, "resource": {"buffer": self.shadow_frame_buf}},
-            {"binding": 1, "resource": dummy.create_view()},
-            {"binding": 4, "resource": dummy_layers.create_view()},
-            {"binding": 5, "resource": dummy_layers.create_view()}] + common)
+            {"binding": 5, "resource": self.layer_views[1]},
+            {"binding": 6, "resource": self.front_view}] + common)
+
+        # the light's passes write the maps, so they bind stand-ins (the layer pass reads the
+        # leaves' first depth that the pass before it wrote)
+        def light_bind(front):
+            return dev.create_bind_group(layout=self.frame_layout, entries=[
+                {"binding": 0, "resource": {"buffer": self.shadow_frame_buf}},
+                {"binding": 1, "resource": dummy.create_view()},
+                {"binding": 4, "resource": dummy_layers.create_view()},
+                {"binding": 5, "resource": dummy_layers.create_view()},
+                {"binding": 6, "resource": front}] + common)
+
+        self.shadow_frame_bind = light_bind(dummy_layers.create_view())
+        self.layer_frame_bind = light_bind(self.front_view)

@@ -5,9 +5,10 @@ Pass structure, once per frame (see docs/shaders.md):
 1. animation (compute, ``animate.comp.wgsl``): wind into per-primitive vertex buffers
    (only with ``wind_path="compute"``; the vertex path evaluates ``wind.wgsl`` per pass);
 2. shadow map of the bark (depth only, fitted to the tree's bounds);
-3. leaf-layer map (the translucent shadow): alpha-tested leaves counted per light-depth slice,
-   8 slices in two additive rgba16float targets, so light through several leaves dims by the
-   leaf's transmittance per layer and no leaf shadows itself;
+3. leaf-layer map (the translucent shadow): the leaves' first light depth per texel (min-blended
+   r16float), then alpha-tested leaves counted per light-depth slice behind it (deep opacity
+   maps), 8 slices in two additive rgba16float targets, so light through several leaves dims by
+   the leaf's transmittance per layer and no leaf shadows itself;
 4. early-Z for the leaves (depth only, alpha-tested);
 5. main (HDR rgba16float + r8uint ids): bark, leaves (depth less-equal, no writes), ground, sky;
 6. post: downsample, log-average luminance (compute), bright pass, separable bloom, light
@@ -186,7 +187,8 @@ class Renderer(SceneResources, Pipelines):
         sky_fit = skymodel.sky_irradiance_fit(sun, o.turbidity, ground_albedo=ground)
         z0, z1 = self.layer_depth(lvp)
         extra = np.zeros(12, np.float32)
-        extra[0:4] = [z0, LAYER_SLICES / (z1 - z0), LAYER_SLICES, 0.0]
+        extra[0:4] = [z0, LAYER_SLICES / (z1 - z0), LAYER_SLICES,
+                      o.layer_growth if o.deep_layers else 1.0]
         extra[4:7] = self.leaf_tint if o.layer_transmission else 0.0
         extra[7] = sky_fit[4]
         extra[8] = o.haze
@@ -287,22 +289,7 @@ class Renderer(SceneResources, Pipelines):
             rp.draw_indexed(g.n_indices)
 
         if o.shadows:
-            rp = enc.begin_render_pass(color_attachments=[], depth_stencil_attachment={
-                "view": self.shadow_view, "depth_clear_value": 1.0, "depth_load_op": "clear",
-                "depth_store_op": "store"})
-            rp.set_bind_group(0, self.shadow_frame_bind)
-            for g in self.gpu_prims:
-                if not g.leaves:
-                    draw(rp, g, "shadow")
-            rp.end()
-            rp = enc.begin_render_pass(color_attachments=[{
-                "view": v, "clear_value": (0, 0, 0, 0), "load_op": "clear", "store_op": "store"}
-                for v in self.layer_views])
-            rp.set_bind_group(0, self.shadow_frame_bind)
-            for g in self.gpu_prims:
-                if g.leaves:
-                    draw(rp, g, "layers")
-            rp.end()
+            self.encode_light_maps(enc, self.gpu_prims, draw)
         # early-Z for the leaves
         rp = enc.begin_render_pass(color_attachments=[], depth_stencil_attachment={
             "view": self.depth.create_view(), "depth_clear_value": 1.0, "depth_load_op": "clear",
@@ -339,6 +326,38 @@ class Renderer(SceneResources, Pipelines):
         rp.set_bind_group(0, self.empty_bind)
         rp.set_bind_group(1, self.sky_bind)
         rp.draw(3)
+        rp.end()
+
+    def encode_light_maps(self, enc, prims, draw):
+        """The sun's passes: the bark's shadow map, the leaves' first light depth per texel
+        (``front_tex``; with ``deep_layers`` off it stays 0, the crown's nearest leaf) and
+        the leaf-layer map behind it.  ``draw(rp, g, kind)`` draws one primitive of
+        ``prims``; the impostor bake (lod/impostor_views.py) calls this with its own."""
+        rp = enc.begin_render_pass(color_attachments=[], depth_stencil_attachment={
+            "view": self.shadow_view, "depth_clear_value": 1.0, "depth_load_op": "clear",
+            "depth_store_op": "store"})
+        rp.set_bind_group(0, self.shadow_frame_bind)
+        for g in prims:
+            if not g.leaves:
+                draw(rp, g, "shadow")
+        rp.end()
+        deep = self.options.deep_layers
+        rp = enc.begin_render_pass(color_attachments=[{
+            "view": self.front_view, "clear_value": (4.0 if deep else 0.0, 0, 0, 0),
+            "load_op": "clear", "store_op": "store"}])
+        if deep:
+            rp.set_bind_group(0, self.shadow_frame_bind)
+            for g in prims:
+                if g.leaves:
+                    draw(rp, g, "front")
+        rp.end()
+        rp = enc.begin_render_pass(color_attachments=[{
+            "view": v, "clear_value": (0, 0, 0, 0), "load_op": "clear", "store_op": "store"}
+            for v in self.layer_views])
+        rp.set_bind_group(0, self.layer_frame_bind)
+        for g in prims:
+            if g.leaves:
+                draw(rp, g, "layers")
         rp.end()
 
     def _fullscreen(self, enc, pipe, bind, view):

@@ -5,8 +5,10 @@
 //                  translucency on the side away from it, skylight, per-vertex AO), alpha
 //                  test; id 3 into the id target.
 // fs_leaves_depth  alpha test only (early-Z pass).
+// fs_leaf_front    the leaf-layer map's depth pass: the first leaf from the sun per texel
+//                  (min-blended), from which the slices start (deep opacity maps).
 // fs_leaf_layers   the leaf-layer map (translucent shadow): one count into this fragment's
-//                  light-depth slice, additively blended.
+//                  light-depth slice behind its texel's first leaf, additively blended.
 
 #include "frame.wgsl"
 #include "material.wgsl"
@@ -56,12 +58,21 @@ struct LayerOut {
 };
 
 @fragment
+fn fs_leaf_front(in: TreeVarying) -> @location(0) vec4<f32> {
+    if (leaf_cut_at(leaf_alpha(in.uv), in.uv, in.clip.xy, in.world)) {
+        discard;
+    }
+    return vec4<f32>(leaf_front_depth(in.clip.z), 0.0, 0.0, 1.0);
+}
+
+@fragment
 fn fs_leaf_layers(in: TreeVarying) -> LayerOut {
     let slope = fwidth(in.clip.z);      // light depth per texel, before any discard
     if (leaf_cut_at(leaf_alpha(in.uv), in.uv, in.clip.xy, in.world)) {
         discard;
     }
-    let s = leaf_layer_slice(in.clip.z, slope);
+    let size = vec2<f32>(textureDimensions(leaf_front, 0));
+    let s = leaf_layer_slice(in.clip.z, slope, leaf_front_at(in.clip.xy / size));
     return LayerOut(leaf_layer_counts(s, 0.0), leaf_layer_counts(s, 4.0));
 }
 

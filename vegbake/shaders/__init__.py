@@ -32,6 +32,8 @@ DEFAULTS = {
     "WIND_GROUP": 0,          # bind group of the wind data (compute pass: 0, vertex path: 2)
     "MOTION_VECTORS": 1,      # animation pass also writes the previous frame's position (0: copy)
     "SKY_GROUP": 1,           # bind group of the sky uniform (sky and ground passes)
+    "LAYER_MIN_RANGE": 0.0625,  # leaf-layer slices per texel span at least 1/16 of the leaves'
+                                # light depth (lighting.vsl layer_coordinate)
 }
 
 #: One RGBA32F texel per level (``docs/wind.md``: the packed quaternion texel).

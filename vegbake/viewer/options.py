@@ -18,7 +18,7 @@ LAYER_FORMAT = "rgba16float"
 LAYER_SLICES = 8
 #: The leaves' first light depth per texel (deep opacity maps' depth map), r16float: the light
 #: depth over the leaves' range (z - z0) / (z1 - z0), min-blended.
-FRONT_FORMAT = "r16float"
+FRONT_FORMAT = "rg16float"
 #: Values of the id target (``Renderer.ids``): what each pixel shows.
 IDS = {"sky": 0, "ground": 1, "bark": 2, "leaves": 3}
 GROUND_RADIUS = 20000.0          # metres: far enough for the haze to hide its edge
@@ -62,8 +62,10 @@ class RenderOptions:
     deep_layers: bool = True          # leaf-layer slices from each texel's first leaf (deep
                                       # opacity maps, docs/translucency.md §17); off: from the
                                       # crown's nearest leaf, evenly (as before)
-    layer_growth: float = 2.0         # slice k spans [(k/8)^g, ((k+1)/8)^g] of the leaves'
-                                      # light depth behind the first leaf (deep_layers only)
+    layer_texel_range: bool = True    # the slices share the texel's own leaves' light depth,
+                                      # first to last (at least 1/16 of the crown's); off: the
+                                      # crown's (deep_layers only)
+    layer_growth: float = 1.0         # slice k spans [(k/8)^g, ((k+1)/8)^g] of that range
     exposure: str = "rest"            # "rest": Lbar of the rest pose, fixed; "frame": per frame
     ground: bool = True
     strength_scale: float = 1.0

@@ -181,7 +181,8 @@ class Renderer(SceneResources, Pipelines):
         ambient = skymodel.ambient_color(sun, o.turbidity)
         flags = np.array([int(o.translucency), int(o.shadows), int(o.specular),
                           int(o.sky_light) | 2 * int(o.sky_light and o.sky_transmission)
-                          | 4 * int(o.bounce)],
+                          | 4 * int(o.bounce)
+                          | 8 * int(o.deep_layers and o.layer_texel_range)],
                          np.uint32)
         ground = float(np.dot(skymodel.GROUND_ALBEDO, (0.2126, 0.7152, 0.0722))) if o.ground else 0.0
         sky_fit = skymodel.sky_irradiance_fit(sun, o.turbidity, ground_albedo=ground)
@@ -343,7 +344,7 @@ class Renderer(SceneResources, Pipelines):
         rp.end()
         deep = self.options.deep_layers
         rp = enc.begin_render_pass(color_attachments=[{
-            "view": self.front_view, "clear_value": (4.0 if deep else 0.0, 0, 0, 0),
+            "view": self.front_view, "clear_value": (4.0, 4.0, 0, 0) if deep else (0, -1.0, 0, 0),
             "load_op": "clear", "store_op": "store"}])
         if deep:
             rp.set_bind_group(0, self.shadow_frame_bind)

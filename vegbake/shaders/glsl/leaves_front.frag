@@ -15,5 +15,5 @@ void main() {
     if (leaf_cut(MATERIAL_SAMPLE(albedo_tex, v_uv).a * material.base_color.a)) {
         discard;
     }
-    out_front = vec4(leaf_front_depth(gl_FragCoord.z), 0.0, 0.0, 1.0);
+    out_front = leaf_front_depth(gl_FragCoord.z);
 }

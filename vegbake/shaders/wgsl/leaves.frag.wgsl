@@ -62,7 +62,7 @@ fn fs_leaf_front(in: TreeVarying) -> @location(0) vec4<f32> {
     if (leaf_cut_at(leaf_alpha(in.uv), in.uv, in.clip.xy, in.world)) {
         discard;
     }
-    return vec4<f32>(leaf_front_depth(in.clip.z), 0.0, 0.0, 1.0);
+    return leaf_front_depth(in.clip.z);
 }
 
 @fragment

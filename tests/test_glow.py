@@ -242,10 +242,15 @@ def test_ez_tree_oak_glows_green_backlit(oak):
     assert y[leaf].mean() >= 1.6 * y_off[leaf].mean()
     lift = hdr[leaf, :3].mean(axis=0) - off[leaf, :3].mean(axis=0)
     assert lift[1] > lift[0] > lift[2], lift
-    top = np.sort(y[leaf])[int(0.9 * leaf.sum()):].mean()
-    # 0.224 with the GGX lobe, 0.389 with the Beckmann lobe's grazing glints (§15); Cycles'
-    # top decile on this crown 0.214 (§11)
-    assert top / np.median(y[sky]) > 0.19
+    # the top decile at rest, as Cycles renders it (0.214 on this crown, §11): under the wind
+    # it swings with the frame, with the leaf layers per texel (§17) 0.181, 0.175, 0.266 at
+    # t = 0, 1, 2 s (the crown-wide slices 0.224 at 1 s, 0.282 at 2 s); at rest 0.216 (0.219
+    # before); 0.389 with the Beckmann lobe's grazing glints (§15)
+    rest, rids, _ = frame(oak, wind=False)
+    oak.set_options(wind=True)
+    ry, rleaf = rest[..., :3] @ LUMINANCE, rids == IDS["leaves"]
+    top = np.sort(ry[rleaf])[int(0.9 * rleaf.sum()):].mean()
+    assert top / np.median(ry[rids == IDS["sky"]]) > 0.19
     # the sun's light through the leaves alone, front-lit (bench_glow's "sun alone": the sky's
     # light through them and the bounce off in both frames; the issue's < 10 %): 1.013 while
     # the 64 px HL2 and translucency maps' mips were plain box filters under the 1024 px

@@ -325,9 +325,12 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     bp = np.nonzero(has_bp)[0]
     okp = piece_of_branch[bpar[bp]] >= 0
     cut_parent[piece_of_branch[bp[okp]]] = piece_of_branch[bpar[bp[okp]]]
+    arm_radius = np.full(n_new, np.nan)
+    pb = piece_of_branch[new_id[sl]]
+    arm_radius[pb[pb >= 0]] = arm_r[sl[pb >= 0]]
     welded_piece = np.zeros(n_new, bool)
     welded_piece[new_comp[split[comp_w]]] = True
     del vbranch_c
     levels = {"node_ends": le, "node_level": node_level, "node_x": xp, "f": f, "h": h}
     return finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece,
-                   int(split.sum()), levels)
+                   int(split.sum()), levels, arm_radius)

@@ -123,5 +123,6 @@ def absorb_islands(positions_w, sk, split):
     cut_parent = np.where(cp >= 0, new_id[np.maximum(cp, 0)], -1)[keep]
     split = dataclasses.replace(
         split, comp_w=comp_new, n_comp=int(keep.sum()), cut_parent=cut_parent,
-        welded=np.asarray(split.welded)[keep], cut_centre=split.cut_centre[keep])
+        welded=np.asarray(split.welded)[keep], cut_centre=split.cut_centre[keep],
+        arm_radius=None if split.arm_radius is None else split.arm_radius[keep])
     return sk, split, int(gone.sum())

@@ -38,6 +38,11 @@ class WeldSplit:
         Centroid of each cut piece's vertices on its cut (NaN where none).
     n_split : int
         Components that were split.
+    arm_radius : (n_comp,) float64 or None
+        Each cut piece's radius on its own level sets past the split (the arm's mean loop
+        radius, ``welded.py`` step 4; NaN where not cut): the skeleton's radius at the cut
+        is measured where the slanted cut takes in the parent's surface (a 0.6 mm twig at
+        the 4 mm tip of ez-tree Pine Small's trunk had 4 mm there).
     """
 
     comp_w: np.ndarray
@@ -52,16 +57,21 @@ class WeldSplit:
     full_graph: sparse.csr_matrix = None
     all_faces: np.ndarray = None
     levels: dict = None
+    arm_radius: np.ndarray = None
 
 
-def finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece, n_split, levels):
+def finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece, n_split, levels,
+           arm_radius=None):
     """The WeldSplit of a labelling: the cut graph, the faces inside pieces, the cuts.
 
     A piece without a triangle of its own (a sliver between cuts, or a piece whose vertices
     all moved to its children) joins the piece it was cut from; pieces are renumbered.
     """
     w = len(positions_w)
-    new_comp, cut_parent, welded_piece = _compact(new_comp, cut_parent, welded_piece, faces_w)
+    if arm_radius is None:
+        arm_radius = np.full(len(cut_parent), np.nan)
+    new_comp, cut_parent, welded_piece, arm_radius = _compact(
+        new_comp, cut_parent, welded_piece, faces_w, arm_radius)
     n_new = len(cut_parent)
     gc = graph.tocoo()
     keep = new_comp[gc.row] == new_comp[gc.col]
@@ -87,10 +97,10 @@ def finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece, n_sp
     return WeldSplit(comp_w=new_comp, n_comp=n_new, graph=g2, faces_w=fk,
                      cut_parent=cut_parent, cut_dist=cd, welded=welded_piece,
                      cut_centre=centre, n_split=n_split, full_graph=graph, all_faces=faces_w,
-                     levels=levels)
+                     levels=levels, arm_radius=arm_radius)
 
 
-def _compact(comp, cut_parent, welded_piece, faces_w):
+def _compact(comp, cut_parent, welded_piece, faces_w, arm_radius):
     """Merge pieces without an inner triangle into their cut parent; renumber stably."""
     n = len(cut_parent)
     inner = (comp[faces_w[:, 0]] == comp[faces_w[:, 1]]) & \
@@ -116,7 +126,7 @@ def _compact(comp, cut_parent, welded_piece, faces_w):
             cut_parent[r] = h
     drop = ~has & (cut_parent >= 0)
     if not (drop.any() or (~has_v).any()):
-        return comp, cut_parent, welded_piece
+        return comp, cut_parent, welded_piece, arm_radius
     target = np.where(drop, cut_parent, np.arange(n))
     for _ in range(n + 1):                       # a dropped piece's parent may be dropped too
         nxt = target[target]
@@ -129,7 +139,29 @@ def _compact(comp, cut_parent, welded_piece, faces_w):
     new_id[keep] = np.arange(int(keep.sum()))
     par = np.where(cut_parent >= 0, target[np.maximum(cut_parent, 0)], -1)
     cut_parent = np.where(par >= 0, new_id[np.maximum(par, 0)], -1)[keep]
-    return new_id[comp], cut_parent, welded_piece[keep]
+    return new_id[comp], cut_parent, welded_piece[keep], arm_radius[keep]
+
+
+def _radius_at(sk, piece, s):
+    """The parent's radius at arc length ``s`` for :func:`refine_cuts`, (q,) float64: that
+    of the next skeleton point, never the end point's.
+
+    A branch's end point is its cap, where the cross-section closes (ez-tree Pine Small's
+    trunk: 0.5 mm after 38 mm at the point before), so every vertex of the last segment was
+    many of those radii deep: the trunk's vertices there moved into any twig leaving it.
+    Interpolating between the points instead measured the parent thicker everywhere and
+    left the child's underside on the parent (the welded Y's worst edge 1.9 -> 8.2 %).
+
+    Parameters
+    ----------
+    sk : Skeletons
+    piece : (q,) int
+    s : (q,) float
+    """
+    k = sk.cum.shape[1]
+    idx = np.clip((sk.cum[piece] < s[:, None]).sum(axis=1), 0,
+                  np.clip(np.asarray(sk.count)[piece] - 2, 0, k - 1))
+    return sk.point_radius[piece, idx]
 
 
 def refine_cuts(positions_w, split: WeldSplit, sk) -> WeldSplit:
@@ -167,7 +199,9 @@ def refine_cuts(positions_w, split: WeldSplit, sk) -> WeldSplit:
     c0, c1 = sk.cum[par, seg - 1], sk.cum[par, seg]
     a = np.where(c1 > c0, (sp - c0) / np.maximum(c1 - c0, 1e-30), 0.0)[:, None]
     foot = (1 - a) * sk.points[par, seg - 1] + a * sk.points[par, seg]
-    r_c = np.maximum(sk.radius0[kids], 1e-12)
+    # the child's radius on its own level sets where that is thinner than at its cut
+    r_arm = split.arm_radius[kids] if split.arm_radius is not None else sk.radius0[kids]
+    r_c = np.maximum(np.fmin(sk.radius0[kids], r_arm), 1e-12)
     reach = np.linalg.norm(sk.points[kids, 0] - foot, axis=1) + 3.0 * r_c
     tree = cKDTree(positions_w)
     hits = tree.query_ball_point(foot, reach)
@@ -186,9 +220,7 @@ def refine_cuts(positions_w, split: WeldSplit, sk) -> WeldSplit:
     d, _ = segment_distance(x, ext[ki, :-1], ext[ki, 1:])
     d_c = d.min(axis=1) / r_c[ki]
     # depth in the parent: distance to its polyline over its radius near the vertex
-    pr = sk.point_radius[par[ki]]
-    idx = np.clip((sk.cum[par[ki]] < sk.s[v][:, None]).sum(axis=1), 0, k - 1)
-    r_p = np.maximum(pr[np.arange(len(v)), idx], 1e-12)
+    r_p = np.maximum(_radius_at(sk, par[ki], sk.s[v]), 1e-12)
     d_p = sk.dist[v] / r_p
     take = d_c <= d_p
     v, ki, d_c = v[take], ki[take], d_c[take]
@@ -200,4 +232,4 @@ def refine_cuts(positions_w, split: WeldSplit, sk) -> WeldSplit:
     new_comp = comp.copy()
     new_comp[v] = kids[ki]
     return finish(positions_w, split.full_graph, split.all_faces, new_comp, split.cut_parent,
-                   split.welded, split.n_split, split.levels)
+                   split.welded, split.n_split, split.levels, split.arm_radius)

@@ -172,3 +172,49 @@ def test_an_interrupt_while_the_build_waits_for_the_ao_stops_it(src, tmp_path, c
     assert finished == []  # cancelled at a chunk, not cast to its end
     assert not (tmp_path / "z.glb").exists()
     assert not [t for t in threading.enumerate() if t.name.startswith("vegbake-ao")]
+
+
+def test_the_export_work_without_the_ao_is_done_while_it_casts(src, tmp_path, capsys, monkeypatch):
+    """Beside the AO the main thread makes the tangents, the PNGs and the wind bound
+    (vegbake/io/export_memo.py); the export then reuses them, and the bytes are the serial
+    build's."""
+    import vegbake.geometry.tangents
+    import vegbake.io.gltf_accessors as acc
+
+    monkeypatch.setattr("os.cpu_count", lambda: 2)
+    calls = []
+    real = vegbake.geometry.tangents.vertex_tangents
+
+    def counted(*args):
+        calls.append("export" if kept else "beside the AO")
+        return real(*args)
+
+    monkeypatch.setattr(acc, "vertex_tangents", counted)
+    ao_stage = vegbake.run.ao_stage
+    gate = threading.Event()
+
+    def slow_ao(tree, options, ctx):  # the AO outlasts the main stages, as on a real tree
+        gate.wait(30)
+        return ao_stage(tree, options, ctx)
+
+    real_prepare = vegbake.run.prepare_export
+    kept = []
+
+    def prepare(tree, cache=None):
+        memo = real_prepare(tree, cache)
+        kept.append(len(memo))
+        gate.set()
+        return memo
+
+    monkeypatch.setattr(vegbake.run, "ao_stage", slow_ao)
+    monkeypatch.setattr(vegbake.run, "prepare_export", prepare)
+    monkeypatch.setenv(OVERLAP_ENV, "1")
+    code1, _, _ = _build(src, tmp_path / "aside.glb", capsys)
+    assert code1 == 0 and kept and kept[0] >= 8  # tangents x2, PNGs, the wind bound
+    assert calls == ["beside the AO"] * 2  # trunk and leaves, once each, none in the export
+    gate.set()
+    monkeypatch.setenv(OVERLAP_ENV, "0")
+    calls.clear()
+    code0, _, _ = _build(src, tmp_path / "serial.glb", capsys)
+    assert code0 == 0 and calls == ["export"] * 2
+    assert _sha(tmp_path / "serial.glb") == _sha(tmp_path / "aside.glb")

@@ -129,3 +129,38 @@ def test_build_reuses_a_baked_leaf_set(small, tmp_path, capsys):
     code, _, se = run(["build", str(small), "-o", str(tmp_path / "x.glb"), "--leaf",
                        str(tmp_path / "nowhere")], capsys)
     assert code == 2 and "nowhere" in se and not (tmp_path / "x.glb").exists()
+
+
+_LEAVE = """
+import atexit, sys, threading, time
+import vegbake.cli as c
+atexit.register(lambda: print("atexit ran", flush=True))
+class Tear:  # what the interpreter's teardown would run: the module's globals freed
+    def __del__(self):
+        print("teardown ran", flush=True)
+keep = Tear()
+if sys.argv[1] == "thread":
+    threading.Thread(target=time.sleep, args=(0.3,)).start()
+sys.stdout.write("unflushed ")
+c._leave(3)
+print("left to the interpreter", flush=True)
+sys.exit(4)
+"""
+
+
+@pytest.mark.parametrize("case", ["plain", "thread", "warnings"])
+def test_leave_skips_the_teardown_but_not_atexit_or_a_running_thread(tmp_path, case):
+    """The console command ends with os._exit after the atexit handlers and a flush (the
+    teardown of ~700 modules is 0.05-0.1 s of every build), except where the interpreter's
+    exit matters: a non-daemon thread still running, or -W given."""
+    script = tmp_path / "leave.py"
+    script.write_text(_LEAVE)
+    flags = ["-W", "default"] if case == "warnings" else []
+    r = subprocess.run([sys.executable, *flags, str(script), case], capture_output=True, text=True,
+                       timeout=60)
+    if case == "plain":
+        assert r.returncode == 3, r.stderr
+        assert r.stdout == "unflushed atexit ran\n"  # the handler ran, the teardown did not
+    else:
+        assert r.returncode == 4, r.stderr
+        assert "left to the interpreter" in r.stdout and "teardown ran" in r.stdout

@@ -83,12 +83,21 @@ def bake_tree(tree: Tree, *, hier: HierarchyOptions = HierarchyOptions(),
             raise
         ao_ctx.show_progress()
         try:
+            if not side.done():  # the export's work that does not read the AO, while it casts
+                ctx.__dict__["_export_memo"] = prepare_export(tree, getattr(ctx, "cache", None))
             ao = side.result().ao
         except BaseException:  # Ctrl-C while waiting: stop the AO at its next chunk, not at its end
             ao_ctx.cancel.set()
             raise
     ao_ctx.replay()
     return run_stages(tree.replace(ao=ao), [("lod", lod_stage, lod)], ctx)
+
+
+def prepare_export(tree: Tree, cache=None):
+    """:func:`vegbake.io.export_prep.prepare_export`, imported beside the AO (not at start-up)."""
+    from .io.export_prep import prepare_export as prepare
+
+    return prepare(tree, cache)
 
 
 def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool = False,
@@ -98,6 +107,7 @@ def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool 
     ``compact`` selects the 16-bit wind encodings (docs/format.md, "Encodings"); ``pp2``
     also writes Unreal Pivot Painter 2 textures beside ``out`` and their UVs as TEXCOORD_1
     (vegbake/io/pp2.py, docs/engines.md "Unreal")."""
+    from .io.export_memo import using
     from .io.gltf_write import write_glb_bytes, write_gltf_files
     from .io.images import png_cache
 
@@ -111,7 +121,8 @@ def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool 
         tree = tree.replace(meta={**tree.meta, "pp2_uv": data["uv"]})
         extra = pp2_files(data, out)
     try:
-        with png_cache(getattr(ctx, "cache", None)):  # a forest's shared textures compressed once
+        memo = ctx.__dict__.pop("_export_memo", None)  # made beside the AO (bake_tree)
+        with png_cache(getattr(ctx, "cache", None)), using(memo):  # a forest's textures once
             files = ({out: write_glb_bytes(tree, compact=compact)} if fmt == "glb"
                      else write_gltf_files(tree, out, compact=compact))
         files = {**files, **extra}  # renamed in reverse: the textures before the model

@@ -149,7 +149,34 @@ def main(argv=None):
             except Exception:  # noqa: BLE001 - a closed pipe must not change the exit code
                 pass
         os._exit(code)
+    if argv is None:
+        _leave(code)
     sys.exit(code)
+
+
+def _leave(code: int) -> None:
+    """End the console command with ``code`` without the interpreter's teardown (freeing some
+    700 modules and the build's arrays: 0.05-0.1 s of every ``vegbake build``, docs/bench.md).
+
+    Every output is written and closed by now; the ``atexit`` handlers still run (temporary
+    folders' finalizers, Dask's), and the streams are flushed.  The normal exit is kept where
+    it could matter: another non-daemon thread still running (the interpreter would wait for
+    it), Python started with ``-W``/``PYTHONWARNINGS`` (warnings raised while tearing down,
+    ResourceWarning, are then wanted), or a stream that cannot be flushed (a closed pipe: the
+    interpreter reports it as before)."""
+    import atexit
+
+    if sys.warnoptions or any(t.is_alive() and not t.daemon for t in threading.enumerate()
+                              if t is not threading.main_thread()):
+        return
+    atexit._run_exitfuncs()
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except Exception:  # noqa: BLE001 - left to the interpreter's own exit
+        return
+    os._exit(code)
 
 
 def _run(args, quiet: bool = False) -> int:

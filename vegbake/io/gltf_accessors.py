@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry.tangents import vertex_tangents
+from .export_memo import memoized
 from .gltf_builder import (RECORDS_PER_ROW, SHORT, UNSIGNED_BYTE, UNSIGNED_SHORT)
 
 __all__ = ["branch_layout", "branch_texture", "NO_ROW"]
@@ -16,7 +17,9 @@ __all__ = ["branch_layout", "branch_texture", "NO_ROW"]
 def _mesh_tangents(mesh):
     """The mesh's own tangents (a LOD level keeps LOD 0's), else from UV derivatives."""
     own = getattr(mesh, "tangents", None)
-    return own if own is not None else vertex_tangents(mesh.positions, mesh.normals, mesh.uvs, mesh.faces)
+    if own is not None:
+        return own
+    return memoized(vertex_tangents, mesh.positions, mesh.normals, mesh.uvs, mesh.faces)
 
 
 #: ``_VEGBAKE_WIND_ROWS`` code of "no branch at this level" when rows are UNSIGNED_SHORT.

@@ -26,7 +26,7 @@ from pathlib import Path
 from .. import __version__
 from ..tree import Tree
 from .materials import bark_material, leaf_material
-from .images import encode_png
+from .export_memo import memoized, png
 from .gltf_builder import (CLAMP, ELEMENT_ARRAY_BUFFER, EXTENSION, EXTENSION_VERSION,
                            LEAF_EXTENSION, NEAREST, RECORDS_PER_ROW, REPEAT, UNSIGNED_INT,
                            UNSIGNED_SHORT, _Builder)
@@ -185,11 +185,11 @@ def _level0_document(tree: Tree, *, bin_uri: str | None = None, compact: bool = 
     if wd is not None:
         table_acc = b.accessor(_padded_table(wd.table), "VEC4", target=None)
         per_row, tex_rows = branch_layout(len(wd.table))
-        img, scale, offset = branch_texture(wd.table)
+        img, scale, offset = memoized(branch_texture, wd.table)
         nearest_clamp = b.sampler(NEAREST, NEAREST, CLAMP)
         nearest_repeat = b.sampler(NEAREST, NEAREST, REPEAT)
-        branch_tex = b.texture(encode_png(img), "vegbake_branch_table", nearest_clamp)
-        noise_tex = b.texture(encode_png(wd.noise), "vegbake_wind_noise", nearest_repeat)
+        branch_tex = b.texture(png(img), "vegbake_branch_table", nearest_clamp)
+        noise_tex = b.texture(png(wd.noise), "vegbake_wind_noise", nearest_repeat)
         br = tree.branches
         doc["extensions"] = {EXTENSION: {
             "version": EXTENSION_VERSION,
@@ -284,13 +284,15 @@ def _asset(tree: Tree) -> dict:
 def _max_displacement(tree: Tree, leaves: bool) -> dict:
     """Each primitive's largest wind displacement at strength 1 (metres, an exact bound for
     the default parameters): an engine grows the rest bounding box by strength x this."""
+    return dict(memoized(_wind_bound, tree.wind, tree.leaves.positions if leaves else None))
+
+
+def _wind_bound(wd, leaf_positions) -> dict:
     from ..wind.params import WindParams
     from ..wind.stage import max_displacement
 
-    params = WindParams.from_extension(tree.wind.params)
-    bark, leaf = max_displacement(tree.wind, params,
-                                  tree.leaves.positions if leaves else None)
-    return {"bark": bark, **({"leaves": leaf} if leaves else {})}
+    bark, leaf = max_displacement(wd, WindParams.from_extension(wd.params), leaf_positions)
+    return {"bark": bark, **({"leaves": leaf} if leaf_positions is not None else {})}
 
 
 def write_glb_bytes(tree: Tree, *, compact: bool = False) -> bytes:

@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from .export_memo import memoized, png
 from .images import encode_png
 
 __all__ = ["bark_material", "leaf_material", "input_material", "texture_info"]
@@ -125,8 +126,8 @@ def bark_material(tree, b, material=None):
         s = b.sampler(LINEAR, LINEAR_MIPMAP_LINEAR, REPEAT)
         mat["pbrMetallicRoughness"]["baseColorFactor"] = [1.0, 1.0, 1.0, 1.0]
         mat["pbrMetallicRoughness"]["baseColorTexture"] = {
-            "index": b.texture(encode_png(bark["albedo"]), "bark_albedo", s)}
-        mat["normalTexture"] = {"index": b.texture(encode_png(bark["normal"]), "bark_normal", s)}
+            "index": b.texture(png(bark["albedo"]), "bark_albedo", s)}
+        mat["normalTexture"] = {"index": b.texture(png(bark["normal"]), "bark_normal", s)}
     return mat, []
 
 
@@ -174,11 +175,11 @@ def leaf_material(tree, b, material=None, leaf=None):
                                    for k, v in place.items()}}
 
     def tex(key, bits=8):
-        return info(b.texture(encode_png(img[key], bits), f"{prefix}{key}", s))
+        return info(b.texture(png(img[key], bits), f"{prefix}{key}", s))
 
     def hl2_tex(key):
-        code = np.asarray(img[key], np.float64) * np.asarray(leaf.hl2_scale) + np.asarray(leaf.hl2_bias)
-        return info(b.texture(encode_png(code, 16), f"{prefix}{key}", s))
+        return info(b.texture(memoized(_hl2_png, img[key], leaf.hl2_scale, leaf.hl2_bias),
+                              f"{prefix}{key}", s))
 
     m = float(p.get("roughness", 0.35))
     pbr = mat["pbrMetallicRoughness"]
@@ -197,15 +198,8 @@ def leaf_material(tree, b, material=None, leaf=None):
     if "normalTexture" not in mat:
         mat["normalTexture"] = tex("front_normal")
     # translucency colour (RGB) + transmission factor (A) in one texture
-    hl2 = np.asarray(img["front_hl2"], np.float64)
-    behind = hl2.sum(axis=-1) / math.sqrt(3.0)  # light straight from behind
-    peak = float(behind.max()) if behind.size and behind.max() > 0 else 1.0
-    alpha = np.clip(behind / peak, 0, 1)
-    if "front_albedo" in img:
-        alpha = alpha * (np.asarray(img["front_albedo"])[..., 3] > 0.5)
-    trans_rgba = np.concatenate([np.asarray(img["front_translucency"], np.float64),
-                                 alpha[..., None]], axis=-1)
-    trans = info(b.texture(encode_png(trans_rgba), f"{prefix}front_transmission", s))
+    trans = info(b.texture(memoized(_transmission_png, img["front_hl2"], img.get("front_albedo"),
+                                    img["front_translucency"]), f"{prefix}front_transmission", s))
     t_tot = float(p.get("T_tot", 0.3))
     r_tot = float(p.get("R_tot", 0.1))
     factor = t_tot / max(t_tot + r_tot, 1e-6)
@@ -251,6 +245,23 @@ def leaf_material(tree, b, material=None, leaf=None):
     if place.get("extensions") and "KHR_texture_transform" not in used:
         used.append("KHR_texture_transform")
     return mat, used
+
+
+def _hl2_png(image, scale, bias) -> bytes:
+    """The 16-bit PNG of an HL2 map's codes ``image * scale + bias``."""
+    return encode_png(np.asarray(image, np.float64) * np.asarray(scale) + np.asarray(bias), 16)
+
+
+def _transmission_png(hl2, albedo, translucency) -> bytes:
+    """The front transmission PNG: translucency colour (RGB) and the transmission factor (A),
+    the HL2 response to light straight from behind (normalised), cut by the albedo's alpha."""
+    hl2 = np.asarray(hl2, np.float64)
+    behind = hl2.sum(axis=-1) / math.sqrt(3.0)  # light straight from behind
+    peak = float(behind.max()) if behind.size and behind.max() > 0 else 1.0
+    alpha = np.clip(behind / peak, 0, 1)
+    if albedo is not None:
+        alpha = alpha * (np.asarray(albedo)[..., 3] > 0.5)
+    return encode_png(np.concatenate([np.asarray(translucency, np.float64), alpha[..., None]], axis=-1))
 
 
 def _jsonable(v):

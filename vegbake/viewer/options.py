@@ -16,8 +16,8 @@ LDR_FORMAT = "rgba8unorm"
 ID_FORMAT = "r8uint"
 LAYER_FORMAT = "rgba16float"
 LAYER_SLICES = 8
-#: The leaves' first light depth per texel (deep opacity maps' depth map), r16float: the light
-#: depth over the leaves' range (z - z0) / (z1 - z0), min-blended.
+#: The leaves' first and last light depth per texel (deep opacity maps' depth map): the light
+#: depth over the leaves' range u = (z - z0) / (z1 - z0) in r and -u in g, min-blended.
 FRONT_FORMAT = "rg16float"
 #: Values of the id target (``Renderer.ids``): what each pixel shows.
 IDS = {"sky": 0, "ground": 1, "bark": 2, "leaves": 3}

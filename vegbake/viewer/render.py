@@ -5,9 +5,9 @@ Pass structure, once per frame (see docs/shaders.md):
 1. animation (compute, ``animate.comp.wgsl``): wind into per-primitive vertex buffers
    (only with ``wind_path="compute"``; the vertex path evaluates ``wind.wgsl`` per pass);
 2. shadow map of the bark (depth only, fitted to the tree's bounds);
-3. leaf-layer map (the translucent shadow): the leaves' first light depth per texel (min-blended
-   r16float), then alpha-tested leaves counted per light-depth slice behind it (deep opacity
-   maps), 8 slices in two additive rgba16float targets, so light through several leaves dims by
+3. leaf-layer map (the translucent shadow): the leaves' first and last light depth per texel
+   (min-blended rg16float), then alpha-tested leaves counted per light-depth slice between
+   them (deep opacity maps), 8 slices in two additive rgba16float targets, so light through several leaves dims by
    the leaf's transmittance per layer and no leaf shadows itself;
 4. early-Z for the leaves (depth only, alpha-tested);
 5. main (HDR rgba16float + r8uint ids): bark, leaves (depth less-equal, no writes), ground, sky;
@@ -330,9 +330,9 @@ class Renderer(SceneResources, Pipelines):
         rp.end()
 
     def encode_light_maps(self, enc, prims, draw):
-        """The sun's passes: the bark's shadow map, the leaves' first light depth per texel
-        (``front_tex``; with ``deep_layers`` off it stays 0, the crown's nearest leaf) and
-        the leaf-layer map behind it.  ``draw(rp, g, kind)`` draws one primitive of
+        """The sun's passes: the bark's shadow map, the leaves' first and last light depth
+        per texel (``front_tex``; with ``deep_layers`` off 0 and 1, the crown's range) and
+        the leaf-layer map between them.  ``draw(rp, g, kind)`` draws one primitive of
         ``prims``; the impostor bake (lod/impostor_views.py) calls this with its own."""
         rp = enc.begin_render_pass(color_attachments=[], depth_stencil_attachment={
             "view": self.shadow_view, "depth_clear_value": 1.0, "depth_load_op": "clear",

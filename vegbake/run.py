@@ -12,15 +12,36 @@ from pathlib import Path
 
 from .aside import AsideContext, overlap_enabled
 from .bake.stages import BakeOptions, ao_stage, bark_stage, leaf_stage
-from .hierarchy.stage import HierarchyOptions, hierarchy
 from .io.files import atomic_write_files
 from .io.load import LoadOptions, load_tree
-from .lod import LodOptions, lod_stage
+from .options import HierarchyOptions, LodOptions, WindOptions
 from .pipeline import Context, out_of_memory, record_peak_memory, run_stages
 from .tree import Tree
-from .wind.stage import WindOptions, wind
 
 __all__ = ["build_tree", "bake_tree", "export_tree"]
+
+#: Stages that run beside the AO, imported when a build first runs them (after the AO has
+#: started), not at start-up, where their modules (0.03-0.04 s) would delay it:
+#: ``vegbake.run.<name>`` (as tests patch them) -> (module, attribute).
+_BESIDE = {"hierarchy": ("vegbake.hierarchy.stage", "hierarchy"),
+           "wind": ("vegbake.wind.stage", "wind"),
+           "lod_stage": ("vegbake.lod", "lod_stage")}
+
+
+def __getattr__(name: str):
+    if name in _BESIDE:
+        import importlib
+
+        module, attr = _BESIDE[name]
+        value = getattr(importlib.import_module(module), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _stage(name: str):
+    """The stage function ``name`` of this module (imported on first use, or as patched)."""
+    return globals()[name] if name in globals() else __getattr__(name)
 
 
 def build_tree(path, *, load: LoadOptions = LoadOptions(), hier: HierarchyOptions = HierarchyOptions(),
@@ -54,23 +75,25 @@ def bake_tree(tree: Tree, *, hier: HierarchyOptions = HierarchyOptions(),
 
     On a serial CPU build with several cores the AO casts beside hierarchy, wind and bark
     (:mod:`vegbake.aside`): the same tree, and the same report in the same order."""
-    main = [("hierarchy", hierarchy, hier), ("wind", wind, wind_opts)]
+    def main():
+        return [("hierarchy", _stage("hierarchy"), hier), ("wind", _stage("wind"), wind_opts)]
+
     if not overlap_enabled(bake.ao, bake.ao_device, ctx):
-        stages = main + [("leaf", leaf_stage, bake), ("bark", bark_stage, bake), ("ao", ao_stage, bake),
-                         ("lod", lod_stage, lod)]
+        stages = main() + [("leaf", leaf_stage, bake), ("bark", bark_stage, bake), ("ao", ao_stage, bake),
+                           ("lod", _stage("lod_stage"), lod)]
         return run_stages(tree, stages, ctx)
     leaf_ctx = AsideContext(ctx, live=True)
     try:  # the leaf set first (the AO reads its transmittance and colour); reported in its place
         with_leaf = run_stages(tree, [("leaf", leaf_stage, bake)], leaf_ctx)
     except BaseException:
-        tree = run_stages(tree, main, ctx)  # the serial order's errors first
+        tree = run_stages(tree, main(), ctx)  # the serial order's errors first
         leaf_ctx.replay()
         raise
     ao_ctx = AsideContext(ctx)
     with ThreadPoolExecutor(1, thread_name_prefix="vegbake-ao") as pool:
         side = pool.submit(run_stages, with_leaf, [("ao", ao_stage, bake)], ao_ctx)
         try:
-            tree = run_stages(tree, main, ctx)
+            tree = run_stages(tree, main(), ctx)  # their modules import here, beside the AO
             leaf_ctx.replay()
             tree = run_stages(tree.replace(leaf=with_leaf.leaf, leaf_bakes=with_leaf.leaf_bakes),
                               [("bark", bark_stage, bake)], ctx)
@@ -90,7 +113,7 @@ def bake_tree(tree: Tree, *, hier: HierarchyOptions = HierarchyOptions(),
             ao_ctx.cancel.set()
             raise
     ao_ctx.replay()
-    return run_stages(tree.replace(ao=ao), [("lod", lod_stage, lod)], ctx)
+    return run_stages(tree.replace(ao=ao), [("lod", _stage("lod_stage"), lod)], ctx)
 
 
 def prepare_export(tree: Tree, cache=None):

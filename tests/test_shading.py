@@ -157,7 +157,7 @@ def _cases(rng, n=3000):
     return nrm, v, l, m, eta, s, own, coeffs
 
 
-def _run_shader(language, cases):
+def _run_shader(language, cases, front=(0.0, 0.0), growth=1.0, texel_range=False):
     import wgpu
 
     from vegbake import shaders
@@ -192,11 +192,13 @@ def _run_shader(language, cases):
         layout=dev.create_pipeline_layout(bind_group_layouts=[g0, g1]),
         compute={"module": module, "entry_point": "main"})
     frame = np.zeros(64, np.float32)
-    frame[52:56] = [0.2, 10.0, 8.0, 1.0]     # layers: z0, slices per unit, count, growth 1
+    frame[52:56] = [0.2, 10.0, 8.0, growth]  # layers: z0, slices per unit, count, growth
+    frame.view(np.uint32)[51] = 8 if texel_range else 0      # flags.w bit 3: the texel's range
     frame[56:59] = [0.095, 0.17, 0.0014]
     fbuf = dev.create_buffer_with_data(data=frame.tobytes(), usage=wgpu.BufferUsage.UNIFORM)
     views = []
-    for part in (COUNTS[:4], COUNTS[4:], np.zeros(4)):      # slices 0-3, 4-7, the front 0
+    # slices 0-3, 4-7, the first and (negated) last leaf
+    for part in (COUNTS[:4], COUNTS[4:], np.array([front[0], front[1], 0.0, 0.0])):
         t = dev.create_texture(size=(1, 1, 1), format="rgba16float",
                                usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST)
         dev.queue.write_texture({"texture": t}, part.astype(np.float16).tobytes(),
@@ -238,3 +240,20 @@ def test_shader_lighting_equals_oracle(language, rng):
     want = shading.leaf_bounce(albedo, tau, bn, bf, (58.0, 55.0, 50.0), (20.0, 22.0, 30.0))[:, 1]
     assert (1 - (albedo[:, 1] + tau[:, 1]) * 0.5 * (bn + bf) < 0.05).sum() >= 5
     assert np.allclose(got[:, 3], want, rtol=1e-4, atol=1e-5), np.abs(got[:, 3] - want).max()
+
+
+@requires_gpu()
+@pytest.mark.parametrize("language", LANGUAGES)
+@pytest.mark.parametrize("first,last,growth", [(0.25, 0.5, 2.0), (0.25, 0.27, 1.0), (0.1, 0.9, 1.0)])
+def test_shader_leaf_layers_per_texel_equal_oracle(language, rng, first, last, growth):
+    """The leaf-layer slices of a texel from its first to its last leaf (deep opacity maps,
+    docs/translucency.md §17): lighting.vsl ``layer_coordinate`` through ``leaf_layers`` in
+    WGSL and GLSL against ``shading.layer_coordinate``; (0.25, 0.27) is under the 1/16 floor."""
+    cases = _cases(rng)
+    s, own = cases[5], cases[6]
+    f16 = [float(np.float16(v)) for v in (first, -last)]
+    got = _run_shader(language, cases, front=(first, -last), growth=growth, texel_range=True)
+    coord = shading.layer_coordinate(s / 8.0, f16[0], -f16[1], growth=growth)
+    layers = shading.leaf_layers(np.broadcast_to(COUNTS, (len(s), 8)), coord, own)
+    assert (coord > 0).sum() > 1000 and (coord < 8).sum() > 1000
+    assert np.allclose(got[:, 2], layers, atol=1e-4), np.abs(got[:, 2] - layers).max()

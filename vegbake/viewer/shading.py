@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["fresnel", "ggx_d", "smith_g1", "cook_torrance", "hl2_transmission",
-           "leaf_layers", "layer_visibility", "HL2_BASIS"]
+           "leaf_layers", "layer_coordinate", "layer_visibility", "HL2_BASIS"]
 
 #: Half-Life 2 basis in tangent space, z along the normal (PHYSICS §1).
 HL2_BASIS = np.array([[np.sqrt(2 / 3), 0.0, 1 / np.sqrt(3)],
@@ -98,6 +98,31 @@ def leaf_layers(counts, s, own):
     in_front = np.where(s >= j + 1.0, 1.0, (1.0 - own_w) * np.clip(s - j, 0.0, 1.0))
     own_j = np.where((s >= j) & (s < j + 1.0), np.asarray(own, np.float64)[..., None], 0.0)
     return np.sum(np.maximum(counts - own_j, 0.0) * in_front, axis=-1)
+
+
+def layer_coordinate(u, first, last, growth=1.0, texel_range=True, min_range=0.0625):
+    """Where a point falls in the leaf-layer slices of its texel (lighting.vsl
+    ``layer_coordinate``; docs/translucency.md §17: deep opacity maps).
+
+    Parameters
+    ----------
+    u : (...) float
+        The point's light depth over the leaves' range, (z - z0) / (z1 - z0).
+    first, last : (...) float
+        The first and last leaf's ``u`` at the point's texel.
+    growth : float
+        g: slice k spans [(k/8)^g, ((k+1)/8)^g] of the range.
+    texel_range : bool
+        The range is the texel's own, ``max(last - first, min_range)``; else 1.
+
+    Returns
+    -------
+    (...) float: the slice coordinate (slice j spans [j, j + 1)) for :func:`leaf_layers`.
+    """
+    u, first, last = (np.asarray(a, np.float64) for a in (u, first, last))
+    rng = np.maximum(last - first, min_range) if texel_range else 1.0
+    t = np.maximum((u - first) / rng, 0.0)
+    return 8.0 * (t if growth == 1.0 else np.maximum(t, 1e-12) ** (1.0 / growth))
 
 
 def layer_visibility(layers, tint):

@@ -7,7 +7,8 @@
 * The scaling series: the `paper` example side by side 1..10 times (~96 000 to ~960 000
   triangles; bench_build.replicate_obj), each built in a fresh process with ``--ao-rays 16``
   (AO's cost is then proportional to its points; at the defaults the pilot sets the rays
-  per tree).  Per stage: seconds and the exponent ``b`` of ``seconds ~ triangles^b`` fitted
+  per tree) and ``--up-axis Y`` (the row's own frame: the guess from the geometry reads a row
+  of ten trees 108 m wide as one tree lying along X).  Per stage: seconds and the exponent ``b`` of ``seconds ~ triangles^b`` fitted
   over the series (1 = linear).
 
 Run: python bench/bench_bigtree.py [--copies 1 2 4 8 10] [--conifer PATH.obj];
@@ -68,7 +69,8 @@ def build(obj: Path, out: Path, *extra) -> dict:
             "stage_max_rss_mib": d["counts"].get("max_rss_mib", {}),
             "ao_rays_per_point": d["counts"].get("ao_rays_per_point"), "ao_queries": d["counts"].get("ao_rays"),
             "ao_bounce_s": d["counts"].get("ao_bounce_seconds"),
-            "leaves": d["counts"].get("leaves"), "branches": d["counts"].get("branches")}
+            "leaves": d["counts"].get("leaves"), "branches": d["counts"].get("branches"),
+            "stems": d["counts"].get("stems")}
 
 
 def obj_triangles(obj: Path) -> dict:
@@ -128,9 +130,11 @@ def main(argv=None):
             obj = tmp / f"paper_x{c}.obj"
             replicate_obj(paper, obj, c, spacing=12.0)
             tris = sum(obj_triangles(obj).values())
-            r = build(obj, tmp / f"x{c}.glb", "--ao-rays", "16")
+            # the row is Y-up, as paper.obj is: from 8 copies (~96 m wide, 8.6 m tall) the
+            # up-axis guess (stem base -> crown) turned the row on its side (1 stem, 9 levels)
+            r = build(obj, tmp / f"x{c}.glb", "--ao-rays", "16", "--up-axis", "Y")
             obj.unlink()
-            series.append({"copies": c, "triangles": tris, **r})
+            series.append({"copies": c, "triangles": tris, "stems": r.pop("stems"), **r})
             log(f"x{c}: {tris} triangles: {r['wall_s']:.1f} s wall, max RSS {r['max_rss_mib']:.0f} MiB; "
                 + ", ".join(f"{k} {v:.2f}" for k, v in r["times"].items() if v > 0.005))
         out["series"] = series

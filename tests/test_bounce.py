@@ -192,26 +192,8 @@ def _two_cards_and_a_tall_trunk(leaf, bark, *, gap=1.5, height=30.0, trunk=40.0,
     the first (horizontally) along the sun's 20-degree ray at ``azimuth`` so the first's
     shadow falls on it, near the top of a ``trunk``-metre bark sliver: a narrow crown on a tall
     tree.  ``cards`` 1: the second card alone."""
-    from vegbake.viewer.gltf import Primitive, Scene
-    from vegbake.viewer.sky import sun_direction
-
-    sun = sun_direction(20.0, azimuth)
-    ahead = gap * sun / math.hypot(sun[0], sun[2])
-    quads = []
-    for c in (np.array([0.0, height, 0.0]) + ahead, np.array([0.0, height, 0.0]))[2 - cards:]:
-        t, b = np.array([0.0, 0.0, -0.5]), np.array([0.0, 0.5, 0.0])
-        quads.append([c - t - b, c + t - b, c + t + b, c - t + b])
-    pos = np.array(quads, np.float32).reshape(-1, 3)
-    quad = np.array([0, 1, 2, 0, 2, 3], np.uint32)
-    leaves = Primitive(name="leaves", positions=pos, normals=np.tile(np.float32([1, 0, 0]), (len(pos), 1)),
-                       uvs=np.tile(np.float32([[0, 1], [1, 1], [1, 0], [0, 0]]), (cards, 1)),
-                       indices=np.concatenate([quad + 4 * k for k in range(cards)]),
-                       material=leaf.material)
-    leaves.pivots = np.concatenate([pos, np.zeros((len(pos), 1), np.float32)], axis=1)
-    stick = Primitive(name="bark", positions=np.float32([[0, 0, 3], [0.1, 0, 3], [0, trunk, 3]]),
-                      normals=np.tile(np.float32([0, 0, 1]), (3, 1)), uvs=np.zeros((3, 2), np.float32),
-                      indices=np.array([0, 1, 2], np.uint32), material=bark.material)
-    return Scene(primitives=[leaves, stick])
+    placements = [(gap, 0.0), (0.0, 0.0)][2 - cards:]
+    return _cards_along_the_sun(leaf, bark, placements, height=height, trunk=trunk, azimuth=azimuth)
 
 
 def test_a_leaf_shadows_the_leaf_behind_it_on_a_tall_tree(paper_view):
@@ -282,14 +264,15 @@ def test_a_leaf_the_sun_grazes_does_not_shadow_itself(paper_view):
     assert 0.2 < behind < 0.85, behind
 
 
-def _cards_along_the_sun(leaf, bark, placements, *, height=30.0, trunk=40.0):
+def _cards_along_the_sun(leaf, bark, placements, *, height=30.0, trunk=40.0, azimuth=0.0):
     """Vertical 1 m leaf cards facing +X (the sun's side) on a ``trunk``-metre bark sliver:
     ``placements`` (gap, side) put a card ``gap`` metres (horizontally) nearer the sun along its
-    20-degree ray from the card at (0, ``height``, 0) and ``side`` metres across it (along Z)."""
+    20-degree ray at ``azimuth`` from the card at (0, ``height``, 0) and ``side`` metres across
+    it (along Z)."""
     from vegbake.viewer.gltf import Primitive, Scene
     from vegbake.viewer.sky import sun_direction
 
-    sun = sun_direction(20.0, 0.0)
+    sun = sun_direction(20.0, azimuth)
     unit = sun / math.hypot(sun[0], sun[2])
     quads = []
     for gap, side in placements:

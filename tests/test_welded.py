@@ -15,7 +15,6 @@ pytest.importorskip("manifold3d")
 from vegbake import metrics_weld as mw  # noqa: E402
 from vegbake.hierarchy import welded  # noqa: E402
 from vegbake.hierarchy.stage import HierarchyOptions, hierarchy  # noqa: E402
-from vegbake.io.load import LoadOptions, load_tree  # noqa: E402
 from vegbake.pipeline import Context  # noqa: E402
 from vegbake.wind.stage import WindOptions, wind  # noqa: E402
 
@@ -351,11 +350,7 @@ def test_welded_oak_leaders_are_handed_on(eztree_corpus, tmp_path):
     parent, parents 0.667); with reach and diameter voting, 0.867."""
     import welded_corpus
 
-    e = next(x for x in eztree_corpus if x.name == "oak_small_s30895")
-    w = welded_corpus.weld(e.obj, e.truth, tmp_path)
-    ctx = Context(verbosity=0)
-    tree = hierarchy(load_tree(w.obj, LoadOptions(), ctx), HierarchyOptions(), ctx)
-    truth = welded_corpus.load_truth(w, tree)
+    tree, truth, _ = welded_corpus.welded_hierarchy(eztree_corpus, "oak_small_s30895", tmp_path)
     assert mw.weld_hierarchy_scores(tree, truth)["parent_frac"] >= 0.85
 
 
@@ -451,11 +446,7 @@ def test_welded_crumbs_join_the_branch_they_lie_in(eztree_corpus, tmp_path):
     another piece's capsule join it: 0.750."""
     import welded_corpus
 
-    e = next(x for x in eztree_corpus if x.name == "bush_2_s1")
-    w = welded_corpus.weld(e.obj, e.truth, tmp_path)
-    ctx = Context(verbosity=0)
-    tree = hierarchy(load_tree(w.obj, LoadOptions(), ctx), HierarchyOptions(), ctx)
-    truth = welded_corpus.load_truth(w, tree)
+    tree, truth, ctx = welded_corpus.welded_hierarchy(eztree_corpus, "bush_2_s1", tmp_path)
     assert mw.weld_hierarchy_scores(tree, truth)["parent_frac"] >= 0.74
     assert ctx.counts["islands_absorbed"] >= 5
 

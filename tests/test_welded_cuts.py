@@ -7,9 +7,6 @@ import pytest
 pytest.importorskip("manifold3d")
 
 from vegbake import metrics_weld as mw  # noqa: E402
-from vegbake.hierarchy.stage import HierarchyOptions, hierarchy  # noqa: E402
-from vegbake.io.load import LoadOptions, load_tree  # noqa: E402
-from vegbake.pipeline import Context  # noqa: E402
 
 
 def test_twigs_at_a_tapered_tip_keep_their_own_piece(eztree_corpus, tmp_path):
@@ -21,11 +18,7 @@ def test_twigs_at_a_tapered_tip_keep_their_own_piece(eztree_corpus, tmp_path):
     its 0.5 mm cap.  The arm's own radius, and the parent's never taken at its cap: 0.989."""
     import welded_corpus
 
-    e = next(x for x in eztree_corpus if x.name == "pine_small_s1")
-    w = welded_corpus.weld(e.obj, e.truth, tmp_path)
-    ctx = Context(verbosity=0)
-    tree = hierarchy(load_tree(w.obj, LoadOptions(), ctx), HierarchyOptions(), ctx)
-    truth = welded_corpus.load_truth(w, tree)
+    tree, truth, _ = welded_corpus.welded_hierarchy(eztree_corpus, "pine_small_s1", tmp_path)
     assert mw.weld_hierarchy_scores(tree, truth)["parent_frac"] >= 0.985
 
 

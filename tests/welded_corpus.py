@@ -396,6 +396,20 @@ def load_truth(welded: WeldedTree, tree) -> GroundTruth:
     return gt
 
 
+def welded_hierarchy(corpus, name: str, outdir):
+    """The ez-tree corpus tree ``name`` welded (:func:`weld`), loaded and segmented at the
+    default options: ``(tree, truth, ctx)``, the truth carried over to the tree's numbering."""
+    from vegbake.hierarchy.stage import HierarchyOptions, hierarchy
+    from vegbake.io.load import LoadOptions, load_tree
+    from vegbake.pipeline import Context
+
+    e = next(x for x in corpus if x.name == name)
+    w = weld(e.obj, e.truth, outdir)
+    ctx = Context(verbosity=0)
+    tree = hierarchy(load_tree(w.obj, LoadOptions(), ctx), HierarchyOptions(), ctx)
+    return tree, load_truth(w, tree), ctx
+
+
 def build(welded: WeldedTree, *, noise_size: int = 32):
     """Load, segment, link and bind one welded tree; returns ``(tree, truth, ctx)``."""
     from vegbake.hierarchy.stage import HierarchyOptions, hierarchy

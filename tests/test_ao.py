@@ -291,14 +291,20 @@ def test_default_rms_against_4096_ray_reference(small_tree):
     assert baked[:, 1].mean() > baked[:, 0].mean() > baked[:, 2].mean()
 
 
-def test_pilot_picks_the_ray_count_for_the_target(small_tree):
-    """rays=None: the pilot's count follows the target (error ~ rays^-0.6) and is deterministic."""
-    trunk, leaves = small_tree
+def _pilot_inputs(trunk, leaves):
+    """The scene, points, axes and cast options the build's pilot sees (tau 0.3, roulette)."""
     scene = ao.build_scene(trunk, leaves)
     max_distance, bias = ao.ray_lengths(trunk, leaves, ao.AOOptions())
     origins, axes = ao.sample_points(trunk, leaves, bias)
     kw = dict(sampling="lattice", max_distance=max_distance, bias=bias,
               transmit=ao.leaf_hit_transmittance(0.3), mode="stochastic")
+    return scene, origins, axes, kw
+
+
+def test_pilot_picks_the_ray_count_for_the_target(small_tree):
+    """rays=None: the pilot's count follows the target (error ~ rays^-0.6) and is deterministic."""
+    trunk, leaves = small_tree
+    scene, origins, axes, kw = _pilot_inputs(trunk, leaves)
     fine = ao.auto_rays(scene, origins, axes, 0.02, rng=np.random.default_rng(0), **kw)
     coarse = ao.auto_rays(scene, origins, axes, 0.04, rng=np.random.default_rng(0), **kw)
     again = ao.auto_rays(scene, origins, axes, 0.02, rng=np.random.default_rng(0), **kw)
@@ -320,11 +326,7 @@ def test_pilot_casts_from_pilot_points(small_tree, monkeypatch):
     from vegbake.bake.ao import cast
 
     trunk, leaves = small_tree
-    scene = ao.build_scene(trunk, leaves)
-    max_distance, bias = ao.ray_lengths(trunk, leaves, ao.AOOptions())
-    origins, axes = ao.sample_points(trunk, leaves, bias)
-    kw = dict(sampling="lattice", max_distance=max_distance, bias=bias,
-              transmit=ao.leaf_hit_transmittance(0.3), mode="stochastic")
+    scene, origins, axes, kw = _pilot_inputs(trunk, leaves)
     seen = []
     real = cast.accessibility
 

@@ -19,7 +19,7 @@ process burns about 40 ms of CPU per second: heartbeats, monitors, its event loo
 Reduced bakes: ``--no-hl2 --noise-size 64 --ao-rays 8 --lods 1`` (the LOD chain, the default
 since issue #21, would be most of every tree's time).
 
-Run: python bench/bench_batch.py [--trees 8] [--rays 8] [--rounds 3]
+Run: python bench/bench_batch.py [--trees 32] [--rays 8] [--rounds 3]
 """
 
 from __future__ import annotations
@@ -65,10 +65,10 @@ def _job(rays: int):
                             seed=0, lods=1)  # one level: the LOD chain (the default since #21) is not reduced
 
 
-def _ctx(job):
+def _ctx(job, threads=0):
     from vegbake.pipeline import Context
 
-    return Context(seed=job.seed, verbosity=0, progress=False)
+    return Context(seed=job.seed, verbosity=0, progress=False, threads=threads)
 
 
 def _warm(src, outdir, job):
@@ -99,13 +99,19 @@ class _Cluster:
             self.procs.append(subprocess.Popen(
                 [DASK, "worker", "--scheduler-file", str(sched), "--nthreads", "1",
                  "--no-dashboard", "--name", f"w{workers}-{i}"], **quiet))
-        self.client = Client(scheduler_file=str(sched))
-        self.client.wait_for_workers(workers, timeout=300)
-        self.start_seconds = time.perf_counter() - t0
-        self.client.run(_warm, str(warm_src), str(tmp / "warm"), job)  # as the loop is warmed
+        self.client = None
+        try:
+            self.client = Client(scheduler_file=str(sched))
+            self.client.wait_for_workers(workers, timeout=300)
+            self.start_seconds = time.perf_counter() - t0
+            self.client.run(_warm, str(warm_src), str(tmp / "warm"), job)  # as the loop is warmed
+        except BaseException:  # no scheduler or worker left running behind a failed start
+            self.close()
+            raise
 
     def close(self):
-        self.client.close()
+        if self.client is not None:
+            self.client.close()
         for p in reversed(self.procs):
             p.terminate()
         for p in self.procs:
@@ -115,14 +121,15 @@ class _Cluster:
                 p.kill()
 
 
-def _loop(srcs, outdir: Path, job) -> dict:
+def _loop(srcs, outdir: Path, job, threads=0) -> dict:
     """One pass of the plain loop: ``run_job`` per tree (build + stamp + export) in this
-    process, AO threads one per CPU (a serial ``vegbake build``)."""
+    process; ``threads`` 0: AO threads one per CPU (a ``vegbake build``), 1: one AO thread
+    (the serial loop: one tree at a time on one core, as a batch worker builds it)."""
     from vegbake.job import run_job
 
     t0, c0 = time.perf_counter(), time.process_time()
     for s in srcs:
-        run_job(s, outdir / (s.stem + ".glb"), job, _ctx(job))
+        run_job(s, outdir / (s.stem + ".glb"), job, _ctx(job, threads))
     return {"wall_seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0}
 
 
@@ -164,34 +171,45 @@ def _ratios(res: dict) -> None:
     """Per round (interleaved, so one round's runs saw the same load), each batch's rate
     against the loop's and against N x one worker's; the medians go in the summaries."""
     loops = res["loop"]["rounds"]
+    serial = res["serial_loop"]["rounds"]
     one = next(b for b in res["batch"] if b["workers"] == 1)["rounds"]
+    res["serial_loop"]["x_loop"] = _median([l["wall_seconds"] / r["wall_seconds"] for l, r in zip(loops, serial)])
     for b in res["batch"]:
         vs_loop = [l["wall_seconds"] / r["wall_seconds"] for l, r in zip(loops, b["rounds"])]
+        vs_serial = [l["wall_seconds"] / r["wall_seconds"] for l, r in zip(serial, b["rounds"])]
         vs_one = [o["wall_seconds"] / (b["workers"] * r["wall_seconds"])
                   for o, r in zip(one, b["rounds"])]
-        b.update(x_loop=_median(vs_loop), x_loop_rounds=vs_loop, scaling=_median(vs_one),
-                 scaling_rounds=vs_one)
+        b.update(x_loop=_median(vs_loop), x_loop_rounds=vs_loop, x_serial=_median(vs_serial),
+                 x_serial_rounds=vs_serial, scaling=_median(vs_one), scaling_rounds=vs_one)
 
 
 def markdown(res: dict) -> str:
     """The docs/bench.md section (bench/report.py)."""
     lp = res["loop"]
     la = res["load_average_before"][0], res["load_average_after"][0]
-    rows = ["| run | trees/min | x loop | rate / (N x 1 worker) | wall, s | mean task, s | "
+    sl = res.get("serial_loop") or {"x_loop": float("nan"), "trees_per_minute": float("nan"),
+                                     "wall_seconds": float("nan"), "per_tree": float("nan"),
+                                     "cpu_per_tree": float("nan")}  # a batch.json from before it
+    rows = ["| run | trees/min | x loop | x serial loop | rate / (N x 1 worker) | wall, s | mean task, s | "
             "CPU s per tree | overhead per tree, ms | cluster start, s | all up to date, s |",
-            "|---|---|---|---|---|---|---|---|---|---|",
-            f"| plain loop of run_job, 1 process | {lp['trees_per_minute']:.0f} | 1.00 | - | "
-            f"{lp['wall_seconds']:.2f} | {lp['per_tree']:.3f} | {lp['cpu_per_tree']:.3f} | - | - | - |"]
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+            f"| plain loop of run_job, 1 process | {lp['trees_per_minute']:.0f} | 1.00 | "
+            f"{1 / sl['x_loop']:.2f} | - | "
+            f"{lp['wall_seconds']:.2f} | {lp['per_tree']:.3f} | {lp['cpu_per_tree']:.3f} | - | - | - |",
+            f"| serial loop (one AO thread), 1 process | {sl['trees_per_minute']:.0f} | {sl['x_loop']:.2f} | "
+            f"1.00 | - | {sl['wall_seconds']:.2f} | {sl['per_tree']:.3f} | {sl['cpu_per_tree']:.3f} | - | - | - |"]
     for r in res["batch"]:
         rows.append(f"| batch, {r['workers']} `dask worker` process(es) | {r['trees_per_minute']:.0f} | "
-                    f"{r['x_loop']:.2f} | {r['scaling']:.2f} | {r['wall_seconds']:.2f} | "
+                    f"{r['x_loop']:.2f} | {r.get('x_serial', float('nan')):.2f} | {r['scaling']:.2f} | "
+                    f"{r['wall_seconds']:.2f} | "
                     f"{r['task_seconds_mean']:.3f} | {r['cpu_per_tree']:.3f} | "
                     f"{1000 * r['idle_per_task']:.0f} | {r['start_seconds']:.1f} | "
                     f"{r['skip_pass_seconds']:.2f} |")
     return "\n".join([
         f"{res['trees']} example trees ({', '.join(res['presets'])}; `{res['options']}`), medians "
         f"of {res['rounds']} interleaved rounds in one run: a plain loop of `run_job` in one "
-        "process (AO in one thread per CPU, as `vegbake build`), and `run_batch` on clusters "
+        "process (AO in one thread per CPU, as `vegbake build`), the serial loop (the same with "
+        "one AO thread: one tree at a time on one core), and `run_batch` on clusters "
         "started as a user starts one (`dask scheduler` + N `dask worker --nthreads 1` "
         "processes on localhost; each task one tree, AO in one thread, one BLAS thread). "
         "Ratios are medians of per-round ratios. Load average of the shared machine: "
@@ -205,7 +223,7 @@ def markdown(res: dict) -> str:
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trees", type=int, default=8, help="trees (a multiple of 4)")
+    ap.add_argument("--trees", type=int, default=32, help="trees (a multiple of 4)")
     ap.add_argument("--rays", type=int, default=8, help="AO rays per vertex (0: --no-ao)")
     ap.add_argument("--rounds", type=int, default=3,
                     help="interleaved rounds (loop, 1, 2, 4 workers); medians reported")
@@ -220,9 +238,10 @@ def main(argv=None) -> dict:
         d = Path(tmp)
         srcs = _trees(d, n)
         _loop(srcs[:1], d / "warm", job)  # imports and first-call costs are not per-tree work
-        loops, runs, starts, skip, noop = [], {w: [] for w in WORKER_COUNTS}, {}, {}, {}
+        loops, serial, runs, starts, skip, noop = [], [], {w: [] for w in WORKER_COUNTS}, {}, {}, {}
         for r in range(args.rounds):  # interleaved, so load swings hit every variant
             loops.append(_loop(srcs, d / f"loop{r}", job))
+            serial.append(_loop(srcs, d / f"serial{r}", job, threads=1))
             for w in WORKER_COUNTS:  # one cluster at a time: idle workers cost CPU too
                 c = _Cluster(w, d, srcs[0], job)
                 try:
@@ -235,12 +254,13 @@ def main(argv=None) -> dict:
                 finally:
                     c.close()
             print(f"  round {r + 1}: loop {loops[-1]['wall_seconds']:.2f} s, "
+                  f"serial loop {serial[-1]['wall_seconds']:.2f} s, "
                   + ", ".join(f"{w} worker(s) {runs[w][-1]['wall_seconds']:.2f} s"
                               for w in WORKER_COUNTS)
                   + f"; load {os.getloadavg()[0]:.1f}", flush=True)
         same = all((d / "loop0" / (s.stem + ".glb")).read_bytes()
-                   == (d / f"batch{w}_0" / (s.stem + ".glb")).read_bytes()
-                   for s in srcs for w in WORKER_COUNTS)
+                   == (d / sub / (s.stem + ".glb")).read_bytes()
+                   for s in srcs for sub in ["serial0"] + [f"batch{w}_0" for w in WORKER_COUNTS])
     loop_wall = _median([x["wall_seconds"] for x in loops])
     batches = []
     for w in WORKER_COUNTS:
@@ -254,6 +274,11 @@ def main(argv=None) -> dict:
                     "trees_per_minute": 60.0 * n / loop_wall,
                     "cpu_per_tree": _median([x["cpu_seconds"] for x in loops]) / n,
                     "rounds": loops},
+           "serial_loop": {"wall_seconds": _median([x["wall_seconds"] for x in serial]),
+                           "per_tree": _median([x["wall_seconds"] for x in serial]) / n,
+                           "trees_per_minute": 60.0 * n / _median([x["wall_seconds"] for x in serial]),
+                           "cpu_per_tree": _median([x["cpu_seconds"] for x in serial]) / n,
+                           "rounds": serial},
            "batch": batches, "byte_identical_to_loop": same,
            "load_average_before": load_before, "load_average_after": os.getloadavg(),
            "cpus": os.cpu_count(), "python": platform.python_version()}
@@ -265,10 +290,14 @@ def main(argv=None) -> dict:
     lp = res["loop"]
     print(f"  plain loop (1 process): {lp['trees_per_minute']:.1f} trees/min, "
           f"{lp['per_tree']:.3f} s/tree, CPU {lp['cpu_per_tree']:.3f} s/tree")
+    sl = res["serial_loop"]
+    print(f"  serial loop (1 process, one AO thread): {sl['trees_per_minute']:.1f} trees/min, "
+          f"{sl['per_tree']:.3f} s/tree, CPU {sl['cpu_per_tree']:.3f} s/tree = x{sl['x_loop']:.2f} the loop")
     for r in batches:
         lo, hi = r["wall_seconds_range"]
         print(f"  batch, {r['workers']} worker process(es): {r['trees_per_minute']:.1f} trees/min "
-              f"= x{r['x_loop']:.2f} the loop, {r['scaling']:.2f} x (N x 1 worker) "
+              f"= x{r['x_loop']:.2f} the loop, x{r['x_serial']:.2f} the serial loop, "
+              f"{r['scaling']:.2f} x (N x 1 worker) "
               f"({r['wall_seconds']:.2f} s wall, range {lo:.2f}-{hi:.2f}); task "
               f"{r['task_seconds_mean']:.3f} s, CPU {r['cpu_per_tree']:.3f} s/tree, overhead "
               f"{1000 * r['idle_per_task']:.0f} ms/tree; cluster start {r['start_seconds']:.1f} s, "

@@ -350,3 +350,50 @@ def test_dask_timeouts_under_load_are_never_a_traceback(tmp_path, case):
     others = [ln for ln in lines if not ln.startswith("batch: ")]
     assert not any(w in ln for ln in others for w in ("Traceback", "Exception", "Error")), \
         res.stderr
+
+
+def test_the_largest_source_is_submitted_first(tmp_path):
+    """Longest first: the workers take the big trees while many are left, so the batch does
+    not end waiting on one big tree; equal sizes keep their order, a missing file goes last."""
+    from vegbake.batch import BatchItem, largest_first
+
+    sizes = {"a": 10, "b": 300, "c": 10, "d": 50}
+    items = []
+    for name, n in sizes.items():
+        (tmp_path / f"{name}.obj").write_bytes(b"v 0 0 0\n" * n)
+        items.append((BatchItem(str(tmp_path / f"{name}.obj"), str(tmp_path / f"{name}.glb")), "new"))
+    items.insert(1, (BatchItem(str(tmp_path / "gone.obj"), str(tmp_path / "gone.glb")), "new"))
+    order = [Path(item.source).stem for item, _ in largest_first(items)]
+    assert order == ["b", "d", "a", "c", "gone"]
+
+
+def test_the_dask_profiler_is_off_while_the_batch_builds_and_back_after(tmp_path, monkeypatch):
+    """Dask's statistical profiler (a stack sample every 10 ms) costs a worker CPU time per
+    tree; the batch stops it on every worker for its run and starts it again at the end."""
+    import vegbake.batch as batch
+    from distributed import Client, LocalCluster, get_worker
+    from vegbake.batch import plan_batch, run_batch
+    from vegbake.cli.buildopts import job_from_options
+
+    def probe(item, job, cache_dir=None):
+        running = get_worker().periodic_callbacks["profile"].is_running()
+        return {"record": "tree", "input": item.source, "output": item.output, "status": "built",
+                "profiling": running}
+
+    monkeypatch.setattr(batch, "build_one", probe)
+    for i in range(2):
+        write_example(tmp_path / "trees" / f"t{i}.obj", "small", i)
+    job = job_from_options(fmt="glb", trunk=None, leaves=None, up_axis="auto", scale=1.0, config=None,
+                           noise_size=16, no_ao=True, no_hl2=True, leaf_dir=None, leaf_size=64,
+                           ao_rays=None, compact=False, seed=0, lods=1)
+    items = plan_batch([tmp_path / "trees"], tmp_path / "out", job)
+
+    def running(dask_worker):
+        return [dask_worker.periodic_callbacks[k].is_running() for k in ("profile", "profile-cycle")]
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address="127.0.0.1:0") as cluster, \
+            Client(cluster) as client:
+        assert list(client.run(running).values()) == [[True, True]]
+        recs = run_batch(items, job, client, skip_up_to_date=False)
+        assert [r["profiling"] for r in recs] == [False, False]
+        assert list(client.run(running).values()) == [[True, True]]

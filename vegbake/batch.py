@@ -1,7 +1,8 @@
 """Many trees on a Dask cluster: one task per tree, written atomically by the worker.
 
 The driver (:func:`run_batch`) plans the outputs, skips those whose build stamp says they
-are up to date, submits one :func:`build_one` task per remaining tree and collects one
+are up to date, submits one :func:`build_one` task per remaining tree (the largest source
+file first: :func:`largest_first`) and collects one
 record per tree as the tasks finish.  A task never raises for a user's mistake: a bad tree
 comes back as a failure record with its one-line error, and the others go on.  A worker
 that dies in the middle of a tree (killed, out of memory, its machine gone) is noticed by
@@ -27,6 +28,7 @@ from .io.files import temp_glob
 from .job import BuildJob, output_paths
 
 __all__ = ["BatchItem", "plan_batch", "build_one", "split_up_to_date", "run_batch", "find_sources",
+           "largest_first",
            "SOURCE_SUFFIXES", "WORKER_ENV", "TASK_THREADS", "tune_worker_malloc"]
 
 #: What a directory given as SRC contributes (non-recursive).
@@ -222,6 +224,22 @@ def split_up_to_date(items, job: BuildJob, *, skip_up_to_date: bool = True):
     return skipped, todo
 
 
+def largest_first(todo):
+    """``todo``'s ``(item, reason)`` pairs, the largest source file first (ties in order).
+
+    Longest-processing-time-first order: the workers take the big trees while many are left,
+    so the last tree to finish is a small one and the workers' shares end close together
+    (a build's time grows with its triangles, and so with its file).  A file that cannot be
+    read counts as empty (its build reports the error)."""
+    def size(pair):
+        try:
+            return os.stat(pair[0].source).st_size
+        except OSError:
+            return 0
+
+    return sorted(todo, key=lambda pair: -size(pair))
+
+
 def run_batch(items, job: BuildJob, client, *, skip_up_to_date: bool = True, on_record=None,
               report=None, split=None, cache_dir=None) -> list[dict]:
     """Build ``items`` on ``client``'s cluster; one record per item, in completion order.
@@ -274,32 +292,59 @@ def run_batch(items, job: BuildJob, client, *, skip_up_to_date: bool = True, on_
     for rec in records:
         emit(rec)
     futures = {}
-    t_submit = time.perf_counter()
-    for i, (item, why) in enumerate(todo):
-        key = f"vegbake-build-{i}-{Path(item.source).name}-{os.urandom(4).hex()}"
-        fut = client.submit(build_one, item, job, cache_dir, key=key, pure=False)
-        futures[fut] = (item, why)
-    if futures:
-        from distributed import as_completed
-    for fut in as_completed(list(futures)) if futures else ():
-        item, why = futures[fut]
-        if fut.status == "finished":
-            rec = fut.result()
-        else:
-            exc = fut.exception()
-            msg = (f"the workers building it died {_allowed_failures()} times (out of memory? "
-                   "killed?)" if type(exc).__name__ == "KilledWorker"
-                   else f"task failed ({type(exc).__name__}: {exc})")
-            shown = item.shown_source or item.source
-            rec = {"record": "tree", "input": shown, "output": item.shown_output or item.output,
-                   "status": "failed", "exit_code": 1,
-                   "error": f"{STAGE}: {shown}: {msg}; re-run the batch"}
-        rec["reason"] = why
-        records.append(rec)
-        emit(rec)
-        fut.release()
+    quiet = _quiet_profiler(client) if todo else False
+    try:
+        t_submit = time.perf_counter()
+        for i, (item, why) in enumerate(largest_first(todo)):
+            key = f"vegbake-build-{i}-{Path(item.source).name}-{os.urandom(4).hex()}"
+            fut = client.submit(build_one, item, job, cache_dir, key=key, pure=False)
+            futures[fut] = (item, why)
+        if futures:
+            from distributed import as_completed
+        for fut in as_completed(list(futures)) if futures else ():
+            item, why = futures[fut]
+            if fut.status == "finished":
+                rec = fut.result()
+            else:
+                exc = fut.exception()
+                msg = (f"the workers building it died {_allowed_failures()} times (out of memory? "
+                       "killed?)" if type(exc).__name__ == "KilledWorker"
+                       else f"task failed ({type(exc).__name__}: {exc})")
+                shown = item.shown_source or item.source
+                rec = {"record": "tree", "input": shown, "output": item.shown_output or item.output,
+                       "status": "failed", "exit_code": 1,
+                       "error": f"{STAGE}: {shown}: {msg}; re-run the batch"}
+            rec["reason"] = why
+            records.append(rec)
+            emit(rec)
+            fut.release()
+    finally:
+        if quiet:
+            _unregister_quietly(client)
     _remove_orphans(items)
     return records
+
+
+def _quiet_profiler(client) -> bool:
+    """Register :class:`vegbake.batch_plugin.QuietProfiler` on ``client``'s workers for the
+    batch; False where it could not be (an older cluster, a timeout): the trees build anyway."""
+    try:
+        from .batch_plugin import PLUGIN_NAME, QuietProfiler
+
+        client.register_plugin(QuietProfiler(), name=PLUGIN_NAME)
+        return True
+    except Exception:  # only a saving of CPU time: never a reason to fail a batch
+        return False
+
+
+def _unregister_quietly(client) -> None:
+    """The profiler back on the workers the batch quieted (``QuietProfiler.teardown``)."""
+    try:
+        from .batch_plugin import PLUGIN_NAME
+
+        client.unregister_worker_plugin(PLUGIN_NAME)
+    except Exception:  # a worker or the scheduler already gone: nothing left to restore
+        pass
 
 
 def _allowed_failures() -> int:

@@ -17,7 +17,8 @@ from .leaves import bind_leaves
 from .noise import encode_noise, spectral_noise
 from .stiffness import (DESIGN_STRENGTH, STRETCH_TARGET, centre_lines, limit_amplitudes,
                         worst_stretch)
-from .weld_blend import blend_welds
+from .weld_blend import blend_length, blend_welds
+from .weld_smooth import smooth_welds
 from .weights import branch_point_weights, chains, data_rows, vertex_weights
 from ..options import WindOptions  # noqa: F401  (defined with the other stage options)
 
@@ -99,6 +100,11 @@ def wind(tree: Tree, options: WindOptions, ctx) -> Tree:
             br, tree.trunk.positions, weights, curve, offset, att, brow, level_length, ctab,
             curve_offsets)
         ctx.counts["weld_blended_vertices"] = int(blended.sum())
+        # ... then evened out over the mesh, so no trunk edge steps (wind/weld_smooth.py)
+        weights, curve, counts = smooth_welds(br, tree.trunk.positions, tree.trunk.faces,
+                                              weights, rows, curve, blend_length(br),
+                                              float(tree.height))
+        ctx.counts.update(counts)
     else:
         inherited = None
     leaves = tree.leaves

@@ -205,3 +205,43 @@ def test_one_mesh_of_tubes_and_cards_like_a_ply(presets, tmp_path):
     assert got.meta["up_axis"] == "Z" and got.meta["up_axis_from"] == "detected"
     assert np.allclose(np.sort(got.trunk.positions, axis=0), np.sort(one.positions, axis=0),
                        rtol=0, atol=1e-9)
+
+
+
+def _row(tree, copies, spacing):
+    """``copies`` of a Y-up tree side by side along X: (trunk, trunk faces, leaves, leaf faces)."""
+    out = []
+    for mesh in (tree.trunk, tree.leaves):
+        n = len(mesh.positions)
+        out.append(np.concatenate([mesh.positions + [c * spacing, 0.0, 0.0]
+                                   for c in range(copies)]))
+        out.append(np.concatenate([mesh.faces + c * n for c in range(copies)]))
+    return out
+
+
+@pytest.mark.parametrize("copies", [2, 8])
+def test_a_row_of_copies_stands_up(presets, copies):
+    """8 copies of paper 12 m apart (88 m along X, 9.5 m tall) read as one tree lying along
+    X: the stem base furthest from the leaves' centroid was the first and last copies' bases,
+    the crown the row's middle (X, cos 0.99; 2 copies: Y at cos 0.83).  Each plant (trunk
+    pieces joined where their boxes overlap) now votes with its own base and crown, in each of
+    the six signed-axis orientations, turned 37 degrees about the vertical."""
+    trunk, faces, leaves, _ = _row(presets["paper"], copies, 12.0)
+    for axis in AXIS_NAMES:
+        m = ROTATIONS[axis].T @ yaw(37.0)
+        g = detect_up(trunk @ m.T, faces, leaves @ m.T)
+        assert g.axis == axis and g.cosine > 0.99, (axis, g)
+
+
+def test_a_row_of_copies_loads_standing_up(presets, tmp_path):
+    """The loader (``--up-axis auto`` on an OBJ) keeps a row of 8 Y-up copies Y-up: 9.5 m
+    tall, not 89 m."""
+    import types
+
+    trunk, tf, leaves, lf = _row(presets["paper"], 8, 12.0)
+    mesh = types.SimpleNamespace
+    write_obj(tmp_path / "row.obj", mesh(trunk=mesh(positions=trunk, faces=tf),
+                                         leaves=mesh(positions=leaves, faces=lf)))
+    tree = load_tree(tmp_path / "row.obj", LoadOptions(), Context(verbosity=0))
+    assert tree.meta["up_axis"] == "Y"
+    assert tree.height < 10.0

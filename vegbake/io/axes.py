@@ -126,11 +126,89 @@ def detect_up(trunk_positions: np.ndarray, trunk_faces: np.ndarray,
     UpGuess
     """
     if leaf_positions is not None and len(leaf_positions) >= 3:
-        return _from_leaves(trunk_positions, leaf_positions)
+        return _from_plants(trunk_positions, trunk_faces, leaf_positions)
     split = _split_cards(trunk_positions, trunk_faces)
     if split is not None:  # one mesh of tubes and leaf cards (a PLY): cards are the leaves
         return _from_leaves(*split)
     return _from_trunk(trunk_positions, trunk_faces)
+
+
+#: A plant holding at least this share of the trunk's vertices votes on the up axis ...
+PLANT_SHARE = 0.05
+#: ... when there are at least this many such plants.
+MIN_PLANTS = 2
+#: Overlapping piece pairs examined at most (more: one plant).
+_MAX_PAIRS = 20_000_000
+
+
+def plants(positions: np.ndarray, faces: np.ndarray | None) -> np.ndarray | None:
+    """Plant of every trunk vertex, (n,) int64, or None for one plant.
+
+    The trunk's connected pieces (shared vertices), joined where their bounding boxes overlap
+    (a branch written as a tube of its own starts inside its parent).  None unless at least
+    :data:`MIN_PLANTS` plants hold :data:`PLANT_SHARE` of the vertices or more: a tree with a
+    few stray twigs is one plant; a row or a group of copies standing apart is several."""
+    if faces is None or len(faces) == 0 or len(positions) < 2:
+        return None
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(positions)
+    f = np.asarray(faces, np.int64)
+    a = np.concatenate([f[:, 0], f[:, 1]])
+    b = np.concatenate([f[:, 1], f[:, 2]])
+    m, piece = connected_components(coo_matrix((np.ones(len(a), np.int8), (a, b)),
+                                               shape=(n, n)), directed=False)
+    lo = np.full((m, 3), np.inf)
+    hi = np.full((m, 3), -np.inf)
+    for k in range(3):
+        np.minimum.at(lo[:, k], piece, positions[:, k])
+        np.maximum.at(hi[:, k], piece, positions[:, k])
+    # sweep along x: the pieces whose x-range starts inside another's, then y and z
+    order = np.argsort(lo[:, 0], kind="stable")
+    lo, hi = lo[order], hi[order]
+    end = np.searchsorted(lo[:, 0], hi[:, 0], side="right")
+    count = np.maximum(end - np.arange(1, m + 1), 0)
+    if int(count.sum()) > _MAX_PAIRS:
+        return None
+    i = np.repeat(np.arange(m), count)
+    j = i + 1 + (np.arange(len(i)) - np.repeat(np.cumsum(count) - count, count))
+    ok = np.all((lo[j, 1:] <= hi[i, 1:]) & (lo[i, 1:] <= hi[j, 1:]), axis=1)
+    _, lab = connected_components(coo_matrix((np.ones(int(ok.sum()), np.int8),
+                                              (i[ok], j[ok])), shape=(m, m)), directed=False)
+    rank = np.empty(m, np.int64)
+    rank[order] = np.arange(m)
+    plant = lab[rank[piece]]
+    size = np.bincount(plant)
+    if int((size >= PLANT_SHARE * n).sum()) < MIN_PLANTS:
+        return None
+    return plant
+
+
+def _from_plants(trunk: np.ndarray, faces: np.ndarray | None, leaves: np.ndarray) -> UpGuess:
+    """:func:`_from_leaves` per plant (:func:`plants`), the directions of the plants that hold
+    :data:`PLANT_SHARE` of the trunk or more averaged by their vertex counts; one plant:
+    :func:`_from_leaves` of the whole."""
+    plant = plants(trunk, faces)
+    if plant is None:
+        return _from_leaves(trunk, leaves)
+    from scipy.spatial import cKDTree
+
+    pick = np.arange(0, len(trunk), max(1, -(-len(trunk) // _MAX_POINTS)))
+    _, near = cKDTree(trunk[pick]).query(leaves)
+    leaf_plant = plant[pick][near]
+    size = np.bincount(plant)
+    total = np.zeros(3)
+    for p in np.nonzero(size >= PLANT_SHARE * len(trunk))[0]:
+        own = leaves[leaf_plant == p]
+        if len(own) >= 3:
+            total += size[p] * _from_leaves(trunk[plant == p], own).direction
+    n = float(np.linalg.norm(total))
+    if not n > 0:
+        return _from_leaves(trunk, leaves)
+    d = total / n
+    name, cos = axis_of_vector(d)
+    return UpGuess(name, cos, d, "leaves")
 
 
 #: A connected piece with at most this many vertices is a leaf card (ez-tree's and our

@@ -103,7 +103,7 @@ def rest_floor(scene, heights, *, time: float = 2.0, supersample: int = 4, viewp
 def motion_floors(scene, heights, *, time: float = 2.0, supersample: int = 4,
                   viewport=1080.0, degrees=(1.5, 3.0, 6.0), later=(1.0, 3.0), frames: int = 8):
     """What no image of LOD 0 that does not move its leaves can beat, per height (worst
-    azimuth): C3 and C4 of LOD 0 under the wind at ``time`` against (a) itself ``later``
+    azimuth): C1, C2 (the worse of pixels and surface), C3 and C4 of LOD 0 under the wind at ``time`` against (a) itself ``later``
     seconds on, (b) the mean of ``frames`` frames spread over 10 s (the best static image:
     the per-pixel mean over the wind), and, wind off, LOD 0 at rest against itself seen
     ``degrees`` further round in azimuth (the impostor's views are up to half a grid step
@@ -120,7 +120,7 @@ def motion_floors(scene, heights, *, time: float = 2.0, supersample: int = 4,
         m = {}
         for dt in later:
             c = compare_frames(f0, render_frame(r0, cam, time + dt, supersample), h)
-            m[f"later_{dt:g}s"] = (c["c3"], c["flip"] / max(fl, 1e-9))
+            m[f"later_{dt:g}s"] = (c["c1"], c["c2"], c["c3"], c["flip"] / max(fl, 1e-9))
         fs = [render_frame(r0, cam, time + 0.37 + 10.0 * (k + 0.5) / frames, supersample)
               for k in range(frames)]
         lin = np.mean([srgb_to_linear(f.srgb) for f in fs], axis=0)
@@ -128,16 +128,16 @@ def motion_floors(scene, heights, *, time: float = 2.0, supersample: int = 4,
                      alpha=np.mean([f.alpha for f in fs], axis=0),
                      surface=np.mean([f.surface for f in fs], axis=0))
         c = compare_frames(f0, mean, h)
-        m["mean"] = (c["c3"], c["flip"] / max(fl, 1e-9))
+        m["mean"] = (c["c1"], c["c2"], c["c3"], c["flip"] / max(fl, 1e-9))
         rs = Renderer(scene.level(0), dataclasses.replace(opts, wind=False))
         rs.render(camera=cam, time=time)
         g0 = render_frame(rs, cam, time, supersample)
         for deg in degrees:
             c = compare_frames(g0, render_frame(rs, dataclasses.replace(
                 cam, azimuth=float(az) + deg), time, supersample), h)
-            m[f"turned_{deg:g}deg"] = (c["c3"], c["flip"] / max(fl, 1e-9))
+            m[f"turned_{deg:g}deg"] = (c["c1"], c["c2"], c["c3"], c["flip"] / max(fl, 1e-9))
         rows.setdefault(h, []).append(m)
-    return {h: {k: {"c3": max(r[k][0] for r in rs_), "c4": max(r[k][1] for r in rs_)}
+    return {h: {k: {c: max(r[k][i] for r in rs_) for i, c in enumerate(("c1", "c2", "c3", "c4"))}
                 for k in rs_[0]} for h, rs_ in rows.items()}
 
 
@@ -245,11 +245,12 @@ def main(argv=None):
                       f"{m['c2_surface']:.2f}  C3 {m['c3']:.3f}  C4 {m['c4']:.2f}", flush=True)
         if args.motion_floors:
             res["motion_floors"] = motion_floors(load_scene(glb), args.heights)
-            print(f"{name} floors (C3 / C4 of LOD 0 against LOD 0 later, its mean over the "
-                  "wind, turned):")
+            print(f"{name} floors (C1 / C2 / C3 / C4 of LOD 0 against LOD 0 later, its mean "
+                  "over the wind, turned):")
             for h, m in res["motion_floors"].items():
-                print(f"  {h:5.1f} px  " + "  ".join(f"{k} {v['c3']:.3f}/{v['c4']:.2f}"
-                                                     for k, v in m.items()), flush=True)
+                print(f"  {h:5.1f} px  " + "  ".join(
+                    f"{k} {v['c1']:.3f}/{v['c2']:.2f}/{v['c3']:.3f}/{v['c4']:.2f}"
+                    for k, v in m.items()), flush=True)
         out["trees"][name] = res
         out["load_after"] = os.getloadavg()
         args.out.write_text(json.dumps(out, indent=1) + "\n")     # after every tree

@@ -257,3 +257,36 @@ def test_subgrid_views_spread_over_the_rows_and_columns():
     assert (spread // 16 == spread % 16).all()                  # the diagonal
     v = subgrid_views(16, 16)
     assert len(set(v // 16)) == len(set(v % 16)) == 4
+
+
+def test_view_colour_gains_are_ratios_of_radiance():
+    """The shader multiplies the atlas's radiance by a view's colour gain, and the tone curve
+    bends: a gain that is a ratio of tone-mapped surface colours under-corrects (LOD 0 twice
+    as bright drawn small reads as less than twice through the curve).  The surfaces the
+    gains divide are the radiance whose tone-mapped value is each view's mean (the curve
+    inverted under that view's exposure), so a view whose LOD 0 is twice as bright gets a
+    gain of 2, and the tone-mapped gained colour is LOD 0's."""
+    from types import SimpleNamespace
+
+    from vegbake.lod.impostor_tiles import _display, _undisplay, _view_surfaces
+    from vegbake.viewer.render import IDS
+
+    rng = np.random.default_rng(3)
+    hdr = rng.uniform(0.005, 0.04, (3, 8, 8, 1)) * rng.uniform(0.7, 1.3, (3, 8, 8, 3))
+    ids = np.full((3, 8, 8), IDS["leaves"], np.uint8)
+    ids[:, :2] = 0                                          # sky
+    exposure = (np.array([0.05, 0.1, 0.2]), np.array([1.0, 2.0, 0.8]))
+    disp, k, white2 = _display(hdr, *exposure)
+    assert disp.max() < 1.0                                # nothing clipped
+    assert np.allclose(_undisplay(disp[:, 4, 4], k[:, 0, 0], white2[:, 0, 0]), hdr[:, 4, 4],
+                       rtol=1e-6)                          # the curve inverted
+    flat = np.broadcast_to(hdr[:, 4:5, 4:5], hdr.shape).copy()            # one colour per view
+    big = SimpleNamespace(hdr=flat, ids=ids)
+    small = SimpleNamespace(hdr=2.0 * flat, ids=ids)
+    rad = _view_surfaces(small, exposure, True) / _view_surfaces(big, exposure, True)
+    assert np.allclose(rad, 2.0, rtol=1e-6)
+    shown = _view_surfaces(small, exposure) / _view_surfaces(big, exposure)
+    assert (shown < 1.9).all()                             # the tone-mapped ratio under-corrects
+    gained = SimpleNamespace(hdr=flat * rad[:, None, None, :], ids=ids)
+    assert np.allclose(_view_surfaces(gained, exposure), _view_surfaces(small, exposure),
+                       rtol=1e-6)

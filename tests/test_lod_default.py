@@ -13,8 +13,8 @@ import pytest
 from clirun import run_cli
 from gpu_util import requires_gpu
 from vegbake.lod.budget import DEFAULT_LEVELS, LODS_ENV, default_levels
-from vegbake.lod.measured import (IMPOSTOR_MAX_PX, IMPOSTOR_MIN_PX, LADDER, impostor_height,
-                                   search_height)
+from vegbake.lod.measured import (IMPOSTOR_FALLBACK_PX, IMPOSTOR_MAX_PX, IMPOSTOR_MIN_PX, LADDER,
+                                   impostor_height, search_height)
 
 
 def _counting(ok):
@@ -40,22 +40,27 @@ def test_search_spends_its_renders_low():
     assert sorted(calls) == [16.0, 22.6, 32.0, 90.5]
 
 
-def test_the_impostor_is_tried_above_16_px():
-    """The impostor fails low (colour at 8-16 px) and passes higher (paper at 22.6-32 px with
-    the 16 x 16 grid): its search scans every rung from the bottom up to 32 px, where the
-    mesh levels' search gives up after three failing rungs; and it stops at the tile's 32 px
-    whatever the finer level's height (oak: LOD 1 to 256 px), rendering nothing above."""
+def test_the_impostor_is_tried_from_32_down_to_4_px():
+    """The impostor's passes are not one range: it passes at 22.6-32 px and fails below
+    (paper), or passes at 5.7 px under failing 8-32 px rungs (the ez-tree oak): its search
+    tries the rungs from the tile's 32 px (whatever the finer level's height, oak: LOD 1 to
+    256 px) down to 4 px and takes the first pass, where the mesh levels' search gives up
+    after three failing rungs; a pass at 5.7 px under a failing 8 px rung is found, and one
+    at 32 px is found with one measurement."""
     f, calls = _counting({22.6, 32.0})
     assert search_height(f, 32.0, IMPOSTOR_MIN_PX)[0] is None          # the mesh levels' scan
     f, calls = _counting({22.6, 32.0})
-    assert impostor_height(f, 256.0)[0] == 32.0 == IMPOSTOR_MAX_PX
-    assert calls == [8.0, 11.3, 16.0, 22.6, 32.0] and max(calls) <= IMPOSTOR_MAX_PX
-    f, calls = _counting({22.6})
-    assert impostor_height(f, 256.0)[0] == 22.6 and calls == [8.0, 11.3, 16.0, 22.6, 32.0]
-    f, calls = _counting({11.3, 16.0, 22.6, 32.0})
+    assert impostor_height(f, 256.0)[0] == 32.0 == IMPOSTOR_MAX_PX and calls == [32.0]
+    f, calls = _counting({5.7, 22.6})
+    assert impostor_height(f, 256.0)[0] == 22.6 and calls == [32.0, 22.6]
+    f, calls = _counting({5.7})
+    assert impostor_height(f, 256.0)[0] == 5.7 == LADDER[-2]
+    assert calls == [32.0, 22.6, 16.0, 11.3, 8.0, 5.7]
+    f, calls = _counting({4.0, 11.3, 16.0, 22.6, 32.0})
     assert impostor_height(f, 22.6)[0] == 22.6 and max(calls) == 22.6   # below a finer level
     f, calls = _counting(set())
-    assert impostor_height(f, 256.0)[0] is None and len(calls) == 5
+    assert impostor_height(f, 256.0)[0] is None and len(calls) == 7
+    assert min(calls) == IMPOSTOR_MIN_PX == 4.0 and IMPOSTOR_FALLBACK_PX == 8.0
 
 
 def test_a_level_drawn_over_no_heights_is_left_out():

@@ -137,7 +137,7 @@ def build_options(f):
                           "(measured): paper draws 54.6 % of its triangles below 256 px and a "
                           "24-triangle impostor below 32 px (its 30 % level is left out: the "
                           "impostor passes from the same height), ez-tree's oak 55 % below 256 "
-                          "px (its 30 % level fails) and the impostor below 8 px; the file is "
+                          "px (its 30 % level fails) and the impostor below 5.7 px; the file is "
                           "1.05-1.16x one level. Costs: the first build of a tree renders its levels (4.7-8.5x a single-level build, mostly the impostor's views), "
                           "a rebuild reads those renders from the build cache (1.0-1.5x).  "
                           "[default: 4 where a wgpu adapter exists, else 1 with a warning; "

@@ -37,6 +37,11 @@ GAIN_VIEWS = 16
 #: Calibrate the colour per level too (off: one gain for all views moved the colour the
 #: wrong way, demo at 16 px surface dE00 6.5 -> 11.0, docs/lod.md).
 COLOUR_GAIN = False
+#: The per-view colour gains as ratios of radiance (the tone curve inverted under each
+#: view's exposure), what the shader multiplies; display-value ratios under-correct where
+#: the curve bends (ez-tree oak at 4-8 px, azimuth 110: the impostor's surface 0.86-0.88 of
+#: LOD 0's, docs/lod.md "The impostor below 8 px").
+RADIANCE_GAIN = True
 
 
 def _masked_blur(values: np.ndarray, mask: np.ndarray, sigma: float):
@@ -81,13 +86,16 @@ def _surface(stack, exposure) -> np.ndarray:
     return disp[cov].mean(axis=0) if cov.any() else np.ones(3)
 
 
-def _view_surfaces(stack, exposure) -> np.ndarray:
+def _view_surfaces(stack, exposure, radiance: bool = False) -> np.ndarray:
     """(n, 3) mean tone-mapped colour of the covered pixels of each view of ``stack`` (1
-    where a view shows nothing)."""
+    where a view shows nothing); ``radiance``: the radiance whose tone-mapped value that
+    mean is (:func:`_undisplay`, each view's exposure)."""
     cov = _coverage(stack)
-    disp = _display(stack.hdr.astype(np.float64), *exposure)[0]
+    disp, k, white2 = _display(stack.hdr.astype(np.float64), *exposure)
     w = cov.sum(axis=(1, 2))
     m = (disp * cov[..., None]).sum(axis=(1, 2)) / np.maximum(w, 1)[:, None]
+    if radiance:
+        m = _undisplay(m, k[:, 0, 0], white2[:, 0, 0])
     return np.where((w > 0)[:, None], m, 1.0)
 
 
@@ -110,6 +118,13 @@ def _display_mean(hdr: np.ndarray, cov: np.ndarray, s: int, log_average: np.ndar
     disp, k, white2 = _display(hdr, log_average, max_luminance)
     w = np.maximum(_box(cov, s), 1e-12)
     m = _box(disp * cov[..., None], s) / w[..., None]
+    return _undisplay(m, k, white2)
+
+
+def _undisplay(m: np.ndarray, k: np.ndarray, white2: np.ndarray) -> np.ndarray:
+    """The radiance (..., 3) whose tone-mapped value (Reinhard with white point, exposure
+    ``k``, white point squared ``white2``, each broadcastable to ``m[..., 0]``) is ``m``:
+    the luminance inverted, the chromaticity kept."""
     ym = np.clip(m @ _LUMA, 0.0, 1.0 - 1e-6)
     # ld(l) = ym: l^2 / W^2 + l (1 - ym) - ym = 0
     b = 1.0 - ym
@@ -307,7 +322,7 @@ def level_gains(renderer, rest, alpha: np.ndarray, tile: int,
     reference = float(ref_cov.mean())
     ref_view = ref_cov.mean(axis=(1, 2))                            # (k,)
     surface = _surface(ref_stack, exposure)
-    surf_view = _view_surfaces(ref_stack, exposure)                 # (k, 3)
+    surf_view = _view_surfaces(ref_stack, exposure, RADIANCE_GAIN)  # (k, 3)
     alpha = alpha[sub]
     last = min(int(math.floor(math.log2(max(tile, 1)))), GAIN_LAST_LOD)
     gains, per_view = [], []
@@ -342,7 +357,7 @@ def level_gains(renderer, rest, alpha: np.ndarray, tile: int,
         if dirs is not None:
             has = ref_view > 0
             t_view = np.where(has, cov_l.mean(axis=(1, 2)) / np.maximum(ref_view, 1e-12), 1.0)
-            c_view = np.where(has[:, None], _view_surfaces(st, exposure)
+            c_view = np.where(has[:, None], _view_surfaces(st, exposure, RADIANCE_GAIN)
                               / np.maximum(surf_view, 1e-6), 1.0)
             per_view.append(np.concatenate([np.clip(c_view, 0.25, 4.0),
                                             _solve_gain(a, t_view)[:, None]], axis=1))

@@ -15,10 +15,11 @@ exposure and the wind's floor) for every level, keeps one renderer per level, st
 its first failing azimuth, and keeps each result in the build cache under the sha256 of the
 chain's bytes (a rebuild of the same tree measures nothing).
 The impostor is searched from ``IMPOSTOR_MAX_PX`` (its views' tile: above it the atlas is
-magnified) or the finer level's height, if lower, down to ``IMPOSTOR_MIN_PX``, every rung
-of that range open to the scan (its colour fails low and its wind floor high, so a first pass
-can sit at 22.6 or 32 px above three failing rungs); where it passes nowhere it is drawn from
-``IMPOSTOR_MIN_PX`` down, and the report says so (``measured.pass`` false).
+magnified) or the finer level's height, if lower, down to ``IMPOSTOR_MIN_PX`` (4 px), every
+rung of that range open to the scan (its colour fails low and its wind floor high, so a first
+pass can sit at 22.6 or 32 px above failing rungs, or at 5.7 px under failing ones: the
+ez-tree oak); where it passes nowhere it is drawn from ``IMPOSTOR_FALLBACK_PX`` down, and the
+report says so (``measured.pass`` false).
 """
 
 from __future__ import annotations
@@ -29,21 +30,27 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["LADDER", "MIN_PX", "IMPOSTOR_MIN_PX", "IMPOSTOR_MAX_PX", "search_height",
+__all__ = ["LADDER", "MIN_PX", "IMPOSTOR_MIN_PX", "IMPOSTOR_MAX_PX", "IMPOSTOR_FALLBACK_PX",
+           "search_height",
            "impostor_height", "measure_chain", "Bench"]
 
 #: Heights (pixels) a switch may sit at, largest first.
-LADDER = (256.0, 181.0, 128.0, 90.5, 64.0, 45.3, 32.0, 22.6, 16.0, 11.3, 8.0)
+LADDER = (256.0, 181.0, 128.0, 90.5, 64.0, 45.3, 32.0, 22.6, 16.0, 11.3, 8.0, 5.7, 4.0)
 #: A mesh level that fails the criteria at this height is left out (#21: >= 16 px).
 MIN_PX = 16.0
 #: Rungs tried from the bottom up for the first pass (a level failing all of them is left out).
 SCAN = 3
-#: The impostor's search goes down to here ...
-IMPOSTOR_MIN_PX = 8.0
+#: The impostor's search goes down to here (a 20 m tree 4 px tall in a 1080-pixel, 40-degree
+#: view is 5.5 km away; ꟻLIP sees the crop at FLIP_PPD = 67 pixels per degree: docs/lod.md
+#: "The impostor below 8 px") ...
+IMPOSTOR_MIN_PX = 4.0
 #: ... from here (or the finer level's switch height where that is lower): the impostor's
 #: views are :data:`vegbake.lod.impostor.TILE` (32) texels tall, so above 32 px it is drawn
 #: magnified.
 IMPOSTOR_MAX_PX = 32.0
+#: Where the impostor passes at no rung it is drawn from here down (the lowest rung before
+#: the ladder reached 4 px: the finer mesh level is not drawn smaller for nothing).
+IMPOSTOR_FALLBACK_PX = 8.0
 #: Viewport height (pixels) the impostor is measured in (lod/measure.py level_camera).
 VIEWPORT = 1080.0
 #: Build-cache kind of one measured rung.
@@ -91,11 +98,20 @@ def search_height(passes, top: float, bottom: float, scan: int = SCAN):
 
 
 def impostor_height(passes, cap: float):
-    """:func:`search_height` of the impostor below the finer level's height ``cap``: the rungs
-    from ``min(cap, IMPOSTOR_MAX_PX)`` down to ``IMPOSTOR_MIN_PX``, all open to the scan from
-    the bottom (the impostor's colour fails at 8-16 px where it passes at 22.6-32 px)."""
-    return search_height(passes, min(float(cap), IMPOSTOR_MAX_PX), IMPOSTOR_MIN_PX,
-                         scan=len(LADDER))
+    """The largest rung from ``min(cap, IMPOSTOR_MAX_PX)`` down to ``IMPOSTOR_MIN_PX`` where
+    the impostor passes, and ``{height: result}`` of every call: the rungs are tried from
+    the top down to the first pass.  Unlike the mesh levels (:func:`search_height`), the
+    impostor's passes are not one range: it passes at 22.6-32 px on paper and fails below
+    (C3 at the trunk's base), and passes at 5.7 px under failing 8-32 px rungs on the ez-tree
+    oak (the wind's and the view grid's floors fall with the height); every rung is
+    small (at most 32 px), so all of them may be paid for."""
+    rungs = [h for h in LADDER if IMPOSTOR_MIN_PX <= h <= min(float(cap), IMPOSTOR_MAX_PX)]
+    seen: dict = {}
+    for h in rungs:                                             # largest first
+        seen[h] = passes(h)
+        if seen[h]["pass"]:
+            return h, seen
+    return None, seen
 
 
 def _scene(glb: bytes):
@@ -294,8 +310,8 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
         rungs = {float(x): {c.upper(): round(float(r[c]), 4) for c in ("c1", "c2", "c3", "c4")}
                  for x, r in sorted(seen.items(), reverse=True)}
         row = None
-        if h is None and is_imp:             # drawn from the bottom anyway: every azimuth
-            h = IMPOSTOR_MIN_PX
+        if h is None and is_imp:             # drawn from the fallback anyway: every azimuth
+            h = min(IMPOSTOR_FALLBACK_PX, cap)
             row = bench.criteria(k, h, VIEWPORT, full=True)
         if h is not None:
             row = row or seen.get(h) or passes(h)

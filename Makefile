@@ -75,6 +75,7 @@ bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_build.py
 	$(BIN)/python bench/bench_ao.py
 	$(BIN)/python bench/bench_ao_speed.py
+	$(BIN)/python bench/bench_ao_query.py --perf
 	$(BIN)/python bench/bench_ao_levers.py
 	$(BIN)/python bench/bench_ao_pilot.py --bake
 	$(BIN)/python bench/bench_ao_cv.py
@@ -82,6 +83,7 @@ bench: $(STAMP) $(NODEVAL) $(SHOTS)/paper.glb
 	$(BIN)/python bench/bench_ao_cards.py
 	$(BIN)/python bench/bench_speed.py
 	$(BIN)/python bench/bench_bigtree.py
+	$(BIN)/python bench/bench_bigtree.py --no-conifer --lods 1 --json bench/bigtree_cpu.json
 	$(BIN)/python bench/bench_cores.py --batch
 	$(BIN)/python bench/bench_hl2.py
 	$(BIN)/python bench/bench_batch.py

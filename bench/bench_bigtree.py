@@ -9,9 +9,11 @@
   (AO's cost is then proportional to its points; at the defaults the pilot sets the rays
   per tree) and ``--up-axis Y`` (the row's own frame: the guess from the geometry reads a row
   of ten trees 108 m wide as one tree lying along X).  Per stage: seconds and the exponent ``b`` of ``seconds ~ triangles^b`` fitted
-  over the series (1 = linear).
+  over the series (1 = linear), on wall and on CPU seconds (the stages run one after the
+  other, ``VEGBAKE_AO_OVERLAP=0``, so each stage's CPU time is its own: the wall exponents
+  carry the shared machine's load swings).
 
-Run: python bench/bench_bigtree.py [--copies 1 2 4 8 10] [--conifer PATH.obj];
+Run: python bench/bench_bigtree.py [--copies 1 2 4 8 10] [--conifer PATH.obj] [--no-conifer] [--lods 1];
 writes bench/bigtree.json.
 """
 
@@ -51,9 +53,14 @@ def child_env() -> dict:
     return env
 
 
-def build(obj: Path, out: Path, *extra) -> dict:
-    """One `vegbake build` in a fresh process: its --json report plus wall, CPU and max RSS."""
+def build(obj: Path, out: Path, *extra, serial: bool = False) -> dict:
+    """One `vegbake build` in a fresh process: its --json report plus wall, CPU and max RSS.
+
+    ``serial``: the stages one after the other (``VEGBAKE_AO_OVERLAP=0``), so each stage's CPU
+    seconds (``counts.cpu_seconds``, every thread of the process during the stage) are its own."""
     env = child_env()
+    if serial:
+        env["VEGBAKE_AO_OVERLAP"] = "0"
     t0, r0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
     p = subprocess.run([sys.executable, "-m", "vegbake", "build", str(obj), "-o", str(out), "--json", "-q",
                         *extra], capture_output=True, text=True, env=env, cwd=ROOT)
@@ -66,6 +73,7 @@ def build(obj: Path, out: Path, *extra) -> dict:
     # the build's own peak (RUSAGE_CHILDREN's is the largest child so far, not this one's)
     return {"wall_s": wall, "cpu_s": (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime),
             "max_rss_mib": max(stage_rss.values()) if stage_rss else float("nan"), "times": d["times"],
+            "cpu_times": d["counts"].get("cpu_seconds", {}),
             "stage_max_rss_mib": d["counts"].get("max_rss_mib", {}),
             "ao_rays_per_point": d["counts"].get("ao_rays_per_point"), "ao_queries": d["counts"].get("ao_rays"),
             "ao_bounce_s": d["counts"].get("ao_bounce_seconds"),
@@ -107,12 +115,14 @@ def main(argv=None):
     ap.add_argument("--copies", type=int, nargs="+", default=[1, 2, 4, 8, 10])
     ap.add_argument("--conifer", default=None, help="an OBJ instead of generating Sapling's small_pine")
     ap.add_argument("--no-conifer", action="store_true")
+    ap.add_argument("--lods", type=int, default=None,
+                    help="LOD levels of the series' builds (default: the build's default chain)")
     ap.add_argument("--json", default=str(HERE / "bigtree.json"))
     args = ap.parse_args(argv)
     from bench_build import replicate_obj
     from vegbake.examples import write_example
 
-    out = {"load_average_before": os.getloadavg(), "cpus": os.cpu_count()}
+    out = {"load_average_before": os.getloadavg(), "cpus": os.cpu_count(), "json_name": Path(args.json).name}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         if not args.no_conifer:
@@ -132,24 +142,28 @@ def main(argv=None):
             tris = sum(obj_triangles(obj).values())
             # the row is Y-up, as paper.obj is: from 8 copies (~96 m wide, 8.6 m tall) the
             # up-axis guess (stem base -> crown) turned the row on its side (1 stem, 9 levels)
-            r = build(obj, tmp / f"x{c}.glb", "--ao-rays", "16", "--up-axis", "Y")
+            lods = () if args.lods is None else ("--lods", str(args.lods))
+            r = build(obj, tmp / f"x{c}.glb", "--ao-rays", "16", "--up-axis", "Y", *lods, serial=True)
             obj.unlink()
             series.append({"copies": c, "triangles": tris, "stems": r.pop("stems"), **r})
             log(f"x{c}: {tris} triangles: {r['wall_s']:.1f} s wall, max RSS {r['max_rss_mib']:.0f} MiB; "
                 + ", ".join(f"{k} {v:.2f}" for k, v in r["times"].items() if v > 0.005))
         out["series"] = series
+        out["series_lods"] = args.lods
     out["load_average_after"] = os.getloadavg()
     if len(out.get("series", [])) >= 2:
         s = out["series"]
         out["exponents"] = {k: fit_exponent([r["triangles"] for r in s], [r["times"].get(k, 0.0) for r in s])
                             for k in s[0]["times"] if max(r["times"].get(k, 0.0) for r in s) > 0.05}
         out["exponents"]["max_rss"] = fit_exponent([r["triangles"] for r in s], [r["max_rss_mib"] for r in s])
+        out["cpu_exponents"] = {k: fit_exponent([r["triangles"] for r in s], [r["cpu_times"].get(k, 0.0) for r in s])
+                                for k in s[0]["cpu_times"] if max(r["cpu_times"].get(k, 0.0) for r in s) > 0.05}
     Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
     print(markdown(out))
 
 
 def markdown(d) -> str:
-    lines = [f"`bench/bench_bigtree.py` (`bench/bigtree.json`), one run; load average "
+    lines = [f"`bench/bench_bigtree.py` (`bench/{d.get('json_name', 'bigtree.json')}`), one run; load average "
              f"{d['load_average_before'][0]:.1f} before, {d['load_average_after'][0]:.1f} after on "
              f"{d['cpus']} vCPUs (shared: the times carry that contention).", ""]
     c = d.get("conifer")
@@ -166,15 +180,31 @@ def markdown(d) -> str:
     s = d.get("series")
     if s:
         keys = [k for k in s[0]["times"] if max(r["times"].get(k, 0.0) for r in s) > 0.005]
-        lines += ["**Scaling** (the `paper` tree side by side, `--ao-rays 16`, a fresh process each):", "",
+        lines += ["**Scaling** (the `paper` tree side by side, `--ao-rays 16 --up-axis Y`, a fresh process "
+                  "each, the stages one after the other: `VEGBAKE_AO_OVERLAP=0`"
+                  + ("" if d.get("series_lods") is None else f", `--lods {d['series_lods']}`")
+                  + "), wall seconds:", "",
                   "| copies | triangles | wall s | max RSS MiB | " + " | ".join(keys) + " |",
                   "|---|---|---|---|" + "---|" * len(keys)]
         for r in s:
             lines.append(f"| {r['copies']} | {r['triangles']:,} | {r['wall_s']:.1f} | {r['max_rss_mib']:.0f} | "
                          + " | ".join(f"{r['times'].get(k, 0.0):.2f}" for k in keys) + " |")
         if "exponents" in d:
-            lines += ["", "Fitted exponent b of seconds ~ triangles^b (1 = linear): "
+            lines += ["", "Fitted exponent b of wall seconds ~ triangles^b (1 = linear): "
                       + ", ".join(f"{k} {v:.2f}" for k, v in d["exponents"].items()) + "."]
+        ckeys = [k for k in keys if any(r.get("cpu_times", {}).get(k) for r in s)]
+        if ckeys:  # CPU seconds: what the load's swings change least (the wall carries them)
+            lines += ["", "CPU seconds of each stage (every thread of the build process during it), and "
+                      "per copy:", "", "| copies | stems | " + " | ".join(ckeys) + " | CPU s per copy: "
+                      + " / ".join(ckeys) + " |", "|---|---|" + "---|" * (len(ckeys) + 1)]
+            for r in s:
+                ct = r["cpu_times"]
+                lines.append(f"| {r['copies']} | {r.get('stems', '-')} | "
+                             + " | ".join(f"{ct.get(k, 0.0):.2f}" for k in ckeys) + " | "
+                             + " / ".join(f"{ct.get(k, 0.0) / r['copies']:.2f}" for k in ckeys) + " |")
+            if "cpu_exponents" in d:
+                lines += ["", "Fitted exponent b of CPU seconds ~ triangles^b (1 = linear): "
+                          + ", ".join(f"{k} {v:.2f}" for k, v in d["cpu_exponents"].items()) + "."]
     return "\n".join(lines) + "\n"
 
 

@@ -144,12 +144,18 @@ def main():
     a = load("ao.json")
     if a and "paper" in a and "default" in a["paper"]:
         out += ao_markdown(a)
+    aq = load("ao_query.json")
     sp = load("ao_speed.json")
     if sp:
         from bench_ao_speed import markdown as ao_speed_markdown
 
         out += ["## AO speed: the compiled Embree 3 path, the bound, the paper build's stages (issue #25)", "",
                 ao_speed_markdown(sp)]
+    if aq:
+        from bench_ao_query import markdown as ao_query_markdown
+
+        out += ["### Embree 3's query shapes on the same rays (issue #25, bench/bench_ao_query.py)", "",
+                ao_query_markdown(aq)]
     spd = load("speed.json")
     if spd:
         from bench_speed import markdown as speed_markdown
@@ -179,6 +185,12 @@ def main():
 
         out += ["## Big trees: every stage against triangles, the big conifer (issue #25, "
                 "bench/bench_bigtree.py)", "", bigtree_markdown(bt)]
+    btc = load("bigtree_cpu.json")
+    if btc:
+        from bench_bigtree import markdown as bigtree_markdown
+
+        out += ["### Every stage's CPU seconds to 1 M triangles (bench/bench_bigtree.py --no-conifer --lods 1 "
+                "--json bench/bigtree_cpu.json)", "", bigtree_markdown(btc)]
     co = load("cores.json")
     if co:
         from bench_cores import markdown as cores_markdown

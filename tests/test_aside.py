@@ -67,10 +67,11 @@ def test_the_ao_beside_the_other_stages_gives_the_serial_bytes_and_report(src, t
     assert code0 == code1 == 0
     assert where[0] == threading.current_thread().name and where[1].startswith("vegbake-ao")
     assert _sha(tmp_path / "serial.glb") == _sha(tmp_path / "aside.glb")
-    timing = ("max_rss_mib", "ao_rays_per_second", "ao_bounce_seconds")
+    timing = ("max_rss_mib", "ao_rays_per_second", "ao_bounce_seconds", "cpu_seconds")
     assert {k: v for k, v in serial["counts"].items() if k not in timing} == \
         {k: v for k, v in aside["counts"].items() if k not in timing}
     assert list(serial["counts"]["max_rss_mib"]) == list(aside["counts"]["max_rss_mib"])  # stage order
+    assert set(serial["counts"]["cpu_seconds"]) == set(aside["counts"]["cpu_seconds"]) == set(serial["times"])
     assert serial["warnings"] == aside["warnings"] and set(serial["times"]) == set(aside["times"])
 
 

@@ -146,15 +146,20 @@ Stage = Callable[..., object]
 def run_stages(tree, stages, ctx: Context):
     """Run ``[(name, fn, options), ...]`` in order; ``fn(tree, options, ctx)``.
 
-    Records each stage's wall time in ``ctx.times``.
+    Records each stage's wall time in ``ctx.times`` and the process's CPU time during it (every
+    thread's) in ``ctx.counts["cpu_seconds"]``: a stage's own where the stages run one after
+    the other (``VEGBAKE_AO_OVERLAP=0``); with the AO beside them (vegbake/aside.py) the stages
+    it overlaps also count its threads' (bench/bench_bigtree.py runs serially).
     """
     for name, fn, options in stages:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             tree = fn(tree, options, ctx)
         except MemoryError as exc:
             raise out_of_memory(name, exc) from None
         ctx.times[name] = ctx.times.get(name, 0.0) + time.perf_counter() - t0
+        cpu = ctx.counts.setdefault("cpu_seconds", {})
+        cpu[name] = round(cpu.get(name, 0.0) + time.process_time() - c0, 4)
         record_peak_memory(ctx, name)
         ctx.log(name, f"done in {ctx.times[name]:.2f} s", level=2)
     return tree

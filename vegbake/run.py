@@ -49,12 +49,13 @@ def build_tree(path, *, load: LoadOptions = LoadOptions(), hier: HierarchyOption
                lod: LodOptions = LodOptions(), ctx: Context) -> Tree:
     """Run every stage on ``path`` and return the finished tree (with ``lod.budget``, the
     screen-size budget picks texture sizes, AO rays and levels after load)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         tree = load_tree(path, load, ctx)
     except MemoryError as exc:
         raise out_of_memory("load", exc) from None
     ctx.times["load"] = time.perf_counter() - t0
+    ctx.counts.setdefault("cpu_seconds", {})["load"] = round(time.process_time() - c0, 4)
     if lod.budget:
         from .lod.budget import apply_budget
 
@@ -134,7 +135,7 @@ def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool 
     from .io.gltf_write import write_glb_bytes, write_gltf_files
     from .io.images import png_cache
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ctx.step("export", 0, 2)  # encode (PNG maps, accessors), then write
     extra: dict = {}
     if pp2:
@@ -155,5 +156,6 @@ def export_tree(tree: Tree, out: Path, fmt: str, ctx: Context, *, compact: bool 
     atomic_write_files(files)  # all files or none (.gltf + .bin), interrupts leave nothing
     ctx.step("export", 2, 2)
     ctx.times["export"] = time.perf_counter() - t0
+    ctx.counts.setdefault("cpu_seconds", {})["export"] = round(time.process_time() - c0, 4)
     record_peak_memory(ctx, "export")
     return {str(p): len(d) for p, d in files.items()}

@@ -1,5 +1,6 @@
 """Frame time of the leaf-layer map per texel (deep opacity maps, docs/translucency.md §17)
-against the crown-wide slices: one renderer each, frames interleaved, the median of each.
+and of its full-resolution alpha test (§18) against the crown-wide slices: one renderer each,
+frames interleaved, the median of each.
 
     python bench/bench_deep_layers.py TREE.glb [--rounds 9] [--size 512x384]
 """
@@ -11,6 +12,12 @@ import os
 import time
 
 import numpy as np
+
+#: the renderers compared: the crown-wide slices as before §17, per texel with the implicit mip
+#: level's alpha in the sun's passes (§17), and per texel with the full-resolution alpha (now)
+VARIANTS = {"crown-wide": {"deep_layers": False, "layer_full_alpha": False},
+            "per texel": {"deep_layers": True, "layer_full_alpha": False},
+            "per texel, full alpha": {"deep_layers": True, "layer_full_alpha": True}}
 
 
 def main(argv=None):
@@ -24,20 +31,22 @@ def main(argv=None):
 
     w, h = (int(v) for v in args.size.lower().split("x"))
     scene = load_scene(args.glb)
-    rs = {d: Renderer(scene, RenderOptions(width=w, height=h, deep_layers=d)) for d in (False, True)}
+    rs = {k: Renderer(scene, RenderOptions(width=w, height=h, **v)) for k, v in VARIANTS.items()}
     for r in rs.values():
         r.render()                                   # pipelines built, exposure measured
-    t = {False: [], True: []}
+    names = list(rs)
+    t = {k: [] for k in names}
     print("load", [round(x, 2) for x in os.getloadavg()], flush=True)
     for i in range(args.rounds):
-        for d in ((False, True) if i % 2 == 0 else (True, False)):
+        for k in names[i % len(names):] + names[:i % len(names)]:     # rotated each round
             t0 = time.perf_counter()
-            rs[d].render()
-            t[d].append(time.perf_counter() - t0)
+            rs[k].render()
+            t[k].append(time.perf_counter() - t0)
     print("load", [round(x, 2) for x in os.getloadavg()])
-    m = {d: 1000 * float(np.median(v)) for d, v in t.items()}
-    print(f"{args.glb}: crown-wide slices {m[False]:.1f} ms, per texel {m[True]:.1f} ms a frame "
-          f"(median of {args.rounds}), ratio {m[True] / m[False]:.3f}")
+    m = {k: 1000 * float(np.median(v)) for k, v in t.items()}
+    base = m["crown-wide"]
+    print(f"{args.glb}: " + ", ".join(f"{k} {v:.1f} ms ({v / base:.3f}x)" for k, v in m.items())
+          + f" a frame (median of {args.rounds})")
 
 
 if __name__ == "__main__":

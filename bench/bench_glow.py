@@ -7,7 +7,9 @@ Leaf and sky pixels come from the id target.  Camera at 1.6 m eye height, sun 20
         [--images DIR]
 
 ``oak`` is ez-tree's Oak Small (seed 1) with its own textures (tests/corpus.py, needs node),
-``ez:PRESET`` another ez-tree preset (e.g. ``ez:Aspen Small``);
+``ez:PRESET`` another ez-tree preset (e.g. ``ez:Aspen Small``), ``sap:PRESET`` one of
+Blender's Sapling presets, seed 0 (``sap:white_birch``; tests/sapling.py, needs Debian's
+``blender``);
 ``paper`` is vegbake's paper preset; ``thin`` the same tree with a thin, pale leaf of high
 transmittance (:data:`THIN_LEAF`, PROSPECT-D, docs/translucency.md §16).  Builds use 64 px
 leaf maps and 8 AO rays.
@@ -64,9 +66,16 @@ def build_tree(name: str, directory: Path) -> Path:
         preset = "Oak Small" if name == "oak" else name[3:]
         obj = generate(directory / "ez", presets=[preset], seeds=[1], textures=True)[0].obj
         name = preset.replace(" ", "_").lower()
+    elif name.startswith("sap:"):
+        sys.path.insert(0, str(HERE.parent / "tests"))
+        from sapling import generate as sapling_generate
+
+        preset = name[4:]
+        obj = sapling_generate(directory / "sap", presets=[preset], seeds=[0])[0].obj
+        name = f"{preset}_s0"
     else:
-        raise SystemExit(f"bench_glow: tree {name!r} is unknown; pass paper, thin, oak, ez:PRESET "
-                         f"or a .glb")
+        raise SystemExit(f"bench_glow: tree {name!r} is unknown; pass paper, thin, oak, ez:PRESET, "
+                         f"sap:PRESET or a .glb")
     glb = directory / f"{name}.glb"
     subprocess.run([*run, "build", str(obj), "-o", str(glb), "--leaf-size", "64", "--ao-rays",
                     "8", "--noise-size", "32", *leaf, "-q"], check=True)

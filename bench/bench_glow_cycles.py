@@ -3,7 +3,7 @@ sky and camera (bench/glow_reference.py says what each gets), view by view.
 
     python bench/bench_glow_cycles.py [--tree paper|oak|ez:PRESET|FILE.glb ...]
         [--samples 32] [--size 256x192] [--out bench/glow_cycles.json] [--images DIR]
-        [--option NAME=VALUE ...]
+        [--option NAME=VALUE ...] [--cycles-cache DIR]
 
 Views: backlit (sun 20 deg up behind the crown) and front-lit (behind the camera), each
 with and without translucency, the camera at 1.6 m eye height (bench/bench_glow.py's
@@ -11,12 +11,16 @@ set-up).  Cycles renders each view twice (seeds 1, 2) at ``--samples`` each.  Pr
 tree and view: mean leaf luminance over the median sky luminance (the issue: within 25 %
 of Cycles'), the top decile of leaf pixels over the sky, the translucency lift and its
 colour's CIEDE2000 to Cycles' (within 5), the id images' agreement.  ``--option`` passes
-viewer options (e.g. ``sky_transmission=1``) to vegbake's frames.
+viewer options (e.g. ``sky_transmission=1``) to vegbake's frames.  ``--cycles-cache DIR``
+keeps each tree's Cycles frames in ``DIR/cycles_<tree>`` and renders them again only when what
+Cycles is given changes (the sha256 of the exported scene.json and every array beside it), so
+variants of vegbake's options are measured against the very same Cycles frames.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -74,14 +78,15 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
             r.set_options(sun_azimuth=az, translucency=trans)
             hdr = r.render(hdr=True)[..., :3].astype(np.float64)
             veg[key] = {"hdr": hdr, "ids": r.ids(), "stats": r.stats()}
-    ref.export_scene(scene, r.camera, folder, size=size, views=spec_views, samples=samples,
-                     threads=threads, bounces=bounces, specular=o.specular, shadows=o.shadows,
-                     sky_specular=sky_specular)
-    info = ref.run_blender(folder)
+    spec = ref.export_scene(scene, r.camera, folder, size=size, views=spec_views, samples=samples,
+                            threads=threads, bounces=bounces, specular=o.specular,
+                            shadows=o.shadows, sky_specular=sky_specular)
+    info = _cycles(folder, spec)
     ids = ref.cycles_ids(folder, size)
     pure = ref.cycles_ids(folder, size, pure=True)
     res = {"samples": samples, "bounces": bounces, "size": list(size), "cycles_seconds": info["seconds"],
            "cycles_wall_seconds": info["wall_seconds"], "blender": info["version"],
+           "cycles_cached": bool(info.get("cached", False)),
            "options": {k: v for k, v in (options or {}).items()}}
     frames = {}
     for v in spec_views:
@@ -109,6 +114,35 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
     res["_frames"] = {"vegbake": {k: veg[k] for k in veg}, "cycles": frames, "cycles_ids": ids,
                       "cycles_figure_ids": pure}
     return res
+
+
+def _scene_digest(folder: Path, spec: dict) -> str:
+    """sha256 over ``folder/scene.json`` and every raw array it names (what Cycles is given)."""
+    h = hashlib.sha256((folder / "scene.json").read_bytes())
+    names = [t["file"] for t in spec["textures"].values()]
+    names += [o[k] for o in spec["objects"] for k in ("positions", "faces", "uvs", "normals")
+              if o.get(k)]
+    names += [v["sky"]["file"] for v in spec["views"]]
+    for n in sorted(set(names)):
+        h.update(n.encode())
+        h.update((folder / n).read_bytes())
+    return h.hexdigest()
+
+
+def _cycles(folder: Path, spec: dict) -> dict:
+    """Blender's frames for the exported scene in ``folder``: rendered, or kept from an earlier
+    run when ``folder/cycles.sha256`` says that run was given the same scene."""
+    digest = _scene_digest(folder, spec)
+    stamp, info = folder / "cycles.sha256", folder / "info.json"
+    if stamp.exists() and info.exists() and stamp.read_text().strip() == digest:
+        kept = json.loads(info.read_text())
+        kept["wall_seconds"], kept["cached"] = kept.get("wall_seconds", 0.0), True
+        return kept
+    stamp.unlink(missing_ok=True)
+    out = ref.run_blender(folder)
+    info.write_text(json.dumps(out))
+    stamp.write_text(digest + "\n")
+    return out
 
 
 def side_by_side(res, path: Path):
@@ -156,18 +190,21 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=HERE / "glow_cycles.json")
     ap.add_argument("--images", type=Path, default=None)
     ap.add_argument("--option", action="append", default=[])
+    ap.add_argument("--cycles-cache", type=Path, default=None,
+                    help="keep Cycles' frames here, re-rendered only when its scene changes")
     args = ap.parse_args(argv)
     size = tuple(int(v) for v in args.size.lower().split("x"))
     options = {}
     for kv in args.option:
         k, v = kv.split("=", 1)
         options[k] = v.lower() in ("1", "true", "on") if v.lower() in (
-            "0", "1", "true", "false", "on", "off") else float(v)
+            "0", "1", "true", "false", "on", "off") else int(v) if v.isdigit() else float(v)
     tmp = tempfile.TemporaryDirectory()
     out = {"load_average": list(os.getloadavg())}
     for t in args.tree or ["paper", "oak"]:
         glb = build_tree(t, Path(tmp.name))
-        res = compare(glb, Path(tmp.name) / f"cycles_{glb.stem}", size=size,
+        folder = (args.cycles_cache or Path(tmp.name)) / f"cycles_{glb.stem}"
+        res = compare(glb, folder, size=size,
                       samples=args.samples, options=options, bounces=args.bounces)
         report(glb.stem, res)
         if args.images is not None:

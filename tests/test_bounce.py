@@ -348,3 +348,107 @@ def test_maps_smaller_than_the_albedo_mip_over_the_leaf_only():
     # sizes that do not divide: the nearest weight texel
     assert _resample_weight(cut, (100, 60)).shape == (100, 60)
     np.testing.assert_array_equal(_resample_weight(cut, (1024, 1024)), cut)
+
+
+
+
+def _screen_of_small_leaves(leaf, bark, *, size, rows, receiver=0.0, height=6.0, trunk=8.0,
+                            gap=1.0):
+    """A screen of ``rows`` x ``rows`` square leaf cards ``size`` metres wide, edge to edge and
+    facing the sun (20 degrees up, azimuth 0), each with the whole leaf texture, and with
+    ``receiver`` > 0 an uncut card that wide ``gap`` metres behind the screen's centre along
+    the sun's ray: a dense crown's small leaves in front of a leaf.  Returns (scene, the
+    screen's area in m^2)."""
+    from vegbake.viewer.gltf import Primitive, Scene
+    from vegbake.viewer.sky import sun_direction
+
+    sun = sun_direction(20.0, 0.0)
+    t0 = np.cross(sun, [0.0, 1.0, 0.0])
+    t0 /= np.linalg.norm(t0)
+    b0 = np.cross(t0, sun)
+    # the grid turned 17 degrees about the ray, so the map's texel centres fall on every part
+    # of the leaf texture (aligned, they would sample the same few texels of every card)
+    a = math.radians(17.0)
+    t, b = math.cos(a) * t0 + math.sin(a) * b0, -math.sin(a) * t0 + math.cos(a) * b0
+    centre = np.array([0.0, height, 0.0])
+    quad = np.array([0, 1, 2, 0, 2, 3], np.uint32)
+
+    def cards(centres, w, material):
+        pos = np.array([[c - w / 2 * (t + b), c - w / 2 * (t - b), c + w / 2 * (t + b),
+                         c + w / 2 * (t - b)] for c in centres], np.float32).reshape(-1, 3)
+        n = len(centres)
+        p = Primitive(name="leaves", positions=pos,
+                      normals=np.tile(sun.astype(np.float32), (len(pos), 1)),
+                      uvs=np.tile(np.float32([[0, 1], [1, 1], [1, 0], [0, 0]]), (n, 1)),
+                      indices=np.concatenate([quad + 4 * q for q in range(n)]), material=material)
+        p.pivots = np.concatenate([pos, np.zeros((len(pos), 1), np.float32)], axis=1)
+        return p
+
+    k = (np.arange(rows) - (rows - 1) / 2) * size
+    prims = [cards([centre + sun * gap + i * t + j * b for i in k for j in k], size, leaf.material)]
+    if receiver:
+        m = leaf.material
+        solid = m.albedo.copy()
+        solid[..., 3] = 1.0
+        prims.append(cards([centre], receiver, dataclasses.replace(m, albedo=solid)))
+    prims.append(Primitive(name="bark", positions=np.float32([[0, 0, 3], [0.1, 0, 3], [0, trunk, 3]]),
+                           normals=np.tile(np.float32([0, 0, 1]), (3, 1)),
+                           uvs=np.zeros((3, 2), np.float32), indices=np.array([0, 1, 2], np.uint32),
+                           material=bark.material))
+    return Scene(primitives=prims), (rows * size) ** 2
+
+
+def test_small_leaves_keep_their_area_in_the_leaf_layer_map(paper_view):
+    """The sun's passes test a leaf's alpha at the albedo's full resolution: each texel of the
+    leaf-layer map is one ray from the sun, which the leaf's own shape stops or not (as a path
+    tracer's ray).  A screen of 6 cm paper leaves (two texels of the 256-texel map here, as
+    Sapling's japanese_maple's 10 cm leaves in a 512 map) holds their projected area, the
+    cards' area times the share of the texture's texels that pass the alpha test (numpy),
+    within 5 % (measured 0.985).  An uncut card behind the screen, seen from behind, transmits
+    the sun that the screen lets through: a path tracer's 1 - c (1 - tau) in green (c the
+    cover, tau the leaf layer's transmittance; 0.788) is an upper bound, as the map's filtered
+    counts are a little darker (tau^n of a bilinear blend of n, not the blend of tau^n: 0.747).
+    With the implicit mip level (``layer_full_alpha`` off, as before) the whole leaf's
+    averaged alpha failed the cutoff: the map held 1.3 % of the screen's leaf area and the card
+    behind got 0.974 of the whole sun (Sapling's japanese_maple's 512 map held 19.6 of its
+    41 m^2; backlit 1.27x Cycles', docs/translucency.md s18)."""
+    from vegbake.viewer.render import IDS, Renderer
+
+    src, r0 = paper_view
+    leaf = next(p for p in src.primitives if p.is_leaves)
+    bark = next(p for p in src.primitives if not p.is_leaves)
+    m = leaf.material
+    cover = float(np.mean(m.albedo[..., 3] * m.base_color[3] >= m.alpha_cutoff))
+    assert 0.1 < cover < 0.6, cover
+    tau = m.layer_transmittance[1]
+    opts = dataclasses.replace(r0.options, width=64, height=64, sun_azimuth=0.0, specular=False,
+                               sky_light=False, bounce=False, ground=False)
+    screen, area = _screen_of_small_leaves(leaf, bark, size=0.06, rows=20)
+    scene, _ = _screen_of_small_leaves(leaf, bark, size=0.06, rows=20, receiver=1.6)
+    held, lit = {}, {}
+    for full in (False, True):
+        r = Renderer(screen, dataclasses.replace(opts, layer_full_alpha=full))
+        r.render(hdr=True)
+        lo, hi = r.bounds
+        texel = (float(np.linalg.norm(hi - lo)) + 2 * r._wind_margin()) / r.layer_size
+        held[full] = float(r.leaf_layer_counts().sum()) * texel ** 2 / (area * cover)
+        green = {}
+        for shadows, trans in ((True, True), (False, True), (True, False)):
+            r = Renderer(scene, dataclasses.replace(opts, layer_full_alpha=full, shadows=shadows,
+                                                    translucency=trans))
+            cam = r.camera
+            # from behind the uncut card, along the sun's ray: the card fills the frame, the
+            # screen's shadow on its middle (the sun's light through the card, less what is
+            # there without it)
+            cam.target, cam.azimuth, cam.elevation, cam.distance = (np.array([0.0, 6.0, 0.0]),
+                                                                   180.0, -20.0, 3.0)
+            cam.fov = 8.0
+            hdr = r.render(hdr=True)[..., :3].astype(np.float64)
+            assert (r.ids() == IDS["leaves"]).all()
+            green[shadows, trans] = hdr[16:48, 16:48, 1].mean()
+        lit[full] = ((green[True, True] - green[True, False])
+                     / (green[False, True] - green[True, False]))
+    assert held[True] == pytest.approx(1.0, abs=0.05), held
+    assert held[False] < 0.2, held                      # before: the small leaves vanished
+    assert lit[False] > 0.95, lit
+    assert 0.5 < lit[True] < 1 - cover * (1 - tau), (lit, 1 - cover * (1 - tau))

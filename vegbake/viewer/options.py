@@ -66,6 +66,8 @@ class RenderOptions:
                                       # first to last (at least 1/16 of the crown's); off: the
                                       # crown's (deep_layers only)
     layer_growth: float = 1.0         # slice k spans [(k/8)^g, ((k+1)/8)^g] of that range
+    layer_full_alpha: bool = True     # the sun's passes test leaf alpha at level 0 (each texel a
+                                      # ray; docs/translucency.md s18); off: the implicit mip
     exposure: str = "rest"            # "rest": Lbar of the rest pose, fixed; "frame": per frame
     ground: bool = True
     strength_scale: float = 1.0

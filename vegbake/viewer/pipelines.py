@@ -300,7 +300,8 @@ class Pipelines:
                                              usage=TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
         self.shadow_view = self.shadow_tex.create_view()
         self.layer_tex = [dev.create_texture(size=(layer_size, layer_size, 1), format=LAYER_FORMAT,
-                                             usage=TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
+                                             usage=TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING
+                                             | TU.COPY_SRC)
                           for _ in range(2)]
         self.layer_views = [t.create_view() for t in self.layer_tex]
         self.front_tex = dev.create_texture(size=(layer_size, layer_size, 1), format=FRONT_FORMAT,

@@ -6,9 +6,10 @@ Pass structure, once per frame (see docs/shaders.md):
    (only with ``wind_path="compute"``; the vertex path evaluates ``wind.wgsl`` per pass);
 2. shadow map of the bark (depth only, fitted to the tree's bounds);
 3. leaf-layer map (the translucent shadow): the leaves' first and last light depth per texel
-   (min-blended rg16float), then alpha-tested leaves counted per light-depth slice between
-   them (deep opacity maps), 8 slices in two additive rgba16float targets, so light through several leaves dims by
-   the leaf's transmittance per layer and no leaf shadows itself;
+   (min-blended rg16float), then alpha-tested leaves (at the albedo's full resolution: each
+   texel one ray) counted per light-depth slice between them (deep opacity maps), 8 slices in
+   two additive rgba16float targets, so light through several leaves dims by the leaf's
+   transmittance per layer and no leaf shadows itself;
 4. early-Z for the leaves (depth only, alpha-tested);
 5. main (HDR rgba16float + r8uint ids): bark, leaves (depth less-equal, no writes), ground, sky;
 6. post: downsample, log-average luminance (compute), bright pass, separable bloom, light
@@ -182,7 +183,8 @@ class Renderer(SceneResources, Pipelines):
         flags = np.array([int(o.translucency), int(o.shadows), int(o.specular),
                           int(o.sky_light) | 2 * int(o.sky_light and o.sky_transmission)
                           | 4 * int(o.bounce)
-                          | 8 * int(o.deep_layers and o.layer_texel_range)],
+                          | 8 * int(o.deep_layers and o.layer_texel_range)
+                          | 16 * int(o.layer_full_alpha)],
                          np.uint32)
         ground = float(np.dot(skymodel.GROUND_ALBEDO, (0.2126, 0.7152, 0.0722))) if o.ground else 0.0
         sky_fit = skymodel.sky_irradiance_fit(sun, o.turbidity, ground_albedo=ground)
@@ -440,6 +442,12 @@ class Renderer(SceneResources, Pipelines):
     def ids(self) -> np.ndarray:
         """What each pixel of the last frame shows: (h, w) uint8 of :data:`IDS` values."""
         return self._read_texture(self.id_tex, 1, np.uint8, channels=1)[..., 0]
+
+    def leaf_layer_counts(self) -> np.ndarray:
+        """(n, n, 8) float32: the last frame's leaf-layer map, leaf fragments per slice and texel
+        (n = ``layer_size``, row 0 at the light's top)."""
+        return np.concatenate([self._read_texture(t, 8, np.float16).astype(np.float32)
+                               for t in self.layer_tex], axis=-1)
 
     def leaf_mask(self) -> np.ndarray:
         """(h, w) bool: the pixels of the last frame where a leaf is the nearest surface."""

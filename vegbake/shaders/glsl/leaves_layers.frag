@@ -9,12 +9,21 @@
 #include "shading.glsl"
 
 layout(location = 3) in vec2 v_uv;
+
+// The alpha the sun's passes test: at the albedo's full resolution (level 0) with frame.flags.w
+// bit 4 (RenderOptions.layer_full_alpha; as leaf_light_cut in wgsl/leaves.frag.wgsl), else at
+// the implicit mip level.
+float light_pass_alpha(vec2 uv) {
+    float mipped = MATERIAL_SAMPLE(albedo_tex, uv).a;
+    float full = textureLod(sampler2D(albedo_tex, material_sampler), uv, 0.0).a;
+    return ((frame.flags.w & 16u) != 0u ? full : mipped) * material.base_color.a;
+}
 layout(location = 0) out vec4 out_a;    // slices 0-3
 layout(location = 1) out vec4 out_b;    // slices 4-7
 
 void main() {
     float slope = fwidth(gl_FragCoord.z);   // light depth per texel, before any discard
-    if (leaf_cut(MATERIAL_SAMPLE(albedo_tex, v_uv).a * material.base_color.a)) {
+    if (leaf_cut(light_pass_alpha(v_uv))) {
         discard;
     }
     vec2 size = vec2(textureSize(sampler2D(leaf_front, material_sampler), 0));

@@ -45,6 +45,20 @@ fn leaf_cut_at(alpha: f32, uv: vec2<f32>, pixel: vec2<f32>, world: vec3<f32>) ->
     return material.flags.w != 0u && alpha < t;
 }
 
+// The alpha test of the sun's passes (fs_leaf_front, fs_leaf_layers): with frame.flags.w bit 4
+// (RenderOptions.layer_full_alpha) at the albedo's full resolution, level 0: each texel of the
+// maps is one ray from the sun, which the leaf's own shape stops or not (as a path tracer's
+// does).  A small leaf covers a texel or two there, where the implicit mip level is the whole
+// leaf's or coarser: its averaged alpha failed the cutoff and Sapling's japanese_maple put half
+// its leaf area in the 512-texel map (19.6 of 38.6 m^2; docs/translucency.md s18).
+fn leaf_light_cut(uv: vec2<f32>, pixel: vec2<f32>, world: vec3<f32>) -> bool {
+    let mipped = leaf_cut_at(leaf_alpha(uv), uv, pixel, world);
+    let full = material.flags.w != 0u
+        && textureSampleLevel(albedo_tex, material_sampler, uv, 0.0).a * material.base_color.a
+            < material.translucency.w;
+    return select(mipped, full, (frame.flags.w & 16u) != 0u);
+}
+
 @fragment
 fn fs_leaves_depth(in: TreeVarying) {
     if (leaf_cut_at(leaf_alpha(in.uv), in.uv, in.clip.xy, in.world) || !lod_fade_keep(material.fade, in.clip.xy)) {
@@ -59,7 +73,7 @@ struct LayerOut {
 
 @fragment
 fn fs_leaf_front(in: TreeVarying) -> @location(0) vec4<f32> {
-    if (leaf_cut_at(leaf_alpha(in.uv), in.uv, in.clip.xy, in.world)) {
+    if (leaf_light_cut(in.uv, in.clip.xy, in.world)) {
         discard;
     }
     return leaf_front_depth(in.clip.z);
@@ -68,7 +82,7 @@ fn fs_leaf_front(in: TreeVarying) -> @location(0) vec4<f32> {
 @fragment
 fn fs_leaf_layers(in: TreeVarying) -> LayerOut {
     let slope = fwidth(in.clip.z);      // light depth per texel, before any discard
-    if (leaf_cut_at(leaf_alpha(in.uv), in.uv, in.clip.xy, in.world)) {
+    if (leaf_light_cut(in.uv, in.clip.xy, in.world)) {
         discard;
     }
     let size = vec2<f32>(textureDimensions(leaf_front, 0));

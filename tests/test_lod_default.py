@@ -231,3 +231,41 @@ def test_impostor_is_baked_once_per_content(small_tree, tmp_path):
     def file(imp):
         return write_glb_bytes(small_tree.replace(meta={**small_tree.meta, "impostor": imp}))
     assert file(a) == file(b)
+
+
+@requires_gpu()
+def test_the_impostor_is_measured_as_the_file_drawing_it_from_each_rung_writes_it(
+        impostor_small, monkeypatch):
+    """The chain writes the impostor static where its sway at its switch height is under half
+    a pixel (``STATIC_PX``), so each rung of its search is measured on a file whose impostor
+    is static or swaying as it would be drawn from that rung; the mesh levels keep the one
+    file.  Before, every rung was measured swaying (the placeholder switch height's state),
+    unlike the file written (ez-tree oak at 5.7 px: C2 surface 1.71 measured, 1.85 written)."""
+    from test_export import read_glb
+    from vegbake.lod import measured
+    from vegbake.lod.impostor import STATIC_PX
+
+    tree, _ = impostor_small
+    imp = tree.meta["impostor"]
+    calls = []
+
+    class Fake:
+        def __init__(self, glb, **kw):
+            doc, _ = read_glb(glb)
+            self.sways = bool(doc["nodes"][0]["extras"]["vegbake_lod"]["levels"][-1]["animated"])
+            self.renders = self.hits = 0
+
+        def criteria(self, k, h, viewport=None, *, full=False):
+            calls.append((k, h, self.sways))
+            ok = k == 1 or h == 5.7
+            return {"pass": ok, **{c: 0.0 for c in measured.ROW_KEYS if c != "pass"}}
+
+    monkeypatch.setattr(measured, "Bench", Fake)
+    heights, _ = measured.measure_chain(tree.replace(lods=()), tree.lods, imp, top=2000.0)
+    assert heights == [256.0, 5.7]
+    rungs = [(h, s) for k, h, s in calls if k == 2]
+    assert [h for h, _ in rungs] == [32.0, 22.6, 16.0, 11.3, 8.0, 5.7]
+    want = [imp.sway_m * h / imp.height >= STATIC_PX for h, _ in rungs]
+    assert [s for _, s in rungs] == want, (rungs, imp.sway_m, imp.height)
+    assert any(want) and not all(want)                # both: swaying at 22.6-32 px, static below
+    assert all(s for k, _, s in calls if k == 1)      # the mesh level: the placeholder file

@@ -294,16 +294,44 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
                    for lv in levels)
     bench = Bench(write_glb_bytes(tree.replace(lods=placed, meta=meta)),
                   supersample=supersample, cache=cache)
+    benches = [bench]
+    imp_bench = {}
+    if impostor is not None:
+        imp_bench[bool(impostor.sways)] = bench
+
+    def drawn_from(h):
+        """The bench whose impostor is written as it is when drawn from ``h``: swaying
+        where its sway there is half a pixel or more, else static (the file the chain
+        writes; lod/impostor.py ``STATIC_PX``)."""
+        from .impostor import STATIC_PX
+
+        sways = impostor.sway_m * h / max(impostor.height, 1e-12) >= STATIC_PX
+        if sways not in imp_bench:
+            # the same file with the impostor's switch height where it sways 1 px (or 0.25
+            # px), below the last mesh level's placeholder
+            px = 1.0 if sways else 0.25
+            s = min(px * impostor.height / max(impostor.sway_m, 1e-12),
+                    0.99 * float(top) / 2 ** (len(levels) - 1))
+            m = {**meta, "impostor": type(impostor)(**{**impostor.__dict__,
+                                                       "switch_height": s})}
+            imp_bench[sways] = Bench(write_glb_bytes(tree.replace(lods=placed, meta=m)),
+                                     supersample=supersample, cache=cache)
+            benches.append(imp_bench[sways])
+        return imp_bench[sways]
+
     entries = list(range(1, len(levels))) + ([len(levels)] if impostor is not None else [])
     heights, results = [], []
     cap = float(top)
     for k in entries:
         is_imp = impostor is not None and k == len(levels)
 
-        def passes(h, k=k, is_imp=is_imp):
+        def passes(h, k=k, is_imp=is_imp, full=False):
             # the impostor as a player sees it: the crop of a viewport-tall view from as far
-            # away as the tree is that tall (its parallax depends on the distance)
-            return bench.criteria(k, h, VIEWPORT if is_imp else None)
+            # away as the tree is that tall (its parallax depends on the distance), and
+            # swaying or static as the file drawing it from there writes it
+            if is_imp:
+                return drawn_from(h).criteria(k, h, VIEWPORT, full=full)
+            return bench.criteria(k, h, None, full=full)
 
         h, seen = impostor_height(passes, cap) if is_imp else search_height(passes, cap, MIN_PX)
         tried = {float(x): bool(r["pass"]) for x, r in sorted(seen.items(), reverse=True)}
@@ -312,7 +340,7 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
         row = None
         if h is None and is_imp:             # drawn from the fallback anyway: every azimuth
             h = min(IMPOSTOR_FALLBACK_PX, cap)
-            row = bench.criteria(k, h, VIEWPORT, full=True)
+            row = passes(h, full=True)
         if h is not None:
             row = row or seen.get(h) or passes(h)
             row = {c: row[c] for c in ROW_KEYS}
@@ -323,8 +351,9 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
                 + (f" -> drawn up to {h:g} px" if h is not None else " -> left out"))
         heights.append(h)
         results.append({"criteria": row, "tried": tried, "rungs": rungs})
+    renders, hits = sum(b.renders for b in benches), sum(b.hits for b in benches)
     if results:
-        results[-1]["bench"] = {"renders": bench.renders, "cached": bench.hits}
+        results[-1]["bench"] = {"renders": renders, "cached": hits}
     if log is not None:
-        log(f"measured: {bench.renders} frames rendered, {bench.hits} rungs from the cache")
+        log(f"measured: {renders} frames rendered, {hits} rungs from the cache")
     return heights, results

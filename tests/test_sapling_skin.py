@@ -58,6 +58,17 @@ def test_welded_path_on_the_skin_trees(built):
         assert lf["leaf_frac"] >= FLOORS[name]["leaves"], (name, lf["leaf_frac"])
 
 
+def test_the_skinned_aspen_moves_as_one_surface(built):
+    """quaking_aspen s0 skinned, strength 3 at the check's times: the weld blend left 36 trunk
+    edges changing by more than 5 % (worst 12.0 %).  Evened out over the mesh
+    (wind/weld_smooth.py): none (4.7 %), and its junctions stay at the parent's surface
+    (0.085 % of the height blended only, 0.096 % so; 0.50 % with the fill not anchored near
+    the cut): issue 20's edge and junction targets."""
+    _, tree, truth, _ = built["quaking_aspen_s0_skin"]
+    assert mw.edge_stretch(tree).max() <= 0.05
+    assert mw.weld_junction_gaps(tree, truth).max() <= 1e-3
+
+
 @pytest.mark.skipif(sapling_skin.sapling.blender() is None,
                     reason="Debian's blender is not installed")
 def test_skin_generator_makes_the_committed_tree(tmp_path):

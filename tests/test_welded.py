@@ -106,13 +106,17 @@ def test_without_the_blend_the_weld_tears(y_built):
 
 def test_blend_is_continuous_across_the_cut(y_built):
     """On the cut a child vertex carries exactly the parent's weights at its place along the
-    parent; past the blend width it carries its own."""
+    parent; past the band the data are evened out over (wind/weld_smooth.py: 2 blend widths)
+    it carries its own."""
+    from vegbake.wind.weld_blend import blend_length
+    from vegbake.wind.weld_smooth import SMOOTH_BANDS
+
     _, tree, _, _ = y_built
     br = tree.branches
     w = tree.wind.weights.astype(np.float64)
     kid = br.vertex_branch == 1
     on_cut = kid & (br.weld_dist == 0)
-    far = kid & (br.weld_dist > welded.BLEND_RADII * br.radius[1] + 1e-9)
+    far = kid & (br.weld_dist > SMOOTH_BANDS * blend_length(br)[1] + 1e-9)
     assert on_cut.any() and far.any()
     assert np.abs(w[on_cut, 1]).max() < 1e-4       # the child's own sway starts at 0 on the cut
     # past the band: the child's own ramp, growing with its arc length

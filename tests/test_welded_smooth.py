@@ -23,7 +23,8 @@ def test_a_slanted_blend_band_does_not_step_across_an_edge(eztree_corpus, tmp_pa
     geodesic distance from its cut; around a slanted cut a ring's vertices lie at different
     distances, so a level's weight stepped around the ring and its worst trunk edge changed
     by 5.4 % at strength 3.  Evened out over the mesh (the data's Dirichlet energy, each
-    edge's term its relative change squared): 2.6 %, the junctions within 0.1 %."""
+    edge's term its relative change squared, anchored near the cut): 2.6 %, the junctions
+    within 0.1 %."""
     tree, truth, ctx = _welded_built(eztree_corpus, "aspen_small_s1", tmp_path)
     assert ctx.counts["weld_smoothed_vertices"] > 0
     assert mw.edge_stretch(tree).max() <= 0.04
@@ -34,7 +35,8 @@ def test_a_slanted_blend_band_does_not_step_across_an_edge(eztree_corpus, tmp_pa
 def test_the_ends_of_a_micro_edge_round_to_one_weight(eztree_corpus, tmp_path):
     """ash_small_s1 welded: the union leaves edges of a few micrometres whose two ends have
     weights a 16-bit step apart once written: the worst trunk edge changed by 5.2 %.  Ends
-    of edges under 0.1 % of the height that agree within two steps share their data: 3.2 %."""
+    of edges under 0.1 % of the height that agree within two steps share their data: 3.2 %
+    (2.5 % with the bands evened out too)."""
     tree, truth, ctx = _welded_built(eztree_corpus, "ash_small_s1", tmp_path)
     assert ctx.counts["weld_micro_merged"] > 0
     assert mw.edge_stretch(tree).max() <= 0.045

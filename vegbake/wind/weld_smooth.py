@@ -16,9 +16,12 @@ the same branch (docs/pipeline.md, "Limits").  Two passes, on welded trees only:
    parent's surface) are replaced by the minimiser of
 
        E = sum over edges e = (a, b) of |q_a - q_b|^2 / l_e^2
+           + sum over free vertices i of lambda_i |q_i - q_i^blend|^2
 
    with every other vertex fixed (the discrete Dirichlet energy of the data's gradient, each
-   edge's term its relative change squared), per level: ``q`` = the weight where both ends
+   edge's term its relative change squared; ``lambda_i`` = :data:`CUT_ANCHOR` ``(1 - t)^``
+   :data:`CUT_ANCHOR_POWER` times the vertex's own edge weights, ``t`` its blend parameter,
+   so that near the cut it keeps the blend's flat start), per level: ``q`` = the weight where both ends
    share the level's branch row; an edge whose ends have different rows there pulls each
    free end's weight towards 0 (their motions at that level cannot agree unless neither
    sways); the curve offsets as centre points ``x - C`` (the offsets hold each vertex's
@@ -31,7 +34,7 @@ the same branch (docs/pipeline.md, "Limits").  Two passes, on welded trees only:
    0.2 mm edge a code apart changed its length by 15 % (oak_large_s23399).
 
 Measured on the 48 joined trees (bench/bench_welded.py, docs/pipeline.md): worst trunk edge
-median 11.6 -> 4.4 %, trees within 5 % 8 -> 27.
+median 11.6 -> 6.0 %, trees within 5 % 8 -> 21.
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ from scipy.sparse.linalg import splu
 from ..tree import Branches
 
 __all__ = ["smooth_welds", "smooth_bands", "merge_micro", "mesh_edges", "SMOOTH_BANDS",
-           "MICRO_EDGE", "MICRO_STEPS"]
+           "MICRO_EDGE", "MICRO_STEPS", "CUT_ANCHOR", "CUT_ANCHOR_POWER"]
 
 #: Vertices within this many blend widths of their cut are smoothed (2 against 1 or 3:
 #: trees within 5 % 26 / 25 / 24, junctions within 0.1 % 34 / 33 / 32, with weights 1 / l^3).
@@ -53,8 +56,15 @@ SMOOTH_BANDS = 2.0
 MICRO_EDGE = 1e-3
 #: ... whose weights differ by at most this many 16-bit steps share their data.
 MICRO_STEPS = 2
-#: Weak pull of each free vertex towards its blended data, relative to its edges' weight
-#: (keeps a free vertex with no usable edge at its value).
+#: Pull of a free vertex towards its blended data, relative to its edges' weight:
+#: ``CUT_ANCHOR (1 - t)^CUT_ANCHOR_POWER`` at blend parameter ``t`` (30 at the cut, 3.5 at
+#: ``t = 0.3``, 0.5 at 0.5, 0.02 at 0.7).  Without it the fill ran linearly out of the cut
+#: where the blend starts flat, and the Sapling quaking aspen's skinned junctions left its
+#: parent's surface by 0.56 % of the height (0.10 % blended only); with it 0.11 %
+#: (docs/pipeline.md, "The blend evened out over the mesh").
+CUT_ANCHOR = 30.0
+CUT_ANCHOR_POWER = 6
+#: Least pull (keeps a free vertex with no usable edge at its value).
 _ANCHOR = 1e-9
 
 
@@ -96,15 +106,22 @@ def smooth_welds(br: Branches, positions, faces, weights, rows, curve, blend_wid
     free = (np.isfinite(d) & (br.parent[vb] >= 0) & (d > 0)
             & (d < SMOOTH_BANDS * np.asarray(blend_width)[vb]))
     edges = mesh_edges(faces)
-    weights, curve = smooth_bands(positions, edges, free, weights, rows, curve)
+    # near its cut a vertex keeps (nearly) its blended data: the blend's own ramp
+    u = np.clip(d[free] / np.maximum(np.asarray(blend_width, np.float64)[vb[free]], 1e-30), 0, 1)
+    t = u * u * (3.0 - 2.0 * u)
+    weights, curve = smooth_bands(positions, edges, free, weights, rows, curve,
+                                  anchor=CUT_ANCHOR * (1.0 - t) ** CUT_ANCHOR_POWER)
     weights, curve, merged = merge_micro(positions, edges, weights, rows, curve,
                                          MICRO_EDGE * height, MICRO_STEPS / 65535.0)
     return weights, curve, {"weld_smoothed_vertices": int(free.sum()),
                             "weld_micro_merged": merged}
 
 
-def smooth_bands(positions, edges, free, weights, rows, curve):
+def smooth_bands(positions, edges, free, weights, rows, curve, anchor=None):
     """Minimise the energy of the module docstring over the ``free`` vertices.
+
+    ``anchor`` (f,) float: ``lambda_i / sum of the vertex's edge weights`` per free vertex
+    (default: the least, ``_ANCHOR``).
 
     Parameters
     ----------
@@ -148,13 +165,14 @@ def smooth_bands(positions, edges, free, weights, rows, curve):
         diag = np.zeros(m)
         for i in (ia, ib):
             np.add.at(diag, i[i >= 0], gl[i >= 0] + gp[i >= 0])
-        anchor = np.where(diag > 0, _ANCHOR * diag, 1.0)
+        anc = _ANCHOR if anchor is None else np.maximum(anchor, _ANCHOR)
+        anchor_ = np.where(diag > 0, anc * diag, 1.0)
         both = link & (ia >= 0) & (ib >= 0)
-        A = sparse.csc_matrix((np.concatenate([diag + anchor, -gl[both], -gl[both]]),
+        A = sparse.csc_matrix((np.concatenate([diag + anchor_, -gl[both], -gl[both]]),
                                (np.concatenate([np.arange(m), ia[both], ib[both]]),
                                 np.concatenate([np.arange(m), ib[both], ia[both]]))),
                               shape=(m, m))
-        rhs = anchor[:, None] * values[fi]
+        rhs = anchor_[:, None] * values[fi]
         for i, j, other in ((ia, ib, b), (ib, ia, a)):
             s = link & (i >= 0) & (j < 0)
             np.add.at(rhs, i[s], gl[s, None] * values[other[s]])

@@ -14,9 +14,10 @@ layout(location = 3) in vec2 v_uv;
 // bit 4 (RenderOptions.layer_full_alpha; as leaf_light_cut in wgsl/leaves.frag.wgsl), else at
 // the implicit mip level.
 float light_pass_alpha(vec2 uv) {
-    float mipped = MATERIAL_SAMPLE(albedo_tex, uv).a;
-    float full = textureLod(sampler2D(albedo_tex, material_sampler), uv, 0.0).a;
-    return ((frame.flags.w & 16u) != 0u ? full : mipped) * material.base_color.a;
+    if ((frame.flags.w & 16u) != 0u) {     // uniform: one texture read either way
+        return textureLod(sampler2D(albedo_tex, material_sampler), uv, 0.0).a * material.base_color.a;
+    }
+    return MATERIAL_SAMPLE(albedo_tex, uv).a * material.base_color.a;
 }
 layout(location = 0) out vec4 out_a;    // slices 0-3
 layout(location = 1) out vec4 out_b;    // slices 4-7

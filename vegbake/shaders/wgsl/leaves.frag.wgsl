@@ -52,11 +52,12 @@ fn leaf_cut_at(alpha: f32, uv: vec2<f32>, pixel: vec2<f32>, world: vec3<f32>) ->
 // leaf's or coarser: its averaged alpha failed the cutoff and Sapling's japanese_maple put half
 // its leaf area in the 512-texel map (19.6 of 38.6 m^2; docs/translucency.md s18).
 fn leaf_light_cut(uv: vec2<f32>, pixel: vec2<f32>, world: vec3<f32>) -> bool {
-    let mipped = leaf_cut_at(leaf_alpha(uv), uv, pixel, world);
-    let full = material.flags.w != 0u
-        && textureSampleLevel(albedo_tex, material_sampler, uv, 0.0).a * material.base_color.a
-            < material.translucency.w;
-    return select(mipped, full, (frame.flags.w & 16u) != 0u);
+    if ((frame.flags.w & 16u) != 0u) {     // uniform: one texture read either way
+        return material.flags.w != 0u
+            && textureSampleLevel(albedo_tex, material_sampler, uv, 0.0).a * material.base_color.a
+                < material.translucency.w;
+    }
+    return leaf_cut_at(leaf_alpha(uv), uv, pixel, world);
 }
 
 @fragment

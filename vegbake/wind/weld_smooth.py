@@ -49,8 +49,9 @@ from ..tree import Branches
 __all__ = ["smooth_welds", "smooth_bands", "merge_micro", "mesh_edges", "SMOOTH_BANDS",
            "MICRO_EDGE", "MICRO_STEPS", "CUT_ANCHOR", "CUT_ANCHOR_POWER"]
 
-#: Vertices within this many blend widths of their cut are smoothed (2 against 1 or 3:
-#: trees within 5 % 26 / 25 / 24, junctions within 0.1 % 34 / 33 / 32, with weights 1 / l^3).
+#: Vertices within this many blend widths of their cut are smoothed (48 joined trees: 2
+#: against 3, anchored: trees within 5 % 21 / 20, junctions within 0.1 % 34 / 32, stretch
+#: within 1 % 37 / 34; unanchored with weights 1 / l^3, 1 / 2 / 3 widths: 25 / 26 / 24).
 SMOOTH_BANDS = 2.0
 #: Edges shorter than this share of the tree height ...
 MICRO_EDGE = 1e-3

@@ -3,7 +3,7 @@ sky and camera (bench/glow_reference.py says what each gets), view by view.
 
     python bench/bench_glow_cycles.py [--tree paper|oak|ez:PRESET|FILE.glb ...]
         [--samples 32] [--size 256x192] [--out bench/glow_cycles.json] [--images DIR]
-        [--option NAME=VALUE ...] [--cycles-cache DIR]
+        [--option NAME=VALUE ...] [--cycles-cache DIR] [--sky-only]
 
 Views: backlit (sun 20 deg up behind the crown) and front-lit (behind the camera), each
 with and without translucency, the camera at 1.6 m eye height (bench/bench_glow.py's
@@ -192,6 +192,9 @@ def main(argv=None):
     ap.add_argument("--option", action="append", default=[])
     ap.add_argument("--cycles-cache", type=Path, default=None,
                     help="keep Cycles' frames here, re-rendered only when its scene changes")
+    ap.add_argument("--sky-only", action="store_true",
+                    help="the sun's illuminance 0 in both renderers: the sky's light alone (the "
+                         "sun's part is a run without it less this one)")
     args = ap.parse_args(argv)
     size = tuple(int(v) for v in args.size.lower().split("x"))
     options = {}
@@ -199,6 +202,11 @@ def main(argv=None):
         k, v = kv.split("=", 1)
         options[k] = v.lower() in ("1", "true", "on") if v.lower() in (
             "0", "1", "true", "false", "on", "off") else int(v) if v.isdigit() else float(v)
+    if args.sky_only:
+        from vegbake.viewer import sky as skymodel
+
+        sun_color = skymodel.sun_color
+        skymodel.sun_color = lambda *a, **k: 0.0 * np.asarray(sun_color(*a, **k))
     tmp = tempfile.TemporaryDirectory()
     out = {"load_average": list(os.getloadavg())}
     for t in args.tree or ["paper", "oak"]:

@@ -12,14 +12,14 @@ filter (vegbake/bake/ao/_embree3.c).  This bench:
    ``rtcOccluded1`` per ray, an ``rtcOccluded1M`` stream of the packet's rays, two 8-ray packets;
    and the scene as one geometry (as shipped) or bark and leaves as two (the bark without the
    filter function, so a bark hit ends the ray without a call);
-3. replays every recorded call on one thread per variant, the variants interleaved over
-   ``--rounds``, and reports each one's CPU seconds (the thread's: what the load barely changes),
+3. replays every recorded call on one thread with each variant in turn (the order rotated call
+   by call, over ``--rounds``), and reports each one's CPU seconds (the thread's: what the load barely changes),
    occlusion rays per CPU second, its ratio to the shipped path, and whether its counts are the
    recorded ones bit for bit (a variant that changes the bits changes the AO bytes);
 4. with ``--perf``, the share of the replay's CPU samples in libembree3 (the traversal), the
    extension (directions, roulette, filter) and the rest (``perf record``, when installed).
 
-Run: python bench/bench_ao_query.py [--rounds 3] [--every 2]; writes bench/ao_query.json.
+Run: python bench/bench_ao_query.py [--rounds 2] [--every 1] [--perf]; writes bench/ao_query.json.
 """
 
 from __future__ import annotations
@@ -112,9 +112,14 @@ static PyObject *set_variant(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "i", &g_variant)) return NULL;
     Py_RETURN_NONE;
 }
+static PyObject *mark_split(PyObject *self, PyObject *args) {  /* the next casts use a split scene */
+    if (!PyArg_ParseTuple(args, "i", &g_split)) return NULL;
+    Py_RETURN_NONE;
+}
 static PyMethodDef methods[] = {
     {"new_scene_split", new_scene_split, METH_VARARGS, ""},
-    {"set_variant", set_variant, METH_VARARGS, ""},'''
+    {"set_variant", set_variant, METH_VARARGS, ""},
+    {"mark_split", mark_split, METH_VARARGS, ""},'''
 
 
 def _patched_source() -> str:
@@ -196,26 +201,32 @@ def record_casts(preset: str, tmp: Path) -> dict:
 
 
 def replay(mod, log: dict, every: int, rounds: int, shipped_only: bool = False) -> dict:
-    """Each variant's thread CPU seconds over the recorded calls (every ``every``-th), interleaved."""
+    """Each variant's thread CPU seconds over the recorded calls (every ``every``-th).
+
+    Interleaved call by call: every recorded call is cast by each variant in turn, the order
+    rotated from call to call and round to round, so the shared machine's load swings (which
+    move a thread's CPU time too, through the other hyperthread and the caches) fall on all
+    variants alike; whole passes one after the other differed by up to 15 % round to round."""
     casts = log["casts"][::every]
     queries = sum(c[3] for c in casts)
     variants = [("packet16", "one")] if shipped_only else [(q, "one") for q in QUERIES] + [("packet16", "split")]
-    res = {f"{q}/{g}": {"cpu_seconds": [], "identical": True} for q, g in variants}
-    for _ in range(rounds):
-        for q, g in variants:
-            key = f"{q}/{g}"
-            scenes = [mod.new_scene_split(v, f, int(casts[0][1][14])) if g == "split" else mod.new_scene(v, f)
-                      for _, v, f in log["scenes"]]
-            mod.set_variant(QUERIES[q])
-            t0 = time.thread_time()
-            same = True
-            for si, args, counts, _ in casts:
+    keys = [f"{q}/{g}" for q, g in variants]
+    scenes = {g: [mod.new_scene_split(v, f, int(casts[0][1][14])) if g == "split" else mod.new_scene(v, f)
+                  for _, v, f in log["scenes"]] for g in {g for _, g in variants}}
+    res = {k: {"cpu_seconds": [0.0] * rounds, "identical": True} for k in keys}
+    for r in range(rounds):
+        for ci, (si, args, counts, _) in enumerate(casts):
+            turn = (ci + r) % len(variants)
+            for q, g in variants[turn:] + variants[:turn]:
+                key = f"{q}/{g}"
+                mod.set_variant(QUERIES[q])
+                mod.mark_split(1 if g == "split" else 0)
                 a = list(args)
                 a[15] = np.zeros_like(counts)
-                mod.cast(scenes[si], *a)
-                same &= bool(np.array_equal(a[15], counts))
-            res[key]["cpu_seconds"].append(time.thread_time() - t0)
-            res[key]["identical"] &= same
+                t0 = time.thread_time()
+                mod.cast(scenes[g][si], *a)
+                res[key]["cpu_seconds"][r] += time.thread_time() - t0
+                res[key]["identical"] &= bool(np.array_equal(a[15], counts))
     base = float(np.median(res["packet16/one"]["cpu_seconds"]))
     for r in res.values():
         med = float(np.median(r["cpu_seconds"]))
@@ -250,8 +261,8 @@ def markdown(d) -> str:
         rows.append(f"| {k}{' (shipped)' if k == 'packet16/one' else ''} | {r['median_cpu_seconds']:.2f} | "
                     f"{r['rays_per_cpu_second'] / 1e6:.2f} | {r['x_shipped']:.3f} | {r['identical']} |")
     head = (f"The default `{d['preset']}` AO stage's {d['calls']} recorded cast calls ({d['queries']:,} occlusion "
-            f"rays: every {d['every']} of {d['calls_total']}), replayed on one thread per variant, medians of "
-            f"{d['rounds']} interleaved rounds; load average {d['load_average_before'][0]:.1f} before, "
+            f"rays: every {d['every']} of {d['calls_total']}), each cast by every variant in turn on one thread (the "
+            f"order rotated call by call), medians of {d['rounds']} rounds; load average {d['load_average_before'][0]:.1f} before, "
             f"{d['load_average_after'][0]:.1f} after on {d['cpus']} vCPUs.")
     tail = []
     if d.get("perf"):
@@ -264,8 +275,8 @@ def markdown(d) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--every", type=int, default=2, help="replay every N-th recorded call (1: all)")
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--every", type=int, default=1, help="replay every N-th recorded call (1: all)")
     ap.add_argument("--preset", default="paper")
     ap.add_argument("--perf", action="store_true", help="also the perf sample shares of the shipped path")
     ap.add_argument("--only-shipped", action="store_true", help=argparse.SUPPRESS)

@@ -4,8 +4,8 @@ Four panels, each from the file its bench wrote:
 
 * the `paper` build's stages, each round of ``bench/speed.json`` (bench_speed.py): the default
   build, ``--lods 1`` and ``--lods 1 --no-ao``, stacked stage seconds and the wall time;
-* every stage's seconds against triangles (``bench/bigtree.json``, bench_bigtree.py), log-log,
-  with the fitted exponents;
+* every stage's CPU seconds against triangles (``bench/bigtree_cpu.json``, else the wall
+  seconds of ``bench/bigtree.json``; bench_bigtree.py), log-log, with the fitted exponents;
 * trees per minute of `vegbake batch` against workers, beside the serial loop and 0.9 N times
   one worker's rate (``bench/batch.json``, bench_batch.py);
 * the bake cache (``bench/cache.json``, bench_cache.py): the leaf stage cold, warm and off, and
@@ -59,20 +59,26 @@ def stages_panel(ax, speed):
 
 
 def scaling_panel(ax, big):
+    """Per-stage CPU seconds where the series has them (bigtree_cpu.json, session 9), else wall."""
+    cpu = _load("bigtree_cpu.json")
+    if cpu and cpu.get("cpu_exponents"):
+        big, key, exps, what = cpu, "cpu_times", cpu["cpu_exponents"], "CPU seconds"
+    else:
+        key, exps, what = "times", big["exponents"], "seconds"
     tri = np.array([s["triangles"] for s in big["series"]], float)
     for k in ("ao", "lod", "load", "hierarchy", "wind", "export"):
-        if k not in big["exponents"]:
+        if k not in exps:
             continue
-        t = np.array([s["times"].get(k, np.nan) for s in big["series"]], float)
-        ax.loglog(tri, t, "o-", ms=3, label=f"{k} (exponent {big['exponents'].get(k, float('nan')):.2f})")
-    wall = np.array([s["wall_s"] for s in big["series"]], float)
-    ax.loglog(tri, wall, "k--", lw=1, label="wall")
-    ax.loglog(tri, wall[0] * tri / tri[0], color="0.7", lw=1, label="linear from 1 copy")
+        t = np.array([s[key].get(k, np.nan) for s in big["series"]], float)
+        ax.loglog(tri, t, "o-", ms=3, label=f"{k} (exponent {exps.get(k, float('nan')):.2f})")
+    total = np.array([sum(s[key].values()) if key == "cpu_times" else s["wall_s"] for s in big["series"]], float)
+    ax.loglog(tri, total, "k--", lw=1, label="all stages" if key == "cpu_times" else "wall")
+    ax.loglog(tri, total[0] * tri / tri[0], color="0.7", lw=1, label="linear from 1 copy")
     ax.set_xlabel("triangles (copies of `paper` side by side)")
-    ax.set_ylabel("seconds")
+    ax.set_ylabel(what)
     la = big["load_average_before"][0], big["load_average_after"][0]
-    ax.set_title(f"stage time against triangles (bench_bigtree, --ao-rays 16, load {la[0]:.0f}-{la[1]:.0f})",
-                 fontsize=9)
+    lods = f", --lods {big['series_lods']}" if big.get("series_lods") is not None else ""
+    ax.set_title(f"stage {what} vs triangles (bench_bigtree{lods}, load {la[0]:.0f}-{la[1]:.0f})", fontsize=9)
     ax.legend(fontsize=6)
 
 
@@ -82,8 +88,13 @@ def batch_panel(ax, batch):
     rate = np.array([r["trees_per_minute"] for r in rows])
     ax.plot(n, rate, "o-", label="vegbake batch (dask worker processes)")
     ax.plot(n, 0.9 * n * rate[0], ":", color="0.5", label="0.9 N x one worker (target)")
-    ax.axhline(batch["loop"]["trees_per_minute"], color="k", lw=1, label="serial loop")
-    ax.axhline(1.8 * batch["loop"]["trees_per_minute"], color="k", ls=":", lw=1, label="1.8x the loop (target)")
+    ax.axhline(batch["loop"]["trees_per_minute"], color="0.5", lw=1, label="loop (AO on every vCPU)")
+    serial = batch.get("serial_loop")  # one AO thread per tree (bench_batch since session 9)
+    base = serial or batch["loop"]
+    name = "serial loop" if serial else "loop"
+    if serial:
+        ax.axhline(serial["trees_per_minute"], color="k", lw=1, label="serial loop (one AO thread)")
+    ax.axhline(1.8 * base["trees_per_minute"], color="k", ls=":", lw=1, label=f"1.8x the {name} (target)")
     ax.set_xticks(n)
     ax.set_xlabel(f"workers ({batch['cpus']} vCPUs)")
     ax.set_ylabel("trees per minute")

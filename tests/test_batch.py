@@ -4,6 +4,7 @@ import json
 import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -317,13 +318,28 @@ main(sys.argv[1:])
 """
 
 
+@pytest.fixture
+def port_8787_taken():
+    """Dask's default dashboard port held, as a user's own cluster or notebook holds it."""
+    sock = socket.socket()
+    try:
+        sock.bind(("127.0.0.1", 8787))
+        sock.listen()
+    except OSError:  # already held by something else: just as good
+        pass
+    yield
+    sock.close()
+
+
 @pytest.mark.parametrize("case", ["close timing out", "start never succeeds"])
-def test_dask_timeouts_under_load_are_never_a_traceback(tmp_path, case):
+def test_dask_timeouts_under_load_are_never_a_traceback(tmp_path, case, port_8787_taken):
     """A dask TimeoutError was once printed as a traceback after the batch's output was
     written (load 15, the default LOD chain): Dask's 5 s nanny close.  Now the workers get
     60 s to stop (WORKER_STOP_S), a close that still times out after every output is written
     is a note (exit 0), a cluster start that times out is tried again (the first start fails
-    here), and one that never starts is one line (exit 1, nothing written)."""
+    here), and one that never starts is one line (exit 1, nothing written).  Port 8787 is
+    held: the scheduler's HTTP server once took it by default and warned when it was busy
+    (two more lines after the error)."""
     write_example(tmp_path / "trees" / "t0.obj", "small", 0)
     close, fail = {"close timing out": (0.001, 1), "start never succeeds": (60.0, 99)}[case]
     code = _SLOW_DASK.replace("@CLOSE@", repr(close)).replace("@FAIL@", str(fail))

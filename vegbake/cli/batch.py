@@ -101,6 +101,11 @@ def _cluster_config():
             "distributed.comm.timeouts.connect": f"{connect}s"}
 
 
+#: The local scheduler's HTTP server (health and metrics routes; Dask starts it whatever
+#: ``dashboard_address`` says) on a free loopback port, with no dashboard.
+SCHEDULER_HTTP = {"dashboard": False, "dashboard_address": "127.0.0.1:0"}
+
+
 def _local_client(workers: int):
     """A local cluster and its client: started up to :data:`CLUSTER_STARTS` times (a
     start that times out is torn down and tried again), else one line, exit 1."""
@@ -117,8 +122,11 @@ def _local_client(workers: int):
         saved = {k: os.environ.pop(k) for k in WORKER_ENV if k in os.environ}  # ours win
         try:
             with dask.config.set(_cluster_config()):
+                # no dashboard, and the scheduler's HTTP routes on a free loopback port: Dask's
+                # default 8787 is often a user's own cluster's (a busy port was a warning line)
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.CRITICAL)
+                                       dashboard_address=None, silence_logs=logging.CRITICAL,
+                                       scheduler_kwargs=SCHEDULER_HTTP)
                 client = Client(cluster)
             return client, cluster
         except _CLUSTER_ERRORS as exc:

@@ -1,4 +1,8 @@
-"""Write docs/bench.md from the benchmark JSON files under bench/ (run by `make bench`)."""
+"""Write docs/bench_tables.md from the benchmark JSON files under bench/ (run by `make bench`).
+
+docs/bench.md is written by hand around the same figures (what each run was, the load, what was
+tried and not kept): this script once wrote over it and lost that text, so the generated page is a
+file of its own, made anew by every `make bench`."""
 
 from __future__ import annotations
 
@@ -128,11 +132,12 @@ def main():
     sys.path.insert(0, str(HERE))
     from bench_build import markdown
 
-    out = ["# Measured speed", "",
-           "Every figure below was measured on this project's development machine (2 vCPUs that "
-           "deliver one core's throughput to two processes, 24 GiB, no GPU; Python 3.11) by "
-           "`make bench`, which writes the JSON under `bench/` and this page "
-           "(`bench/report.py`). Ratios are taken within one run. Accuracy against speed: "
+    out = ["# Measured speed: the tables as `make bench` last wrote them", "",
+           "Every table below is made from the JSON that the benches under `bench/` wrote on this "
+           "project's development machine (2 vCPUs that deliver one core's throughput to two "
+           "processes, 24 GiB, no GPU; Python 3.11), by `bench/report.py` at the end of "
+           "`make bench`. Ratios are taken within one run. What each run was, its load and what "
+           "was tried and not kept: [bench.md](bench.md), written by hand; accuracy against speed: "
            "[accuracy.md](accuracy.md).", ""]
     b = load("build.json")
     if b:
@@ -244,8 +249,11 @@ def main():
 
         out += ["## Nothing done twice: up-to-date batches and the bake cache "
                 "(bench/bench_cache.py)", "", cache_markdown(cc)]
-    (ROOT / "docs" / "bench.md").write_text("\n".join(out) + "\n")
-    print("wrote docs/bench.md")
+    target = ROOT / "docs" / "bench_tables.md"
+    tmp = target.with_suffix(".md.tmp")
+    tmp.write_text("\n".join(out) + "\n")
+    tmp.replace(target)
+    print(f"wrote {target.relative_to(ROOT)}")
 
 
 if __name__ == "__main__":

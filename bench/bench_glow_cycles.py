@@ -3,7 +3,7 @@ sky and camera (bench/glow_reference.py says what each gets), view by view.
 
     python bench/bench_glow_cycles.py [--tree paper|oak|ez:PRESET|FILE.glb ...]
         [--samples 32] [--size 256x192] [--out bench/glow_cycles.json] [--images DIR]
-        [--option NAME=VALUE ...] [--cycles-cache DIR] [--sky-only]
+        [--option NAME=VALUE ...] [--cycles-cache DIR] [--sky-only] [--flat-leaves]
 
 Views: backlit (sun 20 deg up behind the crown) and front-lit (behind the camera), each
 with and without translucency, the camera at 1.6 m eye height (bench/bench_glow.py's
@@ -60,7 +60,7 @@ def viewer(glb, size, sun_elevation=20.0, eye_height=1.6, **options):
 
 
 def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
-            threads=2, bounces=8, views=VIEWS, sky_specular=True) -> dict:
+            threads=2, bounces=8, views=VIEWS, sky_specular=True, normal_maps=True) -> dict:
     """Every figure of the comparison for one tree (``glb``, or a ``(scene, renderer)``
     pair set up as :func:`viewer` does); frames are left in ``folder``."""
     from vegbake.viewer import sky as skymodel
@@ -80,7 +80,7 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
             veg[key] = {"hdr": hdr, "ids": r.ids(), "stats": r.stats()}
     spec = ref.export_scene(scene, r.camera, folder, size=size, views=spec_views, samples=samples,
                             threads=threads, bounces=bounces, specular=o.specular,
-                            shadows=o.shadows, sky_specular=sky_specular)
+                            shadows=o.shadows, sky_specular=sky_specular, normal_maps=normal_maps)
     info = _cycles(folder, spec)
     ids = ref.cycles_ids(folder, size)
     pure = ref.cycles_ids(folder, size, pure=True)
@@ -195,6 +195,8 @@ def main(argv=None):
     ap.add_argument("--sky-only", action="store_true",
                     help="the sun's illuminance 0 in both renderers: the sky's light alone (the "
                          "sun's part is a run without it less this one)")
+    ap.add_argument("--flat-leaves", action="store_true",
+                    help="Cycles' leaves without their normal maps (the harness before §18's fix)")
     args = ap.parse_args(argv)
     size = tuple(int(v) for v in args.size.lower().split("x"))
     options = {}
@@ -213,7 +215,8 @@ def main(argv=None):
         glb = build_tree(t, Path(tmp.name))
         folder = (args.cycles_cache or Path(tmp.name)) / f"cycles_{glb.stem}"
         res = compare(glb, folder, size=size,
-                      samples=args.samples, options=options, bounces=args.bounces)
+                      samples=args.samples, options=options, bounces=args.bounces,
+                      normal_maps=not args.flat_leaves)
         report(glb.stem, res)
         if args.images is not None:
             args.images.mkdir(parents=True, exist_ok=True)

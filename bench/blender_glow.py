@@ -92,6 +92,15 @@ def mesh_object(name, spec):
             [(nrm[3 * i], -nrm[3 * i + 2], nrm[3 * i + 1]) for i in range(n_vert)])
     else:                                 # flat: each face its own normal (leaf cards)
         me.polygons.foreach_set("use_smooth", [False] * n_face)
+    if spec.get("tangents"):              # the viewer's (n, 4) tangents, per corner, Blender's axes
+        tan = read(spec["tangents"], "f")
+        vec = array("f", [0.0]) * (3 * len(faces))
+        vec[0::3] = array("f", [tan[4 * i] for i in faces])
+        vec[1::3] = array("f", [-tan[4 * i + 2] for i in faces])
+        vec[2::3] = array("f", [tan[4 * i + 1] for i in faces])
+        me.attributes.new("vb_tangent", "FLOAT_VECTOR", "CORNER").data.foreach_set("vector", vec)
+        me.attributes.new("vb_tangent_w", "FLOAT", "CORNER").data.foreach_set(
+            "value", array("f", [tan[4 * i + 3] for i in faces]))
     obj = bpy.data.objects.new(name, me)
     bpy.context.scene.collection.objects.link(obj)
     return obj
@@ -144,6 +153,66 @@ def scaled(nodes, color_out, rgb):
     return m
 
 
+def vmath(nodes, op, a, b=None, scale=None):
+    """A Vector Math node: ``op`` of the sockets (or constant vectors) ``a`` and ``b``."""
+    n = nodes.new("ShaderNodeVectorMath")
+    n.operation = op
+    for k, v in ((0, a), (1, b)):
+        if v is None:
+            continue
+        if isinstance(v, (list, tuple)) and not isinstance(v[0], bpy.types.Node):
+            n.inputs[k].default_value = v
+        else:
+            nodes.link(v, n.inputs[k])
+    if scale is not None:
+        nodes.link(scale, n.inputs["Scale"]) if not isinstance(scale, float) \
+            else setattr(n.inputs["Scale"], "default_value", scale)
+    return n
+
+
+def mapped_normal(nodes, uv, spec, images):
+    """The viewer's ``perturb_normal`` on the side the ray sees: the front or back normal map's
+    texel m (m.xy times the material's scale) in the frame t (the viewer's tangent, Gram-Schmidt
+    against the shading normal N, which Cycles turns towards the ray on a back face),
+    b = cross(N, t) sign(w) side, N: normalize(m.x t + m.y b + m.z N)."""
+    geo = nodes.new("ShaderNodeNewGeometry")
+    texel = by_side(nodes, texture(nodes, uv, images[spec["normal"]]),
+                    texture(nodes, uv, images[spec["back_normal"]]))
+    k = spec.get("normal_scale", 1.0)
+    m = vmath(nodes, "MULTIPLY_ADD", (texel, "Color"), (2.0 * k, 2.0 * k, 2.0))
+    m.inputs[2].default_value = (-k, -k, -1.0)
+    mx = nodes.new("ShaderNodeSeparateXYZ")
+    nodes.link((m, "Vector"), mx.inputs[0])
+    n = (geo, "Normal")
+    tan = nodes.new("ShaderNodeAttribute")
+    tan.attribute_name = "vb_tangent"
+    tw = nodes.new("ShaderNodeAttribute")
+    tw.attribute_name = "vb_tangent_w"
+    d = vmath(nodes, "DOT_PRODUCT", n, (tan, "Vector"))
+    t = vmath(nodes, "NORMALIZE", (vmath(nodes, "SUBTRACT", (tan, "Vector"),
+                                         (vmath(nodes, "SCALE", n, scale=(d, "Value")), "Vector")),
+                                   "Vector"))
+    sign = nodes.new("ShaderNodeMath")      # sign(w) * (1 - 2 backfacing)
+    sign.operation = "SIGN"
+    nodes.link((tw, "Fac"), sign.inputs[0])
+    side = nodes.new("ShaderNodeMath")
+    side.operation = "MULTIPLY_ADD"
+    nodes.link((geo, "Backfacing"), side.inputs[0])
+    side.inputs[1].default_value = -2.0
+    side.inputs[2].default_value = 1.0
+    s = nodes.new("ShaderNodeMath")
+    s.operation = "MULTIPLY"
+    nodes.link((sign, "Value"), s.inputs[0])
+    nodes.link((side, "Value"), s.inputs[1])
+    b = vmath(nodes, "SCALE", (vmath(nodes, "CROSS_PRODUCT", n, (t, "Vector")), "Vector"), scale=(s, "Value"))
+    parts = [vmath(nodes, "SCALE", (t, "Vector"), scale=(mx, "X")),
+             vmath(nodes, "SCALE", (b, "Vector"), scale=(mx, "Y")),
+             vmath(nodes, "SCALE", n, scale=(mx, "Z"))]
+    total = vmath(nodes, "ADD", (vmath(nodes, "ADD", (parts[0], "Vector"), (parts[1], "Vector")), "Vector"),
+                  (parts[2], "Vector"))
+    return vmath(nodes, "NORMALIZE", (total, "Vector"))
+
+
 def leaf_material(name, spec, images, translucent, ids=None):
     mat = bpy.data.materials.new(name)
     nodes = Nodes(mat)
@@ -173,6 +242,9 @@ def leaf_material(name, spec, images, translucent, ids=None):
     albedo = scaled(nodes, by_side(nodes, front, back).outputs["Color"], spec["base_rgb"])
     diffuse = nodes.new("ShaderNodeBsdfDiffuse")
     nodes.link((albedo, "Color"), diffuse.inputs["Color"])
+    bent = mapped_normal(nodes, uv, spec, images) if spec.get("normal") else None
+    if bent is not None:
+        nodes.link((bent, "Vector"), diffuse.inputs["Normal"])
     shader = diffuse.outputs["BSDF"]
     if translucent:
         tf = texture(nodes, uv, images[spec["transmittance"]])
@@ -193,6 +265,8 @@ def leaf_material(name, spec, images, translucent, ids=None):
                        Specular=spec["specular"] * f0 / 0.08, Metallic=0.0)
         gl.inputs["Base Color"].default_value = (0.0, 0.0, 0.0, 1.0)
         gl.distribution = "GGX"
+        if bent is not None:
+            nodes.link((bent, "Vector"), gl.inputs["Normal"])
         add = nodes.new("ShaderNodeAddShader")
         nodes.link(shader, add.inputs[0])
         nodes.link((gl, "BSDF"), add.inputs[1])

@@ -10,7 +10,11 @@ What Cycles gets, from what ``vegbake build`` wrote (``vegbake.viewer.gltf.load_
   transmittance = the HL2 map at normal incidence, ``max(sum_i c_i / sqrt 3, 0)`` x the
   translucency map x its gain (what the viewer transmits for light straight through a flat
   leaf, docs/translucency.md §1, §8), front and back maps chosen by the side the ray sees;
-  the alpha test at the material's cutoff; the viewer's Beckmann specular lobe (m, eta);
+  the alpha test at the material's cutoff; the viewer's GGX specular lobe (m, eta); the
+  leaves' normal maps (front and back, the material's scale) in the viewer's tangent frame
+  (the file's TANGENT or the viewer's own ``compute_tangents``, Gram-Schmidt against the flat
+  face's normal), bending the diffuse and specular lobes as the viewer's ``perturb_normal``
+  does (``normal_maps=False``: the flat leaves of the comparisons before §18's harness fix);
 * bark: Lambertian with its albedo map; a ground disc of the ground shader's mean albedo;
 * sky: the viewer's own Preetham radiance (``vegbake.viewer.sky.sky_radiance``, kcd/m^2) as
   an equirectangular world, black below the horizon; the sun a Cycles sun of the viewer's
@@ -100,7 +104,7 @@ def sky_image(sun: np.ndarray, turbidity: float, size=SKY_SIZE) -> np.ndarray:
 
 def export_scene(scene, camera, folder: Path, *, size, views, samples: int, seeds=(1, 2),
                  threads: int = 2, bounces: int = 8, specular: bool = True,
-                 shadows: bool = True, sky_specular: bool = True) -> dict:
+                 shadows: bool = True, sky_specular: bool = True, normal_maps: bool = True) -> dict:
     """Write ``folder/scene.json`` and its raw arrays for ``blender_glow.py``.
 
     ``views``: list of dicts with ``name``, ``sun`` (3,) towards the sun, ``sun_rgb`` (3,)
@@ -133,6 +137,16 @@ def export_scene(scene, camera, folder: Path, *, size, views, samples: int, seed
                    "eta": float(m.eta), "specular": float(m.specular) if specular else 0.0,
                    "albedo": tex(name + "_albedo", albedo),
                    "back_albedo": tex(name + "_back_albedo", back)}
+            if normal_maps and m.normal is not None:
+                from vegbake.viewer.render import compute_tangents
+
+                tan = p.tangents if p.tangents is not None else compute_tangents(
+                    p.positions, p.normals, p.uvs, p.indices)
+                o["tangents"] = _raw(folder, name + "_tan.f32", tan, "<f4")
+                back_n = m.back_normal if m.back_normal is not None else m.normal
+                mat["normal"] = tex(name + "_normal", np.asarray(m.normal, np.float32)[..., :3])
+                mat["back_normal"] = tex(name + "_back_normal", np.asarray(back_n, np.float32)[..., :3])
+                mat["normal_scale"] = float(m.normal_scale)
             for side, hl2, tint in (("", m.hl2, m.translucency),
                                     ("back_", m.back_hl2 if m.back_hl2 is not None else m.hl2,
                                      m.back_translucency if m.back_translucency is not None

@@ -81,11 +81,11 @@ def paper(tmp_path_factory):
                          extra=("--ao-rays", "8"))
 
 
-def _card(paper, azimuth: float, elevation: float, bake=None, **options):
+def _card(paper, azimuth: float, elevation: float, bake=None, normal=None, **options):
     """``(scene, renderer)``: one of paper's leaf cards facing +X (ref.card_scene) on a 96 x 72
     frame, the sun 20 degrees up, the camera 6 m from the card's centre at ``azimuth`` /
-    ``elevation``; ``bake`` (a LeafBake) replaces the leaf's maps; ``options`` go to
-    RenderOptions."""
+    ``elevation``; ``bake`` (a LeafBake) replaces the leaf's maps, ``normal`` (h, w, 3) its
+    normal maps (both sides, scale 1); ``options`` go to RenderOptions."""
     import dataclasses
 
     from vegbake.viewer.gltf import load_scene
@@ -96,6 +96,9 @@ def _card(paper, azimuth: float, elevation: float, bake=None, **options):
     bark = next(p for p in src.primitives if not p.is_leaves)
     if bake is not None:
         leaf = dataclasses.replace(leaf, material=ref.bake_material(bake, leaf.material))
+    if normal is not None:
+        leaf = dataclasses.replace(leaf, material=dataclasses.replace(
+            leaf.material, normal=normal, back_normal=normal, normal_scale=1.0))
     scene = ref.card_scene(leaf, bark)
     r = Renderer(scene, RenderOptions(width=96, height=72, shadow_size=256, layer_size=64,
                                       sun_elevation=20.0, **options, **cmp.COMPARE_OPTIONS))
@@ -198,3 +201,27 @@ def test_a_thin_pale_leaf_glows_half_as_bright_as_the_sky(paper, tmp_path):
         assert res["thin"][who]["top10_over_sky"] > 0.5, res["thin"][who]
     v, c = res["thin"]["vegbake"], res["thin"]["cycles"]
     assert v["leaf_mean"] == pytest.approx(c["leaf_mean"], rel=0.10), (v, c)
+
+
+
+
+@needs_blender
+@requires_gpu()
+def test_cycles_leaf_takes_the_normal_map_in_the_viewers_frame(paper, tmp_path):
+    """Cycles' leaves take the leaf's normal maps in the viewer's tangent frame (glow_reference,
+    blender_glow.mapped_normal; docs/translucency.md §18): a card whose maps tilt its normal 60
+    degrees along the bitangent (towards the ground), front-lit, specular off, darkens in both
+    renderers (Cycles' flat leaf of before, normal_maps=False, did not: 3.25 kcd/m^2 either way).
+    How much differs at such tilts (vegbake 0.76, Cycles 1.48; along the tangent 1.83 / 2.32):
+    the real maps tilt 0.3-5 degrees, so the comparison's figures move by under 2 %."""
+    tilt = np.radians(60.0)
+    texel = np.broadcast_to(np.float32(np.array([0.0, np.sin(tilt), np.cos(tilt)]) * 0.5 + 0.5),
+                            (8, 8, 3)).copy()
+    res = {name: cmp.compare(_card(paper, 0.0, 0.0, normal=texel, specular=False), tmp_path / name,
+                             samples=32, views=(("front_lit", 0.0),), normal_maps=name == "bent")
+           for name in ("bent", "flat")}
+    v, c = res["bent"]["front_lit_off"]["vegbake"], res["bent"]["front_lit_off"]["cycles"]
+    c0 = res["flat"]["front_lit_off"]["cycles"]
+    assert v["leaf_pixels"] > 200 and abs(v["leaf_pixels"] - c["leaf_pixels"]) < 20
+    assert c["leaf_mean"] < 0.6 * c0["leaf_mean"], (c, c0)     # the map bends Cycles' leaf
+    assert v["leaf_mean"] < 0.6 * c0["leaf_mean"], (v, c0)     # as it bends the viewer's

@@ -210,7 +210,7 @@ def test_a_thin_pale_leaf_glows_half_as_bright_as_the_sky(paper, tmp_path):
 def test_cycles_leaf_takes_the_normal_map_in_the_viewers_frame(paper, tmp_path):
     """Cycles' leaves take the leaf's normal maps in the viewer's tangent frame (glow_reference,
     blender_glow.mapped_normal; docs/translucency.md §18): a card whose maps tilt its normal 60
-    degrees along the bitangent (towards the ground), front-lit, specular off, darkens in both
+    degrees along the bitangent (presumably towards the ground), front-lit, specular off, darkens in both
     renderers (Cycles' flat leaf of before, normal_maps=False, did not: 3.25 kcd/m^2 either way).
     How much differs at such tilts (vegbake 0.76, Cycles 1.48; along the tangent 1.83 / 2.32):
     the real maps tilt 0.3-5 degrees, so the comparison's figures move by under 2 %."""

@@ -79,10 +79,10 @@ def test_welded_y_moves_as_one_surface(y_built):
     _, tree, truth, ctx = y_built
     assert ctx.counts["weld_blended_vertices"] > 0
     gap = mw.weld_junction_gaps(tree, truth, strength=3.0)
-    assert gap[1] <= 1e-3, gap                         # measured 3.5e-4 of the height
+    assert gap[1] <= 1e-3, gap                         # measured 2.6e-4 of the height
     assert mw.weld_stretch(tree, truth).max() <= 0.01
     edge = mw.edge_stretch(tree, strength=3.0)
-    assert edge.max() <= 0.05, np.sort(edge)[-5:]     # measured 1.9 %
+    assert edge.max() <= 0.05, np.sort(edge)[-5:]     # measured 1.15 %
 
 
 def test_without_the_blend_the_weld_tears(y_built):
@@ -93,7 +93,7 @@ def test_without_the_blend_the_weld_tears(y_built):
     raw = wind(raw, WindOptions(noise_size=32), Context(verbosity=0))
     blended_edge = mw.edge_stretch(tree).max()
     raw_edge = mw.edge_stretch(raw).max()
-    # measured: 13.1 % without, 1.9 % with the blend
+    # measured: 11.6 % without, 1.15 % with the blend
     assert raw_edge > 0.05 and raw_edge > 2 * blended_edge, (raw_edge, blended_edge)
     # ... most of all across the cut itself
     e = mw.trunk_edges(tree)

@@ -186,6 +186,28 @@ def test_hashed_alpha_draws_distant_leaves_at_their_coverage(paper_view):
     assert 0.3 * castano < hashed < 0.7 * castano, (hashed, castano)
 
 
+def _leaf_and_bark(src):
+    """The first leaf primitive and the first bark primitive of a viewer scene."""
+    leaf = next(p for p in src.primitives if p.is_leaves)
+    bark = next(p for p in src.primitives if not p.is_leaves)
+    return leaf, bark
+
+
+def _leaf_luminance(scene, opts, height):
+    """(n,) luminance of the leaf pixels of ``scene`` seen level from 3 m at azimuth 45,
+    fov 15 degrees, aimed at ``height`` m on the axis (the shadow tests' cards)."""
+    from vegbake.viewer.render import IDS, Renderer
+
+    r = Renderer(scene, opts)
+    cam = r.camera
+    cam.target, cam.azimuth, cam.elevation, cam.distance = np.array([0.0, height, 0.0]), 45.0, 0.0, 3.0
+    cam.fov = 15.0
+    hdr = r.render(hdr=True)[..., :3].astype(np.float64)
+    leaf_px = r.ids() == IDS["leaves"]
+    assert leaf_px.sum() > 300
+    return hdr[leaf_px] @ np.array([0.2126, 0.7152, 0.0722])
+
+
 def _two_cards_and_a_tall_trunk(leaf, bark, *, gap=1.5, height=30.0, trunk=40.0, azimuth=0.0,
                                 cards=2):
     """Two vertical 1 m leaf cards facing +X (the sun's side), the second ``gap`` metres behind
@@ -203,25 +225,15 @@ def test_a_leaf_shadows_the_leaf_behind_it_on_a_tall_tree(paper_view):
     got the whole sun (sun-lit / unshadowed 1.00; Aspen Small's backlit crown with direct light
     only was 1.36x Cycles' for the same reason, docs/translucency.md §14).  The camera sees the
     second card only."""
-    from vegbake.viewer.render import IDS, Renderer
-
     src, r0 = paper_view
-    leaf = next(p for p in src.primitives if p.is_leaves)
-    bark = next(p for p in src.primitives if not p.is_leaves)
+    leaf, bark = _leaf_and_bark(src)
     scene = _two_cards_and_a_tall_trunk(leaf, bark)
     opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=0.0, translucency=False,
                                specular=False, sky_light=False, bounce=False, ground=False)
     lum = {}
     for shadows in (True, False, "opaque"):
-        r = Renderer(scene, dataclasses.replace(opts, shadows=bool(shadows),
-                                                layer_transmission=shadows != "opaque"))
-        cam = r.camera
-        cam.target, cam.azimuth, cam.elevation, cam.distance = np.array([0.0, 30.0, 0.0]), 45.0, 0.0, 3.0
-        cam.fov = 15.0
-        hdr = r.render(hdr=True)[..., :3].astype(np.float64)
-        leaf_px = r.ids() == IDS["leaves"]
-        assert leaf_px.sum() > 300
-        lum[shadows] = float((hdr[leaf_px] @ np.array([0.2126, 0.7152, 0.0722])).mean())
+        lum[shadows] = float(_leaf_luminance(scene, dataclasses.replace(
+            opts, shadows=bool(shadows), layer_transmission=shadows != "opaque"), 30.0).mean())
     # the front card's cut-out leaf covers part of the one behind; under it the sun is the
     # leaf layer's transmittance (paper: 0.10-0.17), so the lit side loses a good share
     assert 0.2 < lum[True] / lum[False] < 0.85, lum
@@ -237,11 +249,8 @@ def test_a_leaf_the_sun_grazes_does_not_shadow_itself(paper_view):
     on test_glow_cycles' one-card scene with its 64-texel map).  Each count now
     goes into the slice of the leaf's far depth over its texel (lighting.vsl leaf_layer_slice);
     a second card 1.5 m nearer the sun along the ray still shadows it (0.68 of unshadowed)."""
-    from vegbake.viewer.render import IDS, Renderer
-
     src, r0 = paper_view
-    leaf = next(p for p in src.primitives if p.is_leaves)
-    bark = next(p for p in src.primitives if not p.is_leaves)
+    leaf, bark = _leaf_and_bark(src)
     opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=75.1, translucency=False,
                                specular=False, sky_light=False, bounce=False, ground=False)
     lum = {}
@@ -249,15 +258,7 @@ def test_a_leaf_the_sun_grazes_does_not_shadow_itself(paper_view):
         scene = _two_cards_and_a_tall_trunk(leaf, bark, azimuth=75.1, cards=cards, height=6.0,
                                             trunk=8.0)
         for shadows in (True, False):
-            r = Renderer(scene, dataclasses.replace(opts, shadows=shadows))
-            cam = r.camera
-            cam.target, cam.azimuth, cam.elevation, cam.distance = (np.array([0.0, 6.0, 0.0]),
-                                                                   45.0, 0.0, 3.0)
-            cam.fov = 15.0
-            hdr = r.render(hdr=True)[..., :3].astype(np.float64)
-            leaf_px = r.ids() == IDS["leaves"]
-            assert leaf_px.sum() > 300
-            lum[cards, shadows] = hdr[leaf_px] @ np.array([0.2126, 0.7152, 0.0722])
+            lum[cards, shadows] = _leaf_luminance(scene, dataclasses.replace(opts, shadows=shadows), 6.0)
     alone = lum[1, True] / np.maximum(lum[1, False], 1e-9)
     assert alone.mean() > 0.99 and alone.min() > 0.97, (alone.mean(), alone.min())
     behind = lum[2, True].mean() / lum[2, False].mean()
@@ -301,11 +302,8 @@ def test_a_clump_shadows_its_own_rear_leaves(paper_view):
     (1.00 of its unshadowed self; Aspen Small's sparse clumps backlit 1.40x Cycles',
     docs/translucency.md §16).  The slices now start at each texel's first leaf (deep opacity
     maps): the front card is slice 0 there, the rear one slice 2, shadowed."""
-    from vegbake.viewer.render import IDS, Renderer
-
     src, r0 = paper_view
-    leaf = next(p for p in src.primitives if p.is_leaves)
-    bark = next(p for p in src.primitives if not p.is_leaves)
+    leaf, bark = _leaf_and_bark(src)
     scene = _cards_along_the_sun(leaf, bark, [(0.0, 0.0), (1.2, 0.0), (14.0, 4.0)])
     opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=0.0, translucency=False,
                                specular=False, sky_light=False, bounce=False, ground=False)
@@ -313,14 +311,8 @@ def test_a_clump_shadows_its_own_rear_leaves(paper_view):
     for deep in (False, True):
         lum = {}
         for shadows in (True, False):
-            r = Renderer(scene, dataclasses.replace(opts, shadows=shadows, deep_layers=deep))
-            cam = r.camera
-            cam.target, cam.azimuth, cam.elevation, cam.distance = np.array([0.0, 30.0, 0.0]), 45.0, 0.0, 3.0
-            cam.fov = 15.0
-            hdr = r.render(hdr=True)[..., :3].astype(np.float64)
-            leaf_px = r.ids() == IDS["leaves"]
-            assert leaf_px.sum() > 300
-            lum[shadows] = float((hdr[leaf_px] @ np.array([0.2126, 0.7152, 0.0722])).mean())
+            lum[shadows] = float(_leaf_luminance(scene, dataclasses.replace(
+                opts, shadows=shadows, deep_layers=deep), 30.0).mean())
         ratio[deep] = lum[True] / lum[False]
     assert ratio[False] > 0.97, ratio            # the crown-wide slices: one slice, unshadowed
     assert 0.2 < ratio[True] < 0.85, ratio
@@ -415,8 +407,7 @@ def test_small_leaves_keep_their_area_in_the_leaf_layer_map(paper_view):
     from vegbake.viewer.render import IDS, Renderer
 
     src, r0 = paper_view
-    leaf = next(p for p in src.primitives if p.is_leaves)
-    bark = next(p for p in src.primitives if not p.is_leaves)
+    leaf, bark = _leaf_and_bark(src)
     m = leaf.material
     cover = float(np.mean(m.albedo[..., 3] * m.base_color[3] >= m.alpha_cutoff))
     assert 0.1 < cover < 0.6, cover

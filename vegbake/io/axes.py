@@ -203,12 +203,8 @@ def _from_plants(trunk: np.ndarray, faces: np.ndarray | None, leaves: np.ndarray
         own = leaves[leaf_plant == p]
         if len(own) >= 3:
             total += size[p] * _from_leaves(trunk[plant == p], own).direction
-    n = float(np.linalg.norm(total))
-    if not n > 0:
-        return _from_leaves(trunk, leaves)
-    d = total / n
-    name, cos = axis_of_vector(d)
-    return UpGuess(name, cos, d, "leaves")
+    guess = _stem_to_crown(total)
+    return _from_leaves(trunk, leaves) if guess is None else guess
 
 
 #: A connected piece with at most this many vertices is a leaf card (ez-tree's and our
@@ -256,10 +252,15 @@ def _from_leaves(trunk: np.ndarray, leaves: np.ndarray) -> UpGuess:
     score = dist * np.linalg.norm(trunk_pts - crown, axis=1)
     far = score >= 0.9 * float(score.max())
     base = trunk_pts[far].mean(axis=0)
-    d = crown - base
+    guess = _stem_to_crown(crown - base)
+    return _from_trunk(trunk, None) if guess is None else guess
+
+
+def _stem_to_crown(d: np.ndarray) -> UpGuess | None:
+    """The ``"leaves"`` guess along ``d`` (3,), of any length; None for a zero vector."""
     n = float(np.linalg.norm(d))
     if not n > 0:
-        return _from_trunk(trunk, None)
+        return None
     d = d / n
     name, cos = axis_of_vector(d)
     return UpGuess(name, cos, d, "leaves")

@@ -138,6 +138,10 @@ def test_default_chain_saves_and_switches_where_it_passes(measured_chain, tmp_pa
             and m["C4"] <= 1.5
         sway = lv["predictedErrorPx"]["sway_px"]
         assert lv["animated"] == (sway >= 0.5)
+        # and at the next level's height, down to which it is drawn ("at h_k and h_(k+1)")
+        nxt = lv["measuredNext"]
+        assert nxt["pass"] and nxt["pixels"] == levels[lv["level"] + 1]["switchHeightPx"]
+        assert nxt["C1"] <= 0.05 and nxt["C2"] <= 2 and nxt["C3"] <= 0.15 and nxt["C4"] <= 1.5
     cov = node["extras"]["MSFT_screencoverage"]
     assert cov == pytest.approx([h / info["viewportHeight"] for h in heights[1:]] + [0.0])
     assert glb.stat().st_size <= 1.5 * one.stat().st_size

@@ -63,29 +63,79 @@ def test_the_impostor_is_tried_from_32_down_to_4_px():
     assert min(calls) == IMPOSTOR_MIN_PX == 4.0 and IMPOSTOR_FALLBACK_PX == 8.0
 
 
-def test_a_level_drawn_over_no_heights_is_left_out():
-    """paper with the 16 x 16 impostor: the 30 % level and the impostor both pass from 32 px,
-    so the 30 % level would be drawn between 32 and 32 px: it is left out (its bytes bought
-    nothing); a level above the next one's height stays, LOD 0 always."""
-    import numpy as np
+def test_each_level_passes_at_its_own_and_the_next_levels_height():
+    """#21: a level passes "at its switch height h_k and at h_(k+1)".  ``pick_chain`` draws,
+    from the impostor up, the coarsest level that passes at the next drawn level's height:
+    pine_small (30 % and 55 % both passing from 256 px, the impostor from 5.7 px, where the
+    30 % level fails C3): the 55 % level is drawn down to 5.7 px, the 30 % one left out (before,
+    the 55 % level was dropped as covered and the 30 % one drawn down to where it fails).
+    paper with the 16 x 16 impostor: the 30 % level and the impostor both from 32 px: the 30 %
+    level is drawn over no heights and left out."""
+    from vegbake.lod.measured import pick_chain
 
-    from vegbake.lod.chain import LodLevel, drop_covered
+    asked = []
 
-    def lv(k, h):
-        z = np.zeros(0, np.int64)
-        return LodLevel(index=k, switch_height=h, trunk=None, leaves=None, trunk_source=z,
-                        leaf_source=z, leaf_ids=z, leaf_scale=np.zeros(0),
-                        branches_kept=np.zeros(0, bool))
+    def at(fails):
+        def f(i, h):
+            asked.append((i, h))
+            return (i, h) not in fails
+        return f
 
-    kept, dropped = drop_covered([lv(0, 1080.0), lv(1, 256.0), lv(2, 32.0)], 32.0)
-    assert [k.switch_height for k in kept] == [1080.0, 256.0] and [k.index for k in kept] == [0, 1]
-    assert [d.switch_height for d in dropped] == [32.0]
-    kept, dropped = drop_covered([lv(0, 1080.0), lv(1, 256.0), lv(2, 32.0)], 22.6)
-    assert [k.switch_height for k in kept] == [1080.0, 256.0, 32.0] and not dropped
+    # pine_small
+    reasons, below = pick_chain([256.0, 256.0, 5.7], at({(1, 5.7)}), bottom=2)
+    assert reasons == [None, "fails_below", None] and below == [5.7, 5.7, None]
+    assert asked == [(1, 5.7), (0, 5.7)]
+    # neither mesh level passes at the impostor's height: LOD 0 is drawn down to it
+    assert pick_chain([256.0, 256.0, 5.7], at({(1, 5.7), (0, 5.7)}), bottom=2)[0] == \
+        ["fails_below", "fails_below", None]
+    # paper 16 x 16: the 30 % level drawn over no heights; the 55 % one asked at 32 px
+    asked.clear()
+    assert pick_chain([256.0, 32.0, 32.0], at(set()), bottom=2) == \
+        ([None, "covered", None], [32.0, None, None]) and asked == [(0, 32.0)]
+    # both drawn, each asked at the next one's height; a level failing everywhere stays out
+    asked.clear()
+    assert pick_chain([256.0, 32.0, 22.6], at(set()), bottom=2)[0] == [None, None, None]
+    assert asked == [(1, 22.6), (0, 32.0)]
+    assert pick_chain([256.0, None, 8.0], at(set()), bottom=2)[0] == [None, "fails", None]
     # equal heights further up: the finer of two levels passing from the same height goes
-    kept, dropped = drop_covered([lv(0, 128.0), lv(1, 128.0), lv(2, 128.0)], 8.0)
-    assert [k.index for k in kept] == [0, 1] and kept[1].switch_height == 128.0
-    assert [d.index for d in dropped] == [1]
+    assert pick_chain([128.0, 128.0, 8.0], at(set()), bottom=2)[0] == ["covered", None, None]
+    # no impostor: the coarsest passing level is the bottom, asked nothing
+    asked.clear()
+    assert pick_chain([256.0, 64.0, None], at(set()))[0] == [None, None, "fails"]
+    assert asked == [(0, 64.0)]
+
+
+@requires_gpu()
+def test_a_mesh_level_failing_at_the_next_levels_height_is_not_drawn_there(
+        impostor_small, monkeypatch):
+    """measure_chain measures each mesh level at the next drawn level's switch height, with
+    the mesh levels' camera, and leaves out one that fails there (pine_small's 30 % level at
+    its impostor's 5.7 px, C3 0.187): the finer 55 % level, which passes there, is drawn
+    down to it.  Before, the chain measured a level only at its own height, so both mesh
+    levels came back at 256 px and the 30 % level was drawn down to 5.7 px."""
+    from vegbake.lod import measured
+
+    tree, _ = impostor_small
+    imp = tree.meta["impostor"]
+    lods = tuple(tree.lods) + (dataclasses.replace(tree.lods[1], index=2),)
+    calls = []
+
+    class Fake:
+        def __init__(self, glb, **kw):
+            self.renders = self.hits = 0
+
+        def criteria(self, k, h, viewport=None, *, full=False):
+            calls.append((k, h, viewport))
+            ok = (k == 3 and h == 5.7) or (k == 1) or (k == 2 and h > 5.7)
+            return {"pass": ok, "pixels": h,
+                    **{c: 0.0 for c in measured.ROW_KEYS if c not in ("pass", "pixels")}}
+
+    monkeypatch.setattr(measured, "Bench", Fake)
+    heights, results = measured.measure_chain(tree.replace(lods=()), lods, imp, top=2000.0)
+    assert heights == [256.0, None, 5.7]
+    assert results[1]["left_out"] == "fails_below" and not results[1]["next"]["pass"]
+    assert results[0]["next"]["pass"] and results[0]["next"]["pixels"] == 5.7
+    assert (2, 5.7, None) in calls and (1, 5.7, None) in calls   # the mesh levels' camera
 
 
 def test_default_levels_follow_the_environment(monkeypatch):

@@ -52,13 +52,16 @@ def _impostor_node(doc, blob: bytearray, imp) -> int:
     return impostor_node(doc, blob, imp, _add_accessor)
 
 
-def _measured(row) -> dict:
-    """The criteria measured at a level's switch height (lod/measured.py), for the file."""
+def _measured(row, key: str = "measured") -> dict:
+    """The criteria measured at a level's switch height (lod/measured.py), for the file;
+    ``measuredNext`` (at the next level's height) also says where (``pixels``)."""
     if not row:
         return {}
     out = {c.upper(): round(float(row[c]), 4) for c in ("c1", "c2", "c3", "c4")}
     out["pass"] = bool(row["pass"])
-    return {"measured": out}
+    if key != "measured":
+        out["pixels"] = float(row["pixels"])
+    return {key: out}
 
 
 def impostor_report(imp, index: int) -> dict:
@@ -78,7 +81,8 @@ def level_report(level) -> dict:
             "branches": int(level.branches_kept.sum()), "leaves": int(len(level.leaf_ids)),
             "predictedErrorPx": {k: float(v) for k, v in level.errors.items()
                                  if k.endswith("_px")},
-            **_measured(level.errors.get("measured"))}
+            **_measured(level.errors.get("measured")),
+            **_measured(level.errors.get("measured_next"), "measuredNext")}
 
 
 def chain_document(tree, level0):

@@ -36,7 +36,7 @@ from .limits import _halved_level, _targeted_level
 from .sway import max_sway
 from ..options import LodOptions  # noqa: F401  (defined with the other stage options)
 
-__all__ = ["LodOptions", "LodLevel", "lod_stage", "level_tree", "build_levels", "drop_covered"]
+__all__ = ["LodOptions", "LodLevel", "lod_stage", "level_tree", "build_levels"]
 
 STAGE = "lod"
 #: With the budget choosing the number of levels, a level must save this share of the
@@ -314,7 +314,8 @@ def build_levels(tree: Tree, options: LodOptions, ctx) -> tuple:
 def _measured_stage(tree: Tree, options: LodOptions, ctx):
     """(levels, impostor) of the default chain: mesh levels at :data:`targets.SHARES` of LOD
     0's triangles and the impostor, each drawn from the largest height at which it passes
-    C1-C4 (lod/measured.py); a mesh level that passes nowhere at 16 px or more is left out."""
+    C1-C4 (lod/measured.py) and passing at the next drawn level's height too; a mesh level
+    that passes nowhere at 16 px or more, or fails there, is left out (``pick_chain``)."""
     from ..io.gltf_write import write_glb_bytes
     from .bakecache import cached_impostor
     from .measured import measure_chain
@@ -341,48 +342,38 @@ def _measured_stage(tree: Tree, options: LodOptions, ctx):
     left_out = []
     for lv, h, res in zip(levels[1:], heights, results):
         if h is None:
+            why = res.get("left_out", "fails")
+            nxt = res.get("next") or {}
             left_out.append({"share": lv.errors["share"], "triangles": lv.triangles,
-                             "tried": res["tried"], "rungs": res["rungs"]})
+                             "tried": res["tried"], "rungs": res["rungs"], "why": why,
+                             **({"covered_by_next": True} if why == "covered" else {}),
+                             **({"next": {"pixels": nxt["pixels"], **{
+                                 c.upper(): round(float(nxt[c]), 4)
+                                 for c in ("c1", "c2", "c3", "c4")}}} if nxt else {})})
             continue
         sway_px = lv.errors["sway_m"] * h / height
         kept.append(dataclasses.replace(
             lv, index=len(kept), switch_height=float(h),
             animated=sway_px >= options.static_px,
             errors={**lv.errors, "sway_px": sway_px, "measured": res["criteria"],
-                    "tried": res["tried"]}))
+                    "measured_next": res.get("next"), "tried": res["tried"]}))
     imp.switch_height = float(heights[-1])
     imp.measured = results[-1]["criteria"]
     imp.tried = results[-1]["tried"]
     imp.rungs = results[-1]["rungs"]
-    kept, covered = drop_covered(kept, imp.switch_height)
-    left_out += [{"share": lv.errors["share"], "triangles": lv.triangles,
-                  "tried": lv.errors["tried"], "rungs": {}, "covered_by_next": True}
-                 for lv in covered]
     ctx.counts["lod_left_out"] = left_out
     for lo in left_out:
-        if lo.get("covered_by_next"):
-            ctx.log(STAGE, f"the {lo['share']:.0%} level ({lo['triangles']} triangles): the "
-                           "next level passes from its switch height, so it is left out")
+        what = f"the {lo['share']:.0%} level ({lo['triangles']} triangles)"
+        if lo["why"] == "covered":
+            ctx.log(STAGE, f"{what}: the next level passes from its switch height, so it is "
+                           "left out")
+        elif lo["why"] == "fails_below":
+            ctx.log(STAGE, f"{what} fails C1-C4 at {lo['next']['pixels']:g} px, where the "
+                           "next level is drawn from: left out, a finer level is drawn there")
         else:
-            ctx.log(STAGE, f"the {lo['share']:.0%} level ({lo['triangles']} triangles) fails "
-                           f"C1-C4 at every height from 16 px up: left out, the impostor follows")
+            ctx.log(STAGE, f"{what} fails C1-C4 at every height from 16 px up: left out, "
+                           "the impostor follows")
     return tuple(kept), imp
-
-
-def drop_covered(levels, last_height: float):
-    """``(kept, dropped)``: ``levels`` (LOD 0 first, switch heights falling or equal) without
-    the mesh levels drawn over no range of heights, those whose next kept level (or the last
-    level, drawn from ``last_height``) passes from their own switch height (paper: the 30 %
-    level and the impostor both from 32 px); LOD 0 stays; ``kept`` renumbered."""
-    kept: list = list(levels)
-    dropped: list = []
-    below = float(last_height)
-    for i in range(len(kept) - 1, 0, -1):
-        if kept[i].switch_height <= below:
-            dropped.insert(0, kept.pop(i))
-        else:
-            below = kept[i].switch_height
-    return [dataclasses.replace(lv, index=i) for i, lv in enumerate(kept)], dropped
 
 
 #: wgpu backends the bundled renderer runs on (OpenGL lacks depth-texture copies).

@@ -32,7 +32,7 @@ import numpy as np
 
 __all__ = ["LADDER", "MIN_PX", "IMPOSTOR_MIN_PX", "IMPOSTOR_MAX_PX", "IMPOSTOR_FALLBACK_PX",
            "search_height",
-           "impostor_height", "measure_chain", "Bench"]
+           "impostor_height", "pick_chain", "measure_chain", "Bench"]
 
 #: Heights (pixels) a switch may sit at, largest first.
 LADDER = (256.0, 181.0, 128.0, 90.5, 64.0, 45.3, 32.0, 22.6, 16.0, 11.3, 8.0, 5.7, 4.0)
@@ -112,6 +112,61 @@ def impostor_height(passes, cap: float):
         if seen[h]["pass"]:
             return h, seen
     return None, seen
+
+
+def pick_chain(heights, passes_at, bottom=None):
+    """Which measured levels the chain draws: each from its own switch height ``h_k`` down
+    to the next drawn level's ``h_(k+1)``, passing the criteria at both (#21: "at its switch
+    height h_k and at h_(k+1)"; before, only at ``h_k``: pine_small's 30 % level passed at
+    256 px and was drawn down to its impostor's 5.7 px, where it fails C3).
+
+    From the bottom (the impostor, else the coarsest level that passes anywhere) up, the
+    coarsest level above it that is drawn over some range (its height above the bottom's)
+    and passes at the bottom's height is drawn next; a level passing from no higher than the
+    level below it is drawn over no heights ("covered"), one failing at the level below's
+    height is left out for a finer one ("fails_below"); LOD 0 (always passing) is above all.
+
+    Parameters
+    ----------
+    heights : list of (float or None)
+        Per level after LOD 0, finest first (the impostor last, if any): the largest height
+        at which it passes, None where it passes nowhere.
+    passes_at : callable (i, h) -> bool
+        Whether entry ``i`` passes at ``h`` (asked only of entries above the bottom).
+    bottom : int or None
+        The entry drawn last whatever its measurement (the impostor); None: the coarsest
+        entry with a height.
+
+    Returns
+    -------
+    reasons : list of (str or None)
+        Per entry: None where drawn, else ``"fails"``, ``"covered"`` or ``"fails_below"``.
+    at : list of (float or None)
+        Per entry: the next drawn level's height it was measured at (None for the bottom and
+        the entries not asked).
+    """
+    n = len(heights)
+    reasons = [None if h is not None else "fails" for h in heights]
+    at: list = [None] * n
+    if bottom is None:
+        bottom = max((i for i, h in enumerate(heights) if h is not None), default=None)
+    if bottom is None:
+        return reasons, at
+    reasons[bottom] = None
+    cur = bottom
+    for i in range(bottom - 1, -1, -1):             # coarsest first
+        if heights[i] is None:
+            continue
+        below = float(heights[cur])
+        if heights[i] <= below:
+            reasons[i] = "covered"
+            continue
+        at[i] = below
+        if passes_at(i, below):
+            cur = i
+        else:
+            reasons[i] = "fails_below"
+    return reasons, at
 
 
 def _scene(glb: bytes):
@@ -275,11 +330,15 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
     -------
     heights : list of (float or None)
         Per mesh level after LOD 0, then the impostor: its switch height, None for a mesh
-        level that fails at ``MIN_PX``.
+        level the chain does not draw (:func:`pick_chain`: it fails at ``MIN_PX``, is drawn
+        over no heights, or fails at the next drawn level's height).
     results : list of dict
         Per entry: the criteria at the switch height (``measure_criteria``'s row, no
         images), ``tried`` (height -> pass) and ``rungs`` (height -> C1-C4) of the search;
-        the last entry also ``bench`` (frames rendered, cached rungs read).
+        ``next``: the row at the next drawn level's height (mesh levels asked there);
+        ``left_out``: why a level with a passing height is not drawn (``"covered"``,
+        ``"fails_below"``); the last entry also ``bench`` (frames rendered, cached rungs
+        read).
     """
     import dataclasses
 
@@ -351,6 +410,25 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
                 + (f" -> drawn up to {h:g} px" if h is not None else " -> left out"))
         heights.append(h)
         results.append({"criteria": row, "tried": tried, "rungs": rungs})
+    # each mesh level also at the next drawn level's switch height (the mesh levels' camera)
+    nexts: dict = {}
+
+    def passes_at(i, h):
+        nexts[i] = {c: v for c, v in bench.criteria(entries[i], h, None).items()
+                    if c in ROW_KEYS}
+        return bool(nexts[i]["pass"])
+
+    reasons, _ = pick_chain(heights, passes_at,
+                            bottom=len(entries) - 1 if impostor is not None else None)
+    for i, why in enumerate(reasons):
+        if i in nexts:
+            results[i]["next"] = nexts[i]
+        if why is not None and heights[i] is not None:
+            results[i]["left_out"] = why
+            heights[i] = None
+        if log is not None and i in nexts:
+            log(f"level {entries[i]} at the next level's {nexts[i]['pixels']:g} px: "
+                + ("pass" if nexts[i]["pass"] else "fail -> left out"))
     renders, hits = sum(b.renders for b in benches), sum(b.hits for b in benches)
     if results:
         results[-1]["bench"] = {"renders": renders, "cached": hits}

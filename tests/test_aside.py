@@ -128,9 +128,14 @@ def test_a_cancelled_side_bar_raises_and_records_replay_in_order():
     assert ctx.counts["max_rss_mib"] == {"wind": 2.0, "ao": 1.0} and ctx.times["ao"] == 0.5
 
 
-def test_an_interrupt_while_the_build_waits_for_the_ao_stops_it(src, tmp_path, capsys, monkeypatch):
+@pytest.mark.parametrize("to", ["the process", "another thread"])
+def test_an_interrupt_while_the_build_waits_for_the_ao_stops_it(src, tmp_path, capsys, monkeypatch, to):
+    """A Ctrl-C reaches the process, and the kernel hands it to any one of its threads: sent to
+    a thread other than the main one (the Timer's own), a main thread blocked in an untimed
+    ``result()`` never saw it until the AO had cast to its end (it hung CI under load)."""
     import os
     import signal
+    import time
 
     monkeypatch.setattr("os.cpu_count", lambda: 2)
     monkeypatch.delenv(OVERLAP_ENV, raising=False)
@@ -146,18 +151,23 @@ def test_an_interrupt_while_the_build_waits_for_the_ao_stops_it(src, tmp_path, c
 
     def bark_then_ctrl_c(tree, options, ctx):  # the main stages are done: the build now waits
         out = bark_stage(tree, options, ctx)
-        timers.append(threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT)))
+        if to == "the process":
+            timers.append(threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT)))
+        else:
+            timers.append(threading.Timer(0.5, lambda: signal.pthread_kill(threading.get_ident(), signal.SIGINT)))
         timers[-1].start()
+        deadline.append(time.monotonic() + 20.0)
         return out
 
-    # the AO holds at its first chunk until it is cancelled (30 s at most), so the signal comes
+    # the AO holds at its first chunk until it is cancelled (20 s at most), so the signal comes
     # while the build waits for it however fast the machine: with a plain 4096-ray bake a quiet
     # machine had finished the whole build before the timer fired, and the late SIGINT then
     # interrupted the next test file's builds
     update = aside._DeferredBar.update
+    deadline = []  # 20 s after the timer starts
 
     def held_update(self, n=1):
-        self._cancel.wait(timeout=30.0)
+        self._cancel.wait(timeout=max(0.0, deadline[0] - time.monotonic()) if deadline else 30.0)
         return update(self, n)
 
     monkeypatch.setattr(aside._DeferredBar, "update", held_update)
@@ -171,6 +181,7 @@ def test_an_interrupt_while_the_build_waits_for_the_ao_stops_it(src, tmp_path, c
             t.join()
     assert code != 0 and "Traceback" not in err
     assert finished == []  # cancelled at a chunk, not cast to its end
+    assert time.monotonic() < deadline[0] - 10.0  # stopped within 10 s of the signal, not when the hold ran out
     assert not (tmp_path / "z.glb").exists()
     assert not [t for t in threading.enumerate() if t.name.startswith("vegbake-ao")]
 

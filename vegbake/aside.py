@@ -30,6 +30,23 @@ class Cancelled(VegbakeError):
     """A side stage stopped because the main stages failed."""
 
 
+def wait_for(future, poll: float = 0.1):
+    """``future.result()``, waking every ``poll`` s so that a Ctrl-C is seen while it waits.
+
+    A signal sent to the process (a terminal's Ctrl-C, ``kill -INT``) may be taken by any of its
+    threads; Python then runs the handler in the main thread only when that thread next runs
+    bytecode, and a main thread blocked in an untimed ``result()`` does not, until the AO it
+    waits for has cast to its end."""
+    from concurrent.futures import TimeoutError as FutureTimeout
+
+    while True:
+        try:
+            return future.result(timeout=poll)
+        except FutureTimeout:
+            if future.done():  # the AO's own TimeoutError, not the poll's
+                raise
+
+
 def overlap_enabled(ao: bool, device: str, ctx) -> bool:
     """Whether the AO runs beside hierarchy, wind and bark: a serial CPU build (``ctx.threads``
     0: one casting thread per core; batch workers cast in one) on more than one core."""

@@ -10,7 +10,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from .aside import AsideContext, overlap_enabled
+from .aside import AsideContext, overlap_enabled, wait_for
 from .bake.stages import BakeOptions, ao_stage, bark_stage, leaf_stage
 from .io.files import atomic_write_files
 from .io.load import LoadOptions, load_tree
@@ -109,7 +109,7 @@ def bake_tree(tree: Tree, *, hier: HierarchyOptions = HierarchyOptions(),
         try:
             if not side.done():  # the export's work that does not read the AO, while it casts
                 ctx.__dict__["_export_memo"] = prepare_export(tree, getattr(ctx, "cache", None))
-            ao = side.result().ao
+            ao = wait_for(side).ao
         except BaseException:  # Ctrl-C while waiting: stop the AO at its next chunk, not at its end
             ao_ctx.cancel.set()
             raise

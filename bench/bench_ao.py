@@ -136,10 +136,10 @@ class Bench:
         return float(np.sqrt(np.mean(d ** 2)))
 
     # --- estimators on every slot, timed ---------------------------------------------------
-    def ours(self, **options):
+    def ours(self, seed: int = 0, **options):
         opt = dataclasses.replace(ao.AOOptions(), **options)
         c0 = time.process_time()
-        r = ao.bake_ao(self.trunk, self.leaves, opt, Context(seed=0, progress=False),
+        r = ao.bake_ao(self.trunk, self.leaves, opt, Context(seed=seed, progress=False),
                        leaf_transmittance=self.tau)
         cpu = time.process_time() - c0
         v = np.concatenate([r.trunk, r.leaves_front, r.leaves_back]).astype(np.float64)

@@ -42,11 +42,15 @@ sys.path.insert(0, str(HERE.parent))
 from bench_ao import Bench  # noqa: E402
 
 from vegbake.bake import ao  # noqa: E402
-from vegbake.bake.ao import cast  # noqa: E402
+from vegbake.bake.ao import pilot as pilot_mod  # noqa: E402
 
 #: (pilot points, target RMS) pairs measured; the first is the default before this bench.
 CONFIGS = ((1000, 0.0175), (2000, 0.0175), (2000, 0.018), (2000, 0.0185), (2000, 0.019),
            (4000, 0.0185), (4000, 0.019))
+#: ``--quick-configs``: the 2000-point pilot (session 8's) against 8000 points and the default
+#: (None: ``pilot.pilot_points``, 8000 on ``paper``, a sixteenth of a smaller tree's slots) for the
+#: second level (the first stays on PILOT_LO_POINTS) at three targets.
+QUICK_CONFIGS = ((2000, 0.0185), (8000, 0.0185), (8000, 0.019), (8000, 0.0195), (None, 0.019), (None, 0.0195))
 
 
 def log(msg):
@@ -98,19 +102,26 @@ def pilots(b: Bench, seeds: int) -> dict:
     return out
 
 
-def bakes(b: Bench, repeats: int) -> dict:
-    """Whole default bakes with the old pilot and the new default, interleaved."""
-    old, new = (1000, 0.0175), (cast.PILOT_POINTS, ao.AOOptions().target_rms)
+def bakes(b: Bench, repeats: int, seeds=(0,)) -> dict:
+    """Whole default bakes with the pilot before (2000 points, 1.85 %, its estimates not kept: the
+    code of main before the reuse, the same rays and bits) and the new default, interleaved, at
+    each build seed of ``seeds`` (the build's own is 0)."""
+    old = (2000, 0.0185, False)
+    new = (pilot_mod.PILOT_POINTS, ao.AOOptions().target_rms, True)
     out = {"old": [], "new": []}
-    keep = cast.PILOT_POINTS
+    keep = pilot_mod.PILOT_POINTS, pilot_mod.REUSE
     try:
         for _ in range(repeats):
-            for key, (pts, target) in (("old", old), ("new", new)):
-                cast.PILOT_POINTS = pts
-                r = b.ours(target_rms=target)
-                out[key].append({k: r[k] for k in ("rays", "rms", "seconds", "cpu_seconds", "queries")})
+            for seed in seeds:
+                for key, (pts, target, reuse) in (("old", old), ("new", new)):
+                    pilot_mod.PILOT_POINTS, pilot_mod.REUSE = pts, reuse
+                    r = b.ours(target_rms=target, seed=seed)
+                    row = {k: r[k] for k in ("rays", "rms", "seconds", "cpu_seconds", "queries", "primary_rays")}
+                    out[key].append({**row, "seed": seed, "reused_points": r["pilot"].get("reused_points", 0)})
+                    log(f"{b.name} {key} seed {seed}: {row['rays']} rays, {100 * row['rms']:.3f} %, "
+                        f"{row['primary_rays'] / 1e6:.2f} M primary rays, {row['cpu_seconds']:.1f} CPU s")
     finally:
-        cast.PILOT_POINTS = keep
+        pilot_mod.PILOT_POINTS, pilot_mod.REUSE = keep
     out["old_config"], out["new_config"] = list(old), list(new)
     return out
 
@@ -152,10 +163,13 @@ def per_class(b: Bench, grid, target: float, seeds: int = 3) -> dict:
 
 
 def run_tree(name: str, n_ref: int, seeds: int, curve_seeds: int, bake_repeats: int = 0,
-             classes: bool = False) -> dict:
+             classes: bool = False, bake_seeds=(0,), bake_only: bool = False) -> dict:
     t0 = time.perf_counter()
     b = Bench(name, n_ref)
     log(f"{name}: {len(b.origins)} slots, reference on {n_ref} in {time.perf_counter() - t0:.1f} s")
+    if bake_only:
+        return {"tree": name, "slots": len(b.origins), "reference_slots": n_ref,
+                "bakes": bakes(b, bake_repeats, bake_seeds)}
     pil = pilots(b, seeds)
     allrays = [r for p in pil.values() for r in p["rays"]]
     lo, hi = min(allrays), max(allrays)
@@ -176,7 +190,7 @@ def run_tree(name: str, n_ref: int, seeds: int, curve_seeds: int, bake_repeats: 
         out["classes"] = per_class(b, [int(r["rays"]) for r in c["rows"][::2]], ao.AOOptions().target_rms)
         log(f"{name}: per class " + json.dumps(out["classes"]))
     if bake_repeats:
-        out["bakes"] = bakes(b, bake_repeats)
+        out["bakes"] = bakes(b, bake_repeats, bake_seeds)
         log(f"{name}: bakes " + "; ".join(f"{k} " + ", ".join(f"{r['rays']} rays {100 * r['rms']:.2f} % "
                                                             f"{r['cpu_seconds']:.1f} CPU s" for r in out["bakes"][k])
                                           for k in ("old", "new")))
@@ -185,11 +199,13 @@ def run_tree(name: str, n_ref: int, seeds: int, curve_seeds: int, bake_repeats: 
 
 def markdown(res: dict) -> str:
     la = res["load_average_before"][0], res["load_average_after"][0]
-    head = ["| tree | pilot points | target | rays: median (min-max) | x rays of 1000 @ 1.75 % | "
+    c0 = res.get("configs", CONFIGS)[0]
+    head = ["| tree | pilot points | target | rays: median (min-max) | "
+            f"x rays of {c0[0]} @ {100 * c0[1]:.2f} % | "
             "bake RMS: median / worst over seeds | pilot CPU s |", "|---|---|---|---|---|---|---|"]
     rows = []
     for t in res["trees"]:
-        for p in t["pilots"].values():
+        for p in t.get("pilots", {}).values():
             rows.append(f"| `{t['tree']}` | {p['points']} | {100 * p['target_rms']:.2f} % | "
                         f"{p['rays_median']:.0f} ({p['rays_min']}-{p['rays_max']}) | {p['rays_vs_default']:.3f} | "
                         f"{100 * p['rms_median']:.2f} / {100 * p['rms_worst']:.2f} % | "
@@ -197,18 +213,21 @@ def markdown(res: dict) -> str:
     bk = [t for t in res["trees"] if "bakes" in t]
     bake_rows = []
     if bk:
-        bake_rows = ["Whole bakes at the build's seed (`bake_ao`, all slots, interleaved "
-                     f"{len(bk[0]['bakes']['old'])} times; CPU s min / max):", "",
+        bake_rows = ["Whole bakes at build seeds (`bake_ao`, all slots, before and after interleaved; "
+                     f"{len(bk[0]['bakes']['old'])} bakes each; CPU s min / max):", "",
                      "| tree | pilot | rays | RMS vs reference | AO CPU s | AO wall s |", "|---|---|---|---|---|---|"]
         for t in bk:
             for key in ("old", "new"):
                 rs = t["bakes"][key]
-                pts, target = t["bakes"][f"{key}_config"]
-                cpu = [r["cpu_seconds"] for r in rs]
-                wall = [r["seconds"] for r in rs]
-                bake_rows.append(f"| `{t['tree']}` | {pts} points, {100 * target:.2f} % | {rs[0]['rays']} | "
-                                 f"{100 * rs[0]['rms']:.2f} % | {min(cpu):.2f} / {max(cpu):.2f} | "
-                                 f"{min(wall):.2f} / {max(wall):.2f} |")
+                pts, target = t["bakes"][f"{key}_config"][:2]
+                for seed in sorted({r.get("seed", 0) for r in rs}):
+                    at = [r for r in rs if r.get("seed", 0) == seed]
+                    cpu = [r["cpu_seconds"] for r in at]
+                    wall = [r["seconds"] for r in at]
+                    bake_rows.append(f"| `{t['tree']}` | {pts} points, {100 * target:.2f} %"
+                                     f"{', kept' if key == 'new' else ''}, seed {seed} | {at[0]['rays']} | "
+                                     f"{100 * at[0]['rms']:.2f} % | {min(cpu):.2f} / {max(cpu):.2f} | "
+                                     f"{min(wall):.2f} / {max(wall):.2f} |")
         bake_rows.append("")
     cl = [t for t in res["trees"] if "classes" in t]
     class_rows = []
@@ -225,7 +244,7 @@ def markdown(res: dict) -> str:
                               f"{k['split_vs_uniform']:.3f}x |")
         class_rows.append("")
     curves = "; ".join(f"`{t['tree']}` " + ", ".join(f"{r['rays']}: {100 * r['rms']:.2f} %" for r in t["curve"]["rows"])
-                       + f" (alpha {t['curve']['alpha']:.2f})" for t in res["trees"])
+                       + f" (alpha {t['curve']['alpha']:.2f})" for t in res["trees"] if "curve" in t)
     return "\n".join([
         f"`bench/bench_ao_pilot.py` (`bench/ao_pilot.json`), one run, load average {la[0]:.1f} before, "
         f"{la[1]:.1f} after. Per tree a fixed subset of {res['trees'][0]['reference_slots']} slots against "
@@ -243,14 +262,21 @@ def main(argv=None):
     ap.add_argument("--curve-seeds", type=int, default=3)
     ap.add_argument("--bake", action="store_true", help="also whole bakes, old pilot against the new default")
     ap.add_argument("--bake-repeats", type=int, default=2)
+    ap.add_argument("--bake-seeds", type=int, nargs="+", default=[0], help="build seeds of the bakes")
+    ap.add_argument("--bake-only", action="store_true", help="only the whole bakes (with --bake)")
     ap.add_argument("--classes", action="store_true", help="also the error and best ray split per slot class")
+    ap.add_argument("--quick-configs", action="store_true", help="only QUICK_CONFIGS (2000 against 8000 points)")
     ap.add_argument("--json", default=str(HERE / "ao_pilot.json"))
     args = ap.parse_args(argv)
+    global CONFIGS
+    if args.quick_configs:
+        CONFIGS = QUICK_CONFIGS
     res = {"load_average_before": os.getloadavg(), "seeds": args.seeds, "curve_seeds": args.curve_seeds,
            "configs": [list(c) for c in CONFIGS], "trees": []}
     for name in args.trees:
         res["trees"].append(run_tree(name, args.ref, args.seeds, args.curve_seeds,
-                                     args.bake_repeats if args.bake else 0, args.classes))
+                                     args.bake_repeats if args.bake else 0, args.classes, tuple(args.bake_seeds),
+                                     args.bake_only and args.bake))
     res["load_average_after"] = os.getloadavg()
     Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
     print(markdown(res))

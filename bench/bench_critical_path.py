@@ -8,7 +8,8 @@ build here is a fresh ``vegbake build paper.obj --lods 1`` whose stage functions
 (``vegbake.run.load_tree``, ``ao_stage``, ``export_tree``) to note their wall-clock start and
 end; an ``atexit`` handler writes them, and the parent takes the process's start and end.
 Checkouts are given as folders put first on ``PYTHONPATH``, built alternately ``--pairs``
-times; the load average is printed before and after, and each output's sha256 (the same
+times; each build's wall and CPU seconds (user + system of the process: the steadier figure on
+a loaded machine) and the load average before and after are printed, and each output's sha256 (the same
 bytes from both checkouts is the point of a speed change).
 
 Run: python bench/bench_critical_path.py BEFORE_DIR AFTER_DIR [--pairs 5] [--tree paper.obj]
@@ -20,6 +21,7 @@ import argparse
 import hashlib
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -52,12 +54,14 @@ def one(root: Path, tree: Path, out: Path, tmp: Path) -> dict:
     rec = tmp / "ev.json"
     env = {**os.environ, "PYTHONPATH": str(root), "CP_OUT": str(rec)}
     t0 = time.time()
+    c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     subprocess.run([sys.executable, "-c", _WRAPPER, "build", str(tree), "-o", str(out), "--lods", "1", "-q"],
                    env=env, check=True, cwd=tmp)
     t1 = time.time()
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     ev = json.loads(rec.read_text())
     ao0, ao1 = ev["ao_stage"]
-    return {"wall": t1 - t0, "head": ao0 - t0, "ao": ao1 - ao0, "tail": t1 - ao1,
+    return {"wall": t1 - t0, "cpu": (c1.ru_utime - c0.ru_utime) + (c1.ru_stime - c0.ru_stime), "head": ao0 - t0, "ao": ao1 - ao0, "tail": t1 - ao1,
             "load": ev["load_tree"][1] - ev["load_tree"][0],
             "export": ev["export_tree"][1] - ev["export_tree"][0],
             "sha256": hashlib.sha256(out.read_bytes()).hexdigest()}
@@ -84,10 +88,10 @@ def main() -> None:
                 root = getattr(args, side)
                 r = one(root.resolve(), tree.resolve(), tmp / f"{side}.glb", tmp)
                 rows[side].append(r)
-                print(f"{i + 1} {side:6s} wall {r['wall']:6.3f}  start->AO {r['head']:.3f}  AO {r['ao']:6.3f}  "
+                print(f"{i + 1} {side:6s} wall {r['wall']:6.3f}  CPU {r['cpu']:6.3f}  start->AO {r['head']:.3f}  AO {r['ao']:6.3f}  "
                       f"AO end->exit {r['tail']:.3f}  (load {r['load']:.3f}, export {r['export']:.3f})", flush=True)
         print(f"load average after: {os.getloadavg()[0]:.2f}")
-        for key in ("wall", "head", "ao", "tail", "export"):
+        for key in ("wall", "cpu", "head", "ao", "tail", "export"):
             b = [r[key] for r in rows["before"]]
             a = [r[key] for r in rows["after"]]
             print(f"{key:7s} median {statistics.median(b):.3f} -> {statistics.median(a):.3f} s, "

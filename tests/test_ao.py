@@ -315,16 +315,24 @@ def test_pilot_picks_the_ray_count_for_the_target(small_tree):
     # rays ~ target^(-1/alpha): halving the target costs 2^(1/alpha) = 2.2-5.7x the rays
     assert 2.0 < fine["rays"] / coarse["rays"] < 6.0
     r = ao.bake_ao(trunk, leaves, ao.AOOptions(), Context(progress=False))
-    assert r.rays > 0 and r.pilot is not None and r.primary_rays == r.rays * r.points
+    used, hi = r.pilot["reused_points"], max(r.pilot["pilot_rms"])
+    assert r.rays > 0 and r.primary_rays == r.rays * (r.points - used) + 2 * hi * used
 
 
 def test_pilot_casts_from_pilot_points(small_tree, monkeypatch):
-    """The pilot's subset is PILOT_POINTS (2000) points where the tree has 4x that, a quarter
-    of a smaller tree (at least 500), and an explicit ``sample`` wins; each level casts both
-    randomisations of the subset in one call (bench/bench_ao_pilot.py: 2000 points let the
-    target sit at 1.85 % with the bake's worst case under 2 %)."""
-    from vegbake.bake.ao import cast
+    """The pilot's second level casts PILOT_POINTS (8000) slots where the tree has 16x that, a
+    sixteenth of a smaller tree (at least 500), and an explicit ``sample`` wins; the first level
+    (which only fits alpha) at most PILOT_LO_POINTS (2000) of them; each level casts both
+    randomisations of its subset in one call (bench/bench_ao_pilot.py: 8000 points narrow the
+    rays the pilot picks, so that the target sits nearer the 2 % limit)."""
+    from vegbake.bake.ao import cast, pilot
 
+    assert (ao.PILOT_POINTS, ao.PILOT_LO_POINTS) == (8000, 2000)
+    assert pilot.pilot_points(10 ** 6) == (2000, 8000)
+    assert pilot.pilot_points(16 * 3000) == (2000, 3000)
+    assert pilot.pilot_points(16 * 1000) == (1000, 1000)
+    assert pilot.pilot_points(3000) == (500, 500) and pilot.pilot_points(300) == (300, 300)
+    assert pilot.pilot_points(10 ** 6, sample=700) == (700, 700)
     trunk, leaves = small_tree
     scene, origins, axes, kw = _pilot_inputs(trunk, leaves)
     seen = []
@@ -335,17 +343,66 @@ def test_pilot_casts_from_pilot_points(small_tree, monkeypatch):
         return real(scene, o, a, **k)
 
     monkeypatch.setattr(cast, "accessibility", counting)
-    big = np.tile(origins, (1 + 4 * ao.PILOT_POINTS // len(origins), 1))
-    big_axes = np.tile(axes, (1 + 4 * ao.PILOT_POINTS // len(origins), 1))
-    assert ao.PILOT_POINTS == 2000 and len(big) >= 4 * ao.PILOT_POINTS
-    ao.auto_rays(scene, big, big_axes, 0.02, rng=np.random.default_rng(0), **kw)
-    assert seen == [2 * ao.PILOT_POINTS] * 2
-    seen.clear()
-    ao.auto_rays(scene, big[:6000], big_axes[:6000], 0.02, rng=np.random.default_rng(0), **kw)
-    assert seen == [2 * 1500] * 2
+    reps = 1 + 16 * 3000 // len(origins)
+    big, big_axes = np.tile(origins, (reps, 1))[:16 * 3000], np.tile(axes, (reps, 1))[:16 * 3000]
+    p = ao.auto_rays(scene, big, big_axes, 0.02, rng=np.random.default_rng(0), **kw)
+    assert seen == [2 * 2000, 2 * 3000] and p["points"] == [2000, 3000]
     seen.clear()
     ao.auto_rays(scene, big, big_axes, 0.02, rng=np.random.default_rng(0), sample=700, **kw)
     assert seen == [2 * 700] * 2
+
+
+def test_the_bake_keeps_the_pilots_estimates_instead_of_casting_them_again(small_tree, monkeypatch):
+    """rays=None: where the pilot's second level is as good as the bake's count (two independent
+    128-ray estimates, averaged), its points keep that average and the bake casts only the others;
+    the reused values are the pilot's own bits; the bake stays within 2 % of the reference
+    (test_default_rms_against_4096_ray_reference)."""
+    from vegbake.bake.ao import cast, stage
+
+    trunk, leaves = small_tree
+    calls = []
+    real = cast.accessibility
+
+    def counting(scene, o, a, **k):
+        out = real(scene, o, a, **k)
+        calls.append((len(o), k["rays"], out[0]))
+        return out
+
+    monkeypatch.setattr(cast, "accessibility", counting)
+    monkeypatch.setattr(stage, "accessibility", counting)
+    r = ao.bake_ao(trunk, leaves, ao.AOOptions(), Context(progress=False))
+    used = r.pilot["reused_points"]
+    hi = max(r.pilot["pilot_rms"])
+    n_hi = r.pilot["points"][1]
+    assert [c[:2] for c in calls] == [(2 * r.pilot["points"][0], 32), (2 * n_hi, hi), (r.points - used, r.rays)]
+    assert 0 < used <= n_hi and r.rays <= hi * 2 ** (1 / (2 * r.pilot["alpha"]))
+    assert r.primary_rays == r.rays * (r.points - used) + 2 * hi * used
+    v = calls[1][2]
+    means = np.clip(0.5 * (v[:n_hi] + v[n_hi:]), 0, 1).astype(np.float32)
+    baked = np.concatenate([r.trunk, r.leaves_front, r.leaves_back])
+    inner = (baked > 1e-6).all(axis=1) & (baked < 1 - 1e-6).all(axis=1)  # not the trivially exact 0 and 1
+    pilot_rows = {tuple(m) for m in means}
+    from_pilot = np.array([tuple(x) in pilot_rows for x in baked[inner]])
+    # every pilot point's slots (twins share a point) carry its average, no other slot does
+    assert used * 0.8 <= from_pilot.sum() <= 1.2 * n_hi, (from_pilot.sum(), used)
+    # with explicit rays nothing is reused
+    calls.clear()
+    ao.bake_ao(trunk, leaves, ao.AOOptions(rays=64), Context(progress=False))
+    assert [c[:2] for c in calls] == [(r.points, 64)]
+
+
+def test_reused_pilot_points_keep_their_first_hits_for_the_bounce(small_tree):
+    """The bounce's record of a leaf point the pilot cast comes from the pilot's rays: every leaf
+    point has a row with recorded rays, about as many as the bake's own points."""
+    trunk, leaves = small_tree
+    r = ao.bake_ao(trunk, leaves, ao.AOOptions(), Context(progress=False), bounce_rays=48)
+    assert r.pilot["reused_points"] > 0 and r.bounce_hits is not None
+    assert r.bounce_rows.shape == (leaves.n_vertices, 2) and r.bounce_rows.max() < len(r.bounce_hits)
+    recorded = (r.bounce_hits != -2).sum(axis=1)
+    assert recorded.min() > 0
+    # the record keeps at least about bounce_rays rays per row whichever cast it came from (the
+    # stride is an integer: 128 pilot rays keep every ray, ~90 after the roulette)
+    assert 0.6 * 48 < np.median(recorded) < 2 * 48 and np.percentile(recorded, 5) > 0.5 * 48
 
 
 def test_leaves_none_and_empty_leaf_mesh(small_tree):
@@ -416,6 +473,12 @@ def test_result_does_not_depend_on_thread_count():
                            Context(verbosity=0)) for t in (1, 2)]
     assert adaptive[0].trunk.tobytes() == adaptive[1].trunk.tobytes()
     assert adaptive[0].primary_rays == adaptive[1].primary_rays
+    # the default: the pilot picks the rays and the bake keeps its points' estimates (and first hits)
+    auto = [ao.bake_ao(ex.trunk, ex.leaves, ao.AOOptions(threads=t), Context(verbosity=0), bounce_rays=48)
+            for t in (1, 3)]
+    assert auto[0].pilot["reused_points"] > 0 and auto[0].rays == auto[1].rays
+    for name in ("trunk", "leaves_front", "leaves_back", "bounce_hits", "bounce_rows"):
+        assert getattr(auto[0], name).tobytes() == getattr(auto[1], name).tobytes(), name
 
 
 # --------------------------------------------------------------------------- #

@@ -105,7 +105,7 @@ def build_options(f):
                           "curved branches (docs/wind.md, \"Curved branches\")."),
         click.option("--no-ao", is_flag=True, help="Skip the ambient-occlusion bake."),
         click.option("--ao-rays", type=int, default=None,
-                     help="AO rays per vertex.  [default: as many as the tree needs for 1.85 % RMS "
+                     help="AO rays per vertex.  [default: as many as the tree needs for 1.90 % RMS "
                           "(a pilot measures it), or from --screen-height]"),
         click.option("--ao-device", type=click.Choice(["auto", "cpu", "gpu"]), default="cpu",
                      show_default=True,

@@ -9,14 +9,16 @@ Modules, in the order of the data:
   the cosine-weighted hemisphere map;
 * :mod:`.cast` -- visibility through leaf layers (Russian roulette or product),
   in threads, optionally in adaptive rounds;
+* :mod:`.pilot` -- the ray count for the target error, from a pilot whose estimates the bake keeps;
 * :mod:`.smooth` -- optional noise-guarded smoothing;
 * :mod:`.stage` -- :class:`AOOptions`, :class:`AOResult` and :func:`bake_ao`.
 
 The maths, sources and measured defaults are in ``docs/ao.md`` and ``docs/accuracy.md``.
 """
 
-from .cast import (CHUNK_RAYS, PILOT_POINTS, PILOT_RAYS, auto_rays, DEFAULT_LEAF_COLOR, DEFAULT_LEAF_TRANSMITTANCE, TRANSMISSION_MODES,
+from .cast import (CHUNK_RAYS, DEFAULT_LEAF_COLOR, DEFAULT_LEAF_TRANSMITTANCE, TRANSMISSION_MODES,
                    accessibility, leaf_hit_transmittance, round_sizes, trace)
+from .pilot import PILOT_LO_POINTS, PILOT_POINTS, PILOT_RAYS, auto_rays
 from .points import BakePoints, bake_points, sample_points
 from .sampling import (SAMPLING_METHODS, _low_discrepancy, blue_noise, cosine_hemisphere, fibonacci_lattice,
                        orthonormal_basis, owen_scramble, sobol_2d, unit_square_samples)
@@ -31,5 +33,5 @@ __all__ = [
     "WELD_NORMAL_COS", "CHUNK_RAYS",
     "leaf_hit_transmittance", "unit_square_samples", "fibonacci_lattice", "sobol_2d", "owen_scramble",
     "blue_noise", "cosine_hemisphere", "orthonormal_basis", "sample_points", "bake_points", "BakePoints",
-    "AOScene", "build_scene", "trace", "accessibility", "auto_rays", "PILOT_RAYS", "PILOT_POINTS", "round_sizes", "smooth_vertex_values",
+    "AOScene", "build_scene", "trace", "accessibility", "auto_rays", "PILOT_RAYS", "PILOT_POINTS", "PILOT_LO_POINTS", "round_sizes", "smooth_vertex_values",
 ]

@@ -37,7 +37,7 @@ from .fast import HitRecord, cast_counts
 from .sampling import SHIFTED_METHODS, hemisphere_directions
 from .scene import AOScene, hit_distance
 
-__all__ = ["auto_rays", "PILOT_RAYS", "PILOT_POINTS", "DEFAULT_LEAF_TRANSMITTANCE", "DEFAULT_LEAF_COLOR", "leaf_hit_transmittance", "TRANSMISSION_MODES", "trace", "accessibility", "round_sizes", "CHUNK_RAYS"]
+__all__ = ["DEFAULT_LEAF_TRANSMITTANCE", "DEFAULT_LEAF_COLOR", "leaf_hit_transmittance", "TRANSMISSION_MODES", "trace", "accessibility", "round_sizes", "CHUNK_RAYS"]
 
 STAGE = "ao"
 
@@ -417,74 +417,3 @@ def _stderr(s1: np.ndarray, s2: np.ndarray, n: np.ndarray) -> np.ndarray:
     mean = s1 / nf[:, None]
     var = np.maximum(s2 / nf[:, None] - mean * mean, 0.0).mean(axis=1)
     return np.sqrt((var * nf + 0.25) / ((nf + 1.0) * nf))
-
-
-#: Ray counts of the two pilot levels of :func:`auto_rays`.
-PILOT_RAYS = (32, 128)
-#: Points of the pilot (at most; bench/bench_ao_pilot.py: 2000 instead of 1000 narrows the rays it
-#: picks, so that the target can sit nearer the 2 % limit with the same worst case).
-PILOT_POINTS = 2000
-
-
-def auto_rays(scene: AOScene, origins: np.ndarray, axes: np.ndarray, target_rms: float, *,
-              rng: np.random.Generator, sample: int | None = None, max_rays: int = 1024, min_rays: int = 8,
-              **kw) -> dict:
-    """The ray count whose expected RMS error over ``origins`` is ``target_rms``, from a pilot.
-
-    A random subset of ``sample`` points is cast twice, with independent
-    randomisations, at each of :data:`PILOT_RAYS` rays (the second level is
-    twice the first instead when the first is already within 2x of the target).  Half the mean squared
-    difference of the two estimates is the variance of one estimate (unbiased
-    for randomised QMC as for plain Monte Carlo, and pooled over many points, so
-    that it is precise although each point has one degree of freedom).  The
-    error falls as ``rays ** -alpha``; ``alpha`` is fitted from the two levels
-    (about 0.6 on trees), and the ray count is extrapolated from the larger
-    level.  The pilot costs ``2 * sample * sum(PILOT_RAYS)`` rays.
-
-    Parameters
-    ----------
-    scene : AOScene
-    origins, axes : (p, 3) float
-        The points of the bake (a point may be listed more than once: weights).
-    target_rms : float
-    rng : numpy.random.Generator
-    sample : int, optional
-        Pilot points at most (a quarter of the points, at least 500, for small trees); None:
-        :data:`PILOT_POINTS`.
-    max_rays, min_rays : int
-        Bounds of the result.
-    **kw
-        Passed to :func:`accessibility` (``sampling``, ``max_distance``, ``bias``,
-        ``transmit``, ``mode``, ``threads``...).
-
-    Returns
-    -------
-    dict
-        ``rays`` (the count), ``pilot_rms`` ({rays: estimated RMS}), ``alpha``,
-        ``queries`` (pilot queries).
-    """
-    p = len(origins)
-    sample = int(min(max(p // 4, 500), PILOT_POINTS if sample is None else sample, p))  # a small tree: a quarter of it, at least 500 points
-    idx = rng.choice(p, size=sample, replace=False) if p > sample else np.arange(p)
-    o, a = origins[idx], axes[idx]
-    est, queries = {}, 0
-
-    def level(n):
-        nonlocal queries
-        # both estimates in one call: every point has its own randomisation, so the two copies
-        # of a point are independent
-        v, _, q, _ = accessibility(scene, np.concatenate([o, o]), np.concatenate([a, a]), rays=n, rng=rng, **kw)
-        queries += q
-        est[n] = float(np.sqrt(0.5 * np.mean((v[:len(o)] - v[len(o):]) ** 2)))
-
-    lo, hi = PILOT_RAYS
-    level(lo)
-    if est[lo] <= 2.0 * target_rms:  # close already: a nearer second level costs less
-        hi = 2 * lo
-    level(hi)
-    if est[hi] <= 0.0:
-        return {"rays": int(min_rays), "pilot_rms": est, "alpha": None, "queries": queries}
-    alpha = float(np.log(max(est[lo], 1e-12) / est[hi]) / np.log(hi / lo))
-    alpha = min(max(alpha, 0.4), 0.9)
-    rays = int(np.ceil(hi * (est[hi] / target_rms) ** (1.0 / alpha)))
-    return {"rays": int(min(max(rays, min_rays), max_rays)), "pilot_rms": est, "alpha": alpha, "queries": queries}

@@ -18,9 +18,11 @@ import numpy as np
 from ...errors import BakeError, OptionsError
 from ...pipeline import Context
 from ...tree import Mesh
-from .cast import (DEFAULT_LEAF_COLOR, PILOT_POINTS, PILOT_RAYS, auto_rays, DEFAULT_LEAF_TRANSMITTANCE, TRANSMISSION_MODES, accessibility,
+from .cast import (DEFAULT_LEAF_COLOR, DEFAULT_LEAF_TRANSMITTANCE, TRANSMISSION_MODES, accessibility,
                    leaf_hit_transmittance)
 from .fast import HitRecord, has_cast_hits
+from . import pilot as _pilot
+from .pilot import PILOT_RAYS, auto_rays, merged_hits, pilot_points, reusable, reused_points
 from .points import bake_points, unit
 from .sampling import SAMPLING_METHODS, SHIFTED_METHODS, invalid_sampling
 from .gpu import DEVICES, resolve_device
@@ -56,11 +58,11 @@ class AOOptions:
     rays : int or None
         Rays per point (per side for leaves); the most per point with
         ``target_error``.  None (the default): as many as the tree needs for
-        ``target_rms``, measured by a pilot (:func:`~vegbake.bake.ao.cast.auto_rays`).
+        ``target_rms``, measured by a pilot (:func:`~vegbake.bake.ao.pilot.auto_rays`).
     target_rms : float
         With ``rays=None``: the RMS error (against a converged bake) the ray
-        count is chosen for.  The default sits at the knee of the error/time
-        chart (docs/accuracy.md).
+        count is chosen for.  The default, 1.90 %, keeps the worst of 16 pilot
+        seeds under the 2 % limit (docs/ao.md, "How many rays").
     max_distance : float or None
         Rays longer than this (metres) count as unoccluded (with the tint they
         gathered).  None: ``MAX_DISTANCE_FRACTION`` of the tree's bounding-box
@@ -108,7 +110,7 @@ class AOOptions:
     """
 
     rays: int | None = None
-    target_rms: float = 0.0185
+    target_rms: float = 0.019
     max_distance: float | None = None
     sampling: str = "lattice"
     transmission: str = "stochastic"
@@ -176,7 +178,7 @@ class AOResult:
     rays : int
         Rays per point used (chosen by the pilot with ``rays=None``).
     pilot : dict or None
-        With ``rays=None``: the pilot's estimates (:func:`~vegbake.bake.ao.cast.auto_rays`).
+        With ``rays=None``: the pilot's estimates (:func:`~vegbake.bake.ao.pilot.auto_rays`).
     leaves_bounce : (n_leaf, 2) float32 or None
         The one-bounce transfer factor of the leaves' front and back side
         (:func:`~vegbake.bake.bounce.bake_bounce`), set by the build's AO stage.
@@ -323,29 +325,60 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     cast_kw: dict[str, Any] = dict(sampling=options.sampling, max_distance=float(max_distance), bias=float(bias), transmit=transmit,
                    max_layers=int(options.max_layers), min_throughput=float(options.min_throughput),
                    mode=options.transmission, threads=int(options.threads))
-    pilot, rays = None, options.rays
-    pilot_max = 2 * min(PILOT_POINTS, q) * sum(PILOT_RAYS)
+    pilot, rays, reuse = None, options.rays, None
+    # with the roulette, a 1 - tau share of the recorded rays stops at its first leaf and is kept
+    kept = 1.0 - float(np.max(transmit)) if options.transmission == "stochastic" else 1.0
+
+    def stride_of(n: int) -> int:
+        return int(int(n) * kept // bounce_rays) if bounce_rays > 0 else 0
+
+    want = None  # the points whose first hits the bounce can take (the compiled path, one round)
+    if (bounce_rays > 0 and n_leaf and leaf_mesh.n_faces and has_cast_hits() and scene.fast is not None
+            and getattr(scene, "gpu", None) is None and options.target_error is None
+            and options.sampling in SHIFTED_METHODS):
+        want = np.zeros(q, bool)
+        want[pts.slot_point[n_trunk:]] = True
+    n_lo, n_hi = pilot_points(len(pts.slot_point))
+    pilot_max = 2 * (n_lo * PILOT_RAYS[0] + n_hi * PILOT_RAYS[1])
     with ctx.progress_bar(STAGE, pilot_max if rays is None else q * int(rays), unit="ray") as bar:
         if rays is None:
+            # the pilot's estimates stand in for the bake's where they are as good (not with rounds)
+            reuse = {} if options.target_error is None and _pilot.REUSE else None
+            slots = np.arange(len(pts.slot_point))
             pilot = auto_rays(scene, pts.origins[pts.slot_point], pts.axes[pts.slot_point],
-                              float(options.target_rms), rng=rng, progress=bar, **cast_kw)
+                              float(options.target_rms), rng=rng, progress=bar, reuse=reuse,
+                              record=None if want is None else (slots >= n_trunk, stride_of), **cast_kw)
             rays = pilot["rays"]
             ctx.log(STAGE, f"pilot: {rays} rays per point for {100 * options.target_rms:.2f} % RMS (estimated "
                            f"{', '.join(f'{100 * v:.2f} % at {k}' for k, v in pilot['pilot_rms'].items())})",
                     level=2)
-        record = None
-        # with the roulette, a 1 - tau share of the recorded rays stops at its first leaf and is kept
-        kept = 1.0 - float(np.max(transmit)) if options.transmission == "stochastic" else 1.0
-        stride = int(int(rays) * kept // bounce_rays) if bounce_rays > 0 else 0
-        if (stride >= 1 and n_leaf and leaf_mesh.n_faces and has_cast_hits() and scene.fast is not None
-                and getattr(scene, "gpu", None) is None and options.target_error is None
-                and options.sampling in SHIFTED_METHODS):
-            want = np.zeros(q, bool)
-            want[pts.slot_point[n_trunk:]] = True
-            record = HitRecord(want, stride)
-        values, stderr, cast, n = accessibility(
-            scene, pts.origins, pts.axes, rays=int(rays), rng=rng, min_rays=int(options.min_rays),
-            target_error=options.target_error, progress=bar, record=record, **cast_kw)
+            if reuse is not None and not reusable(pilot, int(rays)):
+                reuse = None
+        stride = stride_of(int(rays))
+        if want is not None and stride < 1:
+            want = None
+        if reuse is not None and want is not None and "hits" not in reuse:
+            reuse = None
+        if pilot is not None:
+            pilot["reused_points"] = 0
+        if reuse is None:
+            record = None if want is None else HitRecord(want, stride)
+            values, stderr, cast, n = accessibility(
+                scene, pts.origins, pts.axes, rays=int(rays), rng=rng, min_rays=int(options.min_rays),
+                target_error=options.target_error, progress=bar, record=record, **cast_kw)
+            hits = None if record is None else record.hits
+        else:
+            done, entry, rest = reused_points(reuse, pts.slot_point, q)
+            pilot["reused_points"] = int(len(done))
+            record = None if want is None else HitRecord(want[rest], stride)
+            v, se, cast, n_rest = accessibility(
+                scene, pts.origins[rest], pts.axes[rest], rays=int(rays), rng=rng, progress=bar, record=record,
+                **cast_kw)
+            values, stderr, n = np.empty((q, 3)), np.empty(q), np.empty(q, np.int64)
+            values[rest], stderr[rest], n[rest] = v, se, n_rest
+            values[done], stderr[done], n[done] = reuse["values"][entry], reuse["stderr"][entry], 2 * reuse["rays"]
+            hits = None if record is None else merged_hits(reuse, want, pts.slot_point, done, entry, rest,
+                                                           record.hits)
     if pilot is not None:
         cast += pilot["queries"]
     values, stderr = values[pts.slot_point], stderr[pts.slot_point]
@@ -377,10 +410,10 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
         return np.ascontiguousarray(np.where(a < 1e-30, 0.0, a), dtype=np.float32)  # no float32 denormals
 
     rows = None
-    if record is not None:
-        rank = np.cumsum(record.want) - 1
+    if hits is not None:
+        rank = np.cumsum(want) - 1
         rows = rank[pts.slot_point[n_trunk:].reshape(2, n_leaf).T]
     return AOResult(trunk=f32(trunk_ao), leaves_front=f32(front), leaves_back=f32(back),
                     rays_cast=int(cast), seconds=float(seconds), points=int(q), primary_rays=primary,
-                    rays=int(rays), pilot=pilot, bounce_hits=None if record is None else record.hits,
+                    rays=int(rays), pilot=pilot, bounce_hits=hits,
                     bounce_rows=rows)

@@ -554,3 +554,33 @@ def test_adaptive_rounds_stop_settled_points():
                                    transmit=ao.leaf_hit_transmittance(0.0))
     assert n.tolist() == [256, 32] and q == 256 + 32
     assert v[1, 0] == 1.0 and abs(v[0, 0] - 0.5) < 0.05
+
+
+def test_reused_points_carry_the_bakes_kind_of_standard_error(small_tree, monkeypatch):
+    """The smoothing's noise guard reads each point's standard error: a reused point's is that of
+    the mean of its two pilot estimates from their own (sqrt(se1^2 + se2^2) / 2, never 0), the kind
+    the bake's points carry, not a one-degree-of-freedom distance that can be 0."""
+    from vegbake.bake.ao import cast, stage
+
+    trunk, leaves = small_tree
+    calls = []
+    real = cast.accessibility
+
+    def keep(scene, o, a, **k):
+        out = real(scene, o, a, **k)
+        calls.append(out)
+        return out
+
+    monkeypatch.setattr(cast, "accessibility", keep)
+    monkeypatch.setattr(stage, "accessibility", keep)
+    reuse = {}
+    opt = ao.AOOptions()
+    scene, origins, axes, kw = _pilot_inputs(trunk, leaves)
+    ao.auto_rays(scene, origins, axes, opt.target_rms, rng=np.random.default_rng(0), reuse=reuse, **kw)
+    se = calls[-1][1]
+    m = len(reuse["index"])
+    np.testing.assert_allclose(reuse["stderr"], 0.5 * np.sqrt(se[:m] ** 2 + se[m:] ** 2))
+    assert reuse["stderr"].min() > 0
+    # and the bake's smoothing runs over reused and cast points alike
+    r = ao.bake_ao(trunk, leaves, ao.AOOptions(smoothing=1), Context(progress=False))
+    assert r.pilot["reused_points"] > 0 and np.isfinite(r.trunk).all()

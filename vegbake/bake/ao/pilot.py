@@ -82,7 +82,9 @@ def auto_rays(scene, origins: np.ndarray, axes: np.ndarray, target_rms: float, *
     reuse : dict, optional
         Filled with the second level's estimates: ``index`` (m,) int64, the rows of ``origins``
         cast; ``values`` (m, 3) float64, the mean of each one's two estimates; ``stderr`` (m,),
-        half their channel-averaged distance; ``rays`` (int), the rays of each estimate; and with
+        the standard error of that mean from the two estimates' own (the kind
+        :func:`~vegbake.bake.ao.cast.accessibility` gives, which the smoothing's noise guard reads);
+        ``rays`` (int), the rays of each estimate; and with
         ``record``, ``hits`` (k, w) int32 with ``hit_rows`` (k,) int64, the first hits of the
         first estimate's recorded rays and the entry of ``index`` each row belongs to.
     record : (want (p,) bool, stride_of) , optional
@@ -108,11 +110,11 @@ def auto_rays(scene, origins: np.ndarray, axes: np.ndarray, target_rms: float, *
         # both estimates in one call: every point has its own randomisation, so the two copies
         # of a point are independent
         o, a = origins[idx[:m]], axes[idx[:m]]
-        v, _, q, _ = _cast.accessibility(scene, np.concatenate([o, o]), np.concatenate([a, a]), rays=n, rng=rng,
+        v, se, q, _ = _cast.accessibility(scene, np.concatenate([o, o]), np.concatenate([a, a]), rays=n, rng=rng,
                                          record=rec, **kw)
         queries += q
         est[n] = float(np.sqrt(0.5 * np.mean((v[:m] - v[m:]) ** 2)))
-        return v[:m], v[m:]
+        return v[:m], v[m:], se[:m], se[m:]
 
     lo, hi = PILOT_RAYS
     level(lo, n_lo)
@@ -124,10 +126,10 @@ def auto_rays(scene, origins: np.ndarray, axes: np.ndarray, target_rms: float, *
         w = np.zeros(2 * len(idx), bool)
         w[:len(idx)] = np.asarray(want, bool)[idx]
         rec = HitRecord(w, max(1, int(stride_of(hi))))
-    v1, v2 = level(hi, len(idx), rec)
+    v1, v2, se1, se2 = level(hi, len(idx), rec)
     if reuse is not None:
         reuse.update(index=np.asarray(idx, np.int64), values=0.5 * (v1 + v2), rays=int(hi),
-                     stderr=0.5 * np.sqrt(np.mean((v1 - v2) ** 2, axis=1)))
+                     stderr=0.5 * np.sqrt(se1 * se1 + se2 * se2))
         if rec is not None:
             reuse.update(hits=rec.hits, hit_rows=np.flatnonzero(rec.want[:len(idx)]))
     if est[hi] <= 0.0:

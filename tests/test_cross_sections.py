@@ -97,11 +97,16 @@ def test_bent_straight_rod_keeps_its_diagonal_edges():
     assert changes["translated"] > 10 * changes["turned"], changes
 
 
-@pytest.mark.parametrize("name", ["oak_large_s2", "oak_large_s1", "ash_large_s29919"])
+@pytest.mark.parametrize("name", ["oak_large_s2", "oak_large_s1", "ash_large_s29919",
+                                  "ash_medium_s1", "oak_large_s23399"])
 def test_ez_tree_trunk_edges_keep_their_length(eztree_built, name):
     """The three separate ez-tree trees whose trunk edges changed most with translated
     cross-sections (11.95, 11.92 and 9.09 %, bench/welded.json before): every edge within
-    5 %, junctions within 0.1 % of the height, at strength 3."""
+    5 %, junctions within 0.1 % of the height, at strength 3.  And the two whose coarse
+    twigs' first edge stretched most once the cross-sections turned (ash_medium_s1 5.77 %,
+    oak_large_s23399 5.17 %: level 3's exponent 1.2 turns a twig's ring 1, a quarter of the
+    way up, by 0.25^0.2 = 76 % of its tip's turn while ring 0 stays); with level 3's
+    exponent 1.5 3.92 and 4.08 % (docs/wind.md, "The twigs' bend exponent")."""
     _, tree, truth, _ = eztree_built[name]
     disp = sampled_displacements(tree, times=TIMES)
     _, change, _ = metrics.edge_change(tree, times=TIMES, displaced=disp)

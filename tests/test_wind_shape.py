@@ -410,20 +410,24 @@ def test_eztree_branches_keep_their_length(eztree_built):
     assert metrics.true_stretch(straight, truth, times=TIMES).max() > 0.03
     full = WindParams()                                   # the unlimited default amplitudes
     assert metrics.true_chain_stretch(straight, truth, times=TIMES, params=full).max() > 0.05
-    assert metrics.true_chain_stretch(tree, truth, times=TIMES, params=full).max() < 0.02
+    # 18.3 % without the offsets, 2.63 % with them (20.4 / 0.89 % under level 3's old bend
+    # exponent 1.2: a twig bent more towards its tip leaves more of the second order, which
+    # is why the limit lowers ash_medium_s1's level 3 to 0.26 of the default, 0.30 before)
+    assert metrics.true_chain_stretch(tree, truth, times=TIMES, params=full).max() < 0.03
 
 
 def test_stiffness_limit_keeps_straight_trees_and_explicit_amplitudes(presets, eztree_built):
     """The limit lowers only default amplitudes, only where branches are curved: every example
-    preset keeps the full height-fraction default but paper's twigs (level 3 at 0.84: their
-    ring centres sit off the smoothed skeleton and turn with the cross-section, docs/wind.md
-    "Cross-sections"); an explicit amplitude is written as given."""
+    preset keeps the full height-fraction default but paper's twigs (level 3 at 0.64, 0.84
+    under level 3's old bend exponent 1.2: their ring centres sit off the smoothed skeleton and
+    turn with the cross-section, docs/wind.md "Cross-sections" and "The twigs' bend
+    exponent"); an explicit amplitude is written as given."""
     for name, tree in presets.items():
         full = np.asarray(_params(tree).amplitude)
         got = np.asarray(tree.wind.params["amplitude"])
         if name == "paper":
             np.testing.assert_allclose(got[:3], full[:3], rtol=1e-12)
-            assert 0.8 * full[3] <= got[3] < full[3], name
+            assert 0.6 * full[3] <= got[3] < full[3], name
             continue
         np.testing.assert_allclose(got, full, rtol=1e-12, err_msg=name)
     entry, tree, _, ctx = eztree_built["ash_medium_s1"]

@@ -18,7 +18,7 @@ __all__ = ["demo_scene", "frame_quaternion", "DEMO_PARAMETERS"]
 DEMO_PARAMETERS = {
     "windDirection": [1.0, 0.0, 0.0], "strength": 1.0,
     "amplitude": [0.05, 0.08, 0.08, 0.06], "speed": [0.05, 0.09, 0.16, 0.3],
-    "bend": [2.0, 1.5, 1.5, 1.2], "push": 0.4, "leafTurn": 0.35, "gust": 0.6,
+    "bend": [2.0, 1.5, 1.5, 1.5], "push": 0.4, "leafTurn": 0.35, "gust": 0.6,
     "flutter": 0.35, "flutterSpeed": 0.6, "gustSpeed": 3.0, "gustScale": 4.0,
 }
 

@@ -7,7 +7,7 @@ The ``[wind]`` table of a ``--config`` file (and of what the viewer saves)::
     direction = 0.0            # degrees, azimuth about +Y; 0 blows along +X, 90 along -Z
     amplitude = [0.1, 0.17, 0.17, 0.13]     # metres per level (omitted: 0.012, 0.02, 0.02, 0.015 x height, lowered by curvature)
     speed = [0.05, 0.09, 0.16, 0.3]         # noise tiles per second per level
-    bend = [2.0, 1.5, 1.5, 1.2]             # weight exponent per level
+    bend = [2.0, 1.5, 1.5, 1.5]             # weight exponent per level
     push = 0.4
     leaf_turn = 0.35           # radians per unit strength
     gust = 0.6
@@ -81,7 +81,7 @@ class WindParams:
     direction: float = 0.0  # degrees
     amplitude: tuple | None = None
     speed: tuple = (0.05, 0.09, 0.16, 0.3)
-    bend: tuple = (2.0, 1.5, 1.5, 1.2)
+    bend: tuple = (2.0, 1.5, 1.5, 1.5)
     push: float = 0.4
     leaf_turn: float = 0.35
     gust: float = 0.6

@@ -400,6 +400,9 @@ def test_reused_pilot_points_keep_their_first_hits_for_the_bounce(small_tree):
     assert r.bounce_rows.shape == (leaves.n_vertices, 2) and r.bounce_rows.max() < len(r.bounce_hits)
     recorded = (r.bounce_hits != -2).sum(axis=1)
     assert recorded.min() > 0
+    # no wider than the bake's own record (the pilot's 128-ray record keeps every j-th column)
+    stride = int(r.rays * (1 - 0.3) // 48)
+    assert r.bounce_hits.shape[1] == -(-r.rays // stride)
     # the record keeps at least about bounce_rays rays per row whichever cast it came from (the
     # stride is an integer: 128 pilot rays keep every ray, ~90 after the roulette)
     assert 0.6 * 48 < np.median(recorded) < 2 * 48 and np.percentile(recorded, 5) > 0.5 * 48
@@ -584,3 +587,4 @@ def test_reused_points_carry_the_bakes_kind_of_standard_error(small_tree, monkey
     # and the bake's smoothing runs over reused and cast points alike
     r = ao.bake_ao(trunk, leaves, ao.AOOptions(smoothing=1), Context(progress=False))
     assert r.pilot["reused_points"] > 0 and np.isfinite(r.trunk).all()
+

@@ -66,7 +66,8 @@ def auto_rays(scene, origins: np.ndarray, axes: np.ndarray, target_rms: float, *
     the two estimates is the variance of one estimate (unbiased for randomised QMC as for plain
     Monte Carlo, and pooled over many points, so that it is precise although each point has one
     degree of freedom).  The error falls as ``rays ** -alpha``; ``alpha`` is fitted from the two
-    levels (about 0.6 on trees), and the ray count is extrapolated from the larger level.
+    levels (0.57-0.76 on the example trees), and the ray count is extrapolated from the larger
+    level.
 
     Parameters
     ----------
@@ -136,9 +137,17 @@ def auto_rays(scene, origins: np.ndarray, axes: np.ndarray, target_rms: float, *
         return {"rays": int(min_rays), "pilot_rms": est, "alpha": None, "queries": queries, "points": [n_lo, n_hi]}
     alpha = float(np.log(max(est[lo], 1e-12) / est[hi]) / np.log(hi / lo))
     alpha = min(max(alpha, 0.4), 0.9)
+    # the count is for every slot at N rays, although the kept points are better (their pair
+    # means): spending that on fewer rays elsewhere was measured and not kept (docs/ao.md)
     rays = int(np.ceil(hi * (est[hi] / target_rms) ** (1.0 / alpha)))
     return {"rays": int(min(max(rays, min_rays), max_rays)), "pilot_rms": est, "alpha": alpha, "queries": queries,
             "points": [n_lo, n_hi]}
+
+
+def reuse_limit(pilot_rays: int, alpha: float) -> float:
+    """The most rays per point for which the mean of two ``pilot_rays``-ray estimates is at least as
+    good as one estimate: ``pilot_rays * 2 ** (1 / (2 alpha))``."""
+    return float(pilot_rays) * 2.0 ** (1.0 / (2.0 * float(alpha)))
 
 
 def reusable(pilot: dict, rays: int) -> bool:
@@ -149,7 +158,7 @@ def reusable(pilot: dict, rays: int) -> bool:
     if alpha is None:
         return True  # the pilot saw no error at all
     hi = max(int(k) for k in pilot["pilot_rms"])
-    return rays <= hi * 2.0 ** (1.0 / (2.0 * float(alpha)))
+    return rays <= reuse_limit(hi, float(alpha))
 
 
 def reused_points(reuse: dict, slot_point: np.ndarray, q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -197,13 +206,17 @@ def merged_hits(reuse: dict, want: np.ndarray, slot_point: np.ndarray, done: np.
 
     Returns
     -------
-    (want.sum(), max(k, k_pilot)) int32
+    (want.sum(), k) int32
         Row ``i`` for the ``i``-th wanted point; -2 pads the shorter records (a ray not recorded).
+        A pilot record wider than ``k`` keeps every ``j``-th of its columns, ``j = ceil(k_pilot / k)``
+        (rays spread over the whole lattice as the bake's stride spreads its own), so the array is
+        no wider than the bake's.
     """
     want = np.asarray(want, bool)
     rank = np.cumsum(want) - 1
-    p_hits = reuse["hits"]
-    out = np.full((int(want.sum()), max(rest_hits.shape[1], p_hits.shape[1])), -2, np.int32)
+    k = max(int(rest_hits.shape[1]), 1)
+    p_hits = reuse["hits"][:, ::-(-reuse["hits"].shape[1] // k)] if reuse["hits"].shape[1] > k else reuse["hits"]
+    out = np.full((int(want.sum()), k), -2, np.int32)
     out[rank[rest[want[rest]]], :rest_hits.shape[1]] = rest_hits
     used = np.zeros(len(reuse["index"]), bool)
     used[entry] = True

@@ -379,6 +379,7 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
             values[done], stderr[done], n[done] = reuse["values"][entry], reuse["stderr"][entry], 2 * reuse["rays"]
             hits = None if record is None else merged_hits(reuse, want, pts.slot_point, done, entry, rest,
                                                            record.hits)
+            reuse = record = None  # the pilot's and the bake's own records are merged into hits
     if pilot is not None:
         cast += pilot["queries"]
     values, stderr = values[pts.slot_point], stderr[pts.slot_point]

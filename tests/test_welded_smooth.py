@@ -83,3 +83,36 @@ def test_smoothing_spreads_a_step_over_the_free_vertices():
     np.testing.assert_allclose([3 * w1, 2 * w2, 2 * w3], [w2, w1 + w3, w2 + 1], atol=1e-6)
     assert 0 < w1 < w2 < w3 < 1
     assert np.all(out[:, 2:] == 0)
+
+
+def test_a_micro_edge_ties_a_band_vertex_to_the_cut_vertex_beside_it():
+    """A child's cut vertex (fixed, weight 0.3) 1 um from a free band vertex whose blend puts
+    it at 0.2, 1 m from a fixed vertex at 0.2, anchored at 0.47 of its edge weights: counted
+    in the anchor, the micro edge's own 1 / l^2 held the band vertex at 0.268 (a 0.032 step
+    over 1 um); left out (``anchor_len``), the micro edge ties the two ends, and the 1 m
+    edge takes the step."""
+    pos = np.array([[0.0, 0.0, 0.0], [1e-6, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    edges = np.array([[0, 1], [1, 2]])
+    w = np.zeros((3, 4))
+    w[:, 1] = [0.3, 0.2, 0.2]
+    rows = np.array([[0, 1, -1, -1]] * 3)
+    free = np.array([False, True, False])
+    curve = np.zeros((3, 4, 3))
+    anchor = np.array([0.47])
+    before, _ = smooth_bands(pos, edges, free, w, rows, curve, anchor=anchor)
+    after, _ = smooth_bands(pos, edges, free, w, rows, curve, anchor=anchor, anchor_len=1e-3)
+    assert abs(before[1, 1] - 0.268) < 1e-3
+    assert abs(after[1, 1] - 0.3) < 1e-6
+    # an edge as long as anchor_len or longer counts as before
+    same, _ = smooth_bands(pos, edges, free, w, rows, curve, anchor=anchor, anchor_len=1e-6)
+    np.testing.assert_allclose(same, before)
+
+
+def test_a_parents_band_vertex_beside_a_cut_moves_with_it(eztree_corpus, tmp_path):
+    """oak_medium_s35729 welded: a 0.7 mm edge (1e-5 of the height) joins a twig's cut vertex
+    to its parent's vertex inside the parent's own band; the micro edge raised that vertex's
+    anchor, so the two ends kept level-2 weights 0.05 apart and the edge changed by 1189 % at
+    strength 3.  With a micro edge to a fixed vertex out of the anchor: 15.4 %."""
+    tree, truth, ctx = _welded_built(eztree_corpus, "oak_medium_s35729", tmp_path)
+    assert mw.edge_stretch(tree).max() <= 0.2
+    assert mw.weld_junction_gaps(tree, truth).max() <= 3e-3

@@ -21,7 +21,10 @@ the same branch (docs/pipeline.md, "Limits").  Two passes, on welded trees only:
    with every other vertex fixed (the discrete Dirichlet energy of the data's gradient, each
    edge's term its relative change squared; ``lambda_i`` = :data:`CUT_ANCHOR` ``(1 - t)^``
    :data:`CUT_ANCHOR_POWER` times the vertex's own edge weights, ``t`` its blend parameter,
-   so that near the cut it keeps the blend's flat start), per level: ``q`` = the weight where both ends
+   so that near the cut it keeps the blend's flat start; a micro edge, shorter than
+   :data:`MICRO_EDGE` of the height, to a fixed vertex is left out of that sum, so that it
+   ties the free end to the fixed one instead of raising the anchor with its own
+   ``1 / l^2``), per level: ``q`` = the weight where both ends
    share the level's branch row; an edge whose ends have different rows there pulls each
    free end's weight towards 0 (their motions at that level cannot agree unless neither
    sways); the curve offsets as centre points ``x - C`` (the offsets hold each vertex's
@@ -53,7 +56,14 @@ __all__ = ["smooth_welds", "smooth_bands", "merge_micro", "mesh_edges", "SMOOTH_
 #: against 3, anchored: trees within 5 % 21 / 20, junctions within 0.1 % 34 / 32, stretch
 #: within 1 % 37 / 34; unanchored with weights 1 / l^3, 1 / 2 / 3 widths: 25 / 26 / 24).
 SMOOTH_BANDS = 2.0
-#: Edges shorter than this share of the tree height ...
+#: Edges shorter than this share of the tree height ... (and such an edge from a free vertex
+#: to a fixed one does not count in the free vertex's anchor: counted, a 0.7 mm edge between
+#: a child's cut vertex and its parent's band vertex raised that vertex's anchor with its own
+#: 1 / l^2, the two ends kept level weights 0.05 apart and the edge changed by 1189 % at
+#: strength 3 on oak_medium_s35729, 15.4 % left out; all micro edges left out, or every edge
+#: under 2e-3 / 3e-3 of the height: trees within 5 % 21 -> 23, but ash_medium_s36330's
+#: junction 0.09998 -> 0.1001 % of the height, and under 3e-3 the skinned aspen's 0.096 ->
+#: 0.110 %, over the target)
 MICRO_EDGE = 1e-3
 #: ... whose weights differ by at most this many 16-bit steps share their data.
 MICRO_STEPS = 2
@@ -111,18 +121,20 @@ def smooth_welds(br: Branches, positions, faces, weights, rows, curve, blend_wid
     u = np.clip(d[free] / np.maximum(np.asarray(blend_width, np.float64)[vb[free]], 1e-30), 0, 1)
     t = u * u * (3.0 - 2.0 * u)
     weights, curve = smooth_bands(positions, edges, free, weights, rows, curve,
-                                  anchor=CUT_ANCHOR * (1.0 - t) ** CUT_ANCHOR_POWER)
+                                  anchor=CUT_ANCHOR * (1.0 - t) ** CUT_ANCHOR_POWER,
+                                  anchor_len=MICRO_EDGE * height)
     weights, curve, merged = merge_micro(positions, edges, weights, rows, curve,
                                          MICRO_EDGE * height, MICRO_STEPS / 65535.0)
     return weights, curve, {"weld_smoothed_vertices": int(free.sum()),
                             "weld_micro_merged": merged}
 
 
-def smooth_bands(positions, edges, free, weights, rows, curve, anchor=None):
+def smooth_bands(positions, edges, free, weights, rows, curve, anchor=None, anchor_len=None):
     """Minimise the energy of the module docstring over the ``free`` vertices.
 
     ``anchor`` (f,) float: ``lambda_i / sum of the vertex's edge weights`` per free vertex
-    (default: the least, ``_ANCHOR``).
+    (default: the least, ``_ANCHOR``); ``anchor_len`` float: an edge shorter than this to a
+    fixed vertex is left out of that sum (where that leaves a vertex none, all count).
 
     Parameters
     ----------
@@ -154,6 +166,9 @@ def smooth_bands(positions, edges, free, weights, rows, curve, anchor=None):
     e, l2 = e[l2 > 0], l2[l2 > 0]
     a, b = e[:, 0], e[:, 1]
     g = 1.0 / l2
+    # edges that count in a free end's anchor: not a micro edge to a fixed vertex
+    counts = [np.ones(len(l2), bool)] * 2 if anchor_len is None else \
+        [(l2 >= anchor_len * anchor_len) | (free[other]) for other in (b, a)]
     idx = np.full(len(pos), -1, np.int64)
     idx[fi] = np.arange(len(fi))
     ia, ib = idx[a], idx[b]
@@ -167,7 +182,12 @@ def smooth_bands(positions, edges, free, weights, rows, curve, anchor=None):
         for i in (ia, ib):
             np.add.at(diag, i[i >= 0], gl[i >= 0] + gp[i >= 0])
         anc = _ANCHOR if anchor is None else np.maximum(anchor, _ANCHOR)
-        anchor_ = np.where(diag > 0, anc * diag, 1.0)
+        scale = np.zeros(m)
+        for i, c in zip((ia, ib), counts):
+            s = (i >= 0) & c
+            np.add.at(scale, i[s], gl[s] + gp[s])
+        scale = np.where(scale > 0, scale, diag)
+        anchor_ = np.where(diag > 0, anc * scale, 1.0)
         both = link & (ia >= 0) & (ib >= 0)
         A = sparse.csc_matrix((np.concatenate([diag + anchor_, -gl[both], -gl[both]]),
                                (np.concatenate([np.arange(m), ia[both], ib[both]]),

@@ -2,7 +2,7 @@
 the physics sets, for bake variants side by side in one run.
 
     python bench/bench_impostor_criteria.py [--tree paper] [--tree eztree:oak_large] \\
-        [--heights 32 22.6 16 11.3 8] [--variant rest] [--variant wind] \\
+        [--heights 32 22.6 16 11.3 8] [--variant rest] [--variant wind] [--dither-shifts 8] \\
         [--out bench/impostor_criteria.json] [--strip docs/impostor_strip.png]
 
 Per tree (default bakes) and height (a 1080-pixel viewport, the crop about the tree, 4x
@@ -13,12 +13,17 @@ supersampled, azimuths 20 and 110 degrees, lod/measure.py ``measure_criteria``):
   from: C1-C4 of the rest pose as if it were a level);
 * per variant (``--variant``, a name of :data:`VARIANTS`): the impostor baked that way,
   drawn as the file holds it by today's viewer, C1-C4 against LOD 0 under the wind, and its
-  bake seconds ("before": the bake of commit ``--before``, a file without level gains).
+  bake seconds ("before": the bake of commit ``--before``, a file without level gains);
+* ``--dither-shifts K``: the same impostor again with its coverage's alpha-test noise
+  (impostor.wgsl ``ign``) shifted by the first K of :data:`SHIFTS` whole pixels of the
+  supersampled frame, the file and the cameras unchanged: how much of C1-C4 is where the
+  noise falls (``ditherShifts``: per height, the rows of each shift and how many pass).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import os
@@ -59,6 +64,36 @@ VARIANTS = {
 SWAY = {"wind_sway"}
 #: Draw variants: ImpostorDraw attributes while the variant is measured (the bake as "wind").
 DRAW = {"parallax2": {"parallax": 2}}
+#: Whole-pixel offsets of the impostor's alpha-test noise (``--dither-shifts``); (0, 0) is the
+#: shader as shipped.
+SHIFTS = ((0, 0), (1, 0), (0, 1), (1, 1), (2, 0), (0, 2), (2, 1), (1, 2))
+#: The alpha test in impostor.wgsl whose noise the shifts move.
+IGN_CALL = "ign(in.clip.xy)"
+
+
+@contextlib.contextmanager
+def shifted_noise(dx: int, dy: int):
+    """New impostor pipelines read impostor.wgsl with its alpha-test noise looked up
+    ``(dx, dy)`` pixels away while this is open (the ``shaders`` module vegbake/viewer/impostor.py
+    loads it through is swapped for one whose ``load`` rewrites :data:`IGN_CALL`)."""
+    import types
+
+    from vegbake import shaders
+    from vegbake.viewer import impostor as draw
+
+    def load(name, *a, **kw):
+        text = shaders.load(name, *a, **kw)
+        if name == "impostor.wgsl":
+            if text.count(IGN_CALL) != 1:
+                raise SystemExit(f"impostor.wgsl: {IGN_CALL!r} not found exactly once")
+            text = text.replace(IGN_CALL, f"ign(in.clip.xy + vec2<f32>({dx:d}.0, {dy:d}.0))")
+        return text
+
+    draw.shaders = types.SimpleNamespace(load=load)
+    try:
+        yield
+    finally:
+        draw.shaders = shaders
 
 
 def _lod0_under_wind(scene, heights, *, time: float, supersample: int, viewport):
@@ -141,6 +176,22 @@ def motion_floors(scene, heights, *, time: float = 2.0, supersample: int = 4,
                 for k in rs_[0]} for h, rs_ in rows.items()}
 
 
+def dither_rows(scene, heights, shifts, measure_criteria) -> dict:
+    """Per height, the impostor (level 1 of ``scene``) measured with its alpha-test noise
+    shifted by each of ``shifts``: ``{h: {"shifts", "rows" (C1-C4, pass), "passes"}}``."""
+    out: dict = {}
+    for dx, dy in shifts:
+        with shifted_noise(dx, dy):
+            rows = measure_criteria(scene, levels=[1], heights={1: heights}, viewport=1080.0)
+        for r in rows:
+            d = out.setdefault(float(r["pixels"]), {"shifts": [], "rows": [], "passes": 0})
+            d["shifts"].append([dx, dy])
+            d["rows"].append({c: float(r[c]) for c in ("c1", "c2", "c2_pixels", "c2_surface",
+                                                       "c3", "c4")} | {"pass": bool(r["pass"])})
+            d["passes"] += int(bool(r["pass"]))
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tree", action="append", default=None)
@@ -150,10 +201,15 @@ def main(argv=None):
     ap.add_argument("--no-rest-floor", action="store_true")
     ap.add_argument("--motion-floors", action="store_true",
                     help="also the floors of motion_floors (LOD 0 later, its mean, turned)")
+    ap.add_argument("--dither-shifts", type=int, default=0,
+                    help="also measure each variant with its alpha-test noise shifted by the "
+                         "first K of SHIFTS (whole pixels)")
     ap.add_argument("--before", default="b8ec63d")
     ap.add_argument("--out", type=Path, default=HERE / "impostor_criteria.json")
     ap.add_argument("--strip", type=Path, default=None)
     args = ap.parse_args(argv)
+    if not 0 <= args.dither_shifts <= len(SHIFTS):
+        ap.error(f"--dither-shifts: 0 to {len(SHIFTS)}")
 
     from bench_lod_criteria import _obj
     from vegbake.io.gltf_write import write_glb_bytes
@@ -220,6 +276,8 @@ def main(argv=None):
             try:
                 rows = measure_criteria(scene, levels=[1], heights={1: args.heights},
                                         viewport=1080.0, images=args.strip is not None)
+                shifted = dither_rows(scene, args.heights, SHIFTS[: args.dither_shifts],
+                                      measure_criteria) if args.dither_shifts else None
             finally:
                 for k, v in saved.items():
                     setattr(ImpostorDraw, k, v)
@@ -227,9 +285,18 @@ def main(argv=None):
                                       "views": imp.views, "atlasBytes": atlas_bytes,
                                       "sways": bool(imp.sways), "rows": [
                 {k: v for k, v in r.items() if k not in ("images", "per_azimuth")} for r in rows]}
+            if shifted is not None:
+                res["variants"][vname]["ditherShifts"] = shifted
             print(f"{name} {vname}: bake {bake_s:.1f} s, {imp.views} x {imp.views} views of "
                   f"{imp.tile} texels, atlases {atlas_bytes} bytes, "
                   f"{'swaying' if imp.sways else 'static'}", flush=True)
+            for h, d in res["variants"][vname].get("ditherShifts", {}).items():
+                print(f"  {h:5.1f} px, noise shifted by {d['shifts']}: C1 "
+                      + " ".join(f"{r['c1']:.3f}" for r in d["rows"]) + "  C2 "
+                      + " ".join(f"{r['c2']:.2f}" for r in d["rows"]) + "  C3 "
+                      + " ".join(f"{r['c3']:.3f}" for r in d["rows"]) + "  C4 "
+                      + " ".join(f"{r['c4']:.2f}" for r in d["rows"])
+                      + f"  pass {d['passes']} of {len(d['rows'])}", flush=True)
             for r in rows:
                 print(f"  {r['pixels']:5.1f} px  C1 {r['c1']:.3f}  C2 {r['c2_pixels']:.2f}/"
                       f"{r['c2_surface']:.2f}  C3 {r['c3']:.3f}  C4 {r['c4']:.2f}"

@@ -295,3 +295,46 @@ def test_the_impostor_survives_gltf_transform(small, tmp_path, command, extra):
     assert b is not None
     np.testing.assert_array_equal(b.normal_depth, a.normal_depth)   # data: untouched
     assert b.color.shape == a.color.shape
+
+
+@requires_gpu()
+def test_the_noise_shift_of_the_bench_moves_only_which_subsamples_the_impostor_keeps(demo):
+    """bench_impostor_criteria.py ``--dither-shifts`` (docs/lod.md "The impostor's coverage
+    noise"): shifted by (0, 0) the impostor's frame is the shipped shader's bit for bit;
+    shifted by one pixel the same quad keeps other subsamples (the ids differ) while its
+    coverage summed over the tree stays within 3 %."""
+    import sys
+
+    from consumers import ROOT
+
+    sys.path.insert(0, str(ROOT / "bench"))
+    from bench_impostor_criteria import shifted_noise
+    from vegbake.lod.measure import level_camera, render_frame
+    from vegbake.viewer.render import Renderer, RenderOptions
+
+    _, glb = demo
+    scene = load_scene(glb)
+    k = len(scene.lods) - 1
+    assert scene.lods[k][0].impostor is not None
+    cam, side = level_camera(scene, 30.0, viewport=1080.0)
+    opts = RenderOptions(width=side * 4, height=side * 4, ground=False, shadow_size=1024, time=1.0)
+
+    def frame():
+        r = Renderer(scene.level(k), opts)
+        f = render_frame(r, cam, 1.0, 4)
+        return f, r.ids()
+
+    shipped, ids0 = frame()
+    with shifted_noise(0, 0):
+        same, ids_same = frame()
+    with shifted_noise(1, 0):
+        moved, ids_moved = frame()
+    again, _ = frame()                       # the shader as shipped once the shift is closed
+    np.testing.assert_array_equal(ids_same, ids0)
+    np.testing.assert_array_equal(same.alpha, shipped.alpha)
+    np.testing.assert_array_equal(again.alpha, shipped.alpha)
+    changed = (ids_moved != ids0).mean()
+    print("subsamples changed", changed, "coverage", shipped.alpha.sum(), moved.alpha.sum())
+    assert changed > 0.002
+    assert abs(moved.alpha.sum() / shipped.alpha.sum() - 1) < 0.03
+    assert np.abs(moved.alpha - shipped.alpha).max() > 0

@@ -46,7 +46,8 @@ LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 THIN_LEAF = ("--n", "1.2", "--cab", "8", "--car", "2", "--cw", "0.004", "--cm", "0.0015")
 
 
-def build_tree(name: str, directory: Path) -> Path:
+def build_tree(name: str, directory: Path, extra: tuple = ()) -> Path:
+    """Build the bench tree ``name`` into ``directory`` (``extra``: more ``vegbake build`` arguments)."""
     run = [sys.executable, "-m", "vegbake"]
     if name.endswith(".glb"):
         return Path(name)
@@ -78,7 +79,7 @@ def build_tree(name: str, directory: Path) -> Path:
                          f"sap:PRESET or a .glb")
     glb = directory / f"{name}.glb"
     subprocess.run([*run, "build", str(obj), "-o", str(glb), "--leaf-size", "64", "--ao-rays",
-                    "8", "--noise-size", "32", *leaf, "-q"], check=True)
+                    "8", "--noise-size", "32", *leaf, *extra, "-q"], check=True)
     return glb
 
 

@@ -3,7 +3,7 @@ sky and camera (bench/glow_reference.py says what each gets), view by view.
 
     python bench/bench_glow_cycles.py [--tree paper|oak|ez:PRESET|FILE.glb ...]
         [--samples 32] [--size 256x192] [--out bench/glow_cycles.json] [--images DIR]
-        [--option NAME=VALUE ...] [--cycles-cache DIR] [--sky-only] [--flat-leaves]
+        [--option NAME=VALUE ...] [--cycles-cache DIR] [--sky-only] [--flat-leaves] [--build-arg ARG ...]
 
 Views: backlit (sun 20 deg up behind the crown) and front-lit (behind the camera), each
 with and without translucency, the camera at 1.6 m eye height (bench/bench_glow.py's
@@ -195,6 +195,8 @@ def main(argv=None):
     ap.add_argument("--sky-only", action="store_true",
                     help="the sun's illuminance 0 in both renderers: the sky's light alone (the "
                          "sun's part is a run without it less this one)")
+    ap.add_argument("--build-arg", action="append", default=[],
+                    help="one more `vegbake build` argument for the bench's trees (e.g. --ao-rays=64; repeat for more)")
     ap.add_argument("--flat-leaves", action="store_true",
                     help="Cycles' leaves without their normal maps (the harness before §18's fix)")
     args = ap.parse_args(argv)
@@ -212,7 +214,7 @@ def main(argv=None):
     tmp = tempfile.TemporaryDirectory()
     out = {"load_average": list(os.getloadavg())}
     for t in args.tree or ["paper", "oak"]:
-        glb = build_tree(t, Path(tmp.name))
+        glb = build_tree(t, Path(tmp.name), tuple(args.build_arg))
         folder = (args.cycles_cache or Path(tmp.name)) / f"cycles_{glb.stem}"
         res = compare(glb, folder, size=size,
                       samples=args.samples, options=options, bounces=args.bounces,

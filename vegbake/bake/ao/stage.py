@@ -325,7 +325,9 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
     cast_kw: dict[str, Any] = dict(sampling=options.sampling, max_distance=float(max_distance), bias=float(bias), transmit=transmit,
                    max_layers=int(options.max_layers), min_throughput=float(options.min_throughput),
                    mode=options.transmission, threads=int(options.threads))
-    pilot, rays, reuse = None, options.rays, None
+    pilot: dict | None = None
+    reuse: dict | None = None
+    rays = options.rays
     # with the roulette, a 1 - tau share of the recorded rays stops at its first leaf and is kept
     kept = 1.0 - float(np.max(transmit)) if options.transmission == "stochastic" else 1.0
 
@@ -368,6 +370,7 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
                 target_error=options.target_error, progress=bar, record=record, **cast_kw)
             hits = None if record is None else record.hits
         else:
+            assert pilot is not None  # the pilot's estimates are reused
             done, entry, rest = reused_points(reuse, pts.slot_point, q)
             pilot["reused_points"] = int(len(done))
             record = None if want is None else HitRecord(want[rest], stride)
@@ -377,8 +380,10 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
             values, stderr, n = np.empty((q, 3)), np.empty(q), np.empty(q, np.int64)
             values[rest], stderr[rest], n[rest] = v, se, n_rest
             values[done], stderr[done], n[done] = reuse["values"][entry], reuse["stderr"][entry], 2 * reuse["rays"]
-            hits = None if record is None else merged_hits(reuse, want, pts.slot_point, done, entry, rest,
-                                                           record.hits)
+            hits = None
+            if record is not None:
+                assert want is not None and record.hits is not None
+                hits = merged_hits(reuse, want, pts.slot_point, done, entry, rest, record.hits)
             reuse = record = None  # the pilot's and the bake's own records are merged into hits
     if pilot is not None:
         cast += pilot["queries"]
@@ -412,6 +417,7 @@ def bake_ao(trunk: Mesh, leaves: Mesh | None, options: AOOptions, ctx: Context, 
 
     rows = None
     if hits is not None:
+        assert want is not None  # hits are recorded for the wanted points only
         rank = np.cumsum(want) - 1
         rows = rank[pts.slot_point[n_trunk:].reshape(2, n_leaf).T]
     return AOResult(trunk=f32(trunk_ao), leaves_front=f32(front), leaves_back=f32(back),

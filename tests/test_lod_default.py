@@ -124,6 +124,9 @@ def test_a_mesh_level_failing_at_the_next_levels_height_is_not_drawn_there(
         def __init__(self, glb, **kw):
             self.renders = self.hits = 0
 
+        def release(self, keep=None):
+            pass
+
         def criteria(self, k, h, viewport=None, *, full=False):
             calls.append((k, h, viewport))
             ok = (k == 3 and h == 5.7) or (k == 1) or (k == 2 and h > 5.7)
@@ -257,6 +260,29 @@ def test_bench_renders_lod0_once_and_matches_measure_criteria(small_tree, tmp_pa
 
 
 @requires_gpu()
+def test_bench_keeps_lod0_and_one_levels_renderer(small_tree):
+    """A renderer holds its level's buffers and maps (about 200 MiB each on the 157 000-triangle
+    conifer, whose LOD stage peaked at 2279 MiB holding them all; 1806 MiB now): the bench keeps
+    LOD 0's and the level it measures, and a level measured again after its renderer was
+    released gives the same row."""
+    from vegbake.io.gltf_write import write_glb_bytes
+    from vegbake.lod.chain import share_levels
+    from vegbake.lod.measured import Bench
+    from vegbake.pipeline import Context
+
+    levels = share_levels(small_tree, (0.55, 0.30), Context(verbosity=0))
+    placed = tuple(dataclasses.replace(lv, switch_height=64.0 / 2 ** lv.index) for lv in levels)
+    bench = Bench(write_glb_bytes(small_tree.replace(lods=placed)))
+    first = bench.criteria(1, 16.0, full=True)
+    assert set(bench.renderers) == {0, 1}
+    bench.criteria(2, 16.0, full=True)
+    assert set(bench.renderers) == {0, 2}
+    assert bench.criteria(1, 16.0, full=True) == first
+    bench.release()
+    assert bench.renderers == {}
+
+
+@requires_gpu()
 def test_impostor_is_baked_once_per_content(small_tree, tmp_path):
     """The second bake of the same LOD 0 reads the first from the cache: the same arrays, so
     the same file bytes."""
@@ -304,6 +330,9 @@ def test_the_impostor_is_measured_as_the_file_drawing_it_from_each_rung_writes_i
             doc, _ = read_glb(glb)
             self.sways = bool(doc["nodes"][0]["extras"]["vegbake_lod"]["levels"][-1]["animated"])
             self.renders = self.hits = 0
+
+        def release(self, keep=None):
+            pass
 
         def criteria(self, k, h, viewport=None, *, full=False):
             calls.append((k, h, self.sways))

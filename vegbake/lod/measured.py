@@ -222,17 +222,32 @@ class Bench:
         self.hits = 0                   # rows read from the cache
 
     def _renderer(self, k: int, side: int):
+        """Level ``k``'s renderer at ``side`` px; LOD 0's and one other level's are kept.
+
+        A renderer holds its level's buffers, shadow and leaf-layer maps (about 200 MiB on
+        a 157 000-triangle conifer on lavapipe); the search measures one level after the
+        other, so the others are released before a new one is made (the frames are the
+        same: a renderer starts from LOD 0's exposure at every frame)."""
         from ..viewer.render import Renderer, RenderOptions
 
         big = side * self.supersample
         r = self.renderers.get(k)
         if r is None:
+            if [j for j in self.renderers if j not in (0, k)]:
+                self.release(keep=0)
             opts = RenderOptions(width=big, height=big, time=self.time,
                                  shadow_size=self.shadow_size, ground=False)
             r = self.renderers[k] = Renderer(self.scene.level(k), opts, device=self.device)
         elif (r.options.width, r.options.height) != (big, big):
             r.set_options(width=big, height=big)
         return r
+
+    def release(self, keep=None) -> None:
+        """Drop the renderers (all, or all but level ``keep``'s); made again when asked."""
+        import gc
+
+        self.renderers = {j: r for j, r in self.renderers.items() if j == keep}
+        gc.collect()                                       # wgpu frees on the objects' drop
 
     def _frame(self, r, cam, t):
         from .measure import render_frame
@@ -373,6 +388,8 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
                     0.99 * float(top) / 2 ** (len(levels) - 1))
             m = {**meta, "impostor": type(impostor)(**{**impostor.__dict__,
                                                        "switch_height": s})}
+            for b in benches:                              # one bench's renderers at a time
+                b.release()
             imp_bench[sways] = Bench(write_glb_bytes(tree.replace(lods=placed, meta=m)),
                                      supersample=supersample, cache=cache)
             benches.append(imp_bench[sways])
@@ -413,6 +430,9 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
     # each mesh level also at the next drawn level's switch height (the mesh levels' camera)
     nexts: dict = {}
 
+    for b in benches[1:]:                                  # the impostor's benches are done
+        b.release()
+
     def passes_at(i, h):
         nexts[i] = {c: v for c, v in bench.criteria(entries[i], h, None).items()
                     if c in ROW_KEYS}
@@ -430,6 +450,8 @@ def measure_chain(tree, levels, impostor, *, top: float, supersample: int = 4, l
             log(f"level {entries[i]} at the next level's {nexts[i]['pixels']:g} px: "
                 + ("pass" if nexts[i]["pass"] else "fail -> left out"))
     renders, hits = sum(b.renders for b in benches), sum(b.hits for b in benches)
+    for b in benches:
+        b.release()
     if results:
         results[-1]["bench"] = {"renders": renders, "cached": hits}
     if log is not None:

@@ -179,9 +179,11 @@ def test_an_interrupt_while_the_build_waits_for_the_ao_stops_it(src, tmp_path, c
         for t in timers:
             t.cancel()
             t.join()
-    assert code != 0 and "Traceback" not in err
-    assert finished == []  # cancelled at a chunk, not cast to its end
-    assert time.monotonic() < deadline[0] - 10.0  # stopped within 10 s of the signal, not when the hold ran out
+    waited = time.monotonic() - (deadline[0] - 20.0)  # from the timer's start
+    seen = f"exit {code}, AO cast to its end: {finished}, {waited:.1f} s after the timer, stderr: {err[-400:]!r}"
+    assert code != 0 and "Traceback" not in err, seen
+    assert finished == [], seen  # cancelled at a chunk, not cast to its end
+    assert waited < 10.0, seen  # stopped within 10 s of the signal, not when the hold ran out
     assert not (tmp_path / "z.glb").exists()
     assert not [t for t in threading.enumerate() if t.name.startswith("vegbake-ao")]
 

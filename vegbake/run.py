@@ -105,8 +105,8 @@ def bake_tree(tree: Tree, *, hier: HierarchyOptions = HierarchyOptions(),
             except BaseException:
                 pass
             raise
-        ao_ctx.show_progress()
-        try:
+        try:  # every way out of here sets the cancel, a Ctrl-C in show_progress included
+            ao_ctx.show_progress()
             if not side.done():  # the export's work that does not read the AO, while it casts
                 ctx.__dict__["_export_memo"] = prepare_export(tree, getattr(ctx, "cache", None))
             ao = wait_for(side).ao

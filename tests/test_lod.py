@@ -348,7 +348,8 @@ def test_lods_and_budget_on_eztree(eztree_built, tmp_path):
     paths = []
     for name, (_, tree, _, _) in sorted(eztree_built.items()):
         ctx = Context(verbosity=0)
-        # the coverage calibration (1-2 s a level) on one seed of each preset, for time
+        # the coverage calibration (1-2 s a level) on one seed of each preset, for time (in
+        # both chains: the targeted chain calibrating all 48 trees was 24 of the test's 57 s)
         calibrate = name.endswith("_s1")
         out = lod_stage(tree, LodOptions(levels=4, screen_height=300.0, error_px=0.5, method="halving",
                                          cell_px=1.0, coverage=calibrate), ctx)
@@ -387,7 +388,7 @@ def test_lods_and_budget_on_eztree(eztree_built, tmp_path):
         paths.append(p)
         # the targeted chain: about half the triangles per level, switch from the metric
         rt = lod_stage(tree, LodOptions(levels=3, screen_height=300.0, error_px=0.5, method="halving",
-                                        cell_px=1.0, ratio=0.5), ctx)
+                                        cell_px=1.0, ratio=0.5, coverage=calibrate), ctx)
         tris = [lv.triangles for lv in rt.lods]
         assert tris[0] > tris[1] > tris[2], (name, tris)
         if rt.leaves is not None and rt.leaves.n_faces:

@@ -87,6 +87,36 @@ def test_glsl_compiles(name, stage, variables):
     assert spirv[:4] == b"\x03\x02#\x07"
 
 
+@requires_glslang()
+def test_a_glsl_source_is_compiled_once_and_a_failure_every_time(monkeypatch):
+    """The SPIR-V of a source and stage is kept for the process (each renderer and wind
+    animator of the GLSL path started glslangValidator again: 18 s of one test's 40 frames);
+    a source that fails to compile raises on every call, not from a cache."""
+    import subprocess
+
+    from vegbake.viewer import gpu
+
+    runs = []
+    real = subprocess.run
+
+    def counted(*args, **kwargs):
+        runs.append(args[0])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(gpu.subprocess, "run", counted)
+    src = shaders.load("animate.comp", "glsl", WIND_GROUP=0, LEAVES=1, MOTION_VECTORS=1)
+    src += "\n// test_a_glsl_source_is_compiled_once\n"          # not compiled before in this process
+    first = gpu.compile_glsl(src, "comp")
+    assert gpu.compile_glsl(src, "comp") == first and first[:4] == b"\x03\x02#\x07"
+    assert len(runs) == 1
+    assert gpu.compile_glsl(src + "// another source\n", "comp") == first and len(runs) == 2
+    bad = "#version 450\nvoid main() { undefined_call(); }\n"
+    for _ in range(2):
+        with pytest.raises(shaders.ShaderError, match="glslangValidator failed"):
+            gpu.compile_glsl(bad, "comp")
+    assert len(runs) == 4
+
+
 def test_every_glsl_stage_file_is_covered():
     stages = {n for n in shaders.list_shaders("glsl") if not n.endswith(".glsl")}
     assert stages == {n for n, _, _ in GLSL_VARIANTS}

@@ -10,8 +10,8 @@ The device is passed in everywhere (no global state beyond the cached default de
 
 from __future__ import annotations
 
+import functools
 import os
-
 import shutil
 import subprocess
 import tempfile
@@ -160,7 +160,16 @@ def pack_rest_vertices(positions, normals, weights, rows, tangents=None, pivots=
 
 
 def compile_glsl(source: str, stage: str) -> bytes:
-    """Compile GLSL 4.50 to SPIR-V with glslangValidator (``stage``: comp, vert or frag)."""
+    """Compile GLSL 4.50 to SPIR-V with glslangValidator (``stage``: comp, vert or frag).
+
+    The same source and stage compile once per process (the SPIR-V kept, a failure not):
+    every renderer and wind animator of a GLSL path used to start glslangValidator again
+    for the same shader, about 0.1 s a start."""
+    return _compile_glsl(source, stage)
+
+
+@functools.lru_cache(maxsize=64)
+def _compile_glsl(source: str, stage: str) -> bytes:
     exe = shutil.which("glslangValidator")
     if exe is None:
         raise GPUUnavailableError("glslangValidator is not installed", stage="shaders",

@@ -62,6 +62,9 @@ def get_device():
             raise GPUUnavailableError("wgpu is not installed", stage="viewer",
                                       fix="pip install 'vegbake[viewer]'") from exc
         _private_runtime_dir()
+        from .ffi_types import speed_up_wgpu
+
+        speed_up_wgpu()                    # each struct type's first use: ~50 ms -> ~5 ms
         adapter = wgpu.gpu.request_adapter_sync(power_preference="high-performance")
         if adapter is None:
             raise GPUUnavailableError("no GPU adapter found", stage="viewer",

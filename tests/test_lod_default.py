@@ -252,6 +252,7 @@ def test_bench_renders_lod0_once_and_matches_measure_criteria(small_tree, tmp_pa
     again = Bench(glb, cache=cache)
     assert again.criteria(2, 16.0, full=True) == rows[1] and again.renders == 0
     assert again.hits == 1
+    assert again._loaded is None            # a cached rung never reads the chain's scene
     from vegbake.lod.measured import CACHE_KIND
 
     other = Bench(write_glb_bytes(small_tree.replace(lods=placed[:2])), cache=cache)

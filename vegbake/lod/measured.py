@@ -211,7 +211,8 @@ class Bench:
                  shadow_size: int = 2048):
         from ..viewer.gpu import get_device
 
-        self.scene = _scene(glb)
+        self._glb: bytes | None = glb     # read into a scene when a rung is first rendered
+        self._loaded = None
         self.sha = hashlib.sha256(glb).hexdigest()
         self.supersample, self.cache, self.time = int(supersample), cache, float(time)
         self.shadow_size = int(shadow_size)
@@ -220,6 +221,14 @@ class Bench:
         self.lod0: dict = {}            # (pixels, azimuth, viewport) -> (frame, floor, stats)
         self.renders = 0                # frames rendered (for the report and the tests)
         self.hits = 0                   # rows read from the cache
+
+    @property
+    def scene(self):
+        """The chain's viewer scene, read on first use: a build whose rungs all come from the
+        cache renders nothing and never reads it (paper's warm LOD stage: 0.67 s of 2.4 s)."""
+        if self._loaded is None:
+            self._loaded, self._glb = _scene(self._glb), None
+        return self._loaded
 
     def _renderer(self, k: int, side: int):
         """Level ``k``'s renderer at ``side`` px; LOD 0's and one other level's are kept.

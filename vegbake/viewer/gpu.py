@@ -64,7 +64,7 @@ def get_device():
         _private_runtime_dir()
         from .ffi_types import speed_up_wgpu
 
-        speed_up_wgpu()                    # each struct type's first use: ~50 ms -> ~5 ms
+        speed_up_wgpu()                    # `vegbake view --screenshot` 2.82 -> 1.96 s (ffi_types.py)
         adapter = wgpu.gpu.request_adapter_sync(power_preference="high-performance")
         if adapter is None:
             raise GPUUnavailableError("no GPU adapter found", stage="viewer",
@@ -167,7 +167,7 @@ def compile_glsl(source: str, stage: str) -> bytes:
 
     The same source and stage compile once per process (the SPIR-V kept, a failure not):
     every renderer and wind animator of a GLSL path used to start glslangValidator again
-    for the same shader, about 0.1 s a start."""
+    for the same shader, about 0.17 s a start (80 starts were 14 s of one test)."""
     return _compile_glsl(source, stage)
 
 

@@ -8,8 +8,8 @@ use costs pycparser a few hundred lines, and a process that renders uses about 8
 Measured in fresh processes (5 interleaved pairs, quiet 2-core machine): ``vegbake view
 tree.glb --screenshot`` 2.82 -> 1.96 s median, the same PNG; a cold default LOD chain of the
 demo tree (``--no-ao --no-cache``, 2 pairs) 24.4 / 23.2 -> 23.0 / 23.2 s (within the runs'
-spread; cProfile's 4-8 s for the parsing is mostly the profiler's own cost), the same GLB.  A typedef
-name that does not occur in the parsed string cannot change how pycparser reads it, so
+spread; cProfile's 4-8 s for the parsing is mostly the profiler's own cost), the same GLB.
+A typedef name that does not occur in the parsed string cannot change how pycparser reads it, so
 :func:`speed_up` hands cffi's parser only those that occur.  The parsed types, and so every
 struct and every frame, are the same.
 

@@ -64,7 +64,7 @@ def get_device():
         _private_runtime_dir()
         from .ffi_types import speed_up_wgpu
 
-        speed_up_wgpu()                    # `vegbake view --screenshot` 2.82 -> 1.96 s (ffi_types.py)
+        speed_up_wgpu()         # `vegbake view --screenshot` 2.82 -> 1.96 s (ffi_types.py)
         adapter = wgpu.gpu.request_adapter_sync(power_preference="high-performance")
         if adapter is None:
             raise GPUUnavailableError("no GPU adapter found", stage="viewer",

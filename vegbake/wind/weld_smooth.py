@@ -178,14 +178,13 @@ def smooth_bands(positions, edges, free, weights, rows, curve, anchor=None, anch
         """Free vertices' values (m, c): edges ``link`` tie their ends' values, edges
         ``pull`` pull each free end towards 0; fixed ends enter as data."""
         gl, gp = np.where(link, g, 0.0), np.where(pull, g, 0.0)
-        diag = np.zeros(m)
-        for i in (ia, ib):
-            np.add.at(diag, i[i >= 0], gl[i >= 0] + gp[i >= 0])
-        anc = _ANCHOR if anchor is None else np.maximum(anchor, _ANCHOR)
-        scale = np.zeros(m)
+        diag, scale = np.zeros(m), np.zeros(m)   # all of a vertex's edges; those its anchor counts
         for i, c in zip((ia, ib), counts):
-            s = (i >= 0) & c
+            s = i >= 0
+            np.add.at(diag, i[s], gl[s] + gp[s])
+            s &= c
             np.add.at(scale, i[s], gl[s] + gp[s])
+        anc = _ANCHOR if anchor is None else np.maximum(anchor, _ANCHOR)
         scale = np.where(scale > 0, scale, diag)
         anchor_ = np.where(diag > 0, anc * scale, 1.0)
         both = link & (ia >= 0) & (ib >= 0)

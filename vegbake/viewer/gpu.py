@@ -162,17 +162,13 @@ def pack_rest_vertices(positions, normals, weights, rows, tangents=None, pivots=
     return rec.tobytes()
 
 
+@functools.lru_cache(maxsize=64)
 def compile_glsl(source: str, stage: str) -> bytes:
     """Compile GLSL 4.50 to SPIR-V with glslangValidator (``stage``: comp, vert or frag).
 
     The same source and stage compile once per process (the SPIR-V kept, a failure not):
     every renderer and wind animator of a GLSL path used to start glslangValidator again
     for the same shader, about 0.17 s a start (80 starts were 14 s of one test)."""
-    return _compile_glsl(source, stage)
-
-
-@functools.lru_cache(maxsize=64)
-def _compile_glsl(source: str, stage: str) -> bytes:
     exe = shutil.which("glslangValidator")
     if exe is None:
         raise GPUUnavailableError("glslangValidator is not installed", stage="shaders",

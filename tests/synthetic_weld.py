@@ -4,7 +4,8 @@
 surface; every output triangle keeps the tube it came from (manifold keeps each input triangle's face id), so
 the true branch of every triangle, every tube's parent and the attachment are known
 exactly.  :func:`y_tree` is a Y: a trunk and one side branch leaving it at 45 degrees,
-starting on the trunk's axis as generators do.
+starting on the trunk's axis as generators do; :func:`bridged_y_tree` the same Y whose branch's
+outer part hangs on by degenerate triangles only.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import numpy as np
 from vegbake.metrics import GroundTruth
 from vegbake.tree import Mesh, Tree
 
-__all__ = ["tube", "welded_tubes", "y_tree", "tree_of", "bent_leader_tree"]
+__all__ = ["tube", "welded_tubes", "y_tree", "tree_of", "bent_leader_tree", "bridged_y_tree"]
 
 
 def tube(centres, radii, sides=12):
@@ -164,3 +165,40 @@ def bent_leader_tree(bend=35.0, side=10.0, sides=12, r_trunk=0.1, r_side=0.085, 
                   np.linspace(r_side, 0.5 * r_side, 11), sides)
     out = welded_tubes([trunk, branch])
     return tree_of(*out, parent=[-1, 0], attach=[np.nan, at / 0.1])
+
+
+def bridged_y_tree(gap=0.03, ring=8):
+    """The welded Y of :func:`y_tree` whose branch's outer part hangs on by slivers only.
+
+    The branch is cut at its ring ``ring``: the part beyond it gets its own copy of that ring
+    and moves ``gap`` m further out along the branch, and one degenerate triangle per ring
+    vertex ``(k_j, k'_j, k'_j)`` joins each vertex to its copy, so that the two parts are one
+    surface only through edges that no proper triangle holds (as the collapsed sliver
+    triangles at a welded twig's tip do, ez-tree Bush 3).
+
+    Returns
+    -------
+    tree : Tree
+        Trunk only (no truth: the true answer is the Y's, two pieces).
+    outer : (u,) int64
+        Vertex ids of the branch's outer part (the ring copy included).
+    """
+    tree, truth = y_tree()
+    pos, faces = tree.trunk.positions.copy(), tree.trunk.faces.copy()
+    d = np.array([np.sin(np.radians(45)), np.cos(np.radians(45)), 0.0])
+    k = truth.rings[1][ring]
+    along = (pos - [0.0, 1.0, 0.0]) @ d
+    outer_f = (truth.face_branch == 1) & (along[faces] >= along[k].min() - 1e-6).all(axis=1)
+    n = len(pos)
+    copy = np.arange(n)
+    copy[k] = n + np.arange(len(k))
+    pos = np.vstack([pos, pos[k]])
+    faces[outer_f] = copy[faces[outer_f]]
+    outer = np.unique(faces[outer_f])
+    pos[outer] += gap * d
+    faces = np.vstack([faces, np.stack([k, copy[k], copy[k]], axis=1)])
+    from vegbake.io.mesh import _area_weighted_normals
+
+    trunk = Mesh(positions=pos, normals=_area_weighted_normals(pos, faces),
+                 uvs=np.zeros((len(pos), 2)), faces=faces, name="trunk")
+    return Tree(trunk=trunk, leaves=None, source="synthetic"), outer

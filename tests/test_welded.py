@@ -125,6 +125,39 @@ def test_blend_is_continuous_across_the_cut(y_built):
     assert np.all(np.diff(w[far, 1][o]) >= -1e-4)
 
 
+def test_a_part_joined_by_slivers_only_keeps_its_branch():
+    """A vertex whose descent path steps along an edge that only degenerate triangles hold
+    (no level-set node there) is anchored further down its path, on its own branch, not at
+    the component's base (the trunk): before, the Y's outer branch part (49 of its 61
+    vertices) became a third piece swaying as the trunk (worst edge 4.9 %; on bush_3_s2 a
+    twig tip took a limb's weights and a 1 mm edge changed length by 14 444 %)."""
+    import synthetic_weld
+
+    tree, outer = synthetic_weld.bridged_y_tree()
+    built, ctx = _build(tree)
+    br = built.branches
+    assert ctx.counts["welded_splits"] == 1
+    assert br.n_branches == 2 and br.parent.tolist() == [-1, 0]
+    assert (br.vertex_branch[outer] == 1).all()
+    # the branch's outer part sways as the branch: its arc length runs on past the bridge
+    assert br.vertex_s[outer].min() >= 0.75 and br.vertex_s[outer].max() <= br.length[1] + 1e-6
+    edge = mw.edge_stretch(built)
+    assert edge.max() <= 0.02, np.sort(edge)[-5:]     # measured 1.17 % (4.9 % before)
+
+
+def test_descent_anchors_walk_past_a_step_without_a_level_node():
+    """On a path 0-1-2-3 (f = 0, 1.5, 2.5, 3.5, h = 1) whose step 2 -> 1 is not a level-set
+    edge, vertex 2 and 3 are anchored at vertex 1's crossing (level 1), not at the base."""
+    f = np.array([0.0, 1.5, 2.5, 3.5])
+    pred = np.array([-9999, 0, 1, 2])
+    edges = np.array([[0, 1], [2, 3]])
+    kv, ptr, edge, crossed = welded.descent_anchors(f, 1.0, pred, edges)
+    assert kv.tolist() == [0, 1, 2, 3]
+    assert crossed.tolist() == [False, True, False, True]
+    assert ptr.tolist() == [0, 1, 1, 3]
+    assert edge[1] == 0 and edge[3] == 1
+
+
 def test_a_tube_tree_is_never_split(eztree_corpus):
     """Separate tubes (every ez-tree tree) never reach the welded segmentation."""
     import corpus

@@ -29,8 +29,10 @@ surface** (a sampled Reeb graph of the geodesic distance from the tree's base):
    bends or curls past a straighter side branch); where that arm and the aligned one are
    about as thick, it is a fork.
 5. Every vertex joins the loop its descent path crosses first (so every vertex belongs to
-   exactly one branch), then the edges between branches are removed: each piece is a
-   component of its own, which the existing skeleton and hierarchy stages link.
+   exactly one branch; a step along an edge that only degenerate slivers hold has no loop
+   and is walked past, :func:`descent_anchors`), then the edges between branches are
+   removed: each piece is a component of its own, which the existing skeleton and hierarchy
+   stages link.
 
 The cut runs where the level set separates, on the upper side of the junction's crotch; the
 child's underside below that saddle starts on the parent's side.  The wind stage blends the
@@ -47,7 +49,7 @@ from scipy.sparse import csgraph
 from .welded_levels import best_child, levels_graph, pointer_jump, subtree_max
 from .welded_pieces import WeldSplit, finish, refine_cuts
 
-__all__ = ["WeldSplit", "split_welded", "refine_cuts", "PRUNE", "FORK_RATIO",
+__all__ = ["WeldSplit", "split_welded", "descent_anchors", "refine_cuts", "PRUNE", "FORK_RATIO",
            "BLEND_RADII", "BLEND_FOOT", "blend_lengths"]
 
 #: Spacing of the level sets, in median edge lengths of the welded components.
@@ -98,6 +100,57 @@ def blend_lengths(radius, length, vertex_branch, vertex_s, weld_dist):
                       0.5 * np.asarray(length, np.float64))
 
 
+def descent_anchors(f, h, pred, edges):
+    """Where each vertex's descent path (Dijkstra predecessors) first crosses a level set.
+
+    A step ``v -> pred[v]`` crosses the levels ``kv[pred[v]] + 1 .. kv[v]`` (``kv`` = floor of
+    ``f / h``); its loop node exists only when the step is an edge of the level-set graph,
+    i.e. of a non-degenerate candidate triangle.  A step along an edge that only degenerate
+    triangles hold (a sliver whose two corners the weld merged: ez-tree Bush 3's twig tips)
+    has no node: such a step is walked past, to the next crossing further down, instead of
+    ending the walk at the component's base loop (its root branch: bush_3_s2's twig tip went
+    to the stem's piece, then to a 16 m limb's, and swayed with it; one 1 mm edge there
+    changed length by 14 444 %).
+
+    Parameters
+    ----------
+    f : (w,) float
+        Geodesic distance from the component's base.
+    h : float
+        Level spacing.
+    pred : (w,) int
+        Dijkstra predecessors (negative at the sources and unreached vertices).
+    edges : (e, 2) int
+        Level-set graph edges, smaller id first, sorted by ``edges[:, 0] * w + edges[:, 1]``.
+
+    Returns
+    -------
+    kv : (w,) int64
+        Level below each vertex.
+    ptr : (w,) int64
+        The first vertex on each vertex's descent path (itself included) whose step crosses a
+        level through an edge of ``edges``; a source where there is none.
+    edge : (w,) int64
+        Index into ``edges`` of each vertex's own step (valid where ``crossed``).
+    crossed : (w,) bool
+        The vertex's step crosses a level through an edge of ``edges``.
+    """
+    w = len(f)
+    kv = np.floor(f / h).astype(np.int64)
+    has_pred = pred >= 0
+    pv = np.where(has_pred, pred, np.arange(w))
+    key = np.minimum(pv, np.arange(w)) * w + np.maximum(pv, np.arange(w))
+    esearch = edges[:, 0] * w + edges[:, 1]
+    edge = np.minimum(np.searchsorted(esearch, key), max(len(edges) - 1, 0))
+    crossed = has_pred & (kv > kv[pv])
+    if len(edges):
+        crossed &= esearch[edge] == key
+    else:
+        crossed[:] = False
+    ptr = pointer_jump(np.where(crossed, np.arange(w), pv))
+    return kv, ptr, edge, crossed
+
+
 def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     """Cut every branching non-tube component into branch pieces (module docstring).
 
@@ -145,27 +198,18 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     node_edge, node_level, loop, n_loops, node_of, ka = levels_graph(f, h, edges, fw)
     if n_loops == 0:
         return None
-    # each vertex's anchor: the node where its descent path crosses its own level
-    kv = np.floor(f / h).astype(np.int64)
-    pv = np.where(pred >= 0, pred, np.arange(w))
-    crossed = (kv > kv[pv]) & (pred >= 0)
-    ptr = pointer_jump(np.where(crossed, np.arange(w), pv))
+    # each vertex's anchor: the node where its descent path first crosses a level
+    kv, ptr, anchor_edge, crossed = descent_anchors(f, h, pred, edges)
     # loops: 0..n_loops-1; one base loop per candidate component: n_loops + comp rank
     base_of_comp = np.full(n_comp, -1, np.int64)
     base_of_comp[np.nonzero(cand)[0]] = n_loops + np.arange(int(cand.sum()))
     n_all = n_loops + int(cand.sum())
-    esearch = edges[:, 0] * w + edges[:, 1]
 
     def anchor_loop(v):
         p = ptr[v]
-        has = (kv[v] >= 1) & (pred[p] >= 0) & (kv[p] > kv[np.maximum(pred[p], 0)])
-        u = np.maximum(pred[p], 0)
-        eid = np.searchsorted(esearch, np.minimum(u, p) * w + np.maximum(u, p))
-        eid = np.minimum(eid, len(edges) - 1)
-        ok = has & (esearch[eid] == np.minimum(u, p) * w + np.maximum(u, p))
-        nd = node_of(eid, np.maximum(kv[v], 1))
+        nd = node_of(anchor_edge[p], np.maximum(kv[p], 1))
         nd = np.clip(nd, 0, len(loop) - 1)
-        return np.where(ok, loop[nd], base_of_comp[comp_w[v]])
+        return np.where(crossed[p], loop[nd], base_of_comp[comp_w[v]])
 
     # 3. parent loop of every loop: through the lower ends of its crossed edges
     le = edges[node_edge]

@@ -141,6 +141,63 @@ def test_orphan_twig_attaches_with_a_counted_warning():
     assert sum(ctx.warnings.values()) == 1
 
 
+def _detached_branch_tree(tip_gap, base_gap=0.45):
+    """A trunk, a limb B (a side branch of it) and a detached branch D that touches nothing.
+
+    D's thick base (radius 0.05) lies ``base_gap`` from the trunk's axis (the trunk's radius
+    there 0.135); its thin tip (0.005) lies
+    ``tip_gap`` from B's axis (B's radius there 0.0175), off B's side.  Returns the tree and
+    D's tip.
+    """
+    limb_dir = np.array([1.0, 0.6, 0.0]) / np.linalg.norm([1.0, 0.6, 0.0])
+    on_limb = np.array([0.0, 1.5, 0.0]) + 1.5 * limb_dir
+    base = np.array([base_gap, 2.6, 0.0])
+    tip = on_limb + [0.0, 0.0, tip_gap]
+    parts = [tube([0, 0, 0], [0, 1, 0], 4.0, 0.2, 0.1, sides=12, rings=9),
+             tube([0, 1.5, 0], limb_dir, 2.0, 0.04, 0.01, sides=8, rings=6),
+             tube(base, tip - base, np.linalg.norm(tip - base), 0.05, 0.005, sides=8, rings=6)]
+    pos, nrm, uv, fac = merge(parts)
+    return Tree(source="detached", trunk=Mesh(pos, nrm, uv, fac)), tip
+
+
+def _detached(out):
+    """The branches, the orphan (D) and the one stem (the trunk)."""
+    b = out.branches
+    assert b.orphan.sum() == 1 and (b.parent < 0).sum() == 1
+    return b, int(np.nonzero(b.orphan)[0][0]), int(np.nonzero(b.parent < 0)[0][0])
+
+
+def test_orphan_hangs_from_its_thick_end_when_its_tip_is_only_a_little_nearer():
+    # trellis_s41563 welded: a detached branch's tip was 2.04 base radii nearer a wrong
+    # branch than its base was to its parent, and it hung from its tip, upside down.  Here
+    # the tip is 0.35 from the limb's axis, the base 0.45 from the trunk's: 2 base radii
+    # nearer, under the 4 (parents.ORPHAN_TIP_RADII) a tip must win by
+    tree, _ = _detached_branch_tree(0.35)
+    out, ctx = run(tree)
+    b, d, trunk = _detached(out)
+    assert b.n_branches == 3 and b.orphans == 1 and sum(ctx.warnings.values()) == 1
+    assert b.parent[d] == trunk                      # before: the limb (by the tip)
+    np.testing.assert_allclose(b.base[d], [0.45, 2.6, 0.0], atol=0.03)  # before: the tip
+    assert b.radius[d] == pytest.approx(0.05, rel=0.15)
+    assert b.radius_tip[d] < 0.5 * b.radius[d]
+    assert b.level.tolist() == [0, 1, 1]
+
+
+def test_orphan_hangs_from_its_tip_where_the_tip_is_clearly_nearer_or_touching():
+    # tip 0.08 from the limb's axis (off its surface: not a contact), 7.4 base radii nearer
+    # than the base is to the trunk's; a tip within one base radius of the limb's axis (0.04,
+    # 0.0225 off its surface) touches it: it wins though only 3.4 base radii nearer (bush_3_s2
+    # welded: twig pieces whose tip is their true base)
+    for gap, base_gap in ((0.08, 0.45), (0.04, 0.21)):
+        tree, tip = _detached_branch_tree(gap, base_gap)
+        out, _ = run(tree)
+        b, d, trunk = _detached(out)
+        assert b.orphans == 1
+        assert b.parent[d] != trunk and b.parent[b.parent[d]] == trunk  # the limb
+        np.testing.assert_allclose(b.base[d], tip, atol=0.03)
+        assert b.radius[d] < 0.5 * b.radius_tip[d]
+
+
 def test_coincident_chain_junction_welds_into_one_branch():
     # a continuation whose first ring coincides with the previous tip ring is joined by
     # the weld: one logical branch, which is how a continuation is treated anyway

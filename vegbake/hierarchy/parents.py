@@ -47,6 +47,10 @@ GROUND_TOUCH_COST = 3.0
 THICK_END = 0.5
 #: Cost of making a floating branch a root (only when nothing else reaches it).
 FLOAT_ROOT_COST = 100.0
+#: An orphan hangs from its thin end (:data:`THICK_END`) only where that end is nearer its
+#: candidate by more than this many radii of the thick end, or touches it
+#: (:func:`_orphan_tip_penalty`).
+ORPHAN_TIP_RADII = 4.0
 
 
 def _candidate_edges(sk: Skeletons, size: float, opts: HierarchyOptions):
@@ -168,6 +172,34 @@ def _sibling_penalty(child, end, par, cost, at, dist, size, sk, opts):
 
 
 from .orphans import nearest_other as _nearest_other  # noqa: E402  (split out: issue #23)
+
+
+def _orphan_tip_penalty(end_r, other_r, dist, orphan_edge, size):
+    """(e,) extra cost of the orphan edges that would hang a branch from its thin end.
+
+    An orphan touches nothing, so its edges go to the nearest axis from either end (cost
+    ``ORPHAN_COST`` + axis distance / ``size``).  A branch tapers to its tip, so an edge at
+    the thin end (thinner than :data:`THICK_END` x the other end) costs
+    :data:`ORPHAN_TIP_RADII` thick-end radii more: the tip wins only where it is nearer by
+    more than that, or where it lies within one thick-end radius of the other branch's axis
+    (touching it).  Measured on the welded ez-tree corpus (docs/accuracy.md): trellis_s41563's
+    detached branch had its tip 2.04 thick-end radii nearer a wrong branch than its base was
+    to its parent (it hung upside down); bush_3_s2's twig pieces whose tip is their true base
+    are kept by the touch test (0.25 radii) and by the penalty (10.8 radii).
+
+    Parameters
+    ----------
+    end_r, other_r : (e,) float64
+        Radius of the child's end on each edge and of its other end.
+    dist : (e,) float64
+        Distance from that end to the other branch's axis.
+    orphan_edge : (e,) bool
+        The edge is an orphan's.
+    size : float
+        Trunk bounding-box diagonal (the unit of the orphan costs).
+    """
+    tip = orphan_edge & (end_r < THICK_END * other_r) & (dist > other_r)
+    return np.where(tip, ORPHAN_TIP_RADII * other_r / max(size, 1e-12), 0.0)
 
 
 def _unreached(n, par, child, rootable):
@@ -362,6 +394,7 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
         end = np.concatenate([end, se])
         par = np.concatenate([par, sp])
         orphan_edge = np.concatenate([orphan_edge, np.ones(len(sc), bool)])
+        axis_dist = np.concatenate([axis_dist, sd])
         cost = np.concatenate([cost, ORPHAN_COST + sd / max(size, 1e-12)])
         keep = np.isfinite(cost)
         lone = np.setdiff1d(unreached, sc)
@@ -373,6 +406,8 @@ def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyO
     other_r = np.where(end == 0, sk.radius1[child], sk.radius0[child])
     inside = np.zeros(len(child), bool)
     inside[:len(contact)] = contact
+    # an orphan hangs from its thick end unless its tip is much nearer, or touching
+    cost = cost + _orphan_tip_penalty(end_r, other_r, axis_dist, orphan_edge, size)
     thin = inside & (end_r < THICK_END * other_r) & np.isfinite(cost)
     pick = np.where(thin & (cost <= 1.0), cost + 1.0, cost)
     o = np.lexsort((pick, par, child))

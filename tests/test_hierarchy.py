@@ -239,7 +239,7 @@ def test_arborescence_is_the_minimum_on_random_graphs():
     """Chu-Liu/Edmonds against brute force over every parent choice (small random graphs)."""
     import itertools
 
-    from vegbake.hierarchy.parents import _edmonds
+    from vegbake.hierarchy.arborescence import edmonds as _edmonds
 
     rng = np.random.default_rng(7)
     for _ in range(60):

@@ -15,8 +15,8 @@
   nothing, ``GROUND_TOUCH_COST`` when one touches another branch (a twig hanging down to
   the ground is still a child).  A twig that touches nothing gets expensive edges to its
   nearest branches (an orphan, counted and warned about).
-* A minimum-cost arborescence (Chu-Liu/Edmonds, ``_edmonds``) picks one parent per branch; it is acyclic
-  by construction, and no rule requires a parent to be measured larger than its child.
+* A minimum-cost arborescence (Chu-Liu/Edmonds, :mod:`.arborescence`) picks one parent per
+  branch; it is acyclic by construction, and no rule requires a parent to be measured larger than its child.
   The attaching end (the base) is the end of the chosen edge.  A second candidate within
   ``ambiguity`` of the chosen cost marks the branch ambiguous (reported, not changed).
 * Continuations: a child that starts at its parent's open tip, about as thick as the tip,
@@ -172,6 +172,7 @@ def _sibling_penalty(child, end, par, cost, at, dist, size, sk, opts):
 
 
 from .orphans import nearest_other as _nearest_other  # noqa: E402  (split out: issue #23)
+from .arborescence import arborescence as _arborescence  # noqa: E402  (split out: #20)
 
 
 def _orphan_tip_penalty(end_r, other_r, dist, orphan_edge, size):
@@ -215,86 +216,6 @@ def _unreached(n, par, child, rootable):
     reached = np.zeros(n + 1, bool)
     reached[seen] = True
     return np.nonzero(~reached[:n])[0]
-
-
-def _arborescence(n, par, child, cost, end, k, root_cost, root_end):
-    """Minimum-cost arborescence over ``n`` branches hanging from a virtual root.
-
-    Each branch first takes its cheapest incoming edge (the root edge included); when that
-    makes no cycle it is the optimum, the common case; otherwise the cycles are contracted
-    and the contracted graph solved the same way (Chu-Liu/Edmonds, numpy).
-
-    Returns
-    -------
-    parent : (n,) int64
-        -1 for a stem.
-    base_end : (n,) int64
-        End of the branch on the chosen edge.
-    edge : (n,) int64
-        Index ``k`` of the chosen edge, -1 for a stem.
-    """
-    all_par = np.concatenate([np.full(n, -1, np.int64), par])
-    all_child = np.concatenate([np.arange(n), child])
-    all_cost = np.concatenate([root_cost, cost])
-    all_end = np.concatenate([root_end, end])
-    all_k = np.concatenate([np.full(n, -1, np.int64), k])
-    chosen = _edmonds(n, all_par, all_child, all_cost)
-    return all_par[chosen], all_end[chosen], all_k[chosen]
-
-
-def _cycles(parent):
-    """Nodes on cycles of a parent-pointer graph (-1: the root): (c,) cycle id per node, -1 off."""
-    n = len(parent)
-    cyc = np.full(n, -1, np.int64)
-    state = np.zeros(n, np.int8)  # 0 new, 1 on the current walk, 2 done
-    ncyc = 0
-    for start in range(n):  # every node is visited once over all walks
-        if state[start]:
-            continue
-        walk = []
-        v = start
-        while v >= 0 and state[v] == 0:
-            state[v] = 1
-            walk.append(v)
-            v = parent[v]
-        if v >= 0 and state[v] == 1:  # closed a cycle on this walk
-            i = walk.index(v)
-            cyc[walk[i:]] = ncyc
-            ncyc += 1
-        state[walk] = 2
-    return cyc, ncyc
-
-
-def _edmonds(n, par, child, cost):
-    """Chu-Liu/Edmonds minimum arborescence of nodes ``0..n-1`` hanging from a root (-1).
-
-    ``par``, ``child``, ``cost``: (e,) edges (``par`` -1 for the root).  Every node must have
-    an incoming edge.  Returns (n,) the chosen edge index of each node.
-    """
-    order = np.lexsort((par, cost, child))
-    first = np.r_[True, child[order][1:] != child[order][:-1]]
-    best = np.full(n, -1, np.int64)
-    best[child[order][first]] = order[first]
-    cyc, ncyc = _cycles(np.where(best >= 0, par[best], -1))
-    if ncyc == 0:
-        return best
-    # contract each cycle into one node; an edge entering a cycle costs what it saves
-    free = np.nonzero(cyc < 0)[0]
-    new_id = np.empty(n, np.int64)
-    new_id[free] = np.arange(len(free))
-    new_id[cyc >= 0] = len(free) + cyc[cyc >= 0]
-    m = len(free) + ncyc
-    u = np.where(par >= 0, new_id[np.maximum(par, 0)], -1)
-    v = new_id[child]
-    keep = u != v
-    adj = cost - np.where(cyc[child] >= 0, cost[best[child]], 0.0)
-    idx = np.nonzero(keep)[0]
-    sub = _edmonds(m, u[idx], v[idx], adj[idx])
-    out = best.copy()
-    for e in idx[sub]:  # the chosen entering edge of every (super)node
-        c = child[e]
-        out[c] = e  # in a cycle: this node takes the entering edge, the rest keep theirs
-    return out
 
 
 def order_and_link(sk: Skeletons, ground_y: float, size: float, opts: HierarchyOptions,

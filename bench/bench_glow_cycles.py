@@ -4,6 +4,7 @@ sky and camera (bench/glow_reference.py says what each gets), view by view.
     python bench/bench_glow_cycles.py [--tree paper|oak|ez:PRESET|FILE.glb ...]
         [--samples 32] [--size 256x192] [--out bench/glow_cycles.json] [--images DIR]
         [--option NAME=VALUE ...] [--cycles-cache DIR] [--sky-only] [--flat-leaves] [--build-arg ARG ...]
+        [--supersample K]
 
 Views: backlit (sun 20 deg up behind the crown) and front-lit (behind the camera), each
 with and without translucency, the camera at 1.6 m eye height (bench/bench_glow.py's
@@ -15,6 +16,8 @@ viewer options (e.g. ``sky_transmission=1``) to vegbake's frames.  ``--cycles-ca
 keeps each tree's Cycles frames in ``DIR/cycles_<tree>`` and renders them again only when what
 Cycles is given changes (the sha256 of the exported scene.json and every array beside it), so
 variants of vegbake's options are measured against the very same Cycles frames.
+``--supersample K`` renders vegbake's frames at K x the size and measures them as Cycles' are
+(each pixel its samples' mean, over the pixels at least 98 % one surface).
 """
 
 from __future__ import annotations
@@ -60,13 +63,22 @@ def viewer(glb, size, sun_elevation=20.0, eye_height=1.6, **options):
 
 
 def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
-            threads=2, bounces=8, views=VIEWS, sky_specular=True, normal_maps=True) -> dict:
+            threads=2, bounces=8, views=VIEWS, sky_specular=True, normal_maps=True,
+            supersample: int = 1, centre: bool = False) -> dict:
     """Every figure of the comparison for one tree (``glb``, or a ``(scene, renderer)``
-    pair set up as :func:`viewer` does); frames are left in ``folder``."""
+    pair set up as :func:`viewer` does); frames are left in ``folder``.  With
+    ``supersample`` k > 1 vegbake renders at k x ``size`` and its figures are taken as
+    Cycles' are: each pixel its samples' mean, over the pixels at least 98 % one surface
+    (:func:`glow_reference.pixel_integral`); with ``centre`` (odd k) each pixel is instead
+    the one sample at its centre, as at 1 x but with textures k x finer (the mips' part)."""
     from vegbake.viewer import sky as skymodel
 
-    scene, r = glb if isinstance(glb, tuple) else viewer(glb, size, **(options or {}))
-    size = r.options.width, r.options.height
+    ss = int(supersample)
+    if isinstance(glb, tuple):
+        scene, r = glb
+        size = r.options.width // ss, r.options.height // ss
+    else:
+        scene, r = viewer(glb, (size[0] * ss, size[1] * ss), **(options or {}))
     o = r.options
     spec_views, veg = [], {}
     for name, az in views:
@@ -77,14 +89,20 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
                           "turbidity": o.turbidity, "translucency": trans})
             r.set_options(sun_azimuth=az, translucency=trans)
             hdr = r.render(hdr=True)[..., :3].astype(np.float64)
-            veg[key] = {"hdr": hdr, "ids": r.ids(), "stats": r.stats()}
+            v = {"hdr": hdr, "ids": r.ids(), "stats": r.stats()}
+            if ss > 1 and centre:
+                v["hdr"], v["ids"] = hdr[ss // 2::ss, ss // 2::ss], v["ids"][ss // 2::ss, ss // 2::ss]
+            elif ss > 1:
+                v["hdr"], v["ids"], v["pure"] = ref.pixel_integral(hdr, v["ids"], ss)
+            veg[key] = v
     spec = ref.export_scene(scene, r.camera, folder, size=size, views=spec_views, samples=samples,
                             threads=threads, bounces=bounces, specular=o.specular,
                             shadows=o.shadows, sky_specular=sky_specular, normal_maps=normal_maps)
     info = _cycles(folder, spec)
     ids = ref.cycles_ids(folder, size)
     pure = ref.cycles_ids(folder, size, pure=True)
-    res = {"samples": samples, "bounces": bounces, "size": list(size), "cycles_seconds": info["seconds"],
+    res = {"samples": samples, "bounces": bounces, "size": list(size), "supersample": ss, "centre_sample": bool(centre and ss > 1),
+           "cycles_seconds": info["seconds"],
            "cycles_wall_seconds": info["wall_seconds"], "blender": info["version"],
            "cycles_cached": bool(info.get("cached", False)),
            "options": {k: v for k, v in (options or {}).items()}}
@@ -96,9 +114,12 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
         cyc = ref.figures(a, pure, hdr2=b)
         cyc["leaf_pixels_pure"] = cyc["leaf_pixels"]
         cyc["leaf_pixels"] = int((ids == ref.LEAVES).sum())
-        res[k] = {"vegbake": ref.figures(veg[k]["hdr"], veg[k]["ids"]),
+        res[k] = {"vegbake": ref.figures(veg[k]["hdr"], veg[k].get("pure", veg[k]["ids"])),
                   "cycles": cyc,
                   "ids_agree": float(np.mean(veg[k]["ids"] == ids)),
+                  # the same pixels in both: leaf where vegbake's figure ids and Cycles'
+                  # wholly-leaf ids agree, sky where both are sky
+                  "common": _common(veg[k]["hdr"], veg[k].get("pure", veg[k]["ids"]), a, b, pure),
                   "vegbake_exposure": list(veg[k]["stats"])}
     for name, _ in views:
         on, off = res[f"{name}_on"], res[f"{name}_off"]
@@ -108,12 +129,24 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
                         "lift_rgb": (np.subtract(on[who]["leaf_rgb"], off[who]["leaf_rgb"])).tolist()}
         row["lift_delta_e00"] = ref.delta_e00(row["vegbake"]["lift_rgb"], row["cycles"]["lift_rgb"])
         row["leaf_over_sky_vs_cycles"] = on["vegbake"]["leaf_over_sky"] / on["cycles"]["leaf_over_sky"]
+        row["common_leaf_over_sky_vs_cycles"] = (on["common"]["vegbake"]["leaf_over_sky"]
+                                                 / on["common"]["cycles"]["leaf_over_sky"])
         row["top10_over_sky_vs_cycles"] = (on["vegbake"]["top10_over_sky"]
                                            / on["cycles"]["top10_over_sky"])
         res[name] = row
     res["_frames"] = {"vegbake": {k: veg[k] for k in veg}, "cycles": frames, "cycles_ids": ids,
                       "cycles_figure_ids": pure}
     return res
+
+
+def _common(veg_hdr, veg_ids, cyc_a, cyc_b, cyc_pure) -> dict:
+    """Both renderers' figures over the same pixels: leaf where vegbake's ids and Cycles'
+    wholly-leaf ids are leaf, sky where both are sky (each renderer's leaf set alone differs
+    at the leaves' edges, where a crown's outer, sunlit leaves are)."""
+    ids = np.full(veg_ids.shape, ref.MIXED, np.uint8)
+    for s in (ref.LEAVES, ref.SKY):
+        ids[(veg_ids == s) & (cyc_pure == s)] = s
+    return {"vegbake": ref.figures(veg_hdr, ids), "cycles": ref.figures(cyc_a, ids, hdr2=cyc_b)}
 
 
 def _scene_digest(folder: Path, spec: dict) -> str:
@@ -173,7 +206,9 @@ def report(tree, res):
                   f"  off leaf/sky {off[who]['leaf_over_sky']:.3f}")
         print(f"{tree:10s} {name:9s} vegbake/cycles: leaf/sky {row['leaf_over_sky_vs_cycles']:.3f}"
               f"  top10/sky {row['top10_over_sky_vs_cycles']:.3f}  lift dE00 "
-              f"{row['lift_delta_e00']:.2f}  ids agree {on['ids_agree']:.3f}")
+              f"{row['lift_delta_e00']:.2f}  ids agree {on['ids_agree']:.3f}  same pixels: "
+              f"leaf/sky {row['common_leaf_over_sky_vs_cycles']:.3f} "
+              f"({on['common']['vegbake']['leaf_pixels']} px)")
         if name == "front_lit":
             # the issue's "front-lit change < 10 %": mean leaf luminance, translucency on / off - 1
             print(f"{tree:10s} front-lit change (mean leaf Y, translucency on / off - 1): vegbake "
@@ -197,6 +232,12 @@ def main(argv=None):
                          "sun's part is a run without it less this one)")
     ap.add_argument("--build-arg", action="append", default=[],
                     help="one more `vegbake build` argument for the bench's trees (e.g. --ao-rays=64; repeat for more)")
+    ap.add_argument("--supersample", type=int, default=1,
+                    help="vegbake's frames at K x --size, each pixel its K x K samples' mean, "
+                         "measured over the pixels 98 %% one surface (as Cycles' are)")
+    ap.add_argument("--centre", action="store_true",
+                    help="with an odd --supersample K: each pixel the one sample at its centre "
+                         "(textures K x finer, the same point sampling)")
     ap.add_argument("--flat-leaves", action="store_true",
                     help="Cycles' leaves without their normal maps (the harness before §18's fix)")
     args = ap.parse_args(argv)
@@ -218,7 +259,8 @@ def main(argv=None):
         folder = (args.cycles_cache or Path(tmp.name)) / f"cycles_{glb.stem}"
         res = compare(glb, folder, size=size,
                       samples=args.samples, options=options, bounces=args.bounces,
-                      normal_maps=not args.flat_leaves)
+                      normal_maps=not args.flat_leaves, supersample=args.supersample,
+                      centre=args.centre)
         report(glb.stem, res)
         if args.images is not None:
             args.images.mkdir(parents=True, exist_ok=True)

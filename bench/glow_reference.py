@@ -243,6 +243,31 @@ def cycles_ids(folder: Path, size, pure: bool = False) -> np.ndarray:
     return ids
 
 
+def pixel_integral(hdr: np.ndarray, ids: np.ndarray, k: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A frame rendered at ``k`` x the comparison's size as Cycles measures its own: each
+    pixel the mean of its ``k`` x ``k`` samples; its id the surface of most of them, and
+    the surface of at least :data:`PURE` of them (:data:`MIXED` elsewhere), as
+    :func:`cycles_ids` without and with ``pure``.
+
+    Parameters
+    ----------
+    hdr : (k h, k w, 3) float array
+    ids : (k h, k w) uint8 array of SKY, GROUND, BARK, LEAVES
+
+    Returns
+    -------
+    (h, w, 3) float64 array; (h, w) uint8 array (most samples); (h, w) uint8 array (pure)
+    """
+    hh, ww = hdr.shape[0] // k, hdr.shape[1] // k
+    mean = hdr[:hh * k, :ww * k].reshape(hh, k, ww, k, -1).astype(np.float64).mean(axis=(1, 3))
+    sub = ids[:hh * k, :ww * k].reshape(hh, k, ww, k)
+    share = np.stack([(sub == s).mean(axis=(1, 3)) for s in (SKY, GROUND, BARK, LEAVES)], -1)
+    major = np.array([SKY, GROUND, BARK, LEAVES], np.uint8)[share.argmax(axis=-1)]
+    pure = np.where(share.max(axis=-1) < PURE, np.uint8(MIXED), major)
+    return mean, major, pure
+
+
 def top_decile(y: np.ndarray, rank_by: np.ndarray | None = None) -> float:
     """Mean of the brightest 10 % of ``y`` (n,); ranked by ``rank_by`` (an independent
     estimate of the same pixels) when given."""

@@ -228,17 +228,25 @@ def test_a_leaf_shadows_the_leaf_behind_it_on_a_tall_tree(paper_view):
     src, r0 = paper_view
     leaf, bark = _leaf_and_bark(src)
     scene = _two_cards_and_a_tall_trunk(leaf, bark)
-    opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=0.0, translucency=False,
+    # the camera sees the sun-lit side: translucency adds nothing there, but it lets the sun
+    # through the card in front
+    opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=0.0, translucency=True,
                                specular=False, sky_light=False, bounce=False, ground=False)
     lum = {}
-    for shadows in (True, False, "opaque"):
+    for shadows in (True, False, "opaque", "no translucency"):
         lum[shadows] = float(_leaf_luminance(scene, dataclasses.replace(
-            opts, shadows=bool(shadows), layer_transmission=shadows != "opaque"), 30.0).mean())
+            opts, shadows=bool(shadows), layer_transmission=shadows != "opaque",
+            translucency=shadows != "no translucency"), 30.0).mean())
     # the front card's cut-out leaf covers part of the one behind; under it the sun is the
     # leaf layer's transmittance (paper: 0.10-0.17), so the lit side loses a good share
     assert 0.2 < lum[True] / lum[False] < 0.85, lum
     # layer_transmission off (a path tracer's direct light: no sun through a leaf): darker still
     assert lum["opaque"] < 0.97 * lum[True], lum
+    # translucency off, the leaves are opaque to the sun as well (as Cycles' without their
+    # translucent BSDF): the layer blocks it (before, the sun still came through at the
+    # layer's transmittance: 3-7 % of ez-tree crowns' front-lit reflected sun, docs/translucency.md
+    # s21)
+    assert lum["no translucency"] == pytest.approx(lum["opaque"], rel=1e-4), lum
 
 
 def test_a_leaf_the_sun_grazes_does_not_shadow_itself(paper_view):

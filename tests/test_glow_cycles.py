@@ -48,6 +48,37 @@ def test_top_decile_of_a_noisy_frame_is_ranked_on_another():
 
 
 @needs_blender
+def test_a_supersampled_frame_is_measured_as_cycles_measures_its_own():
+    """glow_reference.pixel_integral: each pixel its k x k samples' mean; its id the surface of
+    most samples, and of at least 98 % of them (MIXED elsewhere), as cycles_ids(pure=True)."""
+    k = 3
+    ids = np.full((2 * k, 2 * k), ref.SKY, np.uint8)
+    ids[:k, :k] = ref.LEAVES                            # pixel (0, 0): all leaf
+    ids[:k, k:k + 2] = ref.LEAVES                       # pixel (0, 1): 6 of 9 leaf
+    ids[k:, :k] = ref.BARK
+    ids[-1, k - 1] = ref.LEAVES                         # pixel (1, 0): 8 of 9 bark
+    hdr = np.zeros((2 * k, 2 * k, 3))
+    hdr[ids == ref.LEAVES] = 1.0
+    hdr[ids == ref.SKY] = 4.0
+    mean, major, pure = ref.pixel_integral(hdr, ids, k)
+    np.testing.assert_allclose(mean[..., 0], [[1.0, (6 + 3 * 4.0) / 9], [1 / 9, 4.0]])
+    assert major.tolist() == [[ref.LEAVES, ref.LEAVES], [ref.BARK, ref.SKY]]
+    assert pure.tolist() == [[ref.LEAVES, ref.MIXED], [ref.MIXED, ref.SKY]]
+
+
+def test_both_renderers_are_measured_on_the_same_pixels():
+    """bench_glow_cycles._common: leaf where vegbake's ids and Cycles' wholly-leaf ids agree,
+    sky where both are sky; each renderer's figures over those pixels only."""
+    veg_ids = np.array([[ref.LEAVES, ref.LEAVES, ref.SKY, ref.SKY]], np.uint8)
+    cyc_ids = np.array([[ref.LEAVES, ref.MIXED, ref.SKY, ref.LEAVES]], np.uint8)
+    veg = np.array([[[1.0] * 3, [9.0] * 3, [2.0] * 3, [2.0] * 3]])
+    cyc = np.array([[[0.5] * 3, [7.0] * 3, [4.0] * 3, [3.0] * 3]])
+    res = cmp._common(veg, veg_ids, cyc, cyc, cyc_ids)
+    assert res["vegbake"]["leaf_pixels"] == res["cycles"]["leaf_pixels"] == 1
+    assert res["vegbake"]["leaf_over_sky"] == pytest.approx(0.5)     # 1 / 2, not (1 + 9) / 2 / 2
+    assert res["cycles"]["leaf_over_sky"] == pytest.approx(0.125)    # 0.5 / 4
+
+
 def test_cycles_units_are_the_viewers(tmp_path):
     out = ref.run_blender(tmp_path, calibrate=True)
     assert out["cal_sun"] == pytest.approx(10.0 / math.pi, rel=1e-4)

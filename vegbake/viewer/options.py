@@ -57,7 +57,8 @@ class RenderOptions:
                                       # (docs/translucency.md §13; fixed when the renderer is made)
     bounce: bool = True               # light scattered once between leaves (_VEGBAKE_BOUNCE;
                                       # docs/translucency.md §12)
-    layer_transmission: bool = True   # the sun through leaf layers at their transmittance;
+    layer_transmission: bool = True   # the sun through leaf layers at their transmittance
+                                      # (translucency on only: off, leaves are opaque to it, §21);
                                       # off: each layer blocks it (a path tracer's direct light)
     deep_layers: bool = True          # leaf-layer slices from each texel's first leaf (deep
                                       # opacity maps, docs/translucency.md §17); off: from the

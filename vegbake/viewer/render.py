@@ -192,7 +192,10 @@ class Renderer(SceneResources, Pipelines):
         extra = np.zeros(12, np.float32)
         extra[0:4] = [z0, LAYER_SLICES / (z1 - z0), LAYER_SLICES,
                       o.layer_growth if o.deep_layers else 1.0]
-        extra[4:7] = self.leaf_tint if o.layer_transmission else 0.0
+        # the sun through leaf layers only where leaves transmit: translucency off, each
+        # layer blocks it, as an opaque leaf does (and as Cycles' leaves without their
+        # translucent BSDF; docs/translucency.md s21)
+        extra[4:7] = self.leaf_tint if o.layer_transmission and o.translucency else 0.0
         extra[7] = sky_fit[4]
         extra[8] = o.haze
         extra[9:12] = sky_fit[1:4]

@@ -35,3 +35,35 @@ def test_the_parents_radius_at_a_cut_is_never_its_caps():
                                point_radius=np.array([[0.1, 0.05, 0.0005, 0.0005]]))
     r = _radius_at(sk, np.zeros(5, np.int64), np.array([0.0, 0.5, 1.0, 1.5, 2.5]))
     assert np.allclose(r, [0.1, 0.05, 0.05, 0.05, 0.05])
+
+
+def test_a_twigs_cut_centre_is_its_seam_not_its_long_triangles_far_end():
+    """A welded one-segment twig (ez-tree Oak's level 3) is its tip cluster and one seam
+    vertex, all on the cut: every tip vertex has a long edge down to the parent.  The cut
+    centre is the seam vertex's, where the twig leaves its parent; the centroid of all five
+    cut vertices lay 4/5 of the way to the tip and ``orient_cut_pieces`` turned the twig
+    upside down (oak_medium_s2: a 205.5 % trunk edge)."""
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    from vegbake.hierarchy.welded_pieces import finish
+
+    # parent 0-3 along y; seam vertex 4 beside parent vertex 1; tip cluster 5-8, 6 away
+    pos = np.array([[0, 0, 0], [0, 1, 0], [0, 2, 0], [0, 3, 0], [0.05, 1, 0],
+                    [6, 1, 0], [6.001, 1, 0], [6, 1.001, 0], [6, 1, 0.001]], float)
+    edges = np.array([[0, 1], [1, 2], [2, 3], [0, 2], [1, 3],     # parent
+                      [1, 4], [2, 4],                              # seam
+                      [1, 5], [1, 6], [2, 7], [2, 8],              # long edges to the parent
+                      [4, 5], [4, 6], [4, 7], [4, 8],              # the twig's long triangles
+                      [5, 6], [6, 7], [7, 8], [5, 7], [5, 8]])     # tip cluster
+    ln = np.linalg.norm(pos[edges[:, 0]] - pos[edges[:, 1]], axis=1)
+    g = sparse.coo_matrix((np.r_[ln, ln], (np.r_[edges[:, 0], edges[:, 1]],
+                                           np.r_[edges[:, 1], edges[:, 0]])), shape=(9, 9)).tocsr()
+    faces = np.array([[0, 1, 2], [1, 2, 3], [4, 5, 6], [5, 6, 7], [1, 4, 5], [2, 4, 7]])
+    comp = np.array([0, 0, 0, 0, 1, 1, 1, 1, 1])
+    f = csgraph.dijkstra(g, directed=False, indices=0)
+    split = finish(pos, g, faces, comp, np.array([-1, 0]), np.array([True, True]), 1,
+                   {"f": f})
+    assert split.cut_dist[4:].max() == 0.0          # every twig vertex is on the cut
+    assert np.allclose(split.cut_centre[1], pos[4]), split.cut_centre[1]
+    assert np.isnan(split.cut_centre[0]).all()

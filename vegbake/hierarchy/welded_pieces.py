@@ -11,7 +11,15 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
-__all__ = ["WeldSplit", "finish", "refine_cuts"]
+__all__ = ["WeldSplit", "finish", "refine_cuts", "SEAM_EDGE"]
+
+#: A cut edge longer than this fraction of its child piece's geodesic span (its highest
+#: level ``f`` less its lowest) does not place the cut: it is a long triangle's edge from the
+#: piece's far end down to the parent (ez-tree Oak's one-segment twigs, welded: every tip
+#: vertex has one; on oak_medium_s2 1.02-1.64 spans, median 1.07), not where the piece meets
+#: its parent's surface.  0.5 also took cut vertices 0.5-0.8 spans out on oak_medium_s1 and
+#: its junction went 0.600 -> 0.832 % (bench_welded, docs/accuracy.md).
+SEAM_EDGE = 0.8
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,7 +43,9 @@ class WeldSplit:
         Pieces of a split component (their skeletons are never ring tubes: a piece's cut is
         not one of the generator's rings).
     cut_centre : (n_comp, 3) float64
-        Centroid of each cut piece's vertices on its cut (NaN where none).
+        Centroid of each cut piece's vertices on its cut (NaN where none), of those with a
+        cut edge no longer than :data:`SEAM_EDGE` times the piece's geodesic span where it
+        has any (:func:`_on_seam`).
     n_split : int
         Components that were split.
     arm_radius : (n_comp,) float64 or None
@@ -90,6 +100,10 @@ def finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece, n_sp
         cd = np.full(w, np.inf)
     cd = np.where(cut_parent[new_comp] >= 0, cd, np.inf)
     src_v = np.nonzero(on_cut)[0]
+    # the centre of the cut from its seam: a vertex whose cut edges are all long (the far
+    # end of a long triangle down to the parent) is not where the piece leaves it
+    src_v = src_v[_on_seam(new_comp, levels, r_[child_side], gc.data[cut_edge][child_side],
+                           n_new)[src_v]]
     cnt_c = np.bincount(new_comp[src_v], minlength=n_new)
     centre = np.stack([np.bincount(new_comp[src_v], weights=positions_w[src_v, i],
                                    minlength=n_new) for i in range(3)], axis=-1)
@@ -98,6 +112,52 @@ def finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece, n_sp
                      cut_parent=cut_parent, cut_dist=cd, welded=welded_piece,
                      cut_centre=centre, n_split=n_split, full_graph=graph, all_faces=faces_w,
                      levels=levels, arm_radius=arm_radius)
+
+
+def _on_seam(comp, levels, child_v, edge_len, n):
+    """Which vertices may place their piece's cut centre.
+
+    A child vertex on a cut edge no longer than :data:`SEAM_EDGE` times its piece's
+    geodesic span lies on the seam where the piece leaves its parent.  One whose cut edges
+    are all longer is the far end of a long triangle down to the parent: a welded oak twig
+    (5-6 vertices, its 4-vertex tip cluster and one seam vertex, all on the cut) had its cut
+    centre 1.5 from its tip and 4.75 from its base, and :func:`orient_cut_pieces
+    <vegbake.hierarchy.welded_skeleton.orient_cut_pieces>` turned it upside down.  A piece
+    with no vertex on a short cut edge keeps all its cut vertices.
+
+    Parameters
+    ----------
+    comp : (w,) int64
+        Piece of each welded vertex.
+    levels : dict or None
+        ``f``: (w,) geodesic distance from the tree's base (``welded.py``); None: every
+        vertex may.
+    child_v : (e,) int64
+        The child's end of every cut edge from a child piece to its cut parent.
+    edge_len : (e,) float64
+        Their lengths.
+    n : int
+        Pieces.
+
+    Returns
+    -------
+    (w,) bool
+    """
+    ok = np.ones(len(comp), bool)
+    if levels is None or not len(child_v):
+        return ok
+    f = levels["f"]
+    lo = np.full(n, np.inf)
+    hi = np.full(n, -np.inf)
+    np.minimum.at(lo, comp, f)
+    np.maximum.at(hi, comp, f)
+    pc = comp[child_v]
+    short = edge_len <= SEAM_EDGE * (hi - lo)[pc]
+    seam = np.zeros(len(comp), bool)
+    seam[child_v[short]] = True
+    has = np.bincount(pc[short], minlength=n) > 0
+    ok[child_v] = seam[child_v] | ~has[pc]
+    return ok
 
 
 def _compact(comp, cut_parent, welded_piece, faces_w, arm_radius):

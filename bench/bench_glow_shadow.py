@@ -1,0 +1,79 @@
+"""One leaf card's shadow on another against Blender Cycles (docs/translucency.md §21): how
+much sun vegbake's leaf-layer map lets through a covered leaf.
+
+The scene is ``tests/test_bounce.py``'s: two vertical 1 m cards of a bench tree's first leaf
+material facing +X, the second 1.5 m behind the first along the sun's 20-degree ray, near the
+top of a 40 m bark sliver; the camera 3 m away at azimuth 45 (15-degree field, 96 x 96) sees
+the rear card only.  Direct light (0 bounces in Cycles; the viewer's bounce off and its leaf
+layers opaque to the sun), specular off.  Printed: the rear card's mean luminance, vegbake /
+Cycles, with the front card and without it, per leaf-layer map size.
+
+    python bench/bench_glow_shadow.py [oak|paper|ez:PRESET|sap:PRESET|FILE.glb]
+        [--layer-size 1024 ...] [--images DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "tests"))
+import bench_glow_cycles as cmp  # noqa: E402
+import glow_reference as ref  # noqa: E402
+from bench_glow import build_tree  # noqa: E402
+
+
+def rear_card(glb: Path, folder: Path, *, cards: int, layer_size: int) -> dict:
+    """:func:`bench_glow_cycles.compare`'s figures for the rear card (``cards`` 2: with the
+    front card casting its shadow on it, 1: alone), view ``sun`` (the sun at azimuth 0)."""
+    import test_bounce as tb
+    from vegbake.viewer.gltf import load_scene
+    from vegbake.viewer.render import Renderer, RenderOptions
+
+    leaf, bark = tb._leaf_and_bark(load_scene(glb))
+    scene = tb._two_cards_and_a_tall_trunk(leaf, bark, cards=cards)
+    r = Renderer(scene, RenderOptions(width=96, height=96, sun_elevation=20.0, specular=False,
+                                      shadow_size=4096, layer_size=layer_size, bounce=False,
+                                      layer_transmission=False, **cmp.COMPARE_OPTIONS))
+    cam = r.camera
+    cam.target, cam.azimuth, cam.elevation, cam.distance = (np.array([0.0, 30.0, 0.0]), 45.0,
+                                                           0.0, 3.0)
+    cam.fov = 15.0
+    return cmp.compare((scene, r), folder, samples=64, bounces=0, views=(("sun", 0.0),))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("tree", nargs="?", default="oak")
+    ap.add_argument("--layer-size", type=int, action="append", default=None)
+    ap.add_argument("--images", type=Path, default=None)
+    args = ap.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp())
+    glb = build_tree(args.tree, tmp)
+    for size in args.layer_size or [256, 1024, 4096]:
+        for cards in (1, 2):
+            res = rear_card(glb, tmp / f"cycles_{glb.stem}_{cards}", cards=cards, layer_size=size)
+            v, c = res["sun_off"]["vegbake"], res["sun_off"]["cycles"]
+            print(f"{args.tree} layer map {size:5d}  {'behind a card' if cards == 2 else 'alone':13s}"
+                  f"  rear card {v['leaf_mean']:.4f} / {c['leaf_mean']:.4f} kcd/m^2 "
+                  f"({v['leaf_mean'] / c['leaf_mean']:.3f})", flush=True)
+            if args.images is not None and cards == 2:
+                from PIL import Image
+
+                y = [res["_frames"]["vegbake"]["sun_off"]["hdr"] @ ref.LUMINANCE,
+                     res["_frames"]["cycles"]["sun_off"] @ ref.LUMINANCE]
+                img = np.concatenate(y, axis=1) / max(float(np.max(y)), 1e-9)
+                args.images.mkdir(parents=True, exist_ok=True)
+                Image.fromarray((255 * img ** (1 / 2.2)).astype(np.uint8)).resize(
+                    (4 * img.shape[1], 4 * img.shape[0]), 0).save(
+                    args.images / f"shadow_{glb.stem}_{size}.png")
+
+
+if __name__ == "__main__":
+    main()

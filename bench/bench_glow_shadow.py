@@ -29,9 +29,10 @@ import glow_reference as ref  # noqa: E402
 from bench_glow import build_tree  # noqa: E402
 
 
-def rear_card(glb: Path, folder: Path, *, cards: int, layer_size: int) -> dict:
+def rear_card(glb: Path, folder: Path, *, cards: int, layer_size: int, **options) -> dict:
     """:func:`bench_glow_cycles.compare`'s figures for the rear card (``cards`` 2: with the
-    front card casting its shadow on it, 1: alone), view ``sun`` (the sun at azimuth 0)."""
+    front card casting its shadow on it, 1: alone), view ``sun`` (the sun at azimuth 0);
+    ``options`` go to RenderOptions."""
     import test_bounce as tb
     from vegbake.viewer.gltf import load_scene
     from vegbake.viewer.render import Renderer, RenderOptions
@@ -40,7 +41,8 @@ def rear_card(glb: Path, folder: Path, *, cards: int, layer_size: int) -> dict:
     scene = tb._two_cards_and_a_tall_trunk(leaf, bark, cards=cards)
     r = Renderer(scene, RenderOptions(width=96, height=96, sun_elevation=20.0, specular=False,
                                       shadow_size=4096, layer_size=layer_size, bounce=False,
-                                      layer_transmission=False, **cmp.COMPARE_OPTIONS))
+                                      layer_transmission=False,
+                                      **{**cmp.COMPARE_OPTIONS, **options}))
     cam = r.camera
     cam.target, cam.azimuth, cam.elevation, cam.distance = (np.array([0.0, 30.0, 0.0]), 45.0,
                                                            0.0, 3.0)

@@ -6,10 +6,13 @@ material facing +X, the second 1.5 m behind the first along the sun's 20-degree 
 top of a 40 m bark sliver; the camera 3 m away at azimuth 45 (15-degree field, 96 x 96) sees
 the rear card only.  Direct light (0 bounces in Cycles; the viewer's bounce off and its leaf
 layers opaque to the sun), specular off.  Printed: the rear card's mean luminance, vegbake /
-Cycles, with the front card and without it, per leaf-layer map size.
+Cycles, with the front card and without it, per leaf-layer map size.  With ``--visibility``
+each renderer's sun's visibility on the rear card: its sun's part (the frame less a sky-only
+one) behind the front card over the same part alone, pixel by pixel over the pixels both call
+wholly leaf, its mean and histogram.  ``--option NAME=VALUE`` passes RenderOptions.
 
     python bench/bench_glow_shadow.py [oak|paper|ez:PRESET|sap:PRESET|FILE.glb]
-        [--layer-size 1024 ...] [--images DIR]
+        [--layer-size 1024 ...] [--images DIR] [--visibility] [--option NAME=VALUE ...]
 """
 
 from __future__ import annotations
@@ -50,17 +53,55 @@ def rear_card(glb: Path, folder: Path, *, cards: int, layer_size: int, **options
     return cmp.compare((scene, r), folder, samples=64, bounces=0, views=(("sun", 0.0),))
 
 
+def visibility(glb: Path, folder: Path, *, layer_size: int, **options) -> dict:
+    """Each renderer's sun's visibility on the rear card through the front card, per pixel
+    wholly leaf in both: ``{"vegbake": (p,), "cycles": (p,)}``."""
+    from vegbake.viewer import sky as skymodel
+
+    lum, ids = {}, {}
+    sun_color = skymodel.sun_color
+    try:
+        for sky in (False, True):
+            if sky:
+                skymodel.sun_color = lambda *a, **k: 0.0 * np.asarray(sun_color(*a, **k))
+            for cards in (1, 2):
+                res = rear_card(glb, folder / f"cycles_{cards}_{int(sky)}", cards=cards,
+                                layer_size=layer_size, **options)
+                f = res["_frames"]
+                lum[sky, cards] = (f["vegbake"]["sun_off"]["hdr"] @ ref.LUMINANCE,
+                                   f["cycles"]["sun_off"] @ ref.LUMINANCE)
+                ids[sky, cards] = (f["vegbake"]["sun_off"]["ids"] == ref.LEAVES) & (
+                    f["cycles_figure_ids"] == ref.LEAVES)
+    finally:
+        skymodel.sun_color = sun_color
+    both = ids[False, 1] & ids[False, 2]
+    out = {}
+    for i, who in enumerate(("vegbake", "cycles")):
+        alone = lum[False, 1][i] - lum[True, 1][i]
+        behind = lum[False, 2][i] - lum[True, 2][i]
+        out[who] = behind[both] / np.maximum(alone[both], 1e-6)
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("tree", nargs="?", default="oak")
     ap.add_argument("--layer-size", type=int, action="append", default=None)
     ap.add_argument("--images", type=Path, default=None)
+    ap.add_argument("--visibility", action="store_true")
+    ap.add_argument("--option", action="append", default=[])
     args = ap.parse_args(argv)
+    options = {}
+    for kv in args.option:
+        k, v = kv.split("=", 1)
+        options[k] = v.lower() in ("1", "true", "on") if v.lower() in (
+            "0", "1", "true", "false", "on", "off") else int(v) if v.isdigit() else float(v)
     tmp = Path(tempfile.mkdtemp())
     glb = build_tree(args.tree, tmp)
     for size in args.layer_size or [256, 1024, 4096]:
         for cards in (1, 2):
-            res = rear_card(glb, tmp / f"cycles_{glb.stem}_{cards}", cards=cards, layer_size=size)
+            res = rear_card(glb, tmp / f"cycles_{glb.stem}_{cards}", cards=cards, layer_size=size,
+                            **options)
             v, c = res["sun_off"]["vegbake"], res["sun_off"]["cycles"]
             print(f"{args.tree} layer map {size:5d}  {'behind a card' if cards == 2 else 'alone':13s}"
                   f"  rear card {v['leaf_mean']:.4f} / {c['leaf_mean']:.4f} kcd/m^2 "
@@ -75,6 +116,14 @@ def main(argv=None):
                 Image.fromarray((255 * img ** (1 / 2.2)).astype(np.uint8)).resize(
                     (4 * img.shape[1], 4 * img.shape[0]), 0).save(
                     args.images / f"shadow_{glb.stem}_{size}.png")
+        if args.visibility:
+            vis = visibility(glb, tmp / f"vis_{size}", layer_size=size, **options)
+            bins = [0.0, 0.05, 0.2, 0.5, 0.8, 0.95, np.inf]
+            for who, v in vis.items():
+                hist = np.histogram(np.clip(v, 0.0, 10.0), bins=bins)[0]
+                print(f"{args.tree} layer map {size:5d}  sun's visibility behind the card, {who:7s}"
+                      f" mean {v.mean():.3f} over {len(v)} px; pixels in [0, .05, .2, .5, .8, .95, "
+                      f"inf): {hist.tolist()}", flush=True)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,8 @@ one) behind the front card over the same part alone, pixel by pixel over the pix
 wholly leaf, its mean and histogram.  ``--option NAME=VALUE`` passes RenderOptions.
 
     python bench/bench_glow_shadow.py [oak|paper|ez:PRESET|sap:PRESET|FILE.glb]
-        [--layer-size 1024 ...] [--images DIR] [--visibility] [--option NAME=VALUE ...]
+        [--layer-size 1024 ...] [--images DIR] [--visibility] [--side METRES]
+        [--option NAME=VALUE ...]
 """
 
 from __future__ import annotations
@@ -32,16 +33,19 @@ import glow_reference as ref  # noqa: E402
 from bench_glow import build_tree  # noqa: E402
 
 
-def rear_card(glb: Path, folder: Path, *, cards: int, layer_size: int, **options) -> dict:
+def rear_card(glb: Path, folder: Path, *, cards: int, layer_size: int, side: float = 0.0,
+              **options) -> dict:
     """:func:`bench_glow_cycles.compare`'s figures for the rear card (``cards`` 2: with the
-    front card casting its shadow on it, 1: alone), view ``sun`` (the sun at azimuth 0);
-    ``options`` go to RenderOptions."""
+    front card casting its shadow on it, 1: alone), view ``sun`` (the sun at azimuth 0); the
+    front card ``side`` metres across the sun's ray (0: every rear leaf right behind a front
+    one); ``options`` go to RenderOptions."""
     import test_bounce as tb
     from vegbake.viewer.gltf import load_scene
     from vegbake.viewer.render import Renderer, RenderOptions
 
     leaf, bark = tb._leaf_and_bark(load_scene(glb))
-    scene = tb._two_cards_and_a_tall_trunk(leaf, bark, cards=cards)
+    placements = [(1.5, side), (0.0, 0.0)][2 - cards:]
+    scene = tb._cards_along_the_sun(leaf, bark, placements, height=30.0, trunk=40.0)
     r = Renderer(scene, RenderOptions(width=96, height=96, sun_elevation=20.0, specular=False,
                                       shadow_size=4096, layer_size=layer_size, bounce=False,
                                       layer_transmission=False,
@@ -53,7 +57,8 @@ def rear_card(glb: Path, folder: Path, *, cards: int, layer_size: int, **options
     return cmp.compare((scene, r), folder, samples=64, bounces=0, views=(("sun", 0.0),))
 
 
-def visibility(glb: Path, folder: Path, *, layer_size: int, **options) -> dict:
+def visibility(glb: Path, folder: Path, *, layer_size: int, side: float = 0.0,
+               **options) -> dict:
     """Each renderer's sun's visibility on the rear card through the front card, per pixel
     wholly leaf in both: ``{"vegbake": (p,), "cycles": (p,)}``."""
     from vegbake.viewer import sky as skymodel
@@ -66,7 +71,7 @@ def visibility(glb: Path, folder: Path, *, layer_size: int, **options) -> dict:
                 skymodel.sun_color = lambda *a, **k: 0.0 * np.asarray(sun_color(*a, **k))
             for cards in (1, 2):
                 res = rear_card(glb, folder / f"cycles_{cards}_{int(sky)}", cards=cards,
-                                layer_size=layer_size, **options)
+                                layer_size=layer_size, side=side, **options)
                 f = res["_frames"]
                 lum[sky, cards] = (f["vegbake"]["sun_off"]["hdr"] @ ref.LUMINANCE,
                                    f["cycles"]["sun_off"] @ ref.LUMINANCE)
@@ -89,6 +94,8 @@ def main(argv=None):
     ap.add_argument("--layer-size", type=int, action="append", default=None)
     ap.add_argument("--images", type=Path, default=None)
     ap.add_argument("--visibility", action="store_true")
+    ap.add_argument("--side", type=float, default=0.0,
+                    help="the front card this many metres across the sun's ray")
     ap.add_argument("--option", action="append", default=[])
     args = ap.parse_args(argv)
     options = {}
@@ -101,7 +108,7 @@ def main(argv=None):
     for size in args.layer_size or [256, 1024, 4096]:
         for cards in (1, 2):
             res = rear_card(glb, tmp / f"cycles_{glb.stem}_{cards}", cards=cards, layer_size=size,
-                            **options)
+                            side=args.side, **options)
             v, c = res["sun_off"]["vegbake"], res["sun_off"]["cycles"]
             print(f"{args.tree} layer map {size:5d}  {'behind a card' if cards == 2 else 'alone':13s}"
                   f"  rear card {v['leaf_mean']:.4f} / {c['leaf_mean']:.4f} kcd/m^2 "
@@ -117,7 +124,7 @@ def main(argv=None):
                     (4 * img.shape[1], 4 * img.shape[0]), 0).save(
                     args.images / f"shadow_{glb.stem}_{size}.png")
         if args.visibility:
-            vis = visibility(glb, tmp / f"vis_{size}", layer_size=size, **options)
+            vis = visibility(glb, tmp / f"vis_{size}", layer_size=size, side=args.side, **options)
             bins = [0.0, 0.05, 0.2, 0.5, 0.8, 0.95, np.inf]
             for who, v in vis.items():
                 hist = np.histogram(np.clip(v, 0.0, 10.0), bins=bins)[0]

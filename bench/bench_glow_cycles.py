@@ -4,7 +4,7 @@ sky and camera (bench/glow_reference.py says what each gets), view by view.
     python bench/bench_glow_cycles.py [--tree paper|oak|ez:PRESET|FILE.glb ...]
         [--samples 32] [--size 256x192] [--out bench/glow_cycles.json] [--images DIR]
         [--option NAME=VALUE ...] [--cycles-cache DIR] [--sky-only] [--flat-leaves] [--build-arg ARG ...]
-        [--supersample K]
+        [--supersample K [--centre]]
 
 Views: backlit (sun 20 deg up behind the crown) and front-lit (behind the camera), each
 with and without translucency, the camera at 1.6 m eye height (bench/bench_glow.py's
@@ -17,7 +17,9 @@ keeps each tree's Cycles frames in ``DIR/cycles_<tree>`` and renders them again 
 Cycles is given changes (the sha256 of the exported scene.json and every array beside it), so
 variants of vegbake's options are measured against the very same Cycles frames.
 ``--supersample K`` renders vegbake's frames at K x the size and measures them as Cycles' are
-(each pixel its samples' mean, over the pixels at least 98 % one surface).
+(each pixel its samples' mean, over the pixels at least 98 % one surface); with ``--centre`` (odd
+K) each pixel is the one sample at its centre instead, a point sample as Cycles' pixels are
+(docs/translucency.md §21).  Every run also prints leaf / sky over the same pixels in both.
 """
 
 from __future__ import annotations
@@ -74,6 +76,8 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
     from vegbake.viewer import sky as skymodel
 
     ss = int(supersample)
+    if centre and ss % 2 == 0:
+        raise ValueError(f"the centre sample needs an odd supersample, not {ss}")
     if isinstance(glb, tuple):
         scene, r = glb
         size = r.options.width // ss, r.options.height // ss
@@ -101,8 +105,8 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
     info = _cycles(folder, spec)
     ids = ref.cycles_ids(folder, size)
     pure = ref.cycles_ids(folder, size, pure=True)
-    res = {"samples": samples, "bounces": bounces, "size": list(size), "supersample": ss, "centre_sample": bool(centre and ss > 1),
-           "cycles_seconds": info["seconds"],
+    res = {"samples": samples, "bounces": bounces, "size": list(size), "supersample": ss,
+           "centre_sample": bool(centre and ss > 1), "cycles_seconds": info["seconds"],
            "cycles_wall_seconds": info["wall_seconds"], "blender": info["version"],
            "cycles_cached": bool(info.get("cached", False)),
            "options": {k: v for k, v in (options or {}).items()}}
@@ -141,8 +145,8 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
 
 def _common(veg_hdr, veg_ids, cyc_a, cyc_b, cyc_pure) -> dict:
     """Both renderers' figures over the same pixels: leaf where vegbake's ids and Cycles'
-    wholly-leaf ids are leaf, sky where both are sky (each renderer's leaf set alone differs
-    at the leaves' edges, where a crown's outer, sunlit leaves are)."""
+    wholly-leaf ids are leaf, sky where both are sky (each renderer's own leaf set differs at
+    the leaves' edges)."""
     ids = np.full(veg_ids.shape, ref.MIXED, np.uint8)
     for s in (ref.LEAVES, ref.SKY):
         ids[(veg_ids == s) & (cyc_pure == s)] = s

@@ -19,6 +19,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "tests"))
 import bench_glow_cycles as cmp  # noqa: E402
 import glow_reference as ref  # noqa: E402
 from bench_glow import build_tree  # noqa: E402
@@ -33,10 +34,9 @@ def card_views(glb: Path, folder: Path, size: int = 96) -> dict:
     from vegbake.viewer.gltf import load_scene
     from vegbake.viewer.render import Renderer, RenderOptions
 
-    src = load_scene(glb)
-    leaf = next(p for p in src.primitives if p.is_leaves)
-    bark = next(p for p in src.primitives if not p.is_leaves)
-    scene = ref.card_scene(leaf, bark)
+    import test_bounce as tb
+
+    scene = ref.card_scene(*tb._leaf_and_bark(load_scene(glb)))
     r = Renderer(scene, RenderOptions(width=size, height=size * 3 // 4, shadow_size=256,
                                       layer_size=64, sun_elevation=20.0, specular=False,
                                       **cmp.COMPARE_OPTIONS))

@@ -25,6 +25,7 @@ K) each pixel is the one sample at its centre instead, a point sample as Cycles'
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import math
@@ -45,6 +46,31 @@ VIEWS = (("backlit", CAMERA_AZIMUTH + 180.0), ("front_lit", CAMERA_AZIMUTH))
 #: what the comparison turns off in the viewer: what Cycles does not render
 COMPARE_OPTIONS = {"bloom": 0.0, "light_shafts": False, "haze": 0.0, "sun_disc": False,
                    "wind": False}
+
+
+def parse_options(pairs) -> dict:
+    """``--option NAME=VALUE`` strings as RenderOptions keywords: 0/1/true/false/on/off as
+    bools, digits as ints, anything else as a float."""
+    options = {}
+    for kv in pairs:
+        k, v = kv.split("=", 1)
+        options[k] = v.lower() in ("1", "true", "on") if v.lower() in (
+            "0", "1", "true", "false", "on", "off") else int(v) if v.isdigit() else float(v)
+    return options
+
+
+@contextlib.contextmanager
+def sky_only():
+    """The sun's illuminance 0 in both renderers while the block runs (the viewer's
+    ``sky.sun_color``, which the Cycles export reads too): the sky's light alone."""
+    from vegbake.viewer import sky as skymodel
+
+    sun_color = skymodel.sun_color
+    skymodel.sun_color = lambda *a, **k: 0.0 * np.asarray(sun_color(*a, **k))
+    try:
+        yield
+    finally:
+        skymodel.sun_color = sun_color
 
 
 def viewer(glb, size, sun_elevation=20.0, eye_height=1.6, **options):
@@ -118,12 +144,13 @@ def compare(glb, folder: Path, *, size=(256, 192), samples=32, options=None,
         cyc = ref.figures(a, pure, hdr2=b)
         cyc["leaf_pixels_pure"] = cyc["leaf_pixels"]
         cyc["leaf_pixels"] = int((ids == ref.LEAVES).sum())
-        res[k] = {"vegbake": ref.figures(veg[k]["hdr"], veg[k].get("pure", veg[k]["ids"])),
+        fig_ids = veg[k].get("pure", veg[k]["ids"])     # the pixels vegbake's figures use
+        res[k] = {"vegbake": ref.figures(veg[k]["hdr"], fig_ids),
                   "cycles": cyc,
                   "ids_agree": float(np.mean(veg[k]["ids"] == ids)),
                   # the same pixels in both: leaf where vegbake's figure ids and Cycles'
                   # wholly-leaf ids agree, sky where both are sky
-                  "common": _common(veg[k]["hdr"], veg[k].get("pure", veg[k]["ids"]), a, b, pure),
+                  "common": _common(veg[k]["hdr"], fig_ids, a, b, pure),
                   "vegbake_exposure": list(veg[k]["stats"])}
     for name, _ in views:
         on, off = res[f"{name}_on"], res[f"{name}_off"]
@@ -246,34 +273,26 @@ def main(argv=None):
                     help="Cycles' leaves without their normal maps (the harness before §18's fix)")
     args = ap.parse_args(argv)
     size = tuple(int(v) for v in args.size.lower().split("x"))
-    options = {}
-    for kv in args.option:
-        k, v = kv.split("=", 1)
-        options[k] = v.lower() in ("1", "true", "on") if v.lower() in (
-            "0", "1", "true", "false", "on", "off") else int(v) if v.isdigit() else float(v)
-    if args.sky_only:
-        from vegbake.viewer import sky as skymodel
-
-        sun_color = skymodel.sun_color
-        skymodel.sun_color = lambda *a, **k: 0.0 * np.asarray(sun_color(*a, **k))
+    options = parse_options(args.option)
     tmp = tempfile.TemporaryDirectory()
     out = {"load_average": list(os.getloadavg())}
-    for t in args.tree or ["paper", "oak"]:
-        glb = build_tree(t, Path(tmp.name), tuple(args.build_arg))
-        folder = (args.cycles_cache or Path(tmp.name)) / f"cycles_{glb.stem}"
-        res = compare(glb, folder, size=size,
-                      samples=args.samples, options=options, bounces=args.bounces,
-                      normal_maps=not args.flat_leaves, supersample=args.supersample,
-                      centre=args.centre)
-        report(glb.stem, res)
-        if args.images is not None:
-            args.images.mkdir(parents=True, exist_ok=True)
-            side_by_side(res, args.images / f"cycles_{glb.stem}.png")
-        res.pop("_frames")
-        out[glb.stem] = res
-        print(f"{glb.stem}: Cycles {res['cycles_wall_seconds']:.0f} s for "
-              f"{len(res['cycles_seconds'])} renders", flush=True)
-        args.out.write_text(json.dumps(out, indent=1) + "\n")   # after each tree
+    with sky_only() if args.sky_only else contextlib.nullcontext():
+        for t in args.tree or ["paper", "oak"]:
+            glb = build_tree(t, Path(tmp.name), tuple(args.build_arg))
+            folder = (args.cycles_cache or Path(tmp.name)) / f"cycles_{glb.stem}"
+            res = compare(glb, folder, size=size,
+                          samples=args.samples, options=options, bounces=args.bounces,
+                          normal_maps=not args.flat_leaves, supersample=args.supersample,
+                          centre=args.centre)
+            report(glb.stem, res)
+            if args.images is not None:
+                args.images.mkdir(parents=True, exist_ok=True)
+                side_by_side(res, args.images / f"cycles_{glb.stem}.png")
+            res.pop("_frames")
+            out[glb.stem] = res
+            print(f"{glb.stem}: Cycles {res['cycles_wall_seconds']:.0f} s for "
+                  f"{len(res['cycles_seconds'])} renders", flush=True)
+            args.out.write_text(json.dumps(out, indent=1) + "\n")   # after each tree
     print(f"wrote {args.out}")
 
 

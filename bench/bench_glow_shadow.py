@@ -19,6 +19,7 @@ wholly leaf, its mean and histogram.  ``--option NAME=VALUE`` passes RenderOptio
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import tempfile
 from pathlib import Path
@@ -61,14 +62,9 @@ def visibility(glb: Path, folder: Path, *, layer_size: int, side: float = 0.0,
                **options) -> dict:
     """Each renderer's sun's visibility on the rear card through the front card, per pixel
     wholly leaf in both: ``{"vegbake": (p,), "cycles": (p,)}``."""
-    from vegbake.viewer import sky as skymodel
-
     lum, ids = {}, {}
-    sun_color = skymodel.sun_color
-    try:
-        for sky in (False, True):
-            if sky:
-                skymodel.sun_color = lambda *a, **k: 0.0 * np.asarray(sun_color(*a, **k))
+    for sky in (False, True):
+        with cmp.sky_only() if sky else contextlib.nullcontext():
             for cards in (1, 2):
                 res = rear_card(glb, folder / f"cycles_{cards}_{int(sky)}", cards=cards,
                                 layer_size=layer_size, side=side, **options)
@@ -77,8 +73,6 @@ def visibility(glb: Path, folder: Path, *, layer_size: int, side: float = 0.0,
                                    f["cycles"]["sun_off"] @ ref.LUMINANCE)
                 ids[sky, cards] = (f["vegbake"]["sun_off"]["ids"] == ref.LEAVES) & (
                     f["cycles_figure_ids"] == ref.LEAVES)
-    finally:
-        skymodel.sun_color = sun_color
     both = ids[False, 1] & ids[False, 2]
     out = {}
     for i, who in enumerate(("vegbake", "cycles")):
@@ -98,11 +92,7 @@ def main(argv=None):
                     help="the front card this many metres across the sun's ray")
     ap.add_argument("--option", action="append", default=[])
     args = ap.parse_args(argv)
-    options = {}
-    for kv in args.option:
-        k, v = kv.split("=", 1)
-        options[k] = v.lower() in ("1", "true", "on") if v.lower() in (
-            "0", "1", "true", "false", "on", "off") else int(v) if v.isdigit() else float(v)
+    options = cmp.parse_options(args.option)
     tmp = Path(tempfile.mkdtemp())
     glb = build_tree(args.tree, tmp)
     for size in args.layer_size or [256, 1024, 4096]:

@@ -16,7 +16,8 @@
   the ground is still a child).  A twig that touches nothing gets expensive edges to its
   nearest branches (an orphan, counted and warned about).
 * A minimum-cost arborescence (Chu-Liu/Edmonds, :mod:`.arborescence`) picks one parent per
-  branch; it is acyclic by construction, and no rule requires a parent to be measured larger than its child.
+  branch; it is acyclic by construction, and no rule requires a parent to be measured larger
+  than its child.
   The attaching end (the base) is the end of the chosen edge.  A second candidate within
   ``ambiguity`` of the chosen cost marks the branch ambiguous (reported, not changed).
 * Continuations: a child that starts at its parent's open tip, about as thick as the tip,
@@ -34,6 +35,7 @@ from ..geometry.capsules import Capsules
 from .skeleton import Skeletons, project_on_polylines
 from .base import base_height
 from .ties import settle_ties
+from .arborescence import arborescence as _arborescence
 from ..options import HierarchyOptions  # noqa: F401  (defined with the other stage options)
 
 __all__ = ["HierarchyOptions", "order_and_link"]
@@ -172,7 +174,6 @@ def _sibling_penalty(child, end, par, cost, at, dist, size, sk, opts):
 
 
 from .orphans import nearest_other as _nearest_other  # noqa: E402  (split out: issue #23)
-from .arborescence import arborescence as _arborescence  # noqa: E402  (split out: #20)
 
 
 def _orphan_tip_penalty(end_r, other_r, dist, orphan_edge, size):

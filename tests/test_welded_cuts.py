@@ -1,5 +1,6 @@
 """Welded trunks: where a cut moves down to the child's tube (hierarchy/welded_pieces.py,
-``refine_cuts``), on the welded ez-tree corpus (tests/welded_corpus.py) and in isolation."""
+``refine_cuts``) and the geodesic source at the foot (hierarchy/welded.base_sources), on the
+welded ez-tree corpus (tests/welded_corpus.py) and in isolation."""
 
 import numpy as np
 import pytest
@@ -67,3 +68,29 @@ def test_a_twigs_cut_centre_is_its_seam_not_its_long_triangles_far_end():
     assert split.cut_dist[4:].max() == 0.0          # every twig vertex is on the cut
     assert np.allclose(split.cut_centre[1], pos[4]), split.cut_centre[1]
     assert np.isnan(split.cut_centre[0]).all()
+
+
+def test_a_limb_hanging_below_the_foot_is_not_the_stem():
+    """A limb drooping to 3.6 cm below the trunk's foot (as ez-tree Pine Small seed 1's
+    lowest limb does, 4 cm): the geodesic source was the lowest vertex, the limb's tip, so
+    the limb was the stem and the trunk hung from it (parents 0.5).  The source is the
+    foot, the widest part near the lowest point (``welded.base_sources``)."""
+    import synthetic_weld as sw
+    from vegbake.hierarchy.stage import HierarchyOptions, hierarchy
+    from vegbake.pipeline import Context
+
+    y = np.linspace(0.0, 2.0, 21)
+    trunk = sw.tube(np.stack([np.zeros_like(y), y, np.zeros_like(y)], 1), np.full(21, 0.1))
+    s = np.linspace(0.0, 1.0, 13)
+    limb = sw.tube(np.stack([1.3 * s, 1.2 - 1.23 * s ** 1.5, np.zeros_like(s)], 1),
+                   np.linspace(0.04, 0.01, 13))
+    tree, truth = sw.tree_of(*sw.welded_tubes([trunk, limb]), parent=[-1, 0],
+                             attach=[np.nan, 12.0])
+    assert tree.trunk.positions[:, 1].min() < -0.03
+    br = hierarchy(tree, HierarchyOptions(), Context(verbosity=0)).branches
+    assert br.parent.tolist() == [-1, 0]
+    assert abs(br.skeleton[0, 0, 1]) < 0.05 and np.hypot(*br.skeleton[0, 0, [0, 2]]) <= 0.1
+    built = tree.replace(branches=br)
+    assert mw.weld_hierarchy_scores(built, truth)["parent_frac"] == 1.0
+
+

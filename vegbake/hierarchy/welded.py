@@ -9,7 +9,7 @@ connected surface.  Such a component is cut into branches by **ring tracking alo
 surface** (a sampled Reeb graph of the geodesic distance from the tree's base):
 
 1. ``f`` = geodesic distance (Dijkstra on the welded edge graph) from the component's lowest
-   vertex.
+   vertex, unless that is a hanging tip beside a wider foot (:func:`base_sources`).
 2. Level sets ``f = k h`` (``h`` = :data:`LEVEL_STEP` times the median edge length): the level set
    crosses every edge whose ends lie on both sides; two crossed edges of one triangle belong
    to the same loop, so the loops of *all* levels are the connected components of one graph
@@ -52,6 +52,10 @@ from .welded_pieces import WeldSplit, finish, refine_cuts
 __all__ = ["WeldSplit", "split_welded", "descent_anchors", "refine_cuts", "PRUNE", "FORK_RATIO",
            "BLEND_RADII", "BLEND_FOOT", "blend_lengths"]
 
+#: Height above a welded component's lowest point, as a share of its size (bounding-box
+#: diagonal), within which its foot (the geodesic source) is sought (:func:`base_sources`; the
+#: ground tolerance of ``parents.order_and_link`` is the same share).
+BASE_BAND = 0.02
 #: Spacing of the level sets, in median edge lengths of the welded components.
 LEVEL_STEP = 0.2
 #: An arm must reach this many of its radii beyond the split to be a branch.
@@ -151,6 +155,64 @@ def descent_anchors(f, h, pred, edges):
     return kv, ptr, edge, crossed
 
 
+def base_sources(positions_w, comp_w, faces_w, vc):
+    """The geodesic source of each candidate component: the lowest vertex of its foot.
+
+    The foot is the widest part of the surface within :data:`BASE_BAND` of the component's
+    size above its lowest point: of the pieces the faces join among those vertices, the one
+    whose vertices spread furthest along their middle principal axis (the middle eigenvalue
+    of their covariance: a trunk's base, a disc, spreads as far as its radius; a branch tip,
+    a thin tube lying any way, as its own).  A drooping limb whose tip hangs below the trunk's
+    foot (ez-tree Pine Small seed 1: 4 cm below, 0.1 % of the height) was the source, so the
+    limb was the stem, its surface the stem's piece and the trunk's skeleton started 5.9 m
+    out at its tip.  Where the lowest vertex lies in the widest piece it is the source.
+
+    Parameters
+    ----------
+    positions_w : (w, 3) float
+    comp_w : (w,) int
+    faces_w : (m, 3) int
+        Faces of the candidate components.
+    vc : (c,) int
+        Vertices of the candidate components, ascending.
+
+    Returns
+    -------
+    (k,) int64
+        One source vertex per candidate component, in component order.
+    """
+    from scipy import sparse
+
+    y = positions_w[:, 1]
+    comp = comp_w[vc]
+    n = int(comp_w.max()) + 1
+    lo = np.full((n, 3), np.inf)
+    hi = np.full((n, 3), -np.inf)
+    for i in range(3):
+        np.minimum.at(lo[:, i], comp, positions_w[vc, i])
+        np.maximum.at(hi[:, i], comp, positions_w[vc, i])
+    size = np.linalg.norm(hi - lo, axis=1)
+    band = vc[y[vc] <= lo[comp, 1] + BASE_BAND * size[comp]]
+    local = np.full(len(positions_w), -1, np.int64)
+    local[band] = np.arange(len(band))
+    e = local[np.concatenate([faces_w[:, [0, 1]], faces_w[:, [1, 2]], faces_w[:, [2, 0]]])]
+    e = e[(e >= 0).all(axis=1)]
+    adj = sparse.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(len(band),) * 2)
+    n_p, lab = csgraph.connected_components(adj, directed=False)
+    cnt = np.bincount(lab, minlength=n_p).astype(np.float64)
+    x = positions_w[band]
+    mean = np.stack([np.bincount(lab, weights=x[:, i], minlength=n_p) for i in range(3)], 1)
+    d = x - (mean / cnt[:, None])[lab]
+    cov = np.stack([np.stack([np.bincount(lab, weights=d[:, i] * d[:, j], minlength=n_p)
+                              for j in range(3)], -1) for i in range(3)], -2) / cnt[:, None, None]
+    width = np.linalg.eigvalsh(cov)[:, 1]
+    # per component the widest piece (ties: the one holding the lower vertex), then its
+    # lowest vertex (ties: the lowest id, as the plain lowest vertex)
+    o = np.lexsort((band, y[band], -width[lab], comp_w[band]))
+    firsts = np.r_[0, np.nonzero(np.diff(comp_w[band][o]))[0] + 1]
+    return band[o][firsts]
+
+
 def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     """Cut every branching non-tube component into branch pieces (module docstring).
 
@@ -178,11 +240,10 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     fw = fw[(fw[:, 0] != fw[:, 1]) & (fw[:, 1] != fw[:, 2]) & (fw[:, 0] != fw[:, 2])]
     if not len(fw):
         return None
-    # 1. geodesic distance from each candidate's lowest vertex
+    # 1. geodesic distance from each candidate's base (its lowest vertex, unless that is a
+    # hanging tip beside a wider foot)
     vc = np.nonzero(cand[comp_w])[0]
-    order = np.lexsort((positions_w[vc, 1], comp_w[vc]))
-    firsts = np.r_[0, np.nonzero(np.diff(comp_w[vc][order]))[0] + 1]
-    src = vc[order][firsts]
+    src = base_sources(positions_w, comp_w, fw, vc)
     f, pred, _ = csgraph.dijkstra(graph, directed=False, indices=src, min_only=True,
                                   return_predecessors=True)
     f = np.where(np.isfinite(f), f, 0.0)

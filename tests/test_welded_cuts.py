@@ -1,6 +1,7 @@
 """Welded trunks: where a cut moves down to the child's tube (hierarchy/welded_pieces.py,
-``refine_cuts``) and the geodesic source at the foot (hierarchy/welded.base_sources), on the
-welded ez-tree corpus (tests/welded_corpus.py) and in isolation."""
+``refine_cuts``), the geodesic source at the foot (hierarchy/welded.base_sources) and the leaves
+at a cut twig's base (wind/leaves.py), on the welded ez-tree corpus (tests/welded_corpus.py) and
+in isolation."""
 
 import numpy as np
 import pytest
@@ -94,3 +95,34 @@ def test_a_limb_hanging_below_the_foot_is_not_the_stem():
     assert mw.weld_hierarchy_scores(built, truth)["parent_frac"] == 1.0
 
 
+
+def test_a_leaf_at_a_welded_twigs_base_hangs_from_the_twig():
+    """Generators start a twig on its parent's axis and grow leaves from its first ring, so a
+    petiole can lie inside the parent, on the twig's axis (ez-tree Pine Small's limbs, Ash
+    Small's twigs).  A welded twig's skeleton meets the parent's axis a little off the
+    generator's start, and such a petiole stayed deepest in the parent: on a welded Y the
+    three leaves 2-6 cm up the branch's axis (inside the 10 cm trunk) went to the trunk.
+    Their leaves lie along the branch: they hang from it now; a leaf on the trunk's far side
+    at that height stays on the trunk (wind/leaves._at_child_base)."""
+    import synthetic_weld as sw
+    from vegbake.hierarchy.stage import HierarchyOptions, hierarchy
+    from vegbake.pipeline import Context
+    from vegbake.wind.leaves import bind_leaves
+
+    tree, _ = sw.y_tree()
+    br = hierarchy(tree, HierarchyOptions(), Context(verbosity=0)).branches
+    assert br.parent.tolist() == [-1, 0]
+    d = np.array([np.sin(np.radians(45.0)), np.cos(np.radians(45.0)), 0.0])
+    side = np.cross(d, [0.0, 0.0, 1.0])
+    quads = []
+    for p0, way in [(np.array([0.0, 1.0, 0.0]) + t * d, d) for t in (0.02, 0.04, 0.06)] + \
+            [(np.array([-0.08, 1.05, 0.0]), np.array([-1.0, 0.0, 0.0]))]:
+        quads.append([p0 - 0.02 * side, p0 + 0.02 * side, p0 + 0.3 * way + 0.02 * side,
+                      p0 + 0.3 * way - 0.02 * side])
+    pos = np.concatenate(quads)
+    faces = np.concatenate([np.array([[0, 1, 2], [0, 2, 3]]) + 4 * i for i in range(len(quads))])
+    uv = np.tile([[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]], (len(quads), 1))
+    _, _, branch, s, _, _ = bind_leaves(pos, faces, br, weld_tol=1e-6, rng=np.random.default_rng(0),
+                                        leaf_uv=uv, trunk=tree.trunk)
+    assert branch.tolist() == [1, 1, 1, 0]
+    assert (s[:3] >= 0).all() and (s[:3] < 0.5 * br.length[1]).all()

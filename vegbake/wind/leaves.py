@@ -28,6 +28,9 @@ __all__ = ["bind_leaves", "TOUCH"]
 
 #: An edge within this fraction of the leaf's size of a branch surface touches it.
 TOUCH = 0.1
+#: On a welded trunk a petiole buried in a branch hangs from the child its leaf lies against
+#: when it is within this many of the branch's radii of the child's axis (:func:`_at_child_base`).
+CHILD_BASE_REACH = 2.0
 
 
 def _stalk_corner(leaf, n_leaf, leaf_uv, wid=None):
@@ -141,10 +144,74 @@ def bind_leaves(leaf_pos, leaf_faces, br: Branches, *, weld_tol: float, rng, lea
             clearance, branch, s = clearance.copy(), branch.copy(), s.copy()
             clearance[k], branch[k], s[k] = vc[inner], vb[inner], vs[inner]
     if trunk is not None and br.weld_dist is not None and len(trunk.faces):
+        centre = np.stack([np.bincount(leaf, weights=leaf_pos[:, i], minlength=n_leaf)
+                           for i in range(3)], axis=1) / np.maximum(
+                               np.bincount(leaf, minlength=n_leaf), 1)[:, None]
+        branch, s = _at_child_base(pivot, centre, branch, s, clearance, br, caps)
         branch, s, clearance = _on_welded_surface(pivot, branch, s, clearance, br, trunk)
     clearance = np.maximum(clearance, 0.0)
     phase = rng.random(n_leaf)
     return leaf, pivot, branch, s, phase, clearance
+
+
+def _project(pivot, b, br: Branches):
+    """Distance of each point to branch ``b``'s skeleton, the radius and arc length there.
+
+    Returns
+    -------
+    dist, radius, s : (q,) float64
+    """
+    from ..geometry.capsules import segment_distance
+
+    pts = br.skeleton[b]                                           # (q, k, 3)
+    dist, t = segment_distance(pivot[:, None, :], pts[:, :-1], pts[:, 1:])
+    j = np.argmin(dist, axis=1)
+    r = np.arange(len(b))
+    tj = t[r, j]
+    cum = br.skeleton_s[b]
+    if br.skeleton_r is not None:
+        rad = br.skeleton_r[b]
+    else:                                   # as Capsules.from_branches: linear in arc length
+        rad = br.radius[b, None] + (br.radius_tip - br.radius)[b, None] * (
+            cum / np.maximum(br.length[b], 1e-12)[:, None])
+    return (dist[r, j], rad[r, j] + tj * (rad[r, j + 1] - rad[r, j]),
+            cum[r, j] + tj * (cum[r, j + 1] - cum[r, j]))
+
+
+def _at_child_base(pivot, centre, branch, s, clearance, br: Branches, caps):
+    """Rebind the petioles buried in a branch beside a child's base to that child.
+
+    Generators start a twig on its parent's axis and grow leaves from its first ring (ez-tree
+    Pine's limbs and Ash's twigs), so a petiole can lie inside the parent's tube, on the
+    twig's axis.  A separate twig's capsule starts there; a welded piece's skeleton starts
+    where its own level sets, followed back, meet the parent's axis, which on ez-tree Pine
+    Small missed the generator's start by 8 cm beside a 3 cm limb: the petiole, a tenth of
+    the trunk's radius from its axis, stayed deepest in the trunk.  The leaf says which
+    branch it grows from: a petiole inside its branch's capsule whose leaf (the mean of its
+    vertices) lies nearest a child of that branch (the signed capsule distance), within
+    :data:`CHILD_BASE_REACH` of the branch's radii of the child's axis, hangs from the child
+    (measured on ez-tree Ash Small seeds 1 and 2, Pine Small seed 1: the petioles this moved
+    to a wrong child were 9.8-42 radii from its axis, those it moved right 0.05-1.9).
+
+    Returns
+    -------
+    branch, s : (l,) arrays
+    """
+    inside = np.nonzero(clearance <= 0)[0]
+    if not len(inside):
+        return branch, s
+    _, near, _, _ = caps.nearest_surface(centre[inside], signed=True)
+    kid = br.parent[near] == branch[inside]
+    i, c = inside[kid], near[kid]
+    if not len(i):
+        return branch, s
+    d_c, _, s_c = _project(pivot[i], c, br)
+    _, r_p, _ = _project(pivot[i], branch[i], br)
+    ok = d_c <= CHILD_BASE_REACH * r_p
+    branch, s = branch.copy(), s.copy()
+    branch[i[ok]] = c[ok]
+    s[i[ok]] = s_c[ok]
+    return branch, s
 
 
 def _on_welded_surface(pivot, branch, s, clearance, br: Branches, trunk):
@@ -162,7 +229,6 @@ def _on_welded_surface(pivot, branch, s, clearance, br: Branches, trunk):
     -------
     branch, s, clearance : (l,) arrays
     """
-    from ..geometry.capsules import segment_distance
     from ..geometry.triangles import nearest_triangle
 
     out = np.nonzero(clearance > 0)[0]
@@ -181,13 +247,8 @@ def _on_welded_surface(pivot, branch, s, clearance, br: Branches, trunk):
     if not len(move):
         return branch, s, clearance
     i, b = out[move], piece[move]
-    pts = br.skeleton[b]                                           # (o, k, 3)
-    dist, t = segment_distance(pivot[i][:, None, :], pts[:, :-1], pts[:, 1:])
-    j = np.argmin(dist, axis=1)
-    cum = br.skeleton_s[b]
-    r = np.arange(len(i))
     branch, s, clearance = branch.copy(), s.copy(), clearance.copy()
     branch[i] = b
-    s[i] = cum[r, j] + t[r, j] * (cum[r, j + 1] - cum[r, j])
+    s[i] = _project(pivot[i], b, br)[2]
     clearance[i] = d[move]
     return branch, s, clearance

@@ -5,7 +5,8 @@ surface; every output triangle keeps the tube it came from (manifold keeps each 
 the true branch of every triangle, every tube's parent and the attachment are known
 exactly.  :func:`y_tree` is a Y: a trunk and one side branch leaving it at 45 degrees,
 starting on the trunk's axis as generators do; :func:`bridged_y_tree` the same Y whose branch's
-outer part hangs on by degenerate triangles only.
+outer part hangs on by degenerate triangles only; :func:`cone_twig_tree` a limb whose tapered
+end goes on past a twig thicker than it (ez-tree's oaks).
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import numpy as np
 from vegbake.metrics import GroundTruth
 from vegbake.tree import Mesh, Tree
 
-__all__ = ["tube", "welded_tubes", "y_tree", "tree_of", "bent_leader_tree", "bridged_y_tree"]
+__all__ = ["tube", "welded_tubes", "y_tree", "tree_of", "bent_leader_tree", "bridged_y_tree",
+           "cone_twig_tree"]
 
 
 def tube(centres, radii, sides=12):
@@ -163,6 +165,33 @@ def bent_leader_tree(bend=35.0, side=10.0, sides=12, r_trunk=0.1, r_side=0.085, 
     s2 = np.linspace(0.0, length, 11)
     branch = tube(np.array([0.0, at, 0.0]) + s2[:, None] * e,
                   np.linspace(r_side, 0.5 * r_side, 11), sides)
+    out = welded_tubes([trunk, branch])
+    return tree_of(*out, parent=[-1, 0], attach=[np.nan, at / 0.1])
+
+
+def cone_twig_tree(r_twig=0.11, r_end=0.055, r_below=0.07, angle=30.0, at=1.0, limb=3.0,
+                   twig=1.2, sides=12):
+    """A welded limb that tapers at a junction, and a twig as thick as the limb below it.
+
+    The limb (tube 0, 3 m, rings every 0.1 m) narrows from 0.1 at its base to ``r_below`` at
+    ``at`` and to ``r_end`` 0.2 m further, then goes on straight to 0.4 ``r_end`` at its tip;
+    the twig (tube 1, parent 0) is a cone of one section from the limb's axis at ``at``,
+    ``angle`` degrees off it, ``r_twig`` at its base, 1.2 m long: thicker than the limb's
+    end, as ez-tree's oak twigs are thicker than the limb end they leave.  Welded, the twig's
+    arm is the thickest and the limb's end is under ``MAIN_RATIO`` of it; direction and
+    reach name the limb, diameter the twig.
+
+    Returns
+    -------
+    tree : Tree
+    truth : GroundTruth
+    """
+    y = np.linspace(0.0, limb, int(round(limb / 0.1)) + 1)
+    radii = np.interp(y, [0.0, at, at + 0.2, limb], [0.1, r_below, r_end, 0.4 * r_end])
+    trunk = tube(np.stack([np.zeros_like(y), y, np.zeros_like(y)], 1), radii, sides)
+    d = np.array([np.sin(np.radians(angle)), np.cos(np.radians(angle)), 0.0])
+    s = np.array([0.0, twig])
+    branch = tube(np.array([0.0, at, 0.0]) + s[:, None] * d, np.array([r_twig, 0.01]), sides)
     out = welded_tubes([trunk, branch])
     return tree_of(*out, parent=[-1, 0], attach=[np.nan, at / 0.1])
 

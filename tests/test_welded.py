@@ -381,6 +381,34 @@ def test_reach_alone_does_not_outvote_direction():
     assert built.branches.parent.tolist() == [-1, 0] and lp.tolist() == [0, 1]
 
 
+@pytest.mark.parametrize("kw", [{}, {"r_twig": 0.12, "r_below": 0.065}])
+def test_a_tapered_limb_end_carries_on_past_a_thicker_twig(kw):
+    """A limb whose end tapers past a cone twig thicker than it (ez-tree's oaks): the limb's
+    end is under MAIN_RATIO of the twig's arm, so the twig alone was a candidate and carried
+    the limb on (the limb's end a child of it: parents 0.5, both pieces the limb's); the
+    limb's end is the most aligned arm, reaches further and is as thick as the limb below:
+    direction and reach outvote thickness (hierarchy/welded.py)."""
+    import synthetic_weld as sw
+
+    tree, truth = sw.cone_twig_tree(**kw)
+    built = hierarchy(tree, HierarchyOptions(), Context(verbosity=0))
+    lp, _, _ = mw.piece_logical(built, truth)
+    assert built.branches.parent.tolist() == [-1, 0] and lp.tolist() == [0, 1], lp
+    assert mw.weld_hierarchy_scores(built, truth)["parent_frac"] == 1.0
+
+
+def test_a_thin_straight_child_does_not_outvote_a_thick_short_leader():
+    """A leader that bends and ends 0.5 m past a junction, and a side branch 0.4 as thick
+    going straight on for 2 m (trellis, Bush 3): direction and reach name the side branch,
+    but it is far thinner than the leader below the junction: the leader carries on."""
+    import synthetic_weld as sw
+
+    tree, truth = sw.bent_leader_tree(bend=35.0, side=5.0, r_side=0.04, leader=0.5, length=2.0)
+    built = hierarchy(tree, HierarchyOptions(), Context(verbosity=0))
+    lp, _, _ = mw.piece_logical(built, truth)
+    assert built.branches.parent.tolist() == [-1, 0] and lp.tolist() == [0, 1], lp
+
+
 def test_welded_oak_leaders_are_handed_on(eztree_corpus, tmp_path):
     """oak_small_s30895 welded: its leaders thin and curl past side branches as thick and
     straighter than they are (8 of its 20 wrong branches were such arms fused into their

@@ -27,7 +27,10 @@ surface** (a sampled Reeb graph of the geodesic distance from the tree's base):
    surface) and diameter (the arm whose radius is closest to the parent's a few radii below
    the junction).  Where both name the same other arm, it carries on instead (a leader that
    bends or curls past a straighter side branch); where that arm and the aligned one are
-   about as thick, it is a fork.
+   about as thick, it is a fork.  Direction and reach outvote thickness: the arm most aligned
+   of all that also reaches furthest (by more than ``PRUNE`` junction radii) and is at least
+   ``MAIN_RATIO`` as thick as the parent below carries on (a limb's tapered end past a twig
+   thicker than it).
 5. Every vertex joins the loop its descent path crosses first (so every vertex belongs to
    exactly one branch; a step along an edge that only degenerate slivers hold has no loop
    and is walked past, :func:`descent_anchors`), then the edges between branches are
@@ -386,6 +389,16 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     by_reach = best_child(np.where(is_real_child, top.astype(np.float64), -np.inf), par)
     by_diam = best_child(np.where(is_real_child, -dev, -np.inf), par)
     outvoted = (by_reach >= 0) & (by_reach == by_diam) & (by_reach != main) & ~fork
+    # direction and reach also outvote thickness: an arm the MAIN_RATIO gate left out (a
+    # thick side branch leaves beside it) carries on where it is the most aligned of all the
+    # arms, reaches further than the thick one by more than a bump (PRUNE junction radii)
+    # and is at least MAIN_RATIO as thick as the parent below the junction (ez-tree's oak
+    # twigs, cones thicker than the tapered limb end they leave: welded, the twig carried
+    # the limb on and the limb's end hung from it)
+    by_align = best_child(np.where(is_real_child, align, -np.inf), par)
+    ra = np.maximum(by_reach, 0)
+    outvoted |= (by_reach >= 0) & (by_reach == by_align) & (by_reach != main) & ~fork & \
+        (arm_r[ra] >= MAIN_RATIO * rad[back]) & ((top[ra] - top[m_]) * h >= PRUNE * rad)
     # ... and where they disagree with direction between two arms about as thick
     # (FORK_RATIO), neither carries on: a fork
     r_o, r_m = arm_r[np.maximum(by_reach, 0)], arm_r[m_]

@@ -323,7 +323,9 @@ def test_a_lone_lowest_vertex_does_not_become_the_stem(eztree_corpus, tmp_path):
     """bush_1_s45590 welded: the lowest vertex of the union is a lone corner from which the
     first level set leaves in two loops.  It was a stem of one vertex and no length, every
     level's amplitude came out 0 and the tree stood still (junction, stretch and edge
-    change all 0); its largest child is the stem now, and no piece has a zero length."""
+    change all 0); no piece has a zero length now.  Since the multi-stem base
+    (hierarchy/welded_base.py) the stem is the trunk's stub (0.1 m tall), whose level the
+    stretch limit holds nearly still (x0.002); its stems, level 1, sway in full."""
     import welded_corpus
 
     e = next(x for x in eztree_corpus if x.name == "bush_1_s45590")
@@ -332,12 +334,13 @@ def test_a_lone_lowest_vertex_does_not_become_the_stem(eztree_corpus, tmp_path):
     br = tree.branches
     assert (br.length > 0).all(), np.nonzero(br.length <= 0)[0]
     stems = np.nonzero(br.parent < 0)[0]
-    # a body, not a lone corner (97 vertices since the arm vote of hierarchy/welded.py: the
-    # trunk's first junction hands a different arm on; 100+ before)
-    assert len(stems) == 1 and (br.vertex_branch == stems[0]).sum() > 50
-    assert min(ctx.counts["amplitude_scale"]) > 0, ctx.counts["amplitude_scale"]
+    # a body, not a lone corner: the trunk's stub (before the multi-stem base a stem of 97
+    # vertices that carried the stub on)
+    lp, _, _ = mw.piece_logical(tree, truth)
+    assert len(stems) == 1 and lp[stems[0]] == 0 and (br.vertex_branch == stems[0]).sum() > 10
+    assert min(ctx.counts["amplitude_scale"][1:]) > 0.5, ctx.counts["amplitude_scale"]
     assert mw.edge_stretch(tree).max() > 0
-    assert mw.weld_hierarchy_scores(tree, truth)["parent_frac"] >= 0.85    # measured 0.896
+    assert mw.weld_hierarchy_scores(tree, truth)["parent_frac"] >= 0.93    # measured 0.958
 
 
 def test_coarse_welded_twigs_keep_their_sway(eztree_corpus, tmp_path):

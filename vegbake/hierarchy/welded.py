@@ -9,7 +9,8 @@ connected surface.  Such a component is cut into branches by **ring tracking alo
 surface** (a sampled Reeb graph of the geodesic distance from the tree's base):
 
 1. ``f`` = geodesic distance (Dijkstra on the welded edge graph) from the component's lowest
-   vertex, unless that is a hanging tip beside a wider foot (:func:`base_sources`).
+   vertex (unless that is a hanging tip beside a wider foot: :func:`base_sources`), or from
+   its whole base where several stems leave it (``welded_base``).
 2. Level sets ``f = k h`` (``h`` = :data:`LEVEL_STEP` times the median edge length): the level set
    crosses every edge whose ends lie on both sides; two crossed edges of one triangle belong
    to the same loop, so the loops of *all* levels are the connected components of one graph
@@ -49,6 +50,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import csgraph
 
+from .welded_base import base_to_stems, geodesic_from_base, stems_on_base
 from .welded_levels import best_child, levels_graph, pointer_jump, subtree_max
 from .welded_pieces import WeldSplit, finish, refine_cuts
 
@@ -80,6 +82,14 @@ _DIR_RADII = 4.0
 _MAX_DIR_LOOPS = 48
 #: Loops over which an arm's radius is averaged.
 _ARM_LOOPS = 6
+
+def _centroids(x, comp, sel, n):
+    """Centroid of each component's selected points, (n, 3) float64 (0 where none)."""
+    c = comp[sel]
+    cnt = np.maximum(np.bincount(c, minlength=n), 1)
+    return np.stack([np.bincount(c, weights=x[sel, i], minlength=n) for i in range(3)],
+                    axis=-1) / cnt[:, None]
+
 
 def blend_lengths(radius, length, vertex_branch, vertex_s, weld_dist):
     """Width of the weight blend past each piece's cut, (b,) float64.
@@ -243,14 +253,7 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     fw = fw[(fw[:, 0] != fw[:, 1]) & (fw[:, 1] != fw[:, 2]) & (fw[:, 0] != fw[:, 2])]
     if not len(fw):
         return None
-    # 1. geodesic distance from each candidate's base (its lowest vertex, unless that is a
-    # hanging tip beside a wider foot)
-    vc = np.nonzero(cand[comp_w])[0]
-    src = base_sources(positions_w, comp_w, fw, vc)
-    f, pred, _ = csgraph.dijkstra(graph, directed=False, indices=src, min_only=True,
-                                  return_predecessors=True)
-    f = np.where(np.isfinite(f), f, 0.0)
-    # 2. level sets: edges of the candidate faces, unique, sorted by key
+    # 1. level step: edges of the candidate faces, unique, sorted by key
     e = np.concatenate([fw[:, [0, 1]], fw[:, [1, 2]], fw[:, [2, 0]]])
     e = np.sort(e, axis=1)
     key = np.unique(e[:, 0] * w + e[:, 1])
@@ -259,6 +262,14 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     h = LEVEL_STEP * float(np.median(elen))
     if h <= 0:
         return None
+    # 2. geodesic distance from each candidate's base: the lowest vertex of its foot (not a
+    # hanging tip beside a wider foot), or the whole base where several stems leave it
+    # (welded_base.py)
+    vc = np.nonzero(cand[comp_w])[0]
+    foot = base_sources(positions_w, comp_w, fw, vc)
+    f, pred, multi, near_base, base_reach = geodesic_from_base(
+        positions_w, comp_w, graph, vc, n_comp, h, MAIN_RATIO, edges, fw, foot)
+    # level sets
     node_edge, node_level, loop, n_loops, node_of, ka = levels_graph(f, h, edges, fw)
     if n_loops == 0:
         return None
@@ -404,6 +415,23 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     r_o, r_m = arm_r[np.maximum(by_reach, 0)], arm_r[m_]
     fork |= outvoted & (np.minimum(r_o, r_m) >= FORK_RATIO * np.maximum(r_o, r_m))
     main = np.where(outvoted, by_reach, main)
+    # the base: where two or more stems as thick as each other (MAIN_RATIO) leave it, each
+    # starts a branch of its own (a multi-stem base: ez-tree's Bush 2, ten stems on the
+    # trunk's stub; none carries the base on)
+    loop_comp = np.zeros(n_all, np.int64)
+    loop_comp[loop] = comp_w[le[:, 0]]
+    loop_comp[n_loops:] = np.nonzero(cand)[0]
+    at_base = multi[loop_comp] & (loop_level * h <= base_reach[loop_comp])
+    # ... where two of its real arms are about as thick as each other (MAIN_RATIO): a twig
+    # leaving a stem near the base is a side branch as anywhere
+    rc = np.nonzero(is_real_child)[0]
+    o2 = rc[np.lexsort((-arm_r[rc], par[rc]))]
+    nx = np.r_[par[o2][1:] == par[o2][:-1], False]
+    fst = np.r_[True, ~nx[:-1]] & nx                   # the thickest arm, with a second one
+    second_r = np.zeros(n_all)
+    second_r[par[o2][fst]] = arm_r[o2[np.nonzero(fst)[0] + 1]]
+    at_base &= second_r >= MAIN_RATIO * thick
+    fork |= at_base
     starts = is_real_child & (n_real[np.maximum(par, 0)] >= 2) & \
         ((main[np.maximum(par, 0)] != np.arange(n_all)) | fork[np.maximum(par, 0)])
     new_id = np.full(n_all, -1, np.int64)
@@ -418,7 +446,16 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     sl = np.nonzero(starts)[0]
     bpar[new_id[sl]] = branch[par[sl]]
     # vertices
-    vbranch_c = branch[anchor_loop(vc)]
+    anchor_c = anchor_loop(vc)
+    vbranch_c = branch[anchor_c]
+    stem_arm = starts & at_base[pp]
+    if stem_arm.any():
+        vbranch_c = base_to_stems(positions_w[vc], vbranch_c, branch, par, stem_arm, cen,
+                                  arm_dir, arm_r, new_id, _DIR_RADII)
+        bpar = stems_on_base(bpar, vbranch_c, near_base[vc], comp_w[vc], branch[n_loops:],
+                             np.nonzero(cand)[0], n_comp, _centroids(positions_w, comp_w,
+                                                                     near_base, n_comp),
+                             base_reach, new_id[sl], cen[sl], arm_dir[sl], loop_comp[sl])
     # the components that split: more than one branch
     comp_of_branch = np.full(n_branch, -1, np.int64)
     comp_of_branch[vbranch_c] = comp_w[vc]
@@ -449,6 +486,7 @@ def split_welded(positions_w, comp_w, graph, faces_w, n_comp, is_tube):
     welded_piece = np.zeros(n_new, bool)
     welded_piece[new_comp[split[comp_w]]] = True
     del vbranch_c
-    levels = {"node_ends": le, "node_level": node_level, "node_x": xp, "f": f, "h": h}
+    levels = {"node_ends": le, "node_level": node_level, "node_x": xp, "f": f, "h": h,
+              "near_base": near_base}
     return finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece,
                    int(split.sum()), levels, arm_radius)

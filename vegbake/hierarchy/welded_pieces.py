@@ -94,6 +94,9 @@ def finish(positions_w, graph, faces_w, new_comp, cut_parent, welded_piece, n_sp
     r_, c_ = gc.row[cut_edge], gc.col[cut_edge]
     child_side = cut_parent[new_comp[r_]] == new_comp[c_]
     on_cut[r_[child_side]] = True
+    if levels is not None and levels.get("near_base") is not None:
+        # a cut piece's vertices at a multi-stem base move as the base (welded_base.py)
+        on_cut |= levels["near_base"] & (cut_parent[new_comp] >= 0)
     if on_cut.any():
         cd = csgraph.dijkstra(g2, directed=False, indices=np.nonzero(on_cut)[0], min_only=True)
     else:
@@ -283,6 +286,9 @@ def refine_cuts(positions_w, split: WeldSplit, sk) -> WeldSplit:
     r_p = np.maximum(_radius_at(sk, par[ki], sk.s[v]), 1e-12)
     d_p = sk.dist[v] / r_p
     take = d_c <= d_p
+    nb = split.levels.get("near_base") if split.levels is not None else None
+    if nb is not None:
+        take &= ~nb[v]          # a multi-stem base's vertices stay where welded_base put them
     v, ki, d_c = v[take], ki[take], d_c[take]
     if not len(v):
         return split

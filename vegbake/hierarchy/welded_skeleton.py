@@ -356,7 +356,7 @@ def root_on_parent_axis(sk, split: WeldSplit):
                                point_radius=prad)
 
 
-def _segment_skeletons(positions_w, comp_w, faces_w, n_comp, f):
+def _segment_skeletons(positions_w, comp_w, faces_w, n_comp, f, upright=None):
     """One straight segment per piece, from its lowest to its highest geodesic level.
 
     What a welded piece keeps when it spans fewer than two level sets (:func:`loop_skeletons`
@@ -379,6 +379,19 @@ def _segment_skeletons(positions_w, comp_w, faces_w, n_comp, f):
     b = np.zeros((n_comp, 3))
     a[comp_w[o][firsts]] = positions_w[o][firsts]
     b[comp_w[o][lasts]] = positions_w[o][lasts]
+    # a multi-stem base (welded_base.py: its foot all sources): upright through its centroid
+    # from its lowest to its highest vertex, not a chord from a corner of its flat foot
+    flat = np.zeros(n_comp, bool) if upright is None else upright
+    if flat.any():
+        cnt = np.maximum(np.bincount(comp_w, minlength=n_comp), 1)
+        ctr = np.stack([np.bincount(comp_w, weights=positions_w[:, i], minlength=n_comp)
+                        for i in range(3)], axis=-1) / cnt[:, None]
+        lo = np.full(n_comp, np.inf)
+        hi = np.full(n_comp, -np.inf)
+        np.minimum.at(lo, comp_w, positions_w[:, 1])
+        np.maximum.at(hi, comp_w, positions_w[:, 1])
+        a[flat], b[flat] = ctr[flat], ctr[flat]
+        a[flat, 1], b[flat, 1] = lo[flat], hi[flat]
     d = b - a
     length = np.linalg.norm(d, axis=1)
     u = d / np.maximum(length, 1e-30)[:, None]
@@ -407,7 +420,13 @@ def piece_skeletons(positions_w, comp_w, graph, faces_w, n_comp, ring, split: We
 
     from .skeleton import _pad, ring_polylines, skeletonize
 
-    sk = _segment_skeletons(positions_w, comp_w, faces_w, n_comp, split.levels["f"])
+    nb = split.levels.get("near_base")
+    upright = None
+    if nb is not None and nb.any():
+        upright = np.zeros(n_comp, bool)
+        upright[comp_w[nb]] = True
+        upright &= split.cut_parent < 0
+    sk = _segment_skeletons(positions_w, comp_w, faces_w, n_comp, split.levels["f"], upright)
     other = ~split.welded
     if other.any():
         vsel = np.nonzero(other[comp_w])[0]

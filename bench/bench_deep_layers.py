@@ -1,6 +1,6 @@
-"""Frame time of the leaf-layer map per texel (deep opacity maps, docs/translucency.md §17)
-and of its full-resolution alpha test (§18) against the crown-wide slices: one renderer each,
-frames interleaved, the median of each.
+"""Frame time of the leaf-layer map per texel (deep opacity maps, docs/translucency.md §17),
+of its full-resolution alpha test (§18) and of the first-leaf test (§22) against the
+crown-wide slices: one renderer each, frames interleaved, the median of each.
 
     python bench/bench_deep_layers.py TREE.glb [--rounds 9] [--size 512x384]
 """
@@ -14,10 +14,14 @@ import time
 import numpy as np
 
 #: the renderers compared: the crown-wide slices as before §17, per texel with the implicit mip
-#: level's alpha in the sun's passes (§17), and per texel with the full-resolution alpha (now)
-VARIANTS = {"crown-wide": {"deep_layers": False, "layer_full_alpha": False},
-            "per texel": {"deep_layers": True, "layer_full_alpha": False},
-            "per texel, full alpha": {"deep_layers": True, "layer_full_alpha": True}}
+#: level's alpha in the sun's passes (§17), per texel with the full-resolution alpha (§18), and
+#: with the first-leaf test (§22, now; its first-leaf map 1024 texels, and 2048)
+_BEFORE_22 = {"leaf_cover": False, "leaf_front_size": 1024}
+VARIANTS = {"crown-wide": {"deep_layers": False, "layer_full_alpha": False, **_BEFORE_22},
+            "per texel": {"deep_layers": True, "layer_full_alpha": False, **_BEFORE_22},
+            "per texel, full alpha": {"deep_layers": True, "layer_full_alpha": True, **_BEFORE_22},
+            "first-leaf test": {},
+            "first-leaf test, 2048": {"leaf_front_size": 2048}}
 
 
 def main(argv=None):

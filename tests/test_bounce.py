@@ -408,7 +408,8 @@ def test_small_leaves_keep_their_area_in_the_leaf_layer_map(paper_view):
     the sun that the screen lets through: a path tracer's 1 - c (1 - tau) in green (c the
     cover, tau the leaf layer's transmittance; 0.788) is an upper bound, as the map's filtered
     counts are a little darker (tau^n of a bilinear blend of n, not the blend of tau^n: 0.747).
-    With the implicit mip level (``layer_full_alpha`` off, as before) the whole leaf's
+    With the implicit mip level (``layer_full_alpha`` off, and the first-leaf map of the
+    layer map's size without its test, ``leaf_cover``: as before §18) the whole leaf's
     averaged alpha failed the cutoff: the map held 1.3 % of the screen's leaf area and the card
     behind got 0.974 of the whole sun (Sapling's japanese_maple's 512 map held 19.6 of its
     41 m^2; backlit 1.27x Cycles', docs/translucency.md s18)."""
@@ -434,7 +435,8 @@ def test_small_leaves_keep_their_area_in_the_leaf_layer_map(paper_view):
         green = {}
         for shadows, trans in ((True, True), (False, True), (True, False)):
             r = Renderer(scene, dataclasses.replace(opts, layer_full_alpha=full, shadows=shadows,
-                                                    translucency=trans))
+                                                    translucency=trans, leaf_cover=full,
+                                                    leaf_front_size=2048 if full else 0))
             cam = r.camera
             # from behind the uncut card, along the sun's ray: the card fills the frame, the
             # screen's shadow on its middle (the sun's light through the card, less what is
@@ -451,3 +453,28 @@ def test_small_leaves_keep_their_area_in_the_leaf_layer_map(paper_view):
     assert held[False] < 0.2, held                      # before: the small leaves vanished
     assert lit[False] > 0.95, lit
     assert 0.5 < lit[True] < 1 - cover * (1 - tau), (lit, 1 - cover * (1 - tau))
+
+
+def test_a_leaf_just_behind_another_is_in_its_shadow(paper_view):
+    """A card 1.5 m behind another along the sun's ray (out of the camera's view), with a third
+    16 m further back at the same texels: the texel's leaves span 17.5 m, so the slices are
+    2.2 m deep and the seen card lies in the front card's slice, where the layer counts never
+    count a leaf (lighting.vsl
+    ``leaf_layers``).  It got the whole sun (1.00 of its unshadowed self with ``leaf_cover``
+    off, as before); Oak Small's backlit leaves with one leaf in front took 0.52 of the sun
+    where a ray cast gives 0.05 (docs/translucency.md s22).  The first-leaf map's test
+    (``leaf_cover``) now puts it in the front card's shadow."""
+    src, r0 = paper_view
+    leaf, bark = _leaf_and_bark(src)
+    scene = _cards_along_the_sun(leaf, bark, [(0.0, 0.0), (1.5, 0.0), (-16.0, 0.0)])
+    opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=0.0, translucency=False,
+                               specular=False, sky_light=False, bounce=False, ground=False)
+    ratio = {}
+    for cover in (False, True):
+        lum = {}
+        for shadows in (True, False):
+            lum[shadows] = float(_leaf_luminance(scene, dataclasses.replace(
+                opts, shadows=shadows, leaf_cover=cover), 30.0).mean())
+        ratio[cover] = lum[True] / lum[False]
+    assert ratio[False] > 0.95, ratio            # in the front card's slice: unshadowed
+    assert ratio[True] < 0.45, ratio

@@ -17,8 +17,10 @@ ID_FORMAT = "r8uint"
 LAYER_FORMAT = "rgba16float"
 LAYER_SLICES = 8
 #: The leaves' first and last light depth per texel (deep opacity maps' depth map): the light
-#: depth over the leaves' range u = (z - z0) / (z1 - z0) in r and -u in g, min-blended.
-FRONT_FORMAT = "rg16float"
+#: depth over the leaves' range u = (z - z0) / (z1 - z0) in r and -u in g, and the first
+#: leaf's far depth over its texel in b (the first-leaf test, docs/translucency.md s22),
+#: min-blended.
+FRONT_FORMAT = "rgba16float"
 #: Values of the id target (``Renderer.ids``): what each pixel shows.
 IDS = {"sky": 0, "ground": 1, "bark": 2, "leaves": 3}
 GROUND_RADIUS = 20000.0          # metres: far enough for the haze to hide its edge
@@ -69,6 +71,12 @@ class RenderOptions:
     layer_growth: float = 1.0         # slice k spans [(k/8)^g, ((k+1)/8)^g] of that range
     layer_full_alpha: bool = True     # the sun's passes test leaf alpha at level 0 (each texel a
                                       # ray; docs/translucency.md s18); off: the implicit mip
+    leaf_cover: bool = True           # a leaf is lit where it is the first from the sun and
+                                      # behind at least one layer where a leaf is in front of
+                                      # it (deep_layers only; docs/translucency.md s22)
+    leaf_front_size: int = 1024       # the first-leaf map (leaf_cover's test, the slices'
+                                      # start), texels per side; at least layer_size (2048:
+                                      # closer to a ray cast, 1.7x the frame on lavapipe, s22)
     exposure: str = "rest"            # "rest": Lbar of the rest pose, fixed; "frame": per frame
     ground: bool = True
     strength_scale: float = 1.0

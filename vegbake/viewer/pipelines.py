@@ -290,7 +290,7 @@ class Pipelines:
                            pb(5, "hdr", "blur_b"), pb(6, "shaft_a", "blur_b", "shaft_a")]
         self._stats_valid = False
 
-    def _build_shadow(self, size, layer_size):
+    def _build_shadow(self, size, layer_size, front_size):
         wgpu = self.wgpu
         TU = wgpu.TextureUsage
         dev = self.device
@@ -304,7 +304,10 @@ class Pipelines:
                                              | TU.COPY_SRC)
                           for _ in range(2)]
         self.layer_views = [t.create_view() for t in self.layer_tex]
-        self.front_tex = dev.create_texture(size=(layer_size, layer_size, 1), format=FRONT_FORMAT,
+        # the first leaf's light depth per texel: at least the layer map's size (its slices
+        # start there) and finer for leaf_cover's test (docs/translucency.md s22)
+        front_size = max(int(front_size), self.layer_size)
+        self.front_tex = dev.create_texture(size=(front_size, front_size, 1), format=FRONT_FORMAT,
                                             usage=TU.RENDER_ATTACHMENT | TU.TEXTURE_BINDING)
         self.front_view = self.front_tex.create_view()
         dummy = dev.create_texture(size=(1, 1, 1), format=DEPTH_FORMAT,

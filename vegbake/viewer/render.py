@@ -6,9 +6,10 @@ Pass structure, once per frame (see docs/shaders.md):
    (only with ``wind_path="compute"``; the vertex path evaluates ``wind.wgsl`` per pass);
 2. shadow map of the bark (depth only, fitted to the tree's bounds);
 3. leaf-layer map (the translucent shadow): the leaves' first and last light depth per texel
-   (min-blended rg16float), then alpha-tested leaves (at the albedo's full resolution: each
-   texel one ray) counted per light-depth slice between them (deep opacity maps), 8 slices in
-   two additive rgba16float targets, so light through several leaves dims by the leaf's
+   and the first one's far depth (min-blended rgba16float, ``leaf_front_size`` texels, the
+   first-leaf test of a leaf's sun: docs/translucency.md s22), then alpha-tested leaves (at
+   the albedo's full resolution: each texel one ray) counted per light-depth slice between
+   them (deep opacity maps), 8 slices in two additive rgba16float targets, so light through several leaves dims by the leaf's
    transmittance per layer and no leaf shadows itself;
 4. early-Z for the leaves (depth only, alpha-tested);
 5. main (HDR rgba16float + r8uint ids): bark, leaves (depth less-equal, no writes), ground, sky;
@@ -80,7 +81,7 @@ class Renderer(SceneResources, Pipelines):
         self._build_pipelines()
         self._build_impostors()
         self._build_targets(options.width, options.height)
-        self._build_shadow(options.shadow_size, options.layer_size)
+        self._build_shadow(options.shadow_size, options.layer_size, options.leaf_front_size)
 
     # ------------------------------------------------------------------ per frame
     def _build_impostors(self):
@@ -119,9 +120,10 @@ class Renderer(SceneResources, Pipelines):
         self.options = dataclasses.replace(old, **changes)
         if (self.options.width, self.options.height) != (old.width, old.height):
             self._build_targets(self.options.width, self.options.height)
-        if (self.options.shadow_size, self.options.layer_size) != (old.shadow_size,
-                                                                   old.layer_size):
-            self._build_shadow(self.options.shadow_size, self.options.layer_size)
+        o = self.options
+        if (o.shadow_size, o.layer_size, o.leaf_front_size) != (old.shadow_size, old.layer_size,
+                                                                old.leaf_front_size):
+            self._build_shadow(o.shadow_size, o.layer_size, o.leaf_front_size)
         self._stats_valid = False
 
     def set_params(self, params: dict):
@@ -184,7 +186,8 @@ class Renderer(SceneResources, Pipelines):
                           int(o.sky_light) | 2 * int(o.sky_light and o.sky_transmission)
                           | 4 * int(o.bounce)
                           | 8 * int(o.deep_layers and o.layer_texel_range)
-                          | 16 * int(o.layer_full_alpha)],
+                          | 16 * int(o.layer_full_alpha)
+                          | 32 * int(o.deep_layers and o.leaf_cover)],
                          np.uint32)
         ground = float(np.dot(skymodel.GROUND_ALBEDO, (0.2126, 0.7152, 0.0722))) if o.ground else 0.0
         sky_fit = skymodel.sky_irradiance_fit(sun, o.turbidity, ground_albedo=ground)
@@ -349,7 +352,7 @@ class Renderer(SceneResources, Pipelines):
         rp.end()
         deep = self.options.deep_layers
         rp = enc.begin_render_pass(color_attachments=[{
-            "view": self.front_view, "clear_value": (4.0, 4.0, 0, 0) if deep else (0, -1.0, 0, 0),
+            "view": self.front_view, "clear_value": (4.0, 4.0, 4.0, 0) if deep else (0, -1.0, 0, 0),
             "load_op": "clear", "store_op": "store"}])
         if deep:
             rp.set_bind_group(0, self.shadow_frame_bind)

@@ -22,8 +22,9 @@ float light_pass_alpha(vec2 uv) {
 layout(location = 0) out vec4 out_front;
 
 void main() {
+    float slope = fwidth(gl_FragCoord.z);   // light depth per texel, before any discard
     if (leaf_cut(light_pass_alpha(v_uv))) {
         discard;
     }
-    out_front = leaf_front_depth(gl_FragCoord.z);
+    out_front = leaf_front_depth(gl_FragCoord.z, slope);
 }

@@ -8,6 +8,7 @@
 #include "lighting.glsl"
 #include "shading.glsl"
 
+layout(location = 0) in vec3 v_world;
 layout(location = 3) in vec2 v_uv;
 
 // The alpha the sun's passes test: at the albedo's full resolution (level 0) with frame.flags.w
@@ -27,8 +28,7 @@ void main() {
     if (leaf_cut(light_pass_alpha(v_uv))) {
         discard;
     }
-    vec2 size = vec2(textureSize(sampler2D(leaf_front, material_sampler), 0));
-    float s = leaf_layer_slice(gl_FragCoord.z, slope, leaf_front_at(gl_FragCoord.xy / size));
+    float s = leaf_layer_slice(gl_FragCoord.z, slope, leaf_front_at(light_space(v_world).xy));
     out_a = leaf_layer_counts(s, 0.0);
     out_b = leaf_layer_counts(s, 4.0);
 }

@@ -74,10 +74,11 @@ struct LayerOut {
 
 @fragment
 fn fs_leaf_front(in: TreeVarying) -> @location(0) vec4<f32> {
+    let slope = fwidth(in.clip.z);      // light depth per texel, before any discard
     if (leaf_light_cut(in.uv, in.clip.xy, in.world)) {
         discard;
     }
-    return leaf_front_depth(in.clip.z);
+    return leaf_front_depth(in.clip.z, slope);
 }
 
 @fragment
@@ -86,8 +87,7 @@ fn fs_leaf_layers(in: TreeVarying) -> LayerOut {
     if (leaf_light_cut(in.uv, in.clip.xy, in.world)) {
         discard;
     }
-    let size = vec2<f32>(textureDimensions(leaf_front, 0));
-    let s = leaf_layer_slice(in.clip.z, slope, leaf_front_at(in.clip.xy / size));
+    let s = leaf_layer_slice(in.clip.z, slope, leaf_front_at(light_space(in.world).xy));
     return LayerOut(leaf_layer_counts(s, 0.0), leaf_layer_counts(s, 4.0));
 }
 

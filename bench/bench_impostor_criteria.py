@@ -14,6 +14,9 @@ supersampled, azimuths 20 and 110 degrees, lod/measure.py ``measure_criteria``):
 * per variant (``--variant``, a name of :data:`VARIANTS`): the impostor baked that way,
   drawn as the file holds it by today's viewer, C1-C4 against LOD 0 under the wind, and its
   bake seconds ("before": the bake of commit ``--before``, a file without level gains);
+* ``--variant noise``: the default bake drawn with the alpha-test noise instead of the
+  alpha to coverage over the frame's 4 x 4 resolve block (``RenderOptions.resolve``, which
+  ``measure_criteria`` sets to its supersampling);
 * ``--dither-shifts K``: the same impostor again with its coverage's alpha-test noise
   (impostor.wgsl ``ign``) shifted by the first K of :data:`SHIFTS` whole pixels of the
   supersampled frame, the file and the cameras unchanged: how much of C1-C4 is where the
@@ -59,11 +62,14 @@ VARIANTS = {
     # the default bake written swaying whatever its sway at the heights measured (the chain
     # writes it static where that sway is under half a pixel, STATIC_PX)
     "wind_sway": {},
+    # the default bake drawn with the alpha-test noise in the criteria's frames too (the
+    # draw before RenderOptions.resolve: no alpha to coverage over the 4 x 4 block)
+    "noise": {},
 }
 #: Variants written swaying at every height.
 SWAY = {"wind_sway"}
 #: Draw variants: ImpostorDraw attributes while the variant is measured (the bake as "wind").
-DRAW = {"parallax2": {"parallax": 2}}
+DRAW = {"parallax2": {"parallax": 2}, "noise": {"coverage_block": 1}}
 #: Whole-pixel offsets of the impostor's alpha-test noise (``--dither-shifts``); (0, 0) is the
 #: shader as shipped.
 SHIFTS = ((0, 0), (1, 0), (0, 1), (1, 1), (2, 0), (0, 2), (2, 1), (1, 2))

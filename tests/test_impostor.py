@@ -338,3 +338,63 @@ def test_the_noise_shift_of_the_bench_moves_only_which_subsamples_the_impostor_k
     assert changed > 0.002
     assert abs(moved.alpha.sum() / shipped.alpha.sum() - 1) < 0.03
     assert np.abs(moved.alpha - shipped.alpha).max() > 0
+
+
+@requires_gpu()
+def test_alpha_to_coverage_over_the_resolve_block_gives_each_pixel_its_mean_coverage(demo):
+    """``RenderOptions.resolve`` (docs/lod.md "Alpha to coverage"): in a frame box filtered by
+    4 x 4 (the criteria's supersampling) the impostor keeps, in each block, the round(sum) of
+    its subsamples' coverage, so every output pixel's coverage is its expected coverage within
+    1/16 (the mean over 16 constant thresholds of the alpha test, (k + 0.5) / 16, each
+    subsample within 1/32 of its coverage), not the noise test's count (which strays from
+    it by more), and no longer depends on where the noise falls."""
+    import sys
+    import types
+
+    from consumers import ROOT
+
+    sys.path.insert(0, str(ROOT / "bench"))
+    from bench_impostor_criteria import IGN_CALL, shifted_noise
+    from vegbake import shaders
+    from vegbake.lod.measure import level_camera, render_frame
+    from vegbake.viewer import impostor as draw
+    from vegbake.viewer.options import OptionsError
+    from vegbake.viewer.render import Renderer, RenderOptions
+
+    with pytest.raises(OptionsError):
+        RenderOptions(resolve=0)
+    _, glb = demo
+    scene = load_scene(glb)
+    k = len(scene.lods) - 1
+    cam, side = level_camera(scene, 8.0, viewport=1080.0)
+    opts = RenderOptions(width=side * 4, height=side * 4, ground=False, shadow_size=1024, time=1.0)
+
+    def alpha(**kw):
+        return render_frame(Renderer(scene.level(k), dataclasses.replace(opts, **kw)), cam, 1.0,
+                            4).alpha
+
+    def load(threshold):
+        def f(name, *a, **kw):
+            text = shaders.load(name, *a, **kw)
+            return text.replace(IGN_CALL, f"{threshold:.6f}") if name == "impostor.wgsl" else text
+        return f
+
+    expected = []
+    try:
+        for t in range(16):
+            draw.shaders = types.SimpleNamespace(load=load((t + 0.5) / 16))
+            expected.append(alpha())
+    finally:
+        draw.shaders = shaders
+    expected = np.mean(expected, axis=0)
+    noise, a2c = alpha(), alpha(resolve=4)
+    with shifted_noise(1, 0):
+        a2c_moved = alpha(resolve=4)
+    err_noise = np.abs(noise - expected).max()
+    err_a2c = np.abs(a2c - expected).max()
+    print("coverage", expected.sum(), noise.sum(), a2c.sum(), "largest pixel error noise",
+          err_noise, "alpha to coverage", err_a2c)
+    assert expected.sum() > 10
+    assert err_a2c <= 1 / 16 + 1e-9 < err_noise
+    assert abs(a2c.sum() / expected.sum() - 1) < 0.01
+    np.testing.assert_array_equal(a2c_moved, a2c)

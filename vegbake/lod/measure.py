@@ -2,8 +2,10 @@
 
 Both are rendered offscreen at the same time, camera and exposure, with the camera at the
 level's switch distance (the tree ``switch_height`` pixels tall), supersampled and box
-filtered down (what an engine's antialiasing shows), and compared over the tree's pixels:
-pixels where either image differs from the empty sky behind the tree.
+filtered down (what an engine's antialiasing shows; ``RenderOptions.resolve`` tells the
+impostor the block, so that its alpha to coverage spreads its coverage over each output
+pixel's samples as over MSAA's), and compared over the tree's pixels: pixels where either
+image differs from the empty sky behind the tree.
 
 Metrics (docs/lod.md):
 
@@ -160,7 +162,7 @@ def measure_levels(scene, *, time: float = 2.0, supersample: int = 4, levels=Non
         cam, side = level_camera(scene, pixels)
         big = side * supersample
         opts = RenderOptions(width=big, height=big, time=time, shadow_size=shadow_size,
-                             ground=False, **render)
+                             ground=False, **{"resolve": supersample, **render})
         frames = {}
         r0 = None
         for name, sc in (("lod0", scene.level(0)), ("level", scene.level(k)), ("sky", _away(scene))):
@@ -344,7 +346,8 @@ def measure_criteria(scene, levels=None, *, heights=None, azimuths=AZIMUTHS, tim
         for az in azimuths:
             cam, side = level_camera(scene, pixels, azimuth=float(az), viewport=viewport)
             opts = RenderOptions(width=side * supersample, height=side * supersample,
-                                 time=time, shadow_size=shadow_size, ground=False, **render)
+                                 time=time, shadow_size=shadow_size, ground=False,
+                                 **{"resolve": supersample, **render})
             r0 = Renderer(scene.level(0), opts, device=device)
             r0.render(camera=cam, time=time)            # LOD 0's rest-pose exposure
             f0 = render_frame(r0, cam, time, supersample)

@@ -245,7 +245,8 @@ class Bench:
             if [j for j in self.renderers if j not in (0, k)]:
                 self.release(keep=0)
             opts = RenderOptions(width=big, height=big, time=self.time,
-                                 shadow_size=self.shadow_size, ground=False)
+                                 shadow_size=self.shadow_size, ground=False,
+                                 resolve=self.supersample)
             r = self.renderers[k] = Renderer(self.scene.level(k), opts, device=self.device)
         elif (r.options.width, r.options.height) != (big, big):
             r.set_options(width=big, height=big)

@@ -124,11 +124,15 @@ class ImpostorDraw:
     """
 
     parallax = 1
+    #: The resolve block (pixels per side) the impostor spreads its coverage over (the
+    #: shader's gain_info.z; 1: the noise test); None: the renderer's ``RenderOptions.resolve``.
+    coverage_block = None
 
     def __init__(self, renderer, g):
         wgpu = renderer.wgpu
         dev = renderer.device
         self.g = g
+        self.renderer = renderer
         data: ImpostorData = g.prim.impostor
         self.data = data
         self.fade = np.zeros(4, np.float32)
@@ -201,7 +205,10 @@ class ImpostorDraw:
         f[36:40] = self.fade
         g = blended_gain(d, eye)
         f[40:40 + g.size] = g.reshape(-1)
-        f[88:90] = [d.gain_first_lod, len(g)]
+        block = self.coverage_block
+        if block is None:
+            block = getattr(self.renderer.options, "resolve", 1)
+        f[88:91] = [d.gain_first_lod, len(g), float(block)]
         queue.write_buffer(self.uniform, 0, f.tobytes())
 
     def draw(self, rp, *, wind_on: bool) -> None:

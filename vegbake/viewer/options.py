@@ -80,6 +80,10 @@ class RenderOptions:
     exposure: str = "rest"            # "rest": Lbar of the rest pose, fixed; "frame": per frame
     ground: bool = True
     strength_scale: float = 1.0
+    resolve: int = 1                  # the frame is box filtered by this many pixels per side
+                                      # (supersampling, as MSAA's samples): the impostor's
+                                      # alpha to coverage spreads its coverage over each such
+                                      # block (up to 4; impostor.wgsl); 1: its noise test
 
     def __post_init__(self):
         if self.wind_path not in WIND_PATHS:
@@ -97,6 +101,9 @@ class RenderOptions:
         if self.layer_size < 16 or self.layer_size > 4096:
             raise OptionsError(f"leaf-layer map size {self.layer_size} is invalid (16..4096)",
                                stage="viewer", fix="pass --layer-size 1024")
+        if not (1 <= self.resolve <= 16):
+            raise OptionsError(f"resolve block {self.resolve} is invalid (1..16)",
+                               stage="viewer", fix="pass resolve=4 for 4x supersampled frames")
         if not (1.0 <= self.layer_growth <= 4.0):
             raise OptionsError(f"layer growth {self.layer_growth} is invalid, it must be in "
                                f"[1, 4]", stage="viewer", fix="pass layer_growth=2")

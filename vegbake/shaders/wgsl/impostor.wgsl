@@ -5,9 +5,13 @@
 // surface (one parallax step on the view's depth).  The radiance goes into the HDR frame like
 // the mesh levels', relit by the ratio of a wrapped Lambert term under the current sun and the
 // sun the views were lit by.  Coverage is an alpha test against interleaved gradient noise
-// (Jimenez 2014), and the LOD cross-fade (lod_fade.wgsl) drops the complementary pixels of a
-// 4 x 4 Bayer pattern.  Kept apart from the wind and lighting code: the sway comes in as the
-// animated rows of the fallback cards (the compute pass moved them).
+// (Jimenez 2014) or, where the frame is box filtered by gain_info.z pixels per side (the
+// criteria's supersampling, as MSAA's samples are resolved), alpha to coverage over each such
+// block: it keeps the round(sum of its pixels' coverage) pixels of highest coverage, so each
+// output pixel shows its mean coverage without the noise's spread; and the LOD cross-fade
+// (lod_fade.wgsl) drops the complementary pixels of a 4 x 4 Bayer pattern.  Kept apart from
+// the wind and lighting code: the sway comes in as the animated rows of the fallback cards
+// (the compute pass moved them).
 
 #include "ids.wgsl"
 #include "lod_fade.wgsl"
@@ -22,7 +26,8 @@ struct Impostor {
     fade: vec4<f32>,           // lod_fade.wgsl
     gain: array<vec4<f32>, 12>, // per mip level gain_info.x + i (i < gain_info.y): the
                                 // colour's (rgb) and the coverage's factor
-    gain_info: vec4<f32>,
+    gain_info: vec4<f32>,       // x first mip level, y count, z the resolve block (pixels
+                                // per side; under 2: the noise test)
 };
 
 @group(0) @binding(0) var<uniform> imp: Impostor;
@@ -143,6 +148,48 @@ fn view_sample(cell: vec2<f32>, eye: vec3<f32>, dir: vec3<f32>, lod: f32) -> Vie
     return s;
 }
 
+// the blended coverage alone (no gain) of the ray from the eye through x on the quad
+fn blend_alpha(cells: vec4<f32>, cell2: vec2<f32>, weights: vec3<f32>, eye: vec3<f32>,
+               x: vec3<f32>, lod: f32) -> f32 {
+    let dir = normalize(x - eye);
+    let a = view_sample(cells.xy, eye, dir, lod).color.a;
+    let b = view_sample(cells.zw, eye, dir, lod).color.a;
+    let c = view_sample(cell2, eye, dir, lod).color.a;
+    return dot(weights, vec3<f32>(a, b, c));
+}
+
+// alpha to coverage over the resolve block of pixel p (block side n pixels): whether p is
+// among the round(sum) pixels of the block whose coverage min(gain alpha, 1) is highest (ties
+// in the order 7 j mod n^2 of the pixel index j, which spreads them and is not the
+// cross-fade's Bayer order).  Each pixel's coverage is looked up where the quad is at that
+// pixel (the quad's point here moved by its screen derivatives).
+fn block_keep(in: VsOut, dx: vec3<f32>, dy: vec3<f32>, n: i32, gain: f32, lod: f32) -> bool {
+    let p = floor(in.clip.xy);
+    let o = floor(p / f32(n)) * f32(n);
+    let m = n * n;
+    var cov: array<f32, 16>;
+    var total = 0.0;
+    for (var j = 0; j < m; j++) {
+        let q = o + vec2<f32>(f32(j % n), f32(j / n)) - p;
+        let x = in.world + dx * q.x + dy * q.y;
+        let a = min(blend_alpha(in.cell, in.cell2.xy, in.weights.xyz, imp.eye.xyz, x, lod)
+                    * gain, 1.0);
+        // quantised so that every pixel of the block ranks the same values the same way
+        cov[j] = floor(a * 4096.0 + 0.5) / 4096.0;
+        total += a;
+    }
+    let own = i32(p.x - o.x) + n * i32(p.y - o.y);
+    let key = (7 * own) % m;
+    var rank = 0;
+    for (var j = 0; j < m; j++) {
+        let kj = (7 * j) % m;
+        if (cov[j] > cov[own] || (cov[j] == cov[own] && kj < key)) {
+            rank += 1;
+        }
+    }
+    return f32(rank) < floor(total + 0.5);
+}
+
 // interleaved gradient noise in [0, 1) (Jimenez, "Next generation post processing in Call
 // of Duty: Advanced Warfare", SIGGRAPH 2014)
 fn ign(p: vec2<f32>) -> f32 {
@@ -176,7 +223,14 @@ fn fs_impostor(in: VsOut) -> ShadedOut {
     let w = in.weights.xyz * vec3<f32>(a.color.a, b.color.a, c.color.a);
     let alpha = w.x + w.y + w.z;
     let gain = level_gain(lod_raw);
-    if (min(alpha * gain.w, 1.0) <= ign(in.clip.xy) || !lod_fade_keep(imp.fade, in.clip.xy)) {
+    let dx = dpdx(in.world);
+    let dy = dpdy(in.world);
+    let block = min(i32(imp.gain_info.z), 4);
+    var keep = min(alpha * gain.w, 1.0) > ign(in.clip.xy);
+    if (block >= 2) {
+        keep = block_keep(in, dx, dy, block, gain.w, lod) && alpha > 0.0;   // (its colour)
+    }
+    if (!keep || !lod_fade_keep(imp.fade, in.clip.xy)) {
         discard;
     }
     let rgb = (a.color.rgb * w.x + b.color.rgb * w.y + c.color.rgb * w.z) / alpha;

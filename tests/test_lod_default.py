@@ -349,3 +349,37 @@ def test_the_impostor_is_measured_as_the_file_drawing_it_from_each_rung_writes_i
     assert [s for _, s in rungs] == want, (rungs, imp.sway_m, imp.height)
     assert any(want) and not all(want)                # both: swaying at 22.6-32 px, static below
     assert all(s for k, _, s in calls if k == 1)      # the mesh level: the placeholder file
+
+
+def test_the_impostor_takes_the_finer_grid_only_where_the_default_passes_nowhere(monkeypatch):
+    """lod/impostor_grid.py: the default grid's impostor is kept where it passes at some rung
+    (the finer grid is not baked: ez-tree oak_large passes at 5.7 px on 12 x 12 and fails on
+    16 x 16); where it passes nowhere the chain bakes and measures one on FALLBACK_GRID and
+    keeps it where it passes (ash_medium: from 22.6 px), else the default's."""
+    import types
+
+    from vegbake.lod import bakecache, impostor_grid, measured
+
+    def run(passes):
+        baked = []
+
+        def bake(tree, glb, *, switch_height, cache, log=None, grid=None):
+            views = 12 if grid is None else grid[0]
+            baked.append(views)
+            return types.SimpleNamespace(views=views), False
+
+        def chain(tree, levels, imp, *, top, log=None, cache=None):
+            ok = passes[imp.views]
+            h = {12: 5.7, 16: 22.6}[imp.views] if ok else 8.0
+            return [256.0, h], [{}, {"criteria": {"pass": ok, "views": imp.views}}]
+
+        monkeypatch.setattr(bakecache, "cached_impostor", bake)
+        monkeypatch.setattr(measured, "measure_chain", chain)
+        imp, _, heights, results, _ = impostor_grid.measure_impostor_grids(
+            None, (None, None), b"", top=1080.0)
+        return baked, imp.views, heights[-1]
+
+    assert impostor_grid.FALLBACK_GRID[0] == 16
+    assert run({12: True, 16: False}) == ([12], 12, 5.7)
+    assert run({12: False, 16: True}) == ([12, 16], 16, 22.6)
+    assert run({12: False, 16: False}) == ([12, 16], 12, 8.0)

@@ -48,15 +48,17 @@ def render_fingerprint() -> str:
     return h.hexdigest()
 
 
-def cached_impostor(tree, lod0_glb: bytes, *, switch_height: float, cache, log=None):
+def cached_impostor(tree, lod0_glb: bytes, *, switch_height: float, cache, log=None,
+                    grid=None):
     """:func:`vegbake.lod.impostor.bake_impostor` of ``lod0_glb`` with the grid of
     :data:`~vegbake.lod.impostor.VIEWS` views picked by :data:`~vegbake.lod.impostor.SUBSET`
-    (read at the call), from ``cache`` where it holds one baked from the same bytes and grid
-    (None: always baked).  Returns (impostor, hit)."""
+    (read at the call; ``grid``: ``(views, subset)`` instead), from ``cache`` where it holds
+    one baked from the same bytes and grid (None: always baked).  Returns (impostor, hit)."""
     from . import impostor as impostor_mod
     from .impostor import Impostor, bake_impostor
 
-    grid = {"views": int(impostor_mod.VIEWS), "subset": str(impostor_mod.SUBSET)}
+    views, subset = grid if grid is not None else (impostor_mod.VIEWS, impostor_mod.SUBSET)
+    grid = {"views": int(views), "subset": str(subset)}
     here = Path(__file__).resolve().parent
     code = hashlib.sha256(b"".join((here / f).read_bytes() for f in _IMPOSTOR_CODE)).hexdigest()
     parts = {"glb": hashlib.sha256(lod0_glb).hexdigest(), "switch_height": float(switch_height),

@@ -317,8 +317,7 @@ def _measured_stage(tree: Tree, options: LodOptions, ctx):
     C1-C4 (lod/measured.py) and passing at the next drawn level's height too; a mesh level
     that passes nowhere at 16 px or more, or fails there, is left out (``pick_chain``)."""
     from ..io.gltf_write import write_glb_bytes
-    from .bakecache import cached_impostor
-    from .measured import measure_chain
+    from .impostor_grid import measure_impostor_grids
     from .targets import level_shares
 
     shares = level_shares(options.levels, True)
@@ -326,12 +325,10 @@ def _measured_stage(tree: Tree, options: LodOptions, ctx):
     top = float(options.screen_height)
     t0 = time.perf_counter()
     cache = getattr(ctx, "cache", None)
-    imp, imp_hit = cached_impostor(tree, write_glb_bytes(tree),
-                                   switch_height=top / 2 ** len(levels), cache=cache)
-    t1 = time.perf_counter()
-    heights, results = measure_chain(tree, levels, imp, top=top,
-                                     log=lambda m: ctx.log(STAGE, m, level=2),
-                                     cache=cache)
+    imp, imp_hit, heights, results, bake_s = measure_impostor_grids(
+        tree, levels, write_glb_bytes(tree), top=top, cache=cache,
+        log=lambda m, level=2: ctx.log(STAGE, m, level=level))
+    t1 = t0 + bake_s
     ctx.counts["lod_measure"] = {"impostor_seconds": t1 - t0, "impostor_cached": imp_hit,
                                  "measure_seconds": time.perf_counter() - t1,
                                  **(results[-1].get("bench", {}) if results else {})}

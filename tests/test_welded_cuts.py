@@ -126,3 +126,29 @@ def test_a_leaf_at_a_welded_twigs_base_hangs_from_the_twig():
                                         leaf_uv=uv, trunk=tree.trunk)
     assert branch.tolist() == [1, 1, 1, 0]
     assert (s[:3] >= 0).all() and (s[:3] < 0.5 * br.length[1]).all()
+
+
+def test_a_twig_at_its_limbs_base_hangs_from_the_limb_not_the_trunk():
+    """Generators start a side branch on its parent's axis; one near the base of a limb
+    starts inside the trunk's tube, so the level sets cut it from the trunk together with the
+    limb and it hung from its grandparent (ez-tree Ash Medium seed 1: 4 of 160 branches, all
+    such).  It leaves at the limb's foot, shorter than the limb, at an acute angle to it and
+    across the trunk (``welded_siblings.side_of_sibling``)."""
+    import synthetic_weld as sw
+    from vegbake.hierarchy.stage import HierarchyOptions, hierarchy
+    from vegbake.pipeline import Context
+
+    y = np.linspace(0.0, 3.0, 31)
+    trunk = sw.tube(np.stack([np.zeros_like(y), y, np.zeros_like(y)], 1),
+                    np.linspace(0.2, 0.08, 31))
+    s = np.linspace(0.0, 1.0, 13)[:, None]
+    o = np.array([0.0, 1.0, 0.0])
+    d_limb = np.array([np.cos(np.radians(40)), np.sin(np.radians(40)), 0.0])
+    limb = sw.tube(o + 2.0 * s * d_limb, np.linspace(0.15, 0.04, 13))
+    d_twig = np.array([0.7, -0.25, 0.67]) / np.linalg.norm([0.7, -0.25, 0.67])
+    twig = sw.tube(o + 0.05 * d_limb + 0.8 * s * d_twig, np.linspace(0.11, 0.03, 13))
+    tree, truth = sw.tree_of(*sw.welded_tubes([trunk, limb, twig]), parent=[-1, 0, 1],
+                             attach=[np.nan, 10.0, 0.3])
+    br = hierarchy(tree, HierarchyOptions(), Context(verbosity=0)).branches
+    assert br.n_branches == 3
+    assert mw.weld_hierarchy_scores(tree.replace(branches=br), truth)["parent_frac"] == 1.0

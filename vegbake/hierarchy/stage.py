@@ -12,6 +12,7 @@ from .forks import cut_folds, fold_rings, split_pinches
 from .skeleton import ring_polylines, skeletonize
 from .welded import blend_lengths, refine_cuts, split_welded
 from .welded_islands import absorb_islands
+from .welded_siblings import side_of_sibling
 from .welded_skeleton import (orient_cut_pieces, parent_arc_lengths, piece_skeletons,
                               root_on_parent_axis, start_past_cut)
 
@@ -87,6 +88,7 @@ def hierarchy(tree: Tree, options: HierarchyOptions, ctx) -> Tree:
             comp_w, n_comp = split.comp_w, split.n_comp
             comp, cut_dist = comp_w[wid], split.cut_dist[wid]
         ctx.counts["islands_absorbed"] = n_isl
+        split = side_of_sibling(sk, split)
     ctx.step("hierarchy", 3, 4)
     link = order_and_link(sk, float(lo[1]), size, options,
                           forced=None if split is None else split.cut_parent)

@@ -62,13 +62,42 @@ def requires_glslang():
                               reason="glslangValidator is not installed (apt-get install glslang-tools)")
 
 
+#: ``{key: folder}``: a pristine copy of each example build this process made, keyed by what
+#: the build's output depends on (preset, leaf size, options, the VEGBAKE_* environment the
+#: CLI reads: ``VEGBAKE_LODS`` from conftest.py, or unset by a LOD test).
+_BUILT: dict[tuple, Path] = {}
+
+
+@functools.lru_cache(maxsize=None)
+def _built_store() -> Path:
+    """This process's folder of pristine example builds (removed at exit)."""
+    import atexit
+    import tempfile
+
+    d = Path(tempfile.mkdtemp(prefix="vegbake-build-example-"))
+    atexit.register(shutil.rmtree, d, True)
+    return d
+
+
 def build_example(directory: Path, *, preset: str = "small", leaf_size: int = 64,
                   extra=()) -> Path:
-    """``vegbake example`` + ``vegbake build`` into ``directory``; returns the .glb path."""
+    """``vegbake example`` + ``vegbake build`` into ``directory``; returns the .glb path.
+
+    A build is byte-identical for the same input and options (tests/test_export.py), so the same
+    build asked again in this test session (several test files build ``small`` the same way)
+    is a copy of the first one's ``.obj`` and ``.glb`` (:data:`_BUILT`), not a second run."""
     directory = Path(directory)
     obj = directory / f"{preset}.obj"
     glb = directory / f"{preset}.glb"
     if glb.exists():
+        return glb
+    key = (preset, int(leaf_size), tuple(str(a) for a in extra),
+           tuple(sorted((k, v) for k, v in os.environ.items() if k.startswith("VEGBAKE_")
+                        and k != "VEGBAKE_CACHE_DIR")))
+    if key in _BUILT:
+        directory.mkdir(parents=True, exist_ok=True)
+        for p in (obj, glb):
+            shutil.copyfile(_BUILT[key] / p.name, p)
         return glb
     run = [sys.executable, "-m", "vegbake"]
     for args in ([*run, "example", str(obj), "--preset", preset, "-q"],
@@ -77,6 +106,11 @@ def build_example(directory: Path, *, preset: str = "small", leaf_size: int = 64
         proc = subprocess.run(args, capture_output=True, text=True, timeout=600)
         if proc.returncode != 0:
             raise RuntimeError(f"{' '.join(args)} failed:\n{proc.stdout}\n{proc.stderr}")
+    keep = _built_store() / str(len(_BUILT))
+    keep.mkdir()
+    for p in (obj, glb):
+        shutil.copyfile(p, keep / p.name)
+    _BUILT[key] = keep
     return glb
 
 

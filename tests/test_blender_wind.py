@@ -232,11 +232,12 @@ def test_graph_constants_are_the_oracles_and_the_single_sources():
 
 
 @NEEDS_BPY
-def test_lod_file_shows_level_0_swaying(tmp_path):
-    """A --lods file (3 asked): Blender's importer shows every MSFT_lod level on top of LOD 0; the .blend
-    has the coarser levels hidden (viewport and render) in their own collections, every level
-    with the wind modifier, and LOD 0 plays the oracle's wind."""
-    glb = example_tree(tmp_path, extra=("--lods", "3"))
+def test_lod_file_shows_level_0_swaying(measured_chain, tmp_path):
+    """A --lods file (the default, measured chain: conftest.py's session build, which
+    test_blender.py uses too): Blender's importer shows every MSFT_lod level on top of LOD 0;
+    the .blend has the coarser levels hidden (viewport and render) in their own collections,
+    every level with the wind modifier, and LOD 0 plays the oracle's wind."""
+    glb = measured_chain["glb"]
     blend = tmp_path / "lods.blend"
     proc = _vegbake("blender", glb, "-o", blend, "--json")
     assert proc.returncode == 0, proc.stderr

@@ -27,24 +27,33 @@ def decode_png(data_url: str) -> np.ndarray:
         return np.asarray(im.convert("RGBA"))
 
 
-def render_pair(driver, url: str, input_files: dict, glb: str, output_files=None):
+_RENDER = """const [kind, files, done] = arguments;
+        window.look.render(kind, files).then(done, (e) => done('error: ' + e));"""
+
+
+def _frame(driver, kind: str, files: dict) -> np.ndarray:
+    r = driver.execute_async_script(_RENDER, kind, files)
+    if not str(r).startswith("data:"):
+        raise RuntimeError(str(r)[:300])
+    return decode_png(r)
+
+
+def render_pair(driver, url: str, input_files: dict, glb: str, output_files=None,
+                output=True):
     """(input frame, output frame) as (H, W, 4) uint8; ``input_files`` is ``{"obj", "mtl"}``,
     ``{"gltf"}`` or ``{"fbx"}`` (file names served under ``/__tree__/``; ``noSpecular``: the
     input's Phong highlight off); ``output_files`` may add ``{"frame": "own"}`` (the output
-    framed on its own box, for an input three.js draws in other units)."""
+    framed on its own box, for an input three.js draws in other units).  ``output=False``
+    renders the input alone (output frame None): an output framed on its own box does not
+    depend on the input, so a second input render of the same tree needs no second one."""
     from consumers import open_page
 
     info = open_page(driver, f"{url}/tests/web/look.html", ready="look")
     if isinstance(info, dict) and info.get("error"):
         raise RuntimeError(info["error"])
-    script = """const [kind, files, done] = arguments;
-        window.look.render(kind, files).then(done, (e) => done('error: ' + e));"""
-    ref = driver.execute_async_script(script, "input", input_files)
-    out = driver.execute_async_script(script, "output", {"glb": glb, **(output_files or {})})
-    for r in (ref, out):
-        if not str(r).startswith("data:"):
-            raise RuntimeError(str(r)[:300])
-    return decode_png(ref), decode_png(out)
+    ref = _frame(driver, "input", input_files)
+    out = _frame(driver, "output", {"glb": glb, **(output_files or {})}) if output else None
+    return ref, out
 
 
 def _mean_lab(img: np.ndarray):

@@ -48,7 +48,16 @@ pytestmark = requires(browser_ok() and node() is not None, BROWSER_WHY + " (and 
 
 
 @pytest.fixture(scope="module")
-def looks(tmp_path_factory):
+def look_driver():
+    """One headless Chromium (320 x 320) for the module's three fixtures: each frame pair loads
+    tests/web/look.html afresh (tests/look.py), so they share no page state."""
+    driver = chromium("320,320")
+    yield driver
+    driver.quit()
+
+
+@pytest.fixture(scope="module")
+def looks(tmp_path_factory, look_driver):
     from clirun import run_cli
     from corpus import generate
     from look import look_metrics, render_pair
@@ -60,7 +69,7 @@ def looks(tmp_path_factory):
                                 "--no-ao", "--leaf-size", "64", "--noise-size", "32", "-q", *KEEP])
         assert code == 0, err
     server, url = serve(d)
-    driver = chromium("320,320")
+    driver = look_driver
     out = {}
     keep = os.environ.get("VEGBAKE_LOOK_OUT")
     try:
@@ -72,7 +81,6 @@ def looks(tmp_path_factory):
             if keep:
                 _save(Path(keep), t.name, ref, img)
     finally:
-        driver.quit()
         server.shutdown()
     if keep:
         (Path(keep) / "look.json").write_text(json.dumps(out, indent=1) + "\n")
@@ -92,7 +100,7 @@ os._exit(0)
 
 
 @pytest.fixture(scope="module")
-def fbx_looks(tmp_path_factory):
+def fbx_looks(tmp_path_factory, look_driver):
     """Every look preset's OBJ + MTL exported as FBX by Blender 4.2 (binary FBX 7.4,
     centimetres, the textures by relative path), the input drawn by three.js's FBXLoader (which
     ignores the unit scale: both frames are framed on their own box, the same view of the same
@@ -121,21 +129,22 @@ def fbx_looks(tmp_path_factory):
                                 "--noise-size", "32", "-q", *KEEP])
         assert code == 0, err
     server, url = serve(d)
-    driver = chromium("320,320")
+    driver = look_driver
     out = {}
     keep = os.environ.get("VEGBAKE_LOOK_OUT")
     try:
         for t in trees:
             out[t.name] = {}
+            img = None   # the output, framed on its own box, is the same frame for both keys
             for key, extra in (("phong", {}), ("no_specular", {"noSpecular": True})):
-                ref, img = render_pair(driver, url, {"fbx": t.obj.with_suffix(".fbx").name,
-                                                     **extra}, f"{t.name}_fbx.glb",
-                                       output_files={"frame": "own"})
+                ref, frame = render_pair(driver, url, {"fbx": t.obj.with_suffix(".fbx").name,
+                                                       **extra}, f"{t.name}_fbx.glb",
+                                         output_files={"frame": "own"}, output=img is None)
+                img = frame if img is None else img
                 out[t.name][key] = look_metrics(ref, img)
                 if keep:
                     _save(Path(keep), f"{t.name}_fbx_{key}", ref, img)
     finally:
-        driver.quit()
         server.shutdown()
     if keep:
         (Path(keep) / "look_fbx.json").write_text(json.dumps(out, indent=1) + "\n")
@@ -143,7 +152,7 @@ def fbx_looks(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def gltf_looks(tmp_path_factory):
+def gltf_looks(tmp_path_factory, look_driver):
     import subprocess
 
     from clirun import run_cli
@@ -163,7 +172,7 @@ def gltf_looks(tmp_path_factory):
                                 "--leaf-size", "64", "--noise-size", "32", "-q", *KEEP])
         assert code == 0, err
     server, url = serve(d)
-    driver = chromium("320,320")
+    driver = look_driver
     out = {}
     keep = os.environ.get("VEGBAKE_LOOK_OUT")
     try:
@@ -173,7 +182,6 @@ def gltf_looks(tmp_path_factory):
             if keep:
                 _save(Path(keep), t.name + "_gltf", ref, img)
     finally:
-        driver.quit()
         server.shutdown()
     if keep:
         (Path(keep) / "look_gltf.json").write_text(json.dumps(out, indent=1) + "\n")

@@ -59,6 +59,10 @@ VARIANTS = {
     # the grid before this round's default (16 x 16 on a sub-grid, lod/impostor.py VIEWS)
     "views12": {"views": 12, "subset": "spread"},
     "views20_subgrid": {"views": 20, "subset": "subgrid"},
+    "views24_subgrid": {"views": 24, "subset": "subgrid"},
+    # the 20 x 20 bake drawn with 0 / 2 parallax steps (DRAW)
+    "views20_parallax0": {"views": 20, "subset": "subgrid"},
+    "views20_parallax2": {"views": 20, "subset": "subgrid"},
     # the default bake written swaying whatever its sway at the heights measured (the chain
     # writes it static where that sway is under half a pixel, STATIC_PX)
     "wind_sway": {},
@@ -69,7 +73,8 @@ VARIANTS = {
 #: Variants written swaying at every height.
 SWAY = {"wind_sway"}
 #: Draw variants: ImpostorDraw attributes while the variant is measured (the bake as "wind").
-DRAW = {"parallax2": {"parallax": 2}, "noise": {"coverage_block": 1}}
+DRAW = {"parallax2": {"parallax": 2}, "views20_parallax0": {"parallax": 0},
+        "views20_parallax2": {"parallax": 2}, "noise": {"coverage_block": 1}}
 #: Whole-pixel offsets of the impostor's alpha-test noise (``--dither-shifts``); (0, 0) is the
 #: shader as shipped.
 SHIFTS = ((0, 0), (1, 0), (0, 1), (1, 1), (2, 0), (0, 2), (2, 1), (1, 2))

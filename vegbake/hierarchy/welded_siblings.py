@@ -27,6 +27,7 @@ SIDE_ALONG = 0.3
 #: before the parent's tip (the fork at a branch's end is the continuation vote's).
 SIDE_TIP = 2.0
 
+
 def side_of_sibling(sk, split: WeldSplit):
     """Hang a piece cut from G from a sibling S it grows out of, at S's base.
 

@@ -9,8 +9,8 @@ Pass structure, once per frame (see docs/shaders.md):
    and the first one's far depth (min-blended rgba16float, ``leaf_front_size`` texels, the
    first-leaf test of a leaf's sun: docs/translucency.md s22), then alpha-tested leaves (at
    the albedo's full resolution: each texel one ray) counted per light-depth slice between
-   them (deep opacity maps), 8 slices in two additive rgba16float targets, so light through several leaves dims by the leaf's
-   transmittance per layer and no leaf shadows itself;
+   them (deep opacity maps), 8 slices in two additive rgba16float targets, so light through
+   several leaves dims by the leaf's transmittance per layer and no leaf shadows itself;
 4. early-Z for the leaves (depth only, alpha-tested);
 5. main (HDR rgba16float + r8uint ids): bark, leaves (depth less-equal, no writes), ground, sky;
 6. post: downsample, log-average luminance (compute), bright pass, separable bloom, light

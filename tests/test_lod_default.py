@@ -355,12 +355,17 @@ def test_the_impostor_takes_the_finer_grid_only_where_the_default_passes_nowhere
     """lod/impostor_grid.py: the default grid's impostor is kept where it passes at some rung
     (the finer grid is not baked: ez-tree oak_large passes at 5.7 px on 12 x 12 and fails on
     16 x 16); where it passes nowhere the chain bakes and measures one on FALLBACK_GRID and
-    keeps it where it passes (ash_medium: from 22.6 px), else the default's."""
+    keeps it where it passes (ash_medium: from 22.6 px), else the default's; only where the
+    default came within FALLBACK_NEAR of passing at some rung (the demo tree, 1.27, bakes no
+    second impostor)."""
     import types
 
     from vegbake.lod import bakecache, impostor_grid, measured
 
-    def run(passes):
+    near = {"C1": 0.01, "C2": 0.8, "C3": 0.180, "C4": 1.55}       # ash_medium's 22.6 px: 1.20
+    far = {"C1": 0.01, "C2": 0.8, "C3": 0.191, "C4": 1.2}         # 1.27 of C3's limit
+
+    def run(passes, rung=near):
         baked = []
 
         def bake(tree, glb, *, switch_height, cache, log=None, grid=None):
@@ -371,7 +376,8 @@ def test_the_impostor_takes_the_finer_grid_only_where_the_default_passes_nowhere
         def chain(tree, levels, imp, *, top, log=None, cache=None):
             ok = passes[imp.views]
             h = {12: 5.7, 16: 22.6}[imp.views] if ok else 8.0
-            return [256.0, h], [{}, {"criteria": {"pass": ok, "views": imp.views}}]
+            return [256.0, h], [{}, {"criteria": {"pass": ok, "views": imp.views},
+                                     "rungs": {22.6: rung, 8.0: {**rung, "C3": 0.4}}}]
 
         monkeypatch.setattr(bakecache, "cached_impostor", bake)
         monkeypatch.setattr(measured, "measure_chain", chain)
@@ -383,3 +389,6 @@ def test_the_impostor_takes_the_finer_grid_only_where_the_default_passes_nowhere
     assert run({12: True, 16: False}) == ([12], 12, 5.7)
     assert run({12: False, 16: True}) == ([12, 16], 16, 22.6)
     assert run({12: False, 16: False}) == ([12, 16], 12, 8.0)
+    assert run({12: False, 16: True}, far) == ([12], 12, 8.0)
+    assert impostor_grid.nearest_pass({22.6: near, 8.0: far}) == pytest.approx(0.180 / 0.15)
+    assert impostor_grid.nearest_pass({}) == float("inf")

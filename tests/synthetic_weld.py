@@ -63,7 +63,6 @@ def welded_tubes(tubes):
     removed the vertex), ``alive`` says which survived.
     """
     import manifold3d as m3
-    from scipy.spatial import cKDTree
 
     mans, off = [], [0]
     for v, t, _ in tubes:
@@ -78,6 +77,14 @@ def welded_tubes(tubes):
     faces = np.asarray(mesh.tri_verts, np.int64)
     face_tube = np.searchsorted(np.asarray(off), np.asarray(mesh.face_id, np.int64),
                                 side="right") - 1
+    return (pos, faces, face_tube) + ring_ids(pos, tubes)
+
+
+def ring_ids(pos, tubes):
+    """Each tube's ring vertex ids in the welded mesh ``pos`` (-1 where the union removed the
+    vertex) and which survived: ``(rings, alive)``."""
+    from scipy.spatial import cKDTree
+
     kd = cKDTree(pos)
     rings, alive = [], []
     for v, _, r in tubes:
@@ -85,7 +92,7 @@ def welded_tubes(tubes):
         a = (d < 1e-6).reshape(r.shape)
         rings.append(np.where(a, hit.reshape(r.shape), -1))
         alive.append(a)
-    return pos, faces, face_tube, rings, alive
+    return rings, alive
 
 
 def tree_of(pos, faces, face_tube, rings, alive, parent, attach, name="synthetic weld"):

@@ -19,9 +19,7 @@ from vegbake.hierarchy import welded_base  # noqa: E402
 def _joined(tubes, parent):
     """Each tube welded to its parent and children only, as tests/welded_corpus.py joins
     ez-tree's (siblings pass through each other): ``welded_tubes``'s output."""
-    import manifold3d as m3
-    from scipy.spatial import cKDTree
-
+    import synthetic_weld as sw
     import welded_corpus
 
     mans, off = welded_corpus._manifolds(tubes)
@@ -29,35 +27,9 @@ def _joined(tubes, parent):
     for k, p in enumerate(parent):
         if p >= 0:
             rel[p].add(k)
-    verts, tris, owner, nv = [], [], [], 0
-    for i, man in enumerate(mans):
-        mesh = m3.Manifold.batch_boolean([man] + [mans[r] for r in sorted(rel[i])],
-                                         m3.OpType.Add).to_mesh()
-        vv = np.asarray(mesh.vert_properties, np.float32)[:, :3]
-        fid = np.asarray(mesh.face_id, np.int64)
-        mine = (fid >= off[i]) & (fid < off[i + 1])
-        tt = np.asarray(mesh.tri_verts, np.int64)[mine]
-        used = np.unique(tt)
-        remap = np.full(len(vv), -1, np.int64)
-        remap[used] = np.arange(len(used))
-        verts.append(vv[used])
-        tris.append(remap[tt] + nv)
-        owner.append(np.full(int(mine.sum()), i))
-        nv += len(used)
-    v = np.concatenate(verts)
-    _, first, inv = np.unique(v, axis=0, return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    pos = v[first[order]].astype(np.float64)
-    kd = cKDTree(pos)
-    rings, alive = [], []
-    for vt, _, r in tubes:
-        d, hit = kd.query(vt[r].reshape(-1, 3).astype(np.float32).astype(np.float64))
-        a = (d < 1e-6).reshape(r.shape)
-        rings.append(np.where(a, hit.reshape(r.shape), -1))
-        alive.append(a)
-    return pos, rank[inv.ravel()][np.concatenate(tris)], np.concatenate(owner), rings, alive
+    pos, faces, owner = welded_corpus.join_relatives(
+        mans, off, rel, np.repeat(np.arange(len(tubes)), np.diff(off)))
+    return (pos, faces, owner) + sw.ring_ids(pos, tubes)
 
 
 def multi_stem_base(n=10, tilt=25.0):

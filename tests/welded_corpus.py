@@ -227,8 +227,6 @@ def _union_joined(positions, recs):
     -------
     verts (v, 3), tris (t, 3), face_tube (t,) segment of each triangle
     """
-    import manifold3d as m3
-
     chains = closed_chains(positions, recs)
     chain_of = np.empty(len(recs), np.int64)
     for i, (_, _, _, segs) in enumerate(chains):
@@ -239,7 +237,29 @@ def _union_joined(positions, recs):
             rel[chain_of[k]].add(int(chain_of[r["parent"]]))
             rel[chain_of[r["parent"]]].add(int(chain_of[k]))
     mans, off = _manifolds([c[:2] for c in chains])
-    seg_of_face = np.concatenate([c[2] for c in chains])
+    return join_relatives(mans, off, rel, np.concatenate([c[2] for c in chains]))
+
+
+def join_relatives(mans, off, rel, face_owner):
+    """Each manifold's surface outside its relatives only, the pieces merged where they meet.
+
+    Parameters
+    ----------
+    mans : list of manifold3d.Manifold
+        From :func:`_manifolds`.
+    off : (n + 1,) int
+        Each manifold's first face id (:func:`_manifolds`).
+    rel : list of set of int
+        The manifolds each one is unioned with (its parent's and its children's).
+    face_owner : (off[-1],) int
+        The owner recorded for each input face id.
+
+    Returns
+    -------
+    verts (v, 3) float64, tris (t, 3) int, owner (t,) of each triangle
+    """
+    import manifold3d as m3
+
     verts, tris, owner, nv = [], [], [], 0
     for i, man in enumerate(mans):
         others = sorted(rel[i])
@@ -255,7 +275,7 @@ def _union_joined(positions, recs):
         remap[used] = np.arange(len(used))
         verts.append(vv[used])
         tris.append(remap[tt] + nv)
-        owner.append(seg_of_face[fid[mine]])
+        owner.append(face_owner[fid[mine]])
         nv += len(used)
     v = np.concatenate(verts)
     # one vertex per float32 position (first occurrence order)

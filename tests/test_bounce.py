@@ -301,6 +301,17 @@ def _cards_along_the_sun(leaf, bark, placements, *, height=30.0, trunk=40.0, azi
                       indices=np.array([0, 1, 2], np.uint32), material=bark.material)
     return Scene(primitives=[leaves, stick])
 
+def _sun_shadow_ratio(scene, r0, **variant):
+    """The seen leaves' mean luminance in the sun alone (96 px, no translucency, specular, sky,
+    bounce or ground) with shadows over without, at the viewer options ``variant``."""
+    opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=0.0, translucency=False,
+                               specular=False, sky_light=False, bounce=False, ground=False,
+                               **variant)
+    lum = {shadows: float(_leaf_luminance(scene, dataclasses.replace(opts, shadows=shadows),
+                                          30.0).mean()) for shadows in (True, False)}
+    return lum[True] / lum[False]
+
+
 
 def test_a_clump_shadows_its_own_rear_leaves(paper_view):
     """Two cards 1.2 m apart along the sun's ray (a clump) at the far end of a crown whose
@@ -313,15 +324,7 @@ def test_a_clump_shadows_its_own_rear_leaves(paper_view):
     src, r0 = paper_view
     leaf, bark = _leaf_and_bark(src)
     scene = _cards_along_the_sun(leaf, bark, [(0.0, 0.0), (1.2, 0.0), (14.0, 4.0)])
-    opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=0.0, translucency=False,
-                               specular=False, sky_light=False, bounce=False, ground=False)
-    ratio = {}
-    for deep in (False, True):
-        lum = {}
-        for shadows in (True, False):
-            lum[shadows] = float(_leaf_luminance(scene, dataclasses.replace(
-                opts, shadows=shadows, deep_layers=deep), 30.0).mean())
-        ratio[deep] = lum[True] / lum[False]
+    ratio = {deep: _sun_shadow_ratio(scene, r0, deep_layers=deep) for deep in (False, True)}
     assert ratio[False] > 0.97, ratio            # the crown-wide slices: one slice, unshadowed
     assert 0.2 < ratio[True] < 0.85, ratio
 
@@ -467,14 +470,6 @@ def test_a_leaf_just_behind_another_is_in_its_shadow(paper_view):
     src, r0 = paper_view
     leaf, bark = _leaf_and_bark(src)
     scene = _cards_along_the_sun(leaf, bark, [(0.0, 0.0), (1.5, 0.0), (-16.0, 0.0)])
-    opts = dataclasses.replace(r0.options, width=96, height=96, sun_azimuth=0.0, translucency=False,
-                               specular=False, sky_light=False, bounce=False, ground=False)
-    ratio = {}
-    for cover in (False, True):
-        lum = {}
-        for shadows in (True, False):
-            lum[shadows] = float(_leaf_luminance(scene, dataclasses.replace(
-                opts, shadows=shadows, leaf_cover=cover), 30.0).mean())
-        ratio[cover] = lum[True] / lum[False]
+    ratio = {cover: _sun_shadow_ratio(scene, r0, leaf_cover=cover) for cover in (False, True)}
     assert ratio[False] > 0.95, ratio            # in the front card's slice: unshadowed
     assert ratio[True] < 0.45, ratio
